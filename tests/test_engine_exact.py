@@ -46,9 +46,10 @@ def _profile_run(device, duty_values, period, substeps=10, delay=0, operator=Non
     n = len(duty_values)
     t = np.arange(n) * period
     table = Table(tuple(t), tuple(duty_values))  # sampled at the ticks: exactly the values
-    ctrl = VoltageProfile(VoltageProfileParams(table, duration=n * period), device, FREE, period)
+    ctrl = VoltageProfile(VoltageProfileParams(table, duration=n * period), device, FREE, period,
+                          delay=delay)
     return simulate(device, ctrl, operator or ForceOperator(), Simulation(
-        duration=n * period, substeps=substeps, delay=delay))
+        duration=n * period, substeps=substeps))
 
 
 @pytest.mark.parametrize("preset", ["kth-ballscrew", "phantom-premium"])

@@ -30,7 +30,8 @@ Schema (every field checked when loaded; units SI)::
     period = 0.001                    # s, the controller's sample period (default:
                                       # the preset's sample_period, 1 ms for the thesis)
     substeps = 10                     # plant sub-steps per period
-    delay = 0                         # samples of computation delay
+    delay = 0                         # samples of computation delay, declared to the
+                                      # controller (its law may depend on it)
     seed = 0                          # sensor noise seed
     initial_position = 0.0            # m
     locked = false                    # clamp the rotor (current-loop tests)
@@ -78,9 +79,11 @@ class Scenario:
     source: str = ""
 
     def controller(self) -> Controller:
-        """A controller object for this scenario (device, environment, period)."""
+        """A controller object for this scenario (device, environment, period, and the
+        ``[simulation] delay`` it runs with, 0 when left out)."""
+        delay = 0 if self.simulation.delay is None else self.simulation.delay
         return self.architecture(self.controller_params, self.device, self.environment,
-                                 self.period)
+                                 self.period, delay)
 
     def run(self) -> SimulationResult:
         return simulate(self.device, self.controller(), self.operator, self.simulation)

@@ -1,7 +1,13 @@
 """What every controller is: a law from sensor readings to a duty cycle.
 
 A controller is made once, from its parameters, the device it drives, the
-virtual environment it renders and its sample period. Making it validates
+virtual environment it renders, its sample period and the computation delay
+of the loop it runs in (``delay``, whole samples: the command computed at
+``t_k`` acts over ``[t_{k+delay}, t_{k+delay+1})``). Sampling is declared on
+the controller, not hidden in the engine: a law that must know when its
+command acts (the passivity observer books the force that really acted over
+each period) reads it from there, and the engine runs the loop with the
+controller's declared delay. Making it validates
 everything and computes every derived value once (the ros2_controllers
 pattern: declare, validate, derive, then run). It then holds no mutable data:
 its state lives in a float64 array the caller owns (the Drake pattern), so the
@@ -50,6 +56,9 @@ from ..errors import ParameterError
 from ..params import check_number
 from ..timing import PERIOD_BOUNDS
 
+#: allowed computation delays (samples): ``c_k`` acts over ``[t_(k+n), t_(k+n+1))``
+DELAY_BOUNDS = {"ge": 0, "le": 10_000, "integer": True, "unit": "samples"}
+
 READONLY_VECTOR = types.Array(types.float64, 1, "C", readonly=True)
 VECTOR = types.float64[::1]
 MATRIX = types.float64[:, ::1]
@@ -79,12 +88,13 @@ class Controller(ABC):
     needs_force_sensor: ClassVar[bool] = False
 
     def __init__(self, params: Any, device: Device, environment: Environment,
-                 period: float) -> None:
+                 period: float, delay: int = 0) -> None:
         if not isinstance(params, self.Params):
             raise ParameterError(
                 f"controller parameters for {self.name!r} must be {self.Params.__name__}"
             )
         period = check_number("simulation.period", period, PERIOD_BOUNDS)
+        delay = check_number("simulation.delay", delay, DELAY_BOUNDS)
         if self.needs_force_sensor and device.force_sensor is None:
             raise ParameterError(
                 f"controller.architecture = {self.name!r} needs a force sensor, and device "
@@ -94,6 +104,8 @@ class Controller(ABC):
         self.device = device
         self.environment = environment
         self.period = float(period)
+        #: computation delay of the loop it runs in (samples)
+        self.delay = int(delay)
         self._packed = np.array(self.pack(), dtype=np.float64, order="C")
         self._packed.setflags(write=False)
         self._table = np.ascontiguousarray(environment.table(), dtype=np.float64)

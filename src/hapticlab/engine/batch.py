@@ -29,7 +29,7 @@ from ..operator import ForceOperator, HandOperator
 from ..timing import tick_count
 from .discretize import first_order_hold
 from .kernel import D_CURRENT_LIMITED, D_SATURATED, DRIVE_LOG_SIZE, run_loop
-from .simulate import Simulation, plant_parameters
+from .simulate import Simulation, plant_parameters, run_delay
 
 
 @dataclass
@@ -47,12 +47,12 @@ _M3 = types.float64[:, :, ::1]
 # than its identity (see hapticlab.controllers.base)
 _BATCH_SIGNATURE = types.void(
     KERNEL_TYPE, types.Array(types.float64, 2, "C", readonly=True), _M2, _M3, _M2, _M2, _M3,
-    _M3, _M3, types.int64, types.int64, _M2, types.float64[::1], types.int64, _M2,
+    _M3, _M3, types.int64, types.int64[::1], _M2, types.float64[::1], types.int64, _M2,
     types.float64[::1])
 
 
 @nb.njit(_BATCH_SIGNATURE, parallel=True, cache=True)
-def _run_batch(kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, n_sub, delay, z0,
+def _run_batch(kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, n_sub, delays, z0,
                f_ref, n_out, positions, saturated):
     n_runs, n_ticks = positions.shape
     for r in nb.prange(n_runs):
@@ -62,8 +62,8 @@ def _run_batch(kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, n_sub,
         log_drive = np.zeros((n_ticks, DRIVE_LOG_SIZE))
         noise = np.zeros((n_ticks, 2))
         run_loop(kernel, ctrl_p[r], ctrl_s[r].copy(), env[r], sens_p[r],
-                 np.zeros(SENSOR_STATE_SIZE), plant_p[r], phi[r], g0[r], g1[r], n_sub, delay,
-                 z0[r], f_ref, noise, log_state, log_meas, log_out, log_drive)
+                 np.zeros(SENSOR_STATE_SIZE), plant_p[r], phi[r], g0[r], g1[r], n_sub,
+                 delays[r], z0[r], f_ref, noise, log_state, log_meas, log_out, log_drive)
         at_limit = 0.0
         for k in range(n_ticks):
             positions[r, k] = log_state[k, 0]
@@ -104,7 +104,13 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
 
     ctrl_p = np.stack([c.packed for c in controllers])
     ctrl_p.setflags(write=False)
-    ctrl_s = np.stack([c.initial_state() for c in controllers])
+    delays = np.array([run_delay(c, sim) for c in controllers], dtype=np.int64)
+    # a law's state may grow with its delay (the passivity observer's force ring):
+    # pad to the longest, the kernel reads only its own part
+    states = [c.initial_state() for c in controllers]
+    ctrl_s = np.zeros((n_runs, max(s.size for s in states)))
+    for r, s0 in enumerate(states):
+        ctrl_s[r, :s0.size] = s0
     env = np.ascontiguousarray(np.stack([c.environment_table for c in controllers]))
     sens_p = np.stack([pack_sensors(c.device.encoder, c.device.current_sensor,
                                     c.device.force_sensor, c.device.ratio, period)
@@ -125,5 +131,5 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
     positions = np.zeros((n_runs, n_ticks))
     saturated = np.zeros(n_runs)
     _run_batch(first.kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, sim.substeps,
-               sim.delay, z0, f_ref, first.output_size, positions, saturated)
+               delays, z0, f_ref, first.output_size, positions, saturated)
     return BatchResult(np.arange(n_ticks) * period, positions, saturated)

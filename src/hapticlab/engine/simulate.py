@@ -63,15 +63,20 @@ _MEASURED_NAMES = {
 class Simulation(Validated):
     """How to run: length, sub-steps, delay, noise seed, start and clamping.
 
-    The sample period is the controller's (``simulation.period`` in a
-    scenario), since the controller is designed for it.
+    The sample period and the computation delay are the controller's
+    (``simulation.period`` and ``simulation.delay`` in a scenario): the
+    controller is designed for them and declares them (see
+    :class:`hapticlab.controllers.base.Controller`). ``delay`` None (the
+    default) runs the controller's declared delay; a number must equal it, so
+    that a law that knows its delay is never run under another one.
     """
 
     duration: float = param("s", "simulated time", gt=0.0, default=2.0)
     substeps: int = param("1", "plant sub-steps per controller period", ge=1, integer=True,
                           default=10)
-    delay: int = param("samples", "computation delay n: c_k acts over [t_k+n, t_k+n+1)",
-                       ge=0, le=10_000, integer=True, default=0)
+    delay: int | None = param("samples", "computation delay n: c_k acts over [t_k+n, t_k+n+1);"
+                              " default: the controller's declared delay", ge=0, le=10_000,
+                              integer=True, optional=True, default=None)
     seed: int = param("1", "seed of the sensors' noise", ge=0, integer=True, default=0)
     initial_position: float = param("m", "TCP position at t = 0", default=0.0)
     locked: bool = False
@@ -93,6 +98,17 @@ def plant_parameters(device: Device, operator: HandOperator | ForceOperator,
     return p
 
 
+def run_delay(controller: Controller, simulation: Simulation) -> int:
+    """The delay (samples) a run of ``controller`` uses: its declared one; an explicit
+    ``simulation.delay`` that differs from it is refused."""
+    if simulation.delay is not None and simulation.delay != controller.delay:
+        raise ParameterError(
+            f"simulation.delay = {simulation.delay} differs from the delay the controller "
+            f"was made for ({controller.name!r}: delay = {controller.delay}); make the "
+            f"controller with delay={simulation.delay}, or leave simulation.delay out")
+    return controller.delay
+
+
 def simulate(device: Device, controller: Controller, operator: HandOperator | ForceOperator,
              simulation: Simulation | None = None) -> SimulationResult:
     """Run ``controller`` on ``device`` with ``operator``; see :mod:`.kernel` for timing."""
@@ -100,6 +116,7 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
     if controller.device is not device:
         raise ParameterError("the controller was made for another device object")
     period = controller.period
+    delay = run_delay(controller, sim)
     n_ticks = tick_count(sim.duration, period, sim.substeps)
     n_sub = sim.substeps
     h = period / n_sub
@@ -131,7 +148,7 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
     z_end = run_loop(
         controller.kernel, controller.packed, controller.initial_state(),
         controller.environment_table, sens_p, np.zeros(SENSOR_STATE_SIZE),
-        plant_parameters(device, operator, sim.locked), phi, g0, g1, n_sub, sim.delay, z0,
+        plant_parameters(device, operator, sim.locked), phi, g0, g1, n_sub, delay, z0,
         f_ref, noise, log_state, log_meas, log_out, log_drive,
     )
 
@@ -163,7 +180,7 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
     meta = {
         "device": device.name, "architecture": controller.name, "period_s": period,
         "duration_s": n_ticks * period, "samples": n_ticks, "substeps": n_sub,
-        "delay_samples": sim.delay, "seed": sim.seed, "operator": operator.kind,
+        "delay_samples": delay, "seed": sim.seed, "operator": operator.kind,
         "locked": sim.locked,
     }
     context = {
