@@ -1,0 +1,104 @@
+"""numba's disk cache is keyed to the package's sources: an edited helper is never stale.
+
+The hazard (issue 7): numba stamps a cached kernel with its own file only, so a
+kernel that inlines a helper from another file is read back unchanged after the
+helper is edited. Each test here runs a copy of the package in a subprocess
+(``PYTHONPATH`` first, a private ``NUMBA_CACHE_DIR``), edits the helper
+``current_for_force`` in ``controllers/force_stage.py`` and reads the current
+reference that ``impedance_law`` (in ``controllers/impedance_law.py``, which is
+not edited) computes through it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import hapticlab
+
+PACKAGE = Path(hapticlab.__file__).resolve().parent
+
+PROBE = """
+import json, hapticlab
+from hapticlab.controllers import REGISTRY
+from hapticlab.controllers.impedance_law import impedance_law
+from hapticlab.device import get_preset
+from hapticlab.environment import Environment
+device = get_preset("kth-ballscrew")
+cls = REGISTRY["open-loop-impedance"]
+ctrl = cls(cls.Params(), device, Environment.thesis_walls(), 1e-3)
+meas = ctrl.new_measurement()
+meas[1] = 0.0255  # 0.5 mm into the upper wall at +25 mm: 13.6 A, below the limit
+out = ctrl.step(ctrl.initial_state(), meas)
+print(json.dumps({"file": hapticlab.__file__, "cache": hapticlab.NUMBA_CACHE_DIR,
+                  "i_ref": out[3], "hits": sum(impedance_law.stats.cache_hits.values()),
+                  "ratio": device.ratio, "kt": device.motor.torque_constant}))
+"""
+
+HELPER = "i_ref = p[_RATIO] * force / p[_KT]"
+FLIPPED = "i_ref = -p[_RATIO] * force / p[_KT]"
+
+
+def _probe(src: Path, cache: Path, extra_env: dict | None = None) -> dict:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    env.update({"PYTHONPATH": str(src), "NUMBA_CACHE_DIR": str(cache)}, **(extra_env or {}))
+    run = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True,
+                         text=True, timeout=600, cwd=src)
+    assert run.returncode == 0, run.stderr
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture
+def tree(tmp_path):
+    src = tmp_path / "src"
+    shutil.copytree(PACKAGE, src / "hapticlab", ignore=shutil.ignore_patterns("__pycache__"))
+    helper = src / "hapticlab" / "controllers" / "force_stage.py"
+    assert helper.read_text().count(HELPER) == 1
+    return src, helper, tmp_path / "cache"
+
+
+def _flip(helper: Path) -> None:
+    helper.write_text(helper.read_text().replace(HELPER, FLIPPED))
+
+
+def test_an_edited_helper_reaches_the_cached_kernel_of_another_file(tree):
+    src, helper, cache = tree
+    first = _probe(src, cache)
+    assert Path(first["file"]).is_relative_to(src)  # the copy ran, not the installed tree
+    # J^T f / k_t of the wall force -k * depth, 1e6 N/m and 0.5 mm (environment docstring)
+    expected = first["ratio"] * (-1.0e6 * (0.0255 - 0.025)) / first["kt"]
+    assert first["i_ref"] == pytest.approx(expected, rel=1e-12)
+    assert first["hits"] == 0
+    folder = Path(first["cache"])
+    assert folder.parent == cache / "hapticlab"  # a hashed subfolder of NUMBA_CACHE_DIR
+    assert len(folder.name) == 16 and int(folder.name, 16) >= 0
+    os.utime(helper, (0, 0))  # a new mtime alone changes nothing: the key is the content
+    again = _probe(src, cache)
+    # the kernel really came from the disk cache: a stale read was possible
+    assert again["hits"] >= 1 and again["cache"] == first["cache"]
+    _flip(helper)
+    edited = _probe(src, cache)
+    assert edited["cache"] != first["cache"]
+    assert edited["i_ref"] == pytest.approx(-expected, rel=1e-12)
+    assert math.copysign(1.0, edited["i_ref"]) == -math.copysign(1.0, first["i_ref"])
+
+
+def test_without_the_keyed_cache_the_same_edit_is_stale(tree):
+    """The control experiment: numba's own in-tree locator serves the kernel compiled
+    before the edit, so the test above would catch the hazard if the keying went away.
+    (If a future numba invalidates it itself, this control fails and may be dropped.)"""
+    src, helper, cache = tree
+    numba_only = {"NUMBA_CACHE_LOCATOR_CLASSES": "numba.core.caching.InTreeCacheLocator"}
+    first = _probe(src, cache, numba_only)
+    _flip(helper)
+    stale = _probe(src, cache, numba_only)
+    assert stale["hits"] >= 1
+    assert stale["i_ref"] == first["i_ref"]
+
