@@ -214,3 +214,41 @@ def test_steady_sliding_friction_follows_the_stribeck_curve(speed):
     np.testing.assert_allclose(res["velocity_m_per_s"][late], speed, rtol=1e-3)
     expected = 0.15 + 0.05 * np.exp(-((speed / 2e-3) ** 2))
     np.testing.assert_allclose(res["friction_force_N"][late], expected, rtol=2e-3)
+
+
+def test_actuator_work_matches_an_independent_integrator():
+    """``actuator_work_J`` against scipy's DOP853 (rtol 1e-11) on the plant written from
+    the thesis's listing, the work ``W' = (k_t / P) i v`` integrated as a fourth state:
+    a random duty held per period, a force ramp on the TCP, no friction, at every tick."""
+    from scipy.integrate import solve_ivp
+
+    device = frictionless(get_preset("kth-ballscrew"))
+    period, n = 1e-3, 120
+    rng = np.random.default_rng(3)
+    duty = rng.uniform(-0.5, 0.5, n)
+    ramp = Ramp(start=-2.0, rate_of_change=150.0, delay=0.02, ramp_time=0.05)
+    res = _profile_run(device, duty, period, substeps=10, operator=ForceOperator(ramp))
+    sys = kth_plant_from_listing()
+    A, Bu = np.asarray(sys.A), np.asarray(sys.B)[:, 0]
+    P = 0.009 / (2 * np.pi)
+    kt = 52.5e-3
+    jtot = 0.511 * P**2 + 800e-6 + 7.2e-6 + 7.2e-6
+    b_force = np.array([0.0, P**2 / jtot, 0.0])  # TCP force into x'' (listing's mass)
+    supply = 15.4  # V, the thesis device's supply (below the current limit throughout)
+
+    def rhs(t, y, u):
+        z = y[:3]
+        dz = A @ z + Bu * u + b_force * float(ramp.value(t))
+        return np.append(dz, kt / P * z[2] * z[1])
+
+    y = np.zeros(4)
+    expected = np.zeros(n)
+    for k in range(n):
+        expected[k] = y[3]
+        # integrate across the ramp's kinks exactly: they lie on the tick grid
+        sol = solve_ivp(rhs, (k * period, (k + 1) * period), y, args=(duty[k] * supply,),
+                        method="DOP853", rtol=1e-11, atol=1e-16)
+        y = sol.y[:, -1]
+    got = res["actuator_work_J"]
+    assert np.max(np.abs(expected)) > 1e-4  # a run that does real work
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-7 * np.max(np.abs(expected)))

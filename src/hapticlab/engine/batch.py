@@ -61,8 +61,9 @@ def _run_batch(kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, n_sub,
         log_out = np.zeros((n_ticks, n_out))
         log_drive = np.zeros((n_ticks, DRIVE_LOG_SIZE))
         noise = np.zeros((n_ticks, 2))
+        no_work = np.zeros((1, 1))  # sweeps read positions only: skip the port's work
         run_loop(kernel, ctrl_p[r], ctrl_s[r].copy(), env[r], sens_p[r],
-                 np.zeros(SENSOR_STATE_SIZE), plant_p[r], phi[r], g0[r], g1[r], n_sub,
+                 np.zeros(SENSOR_STATE_SIZE), plant_p[r], phi[r], g0[r], g1[r], no_work, n_sub,
                  delays[r], z0[r], f_ref, noise, log_state, log_meas, log_out, log_drive)
         at_limit = 0.0
         for k in range(n_ticks):

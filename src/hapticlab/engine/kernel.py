@@ -24,6 +24,15 @@ Timing, exactly (``T`` the period, ``k = 0, 1, ..., N-1``):
 Row ``k`` of every log holds what was true at ``t_k`` (state, measurement,
 command) and what was applied over ``[t_k, t_{k+1})`` (the duty held; the
 voltage and the friction force are their means over the sub-steps).
+
+The actuator's work (``D_WORK``, J) is cumulative and, like the state, true at
+``t_k``: ``W_k = integral from 0 to t_k of (k_t / P) i(t) v(t) dt``, the work
+the motor's force at the TCP has done on the mechanism (positive when the
+motor drives it). Each sub-step adds ``y_0^T G y_0`` (:mod:`.port_work`),
+``y_0`` the sub-step's start state and the inputs it really held (the voltage
+after the current limit, the external force less friction, the hand's
+slope): exact for the integrated trajectory, to round-off. A ``gram`` that is
+not 7 x 7 (the batch passes a 1 x 1) skips it.
 """
 
 from __future__ import annotations
@@ -43,24 +52,26 @@ from ..device.sensors import condition, transduce
 PLANT_PARAM_SIZE = 9
 
 # columns of the "drive" log
-(D_DUTY, D_VOLTAGE, D_HAND_FORCE, D_FRICTION, D_SATURATED, D_CURRENT_LIMITED) = range(6)
-DRIVE_LOG_SIZE = 6
+(D_DUTY, D_VOLTAGE, D_HAND_FORCE, D_FRICTION, D_SATURATED, D_CURRENT_LIMITED,
+ D_WORK) = range(7)
+DRIVE_LOG_SIZE = 7
 
 
 _RUN_LOOP_SIGNATURE = types.float64[::1](
     KERNEL_TYPE, READONLY_VECTOR, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, MATRIX, MATRIX, MATRIX,
-    types.int64, types.int64, VECTOR, VECTOR, MATRIX, MATRIX, MATRIX, MATRIX, MATRIX,
+    MATRIX, types.int64, types.int64, VECTOR, VECTOR, MATRIX, MATRIX, MATRIX, MATRIX, MATRIX,
 )
 
 
 @nb.njit(_RUN_LOOP_SIGNATURE, cache=True)
-def run_loop(ctrl_kernel, ctrl_p, ctrl_s, env, sens_p, sens_s, plant_p, phi, g0, g1,
+def run_loop(ctrl_kernel, ctrl_p, ctrl_s, env, sens_p, sens_s, plant_p, phi, g0, g1, gram,
              n_sub, delay, z0, f_ref, noise, log_state, log_meas, log_out, log_drive):
     """Run ``log_state.shape[0]`` ticks; fill the logs in place; return the final state.
 
     ``f_ref`` holds the hand's reference force at every sub-step boundary
     (length ``N * n_sub + 1``), ``noise`` two standard normal draws per tick
-    (current, force).
+    (current, force), ``gram`` the port-work matrix of :mod:`.port_work` (or 1 x 1 to
+    skip the work).
     """
     n_ticks = log_state.shape[0]
     period = sens_p[1]
@@ -78,11 +89,16 @@ def run_loop(ctrl_kernel, ctrl_p, ctrl_s, env, sens_p, sens_s, plant_p, phi, g0,
     imax = plant_p[P_IMAX]
     gain_v = g0[1, 1]  # end velocity per newton held over a sub-step
     gain_i = g0[2, 0]  # end current per volt held over a sub-step (> 0)
+    track_work = gram.shape[0] == 7
+    y = np.zeros(7)  # augmented sub-step start [x, v, i, u, F, u', F'] (see port_work)
+    inv_h = n_sub / period
+    work = 0.0
     for k in range(n_ticks):
         j0 = k * n_sub
         log_state[k, 0] = z[0]
         log_state[k, 1] = z[1]
         log_state[k, 2] = z[2]
+        log_drive[k, D_WORK] = work
         hand = f_ref[j0] - k_h * z[0] - b_h * z[1]
         # 1. sense
         transduce(sens_p, z[0], z[2], hand, noise[k, 0], noise[k, 1], raw)
@@ -102,6 +118,7 @@ def run_loop(ctrl_kernel, ctrl_p, ctrl_s, env, sens_p, sens_s, plant_p, phi, g0,
         friction_sum = 0.0
         voltage_sum = 0.0
         for j in range(j0, j0 + n_sub):
+            f = 0.0
             fa = f_ref[j] + gravity
             dfab = f_ref[j + 1] - f_ref[j]
             for r in range(3):
@@ -140,6 +157,20 @@ def run_loop(ctrl_kernel, ctrl_p, ctrl_s, env, sens_p, sens_s, plant_p, phi, g0,
                     limited = 1.0
                     for r in range(3):
                         zn[r] += g0[r, 0] * du
+            if track_work:
+                # every input really held over the sub-step is known now: u, fa - f, slope
+                y[0] = z[0]
+                y[1] = z[1]
+                y[2] = z[2]
+                y[3] = u
+                y[4] = fa - f
+                y[6] = dfab * inv_h
+                for r in range(7):
+                    if y[r] != 0.0:
+                        row = 0.0
+                        for c in range(7):
+                            row += gram[r, c] * y[c]
+                        work += y[r] * row
             z[0] = zn[0]
             z[1] = zn[1]
             z[2] = zn[2]

@@ -38,6 +38,7 @@ from .kernel import (
     D_HAND_FORCE,
     D_SATURATED,
     D_VOLTAGE,
+    D_WORK,
     DRIVE_LOG_SIZE,
     P_COULOMB,
     P_GRAVITY,
@@ -51,6 +52,7 @@ from .kernel import (
     PLANT_PARAM_SIZE,
     run_loop,
 )
+from .port_work import port_work_gramian
 from .result import SimulationResult
 
 _MEASURED_NAMES = {
@@ -127,6 +129,8 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
             "the plant's discretization over one sub-step is not finite: a stiffness or "
             "damping is too large for the sub-step (lower it, or raise simulation.substeps)")
 
+    gram = port_work_gramian(A, B, device.force_per_current, h)
+
     t_sub = np.arange(n_ticks * n_sub + 1) * h
     f_ref = np.zeros_like(t_sub) if sim.locked else np.asarray(
         operator.reference_force(t_sub), dtype=float)
@@ -148,7 +152,7 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
     z_end = run_loop(
         controller.kernel, controller.packed, controller.initial_state(),
         controller.environment_table, sens_p, np.zeros(SENSOR_STATE_SIZE),
-        plant_parameters(device, operator, sim.locked), phi, g0, g1, n_sub, delay, z0,
+        plant_parameters(device, operator, sim.locked), phi, g0, g1, gram, n_sub, delay, z0,
         f_ref, noise, log_state, log_meas, log_out, log_drive,
     )
 
@@ -170,6 +174,9 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
         "voltage_V": log_drive[:, D_VOLTAGE],
         "saturated": log_drive[:, D_SATURATED],
         "current_limited": log_drive[:, D_CURRENT_LIMITED],
+        # the work the motor's force k_t i / P has done on the TCP up to t_k (J), exact
+        # for the integrated trajectory: see engine/kernel.py and engine/port_work.py
+        "actuator_work_J": log_drive[:, D_WORK],
     }
     for col, name in enumerate(MEASUREMENT_NAMES):
         if name in _MEASURED_NAMES:
