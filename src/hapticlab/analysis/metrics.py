@@ -21,16 +21,30 @@ Definitions (all over the logged ticks ``t_k``):
       most its second half) the TCP oscillates faster than it is driven:
       it reverses direction, by more than ``max(10 encoder counts, 10 um)``
       each time, more than ``2 n + 6`` times, where ``n`` is the
-      number of reversals of what drives it (the hand's target position, or
-      the applied force profile, each by more than 5% of its range) in the
-      same window. Quantization hunting of a few counts is not an
-      oscillation; a wall chattering at its contact frequency is; or
-  (d) over that same stretch, while what drives the TCP does not reverse, the
+      number of reversals of what drives it (:func:`drivers`, each by more
+      than 5% of its range) in the same window. Quantization hunting of a few
+      counts is not an oscillation; a wall chattering at its contact frequency
+      is; or
+  (d) over that same stretch, while nothing that drives the TCP reverses, the
       TCP swings back and forth at least three times (by more than the same
       threshold) and its last swing is at least 0.8 of its first: an
       oscillation that does not die out, however slow. (A mode decaying by
       less than 20% over the stretch, damping ratio below about 0.04 for
       three swings, counts as not dying out.)
+
+In (b) the limit cycle must also alternate faster than the drive: more than
+``2 n + 10`` sign changes of the current, ``n`` as in (c). A duty sine that
+drives the actuator into its limits every half period alternates the current
+with the drive; that is a forced response, not a limit cycle.
+
+What drives the device (:func:`drivers`) is every input from outside the
+loop: the hand's target position (a hand operator), the applied force profile
+(a force operator), and the duty of a controller that declares itself an
+excitation (``family == "excitation"``, such as ``voltage-profile``: its duty
+is a prescribed signal, not feedback). A linear system driven by a bounded
+periodic input settles to a bounded response periodic at the driving
+frequency, which reverses as often as its input; the verdict compares the
+TCP's reversals with the sum of the drivers'.
 """
 
 from __future__ import annotations
@@ -82,34 +96,72 @@ def reversals(signal, threshold) -> int:
     return int(turning_points(np.ascontiguousarray(signal, dtype=np.float64), threshold).size)
 
 
-def _oscillates(result, tail: slice) -> bool:
-    """Criteria (c) and (d) of the module docstring."""
+def drivers(result) -> dict[str, np.ndarray]:
+    """Every input that drives the device from outside the loop, by name (see the
+    module docstring): ``hand_position_m`` (a hand's target, where finite),
+    ``hand_force_N`` (a force operator's profile) and ``duty`` (the prescribed duty
+    of a controller whose declared family is ``"excitation"``)."""
+    out: dict[str, np.ndarray] = {}
+    target = result["hand_position_m"]
+    if np.all(np.isfinite(target)):
+        out["hand_position_m"] = target
+    if result.meta.get("operator") == "force" or "hand_position_m" not in out:
+        out["hand_force_N"] = result["hand_force_N"]
+    controller = result.context.get("controller")
+    if getattr(controller, "family", None) == "excitation":
+        # the controller's own command, before the amplifier clips it: the input it plays
+        name = "controller.duty_command" if "controller.duty_command" in result.signals \
+            else "duty"
+        out["duty"] = result[name]
+    return out
+
+
+def _driver_reversals(result, tail: slice) -> int:
+    """Sum over :func:`drivers` of their reversals (by more than 5% of each one's range
+    over the whole run) within ``tail``."""
+    total = 0
+    for signal in drivers(result).values():
+        signal = np.asarray(signal, dtype=np.float64)
+        if not np.all(np.isfinite(signal)):
+            continue
+        span = float(np.ptp(signal))
+        if span > 0:
+            total += reversals(signal[tail], 0.05 * span)
+    return total
+
+
+def _oscillates(result, tail: slice) -> str | None:
+    """Criteria (c) and (d) of the module docstring: why the TCP oscillates, or None."""
     x = np.ascontiguousarray(result["position_m"][tail])
     device = result.context.get("device")
     quantum = device.position_quantum if device is not None else 0.0
     threshold = max(10.0 * quantum, 10e-6)
-    driver = result["hand_position_m"]
-    if not np.all(np.isfinite(driver)):
-        driver = result["hand_force_N"]  # a force operator: the profile drives
-    span = float(np.ptp(driver))
-    theirs = reversals(driver[tail], 0.05 * span) if span > 0 else 0
+    theirs = _driver_reversals(result, tail)
     turns = turning_points(x, threshold)
+    seconds = (tail.stop - tail.start) * float(result.meta.get("period_s", 1e-3))
     if turns.size > 2 * theirs + 6:
-        return True
+        return (f"over its last {seconds:.3g} s the TCP reverses {turns.size} times (by more "
+                f"than {threshold * 1e6:.3g} um) while what drives it reverses {theirs} times: "
+                "it oscillates faster than it is driven")
     if theirs == 0 and turns.size >= 4:
         swings = np.abs(np.diff(turns))
-        return bool(swings[-1] >= 0.8 * swings[0])
-    return False
+        if swings[-1] >= 0.8 * swings[0]:
+            return (f"over its last {seconds:.3g} s, with nothing driving it back and forth, "
+                    f"the TCP swings {turns.size - 1} times and its last swing is "
+                    f"{swings[-1] / swings[0]:.2f} of its first: an oscillation that does not "
+                    "die out")
+    return None
 
 
-def is_stable(result) -> bool:
-    """The stability decision of the module docstring."""
+def stability_verdict(result) -> tuple[bool, str]:
+    """The stability decision of the module docstring, and why (``""`` when stable)."""
     x = result["position_m"]
     states = np.column_stack([x, result["velocity_m_per_s"], result["current_A"]])
     if not np.all(np.isfinite(states)):
-        return False
-    if np.max(np.abs(x - x[0])) > 1.0:
-        return False
+        return False, "a state (position, velocity or current) became non-finite"
+    travel = float(np.max(np.abs(x - x[0])))
+    if travel > 1.0:
+        return False, f"the TCP moved {travel:.3g} m from its start (more than 1 m)"
     n = x.size
     tail = slice(n - max(n // 5, 1), n)
     # the oscillation checks look at least 2 s back (slow limit cycles), at most half
@@ -118,9 +170,17 @@ def is_stable(result) -> bool:
     at_limit = np.maximum(result["saturated"][tail], result["current_limited"][tail])
     current = result["current_A"][tail]
     sign_changes = int(np.count_nonzero(np.diff(np.sign(current[current != 0.0])) != 0))
-    if at_limit.mean() > 0.5 and sign_changes > 10:
-        return False
-    return not _oscillates(result, long_tail)
+    if at_limit.mean() > 0.5 and sign_changes > 2 * _driver_reversals(result, tail) + 10:
+        return False, (f"over the last fifth of the run the actuator is at a limit "
+                       f"{100 * at_limit.mean():.0f}% of the time while the current changes "
+                       f"sign {sign_changes} times: a limit cycle between its limits")
+    why = _oscillates(result, long_tail)
+    return (why is None), (why or "")
+
+
+def is_stable(result) -> bool:
+    """The stability decision of the module docstring."""
+    return stability_verdict(result)[0]
 
 
 def _number(value: float) -> float | None:
@@ -129,12 +189,53 @@ def _number(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
+#: share of ticks at an actuator limit above which a run's figures are flagged
+SATURATION_WARNING_SHARE = 0.1
+
+
+def saturation_warning(share: float | None) -> str | None:
+    """A sentence when the actuator is at a limit more than
+    :data:`SATURATION_WARNING_SHARE` of the time (``share`` of the ticks)."""
+    if share is None or share <= SATURATION_WARNING_SHARE:
+        return None
+    return (f"the actuator is at its limit (duty beyond +-1 or current limited) "
+            f"{100 * share:.0f}% of the time: over those ticks the device is not the "
+            "architecture's closed loop but a saturated drive; lower the force or speed asked")
+
+
+def run_warnings(result, verdict: tuple[bool, str] | None = None,
+                 saturated_fraction: float | None = None) -> list[str]:
+    """The ``warnings`` of :func:`summarize`: the run judged unstable (with why), an
+    actuator at its limit a large share of the time, and a physically absurd scenario
+    (:mod:`hapticlab.analysis.plausibility`)."""
+    from .plausibility import scenario_warnings
+
+    stable, why = stability_verdict(result) if verdict is None else verdict
+    out = []
+    if not stable:
+        out.append(f"the run is judged unstable: {why}; its figures describe that "
+                   "oscillation or divergence, not the architecture")
+    if saturated_fraction is None:
+        saturated_fraction = float(np.mean(np.maximum(result["saturated"],
+                                                      result["current_limited"])))
+    sat = saturation_warning(saturated_fraction)
+    if sat is not None:
+        out.append(sat)
+    return out + scenario_warnings(result)
+
+
 def summarize(result) -> dict[str, Any]:
-    """The JSON summary of ``hapticlab simulate``; non-finite values become ``None``."""
+    """The JSON summary of ``hapticlab simulate``; non-finite values become ``None``.
+
+    ``warnings`` (a list of sentences, :func:`run_warnings`) is empty when every
+    figure is a valid measurement of a plausible scenario.
+    """
     env = result.context.get("environment")
     x = result["position_m"]
     penetration = float(np.max(env.penetration(x))) if env is not None and env.objects else 0.0
     saturated = np.maximum(result["saturated"], result["current_limited"])
+    verdict = stability_verdict(result)
+    share = _number(np.mean(saturated))
     return {
         "device": result.meta.get("device"),
         "architecture": result.meta.get("architecture"),
@@ -144,8 +245,9 @@ def summarize(result) -> dict[str, Any]:
         "max_penetration_m": _number(penetration),
         "max_hand_force_N": _number(np.max(np.abs(result["hand_force_N"]))),
         "max_current_A": _number(np.max(np.abs(result["current_A"]))),
-        "saturated_fraction": _number(np.mean(saturated)),
-        "stable": bool(is_stable(result)),
+        "saturated_fraction": share,
+        "stable": bool(verdict[0]),
+        "warnings": run_warnings(result, verdict, share),
     }
 
 
@@ -169,12 +271,15 @@ def free_space_force(result, skip: float = 0.1) -> dict[str, float | None]:
 
     ``F_rms = sqrt(mean(F_u^2))``, ``F_peak = max |F_u|`` over the free-space
     ticks after the first ``skip`` seconds (the hand's start-up transient).
+    ``why`` says, when they are ``None``, why they could not be measured.
     """
     mask = ~contact_mask(result) & (result.time >= skip)
     if not np.any(mask):
-        return {"rms": None, "peak": None}
+        return {"rms": None, "peak": None,
+                "why": f"the TCP touches an object at every tick after the first {skip:g} s"}
     f = result["hand_force_N"][mask]
-    return {"rms": _number(np.sqrt(np.mean(f**2))), "peak": _number(np.max(np.abs(f)))}
+    return {"rms": _number(np.sqrt(np.mean(f**2))), "peak": _number(np.max(np.abs(f))),
+            "why": ""}
 
 
 def apparent_mass_damping(result, skip: float = 0.1) -> dict[str, float | None]:
@@ -186,29 +291,40 @@ def apparent_mass_damping(result, skip: float = 0.1) -> dict[str, float | None]:
     architecture's closed loop but a saturated one. ``None`` when the motion
     does not excite both terms (fewer than 20 ticks, or a regressor matrix of
     condition number above 1e8), and for a term that explains less than 5% of
-    the force (the mass, in motion too slow for inertia to show).
+    the force (the mass, in motion too slow for inertia to show); ``why``
+    maps each term to the reason it is ``None`` (``""`` when measured).
     """
     at_limit = (result["saturated"] > 0) | (result["current_limited"] > 0)
     mask = ~contact_mask(result) & (result.time >= skip) & ~at_limit
-    if np.count_nonzero(mask) < 20:
-        return {"mass": None, "damping": None}
+    count = int(np.count_nonzero(mask))
+    if count < 20:
+        why = (f"only {count} free-space ticks with the actuator off its limits after the "
+               f"first {skip:g} s (at least 20 are needed)")
+        return {"mass": None, "damping": None, "why": {"mass": why, "damping": why}}
     a = acceleration(result)[mask]
     v = result["velocity_m_per_s"][mask]
     X = np.column_stack([a, v, np.ones_like(v)])
     if not np.all(np.isfinite(X)) or np.linalg.cond(X) > 1e8:
-        return {"mass": None, "damping": None}
+        why = "the motion does not excite acceleration and velocity independently"
+        return {"mass": None, "damping": None, "why": {"mass": why, "damping": why}}
     force = result["hand_force_N"][mask]
     coef, *_ = np.linalg.lstsq(X, force, rcond=None)
     rms_force = np.sqrt(np.mean(force**2))
     share = lambda term: np.sqrt(np.mean(term**2)) / rms_force if rms_force > 0 else 0.0  # noqa: E731
     # a term that explains under 5% of the force is not identified by this motion
-    mass = coef[0] if share(coef[0] * a) >= 0.05 else None
-    damping = coef[1] if share(coef[1] * v) >= 0.05 else None
-    return {"mass": None if mass is None else _number(mass),
-            "damping": None if damping is None else _number(damping)}
+    shares = {"mass": share(coef[0] * a), "damping": share(coef[1] * v)}
+    values = {"mass": coef[0], "damping": coef[1]}
+    out: dict[str, Any] = {"why": {}}
+    for name, value in values.items():
+        identified = shares[name] >= 0.05
+        out[name] = _number(value) if identified else None
+        out["why"][name] = "" if identified else (
+            f"the {name} term explains {100 * shares[name]:.1f}% of the force felt (under 5%): "
+            "this motion does not identify it")
+    return out
 
 
-def rendered_stiffness(result) -> float | None:
+def rendered_stiffness_fit(result) -> tuple[float | None, str]:
     """Wall stiffness the hand feels (N/m).
 
     Over the ticks in contact with a wall, with ``p`` the penetration and the
@@ -225,11 +341,15 @@ def rendered_stiffness(result) -> float | None:
     Only a force-driven run can say: under a position-driven hand the hand
     force is itself ``k_h (x_h - x) - b_h v``, a relation the fit finds
     instead of the wall's (with ``x_h`` held it returns ``-k_h`` exactly),
-    so such runs give ``None``.
+    so such runs give ``None``. The second element says why the value is
+    ``None`` (``""`` when it is measured).
     """
     env = result.context.get("environment")
-    if env is None or not env.objects or result.meta.get("operator") != "force":
-        return None
+    if env is None or not env.objects:
+        return None, "the run has no wall"
+    if result.meta.get("operator") != "force":
+        return None, ("only a force-driven run measures it: under a position-driven hand "
+                      "the fit finds the hand's spring")
     x = result["position_m"]
     depth = np.zeros(x.size)
     side = np.zeros(x.size)
@@ -240,14 +360,22 @@ def rendered_stiffness(result) -> float | None:
         side[deeper] = obj.side
     mask = depth > 0.0
     if np.count_nonzero(mask) < 20 or np.ptp(depth[mask]) <= 0.0:
-        return None
+        return None, (f"the TCP is inside a wall at {np.count_nonzero(mask)} ticks (at least "
+                      "20 over a range of penetration are needed)")
     s_in = side[mask]
     X = np.column_stack([depth[mask], s_in * result["velocity_m_per_s"][mask],
                          s_in * acceleration(result)[mask], np.ones(np.count_nonzero(mask))])
     if not np.all(np.isfinite(X)) or np.linalg.cond(X) > 1e8:
-        return None
+        return None, "the contact motion does not separate penetration, velocity and inertia"
     coef, *_ = np.linalg.lstsq(X, s_in * result["hand_force_N"][mask], rcond=None)
-    return _number(coef[0])
+    value = _number(coef[0])
+    return value, "" if value is not None else "the fit gave no finite value"
+
+
+def rendered_stiffness(result) -> float | None:
+    """Wall stiffness the hand feels (N/m), :func:`rendered_stiffness_fit` without the
+    reason."""
+    return rendered_stiffness_fit(result)[0]
 
 
 def transparency_error(result) -> float | None:

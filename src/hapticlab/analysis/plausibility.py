@@ -1,0 +1,78 @@
+"""Warnings for a run whose scenario asks what the device cannot physically do.
+
+Each check returns a list of plain sentences (empty when the scenario is
+plausible) for the ``warnings`` list of :func:`hapticlab.analysis.metrics.summarize`:
+
+* **A hand force beyond the device.** No current beyond the limit ``I_max``
+  flows, so no force beyond ``F_max = k_t I_max / P`` (``Device.max_force``)
+  is ever made; at rest the supply voltage can bind first,
+  ``F_stall = (k_t / P) min(I_max, U_supply / R)`` (``Device.stall_force``).
+  A hand force above ``F_max`` overpowers the device: the run describes the
+  hand, not the architecture. One above ``F_stall`` (but within ``F_max``)
+  cannot be held at rest: the device yields wherever the hand pushes that hard
+  without moving.
+* **A start deep inside a wall.** The wall's spring force at the initial
+  position, ``k p(x_0)``, is more than ``F_max``: the device cannot render the
+  wall it starts in, and the run begins with a transient no scenario means.
+* **A run past the travel.** The device has no travel range yet;
+  :func:`travel_warnings` is where the check goes once it has one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def hand_force_warnings(result) -> list[str]:
+    """A sentence when the peak hand force exceeds ``F_max`` or ``F_stall`` (module
+    docstring)."""
+    device = result.context.get("device")
+    force = np.asarray(result["hand_force_N"], dtype=np.float64)
+    if device is None or force.size == 0 or not np.all(np.isfinite(force)):
+        return []
+    peak = float(np.max(np.abs(force)))
+    f_max, f_stall = device.max_force, device.stall_force
+    if peak > f_max:
+        return [f"the hand's force reaches {peak:.4g} N, {peak / f_max:.3g} times the "
+                f"{f_max:.4g} N the device can make at its current limit (k_t I_max / P): "
+                "the hand overpowers the device, so the run describes the hand, not the "
+                "architecture; lower the hand's force (or its target's depth into walls)"]
+    if peak > f_stall:
+        return [f"the hand's force reaches {peak:.4g} N, above the {f_stall:.4g} N the device "
+                "can hold at rest (its stall force, set by the supply voltage U/R below the "
+                "current limit): the device yields where the hand pushes that hard at rest"]
+    return []
+
+
+def initial_position_warnings(result) -> list[str]:
+    """A sentence when the run starts inside an object whose spring force there,
+    ``k p(x_0)``, exceeds the device's ``F_max`` (module docstring)."""
+    device = result.context.get("device")
+    env = result.context.get("environment")
+    if device is None or env is None or not env.objects or result.meta.get("locked"):
+        return []
+    x0 = np.array([float(result["position_m"][0])])
+    out = []
+    for obj in env.objects:
+        depth = float(obj.penetration(x0)[0])
+        force = obj.stiffness * depth
+        if depth > 0.0 and force > device.max_force:
+            out.append(
+                f"the run starts {depth * 1e3:.4g} mm inside the {obj.kind} at "
+                f"{obj.position:g} m, where its spring pushes with {force:.4g} N, more than "
+                f"the {device.max_force:.4g} N the device can make at its current limit: the "
+                "run begins with a transient, not with the scenario; start outside the wall")
+    return out
+
+
+def travel_warnings(result) -> list[str]:
+    """Where the "ran past its travel" check goes: the device model has no travel
+    range (end stops) yet, so there is nothing to compare the TCP's excursion with.
+    When ``Device`` gains one, warn here when ``position_m`` leaves it."""
+    return []
+
+
+def scenario_warnings(result) -> list[str]:
+    """Every check of the module docstring, in order."""
+    return hand_force_warnings(result) + initial_position_warnings(result) + (
+        travel_warnings(result))

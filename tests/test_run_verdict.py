@@ -1,0 +1,168 @@
+"""The run's stability verdict and the warnings of its summary, against physics and datasheets.
+
+References: a driven linear plant's steady response (closed form from the motor and
+capstan datasheet values), the share of time a clipped sine spends beyond its clip
+(``1 - (2/pi) asin(1/A)``), Colgate and Schenkel's passivity condition for a sampled
+wall, and the forces the device can make, computed here from ``k_t``, ``I_max``,
+``U_supply``, ``R`` and the transmission's lead.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import frictionless, ideal_sensors
+
+from hapticlab.analysis import metrics
+from hapticlab.controllers import REGISTRY
+from hapticlab.device import get_preset
+from hapticlab.engine import Simulation, simulate
+from hapticlab.engine.result import SimulationResult
+from hapticlab.environment import Environment, Wall
+from hapticlab.operator import ForceOperator
+from hapticlab.signals import Hold, Sine
+
+# PHANToM joint 2: Maxon RE 25 118743 datasheet and the Rice capstan model
+KT, KE, R, L = 0.0234, 0.02346, 2.18, 0.238e-3   # N*m/A, V*s/rad, ohm, H
+N, ELL = 0.056 / 0.005, 0.20955                  # capstan ratio, handle length (m)
+P = ELL / N                                      # m/rad at the handle
+J = 2.94e-3 + 1.03e-6 * N**2                     # kg*m^2 at the joint
+M, B = J / ELL**2, 4.0e-6 * N**2 / ELL**2        # reflected mass (kg), damping (N*s/m)
+SUPPLY = 24.0                                    # V
+
+# the thesis device (its MATLAB listing): ball screw of 9 mm lead
+KTH_KT, KTH_IMAX, KTH_U, KTH_R = 0.0525, 20.3, 15.4, 2.07
+KTH_P = 0.009 / (2 * math.pi)
+KTH_MAX_FORCE = KTH_KT * KTH_IMAX / KTH_P                     # at the current limit
+KTH_STALL_FORCE = KTH_KT * min(KTH_IMAX, KTH_U / KTH_R) / KTH_P  # at rest, from the supply
+
+
+def _duty_sine_run(device, amplitude, frequency, duration):
+    cls = REGISTRY["voltage-profile"]
+    ctrl = cls(cls.Params(profile=Sine(amplitude, frequency), duration=duration), device,
+               Environment(()), device.clock.sample_period)
+    return simulate(device, ctrl, ForceOperator(Hold(0.0)), Simulation(duration=duration))
+
+
+@pytest.fixture(scope="module")
+def driven():
+    """The PHANToM joint, no friction, ideal sensors, driven by a 5 Hz duty sine of 0.02
+    and no hand: a linear plant under a bounded periodic input."""
+    device = ideal_sensors(frictionless(get_preset("phantom-premium")))
+    return _duty_sine_run(device, 0.02, 5.0, 4.0)
+
+
+def test_a_duty_sine_is_a_bounded_periodic_forced_response(driven):
+    """The steady response is the closed form
+    ``X/U = (k_t/P) / (s ((L s + R)(m s + b) + k_t k_e / P^2))`` at 5 Hz, and repeats
+    with the drive's period: the physics of a driven linear system."""
+    s = 2j * math.pi * 5.0
+    gain = abs((KT / P) / (s * ((L * s + R) * (M * s + B) + KT * KE / P**2)))
+    x = driven["position_m"]
+    last = x[-1000:]                                   # the last second: 5 periods
+    assert 0.5 * np.ptp(last) == pytest.approx(gain * 0.02 * SUPPLY, rel=0.005)
+    assert np.max(np.abs(last - x[-1200:-200])) < 0.01 * np.ptp(last)  # period 0.2 s
+    # it reverses every half period: what a rule that only counted the hand would flag
+    assert metrics.reversals(last, 10e-6) >= 9
+    assert metrics.is_stable(driven) is True
+    summary = driven.summary()
+    assert summary["stable"] is True
+    assert summary["warnings"] == []
+
+
+def test_the_excitation_duty_is_a_driver_read_from_the_declared_family(driven):
+    assert driven.context["controller"].family == "excitation"
+    assert set(metrics.drivers(driven)) == {"hand_force_N", "duty"}
+
+
+def _synthetic(position, duty, controller):
+    n = position.size
+    zeros = np.zeros(n)
+    signals = {"time_s": np.arange(n) * 1e-3, "position_m": position,
+               "velocity_m_per_s": np.gradient(position, 1e-3), "current_A": zeros,
+               "saturated": zeros, "current_limited": zeros,
+               "hand_position_m": np.full(n, np.nan), "hand_force_N": zeros,
+               "controller.duty_command": duty}
+    return SimulationResult(signals, meta={"period_s": 1e-3, "operator": "force"},
+                            context={"device": get_preset("kth-ballscrew"),
+                                     "controller": controller})
+
+
+@pytest.mark.parametrize("motion_hz,stable", [(0.5, True), (20.0, False)])
+def test_an_excitation_does_not_excuse_an_oscillation_faster_than_it(driven, motion_hz, stable):
+    """A 0.5 Hz duty: the TCP following at 0.5 Hz is driven; at 20 Hz (40 reversals a
+    second against 2) it is not, and stays unstable."""
+    t = np.arange(5000) * 1e-3
+    duty = 0.1 * np.sin(2 * np.pi * 0.5 * t)
+    x = 1e-3 * np.sin(2 * np.pi * motion_hz * t)
+    res = _synthetic(x, duty, driven.context["controller"])
+    assert metrics.is_stable(res) is stable
+
+
+def test_a_saturating_duty_sine_is_flagged_but_stable():
+    """A duty sine of amplitude 1.5 is clipped at +-1 for a share
+    ``1 - (2/pi) asin(1/1.5) = 0.5354`` of the time (the thesis device's supply allows
+    U/R = 7.4 A, under its 20.3 A limit, so the current limit never acts): the summary
+    says so, and the forced, clipped response is still judged stable."""
+    share = 1 - 2 / math.pi * math.asin(1 / 1.5)
+    res = _duty_sine_run(frictionless(get_preset("kth-ballscrew")), 1.5, 2.0, 5.0)
+    summary = res.summary()
+    assert summary["saturated_fraction"] == pytest.approx(share, abs=0.01)
+    assert summary["stable"] is True
+    assert any(f"{100 * summary['saturated_fraction']:.0f}% of the time" in w
+               for w in summary["warnings"])
+
+
+def _push(device, force, initial=0.0, stiffness=1.0e5, duration=1.0):
+    cls = REGISTRY["open-loop-impedance"]
+    env = Environment((Wall(0.0, 1.0, stiffness),))
+    ctrl = cls(cls.Params(), device, env, device.clock.sample_period)
+    return simulate(device, ctrl, ForceOperator(Hold(force)),
+                    Simulation(duration=duration, initial_position=initial))
+
+
+@pytest.mark.parametrize("share", [1.2, 0.95, 0.3])
+def test_a_hand_force_beyond_the_device_is_flagged(share):
+    """The force at the current limit, k_t I_max / P = 744.0 N, and the stall force from
+    the supply, k_t (U/R) / P = 272.7 N, computed from the listing's values: 1.2 times
+    the first is beyond the device, 0.95 times it beyond what it holds at rest, 0.3
+    times it (223 N) within both."""
+    device = get_preset("kth-ballscrew")
+    force = share * KTH_MAX_FORCE
+    warnings = _push(device, force).summary()["warnings"]
+    about_force = [w for w in warnings if "hand's force" in w]
+    if share > 1.0:
+        assert len(about_force) == 1 and f"{KTH_MAX_FORCE:.4g} N" in about_force[0]
+        assert "current limit" in about_force[0]
+    elif force > KTH_STALL_FORCE:
+        assert len(about_force) == 1 and f"{KTH_STALL_FORCE:.4g} N" in about_force[0]
+        assert "at rest" in about_force[0]
+    else:
+        assert about_force == []
+
+
+@pytest.mark.parametrize("depth,flagged", [(0.005, True), (0.0001, False)])
+def test_a_start_deep_inside_a_wall_is_flagged(depth, flagged):
+    """In a 1e6 N/m wall, 5 mm deep the spring pushes with 5000 N, beyond the 744 N the
+    thesis device can make; 0.1 mm deep it pushes with 100 N, within it."""
+    stiffness = 1.0e6
+    assert (stiffness * depth > KTH_MAX_FORCE) is flagged
+    warnings = _push(get_preset("kth-ballscrew"), 10.0, initial=depth, stiffness=stiffness,
+                     duration=0.5).summary()["warnings"]
+    inside = [w for w in warnings if "inside the wall" in w]
+    assert len(inside) == int(flagged)
+    if flagged:
+        assert f"{stiffness * depth:.4g} N" in inside[0] and f"{depth * 1e3:.4g} mm" in inside[0]
+
+
+def test_an_unstable_run_is_flagged():
+    """A 1e6 N/m wall on the PHANToM joint at 1 kHz: a sampled wall is passive only with
+    damping above K T / 2 = 500 N*s/m (Colgate and Schenkel 1997), and the joint has
+    about 0.73 N*s/m (its own and the winding's k_t k_e / (R P^2)): it chatters."""
+    assert B + KT * KE / (R * P**2) < 1.0e6 * 1e-3 / 2
+    summary = _push(get_preset("phantom-premium"), 0.5, stiffness=1.0e6,
+                    duration=2.0).summary()
+    assert summary["stable"] is False
+    assert any(w.startswith("the run is judged unstable: ") for w in summary["warnings"])
