@@ -42,6 +42,8 @@ def test_identified_open_loop_impedance_is_the_device_plus_its_winding():
     closed form within 3% over the band; the thesis's formula, without it, is off by the
     winding's share."""
     out = compare_impedance(_ctrl("open-loop-impedance"))
+    assert out["valid"] and out["warnings"] == []
+    assert out["stability"]["linear_stable"] is True
     f = np.array(out["frequency_Hz"])
     s = 2j * np.pi * f
     with_winding = M * s**2 + (B + 52.5e-3 * 0.0524 / (2.07 * P**2)) * s
@@ -53,7 +55,9 @@ def test_cli(tmp_path, capsys):
     png = tmp_path / "z.png"
     assert main(["impedance", "position-admittance", "--plot", str(png), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert len(out["frequency_Hz"]) == len(out["relative_difference"]) > 10
+    shown = out if out["valid"] else out["unvalidated"]
+    assert len(out["frequency_Hz"]) == len(shown["relative_difference"]) > 10
+    assert isinstance(out["warnings"], list) and out["valid"] == (out["warnings"] == [])
     assert png.read_bytes()[:4] == b"\x89PNG"
     assert main(["impedance", "no-such-architecture"]) == 2
     assert "is not allowed" in capsys.readouterr().err
@@ -96,3 +100,159 @@ def test_in_contact_the_wall_adds_Z_e():
     for w in (1.0, 10.0):
         z_m = M * (1j * w) ** 2 + B * 1j * w
         assert tf(1j * w) == pytest.approx((z_m + 2 * 1.0e5) / 3, rel=1e-9)
+
+
+# -- is the identified figure a measurement? (issue 7) -----------------------------
+def _in_wall(name, stiffness=1.0e5, **params):
+    from hapticlab.environment import Wall
+
+    cls = REGISTRY[name]
+    return cls(cls.Params(**params), get_preset("kth-ballscrew"),
+               Environment((Wall(0.0, 1.0, stiffness),)), 1e-3)
+
+
+def test_unstable_force_feedforward_in_a_wall_is_not_reported():
+    """Force feed-forward, K = 2 (the default), pushed into a 1e5 N/m wall: the issue
+    found it linearly unstable. Confirmed here by the engine alone: under a constant
+    5 N push, which a stable loop holds still 50 um into the wall (the open-loop law
+    does, to within a few encoder counts), it oscillates 0.6 mm peak to peak without
+    decaying: it has grown from rest into a limit cycle. The output gives no
+    identified figure and says why."""
+    from hapticlab.engine import Simulation, simulate
+    from hapticlab.operator import ForceOperator
+    from hapticlab.signals import Hold
+
+    def swing(name):
+        ctrl = _in_wall(name)
+        res = simulate(ctrl.device, ctrl, ForceOperator(Hold(5.0)),
+                       Simulation(duration=6.0, initial_position=5.0 / 1.0e5))
+        x = res["position_m"]
+        return np.ptp(x[2000:3000]), np.ptp(x[5000:6000])
+
+    held, settled = swing("open-loop-impedance")
+    assert settled < 1e-6 and settled <= held
+    middle, late = swing("force-feedforward-impedance")
+    assert late > 3e-4 and late > 0.9 * middle
+
+    ctrl = _in_wall("force-feedforward-impedance")
+    out = compare_impedance(ctrl)
+    assert out["valid"] is False
+    assert out["identified_magnitude_N_per_m"] is None and out["unvalidated"] is None
+    assert out["stability"]["linear_stable"] is False
+    assert any("unstable" in w for w in out["warnings"])
+    json.dumps(out)
+
+
+def test_saturating_motion_feedback_is_flagged():
+    """Motion feedback in free space saturates about 20% of the time (the issue's own
+    measurement); the output says so and gives no identified figure as valid."""
+    cls = REGISTRY["motion-feedback-impedance"]
+    out = compare_impedance(_ctrl("motion-feedback-impedance"))
+    assert out["valid"] is False and out["identified_magnitude_N_per_m"] is None
+    assert 0.1 < out["linearity"]["saturated_fraction"] < 0.3
+    assert any("saturates" in w for w in out["warnings"])
+    assert cls.name == out["architecture"]
+
+
+def test_saturation_of_a_stable_loop_is_flagged():
+    """Force feed-forward in free space is stable. With 4 N per line on 24 lines the
+    multisine peaks near 150 N (Schroeder phases, crest factor about 1.6 on 68 N RMS);
+    K = 2 asks the motor for twice the 10 rad/s-filtered force, and holding more than
+    the 273 N stall force needs more than the 15.4 V supply (R i > U), however small the
+    back-EMF (under 1 V at the few cm/s this mass moves). The test computes that demand
+    from the multisine through scipy's filter; the output must flag the saturation."""
+    from scipy.signal import lfilter
+
+    from hapticlab.signals import Multisine
+
+    amp, gain, T = 4.0 * 272.676 / 96, 2.0, 1e-3
+    t = np.arange(0, 10.0, T)
+    force = Multisine(amp * 4, 0.5, 10.0, 24, 10.0).value(t)
+    a = np.exp(-10.0 * T)
+    filtered = lfilter([1 - a], [1, -a], np.tile(force, 3))[-t.size:]
+    demand = np.max(np.abs(gain * filtered))
+    assert demand > 1.5 * 272.676
+    ctrl = _ctrl("force-feedforward-impedance")
+    clean = compare_impedance(ctrl)
+    assert clean["valid"] and clean["linearity"]["saturated_fraction"] == 0.0
+    out = compare_impedance(ctrl, amplitude=amp * 4)
+    assert out["valid"] is False and out["unvalidated"] is not None
+    assert out["linearity"]["saturated_fraction"] > 0.0
+    assert any("saturates" in w for w in out["warnings"])
+
+
+def _current_loop_in_wall_model(stiffness, frequency_Hz, T=1e-3):
+    """X/F at the lines, and the discrete closed-loop poles, of the current loop
+    rendering a wall, written here from the plant's equations and the thesis's PI
+    design (``s_1 = L (w_1 + w_2) - R``, ``s_0 = L w_1 w_2``, ``t_0 = L w_2``; w = 300,
+    250 rad/s): the plant ``M v' = (k_t/P) i - B v + F``, ``L i' = u - R i - (k_e/P) v``
+    sampled with a zero-order hold (python-control), the PI ``u = (t_0 (s + w_1)
+    i_ref - (s_1 s + s_0) i_f)/s`` by Tustin, the current filter ``y_k = a y_(k-1) +
+    (1 - a) i_k`` (a = exp(-37 T)), and ``i_ref = -P k x / k_t``."""
+    import control as ct
+
+    R, L, kt, ke, w1, w2 = 2.07, 0.62e-3, 0.0525, 0.0524, 300.0, 250.0
+    s1, s0, t0 = L * (w1 + w2) - R, L * w1 * w2, L * w2
+    A = [[0, 1, 0], [0, -B / M, kt / (P * M)], [0, -ke / (P * L), -R / L]]
+    Bm = [[0, 0], [0, 1 / M], [1 / L, 0]]  # inputs u, F
+    plant = ct.c2d(ct.ss(A, Bm, [[1, 0, 0], [0, 0, 1]], 0), T, "zoh")
+    c_ref = ct.c2d(ct.tf([t0, t0 * w1], [1, 0]), T, "tustin")
+    c_fb = ct.c2d(ct.tf([s1, s0], [1, 0]), T, "tustin")
+    a = np.exp(-37.0 * T)
+    filt = ct.tf([1 - a, 0], [1, -a], T)
+    g_x = c_ref * (-P * stiffness / kt)  # u per x
+    g_i = -c_fb * filt                    # u per i
+    out = []
+    for f in frequency_Hz:
+        z = np.exp(2j * np.pi * f * T)
+        Pz = plant(z)                     # outputs (x, i) per inputs (u, F)
+        gx, gi = g_x(z), g_i(z)
+        # [x, i] = Pz[:, 0] u + Pz[:, 1] F, u = gx x + gi i
+        Mx = np.eye(2) - np.outer(Pz[:, 0], [gx, gi])
+        out.append(np.linalg.solve(Mx, Pz[:, 1])[0])
+    return np.array(out)
+
+
+def test_lightly_damped_current_loop_in_a_wall_gets_a_long_enough_record():
+    """The current loop in a 1e5 N/m wall leaves a 4.6 Hz pair with zeta = 0.007 (the
+    issue; about 5 s time constant). A 10 s record leaves 26% error at 4.6 Hz; the
+    record chosen from the poles must settle it: the identified F/X matches the
+    sampled-loop model written in this test within 2% at every line."""
+    ctrl = _in_wall("current-loop-impedance")
+    out = compare_impedance(ctrl)
+    assert out["valid"], out["warnings"]
+    f = np.array(out["frequency_Hz"])
+    reference = 1.0 / _current_loop_in_wall_model(1.0e5, f)
+    np.testing.assert_allclose(out["identified_magnitude_N_per_m"], np.abs(reference),
+                               rtol=0.02)
+    assert out["record"]["settle_s"] >= 25.0  # 5 time constants of 5 s
+
+
+def test_short_run_cap_on_the_lightly_damped_case_is_flagged():
+    """Capped at 30 s, the same run cannot settle a 5 s time constant: the output says so
+    instead of giving the figure as valid."""
+    out = compare_impedance(_in_wall("current-loop-impedance"), max_duration=30.0)
+    assert out["valid"] is False
+    assert any("capped" in w for w in out["warnings"])
+
+
+def test_position_admittance_in_contact_shows_both_formulas():
+    """In contact the thesis's fig. 1.8 formula ``F/X = Z_e (Z_m + K)/(K + Z_e)`` (force
+    source, ``Z_u = 0``) has the wall alone as ``Z_e``; hapticlab keeps the virtual
+    model in series. Both come out, labelled; the thesis's is evaluated here from its
+    expression, and they are about 4x apart at 10 Hz (the issue)."""
+    from hapticlab.environment import Wall
+
+    device = get_preset("kth-ballscrew")
+    cls = REGISTRY["position-admittance"]
+    ctrl = cls(cls.Params(), device, Environment((Wall(0.0, 1.0, 1.0e5),)), 1e-3)
+    kp, kd = ctrl.params.gains(device)
+    out = compare_impedance(ctrl)
+    f = np.array(out["frequency_Hz"])
+    s = 2j * np.pi * f
+    zm, ze, k = M * s**2 + B * s, 1.0e5 + 0 * s, kp + kd * s
+    np.testing.assert_allclose(out["thesis_formula_magnitude_N_per_m"],
+                               np.abs(ze * (zm + k) / (k + ze)), rtol=1e-6)
+    assert "fig. 1.8" in out["thesis_formula_label"] and out["formula_label"]
+    ratio = out["thesis_formula_magnitude_N_per_m"][-1] / out["formula_magnitude_N_per_m"][-1]
+    assert 2.0 < max(ratio, 1 / ratio) < 8.0

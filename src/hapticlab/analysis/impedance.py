@@ -29,14 +29,42 @@ adding ``Z_u`` to each):
 Sampling, the current loop, the sensor filters and back-EMF are left out:
 that is what the formulas leave out, and what the comparison shows.
 
-**Identified** (:func:`identified_impedance`): a periodic force multisine
-drives the TCP in the engine, and the ratio of the Fourier transforms of
-force and position at its lines, over one record after the transient, gives
-``F/X``.
+**The thesis's fig. 1.8 formula in contact** (:func:`thesis_formula_impedance`).
+For position admittance the thesis writes
+``X/F = (K + Z_e)/(Z_e (Z_u + Z_m) + K (Z_u + Z_e))``: in contact its ``Z_e`` is
+the wall alone. hapticlab's law keeps the virtual model ``Z_v`` in series with
+the wall (the reference is ``(Z_v + Z_e)^{-1} F_s``), so its formula has
+``Z_v + Z_e`` where the thesis has ``Z_e``; in a 1e5 N/m wall on the default
+device they are about 4x apart at 10 Hz. Both are reported, labelled.
+
+**Identified** (:func:`compare_impedance`, :mod:`.impedance_identification`): a
+periodic force multisine drives the TCP in the engine, and the ratio of the
+Fourier transforms of force and position at its lines, over the last record,
+gives ``F/X``. It is reported as a measurement only when
+
+1. the loop is stable: the poles of the sampled loop the engine runs, linearized
+   at the operating point (:mod:`.sampled_loop`: the one-tick map's Jacobian,
+   with the sample period, hold, current loop, sensor filters and back-EMF;
+   without dry friction and encoder quantization), all lie inside the unit
+   circle, and the engine's response does not grow from record to record;
+2. the record is long enough: the run settles for ``7/sigma`` (``sigma`` the
+   slowest decay rate among those poles: a transient left below ``e^-7``), and
+   the record is at least ``pi/sigma_r`` long (``sigma_r`` the decay rate of the
+   narrowest resonance within the band: a line spacing within its half-power
+   bandwidth), within a cap on the run's length; and the last two records agree
+   at the lines within the tolerance (1%);
+3. the loop is linear over the measured records: no amplifier saturation, no
+   current limit, the TCP always in contact with the wall, and harmonic content
+   at the frequencies the multisine does not excite below 5% of the response.
+
+Otherwise the output has ``"valid": false``, the identified values move to
+``unvalidated`` (or, for an unstable loop, are not given at all), and each
+reason is a sentence in ``warnings``.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import control as ct
@@ -46,6 +74,8 @@ from ..controllers.admittance_law import AdmittanceArchitecture
 from ..controllers.disturbance_observer import DisturbanceObserverImpedance
 from ..controllers.impedance_law import ImpedanceArchitecture
 from ..errors import ParameterError
+from .impedance_identification import identify_impedance, operating_point
+from .sampled_loop import sampled_loop_poles
 
 
 def formula_impedance(controller, wall_stiffness: float = 0.0, wall_damping: float = 0.0,
@@ -82,81 +112,243 @@ def formula_impedance(controller, wall_stiffness: float = 0.0, wall_damping: flo
                          "law is not linear (the adaptive compensator) or not derived yet")
 
 
-def identified_impedance(controller, amplitude: float | None = None, low: float = 0.5,
-                         high: float = 10.0, record: float = 10.0, count: int = 24
-                         ) -> dict[str, np.ndarray]:
-    # with a wall in the controller's environment the TCP is pushed into it by a
-    # constant force three times the multisine's peak, so it never leaves the wall
-    """``F/X`` at the components of a periodic force multisine
-    (:class:`hapticlab.signals.Multisine`, ``count`` lines from ``low`` to ``high`` Hz,
-    ``amplitude`` N each, default the stall force over ``4 count``): the engine runs
-    two records, and the second one's discrete Fourier transforms of force and
-    position, at the lines, give ``X/F`` without leakage (the first record lets the
-    start-up transient die out; a free device's position is periodic apart from a
-    constant, since the force has no mean)."""
-    from ..engine import Simulation, simulate
-    from ..operator import ForceOperator
-    from ..signals import Multisine
-
+def thesis_formula_impedance(controller, wall_stiffness: float = 0.0,
+                             wall_damping: float = 0.0, hand_stiffness: float = 0.0,
+                             hand_damping: float = 0.0) -> ct.TransferFunction | None:
+    """The thesis's fig. 1.8 ``F/X = (Z_e (Z_u + Z_m) + K (Z_u + Z_e))/(K + Z_e)`` with the
+    wall as ``Z_e`` (module docstring), for position admittance in contact; None where
+    it is the same as :func:`formula_impedance` (free space, other architectures)."""
+    if not (isinstance(controller, AdmittanceArchitecture) and controller.figure == "1.8"
+            and (wall_stiffness > 0.0 or wall_damping > 0.0)):
+        return None
     d = controller.device
-    amp = d.stall_force / (4.0 * count) if amplitude is None else amplitude
-    walls = controller.environment.objects
-    push = 3.0 * amp * count if walls else 0.0
-    start = walls[0].position + walls[0].side * push / walls[0].stiffness if walls else 0.0
-    excitation = Multisine(amp, low, high, count, record, offset=push * (
-        walls[0].side if walls else 1.0))
-    res = simulate(d, controller, ForceOperator(excitation),
-                   Simulation(duration=2 * record, initial_position=start))
-    n = int(round(record / controller.period))
-    f_in, x = res["hand_force_N"][-n:], res["position_m"][-n:]
-    lines = np.round(excitation.frequencies() * record).astype(int)
-    F = np.fft.rfft(f_in)[lines]
-    X = np.fft.rfft(x - np.mean(x))[lines]
-    return {"frequency_Hz": lines / record, "impedance": F / X,
-            "saturated_fraction": np.array(res.summary()["saturated_fraction"])}
+    t = controller.terms()
+    zm = ct.tf([d.mass, d.damping, 0.0], [1.0])
+    ze = ct.tf([wall_damping, wall_stiffness], [1.0])
+    zu = ct.tf([hand_damping, hand_stiffness], [1.0])
+    k = ct.tf([t.velocity_gain, t.position_gain], [1.0])
+    return ct.minreal((ze * (zu + zm) + k * (zu + ze)) / (k + ze), verbose=False)
 
 
-def compare_impedance(controller, **kwargs) -> dict[str, Any]:
-    """Formula and identified ``F/X`` over frequency, and their relative difference; a
-    wall in the controller's environment (one, linear while pushed into) is ``Z_e``."""
+#: the run's length (settle plus two records) is never above this, s
+MAX_DURATION_S = 300.0
+#: the last two records must agree at the lines within this (relative)
+RECORD_TOLERANCE = 0.01
+#: harmonic content at non-excited bins, relative to the response, above which the
+#: loop is not linear at the excitation's amplitude
+DISTORTION_LIMIT = 0.05
+#: time constants of the slowest pole to settle (e^-7 < 1e-3)
+SETTLE_TIME_CONSTANTS = 7.0
+
+
+def _finite_list(a) -> list:
+    return [float(v) if math.isfinite(v) else None for v in np.asarray(a, dtype=float)]
+
+
+def _pole_text(s: complex) -> str:
+    return f"{s.real:.3g}{s.imag:+.3g}j rad/s"
+
+
+def _record_plan(poles, low: float, high: float, record: float, max_duration: float
+                 ) -> tuple[float, float, float | None, list[str]]:
+    """``(record, settle, needed_settle, warnings)`` from the poles (module docstring)."""
+    warnings: list[str] = []
+    sigma = poles.slowest_decay_rate_per_s if poles.stable else None
+    needed = SETTLE_TIME_CONSTANTS / sigma if sigma else None
+    narrow = poles.narrowest_resonance(low, high) if poles.stable else None
+    if narrow is not None:
+        record = max(record, float(math.ceil(math.pi / -narrow.real)))
+    if 3 * record > max_duration:
+        warnings.append(
+            f"the resonance at {abs(narrow.imag) / (2 * math.pi):.3g} Hz is narrower "
+            f"({-narrow.real / math.pi:.3g} Hz half-power bandwidth) than a record within "
+            f"the {max_duration:g} s cap can resolve: the record is cut to "
+            f"{max_duration / 3:g} s; the identified lines may miss its peak")
+        record = max_duration / 3
+    settle = needed if needed is not None else record
+    if settle + 2 * record > max_duration:
+        settle = max_duration - 2 * record
+        warnings.append(
+            f"the slowest pole (decay rate {sigma:.3g} /s, time constant {1 / sigma:.3g} s) "
+            f"needs {needed:.3g} s to settle, but the run is capped at {max_duration:g} s: "
+            f"the identified figure may carry its transient (up to "
+            f"{math.exp(-sigma * settle):.1%} of it); raise the cap (max_duration) or add "
+            "damping")
+    return record, settle, needed, warnings
+
+
+def compare_impedance(controller, amplitude: float | None = None, low: float = 0.5,
+                      high: float = 10.0, record: float = 10.0, count: int = 24,
+                      max_duration: float = MAX_DURATION_S) -> dict[str, Any]:
+    """Formula and identified ``F/X`` over frequency, their relative difference, and
+    whether the identified figure is a measurement (module docstring). A wall in the
+    controller's environment (one, linear while pushed into) is ``Z_e``.
+
+    Keys: ``architecture``, ``device``, ``wall_stiffness_N_per_m``,
+    ``wall_damping_Ns_per_m``, ``frequency_Hz``, ``formula_label``,
+    ``formula_magnitude_N_per_m``, ``formula_phase_deg``; for position admittance in
+    contact also ``thesis_formula_label``, ``thesis_formula_magnitude_N_per_m``,
+    ``thesis_formula_phase_deg``; ``valid``; ``identified_magnitude_N_per_m``,
+    ``identified_phase_deg``, ``relative_difference`` (lists, None unless valid);
+    ``unvalidated`` (the same three lists and a ``note``, when the loop is stable but
+    the figure is not a measurement; else None); ``stability``, ``record``,
+    ``linearity`` (the checks' numbers), ``saturated_fraction`` and ``warnings``.
+    """
     walls = controller.environment.objects
     if len(walls) > 1:
-        raise ParameterError("impedance: at most one wall (the contact being measured)")
-    ident = identified_impedance(controller, **kwargs)
-    f = ident["frequency_Hz"]
+        raise ParameterError("impedance: at most one wall (the contact being measured), "
+                             f"the environment has {len(walls)}")
+    if not (isinstance(max_duration, int | float) and math.isfinite(max_duration)
+            and max_duration >= 3 * record > 0):
+        raise ParameterError(f"impedance: max_duration = {max_duration!r} s is not allowed: "
+                             f"must be at least three records ({3 * record:g} s)")
     ze = {"wall_stiffness": walls[0].stiffness, "wall_damping": walls[0].damping} \
         if walls else {}
-    formula = formula_impedance(controller, **ze)(2j * np.pi * f)
-    measured = ident["impedance"]
-    return {
+    tf = formula_impedance(controller, **ze)  # raises for laws without a formula
+    amp, push, start = operating_point(controller, amplitude, count)
+    poles = sampled_loop_poles(controller, force_N=push, initial_position_m=start)
+    warnings: list[str] = []
+    if poles.stable is None:
+        warnings.append(f"no linear model of the loop: {poles.reason}; its stability rests "
+                        "on the engine's run alone")
+    elif not poles.stable:
+        worst = max(poles.unstable_poles_rad_per_s, key=lambda s: s.real)
+        warnings.append(
+            f"the loop is unstable: its sampled model at the operating point has a pole at "
+            f"{_pole_text(worst)} (growing by e every {1 / worst.real:.3g} s); an unstable "
+            "loop has no impedance to measure, so none is reported; lower the gains or the "
+            "wall's stiffness, or add damping")
+    rec, settle, needed, plan_warnings = _record_plan(poles, low, high, record, max_duration)
+    warnings += plan_warnings
+    ident = identify_impedance(controller, amp, low, high, rec, count, settle)
+    f = ident.frequency_Hz
+    formula = tf(2j * np.pi * f)
+    growing = not ident.growth <= 1.5
+    if growing:
+        warnings.append(
+            f"the engine's response grows from one record to the next (RMS ratio "
+            f"{ident.growth:.3g}): the loop is unstable; no impedance is reported")
+    unstable = growing or poles.stable is False
+    change = ident.record_change
+    settled = needed is not None and ident.settle_s >= needed
+    if not unstable and not change <= RECORD_TOLERANCE:
+        cause = (
+            "the loop's slowest pole has settled, so the response is not periodic: "
+            "quantization, friction or a limit cycle, largest where the motion is smallest; "
+            "raise the excitation (amplitude)" if settled else
+            "the response has not settled into its periodic steady state, so the "
+            "identified figure carries transient error; lengthen the run (max_duration) or "
+            "add damping")
+        warnings.append(
+            f"the last two records differ by up to {change:.1%} at the lines (tolerance "
+            f"{RECORD_TOLERANCE:.0%}): {cause}")
+    checks = [
+        (ident.saturated_fraction, "the amplifier saturates"),
+        (ident.current_limited_fraction, "the current is at its limit"),
+        (ident.out_of_contact_fraction, "the TCP is out of contact with the wall"),
+    ]
+    for fraction, what in checks:
+        if fraction > 0.0:
+            warnings.append(
+                f"{what} over {fraction:.1%} of the measured records: the identified "
+                "figure is not the linear impedance; lower the excitation (amplitude)"
+                + ("" if not unstable else ", and make the loop stable first"))
+    if not unstable:
+        if not ident.harmonic_distortion <= DISTORTION_LIMIT:
+            warnings.append(
+                f"the response at frequencies the multisine does not excite is "
+                f"{ident.harmonic_distortion:.1%} of the excited response (limit "
+                f"{DISTORTION_LIMIT:.0%}): the loop is not linear at this excitation (a limit, "
+                "friction, quantization or a switching law), so the identified figure is not "
+                "its linear impedance; lower or raise the amplitude")
+    valid = not warnings
+    measured = ident.impedance
+    figures = {
+        "identified_magnitude_N_per_m": _finite_list(np.abs(measured)),
+        "identified_phase_deg": _finite_list(np.degrees(np.angle(measured))),
+        "relative_difference": _finite_list(np.abs(measured - formula) / np.abs(formula)),
+    }
+    out: dict[str, Any] = {
         "architecture": controller.name, "device": controller.device.name,
+        "wall_stiffness_N_per_m": walls[0].stiffness if walls else None,
+        "wall_damping_Ns_per_m": walls[0].damping if walls else None,
         "frequency_Hz": f.tolist(),
+        "formula_label": "hapticlab's closed-loop formula for the law as implemented",
         "formula_magnitude_N_per_m": np.abs(formula).tolist(),
         "formula_phase_deg": np.degrees(np.angle(formula)).tolist(),
-        "identified_magnitude_N_per_m": np.abs(measured).tolist(),
-        "identified_phase_deg": np.degrees(np.angle(measured)).tolist(),
-        "relative_difference": (np.abs(measured - formula) / np.abs(formula)).tolist(),
-        "saturated_fraction": float(ident["saturated_fraction"]),
     }
+    thesis = thesis_formula_impedance(controller, **ze)
+    if thesis is not None:
+        th = thesis(2j * np.pi * f)
+        out["formula_label"] = ("hapticlab's formula: the virtual model stays in series with "
+                                "the wall in contact, Z_v + Z_e in place of Z_e")
+        out["thesis_formula_label"] = ("the thesis's fig. 1.8 formula, X/F = (K + Z_e)/(Z_e "
+                                       "(Z_u + Z_m) + K (Z_u + Z_e)), with the wall as Z_e")
+        out["thesis_formula_magnitude_N_per_m"] = np.abs(th).tolist()
+        out["thesis_formula_phase_deg"] = np.degrees(np.angle(th)).tolist()
+    out["valid"] = valid
+    out.update({k: (v if valid else None) for k, v in figures.items()})
+    out["unvalidated"] = None if valid or unstable else dict(
+        figures, note="what the engine gave; not a measurement of the linear impedance "
+                      "(see warnings)")
+    out["stability"] = {
+        "linear_model": "the engine's one-tick map linearized at the operating point "
+                        "(no dry friction, ideal encoder)",
+        "linear_stable": poles.stable,
+        "max_pole_magnitude": poles.max_pole_magnitude if poles.stable is not None else None,
+        "unstable_poles_rad_per_s": [[s.real, s.imag] for s in
+                                     poles.unstable_poles_rad_per_s.tolist()],
+        "slowest_decay_rate_per_s": poles.slowest_decay_rate_per_s,
+        "growth": ident.growth if math.isfinite(ident.growth) else None,
+    }
+    out["record"] = {
+        "record_s": ident.record_s, "settle_s": ident.settle_s,
+        "needed_settle_s": needed, "duration_s": ident.duration_s,
+        "max_duration_s": float(max_duration),
+        "record_change": change if math.isfinite(change) else None,
+        "converged": bool(change <= RECORD_TOLERANCE),
+    }
+    out["linearity"] = {
+        "saturated_fraction": ident.saturated_fraction,
+        "current_limited_fraction": ident.current_limited_fraction,
+        "out_of_contact_fraction": ident.out_of_contact_fraction,
+        "harmonic_distortion": ident.harmonic_distortion
+        if math.isfinite(ident.harmonic_distortion) else None,
+    }
+    out["saturated_fraction"] = ident.saturated_fraction
+    out["warnings"] = warnings
+    return out
 
 
 def plot_impedance(outcome: dict[str, Any], path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Bode plot of the formula(s) and the identified impedance (dotted and labelled
+    "not a measurement" when it is not valid; left out for an unstable loop)."""
+    from matplotlib.figure import Figure
 
     f = outcome["frequency_Hz"]
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    ax[0].loglog(f, outcome["formula_magnitude_N_per_m"], "k--", label="thesis formula")
-    ax[0].loglog(f, outcome["identified_magnitude_N_per_m"], label="identified (engine)")
+    fig = Figure(figsize=(8, 6))
+    ax = fig.subplots(2, 1, sharex=True)
+    ax[0].loglog(f, outcome["formula_magnitude_N_per_m"], "k--", label="formula (hapticlab)")
+    ax[1].semilogx(f, outcome["formula_phase_deg"], "k--")
+    if "thesis_formula_magnitude_N_per_m" in outcome:
+        ax[0].loglog(f, outcome["thesis_formula_magnitude_N_per_m"], "k:",
+                     label="thesis fig. 1.8 formula")
+        ax[1].semilogx(f, outcome["thesis_formula_phase_deg"], "k:")
+    shown = outcome if outcome["valid"] else outcome.get("unvalidated")
+    if shown:
+        style, label = ("-", "identified (engine)") if outcome["valid"] else \
+            ("r:", "identified: not a measurement (see warnings)")
+        ax[0].loglog(f, [np.nan if v is None else v for v in
+                         shown["identified_magnitude_N_per_m"]], style, label=label)
+        ax[1].semilogx(f, [np.nan if v is None else v for v in shown["identified_phase_deg"]],
+                       style)
     ax[0].set_ylabel("|F/X| (N/m)")
     ax[0].legend()
-    ax[1].semilogx(f, outcome["formula_phase_deg"], "k--")
-    ax[1].semilogx(f, outcome["identified_phase_deg"])
     ax[1].set_ylabel("phase (deg)")
     ax[1].set_xlabel("frequency (Hz)")
-    fig.suptitle(f"{outcome['device']}: {outcome['architecture']}")
+    title = f"{outcome['device']}: {outcome['architecture']}"
+    if not outcome["valid"]:
+        title += "\nidentified figure NOT valid: " + outcome["warnings"][0][:90] + "..."
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

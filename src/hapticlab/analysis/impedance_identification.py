@@ -1,0 +1,122 @@
+"""``F/X`` identified from the engine with a periodic force multisine, with its checks.
+
+A periodic force (:class:`hapticlab.signals.Multisine`, ``count`` lines from
+``low`` to ``high`` Hz, period ``record``) drives the TCP; with a wall in the
+controller's environment a constant push of three times the multisine's peak
+holds the TCP in it. The engine runs ``settle`` (a whole number of records) and
+then two more records. The discrete Fourier transforms of force and position
+over the last record, at the lines, give ``F/X`` without leakage, *if* the loop
+has reached its periodic steady state and is linear. Three measurements on the
+same run say whether it is:
+
+* **convergence**: the last two records' ``X`` at the lines agree within the
+  tolerance (a decaying transient, or a growing response, makes them differ;
+  ``growth`` is the ratio of their RMS positions, above 1.5 a growing response);
+* **harmonic distortion**: the RMS of ``X`` at the bins the multisine does not
+  excite (up to twice its top line), over the RMS at its lines. A linear loop in
+  periodic steady state puts nothing there (Pintelon and Schoukens, *System
+  Identification: A Frequency Domain Approach*, 2012, ch. 3: odd/even
+  non-excited lines detect nonlinear distortion);
+* **limits**: the fraction of the last two records with the amplifier saturated,
+  the current limited, or the TCP out of the wall's contact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..engine import Simulation, simulate
+from ..operator import ForceOperator
+from ..signals import Multisine
+
+
+@dataclass(frozen=True)
+class Identification:
+    """One identification run (see the module docstring); arrays over the lines."""
+
+    frequency_Hz: np.ndarray
+    impedance: np.ndarray            # F/X over the last record, N/m
+    previous_impedance: np.ndarray   # over the record before it
+    record_s: float
+    settle_s: float
+    saturated_fraction: float        # over the last two records
+    current_limited_fraction: float
+    out_of_contact_fraction: float
+    harmonic_distortion: float
+    growth: float
+
+    @property
+    def duration_s(self) -> float:
+        return self.settle_s + 2 * self.record_s
+
+    @property
+    def record_change(self) -> float:
+        """``max |Z_last - Z_prev| / |Z_last|`` over the lines."""
+        z, p = self.impedance, self.previous_impedance
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.abs(z - p) / np.abs(z)
+        return float(np.max(r)) if np.all(np.isfinite(r)) else float("inf")
+
+
+def operating_point(controller, amplitude: float | None, count: int
+                    ) -> tuple[float, float, float]:
+    """``(amplitude, push, start)``: the multisine's amplitude per line (N; default the
+    stall force over ``4 count``), the constant push into the wall (N, signed along +x;
+    0 in free space) and the TCP's start (m, where the wall alone would hold it)."""
+    d = controller.device
+    amp = d.stall_force / (4.0 * count) if amplitude is None else amplitude
+    walls = controller.environment.objects
+    if not walls:
+        return amp, 0.0, 0.0
+    w = walls[0]
+    push = 3.0 * amp * count
+    return amp, w.side * push, w.position + w.side * push / w.stiffness
+
+
+def identify_impedance(controller, amplitude: float | None = None, low: float = 0.5,
+                       high: float = 10.0, record: float = 10.0, count: int = 24,
+                       settle: float = 10.0) -> Identification:
+    """Run the multisine for ``settle`` (rounded up to whole records, at least one) and
+    two records more; ``amplitude`` N per line (see :func:`operating_point`)."""
+    d = controller.device
+    amp, push, start = operating_point(controller, amplitude, count)
+    walls = controller.environment.objects
+    excitation = Multisine(amp, low, high, count, record, offset=push)
+    n_settle = max(1, int(np.ceil(settle / record - 1e-9)))
+    res = simulate(d, controller, ForceOperator(excitation),
+                   Simulation(duration=(n_settle + 2) * record, initial_position=start))
+    n = int(round(record / controller.period))
+    f_all, x_all = res["hand_force_N"], res["position_m"]
+    lines = np.round(excitation.frequencies() * record).astype(int)
+
+    def spectra(seg):
+        f, x = f_all[seg], x_all[seg]
+        return np.fft.rfft(f), np.fft.rfft(x - np.mean(x))
+
+    F1, X1 = spectra(slice(-n, None))
+    F0, X0 = spectra(slice(-2 * n, -n))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z_last, z_prev = F1[lines] / X1[lines], F0[lines] / X0[lines]
+    top = min(X1.size, 2 * int(lines.max()) + 1)
+    others = np.setdiff1d(np.arange(1, top), lines)
+    excited = np.sqrt(np.mean(np.abs(X1[lines]) ** 2))
+    distortion = float(np.sqrt(np.mean(np.abs(X1[others]) ** 2)) / excited) \
+        if excited > 0 else float("inf")
+    x1, x0 = x_all[-n:], x_all[-2 * n:-n]
+    rms1, rms0 = np.std(x1), np.std(x0)
+    growth = float(rms1 / rms0) if rms0 > 0 else float("inf")
+    tail = slice(-2 * n, None)
+    if walls:
+        w = walls[0]
+        out_of_contact = float(np.mean(w.side * (x_all[tail] - w.position) <= 0.0))
+    else:
+        out_of_contact = 0.0
+    return Identification(
+        frequency_Hz=lines / record, impedance=z_last, previous_impedance=z_prev,
+        record_s=float(record), settle_s=float(n_settle * record),
+        saturated_fraction=float(np.mean(res["saturated"][tail])),
+        current_limited_fraction=float(np.mean(res["current_limited"][tail])),
+        out_of_contact_fraction=out_of_contact, harmonic_distortion=distortion,
+        growth=growth)
