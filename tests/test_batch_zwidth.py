@@ -49,25 +49,78 @@ def test_batch_refuses_mixed_architectures():
         simulate_batch(mixed, ForceOperator(), Simulation(duration=0.1))
 
 
+@pytest.fixture(scope="module")
+def reduced_map():
+    return zwidth(reduced_device(1.0, 1.0, 1e-3), "open-loop-impedance", n_stiffness=40,
+                  n_damping=12)
+
+
 @pytest.mark.parametrize("row", [0, 6])
-def test_zwidth_boundary_meets_the_exact_linear_boundary(row):
+def test_zwidth_boundary_meets_the_exact_linear_boundary(reduced_map, row):
     """On a device that is only a mass and a damper (1 kg, 1 N*s/m) with an ideal force
     drive, the simulated boundary lies within one grid step (x1.19) below the exact
     boundary of the sampled linear loop, at B = 0 and at a B > 0."""
-    device = reduced_device(1.0, 1.0, 1e-3)
-    z = zwidth(device, "open-loop-impedance", n_stiffness=40, n_damping=12, duration=2.0)
-    point = z["boundary"][row]
-    exact = stable_max_stiffness(1.0, 1.0, 1e-3, point["virtual_damping_Ns_per_m"])
-    assert exact / 1.2 <= point["max_stiffness_N_per_m"] <= exact * 1.001
-    assert z["area"] > 0
+    point = reduced_map["boundary"][row]
+    exact = stable_max_stiffness(1.0, 1.0, 1e-3, point["virtual_damping_Ns_per_m"]).value
+    assert point["max_stiffness"].exact
+    assert exact / 1.2 <= point["max_stiffness"].value <= exact * 1.001
+
+
+def test_zwidth_says_which_points_lie_beyond_its_grid():
+    """Where the exact bound (about 2 (b + B) / T) lies above the grid's top (50 times
+    the B = 0 bound), the point is "at least" the top, not a value, and the area is a
+    lower bound; nothing is written as if it were measured."""
+    zmap = zwidth(reduced_device(1.0, 1.0, 1e-3), "open-loop-impedance", n_stiffness=20,
+                  n_damping=3, damping_range=(0.0, 80.0))
+    grid_top = zmap["stiffness_grid"][-1]
+    beyond = [p for p in zmap["boundary"]
+              if stable_max_stiffness(1.0, 1.0, 1e-3, p["virtual_damping_Ns_per_m"]).value
+              > 1.2 * grid_top]
+    assert beyond
+    for p in beyond:
+        assert p["max_stiffness"].relation == ">="
+        assert p["max_stiffness"].value == grid_top
+    assert zmap["area"].relation == ">="
+    assert any("outside the stiffness grid" in w for w in zmap["warnings"])
+
+
+def test_zwidth_maps_negative_virtual_damping():
+    """B from -1.5 to 0 on the 1 kg, 1 N*s/m device: where b + B < 0 nothing is stable
+    (the free mass itself grows, exp(-(b + B) T / m) > 1), which the map says as
+    "below the grid"; between, it meets the exact boundary within a grid step."""
+    z = zwidth(reduced_device(1.0, 1.0, 1e-3), "open-loop-impedance", n_stiffness=30,
+               n_damping=4, damping_range=(-1.5, 0.0))
+    first, *_, last = z["boundary"]
+    assert first["virtual_damping_Ns_per_m"] == -1.5
+    assert first["max_stiffness"].relation == "<"
+    assert first["stable_max_stiffness"].relation == "<"
+    exact = stable_max_stiffness(1.0, 1.0, 1e-3, -0.5).value
+    mid = z["boundary"][2]
+    assert mid["virtual_damping_Ns_per_m"] == pytest.approx(-0.5)
+    assert exact / 1.35 <= mid["max_stiffness"].value <= exact * 1.001
+
+
+def test_zwidth_run_length_follows_the_period():
+    """At T = 0.5 s a run covers at least 20 oscillations of the softest wall of the
+    grid, 2 pi sqrt(m / K_min) each, not a fixed 2 s (4 samples)."""
+    device = reduced_device(1.0, 1.0, 0.5)
+    z = zwidth(device, "open-loop-impedance", n_stiffness=8, n_damping=2)
+    k_min = z["stiffness_grid"][0]
+    assert z["duration_s"] >= 20 * 2 * np.pi * np.sqrt(1.0 / k_min)
 
 
 def test_zwidth_cli(tmp_path, capsys):
     png = tmp_path / "z.png"
     assert main(["zwidth", "--plot", str(png), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["boundary"] and out["area"] > 0
+    assert out["boundary"] and out["area"]["value"] > 0
+    assert {"value", "relation", "unit", "note"} <= set(out["boundary"][0]["max_stiffness"])
+    assert isinstance(out["warnings"], list)
     assert png.read_bytes()[:4] == b"\x89PNG"
     assert main(["zwidth", "--device", "rice-haptic-paddle", "--architecture",
                  "force-feedforward-impedance"]) == 2
     assert "needs a force sensor" in capsys.readouterr().err
+    assert main(["zwidth", "--architecture", "voltage-profile"]) == 2
+    assert "renders no wall" in capsys.readouterr().err
+    assert main(["zwidth", "--architecture", ","]) == 2
+    assert "--architecture" in capsys.readouterr().err

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from hapticlab.analysis.stability import (
+    linearized_passive_max_stiffness,
     passive_max_stiffness,
     quantization_max_stiffness,
     simulated_max_stiffness,
@@ -19,12 +20,96 @@ from hapticlab.cli import main
 T = 1e-3
 
 
+# -- passivity: Colgate and Schenkel's condition, evaluated independently ------------
+def _colgate_schenkel_holds(K, b, B, T, n, theta):
+    """Colgate and Schenkel 1997, eq. 20, written out with complex numbers as the paper
+    states it: ``b > T / (2 (1 - cos wT)) Re{(1 - e^{-jwT}) H(e^{jwT})}`` for
+    ``0 < wT <= pi``, with the wall ``H(z) = (K + B (1 - z^-1) / T) z^-n``."""
+    z = np.exp(1j * theta)
+    H = (K + B * (1.0 - 1.0 / z) / T) * z ** (-n)
+    rhs = T / (2.0 * (1.0 - np.cos(theta))) * np.real((1.0 - 1.0 / z) * H)
+    return bool(np.all(b > rhs))
+
+
+def _brute_force_passive_max(b, B, T, n):
+    """Bisection on K of the condition above on a dense grid that avoids theta = 0
+    (where the paper's expression is 0/0)."""
+    theta = np.linspace(1e-6, math.pi, 200_001)
+    if not _colgate_schenkel_holds(0.0, b, B, T, n, theta):
+        return 0.0
+    lo, hi = 0.0, 1.0
+    while _colgate_schenkel_holds(hi, b, B, T, n, theta):
+        hi *= 2.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _colgate_schenkel_holds(mid, b, B, T, n, theta) else (lo, mid)
+    return lo
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 5])
+@pytest.mark.parametrize("B", [-0.5, 0.0, 0.3, 0.5, 0.9])
+def test_passivity_bound_matches_an_independent_colgate_schenkel_evaluation(n, B):
+    """For any delay and either sign of B, within 0.5% (the issue asks for it)."""
+    mine = passive_max_stiffness(1.0, 1.0, T, B, n)
+    assert mine.exact
+    ref = _brute_force_passive_max(1.0, B, T, n)
+    assert mine.value == pytest.approx(ref, rel=5e-3, abs=1e-9)
+
+
+def _one_delay_closed_form(b, B, T):
+    """n = 1, derived by hand: with x = cos(wT) the condition is
+    ``b > (K T / 2)(1 + 2 x) - B (2 x^2 - 1)`` on ``-1 <= x <= 1``. For B <= 0 the
+    right side is convex in x and binds at x = 1: ``K < 2 (b - |B|) / (3 T)``. For
+    B > 0 it is concave with its vertex at ``x* = K T / (4 B)``: if ``x* >= 1`` (which
+    the answer allows when ``b >= 5 B``) the bound is again at x = 1,
+    ``K < 2 (b + B) / (3 T)``; otherwise the vertex value ``K T/2 + B + (K T)^2/(8 B)``
+    must stay below b: ``K T = -2 B + 2 sqrt(B (2 b - B))``."""
+    if B <= 0:
+        return max(0.0, 2 * (b - abs(B)) / (3 * T))
+    if b >= 5 * B:
+        return 2 * (b + B) / (3 * T)
+    return max(0.0, (-2 * B + 2 * math.sqrt(B * (2 * b - B))) / T)
+
+
+@pytest.mark.parametrize("b,B", [(1.0, 0.5), (1.0, 0.1), (1.0, -0.5), (2.0, 1.5), (1.0, 0.2)])
+def test_one_sample_of_delay_has_a_closed_form(b, B):
+    assert passive_max_stiffness(1.0, b, T, B, 1).value == pytest.approx(
+        _one_delay_closed_form(b, B, T), rel=1e-7)
+
+
+def test_the_issue_example_is_732_not_333():
+    """m = 1 kg, b = 1 N*s/m, B = 0.5 N*s/m, T = 1 ms, one sample of delay: the
+    condition gives 1000 (sqrt(3) - 1) N/m; the linearized form, kept as a labelled
+    extra, gives (b - |B|) / (1.5 T) = 333 N/m."""
+    assert passive_max_stiffness(1.0, 1.0, T, 0.5, 1).value == pytest.approx(
+        1000 * (math.sqrt(3) - 1), rel=1e-9)
+    lin = linearized_passive_max_stiffness(1.0, 1.0, T, 0.5, 1)
+    assert lin.value == pytest.approx(0.5 / (1.5 * T))
+    assert "conservative" in lin.note
+
+
 @pytest.mark.parametrize("b,B", [(1.0, 0.0), (2.0, 0.5), (2.0, -0.5)])
-def test_passivity_bound_of_colgate_and_schenkel(b, B):
+def test_without_delay_it_is_b_over_T_half_plus_abs_B(b, B):
     """``b > K T / 2 + |B|`` (Colgate and Schenkel 1997): ``K_max = 2 (b - |B|) / T``."""
-    assert passive_max_stiffness(1.0, b, T, B) == pytest.approx(2 * (b - abs(B)) / T)
+    assert passive_max_stiffness(1.0, b, T, B).value == pytest.approx(2 * (b - abs(B)) / T,
+                                                                      rel=1e-9)
 
 
+def test_no_stiffness_is_passive_when_the_virtual_damping_outweighs_b():
+    out = passive_max_stiffness(1.0, 1.0, T, -1.5)
+    assert out.value == 0.0 and "no stiffness is passive" in out.note
+
+
+@pytest.mark.parametrize("m,b,B,n", [(1.0, 1.0, 0.5, 1), (0.07, 0.0114, 0.0, 2),
+                                     (1.0, 1.0, -0.5, 3), (397.0, 14620.0, 100.0, 1)])
+def test_a_passive_wall_is_a_stable_wall(m, b, B, n):
+    """Passivity implies stability of the coupled mass (Colgate and Schenkel 1997): the
+    passive bound never lies above the exact stability bound from python-control."""
+    assert passive_max_stiffness(m, b, T, B, n).value <= stable_max_stiffness(
+        m, b, T, B, n).value * (1 + 1e-6)
+
+
+# -- the exact sampled loop ------------------------------------------------------------
 def _jury_max_stiffness(m, b, T):
     """Closed form for n = 0, B = 0 from the ZOH discretization of 1/(s (m s + b)),
     ``G = (c1 z + c0) / ((z - 1)(z - a))``, ``a = exp(-b T / m)``, and Jury's test on
@@ -41,51 +126,86 @@ def _jury_max_stiffness(m, b, T):
 
 @pytest.mark.parametrize("m,b", [(1.0, 1.0), (0.07, 0.0114), (397.0, 14620.0), (0.001, 5.0)])
 def test_exact_boundary_against_jury(m, b):
-    assert stable_max_stiffness(m, b, T) == pytest.approx(_jury_max_stiffness(m, b, T),
-                                                          rel=1e-5)
+    assert stable_max_stiffness(m, b, T).value == pytest.approx(_jury_max_stiffness(m, b, T),
+                                                                rel=1e-5)
 
 
 @pytest.mark.parametrize("B", [0.0, 0.5])
 def test_exact_boundary_tends_to_two_b_plus_B_over_T_for_a_heavy_device(B):
-    assert stable_max_stiffness(1e4, 1.0, T, B) == pytest.approx(2 * (1.0 + B) / T, rel=1e-3)
+    assert stable_max_stiffness(1e4, 1.0, T, B).value == pytest.approx(2 * (1.0 + B) / T,
+                                                                       rel=1e-3)
 
 
 def test_light_heavily_damped_device_differs_from_two_b_over_T():
     """m = 1 g, b = 5 N*s/m: b T / m = 5 is no longer small, and the boundary moves."""
-    exact = stable_max_stiffness(0.001, 5.0, T)
+    exact = stable_max_stiffness(0.001, 5.0, T).value
     assert abs(exact - 2 * 5.0 / T) / (2 * 5.0 / T) > 0.03
 
 
 def test_one_sample_of_delay_lowers_the_stiffness_to_about_a_third():
-    ratio = stable_max_stiffness(1.0, 1.0, T, delay=1) / stable_max_stiffness(1.0, 1.0, T)
+    ratio = stable_max_stiffness(1.0, 1.0, T, delay=1).value / stable_max_stiffness(
+        1.0, 1.0, T).value
     assert 0.3 < ratio < 0.36
-    assert passive_max_stiffness(1.0, 1.0, T, delay=1) == pytest.approx(2 * 1.0 / (3 * T))
 
 
-@pytest.mark.parametrize("B,delay", [(0.0, 0), (0.5, 0), (0.0, 1)])
+def test_a_net_negative_damping_is_unstable_at_any_stiffness_and_says_so():
+    """b + B < 0: the free mass is already unstable (a pole at exp(-(b+B)T/m) > 1)."""
+    out = stable_max_stiffness(1.0, 1.0, T, -2.0)
+    assert out.relation == "<" and out.value > 0
+
+
+# -- simulated -------------------------------------------------------------------------
+@pytest.mark.parametrize("B,delay", [(0.0, 0), (0.5, 0), (0.0, 1), (-0.5, 0), (-0.5, 1)])
 def test_simulated_boundary_agrees_with_the_exact_one(B, delay):
-    """Full device model in the engine, friction and quantization off: within 2%."""
-    exact = stable_max_stiffness(1.0, 1.0, T, B, delay)
-    assert simulated_max_stiffness(1.0, 1.0, T, B, delay) == pytest.approx(exact, rel=0.02)
+    """Full device model in the engine, friction and quantization off: within 2%, for
+    either sign of B."""
+    exact = stable_max_stiffness(1.0, 1.0, T, B, delay).value
+    sim, warnings = simulated_max_stiffness(1.0, 1.0, T, B, delay)
+    assert sim.exact and warnings == []
+    assert sim.value == pytest.approx(exact, rel=0.02)
+
+
+def test_simulated_boundary_at_a_long_period_is_not_a_runaway_figure():
+    """``--period 0.5``: the exact bound is 4.36 N/m (Jury's closed form, above); runs of
+    a fixed few hundred samples used to call every wall up to 1e15 N/m stable, since
+    the unilateral wall turns growth into bouncing."""
+    sim, _ = simulated_max_stiffness(1.0, 1.0, 0.5)
+    assert sim.value == pytest.approx(_jury_max_stiffness(1.0, 1.0, 0.5), rel=0.02)
 
 
 def test_quantization_bound_binds_when_friction_is_small():
     """``2 F_c / dx`` (Abbott and Okamura 2005): with 1 mN of friction on a 10 um encoder
     it is 200 N/m, below the 2000 N/m passivity bound of b = 1 N*s/m."""
-    q = quantization_max_stiffness(1e-3, 1e-5)
+    q = quantization_max_stiffness(1e-3, 1e-5).value
     assert q == pytest.approx(200.0)
-    assert min(q, passive_max_stiffness(1.0, 1.0, T)) == q
+    assert min(q, passive_max_stiffness(1.0, 1.0, T).value) == q
 
 
-def test_cli_json_and_errors(capsys):
+# -- the command -----------------------------------------------------------------------
+def test_cli_json_carries_relations_and_warnings(capsys):
     assert main(["stability", "--mass", "1", "--damping", "1", "--period", "0.001",
-                 "--coulomb", "0.05", "--resolution", "1e-5", "--json"]) == 0
+                 "--coulomb", "0.05", "--resolution", "1e-5", "--virtual-damping", "0.5",
+                 "--delay", "1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    for key in ("passive_max_stiffness", "stable_max_stiffness", "simulated_max_stiffness",
+    for key in ("passive_max_stiffness", "passive_max_stiffness_linearized",
+                "stable_max_stiffness", "simulated_max_stiffness",
                 "quantization_max_stiffness"):
-        assert np.isfinite(out[key])
-    assert out["quantization_max_stiffness"] == pytest.approx(1e4)
-    for bad, needle in ((["--mass", "-1"], "mass = -1.0"), (["--period", "0"], "period = 0.0")):
+        assert out[key]["relation"] == "=" and np.isfinite(out[key]["value"])
+        assert out[key]["unit"] == "N/m"
+    assert out["passive_max_stiffness"]["value"] == pytest.approx(
+        _one_delay_closed_form(1.0, 0.5, T), rel=1e-7)
+    assert out["quantization_max_stiffness"]["value"] == pytest.approx(1e4)
+    assert isinstance(out["warnings"], list)
+
+
+def test_cli_accepts_negative_virtual_damping_and_names_flags(capsys):
+    assert main(["stability", "--mass", "1", "--damping", "1", "--period", "0.001",
+                 "--virtual-damping", "-0.5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["passive_max_stiffness"]["value"] == pytest.approx(2 * 0.5 / T, rel=1e-9)
+    for bad, needle in ((["--mass", "-1"], "--mass = -1.0"),
+                        (["--period", "0"], "--period = 0.0"),
+                        (["--damping", "-2"], "--damping = -2.0")):
         args = {"--mass": "1", "--damping": "1", "--period": "0.001"}
         args[bad[0]] = bad[1]
         assert main(["stability", *[x for kv in args.items() for x in kv]]) == 2

@@ -24,6 +24,9 @@ The force pushes the TCP out of the wall. Damping acts only while inside and
 is cut so that the wall never pulls the TCP in (a wall pushes, it does not
 stick), the usual unilateral form of the spring-damper wall (Colgate and
 Brown, "Factors affecting the Z-width of a haptic display", ICRA 1994).
+The damping may be negative: Colgate and Schenkel's passivity condition
+takes ``|b|``, and a negative virtual damping is how a controller cancels
+part of the device's own damping.
 """
 
 from __future__ import annotations
@@ -48,7 +51,8 @@ class Wall(Validated):
     side: float = param("1", "+1: blocks +x (upper wall), -1: blocks -x (lower wall)",
                         default=1.0)
     stiffness: float = param("N/m", "wall stiffness k", ge=0.0, default=1.0e6)
-    damping: float = param("N*s/m", "wall damping b", ge=0.0, default=0.0)
+    damping: float = param("N*s/m", "wall damping b; negative cancels some of the device's own "
+                           "damping (the wall still only pushes)", default=0.0)
 
     kind = "wall"
 

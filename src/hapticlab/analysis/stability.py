@@ -1,19 +1,42 @@
 """How stiff a sampled virtual wall can be: four answers that check each other.
 
 The device is reduced to a mass ``m`` (kg) with physical damping ``b``
-(N*s/m); the wall is a spring ``K`` (N/m) with virtual damping ``B`` (N*s/m)
+(N*s/m); the wall is a spring ``K`` (N/m) with virtual damping ``B`` (N*s/m,
+either sign: a negative ``B`` cancels some of the device's own damping)
 acting on the backward-difference velocity, sampled every ``T`` seconds,
 held by a zero-order hold, with ``n`` samples of computation delay:
 
-.. math:: F_k = -K x_{k-n} - B \\frac{x_{k-n} - x_{k-n-1}}{T}
+.. math:: F_k = -K x_{k-n} - B \\frac{x_{k-n} - x_{k-n-1}}{T},
+          \\qquad H(z) = \\Big(K + B \\frac{1 - z^{-1}}{T}\\Big) z^{-n}
 
-1. :func:`passive_max_stiffness`: the passivity bound of Colgate and Schenkel
-   ("Passivity of a class of sampled-data systems: application to haptic
-   interfaces", J. Robotic Systems 14(1), 1997), ``b > K T/2 + |B|``, extended
-   to ``n`` samples of delay as ``b > K T (n + 1/2) + |B|`` (the delay adds
-   ``K t_d`` to the energy leak; Hulin, Albu-Schaeffer and Hirzinger,
-   "Passivity and stability boundaries for haptic systems with time delay",
-   IEEE TCST 22(4), 2014, whose exact boundary this linearizes).
+1. :func:`passive_max_stiffness`: the passivity condition of Colgate and
+   Schenkel ("Passivity of a class of sampled-data systems: application to
+   haptic interfaces", J. Robotic Systems 14(1), 1997, eq. 20) itself,
+
+   .. math:: b > \\frac{T}{2 (1 - \\cos \\omega T)}
+             \\,\\mathrm{Re}\\{(1 - e^{-j \\omega T}) H(e^{j \\omega T})\\}
+             \\quad \\text{for } 0 \\le \\omega \\le \\pi / T,
+
+   evaluated for any delay and either sign of ``B``. With ``theta = w T`` and
+   ``1 - e^{-j theta} = 2 j sin(theta/2) e^{-j theta/2}`` the right side is
+   exactly (our derivation; the identities are checked in the tests against
+   the complex form evaluated directly)
+
+   .. math:: \\frac{K T}{2} D_n(\\theta) - B \\cos((n + 1) \\theta),
+             \\qquad D_n(\\theta) = \\frac{\\sin((n + \\tfrac12)\\theta)}
+             {\\sin(\\theta / 2)} = 1 + 2 \\sum_{k=1}^{n} \\cos k\\theta,
+
+   linear in ``K`` at each ``theta``, so the passive stiffnesses are an
+   interval and its top is a one-dimensional minimization (a dense grid in
+   ``theta``, refined by a bounded scalar search). At ``theta -> 0``
+   ``D_n -> 2 n + 1``, which gives the linearized bound
+   ``b > K T (n + 1/2) + |B|`` that hapticlab used to report
+   (:func:`linearized_passive_max_stiffness`, Hulin, Albu-Schaeffer and
+   Hirzinger, "Passivity and stability boundaries for haptic systems with time
+   delay", IEEE TCST 22(4), 2014); with ``n = 0`` the two agree
+   (``b > K T / 2 + |B|``), with delay and ``B > 0`` the linearized one is
+   conservative (for ``m = 1, b = 1, B = 0.5, T = 1 ms, n = 1``: 333 against
+   732 N/m).
 2. :func:`stable_max_stiffness`: the exact stability boundary of the sampled
    linear loop: the plant ``1/(m s^2 + b s)`` discretized exactly with its ZOH
    (python-control), the loop closed in the z-domain, the largest ``K`` with
@@ -28,24 +51,41 @@ held by a zero-order hold, with ``n`` samples of computation delay:
    (:func:`reduced_device`), plus Coulomb friction and encoder quantization
    when given. A run starts at rest half again as deep as its equilibrium
    under a constant push (large enough to overcome friction tenfold and to
-   sit a hundred counts deep), so the wall's spring is never released while
-   the motion decays, and is judged unstable when the peak deviation from
-   equilibrium over its last quarter exceeds that over its first quarter: the
-   oscillation grew. A bounded limit cycle of a few counts, which passivity
-   analysis counts as active, is not an instability by this test.
+   sit a hundred counts deep), so that a stable loop never leaves the wall
+   (a passive response never overshoots by more than its initial deviation),
+   and is judged unstable when the TCP leaves the wall (the unilateral wall
+   turns growth into bouncing, which a growth test alone cannot see) or the
+   peak deviation from equilibrium over its last quarter exceeds that over
+   its first quarter. A run lasts at least 400 samples, 60 periods of the
+   wall's oscillation ``sqrt(K/m)`` and five mechanical time constants
+   ``m/b``, capped at :data:`MAX_RUN_TICKS` (a warning says when the cap
+   binds). A bounded limit cycle of a few counts, which passivity analysis
+   counts as active, is not an instability by this test.
+
+Every bound is an :class:`~hapticlab.analysis.estimate.Estimate`: a search
+that ends at the top of its range says "at least", one whose lowest try is
+already unstable says "below". :func:`wall_bounds` gathers them with the
+``warnings`` of ``hapticlab stability``.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import control as ct
 import numpy as np
 
 from ..errors import ParameterError
 from ..params import check_number
+from .estimate import Estimate
 
 _POS = {"gt": 0.0}
+#: N/m: the exact bound's search stops here ("at least")
+STIFFNESS_CEILING = 1e15
+#: ticks: the longest run of the simulated bound
+MAX_RUN_TICKS = 200_000
+UNIT = "N/m"
 
 
 def _check(mass, damping, period, virtual_damping, delay):
@@ -54,26 +94,88 @@ def _check(mass, damping, period, virtual_damping, delay):
     check_number("period", period, {**_POS, "unit": "s"})
     check_number("virtual_damping", virtual_damping, {"unit": "N*s/m"})
     if isinstance(delay, bool) or not isinstance(delay, int | float) or delay != int(delay) \
-            or delay < 0:
-        raise ParameterError(f"delay = {delay!r} is not allowed: must be a whole number >= 0 "
-                             "(samples)")
+            or not 0 <= delay <= 10_000:
+        raise ParameterError(f"delay = {delay!r} is not allowed: must be a whole number from 0 "
+                             "to 10000 (samples)")
     return int(delay)
 
 
+# -- 1. passivity ----------------------------------------------------------------
+def _dirichlet(theta: np.ndarray, n: int) -> np.ndarray:
+    """``D_n(theta) = sin((n + 1/2) theta) / sin(theta / 2)``, ``2 n + 1`` at 0."""
+    theta = np.asarray(theta, dtype=float)
+    half = np.sin(0.5 * theta)
+    safe = np.where(np.abs(half) < 1e-12, 1.0, half)
+    return np.where(np.abs(half) < 1e-12, 2.0 * n + 1.0, np.sin((n + 0.5) * theta) / safe)
+
+
+def _stiffness_limits(theta, damping, period, virtual_damping, n):
+    """At each ``theta``: the condition ``(K T / 2) D - B cos((n+1) theta) < b`` as
+    ``K < hi`` (where ``D > 0``) or ``K > lo`` (where ``D < 0``)."""
+    d = _dirichlet(theta, n)
+    room = damping + virtual_damping * np.cos((n + 1) * theta)  # b + B cos((n+1) theta)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = 2.0 * room / (period * d)
+    return d, room, k
+
+
 def passive_max_stiffness(mass: float, damping: float, period: float,
-                          virtual_damping: float = 0.0, delay: int = 0) -> float:
-    """``K_max = (b - |B|) / (T (n + 1/2))`` (N/m); 0 when ``|B| >= b``."""
+                          virtual_damping: float = 0.0, delay: int = 0) -> Estimate:
+    """The largest ``K`` (N/m) satisfying the Colgate-Schenkel condition (module
+    docstring, item 1), to a relative 1e-9. ``mass`` does not enter the condition; it is
+    checked for symmetry with the other bounds. The value is 0 (exact, with a note)
+    when no stiffness is passive."""
     n = _check(mass, damping, period, virtual_damping, delay)
-    return max(0.0, (damping - abs(virtual_damping)) / (period * (n + 0.5)))
+    from scipy.optimize import minimize_scalar
+
+    count = max(20_001, 400 * (n + 1) + 1)
+    theta = np.linspace(0.0, math.pi, count)
+    d, room, k = _stiffness_limits(theta, damping, period, virtual_damping, n)
+    tiny = 1e-12 * (2 * n + 1)
+    if np.any((np.abs(d) <= tiny) & (room <= 0.0)):
+        return Estimate(0.0, UNIT, "=", "no stiffness is passive: the virtual damping B gives "
+                        "out energy where the spring's term vanishes (|B| >= b)")
+    upper = np.where(d > tiny, k, np.inf)
+    lower = np.where(d < -tiny, k, -np.inf)
+    i = int(np.argmin(upper))
+    k_hi = float(upper[i])
+    # refine the grid's minimum by a bounded scalar search between its neighbours
+
+    def f(t):
+        dd, _, kk = _stiffness_limits(np.array([t]), damping, period, virtual_damping, n)
+        return float(kk[0]) if dd[0] > tiny else math.inf
+
+    best = minimize_scalar(f, bounds=(theta[max(i - 1, 0)], theta[min(i + 1, count - 1)]),
+                           method="bounded", options={"xatol": 1e-14 * math.pi})
+    k_hi = min(k_hi, float(best.fun))
+    k_lo = max(0.0, float(np.max(lower)))
+    if k_hi <= 0.0 or k_hi < k_lo:
+        return Estimate(0.0, UNIT, "=", "no stiffness is passive: |B| >= b, or the delay "
+                        "leaves no passive interval")
+    note = "" if k_lo == 0.0 else (f"passive only for K between {k_lo:.6g} and {k_hi:.6g} N/m")
+    return Estimate(k_hi, UNIT, "=", note)
 
 
-def quantization_max_stiffness(coulomb: float, resolution: float) -> float:
+def linearized_passive_max_stiffness(mass: float, damping: float, period: float,
+                                     virtual_damping: float = 0.0, delay: int = 0) -> Estimate:
+    """``(b - |B|) / (T (n + 1/2))`` (N/m), the ``theta -> 0`` limit of the condition
+    (module docstring): exact for ``n = 0``, conservative with delay."""
+    n = _check(mass, damping, period, virtual_damping, delay)
+    value = max(0.0, (damping - abs(virtual_damping)) / (period * (n + 0.5)))
+    return Estimate(value, UNIT, "=", "" if n == 0 else
+                    "the low-frequency limit of the Colgate-Schenkel condition: conservative "
+                    "with delay; passive_max_stiffness is the condition itself")
+
+
+# -- 3. quantization -------------------------------------------------------------
+def quantization_max_stiffness(coulomb: float, resolution: float) -> Estimate:
     """``2 F_c / dx`` (N/m), Abbott and Okamura 2005."""
     check_number("coulomb", coulomb, {"ge": 0.0, "unit": "N"})
     check_number("resolution", resolution, {"gt": 0.0, "unit": "m"})
-    return 2.0 * coulomb / resolution
+    return Estimate(2.0 * coulomb / resolution, UNIT)
 
 
+# -- 2. the exact sampled loop ---------------------------------------------------
 def wall_loop(mass: float, damping: float, period: float, stiffness: float,
               virtual_damping: float = 0.0, delay: int = 0) -> ct.TransferFunction:
     """The closed sampled loop (python-control, ``dt = T``) of the module docstring."""
@@ -85,37 +187,59 @@ def wall_loop(mass: float, damping: float, period: float, stiffness: float,
     return ct.feedback(plant, wall * late)
 
 
+def loop_poles(mass, damping, period, stiffness, virtual_damping=0.0, delay=0) -> np.ndarray:
+    """The closed loop's poles (z-plane)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        # scipy's "badly conditioned coefficients" for extreme stiffness ratios: the poles
+        # are still what decides, and the bisection's bracket does not depend on them
+        warnings.simplefilter("ignore")
+        loop = wall_loop(mass, damping, period, stiffness, virtual_damping, delay)
+        return np.asarray(ct.poles(loop), dtype=complex)
+
+
 def is_loop_stable(mass, damping, period, stiffness, virtual_damping=0.0, delay=0) -> bool:
-    poles = np.asarray(ct.poles(wall_loop(mass, damping, period, stiffness, virtual_damping,
-                                          delay)), dtype=complex)
-    return bool(np.all(np.abs(poles) < 1.0))
+    return bool(np.all(np.abs(loop_poles(mass, damping, period, stiffness, virtual_damping,
+                                         delay)) < 1.0))
 
 
 def stable_max_stiffness(mass: float, damping: float, period: float,
                          virtual_damping: float = 0.0, delay: int = 0,
-                         rtol: float = 1e-6) -> float:
-    """Largest ``K`` (N/m) with every closed-loop pole inside the unit circle."""
+                         rtol: float = 1e-6) -> Estimate:
+    """Largest ``K`` (N/m) with every closed-loop pole inside the unit circle, to ``rtol``.
+
+    "Below" when the loop is already unstable at a stiffness small against the
+    boundary's scale (a net damping ``b + B`` below zero, or a large virtual damping
+    with delay, which can leave a stable band above it: not searched); "at least"
+    when it is stable up to :data:`STIFFNESS_CEILING`.
+    """
     _check(mass, damping, period, virtual_damping, delay)
     # a stiffness small against the boundary's scale, yet not so small that the pole it
     # moves off z = 1 drowns in round-off
     scale = (damping + abs(virtual_damping)) / period if damping + abs(virtual_damping) > 0 \
         else mass / period**2
-    if not is_loop_stable(mass, damping, period, 1e-4 * scale, virtual_damping, delay):
-        return 0.0
+    small = 1e-4 * scale
+    if not is_loop_stable(mass, damping, period, small, virtual_damping, delay):
+        return Estimate(small, UNIT, "<", "the sampled loop is unstable already at this "
+                        "small stiffness (net damping b + B below zero, or a virtual damping "
+                        "too large for the delay)")
     hi = max(1.0, 4.0 * (damping + abs(virtual_damping)) / period)
     while is_loop_stable(mass, damping, period, hi, virtual_damping, delay):
         hi *= 2.0
-        if hi > 1e15:
-            raise ParameterError("stable_max_stiffness: the loop is stable for every K "
-                                 "tried up to 1e15 N/m")
+        if hi > STIFFNESS_CEILING:
+            return Estimate(STIFFNESS_CEILING, UNIT, ">=",
+                            f"the loop is stable at every stiffness tried up to "
+                            f"{STIFFNESS_CEILING:g} N/m")
     lo = 0.0
     while hi - lo > rtol * hi:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if is_loop_stable(mass, damping, period, mid, virtual_damping,
                                              delay) else (lo, mid)
-    return lo
+    return Estimate(lo, UNIT)
 
 
+# -- 4. simulated ----------------------------------------------------------------
 def reduced_device(mass: float, damping: float, period: float, coulomb: float = 0.0,
                    resolution: float = 0.0):
     """A device that is only a mass and a damper driven by an ideal force: a 1 m/rad
@@ -150,7 +274,15 @@ def reduced_device(mass: float, damping: float, period: float, coulomb: float = 
     )
 
 
-def _grows(device, stiffness, virtual_damping, delay, period, cycles=60.0) -> bool:
+def run_ticks(mass: float, damping: float, period: float, stiffness: float) -> int:
+    """Length of one run of the simulated bound (module docstring, item 4), uncapped."""
+    wall_cycle = 2.0 * math.pi * math.sqrt(mass / stiffness)  # s
+    settle = 5.0 * mass / damping if damping > 0 else 0.0  # s
+    return int(math.ceil(max(400.0, 60.0 * wall_cycle / period, settle / period)))
+
+
+def _grows(device, stiffness, virtual_damping, delay, period) -> tuple[bool, bool]:
+    """(unstable, capped): one run of the simulated bound's test."""
     from ..controllers import OpenLoopImpedance, OpenLoopImpedanceParams
     from ..engine import Simulation, simulate
     from ..environment import Environment, Wall
@@ -160,45 +292,117 @@ def _grows(device, stiffness, virtual_damping, delay, period, cycles=60.0) -> bo
     push = max(1.0, 10.0 * device.friction.coulomb_friction,
                100.0 * stiffness * device.position_quantum)
     depth = push / stiffness
-    w = math.sqrt(stiffness / device.mass)
-    duration = max(200, int(round(cycles * 2 * math.pi / w / period))) * period
+    wanted = run_ticks(device.mass, device.damping, period, stiffness)
+    ticks = min(wanted, MAX_RUN_TICKS)
     env = Environment((Wall(position=0.0, side=1.0, stiffness=stiffness,
                             damping=virtual_damping),))
-    ctrl = OpenLoopImpedance(OpenLoopImpedanceParams(), device, env, period)
+    ctrl = OpenLoopImpedance(OpenLoopImpedanceParams(), device, env, period, delay=delay)
     res = simulate(device, ctrl, ForceOperator(Hold(push)),
-                   Simulation(duration=duration, delay=delay, substeps=4,
+                   Simulation(duration=ticks * period, delay=delay, substeps=4,
                               initial_position=1.5 * depth))
-    dev = np.abs(res["position_m"] - depth)
-    if not np.all(np.isfinite(dev)):
-        return True
+    x = res["position_m"]
+    if not np.all(np.isfinite(x)) or np.any(x <= 0.0):
+        return True, wanted > ticks
+    dev = np.abs(x - depth)
     q = dev.size // 4
-    return bool(np.max(dev[-q:]) > np.max(dev[:q]))
+    return bool(np.max(dev[-q:]) > np.max(dev[:q])), wanted > ticks
 
 
 def simulated_max_stiffness(mass: float, damping: float, period: float,
                             virtual_damping: float = 0.0, delay: int = 0,
                             coulomb: float = 0.0, resolution: float = 0.0,
-                            rtol: float = 2e-3) -> float:
-    """Bisection on ``K`` (N/m) with the engine; see the module docstring."""
+                            rtol: float = 2e-3) -> tuple[Estimate, list[str]]:
+    """Bisection on ``K`` (N/m) with the engine; see the module docstring.
+
+    Returns the estimate and the warnings of its runs (a run capped at
+    :data:`MAX_RUN_TICKS`).
+    """
     n = _check(mass, damping, period, virtual_damping, delay)
-    if virtual_damping < 0.0:
-        raise ParameterError(
-            f"virtual_damping = {virtual_damping!r} is not allowed for the simulated bound: "
-            "must be >= 0 (a wall's damping only pushes)")
     device = reduced_device(mass, damping, period, coulomb, resolution)
-    guess = stable_max_stiffness(mass, damping, period, virtual_damping, n, rtol=1e-3)
-    if guess <= 0.0:
-        guess = max(2.0 * (damping + abs(virtual_damping)) / period, 1.0)
+    capped = False
+
+    def grows(k):
+        nonlocal capped
+        unstable, cut = _grows(device, k, virtual_damping, n, period)
+        capped = capped or cut
+        return unstable
+
+    exact = stable_max_stiffness(mass, damping, period, virtual_damping, n, rtol=1e-3)
+    guess = exact.value if exact.exact and exact.value > 0 else \
+        max(2.0 * (damping + abs(virtual_damping)) / period, 1.0)
     lo, hi = 0.25 * guess, 4.0 * guess
-    while _grows(device, lo, virtual_damping, n, period):
+    floor, ceiling = 1e-6 * guess, STIFFNESS_CEILING
+    estimate = None
+    while grows(lo):
         lo *= 0.25
-        if lo < 1e-9:
-            return 0.0
-    while not _grows(device, hi, virtual_damping, n, period):
-        hi *= 4.0
-        if hi > 1e15:
-            return hi
-    while hi - lo > rtol * hi:
-        mid = math.sqrt(lo * hi)
-        lo, hi = (mid, hi) if not _grows(device, mid, virtual_damping, n, period) else (lo, mid)
-    return lo
+        if lo < floor:
+            estimate = Estimate(floor, UNIT, "<", f"every run down to {floor:.3g} N/m grew "
+                                "or left the wall")
+            break
+    if estimate is None:
+        while not grows(hi):
+            hi *= 4.0
+            if hi > ceiling:
+                estimate = Estimate(ceiling, UNIT, ">=", "every run up to "
+                                    f"{ceiling:g} N/m decayed")
+                break
+    if estimate is None:
+        while hi - lo > rtol * hi:
+            mid = math.sqrt(lo * hi)
+            lo, hi = (mid, hi) if not grows(mid) else (lo, mid)
+        estimate = Estimate(lo, UNIT)
+    warnings = []
+    if capped:
+        warnings.append(f"some runs of the simulated bound were cut at {MAX_RUN_TICKS} "
+                        "samples, shorter than 60 wall oscillations or five time constants "
+                        "m/b: the simulated figure may be off; trust the exact one")
+    return estimate, warnings
+
+
+# -- all of them -----------------------------------------------------------------
+def wall_bounds(mass: float, damping: float, period: float, virtual_damping: float = 0.0,
+                delay: int = 0, coulomb: float | None = None, resolution: float | None = None,
+                simulated: bool = True) -> dict[str, Any]:
+    """Every bound of the module docstring, with the ``warnings`` that qualify them.
+
+    ``coulomb`` and ``resolution`` (both or neither) add the quantization bound and
+    put friction and quantization into the simulated one.
+    """
+    n = _check(mass, damping, period, virtual_damping, delay)
+    if (coulomb is None) != (resolution is None):
+        raise ParameterError("coulomb and resolution go together: give both or neither")
+    out: dict[str, Any] = {
+        "mass_kg": mass, "damping_Ns_per_m": damping, "period_s": period,
+        "virtual_damping_Ns_per_m": virtual_damping, "delay_samples": n,
+        "passive_max_stiffness": passive_max_stiffness(mass, damping, period,
+                                                       virtual_damping, n),
+        "passive_max_stiffness_linearized": linearized_passive_max_stiffness(
+            mass, damping, period, virtual_damping, n),
+        "stable_max_stiffness": stable_max_stiffness(mass, damping, period, virtual_damping, n),
+    }
+    warnings: list[str] = []
+    if simulated:
+        sim, sim_warnings = simulated_max_stiffness(mass, damping, period, virtual_damping, n,
+                                                    coulomb or 0.0, resolution or 0.0)
+        out["simulated_max_stiffness"] = sim
+        warnings += sim_warnings
+    if coulomb is not None:
+        out["quantization_max_stiffness"] = quantization_max_stiffness(coulomb, resolution)
+    names = {"passive_max_stiffness": "the passivity bound",
+             "stable_max_stiffness": "the exact stability bound",
+             "simulated_max_stiffness": "the simulated bound"}
+    for key, what in names.items():
+        if key in out and (w := out[key].warning(what)) is not None:
+            warnings.append(w)
+    exact, sim = out["stable_max_stiffness"], out.get("simulated_max_stiffness")
+    if sim is not None and exact.exact and sim.exact and sim.value > 1.05 * exact.value:
+        warnings.append(
+            f"the simulated bound ({sim.value:.4g} N/m) lies {sim.value / exact.value - 1:.0%} "
+            f"above the exact linear bound ({exact.value:.4g} N/m): friction or quantization "
+            "holds what the linear loop would not, or the runs were too short to show growth; "
+            "design to the exact bound")
+    if damping == 0.0 and virtual_damping <= 0.0:
+        warnings.append("with no damping (b = 0, B <= 0) no stiffness is passive and the "
+                        "sampled wall is not stable at any stiffness")
+    out["warnings"] = warnings
+    return out

@@ -6,8 +6,9 @@ Z-width. Here it is mapped by simulation: a grid of walls ``(K, B)``, each
 run with the full device model and the chosen architecture through the batch
 engine (:mod:`hapticlab.engine.batch`), each judged as in
 :func:`hapticlab.analysis.stability.simulated_max_stiffness` (a constant push,
-a start half again as deep as equilibrium, unstable if the deviation's peak
-over the last quarter exceeds the first quarter's). The boundary is, for
+a start half again as deep as equilibrium, unstable if the TCP leaves the wall
+or the deviation's peak over the last quarter exceeds the first quarter's),
+every run as long as :func:`map_ticks` asks. The boundary is, for
 each ``B``, the largest stable ``K`` below the first unstable one; the area
 is the integral of that boundary over ``B`` (N/m * N*s/m), by the trapezoid
 rule. The analytic boundaries of the device reduced to its reflected mass and
@@ -20,25 +21,81 @@ from typing import Any
 
 import numpy as np
 
-from ..controllers import REGISTRY
+from ..controllers import FAMILIES, REGISTRY
 from ..engine import Simulation
 from ..engine.batch import simulate_batch
 from ..environment import Environment, Wall
+from ..errors import ParameterError
 from ..operator import ForceOperator
+from ..params import check_choice, check_number
 from ..signals import Hold
+from ..timing import PERIOD_BOUNDS
 from . import stability
+from .estimate import Estimate
+
+UNIT = "N/m"
+
+
+#: ticks: the longest run of a Z-width map (memory: runs x ticks positions are kept)
+MAX_MAP_TICKS = 50_000
+
+
+def map_ticks(device, period: float, lowest_stiffness: float) -> int:
+    """Length of every run of a map, uncapped: at least 400 samples, 20 periods of the
+    slowest wall oscillation ``sqrt(K_min/m)`` of the grid and five mechanical time
+    constants ``m/b`` (the transient of the start must be gone before the growth test
+    reads the last quarter)."""
+    m, b = device.mass, device.damping
+    cycle = 2.0 * np.pi * np.sqrt(m / lowest_stiffness)
+    settle = 5.0 * m / b if b > 0 else 0.0
+    return int(np.ceil(max(400.0, 20.0 * cycle / period, settle / period)))
 
 
 def zwidth(device, architecture: str = "open-loop-impedance", period: float | None = None,
-           n_stiffness: int = 40, n_damping: int = 12, duration: float = 2.0,
-           push_share: float = 0.05) -> dict[str, Any]:
-    """Map the stable ``(K, B)`` region; see the module docstring."""
+           n_stiffness: int = 40, n_damping: int = 12, duration: float | None = None,
+           push_share: float = 0.05, damping_range: tuple[float, float] | None = None
+           ) -> dict[str, Any]:
+    """Map the stable ``(K, B)`` region; see the module docstring.
+
+    ``damping_range`` (N*s/m, either sign; default ``0`` to ``max(4 b, 0.05 m / T)``)
+    is the span of virtual damping mapped; ``duration`` (s) defaults to
+    :func:`map_ticks`. Each boundary point's largest stable stiffness is an
+    :class:`~hapticlab.analysis.estimate.Estimate`: "below" the grid when its first
+    stiffness is already unstable, "at least" its last when every one is stable.
+    """
     period = device.clock.sample_period if period is None else period
-    cls = REGISTRY[architecture]
+    period = check_number("period", period, PERIOD_BOUNDS)
+    cls = REGISTRY[check_choice("architecture", architecture, REGISTRY)]
+    if cls.family not in FAMILIES:
+        raise ParameterError(
+            f"architecture = {architecture!r} is not allowed: it is an {cls.family} "
+            "controller and renders no wall; zwidth maps the haptic architectures "
+            "(hapticlab architectures)")
+    if cls.needs_force_sensor and device.force_sensor is None:
+        raise ParameterError(f"architecture = {architecture!r} needs a force sensor; device "
+                             f"{device.name!r} has none")
     m, b = device.mass, device.damping
-    k_star = max(stability.stable_max_stiffness(m, b, period), 1.0)
+    lo_b, hi_b = (0.0, max(4.0 * b, 0.05 * m / period)) if damping_range is None \
+        else damping_range
+    for name, v in (("damping_range low", lo_b), ("damping_range high", hi_b)):
+        check_number(name, v, {"unit": "N*s/m"})
+    if not hi_b > lo_b:
+        raise ParameterError(f"damping_range = ({lo_b:g}, {hi_b:g}) is not allowed: the high "
+                             "end must be above the low end (N*s/m)")
+    exact_b0 = stability.stable_max_stiffness(m, b, period)
+    k_star = max(exact_b0.value, 1.0)
     stiffness = np.logspace(np.log10(0.05 * k_star), np.log10(50.0 * k_star), n_stiffness)
-    damping = np.linspace(0.0, max(4.0 * b, 0.05 * m / period), n_damping)
+    damping = np.linspace(lo_b, hi_b, n_damping)
+    warnings: list[str] = []
+    if duration is None:
+        wanted = map_ticks(device, period, float(stiffness[0]))
+        ticks = min(wanted, MAX_MAP_TICKS)
+        if wanted > ticks:
+            warnings.append(
+                f"runs were cut at {MAX_MAP_TICKS} samples, shorter than 20 oscillations of "
+                "the softest wall or five time constants m/b: the map may call slowly "
+                "growing walls stable")
+        duration = ticks * period
     push = push_share * device.stall_force
     controllers, depths = [], []
     for B in damping:
@@ -50,53 +107,96 @@ def zwidth(device, architecture: str = "open-loop-impedance", period: float | No
     depths = np.asarray(depths)
     res = simulate_batch(controllers, ForceOperator(Hold(push)), Simulation(duration=duration),
                          initial_positions=1.5 * depths)
-    dev = np.abs(res.position_m - depths[:, None])
+    x = res.position_m
+    dev = np.abs(x - depths[:, None])
     q = dev.shape[1] // 4
-    stable = np.all(np.isfinite(dev), axis=1) & (dev[:, -q:].max(axis=1)
-                                                 <= dev[:, :q].max(axis=1))
+    # a stable loop started 1.5 times as deep as its equilibrium never leaves the wall
+    stays = np.all(np.isfinite(x), axis=1) & np.all(x > 0.0, axis=1)
+    stable = stays & (dev[:, -q:].max(axis=1) <= dev[:, :q].max(axis=1))
     stable = stable.reshape(n_damping, n_stiffness)
     boundary = []
     for i, B in enumerate(damping):
         row = stable[i]
         first_bad = int(np.argmin(row)) if not row.all() else row.size
-        k_max = float(stiffness[first_bad - 1]) if first_bad > 0 else 0.0
+        if first_bad == 0:
+            k_max = Estimate(float(stiffness[0]), UNIT, "<", "unstable already at the "
+                             "softest wall of the grid")
+        elif first_bad == row.size:
+            k_max = Estimate(float(stiffness[-1]), UNIT, ">=", "stable at every stiffness "
+                             "of the grid")
+        else:
+            k_max = Estimate(float(stiffness[first_bad - 1]), UNIT, "=",
+                             f"to one grid step (x{stiffness[1] / stiffness[0]:.3g})")
         boundary.append({
-            "virtual_damping_Ns_per_m": float(B), "max_stiffness_N_per_m": k_max,
-            "stable_max_stiffness_N_per_m": stability.stable_max_stiffness(m, b, period, B),
-            "passive_max_stiffness_N_per_m": stability.passive_max_stiffness(m, b, period, B),
+            "virtual_damping_Ns_per_m": float(B), "max_stiffness": k_max,
+            "stable_max_stiffness": stability.stable_max_stiffness(m, b, period, float(B)),
+            "passive_max_stiffness": stability.passive_max_stiffness(m, b, period, float(B)),
         })
-    ks = np.array([p["max_stiffness_N_per_m"] for p in boundary])
-    area = float(np.sum(0.5 * (ks[1:] + ks[:-1]) * np.diff(damping)))
+    censored = [p for p in boundary if not p["max_stiffness"].exact]
+    if censored:
+        warnings.append(
+            f"{len(censored)} of {len(boundary)} boundary points lie outside the stiffness "
+            f"grid ({stiffness[0]:.3g} to {stiffness[-1]:.3g} N/m) and are bounds, not "
+            "values; the area counts them at the grid's edge (below: 0) and is a lower bound")
+    ks = np.array([0.0 if p["max_stiffness"].relation == "<" else p["max_stiffness"].value
+                   for p in boundary])
+    area_value = float(np.sum(0.5 * (ks[1:] + ks[:-1]) * np.diff(damping)))
+    area = Estimate(area_value, "(N/m)*(N*s/m)", ">=" if censored else "=",
+                    "boundary points outside the grid count at its edge" if censored else
+                    "trapezoid rule over the boundary points")
     return {"device": device.name, "architecture": architecture, "period_s": period,
-            "boundary": boundary, "area": area, "stiffness_grid": stiffness.tolist(),
-            "damping_grid": damping.tolist(), "stable": stable.tolist()}
+            "duration_s": duration, "boundary": boundary, "area": area,
+            "stiffness_grid": stiffness.tolist(), "damping_grid": damping.tolist(),
+            "stable": stable.tolist(), "warnings": warnings}
 
 
 def plot_zwidth(maps: list[dict[str, Any]], path) -> None:
-    """The simulated boundaries of one or more maps over the analytic ones."""
-    import matplotlib
+    """The simulated boundaries of one or more maps over the analytic ones.
 
-    matplotlib.use("Agg")
+    A boundary point that is a bound, not a value, is drawn as a triangle at the
+    bound (pointing up: at least; down: below); a passivity bound of zero (no
+    passive stiffness) as a cross on the bottom edge, labelled, instead of
+    vanishing from the log axis.
+    """
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 5))
-    def positive(values):  # zero (nothing stable) has no place on a log axis
-        return [v if v > 0 else np.nan for v in values]
+    shown = [p["max_stiffness"].value for z in maps for p in z["boundary"]] + [
+        e.value for p in maps[0]["boundary"]
+        for e in (p["stable_max_stiffness"], p["passive_max_stiffness"])]
+    bottom = 0.3 * min(v for v in shown if v > 0) if any(v > 0 for v in shown) else 1.0
+
+    def exact_values(points, key):
+        return [p[key].value if p[key].exact and p[key].value > 0 else np.nan for p in points]
 
     for zmap in maps:
-        B = [p["virtual_damping_Ns_per_m"] for p in zmap["boundary"]]
-        ax.plot(B, positive([p["max_stiffness_N_per_m"] for p in zmap["boundary"]]), "o-",
-                label=f"simulated: {zmap['architecture']}")
-    ref = maps[0]
-    B = [p["virtual_damping_Ns_per_m"] for p in ref["boundary"]]
-    ax.plot(B, positive([p["stable_max_stiffness_N_per_m"] for p in ref["boundary"]]), "k--",
+        pts = zmap["boundary"]
+        B = [p["virtual_damping_Ns_per_m"] for p in pts]
+        line, = ax.plot(B, exact_values(pts, "max_stiffness"), "o-",
+                        label=f"simulated: {zmap['architecture']}")
+        for relation, marker, text in ((">=", "^", "at least (stable over the whole grid)"),
+                                       ("<", "v", "below the grid")):
+            sel = [p for p in pts if p["max_stiffness"].relation == relation]
+            if sel:
+                ax.plot([p["virtual_damping_Ns_per_m"] for p in sel],
+                        [p["max_stiffness"].value for p in sel], marker, ls="none",
+                        color=line.get_color(), ms=9,
+                        label=f"{zmap['architecture']}: {text}")
+    ref = maps[0]["boundary"]
+    B = [p["virtual_damping_Ns_per_m"] for p in ref]
+    ax.plot(B, exact_values(ref, "stable_max_stiffness"), "k--",
             label="exact linear, device reduced to (m, b)")
-    ax.plot(B, positive([p["passive_max_stiffness_N_per_m"] for p in ref["boundary"]]), "k:",
-            label="passivity, b > K T/2 + |B|")
+    ax.plot(B, exact_values(ref, "passive_max_stiffness"), "k:",
+            label="passivity (Colgate and Schenkel)")
+    none = [p["virtual_damping_Ns_per_m"] for p in ref if p["passive_max_stiffness"].value == 0]
+    if none:
+        ax.plot(none, [bottom] * len(none), "kx", ls="none",
+                label="passivity: no stiffness is passive")
     ax.set_yscale("log")
+    ax.set_ylim(bottom=0.5 * bottom)
     ax.set_xlabel("virtual damping B (N*s/m)")
     ax.set_ylabel("largest stable stiffness K (N/m)")
-    ax.set_title(f"Z-width on {ref['device']} at T = {ref['period_s'] * 1e3:g} ms")
+    ax.set_title(f"Z-width on {maps[0]['device']} at T = {maps[0]['period_s'] * 1e3:g} ms")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
