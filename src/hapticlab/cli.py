@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -18,10 +19,16 @@ from .errors import HapticlabError
 
 
 def _print_json(obj: Any) -> None:
-    print(json.dumps(obj, indent=2, allow_nan=False, default=_jsonable))
+    from .analysis.estimate import jsonable
+
+    print(json.dumps(jsonable(obj), indent=2, allow_nan=False, default=_jsonable))
 
 
 def _jsonable(value: Any) -> Any:
+    from .analysis.estimate import Estimate
+
+    if isinstance(value, Estimate):
+        return value.to_json()
     if hasattr(value, "tolist"):
         return value.tolist()
     raise TypeError(f"not JSON serializable: {value!r}")
@@ -47,10 +54,88 @@ def _finite(text: str) -> float:
     return value
 
 
+# -- output paths, warnings, flag names ----------------------------------------------
+def _plot_formats() -> set[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")  # only the command line chooses a backend
+    from matplotlib.figure import Figure
+
+    return set(Figure().canvas.get_supported_filetypes())
+
+
+def _check_outputs(files: dict[str, tuple[Path | None, str]]) -> None:
+    """Refuse, before any run, an output that could not be written.
+
+    ``files`` maps a flag to ``(path, kind)``, kind ``"plot"`` (a picture whose
+    format is its suffix), ``"file"`` or ``"dir"`` (a report folder, made if missing).
+    Two outputs on one path are refused too.
+    """
+    seen: dict[Path, str] = {}
+    for flag, (path, kind) in files.items():
+        if path is None:
+            continue
+        resolved = path.resolve()
+        if resolved in seen:
+            raise HapticlabError(f"{seen[resolved]} and {flag} name the same path "
+                                 f"{str(path)!r}: give each its own file")
+        seen[resolved] = flag
+        if kind == "dir":
+            if path.exists() and not path.is_dir():
+                raise HapticlabError(f"{flag} {str(path)!r}: is a file, not a folder "
+                                     "(give a folder for the report)")
+            parent = next((p for p in (path, *path.parents) if p.exists()), Path("."))
+            if not parent.is_dir() or not os.access(parent, os.W_OK):
+                raise HapticlabError(f"{flag} {str(path)!r}: cannot make a folder in "
+                                     f"{str(parent)!r}")
+            continue
+        if path.is_dir():
+            raise HapticlabError(f"{flag} {str(path)!r}: is a folder; give a file name")
+        parent = path.parent
+        if not parent.is_dir():
+            raise HapticlabError(f"{flag} {str(path)!r}: the folder {str(parent)!r} does not "
+                                 "exist")
+        if not os.access(parent, os.W_OK):
+            raise HapticlabError(f"{flag} {str(path)!r}: the folder {str(parent)!r} is not "
+                                 "writable")
+        if kind == "plot":
+            formats = _plot_formats()
+            suffix = path.suffix.lower().lstrip(".")
+            if suffix not in formats:
+                raise HapticlabError(f"{flag} {str(path)!r}: the file name must end in one of "
+                                     f"{', '.join('.' + f for f in sorted(formats))} (the "
+                                     "plot's format)")
+
+
+def _print_warnings(warnings: list[str]) -> None:
+    for w in warnings:
+        print(f"warning: {w}")
+
+
+def _flag_words(message: str, flags: dict[str, str]) -> str:
+    """``mass = -1.0 is not allowed`` as ``--mass = -1.0 is not allowed``: an error the
+    library raises in its field names, told in the command's flags."""
+    head, sep, rest = message.partition(" = ")
+    if sep and head in flags:
+        return f"{flags[head]} = {rest}"
+    for field, flag in flags.items():
+        message = message.replace(f"{field} = ", f"{flag} = ")
+    return message
+
+
+def _refuse_unused(pairs: list[tuple[bool, str]]) -> None:
+    """``(condition, reason)``: an option that would be ignored or do nothing."""
+    for ignored, reason in pairs:
+        if ignored:
+            raise HapticlabError(reason)
+
+
 # -- simulate ------------------------------------------------------------------
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
 
+    _check_outputs({"--csv": (args.csv, "file"), "--mat": (args.mat, "file"),
+                    "--plot": (args.plot, "plot")})
     scenario = load_scenario(args.scenario)
     result = scenario.run()
     summary = result.summary()
@@ -63,11 +148,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         written["plot"] = str(result.plot(args.plot))
     if args.json:
         _print_json({**summary, "files": written})
-    else:
-        for key, value in summary.items():
+        return 0
+    for key, value in summary.items():
+        if key != "warnings":
             print(f"{key:>20}: {value}")
-        for kind, path in written.items():
-            print(f"{'wrote ' + kind:>20}: {path}")
+    for kind, path in written.items():
+        print(f"{'wrote ' + kind:>20}: {path}")
+    _print_warnings(summary.get("warnings", []))
     return 0
 
 
@@ -77,10 +164,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from .device import DEFAULT_PRESET, get_preset
     from .params import check_number
 
+    _check_outputs({"--report": (args.report, "dir")})
     device = get_preset(args.device or DEFAULT_PRESET)
-    names = None
-    if args.architectures:
-        names = [n.strip() for n in args.architectures.split(",") if n.strip()]
+    names = None if args.architectures is None else _names("--architectures",
+                                                           args.architectures)
     stiffness = check_number("--wall-stiffness", args.wall_stiffness,
                              {"gt": 0.0, "unit": "N/m"})
     low = get_preset(args.low_inertia) if args.low_inertia else None
@@ -113,9 +200,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 # -- stability -------------------------------------------------------------------
+_STABILITY_FLAGS = {"mass": "--mass", "damping": "--damping", "period": "--period",
+                    "virtual_damping": "--virtual-damping", "delay": "--delay",
+                    "coulomb": "--coulomb", "resolution": "--resolution"}
+
+
 def cmd_stability(args: argparse.Namespace) -> int:
     from .analysis import stability as st
     from .device import get_preset
+    from .errors import ParameterError
 
     mass, damping, coulomb, resolution = args.mass, args.damping, args.coulomb, args.resolution
     if args.device:
@@ -130,82 +223,100 @@ def cmd_stability(args: argparse.Namespace) -> int:
     for name, value in (("--mass", mass), ("--damping", damping), ("--period", period)):
         if value is None:
             raise HapticlabError(f"{name} is missing (or give --device PRESET)")
-    if args.virtual_damping < 0:
-        raise HapticlabError(f"--virtual-damping = {args.virtual_damping!r} is not allowed: "
-                             "must be >= 0 (N*s/m)")
     if (coulomb is None) != (resolution is None):
         raise HapticlabError("give --coulomb and --resolution together")
     if resolution == 0.0:  # a preset with an ideal encoder: no quantization bound
         coulomb = resolution = None
-    delay = args.delay
-    out = {
-        "mass_kg": mass, "damping_Ns_per_m": damping, "period_s": period,
-        "virtual_damping_Ns_per_m": args.virtual_damping, "delay_samples": delay,
-        "passive_max_stiffness": st.passive_max_stiffness(mass, damping, period,
-                                                          args.virtual_damping, delay),
-        "stable_max_stiffness": st.stable_max_stiffness(mass, damping, period,
-                                                        args.virtual_damping, delay),
-        "simulated_max_stiffness": st.simulated_max_stiffness(
-            mass, damping, period, args.virtual_damping, delay,
-            coulomb or 0.0, resolution or 0.0),
-    }
-    if coulomb is not None and resolution is not None:
-        out["quantization_max_stiffness"] = st.quantization_max_stiffness(coulomb, resolution)
+    try:
+        out = st.wall_bounds(mass, damping, period, args.virtual_damping, args.delay,
+                             coulomb, resolution)
+    except ParameterError as err:
+        raise ParameterError(_flag_words(str(err), _STABILITY_FLAGS)) from None
     if args.json:
         _print_json(out)
         return 0
     for key, value in out.items():
-        print(f"{key:>28}: {value:.6g}" if isinstance(value, float) else f"{key:>28}: {value}")
+        if key == "warnings":
+            continue
+        if hasattr(value, "text"):
+            text = value.text(".6g") + (f"  ({value.note})" if value.note else "")
+        else:
+            text = f"{value:.6g}" if isinstance(value, float) else str(value)
+        print(f"{key:>32}: {text}")
+    _print_warnings(out["warnings"])
     return 0
 
 
 # -- zwidth ----------------------------------------------------------------------
+def _names(flag: str, text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise HapticlabError(f"{flag} = {text!r} is not allowed: give one or more names, "
+                             "comma-separated (hapticlab architectures lists them)")
+    return names
+
+
 def cmd_zwidth(args: argparse.Namespace) -> int:
     from .analysis.zwidth import plot_zwidth, zwidth
-    from .controllers import get_architecture
     from .device import DEFAULT_PRESET, get_preset
+    from .errors import ParameterError
     from .params import check_number
     from .timing import PERIOD_BOUNDS
 
+    _check_outputs({"--plot": (args.plot, "plot")})
     device = get_preset(args.device or DEFAULT_PRESET)
-    names = [n.strip() for n in (args.architecture or "open-loop-impedance").split(",")]
-    for name in names:
-        cls = get_architecture(name)
-        if cls.needs_force_sensor and device.force_sensor is None:
-            raise HapticlabError(f"--architecture {name!r} needs a force sensor; device "
-                                 f"{device.name!r} has none")
+    names = _names("--architecture", args.architecture or "open-loop-impedance")
     period = None if args.period is None else check_number("--period", args.period,
                                                            PERIOD_BOUNDS)
-    maps = [zwidth(device, name, period) for name in names]
+    span = None if args.virtual_damping_range is None else tuple(args.virtual_damping_range)
+    try:
+        maps = [zwidth(device, name, period, damping_range=span) for name in names]
+    except ParameterError as err:
+        raise ParameterError(_flag_words(str(err), {
+            "architecture": "--architecture", "period": "--period",
+            "damping_range": "--virtual-damping-range"})) from None
     if args.plot:
         plot_zwidth(maps, args.plot)
     slim = [{k: v for k, v in z.items() if k in ("device", "architecture", "period_s",
-                                                 "boundary", "area")} for z in maps]
+                                                 "duration_s", "boundary", "area",
+                                                 "warnings")} for z in maps]
     if args.json:
-        _print_json(slim[0] if len(slim) == 1 else {"maps": slim})
+        _print_json(slim[0] if len(slim) == 1 else
+                    {"maps": slim, "warnings": [w for z in slim for w in z["warnings"]]})
         return 0
     for z in slim:
-        print(f"{z['architecture']} on {z['device']}: area {z['area']:.4g} (N/m)*(N*s/m)")
+        print(f"{z['architecture']} on {z['device']} ({z['duration_s']:g} s runs): area "
+              f"{z['area'].text()}")
+        print(f"  {'B (N*s/m)':>10} {'K_max simulated':>22} {'exact linear':>16} "
+              f"{'passive':>14}")
         for p in z["boundary"]:
-            print(f"  B = {p['virtual_damping_Ns_per_m']:<10.4g} K_max simulated "
-                  f"{p['max_stiffness_N_per_m']:<10.4g} exact linear "
-                  f"{p['stable_max_stiffness_N_per_m']:<10.4g} passive "
-                  f"{p['passive_max_stiffness_N_per_m']:.4g}")
+            print(f"  {p['virtual_damping_Ns_per_m']:>10.4g} {p['max_stiffness'].text():>22} "
+                  f"{p['stable_max_stiffness'].text():>16} "
+                  f"{p['passive_max_stiffness'].text():>14}")
+        _print_warnings(z["warnings"])
     return 0
 
 
 # -- impedance -------------------------------------------------------------------
 def cmd_impedance(args: argparse.Namespace) -> int:
     from .analysis.impedance import compare_impedance, plot_impedance
-    from .controllers import get_architecture
+    from .controllers import FAMILIES, get_architecture
     from .device import DEFAULT_PRESET, get_preset
     from .environment import Environment, Wall
     from .params import check_number
 
+    _check_outputs({"--plot": (args.plot, "plot")})
     device = get_preset(args.device or DEFAULT_PRESET)
     cls = get_architecture(args.architecture)
+    if cls.family not in FAMILIES:
+        raise HapticlabError(f"architecture {args.architecture!r} is an {cls.family} "
+                             "controller: it renders no impedance (hapticlab architectures "
+                             "lists the haptic ones)")
     k = check_number("--wall-stiffness", args.wall_stiffness, {"ge": 0.0, "unit": "N/m"})
-    b = check_number("--wall-damping", args.wall_damping, {"ge": 0.0, "unit": "N*s/m"})
+    b = check_number("--wall-damping", args.wall_damping, {"unit": "N*s/m"})
+    _refuse_unused([(b != 0.0 and k == 0.0, "--wall-damping needs a wall: give "
+                     "--wall-stiffness K > 0 too (without it the impedance is measured in "
+                     "free space)")])
     env = Environment((Wall(0.0, 1.0, k, b),)) if k > 0 else Environment(())
     ctrl = cls(cls.Params(), device, env, device.clock.sample_period)
     out = compare_impedance(ctrl)
@@ -262,23 +373,38 @@ def cmd_presets(args: argparse.Namespace) -> int:
 def cmd_design_current_loop(args: argparse.Namespace) -> int:
     from .controllers import design_current_loop
     from .device import DEFAULT_PRESET, get_preset
+    from .errors import ParameterError
     from .params import check_number
     from .timing import PERIOD_BOUNDS
 
+    _refuse_unused([(args.zeta is not None and not args.filtered,
+                     "--zeta is the damping of the filtered design's quadratic: give "
+                     "--filtered too, or leave --zeta out")])
     device = get_preset(args.preset or DEFAULT_PRESET)
-    design = design_current_loop(
-        device.motor.resistance, device.motor.inductance, args.omega1, args.omega2,
-        zeta=args.zeta, filtered=args.filtered,
-    )
+    try:
+        design = design_current_loop(
+            device.motor.resistance, device.motor.inductance, args.omega1, args.omega2,
+            zeta=args.zeta, filtered=args.filtered,
+        )
+    except ParameterError as err:
+        raise ParameterError(_flag_words(str(err), {
+            "omega1": "--omega1", "omega2": "--omega2", "zeta": "--zeta"})) from None
     out = {"preset": device.name, **design.as_dict()}
+    warnings: list[str] = []
     if args.period is not None:
         period = check_number("--period", args.period, PERIOD_BOUNDS)
         cutoff = device.current_sensor.current_filter_cutoff
         out["period_s"] = period
-        out["discrete_loop_poles"] = [[p.real, p.imag] for p in design.discrete_loop_poles(period)]
+        poles = design.discrete_loop_poles(period)
+        out["discrete_loop_poles"] = [[p.real, p.imag] for p in poles]
+        warnings += _digital_pole_warnings(poles, period, "the digital loop")
         if cutoff > 0:
+            filtered = design.discrete_loop_poles(period, cutoff)
             out["discrete_loop_poles_with_current_filter"] = [
-                [p.real, p.imag] for p in design.discrete_loop_poles(period, cutoff)]
+                [p.real, p.imag] for p in filtered]
+            warnings += _digital_pole_warnings(
+                filtered, period, f"the digital loop with the {cutoff:g} rad/s current filter")
+    out["warnings"] = warnings
     if args.json:
         _print_json(out)
         return 0
@@ -293,7 +419,44 @@ def cmd_design_current_loop(args: argparse.Namespace) -> int:
         if key in out:
             print(f"  {key} at T = {out['period_s']:g} s: "
                   + ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in out[key]))
+    _print_warnings(warnings)
     return 0
+
+
+#: below this damping ratio a digital loop's pair is called lightly damped
+LIGHT_DAMPING = 0.1
+
+
+def _digital_pole_warnings(poles_rad_s, period: float, what: str) -> list[str]:
+    """Unstable or lightly damped poles of a digital loop, given (as
+    ``discrete_loop_poles`` gives them) as the equivalent s-plane poles
+    ``s = ln(z) / T`` (rad/s): unstable where ``Re s >= 0`` (``|z| >= 1``), lightly
+    damped where ``zeta = -Re s / |s|`` is below :data:`LIGHT_DAMPING`."""
+    import numpy as np
+
+    out = []
+    poles = np.asarray(poles_rad_s, dtype=complex)
+    unstable = poles[poles.real >= 0.0]
+    if unstable.size:
+        out.append(f"{what} is UNSTABLE at T = {period:g} s: pole(s) "
+                   + ", ".join(f"{p.real:.4g}{p.imag:+.4g}j rad/s" for p in unstable)
+                   + " lie outside the unit circle; lower omega1 and omega2 (below about "
+                   "a fifth of the sampling rate, 2 pi / T) or sample faster")
+    nyquist = np.pi / period
+    for p in poles[(poles.real < 0.0) & (poles.imag > 0.0)]:
+        zeta = -p.real / abs(p)
+        if abs(p.imag - nyquist) < 1e-9 * nyquist:  # z < 0: a mode that alternates
+            per_sample = math.exp(p.real * period)
+            if per_sample > 0.9:
+                out.append(f"{what} has a mode that alternates sign every sample and decays "
+                           f"by only {1 - per_sample:.3g} of itself per sample (z = "
+                           f"{-per_sample:.6g}): it chatters at the Nyquist frequency; move "
+                           "the poles")
+        elif zeta < LIGHT_DAMPING:
+            out.append(f"{what} has a lightly damped pair at {p.imag / (2 * np.pi):.3g} Hz "
+                       f"(damping ratio {zeta:.3g}): it rings and limit-cycles against stiff "
+                       "walls; move the poles or the current filter")
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -325,7 +488,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--damping", type=_finite, help="device damping b, N*s/m")
     p.add_argument("--period", type=_finite, help="sample period T, s")
     p.add_argument("--virtual-damping", type=_finite, default=0.0,
-                   help="wall damping B, N*s/m (>= 0)")
+                   help="wall damping B, N*s/m (either sign: negative cancels device damping)")
     p.add_argument("--delay", type=_whole, default=0, help="computation delay, samples")
     p.add_argument("--coulomb", type=_finite, help="Coulomb friction F_c, N")
     p.add_argument("--resolution", type=_finite, help="encoder resolution dx, m")
@@ -338,7 +501,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--architecture", help="one or more, comma-separated "
                                          "(default: open-loop-impedance)")
     p.add_argument("--period", type=_finite, help="sample period, s (default: the preset's)")
-    p.add_argument("--plot", type=Path, help="write a PNG of the boundaries")
+    p.add_argument("--virtual-damping-range", type=_finite, nargs=2, metavar=("LOW", "HIGH"),
+                   help="span of wall damping B mapped, N*s/m, either sign (default 0 to "
+                        "max(4 b, 0.05 m/T))")
+    p.add_argument("--plot", type=Path, help="write a picture of the boundaries (.png, .pdf, "
+                                             ".svg, ...)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_zwidth)
 
@@ -386,6 +553,10 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into `head` and the like
         sys.stderr.close()
         return 0
+    except OSError as err:  # a file that could not be written after all (disk full, ...)
+        where = f" {err.filename!r}" if getattr(err, "filename", None) else ""
+        print(f"hapticlab: error: cannot write{where}: {err.strerror or err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover
