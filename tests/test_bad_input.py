@@ -117,3 +117,59 @@ def test_summary_of_a_diverged_run_is_valid_json():
     assert summary["stable"] is False
     assert summary["max_current_A"] is None
     json.dumps(summary, allow_nan=False)
+
+
+# -- outputs and options: refused before any run, one line, exit status 2 -------------
+def _output_cases(tmp_path):
+    good = scenario(tmp_path)
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    missing = tmp_path / "no_such_folder"
+    return {
+        "plot format": ["simulate", good, "--plot", tmp_path / "r.xyz"],
+        "plot folder missing": ["simulate", good, "--plot", missing / "r.png"],
+        "csv folder missing": ["simulate", good, "--csv", missing / "r.csv"],
+        "csv is a folder": ["simulate", good, "--csv", tmp_path],
+        "plot and csv one path": ["simulate", good, "--plot", tmp_path / "r.png",
+                                  "--csv", tmp_path / "r.png"],
+        "report is a file": ["compare", "--report", a_file],
+        "architectures empty": ["compare", "--architectures", ""],
+        "architectures commas": ["compare", "--architectures", ",,"],
+        "zwidth plot format": ["zwidth", "--plot", tmp_path / "z.gif2"],
+        "zwidth excitation": ["zwidth", "--architecture", "voltage-profile"],
+        "impedance plot folder": ["impedance", "open-loop-impedance", "--plot",
+                                  missing / "i.png"],
+        "impedance excitation": ["impedance", "voltage-profile"],
+        "wall damping without a wall": ["impedance", "open-loop-impedance",
+                                        "--wall-damping", "5"],
+        "zeta without filtered": ["design", "current-loop", "--omega1", "300", "--omega2",
+                                  "250", "--zeta", "0.5"],
+    }
+
+
+@pytest.mark.parametrize("case", list(_output_cases(__import__("pathlib").Path("."))))
+def test_bad_outputs_and_ignored_options_are_one_line(case, tmp_path, capsys):
+    """Each case ends with exit status 2 and one line naming the flag, before anything
+    runs (the report folder is not made, no file is written)."""
+    args = [str(a) for a in _output_cases(tmp_path)[case]]
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    assert main(args) == 2
+    captured = capsys.readouterr()
+    assert captured.err.startswith("hapticlab: error: ")
+    assert captured.err.count("\n") == 1
+    assert "Traceback" not in captured.err
+    flag = next((a for a in args if a.startswith("--") and a[2:] in captured.err), None)
+    assert flag is not None or "architecture" in captured.err, captured.err
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before
+
+
+def test_bad_output_as_a_real_process_prints_no_traceback(tmp_path):
+    """The same through a real process (what a user sees): one line on stderr."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "hapticlab.cli", "simulate",
+                           str(scenario(tmp_path)), "--plot", str(tmp_path / "x" / "r.png")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr

@@ -11,10 +11,7 @@ from .errors import HapticlabError
 
 def plot_result(result, path: Path) -> Path:
     """Four stacked panels: position, forces, current, duty."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # the backend is the caller's (the CLI picks Agg)
 
     t = result.time
     fig, ax = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
