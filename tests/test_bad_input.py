@@ -147,7 +147,14 @@ def _output_cases(tmp_path):
     }
 
 
-@pytest.mark.parametrize("case", list(_output_cases(__import__("pathlib").Path("."))))
+OUTPUT_CASES = ("plot format", "plot folder missing", "csv folder missing", "csv is a folder",
+                "plot and csv one path", "report is a file", "architectures empty",
+                "architectures commas", "zwidth plot format", "zwidth excitation",
+                "impedance plot folder", "impedance excitation", "wall damping without a wall",
+                "zeta without filtered")
+
+
+@pytest.mark.parametrize("case", OUTPUT_CASES)
 def test_bad_outputs_and_ignored_options_are_one_line(case, tmp_path, capsys):
     """Each case ends with exit status 2 and one line naming the flag, before anything
     runs (the report folder is not made, no file is written)."""
