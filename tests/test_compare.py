@@ -10,17 +10,33 @@ import pytest
 from hapticlab.cli import main
 from hapticlab.compare import (
     METRIC_KEYS,
+    THESIS_PROGRESSION,
     compare,
     free_motion_amplitude,
+    json_rows,
+    max_stable_stiffness,
     motion_frequency,
     progression,
+    progression_notes,
+    table,
+    write_report,
 )
 from hapticlab.device import get_preset
+
+# the Rice haptic paddle's driver-code values: k_t (N*m/A), I_max (A), capstan ratio (m/rad)
+RICE_KT, RICE_IMAX, RICE_P = 0.0229, 1.8821, 0.011408
 
 
 @pytest.fixture(scope="module")
 def default_outcome():
     return compare(get_preset("kth-ballscrew"))
+
+
+@pytest.fixture(scope="module")
+def rice():
+    """The thesis's progression on the Rice paddle: no current filter, 0.077 N*s/m."""
+    device = get_preset("rice-haptic-paddle")
+    return device, compare(device, list(THESIS_PROGRESSION), keep_results=True)
 
 
 def test_rows_have_every_metric_for_every_pair(default_outcome):
@@ -30,6 +46,11 @@ def test_rows_have_every_metric_for_every_pair(default_outcome):
     for r in rows:
         for key in METRIC_KEYS:
             assert key in r
+        assert isinstance(r["warnings"], list)
+        # a run judged unstable, or saturated, says so in its own row
+        assert (r["stable"] is False) == any("judged unstable" in w for w in r["warnings"])
+        if r["saturated_fraction"] > 0.1:
+            assert any("at its limit" in w for w in r["warnings"])
 
 
 def test_slow_push_renders_the_open_loop_wall_stiffness(default_outcome):
@@ -100,11 +121,15 @@ def test_table1_measured():
     adm = rows[("kth-ballscrew", "admittance")]["free_space_damping_Ns_per_m"]
     assert adm == pytest.approx(b / 4, rel=0.05)
     assert rows[("kth-ballscrew", "impedance")]["free_space_damping_Ns_per_m"] > 3 * adm
-    assert rows[("phantom-premium", "admittance")]["max_stable_stiffness_N_per_m"] is None
+    adm_wall = rows[("phantom-premium", "admittance")]["max_stable_stiffness_N_per_m"]
+    assert (adm_wall.relation, adm_wall.value) == ("<", 10.0)  # below the search
+    assert rows[("phantom-premium", "admittance")]["meets_thesis_min_stiffness"] is False
+    assert rows[("phantom-premium", "admittance")]["warnings"]
     m_joint = (2.94e-3 + 1.03e-6 * 11.2**2) / 0.20955**2
     imp = rows[("phantom-premium", "impedance")]
     assert imp["free_space_mass_kg"] == pytest.approx(m_joint, rel=0.01)
-    assert imp["max_stable_stiffness_N_per_m"] > 2000.0  # the thesis's 20 N/cm
+    wall = imp["max_stable_stiffness_N_per_m"]
+    assert wall.relation == "=" and wall.value > 2000.0  # the thesis's 20 N/cm
 
 
 def test_robust_and_adaptive_designs_hold_on_the_default_device(default_outcome):
@@ -114,3 +139,74 @@ def test_robust_and_adaptive_designs_hold_on_the_default_device(default_outcome)
         if r["architecture"] in ("disturbance-observer-impedance",
                                  "adaptive-compensated-impedance"):
             assert r["stable"] is True, (r["architecture"], r["scenario"])
+
+
+def test_a_search_whose_top_is_stable_says_at_least():
+    """The open loop on the thesis device, searched up to 1e6 N/m: its reflected damping
+    with the winding's, d_m / P^2 + k_t k_e / (R P^2) = 1.53e4 N*s/m, makes a wall
+    sampled at 1 ms passive up to 2 b / T = 3.05e7 N/m (Colgate and Schenkel 1997), so
+    the top is stable and the answer is ">= 1e6", never a fake exact 1e6."""
+    p = 0.009 / (2 * math.pi)
+    b = 0.03 / p**2 + 0.0525 * 0.0525 / (2.07 * p**2)
+    assert 2 * b / 1e-3 > 1e6
+    wall = max_stable_stiffness(get_preset("kth-ballscrew"), "open-loop-impedance",
+                                high=1.0e6)
+    assert (wall.relation, wall.value) == (">=", 1.0e6)
+    assert wall.text() == ">= 1e+06 N/m"
+
+
+def test_json_never_holds_a_bare_stiffness():
+    from hapticlab.compare import design_criteria
+
+    device = get_preset("phantom-premium")
+    outcome = {"device": device.name, "rows": [], "wall_stiffness_N_per_m": 2e4,
+               "design_criteria": design_criteria(device, ["friction-compensated-impedance"])}
+    row = json.loads(json.dumps(json_rows(outcome)))["design_criteria"][0]
+    assert row["max_stable_stiffness_N_per_m"]["relation"] in ("=", ">=", "<", "undecided")
+    assert row["max_stable_stiffness_N_per_m"]["unit"] == "N/m"
+    assert isinstance(row["warnings"], list)
+
+
+def test_rice_report_follows_the_rice_numbers(rice, tmp_path):
+    """On the paddle (no current filter; b_eq = 0.077 N*s/m) the user-contact step feeds
+    b_u = 10 N*s/m forward on top of 90% of b_eq: the hand feels
+    ``b_eq - 0.9 b_eq - b_u`` = -9.99 N*s/m, an over-compensation the notes must name."""
+    device, outcome = rice
+    expected = 0.1 * device.damping - 10.0
+    row = next(r for r in outcome["rows"] if r["scenario"] == "free-motion"
+               and r["architecture"] == "user-contact-compensated-impedance")
+    assert row["apparent_damping_Ns_per_m"] == pytest.approx(expected, rel=0.01)
+    notes = progression_notes(outcome, device)
+    text = "\n".join(notes)
+    over = next(n for n in notes if n.startswith("user-contact-compensated-impedance changes"))
+    assert "over-compensated" in over
+    assert f"{-row['apparent_damping_Ns_per_m']:.4g} N*s/m more" in over
+    assert "reflected mass" not in over
+    assert "rad/s current filter" not in text and "has no current filter" in text
+    assert "negligible" not in text
+    report = write_report(outcome, tmp_path, device).read_text()
+    assert "tests/test_" not in report
+    assert "free-space force RMS (N)" in report and "rendered stiffness (N/m)" in report
+    # one unit for stiffness: N/cm appears only to name the thesis's criterion
+    assert report.count("N/cm") == report.count("20 N/cm")
+
+
+def test_rice_fast_impact_overpowers_the_paddle(rice):
+    """fast-impact's hand holds its target 10 mm past the wall through a 2e4 N/m grasp:
+    about 200 N, against the paddle's k_t I_max / P = 3.78 N. Every such row says so."""
+    _, outcome = rice
+    f_max = RICE_KT * RICE_IMAX / RICE_P
+    assert 2.0e4 * 0.010 > 10 * f_max
+    for r in outcome["rows"]:
+        if r["scenario"] == "fast-impact":
+            assert any("overpowers" in w and f"{f_max:.4g} N" in w for w in r["warnings"])
+
+
+def test_the_table_flags_figures_of_unstable_runs(rice):
+    _, outcome = rice
+    text = table(outcome["rows"], "slow-push")
+    for r in outcome["rows"]:
+        if r["scenario"] == "slow-push" and r["stable"] is False:
+            line = next(ln for ln in text.splitlines() if ln.startswith(f"| {r['architecture']} |"))
+            assert "(!)" in line
+    assert "Warnings:" in text

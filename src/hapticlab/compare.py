@@ -22,18 +22,28 @@ minimum):
 The hand holds the handle with a firm grasp, :data:`GRASP`. Each
 (architecture, scenario) gives one row of metrics
 (:mod:`hapticlab.analysis.metrics`); a metric a scenario cannot measure is
-``None``.
+``None``, and where a scenario is meant to measure it (``measures``) the row's
+``warnings`` say why it could not.
+
+Stiffness is in N/m throughout, JSON, tables and text; the thesis's criterion
+(section 1.1) of 20 N/cm is :data:`THESIS_MIN_STIFFNESS` = 2000 N/m. The
+stiffest stable wall is a bisection result and carries its relation to the
+true value (:class:`hapticlab.analysis.estimate.Estimate`): ``>=`` the top of
+the search when even that is stable, ``<`` its bottom when even that is not.
+The Markdown (and the explanations of where the model departs from the
+thesis) is written by :mod:`hapticlab.compare_report` from the numbers of the
+device at hand.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .analysis import metrics
+from .analysis.estimate import Estimate, jsonable
 from .controllers import REGISTRY, describe_architectures
 from .device import Device
 from .engine import Simulation, SimulationResult, simulate
@@ -46,7 +56,7 @@ STANDARD_WALL_STIFFNESS = 2.0e4  # N/m
 THESIS_MIN_STIFFNESS = 2000.0  # N/m: 20 N/cm, thesis section 1.1
 METRIC_KEYS = ("free_space_force_rms_N", "apparent_mass_kg", "apparent_damping_Ns_per_m",
                "rendered_stiffness_N_per_m", "max_penetration_m", "stable",
-               "saturated_fraction")
+               "saturated_fraction", "transparency_error_N")
 
 
 @dataclass(frozen=True)
@@ -55,6 +65,8 @@ class StandardScenario:
     environment: Environment
     operator: HandOperator | ForceOperator
     duration: float
+    #: the metric keys this scenario is meant to measure (a missing one is warned about)
+    measures: tuple[str, ...] = ()
 
 
 GRASP = {"stiffness": 2.0e4, "damping": 50.0}  # a firm human grasp (N/m, N*s/m)
@@ -91,38 +103,91 @@ def standard_scenarios(device: Device, wall_stiffness: float = STANDARD_WALL_STI
     f_explore = motion_frequency(device, 0.5)
     return [
         StandardScenario("slow-push", Environment((Wall(0.0, 1.0, k),)),
-                         ForceOperator(Ramp(0.0, push / 2.0, ramp_time=2.0)), 3.0),
+                         ForceOperator(Ramp(0.0, push / 2.0, ramp_time=2.0)), 3.0,
+                         ("rendered_stiffness_N_per_m", "max_penetration_m")),
         StandardScenario("free-motion", Environment(()),
                          HandOperator(Sine(free_motion_amplitude(device, f_free), f_free),
                                       **GRASP),
-                         max(3.0, round(2.0 / f_free))),
+                         max(3.0, round(2.0 / f_free)),
+                         ("free_space_force_rms_N", "apparent_mass_kg",
+                          "apparent_damping_Ns_per_m")),
         StandardScenario("fast-impact", Environment((Wall(0.005, 1.0, 5.0 * k),)),
-                         HandOperator(Ramp(0.0, 0.2, ramp_time=0.075), **GRASP), 1.5),
+                         HandOperator(Ramp(0.0, 0.2, ramp_time=0.075), **GRASP), 1.5,
+                         ("max_penetration_m",)),
         StandardScenario("exploration", Environment((Wall(0.010, 1.0, k),
                                                      Wall(-0.010, -1.0, k))),
                          HandOperator(Sine(0.015, f_explore), **GRASP),
-                         max(4.0, round(1.25 / f_explore))),
+                         max(4.0, round(1.25 / f_explore)),
+                         ("free_space_force_rms_N", "max_penetration_m")),
     ]
 
 
-def row_metrics(result: SimulationResult) -> dict[str, Any]:
-    """The metric keys of ``hapticlab compare`` for one run."""
+#: what each row's figure is called in words, with its unit (JSON keys stay as they are)
+FIGURE_NAMES = {
+    "free_space_force_rms_N": "free-space force RMS (N)",
+    "apparent_mass_kg": "apparent mass (kg)",
+    "apparent_damping_Ns_per_m": "apparent damping (N*s/m)",
+    "rendered_stiffness_N_per_m": "rendered stiffness (N/m)",
+    "max_penetration_m": "max penetration (m)",
+}
+
+
+def meets_thesis_stiffness(stiffness: float | Estimate | None) -> bool | None:
+    """Whether a stiffness (N/m) reaches the thesis's 20 N/cm = 2000 N/m; ``None`` when
+    it cannot say (no value, or a censored one on the wrong side of 2000 N/m)."""
+    if stiffness is None:
+        return None
+    if not isinstance(stiffness, Estimate):
+        return bool(stiffness >= THESIS_MIN_STIFFNESS)
+    if stiffness.relation == "=":
+        return bool(stiffness.value >= THESIS_MIN_STIFFNESS)
+    if stiffness.relation == ">=" and stiffness.value >= THESIS_MIN_STIFFNESS:
+        return True
+    if stiffness.relation == "<" and stiffness.value <= THESIS_MIN_STIFFNESS:
+        return False
+    return None
+
+
+def row_metrics(result: SimulationResult, measures: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The metric keys of ``hapticlab compare`` for one run, with its ``warnings``.
+
+    ``warnings``: those of the run's summary (judged unstable, actuator at its
+    limit, a physically absurd scenario), the figures measured on a run judged
+    unstable (they are not measurements of the architecture), and each metric
+    in ``measures`` that could not be measured, with why.
+    """
     summary = result.summary()
     free = metrics.free_space_force(result)
     feel = metrics.apparent_mass_damping(result, skip=0.5)
-    return {
+    k, k_why = metrics.rendered_stiffness_fit(result)
+    row = {
         "free_space_force_rms_N": free["rms"],
         "free_space_force_peak_N": free["peak"],
         "apparent_mass_kg": feel["mass"],
         "apparent_damping_Ns_per_m": feel["damping"],
-        "rendered_stiffness_N_per_m": (k := metrics.rendered_stiffness(result)),
-        "rendered_stiffness_N_per_cm": None if k is None else k / 100.0,
-        "meets_20_N_per_cm": None if k is None else bool(k >= THESIS_MIN_STIFFNESS),
+        "rendered_stiffness_N_per_m": k,
+        "meets_thesis_min_stiffness": meets_thesis_stiffness(k),
         "max_penetration_m": summary["max_penetration_m"],
         "stable": summary["stable"],
         "saturated_fraction": summary["saturated_fraction"],
         "transparency_error_N": metrics.transparency_error(result),
     }
+    why = {"free_space_force_rms_N": free["why"], "apparent_mass_kg": feel["why"]["mass"],
+           "apparent_damping_Ns_per_m": feel["why"]["damping"],
+           "rendered_stiffness_N_per_m": k_why, "max_penetration_m": "the run has no wall"}
+    warnings = list(summary["warnings"])
+    if not summary["stable"]:
+        figures = [f"{FIGURE_NAMES[key]} {row[key]:.4g}" for key in
+                   ("free_space_force_rms_N", "apparent_mass_kg", "apparent_damping_Ns_per_m",
+                    "rendered_stiffness_N_per_m") if row[key] is not None]
+        if figures:
+            warnings.append(f"{', '.join(figures)}: measured on a run judged unstable, so not "
+                            "a measurement of the architecture")
+    for key in measures:
+        if row[key] is None:
+            warnings.append(f"{FIGURE_NAMES[key]} could not be measured: {why[key]}")
+    row["warnings"] = warnings
+    return row
 
 
 def resolve_architectures(device: Device, names: list[str] | None
@@ -171,13 +236,17 @@ def compare(device: Device, architectures: list[str] | None = None,
             ctrl = cls(cls.Params(), device, scenario.environment, period)
             res = simulate(device, ctrl, scenario.operator,
                            Simulation(duration=scenario.duration))
-            rows.append({"architecture": name, "scenario": scenario.name, **row_metrics(res)})
+            rows.append({"architecture": name, "scenario": scenario.name,
+                         **row_metrics(res, scenario.measures)})
             if keep_results:
                 results[(name, scenario.name)] = res
     out = {"device": device.name, "wall_stiffness_N_per_m": wall_stiffness,
-           "rows": rows, "skipped": skipped}
+           "thesis_min_stiffness_N_per_m": THESIS_MIN_STIFFNESS, "rows": rows,
+           "skipped": skipped}
     if low_inertia is not None:
         out["table1"] = table1(device, low_inertia)
+        out["table1_notes"] = table1_notes(
+            out["table1"], {device.name: device, low_inertia.name: low_inertia})
     if criteria:
         out["design_criteria"] = design_criteria(device, names)
     if keep_results:
@@ -212,172 +281,22 @@ def progression(rows: list[dict]) -> list[dict[str, Any]]:
     return steps
 
 
-def progression_notes(outcome: dict[str, Any], device: Device) -> list[str]:
-    """Why the measured progression departs from the thesis's, where it does.
-
-    Two causes are checked with numbers: actuator saturation in
-    ``free-motion`` (a compensation that asks for more than the stall force
-    cannot lower the force felt), and the damping of the device's default
-    current loop with its current filter (lightly damped, it lets
-    compensations drive the wall into a limit cycle).
-    """
-    from .controllers import CurrentLoopParams
-
-    notes = []
-    by = {(r["architecture"], r["scenario"]): r for r in outcome["rows"]}
-    steps = progression(outcome["rows"])
-    for before, step in zip(steps, steps[1:], strict=False):
-        row = by.get((step["architecture"], "free-motion"))
-        if step.get("reduces_free_space_force") is not False or row is None:
-            continue
-        change = 100 * (step["free_space_force_rms_N"] / before["free_space_force_rms_N"] - 1)
-        if abs(change) < 1.0:
-            notes.append(
-                f"{step['architecture']} leaves the free-space force as it was "
-                f"({change:+.1f}%; thesis: lowers it): the term it adds is negligible in "
-                "this scenario (a horizontal axis has no weight to compensate; a 10 N*s/m "
-                f"contact damping beside the device's {device.damping:.4g} N*s/m).")
-        elif (row["saturated_fraction"] or 0.0) <= 0.1:
-            notes.append(
-                f"{step['architecture']} changes the free-space force by {change:+.1f}% "
-                f"(thesis: lowers it): what the hand feels in free-motion is the device's "
-                f"reflected mass ({device.mass:.4g} kg) and damping ({device.damping:.4g} "
-                "N*s/m), which this step does not compensate.")
-        else:
-            f_free = motion_frequency(device, 2.0)
-            speed = 2.0 * np.pi * f_free * free_motion_amplitude(device, f_free)
-            notes.append(
-                f"{step['architecture']} does not lower the free-space force (thesis: it "
-                f"does): in free-motion the actuator is at its limit "
-                f"{100 * (row['saturated_fraction'] or 0):.0f}% of the time; the device's "
-                f"stall force is {device.stall_force:.3g} N against a reflected damping of "
-                f"{device.damping:.4g} N*s/m (at the scenario's {speed:.3g} m/s peak speed "
-                f"that damping alone is {speed * device.damping:.4g} N)."
-            )
-    cutoff = device.current_sensor.current_filter_cutoff
-    loop = CurrentLoopParams()
-    poles = loop.design(device).discrete_loop_poles(device.clock.sample_period, cutoff)
-    dominant = poles[np.argmax(poles.real)]
-    zeta = -dominant.real / abs(dominant)
-    unstable = sorted({r["architecture"] for r in outcome["rows"] if r["stable"] is False})
-    if unstable:
-        notes.append(
-            f"Unstable in at least one scenario: {', '.join(unstable)}. The default current "
-            f"loop (omega1 = {loop.omega1:g}, omega2 = {loop.omega2:g} rad/s) sampled at "
-            f"{device.clock.sample_period * 1e3:g} ms with the {cutoff:g} rad/s current filter "
-            f"has its dominant poles at {abs(dominant.imag) / (2 * np.pi):.2g} Hz with damping "
-            f"ratio {zeta:.2g}; with the filter at 1000 rad/s the compensated architectures "
-            "render the test wall stably (tests/test_impedance_family.py)."
-        )
-    return notes
-
-
-def _fmt(value: Any) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "NO"
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return str(value)
-
-
-def table(rows: list[dict], scenario: str) -> str:
-    """A Markdown table, architectures by metric, for one scenario."""
-    keys = METRIC_KEYS + ("transparency_error_N",)
-    head = "| architecture | " + " | ".join(keys) + " |"
-    rule = "|---" * (len(keys) + 1) + "|"
-    lines = [head, rule]
-    for r in rows:
-        if r["scenario"] == scenario:
-            lines.append(f"| {r['architecture']} | "
-                         + " | ".join(_fmt(r[k]) for k in keys) + " |")
-    return "\n".join(lines)
-
-
-def write_report(outcome: dict[str, Any], directory: Path, device: Device | None = None
-                 ) -> Path:
-    """``report.md`` and one PNG per scenario in ``directory``; returns the report."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    directory.mkdir(parents=True, exist_ok=True)
-    rows = outcome["rows"]
-    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
-    results = outcome.get("results", {})
-    lines = [f"# Architecture comparison on `{outcome['device']}`", "",
-             f"Test wall stiffness {outcome['wall_stiffness_N_per_m']:g} N/m; the thesis asks "
-             f"for at least {THESIS_MIN_STIFFNESS:g} N/m (20 N/cm). Scenarios and metrics: "
-             "`hapticlab.compare` and `hapticlab.analysis.metrics` docstrings.", ""]
-    steps = progression(rows)
-    if steps:
-        lines += ["## The thesis's progression, measured", "",
-                  "| step | free-space force RMS (N) | stable in every scenario | "
-                  "reduces the force | keeps stability |", "|---|---|---|---|---|"]
-        for s in steps:
-            lines.append(f"| {s['architecture']} | {_fmt(s['free_space_force_rms_N'])} | "
-                         f"{_fmt(s['stable'])} | {_fmt(s.get('reduces_free_space_force'))} | "
-                         f"{_fmt(s.get('keeps_stability'))} |")
-        lines.append("")
-        if device is not None:
-            lines += [f"- {note}" for note in progression_notes(outcome, device)] + [""]
-    for scenario in scenarios:
-        lines += [f"## {scenario}", "", table(rows, scenario), ""]
-        runs = {a: res for (a, s), res in results.items() if s == scenario}
-        if runs:
-            fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-            for arch, res in runs.items():
-                ax[0].plot(res.time, 1e3 * res["position_m"], label=arch, lw=0.9)
-                ax[1].plot(res.time, res["hand_force_N"], lw=0.9)
-            ax[0].set_ylabel("TCP position (mm)")
-            ax[1].set_ylabel("hand force (N)")
-            ax[1].set_xlabel("time (s)")
-            ax[0].legend(fontsize=7, loc="best")
-            fig.suptitle(f"{outcome['device']}: {scenario}")
-            fig.tight_layout()
-            png = directory / f"{scenario}.png"
-            fig.savefig(png, dpi=100)
-            plt.close(fig)
-            lines += [f"![{scenario}]({png.name})", ""]
-    if "design_criteria" in outcome:
-        lines += ["## Design criteria (thesis section 1.1)", "",
-                  "The stiffest wall each architecture renders stably on this device "
-                  "(bisection on the slow-push wall stiffness), against the thesis's 20 N/cm "
-                  "minimum for a wall to feel rigid.", "",
-                  criteria_markdown(outcome["design_criteria"]), ""]
-    if "table1" in outcome:
-        lines += ["## The thesis's table 1, measured", "",
-                  "Impedance (open-loop) against admittance (position feedback) on the "
-                  "ball-screw device and on a low-inertia one (a device without a force "
-                  "sensor is given an ideal one for the admittance runs). Stiffest stable "
-                  "wall: bisection on the slow-push wall stiffness; mass and damping: "
-                  "free-motion.", "", table1_markdown(outcome["table1"]), ""]
-        lines += [f"- {note}" for note in table1_notes(outcome["table1"])] + [""]
-    for s in outcome.get("skipped", []):
-        lines.append(f"- skipped {s['architecture']}: {s['reason']}")
-    report = directory / "report.md"
-    report.write_text("\n".join(lines) + "\n")
-    return report
-
-
 def json_rows(outcome: dict[str, Any]) -> dict[str, Any]:
-    """The ``--json`` object: device and rows (plus skipped architectures)."""
-    out = {"device": outcome["device"], "rows": outcome["rows"],
+    """The ``--json`` object: device and rows (plus skipped architectures); every
+    :class:`~hapticlab.analysis.estimate.Estimate` becomes its JSON object."""
+    out = {"device": outcome["device"], "wall_stiffness_N_per_m":
+           outcome.get("wall_stiffness_N_per_m"), "thesis_min_stiffness_N_per_m":
+           THESIS_MIN_STIFFNESS, "rows": outcome["rows"],
            "skipped": outcome.get("skipped", []),
            "progression": progression(outcome["rows"])}
-    for key in ("table1", "design_criteria"):
+    for key in ("table1", "table1_notes", "design_criteria"):
         if key in outcome:
             out[key] = outcome[key]
-    return out
+    return jsonable(out)
 
 
-__all__ = ["METRIC_KEYS", "compare", "json_rows", "progression", "standard_scenarios",
-           "table", "write_report"]
 
-
-# -- the thesis's table 1, measured ----------------------------------------------
+# -- the stiffest stable wall ---------------------------------------------------
 TABLE1_ARCHITECTURES = {"impedance": "open-loop-impedance", "admittance": "position-admittance"}
 
 
@@ -386,10 +305,15 @@ STIFFNESS_SEARCH = (10.0, 1.0e9)  # N/m, the bisection's bracket
 
 def max_stable_stiffness(device: Device, architecture: str,
                          low: float = STIFFNESS_SEARCH[0], high: float = STIFFNESS_SEARCH[1],
-                         steps: int = 24) -> float | None:
+                         steps: int = 24) -> Estimate:
     """Largest wall stiffness (N/m) rendered stably in ``slow-push``, by bisection in
-    log(k) between ``low`` and ``high`` (``steps`` halvings: 0.5% resolution over eight
-    decades). ``None`` if even ``low`` is unstable; ``high`` if that is stable."""
+    log(k) between ``low`` and ``high`` (``steps`` halvings: the bracket shrinks to
+    ``(high/low)**(2**-steps)``, 1.1e-6 relative for the defaults).
+
+    An :class:`~hapticlab.analysis.estimate.Estimate`: ``=`` the last stable value of
+    the bisection (the next one up was unstable); ``>= high`` if ``high`` is stable;
+    ``< low`` if even ``low`` is not. (The bisection assumes that stability is lost
+    once, at one stiffness.)"""
     cls = REGISTRY[architecture]
     push = ForceOperator(Ramp(0.0, 0.25 * device.stall_force, ramp_time=2.0))
 
@@ -399,20 +323,24 @@ def max_stable_stiffness(device: Device, architecture: str,
         return simulate(device, ctrl, push, Simulation(duration=3.0)).summary()["stable"]
 
     if not stable(low):
-        return None
+        return Estimate(low, "N/m", "<", f"even the softest wall searched, {low:g} N/m, is "
+                        "unstable")
     if stable(high):
-        return high
+        return Estimate(high, "N/m", ">=", f"the stiffest wall searched, {high:g} N/m, is "
+                        "still stable")
     lo, hi = np.log(low), np.log(high)
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if stable(float(np.exp(mid))) else (lo, mid)
-    return float(np.exp(lo))
+    return Estimate(float(np.exp(lo)), "N/m", "=",
+                    f"bisection: stable here, unstable at {float(np.exp(hi)):.6g} N/m")
 
 
 def table1(ballscrew: Device, low_inertia: Device) -> list[dict[str, Any]]:
     """Impedance against admittance on two devices (thesis table 1): the stiffest
-    stable wall, and the mass and damping felt in ``free-motion``. A device without a
-    force sensor gets an ideal one for the admittance runs."""
+    stable wall (an :class:`Estimate`), and the mass and damping felt in
+    ``free-motion``, with each row's ``warnings``. A device without a force sensor
+    gets an ideal one for the admittance runs."""
     rows = []
     for device in (ballscrew, low_inertia):
         if device.force_sensor is None:
@@ -422,83 +350,45 @@ def table1(ballscrew: Device, low_inertia: Device) -> list[dict[str, Any]]:
             cls = REGISTRY[name]
             ctrl = cls(cls.Params(), device, free.environment, device.clock.sample_period)
             res = simulate(device, ctrl, free.operator, Simulation(duration=free.duration))
-            feel = metrics.apparent_mass_damping(res, skip=0.5)
+            feel = row_metrics(res, ("apparent_mass_kg", "apparent_damping_Ns_per_m"))
+            k = max_stable_stiffness(device, name)
+            warnings = [w for w in [k.warning("the stiffest stable wall")] if w]
+            warnings += [f"free-motion: {w}" for w in feel["warnings"]]
             rows.append({
                 "device": device.name, "family": family, "architecture": name,
-                "max_stable_stiffness_N_per_m": max_stable_stiffness(device, name),
-                "free_space_mass_kg": feel["mass"], "free_space_damping_Ns_per_m":
-                feel["damping"], "free_space_stable": res.summary()["stable"],
+                "max_stable_stiffness_N_per_m": k,
+                "meets_thesis_min_stiffness": meets_thesis_stiffness(k),
+                "free_space_mass_kg": feel["apparent_mass_kg"],
+                "free_space_damping_Ns_per_m": feel["apparent_damping_Ns_per_m"],
+                "free_space_stable": feel["stable"], "warnings": warnings,
             })
     return rows
 
 
-def table1_notes(rows: list[dict[str, Any]]) -> list[str]:
-    """The thesis's table 1 claims against the measured rows, each said plainly."""
-    by = {(r["device"], r["family"]): r for r in rows}
-    devices = list(dict.fromkeys(r["device"] for r in rows))
-    notes = []
-    heavy, light = devices[0], devices[-1]
-    imp, adm = by[(heavy, "impedance")], by[(heavy, "admittance")]
-    if imp["free_space_damping_Ns_per_m"] and adm["free_space_damping_Ns_per_m"]:
-        hides = adm["free_space_damping_Ns_per_m"] < imp["free_space_damping_Ns_per_m"]
-        notes.append(
-            f"Thesis: admittance hides the device's friction. On {heavy}: damping felt "
-            f"{adm['free_space_damping_Ns_per_m']:.4g} (admittance) against "
-            f"{imp['free_space_damping_Ns_per_m']:.4g} N*s/m (impedance): "
-            + ("agrees." if hides else "does not agree."))
-    ki, ka = imp["max_stable_stiffness_N_per_m"], adm["max_stable_stiffness_N_per_m"]
-    if ki is not None and ka is not None:
-        notes.append(
-            f"Thesis: admittance renders a stiffer wall. On {heavy}: stable up to {ka:.3g} "
-            f"(admittance) and {ki:.3g} N/m (impedance): "
-            + ("agrees." if ka > ki else
-               "the model says otherwise: the listing's reflected damping makes a sampled "
-               "impedance wall passive up to 2 b / T (Colgate and Schenkel 1997), and the "
-               "admittance's rendered stiffness is bounded by its position loop's in "
-               "series with the wall's."))
-    imp, adm = by[(light, "impedance")], by[(light, "admittance")]
-    if adm["max_stable_stiffness_N_per_m"] is None or not adm["free_space_stable"]:
-        notes.append(
-            f"Thesis: admittance cannot render a very low mass. On {light}: its virtual "
-            f"model of {_fmt(adm['free_space_mass_kg'])} kg is not stable with even the "
-            f"softest wall tried, while impedance renders the device's own "
-            f"{_fmt(imp['free_space_mass_kg'])} kg with walls up to "
-            f"{_fmt(imp['max_stable_stiffness_N_per_m'])} N/m: agrees.")
-    return notes
-
-
-def table1_markdown(rows: list[dict[str, Any]]) -> str:
-    lines = ["| device | family | stiffest stable wall (N/m) | mass felt (kg) | "
-             "damping felt (N*s/m) |", "|---|---|---|---|---|"]
-    for r in rows:
-        k = r["max_stable_stiffness_N_per_m"]
-        k_text = (f">= {k:.3g}" if k == STIFFNESS_SEARCH[1] else
-                  f"< {STIFFNESS_SEARCH[0]:g}" if k is None else f"{k:.4g}")
-        lines.append(f"| {r['device']} | {r['family']} ({r['architecture']}) | {k_text} | "
-                     f"{_fmt(r['free_space_mass_kg'])} | "
-                     f"{_fmt(r['free_space_damping_Ns_per_m'])} |")
-    return "\n".join(lines)
-
-
 def design_criteria(device: Device, names: list[str]) -> list[dict[str, Any]]:
     """The thesis's design criteria (section 1.1) per architecture on ``device``: the
-    largest wall stiffness rendered stably (:func:`max_stable_stiffness`) against the
-    20 N/cm minimum, and the force felt in free space (from the comparison rows)."""
+    largest wall stiffness rendered stably (:func:`max_stable_stiffness`, an
+    :class:`Estimate`) against the 2000 N/m (20 N/cm) minimum, with ``warnings``
+    where the figure is censored."""
     out = []
     for name in names:
         k = max_stable_stiffness(device, name)
         out.append({"architecture": name, "max_stable_stiffness_N_per_m": k,
-                    "max_stable_stiffness_N_per_cm": None if k is None else k / 100.0,
-                    "meets_20_N_per_cm": bool(k is not None and k >= THESIS_MIN_STIFFNESS)})
+                    "meets_thesis_min_stiffness": meets_thesis_stiffness(k),
+                    "warnings": [w for w in [k.warning("the stiffest stable wall")] if w]})
     return out
 
 
-def criteria_markdown(rows: list[dict[str, Any]]) -> str:
-    lines = ["| architecture | stiffest stable wall (N/cm) | at least 20 N/cm |", "|---|---|---|"]
-    for r in rows:
-        k = r["max_stable_stiffness_N_per_cm"]
-        text = ("none stable" if k is None else
-                f">= {k:.4g}" if r["max_stable_stiffness_N_per_m"] == STIFFNESS_SEARCH[1]
-                else f"{k:.4g}")
-        lines.append(f"| {r['architecture']} | {text} | {_fmt(r['meets_20_N_per_cm'])} |")
-    return "\n".join(lines)
+# the text of the report lives in compare_report; these names were always here
+from .compare_report import (  # noqa: E402
+    criteria_markdown,
+    progression_notes,
+    table,
+    table1_markdown,
+    table1_notes,
+    write_report,
+)
+
+__all__ = ["METRIC_KEYS", "compare", "criteria_markdown", "design_criteria", "json_rows",
+           "max_stable_stiffness", "progression", "progression_notes", "standard_scenarios",
+           "table", "table1", "table1_markdown", "table1_notes", "write_report"]

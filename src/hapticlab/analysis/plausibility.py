@@ -10,7 +10,9 @@ plausible) for the ``warnings`` list of :func:`hapticlab.analysis.metrics.summar
   A hand force above ``F_max`` overpowers the device: the run describes the
   hand, not the architecture. One above ``F_stall`` (but within ``F_max``)
   cannot be held at rest: the device yields wherever the hand pushes that hard
-  without moving.
+  without moving. Either counts only when it lasts more than
+  :data:`SUSTAINED_SHARE` of the run: a brief peak (a hand's damper meeting a
+  target that starts moving at t = 0) is taken up by the device's inertia.
 * **A start deep inside a wall.** The wall's spring force at the initial
   position, ``k p(x_0)``, is more than ``F_max``: the device cannot render the
   wall it starts in, and the run begins with a transient no scenario means.
@@ -22,25 +24,32 @@ from __future__ import annotations
 
 import numpy as np
 
+#: share of the run a hand force must exceed a device limit for to be warned about
+SUSTAINED_SHARE = 0.05
+
 
 def hand_force_warnings(result) -> list[str]:
-    """A sentence when the peak hand force exceeds ``F_max`` or ``F_stall`` (module
-    docstring)."""
+    """A sentence when the hand force exceeds ``F_max``, or else ``F_stall``, for more
+    than :data:`SUSTAINED_SHARE` of the run (module docstring)."""
     device = result.context.get("device")
     force = np.asarray(result["hand_force_N"], dtype=np.float64)
     if device is None or force.size == 0 or not np.all(np.isfinite(force)):
         return []
-    peak = float(np.max(np.abs(force)))
+    magnitude = np.abs(force)
+    peak = float(np.max(magnitude))
     f_max, f_stall = device.max_force, device.stall_force
-    if peak > f_max:
-        return [f"the hand's force reaches {peak:.4g} N, {peak / f_max:.3g} times the "
-                f"{f_max:.4g} N the device can make at its current limit (k_t I_max / P): "
-                "the hand overpowers the device, so the run describes the hand, not the "
-                "architecture; lower the hand's force (or its target's depth into walls)"]
-    if peak > f_stall:
-        return [f"the hand's force reaches {peak:.4g} N, above the {f_stall:.4g} N the device "
-                "can hold at rest (its stall force, set by the supply voltage U/R below the "
-                "current limit): the device yields where the hand pushes that hard at rest"]
+    beyond = float(np.mean(magnitude > f_max))
+    if beyond > SUSTAINED_SHARE:
+        return [f"the hand's force reaches {peak:.4g} N and is above the {f_max:.4g} N the "
+                f"device can make at its current limit (k_t I_max / P) {100 * beyond:.0f}% of "
+                "the time: the hand overpowers the device, so the run describes the hand, not "
+                "the architecture; lower the hand's force (or its target's depth into walls)"]
+    beyond = float(np.mean(magnitude > f_stall))
+    if beyond > SUSTAINED_SHARE:
+        return [f"the hand's force reaches {peak:.4g} N and is above the {f_stall:.4g} N the "
+                f"device can hold at rest (its stall force, k_t min(I_max, U/R) / P) "
+                f"{100 * beyond:.0f}% of the time: where the hand pushes that hard the device "
+                "yields instead of holding"]
     return []
 
 
