@@ -40,20 +40,60 @@ back-EMF compensation adds ``k_e_hat * v / P`` to it as a feed-forward.
 
 Time-domain passivity control (Hannaford and Ryu, "Time-domain passivity
 control of haptic interfaces", IEEE Trans. Robotics and Automation 18(1),
-2002), switched on by ``passivity_control``. The passivity observer sums the
-energy that flows from the device into the virtual environment, with the
-environment force ``F_e`` held over each period and the encoder's
-displacement over it,
+2002). The observer always runs (``observed_energy_J`` is a measurement);
+the controller acts when ``passivity_control`` is on. They watch the port of the
+virtual environment: the force ``F_j = F_{e,j} + F_{pc,j}`` commanded at
+tick ``j`` (the environment's force plus the passivity controller's) and the
+TCP's motion.
 
-.. math:: E_k = E_{k-1} - F_{e,k-1} (x_k - x_{k-1})
+*Observer.* With ``n`` samples of computation delay (the controller's
+declared ``delay``) the force that acted over ``[t_{k-1}, t_k)`` is
+``F_{k-1-n}`` (0 before any command acted), so the energy that has flowed
+into the virtual environment by ``t_k`` is booked as
 
-which stays non-negative while the sampled environment is passive. When it
-goes negative, the passivity controller adds, for this tick, the damping
-``alpha_k = -E_k / (T v_k^2)`` (``v_k = (x_k - x_{k-1}) / T``) to the
-environment force, ``F_e -= alpha_k v_k``, and its dissipation
-``alpha_k v_k^2 T`` is added to the observer, which cancels the deficit (as
-Hannaford and Ryu account it: the observer sums the environment's own force,
-the controller's dissipation apart).
+.. math:: E_k = E_{k-1} - F_{k-1-n}\\,(x_k - x_{k-1}),
+
+the held force times the encoder's displacement. The last ``n + 1`` commanded
+forces are kept in a ring in the state (whose size grows with the delay).
+Departures from the paper, and why:
+
+* The paper's observer sums ``f(n) v(n) T``, the force and the velocity of the
+  same tick. Over a period the device moves under the force computed at its
+  start and held; a sampled spring then returns more energy on the way out
+  than it took on the way in (the force held is the one from the period's
+  start, lower than the spring's force going in, higher going out), and
+  ``f(n) v(n) T`` books both legs alike, so it cannot see this leak, which is
+  exactly what destabilizes a stiff sampled wall. The held force times the
+  displacement is the work that force really did.
+* The paper credits the controller's dissipation as ``alpha_n v_n^2 T`` at
+  the tick it is decided, while its force acts over the next period (or, with
+  delay, ``n`` periods later) at another velocity. That credit is a
+  prediction, and it can be far off (a PHANToM wall: 9.9 mJ credited against
+  4.2 mJ dissipated, the observer at +25 uJ while the port had given out
+  5.7 mJ). Here the controller's force is part of ``F_j`` and is booked only
+  when it has acted, with the displacement it acted over: ``E_k`` is the port's
+  true energy (on an ideal force drive, ``-`` the engine's
+  ``actuator_work_J``; a real drive's lag and back-EMF lie outside the port).
+
+*Controller.* The damping is decided from the energy expected once this
+tick's force has acted: the booked ``E_k``, less what the forces already
+committed (``F_{k-n} .. F_{k-1}``, still in the pipeline) and this tick's
+environment force will do if the TCP keeps its last velocity
+``v_k = (x_k - x_{k-1}) / T`` for the ``n + 1`` periods,
+
+.. math:: \\hat E = E_k - \\Big(\\sum_{j=k-n}^{k-1} F_j + F_{e,k}\\Big) v_k T, \\qquad
+          \\alpha_k = -\\hat E / (T v_k^2) \\text{ if } \\hat E < 0, \\qquad
+          F_{pc,k} = -\\alpha_k v_k,
+
+so that ``F_{pc,k}`` dissipates ``alpha_k v_k^2 T`` over the period it acts in,
+which brings the expected energy back to zero. It is the paper's law
+``alpha_n = -W(n) / (T v_n^2)`` (whose ``W(n)`` already contains the current
+tick's ``f(n) v(n) T``: a one-period prediction) carried to the honest
+bookkeeping and to ``n`` samples of delay: the paper's ``W(n)`` with the
+delayed, committed forces added to the prediction. When the velocity changes
+before the force acts the dissipation differs from the plan; the observer
+books what really happened and the next ticks correct it, so ``E_k`` may dip
+below zero for a few periods but is driven back.
 """
 
 from __future__ import annotations
@@ -72,17 +112,20 @@ from .force_stage import current_for_force, drive_voltage
 
 # packed layout; the first three entries are the force stage of open_loop_impedance
 (_RATIO, _KT, _IMAX, _G_ENV, _K_FF, _B_FRIC, _F_COULOMB, _V_BAND, _F_GRAV, _K_USER,
- _B_USER, _M_MOTION, _B_MOTION, _A_ACC, _EMF, _LOOP, _R, _SUPPLY, _PERIOD, _PC) = range(20)
-_HEADER = 20
+ _B_USER, _M_MOTION, _B_MOTION, _A_ACC, _EMF, _LOOP, _R, _SUPPLY, _PERIOD, _PC,
+ _DELAY) = range(21)
+_HEADER = 21
 # state layout (after the current loop's)
 _S_PREV_V = CURRENT_LOOP_STATE_SIZE
 _S_ACC = _S_PREV_V + 1
 _S_GRIP = _S_PREV_V + 2
 _S_STARTED = _S_PREV_V + 3
 _S_ENERGY = _S_PREV_V + 4  # passivity observer: energy into the virtual environment (J)
-_S_PREV_F = _S_PREV_V + 5  # the environment force applied over the last period (N)
+_S_TICK = _S_PREV_V + 5  # ticks run, for the ring's slot
 _S_PREV_X = _S_PREV_V + 6
-STATE_SIZE = _S_PREV_V + 7
+_S_RING = _S_PREV_V + 7  # the port forces F_(k-1-n) .. F_(k-1) (N), slot j % (n + 1)
+#: the state without the ring; the ring adds delay + 1 entries
+STATE_SIZE = _S_RING
 
 INTERNAL_SIGNALS = (
     "environment_force_N", "force_command_N", "current_reference_A", "voltage_command_V",
@@ -114,9 +157,9 @@ class ImpedanceTerms(Validated):
 
 
 def pack_impedance_law(device, terms: ImpedanceTerms, period: float,
-                       current_loop_design=None) -> np.ndarray:
-    """Flat parameters of :func:`impedance_kernel`; ``current_loop_design`` None is
-    the open-loop voltage ``R i_ref``."""
+                       current_loop_design=None, delay: int = 0) -> np.ndarray:
+    """Flat parameters of :func:`impedance_law`; ``current_loop_design`` None is
+    the open-loop voltage ``R i_ref``; ``delay`` (samples) the loop's computation delay."""
     head = np.zeros(_HEADER)
     head[_RATIO] = device.ratio
     head[_KT] = device.motor.torque_constant
@@ -137,6 +180,7 @@ def pack_impedance_law(device, terms: ImpedanceTerms, period: float,
     head[_SUPPLY] = device.amplifier.supply_voltage
     head[_PERIOD] = period
     head[_PC] = 1.0 if terms.passivity_control else 0.0
+    head[_DELAY] = float(delay)
     if current_loop_design is None:
         return head
     head[_LOOP] = 1.0
@@ -144,8 +188,9 @@ def pack_impedance_law(device, terms: ImpedanceTerms, period: float,
     return np.concatenate([head, loop])
 
 
-def initial_state() -> np.ndarray:
-    return np.zeros(STATE_SIZE)
+def initial_state(delay: int = 0) -> np.ndarray:
+    """A fresh state for a loop with ``delay`` samples of computation delay."""
+    return np.zeros(STATE_SIZE + delay + 1)
 
 
 @control_law
@@ -166,19 +211,27 @@ def impedance_law(p, s, env, meas, out):
 
     f_env = environment_force(env, x, v)
     alpha = 0.0
+    # the observer always watches the port (a measurement); the controller acts when on
+    size = int(p[_DELAY]) + 1
+    slot = int(s[_S_TICK]) % size
+    # observer: the force that acted over [t_(k-1), t_k) is F_(k-1-n), in this slot
+    dx = x - s[_S_PREV_X]
+    s[_S_ENERGY] -= s[_S_RING + slot] * dx
     if p[_PC] > 0.0:
-        # passivity observer: work done on the virtual environment over the last period,
-        # the force held then times the encoder's displacement since
-        dx = x - s[_S_PREV_X]
-        s[_S_ENERGY] -= s[_S_PREV_F] * dx
-        s[_S_PREV_F] = f_env  # the environment's own force, before the controller's
-        # passivity controller: when the environment has given out energy, damp it back
-        if s[_S_ENERGY] < 0.0 and dx != 0.0:
+        # controller: the energy expected once this tick's force has acted, if the TCP
+        # keeps its velocity, counting the forces already committed ahead of it
+        committed = f_env
+        for j in range(size):
+            if j != slot:
+                committed += s[_S_RING + j]
+        expected = s[_S_ENERGY] - committed * dx
+        if expected < 0.0 and dx != 0.0:
             T = p[_PERIOD]
             vel = dx / T
-            alpha = -s[_S_ENERGY] / (T * vel * vel)
+            alpha = -expected / (T * vel * vel)
             f_env -= alpha * vel
-            s[_S_ENERGY] += alpha * vel * vel * T  # its dissipation: the deficit, to zero
+    s[_S_RING + slot] = f_env  # F_k: the port force commanded now
+    s[_S_TICK] += 1.0
     s[_S_PREV_X] = x
     comp = p[_B_FRIC] * v + p[_F_GRAV]
     if p[_F_COULOMB] != 0.0:
@@ -222,10 +275,14 @@ class ImpedanceArchitecture(Controller):
 
     def pack(self) -> np.ndarray:
         self.design = self.current_loop()
-        return pack_impedance_law(self.device, self.terms(), self.period, self.design)
+        # passivity control is the law's, not the architecture's: every architecture
+        # whose parameters accept it gets it, whatever its terms() builds
+        terms = self.terms().replace(
+            passivity_control=bool(getattr(self.params, "passivity_control", False)))
+        return pack_impedance_law(self.device, terms, self.period, self.design, self.delay)
 
     def initial_state(self) -> np.ndarray:
-        return initial_state()
+        return initial_state(self.delay)
 
     @property
     def kernel(self):
