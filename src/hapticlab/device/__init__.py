@@ -1,6 +1,7 @@
 """The device room: plant, drive and sensors of a 1-DoF haptic interface."""
 
 from .amplifier import PwmAmplifier
+from .end_stops import EndStops
 from .friction import Friction
 from .motor import DCMotor
 from .plant import STANDARD_GRAVITY, Device, Load, SampleClock
@@ -10,6 +11,6 @@ from .transmission import BallScrew, Capstan
 
 __all__ = [
     "BallScrew", "Capstan", "CurrentSensor", "DCMotor", "DEFAULT_PRESET", "Device", "Encoder",
-    "ForceSensor", "Friction", "Load", "PRESETS", "PwmAmplifier", "STANDARD_GRAVITY",
+    "EndStops", "ForceSensor", "Friction", "Load", "PRESETS", "PwmAmplifier", "STANDARD_GRAVITY",
     "SampleClock", "get_preset",
 ]

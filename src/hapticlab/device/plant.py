@@ -31,6 +31,7 @@ import numpy as np
 from ..errors import ParameterError
 from ..params import Validated, build, check_choice, declared_fields, param
 from .amplifier import PwmAmplifier
+from .end_stops import EndStops
 from .friction import Friction
 from .motor import DCMotor
 from .sensors import CurrentSensor, Encoder, ForceSensor
@@ -78,6 +79,7 @@ class Device:
     force_sensor: ForceSensor | None
     clock: SampleClock = SampleClock()
     description: str = ""
+    end_stops: EndStops = EndStops()
 
     def __post_init__(self) -> None:
         # each parameter was checked alone; their combinations must be usable too
@@ -184,7 +186,7 @@ class Device:
     def components(self) -> dict[str, Any]:
         """The parameter components by attribute name (force sensor if any)."""
         names = ("motor", "transmission", "load", "friction", "amplifier", "encoder",
-                 "current_sensor", "force_sensor", "clock")
+                 "current_sensor", "force_sensor", "clock", "end_stops")
         return {n: getattr(self, n) for n in names if getattr(self, n) is not None}
 
     def parameters(self) -> dict[str, float]:
@@ -196,12 +198,17 @@ class Device:
         return out
 
     def describe(self) -> dict[str, Any]:
-        """Parameters, units and derived quantities, for ``hapticlab presets``."""
+        """Parameters, units and derived quantities, for ``hapticlab presets``.
+
+        An end stop that is absent (infinite) is described as ``None``: JSON has no
+        infinity."""
         params = []
         for comp_name, comp in self.components().items():
             for f in declared_fields(comp):
+                value = getattr(comp, f.name)
                 params.append({
-                    "component": comp_name, "name": f.name, "value": getattr(comp, f.name),
+                    "component": comp_name, "name": f.name,
+                    "value": None if isinstance(value, float) and math.isinf(value) else value,
                     "unit": f.metadata["unit"], "doc": f.metadata["doc"],
                 })
         return {

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from ..params import check_choice
 from .amplifier import PwmAmplifier
+from .end_stops import EndStops
 from .friction import Friction
 from .motor import DCMotor
 from .plant import Device, Load, SampleClock
@@ -30,7 +31,8 @@ def kth_ballscrew() -> Device:
     Not in the listing, so chosen here: the encoder (2000 counts/rev, a
     500-line encoder read in quadrature, *estimate*), and the Stribeck curve:
     the listing names one friction value, "static friction", so the static
-    and Coulomb levels are both 0.005 N.
+    and Coulomb levels are both 0.005 N. The travel, end stops at +-50 mm
+    (*estimate*: twice the thesis's virtual walls at +-25 mm).
 
     Note what these values imply: the screw inertia ``Js = 800e-6`` kg*m^2
     reflects to ``m_eq = J_tot/P^2 = 397`` kg at the TCP and ``dm`` to
@@ -55,6 +57,7 @@ def kth_ballscrew() -> Device:
         encoder=Encoder(counts_per_rev=2000),
         current_sensor=CurrentSensor(current_filter_cutoff=37.0),
         force_sensor=ForceSensor(force_filter_cutoff=10.0),
+        end_stops=EndStops(lower_end_stop=-0.050, upper_end_stop=0.050),
         clock=SampleClock(sample_period=1e-3),
     )
 
@@ -96,6 +99,8 @@ def rice_haptic_paddle() -> Device:
         encoder=Encoder(counts_per_rev=4096),
         current_sensor=CurrentSensor(current_filter_cutoff=0.0),
         force_sensor=None,
+        # estimate: +-26 degrees of the 0.10 m handle
+        end_stops=EndStops(lower_end_stop=-0.045, upper_end_stop=0.045),
     )
 
 
@@ -135,6 +140,8 @@ def phantom_premium() -> Device:
         encoder=Encoder(counts_per_rev=4096),
         current_sensor=CurrentSensor(current_filter_cutoff=0.0),
         force_sensor=None,
+        # estimate: +-41 degrees of the 0.20955 m link about joint 2
+        end_stops=EndStops(lower_end_stop=-0.150, upper_end_stop=0.150),
     )
 
 

@@ -20,6 +20,11 @@ Timing, exactly (``T`` the period, ``k = 0, 1, ..., N-1``):
    current limit is settled first, then friction given that voltage, then the
    voltage is corrected once for friction's (small) effect on the current
    through back-EMF; that correction's effect on friction is neglected.
+   Last, the mechanical end stops (:mod:`hapticlab.device.end_stops`): a
+   sub-step that ends past a stop ends at the stop, its velocity into the stop
+   removed (a plastic impact; the position error is at most one sub-step's
+   travel past the stop, and the actuator's work over that sub-step is booked
+   for the unconstrained motion).
 
 Row ``k`` of every log holds what was true at ``t_k`` (state, measurement,
 command) and what was applied over ``[t_k, t_{k+1})`` (the duty held; the
@@ -48,13 +53,13 @@ from ..device.sensors import condition, transduce
 
 # packed plant parameters
 (P_GRAVITY, P_COULOMB, P_STATIC, P_STRIBECK, P_SUPPLY, P_IMAX,
- P_HAND_K, P_HAND_B, P_LOCKED) = range(9)
-PLANT_PARAM_SIZE = 9
+ P_HAND_K, P_HAND_B, P_LOCKED, P_LOWER_STOP, P_UPPER_STOP) = range(11)
+PLANT_PARAM_SIZE = 11
 
 # columns of the "drive" log
 (D_DUTY, D_VOLTAGE, D_HAND_FORCE, D_FRICTION, D_SATURATED, D_CURRENT_LIMITED,
- D_WORK) = range(7)
-DRIVE_LOG_SIZE = 7
+ D_WORK, D_END_STOP) = range(8)
+DRIVE_LOG_SIZE = 8
 
 
 _RUN_LOOP_SIGNATURE = types.float64[::1](
@@ -87,6 +92,8 @@ def run_loop(ctrl_kernel, ctrl_p, ctrl_s, env, sens_p, sens_s, plant_p, phi, g0,
     gravity = plant_p[P_GRAVITY]
     supply = plant_p[P_SUPPLY]
     imax = plant_p[P_IMAX]
+    lower_stop = plant_p[P_LOWER_STOP]
+    upper_stop = plant_p[P_UPPER_STOP]
     gain_v = g0[1, 1]  # end velocity per newton held over a sub-step
     gain_i = g0[2, 0]  # end current per volt held over a sub-step (> 0)
     track_work = gram.shape[0] == 7
@@ -115,6 +122,7 @@ def run_loop(ctrl_kernel, ctrl_p, ctrl_s, env, sens_p, sens_s, plant_p, phi, g0,
         # 4. amplifier and plant over [t_k, t_k+1)
         u_cmd, saturated = duty_to_voltage(duty, supply)
         limited = 0.0
+        at_stop = 0.0
         friction_sum = 0.0
         voltage_sum = 0.0
         for j in range(j0, j0 + n_sub):
@@ -171,9 +179,21 @@ def run_loop(ctrl_kernel, ctrl_p, ctrl_s, env, sens_p, sens_s, plant_p, phi, g0,
                         for c in range(7):
                             row += gram[r, c] * y[c]
                         work += y[r] * row
+            # end stops: a plastic impact, then held while pressed (device/end_stops.py)
+            if zn[0] > upper_stop:
+                zn[0] = upper_stop
+                if zn[1] > 0.0:
+                    zn[1] = 0.0
+                at_stop = 1.0
+            elif zn[0] < lower_stop:
+                zn[0] = lower_stop
+                if zn[1] < 0.0:
+                    zn[1] = 0.0
+                at_stop = 1.0
             z[0] = zn[0]
             z[1] = zn[1]
             z[2] = zn[2]
+        log_drive[k, D_END_STOP] = at_stop
         log_drive[k, D_DUTY] = duty
         log_drive[k, D_VOLTAGE] = voltage_sum / n_sub
         log_drive[k, D_HAND_FORCE] = hand

@@ -34,6 +34,7 @@ from .discretize import first_order_hold
 from .kernel import (
     D_CURRENT_LIMITED,
     D_DUTY,
+    D_END_STOP,
     D_FRICTION,
     D_HAND_FORCE,
     D_SATURATED,
@@ -46,9 +47,11 @@ from .kernel import (
     P_HAND_K,
     P_IMAX,
     P_LOCKED,
+    P_LOWER_STOP,
     P_STATIC,
     P_STRIBECK,
     P_SUPPLY,
+    P_UPPER_STOP,
     PLANT_PARAM_SIZE,
     run_loop,
 )
@@ -97,6 +100,8 @@ def plant_parameters(device: Device, operator: HandOperator | ForceOperator,
     p[P_HAND_K] = 0.0 if locked else operator.stiffness
     p[P_HAND_B] = 0.0 if locked else operator.damping
     p[P_LOCKED] = 1.0 if locked else 0.0
+    p[P_LOWER_STOP] = device.end_stops.lower_end_stop
+    p[P_UPPER_STOP] = device.end_stops.upper_end_stop
     return p
 
 
@@ -144,6 +149,12 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
     noise = (np.random.default_rng(sim.seed).standard_normal((n_ticks, 2)) if noisy
              else np.zeros((n_ticks, 2)))
 
+    stops = device.end_stops
+    if not stops.lower_end_stop <= sim.initial_position <= stops.upper_end_stop:
+        raise ParameterError(
+            f"simulation.initial_position = {sim.initial_position!r} is not allowed: must lie "
+            f"within the device's travel, from {stops.lower_end_stop:g} to "
+            f"{stops.upper_end_stop:g} m (its end stops)")
     z0 = np.array([0.0 if sim.locked else sim.initial_position, 0.0, 0.0])
     log_state = np.zeros((n_ticks, 3))
     log_meas = np.zeros((n_ticks, MEASUREMENT_SIZE))
@@ -174,6 +185,7 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
         "voltage_V": log_drive[:, D_VOLTAGE],
         "saturated": log_drive[:, D_SATURATED],
         "current_limited": log_drive[:, D_CURRENT_LIMITED],
+        "at_end_stop": log_drive[:, D_END_STOP],
         # the work the motor's force k_t i / P has done on the TCP up to t_k (J), exact
         # for the integrated trajectory: see engine/kernel.py and engine/port_work.py
         "actuator_work_J": log_drive[:, D_WORK],
