@@ -90,6 +90,16 @@ class AdaptiveCompensationParams(CurrentLoopParams):
     compensate: bool = True
     current_loop: bool = False
 
+    def _check(self) -> None:
+        super()._check()
+        if self.passivity_control:
+            # the passivity observer and controller live in the impedance law
+            # (impedance_law.py); this architecture's law has neither
+            raise ParameterError(
+                "passivity_control = True is not allowed for adaptive-compensated-impedance: "
+                "its law has no passivity observer; leave it false, or use an architecture of the "
+                "impedance family (hapticlab architectures)")
+
 
 @control_law
 def _adaptive_kernel(p, s, env, meas, out):

@@ -57,4 +57,4 @@ class CurrentLoopImpedance(ImpedanceArchitecture):
     Params = CurrentLoopParams
 
     def terms(self) -> ImpedanceTerms:
-        return ImpedanceTerms(passivity_control=self.params.passivity_control)
+        return ImpedanceTerms()  # passivity_control: ImpedanceArchitecture passes it on

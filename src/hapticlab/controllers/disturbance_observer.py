@@ -50,6 +50,7 @@ import numpy as np
 
 from ..device.sensors import CURRENT, FORCE, POSITION, VELOCITY
 from ..environment import environment_force
+from ..errors import ParameterError
 from ..params import param
 from .base import Controller, control_law
 from .current_loop import CURRENT_LOOP_STATE_SIZE, pack_current_loop
@@ -80,6 +81,16 @@ class DisturbanceObserverParams(CurrentLoopParams):
     observer_bandwidth: float = param("rad/s", "w_q of the Q filter", gt=0.0, default=60.0)
     observer_damping: float = param("1", "zeta_q of the Q filter", gt=0.0, default=0.75)
     current_loop: bool = False
+
+    def _check(self) -> None:
+        super()._check()
+        if self.passivity_control:
+            # the passivity observer and controller live in the impedance law
+            # (impedance_law.py); this architecture's law has neither
+            raise ParameterError(
+                "passivity_control = True is not allowed for disturbance-observer-impedance: "
+                "its law has no passivity observer; leave it false, or use an architecture of the "
+                "impedance family (hapticlab architectures)")
 
     def nominal(self, device) -> tuple[float, float]:
         m = device.mass if self.nominal_mass is None else self.nominal_mass

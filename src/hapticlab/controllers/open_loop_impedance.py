@@ -47,4 +47,4 @@ class OpenLoopImpedance(ImpedanceArchitecture):
         return None
 
     def terms(self) -> ImpedanceTerms:
-        return ImpedanceTerms(passivity_control=self.params.passivity_control)
+        return ImpedanceTerms()  # passivity_control: ImpedanceArchitecture passes it on
