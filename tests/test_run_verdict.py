@@ -166,3 +166,20 @@ def test_an_unstable_run_is_flagged():
                     duration=2.0).summary()
     assert summary["stable"] is False
     assert any(w.startswith("the run is judged unstable: ") for w in summary["warnings"])
+
+
+def test_a_run_into_the_end_stop_is_flagged():
+    """600 N on the frictionless thesis device in free space, open loop (duty 0, the
+    winding shorted by the drive): it runs at ``F / (d_m/P^2 + k_t k_e/(R P^2))`` =
+    3.93 cm/s after a 26 ms transient, reaches its 50 mm stop at about 1.27 s and stays
+    there for the rest of the 3 s run: 58% of the time."""
+    device = frictionless(get_preset("kth-ballscrew"))
+    b = 0.03 / KTH_P**2 + KTH_KT * 0.0525 / (KTH_R * KTH_P**2)
+    stop = device.end_stops.upper_end_stop
+    share = 1.0 - stop / (600.0 / b) / 3.0
+    cls = REGISTRY["open-loop-impedance"]
+    ctrl = cls(cls.Params(), device, Environment(()), 1e-3)
+    res = simulate(device, ctrl, ForceOperator(Hold(600.0)), Simulation(duration=3.0))
+    warning = next(w for w in res.summary()["warnings"] if "end stop" in w)
+    measured = float(warning.split(" m) ")[1].split("%")[0]) / 100
+    assert measured == pytest.approx(share, abs=0.02)

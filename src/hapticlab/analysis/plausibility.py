@@ -16,8 +16,9 @@ plausible) for the ``warnings`` list of :func:`hapticlab.analysis.metrics.summar
 * **A start deep inside a wall.** The wall's spring force at the initial
   position, ``k p(x_0)``, is more than ``F_max``: the device cannot render the
   wall it starts in, and the run begins with a transient no scenario means.
-* **A run past the travel.** The device has no travel range yet;
-  :func:`travel_warnings` is where the check goes once it has one.
+* **A run into the end stops.** The TCP held at an end stop of the device's
+  travel (the engine logs ``at_end_stop``) is felt as the stop, not the
+  architecture.
 """
 
 from __future__ import annotations
@@ -75,10 +76,21 @@ def initial_position_warnings(result) -> list[str]:
 
 
 def travel_warnings(result) -> list[str]:
-    """Where the "ran past its travel" check goes: the device model has no travel
-    range (end stops) yet, so there is nothing to compare the TCP's excursion with.
-    When ``Device`` gains one, warn here when ``position_m`` leaves it."""
-    return []
+    """A sentence when the TCP is held at one of the device's end stops
+    (``at_end_stop``, logged by the engine) at any tick: there the stop, not the
+    architecture, sets the motion and the force felt. Runs from before the end stops
+    existed log no such signal and give none."""
+    if "at_end_stop" not in result.signals:
+        return []
+    share = float(np.mean(np.asarray(result["at_end_stop"]) != 0.0))
+    if share == 0.0:
+        return []
+    stops = getattr(result.context.get("device"), "end_stops", None)
+    travel = (f" (travel {stops.lower_end_stop:g} to {stops.upper_end_stop:g} m)"
+              if stops is not None else "")
+    return [f"the TCP is at an end stop of its travel{travel} {100 * share:.1f}% of the time: "
+            "there the mechanical stop, not the architecture, sets what the hand feels; keep "
+            "the scenario's motion and walls within the travel"]
 
 
 def scenario_warnings(result) -> list[str]:
