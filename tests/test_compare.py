@@ -147,7 +147,7 @@ def test_a_search_whose_top_is_stable_says_at_least():
     sampled at 1 ms passive up to 2 b / T = 3.05e7 N/m (Colgate and Schenkel 1997), so
     the top is stable and the answer is ">= 1e6", never a fake exact 1e6."""
     p = 0.009 / (2 * math.pi)
-    b = 0.03 / p**2 + 0.0525 * 0.0525 / (2.07 * p**2)
+    b = 0.03 / p**2 + 0.0525 * 0.0524 / (2.07 * p**2)  # k_t, k_e of the listing
     assert 2 * b / 1e-3 > 1e6
     wall = max_stable_stiffness(get_preset("kth-ballscrew"), "open-loop-impedance",
                                 high=1.0e6)

@@ -174,7 +174,7 @@ def test_a_run_into_the_end_stop_is_flagged():
     3.93 cm/s after a 26 ms transient, reaches its 50 mm stop at about 1.27 s and stays
     there for the rest of the 3 s run: 58% of the time."""
     device = frictionless(get_preset("kth-ballscrew"))
-    b = 0.03 / KTH_P**2 + KTH_KT * 0.0525 / (KTH_R * KTH_P**2)
+    b = 0.03 / KTH_P**2 + KTH_KT * 0.0524 / (KTH_R * KTH_P**2)  # k_e = 0.0524 V*s/rad
     stop = device.end_stops.upper_end_stop
     share = 1.0 - stop / (600.0 / b) / 3.0
     cls = REGISTRY["open-loop-impedance"]
