@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import itertools
-
 import control as ct
 import numpy as np
 import pytest
+from law_reference import tustin
 
 from hapticlab.controllers import REGISTRY
 from hapticlab.controllers.disturbance_observer import robustness_margin
@@ -43,23 +42,69 @@ def test_disturbance_observer_rejects_unmodelled_coulomb_friction():
     assert res.summary()["stable"]
 
 
-CORNERS = list(itertools.product((-0.4, 1.0), (-0.4, 1.0)))
+RANGE = (0.6, 0.8, 1.0, 1.5, 2.0)  # the stated range: 0.6 to 2 times nominal
 
 
-@pytest.mark.parametrize("mass_error,damping_error", CORNERS)
-def test_robust_stability_over_the_stated_range(mass_error, damping_error):
-    """Small gain: ``|Q Delta| < 1`` on the range's corners, and the loop's characteristic
-    equation ``1 + Q Delta = 0`` built by python-control has all roots in the left
-    half-plane."""
+def _sampled_loop_roots(device, params, mass, damping, period=1e-3):
+    """Roots of the observer loop as the kernel runs it, with the true plant ``1/(m s^2
+    + b s)`` held by a zero-order hold (python-control ``sample_system``), the filters
+    ``Q (m_n s^2 + b_n s)`` on the position and ``Q`` on the forces by Tustin (written
+    out independently in ``law_reference.tustin``), and the motor force entering the
+    force filter one sample late (disturbance_observer.py's docstring). In free space,
+    ``F_m = -d``: ``1 + Q_x P - z^-1 Q_f = 0``, times ``z D_q D_p``:
+    ``z D_q D_p + z N_x N_p - N_f D_p = 0``. Its root at ``z = 1`` is the free device's
+    rigid-body mode (``D_p`` and ``N_x`` both carry ``z - 1``); it is divided out."""
+    m_n, b_n = params.nominal(device)
+    w, z = params.observer_bandwidth, params.observer_damping
+    den = [1.0, 2 * z * w, w * w]
+    dq = tustin(den, 2, period)
+    nx = tustin(np.polymul([w * w], [m_n, b_n, 0.0]), 2, period)
+    nf = tustin([w * w], 2, period)
+    plant = ct.sample_system(ct.tf([1.0], [mass, damping, 0.0]), period, method="zoh")
+    num_p, den_p = (np.atleast_1d(np.squeeze(c[0][0])) for c in (plant.num, plant.den))
+    shift = [1.0, 0.0]
+    char = np.polysub(np.polyadd(np.polymul(np.polymul(dq, den_p), shift),
+                                 np.polymul(np.polymul(nx, num_p), shift)),
+                      np.polymul(nf, den_p))
+    reduced, remainder = np.polydiv(char, [1.0, -1.0])
+    assert np.max(np.abs(remainder)) < 1e-12 * np.max(np.abs(char))
+    return np.roots(reduced)
+
+
+@pytest.mark.parametrize("mass_share", RANGE)
+@pytest.mark.parametrize("damping_share", RANGE)
+def test_robust_stability_over_the_stated_range(mass_share, damping_share):
+    """The stated range (disturbance_observer.py: mass and damping each within 0.6-2
+    times nominal) keeps the sampled observer loop stable: every root inside the unit
+    circle, for the true plant's poles, not the small-gain bound the module computes.
+    That bound, below 1 at the same points, is consistent with it."""
     device = get_preset("kth-ballscrew")
     params = REGISTRY["disturbance-observer-impedance"].Params()
-    margin = robustness_margin(params, device, mass_error, damping_error)
-    assert margin < 0.7
     m_n, b_n = params.nominal(device)
-    delta = ct.tf([-mass_error * m_n, -damping_error * b_n],
-                  [m_n * (1 + mass_error), b_n * (1 + damping_error)])
-    loop = ct.feedback(params.q_filter() * delta, 1)
-    assert np.all(np.real(ct.poles(loop)) < 0)
+    roots = _sampled_loop_roots(device, params, m_n * mass_share, b_n * damping_share)
+    assert np.max(np.abs(roots)) < 0.999
+    assert robustness_margin(params, device, mass_share - 1, damping_share - 1) < 1.0
+
+
+def test_the_sampled_loop_check_can_fail():
+    """The root check bites: an observer of 3000 rad/s at 1 kHz on a plant 5 times lighter
+    and damped 3 times more than nominal is unstable (a root outside the unit circle)."""
+    device = get_preset("kth-ballscrew")
+    params = REGISTRY["disturbance-observer-impedance"].Params(observer_bandwidth=3000.0)
+    m_n, b_n = params.nominal(device)
+    assert np.max(np.abs(_sampled_loop_roots(device, params, 0.3 * m_n, 3 * b_n))) > 1.0
+
+
+def test_at_nominal_the_loop_keeps_the_nominal_plant_pole():
+    """With the true plant equal to the nominal model, the observer sees no disturbance:
+    the loop's slowest root is the plant's own ``exp(-b T / m)`` (ZOH of ``1/(m s + b)``),
+    to within what the Tustin model of the nominal plant misses of its exact (ZOH)
+    sampling, which is of order ``(b T / m)^3`` = 5e-5 here."""
+    device = get_preset("kth-ballscrew")
+    params = REGISTRY["disturbance-observer-impedance"].Params()
+    m_n, b_n = params.nominal(device)
+    roots = _sampled_loop_roots(device, params, m_n, b_n)
+    assert np.min(np.abs(roots - np.exp(-b_n * 1e-3 / m_n))) < 1e-4
 
 
 def test_equal_errors_follow_the_closed_form_bound():
