@@ -160,7 +160,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 # -- compare ---------------------------------------------------------------------
 def cmd_compare(args: argparse.Namespace) -> int:
-    from .compare import METRIC_KEYS, compare, json_rows, table, write_report
+    from .compare import compare, json_rows, table, write_report
+    from .compare_report import COLUMNS
     from .device import DEFAULT_PRESET, get_preset
     from .params import check_number
 
@@ -174,11 +175,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     outcome = compare(device, names, stiffness, keep_results=args.report is not None,
                       low_inertia=low, criteria=True)
     if args.report is not None:
+        _plot_formats()  # the command line picks the plotting backend
         report = write_report(outcome, args.report, device)
     if args.json:
         _print_json(json_rows(outcome))
         return 0
-    print(f"device {device.name}; metrics: {', '.join(METRIC_KEYS)}")
+    print(f"device {device.name}; metrics: {', '.join(label for _, label, _ in COLUMNS)}")
     for scenario in dict.fromkeys(r["scenario"] for r in outcome["rows"]):
         print(f"\n{scenario}\n{table(outcome['rows'], scenario)}")
     for s in outcome["skipped"]:
@@ -186,13 +188,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if "design_criteria" in outcome:
         from .compare import criteria_markdown
 
-        print("\ndesign criteria: stiffest stable wall against 20 N/cm\n"
-              + criteria_markdown(outcome["design_criteria"]))
+        print("\ndesign criteria: stiffest stable wall against the thesis's 2000 N/m "
+              "(20 N/cm)\n" + criteria_markdown(outcome["design_criteria"]))
     if "table1" in outcome:
-        from .compare import table1_markdown, table1_notes
+        from .compare import table1_markdown
 
         print("\nthe thesis's table 1, measured\n" + table1_markdown(outcome["table1"]))
-        for note in table1_notes(outcome["table1"]):
+        for note in outcome.get("table1_notes", []):
             print(f"- {note}")
     if args.report is not None:
         print(f"\nwrote {report}")
@@ -327,11 +329,30 @@ def cmd_impedance(args: argparse.Namespace) -> int:
         return 0
     where = f"wall {k:g} N/m, {b:g} N*s/m" if k > 0 else "free space"
     print(f"{out['architecture']} on {out['device']}, {where}: |F/X| (N/m)")
-    print(f"{'f (Hz)':>8} {'formula':>12} {'identified':>12} {'difference':>10}")
-    for f, a, b, d in zip(out["frequency_Hz"], out["formula_magnitude_N_per_m"],
-                          out["identified_magnitude_N_per_m"], out["relative_difference"],
-                          strict=True):
-        print(f"{f:8.3g} {a:12.4g} {b:12.4g} {d:10.1%}")
+    print(f"formula: {out['formula_label']}")
+    columns = [("formula", out["formula_magnitude_N_per_m"])]
+    if "thesis_formula_magnitude_N_per_m" in out:
+        print(f"thesis formula: {out['thesis_formula_label']}")
+        columns.append(("thesis formula", out["thesis_formula_magnitude_N_per_m"]))
+    if out["valid"]:
+        ident = out
+        columns += [("identified", out["identified_magnitude_N_per_m"])]
+    elif out.get("unvalidated") is not None:
+        ident = out["unvalidated"]
+        print(f"identified: NOT A MEASUREMENT ({ident['note']})")
+        columns += [("identified*", ident["identified_magnitude_N_per_m"])]
+    else:
+        ident = None
+        print("identified: none (the loop is unstable: an identified impedance would not be "
+              "a measurement)")
+    head = f"{'f (Hz)':>8} " + " ".join(f"{name:>14}" for name, _ in columns)
+    print(head + (f" {'difference':>10}" if ident is not None else ""))
+    for row, f in enumerate(out["frequency_Hz"]):
+        line = f"{f:8.3g} " + " ".join(f"{values[row]:14.4g}" for _, values in columns)
+        if ident is not None:
+            line += f" {ident['relative_difference'][row]:10.1%}"
+        print(line)
+    _print_warnings(out["warnings"])
     return 0
 
 
