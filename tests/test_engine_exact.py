@@ -126,6 +126,8 @@ def test_free_motion_constant_torque_with_gravity_and_coulomb(preset):
     device = base.with_overrides({
         "back_emf_constant": 0.0, "inclination": incline,
         "coulomb_friction": 0.01, "static_friction": 0.01,
+        # the closed form has no end stop; the paddle's 45 mm would be reached in 65 ms
+        "upper_end_stop": np.inf,
     })
     M = device.load.moving_mass
     grav = M * STANDARD_GRAVITY * np.sin(incline)
