@@ -1,0 +1,389 @@
+#!/usr/bin/env python
+"""One-line mutation testing for hapticlab's control laws and analysis (issue 7).
+
+Each mutant changes one token on one line of one file: a ``+`` becomes ``-`` (and
+back), ``*`` becomes ``/``, a number is doubled (a float also multiplied by 10),
+a comparison is replaced (``<`` by ``<=`` or ``>``, ``==`` by ``!=``), a unary
+minus is dropped, ``+=`` becomes ``-=``, ``max`` becomes ``min``, ``True``
+becomes ``False``. Docstrings, comments and strings are never touched. Each
+mutant runs, in a temporary copy of the tree (never the working tree), the
+fast tests chosen for its file with ``pytest -x``. By default only the lines of
+the functions that compute a law or its coefficients are mutated (the kernels,
+``terms``, ``pack*``, the designs), less validation that only raises;
+``--all-lines`` mutates everything: a failure kills it, a pass
+means it survived. The survivors are written as a Markdown table and a JSON
+file.
+
+Stale kernels are impossible: a mutant in a file that a file with compiled code
+imports from (its helpers are inlined, its constants frozen into the kernels)
+runs with a fresh, private numba cache keyed by the sources' hash
+(:mod:`hapticlab._numba_cache`); a mutant in any other file cannot change
+another file's kernel and shares a cache warmed once by the unmutated tree,
+under numba's own per-file stamp (a hash of the file's content), which
+recompiles the mutated file's own kernels.
+
+Usage (from the repository root)::
+
+    python tools/mutate.py                          # controllers/ and analysis/
+    python tools/mutate.py src/hapticlab/controllers --jobs 2 --budget 1800
+    python tools/mutate.py --list                   # the mutants, without running
+
+``--budget`` (s) stops starting new mutants when spent (the table says how many
+ran); ``--timeout`` (s) per mutant counts a hung mutant as killed ("timeout").
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import io
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import tokenize
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = ROOT / "src" / "hapticlab"
+DEFAULT_PATHS = ("src/hapticlab/controllers", "src/hapticlab/analysis")
+
+#: the fast tests that pin each file (by path relative to src/hapticlab); first match wins
+TESTS = (
+    ("controllers/current_loop", ["test_law_terms.py", "test_current_loop.py"]),
+    ("controllers/disturbance_observer", ["test_law_terms.py", "test_robust_optimal.py"]),
+    ("controllers/lqr_admittance", ["test_law_terms.py", "test_robust_optimal.py"]),
+    ("controllers/adaptive", ["test_law_terms.py", "test_adaptive.py"]),
+    ("controllers/filters", ["test_law_terms.py"]),
+    ("controllers/", ["test_law_terms.py"]),
+    ("analysis/metrics", ["test_metrics.py", "test_run_verdict.py"]),
+    ("analysis/stability", ["test_stability.py"]),
+    ("analysis/zwidth", ["test_batch_zwidth.py"]),
+    ("analysis/impedance", ["test_impedance.py"]),
+    ("analysis/estimate", ["test_estimate.py", "test_stability.py"]),
+    ("analysis/", ["test_stability.py", "test_metrics.py"]),
+)
+
+COMPARISONS = {"<": ["<=", ">"], "<=": ["<", ">"], ">": [">=", "<"], ">=": [">", "<"],
+               "==": ["!="], "!=": ["=="]}
+SWAPS = {"+": "-", "-": "+", "*": "/", "/": "*", "+=": "-=", "-=": "+=", "*=": "/=",
+         "/=": "*=", "max": "min", "min": "max", "True": "False", "False": "True",
+         "and": "or", "or": "and"}
+
+
+@dataclass
+class Mutant:
+    file: str        # relative to the repository root
+    line: int
+    col: int
+    operator: str
+    original: str    # the line before
+    mutated: str     # the line after
+    status: str = "pending"  # killed, survived, timeout, error
+    seconds: float = 0.0
+    failed_test: str = ""
+
+
+def _docstring_lines(tree: ast.AST) -> set[int]:
+    lines: set[int] = set()
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr) and isinstance(
+                body[0].value, ast.Constant) and isinstance(body[0].value.value, str):
+            lines.update(range(body[0].lineno, body[0].end_lineno + 1))
+    return lines
+
+
+def _is_binary(prev: tokenize.TokenInfo | None) -> bool:
+    if prev is None:
+        return False
+    return prev.type in (tokenize.NAME, tokenize.NUMBER) and prev.string not in (
+        "return", "else", "if", "and", "or", "not", "in", "is", "lambda", "yield") or (
+        prev.string in (")", "]"))
+
+
+def _number(text: str, factor: float) -> str | None:
+    try:
+        value = int(text, 0)
+    except ValueError:
+        try:
+            value = float(text)
+        except ValueError:  # a complex literal
+            return None
+    if value == 0:
+        return None
+    if isinstance(value, int) and factor == int(factor):
+        return str(value * int(factor))
+    return repr(float(value) * factor)
+
+
+#: the functions that compute a law or its coefficients (the rest is validation, text)
+LAW_FUNCTIONS = re.compile(r"^(terms|pack\w*|\w*_terms|gains|virtual_model|nominal|q_filter|"
+                           r"\w*_design|design_\w+|controller_state_space|discretize|"
+                           r"discrete_loop_poles|characteristic_polynomial|\w*_law|_\w+_kernel|"
+                           r"current_for_force|drive_voltage|current_loop_step|filter_step)$")
+
+
+def _law_lines(tree: ast.AST, everything: bool) -> set[int]:
+    """Lines inside law functions (all code lines with ``everything``), less the
+    validation that only raises."""
+    keep: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and (
+                everything or LAW_FUNCTIONS.match(node.name) or any(
+                    "njit" in ast.unparse(d) or "control_law" in ast.unparse(d)
+                    for d in node.decorator_list)):
+            keep.update(range(node.lineno + 1, node.end_lineno + 1))
+    if everything:
+        keep.update(range(1, len(ast.unparse(tree).splitlines()) * 4))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Raise) or (isinstance(node, ast.If) and all(
+                isinstance(b, ast.Raise) for b in node.body) and not node.orelse):
+            keep.difference_update(range(node.lineno, node.end_lineno + 1))
+    return keep
+
+
+def mutants_of(path: Path, everything: bool = False) -> list[Mutant]:
+    """Every one-token mutant of a Python file's law lines (see the module docstring)."""
+    source = path.read_text()
+    tree = ast.parse(source)
+    skip = _docstring_lines(tree)
+    keep = _law_lines(tree, everything)
+    lines = source.splitlines(keepends=True)
+    rel = str(path.relative_to(ROOT))
+    out: list[Mutant] = []
+    prev = None
+    for tok in tokenize.generate_tokens(io.StringIO(source).readline):
+        if tok.type in (tokenize.COMMENT, tokenize.NL, tokenize.NEWLINE, tokenize.INDENT,
+                        tokenize.DEDENT, tokenize.STRING, tokenize.ENDMARKER):
+            if tok.type != tokenize.COMMENT:
+                prev = tok if tok.type == tokenize.STRING else prev
+            continue
+        (row, col), (erow, ecol) = tok.start, tok.end
+        if row in skip or row not in keep or row != erow:
+            prev = tok
+            continue
+        line = lines[row - 1]
+        if line.lstrip().startswith(("import ", "from ", "@", "__all__")):
+            prev = tok
+            continue
+        replacements: list[tuple[str, str]] = []
+        s = tok.string
+        if tok.type == tokenize.NUMBER:
+            for factor, name in ((2, "double"), (10, "times-10")):
+                if factor == 10 and not re.search(r"[.eE]", s):
+                    continue
+                new = _number(s, factor)
+                if new is not None:
+                    replacements.append((new, f"{name} {s}"))
+        elif tok.type == tokenize.OP and s in COMPARISONS:
+            replacements += [(r, f"{s} -> {r}") for r in COMPARISONS[s]]
+        elif tok.type == tokenize.OP and s in ("+", "-", "*", "/") and _is_binary(prev):
+            replacements.append((SWAPS[s], f"{s} -> {SWAPS[s]}"))
+        elif tok.type == tokenize.OP and s == "-":  # unary minus
+            replacements.append(("", "drop unary -"))
+        elif tok.type == tokenize.OP and s in ("+=", "-=", "*=", "/="):
+            replacements.append((SWAPS[s], f"{s} -> {SWAPS[s]}"))
+        elif tok.type == tokenize.NAME and s in ("max", "min", "True", "False", "and", "or"):
+            replacements.append((SWAPS[s], f"{s} -> {SWAPS[s]}"))
+        for new, name in replacements:
+            mutated = line[:col] + new + line[ecol:]
+            out.append(Mutant(rel, row, col, name, line.rstrip("\n"), mutated.rstrip("\n")))
+        prev = tok
+    return out
+
+
+def _relative_imports(path: Path) -> set[Path]:
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level > 0:
+            base = path.parent
+            for _ in range(node.level - 1):
+                base = base.parent
+            target = base.joinpath(*node.module.split(".")) if node.module else base
+            for cand in (target.with_suffix(".py"), target / "__init__.py"):
+                if cand.exists():
+                    out.add(cand)
+    return out
+
+
+def _compiled_files() -> set[Path]:
+    """Files whose edit can make *another* file's cached kernel stale: those a file with
+    numba code imports from (its helpers are inlined or linked in, its constants frozen),
+    and, through files that hold numba code themselves, what those import. A file no
+    kernel elsewhere imports may share the warm cache: numba's own stamp (a hash of the
+    file's content) recompiles its kernels after an edit."""
+    numba_files = {p for p in PACKAGE.rglob("*.py")
+                   if re.search(r"\bnb\.njit|\bnumba\b|@control_law", p.read_text())}
+    out: set[Path] = set()
+    todo = list(numba_files)
+    seen = set(todo)
+    while todo:
+        path = todo.pop()
+        for dep in _relative_imports(path) - {path}:
+            out.add(dep)
+            if dep in numba_files and dep not in seen:
+                seen.add(dep)
+                todo.append(dep)
+    return out
+
+
+def tests_for(rel: str) -> list[str]:
+    inner = rel.split("src/hapticlab/", 1)[-1]
+    for prefix, tests in TESTS:
+        if inner.startswith(prefix):
+            return [t for t in tests if (ROOT / "tests" / t).exists()]
+    return ["test_law_terms.py"]
+
+
+def _copy_tree(dest: Path) -> None:
+    ignore = shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc", ".pytest_cache")
+    shutil.copytree(ROOT / "src", dest / "src", ignore=ignore)
+    shutil.copytree(ROOT / "tests", dest / "tests", ignore=ignore)
+    for name in ("pyproject.toml", "examples"):
+        src = ROOT / name
+        if src.is_dir():
+            shutil.copytree(src, dest / name, ignore=ignore)
+        elif src.exists():
+            shutil.copy2(src, dest / name)
+
+
+def _env(tree: Path, cache: Path, shared: bool) -> dict:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    env["PYTHONPATH"] = str(tree / "src")
+    env["NUMBA_CACHE_DIR"] = str(cache)
+    if shared:  # numba's own per-file stamps: valid, since no compiled source changed
+        env["NUMBA_CACHE_LOCATOR_CLASSES"] = "numba.core.caching.UserProvidedCacheLocator"
+    return env
+
+
+def _pytest(tree: Path, tests: list[str], env: dict, timeout: float):
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-o",
+           "addopts=", *[f"tests/{t}" for t in tests]]
+    try:
+        run = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True,
+                             timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return None, ""
+    failed = re.findall(r"^FAILED (\S+)", run.stdout, re.M)
+    return run.returncode, failed[0] if failed else run.stdout.strip().splitlines()[-1:]
+
+
+def run_mutant(m: Mutant, tree: Path, shared_cache: Path, compiled: set[Path],
+               timeout: float) -> Mutant:
+    target = tree / m.file
+    original = target.read_text()
+    lines = original.splitlines(keepends=True)
+    end = "\n" if lines[m.line - 1].endswith("\n") else ""
+    lines[m.line - 1] = m.mutated + end
+    shared = (ROOT / m.file) not in compiled
+    private = Path(tempfile.mkdtemp(prefix="mutant-cache-"))
+    start = time.perf_counter()
+    try:
+        target.write_text("".join(lines))
+        env = _env(tree, shared_cache if shared else private, shared)
+        code, failed = _pytest(tree, tests_for(m.file), env, timeout)
+    finally:
+        target.write_text(original)
+        shutil.rmtree(private, ignore_errors=True)
+    m.seconds = round(time.perf_counter() - start, 1)
+    if code is None:
+        m.status = "timeout"
+    elif code == 0:
+        m.status = "survived"
+    elif code == 1:
+        m.status, m.failed_test = "killed", str(failed)
+    else:  # collection error, import error: the mutant broke the module
+        m.status, m.failed_test = "killed", f"pytest exit {code}"
+    return m
+
+
+def write_report(mutants: list[Mutant], out: Path, elapsed: float, planned: int) -> None:
+    done = [m for m in mutants if m.status != "pending"]
+    survivors = [m for m in done if m.status == "survived"]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    summary = {"planned": planned, "run": len(done), "killed": sum(
+        m.status in ("killed", "timeout") for m in done), "survived": len(survivors),
+        "elapsed_s": round(elapsed, 1)}
+    out.with_suffix(".json").write_text(json.dumps(
+        {"summary": summary, "mutants": [asdict(m) for m in done]}, indent=1))
+    rows = ["| file:line | mutation | line after |", "| --- | --- | --- |"]
+    rows += [f"| {m.file}:{m.line} | {m.operator} | `{m.mutated.strip()}` |"
+             for m in survivors]
+    out.with_suffix(".md").write_text(
+        f"{summary['run']} of {planned} mutants run in {summary['elapsed_s']} s: "
+        f"{summary['killed']} killed, {summary['survived']} survived.\n\n"
+        + "\n".join(rows) + "\n")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("paths", nargs="*", default=list(DEFAULT_PATHS))
+    ap.add_argument("--jobs", type=int, default=1, help="mutants run at once (default 1)")
+    ap.add_argument("--timeout", type=float, default=300.0, help="s per mutant")
+    ap.add_argument("--budget", type=float, default=float("inf"),
+                    help="s after which no new mutant starts")
+    ap.add_argument("--out", type=Path, default=ROOT / "out" / "mutation",
+                    help="report path without suffix (.md and .json are written)")
+    ap.add_argument("--list", action="store_true", help="list the mutants and exit")
+    ap.add_argument("--match", default="", help="only files whose path contains this")
+    ap.add_argument("--all-lines", action="store_true",
+                    help="mutate every code line, not only the law functions")
+    args = ap.parse_args(argv)
+    files = sorted(p for path in args.paths for p in (
+        [ROOT / path] if (ROOT / path).is_file() else (ROOT / path).rglob("*.py"))
+        if args.match in str(p) and p.name != "__init__.py")
+    mutants = [m for f in files for m in mutants_of(f, args.all_lines)]
+    if args.list:
+        for m in mutants:
+            print(f"{m.file}:{m.line}: {m.operator}: {m.mutated.strip()}")
+        print(f"{len(mutants)} mutants in {len(files)} files")
+        return 0
+    compiled = _compiled_files()
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="hapticlab-mutate-") as tmp:
+        tmp = Path(tmp)
+        shared_cache = tmp / "shared-cache"
+        trees = []
+        for j in range(max(1, args.jobs)):
+            tree = tmp / f"tree{j}"
+            _copy_tree(tree)
+            trees.append(tree)
+        # the unmutated tree must pass, and warms the shared cache
+        tests = sorted({t for f in files for t in tests_for(str(f.relative_to(ROOT)))})
+        code, failed = _pytest(trees[0], tests, _env(trees[0], shared_cache, True),
+                               args.timeout * 4)
+        if code != 0:
+            print(f"the unmutated tree fails its tests ({failed}); fix that first")
+            return 2
+        print(f"baseline passes ({time.perf_counter() - start:.0f} s); "
+              f"{len(mutants)} mutants, {args.jobs} at a time", flush=True)
+        free = list(trees)
+
+        def work(m):
+            if time.perf_counter() - start > args.budget:
+                return m
+            tree = free.pop()
+            try:
+                run_mutant(m, tree, shared_cache, compiled, args.timeout)
+            finally:
+                free.append(tree)
+            print(f"{m.status:9s} {m.seconds:6.1f}s {m.file}:{m.line} {m.operator}",
+                  flush=True)
+            return m
+
+        with ThreadPoolExecutor(max_workers=len(trees)) as pool:
+            list(pool.map(work, mutants))
+    write_report(mutants, args.out, time.perf_counter() - start, len(mutants))
+    print(args.out.with_suffix(".md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
