@@ -366,3 +366,20 @@ def test_sensor_conditioning_follows_its_docstring():
         cur, frc = ai * cur + (1 - ai) * raw[1], af * frc + (1 - af) * raw[2]
         np.testing.assert_allclose(meas, [k * PERIOD, raw[0], vel, cur, frc], rtol=1e-12,
                                    atol=1e-12)
+
+
+def test_documented_defaults():
+    """The defaults the docstrings state (the law tests above read the others from the
+    parameters): the thesis listing's current loop ``w1 = 300``, ``w2 = 250`` rad/s
+    (current_loop_impedance.py), ``zeta = 0.7`` (design_current_loop), ``zeta_q = 0.75``
+    (disturbance_observer.py), ``b_u = 10`` N*s/m (user_contact_compensation.py), ``K = 1``
+    (hybrid.py), ``s_b = 0.9`` (adaptive_compensation.py), and ``q_e = 1e8``, ``r = 1e-4``
+    giving ``K_p = 1e6`` N/m (lqr_admittance.py)."""
+    p = REGISTRY["current-loop-impedance"].Params()
+    assert (p.omega1, p.omega2, p.zeta) == (300.0, 250.0, 0.7)
+    assert REGISTRY["disturbance-observer-impedance"].Params().observer_damping == 0.75
+    assert REGISTRY["user-contact-compensated-impedance"].Params().user_damping == 10.0
+    assert REGISTRY["hybrid-impedance"].Params().gain == 1.0
+    assert REGISTRY["adaptive-compensated-impedance"].Params().viscous_share == 0.9
+    lqr = REGISTRY["lqr-admittance"].Params()
+    assert math.sqrt(lqr.position_weight / lqr.force_weight) == pytest.approx(1.0e6)
