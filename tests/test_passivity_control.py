@@ -4,24 +4,12 @@ boundary."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
+from hapticlab.analysis.stability import reduced_device
 from hapticlab.controllers import REGISTRY
-from hapticlab.device import (
-    BallScrew,
-    CurrentSensor,
-    DCMotor,
-    Device,
-    Encoder,
-    Friction,
-    Load,
-    PwmAmplifier,
-    SampleClock,
-    get_preset,
-)
+from hapticlab.device import get_preset
 from hapticlab.engine import Simulation, simulate
 from hapticlab.environment import Environment, Wall
 from hapticlab.operator import ForceOperator
@@ -32,23 +20,10 @@ MASS, DAMPING = 1.0, 1.0  # kg, N*s/m
 
 
 def ideal_force_drive(mass, damping, period):
-    """A mass and a damper driven by an ideal force, read by an ideal encoder (the
-    construction of ``reduced_device`` in analysis/stability.py): 1 m/rad, 1 ohm and
-    1 uH (the force follows the command within microseconds), no back-EMF, no limits."""
-    return Device(
-        name="ideal-force-drive", description="mass-damper, ideal force drive",
-        motor=DCMotor(resistance=1.0, inductance=1e-6, torque_constant=1.0,
-                      back_emf_constant=0.0, rotor_inertia=mass, motor_damping=damping,
-                      max_current=1e9),
-        transmission=BallScrew(pitch=2.0 * math.pi, screw_inertia=0.0, coupling_inertia=0.0),
-        load=Load(moving_mass=0.0),
-        friction=Friction(coulomb_friction=0.0, static_friction=0.0),
-        amplifier=PwmAmplifier(supply_voltage=1e12),
-        encoder=Encoder(counts_per_rev=0),
-        current_sensor=CurrentSensor(current_filter_cutoff=0.0),
-        force_sensor=None,
-        clock=SampleClock(sample_period=period),
-    )
+    """A mass and a damper driven by an ideal force, read by an ideal encoder
+    (``reduced_device`` of analysis/stability.py): 1 m/rad, 1 ohm and 1 uH (the force
+    follows the command within microseconds), no back-EMF, no limits."""
+    return reduced_device(mass, damping, period)
 
 
 def colgate_bound(delay):
