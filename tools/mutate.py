@@ -61,6 +61,7 @@ TESTS = (
     ("controllers/lqr_admittance", ["test_law_terms.py", "test_robust_optimal.py"]),
     ("controllers/adaptive", ["test_law_terms.py", "test_adaptive.py"]),
     ("controllers/filters", ["test_law_terms.py"]),
+    ("controllers/impedance_law", ["test_law_terms.py", "test_passivity_control.py"]),
     ("controllers/", ["test_law_terms.py"]),
     ("analysis/metrics", ["test_metrics.py", "test_run_verdict.py"]),
     ("analysis/stability", ["test_stability.py"]),
