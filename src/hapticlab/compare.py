@@ -313,11 +313,17 @@ def max_stable_stiffness(device: Device, architecture: str,
     An :class:`~hapticlab.analysis.estimate.Estimate`: ``=`` the last stable value of
     the bisection (the next one up was unstable); ``>= high`` if ``high`` is stable;
     ``< low`` if even ``low`` is not. (The bisection assumes that stability is lost
-    once, at one stiffness.)"""
+    once, at one stiffness.)
+
+    The push ramps over 2 s to half the stall force, or less on a soft wall: to
+    ``K d / 2``, ``d`` the room between the wall (at 0) and the upper end stop, so that
+    the equilibrium lies halfway to the stop and the run tests the wall, not the stop."""
     cls = REGISTRY[architecture]
-    push = ForceOperator(Ramp(0.0, 0.25 * device.stall_force, ramp_time=2.0))
+    room = device.end_stops.upper_end_stop
 
     def stable(k: float) -> bool:
+        final = min(0.5 * device.stall_force, 0.5 * k * room)
+        push = ForceOperator(Ramp(0.0, final / 2.0, ramp_time=2.0))
         env = Environment((Wall(0.0, 1.0, k),))
         ctrl = cls(cls.Params(), device, env, device.clock.sample_period)
         return simulate(device, ctrl, push, Simulation(duration=3.0)).summary()["stable"]
