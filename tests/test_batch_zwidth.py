@@ -124,3 +124,15 @@ def test_zwidth_cli(tmp_path, capsys):
     assert "renders no wall" in capsys.readouterr().err
     assert main(["zwidth", "--architecture", ","]) == 2
     assert "--architecture" in capsys.readouterr().err
+
+
+def test_a_map_with_nothing_stable_moves_down_once_and_says_so():
+    """B from -3 to -2 N*s/m on the 1 kg, 1 N*s/m device: b + B < 0, so no wall is stable
+    at any stiffness (the free mass grows as exp(-(b + B) t / m)). The map moves its grid
+    three decades down once, says so, and still reports every point as below the grid."""
+    z = zwidth(reduced_device(1.0, 1.0, 1e-3), "open-loop-impedance", n_stiffness=4,
+               n_damping=2, damping_range=(-3.0, -2.0))
+    assert any("three decades lower" in w for w in z["warnings"])
+    assert all(p["max_stiffness"].relation == "<" for p in z["boundary"])
+    exact = stable_max_stiffness(1.0, 1.0, 1e-3).value
+    assert z["stiffness_grid"][0] == pytest.approx(0.05 * exact * 1e-3, rel=1e-9)

@@ -53,12 +53,15 @@ def map_ticks(device, period: float, lowest_stiffness: float) -> int:
 
 def zwidth(device, architecture: str = "open-loop-impedance", period: float | None = None,
            n_stiffness: int = 40, n_damping: int = 12, duration: float | None = None,
-           push_share: float = 0.05, damping_range: tuple[float, float] | None = None
-           ) -> dict[str, Any]:
+           push_share: float = 0.05, damping_range: tuple[float, float] | None = None,
+           stiffness_scale: float = 1.0) -> dict[str, Any]:
     """Map the stable ``(K, B)`` region; see the module docstring.
 
     ``damping_range`` (N*s/m, either sign; default ``0`` to ``max(4 b, 0.05 m / T)``)
-    is the span of virtual damping mapped; ``duration`` (s) defaults to
+    is the span of virtual damping mapped; the stiffness grid spans 0.05 to 50 times
+    ``stiffness_scale`` times the exact bound of the device reduced to its mass and
+    damping at ``B = 0``, and is moved three decades down, once, when every point lies
+    below it; ``duration`` (s) defaults to
     :func:`map_ticks`. Each boundary point's largest stable stiffness is an
     :class:`~hapticlab.analysis.estimate.Estimate`: "below" the grid when its first
     stiffness is already unstable, "at least" its last when every one is stable.
@@ -83,7 +86,7 @@ def zwidth(device, architecture: str = "open-loop-impedance", period: float | No
         raise ParameterError(f"damping_range = ({lo_b:g}, {hi_b:g}) is not allowed: the high "
                              "end must be above the low end (N*s/m)")
     exact_b0 = stability.stable_max_stiffness(m, b, period)
-    k_star = max(exact_b0.value, 1.0)
+    k_star = max(exact_b0.value, 1.0) * stiffness_scale
     stiffness = np.logspace(np.log10(0.05 * k_star), np.log10(50.0 * k_star), n_stiffness)
     damping = np.linspace(lo_b, hi_b, n_damping)
     warnings: list[str] = []
@@ -132,6 +135,16 @@ def zwidth(device, architecture: str = "open-loop-impedance", period: float | No
             "stable_max_stiffness": stability.stable_max_stiffness(m, b, period, float(B)),
             "passive_max_stiffness": stability.passive_max_stiffness(m, b, period, float(B)),
         })
+    if stiffness_scale == 1.0 and all(p["max_stiffness"].relation == "<" for p in boundary):
+        # every wall of the grid is unstable: the architecture, not the sampling, bounds
+        # it; map once more three decades lower rather than report nothing
+        lower = zwidth(device, architecture, period, n_stiffness, n_damping, duration,
+                       push_share, (lo_b, hi_b), stiffness_scale=1e-3)
+        lower["warnings"].insert(0, (
+            "every wall of the first grid (from 0.05 to 50 times the exact bound of the "
+            "device reduced to its mass and damping) was unstable: this map is three decades "
+            "lower"))
+        return lower
     censored = [p for p in boundary if not p["max_stiffness"].exact]
     if censored:
         warnings.append(
@@ -160,7 +173,7 @@ def plot_zwidth(maps: list[dict[str, Any]], path) -> None:
     """
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig, ax = plt.subplots(figsize=(11, 5))
     shown = [p["max_stiffness"].value for z in maps for p in z["boundary"]] + [
         e.value for p in maps[0]["boundary"]
         for e in (p["stable_max_stiffness"], p["passive_max_stiffness"])]
@@ -197,7 +210,7 @@ def plot_zwidth(maps: list[dict[str, Any]], path) -> None:
     ax.set_xlabel("virtual damping B (N*s/m)")
     ax.set_ylabel("largest stable stiffness K (N/m)")
     ax.set_title(f"Z-width on {maps[0]['device']} at T = {maps[0]['period_s'] * 1e3:g} ms")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
