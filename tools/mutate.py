@@ -63,11 +63,11 @@ TESTS = (
     ("controllers/filters", ["test_law_terms.py"]),
     ("controllers/impedance_law", ["test_law_terms.py", "test_passivity_control.py"]),
     ("controllers/", ["test_law_terms.py"]),
-    ("analysis/metrics", ["test_metrics.py", "test_run_verdict.py"]),
+    ("analysis/metrics", ["test_turning_points.py", "test_metrics.py", "test_run_verdict.py"]),
     ("analysis/stability", ["test_stability.py"]),
     ("analysis/zwidth", ["test_batch_zwidth.py"]),
     ("analysis/impedance", ["test_impedance.py"]),
-    ("analysis/estimate", ["test_estimate.py", "test_stability.py"]),
+    ("analysis/estimate", ["test_stability.py", "test_batch_zwidth.py"]),
     ("analysis/", ["test_stability.py", "test_metrics.py"]),
 )
 
@@ -300,6 +300,8 @@ def run_mutant(m: Mutant, tree: Path, shared_cache: Path, compiled: set[Path],
         m.status = "survived"
     elif code == 1:
         m.status, m.failed_test = "killed", str(failed)
+    elif code in (4, 5):  # a usage error or no test collected: the tool's fault, not a kill
+        m.status, m.failed_test = "error", f"pytest exit {code}"
     else:  # collection error, import error: the mutant broke the module
         m.status, m.failed_test = "killed", f"pytest exit {code}"
     return m
