@@ -46,7 +46,7 @@ def _brute_force_passive_max(b, B, T, n):
     return lo
 
 
-@pytest.mark.parametrize("n", [0, 1, 2, 5])
+@pytest.mark.parametrize("n", [0, 1, 2, 5, 50])
 @pytest.mark.parametrize("B", [-0.5, 0.0, 0.3, 0.5, 0.9])
 def test_passivity_bound_matches_an_independent_colgate_schenkel_evaluation(n, B):
     """For any delay and either sign of B, within 0.5% (the issue asks for it)."""
@@ -84,7 +84,7 @@ def test_the_issue_example_is_732_not_333():
     assert passive_max_stiffness(1.0, 1.0, T, 0.5, 1).value == pytest.approx(
         1000 * (math.sqrt(3) - 1), rel=1e-9)
     lin = linearized_passive_max_stiffness(1.0, 1.0, T, 0.5, 1)
-    assert lin.value == pytest.approx(0.5 / (1.5 * T))
+    assert lin.value == pytest.approx(0.5 / (1.5 * T)) and lin.relation == ">="
     assert "conservative" in lin.note
 
 
@@ -101,7 +101,8 @@ def test_no_stiffness_is_passive_when_the_virtual_damping_outweighs_b():
 
 
 @pytest.mark.parametrize("m,b,B,n", [(1.0, 1.0, 0.5, 1), (0.07, 0.0114, 0.0, 2),
-                                     (1.0, 1.0, -0.5, 3), (397.0, 14620.0, 100.0, 1)])
+                                     (1.0, 1.0, -0.5, 3), (397.0, 14620.0, 100.0, 1),
+                                     (1.0, 1.0, 0.0, 50), (1.0, 1.0, 0.3, 200)])
 def test_a_passive_wall_is_a_stable_wall(m, b, B, n):
     """Passivity implies stability of the coupled mass (Colgate and Schenkel 1997): the
     passive bound never lies above the exact stability bound from python-control."""
@@ -152,6 +153,24 @@ def test_a_net_negative_damping_is_unstable_at_any_stiffness_and_says_so():
     """b + B < 0: the free mass is already unstable (a pole at exp(-(b+B)T/m) > 1)."""
     out = stable_max_stiffness(1.0, 1.0, T, -2.0)
     assert out.relation == "<" and out.value > 0
+    assert "no stiffness tried" in out.note
+
+
+def test_the_exact_bound_with_a_long_delay_tends_to_the_passive_one():
+    """With n samples of delay and B = 0 on a heavy-enough device the exact boundary
+    approaches the passive one, b / (T (n + 1/2)) (both are set by the same
+    low-frequency energy balance once the delay dominates): within 5% at n = 50 and
+    n = 200 for m = 1 kg, b = 1 N*s/m, where the characteristic polynomial's roots used
+    to fail (numpy's roots of a degree-52 polynomial)."""
+    for n in (50, 200):
+        exact = stable_max_stiffness(1.0, 1.0, T, 0.0, n)
+        assert exact.exact
+        assert exact.value == pytest.approx(1.0 / (T * (n + 0.5)), rel=0.05)
+
+
+def test_the_linearized_bound_is_labelled_a_lower_bound_with_delay():
+    assert linearized_passive_max_stiffness(1.0, 1.0, T, 0.5, 0).relation == "="
+    assert linearized_passive_max_stiffness(1.0, 1.0, T, 0.5, 1).relation == ">="
 
 
 # -- simulated -------------------------------------------------------------------------
@@ -173,6 +192,14 @@ def test_simulated_boundary_at_a_long_period_is_not_a_runaway_figure():
     assert sim.value == pytest.approx(_jury_max_stiffness(1.0, 1.0, 0.5), rel=0.02)
 
 
+def test_a_simulated_bound_from_runs_cut_short_is_undecided():
+    """b = 0: nothing decays, every run would need forever; the runs are capped, and the
+    figure is "undecided", not a plausible-looking number."""
+    sim, warnings = simulated_max_stiffness(1.0, 0.0, T)
+    assert sim.relation == "undecided" and sim.value is None
+    assert any("undecided" in w for w in warnings)
+
+
 def test_quantization_bound_binds_when_friction_is_small():
     """``2 F_c / dx`` (Abbott and Okamura 2005): with 1 mN of friction on a 10 um encoder
     it is 200 N/m, below the 2000 N/m passivity bound of b = 1 N*s/m."""
@@ -187,8 +214,8 @@ def test_cli_json_carries_relations_and_warnings(capsys):
                  "--coulomb", "0.05", "--resolution", "1e-5", "--virtual-damping", "0.5",
                  "--delay", "1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    for key in ("passive_max_stiffness", "passive_max_stiffness_linearized",
-                "stable_max_stiffness", "simulated_max_stiffness",
+    assert out["passive_max_stiffness_linearized"]["relation"] == ">="
+    for key in ("passive_max_stiffness", "stable_max_stiffness", "simulated_max_stiffness",
                 "quantization_max_stiffness"):
         assert out[key]["relation"] == "=" and np.isfinite(out[key]["value"])
         assert out[key]["unit"] == "N/m"
@@ -214,3 +241,9 @@ def test_cli_accepts_negative_virtual_damping_and_names_flags(capsys):
         main(["stability", "--mass", "1", "--damping", "1", "--period", "0.001",
               "--delay", "1.5"])
     assert "not a whole number" in capsys.readouterr().err
+    for extreme in (["--mass", "1e-300"], ["--damping", "1e300"]):
+        args = {"--mass": "1", "--damping": "1", "--period": "0.001"}
+        args[extreme[0]] = extreme[1]
+        assert main(["stability", *[x for kv in args.items() for x in kv]]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("hapticlab: error: ") and err.count("\n") == 1

@@ -115,11 +115,10 @@ def _print_warnings(warnings: list[str]) -> None:
 def _flag_words(message: str, flags: dict[str, str]) -> str:
     """``mass = -1.0 is not allowed`` as ``--mass = -1.0 is not allowed``: an error the
     library raises in its field names, told in the command's flags."""
-    head, sep, rest = message.partition(" = ")
-    if sep and head in flags:
-        return f"{flags[head]} = {rest}"
-    for field, flag in flags.items():
-        message = message.replace(f"{field} = ", f"{flag} = ")
+    import re
+
+    for field, flag in sorted(flags.items(), key=lambda kv: -len(kv[0])):
+        message = re.sub(rf"(?<![\w.-]){re.escape(field)} = ", f"{flag} = ", message)
     return message
 
 

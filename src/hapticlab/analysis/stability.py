@@ -162,7 +162,8 @@ def linearized_passive_max_stiffness(mass: float, damping: float, period: float,
     (module docstring): exact for ``n = 0``, conservative with delay."""
     n = _check(mass, damping, period, virtual_damping, delay)
     value = max(0.0, (damping - abs(virtual_damping)) / (period * (n + 0.5)))
-    return Estimate(value, UNIT, "=", "" if n == 0 else
+    # with delay the condition's true bound lies at or above this one
+    return Estimate(value, UNIT, "=" if n == 0 else ">=", "" if n == 0 else
                     "the low-frequency limit of the Colgate-Schenkel condition: conservative "
                     "with delay; passive_max_stiffness is the condition itself")
 
@@ -187,16 +188,62 @@ def wall_loop(mass: float, damping: float, period: float, stiffness: float,
     return ct.feedback(plant, wall * late)
 
 
-def loop_poles(mass, damping, period, stiffness, virtual_damping=0.0, delay=0) -> np.ndarray:
-    """The closed loop's poles (z-plane)."""
+#: delays (samples) beyond which the exact bound is not computed: the loop matrix is
+#: ``n + 3`` square and the bisection takes some forty eigenvalue problems
+MAX_EXACT_DELAY = 300
+
+
+def _sampled_plant(mass, damping, period):
+    """``(Phi, Gamma)`` of ``[x, v]_(k+1) = Phi [x, v]_k + Gamma F_k``: the plant
+    ``m x'' + b x' = F`` under a zero-order hold (python-control)."""
     import warnings
 
+    sys = ct.ss([[0.0, 1.0], [0.0, -damping / mass]], [[0.0], [1.0 / mass]], [[1.0, 0.0]],
+                [[0.0]])
     with warnings.catch_warnings():
-        # scipy's "badly conditioned coefficients" for extreme stiffness ratios: the poles
-        # are still what decides, and the bisection's bracket does not depend on them
         warnings.simplefilter("ignore")
-        loop = wall_loop(mass, damping, period, stiffness, virtual_damping, delay)
-        return np.asarray(ct.poles(loop), dtype=complex)
+        d = ct.sample_system(sys, period, method="zoh")
+    phi, gamma = np.asarray(d.A, dtype=float), np.asarray(d.B, dtype=float)[:, 0]
+    if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(gamma))):
+        raise ParameterError(
+            f"mass = {mass!r}, damping = {damping!r}, period = {period!r} are not allowed "
+            "together: the sampled plant is not finite (damping * period / mass is too large)")
+    return phi, gamma
+
+
+def loop_matrix(mass, damping, period, stiffness, virtual_damping=0.0, delay=0) -> np.ndarray:
+    """The closed loop's state matrix: the sampled plant and a shift register of the
+    ``n + 1`` past positions the delayed wall reads,
+    ``F_k = -K x_(k-n) - B (x_(k-n) - x_(k-n-1)) / T``. Its eigenvalues are the loop's
+    poles; unlike the roots of the characteristic polynomial (of degree ``n + 2``) they
+    stay accurate for long delays."""
+    n = _check(mass, damping, period, virtual_damping, delay)
+    phi, gamma = _sampled_plant(mass, damping, period)
+    size = 2 + n + 1  # [x_k, v_k, x_(k-1), ..., x_(k-n-1)]
+    A = np.zeros((size, size))
+    A[:2, :2] = phi
+    # the wall's force as a row over the state: -K x_(k-n) - (B/T)(x_(k-n) - x_(k-n-1))
+    force = np.zeros(size)
+    at_n = 0 if n == 0 else 2 + n - 1  # where x_(k-n) sits
+    force[at_n] += -stiffness - virtual_damping / period
+    force[2 + n] += virtual_damping / period  # x_(k-n-1)
+    A[:2, :] += np.outer(gamma, force)
+    A[2, 0] = 1.0  # x_(k-1) <- x_k
+    for j in range(3, size):
+        A[j, j - 1] = 1.0
+    return A
+
+
+def loop_poles(mass, damping, period, stiffness, virtual_damping=0.0, delay=0) -> np.ndarray:
+    """The closed loop's poles (z-plane), the eigenvalues of :func:`loop_matrix`."""
+    A = loop_matrix(mass, damping, period, stiffness, virtual_damping, delay)
+    try:
+        return np.linalg.eigvals(A)
+    except np.linalg.LinAlgError:
+        raise ParameterError(
+            f"the sampled loop's poles cannot be computed for mass = {mass!r}, damping = "
+            f"{damping!r}, period = {period!r}, stiffness = {stiffness!r}: the values are "
+            "too far apart") from None
 
 
 def is_loop_stable(mass, damping, period, stiffness, virtual_damping=0.0, delay=0) -> bool:
@@ -209,34 +256,46 @@ def stable_max_stiffness(mass: float, damping: float, period: float,
                          rtol: float = 1e-6) -> Estimate:
     """Largest ``K`` (N/m) with every closed-loop pole inside the unit circle, to ``rtol``.
 
-    "Below" when the loop is already unstable at a stiffness small against the
-    boundary's scale (a net damping ``b + B`` below zero, or a large virtual damping
-    with delay, which can leave a stable band above it: not searched); "at least"
-    when it is stable up to :data:`STIFFNESS_CEILING`.
+    When the loop is unstable already at a stiffness small against the boundary's scale
+    (a net damping ``b + B`` below zero, or a virtual damping too large for the delay),
+    a log-spaced scan up to :data:`STIFFNESS_CEILING` looks for a stable band above it:
+    "below" the smallest stiffness tried when there is none, the band's upper edge
+    (with a note) when there is. "At least" when the loop is stable up to the ceiling;
+    "undecided" beyond :data:`MAX_EXACT_DELAY` samples of delay.
     """
-    _check(mass, damping, period, virtual_damping, delay)
+    n = _check(mass, damping, period, virtual_damping, delay)
+    if n > MAX_EXACT_DELAY:
+        return Estimate(None, UNIT, "undecided", f"a delay of {n} samples is beyond the "
+                        f"{MAX_EXACT_DELAY} for which the exact poles are computed")
+    stable = lambda k: is_loop_stable(mass, damping, period, k, virtual_damping, n)  # noqa: E731
     # a stiffness small against the boundary's scale, yet not so small that the pole it
     # moves off z = 1 drowns in round-off
     scale = (damping + abs(virtual_damping)) / period if damping + abs(virtual_damping) > 0 \
         else mass / period**2
     small = 1e-4 * scale
-    if not is_loop_stable(mass, damping, period, small, virtual_damping, delay):
-        return Estimate(small, UNIT, "<", "the sampled loop is unstable already at this "
-                        "small stiffness (net damping b + B below zero, or a virtual damping "
-                        "too large for the delay)")
-    hi = max(1.0, 4.0 * (damping + abs(virtual_damping)) / period)
-    while is_loop_stable(mass, damping, period, hi, virtual_damping, delay):
-        hi *= 2.0
+    band = ""
+    if not stable(small):
+        tries = np.logspace(np.log10(small), np.log10(STIFFNESS_CEILING), 121)[1:]
+        found = next((float(k) for k in tries if stable(float(k))), None)
+        if found is None:
+            return Estimate(small, UNIT, "<", f"no stiffness tried from {small:.3g} to "
+                            f"{STIFFNESS_CEILING:.3g} N/m is stable (a net damping b + B "
+                            "below zero, or a virtual damping too large for the delay)")
+        lo_band = found
+        band = f"stable only in a band above about {lo_band:.3g} N/m; below it the loop is not"
+        lo, hi = found, found * 2.0
+    else:
+        lo, hi = 0.0, max(1.0, 4.0 * (damping + abs(virtual_damping)) / period)
+    while stable(hi):
+        lo, hi = hi, hi * 2.0
         if hi > STIFFNESS_CEILING:
             return Estimate(STIFFNESS_CEILING, UNIT, ">=",
                             f"the loop is stable at every stiffness tried up to "
                             f"{STIFFNESS_CEILING:g} N/m")
-    lo = 0.0
     while hi - lo > rtol * hi:
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if is_loop_stable(mass, damping, period, mid, virtual_damping,
-                                             delay) else (lo, mid)
-    return Estimate(lo, UNIT)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return Estimate(lo, UNIT, "=", band)
 
 
 # -- 4. simulated ----------------------------------------------------------------
@@ -355,7 +414,10 @@ def simulated_max_stiffness(mass: float, damping: float, period: float,
     if capped:
         warnings.append(f"some runs of the simulated bound were cut at {MAX_RUN_TICKS} "
                         "samples, shorter than 60 wall oscillations or five time constants "
-                        "m/b: the simulated figure may be off; trust the exact one")
+                        "m/b, so they cannot tell slow growth from slow decay: the simulated "
+                        "bound is undecided; trust the exact one")
+        estimate = Estimate(None, UNIT, "undecided", "runs cut short; the search ended at "
+                            f"{estimate.text()}")
     return estimate, warnings
 
 
@@ -388,13 +450,18 @@ def wall_bounds(mass: float, damping: float, period: float, virtual_damping: flo
         warnings += sim_warnings
     if coulomb is not None:
         out["quantization_max_stiffness"] = quantization_max_stiffness(coulomb, resolution)
+    if out["passive_max_stiffness"].note:
+        warnings.append(f"the passivity bound: {out['passive_max_stiffness'].note}")
     names = {"passive_max_stiffness": "the passivity bound",
+             "passive_max_stiffness_linearized": "the linearized passivity bound",
              "stable_max_stiffness": "the exact stability bound",
              "simulated_max_stiffness": "the simulated bound"}
     for key, what in names.items():
         if key in out and (w := out[key].warning(what)) is not None:
             warnings.append(w)
     exact, sim = out["stable_max_stiffness"], out.get("simulated_max_stiffness")
+    if exact.exact and exact.note:
+        warnings.append(f"the exact stability bound: {exact.note}")
     if sim is not None and exact.exact and sim.exact and sim.value > 1.05 * exact.value:
         warnings.append(
             f"the simulated bound ({sim.value:.4g} N/m) lies {sim.value / exact.value - 1:.0%} "
