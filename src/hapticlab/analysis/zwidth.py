@@ -90,6 +90,7 @@ def zwidth(device, architecture: str = "open-loop-impedance", period: float | No
     stiffness = np.logspace(np.log10(0.05 * k_star), np.log10(50.0 * k_star), n_stiffness)
     damping = np.linspace(lo_b, hi_b, n_damping)
     warnings: list[str] = []
+    asked_duration = duration
     if duration is None:
         wanted = map_ticks(device, period, float(stiffness[0]))
         ticks = min(wanted, MAX_MAP_TICKS)
@@ -138,13 +139,29 @@ def zwidth(device, architecture: str = "open-loop-impedance", period: float | No
     if stiffness_scale == 1.0 and all(p["max_stiffness"].relation == "<" for p in boundary):
         # every wall of the grid is unstable: the architecture, not the sampling, bounds
         # it; map once more three decades lower rather than report nothing
-        lower = zwidth(device, architecture, period, n_stiffness, n_damping, duration,
-                       push_share, (lo_b, hi_b), stiffness_scale=1e-3)
-        lower["warnings"].insert(0, (
+        lower = zwidth(device, architecture, period, n_stiffness, n_damping,
+                       None if asked_duration is None else duration, push_share,
+                       (lo_b, hi_b), stiffness_scale=1e-3)
+        lower["warnings"][:0] = [
             "every wall of the first grid (from 0.05 to 50 times the exact bound of the "
             "device reduced to its mass and damping) was unstable: this map is three decades "
-            "lower"))
+            "lower", *warnings]
         return lower
+    above = [p for p in boundary if p["max_stiffness"].relation in ("=", ">=")
+             and p["stable_max_stiffness"].exact
+             and p["max_stiffness"].value > 1.05 * p["stable_max_stiffness"].value]
+    if above:
+        def ratio(p):
+            return p["max_stiffness"].value / p["stable_max_stiffness"].value
+
+        worst = max(above, key=ratio)
+        warnings.append(
+            f"{len(above)} boundary point(s) lie above the exact bound of the device reduced "
+            f"to its mass and damping (at most {ratio(worst):.3g} times, at B = "
+            f"{worst['virtual_damping_Ns_per_m']:.4g} N*s/m): what the reduced "
+            "model leaves out (the winding's damping, saturation that bounds the growth, "
+            "friction) holds them, or the runs were too short to show growth; do not design "
+            "to them without checking")
     censored = [p for p in boundary if not p["max_stiffness"].exact]
     if censored:
         warnings.append(
