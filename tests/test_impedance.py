@@ -102,6 +102,24 @@ def test_in_contact_the_wall_adds_Z_e():
         assert tf(1j * w) == pytest.approx((z_m + 2 * 1.0e5) / 3, rel=1e-9)
 
 
+def test_a_soft_wall_is_measured_within_the_travel():
+    """The thesis's own 20 N/cm wall: the constant push is scaled so that its equilibrium
+    (push / K) lies halfway to the +50 mm end stop, and the device still shows
+    ``Z_m + Z_e`` (plus the shorted winding's damping) within 3%; the TCP never
+    reaches the stop."""
+    from hapticlab.environment import Wall
+
+    device = get_preset("kth-ballscrew")
+    cls = REGISTRY["open-loop-impedance"]
+    env = Environment((Wall(0.0, 1.0, 2000.0),))
+    out = compare_impedance(cls(cls.Params(), device, env, 1e-3))
+    assert out["valid"], out["warnings"]
+    s = 2j * np.pi * np.array(out["frequency_Hz"])
+    expected = M * s**2 + (B + 52.5e-3 * 0.0524 / (2.07 * P**2)) * s + 2000.0
+    np.testing.assert_allclose(out["identified_magnitude_N_per_m"], np.abs(expected),
+                               rtol=0.03)
+
+
 # -- is the identified figure a measurement? (issue 7) -----------------------------
 def _in_wall(name, stiffness=1.0e5, **params):
     from hapticlab.environment import Wall

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..engine import Simulation, simulate
+from ..errors import ParameterError
 from ..operator import ForceOperator
 from ..signals import Multisine
 
@@ -71,7 +72,18 @@ def operating_point(controller, amplitude: float | None, count: int
     if not walls:
         return amp, 0.0, 0.0
     w = walls[0]
+    stop = d.end_stops.upper_end_stop if w.side > 0 else d.end_stops.lower_end_stop
+    room = w.side * (stop - w.position)  # from the wall's surface to the end stop behind it
+    if not room > 0.0:
+        raise ParameterError(
+            f"the wall at {w.position:g} m lies at or beyond the device's end stop at "
+            f"{stop:g} m: the TCP cannot reach into it")
     push = 3.0 * amp * count
+    if push / w.stiffness > 0.5 * room:
+        # a soft wall: push only as deep as halfway to the end stop, and scale the
+        # multisine with it (its peak stays a third of the push: the TCP never leaves)
+        push = 0.5 * room * w.stiffness
+        amp = push / (3.0 * count)
     return amp, w.side * push, w.position + w.side * push / w.stiffness
 
 
