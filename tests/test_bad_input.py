@@ -154,6 +154,10 @@ OUTPUT_CASES = ("plot format", "plot folder missing", "csv folder missing", "csv
                 "zeta without filtered")
 
 
+def test_the_case_names_are_the_cases(tmp_path):
+    assert set(OUTPUT_CASES) == set(_output_cases(tmp_path))
+
+
 @pytest.mark.parametrize("case", OUTPUT_CASES)
 def test_bad_outputs_and_ignored_options_are_one_line(case, tmp_path, capsys):
     """Each case ends with exit status 2 and one line naming the flag, before anything

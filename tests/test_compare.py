@@ -205,6 +205,8 @@ def test_rice_fast_impact_overpowers_the_paddle(rice):
 def test_the_table_flags_figures_of_unstable_runs(rice):
     _, outcome = rice
     text = table(outcome["rows"], "slow-push")
+    unstable = [r for r in outcome["rows"] if r["scenario"] == "slow-push" and not r["stable"]]
+    assert unstable  # the paddle's compensated architectures (see the design criteria)
     for r in outcome["rows"]:
         if r["scenario"] == "slow-push" and r["stable"] is False:
             line = next(ln for ln in text.splitlines() if ln.startswith(f"| {r['architecture']} |"))

@@ -164,7 +164,7 @@ def _progression_note(before: dict, step: dict, row: dict, prev_row: dict,
         removed = terms.get("damping_removed")
         extra = (f"; it adds {_term_text(name, device)}, {removed / device.damping:.3g} times the "
                  f"device's own reflected damping of {device.damping:.4g} N*s/m"
-                 if removed else "")
+                 if removed and device.damping > 0 else "")
         return (f"{head}: the hand feels a damping of {damping:.4g} N*s/m, below zero: the "
                 f"device is over-compensated, pushing along with the motion by "
                 f"{-damping:.4g} N*s/m more than would cancel its damping{extra}.")

@@ -78,7 +78,9 @@ class LoopPoles:
 
     @property
     def unstable_poles_rad_per_s(self) -> np.ndarray:
-        s = self._dynamic()
+        # every pole counts here, integrators included: one just outside the unit circle
+        # within INTEGRATOR_TOLERANCE of 1 is a slow growth, not a free integrator
+        s = self.poles_rad_per_s
         return s[s.real * self.period_s > np.log1p(UNSTABLE_TOLERANCE)]
 
     @property

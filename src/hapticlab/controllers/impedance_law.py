@@ -71,9 +71,15 @@ Departures from the paper, and why:
   prediction, and it can be far off (a PHANToM wall: 9.9 mJ credited against
   4.2 mJ dissipated, the observer at +25 uJ while the port had given out
   5.7 mJ). Here the controller's force is part of ``F_j`` and is booked only
-  when it has acted, with the displacement it acted over: ``E_k`` is the port's
-  true energy (on an ideal force drive, ``-`` the engine's
-  ``actuator_work_J``; a real drive's lag and back-EMF lie outside the port).
+  when it has acted, with the displacement it acted over: ``E_k`` is the
+  virtual environment's port energy. It equals the device port's true energy
+  (``-`` the engine's ``actuator_work_J``) only where the motor's force is the
+  environment's force and nothing else: an ideal force drive, ``g_e = 1`` and no
+  compensation or feed-forward term. A real drive's lag and back-EMF, and the
+  other terms of the law (``(g_e - 1) F_e``, ``K F_s``, the compensations), act on
+  the device port but lie outside the environment's, which is the one the
+  observer keeps passive (Hannaford and Ryu observe the virtual environment
+  too).
 
 *Controller.* The damping is decided from the energy expected once this
 tick's force has acted: the booked ``E_k``, less what the forces already
