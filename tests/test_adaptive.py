@@ -22,13 +22,14 @@ TRUE = {  # the listing's values, and the overrides below
 
 
 @pytest.mark.parametrize("compensate,filters", [(False, 1000.0), (True, 1000.0),
-                                                (True, None)])
+                                                (True, None), (True, 0.0)])
 def test_estimates_converge_within_five_percent(compensate, filters):
     """Noise-free run (ideal encoder, no sensor noise), 20 N of Coulomb friction, a
     0.3 rad slope; the hand sweeps a 1 mm chirp 0.2-2 Hz for 20 s. The estimator
     starts at 100 kg, 1000 N*s/m, 0 N, 0 N, and the compensation uses its estimates
     from the first tick. ``filters`` None keeps the thesis's 37 and 10 rad/s current and
-    force filters, which the regression equalizes; 1000 moves both out of the way."""
+    force filters, which the regression equalizes; 1000 moves both out of the way; 0 removes
+    them (the regression's equalizing filters must then pass their input through)."""
     overrides = {"coulomb_friction": 20.0, "static_friction": 20.0, "counts_per_rev": 0,
                  "inclination": 0.3}
     if filters is not None:
