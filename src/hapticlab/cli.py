@@ -565,14 +565,27 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    import numpy as np
+
     try:
-        return args.func(args)
+        with np.errstate(all="ignore"):
+            return args.func(args)
+    except np.linalg.LinAlgError as err:
+        print(f"hapticlab: error: a linear-algebra step failed ({err}); the inputs are "
+              "probably too extreme: bring them nearer the presets' values", file=sys.stderr)
+        return 2
     except HapticlabError as err:
         print(f"hapticlab: error: {err}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into `head` and the like
         sys.stderr.close()
         return 0
+    except ArithmeticError as err:  # overflow, division by zero: inputs beyond what the
+        # numbers can carry, which validation did not foresee; said in our words
+        print(f"hapticlab: error: a computation overflowed or divided by zero "
+              f"({type(err).__name__}: {err}); the inputs are probably too extreme: bring "
+              "them nearer the presets' values", file=sys.stderr)
+        return 2
     except OSError as err:  # a file that could not be written after all (disk full, ...)
         where = f" {err.filename!r}" if getattr(err, "filename", None) else ""
         print(f"hapticlab: error: cannot write{where}: {err.strerror or err}", file=sys.stderr)
