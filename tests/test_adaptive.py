@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hapticlab.analysis.metrics import summarize
 from hapticlab.controllers import REGISTRY
 from hapticlab.device import STANDARD_GRAVITY, get_preset
 from hapticlab.engine import Simulation, simulate
@@ -39,7 +40,7 @@ def test_estimates_converge_within_five_percent(compensate, filters):
     ctrl = cls(cls.Params(compensate=compensate), device, Environment(()), 1e-3)
     hand = HandOperator(Chirp(0.001, 0.2, 2.0, 20.0), stiffness=2e5, damping=500.0)
     res = simulate(device, ctrl, hand, Simulation(duration=20.0))
-    assert res.summary()["stable"]
+    assert summarize(res)["stable"]
     for name, true in TRUE.items():
         start = res[f"controller.{name}"][0]
         end = res[f"controller.{name}"][-1]

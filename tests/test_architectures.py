@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from conftest import frictionless
 
-from hapticlab.analysis.metrics import apparent_mass_damping
+from hapticlab.analysis.metrics import apparent_mass_damping, summarize
 from hapticlab.controllers import REGISTRY
 from hapticlab.device import STANDARD_GRAVITY, get_preset
 from hapticlab.engine import Simulation, simulate
@@ -99,7 +99,7 @@ def _push(device, name, params):
 def test_rendered_stiffness_matches_the_thesis_formula(name, params):
     device = frictionless(get_preset("kth-ballscrew"), current_filter_cutoff=1000.0)
     res = _push(device, name, params)
-    assert res.summary()["stable"]
+    assert summarize(res)["stable"]
     rendered = PUSH / np.mean(res["position_m"][-500:])
     expected = abs(thesis_F_over_X(name, params, 0.01j))
     assert rendered == pytest.approx(expected, rel=0.05)
@@ -156,7 +156,7 @@ def test_free_space_feel_matches_the_thesis_formula(name):
     ctrl = cls(cls.Params(), device, Environment(()), 1e-3)
     res = simulate(device, ctrl, ForceOperator(Chirp(30.0, 0.3, 3.0, 6.0)),
                    Simulation(duration=6.0))
-    assert res.summary()["saturated_fraction"] == 0.0
+    assert summarize(res)["saturated_fraction"] == 0.0
     feel = apparent_mass_damping(res, skip=0.2)
     mass, damping = FEEL[name]
     assert feel["damping"] == pytest.approx(damping, rel=0.10)

@@ -9,6 +9,7 @@ import textwrap
 import numpy as np
 import pytest
 
+from hapticlab.analysis.metrics import summarize
 from hapticlab.cli import main
 
 GOOD = {
@@ -113,7 +114,7 @@ def test_summary_of_a_diverged_run_is_valid_json():
                         / "examples" / "free_space.toml").run()
     res.signals["position_m"][-10:] = np.nan
     res.signals["current_A"][-10:] = np.inf
-    summary = res.summary()
+    summary = summarize(res)
     assert summary["stable"] is False
     assert summary["max_current_A"] is None
     json.dumps(summary, allow_nan=False)

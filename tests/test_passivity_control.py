@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hapticlab.analysis.metrics import summarize
 from hapticlab.analysis.stability import reduced_device
 from hapticlab.controllers import REGISTRY
 from hapticlab.device import get_preset
@@ -109,10 +110,10 @@ def test_passivity_controller_stabilizes_a_wall_past_the_boundary(delay):
         ctrl = cls(cls.Params(passivity_control=on), device, env, T, delay=delay)
         runs[on] = simulate(device, ctrl, ForceOperator(Hold(0.5)), Simulation(duration=2.0))
     half = runs[True]["time_s"].size // 2
-    assert runs[False].summary()["stable"] is False
+    assert summarize(runs[False])["stable"] is False
     e_off = runs[False]["controller.observed_energy_J"]
     assert e_off[-1] - e_off[half] < -100 * one_count
-    assert runs[True].summary()["stable"] is True
+    assert summarize(runs[True])["stable"] is True
     e_on = runs[True]["controller.observed_energy_J"]
     assert np.min(e_on) > 0.1 * (e_off[-1] - e_off[half])
     assert np.any(runs[True]["controller.passivity_damping_Ns_per_m"] > 0)

@@ -7,6 +7,7 @@ import pytest
 from conftest import frictionless, ideal_sensors
 from scipy.integrate import simpson
 
+from hapticlab.analysis.metrics import summarize
 from hapticlab.controllers import (
     CurrentLoopImpedance,
     CurrentLoopParams,
@@ -82,4 +83,4 @@ def test_stability_decision_on_walls_either_side_of_the_passivity_bound():
         ctrl = OpenLoopImpedance(OpenLoopImpedanceParams(), device, env, 1e-3)
         res = simulate(device, ctrl, op, Simulation(duration=2.0))
         assert (2 * device.damping / 1e-3 > 1e5) == want
-        assert res.summary()["stable"] is want
+        assert summarize(res)["stable"] is want

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from law_reference import tustin
 
+from hapticlab.analysis.metrics import summarize
 from hapticlab.controllers import REGISTRY
 from hapticlab.controllers.disturbance_observer import robustness_margin
 from hapticlab.device import get_preset
@@ -39,7 +40,7 @@ def test_disturbance_observer_rejects_unmodelled_coulomb_friction():
     res, observed = _drag("disturbance-observer-impedance", device)
     assert plain == pytest.approx(b * SPEED + 20.0, rel=0.01)
     assert observed == pytest.approx(b * SPEED, rel=0.01)
-    assert res.summary()["stable"]
+    assert summarize(res)["stable"]
 
 
 RANGE = (0.6, 0.8, 1.0, 1.5, 2.0)  # the stated range: 0.6 to 2 times nominal

@@ -16,6 +16,7 @@ import pytest
 from conftest import frictionless, ideal_sensors
 
 from hapticlab.analysis import metrics
+from hapticlab.analysis.metrics import summarize
 from hapticlab.controllers import REGISTRY
 from hapticlab.device import get_preset
 from hapticlab.engine import Simulation, simulate
@@ -67,7 +68,7 @@ def test_a_duty_sine_is_a_bounded_periodic_forced_response(driven):
     # it reverses every half period: what a rule that only counted the hand would flag
     assert metrics.reversals(last, 10e-6) >= 9
     assert metrics.is_stable(driven) is True
-    summary = driven.summary()
+    summary = summarize(driven)
     assert summary["stable"] is True
     assert summary["warnings"] == []
 
@@ -108,7 +109,7 @@ def test_a_saturating_duty_sine_is_flagged_but_stable():
     says so, and the forced, clipped response is still judged stable."""
     share = 1 - 2 / math.pi * math.asin(1 / 1.5)
     res = _duty_sine_run(frictionless(get_preset("kth-ballscrew")), 1.5, 2.0, 5.0)
-    summary = res.summary()
+    summary = summarize(res)
     assert summary["saturated_fraction"] == pytest.approx(share, abs=0.01)
     assert summary["stable"] is True
     assert any(f"{100 * summary['saturated_fraction']:.0f}% of the time" in w
@@ -131,7 +132,7 @@ def test_a_hand_force_beyond_the_device_is_flagged(share):
     times it (223 N) within both."""
     device = get_preset("kth-ballscrew")
     force = share * KTH_MAX_FORCE
-    warnings = _push(device, force).summary()["warnings"]
+    warnings = summarize(_push(device, force))["warnings"]
     about_force = [w for w in warnings if "hand's force" in w]
     if share > 1.0:
         assert len(about_force) == 1 and f"{KTH_MAX_FORCE:.4g} N" in about_force[0]
@@ -149,8 +150,8 @@ def test_a_start_deep_inside_a_wall_is_flagged(depth, flagged):
     thesis device can make; 0.1 mm deep it pushes with 100 N, within it."""
     stiffness = 1.0e6
     assert (stiffness * depth > KTH_MAX_FORCE) is flagged
-    warnings = _push(get_preset("kth-ballscrew"), 10.0, initial=depth, stiffness=stiffness,
-                     duration=0.5).summary()["warnings"]
+    warnings = summarize(_push(get_preset("kth-ballscrew"), 10.0, initial=depth,
+                               stiffness=stiffness, duration=0.5))["warnings"]
     inside = [w for w in warnings if "inside the wall" in w]
     assert len(inside) == int(flagged)
     if flagged:
@@ -162,8 +163,8 @@ def test_an_unstable_run_is_flagged():
     damping above K T / 2 = 500 N*s/m (Colgate and Schenkel 1997), and the joint has
     about 0.73 N*s/m (its own and the winding's k_t k_e / (R P^2)): it chatters."""
     assert B + KT * KE / (R * P**2) < 1.0e6 * 1e-3 / 2
-    summary = _push(get_preset("phantom-premium"), 0.5, stiffness=1.0e6,
-                    duration=2.0).summary()
+    summary = summarize(_push(get_preset("phantom-premium"), 0.5, stiffness=1.0e6,
+                              duration=2.0))
     assert summary["stable"] is False
     assert any(w.startswith("the run is judged unstable: ") for w in summary["warnings"])
 
@@ -180,6 +181,6 @@ def test_a_run_into_the_end_stop_is_flagged():
     cls = REGISTRY["open-loop-impedance"]
     ctrl = cls(cls.Params(), device, Environment(()), 1e-3)
     res = simulate(device, ctrl, ForceOperator(Hold(600.0)), Simulation(duration=3.0))
-    warning = next(w for w in res.summary()["warnings"] if "end stop" in w)
+    warning = next(w for w in summarize(res)["warnings"] if "end stop" in w)
     measured = float(warning.split(" m) ")[1].split("%")[0]) / 100
     assert measured == pytest.approx(share, abs=0.02)

@@ -131,20 +131,22 @@ def _refuse_unused(pairs: list[tuple[bool, str]]) -> None:
 
 # -- simulate ------------------------------------------------------------------
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from .analysis.metrics import summarize
+    from .plotting import plot_result
     from .scenario import load_scenario
 
     _check_outputs({"--csv": (args.csv, "file"), "--mat": (args.mat, "file"),
                     "--plot": (args.plot, "plot")})
     scenario = load_scenario(args.scenario)
     result = scenario.run()
-    summary = result.summary()
+    summary = summarize(result)
     written = {}
     if args.csv:
         written["csv"] = str(result.to_csv(args.csv))
     if args.mat:
         written["mat"] = str(result.to_mat(args.mat))
     if args.plot:
-        written["plot"] = str(result.plot(args.plot))
+        written["plot"] = str(plot_result(result, args.plot))
     if args.json:
         _print_json({**summary, "files": written})
         return 0

@@ -44,6 +44,7 @@ import numpy as np
 
 from .analysis import metrics
 from .analysis.estimate import Estimate, jsonable
+from .analysis.metrics import summarize
 from .controllers import REGISTRY, describe_architectures
 from .device import Device
 from .engine import Simulation, SimulationResult, simulate
@@ -156,7 +157,7 @@ def row_metrics(result: SimulationResult, measures: tuple[str, ...] = ()) -> dic
     unstable (they are not measurements of the architecture), and each metric
     in ``measures`` that could not be measured, with why.
     """
-    summary = result.summary()
+    summary = summarize(result)
     free = metrics.free_space_force(result)
     feel = metrics.apparent_mass_damping(result, skip=0.5)
     k, k_why = metrics.rendered_stiffness_fit(result)
@@ -326,7 +327,7 @@ def max_stable_stiffness(device: Device, architecture: str,
         push = ForceOperator(Ramp(0.0, final / 2.0, ramp_time=2.0))
         env = Environment((Wall(0.0, 1.0, k),))
         ctrl = cls(cls.Params(), device, env, device.clock.sample_period)
-        return simulate(device, ctrl, push, Simulation(duration=3.0)).summary()["stable"]
+        return summarize(simulate(device, ctrl, push, Simulation(duration=3.0)))["stable"]
 
     if not stable(low):
         return Estimate(low, "N/m", "<", f"even the softest wall searched, {low:g} N/m, is "

@@ -68,15 +68,3 @@ class SimulationResult:
             raise HapticlabError(
                 f"cannot write MAT file {str(path)!r}: {err.strerror or err}") from None
         return path
-
-    def plot(self, path: str | Path) -> Path:
-        """Position, forces, current and duty against time, as a PNG."""
-        from ..plotting import plot_result
-
-        return plot_result(self, Path(path))
-
-    def summary(self) -> dict[str, Any]:
-        """The run's headline numbers (see :func:`hapticlab.analysis.metrics.summarize`)."""
-        from ..analysis.metrics import summarize
-
-        return summarize(self)
