@@ -170,3 +170,22 @@ def test_anti_windup_recovers_without_overshoot():
     assert abs(with_aw[-1] - 2.0) < 0.01
     # the wound-up integrator holds the current at the limit long after the drop
     assert np.mean(without[3000:3500] > 7.0) > np.mean(with_aw[3000:3500] > 7.0) + 0.5
+
+
+def test_discrete_loop_poles_without_a_filter_by_hand():
+    """The PI loop with no current filter, sampled at 1 ms, worked out by hand: the ZOH
+    of ``1/(L s + R)`` is ``G(z) = ((1 - a)/R) / (z - a)``, ``a = exp(-R T / L)``; the PI
+    ``(s1 s + s0)/s`` under Tustin's ``s = (2/T)(z - 1)/(z + 1)`` is
+    ``C(z) = s1 + s0 T (z + 1) / (2 (z - 1))``; the loop's poles are the roots of
+    ``2 (z - a)(z - 1) + ((1 - a)/R)(2 s1 (z - 1) + s0 T (z + 1))``."""
+    from hapticlab.controllers import design_current_loop
+
+    R, L, T = 2.07, 0.620e-3, 1e-3
+    d = design_current_loop(R, L, 300.0, 250.0)
+    s1, s0 = L * (300.0 + 250.0) - R, L * 300.0 * 250.0  # the thesis's Maple session
+    a = np.exp(-R * T / L)
+    g = (1 - a) / R
+    poly = np.polyadd(2 * np.polymul([1, -a], [1, -1]),
+                      g * np.polyadd(2 * s1 * np.array([1.0, -1.0]), s0 * T * np.array([1.0, 1.0])))
+    expected = np.sort_complex(np.log(np.roots(poly).astype(complex)) / T)
+    np.testing.assert_allclose(np.sort_complex(d.discrete_loop_poles(T)), expected, rtol=1e-9)
