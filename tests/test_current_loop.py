@@ -189,3 +189,16 @@ def test_discrete_loop_poles_without_a_filter_by_hand():
                       g * np.polyadd(2 * s1 * np.array([1.0, -1.0]), s0 * T * np.array([1.0, 1.0])))
     expected = np.sort_complex(np.log(np.roots(poly).astype(complex)) / T)
     np.testing.assert_allclose(np.sort_complex(d.discrete_loop_poles(T)), expected, rtol=1e-9)
+
+
+def test_the_filtered_design_defaults_to_zeta_0_7_and_says_which_form_it_is():
+    """The docstring's default damping ratio 0.7: the closed loop's poles are the roots
+    of ``(s + w1)(s^2 + 2 0.7 w2 s + w2^2)``; each design reports the form it is."""
+    from hapticlab.controllers import design_current_loop
+
+    d = design_current_loop(2.07, 0.620e-3, 3000.0, 2000.0, filtered=True)
+    expected = np.roots(np.polymul([1.0, 3000.0], [1.0, 2 * 0.7 * 2000.0, 2000.0**2]))
+    np.testing.assert_allclose(np.sort_complex(np.asarray(d.closed_loop_poles, complex)),
+                               np.sort_complex(expected), rtol=1e-9)
+    assert d.as_dict()["filtered"] is True
+    assert design_current_loop(2.07, 0.620e-3, 300.0, 250.0).as_dict()["filtered"] is False
