@@ -59,3 +59,12 @@ def test_a_swing_exactly_the_threshold_is_not_a_turn():
     assert reversals(steps, 0.5) == 0
     assert reversals(steps, 0.49) == 3
     np.testing.assert_allclose(turning_points(steps, 0.49), [1.0, 0.5, 1.0])
+
+
+@pytest.mark.parametrize("steps,turns", [
+    ([0.0, 0.5, 0.0, -0.6], []),   # leaving the start by exactly 0.5 sets no direction
+    ([0.0, -0.5, 0.0, 0.6], []),
+    ([0.0, 1.0, 0.0, 0.5], [1.0]),  # back up from a low by exactly 0.5 is no turn
+])
+def test_exactly_the_threshold_is_never_enough(steps, turns):
+    np.testing.assert_allclose(turning_points(np.array(steps), 0.5), turns)
