@@ -33,7 +33,7 @@ def main() -> None:
     args = parser.parse_args()
     side = int(round(np.sqrt(args.runs)))
     device = get_preset("kth-ballscrew")
-    op, sim = ForceOperator(Hold(50.0)), Simulation(duration=2.0)
+    op, sim = ForceOperator(Hold(50.0)), Simulation(duration=2.0, port_work=False)
     params = CurrentLoopParams()
     t0 = time.perf_counter()
     ctrls = [CurrentLoopImpedance(params, device,

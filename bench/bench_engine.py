@@ -33,9 +33,19 @@ from hapticlab.scenario import load_scenario
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def engine_run(scenario, duration):
-    sim = Simulation(duration=duration, substeps=scenario.simulation.substeps)
+def engine_run(scenario, duration, port_work=True):
+    sim = Simulation(duration=duration, substeps=scenario.simulation.substeps,
+                     port_work=port_work)
     return simulate(scenario.device, scenario.controller(), scenario.operator, sim)
+
+
+def median_wall(scenario, duration, port_work):
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        engine_run(scenario, duration, port_work)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
 
 
 def solve_ivp_run(scenario, duration):
@@ -106,13 +116,9 @@ def main() -> None:
     baseline_duration = 1.0 if args.quick else 3.0
 
     engine_run(scenario, 1.0)  # compile (or load the cache) outside the timing
-    times = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        engine_run(scenario, duration)
-        times.append(time.perf_counter() - t0)
-    engine_wall = float(np.median(times))
+    engine_wall = median_wall(scenario, duration, True)
     engine_rate = duration / engine_wall
+    bare_wall = median_wall(scenario, duration, False)
 
     t0 = time.perf_counter()
     t, x_ivp, v_ivp, i_ivp = solve_ivp_run(scenario, baseline_duration)
@@ -131,6 +137,9 @@ def main() -> None:
           f"{scenario.simulation.substeps} sub-steps")
     print(f"engine    : {duration:g} s simulated in {engine_wall * 1e3:.1f} ms (median of 5)"
           f" -> {engine_rate:,.0f} x real time")
+    print(f"  without the port-work integral (Simulation(port_work=False)): "
+          f"{bare_wall * 1e3:.1f} ms -> {duration / bare_wall:,.0f} x real time "
+          f"({engine_wall / bare_wall:.2f} x faster)")
     print(f"solve_ivp : {baseline_duration:g} s simulated in {ivp_wall:.2f} s"
           f" -> {ivp_rate:,.1f} x real time")
     print(f"ratio     : engine is {engine_rate / ivp_rate:,.0f} x faster than solve_ivp")

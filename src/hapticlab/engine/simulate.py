@@ -85,6 +85,9 @@ class Simulation(Validated):
     seed: int = param("1", "seed of the sensors' noise", ge=0, integer=True, default=0)
     initial_position: float = param("m", "TCP position at t = 0", default=0.0)
     locked: bool = False
+    #: integrate the actuator's work exactly (``actuator_work_J``); it makes a run about a
+    #: third longer on the thesis device (bench/bench_engine.py), so sweeps may leave it out
+    port_work: bool = True
 
 
 def plant_parameters(device: Device, operator: HandOperator | ForceOperator,
@@ -134,7 +137,8 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
             "the plant's discretization over one sub-step is not finite: a stiffness or "
             "damping is too large for the sub-step (lower it, or raise simulation.substeps)")
 
-    gram = port_work_gramian(A, B, device.force_per_current, h)
+    gram = port_work_gramian(A, B, device.force_per_current, h) if sim.port_work \
+        else np.zeros((1, 1))  # the kernel skips the work for a gram that is not 7 x 7
 
     t_sub = np.arange(n_ticks * n_sub + 1) * h
     f_ref = np.zeros_like(t_sub) if sim.locked else np.asarray(
@@ -186,10 +190,11 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
         "saturated": log_drive[:, D_SATURATED],
         "current_limited": log_drive[:, D_CURRENT_LIMITED],
         "at_end_stop": log_drive[:, D_END_STOP],
+    }
+    if sim.port_work:
         # the work the motor's force k_t i / P has done on the TCP up to t_k (J), exact
         # for the integrated trajectory: see engine/kernel.py and engine/port_work.py
-        "actuator_work_J": log_drive[:, D_WORK],
-    }
+        signals["actuator_work_J"] = log_drive[:, D_WORK]
     for col, name in enumerate(MEASUREMENT_NAMES):
         if name in _MEASURED_NAMES:
             signals[_MEASURED_NAMES[name]] = log_meas[:, col]
