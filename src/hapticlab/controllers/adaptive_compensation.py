@@ -51,7 +51,7 @@ from ..errors import ParameterError
 from ..params import param
 from .base import Controller, control_law
 from .current_loop import CURRENT_LOOP_STATE_SIZE, pack_current_loop
-from .current_loop_impedance import CurrentLoopParams
+from .current_loop_impedance import CurrentLoopParams, refuse_passivity_control
 from .force_stage import current_for_force, drive_voltage
 from .friction_compensation import DEFAULT_VISCOUS_SHARE
 
@@ -92,13 +92,7 @@ class AdaptiveCompensationParams(CurrentLoopParams):
 
     def _check(self) -> None:
         super()._check()
-        if self.passivity_control:
-            # the passivity observer and controller live in the impedance law
-            # (impedance_law.py); this architecture's law has neither
-            raise ParameterError(
-                "passivity_control = True is not allowed for adaptive-compensated-impedance: "
-                "its law has no passivity observer; leave it false, or use an architecture of the "
-                "impedance family (hapticlab architectures)")
+        refuse_passivity_control(self, "adaptive-compensated-impedance")
 
 
 @control_law

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..errors import ParameterError
 from ..params import Validated, param
 from .current_loop import design_current_loop
 from .impedance_law import ImpedanceArchitecture, ImpedanceTerms
@@ -46,6 +47,17 @@ class CurrentLoopParams(Validated):
             device.motor.resistance, device.motor.inductance, self.omega1, self.omega2,
             zeta=self.zeta if self.filtered else None, filtered=self.filtered,
         )
+
+
+def refuse_passivity_control(params, architecture: str) -> None:
+    """Refuse ``passivity_control`` for an architecture whose law has no passivity
+    observer (the observer and controller live in the impedance law): accepted means
+    acting."""
+    if params.passivity_control:
+        raise ParameterError(
+            f"passivity_control = True is not allowed for {architecture}: its law has no "
+            "passivity observer; leave it false, or use an architecture of the impedance "
+            "family (hapticlab architectures)")
 
 
 class CurrentLoopImpedance(ImpedanceArchitecture):

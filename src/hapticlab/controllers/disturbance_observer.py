@@ -50,11 +50,10 @@ import numpy as np
 
 from ..device.sensors import CURRENT, FORCE, POSITION, VELOCITY
 from ..environment import environment_force
-from ..errors import ParameterError
 from ..params import param
 from .base import Controller, control_law
 from .current_loop import CURRENT_LOOP_STATE_SIZE, pack_current_loop
-from .current_loop_impedance import CurrentLoopParams
+from .current_loop_impedance import CurrentLoopParams, refuse_passivity_control
 from .filters import FILTER_SIZE, FILTER_STATE_SIZE, filter_step, pack_filter
 from .force_stage import current_for_force, drive_voltage
 
@@ -84,13 +83,7 @@ class DisturbanceObserverParams(CurrentLoopParams):
 
     def _check(self) -> None:
         super()._check()
-        if self.passivity_control:
-            # the passivity observer and controller live in the impedance law
-            # (impedance_law.py); this architecture's law has neither
-            raise ParameterError(
-                "passivity_control = True is not allowed for disturbance-observer-impedance: "
-                "its law has no passivity observer; leave it false, or use an architecture of the "
-                "impedance family (hapticlab architectures)")
+        refuse_passivity_control(self, "disturbance-observer-impedance")
 
     def nominal(self, device) -> tuple[float, float]:
         m = device.mass if self.nominal_mass is None else self.nominal_mass
