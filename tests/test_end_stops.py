@@ -26,12 +26,13 @@ def _pushed_to_the_stop(stop=0.5, force=1.0):
     return simulate(device, ctrl, ForceOperator(Hold(force)), Simulation(duration=3.0))
 
 
-def test_a_pushed_mass_runs_free_then_rests_on_the_stop():
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_a_pushed_mass_runs_free_then_rests_on_the_stop(side):
     """m = 1 kg, b = 1 N*s/m, F = 1 N from rest: ``x(t) = (F/b)(t - (m/b)(1 - e^{-bt/m}))``
     until it reaches the stop at 0.5 m (t* from that closed form), then it stays there,
-    at rest, pressed by the force."""
-    res = _pushed_to_the_stop()
-    t, x, v = res.time, res["position_m"], res["velocity_m_per_s"]
+    at rest, pressed by the force; the same, mirrored, towards the lower stop."""
+    res = _pushed_to_the_stop(force=side)
+    t, x, v = res.time, side * res["position_m"], side * res["velocity_m_per_s"]
     free = lambda s: s - (1.0 - math.exp(-s))  # noqa: E731
     t_hit = brentq(lambda s: free(s) - 0.5, 0.1, 3.0)
     before = t < t_hit - 2e-3
