@@ -149,6 +149,31 @@ def test_one_sample_of_delay_lowers_the_stiffness_to_about_a_third():
     assert 0.3 < ratio < 0.36
 
 
+def _transfer_function_loop_poles(m, b, T, K, B, n):
+    """The same loop closed with python-control transfer functions, an independent
+    formulation: ZOH plant ``1/(m s^2 + b s)``, wall ``K + B (1 - z^-1)/T``, delay
+    ``z^-n``, negative feedback."""
+    import control as ct
+
+    plant = ct.sample_system(ct.tf([1.0], [m, b, 0.0]), T, method="zoh")
+    wall = ct.tf([K + B / T, -B / T], [1.0, 0.0], dt=T)
+    late = ct.tf([1.0], [1.0] + [0.0] * n, dt=T)
+    return np.asarray(ct.poles(ct.feedback(plant, wall * late)), dtype=complex)
+
+
+@pytest.mark.parametrize("K,B,n", [(500.0, 0.0, 0), (1500.0, 0.5, 0), (300.0, -0.3, 1),
+                                   (100.0, 0.2, 3)])
+def test_the_loop_matrix_has_the_transfer_function_loops_poles(K, B, n):
+    from hapticlab.analysis.stability import loop_poles
+
+    mine = loop_poles(1.0, 1.0, T, K, B, n)
+    ref = _transfer_function_loop_poles(1.0, 1.0, T, K, B, n)
+    # the shift register adds poles at z = 0 where the transfer function has none
+    mine = np.sort_complex(mine[np.abs(mine) > 1e-9])
+    ref = np.sort_complex(ref[np.abs(ref) > 1e-9])
+    np.testing.assert_allclose(mine, ref, atol=1e-8)
+
+
 def test_a_net_negative_damping_is_unstable_at_any_stiffness_and_says_so():
     """b + B < 0: the free mass is already unstable (a pole at exp(-(b+B)T/m) > 1)."""
     out = stable_max_stiffness(1.0, 1.0, T, -2.0)

@@ -25,10 +25,6 @@ def _print_json(obj: Any) -> None:
 
 
 def _jsonable(value: Any) -> Any:
-    from .analysis.estimate import Estimate
-
-    if isinstance(value, Estimate):
-        return value.to_json()
     if hasattr(value, "tolist"):
         return value.tolist()
     raise TypeError(f"not JSON serializable: {value!r}")

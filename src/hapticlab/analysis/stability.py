@@ -39,9 +39,9 @@ held by a zero-order hold, with ``n`` samples of computation delay:
    732 N/m).
 2. :func:`stable_max_stiffness`: the exact stability boundary of the sampled
    linear loop: the plant ``1/(m s^2 + b s)`` discretized exactly with its ZOH
-   (python-control), the loop closed in the z-domain, the largest ``K`` with
-   every pole inside the unit circle (bisection on ``K``, each step deciding
-   by the closed loop's poles).
+   (python-control), the loop closed with the delayed wall as a shift register
+   (:func:`loop_matrix`), the largest ``K`` with every pole inside the unit
+   circle (bisection on ``K``, each step deciding by the loop's eigenvalues).
 3. :func:`quantization_max_stiffness`: with Coulomb friction ``F_c`` and an
    encoder of resolution ``dx``, passivity also requires ``K < 2 F_c / dx``
    (Abbott and Okamura, "Effects of position quantization and sampling rate
@@ -177,17 +177,6 @@ def quantization_max_stiffness(coulomb: float, resolution: float) -> Estimate:
 
 
 # -- 2. the exact sampled loop ---------------------------------------------------
-def wall_loop(mass: float, damping: float, period: float, stiffness: float,
-              virtual_damping: float = 0.0, delay: int = 0) -> ct.TransferFunction:
-    """The closed sampled loop (python-control, ``dt = T``) of the module docstring."""
-    n = _check(mass, damping, period, virtual_damping, delay)
-    plant = ct.sample_system(ct.tf([1.0], [mass, damping, 0.0]), period, method="zoh")
-    B = virtual_damping / period
-    wall = ct.tf([stiffness + B, -B], [1.0, 0.0], dt=period)  # K + B (1 - z^-1) / T
-    late = ct.tf([1.0], [1.0] + [0.0] * n, dt=period)  # z^-n
-    return ct.feedback(plant, wall * late)
-
-
 #: delays (samples) beyond which the exact bound is not computed: the loop matrix is
 #: ``n + 3`` square and the bisection takes some forty eigenvalue problems
 MAX_EXACT_DELAY = 300
