@@ -10,6 +10,10 @@ Timing, exactly (``T`` the period, ``k = 0, 1, ..., N-1``):
 3. With a computation delay of ``n`` samples, the duty applied to the
    amplifier over ``[t_k, t_{k+1})`` is ``c_{k-n}``; before any command exists
    (``k < n``) it is 0. With ``n = 0`` the command from ``t_k`` acts at once.
+   A start ramp (``Simulation.force_ramp_time`` ``T_r`` > 0, the force
+   ramp-up a live run applies for safety) scales that duty by
+   ``min(1, t_k / T_r)``, so that a replay of a live run sees what the device
+   was sent.
 4. The amplifier holds that duty (zero-order hold) over the whole period;
    the plant is integrated over ``[t_k, t_{k+1})`` in ``substeps`` equal
    sub-steps: the linear part exactly (:mod:`.discretize`), the hand's
@@ -53,13 +57,140 @@ from ..device.sensors import condition, transduce
 
 # packed plant parameters
 (P_GRAVITY, P_COULOMB, P_STATIC, P_STRIBECK, P_SUPPLY, P_IMAX,
- P_HAND_K, P_HAND_B, P_LOCKED, P_LOWER_STOP, P_UPPER_STOP) = range(11)
-PLANT_PARAM_SIZE = 11
+ P_HAND_K, P_HAND_B, P_LOCKED, P_LOWER_STOP, P_UPPER_STOP, P_RAMP_TIME) = range(12)
+PLANT_PARAM_SIZE = 12
 
 # columns of the "drive" log
 (D_DUTY, D_VOLTAGE, D_HAND_FORCE, D_FRICTION, D_SATURATED, D_CURRENT_LIMITED,
  D_WORK, D_END_STOP) = range(8)
 DRIVE_LOG_SIZE = 8
+
+
+# the result of one period of the plant (plant_period's ``drive`` vector)
+(W_VOLTAGE, W_FRICTION, W_SATURATED, W_CURRENT_LIMITED, W_END_STOP, W_WORK) = range(6)
+PERIOD_DRIVE_SIZE = 6
+
+_PLANT_PERIOD_SIGNATURE = types.void(
+    VECTOR, MATRIX, MATRIX, MATRIX, MATRIX, types.int64, types.float64, VECTOR, VECTOR,
+    types.int64, types.float64, VECTOR)
+
+
+@nb.njit(_PLANT_PERIOD_SIGNATURE, cache=True)
+def plant_period(plant_p, phi, g0, g1, gram, n_sub, period, z, f_ref, j0, duty, drive):
+    """Integrate the plant over one period ``[t_k, t_k+1)`` with ``duty`` held.
+
+    ``z = [x, v, i]`` (m, m/s, A) is updated in place from ``z(t_k)`` to
+    ``z(t_k+1)``; ``f_ref[j0 : j0 + n_sub + 1]`` is the hand's reference force
+    (N) at this period's sub-step boundaries. ``drive`` receives the means
+    over the sub-steps of the voltage (V) and the friction force (N), the
+    flags (1.0 or 0.0) saturated, current-limited and at-end-stop, and the
+    actuator's work over the period (J; 0 when ``gram`` is not 7 x 7). The
+    offline loop (:func:`run_loop`) and the live simulated device
+    (:mod:`hapticlab.runtime.sim_device`) both step the plant with this one
+    function, so that a live ``sim`` run and an offline run agree exactly.
+    """
+    gravity = plant_p[P_GRAVITY]
+    supply = plant_p[P_SUPPLY]
+    imax = plant_p[P_IMAX]
+    lower_stop = plant_p[P_LOWER_STOP]
+    upper_stop = plant_p[P_UPPER_STOP]
+    locked = plant_p[P_LOCKED] > 0.0
+    gain_v = g0[1, 1]  # end velocity per newton held over a sub-step
+    gain_i = g0[2, 0]  # end current per volt held over a sub-step (> 0)
+    track_work = gram.shape[0] == 7
+    inv_h = n_sub / period
+    zn = np.empty(3)
+    y = np.zeros(7)  # augmented sub-step start [x, v, i, u, F, u', F'] (see port_work)
+    work = 0.0
+    u_cmd, saturated = duty_to_voltage(duty, supply)
+    limited = 0.0
+    at_stop = 0.0
+    friction_sum = 0.0
+    voltage_sum = 0.0
+    for j in range(j0, j0 + n_sub):
+        f = 0.0
+        fa = f_ref[j] + gravity
+        dfab = f_ref[j + 1] - f_ref[j]
+        for r in range(3):
+            zn[r] = (phi[r, 0] * z[0] + phi[r, 1] * z[1] + phi[r, 2] * z[2]
+                     + g0[r, 1] * fa + g1[r, 1] * dfab)
+        # current limit: the end current is affine in the held voltage
+        u = u_cmd
+        i_end = zn[2] + gain_i * u
+        if i_end > imax or i_end < -imax:
+            bound = imax if i_end > 0.0 else -imax
+            u = (bound - zn[2]) / gain_i
+            if u > supply:
+                u = supply
+            elif u < -supply:
+                u = -supply
+            limited = 1.0
+        for r in range(3):
+            zn[r] += g0[r, 0] * u
+        voltage_sum += u
+        if not locked:
+            level = dry_friction_level(plant_p[P_COULOMB], plant_p[P_STATIC],
+                                       plant_p[P_STRIBECK], z[1])
+            if level > 0.0:
+                f = resolve_dry_friction(level, zn[1], gain_v)
+                for r in range(3):
+                    zn[r] -= g0[r, 1] * f
+                friction_sum += f
+        if zn[2] > imax or zn[2] < -imax:
+            # friction moved the end current past the limit (through back-EMF):
+            # correct the voltage once more; its effect on friction is second order
+            bound = imax if zn[2] > 0.0 else -imax
+            du = (bound - zn[2]) / gain_i
+            if -supply <= u + du <= supply:
+                u += du
+                voltage_sum += du
+                limited = 1.0
+                for r in range(3):
+                    zn[r] += g0[r, 0] * du
+        if track_work:
+            # every input really held over the sub-step is known now: u, fa - f, slope
+            y[0] = z[0]
+            y[1] = z[1]
+            y[2] = z[2]
+            y[3] = u
+            y[4] = fa - f
+            y[6] = dfab * inv_h
+            for r in range(7):
+                if y[r] != 0.0:
+                    row = 0.0
+                    for c in range(7):
+                        row += gram[r, c] * y[c]
+                    work += y[r] * row
+        # end stops: a plastic impact, then held while pressed (device/end_stops.py)
+        if zn[0] > upper_stop:
+            zn[0] = upper_stop
+            if zn[1] > 0.0:
+                zn[1] = 0.0
+            at_stop = 1.0
+        elif zn[0] < lower_stop:
+            zn[0] = lower_stop
+            if zn[1] < 0.0:
+                zn[1] = 0.0
+            at_stop = 1.0
+        z[0] = zn[0]
+        z[1] = zn[1]
+        z[2] = zn[2]
+    drive[W_VOLTAGE] = voltage_sum / n_sub
+    drive[W_FRICTION] = friction_sum / n_sub
+    drive[W_SATURATED] = 1.0 if saturated else 0.0
+    drive[W_CURRENT_LIMITED] = limited
+    drive[W_END_STOP] = at_stop
+    drive[W_WORK] = work
+
+
+@nb.njit(cache=True)
+def start_ramp(plant_p, t):
+    """The start ramp's scale of the duty at time ``t`` (s): ``min(1, t / T_ramp)``, 1 when
+    ``T_ramp = 0`` (a live run's force ramp-up, :mod:`hapticlab.runtime.safety`)."""
+    ramp = plant_p[P_RAMP_TIME]
+    if ramp <= 0.0 or t >= ramp:
+        return 1.0
+    return t / ramp
 
 
 _RUN_LOOP_SIGNATURE = types.float64[::1](
@@ -81,24 +212,13 @@ def run_loop(ctrl_kernel, ctrl_p, ctrl_s, env, sens_p, sens_s, plant_p, phi, g0,
     n_ticks = log_state.shape[0]
     period = sens_p[1]
     z = z0.copy()
-    zn = np.zeros(3)
     raw = np.zeros(3)
     meas = np.zeros(log_meas.shape[1])
     out = np.zeros(log_out.shape[1])
+    drive = np.zeros(PERIOD_DRIVE_SIZE)
     pending = np.zeros(max(delay, 1))  # ring buffer: slot k % delay holds c_(k-delay)
     k_h = plant_p[P_HAND_K]
     b_h = plant_p[P_HAND_B]
-    locked = plant_p[P_LOCKED] > 0.0
-    gravity = plant_p[P_GRAVITY]
-    supply = plant_p[P_SUPPLY]
-    imax = plant_p[P_IMAX]
-    lower_stop = plant_p[P_LOWER_STOP]
-    upper_stop = plant_p[P_UPPER_STOP]
-    gain_v = g0[1, 1]  # end velocity per newton held over a sub-step
-    gain_i = g0[2, 0]  # end current per volt held over a sub-step (> 0)
-    track_work = gram.shape[0] == 7
-    y = np.zeros(7)  # augmented sub-step start [x, v, i, u, F, u', F'] (see port_work)
-    inv_h = n_sub / period
     work = 0.0
     for k in range(n_ticks):
         j0 = k * n_sub
@@ -119,87 +239,17 @@ def run_loop(ctrl_kernel, ctrl_p, ctrl_s, env, sens_p, sens_s, plant_p, phi, g0,
             pending[slot] = out[0]
         else:
             duty = out[0]
+        duty *= start_ramp(plant_p, k * period)
         # 4. amplifier and plant over [t_k, t_k+1)
-        u_cmd, saturated = duty_to_voltage(duty, supply)
-        limited = 0.0
-        at_stop = 0.0
-        friction_sum = 0.0
-        voltage_sum = 0.0
-        for j in range(j0, j0 + n_sub):
-            f = 0.0
-            fa = f_ref[j] + gravity
-            dfab = f_ref[j + 1] - f_ref[j]
-            for r in range(3):
-                zn[r] = (phi[r, 0] * z[0] + phi[r, 1] * z[1] + phi[r, 2] * z[2]
-                         + g0[r, 1] * fa + g1[r, 1] * dfab)
-            # current limit: the end current is affine in the held voltage
-            u = u_cmd
-            i_end = zn[2] + gain_i * u
-            if i_end > imax or i_end < -imax:
-                bound = imax if i_end > 0.0 else -imax
-                u = (bound - zn[2]) / gain_i
-                if u > supply:
-                    u = supply
-                elif u < -supply:
-                    u = -supply
-                limited = 1.0
-            for r in range(3):
-                zn[r] += g0[r, 0] * u
-            voltage_sum += u
-            if not locked:
-                level = dry_friction_level(plant_p[P_COULOMB], plant_p[P_STATIC],
-                                           plant_p[P_STRIBECK], z[1])
-                if level > 0.0:
-                    f = resolve_dry_friction(level, zn[1], gain_v)
-                    for r in range(3):
-                        zn[r] -= g0[r, 1] * f
-                    friction_sum += f
-            if zn[2] > imax or zn[2] < -imax:
-                # friction moved the end current past the limit (through back-EMF):
-                # correct the voltage once more; its effect on friction is second order
-                bound = imax if zn[2] > 0.0 else -imax
-                du = (bound - zn[2]) / gain_i
-                if -supply <= u + du <= supply:
-                    u += du
-                    voltage_sum += du
-                    limited = 1.0
-                    for r in range(3):
-                        zn[r] += g0[r, 0] * du
-            if track_work:
-                # every input really held over the sub-step is known now: u, fa - f, slope
-                y[0] = z[0]
-                y[1] = z[1]
-                y[2] = z[2]
-                y[3] = u
-                y[4] = fa - f
-                y[6] = dfab * inv_h
-                for r in range(7):
-                    if y[r] != 0.0:
-                        row = 0.0
-                        for c in range(7):
-                            row += gram[r, c] * y[c]
-                        work += y[r] * row
-            # end stops: a plastic impact, then held while pressed (device/end_stops.py)
-            if zn[0] > upper_stop:
-                zn[0] = upper_stop
-                if zn[1] > 0.0:
-                    zn[1] = 0.0
-                at_stop = 1.0
-            elif zn[0] < lower_stop:
-                zn[0] = lower_stop
-                if zn[1] < 0.0:
-                    zn[1] = 0.0
-                at_stop = 1.0
-            z[0] = zn[0]
-            z[1] = zn[1]
-            z[2] = zn[2]
-        log_drive[k, D_END_STOP] = at_stop
+        plant_period(plant_p, phi, g0, g1, gram, n_sub, period, z, f_ref, j0, duty, drive)
+        work += drive[W_WORK]
+        log_drive[k, D_END_STOP] = drive[W_END_STOP]
         log_drive[k, D_DUTY] = duty
-        log_drive[k, D_VOLTAGE] = voltage_sum / n_sub
+        log_drive[k, D_VOLTAGE] = drive[W_VOLTAGE]
         log_drive[k, D_HAND_FORCE] = hand
-        log_drive[k, D_FRICTION] = friction_sum / n_sub
-        log_drive[k, D_SATURATED] = 1.0 if saturated else 0.0
-        log_drive[k, D_CURRENT_LIMITED] = limited
+        log_drive[k, D_FRICTION] = drive[W_FRICTION]
+        log_drive[k, D_SATURATED] = drive[W_SATURATED]
+        log_drive[k, D_CURRENT_LIMITED] = drive[W_CURRENT_LIMITED]
         for c in range(meas.size):
             log_meas[k, c] = meas[c]
         for c in range(out.size):

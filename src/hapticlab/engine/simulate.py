@@ -48,6 +48,7 @@ from .kernel import (
     P_IMAX,
     P_LOCKED,
     P_LOWER_STOP,
+    P_RAMP_TIME,
     P_STATIC,
     P_STRIBECK,
     P_SUPPLY,
@@ -88,10 +89,14 @@ class Simulation(Validated):
     #: integrate the actuator's work exactly (``actuator_work_J``); it makes a run about a
     #: third longer on the thesis device (bench/bench_engine.py), so sweeps may leave it out
     port_work: bool = True
+    #: the live runtime's force ramp-up on start, modelled offline so that a replay of a
+    #: live run reproduces it (engine/kernel.py, step 3)
+    force_ramp_time: float = param("s", "the duty is scaled by min(1, t / force_ramp_time) "
+                                   "from t = 0; 0 = no ramp", ge=0.0, default=0.0)
 
 
 def plant_parameters(device: Device, operator: HandOperator | ForceOperator,
-                     locked: bool) -> np.ndarray:
+                     locked: bool, force_ramp_time: float = 0.0) -> np.ndarray:
     """Packed plant parameters of :func:`hapticlab.engine.kernel.run_loop`."""
     p = np.zeros(PLANT_PARAM_SIZE)
     p[P_GRAVITY] = 0.0 if locked else device.gravity_force
@@ -105,6 +110,7 @@ def plant_parameters(device: Device, operator: HandOperator | ForceOperator,
     p[P_LOCKED] = 1.0 if locked else 0.0
     p[P_LOWER_STOP] = device.end_stops.lower_end_stop
     p[P_UPPER_STOP] = device.end_stops.upper_end_stop
+    p[P_RAMP_TIME] = force_ramp_time
     return p
 
 
@@ -167,8 +173,8 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
     z_end = run_loop(
         controller.kernel, controller.packed, controller.initial_state(),
         controller.environment_table, sens_p, np.zeros(SENSOR_STATE_SIZE),
-        plant_parameters(device, operator, sim.locked), phi, g0, g1, gram, n_sub, delay, z0,
-        f_ref, noise, log_state, log_meas, log_out, log_drive,
+        plant_parameters(device, operator, sim.locked, sim.force_ramp_time), phi, g0, g1, gram,
+        n_sub, delay, z0, f_ref, noise, log_state, log_meas, log_out, log_drive,
     )
 
     time = np.arange(n_ticks) * period

@@ -1,0 +1,92 @@
+"""What every live device is to the haptic loop: a driver.
+
+A driver is the shell between the haptic loop and one kind of hardware (the
+ros2_controllers split: the control law never touches hardware, the driver
+never computes control). The haptic loop calls it once per tick, always in
+this order and always from the loop's own process::
+
+    fresh = driver.read(raw)     # the newest readings, and whether they are new
+    ...                          # conditioning, control law, safety
+    driver.write(duty)           # the command for [t_k, t_k+1)
+
+Raw readings (``raw``, float64, length :data:`RAW_SIZE`) are what the
+hardware measures, before the signal conditioning that
+:func:`hapticlab.device.sensors.condition` applies live and offline alike:
+
+=============  ===============================================================
+index          meaning
+=============  ===============================================================
+RAW_POSITION   TCP position (m), already quantized by the encoder
+RAW_CURRENT    motor current (A), unfiltered; NaN when the device has none
+RAW_FORCE      force-sensor reading (N), hand on TCP, +x positive; NaN if none
+=============  ===============================================================
+
+What each method must guarantee (see docs/drivers.md):
+
+* :meth:`Driver.open` connects, or raises :class:`DriverError` with one line
+  that names the device and what failed (never hangs: a bounded wait).
+* :meth:`Driver.read` never blocks longer than a small fraction of a period;
+  it returns True only for readings taken since the previous call returned
+  True (stale data is never reported as fresh), and leaves ``raw`` untouched
+  when it returns False. It allocates nothing.
+* :meth:`Driver.write` sends a duty cycle in [-1, 1] (PWM: positive pushes
+  +x); it never blocks and allocates nothing.
+* :meth:`Driver.zero` commands zero force, works in any state (also after a
+  failed read or write, also before open completed), and may be called
+  repeatedly; it must not raise.
+* :meth:`Driver.close` zeroes and releases the hardware; idempotent.
+* :attr:`Driver.counters` counts what the driver dropped (malformed,
+  duplicate, out-of-order packets...), by name.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import numpy as np
+
+from ..errors import HapticlabError
+
+RAW_POSITION, RAW_CURRENT, RAW_FORCE = range(3)
+RAW_SIZE = 3
+
+
+class DriverError(HapticlabError):
+    """A device cannot be reached or misbehaves; the message is one line."""
+
+
+class Driver(ABC):
+    """Base of every live device; see the module docstring for the contract."""
+
+    #: the URL scheme that selects it (``sim``, ``udp``, ``serial``)
+    scheme: ClassVar[str]
+
+    def __init__(self) -> None:
+        #: counts of what was dropped, by cause (e.g. ``"bad_checksum"``)
+        self.counters: dict[str, int] = {}
+        #: whether the device has a force sensor (set by :meth:`open` at the latest)
+        self.has_force_sensor: bool = False
+
+    @abstractmethod
+    def open(self) -> None:
+        """Connect; raise :class:`DriverError` with one line on failure."""
+
+    @abstractmethod
+    def read(self, raw: np.ndarray) -> bool:
+        """Fill ``raw`` with the newest readings; True if they are new since last True."""
+
+    @abstractmethod
+    def write(self, duty: float) -> None:
+        """Command the duty cycle (1) for the coming period."""
+
+    @abstractmethod
+    def zero(self) -> None:
+        """Command zero force now; never raises."""
+
+    def close(self) -> None:
+        """Zero and release the device (default: zero)."""
+        self.zero()
+
+    def count(self, cause: str) -> None:
+        self.counters[cause] = self.counters.get(cause, 0) + 1

@@ -1,0 +1,114 @@
+"""The simulated device, stepped one period at a time in real time.
+
+The same plant as the offline engine, through the engine's own kernels: the
+transducers of :func:`hapticlab.device.sensors.transduce` at ``t_k`` and one
+period of :func:`hapticlab.engine.kernel.plant_period` with the commanded
+duty held. A live ``sim`` run therefore follows, tick for tick, the offline
+run of the same scenario (``hapticlab replay`` checks it). It backs the
+``sim`` driver inside the haptic loop, the UDP device server and the serial
+board emulator.
+
+The hand's reference force and the sensors' noise are made ahead in blocks
+(``block_s``, default 60 s), outside the per-tick path; the noise is drawn
+from the scenario's seed in the engine's order, so the draws match an
+offline run's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..device.plant import Device
+from ..device.sensors import pack_sensors, transduce
+from ..engine.discretize import first_order_hold
+from ..engine.kernel import P_HAND_B, P_HAND_K, PERIOD_DRIVE_SIZE, W_END_STOP, plant_period
+from ..engine.simulate import plant_parameters
+from ..errors import ParameterError
+from ..operator import ForceOperator, HandOperator
+from .driver import RAW_SIZE
+
+
+class SimDevice:
+    """One simulated device and hand; :meth:`sense` at ``t_k``, then :meth:`step`."""
+
+    def __init__(self, device: Device, operator: HandOperator | ForceOperator, period: float,
+                 substeps: int = 10, seed: int = 0, initial_position: float = 0.0,
+                 block_s: float = 60.0) -> None:
+        stops = device.end_stops
+        if not stops.lower_end_stop <= initial_position <= stops.upper_end_stop:
+            raise ParameterError(
+                f"simulation.initial_position = {initial_position!r} is not allowed: must lie "
+                f"within the device's travel, from {stops.lower_end_stop:g} to "
+                f"{stops.upper_end_stop:g} m (its end stops)")
+        self.device = device
+        self.operator = operator
+        self.period = float(period)
+        self.n_sub = int(substeps)
+        A, B = device.linear_model(operator.stiffness, operator.damping, locked=False)
+        self.phi, self.g0, self.g1 = first_order_hold(A, B, self.period / self.n_sub)
+        self.plant_p = plant_parameters(device, operator, False)
+        self.sens_p = pack_sensors(device.encoder, device.current_sensor, device.force_sensor,
+                                   device.ratio, self.period)
+        self.no_work = np.zeros((1, 1))
+        self.noisy = device.current_sensor.current_noise > 0 or (
+            device.force_sensor is not None and device.force_sensor.force_noise > 0)
+        self.rng = np.random.default_rng(seed)
+        self.block = max(1, int(round(block_s / self.period)))
+        self.z = np.array([initial_position, 0.0, 0.0])
+        self.drive = np.zeros(PERIOD_DRIVE_SIZE)
+        self.tick = 0
+        self._block_start = -1
+        self._f_ref = np.zeros(self.block * self.n_sub + 1)
+        self._noise = np.zeros((self.block, 2))
+        self.hand_force_N = 0.0
+        self._make_block(0)
+
+    @property
+    def has_force_sensor(self) -> bool:
+        return self.device.force_sensor is not None
+
+    def _make_block(self, first_tick: int) -> None:
+        h = self.period / self.n_sub
+        t = (first_tick * self.n_sub + np.arange(self.block * self.n_sub + 1)) * h
+        self._f_ref[:] = self.operator.reference_force(t)
+        if not np.all(np.isfinite(self._f_ref)):
+            raise ParameterError("operator: the hand's reference force is not finite")
+        if self.noisy:
+            self._noise[:] = self.rng.standard_normal((self.block, 2))
+        self._block_start = first_tick
+
+    @property
+    def time_s(self) -> float:
+        """``t_k`` of the coming :meth:`sense` (s)."""
+        return self.tick * self.period
+
+    def hand_position_m(self) -> float:
+        """Where the hand wants to be at ``t_k`` (m; NaN for a force operator)."""
+        return float(self.operator.hand_position(np.array([self.time_s]))[0])
+
+    def sense(self, raw: np.ndarray) -> None:
+        """The raw readings at ``t_k`` (see :mod:`.driver`) from the true state."""
+        if self.tick - self._block_start >= self.block:
+            self._make_block(self.tick)
+        k = self.tick - self._block_start
+        z = self.z
+        self.hand_force_N = (self._f_ref[k * self.n_sub] - self.plant_p[P_HAND_K] * z[0]
+                             - self.plant_p[P_HAND_B] * z[1])
+        transduce(self.sens_p, z[0], z[2], self.hand_force_N, self._noise[k, 0],
+                  self._noise[k, 1], raw)
+
+    def step(self, duty: float) -> None:
+        """Hold ``duty`` over ``[t_k, t_k+1)``; then ``t_k+1`` is the coming tick."""
+        if self.tick - self._block_start >= self.block:
+            self._make_block(self.tick)
+        k = self.tick - self._block_start
+        plant_period(self.plant_p, self.phi, self.g0, self.g1, self.no_work, self.n_sub,
+                     self.period, self.z, self._f_ref, k * self.n_sub, float(duty), self.drive)
+        self.tick += 1
+
+    @property
+    def at_end_stop(self) -> bool:
+        return self.drive[W_END_STOP] > 0.0
+
+
+
