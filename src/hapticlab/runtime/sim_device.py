@@ -25,7 +25,6 @@ from ..engine.kernel import P_HAND_B, P_HAND_K, PERIOD_DRIVE_SIZE, W_END_STOP, p
 from ..engine.simulate import plant_parameters
 from ..errors import ParameterError
 from ..operator import ForceOperator, HandOperator
-from .driver import RAW_SIZE
 
 
 class SimDevice:
