@@ -1,0 +1,63 @@
+"""The row every tick of a live run leaves: one layout for snapshots and recordings.
+
+A row is a float64 vector; its columns are named once here (the house rule:
+typed layouts, not integer indices explained in comments). The first and
+the last column both hold the tick number: a reader that finds them unequal
+caught the row while the haptic loop was writing it (a torn read) and reads
+again (:mod:`.shared`).
+
+Columns, in order (units in the names; NaN where the device cannot know):
+
+* ``tick``: k (1), the tick's number from 0;
+* ``time_s``: ``t_k = k T``, the tick's nominal time (s);
+* ``wall_time_s``: when the tick really started, from the run's start (s);
+* ``tick_duration_s``: how long the tick's work took (s), the wait excluded;
+* ``position_m``, ``velocity_m_per_s``, ``current_A``, ``force_N``: the
+  conditioned measurement the controller saw (``force_N`` is the hand's force
+  on the TCP, +x; NaN without a force sensor);
+* ``environment_force_N``: the virtual environment's force at the measured
+  position and velocity (N);
+* ``duty_controller``: the control law's command ``out[0]`` (1);
+* ``duty``: what was sent to the device after the safety stage (1);
+* ``force_scale``: the safety stage's envelope, 0 to 1 (ramp-up, ramp-down);
+* ``fresh``: 1 when the readings were new this tick, 0 when the driver had
+  nothing new (the command was held, the law not stepped);
+* ``fault``: the latched fault's code (0 none; :data:`hapticlab.runtime.safety.FAULT_CAUSES`);
+* ``overruns``: overruns so far (ticks that started more than 1.5 periods after the previous);
+* ``true_position_m``, ``true_velocity_m_per_s``, ``true_current_A``,
+  ``hand_force_N``, ``hand_position_m``: the simulated device's true state and
+  hand (``sim`` only; NaN for other devices);
+* ``controller.NAME``: the law's internal signals (``out[1:]``);
+* ``stamp``: k again (see above).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+BASE_COLUMNS = (
+    "tick", "time_s", "wall_time_s", "tick_duration_s",
+    "position_m", "velocity_m_per_s", "current_A", "force_N", "environment_force_N",
+    "duty_controller", "duty", "force_scale", "fresh", "fault", "overruns",
+    "true_position_m", "true_velocity_m_per_s", "true_current_A", "hand_force_N",
+    "hand_position_m",
+)
+
+
+@dataclass(frozen=True)
+class TickLayout:
+    """The columns of one run's rows: :data:`BASE_COLUMNS`, the law's signals, ``stamp``."""
+
+    columns: tuple[str, ...]
+
+    @classmethod
+    def for_controller(cls, internal_signals: tuple[str, ...]) -> TickLayout:
+        return cls(BASE_COLUMNS + tuple(f"controller.{n}" for n in internal_signals)
+                   + ("stamp",))
+
+    @property
+    def size(self) -> int:
+        return len(self.columns)
+
+    def index(self, name: str) -> int:
+        return self.columns.index(name)
