@@ -67,6 +67,8 @@ class Driver(ABC):
         self.counters: dict[str, int] = {}
         #: whether the device has a force sensor (set by :meth:`open` at the latest)
         self.has_force_sensor: bool = False
+        #: whether it measures the motor current (False: RAW_CURRENT is NaN, not checked)
+        self.has_current_sensor: bool = True
 
     @abstractmethod
     def open(self) -> None:
@@ -83,6 +85,10 @@ class Driver(ABC):
     @abstractmethod
     def zero(self) -> None:
         """Command zero force now; never raises."""
+
+    def warm(self) -> None:  # noqa: B027 (optional hook: most drivers need nothing)
+        """Run, once before the clock starts, whatever would be slow the first time
+        (compiling or loading kernels); it must not command the device. Default: nothing."""
 
     def close(self) -> None:
         """Zero and release the device (default: zero)."""

@@ -28,6 +28,9 @@ Columns, in order (units in the names; NaN where the device cannot know):
   ``hand_force_N``, ``hand_position_m``: the simulated device's true state and
   hand (``sim`` only; NaN for other devices);
 * ``controller.NAME``: the law's internal signals (``out[1:]``);
+* ``environment.N.position_m``, ``environment.N.stiffness_N_per_m``,
+  ``environment.N.damping_N_s_per_m``: object N of the virtual environment as
+  the loop rendered it this tick (a scene change ramps them);
 * ``stamp``: k again (see above).
 """
 
@@ -43,6 +46,10 @@ BASE_COLUMNS = (
     "hand_position_m",
 )
 
+#: the environment table's columns recorded per object (environment.py's layout)
+ENVIRONMENT_FIELDS = ("position_m", "stiffness_N_per_m", "damping_N_s_per_m")
+ENVIRONMENT_TABLE_COLUMNS = (1, 3, 4)
+
 
 @dataclass(frozen=True)
 class TickLayout:
@@ -51,8 +58,11 @@ class TickLayout:
     columns: tuple[str, ...]
 
     @classmethod
-    def for_controller(cls, internal_signals: tuple[str, ...]) -> TickLayout:
-        return cls(BASE_COLUMNS + tuple(f"controller.{n}" for n in internal_signals)
+    def for_run(cls, internal_signals: tuple[str, ...], n_objects: int) -> TickLayout:
+        """The layout of a run of a law with ``internal_signals`` among ``n_objects``."""
+        env = tuple(f"environment.{n}.{field}" for n in range(n_objects)
+                    for field in ENVIRONMENT_FIELDS)
+        return cls(BASE_COLUMNS + tuple(f"controller.{n}" for n in internal_signals) + env
                    + ("stamp",))
 
     @property

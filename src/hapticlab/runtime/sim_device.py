@@ -59,7 +59,10 @@ class SimDevice:
         self._block_start = -1
         self._f_ref = np.zeros(self.block * self.n_sub + 1)
         self._noise = np.zeros((self.block, 2))
+        self._hand_x = np.zeros(self.block)
         self.hand_force_N = 0.0
+        #: where the hand wanted to be at the last :meth:`sense` (m; NaN for a force operator)
+        self.hand_position = float("nan")
         self._make_block(0)
 
     @property
@@ -72,6 +75,7 @@ class SimDevice:
         self._f_ref[:] = self.operator.reference_force(t)
         if not np.all(np.isfinite(self._f_ref)):
             raise ParameterError("operator: the hand's reference force is not finite")
+        self._hand_x[:] = self.operator.hand_position(t[:-1:self.n_sub])
         if self.noisy:
             self._noise[:] = self.rng.standard_normal((self.block, 2))
         self._block_start = first_tick
@@ -81,10 +85,6 @@ class SimDevice:
         """``t_k`` of the coming :meth:`sense` (s)."""
         return self.tick * self.period
 
-    def hand_position_m(self) -> float:
-        """Where the hand wants to be at ``t_k`` (m; NaN for a force operator)."""
-        return float(self.operator.hand_position(np.array([self.time_s]))[0])
-
     def sense(self, raw: np.ndarray) -> None:
         """The raw readings at ``t_k`` (see :mod:`.driver`) from the true state."""
         if self.tick - self._block_start >= self.block:
@@ -93,6 +93,7 @@ class SimDevice:
         z = self.z
         self.hand_force_N = (self._f_ref[k * self.n_sub] - self.plant_p[P_HAND_K] * z[0]
                              - self.plant_p[P_HAND_B] * z[1])
+        self.hand_position = self._hand_x[k]
         transduce(self.sens_p, z[0], z[2], self.hand_force_N, self._noise[k, 0],
                   self._noise[k, 1], raw)
 
@@ -104,6 +105,13 @@ class SimDevice:
         plant_period(self.plant_p, self.phi, self.g0, self.g1, self.no_work, self.n_sub,
                      self.period, self.z, self._f_ref, k * self.n_sub, float(duty), self.drive)
         self.tick += 1
+
+    def warm(self) -> None:
+        """Load (or compile) the kernels on copies, leaving the device as it was."""
+        z, drive, raw = self.z.copy(), self.drive.copy(), np.zeros(3)
+        transduce(self.sens_p, z[0], z[2], 0.0, 0.0, 0.0, raw)
+        plant_period(self.plant_p, self.phi, self.g0, self.g1, self.no_work, self.n_sub,
+                     self.period, z, self._f_ref, 0, 0.0, drive)
 
     @property
     def at_end_stop(self) -> bool:

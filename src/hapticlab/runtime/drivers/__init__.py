@@ -1,0 +1,95 @@
+"""Drivers by URL: ``sim``, ``udp://HOST:PORT``, ``serial:PATH`` (docs/drivers.md).
+
+:data:`DRIVERS` maps a URL scheme to how its driver is made; a new driver
+is one class (:class:`hapticlab.runtime.driver.Driver`) and one entry here.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from ...errors import HapticlabError
+from ..driver import Driver
+
+ALLOWED = "sim, udp://HOST:PORT or serial:PATH"
+
+
+@dataclass(frozen=True)
+class DeviceURL:
+    """A parsed ``--device``: its scheme and what follows it."""
+
+    text: str
+    scheme: str
+    host: str = ""
+    port: int = 0
+    path: str = ""
+
+
+def _bad(text: str, why: str) -> HapticlabError:
+    return HapticlabError(f"--device {text!r} is not allowed: {why}; use {ALLOWED}")
+
+
+def parse_device_url(text: str) -> DeviceURL:
+    """Check a device URL's form (not whether the device answers)."""
+    if text == "sim":
+        return DeviceURL(text, "sim")
+    if text.startswith("udp://"):
+        host, sep, port = text[len("udp://"):].rpartition(":")
+        if not sep or not host:
+            raise _bad(text, "a UDP device needs a host and a port")
+        try:
+            number = int(port)
+        except ValueError:
+            raise _bad(text, f"port {port!r} is not a number") from None
+        if not 1 <= number <= 65535:
+            raise _bad(text, f"port {number} is outside 1-65535")
+        return DeviceURL(text, "udp", host=host, port=number)
+    if text.startswith("serial:"):
+        path = text[len("serial:"):]
+        if not path:
+            raise _bad(text, "a serial device needs a path")
+        return DeviceURL(text, "serial", path=path)
+    scheme = text.split(":", 1)[0] if ":" in text else text
+    raise _bad(text, f"unknown device scheme {scheme!r}")
+
+
+def check_reachable(url: DeviceURL) -> None:
+    """Refuse at once what can be told without opening the device: a missing serial path."""
+    if url.scheme == "serial" and not os.path.exists(url.path):
+        raise HapticlabError(
+            f"serial:{url.path}: no such device (is the board plugged in? on Linux it is "
+            "usually /dev/ttyACM0 or /dev/ttyUSB0)")
+
+
+def _sim(url: DeviceURL, scenario, period: float) -> Driver:
+    from ..sim_device import SimDevice
+    from .sim import SimDriver
+
+    sim = scenario.simulation
+    device = SimDevice(scenario.device, scenario.operator, period, sim.substeps, sim.seed,
+                       sim.initial_position)
+    return SimDriver(device, 0 if sim.delay is None else sim.delay)
+
+
+def _udp(url: DeviceURL, scenario, period: float) -> Driver:
+    from .udp import UdpDriver
+
+    return UdpDriver(url.host, url.port, period)
+
+
+def _serial(url: DeviceURL, scenario, period: float) -> Driver:
+    from .serial import SerialDriver
+
+    return SerialDriver(url.path, scenario.device, period)
+
+
+#: scheme -> ``make(url, scenario, period) -> Driver`` (not yet opened)
+DRIVERS: dict[str, Callable[[DeviceURL, object, float], Driver]] = {
+    "sim": _sim, "udp": _udp, "serial": _serial,
+}
+
+
+def make_driver(url: DeviceURL, scenario, period: float) -> Driver:
+    return DRIVERS[url.scheme](url, scenario, period)

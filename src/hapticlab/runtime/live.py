@@ -1,0 +1,406 @@
+"""A live run from Python: the haptic loop in its process, consumers in this one.
+
+::
+
+    from hapticlab.scenario import load_scenario
+    from hapticlab.runtime.live import LiveRun
+
+    with LiveRun(load_scenario("examples/wall.toml"), device="sim", duration=5.0,
+                 record="run.csv") as run:
+        snap = run.snapshot()                  # the newest tick, never torn
+        run.set_wall(0, stiffness=5e3, ramp_s=0.5)
+    print(run.summary["jitter_us"])
+
+The loop (:mod:`.loop`) runs the scenario's controller at ``rate_hz``
+against the device (``sim``, ``udp://HOST:PORT`` or ``serial:PATH``). This
+process keeps one consumer thread at ``consumer_hz`` (default 60 Hz): it
+drains every published row into the recording and the run's statistics,
+and calls ``on_frame(snapshot)`` for a status line or a view. Scene changes
+(:meth:`LiveRun.set_scene`, :meth:`LiveRun.set_wall`, :meth:`LiveRun.set_params`)
+are validated here, by making the controller anew with them, and handed to
+the loop whole, which ramps every changed number linearly over ``ramp_s``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..environment import Environment
+from ..errors import HapticlabError, ParameterError
+from ..params import check_choice, check_number
+from .clock import WAIT_MODES
+from .drivers import check_reachable, parse_device_url
+from .layout import TickLayout
+from .loop import LoopConfig
+from .safety import FAULT_CAUSES, FAULT_WATCHDOG, SafetyLimits
+from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, SharedBlock
+
+#: the fastest haptic loop allowed (Hz): a tick costs some 10-20 us of Python
+#: (bench/bench_rt.py), so 10 kHz leaves most of each period to spare
+MAX_RATE_HZ = 10_000.0
+RATE_BOUNDS = {"gt": 0.0, "le": MAX_RATE_HZ, "unit": "Hz"}
+START_TIMEOUT_S = 300.0  # a cold numba cache compiles the kernels first
+
+
+class Snapshot(dict):
+    """One tick's row by column name (:mod:`.layout`); every value from that one tick."""
+
+
+class LiveRun:
+    """One live run; see the module docstring."""
+
+    def __init__(self, scenario, device: str = "sim", rate_hz: float | None = None,
+                 duration: float | None = None, record: str | Path | None = None,
+                 safety: SafetyLimits | None = None, wait: str = "hybrid",
+                 cpu: int | None | str = "auto", realtime: bool = True, consumer_hz: float = 60.0,
+                 capacity: int = 65536,
+                 on_frame: Callable[[Snapshot], None] | None = None) -> None:
+        self.url = parse_device_url(device)
+        rate = (1.0 / scenario.period) if rate_hz is None else rate_hz
+        self.rate_hz = check_number("--rate", rate, RATE_BOUNDS)
+        self.period = 1.0 / self.rate_hz
+        if duration is not None:
+            check_number("--duration", duration, {"gt": 0.0, "le": 7 * 86400.0, "unit": "s"})
+            self.n_ticks = max(1, int(round(duration * self.rate_hz)))
+        else:
+            self.n_ticks = 0
+        self.wait_mode = check_choice("wait", wait, WAIT_MODES)
+        self.consumer_hz = check_number("consumer_hz", consumer_hz,
+                                        {"ge": 1.0, "le": 1000.0, "unit": "Hz"})
+        self.safety = safety or SafetyLimits()
+        check_reachable(self.url)
+        self.scenario = scenario
+        # the controller is designed for the loop's period: make it for that one
+        self.scenario_live = dataclasses.replace(scenario, period=self.period)
+        self.controller = self.scenario_live.controller()
+        self.layout = TickLayout.for_run(self.controller.internal_signals,
+                                         len(self.controller.environment.objects))
+        self.cpu = _default_cpu() if cpu == "auto" else cpu
+        self.realtime = bool(realtime)
+        self.record_path = None if record is None else Path(record)
+        self.capacity = int(capacity)
+        self.on_frame = on_frame
+        self.summary: dict | None = None
+        self._events: list[dict] = []
+        self._proc = None
+        self._consumer = None
+        self._done = threading.Event()
+        self._report: dict = {}
+        self._rows_seen = 0
+        self._rows_lost = 0
+        self._writer = None
+        self._faults_seen = 0
+        self._error: str | None = None
+
+    # -- life cycle -----------------------------------------------------------------
+    def start(self) -> LiveRun:
+        """Start the loop's process; return once it runs (or raise, the device zeroed)."""
+        ctrl = self.controller
+        self.shared = SharedBlock.make(self.layout.size, self.capacity,
+                                       ctrl.environment_table.size, ctrl.packed.size)
+        self.views = self.shared.views()
+        if self.record_path is not None:
+            from .recording import RecordingWriter
+
+            self._writer = RecordingWriter(self.record_path, self.layout.columns, self._meta())
+        config = LoopConfig(ctrl, self.scenario_live, self.url, self.period, self.n_ticks,
+                            self.safety, self.wait_mode, self.cpu, self.realtime, self.shared,
+                            self.layout)
+        # a fresh interpreter (not a fork: nothing inherited to stall it; and not
+        # multiprocessing's spawn, which re-imports the user's script)
+        mine, theirs = socket.socketpair()
+        self._conn = Connection(mine.detach())
+        child_fd = theirs.detach()
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "hapticlab.runtime.loop", str(child_fd)],
+            pass_fds=(child_fd,), stdin=subprocess.DEVNULL)
+        os.close(child_fd)
+        self._conn.send(config)
+        kind, info = self._receive(START_TIMEOUT_S)
+        if kind != "ready":
+            _end(self._proc, 5.0)
+            self.shared.unlink()
+            if self._writer is not None:
+                self._writer.close({"error": info})
+            raise HapticlabError(info)
+        self._report.update(info)
+        self._started = time.monotonic()
+        self._consumer = threading.Thread(target=self._consume, name="hapticlab-consumer",
+                                          daemon=True)
+        self._consumer.start()
+        return self
+
+    def _receive(self, timeout: float):
+        if self._conn.poll(timeout):
+            try:
+                return self._conn.recv()
+            except EOFError:
+                pass
+        code = self._proc.poll()
+        return "error", ("the haptic loop's process ended before it started"
+                         + (f" (exit status {code})" if code is not None else " (timed out)"))
+
+    def __enter__(self) -> LiveRun:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        if exc[0] is not None:
+            self.emergency_stop()
+            self.stop()
+        self.wait()
+
+    # -- consumers' calls, from any thread --------------------------------------------
+    def snapshot(self) -> Snapshot | None:
+        """The newest whole tick (None before the first)."""
+        row = np.empty(self.layout.size)
+        if self.views.rows.latest(row) < 0:
+            return None
+        return Snapshot(zip(self.layout.columns, row.tolist(), strict=True))
+
+    def emergency_stop(self) -> None:
+        """Zero force now and latch the fault "emergency stop"; callable from any thread
+        (and from a signal handler)."""
+        self.views.control[C["estop"]] = 1
+
+    def clear_fault(self) -> None:
+        """Clear a latched fault (not an emergency stop); the force ramps up again."""
+        self.views.control[C["clear"]] += 1
+
+    def stop(self) -> None:
+        """Ask the loop to end: it zeroes the device and exits."""
+        self.views.control[C["stop"]] = 1
+
+    def set_scene(self, environment: Environment | None = None, params=None,
+                  ramp_s: float = 0.5) -> None:
+        """Change the environment and/or the controller's parameters, ramped over ``ramp_s``.
+
+        The new controller is made (and so validated) here; the loop receives its packed
+        parameters and environment table whole and moves to them linearly.
+        """
+        check_number("ramp_s", ramp_s, {"ge": 0.0, "le": 60.0, "unit": "s"})
+        ctrl = self.controller
+        env = ctrl.environment if environment is None else environment
+        if len(env.objects) != len(ctrl.environment.objects):
+            raise ParameterError(
+                f"environment: {len(env.objects)} object(s) given; a live scene keeps its "
+                f"{len(ctrl.environment.objects)} (move or soften one instead)")
+        new = type(ctrl)(ctrl.params if params is None else params, ctrl.device, env,
+                         ctrl.period, ctrl.delay)
+        if not self.views.mailbox.post(ramp_s, new.environment_table, new.packed):
+            raise HapticlabError("scene change refused: the loop has not yet taken the "
+                                 "previous changes")
+        self.controller = new
+        self._event({"kind": "scene", "ramp_s": ramp_s})
+
+    def set_wall(self, index: int, ramp_s: float = 0.5, **fields) -> None:
+        """Move or re-tune wall ``index`` (fields of :class:`hapticlab.environment.Wall`)."""
+        objects = list(self.controller.environment.objects)
+        if not 0 <= index < len(objects):
+            raise ParameterError(f"wall index {index} is not allowed: the scene has "
+                                 f"{len(objects)} object(s)")
+        objects[index] = dataclasses.replace(objects[index], **fields)
+        self.set_scene(Environment(tuple(objects)), ramp_s=ramp_s)
+
+    def set_params(self, ramp_s: float = 0.5, **fields) -> None:
+        """Change controller gains by name (fields of the architecture's ``Params``)."""
+        self.set_scene(params=dataclasses.replace(self.controller.params, **fields),
+                       ramp_s=ramp_s)
+
+    def health(self) -> dict:
+        """The loop's timing and faults so far."""
+        return self._statistics()
+
+    # -- the end --------------------------------------------------------------------
+    def wait(self, timeout: float | None = None) -> dict:
+        """Wait for the run to end (its duration, or :meth:`stop`); return the summary."""
+        if self.summary is not None:
+            return self.summary
+        self._done.wait(timeout)
+        if not self._done.is_set():
+            raise HapticlabError(f"the live run did not end within {timeout} s")
+        return self.summary
+
+    def install_signal_handlers(self) -> None:
+        """SIGINT and SIGTERM: emergency stop, then end the run (main thread only)."""
+
+        def handler(signum, frame):
+            self.emergency_stop()
+            self.stop()
+            self._interrupted = signal.Signals(signum).name
+
+        self._interrupted = None
+        signal.signal(signal.SIGINT, handler)
+        signal.signal(signal.SIGTERM, handler)
+
+    # -- the consumer thread ----------------------------------------------------------
+    def _consume(self) -> None:
+        block = np.empty((self.capacity, self.layout.size))
+        frame = 1.0 / self.consumer_hz
+        try:
+            while True:
+                ended = self.views.control[C["state"]] == LOOP_ENDED or \
+                    self._proc.poll() is not None
+                self._drain(block)
+                self._collect_faults()
+                if self.on_frame is not None:
+                    snap = self.snapshot()
+                    if snap is not None:
+                        self.on_frame(snap)
+                if ended:
+                    self._drain(block)
+                    self._collect_faults()
+                    break
+                time.sleep(frame)
+            if self._conn.poll(10.0):
+                kind, info = self._conn.recv()
+                if kind == "error":
+                    self._error = info
+                else:
+                    self._report.update(info)
+                if kind != "done" and self._conn.poll(5.0):
+                    self._report.update(self._conn.recv()[1])
+        except (EOFError, OSError):
+            pass
+        finally:
+            _end(self._proc, 10.0)
+            self.summary = self._statistics(final=True)
+            if self._writer is not None:
+                self._writer.close(self.summary)
+            self.shared.unlink()
+            self._done.set()
+
+    def _drain(self, block: np.ndarray) -> None:
+        n, lost = self.views.rows.drain(self._rows_seen, block)
+        self._rows_lost += lost
+        self._rows_seen += lost + n
+        if n and self._writer is not None:
+            self._writer.write_rows(block[:n])
+
+    def _collect_faults(self) -> None:
+        n = int(self.views.control[C["faults"]])
+        while self._faults_seen < min(n, FAULT_LOG_SIZE):
+            t, k, code = self.views.faults[self._faults_seen]
+            self._faults_seen += 1
+            self._event({"kind": "fault", "tick": int(k), "time_s": float(t),
+                         "cause": self._cause(int(code))})
+
+    def _cause(self, code: int) -> str:
+        text = FAULT_CAUSES.get(code, f"fault {code}")
+        if code == FAULT_WATCHDOG:
+            text += f" for more than {self.safety.watchdog * 1e3:g} ms"
+        return text
+
+    def _event(self, event: dict) -> None:
+        if "tick" not in event:
+            event["tick"] = max(0, self.views.rows.written - 1)
+            event["time_s"] = event["tick"] * self.period
+        self._events.append(event)
+        if self._writer is not None:
+            self._writer.event(event)
+
+    # -- figures ----------------------------------------------------------------------
+    def _meta(self) -> dict:
+        sc = self.scenario
+        text = Path(sc.source).read_text() if sc.source and Path(sc.source).exists() else None
+        sim = sc.simulation
+        return {
+            "scenario_toml": text,
+            "scenario_dir": str(Path(sc.source).resolve().parent) if sc.source else None,
+            "device_url": self.url.text, "rate_hz": self.rate_hz, "period_s": self.period,
+            "substeps": sim.substeps, "seed": sim.seed,
+            "initial_position_m": sim.initial_position,
+            "force_ramp_time_s": self.safety.force_ramp_time,
+            "architecture": self.controller.name, "delay_samples": self.controller.delay,
+            "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            "hapticlab_version": __version__,
+        }
+
+    def _statistics(self, final: bool = False) -> dict:
+        control = self.views.control
+        hist = self.views.histogram.copy()
+        ticks = int(self.views.rows.written)
+        periods = int(hist.sum())
+        warnings: list[str] = []
+        jitter = {"p50": None, "p99": None, "p999": None,
+                  "max": control[C["max_deviation_ns"]] / 1e3 if periods else None}
+        cumulative = np.cumsum(hist)
+        for key, q, needed in (("p50", 0.5, 2), ("p99", 0.99, 100), ("p999", 0.999, 1000)):
+            if periods >= needed:
+                # bins are 1 us wide; report the bin's upper edge (an upper bound)
+                jitter[key] = float(np.searchsorted(cumulative, q * periods) + 1)
+            else:
+                warnings.append(f"jitter {key}: {periods} period(s) measured, fewer than the "
+                                f"{needed} this percentile needs; not reported")
+        elapsed = int(control[C["elapsed_ns"]])
+        faults = [e for e in self._events if e["kind"] == "fault"]
+        if faults:
+            warnings.append(f"{len(faults)} fault(s): " + "; ".join(
+                f"{f['cause']} at {f['time_s']:.4f} s" for f in faults))
+        if self._rows_lost:
+            warnings.append(f"{self._rows_lost} tick(s) were overwritten before the recorder "
+                            "read them: the recording misses them")
+        if self._error:
+            warnings.append(self._error)
+        counters = self._report.get("counters", {})
+        dropped = {k: v for k, v in counters.items() if v}
+        if dropped:
+            warnings.append("the driver dropped packets: " + ", ".join(
+                f"{v} {k.replace('_', ' ')}" for k, v in sorted(dropped.items())))
+        if self.n_ticks and final and ticks < self.n_ticks:
+            warnings.append(f"the run ended after {ticks} of {self.n_ticks} ticks")
+        return {
+            "ticks": ticks,
+            "rate_hz": self.rate_hz,
+            "device": self.url.text,
+            "architecture": self.controller.name,
+            "jitter_us": jitter,
+            "overruns": int(control[C["overruns"]]),
+            "cpu_load": (control[C["busy_ns"]] / elapsed) if elapsed > 0 else None,
+            "faults": [{"time_s": f["time_s"], "tick": f["tick"], "cause": f["cause"]}
+                       for f in faults],
+            "record": None if self.record_path is None else str(self.record_path),
+            "stale_ticks": int(control[C["stale"]]),
+            "clamped_ticks": int(control[C["clamped"]]),
+            "dropped": counters,
+            "wait": self.wait_mode,
+            "cpu": self._report.get("cpu"),
+            "scheduler": self._report.get("scheduler"),
+            "interrupted_by": getattr(self, "_interrupted", None),
+            "warnings": warnings,
+        }
+
+
+def _end(proc: subprocess.Popen, timeout: float) -> None:
+    """Wait for the loop's process; terminate it (it zeroes the device on SIGTERM) if it
+    lingers, kill it if that fails."""
+    try:
+        proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.terminate()
+        try:
+            proc.wait(5.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _default_cpu() -> int | None:
+    """The last core this process may use: the loop gets it (consumers keep the others)."""
+    try:
+        return max(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return None

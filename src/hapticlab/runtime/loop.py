@@ -1,0 +1,393 @@
+"""The haptic loop: its own process, its own core, a fixed-rate tick.
+
+Why a process (docs/runtime.md has the measurements): a thread of the main
+process shares its global interpreter lock and its garbage collector, so a
+consumer that draws a plot or parses a file stalls the loop for
+milliseconds. A separate process has its own interpreter: nothing the
+consumers do can hold it. It is pinned to one core, its garbage collector
+is frozen and disabled after start-up, and the tick allocates no Python
+containers (only floats, which the collector never tracks), reading and
+writing preallocated arrays in shared memory (:mod:`.shared`).
+
+Each tick ``k`` (period ``T``, absolute deadlines ``t_0 + k T``, so timing
+errors do not accumulate):
+
+1. wait for the deadline (spinning by default, :mod:`.clock`); note the
+   deviation of this tick's start from the previous one's plus ``T``, and an
+   overrun if it exceeds ``T / 2`` (more than 1.5 periods); a tick later
+   than a whole period re-bases the schedule rather than bursting to catch up;
+2. take a pending scene change (:class:`.shared.Mailbox`) and advance any ramp;
+3. ``fresh = driver.read(raw)``; when fresh, the sensors' conditioning
+   (:func:`hapticlab.device.sensors.condition`, the offline engine's) and the
+   control law (``Controller.kernel``, the offline engine's) run;
+4. the safety stage (:func:`.safety.safety_step`) gives the duty;
+   ``driver.write(duty)``;
+5. the tick's row is published (:class:`.shared.RowRing`).
+
+On the way out (the run's end, a stop request, SIGTERM, the main process
+dying, or an error) the device is zeroed first.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import gc
+import os
+import signal
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..controllers.base import Controller
+from ..device.sensors import (
+    CURRENT,
+    FORCE,
+    MEASUREMENT_SIZE,
+    POSITION,
+    SENSOR_STATE_SIZE,
+    VELOCITY,
+    condition,
+    pack_sensors,
+)
+from ..environment import environment_force
+from ..errors import HapticlabError
+from .clock import wait_until
+from .driver import RAW_SIZE
+from .drivers import DeviceURL, make_driver
+from .layout import ENVIRONMENT_TABLE_COLUMNS, TickLayout
+from .safety import (
+    FAULT_DRIVER,
+    FAULT_NONE,
+    S_CLAMPED,
+    S_FAULT,
+    S_SCALE,
+    SafetyLimits,
+    clear_fault,
+    initial_safety_state,
+    safety_step,
+)
+from .shared import HISTOGRAM_BINS, LOOP_ENDED, LOOP_RUNNING, C, SharedBlock
+
+PR_SET_PDEATHSIG = 1
+MCL_CURRENT, MCL_FUTURE = 1, 2
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Everything the loop's process needs, pickled to it at its start."""
+
+    controller: Controller
+    scenario: object
+    device_url: DeviceURL
+    period: float
+    n_ticks: int            # 0: until stopped
+    safety: SafetyLimits
+    wait_mode: str
+    cpu: int | None
+    realtime: bool
+    shared: SharedBlock
+    layout: TickLayout
+
+
+def _die_with_parent() -> None:
+    """Have the kernel send SIGTERM when the main process dies (even by kill -9)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+
+
+def _isolate(cpu: int | None, realtime: bool) -> dict:
+    """Pin to ``cpu``, lock memory (no page faults mid-run) and, with ``realtime``, ask
+    for the real-time FIFO scheduler; say what was granted."""
+    info = {"cpu": None, "scheduler": "SCHED_OTHER", "memory_locked": False}
+    if cpu is not None and hasattr(os, "sched_setaffinity"):
+        try:
+            os.sched_setaffinity(0, {cpu})
+            info["cpu"] = cpu
+        except OSError:
+            pass
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        info["memory_locked"] = libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0
+    except (OSError, AttributeError):
+        pass
+    if realtime and hasattr(os, "sched_setscheduler"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+            info["scheduler"] = "SCHED_FIFO"
+        except (OSError, PermissionError):
+            pass
+    return info
+
+
+def loop_main(config: LoopConfig, conn) -> None:
+    """The loop process's entry point; reports on ``conn``: ready/error, then done."""
+    stop_signal = [False]
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the main process handles Ctrl-C
+
+    def on_term(signum, frame):
+        stop_signal[0] = True
+
+    signal.signal(signal.SIGTERM, on_term)
+    _die_with_parent()
+    if os.getppid() == 1:  # the parent died before prctl took effect
+        return
+    views = config.shared.views()
+    driver = None
+    report: dict = {}
+    try:
+        driver = make_driver(config.device_url, config.scenario, config.period)
+        driver.open()
+        ctrl = config.controller
+        if ctrl.needs_force_sensor and not driver.has_force_sensor:
+            raise HapticlabError(
+                f"controller.architecture = {ctrl.name!r} needs a force sensor, and the "
+                f"device {config.device_url.text} has none")
+        report = _isolate(config.cpu, config.realtime)
+        report.update(_run(config, driver, views, stop_signal, conn, report))
+    except HapticlabError as err:
+        conn.send(("error", str(err)))
+    except Exception as err:  # a defect: still zero the device, then report it
+        conn.send(("error", f"the haptic loop failed: {type(err).__name__}: {err}"))
+    finally:
+        if driver is not None:
+            driver.zero()
+            try:
+                driver.close()
+            except Exception:
+                pass
+            report["counters"] = dict(driver.counters)
+        views.control[C["state"]] = LOOP_ENDED
+        try:
+            conn.send(("done", report))
+        except (OSError, BrokenPipeError):
+            pass
+
+
+def _run(config: LoopConfig, driver, views, stop_signal, conn, report) -> dict:
+    ctrl = config.controller
+    period = config.period
+    layout = config.layout
+    kernel = ctrl.kernel
+    device = ctrl.device
+    sens_p = pack_sensors(device.encoder, device.current_sensor, device.force_sensor,
+                          device.ratio, period)
+    sens_s = np.zeros(SENSOR_STATE_SIZE)
+    cstate = ctrl.initial_state()
+    cstate0 = cstate.copy()
+    out = np.zeros(ctrl.output_size)
+    raw = np.zeros(RAW_SIZE)
+    meas = np.zeros(MEASUREMENT_SIZE)
+    meas[FORCE] = np.nan
+    table = ctrl.environment_table.copy()
+    packed_live = ctrl.packed.copy()
+    packed = packed_live.view()
+    packed.setflags(write=False)  # the kernel's signature takes read-only parameters
+    limits = config.safety.pack(device, driver.has_force_sensor, driver.has_current_sensor)
+    safety = initial_safety_state()
+    # scene ramps: from, delta and the target, preallocated
+    table_from, table_to, table_delta = table.copy(), table.copy(), np.zeros_like(table)
+    packed_from, packed_to, packed_delta = (packed_live.copy(), packed_live.copy(),
+                                            np.zeros_like(packed_live))
+    ramp_ticks = 0
+    ramp_done = 0
+
+    control = views.control
+    hist = views.histogram
+    faults = views.faults
+    mailbox = views.mailbox
+    rows = views.rows
+    row = np.zeros(layout.size)
+    col = {name: n for n, name in enumerate(layout.columns)}
+    i_time, i_wall, i_dur = col["time_s"], col["wall_time_s"], col["tick_duration_s"]
+    i_pos, i_vel, i_cur, i_force = (col["position_m"], col["velocity_m_per_s"],
+                                    col["current_A"], col["force_N"])
+    i_env, i_law, i_duty = col["environment_force_N"], col["duty_controller"], col["duty"]
+    i_scale, i_fresh, i_fault, i_over = (col["force_scale"], col["fresh"], col["fault"],
+                                         col["overruns"])
+    sim = getattr(driver, "sim", None)
+    i_true = [col[n] for n in ("true_position_m", "true_velocity_m_per_s", "true_current_A",
+                               "hand_force_N", "hand_position_m")]
+    for n in i_true:
+        row[n] = np.nan
+    internal = [col[f"controller.{n}"] for n in ctrl.internal_signals]
+    env_cols = [(n, c, col[f"environment.{n}.{f}"]) for n in range(table.shape[0])
+                for c, f in zip(ENVIRONMENT_TABLE_COLUMNS,
+                                ("position_m", "stiffness_N_per_m", "damping_N_s_per_m"),
+                                strict=True)]
+
+    # warm every compiled kernel on copies, before the clock starts
+    condition(sens_p, sens_s.copy(), 0.0, np.zeros(RAW_SIZE), meas.copy())
+    kernel(packed, cstate.copy(), table.copy(), meas.copy(), out.copy())
+    safety_step(limits, initial_safety_state(), 0.0, 0.0, 1, meas, raw, 0.0, 0, 0)
+    environment_force(table, 0.0, 0.0)
+    clear_fault(initial_safety_state(), 0.0)
+    driver.warm()
+    views.rows.rows[:] = 0.0  # touch every page of the ring now, not mid-run
+    views.histogram[:] = 0
+
+    conn.send(("ready", report))
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    control[C["state"]] = LOOP_RUNNING
+    period_ns = int(round(period * 1e9))
+    late_ns = period_ns + period_ns // 2
+    n_ticks = config.n_ticks
+    wait_mode = config.wait_mode
+    now_ns = time.perf_counter_ns
+    t0 = now_ns()
+    deadline = t0
+    previous = t0
+    clears_seen = int(control[C["clear"]])
+    n_faults = 0
+    overruns = 0
+    stale = 0
+    busy = 0
+    max_dev = 0
+    duty = 0.0
+    k = 0
+    end = t0
+    c_estop, c_stop, c_clear = C["estop"], C["stop"], C["clear"]
+    while True:
+        if (n_ticks and k >= n_ticks) or control[c_stop] or stop_signal[0]:
+            break
+        start = wait_until(deadline, wait_mode)
+        gap = start - previous
+        overrun = 0
+        if k > 0:
+            dev = abs(gap - period_ns)
+            b = dev // 1000
+            hist[b if b < HISTOGRAM_BINS else HISTOGRAM_BINS - 1] += 1
+            if dev > max_dev:
+                max_dev = dev
+                control[C["max_deviation_ns"]] = dev
+            if gap > late_ns:
+                overrun = 1
+                overruns += 1
+                control[C["overruns"]] = overruns
+        previous = start
+        deadline += period_ns
+        if start - deadline > period_ns:
+            deadline = start + period_ns  # hopelessly late: re-base, do not burst
+        t_nom = k * period
+        t_wall = (start - t0) * 1e-9
+
+        # 2. scene changes, applied atomically and ramped
+        if mailbox.pending():
+            table_from[:] = table
+            packed_from[:] = packed_live
+            ramp_s = mailbox.take(table_to, packed_to)
+            np.subtract(table_to, table_from, out=table_delta)
+            np.subtract(packed_to, packed_from, out=packed_delta)
+            ramp_ticks = max(1, int(round(ramp_s / period)))
+            ramp_done = 0
+        if ramp_done < ramp_ticks:
+            ramp_done += 1
+            if ramp_done == ramp_ticks:
+                table[:] = table_to
+                packed_live[:] = packed_to
+            else:
+                a = ramp_done / ramp_ticks
+                np.multiply(table_delta, a, out=table)
+                np.add(table, table_from, out=table)
+                np.multiply(packed_delta, a, out=packed_live)
+                np.add(packed_live, packed_from, out=packed_live)
+
+        # 3. read, condition, control
+        if sim is not None:
+            row[i_true[0]] = sim.z[0]
+            row[i_true[1]] = sim.z[1]
+            row[i_true[2]] = sim.z[2]
+        try:
+            fresh = driver.read(raw)
+        except Exception:
+            fresh = False
+            if safety[S_FAULT] == 0.0:
+                safety[S_FAULT] = FAULT_DRIVER
+        if fresh:
+            condition(sens_p, sens_s, t_nom, raw, meas)
+            kernel(packed, cstate, table, meas, out)
+        else:
+            stale += 1
+        if control[c_clear] != clears_seen:
+            clears_seen = int(control[c_clear])
+            if safety[S_FAULT] != 0.0 and not control[c_estop]:
+                clear_fault(safety, t_nom)
+                cstate[:] = cstate0  # a law's integrators restart with the force
+        # 4. safety, command
+        was = safety[S_FAULT]
+        duty = safety_step(limits, safety, t_nom, t_wall, 1 if fresh else 0, meas, raw,
+                           out[0], overrun, 1 if control[c_estop] else 0)
+        if safety[S_FAULT] != was and safety[S_FAULT] != FAULT_NONE:
+            if n_faults < faults.shape[0]:
+                faults[n_faults, 0] = t_wall
+                faults[n_faults, 1] = k
+                faults[n_faults, 2] = safety[S_FAULT]
+            n_faults += 1
+            control[C["faults"]] = n_faults
+            control[C["fault"]] = int(safety[S_FAULT])
+            driver.zero()
+        elif safety[S_FAULT] == FAULT_NONE and control[C["fault"]] != 0:
+            control[C["fault"]] = 0
+        try:
+            driver.write(duty)
+        except Exception:
+            if safety[S_FAULT] == 0.0:
+                safety[S_FAULT] = FAULT_DRIVER
+        # 5. publish the tick's row
+        row[i_time] = t_nom
+        row[i_wall] = t_wall
+        row[i_pos] = meas[POSITION]
+        row[i_vel] = meas[VELOCITY]
+        row[i_cur] = meas[CURRENT]
+        row[i_force] = meas[FORCE]
+        row[i_env] = environment_force(table, meas[POSITION], meas[VELOCITY])
+        row[i_law] = out[0]
+        row[i_duty] = duty
+        row[i_scale] = safety[S_SCALE]
+        row[i_fresh] = 1.0 if fresh else 0.0
+        row[i_fault] = safety[S_FAULT]
+        row[i_over] = overruns
+        if sim is not None:
+            row[i_true[3]] = sim.hand_force_N
+            row[i_true[4]] = sim.hand_position
+        for j, n in enumerate(internal):
+            row[n] = out[j + 1]
+        for n, c, i in env_cols:
+            row[i] = table[n, c]
+        end = now_ns()
+        row[i_dur] = (end - start) * 1e-9
+        busy += end - start
+        rows.publish(k, row)
+        control[C["busy_ns"]] = busy
+        control[C["elapsed_ns"]] = end - t0
+        control[C["stale"]] = stale
+        control[C["clamped"]] = int(safety[S_CLAMPED])
+        k += 1
+    driver.zero()
+    return {"ticks": k, "busy_ns": busy, "elapsed_ns": end - t0, "overruns": overruns,
+            "stopped_by_signal": bool(stop_signal[0])}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hapticlab.runtime.loop FD``: the loop's process, made by :mod:`.live`.
+
+    ``FD`` is this end of a socket pair: the configuration comes in on it
+    (pickled), the reports go out on it.
+    """
+    import sys
+    from multiprocessing.connection import Connection
+
+    argv = sys.argv[1:] if argv is None else argv
+    conn = Connection(int(argv[0]))
+    config = conn.recv()
+    loop_main(config, conn)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
