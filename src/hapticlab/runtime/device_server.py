@@ -1,0 +1,312 @@
+"""``hapticlab device-server``: the simulated device as a remote device over UDP.
+
+The simulated device (:class:`hapticlab.runtime.sim_device.SimDevice`, the
+engine's own plant and transducer kernels) runs in this process, in real time,
+behind protocol v1 (:mod:`hapticlab.runtime.udp_protocol`, docs/protocol-udp.md),
+as a hardware-in-the-loop rig would: the haptic loop reaches it only through
+``udp://HOST:PORT`` (:class:`hapticlab.runtime.drivers.udp.UdpDriver`).
+
+Its loop, tick ``k`` at the absolute deadline ``t0 + k T`` (``T = 1/rate``,
+:func:`hapticlab.runtime.clock.wait_until`, spinning by default; a late tick
+is not skipped, so the device's time stays the wall clock's):
+
+1. drain every waiting datagram: HELLO (the sender becomes the client, and is
+   answered with a HELLO_REPLY), COMMAND (from the client only, sequence
+   newer than the last accepted, duty finite and in [-1, 1]), BYE (the client
+   is forgotten); anything else is dropped and counted in
+   :attr:`DeviceServer.counters` by cause, as the driver counts;
+2. the server's own watchdog: no valid command for ``watchdog_s`` (or no
+   client) holds duty 0, and the STATE says so (flag bit 1), until commands
+   come again;
+3. sense: the raw readings at ``t_k``; a STATE to the client (flag bit 0
+   when the device is at an end stop);
+4. step the plant over ``[t_k, t_k+1)`` with the newest command's duty (0
+   after a COMMAND with the zero flag).
+
+The device runs from the server's start, client or not (a device exists
+before anyone connects); the hand follows the scenario's ``[operator]`` from
+``t = 0`` at the start, as offline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import signal
+import socket
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import HapticlabError
+from ..params import check_number
+from . import udp_protocol as proto
+from .clock import WAIT_MODES, wait_until
+from .driver import RAW_CURRENT, RAW_FORCE, RAW_POSITION, RAW_SIZE
+from .sim_device import SimDevice
+
+DEFAULT_RATE_HZ = 1000.0
+#: the fastest tick rate accepted (Hz); the issue asks for 4 kHz at least
+MAX_RATE_HZ = 10_000.0
+DEFAULT_WATCHDOG_S = 0.05
+MAX_WATCHDOG_S = 10.0
+_EXPECT = (proto.HELLO, proto.COMMAND, proto.BYE)
+
+
+class DeviceServer:
+    """``sim`` served on ``host:port``; :meth:`bind`, then :meth:`serve` until :meth:`stop`."""
+
+    def __init__(self, sim: SimDevice, host: str = "127.0.0.1", port: int = 0,
+                 watchdog_s: float = DEFAULT_WATCHDOG_S, clock: str = "spin") -> None:
+        self.sim = sim
+        self.host = host
+        self.port = port
+        self.period_ns = int(round(sim.period * 1e9))
+        self.watchdog_ns = int(round(watchdog_s * 1e9))
+        self.clock = clock
+        #: what was dropped, by cause (as the driver's :attr:`Driver.counters`)
+        self.counters: dict[str, int] = {}
+        #: ticks that started more than half a period after their deadline
+        self.late_ticks = 0
+        self.ticks = 0
+        self.client: tuple | None = None
+        self._client_seq = -1
+        self._duty = 0.0
+        self._last_command_ns = 0
+        self._seq = 0
+        self._sock: socket.socket | None = None
+        self._running = False
+        self._tx = proto.new_buffer()
+        self._tx_view = memoryview(self._tx)
+        self._rx = proto.new_buffer()
+        self._rx_view = memoryview(self._rx)
+        self._raw = np.zeros(RAW_SIZE)
+
+    def count(self, cause: str) -> None:
+        self.counters[cause] = self.counters.get(cause, 0) + 1
+
+    def bind(self) -> None:
+        """Open the socket; a port in use or an address not here is one clear line."""
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.bind((self.host, self.port))
+        except OSError as err:
+            sock.close()
+            if err.errno == errno.EADDRINUSE:
+                raise HapticlabError(f"--port = {self.port}: udp://{self.host}:{self.port} is "
+                                     "already in use (another device server?); choose another "
+                                     "port") from None
+            raise HapticlabError(f"--host = {self.host!r}: cannot listen on "
+                                 f"udp://{self.host}:{self.port} ({err.strerror or err})") from None
+        except (socket.gaierror, OverflowError, TypeError) as err:
+            sock.close()
+            raise HapticlabError(f"--host = {self.host!r}: not an address to listen on "
+                                 f"({err})") from None
+        sock.setblocking(False)
+        self.port = sock.getsockname()[1]
+        self._sock = sock
+
+    def stop(self, *_args) -> None:
+        """End :meth:`serve` after the current tick (a signal handler, or any thread)."""
+        self._running = False
+
+    def close(self) -> None:
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+    # -- one tick ------------------------------------------------------------------------
+    def _send(self, n: int, addr) -> None:
+        self._seq = (self._seq + 1) & 0xFFFFFFFF
+        try:
+            self._sock.sendto(self._tx_view[:n], addr)
+        except OSError:
+            self.count("send_failed")
+
+    def _drain(self, now_ns: int) -> None:
+        sock, mv = self._sock, self._rx_view
+        while True:
+            try:
+                n, addr = sock.recvfrom_into(self._rx)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # an ICMP error from an earlier send to a client that left
+                self.count("unreachable")
+                continue
+            try:
+                kind, seq, _time_ns = proto.decode_header(mv, n, _EXPECT)
+            except proto.ProtocolError as err:
+                self.count(err.cause)
+                continue
+            if kind == proto.HELLO:
+                # a new client (or the same one again): it starts from duty 0, with a
+                # watchdog period's grace for its first command
+                self.client = addr
+                self._client_seq = seq
+                self._duty = 0.0
+                self._last_command_ns = now_ns
+                s = self.sim
+                self._send(proto.pack_hello_reply(
+                    self._tx, self._seq + 1, time.monotonic_ns(), s.period,
+                    s.has_force_sensor, s.device.name), addr)
+                continue
+            if addr != self.client:
+                self.count("foreign_sender")
+                continue
+            if not proto.seq_newer(seq, self._client_seq):
+                self.count("stale_or_duplicate")
+                continue
+            self._client_seq = seq
+            if kind == proto.BYE:
+                self.client = None
+                self._duty = 0.0
+                continue
+            duty, flags = proto.unpack_command(mv)
+            if not -1.0 <= duty <= 1.0:  # NaN fails this too
+                self.count("bad_duty")
+                continue
+            self._duty = 0.0 if flags & proto.COMMAND_ZERO else duty
+            self._last_command_ns = now_ns
+
+    def tick(self, now_ns: int) -> None:
+        """Steps 1-4 of the module docstring for the tick that starts at ``now_ns``."""
+        self._drain(now_ns)
+        expired = self.client is None or now_ns - self._last_command_ns > self.watchdog_ns
+        duty = 0.0 if expired else self._duty
+        sim, raw = self.sim, self._raw
+        sim.sense(raw)
+        if self.client is not None:
+            flags = (proto.STATE_WATCHDOG if expired else 0) | (
+                proto.STATE_AT_END_STOP if sim.at_end_stop else 0)
+            self._send(proto.pack_state(self._tx, self._seq + 1, time.monotonic_ns(),
+                                        raw[RAW_POSITION], raw[RAW_CURRENT], raw[RAW_FORCE],
+                                        flags), self.client)
+        sim.step(duty)
+        self.ticks += 1
+
+    def serve(self) -> None:
+        """Tick at ``t0 + k T`` until :meth:`stop`."""
+        self._running = True
+        period_ns, mode = self.period_ns, self.clock
+        late_ns = period_ns // 2
+        t0 = time.perf_counter_ns()
+        k = 0
+        while self._running:
+            deadline = t0 + k * period_ns
+            now = wait_until(deadline, mode)
+            if now - deadline > late_ns:
+                self.late_ticks += 1
+            self.tick(now)
+            k += 1
+
+
+# -- the command line ----------------------------------------------------------------------
+def add_parser(subparsers) -> None:
+    """Add ``device-server`` to the ``hapticlab`` sub-commands."""
+    p = subparsers.add_parser(
+        "device-server", help="serve the simulated device over UDP in real time",
+        description="Run the simulated device (a preset, or a scenario's device and hand) in "
+                    "real time behind the UDP protocol v1 (docs/protocol-udp.md), until "
+                    "SIGINT or SIGTERM.")
+    p.add_argument("scenario", nargs="?", type=Path,
+                   help="scenario TOML: its device, [operator] hand and [simulation] seed, "
+                        "substeps and initial_position (default: --preset with the default hand)")
+    p.add_argument("--preset", help="device preset (default: kth-ballscrew)")
+    p.add_argument("--port", type=int, required=True,
+                   help="UDP port to listen on (0: any free one, told in the ready line)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ,
+                   help=f"tick rate, Hz (default {DEFAULT_RATE_HZ:g}); the period is 1/rate")
+    p.add_argument("--watchdog", type=float, default=DEFAULT_WATCHDOG_S,
+                   help="hold duty 0 after this long without a valid command, s "
+                        f"(default {DEFAULT_WATCHDOG_S:g})")
+    p.add_argument("--clock", choices=WAIT_MODES, default="spin",
+                   help="how to wait for a tick (default spin: a core, but within a few us)")
+    p.set_defaults(func=command)
+
+
+def _sim_device(args: argparse.Namespace, period: float) -> SimDevice:
+    from ..device import DEFAULT_PRESET, get_preset
+    from ..operator import HandOperator
+
+    if args.scenario is not None:
+        if args.preset is not None:
+            raise HapticlabError("give a scenario file or --preset, not both (a scenario names "
+                                 "its device in [device] preset)")
+        from ..scenario import load_scenario
+
+        scenario = load_scenario(args.scenario)
+        sim = scenario.simulation
+        device, operator = scenario.device, scenario.operator
+        options = {"substeps": sim.substeps, "seed": sim.seed,
+                   "initial_position": sim.initial_position}
+    else:
+        device = get_preset(DEFAULT_PRESET if args.preset is None else args.preset)
+        operator = HandOperator()
+        options = {}
+    # compile the kernels on a throwaway copy, so that the first real tick is not late
+    warm = SimDevice(device, operator, period, block_s=period, **options)
+    warm.sense(np.zeros(RAW_SIZE))
+    warm.step(0.0)
+    return SimDevice(device, operator, period, **options)
+
+
+def command(args: argparse.Namespace) -> int:
+    """Run the device server until SIGINT or SIGTERM; 0 then, 2 on bad input (raised)."""
+    stop_requested = []
+    handlers = {}
+
+    def early_stop(*_args) -> None:
+        stop_requested.append(True)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            handlers[sig] = signal.signal(sig, early_stop)
+        except ValueError:  # not the main thread: the caller stops us with server.stop()
+            pass
+    try:
+        if not 0 <= args.port <= 65535:
+            raise HapticlabError(f"--port = {args.port!r} is not allowed: must be a whole "
+                                 "number from 0 to 65535 (0: any free port)")
+        rate = check_number("--rate", args.rate, {"gt": 0.0, "le": MAX_RATE_HZ, "unit": "Hz"})
+        watchdog = check_number("--watchdog", args.watchdog,
+                                {"gt": 0.0, "le": MAX_WATCHDOG_S, "unit": "s"})
+        period = 1.0 / rate
+        sim = _sim_device(args, period)
+        server = DeviceServer(sim, args.host, args.port, watchdog, args.clock)
+        server.bind()
+        try:
+            for sig in handlers:
+                signal.signal(sig, server.stop)
+            if stop_requested:
+                return 0
+            print(f"device-server: {sim.device.name} on udp://{args.host}:{server.port} at "
+                  f"{rate:g} Hz", file=sys.stderr, flush=True)
+            server.serve()
+        finally:
+            server.close()
+        return 0
+    finally:
+        for sig, old in handlers.items():
+            signal.signal(sig, old)
+
+
+def _main(argv: list[str] | None = None) -> int:
+    """``python -m hapticlab.runtime.device_server``: the sub-command alone."""
+    parser = argparse.ArgumentParser(prog="hapticlab")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_parser(sub)
+    args = parser.parse_args(["device-server", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        with np.errstate(all="ignore"):
+            return args.func(args)
+    except HapticlabError as err:
+        print(f"hapticlab: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(_main())
+

@@ -1,0 +1,473 @@
+"""The UDP device link: protocol v1's bytes, the driver, the device server.
+
+Reference numbers come from outside the code under test:
+
+* packet bytes are built here with ``struct`` and ``zlib.crc32`` from the
+  layout in docs/protocol-udp.md, never with the encoder;
+* the device's rest position and current under a held duty come from the
+  DC motor's static balance with the published figures of the PHANToM
+  preset (Maxon RE 25 118743 datasheet: R = 2.18 ohm, k_t = 0.0234 N*m/A;
+  Rice PHANToM model: capstan 5 mm / 56 mm drum and sector, 0.20955 m link;
+  24 V supply): at rest the back-EMF is zero, so ``i = d U / R`` and the
+  hand's spring balances the motor, ``k_h x = (k_t / P) i``, within the
+  static-friction band ``F_s / k_h`` and one encoder count.
+
+Real sockets on 127.0.0.1 and real server processes; nothing is timed:
+every wait polls against a generous deadline.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import select
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+import zlib
+from contextlib import contextmanager
+
+import numpy as np
+import pytest
+
+from hapticlab.runtime import udp_protocol as proto
+from hapticlab.runtime.driver import DriverError
+from hapticlab.runtime.drivers.udp import UdpDriver
+
+# the layout of docs/protocol-udp.md, written out again here
+KIND = {"HELLO": 1, "HELLO_REPLY": 2, "COMMAND": 3, "STATE": 4, "BYE": 5}
+WAIT_S = 60.0  # the longest any poll waits (a cold numba cache compiles first)
+
+# PHANToM Premium joint 2 (preset docstring's published figures)
+R_OHM, KT_NM_PER_A, SUPPLY_V = 2.18, 0.0234, 24.0
+P_M_PER_RAD = 0.20955 * 0.005 / 0.056
+STATIC_FRICTION_N = 0.06
+COUNTS_PER_REV = 4096
+HAND_K = 2000.0
+
+
+def packet(kind: str, seq: int, time_ns: int, payload: bytes = b"", version: int = 1,
+           magic: bytes = b"HL") -> bytes:
+    body = magic + struct.pack("<BBIQ", version, KIND[kind], seq, time_ns) + payload
+    return body + struct.pack("<I", zlib.crc32(body))
+
+
+def state_packet(seq: int, position: float, current: float, force: float, flags: int = 0,
+                 **kw) -> bytes:
+    return packet("STATE", seq, 1000 + seq, struct.pack("<dddI", position, current, force,
+                                                        flags), **kw)
+
+
+def command_packet(seq: int, duty: float, flags: int = 0, **kw) -> bytes:
+    return packet("COMMAND", seq, 5 + seq, struct.pack("<dI", duty, flags), **kw)
+
+
+def hello_reply_packet(seq: int, period: float, has_force: bool, name: str) -> bytes:
+    return packet("HELLO_REPLY", seq, 77, struct.pack("<dB", period, int(has_force))
+                  + name.encode().ljust(32, b"\0"))
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def poll(predicate, what: str, timeout: float = WAIT_S):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(1e-4)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+# -- the encoder's bytes against the documented layout --------------------------------
+def test_packets_have_the_documented_bytes():
+    buf = proto.new_buffer()
+    n = proto.pack_command(buf, 7, 12, -0.25, 1)
+    assert n == 32 and bytes(buf[:n]) == packet("COMMAND", 7, 12, struct.pack("<dI", -0.25, 1))
+    n = proto.pack_state(buf, 2**32 - 1, 2**63, 0.0125, -1.5, math.nan, 3)
+    expect = packet("STATE", 2**32 - 1, 2**63, struct.pack("<dddI", 0.0125, -1.5, math.nan, 3))
+    assert n == 48 and bytes(buf[:n]) == expect
+    n = proto.pack_hello(buf, 0, 99)
+    assert n == 20 and bytes(buf[:n]) == packet("HELLO", 0, 99)
+    n = proto.pack_bye(buf, 4, 99)
+    assert n == 20 and bytes(buf[:n]) == packet("BYE", 4, 99)
+    n = proto.pack_hello_reply(buf, 1, 77, 0.00025, True, "kth-ballscrew")
+    assert n == 61 and bytes(buf[:n]) == hello_reply_packet(1, 0.00025, True, "kth-ballscrew")
+    # the first bytes spelled out once, independent of struct
+    assert bytes(buf[:4]) == b"HL\x01\x02" and bytes(buf[4:8]) == b"\x01\x00\x00\x00"
+
+
+def test_decoder_reads_hand_built_packets_and_names_each_fault():
+    mv = memoryview(bytearray(state_packet(9, 0.001, 2.0, -3.5, 1)))
+    assert proto.decode_header(mv, 48, (KIND["STATE"],)) == (KIND["STATE"], 9, 1009)
+    assert proto.unpack_state(mv) == (0.001, 2.0, -3.5, 1)
+    good = state_packet(9, 0.001, 2.0, -3.5)
+    corrupt = bytearray(good)
+    corrupt[20] ^= 0x01
+    cases = {
+        "bad_checksum": bytes(corrupt),
+        "wrong_version": state_packet(9, 0.0, 0.0, 0.0, version=2),
+        "malformed": good[:40],
+        "wrong_kind": command_packet(9, 0.5),
+    }
+    for cause, data in cases.items():
+        buf = bytearray(128)
+        buf[:len(data)] = data
+        with pytest.raises(proto.ProtocolError) as err:
+            proto.decode_header(memoryview(buf), len(data), (KIND["STATE"],))
+        assert err.value.cause == cause
+    with pytest.raises(proto.ProtocolError) as err:
+        proto.decode_header(memoryview(bytearray(state_packet(1, 0, 0, 0, magic=b"XX"))), 48,
+                            (KIND["STATE"],))
+    assert err.value.cause == "malformed"
+
+
+def test_sequence_numbers_wrap_as_rfc1982_says():
+    # RFC 1982 section 3.2, SERIAL_BITS = 32: i1 > i2 when 0 < (i1 - i2) mod 2^32 < 2^31
+    assert proto.seq_newer(0, 2**32 - 1)
+    assert proto.seq_newer(5, 4) and not proto.seq_newer(4, 5) and not proto.seq_newer(4, 4)
+    assert not proto.seq_newer(2**31 + 4, 4)
+    assert proto.seq_newer(2**31 + 3, 4)
+
+
+# -- the driver against a raw socket --------------------------------------------------
+@pytest.fixture
+def fake_server():
+    """A bare UDP socket that answers one HELLO with a hand-built HELLO_REPLY."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(WAIT_S)
+    got = {}
+
+    def answer():
+        data, addr = sock.recvfrom(128)
+        got["hello"], got["addr"] = data, addr
+        sock.sendto(hello_reply_packet(3, 0.001, True, "fake"), addr)
+
+    thread = threading.Thread(target=answer, daemon=True)
+    thread.start()
+    try:
+        yield sock, got, thread
+    finally:
+        sock.close()
+
+
+def test_driver_drops_and_counts_bad_packets_without_touching_raw(fake_server):
+    sock, got, thread = fake_server
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001)
+    driver.open()
+    thread.join()
+    try:
+        assert got["hello"] == packet("HELLO", 0, struct.unpack_from("<Q", got["hello"], 8)[0])
+        assert driver.has_force_sensor and driver.device_name == "fake"
+        raw = np.zeros(3)
+        sock.sendto(state_packet(10, 0.002, 1.25, -4.0), got["addr"])
+        poll(lambda: driver.read(raw), "the first STATE")
+        np.testing.assert_array_equal(raw, [0.002, 1.25, -4.0])
+        corrupt = bytearray(state_packet(11, 9.0, 9.0, 9.0))
+        corrupt[-1] ^= 0xFF
+        bad = [
+            ("bad_checksum", bytes(corrupt)),
+            ("wrong_version", state_packet(11, 9.0, 9.0, 9.0, version=2)),
+            ("malformed", state_packet(11, 9.0, 9.0, 9.0)[:36]),  # truncated body
+            ("stale_or_duplicate", state_packet(10, 9.0, 9.0, 9.0)),  # duplicate
+            ("stale_or_duplicate", state_packet(8, 9.0, 9.0, 9.0)),  # older
+            ("wrong_kind", command_packet(11, 0.5)),
+        ]
+        expected: dict[str, int] = {}
+        for cause, data in bad:
+            expected[cause] = expected.get(cause, 0) + 1
+            sock.sendto(data, got["addr"])
+
+            def counted(cause=cause):
+                assert not driver.read(raw)
+                return driver.counters.get(cause, 0) == expected[cause]
+
+            poll(counted, f"the {cause} packet to be counted")
+            np.testing.assert_array_equal(raw, [0.002, 1.25, -4.0])
+        assert driver.counters == expected
+        # a newer, good packet is taken again: the drops did not wedge the stream
+        sock.sendto(state_packet(12, -0.003, 0.5, 1.0, flags=2), got["addr"])
+        poll(lambda: driver.read(raw), "the next good STATE")
+        np.testing.assert_array_equal(raw, [-0.003, 0.5, 1.0])
+        assert driver.state_flags == 2
+        # several waiting: the newest wins, one True
+        for seq in (13, 14, 15):
+            sock.sendto(state_packet(seq, seq * 1e-3, 0.0, 0.0), got["addr"])
+        poll(lambda: driver.read(raw) and raw[0] == 0.015, "the newest of three")
+        assert not driver.read(raw)
+        # what the driver sends: hand-decoded COMMANDs and BYE
+        driver.write(0.375)
+        data = sock.recv(128)
+        assert data[:4] == b"HL\x01\x03" and len(data) == 32
+        assert struct.unpack_from("<dI", data, 16) == (0.375, 0)
+        assert struct.unpack_from("<I", data, 28)[0] == zlib.crc32(data[:28])
+        first_seq = struct.unpack_from("<I", data, 4)[0]
+        driver.zero()
+        data = sock.recv(128)
+        assert struct.unpack_from("<dI", data, 16) == (0.0, 1)
+        assert struct.unpack_from("<I", data, 4)[0] == first_seq + 1
+    finally:
+        driver.close()
+    assert sock.recv(128)[:4] == b"HL\x01\x03"  # close: zero first
+    bye = sock.recv(128)
+    assert bye[:4] == b"HL\x01\x05" and len(bye) == 20
+    driver.close()  # idempotent
+
+
+def test_driver_refuses_a_server_with_another_period(fake_server):
+    sock, _got, thread = fake_server
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.0005)
+    with pytest.raises(DriverError, match=r"period 0\.001 s \(1000 Hz\).*0\.0005 s \(2000 Hz\)"):
+        driver.open()
+    thread.join()
+
+
+def test_unreachable_server_is_one_clear_line():
+    port = free_port()
+    driver = UdpDriver("127.0.0.1", port, 0.001)
+    with pytest.raises(DriverError) as err:
+        driver.open()
+    assert str(err.value) == (
+        f"udp://127.0.0.1:{port}: no answer from a device server within 1 s "
+        f"(start one with `hapticlab device-server --port {port}`)")
+    driver.zero()  # works after a failed open
+    driver.close()
+
+
+def test_bad_driver_arguments_name_the_field():
+    with pytest.raises(Exception, match=r"udp port = 70000 is not allowed"):
+        UdpDriver("127.0.0.1", 70000, 0.001)
+    with pytest.raises(Exception, match=r"period = 0 is not allowed"):
+        UdpDriver("127.0.0.1", 5000, 0)
+
+
+# -- a real device server --------------------------------------------------------------
+def _read_line(stream, timeout: float) -> str:
+    ready, _, _ = select.select([stream], [], [], timeout)
+    if not ready:
+        raise AssertionError("the device server printed nothing in time")
+    return stream.readline()
+
+
+@contextmanager
+def device_server(*args: str, clock: str = "hybrid"):
+    """A ``device-server`` process on a free port; yields ``(process, port)``; always killed."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hapticlab.runtime.device_server", "--port", "0",
+         "--clock", clock, *args],
+        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=os.environ.copy())
+    try:
+        line = _read_line(proc.stderr, WAIT_S * 2)
+        match = re.fullmatch(r"device-server: (\S+) on udp://127\.0\.0\.1:(\d+) at (\S+) Hz\n",
+                             line)
+        assert match, line
+        yield proc, int(match.group(2))
+    finally:
+        proc.kill()
+        proc.wait()
+        proc.stderr.close()
+
+
+def phantom_scenario(tmp_path) -> str:
+    path = tmp_path / "phantom.toml"
+    path.write_text(
+        '[device]\npreset = "phantom-premium"\n'
+        '[controller]\narchitecture = "open-loop-impedance"\n'
+        "[environment]\nobjects = []\n"
+        f'[operator]\ntype = "hand"\nstiffness = {HAND_K}\ndamping = 10.0\n'
+        'motion = { type = "hold", level = 0.0 }\n')
+    return str(path)
+
+
+def settle(driver: UdpDriver, duty: float, raw: np.ndarray, clean: int = 500) -> None:
+    """Command ``duty`` until ``clean`` STATEs in a row say the server's watchdog is quiet."""
+    run = [0]
+
+    def settled():
+        driver.write(duty)
+        if driver.read(raw):
+            run[0] = 0 if driver.state_flags & proto.STATE_WATCHDOG else run[0] + 1
+        return run[0] >= clean
+
+    poll(settled, f"{clean} commanded ticks at duty {duty}")
+
+
+def test_server_readings_follow_the_motor_balance(tmp_path):
+    quantum = P_M_PER_RAD * 2 * math.pi / COUNTS_PER_REV
+    band = STATIC_FRICTION_N / HAND_K + quantum
+    with device_server(phantom_scenario(tmp_path)) as (_proc, port):
+        driver = UdpDriver("127.0.0.1", port, 0.001)
+        driver.open()
+        try:
+            assert driver.device_name == "phantom-premium" and not driver.has_force_sensor
+            raw = np.zeros(3)
+            settle(driver, 0.0, raw)  # the hand at rest, no drive: it stays put
+            assert abs(raw[0]) <= quantum and raw[1] == 0.0 and math.isnan(raw[2])
+            for duty in (0.05, -0.05):
+                settle(driver, duty, raw)
+                current = duty * SUPPLY_V / R_OHM
+                assert raw[1] == pytest.approx(current, rel=1e-6)
+                assert raw[0] == pytest.approx(KT_NM_PER_A / P_M_PER_RAD * current / HAND_K,
+                                               abs=band)
+        finally:
+            driver.close()
+
+
+def test_server_watchdog_zeroes_a_silent_client(tmp_path):
+    with device_server(phantom_scenario(tmp_path), "--watchdog", "0.05") as (_proc, port):
+        driver = UdpDriver("127.0.0.1", port, 0.001)
+        driver.open()
+        try:
+            raw = np.zeros(3)
+            settle(driver, 0.05, raw, clean=200)
+            assert raw[1] > 0.5  # driven
+            # silence: reads only; the flag comes, and the current decays to zero at rest
+            poll(lambda: driver.read(raw) and driver.state_flags & proto.STATE_WATCHDOG,
+                 "the server's watchdog flag")
+            poll(lambda: driver.read(raw) and raw[1] == 0.0 and abs(raw[0]) < 1e-4,
+                 "the device back at rest without drive")
+            assert driver.state_flags & proto.STATE_WATCHDOG
+            settle(driver, 0.05, raw, clean=200)  # commands again: the flag clears, it drives
+            assert raw[1] == pytest.approx(0.05 * SUPPLY_V / R_OHM, rel=1e-6)
+        finally:
+            driver.close()
+
+
+def test_server_drops_bad_commands(tmp_path):
+    """A raw client: every bad COMMAND is ignored, so the watchdog stays set and no current
+    flows; then a good one drives (the check can see a command that acts)."""
+    with device_server(phantom_scenario(tmp_path)) as (_proc, port):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.settimeout(WAIT_S)
+            sock.connect(("127.0.0.1", port))
+            sock.send(packet("HELLO", 100, 1))
+            while True:  # the reply, hand-decoded
+                data = sock.recv(128)
+                if data[3] == KIND["HELLO_REPLY"]:
+                    break
+            assert len(data) == 61 and data[:3] == b"HL\x01"
+            assert struct.unpack_from("<I", data, 57)[0] == zlib.crc32(data[:57])
+            period, has_force, name = struct.unpack_from("<dB32s", data, 16)
+            assert (period, has_force, name.rstrip(b"\0")) == (0.001, 0, b"phantom-premium")
+
+            def states(count: int, send) -> list[tuple[float, float, int]]:
+                seen = []
+                while len(seen) < count:
+                    send(len(seen))
+                    data = sock.recv(128)
+                    if data[3] == KIND["STATE"]:
+                        pos, cur, _f, flags = struct.unpack_from("<dddI", data, 16)
+                        seen.append((pos, cur, flags))
+                return seen
+
+            seq = [101]
+
+            def sending(make):
+                def send(_i):
+                    seq[0] += 1
+                    sock.send(make(seq[0]))
+                return send
+
+            def corrupt(s):
+                data = bytearray(command_packet(s, 0.05))
+                data[18] ^= 0x10
+                return bytes(data)
+
+            bad = {
+                "bad checksum": corrupt,
+                "wrong version": lambda s: command_packet(s, 0.05, version=9),
+                "truncated": lambda s: command_packet(s, 0.05)[:30],
+                "duty above 1": lambda s: command_packet(s, 1.5),
+                "NaN duty": lambda s: command_packet(s, math.nan),
+                "duplicate": lambda s: command_packet(101, 0.05),
+            }
+            for what, make in bad.items():
+                for _pos, cur, flags in states(120, sending(make))[-40:]:
+                    assert flags & 2 and cur == 0.0, what
+            seen = states(300, sending(lambda s: command_packet(s, 0.05)))
+            assert not seen[-1][2] & 2 and seen[-1][1] > 0.5
+            sock.send(packet("BYE", seq[0] + 1, 1))
+
+
+def test_handshake_and_force_sensor_of_the_default_device():
+    with device_server("--rate", "2000") as (_proc, port):
+        with pytest.raises(DriverError, match="0.0005 s"):
+            UdpDriver("127.0.0.1", port, 0.001).open()
+        driver = UdpDriver("127.0.0.1", port, 0.0005)
+        driver.open()
+        try:
+            assert driver.device_name == "kth-ballscrew" and driver.has_force_sensor
+            raw = np.full(3, np.nan)
+            settle(driver, 0.0, raw, clean=20)
+            assert np.all(np.isfinite(raw))  # the force sensor reads a number
+        finally:
+            driver.close()
+
+
+def test_server_killed_mid_run_reads_false_and_never_raises(tmp_path):
+    with device_server(phantom_scenario(tmp_path)) as (proc, port):
+        driver = UdpDriver("127.0.0.1", port, 0.001)
+        driver.open()
+        raw = np.zeros(3)
+        settle(driver, 0.02, raw, clean=20)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        driver.read(raw)  # what the server sent before it died
+        kept = raw.copy()
+
+        def refused():
+            driver.write(0.02)
+            assert not driver.read(raw)
+            return driver.counters.get("unreachable", 0) > 0
+
+        poll(refused, "the kernel's port-unreachable")
+        for _ in range(100):
+            driver.write(0.02)
+            assert not driver.read(raw)
+        np.testing.assert_array_equal(raw, kept)
+        driver.close()
+
+
+# -- the command line ------------------------------------------------------------------
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "hapticlab.runtime.device_server", *args],
+                          capture_output=True, text=True, timeout=WAIT_S * 2)
+
+
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        result = run_cli("--port", str(port))
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and "already in use" in result.stderr
+    assert result.stderr.startswith(f"hapticlab: error: --port = {port}:")
+    for args, words in ((("--rate", "0"), "--rate = 0.0 is not allowed: must be a finite "
+                                          "number > 0 and <= 10000 (Hz)"),
+                        (("--rate", "nan"), "--rate = nan is not allowed"),
+                        (("--watchdog", "-1"), "--watchdog = -1.0 is not allowed"),
+                        (("--port", "70000"), "--port = 70000 is not allowed"),
+                        (("--preset", "nope"), "device.preset"),
+                        ((phantom_scenario(tmp_path), "--preset", "phantom-premium"), "not both")):
+        result = run_cli("--port", "0", *args) if "--port" not in args else run_cli(*args)
+        assert result.returncode == 2, args
+        assert result.stderr.startswith("hapticlab: error: ") and words in result.stderr, args
+        assert result.stderr.count("\n") == 1, result.stderr
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_cli_stops_quietly_on_a_signal(sig):
+    with device_server(clock="spin") as (proc, _port):
+        proc.send_signal(sig)
+        assert proc.wait(timeout=WAIT_S) == 0
+        assert proc.stderr.read() == ""
