@@ -477,6 +477,104 @@ def _digital_pole_warnings(poles_rad_s, period: float, what: str) -> list[str]:
     return out
 
 
+# -- run: the live haptic loop ------------------------------------------------------
+def _status_line(run, snap) -> str:
+    health = run.health()
+    jitter = health["jitter_us"]
+    p999 = "-" if jitter["p999"] is None else f"{jitter['p999']:.0f}"
+    fault = "" if not snap["fault"] else "  FAULT"
+    return (f"t {snap['time_s']:8.3f} s  x {snap['position_m'] * 1e3:8.3f} mm  "
+            f"F {snap['force_N']:8.2f} N  jitter p99.9 {p999} us  overruns "
+            f"{health['overruns']}  faults {len(health['faults'])}{fault}")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .runtime.live import LiveRun
+    from .runtime.safety import SafetyLimits
+    from .scenario import load_scenario
+
+    _check_outputs({"--record": (args.record, "file")})
+    scenario = load_scenario(args.scenario)
+    fields = {"watchdog": args.watchdog, "force_limit": args.force_limit,
+              "force_ramp_time": args.ramp_time, "velocity_limit": args.velocity_limit,
+              "current_limit": args.current_limit, "missed_deadline": args.missed_deadline}
+    safety = SafetyLimits(**{k: v for k, v in fields.items() if v is not None})
+    duration = scenario.simulation.duration if args.duration is None else args.duration
+    status = sys.stderr.isatty() or args.status
+    last = [0.0]
+
+    def on_frame(snap) -> None:  # the consumer thread, 60 Hz: print a few times a second
+        import time
+
+        now = time.monotonic()
+        if now - last[0] >= 0.25:
+            last[0] = now
+            print("\r" + _status_line(run, snap), end="", file=sys.stderr, flush=True)
+
+    run = LiveRun(scenario, device=args.device, rate_hz=args.rate, duration=duration,
+                  record=args.record, safety=safety, wait=args.wait,
+                  on_frame=on_frame if status else None)
+    run.start()
+    run.install_signal_handlers()
+    summary = run.wait()
+    if status:
+        print(file=sys.stderr)
+    if args.json:
+        _print_json(summary)
+    else:
+        jitter = summary["jitter_us"]
+        print(f"{'ticks':>14}: {summary['ticks']} at {summary['rate_hz']:g} Hz on "
+              f"{summary['device']} ({summary['architecture']})")
+        print(f"{'jitter':>14}: " + ", ".join(
+            f"{k} {'-' if v is None else f'{v:g}'} us" for k, v in jitter.items()))
+        print(f"{'overruns':>14}: {summary['overruns']}")
+        load = summary["cpu_load"]
+        print(f"{'cpu load':>14}: {'-' if load is None else f'{load:.1%}'} of the core "
+              f"({summary['scheduler']}, core {summary['cpu']}, wait {summary['wait']})")
+        print(f"{'faults':>14}: " + ("none" if not summary["faults"] else "; ".join(
+            f"{f['cause']} at {f['time_s']:.4f} s" for f in summary["faults"])))
+        print(f"{'record':>14}: {summary['record'] or '-'}")
+        _print_warnings(summary["warnings"])
+    if summary["interrupted_by"] == "SIGINT":
+        return 130
+    return 1 if summary["faults"] else 0
+
+
+def _add_runtime_commands(sub) -> None:
+    """The live half's commands; each module adds its own sub-command."""
+    p = sub.add_parser("run", help="run a scenario live: the haptic loop against a device")
+    p.add_argument("scenario", type=Path, help="scenario TOML file")
+    p.add_argument("--device", default="sim",
+                   help="sim (default), udp://HOST:PORT or serial:PATH")
+    p.add_argument("--duration", type=_finite, help="s (default: the scenario's duration)")
+    p.add_argument("--rate", type=_finite, help="haptic loop rate, Hz (default: 1/period of "
+                                               "the scenario, 1000 Hz for the thesis)")
+    p.add_argument("--record", type=Path, help="stream every tick to this CSV recording")
+    p.add_argument("--watchdog", type=_finite, help="s without fresh data before a fault "
+                                                    "(default 0.005)")
+    p.add_argument("--force-limit", type=_finite, help="largest stall force commanded, N")
+    p.add_argument("--current-limit", type=_finite, help="fault beyond this current, A")
+    p.add_argument("--velocity-limit", type=_finite, help="fault beyond this speed, m/s")
+    p.add_argument("--ramp-time", type=_finite, help="force ramp-up on start, s (default 0.2)")
+    p.add_argument("--missed-deadline", choices=("zero", "hold", "ramp-down"),
+                   help="what an overrun does (default zero)")
+    p.add_argument("--wait", choices=("hybrid", "spin", "sleep"), default="hybrid",
+                   help="how the loop waits for a tick (default hybrid)")
+    p.add_argument("--status", action="store_true",
+                   help="print the status line even when stderr is not a terminal")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object")
+    p.set_defaults(func=cmd_run)
+    import importlib
+
+    for module in ("device_server", "board_emulator", "replay", "recording"):
+        try:
+            mod = importlib.import_module(f".runtime.{module}", __package__)
+        except ImportError:
+            continue
+        if hasattr(mod, "add_parser"):
+            mod.add_parser(sub)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hapticlab", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -557,6 +655,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also give the poles of the digital loop at this period (s)")
     q.add_argument("--json", action="store_true")
     q.set_defaults(func=cmd_design_current_loop)
+    _add_runtime_commands(sub)
     return parser
 
 

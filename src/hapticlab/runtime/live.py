@@ -67,7 +67,7 @@ class LiveRun:
                  duration: float | None = None, record: str | Path | None = None,
                  safety: SafetyLimits | None = None, wait: str = "hybrid",
                  cpu: int | None | str = "auto", realtime: bool = True, consumer_hz: float = 60.0,
-                 capacity: int = 65536,
+                 capacity: int = 65536, keep: bool = False,
                  on_frame: Callable[[Snapshot], None] | None = None) -> None:
         self.url = parse_device_url(device)
         rate = (1.0 / scenario.period) if rate_hz is None else rate_hz
@@ -94,6 +94,8 @@ class LiveRun:
         self.record_path = None if record is None else Path(record)
         self.capacity = int(capacity)
         self.on_frame = on_frame
+        self.keep = bool(keep)
+        self._kept: list[np.ndarray] = []
         self.summary: dict | None = None
         self._events: list[dict] = []
         self._proc = None
@@ -220,6 +222,15 @@ class LiveRun:
         self.set_scene(params=dataclasses.replace(self.controller.params, **fields),
                        ramp_s=ramp_s)
 
+    def rows(self) -> dict[str, np.ndarray]:
+        """Every tick's row so far by column (with ``keep=True``; :mod:`.layout`)."""
+        if not self.keep:
+            raise HapticlabError("LiveRun(keep=False) keeps no rows: pass keep=True, or "
+                                 "record= to stream them to a file")
+        data = (np.concatenate(self._kept) if self._kept
+                else np.zeros((0, self.layout.size)))
+        return {name: data[:, n] for n, name in enumerate(self.layout.columns)}
+
     def health(self) -> dict:
         """The loop's timing and faults so far."""
         return self._statistics()
@@ -289,6 +300,8 @@ class LiveRun:
         self._rows_seen += lost + n
         if n and self._writer is not None:
             self._writer.write_rows(block[:n])
+        if n and self.keep:
+            self._kept.append(block[:n].copy())
 
     def _collect_faults(self) -> None:
         n = int(self.views.control[C["faults"]])

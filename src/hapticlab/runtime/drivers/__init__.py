@@ -2,6 +2,9 @@
 
 :data:`DRIVERS` maps a URL scheme to how its driver is made; a new driver
 is one class (:class:`hapticlab.runtime.driver.Driver`) and one entry here.
+A driver that lives outside hapticlab needs no entry: ``python:MODULE:CLASS``
+imports ``MODULE`` in the loop's process and makes ``CLASS(url, scenario,
+period)``, ``url`` the :class:`DeviceURL` (its ``path`` holds ``MODULE:CLASS``).
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from dataclasses import dataclass
 from ...errors import HapticlabError
 from ..driver import Driver
 
-ALLOWED = "sim, udp://HOST:PORT or serial:PATH"
+ALLOWED = "sim, udp://HOST:PORT, serial:PATH or python:MODULE:CLASS"
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,11 @@ def parse_device_url(text: str) -> DeviceURL:
         if not path:
             raise _bad(text, "a serial device needs a path")
         return DeviceURL(text, "serial", path=path)
+    if text.startswith("python:"):
+        module, sep, name = text[len("python:"):].rpartition(":")
+        if not sep or not module or not name.isidentifier():
+            raise _bad(text, "a python driver is named python:MODULE:CLASS")
+        return DeviceURL(text, "python", path=f"{module}:{name}")
     scheme = text.split(":", 1)[0] if ":" in text else text
     raise _bad(text, f"unknown device scheme {scheme!r}")
 
@@ -85,9 +93,21 @@ def _serial(url: DeviceURL, scenario, period: float) -> Driver:
     return SerialDriver(url.path, scenario.device, period)
 
 
+def _python(url: DeviceURL, scenario, period: float) -> Driver:
+    import importlib
+
+    module, name = url.path.rsplit(":", 1)
+    try:
+        cls = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as err:
+        raise HapticlabError(f"--device {url.text!r}: cannot load the driver class "
+                             f"({type(err).__name__}: {err})") from None
+    return cls(url, scenario, period)
+
+
 #: scheme -> ``make(url, scenario, period) -> Driver`` (not yet opened)
 DRIVERS: dict[str, Callable[[DeviceURL, object, float], Driver]] = {
-    "sim": _sim, "udp": _udp, "serial": _serial,
+    "sim": _sim, "udp": _udp, "serial": _serial, "python": _python,
 }
 
 

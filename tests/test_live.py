@@ -1,0 +1,178 @@
+"""The live haptic loop against the simulated device: same numbers as offline, and safe.
+
+Each test runs the real loop process (hapticlab.runtime.loop) at 1 kHz. Nothing is
+timed: the simulated plant advances one period per tick whatever the wall clock
+does, the missed-deadline policy is "hold" where a figure must not depend on the
+machine's load, and safety figures are checked tick by tick in the rows.
+References: the offline engine (its own compiled loop), the ramp's closed form,
+and the fault rules of hapticlab.runtime.safety.
+"""
+
+import dataclasses
+import os
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hapticlab.engine import simulate
+from hapticlab.errors import ParameterError
+from hapticlab.runtime.live import LiveRun
+from hapticlab.runtime.safety import SafetyLimits
+from hapticlab.scenario import load_scenario
+
+HERE = Path(__file__).parent
+EXAMPLES = HERE.parent / "examples"
+STABLE_WALL = EXAMPLES / "wall_fast_current_filter.toml"
+HOLD = SafetyLimits(missed_deadline="hold")
+
+
+@pytest.fixture
+def test_drivers(monkeypatch):
+    """Put tests/ on the loop process's path, for python:live_drivers:CLASS."""
+    path = os.environ.get("PYTHONPATH", "")
+    monkeypatch.setenv("PYTHONPATH", str(HERE) + (os.pathsep + path if path else ""))
+
+
+def wait_for_tick(run, tick, timeout=60.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        snap = run.snapshot()
+        if snap is not None and snap["tick"] >= tick:
+            return snap
+        time.sleep(0.005)
+    raise AssertionError(f"tick {tick} not reached")
+
+
+def test_live_sim_follows_the_offline_engine_exactly():
+    scenario = load_scenario(STABLE_WALL)
+    with LiveRun(scenario, duration=1.5, safety=HOLD, keep=True) as run:
+        pass
+    rows = run.rows()
+    n = rows["tick"].size
+    assert n == 1500 and run.summary["ticks"] == 1500
+    assert np.array_equal(rows["tick"], np.arange(n))
+    offline = simulate(scenario.device, scenario.controller(), scenario.operator,
+                       dataclasses.replace(scenario.simulation, duration=1.5,
+                                           force_ramp_time=HOLD.force_ramp_time))
+    assert np.ptp(offline["position_m"]) > 1e-3  # it moves: the comparison has teeth
+    assert np.max(np.abs(rows["true_position_m"] - offline["position_m"])) <= 1e-12
+    assert np.max(np.abs(rows["position_m"] - offline["measured_position_m"])) <= 1e-12
+    assert np.max(np.abs(rows["duty"] - offline["duty"])) <= 1e-12
+    assert np.max(np.abs(rows["force_N"] - offline["measured_force_N"])) <= 1e-9
+
+
+def test_force_ramps_up_on_start_as_t_over_ramp_time():
+    scenario = load_scenario(STABLE_WALL)
+    ramp = 0.25
+    with LiveRun(scenario, duration=0.5, safety=SafetyLimits(force_ramp_time=ramp,
+                                                               missed_deadline="hold"),
+                 keep=True) as run:
+        pass
+    rows = run.rows()
+    t = rows["time_s"]
+    expected = rows["duty_controller"] * np.minimum(1.0, t / ramp)
+    assert np.max(np.abs(rows["duty"] - expected)) <= 1e-15
+    assert np.max(np.abs(rows["duty_controller"][:250])) > 0  # something was ramped
+    assert rows["force_scale"][0] == 0.0 and rows["force_scale"][-1] == 1.0
+
+
+def test_nan_in_the_force_sensor_faults_and_zeroes(test_drivers):
+    from live_drivers import FAULT_TICK
+
+    scenario = load_scenario(STABLE_WALL)
+    with LiveRun(scenario, device="python:live_drivers:NanForceDriver", duration=0.6,
+                 safety=HOLD, keep=True) as run:
+        pass
+    rows = run.rows()
+    faults = run.summary["faults"]
+    assert len(faults) == 1 and "NaN" in faults[0]["cause"]
+    assert faults[0]["tick"] == FAULT_TICK
+    assert np.all(rows["duty"][FAULT_TICK:] == 0.0)
+    assert np.all(rows["duty"][200:FAULT_TICK] != 0.0)
+    assert np.all(rows["fault"][FAULT_TICK:] > 0) and np.all(rows["fault"][:FAULT_TICK] == 0)
+    assert any("fault" in w for w in run.summary["warnings"])
+
+
+def test_watchdog_zeroes_when_data_stops_and_never_uses_stale_data(test_drivers):
+    from live_drivers import FAULT_TICK
+
+    scenario = load_scenario(STABLE_WALL)
+    watchdog = 0.005
+    with LiveRun(scenario, device="python:live_drivers:SilentDriver", duration=0.6,
+                 safety=SafetyLimits(watchdog=watchdog, missed_deadline="hold"),
+                 keep=True) as run:
+        pass
+    rows = run.rows()
+    faults = run.summary["faults"]
+    assert len(faults) == 1 and faults[0]["cause"].startswith("watchdog")
+    k = faults[0]["tick"]
+    last_fresh = FAULT_TICK - 1
+    assert rows["fresh"][last_fresh] == 1 and np.all(rows["fresh"][FAULT_TICK:] == 0)
+    # it trips only once the data is older than the watchdog time, never before
+    assert rows["wall_time_s"][k] - rows["wall_time_s"][last_fresh] > watchdog
+    assert rows["wall_time_s"][k - 1] - rows["wall_time_s"][last_fresh] <= watchdog
+    # meanwhile the last command was held and the law not stepped with stale data
+    assert np.all(rows["duty"][FAULT_TICK:k] == rows["duty"][last_fresh])
+    assert np.all(rows["duty_controller"][FAULT_TICK:k] == rows["duty_controller"][last_fresh])
+    assert np.all(rows["duty"][k:] == 0.0)
+    assert run.summary["stale_ticks"] == 600 - FAULT_TICK
+
+
+def test_emergency_stop_from_another_thread():
+    scenario = load_scenario(STABLE_WALL)
+    with LiveRun(scenario, duration=0.8, safety=HOLD, keep=True) as run:
+        wait_for_tick(run, 300)
+        stopper = threading.Thread(target=run.emergency_stop)
+        stopper.start()
+        stopper.join()
+    rows = run.rows()
+    faults = run.summary["faults"]
+    assert len(faults) == 1 and faults[0]["cause"] == "emergency stop"
+    assert np.all(rows["duty"][faults[0]["tick"]:] == 0.0)
+    assert run.summary["ticks"] == 800  # the run goes on at zero force
+
+
+def test_a_stiffness_change_is_ramped_never_stepped():
+    scenario = load_scenario(STABLE_WALL)
+    old, new, ramp = 1.0e6, 2.0e5, 0.1
+    with LiveRun(scenario, duration=1.0, safety=HOLD, keep=True) as run:
+        wait_for_tick(run, 200)
+        run.set_wall(0, stiffness=new, ramp_s=ramp)
+    k = run.rows()["environment.0.stiffness_N_per_m"]
+    changing = np.flatnonzero(np.diff(k))
+    assert changing.size == 100  # 0.1 s at 1 kHz
+    first = changing[0] + 1
+    steps = np.diff(k[first - 1:first + 100])
+    assert np.allclose(steps, (new - old) / 100, rtol=1e-9, atol=0)
+    assert k[first - 1] == old and np.all(k[first + 99:] == new)
+    other = run.rows()["environment.1.stiffness_N_per_m"]
+    assert np.all(other == old)
+
+
+def test_scene_changes_are_validated_before_they_reach_the_loop():
+    scenario = load_scenario(STABLE_WALL)
+    with LiveRun(scenario, duration=0.3, safety=HOLD) as run:
+        with pytest.raises(ParameterError, match="stiffness = -1"):
+            run.set_wall(0, stiffness=-1.0)
+        with pytest.raises(ParameterError, match="wall index 5"):
+            run.set_wall(5, stiffness=1.0)
+        with pytest.raises(ParameterError, match="omega1"):
+            run.set_params(omega1=-3.0)
+    assert run.summary["faults"] == []
+
+
+def test_the_summary_reports_timing_with_its_keys():
+    scenario = load_scenario(STABLE_WALL)
+    with LiveRun(scenario, duration=1.2) as run:
+        pass
+    s = run.summary
+    for key in ("ticks", "rate_hz", "jitter_us", "overruns", "cpu_load", "faults", "record"):
+        assert key in s
+    assert set(s["jitter_us"]) == {"p50", "p99", "p999", "max"}
+    assert s["ticks"] == 1200 and s["rate_hz"] == 1000.0
+    assert s["jitter_us"]["p50"] <= s["jitter_us"]["p99"] <= s["jitter_us"]["p999"]
+    assert s["jitter_us"]["p999"] <= s["jitter_us"]["max"] + 1.0
+    assert 0.0 < s["cpu_load"] < 1.0
