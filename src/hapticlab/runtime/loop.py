@@ -70,6 +70,7 @@ from .safety import (
 from .shared import HISTOGRAM_BINS, LOOP_ENDED, LOOP_RUNNING, C, SharedBlock
 
 PR_SET_PDEATHSIG = 1
+PR_SET_TIMERSLACK = 29
 MCL_CURRENT, MCL_FUTURE = 1, 2
 
 
@@ -112,6 +113,7 @@ def _isolate(cpu: int | None, realtime: bool) -> dict:
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         info["memory_locked"] = libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0
+        libc.prctl(PR_SET_TIMERSLACK, 1)  # wake from sleep within 1 ns of asked, not 50 us
     except (OSError, AttributeError):
         pass
     if realtime and hasattr(os, "sched_setscheduler"):
@@ -167,7 +169,10 @@ def loop_main(config: LoopConfig, conn) -> None:
             pass
 
 
-def _run(config: LoopConfig, driver, views, stop_signal, conn, report) -> dict:
+def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
+         freeze_gc: bool = True) -> dict:
+    """The loop itself (``freeze_gc`` False only for bench/bench_rt.py's in-thread
+    comparison, where the collector belongs to the whole process)."""
     ctrl = config.controller
     period = config.period
     layout = config.layout
@@ -230,9 +235,10 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report) -> dict:
     views.histogram[:] = 0
 
     conn.send(("ready", report))
-    gc.collect()
-    gc.freeze()
-    gc.disable()
+    if freeze_gc:
+        gc.collect()
+        gc.freeze()
+        gc.disable()
     control[C["state"]] = LOOP_RUNNING
     period_ns = int(round(period * 1e9))
     late_ns = period_ns + period_ns // 2
