@@ -202,6 +202,9 @@ def test_meta_without_the_scenario_is_refused(tmp_path, sim_run):
     del meta["scenario_toml"]
     with pytest.raises(HapticlabError, match="no 'scenario_toml'"):
         replay(_write(tmp_path / "nometa.csv", columns, table[:10], meta))
+    meta["scenario_toml"] = None  # a scenario made in Python, not read from a file
+    with pytest.raises(HapticlabError, match="scenario_toml is null"):
+        replay(_write(tmp_path / "nullmeta.csv", columns, table[:10], meta))
 
 
 def _cli(*args):

@@ -53,6 +53,10 @@ def _meta(rec: Recording, key: str) -> Any:
     if key not in rec.meta:
         raise HapticlabError(f"{str(rec.path)!r}: the recording's meta has no {key!r}, which "
                              "replay needs (it was not written by hapticlab run)")
+    if rec.meta[key] is None:
+        raise HapticlabError(f"{str(rec.path)!r}: the recording's meta {key} is null (the "
+                             "live run's scenario was not read from a file), and replay needs "
+                             "it to rebuild the scenario")
     return rec.meta[key]
 
 
