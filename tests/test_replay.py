@@ -122,7 +122,7 @@ def test_sim_recording_is_reproduced(tmp_path, sim_run):
     assert out["ticks"] == TICKS and out["device_url"] == "sim"
     assert out["max_position_difference_m"] <= 1e-12
     assert out["max_true_position_difference_m"] <= 1e-12
-    assert out["event_tick"] is None and out["max_position_difference_before_event_m"] is None
+    assert out["departure_tick"] is None and out["max_position_difference_before_event_m"] is None
     assert out["warnings"] == []
 
 
@@ -143,12 +143,33 @@ def test_a_fault_event_is_warned_and_compared_before_it(tmp_path, sim_run):
     clear = {"tick": 700, "time_s": 700 * PERIOD, "kind": "clear", "cause": "operator"}
     out = replay(_write(tmp_path / "fault.csv", columns, table, _meta(tmp_path),
                         [fault, clear]))
-    assert out["event_tick"] == 300
+    assert out["departure_tick"] == 300
     assert out["max_position_difference_m"] == pytest.approx(2e-3, abs=1e-9)
     assert out["tick_of_max"] == 300
     assert out["max_position_difference_before_event_m"] <= 1e-12
     (warning,) = out["warnings"]
     assert "fault" in warning and "tick 300" in warning and "watchdog" in warning
+
+
+@pytest.mark.parametrize("column, tick, value, words", [
+    ("overruns", 400, 1.0, "overrun count rose at tick 400"),
+    ("force_scale", 600, 0.0, "force scale departs from the start ramp at tick 600"),
+    ("fresh", 250, 0.0, "no fresh reading at tick 250"),
+])
+def test_a_departure_seen_only_in_the_rows_is_warned(tmp_path, sim_run, column, tick, value,
+                                                     words):
+    """No event was written, but the row says the loop acted (a missed deadline zeroed the
+    duty): the replay departs from the next tick, and the figure before it stays exact."""
+    columns, table = _rows(sim_run)
+    table[tick:, columns.index(column)] = value
+    table[tick + 1:, columns.index("position_m")] += 5e-4
+    out = replay(_write(tmp_path / "dep.csv", columns, table, _meta(tmp_path)))
+    assert out["departure_tick"] == tick
+    assert out["max_position_difference_m"] == pytest.approx(5e-4, abs=1e-9)
+    assert out["tick_of_max"] == tick + 1
+    assert out["max_position_difference_before_event_m"] <= 1e-12
+    (warning,) = out["warnings"]
+    assert words in warning
 
 
 def test_truncated_recording_missing_rows_and_column_are_warned(tmp_path, sim_run):

@@ -22,8 +22,11 @@ What drives the replay, and what is compared:
   controller saw); a warning says so.
 
 Events of kind fault, scene, deadline or stop changed the live run at their
-tick in ways the scenario does not know, so the replay departs from there;
-the comparison is also given over the ticks before the first of them
+tick in ways the scenario does not know, and so do an overrun (the
+missed-deadline policy), a latched fault, a tick without fresh readings and
+a force scale other than the start ramp, read from the rows themselves in
+case no event was written (:func:`_departures`). The replay departs from the
+first of them; the comparison is also given over the ticks before it
 (``max_position_difference_before_event_m``).
 """
 
@@ -124,14 +127,61 @@ def _largest(a: np.ndarray, b: np.ndarray, ticks: np.ndarray) -> tuple[float | N
     return largest, int(ticks[i])
 
 
+def _departures(rec: Recording, ticks: np.ndarray, period: float,
+                ramp: float) -> list[tuple[int, str]]:
+    """Where the live run did what the scenario does not, each as ``(tick, sentence)``.
+
+    From the events (fault, scene, deadline, stop) and, so that a run whose
+    events were not written is caught too, from the row's own columns: the
+    ``overruns`` count rising (the missed-deadline policy acted), a ``fault``
+    latched, a tick without ``fresh`` readings (the law not stepped), and a
+    ``force_scale`` other than the start ramp ``min(1, t_k / T_r)`` that the
+    replay models (engine/kernel.py, ``start_ramp``).
+    """
+    out: list[tuple[int, str]] = []
+    changing = [e for e in rec.events if e.get("kind") in CHANGING_EVENTS
+                and isinstance(e.get("tick"), int | float)]
+    if changing:
+        first = min(changing, key=lambda e: e["tick"])
+        cause = f" ({first['cause']})" if first.get("cause") else ""
+        kinds = ", ".join(sorted({e["kind"] for e in changing}))
+        out.append((int(first["tick"]), f"events of kind {kinds}, first a {first['kind']} "
+                                        f"event{cause} at tick {int(first['tick'])}"))
+    data = rec.data
+
+    def first_tick(mask: np.ndarray) -> int | None:
+        return int(ticks[np.argmax(mask)]) if mask.any() else None
+
+    checks = []
+    if "overruns" in data:
+        rose = np.r_[data["overruns"][0] > 0, np.diff(data["overruns"]) > 0]
+        checks.append((rose, "the overrun count rose at tick {t}: the missed-deadline "
+                             "policy acted"))
+    if "fault" in data:
+        checks.append((data["fault"] != 0, "a fault is latched at tick {t}"))
+    if "fresh" in data:
+        checks.append((data["fresh"] == 0, "no fresh reading at tick {t}"))
+    if "force_scale" in data:
+        t = ticks * period
+        expected = np.ones_like(t) if ramp <= 0 else np.minimum(1.0, t / ramp)
+        checks.append((~(np.abs(data["force_scale"] - expected) <= 1e-9),
+                       "the force scale departs from the start ramp at tick {t}"))
+    for mask, text in checks:
+        tick = first_tick(mask)
+        if tick is not None:
+            out.append((tick, text.format(t=tick)))
+    return out
+
+
 def replay(path: str | Path | Recording) -> dict[str, Any]:
     """Run the recording's operator input through the offline engine; see the module docstring.
 
     Keys: ``recording``, ``device_url``, ``ticks``, ``max_position_difference_m``,
     ``max_true_position_difference_m`` (None unless ``sim``), ``tick_of_max``,
-    ``event_tick`` (the first fault/scene/deadline/stop event's tick, or None),
+    ``departure_tick`` (the first tick at which the live run did something the
+    scenario does not: see :func:`_departures`; None if none),
     ``max_position_difference_before_event_m`` (over the ticks before it; None
-    without such an event) and ``warnings``.
+    without one) and ``warnings``.
     """
     from ..operator import ForceOperator
     from ..signals import Table
@@ -213,25 +263,21 @@ def replay(path: str | Path | Recording) -> dict[str, Any]:
     if sim and "true_position_m" in rec.data:
         max_true, _ = _largest(rec.data["true_position_m"], replay_true, ticks_rec)
 
-    changing = [e for e in rec.events if e.get("kind") in CHANGING_EVENTS
-                and isinstance(e.get("tick"), int | float)]
-    event_tick = before = None
-    if changing:
-        first = min(changing, key=lambda e: e["tick"])
-        event_tick = int(first["tick"])
-        kinds = sorted({e["kind"] for e in changing})
+    departures = _departures(rec, ticks_rec, float(period), float(rec.meta["force_ramp_time_s"]))
+    departure_tick = before = None
+    if departures:
+        departure_tick = min(t for t, _ in departures)
         if "position_m" in rec.data:
-            early = ticks_rec < event_tick
+            early = ticks_rec < departure_tick
             if early.any():
                 before, _ = _largest(rec.data["position_m"][early], replay_measured[early],
                                      ticks_rec[early])
-        cause = f" ({first['cause']})" if first.get("cause") else ""
         before_text = "no tick before it" if before is None else f"{before:.6g} m"
         warnings.append(
-            f"events of kind {', '.join(kinds)} changed the live run, first a {first['kind']} "
-            f"event{cause} at tick {event_tick}: the replay departs from there; before that "
-            f"tick the largest position difference is {before_text} "
-            "(max_position_difference_before_event_m)")
+            f"the live run departed from the scenario at tick {departure_tick} ("
+            + "; ".join(text for _, text in sorted(departures, key=lambda d: d[0]))
+            + f"): the replay departs from there; before that tick the largest position "
+            f"difference is {before_text} (max_position_difference_before_event_m)")
     return {
         "recording": str(rec.path),
         "device_url": device_url,
@@ -239,7 +285,7 @@ def replay(path: str | Path | Recording) -> dict[str, Any]:
         "max_position_difference_m": max_diff,
         "max_true_position_difference_m": max_true,
         "tick_of_max": tick_max,
-        "event_tick": event_tick,
+        "departure_tick": departure_tick,
         "max_position_difference_before_event_m": before,
         "warnings": warnings,
     }
