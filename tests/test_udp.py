@@ -205,6 +205,11 @@ def test_driver_drops_and_counts_bad_packets_without_touching_raw(fake_server):
             sock.sendto(state_packet(seq, seq * 1e-3, 0.0, 0.0), got["addr"])
         poll(lambda: driver.read(raw) and raw[0] == 0.015, "the newest of three")
         assert not driver.read(raw)
+        # a late second HELLO_REPLY (a HELLO sent again during the handshake) is no fault
+        sock.sendto(hello_reply_packet(16, 0.001, True, "fake"), got["addr"])
+        sock.sendto(state_packet(17, 0.017, 0.0, 0.0), got["addr"])
+        poll(lambda: driver.read(raw) and raw[0] == 0.017, "the STATE after a late reply")
+        assert driver.counters == expected
         # what the driver sends: hand-decoded COMMANDs and BYE
         driver.write(0.375)
         data = sock.recv(128)
@@ -389,10 +394,16 @@ def test_server_drops_bad_commands(tmp_path):
                 "truncated": lambda s: command_packet(s, 0.05)[:30],
                 "duty above 1": lambda s: command_packet(s, 1.5),
                 "NaN duty": lambda s: command_packet(s, math.nan),
-                "duplicate": lambda s: command_packet(101, 0.05),
             }
             for what, make in bad.items():
                 for _pos, cur, flags in states(120, sending(make))[-40:]:
+                    assert flags & 2 and cur == 0.0, what
+            # the NaN packets passed the sequence check (the duty check is after it), so
+            # the server's newest sequence is seq[0]: send it again, and older ones
+            last = seq[0]
+            for what, make in (("duplicate", lambda s: command_packet(last, 0.05)),
+                               ("older", lambda s: command_packet(last - 1 - s % 50, 0.05))):
+                for _pos, cur, flags in states(120, lambda i, make=make: sock.send(make(i)))[-40:]:
                     assert flags & 2 and cur == 0.0, what
             seen = states(300, sending(lambda s: command_packet(s, 0.05)))
             assert not seen[-1][2] & 2 and seen[-1][1] > 0.5
@@ -444,7 +455,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=WAIT_S * 2)
 
 
-def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
+def test_cli_port_in_use_is_one_line_and_exit_2():
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
         taken.bind(("127.0.0.1", 0))
         port = taken.getsockname()[1]
@@ -452,17 +463,28 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and "already in use" in result.stderr
     assert result.stderr.startswith(f"hapticlab: error: --port = {port}:")
-    for args, words in ((("--rate", "0"), "--rate = 0.0 is not allowed: must be a finite "
-                                          "number > 0 and <= 10000 (Hz)"),
-                        (("--rate", "nan"), "--rate = nan is not allowed"),
-                        (("--watchdog", "-1"), "--watchdog = -1.0 is not allowed"),
-                        (("--port", "70000"), "--port = 70000 is not allowed"),
-                        (("--preset", "nope"), "device.preset"),
-                        ((phantom_scenario(tmp_path), "--preset", "phantom-premium"), "not both")):
-        result = run_cli("--port", "0", *args) if "--port" not in args else run_cli(*args)
-        assert result.returncode == 2, args
-        assert result.stderr.startswith("hapticlab: error: ") and words in result.stderr, args
-        assert result.stderr.count("\n") == 1, result.stderr
+
+
+@pytest.mark.parametrize("args, words", [
+    (("--rate", "0"), "--rate = 0.0 is not allowed: must be a finite number > 0 and <= 10000 "
+                      "(Hz)"),
+    (("--rate", "20000"), "--rate = 20000.0 is not allowed"),
+    (("--rate", "nan"), "--rate = nan is not allowed"),
+    (("--watchdog", "-1"), "--watchdog = -1.0 is not allowed"),
+    (("--port", "70000"), "--port = 70000 is not allowed"),
+    (("--preset", "nope"), "device.preset"),
+    (("SCENARIO", "--preset", "phantom-premium"), "not both"),
+])
+def test_cli_bad_input_is_one_line_and_exit_2(args, words, tmp_path, capsys):
+    """In this process (the same entry point as ``python -m``, without its start-up)."""
+    from hapticlab.runtime.device_server import _main
+
+    args = [phantom_scenario(tmp_path) if a == "SCENARIO" else a for a in args]
+    argv = args if "--port" in args else ["--port", "0", *args]
+    assert _main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("hapticlab: error: ") and words in err
+    assert err.count("\n") == 1, err
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])

@@ -77,7 +77,7 @@ class DeviceServer:
         self._last_command_ns = 0
         self._seq = 0
         self._sock: socket.socket | None = None
-        self._running = False
+        self._stopped = False
         self._tx = proto.new_buffer()
         self._tx_view = memoryview(self._tx)
         self._rx = proto.new_buffer()
@@ -109,8 +109,9 @@ class DeviceServer:
         self._sock = sock
 
     def stop(self, *_args) -> None:
-        """End :meth:`serve` after the current tick (a signal handler, or any thread)."""
-        self._running = False
+        """End :meth:`serve` after the current tick (a signal handler, or any thread); a
+        stop before :meth:`serve` began makes it return at once."""
+        self._stopped = True
 
     def close(self) -> None:
         if self._sock is not None:
@@ -188,12 +189,11 @@ class DeviceServer:
 
     def serve(self) -> None:
         """Tick at ``t0 + k T`` until :meth:`stop`."""
-        self._running = True
         period_ns, mode = self.period_ns, self.clock
         late_ns = period_ns // 2
         t0 = time.perf_counter_ns()
         k = 0
-        while self._running:
+        while not self._stopped:
             deadline = t0 + k * period_ns
             now = wait_until(deadline, mode)
             if now - deadline > late_ns:

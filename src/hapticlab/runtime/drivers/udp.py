@@ -36,7 +36,9 @@ PERIOD_TOLERANCE = 1e-9
 HELLO_RETRY_S = 0.05
 
 _EXPECT_REPLY = (proto.HELLO_REPLY, proto.STATE)
-_EXPECT_STATE = (proto.STATE,)
+# a HELLO_REPLY after the handshake answers a HELLO sent again while the first reply
+# was on its way: expected, and skipped without being counted as a fault
+_EXPECT_STATE = (proto.STATE, proto.HELLO_REPLY)
 
 
 class UdpDriver(Driver):
@@ -177,7 +179,7 @@ class UdpDriver(Driver):
                 self.count("unreachable")
                 return fresh
             try:
-                _kind, seq, time_ns = proto.decode_header(mv, n, _EXPECT_STATE)
+                kind, seq, time_ns = proto.decode_header(mv, n, _EXPECT_STATE)
             except proto.ProtocolError as err:
                 self.count(err.cause)
                 continue
@@ -185,6 +187,8 @@ class UdpDriver(Driver):
                 self.count("stale_or_duplicate")
                 continue
             self._last_seq = seq
+            if kind != proto.STATE:
+                continue
             (raw[RAW_POSITION], raw[RAW_CURRENT], raw[RAW_FORCE],
              self.state_flags) = proto.unpack_state(mv)
             self.state_time_ns = time_ns
