@@ -106,6 +106,8 @@ class LiveRun:
         self._rows_lost = 0
         self._writer = None
         self._faults_seen = 0
+        self._overruns_seen = 0.0
+        self._i_overruns = self.layout.index("overruns")
         self._error: str | None = None
 
     # -- life cycle -----------------------------------------------------------------
@@ -298,6 +300,15 @@ class LiveRun:
         n, lost = self.views.rows.drain(self._rows_seen, block)
         self._rows_lost += lost
         self._rows_seen += lost + n
+        if n and self.safety.missed_deadline != "hold":
+            # the missed-deadline policy acted where the overrun count rose: say so
+            over = block[:n, self._i_overruns]
+            before = self._overruns_seen
+            for j in np.flatnonzero(np.diff(over, prepend=before) > 0):
+                self._event({"kind": "deadline", "tick": int(block[j, 0]),
+                             "time_s": float(block[j, 1]),
+                             "cause": f"overrun; policy {self.safety.missed_deadline}"})
+            self._overruns_seen = float(over[-1])
         if n and self._writer is not None:
             self._writer.write_rows(block[:n])
         if n and self.keep:
@@ -337,6 +348,7 @@ class LiveRun:
             "substeps": sim.substeps, "seed": sim.seed,
             "initial_position_m": sim.initial_position,
             "force_ramp_time_s": self.safety.force_ramp_time,
+            "missed_deadline": self.safety.missed_deadline,
             "architecture": self.controller.name, "delay_samples": self.controller.delay,
             "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "hapticlab_version": __version__,

@@ -235,6 +235,9 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
     views.histogram[:] = 0
 
     conn.send(("ready", report))
+    # what the device sent while the loop started is old by now: drop it, so that the
+    # first tick's reading is a fresh one (or none, which the watchdog then times)
+    driver.read(np.zeros(RAW_SIZE))
     if freeze_gc:
         gc.collect()
         gc.freeze()

@@ -153,7 +153,9 @@ def _departures(rec: Recording, ticks: np.ndarray, period: float,
         return int(ticks[np.argmax(mask)]) if mask.any() else None
 
     checks = []
-    if "overruns" in data:
+    # with the policy "hold" an overrun changes no command (the plant runs one period
+    # per tick whatever the clock did), so only the other policies depart
+    if "overruns" in data and rec.meta.get("missed_deadline", "zero") != "hold":
         rose = np.r_[data["overruns"][0] > 0, np.diff(data["overruns"]) > 0]
         checks.append((rose, "the overrun count rose at tick {t}: the missed-deadline "
                              "policy acted"))

@@ -1,0 +1,209 @@
+"""``hapticlab run`` end to end: recordings that survive signals, replay, a dying
+device server, and bad input.
+
+Real processes, real signals and real UDP sockets; nothing timed (waits poll with
+generous bounds). References: the offline engine (replay), the watchdog rule, and
+the command line's contract (one line, exit status 2).
+"""
+
+import json
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hapticlab.runtime.live import LiveRun
+from hapticlab.runtime.recording import read_recording
+from hapticlab.runtime.safety import SafetyLimits
+from hapticlab.scenario import load_scenario
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+STABLE_WALL = EXAMPLES / "wall_fast_current_filter.toml"
+CLI = [sys.executable, "-m", "hapticlab.cli"]
+
+
+def cli(*args, timeout=180):
+    return subprocess.run(CLI + [str(a) for a in args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def wait_for_rows(path: Path, rows: int, proc, timeout=120.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        assert proc.poll() is None, proc.stderr.read()
+        if path.exists() and path.read_bytes().count(b"\n") > rows + 3:
+            return
+        time.sleep(0.05)
+    raise AssertionError("the recording did not grow")
+
+
+def start_run(tmp_path, *extra):
+    record = tmp_path / "run.csv"
+    proc = subprocess.Popen(CLI + ["run", str(STABLE_WALL), "--duration", "60", "--record",
+                                   str(record), "--json", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return proc, record
+
+
+def test_sigint_ends_the_run_with_an_emergency_stop_and_a_whole_recording(tmp_path):
+    proc, record = start_run(tmp_path)
+    try:
+        wait_for_rows(record, 500, proc)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    summary = json.loads(out)
+    assert [f["cause"] for f in summary["faults"]] == ["emergency stop"]
+    rec = read_recording(record)
+    assert rec.end is not None and not rec.truncated
+    n = rec.data["tick"].size
+    assert n == summary["ticks"] and n > 500
+    assert np.array_equal(rec.data["tick"], np.arange(n))
+    stop = summary["faults"][0]["tick"]
+    assert np.all(rec.data["duty"][stop:] == 0.0)
+
+
+def test_sigkill_leaves_a_readable_recording(tmp_path):
+    proc, record = start_run(tmp_path)
+    try:
+        wait_for_rows(record, 500, proc)
+        proc.kill()
+        proc.wait(30)
+    finally:
+        proc.kill()
+    rec = read_recording(record)
+    assert rec.truncated and rec.end is None
+    n = rec.data["tick"].size
+    assert n > 500
+    assert np.array_equal(rec.data["tick"], np.arange(n))  # whole rows, in order
+    assert np.all(np.isfinite(rec.data["position_m"]))
+
+
+def test_a_replayed_sim_recording_reproduces_the_run(tmp_path):
+    record = tmp_path / "run.csv"
+    run = cli("run", STABLE_WALL, "--duration", "1.5", "--record", record,
+              "--missed-deadline", "hold", "--json")
+    assert run.returncode == 0, run.stderr
+    replay = cli("replay", record, "--json")
+    assert replay.returncode == 0, replay.stderr
+    result = json.loads(replay.stdout)
+    assert result["ticks"] == 1500
+    assert result["max_position_difference_m"] <= 1e-12
+    assert result["max_true_position_difference_m"] <= 1e-12
+    assert result["warnings"] == []
+    # the comparison has teeth: the device really moved during the run
+    assert np.ptp(read_recording(record).data["true_position_m"]) > 1e-3
+
+
+def server_port(server) -> int:
+    line = server.stderr.readline()
+    found = re.search(r"udp://[\d.]+:(\d+)", line)
+    assert found, f"device-server said {line!r} (exit status {server.poll()})"
+    return int(found.group(1))
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_device_server_killed_mid_run_faults_to_zero_within_the_watchdog(tmp_path):
+    server = subprocess.Popen(CLI + ["device-server", "--port", "0", str(STABLE_WALL)],
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        port = server_port(server)
+        # long enough that a busy shared machine does not trip it before the kill
+        watchdog = 0.25
+        run = LiveRun(load_scenario(STABLE_WALL), device=f"udp://127.0.0.1:{port}",
+                      duration=3.0, keep=True,
+                      safety=SafetyLimits(watchdog=watchdog, missed_deadline="hold"))
+        killed = None
+        with run:
+            end = time.monotonic() + 60
+            while (run.snapshot() or {}).get("tick", 0) < 500 and time.monotonic() < end:
+                time.sleep(0.01)
+            killed = run.snapshot()["tick"]
+            server.kill()
+            server.wait(10)
+    finally:
+        server.kill()
+    rows = run.rows()
+    faults = run.summary["faults"]
+    assert faults and faults[0]["cause"].startswith("watchdog")
+    k = faults[0]["tick"]
+    assert k > killed
+    fresh = np.flatnonzero(rows["fresh"][:k] == 1)
+    last = fresh[-1]
+    age = rows["wall_time_s"][k] - rows["wall_time_s"][last]
+    assert age > watchdog  # never early
+    assert rows["wall_time_s"][k - 1] - rows["wall_time_s"][last] <= watchdog
+    assert np.all(rows["duty"][k:] == 0.0)
+    assert np.all(rows["fresh"][k:] == 0)
+
+
+BAD = [
+    (["--device", "tcp://1.2.3.4:5"], r"unknown device scheme 'tcp'"),
+    (["--device", "udp://localhost"], r"needs a host and a port"),
+    (["--rate", "0"], r"--rate = 0(\.0)? is not allowed"),
+    (["--rate", "20000"], r"--rate = 20000(\.0)? is not allowed: must be .*<= 10000"),
+    (["--device", "serial:/dev/no-such-board"], r"serial:/dev/no-such-board: no such device"),
+]
+
+
+@pytest.mark.parametrize(("extra", "message"), BAD)
+def test_bad_input_gives_one_line_and_status_2(extra, message):
+    result = cli("run", STABLE_WALL, "--duration", "0.2", *extra)
+    assert result.returncode == 2
+    assert result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hapticlab: error: "), result.stderr
+    assert re.search(message, lines[0]), lines[0]
+
+
+def test_an_unreachable_server_gives_one_line_and_status_2():
+    port = _free_udp_port()
+    result = cli("run", STABLE_WALL, "--duration", "0.2", "--device",
+                 f"udp://127.0.0.1:{port}")
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no answer from a device server" in lines[0], result.stderr
+
+
+def test_an_architecture_needing_a_missing_force_sensor_is_refused(tmp_path):
+    scenario = tmp_path / "no_sensor.toml"
+    scenario.write_text(STABLE_WALL.read_text().replace(
+        'architecture = "current-loop-impedance"', 'architecture = "force-feedforward-impedance"'
+    ).replace('preset = "kth-ballscrew"', 'preset = "kth-ballscrew"\nforce_sensor = false'))
+    result = cli("run", scenario, "--duration", "0.2")
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "needs a force sensor" in lines[0], result.stderr
+
+
+def test_a_remote_device_without_the_force_sensor_is_refused(tmp_path):
+    bare = tmp_path / "bare.toml"
+    bare.write_text(STABLE_WALL.read_text().replace(
+        'preset = "kth-ballscrew"', 'preset = "kth-ballscrew"\nforce_sensor = false'))
+    needs = tmp_path / "needs.toml"
+    needs.write_text(STABLE_WALL.read_text().replace(
+        'architecture = "current-loop-impedance"', 'architecture = "force-feedforward-impedance"'))
+    server = subprocess.Popen(CLI + ["device-server", "--port", "0", str(bare)],
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        port = server_port(server)
+        result = cli("run", needs, "--duration", "0.2", "--device", f"udp://127.0.0.1:{port}")
+    finally:
+        server.kill()
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "needs a force sensor" in lines[0], result.stderr
