@@ -70,6 +70,11 @@ TESTS = (
     ("analysis/impedance", ["test_impedance.py"]),
     ("analysis/estimate", ["test_stability.py", "test_batch_zwidth.py"]),
     ("analysis/", ["test_stability.py", "test_metrics.py"]),
+    ("runtime/safety", ["test_runtime_safety.py", "test_live.py"]),
+    ("runtime/shared", ["test_runtime_shared.py", "test_live.py"]),
+    ("runtime/sim_device", ["test_live.py"]),
+    ("runtime/drivers/sim", ["test_live.py"]),
+    ("engine/kernel", ["test_engine_exact.py", "test_live.py"]),
 )
 
 COMPARISONS = {"<": ["<=", ">"], "<=": ["<", ">"], ">": [">=", "<"], ">=": [">", "<"],

@@ -142,6 +142,9 @@ class LiveRun:
                 self._writer.close({"error": info})
             raise HapticlabError(info)
         self._report.update(info)
+        # both processes have it mapped now: the name can go, so that nothing is left
+        # in /dev/shm however the run ends
+        self.shared.unlink()
         self._started = time.monotonic()
         self._consumer = threading.Thread(target=self._consume, name="hapticlab-consumer",
                                           daemon=True)
@@ -272,7 +275,11 @@ class LiveRun:
                 if self.on_frame is not None:
                     snap = self.snapshot()
                     if snap is not None:
-                        self.on_frame(snap)
+                        try:
+                            self.on_frame(snap)
+                        except Exception as err:  # a view's bug must not stop the recorder
+                            self._frame_error = f"on_frame failed and was dropped: {err!r}"
+                            self.on_frame = None
                 if ended:
                     self._drain(block)
                     self._collect_faults()
@@ -380,6 +387,8 @@ class LiveRun:
                             "read them: the recording misses them")
         if self._error:
             warnings.append(self._error)
+        if getattr(self, "_frame_error", None):
+            warnings.append(self._frame_error)
         counters = self._report.get("counters", {})
         dropped = {k: v for k, v in counters.items() if v}
         if dropped:
