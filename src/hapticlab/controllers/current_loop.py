@@ -62,13 +62,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control as ct
 import numba as nb
 import numpy as np
 
 from ..errors import ParameterError
 from ..params import check_number
+
+if TYPE_CHECKING:  # python-control is imported where used: the live loop never needs it
+    import control as ct
 
 MAX_ORDER = 2
 # packed layout of a discretized current loop (see pack_current_loop)
@@ -107,6 +110,7 @@ class CurrentLoopDesign:
     @property
     def plant(self) -> ct.TransferFunction:
         """Locked-rotor current response ``B/A = (1/L)/(s + R/L)``."""
+        import control as ct
         return ct.tf([1.0 / self.inductance], [1.0, self.resistance / self.inductance])
 
     @property
@@ -124,6 +128,7 @@ class CurrentLoopDesign:
 
     def controller_state_space(self) -> ct.StateSpace:
         """Continuous controller ``[i_ref, i, sat(u)] -> u`` (anti-windup form)."""
+        import control as ct
         ao = np.asarray(self.observer, dtype=float)
         n = ao.size - 1
         nums = [
@@ -146,6 +151,7 @@ class CurrentLoopDesign:
 
     def discretize(self, period: float) -> ct.StateSpace:
         """The controller discretized by Tustin at ``period`` (s)."""
+        import control as ct
         return ct.sample_system(self.controller_state_space(), period, method="tustin")
 
     def discrete_loop_poles(self, period: float, current_filter_cutoff: float = 0.0) -> np.ndarray:
@@ -156,6 +162,7 @@ class CurrentLoopDesign:
         ``y_k = a y_{k-1} + (1-a) i_k``, ``a = exp(-w_c T)``. Compare with
         :attr:`closed_loop_poles` to see what sampling and the filter cost.
         """
+        import control as ct
         period = float(period)
         plant = ct.sample_system(self.plant, period, method="zoh")
         # While unsaturated the anti-windup form reduces to u = -(S/R) i; the

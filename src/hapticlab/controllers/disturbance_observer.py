@@ -44,8 +44,8 @@ over a frequency grid; the tests check every corner of the range).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
 
 from ..device.sensors import CURRENT, FORCE, POSITION, VELOCITY
@@ -56,6 +56,9 @@ from .current_loop import CURRENT_LOOP_STATE_SIZE, pack_current_loop
 from .current_loop_impedance import CurrentLoopParams, refuse_passivity_control
 from .filters import FILTER_SIZE, FILTER_STATE_SIZE, filter_step, pack_filter
 from .force_stage import current_for_force, drive_voltage
+
+if TYPE_CHECKING:  # python-control is imported where used: the live loop never needs it
+    import control as ct
 
 # packed layout: force stage, emf, supply, then the two filters and the current loop
 (_RATIO, _KT, _IMAX, _EMF, _SUPPLY, _R, _USE_LOOP) = range(7)
@@ -91,6 +94,7 @@ class DisturbanceObserverParams(CurrentLoopParams):
         return m, b
 
     def q_filter(self) -> ct.TransferFunction:
+        import control as ct
         w, z = self.observer_bandwidth, self.observer_damping
         return ct.tf([w * w], [1.0, 2.0 * z * w, w * w])
 
@@ -99,6 +103,7 @@ def robustness_margin(params: DisturbanceObserverParams, device, mass_error: flo
                       damping_error: float, frequencies=None) -> float:
     """``max_w |Q(jw) Delta(jw)|`` for a plant with relative mass and damping errors
     (python-control frequency response); below 1 the loop is robustly stable."""
+    import control as ct
     m_n, b_n = params.nominal(device)
     m, b = m_n * (1 + mass_error), b_n * (1 + damping_error)
     delta = ct.tf([-mass_error * m_n, -damping_error * b_n], [m, b])
@@ -138,6 +143,7 @@ class DisturbanceObserverImpedance(Controller):
     needs_force_sensor = True
 
     def pack(self) -> np.ndarray:
+        import control as ct
         d, prm = self.device, self.params
         m_n, b_n = prm.nominal(d)
         q = prm.q_filter()

@@ -9,11 +9,15 @@ a design by hand.
 
 from __future__ import annotations
 
-import control as ct
+from typing import TYPE_CHECKING
+
 import numba as nb
 import numpy as np
 
 from ..errors import ParameterError
+
+if TYPE_CHECKING:  # python-control is imported where used: the live loop never needs it
+    import control as ct
 
 FILTER_SIZE = 1 + 4 + 2 + 2 + 1
 FILTER_STATE_SIZE = 2
@@ -21,6 +25,7 @@ FILTER_STATE_SIZE = 2
 
 def pack_filter(tf: ct.TransferFunction, period: float, method: str = "tustin") -> np.ndarray:
     """Discretize a continuous SISO transfer function of order <= 2 and pack it."""
+    import control as ct
     sys = ct.ss(ct.sample_system(tf, period, method=method))
     n = sys.nstates
     if n > 2:

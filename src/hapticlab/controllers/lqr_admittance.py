@@ -25,12 +25,15 @@ design's stiffness on the thesis device, with the damping the optimum picks.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
 
 from ..params import param
 from .admittance_law import AdmittanceArchitecture, AdmittanceParams, ServoTerms
+
+if TYPE_CHECKING:  # python-control is imported where used: the live loop never needs it
+    pass
 
 
 @dataclass(frozen=True)
@@ -47,6 +50,7 @@ class LqrAdmittanceParams(AdmittanceParams):
 
 def lqr_servo_design(mass: float, damping: float, params: LqrAdmittanceParams):
     """``(K_p, K_d, closed_loop_poles)`` of the LQR servo for the reflected mass-damper."""
+    import control as ct
     A = np.array([[0.0, 1.0], [0.0, -damping / mass]])
     B = np.array([[0.0], [-1.0 / mass]])
     Q = np.diag([params.position_weight, params.velocity_weight])
