@@ -270,15 +270,47 @@ def test_board_restart_mid_run_stops_fresh_data(kth):
     try:
         driver.open()
         raw = np.zeros(3)
+        board.send(state(2, 40))
+        wait_for(lambda: driver.read(raw), "a STATE")
         board.send(info(1, 2000, 1, 1, b"fake") + state(2, 50))
-        wait_for(lambda: (driver.read(raw), driver.counters["board_reset"])[1] == 1,
-                 "the restart seen")
-        for _ in range(20):   # the STATE after the restart is never fresh
-            assert not driver.read(raw)
-        assert "restarted" in driver.last_error
+
+        def restart_seen():
+            try:
+                driver.read(raw)
+            except DriverError as err:
+                return str(err)
+            return None
+
+        message = wait_for(restart_seen, "the restart seen")
+        assert message == (f"serial:{board.path}: the board restarted mid-run (its encoder "
+                           "origin is lost); reopen the device")
+        assert driver.counters["board_reset"] == 1
+        for _ in range(3):    # and it stays failed: the STATE after it is never used
+            with pytest.raises(DriverError):
+                driver.read(raw)
+        with pytest.raises(DriverError):
+            driver.write(0.1)
+        assert raw[0] == pytest.approx(40 * 0.009 / 2000, rel=1e-12)
+        driver.zero()         # still no error
     finally:
         driver.close()
         board.close()
+
+
+def test_a_port_that_hangs_up_fails_the_driver(kth):
+    board = FakeBoard(2000)
+    driver = SerialDriver(board.path, kth, 1e-3, hello_timeout_s=WAIT_S)
+    try:
+        driver.open()
+        board.close()                       # the board's end of the line goes away
+        with pytest.raises(DriverError, match=f"serial:{board.path}: write failed: "):
+            driver.write(0.1)
+        assert driver.counters["io_error"] == 1
+        with pytest.raises(DriverError):    # and it stays failed
+            driver.read(np.zeros(3))
+        driver.zero()                       # still no error
+    finally:
+        driver.close()
 
 
 def test_write_sends_the_duty_and_zero_the_flag(kth):

@@ -187,7 +187,12 @@ class FrameDecoder:
             self._start, self._end = 0, 1
 
     def fill(self, readinto) -> int:
-        """Read once with ``readinto(view) -> int | None`` (non-blocking); bytes read."""
+        """Read once with ``readinto(view) -> int | None`` (non-blocking); bytes read.
+
+        ``None`` and 0 both mean "nothing waiting": a serial port that pyserial set to
+        ``VMIN = 0`` answers 0, not EAGAIN, so a hang-up cannot be told from silence
+        here (the next write fails instead).
+        """
         if self._start == self._end:
             self._start = self._end = 0
         elif self._end == len(self.buffer):

@@ -20,11 +20,14 @@ simulated transducers, which are not quantized.
 
 Freshness. :meth:`SerialDriver.read` returns True only when a STATE frame
 came since the previous True; the haptic loop's watchdog faults when none
-comes for its timeout. A board that restarts mid-run (an INFO frame after
-the handshake) has lost its encoder origin: the driver then never reports
-fresh data again (counted as ``board_reset``), so the watchdog stops the run.
-An I/O error (the cable pulled) is counted as ``io_error`` and kept in
-:attr:`SerialDriver.last_error`, and reads stay stale: the same watchdog fault.
+comes for its timeout. Two failures cannot heal and raise
+:class:`~hapticlab.runtime.driver.DriverError` from :meth:`~SerialDriver.read`
+(the loop's ``driver`` fault, at once rather than a watchdog's time later),
+on that call and every later one: a board that restarts mid-run (an INFO
+frame after the handshake: its encoder origin is lost; ``board_reset``), and
+an I/O error on the port (the cable pulled; ``io_error``). The message stays
+in :attr:`SerialDriver.last_error`. A full output line is not a failure: that
+COMMAND is dropped and counted (``write_dropped``), never waited for.
 
 Allocation. pyserial opens and configures the port (non-blocking,
 ``timeout=0``), but its ``read`` returns a new ``bytes`` and its ``write``
@@ -196,12 +199,19 @@ class SerialDriver(Driver):
                 if not self._decoder.fill(self._readinto):
                     break
         except OSError as err:
-            self.count("io_error")
-            self.last_error = f"{self.url}: read failed: {_one_line(err)}"
+            self._fail("io_error", f"read failed: {_one_line(err)}")
+
+    def _fail(self, cause: str, why: str) -> None:
+        self.count(cause)
+        self.last_error = f"{self.url}: {why}"
+        self._dead = True
+        raise DriverError(self.last_error)
 
     def read(self, raw: np.ndarray) -> bool:
-        if self._readinto is None or self._dead:
+        if self._readinto is None:
             return False
+        if self._dead:
+            raise DriverError(self.last_error)
         self._fill()
         fresh = False
         decoder = self._decoder
@@ -211,11 +221,8 @@ class SerialDriver(Driver):
                  self.state_flags) = STATE_PAYLOAD.unpack_from(decoder.buffer, decoder.payload_at)
                 fresh = True
             else:  # INFO mid-run: the board restarted and lost its encoder origin
-                self.count("board_reset")
-                self.last_error = (f"{self.url}: the board restarted mid-run (its encoder "
-                                   "origin is lost); reopen the device")
-                self._dead = True
-                return False
+                self._fail("board_reset", "the board restarted mid-run (its encoder origin "
+                                          "is lost); reopen the device")
         if fresh:
             raw[RAW_POSITION] = self.counts * self.quantum_m
             raw[RAW_CURRENT] = (np.nan if self.current_mA == NO_READING
@@ -226,6 +233,8 @@ class SerialDriver(Driver):
     def write(self, duty: float) -> None:
         if self._readinto is None:
             return
+        if self._dead:
+            raise DriverError(self.last_error)
         flags = 0
         if not math.isfinite(duty):
             self.count("non_finite_duty")
@@ -251,9 +260,7 @@ class SerialDriver(Driver):
             self.count("write_dropped")   # the line is full: never wait for it
             return
         except OSError as err:
-            self.count("io_error")
-            self.last_error = f"{self.url}: write failed: {_one_line(err)}"
-            return
+            self._fail("io_error", f"write failed: {_one_line(err)}")
         if n < len(frame):
             self.count("write_partial")   # the board drops the torn frame and resyncs
 
