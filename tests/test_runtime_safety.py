@@ -182,3 +182,72 @@ def test_bad_settings_are_refused_by_name():
         SafetyLimits(watchdog=0.0)
     with pytest.raises(ParameterError, match="missed_deadline"):
         SafetyLimits(missed_deadline="pray")
+
+
+def test_without_a_current_sensor_its_nan_and_its_limit_are_not_checked():
+    lim = SafetyLimits(force_ramp_time=0.0, current_limit=1.0).pack(
+        DEVICE, has_force_sensor=True, has_current_sensor=False)
+    s = initial_safety_state()
+    meas, raw = np.zeros(5), np.zeros(3)
+    meas[CURRENT] = math.nan
+    raw[RAW_CURRENT] = 5.0  # beyond the limit, but not a measurement
+    assert step(lim, s, 1, 0.2, meas=meas, raw=raw) == 0.2
+    raw[RAW_CURRENT] = math.nan
+    assert step(lim, s, 2, 0.2, meas=meas, raw=raw) == 0.2
+    assert s[S_FAULT] == 0
+
+
+def test_limits_are_beyond_not_at():
+    lim, s = stage(current_limit=2.0, velocity_limit=0.5)
+    meas, raw = np.zeros(5), np.zeros(3)
+    raw[RAW_CURRENT] = -2.0
+    meas[VELOCITY] = 0.5
+    assert step(lim, s, 1, 0.2, meas=meas, raw=raw) == 0.2
+    assert s[S_FAULT] == 0
+
+
+def test_the_watchdog_measures_from_the_last_fresh_reading_not_from_the_start():
+    lim, s = stage(watchdog=0.005)
+    step(lim, s, 1000, 0.3, t_wall=1.0)
+    assert step(lim, s, 1001, 0.3, fresh=0, t_wall=1.0049) == 0.3
+    assert s[S_FAULT] == 0
+    assert step(lim, s, 1002, 0.3, fresh=0, t_wall=1.0051) == 0.0
+    assert s[S_FAULT] == FAULT_WATCHDOG
+
+
+def test_a_latched_fault_keeps_its_first_cause():
+    lim, s = stage(watchdog=0.005)
+    step(lim, s, 0, 0.3, t_wall=0.0)
+    step(lim, s, 10, 0.3, fresh=0, t_wall=0.01)
+    assert s[S_FAULT] == FAULT_WATCHDOG
+    step(lim, s, 11, 0.3, estop=1, t_wall=0.011)
+    assert s[S_FAULT] == FAULT_WATCHDOG
+
+
+def test_clipped_ticks_are_counted_once_each_and_the_limit_itself_is_not_clipped():
+    from hapticlab.runtime.safety import L_DUTY_MAX, S_CLAMPED
+
+    lim, s = stage(force_limit=5.0)
+    dmax = lim[L_DUTY_MAX]
+    for k, duty in enumerate((0.9, -0.9, 0.1 * dmax, dmax, -dmax, 2 * dmax)):
+        step(lim, s, k, duty)
+    assert s[S_CLAMPED] == 3
+
+
+def test_ramp_down_reaches_zero_exactly_at_the_ramp_time():
+    lim, s = stage(force_ramp_time=0.01, missed_deadline="ramp-down")
+    step(lim, s, 100, 0.5)
+    step(lim, s, 101, 0.5, overrun=1)
+    assert step(lim, s, 110, 0.5) == pytest.approx(0.5 * 0.1, rel=1e-9)
+    assert s[S_FAULT] == 0
+    # a second overrun while ramping down does not restart the ramp
+    assert step(lim, s, 111, 0.5, overrun=1) == pytest.approx(0.0, abs=1e-12)
+    assert step(lim, s, 112, 0.5) == 0.0
+    assert s[S_FAULT] == FAULT_DEADLINE
+
+
+def test_ramp_down_without_a_ramp_time_faults_at_once():
+    lim, s = stage(force_ramp_time=0.0, missed_deadline="ramp-down")
+    step(lim, s, 100, 0.5)
+    assert step(lim, s, 101, 0.5, overrun=1) == 0.0
+    assert s[S_FAULT] == FAULT_DEADLINE
