@@ -23,8 +23,9 @@ this one process, and reports the period jitter ``|t_k - t_(k-1) - T|``
    (:func:`hapticlab.runtime.loop._isolate`: pinned, FIFO, memory locked, all
    per thread on Linux), while the main thread is a garbage-making consumer
    (every 1/60 s: a snapshot, then a list of 200,000 small dicts, dropped,
-   so the collector runs); and the process design with that same consumer,
-   so the two differ only in thread against process.
+   so the collector runs), stopped after ``--seconds`` of wall time whatever
+   its tick count; and the process design with that same consumer, so the two
+   differ only in thread against process.
 
 Figures: the LiveRun rows are its summary's (``jitter_us``, ``overruns``,
 ``cpu_load``); the thread row is ``LiveRun._statistics`` on an unstarted
@@ -283,12 +284,12 @@ def in_thread(seconds: float, rate_hz: float) -> dict:
                         run.wait_mode, run.cpu, run.realtime, run.shared, run.layout)
     driver = make_driver(run.url, run.scenario_live, run.period)
     driver.open()
-    conn, report = _Conn(), {}
+    conn, report, stop = _Conn(), {}, [False]
 
     def target() -> None:
         report.update(_isolate(config.cpu, config.realtime))  # this thread only
         try:
-            _run(config, driver, run.views, [False], conn, report, freeze_gc=False)
+            _run(config, driver, run.views, stop, conn, report, freeze_gc=False)
         finally:
             driver.zero()
             conn.ready.set()
@@ -296,8 +297,16 @@ def in_thread(seconds: float, rate_hz: float) -> dict:
     thread = threading.Thread(target=target, name="haptic-loop", daemon=True)
     thread.start()
     conn.ready.wait(START_S)
+    end = time.perf_counter() + seconds
+
+    def alive() -> bool:
+        # stopped by the clock, not the tick count: a starved loop would take minutes
+        if time.perf_counter() >= end:
+            stop[0] = True
+        return thread.is_alive()
+
     try:
-        core, rivals = consume(run.snapshot, garbage_consumer, thread.is_alive, seconds,
+        core, rivals = consume(run.snapshot, garbage_consumer, alive, seconds,
                                f"/proc/self/task/{thread.native_id}/stat", {os.getpid()})
     finally:
         thread.join()
