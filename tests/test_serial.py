@@ -248,6 +248,36 @@ def test_driver_counts_to_metres_and_drops_bad_frames(kth):
         board.close()
 
 
+def test_a_backlog_larger_than_the_buffer_is_drained_whole(kth):
+    # 1000 STATE frames, 22 kB: five times the decoder's 4 kB buffer, as a board
+    # streams while the loop warms up; none may be torn or skipped on the way
+    board = FakeBoard(2000)
+    driver = SerialDriver(board.path, kth, 1e-3, hello_timeout_s=WAIT_S)
+    try:
+        driver.open()
+        data = b"".join(state(i + 2, i) for i in range(1000))
+        view = memoryview(data)
+        raw = np.zeros(3)
+        filled = 0
+        deadline = time.monotonic() + WAIT_S
+        while len(view) and time.monotonic() < deadline:
+            try:
+                n = os.write(board.master, view)
+                view = view[n:]
+                filled += n
+            except BlockingIOError:   # the line holds no more: let the driver drain it
+                driver.read(raw)
+        assert not len(view)
+        assert filled > 3 * 4096
+        wait_for(lambda: driver.read(raw) and driver.counts == 999, "the last frame")
+        c = driver.counters
+        assert (c["skipped_bytes"], c["lost"], c["bad_checksum"], c["malformed"]) == (0, 0, 0, 0)
+        assert raw[0] == pytest.approx(999 * 0.009 / 2000, rel=1e-12)
+    finally:
+        driver.close()
+        board.close()
+
+
 def test_board_without_sensors_reads_nan(kth):
     board = FakeBoard(2000, has_current=0, has_force=0)
     driver = SerialDriver(board.path, kth, 1e-3, hello_timeout_s=WAIT_S)

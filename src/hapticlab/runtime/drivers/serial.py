@@ -73,8 +73,11 @@ from ..serial_protocol import (
 #: how often the handshake repeats HELLO while it waits (s): a board that resets
 #: when the port opens (an Arduino's DTR reset) answers a later one
 HELLO_REPEAT_S = 0.1
-#: reads per call at most: a bound on the time read() can take
-_MAX_FILLS = 8
+#: reads per call at most (each up to the decoder's 4 KiB, decoded before the next): a
+#: bound on the time read() can take, and on the backlog it drains in one call (256 KiB,
+#: about 12,000 STATE frames, 12 s of a board at 1 kHz: more than a pty or a USB
+#: serial port buffers)
+_MAX_FILLS = 64
 
 
 class SerialDriver(Driver):
@@ -170,13 +173,14 @@ class SerialDriver(Driver):
                 self._seq = 0
                 self._send(encode(HELLO, self._seq))
                 next_hello = now + HELLO_REPEAT_S
-            self._fill()
+            got = self._fill()
             while (kind := self._decoder.next()) != 0:
                 if kind == INFO:
                     self._take_info()
                     return
                 # a STATE before INFO belongs to an earlier session: ignored
-            time.sleep(0.001)
+            if not got:
+                time.sleep(0.001)
 
     def _take_info(self) -> None:
         counts_per_rev, has_current, has_force, name = INFO_PAYLOAD.unpack_from(
@@ -193,11 +197,9 @@ class SerialDriver(Driver):
         self.has_force_sensor = bool(has_force)
 
     # -- the per-tick path ----------------------------------------------------------
-    def _fill(self) -> None:
+    def _fill(self) -> int:
         try:
-            for _ in range(_MAX_FILLS):
-                if not self._decoder.fill(self._readinto):
-                    break
+            return self._decoder.fill(self._readinto)
         except OSError as err:
             self._fail("io_error", f"read failed: {_one_line(err)}")
 
@@ -212,17 +214,23 @@ class SerialDriver(Driver):
             return False
         if self._dead:
             raise DriverError(self.last_error)
-        self._fill()
         fresh = False
         decoder = self._decoder
-        while (kind := decoder.next()) != 0:
-            if kind == STATE:
-                (self.counts, self.current_mA, self.force_mN,
-                 self.state_flags) = STATE_PAYLOAD.unpack_from(decoder.buffer, decoder.payload_at)
-                fresh = True
-            else:  # INFO mid-run: the board restarted and lost its encoder origin
-                self._fail("board_reset", "the board restarted mid-run (its encoder origin "
-                                          "is lost); reopen the device")
+        # drain what is waiting, decoding between reads so that the buffer never fills
+        # with undecoded frames; the newest STATE wins
+        for _ in range(_MAX_FILLS):
+            got = self._fill()
+            while (kind := decoder.next()) != 0:
+                if kind == STATE:
+                    (self.counts, self.current_mA, self.force_mN,
+                     self.state_flags) = STATE_PAYLOAD.unpack_from(decoder.buffer,
+                                                                   decoder.payload_at)
+                    fresh = True
+                else:  # INFO mid-run: the board restarted and lost its encoder origin
+                    self._fail("board_reset", "the board restarted mid-run (its encoder "
+                                              "origin is lost); reopen the device")
+            if not got:
+                break
         if fresh:
             raw[RAW_POSITION] = self.counts * self.quantum_m
             raw[RAW_CURRENT] = (np.nan if self.current_mA == NO_READING
