@@ -353,13 +353,16 @@ def test_write_sends_the_duty_and_zero_the_flag(kth):
         driver.write(-1.0)
         driver.zero()
         driver.write(float("nan"))
+        driver.write(1.7)                    # beyond full duty: saturates, as a PWM does
         expected = (frame(3, 1, struct.pack("<hB", 8192, 0))
                     + frame(3, 2, struct.pack("<hB", -32767, 0))
                     + frame(3, 3, struct.pack("<hB", 0, 1))
-                    + frame(3, 4, struct.pack("<hB", 0, 1)))
-        wait_for(lambda: len(board.received) >= len(expected), "four COMMAND frames")
+                    + frame(3, 4, struct.pack("<hB", 0, 1))
+                    + frame(3, 5, struct.pack("<hB", 32767, 0)))
+        wait_for(lambda: len(board.received) >= len(expected), "five COMMAND frames")
         assert bytes(board.received) == expected
         assert driver.counters["non_finite_duty"] == 1
+        assert driver.saturated_writes == 1
     finally:
         driver.close()
         board.close()

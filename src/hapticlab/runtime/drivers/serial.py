@@ -116,6 +116,8 @@ class SerialDriver(Driver):
         self.force_mN = NO_READING
         self.state_flags = 0
         self.last_error = ""
+        #: writes of a duty beyond [-1, 1], sent as full duty (saturation, not a drop)
+        self.saturated_writes = 0
         self._serial = None
         self._fd = -1
         self._readinto = None
@@ -124,7 +126,7 @@ class SerialDriver(Driver):
         self._decoder = FrameDecoder((INFO, STATE), self.counters)
         self._command = FrameWriter(COMMAND, COMMAND_PAYLOAD)
         for cause in ("board_reset", "io_error", "write_dropped", "write_partial",
-                      "duty_clipped", "non_finite_duty"):
+                      "non_finite_duty"):
             self.counters.setdefault(cause, 0)
 
     # -- connecting ---------------------------------------------------------------
@@ -248,9 +250,10 @@ class SerialDriver(Driver):
             self.count("non_finite_duty")
             duty, flags = 0.0, COMMAND_ZERO_FORCE
         elif duty > 1.0 or duty < -1.0:
-            # the contract promises [-1, 1]; outside it the safety stage failed: send the
-            # limit, and count it so that it shows
-            self.count("duty_clipped")
+            # a PWM cannot do more than full duty: the board saturates as the simulated
+            # amplifier does (engine: duty_to_voltage). Counted apart from `counters`,
+            # which are drops, and nothing was dropped
+            self.saturated_writes += 1
             duty = 1.0 if duty > 0.0 else -1.0
         self._send_command(int(round(duty * DUTY_SCALE)), flags)
 
