@@ -60,7 +60,8 @@ def test_live_sim_follows_the_offline_engine_exactly():
     assert np.ptp(offline["position_m"]) > 1e-3  # it moves: the comparison has teeth
     assert np.max(np.abs(rows["true_position_m"] - offline["position_m"])) <= 1e-12
     assert np.max(np.abs(rows["position_m"] - offline["measured_position_m"])) <= 1e-12
-    assert np.max(np.abs(rows["duty"] - offline["duty"])) <= 1e-12
+    # the safety stage holds the duty to the PWM's range, where the amplifier saturates
+    assert np.max(np.abs(rows["duty"] - np.clip(offline["duty"], -1, 1))) <= 1e-12
     assert np.max(np.abs(rows["force_N"] - offline["measured_force_N"])) <= 1e-9
 
 
@@ -73,7 +74,7 @@ def test_force_ramps_up_on_start_as_t_over_ramp_time():
         pass
     rows = run.rows()
     t = rows["time_s"]
-    expected = rows["duty_controller"] * np.minimum(1.0, t / ramp)
+    expected = np.clip(rows["duty_controller"], -1, 1) * np.minimum(1.0, t / ramp)
     assert np.max(np.abs(rows["duty"] - expected)) <= 1e-15
     assert np.max(np.abs(rows["duty_controller"][:250])) > 0  # something was ramped
     assert rows["force_scale"][0] == 0.0 and rows["force_scale"][-1] == 1.0

@@ -251,3 +251,10 @@ def test_ramp_down_without_a_ramp_time_faults_at_once():
     step(lim, s, 100, 0.5)
     assert step(lim, s, 101, 0.5, overrun=1) == 0.0
     assert s[S_FAULT] == FAULT_DEADLINE
+
+
+def test_the_duty_sent_stays_within_the_pwm_range():
+    lim, s = stage()
+    assert step(lim, s, 1, 1.7) == 1.0
+    assert step(lim, s, 2, -3.0) == -1.0
+    assert step(lim, s, 3, 0.999) == 0.999

@@ -31,6 +31,10 @@ What each method must guarantee (see docs/drivers.md):
   when it returns False. It allocates nothing.
 * :meth:`Driver.write` sends a duty cycle in [-1, 1] (PWM: positive pushes
   +x); it never blocks and allocates nothing.
+* :meth:`Driver.read` and :meth:`Driver.write` raise :class:`DriverError`
+  only for a failure that cannot heal (the port is gone, the board
+  restarted): the loop then latches a driver fault and zeroes the device.
+  Anything transient (a lost packet) is counted and reported as not fresh.
 * :meth:`Driver.zero` commands zero force, works in any state (also after a
   failed read or write, also before open completed), and may be called
   repeatedly; it must not raise.

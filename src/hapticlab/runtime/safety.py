@@ -19,7 +19,8 @@ send. Checks, in order:
    duty to ``d_max = F_max R / ((k_t/P) U_supply)``, the duty whose stall
    force is ``force_limit`` (N): at rest the motor's force then stays within
    it; back-driven, back-EMF can raise the current beyond, which the current
-   limit catches. Clipped ticks are counted.
+   limit catches. Clipped ticks are counted. Then the duty is held to the
+   PWM's range [-1, 1], where the amplifier saturates anyway.
 5. **Envelope** ``s``, which scales the duty: the force ramp-up on start,
    ``s = min(1, t_k / force_ramp_time)`` (the expression the offline engine
    models, :func:`hapticlab.engine.kernel.start_ramp`, so a replay matches),
@@ -172,6 +173,12 @@ def safety_step(limits, s, t_nominal, t_wall, fresh, meas, raw, duty_law, overru
     elif duty < -dmax:
         duty = -dmax
         s[S_CLAMPED] += 1.0
+    # the PWM's range, where the amplifier saturates anyway (device/amplifier.py): the
+    # driver contract promises [-1, 1]
+    if duty > 1.0:
+        duty = 1.0
+    elif duty < -1.0:
+        duty = -1.0
     policy = limits[L_POLICY]
     if overrun and policy == 1.0:
         s[S_RAMP_START] = t_nominal
