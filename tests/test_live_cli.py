@@ -207,3 +207,32 @@ def test_a_remote_device_without_the_force_sensor_is_refused(tmp_path):
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "needs a force sensor" in lines[0], result.stderr
+
+
+def test_a_live_run_over_the_serial_link_to_the_board_emulator(tmp_path):
+    board = subprocess.Popen(CLI + ["board-emulator", str(STABLE_WALL), "--wait-mode", "hybrid"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        path = board.stdout.readline().strip()
+        assert path.startswith("/dev/"), (path, board.poll())
+        record = tmp_path / "serial.csv"
+        # a long watchdog: two free-running clocks on a busy shared machine
+        result = cli("run", STABLE_WALL, "--device", f"serial:{path}", "--duration", "1.5",
+                     "--watchdog", "0.25", "--missed-deadline", "hold", "--record", record,
+                     "--json")
+    finally:
+        board.terminate()
+        board.wait(30)
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["ticks"] == 1500 and summary["faults"] == []
+    assert not any(summary["dropped"].get(k) for k in
+                   ("bad_checksum", "malformed", "wrong_version", "stale_or_duplicate"))
+    rec = read_recording(record)
+    fresh = rec.data["fresh"] == 1
+    assert fresh.sum() > 500
+    # positions come as encoder counts: whole multiples of the preset's quantum
+    quantum = load_scenario(STABLE_WALL).device.position_quantum
+    counts = rec.data["position_m"][fresh] / quantum
+    assert np.allclose(counts, np.round(counts), atol=1e-6)
+    assert np.ptp(rec.data["position_m"][fresh]) > 10 * quantum  # the hand moved it
