@@ -177,3 +177,49 @@ def test_the_summary_reports_timing_with_its_keys():
     assert s["jitter_us"]["p50"] <= s["jitter_us"]["p99"] <= s["jitter_us"]["p999"]
     assert s["jitter_us"]["p999"] <= s["jitter_us"]["max"] + 1.0
     assert 0.0 < s["cpu_load"] < 1.0
+
+
+def _law_outputs(ctrl, rows, packed_at):
+    """The law's command at every tick, stepped here from the recorded measurements
+    with the packed parameters ``packed_at(k)`` (a second run of the kernel, outside
+    the loop)."""
+    state = ctrl.initial_state()
+    out = np.zeros(ctrl.output_size)
+    table = ctrl.environment_table.copy()
+    duty = np.empty(rows["tick"].size)
+    for k in range(duty.size):
+        meas = np.array([rows["time_s"][k], rows["position_m"][k],
+                         rows["velocity_m_per_s"][k], rows["current_A"][k],
+                         rows["force_N"][k]])
+        p = packed_at(k)
+        p.setflags(write=False)
+        ctrl.kernel(p, state, table, meas, out)
+        duty[k] = out[0]
+    return duty
+
+
+def test_a_gain_change_is_ramped_never_stepped():
+    scenario = load_scenario(STABLE_WALL)
+    ramp_ticks = 100
+    with LiveRun(scenario, duration=1.0, safety=HOLD, keep=True) as run:
+        old = run.controller
+        wait_for_tick(run, 300)
+        run.set_params(omega1=200.0, ramp_s=ramp_ticks / 1000)
+        new = run.controller
+    rows = run.rows()
+    recorded = rows["duty_controller"]
+    p_old, p_new = old.packed.copy(), new.packed.copy()
+    assert not np.array_equal(p_old, p_new)
+    # where the loop took the change: the first tick the old gains no longer explain
+    unchanged = _law_outputs(old, rows, lambda k: p_old.copy())
+    start = int(np.flatnonzero(np.abs(unchanged - recorded) > 1e-12)[0])
+    assert start >= 300
+
+    def ramped(k):
+        a = min(1.0, max(0.0, (k - start + 1) / ramp_ticks))
+        return p_new.copy() if a == 1.0 else p_old + (p_new - p_old) * a
+
+    assert np.max(np.abs(_law_outputs(old, rows, ramped) - recorded)) <= 1e-12
+    # and a step at that tick does not explain the run: the test can tell them apart
+    stepped = _law_outputs(old, rows, lambda k: (p_new if k >= start else p_old).copy())
+    assert np.max(np.abs(stepped - recorded)) > 1e-9
