@@ -49,8 +49,9 @@ from .loop import LoopConfig
 from .safety import FAULT_CAUSES, FAULT_WATCHDOG, SafetyLimits
 from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, SharedBlock
 
-#: the fastest haptic loop allowed (Hz): a tick costs some 10-20 us of Python
-#: (bench/bench_rt.py), so 10 kHz leaves most of each period to spare
+#: the fastest haptic loop allowed (Hz): a tick's work costs 20 us (spinning, caches
+#: warm) to 60 us (after a sleep) on this project's machine (bench/bench_rt.py), so
+#: beyond 10 kHz the work alone would fill the period
 MAX_RATE_HZ = 10_000.0
 RATE_BOUNDS = {"gt": 0.0, "le": MAX_RATE_HZ, "unit": "Hz"}
 START_TIMEOUT_S = 300.0  # a cold numba cache compiles the kernels first
@@ -66,7 +67,8 @@ class LiveRun:
     def __init__(self, scenario, device: str = "sim", rate_hz: float | None = None,
                  duration: float | None = None, record: str | Path | None = None,
                  safety: SafetyLimits | None = None, wait: str = "hybrid",
-                 cpu: int | None | str = "auto", realtime: bool = True, consumer_hz: float = 60.0,
+                 cpu: int | None | str = "auto", realtime: bool = True,
+                 spin_s: float = 200e-6, consumer_hz: float = 60.0,
                  capacity: int = 65536, keep: bool = False,
                  on_frame: Callable[[Snapshot], None] | None = None) -> None:
         self.url = parse_device_url(device)
@@ -91,6 +93,8 @@ class LiveRun:
                                          len(self.controller.environment.objects))
         self.cpu = _default_cpu() if cpu == "auto" else cpu
         self.realtime = bool(realtime)
+        self.spin_ns = int(check_number("spin_s", spin_s, {"ge": 0.0, "le": 0.1, "unit": "s"})
+                           * 1e9)
         self.record_path = None if record is None else Path(record)
         self.capacity = int(capacity)
         self.on_frame = on_frame
@@ -123,7 +127,7 @@ class LiveRun:
             self._writer = RecordingWriter(self.record_path, self.layout.columns, self._meta())
         config = LoopConfig(ctrl, self.scenario_live, self.url, self.period, self.n_ticks,
                             self.safety, self.wait_mode, self.cpu, self.realtime, self.shared,
-                            self.layout)
+                            self.layout, self.spin_ns)
         # a fresh interpreter (not a fork: nothing inherited to stall it; and not
         # multiprocessing's spawn, which re-imports the user's script)
         mine, theirs = socket.socketpair()
@@ -385,6 +389,8 @@ class LiveRun:
         if self._rows_lost:
             warnings.append(f"{self._rows_lost} tick(s) were overwritten before the recorder "
                             "read them: the recording misses them")
+        if self._report.get("note"):
+            warnings.append(self._report["note"])
         if self._error:
             warnings.append(self._error)
         if getattr(self, "_frame_error", None):

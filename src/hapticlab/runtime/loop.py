@@ -12,10 +12,11 @@ writing preallocated arrays in shared memory (:mod:`.shared`).
 Each tick ``k`` (period ``T``, absolute deadlines ``t_0 + k T``, so timing
 errors do not accumulate):
 
-1. wait for the deadline (spinning by default, :mod:`.clock`); note the
-   deviation of this tick's start from the previous one's plus ``T``, and an
-   overrun if it exceeds ``T / 2`` (more than 1.5 periods); a tick later
-   than a whole period re-bases the schedule rather than bursting to catch up;
+1. wait for the deadline (by default sleeping, then spinning for the last
+   200 us, :mod:`.clock`); note the deviation of this tick's start from the
+   previous one's plus ``T``, and an overrun if it exceeds ``T / 2`` (more
+   than 1.5 periods); a tick later than a whole period re-bases the schedule
+   rather than bursting to catch up;
 2. take a pending scene change (:class:`.shared.Mailbox`) and advance any ramp;
 3. ``fresh = driver.read(raw)``; when fresh, the sensors' conditioning
    (:func:`hapticlab.device.sensors.condition`, the offline engine's) and the
@@ -89,6 +90,7 @@ class LoopConfig:
     realtime: bool
     shared: SharedBlock
     layout: TickLayout
+    spin_ns: int = 200_000  # hybrid wait: spin for this long before each deadline
 
 
 def _die_with_parent() -> None:
@@ -100,7 +102,15 @@ def _die_with_parent() -> None:
         pass
 
 
-def _isolate(cpu: int | None, realtime: bool) -> dict:
+def _rt_runtime_us() -> int | None:
+    try:
+        with open("/proc/sys/kernel/sched_rt_runtime_us") as f:
+            return int(f.read())
+    except (OSError, ValueError):
+        return None
+
+
+def _isolate(cpu: int | None, realtime: bool, spinning: bool = False) -> dict:
     """Pin to ``cpu``, lock memory (no page faults mid-run) and, with ``realtime``, ask
     for the real-time FIFO scheduler; say what was granted."""
     info = {"cpu": None, "scheduler": "SCHED_OTHER", "memory_locked": False}
@@ -116,7 +126,15 @@ def _isolate(cpu: int | None, realtime: bool) -> dict:
         libc.prctl(PR_SET_TIMERSLACK, 1)  # wake from sleep within 1 ns of asked, not 50 us
     except (OSError, AttributeError):
         pass
-    if realtime and hasattr(os, "sched_setscheduler"):
+    throttle = _rt_runtime_us()
+    if realtime and spinning and throttle not in (None, -1):
+        # a FIFO task that never sleeps uses up the kernel's real-time share
+        # (sched_rt_runtime_us of each second) and is then stopped for the rest:
+        # a 50 ms stall every second (bench/bench_rt.py measured it)
+        info["note"] = (f"the FIFO scheduler was not taken: a spinning loop would be "
+                        f"throttled by the kernel every second (sched_rt_runtime_us = "
+                        f"{throttle}); use --wait hybrid for the real-time scheduler")
+    elif realtime and hasattr(os, "sched_setscheduler"):
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
             info["scheduler"] = "SCHED_FIFO"
@@ -148,7 +166,7 @@ def loop_main(config: LoopConfig, conn) -> None:
             raise HapticlabError(
                 f"controller.architecture = {ctrl.name!r} needs a force sensor, and the "
                 f"device {config.device_url.text} has none")
-        report = _isolate(config.cpu, config.realtime)
+        report = _isolate(config.cpu, config.realtime, config.wait_mode == "spin")
         report.update(_run(config, driver, views, stop_signal, conn, report))
     except HapticlabError as err:
         conn.send(("error", str(err)))
@@ -247,6 +265,7 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
     late_ns = period_ns + period_ns // 2
     n_ticks = config.n_ticks
     wait_mode = config.wait_mode
+    spin_ns = config.spin_ns
     now_ns = time.perf_counter_ns
     t0 = now_ns()
     deadline = t0
@@ -264,7 +283,7 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
     while True:
         if (n_ticks and k >= n_ticks) or control[c_stop] or stop_signal[0]:
             break
-        start = wait_until(deadline, wait_mode)
+        start = wait_until(deadline, wait_mode, spin_ns)
         gap = start - previous
         overrun = 0
         if k > 0:
