@@ -9,6 +9,9 @@ this one process, and reports the period jitter ``|t_k - t_(k-1) - T|``
    no deadline correction (it drifts: its mean rate is reported);
 2. ``naive busy-wait``: a Python loop spinning on ``perf_counter_ns`` to the
    absolute deadlines ``t0 + k T``, main process, no pinning, no scheduler change;
+   and ``bare wait``: the machine's floor, a loop that only waits the way the
+   haptic loop does (its own process, pinned to the last core, FIFO where
+   granted, sleep then spin the last 200 us) and does no work;
 3. ``LiveRun`` with ``device="sim"`` on examples/wall_fast_current_filter.toml
    (a stable wall) at 1 kHz, while this process reads ``run.snapshot()`` at
    60 Hz and ``json.dumps`` it, as a view would: the default wait (hybrid),
@@ -162,6 +165,55 @@ def naive(seconds: float, rate_hz: float, spin: bool) -> dict:
     if not spin:
         figures["achieved_rate_hz"] = (n - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
     return figures
+
+
+FLOOR = """
+import gc, os, sys, time
+import numpy as np
+cpu, n, period_ns, spin_ns = (int(a) for a in sys.argv[1:5])
+out = sys.argv[5]
+os.sched_setaffinity(0, {cpu})
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    sched = "SCHED_FIFO"
+except PermissionError:
+    sched = "SCHED_OTHER"
+gc.disable()
+now = time.perf_counter_ns
+stamps = np.zeros(n, dtype=np.int64)
+deadline = now() + period_ns
+for k in range(n):
+    left = deadline - now() - spin_ns
+    if left > 0:
+        time.sleep(left * 1e-9)
+    t = now()
+    while t < deadline:
+        t = now()
+    stamps[k] = t
+    deadline += period_ns
+np.save(out, stamps)
+print(sched)
+"""
+
+
+def floor(seconds: float, rate_hz: float) -> dict:
+    """The machine's own floor: a loop that does nothing but wait, the way the haptic loop
+    waits (own process, pinned to the last core, FIFO where granted, hybrid wait)."""
+    import tempfile
+
+    period_ns = int(round(1e9 / rate_hz))
+    n = int(round(seconds * rate_hz))
+    cpu = max(os.sched_getaffinity(0))
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "stamps.npy")
+        done = subprocess.run([sys.executable, "-c", FLOOR, str(cpu), str(n), str(period_ns),
+                               "200000", out], capture_output=True, text=True, check=True)
+        stamps = np.load(out)
+    gaps = np.diff(stamps)
+    jitter, warnings = jitter_from_deviations(np.abs(gaps - period_ns))
+    return {"ticks": n, "rate_hz": rate_hz, "jitter_us": jitter,
+            "overruns": int(np.sum(gaps > period_ns + period_ns // 2)), "work": None,
+            "core": None, "scheduler": done.stdout.strip(), "cpu": cpu, "warnings": warnings}
 
 
 def view_consumer(snapshot) -> None:
@@ -379,6 +431,7 @@ def main() -> None:
     plan = {
         "naive sleep 1 kHz": lambda: naive(seconds, 1000.0, spin=False),
         "naive busy-wait 1 kHz": lambda: naive(seconds, 1000.0, spin=True),
+        "bare wait, pinned, FIFO": lambda: floor(seconds, 1000.0),
         "sim 1 kHz hybrid": lambda: live(seconds, 1000.0),
         "sim 1 kHz spin": lambda: live(seconds, 1000.0, wait="spin"),
         "sim 1 kHz hybrid, no FIFO": lambda: live(seconds, 1000.0, realtime=False),
@@ -399,7 +452,7 @@ def main() -> None:
     warnings = []
     for name, fig in rows.items():
         warnings += [f"{name}: {w}" for w in fig["warnings"]]
-        if fig["core"] is None:
+        if fig["core"] is None and not name.startswith("bare"):
             warnings.append(f"{name}: the loop's CPU time could not be read; core not reported")
     cores = os.cpu_count()
     if max(load_before[0], load_after[0]) > cores:

@@ -45,3 +45,16 @@ class SilentDriver(SimDriver):
         if self.sim.tick >= FAULT_TICK:
             return False
         return super().read(raw)
+
+
+class SkippingDriver(SimDriver):
+    """A reading every other tick only (a lossy link); the plant runs every tick."""
+
+    def __init__(self, url, scenario, period):
+        inner = _sim(scenario, period)
+        super().__init__(inner.sim, inner.delay)
+
+    def read(self, raw):
+        if self.sim.tick % 2:
+            return False
+        return super().read(raw)

@@ -223,3 +223,20 @@ def test_a_gain_change_is_ramped_never_stepped():
     # and a step at that tick does not explain the run: the test can tell them apart
     stepped = _law_outputs(old, rows, lambda k: (p_new if k >= start else p_old).copy())
     assert np.max(np.abs(stepped - recorded)) > 1e-9
+
+
+def test_the_velocity_after_skipped_readings_spans_the_time_that_passed(test_drivers):
+    scenario = load_scenario(STABLE_WALL)
+    assert scenario.device.encoder.velocity_filter_cutoff == 0  # a plain backward difference
+    with LiveRun(scenario, device="python:live_drivers:SkippingDriver", duration=0.4,
+                 safety=SafetyLimits(watchdog=0.1, missed_deadline="hold"),
+                 keep=True) as run:
+        pass
+    rows = run.rows()
+    fresh = np.flatnonzero(rows["fresh"] == 1)
+    assert np.array_equal(fresh, np.arange(0, 400, 2))
+    x, v = rows["position_m"], rows["velocity_m_per_s"]
+    k = fresh[1:]
+    expected = (x[k] - x[k - 2]) / (2 * run.period)
+    assert np.ptp(expected) > 0  # it moves
+    assert np.allclose(v[k], expected, rtol=1e-9, atol=1e-12)

@@ -91,6 +91,10 @@ _P_OFFSET, _P_NOISE_F, _P_NOISE_I, _P_HAS_FORCE = range(5, 9)
 SENSOR_PARAM_SIZE = 9
 _S_PREV_POS, _S_VEL, _S_CUR, _S_FORCE, _S_STARTED = range(5)
 SENSOR_STATE_SIZE = 5
+#: the conditioning state's previous position (m), which the live loop corrects when
+#: readings were skipped (hapticlab.runtime.loop)
+SENSOR_STATE_PREVIOUS_POSITION = _S_PREV_POS
+SENSOR_STATE_STARTED = _S_STARTED
 
 
 def filter_coefficient(cutoff: float, period: float) -> float:

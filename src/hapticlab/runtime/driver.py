@@ -45,6 +45,7 @@ What each method must guarantee (see docs/drivers.md):
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from typing import ClassVar
 
@@ -73,6 +74,10 @@ class Driver(ABC):
         self.has_force_sensor: bool = False
         #: whether it measures the motor current (False: RAW_CURRENT is NaN, not checked)
         self.has_current_sensor: bool = True
+        #: when the newest reading was taken, on the device's own clock (s; NaN when the
+        #: device does not say): the loop's velocity estimate divides by the time between
+        #: readings, not by one period, when readings were skipped or came in bursts
+        self.reading_time_s: float = math.nan
 
     @abstractmethod
     def open(self) -> None:

@@ -51,10 +51,12 @@ from ..device.sensors import (
     condition,
     pack_sensors,
 )
+from ..device.sensors import SENSOR_STATE_PREVIOUS_POSITION as S_PREVIOUS
+from ..device.sensors import SENSOR_STATE_STARTED as S_STARTED
 from ..environment import environment_force
 from ..errors import HapticlabError
 from .clock import wait_until
-from .driver import RAW_SIZE
+from .driver import RAW_POSITION, RAW_SIZE
 from .drivers import DeviceURL, make_driver
 from .layout import ENVIRONMENT_TABLE_COLUMNS, TickLayout
 from .safety import (
@@ -277,6 +279,8 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
     busy = 0
     max_dev = 0
     duty = 0.0
+    last_fresh_k = -1
+    last_reading_time = float("nan")
     k = 0
     end = t0
     c_estop, c_stop, c_clear = C["estop"], C["stop"], C["clear"]
@@ -337,6 +341,17 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
             if safety[S_FAULT] == 0.0:
                 safety[S_FAULT] = FAULT_DRIVER
         if fresh:
+            # the backward-difference velocity assumes one period since the previous
+            # reading; after skipped readings (or a burst) rescale the difference to the
+            # periods that really passed: by the device's clock where it tells, else ticks
+            when = driver.reading_time_s
+            spans = ((when - last_reading_time) / period if when == when
+                     else float(k - last_fresh_k))
+            if sens_s[S_STARTED] > 0.0 and spans > 0.0 and spans != 1.0:
+                previous = sens_s[S_PREVIOUS]
+                sens_s[S_PREVIOUS] = raw[RAW_POSITION] - (raw[RAW_POSITION] - previous) / spans
+            last_reading_time = when
+            last_fresh_k = k
             condition(sens_p, sens_s, t_nom, raw, meas)
             kernel(packed, cstate, table, meas, out)
         else:

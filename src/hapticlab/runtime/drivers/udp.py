@@ -192,6 +192,7 @@ class UdpDriver(Driver):
             (raw[RAW_POSITION], raw[RAW_CURRENT], raw[RAW_FORCE],
              self.state_flags) = proto.unpack_state(mv)
             self.state_time_ns = time_ns
+            self.reading_time_s = time_ns * 1e-9
             fresh = True
 
     def write(self, duty: float) -> None:
