@@ -58,3 +58,56 @@ class SkippingDriver(SimDriver):
         if self.sim.tick % 2:
             return False
         return super().read(raw)
+
+
+class RaisingDriver(SimDriver):
+    """The link fails for good at FAULT_TICK: read raises DriverError."""
+
+    def __init__(self, url, scenario, period):
+        inner = _sim(scenario, period)
+        super().__init__(inner.sim, inner.delay)
+
+    def read(self, raw):
+        from hapticlab.runtime.driver import DriverError
+
+        if self.sim.tick >= FAULT_TICK:
+            raise DriverError("the board was unplugged")
+        return super().read(raw)
+
+
+class NanOnceDriver(SimDriver):
+    """One NaN force reading, at FAULT_TICK only (a glitch, then good data again)."""
+
+    def __init__(self, url, scenario, period):
+        inner = _sim(scenario, period)
+        super().__init__(inner.sim, inner.delay)
+
+    def read(self, raw):
+        super().read(raw)
+        if self.sim.tick == FAULT_TICK:
+            raw[RAW_FORCE] = math.nan
+        return True
+
+
+class HangingDriver(SimDriver):
+    """read never returns from FAULT_TICK on (a driver stuck in a blocking call)."""
+
+    def __init__(self, url, scenario, period):
+        inner = _sim(scenario, period)
+        super().__init__(inner.sim, inner.delay)
+
+    def read(self, raw):
+        import time
+
+        if self.sim.tick >= FAULT_TICK:
+            time.sleep(3600)
+        return super().read(raw)
+
+    def zero(self):
+        """Zeroed: say so in the file the test named (the process ends right after)."""
+        import os
+
+        super().zero()
+        if self.sim.tick >= FAULT_TICK and os.environ.get("HAPTICLAB_TEST_ZEROED"):
+            with open(os.environ["HAPTICLAB_TEST_ZEROED"], "a") as f:
+                f.write(f"zeroed at tick {self.sim.tick}\n")

@@ -240,3 +240,106 @@ def test_the_velocity_after_skipped_readings_spans_the_time_that_passed(test_dri
     expected = (x[k] - x[k - 2]) / (2 * run.period)
     assert np.ptp(expected) > 0  # it moves
     assert np.allclose(v[k], expected, rtol=1e-9, atol=1e-12)
+
+
+def test_a_driver_failure_is_a_logged_fault_and_zero_force(test_drivers):
+    from live_drivers import FAULT_TICK
+
+    with LiveRun(load_scenario(STABLE_WALL), device="python:live_drivers:RaisingDriver",
+                 duration=0.6, safety=HOLD, keep=True) as run:
+        pass
+    faults = run.summary["faults"]
+    assert [f["cause"] for f in faults] == ["the device driver failed"]
+    assert faults[0]["tick"] == FAULT_TICK
+    assert np.all(run.rows()["duty"][FAULT_TICK:] == 0.0)
+
+
+@pytest.mark.parametrize("at_tick", [150, 333])
+def test_an_emergency_stop_together_with_stop_is_always_logged(at_tick):
+    with LiveRun(load_scenario(STABLE_WALL), duration=5.0, safety=HOLD, keep=True) as run:
+        wait_for_tick(run, at_tick)
+        run.emergency_stop()
+        run.stop()  # at once: the loop may end before its safety stage sees the e-stop
+    assert [f["cause"] for f in run.summary["faults"]] == ["emergency stop"]
+    assert run.rows()["duty"][-1] == 0.0 or run.summary["faults"][0]["tick"] <= \
+        run.rows()["tick"][-1]
+
+
+def test_a_fault_from_one_nan_reading_can_be_cleared(test_drivers):
+    from live_drivers import FAULT_TICK
+
+    ramp = 0.05
+    with LiveRun(load_scenario(STABLE_WALL), device="python:live_drivers:NanOnceDriver",
+                 duration=1.0, keep=True,
+                 safety=SafetyLimits(force_ramp_time=ramp, missed_deadline="hold")) as run:
+        wait_for_tick(run, FAULT_TICK + 100)
+        run.clear_fault()
+    rows = run.rows()
+    faults = run.summary["faults"]
+    assert len(faults) == 1 and faults[0]["tick"] == FAULT_TICK
+    cleared = int(np.flatnonzero(rows["fault"][FAULT_TICK:] == 0)[0]) + FAULT_TICK
+    assert np.all(rows["fault"][cleared:] == 0)            # it does not come back
+    assert np.all(np.isfinite(rows["force_N"][cleared:]))  # the filter lost the NaN
+    # force returns through the ramp-up from zero, then at full scale
+    scale = rows["force_scale"][cleared:]
+    assert scale[0] == 0.0 and scale[-1] == 1.0
+    assert np.all(np.diff(scale[:int(ramp * 1000) + 2]) >= 0)
+
+
+def test_a_driver_hung_in_a_call_is_ended_and_the_device_zeroed(test_drivers, tmp_path,
+                                                                 monkeypatch):
+    marker = tmp_path / "zeroed.txt"
+    monkeypatch.setenv("HAPTICLAB_TEST_ZEROED", str(marker))
+    run = LiveRun(load_scenario(STABLE_WALL), device="python:live_drivers:HangingDriver",
+                  duration=30.0, safety=HOLD).start()
+    summary = run.wait(60)  # no tick for a second: the main process ends the loop
+    assert summary["ticks"] < 30_000
+    causes = [f["cause"] for f in summary["faults"]]
+    assert any("was stuck and was killed" in c for c in causes), causes
+    assert marker.read_text().startswith("zeroed at tick")  # the loop's guard zeroed it
+
+
+def test_a_killed_loop_process_is_reported_as_a_fault():
+    import signal as signals
+
+    run = LiveRun(load_scenario(STABLE_WALL), duration=30.0, safety=HOLD).start()
+    wait_for_tick(run, 200)
+    run._proc.send_signal(signals.SIGKILL)
+    summary = run.wait(60)
+    causes = [f["cause"] for f in summary["faults"]]
+    assert any("process died" in c and "device's own watchdog" in c for c in causes), causes
+
+
+def test_the_api_refuses_calls_out_of_order():
+    from hapticlab.errors import HapticlabError
+
+    run = LiveRun(load_scenario(STABLE_WALL), duration=0.3, safety=HOLD)
+    assert run.snapshot() is None
+    with pytest.raises(HapticlabError, match="not started"):
+        run.health()
+    with pytest.raises(HapticlabError, match="not running"):
+        run.set_wall(0, stiffness=1e3)
+    run.emergency_stop()  # before the start: the run starts stopped
+    with run:
+        pass
+    assert [f["cause"] for f in run.summary["faults"]] == ["emergency stop"]
+    assert run.summary["faults"][0]["tick"] == 0
+    with pytest.raises(HapticlabError, match="not running"):
+        run.set_wall(0, stiffness=1e3)
+    with pytest.raises(HapticlabError, match="started already"):
+        run.start()
+
+
+def test_a_delayed_law_with_the_start_ramp_runs_live_as_offline(tmp_path):
+    delayed = tmp_path / "delayed.toml"
+    delayed.write_text(STABLE_WALL.read_text().replace("[simulation]",
+                                                       "[simulation]\ndelay = 1"))
+    scenario = load_scenario(delayed)
+    assert scenario.controller().delay == 1
+    safety = SafetyLimits(force_ramp_time=0.2, missed_deadline="hold")
+    with LiveRun(scenario, duration=1.0, safety=safety, keep=True) as run:
+        pass
+    offline = simulate(scenario.device, scenario.controller(), scenario.operator,
+                       dataclasses.replace(scenario.simulation, duration=1.0,
+                                           force_ramp_time=0.2))
+    assert np.max(np.abs(run.rows()["true_position_m"] - offline["position_m"])) <= 1e-12

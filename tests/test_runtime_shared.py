@@ -103,3 +103,23 @@ def test_a_scene_change_is_taken_whole_and_in_order():
     assert not box.pending()
     assert views.control[C["commands_taken"]] == 2
     block.unlink()
+
+
+def test_a_row_being_written_or_with_a_wrong_stamp_is_refused():
+    """The seqlock's two guards, set up by hand (no luck needed to catch the writer)."""
+    block = SharedBlock.make(4, 8, 1, 1)
+    views = block.views()
+    row = np.array([0.0, 1.0, 2.0, 0.0])
+    views.rows.publish(5, row)
+    out = np.empty(4)
+    assert views.rows.read(5, out) and out.tolist() == [5.0, 1.0, 2.0, 5.0]
+    slot = views.rows.rows[5 % 8]
+    slot[0] = -1.0                       # the writer is in the middle of this row
+    assert not views.rows.read(5, out)
+    slot[0] = 5.0
+    slot[-1] = 4.0                       # the data is another tick's
+    assert not views.rows.read(5, out)
+    slot[-1] = 5.0
+    assert views.rows.read(5, out)
+    assert not views.rows.read(13, out)  # slot 13 % 8 holds tick 5, not 13
+    block.unlink()

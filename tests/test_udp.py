@@ -407,6 +407,14 @@ def test_server_drops_bad_commands(tmp_path):
                     assert flags & 2 and cur == 0.0, what
             seen = states(300, sending(lambda s: command_packet(s, 0.05)))
             assert not seen[-1][2] & 2 and seen[-1][1] > 0.5
+            # the first HELLO again, then old commands with a large duty: a server that
+            # took the repeated HELLO would reset its window and obey them (0.9 duty
+            # drives about 18 times the 0.55 A of duty 0.05); it must drop both
+            sock.send(packet("HELLO", 100, 1))
+            stale = command_packet(102, 0.9)
+            seen = states(300, lambda i: sock.send(stale))
+            assert max(cur for _pos, cur, _flags in seen) < 0.6
+            assert seen[-1][2] & 2  # no valid command: its watchdog zeroed the duty
             sock.send(packet("BYE", seq[0] + 1, 1))
 
 

@@ -514,7 +514,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     run = LiveRun(scenario, device=args.device, rate_hz=args.rate, duration=duration,
                   record=args.record, safety=safety, wait=args.wait,
                   on_frame=on_frame if status else None)
-    run.start()
+    try:
+        run.start()
+    except KeyboardInterrupt:
+        print("hapticlab: interrupted before the run started; the device was not driven",
+              file=sys.stderr)
+        return 130
     run.install_signal_handlers()
     summary = run.wait()
     if status:
@@ -528,8 +533,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"{'jitter':>14}: " + ", ".join(
             f"{k} {'-' if v is None else f'{v:g}'} us" for k, v in jitter.items()))
         print(f"{'overruns':>14}: {summary['overruns']}")
-        load = summary["cpu_load"]
-        print(f"{'cpu load':>14}: {'-' if load is None else f'{load:.1%}'} of the core "
+        load, work = summary["cpu_load"], summary["work_share"]
+        print(f"{'cpu load':>14}: {'-' if load is None else f'{load:.1%}'} of a core, "
+              f"{'-' if work is None else f'{work:.1%}'} of it in ticks' work "
               f"({summary['scheduler']}, core {summary['cpu']}, wait {summary['wait']})")
         print(f"{'faults':>14}: " + ("none" if not summary["faults"] else "; ".join(
             f"{f['cause']} at {f['time_s']:.4f} s" for f in summary["faults"])))

@@ -11,9 +11,9 @@ Timing, exactly (``T`` the period, ``k = 0, 1, ..., N-1``):
    amplifier over ``[t_k, t_{k+1})`` is ``c_{k-n}``; before any command exists
    (``k < n``) it is 0. With ``n = 0`` the command from ``t_k`` acts at once.
    A start ramp (``Simulation.force_ramp_time`` ``T_r`` > 0, the force
-   ramp-up a live run applies for safety) scales that duty by
-   ``min(1, t_k / T_r)``, so that a replay of a live run sees what the device
-   was sent.
+   ramp-up a live run applies for safety) scales the command ``c_k`` by
+   ``min(1, t_k / T_r)`` when it is made, before the delay, as the live safety
+   stage does, so that a replay of a live run sees what the device was sent.
 4. The amplifier holds that duty (zero-order hold) over the whole period;
    the plant is integrated over ``[t_k, t_{k+1})`` in ``substeps`` equal
    sub-steps: the linear part exactly (:mod:`.discretize`), the hand's
@@ -232,14 +232,15 @@ def run_loop(ctrl_kernel, ctrl_p, ctrl_s, env, sens_p, sens_s, plant_p, phi, g0,
         condition(sens_p, sens_s, k * period, raw, meas)
         # 2. control
         ctrl_kernel(ctrl_p, ctrl_s, env, meas, out)
-        # 3. computation delay
+        # 3. the start ramp scales the command when it is made, as the live safety stage
+        # does; then the computation delay
+        command = out[0] * start_ramp(plant_p, k * period)
         if delay > 0:
             slot = k % delay
             duty = pending[slot]
-            pending[slot] = out[0]
+            pending[slot] = command
         else:
-            duty = out[0]
-        duty *= start_ramp(plant_p, k * period)
+            duty = command
         # 4. amplifier and plant over [t_k, t_k+1)
         plant_period(plant_p, phi, g0, g1, gram, n_sub, period, z, f_ref, j0, duty, drive)
         work += drive[W_WORK]

@@ -142,6 +142,11 @@ class DeviceServer:
                 self.count(err.cause)
                 continue
             if kind == proto.HELLO:
+                if addr == self.client and not proto.seq_newer(seq, self._client_seq):
+                    # the current client's old or repeated HELLO: acting on it would reset
+                    # the sequence window and let stale commands in
+                    self.count("stale_or_duplicate")
+                    continue
                 # a new client (or the same one again): it starts from duty 0, with a
                 # watchdog period's grace for its first command
                 self.client = addr

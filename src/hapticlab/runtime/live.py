@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import os
+import queue
 import signal
 import socket
 import subprocess
@@ -55,6 +56,7 @@ from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, SharedBlock
 MAX_RATE_HZ = 10_000.0
 RATE_BOUNDS = {"gt": 0.0, "le": MAX_RATE_HZ, "unit": "Hz"}
 START_TIMEOUT_S = 300.0  # a cold numba cache compiles the kernels first
+STALL_S = 1.0  # a running loop without a tick for this long is stuck: it is ended
 
 
 class Snapshot(dict):
@@ -110,6 +112,11 @@ class LiveRun:
         self._rows_lost = 0
         self._writer = None
         self._faults_seen = 0
+        self.views = None
+        self._queued: queue.SimpleQueue = queue.SimpleQueue()  # events for the recorder
+        self._estop_requested = False
+        self._signals = 0
+        self._interrupted = None
         self._overruns_seen = 0.0
         self._i_overruns = self.layout.index("overruns")
         self._error: str | None = None
@@ -117,10 +124,30 @@ class LiveRun:
     # -- life cycle -----------------------------------------------------------------
     def start(self) -> LiveRun:
         """Start the loop's process; return once it runs (or raise, the device zeroed)."""
+        if self.views is not None:
+            raise HapticlabError("this LiveRun was started already: make a new one")
         ctrl = self.controller
         self.shared = SharedBlock.make(self.layout.size, self.capacity,
                                        ctrl.environment_table.size, ctrl.packed.size)
         self.views = self.shared.views()
+        if self._estop_requested:  # an emergency stop before the start holds from tick 0
+            self.views.control[C["estop"]] = 1
+        try:
+            self._launch(ctrl)
+        except BaseException:  # Ctrl-C while starting, a refused device: leave nothing
+            if self._proc is not None:
+                _end(self._proc, 0.0)
+            self.shared.unlink()
+            if self._writer is not None:
+                self._writer.close({"error": "the run did not start"})
+            raise
+        self._started = time.monotonic()
+        self._consumer = threading.Thread(target=self._consume, name="hapticlab-consumer",
+                                          daemon=True)
+        self._consumer.start()
+        return self
+
+    def _launch(self, ctrl) -> None:
         if self.record_path is not None:
             from .recording import RecordingWriter
 
@@ -133,27 +160,21 @@ class LiveRun:
         mine, theirs = socket.socketpair()
         self._conn = Connection(mine.detach())
         child_fd = theirs.detach()
+        # its own session: a Ctrl-C at the terminal reaches this process, which stops
+        # the loop in order, not the loop itself
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "hapticlab.runtime.loop", str(child_fd)],
-            pass_fds=(child_fd,), stdin=subprocess.DEVNULL)
+            pass_fds=(child_fd,), stdin=subprocess.DEVNULL, start_new_session=True)
         os.close(child_fd)
         self._conn.send(config)
         kind, info = self._receive(START_TIMEOUT_S)
         if kind != "ready":
             _end(self._proc, 5.0)
-            self.shared.unlink()
-            if self._writer is not None:
-                self._writer.close({"error": info})
             raise HapticlabError(info)
         self._report.update(info)
         # both processes have it mapped now: the name can go, so that nothing is left
         # in /dev/shm however the run ends
         self.shared.unlink()
-        self._started = time.monotonic()
-        self._consumer = threading.Thread(target=self._consume, name="hapticlab-consumer",
-                                          daemon=True)
-        self._consumer.start()
-        return self
 
     def _receive(self, timeout: float):
         if self._conn.poll(timeout):
@@ -161,7 +182,10 @@ class LiveRun:
                 return self._conn.recv()
             except EOFError:
                 pass
-        code = self._proc.poll()
+        try:
+            code = self._proc.wait(2.0)
+        except subprocess.TimeoutExpired:
+            code = None
         return "error", ("the haptic loop's process ended before it started"
                          + (f" (exit status {code})" if code is not None else " (timed out)"))
 
@@ -177,6 +201,8 @@ class LiveRun:
     # -- consumers' calls, from any thread --------------------------------------------
     def snapshot(self) -> Snapshot | None:
         """The newest whole tick (None before the first)."""
+        if self.views is None:
+            return None
         row = np.empty(self.layout.size)
         if self.views.rows.latest(row) < 0:
             return None
@@ -184,16 +210,28 @@ class LiveRun:
 
     def emergency_stop(self) -> None:
         """Zero force now and latch the fault "emergency stop"; callable from any thread
-        (and from a signal handler)."""
-        self.views.control[C["estop"]] = 1
+        (and from a signal handler). Before :meth:`start` it makes the run start
+        stopped."""
+        self._estop_requested = True
+        if self.views is not None:
+            self.views.control[C["estop"]] = 1
 
     def clear_fault(self) -> None:
         """Clear a latched fault (not an emergency stop); the force ramps up again."""
+        self._running("clear_fault")
         self.views.control[C["clear"]] += 1
+        self._event({"kind": "clear"})
 
     def stop(self) -> None:
         """Ask the loop to end: it zeroes the device and exits."""
-        self.views.control[C["stop"]] = 1
+        if self.views is not None and not self.views.control[C["stop"]]:
+            self.views.control[C["stop"]] = 1
+            self._event({"kind": "stop"})
+
+    def _running(self, what: str) -> None:
+        if self.views is None or self.summary is not None:
+            raise HapticlabError(f"{what}: the live run is not running (start it first; "
+                                 "an ended run cannot be changed)")
 
     def set_scene(self, environment: Environment | None = None, params=None,
                   ramp_s: float = 0.5) -> None:
@@ -203,6 +241,7 @@ class LiveRun:
         parameters and environment table whole and moves to them linearly.
         """
         check_number("ramp_s", ramp_s, {"ge": 0.0, "le": 60.0, "unit": "s"})
+        self._running("set_scene")
         ctrl = self.controller
         env = ctrl.environment if environment is None else environment
         if len(env.objects) != len(ctrl.environment.objects):
@@ -242,6 +281,8 @@ class LiveRun:
 
     def health(self) -> dict:
         """The loop's timing and faults so far."""
+        if self.views is None:
+            raise HapticlabError("health: the live run has not started")
         return self._statistics()
 
     # -- the end --------------------------------------------------------------------
@@ -258,11 +299,13 @@ class LiveRun:
         """SIGINT and SIGTERM: emergency stop, then end the run (main thread only)."""
 
         def handler(signum, frame):
+            self._signals += 1
             self.emergency_stop()
             self.stop()
             self._interrupted = signal.Signals(signum).name
+            if self._signals >= 2 and self._proc is not None:
+                self._proc.kill()  # asked twice: the loop is stuck (a hung driver)
 
-        self._interrupted = None
         signal.signal(signal.SIGINT, handler)
         signal.signal(signal.SIGTERM, handler)
 
@@ -270,12 +313,26 @@ class LiveRun:
     def _consume(self) -> None:
         block = np.empty((self.capacity, self.layout.size))
         frame = 1.0 / self.consumer_hz
+        stalled_since = None
+        seen = -1
         try:
             while True:
                 ended = self.views.control[C["state"]] == LOOP_ENDED or \
                     self._proc.poll() is not None
                 self._drain(block)
                 self._collect_faults()
+                self._write_events()
+                # no tick for STALL_S: the loop is stuck (a driver hung in a call) and the
+                # device holds its last command; end the process, whose guard zeroes it
+                written = self.views.rows.written
+                if written == seen and self._proc.poll() is None:
+                    stalled_since = stalled_since or time.monotonic()
+                    if time.monotonic() - stalled_since > STALL_S:
+                        self._stuck = True
+                        _end(self._proc, 0.0)
+                else:
+                    stalled_since = None
+                seen = written
                 if self.on_frame is not None:
                     snap = self.snapshot()
                     if snap is not None:
@@ -287,6 +344,7 @@ class LiveRun:
                 if ended:
                     self._drain(block)
                     self._collect_faults()
+                    self._write_events()
                     break
                 time.sleep(frame)
             if self._conn.poll(10.0):
@@ -301,6 +359,17 @@ class LiveRun:
             pass
         finally:
             _end(self._proc, 10.0)
+            if "counters" not in self._report and self._error is None:
+                # no last report: the loop's process died (killed, crashed) or was stuck
+                code = self._proc.returncode
+                tick = max(0, self.views.rows.written - 1)
+                how = ("was stuck and was killed" if getattr(self, "_stuck", False)
+                       else f"died (exit status {code})")
+                self._event({"kind": "fault", "tick": tick, "time_s": tick * self.period,
+                             "cause": f"the haptic loop's process {how} before it could "
+                                      "zero the device: only the device's own watchdog "
+                                      "stops it"})
+                self._write_events()
             self.summary = self._statistics(final=True)
             if self._writer is not None:
                 self._writer.close(self.summary)
@@ -340,12 +409,21 @@ class LiveRun:
         return text
 
     def _event(self, event: dict) -> None:
+        """Note an event; the recorder thread writes it (the writer has one owner)."""
         if "tick" not in event:
             event["tick"] = max(0, self.views.rows.written - 1)
             event["time_s"] = event["tick"] * self.period
         self._events.append(event)
-        if self._writer is not None:
-            self._writer.event(event)
+        self._queued.put(event)
+
+    def _write_events(self) -> None:
+        while True:
+            try:
+                event = self._queued.get_nowait()
+            except queue.Empty:
+                return
+            if self._writer is not None:
+                self._writer.event(event)
 
     # -- figures ----------------------------------------------------------------------
     def _meta(self) -> dict:
@@ -409,7 +487,10 @@ class LiveRun:
             "architecture": self.controller.name,
             "jitter_us": jitter,
             "overruns": int(control[C["overruns"]]),
-            "cpu_load": (control[C["busy_ns"]] / elapsed) if elapsed > 0 else None,
+            # the loop's process CPU time over wall time (a spinning wait counts), and the
+            # share of the wall time its ticks' work took (the waits excluded)
+            "cpu_load": (control[C["cpu_ns"]] / elapsed) if elapsed > 0 else None,
+            "work_share": (control[C["busy_ns"]] / elapsed) if elapsed > 0 else None,
             "faults": [{"time_s": f["time_s"], "tick": f["tick"], "cause": f["cause"]}
                        for f in faults],
             "record": None if self.record_path is None else str(self.record_path),

@@ -35,6 +35,7 @@ import ctypes
 import gc
 import os
 import signal
+import threading
 import time
 from dataclasses import dataclass
 
@@ -61,6 +62,7 @@ from .drivers import DeviceURL, make_driver
 from .layout import ENVIRONMENT_TABLE_COLUMNS, TickLayout
 from .safety import (
     FAULT_DRIVER,
+    FAULT_ESTOP,
     FAULT_NONE,
     S_CLAMPED,
     S_FAULT,
@@ -72,7 +74,6 @@ from .safety import (
 )
 from .shared import HISTOGRAM_BINS, LOOP_ENDED, LOOP_RUNNING, C, SharedBlock
 
-PR_SET_PDEATHSIG = 1
 PR_SET_TIMERSLACK = 29
 MCL_CURRENT, MCL_FUTURE = 1, 2
 
@@ -95,13 +96,50 @@ class LoopConfig:
     spin_ns: int = 200_000  # hybrid wait: spin for this long before each deadline
 
 
-def _die_with_parent() -> None:
-    """Have the kernel send SIGTERM when the main process dies (even by kill -9)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    except (OSError, AttributeError):
-        pass
+class _Guard:
+    """The loop's last line: a thread that ends the process when the loop cannot.
+
+    It wakes every ``GUARD_S`` (blocked in ``select``, it holds no lock the loop
+    needs), and at once when SIGTERM arrives: the interpreter's C-level handler
+    writes the signal to a wakeup pipe even while the main thread is stuck in a
+    driver's call, where no Python handler can run. When the main process has
+    died (even by ``kill -9``: its process id is no longer the parent's) or
+    SIGTERM came, it asks the loop to stop; if the loop has not finished
+    ``GRACE_S`` later (a driver hung in a read, say), it zeroes the device itself
+    and ends the process. (The kernel's parent-death signal is not used: it fires
+    when the *thread* that started the process exits.)
+    """
+
+    GUARD_S = 0.2
+    GRACE_S = 1.0
+
+    def __init__(self, stop_signal: list) -> None:
+        self.stop_signal = stop_signal
+        self.parent = os.getppid()
+        self.done = threading.Event()
+        self.driver = None
+        self.wakeup, write_end = os.pipe()
+        os.set_blocking(write_end, False)
+        signal.set_wakeup_fd(write_end)
+        threading.Thread(target=self._watch, name="hapticlab-loop-guard", daemon=True).start()
+
+    def _watch(self) -> None:
+        import select
+
+        while not self.done.is_set():
+            ready, _, _ = select.select([self.wakeup], [], [], self.GUARD_S)
+            if ready:
+                os.read(self.wakeup, 64)
+                self.stop_signal[0] = True  # SIGTERM (the only signal with a handler)
+            if self.done.is_set():
+                return
+            if os.getppid() != self.parent or self.stop_signal[0]:
+                self.stop_signal[0] = True
+                if self.done.wait(self.GRACE_S):
+                    return
+                if self.driver is not None:
+                    self.driver.zero()
+                os._exit(3)
 
 
 def _rt_runtime_us() -> int | None:
@@ -154,14 +192,17 @@ def loop_main(config: LoopConfig, conn) -> None:
         stop_signal[0] = True
 
     signal.signal(signal.SIGTERM, on_term)
-    _die_with_parent()
-    if os.getppid() == 1:  # the parent died before prctl took effect
+    guard = _Guard(stop_signal)
+    try:
+        views = config.shared.views()
+    except (OSError, ValueError) as err:  # not the layout this process expects
+        conn.send(("error", f"the haptic loop could not map its shared memory: {err}"))
         return
-    views = config.shared.views()
     driver = None
     report: dict = {}
     try:
         driver = make_driver(config.device_url, config.scenario, config.period)
+        guard.driver = driver
         driver.open()
         ctrl = config.controller
         if ctrl.needs_force_sensor and not driver.has_force_sensor:
@@ -183,6 +224,7 @@ def loop_main(config: LoopConfig, conn) -> None:
                 pass
             report["counters"] = dict(driver.counters)
         views.control[C["state"]] = LOOP_ENDED
+        guard.done.set()
         try:
             conn.send(("done", report))
         except (OSError, BrokenPipeError):
@@ -270,6 +312,7 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
     spin_ns = config.spin_ns
     now_ns = time.perf_counter_ns
     t0 = now_ns()
+    cpu0 = time.process_time_ns()
     deadline = t0
     previous = t0
     clears_seen = int(control[C["clear"]])
@@ -334,6 +377,14 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
             row[i_true[0]] = sim.z[0]
             row[i_true[1]] = sim.z[1]
             row[i_true[2]] = sim.z[2]
+        # a request to clear a latched fault, taken before this tick's readings
+        if control[c_clear] != clears_seen:
+            clears_seen = int(control[c_clear])
+            if safety[S_FAULT] != 0.0 and not control[c_estop]:
+                clear_fault(safety, t_nom)
+                cstate[:] = cstate0  # a law's integrators restart with the force
+                sens_s[:] = 0.0      # and the filters, which may hold the NaN that faulted
+        was = safety[S_FAULT]
         try:
             fresh = driver.read(raw)
         except Exception:
@@ -356,31 +407,22 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
             kernel(packed, cstate, table, meas, out)
         else:
             stale += 1
-        if control[c_clear] != clears_seen:
-            clears_seen = int(control[c_clear])
-            if safety[S_FAULT] != 0.0 and not control[c_estop]:
-                clear_fault(safety, t_nom)
-                cstate[:] = cstate0  # a law's integrators restart with the force
         # 4. safety, command
-        was = safety[S_FAULT]
         duty = safety_step(limits, safety, t_nom, t_wall, 1 if fresh else 0, meas, raw,
                            out[0], overrun, 1 if control[c_estop] else 0)
         if safety[S_FAULT] != was and safety[S_FAULT] != FAULT_NONE:
-            if n_faults < faults.shape[0]:
-                faults[n_faults, 0] = t_wall
-                faults[n_faults, 1] = k
-                faults[n_faults, 2] = safety[S_FAULT]
-            n_faults += 1
-            control[C["faults"]] = n_faults
-            control[C["fault"]] = int(safety[S_FAULT])
+            n_faults = _log_fault(faults, control, n_faults, t_wall, k, safety[S_FAULT])
             driver.zero()
         elif safety[S_FAULT] == FAULT_NONE and control[C["fault"]] != 0:
             control[C["fault"]] = 0
         try:
             driver.write(duty)
         except Exception:
+            duty = 0.0
             if safety[S_FAULT] == 0.0:
                 safety[S_FAULT] = FAULT_DRIVER
+                n_faults = _log_fault(faults, control, n_faults, t_wall, k, FAULT_DRIVER)
+            driver.zero()
         # 5. publish the tick's row
         row[i_time] = t_nom
         row[i_wall] = t_wall
@@ -410,10 +452,31 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
         control[C["elapsed_ns"]] = end - t0
         control[C["stale"]] = stale
         control[C["clamped"]] = int(safety[S_CLAMPED])
+        if not k & 255:
+            control[C["cpu_ns"]] = time.process_time_ns() - cpu0
         k += 1
     driver.zero()
+    if control[c_estop] and safety[S_FAULT] == FAULT_NONE:
+        # an emergency stop that arrived with the stop request, after this tick's safety
+        # stage had looked: the device is zeroed above; the stop is logged all the same
+        safety[S_FAULT] = FAULT_ESTOP
+        _log_fault(faults, control, n_faults, (now_ns() - t0) * 1e-9, max(k - 1, 0),
+                   FAULT_ESTOP)
+    control[C["cpu_ns"]] = time.process_time_ns() - cpu0
     return {"ticks": k, "busy_ns": busy, "elapsed_ns": end - t0, "overruns": overruns,
             "stopped_by_signal": bool(stop_signal[0])}
+
+
+def _log_fault(faults, control, n_faults: int, t_wall: float, k: int, code: float) -> int:
+    """Append a fault to the shared log; return the new count."""
+    if n_faults < faults.shape[0]:
+        faults[n_faults, 0] = t_wall
+        faults[n_faults, 1] = k
+        faults[n_faults, 2] = code
+    n_faults += 1
+    control[C["faults"]] = n_faults
+    control[C["fault"]] = int(code)
+    return n_faults
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,8 +5,8 @@ tick the haptic loop hands the stage the time, whether the driver's readings
 are fresh, the measurement and the law's duty; the stage returns the duty to
 send. Checks, in order:
 
-1. **Emergency stop** requested (from any thread, the live view, SIGINT or
-   SIGTERM): fault.
+1. **Emergency stop** requested (:meth:`hapticlab.runtime.live.LiveRun.emergency_stop`
+   from any thread, SIGINT or SIGTERM; a live view's button calls the same): fault.
 2. **Watchdog**: no fresh readings for longer than ``watchdog`` (s, wall
    clock; default 5 ms): fault. Stale readings are never used as fresh: on a
    tick without them the loop does not step the law and this stage holds the

@@ -53,6 +53,7 @@ CONTROL_FIELDS = (
     "fault",             # the latched fault's code, 0 when none
     "clamped",           # ticks whose duty the force limit clipped
     "stale",             # ticks without fresh readings
+    "cpu_ns",            # CPU time the loop's process used since its first tick (ns)
 )
 C = {name: n for n, name in enumerate(CONTROL_FIELDS)}
 LOOP_STARTING, LOOP_RUNNING, LOOP_ENDED = 0, 1, 2
