@@ -422,6 +422,8 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=60.0, help="length of each run, s")
     parser.add_argument("--quick", action="store_true", help="5 s each: a smoke run")
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    parser.add_argument("--only", default="", help="comma-separated parts of configuration "
+                        "names to run (the naive sleep baseline always runs)")
     args = parser.parse_args()
     seconds = 5.0 if args.quick else args.seconds
     if not 1.0 <= seconds <= 3600.0:
@@ -441,6 +443,10 @@ def main() -> None:
         # last: the thread locks this process's memory and sets its own scheduler
         "sim 1 kHz thread, garbage": lambda: in_thread(seconds, 1000.0),
     }
+    if args.only:
+        wanted = [w.strip() for w in args.only.split(",") if w.strip()]
+        plan = {name: job for name, job in plan.items()
+                if name == "naive sleep 1 kHz" or any(w in name for w in wanted)}
     rows = {}
     for name, job in plan.items():
         log(f"bench_rt: {name}, {seconds:g} s ...")

@@ -240,6 +240,10 @@ def test_the_velocity_after_skipped_readings_spans_the_time_that_passed(test_dri
     expected = (x[k] - x[k - 2]) / (2 * run.period)
     assert np.ptp(expected) > 0  # it moves
     assert np.allclose(v[k], expected, rtol=1e-9, atol=1e-12)
+    # and the timing figures stay sane: no period can deviate by more than the whole run
+    # (the rescaling once overwrote the loop's clock and made every tick an overrun)
+    assert run.summary["jitter_us"]["max"] < 0.4e6
+    assert run.summary["overruns"] < 400
 
 
 def test_a_driver_failure_is_a_logged_fault_and_zero_force(test_drivers):

@@ -314,7 +314,7 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
     t0 = now_ns()
     cpu0 = time.process_time_ns()
     deadline = t0
-    previous = t0
+    previous = t0  # the previous tick's start (ns)
     clears_seen = int(control[C["clear"]])
     n_faults = 0
     overruns = 0
@@ -399,8 +399,8 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
             spans = ((when - last_reading_time) / period if when == when
                      else float(k - last_fresh_k))
             if sens_s[S_STARTED] > 0.0 and spans > 0.0 and spans != 1.0:
-                previous = sens_s[S_PREVIOUS]
-                sens_s[S_PREVIOUS] = raw[RAW_POSITION] - (raw[RAW_POSITION] - previous) / spans
+                prior_x = sens_s[S_PREVIOUS]
+                sens_s[S_PREVIOUS] = raw[RAW_POSITION] - (raw[RAW_POSITION] - prior_x) / spans
             last_reading_time = when
             last_fresh_k = k
             condition(sens_p, sens_s, t_nom, raw, meas)
