@@ -176,7 +176,9 @@ def test_the_summary_reports_timing_with_its_keys():
     assert s["ticks"] == 1200 and s["rate_hz"] == 1000.0
     assert s["jitter_us"]["p50"] <= s["jitter_us"]["p99"] <= s["jitter_us"]["p999"]
     assert s["jitter_us"]["p999"] <= s["jitter_us"]["max"] + 1.0
-    assert 0.0 < s["cpu_load"] < 1.0
+    # the loop spins by default: its process uses about all of a core, mostly waiting
+    assert 0.5 < s["cpu_load"] < 1.1
+    assert 0.0 < s["work_share"] < s["cpu_load"]
 
 
 def _law_outputs(ctrl, rows, packed_at):

@@ -564,8 +564,10 @@ def _add_runtime_commands(sub) -> None:
     p.add_argument("--ramp-time", type=_finite, help="force ramp-up on start, s (default 0.2)")
     p.add_argument("--missed-deadline", choices=("zero", "hold", "ramp-down"),
                    help="what an overrun does (default zero)")
-    p.add_argument("--wait", choices=("hybrid", "spin", "sleep"), default="hybrid",
-                   help="how the loop waits for a tick (default hybrid)")
+    p.add_argument("--wait", choices=("spin", "hybrid", "sleep"), default="spin",
+                   help="how the loop waits for a tick: spin (default; holds a core), "
+                        "hybrid (sleeps, then spins the last 200 us; real-time scheduler "
+                        "where allowed) or sleep")
     p.add_argument("--status", action="store_true",
                    help="print the status line even when stderr is not a terminal")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")

@@ -4,10 +4,12 @@
 1 kHz is a large share of the period; spinning on ``time.perf_counter_ns``
 wakes within a microsecond or two but holds a core. :func:`wait_until`
 offers both and a hybrid (sleep until ``spin_ns`` before the deadline, then
-spin); ``bench/bench_rt.py`` measures each. The haptic loop waits the hybrid
-way by default, in its own process pinned to its own core: spinning all the
-time holds a whole core and, on the real-time scheduler, is throttled by the
-kernel for 50 ms each second (docs/runtime.md).
+spin); ``bench/bench_rt.py`` measures each. The haptic loop spins by default,
+in its own process pinned to its own core: on this project's virtual machine
+a sleeping core wakes up to a millisecond late, a spinning one within
+microseconds. Spinning holds the core, and on the real-time scheduler the
+kernel throttles a task that never sleeps for 50 ms each second, so a
+spinning loop stays on the normal scheduler (docs/runtime.md).
 """
 
 from __future__ import annotations

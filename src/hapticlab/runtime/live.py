@@ -68,7 +68,7 @@ class LiveRun:
 
     def __init__(self, scenario, device: str = "sim", rate_hz: float | None = None,
                  duration: float | None = None, record: str | Path | None = None,
-                 safety: SafetyLimits | None = None, wait: str = "hybrid",
+                 safety: SafetyLimits | None = None, wait: str = "spin",
                  cpu: int | None | str = "auto", realtime: bool = True,
                  spin_s: float = 200e-6, consumer_hz: float = 60.0,
                  capacity: int = 65536, keep: bool = False,
@@ -467,8 +467,6 @@ class LiveRun:
         if self._rows_lost:
             warnings.append(f"{self._rows_lost} tick(s) were overwritten before the recorder "
                             "read them: the recording misses them")
-        if self._report.get("note"):
-            warnings.append(self._report["note"])
         if self._error:
             warnings.append(self._error)
         if getattr(self, "_frame_error", None):
@@ -500,6 +498,7 @@ class LiveRun:
             "wait": self.wait_mode,
             "cpu": self._report.get("cpu"),
             "scheduler": self._report.get("scheduler"),
+            "scheduler_note": self._report.get("note"),
             "interrupted_by": getattr(self, "_interrupted", None),
             "warnings": warnings,
         }

@@ -12,8 +12,8 @@ writing preallocated arrays in shared memory (:mod:`.shared`).
 Each tick ``k`` (period ``T``, absolute deadlines ``t_0 + k T``, so timing
 errors do not accumulate):
 
-1. wait for the deadline (by default sleeping, then spinning for the last
-   200 us, :mod:`.clock`); note the deviation of this tick's start from the
+1. wait for the deadline (spinning by default, :mod:`.clock`); note the
+   deviation of this tick's start from the
    previous one's plus ``T``, and an overrun if it exceeds ``T / 2`` (more
    than 1.5 periods); a tick later than a whole period re-bases the schedule
    rather than bursting to catch up;
@@ -35,6 +35,7 @@ import ctypes
 import gc
 import os
 import signal
+import socket
 import threading
 import time
 from dataclasses import dataclass
@@ -99,47 +100,60 @@ class LoopConfig:
 class _Guard:
     """The loop's last line: a thread that ends the process when the loop cannot.
 
-    It wakes every ``GUARD_S`` (blocked in ``select``, it holds no lock the loop
-    needs), and at once when SIGTERM arrives: the interpreter's C-level handler
-    writes the signal to a wakeup pipe even while the main thread is stuck in a
-    driver's call, where no Python handler can run. When the main process has
-    died (even by ``kill -9``: its process id is no longer the parent's) or
-    SIGTERM came, it asks the loop to stop; if the loop has not finished
+    It sleeps in ``select`` (holding no lock the loop needs, and never waking on a
+    timer, so that it never takes the interpreter's lock from the loop) until one
+    of three things happens: SIGTERM arrives (the interpreter's C-level handler
+    writes it to a wakeup pipe even while the main thread is stuck in a driver's
+    call, where no Python handler can run); the main process dies, even by
+    ``kill -9`` (its end of the socket pair reads as closed); or the loop is done.
+    In the first two cases it asks the loop to stop; if the loop has not finished
     ``GRACE_S`` later (a driver hung in a read, say), it zeroes the device itself
     and ends the process. (The kernel's parent-death signal is not used: it fires
     when the *thread* that started the process exits.)
     """
 
-    GUARD_S = 0.2
     GRACE_S = 1.0
 
-    def __init__(self, stop_signal: list) -> None:
+    def __init__(self, stop_signal: list, conn) -> None:
         self.stop_signal = stop_signal
-        self.parent = os.getppid()
-        self.done = threading.Event()
         self.driver = None
+        self.finished = threading.Event()
         self.wakeup, write_end = os.pipe()
         os.set_blocking(write_end, False)
         signal.set_wakeup_fd(write_end)
+        self._done_r, self._done_w = os.pipe()
+        self._parent = socket.socket(fileno=os.dup(conn.fileno()))
         threading.Thread(target=self._watch, name="hapticlab-loop-guard", daemon=True).start()
+
+    def done(self) -> None:
+        self.finished.set()
+        os.write(self._done_w, b"x")
+
+    def _parent_gone(self) -> bool:
+        try:
+            return self._parent.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT) == b""
+        except BlockingIOError:
+            return False
+        except OSError:
+            return True
 
     def _watch(self) -> None:
         import select
 
-        while not self.done.is_set():
-            ready, _, _ = select.select([self.wakeup], [], [], self.GUARD_S)
-            if ready:
-                os.read(self.wakeup, 64)
-                self.stop_signal[0] = True  # SIGTERM (the only signal with a handler)
-            if self.done.is_set():
+        while True:
+            ready, _, _ = select.select([self.wakeup, self._parent, self._done_r], [], [])
+            if self._done_r in ready or self.finished.is_set():
                 return
-            if os.getppid() != self.parent or self.stop_signal[0]:
-                self.stop_signal[0] = True
-                if self.done.wait(self.GRACE_S):
-                    return
-                if self.driver is not None:
-                    self.driver.zero()
-                os._exit(3)
+            if self.wakeup in ready:
+                os.read(self.wakeup, 64)  # SIGTERM, the only signal with a handler
+            elif not self._parent_gone():
+                continue
+            self.stop_signal[0] = True
+            if self.finished.wait(self.GRACE_S):
+                return
+            if self.driver is not None:
+                self.driver.zero()
+            os._exit(3)
 
 
 def _rt_runtime_us() -> int | None:
@@ -173,7 +187,7 @@ def _isolate(cpu: int | None, realtime: bool, spinning: bool = False) -> dict:
         # a 50 ms stall every second (bench/bench_rt.py measured it)
         info["note"] = (f"the FIFO scheduler was not taken: a spinning loop would be "
                         f"throttled by the kernel every second (sched_rt_runtime_us = "
-                        f"{throttle}); use --wait hybrid for the real-time scheduler")
+                        f"{throttle}); --wait hybrid takes it")
     elif realtime and hasattr(os, "sched_setscheduler"):
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
@@ -192,7 +206,7 @@ def loop_main(config: LoopConfig, conn) -> None:
         stop_signal[0] = True
 
     signal.signal(signal.SIGTERM, on_term)
-    guard = _Guard(stop_signal)
+    guard = _Guard(stop_signal, conn)
     try:
         views = config.shared.views()
     except (OSError, ValueError) as err:  # not the layout this process expects
@@ -224,7 +238,7 @@ def loop_main(config: LoopConfig, conn) -> None:
                 pass
             report["counters"] = dict(driver.counters)
         views.control[C["state"]] = LOOP_ENDED
-        guard.done.set()
+        guard.done()
         try:
             conn.send(("done", report))
         except (OSError, BrokenPipeError):
