@@ -14,8 +14,9 @@ this one process, and reports the period jitter ``|t_k - t_(k-1) - T|``
    granted, sleep then spin the last 200 us) and does no work;
 3. ``LiveRun`` with ``device="sim"`` on examples/wall_fast_current_filter.toml
    (a stable wall) at 1 kHz, while this process reads ``run.snapshot()`` at
-   60 Hz and ``json.dumps`` it, as a view would: the default wait (hybrid),
-   ``wait="spin"``, and ``realtime=False`` (no FIFO scheduler);
+   60 Hz and ``json.dumps`` it, as a view would: the default wait (spin, on
+   the normal scheduler), ``wait="hybrid"`` (FIFO where granted), and hybrid
+   with ``realtime=False`` (no FIFO scheduler);
 4. the same over ``udp://`` to ``python -m hapticlab.runtime.device_server``
    serving the same scenario's device and hand, as a rig of its own would run:
    SCHED_FIFO where granted, on core 0 (the loop has the last core), with
@@ -292,7 +293,7 @@ def _rig() -> None:
         pass
 
 
-def udp(seconds: float, rate_hz: float) -> dict:
+def udp(seconds: float, rate_hz: float, **options) -> dict:
     """4: the device server in its own process, the loop reaching it over UDP."""
     server = subprocess.Popen(
         [sys.executable, "-m", "hapticlab.runtime.device_server", str(SCENARIO), "--port", "0",
@@ -304,7 +305,7 @@ def udp(seconds: float, rate_hz: float) -> dict:
         if found is None:
             raise SystemExit(f"bench_rt: the device server did not start: {line.strip()!r}")
         return live(seconds, rate_hz, device=f"udp://127.0.0.1:{found.group(1)}",
-                    own=(server.pid,))
+                    own=(server.pid,), **options)
     finally:
         server.terminate()
         try:
@@ -434,12 +435,14 @@ def main() -> None:
         "naive sleep 1 kHz": lambda: naive(seconds, 1000.0, spin=False),
         "naive busy-wait 1 kHz": lambda: naive(seconds, 1000.0, spin=True),
         "bare wait, pinned, FIFO": lambda: floor(seconds, 1000.0),
-        "sim 1 kHz hybrid": lambda: live(seconds, 1000.0),
-        "sim 1 kHz spin": lambda: live(seconds, 1000.0, wait="spin"),
-        "sim 1 kHz hybrid, no FIFO": lambda: live(seconds, 1000.0, realtime=False),
-        "udp 1 kHz hybrid": lambda: udp(seconds, 1000.0),
-        "sim 4 kHz hybrid": lambda: live(seconds, 4000.0),
-        "sim 1 kHz process, garbage": lambda: live(seconds, 1000.0, garbage_consumer),
+        "sim 1 kHz spin (default)": lambda: live(seconds, 1000.0, wait="spin"),
+        "sim 1 kHz hybrid, FIFO": lambda: live(seconds, 1000.0, wait="hybrid"),
+        "sim 1 kHz hybrid, no FIFO": lambda: live(seconds, 1000.0, wait="hybrid",
+                                                  realtime=False),
+        "udp 1 kHz spin": lambda: udp(seconds, 1000.0, wait="spin"),
+        "sim 4 kHz spin": lambda: live(seconds, 4000.0, wait="spin"),
+        "sim 1 kHz process, garbage": lambda: live(seconds, 1000.0, garbage_consumer,
+                                                   wait="spin"),
         # last: the thread locks this process's memory and sets its own scheduler
         "sim 1 kHz thread, garbage": lambda: in_thread(seconds, 1000.0),
     }
