@@ -516,7 +516,7 @@ def test_steady_state_read_and_write_keep_no_memory(kth):
 # -- the command line ----------------------------------------------------------------
 def test_board_emulator_command_serves_until_sigterm(kth):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hapticlab.runtime.board_emulator", "board-emulator",
+        [sys.executable, "-m", "hapticlab.runtime.board_emulator",
          "--preset", "kth-ballscrew", "--wait-mode", "sleep"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -544,7 +544,7 @@ def test_board_emulator_command_serves_until_sigterm(kth):
     (["no-such-scenario.toml"], "no-such-scenario.toml"),
 ])
 def test_board_emulator_bad_input(argv, message, capsys):
-    assert board_emulator_main(["board-emulator", *argv]) == 2
+    assert board_emulator_main(list(argv)) == 2
     out, err = capsys.readouterr()
     assert out == ""
     assert err.startswith("hapticlab: error: ") and message in err

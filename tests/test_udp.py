@@ -485,11 +485,11 @@ def test_cli_port_in_use_is_one_line_and_exit_2():
 ])
 def test_cli_bad_input_is_one_line_and_exit_2(args, words, tmp_path, capsys):
     """In this process (the same entry point as ``python -m``, without its start-up)."""
-    from hapticlab.runtime.device_server import _main
+    from hapticlab.runtime.device_server import main
 
     args = [phantom_scenario(tmp_path) if a == "SCENARIO" else a for a in args]
     argv = args if "--port" in args else ["--port", "0", *args]
-    assert _main(argv) == 2
+    assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("hapticlab: error: ") and words in err
     assert err.count("\n") == 1, err

@@ -275,7 +275,10 @@ def add_parser(subparsers) -> None:
 def command(args: argparse.Namespace) -> int:
     """``hapticlab board-emulator``: print the pty's slave path, emulate until a signal."""
     sim = make_sim(args.preset, args.scenario, args.rate)
-    master, slave, path = open_pty()
+    try:
+        master, slave, path = open_pty()
+    except OSError as err:
+        raise HapticlabError(f"cannot open a pseudo-terminal: {err.strerror or err}") from None
     try:
         board = BoardEmulator(master, sim, has_current=not args.no_current,
                               command_timeout_s=args.command_timeout,
@@ -298,20 +301,12 @@ def command(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m hapticlab.runtime.board_emulator``: the sub-command alone."""
-    parser = argparse.ArgumentParser(prog="hapticlab")
-    add_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except HapticlabError as err:
-        print(f"hapticlab: error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(f"hapticlab: error: cannot open a pseudo-terminal: {err.strerror or err}",
-              file=sys.stderr)
-        return 2
+    """``python -m hapticlab.runtime.board_emulator ARGS`` is ``hapticlab board-emulator ARGS``:
+    the command line's own entry point, with its one-line errors and exit status 2."""
+    from ..cli import main as cli_main
+
+    return cli_main(["board-emulator", *(sys.argv[1:] if argv is None else argv)])
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

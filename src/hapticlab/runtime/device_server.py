@@ -298,20 +298,14 @@ def command(args: argparse.Namespace) -> int:
             signal.signal(sig, old)
 
 
-def _main(argv: list[str] | None = None) -> int:
-    """``python -m hapticlab.runtime.device_server``: the sub-command alone."""
-    parser = argparse.ArgumentParser(prog="hapticlab")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_parser(sub)
-    args = parser.parse_args(["device-server", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        with np.errstate(all="ignore"):
-            return args.func(args)
-    except HapticlabError as err:
-        print(f"hapticlab: error: {err}", file=sys.stderr)
-        return 2
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hapticlab.runtime.device_server ARGS`` is ``hapticlab device-server ARGS``:
+    the command line's own entry point, with its one-line errors and exit status 2."""
+    from ..cli import main as cli_main
+
+    return cli_main(["device-server", *(sys.argv[1:] if argv is None else argv)])
 
 
-if __name__ == "__main__":
-    sys.exit(_main())
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
 

@@ -327,17 +327,13 @@ def command(args: argparse.Namespace) -> int:
     return 0
 
 
-def _main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hapticlab")
-    add_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    try:
-        with np.errstate(all="ignore"):
-            return args.func(args)
-    except HapticlabError as err:
-        print(f"hapticlab: error: {err}", file=sys.stderr)
-        return 2
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hapticlab.runtime.replay ARGS`` is ``hapticlab replay ARGS``:
+    the command line's own entry point, with its one-line errors and exit status 2."""
+    from ..cli import main as cli_main
+
+    return cli_main(["replay", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(_main())
+    sys.exit(main())
