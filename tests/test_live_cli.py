@@ -226,6 +226,8 @@ def test_a_live_run_over_the_serial_link_to_the_board_emulator(tmp_path):
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["ticks"] == 1500 and summary["faults"] == []
+    # the scenario declares no delay, which a board adds: the summary says so
+    assert any("delay = 1" in w for w in summary["warnings"])
     assert not any(summary["dropped"].get(k) for k in
                    ("bad_checksum", "malformed", "wrong_version", "stale_or_duplicate"))
     rec = read_recording(record)

@@ -476,6 +476,12 @@ class LiveRun:
         if dropped:
             warnings.append("the driver dropped packets: " + ", ".join(
                 f"{v} {k.replace('_', ' ')}" for k, v in sorted(dropped.items())))
+        if self.url.scheme in ("udp", "serial") and self.controller.delay == 0:
+            warnings.append(
+                f"{self.url.text} applies a command at its own next tick, about one period "
+                "after the reading it answers, but the scenario declares no computation "
+                "delay: declare [simulation] delay = 1 so that laws that know their delay "
+                "(the passivity observer) account for it")
         if self.n_ticks and final and ticks < self.n_ticks:
             warnings.append(f"the run ended after {ticks} of {self.n_ticks} ticks")
         return {
