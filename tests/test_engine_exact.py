@@ -254,3 +254,47 @@ def test_actuator_work_matches_an_independent_integrator():
     got = res["actuator_work_J"]
     assert np.max(np.abs(expected)) > 1e-4  # a run that does real work
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-7 * np.max(np.abs(expected)))
+
+
+def test_actuator_work_with_coulomb_friction_matches_an_independent_integrator():
+    """As above with 50 N of Coulomb friction (static = Coulomb): the device sticks until
+    the motor's force passes 50 N, then slides +x under a held duty without reversing.
+    The reference writes stick and slide into the ODE itself: stuck while ``v <= 0`` and
+    the drive is within the friction, else the friction ``-F_c`` opposes the motion."""
+    from scipy.integrate import solve_ivp
+
+    coulomb = 50.0
+    device = frictionless(get_preset("kth-ballscrew"), coulomb_friction=coulomb,
+                          static_friction=coulomb)
+    period, n = 1e-3, 120
+    duty = np.full(n, 0.5)
+    res = _profile_run(device, duty, period, substeps=10, operator=ForceOperator(Hold(0.0)))
+    sys = kth_plant_from_listing()
+    A, Bu = np.asarray(sys.A), np.asarray(sys.B)[:, 0]
+    P = 0.009 / (2 * np.pi)
+    kt = 52.5e-3
+    jtot = 0.511 * P**2 + 800e-6 + 7.2e-6 + 7.2e-6
+    per_newton = P**2 / jtot  # TCP force into x''
+    supply = 15.4
+
+    def rhs(t, y, u):
+        z = y[:3]
+        dz = A @ z + Bu * u
+        if z[1] <= 0.0 and dz[1] / per_newton <= coulomb:
+            dz[0] = dz[1] = 0.0  # stuck
+        else:
+            dz[1] -= coulomb * per_newton
+        return np.append(dz, kt / P * z[2] * z[1])
+
+    y = np.zeros(4)
+    expected = np.zeros(n)
+    for k in range(n):
+        expected[k] = y[3]
+        sol = solve_ivp(rhs, (k * period, (k + 1) * period), y, args=(duty[k] * supply,),
+                        method="DOP853", rtol=1e-10, atol=1e-14, max_step=period / 50)
+        y = sol.y[:, -1]
+    got = res["actuator_work_J"]
+    assert np.all(np.diff(res["position_m"]) >= 0) and res["position_m"][-1] > 1e-4
+    # friction takes a large share: 2 F_c x would be of the order of the work itself
+    assert 2 * coulomb * res["position_m"][-1] > 0.5 * expected[-1]
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-4 * np.max(np.abs(expected)))
