@@ -34,7 +34,8 @@ this one process, and reports the period jitter ``|t_k - t_(k-1) - T|``
 Figures: the LiveRun rows are its summary's (``jitter_us``, ``overruns``,
 ``cpu_load``); the thread row is ``LiveRun._statistics`` on an unstarted
 LiveRun whose shared block the thread fills, so the same code computes it.
-The naive loops' percentiles copy that arithmetic (1 us bins, the bin's upper
+The naive loops are binned the same way and go through the same function,
+``hapticlab.runtime.live.jitter_percentiles`` (1 us bins, the bin's upper
 edge, so a percentile is an upper bound; max exact). Two loads: ``work``, the
 share of wall time spent in ticks' work (the summary's ``cpu_load``; waits
 excluded), and ``core``, the CPU time of the loop's process (or thread) over
@@ -65,7 +66,7 @@ import numpy as np
 
 from hapticlab.analysis.estimate import jsonable
 from hapticlab.runtime.drivers import make_driver
-from hapticlab.runtime.live import LiveRun
+from hapticlab.runtime.live import LiveRun, jitter_percentiles
 from hapticlab.runtime.loop import LoopConfig, _isolate, _run
 from hapticlab.runtime.shared import HISTOGRAM_BINS, SharedBlock
 from hapticlab.scenario import load_scenario
@@ -112,22 +113,11 @@ def foreign_realtime(own: set[int]) -> set[int]:
 
 
 def jitter_from_deviations(dev_ns: np.ndarray) -> tuple[dict, list[str]]:
-    """p50, p99, p999 and max (us) of ``dev_ns``, and why any is missing: the arithmetic of
-    LiveRun._statistics, copied (it works on the shared histogram, not on an array)."""
+    """p50, p99, p999 and max (us) of ``dev_ns``, and why any is missing: binned as the
+    loop bins them, then LiveRun's own arithmetic (``jitter_percentiles``)."""
     hist = np.bincount(np.minimum(dev_ns // 1000, HISTOGRAM_BINS - 1).astype(np.int64),
                        minlength=HISTOGRAM_BINS)
-    cumulative = np.cumsum(hist)
-    periods = int(hist.sum())
-    out = {"p50": None, "p99": None, "p999": None,
-           "max": float(dev_ns.max()) / 1e3 if periods else None}
-    warnings = []
-    for key, q, needed in (("p50", 0.5, 2), ("p99", 0.99, 100), ("p999", 0.999, 1000)):
-        if periods >= needed:
-            out[key] = float(np.searchsorted(cumulative, q * periods) + 1)
-        else:
-            warnings.append(f"jitter {key}: {periods} period(s) measured, fewer than the "
-                            f"{needed} this percentile needs; not reported")
-    return out, warnings
+    return jitter_percentiles(hist, int(dev_ns.max()) if dev_ns.size else 0)
 
 
 def naive(seconds: float, rate_hz: float, spin: bool) -> dict:

@@ -123,3 +123,20 @@ def test_a_row_being_written_or_with_a_wrong_stamp_is_refused():
     assert views.rows.read(5, out)
     assert not views.rows.read(13, out)  # slot 13 % 8 holds tick 5, not 13
     block.unlink()
+
+
+def test_jitter_percentiles_are_nearest_rank_bin_upper_edges():
+    from hapticlab.runtime.live import jitter_percentiles
+    from hapticlab.runtime.shared import HISTOGRAM_BINS
+
+    hist = np.zeros(HISTOGRAM_BINS, dtype=np.int64)
+    hist[3] = 989   # 989 periods off by 3.x us
+    hist[7] = 10    # 10 by 7.x us: ranks 990-999
+    hist[40] = 1    # the worst, 40.25 us: rank 1000
+    jitter, warnings = jitter_percentiles(hist, 40_250)
+    # nearest rank of 1000 values: p50 is the 500th (bin 3), p99 the 990th (bin 7), p99.9
+    # the 999th (bin 7); each reported as its 1 us bin's upper edge
+    assert jitter == {"p50": 4.0, "p99": 8.0, "p999": 8.0, "max": 40.25}
+    assert warnings == []
+    few, warnings = jitter_percentiles(hist * 0 + (np.arange(HISTOGRAM_BINS) == 5), 5_500)
+    assert few["p50"] is None and few["p999"] is None and len(warnings) == 3

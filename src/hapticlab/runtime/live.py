@@ -447,18 +447,7 @@ class LiveRun:
         control = self.views.control
         hist = self.views.histogram.copy()
         ticks = int(self.views.rows.written)
-        periods = int(hist.sum())
-        warnings: list[str] = []
-        jitter = {"p50": None, "p99": None, "p999": None,
-                  "max": control[C["max_deviation_ns"]] / 1e3 if periods else None}
-        cumulative = np.cumsum(hist)
-        for key, q, needed in (("p50", 0.5, 2), ("p99", 0.99, 100), ("p999", 0.999, 1000)):
-            if periods >= needed:
-                # bins are 1 us wide; report the bin's upper edge (an upper bound)
-                jitter[key] = float(np.searchsorted(cumulative, q * periods) + 1)
-            else:
-                warnings.append(f"jitter {key}: {periods} period(s) measured, fewer than the "
-                                f"{needed} this percentile needs; not reported")
+        jitter, warnings = jitter_percentiles(hist, int(control[C["max_deviation_ns"]]))
         elapsed = int(control[C["elapsed_ns"]])
         faults = [e for e in self._events if e["kind"] == "fault"]
         if faults:
@@ -508,6 +497,24 @@ class LiveRun:
             "interrupted_by": getattr(self, "_interrupted", None),
             "warnings": warnings,
         }
+
+
+def jitter_percentiles(hist: np.ndarray, max_deviation_ns: int) -> tuple[dict, list[str]]:
+    """p50, p99, p999 and max (us) of the period deviations in ``hist`` (1 us bins, the
+    loop's histogram), and why any is missing: a percentile needs enough periods.
+    Percentiles are nearest-rank, reported as their bin's upper edge (an upper bound)."""
+    periods = int(hist.sum())
+    jitter = {"p50": None, "p99": None, "p999": None,
+              "max": max_deviation_ns / 1e3 if periods else None}
+    warnings: list[str] = []
+    cumulative = np.cumsum(hist)
+    for key, q, needed in (("p50", 0.5, 2), ("p99", 0.99, 100), ("p999", 0.999, 1000)):
+        if periods >= needed:
+            jitter[key] = float(np.searchsorted(cumulative, q * periods) + 1)
+        else:
+            warnings.append(f"jitter {key}: {periods} period(s) measured, fewer than the "
+                            f"{needed} this percentile needs; not reported")
+    return jitter, warnings
 
 
 def _end(proc: subprocess.Popen, timeout: float) -> None:
