@@ -50,9 +50,11 @@ class Wall(Validated):
     position: float = param("m", "wall surface position", default=0.025)
     side: float = param("1", "+1: blocks +x (upper wall), -1: blocks -x (lower wall)",
                         default=1.0)
-    stiffness: float = param("N/m", "wall stiffness k", ge=0.0, default=1.0e6)
+    stiffness: float = param("N/m", "wall stiffness k", ge=0.0, default=1.0e6,
+                             tune=(10.0, 1.0e7, "log"))
     damping: float = param("N*s/m", "wall damping b; negative cancels some of the device's own "
-                           "damping (the wall still only pushes)", default=0.0)
+                           "damping (the wall still only pushes)", default=0.0,
+                           tune=lambda d: (0.0, max(2.0 * d.damping, 1.0), "linear"))
 
     kind = "wall"
 

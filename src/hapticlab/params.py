@@ -41,6 +41,7 @@ def param(
     finite: bool = True,
     optional: bool = False,
     default: Any = MISSING,
+    tune: Any = None,
 ) -> Any:
     """Declare a numeric dataclass field with its unit, meaning and bounds.
 
@@ -61,9 +62,15 @@ def param(
         ``None`` is allowed and means "derive it" (from the device, say).
     default:
         Default value; leave out for a required field.
+    tune:
+        The range a person or a tuner may move it in (a live view's slider):
+        ``(lower, upper, scale)`` with ``scale`` ``"linear"`` or ``"log"``, or a
+        function of the device giving that triple (for ranges that scale with it,
+        such as a compensated damping). Fields with a range are the architecture's
+        main gains (:mod:`hapticlab.tunables`).
     """
     meta = {"unit": unit, "doc": doc, "gt": gt, "ge": ge, "lt": lt, "le": le, "integer": integer,
-            "finite": finite, "optional": optional}
+            "finite": finite, "optional": optional, "tune": tune}
     return dataclasses.field(default=default, metadata=meta)
 
 

@@ -81,9 +81,10 @@ class AdaptiveCompensationParams(CurrentLoopParams):
     initial_coulomb: float = param("N", "F_c at start", ge=0.0, default=0.0)
     initial_weight: float = param("N", "g_0 at start", default=0.0)
     initial_covariance: float = param("1", "P(0) = p0 I", gt=0.0, default=1.0e6)
-    forgetting: float = param("1", "forgetting factor lambda", gt=0.9, le=1.0, default=0.9995)
+    forgetting: float = param("1", "forgetting factor lambda", gt=0.9, le=1.0, default=0.9995,
+                              tune=(0.99, 1.0, "linear"))
     regressor_cutoff: float = param("rad/s", "the common low-pass on both sides", gt=0.0,
-                                    default=30.0)
+                                    default=30.0, tune=(1.0, 300.0, "log"))
     velocity_band: float = param("m/s", "v_b of the softened sign", gt=0.0, default=2e-4)
     viscous_share: float = param("1", "s_b, share of the estimated damping cancelled",
                                  ge=0.0, le=1.0, default=DEFAULT_VISCOUS_SHARE)

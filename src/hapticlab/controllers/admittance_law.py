@@ -71,12 +71,13 @@ class AdmittanceParams(Validated):
 
     virtual_mass: float | None = param(
         "kg", "m_v of the virtual model; default: a quarter of the device's reflected mass",
-        gt=0.0, optional=True, default=None)
+        gt=0.0, optional=True, default=None,
+        tune=lambda d: (0.01 * d.mass, 2.0 * d.mass, "log"))
     virtual_damping: float | None = param(
         "N*s/m", "b_v of the virtual model; default: a quarter of the device's damping",
-        ge=0.0, optional=True, default=None)
+        ge=0.0, optional=True, default=None, tune=lambda d: (0.0, 2.0 * d.damping, "linear"))
     servo_frequency: float = param("Hz", "natural frequency of the designed position loop",
-                                   gt=0.0, default=8.0)
+                                   gt=0.0, default=8.0, tune=(0.5, 30.0, "log"))
     position_gain: float | None = param("N/m", "K_p; default designed", ge=0.0,
                                         optional=True, default=None)
     velocity_gain: float | None = param("N*s/m", "K_d; default designed", ge=0.0,
@@ -182,6 +183,14 @@ class AdmittanceArchitecture(Controller):
 
     def terms(self) -> ServoTerms:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def resolved(self, name: str):
+        value = getattr(self.params, name, None)
+        if value is None and name in ("virtual_mass", "virtual_damping"):
+            value = self.params.virtual_model(self.device)[name == "virtual_damping"]
+        elif value is None and name in ("position_gain", "velocity_gain"):
+            value = self.params.gains(self.device)[name == "velocity_gain"]
+        return value
 
     def pack(self) -> np.ndarray:
         return pack_admittance_law(self.device, self.params, self.terms(), self.period)

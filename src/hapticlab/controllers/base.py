@@ -163,6 +163,12 @@ class Controller(ABC):
         self.__dict__.update(state)
         self._packed.setflags(write=False)
 
+    def resolved(self, name: str):
+        """The value of parameter ``name`` in use: the given one, or the one derived
+        from the device where the field was left out (None where it is not known here;
+        architectures that derive values say how)."""
+        return getattr(self.params, name, None)
+
     def new_measurement(self) -> np.ndarray:
         """A zeroed measurement vector of the right size."""
         return np.zeros(MEASUREMENT_SIZE)

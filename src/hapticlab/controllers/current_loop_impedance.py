@@ -34,9 +34,10 @@ from .impedance_law import ImpedanceArchitecture, ImpedanceTerms
 class CurrentLoopParams(Validated):
     """Pole-placement targets of the current loop (see ``design_current_loop``)."""
 
-    omega1: float = param("rad/s", "closed-loop pole -omega1", gt=0.0, default=300.0)
+    omega1: float = param("rad/s", "closed-loop pole -omega1", gt=0.0, default=300.0,
+                          tune=(20.0, 3000.0, "log"))
     omega2: float = param("rad/s", "closed-loop pole -omega2 (or quadratic's natural freq.)",
-                          gt=0.0, default=250.0)
+                          gt=0.0, default=250.0, tune=(20.0, 3000.0, "log"))
     zeta: float = param("1", "damping ratio of the quadratic (filtered only)", gt=0.0,
                         default=0.7)
     filtered: bool = False

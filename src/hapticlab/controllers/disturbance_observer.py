@@ -80,8 +80,10 @@ class DisturbanceObserverParams(CurrentLoopParams):
                                        gt=0.0, optional=True, default=None)
     nominal_damping: float | None = param("N*s/m", "b_n; default: the device's", ge=0.0,
                                           optional=True, default=None)
-    observer_bandwidth: float = param("rad/s", "w_q of the Q filter", gt=0.0, default=60.0)
-    observer_damping: float = param("1", "zeta_q of the Q filter", gt=0.0, default=0.75)
+    observer_bandwidth: float = param("rad/s", "w_q of the Q filter", gt=0.0, default=60.0,
+                                      tune=(5.0, 500.0, "log"))
+    observer_damping: float = param("1", "zeta_q of the Q filter", gt=0.0, default=0.75,
+                                    tune=(0.2, 2.0, "linear"))
     current_loop: bool = False
 
     def _check(self) -> None:

@@ -37,7 +37,8 @@ from .impedance_law import ImpedanceArchitecture, ImpedanceTerms
 class ForceFeedforwardParams(CurrentLoopParams):
     """Current loop targets plus the feed-forward gain and form."""
 
-    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=2.0)
+    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=2.0,
+                       tune=(0.0, 10.0, "linear"))
     variant: str = "a"
     back_emf_compensation: float | None = param(
         "V*s/m", "k_e_hat / P; default: the device's", ge=0.0, optional=True, default=None)

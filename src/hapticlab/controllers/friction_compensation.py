@@ -38,12 +38,13 @@ class FrictionCompensationParams(CurrentLoopParams):
 
     viscous_compensation: float | None = param(
         "N*s/m", "b_hat; default: 90% of the device's reflected damping", ge=0.0,
-        optional=True, default=None)
+        optional=True, default=None, tune=lambda d: (0.0, 1.5 * d.damping, "linear"))
     coulomb_compensation: float | None = param(
         "N", "F_c_hat; default: the device's Coulomb friction", ge=0.0, optional=True,
-        default=None)
+        default=None,
+        tune=lambda d: (0.0, max(3.0 * d.friction.coulomb_friction, 1.0), "linear"))
     velocity_band: float = param("m/s", "width of the softened sign of the Coulomb term",
-                                 gt=0.0, default=5e-3)
+                                 gt=0.0, default=5e-3, tune=(1e-4, 0.05, "log"))
     back_emf_compensation: float | None = param(
         "V*s/m", "k_e_hat / P; default: the device's", ge=0.0, optional=True, default=None)
 

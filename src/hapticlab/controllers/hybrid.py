@@ -28,7 +28,8 @@ from .motion_feedback import MotionFeedbackParams
 class HybridParams(MotionFeedbackParams):
     """Motion feedback plus force feed-forward plus model feed-forward."""
 
-    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=1.0)
+    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=1.0,
+                       tune=(0.0, 10.0, "linear"))
     coulomb_compensation: float | None = param(
         "N", "F_c_hat; default: the device's Coulomb friction", ge=0.0, optional=True,
         default=None)

@@ -279,6 +279,12 @@ class ImpedanceArchitecture(Controller):
     def current_loop(self):
         return self.params.design(self.device)
 
+    def resolved(self, name: str):
+        value = getattr(self.params, name, None)
+        if value is None:  # left out: the law's term derived from the device, if it has one
+            value = getattr(self.terms(), name, None)
+        return value
+
     def pack(self) -> np.ndarray:
         self.design = self.current_loop()
         # passivity control is the law's, not the architecture's: every architecture

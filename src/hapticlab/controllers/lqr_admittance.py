@@ -41,11 +41,11 @@ class LqrAdmittanceParams(AdmittanceParams):
     """The admittance's virtual model and drive, plus the LQR weights."""
 
     position_weight: float = param("1/m^2", "q_e, weight on the position error", gt=0.0,
-                                   default=1.0e8)
+                                   default=1.0e8, tune=(1.0e4, 1.0e12, "log"))
     velocity_weight: float = param("s^2/m^2", "q_v, weight on the velocity error", ge=0.0,
                                    default=0.0)
     force_weight: float = param("1/N^2", "r, weight on the feedback force", gt=0.0,
-                                default=1.0e-4)
+                                default=1.0e-4, tune=(1.0e-8, 1.0, "log"))
 
 
 def lqr_servo_design(mass: float, damping: float, params: LqrAdmittanceParams):

@@ -31,12 +31,13 @@ class MotionFeedbackParams(CurrentLoopParams):
     """Current loop targets plus the ``Z_c`` model."""
 
     motion_mass: float | None = param("kg", "m_c; default: half the device's reflected mass",
-                                      ge=0.0, optional=True, default=None)
+                                      ge=0.0, optional=True, default=None,
+                                      tune=lambda d: (0.0, d.mass, "linear"))
     motion_damping: float | None = param(
         "N*s/m", "b_c; default: half the device's reflected damping", ge=0.0, optional=True,
         default=None)
     acceleration_cutoff: float = param("rad/s", "low-pass on the acceleration estimate",
-                                       gt=0.0, default=100.0)
+                                       gt=0.0, default=100.0, tune=(10.0, 1000.0, "log"))
     back_emf_compensation: float | None = param(
         "V*s/m", "k_e_hat / P; default: the device's", ge=0.0, optional=True, default=None)
 

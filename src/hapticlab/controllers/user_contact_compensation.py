@@ -34,9 +34,9 @@ class UserContactCompensationParams(FrictionCompensationParams):
     """Friction compensation plus the user's contact model."""
 
     user_stiffness: float = param("N/m", "k_u of the hand's contact model", ge=0.0,
-                                  default=0.0)
+                                  default=0.0, tune=(0.0, 1.0e5, "linear"))
     user_damping: float = param("N*s/m", "b_u of the hand's contact model", ge=0.0,
-                                default=10.0)
+                                default=10.0, tune=(0.0, 500.0, "linear"))
 
     def user_terms(self, device) -> dict:
         return {**self.friction_terms(device), "user_stiffness": self.user_stiffness,
