@@ -514,14 +514,24 @@ def cmd_run(args: argparse.Namespace) -> int:
     run = LiveRun(scenario, device=args.device, rate_hz=args.rate, duration=duration,
                   record=args.record, safety=safety, wait=args.wait,
                   on_frame=on_frame if status else None)
+    view = None
+    if args.view:
+        from .view.cli import serve_live
+
+        # bound before the loop starts: a port in use leaves the device untouched
+        view = serve_live(run, args.host, args.port)
     try:
-        run.start()
-    except KeyboardInterrupt:
-        print("hapticlab: interrupted before the run started; the device was not driven",
-              file=sys.stderr)
-        return 130
-    run.install_signal_handlers()
-    summary = run.wait()
+        try:
+            run.start()
+        except KeyboardInterrupt:
+            print("hapticlab: interrupted before the run started; the device was not driven",
+                  file=sys.stderr)
+            return 130
+        run.install_signal_handlers()
+        summary = run.wait()
+    finally:
+        if view is not None:
+            view.stop()
     if status:
         print(file=sys.stderr)
     if args.json:
@@ -568,15 +578,23 @@ def _add_runtime_commands(sub) -> None:
                    help="how the loop waits for a tick: spin (default; holds a core), "
                         "hybrid (sleeps, then spins the last 200 us; real-time scheduler "
                         "where allowed) or sleep")
+    p.add_argument("--view", action="store_true",
+                   help="serve the live view (scene, scopes, controls) on a web page")
+    p.add_argument("--port", type=int, default=8050,
+                   help="the view's port (default 8050; 0: any free one)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="the view's address (default 127.0.0.1: this machine only; any "
+                        "other lets whoever reaches it move the device)")
     p.add_argument("--status", action="store_true",
                    help="print the status line even when stderr is not a terminal")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
     p.set_defaults(func=cmd_run)
     import importlib
 
-    for module in ("device_server", "board_emulator", "replay", "recording"):
+    for module in ("runtime.device_server", "runtime.board_emulator", "runtime.replay",
+                   "runtime.recording", "view.cli"):
         try:
-            mod = importlib.import_module(f".runtime.{module}", __package__)
+            mod = importlib.import_module(f".{module}", __package__)
         except ImportError:
             continue
         if hasattr(mod, "add_parser"):

@@ -43,12 +43,13 @@ from .. import __version__
 from ..environment import Environment
 from ..errors import HapticlabError, ParameterError
 from ..params import check_choice, check_number
+from ..tunables import scene_tunables
 from .clock import WAIT_MODES
 from .drivers import check_reachable, parse_device_url
 from .layout import TickLayout
 from .loop import LoopConfig
 from .safety import FAULT_CAUSES, FAULT_WATCHDOG, SafetyLimits
-from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, SharedBlock
+from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, I, SharedBlock
 
 #: the fastest haptic loop allowed (Hz): a tick's work costs 20 us (spinning, caches
 #: warm) to 60 us (after a sleep) on this project's machine (bench/bench_rt.py), so
@@ -120,6 +121,10 @@ class LiveRun:
         self._overruns_seen = 0.0
         self._i_overruns = self.layout.index("overruns")
         self._error: str | None = None
+        # the sliders' ranges are the scene's as it started: they do not move with it
+        self._tunables = {t.target: t for t in scene_tunables(self.controller)}
+        self._scene_lock = threading.RLock()  # scene changes may come from several threads
+        self.hand_target_m: float | None = None
 
     # -- life cycle -----------------------------------------------------------------
     def start(self) -> LiveRun:
@@ -242,6 +247,10 @@ class LiveRun:
         """
         check_number("ramp_s", ramp_s, {"ge": 0.0, "le": 60.0, "unit": "s"})
         self._running("set_scene")
+        with self._scene_lock:
+            self._set_scene(environment, params, ramp_s)
+
+    def _set_scene(self, environment, params, ramp_s: float) -> None:
         ctrl = self.controller
         env = ctrl.environment if environment is None else environment
         if len(env.objects) != len(ctrl.environment.objects):
@@ -258,17 +267,75 @@ class LiveRun:
 
     def set_wall(self, index: int, ramp_s: float = 0.5, **fields) -> None:
         """Move or re-tune wall ``index`` (fields of :class:`hapticlab.environment.Wall`)."""
-        objects = list(self.controller.environment.objects)
-        if not 0 <= index < len(objects):
-            raise ParameterError(f"wall index {index} is not allowed: the scene has "
-                                 f"{len(objects)} object(s)")
-        objects[index] = dataclasses.replace(objects[index], **fields)
-        self.set_scene(Environment(tuple(objects)), ramp_s=ramp_s)
+        with self._scene_lock:
+            objects = list(self.controller.environment.objects)
+            if not 0 <= index < len(objects):
+                raise ParameterError(f"wall index {index} is not allowed: the scene has "
+                                     f"{len(objects)} object(s)")
+            objects[index] = dataclasses.replace(objects[index], **fields)
+            self.set_scene(Environment(tuple(objects)), ramp_s=ramp_s)
 
     def set_params(self, ramp_s: float = 0.5, **fields) -> None:
         """Change controller gains by name (fields of the architecture's ``Params``)."""
-        self.set_scene(params=dataclasses.replace(self.controller.params, **fields),
-                       ramp_s=ramp_s)
+        with self._scene_lock:
+            self.set_scene(params=dataclasses.replace(self.controller.params, **fields),
+                           ramp_s=ramp_s)
+
+    # -- a person's hands on the scene (a live view) ---------------------------------
+    def tunables(self) -> list[dict]:
+        """Every slider of the scene (:mod:`hapticlab.tunables`): ``target``, ``label``,
+        ``doc``, ``unit``, ``lower``, ``upper`` (the declared range, as the run started),
+        ``scale`` (``"linear"`` or ``"log"``) and ``value`` (the one requested now)."""
+        now = {t.target: t.value for t in scene_tunables(self.controller)}
+        return [dict(t.to_json(), value=now.get(t.target, t.value))
+                for t in self._tunables.values()]
+
+    def set_tunable(self, target: str, value, ramp_s: float = 0.5) -> None:
+        """Move one tunable (``environment.N.FIELD`` or ``controller.FIELD``) to ``value``,
+        ramped over ``ramp_s``; refused (:class:`ParameterError`) outside its range."""
+        if not isinstance(target, str) or target not in self._tunables:
+            names = ", ".join(self._tunables) or "none"
+            raise ParameterError(f"target = {target!r} is not allowed: must be one of the "
+                                 f"scene's tunables ({names})")
+        value = self._tunables[target].check(value)
+        kind, *rest = target.split(".")
+        with self._scene_lock:
+            if kind == "environment":
+                self.set_wall(int(rest[0]), ramp_s=ramp_s, **{rest[1]: value})
+            else:
+                self.set_params(ramp_s=ramp_s, **{rest[0]: value})
+
+    @property
+    def hand_draggable(self) -> bool:
+        """Whether :meth:`set_hand_target` can move the hand: a ``sim`` device with a hand."""
+        return self.url.scheme == "sim" and self.scenario.operator.kind == "hand"
+
+    def set_hand_target(self, position_m: float | None) -> None:
+        """Put the simulated hand's target at ``position_m`` (m), where it follows with a
+        50 ms lag through its contact spring-damper (:mod:`.sim_device`); ``None`` gives
+        the hand back to the scenario's motion. A ``sim`` device with a hand only."""
+        if not self.hand_draggable:
+            why = ("the device is not sim" if self.url.scheme != "sim"
+                   else "the scenario's operator is a force, not a hand")
+            raise ParameterError(f"hand: the hand's target cannot be moved here: {why}")
+        self._running("set_hand_target")
+        inputs = self.views.inputs
+        if position_m is None:
+            inputs[I["hand_active"]] = 0.0
+            if self.hand_target_m is not None:
+                self._event({"kind": "hand", "cause": "the hand was given back to the "
+                                                      "scenario's motion"})
+            self.hand_target_m = None
+            return
+        stops = self.controller.device.end_stops
+        where = check_number("hand.position_m", position_m,
+                             {"ge": stops.lower_end_stop, "le": stops.upper_end_stop,
+                              "unit": "m"})
+        inputs[I["hand_target_m"]] = where  # the target first: the flag makes it count
+        inputs[I["hand_active"]] = 1.0
+        if self.hand_target_m is None:
+            self._event({"kind": "hand", "cause": "the hand's target was moved from a view"})
+        self.hand_target_m = where
 
     def rows(self) -> dict[str, np.ndarray]:
         """Every tick's row so far by column (with ``keep=True``; :mod:`.layout`)."""

@@ -73,7 +73,7 @@ from .safety import (
     initial_safety_state,
     safety_step,
 )
-from .shared import HISTOGRAM_BINS, LOOP_ENDED, LOOP_RUNNING, C, SharedBlock
+from .shared import HISTOGRAM_BINS, LOOP_ENDED, LOOP_RUNNING, C, I, SharedBlock
 
 PR_SET_TIMERSLACK = 29
 MCL_CURRENT, MCL_FUTURE = 1, 2
@@ -281,6 +281,9 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
     faults = views.faults
     mailbox = views.mailbox
     rows = views.rows
+    inputs = views.inputs
+    i_hand_active, i_hand_target = I["hand_active"], I["hand_target_m"]
+    nan = float("nan")
     row = np.zeros(layout.size)
     col = {name: n for n, name in enumerate(layout.columns)}
     i_time, i_wall, i_dur = col["time_s"], col["wall_time_s"], col["tick_duration_s"]
@@ -388,6 +391,8 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
 
         # 3. read, condition, control
         if sim is not None:
+            # the hand's target where a view dragged it (NaN: the scenario's motion)
+            sim.hand_request = inputs[i_hand_target] if inputs[i_hand_active] else nan
             row[i_true[0]] = sim.z[0]
             row[i_true[1]] = sim.z[1]
             row[i_true[2]] = sim.z[2]

@@ -47,7 +47,7 @@ from ..errors import HapticlabError
 from .recording import Recording, read_recording
 
 #: event kinds after which the live run is no longer the scenario's
-CHANGING_EVENTS = ("fault", "scene", "deadline", "stop")
+CHANGING_EVENTS = ("fault", "scene", "deadline", "stop", "hand")
 REQUIRED_META = ("scenario_toml", "scenario_dir", "device_url", "period_s",
                  "force_ramp_time_s")
 

@@ -20,6 +20,10 @@ nothing is allocated while it runs), holding:
   aligned 8-byte store is atomic on x86-64.
 * **histogram**, period deviations ``|t_k - t_{k-1} - T|`` in 1 us bins, and
   **faults**, the fault log.
+* **inputs**, float64 values a consumer sets for the loop to read each tick
+  (:data:`INPUT_FIELDS`: the hand's target dragged in a view); a single
+  aligned 8-byte store is atomic, and the target is written before the flag
+  that makes it count.
 * **mailbox**, scene changes from a consumer to the loop: a consumer writes a
   whole change into a slot and only then raises ``commands_written``; the loop
   takes a change only after it sees the counter move, so it never sees half a
@@ -56,6 +60,13 @@ CONTROL_FIELDS = (
     "cpu_ns",            # CPU time the loop's process used since its first tick (ns)
 )
 C = {name: n for n, name in enumerate(CONTROL_FIELDS)}
+
+#: float64 inputs, consumer -> loop, read every tick
+INPUT_FIELDS = (
+    "hand_active",    # 1: the simulated hand follows hand_target_m, 0: the scenario's motion
+    "hand_target_m",  # where a view's pointer put the hand's target (m)
+)
+I = {name: n for n, name in enumerate(INPUT_FIELDS)}
 LOOP_STARTING, LOOP_RUNNING, LOOP_ENDED = 0, 1, 2
 
 HISTOGRAM_BINS = 100_001  # 1 us bins up to 100 ms; the last bin holds everything beyond
@@ -70,6 +81,7 @@ def _layout(row_size: int, capacity: int, table_size: int, packed_size: int):
         ("control", np.int64, (len(CONTROL_FIELDS),)),
         ("histogram", np.int64, (HISTOGRAM_BINS,)),
         ("faults", np.float64, (FAULT_LOG_SIZE, 3)),
+        ("inputs", np.float64, (len(INPUT_FIELDS),)),
         ("mailbox", np.float64, (MAILBOX_SLOTS,
                                  Mailbox.slot_size(table_size, packed_size))),
     )
@@ -120,7 +132,7 @@ class SharedBlock:
         return SharedViews(RowRing(arrays["rows"], control), control, arrays["histogram"],
                            arrays["faults"],
                            Mailbox(arrays["mailbox"], control, self.table_size,
-                                   self.packed_size))
+                                   self.packed_size), arrays["inputs"])
 
     def unlink(self) -> None:
         try:
@@ -136,6 +148,7 @@ class SharedViews:
     histogram: np.ndarray
     faults: np.ndarray
     mailbox: Mailbox
+    inputs: np.ndarray
 
 
 class RowRing:

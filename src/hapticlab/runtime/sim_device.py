@@ -8,6 +8,19 @@ run of the same scenario (``hapticlab replay`` checks it). It backs the
 ``sim`` driver inside the haptic loop, the UDP device server and the serial
 board emulator.
 
+A live view may drag the hand's target (:attr:`SimDevice.hand_request`, m;
+NaN leaves the scenario's motion in charge). The hand then follows the
+pointer with a first-order lag of :data:`HAND_LAG_S`, as a person's hand
+would (a pointer jumps between frames at 30-60 Hz; a hand does not):
+
+.. math:: x_f \\leftarrow x_f + (1 - e^{-T/\tau})(x_r - x_f), \\qquad
+          \\dot x_f = (x_f - x_f^-)/T, \\qquad F_{ref} = k x_f + b \\dot x_f
+
+held over the period, in place of the scenario's ``F_ref`` for that tick
+(``x_f`` is, at the ticks, the exact response of ``tau xdot_f + x_f = x_r`` to
+a request held over each period; ``xdot_f`` its mean rate over the period). It starts
+from where the scenario's hand was, so that taking hold does not jump.
+
 The hand's reference force and the sensors' noise are made ahead in blocks
 (``block_s``, default 60 s), outside the per-tick path; the noise is drawn
 from the scenario's seed in the engine's order, so the draws match an
@@ -25,6 +38,9 @@ from ..engine.kernel import P_HAND_B, P_HAND_K, PERIOD_DRIVE_SIZE, W_END_STOP, p
 from ..engine.simulate import plant_parameters
 from ..errors import ParameterError
 from ..operator import ForceOperator, HandOperator
+
+#: time constant of the hand following a dragged target (s)
+HAND_LAG_S = 0.05
 
 
 class SimDevice:
@@ -63,6 +79,11 @@ class SimDevice:
         self.hand_force_N = 0.0
         #: where the hand wanted to be at the last :meth:`sense` (m; NaN for a force operator)
         self.hand_position = float("nan")
+        #: where a view drags the hand's target (m); NaN: the scenario's motion
+        self.hand_request = float("nan")
+        self._hand_lag = 1.0 - np.exp(-self.period / HAND_LAG_S)
+        self._hand_held = False  # the lag's state below is live
+        self._hand_x_f = 0.0
         self._make_block(0)
 
     @property
@@ -91,11 +112,30 @@ class SimDevice:
             self._make_block(self.tick)
         k = self.tick - self._block_start
         z = self.z
+        if self.hand_request == self.hand_request and self.operator.kind == "hand":
+            self._follow_request(k)
+        else:
+            self._hand_held = False
         self.hand_force_N = (self._f_ref[k * self.n_sub] - self.plant_p[P_HAND_K] * z[0]
                              - self.plant_p[P_HAND_B] * z[1])
-        self.hand_position = self._hand_x[k]
+        if not self._hand_held:
+            self.hand_position = self._hand_x[k]
         transduce(self.sens_p, z[0], z[2], self.hand_force_N, self._noise[k, 0],
                   self._noise[k, 1], raw)
+
+    def _follow_request(self, k: int) -> None:
+        """This tick's ``F_ref`` from the dragged target, through the hand's lag."""
+        if not self._hand_held:
+            self._hand_held = True
+            self._hand_x_f = float(self._hand_x[k])
+        before = self._hand_x_f
+        self._hand_x_f = before + self._hand_lag * (self.hand_request - before)
+        rate = (self._hand_x_f - before) / self.period
+        f_ref = self.plant_p[P_HAND_K] * self._hand_x_f + self.plant_p[P_HAND_B] * rate
+        first = k * self.n_sub
+        for j in range(first, first + self.n_sub + 1):
+            self._f_ref[j] = f_ref
+        self.hand_position = self._hand_x_f
 
     def step(self, duty: float) -> None:
         """Hold ``duty`` over ``[t_k, t_k+1)``; then ``t_k+1`` is the coming tick."""
