@@ -1,0 +1,286 @@
+"""The view's server without a browser: bad input, and several clients on one run.
+
+The command line itself (``hapticlab run --view``, ``hapticlab view``) in
+subprocesses; HTTP with urllib and the WebSocket with aiohttp's client. The
+contract (docs of issue 9): bad input gets one clear sentence naming what was
+wrong, the value and what is allowed; nothing changes, the loop runs on without a
+fault, and no traceback appears anywhere. The bounds a refusal must name come
+from ``GET /scene``'s tunables (the declared ranges), the values from this file.
+
+One live run serves every test that needs one (module-scoped: the refusals leave
+it as it was, which is what they check, and the one accepted change is read back
+by value, not assumed by the others).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import socket
+import subprocess
+import time
+
+import aiohttp
+import pytest
+from view_support import (
+    CLI,
+    mentions_number,
+    numba_env,
+    read_csv_rows,
+    scenario_toml,
+    serve_live,
+    serve_recording,
+    write_truncated,
+)
+
+TARGET = "environment.0.stiffness"
+
+
+def cli(*args, timeout=300):
+    return subprocess.run(CLI + [str(a) for a in args], capture_output=True, text=True,
+                          timeout=timeout, env=numba_env())
+
+
+def one_clear_line(stderr: str) -> str:
+    assert "Traceback" not in stderr, stderr
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, f"expected one line on stderr, got:\n{stderr}"
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory):
+    return scenario_toml(tmp_path_factory.mktemp("scene") / "scene.toml")
+
+
+@pytest.fixture(scope="module")
+def live(scenario):
+    served = serve_live(scenario)
+    try:
+        served.wait_running()
+        yield served
+    finally:
+        served.close()
+    assert "Traceback" not in served.stderr, served.stderr
+
+
+@pytest.fixture(scope="module")
+def recording(scenario, tmp_path_factory):
+    record = tmp_path_factory.mktemp("rec") / "run.csv"
+    done = cli("run", scenario, "--duration", "1", "--record", record, "--json")
+    assert done.returncode == 0, done.stderr
+    return record
+
+
+def stiffness_tunable(live) -> dict:
+    tunables = {t["target"]: t for t in live.scene()["tunables"]}
+    assert TARGET in tunables, list(tunables)
+    t = tunables[TARGET]
+    assert t["scale"] == "log" and 0.0 < t["lower"] < t["upper"]
+    return t
+
+
+def assert_unchanged_and_running(live, before: dict) -> None:
+    """The parameter as it was, the rendered wall too, and the loop ticking without a fault."""
+    after = live.wait_state(lambda s: s["tick"] > before["tick"] + 50, 10.0, "50 more ticks")
+    assert after["params"][TARGET] == before["params"][TARGET]
+    assert after["environment"][0]["stiffness_N_per_m"] == \
+        before["environment"][0]["stiffness_N_per_m"]
+    assert after["running"] is True and after["fault"] == 0 and after["faults"] == []
+
+
+def assert_names(error: str, target: str, value, tunable: dict | None) -> None:
+    assert target in error, error
+    if isinstance(value, float):
+        assert mentions_number(error, value), f"{error!r} does not give the value {value}"
+    elif value is not None:
+        assert str(value) in error, error
+    if tunable is not None:
+        for bound in ("lower", "upper"):
+            assert mentions_number(error, tunable[bound]), \
+                f"{error!r} does not give the {bound} bound {tunable[bound]}"
+
+
+# -- the command line's refusals -----------------------------------------------------
+def test_a_port_in_use_is_refused_before_the_device_is_touched(scenario, tmp_path):
+    record = tmp_path / "never.csv"
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        done = cli("run", scenario, "--view", "--port", port, "--record", record, "--json",
+                   "--duration", "5")
+    assert done.returncode == 2, done.stderr
+    line = one_clear_line(done.stderr)
+    assert str(port) in line and "in use" in line, line
+    assert done.stdout == ""  # no summary: the run never started
+    assert not record.exists()  # the recorder opens when the run starts: it never did
+
+
+def test_a_recording_that_does_not_exist_is_named(tmp_path):
+    missing = tmp_path / "nothing-here.csv"
+    done = cli("view", missing, "--port", "0", timeout=60)
+    assert done.returncode == 2, done.stderr
+    line = one_clear_line(done.stderr)
+    assert "nothing-here.csv" in line, line
+
+
+def test_a_truncated_recording_is_served_with_a_warning(recording, tmp_path):
+    cut = write_truncated(recording, tmp_path / "cut.csv")
+    whole_rows = read_csv_rows(cut)  # this file's own reading: the last partial row dropped
+    served = serve_recording(cut)
+    try:
+        state = served.state()
+        scene = served.scene()
+    finally:
+        served.close()
+    assert "Traceback" not in served.stderr, served.stderr
+    assert state["mode"] == "recording"
+    assert any("truncated" in w.lower() or "cut short" in w.lower()
+               for w in state["warnings"]), state["warnings"]
+    # what it serves is the whole rows before the cut, no more
+    assert scene["duration_s"] == pytest.approx(whole_rows["time_s"][-1], abs=1.5e-3)
+
+
+def test_a_port_in_use_is_refused_for_a_recording_too(recording):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        done = cli("view", recording, "--port", port, timeout=60)
+    assert done.returncode == 2, done.stderr
+    line = one_clear_line(done.stderr)
+    assert str(port) in line and "in use" in line, line
+
+
+# -- bad control messages over HTTP --------------------------------------------------
+@pytest.mark.parametrize("side", ["above", "below"])
+def test_a_slider_value_outside_its_bounds_is_refused_over_http(live, side):
+    t = stiffness_tunable(live)
+    value = t["upper"] * 10.0 if side == "above" else t["lower"] / 10.0
+    before = live.state()
+    status, reply = live.control({"type": "set", "target": TARGET, "value": value})
+    assert status == 400 and reply["ok"] is False, (status, reply)
+    assert_names(reply["error"], TARGET, value, t)
+    assert_unchanged_and_running(live, before)
+
+
+@pytest.mark.parametrize("message, named", [
+    ({"type": "set", "target": "environment.7.stiffness", "value": 1e3},
+     "environment.7.stiffness"),
+    ({"type": "set", "target": TARGET, "value": "stiff"}, "stiff"),
+    ({"type": "set", "target": TARGET, "value": None}, "value"),
+    ({"type": "set", "target": TARGET}, "value"),
+    ({"type": "warp", "factor": 9}, "warp"),
+])
+def test_an_unknown_target_a_non_number_and_an_unknown_message_are_refused(live, message,
+                                                                            named):
+    before = live.state()
+    status, reply = live.control(message)
+    assert status == 400 and reply["ok"] is False, (status, reply)
+    assert named in reply["error"], reply["error"]
+    assert_unchanged_and_running(live, before)
+
+
+def test_a_body_that_is_not_json_is_refused(live):
+    import urllib.error
+    import urllib.request
+
+    req = urllib.request.Request(live.url + "control", data=b"{not json", method="POST",
+                                 headers={"Content-Type": "application/json"})
+    with pytest.raises(urllib.error.HTTPError) as err:
+        urllib.request.urlopen(req, timeout=30)
+    assert err.value.code == 400
+    reply = json.loads(err.value.read())
+    assert reply["ok"] is False and reply["error"]
+
+
+# -- the WebSocket -------------------------------------------------------------------
+async def _ws_exchange(url: str, messages: list[dict]) -> list[dict]:
+    """Send each message with an id; return the replies by id, in order."""
+    replies = {}
+    async with aiohttp.ClientSession() as session:
+        async with session.ws_connect(url + "ws") as ws:
+            for n, m in enumerate(messages):
+                await ws.send_str(json.dumps({**m, "id": n}))
+            end = time.monotonic() + 20.0
+            while len(replies) < len(messages) and time.monotonic() < end:
+                msg = await ws.receive(timeout=20.0)
+                assert msg.type == aiohttp.WSMsgType.TEXT, msg
+                data = json.loads(msg.data)
+                if data.get("type") == "reply":
+                    replies[data["id"]] = data
+    return [replies.get(n) for n in range(len(messages))]
+
+
+def test_bad_messages_over_the_websocket_get_a_reply_and_change_nothing(live):
+    t = stiffness_tunable(live)
+    before = live.state()
+    too_stiff = t["upper"] * 10.0
+    bad = [
+        {"type": "set", "target": TARGET, "value": too_stiff},
+        {"type": "set", "target": TARGET, "value": -5.0},
+        {"type": "set", "target": "controller.no_such_gain", "value": 1.0},
+        {"type": "set", "target": TARGET, "value": "stiff"},
+        {"type": "hand", "position_m": "left"},
+        {"type": "seek", "time_s": 1.0},  # a recording's message, on a live run
+        {"type": "warp"},
+    ]
+    replies = asyncio.run(_ws_exchange(live.url, bad))
+    for message, reply in zip(bad, replies, strict=True):
+        assert reply is not None, f"no reply to {message}"
+        assert reply["ok"] is False and reply["error"], (message, reply)
+    assert_names(replies[0]["error"], TARGET, too_stiff, t)
+    assert_names(replies[1]["error"], TARGET, -5.0, t)
+    assert "controller.no_such_gain" in replies[2]["error"]
+    assert "stiff" in replies[3]["error"]
+    assert "left" in replies[4]["error"] or "position_m" in replies[4]["error"]
+    assert "warp" in replies[6]["error"]
+    assert_unchanged_and_running(live, before)
+
+
+def test_a_value_inside_the_bounds_is_taken(live):
+    """The positive control for the refusals above: a value in range is applied."""
+    t = stiffness_tunable(live)
+    old = live.state()["params"][TARGET]
+    value = math.sqrt(t["lower"] * t["upper"])
+    if math.isclose(value, old):
+        value *= 2.0
+    (reply,) = asyncio.run(_ws_exchange(live.url, [{"type": "set", "target": TARGET,
+                                                    "value": value}]))
+    assert reply["ok"] is True, reply
+    live.wait_state(lambda s: s["params"][TARGET] == value and math.isclose(
+        s["environment"][0]["stiffness_N_per_m"], value, rel_tol=1e-9), 10.0,
+        "the new stiffness rendered")
+
+
+async def _watch(url: str, frames: int) -> list[dict]:
+    out = []
+    async with aiohttp.ClientSession() as session:
+        async with session.ws_connect(url + "ws") as ws:
+            while len([m for m in out if m["type"] == "frame"]) < frames:
+                msg = await ws.receive(timeout=30.0)
+                assert msg.type == aiohttp.WSMsgType.TEXT, msg
+                out.append(json.loads(msg.data))
+    return out
+
+
+def test_two_clients_watching_one_run_both_receive_frames(live):
+    async def both():
+        return await asyncio.gather(_watch(live.url, 30), _watch(live.url, 30))
+
+    for messages in asyncio.run(both()):
+        assert messages[0]["type"] == "scene" and messages[1]["type"] == "history"
+        frames = [m for m in messages if m["type"] == "frame"]
+        ticks = [f["state"]["tick"] for f in frames]
+        seqs = [f["seq"] for f in frames]
+        assert all(b > a for a, b in zip(seqs, seqs[1:], strict=False)), seqs
+        assert ticks[-1] > ticks[0], ticks  # the run goes on while both watch
+        n_channels = len(messages[0]["channels"])
+        for f in frames:
+            point = f["scope"]
+            assert len(point["last"]) == len(point["min"]) == len(point["max"]) == n_channels
+            for lo, last, hi in zip(point["min"], point["last"], point["max"], strict=True):
+                if None not in (lo, last, hi):  # peak-detect: the band holds the last row
+                    assert lo <= last <= hi, point
