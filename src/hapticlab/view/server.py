@@ -1,0 +1,325 @@
+"""The view's web server: the page, ``/state``, ``/scene``, ``/control`` and a WebSocket.
+
+One :class:`aiohttp.web.Application` in a daemon thread with its own asyncio
+loop. Every call into the source (:mod:`.sources`) happens in that thread, so
+the sources need no locks. One broadcast task calls ``source.frame()`` at
+``frame_hz``, encodes the frame to JSON once, and hands the same text to every
+open WebSocket; a page whose previous frame is still being sent skips this
+one (frames are dropped, never queued: a slow tab cannot grow the server's
+memory or delay the others). The haptic loop is in another process and never
+waits for any of this.
+
+The socket is bound in the caller's thread by :meth:`ViewServer.start`, before
+anything else happens, so that ``hapticlab run --view`` can refuse a port in
+use before it touches the device.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import errno
+import json
+import socket
+import threading
+from importlib import resources
+from typing import Any
+
+from aiohttp import WSMsgType, web
+
+from ..errors import HapticlabError, ParameterError
+
+LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+CONTENT_TYPES = {".html": "text/html", ".js": "text/javascript", ".css": "text/css",
+                 ".md": "text/markdown", "": "text/plain"}
+FRAME_HZ_BOUNDS = (1.0, 240.0)
+
+
+def _encode(obj: Any) -> str:
+    # strict JSON: the sources send NaN as None already; a NaN left over is a bug that
+    # must show as an error, not as a number the page would parse wrongly
+    return json.dumps(obj, allow_nan=False, separators=(",", ":"))
+
+
+def _static_files() -> dict[str, tuple[bytes, str]]:
+    """Every file under ``static/`` by its path there, read once (they are small)."""
+    files: dict[str, tuple[bytes, str]] = {}
+
+    def walk(node, prefix: str) -> None:
+        for child in node.iterdir():
+            name = prefix + child.name
+            if child.is_dir():
+                walk(child, name + "/")
+            elif child.is_file():
+                suffix = "." + child.name.rsplit(".", 1)[1] if "." in child.name else ""
+                files[name] = (child.read_bytes(),
+                               CONTENT_TYPES.get(suffix, "application/octet-stream"))
+
+    walk(resources.files("hapticlab.view") / "static", "")
+    return files
+
+
+def is_local(host: str) -> bool:
+    """Whether ``host`` is reachable from this machine only."""
+    return host in LOCAL_HOSTS
+
+
+class ViewServer:
+    """Serve ``source`` (a :class:`.sources.LiveSource` or :class:`.sources.RecordingSource`)
+    on ``host:port``; port 0 takes any free one (:attr:`port` says which)."""
+
+    def __init__(self, source, host: str = "127.0.0.1", port: int = 8050,
+                 frame_hz: float = 60.0) -> None:
+        if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+            raise ParameterError(f"--port {port!r} is not allowed: must be a whole number from "
+                                 "0 to 65535 (0: any free port)")
+        lo, hi = FRAME_HZ_BOUNDS
+        if isinstance(frame_hz, bool) or not isinstance(frame_hz, int | float) \
+                or not lo <= frame_hz <= hi:
+            raise ParameterError(f"--frame-rate {frame_hz!r} is not allowed: must be from "
+                                 f"{lo:g} to {hi:g} Hz")
+        if not isinstance(host, str) or not host:
+            raise ParameterError(f"--host {host!r} is not allowed: must be a host name or an "
+                                 "address")
+        self.source = source
+        self.host = host
+        self.port = port
+        self.frame_hz = float(frame_hz)
+        self.url: str | None = None
+        self.frames_sent = 0
+        self.frames_skipped = 0
+        self._sock: socket.socket | None = None
+        self._thread: threading.Thread | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._clients: dict[web.WebSocketResponse, asyncio.Task | None] = {}
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._ended_sent = False
+        self._stopping: asyncio.Event | None = None
+        self._files = _static_files()
+
+    # -- life cycle -------------------------------------------------------------------
+    def start(self) -> str:
+        """Bind (here, now: a port in use raises HapticlabError), then serve from a daemon
+        thread; return the page's URL."""
+        if self._thread is not None:
+            raise HapticlabError("this ViewServer was started already")
+        self._sock = self._bind()
+        self.port = self._sock.getsockname()[1]
+        shown = f"[{self.host}]" if ":" in self.host else self.host
+        self.url = f"http://{shown}:{self.port}/"
+        self._thread = threading.Thread(target=self._serve, name="hapticlab-view",
+                                        daemon=True)
+        self._thread.start()
+        self._ready.wait(30.0)
+        if self._error is not None or not self._ready.is_set():
+            self._sock.close()
+            raise HapticlabError(f"the view server did not start: {self._error!r}")
+        return self.url
+
+    def _bind(self) -> socket.socket:
+        where = f"--port {self.port}: {self.host}:{self.port}"
+        try:
+            infos = socket.getaddrinfo(self.host, self.port, type=socket.SOCK_STREAM,
+                                       flags=socket.AI_PASSIVE)
+        except socket.gaierror as err:
+            raise HapticlabError(f"--host {self.host!r} is not allowed: it does not resolve "
+                                 f"to an address ({err.strerror})") from None
+        # localhost may resolve to ::1 first; the page's URL names host as given
+        family, kind, proto, _, address = sorted(infos, key=lambda i: i[0] != socket.AF_INET)[0]
+        sock = socket.socket(family, kind, proto)
+        try:
+            # SO_REUSEADDR lets a restarted view take a port whose old connections linger
+            # in TIME_WAIT; on Linux it never lets two listeners share a port
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            sock.bind(address)
+            sock.listen(64)
+        except OSError as err:
+            sock.close()
+            if err.errno == errno.EADDRINUSE:
+                raise HapticlabError(f"{where} is in use ({err.strerror}); choose another "
+                                     "port, or 0 for any free one") from None
+            if err.errno == errno.EADDRNOTAVAIL:
+                raise HapticlabError(f"--host {self.host!r} is not an address of this machine "
+                                     f"({err.strerror})") from None
+            raise HapticlabError(f"{where} cannot be served: {err.strerror or err}") from None
+        sock.setblocking(False)
+        return sock
+
+    def _serve(self) -> None:
+        loop = asyncio.new_event_loop()
+        self._loop = loop
+        asyncio.set_event_loop(loop)
+        try:
+            loop.run_until_complete(self._main())
+        except BaseException as err:  # reported by start(), or ends the thread quietly
+            self._error = err
+            self._ready.set()
+        finally:
+            loop.close()
+
+    async def _main(self) -> None:
+        app = web.Application()
+        app.router.add_get("/", self._page)
+        app.router.add_get("/state", self._state)
+        app.router.add_get("/scene", self._scene)
+        app.router.add_post("/control", self._control)
+        app.router.add_get("/ws", self._ws)
+        app.router.add_get("/static/{name:.+}", self._static)
+        runner = web.AppRunner(app, access_log=None, handle_signals=False)
+        await runner.setup()
+        site = web.SockSite(runner, self._sock, shutdown_timeout=1.0)
+        await site.start()
+        self._stopping = asyncio.Event()
+        broadcast = asyncio.create_task(self._broadcast())
+        self._ready.set()
+        await self._stopping.wait()
+        broadcast.cancel()
+        if self.source.ended and not self._ended_sent:  # the run ended since the last frame
+            self._ended_sent = True
+            text = _encode({"type": "ended", "summary": self.source.summary})
+            for ws in list(self._clients):
+                await self._send(ws, text)
+        for ws in list(self._clients):
+            await ws.close()
+        await runner.cleanup()
+
+    def stop(self) -> None:
+        """Close every WebSocket and the listening socket; end the thread."""
+        if self._thread is None or self._loop is None:
+            return
+        if self._stopping is not None and self._loop.is_running():
+            self._loop.call_soon_threadsafe(self._stopping.set)
+        self._thread.join(10.0)
+        self._thread = None
+
+    def __enter__(self) -> ViewServer:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # -- the broadcast ----------------------------------------------------------------
+    async def _broadcast(self) -> None:
+        loop = asyncio.get_running_loop()
+        period = 1.0 / self.frame_hz
+        next_at = loop.time()
+        history_version = self.source.history_version
+        while True:
+            next_at += period
+            delay = next_at - loop.time()
+            if delay < -period:  # fell behind (a busy machine): do not race to catch up
+                next_at = loop.time()
+                delay = 0.0
+            await asyncio.sleep(max(0.0, delay))
+            try:
+                if self.source.history_version != history_version:
+                    history_version = self.source.history_version
+                    self._send_all(_encode(self.source.history()), force=True)
+                frame = self.source.frame()
+                if frame is not None:
+                    self._send_all(_encode(frame))
+                if self.source.ended and not self._ended_sent:
+                    self._ended_sent = True
+                    self._send_all(_encode({"type": "ended", "summary": self.source.summary}),
+                                   force=True)
+            except Exception as err:  # noqa: BLE001 - a bug must not end the stream silently
+                self._send_all(_encode({"type": "reply", "id": None, "ok": False,
+                                        "error": f"the view could not make a frame: {err!r}"}),
+                               force=True)
+                await asyncio.sleep(1.0)
+
+    def _send_all(self, text: str, force: bool = False) -> None:
+        for ws, task in list(self._clients.items()):
+            if ws.closed:
+                continue
+            if task is not None and not task.done() and not force:
+                self.frames_skipped += 1
+                continue
+            self._clients[ws] = asyncio.create_task(self._send(ws, text))
+            self.frames_sent += 1
+
+    @staticmethod
+    async def _send(ws: web.WebSocketResponse, text: str) -> None:
+        try:
+            await ws.send_str(text)
+        except (ConnectionError, RuntimeError):  # the page went away mid-send
+            pass
+
+    # -- handlers ---------------------------------------------------------------------
+    async def _page(self, request: web.Request) -> web.Response:
+        return self._file("index.html")
+
+    async def _static(self, request: web.Request) -> web.Response:
+        return self._file(request.match_info["name"])
+
+    def _file(self, name: str) -> web.Response:
+        if name not in self._files:
+            return web.Response(status=404, text=f"no such file: {name}")
+        body, kind = self._files[name]
+        return web.Response(body=body, content_type=kind,
+                            headers={"Cache-Control": "no-cache"})
+
+    async def _state(self, request: web.Request) -> web.Response:
+        return web.Response(text=_encode(self.source.state()), content_type="application/json")
+
+    async def _scene(self, request: web.Request) -> web.Response:
+        return web.Response(text=_encode(self.source.scene()), content_type="application/json")
+
+    async def _control(self, request: web.Request) -> web.Response:
+        try:
+            msg = json.loads(await request.text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            return self._json({"ok": False, "error": f"the request body is not JSON ({err})"},
+                              400)
+        reply = self.apply(msg)
+        return self._json(reply, 200 if reply["ok"] else 400)
+
+    @staticmethod
+    def _json(obj: dict, status: int) -> web.Response:
+        return web.Response(text=_encode(obj), status=status, content_type="application/json")
+
+    def apply(self, msg: Any) -> dict:
+        """One control message through the source: its reply, or ``ok: false`` and the
+        sentence saying why nothing changed."""
+        try:
+            reply = self.source.control(msg)
+        except HapticlabError as err:
+            return {"ok": False, "error": str(err)}
+        except Exception as err:  # noqa: BLE001 - never a traceback on the server's stderr
+            return {"ok": False, "error": f"the message could not be applied ({err!r}); "
+                                          "nothing changed"}
+        return reply
+
+    async def _ws(self, request: web.Request) -> web.WebSocketResponse:
+        ws = web.WebSocketResponse(heartbeat=None, max_msg_size=64 * 1024)
+        await ws.prepare(request)
+        self._clients[ws] = None
+        try:
+            await ws.send_str(_encode({"type": "scene", **self.source.scene()}))
+            await ws.send_str(_encode(self.source.history()))
+            if self._ended_sent:
+                await ws.send_str(_encode({"type": "ended", "summary": self.source.summary}))
+            async for raw in ws:
+                if raw.type != WSMsgType.TEXT:
+                    continue
+                await self._on_message(ws, raw.data)
+        except (ConnectionError, RuntimeError, asyncio.CancelledError):
+            pass
+        finally:
+            self._clients.pop(ws, None)
+        return ws
+
+    async def _on_message(self, ws: web.WebSocketResponse, text: str) -> None:
+        try:
+            msg = json.loads(text)
+        except json.JSONDecodeError as err:
+            msg, reply = None, {"ok": False, "error": f"the message is not JSON ({err})"}
+        else:
+            reply = self.apply(msg)
+        ident = msg.get("id") if isinstance(msg, dict) else None
+        if ident is not None or not reply["ok"]:
+            try:
+                await ws.send_str(_encode({"type": "reply", "id": ident, "error": None, **reply}))
+            except (ConnectionError, RuntimeError):
+                pass

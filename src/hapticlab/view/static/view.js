@@ -1,0 +1,619 @@
+// hapticlab view: the page of a live run or a recording (docs/view.md).
+//
+// The server sends a "scene" once, a "history" of the last window, then a "frame" per
+// graphics tick (each with STATE and one scope POINT: the newest value and the min and
+// max of every row since the previous frame). This script keeps the newest frame and
+// draws it once per animation frame: the scene canvas, the readouts, the health, and
+// the four uPlot scopes. Nulls (NaN or infinite values, or not measured) show as "—".
+"use strict";
+
+(function () {
+  const DASH = "\u2014";
+  const COLORS = {
+    position_m: "#4fc3f7", force_N: "#ffb74d", environment_force_N: "#ce93d8",
+    current_A: "#81c784", duty: "#f48fb1",
+  };
+  const $ = (id) => document.getElementById(id);
+
+  let ws = null;
+  let scene = null;
+  let state = null;
+  let fresh = false;          // a frame arrived since the last draw
+  let frameCount = 0;
+  let ended = false;
+  let scopesPaused = false;
+  let nextId = 1;
+  const pending = new Map(); // reply id -> what was asked, for the message line
+  let pendingHand = undefined; // a drag's target waiting for the next animation frame
+  let dragging = false;
+  let forceRef = 1;           // N: the force arrow's full length (only grows, per scene)
+  let scopes = [];            // {def, plot, data, columns}
+  // counters for a person (or a test) diagnosing a slow page, from the console
+  const stats = { received: 0, drawn: 0, drawMs: 0 };
+  window.hapticlabView = stats;
+
+  // -- numbers ---------------------------------------------------------------------
+  function isNum(v) { return typeof v === "number" && Number.isFinite(v); }
+  function fmt(v, digits) {
+    if (!isNum(v)) return DASH;
+    const a = Math.abs(v);
+    if (a !== 0 && (a >= 1e5 || a < 1e-3)) return v.toExponential(digits === undefined ? 2 : digits);
+    return v.toFixed(digits === undefined ? 3 : digits);
+  }
+  function fmtSig(v) {  // four significant digits, for gains and stiffnesses
+    if (!isNum(v)) return DASH;
+    const a = Math.abs(v);
+    if (a !== 0 && (a >= 1e4 || a < 1e-2)) return v.toExponential(2);
+    return String(Number(v.toPrecision(4)));
+  }
+  function setValue(id, raw, text) {
+    const el = $(id);
+    el.dataset.value = isNum(raw) ? String(raw) : "";
+    el.textContent = text;
+  }
+
+  // -- messages --------------------------------------------------------------------
+  function showMessage(text, kind) {
+    const el = $("message");
+    el.textContent = text || "";
+    el.className = "message" + (text ? " " + (kind || "notice") : "");
+  }
+  function send(msg, what) {
+    if (!ws || ws.readyState !== WebSocket.OPEN) {
+      showMessage("not connected: " + (what || msg.type) + " was not sent", "error");
+      return;
+    }
+    msg.id = nextId++;
+    pending.set(msg.id, what || msg.type);
+    ws.send(JSON.stringify(msg));
+  }
+  function onReply(r) {
+    const what = pending.get(r.id);
+    pending.delete(r.id);
+    if (!r.ok) showMessage((what ? what + ": " : "") + r.error, "error");
+    else if ($("message").classList.contains("error") && what !== "hand") showMessage("");
+  }
+
+  // -- connection ------------------------------------------------------------------
+  function setStatus(text, cls) {
+    const el = $("status");
+    el.textContent = text;
+    el.className = "status " + cls;
+  }
+  function connect() {
+    const proto = location.protocol === "https:" ? "wss://" : "ws://";
+    ws = new WebSocket(proto + location.host + "/ws");
+    ws.onopen = () => { if (!ended) setStatus("connected", "connected"); };
+    ws.onclose = () => {
+      ws = null;
+      if (ended) return;
+      setStatus("disconnected", "disconnected");
+      setTimeout(connect, 1000);
+    };
+    ws.onmessage = (ev) => {
+      const msg = JSON.parse(ev.data);
+      switch (msg.type) {
+        case "scene": onScene(msg); break;
+        case "history": onHistory(msg); break;
+        case "frame": onFrame(msg); break;
+        case "reply": onReply(msg); break;
+        case "ended": onEnded(msg); break;
+        default: break;
+      }
+    };
+  }
+  function onEnded(msg) {
+    ended = true;
+    setStatus("run ended", "ended");
+    const s = msg.summary || {};
+    const j = s.jitter_us || {};
+    const faults = (s.faults || []).map((f) => f.cause + " at " + fmt(f.time_s, 3) + " s");
+    showMessage("run ended: " + (isNum(s.ticks) ? s.ticks : DASH) + " ticks; jitter p99.9 "
+      + fmt(j.p999, 0) + " \u00b5s; faults: " + (faults.length ? faults.join("; ") : "none"),
+      faults.length ? "error" : "notice");
+    for (const el of document.querySelectorAll("#controls button, #controls input, #hand-release"))
+      el.disabled = true;
+  }
+
+  // -- scene set-up ----------------------------------------------------------------
+  function onScene(sc) {
+    scene = sc;
+    forceRef = 1;
+    const recording = sc.mode === "recording";
+    $("mode").textContent = recording ? "recording" : "live";
+    $("scene-info").textContent = [sc.architecture, sc.device_url,
+      isNum(sc.rate_hz) ? sc.rate_hz + " Hz" : null].filter(Boolean).join(" \u00b7 ");
+    $("scope-window").textContent = String(sc.scope_window_s);
+    $("controls").hidden = recording;
+    $("recording-bar").hidden = !recording;
+    if (recording) setupTimeline(sc);
+    const canvas = $("scene");
+    canvas.classList.toggle("locked", !sc.hand_draggable);
+    $("hand-release").disabled = !sc.hand_draggable;
+    $("drag-hint").textContent = sc.hand_draggable
+      ? "drag in the scene to move the hand's target"
+      : (sc.hand_not_draggable_why || "the hand cannot be dragged here");
+    buildTunables(sc.tunables || []);
+    buildScopes(sc);
+    if (sc.warnings && sc.warnings.length) showMessage(sc.warnings.join(" "), "notice");
+  }
+
+  // -- tunables --------------------------------------------------------------------
+  const SLIDER_STEPS = 1000;
+  function toFrac(t, v) {
+    if (!isNum(v)) return 0;
+    if (t.scale === "log") {
+      const lo = Math.log10(t.lower), hi = Math.log10(t.upper);
+      return (Math.log10(Math.max(v, t.lower)) - lo) / (hi - lo);
+    }
+    return (v - t.lower) / (t.upper - t.lower);
+  }
+  function fromFrac(t, f) {
+    if (f <= 0) return t.lower;
+    if (f >= 1) return t.upper;
+    if (t.scale === "log") {
+      const lo = Math.log10(t.lower), hi = Math.log10(t.upper);
+      return Number(Math.pow(10, lo + f * (hi - lo)).toPrecision(4));
+    }
+    return Number((t.lower + f * (t.upper - t.lower)).toPrecision(6));
+  }
+  let tunableRows = [];
+  function buildTunables(list) {
+    const box = $("tunables");
+    box.textContent = "";
+    tunableRows = [];
+    for (const t of list) {
+      const row = document.createElement("div");
+      row.className = "tunable-row";
+      const name = document.createElement("div");
+      name.className = "name";
+      const label = document.createElement("span");
+      label.textContent = t.label + " ";
+      const unit = document.createElement("span");
+      unit.className = "unit";
+      unit.textContent = "(" + t.unit + ")";
+      label.appendChild(unit);
+      const now = document.createElement("span");
+      now.className = "now";
+      name.append(label, now);
+      const inputs = document.createElement("div");
+      inputs.className = "inputs";
+      const range = document.createElement("input");
+      range.type = "range";
+      range.className = "tunable";
+      range.min = "0"; range.max = String(SLIDER_STEPS); range.step = "1";
+      range.dataset.target = t.target;
+      range.setAttribute("aria-label", t.label + " (" + t.unit + ")");
+      const num = document.createElement("input");
+      num.type = "number";
+      num.dataset.numberFor = t.target;
+      num.min = String(t.lower); num.max = String(t.upper); num.step = "any";
+      num.setAttribute("aria-label", t.label + " (" + t.unit + "), exact");
+      inputs.append(range, num);
+      const bounds = document.createElement("div");
+      bounds.className = "bounds";
+      bounds.textContent = fmtSig(t.lower) + " to " + fmtSig(t.upper) + " " + t.unit
+        + (t.scale === "log" ? ", log scale" : "");
+      row.append(name, inputs, bounds);
+      box.appendChild(row);
+      const entry = { t, range, num, now, active: false, lastSent: 0, timer: null, shown: null };
+      tunableRows.push(entry);
+      setTunable(entry, t.value);
+
+      const sendValue = (value) => {
+        entry.lastSent = performance.now();
+        send({ type: "set", target: t.target, value }, t.label);
+      };
+      range.addEventListener("pointerdown", () => { entry.active = true; });
+      range.addEventListener("input", () => {
+        entry.active = true;
+        const value = fromFrac(t, Number(range.value) / SLIDER_STEPS);
+        num.value = String(value);
+        // while dragging: at most 10 changes a second reach the loop
+        clearTimeout(entry.timer);
+        const wait = 100 - (performance.now() - entry.lastSent);
+        if (wait <= 0) sendValue(value);
+        else entry.timer = setTimeout(() => sendValue(value), wait);
+      });
+      range.addEventListener("change", () => {
+        clearTimeout(entry.timer);
+        sendValue(fromFrac(t, Number(range.value) / SLIDER_STEPS));
+        entry.active = false;
+      });
+      num.addEventListener("focus", () => { entry.active = true; });
+      num.addEventListener("blur", () => { entry.active = false; });
+      num.addEventListener("change", () => {
+        const value = Number(num.value);
+        if (num.value.trim() === "" || !Number.isFinite(value)) {
+          showMessage(t.label + ": " + JSON.stringify(num.value) + " is not a number", "error");
+          return;
+        }
+        range.value = String(Math.round(toFrac(t, value) * SLIDER_STEPS));
+        sendValue(value);  // exactly what was typed; the server checks the bounds
+      });
+    }
+  }
+  function setTunable(entry, value) {
+    if (!isNum(value) || entry.shown === value) return;
+    entry.shown = value;
+    entry.range.value = String(Math.round(toFrac(entry.t, value) * SLIDER_STEPS));
+    entry.num.value = String(value);
+  }
+  function renderedValue(target) {
+    // environment.N.stiffness / .damping: the value the loop renders now (it ramps)
+    const m = /^environment\.(\d+)\.(stiffness|damping|position)$/.exec(target);
+    if (!m || !state || !state.environment) return undefined;
+    const obj = state.environment[Number(m[1])];
+    if (!obj) return undefined;
+    return { stiffness: obj.stiffness_N_per_m, damping: obj.damping_N_s_per_m,
+      position: obj.position_m }[m[2]];
+  }
+  function updateTunables() {
+    for (const e of tunableRows) {
+      const requested = state.params ? state.params[e.t.target] : undefined;
+      if (!e.active) setTunable(e, requested);
+      const rendered = renderedValue(e.t.target);
+      e.now.textContent = rendered === undefined ? "set " + fmtSig(requested)
+        : "now " + fmtSig(rendered);
+      e.now.dataset.value = isNum(rendered) ? String(rendered) : "";
+    }
+  }
+
+  // -- scopes ----------------------------------------------------------------------
+  function buildScopes(sc) {
+    for (const s of scopes) s.plot.destroy();
+    scopes = [];
+    const channels = sc.channels;
+    for (const def of sc.scopes) {
+      const el = $("scope-" + def.id);
+      el.textContent = "";
+      const series = [{ label: "time (s)", value: (u, v) => fmt(v, 3) }];
+      const bands = [];
+      const columns = [];
+      for (const ch of def.channels) {
+        const color = COLORS[ch.column] || "#ddd";
+        const base = series.length;
+        const unit = def.unit === "1" ? "" : " " + def.unit;
+        series.push({ label: ch.label, stroke: color, width: 1.5,
+          value: (u, v) => (isNum(v) ? fmt(v, 3) + unit : DASH) });
+        series.push({ label: ch.label + " min", stroke: "transparent", width: 0,
+          class: "band", points: { show: false } });
+        series.push({ label: ch.label + " max", stroke: "transparent", width: 0,
+          class: "band", points: { show: false } });
+        bands.push({ series: [base + 2, base + 1], fill: color + "33" });
+        columns.push({ index: channels.indexOf(ch.column), scale: ch.scale || 1 });
+      }
+      const data = series.map(() => []);
+      const width = Math.max(300, el.clientWidth - 8);
+      const yLabel = def.title.toLowerCase() + " (" + def.unit + ")";
+      const plot = new uPlot({
+        title: def.title + " (" + def.unit + ")",
+        width, height: 190,
+        series, bands,
+        cursor: { drag: { x: false, y: false } },
+        legend: { live: true },
+        scales: { x: { time: false,
+          range: (u, min, max) => [max - sc.scope_window_s, max] } },
+        axes: [
+          { label: "time (s)", stroke: "#8693a4", grid: { stroke: "#1f2833" },
+            ticks: { stroke: "#26313e" }, labelSize: 18, size: 36 },
+          { label: yLabel, stroke: "#8693a4", grid: { stroke: "#1f2833" },
+            ticks: { stroke: "#26313e" }, labelSize: 18, size: 58 },
+        ],
+      }, data, el);
+      // the min and max series draw only as the band: keep them out of the legend
+      plot.root.querySelectorAll(".u-legend .u-series").forEach((tr, i) => {
+        if (i > 0 && (i - 1) % 3 !== 0) tr.classList.add("band");
+      });
+      scopes.push({ def, plot, data, columns, dirty: true });
+    }
+  }
+  function pushPoint(p) {
+    for (const s of scopes) {
+      const d = s.data;
+      const n = d[0].length;
+      if (n && p.time_s < d[0][n - 1]) for (const a of d) a.length = 0; // time went back
+      d[0].push(p.time_s);
+      s.columns.forEach((c, j) => {
+        const scale = (v) => (isNum(v) ? v * c.scale : null);
+        d[1 + 3 * j].push(scale(p.last[c.index]));
+        d[2 + 3 * j].push(scale(p.min[c.index]));
+        d[3 + 3 * j].push(scale(p.max[c.index]));
+      });
+      const keepFrom = p.time_s - scene.scope_window_s;
+      let drop = 0;
+      while (drop < d[0].length && d[0][drop] < keepFrom) drop++;
+      if (drop) for (const a of d) a.splice(0, drop);
+      s.dirty = true;
+    }
+  }
+  function drawScopes() {
+    if (scopesPaused) return;
+    for (const s of scopes) {
+      if (!s.dirty) continue;
+      s.plot.setData(s.data);
+      s.dirty = false;
+    }
+  }
+  function resizeScopes() {
+    for (const s of scopes) {
+      const el = $("scope-" + s.def.id);
+      s.plot.setSize({ width: Math.max(300, el.clientWidth - 8), height: 190 });
+    }
+  }
+
+  // -- frames ----------------------------------------------------------------------
+  function onHistory(h) {
+    if (!scene) return;
+    for (const s of scopes) for (const a of s.data) a.length = 0;
+    for (const p of h.points) pushPoint(p);
+    if (h.state) { state = h.state; fresh = true; }
+  }
+  function onFrame(f) {
+    stats.received += 1;
+    state = f.state;
+    if (f.scope && scene) pushPoint(f.scope);
+    fresh = true;
+  }
+
+  // -- the scene canvas ------------------------------------------------------------
+  const canvas = $("scene");
+  const ctx = canvas.getContext("2d");
+  function worldRange() {
+    const lo = scene.travel_m[0], hi = scene.travel_m[1];
+    const span = hi - lo;
+    return [lo - 0.06 * span, hi + 0.06 * span];
+  }
+  function xToPx(x, w) { const [a, b] = worldRange(); return ((x - a) / (b - a)) * w; }
+  function pxToX(px, w) { const [a, b] = worldRange(); return a + (px / w) * (b - a); }
+  function niceCeil(v) {
+    const e = Math.pow(10, Math.floor(Math.log10(v)));
+    for (const m of [1, 2, 5, 10]) if (v <= m * e) return m * e;
+    return 10 * e;
+  }
+  function drawScene() {
+    const dpr = window.devicePixelRatio || 1;
+    const w = canvas.clientWidth, h = canvas.clientHeight;
+    if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(h * dpr)) {
+      canvas.width = Math.round(w * dpr);
+      canvas.height = Math.round(h * dpr);
+    }
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    ctx.clearRect(0, 0, w, h);
+    if (!scene) return;
+    const trackY = h * 0.52;
+    const [lower, upper] = scene.travel_m;
+    const pl = xToPx(lower, w), pu = xToPx(upper, w);
+
+    // walls: shaded beyond their surfaces, darker the stiffer (log scale, 1e2 to 1e7 N/m)
+    const objects = (state && state.environment && state.environment.length)
+      ? state.environment : scene.objects.map((o) => ({ position_m: o.position_m, side: o.side }));
+    objects.forEach((o) => {
+      if (!isNum(o.position_m)) return;
+      const px = xToPx(o.position_m, w);
+      const k = o.stiffness_N_per_m;
+      const shade = isNum(k) && k > 0 ? Math.min(1, Math.max(0, (Math.log10(k) - 2) / 5)) : 0;
+      const x0 = o.side > 0 ? px : 0, x1 = o.side > 0 ? w : px;
+      ctx.fillStyle = "rgba(79, 195, 247, " + (0.08 + 0.42 * shade).toFixed(3) + ")";
+      ctx.fillRect(x0, 18, x1 - x0, h - 44);
+      ctx.strokeStyle = "#4fc3f7";
+      ctx.lineWidth = 2;
+      ctx.beginPath(); ctx.moveTo(px, 18); ctx.lineTo(px, h - 26); ctx.stroke();
+      ctx.fillStyle = "#9fdcf9";
+      ctx.font = "11px system-ui, sans-serif";
+      ctx.textAlign = o.side > 0 ? "left" : "right";
+      const label = "wall " + (isNum(k) ? fmtSig(k) + " N/m" : "");
+      ctx.fillText(label, px + (o.side > 0 ? 6 : -6), 30);
+    });
+
+    // the travel between the end stops, and the stops themselves
+    ctx.fillStyle = "#26313e";
+    ctx.fillRect(pl, trackY - 3, pu - pl, 6);
+    ctx.fillStyle = "#5b6673";
+    ctx.fillRect(pl - 6, trackY - 22, 6, 44);
+    ctx.fillRect(pu, trackY - 22, 6, 44);
+
+    // a millimetre scale along the bottom
+    ctx.fillStyle = "#8693a4";
+    ctx.strokeStyle = "#3a4553";
+    ctx.lineWidth = 1;
+    ctx.font = "10px system-ui, sans-serif";
+    ctx.textAlign = "center";
+    const spanMm = (upper - lower) * 1e3;
+    const stepMm = niceCeil(spanMm / 8);
+    for (let mm = Math.ceil(lower * 1e3 / stepMm) * stepMm; mm <= upper * 1e3 + 1e-9; mm += stepMm) {
+      const px = xToPx(mm / 1e3, w);
+      ctx.beginPath(); ctx.moveTo(px, h - 22); ctx.lineTo(px, h - 16); ctx.stroke();
+      ctx.fillText(String(Number(mm.toPrecision(6))) + (Math.abs(mm - upper * 1e3) < stepMm / 2 ? " mm" : ""),
+        px, h - 5);
+    }
+    if (!state) return;
+
+    // the hand's dragged target (a dashed line) and where the hand wants to be (a ring)
+    if (isNum(state.hand_target_m)) {
+      const px = xToPx(state.hand_target_m, w);
+      ctx.strokeStyle = "rgba(255, 183, 77, 0.55)";
+      ctx.setLineDash([4, 4]);
+      ctx.beginPath(); ctx.moveTo(px, 40); ctx.lineTo(px, h - 28); ctx.stroke();
+      ctx.setLineDash([]);
+    }
+    if (isNum(state.hand_position_m)) {
+      const px = xToPx(state.hand_position_m, w);
+      ctx.strokeStyle = "#ffb74d";
+      ctx.lineWidth = 2.5;
+      ctx.beginPath(); ctx.arc(px, trackY, 13, 0, 2 * Math.PI); ctx.stroke();
+    }
+
+    // the TCP, and the force on the user as an arrow from it
+    if (isNum(state.position_m)) {
+      const px = xToPx(state.position_m, w);
+      const f = state.force_on_user_N;
+      if (isNum(f)) {
+        forceRef = Math.max(forceRef, niceCeil(Math.max(Math.abs(f), 1e-9)));
+        const len = (f / forceRef) * w * 0.25;
+        drawArrow(px, trackY - 34, px + len, trackY - 34, "#ef9a9a");
+        ctx.fillStyle = "#ffcdd2";
+        ctx.font = "12px " + getComputedStyle(document.body).getPropertyValue("--mono");
+        ctx.textAlign = len >= 0 ? "left" : "right";
+        ctx.fillText("on hand " + fmt(f, 1) + " N", px + len + (len >= 0 ? 8 : -8), trackY - 30);
+      }
+      ctx.fillStyle = state.fault ? "#ef5350" : "#eceff1";
+      roundRect(px - 5, trackY - 18, 10, 36, 3);
+      ctx.fill();
+      ctx.fillStyle = "#8693a4";
+      ctx.font = "11px system-ui, sans-serif";
+      ctx.textAlign = "center";
+      ctx.fillText("TCP " + fmt(state.position_m * 1e3, 2) + " mm", px, trackY + 34);
+    }
+    ctx.fillStyle = "#5b6673";
+    ctx.font = "10px system-ui, sans-serif";
+    ctx.textAlign = "left";
+    ctx.fillText("arrow: " + fmtSig(forceRef) + " N = " + Math.round(w * 0.25) + " px", 8, 12);
+  }
+  function roundRect(x, y, w, h, r) {
+    ctx.beginPath();
+    ctx.moveTo(x + r, y);
+    ctx.arcTo(x + w, y, x + w, y + h, r);
+    ctx.arcTo(x + w, y + h, x, y + h, r);
+    ctx.arcTo(x, y + h, x, y, r);
+    ctx.arcTo(x, y, x + w, y, r);
+    ctx.closePath();
+  }
+  function drawArrow(x0, y0, x1, y1, color) {
+    const dir = Math.sign(x1 - x0) || 1;
+    const head = Math.min(9, Math.abs(x1 - x0));
+    ctx.strokeStyle = color; ctx.fillStyle = color; ctx.lineWidth = 3;
+    ctx.beginPath(); ctx.moveTo(x0, y0); ctx.lineTo(x1 - dir * head, y1); ctx.stroke();
+    ctx.beginPath();
+    ctx.moveTo(x1, y1);
+    ctx.lineTo(x1 - dir * head, y1 - 6);
+    ctx.lineTo(x1 - dir * head, y1 + 6);
+    ctx.closePath(); ctx.fill();
+  }
+
+  // -- dragging the hand's target --------------------------------------------------
+  function pointerTarget(ev) {
+    const rect = canvas.getBoundingClientRect();
+    const x = pxToX(ev.clientX - rect.left, rect.width);
+    // the target stays on the travel (the device cannot go beyond its end stops)
+    return Math.min(scene.travel_m[1], Math.max(scene.travel_m[0], x));
+  }
+  canvas.addEventListener("pointerdown", (ev) => {
+    if (!scene || !scene.hand_draggable || ended) return;
+    canvas.setPointerCapture(ev.pointerId);
+    dragging = true;
+    pendingHand = pointerTarget(ev);
+    ev.preventDefault();
+  });
+  canvas.addEventListener("pointermove", (ev) => {
+    if (dragging) pendingHand = pointerTarget(ev);
+  });
+  const endDrag = (ev) => {
+    if (!dragging) return;
+    dragging = false;
+    if (canvas.hasPointerCapture(ev.pointerId)) canvas.releasePointerCapture(ev.pointerId);
+  };
+  canvas.addEventListener("pointerup", endDrag);
+  canvas.addEventListener("pointercancel", endDrag);
+  $("hand-release").addEventListener("click", () => {
+    pendingHand = undefined;
+    send({ type: "hand", position_m: null }, "release hand");
+  });
+
+  // -- readouts and health ---------------------------------------------------------
+  function updateReadouts() {
+    const s = state;
+    setValue("readout-tick", s.tick, isNum(s.tick) ? String(s.tick) : DASH);
+    setValue("readout-time", s.time_s, fmt(s.time_s, 3) + " s");
+    setValue("readout-position", s.position_m,
+      (isNum(s.position_m) ? fmt(s.position_m * 1e3, 3) : DASH) + " mm");
+    setValue("readout-force", s.force_N, fmt(s.force_N, 2) + " N");
+    setValue("readout-environment-force", s.environment_force_N,
+      fmt(s.environment_force_N, 2) + " N");
+    setValue("readout-current", s.current_A, fmt(s.current_A, 3) + " A");
+    setValue("readout-duty", s.duty, fmt(s.duty, 4));
+    const j = s.jitter_us || {};
+    $("health-rate").textContent = isNum(s.rate_hz) ? fmtSig(s.rate_hz) + " Hz" : DASH;
+    $("health-p50").textContent = fmt(j.p50, 0) + " \u00b5s";
+    $("health-p99").textContent = fmt(j.p99, 0) + " \u00b5s";
+    $("health-p999").textContent = fmt(j.p999, 0) + " \u00b5s";
+    $("health-max").textContent = fmt(j.max, 1) + " \u00b5s";
+    $("health-overruns").textContent = isNum(s.overruns) ? String(s.overruns) : DASH;
+    $("health-cpu").textContent = isNum(s.cpu_load) ? (s.cpu_load * 100).toFixed(1) + " %" : DASH;
+    const fault = $("health-fault");
+    fault.textContent = s.fault ? (s.fault_cause || "fault " + s.fault) : (s.tick === null ? DASH : "none");
+    fault.classList.toggle("bad", !!s.fault);
+    const estop = $("health-estop");
+    estop.textContent = s.estop ? "engaged" : (s.tick === null ? DASH : "off");
+    estop.classList.toggle("bad", !!s.estop);
+    if (scene && scene.mode === "recording") updateTimeline();
+    else updateTunables();
+  }
+
+  // -- recording: the timeline -----------------------------------------------------
+  let timelineActive = false, timelineSent = 0, timelineTimer = null;
+  function setupTimeline(sc) {
+    const tl = $("timeline");
+    tl.min = String(sc.start_time_s);
+    tl.max = String(sc.start_time_s + sc.duration_s);
+    tl.step = String(sc.period_s);
+  }
+  function updateTimeline() {
+    const tl = $("timeline");
+    if (!timelineActive && isNum(state.time_s)) tl.value = String(state.time_s);
+    $("timeline-time").textContent = fmt(state.time_s, 3) + " s / "
+      + fmt(scene.start_time_s + scene.duration_s, 3) + " s" + (state.playing ? "  \u25b6" : "");
+  }
+  function seek(t) { timelineSent = performance.now(); send({ type: "seek", time_s: t }, "seek"); }
+  $("timeline").addEventListener("pointerdown", () => { timelineActive = true; });
+  $("timeline").addEventListener("input", () => {
+    timelineActive = true;
+    const t = Number($("timeline").value);
+    clearTimeout(timelineTimer);
+    const wait = 100 - (performance.now() - timelineSent);
+    if (wait <= 0) seek(t); else timelineTimer = setTimeout(() => seek(t), wait);
+  });
+  $("timeline").addEventListener("change", () => {
+    clearTimeout(timelineTimer);
+    seek(Number($("timeline").value));
+    timelineActive = false;
+  });
+  $("play").addEventListener("click", () => send({ type: "play" }, "play"));
+  $("pause").addEventListener("click", () => send({ type: "pause" }, "pause"));
+  $("speed").addEventListener("change", () =>
+    send({ type: "speed", factor: Number($("speed").value) }, "speed"));
+
+  // -- buttons ---------------------------------------------------------------------
+  $("estop").addEventListener("click", () => send({ type: "estop" }, "emergency stop"));
+  $("clear-fault").addEventListener("click", () => send({ type: "clear_fault" }, "clear fault"));
+  $("scopes-pause").addEventListener("click", () => {
+    scopesPaused = !scopesPaused;
+    const b = $("scopes-pause");
+    b.setAttribute("aria-pressed", String(scopesPaused));
+    b.textContent = scopesPaused ? "resume" : "pause";
+    if (!scopesPaused) for (const s of scopes) s.dirty = true;
+  });
+
+  // -- the animation loop ----------------------------------------------------------
+  function animate() {
+    if (pendingHand !== undefined) {  // at most one hand message per animation frame
+      send({ type: "hand", position_m: pendingHand }, "hand");
+      pendingHand = undefined;
+    }
+    if (fresh && state) {
+      const started = performance.now();
+      fresh = false;
+      drawScene();
+      updateReadouts();
+      drawScopes();
+      frameCount += 1;
+      $("frame-count").textContent = String(frameCount);
+      stats.drawn = frameCount;
+      stats.drawMs += performance.now() - started;
+    }
+    requestAnimationFrame(animate);
+  }
+  window.addEventListener("resize", () => { resizeScopes(); drawScene(); });
+  connect();
+  requestAnimationFrame(animate);
+})();

@@ -1,0 +1,202 @@
+"""The view's sources: the frames' envelope, and a recording's playhead.
+
+References come from outside the code under test: numpy's own min and max of
+the rows a frame covers (computed here, per channel, with plain slicing), and
+the recording's rows read with the csv module on their own.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hapticlab.errors import HapticlabError, ParameterError
+from hapticlab.runtime.recording import RecordingWriter
+from hapticlab.view.frames import CHANNELS, binned_points, envelope, numbers
+from hapticlab.view.sources import RecordingSource, nearest_index
+
+SCENARIO = """\
+[device]
+preset = "kth-ballscrew"
+
+[controller]
+architecture = "current-loop-impedance"
+omega1 = 300.0
+omega2 = 250.0
+
+[environment]
+objects = [{ type = "wall", position = 0.02, side = 1, stiffness = 2.0e4, damping = 0.0 }]
+
+[operator]
+type = "hand"
+motion = { type = "hold", level = 0.0 }
+
+[simulation]
+duration = 1.0
+period = 0.001
+"""
+
+
+def test_the_envelope_is_every_rows_min_and_max_so_a_fast_oscillation_is_not_aliased():
+    # 200 Hz sampled at 1 kHz, frames at 60 Hz: the newest row of each frame alone
+    # would show an alias; the envelope must hold the whole +-1 swing in each frame
+    t = np.arange(1000) * 1e-3
+    block = np.column_stack([np.sin(2 * np.pi * 200 * t + 0.3), 2 * t, np.full_like(t, np.nan)])
+    block[5, 1] = np.nan  # a NaN row in a channel that has numbers is skipped
+    last, low, high = envelope(block[:17])
+    rows = block[:17]
+    assert last.tolist()[:2] == rows[-1].tolist()[:2]
+    finite = rows[:, 1][~np.isnan(rows[:, 1])]
+    assert low[0] == rows[:, 0].min() and high[0] == rows[:, 0].max()
+    assert low[1] == finite.min() and high[1] == finite.max()
+    assert math.isnan(low[2]) and math.isnan(high[2])  # no numbers at all: NaN, sent as null
+    assert numbers(low)[2] is None and numbers(np.array([np.inf]))[0] is None
+    # 200 Hz at 1 kHz takes five phases, 0.3 + 2 pi k / 5, all inside a 17-row frame: the
+    # band spans their extremes, where the newest row alone would be one phase
+    phases = np.sin(0.3 + 2 * np.pi * np.arange(5) / 5)
+    assert high[0] == pytest.approx(phases.max(), abs=1e-12)
+    assert low[0] == pytest.approx(phases.min(), abs=1e-12)
+
+
+def test_binned_points_cover_every_row_once_with_numpys_min_and_max():
+    rng = np.random.default_rng(3)
+    t = np.arange(500) * 1e-3
+    values = rng.normal(size=(500, 3))
+    points = binned_points(t, values, 1 / 60)
+    # the bins by their own definition: floor((t - t0) * 60)
+    bins = np.floor((t - t[0]) * 60).astype(int)
+    assert len(points) == len(np.unique(bins))
+    for p, b in zip(points, np.unique(bins), strict=True):
+        rows = values[bins == b]
+        assert p["min"] == rows.min(axis=0).tolist()
+        assert p["max"] == rows.max(axis=0).tolist()
+        assert p["last"] == rows[-1].tolist()
+        assert p["time_s"] == t[bins == b][-1]
+
+
+def _recording(path, n=1500, end=True):
+    from hapticlab.runtime.layout import TickLayout
+
+    layout = TickLayout.for_run((), 1)
+    meta = {"scenario_toml": SCENARIO, "scenario_dir": str(path.parent), "device_url": "sim",
+            "rate_hz": 1000.0, "period_s": 1e-3, "architecture": "current-loop-impedance"}
+    rows = np.zeros((n, layout.size))
+    k = np.arange(n)
+    rows[:, 0] = rows[:, -1] = k
+    rows[:, layout.index("time_s")] = k * 1e-3
+    rows[:, layout.index("position_m")] = 0.02 * np.sin(2 * np.pi * 3 * k * 1e-3)
+    rows[:, layout.index("force_N")] = np.where(k % 7 == 0, np.nan, np.cos(k * 1e-2))
+    rows[:, layout.index("duty")] = k / n
+    rows[:, layout.index("environment.0.position_m")] = 0.02
+    rows[:, layout.index("environment.0.stiffness_N_per_m")] = 2.0e4
+    with RecordingWriter(path, layout.columns, meta) as w:
+        w.write_rows(rows)
+        if end:
+            w.close({"jitter_us": {"p50": 3.0, "p99": 9.0, "p999": float("nan"), "max": 20.5},
+                     "cpu_load": 0.5})
+        else:
+            w.abort()
+    return path
+
+
+def _csv_rows(path):
+    with open(path, newline="") as f:
+        lines = [line for line in f if not line.startswith("#")]
+    reader = csv.reader(lines)
+    header = next(reader)
+    return header, [[float(v) for v in row] for row in reader]
+
+
+class Clock:
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self):
+        return self.now
+
+
+def test_a_seek_lands_on_the_row_nearest_the_time_asked(tmp_path):
+    path = _recording(tmp_path / "rec.csv")
+    header, rows = _csv_rows(path)
+    times = np.array([r[header.index("time_s")] for r in rows])
+    src = RecordingSource(path)
+    for asked in (0.0, 0.73149, 0.7316, 1.2345, 1.499, 1.4995):
+        reply = src.control({"type": "seek", "time_s": asked})
+        want = int(np.argmin(np.abs(times - asked)))  # the nearest by brute force
+        assert reply["tick"] == rows[want][0], asked
+        state = src.state()
+        assert state["tick"] == rows[want][0]
+        assert state["position_m"] == rows[want][header.index("position_m")]
+        f = src.frame()
+        assert f["scope"]["last"][CHANNELS.index("position_m")] == \
+            rows[want][header.index("position_m")]
+        assert json.loads(json.dumps(f, allow_nan=False)) == f  # strict JSON
+    assert nearest_index(times, -5.0) == 0 and nearest_index(times, 99.0) == len(times) - 1
+
+
+def test_playing_advances_by_wall_time_times_speed_and_each_frame_covers_its_rows(tmp_path):
+    path = _recording(tmp_path / "rec.csv")
+    header, rows = _csv_rows(path)
+    force = np.array([r[header.index("force_N")] for r in rows])
+    clock = Clock()
+    src = RecordingSource(path, clock=clock)
+    src.control({"type": "seek", "time_s": 0.2})
+    src.frame()
+    src.control({"type": "speed", "factor": 0.5})
+    src.control({"type": "play"})
+    clock.now += 0.1  # half speed: 50 ms of the recording, ticks 201..250
+    f = src.frame()
+    assert f["state"]["tick"] == 250
+    covered = force[201:251]
+    i = CHANNELS.index("force_N")
+    assert f["scope"]["min"][i] == np.nanmin(covered)
+    assert f["scope"]["max"][i] == np.nanmax(covered)
+    assert src.frame() is None  # no time passed: nothing new
+    src.control({"type": "pause"})
+    clock.now += 1.0
+    assert src.frame() is None and src.state()["tick"] == 250
+    # NaN force rows are sent as null, never as a number
+    src.control({"type": "seek", "time_s": 0.7})
+    assert src.frame()["state"]["force_N"] is None
+    assert src.state()["jitter_us"] == {"p50": 3.0, "p99": 9.0, "p999": None, "max": 20.5}
+
+
+@pytest.mark.parametrize("msg, words", [
+    ({"type": "seek", "time_s": 7.0}, "within the recording"),
+    ({"type": "seek", "time_s": "soon"}, "finite number"),
+    ({"type": "seek"}, "missing"),
+    ({"type": "speed", "factor": 0.0}, "from 0.01 to 100"),
+    ({"type": "set", "target": "environment.0.stiffness", "value": 1.0}, "recording"),
+    ({"type": "warp"}, "must be one of play, pause, seek, speed"),
+    ([1, 2], "JSON object"),
+])
+def test_bad_messages_to_a_recording_are_refused_and_change_nothing(tmp_path, msg, words):
+    src = RecordingSource(_recording(tmp_path / "rec.csv"))
+    src.control({"type": "seek", "time_s": 0.5})
+    with pytest.raises(ParameterError, match=words):
+        src.control(msg)
+    assert src.state()["tick"] == 500
+
+
+def test_a_truncated_recording_is_viewed_with_a_warning_and_a_missing_one_refused(tmp_path):
+    src = RecordingSource(_recording(tmp_path / "cut.csv", end=False))
+    assert any("no end line" in w for w in src.state()["warnings"])
+    assert src.state()["jitter_us"]["p50"] is None  # no end summary: no figure, not a guess
+    with pytest.raises(HapticlabError, match="cannot read recording"):
+        RecordingSource(tmp_path / "nothing.csv")
+
+
+def test_the_scene_of_a_recording_comes_from_its_scenario(tmp_path):
+    src = RecordingSource(_recording(tmp_path / "rec.csv"))
+    scene = src.scene()
+    # the thesis device's end stops (kth-ballscrew preset) and the scenario's one wall
+    from hapticlab.device.presets import get_preset
+
+    stops = get_preset("kth-ballscrew").end_stops
+    assert scene["travel_m"] == [stops.lower_end_stop, stops.upper_end_stop]
+    assert scene["objects"] == [{"kind": "wall", "side": 1.0, "position_m": 0.02}]
+    assert scene["hand_draggable"] is False and scene["tunables"] == []
