@@ -47,6 +47,11 @@ never an assertion).
 
 Run: ``python bench/bench_rt.py`` (``--seconds S``; ``--quick``: 5 s each;
 ``--json``: one JSON object on stdout, progress on stderr).
+
+The browser view's cost to the loop (the default configuration of 3 with no
+view, with the view served, and with two Chromium tabs open on it,
+interleaved) is measured by ``bench/bench_view.py``, which uses this module's
+helpers.
 """
 
 from __future__ import annotations
