@@ -280,7 +280,7 @@
           class: "band", points: { show: false } });
         series.push({ label: ch.label + " max", stroke: "transparent", width: 0,
           class: "band", points: { show: false } });
-        bands.push({ series: [base + 2, base + 1], fill: color + "33" });
+        bands.push({ series: [base + 2, base + 1], fill: color + "4d" });
         columns.push({ index: channels.indexOf(ch.column), scale: ch.scale || 1 });
       }
       const data = series.map(() => []);
@@ -453,7 +453,7 @@
         const len = (f / forceRef) * w * 0.25;
         drawArrow(px, trackY - 34, px + len, trackY - 34, "#ef9a9a");
         ctx.fillStyle = "#ffcdd2";
-        ctx.font = "12px " + getComputedStyle(document.body).getPropertyValue("--mono");
+        ctx.font = "12px ui-monospace, \"DejaVu Sans Mono\", monospace";
         ctx.textAlign = len >= 0 ? "left" : "right";
         ctx.fillText("on hand " + fmt(f, 1) + " N", px + len + (len >= 0 ? 8 : -8), trackY - 30);
       }
