@@ -161,9 +161,14 @@ class Served:
 
     # -- the HTTP API --------------------------------------------------------------
     def get(self, path: str) -> dict:
-        with urllib.request.urlopen(self.url + path.lstrip("/"), timeout=30) as r:
-            assert r.status == 200
-            return json.loads(r.read())
+        try:
+            with urllib.request.urlopen(self.url + path.lstrip("/"), timeout=30) as r:
+                assert r.status == 200
+                return json.loads(r.read())
+        except urllib.error.URLError as err:
+            raise AssertionError(f"GET /{path}: {err} (the view's process: exit status "
+                                 f"{self.proc.poll()}); stderr:\n{self.stderr[-3000:]}"
+                                 ) from None
 
     def state(self) -> dict:
         return self.get("state")
