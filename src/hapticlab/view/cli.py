@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import threading
 from pathlib import Path
@@ -75,8 +76,12 @@ def command(args: argparse.Namespace) -> int:
         print(f"warning: {sentence}", file=sys.stderr)
     print(f"{source.recording.rows} rows, {source.duration_s:g} s; Ctrl-C ends the view",
           file=sys.stderr, flush=True)
+    done = threading.Event()
+    # SIGTERM (a service manager, `timeout`) ends the view as Ctrl-C does: sockets closed
+    signal.signal(signal.SIGTERM, lambda signum, frame: done.set())
     try:
-        threading.Event().wait()  # until Ctrl-C
+        while not done.wait(0.5):
+            pass
     except KeyboardInterrupt:
         pass
     finally:

@@ -327,13 +327,20 @@
       s.dirty = true;
     }
   }
+  // Redrawing all four scopes every animation frame costs more than the scene, the
+  // readouts and the health together; on a 2-core machine whose other core spins the
+  // haptic loop it halved the page's frame rate. Each frame redraws half of them (each
+  // scope scrolls at 30 Hz, the scene still at 60): no sample is lost, the band of the
+  // next redraw holds it.
+  let scopeTurn = 0;
   function drawScopes() {
     if (scopesPaused) return;
-    for (const s of scopes) {
-      if (!s.dirty) continue;
+    scopeTurn ^= 1;
+    scopes.forEach((s, i) => {
+      if (!s.dirty || (i % 2) !== scopeTurn) return;
       s.plot.setData(s.data);
       s.dirty = false;
-    }
+    });
   }
   function resizeScopes() {
     for (const s of scopes) {
