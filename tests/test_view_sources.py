@@ -10,6 +10,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+import time
+import tomllib
 
 import numpy as np
 import pytest
@@ -200,3 +202,47 @@ def test_the_scene_of_a_recording_comes_from_its_scenario(tmp_path):
     assert scene["travel_m"] == [stops.lower_end_stop, stops.upper_end_stop]
     assert scene["objects"] == [{"kind": "wall", "side": 1.0, "position_m": 0.02}]
     assert scene["hand_draggable"] is False and scene["tunables"] == []
+
+
+def test_a_live_sources_frames_cover_every_row_once_with_its_min_and_max(tmp_path):
+    """Frames drained from a real run, against the rows the run's own consumer kept."""
+    from hapticlab.runtime.live import LiveRun
+    from hapticlab.scenario import scenario_from_dict
+    from hapticlab.view.sources import LiveSource
+
+    scenario = scenario_from_dict(tomllib.loads(SCENARIO.replace(
+        '{ type = "hold", level = 0.0 }', '{ type = "sine", amplitude = 0.03, frequency = 2.0 }')))
+    run = LiveRun(scenario, device="sim", duration=1.0, keep=True, wait="sleep")
+    source = LiveSource(run)
+    assert source.frame() is None and source.state()["warnings"] == ["no tick yet"]
+    frames = []
+    with run:
+        while not source.ended:
+            f = source.frame()
+            if f is not None:
+                frames.append(f)
+            time.sleep(1 / 60)
+    f = source.frame()
+    if f is not None:
+        frames.append(f)
+    rows = run.rows()
+    ticks = rows["tick"]
+    assert frames[-1]["state"]["tick"] == ticks[-1]
+    previous = -1
+    for f in frames:
+        tick = f["state"]["tick"]
+        covered = (ticks > previous) & (ticks <= tick)
+        assert covered.any()
+        for n, column in enumerate(CHANNELS):
+            values = rows[column][covered]
+            finite = values[np.isfinite(values)]
+            want = (finite.min(), finite.max()) if finite.size else (None, None)
+            assert (f["scope"]["min"][n], f["scope"]["max"][n]) == want, (tick, column)
+            last = rows[column][ticks == tick][0]
+            assert f["scope"]["last"][n] == (last if math.isfinite(last) else None)
+        assert f["state"]["position_m"] == rows["position_m"][ticks == tick][0]
+        previous = tick
+    # consecutive frames share no row and together hold them all
+    assert sum(1 for _ in frames) <= len(ticks)
+    assert [p["time_s"] for p in source.history()["points"]] == \
+        [f["scope"]["time_s"] for f in frames]
