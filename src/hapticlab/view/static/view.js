@@ -46,6 +46,7 @@
     if (a !== 0 && (a >= 1e4 || a < 1e-2)) return v.toExponential(2);
     return String(Number(v.toPrecision(4)));
   }
+  function withUnit(v, digits, unit) { return isNum(v) ? fmt(v, digits) + " " + unit : DASH; }
   function setValue(id, raw, text) {
     const el = $(id);
     el.dataset.value = isNum(raw) ? String(raw) : "";
@@ -393,8 +394,11 @@
     const pl = xToPx(lower, w), pu = xToPx(upper, w);
 
     // walls: shaded beyond their surfaces, darker the stiffer (log scale, 1e2 to 1e7 N/m)
-    const objects = (state && state.environment && state.environment.length)
-      ? state.environment : scene.objects.map((o) => ({ position_m: o.position_m, side: o.side }));
+    // as the loop renders them this tick (ramped); before the first tick, as declared
+    const objects = scene.objects.map((o, i) => {
+      const now = state && state.environment ? state.environment[i] : null;
+      return now && isNum(now.position_m) ? now : { position_m: o.position_m, side: o.side };
+    });
     objects.forEach((o) => {
       if (!isNum(o.position_m)) return;
       const px = xToPx(o.position_m, w);
@@ -434,7 +438,13 @@
       ctx.fillText(String(Number(mm.toPrecision(6))) + (Math.abs(mm - upper * 1e3) < stepMm / 2 ? " mm" : ""),
         px, h - 5);
     }
-    if (!state) return;
+    if (!state || !isNum(state.tick)) {
+      ctx.fillStyle = "#8693a4";
+      ctx.font = "13px system-ui, sans-serif";
+      ctx.textAlign = "center";
+      ctx.fillText(ended ? "the run ended" : "waiting for the loop's first tick", w / 2, trackY - 30);
+      return;
+    }
 
     // the hand's dragged target (a dashed line) and where the hand wants to be (a ring)
     if (isNum(state.hand_target_m)) {
@@ -531,20 +541,20 @@
   function updateReadouts() {
     const s = state;
     setValue("readout-tick", s.tick, isNum(s.tick) ? String(s.tick) : DASH);
-    setValue("readout-time", s.time_s, fmt(s.time_s, 3) + " s");
+    setValue("readout-time", s.time_s, withUnit(s.time_s, 3, "s"));
     setValue("readout-position", s.position_m,
-      (isNum(s.position_m) ? fmt(s.position_m * 1e3, 3) : DASH) + " mm");
-    setValue("readout-force", s.force_N, fmt(s.force_N, 2) + " N");
+      withUnit(isNum(s.position_m) ? s.position_m * 1e3 : null, 3, "mm"));
+    setValue("readout-force", s.force_N, withUnit(s.force_N, 2, "N"));
     setValue("readout-environment-force", s.environment_force_N,
-      fmt(s.environment_force_N, 2) + " N");
-    setValue("readout-current", s.current_A, fmt(s.current_A, 3) + " A");
+      withUnit(s.environment_force_N, 2, "N"));
+    setValue("readout-current", s.current_A, withUnit(s.current_A, 3, "A"));
     setValue("readout-duty", s.duty, fmt(s.duty, 4));
     const j = s.jitter_us || {};
     $("health-rate").textContent = isNum(s.rate_hz) ? fmtSig(s.rate_hz) + " Hz" : DASH;
-    $("health-p50").textContent = fmt(j.p50, 0) + " \u00b5s";
-    $("health-p99").textContent = fmt(j.p99, 0) + " \u00b5s";
-    $("health-p999").textContent = fmt(j.p999, 0) + " \u00b5s";
-    $("health-max").textContent = fmt(j.max, 1) + " \u00b5s";
+    $("health-p50").textContent = withUnit(j.p50, 0, "\u00b5s");
+    $("health-p99").textContent = withUnit(j.p99, 0, "\u00b5s");
+    $("health-p999").textContent = withUnit(j.p999, 0, "\u00b5s");
+    $("health-max").textContent = withUnit(j.max, 1, "\u00b5s");
     $("health-overruns").textContent = isNum(s.overruns) ? String(s.overruns) : DASH;
     $("health-cpu").textContent = isNum(s.cpu_load) ? (s.cpu_load * 100).toFixed(1) + " %" : DASH;
     const fault = $("health-fault");
@@ -568,8 +578,8 @@
   function updateTimeline() {
     const tl = $("timeline");
     if (!timelineActive && isNum(state.time_s)) tl.value = String(state.time_s);
-    $("timeline-time").textContent = fmt(state.time_s, 3) + " s / "
-      + fmt(scene.start_time_s + scene.duration_s, 3) + " s" + (state.playing ? "  \u25b6" : "");
+    $("timeline-time").textContent = withUnit(state.time_s, 3, "s") + " / "
+      + withUnit(scene.start_time_s + scene.duration_s, 3, "s") + (state.playing ? "  \u25b6" : "");
   }
   function seek(t) { timelineSent = performance.now(); send({ type: "seek", time_s: t }, "seek"); }
   $("timeline").addEventListener("pointerdown", () => { timelineActive = true; });
