@@ -25,6 +25,7 @@ import aiohttp
 import pytest
 from view_support import (
     CLI,
+    Served,
     mentions_number,
     numba_env,
     read_csv_rows,
@@ -284,3 +285,43 @@ def test_two_clients_watching_one_run_both_receive_frames(live):
             for lo, last, hi in zip(point["min"], point["last"], point["max"], strict=True):
                 if None not in (lo, last, hi):  # peak-detect: the band holds the last row
                     assert lo <= last <= hi, point
+
+
+def test_a_host_beyond_this_machine_is_served_with_a_warning(recording):
+    """Only 127.0.0.1 unless --host says otherwise; then a warning that anyone who can
+    reach the address can move the device (the issue's rule)."""
+    served = Served(["view", recording, "--host", "0.0.0.0", "--port", "0"])
+    try:
+        end = time.monotonic() + 60.0
+        while "warning" not in served.stderr and time.monotonic() < end \
+                and served.proc.poll() is None:
+            time.sleep(0.05)
+    finally:
+        served.close()
+    assert "Traceback" not in served.stderr, served.stderr
+    warning = [ln for ln in served.stderr.splitlines() if ln.startswith("warning")]
+    assert warning and "0.0.0.0" in warning[0] and "move the device" in warning[0], \
+        served.stderr
+
+
+def listening_addresses(port: int) -> list[str]:
+    """The local addresses (hex, as the kernel writes them) of sockets listening on
+    ``port``: Linux's /proc/net/tcp and tcp6, read here, not asked of the server."""
+    out = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = open(table).read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            fields = line.split()
+            address, hex_port = fields[1].rsplit(":", 1)
+            if int(hex_port, 16) == port and fields[3] == "0A":  # 0A: LISTEN
+                out.append(address)
+    return out
+
+
+def test_the_default_view_listens_on_loopback_only(live):
+    assert live.url.startswith("http://127.0.0.1:")
+    # 127.0.0.1 in the kernel's little-endian hex; a wildcard bind would be 00000000
+    assert listening_addresses(live.port) == ["0100007F"]
