@@ -14,9 +14,9 @@ back in this one process, three ways:
   row ring and makes a frame at 60 Hz whether or not a page listens;
 - ``view, 2 tabs``: the same, and one headless Chromium (Debian's
   ``/usr/lib/chromium/chromium`` through Playwright, ``--no-sandbox``) with two
-  pages (two tabs of one browser, one browser context) on the page, launched and
-  connected before the run starts and open until it has ended, each drawing the
-  frames it receives.
+  pages on the page, each in its own browser context (two windows of one
+  browser, both visible), launched and connected before the run starts and
+  open until it has ended, each drawing the frames it receives.
 
 The order is ``no view``, ``view, no tab``, ``view, 2 tabs``, then ``no view``
 and ``view, 2 tabs`` again (``--repeats`` pairs in all, default 2): the
@@ -34,8 +34,10 @@ Chromium processes (``browser``, summed over its processes, every core) and
 Playwright's driver (``driver``, the node process that only relays, idle
 between calls). Per tab: frames per second drawn, the increase of the page's
 ``#frame-count`` over that window (a tab whose count did not advance is a
-warning: it was not receiving frames), and the server's frames sent and
-skipped (a page whose previous frame had not been sent yet skips one).
+warning: it was not receiving frames), and from the page's own counters
+(``window.hapticlabView``) the frames received per second and the mean time
+spent drawing one (ms); and the server's frames sent and skipped (a page whose
+previous frame had not been sent yet skips one).
 
 Summary: for each pair, p99.9 with tabs over p99.9 without, and the spread of
 the ``no view`` runs among themselves (their largest p99.9 over their
@@ -44,7 +46,12 @@ benchmark: nothing is asserted.
 
 Run: ``python bench/bench_view.py`` (``--seconds S``; ``--quick``: 5 s each;
 ``--repeats N``: N >= 2 pairs; ``--json``: one JSON object on stdout, progress
-on stderr). ``bench/bench_rt.py`` measures the loop's other configurations.
+on stderr). Two departures from the configuration, for finding out what costs
+the loop its jitter, each applied to every run: ``--wait hybrid`` (the loop
+sleeps, then spins the last 200 us, under SCHED_FIFO where granted, so that
+no ordinary process preempts it) and ``--browser-cpu N`` (Playwright's driver
+and every Chromium process pinned to core N; the loop has the last core).
+``bench/bench_rt.py`` measures the loop's other configurations.
 """
 
 from __future__ import annotations
@@ -80,7 +87,12 @@ CHROMIUM = "/usr/lib/chromium/chromium"
 TABS = 2
 POLL_S = 1.0 / 60.0
 CONNECT_TIMEOUT_MS = 60_000
-FRAME_COUNT_JS = "Number(document.getElementById('frame-count').textContent)"
+# the contract's #frame-count, and the page's own diagnosis counters where it has them
+COUNTERS_JS = """() => {
+  const s = window.hapticlabView || {};
+  return [Number(document.getElementById('frame-count').textContent),
+          s.received ?? null, s.drawMs ?? null];
+}"""
 
 
 def children() -> dict[int, list[int]]:
@@ -115,20 +127,31 @@ def tree_cpu(pids: list[int]) -> dict[int, float]:
 
 
 class Tabs:
-    """One headless Chromium with ``TABS`` pages on ``url``, each connected."""
+    """One headless Chromium with ``TABS`` pages on ``url`` (a browser context each), each
+    connected; with ``cpu``,
+    Playwright's driver and every Chromium process are pinned to that core."""
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, cpu: int | None = None) -> None:
         from playwright.sync_api import sync_playwright
 
-        self._pw = sync_playwright().start()
+        mine = os.sched_getaffinity(0)
+        if cpu is not None:
+            # the driver inherits this thread's affinity, and Chromium (the driver's child)
+            # the driver's
+            os.sched_setaffinity(0, {cpu})
+        try:
+            self._pw = sync_playwright().start()
+        finally:
+            os.sched_setaffinity(0, mine)
         try:
             self.browser = self._pw.chromium.launch(executable_path=CHROMIUM, headless=True,
                                                     args=["--no-sandbox"])
             self.errors: list[str] = []
             self.pages = []
-            context = self.browser.new_context()
             for n in range(TABS):
-                page = context.new_page()
+                # a context each (as two windows): in one context, on this loaded 2-core
+                # machine, the page opened first drew 2-9 frames a second, the other 40-55
+                page = self.browser.new_context().new_page()
                 page.on("console", lambda m, n=n: m.type == "error" and self.errors.append(
                     f"tab {n}: console error: {m.text}"))
                 page.on("pageerror", lambda e, n=n: self.errors.append(f"tab {n}: {e}"))
@@ -141,8 +164,10 @@ class Tabs:
             self.close()
             raise
 
-    def frame_counts(self) -> list[int]:
-        return [int(p.evaluate(FRAME_COUNT_JS)) for p in self.pages]
+    def counters(self) -> list[list]:
+        """Per tab: frames drawn (#frame-count), frames received and ms spent drawing
+        (``window.hapticlabView``; None where the page does not count them)."""
+        return [p.evaluate(COUNTERS_JS) for p in self.pages]
 
     def close(self) -> None:
         try:
@@ -176,7 +201,7 @@ class Probe:
         if self.tabs is not None:
             out["browser"] = tree_cpu(browser)
             out["driver"] = tree_cpu(driver)
-            out["frame_counts"] = self.tabs.frame_counts()
+            out["tab_counters"] = self.tabs.counters()
         return out
 
 
@@ -196,13 +221,14 @@ def tree_share(a: dict, b: dict, key: str, wall: float) -> tuple[float | None, i
     return used / wall, ended
 
 
-def one_run(seconds: float, view: bool, tabs: bool) -> dict:
+def one_run(seconds: float, view: bool, tabs: bool, wait: str = "spin",
+            browser_cpu: int | None = None) -> dict:
     """One run of the configuration (module docstring), ``view`` and ``tabs`` as asked."""
     from hapticlab.view.server import ViewServer
     from hapticlab.view.sources import LiveSource
 
     run = LiveRun(load_scenario(SCENARIO), device="sim", rate_hz=1000.0, duration=seconds,
-                  wait="spin")
+                  wait=wait)
     server = browser = None
     warnings: list[str] = []
     try:
@@ -210,7 +236,7 @@ def one_run(seconds: float, view: bool, tabs: bool) -> dict:
             server = ViewServer(LiveSource(run), host="127.0.0.1", port=0)
             server.start()
         if tabs:
-            browser = Tabs(server.url)
+            browser = Tabs(server.url, browser_cpu)
         run.start()
         probe = Probe(run, server, browser)
         first = probe.read()
@@ -252,8 +278,14 @@ def one_run(seconds: float, view: bool, tabs: bool) -> dict:
         if gone or gone_driver:
             fig["warnings"].append(f"{gone + gone_driver} browser or driver processes ended "
                                    "during the run: their CPU time is missing")
-        fig["tab_fps"] = [(b - a) / wall for a, b in zip(first["frame_counts"],
-                                                         last["frame_counts"], strict=True)]
+        fig["tab_fps"], fig["tab_received_fps"], fig["tab_draw_ms"] = [], [], []
+        for a, b in zip(first["tab_counters"], last["tab_counters"], strict=True):
+            drawn = b[0] - a[0]
+            fig["tab_fps"].append(drawn / wall)
+            fig["tab_received_fps"].append(None if None in (a[1], b[1])
+                                           else (b[1] - a[1]) / wall)
+            fig["tab_draw_ms"].append(None if None in (a[2], b[2]) or drawn <= 0
+                                      else (b[2] - a[2]) / drawn)
         for n, fps in enumerate(fig["tab_fps"]):
             if fps <= 0.0:
                 fig["warnings"].append(f"tab {n}: #frame-count did not advance: it received "
@@ -313,6 +345,11 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="5 s each: a smoke run")
     parser.add_argument("--repeats", type=int, default=2,
                         help="pairs of no-view and two-tab runs (at least 2)")
+    parser.add_argument("--wait", choices=("spin", "hybrid"), default="spin",
+                        help="the loop's wait in every run (default spin, the default)")
+    parser.add_argument("--browser-cpu", type=int, default=None,
+                        help="pin the browser (and Playwright's driver) to this core "
+                             "(default: not pinned)")
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = parser.parse_args()
     seconds = 5.0 if args.quick else args.seconds
@@ -321,6 +358,10 @@ def main() -> None:
     if not 2 <= args.repeats <= 20:
         parser.error(f"--repeats = {args.repeats!r} is not allowed: must be from 2 to 20 "
                      "(one pair cannot show the machine's drift)")
+    allowed = sorted(os.sched_getaffinity(0))
+    if args.browser_cpu is not None and args.browser_cpu not in allowed:
+        parser.error(f"--browser-cpu = {args.browser_cpu!r} is not allowed: must be one of "
+                     f"this process's cores {allowed}")
     if not Path(CHROMIUM).is_file():
         raise SystemExit(f"bench_view: no Chromium at {CHROMIUM}: install Debian's package "
                          "(apt-get install -y chromium), never `playwright install`")
@@ -330,7 +371,7 @@ def main() -> None:
     for n, kind in enumerate(plan(args.repeats), 1):
         log(f"bench_view: {n}. {kind}, {seconds:g} s ...")
         gc.collect()
-        fig = one_run(seconds, *KINDS[kind])
+        fig = one_run(seconds, *KINDS[kind], wait=args.wait, browser_cpu=args.browser_cpu)
         runs.append({"kind": kind, **fig})
     load_after = os.getloadavg()
     steal = [round(b - a, 2) for a, b in zip(steal_before, steal_s(), strict=True)]
@@ -342,7 +383,8 @@ def main() -> None:
                         f"average {load_before[0]:.2f} before, {load_after[0]:.2f} after): "
                         "the figures include other processes' interference")
     result = {"seconds": seconds, "scenario": str(SCENARIO.relative_to(ROOT)),
-              "rate_hz": 1000.0, "wait": "spin", "tabs": TABS, "browser": CHROMIUM,
+              "rate_hz": 1000.0, "wait": args.wait, "tabs": TABS, "browser": CHROMIUM,
+              "browser_cpu": args.browser_cpu,
               "cpu_count": cores, "rt_throttling": rt_budget(),
               "loadavg_before": load_before, "loadavg_after": load_after,
               "steal_s_per_cpu": steal, "runs": runs, "comparison": compare(runs),
@@ -350,11 +392,20 @@ def main() -> None:
     if args.json:
         print(json.dumps(jsonable(result), indent=2))
         return
-    print(f"bench_view: {seconds:g} s each, {result['scenario']}, sim 1 kHz spin; jitter "
-          "|t_k - t_(k-1) - T| in us; cpu_load: tick work / wall time; loop, main, server, "
-          "browser, driver: CPU time / wall time (1.0 = one core); browser: one Chromium, "
-          f"{TABS} tabs")
+    pinned = ("not pinned" if args.browser_cpu is None
+              else f"pinned to core {args.browser_cpu}")
+    print(f"bench_view: {seconds:g} s each, {result['scenario']}, sim 1 kHz {args.wait}; "
+          "jitter |t_k - t_(k-1) - T| in us; cpu_load: tick work / wall time; loop, main, "
+          "server, browser, driver: CPU time / wall time (1.0 = one core); browser: one "
+          f"Chromium, {TABS} tabs, {pinned}")
     print(table(runs))
+    for n, r in enumerate(runs, 1):
+        if "tab_fps" in r:
+            got = "/".join(fmt(f, ".1f") for f in r["tab_received_fps"])
+            ms = "/".join(fmt(f, ".1f") for f in r["tab_draw_ms"])
+            print(f"  {n}. {r['kind']}: per tab, frames received per second {got}, "
+                  f"ms per frame drawn {ms}; server frames sent {r['frames_sent']}, "
+                  f"skipped {r['frames_skipped']}")
     c = result["comparison"]
     pairs = ", ".join(fmt(p, ".2f") for p in c["pair_ratios"])
     print(f"p99.9 with 2 tabs / without, per pair: {pairs}; medians' ratio "
