@@ -292,7 +292,9 @@ class ViewServer:
         return reply
 
     async def _ws(self, request: web.Request) -> web.WebSocketResponse:
-        ws = web.WebSocketResponse(heartbeat=None, max_msg_size=64 * 1024)
+        # no permessage-deflate: it would compress every frame once per page (the point of
+        # encoding once), to save bytes that cost nothing on a lab's own machine or LAN
+        ws = web.WebSocketResponse(heartbeat=None, max_msg_size=64 * 1024, compress=False)
         await ws.prepare(request)
         self._clients[ws] = None
         try:
