@@ -67,7 +67,11 @@ def live(tmp_path_factory):
         served.wait_running()
         yield served
     finally:
-        served.close()
+        code = served.interrupt()
+    # the run ends as Ctrl-C ends it (an emergency stop, exit status 130), promptly and
+    # without a traceback, whatever the tests did to it
+    assert "Traceback" not in served.stderr, served.stderr
+    assert code == 130, f"exit status {code}; stderr:\n{served.stderr[-3000:]}"
 
 
 @pytest.fixture(scope="module")

@@ -207,7 +207,7 @@ class Served:
                                START_TIMEOUT_S, "the first tick")
 
     # -- the end -------------------------------------------------------------------
-    def interrupt(self, timeout: float = 60.0) -> int:
+    def interrupt(self, timeout: float = 30.0) -> int:
         """SIGINT (the run's Ctrl-C: an emergency stop, then the end); its exit status."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
