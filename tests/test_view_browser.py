@@ -20,13 +20,16 @@ the recording view serves a recording made for it.
 
 from __future__ import annotations
 
+import io
 import math
+import re
 import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 from playwright.sync_api import expect, sync_playwright
 from view_support import (
     CLI,
@@ -146,6 +149,31 @@ def data_value(page, selector: str) -> float:
     return float(text)
 
 
+def trace_pixels(page, scope: str) -> dict[str, int]:
+    """Per channel of ``#scope-SCOPE``: how many pixels of the scope's canvas are drawn in
+    that channel's line colour (read from its legend marker), within a small distance
+    for antialiasing. A scope whose canvas was never drawn has none."""
+    markers = page.eval_on_selector_all(
+        f"#scope-{scope} .u-legend .u-series:not(.band)",
+        "rows => rows.slice(1).map(r => [r.querySelector('.u-label').textContent,"
+        " getComputedStyle(r.querySelector('.u-marker')).borderTopColor])")
+    image = np.asarray(Image.open(io.BytesIO(
+        page.locator(f"#scope-{scope} canvas").first.screenshot())).convert("RGB"), float)
+    out = {}
+    for label, colour in markers:
+        rgb = np.array([float(v) for v in re.findall(r"[\d.]+", colour)[:3]])
+        out[label] = int(np.sum(np.linalg.norm(image - rgb, axis=2) < 40.0))
+    return out
+
+
+def assert_scopes_drawn(page) -> None:
+    for scope in ("position", "force", "current", "duty"):
+        pixels = trace_pixels(page, scope)
+        # one line may hide another (sensed and rendered force both 0 in free space)
+        assert pixels and max(pixels.values()) >= 30, \
+            f"#scope-{scope} shows no trace: {pixels} (pixels in each line's colour)"
+
+
 # -- the tests -----------------------------------------------------------------------
 def test_the_page_loads_with_no_console_error_and_nothing_from_elsewhere(page):
     # a second and a half of frames after the first, so late errors (a scope that fails
@@ -176,6 +204,7 @@ def test_the_scene_draws_30_frames_a_second_or_more(page):
         if rates[-1] >= 30.0:
             break
     assert rates[-1] >= 30.0, f"frames per second over two 3 s windows: {rates}"
+    assert_scopes_drawn(page)  # after 3 s or more of frames every scope has a trace
     page.watch.assert_clean()
 
 
@@ -373,6 +402,8 @@ def test_the_recording_view_scrubs_to_a_time_and_shows_that_ticks_values(browser
         assert data_value(page, "#readout-force") == rows["force_N"][k]
         assert data_value(page, "#readout-environment-force") == rows["environment_force_N"][k]
         assert data_value(page, "#readout-duty") == rows["duty"][k]
+        # paused after a seek, one frame and a history came: every scope shows its trace
+        assert_scopes_drawn(page)
         state = served.state()
         assert state["mode"] == "recording" and state["tick"] == rows["tick"][k]
         assert state["position_m"] == rows["position_m"][k]
