@@ -20,6 +20,7 @@ import pytest
 
 from hapticlab.errors import ParameterError
 from hapticlab.runtime.live import LiveRun
+from hapticlab.runtime.recording import read_recording
 from hapticlab.runtime.safety import SafetyLimits
 from hapticlab.runtime.sim_device import HAND_LAG_S
 from hapticlab.scenario import load_scenario
@@ -66,9 +67,10 @@ def wait_for_tick(run, tick, timeout=60.0):
     raise AssertionError(f"tick {tick} not reached")
 
 
-def test_the_hand_follows_a_dragged_target_with_its_lag_and_rests_on_the_wall(scene):
+def test_the_hand_follows_a_dragged_target_with_its_lag_and_rests_on_the_wall(scene, tmp_path):
     target = 0.024  # beyond the wall's surface at 20 mm: the hand pushes into it
-    with LiveRun(scene, duration=30.0, safety=HOLD, keep=True) as run:
+    record = tmp_path / "hand.csv"
+    with LiveRun(scene, duration=30.0, safety=HOLD, keep=True, record=record) as run:
         assert run.hand_draggable
         wait_for_tick(run, 100)
         run.set_hand_target(target)
@@ -99,8 +101,11 @@ def test_the_hand_follows_a_dragged_target_with_its_lag_and_rests_on_the_wall(sc
     # within what the phantom's motor can push (its current limit), or no balance holds
     assert K_WALL * (balance - X_WALL) < 0.8 * device.max_force
     assert np.max(np.abs(rest - balance)) <= band + 1e-6
-    kinds = [e["kind"] for e in run._events]
-    assert "hand" in kinds  # the recording says the scenario no longer drives the hand
+    # the recording says the scenario no longer drives the hand, and holds every row
+    recording = read_recording(record)
+    assert [e["kind"] for e in recording.events].count("hand") == 1
+    assert recording.rows == rows["tick"].size == run.summary["ticks"]
+    assert not any("event" in w for w in run.summary["warnings"])
 
 
 def test_the_hand_given_back_follows_the_scenario_again(scene):

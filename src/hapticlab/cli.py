@@ -519,7 +519,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from .view.cli import serve_live
 
         # bound before the loop starts: a port in use leaves the device untouched
-        view = serve_live(run, args.host, args.port)
+        view = serve_live(run, args.host, args.port, args.frame_rate)
     try:
         try:
             run.start()
@@ -580,11 +580,11 @@ def _add_runtime_commands(sub) -> None:
                         "where allowed) or sleep")
     p.add_argument("--view", action="store_true",
                    help="serve the live view (scene, scopes, controls) on a web page")
-    p.add_argument("--port", type=int, default=8050,
-                   help="the view's port (default 8050; 0: any free one)")
-    p.add_argument("--host", default="127.0.0.1",
-                   help="the view's address (default 127.0.0.1: this machine only; any "
-                        "other lets whoever reaches it move the device)")
+    from .view.cli import add_view_arguments, frame_rate
+
+    add_view_arguments(p)
+    p.add_argument("--frame-rate", type=frame_rate, default=60.0,
+                   help="with --view: frames a second sent to the page (default 60)")
     p.add_argument("--status", action="store_true",
                    help="print the status line even when stderr is not a terminal")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")

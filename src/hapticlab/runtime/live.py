@@ -490,7 +490,11 @@ class LiveRun:
             except queue.Empty:
                 return
             if self._writer is not None:
-                self._writer.event(event)
+                try:
+                    self._writer.event(event)
+                except HapticlabError as err:  # an event the format refuses is a defect:
+                    # say so in the summary, and go on recording the rows
+                    self._frame_error = f"an event was not recorded: {err}"
 
     # -- figures ----------------------------------------------------------------------
     def _meta(self) -> dict:

@@ -54,7 +54,7 @@ META_PREFIX = "# meta: "
 EVENT_PREFIX = "# event: "
 END_PREFIX = "# end: "
 #: the event kinds a live run writes (docs/recording.md)
-EVENT_KINDS = ("fault", "clear", "scene", "deadline", "stop")
+EVENT_KINDS = ("fault", "clear", "scene", "deadline", "stop", "hand")
 
 _BAD_NAME = re.compile(r"[,\n\r\"]")
 

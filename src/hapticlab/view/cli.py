@@ -25,7 +25,7 @@ def _port(text: str) -> int:
     return value
 
 
-def _rate(text: str) -> float:
+def frame_rate(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
@@ -52,7 +52,7 @@ def add_parser(subparsers) -> None:
                     "with a timeline to play, pause and scrub; Ctrl-C ends it.")
     p.add_argument("recording", type=Path, help="the recording (CSV, docs/recording.md)")
     add_view_arguments(p)
-    p.add_argument("--frame-rate", type=_rate, default=60.0,
+    p.add_argument("--frame-rate", type=frame_rate, default=60.0,
                    help="frames a second sent to the page (default 60)")
     p.set_defaults(func=command)
 

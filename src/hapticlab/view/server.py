@@ -9,6 +9,14 @@ one (frames are dropped, never queued: a slow tab cannot grow the server's
 memory or delay the others). The haptic loop is in another process and never
 waits for any of this.
 
+Other web pages open in the same browser must not move the device: a request
+that a browser sends on behalf of another site carries that site's ``Origin``,
+and a ``POST /control`` or a WebSocket whose ``Origin`` is not this server's
+is refused (403). Served on this machine only, a request whose ``Host`` is not
+a name of this machine is refused too: a site that rebinds its own name to
+127.0.0.1 (DNS rebinding) would otherwise be "same-origin". Scripts (curl,
+Python) send no ``Origin`` and are served.
+
 The socket is bound in the caller's thread by :meth:`ViewServer.start`, before
 anything else happens, so that ``hapticlab run --view`` can refuse a port in
 use before it touches the device.
@@ -23,6 +31,7 @@ import socket
 import threading
 from importlib import resources
 from typing import Any
+from urllib.parse import urlsplit
 
 from aiohttp import WSMsgType, web
 
@@ -157,17 +166,33 @@ class ViewServer:
         finally:
             loop.close()
 
+    @web.middleware
+    async def _same_origin(self, request: web.Request, handler):
+        """Refuse requests made by other sites' pages (see the module docstring)."""
+        host = request.host
+        if is_local(self.host):
+            name = urlsplit(f"//{host}").hostname or ""
+            if name not in ("127.0.0.1", "localhost", "::1"):
+                return web.Response(status=403, text=f"Host {host!r} is not this machine: "
+                                                     "open the view by 127.0.0.1 or localhost")
+        origin = request.headers.get("Origin")
+        moving = request.path in ("/control", "/ws")
+        if moving and origin is not None and urlsplit(origin).netloc != host:
+            return web.Response(status=403, text=f"a page from {origin} may not control this "
+                                                 "view: open it from the view's own address")
+        return await handler(request)
+
     async def _main(self) -> None:
-        app = web.Application()
+        app = web.Application(middlewares=[self._same_origin])
         app.router.add_get("/", self._page)
         app.router.add_get("/state", self._state)
         app.router.add_get("/scene", self._scene)
         app.router.add_post("/control", self._control)
         app.router.add_get("/ws", self._ws)
         app.router.add_get("/static/{name:.+}", self._static)
-        runner = web.AppRunner(app, access_log=None, handle_signals=False)
+        runner = web.AppRunner(app, access_log=None, handle_signals=False, shutdown_timeout=1.0)
         await runner.setup()
-        site = web.SockSite(runner, self._sock, shutdown_timeout=1.0)
+        site = web.SockSite(runner, self._sock)
         await site.start()
         self._stopping = asyncio.Event()
         broadcast = asyncio.create_task(self._broadcast())

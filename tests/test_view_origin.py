@@ -1,0 +1,88 @@
+"""Other sites' pages cannot move the device through the view.
+
+A browser sends a request on behalf of a page with that page's ``Origin``
+(the Fetch standard, "Origin header"; RFC 6455 section 4.1 for the WebSocket
+handshake). A control request or a WebSocket from a foreign origin, and any
+request whose ``Host`` is not a name of this machine (DNS rebinding), is
+refused with 403 and changes nothing; a script without ``Origin`` is served.
+The run is never started: the e-stop request is read back from the LiveRun.
+"""
+
+import asyncio
+import json
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import aiohttp
+import pytest
+
+from hapticlab.runtime.live import LiveRun
+from hapticlab.scenario import load_scenario
+from hapticlab.view.server import ViewServer
+from hapticlab.view.sources import LiveSource
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+
+
+@pytest.fixture
+def served():
+    run = LiveRun(load_scenario(EXAMPLES / "wall_fast_current_filter.toml"), duration=1.0)
+    server = ViewServer(LiveSource(run), port=0)
+    server.start()
+    try:
+        yield run, server
+    finally:
+        server.stop()
+
+
+def post(url, body, headers):
+    request = urllib.request.Request(url + "control", data=json.dumps(body).encode(),
+                                     headers=headers, method="POST")
+    try:
+        with urllib.request.urlopen(request, timeout=10) as reply:
+            return reply.status, reply.read().decode()
+    except urllib.error.HTTPError as err:
+        return err.code, err.read().decode()
+
+
+def test_a_control_from_another_sites_page_is_refused(served):
+    run, server = served
+    status, text = post(server.url, {"type": "estop"}, {"Origin": "http://evil.example"})
+    assert status == 403 and "evil.example" in text
+    assert not run._estop_requested
+    # the page's own origin, and a script with none, are served
+    own = f"http://127.0.0.1:{server.port}"
+    status, _ = post(server.url, {"type": "estop"}, {"Origin": own})
+    assert status == 200 and run._estop_requested
+
+
+def test_a_rebound_host_name_is_refused(served):
+    run, server = served
+    status, text = post(server.url, {"type": "estop"}, {"Host": f"evil.example:{server.port}",
+                                                         "Origin": "http://evil.example"})
+    assert status == 403 and "not this machine" in text
+    request = urllib.request.Request(server.url + "state",
+                                     headers={"Host": f"evil.example:{server.port}"})
+    with pytest.raises(urllib.error.HTTPError) as err:
+        urllib.request.urlopen(request, timeout=10)
+    assert err.value.code == 403
+    assert not run._estop_requested
+
+
+def test_a_websocket_from_another_origin_is_refused(served):
+    run, server = served
+
+    async def handshake(origin):
+        async with aiohttp.ClientSession() as session:
+            try:
+                async with session.ws_connect(server.url + "ws",
+                                              headers={"Origin": origin}) as ws:
+                    first = await ws.receive(timeout=10)
+                    return json.loads(first.data)["type"]
+            except aiohttp.WSServerHandshakeError as err:
+                return err.status
+
+    assert asyncio.run(handshake("http://evil.example")) == 403
+    assert asyncio.run(handshake(f"http://localhost:{server.port}")) == 403  # not the host
+    assert asyncio.run(handshake(f"http://127.0.0.1:{server.port}")) == "scene"
