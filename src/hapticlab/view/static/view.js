@@ -622,12 +622,14 @@
       fresh = false;
       drawScene();
       updateReadouts();
-      drawScopes();
       frameCount += 1;
       $("frame-count").textContent = String(frameCount);
       stats.drawn = frameCount;
       stats.drawMs += performance.now() - started;
     }
+    // every animation frame, not only those with a new frame: a scope whose turn did not
+    // come with the last frame (a paused recording sends no more) is drawn on the next
+    drawScopes();
     requestAnimationFrame(animate);
   }
   window.addEventListener("resize", () => { resizeScopes(); drawScene(); });
