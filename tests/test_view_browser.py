@@ -296,18 +296,24 @@ def test_dragging_the_hand_into_the_wall_moves_the_device_to_the_springs_balance
                                                                         + stiffness)
         assert rest > WALL_POSITION_M
 
+        # within 0.05 mm: 11 encoder counts (4.5 um each), far beyond the friction's
+        # 0.1 um, and well inside the 1.7 mm by which a doubled spring (either) would move
+        # the balance. The TCP creeps in (time constant about (b_device + b_h) / (k_h + K)
+        # = 0.37 s; it is within 20 um after 2.5 s here): poll until it is there, which a
+        # wrong law never reaches
         def at_rest(s):
-            return (abs(s["position_m"] - rest) < 1e-3 and abs(s["velocity_m_per_s"]) < 2e-3
+            return (abs(s["position_m"] - rest) < 5e-5
                     and s["hand_position_m"] is not None
                     and abs(s["hand_position_m"] - held) < 1e-4)
 
-        state = live.wait_state(at_rest, 20.0, f"the TCP at rest near {rest * 1e3:.2f} mm")
+        state = live.wait_state(at_rest, 20.0, f"the TCP at rest at {rest * 1e3:.2f} mm")
         assert state["position_m"] > x0 + 0.02  # it moved, and towards the target
         assert state["fault"] == 0
         # what the user feels: the hand spring's force, k_h (x_h - x), pushes back on
         # them (-x); the sensor reads it through its 10 rad/s filter, settled by now
+        # (0.1 % off when measured)
         spring_N = HAND_STIFFNESS * (held - state["position_m"])
-        assert state["force_on_user_N"] == pytest.approx(-spring_N, rel=0.1)
+        assert state["force_on_user_N"] == pytest.approx(-spring_N, rel=0.02)
         page.locator("#hand-release").click()
         live.wait_state(lambda s: s["hand_target_m"] is None, 10.0, "the hand given back")
     finally:
