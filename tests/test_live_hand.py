@@ -108,18 +108,27 @@ def test_the_hand_follows_a_dragged_target_with_its_lag_and_rests_on_the_wall(sc
     assert not any("event" in w for w in run.summary["warnings"])
 
 
-def test_the_hand_given_back_follows_the_scenario_again(scene):
+def test_the_hand_given_back_returns_to_the_scenario_with_its_lag_without_a_jump(scene):
     with LiveRun(scene, duration=30.0, safety=HOLD, keep=True) as run:
         wait_for_tick(run, 50)
         run.set_hand_target(0.01)
         wait_for_tick(run, run.snapshot()["tick"] + 200)
         run.set_hand_target(None)
         assert run.hand_target_m is None
-        wait_for_tick(run, run.snapshot()["tick"] + 200)
+        wait_for_tick(run, run.snapshot()["tick"] + 1500)  # 1e-2 m to 1e-9 m: 16 tau
         run.stop()
     hand = run.rows()["hand_position_m"]
-    assert np.max(hand) > 0.005  # it was dragged
-    assert hand[-1] == 0.0       # and is the scenario's hold at 0 again
+    held = int(np.argmax(hand))  # it rose towards the target until let go, then fell
+    assert hand[held] > 0.005
+    # the offset from the scenario's hold at 0 decays as e exp(-n T / tau), then the
+    # scenario's motion takes over exactly
+    after = hand[held + 1:]
+    back = np.flatnonzero(after == 0.0)
+    assert back.size and np.all(after[back[0]:] == 0.0)
+    n = np.arange(1, back[0] + 1)
+    decay = hand[held] * np.exp(-n * scene.period / HAND_LAG_S)
+    assert np.max(np.abs(after[:back[0]] - decay)) <= 1e-15
+    assert abs(after[back[0] - 1]) < 1e-8  # handed over within a nanometre or so
 
 
 def test_a_hand_target_beyond_the_travel_or_on_a_force_operator_is_refused(scene, tmp_path):
@@ -211,3 +220,18 @@ def test_every_declared_range_is_valid_and_holds_the_architectures_default():
                  ("disturbance-observer-impedance", "observer_bandwidth"),
                  ("lqr-admittance", "position_weight")):
         assert pair in seen, pair
+
+
+def test_clearing_is_refused_without_a_fault_and_after_an_emergency_stop(scene):
+    with LiveRun(scene, duration=30.0, safety=HOLD, keep=True) as run:
+        wait_for_tick(run, 50)
+        with pytest.raises(ParameterError, match="no fault is latched"):
+            run.clear_fault()
+        run.emergency_stop()
+        stopped = wait_for_tick(run, run.snapshot()["tick"] + 20)
+        assert stopped["fault"] != 0 and stopped["duty"] == 0.0
+        with pytest.raises(ParameterError, match="emergency stop latches"):
+            run.clear_fault()
+        after = wait_for_tick(run, stopped["tick"] + 50)
+        run.stop()
+    assert after["fault"] == stopped["fault"] and after["duty"] == 0.0

@@ -53,6 +53,8 @@ class Tunable:
         """``value`` as a float if it lies in ``[lower, upper]``; a clear error otherwise."""
         allowed = (f"a number from {self.lower:g} to {self.upper:g}"
                    + (f" {self.unit}" if self.unit and self.unit != "1" else ""))
+        if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 1e308:
+            raise ParameterError(f"{self.target} = {value!r} is not allowed: must be {allowed}")
         if isinstance(value, bool) or not isinstance(value, int | float) \
                 or not math.isfinite(value):
             raise ParameterError(f"{self.target} = {value!r} is not allowed: must be {allowed}")

@@ -222,8 +222,15 @@ class LiveRun:
             self.views.control[C["estop"]] = 1
 
     def clear_fault(self) -> None:
-        """Clear a latched fault (not an emergency stop); the force ramps up again."""
+        """Clear a latched fault (not an emergency stop); the force ramps up again.
+        Refused (:class:`ParameterError`) after an emergency stop, which latches for the
+        rest of the run, and when no fault is latched."""
         self._running("clear_fault")
+        if self._estop_requested or self.views.control[C["estop"]]:
+            raise ParameterError("clear fault: an emergency stop latches for the rest of the "
+                                 "run; stop it and start a new run")
+        if not self.views.control[C["fault"]]:
+            raise ParameterError("clear fault: no fault is latched; nothing to clear")
         self.views.control[C["clear"]] += 1
         self._event({"kind": "clear"})
 

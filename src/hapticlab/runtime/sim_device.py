@@ -19,7 +19,8 @@ would (a pointer jumps between frames at 30-60 Hz; a hand does not):
 held over the period, in place of the scenario's ``F_ref`` for that tick
 (``x_f`` is, at the ticks, the exact response of ``tau xdot_f + x_f = x_r`` to
 a request held over each period; ``xdot_f`` its mean rate over the period). It starts
-from where the scenario's hand was, so that taking hold does not jump.
+from where the scenario's hand was, so that taking hold does not jump, and
+giving the hand back does not either (:meth:`SimDevice._give_back`).
 
 The hand's reference force and the sensors' noise are made ahead in blocks
 (``block_s``, default 60 s), outside the per-tick path; the noise is drawn
@@ -41,6 +42,8 @@ from ..operator import ForceOperator, HandOperator
 
 #: time constant of the hand following a dragged target (s)
 HAND_LAG_S = 0.05
+#: a hand given back follows the scenario's motion exactly once this near it (m)
+HAND_HANDOVER_M = 1e-9
 
 
 class SimDevice:
@@ -74,6 +77,7 @@ class SimDevice:
         self.tick = 0
         self._block_start = -1
         self._f_ref = np.zeros(self.block * self.n_sub + 1)
+        self._f_ref_scenario = np.zeros_like(self._f_ref)
         self._noise = np.zeros((self.block, 2))
         self._hand_x = np.zeros(self.block)
         self.hand_force_N = 0.0
@@ -84,6 +88,7 @@ class SimDevice:
         self._hand_lag = 1.0 - np.exp(-self.period / HAND_LAG_S)
         self._hand_held = False  # the lag's state below is live
         self._hand_x_f = 0.0
+        self._hand_offset = float("nan")  # while being given back: x_h - the scenario's
         self._make_block(0)
 
     @property
@@ -94,6 +99,7 @@ class SimDevice:
         h = self.period / self.n_sub
         t = (first_tick * self.n_sub + np.arange(self.block * self.n_sub + 1)) * h
         self._f_ref[:] = self.operator.reference_force(t)
+        self._f_ref_scenario[:] = self._f_ref  # a dragged hand overwrites _f_ref's ticks
         if not np.all(np.isfinite(self._f_ref)):
             raise ParameterError("operator: the hand's reference force is not finite")
         self._hand_x[:] = self.operator.hand_position(t[:-1:self.n_sub])
@@ -114,8 +120,8 @@ class SimDevice:
         z = self.z
         if self.hand_request == self.hand_request and self.operator.kind == "hand":
             self._follow_request(k)
-        else:
-            self._hand_held = False
+        elif self._hand_held:
+            self._give_back(k)
         self.hand_force_N = (self._f_ref[k * self.n_sub] - self.plant_p[P_HAND_K] * z[0]
                              - self.plant_p[P_HAND_B] * z[1])
         if not self._hand_held:
@@ -128,6 +134,9 @@ class SimDevice:
         if not self._hand_held:
             self._hand_held = True
             self._hand_x_f = float(self._hand_x[k])
+        elif self._hand_offset == self._hand_offset:  # taken again while being given back
+            self._hand_x_f = float(self._hand_x[k]) + self._hand_offset
+        self._hand_offset = float("nan")
         before = self._hand_x_f
         self._hand_x_f = before + self._hand_lag * (self.hand_request - before)
         rate = (self._hand_x_f - before) / self.period
@@ -136,6 +145,27 @@ class SimDevice:
         for j in range(first, first + self.n_sub + 1):
             self._f_ref[j] = f_ref
         self.hand_position = self._hand_x_f
+
+    def _give_back(self, k: int) -> None:
+        """This tick's ``F_ref`` while the hand returns to the scenario's motion: the
+        scenario's plus an offset ``e`` that decays with the same lag,
+        ``e <- e exp(-T/tau)``, so that letting go does not jump either (the scenario's
+        hand may be moving: the offset, not a chase, is what vanishes)."""
+        scenario_x = float(self._hand_x[k])
+        if self._hand_offset != self._hand_offset:  # just released
+            self._hand_offset = self._hand_x_f - scenario_x
+        before = self._hand_offset
+        self._hand_offset = before * (1.0 - self._hand_lag)
+        rate = (self._hand_offset - before) / self.period
+        extra = self.plant_p[P_HAND_K] * self._hand_offset + self.plant_p[P_HAND_B] * rate
+        first = k * self.n_sub
+        for j in range(first, first + self.n_sub + 1):
+            self._f_ref[j] = self._f_ref_scenario[j] + extra
+        self.hand_position = scenario_x + self._hand_offset
+        self._hand_x_f = self.hand_position
+        if abs(self._hand_offset) < HAND_HANDOVER_M:  # back: the scenario's from the next
+            self._hand_held = False
+            self._hand_offset = float("nan")
 
     def step(self, duty: float) -> None:
         """Hold ``duty`` over ``[t_k, t_k+1)``; then ``t_k+1`` is the coming tick."""

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import asyncio
 import errno
+import ipaddress
 import json
 import socket
 import threading
@@ -68,8 +69,57 @@ def _static_files() -> dict[str, tuple[bytes, str]]:
 
 
 def is_local(host: str) -> bool:
-    """Whether ``host`` is reachable from this machine only."""
-    return host in LOCAL_HOSTS
+    """Whether ``host`` is reachable from this machine only (loopback: 127.0.0.0/8, ::1)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _host_name(netloc: str) -> str | None:
+    """The host of a ``Host`` header or an origin's ``host:port`` (None if malformed)."""
+    try:
+        return urlsplit(f"//{netloc}").hostname
+    except ValueError:  # "[bad": an unclosed IPv6 bracket
+        return None
+
+
+def _is_address(name: str) -> bool:
+    try:
+        ipaddress.ip_address(name)
+    except ValueError:
+        return False
+    return True
+
+
+def _good_id(ident: Any) -> bool:
+    """A message's ``id``, echoed in its reply: null, a whole number or a short string."""
+    if ident is None:
+        return True
+    if isinstance(ident, bool):
+        return False
+    if isinstance(ident, int):
+        return abs(ident) < 2**53  # a JSON number every reader parses exactly
+    return isinstance(ident, str) and len(ident) <= 100
+
+
+def parse_message(data: bytes | str) -> Any:
+    """A control message from JSON text; :class:`ParameterError` with the reason if it is
+    not one (not UTF-8, not JSON, nested too deep, a number too long to read)."""
+    if isinstance(data, bytes):
+        try:
+            data = data.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ParameterError("the message is not UTF-8 text") from None
+    try:
+        return json.loads(data)
+    except json.JSONDecodeError as err:
+        raise ParameterError(f"the message is not JSON ({err})") from None
+    except (ValueError, RecursionError) as err:  # 5000 digits; 100,000 nested brackets
+        raise ParameterError(f"the message cannot be read ({type(err).__name__}: a number "
+                             "too long, or nesting too deep)") from None
 
 
 class ViewServer:
@@ -100,11 +150,15 @@ class ViewServer:
         self._thread: threading.Thread | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._clients: dict[web.WebSocketResponse, asyncio.Task | None] = {}
+        self._waiting: dict[web.WebSocketResponse, dict[str, str]] = {}
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._ended_sent = False
         self._stopping: asyncio.Event | None = None
         self._files = _static_files()
+        #: the names a request's Host may give (an address literal is always accepted)
+        self._names = {"localhost", host.lower(), socket.gethostname().lower(),
+                       socket.getfqdn().lower()}
 
     # -- life cycle -------------------------------------------------------------------
     def start(self) -> str:
@@ -170,16 +224,21 @@ class ViewServer:
     async def _same_origin(self, request: web.Request, handler):
         """Refuse requests made by other sites' pages (see the module docstring)."""
         host = request.host
-        if is_local(self.host):
-            name = urlsplit(f"//{host}").hostname or ""
-            if name not in ("127.0.0.1", "localhost", "::1"):
-                return web.Response(status=403, text=f"Host {host!r} is not this machine: "
-                                                     "open the view by 127.0.0.1 or localhost")
+        name = _host_name(host)
+        # an address cannot be rebound; a name must be one this machine answers to
+        if name is None or not (_is_address(name) or name in self._names):
+            return web.Response(status=403, text=f"Host {host!r} is not a name of this "
+                                                 "machine: open the view by its address")
         origin = request.headers.get("Origin")
-        moving = request.path in ("/control", "/ws")
-        if moving and origin is not None and urlsplit(origin).netloc != host:
-            return web.Response(status=403, text=f"a page from {origin} may not control this "
-                                                 "view: open it from the view's own address")
+        if request.path in ("/control", "/ws") and origin is not None:
+            try:
+                same = urlsplit(origin).netloc == host
+            except ValueError:
+                same = False
+            if not same:
+                return web.Response(status=403, text=f"a page from {origin!r} may not control "
+                                                     "this view: open it from the view's own "
+                                                     "address")
         return await handler(request)
 
     async def _main(self) -> None:
@@ -240,29 +299,50 @@ class ViewServer:
             try:
                 if self.source.history_version != history_version:
                     history_version = self.source.history_version
-                    self._send_all(_encode(self.source.history()), force=True)
+                    self._send_all(_encode(self.source.history()), force=True, kind="history")
                 frame = self.source.frame()
                 if frame is not None:
                     self._send_all(_encode(frame))
                 if self.source.ended and not self._ended_sent:
                     self._ended_sent = True
                     self._send_all(_encode({"type": "ended", "summary": self.source.summary}),
-                                   force=True)
+                                   force=True, kind="ended")
             except Exception as err:  # noqa: BLE001 - a bug must not end the stream silently
                 self._send_all(_encode({"type": "reply", "id": None, "ok": False,
                                         "error": f"the view could not make a frame: {err!r}"}),
-                               force=True)
+                               force=True, kind="error")
                 await asyncio.sleep(1.0)
 
-    def _send_all(self, text: str, force: bool = False) -> None:
+    def _send_all(self, text: str, force: bool = False, kind: str = "frame") -> None:
+        """Send ``text`` to every page. A page still busy with its previous message skips a
+        frame; a ``force`` d message (a history, the end, an error) waits instead, but only
+        the newest of each ``kind``: nothing queues without bound behind a stalled page
+        (aiohttp hands a whole message to the socket's buffer before it waits)."""
         for ws, task in list(self._clients.items()):
             if ws.closed:
                 continue
-            if task is not None and not task.done() and not force:
-                self.frames_skipped += 1
+            if task is not None and not task.done():
+                if force:
+                    self._waiting.setdefault(ws, {})[kind] = text
+                else:
+                    self.frames_skipped += 1
                 continue
-            self._clients[ws] = asyncio.create_task(self._send(ws, text))
-            self.frames_sent += 1
+            self._start_send(ws, text)
+
+    def _start_send(self, ws: web.WebSocketResponse, text: str) -> None:
+        task = asyncio.create_task(self._send(ws, text))
+        self._clients[ws] = task
+        self.frames_sent += 1
+        task.add_done_callback(lambda _task, ws=ws: self._after_send(ws))
+
+    def _after_send(self, ws: web.WebSocketResponse) -> None:
+        waiting = self._waiting.get(ws)
+        if not waiting:
+            return
+        kind = next(iter(waiting))
+        text = waiting.pop(kind)
+        if ws in self._clients and not ws.closed:
+            self._start_send(ws, text)
 
     @staticmethod
     async def _send(ws: web.WebSocketResponse, text: str) -> None:
@@ -293,10 +373,9 @@ class ViewServer:
 
     async def _control(self, request: web.Request) -> web.Response:
         try:
-            msg = json.loads(await request.text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            return self._json({"ok": False, "error": f"the request body is not JSON ({err})"},
-                              400)
+            msg = parse_message(await request.read())
+        except ParameterError as err:
+            return self._json({"ok": False, "error": f"the request body: {err}"}, 400)
         reply = self.apply(msg)
         return self._json(reply, 200 if reply["ok"] else 400)
 
@@ -307,6 +386,10 @@ class ViewServer:
     def apply(self, msg: Any) -> dict:
         """One control message through the source: its reply, or ``ok: false`` and the
         sentence saying why nothing changed."""
+        if isinstance(msg, dict) and not _good_id(msg.get("id")):
+            return {"ok": False, "error": f'"id" = {msg.get("id")!r} is not allowed: must be a '
+                                          "whole number, a string of at most 100 characters, "
+                                          "or null; nothing changed"}
         try:
             reply = self.source.control(msg)
         except HapticlabError as err:
@@ -335,16 +418,19 @@ class ViewServer:
             pass
         finally:
             self._clients.pop(ws, None)
+            self._waiting.pop(ws, None)
         return ws
 
     async def _on_message(self, ws: web.WebSocketResponse, text: str) -> None:
         try:
-            msg = json.loads(text)
-        except json.JSONDecodeError as err:
-            msg, reply = None, {"ok": False, "error": f"the message is not JSON ({err})"}
+            msg = parse_message(text)
+        except ParameterError as err:
+            msg, reply = None, {"ok": False, "error": str(err)}
         else:
             reply = self.apply(msg)
         ident = msg.get("id") if isinstance(msg, dict) else None
+        if not _good_id(ident):
+            ident = None  # apply() refused the message for it
         if ident is not None or not reply["ok"]:
             try:
                 await ws.send_str(_encode({"type": "reply", "id": ident, "error": None, **reply}))

@@ -69,7 +69,7 @@ def _number_field(msg: dict, name: str, nullable: bool = False) -> float | None:
     if value is None and nullable:
         return None
     if isinstance(value, bool) or not isinstance(value, int | float) \
-            or not math.isfinite(value):
+            or (isinstance(value, int) and abs(value) > 1e308) or not math.isfinite(value):
         allowed = "a finite number or null" if nullable else "a finite number"
         raise ParameterError(f'"{kind}" message: "{name}" = {value!r} is not allowed: must '
                              f"be {allowed}")

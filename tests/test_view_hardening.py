@@ -1,4 +1,6 @@
-"""Other sites' pages cannot move the device through the view.
+"""The view's server against other sites' pages and odd requests.
+
+Other sites' pages cannot move the device through the view.
 
 A browser sends a request on behalf of a page with that page's ``Origin``
 (the Fetch standard, "Origin header"; RFC 6455 section 4.1 for the WebSocket
@@ -6,6 +8,11 @@ handshake). A control request or a WebSocket from a foreign origin, and any
 request whose ``Host`` is not a name of this machine (DNS rebinding), is
 refused with 403 and changes nothing; a script without ``Origin`` is served.
 The run is never started: the e-stop request is read back from the LiveRun.
+
+Odd requests (malformed Host and Origin headers, numbers too long for
+Python's int parser, nesting too deep, an id that is not JSON's, an integer
+beyond any float) get a 4xx and a sentence, change nothing, and log no
+error (a traceback on the server's stderr is aiohttp logging one).
 """
 
 import asyncio
@@ -61,7 +68,7 @@ def test_a_rebound_host_name_is_refused(served):
     run, server = served
     status, text = post(server.url, {"type": "estop"}, {"Host": f"evil.example:{server.port}",
                                                          "Origin": "http://evil.example"})
-    assert status == 403 and "not this machine" in text
+    assert status == 403 and "not a name of this machine" in text
     request = urllib.request.Request(server.url + "state",
                                      headers={"Host": f"evil.example:{server.port}"})
     with pytest.raises(urllib.error.HTTPError) as err:
@@ -86,3 +93,37 @@ def test_a_websocket_from_another_origin_is_refused(served):
     assert asyncio.run(handshake("http://evil.example")) == 403
     assert asyncio.run(handshake(f"http://localhost:{server.port}")) == 403  # not the host
     assert asyncio.run(handshake(f"http://127.0.0.1:{server.port}")) == "scene"
+
+
+def test_odd_requests_get_a_sentence_change_nothing_and_log_no_error(served, caplog):
+    run, server = served
+    caplog.set_level("ERROR")
+    for headers in ({"Host": "[bad"}, {"Origin": "http://[bad"}):
+        status, _ = post(server.url, {"type": "estop"}, headers)
+        assert status in (400, 403)
+    for body in ('{"type": "seek", "time_s": ' + "9" * 5000 + "}", "[" * 100_000,
+                 b"\xff\xfe", '{"type": "set", "target": "environment.0.stiffness", '
+                 '"value": ' + "9" * 400 + "}"):
+        data = body.encode() if isinstance(body, str) else body
+        request = urllib.request.Request(server.url + "control", data=data, method="POST")
+        with pytest.raises(urllib.error.HTTPError) as err:
+            urllib.request.urlopen(request, timeout=10)
+        assert err.value.code == 400
+        reply = json.loads(err.value.read())
+        assert reply["ok"] is False and len(reply["error"]) > 10
+        assert "Overflow" not in reply["error"] and "Traceback" not in reply["error"]
+
+    async def over_the_socket(text):
+        async with aiohttp.ClientSession() as session:
+            async with session.ws_connect(server.url + "ws") as ws:
+                await ws.send_str(text)
+                while True:
+                    msg = json.loads((await ws.receive(timeout=10)).data)
+                    if msg["type"] == "reply":
+                        return msg
+
+    for ident in ("NaN", "1e999", "true", "[1]"):
+        reply = asyncio.run(over_the_socket('{"type": "estop", "id": ' + ident + "}"))
+        assert reply["ok"] is False and '"id"' in reply["error"]
+    assert not run._estop_requested  # refused for its id: not applied
+    assert not [r for r in caplog.records if r.levelname == "ERROR"]
