@@ -30,7 +30,9 @@ share of wall time in ticks' work); and, over the run's wall time less its last
 process (``loop``: it spins, so about a whole core); this main process, every
 thread (``main``: the run's consumer thread, the view server's thread, the
 polling main thread); the view server's thread alone (``server``); the
-Chromium processes (``browser``, summed over its processes, every core) and
+Chromium processes (``browser``, summed over its processes, every core, and
+by process type: the browser's main process, renderers, the GPU process that
+composites in software here, utilities) and
 Playwright's driver (``driver``, the node process that only relays, idle
 between calls). Per tab: frames per second drawn, the increase of the page's
 ``#frame-count`` over that window (a tab whose count did not advance is a
@@ -116,6 +118,22 @@ def descendants(pid: int, tree: dict[int, list[int]] | None = None) -> list[int]
     return out
 
 
+def process_type(pid: int) -> str:
+    """A Chromium process's ``--type=`` (renderer, gpu-process, utility, zygote...);
+    ``browser`` for the main one, ``other`` for any that is not Chromium's."""
+    try:
+        # Chromium rewrites its command line as one string (its process title)
+        args = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").split()
+    except OSError:
+        return "gone"
+    if not args or b"chrom" not in args[0]:
+        return "other"
+    for arg in args:
+        if arg.startswith(b"--type="):
+            return arg[7:].decode(errors="replace")
+    return "browser"
+
+
 def tree_cpu(pids: list[int]) -> dict[int, float]:
     """CPU seconds (utime + stime) of each pid still alive."""
     found = {}
@@ -128,8 +146,8 @@ def tree_cpu(pids: list[int]) -> dict[int, float]:
 
 class Tabs:
     """One headless Chromium with ``TABS`` pages on ``url`` (a browser context each), each
-    connected; with ``cpu``,
-    Playwright's driver and every Chromium process are pinned to that core."""
+    connected; with ``cpu``, Playwright's driver and every Chromium process are pinned to
+    that core."""
 
     def __init__(self, url: str, cpu: int | None = None) -> None:
         from playwright.sync_api import sync_playwright
@@ -200,6 +218,7 @@ class Probe:
             out["frames_skipped"] = self.server.frames_skipped
         if self.tabs is not None:
             out["browser"] = tree_cpu(browser)
+            out["browser_types"] = {pid: process_type(pid) for pid in out["browser"]}
             out["driver"] = tree_cpu(driver)
             out["tab_counters"] = self.tabs.counters()
         return out
@@ -275,6 +294,11 @@ def one_run(seconds: float, view: bool, tabs: bool, wait: str = "spin",
     if tabs:
         fig["browser"], gone = tree_share(first, last, "browser", wall)
         fig["driver"], gone_driver = tree_share(first, last, "driver", wall)
+        by_type: dict[str, float] = {}
+        for pid, cpu in last["browser"].items():
+            kind = last["browser_types"][pid]
+            by_type[kind] = by_type.get(kind, 0.0) + (cpu - first["browser"].get(pid, 0.0)) / wall
+        fig["browser_by_type"] = dict(sorted(by_type.items(), key=lambda kv: -kv[1]))
         if gone or gone_driver:
             fig["warnings"].append(f"{gone + gone_driver} browser or driver processes ended "
                                    "during the run: their CPU time is missing")
@@ -392,32 +416,40 @@ def main() -> None:
     if args.json:
         print(json.dumps(jsonable(result), indent=2))
         return
-    pinned = ("not pinned" if args.browser_cpu is None
-              else f"pinned to core {args.browser_cpu}")
-    print(f"bench_view: {seconds:g} s each, {result['scenario']}, sim 1 kHz {args.wait}; "
-          "jitter |t_k - t_(k-1) - T| in us; cpu_load: tick work / wall time; loop, main, "
-          "server, browser, driver: CPU time / wall time (1.0 = one core); browser: one "
-          f"Chromium, {TABS} tabs, {pinned}")
-    print(table(runs))
+    print(report(result))
+
+
+def report(result: dict) -> str:
+    """The text output: the table, each tabs run's details, the comparison, the machine."""
+    runs, cpu = result["runs"], result["browser_cpu"]
+    pinned = "not pinned" if cpu is None else f"pinned to core {cpu}"
+    schedulers = sorted({str(r.get("scheduler")) for r in runs})
+    out = [f"bench_view: {result['seconds']:g} s each, {result['scenario']}, sim 1 kHz "
+           f"{result['wait']} ({', '.join(schedulers)}); jitter |t_k - t_(k-1) - T| in us; "
+           "cpu_load: tick work / wall time; loop, main, server, browser, driver: CPU time / "
+           f"wall time (1.0 = one core); browser: one Chromium, {result['tabs']} tabs, "
+           f"{pinned}", table(runs)]
     for n, r in enumerate(runs, 1):
         if "tab_fps" in r:
             got = "/".join(fmt(f, ".1f") for f in r["tab_received_fps"])
             ms = "/".join(fmt(f, ".1f") for f in r["tab_draw_ms"])
-            print(f"  {n}. {r['kind']}: per tab, frames received per second {got}, "
-                  f"ms per frame drawn {ms}; server frames sent {r['frames_sent']}, "
-                  f"skipped {r['frames_skipped']}")
+            kinds = ", ".join(f"{k} {v:.3f}" for k, v in r["browser_by_type"].items())
+            out.append(f"  {n}. {r['kind']}: per tab, frames received per second {got}, "
+                       f"ms per frame drawn {ms}; server frames sent {r['frames_sent']}, "
+                       f"skipped {r['frames_skipped']}; browser by process type: {kinds}")
     c = result["comparison"]
     pairs = ", ".join(fmt(p, ".2f") for p in c["pair_ratios"])
-    print(f"p99.9 with 2 tabs / without, per pair: {pairs}; medians' ratio "
-          f"{fmt(c['median_ratio'], '.2f')}; the no-view runs' own spread (largest p99.9 / "
-          f"smallest) {fmt(c['no_view_spread'], '.2f')}; every tabs run worse than every "
-          f"no-view run: {c['every_tabs_run_worse']}")
-    print(f"machine: os.cpu_count() = {cores}; {rt_budget()}; load average (1, 5, 15 min) "
-          f"before {tuple(round(x, 2) for x in load_before)}, after "
-          f"{tuple(round(x, 2) for x in load_after)}; hypervisor steal per core over the "
-          f"run {steal} s")
-    for w in warnings:
-        print(f"warning: {w}")
+    out.append(f"p99.9 with 2 tabs / without, per pair: {pairs}; medians' ratio "
+               f"{fmt(c['median_ratio'], '.2f')}; the no-view runs' own spread (largest "
+               f"p99.9 / smallest) {fmt(c['no_view_spread'], '.2f')}; every tabs run worse "
+               f"than every no-view run: {c['every_tabs_run_worse']}")
+    before, after = (tuple(round(x, 2) for x in result[k])
+                     for k in ("loadavg_before", "loadavg_after"))
+    out.append(f"machine: os.cpu_count() = {result['cpu_count']}; {result['rt_throttling']}; "
+               f"load average (1, 5, 15 min) before {before}, after {after}; hypervisor "
+               f"steal per core over the run {result['steal_s_per_cpu']} s")
+    out += [f"warning: {w}" for w in result["warnings"]]
+    return "\n".join(out)
 
 
 if __name__ == "__main__":
