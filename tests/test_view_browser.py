@@ -222,6 +222,15 @@ def test_a_stiffness_slider_changes_the_stiffness_the_loop_renders(page, live):
     page.wait_for_timeout(300)  # the page's 10 Hz throttle, then the reply
     shown = float(number.input_value())
     assert shown > old * (1 + 1e-6), (old, shown)  # moving right makes the wall stiffer
+    # the log scale, from the declared range in /scene and the HTML range input's 0..1000
+    # steps: the start's step plus 20, mapped back as 10^(lo + step/1000 (hi - lo)), which
+    # the page shows to 4 significant digits
+    declared = next(t for t in live.scene()["tunables"] if t["target"] == TARGET)
+    assert declared["scale"] == "log"
+    lo, hi = math.log10(declared["lower"]), math.log10(declared["upper"])
+    step = round(1000 * (math.log10(old) - lo) / (hi - lo)) + 20
+    expected = 10 ** (lo + step / 1000 * (hi - lo))
+    assert math.isclose(shown, float(f"{expected:.4g}"), rel_tol=1e-12), (shown, expected)
     assert page.locator("#message").text_content().strip() == "", \
         page.locator("#message").text_content()
 

@@ -127,3 +127,21 @@ def test_odd_requests_get_a_sentence_change_nothing_and_log_no_error(served, cap
         assert reply["ok"] is False and '"id"' in reply["error"]
     assert not run._estop_requested  # refused for its id: not applied
     assert not [r for r in caplog.records if r.levelname == "ERROR"]
+
+
+def test_view_options_without_view_are_refused_and_the_view_waits_the_hybrid_way():
+    import subprocess
+    import sys
+
+    cli = [sys.executable, "-m", "hapticlab.cli", "run",
+           str(EXAMPLES / "wall_fast_current_filter.toml")]
+    refused = subprocess.run(cli + ["--port", "9000"], capture_output=True, text=True,
+                             timeout=120)
+    assert refused.returncode == 2 and "add --view" in refused.stderr
+    assert "Traceback" not in refused.stderr
+    # with --view and no --wait, the loop sleeps then spins (a browser shares the machine)
+    viewed = subprocess.run(cli + ["--view", "--port", "0", "--duration", "0.3", "--json"],
+                            capture_output=True, text=True, timeout=300)
+    assert viewed.returncode == 0, viewed.stderr
+    assert json.loads(viewed.stdout)["wait"] == "hybrid"
+    assert "view: http://127.0.0.1:" in viewed.stderr

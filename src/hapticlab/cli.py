@@ -511,9 +511,16 @@ def cmd_run(args: argparse.Namespace) -> int:
             last[0] = now
             print("\r" + _status_line(run, snap), end="", file=sys.stderr, flush=True)
 
+    # with a browser on the same machine, a spinning loop shares its core with the page's
+    # renderers: on 2 cores two tabs took its p99.9 jitter up 4 to 5.6 times, while the
+    # hybrid wait under the FIFO scheduler showed none (bench/bench_view.py, README)
+    wait = args.wait or ("hybrid" if args.view else "spin")
     run = LiveRun(scenario, device=args.device, rate_hz=args.rate, duration=duration,
-                  record=args.record, safety=safety, wait=args.wait,
+                  record=args.record, safety=safety, wait=wait,
                   on_frame=on_frame if status else None)
+    if not args.view and (args.port != 8050 or args.host != "127.0.0.1"
+                          or args.frame_rate != 60.0):
+        raise HapticlabError("--port, --host and --frame-rate set the live view: add --view")
     view = None
     if args.view:
         from .view.cli import serve_live
@@ -574,10 +581,10 @@ def _add_runtime_commands(sub) -> None:
     p.add_argument("--ramp-time", type=_finite, help="force ramp-up on start, s (default 0.2)")
     p.add_argument("--missed-deadline", choices=("zero", "hold", "ramp-down"),
                    help="what an overrun does (default zero)")
-    p.add_argument("--wait", choices=("spin", "hybrid", "sleep"), default="spin",
-                   help="how the loop waits for a tick: spin (default; holds a core), "
+    p.add_argument("--wait", choices=("spin", "hybrid", "sleep"), default=None,
+                   help="how the loop waits for a tick: spin (the default; holds a core), "
                         "hybrid (sleeps, then spins the last 200 us; real-time scheduler "
-                        "where allowed) or sleep")
+                        "where allowed; the default with --view) or sleep")
     p.add_argument("--view", action="store_true",
                    help="serve the live view (scene, scopes, controls) on a web page")
     from .view.cli import add_view_arguments, frame_rate

@@ -61,6 +61,13 @@
   }
   function send(msg, what) {
     if (!ws || ws.readyState !== WebSocket.OPEN) {
+      if (msg.type === "estop") {  // the one message that must get through: by HTTP then
+        fetch("/control", { method: "POST", body: JSON.stringify(msg) })
+          .then((r) => r.json()).then((r) => showMessage(r.ok ? "emergency stop sent over "
+            + "HTTP (the stream is down)" : "emergency stop: " + r.error, r.ok ? "notice" : "error"))
+          .catch(() => showMessage("not connected: the emergency stop was NOT sent", "error"));
+        return;
+      }
       showMessage("not connected: " + (what || msg.type) + " was not sent", "error");
       return;
     }
@@ -71,7 +78,11 @@
   function onReply(r) {
     const what = pending.get(r.id);
     pending.delete(r.id);
-    if (!r.ok) showMessage((what ? what + ": " : "") + r.error, "error");
+    if (!r.ok) {
+      showMessage((what ? what + ": " : "") + r.error, "error");
+      // a refused value is not the loop's: show the requested one again at the next frame
+      for (const e of tunableRows) { e.shown = null; e.active = false; }
+    }
     else if ($("message").classList.contains("error") && what !== "hand") showMessage("");
   }
 
@@ -206,6 +217,13 @@
         send({ type: "set", target: t.target, value }, t.label);
       };
       range.addEventListener("pointerdown", () => { entry.active = true; });
+      // a click on the thumb fires no change: let go anywhere ends the drag all the same
+      // (after this event's task: the range's own change, which sends, comes first)
+      const release = () => setTimeout(() => {
+        if (document.activeElement !== num) entry.active = false;
+      }, 0);
+      window.addEventListener("pointerup", release);
+      window.addEventListener("pointercancel", release);
       range.addEventListener("input", () => {
         entry.active = true;
         const value = fromFrac(t, Number(range.value) / SLIDER_STEPS);
@@ -563,6 +581,8 @@
     const estop = $("health-estop");
     estop.textContent = s.estop ? "engaged" : (s.tick === null ? DASH : "off");
     estop.classList.toggle("bad", !!s.estop);
+    // an emergency stop latches for the run: nothing to clear then, nor without a fault
+    $("clear-fault").disabled = !!s.estop || !s.fault;
     if (scene && scene.mode === "recording") updateTimeline();
     else updateTunables();
   }
@@ -578,11 +598,19 @@
   function updateTimeline() {
     const tl = $("timeline");
     if (!timelineActive && isNum(state.time_s)) tl.value = String(state.time_s);
+    const speed = $("speed");  // one playhead for every tab: show its speed
+    if (isNum(state.speed) && document.activeElement !== speed
+        && Number(speed.value) !== state.speed) {
+      const match = [...speed.options].find((o) => Number(o.value) === state.speed);
+      if (match) speed.value = match.value;
+    }
     $("timeline-time").textContent = withUnit(state.time_s, 3, "s") + " / "
       + withUnit(scene.start_time_s + scene.duration_s, 3, "s") + (state.playing ? "  \u25b6" : "");
   }
   function seek(t) { timelineSent = performance.now(); send({ type: "seek", time_s: t }, "seek"); }
   $("timeline").addEventListener("pointerdown", () => { timelineActive = true; });
+  for (const ev of ["pointerup", "pointercancel"])
+    window.addEventListener(ev, () => { timelineActive = false; });
   $("timeline").addEventListener("input", () => {
     timelineActive = true;
     const t = Number($("timeline").value);
