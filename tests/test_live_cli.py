@@ -37,7 +37,9 @@ def wait_for_rows(path: Path, rows: int, proc, timeout=120.0):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         assert proc.poll() is None, proc.stderr.read()
-        if path.exists() and path.read_bytes().count(b"\n") > rows + 3:
+        # data lines only: a loaded machine's overruns add "# event" lines as well
+        if path.exists() and sum(1 for line in path.read_bytes().splitlines()
+                                 if line and not line.startswith(b"#")) > rows + 1:
             return
         time.sleep(0.05)
     raise AssertionError("the recording did not grow")
