@@ -47,10 +47,22 @@
     return String(Number(v.toPrecision(4)));
   }
   function withUnit(v, digits, unit) { return isNum(v) ? fmt(v, digits) + " " + unit : DASH; }
+  // A DOM text change costs the renderer a style, layout and paint pass: write only what
+  // changed (the last text written is kept on the element, so nothing is read back)
+  function setText(el, text) {
+    if (el.hapticlabText === text) return;
+    el.hapticlabText = text;
+    el.textContent = text;
+  }
+  function setData(el, text) {
+    if (el.hapticlabData === text) return;
+    el.hapticlabData = text;
+    el.dataset.value = text;
+  }
   function setValue(id, raw, text) {
     const el = $(id);
-    el.dataset.value = isNum(raw) ? String(raw) : "";
-    el.textContent = text;
+    setData(el, isNum(raw) ? String(raw) : "");
+    setText(el, text);
   }
 
   // -- messages --------------------------------------------------------------------
@@ -81,7 +93,7 @@
     if (!r.ok) {
       showMessage((what ? what + ": " : "") + r.error, "error");
       // a refused value is not the loop's: show the requested one again at the next frame
-      for (const e of tunableRows) { e.shown = null; e.active = false; }
+      for (const e of tunableRows) { e.shown = null; e.active = false; e.awaiting = undefined; }
     }
     else if ($("message").classList.contains("error") && what !== "hand") showMessage("");
   }
@@ -170,6 +182,7 @@
     return Number((t.lower + f * (t.upper - t.lower)).toPrecision(6));
   }
   let tunableRows = [];
+  const AWAIT_MS = 1000;
   function buildTunables(list) {
     const box = $("tunables");
     box.textContent = "";
@@ -208,12 +221,17 @@
         + (t.scale === "log" ? ", log scale" : "");
       row.append(name, inputs, bounds);
       box.appendChild(row);
-      const entry = { t, range, num, now, active: false, lastSent: 0, timer: null, shown: null };
+      // awaiting: the value sent last, until the state's params show it (or a second has
+      // passed): till then an older requested value from a frame on its way must not move
+      // the slider back under a person's hand (or keyboard)
+      const entry = { t, range, num, now, active: false, lastSent: 0, timer: null, shown: null,
+        awaiting: undefined };
       tunableRows.push(entry);
       setTunable(entry, t.value);
 
       const sendValue = (value) => {
         entry.lastSent = performance.now();
+        entry.awaiting = value;
         send({ type: "set", target: t.target, value }, t.label);
       };
       range.addEventListener("pointerdown", () => { entry.active = true; });
@@ -270,11 +288,14 @@
   function updateTunables() {
     for (const e of tunableRows) {
       const requested = state.params ? state.params[e.t.target] : undefined;
-      if (!e.active) setTunable(e, requested);
+      if (e.awaiting !== undefined
+          && (requested === e.awaiting || performance.now() - e.lastSent > AWAIT_MS))
+        e.awaiting = undefined;
+      if (!e.active && e.awaiting === undefined) setTunable(e, requested);
       const rendered = renderedValue(e.t.target);
-      e.now.textContent = rendered === undefined ? "set " + fmtSig(requested)
-        : "now " + fmtSig(rendered);
-      e.now.dataset.value = isNum(rendered) ? String(rendered) : "";
+      setText(e.now, rendered === undefined ? "set " + fmtSig(requested)
+        : "now " + fmtSig(rendered));
+      setData(e.now, isNum(rendered) ? String(rendered) : "");
     }
   }
 
@@ -346,20 +367,13 @@
       s.dirty = true;
     }
   }
-  // Redrawing all four scopes every animation frame costs more than the scene, the
-  // readouts and the health together; on a 2-core machine whose other core spins the
-  // haptic loop it halved the page's frame rate. Each frame redraws half of them (each
-  // scope scrolls at 30 Hz, the scene still at 60): no sample is lost, the band of the
-  // next redraw holds it.
-  let scopeTurn = 0;
   function drawScopes() {
     if (scopesPaused) return;
-    scopeTurn ^= 1;
-    scopes.forEach((s, i) => {
-      if (!s.dirty || (i % 2) !== scopeTurn) return;
+    for (const s of scopes) {
+      if (!s.dirty) continue;
       s.plot.setData(s.data);
       s.dirty = false;
-    });
+    }
   }
   function resizeScopes() {
     for (const s of scopes) {
@@ -568,21 +582,22 @@
     setValue("readout-current", s.current_A, withUnit(s.current_A, 3, "A"));
     setValue("readout-duty", s.duty, fmt(s.duty, 4));
     const j = s.jitter_us || {};
-    $("health-rate").textContent = isNum(s.rate_hz) ? fmtSig(s.rate_hz) + " Hz" : DASH;
-    $("health-p50").textContent = withUnit(j.p50, 0, "\u00b5s");
-    $("health-p99").textContent = withUnit(j.p99, 0, "\u00b5s");
-    $("health-p999").textContent = withUnit(j.p999, 0, "\u00b5s");
-    $("health-max").textContent = withUnit(j.max, 1, "\u00b5s");
-    $("health-overruns").textContent = isNum(s.overruns) ? String(s.overruns) : DASH;
-    $("health-cpu").textContent = isNum(s.cpu_load) ? (s.cpu_load * 100).toFixed(1) + " %" : DASH;
+    setText($("health-rate"), isNum(s.rate_hz) ? fmtSig(s.rate_hz) + " Hz" : DASH);
+    setText($("health-p50"), withUnit(j.p50, 0, "\u00b5s"));
+    setText($("health-p99"), withUnit(j.p99, 0, "\u00b5s"));
+    setText($("health-p999"), withUnit(j.p999, 0, "\u00b5s"));
+    setText($("health-max"), withUnit(j.max, 1, "\u00b5s"));
+    setText($("health-overruns"), isNum(s.overruns) ? String(s.overruns) : DASH);
+    setText($("health-cpu"), isNum(s.cpu_load) ? (s.cpu_load * 100).toFixed(1) + " %" : DASH);
     const fault = $("health-fault");
-    fault.textContent = s.fault ? (s.fault_cause || "fault " + s.fault) : (s.tick === null ? DASH : "none");
-    fault.classList.toggle("bad", !!s.fault);
+    setText(fault, s.fault ? (s.fault_cause || "fault " + s.fault) : (s.tick === null ? DASH : "none"));
+    if (fault.classList.contains("bad") !== !!s.fault) fault.classList.toggle("bad", !!s.fault);
     const estop = $("health-estop");
-    estop.textContent = s.estop ? "engaged" : (s.tick === null ? DASH : "off");
-    estop.classList.toggle("bad", !!s.estop);
+    setText(estop, s.estop ? "engaged" : (s.tick === null ? DASH : "off"));
+    if (estop.classList.contains("bad") !== !!s.estop) estop.classList.toggle("bad", !!s.estop);
     // an emergency stop latches for the run: nothing to clear then, nor without a fault
-    $("clear-fault").disabled = !!s.estop || !s.fault;
+    const clear = $("clear-fault"), noClear = !!s.estop || !s.fault;
+    if (clear.disabled !== noClear) clear.disabled = noClear;
     if (scene && scene.mode === "recording") updateTimeline();
     else updateTunables();
   }
@@ -604,8 +619,8 @@
       const match = [...speed.options].find((o) => Number(o.value) === state.speed);
       if (match) speed.value = match.value;
     }
-    $("timeline-time").textContent = withUnit(state.time_s, 3, "s") + " / "
-      + withUnit(scene.start_time_s + scene.duration_s, 3, "s") + (state.playing ? "  \u25b6" : "");
+    setText($("timeline-time"), withUnit(state.time_s, 3, "s") + " / "
+      + withUnit(scene.start_time_s + scene.duration_s, 3, "s") + (state.playing ? "  \u25b6" : ""));
   }
   function seek(t) { timelineSent = performance.now(); send({ type: "seek", time_s: t }, "seek"); }
   $("timeline").addEventListener("pointerdown", () => { timelineActive = true; });
@@ -640,24 +655,39 @@
   });
 
   // -- the animation loop ----------------------------------------------------------
+  // a little short of 1/20 s and 1/10 s, so that 60 Hz animation frames (16.7 ms apart,
+  // give or take) hit every third and sixth
+  const SLOW_MS = 45, READOUT_MS = 90;
+  let stateShown = true, readoutsAt = -Infinity, slowAt = -Infinity;
   function animate() {
     if (pendingHand !== undefined) {  // at most one hand message per animation frame
       send({ type: "hand", position_m: pendingHand }, "hand");
       pendingHand = undefined;
     }
+    const started = performance.now();
     if (fresh && state) {
-      const started = performance.now();
       fresh = false;
+      stateShown = false;
       drawScene();
-      updateReadouts();
       frameCount += 1;
       $("frame-count").textContent = String(frameCount);
       stats.drawn = frameCount;
-      stats.drawMs += performance.now() - started;
     }
-    // every animation frame, not only those with a new frame: a scope whose turn did not
-    // come with the last frame (a paused recording sends no more) is drawn on the next
-    drawScopes();
+    // The scopes (20 Hz) and the readouts, health and tunables (10 Hz, numbers for a
+    // person) change together, on one animation frame in three: the browser composites
+    // the union of what changed in a frame, so the frames between repaint only the top of
+    // the page (the scene and the frame counter), not the whole of it.
+    const slow = started - slowAt >= SLOW_MS;
+    if (slow) {
+      slowAt = started;
+      if (!stateShown && state && started - readoutsAt >= READOUT_MS) {
+        stateShown = true;
+        readoutsAt = started;
+        updateReadouts();
+      }
+    }
+    stats.drawMs += performance.now() - started;
+    if (slow) drawScopes();
     requestAnimationFrame(animate);
   }
   window.addEventListener("resize", () => { resizeScopes(); drawScene(); });
