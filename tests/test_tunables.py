@@ -1,0 +1,63 @@
+"""The sliders' ranges: declared, widened to take in a scene's own value, and enforced.
+
+References: the declarations themselves (environment.py's wall stiffness, 10 to
+1e7 N/m on a log scale; current_loop_impedance.py's omega1, 20 to 3000 rad/s)
+and the rule of hapticlab.tunables: a scene's value outside the declared range
+widens it to that value (a log scale that would have to hold zero becomes linear),
+so that a slider never moves a number on its own when it first appears.
+"""
+
+import pytest
+
+from hapticlab.controllers import get_architecture
+from hapticlab.device.presets import get_preset
+from hapticlab.environment import Environment, Wall
+from hapticlab.errors import ParameterError
+from hapticlab.tunables import find_tunable, scene_tunables
+
+
+def controller(wall: Wall, **params):
+    cls = get_architecture("current-loop-impedance")
+    return cls(cls.Params(**params), get_preset("kth-ballscrew"), Environment((wall,)), 0.001)
+
+
+def test_a_scene_value_inside_the_declared_range_leaves_it_as_declared():
+    t = find_tunable(controller(Wall(stiffness=2e3)), "environment.0.stiffness")
+    assert (t.lower, t.upper, t.scale, t.value) == (10.0, 1e7, "log", 2e3)
+    assert t.unit == "N/m" and t.label == "wall 0 stiffness"
+
+
+def test_a_scene_value_beyond_the_declared_range_widens_it_to_that_value():
+    ctrl = controller(Wall(stiffness=3e7), omega1=5.0)
+    stiff = find_tunable(ctrl, "environment.0.stiffness")
+    assert (stiff.lower, stiff.upper, stiff.scale) == (10.0, 3e7, "log")
+    omega = find_tunable(ctrl, "controller.omega1")
+    assert (omega.lower, omega.upper, omega.scale) == (5.0, 3000.0, "log")
+    # a stiffness of zero cannot sit on a log scale: the slider becomes linear from 0
+    zero = find_tunable(controller(Wall(stiffness=0.0)), "environment.0.stiffness")
+    assert (zero.lower, zero.upper, zero.scale) == (0.0, 1e7, "linear")
+
+
+def test_values_outside_the_range_are_refused_with_target_value_and_range():
+    t = find_tunable(controller(Wall(stiffness=2e3)), "environment.0.stiffness")
+    assert t.check(1e7) == 1e7 and t.check(10) == 10.0
+    for bad in (9.99, 1.0000001e7, -1.0, float("nan"), 10**400, True, "5"):
+        with pytest.raises(ParameterError) as err:
+            t.check(bad)
+        text = str(err.value)
+        assert text.startswith("environment.0.stiffness = ") and "from 10 to 1e+07 N/m" in text
+    with pytest.raises(ParameterError, match="controller.omega1, controller.omega2"):
+        find_tunable(controller(Wall()), "controller.zeta")
+
+
+def test_derived_defaults_show_the_value_the_law_uses():
+    """friction-compensated-impedance leaves b_hat out: its slider starts at the law's
+    90% of the device's damping (friction_compensation.DEFAULT_VISCOUS_SHARE)."""
+    cls = get_architecture("friction-compensated-impedance")
+    device = get_preset("kth-ballscrew")
+    ctrl = cls(cls.Params(), device, Environment(()), 0.001)
+    t = find_tunable(ctrl, "controller.viscous_compensation")
+    assert t.value == pytest.approx(0.9 * device.damping, rel=1e-15)
+    assert (t.lower, t.upper) == (0.0, pytest.approx(1.5 * device.damping, rel=1e-15))
+    assert [x.target for x in scene_tunables(ctrl)][:2] == ["controller.omega1",
+                                                            "controller.omega2"]
