@@ -398,7 +398,11 @@
 
   // -- the scene canvas ------------------------------------------------------------
   const canvas = $("scene");
-  const ctx = canvas.getContext("2d");
+  // Opaque, square and unclipped: the compositor copies it without blending it over the
+  // panel or masking it to rounded corners (a CSS border-radius on the canvas did both,
+  // 60 times a second); its rounded corners are drawn in it, in the panel's colour.
+  const ctx = canvas.getContext("2d", { alpha: false });
+  let panelColor = null, sceneColor = null;
   function worldRange() {
     const lo = scene.travel_m[0], hi = scene.travel_m[1];
     const span = hi - lo;
@@ -419,7 +423,15 @@
       canvas.height = Math.round(h * dpr);
     }
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-    ctx.clearRect(0, 0, w, h);
+    if (panelColor === null) {
+      panelColor = getComputedStyle(canvas.parentElement).backgroundColor;
+      sceneColor = getComputedStyle(document.documentElement).getPropertyValue("--scene").trim();
+    }
+    ctx.fillStyle = panelColor;
+    ctx.fillRect(0, 0, w, h);
+    ctx.fillStyle = sceneColor;
+    roundRect(0, 0, w, h, 8);
+    ctx.fill();
     if (!scene) return;
     const trackY = h * 0.52;
     const [lower, upper] = scene.travel_m;
