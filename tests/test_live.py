@@ -11,11 +11,11 @@ and the fault rules of hapticlab.runtime.safety.
 import dataclasses
 import os
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from live_support import wait_for_tick
 
 from hapticlab.engine import simulate
 from hapticlab.errors import ParameterError
@@ -34,16 +34,6 @@ def test_drivers(monkeypatch):
     """Put tests/ on the loop process's path, for python:live_drivers:CLASS."""
     path = os.environ.get("PYTHONPATH", "")
     monkeypatch.setenv("PYTHONPATH", str(HERE) + (os.pathsep + path if path else ""))
-
-
-def wait_for_tick(run, tick, timeout=60.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        snap = run.snapshot()
-        if snap is not None and snap["tick"] >= tick:
-            return snap
-        time.sleep(0.005)
-    raise AssertionError(f"tick {tick} not reached")
 
 
 def test_live_sim_follows_the_offline_engine_exactly():

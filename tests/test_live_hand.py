@@ -13,10 +13,10 @@ expectation is a closed form written here:
 """
 
 import math
-import time
 
 import numpy as np
 import pytest
+from live_support import wait_for_tick
 
 from hapticlab.errors import ParameterError
 from hapticlab.runtime.live import LiveRun
@@ -55,16 +55,6 @@ def scene(tmp_path):
     path = tmp_path / "hand.toml"
     path.write_text(SCENE)
     return load_scenario(path)
-
-
-def wait_for_tick(run, tick, timeout=60.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        snap = run.snapshot()
-        if snap is not None and snap["tick"] >= tick:
-            return snap
-        time.sleep(0.005)
-    raise AssertionError(f"tick {tick} not reached")
 
 
 def test_the_hand_follows_a_dragged_target_with_its_lag_and_rests_on_the_wall(scene, tmp_path):

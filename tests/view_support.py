@@ -229,11 +229,8 @@ class Served:
             self.proc.wait(30)
 
 
-def serve_live(scenario: Path, record: Path | None = None, *extra) -> Served:
-    """``hapticlab run SCENARIO --view --port 0 [--record F]``, its URL known."""
-    args = ["run", scenario, "--view", "--port", "0", *extra]
-    if record is not None:
-        args += ["--record", record]
+def _served(args: list) -> Served:
+    """A served command, once its URL is known (closed if it never says it)."""
     served = Served(args)
     try:
         served.wait_url()
@@ -243,15 +240,17 @@ def serve_live(scenario: Path, record: Path | None = None, *extra) -> Served:
     return served
 
 
+def serve_live(scenario: Path, record: Path | None = None, *extra) -> Served:
+    """``hapticlab run SCENARIO --view --port 0 [--record F]``, its URL known."""
+    args = ["run", scenario, "--view", "--port", "0", *extra]
+    if record is not None:
+        args += ["--record", record]
+    return _served(args)
+
+
 def serve_recording(recording: Path, *extra) -> Served:
     """``hapticlab view RECORDING --port 0``, its URL known."""
-    served = Served(["view", recording, "--port", "0", *extra])
-    try:
-        served.wait_url()
-    except BaseException:
-        served.close()
-        raise
-    return served
+    return _served(["view", recording, "--port", "0", *extra])
 
 
 def read_csv_rows(path: Path) -> dict[str, np.ndarray]:
