@@ -512,8 +512,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             print("\r" + _status_line(run, snap), end="", file=sys.stderr, flush=True)
 
     # with a browser on the same machine, a spinning loop shares its core with the page's
-    # renderers: on 2 cores two tabs took its p99.9 jitter up 4 to 5.6 times, while the
-    # hybrid wait under the FIFO scheduler showed none (bench/bench_view.py, README)
+    # renderers: on 2 cores two tabs took its p99.9 jitter from 20-71 us to 4-7 ms, while
+    # the hybrid wait under the FIFO scheduler kept its own 1-1.8 ms (bench/bench_view.py)
     wait = args.wait or ("hybrid" if args.view else "spin")
     run = LiveRun(scenario, device=args.device, rate_hz=args.rate, duration=duration,
                   record=args.record, safety=safety, wait=wait,
