@@ -61,3 +61,20 @@ def test_derived_defaults_show_the_value_the_law_uses():
     assert (t.lower, t.upper) == (0.0, pytest.approx(1.5 * device.damping, rel=1e-15))
     assert [x.target for x in scene_tunables(ctrl)][:2] == ["controller.omega1",
                                                             "controller.omega2"]
+
+
+def test_an_admittance_laws_derived_model_and_gains_are_the_documented_ones():
+    """AdmittanceParams: m_v = m / 4, b_v = b / 4 (left out); the servo's
+    K_p = m w^2, K_d = 2 (0.7) m w - b with w = 2 pi servo_frequency."""
+    import math
+
+    cls = get_architecture("position-admittance")
+    device = get_preset("kth-ballscrew")
+    ctrl = cls(cls.Params(), device, Environment(()), 0.001)
+    assert ctrl.resolved("virtual_mass") == pytest.approx(device.mass / 4, rel=1e-15)
+    assert ctrl.resolved("virtual_damping") == pytest.approx(device.damping / 4, rel=1e-15)
+    w = 2 * math.pi * 8.0
+    assert ctrl.resolved("position_gain") == pytest.approx(device.mass * w**2, rel=1e-12)
+    assert ctrl.resolved("velocity_gain") == pytest.approx(
+        max(0.0, 1.4 * device.mass * w - device.damping), rel=1e-12)
+    assert find_tunable(ctrl, "controller.virtual_mass").value == ctrl.resolved("virtual_mass")
