@@ -157,11 +157,17 @@ def test_scene_changes_are_validated_before_they_reach_the_loop():
 
 def test_the_summary_reports_timing_with_its_keys():
     scenario = load_scenario(STABLE_WALL)
-    with LiveRun(scenario, duration=1.2) as run:
+    with LiveRun(scenario, duration=1.2, keep=True) as run:
         pass
     s = run.summary
-    for key in ("ticks", "rate_hz", "jitter_us", "overruns", "cpu_load", "faults", "record"):
+    for key in ("ticks", "rate_hz", "jitter_us", "overruns", "cpu_load", "faults", "record",
+                "measured_rate_hz"):
         assert key in s
+    # the measured rate: the periods between the first tick's start and the last one's,
+    # from the rows' own clocks (not a timing assertion: any rate passes)
+    rows = run.rows()
+    span = rows["wall_time_s"][-1] - rows["wall_time_s"][0]
+    assert s["measured_rate_hz"] == pytest.approx((s["ticks"] - 1) / span, rel=1e-12)
     assert set(s["jitter_us"]) == {"p50", "p99", "p999", "max"}
     assert s["ticks"] == 1200 and s["rate_hz"] == 1000.0
     assert s["jitter_us"]["p50"] <= s["jitter_us"]["p99"] <= s["jitter_us"]["p999"]

@@ -120,6 +120,9 @@ class LiveRun:
         self._interrupted = None
         self._overruns_seen = 0.0
         self._i_overruns = self.layout.index("overruns")
+        self._i_wall = self.layout.index("wall_time_s")
+        self._first_start: tuple[float, float] | None = None
+        self._last_start: tuple[float, float] | None = None
         self._error: str | None = None
         # the sliders' ranges are the scene's as it started: they do not move with it
         self._tunables = {t.target: t for t in scene_tunables(self.controller)}
@@ -463,10 +466,20 @@ class LiveRun:
                              "time_s": float(block[j, 1]),
                              "cause": f"overrun; policy {self.safety.missed_deadline}"})
             self._overruns_seen = float(over[-1])
+        if n:  # (tick, start) of the first and the newest row read, for the measured rate
+            if self._first_start is None:
+                self._first_start = (block[0, 0], block[0, self._i_wall])
+            self._last_start = (block[n - 1, 0], block[n - 1, self._i_wall])
         if n and self._writer is not None:
             self._writer.write_rows(block[:n])
         if n and self.keep:
             self._kept.append(block[:n].copy())
+
+    def _measured_rate(self) -> float | None:
+        first, last = self._first_start, self._last_start
+        if first is None or last is None or last[0] <= first[0] or last[1] <= first[1]:
+            return None
+        return (last[0] - first[0]) / (last[1] - first[1])
 
     def _collect_faults(self) -> None:
         n = int(self.views.control[C["faults"]])
@@ -558,6 +571,9 @@ class LiveRun:
             "architecture": self.controller.name,
             "jitter_us": jitter,
             "overruns": int(control[C["overruns"]]),
+            # the mean rate the ticks really came at: periods between the first tick's start
+            # and the newest one's that the consumer has read
+            "measured_rate_hz": self._measured_rate(),
             # the loop's process CPU time over wall time (a spinning wait counts), and the
             # share of the wall time its ticks' work took (the waits excluded)
             "cpu_load": (control[C["cpu_ns"]] / elapsed) if elapsed > 0 else None,

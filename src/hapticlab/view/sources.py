@@ -203,8 +203,9 @@ class LiveSource:
         state["overruns"] = health.get("overruns")
         state["cpu_load"] = health.get("cpu_load")
         state["rate_hz"] = number(run.rate_hz)
+        state["measured_rate_hz"] = number(health.get("measured_rate_hz"))
         state["params"] = {t["target"]: t["value"] for t in self.tunables()}
-        state["running"] = run.views is not None and not self.ended
+        state["running"] = self._last_row is not None and not self.ended  # ticking
         state["warnings"] = state["warnings"] + list(health.get("warnings", []))
         if self._lost:
             state["warnings"].append(f"the view fell behind and skipped {self._lost} row(s); "
