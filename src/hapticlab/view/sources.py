@@ -308,6 +308,7 @@ class RecordingSource:
         self._jitter = {k: _summary_number((end.get("jitter_us") or {}).get(k))
                         for k in ("p50", "p99", "p999", "max")}
         self._cpu_load = _summary_number(end.get("cpu_load"))
+        self._measured_rate = _summary_number(end.get("measured_rate_hz"))  # newer recordings
         self._faults = [clean({"time_s": _summary_number(e.get("time_s")),
                                "tick": e.get("tick"), "cause": e.get("cause")})
                         for e in rec.events if e.get("kind") == "fault"]
@@ -412,6 +413,7 @@ class RecordingSource:
             "jitter_us": dict(self._jitter),
             "overruns": None if number(row.get("overruns")) is None else int(row["overruns"]),
             "cpu_load": self._cpu_load,
+            "measured_rate_hz": self._measured_rate,
             "rate_hz": _summary_number(rec.meta.get("rate_hz")),
             "params": {}, "running": False, "playing": self._playing,
             "speed": self._speed, "duration_s": self.duration_s,

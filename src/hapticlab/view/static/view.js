@@ -594,9 +594,9 @@
     setValue("readout-current", s.current_A, withUnit(s.current_A, 3, "A"));
     setValue("readout-duty", s.duty, fmt(s.duty, 4));
     const j = s.jitter_us || {};
-    setText($("health-rate"), isNum(s.rate_hz) ? fmtSig(s.rate_hz) + " Hz"
-      + (isNum(s.measured_rate_hz) ? " (" + s.measured_rate_hz.toFixed(2) + " measured)" : "")
-      : DASH);
+    setText($("health-rate"), isNum(s.rate_hz) ? fmtSig(s.rate_hz) + " Hz" : DASH);
+    setText($("health-rate-measured"),
+      isNum(s.measured_rate_hz) ? s.measured_rate_hz.toFixed(2) + " Hz" : DASH);
     setText($("health-p50"), withUnit(j.p50, 0, "\u00b5s"));
     setText($("health-p99"), withUnit(j.p99, 0, "\u00b5s"));
     setText($("health-p999"), withUnit(j.p999, 0, "\u00b5s"));
