@@ -145,3 +145,16 @@ def test_view_options_without_view_are_refused_and_the_view_waits_the_hybrid_way
     assert viewed.returncode == 0, viewed.stderr
     assert json.loads(viewed.stdout)["wait"] == "hybrid"
     assert "view: http://127.0.0.1:" in viewed.stderr
+
+
+def test_the_command_line_imports_the_server_only_to_serve():
+    """Every command builds the whole parser; aiohttp (0.3 s to import) must wait for a
+    view to be served."""
+    import subprocess
+    import sys
+
+    probe = ("import sys, hapticlab.cli as c; c.build_parser(); "
+             "print('aiohttp' in sys.modules, 'hapticlab.view.server' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         timeout=120)
+    assert out.stdout.split() == ["False", "False"], out.stderr

@@ -8,8 +8,8 @@ import sys
 import threading
 from pathlib import Path
 
-from .server import ViewServer, is_local
-
+# the server (and aiohttp, 0.3 s to import) only when a view is served: building the
+# command line's parser, which every command does, imports this module
 DEFAULT_PORT = 8050
 
 
@@ -57,7 +57,9 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=command)
 
 
-def _announce(server: ViewServer, host: str) -> None:
+def _announce(server, host: str) -> None:
+    from .server import is_local
+
     print(f"view: {server.url}", file=sys.stderr, flush=True)
     if not is_local(host):
         print(f"warning: the view is served on {host}, not only on this machine: anyone who "
@@ -66,6 +68,7 @@ def _announce(server: ViewServer, host: str) -> None:
 
 
 def command(args: argparse.Namespace) -> int:
+    from .server import ViewServer
     from .sources import RecordingSource
 
     source = RecordingSource(args.recording, frame_hz=args.frame_rate)
@@ -90,13 +93,15 @@ def command(args: argparse.Namespace) -> int:
 
 
 def serve_live(run, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
-               frame_hz: float = 60.0) -> ViewServer:
+               frame_hz: float = 60.0):
     """Bind and serve the view of ``run`` (a :class:`hapticlab.runtime.live.LiveRun`, before
     or after its start); print its URL (and the warning for a non-local host) on stderr.
 
     Bad input (a port in use, a host that is not this machine's) raises
-    :class:`hapticlab.errors.HapticlabError` before anything is served.
+    :class:`hapticlab.errors.HapticlabError` before anything is served. Returns the
+    :class:`.server.ViewServer`.
     """
+    from .server import ViewServer
     from .sources import LiveSource
 
     server = ViewServer(LiveSource(run, frame_hz=frame_hz), host=host, port=port,
