@@ -147,14 +147,16 @@ def test_view_options_without_view_are_refused_and_the_view_waits_the_hybrid_way
     assert "view: http://127.0.0.1:" in viewed.stderr
 
 
-def test_the_command_line_imports_the_server_only_to_serve():
+def test_the_command_line_imports_the_server_and_the_simulated_device_only_to_use_them():
     """Every command builds the whole parser; aiohttp (0.3 s to import) must wait for a
-    view to be served."""
+    view to be served, and the simulated device (the engine's kernels, about 1 s) for a
+    device server or a board emulator to make one."""
     import subprocess
     import sys
 
     probe = ("import sys, hapticlab.cli as c; c.build_parser(); "
-             "print('aiohttp' in sys.modules, 'hapticlab.view.server' in sys.modules)")
+             "print(*(m in sys.modules for m in ('aiohttp', 'hapticlab.view.server', "
+             "'hapticlab.runtime.sim_device', 'hapticlab.engine.kernel')))")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          timeout=120)
-    assert out.stdout.split() == ["False", "False"], out.stderr
+    assert out.stdout.split() == ["False"] * 4, out.stderr

@@ -43,6 +43,7 @@ import threading
 import time
 import tty
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -68,7 +69,10 @@ from .serial_protocol import (
     FrameWriter,
     encode_info,
 )
-from .sim_device import SimDevice
+
+if TYPE_CHECKING:  # the simulated device (and the engine's kernels, about 1 s to load)
+    # is imported where one is made: every command's parser imports this module
+    from .sim_device import SimDevice
 
 RATE_BOUNDS = {"gt": 0.0, "le": 10_000.0, "unit": "Hz"}
 _INT32_MAX = 2**31 - 1
@@ -230,6 +234,8 @@ def make_sim(preset: str | None = None, scenario: str | Path | None = None,
 
     ``rate_hz`` defaults to 1000 Hz for a preset and to ``1 / period`` for a scenario.
     """
+    from .sim_device import SimDevice
+
     if preset is not None and scenario is not None:
         raise HapticlabError("give either --preset or a scenario file, not both")
     if rate_hz is not None:

@@ -37,6 +37,7 @@ import socket
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -45,7 +46,10 @@ from ..params import check_number
 from . import udp_protocol as proto
 from .clock import WAIT_MODES, wait_until
 from .driver import RAW_CURRENT, RAW_FORCE, RAW_POSITION, RAW_SIZE
-from .sim_device import SimDevice
+
+if TYPE_CHECKING:  # the simulated device (and the engine's kernels, about 1 s to load)
+    # is imported where one is made: every command's parser imports this module
+    from .sim_device import SimDevice
 
 DEFAULT_RATE_HZ = 1000.0
 #: the fastest tick rate accepted (Hz); the issue asks for 4 kHz at least
@@ -235,6 +239,7 @@ def add_parser(subparsers) -> None:
 def _sim_device(args: argparse.Namespace, period: float) -> SimDevice:
     from ..device import DEFAULT_PRESET, get_preset
     from ..operator import HandOperator
+    from .sim_device import SimDevice
 
     if args.scenario is not None:
         if args.preset is not None:
