@@ -22,24 +22,24 @@ def controller(wall: Wall, **params):
 
 
 def test_a_scene_value_inside_the_declared_range_leaves_it_as_declared():
-    t = find_tunable(controller(Wall(stiffness=2e3)), "environment.0.stiffness")
+    t = find_tunable(scene_tunables(controller(Wall(stiffness=2e3))), "environment.0.stiffness")
     assert (t.lower, t.upper, t.scale, t.value) == (10.0, 1e7, "log", 2e3)
     assert t.unit == "N/m" and t.label == "wall 0 stiffness"
 
 
 def test_a_scene_value_beyond_the_declared_range_widens_it_to_that_value():
     ctrl = controller(Wall(stiffness=3e7), omega1=5.0)
-    stiff = find_tunable(ctrl, "environment.0.stiffness")
+    stiff = find_tunable(scene_tunables(ctrl), "environment.0.stiffness")
     assert (stiff.lower, stiff.upper, stiff.scale) == (10.0, 3e7, "log")
-    omega = find_tunable(ctrl, "controller.omega1")
+    omega = find_tunable(scene_tunables(ctrl), "controller.omega1")
     assert (omega.lower, omega.upper, omega.scale) == (5.0, 3000.0, "log")
     # a stiffness of zero cannot sit on a log scale: the slider becomes linear from 0
-    zero = find_tunable(controller(Wall(stiffness=0.0)), "environment.0.stiffness")
+    zero = find_tunable(scene_tunables(controller(Wall(stiffness=0.0))), "environment.0.stiffness")
     assert (zero.lower, zero.upper, zero.scale) == (0.0, 1e7, "linear")
 
 
 def test_values_outside_the_range_are_refused_with_target_value_and_range():
-    t = find_tunable(controller(Wall(stiffness=2e3)), "environment.0.stiffness")
+    t = find_tunable(scene_tunables(controller(Wall(stiffness=2e3))), "environment.0.stiffness")
     assert t.check(1e7) == 1e7 and t.check(10) == 10.0
     for bad in (9.99, 1.0000001e7, -1.0, float("nan"), 10**400, True, "5"):
         with pytest.raises(ParameterError) as err:
@@ -47,7 +47,7 @@ def test_values_outside_the_range_are_refused_with_target_value_and_range():
         text = str(err.value)
         assert text.startswith("environment.0.stiffness = ") and "from 10 to 1e+07 N/m" in text
     with pytest.raises(ParameterError, match="controller.omega1, controller.omega2"):
-        find_tunable(controller(Wall()), "controller.zeta")
+        find_tunable(scene_tunables(controller(Wall())), "controller.zeta")
 
 
 def test_derived_defaults_show_the_value_the_law_uses():
@@ -56,7 +56,7 @@ def test_derived_defaults_show_the_value_the_law_uses():
     cls = get_architecture("friction-compensated-impedance")
     device = get_preset("kth-ballscrew")
     ctrl = cls(cls.Params(), device, Environment(()), 0.001)
-    t = find_tunable(ctrl, "controller.viscous_compensation")
+    t = find_tunable(scene_tunables(ctrl), "controller.viscous_compensation")
     assert t.value == pytest.approx(0.9 * device.damping, rel=1e-15)
     assert (t.lower, t.upper) == (0.0, pytest.approx(1.5 * device.damping, rel=1e-15))
     assert [x.target for x in scene_tunables(ctrl)][:2] == ["controller.omega1",
@@ -77,4 +77,5 @@ def test_an_admittance_laws_derived_model_and_gains_are_the_documented_ones():
     assert ctrl.resolved("position_gain") == pytest.approx(device.mass * w**2, rel=1e-12)
     assert ctrl.resolved("velocity_gain") == pytest.approx(
         max(0.0, 1.4 * device.mass * w - device.damping), rel=1e-12)
-    assert find_tunable(ctrl, "controller.virtual_mass").value == ctrl.resolved("virtual_mass")
+    slider = find_tunable(scene_tunables(ctrl), "controller.virtual_mass")
+    assert slider.value == ctrl.resolved("virtual_mass")

@@ -109,9 +109,10 @@ def scene_tunables(controller) -> list[Tunable]:
     return out
 
 
-def find_tunable(controller, target) -> Tunable:
-    """The tunable named ``target``; a clear error listing the names otherwise."""
-    tunables = scene_tunables(controller)
+def find_tunable(tunables, target) -> Tunable:
+    """The tunable named ``target`` among ``tunables``; a clear error listing the names
+    otherwise."""
+    tunables = list(tunables)
     for t in tunables:
         if t.target == target:
             return t

@@ -43,7 +43,7 @@ from .. import __version__
 from ..environment import Environment
 from ..errors import HapticlabError, ParameterError
 from ..params import check_choice, check_number
-from ..tunables import scene_tunables
+from ..tunables import find_tunable, scene_tunables
 from .clock import WAIT_MODES
 from .drivers import check_reachable, parse_device_url
 from .layout import TickLayout
@@ -303,17 +303,12 @@ class LiveRun:
     def set_tunable(self, target: str, value, ramp_s: float = 0.5) -> None:
         """Move one tunable (``environment.N.FIELD`` or ``controller.FIELD``) to ``value``,
         ramped over ``ramp_s``; refused (:class:`ParameterError`) outside its range."""
-        if not isinstance(target, str) or target not in self._tunables:
-            names = ", ".join(self._tunables) or "none"
-            raise ParameterError(f"target = {target!r} is not allowed: must be one of the "
-                                 f"scene's tunables ({names})")
-        value = self._tunables[target].check(value)
+        value = find_tunable(self._tunables.values(), target).check(value)
         kind, *rest = target.split(".")
-        with self._scene_lock:
-            if kind == "environment":
-                self.set_wall(int(rest[0]), ramp_s=ramp_s, **{rest[1]: value})
-            else:
-                self.set_params(ramp_s=ramp_s, **{rest[0]: value})
+        if kind == "environment":  # set_wall and set_params hold the scene's lock
+            self.set_wall(int(rest[0]), ramp_s=ramp_s, **{rest[1]: value})
+        else:
+            self.set_params(ramp_s=ramp_s, **{rest[0]: value})
 
     @property
     def hand_draggable(self) -> bool:
