@@ -202,3 +202,23 @@ def test_the_filtered_design_defaults_to_zeta_0_7_and_says_which_form_it_is():
                                np.sort_complex(expected), rtol=1e-9)
     assert d.as_dict()["filtered"] is True
     assert design_current_loop(2.07, 0.620e-3, 300.0, 250.0).as_dict()["filtered"] is False
+
+
+@pytest.mark.parametrize("filtered", [False, True])
+@pytest.mark.parametrize("period", [1e-3, 2.5e-4])
+def test_tustin_without_python_control_is_python_controls_to_the_bit(filtered, period):
+    """Making a controller no longer imports python-control (0.9 s): its own bilinear
+    transform must be python-control's ``sample_system(..., "tustin")`` exactly, or every
+    simulation would change. Also the PI case against the scalar closed form
+    ``a_d = (1 + a T/2) / (1 - a T/2)`` of the bilinear map (Franklin, Powell and Workman,
+    section 6.3.3)."""
+    d = (design_current_loop(R, L, 3000.0, 2500.0, filtered=True) if filtered
+         else design_current_loop(R, L, 300.0, 250.0))
+    ref = ct.sample_system(d.controller_state_space(), period, method="tustin")
+    ad, bd, cd, dd = d.tustin_matrices(period)
+    for ours, theirs in ((ad, ref.A), (bd, ref.B), (cd, ref.C), (dd, ref.D)):
+        assert ours.shape == theirs.shape
+        assert np.array_equal(ours, theirs)
+    if not filtered:
+        a = -300.0  # the observer pole A_o = s + w1
+        assert ad[0, 0] == pytest.approx((1 + a * period / 2) / (1 - a * period / 2), rel=1e-14)

@@ -126,9 +126,9 @@ class CurrentLoopDesign:
         """Roots of ``A R + B S`` (rad/s), sorted by real part."""
         return np.sort_complex(np.roots(self.characteristic_polynomial))
 
-    def controller_state_space(self) -> ct.StateSpace:
-        """Continuous controller ``[i_ref, i, sat(u)] -> u`` (anti-windup form)."""
-        import control as ct
+    def controller_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(A, B, C, D)`` of the continuous controller ``[i_ref, i, sat(u)] -> u``
+        (anti-windup form, observable canonical realization)."""
         ao = np.asarray(self.observer, dtype=float)
         n = ao.size - 1
         nums = [
@@ -147,12 +147,42 @@ class CurrentLoopDesign:
             B[:, j] = num[1:] - num[0] * ao[1:]
         C = np.zeros((1, n))
         C[0, 0] = 1.0
-        return ct.ss(A, B, C, D)
+        return A, B, C, D
+
+    def controller_state_space(self) -> ct.StateSpace:
+        """Continuous controller ``[i_ref, i, sat(u)] -> u`` (anti-windup form)."""
+        import control as ct
+        return ct.ss(*self.controller_matrices())
 
     def discretize(self, period: float) -> ct.StateSpace:
         """The controller discretized by Tustin at ``period`` (s)."""
         import control as ct
         return ct.sample_system(self.controller_state_space(), period, method="tustin")
+
+    def tustin_matrices(self, period: float
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(Ad, Bd, Cd, Dd)`` of :meth:`discretize`, without python-control.
+
+        The bilinear transform ``s = (2/T)(z - 1)/(z + 1)`` in state space
+        (Franklin, Powell and Workman, *Digital Control of Dynamic Systems*,
+        3rd ed., section 6.3.3), written as scipy's ``cont2discrete`` writes
+        its generalized bilinear form with ``alpha = 1/2``, operation for
+        operation, so that the result is the same to the last bit (tested
+        against :meth:`discretize`): ``M = I - (T/2) A``,
+        ``Ad = M^-1 (I + (T/2) A)``, ``Bd = M^-1 T B``, ``Cd = C M^-1``,
+        ``Dd = D + C Bd / 2``. Making a controller thus needs neither
+        python-control nor ``scipy.signal`` (about 0.9 s to import).
+        """
+        from scipy.linalg import solve
+
+        a, b, c, d = self.controller_matrices()
+        alpha, dt = 0.5, float(period)
+        ima = np.eye(a.shape[0]) - alpha * dt * a
+        ad = solve(ima, np.eye(a.shape[0]) + (1.0 - alpha) * dt * a)
+        bd = solve(ima, dt * b)
+        cd = solve(ima.transpose(), c.transpose()).transpose()
+        dd = d + alpha * np.dot(c, bd)
+        return ad, bd, cd, dd
 
     def discrete_loop_poles(self, period: float, current_filter_cutoff: float = 0.0) -> np.ndarray:
         """Poles (rad/s, as ``ln(z)/T``) of the digital loop, rotor locked.
@@ -259,20 +289,20 @@ def design_current_loop(
 def pack_current_loop(design: CurrentLoopDesign, period: float, voltage_limit: float
                       ) -> np.ndarray:
     """Flat parameters of :func:`current_loop_step` for one period (s) and limit (V)."""
-    sys = design.discretize(period)
-    n = sys.nstates
+    a_d, b_d, c_d, d_d = design.tustin_matrices(period)
+    n = a_d.shape[0]
     p = np.zeros(CURRENT_LOOP_SIZE)
     p[_ORDER] = n
     ad = np.zeros((MAX_ORDER, MAX_ORDER))
-    ad[:n, :n] = sys.A
+    ad[:n, :n] = a_d
     bd = np.zeros((MAX_ORDER, 3))
-    bd[:n] = sys.B
+    bd[:n] = b_d
     cd = np.zeros(MAX_ORDER)
-    cd[:n] = sys.C[0]
+    cd[:n] = c_d[0]
     p[_AD:_BD] = ad.ravel()
     p[_BD:_CD] = bd.ravel()
     p[_CD:_DD] = cd
-    p[_DD:_ULIM] = sys.D[0]
+    p[_DD:_ULIM] = d_d[0]
     p[_ULIM] = voltage_limit
     if not p[_DD + 2] < 1.0:
         raise ParameterError("current loop: the anti-windup path's direct term must be < 1; "
