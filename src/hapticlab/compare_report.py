@@ -387,11 +387,13 @@ def table1_notes(rows: list[dict[str, Any]], devices: dict[str, Device] | None =
 # -- the report --------------------------------------------------------------------
 def write_report(outcome: dict[str, Any], directory: Path, device: Device | None = None,
                  devices: dict[str, Device] | None = None) -> Path:
-    """``report.md`` and one PNG per scenario in ``directory``; returns the report.
+    """``report.md`` and one PNG per scenario in ``directory``
+    (:mod:`hapticlab.plots.compare_plot`: a panel per family); returns the report.
 
     ``devices`` (by name) lets the table 1 notes compute their bounds from the
     devices' numbers."""
-    import matplotlib.pyplot as plt
+    from .plots.compare_plot import compare_figure
+    from .plots.style import save_figure
 
     directory.mkdir(parents=True, exist_ok=True)
     rows = outcome["rows"]
@@ -416,21 +418,9 @@ def write_report(outcome: dict[str, Any], directory: Path, device: Device | None
             lines += [f"- {note}" for note in progression_notes(outcome, device)] + [""]
     for scenario in scenarios:
         lines += [f"## {scenario}", "", table(rows, scenario), ""]
-        runs = {a: res for (a, s), res in results.items() if s == scenario}
-        if runs:
-            fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-            for arch, res in runs.items():
-                ax[0].plot(res.time, 1e3 * res["position_m"], label=arch, lw=0.9)
-                ax[1].plot(res.time, res["hand_force_N"], lw=0.9)
-            ax[0].set_ylabel("TCP position (mm)")
-            ax[1].set_ylabel("hand force (N)")
-            ax[1].set_xlabel("time (s)")
-            ax[0].legend(fontsize=7, loc="best")
-            fig.suptitle(f"{outcome['device']}: {scenario}")
-            fig.tight_layout()
-            png = directory / f"{scenario}.png"
-            fig.savefig(png, dpi=100)
-            plt.close(fig)
+        if any(s == scenario for _, s in results):
+            fig = compare_figure(rows, results, scenario, outcome["device"])
+            png = save_figure(fig, directory / f"{scenario}.png")
             lines += [f"![{scenario}]({png.name})", ""]
     if "design_criteria" in outcome:
         lines += ["## Design criteria (thesis section 1.1)", "",

@@ -1,0 +1,180 @@
+"""One scenario of ``hapticlab compare`` as a figure: a row of panels per family.
+
+Layout, top to bottom: the input every run shares, drawn once (the force the
+hand applies in ``slow-push``; the hand's target in the others), then one row
+per architecture family (impedance, admittance, adaptive, robust, optimal, in
+:data:`hapticlab.controllers.FAMILIES` order) with the TCP position and, where
+the hand force differs from run to run, the hand force. The scenario's walls
+are drawn as their surface (a black line) and their inside (shaded) on every
+position panel. Runs judged unstable are dotted, faded and labelled
+"(unstable)". A run that would stretch a panel's y range to more than three
+times what the valid (stable) runs need is clipped, and a note over the panel
+names it and the range it reaches.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .style import (
+    UNSTABLE_SUFFIX,
+    clip_axis,
+    curve_style,
+    legend_outside,
+    new_figure,
+    value_range,
+)
+
+#: a panel is clipped when the curves need more than this many times the valid curves' span
+RUNAWAY_SPAN = 3.0
+#: the clipped range: the valid curves' range widened by this share of its span each side
+CLIP_MARGIN = 0.5
+WALL_COLOUR = "k"
+INSIDE_COLOUR = "0.92"
+INPUT_COLOUR = "0.35"
+
+
+def walls_of(result) -> list[tuple[float, float]]:
+    """``(position_m, side)`` of each wall of the run's environment."""
+    env = result.context.get("environment")
+    objects = getattr(env, "objects", ()) if env is not None else ()
+    return [(float(o.position), float(o.side)) for o in objects
+            if getattr(o, "kind", None) == "wall"]
+
+
+def _shared(results: list, name: str) -> np.ndarray | None:
+    """The signal ``name`` when every run has the same one (finite), else ``None``."""
+    first = np.asarray(results[0][name], dtype=float)
+    if not np.all(np.isfinite(first)):
+        return None
+    for res in results[1:]:
+        other = np.asarray(res[name], dtype=float)
+        if other.shape != first.shape or not np.allclose(other, first, rtol=1e-9, atol=1e-12):
+            return None
+    return first
+
+
+def panel_limits(valid: list[np.ndarray], every: list[np.ndarray]) -> tuple[
+        tuple[float, float] | None, bool]:
+    """A panel's y range and whether it clips: the range of ``every`` curve, unless that
+    spans more than :data:`RUNAWAY_SPAN` times the range of the ``valid`` ones; then
+    the valid range widened by :data:`CLIP_MARGIN` of its span on each side."""
+    whole = value_range(every)
+    trusted = value_range(valid, pad=0.0)
+    if whole is None or trusted is None:
+        return whole, False
+    span = trusted[1] - trusted[0]
+    if span <= 0.0 or (whole[1] - whole[0]) <= RUNAWAY_SPAN * span:
+        return whole, False
+    return (trusted[0] - CLIP_MARGIN * span, trusted[1] + CLIP_MARGIN * span), True
+
+
+def _draw_walls(ax, walls, limits, label: bool) -> list:
+    handles = []
+    for i, (pos, side) in enumerate(walls):
+        surface, far = pos * 1e3, pos * 1e3 + side * 1e9  # inside, cut by the y range
+        span = ax.axhspan(min(surface, far), max(surface, far), color=INSIDE_COLOUR,
+                          zorder=0, label="inside a wall" if label and i == 0 else None,
+                          gid="wall-inside")
+        line = ax.axhline(pos * 1e3, color=WALL_COLOUR, linewidth=1.4, zorder=1,
+                          label=f"wall surface at {pos * 1e3:+g} mm" if label else None,
+                          gid="wall")
+        handles += [line] + ([span] if label and i == 0 else [])
+    if limits is not None:
+        ax.set_ylim(*limits)
+    return handles
+
+
+def _wall_keys(walls) -> list:
+    """Legend keys for walls drawn only on the position panels."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    keys = [Line2D([], [], color=WALL_COLOUR, linewidth=1.4,
+                   label=f"wall surface at {pos * 1e3:+g} mm (position panels)")
+            for pos, _ in walls]
+    return keys + ([Patch(color=INSIDE_COLOUR, label="inside a wall")] if walls else [])
+
+
+def compare_figure(rows: list[dict[str, Any]], results: dict, scenario: str,
+                   device: str = ""):
+    """The figure of ``scenario`` (module docstring) from compare's ``rows`` and
+    ``results`` (``{(architecture, scenario): SimulationResult}``)."""
+    from ..controllers import FAMILIES, REGISTRY
+
+    runs = {a: res for (a, s), res in results.items() if s == scenario}
+    if not runs:
+        raise ValueError(f"no results for scenario {scenario!r}")
+    stable = {r["architecture"]: r["stable"] is not False for r in rows
+              if r["scenario"] == scenario}
+    family_of = {a: REGISTRY[a].family for a in runs}
+    families = [f for f in FAMILIES if f in family_of.values()]
+    families += sorted(set(family_of.values()) - set(families))
+    ordered = list(runs.values())
+    time = ordered[0].time
+    force_input = _shared(ordered, "hand_force_N") if (
+        ordered[0].meta.get("operator") == "force") else None
+    target = None if force_input is not None else _shared(ordered, "hand_position_m")
+    walls = walls_of(ordered[0])
+    columns = ("position",) if force_input is not None else ("position", "force")
+
+    fig = new_figure(12.5 if len(columns) == 2 else 10.0, 1.5 + 1.9 * len(families))
+    grid = fig.add_gridspec(1 + len(families), len(columns),
+                            height_ratios=[0.75] + [1.0] * len(families))
+    top = fig.add_subplot(grid[0, :], gid="input")
+    if force_input is not None:
+        top.plot(time, force_input, color=INPUT_COLOUR, linewidth=1.6,
+                 label="force the hand applies (the same in every run)")
+        top.set_ylabel("hand force (N)", fontsize=8)
+        legend_outside(top, top.get_lines() + _wall_keys(walls))
+    else:
+        handles = []
+        if target is not None:
+            handles += top.plot(time, 1e3 * target, color=INPUT_COLOUR, linewidth=1.6,
+                                label="hand target (the same in every run)")
+        handles += _draw_walls(top, walls, value_range(
+            ([1e3 * target] if target is not None else []) + [[1e3 * p for p, _ in walls]]),
+            label=True)
+        top.set_ylabel("hand target (mm)", fontsize=8)
+        legend_outside(top, handles)
+    top.set_title(f"{device}: {scenario}.  Dotted, faded curves: runs judged unstable "
+                  "(not a measurement of the architecture)", fontsize=9, loc="left")
+
+    signals = {"position": ("position_m", 1e3, "mm", "TCP position"),
+               "force": ("hand_force_N", 1.0, "N", "hand force")}
+    axes: dict[tuple[str, str], Any] = {}
+    for i, family in enumerate(families):
+        for j, col in enumerate(columns):
+            share_y = axes.get((families[0], col))
+            axes[(family, col)] = fig.add_subplot(grid[i + 1, j], sharex=top, sharey=share_y,
+                                                  gid=f"{family}:{col}")
+    for col in columns:
+        name, scale, unit, words = signals[col]
+        curves = {a: scale * np.asarray(res[name], dtype=float) for a, res in runs.items()}
+        extra = [[1e3 * p for p, _ in walls]] if col == "position" else []
+        limits, clips = panel_limits(
+            [v for a, v in curves.items() if stable.get(a, True)] + extra,
+            list(curves.values()) + extra)
+        for family in families:
+            ax = axes[(family, col)]
+            members = [a for a in runs if family_of[a] == family]
+            for k, arch in enumerate(members):
+                ok = stable.get(arch, True)
+                ax.plot(time, curves[arch], label=arch + ("" if ok else UNSTABLE_SUFFIX),
+                        **curve_style(k, ok, points=time.size, of=len(members)))
+            if col == "position":
+                _draw_walls(ax, walls, None, label=False)
+            if limits is not None:
+                ax.set_ylim(*limits)
+            if clips:
+                clip_axis(ax, limits, {a: curves[a] for a in members}, unit)
+            ax.set_ylabel(f"{family}\n{words} ({unit})", fontsize=8)
+            ax.tick_params(labelsize=7)
+            if col == columns[-1]:
+                legend_outside(ax, title=f"{family} family")
+    for col in columns:
+        axes[(families[-1], col)].set_xlabel("time (s)")
+    top.tick_params(labelsize=7)
+    return fig

@@ -1,0 +1,106 @@
+"""The Z-width map of ``hapticlab zwidth --plot``: the stable region and its boundary.
+
+For each map (one architecture), the region under the simulated boundary,
+``0 < K <= K_max(B)``, is shaded: the region whose area the map reports.
+Each boundary point is drawn by its relation
+(:class:`hapticlab.analysis.estimate.Estimate`):
+
+==============  ===============================================================
+``=``           filled circle at the value, joined to its exact neighbours
+``>=``          triangle pointing up at the grid's top: stable over the whole
+                grid, the true bound is beyond the search range (the shading
+                reaches the grid's top and stops there)
+``<``           triangle pointing down at the grid's bottom: unstable already at
+                the softest wall, nothing shaded above it
+``undecided``   hollow diamond on the bottom edge of the plot: no value
+==============  ===============================================================
+
+Beside them, for the device reduced to its mass and damping, the exact
+linear bound (dashed) and Colgate and Schenkel's passivity bound (dotted); a
+passivity bound of zero (no stiffness is passive) is a cross on the bottom
+edge instead of vanishing from the log axis.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .style import COLOURS, legend_outside, new_figure
+
+#: marker, its fill, and what it means, by relation
+RELATION_MARKERS = {
+    "=": ("o", "full", "boundary point (largest stable K on the grid, to one grid step)"),
+    ">=": ("^", "full", "at least: stable over the whole grid (beyond the search range)"),
+    "<": ("v", "full", "below the grid: unstable already at its softest wall"),
+    "undecided": ("D", "none", "undecided: no value (drawn on the bottom edge)"),
+}
+
+
+def _exact(points, key) -> list[float]:
+    return [p[key].value if p[key].exact and p[key].value > 0 else np.nan for p in points]
+
+
+def zwidth_figure(maps: list[dict[str, Any]]):
+    """The figure of one or more :func:`hapticlab.analysis.zwidth.zwidth` maps."""
+    from matplotlib.transforms import blended_transform_factory
+
+    fig = new_figure(11.5, 5.5)
+    ax = fig.subplots()
+    shown = [p["max_stiffness"].value for z in maps for p in z["boundary"]
+             if p["max_stiffness"].value is not None] + [
+        e.value for p in maps[0]["boundary"]
+        for e in (p["stable_max_stiffness"], p["passive_max_stiffness"])
+        if e.value is not None]
+    shown += [v for z in maps for v in z.get("stiffness_grid", [])[:1]]
+    positive = [v for v in shown if v > 0]
+    bottom = 0.3 * min(positive) if positive else 1.0
+    edge = blended_transform_factory(ax.transData, ax.transAxes)
+
+    for i, zmap in enumerate(maps):
+        colour = COLOURS[i % len(COLOURS)]
+        pts = zmap["boundary"]
+        arch = zmap["architecture"]
+        B = np.array([p["virtual_damping_Ns_per_m"] for p in pts], dtype=float)
+        relation = [p["max_stiffness"].relation for p in pts]
+        value = np.array([np.nan if p["max_stiffness"].value is None else
+                          p["max_stiffness"].value for p in pts], dtype=float)
+        # the stable region: up to the value ("=", ">="), nothing where "<", a gap undecided
+        top = np.where([r in ("=", ">=") for r in relation], value,
+                       np.where([r == "<" for r in relation], bottom, np.nan))
+        ax.fill_between(B, bottom, top, color=colour, alpha=0.18, linewidth=0.0,
+                        label=f"{arch}: stable region (under the boundary)",
+                        gid=f"region:{arch}")
+        ax.plot(B, _exact(pts, "max_stiffness"), color=colour, linewidth=1.4, zorder=3,
+                gid=f"boundary:{arch}")
+        for rel, (marker, fill, words) in RELATION_MARKERS.items():
+            sel = [j for j, r in enumerate(relation) if r == rel]
+            if not sel:
+                continue
+            if rel == "undecided":
+                ys, transform = [0.02] * len(sel), edge
+            else:
+                ys, transform = value[sel], ax.transData
+            ax.plot(B[sel], ys, marker=marker, linestyle="none", color=colour, markersize=8,
+                    fillstyle=fill, markeredgewidth=1.4, transform=transform, zorder=4,
+                    clip_on=False, label=f"{arch}: {words}", gid=f"point:{arch}:{rel}")
+
+    ref = maps[0]["boundary"]
+    B = [p["virtual_damping_Ns_per_m"] for p in ref]
+    ax.plot(B, _exact(ref, "stable_max_stiffness"), "k--", zorder=2,
+            label="exact linear bound, device reduced to (m, b)", gid="exact-linear")
+    ax.plot(B, _exact(ref, "passive_max_stiffness"), "k:", zorder=2,
+            label="passivity bound (Colgate and Schenkel 1997)", gid="passivity")
+    none = [p["virtual_damping_Ns_per_m"] for p in ref
+            if p["passive_max_stiffness"].value == 0]
+    if none:
+        ax.plot(none, [0.02] * len(none), "kx", linestyle="none", transform=edge,
+                clip_on=False, label="passivity: no stiffness is passive", gid="no-passive")
+    ax.set_yscale("log")
+    ax.set_ylim(bottom=0.5 * bottom)
+    ax.set_xlabel("virtual damping B (N*s/m)")
+    ax.set_ylabel("largest stable stiffness K (N/m)")
+    ax.set_title(f"Z-width on {maps[0]['device']} at T = {maps[0]['period_s'] * 1e3:g} ms")
+    legend_outside(ax, fontsize=8)
+    return fig
