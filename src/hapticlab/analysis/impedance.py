@@ -321,34 +321,10 @@ def compare_impedance(controller, amplitude: float | None = None, low: float = 0
 
 
 def plot_impedance(outcome: dict[str, Any], path) -> None:
-    """Bode plot of the formula(s) and the identified impedance (dotted and labelled
-    "not a measurement" when it is not valid; left out for an unstable loop)."""
-    from matplotlib.figure import Figure
+    """Bode plot of the formula(s), as lines, and the identified impedance, one marker
+    per excited frequency (red crosses labelled "not a measurement" when it is not
+    valid; left out for an unstable loop): :mod:`hapticlab.plots.bode_plot`."""
+    from ..plots.bode_plot import bode_figure
+    from ..plots.style import save_figure
 
-    f = outcome["frequency_Hz"]
-    fig = Figure(figsize=(8, 6))
-    ax = fig.subplots(2, 1, sharex=True)
-    ax[0].loglog(f, outcome["formula_magnitude_N_per_m"], "k--", label="formula (hapticlab)")
-    ax[1].semilogx(f, outcome["formula_phase_deg"], "k--")
-    if "thesis_formula_magnitude_N_per_m" in outcome:
-        ax[0].loglog(f, outcome["thesis_formula_magnitude_N_per_m"], "k:",
-                     label="thesis fig. 1.8 formula")
-        ax[1].semilogx(f, outcome["thesis_formula_phase_deg"], "k:")
-    shown = outcome if outcome["valid"] else outcome.get("unvalidated")
-    if shown:
-        style, label = ("-", "identified (engine)") if outcome["valid"] else \
-            ("r:", "identified: not a measurement (see warnings)")
-        ax[0].loglog(f, [np.nan if v is None else v for v in
-                         shown["identified_magnitude_N_per_m"]], style, label=label)
-        ax[1].semilogx(f, [np.nan if v is None else v for v in shown["identified_phase_deg"]],
-                       style)
-    ax[0].set_ylabel("|F/X| (N/m)")
-    ax[0].legend()
-    ax[1].set_ylabel("phase (deg)")
-    ax[1].set_xlabel("frequency (Hz)")
-    title = f"{outcome['device']}: {outcome['architecture']}"
-    if not outcome["valid"]:
-        title += "\nidentified figure NOT valid: " + outcome["warnings"][0][:90] + "..."
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(bode_figure(outcome), path)
