@@ -181,53 +181,12 @@ def zwidth(device, architecture: str = "open-loop-impedance", period: float | No
 
 
 def plot_zwidth(maps: list[dict[str, Any]], path) -> None:
-    """The simulated boundaries of one or more maps over the analytic ones.
-
-    A boundary point that is a bound, not a value, is drawn as a triangle at the
-    bound (pointing up: at least; down: below); a passivity bound of zero (no
-    passive stiffness) as a cross on the bottom edge, labelled, instead of
-    vanishing from the log axis.
+    """The simulated boundaries of one or more maps over the analytic ones, the stable
+    region under each shaded, each boundary point marked by its relation (a circle: a
+    value; a triangle up: at least, beyond the grid; a triangle down: below the grid; a
+    hollow diamond: undecided), with a legend saying so: :mod:`hapticlab.plots.zwidth_plot`.
     """
-    import matplotlib.pyplot as plt
+    from ..plots.style import save_figure
+    from ..plots.zwidth_plot import zwidth_figure
 
-    fig, ax = plt.subplots(figsize=(11, 5))
-    shown = [p["max_stiffness"].value for z in maps for p in z["boundary"]] + [
-        e.value for p in maps[0]["boundary"]
-        for e in (p["stable_max_stiffness"], p["passive_max_stiffness"])]
-    bottom = 0.3 * min(v for v in shown if v > 0) if any(v > 0 for v in shown) else 1.0
-
-    def exact_values(points, key):
-        return [p[key].value if p[key].exact and p[key].value > 0 else np.nan for p in points]
-
-    for zmap in maps:
-        pts = zmap["boundary"]
-        B = [p["virtual_damping_Ns_per_m"] for p in pts]
-        line, = ax.plot(B, exact_values(pts, "max_stiffness"), "o-",
-                        label=f"simulated: {zmap['architecture']}")
-        for relation, marker, text in ((">=", "^", "at least (stable over the whole grid)"),
-                                       ("<", "v", "below the grid")):
-            sel = [p for p in pts if p["max_stiffness"].relation == relation]
-            if sel:
-                ax.plot([p["virtual_damping_Ns_per_m"] for p in sel],
-                        [p["max_stiffness"].value for p in sel], marker, ls="none",
-                        color=line.get_color(), ms=9,
-                        label=f"{zmap['architecture']}: {text}")
-    ref = maps[0]["boundary"]
-    B = [p["virtual_damping_Ns_per_m"] for p in ref]
-    ax.plot(B, exact_values(ref, "stable_max_stiffness"), "k--",
-            label="exact linear, device reduced to (m, b)")
-    ax.plot(B, exact_values(ref, "passive_max_stiffness"), "k:",
-            label="passivity (Colgate and Schenkel)")
-    none = [p["virtual_damping_Ns_per_m"] for p in ref if p["passive_max_stiffness"].value == 0]
-    if none:
-        ax.plot(none, [bottom] * len(none), "kx", ls="none",
-                label="passivity: no stiffness is passive")
-    ax.set_yscale("log")
-    ax.set_ylim(bottom=0.5 * bottom)
-    ax.set_xlabel("virtual damping B (N*s/m)")
-    ax.set_ylabel("largest stable stiffness K (N/m)")
-    ax.set_title(f"Z-width on {maps[0]['device']} at T = {maps[0]['period_s'] * 1e3:g} ms")
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(zwidth_figure(maps), path)
