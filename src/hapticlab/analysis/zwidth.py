@@ -54,7 +54,7 @@ def map_ticks(device, period: float, lowest_stiffness: float) -> int:
 def zwidth(device, architecture: str = "open-loop-impedance", period: float | None = None,
            n_stiffness: int = 40, n_damping: int = 12, duration: float | None = None,
            push_share: float = 0.05, damping_range: tuple[float, float] | None = None,
-           stiffness_scale: float = 1.0) -> dict[str, Any]:
+           stiffness_scale: float = 1.0, progress=None) -> dict[str, Any]:
     """Map the stable ``(K, B)`` region; see the module docstring.
 
     ``damping_range`` (N*s/m, either sign; default ``0`` to ``max(4 b, 0.05 m / T)``)
@@ -62,7 +62,9 @@ def zwidth(device, architecture: str = "open-loop-impedance", period: float | No
     ``stiffness_scale`` times the exact bound of the device reduced to its mass and
     damping at ``B = 0``, and is moved three decades down, once, when every point lies
     below it; ``duration`` (s) defaults to
-    :func:`map_ticks`. Each boundary point's largest stable stiffness is an
+    :func:`map_ticks`. ``progress(done, total, label)``, if given, is called after each
+    value of ``B`` is mapped (``total`` = ``n_damping``; the map moved down reports its
+    rows again from 0, labelled so). Each boundary point's largest stable stiffness is an
     :class:`~hapticlab.analysis.estimate.Estimate`: "below" the grid when its first
     stiffness is already unstable, "at least" its last when every one is stable.
     """
@@ -101,17 +103,22 @@ def zwidth(device, architecture: str = "open-loop-impedance", period: float | No
                 "growing walls stable")
         duration = ticks * period
     push = push_share * device.stall_force
-    controllers, depths = [], []
-    for B in damping:
-        for K in stiffness:
-            env = Environment((Wall(position=0.0, side=1.0, stiffness=float(K),
-                                    damping=float(B)),))
-            controllers.append(cls(cls.Params(), device, env, period))
-            depths.append(push / K)
-    depths = np.asarray(depths)
-    res = simulate_batch(controllers, ForceOperator(Hold(push)), Simulation(duration=duration),
-                         initial_positions=1.5 * depths)
-    x = res.position_m
+    depths = push / stiffness
+    rows = []
+    # one batch per B rather than one for the whole grid: the same runs (each lane of a
+    # batch is independent), and a progress report between them
+    for i, B in enumerate(damping):
+        controllers = [cls(cls.Params(), device,
+                           Environment((Wall(position=0.0, side=1.0, stiffness=float(K),
+                                             damping=float(B)),)), period)
+                       for K in stiffness]
+        res = simulate_batch(controllers, ForceOperator(Hold(push)),
+                             Simulation(duration=duration), initial_positions=1.5 * depths)
+        rows.append(res.position_m)
+        if progress is not None:
+            progress(i + 1, n_damping, f"B = {B:.3g} N*s/m")
+    x = np.concatenate(rows)
+    depths = np.tile(depths, n_damping)
     dev = np.abs(x - depths[:, None])
     q = dev.shape[1] // 4
     # a stable loop started 1.5 times as deep as its equilibrium never leaves the wall
@@ -139,9 +146,13 @@ def zwidth(device, architecture: str = "open-loop-impedance", period: float | No
     if stiffness_scale == 1.0 and all(p["max_stiffness"].relation == "<" for p in boundary):
         # every wall of the grid is unstable: the architecture, not the sampling, bounds
         # it; map once more three decades lower rather than report nothing
+        def lower_progress(done, total, label):
+            progress(done, total, f"three decades lower, {label}")
+
         lower = zwidth(device, architecture, period, n_stiffness, n_damping,
                        None if asked_duration is None else duration, push_share,
-                       (lo_b, hi_b), stiffness_scale=1e-3)
+                       (lo_b, hi_b), stiffness_scale=1e-3,
+                       progress=None if progress is None else lower_progress)
         lower["warnings"][:0] = [
             "every wall of the first grid (from 0.05 to 50 times the exact bound of the "
             "device reduced to its mass and damping) was unstable: this map is three decades "
