@@ -205,7 +205,7 @@ def resolve_architectures(device: Device, names: list[str] | None
         unknown = [n for n in names if n not in valid]
         if unknown:
             raise ParameterError(
-                f"--architectures: unknown {', '.join(map(repr, unknown))}; valid: "
+                f"--architecture: unknown {', '.join(map(repr, unknown))}; valid: "
                 f"{', '.join(valid)}")
         chosen, explicit = names, True
     run, skipped = [], []
@@ -216,7 +216,7 @@ def resolve_architectures(device: Device, names: list[str] | None
             if explicit:
                 fitting = [n for n in valid if not REGISTRY[n].needs_force_sensor]
                 raise ParameterError(
-                    f"--architectures: {name!r} {reason}; valid on this device: "
+                    f"--architecture: {name!r} {reason}; valid on this device: "
                     f"{', '.join(fitting)}")
             skipped.append({"architecture": name, "reason": reason})
         else:
@@ -226,12 +226,28 @@ def resolve_architectures(device: Device, names: list[str] | None
 
 def compare(device: Device, architectures: list[str] | None = None,
             wall_stiffness: float = STANDARD_WALL_STIFFNESS, keep_results: bool = False,
-            low_inertia: Device | None = None, criteria: bool = False) -> dict[str, Any]:
-    """Run every architecture on every standard scenario; see the module docstring."""
+            low_inertia: Device | None = None, criteria: bool = False,
+            progress=None, on_scenario=None) -> dict[str, Any]:
+    """Run every architecture on every standard scenario; see the module docstring.
+
+    ``progress(done, total, label)``, if given, is called after each run of a scenario,
+    each architecture's design criterion and each row of table 1 (:func:`work_units`
+    counts them); ``on_scenario(name, rows)`` after each scenario's last run, with that
+    scenario's rows, so that a caller can show each table as soon as it is measured.
+    """
     names, skipped = resolve_architectures(device, architectures)
     period = device.clock.sample_period
     rows, results = [], {}
-    for scenario in standard_scenarios(device, wall_stiffness):
+    scenarios = standard_scenarios(device, wall_stiffness)
+    total = work_units(len(scenarios), len(names), low_inertia is not None, criteria)
+    done = [0]
+
+    def step(label: str) -> None:
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], total, label)
+
+    for scenario in scenarios:
         for name in names:
             cls = REGISTRY[name]
             ctrl = cls(cls.Params(), device, scenario.environment, period)
@@ -241,18 +257,29 @@ def compare(device: Device, architectures: list[str] | None = None,
                          **row_metrics(res, scenario.measures)})
             if keep_results:
                 results[(name, scenario.name)] = res
+            step(f"{scenario.name}: {name}")
+        if on_scenario is not None:
+            on_scenario(scenario.name, [r for r in rows if r["scenario"] == scenario.name])
     out = {"device": device.name, "wall_stiffness_N_per_m": wall_stiffness,
            "thesis_min_stiffness_N_per_m": THESIS_MIN_STIFFNESS, "rows": rows,
            "skipped": skipped}
     if low_inertia is not None:
-        out["table1"] = table1(device, low_inertia)
+        out["table1"] = table1(device, low_inertia, step)
         out["table1_notes"] = table1_notes(
             out["table1"], {device.name: device, low_inertia.name: low_inertia})
     if criteria:
-        out["design_criteria"] = design_criteria(device, names)
+        out["design_criteria"] = design_criteria(device, names, step)
     if keep_results:
         out["results"] = results
     return out
+
+
+def work_units(scenarios: int, architectures: int, table_1: bool, criteria: bool) -> int:
+    """How many units :func:`compare` reports to its ``progress``: one run per scenario
+    and architecture, one per architecture's design criterion, and the four rows of
+    table 1 (two devices, two families)."""
+    return (scenarios * architectures + (architectures if criteria else 0)
+            + (2 * len(TABLE1_ARCHITECTURES) if table_1 else 0))
 
 
 # -- reading the rows ------------------------------------------------------------
@@ -343,11 +370,12 @@ def max_stable_stiffness(device: Device, architecture: str,
                     f"bisection: stable here, unstable at {float(np.exp(hi)):.6g} N/m")
 
 
-def table1(ballscrew: Device, low_inertia: Device) -> list[dict[str, Any]]:
+def table1(ballscrew: Device, low_inertia: Device, step=None) -> list[dict[str, Any]]:
     """Impedance against admittance on two devices (thesis table 1): the stiffest
     stable wall (an :class:`Estimate`), and the mass and damping felt in
     ``free-motion``, with each row's ``warnings``. A device without a force sensor
-    gets an ideal one for the admittance runs."""
+    gets an ideal one for the admittance runs. ``step(label)``, if given, is called
+    after each row."""
     rows = []
     for device in (ballscrew, low_inertia):
         if device.force_sensor is None:
@@ -369,20 +397,24 @@ def table1(ballscrew: Device, low_inertia: Device) -> list[dict[str, Any]]:
                 "free_space_damping_Ns_per_m": feel["apparent_damping_Ns_per_m"],
                 "free_space_stable": feel["stable"], "warnings": warnings,
             })
+            if step is not None:
+                step(f"table 1: {name} on {device.name}")
     return rows
 
 
-def design_criteria(device: Device, names: list[str]) -> list[dict[str, Any]]:
+def design_criteria(device: Device, names: list[str], step=None) -> list[dict[str, Any]]:
     """The thesis's design criteria (section 1.1) per architecture on ``device``: the
     largest wall stiffness rendered stably (:func:`max_stable_stiffness`, an
     :class:`Estimate`) against the 2000 N/m (20 N/cm) minimum, with ``warnings``
-    where the figure is censored."""
+    where the figure is censored. ``step(label)``, if given, is called after each."""
     out = []
     for name in names:
         k = max_stable_stiffness(device, name)
         out.append({"architecture": name, "max_stable_stiffness_N_per_m": k,
                     "meets_thesis_min_stiffness": meets_thesis_stiffness(k),
                     "warnings": [w for w in [k.warning("the stiffest stable wall")] if w]})
+        if step is not None:
+            step(f"design criterion: {name}")
     return out
 
 
