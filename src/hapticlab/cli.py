@@ -1,8 +1,15 @@
-"""``hapticlab``: thin commands over the library.
+"""hapticlab: design, simulate and analyse the control of 1-DoF haptic interfaces.
 
-With ``--json`` a command prints exactly one JSON object on stdout. Bad input
-prints ``hapticlab: error: ...`` on stderr and exits with status 2, never a
-traceback.
+Thin commands over the library. With ``--json`` a command prints exactly one
+JSON object on stdout and nothing else there: progress bars and notes go to
+stderr (:mod:`hapticlab.progress`). ``--quiet`` turns bars and notes off; results,
+warnings and errors still print. Bad input prints ``hapticlab: error: ...`` on
+stderr and exits with status 2, never a traceback.
+
+Each option has one spelling in every command: ``--device PRESET`` (``design
+current-loop`` once said ``--preset``, still accepted with a notice on stderr),
+``--architecture NAME`` (repeatable, or a comma list; ``compare`` once said
+``--architectures``, still accepted with a notice).
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from . import progress
 from .errors import HapticlabError
 
 
@@ -48,6 +56,82 @@ def _finite(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
     return value
+
+
+# -- one spelling for each option ------------------------------------------------------
+class _Deprecated(argparse.Action):
+    """An option's old spelling: accepted, with a one-line notice on stderr naming the new
+    one, and hidden from ``--help``. ``append``: the new option is repeatable."""
+
+    def __init__(self, option_strings, dest, instead: str, append: bool = False, **kwargs):
+        super().__init__(option_strings, dest, help=argparse.SUPPRESS, **kwargs)
+        self.instead, self.append = instead, append
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"hapticlab: note: {option_string} is deprecated; use {self.instead} (same "
+              "meaning)", file=sys.stderr)
+        if self.append:
+            values = [*(getattr(namespace, self.dest, None) or []), values]
+        elif getattr(namespace, self.dest, None) is not None:
+            parser.error(f"{option_string} is the old spelling of {self.instead}: give "
+                         f"{self.instead} once")
+        setattr(namespace, self.dest, values)
+
+
+class _Version(argparse.Action):
+    """``--version``: the installed distribution's version (importlib.metadata, read only
+    when asked)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"hapticlab {installed_version()}")
+        parser.exit()
+
+
+def installed_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("hapticlab")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
+
+
+def _device(name: str | None):
+    """The ``--device`` preset (default: the package's default preset), an error told in
+    the flag's name."""
+    from .device import DEFAULT_PRESET, get_preset
+    from .errors import ParameterError
+
+    try:
+        return get_preset(name or DEFAULT_PRESET)
+    except ParameterError as err:
+        raise ParameterError(str(err).replace("device.preset = ", "--device = ", 1)) from None
+
+
+def _add_device(p: argparse.ArgumentParser, help: str = "device preset (default: "
+                "kth-ballscrew; hapticlab presets lists them)") -> None:
+    p.add_argument("--device", metavar="PRESET", help=help)
+
+
+def _add_architecture(p: argparse.ArgumentParser, default: str) -> None:
+    p.add_argument("--architecture", action="append", metavar="NAME",
+                   help=f"architecture to run; repeat it, or give a comma list, for several "
+                        f"(default: {default}; hapticlab architectures lists them)")
+
+
+def _add_output(p: argparse.ArgumentParser, json_help: str = "print one JSON object on "
+                "stdout and nothing else there") -> None:
+    p.add_argument("--json", action="store_true", help=json_help)
+    _add_quiet(p)
+
+
+def _add_quiet(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", "-q", action="store_true",
+                   help="no progress bars or notes on stderr (results, warnings and errors "
+                        "still print)")
 
 
 # -- output paths, warnings, flag names ----------------------------------------------
@@ -134,23 +218,32 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     _check_outputs({"--csv": (args.csv, "file"), "--mat": (args.mat, "file"),
                     "--plot": (args.plot, "plot")})
     scenario = load_scenario(args.scenario)
-    result = scenario.run()
-    summary = summarize(result)
-    written = {}
-    if args.csv:
-        written["csv"] = str(result.to_csv(args.csv))
-    if args.mat:
-        written["mat"] = str(result.to_mat(args.mat))
-    if args.plot:
-        written["plot"] = str(plot_result(result, args.plot))
+    sim = scenario.simulation
+    exports = [(kind, path) for kind, path in (("csv", args.csv), ("mat", args.mat),
+                                              ("plot", args.plot)) if path]
+    # the engine reports no progress inside one run: the bar counts the run and each
+    # export, and names the one under way
+    with progress.Progress(2 + len(exports), "simulate", unit="step") as bar:
+        bar.set(0, 2 + len(exports), f"{sim.duration:g} s at {1.0 / scenario.period:g} Hz")
+        result = scenario.run()
+        bar.update("summary")
+        summary = summarize(result)
+        bar.update(exports[0][0] if exports else "")
+        written = {}
+        for i, (kind, path) in enumerate(exports):
+            write = {"csv": result.to_csv, "mat": result.to_mat,
+                     "plot": lambda f: plot_result(result, f)}[kind]
+            written[kind] = str(write(path))
+            bar.update(exports[i + 1][0] if i + 1 < len(exports) else "")
     if args.json:
         _print_json({**summary, "files": written})
         return 0
     for key, value in summary.items():
         if key != "warnings":
             print(f"{key:>20}: {value}")
-    for kind, path in written.items():
-        print(f"{'wrote ' + kind:>20}: {path}")
+    if not args.quiet:
+        for kind, path in written.items():
+            print(f"{'wrote ' + kind:>20}: {path}")
     _print_warnings(summary.get("warnings", []))
     return 0
 
@@ -159,27 +252,37 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     from .compare import compare, json_rows, table, write_report
     from .compare_report import COLUMNS
-    from .device import DEFAULT_PRESET, get_preset
+    from .errors import ParameterError
     from .params import check_number
 
     _check_outputs({"--report": (args.report, "dir")})
-    device = get_preset(args.device or DEFAULT_PRESET)
-    names = None if args.architectures is None else _names("--architectures",
-                                                           args.architectures)
+    device = _device(args.device)
+    names = None if args.architecture is None else _names("--architecture", args.architecture)
     stiffness = check_number("--wall-stiffness", args.wall_stiffness,
                              {"gt": 0.0, "unit": "N/m"})
-    low = get_preset(args.low_inertia) if args.low_inertia else None
-    outcome = compare(device, names, stiffness, keep_results=args.report is not None,
-                      low_inertia=low, criteria=True)
-    if args.report is not None:
-        _plot_formats()  # the command line picks the plotting backend
-        report = write_report(outcome, args.report, device)
+    try:
+        low = _device(args.low_inertia) if args.low_inertia else None
+    except ParameterError as err:
+        raise ParameterError(str(err).replace("--device = ", "--low-inertia = ", 1)) from None
+    if not args.json:
+        print(f"device {device.name}; metrics: {', '.join(label for _, label, _ in COLUMNS)}",
+              flush=True)
+    with progress.Progress(0, "compare") as bar:
+        def show(scenario: str, rows: list[dict]) -> None:
+            # each scenario's table as soon as its last run ends (the text, not --json)
+            if not args.json:
+                bar.write(f"\n{scenario}\n{table(rows, scenario)}")
+
+        outcome = compare(device, names, stiffness, keep_results=args.report is not None,
+                          low_inertia=low, criteria=True, progress=bar.callback(),
+                          on_scenario=show)
+        if args.report is not None:
+            _plot_formats()  # the command line picks the plotting backend
+            bar.label("writing the report")
+            report = write_report(outcome, args.report, device)
     if args.json:
         _print_json(json_rows(outcome))
         return 0
-    print(f"device {device.name}; metrics: {', '.join(label for _, label, _ in COLUMNS)}")
-    for scenario in dict.fromkeys(r["scenario"] for r in outcome["rows"]):
-        print(f"\n{scenario}\n{table(outcome['rows'], scenario)}")
     for s in outcome["skipped"]:
         print(f"skipped {s['architecture']}: {s['reason']}")
     if "design_criteria" in outcome:
@@ -193,7 +296,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         print("\nthe thesis's table 1, measured\n" + table1_markdown(outcome["table1"]))
         for note in outcome.get("table1_notes", []):
             print(f"- {note}")
-    if args.report is not None:
+    if args.report is not None and not args.quiet:
         print(f"\nwrote {report}")
     return 0
 
@@ -206,12 +309,11 @@ _STABILITY_FLAGS = {"mass": "--mass", "damping": "--damping", "period": "--perio
 
 def cmd_stability(args: argparse.Namespace) -> int:
     from .analysis import stability as st
-    from .device import get_preset
     from .errors import ParameterError
 
     mass, damping, coulomb, resolution = args.mass, args.damping, args.coulomb, args.resolution
     if args.device:
-        d = get_preset(args.device)
+        d = _device(args.device)
         mass = d.mass if mass is None else mass
         damping = d.damping if damping is None else damping
         coulomb = d.friction.coulomb_friction if coulomb is None else coulomb
@@ -247,35 +349,47 @@ def cmd_stability(args: argparse.Namespace) -> int:
 
 
 # -- zwidth ----------------------------------------------------------------------
-def _names(flag: str, text: str) -> list[str]:
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    if not names:
-        raise HapticlabError(f"{flag} = {text!r} is not allowed: give one or more names, "
-                             "comma-separated (hapticlab architectures lists them)")
+def _names(flag: str, given: list[str]) -> list[str]:
+    """The names of a repeatable ``--architecture``, each occurrence a name or a comma
+    list; a name given twice runs once."""
+    names: list[str] = []
+    for text in given:
+        found = [n.strip() for n in text.split(",") if n.strip()]
+        if not found:
+            raise HapticlabError(f"{flag} = {text!r} is not allowed: give one or more names, "
+                                 "comma-separated or repeating the flag (hapticlab "
+                                 "architectures lists them)")
+        names += [n for n in found if n not in names]
     return names
 
 
 def cmd_zwidth(args: argparse.Namespace) -> int:
+    import inspect
+
     from .analysis.zwidth import plot_zwidth, zwidth
-    from .device import DEFAULT_PRESET, get_preset
     from .errors import ParameterError
     from .params import check_number
     from .timing import PERIOD_BOUNDS
 
     _check_outputs({"--plot": (args.plot, "plot")})
-    device = get_preset(args.device or DEFAULT_PRESET)
-    names = _names("--architecture", args.architecture or "open-loop-impedance")
+    device = _device(args.device)
+    names = _names("--architecture", args.architecture or ["open-loop-impedance"])
     period = None if args.period is None else check_number("--period", args.period,
                                                            PERIOD_BOUNDS)
     span = None if args.virtual_damping_range is None else tuple(args.virtual_damping_range)
+    rows = inspect.signature(zwidth).parameters["n_damping"].default  # B values per map
     try:
-        maps = [zwidth(device, name, period, damping_range=span) for name in names]
+        with progress.Progress(rows * len(names), "zwidth", unit="B") as bar:
+            maps = [zwidth(device, name, period, damping_range=span,
+                           progress=bar.callback(i * rows, rows * len(names), f"{name}: "))
+                    for i, name in enumerate(names)]
+            if args.plot:
+                bar.label("plotting")
+                plot_zwidth(maps, args.plot)
     except ParameterError as err:
         raise ParameterError(_flag_words(str(err), {
             "architecture": "--architecture", "period": "--period",
             "damping_range": "--virtual-damping-range"})) from None
-    if args.plot:
-        plot_zwidth(maps, args.plot)
     slim = [{k: v for k, v in z.items() if k in ("device", "architecture", "period_s",
                                                  "duration_s", "boundary", "area",
                                                  "warnings")} for z in maps]
@@ -300,12 +414,11 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
 def cmd_impedance(args: argparse.Namespace) -> int:
     from .analysis.impedance import compare_impedance, plot_impedance
     from .controllers import FAMILIES, get_architecture
-    from .device import DEFAULT_PRESET, get_preset
     from .environment import Environment, Wall
     from .params import check_number
 
     _check_outputs({"--plot": (args.plot, "plot")})
-    device = get_preset(args.device or DEFAULT_PRESET)
+    device = _device(args.device)
     cls = get_architecture(args.architecture)
     if cls.family not in FAMILIES:
         raise HapticlabError(f"architecture {args.architecture!r} is an {cls.family} "
@@ -318,9 +431,14 @@ def cmd_impedance(args: argparse.Namespace) -> int:
                      "free space)")])
     env = Environment((Wall(0.0, 1.0, k, b),)) if k > 0 else Environment(())
     ctrl = cls(cls.Params(), device, env, device.clock.sample_period)
-    out = compare_impedance(ctrl)
-    if args.plot:
-        plot_impedance(out, args.plot)
+    # compare_impedance reports no progress inside: the bar counts it and the plot
+    steps = 1 + bool(args.plot)
+    with progress.Progress(steps, "impedance", unit="step") as bar:
+        bar.label("identifying the impedance by simulation")
+        out = compare_impedance(ctrl)
+        if args.plot:
+            bar.update("plotting")
+            plot_impedance(out, args.plot)
     if args.json:
         _print_json(out)
         return 0
@@ -390,7 +508,6 @@ def cmd_presets(args: argparse.Namespace) -> int:
 # -- design current-loop -------------------------------------------------------
 def cmd_design_current_loop(args: argparse.Namespace) -> int:
     from .controllers import design_current_loop
-    from .device import DEFAULT_PRESET, get_preset
     from .errors import ParameterError
     from .params import check_number
     from .timing import PERIOD_BOUNDS
@@ -398,7 +515,7 @@ def cmd_design_current_loop(args: argparse.Namespace) -> int:
     _refuse_unused([(args.zeta is not None and not args.filtered,
                      "--zeta is the damping of the filtered design's quadratic: give "
                      "--filtered too, or leave --zeta out")])
-    device = get_preset(args.preset or DEFAULT_PRESET)
+    device = _device(args.device)
     try:
         design = design_current_loop(
             device.motor.resistance, device.motor.inductance, args.omega1, args.omega2,
@@ -500,7 +617,7 @@ def cmd_run(args: argparse.Namespace) -> int:
               "current_limit": args.current_limit, "missed_deadline": args.missed_deadline}
     safety = SafetyLimits(**{k: v for k, v in fields.items() if v is not None})
     duration = scenario.simulation.duration if args.duration is None else args.duration
-    status = sys.stderr.isatty() or args.status
+    status = (sys.stderr.isatty() or args.status) and not args.quiet
     last = [0.0]
 
     def on_frame(snap) -> None:  # the consumer thread, 60 Hz: print a few times a second
@@ -515,6 +632,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     # renderers: on 2 cores two tabs took its p99.9 jitter from 20-71 us to 4-7 ms, while
     # the hybrid wait under the FIFO scheduler kept its own 1-1.8 ms (bench/bench_view.py)
     wait = args.wait or ("hybrid" if args.view else "spin")
+    _refuse_unused([(args.status and args.quiet, "--status and --quiet contradict each "
+                     "other: give one")])
     run = LiveRun(scenario, device=args.device, rate_hz=args.rate, duration=duration,
                   record=args.record, safety=safety, wait=wait,
                   on_frame=on_frame if status else None)
@@ -565,10 +684,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _add_runtime_commands(sub) -> None:
     """The live half's commands; each module adds its own sub-command."""
-    p = sub.add_parser("run", help="run a scenario live: the haptic loop against a device")
+    p = _command(sub, "run", "run a scenario live: the haptic loop against a device")
     p.add_argument("scenario", type=Path, help="scenario TOML file")
-    p.add_argument("--device", default="sim",
-                   help="sim (default), udp://HOST:PORT or serial:PATH")
+    p.add_argument("--device", default="sim", metavar="LINK",
+                   help="the device to drive: sim (default, the scenario's device simulated "
+                        "in real time), udp://HOST:PORT or serial:PATH")
     p.add_argument("--duration", type=_finite, help="s (default: the scenario's duration)")
     p.add_argument("--rate", type=_finite, help="haptic loop rate, Hz (default: 1/period of "
                                                "the scenario, 1000 Hz for the thesis)")
@@ -594,7 +714,7 @@ def _add_runtime_commands(sub) -> None:
                    help="with --view: frames a second sent to the page (default 60)")
     p.add_argument("--status", action="store_true",
                    help="print the status line even when stderr is not a terminal")
-    p.add_argument("--json", action="store_true", help="print one JSON summary object")
+    _add_output(p, "print one JSON summary object at the end")
     p.set_defaults(func=cmd_run)
     import importlib
 
@@ -608,31 +728,53 @@ def _add_runtime_commands(sub) -> None:
             mod.add_parser(sub)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hapticlab", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+def _command(sub, name: str, help: str, **kwargs) -> argparse.ArgumentParser:
+    """A sub-command whose ``--help`` opens with its one-line help as description."""
+    return sub.add_parser(name, help=help, description=kwargs.pop("description",
+                                                                   _sentence(help)), **kwargs)
 
-    p = sub.add_parser("simulate", help="run a scenario file")
+
+def _sentence(text: str) -> str:
+    text = text[:1].upper() + text[1:]
+    return text if text.endswith(".") else text + "."
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hapticlab", description=_sentence(__doc__.splitlines()[0].split(": ", 1)[1]),
+        epilog="With --json a command prints one JSON object on stdout and nothing else "
+               "there. Progress bars go to stderr when it is a terminal "
+               "(HAPTICLAB_PROGRESS=1 forces them, =0 or --quiet turns them off).")
+    parser.add_argument("--version", action=_Version, help="print the installed version")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = _command(sub, "simulate", "run a scenario file")
     p.add_argument("scenario", type=Path, help="scenario TOML file")
-    p.add_argument("--csv", type=Path, help="write every signal to this CSV file")
-    p.add_argument("--mat", type=Path, help="write every signal to this MATLAB .mat file")
-    p.add_argument("--plot", type=Path, help="write a PNG plot of the run")
-    p.add_argument("--json", action="store_true", help="print one JSON summary object")
+    p.add_argument("--csv", type=Path, metavar="FILE", help="write every signal to this CSV file")
+    p.add_argument("--mat", type=Path, metavar="FILE",
+                   help="write every signal to this MATLAB .mat file")
+    p.add_argument("--plot", type=Path, metavar="FILE",
+                   help="write a plot of the run (.png, .pdf, .svg, ...)")
+    _add_output(p, "print one JSON summary object (with the files written)")
     p.set_defaults(func=cmd_simulate)
 
-    p = sub.add_parser("compare", help="every architecture on the standard scenarios")
-    p.add_argument("--device", help="device preset (default: kth-ballscrew)")
-    p.add_argument("--architectures", help="comma-separated names (default: all that fit)")
-    p.add_argument("--wall-stiffness", type=_finite, default=2.0e4,
+    p = _command(sub, "compare", "every architecture on the standard scenarios")
+    _add_device(p)
+    _add_architecture(p, "all that fit the device")
+    p.add_argument("--architectures", dest="architecture", action=_Deprecated,
+                   instead="--architecture", append=True)
+    p.add_argument("--wall-stiffness", type=_finite, default=2.0e4, metavar="K",
                    help="test wall stiffness, N/m (default 2e4)")
-    p.add_argument("--report", type=Path, help="write report.md and plots to this folder")
-    p.add_argument("--low-inertia", default="phantom-premium",
+    p.add_argument("--report", type=Path, metavar="DIR",
+                   help="write report.md and plots to this folder")
+    p.add_argument("--low-inertia", default="phantom-premium", metavar="PRESET",
                    help="low-inertia preset for the impedance-against-admittance table "
                         "(default phantom-premium; '' to leave the table out)")
-    p.add_argument("--json", action="store_true")
+    _add_output(p, "print one JSON object (rows, progression, table 1, design criteria) "
+                   "instead of the tables")
     p.set_defaults(func=cmd_compare)
 
-    p = sub.add_parser("stability", help="how stiff a sampled virtual wall can be")
+    p = _command(sub, "stability", "how stiff a sampled virtual wall can be")
     p.add_argument("--mass", type=_finite, help="device mass m, kg")
     p.add_argument("--damping", type=_finite, help="device damping b, N*s/m")
     p.add_argument("--period", type=_finite, help="sample period T, s")
@@ -641,60 +783,73 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--delay", type=_whole, default=0, help="computation delay, samples")
     p.add_argument("--coulomb", type=_finite, help="Coulomb friction F_c, N")
     p.add_argument("--resolution", type=_finite, help="encoder resolution dx, m")
-    p.add_argument("--device", help="take m, b, F_c, dx and T from this preset")
-    p.add_argument("--json", action="store_true")
+    _add_device(p, "take m, b, F_c, dx and T from this device preset (flags given override "
+                   "them)")
+    _add_output(p, "print one JSON object of the bounds and their warnings")
     p.set_defaults(func=cmd_stability)
 
-    p = sub.add_parser("zwidth", help="the (K, B) region a device renders stably")
-    p.add_argument("--device", help="device preset (default: kth-ballscrew)")
-    p.add_argument("--architecture", help="one or more, comma-separated "
-                                         "(default: open-loop-impedance)")
+    p = _command(sub, "zwidth", "the (K, B) region a device renders stably")
+    _add_device(p)
+    _add_architecture(p, "open-loop-impedance")
     p.add_argument("--period", type=_finite, help="sample period, s (default: the preset's)")
     p.add_argument("--virtual-damping-range", type=_finite, nargs=2, metavar=("LOW", "HIGH"),
                    help="span of wall damping B mapped, N*s/m, either sign (default 0 to "
                         "max(4 b, 0.05 m/T))")
-    p.add_argument("--plot", type=Path, help="write a picture of the boundaries (.png, .pdf, "
-                                             ".svg, ...)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", type=Path, metavar="FILE",
+                   help="write a picture of the boundaries (.png, .pdf, .svg, ...)")
+    _add_output(p, "print one JSON object: the map, or {maps, warnings} for several "
+                   "architectures")
     p.set_defaults(func=cmd_zwidth)
 
-    p = sub.add_parser("impedance", help="rendered impedance: thesis formula and identified")
+    p = _command(sub, "impedance", "rendered impedance: thesis formula and identified")
     p.add_argument("architecture", help="architecture name (hapticlab architectures)")
-    p.add_argument("--device", help="device preset (default: kth-ballscrew)")
-    p.add_argument("--wall-stiffness", type=_finite, default=0.0,
+    _add_device(p)
+    p.add_argument("--wall-stiffness", type=_finite, default=0.0, metavar="K",
                    help="measure in contact with a wall of this stiffness, N/m (0: free)")
-    p.add_argument("--wall-damping", type=_finite, default=0.0, help="its damping, N*s/m")
-    p.add_argument("--plot", type=Path, help="write a Bode plot PNG")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--wall-damping", type=_finite, default=0.0, metavar="B",
+                   help="that wall's damping, N*s/m")
+    p.add_argument("--plot", type=Path, metavar="FILE",
+                   help="write a Bode plot (.png, .pdf, .svg, ...)")
+    _add_output(p, "print one JSON object: frequencies, formula and identified impedance")
     p.set_defaults(func=cmd_impedance)
 
-    p = sub.add_parser("architectures", help="list the control architectures")
-    p.add_argument("--json", action="store_true")
+    p = _command(sub, "architectures", "list the control architectures")
+    _add_output(p, "print one JSON object listing them")
     p.set_defaults(func=cmd_architectures)
 
-    p = sub.add_parser("presets", help="list the device presets and their parameters")
-    p.add_argument("--json", action="store_true")
+    p = _command(sub, "presets", "list the device presets and their parameters")
+    _add_output(p, "print one JSON object listing them")
     p.set_defaults(func=cmd_presets)
 
-    p = sub.add_parser("design", help="controller design tools")
-    dsub = p.add_subparsers(dest="what", required=True)
-    q = dsub.add_parser("current-loop", help="pole-placement design of the PI current loop")
-    q.add_argument("--preset", help="device preset (default: kth-ballscrew)")
+    p = _command(sub, "design", "controller design tools")
+    dsub = p.add_subparsers(dest="what", required=True, metavar="TOOL")
+    q = _command(dsub, "current-loop", "pole-placement design of the PI current loop")
+    _add_device(q)
+    q.add_argument("--preset", dest="device", action=_Deprecated, instead="--device")
     q.add_argument("--omega1", type=_finite, required=True, help="pole -omega1 (rad/s)")
     q.add_argument("--omega2", type=_finite, required=True, help="pole -omega2 (rad/s)")
     q.add_argument("--zeta", type=_finite, help="damping of the quadratic (with --filtered)")
     q.add_argument("--filtered", action="store_true", help="PI with a low-pass, R = s(s + r0)")
     q.add_argument("--period", type=_finite,
                    help="also give the poles of the digital loop at this period (s)")
-    q.add_argument("--json", action="store_true")
+    _add_output(q, "print one JSON object of the gains, poles and warnings")
     q.set_defaults(func=cmd_design_current_loop)
     _add_runtime_commands(sub)
+    for name, command in sub.choices.items():
+        # the runtime modules' own commands: --quiet too, so that every command takes it
+        # ("design" only groups its tools, which take their own)
+        if name != "design":
+            try:
+                _add_quiet(command)
+            except argparse.ArgumentError:  # the module added its own
+                pass
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    progress.set_quiet(getattr(args, "quiet", False))
     import numpy as np
 
     try:

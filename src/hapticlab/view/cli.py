@@ -77,8 +77,9 @@ def command(args: argparse.Namespace) -> int:
     _announce(server, args.host)
     for sentence in source.warnings:
         print(f"warning: {sentence}", file=sys.stderr)
-    print(f"{source.recording.rows} rows, {source.duration_s:g} s; Ctrl-C ends the view",
-          file=sys.stderr, flush=True)
+    if not getattr(args, "quiet", False):  # the URL above is the result; this is a note
+        print(f"{source.recording.rows} rows, {source.duration_s:g} s; Ctrl-C ends the view",
+              file=sys.stderr, flush=True)
     done = threading.Event()
     # SIGTERM (a service manager, `timeout`) ends the view as Ctrl-C does: sockets closed
     signal.signal(signal.SIGTERM, lambda signum, frame: done.set())
