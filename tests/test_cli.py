@@ -86,8 +86,8 @@ def test_design_current_loop_json():
 
 @pytest.mark.parametrize("args,needle", [
     (("design", "current-loop", "--omega1", "-3", "--omega2", "250"), "omega1 = -3.0"),
-    (("design", "current-loop", "--omega1", "3", "--omega2", "2", "--preset", "nope"),
-     "device.preset = 'nope'"),
+    (("design", "current-loop", "--omega1", "3", "--omega2", "2", "--device", "nope"),
+     "--device = 'nope'"),
     (("design", "current-loop", "--omega1", "300", "--omega2", "250", "--filtered"), "r0 ="),
     (("simulate", "no-such-file.toml"), "cannot read scenario"),
 ])

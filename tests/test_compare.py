@@ -78,7 +78,7 @@ def test_progression_lowers_the_force_felt_where_the_thesis_says(default_outcome
 
 
 def test_json_and_report(tmp_path, capsys):
-    rc = main(["compare", "--architectures", "open-loop-impedance,current-loop-impedance",
+    rc = main(["compare", "--architecture", "open-loop-impedance,current-loop-impedance",
                "--report", str(tmp_path), "--json"])
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
@@ -90,10 +90,10 @@ def test_json_and_report(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args,needle", [
-    (["--architectures", "impedence"], "unknown 'impedence'; valid: open-loop-impedance"),
-    (["--device", "rice-haptic-paddle", "--architectures", "force-feedforward-impedance"],
+    (["--architecture", "impedence"], "unknown 'impedence'; valid: open-loop-impedance"),
+    (["--device", "rice-haptic-paddle", "--architecture", "force-feedforward-impedance"],
      "needs a force sensor"),
-    (["--device", "nope"], "device.preset = 'nope'"),
+    (["--device", "nope"], "--device = 'nope'"),
     (["--wall-stiffness", "-5"], "--wall-stiffness = -5.0"),
 ])
 def test_bad_input(args, needle, capsys):

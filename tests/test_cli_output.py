@@ -1,0 +1,240 @@
+"""What the command line prints and where: --json alone on stdout, progress on stderr,
+--quiet changes no document, --version, a help line for every option, one spelling for
+each option, and compare's tables printed as each scenario ends.
+
+Every command runs as a user runs it, in its own process, stdout and stderr apart."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from importlib.metadata import version
+from pathlib import Path
+
+import pytest
+
+from hapticlab.cli import build_parser, main
+
+ROOT = Path(__file__).resolve().parent.parent
+WALL = ROOT / "examples" / "wall.toml"
+
+
+def run(*args, progress: str | None = None, merge: bool = False, check: bool = True):
+    env = {k: v for k, v in os.environ.items() if k != "HAPTICLAB_PROGRESS"}
+    if progress is not None:
+        env["HAPTICLAB_PROGRESS"] = progress
+    proc = subprocess.run([sys.executable, "-m", "hapticlab.cli", *map(str, args)],
+                          stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT if merge else subprocess.PIPE,
+                          text=True, cwd=ROOT, env=env, timeout=600)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+# -- walking the parser (argparse has no public walk; these attributes are stable) ------
+def commands(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):
+    """``(path, parser)`` for every command that runs something (groups left out)."""
+    groups = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not groups:
+        yield path, parser
+    for group in groups:
+        for name, child in group.choices.items():
+            yield from commands(child, (*path, name))
+
+
+def options(parser: argparse.ArgumentParser):
+    return [a for a in parser._actions
+            if not isinstance(a, (argparse._HelpAction, argparse._SubParsersAction))]
+
+
+#: the old spellings, hidden from --help and accepted with a notice on stderr
+DEPRECATED = {("compare", "--architectures"): "--architecture",
+              ("design current-loop", "--preset"): "--device"}
+
+
+def test_every_option_and_command_has_a_plain_help_line():
+    parser = build_parser()
+    markup = ("``", "`", ":func:", ":class:", ":mod:", ":data:", "**", "  ")
+    seen_hidden = set()
+    texts = [parser.description, *(a.help for a in options(parser))]
+    for path, command in commands(parser):
+        name = " ".join(path)
+        texts.append(command.description)
+        for action in options(command):
+            flag = action.option_strings[-1] if action.option_strings else action.dest
+            if action.help == argparse.SUPPRESS:
+                seen_hidden.add((name, flag))
+                continue
+            assert action.help and action.help.strip(), f"{name} {flag} has no help"
+            texts.append(action.help)
+        assert "--quiet" in command.format_help(), f"{name} takes no --quiet"
+    assert seen_hidden == set(DEPRECATED)  # nothing else is hidden
+    for text in filter(None, texts):
+        for mark in markup:
+            assert mark not in text, f"markup {mark!r} in help text {text!r}"
+
+
+def test_version_is_the_installed_distribution():
+    proc = run("--version")
+    assert proc.stdout == f"hapticlab {version('hapticlab')}\n"
+
+
+# -- --json, --quiet and progress: every command that takes --json -------------------
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "run.csv"
+    run("run", WALL, "--duration", "0.2", "--wait", "sleep", "--record", path, "--json",
+        "--quiet")
+    return path
+
+
+#: arguments of each command that takes --json, small enough to run quickly
+JSON_COMMANDS = {
+    "simulate": lambda tmp, rec: ["simulate", WALL, "--csv", tmp / "r.csv"],
+    "compare": lambda tmp, rec: ["compare", "--architecture", "open-loop-impedance",
+                                 "--low-inertia", ""],
+    "stability": lambda tmp, rec: ["stability", "--device", "kth-ballscrew"],
+    "zwidth": lambda tmp, rec: ["zwidth"],
+    "impedance": lambda tmp, rec: ["impedance", "open-loop-impedance"],
+    "architectures": lambda tmp, rec: ["architectures"],
+    "presets": lambda tmp, rec: ["presets"],
+    "design current-loop": lambda tmp, rec: ["design", "current-loop", "--omega1", "300",
+                                             "--omega2", "250", "--period", "0.001"],
+    "run": lambda tmp, rec: ["run", WALL, "--duration", "0.2", "--wait", "sleep"],
+    "replay": lambda tmp, rec: ["replay", rec],
+}
+
+#: the bar's name on stderr, for the commands that draw one
+BARS = {"simulate": "simulate:", "compare": "compare:", "zwidth": "zwidth:",
+        "impedance": "impedance:"}
+
+#: keys of a live run's summary that the machine's timing sets, not the command's flags:
+#: two runs differ in them whatever the flags
+TIMING_KEYS = {"jitter_us", "overruns", "measured_rate_hz", "cpu_load", "work_share", "cpu",
+               "scheduler", "scheduler_note", "stale_ticks", "clamped_ticks", "dropped",
+               "faults", "warnings"}
+
+
+def test_the_json_commands_are_every_command_that_takes_json():
+    taking = {" ".join(path) for path, command in commands(build_parser())
+              if any("--json" in a.option_strings for a in options(command))}
+    assert taking == set(JSON_COMMANDS)
+
+
+def without_timing(command: str, doc: dict) -> dict:
+    return {k: v for k, v in doc.items() if k not in TIMING_KEYS} if command == "run" else doc
+
+
+@pytest.mark.parametrize("command", JSON_COMMANDS)
+def test_json_is_alone_on_stdout_and_unchanged_by_quiet(command, tmp_path, recording):
+    args = [*JSON_COMMANDS[command](tmp_path, recording), "--json"]
+    loud = run(*args, progress="1")  # a bar forced even though stderr is a pipe
+    quiet = run(*args, "--quiet", progress="1")
+    doc = json.loads(loud.stdout)
+    # stdout is the document and nothing else: it is exactly its own JSON text
+    assert loud.stdout == json.dumps(doc, indent=2) + "\n"
+    assert quiet.stdout == json.dumps(json.loads(quiet.stdout), indent=2) + "\n"
+    assert without_timing(command, json.loads(quiet.stdout)) == without_timing(command, doc)
+    if command == "run":
+        assert set(json.loads(quiet.stdout)) == set(doc)
+    if command in BARS:  # the bar went to stderr, and --quiet silenced it
+        assert BARS[command] in loud.stderr and "%|" in loud.stderr
+    assert "%|" not in quiet.stderr
+    for name in BARS.values():
+        assert name not in quiet.stderr
+
+
+def test_without_a_terminal_no_bar_is_drawn():
+    """Nothing forces it and stderr is a pipe: no bar, and the text output as usual."""
+    proc = run("simulate", WALL)
+    assert "%|" not in proc.stderr
+    assert "samples: 10000" in proc.stdout  # the scenario: 10 s at 1 kHz
+
+
+def test_quiet_drops_the_notes_not_the_results_or_warnings(tmp_path):
+    csv = tmp_path / "r.csv"
+    loud = run("simulate", WALL, "--csv", csv)
+    quiet = run("simulate", WALL, "--csv", csv, "--quiet")
+    assert f"wrote csv: {csv}" in loud.stdout
+    assert "wrote" not in quiet.stdout
+    assert quiet.stdout == "".join(line + "\n" for line in loud.stdout.splitlines()
+                                   if "wrote" not in line)
+    assert "warning: the run is judged unstable" in quiet.stdout  # wall.toml chatters
+
+
+# -- one spelling for each option ---------------------------------------------------
+def test_the_old_spellings_give_a_notice_and_mean_the_same(capsys):
+    parser = build_parser()
+    old = parser.parse_args(["compare", "--architectures", "a,b", "--architecture", "c"])
+    assert old.architecture == ["a,b", "c"]
+    assert capsys.readouterr().err == ("hapticlab: note: --architectures is deprecated; use "
+                                       "--architecture (same meaning)\n")
+    assert parser.parse_args(["design", "current-loop", "--omega1", "1", "--omega2", "2",
+                              "--preset", "phantom-premium"]).device == "phantom-premium"
+    assert "--preset is deprecated; use --device" in capsys.readouterr().err
+    new = run("design", "current-loop", "--omega1", "300", "--omega2", "250", "--device",
+              "phantom-premium", "--json")
+    aliased = run("design", "current-loop", "--omega1", "300", "--omega2", "250", "--preset",
+                  "phantom-premium", "--json")
+    assert aliased.stdout == new.stdout
+    assert json.loads(new.stdout)["preset"] == "phantom-premium"
+    assert aliased.stderr == ("hapticlab: note: --preset is deprecated; use --device (same "
+                              "meaning)\n")
+    both = run("design", "current-loop", "--omega1", "3", "--omega2", "2", "--device",
+               "kth-ballscrew", "--preset", "phantom-premium", check=False)
+    assert both.returncode == 2 and "give --device once" in both.stderr
+
+
+def test_architecture_is_repeatable_or_a_comma_list_in_compare_and_zwidth(capsys):
+    from hapticlab.cli import _names
+
+    assert _names("--architecture", ["a,b", "c", "a"]) == ["a", "b", "c"]
+    for command in ("compare", "zwidth"):
+        parser = build_parser()
+        args = parser.parse_args([command, "--architecture", "x,y", "--architecture", "z"])
+        assert args.architecture == ["x,y", "z"]
+        assert main([command, "--architecture", "no-such-law"]) == 2
+        err = capsys.readouterr().err
+        assert "no-such-law" in err and err.count("\n") == 1
+
+
+def test_device_is_the_preset_flag_of_every_command_that_takes_one(capsys):
+    for args in (["compare"], ["zwidth"], ["impedance", "open-loop-impedance"],
+                 ["stability"], ["design", "current-loop", "--omega1", "3", "--omega2", "2"]):
+        assert main([*args, "--device", "nope"]) == 2
+        err = capsys.readouterr().err
+        assert "--device = 'nope' is not allowed: must be one of kth-ballscrew" in err, err
+
+
+# -- compare streams its tables ------------------------------------------------------
+def test_compare_prints_each_table_as_its_scenario_ends():
+    """stdout and stderr in one pipe, the bar forced so that it draws every run: the
+    slow-push table (the first scenario) comes before the bar reaches the runs of
+    exploration (the last), and each table after its own runs. Read line by line from
+    the running process (universal newlines turn the bar's carriage returns into lines)."""
+    env = {**os.environ, "HAPTICLAB_PROGRESS": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "hapticlab.cli", "compare", "--architecture",
+                             "open-loop-impedance", "--architecture", "current-loop-impedance",
+                             "--low-inertia", ""], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=env)
+    lines = []
+    for line in proc.stdout:
+        lines.append(line.rstrip("\n"))
+    assert proc.wait(timeout=600) == 0
+    scenarios = ["slow-push", "free-motion", "fast-impact", "exploration"]
+    title = {s: lines.index(s) for s in scenarios}  # a table's title is the name alone
+    # the bar's frames as (line, runs done): "compare:  20%|##  | 2/10 [..., label]"
+    frames = [(i, int(line.split("|")[2].split("/")[0])) for i, line in enumerate(lines)
+              if line.startswith("compare:") and line.count("|") >= 2]
+    per_scenario = 2  # architectures
+    for k, s in enumerate(scenarios):
+        last_run = (k + 1) * per_scenario  # the bar's count when the scenario's runs end
+        assert min(i for i, n in frames if n == last_run) < title[s]  # drawn, then the table
+        assert all(i > title[s] for i, n in frames if n > last_run)  # the table, then on
+    assert title["slow-push"] < min(i for i, line in enumerate(lines)
+                                    if "exploration: " in line)
+    assert [title[s] for s in scenarios] == sorted(title.values())
