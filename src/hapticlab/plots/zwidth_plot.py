@@ -1,7 +1,9 @@
 """The Z-width map of ``hapticlab zwidth --plot``: the stable region and its boundary.
 
 For each map (one architecture), the region under the simulated boundary,
-``0 < K <= K_max(B)``, is shaded: the region whose area the map reports.
+``0 < K <= K_max(B)``, is shaded, as steps centred on the mapped values of
+``B`` (the map's area joins the points by the trapezoid rule instead; the
+steps draw nothing between a point and a neighbour that was never mapped).
 Each boundary point is drawn by its relation
 (:class:`hapticlab.analysis.estimate.Estimate`):
 
@@ -69,7 +71,9 @@ def zwidth_figure(maps: list[dict[str, Any]]):
         # the stable region: up to the value ("=", ">="), nothing where "<", a gap undecided
         top = np.where([r in ("=", ">=") for r in relation], value,
                        np.where([r == "<" for r in relation], bottom, np.nan))
-        ax.fill_between(B, bottom, top, color=colour, alpha=0.18, linewidth=0.0,
+        # steps centred on each B: the map knows K_max at its B values only, and a slope
+        # between a point below the grid and its neighbour would draw a region never mapped
+        ax.fill_between(B, bottom, top, step="mid", color=colour, alpha=0.18, linewidth=0.0,
                         label=f"{arch}: stable region (under the boundary)",
                         gid=f"region:{arch}")
         ax.plot(B, _exact(pts, "max_stiffness"), color=colour, linewidth=1.4, zorder=3,
