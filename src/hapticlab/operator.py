@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from .params import Validated, param
-from .signals import Chirp, Hold, Ramp, Sine, Table
+from .signals import Chirp, Hold, Ramp, Sine, Table, on_grid
 
 Signal = Hold | Ramp | Sine | Chirp | Table
 
@@ -46,6 +46,11 @@ class HandOperator(Validated):
         """``F_ref = k x_h(t) + b xdot_h(t)`` (N)."""
         return self.stiffness * self.motion.value(t) + self.damping * self.motion.rate(t)
 
+    def reference_force_on_grid(self, count: int, step: float) -> np.ndarray:
+        """:meth:`reference_force` at ``t = arange(count) * step`` (s), the same numbers,
+        compiled in one pass where the motion allows (:func:`hapticlab.signals.on_grid`)."""
+        return on_grid(self.motion, count, step, self.stiffness, self.damping)
+
     def hand_position(self, t: np.ndarray) -> np.ndarray:
         """Where the hand wants to be, ``x_h(t)`` (m)."""
         return self.motion.value(t)
@@ -63,6 +68,10 @@ class ForceOperator:
 
     def reference_force(self, t: np.ndarray) -> np.ndarray:
         return self.force.value(t)
+
+    def reference_force_on_grid(self, count: int, step: float) -> np.ndarray:
+        """:meth:`reference_force` at ``t = arange(count) * step`` (s), the same numbers."""
+        return on_grid(self.force, count, step)
 
     def hand_position(self, t: np.ndarray) -> np.ndarray:
         return np.full(np.shape(t), np.nan)

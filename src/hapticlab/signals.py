@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numba as nb
 import numpy as np
 
 from .errors import ParameterError
@@ -25,6 +26,10 @@ class Hold(Validated):
     level: float = param("signal", "the constant value", default=0.0)
 
     kind = "hold"
+
+    def grid_row(self) -> tuple[float, ...]:
+        """This signal as a row of :func:`on_grid`'s compiled evaluator."""
+        return (_HOLD, self.level)
 
     def value(self, t):
         return np.full(np.shape(t), self.level)
@@ -44,6 +49,11 @@ class Ramp(Validated):
                              default=math.inf)
 
     kind = "ramp"
+
+    def grid_row(self) -> tuple[float, ...]:
+        """This signal as a row of :func:`on_grid`'s compiled evaluator."""
+        return (_RAMP, self.start, self.rate_of_change, self.delay, self.ramp_time,
+                self.delay + self.ramp_time)
 
     def value(self, t):
         tau = np.clip(np.asarray(t, dtype=float) - self.delay, 0.0, self.ramp_time)
@@ -65,6 +75,11 @@ class Sine(Validated):
     phase: float = param("rad", "phase at t = 0", default=0.0)
 
     kind = "sine"
+
+    def grid_row(self) -> tuple[float, ...]:
+        """This signal as a row of :func:`on_grid`'s compiled evaluator."""
+        w = 2.0 * math.pi * self.frequency
+        return (_SINE, w, self.offset, self.amplitude, self.phase, self.amplitude * w)
 
     def value(self, t):
         w = 2.0 * math.pi * self.frequency
@@ -90,6 +105,12 @@ class Chirp(Validated):
     offset: float = param("signal", "mean value", default=0.0)
 
     kind = "chirp"
+
+    def grid_row(self) -> tuple[float, ...]:
+        """This signal as a row of :func:`on_grid`'s compiled evaluator."""
+        k = (self.end_frequency - self.start_frequency) / self.sweep_time
+        return (_CHIRP, self.start_frequency, 0.5 * k, 2.0 * math.pi, self.offset,
+                self.amplitude, k)
 
     def _phase(self, t):
         k = (self.end_frequency - self.start_frequency) / self.sweep_time
@@ -207,6 +228,64 @@ class Table:
         idx = np.searchsorted(tt, np.asarray(t, dtype=float), side="right") - 1
         inside = (idx >= 0) & (idx < slopes.size)
         return np.where(inside, slopes[np.clip(idx, 0, slopes.size - 1)], 0.0)
+
+
+# codes of grid_row()'s first entry
+_HOLD, _RAMP, _SINE, _CHIRP = 0.0, 1.0, 2.0, 3.0
+
+
+@nb.njit(cache=True)
+def _grid(row, value_gain, rate_gain, with_rate, step, out):
+    """``out[j] = value_gain x(t_j) [+ rate_gain x'(t_j)]``, ``t_j = j step``, for a
+    :meth:`grid_row`. Each value is computed with the operations, in the order, of the
+    signal's numpy ``value``/``rate`` (``offset + amplitude * sin(w t + phase)``, ...),
+    so that it is the same number to the last bit (tested against them)."""
+    kind = row[0]
+    for j in range(out.size):
+        t = float(j) * step
+        if kind == _HOLD:
+            x = row[1]
+            r = 0.0
+        elif kind == _RAMP:
+            tau = t - row[3]
+            tau = 0.0 if tau < 0.0 else (row[4] if tau > row[4] else tau)
+            x = row[1] + row[2] * tau
+            r = row[2] if (t >= row[3] and t < row[5]) else 0.0
+        elif kind == _SINE:
+            angle = row[1] * t + row[4]
+            x = row[2] + row[3] * math.sin(angle)
+            r = row[5] * math.cos(angle) if with_rate else 0.0
+        else:  # _CHIRP
+            phase = row[3] * (row[1] * t + row[2] * t * t)
+            x = row[4] + row[5] * math.sin(phase)
+            r = (row[5] * math.cos(phase) * 2.0 * math.pi * (row[1] + row[6] * t)
+                 if with_rate else 0.0)
+        out[j] = value_gain * x + rate_gain * r if with_rate else x
+
+
+def on_grid(signal, count: int, step: float, value_gain: float = 1.0,
+            rate_gain: float | None = None) -> np.ndarray:
+    """``value_gain x(t) + rate_gain x'(t)`` (or ``x(t)`` alone when ``rate_gain`` is
+    None) at ``t = arange(count) * step`` (s), as numpy would compute it from
+    :meth:`value` and :meth:`rate`, bit for bit.
+
+    Why: the engine needs the hand's reference force at every sub-step boundary,
+    600,001 times for a minute at 10 kHz; numpy's ``value`` and ``rate`` make a
+    dozen passes over such arrays, half of a whole run (bench/bench_engine.py). A
+    signal with a :meth:`grid_row` (hold, ramp, sine, chirp) is evaluated in one
+    compiled pass instead; the others (multisine, a table) by numpy.
+    """
+    row = getattr(signal, "grid_row", None)
+    if row is None:
+        t = np.arange(count) * step
+        if rate_gain is None:
+            return np.asarray(signal.value(t), dtype=float)
+        return value_gain * signal.value(t) + rate_gain * signal.rate(t)
+    out = np.empty(count)
+    with_rate = rate_gain is not None
+    _grid(np.array(row(), dtype=float), float(value_gain),
+          float(rate_gain) if with_rate else 0.0, with_rate, float(step), out)
+    return out
 
 
 SIGNALS = {cls.kind: cls for cls in (Hold, Ramp, Sine, Chirp, Multisine)}

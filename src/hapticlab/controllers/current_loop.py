@@ -175,13 +175,16 @@ class CurrentLoopDesign:
         """
         from scipy.linalg import solve
 
+        from .._blas import one_blas_thread
+
         a, b, c, d = self.controller_matrices()
         alpha, dt = 0.5, float(period)
-        ima = np.eye(a.shape[0]) - alpha * dt * a
-        ad = solve(ima, np.eye(a.shape[0]) + (1.0 - alpha) * dt * a)
-        bd = solve(ima, dt * b)
-        cd = solve(ima.transpose(), c.transpose()).transpose()
-        dd = d + alpha * np.dot(c, bd)
+        with one_blas_thread():  # 1 x 1 or 2 x 2 solves: threads only wait (hapticlab._blas)
+            ima = np.eye(a.shape[0]) - alpha * dt * a
+            ad = solve(ima, np.eye(a.shape[0]) + (1.0 - alpha) * dt * a)
+            bd = solve(ima, dt * b)
+            cd = solve(ima.transpose(), c.transpose()).transpose()
+            dd = d + alpha * np.dot(c, bd)
         return ad, bd, cd, dd
 
     def discrete_loop_poles(self, period: float, current_filter_cutoff: float = 0.0) -> np.ndarray:
@@ -310,7 +313,7 @@ def pack_current_loop(design: CurrentLoopDesign, period: float, voltage_limit: f
     return p
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def current_loop_step(p, s, i_ref, i_meas, u_ff):
     """One tick of the digital current loop; returns the voltage command (V).
 

@@ -125,7 +125,7 @@ def pack_sensors(
     return p
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def transduce(p, position, current, force, noise_current, noise_force, raw):
     """True values -> raw readings ``raw = [position, current, force]``.
 
@@ -141,7 +141,7 @@ def transduce(p, position, current, force, noise_current, noise_force, raw):
         raw[2] = np.nan
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def condition(p, s, t, raw, meas):
     """Raw readings -> measurement vector; updates the conditioning state ``s``."""
     pos = raw[0]

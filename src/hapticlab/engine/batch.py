@@ -96,8 +96,8 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
     n_ticks = tick_count(sim.duration, period, sim.substeps)
     n_runs = len(controllers)
     h = period / sim.substeps
-    t_sub = np.arange(n_ticks * sim.substeps + 1) * h
-    f_ref = np.ascontiguousarray(operator.reference_force(t_sub), dtype=np.float64)
+    f_ref = np.ascontiguousarray(
+        operator.reference_force_on_grid(n_ticks * sim.substeps + 1, h), dtype=np.float64)
     x0 = (np.full(n_runs, sim.initial_position) if initial_positions is None
           else np.asarray(initial_positions, dtype=np.float64))
     if x0.shape != (n_runs,) or not np.all(np.isfinite(x0)):

@@ -21,6 +21,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
+from .._blas import one_blas_thread
+
 
 def first_order_hold(A: np.ndarray, B: np.ndarray, h: float
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -30,7 +32,8 @@ def first_order_hold(A: np.ndarray, B: np.ndarray, h: float
     big[:n, :n] = A
     big[:n, n:n + m] = B
     big[n:n + m, n + m:] = np.eye(m)
-    e = expm(big * h)
+    with one_blas_thread():  # a 7 x 7 exponential: threads only wait (hapticlab._blas)
+        e = expm(big * h)
     phi = e[:n, :n]
     gamma0 = e[:n, n:n + m]
     gamma1 = e[:n, n + m:] / h

@@ -70,12 +70,33 @@ DRIVE_LOG_SIZE = 8
 (W_VOLTAGE, W_FRICTION, W_SATURATED, W_CURRENT_LIMITED, W_END_STOP, W_WORK) = range(6)
 PERIOD_DRIVE_SIZE = 6
 
+
+@nb.njit(cache=True, inline="always")
+def _add_port_work(gram, y0, y1, y2, y3, y4, y6, work):
+    """``work + y^T G y`` for ``y = [y0, y1, y2, y3, y4, 0, y6]``, summed row by row
+    in index order (a row whose ``y_r`` is zero is skipped), as a 7-vector loop would."""
+    for r in range(7):
+        yr = (y0 if r == 0 else y1 if r == 1 else y2 if r == 2 else y3 if r == 3
+              else y4 if r == 4 else 0.0 if r == 5 else y6)
+        if yr != 0.0:
+            row = 0.0
+            row += gram[r, 0] * y0
+            row += gram[r, 1] * y1
+            row += gram[r, 2] * y2
+            row += gram[r, 3] * y3
+            row += gram[r, 4] * y4
+            row += gram[r, 5] * 0.0
+            row += gram[r, 6] * y6
+            work += yr * row
+    return work
+
+
 _PLANT_PERIOD_SIGNATURE = types.void(
     VECTOR, MATRIX, MATRIX, MATRIX, MATRIX, types.int64, types.float64, VECTOR, VECTOR,
     types.int64, types.float64, VECTOR)
 
 
-@nb.njit(_PLANT_PERIOD_SIGNATURE, cache=True)
+@nb.njit(_PLANT_PERIOD_SIGNATURE, cache=True, inline="always")
 def plant_period(plant_p, phi, g0, g1, gram, n_sub, period, z, f_ref, j0, duty, drive):
     """Integrate the plant over one period ``[t_k, t_k+1)`` with ``duty`` held.
 
@@ -99,8 +120,11 @@ def plant_period(plant_p, phi, g0, g1, gram, n_sub, period, z, f_ref, j0, duty, 
     gain_i = g0[2, 0]  # end current per volt held over a sub-step (> 0)
     track_work = gram.shape[0] == 7
     inv_h = n_sub / period
-    zn = np.empty(3)
-    y = np.zeros(7)  # augmented sub-step start [x, v, i, u, F, u', F'] (see port_work)
+    # the state in scalars, not a scratch array: nothing is allocated per call (the live
+    # loop calls this every tick), and the compiler keeps them in registers
+    x = z[0]
+    v = z[1]
+    i = z[2]
     work = 0.0
     u_cmd, saturated = duty_to_voltage(duty, supply)
     limited = 0.0
@@ -111,70 +135,66 @@ def plant_period(plant_p, phi, g0, g1, gram, n_sub, period, z, f_ref, j0, duty, 
         f = 0.0
         fa = f_ref[j] + gravity
         dfab = f_ref[j + 1] - f_ref[j]
-        for r in range(3):
-            zn[r] = (phi[r, 0] * z[0] + phi[r, 1] * z[1] + phi[r, 2] * z[2]
-                     + g0[r, 1] * fa + g1[r, 1] * dfab)
+        xn = phi[0, 0] * x + phi[0, 1] * v + phi[0, 2] * i + g0[0, 1] * fa + g1[0, 1] * dfab
+        vn = phi[1, 0] * x + phi[1, 1] * v + phi[1, 2] * i + g0[1, 1] * fa + g1[1, 1] * dfab
+        i_n = phi[2, 0] * x + phi[2, 1] * v + phi[2, 2] * i + g0[2, 1] * fa + g1[2, 1] * dfab
         # current limit: the end current is affine in the held voltage
         u = u_cmd
-        i_end = zn[2] + gain_i * u
+        i_end = i_n + gain_i * u
         if i_end > imax or i_end < -imax:
             bound = imax if i_end > 0.0 else -imax
-            u = (bound - zn[2]) / gain_i
+            u = (bound - i_n) / gain_i
             if u > supply:
                 u = supply
             elif u < -supply:
                 u = -supply
             limited = 1.0
-        for r in range(3):
-            zn[r] += g0[r, 0] * u
+        xn += g0[0, 0] * u
+        vn += g0[1, 0] * u
+        i_n += g0[2, 0] * u
         voltage_sum += u
         if not locked:
             level = dry_friction_level(plant_p[P_COULOMB], plant_p[P_STATIC],
-                                       plant_p[P_STRIBECK], z[1])
+                                       plant_p[P_STRIBECK], v)
             if level > 0.0:
-                f = resolve_dry_friction(level, zn[1], gain_v)
-                for r in range(3):
-                    zn[r] -= g0[r, 1] * f
+                f = resolve_dry_friction(level, vn, gain_v)
+                xn -= g0[0, 1] * f
+                vn -= g0[1, 1] * f
+                i_n -= g0[2, 1] * f
                 friction_sum += f
-        if zn[2] > imax or zn[2] < -imax:
+        if i_n > imax or i_n < -imax:
             # friction moved the end current past the limit (through back-EMF):
             # correct the voltage once more; its effect on friction is second order
-            bound = imax if zn[2] > 0.0 else -imax
-            du = (bound - zn[2]) / gain_i
+            bound = imax if i_n > 0.0 else -imax
+            du = (bound - i_n) / gain_i
             if -supply <= u + du <= supply:
                 u += du
                 voltage_sum += du
                 limited = 1.0
-                for r in range(3):
-                    zn[r] += g0[r, 0] * du
+                xn += g0[0, 0] * du
+                vn += g0[1, 0] * du
+                i_n += g0[2, 0] * du
         if track_work:
-            # every input really held over the sub-step is known now: u, fa - f, slope
-            y[0] = z[0]
-            y[1] = z[1]
-            y[2] = z[2]
-            y[3] = u
-            y[4] = fa - f
-            y[6] = dfab * inv_h
-            for r in range(7):
-                if y[r] != 0.0:
-                    row = 0.0
-                    for c in range(7):
-                        row += gram[r, c] * y[c]
-                    work += y[r] * row
+            # every input really held over the sub-step is known now: u, fa - f, slope;
+            # y = [x, v, i, u, F, u' = 0, F'] (see port_work), summed as y^T G y row by row
+            work = _add_port_work(gram, x, v, i, u, fa - f, dfab * inv_h, work)
         # end stops: a plastic impact, then held while pressed (device/end_stops.py)
-        if zn[0] > upper_stop:
-            zn[0] = upper_stop
-            if zn[1] > 0.0:
-                zn[1] = 0.0
+        if xn > upper_stop:
+            xn = upper_stop
+            if vn > 0.0:
+                vn = 0.0
             at_stop = 1.0
-        elif zn[0] < lower_stop:
-            zn[0] = lower_stop
-            if zn[1] < 0.0:
-                zn[1] = 0.0
+        elif xn < lower_stop:
+            xn = lower_stop
+            if vn < 0.0:
+                vn = 0.0
             at_stop = 1.0
-        z[0] = zn[0]
-        z[1] = zn[1]
-        z[2] = zn[2]
+        x = xn
+        v = vn
+        i = i_n
+    z[0] = x
+    z[1] = v
+    z[2] = i
     drive[W_VOLTAGE] = voltage_sum / n_sub
     drive[W_FRICTION] = friction_sum / n_sub
     drive[W_SATURATED] = 1.0 if saturated else 0.0
@@ -183,7 +203,7 @@ def plant_period(plant_p, phi, g0, g1, gram, n_sub, period, z, f_ref, j0, duty, 
     drive[W_WORK] = work
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def start_ramp(plant_p, t):
     """The start ramp's scale of the duty at time ``t`` (s): ``min(1, t / T_ramp)``, 1 when
     ``T_ramp = 0`` (a live run's force ramp-up, :mod:`hapticlab.runtime.safety`)."""

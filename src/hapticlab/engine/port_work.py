@@ -33,6 +33,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
+from .._blas import one_blas_thread
+
 #: size of the augmented state ``[x, v, i, u, F, u', F']``
 AUGMENTED_SIZE = 7
 
@@ -56,10 +58,11 @@ def port_work_gramian(A: np.ndarray, B: np.ndarray, force_per_current: float,
     C[:size, :size] = -M.T
     C[:size, size:] = Q
     C[size:, size:] = M
-    E = expm(C * tau)
-    phi = E[size:, size:]
-    G = phi.T @ E[:size, size:]
-    for _ in range(halvings):
-        G = G + phi.T @ G @ phi
-        phi = phi @ phi
+    with one_blas_thread():  # 14 x 14 and 7 x 7: threads only wait (hapticlab._blas)
+        E = expm(C * tau)
+        phi = E[size:, size:]
+        G = phi.T @ E[:size, size:]
+        for _ in range(halvings):
+            G = G + phi.T @ G @ phi
+            phi = phi @ phi
     return np.ascontiguousarray(0.5 * (G + G.T))

@@ -146,9 +146,9 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
     gram = port_work_gramian(A, B, device.force_per_current, h) if sim.port_work \
         else np.zeros((1, 1))  # the kernel skips the work for a gram that is not 7 x 7
 
-    t_sub = np.arange(n_ticks * n_sub + 1) * h
-    f_ref = np.zeros_like(t_sub) if sim.locked else np.asarray(
-        operator.reference_force(t_sub), dtype=float)
+    # the hand's reference force at every sub-step boundary t = j h
+    f_ref = np.zeros(n_ticks * n_sub + 1) if sim.locked else \
+        operator.reference_force_on_grid(n_ticks * n_sub + 1, h)
     if not np.all(np.isfinite(f_ref)):
         raise ParameterError("operator: the hand's reference force is not finite")
 
