@@ -184,9 +184,13 @@ def test_the_old_spellings_give_a_notice_and_mean_the_same(capsys):
     assert json.loads(new.stdout)["preset"] == "phantom-premium"
     assert aliased.stderr == ("hapticlab: note: --preset is deprecated; use --device (same "
                               "meaning)\n")
-    both = run("design", "current-loop", "--omega1", "3", "--omega2", "2", "--device",
-               "kth-ballscrew", "--preset", "phantom-premium", check=False)
-    assert both.returncode == 2 and "give --device once" in both.stderr
+    for both in (["--device", "kth-ballscrew", "--preset", "phantom-premium"],
+                 ["--preset", "phantom-premium", "--device", "kth-ballscrew"]):
+        with pytest.raises(SystemExit) as exit_:
+            main(["design", "current-loop", "--omega1", "3", "--omega2", "2", *both])
+        assert exit_.value.code == 2
+        assert "--preset is the old spelling of --device: give --device once" in \
+            capsys.readouterr().err
 
 
 def test_architecture_is_repeatable_or_a_comma_list_in_compare_and_zwidth(capsys):

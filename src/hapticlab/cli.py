@@ -73,9 +73,14 @@ class _Deprecated(argparse.Action):
         if self.append:
             values = [*(getattr(namespace, self.dest, None) or []), values]
         elif getattr(namespace, self.dest, None) is not None:
-            parser.error(f"{option_string} is the old spelling of {self.instead}: give "
-                         f"{self.instead} once")
+            parser.error(self.twice(option_string))
+        else:  # the new spelling given after it would overwrite it: main() checks
+            namespace.__dict__.setdefault("_aliased", []).append(
+                (self.dest, values, self.twice(option_string)))
         setattr(namespace, self.dest, values)
+
+    def twice(self, option_string: str) -> str:
+        return f"{option_string} is the old spelling of {self.instead}: give {self.instead} once"
 
 
 class _Version(argparse.Action):
@@ -849,6 +854,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    for dest, value, message in vars(args).pop("_aliased", []):
+        if getattr(args, dest) != value:
+            parser.error(message)
     progress.set_quiet(getattr(args, "quiet", False))
     import numpy as np
 
