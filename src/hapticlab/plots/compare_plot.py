@@ -71,6 +71,11 @@ def panel_limits(valid: list[np.ndarray], every: list[np.ndarray]) -> tuple[
     return (trusted[0] - CLIP_MARGIN * span, trusted[1] + CLIP_MARGIN * span), True
 
 
+def _surfaces(walls) -> str:
+    return ("wall surface at " if len(walls) == 1 else "wall surfaces at ") + ", ".join(
+        f"{pos * 1e3:+g}" for pos, _ in walls) + " mm"
+
+
 def _draw_walls(ax, walls, limits, label: bool) -> list:
     handles = []
     for i, (pos, side) in enumerate(walls):
@@ -79,9 +84,9 @@ def _draw_walls(ax, walls, limits, label: bool) -> list:
                           zorder=0, label="inside a wall" if label and i == 0 else None,
                           gid="wall-inside")
         line = ax.axhline(pos * 1e3, color=WALL_COLOUR, linewidth=1.4, zorder=1,
-                          label=f"wall surface at {pos * 1e3:+g} mm" if label else None,
-                          gid="wall")
-        handles += [line] + ([span] if label and i == 0 else [])
+                          label=_surfaces(walls) if label and i == 0 else None, gid="wall")
+        if label and i == 0:
+            handles += [line, span]
     if limits is not None:
         ax.set_ylim(*limits)
     return handles
@@ -92,10 +97,11 @@ def _wall_keys(walls) -> list:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    keys = [Line2D([], [], color=WALL_COLOUR, linewidth=1.4,
-                   label=f"wall surface at {pos * 1e3:+g} mm (position panels)")
-            for pos, _ in walls]
-    return keys + ([Patch(color=INSIDE_COLOUR, label="inside a wall")] if walls else [])
+    if not walls:
+        return []
+    return [Line2D([], [], color=WALL_COLOUR, linewidth=1.4,
+                   label=_surfaces(walls) + " (position panels)"),
+            Patch(color=INSIDE_COLOUR, label="inside a wall")]
 
 
 def compare_figure(rows: list[dict[str, Any]], results: dict, scenario: str,
