@@ -48,3 +48,33 @@ def test_multisine_repeats_every_record_and_has_its_lines():
     off[lines] = False
     assert spectrum[off].max() < 1e-9 * spectrum[lines].min()
     np.testing.assert_allclose(spectrum[lines], 2000.0, rtol=1e-9)  # a N / 2 per line
+
+
+_GRID_SIGNALS = [
+    Hold(0.2), Hold(-0.0), Ramp(0.1, 0.5, delay=0.3, ramp_time=1.0), Ramp(-0.02, 0.05),
+    Ramp(0.0, 2.0, delay=0.1111, ramp_time=0.0), Sine(0.02, 1.3, 0.01, 0.4), Sine(0.035, 0.1),
+    Sine(3.0, 250.0, -1.0, -2.5), Chirp(0.01, 0.5, 5.0, 2.0), Chirp(2.0, 7.0, 0.3, 0.7, 0.1),
+    Table((0.0, 0.5, 1.2, 2.0), (0.0, 0.01, -0.02, 0.0)), Multisine(0.01, 0.5, 8.0, 12, 4.0),
+]
+
+
+@pytest.mark.parametrize("sig", _GRID_SIGNALS)
+@pytest.mark.parametrize("gains", [None, (2.0e4, 50.0), (1.0, 0.0), (-3.5, 1e-3)])
+def test_the_compiled_grid_is_numpys_value_and_rate_to_the_bit(sig, gains):
+    """The engine takes the hand's force from on_grid; numpy's value/rate are the
+    reference, and every run of the engine must stay the same number: bit for bit, over
+    a grid that crosses the ramps' corners and many periods (3 s at 10 kHz, and a coarse
+    step that lands exactly on the ramp's start)."""
+    from hapticlab.signals import on_grid
+
+    for count, step in ((30_001, 1e-4), (1_001, 0.1111 / 37)):
+        t = np.arange(count) * step
+        if gains is None:
+            want = sig.value(t)
+            got = on_grid(sig, count, step)
+        else:
+            k, b = gains
+            want = k * sig.value(t) + b * sig.rate(t)
+            got = on_grid(sig, count, step, k, b)
+        assert got.shape == want.shape
+        assert np.array_equal(got, want), (sig, gains, np.max(np.abs(got - want)))
