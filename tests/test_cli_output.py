@@ -242,3 +242,10 @@ def test_compare_prints_each_table_as_its_scenario_ends():
     assert title["slow-push"] < min(i for i, line in enumerate(lines)
                                     if "exploration: " in line)
     assert [title[s] for s in scenarios] == sorted(title.values())
+
+
+def test_run_refuses_status_with_quiet(capsys):
+    """--status asks for the status line that --quiet silences: refused before the loop."""
+    assert main(["run", str(WALL), "--status", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err == "hapticlab: error: --status and --quiet contradict each other: give one\n"
