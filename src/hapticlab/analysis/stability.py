@@ -462,3 +462,80 @@ def wall_bounds(mass: float, damping: float, period: float, virtual_damping: flo
                         "sampled wall is not stable at any stiffness")
     out["warnings"] = warnings
     return out
+
+
+# -- every object of a scenario's environment ---------------------------------------
+def environment_passivity(environment, damping: float, period: float,
+                          delay: int = 0) -> dict[str, Any]:
+    """A sufficient passivity condition for each object of ``environment``, and for all.
+
+    Each object's force has bounded slopes, ``K = max |dF/dx|`` (N/m) and
+    ``B = max |dF/dv|`` (N*s/m) (:meth:`passivity_slopes` of the objects in
+    :mod:`hapticlab.environment.objects`). Colgate and Schenkel's condition for a
+    sampled spring-damper, in its low-frequency form with ``n`` samples of delay
+    (module docstring), ``b > K T (n + 1/2) + |B|``, extends to a nonlinear
+    environment whose slopes are bounded by ``K`` and ``B`` (Miller, Colgate and
+    Freeman, "Guaranteed stability of haptic systems with nonlinear virtual
+    environments", IEEE Trans. Robotics and Automation 16(6), 2000). It is
+    sufficient, not necessary: an object that fails it may still render stably
+    on a given device. Objects that overlap add their slopes, so the whole
+    environment's condition uses the sums (a bound: objects that never overlap
+    need only each their own). A virtual mass counts its coupling ``k_c``,
+    ``b_c`` (Colgate, Stanley and Brown 1995: the device sees at most the
+    coupling; the mass behind it is integrated exactly and dissipates); a Dahl
+    patch ``2 sigma``; a Karnopp stick band ``F_c / v_s``.
+
+    Keys: ``device_damping_N_s_per_m``, ``period_s``, ``delay_samples``,
+    ``objects`` (``index``, ``kind``, ``slope_stiffness_N_per_m`` K,
+    ``slope_damping_N_s_per_m`` B, ``required_damping_N_s_per_m``, ``passive``),
+    ``total`` (the same keys for the sums), ``warnings``.
+    """
+    b = check_number("damping", damping, {"ge": 0.0, "unit": "N*s/m"})
+    T = check_number("period", period, {"gt": 0.0, "unit": "s"})
+    n = check_number("delay", delay, {"ge": 0, "integer": True, "unit": "samples"})
+
+    def entry(k: float, bb: float) -> dict[str, Any]:
+        need = k * T * (n + 0.5) + bb
+        return {"slope_stiffness_N_per_m": k, "slope_damping_N_s_per_m": bb,
+                "required_damping_N_s_per_m": need, "passive": b > need}
+
+    objects, warnings = [], []
+    k_sum = b_sum = 0.0
+    for index, obj in enumerate(environment.objects):
+        k, bb = (float(s) for s in obj.passivity_slopes())
+        k_sum += k
+        b_sum += bb
+        row = {"index": index, "kind": obj.kind, **entry(k, bb)}
+        objects.append(row)
+        if not row["passive"]:
+            warnings.append(
+                f"environment object {index} ({obj.kind}) may not be passive: it needs a "
+                f"device damping above {row['required_damping_N_s_per_m']:.4g} N*s/m "
+                f"(K = {k:.4g} N/m, B = {bb:.4g} N*s/m), the device has {b:.4g}")
+    total = entry(k_sum, b_sum)
+    if objects and not total["passive"] and all(o["passive"] for o in objects):
+        warnings.append(
+            f"where the objects overlap the environment may not be passive: together they "
+            f"need a device damping above {total['required_damping_N_s_per_m']:.4g} N*s/m, "
+            f"the device has {b:.4g}")
+    return {"device_damping_N_s_per_m": b, "period_s": T, "delay_samples": n,
+            "objects": objects, "total": total, "warnings": warnings}
+
+
+def environment_passivity_lines(report: dict[str, Any]) -> list[str]:
+    """The text of :func:`environment_passivity`'s report, one line per object and the sum."""
+    n = report["delay_samples"]
+    rule = "K T / 2 + B" if n == 0 else f"K T ({n} + 1/2) + B"
+    out = [f"environment passivity (Colgate-Schenkel, sufficient): b > {rule}, "
+           f"b = {report['device_damping_N_s_per_m']:.4g} N*s/m, T = {report['period_s']:g} s"]
+    for o in report["objects"]:
+        out.append(f"  {o['index']} {o['kind']}: K = {o['slope_stiffness_N_per_m']:.4g} N/m, "
+                   f"B = {o['slope_damping_N_s_per_m']:.4g} N*s/m, needs b > "
+                   f"{o['required_damping_N_s_per_m']:.4g}: "
+                   f"{'passive' if o['passive'] else 'not shown passive'}")
+    t = report["total"]
+    out.append(f"  all objects: K = {t['slope_stiffness_N_per_m']:.4g} N/m, "
+               f"B = {t['slope_damping_N_s_per_m']:.4g} N*s/m, needs b > "
+               f"{t['required_damping_N_s_per_m']:.4g}: "
+               f"{'passive' if t['passive'] else 'not shown passive'}")
+    return out

@@ -12,7 +12,8 @@ to follow:
               + m_{ff} \\ddot x_v + b_{ff} \\dot x_v + b_{fb} \\hat v + \\hat F_g
 
 The virtual model renders free space as the virtual mass-damper and a
-wall through ``F_e`` at the *virtual* position: in steady contact
+wall through ``F_e`` at the *virtual* position (a dynamic object, a virtual
+mass, is stepped there too, once per tick): in steady contact
 ``x_v = x_wall + F_s / k_e``, which is the thesis's ``Z_e^{-1} F_s``
 (fig. 1.8; its 1-DoF form ``dX = -F_s/K``). It is integrated once per tick
 by the semi-implicit (symplectic) Euler step, ``v += T a(x, v, F_s)``, then
@@ -40,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..device.sensors import CURRENT, FORCE, POSITION, VELOCITY
-from ..environment import environment_force
+from ..environment import ENV_STATE_PER_ROW, environment_step
 from ..params import Validated, param
 from .base import Controller, control_law
 from .current_loop import CURRENT_LOOP_STATE_SIZE, pack_current_loop
@@ -156,7 +157,8 @@ def admittance_law(p, s, env, meas, out):
     # the set-point at t_k and its acceleration under the force read at t_k ...
     xv = s[_S_XV]
     vv = s[_S_VV]
-    f_virtual = meas[FORCE] + environment_force(env, xv, vv)
+    env_state = s[s.size - ENV_STATE_PER_ROW * env.shape[0]:]
+    f_virtual = meas[FORCE] + environment_step(env, env_state, xv, vv)
     av = (f_virtual - p[_BV] * vv) / p[_MV]
     force = (p[_KP] * (xv - x) + p[_KD] * (vv - v) + p[_MFF] * av + p[_BFF] * vv
              + p[_BFB] * v + p[_FG])
@@ -195,7 +197,7 @@ class AdmittanceArchitecture(Controller):
     def pack(self) -> np.ndarray:
         return pack_admittance_law(self.device, self.params, self.terms(), self.period)
 
-    def initial_state(self) -> np.ndarray:
+    def _law_state(self) -> np.ndarray:
         return np.zeros(STATE_SIZE)
 
     @property

@@ -18,9 +18,14 @@ The law itself is a compiled (numba) kernel, a pure function of flat arrays::
     kernel(params, state, environment, measurement, out) -> None
 
 ``params``: the packed float64 parameters (:meth:`Controller.pack`);
-``state``: the controller's state, updated in place;
+``state``: the controller's state, updated in place: the law's own state,
+then the environment's (its dynamic objects, a virtual mass or a Dahl patch,
+``ENV_STATE_PER_ROW`` slots per row of the table); a law that evaluates the
+environment finds it at the tail,
+``s[s.size - ENV_STATE_PER_ROW * env.shape[0]:]``, and calls
+:func:`hapticlab.environment.environment_step` on it once per tick;
 ``environment``: the environment's object table
-(:mod:`hapticlab.environment`);
+(:mod:`hapticlab.environment`), made for the controller's period;
 ``measurement``: the measurement vector (:mod:`hapticlab.device.sensors`);
 ``out``: ``out[0]`` is the duty cycle commanded to the PWM amplifier (nominal
 range [-1, 1]; beyond it the amplifier saturates), ``out[1:]`` the
@@ -51,7 +56,7 @@ from numba import types
 
 from ..device.plant import Device
 from ..device.sensors import MEASUREMENT_SIZE
-from ..environment import Environment
+from ..environment import Environment, initial_environment_state
 from ..errors import ParameterError
 from ..params import check_number
 from ..timing import PERIOD_BOUNDS
@@ -108,16 +113,31 @@ class Controller(ABC):
         self.delay = int(delay)
         self._packed = np.array(self.pack(), dtype=np.float64, order="C")
         self._packed.setflags(write=False)
-        self._table = np.ascontiguousarray(environment.table(), dtype=np.float64)
+        self._table = np.ascontiguousarray(environment.table(self.period), dtype=np.float64)
 
     # -- what each architecture provides -------------------------------------
     @abstractmethod
     def pack(self) -> np.ndarray:
         """Flat float64 parameters of :attr:`kernel`, derived values included."""
 
-    @abstractmethod
+    def _law_state(self) -> np.ndarray:
+        """A fresh state of the law itself, without the environment's."""
+        raise NotImplementedError(f"{type(self).__name__} must define _law_state()")
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        # an architecture written before the environment had state defines
+        # initial_state() as its law's state: take it as _law_state(), so that every
+        # controller's state carries the environment's tail
+        own = cls.__dict__.get("initial_state")
+        if own is not None and "_law_state" not in cls.__dict__:
+            cls._law_state = own
+            cls.initial_state = Controller.initial_state
+
     def initial_state(self) -> np.ndarray:
-        """A fresh state array for one run."""
+        """A fresh state array for one run: the law's state, then the environment's
+        (:func:`hapticlab.environment.initial_environment_state`)."""
+        return np.concatenate([self._law_state(), initial_environment_state(self._table)])
 
     @property
     @abstractmethod

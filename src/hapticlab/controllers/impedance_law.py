@@ -110,7 +110,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..device.sensors import CURRENT, FORCE, POSITION, VELOCITY
-from ..environment import environment_force
+from ..environment import ENV_STATE_PER_ROW, environment_step
 from ..params import Validated, param
 from .base import Controller, control_law
 from .current_loop import CURRENT_LOOP_STATE_SIZE, pack_current_loop
@@ -215,7 +215,7 @@ def impedance_law(p, s, env, meas, out):
     s[_S_ACC] = aa * s[_S_ACC] + (1.0 - aa) * a_raw
     acc = s[_S_ACC]
 
-    f_env = environment_force(env, x, v)
+    f_env = environment_step(env, s[s.size - ENV_STATE_PER_ROW * env.shape[0]:], x, v)
     alpha = 0.0
     # the observer always watches the port (a measurement); the controller acts when on
     size = int(p[_DELAY]) + 1
@@ -293,7 +293,7 @@ class ImpedanceArchitecture(Controller):
             passivity_control=bool(getattr(self.params, "passivity_control", False)))
         return pack_impedance_law(self.device, terms, self.period, self.design, self.delay)
 
-    def initial_state(self) -> np.ndarray:
+    def _law_state(self) -> np.ndarray:
         return initial_state(self.delay)
 
     @property

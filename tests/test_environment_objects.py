@@ -1,0 +1,239 @@
+"""Every environment object's force against numbers worked out by hand or in closed form.
+
+Each expected value is written from the object's equation (docs/environment.md),
+evaluated here by hand, not read from the code's output; the dynamic objects are
+checked against independent integrators (scipy's solve_ivp) and closed forms.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad, solve_ivp
+
+from hapticlab.environment import (
+    Button,
+    Detents,
+    Environment,
+    FrictionPatch,
+    Spring,
+    Texture,
+    VirtualMass,
+    Viscous,
+    Wall,
+    environment_force,
+    environment_forces,
+    environment_step,
+    initial_environment_state,
+)
+from hapticlab.errors import ParameterError
+
+T = 1e-3
+
+
+def force(obj, x, v=0.0):
+    """The force of one object at its initial state (a fresh, all-zero state)."""
+    table = Environment((obj,)).table(T)
+    return environment_force(table, initial_environment_state(table), x, v)
+
+
+# -- stateless objects: by hand ---------------------------------------------------------
+def test_spring_force_by_hand():
+    s = Spring(position=0.01, stiffness=200.0, damping=3.0)
+    # -200 (0.02 - 0.01) - 3 (0.1) = -2 - 0.3
+    assert force(s, 0.02, 0.1) == pytest.approx(-2.3, rel=1e-12)
+    # on the other side, moving away: -200 (-0.01) - 3 (-0.2) = 2 + 0.6
+    assert force(s, 0.0, -0.2) == pytest.approx(2.6, rel=1e-12)
+    assert force(s, 1000.0) == pytest.approx(-200.0 * (1000.0 - 0.01), rel=1e-12)
+
+
+def test_viscous_inside_its_region_only_and_everywhere_by_default():
+    v = Viscous(damping=5.0, lower=0.0, upper=0.01)
+    assert force(v, 0.005, 0.2) == pytest.approx(-1.0, rel=1e-12)
+    assert force(v, 0.005, -0.4) == pytest.approx(2.0, rel=1e-12)
+    assert force(v, 0.02, 0.2) == 0.0
+    assert force(v, -0.001, 0.2) == 0.0
+    assert force(Viscous(damping=5.0), 1.0e3, 0.2) == pytest.approx(-1.0, rel=1e-12)
+    assert force(Viscous(damping=5.0), -1.0e3, 0.2) == pytest.approx(-1.0, rel=1e-12)
+
+
+def test_detents_notches_hills_and_edges():
+    d = Detents(position=0.0, spacing=0.004, count=3, peak_force=2.0)
+    # a quarter spacing past a notch the force pulls back with the peak force
+    assert force(d, 0.001) == pytest.approx(-2.0, rel=1e-12)
+    assert force(d, -0.001) == pytest.approx(2.0, rel=1e-12)
+    assert force(d, 0.003) == pytest.approx(2.0, rel=1e-12)  # pulled on to the next notch
+    for notch in (0.0, 0.004, 0.008):
+        assert abs(force(d, notch)) < 1e-12
+    # the region: [x0 - s/2, x0 + (N - 1/2) s] = [-0.002, 0.010]; nothing outside
+    assert force(d, -0.0021) == 0.0 and force(d, 0.0101) == 0.0
+    # continuous at the edges (the hills): the force just inside is ~0
+    assert abs(force(d, 0.010 - 1e-9)) < 1e-5 and abs(force(d, -0.002 + 1e-9)) < 1e-5
+    # each notch's depth: the work from a hill down to the notch, F_p s / pi
+    work, _ = quad(lambda x: force(d, x), 0.002, 0.004)
+    assert work == pytest.approx(2.0 * 0.004 / math.pi, rel=1e-9)
+    assert d.depth == pytest.approx(2.0 * 0.004 / math.pi, rel=1e-12)
+
+
+def test_texture_grating():
+    t = Texture(lower=0.0, upper=0.003, wavelength=0.002, amplitude=0.5)
+    assert force(t, 0.0005) == pytest.approx(-0.5, rel=1e-12)  # a quarter wavelength in
+    assert force(t, 0.0015) == pytest.approx(0.5, rel=1e-12)
+    assert force(t, 0.0025) == pytest.approx(-0.5, rel=1e-12)
+    assert force(t, 0.0031) == 0.0 and force(t, -0.0001) == 0.0
+    # a closed grating does no net work over a whole wavelength
+    work, _ = quad(lambda x: force(t, x), 0.0, 0.002)
+    assert abs(work) < 1e-12
+
+
+def test_texture_refuses_a_region_that_cuts_a_half_wavelength():
+    with pytest.raises(ParameterError, match="upper = 0.0025.*half wavelengths"):
+        Texture(lower=0.0, upper=0.0025, wavelength=0.002)
+
+
+def test_karnopp_patch():
+    f = FrictionPatch(lower=-0.01, upper=0.01, coulomb_force=1.5, model="karnopp",
+                      stick_band=0.01)
+    assert force(f, 0.0, 0.005) == pytest.approx(-0.75, rel=1e-12)  # inside the band
+    assert force(f, 0.0, 0.05) == pytest.approx(-1.5, rel=1e-12)
+    assert force(f, 0.0, -0.05) == pytest.approx(1.5, rel=1e-12)
+    assert force(f, 0.02, 0.05) == 0.0
+
+
+def test_button_profile_by_hand():
+    b = Button(position=0.0, side=1.0, peak_depth=0.002, peak_force=3.0, snap_depth=0.003,
+               snap_force=1.0, bottom_depth=0.005, bottom_stiffness=2.0e4)
+    assert force(b, -0.001) == 0.0
+    assert force(b, 0.001) == pytest.approx(-1.5, rel=1e-12)    # half way up the rise
+    assert force(b, 0.0025) == pytest.approx(-2.0, rel=1e-12)   # half way down the snap
+    assert force(b, 0.004) == pytest.approx(-1.0, rel=1e-12)    # after the snap
+    assert force(b, 0.006) == pytest.approx(-21.0, rel=1e-12)   # 1 N + 2e4 N/m * 1 mm
+    for p in (0.002, 0.003, 0.005):  # continuous at every corner
+        assert force(b, p - 1e-12) == pytest.approx(force(b, p + 1e-12), abs=1e-6)
+    # a button pressed towards -x mirrors it
+    m = Button(position=0.0, side=-1.0, peak_depth=0.002, peak_force=3.0, snap_depth=0.003,
+               snap_force=1.0, bottom_depth=0.005, bottom_stiffness=2.0e4)
+    assert force(m, -0.001) == pytest.approx(1.5, rel=1e-12)
+    assert force(m, 0.001) == 0.0
+
+
+def test_wall_unchanged():
+    w = Wall(position=0.01, side=1.0, stiffness=1000.0, damping=10.0)
+    assert force(w, 0.012, 0.1) == pytest.approx(-(1000.0 * 0.002 + 1.0), rel=1e-12)
+    assert force(w, 0.012, -1.0) == 0.0  # leaving fast: the wall does not pull
+    assert force(w, 0.009, 0.1) == 0.0
+
+
+def test_objects_add():
+    env = Environment((Spring(position=0.0, stiffness=100.0), Viscous(damping=2.0)))
+    table = env.table(T)
+    assert environment_force(table, initial_environment_state(table), 0.01, 0.5) == \
+        pytest.approx(-1.0 - 1.0, rel=1e-12)
+
+
+# -- Dahl: its closed form and an independent integrator --------------------------------
+def dahl_reference(path, sigma, fc):
+    """Dahl's ODE dF/dx = sigma (1 - F/Fc sgn(dx)) integrated by solve_ivp along each
+    monotone leg of ``path`` (sampled positions)."""
+    f, out = 0.0, [0.0]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        s = 1.0 if b > a else -1.0
+        if b != a:
+            sol = solve_ivp(lambda x, y, s=s: [sigma * (1.0 - y[0] / fc * s)], (a, b), [f],
+                            rtol=1e-11, atol=1e-13)
+            f = sol.y[0, -1]
+        out.append(f)
+    return np.array(out)
+
+
+def test_dahl_patch_against_its_ode_and_closed_form():
+    sigma, fc = 800.0, 1.2
+    patch = FrictionPatch(coulomb_force=fc, model="dahl", stiffness=sigma)
+    table = Environment((patch,)).table(T)
+    x = np.concatenate([np.linspace(0.0, 0.004, 41), np.linspace(0.0039, 0.001, 30)])
+    got = environment_forces(table, x, np.zeros_like(x))
+    want = -dahl_reference(x, sigma, fc)
+    np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-12)
+    # closed form of the first leg from rest: F = Fc (1 - exp(-sigma x / Fc))
+    assert got[40] == pytest.approx(-fc * (1.0 - math.exp(-sigma * 0.004 / fc)), rel=1e-12)
+
+
+def test_dahl_force_is_pure_and_step_advances():
+    patch = FrictionPatch(coulomb_force=1.0, model="dahl", stiffness=1000.0)
+    table = Environment((patch,)).table(T)
+    s = initial_environment_state(table)
+    environment_step(table, s, 0.0, 0.0)
+    before = s.copy()
+    f = environment_force(table, s, 0.001, 0.0)
+    np.testing.assert_array_equal(s, before)  # pure
+    assert environment_step(table, s, 0.001, 0.0) == f
+    assert f == pytest.approx(-(1.0 - math.exp(-1.0)), rel=1e-12)
+
+
+# -- the virtual mass: against solve_ivp with the TCP held -------------------------------
+def mass_reference(vm: VirtualMass, z0, x, v, period):
+    """Integrate m a = -k_m y - b_m v_m + k_c (x - x0 - y) + b_c (v - v_m), the TCP held."""
+    m, km, bm, kc, bc, x0 = (vm.mass, vm.stiffness, vm.damping, vm.coupling_stiffness,
+                             vm.coupling_damping, vm.position)
+
+    def rhs(t, z):
+        y, w = z
+        return [w, (-km * y - bm * w + kc * (x - x0 - y) + bc * (v - w)) / m]
+
+    sol = solve_ivp(rhs, (0.0, period), z0, rtol=1e-12, atol=1e-15, method="DOP853")
+    return sol.y[:, -1]
+
+
+@pytest.mark.parametrize("period", [1e-3, 2.5e-4])
+def test_virtual_mass_step_against_solve_ivp(period):
+    vm = VirtualMass(position=0.002, mass=0.3, stiffness=150.0, damping=0.8,
+                     coupling_stiffness=3000.0, coupling_damping=4.0)
+    table = Environment((vm,)).table(period)
+    s = initial_environment_state(table)
+    z = np.array([0.0, 0.0])
+    x, v = 0.0, 0.0
+    for k in range(60):
+        x, v = 0.004 * math.sin(30.0 * k * period), 0.12 * math.cos(30.0 * k * period)
+        # the force at t_k from the mass's state at t_k
+        want_f = -3000.0 * (x - (0.002 + z[0])) - 4.0 * (v - z[1])
+        got_f = environment_step(table, s, x, v)
+        assert got_f == pytest.approx(want_f, rel=1e-9, abs=1e-12)
+        z = mass_reference(vm, z, x, v, period)
+        np.testing.assert_allclose(s[:2], z, rtol=1e-8, atol=1e-14)
+
+
+def test_virtual_mass_discretization_is_stable():
+    """With b_m, b_c > 0 the ZOH transition matrix has its eigenvalues inside the unit
+    circle: the exact discretization of a damped mass decays (e^(lambda T), |.| < 1)."""
+    vm = VirtualMass()
+    phi, _ = vm.transition(T)
+    a = np.array([[0.0, 1.0], [-(vm.stiffness + vm.coupling_stiffness) / vm.mass,
+                               -(vm.damping + vm.coupling_damping) / vm.mass]])
+    want = np.sort_complex(np.exp(np.linalg.eigvals(a) * T))
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(phi)), want, rtol=1e-10)
+    assert np.all(np.abs(want) < 1.0)
+
+
+def test_virtual_mass_needs_a_period():
+    with pytest.raises(ParameterError, match="period"):
+        Environment((VirtualMass(),)).table()
+
+
+# -- bad input ----------------------------------------------------------------------
+@pytest.mark.parametrize("make, match", [
+    (lambda: Button(peak_force=1.0, snap_force=2.0), "snap_force = 2.0"),
+    (lambda: Button(peak_depth=0.004, snap_depth=0.003), "peak_depth = 0.004"),
+    (lambda: Button(side=0.5), "side = 0.5"),
+    (lambda: FrictionPatch(model="stribeck"), "model = 'stribeck'"),
+    (lambda: Viscous(lower=0.01, upper=0.0), "lower must be below upper"),
+    (lambda: Detents(spacing=0.0), "spacing = 0.0"),
+    (lambda: Detents(count=2.5), "count = 2.5"),
+    (lambda: VirtualMass(mass=-1.0), "mass = -1.0"),
+    (lambda: VirtualMass(coupling_stiffness=0.0), "coupling_stiffness = 0.0"),
+    (lambda: Spring(stiffness=float("nan")), "stiffness = nan"),
+])
+def test_bad_fields_are_named(make, match):
+    with pytest.raises(ParameterError, match=match):
+        make()

@@ -1,0 +1,198 @@
+"""The new environment objects in whole runs: scenarios, the engine, the batch engine, the
+live loop and the passivity report.
+
+References: static balances of springs in series (``x = F (1/k_1 + 1/k_2)``), hand
+arithmetic of Colgate and Schenkel's condition ``b > K T / 2 + |B|`` (J. Robotic
+Systems 14(1), 1997) with each object's slope worked out by hand, and runs repeated
+from one controller (the state lives per run).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import frictionless, ideal_sensors
+
+from hapticlab.analysis.stability import environment_passivity, environment_passivity_lines
+from hapticlab.controllers import get_architecture
+from hapticlab.device import get_preset
+from hapticlab.engine import Simulation, simulate
+from hapticlab.engine.batch import simulate_batch
+from hapticlab.environment import (
+    Button,
+    Detents,
+    Environment,
+    FrictionPatch,
+    Spring,
+    Texture,
+    VirtualMass,
+    Viscous,
+    Wall,
+)
+from hapticlab.errors import ParameterError
+from hapticlab.operator import ForceOperator
+from hapticlab.scenario import load_scenario, scenario_from_dict
+from hapticlab.signals import Hold
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+OBJECT_EXAMPLES = ("spring", "viscous", "detents", "texture", "friction_patch",
+                   "virtual_mass", "button")
+
+
+def _device():
+    return ideal_sensors(frictionless(get_preset("phantom-premium")))
+
+
+def _controller(device, env, period=1e-3, name="open-loop-impedance"):
+    arch = get_architecture(name)
+    return arch(arch.Params(), device, env, period)
+
+
+def _settle(env, push, duration=3.0):
+    device = _device()
+    ctrl = _controller(device, env)
+    r = simulate(device, ctrl, ForceOperator(Hold(push)), Simulation(duration=duration))
+    return r["position_m"]
+
+
+def test_a_pushed_spring_settles_at_its_balance():
+    x = _settle(Environment((Spring(position=0.002, stiffness=200.0, damping=2.0),)), 1.0)
+    assert x[-1] == pytest.approx(0.002 + 1.0 / 200.0, rel=1e-6)
+
+
+def test_a_pushed_virtual_mass_settles_at_its_springs_in_series():
+    """Mass spring k_m and coupling k_c in series: ``x = x0 + F (1/k_m + 1/k_c)``."""
+    vm = VirtualMass(position=0.001, mass=0.05, stiffness=200.0, damping=2.0,
+                     coupling_stiffness=2000.0, coupling_damping=1.0)
+    x = _settle(Environment((vm,)), 1.0)
+    assert x[-1] == pytest.approx(0.001 + 1.0 * (1 / 200.0 + 1 / 2000.0), rel=1e-6)
+
+
+def test_two_springs_add():
+    env = Environment((Spring(position=0.0, stiffness=100.0, damping=1.0),
+                       Spring(position=0.01, stiffness=300.0, damping=1.0)))
+    # balance: 100 x + 300 (x - 0.01) = 0.5  ->  x = (0.5 + 3) / 400
+    assert _settle(env, 0.5)[-1] == pytest.approx(3.5 / 400.0, rel=1e-6)
+
+
+def test_the_state_lives_per_run():
+    """Two runs from one controller give identical records: the mass's and the Dahl
+    patch's state are the run's, not the controller's."""
+    device = frictionless(get_preset("phantom-premium"))
+    env = Environment((VirtualMass(position=0.0), FrictionPatch(model="dahl",
+                                                                coulomb_force=0.3)))
+    ctrl = _controller(device, env)
+    op, sim = ForceOperator(Hold(0.4)), Simulation(duration=0.5)
+    a = simulate(device, ctrl, op, sim)
+    b = simulate(device, ctrl, op, sim)
+    for name in ("position_m", "environment_force_N", "controller.environment_force_N"):
+        np.testing.assert_array_equal(a[name], b[name])
+    assert np.ptp(a["environment_force_N"]) > 0.1  # the objects did act
+
+
+def test_a_batch_differs_only_where_its_params_do():
+    device = _device()
+    soft = Environment((VirtualMass(position=0.0, mass=0.05, stiffness=200.0,
+                                    coupling_stiffness=2000.0),))
+    stiff = Environment((VirtualMass(position=0.0, mass=0.05, stiffness=400.0,
+                                     coupling_stiffness=2000.0),))
+    ctrls = [_controller(device, soft), _controller(device, soft), _controller(device, stiff)]
+    op, sim = ForceOperator(Hold(1.0)), Simulation(duration=3.0)
+    batch = simulate_batch(ctrls, op, sim)
+    pos = batch.position_m
+    np.testing.assert_array_equal(pos[0], pos[1])
+    one = simulate(device, ctrls[0], op, sim)["position_m"]
+    np.testing.assert_allclose(pos[0], one, rtol=0, atol=1e-15)
+    assert pos[0, -1] == pytest.approx(1.0 * (1 / 200 + 1 / 2000), rel=1e-6)
+    assert pos[2, -1] == pytest.approx(1.0 * (1 / 400 + 1 / 2000), rel=1e-6)
+
+
+@pytest.mark.parametrize("name", ["open-loop-impedance", "current-loop-impedance",
+                                  "position-admittance"])
+def test_every_family_renders_the_spring(name):
+    """Impedance laws settle at the spring's balance ``F/k``; the admittance law evaluates
+    the spring at its virtual model's position, which settles at ``F/k`` through the force
+    sensor, and its position servo ``K_p`` holds the TCP ``F/K_p`` behind it (two springs
+    in series)."""
+    device = ideal_sensors(frictionless(get_preset("kth-ballscrew")))
+    env = Environment((Spring(position=0.0, stiffness=2.0e5, damping=2.0e4),))
+    ctrl = _controller(device, env, name=name)
+    r = simulate(device, ctrl, ForceOperator(Hold(20.0)), Simulation(duration=4.0))
+    servo = ctrl.resolved("position_gain")
+    want = 20.0 / 2.0e5 + (20.0 / servo if servo else 0.0)
+    assert r["position_m"][-1] == pytest.approx(want, rel=2e-3)
+
+
+def test_scenario_objects_parse_with_named_errors():
+    base = {"device": {"preset": "phantom-premium"},
+            "controller": {"architecture": "open-loop-impedance"},
+            "operator": {"type": "force", "force": {"type": "hold", "level": 0.1}},
+            "simulation": {"duration": 0.1}}
+    objects = [
+        {"type": "spring", "position": 0.0, "stiffness": 10.0},
+        {"type": "viscous", "damping": 1.0, "lower": 0.0},
+        {"type": "detents", "position": 0.0, "spacing": 0.002, "count": 3, "peak_force": 0.2},
+        {"type": "texture", "lower": 0.0, "upper": 0.004, "wavelength": 0.002},
+        {"type": "friction-patch", "model": "dahl", "coulomb_force": 0.2},
+        {"type": "virtual-mass", "mass": 0.1},
+        {"type": "button", "position": 0.01},
+    ]
+    sc = scenario_from_dict({**base, "environment": {"objects": objects}})
+    kinds = [o.kind for o in sc.environment.objects]
+    assert kinds == ["spring", "viscous", "detents", "texture", "friction-patch",
+                     "virtual-mass", "button"]
+    assert sc.controller().environment_table.shape == (7, 16)
+    with pytest.raises(ParameterError, match=r"environment.objects\[0\].type.*'sprung'"):
+        scenario_from_dict({**base, "environment": {"objects": [{"type": "sprung"}]}})
+    with pytest.raises(ParameterError, match="coupling_stiffness = -1"):
+        scenario_from_dict({**base, "environment": {"objects": [
+            {"type": "virtual-mass", "coupling_stiffness": -1.0}]}})
+
+
+@pytest.mark.parametrize("name", OBJECT_EXAMPLES)
+def test_examples_run_and_hold(name):
+    r = load_scenario(EXAMPLES / f"{name}.toml").run()
+    assert np.all(np.isfinite(r["position_m"]))
+    assert np.max(np.abs(r["environment_force_N"])) > 0.1  # the object acts in its example
+
+
+def test_passivity_report_by_hand():
+    """Each object's K and B worked out here from its equation."""
+    env = Environment((
+        Wall(position=0.0, side=1.0, stiffness=1000.0, damping=-2.0),       # K 1000, B 2
+        Spring(stiffness=50.0, damping=0.5),                                 # K 50, B 0.5
+        Viscous(damping=3.0),                                                # K 0, B 3
+        Detents(spacing=0.004, peak_force=2.0),                              # K 2 pi 2/0.004
+        Texture(lower=0.0, upper=0.002, wavelength=0.002, amplitude=0.5),    # K 2 pi 0.5/0.002
+        FrictionPatch(model="karnopp", coulomb_force=1.0, stick_band=0.01),  # B 1/0.01
+        FrictionPatch(model="dahl", coulomb_force=1.0, stiffness=700.0),     # K 2 * 700
+        VirtualMass(coupling_stiffness=3000.0, coupling_damping=4.0),        # K 3000, B 4
+        Button(peak_depth=0.002, peak_force=3.0, snap_depth=0.003, snap_force=1.0,
+               bottom_stiffness=500.0),                            # K max(1500, 2000, 500)
+    ))
+    b, T = 6.0, 1e-3
+    report = environment_passivity(env, b, T)
+    want = [(1000.0, 2.0), (50.0, 0.5), (0.0, 3.0), (math.pi * 1000.0, 0.0),
+            (math.pi * 500.0, 0.0), (0.0, 100.0), (1400.0, 0.0), (3000.0, 4.0), (2000.0, 0.0)]
+    for row, (k, bb) in zip(report["objects"], want, strict=True):
+        assert row["slope_stiffness_N_per_m"] == pytest.approx(k, rel=1e-12)
+        assert row["slope_damping_N_s_per_m"] == pytest.approx(bb, rel=1e-12)
+        assert row["required_damping_N_s_per_m"] == pytest.approx(k * T / 2 + bb, rel=1e-12)
+        assert row["passive"] == (b > k * T / 2 + bb)
+    assert [r["passive"] for r in report["objects"]] == [
+        True, True, True, True, True, False, True, True, True]
+    k_sum, b_sum = sum(k for k, _ in want), sum(bb for _, bb in want)
+    assert report["total"]["required_damping_N_s_per_m"] == pytest.approx(
+        k_sum * T / 2 + b_sum, rel=1e-12)
+    # one object fails; the sum fails too, which its warning already says
+    assert len(report["warnings"]) == 1 and "friction-patch" in report["warnings"][0]
+    assert not report["total"]["passive"]
+    lines = environment_passivity_lines(report)
+    assert lines[0].startswith("environment passivity") and len(lines) == len(want) + 2
+    # with one sample of delay the stiffness term is K T (1 + 1/2)
+    delayed = environment_passivity(env, b, T, delay=1)
+    assert delayed["objects"][0]["required_damping_N_s_per_m"] == pytest.approx(
+        1000.0 * T * 1.5 + 2.0, rel=1e-12)
