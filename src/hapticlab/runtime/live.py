@@ -92,8 +92,7 @@ class LiveRun:
         # the controller is designed for the loop's period: make it for that one
         self.scenario_live = dataclasses.replace(scenario, period=self.period)
         self.controller = self.scenario_live.controller()
-        self.layout = TickLayout.for_run(self.controller.internal_signals,
-                                         len(self.controller.environment.objects))
+        self.layout = live_layout(self.controller)
         self.cpu = _default_cpu() if cpu == "auto" else cpu
         self.realtime = bool(realtime)
         self.spin_ns = int(check_number("spin_s", spin_s, {"ge": 0.0, "le": 0.1, "unit": "s"})
@@ -267,6 +266,19 @@ class LiveRun:
             raise ParameterError(
                 f"environment: {len(env.objects)} object(s) given; a live scene keeps its "
                 f"{len(ctrl.environment.objects)} (move or soften one instead)")
+        for n, (was, now) in enumerate(zip(ctrl.environment.objects, env.objects,
+                                           strict=True)):
+            if was.kind != now.kind:
+                raise ParameterError(
+                    f"environment.{n}: a {now.kind} cannot replace the {was.kind} in a live "
+                    "scene (move or soften it instead)")
+            if now.period_dependent and now != was and ramp_s > 0.0:
+                # its row holds exp(A T), not linear in the fields: a linear ramp between
+                # two such rows is no virtual mass at all
+                raise ParameterError(
+                    f"environment.{n}: a {now.kind}'s fields change at once, not ramped "
+                    f"(ramp_s = {ramp_s!r} given; use ramp_s = 0): its row holds the exact "
+                    "discretization of its motion, which a linear ramp does not keep")
         new = type(ctrl)(ctrl.params if params is None else params, ctrl.device, env,
                          ctrl.period, ctrl.delay)
         if not self.views.mailbox.post(ramp_s, new.environment_table, new.packed):
@@ -276,7 +288,8 @@ class LiveRun:
         self._event({"kind": "scene", "ramp_s": ramp_s})
 
     def set_wall(self, index: int, ramp_s: float = 0.5, **fields) -> None:
-        """Move or re-tune wall ``index`` (fields of :class:`hapticlab.environment.Wall`)."""
+        """Move or re-tune object ``index`` of the scene, a wall or any other (its fields:
+        :class:`hapticlab.environment.Wall`, :class:`hapticlab.environment.Spring` ...)."""
         with self._scene_lock:
             objects = list(self.controller.environment.objects)
             if not 0 <= index < len(objects):
@@ -618,6 +631,19 @@ def _end(proc: subprocess.Popen, timeout: float) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+def live_layout(controller) -> TickLayout:
+    """The rows of a live run of ``controller``: :meth:`TickLayout.for_run`'s columns, and
+    before ``stamp`` each object's own fields and live state
+    (:meth:`hapticlab.environment.Environment.recorded_columns`: a detent row's
+    spacing, a virtual mass's offset from its anchor and velocity as this tick's law
+    left them,
+    at ``t_(k+1)``)."""
+    base = TickLayout.for_run(controller.internal_signals,
+                              len(controller.environment.objects)).columns
+    extra = tuple(name for name, *_ in controller.environment.recorded_columns())
+    return TickLayout(base[:-1] + extra + base[-1:])
 
 
 def _default_cpu() -> int | None:

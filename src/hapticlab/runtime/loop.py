@@ -17,10 +17,16 @@ errors do not accumulate):
    previous one's plus ``T``, and an overrun if it exceeds ``T / 2`` (more
    than 1.5 periods); a tick later than a whole period re-bases the schedule
    rather than bursting to catch up;
-2. take a pending scene change (:class:`.shared.Mailbox`) and advance any ramp;
+2. take a pending scene change (:class:`.shared.Mailbox`) and advance any ramp
+   (every table entry moves linearly; :meth:`.live.LiveRun.set_scene` refuses
+   to ramp a row that is not linear in its fields, a virtual mass's);
 3. ``fresh = driver.read(raw)``; when fresh, the sensors' conditioning
-   (:func:`hapticlab.device.sensors.condition`, the offline engine's) and the
-   control law (``Controller.kernel``, the offline engine's) run;
+   (:func:`hapticlab.device.sensors.condition`, the offline engine's), the
+   environment's force at the measured position and velocity with its dynamic
+   objects as they stand at ``t_k`` (logged as ``environment_force_N``, before the
+   law advances them: for an impedance law exactly the force it renders; an
+   admittance law evaluates its environment at its virtual model's position),
+   and the control law (``Controller.kernel``, the offline engine's) run;
 4. the safety stage (:func:`.safety.safety_step`) gives the duty;
    ``driver.write(duty)``;
 5. the tick's row is published (:class:`.shared.RowRing`).
@@ -55,7 +61,7 @@ from ..device.sensors import (
 )
 from ..device.sensors import SENSOR_STATE_PREVIOUS_POSITION as S_PREVIOUS
 from ..device.sensors import SENSOR_STATE_STARTED as S_STARTED
-from ..environment import environment_force
+from ..environment import ENV_STATE_PER_ROW, environment_force
 from ..errors import HapticlabError
 from .clock import wait_until
 from .driver import RAW_POSITION, RAW_SIZE
@@ -259,6 +265,8 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
     sens_s = np.zeros(SENSOR_STATE_SIZE)
     cstate = ctrl.initial_state()
     cstate0 = cstate.copy()
+    # the environment's state: the tail of the controller's (a view, made once)
+    env_state = cstate[cstate.size - ENV_STATE_PER_ROW * ctrl.environment_table.shape[0]:]
     out = np.zeros(ctrl.output_size)
     raw = np.zeros(RAW_SIZE)
     meas = np.zeros(MEASUREMENT_SIZE)
@@ -302,12 +310,17 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
                 for c, f in zip(ENVIRONMENT_TABLE_COLUMNS,
                                 ("position_m", "stiffness_N_per_m", "damping_N_s_per_m"),
                                 strict=True)]
+    env_cols += [(n, c, col[name]) for name, where, n, c
+                 in ctrl.environment.recorded_columns() if where == "table"]
+    env_state_cols = [(ENV_STATE_PER_ROW * n + j, col[name]) for name, where, n, j
+                      in ctrl.environment.recorded_columns() if where == "state"]
+    env_now = 0.0
 
     # warm every compiled kernel on copies, before the clock starts
     condition(sens_p, sens_s.copy(), 0.0, np.zeros(RAW_SIZE), meas.copy())
     kernel(packed, cstate.copy(), table.copy(), meas.copy(), out.copy())
     safety_step(limits, initial_safety_state(), 0.0, 0.0, 1, meas, raw, 0.0, 0, 0)
-    environment_force(table, 0.0, 0.0)
+    environment_force(table, env_state.copy(), 0.0, 0.0)
     clear_fault(initial_safety_state(), 0.0)
     driver.warm()
     views.rows.rows[:] = 0.0  # touch every page of the ring now, not mid-run
@@ -423,9 +436,10 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
             last_reading_time = when
             last_fresh_k = k
             condition(sens_p, sens_s, t_nom, raw, meas)
+            env_now = environment_force(table, env_state, meas[POSITION], meas[VELOCITY])
             kernel(packed, cstate, table, meas, out)
         else:
-            stale += 1
+            stale += 1  # the command is held, and so is the logged environment force
         # 4. safety, command
         duty = safety_step(limits, safety, t_nom, t_wall, 1 if fresh else 0, meas, raw,
                            out[0], overrun, 1 if control[c_estop] else 0)
@@ -449,7 +463,7 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
         row[i_vel] = meas[VELOCITY]
         row[i_cur] = meas[CURRENT]
         row[i_force] = meas[FORCE]
-        row[i_env] = environment_force(table, meas[POSITION], meas[VELOCITY])
+        row[i_env] = env_now
         row[i_law] = out[0]
         row[i_duty] = duty
         row[i_scale] = safety[S_SCALE]
@@ -463,6 +477,8 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
             row[n] = out[j + 1]
         for n, c, i in env_cols:
             row[i] = table[n, c]
+        for j, i in env_state_cols:
+            row[i] = env_state[j]
         end = now_ns()
         row[i_dur] = (end - start) * 1e-9
         busy += end - start

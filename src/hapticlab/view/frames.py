@@ -109,6 +109,11 @@ def fault_cause(code: float | None) -> str | None:
     return FAULT_CAUSES.get(int(code), f"fault code {int(code)}")
 
 
+#: an object's live state the view draws, where its row records it (a virtual mass's
+#: offset from its anchor: :meth:`hapticlab.environment.Environment.recorded_columns`)
+LIVE_OBJECT_STATE = ("mass_offset_m", "dahl_force_N")
+
+
 def row_state(row: dict, sides: list[float]) -> dict:
     """The parts of STATE that come from one row (by column name) alone."""
     state = {"tick": None if row.get("tick") is None else int(row["tick"]),
@@ -127,7 +132,9 @@ def row_state(row: dict, sides: list[float]) -> dict:
         {"position_m": number(row.get(f"environment.{n}.position_m")),
          "side": side,
          "stiffness_N_per_m": number(row.get(f"environment.{n}.stiffness_N_per_m")),
-         "damping_N_s_per_m": number(row.get(f"environment.{n}.damping_N_s_per_m"))}
+         "damping_N_s_per_m": number(row.get(f"environment.{n}.damping_N_s_per_m")),
+         **{name: number(row[f"environment.{n}.{name}"]) for name in LIVE_OBJECT_STATE
+            if f"environment.{n}.{name}" in row}}
         for n, side in enumerate(sides)]
     return state
 

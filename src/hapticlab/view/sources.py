@@ -89,6 +89,24 @@ def _summary_number(value: Any) -> float | None:
 
 
 # -- live ------------------------------------------------------------------------------
+#: the geometry the view draws, where an object has it (m; ``count`` a number)
+_GEOMETRY = ("lower", "upper", "spacing", "wavelength", "count", "peak_depth", "snap_depth",
+             "bottom_depth")
+
+
+def scene_object(obj) -> dict:
+    """How the view draws one environment object: its ``kind``, ``side`` (+1/-1 for a
+    wall or button, else 0), ``position_m`` and the geometry it has (``lower_m``,
+    ``upper_m``, ``spacing_m``, ``wavelength_m``, ``count``, ``peak_depth_m`` ...)."""
+    out = {"kind": obj.kind, "side": float(getattr(obj, "side", 0.0)),
+           "position_m": number(getattr(obj, "position", None))}
+    for name in _GEOMETRY:
+        value = getattr(obj, name, None)
+        if value is not None:
+            out[name if name == "count" else f"{name}_m"] = number(value)
+    return out
+
+
 class LiveSource:
     """Frames of a running :class:`hapticlab.runtime.live.LiveRun`.
 
@@ -116,7 +134,7 @@ class LiveSource:
         self._health: dict | None = None
         self._health_at = -math.inf
         self._tunables: list[dict] | None = None
-        self._sides = [float(o.side) for o in run.controller.environment.objects]
+        self._sides = [float(getattr(o, "side", 0.0)) for o in run.controller.environment.objects]
         self.history_version = 0
 
     # -- reading ----------------------------------------------------------------------
@@ -127,8 +145,7 @@ class LiveSource:
             "mode": self.mode, "architecture": run.controller.name,
             "device_url": run.url.text, "rate_hz": number(run.rate_hz),
             "travel_m": [number(stops.lower_end_stop), number(stops.upper_end_stop)],
-            "objects": [{"kind": o.kind, "side": float(o.side), "position_m": number(o.position)}
-                        for o in run.controller.environment.objects],
+            "objects": [scene_object(o) for o in run.controller.environment.objects],
             "tunables": self.tunables(refresh=True),
             "scopes": [dict(s) for s in SCOPES], "channels": list(CHANNELS),
             "scope_window_s": self.scope_window_s,
@@ -295,6 +312,7 @@ class RecordingSource:
         self.warnings = list(rec.warnings())
         self._n_objects = sum(1 for c in rec.columns if c.startswith("environment.")
                               and c.endswith(".position_m"))
+        self._objects: list[dict] | None = None  # the scenario's, where it can be rebuilt
         self._travel, self._sides = self._geometry()
         self._index = 0
         self._sent_index: int | None = None
@@ -328,10 +346,11 @@ class RecordingSource:
             base = Path(str(meta.get("scenario_dir") or "."))
             scenario = scenario_from_dict(data, base_dir=base, source="recording meta")
             stops = scenario.device.end_stops
-            sides = [float(o.side) for o in scenario.environment.objects]
+            sides = [float(getattr(o, "side", 0.0)) for o in scenario.environment.objects]
             if len(sides) != self._n_objects:
                 raise HapticlabError(f"the scenario has {len(sides)} object(s), the rows "
                                      f"{self._n_objects}")
+            self._objects = [scene_object(o) for o in scenario.environment.objects]
             return [number(stops.lower_end_stop), number(stops.upper_end_stop)], sides
         except (HapticlabError, KeyError, TypeError, tomllib.TOMLDecodeError) as err:
             pos = self.recording.data["position_m"]
@@ -350,8 +369,9 @@ class RecordingSource:
     # -- reading ----------------------------------------------------------------------
     def scene(self) -> dict:
         meta = self.recording.meta
-        objects = [{"kind": "wall", "side": side,
-                    "position_m": number(self.recording.data[f"environment.{n}.position_m"][0])}
+        objects = [dict(self._objects[n] if self._objects else {"kind": "wall", "side": side},
+                        position_m=number(
+                            self.recording.data[f"environment.{n}.position_m"][0]))
                    for n, side in enumerate(self._sides)]
         return {
             "mode": self.mode, "architecture": meta.get("architecture"),

@@ -415,6 +415,125 @@
     for (const m of [1, 2, 5, 10]) if (v <= m * e) return m * e;
     return 10 * e;
   }
+  function clampPx(x, w) { return Math.min(w + 10, Math.max(-10, xToPx(x, w))); }
+  function label(text, px, align) {
+    ctx.fillStyle = "#9fdcf9";
+    ctx.font = "11px system-ui, sans-serif";
+    ctx.textAlign = align;
+    ctx.fillText(text, px + (align === "left" ? 6 : -6), 30);
+  }
+  function drawRegion(o, w, h, fill, pattern) {
+    const lo = isNum(o.lower_m) ? o.lower_m : o.position_m;
+    const a = clampPx(isNum(lo) ? lo : -1e300, w), b = clampPx(isNum(o.upper_m) ? o.upper_m : 1e300, w);
+    ctx.fillStyle = fill;
+    ctx.fillRect(a, 18, b - a, h - 44);
+    ctx.save();
+    ctx.beginPath(); ctx.rect(a, 18, b - a, h - 44); ctx.clip();
+    ctx.strokeStyle = "rgba(206, 147, 216, 0.6)";
+    ctx.lineWidth = 1;
+    pattern(a, b);
+    ctx.restore();
+    return [a, b];
+  }
+  function drawObject(o, w, h, trackY, tcp) {
+    if (o.kind === "wall" || o.kind === undefined) {
+      if (!isNum(o.position_m)) return;
+      const px = xToPx(o.position_m, w);
+      const k = o.stiffness_N_per_m;
+      const shade = isNum(k) && k > 0 ? Math.min(1, Math.max(0, (Math.log10(k) - 2) / 5)) : 0;
+      const x0 = o.side > 0 ? px : 0, x1 = o.side > 0 ? w : px;
+      ctx.fillStyle = "rgba(79, 195, 247, " + (0.08 + 0.42 * shade).toFixed(3) + ")";
+      ctx.fillRect(x0, 18, x1 - x0, h - 44);
+      ctx.strokeStyle = "#4fc3f7";
+      ctx.lineWidth = 2;
+      ctx.beginPath(); ctx.moveTo(px, 18); ctx.lineTo(px, h - 26); ctx.stroke();
+      label("wall " + (isNum(k) ? fmtSig(k) + " N/m" : ""), px, o.side > 0 ? "left" : "right");
+    } else if (o.kind === "spring") {
+      if (!isNum(o.position_m)) return;
+      const px = xToPx(o.position_m, w), y = trackY + 30;
+      ctx.strokeStyle = "#a5d6a7";
+      ctx.lineWidth = 2;
+      ctx.beginPath(); ctx.moveTo(px, y - 10); ctx.lineTo(px, y + 10); ctx.stroke();
+      if (tcp !== null) {  // the zig-zag from the anchor to the TCP
+        const end = xToPx(tcp, w), n = 10;
+        ctx.lineWidth = 1.5;
+        ctx.beginPath(); ctx.moveTo(px, y);
+        for (let j = 1; j < n; j++) ctx.lineTo(px + (end - px) * j / n, y + (j % 2 ? -6 : 6));
+        ctx.lineTo(end, y); ctx.stroke();
+      }
+      label("spring " + (isNum(o.stiffness_N_per_m) ? fmtSig(o.stiffness_N_per_m) + " N/m" : ""),
+        px, "left");
+    } else if (o.kind === "viscous") {
+      const [a] = drawRegion(o, w, h, "rgba(206, 147, 216, 0.10)", (a, b) => {
+        for (let y = 24; y < h - 26; y += 8) {  // streamlines: a damping fluid
+          ctx.beginPath(); ctx.moveTo(a, y); ctx.lineTo(b, y); ctx.stroke();
+        }
+      });
+      label("viscous " + (isNum(o.damping_N_s_per_m) ? fmtSig(o.damping_N_s_per_m) + " N*s/m" : ""),
+        Math.max(a, 0), "left");
+    } else if (o.kind === "texture" || o.kind === "detents") {
+      const pitch = o.kind === "texture" ? o.wavelength_m : o.spacing_m;
+      const [a, b] = drawRegion(o, w, h, "rgba(206, 147, 216, 0.08)", (a, b) => {
+        if (!isNum(pitch) || pitch <= 0) return;
+        const ppx = Math.abs(xToPx(pitch, w) - xToPx(0, w));
+        const origin = xToPx(o.kind === "texture" ? o.lower_m : o.position_m, w);
+        if (o.kind === "detents") {  // a notch mark at each detent
+          for (let x = origin; x <= b + 1; x += Math.max(ppx, 2)) {
+            ctx.beginPath(); ctx.moveTo(x, 18); ctx.lineTo(x, h - 26); ctx.stroke();
+          }
+        } else {  // the grating as a sine wave
+          ctx.beginPath();
+          for (let x = a; x <= b; x += 1) {
+            const yy = 40 + 8 * Math.sin(2 * Math.PI * (x - origin) / Math.max(ppx, 2));
+            if (x === a) ctx.moveTo(x, yy); else ctx.lineTo(x, yy);
+          }
+          ctx.stroke();
+        }
+      });
+      label(o.kind, Math.max(a, 0), "left");
+    } else if (o.kind === "friction-patch") {
+      const [a] = drawRegion(o, w, h, "rgba(255, 183, 77, 0.10)", (a, b) => {
+        ctx.strokeStyle = "rgba(255, 183, 77, 0.45)";
+        for (let x = a - h; x < b; x += 10) {  // hatching: a rough surface
+          ctx.beginPath(); ctx.moveTo(x, h - 26); ctx.lineTo(x + h, 18); ctx.stroke();
+        }
+      });
+      label("friction", Math.max(a, 0), "left");
+    } else if (o.kind === "virtual-mass") {
+      const anchor = o.position_m;
+      const at = isNum(o.mass_offset_m) && isNum(anchor) ? anchor + o.mass_offset_m : anchor;
+      if (!isNum(at)) return;
+      const px = xToPx(at, w), y = trackY - 70;
+      if (isNum(anchor)) {
+        const pa = xToPx(anchor, w);
+        ctx.strokeStyle = "#8693a4";
+        ctx.lineWidth = 1;
+        ctx.setLineDash([3, 3]);
+        ctx.beginPath(); ctx.moveTo(pa, y - 16); ctx.lineTo(pa, y + 16); ctx.stroke();
+        ctx.setLineDash([]);
+      }
+      if (tcp !== null) {  // the virtual coupling to the TCP
+        ctx.strokeStyle = "#a5d6a7";
+        ctx.lineWidth = 1.5;
+        ctx.beginPath(); ctx.moveTo(px, y + 12); ctx.lineTo(xToPx(tcp, w), trackY - 12); ctx.stroke();
+      }
+      ctx.fillStyle = "#a5d6a7";
+      ctx.fillRect(px - 12, y - 12, 24, 24);
+      label("mass", px + 8, "left");
+    } else if (o.kind === "button") {
+      if (!isNum(o.position_m)) return;
+      const px = xToPx(o.position_m, w);
+      const depth = isNum(o.bottom_depth_m) ? o.bottom_depth_m : 0;
+      const pb = xToPx(o.position_m + (o.side || 1) * depth, w);
+      ctx.fillStyle = "rgba(239, 154, 154, 0.25)";
+      ctx.fillRect(Math.min(px, pb), trackY - 40, Math.abs(pb - px), 80);
+      ctx.strokeStyle = "#ef9a9a";
+      ctx.lineWidth = 2;
+      ctx.beginPath(); ctx.moveTo(px, trackY - 40); ctx.lineTo(px, trackY + 40); ctx.stroke();
+      ctx.beginPath(); ctx.moveTo(pb, trackY - 40); ctx.lineTo(pb, trackY + 40); ctx.stroke();
+      label("button", px, o.side > 0 ? "left" : "right");
+    }
+  }
   function drawScene() {
     const dpr = window.devicePixelRatio || 1;
     const w = canvas.clientWidth, h = canvas.clientHeight;
@@ -437,28 +556,16 @@
     const [lower, upper] = scene.travel_m;
     const pl = xToPx(lower, w), pu = xToPx(upper, w);
 
-    // walls: shaded beyond their surfaces, darker the stiffer (log scale, 1e2 to 1e7 N/m)
-    // as the loop renders them this tick (ramped); before the first tick, as declared
-    const objects = scene.objects.map((o, i) => {
+    // each object as the loop renders it this tick (ramped); before the first tick, as
+    // declared: walls shaded beyond their surfaces, darker the stiffer (log scale, 1e2 to
+    // 1e7 N/m); regions (viscous, texture, detents, friction patch) shaded with a pattern;
+    // a spring as its anchor and a zig-zag to the TCP; a virtual mass as a block at its
+    // live position; a button as its surface and travel
+    const tcp = state && isNum(state.position_m) ? state.position_m : null;
+    scene.objects.forEach((decl, i) => {
       const now = state && state.environment ? state.environment[i] : null;
-      return now && isNum(now.position_m) ? now : { position_m: o.position_m, side: o.side };
-    });
-    objects.forEach((o) => {
-      if (!isNum(o.position_m)) return;
-      const px = xToPx(o.position_m, w);
-      const k = o.stiffness_N_per_m;
-      const shade = isNum(k) && k > 0 ? Math.min(1, Math.max(0, (Math.log10(k) - 2) / 5)) : 0;
-      const x0 = o.side > 0 ? px : 0, x1 = o.side > 0 ? w : px;
-      ctx.fillStyle = "rgba(79, 195, 247, " + (0.08 + 0.42 * shade).toFixed(3) + ")";
-      ctx.fillRect(x0, 18, x1 - x0, h - 44);
-      ctx.strokeStyle = "#4fc3f7";
-      ctx.lineWidth = 2;
-      ctx.beginPath(); ctx.moveTo(px, 18); ctx.lineTo(px, h - 26); ctx.stroke();
-      ctx.fillStyle = "#9fdcf9";
-      ctx.font = "11px system-ui, sans-serif";
-      ctx.textAlign = o.side > 0 ? "left" : "right";
-      const label = "wall " + (isNum(k) ? fmtSig(k) + " N/m" : "");
-      ctx.fillText(label, px + (o.side > 0 ? 6 : -6), 30);
+      const o = Object.assign({}, decl, now && isNum(now.position_m) ? now : {});
+      drawObject(o, w, h, trackY, tcp);
     });
 
     // the travel between the end stops, and the stops themselves
