@@ -37,7 +37,7 @@ def test_the_declared_delay_shifts_the_applied_duty(delay):
     assert ctrl.delay == delay
     res = simulate(device, ctrl, ForceOperator(), Simulation(duration=20 * T))
     expected = np.concatenate([np.zeros(delay), duty])[:20]
-    np.testing.assert_array_equal(res["duty"], expected)
+    np.testing.assert_array_equal(res["duty_commanded"], expected)
     assert res.meta["delay_samples"] == delay
 
 
@@ -61,7 +61,7 @@ def test_the_scenario_declares_its_delay_to_the_controller():
     sc = scenario_from_dict({"controller": {"architecture": "open-loop-impedance"},
                              "simulation": {"duration": 0.01, "delay": 2}})
     assert sc.controller().delay == 2
-    assert sc.run()["duty"][:2].tolist() == [0.0, 0.0]
+    assert sc.run()["duty_commanded"][:2].tolist() == [0.0, 0.0]
     sc0 = scenario_from_dict({"controller": {"architecture": "open-loop-impedance"},
                               "simulation": {"duration": 0.01}})
     assert sc0.controller().delay == 0

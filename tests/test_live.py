@@ -51,7 +51,7 @@ def test_live_sim_follows_the_offline_engine_exactly():
     assert np.max(np.abs(rows["true_position_m"] - offline["position_m"])) <= 1e-12
     assert np.max(np.abs(rows["position_m"] - offline["measured_position_m"])) <= 1e-12
     # the safety stage holds the duty to the PWM's range, where the amplifier saturates
-    assert np.max(np.abs(rows["duty"] - np.clip(offline["duty"], -1, 1))) <= 1e-12
+    assert np.max(np.abs(rows["duty"] - offline["duty_applied"])) <= 1e-12
     assert np.max(np.abs(rows["force_N"] - offline["measured_force_N"])) <= 1e-9
 
 

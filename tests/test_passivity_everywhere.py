@@ -45,7 +45,7 @@ def test_passivity_control_acts_or_is_refused(name):
     runs = {c is on: simulate(device, c, push, sim) for c in (off, on)}
     assert np.any(runs[True]["controller.passivity_damping_Ns_per_m"] > 0.0)
     assert np.all(runs[False]["controller.passivity_damping_Ns_per_m"] == 0.0)
-    assert np.max(np.abs(runs[True]["duty"] - runs[False]["duty"])) > 1e-3
+    assert np.max(np.abs(runs[True]["duty_commanded"] - runs[False]["duty_commanded"])) > 1e-3
 
 
 @pytest.mark.parametrize("name", ["adaptive-compensated-impedance",

@@ -80,7 +80,7 @@ def _rows(result, sim=True):
         "tick_duration_s": np.zeros(n), "position_m": s["measured_position_m"],
         "velocity_m_per_s": s["measured_velocity_m_per_s"], "current_A": s["measured_current_A"],
         "force_N": s["measured_force_N"], "environment_force_N": s["environment_force_N"],
-        "duty_controller": s["controller.duty_command"], "duty": s["duty"],
+        "duty_controller": s["controller.duty_command"], "duty": s["duty_applied"],
         "force_scale": np.minimum(1.0, s["time_s"] / 0.05), "fresh": np.ones(n),
         "fault": np.zeros(n), "overruns": np.zeros(n),
         "true_position_m": s["position_m"] if sim else nan,

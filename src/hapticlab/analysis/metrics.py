@@ -111,7 +111,7 @@ def drivers(result) -> dict[str, np.ndarray]:
     if getattr(controller, "family", None) == "excitation":
         # the controller's own command, before the amplifier clips it: the input it plays
         name = "controller.duty_command" if "controller.duty_command" in result.signals \
-            else "duty"
+            else "duty_commanded"
         out["duty"] = result[name]
     return out
 

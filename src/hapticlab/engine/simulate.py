@@ -125,10 +125,43 @@ def run_delay(controller: Controller, simulation: Simulation) -> int:
     return controller.delay
 
 
-def simulate(device: Device, controller: Controller, operator: HandOperator | ForceOperator,
-             simulation: Simulation | None = None) -> SimulationResult:
-    """Run ``controller`` on ``device`` with ``operator``; see :mod:`.kernel` for timing."""
-    sim = simulation or Simulation()
+@dataclass(frozen=True)
+class LoopInputs:
+    """Everything :func:`hapticlab.engine.kernel.run_loop` takes for one run, checked
+    and allocated, the logs included (see :func:`loop_inputs`)."""
+
+    controller: Controller
+    sens_p: np.ndarray
+    plant_p: np.ndarray
+    phi: np.ndarray
+    g0: np.ndarray
+    g1: np.ndarray
+    gram: np.ndarray
+    n_sub: int
+    delay: int
+    z0: np.ndarray
+    f_ref: np.ndarray
+    noise: np.ndarray
+    log_state: np.ndarray
+    log_meas: np.ndarray
+    log_out: np.ndarray
+    log_drive: np.ndarray
+
+    def arguments(self) -> tuple:
+        """``run_loop``'s arguments in its order, with fresh controller and sensor states
+        (a benchmark may run the loop again on them: the logs are overwritten)."""
+        c = self.controller
+        return (c.kernel, c.packed, c.initial_state(), c.environment_table, self.sens_p,
+                np.zeros(SENSOR_STATE_SIZE), self.plant_p, self.phi, self.g0, self.g1,
+                self.gram, self.n_sub, self.delay, self.z0, self.f_ref, self.noise,
+                self.log_state, self.log_meas, self.log_out, self.log_drive)
+
+
+def loop_inputs(device: Device, controller: Controller, operator: HandOperator | ForceOperator,
+                sim: Simulation) -> LoopInputs:
+    """Check a run and build its :class:`LoopInputs`: the plant's discretization, the
+    port-work matrix, the hand's reference force at every sub-step boundary, the
+    sensors, the noise and the logs."""
     if controller.device is not device:
         raise ParameterError("the controller was made for another device object")
     period = controller.period
@@ -166,18 +199,39 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
             f"within the device's travel, from {stops.lower_end_stop:g} to "
             f"{stops.upper_end_stop:g} m (its end stops)")
     z0 = np.array([0.0 if sim.locked else sim.initial_position, 0.0, 0.0])
-    log_state = np.zeros((n_ticks, 3))
-    log_meas = np.zeros((n_ticks, MEASUREMENT_SIZE))
-    log_out = np.zeros((n_ticks, controller.output_size))
-    log_drive = np.zeros((n_ticks, DRIVE_LOG_SIZE))
-    z_end = run_loop(
-        controller.kernel, controller.packed, controller.initial_state(),
-        controller.environment_table, sens_p, np.zeros(SENSOR_STATE_SIZE),
-        plant_parameters(device, operator, sim.locked, sim.force_ramp_time), phi, g0, g1, gram,
-        n_sub, delay, z0, f_ref, noise, log_state, log_meas, log_out, log_drive,
-    )
+    return LoopInputs(
+        controller, sens_p, plant_parameters(device, operator, sim.locked, sim.force_ramp_time),
+        phi, g0, g1, gram, n_sub, delay, z0, f_ref, noise,
+        log_state=np.zeros((n_ticks, 3)), log_meas=np.zeros((n_ticks, MEASUREMENT_SIZE)),
+        log_out=np.zeros((n_ticks, controller.output_size)),
+        log_drive=np.zeros((n_ticks, DRIVE_LOG_SIZE)))
+
+
+def simulate(device: Device, controller: Controller, operator: HandOperator | ForceOperator,
+             simulation: Simulation | None = None) -> SimulationResult:
+    """Run ``controller`` on ``device`` with ``operator``; see :mod:`.kernel` for timing.
+
+    Two duty signals (1, the fraction of the supply voltage): ``duty_commanded`` is
+    the command held over each period ``[t_k, t_k+1)``, the controller's
+    ``controller.duty_command`` after the start ramp and the computation delay (the
+    duty the bridge is sent; it may exceed +-1 when the law asks for more than the
+    supply); ``duty_applied`` is what the bridge applies, ``duty_commanded`` clipped to
+    ``[-1, 1]``. The amplifier's current limit may lower the voltage within a period
+    further: ``voltage_V`` is the mean voltage really applied, ``current_limited`` says
+    when. A live recording's ``duty`` column is the live counterpart of
+    ``duty_applied`` (sent after the safety stage), its ``duty_controller`` of
+    ``controller.duty_command``.
+    """
+    sim = simulation or Simulation()
+    inputs = loop_inputs(device, controller, operator, sim)
+    z_end = run_loop(*inputs.arguments())
+    period, delay, n_sub = controller.period, inputs.delay, inputs.n_sub
+    n_ticks = inputs.log_state.shape[0]
+    log_state, log_meas = inputs.log_state, inputs.log_meas
+    log_out, log_drive = inputs.log_out, inputs.log_drive
 
     time = np.arange(n_ticks) * period
+    duty = log_drive[:, D_DUTY]
     x, v = log_state[:, 0], log_state[:, 1]
     table = controller.environment_table
     env_force = environment_forces(table, x, v)
@@ -191,7 +245,12 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
         "hand_force_N": log_drive[:, D_HAND_FORCE],
         "environment_force_N": env_force,
         "friction_force_N": log_drive[:, D_FRICTION],
-        "duty": log_drive[:, D_DUTY],
+        # the duty held over [t_k, t_k+1): the controller's command after the start ramp
+        # and the computation delay, as sent; it may lie beyond +-1
+        "duty_commanded": duty,
+        # what the bridge makes of it: clipped to [-1, 1] (amplifier.duty_to_voltage);
+        # the current limit may lower the voltage further (voltage_V is what was applied)
+        "duty_applied": np.clip(duty, -1.0, 1.0),
         "voltage_V": log_drive[:, D_VOLTAGE],
         "saturated": log_drive[:, D_SATURATED],
         "current_limited": log_drive[:, D_CURRENT_LIMITED],
