@@ -503,7 +503,7 @@
       const anchor = o.position_m;
       const at = isNum(o.mass_offset_m) && isNum(anchor) ? anchor + o.mass_offset_m : anchor;
       if (!isNum(at)) return;
-      const px = xToPx(at, w), y = trackY - 70;
+      const px = xToPx(at, w), y = trackY - 46;
       if (isNum(anchor)) {
         const pa = xToPx(anchor, w);
         ctx.strokeStyle = "#8693a4";
@@ -519,7 +519,10 @@
       }
       ctx.fillStyle = "#a5d6a7";
       ctx.fillRect(px - 12, y - 12, 24, 24);
-      label("mass", px + 8, "left");
+      ctx.fillStyle = "#c8e6c9";
+      ctx.font = "11px system-ui, sans-serif";
+      ctx.textAlign = "left";
+      ctx.fillText("mass", px + 16, y + 4);
     } else if (o.kind === "button") {
       if (!isNum(o.position_m)) return;
       const px = xToPx(o.position_m, w);

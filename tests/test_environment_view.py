@@ -1,0 +1,110 @@
+"""The live view of the new environment objects: what /scene says of each, what a row
+carries of their live state, and that the page draws them (Chromium) without an error.
+
+References: each object's geometry worked out by hand from its fields; the colours the
+page's drawing code gives each kind (view.js: the virtual mass's block #a5d6a7, the
+friction patch's hatching rgba(255, 183, 77, .45)).
+"""
+
+from __future__ import annotations
+
+import io
+import textwrap
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from hapticlab.environment import Button, Detents, Viscous, Wall
+from hapticlab.view.frames import row_state
+from hapticlab.view.sources import scene_object
+
+
+def test_scene_objects_by_hand():
+    d = scene_object(Detents(position=0.01, spacing=0.004, count=3, peak_force=1.0))
+    assert d["kind"] == "detents" and d["side"] == 0.0 and d["count"] == 3
+    assert d["lower_m"] == pytest.approx(0.008) and d["upper_m"] == pytest.approx(0.02)
+    assert d["spacing_m"] == 0.004 and d["position_m"] == 0.01
+    v = scene_object(Viscous(damping=1.0, upper=0.03))
+    assert "lower_m" not in v and v["upper_m"] == 0.03 and v["position_m"] is None
+    b = scene_object(Button(position=0.02, side=-1.0))
+    assert b["side"] == -1.0 and b["bottom_depth_m"] == 0.005
+    assert scene_object(Wall(0.025, 1.0)) == {"kind": "wall", "side": 1.0, "position_m": 0.025}
+
+
+def test_a_rows_object_state_reaches_the_view():
+    row = {"environment.0.position_m": 0.0, "environment.0.stiffness_N_per_m": 300.0,
+           "environment.0.damping_N_s_per_m": 1.0, "environment.0.mass_offset_m": 0.004}
+    state = row_state(row, [0.0])
+    assert state["environment"][0]["mass_offset_m"] == 0.004
+    assert "mass_offset_m" not in row_state({}, [0.0])["environment"][0]
+
+
+SCENE = """\
+[device]
+preset = "phantom-premium"
+
+[controller]
+architecture = "open-loop-impedance"
+
+[environment]
+objects = [
+  { type = "spring", position = 0.0, stiffness = 20.0, damping = 0.2 },
+  { type = "viscous", damping = 1.0, lower = -0.12, upper = -0.09 },
+  { type = "friction-patch", lower = -0.06, upper = -0.03, coulomb_force = 0.1 },
+  { type = "detents", position = 0.03, spacing = 0.005, count = 4, peak_force = 0.1 },
+  { type = "texture", lower = 0.06, upper = 0.08, wavelength = 0.004, amplitude = 0.1 },
+  { type = "virtual-mass", position = -0.1, mass = 0.1, coupling_stiffness = 5.0 },
+  { type = "button", position = 0.1, side = 1 },
+]
+
+[operator]
+type = "hand"
+stiffness = 500.0
+damping = 5.0
+motion = { type = "hold", level = 0.0 }
+
+[simulation]
+duration = 600.0
+period = 0.001
+"""
+
+
+def _pixels_near(image: np.ndarray, rgb, tol=12) -> int:
+    return int(np.count_nonzero(np.all(np.abs(image - np.array(rgb)) <= tol, axis=2)))
+
+
+def test_the_page_draws_every_kind(tmp_path):
+    pytest.importorskip("playwright")
+    from playwright.sync_api import expect, sync_playwright
+    from view_support import launch_chromium, serve_live
+
+    path = tmp_path / "objects.toml"
+    path.write_text(textwrap.dedent(SCENE))
+    served = serve_live(path, None, "--wait", "sleep", "--missed-deadline", "hold")
+    try:
+        served.wait_running()
+        kinds = [o["kind"] for o in served.scene()["objects"]]
+        assert kinds == ["spring", "viscous", "friction-patch", "detents", "texture",
+                         "virtual-mass", "button"]
+        with sync_playwright() as p:
+            browser = launch_chromium(p)
+            try:
+                page = browser.new_page(viewport={"width": 1280, "height": 900})
+                errors: list[str] = []
+                page.on("pageerror", lambda e: errors.append(str(e)))
+                page.goto(served.url)
+                expect(page.locator("#status")).to_have_text("connected", timeout=60e3)
+                page.wait_for_function(
+                    "() => Number(document.querySelector('#frame-count').textContent) > 5",
+                    timeout=60e3)
+                shot = np.asarray(Image.open(io.BytesIO(
+                    page.locator("#scene").screenshot())).convert("RGB"), float)
+            finally:
+                browser.close()
+        assert errors == []
+        assert _pixels_near(shot, (165, 214, 167)) > 200  # the mass's 24 px block, at least
+        # the friction patch's hatching over the panel's background
+        assert _pixels_near(shot, (255, 183, 77), tol=120) > 50
+    finally:
+        served.interrupt()
