@@ -196,3 +196,45 @@ def test_passivity_report_by_hand():
     delayed = environment_passivity(env, b, T, delay=1)
     assert delayed["objects"][0]["required_damping_N_s_per_m"] == pytest.approx(
         1000.0 * T * 1.5 + 2.0, rel=1e-12)
+
+
+def test_a_spring_run_equals_the_exact_sampled_closed_loop():
+    """The PHANToM joint (its datasheet plant, written in test_engine_exact from the
+    datasheet, not from the code) under open-loop impedance rendering a spring-damper:
+    the sampled closed loop worked out here, the plant discretized exactly with its ZOH
+    (scipy's expm), the spring read at ``x_k`` with the backward-difference velocity
+    ``(x_k - x_(k-1))/T`` (0 at the first sample), the direct drive
+    ``u = R P F / k_t``, the hand's constant push as a held force."""
+    from scipy.linalg import expm
+    from test_engine_exact import phantom_plant_from_datasheet
+
+    device = _device()
+    k, b, push, T, n = 100.0, 0.3, 0.5, 1e-3, 1500
+    ctrl = _controller(device, Environment((Spring(position=0.0, stiffness=k, damping=b),)))
+    got = simulate(device, ctrl, ForceOperator(Hold(push)),
+                   Simulation(duration=n * T))["position_m"]
+
+    plant = phantom_plant_from_datasheet()
+    N, l = 0.056 / 0.005, 0.20955
+    m = (2.94e-3 + 1.03e-6 * N**2) / l**2
+    R, kt, ratio = 2.18, 0.0234, l / N
+    a = np.asarray(plant.A)
+    bu = np.asarray(plant.B)[:, 0]
+    bf = np.array([0.0, 1.0 / m, 0.0])
+    aug = np.zeros((5, 5))
+    aug[:3, :3], aug[:3, 3], aug[:3, 4] = a, bu, bf
+    e = expm(aug * T)
+    phi, g_u, g_f = e[:3, :3], e[:3, 3], e[:3, 4]
+    z = np.zeros(3)
+    want = np.empty(n)
+    prev = 0.0
+    for j in range(n):
+        x = z[0]
+        v = 0.0 if j == 0 else (x - prev) / T
+        prev = x
+        want[j] = x
+        force = -k * x - b * v
+        z = phi @ z + g_u * (R * ratio * force / kt) + g_f * push
+    assert np.ptp(want) > 1e-3  # it moves: the comparison has teeth
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.max(np.abs(want)))
+    assert want[-1] == pytest.approx(push / k, rel=1e-3)  # and settles at F/k
