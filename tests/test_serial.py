@@ -517,7 +517,7 @@ def test_steady_state_read_and_write_keep_no_memory(kth):
 def test_board_emulator_command_serves_until_sigterm(kth):
     proc = subprocess.Popen(
         [sys.executable, "-m", "hapticlab.runtime.board_emulator",
-         "--preset", "kth-ballscrew", "--wait-mode", "sleep"],
+         "--device", "kth-ballscrew", "--wait-mode", "sleep"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         path = proc.stdout.readline().strip()
@@ -539,13 +539,17 @@ def test_board_emulator_command_serves_until_sigterm(kth):
 @pytest.mark.parametrize("argv, message", [
     (["--rate", "0"], "--rate = 0.0 is not allowed: must be a finite number > 0"),
     (["--rate", "nan"], "--rate = nan is not allowed"),
-    (["--preset", "nope"], "device.preset = 'nope' is not allowed"),
-    (["--preset", "kth-ballscrew", "examples/wall.toml"], "either --preset or a scenario"),
+    (["--device", "nope"], "device.preset = 'nope' is not allowed"),
+    (["--preset", "nope"], "device.preset = 'nope' is not allowed"),  # the old spelling
+    (["--device", "kth-ballscrew", "examples/wall.toml"], "either --device or a scenario"),
     (["no-such-scenario.toml"], "no-such-scenario.toml"),
 ])
 def test_board_emulator_bad_input(argv, message, capsys):
     assert board_emulator_main(list(argv)) == 2
     out, err = capsys.readouterr()
     assert out == ""
+    if "--preset" in argv:  # the old spelling: its one-line notice, then the error
+        note, err = err.split("\n", 1)
+        assert note == "hapticlab: note: --preset is deprecated; use --device (same meaning)"
     assert err.startswith("hapticlab: error: ") and message in err
     assert err.count("\n") == 1

@@ -480,8 +480,9 @@ def test_cli_port_in_use_is_one_line_and_exit_2():
     (("--rate", "nan"), "--rate = nan is not allowed"),
     (("--watchdog", "-1"), "--watchdog = -1.0 is not allowed"),
     (("--port", "70000"), "--port = 70000 is not allowed"),
-    (("--preset", "nope"), "device.preset"),
-    (("SCENARIO", "--preset", "phantom-premium"), "not both"),
+    (("--device", "nope"), "device.preset"),
+    (("--preset", "nope"), "device.preset"),  # the old spelling
+    (("SCENARIO", "--device", "phantom-premium"), "not both"),
 ])
 def test_cli_bad_input_is_one_line_and_exit_2(args, words, tmp_path, capsys):
     """In this process (the same entry point as ``python -m``, without its start-up)."""
@@ -491,6 +492,9 @@ def test_cli_bad_input_is_one_line_and_exit_2(args, words, tmp_path, capsys):
     argv = args if "--port" in args else ["--port", "0", *args]
     assert main(argv) == 2
     err = capsys.readouterr().err
+    if "--preset" in argv:  # the old spelling: its one-line notice, then the error
+        note, err = err.split("\n", 1)
+        assert note == "hapticlab: note: --preset is deprecated; use --device (same meaning)"
     assert err.startswith("hapticlab: error: ") and words in err
     assert err.count("\n") == 1, err
 

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from . import progress
+from .cli_actions import DeprecatedOption
 from .errors import HapticlabError
 
 
@@ -59,30 +60,6 @@ def _finite(text: str) -> float:
 
 
 # -- one spelling for each option ------------------------------------------------------
-class _Deprecated(argparse.Action):
-    """An option's old spelling: accepted, with a one-line notice on stderr naming the new
-    one, and hidden from ``--help``. ``append``: the new option is repeatable."""
-
-    def __init__(self, option_strings, dest, instead: str, append: bool = False, **kwargs):
-        super().__init__(option_strings, dest, help=argparse.SUPPRESS, **kwargs)
-        self.instead, self.append = instead, append
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        print(f"hapticlab: note: {option_string} is deprecated; use {self.instead} (same "
-              "meaning)", file=sys.stderr)
-        if self.append:
-            values = [*(getattr(namespace, self.dest, None) or []), values]
-        elif getattr(namespace, self.dest, None) is not None:
-            parser.error(self.twice(option_string))
-        else:  # the new spelling given after it would overwrite it: main() checks
-            namespace.__dict__.setdefault("_aliased", []).append(
-                (self.dest, values, self.twice(option_string)))
-        setattr(namespace, self.dest, values)
-
-    def twice(self, option_string: str) -> str:
-        return f"{option_string} is the old spelling of {self.instead}: give {self.instead} once"
-
-
 class _Version(argparse.Action):
     """``--version``: the installed distribution's version (importlib.metadata, read only
     when asked)."""
@@ -766,7 +743,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = _command(sub, "compare", "every architecture on the standard scenarios")
     _add_device(p)
     _add_architecture(p, "all that fit the device")
-    p.add_argument("--architectures", dest="architecture", action=_Deprecated,
+    p.add_argument("--architectures", dest="architecture", action=DeprecatedOption,
                    instead="--architecture", append=True)
     p.add_argument("--wall-stiffness", type=_finite, default=2.0e4, metavar="K",
                    help="test wall stiffness, N/m (default 2e4)")
@@ -830,7 +807,7 @@ def build_parser() -> argparse.ArgumentParser:
     dsub = p.add_subparsers(dest="what", required=True, metavar="TOOL")
     q = _command(dsub, "current-loop", "pole-placement design of the PI current loop")
     _add_device(q)
-    q.add_argument("--preset", dest="device", action=_Deprecated, instead="--device")
+    q.add_argument("--preset", dest="device", action=DeprecatedOption, instead="--device")
     q.add_argument("--omega1", type=_finite, required=True, help="pole -omega1 (rad/s)")
     q.add_argument("--omega2", type=_finite, required=True, help="pole -omega2 (rad/s)")
     q.add_argument("--zeta", type=_finite, help="damping of the quadratic (with --filtered)")

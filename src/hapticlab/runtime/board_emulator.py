@@ -237,7 +237,7 @@ def make_sim(preset: str | None = None, scenario: str | Path | None = None,
     from .sim_device import SimDevice
 
     if preset is not None and scenario is not None:
-        raise HapticlabError("give either --preset or a scenario file, not both")
+        raise HapticlabError("give either --device or a scenario file, not both")
     if rate_hz is not None:
         rate_hz = check_number("--rate", rate_hz, RATE_BOUNDS)
     if scenario is not None:
@@ -258,6 +258,8 @@ def make_sim(preset: str | None = None, scenario: str | Path | None = None,
 # -- command line --------------------------------------------------------------------
 def add_parser(subparsers) -> None:
     """Add ``board-emulator`` to ``hapticlab``'s sub-commands."""
+    from ..cli_actions import DeprecatedOption
+
     p = subparsers.add_parser(
         "board-emulator", help="emulate a serial haptic board on a pseudo-terminal",
         description="Emulate a Hapkit-style board (serial protocol v1) on a pseudo-terminal, "
@@ -265,7 +267,9 @@ def add_parser(subparsers) -> None:
                     "--device serial:PATH and runs until SIGINT or SIGTERM.")
     p.add_argument("scenario", nargs="?", type=Path,
                    help="scenario TOML file (its device, operator, seed and start)")
-    p.add_argument("--preset", help="device preset instead of a scenario (no hand on it)")
+    p.add_argument("--device", dest="preset", metavar="PRESET",
+                   help="device preset instead of a scenario (no hand on it)")
+    p.add_argument("--preset", dest="preset", action=DeprecatedOption, instead="--device")
     p.add_argument("--rate", type=float, default=None,
                    help="board tick rate, Hz (default 1000, or the scenario's 1/period)")
     p.add_argument("--no-current", action="store_true",

@@ -214,6 +214,8 @@ class DeviceServer:
 # -- the command line ----------------------------------------------------------------------
 def add_parser(subparsers) -> None:
     """Add ``device-server`` to the ``hapticlab`` sub-commands."""
+    from ..cli_actions import DeprecatedOption
+
     p = subparsers.add_parser(
         "device-server", help="serve the simulated device over UDP in real time",
         description="Run the simulated device (a preset, or a scenario's device and hand) in "
@@ -221,8 +223,10 @@ def add_parser(subparsers) -> None:
                     "SIGINT or SIGTERM.")
     p.add_argument("scenario", nargs="?", type=Path,
                    help="scenario TOML: its device, [operator] hand and [simulation] seed, "
-                        "substeps and initial_position (default: --preset with the default hand)")
-    p.add_argument("--preset", help="device preset (default: kth-ballscrew)")
+                        "substeps and initial_position (default: --device with the default hand)")
+    p.add_argument("--device", dest="preset", metavar="PRESET",
+                   help="device preset (default: kth-ballscrew)")
+    p.add_argument("--preset", dest="preset", action=DeprecatedOption, instead="--device")
     p.add_argument("--port", type=int, required=True,
                    help="UDP port to listen on (0: any free one, told in the ready line)")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
@@ -243,7 +247,7 @@ def _sim_device(args: argparse.Namespace, period: float) -> SimDevice:
 
     if args.scenario is not None:
         if args.preset is not None:
-            raise HapticlabError("give a scenario file or --preset, not both (a scenario names "
+            raise HapticlabError("give a scenario file or --device, not both (a scenario names "
                                  "its device in [device] preset)")
         from ..scenario import load_scenario
 
