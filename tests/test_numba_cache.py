@@ -102,3 +102,33 @@ def test_without_the_keyed_cache_the_same_edit_is_stale(tree):
     assert stale["hits"] >= 1
     assert stale["i_ref"] == first["i_ref"]
 
+
+
+def _run_probe(src: Path, cache: Path, prelude: str = "") -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    env.update({"PYTHONPATH": str(src), "NUMBA_CACHE_DIR": str(cache)})
+    run = subprocess.run([sys.executable, "-c", prelude + PROBE], env=env,
+                         capture_output=True, text=True, timeout=600, cwd=src)
+    assert run.returncode == 0, run.stderr
+    return run
+
+
+def test_a_cold_cache_says_it_compiles_once_and_a_warm_one_says_nothing(tree, tmp_path):
+    """Issue 10: numba's first compilation (7-13 s) must not be silence. A fresh
+    NUMBA_CACHE_DIR compiles, and the notice is on stderr once (stdout keeps the JSON);
+    the second process finds every kernel in the cache (the probe's cache hits) and
+    prints nothing; with the notice turned off a cold cache is silent too."""
+    from hapticlab._numba_cache import COMPILE_NOTICE
+
+    src, _, cache = tree
+    cold = _run_probe(src, cache)
+    assert cold.stderr.count(COMPILE_NOTICE) == 1, cold.stderr
+    assert json.loads(cold.stdout.strip().splitlines()[-1])["hits"] == 0
+    warm = _run_probe(src, cache)
+    assert json.loads(warm.stdout.strip().splitlines()[-1])["hits"] >= 1
+    assert COMPILE_NOTICE not in warm.stderr, warm.stderr
+    assert COMPILE_NOTICE not in warm.stdout + cold.stdout
+    quiet = _run_probe(src, tmp_path / "cache2",
+                       "import hapticlab._numba_cache as c; c.set_compile_notice(False)\n")
+    assert json.loads(quiet.stdout.strip().splitlines()[-1])["hits"] == 0
+    assert COMPILE_NOTICE not in quiet.stderr, quiet.stderr

@@ -33,6 +33,14 @@ the locator is installed when ``numba.core.caching`` is imported, through a
 one-shot import hook, or at once if numba is already loaded. A user who sets
 ``NUMBA_CACHE_LOCATOR_CLASSES`` keeps numba's choice.
 
+First run. On a cold cache numba compiles every kernel (7-13 s) before the
+first result; so that this is not silence, a listener on numba's
+``numba:compile`` event (which numba raises only after a cache lookup missed,
+just before it compiles: ``Dispatcher.compile`` in ``numba/core/dispatcher.py``)
+prints :data:`COMPILE_NOTICE` to stderr, once per process, when the function to
+compile is one of hapticlab's. A warm cache raises no such event and prints
+nothing. :func:`set_compile_notice` turns it off (``--quiet``).
+
 Cost at import: hashing the sources, about 1 ms (measured by
 ``python -X importtime -c "import hapticlab"``; see ``docs/mutation.md``).
 """
@@ -126,10 +134,49 @@ def _install_locator(caching) -> None:
         impl._locator_classes.insert(0, HapticlabCacheLocator)
 
 
+#: what a process prints to stderr before compiling hapticlab's kernels (cold cache)
+COMPILE_NOTICE = "hapticlab: compiling kernels (once, about 10 s)"
+_notice = {"enabled": True, "said": False, "installed": False}
+
+
+def set_compile_notice(enabled: bool) -> None:
+    """Print :data:`COMPILE_NOTICE` before a compilation (the default), or not."""
+    _notice["enabled"] = bool(enabled)
+
+
+def _install_compile_notice() -> None:
+    """Register the ``numba:compile`` listener of the module docstring (once)."""
+    if _notice["installed"]:
+        return
+    from numba.core import event
+
+    package = str(PACKAGE_DIR) + os.sep
+
+    class CompileNotice(event.Listener):
+        def on_start(self, ev):
+            if _notice["said"] or not _notice["enabled"]:
+                return
+            func = getattr(ev.data.get("dispatcher"), "py_func", None)
+            code = getattr(func, "__code__", None)
+            if code is None or not os.path.abspath(code.co_filename).startswith(package):
+                return
+            _notice["said"] = True
+            print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+
+        def on_end(self, ev):
+            pass
+
+    event.register("numba:compile", CompileNotice())
+    _notice["installed"] = True
+
+
 class _AfterCachingImport(importlib.abc.MetaPathFinder):
     """One-shot import hook: installs the locator right after ``numba.core.caching`` loads."""
 
     target = "numba.core.caching"
+
+    def __init__(self, locator: bool = True) -> None:
+        self.locator = locator  # False: numba's own locators (NUMBA_CACHE_LOCATOR_CLASSES)
 
     def find_spec(self, name, path, target=None):
         if name != self.target:
@@ -146,7 +193,9 @@ class _AfterCachingImport(importlib.abc.MetaPathFinder):
 
         def exec_then_install(module):
             exec_module(module)
-            _install_locator(module)
+            if self.locator:
+                _install_locator(module)
+            _install_compile_notice()
 
         # wrap this one module's execution; the loader object is per spec
         try:
@@ -158,10 +207,15 @@ class _AfterCachingImport(importlib.abc.MetaPathFinder):
 
 def install() -> None:
     """Route hapticlab's numba caches to :data:`CACHE_DIR` (idempotent)."""
-    if os.environ.get("NUMBA_CACHE_LOCATOR_CLASSES"):
-        return
     caching = sys.modules.get("numba.core.caching")
+    if os.environ.get("NUMBA_CACHE_LOCATOR_CLASSES"):
+        if caching is not None:
+            _install_compile_notice()
+        elif not any(isinstance(f, _AfterCachingImport) for f in sys.meta_path):
+            sys.meta_path.insert(0, _AfterCachingImport(locator=False))
+        return
     if caching is not None:
         _install_locator(caching)
+        _install_compile_notice()
     elif not any(isinstance(f, _AfterCachingImport) for f in sys.meta_path):
         sys.meta_path.insert(0, _AfterCachingImport())
