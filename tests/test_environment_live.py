@@ -72,8 +72,11 @@ def test_live_scene_changes_ramp_springs_and_refuse_ramping_a_mass():
     scenario = scenario_from_dict(SCENARIO)
     with LiveRun(scenario, duration=1.0, safety=HOLD, keep=True) as run:
         wait_for_tick(run, 100)
-        with pytest.raises(ParameterError, match=r"environment.0: a virtual-mass.*ramp_s = 0"):
+        with pytest.raises(ParameterError,
+                           match=r"environment.0: a virtual-mass's mass change.*ramp_s = 0"):
             run.set_wall(0, mass=0.4, ramp_s=0.2)
+        with pytest.raises(ParameterError, match=r"environment.1: a friction-patch's model"):
+            run.set_wall(1, model="karnopp", ramp_s=0.5)
         run.set_wall(0, mass=0.4, ramp_s=0.0)
         run.set_tunable("environment.2.stiffness", 40.0, ramp_s=0.1)
         wait_for_tick(run, 400)

@@ -100,6 +100,9 @@ class _Object(Validated):
     dynamic = False
     #: whether the row depends on the period (then it must be rebuilt, not ramped)
     period_dependent = False
+    #: fields a live scene change must set at once (``ramp_s = 0``): their rows are not
+    #: linear in them, so a linear ramp between two rows is not this object in between
+    unramped_fields: tuple[str, ...] = ()
     #: table columns a live run records beyond position, stiffness and damping:
     #: ``(column, name with unit)``, recorded as ``environment.N.NAME``
     recorded: tuple[tuple[int, str], ...] = ()
@@ -252,6 +255,8 @@ class Texture(_Object):
                              tune=(0.0, 5.0, "linear"))
 
     kind = "texture"
+    # in between, the region would not be a whole number of half wavelengths
+    unramped_fields = ("lower", "upper", "wavelength")
     recorded = ((AUX, "upper_m"), (PITCH, "wavelength_m"), (AMPLITUDE, "amplitude_N"))
 
     def _check(self) -> None:
@@ -297,6 +302,7 @@ class FrictionPatch(_Object):
                              gt=0.0, default=1000.0)
 
     kind = "friction-patch"
+    unramped_fields = ("model",)  # a model code between 1 and 2 is neither
     recorded = ((AUX, "upper_m"), (COULOMB, "coulomb_force_N"), (MODEL, "model"),
                 (STICK_BAND, "stick_band_m_per_s"))
     recorded_state = ((0, "dahl_force_N"),)
@@ -368,6 +374,9 @@ class VirtualMass(_Object):
                                     default=2.0)
 
     kind = "virtual-mass"
+    # its row holds exp(A T), not linear in any of its dynamic fields
+    unramped_fields = ("mass", "stiffness", "damping", "coupling_stiffness",
+                       "coupling_damping")
     recorded = ((MASS, "mass_kg"), (MASS_STIFFNESS, "mass_stiffness_N_per_m"),
                 (MASS_DAMPING, "mass_damping_N_s_per_m"))
     recorded_state = ((0, "mass_offset_m"), (1, "mass_velocity_m_per_s"))

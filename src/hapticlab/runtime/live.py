@@ -272,13 +272,14 @@ class LiveRun:
                 raise ParameterError(
                     f"environment.{n}: a {now.kind} cannot replace the {was.kind} in a live "
                     "scene (move or soften it instead)")
-            if now.period_dependent and now != was and ramp_s > 0.0:
-                # its row holds exp(A T), not linear in the fields: a linear ramp between
-                # two such rows is no virtual mass at all
+            changed = [f for f in now.unramped_fields if getattr(now, f) != getattr(was, f)]
+            if changed and ramp_s > 0.0:
+                # the loop ramps every table entry linearly; these rows are not linear in
+                # these fields (a virtual mass's exp(A T), a texture's whole half waves)
                 raise ParameterError(
-                    f"environment.{n}: a {now.kind}'s fields change at once, not ramped "
-                    f"(ramp_s = {ramp_s!r} given; use ramp_s = 0): its row holds the exact "
-                    "discretization of its motion, which a linear ramp does not keep")
+                    f"environment.{n}: a {now.kind}'s {', '.join(changed)} change(s) at "
+                    f"once, not ramped (ramp_s = {ramp_s!r} given; use ramp_s = 0): a "
+                    "linear ramp between its two table rows is not the object in between")
         new = type(ctrl)(ctrl.params if params is None else params, ctrl.device, env,
                          ctrl.period, ctrl.delay)
         if not self.views.mailbox.post(ramp_s, new.environment_table, new.packed):
