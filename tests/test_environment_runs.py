@@ -112,17 +112,26 @@ def test_a_batch_differs_only_where_its_params_do():
 
 @pytest.mark.parametrize("name", ["open-loop-impedance", "current-loop-impedance",
                                   "position-admittance"])
-def test_every_family_renders_the_spring(name):
-    """Impedance laws settle at the spring's balance ``F/k``; the admittance law evaluates
-    the spring at its virtual model's position, which settles at ``F/k`` through the force
-    sensor, and its position servo ``K_p`` holds the TCP ``F/K_p`` behind it (two springs
-    in series)."""
+@pytest.mark.parametrize("dynamic", [False, True])
+def test_every_family_renders_the_spring(name, dynamic):
+    """Impedance laws settle at the balance: ``F/k`` for a spring, ``F (1/k_m + 1/k_c)``
+    for a virtual mass on ``k_m`` through a coupling ``k_c`` (springs in series); the
+    admittance law evaluates the environment at its virtual model's position, which
+    settles there through the force sensor, and its position servo ``K_p`` holds the TCP
+    ``F/K_p`` behind it (one more spring in series)."""
     device = ideal_sensors(frictionless(get_preset("kth-ballscrew")))
-    env = Environment((Spring(position=0.0, stiffness=2.0e5, damping=2.0e4),))
+    if dynamic:
+        env = Environment((VirtualMass(position=0.0, mass=1.0, stiffness=2.0e5,
+                                       damping=2.0e4, coupling_stiffness=2.0e6,
+                                       coupling_damping=2.0e3),))
+        compliance = 1 / 2.0e5 + 1 / 2.0e6
+    else:
+        env = Environment((Spring(position=0.0, stiffness=2.0e5, damping=2.0e4),))
+        compliance = 1 / 2.0e5
     ctrl = _controller(device, env, name=name)
     r = simulate(device, ctrl, ForceOperator(Hold(20.0)), Simulation(duration=4.0))
     servo = ctrl.resolved("position_gain")
-    want = 20.0 / 2.0e5 + (20.0 / servo if servo else 0.0)
+    want = 20.0 * compliance + (20.0 / servo if servo else 0.0)
     assert r["position_m"][-1] == pytest.approx(want, rel=2e-3)
 
 

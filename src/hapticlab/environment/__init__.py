@@ -102,11 +102,10 @@ class Environment:
             t[n] = obj.row(period)
         return t
 
-    def initial_state(self, table: np.ndarray | None = None) -> np.ndarray:
-        """The environment's initial state (masses at rest at their anchors)."""
-        if table is None:
-            table = self.table(1e-3) if self.objects else np.zeros((0, ENV_COLUMNS))
-        return initial_environment_state(table)
+    def initial_state(self) -> np.ndarray:
+        """The environment's initial state: all zeros (masses at rest at their anchors,
+        Dahl patches relaxed), :attr:`state_size` slots."""
+        return np.zeros(self.state_size)
 
     def force(self, position: float, velocity: float = 0.0, period: float = 1e-3) -> float:
         """Environment force on the TCP (N) at a position and velocity, the dynamic
