@@ -1,16 +1,25 @@
-"""Engine speed against a scipy.integrate.solve_ivp loop, in the same process.
+"""Engine speed, every figure a ratio of the limit, all measured in one process.
 
 Scenario: the thesis device (kth-ballscrew), the PI current loop, the thesis's
 walls and a sine-moving hand (examples/wall.toml), 60 s of device time.
 
-Baseline: the same plant equations written out again as an ODE right-hand
-side, integrated by solve_ivp (RK45) from tick to tick with the duty held,
-the sensors and the controller called from Python each tick, as one would
-write it by hand. It is slow, so it runs a shorter stretch; both rates are
-simulated seconds per wall-clock second, and the two trajectories are
-compared over the stretch both ran.
+The limit (bench/bench_limit.py): a hand-written exact-ZOH loop of the same
+closed loop, one numba loop over precomputed matrices. Read against it, in
+rounds that interleave them (so that a machine's load falls on all alike),
+median over the rounds:
 
-Also: the cost of one controller tick called from Python (what a live
+* the compiled loop alone (``engine.kernel.run_loop`` on inputs built once);
+* a whole ``simulate()`` (checks, discretization, the hand's force at every
+  sub-step boundary, the loop, the result's signals), with and without the
+  exact integral of the actuator's work (``Simulation(port_work=False)``).
+
+Also: the 7 x 7 and 14 x 14 matrix exponentials of a run with OpenBLAS's
+threads and capped at one (``hapticlab._blas``); a scipy.integrate.solve_ivp
+loop of the same plant (the same plant equations written out again as an ODE
+right-hand side, integrated by RK45 from tick to tick with the duty held, the
+sensors and the controller called from Python each tick, as one would write it
+by hand; slow, so it runs a shorter stretch, and the trajectories are compared
+over it); and the cost of one controller tick called from Python (what a live
 real-time loop pays), against the 50 us budget of a 1-4 kHz loop.
 
 Run: ``python bench/bench_engine.py`` (add ``--quick`` for a short check).
@@ -23,11 +32,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_limit import limit_run
 from scipy.integrate import solve_ivp
 
 from hapticlab.device.friction import dry_friction_level
 from hapticlab.device.sensors import SENSOR_STATE_SIZE, condition, pack_sensors, transduce
 from hapticlab.engine import Simulation, simulate
+from hapticlab.engine.kernel import run_loop
+from hapticlab.engine.simulate import loop_inputs
 from hapticlab.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -39,13 +51,49 @@ def engine_run(scenario, duration, port_work=True):
     return simulate(scenario.device, scenario.controller(), scenario.operator, sim)
 
 
-def median_wall(scenario, duration, port_work):
-    times = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        engine_run(scenario, duration, port_work)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+def interleaved(scenario, duration, rounds):
+    """Median wall-clock seconds of each contender over ``rounds`` interleaved rounds."""
+    sim = Simulation(duration=duration, substeps=scenario.simulation.substeps)
+    inputs = loop_inputs(scenario.device, scenario.controller(), scenario.operator, sim)
+    contenders = {
+        "limit": lambda: limit_run(scenario, duration),
+        "loop": lambda: run_loop(*inputs.arguments()),
+        "simulate": lambda: engine_run(scenario, duration, True),
+        "simulate_no_work": lambda: engine_run(scenario, duration, False),
+    }
+    for run in contenders.values():  # compile, or load the caches, outside the timing
+        run()
+    times = {name: [] for name in contenders}
+    for _ in range(rounds):
+        for name, run in contenders.items():
+            t0 = time.perf_counter()
+            run()
+            times[name].append(time.perf_counter() - t0)
+    return {name: float(np.median(t)) for name, t in times.items()}
+
+
+def expm_cost(repeats=200):
+    """Median seconds of the run's two matrix exponentials, BLAS threads free and capped."""
+    from scipy.linalg import expm
+
+    from hapticlab._blas import one_blas_thread
+
+    rng = np.random.default_rng(0)
+    out = {}
+    for size in (7, 14):
+        a = rng.standard_normal((size, size)) * 0.1
+        for label in ("free", "capped"):
+            times = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                if label == "capped":
+                    with one_blas_thread():
+                        expm(a)
+                else:
+                    expm(a)
+                times.append(time.perf_counter() - t0)
+            out[size, label] = (float(np.median(times)), float(np.max(times)))
+    return out
 
 
 def solve_ivp_run(scenario, duration):
@@ -115,10 +163,10 @@ def main() -> None:
     duration = 10.0 if args.quick else 60.0
     baseline_duration = 1.0 if args.quick else 3.0
 
-    engine_run(scenario, 1.0)  # compile (or load the cache) outside the timing
-    engine_wall = median_wall(scenario, duration, True)
-    engine_rate = duration / engine_wall
-    bare_wall = median_wall(scenario, duration, False)
+    rounds = 5 if args.quick else 11
+    wall = interleaved(scenario, duration, rounds)
+    limit = wall["limit"]
+    blas = expm_cost()
 
     t0 = time.perf_counter()
     t, x_ivp, v_ivp, i_ivp = solve_ivp_run(scenario, baseline_duration)
@@ -135,14 +183,22 @@ def main() -> None:
     print(f"scenario: examples/wall.toml ({scenario.device.name}, "
           f"{scenario.architecture.name}), period {scenario.period * 1e3:g} ms, "
           f"{scenario.simulation.substeps} sub-steps")
-    print(f"engine    : {duration:g} s simulated in {engine_wall * 1e3:.1f} ms (median of 5)"
-          f" -> {engine_rate:,.0f} x real time")
-    print(f"  without the port-work integral (Simulation(port_work=False)): "
-          f"{bare_wall * 1e3:.1f} ms -> {duration / bare_wall:,.0f} x real time "
-          f"({engine_wall / bare_wall:.2f} x faster)")
+    print(f"{duration:g} s simulated, median of {rounds} interleaved rounds; x real time, "
+          "and the time as a multiple of the limit's:")
+    names = {"limit": "limit (bench_limit.py)", "loop": "compiled loop alone (run_loop)",
+             "simulate": "simulate()", "simulate_no_work": "simulate(port_work=False)"}
+    for name, label in names.items():
+        print(f"  {label:32s} {wall[name] * 1e3:8.2f} ms  {duration / wall[name]:8,.0f} x real "
+              f"time  {wall[name] / limit:5.2f} x the limit")
+    for size in (7, 14):
+        (free, free_max), (capped, capped_max) = blas[size, "free"], blas[size, "capped"]
+        print(f"expm {size:2d} x {size:<2d}: BLAS threads free {free * 1e6:8.1f} us (max "
+              f"{free_max * 1e6:8.1f}), capped at one {capped * 1e6:6.1f} us (max "
+              f"{capped_max * 1e6:8.1f}): {free / capped:6.1f} x")
     print(f"solve_ivp : {baseline_duration:g} s simulated in {ivp_wall:.2f} s"
           f" -> {ivp_rate:,.1f} x real time")
-    print(f"ratio     : engine is {engine_rate / ivp_rate:,.0f} x faster than solve_ivp")
+    print(f"ratio     : simulate() is {duration / wall['simulate'] / ivp_rate:,.0f} x faster "
+          "than solve_ivp")
     print(f"agreement over {baseline_duration:g} s: max |dx| = {dx:.3g} m "
           f"({dx / x_range:.2e} of max |x| = {x_range:.3g} m), max |di| = {di:.3g} A "
           f"({di / i_range:.2e} of max |i|)")

@@ -44,6 +44,17 @@ from scipy.linalg import expm
 ROOT = Path(__file__).resolve().parent.parent
 
 
+_BLAS = []
+
+
+def _one_blas_thread():
+    if not _BLAS:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS.append(ThreadpoolController())
+    return _BLAS[0].limit(limits=1, user_api="blas")
+
+
 def limit_setup(scenario, duration: float):
     """Everything precomputed for :func:`limit_loop`, as a tuple of its arguments."""
     from hapticlab.controllers.current_loop_impedance import CurrentLoopImpedance
@@ -84,7 +95,8 @@ def limit_setup(scenario, duration: float):
     big = np.zeros((7, 7))
     big[:5, :5] = a * h
     big[:5, 5:] = bm * h
-    e = expm(big)
+    with _one_blas_thread():  # a 7 x 7 exponential: BLAS threads would only wait
+        e = expm(big)
     phi = np.ascontiguousarray(e[:5, :5])
     gamma = np.ascontiguousarray(e[:5, 5:])
 

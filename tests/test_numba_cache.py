@@ -104,31 +104,75 @@ def test_without_the_keyed_cache_the_same_edit_is_stale(tree):
 
 
 
-def _run_probe(src: Path, cache: Path, prelude: str = "") -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+def _run_probe(src: Path, cache: Path, prelude: str = "", notice: str | None = None):
+    """Run PROBE with stderr on a terminal (a pseudo-terminal), as a person would see it;
+    returns (stdout, what the terminal received)."""
+    import pty
+
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith("NUMBA_") and k != "HAPTICLAB_COMPILE_NOTICE"}
     env.update({"PYTHONPATH": str(src), "NUMBA_CACHE_DIR": str(cache)})
-    run = subprocess.run([sys.executable, "-c", prelude + PROBE], env=env,
-                         capture_output=True, text=True, timeout=600, cwd=src)
-    assert run.returncode == 0, run.stderr
-    return run
+    if notice is not None:
+        env["HAPTICLAB_COMPILE_NOTICE"] = notice
+    leader, follower = pty.openpty()
+    try:
+        run = subprocess.run([sys.executable, "-c", prelude + PROBE], env=env,
+                             stdout=subprocess.PIPE, stderr=follower, text=True, timeout=600,
+                             cwd=src)
+        os.close(follower)
+        follower = -1
+        chunks = []
+        while True:
+            try:
+                chunk = os.read(leader, 65536)
+            except OSError:  # EIO: the terminal's other end is closed and drained
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+    finally:
+        if follower >= 0:
+            os.close(follower)
+        os.close(leader)
+    terminal = b"".join(chunks).decode(errors="replace")
+    assert run.returncode == 0, terminal
+    return json.loads(run.stdout.strip().splitlines()[-1]), terminal
 
 
 def test_a_cold_cache_says_it_compiles_once_and_a_warm_one_says_nothing(tree, tmp_path):
-    """Issue 10: numba's first compilation (7-13 s) must not be silence. A fresh
-    NUMBA_CACHE_DIR compiles, and the notice is on stderr once (stdout keeps the JSON);
-    the second process finds every kernel in the cache (the probe's cache hits) and
-    prints nothing; with the notice turned off a cold cache is silent too."""
+    """Issue 10: numba's first compilation (7-13 s) must not be silence. With stderr on a
+    terminal, a fresh NUMBA_CACHE_DIR compiles and the notice is on stderr once (stdout
+    keeps the JSON); the second process finds every kernel in the cache (the probe's
+    cache hits) and prints nothing. Off a terminal it is silent unless
+    HAPTICLAB_COMPILE_NOTICE=1, and set_compile_notice(False) silences it."""
     from hapticlab._numba_cache import COMPILE_NOTICE
 
     src, _, cache = tree
-    cold = _run_probe(src, cache)
-    assert cold.stderr.count(COMPILE_NOTICE) == 1, cold.stderr
-    assert json.loads(cold.stdout.strip().splitlines()[-1])["hits"] == 0
-    warm = _run_probe(src, cache)
-    assert json.loads(warm.stdout.strip().splitlines()[-1])["hits"] >= 1
-    assert COMPILE_NOTICE not in warm.stderr, warm.stderr
-    assert COMPILE_NOTICE not in warm.stdout + cold.stdout
-    quiet = _run_probe(src, tmp_path / "cache2",
-                       "import hapticlab._numba_cache as c; c.set_compile_notice(False)\n")
-    assert json.loads(quiet.stdout.strip().splitlines()[-1])["hits"] == 0
-    assert COMPILE_NOTICE not in quiet.stderr, quiet.stderr
+    out, terminal = _run_probe(src, cache)
+    assert out["hits"] == 0
+    assert terminal.count(COMPILE_NOTICE) == 1, terminal
+    out, terminal = _run_probe(src, cache)
+    assert out["hits"] >= 1
+    assert COMPILE_NOTICE not in terminal, terminal
+    out, terminal = _run_probe(src, tmp_path / "cache2", notice="0")
+    assert out["hits"] == 0 and COMPILE_NOTICE not in terminal
+    out, terminal = _run_probe(
+        src, tmp_path / "cache3", "import hapticlab._numba_cache as c\n"
+        "c.set_compile_notice(False)\n")
+    assert out["hits"] == 0 and COMPILE_NOTICE not in terminal
+
+
+def test_off_a_terminal_the_notice_is_printed_only_when_asked(tree, tmp_path):
+    from hapticlab._numba_cache import COMPILE_NOTICE
+
+    src, _, _ = tree
+    for notice, expected in ((None, 0), ("1", 1)):
+        env = {k: v for k, v in os.environ.items()
+               if not k.startswith("NUMBA_") and k != "HAPTICLAB_COMPILE_NOTICE"}
+        env.update({"PYTHONPATH": str(src), "NUMBA_CACHE_DIR": str(tmp_path / str(notice))})
+        if notice is not None:
+            env["HAPTICLAB_COMPILE_NOTICE"] = notice
+        run = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True,
+                             text=True, timeout=600, cwd=src)
+        assert run.returncode == 0, run.stderr
+        assert run.stderr.count(COMPILE_NOTICE) == expected, run.stderr

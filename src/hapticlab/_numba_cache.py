@@ -39,7 +39,10 @@ first result; so that this is not silence, a listener on numba's
 just before it compiles: ``Dispatcher.compile`` in ``numba/core/dispatcher.py``)
 prints :data:`COMPILE_NOTICE` to stderr, once per process, when the function to
 compile is one of hapticlab's. A warm cache raises no such event and prints
-nothing. :func:`set_compile_notice` turns it off (``--quiet``).
+nothing. It is for a person waiting at a terminal, so it is printed when stderr
+is one (a pipe, a log or a test capturing stderr gets no extra line);
+``HAPTICLAB_COMPILE_NOTICE=1`` prints it anywhere (a notebook), ``=0`` never,
+and :func:`set_compile_notice` turns it off (``--quiet``).
 
 Cost at import: hashing the sources, about 1 ms (measured by
 ``python -X importtime -c "import hapticlab"``; see ``docs/mutation.md``).
@@ -144,6 +147,17 @@ def set_compile_notice(enabled: bool) -> None:
     _notice["enabled"] = bool(enabled)
 
 
+def _wanted() -> bool:
+    """Whether to print the notice here (see the module docstring)."""
+    forced = os.environ.get("HAPTICLAB_COMPILE_NOTICE", "")
+    if forced in ("0", "1"):
+        return forced == "1"
+    try:
+        return sys.stderr is not None and sys.stderr.isatty()
+    except (AttributeError, ValueError):  # a replaced or closed stderr
+        return False
+
+
 def _install_compile_notice() -> None:
     """Register the ``numba:compile`` listener of the module docstring (once)."""
     if _notice["installed"]:
@@ -154,7 +168,7 @@ def _install_compile_notice() -> None:
 
     class CompileNotice(event.Listener):
         def on_start(self, ev):
-            if _notice["said"] or not _notice["enabled"]:
+            if _notice["said"] or not _notice["enabled"] or not _wanted():
                 return
             func = getattr(ev.data.get("dispatcher"), "py_func", None)
             code = getattr(func, "__code__", None)
