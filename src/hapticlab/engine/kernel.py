@@ -73,21 +73,39 @@ PERIOD_DRIVE_SIZE = 6
 
 @nb.njit(cache=True, inline="always")
 def _add_port_work(gram, y0, y1, y2, y3, y4, y6, work):
-    """``work + y^T G y`` for ``y = [y0, y1, y2, y3, y4, 0, y6]``, summed row by row
-    in index order (a row whose ``y_r`` is zero is skipped), as a 7-vector loop would."""
-    for r in range(7):
-        yr = (y0 if r == 0 else y1 if r == 1 else y2 if r == 2 else y3 if r == 3
-              else y4 if r == 4 else 0.0 if r == 5 else y6)
-        if yr != 0.0:
-            row = 0.0
-            row += gram[r, 0] * y0
-            row += gram[r, 1] * y1
-            row += gram[r, 2] * y2
-            row += gram[r, 3] * y3
-            row += gram[r, 4] * y4
-            row += gram[r, 5] * 0.0
-            row += gram[r, 6] * y6
-            work += yr * row
+    """``work + y^T G y`` for ``y = [y0, y1, y2, y3, y4, 0, y6]``.
+
+    Summed as a 7-vector loop would: each row ``(G y)_r = sum_c G[r, c] y_c`` in index
+    order from 0.0, then ``work += y_r (G y)_r`` in row order, a row whose ``y_r`` is
+    zero skipped. The seven row sums are independent and are accumulated here side by
+    side, column by column (reading ``G[c, r] = G[r, c]``: ``G`` is symmetric, exactly,
+    by construction in :func:`.port_work.port_work_gramian`), which the compiler can
+    turn into vector instructions; each row's additions keep their order, so every bit
+    is the same as the row-by-row loop's.
+    """
+    r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
+    for c in range(7):
+        yc = (y0 if c == 0 else y1 if c == 1 else y2 if c == 2 else y3 if c == 3
+              else y4 if c == 4 else 0.0 if c == 5 else y6)
+        r0 += gram[c, 0] * yc
+        r1 += gram[c, 1] * yc
+        r2 += gram[c, 2] * yc
+        r3 += gram[c, 3] * yc
+        r4 += gram[c, 4] * yc
+        r5 += gram[c, 5] * yc
+        r6 += gram[c, 6] * yc
+    if y0 != 0.0:
+        work += y0 * r0
+    if y1 != 0.0:
+        work += y1 * r1
+    if y2 != 0.0:
+        work += y2 * r2
+    if y3 != 0.0:
+        work += y3 * r3
+    if y4 != 0.0:
+        work += y4 * r4
+    if y6 != 0.0:
+        work += y6 * r6
     return work
 
 
