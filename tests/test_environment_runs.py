@@ -247,3 +247,37 @@ def test_a_spring_run_equals_the_exact_sampled_closed_loop():
     assert np.ptp(want) > 1e-3  # it moves: the comparison has teeth
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.max(np.abs(want)))
     assert want[-1] == pytest.approx(push / k, rel=1e-3)  # and settles at F/k
+
+
+def _example(name):
+    r = load_scenario(EXAMPLES / f"{name}.toml").run()
+    return r["position_m"], r["velocity_m_per_s"], r["environment_force_N"]
+
+
+def test_the_examples_show_what_their_comments_say():
+    """Each example's comment against its object's equation (worked out here)."""
+    x, v, f = _example("spring")
+    # F/k = 5 mm, within the band +-F_c/k that the PHANToM's 0.048 N dry friction leaves
+    assert abs(x[-1] - 0.5 / 100.0) <= 0.048 / 100.0
+    x, v, f = _example("viscous")
+    inside = (x >= 0.0) & (x <= 0.02)
+    np.testing.assert_allclose(f[inside], -5.0 * v[inside], rtol=1e-12)
+    assert np.all(f[~inside] == 0.0) and np.any(~inside)
+    x, v, f = _example("texture")
+    inside = (x >= -0.01) & (x <= 0.01)
+    np.testing.assert_allclose(f[inside], -0.3 * np.sin(2 * np.pi * (x[inside] + 0.01) / 0.002),
+                               rtol=1e-9, atol=1e-12)
+    assert np.all(f[~inside] == 0.0) and np.any(~inside)
+    x, v, f = _example("friction_patch")
+    assert np.max(np.abs(f)) <= 0.5 and np.all(f[(x < 0.0) | (x > 0.02)] == 0.0)
+    x, v, f = _example("button")
+    for depth, want in ((0.002, -0.8), (0.003, -0.3), (0.004, -0.3)):
+        k = np.argmax(x > depth)  # the first press past that depth
+        assert f[k] == pytest.approx(want, abs=0.01)
+    assert 0.005 < np.max(x) < 0.0052
+    x, v, f = _example("detents")
+    past_notch = sum(np.count_nonzero((x >= n) & (x < n + 0.001))
+                     for n in (-0.008, -0.004, 0.0, 0.004, 0.008))
+    past_hill = sum(np.count_nonzero((x >= h) & (x < h + 0.001))
+                    for h in (-0.006, -0.002, 0.002, 0.006))
+    assert past_notch / 5 > 10 * past_hill / 4
