@@ -53,7 +53,9 @@ def options(parser: argparse.ArgumentParser):
 
 #: the old spellings, hidden from --help and accepted with a notice on stderr
 DEPRECATED = {("compare", "--architectures"): "--architecture",
-              ("design current-loop", "--preset"): "--device"}
+              ("design current-loop", "--preset"): "--device",
+              ("device-server", "--preset"): "--device",
+              ("board-emulator", "--preset"): "--device"}
 
 
 def test_every_option_and_command_has_a_plain_help_line():
