@@ -152,14 +152,153 @@ def test_legends_sit_outside_the_data(figures):
         assert_legends_outside(fig)
 
 
+def assert_notes_where_curves_leave(fig) -> int:
+    """Each panel has a clip note exactly when one of its curves leaves its y range, and
+    every note lies inside its panel (so inside the figure); returns the notes' count."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    figure_box = fig.get_window_extent(renderer)
+    count = 0
+    for ax in fig.axes[1:]:
+        lo, hi = ax.get_ylim()
+        beyond = [ln.get_label() for ln in curves(ax)
+                  if np.nanmin(ln.get_ydata()) < lo or np.nanmax(ln.get_ydata()) > hi]
+        notes = [t for t in ax.texts if t.get_gid() == "clip-note"]
+        assert bool(beyond) == bool(notes), (ax.get_gid(), beyond)
+        for note in notes:
+            box, panel = note.get_window_extent(renderer), ax.get_window_extent(renderer)
+            for outer in (figure_box, panel):
+                assert outer.x0 <= box.x0 and box.x1 <= outer.x1 + 0.5, ax.get_gid()
+                assert outer.y0 <= box.y0 and box.y1 <= outer.y1 + 0.5, ax.get_gid()
+            assert all(label.split(" ")[0] in note.get_text().replace("\n", " ")
+                       for label in beyond)
+        count += len(notes)
+    return count
+
+
 def test_clip_note_exactly_where_a_curve_leaves_the_panel(figures):
     for fig in figures.values():
-        for ax in fig.axes[1:]:
-            lo, hi = ax.get_ylim()
-            beyond = [ln.get_label() for ln in curves(ax)
-                      if np.nanmin(ln.get_ydata()) < lo or np.nanmax(ln.get_ydata()) > hi]
-            notes = [t for t in ax.texts if t.get_gid() == "clip-note"]
-            assert bool(beyond) == bool(notes), (ax.get_gid(), beyond)
+        assert_notes_where_curves_leave(fig)
+
+
+@pytest.fixture(scope="module")
+def paddle():
+    """compare on the Rice haptic paddle: in slow-push three of its impedance runs are
+    unstable and swing +-45 mm while the stable ones hold a tenth of a millimetre."""
+    outcome = compare(get_preset("rice-haptic-paddle"), keep_results=True)
+    return outcome, compare_figure(outcome["rows"], outcome["results"], "slow-push",
+                                   outcome["device"])
+
+
+def test_real_runaways_are_clipped_and_named(paddle):
+    outcome, fig = paddle
+    rows = [r for r in outcome["rows"] if r["scenario"] == "slow-push"]
+    unstable = {r["architecture"] for r in rows if r["stable"] is False}
+    assert unstable and len(unstable) < len(rows), "the paddle's slow-push changed"
+    assert assert_notes_where_curves_leave(fig) >= 1
+    ax = panels(fig, "position")["impedance"]
+    lo, hi = ax.get_ylim()
+    for (arch, scenario), res in outcome["results"].items():
+        if scenario != "slow-push":
+            continue
+        x = 1e3 * res["position_m"]
+        if arch in unstable:
+            assert x.max() > hi or x.min() < lo, arch  # the runaway is cut ...
+        else:
+            assert lo <= x.min() and x.max() <= hi, arch  # ... and the valid runs are whole
+    assert hi - lo < 0.1 * max(np.ptp(1e3 * outcome["results"][(a, "slow-push")]
+                                      ["position_m"]) for a in unstable)
+
+
+def _with_runaway(outcome, victim, scenario):
+    """``(rows, results)`` with ``victim``'s ``scenario`` run replaced by a runaway: the
+    TCP leaving at 1 m/s^2 and the hand force growing 1 kN/s from t = 0.5 s."""
+    base = outcome["results"][(victim, scenario)]
+    t = base.time
+    late = np.maximum(t - 0.5, 0.0)
+    signals = {**base.signals, "position_m": 0.5 * late ** 2,
+               "hand_force_N": base["hand_force_N"] - 1e3 * late}
+    results = {**outcome["results"],
+               (victim, scenario): SimulationResult(signals, base.meta, base.context)}
+    rows = [{**r, "stable": False} if (r["architecture"], r["scenario"]) == (victim, scenario)
+            else r for r in outcome["rows"]]
+    return rows, results
+
+
+def test_a_clip_note_moves_no_panel(outcome):
+    """A note is out of the layout: every panel keeps its place and width whether a run
+    is clipped or not (a note in the layout shrank a column to a third of its width)."""
+    victim, scenario = "open-loop-impedance", "fast-impact"
+    plain = compare_figure(outcome["rows"], outcome["results"], scenario, outcome["device"])
+    rows, results = _with_runaway(outcome, victim, scenario)
+    clipped = compare_figure(rows, results, scenario, outcome["device"])
+    for fig in (plain, clipped):
+        fig.canvas.draw()
+    notes = [t for ax in clipped.axes for t in ax.texts if t.get_gid() == "clip-note"]
+    assert {t.axes.get_gid() for t in notes} >= {"impedance:position", "impedance:force"}
+    assert not any(t.get_gid() == "clip-note" for ax in plain.axes for t in ax.texts)
+    before = {ax.get_gid(): ax.get_position().bounds for ax in plain.axes}
+    after = {ax.get_gid(): ax.get_position().bounds for ax in clipped.axes}
+    assert before.keys() == after.keys()
+    for gid, box in before.items():
+        # another y range has other tick labels ("-2" or "-5.0"), which move a panel by a
+        # few pixels; a note in the layout shrank the position column from 0.36 to 0.12
+        assert after[gid] == pytest.approx(box, abs=0.02), gid
+        assert after[gid][2] == pytest.approx(box[2], rel=0.06), gid
+    assert assert_notes_where_curves_leave(clipped) == len(notes)
+
+
+@pytest.fixture(scope="module")
+def phantom_push():
+    """slow-push on the PHANToM: every impedance run is unstable; four of them bang between
+    the end stops at +-150 mm, open-loop's stays within a millimetre."""
+    device = get_preset("phantom-premium")
+    outcome = compare(device, ["open-loop-impedance", "current-loop-impedance",
+                               "friction-compensated-impedance",
+                               "gravity-compensated-impedance"],
+                      keep_results=True)
+    return device, outcome
+
+
+def test_every_run_unstable_still_clips_the_end_stop_runs(phantom_push):
+    device, outcome = phantom_push
+    assert all(r["stable"] is False for r in outcome["rows"]
+               if r["scenario"] == "slow-push"), "a run became stable"
+    fig = compare_figure(outcome["rows"], outcome["results"], "slow-push", outcome["device"])
+    ax = panels(fig, "position")["impedance"]
+    lo, hi = ax.get_ylim()
+    stops = 1e3 * np.array([device.end_stops.lower_end_stop, device.end_stops.upper_end_stop])
+    push = {a: r for (a, s), r in outcome["results"].items() if s == "slow-push"}
+    hit = {a for a, r in push.items() if r["at_end_stop"].max() > 0.5}
+    free = set(push) - hit
+    assert hit and free
+    for arch, res in push.items():
+        x = 1e3 * res["position_m"]
+        if arch in hit:
+            assert x.min() == pytest.approx(stops[0], abs=1.0) or x.max() == pytest.approx(
+                stops[1], abs=1.0)
+            assert x.max() > hi or x.min() < lo
+        else:
+            assert lo <= x.min() and x.max() <= hi  # open-loop's millimetre not flattened
+    assert hi - lo < 0.2 * (stops[1] - stops[0])
+    note = next(t for t in ax.texts if t.get_gid() == "clip-note").get_text()
+    note = note.replace("\n", " ")
+    assert "no run is stable" in note and "never reach an end stop" in note
+    assert all(arch in note for arch in hit)
+    assert_notes_where_curves_leave(fig)
+
+
+def test_trusted_runs_fall_back_to_the_median_run():
+    from hapticlab.plots.compare_plot import trusted_runs
+
+    curves = {"a": np.array([0.0, 1.0]), "b": np.array([0.0, 300.0]),
+              "c": np.array([-5.0, 5.0]), "d": np.array([0.0, 200.0])}
+    unstable = dict.fromkeys(curves, False)
+    assert trusted_runs(curves, {**unstable, "b": True}, {})[0] == ["b"]
+    kept, words = trusted_runs(curves, unstable, {"b": True, "d": True})
+    assert kept == ["a", "c"] and "end stop" in words
+    kept, words = trusted_runs(curves, unstable, dict.fromkeys(curves, True))
+    assert kept == ["c"] and "median" in words  # spans 1, 10, 200, 300: the lower median
 
 
 def test_a_runaway_is_clipped_with_a_note(outcome):
@@ -299,7 +438,12 @@ def test_bode_points_as_markers_model_as_lines(bode_outcomes):
         assert points.get_linestyle() == "None" and points.get_marker() not in ("None", "")
         assert np.allclose(points.get_xdata(), outcome["frequency_Hz"])
         if not outcome["valid"]:
-            assert "not a measurement" in points.get_label()
+            # the figure is judged as a whole: every point is marked, and the legend says so
+            assert points.get_label() == "identified (not a valid measurement: see warnings)"
+            assert np.isfinite(points.get_ydata()).sum() == np.isfinite(
+                np.array(outcome["unvalidated"]["identified_magnitude_N_per_m"],
+                         dtype=float)).sum()
+            assert "NOT valid" in fig._suptitle.get_text()
         # the model's phase line never strokes a wrap
         ph = next(ln for ln in phase.get_lines() if ln.get_gid() == "formula")
         y = np.asarray(ph.get_ydata(), dtype=float)
@@ -358,3 +502,40 @@ def test_zwidth_marks_each_relation_and_shades_the_stable_region():
     assert not inside(30.0, 150.0)  # "<": nothing stable above the grid's bottom
     assert not inside(50.0, 1e3)  # undecided: no region
     assert_legends_outside(fig)
+
+
+def test_zwidth_shades_only_what_the_map_simulated(device):
+    """A real map (a small grid, B from -30000 N*s/m, where the first point lies below the
+    grid): nothing is shaded under the grid's softest wall, that band is hatched "not
+    mapped", and the y range is that of what is drawn, not decades below it."""
+    from hapticlab.analysis import stability
+    from hapticlab.analysis.zwidth import zwidth
+
+    zmap = zwidth(device, "open-loop-impedance", damping_range=(-3.0e4, 6.0e4),
+                  n_stiffness=12, n_damping=6)
+    relations = [p["max_stiffness"].relation for p in zmap["boundary"]]
+    assert relations[0] == "<" and "=" in relations, relations
+    # the grid's bottom: 0.05 times the exact bound at B = 0 (zwidth's docstring)
+    k_min = zmap["stiffness_grid"][0]
+    assert k_min == pytest.approx(
+        0.05 * stability.stable_max_stiffness(device.mass, device.damping,
+                                              zmap["period_s"]).value)
+    fig = zwidth_figure([zmap])
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    region = next(c for c in ax.collections if (c.get_gid() or "").startswith("region:"))
+    ys = np.concatenate([p.vertices[:, 1] for p in region.get_paths()])
+    assert ys.min() >= k_min * (1 - 1e-9)
+    below = zmap["boundary"][0]["virtual_damping_Ns_per_m"]
+    assert not any(p.contains_point((below, 1.05 * k_min)) for p in region.get_paths())
+    lo, hi = ax.get_ylim()
+    # what is drawn: the grid and the exact bounds where they are exact (stability.py)
+    drawn = [k_min] + [e.value for p in zmap["boundary"]
+                       for e in (p["stable_max_stiffness"], p["passive_max_stiffness"])
+                       if e.exact and e.value > 0]
+    assert 0.3 * min(drawn) < lo < min(drawn) and max(drawn) < hi < 3.0 * max(drawn)
+    hatch = next(p for p in ax.patches if p.get_gid() == "not-mapped")
+    extent = hatch.get_path().transformed(hatch.get_transform()).get_extents()
+    y0, y1 = (ax.transData.inverted().transform([(0, extent.y0), (0, extent.y1)])[:, 1])
+    assert y0 == pytest.approx(lo, rel=1e-6) and y1 == pytest.approx(k_min, rel=1e-6)
+    assert hatch.get_hatch() and "not mapped" in hatch.get_label()

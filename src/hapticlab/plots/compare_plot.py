@@ -8,8 +8,11 @@ the hand force differs from run to run, the hand force. The scenario's walls
 are drawn as their surface (a black line) and their inside (shaded) on every
 position panel. Runs judged unstable are dotted, faded and labelled
 "(unstable)". A run that would stretch a panel's y range to more than three
-times what the valid (stable) runs need is clipped, and a note over the panel
-names it and the range it reaches.
+times what the valid (stable) runs need is clipped, and a note in the panel
+names it and the range it reaches. When no run of the scenario is stable, the
+range is that of the runs that never reach an end stop (a run at an end stop
+has run away by any measure), and when every run reaches one, that of the run
+of median span; the note says which.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from .style import (
     UNSTABLE_SUFFIX,
     clip_axis,
     curve_style,
+    fit_notes,
     legend_outside,
     new_figure,
     value_range,
@@ -71,6 +75,26 @@ def panel_limits(valid: list[np.ndarray], every: list[np.ndarray]) -> tuple[
     return (trusted[0] - CLIP_MARGIN * span, trusted[1] + CLIP_MARGIN * span), True
 
 
+def trusted_runs(curves: dict[str, np.ndarray], stable: dict[str, bool],
+                 at_end_stop: dict[str, bool]) -> tuple[list[str], str]:
+    """The runs whose range a panel keeps, and the words saying why.
+
+    The stable runs when there are any; else (every run unstable) those that never
+    reach an end stop; else the run of median span (the lower median of an even
+    count), so that one runaway cannot flatten the others even then."""
+    names = [a for a in curves if stable.get(a, True)]
+    if names:
+        return names, "the range of the valid curves"
+    names = [a for a in curves if not at_end_stop.get(a, False)]
+    if names:
+        return names, ("no run is stable: the range of the runs that never reach an "
+                       "end stop")
+    spans = sorted(curves, key=lambda a: float(np.nanmax(curves[a]) - np.nanmin(curves[a]))
+                   if np.isfinite(curves[a]).any() else np.inf)
+    return [spans[(len(spans) - 1) // 2]], (
+        "no run is stable and every run reaches an end stop: the median run's range")
+
+
 def _surfaces(walls) -> str:
     return ("wall surface at " if len(walls) == 1 else "wall surfaces at ") + ", ".join(
         f"{pos * 1e3:+g}" for pos, _ in walls) + " mm"
@@ -115,6 +139,9 @@ def compare_figure(rows: list[dict[str, Any]], results: dict, scenario: str,
         raise ValueError(f"no results for scenario {scenario!r}")
     stable = {r["architecture"]: r["stable"] is not False for r in rows
               if r["scenario"] == scenario}
+    at_end_stop = {a: "at_end_stop" in res.signals
+                   and bool(np.nanmax(np.asarray(res["at_end_stop"], dtype=float)) > 0.5)
+                   for a, res in runs.items()}
     family_of = {a: REGISTRY[a].family for a in runs}
     families = [f for f in FAMILIES if f in family_of.values()]
     families += sorted(set(family_of.values()) - set(families))
@@ -160,9 +187,9 @@ def compare_figure(rows: list[dict[str, Any]], results: dict, scenario: str,
         name, scale, unit, words = signals[col]
         curves = {a: scale * np.asarray(res[name], dtype=float) for a, res in runs.items()}
         extra = [[1e3 * p for p, _ in walls]] if col == "position" else []
-        limits, clips = panel_limits(
-            [v for a, v in curves.items() if stable.get(a, True)] + extra,
-            list(curves.values()) + extra)
+        kept, basis = trusted_runs(curves, stable, at_end_stop)
+        limits, clips = panel_limits([curves[a] for a in kept] + extra,
+                                     list(curves.values()) + extra)
         for family in families:
             ax = axes[(family, col)]
             members = [a for a in runs if family_of[a] == family]
@@ -175,7 +202,7 @@ def compare_figure(rows: list[dict[str, Any]], results: dict, scenario: str,
             if limits is not None:
                 ax.set_ylim(*limits)
             if clips:
-                clip_axis(ax, limits, {a: curves[a] for a in members}, unit)
+                clip_axis(ax, limits, {a: curves[a] for a in members}, unit, basis)
             ax.set_ylabel(f"{family}\n{words} ({unit})", fontsize=8)
             ax.tick_params(labelsize=7)
             if col == columns[-1]:
@@ -183,4 +210,5 @@ def compare_figure(rows: list[dict[str, Any]], results: dict, scenario: str,
     for col in columns:
         axes[(families[-1], col)].set_xlabel("time (s)")
     top.tick_params(labelsize=7)
+    fit_notes(fig)
     return fig

@@ -85,10 +85,16 @@ def value_range(arrays, pad: float = 0.08) -> tuple[float, float] | None:
 
 
 def clip_axis(ax, limits: tuple[float, float], curves: dict[str, np.ndarray], unit: str,
-              fontsize=7):
+              basis: str = "the range of the valid curves", fontsize=7):
     """Set ``ax``'s y range to ``limits`` and, when a curve of ``curves`` (label:
-    values) leaves it, write under the panel which curve was clipped and how far it
-    goes. Returns the note's :class:`~matplotlib.text.Text` or ``None``."""
+    values) leaves it, write in the panel's top left corner which curve was clipped and
+    how far it goes; ``basis`` says where the range comes from. Returns the note's
+    :class:`~matplotlib.text.Text` or ``None``.
+
+    The note is kept out of the layout (``set_in_layout(False)``): a long note that
+    counted would make constrained layout shrink every panel of its column to leave
+    room for it. :func:`fit_notes` wraps it to the panel's width once the layout is
+    known."""
     lo, hi = limits
     ax.set_ylim(lo, hi)
     gone = []
@@ -99,11 +105,40 @@ def clip_axis(ax, limits: tuple[float, float], curves: dict[str, np.ndarray], un
             gone.append(f"{label} ({v.min():.3g} to {v.max():.3g} {unit})")
     if not gone:
         return None
-    text = (f"y clipped to {lo:.3g} .. {hi:.3g} {unit}, the range of the valid curves; "
+    text = (f"y clipped to {lo:.3g} .. {hi:.3g} {unit}, {basis}; "
             f"beyond it: {'; '.join(gone)}")
-    return ax.annotate(text, xy=(0.0, 1.0), xycoords="axes fraction", xytext=(0, 3),
-                       textcoords="offset points", ha="left", va="bottom",
-                       fontsize=fontsize, color="#b00000", wrap=True, gid="clip-note")
+    note = ax.text(0.01, 0.97, text, transform=ax.transAxes, ha="left", va="top",
+                   fontsize=fontsize, color="#b00000", gid="clip-note", zorder=6,
+                   bbox={"boxstyle": "square,pad=0.2", "facecolor": "white", "alpha": 0.85,
+                         "edgecolor": "none"})
+    note.set_in_layout(False)
+    return note
+
+
+def fit_notes(fig, gid: str = "clip-note") -> None:
+    """Wrap every text of ``fig``'s axes with ``gid`` to its axes' width.
+
+    Runs the layout first (``draw_without_rendering``), then measures: the words are
+    refilled into as few lines as keep each line inside the panel (less its 2 % of
+    margin). The notes are out of the layout, so refilling them moves no panel."""
+    import textwrap
+
+    notes = [t for ax in fig.axes for t in ax.texts if t.get_gid() == gid]
+    if not notes:
+        return
+    fig.draw_without_rendering()
+    renderer = fig.canvas.get_renderer()
+    for note in notes:
+        box = note.axes.get_window_extent(renderer)
+        room = 0.96 * box.width
+        words = " ".join(note.get_text().split())
+        width = len(words)
+        while True:
+            note.set_text("\n".join(textwrap.wrap(words, width, break_on_hyphens=False,
+                                                  break_long_words=False)))
+            if note.get_window_extent(renderer).width <= room or width <= 10:
+                break
+            width = int(width * 0.9)
 
 
 def shade(ax, time: np.ndarray, mask: np.ndarray, **kw):
