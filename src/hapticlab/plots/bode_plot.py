@@ -4,8 +4,9 @@ The formulas (hapticlab's, and the thesis's fig. 1.8 where given) are lines
 through the multisine's frequencies; the impedance identified from the engine
 is one marker per excited line, not joined, because it is known only there.
 An identified figure that is not a valid measurement (``"valid": false``, the
-values under ``unvalidated``) is drawn as hollow red crosses labelled "not a
-measurement", and the title quotes the first warning; an unstable loop has no
+values under ``unvalidated``) is judged as a whole, so every one of its points
+is drawn as a red cross, labelled "identified (not a valid measurement: see
+warnings)", and the title quotes the first warning; an unstable loop has no
 identified figure to draw.
 """
 
@@ -18,6 +19,8 @@ import numpy as np
 from .style import legend_outside, new_figure
 
 MEASURED = {"marker": "o", "linestyle": "none", "color": "#1f77b4", "markersize": 5}
+#: the legend of an identified figure that is not valid: the whole figure, every point
+INVALID_LABEL = "identified (not a valid measurement: see warnings)"
 UNVALIDATED = {"marker": "x", "linestyle": "none", "color": "#d62728", "markersize": 6}
 
 
@@ -54,7 +57,7 @@ def bode_figure(outcome: dict[str, Any]):
     if shown:
         style, label, gid = (MEASURED, "identified from the engine (one point per line)",
                              "identified") if outcome["valid"] else (
-            UNVALIDATED, "identified: not a measurement (see warnings)", "unvalidated")
+            UNVALIDATED, INVALID_LABEL, "unvalidated")
         mag.loglog(f, _values(shown["identified_magnitude_N_per_m"]), label=label, gid=gid,
                    **style)
         phase.semilogx(f, _values(shown["identified_phase_deg"]), gid=gid, **style)

@@ -1,9 +1,14 @@
 """The Z-width map of ``hapticlab zwidth --plot``: the stable region and its boundary.
 
-For each map (one architecture), the region under the simulated boundary,
-``0 < K <= K_max(B)``, is shaded, as steps centred on the mapped values of
-``B`` (the map's area joins the points by the trapezoid rule instead; the
-steps draw nothing between a point and a neighbour that was never mapped).
+For each map (one architecture), the region mapped as stable, from the
+bottom of the map's stiffness grid (``stiffness_grid[0]``) up to the simulated
+boundary, ``K_grid,min <= K <= K_max(B)``, is shaded, as steps centred on the
+mapped values of ``B`` (the map's area joins the points by the trapezoid rule
+instead; the steps draw nothing between a point and a neighbour that was never
+mapped). Below the lowest grid nothing was simulated: that band is hatched
+grey, "not mapped", never shaded as stable. The y range spans what is drawn
+(the grids, the boundary points, the analytic bounds), widened by a quarter
+decade each side.
 Each boundary point is drawn by its relation
 (:class:`hapticlab.analysis.estimate.Estimate`):
 
@@ -44,20 +49,37 @@ def _exact(points, key) -> list[float]:
     return [p[key].value if p[key].exact and p[key].value > 0 else np.nan for p in points]
 
 
+def _grid_bottom(zmap) -> float:
+    """The softest wall simulated (N/m): the map's ``stiffness_grid[0]``; for a map
+    without its grid, the smallest boundary value (which lies on the grid)."""
+    grid = zmap.get("stiffness_grid")
+    if grid:
+        return float(grid[0])
+    return min(p["max_stiffness"].value for p in zmap["boundary"]
+               if p["max_stiffness"].value is not None)
+
+
+def _drawn_range(ax, also: list[float]) -> tuple[float, float]:
+    """``(low, high)`` of the positive finite y values of ``ax``'s lines drawn in data
+    coordinates and of ``also``, a quarter decade beyond each end (log axis)."""
+    ys = list(also)
+    for line in ax.get_lines():
+        gid = line.get_gid() or ""
+        if gid == "no-passive" or gid.endswith(":undecided"):
+            continue  # drawn on the axes' bottom edge, not at a value
+        y = np.asarray(line.get_ydata(), dtype=float)
+        ys += y[np.isfinite(y) & (y > 0)].tolist()
+    pad = 10.0 ** 0.25
+    return min(ys) / pad, max(ys) * pad
+
+
 def zwidth_figure(maps: list[dict[str, Any]]):
     """The figure of one or more :func:`hapticlab.analysis.zwidth.zwidth` maps."""
     from matplotlib.transforms import blended_transform_factory
 
     fig = new_figure(11.5, 5.5)
     ax = fig.subplots()
-    shown = [p["max_stiffness"].value for z in maps for p in z["boundary"]
-             if p["max_stiffness"].value is not None] + [
-        e.value for p in maps[0]["boundary"]
-        for e in (p["stable_max_stiffness"], p["passive_max_stiffness"])
-        if e.value is not None]
-    shown += [v for z in maps for v in z.get("stiffness_grid", [])[:1]]
-    positive = [v for v in shown if v > 0]
-    bottom = 0.3 * min(positive) if positive else 1.0
+    grid_bottom = [_grid_bottom(z) for z in maps]
     edge = blended_transform_factory(ax.transData, ax.transAxes)
 
     for i, zmap in enumerate(maps):
@@ -68,7 +90,9 @@ def zwidth_figure(maps: list[dict[str, Any]]):
         relation = [p["max_stiffness"].relation for p in pts]
         value = np.array([np.nan if p["max_stiffness"].value is None else
                           p["max_stiffness"].value for p in pts], dtype=float)
-        # the stable region: up to the value ("=", ">="), nothing where "<", a gap undecided
+        # the stable region: from the grid's bottom (nothing below it was simulated) up to
+        # the value ("=", ">="), nothing where "<", a gap undecided
+        bottom = grid_bottom[i]
         top = np.where([r in ("=", ">=") for r in relation], value,
                        np.where([r == "<" for r in relation], bottom, np.nan))
         # steps centred on each B: the map knows K_max at its B values only, and a slope
@@ -102,7 +126,12 @@ def zwidth_figure(maps: list[dict[str, Any]]):
         ax.plot(none, [0.02] * len(none), "kx", linestyle="none", transform=edge,
                 clip_on=False, label="passivity: no stiffness is passive", gid="no-passive")
     ax.set_yscale("log")
-    ax.set_ylim(bottom=0.5 * bottom)
+    low, high = _drawn_range(ax, grid_bottom)
+    ax.set_ylim(low, high)
+    lowest = min(grid_bottom)
+    ax.axhspan(low, lowest, facecolor="none", edgecolor="0.6", hatch="///", linewidth=0.0,
+               zorder=0, label=f"not mapped: below the stiffness grid ({lowest:.3g} N/m)",
+               gid="not-mapped")
     ax.set_xlabel("virtual damping B (N*s/m)")
     ax.set_ylabel("largest stable stiffness K (N/m)")
     ax.set_title(f"Z-width on {maps[0]['device']} at T = {maps[0]['period_s'] * 1e3:g} ms")
