@@ -30,7 +30,13 @@ Columns, in order (units in the names; NaN where the device cannot know):
 * ``controller.NAME``: the law's internal signals (``out[1:]``);
 * ``environment.N.position_m``, ``environment.N.stiffness_N_per_m``,
   ``environment.N.damping_N_s_per_m``: object N of the virtual environment as
-  the loop rendered it this tick (a scene change ramps them);
+  the loop rendered it this tick (a scene change ramps them); a live run's
+  layout (:func:`hapticlab.runtime.live.live_layout`) adds each object's other
+  fields and its live state after them, named by
+  :meth:`hapticlab.environment.Environment.recorded_columns` (for example
+  ``environment.N.spacing_m`` of detents, ``environment.N.mass_offset_m`` and
+  ``environment.N.mass_velocity_m_per_s`` of a virtual mass,
+  ``environment.N.dahl_force_N`` of a Dahl friction patch);
 * ``stamp``: k again (see above).
 """
 
