@@ -15,7 +15,8 @@
 * ``zwidth.png``: ``hapticlab zwidth --virtual-damping-range -30000 60000 --plot
   F``: the open-loop wall's stable region on ``kth-ballscrew``, with negative
   virtual damping far enough below zero that the first points lie below the
-  stiffness grid (triangles pointing down).
+  stiffness grid (triangles pointing down); the region is shaded from the grid's
+  softest wall up, the band below it hatched "not mapped".
 
 Each figure is written at 100 dpi and stored with a 256-colour palette (no
 dithering; the figures are flat colours) so that each stays under about

@@ -98,7 +98,8 @@ def zwidth_figure(maps: list[dict[str, Any]]):
         # steps centred on each B: the map knows K_max at its B values only, and a slope
         # between a point below the grid and its neighbour would draw a region never mapped
         ax.fill_between(B, bottom, top, step="mid", color=colour, alpha=0.18, linewidth=0.0,
-                        label=f"{arch}: stable region (under the boundary)",
+                        label=f"{arch}: stable region (under the boundary, mapped from "
+                        f"{bottom:.3g} N/m)",
                         gid=f"region:{arch}")
         ax.plot(B, _exact(pts, "max_stiffness"), color=colour, linewidth=1.4, zorder=3,
                 gid=f"boundary:{arch}")
@@ -129,9 +130,10 @@ def zwidth_figure(maps: list[dict[str, Any]]):
     low, high = _drawn_range(ax, grid_bottom)
     ax.set_ylim(low, high)
     lowest = min(grid_bottom)
+    below = ("below the stiffness grid" if len(set(grid_bottom)) == 1
+             else "below every map's stiffness grid")
     ax.axhspan(low, lowest, facecolor="none", edgecolor="0.6", hatch="///", linewidth=0.0,
-               zorder=0, label=f"not mapped: below the stiffness grid ({lowest:.3g} N/m)",
-               gid="not-mapped")
+               zorder=0, label=f"not mapped: {below} ({lowest:.3g} N/m)", gid="not-mapped")
     ax.set_xlabel("virtual damping B (N*s/m)")
     ax.set_ylabel("largest stable stiffness K (N/m)")
     ax.set_title(f"Z-width on {maps[0]['device']} at T = {maps[0]['period_s'] * 1e3:g} ms")
