@@ -517,7 +517,7 @@ def test_steady_state_read_and_write_keep_no_memory(kth):
 def test_board_emulator_command_serves_until_sigterm(kth):
     proc = subprocess.Popen(
         [sys.executable, "-m", "hapticlab.runtime.board_emulator",
-         "--device", "kth-ballscrew", "--wait-mode", "sleep"],
+         "--device", "kth-ballscrew", "--wait", "sleep"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         path = proc.stdout.readline().strip()

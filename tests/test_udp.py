@@ -265,11 +265,11 @@ def _read_line(stream, timeout: float) -> str:
 
 
 @contextmanager
-def device_server(*args: str, clock: str = "hybrid"):
+def device_server(*args: str, wait: str = "hybrid"):
     """A ``device-server`` process on a free port; yields ``(process, port)``; always killed."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "hapticlab.runtime.device_server", "--port", "0",
-         "--clock", clock, *args],
+         "--wait", wait, *args],
         stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=os.environ.copy())
     try:
         line = _read_line(proc.stderr, WAIT_S * 2)
@@ -501,7 +501,7 @@ def test_cli_bad_input_is_one_line_and_exit_2(args, words, tmp_path, capsys):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_cli_stops_quietly_on_a_signal(sig):
-    with device_server(clock="spin") as (proc, _port):
+    with device_server(wait="spin") as (proc, _port):
         proc.send_signal(sig)
         assert proc.wait(timeout=WAIT_S) == 0
         assert proc.stderr.read() == ""

@@ -47,11 +47,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..device.plant import Device
 from ..errors import HapticlabError, ParameterError
-from ..operator import ForceOperator, HandOperator
 from ..params import check_choice, check_number
-from ..signals import Hold
 from .clock import WAIT_MODES, wait_until
 from .driver import RAW_CURRENT, RAW_FORCE, RAW_SIZE
 from .serial_protocol import (
@@ -70,8 +67,11 @@ from .serial_protocol import (
     encode_info,
 )
 
-if TYPE_CHECKING:  # the simulated device (and the engine's kernels, about 1 s to load)
-    # is imported where one is made: every command's parser imports this module
+if TYPE_CHECKING:  # the simulated device, the plant, the hand and its signals (numba and
+    # the engine's kernels, about 1 s to load) are imported where one is made: every
+    # command's parser imports this module
+    from ..device.plant import Device
+    from ..operator import ForceOperator, HandOperator
     from .sim_device import SimDevice
 
 RATE_BOUNDS = {"gt": 0.0, "le": 10_000.0, "unit": "Hz"}
@@ -249,6 +249,8 @@ def make_sim(preset: str | None = None, scenario: str | Path | None = None,
                          seed=sc.simulation.seed,
                          initial_position=sc.simulation.initial_position)
     from ..device import DEFAULT_PRESET, get_preset
+    from ..operator import ForceOperator
+    from ..signals import Hold
 
     device: Device = get_preset(preset if preset is not None else DEFAULT_PRESET)
     operator: HandOperator | ForceOperator = ForceOperator(Hold(0.0))
@@ -274,8 +276,10 @@ def add_parser(subparsers) -> None:
                    help="board tick rate, Hz (default 1000, or the scenario's 1/period)")
     p.add_argument("--no-current", action="store_true",
                    help="report no current reading, as a Hapkit board")
-    p.add_argument("--wait-mode", default="hybrid", choices=WAIT_MODES,
-                   help="how the board's clock waits (default hybrid)")
+    p.add_argument("--wait", default=None, choices=WAIT_MODES,
+                   help="how the board's clock waits for a tick (default hybrid)")
+    p.add_argument("--wait-mode", dest="wait", choices=WAIT_MODES, action=DeprecatedOption,
+                   instead="--wait")
     p.add_argument("--command-timeout", type=float, default=0.1,
                    help="drive zero after this long without a COMMAND, s (0: never; "
                         "default 0.1)")
@@ -292,7 +296,7 @@ def command(args: argparse.Namespace) -> int:
     try:
         board = BoardEmulator(master, sim, has_current=not args.no_current,
                               command_timeout_s=args.command_timeout,
-                              wait_mode=args.wait_mode)
+                              wait_mode=args.wait or "hybrid")
         previous = {sig: signal.signal(sig, lambda *_: board.stop())
                     for sig in (signal.SIGINT, signal.SIGTERM)}
         print(path, flush=True)

@@ -235,8 +235,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--watchdog", type=float, default=DEFAULT_WATCHDOG_S,
                    help="hold duty 0 after this long without a valid command, s "
                         f"(default {DEFAULT_WATCHDOG_S:g})")
-    p.add_argument("--clock", choices=WAIT_MODES, default="spin",
+    p.add_argument("--wait", choices=WAIT_MODES, default=None,
                    help="how to wait for a tick (default spin: a core, but within a few us)")
+    p.add_argument("--clock", dest="wait", choices=WAIT_MODES, action=DeprecatedOption,
+                   instead="--wait")
     p.set_defaults(func=command)
 
 
@@ -289,7 +291,7 @@ def command(args: argparse.Namespace) -> int:
                                 {"gt": 0.0, "le": MAX_WATCHDOG_S, "unit": "s"})
         period = 1.0 / rate
         sim = _sim_device(args, period)
-        server = DeviceServer(sim, args.host, args.port, watchdog, args.clock)
+        server = DeviceServer(sim, args.host, args.port, watchdog, args.wait or "spin")
         server.bind()
         try:
             for sig in handlers:
