@@ -55,7 +55,9 @@ def options(parser: argparse.ArgumentParser):
 DEPRECATED = {("compare", "--architectures"): "--architecture",
               ("design current-loop", "--preset"): "--device",
               ("device-server", "--preset"): "--device",
-              ("board-emulator", "--preset"): "--device"}
+              ("board-emulator", "--preset"): "--device",
+              ("device-server", "--clock"): "--wait",
+              ("board-emulator", "--wait-mode"): "--wait"}
 
 
 def test_every_option_and_command_has_a_plain_help_line():
@@ -170,14 +172,21 @@ def test_quiet_drops_the_notes_not_the_results_or_warnings(tmp_path):
 
 # -- one spelling for each option ---------------------------------------------------
 def test_the_old_spellings_give_a_notice_and_mean_the_same(capsys):
+    from hapticlab.cli_actions import pop_notices
+
     parser = build_parser()
     old = parser.parse_args(["compare", "--architectures", "a,b", "--architecture", "c"])
     assert old.architecture == ["a,b", "c"]
-    assert capsys.readouterr().err == ("hapticlab: note: --architectures is deprecated; use "
-                                       "--architecture (same meaning)\n")
-    assert parser.parse_args(["design", "current-loop", "--omega1", "1", "--omega2", "2",
-                              "--preset", "phantom-premium"]).device == "phantom-premium"
-    assert "--preset is deprecated; use --device" in capsys.readouterr().err
+    # queued while parsing (--quiet is not known yet), printed by main()
+    assert capsys.readouterr().err == ""
+    assert pop_notices(old) == ["hapticlab: note: --architectures is deprecated; use "
+                                "--architecture (same meaning)"]
+    assert pop_notices(old) == []
+    parsed = parser.parse_args(["design", "current-loop", "--omega1", "1", "--omega2", "2",
+                                "--preset", "phantom-premium"])
+    assert parsed.device == "phantom-premium"
+    assert pop_notices(parsed) == ["hapticlab: note: --preset is deprecated; use --device "
+                                   "(same meaning)"]
     new = run("design", "current-loop", "--omega1", "300", "--omega2", "250", "--device",
               "phantom-premium", "--json")
     aliased = run("design", "current-loop", "--omega1", "300", "--omega2", "250", "--preset",
@@ -186,6 +195,9 @@ def test_the_old_spellings_give_a_notice_and_mean_the_same(capsys):
     assert json.loads(new.stdout)["preset"] == "phantom-premium"
     assert aliased.stderr == ("hapticlab: note: --preset is deprecated; use --device (same "
                               "meaning)\n")
+    quiet = run("design", "current-loop", "--omega1", "300", "--omega2", "250", "--preset",
+                "phantom-premium", "--json", "--quiet")
+    assert quiet.stdout == new.stdout and quiet.stderr == ""  # --quiet silences the notice
     for both in (["--device", "kth-ballscrew", "--preset", "phantom-premium"],
                  ["--preset", "phantom-premium", "--device", "kth-ballscrew"]):
         with pytest.raises(SystemExit) as exit_:
@@ -251,3 +263,94 @@ def test_run_refuses_status_with_quiet(capsys):
     assert main(["run", str(WALL), "--status", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err == "hapticlab: error: --status and --quiet contradict each other: give one\n"
+
+
+def test_the_tick_wait_is_wait_in_every_command_that_has_one(capsys):
+    """run, device-server and board-emulator: one --wait over the same three words; the
+    old spellings (--clock, --wait-mode) mean the same, with a notice that main()
+    prints unless --quiet, and with --wait as well they are refused."""
+    parser = build_parser()
+    waits = {" ".join(path): a for path, command in commands(parser) for a in options(command)
+             if a.dest == "wait" and a.help != argparse.SUPPRESS}
+    assert set(waits) == {"run", "device-server", "board-emulator"}
+    for action in waits.values():
+        assert action.option_strings == ["--wait"]
+        assert tuple(action.choices) == ("spin", "hybrid", "sleep")
+    from hapticlab.cli_actions import pop_notices
+
+    for command, old in (("device-server", "--clock"), ("board-emulator", "--wait-mode")):
+        extra = ["--port", "0"] if command == "device-server" else []
+        new = parser.parse_args([command, *extra, "--wait", "sleep"])
+        aliased = parser.parse_args([command, *extra, old, "sleep"])
+        assert new.wait == aliased.wait == "sleep"
+        assert pop_notices(aliased) == [f"hapticlab: note: {old} is deprecated; use --wait "
+                                        "(same meaning)"]
+        with pytest.raises(SystemExit):
+            main([command, *extra, old, "sleep", "--wait", "spin"])
+        assert f"{old} is the old spelling of --wait: give --wait once" in \
+            capsys.readouterr().err
+
+
+# -- names checked before anything prints or runs ------------------------------------
+def architecture_list(err: str) -> list[str]:
+    return err.rstrip("\n").split("must be one of the architectures that run on ")[1] \
+        .split(": ", 1)[1].split(", ")
+
+
+def test_a_bad_architecture_is_refused_before_anything_prints_in_one_form():
+    """compare and zwidth alike: nothing on stdout (compare's header was printed before),
+    one line, the same words; impedance says it of its ARCH argument. The list is the
+    haptic architectures that run on the device: never voltage-profile, and on a device
+    without a force sensor none that needs one. Each in a fresh process that must not
+    get as far as loading compare's module or the engine."""
+    from hapticlab.controllers import REGISTRY
+
+    haptic = [n for n in REGISTRY if n != "voltage-profile"]  # excitation: the one non-haptic
+    probe = ("import json, sys\nfrom hapticlab.cli import main\ncode = main(sys.argv[1:])\n"
+             "print(json.dumps([code, [m for m in ('hapticlab.compare', 'hapticlab.engine', "
+             "'hapticlab.analysis.zwidth') if m in sys.modules]]), file=sys.stderr)")
+    for args, head in (
+            (["compare", "--architecture", "open-loop-impedance,bogus"],
+             "--architecture = 'bogus' is not allowed: must be one of the architectures that "
+             "run on kth-ballscrew: "),
+            (["zwidth", "--architecture", "bogus"],
+             "--architecture = 'bogus' is not allowed: must be one of the architectures that "
+             "run on kth-ballscrew: "),
+            (["impedance", "nope"],
+             "ARCH = 'nope' is not allowed: must be one of the architectures that run on "
+             "kth-ballscrew: "),
+            (["impedance", "voltage-profile"],
+             "ARCH = 'voltage-profile' is not allowed: it is an excitation controller and "
+             "renders no wall or impedance; must be one of the architectures that run on "
+             "kth-ballscrew: ")):
+        proc = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True,
+                              text=True, cwd=ROOT, timeout=600)
+        err, status = proc.stderr.rsplit("\n", 2)[0], proc.stderr.rsplit("\n", 2)[1]
+        assert proc.stdout == ""
+        assert json.loads(status) == [2, []], args
+        assert err == "hapticlab: error: " + head + ", ".join(haptic), err
+    # the paddle has no force sensor: what needs one is neither accepted nor listed
+    needs = {n for n in haptic if REGISTRY[n].needs_force_sensor}
+    assert "force-feedforward-impedance" in needs and "open-loop-impedance" not in needs
+    proc = run("compare", "--device", "rice-haptic-paddle", "--architecture",
+               "force-feedforward-impedance", check=False)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.startswith(
+        "hapticlab: error: --architecture = 'force-feedforward-impedance' is not allowed: it "
+        "needs a force sensor and device 'rice-haptic-paddle' has none; must be one of the "
+        "architectures that run on rice-haptic-paddle: ")
+    assert architecture_list(proc.stderr) == [n for n in haptic if n not in needs]
+
+
+def test_stability_draws_a_bar_over_its_steps():
+    """Forced, the bar goes to stderr and counts the command's three steps (loading the
+    analysis, the closed-form bounds, the simulated bound); the document is the same."""
+    args = ("stability", "--mass", "1", "--damping", "1", "--period", "0.001", "--json")
+    loud = run(*args, progress="1")
+    quiet = run(*args, "--quiet", progress="1")
+    assert json.loads(loud.stdout) == json.loads(quiet.stdout)
+    frames = [line for line in loud.stderr.replace("\r", "\n").splitlines()
+              if line.startswith("stability:") and "|" in line]
+    assert [f.split("|")[2].split("[")[0].strip() for f in frames][-1] == "3/3"
+    assert any("bisection on K with the engine" in f for f in frames)
+    assert "%|" not in quiet.stderr

@@ -22,8 +22,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from . import progress
-from .cli_actions import DeprecatedOption
+from . import _numba_cache, progress
+from .cli_actions import DeprecatedOption, pop_notices
 from .errors import HapticlabError
 
 
@@ -232,20 +232,23 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 # -- compare ---------------------------------------------------------------------
 def cmd_compare(args: argparse.Namespace) -> int:
-    from .compare import compare, json_rows, table, write_report
-    from .compare_report import COLUMNS
     from .errors import ParameterError
     from .params import check_number
 
     _check_outputs({"--report": (args.report, "dir")})
     device = _device(args.device)
-    names = None if args.architecture is None else _names("--architecture", args.architecture)
+    # every name checked before the header prints and before compare's module loads
+    names = None if args.architecture is None else _architectures(
+        "--architecture", _names("--architecture", args.architecture), device)
     stiffness = check_number("--wall-stiffness", args.wall_stiffness,
                              {"gt": 0.0, "unit": "N/m"})
     try:
         low = _device(args.low_inertia) if args.low_inertia else None
     except ParameterError as err:
         raise ParameterError(str(err).replace("--device = ", "--low-inertia = ", 1)) from None
+    from .compare import compare, json_rows, table, write_report
+    from .compare_report import COLUMNS
+
     if not args.json:
         print(f"device {device.name}; metrics: {', '.join(label for _, label, _ in COLUMNS)}",
               flush=True)
@@ -290,7 +293,6 @@ _STABILITY_FLAGS = {"mass": "--mass", "damping": "--damping", "period": "--perio
 
 
 def cmd_stability(args: argparse.Namespace) -> int:
-    from .analysis import stability as st
     from .errors import ParameterError
 
     mass, damping, coulomb, resolution = args.mass, args.damping, args.coulomb, args.resolution
@@ -310,11 +312,24 @@ def cmd_stability(args: argparse.Namespace) -> int:
         raise HapticlabError("give --coulomb and --resolution together")
     if resolution == 0.0:  # a preset with an ideal encoder: no quantization bound
         coulomb = resolution = None
-    try:
-        out = st.wall_bounds(mass, damping, period, args.virtual_damping, args.delay,
-                             coulomb, resolution)
-    except ParameterError as err:
-        raise ParameterError(_flag_words(str(err), _STABILITY_FLAGS)) from None
+    # the bisection on K (analysis/stability.py) reports no progress: the bar counts the
+    # command's own steps, loading python-control and scipy (about 1 s), the closed-form
+    # bounds, and the simulated bound (which loads the engine); the last call recomputes
+    # the closed forms (tens of ms) so that its document is wall_bounds' own
+    with progress.Progress(3, "stability", unit="step") as bar:
+        bar.set(0, 3, "loading the analysis")
+        from .analysis import stability as st
+
+        bound_args = (mass, damping, period, args.virtual_damping, args.delay, coulomb,
+                      resolution)
+        bar.update("closed-form bounds")
+        try:
+            st.wall_bounds(*bound_args, simulated=False)
+            bar.update("simulated bound: bisection on K with the engine")
+            out = st.wall_bounds(*bound_args)
+        except ParameterError as err:
+            raise ParameterError(_flag_words(str(err), _STABILITY_FLAGS)) from None
+        bar.update("")
     if args.json:
         _print_json(out)
         return 0
@@ -345,20 +360,49 @@ def _names(flag: str, given: list[str]) -> list[str]:
     return names
 
 
+def _architectures(flag: str, names: list[str], device) -> list[str]:
+    """Check every name before anything prints or runs: each must be a haptic
+    architecture (the families of :data:`hapticlab.controllers.FAMILIES`) that runs on
+    ``device`` (one that needs a force sensor, on a device with one). One message form
+    for every command: ``FLAG = 'NAME' is not allowed: [why; ]must be one of the
+    architectures that run on DEVICE: NAMES``, those the command accepts there. Imports
+    only the named architectures' modules unless a name is refused."""
+    from .controllers import FAMILIES, REGISTRY, describe_architectures
+
+    for name in names:
+        why = ""  # an unknown name needs no reason
+        if name not in REGISTRY:
+            pass
+        elif (cls := REGISTRY[name]).family not in FAMILIES:
+            why = f"it is an {cls.family} controller and renders no wall or impedance; "
+        elif cls.needs_force_sensor and device.force_sensor is None:
+            why = f"it needs a force sensor and device {device.name!r} has none; "
+        else:
+            continue
+        accepted = [a["name"] for a in describe_architectures()
+                    if device.force_sensor is not None
+                    or not REGISTRY[a["name"]].needs_force_sensor]
+        raise HapticlabError(f"{flag} = {name!r} is not allowed: {why}must be one of the "
+                             f"architectures that run on {device.name}: {', '.join(accepted)}")
+    return names
+
+
 def cmd_zwidth(args: argparse.Namespace) -> int:
     import inspect
 
-    from .analysis.zwidth import plot_zwidth, zwidth
     from .errors import ParameterError
     from .params import check_number
     from .timing import PERIOD_BOUNDS
 
     _check_outputs({"--plot": (args.plot, "plot")})
     device = _device(args.device)
-    names = _names("--architecture", args.architecture or ["open-loop-impedance"])
+    names = _architectures("--architecture", _names(
+        "--architecture", args.architecture or ["open-loop-impedance"]), device)
     period = None if args.period is None else check_number("--period", args.period,
                                                            PERIOD_BOUNDS)
     span = None if args.virtual_damping_range is None else tuple(args.virtual_damping_range)
+    from .analysis.zwidth import plot_zwidth, zwidth  # the engine: after the names' check
+
     rows = inspect.signature(zwidth).parameters["n_damping"].default  # B values per map
     try:
         with progress.Progress(rows * len(names), "zwidth", unit="B") as bar:
@@ -394,18 +438,14 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
 
 # -- impedance -------------------------------------------------------------------
 def cmd_impedance(args: argparse.Namespace) -> int:
-    from .analysis.impedance import compare_impedance, plot_impedance
-    from .controllers import FAMILIES, get_architecture
-    from .environment import Environment, Wall
+    from .controllers import REGISTRY
     from .params import check_number
 
     _check_outputs({"--plot": (args.plot, "plot")})
     device = _device(args.device)
-    cls = get_architecture(args.architecture)
-    if cls.family not in FAMILIES:
-        raise HapticlabError(f"architecture {args.architecture!r} is an {cls.family} "
-                             "controller: it renders no impedance (hapticlab architectures "
-                             "lists the haptic ones)")
+    cls = REGISTRY[_architectures("ARCH", [args.architecture], device)[0]]
+    from .analysis.impedance import compare_impedance, plot_impedance  # after the check
+    from .environment import Environment, Wall
     k = check_number("--wall-stiffness", args.wall_stiffness, {"ge": 0.0, "unit": "N/m"})
     b = check_number("--wall-damping", args.wall_damping, {"unit": "N*s/m"})
     _refuse_unused([(b != 0.0 and k == 0.0, "--wall-damping needs a wall: give "
@@ -784,7 +824,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_zwidth)
 
     p = _command(sub, "impedance", "rendered impedance: thesis formula and identified")
-    p.add_argument("architecture", help="architecture name (hapticlab architectures)")
+    p.add_argument("architecture", metavar="ARCH",
+                   help="architecture name (hapticlab architectures)")
     _add_device(p)
     p.add_argument("--wall-stiffness", type=_finite, default=0.0, metavar="K",
                    help="measure in contact with a wall of this stiffness, N/m (0: free)")
@@ -834,7 +875,12 @@ def main(argv: list[str] | None = None) -> int:
     for dest, value, message in vars(args).pop("_aliased", []):
         if getattr(args, dest) != value:
             parser.error(message)
-    progress.set_quiet(getattr(args, "quiet", False))
+    quiet = bool(getattr(args, "quiet", False))
+    progress.set_quiet(quiet)
+    # before anything compiles: --quiet silences the first run's compile notice too
+    _numba_cache.set_compile_notice(not quiet)
+    for notice in pop_notices(args):  # the old spellings', queued while parsing
+        progress.note(notice)
     import numpy as np
 
     try:

@@ -205,7 +205,7 @@ def resolve_architectures(device: Device, names: list[str] | None
         unknown = [n for n in names if n not in valid]
         if unknown:
             raise ParameterError(
-                f"--architecture: unknown {', '.join(map(repr, unknown))}; valid: "
+                f"--architecture = {unknown[0]!r} is not allowed: must be one of "
                 f"{', '.join(valid)}")
         chosen, explicit = names, True
     run, skipped = [], []
@@ -216,8 +216,8 @@ def resolve_architectures(device: Device, names: list[str] | None
             if explicit:
                 fitting = [n for n in valid if not REGISTRY[n].needs_force_sensor]
                 raise ParameterError(
-                    f"--architecture: {name!r} {reason}; valid on this device: "
-                    f"{', '.join(fitting)}")
+                    f"--architecture = {name!r} is not allowed: it {reason}; must be one "
+                    f"of {', '.join(fitting)}")
             skipped.append({"architecture": name, "reason": reason})
         else:
             run.append(name)
