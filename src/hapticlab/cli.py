@@ -9,7 +9,10 @@ stderr and exits with status 2, never a traceback.
 Each option has one spelling in every command: ``--device PRESET`` (``design
 current-loop`` once said ``--preset``, still accepted with a notice on stderr),
 ``--architecture NAME`` (repeatable, or a comma list; ``compare`` once said
-``--architectures``, still accepted with a notice).
+``--architectures``, still accepted with a notice), ``--wait spin|hybrid|sleep`` for
+how a real-time loop waits for its tick (``device-server`` once said ``--clock``,
+``board-emulator`` ``--wait-mode``). The notices are queued while the arguments are
+parsed and printed by :func:`main` unless ``--quiet``.
 """
 
 from __future__ import annotations
