@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -75,6 +76,7 @@ class Progress:
 
     def __init__(self, total: int, desc: str, unit: str = "run") -> None:
         self._bar: Any = None
+        self._started, self._delay_s = time.monotonic(), 0.0
         if bars_enabled():
             from tqdm import tqdm  # 20 ms; only when a bar is drawn
 
@@ -83,6 +85,7 @@ class Progress:
             # stream shows each step in order; on a terminal tqdm's own pacing
             pace = {"delay": 0.0, "mininterval": 0.0, "miniters": 1} if forced else {
                 "delay": TERMINAL_DELAY_S}
+            self._delay_s = pace["delay"]
             self._bar = tqdm(total=total, desc=desc, unit=unit, file=sys.stderr,
                              dynamic_ncols=True, leave=False, **pace)
 
@@ -98,9 +101,11 @@ class Progress:
             self._bar.update(n)
 
     def label(self, text: str) -> None:
-        """Name the work under way (shown after the count)."""
+        """Name the work under way (shown after the count); drawn at once only once the
+        bar is due (tqdm's refresh draws even a bar still in its terminal delay)."""
         if self._bar is not None:
-            self._bar.set_postfix_str(text)
+            due = time.monotonic() - self._started >= self._delay_s
+            self._bar.set_postfix_str(text, refresh=due)
 
     def set(self, done: int, total: int, label: str = "") -> None:
         """Move the bar to ``done`` of ``total`` (a total may grow as work is found)."""
