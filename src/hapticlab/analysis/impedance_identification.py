@@ -68,7 +68,7 @@ def operating_point(controller, amplitude: float | None, count: int
     0 in free space) and the TCP's start (m, where the wall alone would hold it)."""
     d = controller.device
     amp = d.stall_force / (4.0 * count) if amplitude is None else amplitude
-    walls = controller.environment.objects
+    walls = controller.environment.walls
     if not walls:
         return amp, 0.0, 0.0
     w = walls[0]
@@ -94,7 +94,7 @@ def identify_impedance(controller, amplitude: float | None = None, low: float = 
     two records more; ``amplitude`` N per line (see :func:`operating_point`)."""
     d = controller.device
     amp, push, start = operating_point(controller, amplitude, count)
-    walls = controller.environment.objects
+    walls = controller.environment.walls
     excitation = Multisine(amp, low, high, count, record, offset=push)
     n_settle = max(1, int(np.ceil(settle / record - 1e-9)))
     res = simulate(d, controller, ForceOperator(excitation),

@@ -345,7 +345,7 @@ def rendered_stiffness_fit(result) -> tuple[float | None, str]:
     ``None`` (``""`` when it is measured).
     """
     env = result.context.get("environment")
-    if env is None or not env.objects:
+    if env is None or not env.walls:
         return None, "the run has no wall"
     if result.meta.get("operator") != "force":
         return None, ("only a force-driven run measures it: under a position-driven hand "
@@ -353,7 +353,7 @@ def rendered_stiffness_fit(result) -> tuple[float | None, str]:
     x = result["position_m"]
     depth = np.zeros(x.size)
     side = np.zeros(x.size)
-    for obj in env.objects:
+    for obj in env.walls:
         d = obj.penetration(x)
         deeper = d > depth
         depth[deeper] = d[deeper]

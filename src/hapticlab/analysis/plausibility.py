@@ -59,11 +59,11 @@ def initial_position_warnings(result) -> list[str]:
     ``k p(x_0)``, exceeds the device's ``F_max`` (module docstring)."""
     device = result.context.get("device")
     env = result.context.get("environment")
-    if device is None or env is None or not env.objects or result.meta.get("locked"):
+    if device is None or env is None or not env.walls or result.meta.get("locked"):
         return []
     x0 = np.array([float(result["position_m"][0])])
     out = []
-    for obj in env.objects:
+    for obj in env.walls:
         depth = float(obj.penetration(x0)[0])
         force = obj.stiffness * depth
         if depth > 0.0 and force > device.max_force:

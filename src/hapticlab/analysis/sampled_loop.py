@@ -140,7 +140,7 @@ class _OneTick:
                       drive)
         linear = (drive[0, D_SATURATED] == 0.0 and drive[0, D_CURRENT_LIMITED] == 0.0
                   and abs(out[0, 0]) < 1.0)
-        for w in c.environment.objects:
+        for w in c.environment.walls:
             linear = linear and w.side * (z[0] - w.position) > 0.0
         return np.concatenate([z1, cs, ss]), bool(linear)
 

@@ -124,16 +124,6 @@ class Controller(ABC):
         """A fresh state of the law itself, without the environment's."""
         raise NotImplementedError(f"{type(self).__name__} must define _law_state()")
 
-    def __init_subclass__(cls, **kwargs) -> None:
-        super().__init_subclass__(**kwargs)
-        # an architecture written before the environment had state defines
-        # initial_state() as its law's state: take it as _law_state(), so that every
-        # controller's state carries the environment's tail
-        own = cls.__dict__.get("initial_state")
-        if own is not None and "_law_state" not in cls.__dict__:
-            cls._law_state = own
-            cls.initial_state = Controller.initial_state
-
     def initial_state(self) -> np.ndarray:
         """A fresh state array for one run: the law's state, then the environment's
         (:func:`hapticlab.environment.initial_environment_state`)."""

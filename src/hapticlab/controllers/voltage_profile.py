@@ -59,7 +59,7 @@ class VoltageProfile(Controller):
         t = np.arange(n) * self.period
         return np.concatenate([[self.period], self.params.profile.value(t)])
 
-    def initial_state(self) -> np.ndarray:
+    def _law_state(self) -> np.ndarray:
         return np.zeros(1)
 
     @property
