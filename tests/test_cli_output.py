@@ -114,7 +114,7 @@ JSON_COMMANDS = {
 
 #: the bar's name on stderr, for the commands that draw one
 BARS = {"simulate": "simulate:", "compare": "compare:", "zwidth": "zwidth:",
-        "impedance": "impedance:"}
+        "impedance": "impedance:", "stability": "stability:"}
 
 #: keys of a live run's summary that the machine's timing sets, not the command's flags:
 #: two runs differ in them whatever the flags
