@@ -299,15 +299,27 @@ def cmd_stability(args: argparse.Namespace) -> int:
     from .errors import ParameterError
 
     mass, damping, coulomb, resolution = args.mass, args.damping, args.coulomb, args.resolution
-    if args.device:
-        d = _device(args.device)
+    delay, scenario = args.delay, None
+    if args.scenario is not None:
+        if args.device:
+            raise HapticlabError("give --scenario or --device, not both (a scenario names its "
+                                 "device in [device] preset)")
+        from .scenario import load_scenario
+
+        scenario = load_scenario(args.scenario)
+    if args.device or scenario is not None:
+        d = scenario.device if scenario is not None else _device(args.device)
         mass = d.mass if mass is None else mass
         damping = d.damping if damping is None else damping
         coulomb = d.friction.coulomb_friction if coulomb is None else coulomb
         resolution = d.position_quantum if resolution is None else resolution
-        period = d.clock.sample_period if args.period is None else args.period
+        own_period = scenario.period if scenario is not None else d.clock.sample_period
+        period = own_period if args.period is None else args.period
+        if scenario is not None and delay is None:
+            delay = scenario.simulation.delay or 0
     else:
         period = args.period
+    delay = 0 if delay is None else delay
     for name, value in (("--mass", mass), ("--damping", damping), ("--period", period)):
         if value is None:
             raise HapticlabError(f"{name} is missing (or give --device PRESET)")
@@ -323,7 +335,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
         bar.set(0, 3, "loading the analysis")
         from .analysis import stability as st
 
-        bound_args = (mass, damping, period, args.virtual_damping, args.delay, coulomb,
+        bound_args = (mass, damping, period, args.virtual_damping, delay, coulomb,
                       resolution)
         bar.update("closed-form bounds")
         try:
@@ -333,17 +345,26 @@ def cmd_stability(args: argparse.Namespace) -> int:
         except ParameterError as err:
             raise ParameterError(_flag_words(str(err), _STABILITY_FLAGS)) from None
         bar.update("")
+    passivity = None
+    if scenario is not None:
+        # the scenario's own objects: Colgate and Schenkel's sufficient condition for each,
+        # with its slopes (Miller, Colgate and Freeman 2000), on the device's damping
+        passivity = st.environment_passivity(scenario.environment, damping, period, delay)
+        out["environment_passivity"] = passivity
+        out["warnings"] = [*out["warnings"], *passivity["warnings"]]
     if args.json:
         _print_json(out)
         return 0
     for key, value in out.items():
-        if key == "warnings":
+        if key in ("warnings", "environment_passivity"):
             continue
         if hasattr(value, "text"):
             text = value.text(".6g") + (f"  ({value.note})" if value.note else "")
         else:
             text = f"{value:.6g}" if isinstance(value, float) else str(value)
         print(f"{key:>32}: {text}")
+    if passivity is not None:
+        print("\n".join(st.environment_passivity_lines(passivity)))
     _print_warnings(out["warnings"])
     return 0
 
@@ -805,11 +826,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--period", type=_finite, help="sample period T, s")
     p.add_argument("--virtual-damping", type=_finite, default=0.0,
                    help="wall damping B, N*s/m (either sign: negative cancels device damping)")
-    p.add_argument("--delay", type=_whole, default=0, help="computation delay, samples")
+    p.add_argument("--delay", type=_whole, default=None,
+                   help="computation delay, samples (default 0, or the scenario's)")
     p.add_argument("--coulomb", type=_finite, help="Coulomb friction F_c, N")
     p.add_argument("--resolution", type=_finite, help="encoder resolution dx, m")
     _add_device(p, "take m, b, F_c, dx and T from this device preset (flags given override "
                    "them)")
+    p.add_argument("--scenario", type=Path, metavar="FILE",
+                   help="take m, b, F_c, dx, T and the delay from this scenario, and add the "
+                        "passivity condition of each of its environment objects")
     _add_output(p, "print one JSON object of the bounds and their warnings")
     p.set_defaults(func=cmd_stability)
 
