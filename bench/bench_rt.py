@@ -20,7 +20,7 @@ this one process, and reports the period jitter ``|t_k - t_(k-1) - T|``
 4. the same over ``udp://`` to ``python -m hapticlab.runtime.device_server``
    serving the same scenario's device and hand, as a rig of its own would run:
    SCHED_FIFO where granted, on core 0 (the loop has the last core), with
-   ``--clock hybrid`` (spinning, it would take the consumers' whole core);
+   ``--wait hybrid`` (spinning, it would take the consumers' whole core);
 5. ``LiveRun`` sim at 4 kHz;
 6. the design not chosen: the loop (:func:`hapticlab.runtime.loop._run`) in a
    thread of this process, given the same isolation the loop's process gets
@@ -292,7 +292,7 @@ def udp(seconds: float, rate_hz: float, **options) -> dict:
     """4: the device server in its own process, the loop reaching it over UDP."""
     server = subprocess.Popen(
         [sys.executable, "-m", "hapticlab.runtime.device_server", str(SCENARIO), "--port", "0",
-         "--rate", f"{rate_hz:g}", "--clock", "hybrid"],
+         "--rate", f"{rate_hz:g}", "--wait", "hybrid"],
         stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True, preexec_fn=_rig)
     try:
         line = server.stderr.readline()  # its ready line names the port it bound

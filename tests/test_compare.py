@@ -90,7 +90,9 @@ def test_json_and_report(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args,needle", [
-    (["--architecture", "impedence"], "unknown 'impedence'; valid: open-loop-impedance"),
+    (["--architecture", "impedence"],
+     "--architecture = 'impedence' is not allowed: must be one of the architectures that run on "
+     "kth-ballscrew: open-loop-impedance"),
     (["--device", "rice-haptic-paddle", "--architecture", "force-feedforward-impedance"],
      "needs a force sensor"),
     (["--device", "nope"], "--device = 'nope'"),

@@ -212,7 +212,7 @@ def test_a_remote_device_without_the_force_sensor_is_refused(tmp_path):
 
 
 def test_a_live_run_over_the_serial_link_to_the_board_emulator(tmp_path):
-    board = subprocess.Popen(CLI + ["board-emulator", str(STABLE_WALL), "--wait-mode", "hybrid"],
+    board = subprocess.Popen(CLI + ["board-emulator", str(STABLE_WALL), "--wait", "hybrid"],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         path = board.stdout.readline().strip()
