@@ -40,3 +40,22 @@ def test_a_map_moved_down_reports_its_rows_again_labelled():
            damping_range=(-3.0, -2.0), progress=lambda *a: calls.append(a))
     assert [(d, t) for d, t, _ in calls] == [(1, 2), (2, 2), (1, 2), (2, 2)]
     assert all(label.startswith("three decades lower, B = ") for _, _, label in calls[2:])
+
+
+def test_zwidth_json_carries_the_grid_its_boundary_was_found_on():
+    """Every boundary point found on the grid (relation "=") is a stiffness of the grid
+    the JSON gives, and every B of the boundary is one of its damping values."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "hapticlab.cli", "zwidth", "--json", "--quiet"],
+                         capture_output=True, text=True, check=True)
+    doc = json.loads(out.stdout)
+    grid_k, grid_b = doc["stiffness_grid"], doc["damping_grid"]
+    assert len(grid_k) > 1 and grid_k == sorted(grid_k)
+    found = [p for p in doc["boundary"] if p["max_stiffness"]["relation"] == "="]
+    assert found
+    for point in found:
+        assert min(abs(point["max_stiffness"]["value"] - k) / k for k in grid_k) < 1e-12
+    assert {p["virtual_damping_Ns_per_m"] for p in doc["boundary"]} <= set(grid_b)

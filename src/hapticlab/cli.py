@@ -442,6 +442,7 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
             "damping_range": "--virtual-damping-range"})) from None
     slim = [{k: v for k, v in z.items() if k in ("device", "architecture", "period_s",
                                                  "duration_s", "boundary", "area",
+                                                 "stiffness_grid", "damping_grid",
                                                  "warnings")} for z in maps]
     if args.json:
         _print_json(slim[0] if len(slim) == 1 else
