@@ -314,21 +314,40 @@ def pack_current_loop(design: CurrentLoopDesign, period: float, voltage_limit: f
 
 
 @nb.njit(cache=True, inline="always")
-def current_loop_step(p, s, i_ref, i_meas, u_ff):
+def current_loop_step_at(p, o, s, i_ref, i_meas, u_ff):
     """One tick of the digital current loop; returns the voltage command (V).
 
-    ``p`` the packed loop, ``s`` its state (updated), ``u_ff`` a voltage fed
+    ``p[o:]`` the packed loop (an offset, not a slice: a slice per tick costs a
+    reference count), ``s`` its state (updated), ``u_ff`` a voltage fed
     forward beside the loop (back-EMF compensation; 0 for none). The returned
     voltage, loop plus feed-forward, may exceed the limit (it is what the
     controller asks); the loop's state is advanced with the share of the
     saturated voltage that is the loop's own, which is the anti-windup.
+
+    Written out for ``MAX_ORDER = 2``, every array read first and every write last,
+    unconditionally (a first-order loop writes its unused slot back unchanged): an
+    inlined helper whose arrays are used inside a branch pays an atomic reference
+    count per call (numba cannot prune it), 20-30 ns a tick. Same operations, same
+    order, same numbers as the loop over ``k < order``.
     """
-    n = int(p[_ORDER])
-    w = p[_DD] * i_ref + p[_DD + 1] * i_meas
-    for k in range(n):
-        w += p[_CD + k] * s[k]
-    dv = p[_DD + 2]
-    ulim = p[_ULIM]
+    n = int(p[o + _ORDER])
+    d0 = p[o + _DD]
+    d1 = p[o + _DD + 1]
+    dv = p[o + _DD + 2]
+    c0 = p[o + _CD]
+    c1 = p[o + _CD + 1]
+    ulim = p[o + _ULIM]
+    b00, b01, b02 = p[o + _BD], p[o + _BD + 1], p[o + _BD + 2]
+    b10, b11, b12 = p[o + _BD + 3], p[o + _BD + 4], p[o + _BD + 5]
+    a00, a01 = p[o + _AD], p[o + _AD + 1]
+    a10, a11 = p[o + _AD + MAX_ORDER], p[o + _AD + MAX_ORDER + 1]
+    x0 = s[0]
+    x1 = s[1]
+    w = d0 * i_ref + d1 * i_meas
+    if n > 0:
+        w += c0 * x0
+    if n > 1:
+        w += c1 * x1
     u = w / (1.0 - dv)  # the loop's own voltage if nothing saturates
     if u + u_ff > ulim:
         v = ulim - u_ff
@@ -338,10 +357,20 @@ def current_loop_step(p, s, i_ref, i_meas, u_ff):
         u = w + dv * v
     else:
         v = u
-    x0 = s[0]
-    x1 = s[1]
-    for k in range(n):
-        acc = p[_BD + 3 * k] * i_ref + p[_BD + 3 * k + 1] * i_meas + p[_BD + 3 * k + 2] * v
-        acc += p[_AD + MAX_ORDER * k] * x0 + p[_AD + MAX_ORDER * k + 1] * x1
-        s[k] = acc
+    n0 = x0
+    n1 = x1
+    if n > 0:
+        n0 = b00 * i_ref + b01 * i_meas + b02 * v
+        n0 += a00 * x0 + a01 * x1
+    if n > 1:
+        n1 = b10 * i_ref + b11 * i_meas + b12 * v
+        n1 += a10 * x0 + a11 * x1
+    s[0] = n0
+    s[1] = n1
     return u + u_ff
+
+
+@nb.njit(cache=True, inline="always")
+def current_loop_step(p, s, i_ref, i_meas, u_ff):
+    """:func:`current_loop_step_at` with the packed loop at the start of ``p``."""
+    return current_loop_step_at(p, 0, s, i_ref, i_meas, u_ff)

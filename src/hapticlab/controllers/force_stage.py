@@ -27,7 +27,14 @@ def current_for_force(p, force):
 @nb.njit(cache=True, inline="always")
 def drive_voltage(use_loop, loop_p, s, i_ref, i_meas, resistance, u_ff):
     """The voltage (V) for ``i_ref``: the PI current loop's (``loop_p`` packed, ``s``
-    its state) when ``use_loop > 0``, else the direct drive ``R i_ref``; plus ``u_ff``."""
+    its state) when ``use_loop > 0``, else the direct drive ``R i_ref``; plus ``u_ff``.
+
+    A law called every tick may write this branch in its own body instead, with
+    :func:`.current_loop.current_loop_step_at` (as :mod:`.impedance_law` does): arrays
+    passed into an inlined helper and used inside one of its branches pay an atomic
+    reference count per call."""
     if use_loop > 0.0:
-        return current_loop_step(loop_p, s, i_ref, i_meas, u_ff)
-    return resistance * i_ref + u_ff
+        u = current_loop_step(loop_p, s, i_ref, i_meas, u_ff)
+    else:
+        u = resistance * i_ref + u_ff
+    return u

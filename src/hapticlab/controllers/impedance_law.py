@@ -110,11 +110,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..device.sensors import CURRENT, FORCE, POSITION, VELOCITY
-from ..environment import ENV_STATE_PER_ROW, environment_step
+from ..environment import ENV_STATE_PER_ROW
+from ..environment.force import general_step, walls_force, walls_only
 from ..params import Validated, param
 from .base import Controller, control_law
-from .current_loop import CURRENT_LOOP_STATE_SIZE, pack_current_loop
-from .force_stage import current_for_force, drive_voltage
+from .current_loop import CURRENT_LOOP_STATE_SIZE, current_loop_step_at, pack_current_loop
+from .force_stage import current_for_force
 
 # packed layout; the first three entries are the force stage of open_loop_impedance
 (_RATIO, _KT, _IMAX, _G_ENV, _K_FF, _B_FRIC, _F_COULOMB, _V_BAND, _F_GRAV, _K_USER,
@@ -215,7 +216,13 @@ def impedance_law(p, s, env, meas, out):
     s[_S_ACC] = aa * s[_S_ACC] + (1.0 - aa) * a_raw
     acc = s[_S_ACC]
 
-    f_env = environment_step(env, s[s.size - ENV_STATE_PER_ROW * env.shape[0]:], x, v)
+    # environment.force.environment_step written out (see the speed note there): walls
+    # only in their tight loop, any other table stepped with its slots at the state's
+    # tail (indexed in place, not sliced)
+    if walls_only(env):
+        f_env = walls_force(env, x, v)
+    else:
+        f_env = general_step(env, s, s.size - ENV_STATE_PER_ROW * env.shape[0], x, v)
     alpha = 0.0
     # the observer always watches the port (a measurement); the controller acts when on
     size = int(p[_DELAY]) + 1
@@ -250,7 +257,13 @@ def impedance_law(p, s, env, meas, out):
         force += p[_K_FF] * meas[FORCE]
 
     i_ref = current_for_force(p, force)
-    u = drive_voltage(p[_LOOP], p[_HEADER:], s, i_ref, meas[CURRENT], p[_R], p[_EMF] * v)
+    # the PI current loop (packed after the header) or the direct drive R i_ref, plus the
+    # back-EMF feed-forward: force_stage.drive_voltage written out here, so that the
+    # arrays are not used inside a branch of an inlined helper (a reference count a tick)
+    if p[_LOOP] > 0.0:
+        u = current_loop_step_at(p, _HEADER, s, i_ref, meas[CURRENT], p[_EMF] * v)
+    else:
+        u = p[_R] * i_ref + p[_EMF] * v
     out[0] = u / p[_SUPPLY]
     out[1] = f_env
     out[2] = force

@@ -71,44 +71,6 @@ DRIVE_LOG_SIZE = 8
 PERIOD_DRIVE_SIZE = 6
 
 
-@nb.njit(cache=True, inline="always")
-def _add_port_work(gram, y0, y1, y2, y3, y4, y6, work):
-    """``work + y^T G y`` for ``y = [y0, y1, y2, y3, y4, 0, y6]``.
-
-    Summed as a 7-vector loop would: each row ``(G y)_r = sum_c G[r, c] y_c`` in index
-    order from 0.0, then ``work += y_r (G y)_r`` in row order, a row whose ``y_r`` is
-    zero skipped. The seven row sums are independent and are accumulated here side by
-    side, column by column (reading ``G[c, r] = G[r, c]``: ``G`` is symmetric, exactly,
-    by construction in :func:`.port_work.port_work_gramian`), which the compiler can
-    turn into vector instructions; each row's additions keep their order, so every bit
-    is the same as the row-by-row loop's.
-    """
-    r0 = r1 = r2 = r3 = r4 = r5 = r6 = 0.0
-    for c in range(7):
-        yc = (y0 if c == 0 else y1 if c == 1 else y2 if c == 2 else y3 if c == 3
-              else y4 if c == 4 else 0.0 if c == 5 else y6)
-        r0 += gram[c, 0] * yc
-        r1 += gram[c, 1] * yc
-        r2 += gram[c, 2] * yc
-        r3 += gram[c, 3] * yc
-        r4 += gram[c, 4] * yc
-        r5 += gram[c, 5] * yc
-        r6 += gram[c, 6] * yc
-    if y0 != 0.0:
-        work += y0 * r0
-    if y1 != 0.0:
-        work += y1 * r1
-    if y2 != 0.0:
-        work += y2 * r2
-    if y3 != 0.0:
-        work += y3 * r3
-    if y4 != 0.0:
-        work += y4 * r4
-    if y6 != 0.0:
-        work += y6 * r6
-    return work
-
-
 _PLANT_PERIOD_SIGNATURE = types.void(
     VECTOR, MATRIX, MATRIX, MATRIX, MATRIX, types.int64, types.float64, VECTOR, VECTOR,
     types.int64, types.float64, VECTOR)
@@ -127,6 +89,17 @@ def plant_period(plant_p, phi, g0, g1, gram, n_sub, period, z, f_ref, j0, duty, 
     offline loop (:func:`run_loop`) and the live simulated device
     (:mod:`hapticlab.runtime.sim_device`) both step the plant with this one
     function, so that a live ``sim`` run and an offline run agree exactly.
+
+    Every parameter and matrix entry is read into a scalar before the sub-steps, and
+    the port work's quadratic form is written out: an array that an inlined function
+    uses inside a branch costs an atomic reference count per call, which numba cannot
+    prune (the port work's helper paid it at every sub-step). The work is
+    ``y^T G y``, ``y = [x, v, i, u, F, 0, F']``, summed as a 7-vector loop would:
+    each row ``(G y)_r = sum_c G[c, r] y_c`` (``G`` exactly symmetric) in index order
+    from 0.0, then ``work += y_r (G y)_r`` in row order, a row whose ``y_r`` is zero
+    skipped; row and column 5 (``u' = 0``) are left out, which changes no bit (a
+    finite ``G[5, r] * 0`` is a signed zero, and a sum started from +0.0 is never -0.0,
+    so adding it is exact).
     """
     gravity = plant_p[P_GRAVITY]
     supply = plant_p[P_SUPPLY]
@@ -134,9 +107,39 @@ def plant_period(plant_p, phi, g0, g1, gram, n_sub, period, z, f_ref, j0, duty, 
     lower_stop = plant_p[P_LOWER_STOP]
     upper_stop = plant_p[P_UPPER_STOP]
     locked = plant_p[P_LOCKED] > 0.0
-    gain_v = g0[1, 1]  # end velocity per newton held over a sub-step
-    gain_i = g0[2, 0]  # end current per volt held over a sub-step (> 0)
+    coulomb = plant_p[P_COULOMB]
+    static = plant_p[P_STATIC]
+    stribeck = plant_p[P_STRIBECK]
+    p00, p01, p02 = phi[0, 0], phi[0, 1], phi[0, 2]
+    p10, p11, p12 = phi[1, 0], phi[1, 1], phi[1, 2]
+    p20, p21, p22 = phi[2, 0], phi[2, 1], phi[2, 2]
+    u0, f0 = g0[0, 0], g0[0, 1]  # end state per volt, per newton held over a sub-step
+    u1, f1 = g0[1, 0], g0[1, 1]
+    u2, f2 = g0[2, 0], g0[2, 1]
+    s0, s1, s2 = g1[0, 1], g1[1, 1], g1[2, 1]  # per newton of the force's rise
+    gain_v = f1  # end velocity per newton held over a sub-step
+    gain_i = u2  # end current per volt held over a sub-step (> 0)
     track_work = gram.shape[0] == 7
+    if track_work:
+        g00, g01, g02, g03, g04, g06 = (
+            gram[0, 0], gram[0, 1], gram[0, 2], gram[0, 3], gram[0, 4], gram[0, 6])
+        g10, g11, g12, g13, g14, g16 = (
+            gram[1, 0], gram[1, 1], gram[1, 2], gram[1, 3], gram[1, 4], gram[1, 6])
+        g20, g21, g22, g23, g24, g26 = (
+            gram[2, 0], gram[2, 1], gram[2, 2], gram[2, 3], gram[2, 4], gram[2, 6])
+        g30, g31, g32, g33, g34, g36 = (
+            gram[3, 0], gram[3, 1], gram[3, 2], gram[3, 3], gram[3, 4], gram[3, 6])
+        g40, g41, g42, g43, g44, g46 = (
+            gram[4, 0], gram[4, 1], gram[4, 2], gram[4, 3], gram[4, 4], gram[4, 6])
+        g60, g61, g62, g63, g64, g66 = (
+            gram[6, 0], gram[6, 1], gram[6, 2], gram[6, 3], gram[6, 4], gram[6, 6])
+    else:
+        g00 = g01 = g02 = g10 = g11 = g12 = 0.0
+        g20 = g21 = g22 = g30 = g31 = g32 = 0.0
+        g40 = g41 = g42 = g60 = g61 = g62 = 0.0
+        g03 = g04 = g06 = g13 = g14 = g16 = 0.0
+        g23 = g24 = g26 = g33 = g34 = g36 = 0.0
+        g43 = g44 = g46 = g63 = g64 = g66 = 0.0
     inv_h = n_sub / period
     # the state in scalars, not a scratch array: nothing is allocated per call (the live
     # loop calls this every tick), and the compiler keeps them in registers
@@ -151,11 +154,12 @@ def plant_period(plant_p, phi, g0, g1, gram, n_sub, period, z, f_ref, j0, duty, 
     voltage_sum = 0.0
     for j in range(j0, j0 + n_sub):
         f = 0.0
-        fa = f_ref[j] + gravity
-        dfab = f_ref[j + 1] - f_ref[j]
-        xn = phi[0, 0] * x + phi[0, 1] * v + phi[0, 2] * i + g0[0, 1] * fa + g1[0, 1] * dfab
-        vn = phi[1, 0] * x + phi[1, 1] * v + phi[1, 2] * i + g0[1, 1] * fa + g1[1, 1] * dfab
-        i_n = phi[2, 0] * x + phi[2, 1] * v + phi[2, 2] * i + g0[2, 1] * fa + g1[2, 1] * dfab
+        f_start = f_ref[j]
+        fa = f_start + gravity
+        dfab = f_ref[j + 1] - f_start
+        xn = p00 * x + p01 * v + p02 * i + f0 * fa + s0 * dfab
+        vn = p10 * x + p11 * v + p12 * i + f1 * fa + s1 * dfab
+        i_n = p20 * x + p21 * v + p22 * i + f2 * fa + s2 * dfab
         # current limit: the end current is affine in the held voltage
         u = u_cmd
         i_end = i_n + gain_i * u
@@ -167,18 +171,17 @@ def plant_period(plant_p, phi, g0, g1, gram, n_sub, period, z, f_ref, j0, duty, 
             elif u < -supply:
                 u = -supply
             limited = 1.0
-        xn += g0[0, 0] * u
-        vn += g0[1, 0] * u
-        i_n += g0[2, 0] * u
+        xn += u0 * u
+        vn += u1 * u
+        i_n += u2 * u
         voltage_sum += u
         if not locked:
-            level = dry_friction_level(plant_p[P_COULOMB], plant_p[P_STATIC],
-                                       plant_p[P_STRIBECK], v)
+            level = dry_friction_level(coulomb, static, stribeck, v)
             if level > 0.0:
                 f = resolve_dry_friction(level, vn, gain_v)
-                xn -= g0[0, 1] * f
-                vn -= g0[1, 1] * f
-                i_n -= g0[2, 1] * f
+                xn -= f0 * f
+                vn -= f1 * f
+                i_n -= f2 * f
                 friction_sum += f
         if i_n > imax or i_n < -imax:
             # friction moved the end current past the limit (through back-EMF):
@@ -189,13 +192,32 @@ def plant_period(plant_p, phi, g0, g1, gram, n_sub, period, z, f_ref, j0, duty, 
                 u += du
                 voltage_sum += du
                 limited = 1.0
-                xn += g0[0, 0] * du
-                vn += g0[1, 0] * du
-                i_n += g0[2, 0] * du
+                xn += u0 * du
+                vn += u1 * du
+                i_n += u2 * du
         if track_work:
             # every input really held over the sub-step is known now: u, fa - f, slope;
-            # y = [x, v, i, u, F, u' = 0, F'] (see port_work), summed as y^T G y row by row
-            work = _add_port_work(gram, x, v, i, u, fa - f, dfab * inv_h, work)
+            # y = [x, v, i, u, F, u' = 0, F'] (see port_work and the docstring)
+            fe = fa - f
+            dfdt = dfab * inv_h
+            r0 = 0.0 + g00 * x + g10 * v + g20 * i + g30 * u + g40 * fe + g60 * dfdt
+            r1 = 0.0 + g01 * x + g11 * v + g21 * i + g31 * u + g41 * fe + g61 * dfdt
+            r2 = 0.0 + g02 * x + g12 * v + g22 * i + g32 * u + g42 * fe + g62 * dfdt
+            r3 = 0.0 + g03 * x + g13 * v + g23 * i + g33 * u + g43 * fe + g63 * dfdt
+            r4 = 0.0 + g04 * x + g14 * v + g24 * i + g34 * u + g44 * fe + g64 * dfdt
+            r6 = 0.0 + g06 * x + g16 * v + g26 * i + g36 * u + g46 * fe + g66 * dfdt
+            if x != 0.0:
+                work += x * r0
+            if v != 0.0:
+                work += v * r1
+            if i != 0.0:
+                work += i * r2
+            if u != 0.0:
+                work += u * r3
+            if fe != 0.0:
+                work += fe * r4
+            if dfdt != 0.0:
+                work += dfdt * r6
         # end stops: a plastic impact, then held while pressed (device/end_stops.py)
         if xn > upper_stop:
             xn = upper_stop
