@@ -58,16 +58,42 @@ _GRID_SIGNALS = [
 ]
 
 
+def _closed_form(sig, count, step, k, b):
+    """``k x(t) + b x'(t)`` of a sine or chirp at ``t = j step`` in long double (x86: a
+    64-bit mantissa; ``j step`` is not rounded to float64 first), from the closed forms
+    of the classes' docstrings, written out here, not by the package."""
+    t = np.arange(count, dtype=np.longdouble) * np.longdouble(step)
+    pi = np.longdouble(np.pi)
+    if isinstance(sig, Sine):
+        w = 2 * pi * np.longdouble(sig.frequency)
+        angle = w * t + np.longdouble(sig.phase)
+        rate = np.longdouble(sig.amplitude) * w * np.cos(angle)
+    else:
+        f0 = np.longdouble(sig.start_frequency)
+        slope = (np.longdouble(sig.end_frequency) - f0) / np.longdouble(sig.sweep_time)
+        angle = 2 * pi * (f0 * t + slope * t * t / 2)
+        rate = np.longdouble(sig.amplitude) * np.cos(angle) * 2 * pi * (f0 + slope * t)
+    value = np.longdouble(sig.offset) + np.longdouble(sig.amplitude) * np.sin(angle)
+    return value if k is None else k * value + b * rate
+
+
 @pytest.mark.parametrize("sig", _GRID_SIGNALS)
 @pytest.mark.parametrize("gains", [None, (2.0e4, 50.0), (1.0, 0.0), (-3.5, 1e-3)])
-def test_the_compiled_grid_is_numpys_value_and_rate_to_the_bit(sig, gains):
-    """The engine takes the hand's force from on_grid; numpy's value/rate are the
-    reference, and every run of the engine must stay the same number: bit for bit, over
-    a grid that crosses the ramps' corners and many periods (3 s at 10 kHz, and a coarse
-    step that lands exactly on the ramp's start)."""
-    from hapticlab.signals import on_grid
+def test_the_compiled_grid_against_numpys_value_and_rate(sig, gains):
+    """The engine takes the hand's force from on_grid. Hold, ramp, multisine, table:
+    numpy's value/rate bit for bit, over a grid that crosses the ramps' corners (3 s at
+    10 kHz, and a coarse step that lands exactly on the ramp's start). Sine and chirp
+    (rotation between exact anchors, signals.on_grid's docstring): at every point within
+    GRID_RELATIVE_ERROR (1e-12) of the signal's scale from a long-double closed form,
+    beyond the error numpy's float64 evaluation itself makes there (its angle ``w t`` is
+    rounded, ``eps |w t|``: 1e-11 of a 250 Hz sine after 60 s, more than the rotation's
+    few ulps); and bit for bit numpy's at every anchor. 60 s at 10 kHz as the engine's
+    bench, for the drift."""
+    from hapticlab.signals import CHIRP_ANCHOR, GRID_RELATIVE_ERROR, SINE_ANCHOR, on_grid
 
-    for count, step in ((30_001, 1e-4), (1_001, 0.1111 / 37)):
+    rotated = isinstance(sig, (Sine, Chirp))
+    grids = ((30_001, 1e-4), (1_001, 0.1111 / 37)) + (((600_001, 1e-4),) if rotated else ())
+    for count, step in grids:
         t = np.arange(count) * step
         if gains is None:
             want = sig.value(t)
@@ -77,4 +103,33 @@ def test_the_compiled_grid_is_numpys_value_and_rate_to_the_bit(sig, gains):
             want = k * sig.value(t) + b * sig.rate(t)
             got = on_grid(sig, count, step, k, b)
         assert got.shape == want.shape
-        assert np.array_equal(got, want), (sig, gains, np.max(np.abs(got - want)))
+        if not rotated:
+            assert np.array_equal(got, want), (sig, gains, np.max(np.abs(got - want)))
+            continue
+        k, b = (1.0, 0.0) if gains is None else gains
+        scale = abs(k) * (abs(sig.offset) + abs(sig.amplitude)) + abs(b) * np.max(
+            np.abs(sig.rate(t)))
+        exact = _closed_form(sig, count, step, None if gains is None else k, b)
+        numpy_error = float(np.max(np.abs(want - exact)))
+        grid_error = float(np.max(np.abs(got - exact)))
+        assert grid_error <= numpy_error + GRID_RELATIVE_ERROR * scale, (
+            sig, gains, count, grid_error / scale, numpy_error / scale)
+        anchor = SINE_ANCHOR if isinstance(sig, Sine) else CHIRP_ANCHOR
+        assert np.array_equal(got[::anchor], want[::anchor])
+
+
+@pytest.mark.parametrize("sig", [s for s in _GRID_SIGNALS if not isinstance(s, Hold)])
+def test_a_block_of_the_grid_is_the_same_slice_of_the_whole(sig):
+    """on_grid(first=n) is on_grid from 0 sliced at n, to the bit, wherever the block
+    starts against the anchors (so that a simulated device evaluating the hand by blocks
+    gets the offline run's numbers)."""
+    from hapticlab.signals import on_grid
+
+    step, count = 1e-4, 5_000
+    whole = on_grid(sig, count, step, 2.0e4, 50.0)
+    for first in (0, 1, 31, 32, 63, 64, 65, 1_000, 4_321):
+        n = min(300, count - first)
+        block = on_grid(sig, n, step, 2.0e4, 50.0, first=first)
+        assert np.array_equal(block, whole[first:first + n]), (sig, first)
+    with pytest.raises(ParameterError, match="first"):
+        on_grid(sig, 10, step, first=-1)

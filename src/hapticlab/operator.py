@@ -46,10 +46,12 @@ class HandOperator(Validated):
         """``F_ref = k x_h(t) + b xdot_h(t)`` (N)."""
         return self.stiffness * self.motion.value(t) + self.damping * self.motion.rate(t)
 
-    def reference_force_on_grid(self, count: int, step: float) -> np.ndarray:
-        """:meth:`reference_force` at ``t = arange(count) * step`` (s), the same numbers,
-        compiled in one pass where the motion allows (:func:`hapticlab.signals.on_grid`)."""
-        return on_grid(self.motion, count, step, self.stiffness, self.damping)
+    def reference_force_on_grid(self, count: int, step: float, first: int = 0) -> np.ndarray:
+        """:meth:`reference_force` at ``t = (first + arange(count)) * step`` (s), compiled
+        in one pass where the motion allows: numpy's numbers to the bit for a hold or a
+        ramp, to round-off for a sine or a chirp (:func:`hapticlab.signals.on_grid`); a
+        block from ``first`` is the same slice of the grid from 0, to the bit."""
+        return on_grid(self.motion, count, step, self.stiffness, self.damping, first)
 
     def hand_position(self, t: np.ndarray) -> np.ndarray:
         """Where the hand wants to be, ``x_h(t)`` (m)."""
@@ -69,9 +71,10 @@ class ForceOperator:
     def reference_force(self, t: np.ndarray) -> np.ndarray:
         return self.force.value(t)
 
-    def reference_force_on_grid(self, count: int, step: float) -> np.ndarray:
-        """:meth:`reference_force` at ``t = arange(count) * step`` (s), the same numbers."""
-        return on_grid(self.force, count, step)
+    def reference_force_on_grid(self, count: int, step: float, first: int = 0) -> np.ndarray:
+        """:meth:`reference_force` at ``t = (first + arange(count)) * step`` (s)
+        (:func:`hapticlab.signals.on_grid`: numpy's to the bit or to round-off)."""
+        return on_grid(self.force, count, step, first=first)
 
     def hand_position(self, t: np.ndarray) -> np.ndarray:
         return np.full(np.shape(t), np.nan)

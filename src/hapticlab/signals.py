@@ -233,58 +233,137 @@ class Table:
 # codes of grid_row()'s first entry
 _HOLD, _RAMP, _SINE, _CHIRP = 0.0, 1.0, 2.0, 3.0
 
+#: grid points between two exact evaluations of a sine's / a chirp's sin and cos
+SINE_ANCHOR = 64
+CHIRP_ANCHOR = 32
+#: what on_grid promises against numpy's value/rate for a sine or chirp: within this
+#: fraction of the signal's scale (see on_grid)
+GRID_RELATIVE_ERROR = 1e-12
+
 
 @nb.njit(cache=True)
-def _grid(row, value_gain, rate_gain, with_rate, step, out):
-    """``out[j] = value_gain x(t_j) [+ rate_gain x'(t_j)]``, ``t_j = j step``, for a
-    :meth:`grid_row`. Each value is computed with the operations, in the order, of the
-    signal's numpy ``value``/``rate`` (``offset + amplitude * sin(w t + phase)``, ...),
-    so that it is the same number to the last bit (tested against them)."""
+def _grid(row, value_gain, rate_gain, with_rate, step, first, out):
+    """``out[j - first] = value_gain x(t_j) [+ rate_gain x'(t_j)]``, ``t_j = j step``,
+    ``j = first, ..., first + out.size - 1``, for a :meth:`grid_row` (see :func:`on_grid`).
+
+    Hold and ramp: every value with the operations, in the order, of the signal's numpy
+    ``value``/``rate``, so the same number to the last bit. Sine and chirp: exactly so
+    at every anchor ``j`` (a multiple of :data:`SINE_ANCHOR` / :data:`CHIRP_ANCHOR`),
+    and from one anchor to the next the angle's sine and cosine are advanced by
+    rotation (``sin(a + d) = s cos d + c sin d``, ``cos(a + d) = c cos d - s sin d``),
+    which costs four products instead of a ``sin`` and a ``cos``; a chirp's step ``d``
+    grows by the constant ``2 pi k h^2``, itself advanced by rotation. Each rotation
+    adds a few ulps; re-anchoring bounds the drift (tests/test_signals.py checks it
+    against numpy at every point). The anchors are global multiples, so a block that
+    starts at ``first`` holds the same numbers as the whole grid from 0 (the live
+    simulated device evaluates the hand by blocks)."""
     kind = row[0]
-    for j in range(out.size):
-        t = float(j) * step
-        if kind == _HOLD:
-            x = row[1]
-            r = 0.0
-        elif kind == _RAMP:
-            tau = t - row[3]
-            tau = 0.0 if tau < 0.0 else (row[4] if tau > row[4] else tau)
-            x = row[1] + row[2] * tau
-            r = row[2] if (t >= row[3] and t < row[5]) else 0.0
-        elif kind == _SINE:
-            angle = row[1] * t + row[4]
-            x = row[2] + row[3] * math.sin(angle)
-            r = row[5] * math.cos(angle) if with_rate else 0.0
-        else:  # _CHIRP
-            phase = row[3] * (row[1] * t + row[2] * t * t)
-            x = row[4] + row[5] * math.sin(phase)
-            r = (row[5] * math.cos(phase) * 2.0 * math.pi * (row[1] + row[6] * t)
-                 if with_rate else 0.0)
-        out[j] = value_gain * x + rate_gain * r if with_rate else x
+    count = out.size
+    end = first + count
+    if kind == _HOLD or kind == _RAMP:
+        for j in range(first, end):
+            t = float(j) * step
+            if kind == _HOLD:
+                x = row[1]
+                r = 0.0
+            else:
+                tau = t - row[3]
+                tau = 0.0 if tau < 0.0 else (row[4] if tau > row[4] else tau)
+                x = row[1] + row[2] * tau
+                r = row[2] if (t >= row[3] and t < row[5]) else 0.0
+            out[j - first] = value_gain * x + rate_gain * r if with_rate else x
+    elif kind == _SINE:
+        w = row[1]
+        offset = row[2]
+        amplitude = row[3]
+        phase = row[4]
+        amp_w = row[5]
+        d = w * step
+        sin_d = math.sin(d)
+        cos_d = math.cos(d)
+        for a in range(first - first % SINE_ANCHOR, end, SINE_ANCHOR):
+            angle = w * (float(a) * step) + phase
+            sa = math.sin(angle)
+            ca = math.cos(angle)
+            for j in range(a, min(a + SINE_ANCHOR, end)):
+                if j >= first:
+                    x = offset + amplitude * sa
+                    if with_rate:
+                        out[j - first] = value_gain * x + rate_gain * (amp_w * ca)
+                    else:
+                        out[j - first] = x
+                sn = sa * cos_d + ca * sin_d
+                ca = ca * cos_d - sa * sin_d
+                sa = sn
+    else:  # _CHIRP: phase = 2 pi (f0 t + k t^2 / 2), row = (code, f0, k/2, 2 pi, offset, a, k)
+        f0 = row[1]
+        half_k = row[2]
+        two_pi = row[3]
+        offset = row[4]
+        amplitude = row[5]
+        k = row[6]
+        e = two_pi * k * step * step  # the growth of the phase's step per grid point
+        sin_e = math.sin(e)
+        cos_e = math.cos(e)
+        for a in range(first - first % CHIRP_ANCHOR, end, CHIRP_ANCHOR):
+            t = float(a) * step
+            ph = two_pi * (f0 * t + half_k * t * t)
+            sa = math.sin(ph)
+            ca = math.cos(ph)
+            d = two_pi * step * (f0 + k * step * (float(a) + 0.5))  # phase(t_a+1) - phase(t_a)
+            sd = math.sin(d)
+            cd = math.cos(d)
+            for j in range(a, min(a + CHIRP_ANCHOR, end)):
+                if j >= first:
+                    x = offset + amplitude * sa
+                    if with_rate:
+                        t = float(j) * step
+                        r = amplitude * ca * 2.0 * math.pi * (f0 + k * t)
+                        out[j - first] = value_gain * x + rate_gain * r
+                    else:
+                        out[j - first] = x
+                sn = sa * cd + ca * sd
+                ca = ca * cd - sa * sd
+                sa = sn
+                sn = sd * cos_e + cd * sin_e
+                cd = cd * cos_e - sd * sin_e
+                sd = sn
 
 
 def on_grid(signal, count: int, step: float, value_gain: float = 1.0,
-            rate_gain: float | None = None) -> np.ndarray:
+            rate_gain: float | None = None, first: int = 0) -> np.ndarray:
     """``value_gain x(t) + rate_gain x'(t)`` (or ``x(t)`` alone when ``rate_gain`` is
-    None) at ``t = arange(count) * step`` (s), as numpy would compute it from
-    :meth:`value` and :meth:`rate`, bit for bit.
+    None) at ``t = (first + arange(count)) * step`` (s).
 
     Why: the engine needs the hand's reference force at every sub-step boundary,
     600,001 times for a minute at 10 kHz; numpy's ``value`` and ``rate`` make a
     dozen passes over such arrays, half of a whole run (bench/bench_engine.py). A
     signal with a :meth:`grid_row` (hold, ramp, sine, chirp) is evaluated in one
-    compiled pass instead; the others (multisine, a table) by numpy.
+    compiled pass instead (:func:`_grid`); the others (multisine, a table) by numpy.
+
+    Numbers: a hold and a ramp are numpy's ``value``/``rate``, bit for bit. A sine
+    and a chirp are numpy's at every anchor and within round-off of it between them:
+    ``|on_grid - numpy| <= GRID_RELATIVE_ERROR * scale`` with ``scale = |value_gain|
+    (|offset| + |amplitude|) + |rate_gain| max |rate|``, and in practice a few
+    ``1e-15`` of it: each rotation adds about two ulps, and numpy's own angle
+    ``w t + phase`` is rounded to ``eps |w t|`` (which bounds how close any two
+    evaluations can agree). Departure: before, every point was numpy's to the bit; a
+    ``sin`` and a ``cos`` per point cost 6.5 ms of a 60 s run, the rotation 0.5 ms.
+    The numbers depend on the grid point ``first + j`` only, not on ``first``, so a
+    block evaluated on its own equals the same slice of the whole grid.
     """
+    if first < 0:
+        raise ParameterError(f"on_grid: first = {first!r} is not allowed: must be >= 0")
     row = getattr(signal, "grid_row", None)
     if row is None:
-        t = np.arange(count) * step
+        t = (first + np.arange(count)) * step
         if rate_gain is None:
             return np.asarray(signal.value(t), dtype=float)
         return value_gain * signal.value(t) + rate_gain * signal.rate(t)
     out = np.empty(count)
     with_rate = rate_gain is not None
     _grid(np.array(row(), dtype=float), float(value_gain),
-          float(rate_gain) if with_rate else 0.0, with_rate, float(step), out)
+          float(rate_gain) if with_rate else 0.0, with_rate, float(step), int(first), out)
     return out
 
 
