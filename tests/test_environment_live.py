@@ -13,7 +13,18 @@ import pytest
 from live_support import wait_for_tick
 
 from hapticlab.engine import simulate
-from hapticlab.environment import ENV_STATE_PER_ROW, environment_step
+from hapticlab.environment import (
+    ENV_STATE_PER_ROW,
+    Button,
+    Detents,
+    FrictionPatch,
+    Spring,
+    Texture,
+    VirtualMass,
+    Viscous,
+    Wall,
+    environment_step,
+)
 from hapticlab.errors import ParameterError
 from hapticlab.runtime.live import LiveRun
 from hapticlab.runtime.safety import SafetyLimits
@@ -30,6 +41,8 @@ SCENARIO = {
         {"type": "friction-patch", "lower": -0.005, "upper": 0.02, "model": "dahl",
          "coulomb_force": 0.2, "stiffness": 400.0},
         {"type": "spring", "position": 0.0, "stiffness": 20.0, "damping": 0.2},
+        {"type": "detents", "position": -0.004, "spacing": 0.004, "count": 3,
+         "peak_force": 0.05},
     ]},
     "operator": {"type": "hand", "stiffness": 500.0, "damping": 5.0,
                  "motion": {"type": "sine", "amplitude": 0.01, "frequency": 2.0}},
@@ -64,6 +77,14 @@ def test_live_dynamic_objects_follow_offline_and_log_what_the_law_used():
         assert state[3] == rows["environment.1.dahl_force_N"][k]
     assert np.ptp(rows["environment.0.mass_offset_m"]) > 1e-3
     assert np.all(rows["environment.0.mass_kg"] == 0.2)
+    # each column under the name of the field it holds: the mass's own spring and damper,
+    # its coupling's apart (the table's column 3 holds k_c)
+    assert np.all(rows["environment.0.stiffness_N_per_m"] == 20.0)
+    assert np.all(rows["environment.0.damping_N_s_per_m"] == 0.5)
+    assert np.all(rows["environment.0.coupling_stiffness_N_per_m"] == 300.0)
+    assert np.all(rows["environment.0.coupling_damping_N_s_per_m"] == 1.0)
+    assert np.all(rows["environment.3.spacing_m"] == 0.004)
+    assert "environment.3.stiffness_N_per_m" not in rows  # detents have no stiffness field
     assert np.all(rows["environment.1.coulomb_force_N"] == 0.2)
     assert np.all(rows["environment.2.stiffness_N_per_m"] == 20.0)
 
@@ -77,6 +98,8 @@ def test_live_scene_changes_ramp_springs_and_refuse_ramping_a_mass():
             run.set_wall(0, mass=0.4, ramp_s=0.2)
         with pytest.raises(ParameterError, match=r"environment.1: a friction-patch's model"):
             run.set_wall(1, model="karnopp", ramp_s=0.5)
+        with pytest.raises(ParameterError, match=r"environment.3: a detents's count"):
+            run.set_wall(3, count=4, ramp_s=0.5)
         run.set_wall(0, mass=0.4, ramp_s=0.0)
         run.set_tunable("environment.2.stiffness", 40.0, ramp_s=0.1)
         wait_for_tick(run, 400)
@@ -88,3 +111,71 @@ def test_live_scene_changes_ramp_springs_and_refuse_ramping_a_mass():
     changing = np.flatnonzero(np.diff(k))
     assert changing.size == 100 and k[-1] == 40.0  # 0.1 s at 1 kHz, linear
     assert np.allclose(np.diff(k[changing[0]:changing[-1] + 2]), 20.0 / 100, rtol=1e-9)
+
+
+# -- which live ramps keep an object what it is -----------------------------------------
+RAMP_OBJECTS = (
+    Wall(position=0.02, side=1.0, stiffness=2.0e3, damping=1.0),
+    Spring(position=0.001, stiffness=100.0, damping=0.5),
+    Viscous(damping=5.0, lower=-0.01, upper=0.02),
+    Detents(position=0.0, spacing=0.005, count=5, peak_force=1.0),
+    Texture(lower=-0.01, upper=0.01, wavelength=0.002, amplitude=0.5),
+    FrictionPatch(lower=-0.01, upper=0.02, coulomb_force=1.0, model="karnopp"),
+    FrictionPatch(lower=-0.01, upper=0.02, coulomb_force=1.0, model="dahl"),
+    VirtualMass(position=0.002),
+    Button(position=0.01, side=1.0),
+)
+
+
+def _moved(value):
+    """Another value of a field: the other side, two more notches, 30% more (or 3 mm)."""
+    if isinstance(value, int):
+        return value + 2
+    return value * 1.3 if value != 0.0 else 0.003
+
+
+def _ramp_fields(obj):
+    return [f.name for f in dataclasses.fields(obj)
+            if isinstance(getattr(obj, f.name), int | float)
+            and f.name not in obj.unramped_fields and f.name != "side"] + (
+        ["side"] if hasattr(obj, "side") and "side" not in obj.unramped_fields else [])
+
+
+@pytest.mark.parametrize("obj", RAMP_OBJECTS, ids=lambda o: f"{o.kind}-{getattr(o, 'model', '')}")
+def test_every_ramped_field_keeps_the_row_the_objects_in_between(obj):
+    """The loop ramps a row as ``a + s (b - a)``: for every field a live change may ramp,
+    alone and all together, that row must be the row of the object whose field is
+    ``a + s (b - a)`` (which must exist: a fractional notch count or a side of 0 is no
+    object, so those are refused). Reference: the object built at each fraction."""
+    T = 1e-3
+    fields = _ramp_fields(obj)
+    assert fields, "nothing to ramp"
+    for names in [[f] for f in fields] + [fields]:
+        new = {f: (-getattr(obj, f) if f == "side" else _moved(getattr(obj, f)))
+               for f in names}
+        a, b = obj.row(T), dataclasses.replace(obj, **new).row(T)
+        for s in (0.25, 0.5, 0.8):
+            mid = dataclasses.replace(obj, **{f: getattr(obj, f) + s * (v - getattr(obj, f))
+                                              for f, v in new.items()})
+            np.testing.assert_allclose(a + s * (b - a), mid.row(T), rtol=1e-12,
+                                       atol=1e-15, err_msg=f"{obj.kind}: {names} at {s}")
+
+
+def test_the_fields_no_ramp_keeps_are_refused():
+    """Each refused field, for its reason. A detent count ramped from 5 to 6 ends the
+    region, a quarter of the way, at ``x0 + (5.25 - 1/2) s``, where the field is
+    ``-F_p sin(2 pi 4.75) = +F_p``: the force jumps by the whole peak force at that edge
+    (a real region ends on a hill, where it is 0). A side ramped from +1 to -1 passes
+    through 0, where a wall or button is no object."""
+    d = RAMP_OBJECTS[3]
+    a, b = d.row(1e-3), dataclasses.replace(d, count=6).row(1e-3)
+    quarter = a + 0.25 * (b - a)
+    edge = quarter[2]
+    assert edge == pytest.approx(4.75 * 0.005, rel=1e-12)
+    inside = environment_step(quarter[None, :], np.zeros(ENV_STATE_PER_ROW), edge - 1e-12, 0.0)
+    outside = environment_step(quarter[None, :], np.zeros(ENV_STATE_PER_ROW), edge + 1e-12, 0.0)
+    assert inside == pytest.approx(1.0, rel=1e-6) and outside == 0.0
+    for obj, field in ((RAMP_OBJECTS[3], "count"), (RAMP_OBJECTS[0], "side"),
+                       (RAMP_OBJECTS[-1], "side"), (RAMP_OBJECTS[4], "wavelength"),
+                       (RAMP_OBJECTS[6], "model"), (RAMP_OBJECTS[7], "mass")):
+        assert field in obj.unramped_fields, (obj.kind, field)

@@ -233,7 +233,44 @@ def test_virtual_mass_needs_a_period():
     (lambda: VirtualMass(mass=-1.0), "mass = -1.0"),
     (lambda: VirtualMass(coupling_stiffness=0.0), "coupling_stiffness = 0.0"),
     (lambda: Spring(stiffness=float("nan")), "stiffness = nan"),
+    (lambda: FrictionPatch(model=["dahl"]), r"model = \['dahl'\] is not allowed"),
 ])
 def test_bad_fields_are_named(make, match):
     with pytest.raises(ParameterError, match=match):
         make()
+
+
+def test_a_mass_the_period_cannot_resolve_is_refused():
+    """Nyquist, worked here: an undamped mass on k = k_m + k_c rings at sqrt(k / m); at
+    T = 1 ms that must stay below pi / T, so m >= k T^2 / pi^2 = 2100e-6 / pi^2 kg."""
+    least = 2100.0 * T**2 / math.pi**2
+    def make(m):
+        return VirtualMass(mass=m, stiffness=100.0, damping=0.0, coupling_stiffness=2000.0,
+                           coupling_damping=0.0)
+    with pytest.raises(ParameterError, match=r"mass = 1e-06 is not allowed with period = "
+                                             r"0.001 s.*give mass >= 0.000213 kg"):
+        make(1e-6).row(T)
+    with pytest.raises(ParameterError, match="give mass"):
+        make(least * 0.999).row(T)
+    make(least * 1.001).row(T)  # just resolved: accepted
+    # a tiny mass overflows the exact discretization: one clear line, not NaN
+    with pytest.raises(ParameterError, match=r"mass = 1e-300 .* not finite"):
+        VirtualMass(mass=1e-300).row(T)
+    with pytest.raises(ParameterError, match=r"mass = 1e-20 .* not accurate"):
+        VirtualMass(mass=1e-20).row(T)
+
+
+def test_a_karnopp_band_too_steep_for_the_device_is_warned():
+    """The band is a damper B = F_c / v_s; sampled on a mass m it rings past B T / m = 1
+    (the velocity read at t_k: v_(k+1) = (1 - B T / m) v_k) and diverges past 2. The
+    PHANToM's 0.07 kg at 1 kHz with the default band (v_s = 5 mm/s), F_c = 1 N: B T / m =
+    1e-3 / (0.005 * 0.07) = 2.857."""
+    from hapticlab.environment import karnopp_band_warnings
+
+    narrow = FrictionPatch(coulomb_force=1.0, model="karnopp")
+    wide = FrictionPatch(coulomb_force=1.0, model="karnopp", stick_band=0.02)  # 0.714
+    dahl = FrictionPatch(coulomb_force=1.0, model="dahl")
+    got = karnopp_band_warnings((wide, narrow, dahl), mass=0.07, period=T)
+    assert len(got) == 1 and got[0].startswith("environment.1: ")
+    assert "= 2.86 > 1" in got[0] and "stick_band >= 0.0143 m/s" in got[0]
+    assert karnopp_band_warnings((wide, dahl), mass=0.07, period=T) == []

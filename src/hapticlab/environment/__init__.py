@@ -37,6 +37,7 @@ from .objects import (
     VirtualMass,
     Viscous,
     Wall,
+    karnopp_band_warnings,
     mass_transition,
 )
 from .table import (
@@ -57,7 +58,7 @@ __all__ = [
     "SPRING", "TEXTURE", "VIRTUAL_MASS", "VISCOUS", "WALL", "Button", "Detents", "Environment",
     "FrictionPatch", "Spring", "Texture", "VirtualMass", "Viscous", "Wall", "dahl_update",
     "environment_force", "environment_forces", "environment_step", "initial_environment_state",
-    "mass_transition",
+    "karnopp_band_warnings", "mass_transition",
 ]
 
 

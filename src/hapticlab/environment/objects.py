@@ -27,13 +27,16 @@ velocity; ``[lo, hi]`` a region, outside which the object gives no force):
 * friction patch, on ``[lo, hi]``: Karnopp (1985), stateless:
   ``F = -F_c sgn(v)`` for ``|v| > v_s`` and ``-F_c v / v_s`` inside the stick
   band ``|v| <= v_s`` (Karnopp's band without its force balance, which needs
-  the applied force); Dahl (1968), with the friction force ``F_d`` as state,
+  the applied force: the band is a damper ``F_c / v_s``, which a sampled loop
+  renders only while ``F_c T / (v_s m) <= 1``, :func:`karnopp_band_warnings`);
+  Dahl (1968), with the friction force ``F_d`` as state,
   ``dF_d/dx = sigma (1 - (F_d/F_c) sgn(dx))``, ``F = -F_d``, integrated exactly
   over each tick's displacement (:func:`.force.dahl_update`), reset to 0 off
   the patch;
 * virtual mass (Colgate, Stanley and Brown, "Issues in the haptic display of
   tool use", IROS 1995): ``m a_m = -k_m (x_m - x0) - b_m v_m + k_c (x - x_m)
-  + b_c (v - v_m)``, ``F = -k_c (x - x_m) - b_c (v - v_m)``;
+  + b_c (v - v_m)``, ``F = -k_c (x - x_m) - b_c (v - v_m)``; refused where the
+  period cannot resolve it (:meth:`VirtualMass.row`);
 * button: with the press depth ``p = side (x - x_b)``, a piecewise linear,
   continuous profile ``f(p)``: ``f = F_1 p / p_1`` up to the peak depth
   ``p_1``; down to the snap force ``F_2`` at the snap depth ``p_2``; flat at
@@ -57,11 +60,13 @@ from .table import (
     BUTTON,
     COULOMB,
     DAHL,
+    DAMPING,
     DETENTS,
     ENV_COLUMNS,
     FRICTION,
     GAMMA,
     KARNOPP,
+    KIND,
     MASS,
     MASS_DAMPING,
     MASS_STIFFNESS,
@@ -70,10 +75,12 @@ from .table import (
     PEAK_FORCE,
     PHI,
     PITCH,
+    POSITION,
     SNAP_DEPTH,
     SNAP_FORCE,
     SPRING,
     STICK_BAND,
+    STIFFNESS,
     TEXTURE,
     UNBOUNDED,
     VIRTUAL_MASS,
@@ -82,11 +89,13 @@ from .table import (
 )
 
 
-def _row(kind: float, **cols: float) -> np.ndarray:
+def _row(kind: float, cols: dict[int, float]) -> np.ndarray:
+    """A table row of ``kind`` with ``cols`` (``{column: value}``, the columns named by
+    :mod:`.table`'s constants) and zeros elsewhere."""
     row = np.zeros(ENV_COLUMNS)
-    row[0] = kind
+    row[KIND] = kind
     for index, value in cols.items():
-        row[int(index[1:])] = value
+        row[index] = value
     return row
 
 
@@ -103,9 +112,12 @@ class _Object(Validated):
     #: fields a live scene change must set at once (``ramp_s = 0``): their rows are not
     #: linear in them, so a linear ramp between two rows is not this object in between
     unramped_fields: tuple[str, ...] = ()
-    #: table columns a live run records beyond position, stiffness and damping:
-    #: ``(column, name with unit)``, recorded as ``environment.N.NAME``
-    recorded: tuple[tuple[int, str], ...] = ()
+    #: table columns a live run records, ``(column, name with unit)``, recorded as
+    #: ``environment.N.NAME``: column 1 as ``position_m`` for every kind (the view and the
+    #: replay place objects by it), every other column under the name of the field it
+    #: holds (a virtual mass's column 3 is its ``coupling_stiffness``, its column 6 its
+    #: ``stiffness``)
+    recorded: tuple[tuple[int, str], ...] = ((POSITION, "position_m"),)
     #: state slots a live run records: ``(slot, name with unit)``
     recorded_state: tuple[tuple[int, str], ...] = ()
 
@@ -143,13 +155,18 @@ class Wall(_Object):
                            tune=lambda d: (0.0, max(2.0 * d.damping, 1.0), "linear"))
 
     kind = "wall"
+    # a side between +1 and -1 is no wall (at 0 it vanishes)
+    unramped_fields = ("side",)
+    recorded = ((POSITION, "position_m"), (AUX, "side"), (STIFFNESS, "stiffness_N_per_m"),
+                (DAMPING, "damping_N_s_per_m"))
 
     def _check(self) -> None:
         if self.side not in (1.0, -1.0):
             raise ParameterError(f"side = {self.side!r} is not allowed: must be +1 or -1")
 
     def row(self, period: float | None = None) -> np.ndarray:
-        return _row(WALL, c1=self.position, c2=self.side, c3=self.stiffness, c4=self.damping)
+        return _row(WALL, {POSITION: self.position, AUX: self.side, STIFFNESS: self.stiffness,
+                           DAMPING: self.damping})
 
     def penetration(self, position: np.ndarray) -> np.ndarray:
         """Depth inside the wall (m), zero outside."""
@@ -171,9 +188,12 @@ class Spring(_Object):
                            tune=lambda d: (0.0, max(2.0 * d.damping, 1.0), "linear"))
 
     kind = "spring"
+    recorded = ((POSITION, "position_m"), (STIFFNESS, "stiffness_N_per_m"),
+                (DAMPING, "damping_N_s_per_m"))
 
     def row(self, period: float | None = None) -> np.ndarray:
-        return _row(SPRING, c1=self.position, c3=self.stiffness, c4=self.damping)
+        return _row(SPRING, {POSITION: self.position, STIFFNESS: self.stiffness,
+                             DAMPING: self.damping})
 
     def passivity_slopes(self) -> tuple[float, float]:
         return self.stiffness, abs(self.damping)
@@ -192,7 +212,7 @@ class Viscous(_Object):
                                 default=None)
 
     kind = "viscous"
-    recorded = ((AUX, "upper_m"),)
+    recorded = ((POSITION, "position_m"), (AUX, "upper_m"), (DAMPING, "damping_N_s_per_m"))
 
     def _check(self) -> None:
         _region(self, self.lower, self.upper)
@@ -203,7 +223,7 @@ class Viscous(_Object):
 
     def row(self, period: float | None = None) -> np.ndarray:
         lo, hi = _region(self, self.lower, self.upper)
-        return _row(VISCOUS, c1=lo, c2=hi, c4=self.damping)
+        return _row(VISCOUS, {POSITION: lo, AUX: hi, DAMPING: self.damping})
 
     def passivity_slopes(self) -> tuple[float, float]:
         return 0.0, abs(self.damping)
@@ -220,7 +240,11 @@ class Detents(_Object):
                               default=1.0, tune=(0.0, 10.0, "linear"))
 
     kind = "detents"
-    recorded = ((AUX, "upper_m"), (PITCH, "spacing_m"), (AMPLITUDE, "peak_force_N"))
+    # a fractional count in between would end the region off a hill: the force would
+    # jump at its upper edge (by up to peak_force)
+    unramped_fields = ("count",)
+    recorded = ((POSITION, "position_m"), (AUX, "upper_m"), (PITCH, "spacing_m"),
+                (AMPLITUDE, "peak_force_N"))
 
     @property
     def lower(self) -> float:
@@ -236,8 +260,8 @@ class Detents(_Object):
         return self.peak_force * self.spacing / math.pi
 
     def row(self, period: float | None = None) -> np.ndarray:
-        return _row(DETENTS, c1=self.position, c2=self.upper, c5=self.spacing,
-                    c6=self.peak_force)
+        return _row(DETENTS, {POSITION: self.position, AUX: self.upper, PITCH: self.spacing,
+                              AMPLITUDE: self.peak_force})
 
     def passivity_slopes(self) -> tuple[float, float]:
         return 2.0 * math.pi * self.peak_force / self.spacing, 0.0
@@ -257,7 +281,8 @@ class Texture(_Object):
     kind = "texture"
     # in between, the region would not be a whole number of half wavelengths
     unramped_fields = ("lower", "upper", "wavelength")
-    recorded = ((AUX, "upper_m"), (PITCH, "wavelength_m"), (AMPLITUDE, "amplitude_N"))
+    recorded = ((POSITION, "position_m"), (AUX, "upper_m"), (PITCH, "wavelength_m"),
+                (AMPLITUDE, "amplitude_N"))
 
     def _check(self) -> None:
         _region(self, self.lower, self.upper)
@@ -275,8 +300,8 @@ class Texture(_Object):
         return self.lower
 
     def row(self, period: float | None = None) -> np.ndarray:
-        return _row(TEXTURE, c1=self.lower, c2=self.upper, c5=self.wavelength,
-                    c6=self.amplitude)
+        return _row(TEXTURE, {POSITION: self.lower, AUX: self.upper, PITCH: self.wavelength,
+                              AMPLITUDE: self.amplitude})
 
     def passivity_slopes(self) -> tuple[float, float]:
         return 2.0 * math.pi * self.amplitude / self.wavelength, 0.0
@@ -303,13 +328,14 @@ class FrictionPatch(_Object):
 
     kind = "friction-patch"
     unramped_fields = ("model",)  # a model code between 1 and 2 is neither
-    recorded = ((AUX, "upper_m"), (COULOMB, "coulomb_force_N"), (MODEL, "model"),
+    recorded = ((POSITION, "position_m"), (AUX, "upper_m"), (STIFFNESS, "stiffness_N_per_m"),
+                (COULOMB, "coulomb_force_N"), (MODEL, "model"),
                 (STICK_BAND, "stick_band_m_per_s"))
     recorded_state = ((0, "dahl_force_N"),)
 
     def _check(self) -> None:
         _region(self, self.lower, self.upper)
-        if self.model not in FRICTION_MODELS:
+        if not isinstance(self.model, str) or self.model not in FRICTION_MODELS:
             raise ParameterError(f"model = {self.model!r} is not allowed: must be one of "
                                  f"{', '.join(FRICTION_MODELS)}")
 
@@ -323,16 +349,46 @@ class FrictionPatch(_Object):
 
     def row(self, period: float | None = None) -> np.ndarray:
         lo, hi = _region(self, self.lower, self.upper)
-        dahl = self.model == "dahl"
-        return _row(FRICTION, c1=lo, c2=hi, c3=self.stiffness if dahl else 0.0,
-                    c5=self.coulomb_force, c6=FRICTION_MODELS[self.model],
-                    c7=self.stick_band)
+        return _row(FRICTION, {POSITION: lo, AUX: hi, STIFFNESS: self.stiffness,
+                               COULOMB: self.coulomb_force, MODEL: FRICTION_MODELS[self.model],
+                               STICK_BAND: self.stick_band})
 
     def passivity_slopes(self) -> tuple[float, float]:
         if self.model == "dahl":
             # |dF/dx| = sigma |1 - (F/F_c) sgn(dx)| <= 2 sigma while |F| <= F_c
             return 2.0 * self.stiffness, 0.0
         return 0.0, self.coulomb_force / self.stick_band
+
+
+def karnopp_band_warnings(objects, mass: float, period: float) -> list[str]:
+    """A sentence per Karnopp patch whose stick band the sampled loop cannot render.
+
+    Without its force balance, Karnopp's band is a damper ``B = F_c / v_s``
+    (:class:`FrictionPatch`). A damper rendered on a mass ``m`` from a velocity held
+    over the period ``T`` (explicit Euler in effect) is stable only while
+    ``B T / m < 2`` and stops overshooting (rings, sign by sign) past ``B T / m = 1``:
+    the patch then chatters across the band and creeps instead of sticking, however
+    the linear analysis of the rest of the loop reads. Warned when
+    ``F_c T / (v_s m) > 1``. ``mass`` (kg) is the device's mass at the TCP
+    (``Device.mass``), ``period`` (s) the controller's; ``objects`` an
+    :class:`~hapticlab.environment.Environment`'s objects.
+    """
+    out = []
+    for n, obj in enumerate(objects):
+        if not isinstance(obj, FrictionPatch) or obj.model != "karnopp":
+            continue
+        ratio = obj.coulomb_force * period / (obj.stick_band * mass)
+        if ratio > 1.0:
+            widest = obj.coulomb_force * period / mass
+            out.append(
+                f"environment.{n}: the Karnopp friction patch's stick band is a damper "
+                f"F_c / v_s = {obj.coulomb_force / obj.stick_band:.4g} N*s/m, and on a "
+                f"{mass:.4g} kg device sampled every {period:g} s that is "
+                f"F_c T / (v_s m) = {ratio:.3g} > 1, past what a sampled damper renders "
+                "without ringing: the patch chatters and creeps instead of sticking; give "
+                f"stick_band >= {widest:.3g} m/s (or a smaller coulomb_force, a shorter "
+                "period, or the Dahl model)")
+    return out
 
 
 def mass_transition(mass: float, stiffness: float, damping: float, coupling_stiffness: float,
@@ -377,8 +433,9 @@ class VirtualMass(_Object):
     # its row holds exp(A T), not linear in any of its dynamic fields
     unramped_fields = ("mass", "stiffness", "damping", "coupling_stiffness",
                        "coupling_damping")
-    recorded = ((MASS, "mass_kg"), (MASS_STIFFNESS, "mass_stiffness_N_per_m"),
-                (MASS_DAMPING, "mass_damping_N_s_per_m"))
+    recorded = ((POSITION, "position_m"), (STIFFNESS, "coupling_stiffness_N_per_m"),
+                (DAMPING, "coupling_damping_N_s_per_m"), (MASS, "mass_kg"),
+                (MASS_STIFFNESS, "stiffness_N_per_m"), (MASS_DAMPING, "damping_N_s_per_m"))
     recorded_state = ((0, "mass_offset_m"), (1, "mass_velocity_m_per_s"))
     dynamic = True
     period_dependent = True
@@ -387,14 +444,65 @@ class VirtualMass(_Object):
         return mass_transition(self.mass, self.stiffness, self.damping,
                                self.coupling_stiffness, self.coupling_damping, period)
 
+    def _check_resolved(self, period: float) -> None:
+        """Refuse a mass whose own oscillation the period cannot resolve.
+
+        With ``k = k_m + k_c``, ``c = b_m + b_c``, an underdamped mass
+        (``c^2 < 4 m k``) rings at ``omega_d = sqrt(4 m k - c^2) / (2 m)``; past
+        Nyquist, ``omega_d T > pi``, the loop's samples of it alias. ``omega_d`` falls
+        to ``pi / T`` at ``m = (k + sqrt(k^2 - (pi c / T)^2)) / (2 (pi / T)^2)``, the
+        smallest mass the message offers (real, since ``omega_d <= k / c``).
+        """
+        k = self.stiffness + self.coupling_stiffness
+        c = self.damping + self.coupling_damping
+        m = self.mass
+        w = math.pi / period
+        disc = 4.0 * m * k - c * c
+        if disc <= 0.0 or math.sqrt(disc) / (2.0 * m) <= w:
+            return
+        omega = math.sqrt(disc) / (2.0 * m)
+        need = (k + math.sqrt(max(k * k - (w * c) ** 2, 0.0))) / (2.0 * w * w)
+        raise ParameterError(
+            f"virtual-mass: mass = {m!r} is not allowed with period = {period!r} s: it rings "
+            f"at {omega:.4g} rad/s on stiffness + coupling_stiffness = {k:g} N/m, past what "
+            f"the period resolves (pi / T = {w:.4g} rad/s); give mass >= {need:.3g} kg, "
+            "lower the stiffnesses or shorten the period")
+
+    def _check_discretization(self, period: float, phi: np.ndarray, gamma: np.ndarray) -> None:
+        """Refuse a discretization that floating point did not compute.
+
+        For a held input the mass settles where its springs balance, ``x_m - x0 =
+        (k_c u_1 + b_c u_2) / k``, ``v_m = 0``; exactly, so
+        ``Gamma = (I - Phi) [[k_c/k, b_c/k], [0, 0]]``. A mass whose rates are far past
+        the period (``c / m`` huge) breaks that identity (or overflows) in expm.
+        """
+        k = self.stiffness + self.coupling_stiffness
+        settle = np.array([[self.coupling_stiffness / k, self.coupling_damping / k],
+                           [0.0, 0.0]])
+        want = (np.eye(2) - phi) @ settle
+        finite = bool(np.all(np.isfinite(phi)) and np.all(np.isfinite(gamma)))
+        if finite and np.allclose(gamma, want, rtol=1e-6, atol=1e-9 * np.max(np.abs(settle))):
+            return
+        rate = (self.damping + self.coupling_damping) / self.mass
+        raise ParameterError(
+            f"virtual-mass: mass = {self.mass!r} is not allowed with period = {period!r} s: "
+            f"its exact discretization is not {'accurate' if finite else 'finite'} in floating "
+            f"point (its damping rate (damping + coupling_damping) / mass = {rate:.3g} 1/s, "
+            f"{rate * period:.3g} time constants per period); give a larger mass")
+
     def row(self, period: float | None = None) -> np.ndarray:
+        """The row for the controller's ``period`` (s), its ``Phi`` and ``Gamma`` exact;
+        refused (:class:`ParameterError`, with the mass that would do) where the period
+        cannot resolve the mass (:meth:`_check_resolved`, :meth:`_check_discretization`)."""
         if period is None:
             raise ParameterError("virtual-mass: its table row needs the controller's period "
                                  "(Environment.table(period))")
+        self._check_resolved(period)
         phi, gamma = self.transition(period)
-        row = _row(VIRTUAL_MASS, c1=self.position, c3=self.coupling_stiffness,
-                   c4=self.coupling_damping, c5=self.mass, c6=self.stiffness,
-                   c7=self.damping)
+        self._check_discretization(period, phi, gamma)
+        row = _row(VIRTUAL_MASS, {POSITION: self.position, STIFFNESS: self.coupling_stiffness,
+                                 DAMPING: self.coupling_damping, MASS: self.mass,
+                                 MASS_STIFFNESS: self.stiffness, MASS_DAMPING: self.damping})
         row[PHI:PHI + 4] = phi.ravel()
         row[GAMMA:GAMMA + 4] = gamma.ravel()
         return row
@@ -421,7 +529,11 @@ class Button(_Object):
                                     default=2.0e4, tune=(100.0, 1.0e6, "log"))
 
     kind = "button"
-    recorded = ((AUX, "side"), (PEAK_DEPTH, "peak_depth_m"), (PEAK_FORCE, "peak_force_N"),
+    # a side between +1 and -1 is no button (at 0 it vanishes)
+    unramped_fields = ("side",)
+    recorded = ((POSITION, "position_m"), (AUX, "side"),
+                (STIFFNESS, "bottom_stiffness_N_per_m"), (PEAK_DEPTH, "peak_depth_m"),
+                (PEAK_FORCE, "peak_force_N"),
                 (SNAP_DEPTH, "snap_depth_m"), (SNAP_FORCE, "snap_force_N"),
                 (BOTTOM_DEPTH, "bottom_depth_m"))
 
@@ -438,9 +550,10 @@ class Button(_Object):
                                  f"must be below peak_force = {self.peak_force!r}")
 
     def row(self, period: float | None = None) -> np.ndarray:
-        return _row(BUTTON, c1=self.position, c2=self.side, c3=self.bottom_stiffness,
-                    c5=self.peak_depth, c6=self.peak_force, c7=self.snap_depth,
-                    c8=self.snap_force, c9=self.bottom_depth)
+        return _row(BUTTON, {POSITION: self.position, AUX: self.side,
+                             STIFFNESS: self.bottom_stiffness, PEAK_DEPTH: self.peak_depth,
+                             PEAK_FORCE: self.peak_force, SNAP_DEPTH: self.snap_depth,
+                             SNAP_FORCE: self.snap_force, BOTTOM_DEPTH: self.bottom_depth})
 
     def passivity_slopes(self) -> tuple[float, float]:
         rise = self.peak_force / self.peak_depth

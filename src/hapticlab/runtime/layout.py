@@ -30,13 +30,21 @@ Columns, in order (units in the names; NaN where the device cannot know):
 * ``controller.NAME``: the law's internal signals (``out[1:]``);
 * ``environment.N.position_m``, ``environment.N.stiffness_N_per_m``,
   ``environment.N.damping_N_s_per_m``: object N of the virtual environment as
-  the loop rendered it this tick (a scene change ramps them); a live run's
-  layout (:func:`hapticlab.runtime.live.live_layout`) adds each object's other
-  fields and its live state after them, named by
-  :meth:`hapticlab.environment.Environment.recorded_columns` (for example
-  ``environment.N.spacing_m`` of detents, ``environment.N.mass_offset_m`` and
-  ``environment.N.mass_velocity_m_per_s`` of a virtual mass,
-  ``environment.N.dahl_force_N`` of a Dahl friction patch);
+  the loop rendered it this tick (a scene change ramps them), in
+  :meth:`TickLayout.for_run`'s layout (walls). A live run's layout
+  (:func:`hapticlab.runtime.live.live_layout`) names each object's columns by
+  :meth:`hapticlab.environment.Environment.recorded_columns` instead:
+  ``environment.N.position_m`` for every object (table column 1), then each
+  column its row holds under the name of the field it holds (a wall's
+  ``side``, ``stiffness_N_per_m`` and ``damping_N_s_per_m``; a detent row's
+  ``spacing_m``; a virtual mass's ``coupling_stiffness_N_per_m`` and its own
+  ``stiffness_N_per_m``), then its live state (``environment.N.mass_offset_m``
+  and ``environment.N.mass_velocity_m_per_s`` of a virtual mass,
+  ``environment.N.dahl_force_N`` of a Dahl friction patch). The live state is
+  the one the law's step left: at ``t_(k+1)``, beside ``environment_force_N``
+  and the readings of ``t_k``. On a stale tick (``fresh`` 0) the law is not
+  stepped, so the environment's state does not advance that tick: the row
+  repeats it (and the logged environment force);
 * ``stamp``: k again (see above).
 """
 

@@ -635,16 +635,16 @@ def _end(proc: subprocess.Popen, timeout: float) -> None:
 
 
 def live_layout(controller) -> TickLayout:
-    """The rows of a live run of ``controller``: :meth:`TickLayout.for_run`'s columns, and
-    before ``stamp`` each object's own fields and live state
-    (:meth:`hapticlab.environment.Environment.recorded_columns`: a detent row's
-    spacing, a virtual mass's offset from its anchor and velocity as this tick's law
-    left them,
-    at ``t_(k+1)``)."""
-    base = TickLayout.for_run(controller.internal_signals,
-                              len(controller.environment.objects)).columns
-    extra = tuple(name for name, *_ in controller.environment.recorded_columns())
-    return TickLayout(base[:-1] + extra + base[-1:])
+    """The rows of a live run of ``controller``: :meth:`TickLayout.for_run`'s columns
+    without objects, then before ``stamp`` each object's fields and live state, named
+    by :meth:`hapticlab.environment.Environment.recorded_columns` (every object's
+    ``position_m``, then the fields its row holds under their own names: a wall's
+    ``stiffness_N_per_m``, a detent row's ``spacing_m``, a virtual mass's
+    ``coupling_stiffness_N_per_m`` and its ``mass_offset_m`` and
+    ``mass_velocity_m_per_s`` as this tick's law left them, at ``t_(k+1)``)."""
+    base = TickLayout.for_run(controller.internal_signals, 0).columns
+    objects = tuple(name for name, *_ in controller.environment.recorded_columns())
+    return TickLayout(base[:-1] + objects + base[-1:])
 
 
 def _default_cpu() -> int | None:

@@ -66,7 +66,7 @@ from ..errors import HapticlabError
 from .clock import wait_until
 from .driver import RAW_POSITION, RAW_SIZE
 from .drivers import DeviceURL, make_driver
-from .layout import ENVIRONMENT_TABLE_COLUMNS, TickLayout
+from .layout import TickLayout
 from .safety import (
     FAULT_DRIVER,
     FAULT_ESTOP,
@@ -306,12 +306,8 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
     for n in i_true:
         row[n] = np.nan
     internal = [col[f"controller.{n}"] for n in ctrl.internal_signals]
-    env_cols = [(n, c, col[f"environment.{n}.{f}"]) for n in range(table.shape[0])
-                for c, f in zip(ENVIRONMENT_TABLE_COLUMNS,
-                                ("position_m", "stiffness_N_per_m", "damping_N_s_per_m"),
-                                strict=True)]
-    env_cols += [(n, c, col[name]) for name, where, n, c
-                 in ctrl.environment.recorded_columns() if where == "table"]
+    env_cols = [(n, c, col[name]) for name, where, n, c
+                in ctrl.environment.recorded_columns() if where == "table"]
     env_state_cols = [(ENV_STATE_PER_ROW * n + j, col[name]) for name, where, n, j
                       in ctrl.environment.recorded_columns() if where == "state"]
     env_now = 0.0
