@@ -260,16 +260,21 @@ def test_the_examples_show_what_their_comments_say():
     # F/k = 5 mm, within the band +-F_c/k that the PHANToM's 0.048 N dry friction leaves
     assert abs(x[-1] - 0.5 / 100.0) <= 0.048 / 100.0
     x, v, f = _example("viscous")
-    inside = (x >= 0.0) & (x <= 0.02)
+    inside = (x >= 0.0) & (x <= 0.015)
     np.testing.assert_allclose(f[inside], -5.0 * v[inside], rtol=1e-12)
-    assert np.all(f[~inside] == 0.0) and np.any(~inside)
+    assert np.all(f[~inside] == 0.0) and np.any(x < 0.0) and np.any(x > 0.015)
+    # it leaves by both edges: inside, then beyond each, more than once
+    assert np.count_nonzero(np.diff((x > 0.015).astype(int)) == -1) >= 2
+    assert np.count_nonzero(np.diff((x < 0.0).astype(int)) == -1) >= 2
     x, v, f = _example("texture")
     inside = (x >= -0.01) & (x <= 0.01)
     np.testing.assert_allclose(f[inside], -0.3 * np.sin(2 * np.pi * (x[inside] + 0.01) / 0.002),
                                rtol=1e-9, atol=1e-12)
     assert np.all(f[~inside] == 0.0) and np.any(~inside)
     x, v, f = _example("friction_patch")
-    assert np.max(np.abs(f)) <= 0.5 and np.all(f[(x < 0.0) | (x > 0.02)] == 0.0)
+    assert np.max(np.abs(f)) <= 0.5 and np.all(f[(x < 0.0) | (x > 0.015)] == 0.0)
+    assert np.any(x < 0.0) and np.any(x > 0.015)
+    assert np.max(np.abs(f)) > 0.45  # it builds up towards F_c on the patch
     x, v, f = _example("button")
     for depth, want in ((0.002, -0.8), (0.003, -0.3), (0.004, -0.3)):
         k = np.argmax(x > depth)  # the first press past that depth
@@ -281,3 +286,33 @@ def test_the_examples_show_what_their_comments_say():
     past_hill = sum(np.count_nonzero((x >= h) & (x < h + 0.001))
                     for h in (-0.006, -0.002, 0.002, 0.006))
     assert past_notch / 5 > 10 * past_hill / 4
+
+
+def test_a_karnopp_patch_runs_as_its_band_damper_and_chatters_past_its_warning():
+    """Karnopp without its force balance (the environment sees no applied force) is a
+    damper ``F_c / v_s`` inside the band. A 0.5 N push under F_c = 1 N on the PHANToM
+    (frictionless, ideal sensors): Karnopp's model would stick (0.5 N < F_c); this band
+    creeps. With a wide band (F_c T / (v_s m) = 0.29) the TCP settles to the damper
+    balance worked here, ``v = F / (F_c / v_s + b + k_t k_e / (R P^2))`` (the device's
+    damping, the motor's back-EMF under a voltage drive); with the default band (2.86,
+    warned) the force chatters across the band every few ticks and the TCP still creeps."""
+    from hapticlab.environment import karnopp_band_warnings
+
+    device = _device()
+    motor, p = device.motor, device.ratio
+    back_emf = motor.torque_constant * motor.back_emf_constant / (motor.resistance * p**2)
+    for band, warned in ((0.05, False), (0.005, True)):
+        patch = FrictionPatch(coulomb_force=1.0, model="karnopp", stick_band=band)
+        env = Environment((patch,))
+        assert bool(karnopp_band_warnings(env.objects, device.mass, 1e-3)) == warned
+        r = simulate(device, _controller(device, env), ForceOperator(Hold(0.5)),
+                     Simulation(duration=2.0))
+        v, f = r["velocity_m_per_s"][1000:], r["environment_force_N"][1000:]
+        if not warned:
+            want = 0.5 / (1.0 / band + device.damping + back_emf)
+            np.testing.assert_allclose(v, want, rtol=1e-6)
+            np.testing.assert_allclose(f, -1.0 * want / band, rtol=1e-6)
+        else:
+            flips = np.count_nonzero(np.diff(np.sign(f)))
+            assert flips > 100  # in 1 s: chatter, not a stick
+            assert np.mean(v) > 1e-3  # and it creeps on
