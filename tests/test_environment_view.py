@@ -38,6 +38,13 @@ def test_a_rows_object_state_reaches_the_view():
     state = row_state(row, [0.0])
     assert state["environment"][0]["mass_offset_m"] == 0.004
     assert "mass_offset_m" not in row_state({}, [0.0])["environment"][0]
+    # every recorded field reaches the view: a region's live edges, a side that changed
+    live = row_state({"environment.0.position_m": 0.001, "environment.0.upper_m": 0.03,
+                      "environment.0.spacing_m": 0.004, "environment.1.side": -1.0,
+                      "environment.1.position_m": 0.02}, [0.0, 1.0])["environment"]
+    assert live[0]["upper_m"] == 0.03 and live[0]["spacing_m"] == 0.004
+    assert live[0]["stiffness_N_per_m"] is None  # a field the row has not: null
+    assert live[1]["side"] == -1.0 and live[1]["position_m"] == 0.02
 
 
 SCENE = """\
@@ -108,3 +115,81 @@ def test_the_page_draws_every_kind(tmp_path):
         assert _pixels_near(shot, (255, 183, 77), tol=120) > 50
     finally:
         served.interrupt()
+
+
+REGION = SCENE.replace('''objects = [
+  { type = "spring", position = 0.0, stiffness = 20.0, damping = 0.2 },
+  { type = "viscous", damping = 1.0, lower = -0.12, upper = -0.09 },
+  { type = "friction-patch", lower = -0.06, upper = -0.03, coulomb_force = 0.1 },
+  { type = "detents", position = 0.03, spacing = 0.005, count = 4, peak_force = 0.1 },
+  { type = "texture", lower = 0.06, upper = 0.08, wavelength = 0.004, amplitude = 0.1 },
+  { type = "virtual-mass", position = -0.1, mass = 0.1, coupling_stiffness = 5.0 },
+  { type = "button", position = 0.1, side = 1 },
+]''', '''objects = [ { type = "viscous", damping = 1.0, lower = 0.0, upper = 0.01 } ]''')
+
+
+def test_the_page_draws_a_region_where_the_row_puts_it(tmp_path):
+    """A live change moves the drawing: a recording whose scenario declares a viscous
+    region [0, 10 mm] but whose rows say the loop renders it over [5, 30] mm (a live
+    change, set_wall(lower=0.005, upper=0.03)). The page must shade [5, 30] mm: x maps to
+    ``(x - a) / (b - a) w`` over the PHANToM's travel +-150 mm widened by 6% each side
+    (a = -0.168, b = 0.168 m; view.js's worldRange)."""
+    pytest.importorskip("playwright")
+    from playwright.sync_api import expect, sync_playwright
+    from view_support import launch_chromium, serve_recording
+
+    from hapticlab.runtime.live import live_layout
+    from hapticlab.runtime.recording import RecordingWriter
+    from hapticlab.scenario import scenario_from_dict
+
+    sc = scenario_from_dict(__import__("tomllib").loads(REGION))
+    layout = live_layout(sc.controller())
+    assert "environment.0.upper_m" in layout.columns
+    n = 200
+    rows = np.zeros((n, layout.size))
+    k = np.arange(n)
+    rows[:, 0] = rows[:, -1] = k
+    rows[:, layout.index("time_s")] = k * 1e-3
+    rows[:, layout.index("position_m")] = -0.12  # the TCP well left of the region
+    rows[:, layout.index("hand_position_m")] = -0.12
+    rows[:, layout.index("environment.0.position_m")] = 0.005  # its lower edge
+    rows[:, layout.index("environment.0.upper_m")] = 0.03
+    rows[:, layout.index("environment.0.damping_N_s_per_m")] = 1.0
+    path = tmp_path / "region.csv"
+    meta = {"scenario_toml": REGION, "scenario_dir": str(tmp_path), "device_url": "sim",
+            "rate_hz": 1000.0, "period_s": 1e-3, "architecture": "open-loop-impedance"}
+    with RecordingWriter(path, layout.columns, meta) as w:
+        w.write_rows(rows)
+        w.close({})
+    served = serve_recording(path)
+    try:
+        with sync_playwright() as p:
+            browser = launch_chromium(p)
+            try:
+                page = browser.new_page(viewport={"width": 1280, "height": 900})
+                errors: list[str] = []
+                page.on("pageerror", lambda e: errors.append(str(e)))
+                page.goto(served.url)
+                expect(page.locator("#status")).to_have_text("connected", timeout=60e3)
+                page.wait_for_function(
+                    "() => Number(document.querySelector('#frame-count').textContent) > 0",
+                    timeout=60e3)
+                page.wait_for_timeout(500)
+                shot = np.asarray(Image.open(io.BytesIO(
+                    page.locator("#scene").screenshot())).convert("RGB"), float)
+            finally:
+                browser.close()
+    finally:
+        served.interrupt()
+    assert errors == []
+    w = shot.shape[1]
+
+    def px(x):
+        return int(round((x + 0.168) / 0.336 * w))
+
+    y = 40  # below the label, above the track: only the region's shade and streamlines
+    background = shot[y, px(0.1)]
+    shaded = np.any(np.abs(shot[y] - background) > 4, axis=1)
+    assert shaded[px(0.007):px(0.028)].all()  # shaded from its live lower edge to 30 mm
+    assert not shaded[px(0.032):px(0.09)].any()  # and no further
+    assert not shaded[px(-0.05):px(0.003)].any()  # nor from the declared 0

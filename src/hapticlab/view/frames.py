@@ -109,13 +109,21 @@ def fault_cause(code: float | None) -> str | None:
     return FAULT_CAUSES.get(int(code), f"fault code {int(code)}")
 
 
-#: an object's live state the view draws, where its row records it (a virtual mass's
-#: offset from its anchor: :meth:`hapticlab.environment.Environment.recorded_columns`)
-LIVE_OBJECT_STATE = ("mass_offset_m", "dahl_force_N")
+#: what STATE gives every object, null where its row records none (a detent row has no
+#: stiffness field): the three a wall has, which the page's sliders read
+OBJECT_FIELDS = ("position_m", "stiffness_N_per_m", "damping_N_s_per_m")
 
 
 def row_state(row: dict, sides: list[float]) -> dict:
-    """The parts of STATE that come from one row (by column name) alone."""
+    """The parts of STATE that come from one row (by column name) alone.
+
+    Each object's entry carries every ``environment.N.*`` column of the row
+    (:meth:`hapticlab.environment.Environment.recorded_columns`): its geometry as the loop
+    renders it this tick (``position_m``, ``upper_m``, ``spacing_m``, ``wavelength_m``,
+    ``side``, a button's depths ...) and its live state (``mass_offset_m``,
+    ``dahl_force_N``), so that the page draws what a live scene change made, not the
+    scene it was sent when it connected. ``sides`` gives ``side`` where the row has none.
+    """
     state = {"tick": None if row.get("tick") is None else int(row["tick"]),
              "time_s": number(row.get("time_s"))}
     for name in STATE_COLUMNS:
@@ -128,14 +136,14 @@ def row_state(row: dict, sides: list[float]) -> dict:
     state["fault"] = 0 if code is None else int(code)
     state["fault_cause"] = fault_cause(code)
     state["estop"] = state["fault"] == FAULT_ESTOP
-    state["environment"] = [
-        {"position_m": number(row.get(f"environment.{n}.position_m")),
-         "side": side,
-         "stiffness_N_per_m": number(row.get(f"environment.{n}.stiffness_N_per_m")),
-         "damping_N_s_per_m": number(row.get(f"environment.{n}.damping_N_s_per_m")),
-         **{name: number(row[f"environment.{n}.{name}"]) for name in LIVE_OBJECT_STATE
-            if f"environment.{n}.{name}" in row}}
-        for n, side in enumerate(sides)]
+    objects = [dict({name: None for name in OBJECT_FIELDS}, side=side) for side in sides]
+    for column, value in row.items():
+        parts = column.split(".", 2)
+        if len(parts) == 3 and parts[0] == "environment" and parts[1].isdigit():
+            n = int(parts[1])
+            if n < len(objects):
+                objects[n][parts[2]] = number(value)
+    state["environment"] = objects
     return state
 
 

@@ -537,6 +537,25 @@
       label("button", px, o.side > 0 ? "left" : "right");
     }
   }
+  // an object as the loop renders it this tick: the scene's declaration (sent once per
+  // connection) overlaid with the row's fields (frames.row_state: position_m, upper_m,
+  // spacing_m, wavelength_m, side, depths, live state), its lower edge worked out from
+  // them as the table holds it (a region's column 1 is its lower edge; detents start
+  // half a spacing before their first notch), so that a live change moves the drawing
+  function liveObject(decl, now) {
+    if (!now || !isNum(now.position_m)) return decl;
+    const o = Object.assign({}, decl);
+    for (const [k, v] of Object.entries(now)) if (v !== null && v !== undefined) o[k] = v;
+    if (o.kind === "detents") {
+      if (isNum(o.spacing_m)) {
+        o.lower_m = o.position_m - o.spacing_m / 2;
+        if (isNum(o.upper_m)) o.count = Math.round((o.upper_m - o.lower_m) / o.spacing_m);
+      }
+    } else if (o.kind === "viscous" || o.kind === "texture" || o.kind === "friction-patch") {
+      o.lower_m = o.position_m;  // +-1e300 for an unbounded edge: clampPx keeps it off-canvas
+    }
+    return o;
+  }
   function drawScene() {
     const dpr = window.devicePixelRatio || 1;
     const w = canvas.clientWidth, h = canvas.clientHeight;
@@ -567,8 +586,7 @@
     const tcp = state && isNum(state.position_m) ? state.position_m : null;
     scene.objects.forEach((decl, i) => {
       const now = state && state.environment ? state.environment[i] : null;
-      const o = Object.assign({}, decl, now && isNum(now.position_m) ? now : {});
-      drawObject(o, w, h, trackY, tcp);
+      drawObject(liveObject(decl, now), w, h, trackY, tcp);
     });
 
     // the travel between the end stops, and the stops themselves
