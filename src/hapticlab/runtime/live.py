@@ -273,6 +273,10 @@ class LiveRun:
                     f"environment.{n}: a {now.kind} cannot replace the {was.kind} in a live "
                     "scene (move or soften it instead)")
             changed = [f for f in now.unramped_fields if getattr(now, f) != getattr(was, f)]
+            # an edge made bounded or unbounded: its row moves from +-1e300 (UNBOUNDED), so a
+            # ramp would hold it off at infinity to the last tick and then jump
+            changed += [f.name for f in dataclasses.fields(now)
+                        if (getattr(now, f.name) is None) != (getattr(was, f.name) is None)]
             if changed and ramp_s > 0.0:
                 # the loop ramps every table entry linearly; these rows are not linear in
                 # these fields (a virtual mass's exp(A T), a texture's whole half waves)
