@@ -57,6 +57,12 @@ class HandOperator(Validated):
         """Where the hand wants to be, ``x_h(t)`` (m)."""
         return self.motion.value(t)
 
+    def hand_position_on_grid(self, count: int, step: float) -> np.ndarray:
+        """:meth:`hand_position` at ``t = arange(count) * step`` (s), compiled in one pass
+        where the motion allows (:func:`hapticlab.signals.on_grid`: numpy's to the bit
+        for a hold or a ramp, to round-off for a sine or a chirp)."""
+        return on_grid(self.motion, count, step)
+
 
 @dataclass(frozen=True)
 class ForceOperator:
@@ -78,6 +84,10 @@ class ForceOperator:
 
     def hand_position(self, t: np.ndarray) -> np.ndarray:
         return np.full(np.shape(t), np.nan)
+
+    def hand_position_on_grid(self, count: int, step: float) -> np.ndarray:
+        """No hand position: NaN at each of the ``count`` grid points."""
+        return np.full(count, np.nan)
 
 
 Operator = HandOperator | ForceOperator

@@ -199,12 +199,28 @@ def loop_inputs(device: Device, controller: Controller, operator: HandOperator |
             f"within the device's travel, from {stops.lower_end_stop:g} to "
             f"{stops.upper_end_stop:g} m (its end stops)")
     z0 = np.array([0.0 if sim.locked else sim.initial_position, 0.0, 0.0])
+    log_state, log_meas, log_out, log_drive = _logs(
+        n_ticks, (3, MEASUREMENT_SIZE, controller.output_size, DRIVE_LOG_SIZE))
     return LoopInputs(
         controller, sens_p, plant_parameters(device, operator, sim.locked, sim.force_ramp_time),
         phi, g0, g1, gram, n_sub, delay, z0, f_ref, noise,
-        log_state=np.zeros((n_ticks, 3)), log_meas=np.zeros((n_ticks, MEASUREMENT_SIZE)),
-        log_out=np.zeros((n_ticks, controller.output_size)),
-        log_drive=np.zeros((n_ticks, DRIVE_LOG_SIZE)))
+        log_state=log_state, log_meas=log_meas, log_out=log_out, log_drive=log_drive)
+
+
+def _logs(n_ticks: int, widths: tuple[int, ...]) -> list[np.ndarray]:
+    """Zeroed C-contiguous logs of ``n_ticks`` rows, carved out of one buffer.
+
+    Why one buffer: the loop touches every page of its logs for the first time, and
+    for a minute of the thesis device those are 12 MB. numpy asks Linux for huge pages
+    for an allocation of 4 MB or more, and the logs apart are mostly under that (3.8,
+    2.4, 1.4 MB): their 3,000 page faults cost 3 ms of a 24 ms run (this machine); one
+    buffer takes six huge pages."""
+    buffer = np.zeros(n_ticks * sum(widths))
+    out, start = [], 0
+    for w in widths:
+        out.append(buffer[start:start + n_ticks * w].reshape(n_ticks, w))
+        start += n_ticks * w
+    return out
 
 
 def simulate(device: Device, controller: Controller, operator: HandOperator | ForceOperator,
@@ -240,7 +256,7 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
         "position_m": x,
         "velocity_m_per_s": v,
         "current_A": log_state[:, 2],
-        "hand_position_m": operator.hand_position(time) if not sim.locked
+        "hand_position_m": operator.hand_position_on_grid(n_ticks, period) if not sim.locked
         else np.full(n_ticks, np.nan),
         "hand_force_N": log_drive[:, D_HAND_FORCE],
         "environment_force_N": env_force,
