@@ -203,8 +203,12 @@ def initial_state(delay: int = 0) -> np.ndarray:
 @control_law
 def impedance_law(p, s, env, meas, out):
     """The general law of the module docstring (signature of a control law)."""
+    # every reading taken here, before any branch: an array whose last use lies in a
+    # branch keeps its reference count unpruned, 26 ns a tick (environment/force.py)
     x = meas[POSITION]
     v = meas[VELOCITY]
+    i_meas = meas[CURRENT]
+    f_meas = meas[FORCE]
     if s[_S_STARTED] == 0.0:
         s[_S_GRIP] = x
         s[_S_PREV_V] = v
@@ -254,14 +258,14 @@ def impedance_law(p, s, env, meas, out):
     comp += p[_M_MOTION] * acc + p[_B_MOTION] * v
     force = p[_G_ENV] * f_env + comp
     if p[_K_FF] != 0.0:
-        force += p[_K_FF] * meas[FORCE]
+        force += p[_K_FF] * f_meas
 
     i_ref = current_for_force(p, force)
     # the PI current loop (packed after the header) or the direct drive R i_ref, plus the
     # back-EMF feed-forward: force_stage.drive_voltage written out here, so that the
     # arrays are not used inside a branch of an inlined helper (a reference count a tick)
     if p[_LOOP] > 0.0:
-        u = current_loop_step_at(p, _HEADER, s, i_ref, meas[CURRENT], p[_EMF] * v)
+        u = current_loop_step_at(p, _HEADER, s, i_ref, i_meas, p[_EMF] * v)
     else:
         u = p[_R] * i_ref + p[_EMF] * v
     out[0] = u / p[_SUPPLY]
