@@ -98,7 +98,10 @@ class SimDevice:
     def _make_block(self, first_tick: int) -> None:
         h = self.period / self.n_sub
         t = (first_tick * self.n_sub + np.arange(self.block * self.n_sub + 1)) * h
-        self._f_ref[:] = self.operator.reference_force(t)
+        # the offline engine's own evaluation of the hand, by blocks: the same numbers as
+        # its whole grid (signals.on_grid), so that a live sim run replays to the bit
+        self._f_ref[:] = self.operator.reference_force_on_grid(
+            self.block * self.n_sub + 1, h, first_tick * self.n_sub)
         self._f_ref_scenario[:] = self._f_ref  # a dragged hand overwrites _f_ref's ticks
         if not np.all(np.isfinite(self._f_ref)):
             raise ParameterError("operator: the hand's reference force is not finite")
