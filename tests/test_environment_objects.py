@@ -160,6 +160,21 @@ def test_dahl_patch_against_its_ode_and_closed_form():
     assert got[40] == pytest.approx(-fc * (1.0 - math.exp(-sigma * 0.004 / fc)), rel=1e-12)
 
 
+def test_dahl_counts_from_the_edge_on_entry():
+    """Entering the patch [0, 15] mm from -1 mm to +0.1 mm moves 0.1 mm on it: Dahl's
+    closed form from rest, ``F_d = F_c (1 - exp(-sigma d / F_c))`` with d = 0.1 mm,
+    0.5 (1 - e^-0.1) = 0.0476 N (not the 1.1 mm from -1 mm, 0.334 N); from above, the
+    same mirrored."""
+    patch = FrictionPatch(lower=0.0, upper=0.015, coulomb_force=0.5, model="dahl",
+                          stiffness=500.0)
+    table = Environment((patch,)).table(T)
+    want = 0.5 * (1.0 - math.exp(-500.0 * 1e-4 / 0.5))
+    below = environment_forces(table, np.array([-0.001, 0.0001]), np.zeros(2))
+    assert below[0] == 0.0 and below[1] == pytest.approx(-want, rel=1e-12)
+    above = environment_forces(table, np.array([0.02, 0.0149]), np.zeros(2))
+    assert above[0] == 0.0 and above[1] == pytest.approx(want, rel=1e-9)
+
+
 def test_dahl_force_is_pure_and_step_advances():
     patch = FrictionPatch(coulomb_force=1.0, model="dahl", stiffness=1000.0)
     table = Environment((patch,)).table(T)

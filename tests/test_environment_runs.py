@@ -275,6 +275,17 @@ def test_the_examples_show_what_their_comments_say():
     assert np.max(np.abs(f)) <= 0.5 and np.all(f[(x < 0.0) | (x > 0.015)] == 0.0)
     assert np.any(x < 0.0) and np.any(x > 0.015)
     assert np.max(np.abs(f)) > 0.45  # it builds up towards F_c on the patch
+    # the tick after each entry from below: Dahl's closed form from rest over the
+    # distance moved from the edge (x - 0), not from the last position off the patch
+    entries = np.flatnonzero((x[:-1] < 0.0) & (x[1:] >= 0.0)) + 1
+    assert entries.size >= 1
+    np.testing.assert_allclose(f[entries], -0.5 * (1.0 - np.exp(-500.0 * x[entries] / 0.5)),
+                               rtol=1e-9)
+    # ... and from above, moving -x: from the upper edge, the force pushing +x
+    entries = np.flatnonzero((x[:-1] > 0.015) & (x[1:] <= 0.015)) + 1
+    assert entries.size >= 2
+    np.testing.assert_allclose(
+        f[entries], 0.5 * (1.0 - np.exp(-500.0 * (0.015 - x[entries]) / 0.5)), rtol=1e-9)
     x, v, f = _example("button")
     for depth, want in ((0.002, -0.8), (0.003, -0.3), (0.004, -0.3)):
         k = np.argmax(x > depth)  # the first press past that depth

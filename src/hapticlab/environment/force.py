@@ -173,7 +173,9 @@ def _row_advance(table, n, kind, es, base, x, v):
                 es[i] = dahl_update(es[i], x - es[i + 1], table[n, STIFFNESS], table[n, COULOMB])
         else:
             es[i] = 0.0  # off the patch the bristles relax
-        es[i + 1] = x
+        # the previous position clamped to the patch: on entry the displacement counts
+        # from the edge crossed, not from where the TCP was off the patch
+        es[i + 1] = min(max(x, table[n, POSITION]), table[n, AUX])
         es[i + 2] = 1.0
     elif kind == VIRTUAL_MASS:
         # exact ZOH step of the mass: z = (x_m - x0, v_m), inputs (x - x0, v) held

@@ -32,7 +32,7 @@ velocity; ``[lo, hi]`` a region, outside which the object gives no force):
   Dahl (1968), with the friction force ``F_d`` as state,
   ``dF_d/dx = sigma (1 - (F_d/F_c) sgn(dx))``, ``F = -F_d``, integrated exactly
   over each tick's displacement (:func:`.force.dahl_update`), reset to 0 off
-  the patch;
+  the patch and counted from the edge crossed on entry;
 * virtual mass (Colgate, Stanley and Brown, "Issues in the haptic display of
   tool use", IROS 1995): ``m a_m = -k_m (x_m - x0) - b_m v_m + k_c (x - x_m)
   + b_c (v - v_m)``, ``F = -k_c (x - x_m) - b_c (v - v_m)``; refused where the

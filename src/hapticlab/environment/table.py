@@ -43,7 +43,8 @@ Dynamic objects keep their state outside the table, :data:`ENV_STATE_PER_ROW`
 slots per row, in the controller's state array (after the law's own):
 
 * friction patch, Dahl: ``[F, x_prev, started]`` (the friction force, N; the
-  previous position, m; 1 once started);
+  previous position clamped to the patch, m, so that an entry counts from the
+  edge crossed; 1 once started);
 * virtual mass: ``[x_m - x0, v_m, unused]`` (m, m/s): its offset from its
   anchor and its velocity.
 
