@@ -19,6 +19,10 @@ plausible) for the ``warnings`` list of :func:`hapticlab.analysis.metrics.summar
 * **A run into the end stops.** The TCP held at an end stop of the device's
   travel (the engine logs ``at_end_stop``) is felt as the stop, not the
   architecture.
+* **A Karnopp stick band the sampled loop cannot render.** Its band is a
+  damper ``F_c / v_s`` on the device's mass; past ``F_c T / (v_s m) = 1`` it
+  chatters and creeps instead of sticking
+  (:func:`hapticlab.environment.karnopp_band_warnings`).
 """
 
 from __future__ import annotations
@@ -96,4 +100,14 @@ def travel_warnings(result) -> list[str]:
 def scenario_warnings(result) -> list[str]:
     """Every check of the module docstring, in order."""
     return hand_force_warnings(result) + initial_position_warnings(result) + (
-        travel_warnings(result))
+        travel_warnings(result)) + karnopp_warnings(result)
+
+
+def karnopp_warnings(result) -> list[str]:
+    """Karnopp patches whose band is beyond the device and period (module docstring)."""
+    from ..environment import karnopp_band_warnings
+
+    device, env = result.context.get("device"), result.context.get("environment")
+    if device is None or env is None:
+        return []
+    return karnopp_band_warnings(env.objects, device.mass, result.meta["period_s"])
