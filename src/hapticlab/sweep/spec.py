@@ -1,0 +1,381 @@
+"""Sweep files: a base scenario, axes over its fields, the metrics per run.
+
+Schema (every field checked when loaded)::
+
+    scenario = "wall.toml"          # the base scenario, relative to this file; or give
+                                    # its sections ([device], [controller], ...) inline
+    seed = 0                        # needed when an axis is random
+    metrics = ["stable", "max_penetration_m", "max(position_m)"]   # hapticlab.sweep.metrics
+
+    [axes]
+    "controller.omega1" = [200.0, 300.0, 400.0]                  # a list of values
+    "environment.objects[0].stiffness" = { from = 1e3, to = 1e6, count = 31, scale = "log" }
+    "device.screw_inertia" = { distribution = "normal", mean = 8e-4, std = 4e-5, count = 50 }
+    "simulation.period" = { distribution = "uniform", from = 5e-4, to = 2e-3, count = 50 }
+    # distribution = "latin-hypercube": { from, to, count, scale = "linear" | "log" }
+
+An axis key is a field path into the scenario: a section, then field names and list
+indices (``environment.objects[0].stiffness``). A range is ``numpy.linspace(from, to,
+count)`` (``scale = "linear"``, the default) or ``numpy.geomspace`` (``"log"``, both
+ends > 0). Random axes share one ``count`` and are sampled jointly, ``count`` points in
+all: ``uniform`` draws ``from + (to - from) u`` (``"log"``: ``from (to/from)^u``),
+``normal`` draws ``mean + std z``, and the ``latin-hypercube`` axes are the columns of one
+:class:`scipy.stats.qmc.LatinHypercube` design (McKay, Beckman and Conover,
+Technometrics 21(2), 1979: each axis's range cut in ``count`` equal strata, one sample
+in each), scaled the same way; every draw comes from ``numpy.random.default_rng(seed)``,
+the hypercube first. The runs are the product of the list and range axes, in the order
+written (the last fastest), each with every random point (fastest of all).
+
+Each axis is checked up front, every value of a list or range and the smallest and
+largest sample of a random axis applied to the base scenario alone and validated with
+:func:`hapticlab.scenario.scenario_from_dict`, so that an unknown field, a value out of
+a parameter's bounds, an empty axis or a bad scale fails with one line naming the axis.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+import re
+import tomllib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import HapticlabError, ParameterError, ScenarioError
+from ..params import read_text
+from ..scenario import SECTIONS, scenario_from_dict
+from .metrics import DEFAULT, check_metric
+
+TOP_KEYS = ("scenario", "axes", "metrics", "seed", *SECTIONS)
+SCALES = ("linear", "log")
+DISTRIBUTIONS = ("uniform", "normal", "latin-hypercube")
+_RANDOM_KEYS = {"uniform": ("from", "to", "scale"), "normal": ("mean", "std"),
+                "latin-hypercube": ("from", "to", "scale")}
+_PATH = re.compile(r"^[A-Za-z_]\w*(?:\.[A-Za-z_]\w*|\[\d+\])*$")
+_TOKEN = re.compile(r"\.?([A-Za-z_]\w*)|\[(\d+)\]")
+
+
+class SweepError(ParameterError):
+    """A sweep file that cannot be run as written."""
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept field: ``values`` for a list or range, else a random ``distribution``
+    with its ``options`` (``from``, ``to``, ``scale`` or ``mean``, ``std``)."""
+
+    path: str
+    tokens: tuple
+    values: tuple | None = None
+    distribution: str | None = None
+    options: tuple = ()
+    count: int = 0
+
+    @property
+    def random(self) -> bool:
+        return self.distribution is not None
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep: the base scenario as data, its axes, metrics and seed."""
+
+    base: dict
+    axes: tuple[Axis, ...]
+    metrics: tuple[str, ...]
+    seed: int | None = None
+    base_dir: Path | None = None
+    source: str = ""
+
+    @property
+    def grid_axes(self) -> tuple[Axis, ...]:
+        return tuple(a for a in self.axes if not a.random)
+
+    @property
+    def random_axes(self) -> tuple[Axis, ...]:
+        return tuple(a for a in self.axes if a.random)
+
+    @property
+    def n_runs(self) -> int:
+        n = math.prod(len(a.values) for a in self.grid_axes)
+        return n * (self.random_axes[0].count if self.random_axes else 1)
+
+    @property
+    def columns(self) -> list[str]:
+        return [a.path for a in self.axes]
+
+    def samples(self) -> np.ndarray:
+        """The random points, ``count`` rows by one column per random axis (in the
+        order of :attr:`random_axes`)."""
+        return _sample(self.random_axes, self.seed)
+
+    def points(self) -> Iterator[tuple]:
+        """Each run's axis values, in the order of :attr:`axes`."""
+        grid, rand = self.grid_axes, self.random_axes
+        samples = self.samples() if rand else np.zeros((1, 0))
+        where = [(False, grid.index(a)) if not a.random else (True, rand.index(a))
+                 for a in self.axes]
+        for point in itertools.product(*(a.values for a in grid)):
+            for row in samples:
+                yield tuple(float(row[i]) if is_random else point[i]
+                            for is_random, i in where)
+
+    def scenario_dict(self, values: tuple) -> dict:
+        """The base scenario with ``values`` (one per axis) applied."""
+        data = copy.deepcopy(self.base)
+        for axis, value in zip(self.axes, values, strict=True):
+            _apply(data, axis, value)
+        return data
+
+    def runs(self) -> Iterator[tuple[tuple, dict]]:
+        """``(values, scenario dict)`` of every run."""
+        for values in self.points():
+            yield values, self.scenario_dict(values)
+
+
+def load_sweep(path: str | Path) -> SweepSpec:
+    """Read and validate a sweep file."""
+    path = Path(path)
+    text = read_text(path, "sweep")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+    return sweep_from_dict(data, base_dir=path.parent, source=str(path))
+
+
+def sweep_from_dict(data: dict, base_dir: Path | None = None, source: str = "") -> SweepSpec:
+    """Validate a sweep given as nested dicts (a parsed TOML file)."""
+    unknown = sorted(set(data) - set(TOP_KEYS))
+    if unknown:
+        raise SweepError(f"sweep: unknown key(s) {', '.join(unknown)}; allowed: "
+                         f"{', '.join(TOP_KEYS)}")
+    base, scenario_dir = _base(data, base_dir)
+    try:
+        scenario_from_dict(copy.deepcopy(base), scenario_dir)
+    except HapticlabError as err:
+        raise SweepError(f"the base scenario: {err}") from None
+    metrics = data.get("metrics", list(DEFAULT))
+    if not isinstance(metrics, list) or not metrics:
+        raise SweepError(f"metrics = {metrics!r} is not allowed: must be a non-empty list of "
+                         "metric names")
+    metrics = tuple(check_metric(m, f"metrics[{n}]") for n, m in enumerate(metrics))
+    if len(set(metrics)) != len(metrics):
+        raise SweepError(f"metrics = {list(metrics)!r}: a metric is named twice")
+    axes_table = data.get("axes")
+    if not isinstance(axes_table, dict) or not axes_table:
+        raise SweepError(f"axes = {axes_table!r} is not allowed: give an [axes] table with at "
+                         "least one field path")
+    axes = tuple(_axis(path, spec) for path, spec in axes_table.items())
+    seed = data.get("seed")
+    randoms = [a for a in axes if a.random]
+    if randoms:
+        if seed is None:
+            raise SweepError(f"seed is missing: axis {randoms[0].path} is random, and a random "
+                             "sweep needs a top-level seed (a whole number >= 0) to be "
+                             "reproducible")
+        counts = {a.count for a in randoms}
+        if len(counts) > 1:
+            raise SweepError("random axes are sampled jointly and must share one count; got "
+                             + ", ".join(f"{a.path}: {a.count}" for a in randoms))
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        raise SweepError(f"seed = {seed!r} is not allowed: must be a whole number >= 0")
+    spec = SweepSpec(base, axes, metrics, seed, scenario_dir, source)
+    _check_axes(spec)
+    return spec
+
+
+def _base(data: dict, base_dir: Path | None) -> tuple[dict, Path | None]:
+    inline = {k: data[k] for k in SECTIONS if k in data}
+    if "scenario" in data:
+        if inline:
+            raise SweepError(f"scenario = {data['scenario']!r} and inline section(s) "
+                             f"{', '.join(inline)}: give one or the other")
+        ref = data["scenario"]
+        if not isinstance(ref, str) or not ref:
+            raise SweepError(f"scenario = {ref!r} is not allowed: must be a path to a "
+                             "scenario file, relative to the sweep file")
+        path = Path(ref) if base_dir is None else Path(base_dir) / ref
+        try:
+            base = tomllib.loads(read_text(path, "scenario"))
+        except tomllib.TOMLDecodeError as err:
+            raise ScenarioError(f"scenario {str(path)!r}: not valid TOML: {err}") from None
+        return base, path.parent
+    if not inline:
+        raise SweepError("the sweep names no base scenario: give scenario = \"PATH\" or the "
+                         "scenario's sections ([device], [controller], ...) inline")
+    return copy.deepcopy(inline), base_dir
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or \
+            not math.isfinite(value):
+        raise SweepError(f"{where} = {value!r} is not allowed: must be a finite number")
+    return float(value)
+
+
+def _count(spec: dict, where: str) -> int:
+    count = spec.get("count")
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise SweepError(f"{where}.count = {count!r} is not allowed: must be a whole number "
+                         ">= 1")
+    return count
+
+
+def _scale(spec: dict, where: str, lo: float, hi: float) -> str:
+    scale = spec.get("scale", "linear")
+    if scale not in SCALES:
+        raise SweepError(f"{where}.scale = {scale!r} is not allowed: must be one of "
+                         f"{', '.join(SCALES)}")
+    if scale == "log" and not (lo > 0 and hi > 0):
+        raise SweepError(f"{where}: scale = \"log\" needs from and to > 0; got from = {lo!r}, "
+                         f"to = {hi!r}")
+    return scale
+
+
+def _axis(path: str, spec: Any) -> Axis:
+    where = f"axes.{path}"
+    if not _PATH.match(path) or path.split(".")[0].split("[")[0] not in SECTIONS:
+        raise SweepError(f"{where}: not a field path; write a section ({', '.join(SECTIONS)}) "
+                         "then fields and list indices, e.g. environment.objects[0].stiffness")
+    tokens = tuple(int(i) if i else name for name, i in _TOKEN.findall(path))
+    if len(tokens) < 2:
+        raise SweepError(f"{where}: names a whole section; name a field in it, e.g. "
+                         f"{path}.{'omega1' if path == 'controller' else '...'}")
+    if isinstance(spec, list):
+        if not spec:
+            raise SweepError(f"{where} = [] is empty: give at least one value")
+        values = tuple(spec)
+        if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values) \
+                and any(isinstance(v, float) for v in values):
+            values = tuple(float(v) for v in values)
+        return Axis(path, tokens, values=values)
+    if not isinstance(spec, dict):
+        raise SweepError(f"{where} = {spec!r} is not allowed: must be a list of values, "
+                         "{ from, to, count, scale } or { distribution, ..., count }")
+    if "distribution" in spec:
+        kind = spec["distribution"]
+        if kind not in DISTRIBUTIONS:
+            raise SweepError(f"{where}.distribution = {kind!r} is not allowed: must be one of "
+                             f"{', '.join(DISTRIBUTIONS)}")
+        allowed = {"distribution", "count", *_RANDOM_KEYS[kind]}
+        _no_unknown(spec, allowed, where)
+        count = _count(spec, where)
+        if kind == "normal":
+            missing = [k for k in ("mean", "std") if k not in spec]
+            if missing:
+                raise SweepError(f"{where}: a normal axis needs mean and std; "
+                                 f"{', '.join(missing)} missing")
+            mean, std = _number(spec["mean"], f"{where}.mean"), \
+                _number(spec["std"], f"{where}.std")
+            if not std > 0:
+                raise SweepError(f"{where}.std = {std!r} is not allowed: must be > 0")
+            return Axis(path, tokens, distribution=kind, options=(mean, std), count=count)
+        lo, hi = _ends(spec, where)
+        return Axis(path, tokens, distribution=kind,
+                    options=(lo, hi, _scale(spec, where, lo, hi)), count=count)
+    _no_unknown(spec, {"from", "to", "count", "scale"}, where)
+    lo, hi = _ends(spec, where)
+    count = _count(spec, where)
+    scale = _scale(spec, where, lo, hi)
+    grid = np.linspace(lo, hi, count) if scale == "linear" else np.geomspace(lo, hi, count)
+    return Axis(path, tokens, values=tuple(float(v) for v in grid))
+
+
+def _ends(spec: dict, where: str) -> tuple[float, float]:
+    missing = [k for k in ("from", "to") if k not in spec]
+    if missing:
+        raise SweepError(f"{where}: a range needs from and to; {', '.join(missing)} missing")
+    return _number(spec["from"], f"{where}.from"), _number(spec["to"], f"{where}.to")
+
+
+def _no_unknown(spec: dict, allowed: set, where: str) -> None:
+    unknown = sorted(set(spec) - allowed)
+    if unknown:
+        raise SweepError(f"{where}: unknown key(s) {', '.join(unknown)}; allowed: "
+                         f"{', '.join(sorted(allowed))}")
+
+
+def _sample(axes: tuple[Axis, ...], seed: int | None) -> np.ndarray:
+    if not axes:
+        return np.zeros((1, 0))
+    count = axes[0].count
+    rng = np.random.default_rng(seed)
+    lhs = [a for a in axes if a.distribution == "latin-hypercube"]
+    out = np.empty((count, len(axes)))
+    if lhs:
+        from scipy.stats import qmc
+
+        design = qmc.LatinHypercube(d=len(lhs), seed=rng).random(count)
+        for j, a in enumerate(lhs):
+            out[:, axes.index(a)] = _scaled(a, design[:, j])
+    for i, a in enumerate(axes):
+        if a.distribution == "uniform":
+            out[:, i] = _scaled(a, rng.random(count))
+        elif a.distribution == "normal":
+            mean, std = a.options
+            out[:, i] = mean + std * rng.standard_normal(count)
+    return out
+
+
+def _scaled(axis: Axis, u: np.ndarray) -> np.ndarray:
+    lo, hi, scale = axis.options
+    return lo + (hi - lo) * u if scale == "linear" else lo * (hi / lo) ** u
+
+
+def _apply(data: dict, axis: Axis, value: Any) -> None:
+    node: Any = data
+    tokens = axis.tokens
+    for depth, token in enumerate(tokens):
+        here = axis.path if depth == len(tokens) - 1 else _prefix(tokens[:depth + 1])
+        last = depth == len(tokens) - 1
+        if isinstance(token, int):
+            if not isinstance(node, list) or token >= len(node):
+                size = len(node) if isinstance(node, list) else 0
+                raise SweepError(f"axes.{axis.path}: {here} is not in the base scenario "
+                                 f"({_prefix(tokens[:depth])} has {size} entries)")
+            if last:
+                node[token] = value
+            else:
+                node = node[token]
+            continue
+        if not isinstance(node, dict):
+            raise SweepError(f"axes.{axis.path}: {_prefix(tokens[:depth])} is not a table")
+        if last:
+            node[token] = value
+        else:
+            if token not in node:
+                if isinstance(tokens[depth + 1], int):
+                    raise SweepError(f"axes.{axis.path}: {here} is not in the base scenario "
+                                     "(give it there, with the entries to sweep)")
+                node[token] = {}
+            node = node[token]
+
+
+def _prefix(tokens: tuple) -> str:
+    text = ""
+    for t in tokens:
+        text += f"[{t}]" if isinstance(t, int) else (f".{t}" if text else t)
+    return text
+
+
+def _check_axes(spec: SweepSpec) -> None:
+    samples = spec.samples() if spec.random_axes else None
+    for axis in spec.axes:
+        if axis.random:
+            column = samples[:, spec.random_axes.index(axis)]
+            values = sorted({float(column.min()), float(column.max())})
+        else:
+            values = list(axis.values)
+        for value in values:
+            data = copy.deepcopy(spec.base)
+            _apply(data, axis, value)
+            try:
+                scenario_from_dict(data, spec.base_dir)
+            except HapticlabError as err:
+                raise SweepError(f"axes.{axis.path} = {value!r}: {err}") from None
