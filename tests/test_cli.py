@@ -12,7 +12,8 @@ import pytest
 from scipy.io import loadmat
 
 ROOT = Path(__file__).resolve().parent.parent
-EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
+# scenario files; the sweep files (sweep_*.toml) run in tests/test_sweep_cli.py
+EXAMPLES = sorted(p for p in (ROOT / "examples").glob("*.toml") if not p.stem.startswith("sweep_"))
 
 
 def run(*args, check=True):

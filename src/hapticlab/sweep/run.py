@@ -1,0 +1,165 @@
+"""Run a sweep locally, chunk by chunk, through the batch engine; stream the table.
+
+Each run's scenario is built and validated (:func:`hapticlab.scenario.scenario_from_dict`)
+as it is enumerated and put in the buffer of its group: runs that share the kernel (the
+architecture and its packed layout), the period, the number of environment objects, the
+operator and the ``[simulation]`` table, which is what one call of
+:func:`hapticlab.engine.batch.simulate_batch` needs in common. A buffer that holds
+``chunk_size`` runs is run as one batch at once, the rest at the end, so at most
+``chunk_size`` runs per group are in memory, with their positions only (``chunk_size``
+times the ticks per run float64 values), whatever the run count. Each chunk's metrics
+(:mod:`hapticlab.sweep.metrics`) become rows of a :class:`pandas.DataFrame` (index
+``run``, the run's number in the enumeration order of
+:meth:`hapticlab.sweep.spec.SweepSpec.points`; columns: the field paths, then the
+metrics), appended to the output file as soon as they are measured (Parquet, or CSV
+when the name ends in ``.csv``); an interrupted sweep keeps the chunks already written.
+
+As in every batch run, sensor noise is off (:func:`simulate_batch`).
+"""
+
+from __future__ import annotations
+
+import pickle
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ..engine.batch import simulate_batch
+from ..errors import HapticlabError
+from ..scenario import scenario_from_dict
+from .spec import SweepError, SweepSpec, load_sweep
+
+FORMATS = {".parquet": "parquet", ".pq": "parquet", ".csv": "csv"}
+DEFAULT_CHUNK_SIZE = 1000
+
+
+def output_format(path: str | Path) -> str:
+    """``"parquet"`` or ``"csv"`` from the file name; a clear error otherwise."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in FORMATS:
+        raise SweepError(f"--out {str(path)!r}: the file name must end in "
+                         f"{', '.join(FORMATS)} (the table's format)")
+    return FORMATS[suffix]
+
+
+class _TableWriter:
+    """Appends chunks of rows to a Parquet or CSV file (opened on the first chunk)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path, self.kind = Path(path), output_format(path)
+        self._parquet = None
+        self._schema = None
+        self._rows = 0
+
+    def write(self, frame) -> None:
+        if self.kind == "csv":
+            frame.to_csv(self.path, mode="a" if self._rows else "w", header=not self._rows,
+                         index_label="run")
+        else:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            table = pa.Table.from_pandas(frame, schema=self._schema, preserve_index=True)
+            if self._parquet is None:
+                self._schema = table.schema
+                self._parquet = pq.ParquetWriter(self.path, self._schema)
+            self._parquet.write_table(table)
+        self._rows += len(frame)
+
+    def close(self) -> None:
+        if self._parquet is not None:
+            self._parquet.close()
+            self._parquet = None
+
+
+def _hold_only(scenario) -> str | None:
+    """Why ``stable`` cannot judge this scenario's runs, or None."""
+    op = scenario.operator
+    signal = getattr(op, "motion", None) if op.kind == "hand" else getattr(op, "force", None)
+    kind = getattr(signal, "kind", None)
+    if kind != "hold":
+        return (f"metric stable is not available yet for a moving operator (operator "
+                f"{op.kind} with a {kind} signal): from positions alone it judges runs under a "
+                "constant operator (a hold), and a moving hand's forced response would read as "
+                "growth")
+    return None
+
+
+def _label(spec: SweepSpec, values: tuple) -> str:
+    return ", ".join(f"{p} = {v!r}" for p, v in zip(spec.columns, values, strict=True))
+
+
+def _run_chunk(spec: SweepSpec, buffer: list):
+    import pandas as pd
+
+    from .metrics import compute
+
+    first = buffer[0][2]
+    if "stable" in spec.metrics:
+        why = _hold_only(first)
+        if why:
+            raise SweepError(why)
+    controllers = [ctrl for _, _, _, ctrl in buffer]
+    res = simulate_batch(controllers, first.operator, first.simulation)
+    environments = [scenario.environment for _, _, scenario, _ in buffer]
+    columns: dict = {}
+    for j, path in enumerate(spec.columns):
+        columns[path] = [values[j] for _, values, _, _ in buffer]
+    for name in spec.metrics:
+        columns[name] = compute(name, res.position_m, res.saturated_fraction, environments)
+    index = pd.Index([n for n, _, _, _ in buffer], name="run")
+    return pd.DataFrame(columns, index=index)
+
+
+def run_sweep(path_or_spec: str | Path | SweepSpec, chunk_size: int = DEFAULT_CHUNK_SIZE,
+              out: str | Path | None = None,
+              progress: Callable[[int, int, str], None] | None = None):
+    """Run every run of a sweep and return the table (:class:`pandas.DataFrame`).
+
+    ``path_or_spec``: a sweep file or a :class:`~hapticlab.sweep.spec.SweepSpec`;
+    ``chunk_size``: the most runs in one batch (memory: see the module docstring);
+    ``out``: also write the table there, chunk by chunk (``.parquet``, ``.pq`` or
+    ``.csv``); ``progress(done, total, label)``: called after each chunk with the runs
+    done so far. The rows are in enumeration order (index ``run``).
+    """
+    import pandas as pd
+
+    spec = path_or_spec if isinstance(path_or_spec, SweepSpec) else load_sweep(path_or_spec)
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer) or \
+            chunk_size < 1:
+        raise SweepError(f"chunk_size = {chunk_size!r} is not allowed: must be a whole number "
+                         ">= 1")
+    writer = None if out is None else _TableWriter(Path(out))
+    total, done, chunks = spec.n_runs, 0, 0
+    frames: list = []
+    buffers: dict[tuple, list] = {}
+
+    def flush(key) -> None:
+        nonlocal done, chunks
+        frame = _run_chunk(spec, buffers.pop(key))
+        frames.append(frame)
+        if writer is not None:
+            writer.write(frame)
+        done, chunks = done + len(frame), chunks + 1
+        if progress is not None:
+            progress(done, total, f"chunk {chunks}")
+
+    try:
+        for index, (values, data) in enumerate(spec.runs()):
+            try:
+                scenario = scenario_from_dict(data, spec.base_dir, spec.source)
+                ctrl = scenario.controller()
+            except HapticlabError as err:
+                raise SweepError(f"run {index} ({_label(spec, values)}): {err}") from None
+            key = (ctrl.kernel, ctrl.packed.size, ctrl.period, ctrl.environment_table.shape,
+                   pickle.dumps(scenario.operator), pickle.dumps(scenario.simulation))
+            buffers.setdefault(key, []).append((index, values, scenario, ctrl))
+            if len(buffers[key]) >= chunk_size:
+                flush(key)
+        for key in list(buffers):
+            flush(key)
+    finally:
+        if writer is not None:
+            writer.close()
+    return pd.concat(frames).sort_index()
