@@ -110,11 +110,12 @@ JSON_COMMANDS = {
                                              "--omega2", "250", "--period", "0.001"],
     "run": lambda tmp, rec: ["run", WALL, "--duration", "0.2", "--wait", "sleep"],
     "replay": lambda tmp, rec: ["replay", rec],
+    "sweep": lambda tmp, rec: ["sweep", ROOT / "examples" / "sweep_wall_stiffness.toml"],
 }
 
 #: the bar's name on stderr, for the commands that draw one
 BARS = {"simulate": "simulate:", "compare": "compare:", "zwidth": "zwidth:",
-        "impedance": "impedance:", "stability": "stability:"}
+        "impedance": "impedance:", "stability": "stability:", "sweep": "sweep:"}
 
 #: keys of a live run's summary that the machine's timing sets, not the command's flags:
 #: two runs differ in them whatever the flags
@@ -129,8 +130,13 @@ def test_the_json_commands_are_every_command_that_takes_json():
     assert taking == set(JSON_COMMANDS)
 
 
+#: keys of a sweep's summary that the machine's speed sets
+SWEEP_TIMING_KEYS = {"seconds", "runs_per_s"}
+
+
 def without_timing(command: str, doc: dict) -> dict:
-    return {k: v for k, v in doc.items() if k not in TIMING_KEYS} if command == "run" else doc
+    keys = {"run": TIMING_KEYS, "sweep": SWEEP_TIMING_KEYS}.get(command, set())
+    return {k: v for k, v in doc.items() if k not in keys}
 
 
 @pytest.mark.parametrize("command", JSON_COMMANDS)

@@ -168,6 +168,9 @@ def sweep_from_dict(data: dict, base_dir: Path | None = None, source: str = "") 
     if len(set(metrics)) != len(metrics):
         raise SweepError(f"metrics = {list(metrics)!r}: a metric is named twice")
     axes_table = data.get("axes")
+    if axes_table is None:
+        raise SweepError("axes is missing: give an [axes] table whose keys are field paths "
+                         "(a scenario file without one runs with hapticlab simulate)")
     if not isinstance(axes_table, dict) or not axes_table:
         raise SweepError(f"axes = {axes_table!r} is not allowed: give an [axes] table with at "
                          "least one field path")
