@@ -13,6 +13,9 @@ times the ticks per run float64 values), whatever the run count. Each chunk's me
 :meth:`hapticlab.sweep.spec.SweepSpec.points`; columns: the field paths, then the
 metrics), appended to the output file as soon as they are measured (Parquet, or CSV
 when the name ends in ``.csv``); an interrupted sweep keeps the chunks already written.
+The file's rows come in the order the chunks finish, which interleaves groups; its ``run``
+column (the DataFrame's index) gives the enumeration order, and the returned table is
+sorted by it.
 
 As in every batch run, sensor noise is off (:func:`simulate_batch`).
 """
