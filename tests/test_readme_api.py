@@ -39,3 +39,28 @@ def test_readme_python_api_block_runs_and_prints_spring_law(tmp_path):
     stiffness = np.array([500.0, 1000.0, 2000.0])
     np.testing.assert_allclose(nominal, 1.0 / stiffness)
     assert np.all(np.abs(1.0 - stiffness * penetrations) <= 0.2 + stiffness * quantum)
+
+
+def test_readme_sweep_block_runs_and_stiffer_walls_let_in_less(tmp_path):
+    """The "Sweeps" block, with its scenario path pointed at examples/: a grid of 5 x 2
+    runs; for each current-loop design the penetration falls as the wall stiffens (a
+    spring pushed by the same hand gives way less when stiffer)."""
+    import pandas as pd
+
+    text = (ROOT / "README.md").read_text().split("## Sweeps", 1)[1].split("\n## ", 1)[0]
+    block = re.search(r"```toml\n(.*?)```", text, re.S).group(1)
+    block = block.replace('scenario = "wall.toml"',
+                          f'scenario = "{(ROOT / "examples/wall.toml").as_posix()}"')
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(block)
+    out = tmp_path / "sweep.csv"
+    subprocess.run([sys.executable, "-m", "hapticlab.cli", "sweep", str(sweep), "--out",
+                    str(out), "--quiet"], cwd=ROOT, check=True, capture_output=True)
+    table = pd.read_csv(out)
+    assert len(table) == 10
+    stiffness = np.geomspace(1e4, 1e6, 5)
+    for omega in (300.0, 600.0):
+        rows = table[table["controller.omega1"] == omega].sort_values(
+            "environment.objects[0].stiffness")
+        np.testing.assert_allclose(rows["environment.objects[0].stiffness"], stiffness)
+        assert np.all(np.diff(rows["max_penetration_m"].to_numpy()) < 0)
