@@ -336,3 +336,19 @@ def test_export_command(tmp_path):
                           str(path), str(tmp_path / "r.txt")], capture_output=True, text=True)
     assert bad.returncode == 2
     assert bad.stderr.strip().count("\n") == 0 and "must end in .mat" in bad.stderr
+
+
+def test_export_progress_on_stderr_and_quiet(tmp_path):
+    """A forced bar goes to stderr, stdout keeps the result line; --quiet drops both."""
+    import os
+
+    path = _written(tmp_path, [np.zeros((3, len(COLUMNS)))])
+    env = dict(os.environ, HAPTICLAB_PROGRESS="1")
+    cmd = [sys.executable, "-m", "hapticlab.cli", "export", str(path)]
+    loud = subprocess.run(cmd + [str(tmp_path / "a.mat")], capture_output=True, text=True,
+                          env=env, check=True)
+    assert loud.stdout.startswith("wrote ") and "3 rows" in loud.stdout
+    assert "export" in loud.stderr and "2/2" in loud.stderr
+    quiet = subprocess.run(cmd + [str(tmp_path / "b.mat"), "--quiet"], capture_output=True,
+                           text=True, env=env, check=True)
+    assert quiet.stdout == "" and quiet.stderr == "" and (tmp_path / "b.mat").exists()

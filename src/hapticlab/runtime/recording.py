@@ -443,10 +443,18 @@ def command(args: argparse.Namespace) -> int:
         raise HapticlabError(f"OUT = {str(out)!r} is a folder: give a file name ending in .mat")
     if out.exists() and args.recording.exists() and out.resolve() == args.recording.resolve():
         raise HapticlabError(f"OUT = {str(out)!r} is the recording itself: give another file")
-    rec = read_recording(args.recording)
-    export_mat(rec, out)
-    print(f"wrote {out} ({rec.rows} rows, {len(rec.columns)} columns, {len(rec.events)} "
-          "events)")
+    from .. import progress
+
+    # a bar over the two steps (a long recording takes seconds to parse), on stderr
+    with progress.Progress(2, "export", unit="step") as bar:
+        bar.label("reading the recording")
+        rec = read_recording(args.recording)
+        bar.update("writing the .mat file")
+        export_mat(rec, out)
+        bar.update("")
+    if not getattr(args, "quiet", False):
+        print(f"wrote {out} ({rec.rows} rows, {len(rec.columns)} columns, {len(rec.events)} "
+              "events)")
     for sentence in rec.warnings():
         print(f"warning: {sentence}")
     return 0
