@@ -1,0 +1,90 @@
+"""``hapticlab tune SCENARIO.toml --objective ... [--constraint ...] [--budget N] [--json]``.
+
+Tunes the scenario's architecture's parameters that declare ``tune=`` ranges
+(:mod:`hapticlab.tunables`), within those ranges, with optuna's seeded TPE
+(:mod:`hapticlab.tune.search`); each trial is measured by
+:func:`hapticlab.tune.objectives.measure` and is feasible only if stable on every
+standard scenario of ``compare`` and within each ``--constraint``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ..errors import HapticlabError
+
+DEFAULT_BUDGET = 30
+
+
+def add_parser(subparsers) -> None:
+    """Add ``tune`` to the ``hapticlab`` sub-commands."""
+    p = subparsers.add_parser(
+        "tune", help="tune an architecture's declared gains, stability a hard constraint",
+        description="Tune the scenario's architecture's tunable parameters within their "
+                    "declared ranges with optuna (seeded TPE); a trial counts only if stable "
+                    "on every standard scenario of compare.")
+    p.add_argument("scenario", type=Path, help="scenario TOML (its device and architecture)")
+    p.add_argument("--objective", required=True,
+                   help="stiffness, free-space-force, or e.g. 'stiffness=1,free-space-force=-0.5'")
+    p.add_argument("--constraint", action="append", default=[],
+                   help="METRIC<=VALUE or METRIC>=VALUE (free-space-force N, stiffness N/m, "
+                        "max-penetration m); may be repeated")
+    p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
+                   help=f"trials (default {DEFAULT_BUDGET})")
+    p.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quiet", action="store_true", help=argparse.SUPPRESS)
+    p.set_defaults(func=command)
+
+
+def command(args: argparse.Namespace) -> int:
+    """Run the tuning; print the report (or JSON); 0, or 2 on bad input (raised)."""
+    from .objectives import parse_constraint, parse_objective
+    from .tuner import tune
+
+    weights, sense = parse_objective(args.objective)
+    constraints = [parse_constraint(c) for c in args.constraint]
+    if args.budget < 1:
+        raise HapticlabError(f"--budget = {args.budget} is not allowed: must be a whole number "
+                             "of trials, 1 or more")
+    from ..scenario import load_scenario
+    scenario = load_scenario(args.scenario)
+    out = tune(scenario, weights, sense, args.objective, constraints, args.budget, args.seed)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print("\n".join(report_lines(out)))
+    return 0
+
+
+def _g(value) -> str:
+    return "-" if value is None else (str(value) if isinstance(value, bool) else f"{value:.4g}")
+
+
+def report_lines(out: dict) -> list[str]:
+    """The text report: parameters, each metric tuned against default, the Pareto front."""
+    obj = out["objective"]
+    lines = [f"tune {out['architecture']} on {out['device']}: objective {obj['name']} "
+             f"({obj['sense']}), {out['runs']} trials, {out['feasible_trials']} feasible",
+             "", f"{'parameter':<28} {'default':>12} {'tuned':>12}"]
+    for name, value in out["parameters"].items():
+        lines.append(f"{name:<28} {_g(out['defaults'][name]):>12} {_g(value):>12}")
+    lines += ["", f"{'metric':<34} {'default':>12} {'tuned':>12}",
+              f"{'objective':<34} {_g(obj['default']):>12} {_g(obj['tuned']):>12}"]
+    for key, label in (("stiffness", "stiffest stable wall (N/m)"),
+                       ("free_space_force", "free-space force RMS (N)"),
+                       ("max_penetration", "slow-push max penetration (m)"),
+                       ("rendered_stiffness", "slow-push rendered stiffness (N/m)"),
+                       ("stable", "stable on every standard scenario")):
+        lines.append(f"{label:<34} {_g(out['metrics']['default'][key]):>12} "
+                     f"{_g(out['metrics']['tuned'][key]):>12}")
+    lines += ["", "Pareto front (feasible trials): stiffest stable wall against free-space force",
+              f"{'stiffness (N/m)':>16} {'force RMS (N)':>14} {'rendered (N/m)':>15}  parameters"]
+    for p in out["pareto"]:
+        pars = ", ".join(f"{k}={v:.4g}" for k, v in p["parameters"].items())
+        lines.append(f"{p['stiffness_N_per_m']:>16.4g} {p['free_space_force_rms_N']:>14.4g} "
+                     f"{_g(p['rendered_stiffness_N_per_m']):>15}  {pars}")
+    lines += [f"warning: {w}" for w in out["warnings"]]
+    return lines

@@ -1,0 +1,139 @@
+"""What a trial measures, and the objective read from it.
+
+Every trial runs the architecture, with the trial's parameters, on each standard
+scenario of :mod:`hapticlab.compare` (the rows of ``compare``), and finds its stiffest
+stable wall by the bisection of compare's design criteria (slow-push, log(k)
+between 10 and 1e9 N/m, :data:`STIFFNESS_STEPS` halvings: a bracket of
+``1e8 ** (2 ** -12)`` = 0.45 % relative). A trial is feasible only if every standard
+scenario is judged stable (:func:`hapticlab.analysis.metrics.summarize`).
+
+Objectives (``--objective``):
+
+* ``stiffness``: that stiffest stable wall (N/m), maximised;
+* ``free-space-force``: the free-motion scenario's free-space force RMS (N), minimised;
+* a weighted sum ``stiffness=1,free-space-force=-0.5``, maximised: each term is
+  normalised by the default parameters' value, ``J = sum_i w_i m_i / m_i(default)``,
+  so that the weights are dimensionless and comparable.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..compare import STIFFNESS_SEARCH, row_metrics, standard_scenarios
+from ..controllers import REGISTRY
+from ..engine import Simulation, simulate
+from ..environment import Environment, Wall
+from ..errors import HapticlabError
+from ..operator import ForceOperator
+from ..signals import Ramp
+
+STIFFNESS_STEPS = 12
+METRICS = {"stiffness": "max", "free-space-force": "min"}
+CONSTRAINT_METRICS = {"free-space-force": "free_space_force", "stiffness": "stiffness",
+                      "max-penetration": "max_penetration"}
+
+
+def parse_objective(text: str) -> tuple[dict[str, float], str]:
+    """``{metric: weight}`` and the sense; a one-line error naming what is allowed."""
+    allowed = ("stiffness, free-space-force, or a weighted sum such as "
+               "'stiffness=1,free-space-force=-0.5'")
+    if text in METRICS:
+        return {text: 1.0}, METRICS[text]
+    weights: dict[str, float] = {}
+    for part in text.split(","):
+        name, eq, weight = part.partition("=")
+        name = name.strip()
+        try:
+            w = float(weight)
+        except ValueError:
+            w = math.nan
+        if name not in METRICS or not eq or not math.isfinite(w) or name in weights:
+            raise HapticlabError(f"--objective = {text!r} is not allowed: {name!r} names no "
+                                 f"metric (or its weight is not a number); must be {allowed}")
+        weights[name] = w
+    return weights, "max"
+
+
+def parse_constraint(text: str) -> tuple[str, str, float]:
+    """``METRIC<=VALUE`` or ``METRIC>=VALUE`` -> (metric, op, value)."""
+    for op in ("<=", ">="):
+        name, sep, value = text.partition(op)
+        if sep:
+            try:
+                v = float(value)
+            except ValueError:
+                v = math.nan
+            if name.strip() in CONSTRAINT_METRICS and math.isfinite(v):
+                return name.strip(), op, v
+            break
+    raise HapticlabError(f"--constraint = {text!r} is not allowed: must be METRIC<=VALUE or "
+                         f"METRIC>=VALUE, METRIC one of {', '.join(CONSTRAINT_METRICS)}")
+
+
+def max_stable_stiffness(device, architecture: str, params) -> tuple[float, str]:
+    """Compare's design-criteria bisection (:func:`hapticlab.compare.max_stable_stiffness`)
+    with ``params`` instead of the defaults: (N/m, relation)."""
+    cls = REGISTRY[architecture]
+    room = device.end_stops.upper_end_stop
+    low, high = STIFFNESS_SEARCH
+
+    def stable(k: float) -> bool:
+        from ..analysis.metrics import summarize
+        final = min(0.5 * device.stall_force, 0.5 * k * room)
+        push = ForceOperator(Ramp(0.0, final / 2.0, ramp_time=2.0))
+        ctrl = cls(params, device, Environment((Wall(0.0, 1.0, k),)),
+                   device.clock.sample_period)
+        return summarize(simulate(device, ctrl, push, Simulation(duration=3.0)))["stable"]
+
+    if not stable(low):
+        return low, "<"
+    if stable(high):
+        return high, ">="
+    lo, hi = np.log(low), np.log(high)
+    for _ in range(STIFFNESS_STEPS):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(float(np.exp(mid))) else (lo, mid)
+    return float(np.exp(lo)), "="
+
+
+def measure(device, architecture: str, values: dict[str, float]) -> dict:
+    """Every figure of one trial: compare's rows on the standard scenarios, ``stable``
+    (all of them), ``free_space_force`` (free-motion, N), ``stiffness`` (the stiffest
+    stable wall, N/m), ``max_penetration`` and ``rendered_stiffness`` (compare's fit on
+    slow-push's 2e4 N/m wall: m, N/m)."""
+    cls = REGISTRY[architecture]
+    fields = {k.split(".", 1)[1]: v for k, v in values.items()}
+    params = cls.Params(**fields)
+    rows = {}
+    for sc in standard_scenarios(device):
+        ctrl = cls(params, device, sc.environment, device.clock.sample_period)
+        res = simulate(device, ctrl, sc.operator, Simulation(duration=sc.duration))
+        rows[sc.name] = row_metrics(res, sc.measures)
+    stable = all(r["stable"] for r in rows.values())
+    k, rel = max_stable_stiffness(device, architecture, params)
+    return {"stable": stable, "free_space_force": rows["free-motion"]["free_space_force_rms_N"],
+            "stiffness": k, "stiffness_relation": rel,
+            "max_penetration": rows["slow-push"]["max_penetration_m"],
+            "rendered_stiffness": rows["slow-push"]["rendered_stiffness_N_per_m"],
+            "rows": {name: {key: r[key] for key in ("free_space_force_rms_N",
+                                                    "rendered_stiffness_N_per_m",
+                                                    "max_penetration_m", "stable",
+                                                    "saturated_fraction")}
+                     for name, r in rows.items()}}
+
+
+def objective_value(weights: dict[str, float], m: dict, reference: dict | None) -> float | None:
+    """The objective of measurement ``m``: one metric, or the normalised weighted sum."""
+    key = {"stiffness": "stiffness", "free-space-force": "free_space_force"}
+    if len(weights) == 1 and next(iter(weights.values())) == 1.0:
+        return m[key[next(iter(weights))]]
+    total = 0.0
+    for name, w in weights.items():
+        value, ref = m[key[name]], (reference or m)[key[name]]
+        if value is None or not ref:
+            return None
+        total += w * value / ref
+    return total

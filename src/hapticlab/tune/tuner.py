@@ -1,0 +1,102 @@
+"""The tuning job: the scenario's tunables, the study, the tuned and default re-measured.
+
+The parameters tuned are the controller's tunables of
+:func:`hapticlab.tunables.scene_tunables` (``controller.FIELD``), in their declared
+ranges; their defaults are the architecture's declared ones (a field left to be
+derived from the device takes its derived value, :meth:`Controller.resolved`).
+"""
+
+from __future__ import annotations
+
+from ..controllers import REGISTRY
+from ..errors import HapticlabError
+from ..tunables import scene_tunables
+from . import objectives, search
+
+
+def architecture_name(cls) -> str:
+    return next(name for name, c in REGISTRY.items() if c is cls)
+
+
+def controller_tunables(device, cls, environment, period):
+    ctrl = cls(cls.Params(), device, environment, period)
+    return [t for t in scene_tunables(ctrl) if t.target.startswith("controller.")]
+
+
+def _within(m: dict, constraints) -> bool:
+    for name, op, bound in constraints:
+        value = m[objectives.CONSTRAINT_METRICS[name]]
+        if value is None or (value > bound if op == "<=" else value < bound):
+            return False
+    return True
+
+
+def tuned_top_censored(record) -> bool:
+    return record is not None and record.get("stiffness_relation") == ">="
+
+
+def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0) -> dict:
+    """Tune ``scenario``'s architecture on its device; the JSON object of ``tune --json``."""
+    device, cls = scenario.device, scenario.architecture
+    name = architecture_name(cls)
+    if cls.needs_force_sensor and device.force_sensor is None:
+        raise HapticlabError(f"architecture = {name!r} is not allowed: it needs a force sensor; "
+                             f"device {device.name!r} has none")
+    tunables = controller_tunables(device, cls, scenario.environment, scenario.period)
+    if not tunables:
+        raise HapticlabError(f"architecture = {name!r} is not allowed: it declares no tunable "
+                             "parameter (no tune= range)")
+    defaults = {t.target: t.value for t in tunables}
+    reference = objectives.measure(device, name, defaults)
+
+    def evaluate(values):
+        m = objectives.measure(device, name, values)
+        value = objectives.objective_value(weights, m, reference)
+        feasible = bool(m["stable"]) and _within(m, constraints) and value is not None
+        return value, feasible, m
+
+    records = search.run_study(tunables, evaluate, budget, sense, seed)
+    top = search.best(records, sense)
+    warnings = [f"no exact sampled-loop bound covers {name} on {device.name} (it holds for a "
+                "mass-damper with an ideal force drive): stability is judged by simulation on "
+                "the standard scenarios only"]
+    if tuned_top_censored(top):
+        warnings.append("the tuned stiffest stable wall is stable at the search's top, 1e9 N/m: "
+                        "a loop too slow to ring also reads stable there; see the slow-push "
+                        "rendered stiffness")
+    if top is None:
+        warnings.append(f"none of the {budget} trials was feasible (stable on every standard "
+                        "scenario and within the constraints): the defaults are reported")
+        tuned_values = dict(defaults)
+    else:
+        tuned_values = dict(top["values"])
+    tuned = objectives.measure(device, name, tuned_values)  # re-measured
+    default = objectives.measure(device, name, defaults)
+    obj_t = objectives.objective_value(weights, tuned, default)
+    obj_d = objectives.objective_value(weights, default, default)
+    if not default["stable"]:
+        warnings.append("the defaults are not stable on every standard scenario")
+    for which, m in (("tuned", tuned), ("default", default)):
+        if m["stiffness_relation"] != "=":
+            warnings.append(f"the {which} stiffest stable wall is censored: "
+                            f"{m['stiffness_relation']} {m['stiffness']:g} N/m")
+    keep = ("stiffness", "free_space_force", "max_penetration", "rendered_stiffness", "stable",
+            "rows")
+    return {
+        "architecture": name, "device": device.name,
+        "parameters": {k.split(".", 1)[1]: v for k, v in tuned_values.items()},
+        "defaults": {k.split(".", 1)[1]: v for k, v in defaults.items()},
+        "objective": {"name": objective_text, "tuned": obj_t, "default": obj_d,
+                      "sense": sense},
+        "stable": bool(tuned["stable"]), "runs": len(records),
+        "tunables": [t.to_json() for t in tunables],
+        "feasible_trials": sum(r["feasible"] for r in records),
+        "metrics": {"tuned": {k: tuned[k] for k in keep},
+                    "default": {k: default[k] for k in keep}},
+        "pareto": [{"parameters": {k.split(".", 1)[1]: v for k, v in r["values"].items()},
+                    "stiffness_N_per_m": r["stiffness"],
+                    "free_space_force_rms_N": r["free_space_force"],
+                    "rendered_stiffness_N_per_m": r["rendered_stiffness"]}
+                   for r in search.pareto(records)],
+        "warnings": warnings,
+    }
