@@ -129,18 +129,46 @@ def scenario_from_dict(data: dict, base_dir: Path | None = None, source: str = "
     for name in SECTIONS:
         _no_nan(data.get(name, {}), name)
 
-    dev = _table(data, "device")
-    device = get_preset(dev.pop("preset", DEFAULT_PRESET)).with_overrides(dev)
+    device = device_section(data)
+    simulation, period = simulation_section(data, device)
+    environment = _environment(data)
+    operator = _operator(_table(data, "operator"), base_dir)
+    arch, params = controller_section(data, base_dir)
+    scenario = Scenario(device, arch, params, environment, operator, simulation, period, source)
+    scenario.controller()  # make it once now, so that every check runs at load time
+    return scenario
 
+
+# The sections, each built and checked on its own, in the order scenario_from_dict
+# builds them (a sweep rebuilds only the sections its axes touch: hapticlab.sweep.build).
+def device_section(data: dict) -> Device:
+    """``[device]``: the preset with the fields given beside it."""
+    dev = _table(data, "device")
+    return get_preset(dev.pop("preset", DEFAULT_PRESET)).with_overrides(dev)
+
+
+def simulation_section(data: dict, device: Device) -> tuple[Simulation, float]:
+    """``[simulation]`` and the period (s), by default the device's sample period."""
     sim = _table(data, "simulation")
     period = check_number("simulation.period",
                           sim.pop("period", device.clock.sample_period), PERIOD_BOUNDS)
     simulation = build(Simulation, sim, "simulation")
     tick_count(simulation.duration, period, simulation.substeps)
+    return simulation, period
 
-    environment = _environment(data)
-    operator = _operator(_table(data, "operator"), base_dir)
 
+def environment_section(data: dict) -> Environment:
+    """``[environment]``; absent, the thesis's walls."""
+    return _environment(data)
+
+
+def operator_section(data: dict, base_dir: Path | None) -> HandOperator | ForceOperator:
+    """``[operator]``: a hand or a force."""
+    return _operator(_table(data, "operator"), base_dir)
+
+
+def controller_section(data: dict, base_dir: Path | None) -> tuple[type[Controller], Any]:
+    """``[controller]``: the architecture and its parameters."""
     ctrl = _table(data, "controller")
     if "architecture" not in ctrl:
         raise ParameterError("controller.architecture is missing; `hapticlab architectures` "
@@ -148,10 +176,7 @@ def scenario_from_dict(data: dict, base_dir: Path | None = None, source: str = "
     arch = get_architecture(ctrl.pop("architecture"))
     if "profile" in ctrl:
         ctrl["profile"] = signal_from_dict(ctrl["profile"], "controller.profile", base_dir)
-    params = build(arch.Params, ctrl, "controller")
-    scenario = Scenario(device, arch, params, environment, operator, simulation, period, source)
-    scenario.controller()  # make it once now, so that every check runs at load time
-    return scenario
+    return arch, build(arch.Params, ctrl, "controller")
 
 
 def _environment(data: dict) -> Environment:

@@ -80,15 +80,78 @@ def check_metric(name, where: str = "metrics") -> str:
 def growth_stable(positions: np.ndarray) -> np.ndarray:
     """The ``stable`` test of the module docstring, per row of ``positions`` (runs x
     ticks)."""
-    x = np.asarray(positions, dtype=np.float64)
-    finite = np.all(np.isfinite(x), axis=1)
-    with np.errstate(invalid="ignore"):
-        travel_ok = np.max(np.abs(x - x[:, :1]), axis=1) <= 1.0
+    x = np.ascontiguousarray(positions, dtype=np.float64)
+    out = np.zeros(x.shape[0], dtype=np.bool_)
+    if x.shape[0]:
         q = max(x.shape[1] // 4, 1)
-        rest = np.mean(x[:, -q:], axis=1, keepdims=True)
-        dev = np.abs(x - rest)
-        grows = dev[:, -q:].max(axis=1) > dev[:, :q].max(axis=1) + REST_TOLERANCE_M
-    return finite & travel_ok & ~grows
+        with np.errstate(invalid="ignore"):
+            rest = np.mean(x[:, -q:], axis=1)  # numpy's pairwise sum, as before
+        _kernels()[0](x, rest, REST_TOLERANCE_M, out)
+    return out
+
+
+_KERNEL: list = []
+
+
+def _kernels():
+    """The growth test and the walls' penetration compiled, one pass per row over every
+    core (numpy's forms made several passes over a chunk's positions, together half the
+    engine's time for 2 s runs)."""
+    if not _KERNEL:
+        import numba as nb
+
+        @nb.njit(parallel=True, cache=True)
+        def growth(x, rests, tolerance, out):
+            n_runs, n = x.shape
+            q = max(n // 4, 1)
+            for r in nb.prange(n_runs):
+                ok = True
+                for k in range(n):
+                    if not np.isfinite(x[r, k]) or abs(x[r, k] - x[r, 0]) > 1.0:
+                        ok = False
+                        break
+                if not ok:
+                    continue
+                rest = rests[r]
+                first = 0.0
+                for k in range(q):
+                    first = max(first, abs(x[r, k] - rest))
+                last = 0.0
+                for k in range(n - q, n):
+                    last = max(last, abs(x[r, k] - rest))
+                out[r] = not last > first + tolerance
+
+        @nb.njit(parallel=True, cache=True)
+        def wall_depth(x, positions, sides, out):
+            # max_k max_walls max(0, side (x_k - position)): Wall.penetration's floats; a
+            # NaN position gives NaN, as numpy's maximum does
+            for r in nb.prange(x.shape[0]):
+                peak = 0.0
+                for k in range(x.shape[1]):
+                    if np.isnan(x[r, k]):
+                        peak = np.nan
+                        break
+                    for w in range(positions.shape[1]):
+                        peak = max(peak, max(0.0, sides[r, w] * (x[r, k] - positions[r, w])))
+                out[r] = peak
+
+        _KERNEL.extend((growth, wall_depth))
+    return _KERNEL
+
+
+def _walls(environments) -> list | None:
+    """``[(positions, sides)]`` per object index when every run has the same number of
+    objects and all are walls (:meth:`hapticlab.environment.Wall.penetration`), else
+    None."""
+    from ..environment import Wall
+
+    counts = {len(env.objects) for env in environments}
+    if len(counts) != 1 or any(type(o) is not Wall for env in environments
+                               for o in env.objects):
+        return None
+    return [(np.array([env.objects[i].position for env in environments]),
+             np.array([env.objects[i].side for env in environments]))
+            for i in range(counts.pop())]
 
 
 def compute(name: str, positions: np.ndarray, saturated: np.ndarray,
@@ -101,6 +164,13 @@ def compute(name: str, positions: np.ndarray, saturated: np.ndarray,
     if name == "saturated_fraction":
         return np.asarray(saturated, dtype=np.float64)
     if name == "max_penetration_m":
+        walls = _walls(environments)
+        if walls is not None:  # every run's objects are walls: the same floats, compiled
+            out = np.zeros(x.shape[0])
+            if walls:
+                _kernels()[1](np.ascontiguousarray(x), np.stack([p for p, _ in walls], 1),
+                              np.stack([d for _, d in walls], 1), out)
+            return out
         return np.array([float(np.max(env.penetration(row))) if env.objects else 0.0
                          for env, row in zip(environments, x, strict=True)])
     kind = _REDUCTION.match(name).group(1)

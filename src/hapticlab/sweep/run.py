@@ -22,7 +22,6 @@ As in every batch run, sensor noise is off (:func:`simulate_batch`).
 
 from __future__ import annotations
 
-import pickle
 from collections.abc import Callable
 from pathlib import Path
 
@@ -31,6 +30,7 @@ import numpy as np
 from ..engine.batch import simulate_batch
 from ..errors import HapticlabError
 from ..scenario import scenario_from_dict
+from .build import RunBuilder
 from .spec import SweepError, SweepSpec, load_sweep
 
 FORMATS = {".parquet": "parquet", ".pq": "parquet", ".csv": "csv"}
@@ -76,9 +76,8 @@ class _TableWriter:
             self._parquet = None
 
 
-def _hold_only(scenario) -> str | None:
-    """Why ``stable`` cannot judge this scenario's runs, or None."""
-    op = scenario.operator
+def _hold_only(op) -> str | None:
+    """Why ``stable`` cannot judge the runs of this operator, or None."""
     signal = getattr(op, "motion", None) if op.kind == "hand" else getattr(op, "force", None)
     kind = getattr(signal, "kind", None)
     if kind != "hold":
@@ -94,24 +93,25 @@ def _label(spec: SweepSpec, values: tuple) -> str:
 
 
 def _run_chunk(spec: SweepSpec, buffer: list):
+    """One batch: ``buffer`` holds ``(run, values, environment, controller, operator,
+    simulation)`` of runs in one group."""
     import pandas as pd
 
     from .metrics import compute
 
-    first = buffer[0][2]
+    operator, simulation = buffer[0][4], buffer[0][5]
     if "stable" in spec.metrics:
-        why = _hold_only(first)
+        why = _hold_only(operator)
         if why:
             raise SweepError(why)
-    controllers = [ctrl for _, _, _, ctrl in buffer]
-    res = simulate_batch(controllers, first.operator, first.simulation)
-    environments = [scenario.environment for _, _, scenario, _ in buffer]
+    res = simulate_batch([b[3] for b in buffer], operator, simulation)
+    environments = [b[2] for b in buffer]
     columns: dict = {}
     for j, path in enumerate(spec.columns):
-        columns[path] = [values[j] for _, values, _, _ in buffer]
+        columns[path] = [b[1][j] for b in buffer]
     for name in spec.metrics:
         columns[name] = compute(name, res.position_m, res.saturated_fraction, environments)
-    index = pd.Index([n for n, _, _, _ in buffer], name="run")
+    index = pd.Index([b[0] for b in buffer], name="run")
     return pd.DataFrame(columns, index=index)
 
 
@@ -149,15 +149,14 @@ def run_sweep(path_or_spec: str | Path | SweepSpec, chunk_size: int = DEFAULT_CH
             progress(done, total, f"chunk {chunks}")
 
     try:
-        for index, (values, data) in enumerate(spec.runs()):
+        builder = RunBuilder(spec, scenario_from_dict(spec.base, spec.base_dir, spec.source))
+        for index, values in enumerate(spec.points()):
             try:
-                scenario = scenario_from_dict(data, spec.base_dir, spec.source)
-                ctrl = scenario.controller()
+                environment, ctrl, operator, simulation, key = builder.build(values)
             except HapticlabError as err:
                 raise SweepError(f"run {index} ({_label(spec, values)}): {err}") from None
-            key = (ctrl.kernel, ctrl.packed.size, ctrl.period, ctrl.environment_table.shape,
-                   pickle.dumps(scenario.operator), pickle.dumps(scenario.simulation))
-            buffers.setdefault(key, []).append((index, values, scenario, ctrl))
+            buffers.setdefault(key, []).append((index, values, environment, ctrl, operator,
+                                                simulation))
             if len(buffers[key]) >= chunk_size:
                 flush(key)
         for key in list(buffers):
