@@ -111,6 +111,8 @@ JSON_COMMANDS = {
     "run": lambda tmp, rec: ["run", WALL, "--duration", "0.2", "--wait", "sleep"],
     "replay": lambda tmp, rec: ["replay", rec],
     "sweep": lambda tmp, rec: ["sweep", ROOT / "examples" / "sweep_wall_stiffness.toml"],
+    "tune": lambda tmp, rec: ["tune", ROOT / "examples" / "tune_current_loop.toml",
+                              "--objective", "free-space-force", "--budget", "1"],
 }
 
 #: the bar's name on stderr, for the commands that draw one

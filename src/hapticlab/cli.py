@@ -813,7 +813,7 @@ def _add_runtime_commands(sub) -> None:
     import importlib
 
     for module in ("runtime.device_server", "runtime.board_emulator", "runtime.replay",
-                   "runtime.recording", "view.cli"):
+                   "runtime.recording", "view.cli", "tune.cli"):
         try:
             mod = importlib.import_module(f".{module}", __package__)
         except ImportError:

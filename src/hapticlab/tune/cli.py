@@ -35,7 +35,9 @@ def add_parser(subparsers) -> None:
                    help=f"trials (default {DEFAULT_BUDGET})")
     p.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--quiet", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--quiet", "-q", action="store_true",
+                   help="no progress bars or notes on stderr (results, warnings and errors "
+                        "still print)")
     p.set_defaults(func=command)
 
 
@@ -53,7 +55,10 @@ def command(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     out = tune(scenario, weights, sense, args.objective, constraints, args.budget, args.seed)
     if args.json:
-        print(json.dumps(out))
+        from ..analysis.estimate import jsonable
+
+        # the same document form as every other command's --json (indented, no NaN)
+        print(json.dumps(jsonable(out), indent=2, allow_nan=False))
     else:
         print("\n".join(report_lines(out)))
     return 0
