@@ -82,7 +82,7 @@ def test_a_missing_sweep_file_exits_2(tmp_path, capsys):
 def test_ctrl_c_says_how_many_runs_were_kept_and_exits_130(tmp_path, capsys, monkeypatch):
     import hapticlab.sweep.run as sweep_run
 
-    def interrupted(spec, chunk_size, out, progress):
+    def interrupted(spec, chunk_size, out, progress, **target):
         progress(7, spec.n_runs, "chunk 1")
         raise KeyboardInterrupt
 

@@ -475,6 +475,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.chunk_size < 1:
         raise HapticlabError(f"--chunk-size = {args.chunk_size} is not allowed: must be a "
                              "whole number >= 1")
+    if args.scheduler is not None or args.workers is not None:
+        from .sweep.dist import check_target
+
+        check_target(args.scheduler, args.workers)
     spec = load_sweep(args.sweep)
     from .sweep.run import run_sweep  # the engine: after the file's checks
 
@@ -488,7 +492,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                 done[0] = n
                 report(n, total, label)
 
-            table = run_sweep(spec, chunk_size=args.chunk_size, out=args.out, progress=tick)
+            table = run_sweep(spec, chunk_size=args.chunk_size, out=args.out, progress=tick,
+                              scheduler=args.scheduler, workers=args.workers)
     except KeyboardInterrupt:
         kept = f"; the {done[0]} runs of the chunks finished are in {str(args.out)!r}" \
             if args.out is not None else ""
@@ -906,6 +911,10 @@ def build_parser() -> argparse.ArgumentParser:
                         ".csv)")
     p.add_argument("--chunk-size", type=_whole, default=1000, metavar="N",
                    help="most runs in one batch (memory: N runs' positions; default 1000)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the chunks on a Dask cluster: its scheduler, tcp://HOST:PORT")
+    p.add_argument("--workers", type=_whole, metavar="N",
+                   help="run the chunks on a local Dask cluster of N worker processes")
     _add_output(p, "print one JSON summary object: runs, seconds, runs_per_s, out")
     p.set_defaults(func=cmd_sweep)
 

@@ -115,16 +115,39 @@ def _run_chunk(spec: SweepSpec, buffer: list):
     return pd.DataFrame(columns, index=index)
 
 
+def run_points(spec: SweepSpec, points, chunk_size: int = DEFAULT_CHUNK_SIZE):
+    """Run ``points`` (``(run, values)`` pairs) of ``spec``; yield one table per batch as
+    soon as it is measured. The local sweep runs every point through it; a Dask worker
+    runs a chunk of points (:mod:`hapticlab.sweep.dist`)."""
+    buffers: dict[tuple, list] = {}
+    builder = RunBuilder(spec, scenario_from_dict(spec.base, spec.base_dir, spec.source))
+    for index, values in points:
+        try:
+            environment, ctrl, operator, simulation, key = builder.build(values)
+        except HapticlabError as err:
+            raise SweepError(f"run {index} ({_label(spec, values)}): {err}") from None
+        buffers.setdefault(key, []).append((index, values, environment, ctrl, operator,
+                                            simulation))
+        if len(buffers[key]) >= chunk_size:
+            yield _run_chunk(spec, buffers.pop(key))
+    for key in list(buffers):
+        yield _run_chunk(spec, buffers.pop(key))
+
+
 def run_sweep(path_or_spec: str | Path | SweepSpec, chunk_size: int = DEFAULT_CHUNK_SIZE,
               out: str | Path | None = None,
-              progress: Callable[[int, int, str], None] | None = None):
+              progress: Callable[[int, int, str], None] | None = None,
+              scheduler: str | None = None, workers: int | None = None):
     """Run every run of a sweep and return the table (:class:`pandas.DataFrame`).
 
     ``path_or_spec``: a sweep file or a :class:`~hapticlab.sweep.spec.SweepSpec`;
     ``chunk_size``: the most runs in one batch (memory: see the module docstring);
     ``out``: also write the table there, chunk by chunk (``.parquet``, ``.pq`` or
     ``.csv``); ``progress(done, total, label)``: called after each chunk with the runs
-    done so far. The rows are in enumeration order (index ``run``).
+    done so far; ``scheduler`` (``tcp://HOST:PORT``) or ``workers`` (a local Dask
+    cluster of that many worker processes): run the chunks as Dask tasks
+    (:mod:`hapticlab.sweep.dist`), with the same results. The rows are in enumeration
+    order (index ``run``).
     """
     import pandas as pd
 
@@ -133,34 +156,25 @@ def run_sweep(path_or_spec: str | Path | SweepSpec, chunk_size: int = DEFAULT_CH
             chunk_size < 1:
         raise SweepError(f"chunk_size = {chunk_size!r} is not allowed: must be a whole number "
                          ">= 1")
+    if scheduler is not None or workers is not None:
+        from .dist import check_target, dask_tables
+
+        check_target(scheduler, workers)
     writer = None if out is None else _TableWriter(Path(out))
     total, done, chunks = spec.n_runs, 0, 0
     frames: list = []
-    buffers: dict[tuple, list] = {}
-
-    def flush(key) -> None:
-        nonlocal done, chunks
-        frame = _run_chunk(spec, buffers.pop(key))
-        frames.append(frame)
-        if writer is not None:
-            writer.write(frame)
-        done, chunks = done + len(frame), chunks + 1
-        if progress is not None:
-            progress(done, total, f"chunk {chunks}")
-
     try:
-        builder = RunBuilder(spec, scenario_from_dict(spec.base, spec.base_dir, spec.source))
-        for index, values in enumerate(spec.points()):
-            try:
-                environment, ctrl, operator, simulation, key = builder.build(values)
-            except HapticlabError as err:
-                raise SweepError(f"run {index} ({_label(spec, values)}): {err}") from None
-            buffers.setdefault(key, []).append((index, values, environment, ctrl, operator,
-                                                simulation))
-            if len(buffers[key]) >= chunk_size:
-                flush(key)
-        for key in list(buffers):
-            flush(key)
+        if scheduler is None and workers is None:
+            tables = run_points(spec, enumerate(spec.points()), chunk_size)
+        else:
+            tables = dask_tables(spec, chunk_size, scheduler, workers)
+        for frame in tables:
+            frames.append(frame)
+            if writer is not None:
+                writer.write(frame)
+            done, chunks = done + len(frame), chunks + 1
+            if progress is not None:
+                progress(done, total, f"chunk {chunks}")
     finally:
         if writer is not None:
             writer.close()
