@@ -65,9 +65,19 @@ _READS = {"device": ("device",), "simulation": ("device", "simulation"),
 def with_environment(controller, environment, table: np.ndarray):
     """``controller`` with another environment (and its table at the controller's period);
     the packed parameters are shared, as they do not read the environment."""
-    clone = copy.copy(controller)
+    clone = _shallow(controller)
     clone.environment = environment
     clone._table = table
+    return clone
+
+
+def _shallow(obj):
+    """``copy.copy`` of a plain object (its ``__dict__`` shared), without the pickle
+    protocol's round trip (a few microseconds a run)."""
+    if not hasattr(obj, "__dict__"):  # slots: the ordinary way
+        return copy.copy(obj)
+    clone = object.__new__(type(obj))
+    clone.__dict__.update(obj.__dict__)
     return clone
 
 
@@ -129,9 +139,11 @@ class RunBuilder:
             found.append((t[2], t[3], j))
         return tuple(found) or None
 
-    def _key(self, part: str, values: tuple) -> bytes:
+    def _key(self, part: str, pickled: list) -> bytes:
+        """The part's key: its axes' values pickled (pickles are self-delimiting, so
+        joined they are one key; ``0.0``, ``-0.0``, ``1`` and ``True`` stay apart)."""
         where = self._axes[part]
-        return pickle.dumps(tuple(values[i] for i in where)) if where else b""
+        return b"".join([pickled[i] for i in where]) if where else b""
 
     def _data(self, values: tuple) -> dict:
         """The base scenario with the run's values: the tables and lists on each axis's
@@ -170,7 +182,7 @@ class RunBuilder:
                  pickle.dumps(scenario.operator), pickle.dumps(scenario.simulation))
         return scenario.environment, ctrl, scenario.operator, scenario.simulation, group
 
-    def _environment(self, values: tuple, run_data):
+    def _environment(self, values: tuple, pickled: list, run_data):
         """The run's environment: where every environment axis is a declared field of an
         object (``environment.objects[i].stiffness``), the base objects with those fields
         set, each value checked once (a build of its object with that field alone changed)
@@ -181,7 +193,7 @@ class RunBuilder:
         objects = list(self._base_env.objects)
         changed: dict[int, dict] = {}
         for i, field, j in self._object_axes:
-            key = (i, field, pickle.dumps(values[j]))
+            key = (i, field, pickled[j])
             if key not in self._field_values:
                 if len(self._field_values) >= CACHE_SIZE:
                     self._field_values.clear()
@@ -189,7 +201,7 @@ class RunBuilder:
                     field: values[j]}), field)
             changed.setdefault(i, {})[field] = self._field_values[key]
         for i, fields in changed.items():
-            obj = copy.copy(objects[i])
+            obj = _shallow(objects[i])
             for field, value in fields.items():
                 object.__setattr__(obj, field, value)
             obj._check()
@@ -209,7 +221,8 @@ class RunBuilder:
         return value
 
     def _build(self, values: tuple):
-        keys = {part: self._key(part, values) for part in _READS}
+        pickled = [pickle.dumps(v) for v in values]
+        keys = {part: self._key(part, pickled) for part in _READS}
         data: list = []
 
         def run_data() -> dict:
@@ -227,7 +240,7 @@ class RunBuilder:
         simulation, period, sim_bytes = self._part("simulation", keys["simulation"],
                                                    make_simulation)
         environment = self._part("environment", keys["environment"],
-                                 lambda: self._environment(values, run_data))
+                                 lambda: self._environment(values, pickled, run_data))
 
         def make_operator():
             operator = operator_section(run_data(), base_dir)
