@@ -61,19 +61,21 @@ def spec_for(runs: int):
 def time_batch(spec) -> float:
     """simulate_batch alone on the sweep's runs, chunk by chunk."""
     from hapticlab.engine.batch import simulate_batch
+    from hapticlab.environment import Environment, Wall
     from hapticlab.scenario import scenario_from_dict
+    from hapticlab.sweep.build import with_environment
 
     base = scenario_from_dict(spec.base)
+    template = base.controller()
     points = list(spec.points())
     engine = 0.0
     for start in range(0, len(points), CHUNK):
         ctrls = []
         for k, b in points[start:start + CHUNK]:
-            from hapticlab.environment import Environment, Wall
-
+            # the controller with the run's wall put in (0.8 ms a run to build from
+            # scratch: tests/test_sweep_speed.py shows the two agree)
             env = Environment((Wall(0.0, 1.0, k, b),))
-            ctrls.append(base.architecture(base.controller_params, base.device, env,
-                                           base.period))
+            ctrls.append(with_environment(template, env, env.table(template.period)))
         t0 = time.perf_counter()
         simulate_batch(ctrls, base.operator, base.simulation)
         engine += time.perf_counter() - t0
