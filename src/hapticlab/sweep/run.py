@@ -3,8 +3,8 @@
 Each run's controller is built as it is enumerated, from the parts its axis values change
 (:class:`hapticlab.sweep.build.RunBuilder`: the same values and errors as
 :func:`hapticlab.scenario.scenario_from_dict`), and put in the buffer of its group: runs
-that share the kernel (the architecture and its packed layout), the period, the number of environment objects, the
-operator and the ``[simulation]`` table, which is what one call of
+that share the kernel (the architecture and its packed layout), the period, the number of
+environment objects, the operator and the ``[simulation]`` table, which is what one call of
 :func:`hapticlab.engine.batch.simulate_batch` needs in common. A buffer that holds
 ``chunk_size`` runs is run as one batch at once, the rest at the end, so at most
 ``chunk_size`` runs per group are in memory, with their positions only (``chunk_size``
