@@ -119,6 +119,14 @@ class RunBuilder:
         self._base_env = base.environment
         self._field_values: dict = {}
         self._object_axes = self._find_object_axes(spec, base.environment)
+        # the common sweep: axes on environment objects' fields alone. The objects keep
+        # their count, so the table its shape, and the group is the base's
+        self._walls_only = self._object_axes is not None and \
+            len(self._object_axes) == len(spec.axes)
+        self._base_rest = (base.operator, base.simulation,
+                           (base_ctrl.kernel, base_ctrl.packed.size, base_ctrl.period,
+                            base_ctrl.environment_table.shape,
+                            self._cache["operator"][b""][1], self._cache["simulation"][b""][2]))
 
     @staticmethod
     def _find_object_axes(spec: SweepSpec, environment) -> tuple | None:
@@ -222,6 +230,12 @@ class RunBuilder:
 
     def _build(self, values: tuple):
         pickled = [pickle.dumps(v) for v in values]
+        if self._walls_only:  # every axis on an object's field: only the environment moves
+            environment = self._environment(values, pickled, None)
+            template = self._cache["controller"][b""]
+            table = np.ascontiguousarray(environment.table(template.period), dtype=np.float64)
+            return (environment, with_environment(template, environment, table),
+                    *self._base_rest)
         keys = {part: self._key(part, pickled) for part in _READS}
         data: list = []
 
