@@ -98,3 +98,24 @@ def test_fast_builder_equals_the_full_rebuild(axes):
         assert row["saturated_fraction"] == res.saturated_fraction[0]
         assert row["final(position_m)"] == res.position_m[0, -1]
     assert isinstance(table, pd.DataFrame)
+
+
+def test_a_clash_inside_one_object_fails_as_the_full_rebuild_does():
+    """A viscous field's edges: each value alone valid with the base (0 to 0.015 m),
+    together 0.012 and 0.01 put the upper edge below the lower one. The message is the
+    one scenario_from_dict gives for that run's scenario."""
+    data = tomllib.loads((EXAMPLES / "sweep_wall_stiffness.toml").read_text())
+    data["environment"]["objects"] = [{"type": "viscous", "damping": 1.0, "lower": 0.0,
+                                       "upper": 0.015}]
+    data["simulation"]["duration"] = 0.2
+    data.update(metrics=["max(position_m)"],
+                axes={"environment.objects[0].lower": [0.0, 0.012],
+                      "environment.objects[0].upper": [0.015, 0.01]})
+    spec = sweep_from_dict(data, base_dir=EXAMPLES)
+    values, scenario_data = list(spec.runs())[3]
+    with pytest.raises(HapticlabError) as full:
+        scenario_from_dict(scenario_data, EXAMPLES)
+    with pytest.raises(HapticlabError) as swept:
+        run_sweep(spec, chunk_size=2)
+    assert str(swept.value) == (f"run 3 (environment.objects[0].lower = 0.012, "
+                                f"environment.objects[0].upper = 0.01): {full.value}")
