@@ -44,10 +44,7 @@ def test_packed_parameters_do_not_read_the_environment(name):
     """The builder reuses a controller's packed parameters across environments."""
     arch = REGISTRY[name]
     device = get_preset("kth-ballscrew")
-    try:
-        one = arch(arch.Params(), device, Environment((Wall(0.0, 1.0, 1e3, 0.0),)), 1e-3)
-    except HapticlabError:
-        pytest.skip(f"{name} needs parameters beyond its defaults")
+    one = arch(arch.Params(), device, Environment((Wall(0.0, 1.0, 1e3, 0.0),)), 1e-3)
     two = arch(arch.Params(), device, Environment((Wall(0.01, -1.0, 5e5, 20.0),)), 1e-3)
     np.testing.assert_array_equal(one.packed, two.packed)
 
