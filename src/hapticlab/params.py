@@ -138,6 +138,19 @@ def read_text(path, what: str) -> str:
         raise HapticlabError(f"cannot read {what} {str(path)!r}: not UTF-8 text") from None
 
 
+def read_toml(path, what: str) -> dict:
+    """A TOML file parsed (:func:`read_text`'s errors, and one naming the file when it is
+    not valid TOML): scenario and sweep files alike."""
+    import tomllib
+
+    from .errors import ScenarioError
+
+    try:
+        return tomllib.loads(read_text(path, what))
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+
+
 def declared_fields(cls_or_obj: Any) -> list[Field]:
     """The fields of a dataclass that were declared with :func:`param`."""
     return [f for f in dataclasses.fields(cls_or_obj) if "unit" in f.metadata]

@@ -46,7 +46,6 @@ ramp_time), ``sine`` (amplitude, frequency, offset, phase), ``chirp``
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -58,7 +57,7 @@ from .engine import Simulation, SimulationResult, simulate
 from .environment import OBJECT_KINDS, Environment
 from .errors import ParameterError, ScenarioError
 from .operator import ForceOperator, HandOperator
-from .params import build, check_choice, check_number, read_text
+from .params import build, check_choice, check_number, read_toml
 from .signals import signal_from_dict
 from .timing import PERIOD_BOUNDS, tick_count
 
@@ -111,12 +110,8 @@ def _no_nan(value: Any, where: str) -> None:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file."""
     path = Path(path)
-    text = read_text(path, "scenario")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
-    return scenario_from_dict(data, base_dir=path.parent, source=str(path))
+    return scenario_from_dict(read_toml(path, "scenario"), base_dir=path.parent,
+                              source=str(path))
 
 
 def scenario_from_dict(data: dict, base_dir: Path | None = None, source: str = "") -> Scenario:

@@ -38,7 +38,6 @@ import copy
 import itertools
 import math
 import re
-import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,8 +45,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import HapticlabError, ParameterError, ScenarioError
-from ..params import read_text
+from ..errors import HapticlabError, ParameterError
+from ..params import read_toml
 from ..scenario import SECTIONS, scenario_from_dict
 from .metrics import DEFAULT, check_metric
 
@@ -141,12 +140,7 @@ class SweepSpec:
 def load_sweep(path: str | Path) -> SweepSpec:
     """Read and validate a sweep file."""
     path = Path(path)
-    text = read_text(path, "sweep")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
-    return sweep_from_dict(data, base_dir=path.parent, source=str(path))
+    return sweep_from_dict(read_toml(path, "sweep"), base_dir=path.parent, source=str(path))
 
 
 def sweep_from_dict(data: dict, base_dir: Path | None = None, source: str = "") -> SweepSpec:
@@ -204,11 +198,7 @@ def _base(data: dict, base_dir: Path | None) -> tuple[dict, Path | None]:
             raise SweepError(f"scenario = {ref!r} is not allowed: must be a path to a "
                              "scenario file, relative to the sweep file")
         path = Path(ref) if base_dir is None else Path(base_dir) / ref
-        try:
-            base = tomllib.loads(read_text(path, "scenario"))
-        except tomllib.TOMLDecodeError as err:
-            raise ScenarioError(f"scenario {str(path)!r}: not valid TOML: {err}") from None
-        return base, path.parent
+        return read_toml(path, "scenario"), path.parent
     if not inline:
         raise SweepError("the sweep names no base scenario: give scenario = \"PATH\" or the "
                          "scenario's sections ([device], [controller], ...) inline")
