@@ -4,14 +4,18 @@
 says what each run measures; :mod:`.run` runs them in chunks and streams the table.
 """
 
-from .spec import SweepSpec, load_sweep, sweep_from_dict
-
 __all__ = ["SweepSpec", "load_sweep", "sweep_from_dict", "run_sweep"]
 
 
 def __getattr__(name: str):
-    if name == "run_sweep":  # the engine, only when asked
+    # imported when asked: the command line builds its parser from hapticlab.sweep.cli
+    # without loading the scenario reader or the engine
+    if name == "run_sweep":
         from .run import run_sweep
 
         return run_sweep
+    if name in ("SweepSpec", "load_sweep", "sweep_from_dict"):
+        from . import spec
+
+        return getattr(spec, name)
     raise AttributeError(name)

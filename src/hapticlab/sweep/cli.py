@@ -1,0 +1,81 @@
+"""``hapticlab sweep SWEEP.toml [--out FILE] [--chunk-size N] [--scheduler ADDRESS |
+--workers N] [--json] [--quiet]``: run a sweep file (:mod:`hapticlab.sweep`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .. import progress
+from ..cli import _add_output, _check_outputs, _command, _print_json, _whole
+from ..errors import HapticlabError
+
+
+def add_parser(sub) -> None:
+    """Add ``sweep`` to the ``hapticlab`` sub-commands."""
+    p = _command(sub, "sweep", "run a sweep file: scenario fields swept, metrics per run")
+    p.add_argument("sweep", type=Path, help="sweep TOML file")
+    p.add_argument("--out", type=Path, metavar="FILE",
+                   help="write the table, one row per run, chunk by chunk (.parquet, .pq or "
+                        ".csv)")
+    p.add_argument("--chunk-size", type=_whole, default=1000, metavar="N",
+                   help="most runs in one batch (memory: N runs' positions; default 1000)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the chunks on a Dask cluster: its scheduler, tcp://HOST:PORT")
+    p.add_argument("--workers", type=_whole, metavar="N",
+                   help="run the chunks on a local Dask cluster of N worker processes")
+    _add_output(p, "print one JSON summary object: runs, seconds, runs_per_s, out")
+    p.set_defaults(func=cmd_sweep)
+
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import time
+
+    from .spec import load_sweep
+
+    _check_outputs({"--out": (args.out, "file")})
+    if args.out is not None:
+        from .run import output_format
+
+        output_format(args.out)
+    if args.chunk_size < 1:
+        raise HapticlabError(f"--chunk-size = {args.chunk_size} is not allowed: must be a "
+                             "whole number >= 1")
+    if args.scheduler is not None or args.workers is not None:
+        from .dist import check_target
+
+        check_target(args.scheduler, args.workers)
+    spec = load_sweep(args.sweep)
+    from .run import run_sweep  # the engine: after the file's checks
+
+    done = [0]
+    start = time.perf_counter()
+    try:
+        with progress.Progress(spec.n_runs, "sweep", unit="run") as bar:
+            report = bar.callback()
+
+            def tick(n: int, total: int, label: str) -> None:
+                done[0] = n
+                report(n, total, label)
+
+            table = run_sweep(spec, chunk_size=args.chunk_size, out=args.out, progress=tick,
+                              scheduler=args.scheduler, workers=args.workers)
+    except KeyboardInterrupt:
+        kept = f"; the {done[0]} runs of the chunks finished are in {str(args.out)!r}" \
+            if args.out is not None else ""
+        print(f"hapticlab: sweep interrupted after {done[0]} of {spec.n_runs} runs{kept}",
+              file=sys.stderr)
+        return 130
+    seconds = time.perf_counter() - start
+    summary = {"runs": len(table), "seconds": seconds,
+               "runs_per_s": len(table) / seconds if seconds > 0 else None,
+               "out": None if args.out is None else str(args.out)}
+    if args.json:
+        _print_json(summary)
+        return 0
+    print(table.to_string(max_rows=40))
+    print(f"{summary['runs']} runs in {seconds:.3g} s ({summary['runs_per_s']:.4g} runs/s)"
+          + ("" if args.out is None else f"; wrote {args.out}"))
+    return 0
