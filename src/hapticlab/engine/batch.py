@@ -29,7 +29,9 @@ from ..operator import ForceOperator, HandOperator
 from ..timing import tick_count
 from .discretize import first_order_hold
 from .kernel import D_CURRENT_LIMITED, D_SATURATED, DRIVE_LOG_SIZE, run_loop
-from .simulate import Simulation, plant_parameters, run_delay
+from .port_work import port_work_gramian
+from .result import SimulationResult
+from .simulate import Simulation, plant_parameters, result_from_logs, run_delay
 
 
 @dataclass
@@ -39,6 +41,8 @@ class BatchResult:
     time_s: np.ndarray
     position_m: np.ndarray
     saturated_fraction: np.ndarray
+    #: with ``keep="results"``: one :class:`SimulationResult` per run, else None
+    results: list[SimulationResult] | None = None
 
 
 _M2 = types.float64[:, ::1]
@@ -73,14 +77,47 @@ def _run_batch(kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, n_sub,
         saturated[r] = at_limit / n_ticks
 
 
+_LOGS_SIGNATURE = types.void(
+    KERNEL_TYPE, types.Array(types.float64, 2, "C", readonly=True), _M2, _M3, _M2, _M2, _M3,
+    _M3, _M3, _M3, types.int64, types.int64[::1], _M2, types.float64[::1], _M3, _M3, _M3, _M3,
+    _M2)
+
+
+@nb.njit(_LOGS_SIGNATURE, parallel=True, cache=True)
+def _run_batch_logs(kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, gram, n_sub,
+                    delays, z0, f_ref, log_state, log_meas, log_out, log_drive, z_end):
+    # every run's full logs, as simulate() keeps them (noise off)
+    n_runs, n_ticks = log_state.shape[0], log_state.shape[1]
+    for r in nb.prange(n_runs):
+        noise = np.zeros((n_ticks, 2))
+        z = run_loop(kernel, ctrl_p[r], ctrl_s[r].copy(), env[r], sens_p[r],
+                     np.zeros(SENSOR_STATE_SIZE), plant_p[r], phi[r], g0[r], g1[r], gram[r],
+                     n_sub, delays[r], z0[r], f_ref, noise, log_state[r], log_meas[r],
+                     log_out[r], log_drive[r])
+        for i in range(3):
+            z_end[r, i] = z[i]
+
+
 def simulate_batch(controllers: list[Controller], operator: HandOperator | ForceOperator,
-                   simulation: Simulation, initial_positions=None) -> BatchResult:
+                   simulation: Simulation, initial_positions=None,
+                   keep: str = "positions") -> BatchResult:
     """Run each controller on its own device under one operator and one simulation.
 
     Every controller must be of one architecture (one kernel, one packed size)
     and one period; the devices may differ. ``initial_positions`` (m), one per
     run, overrides ``simulation.initial_position``. Sensor noise is off.
+
+    ``keep="positions"`` (the default) keeps per run the positions and the saturated
+    share only; ``keep="results"`` keeps every run's full logs as well and returns
+    them as ``results``, one :class:`SimulationResult` per run with the signals of
+    :func:`hapticlab.engine.simulate.simulate` (``actuator_work_J`` when
+    ``simulation.port_work``), equal to a ``simulate()`` of the same run with the
+    sensors' noise off: the same loop on the same inputs. Its memory is the runs'
+    whole logs, about ``8 (3 + 5 + outputs + 8)`` bytes a tick a run: batch in chunks.
     """
+    if keep not in ("positions", "results"):
+        raise ParameterError(f"simulate_batch: keep = {keep!r} is not allowed: must be "
+                             "'positions' or 'results'")
     if not controllers:
         raise ParameterError("simulate_batch: no runs")
     first = controllers[0]
@@ -96,7 +133,8 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
     n_ticks = tick_count(sim.duration, period, sim.substeps)
     n_runs = len(controllers)
     h = period / sim.substeps
-    f_ref = np.ascontiguousarray(
+    # as simulate(): a locked device feels no hand and starts at 0
+    f_ref = np.zeros(n_ticks * sim.substeps + 1) if sim.locked else np.ascontiguousarray(
         operator.reference_force_on_grid(n_ticks * sim.substeps + 1, h), dtype=np.float64)
     x0 = (np.full(n_runs, sim.initial_position) if initial_positions is None
           else np.asarray(initial_positions, dtype=np.float64))
@@ -116,7 +154,8 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
     sens_p = np.stack([pack_sensors(c.device.encoder, c.device.current_sensor,
                                     c.device.force_sensor, c.device.ratio, period)
                        for c in controllers])
-    plant_p = np.stack([plant_parameters(c.device, operator, sim.locked) for c in controllers])
+    plant_p = np.stack([plant_parameters(c.device, operator, sim.locked, sim.force_ramp_time)
+                        for c in controllers])
     phi = np.empty((n_runs, 3, 3))
     g0 = np.empty((n_runs, 3, 2))
     g1 = np.empty((n_runs, 3, 2))
@@ -128,9 +167,42 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
             cache[key] = first_order_hold(A, B, h)
         phi[r], g0[r], g1[r] = cache[key]
     z0 = np.zeros((n_runs, 3))
-    z0[:, 0] = x0
+    z0[:, 0] = 0.0 if sim.locked else x0
+    if keep == "results":
+        return _with_results(controllers, operator, sim, ctrl_p, ctrl_s, env, sens_p, plant_p,
+                             phi, g0, g1, delays, z0, f_ref, h, n_ticks)
     positions = np.zeros((n_runs, n_ticks))
     saturated = np.zeros(n_runs)
     _run_batch(first.kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, sim.substeps,
                delays, z0, f_ref, first.output_size, positions, saturated)
     return BatchResult(np.arange(n_ticks) * period, positions, saturated)
+
+
+def _with_results(controllers, operator, sim, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0,
+                  g1, delays, z0, f_ref, h, n_ticks) -> BatchResult:
+    """``keep="results"``: run with full logs, then name each run's signals as
+    :func:`simulate` does (:func:`result_from_logs`)."""
+    from .kernel import D_CURRENT_LIMITED as LIMITED
+    from .kernel import D_SATURATED as SATURATED
+
+    n_runs, first = len(controllers), controllers[0]
+    gram = np.zeros((n_runs, 7, 7) if sim.port_work else (n_runs, 1, 1))
+    if sim.port_work:
+        grams: dict[int, np.ndarray] = {}
+        for r, c in enumerate(controllers):
+            key = id(c.device)
+            if key not in grams:
+                A, B = c.device.linear_model(operator.stiffness, operator.damping, sim.locked)
+                grams[key] = port_work_gramian(A, B, c.device.force_per_current, h)
+            gram[r] = grams[key]
+    logs = [np.zeros((n_runs, n_ticks, w))
+            for w in (3, MEASUREMENT_SIZE, first.output_size, DRIVE_LOG_SIZE)]
+    z_end = np.zeros((n_runs, 3))
+    _run_batch_logs(first.kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, gram,
+                    sim.substeps, delays, z0, f_ref, *logs, z_end)
+    results = [result_from_logs(c.device, c, operator, sim, tuple(log[r] for log in logs),
+                                int(delays[r]), z_end[r]) for r, c in enumerate(controllers)]
+    drive = logs[3]
+    saturated = np.mean((drive[:, :, SATURATED] > 0.0) | (drive[:, :, LIMITED] > 0.0), axis=1)
+    return BatchResult(np.arange(n_ticks) * first.period, np.ascontiguousarray(logs[0][:, :, 0]),
+                       saturated, results)

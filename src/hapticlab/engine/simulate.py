@@ -241,10 +241,22 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
     sim = simulation or Simulation()
     inputs = loop_inputs(device, controller, operator, sim)
     z_end = run_loop(*inputs.arguments())
-    period, delay, n_sub = controller.period, inputs.delay, inputs.n_sub
-    n_ticks = inputs.log_state.shape[0]
-    log_state, log_meas = inputs.log_state, inputs.log_meas
-    log_out, log_drive = inputs.log_out, inputs.log_drive
+    logs = (inputs.log_state, inputs.log_meas, inputs.log_out, inputs.log_drive)
+    return result_from_logs(device, controller, operator, sim, logs, inputs.delay, z_end)
+
+
+def result_from_logs(device: Device, controller: Controller,
+                     operator: HandOperator | ForceOperator, sim: Simulation,
+                     logs: tuple[np.ndarray, ...], delay: int,
+                     z_end: np.ndarray) -> SimulationResult:
+    """The :class:`SimulationResult` of one run from :func:`run_loop`'s four logs
+    ``(state, measurements, controller outputs, drive)`` and its final state: the one
+    place the signals are named, for :func:`simulate` and for a batch that keeps its
+    runs' logs (:func:`hapticlab.engine.batch.simulate_batch` with ``keep="results"``).
+    ``actuator_work_J`` is included when ``sim.port_work``."""
+    period, n_sub = controller.period, sim.substeps
+    log_state, log_meas, log_out, log_drive = logs
+    n_ticks = log_state.shape[0]
 
     time = np.arange(n_ticks) * period
     duty = log_drive[:, D_DUTY]
