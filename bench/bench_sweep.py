@@ -37,7 +37,7 @@ CHUNK = 1000
 def sweep_data(runs: int) -> dict:
     damping = 100 if runs >= 100 else 1
     return {
-        "metrics": ["stable", "max_penetration_m", "saturated_fraction"],
+        "metrics": ["zwidth_stable", "max_penetration_m", "saturated_fraction"],
         "axes": {"environment.objects[0].stiffness": {"from": 1e3, "to": 1e6,
                                                       "count": max(runs // damping, 1),
                                                       "scale": "log"},

@@ -29,9 +29,9 @@ def test_the_example_finds_the_exact_edge_within_its_grid_step(tmp_path, capsys)
     assert summary["runs"] == 41 and summary["out"] == str(out)
     assert summary["runs_per_s"] == pytest.approx(41 / summary["seconds"])
     table = pd.read_parquet(out)
-    assert list(table.columns) == [STIFFNESS, "stable", "max_penetration_m",
+    assert list(table.columns) == [STIFFNESS, "zwidth_stable", "max_penetration_m",
                                    "max(position_m)", "saturated_fraction"]
-    k, stable = table[STIFFNESS].to_numpy(), table["stable"].to_numpy()
+    k, stable = table[STIFFNESS].to_numpy(), table["zwidth_stable"].to_numpy()
     np.testing.assert_allclose(k, np.geomspace(150.0, 15000.0, 41))
     edge = int(np.argmin(stable))
     assert stable[:edge].all() and not stable[edge:].any()
@@ -58,8 +58,8 @@ def bad_sweep(tmp_path, text):
     ('[axes]\n"controller.omega1" = [-1.0]\n', [], "controller.omega1 = -1.0 is not allowed"),
     ('[axes]\n"controller.omega1" = { from = 1.0, to = 2.0, count = 2, scale = "exp" }\n', [],
      "axes.controller.omega1.scale = 'exp' is not allowed"),
-    ('metrics = ["stable"]\n[axes]\n"controller.omega1" = [300.0]\n', [],
-     "metric stable is not available yet for a moving operator"),
+    ('metrics = ["zwidth_stable"]\n[axes]\n"controller.omega1" = [300.0]\n', [],
+     "metric zwidth_stable is not allowed for a moving operator"),
     ('[axes]\n"controller.omega1" = [300.0]\n', ["--out", "t.xlsx"],
      "must end in .parquet, .pq, .csv"),
     ('[axes]\n"controller.omega1" = [300.0]\n', ["--chunk-size", "0"],

@@ -41,7 +41,8 @@ def test_a_two_worker_cluster_gives_the_local_rows_exactly(tmp_path):
     # the edge, as locally: 2 b / T = 2000 N/m undamped (Colgate and Schenkel 1997)
     undamped = local[local["environment.objects[0].damping"] == 0.0]
     k = undamped["environment.objects[0].stiffness"]
-    assert k[undamped["stable"]].max() < 2000.0 < k[~undamped["stable"]].min()
+    stable = undamped["zwidth_stable"]
+    assert k[stable].max() < 2000.0 < k[~stable].min()
 
 
 def test_an_unreachable_scheduler_is_one_line_and_exit_2(capsys):

@@ -30,7 +30,8 @@ def mass_damper(axes, **top):
 
 def test_the_stable_edge_is_the_exact_bound_within_a_grid_step():
     """A linear grid from 0.5 to 1.5 times the exact bound (the ZOH-sampled loop's poles),
-    step 1/33 of it: the last stable wall and the first unstable one bracket the bound.
+    step 1/33 of it: by Z-width's growth test, the last stable wall and the first unstable
+    one bracket the bound.
     The bound is also Colgate and Schenkel's b > K T / 2 (J. Robotic Systems 14(1),
     1997) at its low-frequency limit, 2 b / T = 2000 N/m, to 0.1%."""
     exact = stable_max_stiffness(1.0, 1.0, 1e-3).value
@@ -38,7 +39,7 @@ def test_the_stable_edge_is_the_exact_bound_within_a_grid_step():
     table = run_sweep(mass_damper({STIFFNESS: {"from": 0.5 * exact, "to": 1.5 * exact,
                                                "count": 34}}), chunk_size=8)
     k = table[STIFFNESS].to_numpy()
-    stable = table["stable"].to_numpy()
+    stable = table["zwidth_stable"].to_numpy()
     np.testing.assert_allclose(k, np.linspace(0.5 * exact, 1.5 * exact, 34))
     edge = int(np.argmin(stable))  # the first unstable wall
     assert stable[:edge].all() and not stable[edge:].any()
@@ -54,7 +55,7 @@ def test_metrics_equal_the_single_run_engines_summary():
     data = tomllib.loads((EXAMPLES / "wall.toml").read_text())
     data["operator"]["motion"] = {"type": "hold", "level": 0.03}
     data["simulation"] = {"duration": 0.3}
-    metrics = ["stable", "max_penetration_m", "saturated_fraction", "max(position_m)",
+    metrics = ["zwidth_stable", "max_penetration_m", "saturated_fraction", "max(position_m)",
                "rms(position_m)", "final(position_m)"]
     spec = sweep_from_dict({**data, "metrics": metrics,
                             "axes": {"simulation.period": [1e-3, 5e-4],
@@ -107,12 +108,23 @@ def test_an_interrupted_sweep_keeps_the_chunks_already_written(tmp_path):
     assert list(kept[STIFFNESS]) == [500.0, 1000.0]
 
 
-def test_stable_is_refused_under_a_moving_hand():
-    spec = sweep_from_dict({"scenario": str(EXAMPLES / "wall.toml"),
+def test_zwidth_stable_is_refused_under_a_moving_hand():
+    spec = sweep_from_dict({"scenario": str(EXAMPLES / "wall.toml"), "metrics": ["zwidth_stable"],
                             "axes": {"controller.omega1": [300.0]}})
-    with pytest.raises(HapticlabError, match="metric stable is not available yet for a moving "
+    with pytest.raises(HapticlabError, match="metric zwidth_stable is not allowed for a moving "
                        "operator"):
         run_sweep(spec)
+
+
+def test_compares_verdict_is_stricter_than_the_linear_bound():
+    """Below the exact bound the mass-damper's wall still rings for the whole run: with
+    no damping, b - K T / 2 (Colgate and Schenkel 1997) is under 5% of b at 1900 N/m, so
+    its oscillation decays by e^(-(b - K T / 2) t / (2 m)) = 0.6 over 20 s. compare's
+    verdict calls a swing that does not die out within the run unstable (its rule (c)),
+    where Z-width's growth test calls it stable: both are reported, under two names."""
+    table = run_sweep(mass_damper({STIFFNESS: [1900.0]}, metrics=["zwidth_stable", "stable"]))
+    assert bool(table["zwidth_stable"].iloc[0]) and not bool(table["stable"].iloc[0])
+    assert "oscillates faster than it is driven" in table["warnings"].iloc[0]
 
 
 def test_a_run_whose_values_clash_names_the_run_and_its_values():

@@ -152,11 +152,10 @@ def test_latin_hypercube_puts_one_sample_in_each_stratum_of_each_axis(scale):
     ({"controller.omega1": [300.0]}, {"metrics": []}, "metrics = [] is not allowed"),
     ({"controller.omega1": [300.0]}, {"metrics": ["stiffest"]},
      "metrics[0] = 'stiffest' is not allowed: unknown metric"),
-    ({"controller.omega1": [300.0]}, {"metrics": ["stable", "apparent_mass_kg"]},
-     "metrics[1] = 'apparent_mass_kg' is not available yet"),
+    ({"controller.omega1": [300.0]}, {"metrics": ["stable", "apparent_mass"]},
+     "metrics[1] = 'apparent_mass' is not allowed: unknown metric"),
     ({"controller.omega1": [300.0]}, {"metrics": ["rms(force_N)"]},
-     "metrics[0] = 'rms(force_N)' is not available yet: the batch engine keeps only "
-     "position_m"),
+     "metrics[0] = 'rms(force_N)' is not allowed: no signal 'force_N'"),
     ({"controller.omega1": [300.0]}, {"colour": "red"}, "sweep: unknown key(s) colour"),
     ({}, {}, "axes = {} is not allowed"),
 ])

@@ -79,7 +79,7 @@ def test_compiled_metrics_equal_numpys_forms_with_nan_and_inf():
 def test_fast_builder_equals_the_full_rebuild(axes):
     data = tomllib.loads((EXAMPLES / "sweep_wall_stiffness.toml").read_text())
     data["simulation"]["duration"] = 0.5
-    data.update(axes=axes, metrics=["stable", "max_penetration_m", "saturated_fraction",
+    data.update(axes=axes, metrics=["zwidth_stable", "max_penetration_m", "saturated_fraction",
                                     "final(position_m)"])
     spec = sweep_from_dict(data, base_dir=EXAMPLES)
     table = run_sweep(spec, chunk_size=4)
@@ -89,7 +89,7 @@ def test_fast_builder_equals_the_full_rebuild(axes):
         row = table.loc[n]
         if not any(isinstance(v, list) for v in values):
             assert tuple(row[list(spec.columns)]) == values
-        assert row["stable"] == reference_growth(res.position_m)[0]
+        assert row["zwidth_stable"] == reference_growth(res.position_m)[0]
         assert row["max_penetration_m"] == reference_penetration([scenario.environment],
                                                                  res.position_m)[0]
         assert row["saturated_fraction"] == res.saturated_fraction[0]

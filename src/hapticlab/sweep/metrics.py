@@ -1,13 +1,16 @@
-"""The metrics a sweep computes per run, from what the batch engine keeps.
+"""The metrics a sweep computes per run: compare's figures, and any signal's max, rms or
+final value.
 
-:func:`hapticlab.engine.batch.simulate_batch` keeps per run the TCP position at every
-tick ``x_k`` (m) and the share of ticks at an actuator limit; nothing else. So a sweep
-offers, per run:
+Two routes, chosen per sweep from the metrics it names:
 
-* ``stable``: Z-width's growth test (:mod:`hapticlab.analysis.zwidth`) on the positions:
-  every ``x_k`` finite, ``max_k |x_k - x_0| <= 1 m`` (a 1-DoF device's travel is
-  centimetres, as in :mod:`hapticlab.analysis.metrics`), and the peak deviation from rest
-  over the last quarter of the run no larger than over its first quarter,
+**From positions** (:func:`hapticlab.engine.batch.simulate_batch`'s default, which keeps
+per run only the TCP position at every tick ``x_k`` (m) and the share of ticks at an
+actuator limit; the fast route, used when every metric of the sweep is one of these):
+
+* ``zwidth_stable``: Z-width's growth test (:mod:`hapticlab.analysis.zwidth`) on the
+  positions: every ``x_k`` finite, ``max_k |x_k - x_0| <= 1 m`` (a 1-DoF device's travel
+  is centimetres, as in :mod:`hapticlab.analysis.metrics`), and the peak deviation from
+  rest over the last quarter of the run no larger than over its first quarter,
   ``max_{last q} |x_k - r| <= max_{first q} |x_k - r| + 1 nm``, ``q = N // 4``. Z-width
   knows its rest ``r`` (the push over the stiffness); a sweep takes the mean of the last
   quarter, which is the equilibrium of a run that settles. The test reads a run that
@@ -21,10 +24,25 @@ offers, per run:
 * ``max(position_m)`` ``= max_k |x_k|``, ``rms(position_m)`` ``= sqrt(mean_k x_k^2)``,
   ``final(position_m)`` ``= x_{N-1}``.
 
-The metrics of ``compare`` that need the force, the velocity or the current
-(free-space force, apparent mass and damping, rendered stiffness, transparency error),
-and max, rms or final of any signal but ``position_m``, are refused with a message
-saying they are not available yet: the batch engine does not keep those signals.
+**From whole runs** (``simulate_batch(..., keep="results")``: every signal of
+:func:`hapticlab.engine.simulate.simulate`, sensor noise off, in sub-batches of at most
+:data:`RESULTS_BYTES` of logs): the figures of ``compare``
+(:func:`hapticlab.compare.row_metrics`, the same function on the same signals):
+
+* ``stable``: compare's verdict (:func:`hapticlab.analysis.metrics.stability_verdict`),
+  for any operator;
+* ``free_space_force_rms_N``, ``free_space_force_peak_N``, ``apparent_mass_kg``,
+  ``apparent_damping_Ns_per_m``, ``rendered_stiffness_N_per_m``,
+  ``meets_thesis_min_stiffness``, ``transparency_error_N``;
+* ``max(S)`` ``= max_k |S_k|``, ``rms(S)`` ``= sqrt(mean_k S_k^2)``, ``final(S)``
+  ``= S_{N-1}`` of any signal ``S`` of a run (:data:`SIGNALS`, or ``controller.NAME``
+  of the architecture's internal signals).
+
+A figure compare cannot measure on a run (no contact for a rendered stiffness, no free
+motion for a free-space force) is NaN in the table, and the run's ``warnings`` column
+says why, as do the figures measured on a run judged unstable (compare's
+``warnings``). A sweep with no whole-run metric has no ``warnings`` column: its figures
+are exact for every run.
 """
 
 from __future__ import annotations
@@ -35,51 +53,86 @@ import numpy as np
 
 from ..errors import ParameterError
 
-#: metric names available now, each computed by :func:`compute`
-PLAIN = ("stable", "max_penetration_m", "saturated_fraction")
-#: ``max(S)``, ``rms(S)``, ``final(S)``: the signals the batch engine keeps
+#: from positions: the fast route
+POSITION_METRICS = ("zwidth_stable", "max_penetration_m", "saturated_fraction")
+#: compare's figures (:func:`hapticlab.compare.row_metrics`), from whole runs
+RESULT_METRICS = ("stable", "free_space_force_rms_N", "free_space_force_peak_N",
+                  "apparent_mass_kg", "apparent_damping_Ns_per_m",
+                  "rendered_stiffness_N_per_m", "meets_thesis_min_stiffness",
+                  "transparency_error_N")
+PLAIN = POSITION_METRICS + RESULT_METRICS
 REDUCTIONS = ("max", "rms", "final")
-KEPT_SIGNALS = ("position_m",)
-#: names that exist elsewhere (``compare``) but need signals the batch does not keep
-NOT_YET = ("free_space_force_rms_N", "apparent_mass_kg", "apparent_damping_Ns_per_m",
-           "rendered_stiffness_N_per_m", "transparency_error_N")
-DEFAULT = PLAIN
+#: the signals of every run (:func:`hapticlab.engine.simulate.result_from_logs`); a
+#: controller's own are ``controller.NAME``
+SIGNALS = ("position_m", "velocity_m_per_s", "current_A", "hand_position_m", "hand_force_N",
+           "environment_force_N", "friction_force_N", "duty_commanded", "duty_applied",
+           "voltage_V", "saturated", "current_limited", "at_end_stop", "actuator_work_J",
+           "measured_position_m", "measured_velocity_m_per_s", "measured_current_A",
+           "measured_force_N", "controller.duty_command")
+DEFAULT = ("stable", "max_penetration_m", "saturated_fraction")
 #: m: a deviation below this counts as rest in the growth test
 REST_TOLERANCE_M = 1e-9
+#: bytes of logs one sub-batch of whole runs may hold (with the signals made from them)
+RESULTS_BYTES = 64 * 2**20
 
 _REDUCTION = re.compile(r"^(\w+)\(([\w.]+)\)$")
 
 
 def allowed_text() -> str:
-    return ", ".join([*PLAIN, *(f"{r}(position_m)" for r in REDUCTIONS)])
+    return ", ".join([*PLAIN, "max(S)", "rms(S)", "final(S)"]) + \
+        f" (S a signal: {', '.join(SIGNALS)}, or controller.NAME)"
 
 
 def check_metric(name, where: str = "metrics") -> str:
-    """``name`` if the sweep can compute it; a clear error otherwise."""
+    """``name`` if the sweep can compute it; a clear error otherwise. A ``controller.NAME``
+    signal is checked against the architecture when the runs are made
+    (:func:`check_signals`)."""
     if not isinstance(name, str):
         raise ParameterError(f"{where} = {name!r} is not allowed: must be a metric name "
-                             f"(one of {allowed_text()})")
+                             f"({allowed_text()})")
     if name in PLAIN:
         return name
-    if name in NOT_YET:
-        raise ParameterError(
-            f"{where} = {name!r} is not available yet: it needs the force, velocity or "
-            "current signals, which the batch engine does not keep (it keeps position_m "
-            f"and the saturated fraction); available: {allowed_text()}")
     match = _REDUCTION.match(name)
     if match and match.group(1) in REDUCTIONS:
-        if match.group(2) in KEPT_SIGNALS:
+        signal = match.group(2)
+        if signal in SIGNALS or signal.startswith("controller.") and signal.count(".") == 1:
             return name
-        raise ParameterError(
-            f"{where} = {name!r} is not available yet: the batch engine keeps only "
-            f"position_m of a run's signals; available: {allowed_text()}")
-    raise ParameterError(f"{where} = {name!r} is not allowed: unknown metric; available: "
+        raise ParameterError(f"{where} = {name!r} is not allowed: no signal {signal!r}; "
+                             f"signals: {', '.join(SIGNALS)}, or controller.NAME")
+    raise ParameterError(f"{where} = {name!r} is not allowed: unknown metric; allowed: "
                          f"{allowed_text()}")
 
 
+def signal_of(name: str) -> str | None:
+    """The signal a reduction ``max(S)`` reads, or None for a plain metric."""
+    match = _REDUCTION.match(name)
+    return match.group(2) if match else None
+
+
+def needs_results(metrics) -> bool:
+    """Whether any metric needs whole runs (not positions alone)."""
+    return any(m in RESULT_METRICS or signal_of(m) not in (None, "position_m")
+               for m in metrics)
+
+
+def needs_port_work(metrics) -> bool:
+    return any(signal_of(m) == "actuator_work_J" for m in metrics)
+
+
+def check_signals(metrics, result, architecture: str) -> None:
+    """Every reduction's signal is one of ``result``'s; a clear error otherwise."""
+    for m in metrics:
+        signal = signal_of(m)
+        if signal is not None and signal not in result.signals:
+            have = ", ".join(s for s in result.names if s != "time_s")
+            raise ParameterError(f"metrics: {m!r} is not allowed for architecture "
+                                 f"{architecture!r}: its runs have no signal {signal!r}; "
+                                 f"signals: {have}")
+
+
 def growth_stable(positions: np.ndarray) -> np.ndarray:
-    """The ``stable`` test of the module docstring, per row of ``positions`` (runs x
-    ticks)."""
+    """The ``zwidth_stable`` test of the module docstring, per row of ``positions`` (runs
+    x ticks)."""
     x = np.ascontiguousarray(positions, dtype=np.float64)
     out = np.zeros(x.shape[0], dtype=np.bool_)
     if x.shape[0]:
@@ -154,12 +207,22 @@ def _walls(environments) -> list | None:
             for i in range(counts.pop())]
 
 
+def reduce(kind: str, values: np.ndarray) -> np.ndarray:
+    """``max``, ``rms`` or ``final`` along the last axis (the ticks)."""
+    if kind == "max":
+        return np.max(np.abs(values), axis=-1)
+    if kind == "rms":
+        return np.sqrt(np.mean(values**2, axis=-1))
+    return values[..., -1].copy()
+
+
 def compute(name: str, positions: np.ndarray, saturated: np.ndarray,
             environments) -> np.ndarray:
-    """Metric ``name`` per run: ``positions`` (runs x ticks, m), ``saturated`` (per run),
-    ``environments`` (one :class:`~hapticlab.environment.Environment` per run)."""
+    """Position metric ``name`` per run: ``positions`` (runs x ticks, m), ``saturated``
+    (per run), ``environments`` (one :class:`~hapticlab.environment.Environment` per
+    run)."""
     x = np.asarray(positions, dtype=np.float64)
-    if name == "stable":
+    if name == "zwidth_stable":
         return growth_stable(x)
     if name == "saturated_fraction":
         return np.asarray(saturated, dtype=np.float64)
@@ -173,9 +236,32 @@ def compute(name: str, positions: np.ndarray, saturated: np.ndarray,
             return out
         return np.array([float(np.max(env.penetration(row))) if env.objects else 0.0
                          for env, row in zip(environments, x, strict=True)])
-    kind = _REDUCTION.match(name).group(1)
-    if kind == "max":
-        return np.max(np.abs(x), axis=1)
-    if kind == "rms":
-        return np.sqrt(np.mean(x**2, axis=1))
-    return x[:, -1].copy()
+    return reduce(_REDUCTION.match(name).group(1), x)
+
+
+def from_results(metrics, results) -> tuple[dict[str, np.ndarray], list[str]]:
+    """The whole-run metrics of ``metrics`` for each of ``results``
+    (:class:`~hapticlab.engine.result.SimulationResult`), and each run's warnings
+    joined by ``"; "`` (compare's, for the figures asked: empty when every figure is a
+    valid measurement)."""
+    from ..compare import FIGURE_NAMES, row_metrics
+
+    wanted = [m for m in metrics if m in RESULT_METRICS]
+    measures = tuple(m for m in wanted if m in FIGURE_NAMES)
+    out = {m: np.empty(len(results), dtype=bool if m == "stable" else np.float64)
+           for m in metrics if m not in POSITION_METRICS}
+    warnings = []
+    for r, res in enumerate(results):
+        notes: list[str] = []
+        if wanted:
+            row = row_metrics(res, measures)
+            for m in wanted:
+                value = row[m]
+                out[m][r] = np.nan if value is None else value
+            notes = row["warnings"]
+        for m in metrics:
+            signal = signal_of(m)
+            if signal is not None and m not in POSITION_METRICS:
+                out[m][r] = reduce(_REDUCTION.match(m).group(1), res[signal])
+        warnings.append("; ".join(notes))
+    return out, warnings

@@ -18,11 +18,17 @@ The file's rows come in the order the chunks finish, which interleaves groups; i
 column (the DataFrame's index) gives the enumeration order, and the returned table is
 sorted by it.
 
-As in every batch run, sensor noise is off (:func:`simulate_batch`).
+A sweep whose metrics need whole runs (:func:`hapticlab.sweep.metrics.needs_results`)
+runs each chunk in sub-batches that keep every signal, so that at most
+:data:`~hapticlab.sweep.metrics.RESULTS_BYTES` of logs are held at once, and adds a
+``warnings`` column: compare's warnings of each run, empty when all its figures are valid
+measurements. As in every batch run, sensor noise is off (:func:`simulate_batch`); the
+actuator's work is integrated only when a metric reads ``actuator_work_J``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
@@ -31,6 +37,7 @@ import numpy as np
 from ..engine.batch import simulate_batch
 from ..errors import HapticlabError
 from ..scenario import scenario_from_dict
+from . import metrics
 from .build import RunBuilder
 from .spec import SweepError, SweepSpec, load_sweep
 
@@ -78,14 +85,14 @@ class _TableWriter:
 
 
 def _hold_only(op) -> str | None:
-    """Why ``stable`` cannot judge the runs of this operator, or None."""
+    """Why ``zwidth_stable`` cannot judge the runs of this operator, or None."""
     signal = getattr(op, "motion", None) if op.kind == "hand" else getattr(op, "force", None)
     kind = getattr(signal, "kind", None)
     if kind != "hold":
-        return (f"metric stable is not available yet for a moving operator (operator "
+        return (f"metric zwidth_stable is not allowed for a moving operator (operator "
                 f"{op.kind} with a {kind} signal): from positions alone it judges runs under a "
                 "constant operator (a hold), and a moving hand's forced response would read as "
-                "growth")
+                "growth; metric stable (compare's verdict) judges any operator")
     return None
 
 
@@ -93,25 +100,76 @@ def _label(spec: SweepSpec, values: tuple) -> str:
     return ", ".join(f"{p} = {v!r}" for p, v in zip(spec.columns, values, strict=True))
 
 
+def _results_batch_size(controllers, simulation) -> int:
+    """Runs per sub-batch so that their logs fit :data:`metrics.RESULTS_BYTES`."""
+    from ..device.sensors import MEASUREMENT_SIZE
+    from ..engine.kernel import DRIVE_LOG_SIZE
+    from ..timing import tick_count
+
+    first = controllers[0]
+    ticks = tick_count(simulation.duration, first.period, simulation.substeps)
+    # the four logs, and about as many columns again of signals made from them
+    per_run = 8 * ticks * 2 * (3 + MEASUREMENT_SIZE + first.output_size + DRIVE_LOG_SIZE)
+    return max(1, metrics.RESULTS_BYTES // per_run)
+
+
+def _whole_runs(spec: SweepSpec, controllers, operator, simulation):
+    """Positions, saturated shares, whole-run metrics and warnings of ``controllers``,
+    in sub-batches whose logs fit in memory."""
+    sim = dataclasses.replace(simulation, port_work=metrics.needs_port_work(spec.metrics))
+    size = _results_batch_size(controllers, sim)
+    positions, saturated, values, warnings = [], [], [], []
+    for start in range(0, len(controllers), size):
+        res = simulate_batch(controllers[start:start + size], operator, sim, keep="results")
+        if start == 0:
+            metrics.check_signals(spec.metrics, res.results[0], controllers[0].name)
+        v, w = metrics.from_results(spec.metrics, res.results)
+        positions.append(res.position_m)
+        saturated.append(res.saturated_fraction)
+        values.append(v)
+        warnings += w
+    joined = {m: np.concatenate([v[m] for v in values]) for m in values[0]}
+    return np.concatenate(positions), np.concatenate(saturated), joined, warnings
+
+
+def _column(name: str, values):
+    """A metric's column: ``meets_thesis_min_stiffness`` is a nullable boolean (compare's
+    None, it cannot say, is NA); others as computed (NaN: not measured, see warnings)."""
+    if name == "meets_thesis_min_stiffness":
+        import pandas as pd
+
+        return pd.array([None if np.isnan(v) else bool(v) for v in values], dtype="boolean")
+    return values
+
+
 def _run_chunk(spec: SweepSpec, buffer: list):
     """One batch: ``buffer`` holds ``(run, values, environment, controller, operator,
     simulation)`` of runs in one group."""
     import pandas as pd
 
-    from .metrics import compute
-
     operator, simulation = buffer[0][4], buffer[0][5]
-    if "stable" in spec.metrics:
+    if "zwidth_stable" in spec.metrics:
         why = _hold_only(operator)
         if why:
             raise SweepError(why)
-    res = simulate_batch([b[3] for b in buffer], operator, simulation)
+    controllers = [b[3] for b in buffer]
     environments = [b[2] for b in buffer]
+    whole: dict = {}
+    warnings = None
+    if metrics.needs_results(spec.metrics):
+        positions, saturated, whole, warnings = _whole_runs(spec, controllers, operator,
+                                                            simulation)
+    else:
+        res = simulate_batch(controllers, operator, simulation)
+        positions, saturated = res.position_m, res.saturated_fraction
     columns: dict = {}
     for j, path in enumerate(spec.columns):
         columns[path] = [b[1][j] for b in buffer]
     for name in spec.metrics:
-        columns[name] = compute(name, res.position_m, res.saturated_fraction, environments)
+        columns[name] = _column(name, whole[name]) if name in whole else \
+            metrics.compute(name, positions, saturated, environments)
+    if warnings is not None:
+        columns["warnings"] = warnings
     index = pd.Index([b[0] for b in buffer], name="run")
     return pd.DataFrame(columns, index=index)
 
