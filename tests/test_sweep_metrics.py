@@ -193,3 +193,16 @@ def test_the_actuator_work_is_integrated_only_when_asked():
     res = simulate(sc.device, sc.controller(), sc.operator, Simulation(duration=0.3))
     assert row["final(actuator_work_J)"] == res["actuator_work_J"][-1]
     assert math.isfinite(row["final(actuator_work_J)"])
+
+
+def test_whole_run_metrics_on_dask_equal_the_local_table():
+    """The whole-run route on a 2-worker LocalCluster: the same table, warnings included."""
+    import distributed
+    spec = sweep_from_dict(wall_sweep(["stable", "rendered_stiffness_N_per_m",
+                                       "meets_thesis_min_stiffness", "max(current_A)"], 0.5),
+                           base_dir=EXAMPLES)
+    local = run_sweep(spec, chunk_size=2)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=50) as cluster:
+        remote = run_sweep(spec, chunk_size=2, scheduler=cluster.scheduler_address)
+    pd.testing.assert_frame_equal(remote, local, check_exact=True)
