@@ -91,3 +91,19 @@ def test_keep_must_name_a_mode():
     ctrl = cls(cls.Params(), device, Environment(), 1e-3)
     with pytest.raises(HapticlabError, match=r"keep = 'all' is not allowed: must be"):
         simulate_batch([ctrl], ForceOperator(), Simulation(duration=0.1), keep="all")
+
+
+def test_the_saturated_share_counts_the_current_limit():
+    """A 200 N push on a wall with the drive limited to 2 A (73 N): the amplifier's
+    current limit acts while the duty stays within +-1; both batch modes count those
+    ticks as simulate() flags them."""
+    device = get_preset("kth-ballscrew").with_overrides({"max_current": 2.0})
+    cls = REGISTRY["open-loop-impedance"]
+    ctrl = cls(cls.Params(), device, Environment((Wall(0.0, 1.0, 1e5),)), 1e-3)
+    op, sim = ForceOperator(Hold(200.0)), Simulation(duration=0.5)
+    single = simulate(device, ctrl, op, sim)
+    limited_only = (single["current_limited"] > 0) & ~(single["saturated"] > 0)
+    assert limited_only.sum() > 100  # the case exercises the limit alone
+    share = np.mean((single["saturated"] > 0) | (single["current_limited"] > 0))
+    for keep in ("positions", "results"):
+        assert simulate_batch([ctrl], op, sim, keep=keep).saturated_fraction[0] == share

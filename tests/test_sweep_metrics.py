@@ -60,7 +60,7 @@ def test_compares_figures_equal_row_metrics_of_simulate():
     own scenario, with noise off (the examples' devices have none), and the warnings
     column is compare's warnings."""
     data = wall_sweep(COMPARE + ["max(hand_force_N)", "rms(current_A)", "final(duty_applied)",
-                                 "max(controller.duty_command)"])
+                                 "max(controller.duty_command)", "max(environment_force_N)"])
     spec = sweep_from_dict(data, base_dir=EXAMPLES)
     table = run_sweep(spec, chunk_size=2)
     assert len(table) == 6
@@ -82,6 +82,8 @@ def test_compares_figures_equal_row_metrics_of_simulate():
         assert row["final(duty_applied)"] == res["duty_applied"][-1]
         assert row["max(controller.duty_command)"] == \
             np.max(np.abs(res["controller.duty_command"]))
+        # the wall pushes back (a negative force): max is of the magnitude
+        assert row["max(environment_force_N)"] == -np.min(res["environment_force_N"]) > 0
 
 
 def test_apparent_mass_and_damping_of_a_mass_damper_are_m_and_b():
