@@ -40,8 +40,8 @@ def mass_damper(**sections) -> dict:
 
 
 def wall_sweep(metrics, duration=1.5) -> dict:
-    """The thesis device, a hand moving through a wall at 0 (examples/wall.toml), three
-    wall stiffnesses and two periods."""
+    """The thesis device between two walls at +-25 mm, a hand moving 35 mm each way at
+    0.1 Hz (examples/wall.toml), three wall stiffnesses and two periods."""
     data = tomllib.loads((EXAMPLES / "wall.toml").read_text())
     data["simulation"] = {"duration": duration}
     data.update(metrics=metrics, axes={STIFFNESS: [5e3, 2e4, 1e5],
@@ -60,7 +60,8 @@ def test_compares_figures_equal_row_metrics_of_simulate():
     own scenario, with noise off (the examples' devices have none), and the warnings
     column is compare's warnings."""
     data = wall_sweep(COMPARE + ["max(hand_force_N)", "rms(current_A)", "final(duty_applied)",
-                                 "max(controller.duty_command)", "max(environment_force_N)"])
+                                 "max(controller.duty_command)", "max(environment_force_N)"],
+                      duration=3.0)
     spec = sweep_from_dict(data, base_dir=EXAMPLES)
     table = run_sweep(spec, chunk_size=2)
     assert len(table) == 6
