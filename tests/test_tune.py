@@ -130,6 +130,9 @@ def test_json_has_the_keys(capsys):
     assert data["runs"] == 2 and data["objective"]["sense"] == "max"
     assert set(data["objective"]) == {"name", "tuned", "default", "sense"}
     assert set(data["parameters"]) == set(data["defaults"]) == {"omega1", "omega2"}
+    # the exact bound does not cover a PI current loop: said once, with the reason
+    said = [w for w in data["warnings"] if "no exact sampled-loop bound" in w]
+    assert len(said) == 1 and "PI current loop" in said[0]
 
 
 @pytest.mark.parametrize("argv, words", [

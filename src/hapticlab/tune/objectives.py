@@ -73,10 +73,15 @@ def parse_constraint(text: str) -> tuple[str, str, float]:
                          f"METRIC>=VALUE, METRIC one of {', '.join(CONSTRAINT_METRICS)}")
 
 
-def max_stable_stiffness(device, architecture: str, params) -> tuple[float, str]:
+def _class(architecture):
+    """A registered name, or the controller class itself (a test's own architecture)."""
+    return REGISTRY[architecture] if isinstance(architecture, str) else architecture
+
+
+def max_stable_stiffness(device, architecture, params) -> tuple[float, str]:
     """Compare's design-criteria bisection (:func:`hapticlab.compare.max_stable_stiffness`)
     with ``params`` instead of the defaults: (N/m, relation)."""
-    cls = REGISTRY[architecture]
+    cls = _class(architecture)
     room = device.end_stops.upper_end_stop
     low, high = STIFFNESS_SEARCH
 
@@ -99,22 +104,59 @@ def max_stable_stiffness(device, architecture: str, params) -> tuple[float, str]
     return float(np.exp(lo)), "="
 
 
-def measure(device, architecture: str, values: dict[str, float]) -> dict:
+def exact_check(case, scenarios) -> tuple[bool, object]:
+    """(every wall of ``scenarios`` within the exact bound, the bound for an undamped wall).
+
+    Each wall ``K`` (damping ``B``) must satisfy ``K < K_exact(B)``
+    (:class:`~hapticlab.tune.exact_bound.SampledLoopCase`); a bound the search could not
+    decide counts as not within."""
+    within = True
+    for sc in scenarios:
+        for obj in sc.environment.objects:
+            k = getattr(obj, "stiffness", None)
+            if k is None:
+                continue
+            bound = case.max_wall_stiffness(getattr(obj, "damping", 0.0))
+            if bound.relation == ">=":
+                continue
+            if bound.value is None or bound.relation == "<" or not k < bound.value:
+                within = False
+    return within, case.max_wall_stiffness(0.0)
+
+
+def measure(device, architecture, values: dict[str, float]) -> dict:
     """Every figure of one trial: compare's rows on the standard scenarios, ``stable``
-    (all of them), ``free_space_force`` (free-motion, N), ``stiffness`` (the stiffest
-    stable wall, N/m), ``max_penetration`` and ``rendered_stiffness`` (compare's fit on
-    slow-push's 2e4 N/m wall: m, N/m)."""
-    cls = REGISTRY[architecture]
+    (all of them, and within the exact sampled-loop bound where one covers the trial:
+    :mod:`hapticlab.tune.exact_bound`), ``free_space_force`` (free-motion, N),
+    ``stiffness`` (the stiffest stable wall, N/m: the bisection's, capped at the exact
+    bound where one exists), ``max_penetration`` and ``rendered_stiffness`` (compare's
+    fit on slow-push's 2e4 N/m wall: m, N/m), ``exact_bound`` (an Estimate, or None with
+    ``exact_bound_reason``)."""
+    from .exact_bound import sampled_loop_case
+
+    cls = _class(architecture)
     fields = {k.split(".", 1)[1]: v for k, v in values.items()}
     params = cls.Params(**fields)
     rows = {}
-    for sc in standard_scenarios(device):
+    scenarios = standard_scenarios(device)
+    case, reason = None, ""
+    for sc in scenarios:
         ctrl = cls(params, device, sc.environment, device.clock.sample_period)
+        if sc.name == "slow-push":
+            case, reason = sampled_loop_case(ctrl)
         res = simulate(device, ctrl, sc.operator, Simulation(duration=sc.duration))
         rows[sc.name] = row_metrics(res, sc.measures)
-    stable = all(r["stable"] for r in rows.values())
-    k, rel = max_stable_stiffness(device, architecture, params)
-    return {"stable": stable, "free_space_force": rows["free-motion"]["free_space_force_rms_N"],
+    simulated_stable = all(r["stable"] for r in rows.values())
+    k, rel = max_stable_stiffness(device, cls, params)
+    bound, within = None, True
+    if case is not None:
+        within, bound = exact_check(case, scenarios)
+        # the bisection's runs last 3 s: a slow growth they miss the exact poles see
+        if bound.value is not None and bound.relation == "=" and (rel == ">=" or k > bound.value):
+            k, rel = bound.value, "="
+    return {"stable": simulated_stable and within, "simulated_stable": simulated_stable,
+            "within_exact_bound": within, "exact_bound": bound, "exact_bound_reason": reason,
+            "free_space_force": rows["free-motion"]["free_space_force_rms_N"],
             "stiffness": k, "stiffness_relation": rel,
             "max_penetration": rows["slow-push"]["max_penetration_m"],
             "rendered_stiffness": rows["slow-push"]["rendered_stiffness_N_per_m"],

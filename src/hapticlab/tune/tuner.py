@@ -15,7 +15,7 @@ from . import objectives, search
 
 
 def architecture_name(cls) -> str:
-    return next(name for name, c in REGISTRY.items() if c is cls)
+    return next((name for name, c in REGISTRY.items() if c is cls), cls.name)
 
 
 def controller_tunables(device, cls, environment, period):
@@ -35,6 +35,27 @@ def tuned_top_censored(record) -> bool:
     return record is not None and record.get("stiffness_relation") == ">="
 
 
+def exact_bound_warnings(name: str, device_name: str, tuned: dict, default: dict) -> list[str]:
+    """What the exact sampled-loop bound said of the tuned and default parameters: why it
+    does not cover them, or that a set lies beyond it though the simulations held."""
+    out = []
+    for which, m in (("tuned", tuned), ("default", default)):
+        if m["exact_bound"] is None:
+            if which == "default" and tuned["exact_bound"] is None \
+                    and m["exact_bound_reason"] == tuned["exact_bound_reason"]:
+                continue  # said once for both
+            out.append(f"no exact sampled-loop bound covers {name} on {device_name} with the "
+                       f"{which} parameters: {m['exact_bound_reason']}; stability is judged "
+                       "by simulation on the standard scenarios only")
+        elif not m["within_exact_bound"]:
+            out.append(f"the {which} parameters put a standard scenario's wall beyond the "
+                       f"exact sampled-loop bound ({m['exact_bound'].text()}): not stable, "
+                       "whatever the simulations showed" if m["simulated_stable"] else
+                       f"the {which} parameters put a standard scenario's wall beyond the "
+                       f"exact sampled-loop bound ({m['exact_bound'].text()})")
+    return out
+
+
 def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0) -> dict:
     """Tune ``scenario``'s architecture on its device; the JSON object of ``tune --json``."""
     device, cls = scenario.device, scenario.architecture
@@ -47,19 +68,17 @@ def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0) 
         raise HapticlabError(f"architecture = {name!r} is not allowed: it declares no tunable "
                              "parameter (no tune= range)")
     defaults = {t.target: t.value for t in tunables}
-    reference = objectives.measure(device, name, defaults)
+    reference = objectives.measure(device, cls, defaults)
 
     def evaluate(values):
-        m = objectives.measure(device, name, values)
+        m = objectives.measure(device, cls, values)
         value = objectives.objective_value(weights, m, reference)
         feasible = bool(m["stable"]) and _within(m, constraints) and value is not None
         return value, feasible, m
 
     records = search.run_study(tunables, evaluate, budget, sense, seed)
     top = search.best(records, sense)
-    warnings = [f"no exact sampled-loop bound covers {name} on {device.name} (it holds for a "
-                "mass-damper with an ideal force drive): stability is judged by simulation on "
-                "the standard scenarios only"]
+    warnings = []
     if tuned_top_censored(top):
         warnings.append("the tuned stiffest stable wall is stable at the search's top, 1e9 N/m: "
                         "a loop too slow to ring also reads stable there; see the slow-push "
@@ -70,10 +89,11 @@ def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0) 
         tuned_values = dict(defaults)
     else:
         tuned_values = dict(top["values"])
-    tuned = objectives.measure(device, name, tuned_values)  # re-measured
-    default = objectives.measure(device, name, defaults)
+    tuned = objectives.measure(device, cls, tuned_values)  # re-measured
+    default = objectives.measure(device, cls, defaults)
     obj_t = objectives.objective_value(weights, tuned, default)
     obj_d = objectives.objective_value(weights, default, default)
+    warnings += exact_bound_warnings(name, device.name, tuned, default)
     if not default["stable"]:
         warnings.append("the defaults are not stable on every standard scenario")
     for which, m in (("tuned", tuned), ("default", default)):
@@ -81,7 +101,7 @@ def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0) 
             warnings.append(f"the {which} stiffest stable wall is censored: "
                             f"{m['stiffness_relation']} {m['stiffness']:g} N/m")
     keep = ("stiffness", "free_space_force", "max_penetration", "rendered_stiffness", "stable",
-            "rows")
+            "exact_bound", "rows")
     return {
         "architecture": name, "device": device.name,
         "parameters": {k.split(".", 1)[1]: v for k, v in tuned_values.items()},

@@ -1,0 +1,118 @@
+"""tune: the exact sampled-loop bound as a constraint, where one covers the trial."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from types import SimpleNamespace
+
+import pytest
+
+from hapticlab.analysis.stability import reduced_device
+from hapticlab.controllers import REGISTRY
+from hapticlab.controllers.impedance_law import ImpedanceArchitecture, ImpedanceTerms
+from hapticlab.device import get_preset
+from hapticlab.environment import Environment, Wall
+from hapticlab.params import Validated, param
+from hapticlab.tune import objectives
+from hapticlab.tune.exact_bound import sampled_loop_case
+from hapticlab.tune.tuner import tune
+
+MASS, DAMPING, PERIOD = 1.0, 150.0, 1e-3
+#: the stiffest of the standard scenarios' walls: fast-impact's 5 x 2e4 N/m
+STIFFEST_STANDARD_WALL = 1e5
+
+
+def closed_form_max_stiffness(m: float, b: float, period: float) -> float:
+    """The exact bound of ``F_k = -K x_k`` on ``m x'' + b x' = F`` under a ZOH, from Jury's
+    test on the closed loop's characteristic polynomial (Gillespie and Cutkosky, "Stable
+    user-specific haptic rendering of the virtual wall", ASME IMECE 1996):
+    ``G(z) = (g1 z + g2) / ((z - 1)(z - a))``, ``a = exp(-b T / m)``, ``tau = m / b``,
+    ``g1 = (T - tau (1 - a)) / b``, ``g2 = (tau (1 - a) - a T) / b``; the loop
+    ``z^2 + (K g1 - 1 - a) z + (a + K g2)`` is stable for
+    ``K < min((1 - a) / g2, 2 (1 + a) / (g1 - g2))``."""
+    a = math.exp(-b * period / m)
+    tau = m / b
+    g1 = (period - tau * (1.0 - a)) / b
+    g2 = (tau * (1.0 - a) - a * period) / b
+    return min((1.0 - a) / g2, 2.0 * (1.0 + a) / (g1 - g2))
+
+
+@dataclass(frozen=True)
+class GainParams(Validated):
+    environment_gain: float = param("1", "g_e", gt=0.0, default=1.0, tune=(0.5, 5.0, "log"))
+
+
+class GainImpedance(ImpedanceArchitecture):
+    """Open-loop impedance with a tunable environment gain: the exact bound's own loop."""
+
+    name = "gain-impedance"
+    figure = "-"
+    description = "g_e F_e, open loop"
+    Params = GainParams
+
+    def current_loop(self):
+        return None
+
+    def terms(self) -> ImpedanceTerms:
+        return ImpedanceTerms(environment_gain=self.params.environment_gain)
+
+
+def ideal_device():
+    d = reduced_device(MASS, DAMPING, PERIOD)
+    return dataclasses.replace(d, motor=dataclasses.replace(d.motor, max_current=20.0))
+
+
+EXACT = closed_form_max_stiffness(MASS, DAMPING, PERIOD)  # 307689.35 N/m
+
+
+def _controller(cls, device, params=None):
+    return cls(params or cls.Params(), device, Environment((Wall(0.0, 1.0, 2e4),)),
+               device.clock.sample_period)
+
+
+@pytest.mark.parametrize("gain", [1.0, 2.5])
+def test_covered_case_gives_the_closed_form_bound(gain):
+    case, reason = sampled_loop_case(_controller(GainImpedance, ideal_device(), GainParams(gain)))
+    assert reason == "" and case is not None
+    assert case.max_wall_stiffness().value == pytest.approx(EXACT / gain, rel=1e-5)
+
+
+def test_a_trial_beyond_the_bound_is_infeasible_though_the_runs_hold():
+    """g_e above 3.077 puts fast-impact's 1e5 N/m wall beyond the bound; its 1.5 s run
+    grows too slowly to be judged unstable, so only the bound rules the trial out."""
+    device = ideal_device()
+    edge = EXACT / STIFFEST_STANDARD_WALL  # 3.0769
+    inside = objectives.measure(device, GainImpedance, {"controller.environment_gain":
+                                                        0.97 * edge})
+    beyond = objectives.measure(device, GainImpedance, {"controller.environment_gain":
+                                                        1.03 * edge})
+    assert inside["within_exact_bound"] and inside["stable"]
+    assert not beyond["within_exact_bound"] and not beyond["stable"]
+    # the stiffest stable wall never exceeds the exact bound
+    assert inside["stiffness"] <= EXACT / (0.97 * edge) * (1 + 1e-5)
+
+
+def test_uncovered_cases_say_why():
+    device = get_preset("kth-ballscrew")
+    case, reason = sampled_loop_case(_controller(REGISTRY["current-loop-impedance"], device))
+    assert case is None and "PI current loop" in reason
+    case, reason = sampled_loop_case(_controller(REGISTRY["open-loop-impedance"], device))
+    assert case is None and "back-EMF" in reason
+    case, reason = sampled_loop_case(_controller(REGISTRY["position-admittance"], device))
+    assert case is None and "not the impedance law" in reason
+
+
+def test_tune_on_a_covered_case_keeps_every_feasible_trial_within_the_bound():
+    device = ideal_device()
+    scenario = SimpleNamespace(device=device, architecture=GainImpedance,
+                               environment=Environment((Wall(0.0, 1.0, 2e4),)),
+                               period=PERIOD)
+    weights, sense = objectives.parse_objective("stiffness")
+    out = tune(scenario, weights, sense, "stiffness", [], 3, seed=0)
+    assert not any("no exact sampled-loop bound" in w for w in out["warnings"])
+    gain = out["parameters"]["environment_gain"]
+    assert gain < EXACT / STIFFEST_STANDARD_WALL
+    assert out["objective"]["tuned"] == pytest.approx(EXACT / gain, rel=1e-5)
+    assert out["metrics"]["tuned"]["exact_bound"].value == pytest.approx(EXACT / gain, rel=1e-5)
