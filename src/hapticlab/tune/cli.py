@@ -27,10 +27,11 @@ def add_parser(subparsers) -> None:
                     "on every standard scenario of compare.")
     p.add_argument("scenario", type=Path, help="scenario TOML (its device and architecture)")
     p.add_argument("--objective", required=True,
-                   help="stiffness, free-space-force, or e.g. 'stiffness=1,free-space-force=-0.5'")
+                   help="stiffness, free-space-force, zwidth-area, or e.g. "
+                        "'stiffness=1,free-space-force=-0.5'")
     p.add_argument("--constraint", action="append", default=[],
                    help="METRIC<=VALUE or METRIC>=VALUE (free-space-force N, stiffness N/m, "
-                        "max-penetration m); may be repeated")
+                        "max-penetration m, zwidth-area (N/m)*(N*s/m)); may be repeated")
     p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
                    help=f"trials (default {DEFAULT_BUDGET})")
     p.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
@@ -65,6 +66,8 @@ def command(args: argparse.Namespace) -> int:
 
 
 def _g(value) -> str:
+    if hasattr(value, "text"):  # an Estimate: its relation shown with it (">= 1e9 N/m")
+        return value.text().replace(f" {value.unit}", "")
     return "-" if value is None else (str(value) if isinstance(value, bool) else f"{value:.4g}")
 
 
@@ -82,6 +85,7 @@ def report_lines(out: dict) -> list[str]:
                        ("free_space_force", "free-space force RMS (N)"),
                        ("max_penetration", "slow-push max penetration (m)"),
                        ("rendered_stiffness", "slow-push rendered stiffness (N/m)"),
+                       ("zwidth_area_estimate", "Z-width area ((N/m)*(N*s/m))"),
                        ("stable", "stable on every standard scenario")):
         lines.append(f"{label:<34} {_g(out['metrics']['default'][key]):>12} "
                      f"{_g(out['metrics']['tuned'][key]):>12}")

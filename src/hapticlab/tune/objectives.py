@@ -11,6 +11,10 @@ Objectives (``--objective``):
 
 * ``stiffness``: that stiffest stable wall (N/m), maximised;
 * ``free-space-force``: the free-motion scenario's free-space force RMS (N), minimised;
+* ``zwidth-area``: the Z-width area ((N/m)*(N*s/m)) on a 10 x 4 grid of walls
+  (:mod:`hapticlab.tune.zwidth_area`: about half a second a trial), maximised; a
+  censored area (a boundary point outside the grid) is a lower bound, and counts as
+  its value;
 * a weighted sum ``stiffness=1,free-space-force=-0.5``, maximised: each term is
   normalised by the default parameters' value, ``J = sum_i w_i m_i / m_i(default)``,
   so that the weights are dimensionless and comparable.
@@ -31,14 +35,17 @@ from ..operator import ForceOperator
 from ..signals import Ramp
 
 STIFFNESS_STEPS = 12
-METRICS = {"stiffness": "max", "free-space-force": "min"}
+METRICS = {"stiffness": "max", "free-space-force": "min", "zwidth-area": "max"}
+#: each objective's key in a trial's measurement
+KEYS = {"stiffness": "stiffness", "free-space-force": "free_space_force",
+        "zwidth-area": "zwidth_area"}
 CONSTRAINT_METRICS = {"free-space-force": "free_space_force", "stiffness": "stiffness",
-                      "max-penetration": "max_penetration"}
+                      "max-penetration": "max_penetration", "zwidth-area": "zwidth_area"}
 
 
 def parse_objective(text: str) -> tuple[dict[str, float], str]:
     """``{metric: weight}`` and the sense; a one-line error naming what is allowed."""
-    allowed = ("stiffness, free-space-force, or a weighted sum such as "
+    allowed = ("stiffness, free-space-force, zwidth-area, or a weighted sum such as "
                "'stiffness=1,free-space-force=-0.5'")
     if text in METRICS:
         return {text: 1.0}, METRICS[text]
@@ -104,6 +111,34 @@ def max_stable_stiffness(device, architecture, params) -> tuple[float, str]:
     return float(np.exp(lo)), "="
 
 
+#: a stiffest stable wall more than this share above the ideal-drive bound is not credible
+#: (the 5 % margin of ``hapticlab stability``'s own simulated-against-exact warning)
+CREDIBLE_MARGIN = 1.05
+
+
+def ideal_drive_bound(device, delay: int = 0) -> float:
+    """The exact bound (N/m) of the device reduced to its mass and damping, driven by an
+    ideal force at the device's period with ``delay`` samples
+    (:func:`hapticlab.analysis.stability.stable_max_stiffness`, ``B = 0``).
+
+    Why a trial whose stiffest stable wall lies above it is infeasible: that bound is
+    the sampled loop with nothing between the law and the force, and what an
+    architecture puts there for a pure spring (a current loop, a current filter, a
+    delay) adds phase lag at the wall's oscillation, and what it compensates
+    (friction, motion feedback) removes damping: both lower the bound (Colgate and
+    Schenkel 1997: ``K < 2 b / T`` grows only with dissipation). A wall the bisection's
+    3 s runs call stable above it is held by what the linear loop leaves out (friction,
+    saturation bounding the growth) or by a loop too slow to ring within the run: a PI
+    current loop tuned to ``omega1 = 22 rad/s`` reads stable at the search's top,
+    1e9 N/m, where its continuous loop (Routh: ``K < (omega + b/m) b``) is unstable
+    above 9e5 N/m. Gaming the stiffness objective that way is what this rule stops; a
+    censored ``>= 1e9`` is always above the bound, so it is infeasible too."""
+    from ..analysis.stability import stable_max_stiffness
+
+    return stable_max_stiffness(device.mass, device.damping, device.clock.sample_period,
+                                0.0, delay).value
+
+
 def exact_check(case, scenarios) -> tuple[bool, object]:
     """(every wall of ``scenarios`` within the exact bound, the bound for an undamped wall).
 
@@ -124,14 +159,15 @@ def exact_check(case, scenarios) -> tuple[bool, object]:
     return within, case.max_wall_stiffness(0.0)
 
 
-def measure(device, architecture, values: dict[str, float]) -> dict:
+def measure(device, architecture, values: dict[str, float], area: bool = False) -> dict:
     """Every figure of one trial: compare's rows on the standard scenarios, ``stable``
     (all of them, and within the exact sampled-loop bound where one covers the trial:
     :mod:`hapticlab.tune.exact_bound`), ``free_space_force`` (free-motion, N),
     ``stiffness`` (the stiffest stable wall, N/m: the bisection's, capped at the exact
     bound where one exists), ``max_penetration`` and ``rendered_stiffness`` (compare's
     fit on slow-push's 2e4 N/m wall: m, N/m), ``exact_bound`` (an Estimate, or None with
-    ``exact_bound_reason``)."""
+    ``exact_bound_reason``); with ``area``, ``zwidth_area`` ((N/m)*(N*s/m), its value) and
+    ``zwidth_area_estimate`` (with its relation), else None."""
     from .exact_bound import sampled_loop_case
 
     cls = _class(architecture)
@@ -154,7 +190,15 @@ def measure(device, architecture, values: dict[str, float]) -> dict:
         # the bisection's runs last 3 s: a slow growth they miss the exact poles see
         if bound.value is not None and bound.relation == "=" and (rel == ">=" or k > bound.value):
             k, rel = bound.value, "="
-    return {"stable": simulated_stable and within, "simulated_stable": simulated_stable,
+    estimate = None
+    if area:
+        from .zwidth_area import zwidth_area
+        estimate, _ = zwidth_area(device, cls, params)
+    ceiling = CREDIBLE_MARGIN * ideal_drive_bound(device)
+    return {"stable": simulated_stable and within,
+            "stiffness_credible": rel != ">=" and k <= ceiling, "credible_ceiling": ceiling,
+            "zwidth_area": None if estimate is None else estimate.value,
+            "zwidth_area_estimate": estimate, "simulated_stable": simulated_stable,
             "within_exact_bound": within, "exact_bound": bound, "exact_bound_reason": reason,
             "free_space_force": rows["free-motion"]["free_space_force_rms_N"],
             "stiffness": k, "stiffness_relation": rel,
@@ -169,7 +213,7 @@ def measure(device, architecture, values: dict[str, float]) -> dict:
 
 def objective_value(weights: dict[str, float], m: dict, reference: dict | None) -> float | None:
     """The objective of measurement ``m``: one metric, or the normalised weighted sum."""
-    key = {"stiffness": "stiffness", "free-space-force": "free_space_force"}
+    key = KEYS
     if len(weights) == 1 and next(iter(weights.values())) == 1.0:
         return m[key[next(iter(weights))]]
     total = 0.0

@@ -31,10 +31,6 @@ def _within(m: dict, constraints) -> bool:
     return True
 
 
-def tuned_top_censored(record) -> bool:
-    return record is not None and record.get("stiffness_relation") == ">="
-
-
 def exact_bound_warnings(name: str, device_name: str, tuned: dict, default: dict) -> list[str]:
     """What the exact sampled-loop bound said of the tuned and default parameters: why it
     does not cover them, or that a set lies beyond it though the simulations held."""
@@ -68,32 +64,52 @@ def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0) 
         raise HapticlabError(f"architecture = {name!r} is not allowed: it declares no tunable "
                              "parameter (no tune= range)")
     defaults = {t.target: t.value for t in tunables}
-    reference = objectives.measure(device, cls, defaults)
+    area = "zwidth-area" in weights or any(c[0] == "zwidth-area" for c in constraints)
+    reference = objectives.measure(device, cls, defaults, area)
 
     def evaluate(values):
-        m = objectives.measure(device, cls, values)
+        m = objectives.measure(device, cls, values, area)
         value = objectives.objective_value(weights, m, reference)
-        feasible = bool(m["stable"]) and _within(m, constraints) and value is not None
+        feasible = bool(m["stable"]) and m["stiffness_credible"] and _within(m, constraints) \
+            and value is not None
         return value, feasible, m
 
     records = search.run_study(tunables, evaluate, budget, sense, seed)
     top = search.best(records, sense)
     warnings = []
-    if tuned_top_censored(top):
-        warnings.append("the tuned stiffest stable wall is stable at the search's top, 1e9 N/m: "
-                        "a loop too slow to ring also reads stable there; see the slow-push "
-                        "rendered stiffness")
+    gamed = sum(1 for r in records if r["stable"] and not r["stiffness_credible"])
+    if gamed:
+        warnings.append(f"{gamed} of the {budget} trials were stable in every run yet read a "
+                        "stiffest stable wall above 1.05 times the exact bound of the device "
+                        f"reduced to an ideal force drive ({reference['credible_ceiling']:.4g} "
+                        "N/m, or the search's top): held by what the linear loop leaves out "
+                        "or too slow to ring, they count as infeasible")
     if top is None:
         warnings.append(f"none of the {budget} trials was feasible (stable on every standard "
                         "scenario and within the constraints): the defaults are reported")
         tuned_values = dict(defaults)
     else:
         tuned_values = dict(top["values"])
-    tuned = objectives.measure(device, cls, tuned_values)  # re-measured
-    default = objectives.measure(device, cls, defaults)
+    tuned = objectives.measure(device, cls, tuned_values, area)  # re-measured
+    default = objectives.measure(device, cls, defaults, area)
     obj_t = objectives.objective_value(weights, tuned, default)
     obj_d = objectives.objective_value(weights, default, default)
     warnings += exact_bound_warnings(name, device.name, tuned, default)
+    for which, m in (("tuned", tuned), ("default", default)):
+        est = m["zwidth_area_estimate"]
+        if est is not None and not est.exact:
+            warnings.append(f"the {which} Z-width area is a lower bound, {est.text()}: "
+                            f"{est.note}")
+    if len(weights) > 1:
+        for metric in weights:
+            if not reference[objectives.KEYS[metric]]:
+                warnings.append(f"the defaults' {metric} is {reference[objectives.KEYS[metric]]}"
+                                ": the weighted sum cannot be normalised by it, so no trial "
+                                "has an objective")
+    if not default["stiffness_credible"]:
+        warnings.append(f"the defaults' stiffest stable wall ({default['stiffness']:.4g} N/m) "
+                        "lies above 1.05 times the ideal-drive exact bound "
+                        f"({default['credible_ceiling']:.4g} N/m): not credible")
     if not default["stable"]:
         warnings.append("the defaults are not stable on every standard scenario")
     for which, m in (("tuned", tuned), ("default", default)):
@@ -101,7 +117,7 @@ def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0) 
             warnings.append(f"the {which} stiffest stable wall is censored: "
                             f"{m['stiffness_relation']} {m['stiffness']:g} N/m")
     keep = ("stiffness", "free_space_force", "max_penetration", "rendered_stiffness", "stable",
-            "exact_bound", "rows")
+            "exact_bound", "zwidth_area_estimate", "rows")
     return {
         "architecture": name, "device": device.name,
         "parameters": {k.split(".", 1)[1]: v for k, v in tuned_values.items()},
