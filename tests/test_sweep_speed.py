@@ -18,6 +18,7 @@ from hapticlab.environment import Environment, Spring, Wall
 from hapticlab.errors import HapticlabError
 from hapticlab.scenario import scenario_from_dict
 from hapticlab.sweep import run_sweep, sweep_from_dict
+from hapticlab.sweep.build import RunBuilder
 from hapticlab.sweep.metrics import compute, growth_stable
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -66,9 +67,100 @@ def test_compiled_metrics_equal_numpys_forms_with_nan_and_inf():
                                   np.zeros(7))
 
 
+#: two objects, so that a fast path writing the wrong object's row or field shows
+TWO_OBJECTS = [{"type": "wall", "position": 0.0, "side": 1, "stiffness": 1000.0},
+               {"type": "viscous", "damping": 1.0, "lower": -0.02, "upper": 0.02}]
+ONE_OBJECT_AXES = {"environment.objects[0].stiffness": [300.0, 2500.0],
+                   "environment.objects[0].damping": [0.0, -0.0, -0.5, 2.0]}
+TWO_OBJECT_AXES = {"environment.objects[1].damping": [0.5, 3.0],
+                   "environment.objects[0].stiffness": [300.0, 2500.0],
+                   "environment.objects[1].upper": [0.02, 1e-4]}
+
+
+def sweep_spec(axes, metrics=("max(position_m)",), objects=None, duration=0.5):
+    data = tomllib.loads((EXAMPLES / "sweep_wall_stiffness.toml").read_text())
+    data["simulation"]["duration"] = duration
+    if objects is not None:
+        data["environment"]["objects"] = objects
+    data.update(axes=axes, metrics=list(metrics))
+    return sweep_from_dict(data, base_dir=EXAMPLES)
+
+
+@pytest.mark.parametrize(("axes", "objects", "objects_only"), [
+    (ONE_OBJECT_AXES, None, True),
+    (TWO_OBJECT_AXES, TWO_OBJECTS, True),
+    ({"controller.passivity_control": [False, True], "device.motor_damping": [1.0, 2.0],
+      "environment.objects[0].stiffness": [500.0, 3000.0]}, None, False),
+    ({"environment.objects[1].lower": [-0.02, 0.0], "simulation.period": [1e-3, 5e-4]},
+     TWO_OBJECTS, False),
+])
+def test_each_built_run_is_the_full_rebuild_to_the_bit(axes, objects, objects_only):
+    """Every run the builder makes (the objects-only path, the cached parts' path) against
+    scenario_from_dict of the run's whole scenario: the same table and packed parameters
+    (bytes, so that -0.0 and 0.0 differ), the same environment, and through simulate_batch
+    the same positions and saturated share at every tick, bit for bit."""
+    spec = sweep_spec(axes, objects=objects)
+    builder = RunBuilder(spec, scenario_from_dict(spec.base, spec.base_dir, spec.source))
+    assert builder._walls_only is objects_only  # the path under test is the one taken
+    fast, full = [], []
+    for values, data in spec.runs():
+        fast.append(builder.build(values))
+        scenario = scenario_from_dict(data, EXAMPLES)
+        full.append((scenario.environment, scenario.controller(), scenario.operator,
+                     scenario.simulation))
+    for f, g in zip(fast, full, strict=True):
+        assert f[0] == g[0]
+        assert f[1].environment_table.tobytes() == g[1].environment_table.tobytes()
+        assert f[1].environment_table.shape == g[1].environment_table.shape
+        assert f[1].packed.tobytes() == g[1].packed.tobytes()
+        assert (f[1].kernel, f[1].period, f[1].delay) == (g[1].kernel, g[1].period,
+                                                           g[1].delay)
+        assert (f[2], f[3]) == (g[2], g[3])
+    groups: dict = {}
+    for n, f in enumerate(fast):
+        groups.setdefault(f[4], []).append(n)
+    for runs in groups.values():
+        got = simulate_batch([fast[n][1] for n in runs], fast[runs[0]][2], fast[runs[0]][3])
+        for n, row, share in zip(runs, got.position_m, got.saturated_fraction, strict=True):
+            ref = simulate_batch([full[n][1]], full[n][2], full[n][3])
+            assert row.tobytes() == ref.position_m[0].tobytes()
+            assert share == ref.saturated_fraction[0]
+
+
+@pytest.mark.parametrize(("axes", "objects", "run", "label"), [
+    # the viscous field's upper edge 1e-4 m below a lower edge of 0.01 m: each value
+    # alone is valid with the base (-0.02 to 0.02 m), together they clash
+    ({"environment.objects[0].stiffness": [300.0, 2500.0],
+      "environment.objects[1].lower": [-0.02, 0.01],
+      "environment.objects[1].upper": [0.02, 1e-4]}, TWO_OBJECTS, 3,
+     "environment.objects[0].stiffness = 300.0, environment.objects[1].lower = 0.01, "
+     "environment.objects[1].upper = 0.0001"),
+    # a texture over 0 to 0.02 m, 0.004 m wavelength: 0.008 m fits it (5 half waves) and
+    # so does an upper edge of 0.006 m (3), together 1.5 half waves clash in its _check
+    ({"environment.objects[1].wavelength": [0.004, 0.008],
+      "environment.objects[1].upper": [0.02, 0.006]},
+     [TWO_OBJECTS[0], {"type": "texture", "lower": 0.0, "upper": 0.02, "wavelength": 0.004,
+                       "amplitude": 0.5}], 3,
+     "environment.objects[1].wavelength = 0.008, environment.objects[1].upper = 0.006"),
+    # end stops: the lower one above the upper one (each alone is valid with the
+    # base's infinite stops); a device axis, the cached parts' path
+    ({"device.lower_end_stop": [-1.0, 0.5], "device.upper_end_stop": [1.0, 0.2]}, None, 3,
+     "device.lower_end_stop = 0.5, device.upper_end_stop = 0.2"),
+])
+def test_a_clash_between_axes_fails_as_the_full_rebuild_does(axes, objects, run, label):
+    spec = sweep_spec(axes, objects=objects, duration=0.2)
+    values, scenario_data = list(spec.runs())[run]
+    with pytest.raises(HapticlabError) as full:
+        scenario_from_dict(scenario_data, EXAMPLES)
+    with pytest.raises(HapticlabError) as swept:
+        run_sweep(spec, chunk_size=2)
+    assert str(swept.value) == f"run {run} ({label}): {full.value}"
+    assert "\n" not in str(swept.value)
+
+
 @pytest.mark.parametrize("axes", [
-    {"environment.objects[0].stiffness": [300.0, 2500.0],
-     "environment.objects[0].damping": [0.0, -0.5, 2.0]},
+    ONE_OBJECT_AXES,
+    TWO_OBJECT_AXES,
     {"controller.passivity_control": [False, True],
      "environment.objects[0].position": [0.0, 1e-3],
      "device.motor_damping": [1.0, 2.0]},
@@ -77,11 +169,11 @@ def test_compiled_metrics_equal_numpys_forms_with_nan_and_inf():
      "simulation.period": [1e-3, 5e-4]},
 ])
 def test_fast_builder_equals_the_full_rebuild(axes):
-    data = tomllib.loads((EXAMPLES / "sweep_wall_stiffness.toml").read_text())
-    data["simulation"]["duration"] = 0.5
-    data.update(axes=axes, metrics=["stable", "max_penetration_m", "saturated_fraction",
-                                    "final(position_m)"])
-    spec = sweep_from_dict(data, base_dir=EXAMPLES)
+    """Every metric of the table against the full rebuild's run, in numpy's forms."""
+    objects = TWO_OBJECTS if axes is TWO_OBJECT_AXES else None
+    spec = sweep_spec(axes, ("stable", "max_penetration_m", "saturated_fraction",
+                             "final(position_m)", "max(position_m)", "rms(position_m)"),
+                      objects)
     table = run_sweep(spec, chunk_size=4)
     for n, (values, scenario_data) in enumerate(spec.runs()):
         scenario = scenario_from_dict(scenario_data, EXAMPLES)
@@ -94,6 +186,8 @@ def test_fast_builder_equals_the_full_rebuild(axes):
                                                                  res.position_m)[0]
         assert row["saturated_fraction"] == res.saturated_fraction[0]
         assert row["final(position_m)"] == res.position_m[0, -1]
+        assert row["max(position_m)"] == np.max(np.abs(res.position_m[0]))
+        assert row["rms(position_m)"] == np.sqrt(np.mean(res.position_m[0] ** 2))
     assert isinstance(table, pd.DataFrame)
 
 
