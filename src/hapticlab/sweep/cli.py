@@ -1,5 +1,7 @@
 """``hapticlab sweep SWEEP.toml [--out FILE] [--chunk-size N] [--scheduler ADDRESS |
---workers N] [--json] [--quiet]``: run a sweep file (:mod:`hapticlab.sweep`)."""
+--workers N] [--plot FILE [--plot-metric NAME]] [--json] [--quiet]``: run a sweep file
+(:mod:`hapticlab.sweep`) and draw its table (:mod:`hapticlab.plots.sweep_plot`: lines over
+one axis, a heat map over two, a scatter of random samples or of more axes)."""
 
 from __future__ import annotations
 
@@ -25,7 +27,15 @@ def add_parser(sub) -> None:
                    help="run the chunks on a Dask cluster: its scheduler, tcp://HOST:PORT")
     p.add_argument("--workers", type=_whole, metavar="N",
                    help="run the chunks on a local Dask cluster of N worker processes")
-    _add_output(p, "print one JSON summary object: runs, seconds, runs_per_s, out")
+    p.add_argument("--plot", type=Path, metavar="FILE",
+                   help="draw the table (.png, .pdf, .svg, ...): lines of each metric over one "
+                        "axis, a heat map over two, a scatter of random samples or of more "
+                        "axes")
+    p.add_argument("--plot-metric", metavar="NAME",
+                   help="the metric --plot draws (default: the first of the file's metrics; "
+                        "over one axis, every metric)")
+    _add_output(p, "print one JSON summary object: runs, seconds, runs_per_s, out (and plot "
+                   "with --plot)")
     p.set_defaults(func=cmd_sweep)
 
 
@@ -35,7 +45,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     from .spec import load_sweep
 
-    _check_outputs({"--out": (args.out, "file")})
+    _check_outputs({"--out": (args.out, "file"), "--plot": (args.plot, "plot")})
+    if args.plot_metric is not None and args.plot is None:
+        raise HapticlabError(f"--plot-metric {args.plot_metric!r} without --plot: give --plot "
+                             "FILE to draw it")
     if args.out is not None:
         from .run import output_format
 
@@ -48,6 +61,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
         check_target(args.scheduler, args.workers)
     spec = load_sweep(args.sweep)
+    if args.plot is not None:
+        from ..plots.sweep_plot import check_plot
+
+        check_plot(spec, args.plot_metric, flag="--plot-metric")  # before the runs
     from .run import run_sweep  # the engine: after the file's checks
 
     done = [0]
@@ -62,20 +79,28 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
             table = run_sweep(spec, chunk_size=args.chunk_size, out=args.out, progress=tick,
                               scheduler=args.scheduler, workers=args.workers)
+            seconds = time.perf_counter() - start  # the runs' time, not the plot's
+            if args.plot is not None:
+                from ..plots.sweep_plot import sweep_plot
+
+                bar.label("plotting")
+                sweep_plot(table, spec, args.plot, args.plot_metric)
     except KeyboardInterrupt:
         kept = f"; the {done[0]} runs of the chunks finished are in {str(args.out)!r}" \
             if args.out is not None else ""
         print(f"hapticlab: sweep interrupted after {done[0]} of {spec.n_runs} runs{kept}",
               file=sys.stderr)
         return 130
-    seconds = time.perf_counter() - start
     summary = {"runs": len(table), "seconds": seconds,
                "runs_per_s": len(table) / seconds if seconds > 0 else None,
                "out": None if args.out is None else str(args.out)}
+    if args.plot is not None:
+        summary["plot"] = str(args.plot)
     if args.json:
         _print_json(summary)
         return 0
     print(table.to_string(max_rows=40))
     print(f"{summary['runs']} runs in {seconds:.3g} s ({summary['runs_per_s']:.4g} runs/s)"
-          + ("" if args.out is None else f"; wrote {args.out}"))
+          + ("" if args.out is None else f"; wrote {args.out}")
+          + ("" if args.plot is None else f"; wrote plot {args.plot}"))
     return 0

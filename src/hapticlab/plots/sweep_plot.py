@@ -1,0 +1,412 @@
+"""The figure of ``hapticlab sweep --plot``: a sweep's metrics over its axes.
+
+What is drawn depends on the sweep's axes (:class:`hapticlab.sweep.spec.SweepSpec`):
+
+=====================================  ==================================================
+axes                                   figure
+=====================================  ==================================================
+one list or range                      ``lines``: one panel per metric (or only the one
+                                       chosen), shared x; a boolean metric (``stable``)
+                                       as a 0/1 step with markers, filled where true and
+                                       crosses where false
+two lists or ranges (their product)    ``heatmap``: the chosen metric (default: the first
+                                       of the file's ``metrics``) as one cell per run; a
+                                       boolean metric in two colours with the edge
+                                       between them drawn as a black line along the cell
+                                       borders
+random samples, or three axes or more  ``scatter``: the chosen metric against the one
+                                       axis, or as the colour of a point over the first
+                                       two axes (the title says which axes are not shown)
+=====================================  ==================================================
+
+An axis written as a log range (``scale = "log"``, or a random axis sampled on a log
+scale) is drawn on a log axis. The spec keeps a range's values, not its scale, so the
+scale is read from the axis (``Axis.scale`` where the spec carries it), else from the
+sweep file the spec came from, else judged from the values: geometrically spaced (three
+values or more, ``v_i = v_0 r^i`` to 1e-9) and not evenly spaced. Numbers are placed at
+their values (a list's values sorted); an axis of strings or booleans is drawn as
+categories in the order written.
+
+A heat map's cells are centred on the values: the border between two neighbours is
+their mean, ``(v_i + v_{i+1}) / 2``, on a linear axis and their geometric mean
+``sqrt(v_i v_{i+1})`` on a log axis; the outer borders lie half a step beyond the ends.
+A metric whose finite values are all positive and span three decades or more (a
+penetration that runs away in the unstable runs) is coloured (heat map, scatter) or
+drawn (lines) on a log scale. A run whose metric is NaN or infinite is left grey (heat
+map) or out (lines, scatter), and a note says how many. Nothing is drawn, with one line
+saying why, when the metric is not finite in any run, or when a heat map's axis lists a
+value twice (two runs would share a cell).
+
+Built on the Agg canvas (:func:`hapticlab.plots.style.new_figure`); matplotlib is
+imported here only when a figure is made.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import HapticlabError
+from .style import COLOURS, curve_style, legend_outside, new_figure, save_figure
+
+#: cell colours of a boolean metric: false, true
+BOOL_COLOURS = ("#f4a3a3", "#8fd19e")
+#: a metric spanning at least this ratio (all values > 0) gets a log scale
+LOG_SPAN = 1e3
+KINDS = ("lines", "heatmap", "scatter")
+
+
+class SweepPlotError(HapticlabError):
+    """A sweep plot that cannot be drawn as asked."""
+
+
+# -- what to draw ----------------------------------------------------------------------
+def plot_kind(spec) -> str:
+    """``"lines"``, ``"heatmap"`` or ``"scatter"`` for ``spec``'s axes (module docstring)."""
+    if spec.random_axes or len(spec.axes) > 2:
+        return "scatter"
+    return "lines" if len(spec.axes) == 1 else "heatmap"
+
+
+def check_plot(spec, metric: str | None = None, flag: str = "metric") -> str | None:
+    """Refuse, before the runs, a plot that cannot be drawn: ``metric`` not among the
+    sweep's metrics, or a heat map axis that lists a value twice. Returns the metric the
+    plot will colour (``None`` for lines of every metric)."""
+    if metric is not None and metric not in spec.metrics:
+        raise SweepPlotError(f"{flag} = {metric!r} is not allowed: must be one of the sweep's "
+                             f"metrics: {', '.join(spec.metrics)}")
+    kind = plot_kind(spec)
+    if kind == "heatmap":
+        for axis in spec.axes:
+            seen = set()
+            for v in axis.values:
+                key = (type(v).__name__, v)
+                if key in seen:
+                    raise SweepPlotError(
+                        f"axes.{axis.path} lists {v!r} twice: a heat map has one cell per "
+                        "pair of values; remove the repeat")
+                seen.add(key)
+    if kind == "lines":
+        return metric
+    return metric if metric is not None else spec.metrics[0]
+
+
+def axis_is_log(spec, axis) -> bool:
+    """Whether ``axis`` was a log range or a log-scale random axis (module docstring)."""
+    scale = getattr(axis, "scale", None)
+    if scale in ("linear", "log"):
+        return scale == "log"
+    if axis.random:
+        return axis.distribution != "normal" and axis.options[-1] == "log"
+    written = _scale_in_file(spec, axis.path)
+    if written is not None:
+        return written == "log"
+    v = np.array(axis.values, dtype=object)
+    if len(v) < 3 or not all(_is_number(x) for x in v):
+        return False
+    v = v.astype(float)
+    if not (v > 0).all():
+        return False
+    geometric = np.allclose(v, np.geomspace(v[0], v[-1], len(v)), rtol=1e-9, atol=0.0)
+    even = np.allclose(v, np.linspace(v[0], v[-1], len(v)), rtol=1e-9, atol=0.0)
+    return bool(geometric and not even)
+
+
+def _scale_in_file(spec, path: str) -> str | None:
+    """The ``scale`` written for axis ``path`` in the sweep file ``spec`` came from, if the
+    file is there and the axis is a range table."""
+    import tomllib
+
+    if not spec.source:
+        return None
+    try:
+        data = tomllib.loads(Path(spec.source).read_text())
+    except (OSError, ValueError):
+        return None
+    entry = data.get("axes", {}).get(path)
+    if isinstance(entry, dict) and "distribution" not in entry:
+        return entry.get("scale", "linear")
+    return None
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, int | float | np.integer | np.floating) and \
+        not isinstance(x, bool | np.bool_)
+
+
+class _Coords:
+    """Where one axis's values go on a plot axis: numbers at their values, anything else
+    as categories 0, 1, ... in the order written."""
+
+    def __init__(self, spec, axis) -> None:
+        self.path = axis.path
+        self.log = axis_is_log(spec, axis)
+        values = list(axis.values) if not axis.random else None
+        self.numeric = values is None or all(_is_number(v) for v in values)
+        if self.numeric:
+            self.categories = None
+            self.values = None if values is None else np.sort(np.array(values, dtype=float))
+        else:
+            self.categories = list(dict.fromkeys(values))
+            self.values = np.arange(len(self.categories), dtype=float)
+
+    def place(self, column) -> np.ndarray:
+        if self.numeric:
+            return np.asarray(column, dtype=float)
+        index = {(type(c).__name__, c): i for i, c in enumerate(self.categories)}
+        return np.array([index[(type(c).__name__, c)] for c in column], dtype=float)
+
+    def edges(self, values: np.ndarray | None = None) -> np.ndarray:
+        """Cell borders around ``values`` (sorted; default :attr:`values`): module
+        docstring."""
+        values = self.values if values is None else values
+        v = np.log(values) if self.log else values
+        if len(v) == 1:  # one value: a cell of +-50 % (a factor 1.5 on a log axis)
+            if self.log:
+                half = math.log(1.5)
+            else:
+                half = 0.5 * abs(v[0]) if self.numeric and v[0] != 0 else 0.5
+            e = np.array([v[0] - half, v[0] + half])
+        else:
+            mid = (v[:-1] + v[1:]) / 2
+            e = np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+        return np.exp(e) if self.log else e
+
+    def style(self, ax, which: str) -> None:
+        set_label = ax.set_xlabel if which == "x" else ax.set_ylabel
+        set_label(self.path + (" (log scale)" if self.log else ""))
+        if self.log:
+            (ax.set_xscale if which == "x" else ax.set_yscale)("log")
+        if self.categories is not None:
+            (ax.set_xticks if which == "x" else ax.set_yticks)(
+                self.values, [str(c) for c in self.categories])
+
+
+def _metrics_in(table, spec) -> list[str]:
+    return [c for c in table.columns if c not in spec.columns]
+
+
+def _is_bool(series) -> bool:
+    import pandas as pd
+
+    return bool(pd.api.types.is_bool_dtype(series))
+
+
+def _log_values(y: np.ndarray) -> bool:
+    finite = y[np.isfinite(y)]
+    return bool(finite.size and (finite > 0).all() and finite.max() >= LOG_SPAN * finite.min())
+
+
+def _nonfinite_note(ax, count: int, total: int, what: str) -> None:
+    if count:
+        ax.text(0.01, 0.98, f"{count} of {total} runs not finite: {what}", fontsize=7,
+                transform=ax.transAxes, ha="left", va="top", color="#b00000",
+                gid="nonfinite-note")
+
+
+# -- the figures -----------------------------------------------------------------------
+def sweep_figure(table, spec, metric: str | None = None):
+    """The figure of a sweep's table (:func:`hapticlab.sweep.run.run_sweep`'s DataFrame:
+    the field-path columns, then the metrics) for its ``spec``; ``metric``: the metric to
+    draw (default: every metric as lines over one axis, else the first of the file's
+    ``metrics``). Returns the :class:`matplotlib.figure.Figure`."""
+    metrics = _metrics_in(table, spec)
+    if metric is not None and metric not in metrics:
+        raise SweepPlotError(f"metric = {metric!r} is not allowed: must be one of the table's "
+                             f"metric columns: {', '.join(metrics)}")
+    chosen = check_plot(spec, metric)
+    if len(table) == 0:
+        raise SweepPlotError("the sweep's table has no rows: nothing to draw")
+    names = [chosen] if chosen is not None else metrics
+    for name in names:
+        y = np.asarray(table[name], dtype=float)
+        if not np.isfinite(y).any():
+            raise SweepPlotError(f"metric {name} is not finite in any of the {len(table)} runs "
+                                 "(NaN or infinite): nothing to draw")
+    kind = plot_kind(spec)
+    if kind == "lines":
+        return _lines(table, spec, names)
+    if kind == "heatmap":
+        return _heatmap(table, spec, chosen)
+    return _scatter(table, spec, chosen)
+
+
+def _lines(table, spec, names: list[str]):
+    coords = _Coords(spec, spec.axes[0])
+    fig = new_figure(8.0, 1.0 + 2.0 * len(names))
+    axes = np.atleast_1d(fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0])
+    x = coords.place(table[coords.path])
+    order = np.argsort(x, kind="stable")
+    x = x[order]
+    for i, (ax, name) in enumerate(zip(axes, names, strict=True)):
+        column = table[name].to_numpy()[order]
+        if _is_bool(table[name]):
+            y = column.astype(float)
+            # the step at the cell borders, where a heat map puts them (geometric means on
+            # a log axis)
+            ax.stairs(y, coords.edges(x), baseline=None, color="0.35", linewidth=1.0,
+                      gid=f"metric:{name}")
+            true = column.astype(bool)
+            ax.plot(x[true], y[true], "o", color=COLOURS[2], label="true", gid="true")
+            ax.plot(x[~true], y[~true], "x", color=COLOURS[3], markersize=7,
+                    markeredgewidth=1.6, label="false", gid="false")
+            ax.set_yticks([0.0, 1.0], ["false", "true"])
+            ax.set_ylim(-0.25, 1.25)
+            legend_outside(ax)
+        else:
+            y = column.astype(float)
+            style = curve_style(i)
+            ax.plot(x, y, gid=f"metric:{name}", **style)
+            if _log_values(y):
+                ax.set_yscale("log")
+            _nonfinite_note(ax, int((~np.isfinite(y)).sum()), len(y), "not drawn")
+        ax.set_ylabel(name)
+        ax.grid(True, which="major", alpha=0.3)
+    coords.style(axes[-1], "x")
+    axes[0].set_title(f"sweep: {len(table)} runs over {coords.path}")
+    return fig
+
+
+def _cell_grid(table, spec, metric: str):
+    """``(xc, yc, Z)``: the two axes' coordinates and the metric per cell, ``Z[j, i]`` at
+    ``x_i`` (the first axis), ``y_j`` (the second); NaN where no run."""
+    xc, yc = _Coords(spec, spec.axes[0]), _Coords(spec, spec.axes[1])
+    z = np.full((len(yc.values), len(xc.values)), np.nan)
+    ix = _nearest(xc.values, xc.place(table[xc.path]))
+    iy = _nearest(yc.values, yc.place(table[yc.path]))
+    z[iy, ix] = np.asarray(table[metric], dtype=float)
+    return xc, yc, z
+
+
+def _nearest(grid: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The index of the value of ``grid`` (sorted) nearest to each of ``points``: a table
+    read back from a CSV file may differ from the axis's values in the last digit."""
+    right = np.clip(np.searchsorted(grid, points), 1, max(len(grid) - 1, 1))
+    left = right - 1
+    if len(grid) == 1:
+        return np.zeros(len(points), dtype=int)
+    return np.where(np.abs(points - grid[left]) <= np.abs(grid[right] - points), left, right)
+
+
+def _edge_segments(xe: np.ndarray, ye: np.ndarray, z: np.ndarray) -> list:
+    """The cell borders between neighbours whose (finite) values differ."""
+    segments = []
+    ny, nx = z.shape
+    for j in range(ny):
+        for i in range(nx - 1):
+            a, b = z[j, i], z[j, i + 1]
+            if np.isfinite(a) and np.isfinite(b) and a != b:
+                segments.append([(xe[i + 1], ye[j]), (xe[i + 1], ye[j + 1])])
+    for j in range(ny - 1):
+        for i in range(nx):
+            a, b = z[j, i], z[j + 1, i]
+            if np.isfinite(a) and np.isfinite(b) and a != b:
+                segments.append([(xe[i], ye[j + 1]), (xe[i + 1], ye[j + 1])])
+    return segments
+
+
+def _heatmap(table, spec, metric: str):
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm
+    from matplotlib.patches import Patch
+
+    xc, yc, z = _cell_grid(table, spec, metric)
+    xe, ye = xc.edges(), yc.edges()
+    fig = new_figure(8.5, 5.5)
+    ax = fig.subplots()
+    boolean = _is_bool(table[metric])
+    masked = np.ma.masked_invalid(z)
+    if boolean:
+        cmap = ListedColormap(BOOL_COLOURS).with_extremes(bad="0.8")
+        mesh = ax.pcolormesh(xe, ye, masked, cmap=cmap, norm=BoundaryNorm([-0.5, 0.5, 1.5], 2),
+                             edgecolors="white", linewidth=0.3, gid=f"metric:{metric}")
+        edge = LineCollection(_edge_segments(xe, ye, z), colors="black", linewidths=2.0,
+                              gid="edge", label=f"edge: {metric} changes")
+        ax.add_collection(edge)
+        handles = [Patch(facecolor=BOOL_COLOURS[1], label=f"{metric}: true"),
+                   Patch(facecolor=BOOL_COLOURS[0], label=f"{metric}: false"), edge]
+        legend_outside(ax, handles, fontsize=8)
+    else:
+        cmap = _viridis().with_extremes(bad="0.8")
+        norm = LogNorm() if _log_values(z.ravel()) else None
+        mesh = ax.pcolormesh(xe, ye, masked, cmap=cmap, norm=norm, edgecolors="white",
+                             linewidth=0.3, gid=f"metric:{metric}")
+        fig.colorbar(mesh, ax=ax, label=metric + (" (log scale)" if norm else ""))
+    ax.set_xlim(xe[0], xe[-1])
+    ax.set_ylim(ye[0], ye[-1])
+    xc.style(ax, "x")
+    yc.style(ax, "y")
+    ran = np.isfinite(z).sum()
+    _nonfinite_note(ax, int(len(table) - ran), len(table), "grey cells")
+    ax.set_title(f"sweep: {metric} over {len(table)} runs")
+    return fig
+
+
+def _viridis():
+    import matplotlib
+
+    return matplotlib.colormaps["viridis"].copy()
+
+
+def _scatter(table, spec, metric: str):
+    from matplotlib.colors import LogNorm
+
+    coords = [_Coords(spec, a) for a in spec.axes[:2]]
+    y = np.asarray(table[metric], dtype=float)
+    ok = np.isfinite(y)
+    boolean = _is_bool(table[metric])
+    fig = new_figure(8.5, 5.5)
+    ax = fig.subplots()
+    sampled = ", ".join(f"{a.path} ({a.distribution})" for a in spec.random_axes)
+    how = f"{len(table)} runs" + (f", sampled: {sampled}" if sampled else "")
+    x = coords[0].place(table[coords[0].path])
+    if len(coords) == 1:
+        if boolean:
+            true = table[metric].to_numpy().astype(bool)
+            ax.plot(x[true], y[true], "o", color=COLOURS[2], label="true", gid="true")
+            ax.plot(x[~true], y[~true], "x", color=COLOURS[3], label="false", gid="false")
+            ax.set_yticks([0.0, 1.0], ["false", "true"])
+            ax.set_ylim(-0.25, 1.25)
+            legend_outside(ax)
+        else:
+            ax.plot(x[ok], y[ok], "o", color=COLOURS[0], markersize=4, linestyle="none",
+                    gid=f"metric:{metric}")
+            if _log_values(y):
+                ax.set_yscale("log")
+        ax.set_ylabel(metric)
+        title = f"sweep scatter: {metric} against {coords[0].path}; {how}"
+    else:
+        v = coords[1].place(table[coords[1].path])
+        if boolean:
+            true = table[metric].to_numpy().astype(bool)
+            ax.scatter(x[true], v[true], c=BOOL_COLOURS[1], edgecolors=COLOURS[2], s=22,
+                       label=f"{metric}: true", gid="true")
+            ax.scatter(x[~true], v[~true], c=COLOURS[3], marker="x", s=22,
+                       label=f"{metric}: false", gid="false")
+            legend_outside(ax, fontsize=8)
+        else:
+            norm = LogNorm() if _log_values(y) else None
+            points = ax.scatter(x[ok], v[ok], c=y[ok], cmap=_viridis(), norm=norm, s=22,
+                                gid=f"metric:{metric}")
+            fig.colorbar(points, ax=ax, label=metric + (" (log scale)" if norm else ""))
+        coords[1].style(ax, "y")
+        hidden = [a.path for a in spec.axes[2:]]
+        title = (f"sweep scatter: {metric} over {coords[0].path} and {coords[1].path}; {how}"
+                 + (f"; not shown: {', '.join(hidden)}" if hidden else ""))
+    coords[0].style(ax, "x")
+    _nonfinite_note(ax, int((~ok).sum()), len(y), "not drawn")
+    ax.set_title(title, fontsize=9, wrap=True)
+    return fig
+
+
+def sweep_plot(table, spec, path, metric: str | None = None) -> Path:
+    """Draw :func:`sweep_figure` of ``table`` (from :func:`hapticlab.sweep.run.run_sweep`)
+    and ``spec`` (a :class:`~hapticlab.sweep.spec.SweepSpec` or the sweep file's path) and
+    write it to ``path`` (its suffix picks the format: .png, .pdf, .svg, ...)."""
+    if not hasattr(spec, "axes"):
+        from ..sweep.spec import load_sweep
+
+        spec = load_sweep(spec)
+    return save_figure(sweep_figure(table, spec, metric), path)
