@@ -121,18 +121,22 @@ def ideal_drive_bound(device, delay: int = 0) -> float:
     ideal force at the device's period with ``delay`` samples
     (:func:`hapticlab.analysis.stability.stable_max_stiffness`, ``B = 0``).
 
-    Why a trial whose stiffest stable wall lies above it is infeasible: that bound is
-    the sampled loop with nothing between the law and the force, and what an
+    Why a trial whose stiffest stable wall lies above it is infeasible (a design rule,
+    the one ``hapticlab stability`` states, "design to the exact bound", not a theorem):
+    that bound is the sampled loop with nothing between the law and the force; what an
     architecture puts there for a pure spring (a current loop, a current filter, a
-    delay) adds phase lag at the wall's oscillation, and what it compensates
-    (friction, motion feedback) removes damping: both lower the bound (Colgate and
-    Schenkel 1997: ``K < 2 b / T`` grows only with dissipation). A wall the bisection's
-    3 s runs call stable above it is held by what the linear loop leaves out (friction,
+    delay) adds phase lag at the wall's oscillation, and what it compensates (friction,
+    motion feedback) removes damping, and both lower the bound (Colgate and Schenkel
+    1997: ``K < 2 b / T`` grows only with dissipation). A wall the bisection's 3 s runs
+    call stable above it is held by what the linear loop leaves out (friction,
     saturation bounding the growth) or by a loop too slow to ring within the run: a PI
-    current loop tuned to ``omega1 = 22 rad/s`` reads stable at the search's top,
-    1e9 N/m, where its continuous loop (Routh: ``K < (omega + b/m) b``) is unstable
-    above 9e5 N/m. Gaming the stiffness objective that way is what this rule stops; a
-    censored ``>= 1e9`` is always above the bound, so it is infeasible too."""
+    current loop tuned to ``omega1 = 22 rad/s`` reads stable at or near the search's
+    top, 1e9 N/m, where a first-order lag of 22 rad/s before the force would already be
+    unstable above ``(omega + b/m) b`` = 9e5 N/m (Routh, on the device reduced to ``m``
+    and ``b``). Gaming the stiffness objective that way is what this rule stops; a
+    censored ``>= 1e9`` is above the bound, so it is infeasible too. (The disturbance
+    observer's defaults read 6e7 N/m, twice the bound: its observer is not in the
+    reduced loop; tune says so in a warning.)"""
     from ..analysis.stability import stable_max_stiffness
 
     return stable_max_stiffness(device.mass, device.damping, device.clock.sample_period,

@@ -1,0 +1,46 @@
+"""tune: a stiffest stable wall above the ideal-drive exact bound does not count."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from hapticlab.device import get_preset
+from hapticlab.tune import objectives
+
+
+def jury_max_stiffness(m: float, b: float, period: float) -> float:
+    """``F_k = -K x_k`` on ``m x'' + b x' = F`` under a ZOH: Jury's test on
+    ``z^2 + (K g1 - 1 - a) z + (a + K g2)`` (Gillespie and Cutkosky, ASME IMECE 1996),
+    ``a = exp(-b T / m)``, ``g1 = (T - tau (1 - a)) / b``, ``g2 = (tau (1 - a) - a T) / b``,
+    ``tau = m / b``."""
+    a = math.exp(-b * period / m)
+    tau = m / b
+    g1 = (period - tau * (1.0 - a)) / b
+    g2 = (tau * (1.0 - a) - a * period) / b
+    return min((1.0 - a) / g2, 2.0 * (1.0 + a) / (g1 - g2))
+
+
+def test_the_ceiling_is_the_closed_form_bound_of_the_reduced_device():
+    device = get_preset("kth-ballscrew")
+    exact = jury_max_stiffness(device.mass, device.damping, device.clock.sample_period)
+    assert objectives.ideal_drive_bound(device) == pytest.approx(exact, rel=1e-5)
+
+
+def test_a_current_loop_too_slow_to_ring_cannot_game_the_stiffness():
+    """omega1 = 22 rad/s: every standard run reads stable and the bisection reads the
+    stiffest stable wall at or near its top (1e9 N/m), far above the 3.1e7 N/m that even
+    an ideal force drive allows; the trial is not credible, so tune counts it infeasible.
+    The thesis's own gains (300, 250 rad/s) stay credible."""
+    device = get_preset("kth-ballscrew")
+    slow = objectives.measure(device, "current-loop-impedance",
+                              {"controller.omega1": 22.45, "controller.omega2": 2775.0})
+    ceiling = 1.05 * jury_max_stiffness(device.mass, device.damping,
+                                        device.clock.sample_period)
+    assert slow["simulated_stable"]
+    assert slow["stiffness"] > ceiling or slow["stiffness_relation"] == ">="
+    assert not slow["stiffness_credible"]
+    fair = objectives.measure(device, "current-loop-impedance",
+                              {"controller.omega1": 300.0, "controller.omega2": 250.0})
+    assert fair["stiffness"] < ceiling and fair["stiffness_credible"]
