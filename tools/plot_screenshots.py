@@ -17,6 +17,10 @@
   virtual damping far enough below zero that the first points lie below the
   stiffness grid (triangles pointing down); the region is shaded from the grid's
   softest wall up, the band below it hatched "not mapped".
+* ``sweep.png``: ``hapticlab sweep --plot F`` over two axes: the open-loop wall on
+  ``kth-ballscrew`` pushed by a constant 5 % of the stall force (as ``zwidth``
+  pushes), 2 s runs over 25 stiffnesses (1e5 to 1e8 N/m, log) by 13 dampings (0 to
+  6e4 N*s/m); the sweep's ``stable`` metric as two colours with its edge drawn.
 
 Each figure is written at 100 dpi and stored with a 256-colour palette (no
 dithering; the figures are flat colours) so that each stays under about
@@ -91,6 +95,28 @@ def zwidth_picture(out: Path) -> int:
     return store(zwidth_figure([zmap]), out / "zwidth.png")
 
 
+def sweep_picture(out: Path) -> int:
+    from hapticlab.device import DEFAULT_PRESET, get_preset
+    from hapticlab.plots.sweep_plot import sweep_figure
+    from hapticlab.sweep.run import run_sweep
+    from hapticlab.sweep.spec import sweep_from_dict
+
+    push = 0.05 * get_preset(DEFAULT_PRESET).stall_force  # N, as zwidth pushes
+    spec = sweep_from_dict({
+        "metrics": ["stable", "max_penetration_m"],
+        "axes": {"environment.objects[0].stiffness": {"from": 1e5, "to": 1e8, "count": 25,
+                                                      "scale": "log"},
+                 "environment.objects[0].damping": {"from": 0.0, "to": 6e4, "count": 13}},
+        "device": {"preset": DEFAULT_PRESET},
+        "controller": {"architecture": "open-loop-impedance"},
+        "environment": {"objects": [{"type": "wall", "position": 0.0, "side": 1,
+                                     "stiffness": 1e6, "damping": 0.0}]},
+        "operator": {"type": "force", "force": {"type": "hold", "level": push}},
+        "simulation": {"duration": 2.0},
+    })
+    return store(sweep_figure(run_sweep(spec), spec), out / "sweep.png")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "img",
@@ -99,7 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     too_big = []
     for name, make in (("compare", compare_picture), ("simulate", simulate_picture),
-                       ("bode", bode_picture), ("zwidth", zwidth_picture)):
+                       ("bode", bode_picture), ("zwidth", zwidth_picture),
+                       ("sweep", sweep_picture)):
         size = make(args.out)
         print(f"wrote {args.out / (name + '.png')} ({size / 1000:.0f} kB)")
         if size > LIMIT_BYTES:
