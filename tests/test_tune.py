@@ -63,6 +63,8 @@ def _standard_rows(device, name, params):
 @pytest.mark.parametrize("architecture, objective, budget", [
     ("current-loop-impedance", "stiffness", 8),
     ("friction-compensated-impedance", "free-space-force", 40),
+    # a third: the force sensor's feed-forward gain with the current loop's poles
+    ("force-feedforward-impedance", "free-space-force", 8),
 ])
 def test_tune_beats_the_defaults_and_stays_stable(tmp_path, architecture, objective, budget):
     """On the default device: the tuned gains are stable on every standard scenario of

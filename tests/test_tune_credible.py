@@ -44,3 +44,11 @@ def test_a_current_loop_too_slow_to_ring_cannot_game_the_stiffness():
     fair = objectives.measure(device, "current-loop-impedance",
                               {"controller.omega1": 300.0, "controller.omega2": 250.0})
     assert fair["stiffness"] < ceiling and fair["stiffness_credible"]
+
+
+def test_the_rule_leaves_the_admittance_family_alone():
+    """Position admittance renders the wall in its virtual model behind a position loop:
+    its defaults' stiffest wall lies far above the force loop's bound and counts."""
+    device = get_preset("kth-ballscrew")
+    m = objectives.measure(device, "position-admittance", {})
+    assert m["stiffness"] > m["credible_ceiling"] and m["stiffness_credible"]

@@ -136,7 +136,10 @@ def ideal_drive_bound(device, delay: int = 0) -> float:
     and ``b``). Gaming the stiffness objective that way is what this rule stops; a
     censored ``>= 1e9`` is above the bound, so it is infeasible too. (The disturbance
     observer's defaults read 6e7 N/m, twice the bound: its observer is not in the
-    reduced loop; tune says so in a warning.)"""
+    reduced loop; tune says so in a warning.) The rule holds for the impedance family
+    only, whose law turns the wall into a force: an admittance renders the wall in its
+    virtual model and a position loop follows it, so its stiffest wall is not bounded
+    by the force loop's sampling (thesis table 1: admittance renders stiff walls)."""
     from ..analysis.stability import stable_max_stiffness
 
     return stable_max_stiffness(device.mass, device.damping, device.clock.sample_period,
@@ -200,7 +203,8 @@ def measure(device, architecture, values: dict[str, float], area: bool = False) 
         estimate, _ = zwidth_area(device, cls, params)
     ceiling = CREDIBLE_MARGIN * ideal_drive_bound(device)
     return {"stable": simulated_stable and within,
-            "stiffness_credible": rel != ">=" and k <= ceiling, "credible_ceiling": ceiling,
+            "stiffness_credible": cls.family != "impedance" or (rel != ">=" and k <= ceiling),
+            "credible_ceiling": ceiling,
             "zwidth_area": None if estimate is None else estimate.value,
             "zwidth_area_estimate": estimate, "simulated_stable": simulated_stable,
             "within_exact_bound": within, "exact_bound": bound, "exact_bound_reason": reason,
