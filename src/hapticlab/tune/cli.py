@@ -35,6 +35,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
                    help=f"trials (default {DEFAULT_BUDGET})")
     p.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    p.add_argument("--plot", type=Path, metavar="FILE",
+                   help="draw the Pareto front of the stiffest stable wall against free-space "
+                        "force (every feasible trial faint, the defaults and the tuned marked)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quiet", "-q", action="store_true",
                    help="no progress bars or notes on stderr (results, warnings and errors "
@@ -44,7 +47,10 @@ def add_parser(subparsers) -> None:
 
 def command(args: argparse.Namespace) -> int:
     """Run the tuning; print the report (or JSON); 0, or 2 on bad input (raised)."""
+    from ..cli import _check_outputs
     from .objectives import parse_constraint, parse_objective
+
+    _check_outputs({"--plot": (args.plot, "plot")})  # before the trials
     from .tuner import tune
 
     weights, sense = parse_objective(args.objective)
@@ -55,6 +61,11 @@ def command(args: argparse.Namespace) -> int:
     from ..scenario import load_scenario
     scenario = load_scenario(args.scenario)
     out = tune(scenario, weights, sense, args.objective, constraints, args.budget, args.seed)
+    if args.plot is not None:
+        from ..plots.tune_plot import plot_tune
+
+        plot_tune(out, args.plot)
+        out["plot"] = str(args.plot)
     if args.json:
         from ..analysis.estimate import jsonable
 

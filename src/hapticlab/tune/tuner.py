@@ -116,8 +116,8 @@ def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0) 
         if m["stiffness_relation"] != "=":
             warnings.append(f"the {which} stiffest stable wall is censored: "
                             f"{m['stiffness_relation']} {m['stiffness']:g} N/m")
-    keep = ("stiffness", "free_space_force", "max_penetration", "rendered_stiffness", "stable",
-            "exact_bound", "zwidth_area_estimate", "rows")
+    keep = ("stiffness", "stiffness_relation", "free_space_force", "max_penetration",
+            "rendered_stiffness", "stable", "exact_bound", "zwidth_area_estimate", "rows")
     return {
         "architecture": name, "device": device.name,
         "parameters": {k.split(".", 1)[1]: v for k, v in tuned_values.items()},
@@ -134,5 +134,10 @@ def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0) 
                     "free_space_force_rms_N": r["free_space_force"],
                     "rendered_stiffness_N_per_m": r["rendered_stiffness"]}
                    for r in search.pareto(records)],
+        # every trial, in trial order: what --plot draws faint behind the front
+        "trials": [{"parameters": {k.split(".", 1)[1]: v for k, v in r["values"].items()},
+                    "feasible": bool(r["feasible"]), "objective": r["objective"],
+                    "stiffness_N_per_m": r["stiffness"],
+                    "free_space_force_rms_N": r["free_space_force"]} for r in records],
         "warnings": warnings,
     }
