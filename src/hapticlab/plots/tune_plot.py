@@ -36,7 +36,8 @@ def tune_figure(out: dict[str, Any]):
         ax.plot([p["free_space_force_rms_N"] for p in front],
                 [p["stiffness_N_per_m"] for p in front], drawstyle="steps-post",
                 color=COLOURS[0], linewidth=1.8, marker="o", markersize=6,
-                label="Pareto front (no feasible trial\nboth stiffer and freer)", gid="pareto-front")
+                label="Pareto front (no feasible trial\nboth stiffer and freer)",
+                gid="pareto-front")
     for which, marker, colour, label in (("default", "s", "black", "defaults"),
                                          ("tuned", "*", COLOURS[3], "tuned")):
         m = out["metrics"][which]
