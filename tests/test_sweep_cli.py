@@ -92,3 +92,17 @@ def test_ctrl_c_says_how_many_runs_were_kept_and_exits_130(tmp_path, capsys, mon
     err = capsys.readouterr().err
     assert err == (f"hapticlab: sweep interrupted after 7 of 41 runs; the 7 runs of the chunks "
                    f"finished are in {str(out)!r}\n")
+
+
+def test_plot_is_written_and_named_in_the_text_and_json_output(tmp_path, capsys):
+    """--plot beside --out: the text summary line names the plot; --json gains "plot"."""
+    png = tmp_path / "edge.png"
+    assert main(["sweep", str(EXAMPLE), "--quiet", "--plot", str(png)]) == 0
+    assert f"; wrote plot {png}" in capsys.readouterr().out
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    png.unlink()
+    assert main(["sweep", str(EXAMPLE), "--quiet", "--json", "--plot", str(png),
+                 "--plot-metric", "max_penetration_m"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert set(summary) == {"runs", "seconds", "runs_per_s", "out", "plot"}
+    assert summary["plot"] == str(png) and png.stat().st_size > 5000

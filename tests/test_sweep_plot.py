@@ -131,9 +131,21 @@ def test_two_axes_heat_map_is_the_table_pivoted(tmp_path, capsys):
     edge = by_gid([c for c in fig.axes[0].collections if isinstance(c, LineCollection)],
                   "edge")
     grid = table.pivot(index=DAMPING, columns=STIFFNESS, values="stable").to_numpy()
-    changes = int((grid[:, 1:] != grid[:, :-1]).sum() + (grid[1:, :] != grid[:-1, :]).sum())
-    assert changes > 0
-    assert len(edge.get_segments()) == changes
+    k = np.geomspace(300.0, 30000.0, 5)
+    kb = np.concatenate([[k[0] ** 1.5 / k[1] ** 0.5], np.sqrt(k[:-1] * k[1:]),
+                         [k[-1] ** 1.5 / k[-2] ** 0.5]])
+    bb = [-1.0, 1.0, 3.5, 6.5]
+    expected = set()
+    for j in range(3):
+        for i in range(5):
+            if i < 4 and grid[j, i] != grid[j, i + 1]:
+                expected.add(((kb[i + 1], bb[j]), (kb[i + 1], bb[j + 1])))
+            if j < 2 and grid[j, i] != grid[j + 1, i]:
+                expected.add(((kb[i], bb[j + 1]), (kb[i + 1], bb[j + 1])))
+    assert expected
+    drawn = {tuple(map(tuple, np.round(seg, 6))) for seg in edge.get_segments()}
+    assert len(edge.get_segments()) == len(expected)
+    assert drawn == {tuple(tuple(np.round(p, 6)) for p in seg) for seg in expected}
 
 
 def test_the_plot_metric_picks_the_heat_maps_metric_from_the_cli(tmp_path, capsys):

@@ -56,6 +56,8 @@ BOOL_COLOURS = ("#f4a3a3", "#8fd19e")
 #: a metric spanning at least this ratio (all values > 0) gets a log scale
 LOG_SPAN = 1e3
 KINDS = ("lines", "heatmap", "scatter")
+#: a heat map with at most this many cells along each axis draws their borders
+CELL_BORDERS = 40
 
 
 class SweepPlotError(HapticlabError):
@@ -199,6 +201,10 @@ def _log_values(y: np.ndarray) -> bool:
     return bool(finite.size and (finite > 0).all() and finite.max() >= LOG_SPAN * finite.min())
 
 
+def _runs(n: int) -> str:
+    return f"{n} run" + ("" if n == 1 else "s")
+
+
 def _nonfinite_note(ax, count: int, total: int, what: str) -> None:
     if count:
         ax.text(0.01, 0.98, f"{count} of {total} runs not finite: {what}", fontsize=7,
@@ -265,7 +271,7 @@ def _lines(table, spec, names: list[str]):
         ax.set_ylabel(name)
         ax.grid(True, which="major", alpha=0.3)
     coords.style(axes[-1], "x")
-    axes[0].set_title(f"sweep: {len(table)} runs over {coords.path}")
+    axes[0].set_title(f"sweep: {_runs(len(table))} over {coords.path}")
     return fig
 
 
@@ -290,21 +296,19 @@ def _nearest(grid: np.ndarray, points: np.ndarray) -> np.ndarray:
     return np.where(np.abs(points - grid[left]) <= np.abs(grid[right] - points), left, right)
 
 
-def _edge_segments(xe: np.ndarray, ye: np.ndarray, z: np.ndarray) -> list:
-    """The cell borders between neighbours whose (finite) values differ."""
-    segments = []
-    ny, nx = z.shape
-    for j in range(ny):
-        for i in range(nx - 1):
-            a, b = z[j, i], z[j, i + 1]
-            if np.isfinite(a) and np.isfinite(b) and a != b:
-                segments.append([(xe[i + 1], ye[j]), (xe[i + 1], ye[j + 1])])
-    for j in range(ny - 1):
-        for i in range(nx):
-            a, b = z[j, i], z[j + 1, i]
-            if np.isfinite(a) and np.isfinite(b) and a != b:
-                segments.append([(xe[i], ye[j + 1]), (xe[i + 1], ye[j + 1])])
-    return segments
+def _edge_segments(xe: np.ndarray, ye: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """The cell borders between neighbours whose (finite) values differ, as an
+    ``(n, 2, 2)`` array of segments."""
+    with np.errstate(invalid="ignore"):
+        across = np.isfinite(z[:, 1:]) & np.isfinite(z[:, :-1]) & (z[:, 1:] != z[:, :-1])
+        up = np.isfinite(z[1:, :]) & np.isfinite(z[:-1, :]) & (z[1:, :] != z[:-1, :])
+    j, i = np.nonzero(across)  # border x = xe[i + 1], from ye[j] to ye[j + 1]
+    vertical = np.stack([np.stack([xe[i + 1], ye[j]], -1), np.stack([xe[i + 1], ye[j + 1]],
+                                                                    -1)], 1)
+    j, i = np.nonzero(up)  # border y = ye[j + 1], from xe[i] to xe[i + 1]
+    horizontal = np.stack([np.stack([xe[i], ye[j + 1]], -1), np.stack([xe[i + 1], ye[j + 1]],
+                                                                      -1)], 1)
+    return np.concatenate([vertical, horizontal]).reshape(-1, 2, 2)
 
 
 def _heatmap(table, spec, metric: str):
@@ -318,10 +322,14 @@ def _heatmap(table, spec, metric: str):
     ax = fig.subplots()
     boolean = _is_bool(table[metric])
     masked = np.ma.masked_invalid(z)
+    # thin white borders show the cells of a small grid; on a fine one they would be all
+    # that shows
+    borders = {"edgecolors": "white", "linewidth": 0.3} if max(z.shape) <= CELL_BORDERS \
+        else {}
     if boolean:
         cmap = ListedColormap(BOOL_COLOURS).with_extremes(bad="0.8")
         mesh = ax.pcolormesh(xe, ye, masked, cmap=cmap, norm=BoundaryNorm([-0.5, 0.5, 1.5], 2),
-                             edgecolors="white", linewidth=0.3, gid=f"metric:{metric}")
+                             gid=f"metric:{metric}", **borders)
         edge = LineCollection(_edge_segments(xe, ye, z), colors="black", linewidths=2.0,
                               gid="edge", label=f"edge: {metric} changes")
         ax.add_collection(edge)
@@ -331,8 +339,8 @@ def _heatmap(table, spec, metric: str):
     else:
         cmap = _viridis().with_extremes(bad="0.8")
         norm = LogNorm() if _log_values(z.ravel()) else None
-        mesh = ax.pcolormesh(xe, ye, masked, cmap=cmap, norm=norm, edgecolors="white",
-                             linewidth=0.3, gid=f"metric:{metric}")
+        mesh = ax.pcolormesh(xe, ye, masked, cmap=cmap, norm=norm, gid=f"metric:{metric}",
+                             **borders)
         fig.colorbar(mesh, ax=ax, label=metric + (" (log scale)" if norm else ""))
     ax.set_xlim(xe[0], xe[-1])
     ax.set_ylim(ye[0], ye[-1])
@@ -340,7 +348,7 @@ def _heatmap(table, spec, metric: str):
     yc.style(ax, "y")
     ran = np.isfinite(z).sum()
     _nonfinite_note(ax, int(len(table) - ran), len(table), "grey cells")
-    ax.set_title(f"sweep: {metric} over {len(table)} runs")
+    ax.set_title(f"sweep: {metric} over {_runs(len(table))}")
     return fig
 
 
@@ -360,7 +368,7 @@ def _scatter(table, spec, metric: str):
     fig = new_figure(8.5, 5.5)
     ax = fig.subplots()
     sampled = ", ".join(f"{a.path} ({a.distribution})" for a in spec.random_axes)
-    how = f"{len(table)} runs" + (f", sampled: {sampled}" if sampled else "")
+    how = _runs(len(table)) + (f", sampled: {sampled}" if sampled else "")
     x = coords[0].place(table[coords[0].path])
     if len(coords) == 1:
         if boolean:
