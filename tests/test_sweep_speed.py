@@ -86,22 +86,32 @@ def sweep_spec(axes, metrics=("max(position_m)",), objects=None, duration=0.5):
     return sweep_from_dict(data, base_dir=EXAMPLES)
 
 
-@pytest.mark.parametrize(("axes", "objects", "objects_only"), [
+#: a virtual mass's row depends on the period: a table's unchanged rows must be made at
+#: the run's period, not the base's
+MASS = {"type": "virtual-mass", "position": 0.0, "mass": 0.5, "stiffness": 50.0,
+        "damping": 0.5, "coupling_stiffness": 500.0, "coupling_damping": 1.0}
+
+
+@pytest.mark.parametrize(("axes", "objects", "objects_path"), [
     (ONE_OBJECT_AXES, None, True),
     (TWO_OBJECT_AXES, TWO_OBJECTS, True),
     ({"controller.passivity_control": [False, True], "device.motor_damping": [1.0, 2.0],
-      "environment.objects[0].stiffness": [500.0, 3000.0]}, None, False),
-    ({"environment.objects[1].lower": [-0.02, 0.0], "simulation.period": [1e-3, 5e-4]},
-     TWO_OBJECTS, False),
+      "environment.objects[0].stiffness": [500.0, 3000.0, 500.0]}, None, True),
+    ({"environment.objects[1].lower": [-0.02, 0.0], "simulation.period": [1e-3, 5e-4],
+      "environment.objects[0].damping": [0.0, 1.5]}, [*TWO_OBJECTS, MASS], True),
+    ({"environment.objects": [TWO_OBJECTS, [MASS]], "device.motor_damping": [1.0, 2.0]},
+     None, False),
 ])
-def test_each_built_run_is_the_full_rebuild_to_the_bit(axes, objects, objects_only):
-    """Every run the builder makes (the objects-only path, the cached parts' path) against
-    scenario_from_dict of the run's whole scenario: the same table and packed parameters
-    (bytes, so that -0.0 and 0.0 differ), the same environment, and through simulate_batch
-    the same positions and saturated share at every tick, bit for bit."""
+def test_each_built_run_is_the_full_rebuild_to_the_bit(axes, objects, objects_path):
+    """Every run the builder makes (objects' fields on a cached controller, the cached
+    parts' path) against scenario_from_dict of the run's whole scenario: the same table
+    and packed parameters (bytes, so that -0.0 and 0.0 differ), the same environment, and
+    through simulate_batch the same positions and saturated share at every tick, bit for
+    bit."""
     spec = sweep_spec(axes, objects=objects)
     builder = RunBuilder(spec, scenario_from_dict(spec.base, spec.base_dir, spec.source))
-    assert builder._walls_only is objects_only  # the path under test is the one taken
+    # the path under test is the one taken
+    assert (builder._object_axes is not None) is objects_path
     fast, full = [], []
     for values, data in spec.runs():
         fast.append(builder.build(values))

@@ -120,22 +120,21 @@ class RunBuilder:
         self._base_env = base.environment
         self._field_values: dict = {}
         self._object_axes = self._find_object_axes(spec, base.environment)
-        # the common sweep: axes on environment objects' fields alone. The objects keep
-        # their count, so the table its shape, and the group is the base's
-        self._walls_only = self._object_axes is not None and \
-            len(self._object_axes) == len(spec.axes)
         self._base_rest = (base.operator, base.simulation,
                            (base_ctrl.kernel, base_ctrl.packed.size, base_ctrl.period,
                             base_ctrl.environment_table.shape,
                             self._cache["operator"][b""][1], self._cache["simulation"][b""][2]))
-        if self._walls_only:
+        if self._object_axes is not None:
             by_object: dict[int, list] = {}
             for i, field, j in self._object_axes:
                 by_object.setdefault(i, []).append((field, j, {}))
             self._by_object = tuple((i, tuple(f)) for i, f in sorted(by_object.items()))
-            self._template = base_ctrl
-            self._base_table = base_ctrl.environment_table
             self._one_row = len(base.environment.objects) == 1
+            # the axes on other sections, and the run's controller, operator, simulation
+            # and group per value of theirs (the objects' fields do not reach them)
+            self._rest_axes = tuple(j for j, a in enumerate(spec.axes)
+                                    if a.tokens[0] != "environment")
+            self._rest = {b"": (base_ctrl, *self._base_rest)}
 
     @staticmethod
     def _find_object_axes(spec: SweepSpec, environment) -> tuple | None:
@@ -183,7 +182,7 @@ class RunBuilder:
         """``(environment, controller, operator, simulation, group key)`` of one run; a
         run that cannot be built raises the error of a full rebuild."""
         try:
-            if self._walls_only:  # a NaN fails its field's check, then the full way
+            if self._object_axes is not None:  # a NaN fails its field's check: full way
                 return self._build_objects(values)
             if any(_has_nan(v) for v in values):  # scenario_from_dict's first check
                 return self._full(values)
@@ -192,11 +191,27 @@ class RunBuilder:
             return self._full(values)
 
     def _build_objects(self, values: tuple):
-        """The run of a sweep whose axes are all environment objects' fields: the base
+        """The run of a sweep whose environment axes are all objects' fields: the base
         objects with the run's values set (each value checked once, as
-        :meth:`_environment` does), the changed objects' rows put in the base table,
-        the base controller with that table. About 3 us a run instead of 7 us: no
-        pickles, no dictionaries of parts, one row made per changed object."""
+        :meth:`_environment` does), the changed objects' rows put in the table of the
+        controller made for the run's other axis values (the base's when there are none;
+        else the first run with those values, built by :meth:`_build`), that controller
+        with the table. About 3 us a run instead of 7 to 12 us: one pickle per other
+        axis, no dictionaries of parts, one row made per changed object."""
+        if self._rest_axes:
+            key = b"".join([pickle.dumps(values[j]) for j in self._rest_axes])
+            rest = self._rest.get(key)
+            if rest is None:  # the first run with these values: every part the usual way
+                if any(_has_nan(values[j]) for j in self._rest_axes):
+                    return self._full(values)
+                run = self._build(values)
+                if len(self._rest) >= CACHE_SIZE:
+                    self._rest.clear()
+                self._rest[key] = (run[1], *run[2:])
+                return run
+        else:
+            rest = self._rest[b""]
+        template = rest[0]
         objects = list(self._base_env.objects)
         for i, fields in self._by_object:
             obj = _shallow(objects[i])
@@ -216,16 +231,14 @@ class RunBuilder:
             obj._check()
             objects[i] = obj
         environment = Environment(tuple(objects))
-        template = self._template
         if self._one_row:  # Environment.table's one row, without its zeros and copy
             table = np.ascontiguousarray(objects[0].row(template.period),
                                          dtype=np.float64).reshape(1, -1)
-        else:
-            table = self._base_table.copy()
+        else:  # the other rows as the template has them, at its period
+            table = template.environment_table.copy()
             for i, _ in self._by_object:
                 table[i] = objects[i].row(template.period)
-        return (environment, with_environment(template, environment, table),
-                *self._base_rest)
+        return (environment, with_environment(template, environment, table), *rest[1:])
 
     def _full(self, values: tuple):
         """The run built the full way, as before: its error, or the run when a part
