@@ -249,6 +249,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         low = _device(args.low_inertia) if args.low_inertia else None
     except ParameterError as err:
         raise ParameterError(str(err).replace("--device = ", "--low-inertia = ", 1)) from None
+    tuned = _compare_tuning(args)
     from .compare import compare, json_rows, table, write_report
     from .compare_report import COLUMNS
 
@@ -261,16 +262,45 @@ def cmd_compare(args: argparse.Namespace) -> int:
             if not args.json:
                 bar.write(f"\n{scenario}\n{table(rows, scenario)}")
 
+        params = None
+        if tuned is not None:
+            from .compare import resolve_architectures
+            from .tune.compare_tuned import tune_all
+
+            run, _ = resolve_architectures(device, names)
+            bar.label("tuning")
+            params, tuning = tune_all(device, run, *tuned,
+                                      step=lambda name: bar.label(f"tuned {name}"))
         outcome = compare(device, names, stiffness, keep_results=args.report is not None,
                           low_inertia=low, criteria=True, progress=bar.callback(),
-                          on_scenario=show)
+                          on_scenario=show, params=params)
+        if tuned is not None:
+            from .tune.compare_tuned import choose
+
+            for row in outcome["rows"]:
+                row["tuned"] = row["architecture"] in params
+            outcome["tuning"] = tuning
+            outcome["choice"] = choose(outcome["rows"], tuning, tuned[0], tuned[1], tuned[2])
         if args.report is not None:
             _plot_formats()  # the command line picks the plotting backend
             bar.label("writing the report")
             report = write_report(outcome, args.report, device)
     if args.json:
-        _print_json(json_rows(outcome))
+        data = json_rows(outcome)
+        if tuned is not None:
+            from .analysis.estimate import jsonable
+
+            data["tuning"] = jsonable(outcome["tuning"])
+            data["choice"] = outcome["choice"]
+        _print_json(data)
         return 0
+    if tuned is not None:
+        print("\ntuned parameters (hapticlab tune, objective "
+              f"{tuned[2]}, {tuned[3]} trials each)")
+        for t in outcome["tuning"]:
+            pars = ", ".join(f"{k}={v:.4g}" for k, v in t["parameters"].items())
+            print(f"  {t['architecture']}: {pars if t['tuned'] else t['note']}")
+        print(f"\n{outcome['choice']['line']}")
     for s in outcome["skipped"]:
         print(f"skipped {s['architecture']}: {s['reason']}")
     if "design_criteria" in outcome:
@@ -287,6 +317,28 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.report is not None and not args.quiet:
         print(f"\nwrote {report}")
     return 0
+
+
+def _compare_tuning(args: argparse.Namespace):
+    """``(weights, sense, objective, budget, seed)`` for ``compare --tuned``, or None; the
+    tuning flags without ``--tuned`` are refused (they would be ignored)."""
+    given = [flag for flag, value in (("--objective", args.objective), ("--budget", args.budget),
+                                      ("--seed", args.seed)) if value is not None]
+    if not args.tuned:
+        if given:
+            raise HapticlabError(f"{given[0]} without --tuned: it would be ignored; add "
+                                 "--tuned to tune every architecture first")
+        return None
+    from .tune.compare_tuned import DEFAULT_BUDGET
+    from .tune.objectives import parse_objective
+
+    objective = "stiffness" if args.objective is None else args.objective
+    weights, sense = parse_objective(objective)
+    budget = DEFAULT_BUDGET if args.budget is None else args.budget
+    if budget < 1:
+        raise HapticlabError(f"--budget = {budget} is not allowed: must be a whole number of "
+                             "trials, 1 or more")
+    return weights, sense, objective, budget, 0 if args.seed is None else args.seed
 
 
 # -- stability -------------------------------------------------------------------
@@ -817,8 +869,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--low-inertia", default="phantom-premium", metavar="PRESET",
                    help="low-inertia preset for the impedance-against-admittance table "
                         "(default phantom-premium; '' to leave the table out)")
-    _add_output(p, "print one JSON object (rows, progression, table 1, design criteria) "
-                   "instead of the tables")
+    p.add_argument("--tuned", action="store_true",
+                   help="tune every architecture first (hapticlab tune) and compare them "
+                        "at their tuned parameters; say which suits the device")
+    p.add_argument("--objective", default=None,
+                   help="with --tuned: the tune objective (default stiffness)")
+    p.add_argument("--budget", type=_whole, default=None,
+                   help="with --tuned: trials per architecture (default 6)")
+    p.add_argument("--seed", type=_whole, default=None,
+                   help="with --tuned: the sampler's seed (default 0)")
+    _add_output(p, "print one JSON object (rows, progression, table 1, design criteria; "
+                   "with --tuned also tuning and choice) instead of the tables")
     p.set_defaults(func=cmd_compare)
 
     p = _command(sub, "stability", "how stiff a sampled virtual wall can be")

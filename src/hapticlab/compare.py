@@ -227,8 +227,12 @@ def resolve_architectures(device: Device, names: list[str] | None
 def compare(device: Device, architectures: list[str] | None = None,
             wall_stiffness: float = STANDARD_WALL_STIFFNESS, keep_results: bool = False,
             low_inertia: Device | None = None, criteria: bool = False,
-            progress=None, on_scenario=None) -> dict[str, Any]:
+            progress=None, on_scenario=None, params: dict | None = None) -> dict[str, Any]:
     """Run every architecture on every standard scenario; see the module docstring.
+
+    ``params`` maps an architecture's name to the parameters it runs with (``compare
+    --tuned``: those :func:`hapticlab.tune.tuner.tune_architecture` found); one left
+    out runs with its defaults, ``Params()``.
 
     ``progress(done, total, label)``, if given, is called after each run of a scenario,
     each architecture's design criterion and each row of table 1 (:func:`work_units`
@@ -250,7 +254,8 @@ def compare(device: Device, architectures: list[str] | None = None,
     for scenario in scenarios:
         for name in names:
             cls = REGISTRY[name]
-            ctrl = cls(cls.Params(), device, scenario.environment, period)
+            ctrl = cls((params or {}).get(name) or cls.Params(), device, scenario.environment,
+                       period)
             res = simulate(device, ctrl, scenario.operator,
                            Simulation(duration=scenario.duration))
             rows.append({"architecture": name, "scenario": scenario.name,
@@ -268,7 +273,7 @@ def compare(device: Device, architectures: list[str] | None = None,
         out["table1_notes"] = table1_notes(
             out["table1"], {device.name: device, low_inertia.name: low_inertia})
     if criteria:
-        out["design_criteria"] = design_criteria(device, names, step)
+        out["design_criteria"] = design_criteria(device, names, step, params)
     if keep_results:
         out["results"] = results
     return out
@@ -333,7 +338,7 @@ STIFFNESS_SEARCH = (10.0, 1.0e9)  # N/m, the bisection's bracket
 
 def max_stable_stiffness(device: Device, architecture: str,
                          low: float = STIFFNESS_SEARCH[0], high: float = STIFFNESS_SEARCH[1],
-                         steps: int = 24) -> Estimate:
+                         steps: int = 24, params=None) -> Estimate:
     """Largest wall stiffness (N/m) rendered stably in ``slow-push``, by bisection in
     log(k) between ``low`` and ``high`` (``steps`` halvings: the bracket shrinks to
     ``(high/low)**(2**-steps)``, 1.1e-6 relative for the defaults).
@@ -345,7 +350,8 @@ def max_stable_stiffness(device: Device, architecture: str,
 
     The push ramps over 2 s to half the stall force, or less on a soft wall: to
     ``K d / 2``, ``d`` the room between the wall (at 0) and the upper end stop, so that
-    the equilibrium lies halfway to the stop and the run tests the wall, not the stop."""
+    the equilibrium lies halfway to the stop and the run tests the wall, not the stop.
+    ``params`` (default ``Params()``) are the architecture's parameters."""
     cls = REGISTRY[architecture]
     room = device.end_stops.upper_end_stop
 
@@ -353,7 +359,7 @@ def max_stable_stiffness(device: Device, architecture: str,
         final = min(0.5 * device.stall_force, 0.5 * k * room)
         push = ForceOperator(Ramp(0.0, final / 2.0, ramp_time=2.0))
         env = Environment((Wall(0.0, 1.0, k),))
-        ctrl = cls(cls.Params(), device, env, device.clock.sample_period)
+        ctrl = cls(params or cls.Params(), device, env, device.clock.sample_period)
         return summarize(simulate(device, ctrl, push, Simulation(duration=3.0)))["stable"]
 
     if not stable(low):
@@ -402,14 +408,15 @@ def table1(ballscrew: Device, low_inertia: Device, step=None) -> list[dict[str, 
     return rows
 
 
-def design_criteria(device: Device, names: list[str], step=None) -> list[dict[str, Any]]:
+def design_criteria(device: Device, names: list[str], step=None,
+                    params: dict | None = None) -> list[dict[str, Any]]:
     """The thesis's design criteria (section 1.1) per architecture on ``device``: the
     largest wall stiffness rendered stably (:func:`max_stable_stiffness`, an
     :class:`Estimate`) against the 2000 N/m (20 N/cm) minimum, with ``warnings``
     where the figure is censored. ``step(label)``, if given, is called after each."""
     out = []
     for name in names:
-        k = max_stable_stiffness(device, name)
+        k = max_stable_stiffness(device, name, params=(params or {}).get(name))
         out.append({"architecture": name, "max_stable_stiffness_N_per_m": k,
                     "meets_thesis_min_stiffness": meets_thesis_stiffness(k),
                     "warnings": [w for w in [k.warning("the stiffest stable wall")] if w]})

@@ -54,12 +54,24 @@ def exact_bound_warnings(name: str, device_name: str, tuned: dict, default: dict
 
 def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0) -> dict:
     """Tune ``scenario``'s architecture on its device; the JSON object of ``tune --json``."""
-    device, cls = scenario.device, scenario.architecture
+    return tune_architecture(scenario.device, scenario.architecture, weights, sense,
+                             objective_text, constraints, budget, seed,
+                             scenario.environment, scenario.period)
+
+
+def tune_architecture(device, cls, weights, sense, objective_text, constraints, budget,
+                      seed=0, environment=None, period=None) -> dict:
+    """Tune ``cls`` on ``device`` (``environment`` and ``period`` only resolve the
+    tunables' values: default, an empty scene at the device's period)."""
+    from ..environment import Environment
+
+    environment = Environment(()) if environment is None else environment
+    period = device.clock.sample_period if period is None else period
     name = architecture_name(cls)
     if cls.needs_force_sensor and device.force_sensor is None:
         raise HapticlabError(f"architecture = {name!r} is not allowed: it needs a force sensor; "
                              f"device {device.name!r} has none")
-    tunables = controller_tunables(device, cls, scenario.environment, scenario.period)
+    tunables = controller_tunables(device, cls, environment, period)
     if not tunables:
         raise HapticlabError(f"architecture = {name!r} is not allowed: it declares no tunable "
                              "parameter (no tune= range)")
@@ -116,8 +128,9 @@ def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0) 
         if m["stiffness_relation"] != "=":
             warnings.append(f"the {which} stiffest stable wall is censored: "
                             f"{m['stiffness_relation']} {m['stiffness']:g} N/m")
-    keep = ("stiffness", "stiffness_relation", "free_space_force", "max_penetration",
-            "rendered_stiffness", "stable", "exact_bound", "zwidth_area_estimate", "rows")
+    keep = ("stiffness", "stiffness_relation", "stiffness_credible", "free_space_force",
+            "max_penetration", "rendered_stiffness", "stable", "exact_bound",
+            "zwidth_area_estimate", "rows")
     return {
         "architecture": name, "device": device.name,
         "parameters": {k.split(".", 1)[1]: v for k, v in tuned_values.items()},

@@ -1,0 +1,92 @@
+"""compare --tuned: every architecture tuned, its rows at the tuned parameters, a choice."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hapticlab.cli import main
+from hapticlab.controllers import REGISTRY
+from hapticlab.device import get_preset
+from hapticlab.tune import objectives
+from hapticlab.tune.compare_tuned import choose
+
+KEYS = ("free_space_force_rms_N", "rendered_stiffness_N_per_m", "max_penetration_m", "stable",
+        "saturated_fraction")
+
+
+def test_tuned_rows_are_tunes_remeasured_figures(capsys):
+    """Two architectures, two trials each: compare's rows (its own runs) must equal the
+    figures tune re-measured for the tuned parameters, scenario by scenario, and those
+    re-measured by objectives.measure once more here; open-loop impedance has no
+    tunables and is said to run at its defaults."""
+    rc = main(["compare", "--tuned", "--budget", "2", "--low-inertia", "",
+               "--architecture", "current-loop-impedance,open-loop-impedance", "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    tuning = {t["architecture"]: t for t in data["tuning"]}
+    assert not tuning["open-loop-impedance"]["tuned"]
+    assert "declares no tunable parameter" in tuning["open-loop-impedance"]["note"]
+    t = tuning["current-loop-impedance"]
+    assert t["tuned"] and t["runs"] == 2
+    device = get_preset("kth-ballscrew")
+    again = objectives.measure(device, "current-loop-impedance",
+                               {f"controller.{k}": v for k, v in t["parameters"].items()})
+    rows = {r["scenario"]: r for r in data["rows"]
+            if r["architecture"] == "current-loop-impedance"}
+    assert set(rows) == {"slow-push", "free-motion", "fast-impact", "exploration"}
+    for scenario, row in rows.items():
+        assert row["tuned"]
+        for key in KEYS:
+            assert row[key] == t["metrics"]["tuned"]["rows"][scenario][key]
+            assert row[key] == again["rows"][scenario][key]
+    assert data["choice"]["line"].startswith("which architecture for this device: ")
+    # the tuned parameters are not the defaults (else the check above would prove little)
+    assert t["parameters"] != t["defaults"]
+
+
+def test_choice_picks_the_best_stable_credible_one():
+    """A hand-made table: b is stiffer but unstable in one scenario, c's stiffness is not
+    credible; a is chosen. For a weighted sum each metric is normalised by the
+    candidates' mean: a (2000 N/m, 10 N) and d (1000 N/m, 2 N) with
+    stiffness=1,free-space-force=-1: means 1500 and 6; a: 2000/1500 - 10/6 = -0.333,
+    d: 1000/1500 - 2/6 = 0.333: d."""
+    def tuning(name, k, f, credible=True):
+        return {"architecture": name, "tuned": True, "metrics": {"tuned": {
+            "stiffness": k, "free_space_force": f, "zwidth_area": None,
+            "stiffness_credible": credible}}}
+
+    rows = [{"architecture": n, "stable": not (n == "b" and s == 1)}
+            for n in "abcd" for s in range(4)]
+    tunings = [tuning("a", 2000.0, 10.0), tuning("b", 9000.0, 1.0),
+               tuning("c", 1e9, 1.0, credible=False), tuning("d", 1000.0, 2.0)]
+    w, sense = objectives.parse_objective("stiffness")
+    assert choose(rows, tunings, w, sense, "stiffness")["architecture"] == "a"
+    w, sense = objectives.parse_objective("stiffness=1,free-space-force=-1")
+    pick = choose(rows, tunings, w, sense, "stiffness=1,free-space-force=-1")
+    assert pick["architecture"] == "d" and pick["value"] == pytest.approx(1.0 / 3.0)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--budget", "3"], "--budget without --tuned"),
+    (["--tuned", "--budget", "0"], "--budget = 0"),
+    (["--tuned", "--objective", "feel"], "--objective = 'feel'"),
+])
+def test_bad_input(args, needle, capsys):
+    assert main(["compare", "--architecture", "current-loop-impedance", *args]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1
+
+
+def test_tunables_are_found_where_declared():
+    """tune_all tells the two cases apart by controller_tunables: the current loop's
+    omega1, omega2 (declared tune=) are found, open-loop impedance declares none."""
+    from hapticlab.environment import Environment
+    from hapticlab.tune.tuner import controller_tunables
+
+    device = get_preset("kth-ballscrew")
+    assert controller_tunables(device, REGISTRY["current-loop-impedance"], Environment(()),
+                               device.clock.sample_period)
+    assert not controller_tunables(device, REGISTRY["open-loop-impedance"], Environment(()),
+                                   device.clock.sample_period)
