@@ -63,6 +63,8 @@ def _standard_rows(device, name, params):
 @pytest.mark.parametrize("architecture, objective, budget", [
     ("current-loop-impedance", "stiffness", 8),
     ("friction-compensated-impedance", "free-space-force", 40),
+    # a third: the force sensor's feed-forward gain with the current loop's poles
+    ("force-feedforward-impedance", "free-space-force", 8),
 ])
 def test_tune_beats_the_defaults_and_stays_stable(tmp_path, architecture, objective, budget):
     """On the default device: the tuned gains are stable on every standard scenario of
@@ -130,6 +132,9 @@ def test_json_has_the_keys(capsys):
     assert data["runs"] == 2 and data["objective"]["sense"] == "max"
     assert set(data["objective"]) == {"name", "tuned", "default", "sense"}
     assert set(data["parameters"]) == set(data["defaults"]) == {"omega1", "omega2"}
+    # the exact bound does not cover a PI current loop: said once, with the reason
+    said = [w for w in data["warnings"] if "no exact sampled-loop bound" in w]
+    assert len(said) == 1 and "PI current loop" in said[0]
 
 
 @pytest.mark.parametrize("argv, words", [

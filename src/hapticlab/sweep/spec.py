@@ -66,7 +66,9 @@ class SweepError(ParameterError):
 @dataclass(frozen=True)
 class Axis:
     """One swept field: ``values`` for a list or range, else a random ``distribution``
-    with its ``options`` (``from``, ``to``, ``scale`` or ``mean``, ``std``)."""
+    with its ``options`` (``from``, ``to``, ``scale`` or ``mean``, ``std``). ``scale``:
+    ``"linear"`` or ``"log"`` as written for a range or a uniform or Latin-hypercube
+    axis, None for a list or a normal axis (what a plot's axis follows)."""
 
     path: str
     tokens: tuple
@@ -74,6 +76,7 @@ class Axis:
     distribution: str | None = None
     options: tuple = ()
     count: int = 0
+    scale: str | None = None
 
     @property
     def random(self) -> bool:
@@ -270,14 +273,15 @@ def _axis(path: str, spec: Any) -> Axis:
                 raise SweepError(f"{where}.std = {std!r} is not allowed: must be > 0")
             return Axis(path, tokens, distribution=kind, options=(mean, std), count=count)
         lo, hi = _ends(spec, where)
-        return Axis(path, tokens, distribution=kind,
-                    options=(lo, hi, _scale(spec, where, lo, hi)), count=count)
+        scale = _scale(spec, where, lo, hi)
+        return Axis(path, tokens, distribution=kind, options=(lo, hi, scale), count=count,
+                    scale=scale)
     _no_unknown(spec, {"from", "to", "count", "scale"}, where)
     lo, hi = _ends(spec, where)
     count = _count(spec, where)
     scale = _scale(spec, where, lo, hi)
     grid = np.linspace(lo, hi, count) if scale == "linear" else np.geomspace(lo, hi, count)
-    return Axis(path, tokens, values=tuple(float(v) for v in grid))
+    return Axis(path, tokens, values=tuple(float(v) for v in grid), scale=scale)
 
 
 def _ends(spec: dict, where: str) -> tuple[float, float]:

@@ -27,13 +27,17 @@ def add_parser(subparsers) -> None:
                     "on every standard scenario of compare.")
     p.add_argument("scenario", type=Path, help="scenario TOML (its device and architecture)")
     p.add_argument("--objective", required=True,
-                   help="stiffness, free-space-force, or e.g. 'stiffness=1,free-space-force=-0.5'")
+                   help="stiffness, free-space-force, zwidth-area, or e.g. "
+                        "'stiffness=1,free-space-force=-0.5'")
     p.add_argument("--constraint", action="append", default=[],
                    help="METRIC<=VALUE or METRIC>=VALUE (free-space-force N, stiffness N/m, "
-                        "max-penetration m); may be repeated")
+                        "max-penetration m, zwidth-area (N/m)*(N*s/m)); may be repeated")
     p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
                    help=f"trials (default {DEFAULT_BUDGET})")
     p.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    p.add_argument("--plot", type=Path, metavar="FILE",
+                   help="draw the Pareto front of the stiffest stable wall against free-space "
+                        "force (every feasible trial faint, the defaults and the tuned marked)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quiet", "-q", action="store_true",
                    help="no progress bars or notes on stderr (results, warnings and errors "
@@ -43,7 +47,10 @@ def add_parser(subparsers) -> None:
 
 def command(args: argparse.Namespace) -> int:
     """Run the tuning; print the report (or JSON); 0, or 2 on bad input (raised)."""
+    from ..cli import _check_outputs
     from .objectives import parse_constraint, parse_objective
+
+    _check_outputs({"--plot": (args.plot, "plot")})  # before the trials
     from .tuner import tune
 
     weights, sense = parse_objective(args.objective)
@@ -54,6 +61,11 @@ def command(args: argparse.Namespace) -> int:
     from ..scenario import load_scenario
     scenario = load_scenario(args.scenario)
     out = tune(scenario, weights, sense, args.objective, constraints, args.budget, args.seed)
+    if args.plot is not None:
+        from ..plots.tune_plot import plot_tune
+
+        plot_tune(out, args.plot)
+        out["plot"] = str(args.plot)
     if args.json:
         from ..analysis.estimate import jsonable
 
@@ -65,6 +77,8 @@ def command(args: argparse.Namespace) -> int:
 
 
 def _g(value) -> str:
+    if hasattr(value, "text"):  # an Estimate: its relation shown with it (">= 1e9 N/m")
+        return value.text().replace(f" {value.unit}", "")
     return "-" if value is None else (str(value) if isinstance(value, bool) else f"{value:.4g}")
 
 
@@ -82,6 +96,7 @@ def report_lines(out: dict) -> list[str]:
                        ("free_space_force", "free-space force RMS (N)"),
                        ("max_penetration", "slow-push max penetration (m)"),
                        ("rendered_stiffness", "slow-push rendered stiffness (N/m)"),
+                       ("zwidth_area_estimate", "Z-width area ((N/m)*(N*s/m))"),
                        ("stable", "stable on every standard scenario")):
         lines.append(f"{label:<34} {_g(out['metrics']['default'][key]):>12} "
                      f"{_g(out['metrics']['tuned'][key]):>12}")

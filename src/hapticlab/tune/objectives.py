@@ -11,6 +11,10 @@ Objectives (``--objective``):
 
 * ``stiffness``: that stiffest stable wall (N/m), maximised;
 * ``free-space-force``: the free-motion scenario's free-space force RMS (N), minimised;
+* ``zwidth-area``: the Z-width area ((N/m)*(N*s/m)) on a 10 x 4 grid of walls
+  (:mod:`hapticlab.tune.zwidth_area`: about half a second a trial), maximised; a
+  censored area (a boundary point outside the grid) is a lower bound, and counts as
+  its value;
 * a weighted sum ``stiffness=1,free-space-force=-0.5``, maximised: each term is
   normalised by the default parameters' value, ``J = sum_i w_i m_i / m_i(default)``,
   so that the weights are dimensionless and comparable.
@@ -31,14 +35,17 @@ from ..operator import ForceOperator
 from ..signals import Ramp
 
 STIFFNESS_STEPS = 12
-METRICS = {"stiffness": "max", "free-space-force": "min"}
+METRICS = {"stiffness": "max", "free-space-force": "min", "zwidth-area": "max"}
+#: each objective's key in a trial's measurement
+KEYS = {"stiffness": "stiffness", "free-space-force": "free_space_force",
+        "zwidth-area": "zwidth_area"}
 CONSTRAINT_METRICS = {"free-space-force": "free_space_force", "stiffness": "stiffness",
-                      "max-penetration": "max_penetration"}
+                      "max-penetration": "max_penetration", "zwidth-area": "zwidth_area"}
 
 
 def parse_objective(text: str) -> tuple[dict[str, float], str]:
     """``{metric: weight}`` and the sense; a one-line error naming what is allowed."""
-    allowed = ("stiffness, free-space-force, or a weighted sum such as "
+    allowed = ("stiffness, free-space-force, zwidth-area, or a weighted sum such as "
                "'stiffness=1,free-space-force=-0.5'")
     if text in METRICS:
         return {text: 1.0}, METRICS[text]
@@ -73,10 +80,15 @@ def parse_constraint(text: str) -> tuple[str, str, float]:
                          f"METRIC>=VALUE, METRIC one of {', '.join(CONSTRAINT_METRICS)}")
 
 
-def max_stable_stiffness(device, architecture: str, params) -> tuple[float, str]:
+def _class(architecture):
+    """A registered name, or the controller class itself (a test's own architecture)."""
+    return REGISTRY[architecture] if isinstance(architecture, str) else architecture
+
+
+def max_stable_stiffness(device, architecture, params) -> tuple[float, str]:
     """Compare's design-criteria bisection (:func:`hapticlab.compare.max_stable_stiffness`)
     with ``params`` instead of the defaults: (N/m, relation)."""
-    cls = REGISTRY[architecture]
+    cls = _class(architecture)
     room = device.end_stops.upper_end_stop
     low, high = STIFFNESS_SEARCH
 
@@ -99,22 +111,104 @@ def max_stable_stiffness(device, architecture: str, params) -> tuple[float, str]
     return float(np.exp(lo)), "="
 
 
-def measure(device, architecture: str, values: dict[str, float]) -> dict:
+#: a stiffest stable wall more than this share above the ideal-drive bound is not credible
+#: (the 5 % margin of ``hapticlab stability``'s own simulated-against-exact warning)
+CREDIBLE_MARGIN = 1.05
+
+
+def ideal_drive_bound(device, delay: int = 0) -> float:
+    """The exact bound (N/m) of the device reduced to its mass and damping, driven by an
+    ideal force at the device's period with ``delay`` samples
+    (:func:`hapticlab.analysis.stability.stable_max_stiffness`, ``B = 0``).
+
+    Why a trial whose stiffest stable wall lies above it is infeasible (a design rule,
+    the one ``hapticlab stability`` states, "design to the exact bound", not a theorem):
+    that bound is the sampled loop with nothing between the law and the force; what an
+    architecture puts there for a pure spring (a current loop, a current filter, a
+    delay) adds phase lag at the wall's oscillation, and what it compensates (friction,
+    motion feedback) removes damping, and both lower the bound (Colgate and Schenkel
+    1997: ``K < 2 b / T`` grows only with dissipation). A wall the bisection's 3 s runs
+    call stable above it is held by what the linear loop leaves out (friction,
+    saturation bounding the growth) or by a loop too slow to ring within the run: a PI
+    current loop tuned to ``omega1 = 22 rad/s`` reads stable at or near the search's
+    top, 1e9 N/m, where a first-order lag of 22 rad/s before the force would already be
+    unstable above ``(omega + b/m) b`` = 9e5 N/m (Routh, on the device reduced to ``m``
+    and ``b``). Gaming the stiffness objective that way is what this rule stops; a
+    censored ``>= 1e9`` is above the bound, so it is infeasible too. (The disturbance
+    observer's defaults read 6e7 N/m, twice the bound: its observer is not in the
+    reduced loop; tune says so in a warning.) The rule holds for the impedance family
+    only, whose law turns the wall into a force: an admittance renders the wall in its
+    virtual model and a position loop follows it, so its stiffest wall is not bounded
+    by the force loop's sampling (thesis table 1: admittance renders stiff walls)."""
+    from ..analysis.stability import stable_max_stiffness
+
+    return stable_max_stiffness(device.mass, device.damping, device.clock.sample_period,
+                                0.0, delay).value
+
+
+def exact_check(case, scenarios) -> tuple[bool, object]:
+    """(every wall of ``scenarios`` within the exact bound, the bound for an undamped wall).
+
+    Each wall ``K`` (damping ``B``) must satisfy ``K < K_exact(B)``
+    (:class:`~hapticlab.tune.exact_bound.SampledLoopCase`); a bound the search could not
+    decide counts as not within."""
+    within = True
+    for sc in scenarios:
+        for obj in sc.environment.objects:
+            k = getattr(obj, "stiffness", None)
+            if k is None:
+                continue
+            bound = case.max_wall_stiffness(getattr(obj, "damping", 0.0))
+            if bound.relation == ">=":
+                continue
+            if bound.value is None or bound.relation == "<" or not k < bound.value:
+                within = False
+    return within, case.max_wall_stiffness(0.0)
+
+
+def measure(device, architecture, values: dict[str, float], area: bool = False) -> dict:
     """Every figure of one trial: compare's rows on the standard scenarios, ``stable``
-    (all of them), ``free_space_force`` (free-motion, N), ``stiffness`` (the stiffest
-    stable wall, N/m), ``max_penetration`` and ``rendered_stiffness`` (compare's fit on
-    slow-push's 2e4 N/m wall: m, N/m)."""
-    cls = REGISTRY[architecture]
+    (all of them, and within the exact sampled-loop bound where one covers the trial:
+    :mod:`hapticlab.tune.exact_bound`), ``free_space_force`` (free-motion, N),
+    ``stiffness`` (the stiffest stable wall, N/m: the bisection's, capped at the exact
+    bound where one exists), ``max_penetration`` and ``rendered_stiffness`` (compare's
+    fit on slow-push's 2e4 N/m wall: m, N/m), ``exact_bound`` (an Estimate, or None with
+    ``exact_bound_reason``); with ``area``, ``zwidth_area`` ((N/m)*(N*s/m), its value) and
+    ``zwidth_area_estimate`` (with its relation), else None."""
+    from .exact_bound import sampled_loop_case
+
+    cls = _class(architecture)
     fields = {k.split(".", 1)[1]: v for k, v in values.items()}
     params = cls.Params(**fields)
     rows = {}
-    for sc in standard_scenarios(device):
+    scenarios = standard_scenarios(device)
+    case, reason = None, ""
+    for sc in scenarios:
         ctrl = cls(params, device, sc.environment, device.clock.sample_period)
+        if sc.name == "slow-push":
+            case, reason = sampled_loop_case(ctrl)
         res = simulate(device, ctrl, sc.operator, Simulation(duration=sc.duration))
         rows[sc.name] = row_metrics(res, sc.measures)
-    stable = all(r["stable"] for r in rows.values())
-    k, rel = max_stable_stiffness(device, architecture, params)
-    return {"stable": stable, "free_space_force": rows["free-motion"]["free_space_force_rms_N"],
+    simulated_stable = all(r["stable"] for r in rows.values())
+    k, rel = max_stable_stiffness(device, cls, params)
+    bound, within = None, True
+    if case is not None:
+        within, bound = exact_check(case, scenarios)
+        # the bisection's runs last 3 s: a slow growth they miss the exact poles see
+        if bound.value is not None and bound.relation == "=" and (rel == ">=" or k > bound.value):
+            k, rel = bound.value, "="
+    estimate = None
+    if area:
+        from .zwidth_area import zwidth_area
+        estimate, _ = zwidth_area(device, cls, params)
+    ceiling = CREDIBLE_MARGIN * ideal_drive_bound(device)
+    return {"stable": simulated_stable and within,
+            "stiffness_credible": cls.family != "impedance" or (rel != ">=" and k <= ceiling),
+            "credible_ceiling": ceiling,
+            "zwidth_area": None if estimate is None else estimate.value,
+            "zwidth_area_estimate": estimate, "simulated_stable": simulated_stable,
+            "within_exact_bound": within, "exact_bound": bound, "exact_bound_reason": reason,
+            "free_space_force": rows["free-motion"]["free_space_force_rms_N"],
             "stiffness": k, "stiffness_relation": rel,
             "max_penetration": rows["slow-push"]["max_penetration_m"],
             "rendered_stiffness": rows["slow-push"]["rendered_stiffness_N_per_m"],
@@ -127,7 +221,7 @@ def measure(device, architecture: str, values: dict[str, float]) -> dict:
 
 def objective_value(weights: dict[str, float], m: dict, reference: dict | None) -> float | None:
     """The objective of measurement ``m``: one metric, or the normalised weighted sum."""
-    key = {"stiffness": "stiffness", "free-space-force": "free_space_force"}
+    key = KEYS
     if len(weights) == 1 and next(iter(weights.values())) == 1.0:
         return m[key[next(iter(weights))]]
     total = 0.0
