@@ -25,7 +25,8 @@ def test_the_example_finds_the_exact_edge_within_its_grid_step(tmp_path, capsys)
     captured = capsys.readouterr()
     summary = json.loads(captured.out)
     assert captured.err == ""
-    assert set(summary) == {"runs", "seconds", "runs_per_s", "out"}
+    assert set(summary) == {"runs", "seconds", "runs_per_s", "out", "warnings"}
+    assert summary["warnings"] == []  # every figure of zwidth_stable and the rest is exact
     assert summary["runs"] == 41 and summary["out"] == str(out)
     assert summary["runs_per_s"] == pytest.approx(41 / summary["seconds"])
     table = pd.read_parquet(out)
@@ -104,5 +105,5 @@ def test_plot_is_written_and_named_in_the_text_and_json_output(tmp_path, capsys)
     assert main(["sweep", str(EXAMPLE), "--quiet", "--json", "--plot", str(png),
                  "--plot-metric", "max_penetration_m"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert set(summary) == {"runs", "seconds", "runs_per_s", "out", "plot"}
+    assert set(summary) == {"runs", "seconds", "runs_per_s", "out", "plot", "warnings"}
     assert summary["plot"] == str(png) and png.stat().st_size > 5000

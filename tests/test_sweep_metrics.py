@@ -209,3 +209,40 @@ def test_whole_run_metrics_on_dask_equal_the_local_table():
                                   dashboard_address=None, silence_logs=50) as cluster:
         remote = run_sweep(spec, chunk_size=2, scheduler=cluster.scheduler_address)
     pd.testing.assert_frame_equal(remote, local, check_exact=True)
+
+
+def test_the_summary_flags_unstable_runs_and_figures_not_measured(tmp_path, capsys):
+    """The JSON summary's warnings: the wall that rings at 1900 N/m is unstable by compare's
+    verdict; a free-space run has no stiffness to fit. The text output says the same."""
+    import json
+
+    text = (EXAMPLES / "sweep_wall_stiffness.toml").read_text().replace(
+        'metrics = ["zwidth_stable"', 'metrics = ["stable", "rendered_stiffness_N_per_m", '
+        '"zwidth_stable"')
+    text = text.replace('count = 41, scale = "log" }', 'count = 2, scale = "log" }')
+    text = text.replace("duration = 20.0", "duration = 2.0")
+    path = tmp_path / "sweep.toml"
+    path.write_text(text.replace("from = 150.0, to = 15000.0", "from = 1900.0, to = 5000.0"))
+    assert main(["sweep", str(path), "--json", "--quiet"]) == 0
+    warnings = json.loads(capsys.readouterr().out)["warnings"]
+    assert warnings[0].startswith("2 of 2 runs are judged unstable (column stable")
+    assert any(w.startswith("2 of 2 runs carry warnings (column warnings); run 0: the run "
+                            "is judged unstable") for w in warnings)
+    assert main(["sweep", str(path), "--quiet"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [line for line in out if line.startswith("warning: ")] == \
+        [f"warning: {w}" for w in warnings]
+    assert not any("its figures describe" in line for line in out[:4])  # not in the table
+
+    free = (EXAMPLES / "sweep_wall_stiffness.toml").read_text().replace(
+        'metrics = ["zwidth_stable"', 'metrics = ["rendered_stiffness_N_per_m"')
+    free = free.replace('count = 41, scale = "log" }', 'count = 2, scale = "log" }')
+    free = free.replace("duration = 20.0", "duration = 0.5").replace(
+        'objects = [{ type = "wall", position = 0.0, side = 1, stiffness = 1000.0, '
+        'damping = 0.0 }]', 'objects = [{ type = "wall", position = 0.5, side = 1, '
+        'stiffness = 1000.0, damping = 0.0 }]')
+    path.write_text(free)
+    assert main(["sweep", str(path), "--json", "--quiet"]) == 0
+    warnings = json.loads(capsys.readouterr().out)["warnings"]
+    assert warnings[0] == ("rendered_stiffness_N_per_m could not be measured in 2 of 2 runs "
+                           "(NaN or NA; column warnings says why)")

@@ -151,7 +151,7 @@ def test_two_axes_heat_map_is_the_table_pivoted(tmp_path, capsys):
 def test_the_plot_metric_picks_the_heat_maps_metric_from_the_cli(tmp_path, capsys):
     summary, table, spec, _ = run_cli(tmp_path, capsys, TWO_AXES, "--plot-metric",
                                       "max_penetration_m")
-    assert set(summary) == {"runs", "seconds", "runs_per_s", "out", "plot"}
+    assert set(summary) == {"runs", "seconds", "runs_per_s", "out", "plot", "warnings"}
 
 
 def spec_of(axes: dict, metrics=("zwidth_stable", "max_penetration_m"), **top):

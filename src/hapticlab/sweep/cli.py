@@ -34,10 +34,9 @@ def add_parser(sub) -> None:
     p.add_argument("--plot-metric", metavar="NAME",
                    help="the metric --plot draws (default: the first of the file's metrics; "
                         "over one axis, every metric)")
-    _add_output(p, "print one JSON summary object: runs, seconds, runs_per_s, out (and plot "
-                   "with --plot)")
+    _add_output(p, "print one JSON summary object: runs, seconds, runs_per_s, out, warnings "
+                   "(and plot with --plot)")
     p.set_defaults(func=cmd_sweep)
-
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -65,7 +64,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         from ..plots.sweep_plot import check_plot
 
         check_plot(spec, args.plot_metric, flag="--plot-metric")  # before the runs
-    from .run import run_sweep  # the engine: after the file's checks
+    from .run import run_sweep, table_warnings  # the engine: after the file's checks
 
     done = [0]
     start = time.perf_counter()
@@ -96,11 +95,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                "out": None if args.out is None else str(args.out)}
     if args.plot is not None:
         summary["plot"] = str(args.plot)
+    summary["warnings"] = table_warnings(spec, table)
     if args.json:
         _print_json(summary)
         return 0
-    print(table.to_string(max_rows=40))
+    # each run's warnings are long sentences: the table's file keeps them, the summary
+    # below counts them
+    print(table.drop(columns=["warnings"], errors="ignore").to_string(max_rows=40))
     print(f"{summary['runs']} runs in {seconds:.3g} s ({summary['runs_per_s']:.4g} runs/s)"
           + ("" if args.out is None else f"; wrote {args.out}")
           + ("" if args.plot is None else f"; wrote plot {args.plot}"))
+    for line in summary["warnings"]:
+        print(f"warning: {line}")
     return 0

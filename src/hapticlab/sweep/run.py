@@ -238,3 +238,30 @@ def run_sweep(path_or_spec: str | Path | SweepSpec, chunk_size: int = DEFAULT_CH
         if writer is not None:
             writer.close()
     return pd.concat(frames).sort_index()
+
+
+def table_warnings(spec: SweepSpec, table) -> list[str]:
+    """Sentences for a sweep's summary (``--json``'s ``warnings``): how many runs compare's
+    verdict judges unstable, how many of each figure are NaN (not measured), how many runs
+    carry warnings, with the first as an example; empty when every figure of every run is
+    a valid measurement."""
+    out, n = [], len(table)
+    if "stable" in table.columns:
+        bad = int((~table["stable"].astype(bool)).sum())
+        if bad:
+            out.append(f"{bad} of {n} runs are judged unstable (column stable, compare's "
+                       "verdict): their figures describe that oscillation or divergence, not "
+                       "the architecture")
+    for name in spec.metrics:
+        if name in metrics.RESULT_METRICS and name != "stable":
+            missing = int(table[name].isna().sum())
+            if missing:
+                out.append(f"{name} could not be measured in {missing} of {n} runs (NaN or "
+                           "NA; column warnings says why)")
+    if "warnings" in table.columns:
+        flagged = table["warnings"] != ""
+        if flagged.any():
+            first = table.index[flagged.to_numpy()][0]
+            out.append(f"{int(flagged.sum())} of {n} runs carry warnings (column warnings); "
+                       f"run {first}: {table.at[first, 'warnings']}")
+    return out
