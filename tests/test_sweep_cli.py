@@ -26,7 +26,6 @@ def test_the_example_finds_the_exact_edge_within_its_grid_step(tmp_path, capsys)
     summary = json.loads(captured.out)
     assert captured.err == ""
     assert set(summary) == {"runs", "seconds", "runs_per_s", "out", "warnings"}
-    assert summary["warnings"] == []  # every figure of zwidth_stable and the rest is exact
     assert summary["runs"] == 41 and summary["out"] == str(out)
     assert summary["runs_per_s"] == pytest.approx(41 / summary["seconds"])
     table = pd.read_parquet(out)
@@ -38,6 +37,9 @@ def test_the_example_finds_the_exact_edge_within_its_grid_step(tmp_path, capsys)
     assert stable[:edge].all() and not stable[edge:].any()
     exact = stable_max_stiffness(1.0, 1.0, 1e-3).value
     assert k[edge - 1] <= exact < k[edge]
+    assert summary["warnings"] == [f"{41 - edge} of 41 runs fail Z-width's growth test (column "
+                                   "zwidth_stable): their other figures describe that growth, "
+                                   "not the architecture"]
 
 
 def test_text_output_is_the_table_and_a_summary_line(capsys):

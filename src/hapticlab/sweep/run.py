@@ -242,9 +242,9 @@ def run_sweep(path_or_spec: str | Path | SweepSpec, chunk_size: int = DEFAULT_CH
 
 def table_warnings(spec: SweepSpec, table) -> list[str]:
     """Sentences for a sweep's summary (``--json``'s ``warnings``): how many runs compare's
-    verdict judges unstable, how many of each figure are NaN (not measured), how many runs
-    carry warnings, with the first as an example; empty when every figure of every run is
-    a valid measurement."""
+    verdict judges unstable (or fail Z-width's growth test), how many of each figure are
+    NaN (not measured), how many runs carry warnings, with the first as an example; empty
+    when every figure of every run is a valid measurement."""
     out, n = [], len(table)
     if "stable" in table.columns:
         bad = int((~table["stable"].astype(bool)).sum())
@@ -252,6 +252,11 @@ def table_warnings(spec: SweepSpec, table) -> list[str]:
             out.append(f"{bad} of {n} runs are judged unstable (column stable, compare's "
                        "verdict): their figures describe that oscillation or divergence, not "
                        "the architecture")
+    if "zwidth_stable" in table.columns:
+        bad = int((~table["zwidth_stable"].astype(bool)).sum())
+        if bad:
+            out.append(f"{bad} of {n} runs fail Z-width's growth test (column zwidth_stable): "
+                       "their other figures describe that growth, not the architecture")
     for name in spec.metrics:
         if name in metrics.RESULT_METRICS and name != "stable":
             missing = int(table[name].isna().sum())
