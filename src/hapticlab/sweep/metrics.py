@@ -16,7 +16,12 @@ actuator limit; the fast route, used when every metric of the sweep is one of th
   quarter, which is the equilibrium of a run that settles. The test reads a run that
   should come to rest, so it is offered only under a constant operator (a hand whose
   motion, or a force whose profile, is a ``hold``): a moving hand's forced response
-  would read as growth;
+  would read as growth. It is the growth half of Z-width's judgement only: Z-width also
+  calls a run unstable when the TCP leaves the wall, which holds there because every
+  map run starts half again as deep as its equilibrium; a sweep's runs start where the
+  scenario says. So a bounded limit cycle smaller than the start's transient (a wall
+  chattering against a saturated drive on the thesis device) passes this test, and
+  ``stable`` (compare's verdict, below) is the judgement to read on such devices;
 * ``max_penetration_m``: ``max_k max_objects`` of the depth inside each environment
   object, as :func:`hapticlab.analysis.metrics.summarize` (0 outside every wall);
 * ``saturated_fraction``: the share of ticks whose duty was beyond [-1, 1] or in which
