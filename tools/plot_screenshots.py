@@ -96,24 +96,21 @@ def zwidth_picture(out: Path) -> int:
 
 
 def sweep_picture(out: Path) -> int:
-    from hapticlab.device import DEFAULT_PRESET, get_preset
+    """examples/sweep_wall_stiffness.toml over wall stiffness and damping: the edge of
+    Z-width's growth test starts at the sampled loop's exact bound, 2 b / T = 2000 N/m for
+    an undamped wall (1 kg, 1 N*s/m, 1 ms), and the wall's damping moves it up."""
+    import tomllib
+
     from hapticlab.plots.sweep_plot import sweep_figure
     from hapticlab.sweep.run import run_sweep
     from hapticlab.sweep.spec import sweep_from_dict
 
-    push = 0.05 * get_preset(DEFAULT_PRESET).stall_force  # N, as zwidth pushes
-    spec = sweep_from_dict({
-        "metrics": ["stable", "max_penetration_m"],
-        "axes": {"environment.objects[0].stiffness": {"from": 1e5, "to": 1e8, "count": 25,
-                                                      "scale": "log"},
-                 "environment.objects[0].damping": {"from": 0.0, "to": 6e4, "count": 13}},
-        "device": {"preset": DEFAULT_PRESET},
-        "controller": {"architecture": "open-loop-impedance"},
-        "environment": {"objects": [{"type": "wall", "position": 0.0, "side": 1,
-                                     "stiffness": 1e6, "damping": 0.0}]},
-        "operator": {"type": "force", "force": {"type": "hold", "level": push}},
-        "simulation": {"duration": 2.0},
-    })
+    data = tomllib.loads((ROOT / "examples" / "sweep_wall_stiffness.toml").read_text())
+    data["metrics"] = ["zwidth_stable"]
+    data["axes"] = {"environment.objects[0].stiffness": {"from": 300.0, "to": 6000.0,
+                                                         "count": 31, "scale": "log"},
+                    "environment.objects[0].damping": {"from": 0.0, "to": 0.9, "count": 10}}
+    spec = sweep_from_dict(data, base_dir=ROOT / "examples")
     return store(sweep_figure(run_sweep(spec), spec), out / "sweep.png")
 
 
