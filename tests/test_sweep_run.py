@@ -144,3 +144,21 @@ def test_bad_chunk_size_and_output_name(tmp_path):
         run_sweep(spec, chunk_size=0)
     with pytest.raises(HapticlabError, match="must end in .parquet, .pq, .csv"):
         run_sweep(spec, out=tmp_path / "t.xlsx")
+
+
+def test_the_edge_follows_the_exact_bound_as_the_wall_gains_damping():
+    """Over wall stiffness and damping: for each wall damping B, the last wall passing
+    Z-width's growth test and the first failing it bracket the exact bound of the sampled
+    loop with that B (stable_max_stiffness, from the loop's poles)."""
+    dampings = [0.0, 0.3, 0.6]
+    table = run_sweep(mass_damper({STIFFNESS: {"from": 1000.0, "to": 6000.0, "count": 61,
+                                               "scale": "log"},
+                                   "environment.objects[0].damping": dampings},
+                                  metrics=["zwidth_stable"]))
+    for b in dampings:
+        rows = table[table["environment.objects[0].damping"] == b]
+        k, ok = rows[STIFFNESS].to_numpy(), rows["zwidth_stable"].to_numpy()
+        edge = int(np.argmin(ok))
+        assert ok[:edge].all() and not ok[edge:].any(), b
+        exact = stable_max_stiffness(1.0, 1.0, 1e-3, virtual_damping=b).value
+        assert k[edge - 1] <= exact < k[edge], (b, k[edge - 1], exact, k[edge])
