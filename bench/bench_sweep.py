@@ -58,8 +58,8 @@ def spec_for(runs: int):
     return sweep_from_dict(sweep_data(runs))
 
 
-def time_batch(spec) -> float:
-    """simulate_batch alone on the sweep's runs, chunk by chunk."""
+def time_batch(spec) -> tuple[float, float]:
+    """simulate_batch alone on the sweep's runs, chunk by chunk: ``(wall s, CPU s)``."""
     from hapticlab.engine.batch import simulate_batch
     from hapticlab.environment import Environment, Wall
     from hapticlab.scenario import scenario_from_dict
@@ -68,7 +68,7 @@ def time_batch(spec) -> float:
     base = scenario_from_dict(spec.base)
     template = base.controller()
     points = list(spec.points())
-    engine = 0.0
+    engine = cpu = 0.0
     for start in range(0, len(points), CHUNK):
         ctrls = []
         for k, b in points[start:start + CHUNK]:
@@ -76,10 +76,11 @@ def time_batch(spec) -> float:
             # scratch: tests/test_sweep_speed.py shows the two agree)
             env = Environment((Wall(0.0, 1.0, k, b),))
             ctrls.append(with_environment(template, env, env.table(template.period)))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         simulate_batch(ctrls, base.operator, base.simulation)
         engine += time.perf_counter() - t0
-    return engine
+        cpu += time.process_time() - c0
+    return engine, cpu
 
 
 def child(runs: int, out: str) -> None:
@@ -120,17 +121,26 @@ def main() -> None:
     spec = spec_for(args.runs)
     n = spec.n_runs
     run_sweep(spec_for(200), chunk_size=100)  # compile (or load) every kernel first
-    sweep_t, batch_t = [], []
+    sweep_t, batch_t, sweep_c, batch_c = [], [], [], []
     for _ in range(args.rounds):  # interleaved: the machine's load falls on both
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         run_sweep(spec, chunk_size=CHUNK)
         sweep_t.append(time.perf_counter() - t0)
-        batch_t.append(time_batch(spec))
+        sweep_c.append(time.process_time() - c0)
+        wall, cpu = time_batch(spec)
+        batch_t.append(wall)
+        batch_c.append(cpu)
     s, b = float(np.median(sweep_t)), float(np.median(batch_t))
+    per_round = np.array(sweep_t) / np.array(batch_t)
+    cpu_ratio = float(np.median(sweep_c)) / float(np.median(batch_c))
     print(f"{n} runs of 2 s, chunks of {CHUNK}, median of {args.rounds} interleaved rounds")
     print(f"  batch engine alone: {b:8.2f} s  {n / b:9.0f} runs/s")
     print(f"  sweep (run_sweep):  {s:8.2f} s  {n / s:9.0f} runs/s")
-    print(f"  sweep / batch:      {s / b:8.3f}  (overhead {100 * (s / b - 1):.1f} %)")
+    print(f"  sweep / batch:      {s / b:8.3f}  (overhead {100 * (s / b - 1):.1f} %; per round "
+          f"{per_round.min():.3f} to {per_round.max():.3f})")
+    # CPU time (every thread) suffers less from other processes on a shared machine; it
+    # understates the wall overhead on an idle one, as the sweep's Python is serial
+    print(f"  CPU sweep / batch:  {cpu_ratio:8.3f}")
     print(f"  rounds: sweep {[round(t, 2) for t in sweep_t]}, "
           f"batch {[round(t, 2) for t in batch_t]}")
     if not args.no_dask:
