@@ -63,6 +63,13 @@ def test_choice_picks_the_best_stable_credible_one():
                tuning("c", 1e9, 1.0, credible=False), tuning("d", 1000.0, 2.0)]
     w, sense = objectives.parse_objective("stiffness")
     assert choose(rows, tunings, w, sense, "stiffness")["architecture"] == "a"
+    # two at the search's top: a bound, the tie said, never shown as a decided value
+    top = [tuning("e", 1e9, 5.0), tuning("f", 1e9, 6.0)]
+    for t in top:
+        t["metrics"]["tuned"]["stiffness_relation"] = ">="
+    rows_ef = [{"architecture": n, "stable": True} for n in "ef"]
+    pick = choose(rows_ef, top, w, sense, "stiffness")
+    assert pick["censored"] and pick["ties"] == ["f"] and ">= 1e+09" in pick["line"]
     w, sense = objectives.parse_objective("stiffness=1,free-space-force=-1")
     pick = choose(rows, tunings, w, sense, "stiffness=1,free-space-force=-1")
     assert pick["architecture"] == "d" and pick["value"] == pytest.approx(1.0 / 3.0)

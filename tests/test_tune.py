@@ -141,6 +141,7 @@ def test_json_has_the_keys(capsys):
     (["--objective", "stiffnes"], "--objective = 'stiffnes'"),
     (["--objective", "stiffness=1,feel=2"], "'feel' names no metric"),
     (["--objective", "stiffness", "--budget", "0"], "--budget = 0"),
+    (["--objective", "stiffness", "--batch", "0"], "--batch = 0"),
     (["--objective", "stiffness", "--constraint", "nothing<=3"], "--constraint = 'nothing<=3'"),
 ])
 def test_bad_input_gives_one_line(capsys, argv, words):

@@ -35,6 +35,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
                    help=f"trials (default {DEFAULT_BUDGET})")
     p.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    p.add_argument("--batch", type=int, default=None,
+                   help="trials asked at once and measured together on the batch engine "
+                        "(default 4; 1: one by one)")
     p.add_argument("--plot", type=Path, metavar="FILE",
                    help="draw the Pareto front of the stiffest stable wall against free-space "
                         "force (every feasible trial faint, the defaults and the tuned marked)")
@@ -55,12 +58,19 @@ def command(args: argparse.Namespace) -> int:
 
     weights, sense = parse_objective(args.objective)
     constraints = [parse_constraint(c) for c in args.constraint]
+    from .tuner import DEFAULT_BATCH
+
+    batch = DEFAULT_BATCH if args.batch is None else args.batch
+    if batch < 1:
+        raise HapticlabError(f"--batch = {batch} is not allowed: must be a whole number of "
+                             "trials, 1 or more")
     if args.budget < 1:
         raise HapticlabError(f"--budget = {args.budget} is not allowed: must be a whole number "
                              "of trials, 1 or more")
     from ..scenario import load_scenario
     scenario = load_scenario(args.scenario)
-    out = tune(scenario, weights, sense, args.objective, constraints, args.budget, args.seed)
+    out = tune(scenario, weights, sense, args.objective, constraints, args.budget, args.seed,
+               batch)
     if args.plot is not None:
         from ..plots.tune_plot import plot_tune
 

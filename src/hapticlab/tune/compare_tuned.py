@@ -91,9 +91,18 @@ def choose(rows, tuning, weights, sense, objective_text) -> dict:
                 "tuned architectures is stable on every standard scenario"}
     best = (max if sense == "max" else min)(score, key=score.get)
     state = "tuned" if by_name[best]["tuned"] else "at its defaults"
+    ties = sorted(n for n in score if n != best and score[n] == score[best])
+    # a stiffness at the search's top is a bound: the tie cannot be broken by it
+    censored = len(weights) == 1 and "stiffness" in weights \
+        and candidates[best].get("stiffness_relation") == ">="
+    line = (f"which architecture for this device: {best} ({state}), the "
+            f"{'highest' if sense == 'max' else 'lowest'} {objective_text} "
+            f"({'>= ' if censored else ''}{score[best]:.4g}) of the {len(score)} "
+            "architecture(s) stable on every standard scenario with their tuned parameters")
+    if ties:
+        line += f"; tied with {', '.join(ties)}"
+    if censored:
+        line += ("; the figure is the stiffness search's top, a lower bound, so the tie is "
+                 "not decided by it: compare the other figures")
     return {"architecture": best, "objective": objective_text, "value": score[best],
-            "candidates": sorted(score),
-            "line": f"which architecture for this device: {best} ({state}), the "
-                    f"{'highest' if sense == 'max' else 'lowest'} {objective_text} "
-                    f"({score[best]:.4g}) of the {len(score)} architecture(s) stable on every "
-                    "standard scenario with their tuned parameters"}
+            "censored": censored, "ties": ties, "candidates": sorted(score), "line": line}

@@ -85,20 +85,25 @@ def _class(architecture):
     return REGISTRY[architecture] if isinstance(architecture, str) else architecture
 
 
+def bisection_push(device, k: float):
+    """The bisection's push on a wall of ``k`` N/m (compare's): a ramp over 2 s to
+    ``min(F_stall / 2, k d / 2)``, ``d`` the room to the upper end stop."""
+    final = min(0.5 * device.stall_force, 0.5 * k * device.end_stops.upper_end_stop)
+    return ForceOperator(Ramp(0.0, final / 2.0, ramp_time=2.0))
+
+
 def max_stable_stiffness(device, architecture, params) -> tuple[float, str]:
     """Compare's design-criteria bisection (:func:`hapticlab.compare.max_stable_stiffness`)
     with ``params`` instead of the defaults: (N/m, relation)."""
     cls = _class(architecture)
-    room = device.end_stops.upper_end_stop
     low, high = STIFFNESS_SEARCH
 
     def stable(k: float) -> bool:
         from ..analysis.metrics import summarize
-        final = min(0.5 * device.stall_force, 0.5 * k * room)
-        push = ForceOperator(Ramp(0.0, final / 2.0, ramp_time=2.0))
         ctrl = cls(params, device, Environment((Wall(0.0, 1.0, k),)),
                    device.clock.sample_period)
-        return summarize(simulate(device, ctrl, push, Simulation(duration=3.0)))["stable"]
+        return summarize(simulate(device, ctrl, bisection_push(device, k),
+                                  Simulation(duration=3.0)))["stable"]
 
     if not stable(low):
         return low, "<"
@@ -175,22 +180,28 @@ def measure(device, architecture, values: dict[str, float], area: bool = False) 
     fit on slow-push's 2e4 N/m wall: m, N/m), ``exact_bound`` (an Estimate, or None with
     ``exact_bound_reason``); with ``area``, ``zwidth_area`` ((N/m)*(N*s/m), its value) and
     ``zwidth_area_estimate`` (with its relation), else None."""
-    from .exact_bound import sampled_loop_case
-
     cls = _class(architecture)
     fields = {k.split(".", 1)[1]: v for k, v in values.items()}
     params = cls.Params(**fields)
     rows = {}
     scenarios = standard_scenarios(device)
-    case, reason = None, ""
     for sc in scenarios:
         ctrl = cls(params, device, sc.environment, device.clock.sample_period)
-        if sc.name == "slow-push":
-            case, reason = sampled_loop_case(ctrl)
         res = simulate(device, ctrl, sc.operator, Simulation(duration=sc.duration))
         rows[sc.name] = row_metrics(res, sc.measures)
-    simulated_stable = all(r["stable"] for r in rows.values())
     k, rel = max_stable_stiffness(device, cls, params)
+    return finish(device, cls, params, scenarios, rows, k, rel, area)
+
+
+def finish(device, cls, params, scenarios, rows, k, rel, area) -> dict:
+    """:func:`measure`'s figures from a trial's standard rows and bisection ``(k, rel)``:
+    the exact bound where it covers the trial, the credibility rule, the area."""
+    from .exact_bound import sampled_loop_case
+
+    scene = next(sc for sc in scenarios if sc.name == "slow-push")
+    case, reason = sampled_loop_case(cls(params, device, scene.environment,
+                                         device.clock.sample_period))
+    simulated_stable = all(r["stable"] for r in rows.values())
     bound, within = None, True
     if case is not None:
         within, bound = exact_check(case, scenarios)

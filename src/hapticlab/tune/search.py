@@ -12,9 +12,15 @@ from __future__ import annotations
 import math
 
 
-def run_study(tunables, evaluate, budget: int, sense: str, seed: int = 0):
+def run_study(tunables, evaluate, budget: int, sense: str, seed: int = 0,
+              evaluate_batch=None, batch_size: int = 1):
     """``budget`` trials; the list of records (``values``, ``objective``, ``feasible``,
-    plus what ``evaluate`` adds) in trial order."""
+    plus what ``evaluate`` adds) in trial order.
+
+    With ``evaluate_batch`` (a list of values -> a list of ``evaluate``'s triples) and
+    ``batch_size`` above 1, the trials are asked ``batch_size`` at a time with optuna's
+    ask/tell (TPE then samples a batch from the trials told before it), measured
+    together and told in order."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -35,7 +41,24 @@ def run_study(tunables, evaluate, budget: int, sense: str, seed: int = 0):
             return -1e300 if sense == "max" else 1e300
         return value
 
-    study.optimize(objective, n_trials=budget)
+    def told(value, sense_):
+        if value is None or not math.isfinite(value):
+            return -1e300 if sense_ == "max" else 1e300
+        return value
+
+    if evaluate_batch is None or batch_size <= 1:
+        study.optimize(objective, n_trials=budget)
+        return records
+    while len(records) < budget:
+        trials = [study.ask() for _ in range(min(batch_size, budget - len(records)))]
+        values = [{t.target: trial.suggest_float(t.target, t.lower, t.upper,
+                                                 log=t.scale == "log") for t in tunables}
+                  for trial in trials]
+        for trial, v, (value, feasible, extra) in zip(trials, values, evaluate_batch(values),
+                                                      strict=True):
+            trial.set_constraint("stable", 0.0 if feasible else 1.0)
+            records.append({"values": v, "objective": value, "feasible": feasible, **extra})
+            study.tell(trial, told(value, sense))
     return records
 
 

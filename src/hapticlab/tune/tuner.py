@@ -52,17 +52,25 @@ def exact_bound_warnings(name: str, device_name: str, tuned: dict, default: dict
     return out
 
 
-def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0) -> dict:
+#: trials asked of optuna and measured together on the batch engine
+#: (:mod:`hapticlab.tune.batch_measure`); 1 measures them one by one with ``simulate()``
+DEFAULT_BATCH = 4
+
+
+def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0,
+         batch: int = DEFAULT_BATCH) -> dict:
     """Tune ``scenario``'s architecture on its device; the JSON object of ``tune --json``."""
     return tune_architecture(scenario.device, scenario.architecture, weights, sense,
                              objective_text, constraints, budget, seed,
-                             scenario.environment, scenario.period)
+                             scenario.environment, scenario.period, batch)
 
 
 def tune_architecture(device, cls, weights, sense, objective_text, constraints, budget,
-                      seed=0, environment=None, period=None) -> dict:
+                      seed=0, environment=None, period=None,
+                      batch: int = DEFAULT_BATCH) -> dict:
     """Tune ``cls`` on ``device`` (``environment`` and ``period`` only resolve the
-    tunables' values: default, an empty scene at the device's period)."""
+    tunables' values: default, an empty scene at the device's period), ``batch`` trials
+    at a time."""
     from ..environment import Environment
 
     environment = Environment(()) if environment is None else environment
@@ -79,14 +87,21 @@ def tune_architecture(device, cls, weights, sense, objective_text, constraints, 
     area = "zwidth-area" in weights or any(c[0] == "zwidth-area" for c in constraints)
     reference = objectives.measure(device, cls, defaults, area)
 
-    def evaluate(values):
-        m = objectives.measure(device, cls, values, area)
+    def judged(m):
         value = objectives.objective_value(weights, m, reference)
         feasible = bool(m["stable"]) and m["stiffness_credible"] and _within(m, constraints) \
             and value is not None
         return value, feasible, m
 
-    records = search.run_study(tunables, evaluate, budget, sense, seed)
+    def evaluate(values):
+        return judged(objectives.measure(device, cls, values, area))
+
+    def evaluate_batch(values_list):
+        from .batch_measure import measure_batch
+
+        return [judged(m) for m in measure_batch(device, cls, values_list, area)]
+
+    records = search.run_study(tunables, evaluate, budget, sense, seed, evaluate_batch, batch)
     top = search.best(records, sense)
     warnings = []
     gamed = sum(1 for r in records if r["stable"] and not r["stiffness_credible"])
