@@ -116,3 +116,28 @@ def test_tune_on_a_covered_case_keeps_every_feasible_trial_within_the_bound():
     assert gain < EXACT / STIFFEST_STANDARD_WALL
     assert out["objective"]["tuned"] == pytest.approx(EXACT / gain, rel=1e-5)
     assert out["metrics"]["tuned"]["exact_bound"].value == pytest.approx(EXACT / gain, rel=1e-5)
+
+
+class FragileGainImpedance(GainImpedance):
+    """Its design fails above g_e = 2, as an LQR's Riccati solve fails for extreme
+    weights (scipy's ordqz: 'the problem is very ill-conditioned')."""
+
+    name = "fragile-gain-impedance"
+
+    def terms(self) -> ImpedanceTerms:
+        if self.params.environment_gain > 2.0:
+            raise ValueError("the design is too ill-conditioned to solve")
+        return super().terms()
+
+
+def test_a_trial_that_cannot_be_built_is_infeasible_not_the_end():
+    device = ideal_device()
+    scenario = SimpleNamespace(device=device, architecture=FragileGainImpedance,
+                               environment=Environment((Wall(0.0, 1.0, 2e4),)),
+                               period=PERIOD)
+    weights, sense = objectives.parse_objective("stiffness")
+    out = tune(scenario, weights, sense, "stiffness", [], 8, seed=0)
+    broken = [t for t in out["trials"] if t["parameters"]["environment_gain"] > 2.0]
+    assert broken and all(not t["feasible"] and t["stiffness_N_per_m"] is None for t in broken)
+    assert any("could not be built" in w and "ill-conditioned" in w for w in out["warnings"])
+    assert out["parameters"]["environment_gain"] <= 2.0 and out["stable"]

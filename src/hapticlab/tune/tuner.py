@@ -52,6 +52,23 @@ def exact_bound_warnings(name: str, device_name: str, tuned: dict, default: dict
     return out
 
 
+#: what a trial's parameters may raise when the architecture designs itself from them
+#: (an LQR whose Riccati equation is too ill-conditioned to solve, a pole placement that
+#: fails): such a trial is infeasible, not the end of the search
+DESIGN_FAILURES = (HapticlabError, ValueError, ArithmeticError)
+
+
+def failed_measurement(err) -> dict:
+    """A trial that could not be built: infeasible, no figure, the reason kept."""
+    return {"stable": False, "stiffness_credible": False, "simulated_stable": False,
+            "within_exact_bound": False, "exact_bound": None,
+            "exact_bound_reason": "", "credible_ceiling": None, "zwidth_area": None,
+            "zwidth_area_estimate": None, "free_space_force": None, "stiffness": None,
+            "stiffness_relation": "undecided", "max_penetration": None,
+            "rendered_stiffness": None, "rows": {},
+            "failed": f"{type(err).__name__}: {err}".split("\n")[0]}
+
+
 #: trials asked of optuna and measured together on the batch engine
 #: (:mod:`hapticlab.tune.batch_measure`); 1 measures them one by one with ``simulate()``
 DEFAULT_BATCH = 4
@@ -93,18 +110,31 @@ def tune_architecture(device, cls, weights, sense, objective_text, constraints, 
             and value is not None
         return value, feasible, m
 
+    def measured(values):
+        try:
+            return objectives.measure(device, cls, values, area)
+        except DESIGN_FAILURES as err:
+            return failed_measurement(err)
+
     def evaluate(values):
-        return judged(objectives.measure(device, cls, values, area))
+        return judged(measured(values))
 
     def evaluate_batch(values_list):
         from .batch_measure import measure_batch
 
-        return [judged(m) for m in measure_batch(device, cls, values_list, area)]
+        try:
+            return [judged(m) for m in measure_batch(device, cls, values_list, area)]
+        except DESIGN_FAILURES:
+            return [evaluate(v) for v in values_list]  # find which trial cannot be built
 
     records = search.run_study(tunables, evaluate, budget, sense, seed, evaluate_batch, batch)
     top = search.best(records, sense)
     warnings = []
     gamed = sum(1 for r in records if r["stable"] and not r["stiffness_credible"])
+    broken = [r for r in records if "failed" in r]
+    if broken:
+        warnings.append(f"{len(broken)} of the {budget} trials could not be built from their "
+                        f"parameters (first: {broken[0]['failed'][:160]}): counted infeasible")
     if gamed:
         warnings.append(f"{gamed} of the {budget} trials were stable in every run yet read a "
                         "stiffest stable wall above 1.05 times the exact bound of the device "
