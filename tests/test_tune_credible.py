@@ -52,3 +52,12 @@ def test_the_rule_leaves_the_admittance_family_alone():
     device = get_preset("kth-ballscrew")
     m = objectives.measure(device, "position-admittance", {})
     assert m["stiffness"] > m["credible_ceiling"] and m["stiffness_credible"]
+
+
+def test_the_rule_holds_for_the_disturbance_observer():
+    """The disturbance observer renders the wall as a force (robust family): its
+    defaults read a stiffest wall of about 6e7 N/m, twice the ideal-drive bound, and do
+    not count."""
+    device = get_preset("kth-ballscrew")
+    m = objectives.measure(device, "disturbance-observer-impedance", {})
+    assert m["stiffness"] > m["credible_ceiling"] and not m["stiffness_credible"]

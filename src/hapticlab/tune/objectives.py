@@ -116,6 +116,9 @@ def max_stable_stiffness(device, architecture, params) -> tuple[float, str]:
     return float(np.exp(lo)), "="
 
 
+#: families that render the wall in a virtual model followed by a position loop (the LQR
+#: servo is the admittance family's, thesis section 1.2)
+VIRTUAL_MODEL_FAMILIES = ("admittance", "optimal")
 #: a stiffest stable wall more than this share above the ideal-drive bound is not credible
 #: (the 5 % margin of ``hapticlab stability``'s own simulated-against-exact warning)
 CREDIBLE_MARGIN = 1.05
@@ -141,10 +144,12 @@ def ideal_drive_bound(device, delay: int = 0) -> float:
     and ``b``). Gaming the stiffness objective that way is what this rule stops; a
     censored ``>= 1e9`` is above the bound, so it is infeasible too. (The disturbance
     observer's defaults read 6e7 N/m, twice the bound: its observer is not in the
-    reduced loop; tune says so in a warning.) The rule holds for the impedance family
-    only, whose law turns the wall into a force: an admittance renders the wall in its
-    virtual model and a position loop follows it, so its stiffest wall is not bounded
-    by the force loop's sampling (thesis table 1: admittance renders stiff walls)."""
+    reduced loop; tune says so in a warning.) The rule holds for every architecture
+    whose law turns the wall into a force (the impedance, adaptive and robust families:
+    adaptive compensation and the disturbance observer are impedance renderers), not
+    for :data:`VIRTUAL_MODEL_FAMILIES`: an admittance renders the wall in its virtual
+    model and a position loop follows it, so its stiffest wall is not bounded by the
+    force loop's sampling (thesis table 1: admittance renders stiff walls)."""
     from ..analysis.stability import stable_max_stiffness
 
     return stable_max_stiffness(device.mass, device.damping, device.clock.sample_period,
@@ -214,7 +219,8 @@ def finish(device, cls, params, scenarios, rows, k, rel, area) -> dict:
         estimate, _ = zwidth_area(device, cls, params)
     ceiling = CREDIBLE_MARGIN * ideal_drive_bound(device)
     return {"stable": simulated_stable and within,
-            "stiffness_credible": cls.family != "impedance" or (rel != ">=" and k <= ceiling),
+            "stiffness_credible": cls.family in VIRTUAL_MODEL_FAMILIES
+            or (rel != ">=" and k <= ceiling),
             "credible_ceiling": ceiling,
             "zwidth_area": None if estimate is None else estimate.value,
             "zwidth_area_estimate": estimate, "simulated_stable": simulated_stable,
