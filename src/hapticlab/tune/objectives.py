@@ -85,20 +85,25 @@ def _class(architecture):
     return REGISTRY[architecture] if isinstance(architecture, str) else architecture
 
 
+def bisection_push(device, k: float):
+    """The bisection's push on a wall of ``k`` N/m (compare's): a ramp over 2 s to
+    ``min(F_stall / 2, k d / 2)``, ``d`` the room to the upper end stop."""
+    final = min(0.5 * device.stall_force, 0.5 * k * device.end_stops.upper_end_stop)
+    return ForceOperator(Ramp(0.0, final / 2.0, ramp_time=2.0))
+
+
 def max_stable_stiffness(device, architecture, params) -> tuple[float, str]:
     """Compare's design-criteria bisection (:func:`hapticlab.compare.max_stable_stiffness`)
     with ``params`` instead of the defaults: (N/m, relation)."""
     cls = _class(architecture)
-    room = device.end_stops.upper_end_stop
     low, high = STIFFNESS_SEARCH
 
     def stable(k: float) -> bool:
         from ..analysis.metrics import summarize
-        final = min(0.5 * device.stall_force, 0.5 * k * room)
-        push = ForceOperator(Ramp(0.0, final / 2.0, ramp_time=2.0))
         ctrl = cls(params, device, Environment((Wall(0.0, 1.0, k),)),
                    device.clock.sample_period)
-        return summarize(simulate(device, ctrl, push, Simulation(duration=3.0)))["stable"]
+        return summarize(simulate(device, ctrl, bisection_push(device, k),
+                                  Simulation(duration=3.0)))["stable"]
 
     if not stable(low):
         return low, "<"
@@ -111,6 +116,9 @@ def max_stable_stiffness(device, architecture, params) -> tuple[float, str]:
     return float(np.exp(lo)), "="
 
 
+#: families that render the wall in a virtual model followed by a position loop (the LQR
+#: servo is the admittance family's, thesis section 1.2)
+VIRTUAL_MODEL_FAMILIES = ("admittance", "optimal")
 #: a stiffest stable wall more than this share above the ideal-drive bound is not credible
 #: (the 5 % margin of ``hapticlab stability``'s own simulated-against-exact warning)
 CREDIBLE_MARGIN = 1.05
@@ -136,10 +144,12 @@ def ideal_drive_bound(device, delay: int = 0) -> float:
     and ``b``). Gaming the stiffness objective that way is what this rule stops; a
     censored ``>= 1e9`` is above the bound, so it is infeasible too. (The disturbance
     observer's defaults read 6e7 N/m, twice the bound: its observer is not in the
-    reduced loop; tune says so in a warning.) The rule holds for the impedance family
-    only, whose law turns the wall into a force: an admittance renders the wall in its
-    virtual model and a position loop follows it, so its stiffest wall is not bounded
-    by the force loop's sampling (thesis table 1: admittance renders stiff walls)."""
+    reduced loop; tune says so in a warning.) The rule holds for every architecture
+    whose law turns the wall into a force (the impedance, adaptive and robust families:
+    adaptive compensation and the disturbance observer are impedance renderers), not
+    for :data:`VIRTUAL_MODEL_FAMILIES`: an admittance renders the wall in its virtual
+    model and a position loop follows it, so its stiffest wall is not bounded by the
+    force loop's sampling (thesis table 1: admittance renders stiff walls)."""
     from ..analysis.stability import stable_max_stiffness
 
     return stable_max_stiffness(device.mass, device.damping, device.clock.sample_period,
@@ -175,22 +185,28 @@ def measure(device, architecture, values: dict[str, float], area: bool = False) 
     fit on slow-push's 2e4 N/m wall: m, N/m), ``exact_bound`` (an Estimate, or None with
     ``exact_bound_reason``); with ``area``, ``zwidth_area`` ((N/m)*(N*s/m), its value) and
     ``zwidth_area_estimate`` (with its relation), else None."""
-    from .exact_bound import sampled_loop_case
-
     cls = _class(architecture)
     fields = {k.split(".", 1)[1]: v for k, v in values.items()}
     params = cls.Params(**fields)
     rows = {}
     scenarios = standard_scenarios(device)
-    case, reason = None, ""
     for sc in scenarios:
         ctrl = cls(params, device, sc.environment, device.clock.sample_period)
-        if sc.name == "slow-push":
-            case, reason = sampled_loop_case(ctrl)
         res = simulate(device, ctrl, sc.operator, Simulation(duration=sc.duration))
         rows[sc.name] = row_metrics(res, sc.measures)
-    simulated_stable = all(r["stable"] for r in rows.values())
     k, rel = max_stable_stiffness(device, cls, params)
+    return finish(device, cls, params, scenarios, rows, k, rel, area)
+
+
+def finish(device, cls, params, scenarios, rows, k, rel, area) -> dict:
+    """:func:`measure`'s figures from a trial's standard rows and bisection ``(k, rel)``:
+    the exact bound where it covers the trial, the credibility rule, the area."""
+    from .exact_bound import sampled_loop_case
+
+    scene = next(sc for sc in scenarios if sc.name == "slow-push")
+    case, reason = sampled_loop_case(cls(params, device, scene.environment,
+                                         device.clock.sample_period))
+    simulated_stable = all(r["stable"] for r in rows.values())
     bound, within = None, True
     if case is not None:
         within, bound = exact_check(case, scenarios)
@@ -203,7 +219,8 @@ def measure(device, architecture, values: dict[str, float], area: bool = False) 
         estimate, _ = zwidth_area(device, cls, params)
     ceiling = CREDIBLE_MARGIN * ideal_drive_bound(device)
     return {"stable": simulated_stable and within,
-            "stiffness_credible": cls.family != "impedance" or (rel != ">=" and k <= ceiling),
+            "stiffness_credible": cls.family in VIRTUAL_MODEL_FAMILIES
+            or (rel != ">=" and k <= ceiling),
             "credible_ceiling": ceiling,
             "zwidth_area": None if estimate is None else estimate.value,
             "zwidth_area_estimate": estimate, "simulated_stable": simulated_stable,
