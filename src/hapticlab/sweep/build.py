@@ -26,7 +26,11 @@ run's environment table put in (:func:`with_environment`): its packed parameters
 read the environment (:meth:`hapticlab.controllers.base.Controller.pack`;
 ``tests/test_sweep_speed.py`` checks it for every registered architecture). The parts come
 from the same section builders as ``scenario_from_dict`` with the same data, so every value
-is the one a full rebuild gives. A run that fails is rebuilt the full way and fails there,
+is the one a full rebuild gives. The common sweep, axes on environment objects' fields
+(with or without axes on other sections), takes a shorter way
+(:meth:`RunBuilder._build_objects`): each value checked once, the changed objects' rows
+put in the table of the controller cached for the run's other axis values, about 3 us
+of Python a run. A run that fails is rebuilt the full way and fails there,
 so its error is word for word a full rebuild's. Each cache keeps at most
 :data:`CACHE_SIZE` parts, so memory does not grow with the run count.
 """
