@@ -246,3 +246,29 @@ def test_the_summary_flags_unstable_runs_and_figures_not_measured(tmp_path, caps
     warnings = json.loads(capsys.readouterr().out)["warnings"]
     assert warnings[0] == ("rendered_stiffness_N_per_m could not be measured in 2 of 2 runs "
                            "(NaN or NA; column warnings says why)")
+
+
+def test_a_held_push_measures_no_rendered_stiffness():
+    """Under a constant force the device's balance F = k p + b v + m a also holds with
+    k = b = m = 0 and a constant F, so the fit cannot find k: NaN and why, not ~0 N/m
+    (before, the example's 150 N/m wall read -1e-11 N/m with no warning)."""
+    data = mass_damper(axes={STIFFNESS: [150.0, 1500.0]},
+                       metrics=["rendered_stiffness_N_per_m", "meets_thesis_min_stiffness"],
+                       simulation={"duration": 1.0})
+    table = run_sweep(sweep_from_dict(data, base_dir=EXAMPLES))
+    assert table["rendered_stiffness_N_per_m"].isna().all()
+    assert table["meets_thesis_min_stiffness"].isna().all()
+    assert table["warnings"].str.contains("the hand's force does not vary over the contact").all()
+
+
+def test_a_ramped_push_measures_the_walls_stiffness():
+    """The same walls pushed by a ramp (0 to 1 N over the run, damped wall): the fit
+    returns the wall's K, the device's balance being exact."""
+    data = mass_damper(axes={STIFFNESS: [150.0, 1500.0]},
+                       metrics=["rendered_stiffness_N_per_m"],
+                       operator={"type": "force", "force": {"type": "ramp", "start": 0.0,
+                                                            "rate_of_change": 0.5}},
+                       simulation={"duration": 2.0})
+    data["environment"]["objects"][0]["damping"] = 5.0
+    table = run_sweep(sweep_from_dict(data, base_dir=EXAMPLES))
+    np.testing.assert_allclose(table["rendered_stiffness_N_per_m"], table[STIFFNESS], rtol=1e-3)

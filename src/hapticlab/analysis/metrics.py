@@ -335,8 +335,10 @@ def rendered_stiffness_fit(result) -> tuple[float | None, str]:
 
     (``b``, ``m`` and ``c`` absorb the device's damping and inertia and a
     contact offset; only ``k`` is reported). ``None`` without at least 20
-    contact ticks spanning some range of penetration, or when the fit is
-    ill-conditioned (condition number above 1e8).
+    contact ticks spanning some range of penetration, when the hand's force does not
+    vary over them (a held push: the balance ``F = k p + b v + m a`` then also holds
+    with ``k = b = m = 0, c = F``, so the regressors are dependent and round-off picks
+    ``k``), or when the fit is ill-conditioned (condition number above 1e8).
 
     Only a force-driven run can say: under a position-driven hand the hand
     force is itself ``k_h (x_h - x) - b_h v``, a relation the fit finds
@@ -363,11 +365,18 @@ def rendered_stiffness_fit(result) -> tuple[float | None, str]:
         return None, (f"the TCP is inside a wall at {np.count_nonzero(mask)} ticks (at least "
                       "20 over a range of penetration are needed)")
     s_in = side[mask]
+    f_in = s_in * result["hand_force_N"][mask]
+    if np.ptp(f_in) <= 1e-9 * max(1.0, float(np.max(np.abs(f_in)))):
+        # the device's own balance F = k p + b v + m a holds with F constant, and so does
+        # k = b = m = 0, c = F: the regressors are dependent and the fit returns k ~ 0
+        return None, ("the hand's force does not vary over the contact (a held push): the "
+                      "fit cannot tell the wall's spring from a constant force; push with a "
+                      "ramp or a varying force")
     X = np.column_stack([depth[mask], s_in * result["velocity_m_per_s"][mask],
                          s_in * acceleration(result)[mask], np.ones(np.count_nonzero(mask))])
     if not np.all(np.isfinite(X)) or np.linalg.cond(X) > 1e8:
         return None, "the contact motion does not separate penetration, velocity and inertia"
-    coef, *_ = np.linalg.lstsq(X, s_in * result["hand_force_N"][mask], rcond=None)
+    coef, *_ = np.linalg.lstsq(X, f_in, rcond=None)
     value = _number(coef[0])
     return value, "" if value is not None else "the fit gave no finite value"
 
