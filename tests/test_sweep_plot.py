@@ -282,3 +282,52 @@ def test_a_heat_map_axis_listing_a_value_twice_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert f"axes.{STIFFNESS} lists 300.0 twice" in err
+
+
+WHOLE_RUNS = ('metrics = ["stable", "max_penetration_m", "meets_thesis_min_stiffness", '
+              '"rendered_stiffness_N_per_m"]\n[axes]\n'
+              f'"{STIFFNESS}" = [300.0, 3000.0, 20000.0, 50000.0]\n')
+
+
+def test_a_whole_run_sweep_draws_and_rings_its_unstable_runs(tmp_path, capsys):
+    """compare's figures beside their warnings column and a nullable boolean (NA where
+    compare cannot say): the lines are drawn, and each other metric's points of the runs
+    judged unstable (the table's stable) are ringed, those alone. With a 5 N*s/m wall the
+    exact bound is 11,942 N/m (stable_max_stiffness): the two softer walls settle, the two
+    stiffer grow."""
+    path = tmp_path / "s.toml"  # 6 s: the ringing walls must ring through compare's window
+    body = base_sections().replace("duration = 0.4", "duration = 6.0")
+    assert "stiffness = 1000.0, damping = 0.0 }" in body
+    path.write_text(WHOLE_RUNS + "\n" + body.replace("stiffness = 1000.0, damping = 0.0 }",
+                                                      "stiffness = 1000.0, damping = 5.0 }"))
+    out, png = tmp_path / "t.parquet", tmp_path / "p.png"
+    assert main(["sweep", str(path), "--out", str(out), "--plot", str(png), "--quiet"]) == 0
+    assert png.read_bytes()[:8] == PNG_MAGIC
+    table, spec = pd.read_parquet(out), load_sweep(path)
+    assert table["meets_thesis_min_stiffness"].isna().all()  # a held push: not measured
+    fig = sweep_figure(table, spec)
+    axes = fig.axes
+    # a held push measures no stiffness: those two panels are left out, and named
+    assert [ax.get_ylabel() for ax in axes] == ["stable", "max_penetration_m"]
+    assert axes[0].get_title().endswith("not drawn, measured in no run: "
+                                        "meets_thesis_min_stiffness, rendered_stiffness_N_per_m")
+    unstable = ~table["stable"].to_numpy(dtype=bool)
+    np.testing.assert_array_equal(unstable, [False, False, True, True])
+    ring = by_gid(axes[1].lines, "unstable")
+    k = table[STIFFNESS].to_numpy()
+    np.testing.assert_array_equal(ring.get_xdata(), k[unstable])
+    np.testing.assert_array_equal(ring.get_ydata(), table["max_penetration_m"][unstable])
+    assert not [line for line in axes[0].lines if line.get_gid() == "unstable"]
+
+
+def test_a_heat_map_rings_the_cells_of_unstable_runs(tmp_path, capsys):
+    head = ('metrics = ["zwidth_stable", "max_penetration_m"]\n[axes]\n'
+            f'"{STIFFNESS}" = {{ from = 500.0, to = 8000.0, count = 5, scale = "log" }}\n'
+            f'"{DAMPING}" = [0.0, 0.5]\n')
+    _, table, spec, _ = run_cli(tmp_path, capsys, head, "--plot-metric", "max_penetration_m")
+    ax = sweep_figure(table, spec, "max_penetration_m").axes[0]
+    ring = by_gid(ax.lines, "unstable")
+    bad = ~table["zwidth_stable"].to_numpy(dtype=bool)
+    assert bad.any() and not bad.all()
+    np.testing.assert_array_equal(ring.get_xdata(), table[STIFFNESS][bad])
+    np.testing.assert_array_equal(ring.get_ydata(), table[DAMPING][bad])

@@ -31,9 +31,13 @@ their mean, ``(v_i + v_{i+1}) / 2``, on a linear axis and their geometric mean
 A metric whose finite values are all positive and span three decades or more (a
 penetration that runs away in the unstable runs) is coloured (heat map, scatter) or
 drawn (lines) on a log scale. A run whose metric is NaN or infinite is left grey (heat
-map) or out (lines, scatter), and a note says how many. Nothing is drawn, with one line
-saying why, when the metric is not finite in any run, or when a heat map's axis lists a
-value twice (two runs would share a cell).
+map) or out (lines, scatter), and a note says how many. Where the table has a stability
+verdict (compare's ``stable``, else ``zwidth_stable``), every other metric's points (or
+cells' centres) of runs judged unstable get a red ring and a note: their figures
+describe that oscillation, not the architecture. Nothing is drawn, with one line
+saying why, when the metric is not finite in any run (over one axis, such a metric is
+left out of the panels and named in the title), or when a heat map's axis lists a value
+twice (two runs would share a cell).
 
 Built on the Agg canvas (:func:`hapticlab.plots.style.new_figure`); matplotlib is
 imported here only when a figure is made.
@@ -164,7 +168,14 @@ class _Coords:
 
 
 def _metrics_in(table, spec) -> list[str]:
-    return [c for c in table.columns if c not in spec.columns]
+    # the whole-run route's "warnings" column is text, not a metric
+    return [c for c in table.columns if c not in spec.columns and c != "warnings"]
+
+
+def _values(series) -> np.ndarray:
+    """A metric column as floats: a boolean as 0/1, a nullable boolean's NA (compare
+    cannot say) as NaN."""
+    return series.to_numpy(dtype=float, na_value=np.nan)
 
 
 def _is_bool(series) -> bool:
@@ -180,6 +191,33 @@ def _log_values(y: np.ndarray) -> bool:
 
 def _runs(n: int) -> str:
     return f"{n} run" + ("" if n == 1 else "s")
+
+
+#: the table's stability verdicts, in the order read: compare's, then Z-width's
+VERDICTS = ("stable", "zwidth_stable")
+
+
+def _unstable(table, metric: str) -> tuple[np.ndarray | None, str]:
+    """Runs judged unstable by the table's verdict column (compare's ``stable`` first, else
+    ``zwidth_stable``), and its name; ``(None, "")`` when the table has neither or the
+    metric drawn is the verdict itself. A figure of an unstable run describes that
+    oscillation, not the architecture: the figures mark them."""
+    for verdict in VERDICTS:
+        if verdict in table.columns and metric not in VERDICTS:
+            return _values(table[verdict]) == 0.0, verdict
+    return None, ""
+
+
+def _mark_unstable(ax, x, y, bad, verdict: str) -> None:
+    """A red ring on each drawn point of a run judged unstable, and a note."""
+    if bad is None or not bad.any():
+        return
+    ax.plot(x[bad], y[bad], "o", markersize=9, markerfacecolor="none",
+            markeredgecolor="#b00000", markeredgewidth=1.2, linestyle="none", gid="unstable",
+            label=f"{verdict} false: not a measurement")
+    ax.text(0.99, 0.98, f"ringed: {int(bad.sum())} runs with {verdict} false, not a "
+            "measurement of the architecture", fontsize=7, transform=ax.transAxes, ha="right",
+            va="top", color="#b00000", gid="unstable-note")
 
 
 def _nonfinite_note(ax, count: int, total: int, what: str) -> None:
@@ -203,20 +241,22 @@ def sweep_figure(table, spec, metric: str | None = None):
     if len(table) == 0:
         raise SweepPlotError("the sweep's table has no rows: nothing to draw")
     names = [chosen] if chosen is not None else metrics
-    for name in names:
-        y = np.asarray(table[name], dtype=float)
-        if not np.isfinite(y).any():
-            raise SweepPlotError(f"metric {name} is not finite in any of the {len(table)} runs "
-                                 "(NaN or infinite): nothing to draw")
+    # every metric over one axis: one that no run measured is left out, and said; a chosen
+    # metric (or all of them) not measured anywhere is nothing to draw
+    empty = [n for n in names if not np.isfinite(_values(table[n])).any()]
+    if len(empty) == len(names):
+        raise SweepPlotError(f"metric {empty[0]} is not finite in any of the {len(table)} runs "
+                             "(NaN or infinite): nothing to draw")
+    names = [n for n in names if n not in empty]
     kind = plot_kind(spec)
     if kind == "lines":
-        return _lines(table, spec, names)
+        return _lines(table, spec, names, empty)
     if kind == "heatmap":
         return _heatmap(table, spec, chosen)
     return _scatter(table, spec, chosen)
 
 
-def _lines(table, spec, names: list[str]):
+def _lines(table, spec, names: list[str], empty: list[str]):
     coords = _Coords(spec, spec.axes[0])
     fig = new_figure(8.0, 1.0 + 2.0 * len(names))
     axes = np.atleast_1d(fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0])
@@ -224,31 +264,35 @@ def _lines(table, spec, names: list[str]):
     order = np.argsort(x, kind="stable")
     x = x[order]
     for i, (ax, name) in enumerate(zip(axes, names, strict=True)):
-        column = table[name].to_numpy()[order]
+        column = _values(table[name])[order]
         if _is_bool(table[name]):
-            y = column.astype(float)
+            y = column
             # the step at the cell borders, where a heat map puts them (geometric means on
             # a log axis)
             ax.stairs(y, coords.edges(x), baseline=None, color="0.35", linewidth=1.0,
                       gid=f"metric:{name}")
-            true = column.astype(bool)
+            true, false = column == 1.0, column == 0.0  # NA (NaN) is neither
             ax.plot(x[true], y[true], "o", color=COLOURS[2], label="true", gid="true")
-            ax.plot(x[~true], y[~true], "x", color=COLOURS[3], markersize=7,
+            ax.plot(x[false], y[false], "x", color=COLOURS[3], markersize=7,
                     markeredgewidth=1.6, label="false", gid="false")
             ax.set_yticks([0.0, 1.0], ["false", "true"])
             ax.set_ylim(-0.25, 1.25)
             legend_outside(ax)
         else:
-            y = column.astype(float)
+            y = column
             style = curve_style(i)
             ax.plot(x, y, gid=f"metric:{name}", **style)
+            bad, verdict = _unstable(table, name)
+            _mark_unstable(ax, x, y, None if bad is None else bad[order], verdict)
             if _log_values(y):
                 ax.set_yscale("log")
             _nonfinite_note(ax, int((~np.isfinite(y)).sum()), len(y), "not drawn")
         ax.set_ylabel(name)
         ax.grid(True, which="major", alpha=0.3)
     coords.style(axes[-1], "x")
-    axes[0].set_title(f"sweep: {_runs(len(table))} over {coords.path}")
+    axes[0].set_title(f"sweep: {_runs(len(table))} over {coords.path}" + (
+        f"; not drawn, measured in no run: {', '.join(empty)}" if empty else ""),
+        fontsize=9, wrap=True)
     return fig
 
 
@@ -259,7 +303,7 @@ def _cell_grid(table, spec, metric: str):
     z = np.full((len(yc.values), len(xc.values)), np.nan)
     ix = _nearest(xc.values, xc.place(table[xc.path]))
     iy = _nearest(yc.values, yc.place(table[yc.path]))
-    z[iy, ix] = np.asarray(table[metric], dtype=float)
+    z[iy, ix] = _values(table[metric])
     return xc, yc, z
 
 
@@ -319,6 +363,10 @@ def _heatmap(table, spec, metric: str):
         mesh = ax.pcolormesh(xe, ye, masked, cmap=cmap, norm=norm, gid=f"metric:{metric}",
                              **borders)
         fig.colorbar(mesh, ax=ax, label=metric + (" (log scale)" if norm else ""))
+        bad, verdict = _unstable(table, metric)
+        if bad is not None:  # a ring at the centre of each unstable run's cell
+            _mark_unstable(ax, xc.place(table[xc.path]), yc.place(table[yc.path]), bad,
+                           verdict)
     ax.set_xlim(xe[0], xe[-1])
     ax.set_ylim(ye[0], ye[-1])
     xc.style(ax, "x")
@@ -339,7 +387,7 @@ def _scatter(table, spec, metric: str):
     from matplotlib.colors import LogNorm
 
     coords = [_Coords(spec, a) for a in spec.axes[:2]]
-    y = np.asarray(table[metric], dtype=float)
+    y = _values(table[metric])
     ok = np.isfinite(y)
     boolean = _is_bool(table[metric])
     fig = new_figure(8.5, 5.5)
@@ -349,15 +397,17 @@ def _scatter(table, spec, metric: str):
     x = coords[0].place(table[coords[0].path])
     if len(coords) == 1:
         if boolean:
-            true = table[metric].to_numpy().astype(bool)
+            true, false = y == 1.0, y == 0.0
             ax.plot(x[true], y[true], "o", color=COLOURS[2], label="true", gid="true")
-            ax.plot(x[~true], y[~true], "x", color=COLOURS[3], label="false", gid="false")
+            ax.plot(x[false], y[false], "x", color=COLOURS[3], label="false", gid="false")
             ax.set_yticks([0.0, 1.0], ["false", "true"])
             ax.set_ylim(-0.25, 1.25)
             legend_outside(ax)
         else:
             ax.plot(x[ok], y[ok], "o", color=COLOURS[0], markersize=4, linestyle="none",
                     gid=f"metric:{metric}")
+            bad, verdict = _unstable(table, metric)
+            _mark_unstable(ax, x, y, None if bad is None else bad & ok, verdict)
             if _log_values(y):
                 ax.set_yscale("log")
         ax.set_ylabel(metric)
@@ -365,16 +415,18 @@ def _scatter(table, spec, metric: str):
     else:
         v = coords[1].place(table[coords[1].path])
         if boolean:
-            true = table[metric].to_numpy().astype(bool)
+            true, false = y == 1.0, y == 0.0
             ax.scatter(x[true], v[true], c=BOOL_COLOURS[1], edgecolors=COLOURS[2], s=22,
                        label=f"{metric}: true", gid="true")
-            ax.scatter(x[~true], v[~true], c=COLOURS[3], marker="x", s=22,
+            ax.scatter(x[false], v[false], c=COLOURS[3], marker="x", s=22,
                        label=f"{metric}: false", gid="false")
             legend_outside(ax, fontsize=8)
         else:
             norm = LogNorm() if _log_values(y) else None
             points = ax.scatter(x[ok], v[ok], c=y[ok], cmap=_viridis(), norm=norm, s=22,
                                 gid=f"metric:{metric}")
+            bad, verdict = _unstable(table, metric)
+            _mark_unstable(ax, x, v, None if bad is None else bad & ok, verdict)
             fig.colorbar(points, ax=ax, label=metric + (" (log scale)" if norm else ""))
         coords[1].style(ax, "y")
         hidden = [a.path for a in spec.axes[2:]]
