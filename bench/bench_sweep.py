@@ -13,7 +13,10 @@ at 1 kHz with 10 plant sub-steps; ``--runs N`` of them (default 100,000, a multi
 * ``dask``: the same sweep on a ``LocalCluster`` of 2 worker processes (``--workers 2``),
   the cluster's start included and apart.
 * peak memory (``ru_maxrss``) of a whole process running the sweep to a Parquet file, at
-  the run count and a tenth of it.
+  the run count and a tenth of it;
+* ``compare's figures``: a twentieth of the runs with compare's figures (whole runs kept
+  in sub-batches, :mod:`hapticlab.sweep.metrics`) against the positions' metrics on the
+  same runs.
 
 Run: ``python bench/bench_sweep.py [--runs N] [--no-dask]``.
 """
@@ -52,10 +55,33 @@ def sweep_data(runs: int) -> dict:
     }
 
 
-def spec_for(runs: int):
+#: compare's figures, from whole runs (hapticlab.sweep.metrics): the slower route
+WHOLE_RUN_METRICS = ["stable", "max_penetration_m", "saturated_fraction",
+                     "rendered_stiffness_N_per_m", "max(hand_force_N)"]
+
+
+def spec_for(runs: int, metrics: list[str] | None = None):
     from hapticlab.sweep import sweep_from_dict
 
-    return sweep_from_dict(sweep_data(runs))
+    data = sweep_data(runs)
+    if metrics is not None:
+        data["metrics"] = metrics
+    return sweep_from_dict(data)
+
+
+def time_whole_runs(runs: int) -> tuple[float, float, int]:
+    """The same runs with compare's figures (whole runs kept, compare's functions on each)
+    and with the positions' metrics: ``(whole s, positions s, runs)``."""
+    from hapticlab.sweep import run_sweep
+
+    whole, fast = spec_for(runs, WHOLE_RUN_METRICS), spec_for(runs)
+    run_sweep(spec_for(100, WHOLE_RUN_METRICS))  # load the logs' kernel first
+    t0 = time.perf_counter()
+    run_sweep(whole, chunk_size=CHUNK)
+    w = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    run_sweep(fast, chunk_size=CHUNK)
+    return w, time.perf_counter() - t0, whole.n_runs
 
 
 def time_batch(spec) -> tuple[float, float]:
@@ -143,6 +169,9 @@ def main() -> None:
     print(f"  CPU sweep / batch:  {cpu_ratio:8.3f}")
     print(f"  rounds: sweep {[round(t, 2) for t in sweep_t]}, "
           f"batch {[round(t, 2) for t in batch_t]}")
+    w, f, m = time_whole_runs(max(args.runs // 20, 100))
+    print(f"  compare's figures:  {w:8.2f} s  {m / w:9.0f} runs/s  over {m} runs, "
+          f"{w / f:.2f} x the positions' metrics on the same runs ({', '.join(WHOLE_RUN_METRICS)})")
     if not args.no_dask:
         t0 = time.perf_counter()
         run_sweep(spec, chunk_size=CHUNK, workers=2)
