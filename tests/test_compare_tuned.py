@@ -79,6 +79,7 @@ def test_choice_picks_the_best_stable_credible_one():
     (["--budget", "3"], "--budget without --tuned"),
     (["--tuned", "--budget", "0"], "--budget = 0"),
     (["--tuned", "--objective", "feel"], "--objective = 'feel'"),
+    (["--tuned", "--objective", "stiffness=0"], "a weight of 0 leaves the metric out"),
 ])
 def test_bad_input(args, needle, capsys):
     assert main(["compare", "--architecture", "current-loop-impedance", *args]) == 2

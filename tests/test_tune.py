@@ -140,6 +140,9 @@ def test_json_has_the_keys(capsys):
 @pytest.mark.parametrize("argv, words", [
     (["--objective", "stiffnes"], "--objective = 'stiffnes'"),
     (["--objective", "stiffness=1,feel=2"], "'feel' names no metric"),
+    # a zero weight would make every trial's objective 0 (one metric) or drop its term
+    (["--objective", "stiffness=0"], "a weight of 0 leaves the metric out: drop it"),
+    (["--objective", "stiffness=1,free-space-force=-0"], "a weight of 0 leaves"),
     (["--objective", "stiffness", "--budget", "0"], "--budget = 0"),
     (["--objective", "stiffness", "--batch", "0"], "--batch = 0"),
     (["--objective", "stiffness", "--constraint", "nothing<=3"], "--constraint = 'nothing<=3'"),

@@ -60,6 +60,10 @@ def parse_objective(text: str) -> tuple[dict[str, float], str]:
         if name not in METRICS or not eq or not math.isfinite(w) or name in weights:
             raise HapticlabError(f"--objective = {text!r} is not allowed: {name!r} names no "
                                  f"metric (or its weight is not a number); must be {allowed}")
+        if w == 0.0:
+            # one metric at weight 0 makes every trial's objective 0; in a sum it is no term
+            raise HapticlabError(f"--objective = {text!r} is not allowed: {name!r} has weight "
+                                 "0; a weight of 0 leaves the metric out: drop it")
         weights[name] = w
     return weights, "max"
 
