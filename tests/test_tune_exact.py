@@ -141,3 +141,15 @@ def test_a_trial_that_cannot_be_built_is_infeasible_not_the_end():
     assert broken and all(not t["feasible"] and t["stiffness_N_per_m"] is None for t in broken)
     assert any("could not be built" in w and "ill-conditioned" in w for w in out["warnings"])
     assert out["parameters"]["environment_gain"] <= 2.0 and out["stable"]
+
+
+def test_a_velocity_filter_is_not_covered():
+    """With the encoder's velocity low-pass on, v is not the backward difference the bound
+    assumes, so any B' != 0 (a damped wall, a viscous compensation) is another loop."""
+    d = ideal_device()
+    filtered = dataclasses.replace(d, encoder=dataclasses.replace(
+        d.encoder, velocity_filter_cutoff=200.0))
+    case, reason = sampled_loop_case(_controller(GainImpedance, filtered))
+    assert case is None and "velocity filter" in reason and "200 rad/s" in reason
+    # the same device without the filter is covered (the refusal is the filter's alone)
+    assert sampled_loop_case(_controller(GainImpedance, d))[0] is not None

@@ -13,6 +13,8 @@ is that loop when
 * its law's terms are linear in ``x`` and ``v``: no Coulomb term, no force
   feed-forward, no acceleration feedback (``m_c = 0``), no user-contact spring,
   no passivity controller,
+* the encoder's velocity is the plain backward difference (no
+  ``velocity_filter_cutoff``: a low-pass would put its lag on every ``B'`` term),
 * the device is an ideal force drive: no back-EMF (``k_e = 0``) nor its
   compensation, and an electrical time constant ``L / R`` under 1 % of ``T``
   (no current is measured, so the current sensor does not enter).
@@ -90,6 +92,11 @@ def sampled_loop_case(controller) -> tuple[SampledLoopCase | None, str]:
         return None, (f"the device's electrical time constant L/R = "
                       f"{motor.inductance / motor.resistance:.3g} s is not under "
                       f"{IDEAL_DRIVE_SHARE:.0%} of the period, so the drive is not ideal")
+    cutoff = device.encoder.velocity_filter_cutoff
+    if cutoff > 0.0:
+        # v is then a low-passed difference: B' acts through the filter's lag, another loop
+        return None, (f"the encoder's velocity filter is on ({cutoff:g} rad/s), so v is "
+                      "not the backward difference the bound assumes")
     return SampledLoopCase(
         mass=device.mass, damping=device.damping, period=period, delay=controller.delay,
         stiffness_gain=t.environment_gain,
