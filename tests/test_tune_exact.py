@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from hapticlab.analysis.stability import reduced_device
@@ -153,3 +154,75 @@ def test_a_velocity_filter_is_not_covered():
     assert case is None and "velocity filter" in reason and "200 rad/s" in reason
     # the same device without the filter is covered (the refusal is the filter's alone)
     assert sampled_loop_case(_controller(GainImpedance, d))[0] is not None
+
+
+def independent_max_stiffness(m: float, b: float, period: float, virtual_damping: float) -> float:
+    """The stiffest stable ``K'`` of ``F_k = -K' x_k - B' (x_k - x_{k-1}) / T`` on the ZOH
+    plant of :func:`closed_form_max_stiffness`, ``G(z) = (g1 z + g2) / ((z - 1)(z - a))``,
+    here by numpy's roots of the closed loop ``z (z - 1)(z - a) + (g1 z + g2)((K' + B'/T) z
+    - B'/T)`` and a bisection on ``K'`` (written apart from the package's own poles)."""
+    a = math.exp(-b * period / m)
+    tau = m / b
+    g1 = (period - tau * (1.0 - a)) / b
+    g2 = (tau * (1.0 - a) - a * period) / b
+    d = virtual_damping / period
+
+    def stable(k: float) -> bool:
+        poly = np.polyadd(np.polymul([1.0, 0.0], np.polymul([1.0, -1.0], [1.0, -a])),
+                          np.polymul([g1, g2], [k + d, -d]))
+        return bool(np.all(np.abs(np.roots(poly)) < 1.0))
+
+    lo, hi = 1.0, 1e9
+    assert stable(lo) and not stable(hi)
+    while hi - lo > 1e-9 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
+@dataclass(frozen=True)
+class ViscousParams(Validated):
+    environment_gain: float = param("1", "g_e", gt=0.0, default=2.0)
+    viscous_compensation: float = param("N*s/m", "b_f", default=30.0)
+    user_damping: float = param("N*s/m", "b_u", default=10.0)
+    motion_damping: float = param("N*s/m", "b_c", default=7.0)
+
+
+class ViscousImpedance(GainImpedance):
+    """g_e F_e plus the law's three velocity terms: ``F = g_e F_e + (b_f + b_u + b_c) v``."""
+
+    name = "viscous-impedance"
+    Params = ViscousParams
+
+    def terms(self) -> ImpedanceTerms:
+        p = self.params
+        return ImpedanceTerms(environment_gain=p.environment_gain,
+                              viscous_compensation=p.viscous_compensation,
+                              user_damping=p.user_damping, motion_damping=p.motion_damping)
+
+
+@pytest.mark.parametrize("wall_damping", [0.0, 20.0])
+def test_velocity_terms_shift_the_bound_by_their_sum(wall_damping):
+    """g_e = 2, b_f + b_u + b_c = 47 N*s/m, a wall of damping B: the loop's
+    ``B' = g_e B - 47`` (-47 or -7 N*s/m), and the wall's bound is ``K'_max(B') / g_e``,
+    ``K'_max`` from the independent roots above (and the package's closed form, with
+    ``virtual_damping = B'``). A flipped sign on the velocity terms (B' = +47, +87) or on
+    the wall's damping (-87), or the wall's damping without g_e (-27), reads another
+    bound."""
+    from hapticlab.analysis.stability import stable_max_stiffness
+
+    case, reason = sampled_loop_case(_controller(ViscousImpedance, ideal_device()))
+    assert reason == ""
+    shifted = 2.0 * wall_damping - 47.0
+    reference = independent_max_stiffness(MASS, DAMPING, PERIOD, shifted)
+    got = case.max_wall_stiffness(wall_damping)
+    assert got.relation == "="
+    assert got.value == pytest.approx(reference / 2.0, rel=1e-5)
+    assert got.value == pytest.approx(
+        stable_max_stiffness(MASS, DAMPING, PERIOD, virtual_damping=shifted).value / 2.0,
+        rel=1e-5)
+    # the references tell the wrong signs apart (else the test would prove little)
+    for wrong in (2.0 * wall_damping + 47.0, -2.0 * wall_damping - 47.0, wall_damping - 47.0):
+        if wrong != shifted:
+            assert abs(independent_max_stiffness(MASS, DAMPING, PERIOD, wrong)
+                       - reference) > 1e-3 * reference
