@@ -52,10 +52,10 @@ def test_choice_picks_the_best_stable_credible_one():
     candidates' mean: a (2000 N/m, 10 N) and d (1000 N/m, 2 N) with
     stiffness=1,free-space-force=-1: means 1500 and 6; a: 2000/1500 - 10/6 = -0.333,
     d: 1000/1500 - 2/6 = 0.333: d."""
-    def tuning(name, k, f, credible=True):
+    def tuning(name, k, f, credible=True, stable=True):
         return {"architecture": name, "tuned": True, "metrics": {"tuned": {
             "stiffness": k, "free_space_force": f, "zwidth_area": None,
-            "stiffness_credible": credible}}}
+            "stiffness_credible": credible, "stable": stable}}}
 
     rows = [{"architecture": n, "stable": not (n == "b" and s == 1)}
             for n in "abcd" for s in range(4)]
@@ -63,6 +63,11 @@ def test_choice_picks_the_best_stable_credible_one():
                tuning("c", 1e9, 1.0, credible=False), tuning("d", 1000.0, 2.0)]
     w, sense = objectives.parse_objective("stiffness")
     assert choose(rows, tunings, w, sense, "stiffness")["architecture"] == "a"
+    # g's rows all hold but its measurement puts a wall beyond the exact bound: not chosen
+    rows_g = rows + [{"architecture": "g", "stable": True} for _ in range(4)]
+    pick = choose(rows_g, [*tunings, tuning("g", 5000.0, 1.0, stable=False)], w, sense,
+                  "stiffness")
+    assert pick["architecture"] == "a" and "g" not in pick["candidates"]
     # two at the search's top: a bound, the tie said, never shown as a decided value
     top = [tuning("e", 1e9, 5.0), tuning("f", 1e9, 6.0)]
     for t in top:
@@ -73,6 +78,45 @@ def test_choice_picks_the_best_stable_credible_one():
     w, sense = objectives.parse_objective("stiffness=1,free-space-force=-1")
     pick = choose(rows, tunings, w, sense, "stiffness=1,free-space-force=-1")
     assert pick["architecture"] == "d" and pick["value"] == pytest.approx(1.0 / 3.0)
+
+
+def test_an_architecture_without_tunables_is_judged_at_its_defaults(capsys):
+    """open-loop impedance declares nothing to tune; its rows hold on every scenario
+    (compare's own verdict, checked here), so it is judged on its defaults' measurement
+    (objectives.measure once more here: the same figures). On kth-ballscrew that reads the
+    search's top, >= 1e9 N/m, far above 1.05 times the ideal-drive bound (2.94e7 N/m for
+    the reflected m = 397 kg, b = 1.46e4 N*s/m at 1 kHz), so the line must say that, not
+    that it was unstable."""
+    rc = main(["compare", "--architecture", "open-loop-impedance", "--tuned", "--budget", "1",
+               "--json", "-q"])
+    data = json.loads(capsys.readouterr().out)
+    assert rc == 0 and all(r["stable"] for r in data["rows"]) and len(data["rows"]) == 4
+    (t,) = data["tuning"]
+    again = objectives.measure(get_preset("kth-ballscrew"), "open-loop-impedance", {})
+    m = t["metrics"]["default"]
+    assert not t["tuned"] and m["stable"] and m["stiffness"] == again["stiffness"]
+    assert m["stiffness_relation"] == ">=" and not m["stiffness_credible"]
+    choice = data["choice"]
+    assert choice["architecture"] is None
+    assert "open-loop-impedance (at its defaults): stiffest stable wall not credible" \
+        in choice["line"]
+    assert "unstable" not in choice["line"]
+
+
+def test_an_untuned_architecture_can_be_chosen_and_is_said_at_its_defaults():
+    """A hand-made table: u has no tuned entry (nothing to tune), only its defaults'
+    measurement, and is the stiffest of the stable ones: chosen, 'at its defaults'."""
+    def entry(name, tuned, k):
+        return {"architecture": name, "tuned": tuned, "metrics": {
+            "tuned" if tuned else "default": {"stiffness": k, "free_space_force": 1.0,
+                                              "stiffness_credible": True, "stable": True}}}
+
+    rows = [{"architecture": n, "stable": True} for n in "tu" for _ in range(4)]
+    w, sense = objectives.parse_objective("stiffness")
+    pick = choose(rows, [entry("t", True, 1000.0), entry("u", False, 3000.0)], w, sense,
+                  "stiffness")
+    assert pick["architecture"] == "u" and "u (at its defaults)" in pick["line"]
+    assert pick["candidates"] == ["t", "u"] and pick["value"] == 3000.0
 
 
 @pytest.mark.parametrize("args, needle", [

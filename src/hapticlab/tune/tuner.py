@@ -69,6 +69,17 @@ def failed_measurement(err) -> dict:
             "failed": f"{type(err).__name__}: {err}".split("\n")[0]}
 
 
+#: the figures of a measurement that tune's JSON keeps (``metrics.tuned``, ``.default``)
+KEPT = ("stiffness", "stiffness_relation", "stiffness_credible", "free_space_force",
+        "max_penetration", "rendered_stiffness", "stable", "exact_bound",
+        "zwidth_area_estimate", "rows")
+
+
+def kept(m: dict) -> dict:
+    """The :data:`KEPT` figures of measurement ``m``."""
+    return {k: m[k] for k in KEPT}
+
+
 #: trials asked of optuna and measured together on the batch engine
 #: (:mod:`hapticlab.tune.batch_measure`); 1 measures them one by one with ``simulate()``
 DEFAULT_BATCH = 4
@@ -173,9 +184,6 @@ def tune_architecture(device, cls, weights, sense, objective_text, constraints, 
         if m["stiffness_relation"] != "=":
             warnings.append(f"the {which} stiffest stable wall is censored: "
                             f"{m['stiffness_relation']} {m['stiffness']:g} N/m")
-    keep = ("stiffness", "stiffness_relation", "stiffness_credible", "free_space_force",
-            "max_penetration", "rendered_stiffness", "stable", "exact_bound",
-            "zwidth_area_estimate", "rows")
     return {
         "architecture": name, "device": device.name,
         "parameters": {k.split(".", 1)[1]: v for k, v in tuned_values.items()},
@@ -185,8 +193,7 @@ def tune_architecture(device, cls, weights, sense, objective_text, constraints, 
         "stable": bool(tuned["stable"]), "runs": len(records),
         "tunables": [t.to_json() for t in tunables],
         "feasible_trials": sum(r["feasible"] for r in records),
-        "metrics": {"tuned": {k: tuned[k] for k in keep},
-                    "default": {k: default[k] for k in keep}},
+        "metrics": {"tuned": kept(tuned), "default": kept(default)},
         "pareto": [{"parameters": {k.split(".", 1)[1]: v for k, v in r["values"].items()},
                     "stiffness_N_per_m": r["stiffness"],
                     "free_space_force_rms_N": r["free_space_force"],
