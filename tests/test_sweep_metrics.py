@@ -272,3 +272,32 @@ def test_a_ramped_push_measures_the_walls_stiffness():
     data["environment"]["objects"][0]["damping"] = 5.0
     table = run_sweep(sweep_from_dict(data, base_dir=EXAMPLES))
     np.testing.assert_allclose(table["rendered_stiffness_N_per_m"], table[STIFFNESS], rtol=1e-3)
+
+
+def test_the_fused_position_pass_equals_each_metric_alone():
+    """zwidth_stable and max_penetration_m in one pass (compute_all) against numpy's forms
+    of the module docstring, on rows with a NaN, an inf, growth and a jump beyond the
+    travel, two walls of either side."""
+    from hapticlab.environment import Environment, Wall
+
+    rng = np.random.default_rng(5)
+    x = rng.normal(0.0, 1e-3, (8, 57))
+    x[1, 30] = np.nan
+    x[2, 5:] = np.inf
+    x[3] *= np.linspace(1.0, 5.0, 57)  # growing
+    x[4, 20:] += 2.0  # a jump beyond the travel
+    x[5, -1] = -np.inf
+    envs = [Environment((Wall(0.0, 1.0, 1e3, 0.0), Wall(-1e-3, -1.0, 1e3, 0.0)))] * 8
+    got = sweep_metrics.compute_all(["zwidth_stable", "max_penetration_m"], x, np.zeros(8),
+                                    envs)
+    q = 57 // 4
+    with np.errstate(invalid="ignore"):
+        dev = np.abs(x - np.mean(x[:, -q:], axis=1, keepdims=True))
+        grows = dev[:, -q:].max(axis=1) > dev[:, :q].max(axis=1) + 1e-9
+        travel = np.max(np.abs(x - x[:, :1]), axis=1) <= 1.0
+    want = np.all(np.isfinite(x), axis=1) & travel & ~grows
+    np.testing.assert_array_equal(got["zwidth_stable"], want)
+    assert not want[1:6].any() and want[0]
+    depth = np.array([float(np.max(env.penetration(row))) for env, row in
+                      zip(envs, x, strict=True)])
+    np.testing.assert_array_equal(got["max_penetration_m"], depth)

@@ -193,7 +193,36 @@ def _kernels():
                         peak = max(peak, max(0.0, sides[r, w] * (x[r, k] - positions[r, w])))
                 out[r] = peak
 
-        _KERNEL.extend((growth, wall_depth))
+        @nb.njit(parallel=True, cache=True)
+        def growth_and_depth(x, rests, tolerance, positions, sides, stable, depth):
+            # both in one pass over each row while it is in cache (each alone reads a
+            # chunk's positions from memory: together they were 6 us of a 2 s run's 190);
+            # the same floats and verdicts as growth and wall_depth
+            n_runs, n = x.shape
+            q = max(n // 4, 1)
+            for r in nb.prange(n_runs):
+                ok = True
+                peak = 0.0
+                rest = rests[r]
+                first = 0.0
+                last = 0.0
+                for k in range(n):
+                    xk = x[r, k]
+                    if not np.isfinite(xk) or abs(xk - x[r, 0]) > 1.0:
+                        ok = False
+                    if np.isnan(xk):
+                        peak = np.nan
+                    elif not np.isnan(peak):
+                        for w in range(positions.shape[1]):
+                            peak = max(peak, max(0.0, sides[r, w] * (xk - positions[r, w])))
+                    if k < q:
+                        first = max(first, abs(xk - rest))
+                    if k >= n - q:
+                        last = max(last, abs(xk - rest))
+                depth[r] = peak
+                stable[r] = ok and not last > first + tolerance
+
+        _KERNEL.extend((growth, wall_depth, growth_and_depth))
     return _KERNEL
 
 
@@ -219,6 +248,30 @@ def reduce(kind: str, values: np.ndarray) -> np.ndarray:
     if kind == "rms":
         return np.sqrt(np.mean(values**2, axis=-1))
     return values[..., -1].copy()
+
+
+def compute_all(names, positions: np.ndarray, saturated: np.ndarray,
+                environments) -> dict[str, np.ndarray]:
+    """Every position metric of ``names`` per run, as :func:`compute` gives each; the
+    growth test and the walls' penetration in one pass when both are asked and every
+    object is a wall."""
+    wanted = [n for n in names if n in POSITION_METRICS or signal_of(n) == "position_m"]
+    out: dict[str, np.ndarray] = {}
+    if "zwidth_stable" in wanted and "max_penetration_m" in wanted:
+        walls = _walls(environments)
+        if walls:
+            x = np.ascontiguousarray(positions, dtype=np.float64)
+            q = max(x.shape[1] // 4, 1)
+            with np.errstate(invalid="ignore"):
+                rests = np.mean(x[:, -q:], axis=1)  # as growth_stable takes it
+            stable, depth = np.zeros(x.shape[0], dtype=np.bool_), np.zeros(x.shape[0])
+            _kernels()[2](x, rests, REST_TOLERANCE_M, np.stack([p for p, _ in walls], 1),
+                          np.stack([d for _, d in walls], 1), stable, depth)
+            out["zwidth_stable"], out["max_penetration_m"] = stable, depth
+    for name in wanted:
+        if name not in out:
+            out[name] = compute(name, positions, saturated, environments)
+    return out
 
 
 def compute(name: str, positions: np.ndarray, saturated: np.ndarray,

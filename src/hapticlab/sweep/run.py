@@ -165,9 +165,9 @@ def _run_chunk(spec: SweepSpec, buffer: list):
     columns: dict = {}
     for j, path in enumerate(spec.columns):
         columns[path] = [b[1][j] for b in buffer]
+    from_positions = metrics.compute_all(spec.metrics, positions, saturated, environments)
     for name in spec.metrics:
-        columns[name] = _column(name, whole[name]) if name in whole else \
-            metrics.compute(name, positions, saturated, environments)
+        columns[name] = _column(name, whole[name]) if name in whole else from_positions[name]
     if warnings is not None:
         columns["warnings"] = warnings
     index = pd.Index([b[0] for b in buffer], name="run")
