@@ -281,23 +281,29 @@ def test_the_fused_position_pass_equals_each_metric_alone():
     from hapticlab.environment import Environment, Wall
 
     rng = np.random.default_rng(5)
-    x = rng.normal(0.0, 1e-3, (8, 57))
+    x = rng.normal(0.0, 1e-3, (9, 57))
     x[1, 30] = np.nan
     x[2, 5:] = np.inf
     x[3] *= np.linspace(1.0, 5.0, 57)  # growing
     x[4, 20:] += 2.0  # a jump beyond the travel
     x[5, -1] = -np.inf
-    envs = [Environment((Wall(0.0, 1.0, 1e3, 0.0), Wall(-1e-3, -1.0, 1e3, 0.0)))] * 8
-    got = sweep_metrics.compute_all(["zwidth_stable", "max_penetration_m"], x, np.zeros(8),
-                                    envs)
     q = 57 // 4
+    # the windows' ends: still in the first quarter-window at q - 1, and not at q (a swing
+    # there would hide the last quarter's growth)
+    x[8] = 0.0
+    x[8, -q:] = np.where(np.arange(q) % 2, 1e-3, -1e-3)  # rest 0, last swing 1e-3
+    x[8, q] = 5e-3
+    envs = [Environment((Wall(0.0, 1.0, 1e3, 0.0), Wall(-1e-3, -1.0, 1e3, 0.0)))] * 9
+    got = sweep_metrics.compute_all(["zwidth_stable", "max_penetration_m"], x, np.zeros(9),
+                                    envs)
     with np.errstate(invalid="ignore"):
         dev = np.abs(x - np.mean(x[:, -q:], axis=1, keepdims=True))
         grows = dev[:, -q:].max(axis=1) > dev[:, :q].max(axis=1) + 1e-9
         travel = np.max(np.abs(x - x[:, :1]), axis=1) <= 1.0
     want = np.all(np.isfinite(x), axis=1) & travel & ~grows
     np.testing.assert_array_equal(got["zwidth_stable"], want)
-    assert not want[1:6].any() and want[0]
+    np.testing.assert_array_equal(sweep_metrics.growth_stable(x), want)  # the unfused test
+    assert not want[1:6].any() and want[0] and not want[8]
     depth = np.array([float(np.max(env.penetration(row))) for env, row in
                       zip(envs, x, strict=True)])
     np.testing.assert_array_equal(got["max_penetration_m"], depth)
