@@ -142,3 +142,34 @@ def test_tunables_are_found_where_declared():
                                device.clock.sample_period)
     assert not controller_tunables(device, REGISTRY["open-loop-impedance"], Environment(()),
                                    device.clock.sample_period)
+
+
+def test_a_single_weighted_term_carries_its_sign():
+    """free-space-force=-1 is maximised by the tuner (J = -F / mean F): the choice must
+    take the lower force, as free-space-force (minimised) does."""
+    def tuning(name, f):
+        return {"architecture": name, "tuned": True, "metrics": {"tuned": {
+            "stiffness": 1000.0, "free_space_force": f, "zwidth_area": None,
+            "stiffness_credible": True, "stable": True}}}
+
+    rows = [{"architecture": n, "stable": True} for n in "ab" for _ in range(4)]
+    tunings = [tuning("a", 1.0), tuning("b", 9.0)]
+    for text in ("free-space-force", "free-space-force=-1", "free-space-force=-0.5"):
+        w, sense = objectives.parse_objective(text)
+        assert choose(rows, tunings, w, sense, text)["architecture"] == "a", text
+
+
+def test_every_objective_reads_a_figure_tune_keeps():
+    """compare --tuned chooses from tune's kept figures (tuner.KEPT): each objective's
+    metric must be among them (zwidth-area was not, a KeyError after the tuning)."""
+    from hapticlab.tune.tuner import kept
+
+    device = get_preset("kth-ballscrew")
+    m = kept(objectives.measure(device, "current-loop-impedance", {}))
+    for text, key in objectives.KEYS.items():
+        assert key in m, text
+    rows = [{"architecture": "current-loop-impedance", "stable": True}] * 4
+    t = [{"architecture": "current-loop-impedance", "tuned": False, "metrics": {"default": m}}]
+    for text in ("zwidth-area", "stiffness=1,zwidth-area=1"):
+        w, sense = objectives.parse_objective(text)
+        choose(rows, t, w, sense, text)  # no KeyError

@@ -89,7 +89,10 @@ def choose(rows, tuning, weights, sense, objective_text) -> dict:
                              "ideal-drive exact bound)"
         else:
             candidates[name] = m
-    if len(weights) > 1 and candidates:
+    # a weighted objective, even of one term (free-space-force=-1 is maximised: its weight
+    # carries the sense), is scored as the tuner scored it, normalised by the candidates'
+    # means; a plain metric by its value
+    if (len(weights) > 1 or next(iter(weights.values())) != 1.0) and candidates:
         reference = {}
         for metric in weights:
             values = [c[objectives.KEYS[metric]] for c in candidates.values()

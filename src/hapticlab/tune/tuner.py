@@ -71,7 +71,7 @@ def failed_measurement(err) -> dict:
 
 #: the figures of a measurement that tune's JSON keeps (``metrics.tuned``, ``.default``)
 KEPT = ("stiffness", "stiffness_relation", "stiffness_credible", "free_space_force",
-        "max_penetration", "rendered_stiffness", "stable", "exact_bound",
+        "max_penetration", "rendered_stiffness", "stable", "exact_bound", "zwidth_area",
         "zwidth_area_estimate", "rows")
 
 
