@@ -331,3 +331,19 @@ def test_a_heat_map_rings_the_cells_of_unstable_runs(tmp_path, capsys):
     assert bad.any() and not bad.all()
     np.testing.assert_array_equal(ring.get_xdata(), table[STIFFNESS][bad])
     np.testing.assert_array_equal(ring.get_ydata(), table[DAMPING][bad])
+
+
+def test_a_boolean_metric_of_an_unstable_run_is_ringed_too():
+    """meets_thesis_min_stiffness true on a run judged unstable is no measurement: its
+    point is ringed like any other metric's (a table made by hand, the rings read back)."""
+    spec = spec_of({STIFFNESS: [1e3, 2e3, 3e3, 4e3]}, metrics=(
+        "stable", "meets_thesis_min_stiffness", "max_penetration_m"))
+    table = pd.DataFrame({STIFFNESS: [1e3, 2e3, 3e3, 4e3],
+                          "stable": [True, True, False, False],
+                          "meets_thesis_min_stiffness": pd.array([True] * 4, dtype="boolean"),
+                          "max_penetration_m": [1e-3, 2e-3, 3e-3, 4e-3]})
+    axes = sweep_figure(table, spec).axes
+    for ax in axes[1:]:
+        ring = by_gid(ax.lines, "unstable")
+        np.testing.assert_array_equal(ring.get_xdata(), [3e3, 4e3])
+    assert not [line for line in axes[0].lines if line.get_gid() == "unstable"]

@@ -282,11 +282,11 @@ def _lines(table, spec, names: list[str], empty: list[str]):
             y = column
             style = curve_style(i)
             ax.plot(x, y, gid=f"metric:{name}", **style)
-            bad, verdict = _unstable(table, name)
-            _mark_unstable(ax, x, y, None if bad is None else bad[order], verdict)
             if _log_values(y):
                 ax.set_yscale("log")
             _nonfinite_note(ax, int((~np.isfinite(y)).sum()), len(y), "not drawn")
+        bad, verdict = _unstable(table, name)  # booleans too: a true may be no measurement
+        _mark_unstable(ax, x, column, None if bad is None else bad[order], verdict)
         ax.set_ylabel(name)
         ax.grid(True, which="major", alpha=0.3)
     coords.style(axes[-1], "x")
@@ -363,10 +363,9 @@ def _heatmap(table, spec, metric: str):
         mesh = ax.pcolormesh(xe, ye, masked, cmap=cmap, norm=norm, gid=f"metric:{metric}",
                              **borders)
         fig.colorbar(mesh, ax=ax, label=metric + (" (log scale)" if norm else ""))
-        bad, verdict = _unstable(table, metric)
-        if bad is not None:  # a ring at the centre of each unstable run's cell
-            _mark_unstable(ax, xc.place(table[xc.path]), yc.place(table[yc.path]), bad,
-                           verdict)
+    bad, verdict = _unstable(table, metric)
+    if bad is not None:  # a ring at the centre of each unstable run's cell
+        _mark_unstable(ax, xc.place(table[xc.path]), yc.place(table[yc.path]), bad, verdict)
     ax.set_xlim(xe[0], xe[-1])
     ax.set_ylim(ye[0], ye[-1])
     xc.style(ax, "x")
@@ -406,10 +405,10 @@ def _scatter(table, spec, metric: str):
         else:
             ax.plot(x[ok], y[ok], "o", color=COLOURS[0], markersize=4, linestyle="none",
                     gid=f"metric:{metric}")
-            bad, verdict = _unstable(table, metric)
-            _mark_unstable(ax, x, y, None if bad is None else bad & ok, verdict)
             if _log_values(y):
                 ax.set_yscale("log")
+        bad, verdict = _unstable(table, metric)  # booleans too
+        _mark_unstable(ax, x, y, None if bad is None else bad & ok, verdict)
         ax.set_ylabel(metric)
         title = f"sweep scatter: {metric} against {coords[0].path}; {how}"
     else:
@@ -425,9 +424,9 @@ def _scatter(table, spec, metric: str):
             norm = LogNorm() if _log_values(y) else None
             points = ax.scatter(x[ok], v[ok], c=y[ok], cmap=_viridis(), norm=norm, s=22,
                                 gid=f"metric:{metric}")
-            bad, verdict = _unstable(table, metric)
-            _mark_unstable(ax, x, v, None if bad is None else bad & ok, verdict)
             fig.colorbar(points, ax=ax, label=metric + (" (log scale)" if norm else ""))
+        bad, verdict = _unstable(table, metric)  # booleans too
+        _mark_unstable(ax, x, v, None if bad is None else bad & ok, verdict)
         coords[1].style(ax, "y")
         hidden = [a.path for a in spec.axes[2:]]
         title = (f"sweep scatter: {metric} over {coords[0].path} and {coords[1].path}; {how}"
