@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 
 import pytest
@@ -27,3 +28,14 @@ def ideal_sensors(device):
 @pytest.fixture
 def kth():
     return get_preset("kth-ballscrew")
+
+
+def run_tune(argv, capsys):
+    """``hapticlab tune ARGV`` through its own parser: (exit status, stdout)."""
+    from hapticlab.tune import cli
+
+    parser = argparse.ArgumentParser()
+    cli.add_parser(parser.add_subparsers())
+    args = parser.parse_args(["tune", *argv])
+    code = args.func(args)
+    return code, capsys.readouterr().out

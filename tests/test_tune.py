@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 import pytest
+from conftest import run_tune
 
 from hapticlab.analysis.metrics import summarize
 from hapticlab.analysis.stability import _grows, reduced_device, stable_max_stiffness
@@ -18,7 +18,7 @@ from hapticlab.environment import Environment, Wall
 from hapticlab.errors import HapticlabError
 from hapticlab.scenario import load_scenario
 from hapticlab.tunables import scene_tunables
-from hapticlab.tune import cli, objectives, search
+from hapticlab.tune import objectives, search
 from hapticlab.tune.tuner import tune
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "tune_current_loop.toml"
@@ -113,17 +113,9 @@ def test_pareto_keeps_only_undominated_trials():
         (1.0, 1.0), (2.0, 2.0), (3.0, 2.5)]
 
 
-def _run(argv, capsys):
-    parser = argparse.ArgumentParser()
-    cli.add_parser(parser.add_subparsers())
-    args = parser.parse_args(["tune", *argv])
-    code = args.func(args)
-    return code, capsys.readouterr().out
-
-
 def test_json_has_the_keys(capsys):
-    code, out = _run([str(EXAMPLE), "--objective", "stiffness", "--budget", "2", "--json"],
-                     capsys)
+    code, out = run_tune([str(EXAMPLE), "--objective", "stiffness", "--budget", "2", "--json"],
+                        capsys)
     data = json.loads(out)
     assert code == 0
     for key in ("architecture", "parameters", "defaults", "objective", "stable", "runs",
@@ -149,5 +141,5 @@ def test_json_has_the_keys(capsys):
 ])
 def test_bad_input_gives_one_line(capsys, argv, words):
     with pytest.raises(HapticlabError) as err:
-        _run([str(EXAMPLE), *argv], capsys)
+        run_tune([str(EXAMPLE), *argv], capsys)
     assert words in str(err.value) and "\n" not in str(err.value)

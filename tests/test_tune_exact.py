@@ -105,13 +105,17 @@ def test_uncovered_cases_say_why():
     assert case is None and "not the impedance law" in reason
 
 
-def test_tune_on_a_covered_case_keeps_every_feasible_trial_within_the_bound():
-    device = ideal_device()
-    scenario = SimpleNamespace(device=device, architecture=GainImpedance,
+def tune_stiffness(architecture, budget: int) -> dict:
+    """tune's stiffness objective for ``architecture`` on the ideal device, one wall."""
+    scenario = SimpleNamespace(device=ideal_device(), architecture=architecture,
                                environment=Environment((Wall(0.0, 1.0, 2e4),)),
                                period=PERIOD)
     weights, sense = objectives.parse_objective("stiffness")
-    out = tune(scenario, weights, sense, "stiffness", [], 3, seed=0)
+    return tune(scenario, weights, sense, "stiffness", [], budget, seed=0)
+
+
+def test_tune_on_a_covered_case_keeps_every_feasible_trial_within_the_bound():
+    out = tune_stiffness(GainImpedance, 3)
     assert not any("no exact sampled-loop bound" in w for w in out["warnings"])
     gain = out["parameters"]["environment_gain"]
     assert gain < EXACT / STIFFEST_STANDARD_WALL
@@ -132,12 +136,7 @@ class FragileGainImpedance(GainImpedance):
 
 
 def test_a_trial_that_cannot_be_built_is_infeasible_not_the_end():
-    device = ideal_device()
-    scenario = SimpleNamespace(device=device, architecture=FragileGainImpedance,
-                               environment=Environment((Wall(0.0, 1.0, 2e4),)),
-                               period=PERIOD)
-    weights, sense = objectives.parse_objective("stiffness")
-    out = tune(scenario, weights, sense, "stiffness", [], 8, seed=0)
+    out = tune_stiffness(FragileGainImpedance, 8)
     broken = [t for t in out["trials"] if t["parameters"]["environment_gain"] > 2.0]
     assert broken and all(not t["feasible"] and t["stiffness_N_per_m"] is None for t in broken)
     assert any("could not be built" in w and "ill-conditioned" in w for w in out["warnings"])

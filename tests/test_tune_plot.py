@@ -2,26 +2,17 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_tune
 
 from hapticlab.errors import HapticlabError
 from hapticlab.plots.tune_plot import tune_figure
-from hapticlab.tune import cli
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "tune_current_loop.toml"
-
-
-def _run(argv, capsys):
-    parser = argparse.ArgumentParser()
-    cli.add_parser(parser.add_subparsers())
-    args = parser.parse_args(["tune", *argv])
-    code = args.func(args)
-    return code, capsys.readouterr().out
 
 
 def _line(fig, gid):
@@ -30,8 +21,8 @@ def _line(fig, gid):
 
 def test_plot_draws_the_json_pareto_table(tmp_path, capsys):
     png = tmp_path / "front.png"
-    code, out = _run([str(EXAMPLE), "--objective", "stiffness=1,free-space-force=-1",
-                      "--budget", "4", "--plot", str(png), "--json"], capsys)
+    code, out = run_tune([str(EXAMPLE), "--objective", "stiffness=1,free-space-force=-1",
+                         "--budget", "4", "--plot", str(png), "--json"], capsys)
     data = json.loads(out)
     assert code == 0 and png.stat().st_size > 0 and data["plot"] == str(png)
     fig = tune_figure(data)
@@ -53,6 +44,6 @@ def test_plot_draws_the_json_pareto_table(tmp_path, capsys):
 
 def test_a_plot_that_cannot_be_written_is_refused_before_the_trials(tmp_path, capsys):
     with pytest.raises(HapticlabError) as err:
-        _run([str(EXAMPLE), "--objective", "stiffness", "--plot", str(tmp_path / "f.xyz")],
-             capsys)
+        run_tune([str(EXAMPLE), "--objective", "stiffness", "--plot", str(tmp_path / "f.xyz")],
+                capsys)
     assert "--plot" in str(err.value) and "\n" not in str(err.value)
