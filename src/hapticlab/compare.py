@@ -393,7 +393,8 @@ def table1(ballscrew: Device, low_inertia: Device, step=None) -> list[dict[str, 
             res = simulate(device, ctrl, free.operator, Simulation(duration=free.duration))
             feel = row_metrics(res, ("apparent_mass_kg", "apparent_damping_Ns_per_m"))
             k = max_stable_stiffness(device, name)
-            warnings = [w for w in [k.warning("the stiffest stable wall")] if w]
+            shallow = shallow_push_warning(device, k)
+            warnings = [w for w in [k.warning("the stiffest stable wall"), shallow] if w]
             warnings += [f"free-motion: {w}" for w in feel["warnings"]]
             rows.append({
                 "device": device.name, "family": family, "architecture": name,
@@ -402,10 +403,39 @@ def table1(ballscrew: Device, low_inertia: Device, step=None) -> list[dict[str, 
                 "free_space_mass_kg": feel["apparent_mass_kg"],
                 "free_space_damping_Ns_per_m": feel["apparent_damping_Ns_per_m"],
                 "free_space_stable": feel["stable"], "warnings": warnings,
+                "encoder_bounded": shallow is not None,
             })
             if step is not None:
                 step(f"table 1: {name} on {device.name}")
     return rows
+
+
+def shallow_push_warning(device: Device, stiffness: Estimate) -> str | None:
+    """A sentence when slow-push's final force pushes the stiffest stable wall in less
+    deep than the swing compare's verdict can see, else None.
+
+    The push's equilibrium is ``min(F_stall / 2, K d / 2) / K`` deep (``d`` the room to
+    the upper end stop, :func:`max_stable_stiffness`); the verdict counts a reversal
+    only beyond ``max(10 encoder counts, 10 um)`` (:mod:`hapticlab.analysis.metrics`,
+    rule (c)). A wall pushed in less than that can chatter by a few counts, the drive
+    at its limit half the time, and be judged stable: on the thesis device the open
+    loop does so from 1e8 N/m up (22 um peak to peak under a 0.14 um push at 1e9 N/m).
+    Such a figure is the verdict's at the encoder's resolution: it may overstate the
+    stiffest wall rendered without chatter (and at the search's top it is only that).
+    """
+    if stiffness.value is None or stiffness.relation == "<" or stiffness.value <= 0:
+        return None
+    depth = min(0.5 * device.stall_force / stiffness.value,
+                0.5 * device.end_stops.upper_end_stop)
+    seen = max(10.0 * device.position_quantum, 10e-6)
+    if depth >= seen:
+        return None
+    return (f"the stiffest stable wall, {stiffness.text()}, is pushed only {depth * 1e6:.3g} "
+            f"um deep by slow-push's final force, under the {seen * 1e6:.3g} um a swing must "
+            "exceed (10 encoder counts, at least 10 um) for the verdict to call it an "
+            "oscillation: up to it the wall may chatter by a few counts unseen, so the figure "
+            "is the verdict's at the encoder's resolution and may overstate the stiffest "
+            "wall rendered without chatter")
 
 
 def design_criteria(device: Device, names: list[str], step=None,
@@ -419,7 +449,8 @@ def design_criteria(device: Device, names: list[str], step=None,
         k = max_stable_stiffness(device, name, params=(params or {}).get(name))
         out.append({"architecture": name, "max_stable_stiffness_N_per_m": k,
                     "meets_thesis_min_stiffness": meets_thesis_stiffness(k),
-                    "warnings": [w for w in [k.warning("the stiffest stable wall")] if w]})
+                    "warnings": [w for w in [k.warning("the stiffest stable wall"),
+                                             shallow_push_warning(device, k)] if w]})
         if step is not None:
             step(f"design criterion: {name}")
     return out

@@ -354,7 +354,16 @@ def table1_notes(rows: list[dict[str, Any]], devices: dict[str, Device] | None =
     verdict = greater(ka, ki)
     text = (f"Thesis: admittance renders a stiffer wall. On {heavy}: stable up to {ka.text()} "
             f"(admittance) and {ki.text()} (impedance): ")
-    if verdict is True:
+    bounded = [fam for fam, r in (("admittance", adm), ("impedance", imp))
+               if r.get("encoder_bounded")]
+    if bounded:
+        # a stiffness whose push is shallower than the verdict's threshold is the
+        # encoder's bound, not a stability limit: no comparison rests on it
+        notes.append(text + "the searches cannot tell which is stiffer: the "
+                     f"{' and '.join(bounded)} figure{'s are' if len(bounded) > 1 else ' is'} "
+                     "the verdict's at the encoder's resolution (the push is shallower than "
+                     "the swing the verdict can see; see the warnings).")
+    elif verdict is True:
         notes.append(text + "agrees.")
     elif verdict is None:
         notes.append(text + "the searches cannot tell which is stiffer.")
