@@ -70,3 +70,28 @@ def test_table_1_does_not_compare_figures_the_encoder_bounds():
     note = next(n for n in table1_notes(rows) if "renders a stiffer wall" in n)
     assert "the searches cannot tell which is stiffer: the admittance and impedance " \
            "figures are the verdict's at the encoder's resolution" in note
+
+
+def test_tune_and_compare_tuned_say_a_stiffness_the_encoder_bounds():
+    """tune's measurement carries the flag (position admittance's 3.9e8 N/m on the thesis
+    device: 0.35 um deep; the PI loop's 1.4e5 N/m: 0.97 mm), and compare --tuned's choice
+    line says it when the chosen figure is so bounded."""
+    from hapticlab.tune import objectives
+    from hapticlab.tune.compare_tuned import choose
+    from hapticlab.tune.tuner import kept
+
+    device = get_preset("kth-ballscrew")
+    adm = kept(objectives.measure(device, "position-admittance", {}))
+    pi = kept(objectives.measure(device, "current-loop-impedance", {}))
+    assert adm["stiffness_encoder_bounded"] and not pi["stiffness_encoder_bounded"]
+    assert 0.5 * device.stall_force / adm["stiffness"] < 10 * device.position_quantum
+    rows = [{"architecture": a, "stable": True}
+            for a in ("position-admittance", "current-loop-impedance") for _ in range(4)]
+    tuning = [{"architecture": "position-admittance", "tuned": False,
+               "metrics": {"default": adm}},
+              {"architecture": "current-loop-impedance", "tuned": False,
+               "metrics": {"default": {**pi, "stable": True}}}]
+    weights, sense = objectives.parse_objective("stiffness")
+    pick = choose(rows, tuning, weights, sense, "stiffness")
+    assert pick["architecture"] == "position-admittance"
+    assert "pushed in less deep than the swing the verdict can see" in pick["line"]

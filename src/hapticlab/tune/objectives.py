@@ -222,7 +222,13 @@ def finish(device, cls, params, scenarios, rows, k, rel, area) -> dict:
         from .zwidth_area import zwidth_area
         estimate, _ = zwidth_area(device, cls, params)
     ceiling = CREDIBLE_MARGIN * ideal_drive_bound(device)
+    from ..analysis.estimate import Estimate
+    from ..compare import shallow_push_warning
+
+    # pushed in less than the verdict can see: the figure is the encoder's resolution's
+    shallow = shallow_push_warning(device, Estimate(k, "N/m", rel))
     return {"stable": simulated_stable and within,
+            "stiffness_encoder_bounded": shallow is not None,
             "stiffness_credible": cls.family in VIRTUAL_MODEL_FAMILIES
             or (rel != ">=" and k <= ceiling),
             "credible_ceiling": ceiling,

@@ -64,13 +64,15 @@ def failed_measurement(err) -> dict:
             "within_exact_bound": False, "exact_bound": None,
             "exact_bound_reason": "", "credible_ceiling": None, "zwidth_area": None,
             "zwidth_area_estimate": None, "free_space_force": None, "stiffness": None,
+            "stiffness_encoder_bounded": False,
             "stiffness_relation": "undecided", "max_penetration": None,
             "rendered_stiffness": None, "rows": {},
             "failed": f"{type(err).__name__}: {err}".split("\n")[0]}
 
 
 #: the figures of a measurement that tune's JSON keeps (``metrics.tuned``, ``.default``)
-KEPT = ("stiffness", "stiffness_relation", "stiffness_credible", "free_space_force",
+KEPT = ("stiffness", "stiffness_relation", "stiffness_credible", "stiffness_encoder_bounded",
+        "free_space_force",
         "max_penetration", "rendered_stiffness", "stable", "exact_bound", "zwidth_area",
         "zwidth_area_estimate", "rows")
 
@@ -181,6 +183,11 @@ def tune_architecture(device, cls, weights, sense, objective_text, constraints, 
     if not default["stable"]:
         warnings.append("the defaults are not stable on every standard scenario")
     for which, m in (("tuned", tuned), ("default", default)):
+        if m.get("stiffness_encoder_bounded"):
+            warnings.append(f"the {which} stiffest stable wall ({m['stiffness']:.4g} N/m) is "
+                            "pushed in less deep than the swing the verdict can see (10 encoder "
+                            "counts): it is the verdict's at the encoder's resolution and may "
+                            "overstate the stiffest wall rendered without chatter")
         if m["stiffness_relation"] != "=":
             warnings.append(f"the {which} stiffest stable wall is censored: "
                             f"{m['stiffness_relation']} {m['stiffness']:g} N/m")
