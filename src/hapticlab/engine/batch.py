@@ -159,18 +159,24 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
     phi = np.empty((n_runs, 3, 3))
     g0 = np.empty((n_runs, 3, 2))
     g1 = np.empty((n_runs, 3, 2))
+    # the port's work is integrated only for whole runs that ask for it
+    work = keep == "results" and sim.port_work
+    gram = np.zeros((n_runs, 7, 7) if work else (n_runs, 1, 1))
     cache: dict[int, tuple] = {}
     for r, c in enumerate(controllers):
         key = id(c.device)
         if key not in cache:
             A, B = c.device.linear_model(operator.stiffness, operator.damping, sim.locked)
-            cache[key] = first_order_hold(A, B, h)
-        phi[r], g0[r], g1[r] = cache[key]
+            cache[key] = (*first_order_hold(A, B, h), port_work_gramian(
+                A, B, c.device.force_per_current, h) if work else None)
+        phi[r], g0[r], g1[r], w = cache[key]
+        if work:
+            gram[r] = w
     z0 = np.zeros((n_runs, 3))
     z0[:, 0] = 0.0 if sim.locked else x0
     if keep == "results":
         return _with_results(controllers, operator, sim, ctrl_p, ctrl_s, env, sens_p, plant_p,
-                             phi, g0, g1, delays, z0, f_ref, h, n_ticks)
+                             phi, g0, g1, gram, delays, z0, f_ref, n_ticks)
     positions = np.zeros((n_runs, n_ticks))
     saturated = np.zeros(n_runs)
     _run_batch(first.kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, sim.substeps,
@@ -179,22 +185,13 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
 
 
 def _with_results(controllers, operator, sim, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0,
-                  g1, delays, z0, f_ref, h, n_ticks) -> BatchResult:
+                  g1, gram, delays, z0, f_ref, n_ticks) -> BatchResult:
     """``keep="results"``: run with full logs, then name each run's signals as
     :func:`simulate` does (:func:`result_from_logs`)."""
     from .kernel import D_CURRENT_LIMITED as LIMITED
     from .kernel import D_SATURATED as SATURATED
 
     n_runs, first = len(controllers), controllers[0]
-    gram = np.zeros((n_runs, 7, 7) if sim.port_work else (n_runs, 1, 1))
-    if sim.port_work:
-        grams: dict[int, np.ndarray] = {}
-        for r, c in enumerate(controllers):
-            key = id(c.device)
-            if key not in grams:
-                A, B = c.device.linear_model(operator.stiffness, operator.damping, sim.locked)
-                grams[key] = port_work_gramian(A, B, c.device.force_per_current, h)
-            gram[r] = grams[key]
     logs = [np.zeros((n_runs, n_ticks, w))
             for w in (3, MEASUREMENT_SIZE, first.output_size, DRIVE_LOG_SIZE)]
     z_end = np.zeros((n_runs, 3))
