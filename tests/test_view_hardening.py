@@ -64,6 +64,71 @@ def test_a_control_from_another_sites_page_is_refused(served):
     assert status == 200 and run._estop_requested
 
 
+@pytest.mark.parametrize("origin", [
+    "http://127.0.0.1:{other}",      # another server on this machine: another site
+    "https://127.0.0.1:{port}",      # another scheme: another origin (RFC 6454)
+    "http://127.0.0.1",              # no port: 80, not the view's
+    "http://127.0.0.1:{port}/page",  # not an origin at all (a path)
+])
+def test_an_origin_must_match_in_scheme_host_and_port(served, origin):
+    run, server = served
+    other = server.port + 1 if server.port < 65535 else server.port - 1
+    origin = origin.format(port=server.port, other=other)
+    status, text = post(server.url, {"type": "estop"}, {"Origin": origin})
+    assert status == 403 and origin in text, (status, text)
+    assert not run._estop_requested
+
+    async def handshake():
+        async with aiohttp.ClientSession() as session:
+            try:
+                async with session.ws_connect(server.url + "ws", headers={"Origin": origin}):
+                    return 101
+            except aiohttp.WSServerHandshakeError as err:
+                return err.status
+
+    assert asyncio.run(handshake()) == 403
+    # the same origin, the host name in capitals (a host name is case-insensitive)
+    status, _ = post(server.url, {"type": "estop"},
+                     {"Origin": f"HTTP://127.0.0.1:{server.port}"})
+    assert status == 200 and run._estop_requested
+
+
+def raw_request(port: int, text: bytes) -> bytes:
+    """``text`` sent as it is over a plain TCP socket; everything the server answers."""
+    import socket
+
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+        sock.sendall(text)
+        chunks = []
+        while True:
+            try:
+                chunk = sock.recv(65536)
+            except TimeoutError:
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+    return b"".join(chunks)
+
+
+@pytest.mark.parametrize("request_text", [
+    b"GET /state HTTP/1.1\r\n\r\n",                       # HTTP/1.1 without a Host
+    b"POST /control HTTP/1.1\r\nContent-Length: 17\r\n\r\n{\"type\": \"estop\"}",
+    b"\x16\x03\x01\x02\x00\x01\x00\x01\xfc\x03\x03\r\n\r\n",  # TLS sent to the port
+])
+def test_a_request_without_a_host_is_refused_with_400_and_no_traceback(served, capfd,
+                                                                     request_text):
+    run, server = served
+    answer = raw_request(server.port, request_text)
+    assert answer.split(b"\r\n", 1)[0].split(b" ")[1] == b"400", answer[:200]
+    import time
+
+    time.sleep(0.2)  # aiohttp logs after it answers
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and err.strip() == "", err
+    assert not run._estop_requested
+
+
 def test_a_rebound_host_name_is_refused(served):
     run, server = served
     status, text = post(server.url, {"type": "estop"}, {"Host": f"evil.example:{server.port}",

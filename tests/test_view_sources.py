@@ -225,7 +225,11 @@ def test_a_live_sources_frames_cover_every_row_once_with_its_min_and_max(tmp_pat
     f = source.frame()
     if f is not None:
         frames.append(f)
-    rows = run.rows()
+    rows = dict(run.rows())
+    # the applied force, worked out here from the thesis's listing (kth-ballscrew,
+    # presets.py): k_t = 52.5e-3 N*m/A over the screw's P = 0.009 / (2 pi) m/rad, times
+    # the sim device's true current
+    rows["motor_force_N"] = 52.5e-3 / (0.009 / (2 * math.pi)) * rows["true_current_A"]
     ticks = rows["tick"]
     assert frames[-1]["state"]["tick"] == ticks[-1]
     previous = -1
@@ -237,8 +241,13 @@ def test_a_live_sources_frames_cover_every_row_once_with_its_min_and_max(tmp_pat
             values = rows[column][covered]
             finite = values[np.isfinite(values)]
             want = (finite.min(), finite.max()) if finite.size else (None, None)
-            assert (f["scope"]["min"][n], f["scope"]["max"][n]) == want, (tick, column)
+            got = (f["scope"]["min"][n], f["scope"]["max"][n])
             last = rows[column][ticks == tick][0]
+            if column == "motor_force_N":  # (k_t / P) i: the product rounds differently
+                assert got == pytest.approx(want, rel=1e-12, abs=1e-12), (tick, column)
+                assert f["scope"]["last"][n] == pytest.approx(last, rel=1e-12, abs=1e-12)
+                continue
+            assert got == want, (tick, column)
             assert f["scope"]["last"][n] == (last if math.isfinite(last) else None)
         assert f["state"]["position_m"] == rows["position_m"][ticks == tick][0]
         previous = tick

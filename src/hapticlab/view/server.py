@@ -28,13 +28,16 @@ import asyncio
 import errno
 import ipaddress
 import json
+import logging
 import socket
+import sys
 import threading
 from importlib import resources
 from typing import Any
 from urllib.parse import urlsplit
 
 from aiohttp import WSMsgType, web
+from aiohttp.http_exceptions import HttpProcessingError
 
 from ..errors import HapticlabError, ParameterError
 
@@ -84,6 +87,75 @@ def _host_name(netloc: str) -> str | None:
         return urlsplit(f"//{netloc}").hostname
     except ValueError:  # "[bad": an unclosed IPv6 bracket
         return None
+
+
+def _origin(scheme: str, netloc: str) -> tuple[str, str, int] | None:
+    """An origin as RFC 6454 compares it: ``(scheme, host, port)``, the port made explicit
+    (80 for http, 443 for https); None if malformed.
+
+    All three must match: a page on another port of 127.0.0.1 (another local server, a
+    developer's web app) is another site, which a comparison of host names alone would
+    let drive the device.
+    """
+    try:
+        parts = urlsplit(f"{scheme}://{netloc}")
+        port = parts.port
+    except ValueError:  # an unclosed IPv6 bracket, a port that is not a number or > 65535
+        return None
+    if parts.hostname is None:
+        return None
+    default = {"http": 80, "https": 443}.get(scheme.lower())
+    port = default if port is None else port
+    if port is None:
+        return None
+    return scheme.lower(), parts.hostname.lower(), port
+
+
+def same_origin(origin: str, host: str) -> bool:
+    """Whether a request's ``Origin`` header is this server's own origin: ``http`` (the
+    view serves nothing else), the ``Host`` the request was sent to, and its port."""
+    try:
+        parts = urlsplit(origin)
+    except ValueError:
+        return False
+    if parts.path not in ("", "/") or parts.query or parts.fragment or parts.username \
+            or parts.password:
+        return False  # an Origin is scheme://host[:port], nothing else
+    theirs = _origin(parts.scheme, parts.netloc)
+    ours = _origin("http", host)
+    return theirs is not None and theirs == ours
+
+
+class _QuietLog:
+    """aiohttp's server logger as one line, never a traceback on the user's terminal.
+
+    A request that is not HTTP (no ``Host`` in HTTP/1.1, a malformed request line) is
+    the client's mistake: aiohttp answers it 400 with the reason and this logs nothing.
+    Anything else (a bug of ours) is one line on stderr, naming the exception.
+    """
+
+    def exception(self, msg, *args, exc_info=None, **kw) -> None:
+        self._one_line(msg, args, exc_info)
+
+    error = exception
+
+    def _one_line(self, msg, args, exc_info) -> None:
+        if isinstance(exc_info, HttpProcessingError) and 400 <= (exc_info.code or 400) < 500:
+            return
+        try:
+            text = msg % args
+        except (TypeError, ValueError):
+            text = str(msg)
+        print(f"view: {text}: {exc_info!r}" if exc_info is not None else f"view: {text}",
+              file=sys.stderr, flush=True)
+
+    def debug(self, *args, **kw) -> None:
+        pass
+
+    info = warning = debug
+
+    def isEnabledFor(self, level: int) -> bool:  # noqa: N802 - logging's name
+        return level >= logging.ERROR
 
 
 def _is_address(name: str) -> bool:
@@ -231,11 +303,7 @@ class ViewServer:
                                                  "machine: open the view by its address")
         origin = request.headers.get("Origin")
         if request.path in ("/control", "/ws") and origin is not None:
-            try:
-                same = urlsplit(origin).netloc == host
-            except ValueError:
-                same = False
-            if not same:
+            if not same_origin(origin, host):
                 return web.Response(status=403, text=f"a page from {origin!r} may not control "
                                                      "this view: open it from the view's own "
                                                      "address")
@@ -249,7 +317,8 @@ class ViewServer:
         app.router.add_post("/control", self._control)
         app.router.add_get("/ws", self._ws)
         app.router.add_get("/static/{name:.+}", self._static)
-        runner = web.AppRunner(app, access_log=None, handle_signals=False, shutdown_timeout=1.0)
+        runner = web.AppRunner(app, access_log=None, handle_signals=False, shutdown_timeout=1.0,
+                               logger=_QuietLog())
         await runner.setup()
         site = web.SockSite(runner, self._sock)
         await site.start()

@@ -31,11 +31,19 @@ import numpy as np
 from ..errors import HapticlabError, ParameterError
 from .frames import (
     CHANNELS,
+    COLUMNS,
+    FORCE_CONVENTION,
+    LIMIT_WORDS,
     SCOPES,
+    Drive,
     binned_points,
     clean,
+    drive_limits,
     empty_state,
     envelope,
+    limit_names,
+    motor_current,
+    motor_force,
     number,
     point,
     row_state,
@@ -47,6 +55,12 @@ HEALTH_INTERVAL_S = 0.25
 #: rows read from the ring at a time (a frame at 60 Hz holds about 17 at 1 kHz)
 CHUNK_ROWS = 4096
 SPEED_BOUNDS = (0.01, 100.0)
+#: the most scope points a recording's history holds (its whole span, binned)
+HISTORY_POINTS = 2000
+#: what a recording must hold (the view's names, :data:`.frames.COLUMNS`); others the view
+#: shows where present
+REQUIRED = ("tick", "time_s", "position_m", "force_N", "environment_force_N", "current_A",
+            "duty")
 
 
 # -- messages --------------------------------------------------------------------------
@@ -88,6 +102,44 @@ def _summary_number(value: Any) -> float | None:
     return number(value)
 
 
+def channel_block(get, drive: Drive | None) -> tuple[np.ndarray, np.ndarray]:
+    """The scope channels (rows by :data:`CHANNELS`) and each row's drive-limit bits, from
+    ``get(name)``: the column the view calls ``name`` (a key of COLUMNS) as an array."""
+    current = motor_current(get("true_current_A"), get("current_A"))
+    derived = {"motor_force_N": motor_force(current, drive)}
+    values = np.column_stack([derived[c] if c in derived else get(c) for c in CHANNELS])
+    bits = drive_limits(get("duty"), get("duty_controller"), current, get("fault"), drive)
+    return values, bits
+
+
+def drive_summary(bits: np.ndarray) -> dict:
+    """STATE's ``drive`` figures over the rows since the previous frame: the limits any row
+    was at, how many rows were at one, and how many rows there were."""
+    union = int(np.bitwise_or.reduce(bits)) if bits.size else 0
+    return {"limits_since_last_frame": limit_names(union),
+            "rows_at_limit": int(np.count_nonzero(bits)), "rows": int(bits.size)}
+
+
+#: the recorded event kinds the scopes mark, and what each mark says
+MARKED_EVENTS = {"scene": "scene change", "fault": "fault", "clear": "fault cleared",
+                 "hand": "hand"}
+
+
+def marker(event: dict, label: str | None = None) -> dict | None:
+    """A scope marker (``time_s``, ``kind``, ``label``) for a run's event; None if not one
+    the scopes mark."""
+    kind = event.get("kind")
+    if kind not in MARKED_EVENTS or number(event.get("time_s")) is None:
+        return None
+    if label is None:
+        label = MARKED_EVENTS[kind]
+        if kind == "scene" and number(event.get("ramp_s")) is not None:
+            label += f" (ramped over {event['ramp_s']:g} s)"
+        elif event.get("cause"):
+            label += f": {event['cause']}"
+    return {"time_s": number(event["time_s"]), "kind": kind, "label": label}
+
+
 # -- live ------------------------------------------------------------------------------
 #: the geometry the view draws, where an object has it (m; ``count`` a number)
 _GEOMETRY = ("lower", "upper", "spacing", "wavelength", "count", "peak_depth", "snap_depth",
@@ -124,8 +176,12 @@ class LiveSource:
         self.scope_window_s = float(scope_window_s)
         columns = run.layout.columns
         self._columns = columns
-        self._channels = np.array([columns.index(c) for c in CHANNELS])
+        self._index = {name: columns.index(col) for name, col in COLUMNS.items()
+                       if col in columns}
+        self._drive = Drive.of(run.controller.device, run.safety.force_limit)
         self._block = np.empty((CHUNK_ROWS, len(columns)))
+        self._drive_now = drive_summary(np.zeros(0, np.int64))
+        self._labels: dict[int, str] = {}  # a scene event's tick: what the view changed
         self._cursor = 0
         self._lost = 0
         self._seq = 0
@@ -152,6 +208,8 @@ class LiveSource:
             "hand_draggable": bool(run.hand_draggable),
             "hand_not_draggable_why": None if run.hand_draggable else _why_not_draggable(run),
             "frame_hz": self.frame_hz,
+            "drive": self._drive.to_json(), "limit_words": dict(LIMIT_WORDS),
+            "force_convention": FORCE_CONVENTION,
         }
 
     def tunables(self, refresh: bool = False) -> list[dict]:
@@ -166,13 +224,16 @@ class LiveSource:
             return None
         count = 0
         low = high = last = None
+        all_bits: list[np.ndarray] = []
         while True:
             n, lost = views.rows.drain(self._cursor, self._block)
             self._lost += lost
             self._cursor += lost + n
             if n == 0:
                 break
-            rows = self._block[:n, self._channels]
+            block = self._block[:n]
+            rows, bits = channel_block(self._get(block), self._drive)
+            all_bits.append(bits)
             last_c, low_c, high_c = envelope(rows)
             low = low_c if low is None else np.fmin(low, low_c)
             high = high_c if high is None else np.fmax(high, high_c)
@@ -183,13 +244,37 @@ class LiveSource:
                 break
         if count == 0:
             return None
-        t = self._last_row["time_s"]
+        self._drive_now = drive_summary(np.concatenate(all_bits))
+        t = self._last_row[COLUMNS["time_s"]]
         p = point(t, last, low, high)
         self._points.append(p)
         while self._points and self._points[0]["time_s"] < t - self.scope_window_s:
             self._points.popleft()
         self._seq += 1
         return {"type": "frame", "seq": self._seq, "state": self.state(), "scope": p}
+
+    def _get(self, block: np.ndarray):
+        """``get(name)`` over ``block``'s rows: the column the view calls ``name``, NaN
+        where the layout has none (``true_current_A`` off ``sim`` in a future layout)."""
+        def get(name: str) -> np.ndarray:
+            n = self._index.get(name)
+            return block[:, n] if n is not None else np.full(len(block), np.nan)
+        return get
+
+    def markers(self) -> list[dict]:
+        """The run's scene changes and faults (and the hand taken or given back) within the
+        scope window: each a ``time_s``, ``kind`` and ``label``."""
+        # LiveRun notes its events in a list (appended to by the threads that make them;
+        # a copy of a list is safe to take from another thread)
+        events = list(getattr(self.run, "_events", ()))
+        newest = number(self._last_row[COLUMNS["time_s"]]) if self._last_row else None
+        out = []
+        for event in events:
+            m = marker(event, self._labels.get(event.get("tick")) if event.get("kind")
+                       == "scene" else None)
+            if m is not None and (newest is None or m["time_s"] >= newest - self.scope_window_s):
+                out.append(m)
+        return out
 
     def history(self) -> dict:
         return {"type": "history", "points": list(self._points), "state": self.state()}
@@ -209,7 +294,8 @@ class LiveSource:
         if self._last_row is None:
             state = empty_state(self.mode, self._sides)
         else:
-            state = row_state(self._last_row, self._sides)
+            state = row_state(self._last_row, self._sides, self._drive)
+            state["drive"].update(self._drive_now)
             state["mode"] = self.mode
             state["warnings"] = []
         health = self._health_now() or {}
@@ -223,6 +309,7 @@ class LiveSource:
         state["measured_rate_hz"] = number(health.get("measured_rate_hz"))
         state["params"] = {t["target"]: t["value"] for t in self.tunables()}
         state["running"] = self._last_row is not None and not self.ended  # ticking
+        state["markers"] = self.markers()
         state["warnings"] = state["warnings"] + list(health.get("warnings", []))
         if self._lost:
             state["warnings"].append(f"the view fell behind and skipped {self._lost} row(s); "
@@ -248,6 +335,9 @@ class LiveSource:
                                      "must be a tunable's name (GET /scene lists them)")
             value = _number_field(msg, "value")
             run.set_tunable(target, value)
+            events = getattr(run, "_events", [])
+            if events and events[-1].get("kind") == "scene":  # the change just made
+                self._labels[events[-1].get("tick")] = f"{target} = {value:g}"
             self.tunables(refresh=True)
             return {"ok": True, "target": target, "value": value}
         if kind == "estop":
@@ -295,25 +385,35 @@ class RecordingSource:
         self.scope_window_s = float(scope_window_s)
         self._clock = clock
         name = str(rec.path)
-        missing = [c for c in ("tick", "time_s", *CHANNELS) if c not in rec.data]
+        missing = [COLUMNS[c] for c in REQUIRED if COLUMNS[c] not in rec.data]
         if missing:
             raise HapticlabError(f"{name!r} lacks the column(s) {', '.join(missing)}: it is not "
                                  "a recording of hapticlab run")
         if rec.rows == 0:
             raise HapticlabError(f"{name!r} holds no rows (the run ended before its first "
                                  "tick): there is nothing to view")
-        self.time_s = rec.data["time_s"]
+        self.time_s = rec.data[COLUMNS["time_s"]]
         if np.any(np.diff(self.time_s) <= 0) or not np.all(np.isfinite(self.time_s)):
             raise HapticlabError(f"{name!r}: its time_s column does not increase row by row; "
                                  "the file is damaged")
-        self._values = np.column_stack([rec.data[c] for c in CHANNELS])
         self.period = _period(rec, self.time_s)
         self.duration_s = float(self.time_s[-1] - self.time_s[0])
         self.warnings = list(rec.warnings())
         self._n_objects = sum(1 for c in rec.columns if c.startswith("environment.")
                               and c.endswith(".position_m"))
         self._objects: list[dict] | None = None  # the scenario's, where it can be rebuilt
+        self._device = None  # the scenario's device, where it can be rebuilt
         self._travel, self._sides = self._geometry()
+        force_limit = _summary_number(rec.meta.get("force_limit_N"))
+        self._drive = None if self._device is None else Drive.of(self._device, force_limit)
+
+        def get(name: str) -> np.ndarray:
+            col = COLUMNS[name]
+            return rec.data[col] if col in rec.data else np.full(rec.rows, np.nan)
+
+        self._values, self._bits = channel_block(get, self._drive)
+        self._markers = [m for m in (marker(e) for e in rec.events) if m is not None]
+        self._whole: list[dict] | None = None  # the whole span's points, made once
         self._index = 0
         self._sent_index: int | None = None
         self._playing = False
@@ -332,6 +432,7 @@ class RecordingSource:
                         for e in rec.events if e.get("kind") == "fault"]
         self.ended = False
         self.summary = None
+        self._drive_now = drive_summary(self._bits[:1])
 
     def _geometry(self) -> tuple[list[float | None], list[float]]:
         """The travel and the walls' sides, from the scenario the meta holds; failing that,
@@ -351,9 +452,10 @@ class RecordingSource:
                 raise HapticlabError(f"the scenario has {len(sides)} object(s), the rows "
                                      f"{self._n_objects}")
             self._objects = [scene_object(o) for o in scenario.environment.objects]
+            self._device = scenario.device
             return [number(stops.lower_end_stop), number(stops.upper_end_stop)], sides
         except (HapticlabError, KeyError, TypeError, tomllib.TOMLDecodeError) as err:
-            pos = self.recording.data["position_m"]
+            pos = self.recording.data[COLUMNS["position_m"]]
             finite = pos[np.isfinite(pos)]
             walls = [p for p in objects0 if p is not None]
             span = [*finite.tolist(), *walls] or [0.0]
@@ -362,7 +464,8 @@ class RecordingSource:
             self.warnings.append(
                 f"the recording's scenario could not be rebuilt ({err}): the travel drawn is "
                 "the recorded positions' span, not the device's end stops, and each wall's "
-                "side is guessed from its position's sign")
+                "side is guessed from its position's sign; without the device's figures "
+                "the motor's force and its limits are not shown")
             return [lo - margin, hi + margin], [1.0 if (p or 0.0) >= 0 else -1.0
                                                 for p in objects0]
 
@@ -384,6 +487,10 @@ class RecordingSource:
             "duration_s": self.duration_s, "start_time_s": float(self.time_s[0]),
             "period_s": self.period, "frame_hz": self.frame_hz,
             "warnings": list(self.warnings),
+            "drive": None if self._drive is None else self._drive.to_json(),
+            "limit_words": dict(LIMIT_WORDS), "force_convention": FORCE_CONVENTION,
+            # a recording's scopes show all of it, the playhead marked (docs/view.md)
+            "scope_span_s": [float(self.time_s[0]), float(self.time_s[-1])],
         }
 
     def _advance(self) -> None:
@@ -407,35 +514,40 @@ class RecordingSource:
         first = k if self._sent_index is None or self._sent_index > k \
             else self._sent_index + 1
         last, low, high = envelope(self._values[first:k + 1])
+        self._drive_now = drive_summary(self._bits[first:k + 1])
         self._sent_index = k
         self._seq += 1
         return {"type": "frame", "seq": self._seq, "state": self.state(),
                 "scope": point(self.time_s[k], last, low, high)}
 
     def history(self) -> dict:
-        # the playhead as the last frame left it (advancing it here would skip rows in
-        # the frames of the pages already open)
-        k = self._index
-        lo = int(np.searchsorted(self.time_s, self.time_s[k] - self.scope_window_s, "right"))
-        points = binned_points(self.time_s[lo:k + 1], self._values[lo:k + 1],
-                               1.0 / self.frame_hz)
-        return {"type": "history", "points": points, "state": self.state()}
+        """The whole recording as scope points (each the envelope of the rows of one of at
+        most :data:`HISTORY_POINTS` bins, at least a period wide), and the state at the
+        playhead: a recording opens on all of its data, whatever its length."""
+        if self._whole is None:
+            span = float(self.time_s[-1] - self.time_s[0])
+            self._whole = binned_points(self.time_s, self._values,
+                                        max(self.period, span / HISTORY_POINTS))
+        return {"type": "history", "points": self._whole, "state": self.state()}
 
     def state(self) -> dict:
         rec = self.recording
         k = self._index
         row = {c: rec.data[c][k] for c in rec.columns}
-        state = row_state(row, self._sides)
+        state = row_state(row, self._sides, self._drive)
+        state["drive"].update(self._drive_now)
         tick = state["tick"]
         state.update({
             "mode": self.mode, "hand_target_m": None,
             "faults": [f for f in self._faults if f["tick"] is not None and f["tick"] <= tick],
             "jitter_us": dict(self._jitter),
-            "overruns": None if number(row.get("overruns")) is None else int(row["overruns"]),
+            "overruns": None if number(row.get(COLUMNS["overruns"])) is None
+            else int(row[COLUMNS["overruns"]]),
             "cpu_load": self._cpu_load,
             "measured_rate_hz": self._measured_rate,
             "rate_hz": _summary_number(rec.meta.get("rate_hz")),
             "params": {}, "running": False, "playing": self._playing,
+            "markers": self._markers,
             "speed": self._speed, "duration_s": self.duration_s,
             "warnings": list(self.warnings),
         })
@@ -461,7 +573,7 @@ class RecordingSource:
                                      f"be within the recording, {first:g} to {final:g} s")
             self._seek_index(nearest_index(self.time_s, t))
             return {"ok": True, "time_s": float(self.time_s[self._index]),
-                    "tick": int(self.recording.data["tick"][self._index])}
+                    "tick": int(self.recording.data[COLUMNS["tick"]][self._index])}
         if kind == "speed":
             factor = _number_field(msg, "factor")
             lo, hi = SPEED_BOUNDS
