@@ -230,6 +230,8 @@ def test_a_live_sources_frames_cover_every_row_once_with_its_min_and_max(tmp_pat
     # presets.py): k_t = 52.5e-3 N*m/A over the screw's P = 0.009 / (2 pi) m/rad, times
     # the sim device's true current
     rows["motor_force_N"] = 52.5e-3 / (0.009 / (2 * math.pi)) * rows["true_current_A"]
+    # what the loop asked of the device: the law's force under the safety envelope
+    rows["force_asked_N"] = rows["environment_force_N"] * rows["force_scale"]
     ticks = rows["tick"]
     assert frames[-1]["state"]["tick"] == ticks[-1]
     previous = -1
@@ -243,7 +245,7 @@ def test_a_live_sources_frames_cover_every_row_once_with_its_min_and_max(tmp_pat
             want = (finite.min(), finite.max()) if finite.size else (None, None)
             got = (f["scope"]["min"][n], f["scope"]["max"][n])
             last = rows[column][ticks == tick][0]
-            if column == "motor_force_N":  # (k_t / P) i: the product rounds differently
+            if column in ("motor_force_N", "force_asked_N"):  # products: rounding may differ
                 assert got == pytest.approx(want, rel=1e-12, abs=1e-12), (tick, column)
                 assert f["scope"]["last"][n] == pytest.approx(last, rel=1e-12, abs=1e-12)
                 continue

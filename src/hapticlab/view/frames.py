@@ -50,8 +50,10 @@ def column(name: str) -> str:
 
 
 #: Derived channels, computed by the source from the rows (not row columns): the force the
-#: motor applied to the TCP, ``(k_t / P) i`` (see :func:`motor_force`).
-DERIVED = ("motor_force_N",)
+#: motor applied to the TCP, ``(k_t / P) i`` (:func:`motor_force`), and the force the loop
+#: asked of the device, the law's environment force times the safety envelope
+#: (:func:`force_asked`: 0 once a fault latches).
+DERIVED = ("motor_force_N", "force_asked_N")
 
 #: The one sign convention of every force the page shows: a force ON THE TCP (the handle),
 #: +x positive, as the offline engine's ``hand_force_N`` (the hand's force on the TCP,
@@ -67,7 +69,7 @@ SCOPES = (
      "channels": [{"column": "position_m", "label": "position (measured)", "scale": 1e3}]},
     {"id": "force", "title": "Force on the TCP, +x", "unit": "N",
      "channels": [{"column": "force_N", "label": "sensed (hand on TCP)", "scale": 1.0},
-                  {"column": "environment_force_N", "label": "asked (law's environment)",
+                  {"column": "force_asked_N", "label": "asked (environment x envelope)",
                    "scale": 1.0},
                   {"column": "motor_force_N", "label": "applied (motor, k_t/P i)",
                    "scale": 1.0}]},
@@ -150,6 +152,17 @@ def motor_force(current: np.ndarray, drive: Drive | None) -> np.ndarray:
     if drive is None:
         return np.full(np.shape(current), np.nan)
     return drive.force_per_current_N_per_A * np.asarray(current, float)
+
+
+def force_asked(environment_force: np.ndarray, force_scale: np.ndarray,
+                fault: np.ndarray) -> np.ndarray:
+    """What the loop asked of the device (N): the law's environment force times the safety
+    envelope ``s`` (the start ramp; 0 once a fault latches, when the duty sent is 0). A row
+    without the envelope (NaN) asks the law's force, or 0 when faulted."""
+    env = np.asarray(environment_force, float)
+    scale = np.asarray(force_scale, float)
+    faulted = np.asarray(fault, float) != 0
+    return np.where(np.isfinite(scale), env * scale, np.where(faulted, 0.0, env))
 
 
 def drive_limits(duty: np.ndarray, duty_law: np.ndarray, current: np.ndarray,
@@ -283,10 +296,10 @@ def row_state(row: dict, sides: list[float], drive: Drive | None = None) -> dict
     env, scale = state["environment_force_N"], state["force_scale"]
     if env is None:
         state["force_asked_N"] = 0.0 if state["fault"] else None
-    elif scale is not None:
-        state["force_asked_N"] = env * scale
-    else:  # a row without the envelope: a fault still sends zero
-        state["force_asked_N"] = 0.0 if state["fault"] else env
+    else:
+        state["force_asked_N"] = number(force_asked(
+            np.array([env]), np.array([np.nan if scale is None else scale]),
+            np.array([state["fault"]]))[0])
     true_i = number(row.get(COLUMNS["true_current_A"]))
     current = true_i if true_i is not None else state["current_A"]
     state["motor_force_N"] = (None if drive is None or current is None

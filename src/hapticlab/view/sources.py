@@ -41,6 +41,7 @@ from .frames import (
     drive_limits,
     empty_state,
     envelope,
+    force_asked,
     limit_names,
     motor_current,
     motor_force,
@@ -106,7 +107,9 @@ def channel_block(get, drive: Drive | None) -> tuple[np.ndarray, np.ndarray]:
     """The scope channels (rows by :data:`CHANNELS`) and each row's drive-limit bits, from
     ``get(name)``: the column the view calls ``name`` (a key of COLUMNS) as an array."""
     current = motor_current(get("true_current_A"), get("current_A"))
-    derived = {"motor_force_N": motor_force(current, drive)}
+    derived = {"motor_force_N": motor_force(current, drive),
+               "force_asked_N": force_asked(get("environment_force_N"), get("force_scale"),
+                                            get("fault"))}
     values = np.column_stack([derived[c] if c in derived else get(c) for c in CHANNELS])
     bits = drive_limits(get("duty"), get("duty_controller"), current, get("fault"), drive)
     return values, bits
@@ -443,7 +446,10 @@ class RecordingSource:
         objects0 = [number(self.recording.data[f"environment.{n}.position_m"][0])
                     for n in range(self._n_objects)]
         try:
-            data = tomllib.loads(meta["scenario_toml"])
+            text = meta.get("scenario_toml")
+            if not isinstance(text, str):  # a run of a scenario made in Python, not a file
+                raise HapticlabError("its meta holds no scenario file")
+            data = tomllib.loads(text)
             base = Path(str(meta.get("scenario_dir") or "."))
             scenario = scenario_from_dict(data, base_dir=base, source="recording meta")
             stops = scenario.device.end_stops

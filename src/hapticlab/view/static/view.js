@@ -11,8 +11,10 @@
   const DASH = "\u2014";
   const COLORS = {
     position_m: "#4fc3f7", force_N: "#ffb74d", environment_force_N: "#ce93d8",
-    current_A: "#81c784", duty: "#f48fb1",
+    motor_force_N: "#ff7043", force_asked_N: "#ce93d8", current_A: "#81c784", duty: "#f48fb1", duty_controller: "#90a4ae",
   };
+  const LIMIT_SHORT = { pwm: "PWM duty at \u00b11", force_limit: "force-limit clip",
+    current_limit: "current limit" };
   const $ = (id) => document.getElementById(id);
 
   let ws = null;
@@ -159,6 +161,12 @@
       : (sc.hand_not_draggable_why || "the hand cannot be dragged here");
     buildTunables(sc.tunables || []);
     buildScopes(sc);
+    buildXYLegend();
+    xy = { t: [], x: [], f: XY.map(() => []) };
+    xyDirty = true;
+    if (sc.force_convention) setText($("force-convention"), "forces: " + sc.force_convention);
+    if (sc.scope_span_s) setText($("scope-span"), "all of the recording, "
+      + fmt(sc.scope_span_s[0], 3) + " to " + fmt(sc.scope_span_s[1], 3) + " s, the playhead white");
     if (sc.warnings && sc.warnings.length) showMessage(sc.warnings.join(" "), "notice");
   }
 
@@ -183,11 +191,29 @@
   }
   let tunableRows = [];
   const AWAIT_MS = 1000;
+  // The slider's range: the declared one, cut at the stability bound where the run gives
+  // one (contract C4: "bound_lower"/"bound_upper", null or absent where unbounded)
+  function sliderRange(d) {
+    const t = Object.assign({}, d);
+    if (isNum(d.bound_lower) && d.bound_lower > t.lower) t.lower = d.bound_lower;
+    if (isNum(d.bound_upper) && d.bound_upper < t.upper) t.upper = d.bound_upper;
+    return t;
+  }
+  function boundText(d) {
+    const parts = [];
+    if (isNum(d.bound_lower)) parts.push("from " + fmtSig(d.bound_lower));
+    if (isNum(d.bound_upper)) parts.push("up to " + fmtSig(d.bound_upper));
+    if (!parts.length) return "";
+    return "stable " + parts.join(" ") + " " + d.unit
+      + (d.bound_method ? " (" + d.bound_method + ")" : "");
+  }
   function buildTunables(list) {
     const box = $("tunables");
     box.textContent = "";
     tunableRows = [];
-    for (const t of list) {
+    for (const declared of list) {
+      const t = sliderRange(declared);
+      const bounded = isNum(declared.bound_lower) || isNum(declared.bound_upper);
       const row = document.createElement("div");
       row.className = "tunable-row";
       const name = document.createElement("div");
@@ -214,11 +240,30 @@
       num.dataset.numberFor = t.target;
       num.min = String(t.lower); num.max = String(t.upper); num.step = "any";
       num.setAttribute("aria-label", t.label + " (" + t.unit + "), exact");
-      inputs.append(range, num);
       const bounds = document.createElement("div");
       bounds.className = "bounds";
-      bounds.textContent = fmtSig(t.lower) + " to " + fmtSig(t.upper) + " " + t.unit
-        + (t.scale === "log" ? ", log scale" : "");
+      bounds.textContent = fmtSig(declared.lower) + " to " + fmtSig(declared.upper) + " "
+        + t.unit + " declared" + (t.scale === "log" ? ", log scale" : "");
+      if (bounded) {
+        // the slider ends at the bound: a mark where it lies, the method in its tooltip
+        const why = boundText(declared) + "; beyond it the loop with this device is "
+          + "unstable, and a request there is refused";
+        const mark = document.createElement("span");
+        mark.className = "bound-mark";
+        mark.dataset.boundFor = t.target;
+        mark.title = why;
+        const lowSide = isNum(declared.bound_lower) && declared.bound_lower > declared.lower;
+        const highSide = isNum(declared.bound_upper) && declared.bound_upper < declared.upper;
+        if (lowSide && !highSide) inputs.append(mark, range, num);
+        else inputs.append(range, mark, num);
+        range.title = why;
+        const b = document.createElement("span");
+        b.className = "bound";
+        b.dataset.boundFor = t.target;
+        b.title = why;
+        b.textContent = "; " + boundText(declared);
+        bounds.appendChild(b);
+      } else inputs.append(range, num);
       row.append(name, inputs, bounds);
       box.appendChild(row);
       // awaiting: the value sent last, until the state's params show it (or a second has
@@ -325,15 +370,20 @@
       }
       const data = series.map(() => []);
       const width = Math.max(300, el.clientWidth - 8);
-      const yLabel = def.title.toLowerCase() + " (" + def.unit + ")";
+      const yLabel = def.title + " (" + def.unit + ")";
+      // a live run: the last window, scrolling; a recording: all of it (its data from the
+      // first row), the playhead marked
+      const span = sc.scope_span_s;
+      const xRange = span ? () => [span[0], span[1] > span[0] ? span[1] : span[0] + 1e-3]
+        : (u, min, max) => [max - sc.scope_window_s, max];
       const plot = new uPlot({
         title: def.title + " (" + def.unit + ")",
         width, height: 190,
         series, bands,
         cursor: { drag: { x: false, y: false } },
         legend: { live: true },
-        scales: { x: { time: false,
-          range: (u, min, max) => [max - sc.scope_window_s, max] } },
+        hooks: { draw: [drawMarks] },
+        scales: { x: { time: false, range: xRange } },
         axes: [
           { label: "time (s)", stroke: "#8693a4", grid: { stroke: "#1f2833" },
             ticks: { stroke: "#26313e" }, labelSize: 18, size: 36 },
@@ -348,7 +398,33 @@
       scopes.push({ def, plot, data, columns, dirty: true });
     }
   }
+  // the scene changes and faults (dashed: blue, red) and a recording's playhead (white),
+  // drawn over each time scope
+  function drawMarks(u) {
+    const c = u.ctx, top = u.bbox.top, bottom = u.bbox.top + u.bbox.height;
+    const [x0, x1] = [u.scales.x.min, u.scales.x.max];
+    c.save();
+    c.lineWidth = 1.5 * (window.devicePixelRatio || 1);
+    c.font = Math.round(10 * (window.devicePixelRatio || 1)) + "px system-ui, sans-serif";
+    for (const m of (state && state.markers) || []) {
+      if (!isNum(m.time_s) || m.time_s < x0 || m.time_s > x1) continue;
+      const x = u.valToPos(m.time_s, "x", true);
+      c.strokeStyle = m.kind === "fault" ? "#ef5350" : (m.kind === "scene" ? "#4fc3f7" : "#8693a4");
+      c.setLineDash([5, 4]);
+      c.beginPath(); c.moveTo(x, top); c.lineTo(x, bottom); c.stroke();
+      c.setLineDash([]);
+      c.fillStyle = c.strokeStyle;
+      c.fillText(m.kind === "scene" ? "\u0394" : (m.kind === "fault" ? "!" : "\u00b7"), x + 3, top + 12);
+    }
+    if (scene && scene.scope_span_s && state && isNum(state.time_s)) {
+      const x = u.valToPos(state.time_s, "x", true);
+      c.strokeStyle = "#eceff1";
+      c.beginPath(); c.moveTo(x, top); c.lineTo(x, bottom); c.stroke();
+    }
+    c.restore();
+  }
   function pushPoint(p) {
+    pushXY(p);
     for (const s of scopes) {
       const d = s.data;
       const n = d[0].length;
@@ -360,7 +436,7 @@
         d[2 + 3 * j].push(scale(p.min[c.index]));
         d[3 + 3 * j].push(scale(p.max[c.index]));
       });
-      const keepFrom = p.time_s - scene.scope_window_s;
+      const keepFrom = scene.scope_span_s ? -Infinity : p.time_s - scene.scope_window_s;
       let drop = 0;
       while (drop < d[0].length && d[0][drop] < keepFrom) drop++;
       if (drop) for (const a of d) a.splice(0, drop);
@@ -374,6 +450,118 @@
       s.plot.setData(s.data);
       s.dirty = false;
     }
+    if (xyDirty) drawXY();
+  }
+
+  // -- force against position ------------------------------------------------------
+  // One dot per scope point: the newest row's position and forces (a true sample pair;
+  // the band's min and max do not pair up), over the scopes' window (a recording: up to
+  // the playhead). The stall force (the most the motor makes at rest) dashed.
+  const XY = [
+    { column: "force_N", label: "sensed (hand on TCP)" },
+    { column: "motor_force_N", label: "applied (motor on TCP)" },
+    { column: "force_asked_N", label: "asked" },
+  ];
+  let xy = { t: [], x: [], f: XY.map(() => []) }, xyDirty = false;
+  const xyCanvas = $("xy"), xyCtx = xyCanvas.getContext("2d");
+  function pushXY(p) {
+    if (!scene) return;
+    const ix = scene.channels.indexOf("position_m");
+    xy.t.push(p.time_s);
+    xy.x.push(ix >= 0 ? p.last[ix] : null);
+    XY.forEach((d, j) => {
+      const i = scene.channels.indexOf(d.column);
+      xy.f[j].push(i >= 0 ? p.last[i] : null);
+    });
+    if (!scene.scope_span_s) {
+      const keepFrom = p.time_s - scene.scope_window_s;
+      let drop = 0;
+      while (drop < xy.t.length && xy.t[drop] < keepFrom) drop++;
+      if (drop) { xy.t.splice(0, drop); xy.x.splice(0, drop); for (const a of xy.f) a.splice(0, drop); }
+    }
+    xyDirty = true;
+  }
+  function buildXYLegend() {
+    const box = $("xy-legend");
+    box.textContent = "";
+    for (const d of XY) {
+      const sp = document.createElement("span");
+      sp.style.color = COLORS[d.column];
+      sp.textContent = "\u25cf " + d.label;
+      box.appendChild(sp);
+    }
+    const sp = document.createElement("span");
+    sp.textContent = "- - max at rest";
+    box.appendChild(sp);
+  }
+  function drawXY() {
+    xyDirty = false;
+    const dpr = window.devicePixelRatio || 1;
+    const w = xyCanvas.clientWidth, h = xyCanvas.clientHeight;
+    if (xyCanvas.width !== Math.round(w * dpr) || xyCanvas.height !== Math.round(h * dpr)) {
+      xyCanvas.width = Math.round(w * dpr); xyCanvas.height = Math.round(h * dpr);
+    }
+    const c = xyCtx;
+    c.setTransform(dpr, 0, 0, dpr, 0, 0);
+    c.clearRect(0, 0, w, h);
+    if (!scene) return;
+    const upTo = scene.scope_span_s && state && isNum(state.time_s) ? state.time_s : Infinity;
+    const pts = [];
+    let xmin = Infinity, xmax = -Infinity, fmin = Infinity, fmax = -Infinity;
+    const stall = scene.drive && isNum(scene.drive.stall_force_N) ? scene.drive.stall_force_N : null;
+    for (let k = 0; k < xy.t.length; k++) {
+      if (!isNum(xy.x[k])) continue;
+      const x = xy.x[k] * 1e3;
+      xmin = Math.min(xmin, x); xmax = Math.max(xmax, x);
+      // the asked force alone may be far beyond what the device makes: it does not set
+      // the scale (it is drawn clipped at the frame) unless it is all there is
+      XY.forEach((d, j) => {
+        const f = xy.f[j][k];
+        if (!isNum(f)) return;
+        pts.push([j, x, f, xy.t[k] > upTo]);
+        if (j < 2) { fmin = Math.min(fmin, f); fmax = Math.max(fmax, f); }
+      });
+    }
+    if (!isFinite(fmin)) for (const [, , f] of pts) { fmin = Math.min(fmin, f); fmax = Math.max(fmax, f); }
+    const left = 58, right = 10, top = 8, bottom = 34;
+    c.fillStyle = "#8693a4"; c.strokeStyle = "#26313e"; c.lineWidth = 1;
+    c.font = "11px system-ui, sans-serif";
+    if (!pts.length) {
+      c.textAlign = "center";
+      c.fillText("no data yet", w / 2, h / 2);
+      return;
+    }
+    if (xmax - xmin < 1e-6) { xmin -= 0.5; xmax += 0.5; }
+    if (fmax - fmin < 1e-9) { fmin -= 1; fmax += 1; }
+    const padF = 0.08 * (fmax - fmin); fmin -= padF; fmax += padF;
+    const px = (x) => left + (x - xmin) / (xmax - xmin) * (w - left - right);
+    const py = (f) => top + (fmax - f) / (fmax - fmin) * (h - top - bottom);
+    c.strokeRect(left, top, w - left - right, h - top - bottom);
+    c.textAlign = "center";
+    for (const x of [xmin, (xmin + xmax) / 2, xmax]) c.fillText(fmt(x, 2), px(x), h - bottom + 14);
+    c.fillText("position (mm)", (left + w - right) / 2, h - 4);
+    c.textAlign = "right";
+    for (const f of [fmin, (fmin + fmax) / 2, fmax]) c.fillText(fmt(f, 1), left - 4, py(f) + 4);
+    c.save(); c.translate(12, (top + h - bottom) / 2); c.rotate(-Math.PI / 2);
+    c.textAlign = "center"; c.fillText("force on TCP, +x (N)", 0, 0); c.restore();
+    c.save();
+    c.beginPath(); c.rect(left, top, w - left - right, h - top - bottom); c.clip();
+    if (stall !== null) {
+      c.strokeStyle = "#ff7043"; c.setLineDash([4, 4]);
+      for (const f of [stall, -stall]) {
+        if (f < fmin || f > fmax) continue;
+        c.beginPath(); c.moveTo(left, py(f)); c.lineTo(w - right, py(f)); c.stroke();
+      }
+      c.setLineDash([]);
+    }
+    // a recording's rows after the playhead, faint
+    for (const [j, x, f, later] of pts) {
+      c.globalAlpha = later ? 0.2 : 1;
+      c.fillStyle = COLORS[XY[j].column];
+      c.fillRect(px(x) - 1.5, py(Math.max(fmin, Math.min(fmax, f))) - 1.5, 3, 3);
+    }
+    c.globalAlpha = 1;
+    c.restore();
   }
   function resizeScopes() {
     for (const s of scopes) {
@@ -386,13 +574,16 @@
   function onHistory(h) {
     if (!scene) return;
     for (const s of scopes) for (const a of s.data) a.length = 0;
+    xy = { t: [], x: [], f: XY.map(() => []) };
     for (const p of h.points) pushPoint(p);
     if (h.state) { state = h.state; fresh = true; }
   }
   function onFrame(f) {
     stats.received += 1;
     state = f.state;
-    if (f.scope && scene) pushPoint(f.scope);
+    // a recording's scopes hold all of it already (its history): only the playhead moves
+    if (f.scope && scene && !scene.scope_span_s) pushPoint(f.scope);
+    else if (scene && scene.scope_span_s) { for (const s of scopes) s.dirty = true; xyDirty = true; }
     fresh = true;
   }
 
@@ -633,18 +824,28 @@
       ctx.beginPath(); ctx.arc(px, trackY, 13, 0, 2 * Math.PI); ctx.stroke();
     }
 
-    // the TCP, and the force on the user as an arrow from it
+    // the TCP, and the two forces on it as arrows (one convention: on the TCP, +x to the
+    // right): the hand's (sensed) above, the motor's (applied) below; at rest they balance
     if (isNum(state.position_m)) {
       const px = xToPx(state.position_m, w);
-      const f = state.force_on_user_N;
-      if (isNum(f)) {
-        forceRef = Math.max(forceRef, niceCeil(Math.max(Math.abs(f), 1e-9)));
-        const len = (f / forceRef) * w * 0.25;
-        drawArrow(px, trackY - 34, px + len, trackY - 34, "#ef9a9a");
-        ctx.fillStyle = "#ffcdd2";
-        ctx.font = "12px ui-monospace, \"DejaVu Sans Mono\", monospace";
+      const drive = state.drive || {};
+      const limits = drive.limits_since_last_frame || drive.limits || [];
+      const arrows = [
+        { f: state.force_N, y: trackY - 34, color: "#ffb74d", text: "hand on TCP" },
+        { f: state.motor_force_N, y: trackY - 58, color: limits.length ? "#ff9800" : "#ef9a9a",
+          text: "motor on TCP" + (state.fault ? " (fault: zero)"
+            : (limits.length ? " AT LIMIT: " + limits.map((l) => LIMIT_SHORT[l] || l).join(", ") : "")) },
+      ];
+      for (const a of arrows) if (isNum(a.f)) forceRef = Math.max(forceRef, niceCeil(Math.max(Math.abs(a.f), 1e-9)));
+      ctx.font = "12px ui-monospace, \"DejaVu Sans Mono\", monospace";
+      for (const a of arrows) {
+        if (!isNum(a.f)) continue;
+        const len = (a.f / forceRef) * w * 0.25;
+        drawArrow(px, a.y, px + len, a.y, a.color);
+        ctx.fillStyle = a.color;
         ctx.textAlign = len >= 0 ? "left" : "right";
-        ctx.fillText("on hand " + fmt(f, 1) + " N", px + len + (len >= 0 ? 8 : -8), trackY - 30);
+        ctx.fillText(a.text + " " + (a.f > 0 ? "+" : "") + fmt(a.f, 1) + " N",
+          px + len + (len >= 0 ? 8 : -8), a.y + 4);
       }
       ctx.fillStyle = state.fault ? "#ef5350" : "#eceff1";
       roundRect(px - 5, trackY - 18, 10, 36, 3);
@@ -657,7 +858,8 @@
     ctx.fillStyle = "#5b6673";
     ctx.font = "10px system-ui, sans-serif";
     ctx.textAlign = "left";
-    ctx.fillText("arrow: " + fmtSig(forceRef) + " N = " + Math.round(w * 0.25) + " px", 8, 12);
+    ctx.fillText("forces on the TCP, +x \u2192; arrow: " + fmtSig(forceRef) + " N = "
+      + Math.round(w * 0.25) + " px", 8, 12);
   }
   function roundRect(x, y, w, h, r) {
     ctx.beginPath();
@@ -716,11 +918,42 @@
     setValue("readout-time", s.time_s, withUnit(s.time_s, 3, "s"));
     setValue("readout-position", s.position_m,
       withUnit(isNum(s.position_m) ? s.position_m * 1e3 : null, 3, "mm"));
-    setValue("readout-force", s.force_N, withUnit(s.force_N, 2, "N"));
-    setValue("readout-environment-force", s.environment_force_N,
-      withUnit(s.environment_force_N, 2, "N"));
+    const signed = (v, digits) => (isNum(v) ? (v > 0 ? "+" : "") + fmt(v, digits) + " N" : DASH);
+    setValue("readout-force", s.force_N, signed(s.force_N, 2));
+    // asked of the device: the law's force times the envelope, 0 once a fault latches; the
+    // law's own figure beside it where they differ (a ramp, a fault)
+    setValue("readout-force-asked", s.force_asked_N,
+      s.fault ? "0 N (fault)" : signed(s.force_asked_N, 2));
+    const lawDiffers = isNum(s.environment_force_N) && s.environment_force_N !== s.force_asked_N;
+    setValue("readout-force-law", s.environment_force_N, lawDiffers
+      ? "law: " + signed(s.environment_force_N, 1) + (s.fault ? ", not sent" : "") : "");
+    $("asked-box").classList.toggle("faulted", !!s.fault);
+    setValue("readout-force-applied", s.motor_force_N, signed(s.motor_force_N, 2));
+    const drive = s.drive || {};
+    const sceneDrive = scene && scene.drive;
+    setText($("readout-force-max"), sceneDrive && isNum(sceneDrive.stall_force_N)
+      ? "max at rest \u00b1" + fmt(sceneDrive.stall_force_N, 0) + " N"
+        + (drive.motor_force_from === "measured current" ? "; from measured i" : "")
+      : (drive.motor_force_from ? "" : "device's figures unknown"));
+    // at a limit in any row since the previous frame (a brief one is not missed)
+    const limits = drive.limits_since_last_frame || drive.limits || [];
+    const atLimit = limits.length > 0;
+    $("applied-box").classList.toggle("limit", atLimit);
+    $("drive-box").classList.toggle("limit", atLimit);
+    const driveEl = $("readout-drive");
+    const words = (scene && scene.limit_words) || {};
+    const share = isNum(drive.rows) && drive.rows > 0 && isNum(drive.rows_at_limit)
+      ? " (" + Math.round(100 * drive.rows_at_limit / drive.rows) + "% of ticks)" : "";
+    setText(driveEl, s.fault ? "zero: fault" : (atLimit
+      ? "AT LIMIT: " + limits.map((l) => LIMIT_SHORT[l] || l).join(", ") + share
+      : (isNum(s.tick) ? "within limits" : DASH)));
+    if (driveEl.dataset.limits !== limits.join(",")) driveEl.dataset.limits = limits.join(",");
+    driveEl.title = atLimit ? limits.map((l) => words[l] || l).join("; ")
+      + ": the force applied is less than the force asked" : "";
     setValue("readout-current", s.current_A, withUnit(s.current_A, 3, "A"));
     setValue("readout-duty", s.duty, fmt(s.duty, 4));
+    setValue("readout-duty-law", s.duty_controller, isNum(s.duty_controller)
+      && s.duty_controller !== s.duty ? "law: " + fmt(s.duty_controller, 4) : "");
     const j = s.jitter_us || {};
     setText($("health-rate"), isNum(s.rate_hz) ? fmtSig(s.rate_hz) + " Hz" : DASH);
     setText($("health-rate-measured"),
@@ -738,8 +971,14 @@
     setText(estop, s.estop ? "engaged" : (s.tick === null ? DASH : "off"));
     if (estop.classList.contains("bad") !== !!s.estop) estop.classList.toggle("bad", !!s.estop);
     // an emergency stop latches for the run: nothing to clear then, nor without a fault
-    const clear = $("clear-fault"), noClear = !!s.estop || !s.fault;
+    const clear = $("clear-fault"), noClear = !!s.estop || !s.fault || ended;
     if (clear.disabled !== noClear) clear.disabled = noClear;
+    const why = ended ? "the run has ended" : (s.estop
+      ? "an emergency stop latches for the rest of the run: it cannot be cleared; start a new run"
+      : (s.fault ? "fault: " + (s.fault_cause || "code " + s.fault)
+        + "; clearing ramps the force up again" : (isNum(s.tick) ? "no fault to clear" : "")));
+    setText($("clear-why"), why);
+    if (clear.title !== why) clear.title = why;
     if (scene && scene.mode === "recording") updateTimeline();
     else updateTunables();
   }
@@ -832,7 +1071,7 @@
     if (slow) drawScopes();
     requestAnimationFrame(animate);
   }
-  window.addEventListener("resize", () => { resizeScopes(); drawScene(); });
+  window.addEventListener("resize", () => { resizeScopes(); drawScene(); xyDirty = true; });
   connect();
   requestAnimationFrame(animate);
 })();
