@@ -318,11 +318,20 @@ def test_dragging_the_hand_into_the_wall_moves_the_device_to_the_springs_balance
         state = live.wait_state(at_rest, 20.0, f"the TCP at rest at {rest * 1e3:.2f} mm")
         assert state["position_m"] > x0 + 0.02  # it moved, and towards the target
         assert state["fault"] == 0
-        # what the user feels: the hand spring's force, k_h (x_h - x), pushes back on
-        # them (-x); the sensor reads it through its 10 rad/s filter, settled by now
-        # (0.1 % off when measured)
+        # the sensed force, on the TCP (+x): the hand spring's pull k_h (x_h - x) towards
+        # +x; the sensor reads it through its 10 rad/s filter, settled by now (0.1 % off
+        # when measured); the page shows it with its sign
         spring_N = HAND_STIFFNESS * (held - state["position_m"])
-        assert state["force_on_user_N"] == pytest.approx(-spring_N, rel=0.02)
+        assert state["force_N"] == pytest.approx(spring_N, rel=0.02)
+        assert page.locator("#readout-force").text_content().startswith("+")
+        # dragged off the travel's left end (the canvas shows 6 % beyond each stop), the
+        # target stays on the lower end stop: exactly it, never beyond
+        lower = scene["travel_m"][0]
+        page.mouse.move(px_a, y)
+        page.mouse.down()
+        t_edge = target_after(lambda: page.mouse.move(box["x"] + 1, y, steps=6), held)
+        page.mouse.up()
+        assert t_edge == lower, (t_edge, lower)
         page.locator("#hand-release").click()
         live.wait_state(lambda s: s["hand_target_m"] is None, 10.0, "the hand given back")
     finally:
@@ -415,7 +424,13 @@ def test_the_recording_view_scrubs_to_a_time_and_shows_that_ticks_values(browser
         # the same doubles: the CSV's %.17g and the page's data-value both read back exactly
         assert data_value(page, "#readout-position") == rows["position_m"][k]
         assert data_value(page, "#readout-force") == rows["force_N"][k]
-        assert data_value(page, "#readout-environment-force") == rows["environment_force_N"][k]
+        # asked of the device: the law's force under the safety envelope (below 1 where
+        # a late tick restarted the ramp, which a loaded machine makes), and the law's
+        # own force beside it where they differ
+        asked = rows["environment_force_N"][k] * rows["force_scale"][k]
+        assert data_value(page, "#readout-force-asked") == asked
+        if asked != rows["environment_force_N"][k]:
+            assert data_value(page, "#readout-force-law") == rows["environment_force_N"][k]
         assert data_value(page, "#readout-duty") == rows["duty"][k]
         # paused after a seek, one frame and a history came: every scope shows its trace
         assert_scopes_drawn(page)

@@ -241,6 +241,29 @@ def test_bad_messages_over_the_websocket_get_a_reply_and_change_nothing(live):
     assert_unchanged_and_running(live, before)
 
 
+def test_the_hands_target_is_refused_beyond_either_end_stop_and_taken_at_it(live):
+    """The end stops from the device preset (kth-ballscrew: +-50 mm, presets.py), not from
+    the view: a target a micrometre beyond either is refused with both named, and the
+    target stays as it was; one exactly at a stop is taken."""
+    lower, upper = -0.050, 0.050
+    assert live.scene()["travel_m"] == [lower, upper]
+    try:
+        for beyond in (lower - 1e-6, upper + 1e-6, -1.0):
+            status, reply = live.control({"type": "hand", "position_m": beyond})
+            assert status == 400 and reply["ok"] is False, reply
+            assert "hand.position_m" in reply["error"]
+            assert mentions_number(reply["error"], lower) and \
+                mentions_number(reply["error"], upper), reply["error"]
+            assert live.state()["hand_target_m"] is None
+        for at in (lower, upper):
+            status, reply = live.control({"type": "hand", "position_m": at})
+            assert status == 200 and reply["position_m"] == at
+            assert live.state()["hand_target_m"] == at
+    finally:
+        live.control({"type": "hand", "position_m": None})
+    assert live.state()["hand_target_m"] is None
+
+
 def test_a_value_inside_the_bounds_is_taken(live):
     """The positive control for the refusals above: a value in range is applied."""
     t = stiffness_tunable(live)

@@ -33,6 +33,9 @@
   // counters for a person (or a test) diagnosing a slow page, from the console
   const stats = { received: 0, drawn: 0, drawMs: 0 };
   window.hapticlabView = stats;
+  // each time scope's shown time range [min, max] (s), by id
+  stats.scopeRanges = () => Object.fromEntries(scopes.map((s) => [s.def.id,
+    [s.plot.scales.x.min, s.plot.scales.x.max]]));
 
   // -- numbers ---------------------------------------------------------------------
   function isNum(v) { return typeof v === "number" && Number.isFinite(v); }
