@@ -111,7 +111,13 @@ def test_a_saturated_drive_shows_its_limit_and_what_it_applied_then_a_stop_shows
         expect(page.locator("#clear-why")).to_have_text("no fault to clear")
         assert page.locator("#clear-fault").get_attribute("title") == "no fault to clear"
 
-        run.set_wall(0, stiffness=5.0e5)  # a scene event: the recording's mark
+        # a change from the view: a scene event, marked on the scopes with what changed
+        status, reply = post_control(server.url, {"type": "set", "value": 5.0e5,
+                                                  "target": "environment.0.stiffness"})
+        assert status == 200, reply
+        marks = json.loads(urlopen(server.url + "state"))["markers"]
+        assert [m["label"] for m in marks if m["kind"] == "scene"] == \
+            ["environment.0.stiffness = 500000"]
         time.sleep(0.7)
         page.locator("#estop").click()
         expect(page.locator("#readout-force-asked")).to_have_text("0 N (fault)",
@@ -174,6 +180,19 @@ def test_a_recording_opens_on_all_of_its_data_with_its_scene_change_marked(brows
         if page is not None:
             page.close()
         server.stop()
+
+
+def post_control(url: str, message: dict) -> tuple[int, dict]:
+    import urllib.error
+    import urllib.request
+
+    request = urllib.request.Request(url + "control", data=json.dumps(message).encode(),
+                                     method="POST")
+    try:
+        with urllib.request.urlopen(request, timeout=30) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as err:
+        return err.code, json.loads(err.read())
 
 
 def urlopen(url: str) -> str:

@@ -373,7 +373,7 @@
       }
       const data = series.map(() => []);
       const width = Math.max(300, el.clientWidth - 8);
-      const yLabel = def.title + " (" + def.unit + ")";
+      const yLabel = def.unit === "1" ? "duty (1)" : def.unit;  // the title says the rest
       // a live run: the last window, scrolling; a recording: all of it (its data from the
       // first row), the playhead marked
       const span = sc.scope_span_s;
@@ -846,9 +846,15 @@
         const len = (a.f / forceRef) * w * 0.25;
         drawArrow(px, a.y, px + len, a.y, a.color);
         ctx.fillStyle = a.color;
-        ctx.textAlign = len >= 0 ? "left" : "right";
-        ctx.fillText(a.text + " " + (a.f > 0 ? "+" : "") + fmt(a.f, 1) + " N",
-          px + len + (len >= 0 ? 8 : -8), a.y + 4);
+        const text = a.text + " " + (a.f > 0 ? "+" : "") + fmt(a.f, 1) + " N";
+        const tw = ctx.measureText(text).width;
+        // beyond the arrow's head; where that leaves the canvas, behind its tail
+        let right = len >= 0;
+        if (right && px + len + 8 + tw > w - 4) right = false;
+        else if (!right && px + len - 8 - tw < 4) right = true;
+        ctx.textAlign = right ? "left" : "right";
+        const from = right ? Math.max(px, px + len) + 8 : Math.min(px, px + len) - 8;
+        ctx.fillText(text, from, a.y + 4);
       }
       ctx.fillStyle = state.fault ? "#ef5350" : "#eceff1";
       roundRect(px - 5, trackY - 18, 10, 36, 3);
