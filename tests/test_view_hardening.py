@@ -117,8 +117,9 @@ def raw_request(port: int, text: bytes) -> bytes:
     b"\x16\x03\x01\x02\x00\x01\x00\x01\xfc\x03\x03\r\n\r\n",  # TLS sent to the port
 ])
 def test_a_request_without_a_host_is_refused_with_400_and_no_traceback(served, capfd,
-                                                                     request_text):
+                                                                     caplog, request_text):
     run, server = served
+    caplog.set_level("DEBUG")
     answer = raw_request(server.port, request_text)
     assert answer.split(b"\r\n", 1)[0].split(b" ")[1] == b"400", answer[:200]
     import time
@@ -126,7 +127,28 @@ def test_a_request_without_a_host_is_refused_with_400_and_no_traceback(served, c
     time.sleep(0.2)  # aiohttp logs after it answers
     err = capfd.readouterr().err
     assert "Traceback" not in err and err.strip() == "", err
+    # nor through logging (which pytest captures; a terminal would show it)
+    assert [r.getMessage() for r in caplog.records if r.exc_info or r.levelno >= 40] == []
     assert not run._estop_requested
+
+
+@pytest.mark.parametrize("origin, host, same", [
+    ("http://127.0.0.1:80", "127.0.0.1", True),       # the default port, written or not
+    ("http://127.0.0.1", "127.0.0.1:80", True),
+    ("http://LOCALHOST:8050", "localhost:8050", True),
+    ("http://[::1]:8050", "[::1]:8050", True),
+    ("https://127.0.0.1:443", "127.0.0.1", False),     # 443 is https's default, not 80
+    ("https://127.0.0.1", "127.0.0.1:443", False),    # same port, another scheme
+    ("http://127.0.0.1:8051", "127.0.0.1:8050", False),
+    ("http://127.0.0.2:8050", "127.0.0.1:8050", False),
+    ("null", "127.0.0.1:8050", False),                 # an opaque origin (a sandboxed page)
+    ("http://127.0.0.1:99999", "127.0.0.1:8050", False),
+    ("http://user@127.0.0.1:8050", "127.0.0.1:8050", False),
+])
+def test_same_origin_by_rfc_6454(origin, host, same):
+    from hapticlab.view.server import same_origin
+
+    assert same_origin(origin, host) is same
 
 
 def test_a_rebound_host_name_is_refused(served):

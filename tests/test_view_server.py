@@ -241,6 +241,23 @@ def test_bad_messages_over_the_websocket_get_a_reply_and_change_nothing(live):
     assert_unchanged_and_running(live, before)
 
 
+def test_run_view_refuses_a_request_without_a_host_and_prints_no_traceback(live):
+    """``hapticlab run --view`` itself: HTTP/1.1 without a ``Host`` over a plain socket
+    gets a 400; the command's stderr shows nothing of it (aiohttp logged a traceback)."""
+    before = live.stderr
+    with socket.create_connection(("127.0.0.1", live.port), timeout=10) as sock:
+        sock.sendall(b"GET /state HTTP/1.1\r\n\r\n")
+        answer = sock.recv(65536)
+    assert answer.startswith(b"HTTP/1.1 400") or answer.startswith(b"HTTP/1.0 400"), answer
+    # the status line a few times a second keeps stderr moving: wait for more of it
+    end = time.monotonic() + 10.0
+    while time.monotonic() < end and len(live.stderr) <= len(before) + 200:
+        time.sleep(0.1)
+    new = live.stderr[len(before):]
+    assert "Traceback" not in new and "Host" not in new and "Error handling" not in new, new
+    assert live.state()["fault"] == 0
+
+
 def test_the_hands_target_is_refused_beyond_either_end_stop_and_taken_at_it(live):
     """The end stops from the device preset (kth-ballscrew: +-50 mm, presets.py), not from
     the view: a target a micrometre beyond either is refused with both named, and the
