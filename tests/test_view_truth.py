@@ -217,6 +217,8 @@ def test_a_slider_ends_at_the_stability_bound_and_shows_it(browser, tmp_path):
             t = dict(t)
             if t["target"] == "environment.0.stiffness":
                 t.update(bound_upper=bound, bound_lower=None, bound_method=method)
+            elif t["target"] == "controller.omega1":  # a lower bound only
+                t.update(bound_upper=None, bound_lower=50.0, bound_method="linearised poles")
             out.append(t)
         return out
 
@@ -240,6 +242,17 @@ def test_a_slider_ends_at_the_stability_bound_and_shows_it(browser, tmp_path):
         assert mark.count() == 1 and method in mark.get_attribute("title")
         text = page.locator('.bound[data-bound-for="environment.0.stiffness"]').text_content()
         assert "3.10e+6" in text and method in text
+        # a lower bound: the slider's near end, its mark before the slider
+        omega = page.locator('input[type="range"].tunable[data-target="controller.omega1"]')
+        omega.focus()
+        page.keyboard.press("Home")
+        num_w = page.locator('input[data-number-for="controller.omega1"]')
+        assert float(num_w.input_value()) == 50.0 and float(num_w.get_attribute("min")) == 50.0
+        marks = page.locator('.bound-mark[data-bound-for="controller.omega1"]')
+        assert marks.count() == 1 and "linearised poles" in marks.get_attribute("title")
+        assert page.evaluate("() => { const m = document.querySelector('.bound-mark"
+                             "[data-bound-for=\"controller.omega1\"]'); return "
+                             "m.nextElementSibling.dataset.target; }") == "controller.omega1"
         # the damping has no bound (the keys absent, as before C4): its declared range
         damping = declared["environment.0.damping"]
         num_d = page.locator('input[data-number-for="environment.0.damping"]')

@@ -251,14 +251,18 @@
         // the slider ends at the bound: a mark where it lies, the method in its tooltip
         const why = boundText(declared) + "; beyond it the loop with this device is "
           + "unstable, and a request there is refused";
-        const mark = document.createElement("span");
-        mark.className = "bound-mark";
-        mark.dataset.boundFor = t.target;
-        mark.title = why;
-        const lowSide = isNum(declared.bound_lower) && declared.bound_lower > declared.lower;
-        const highSide = isNum(declared.bound_upper) && declared.bound_upper < declared.upper;
-        if (lowSide && !highSide) inputs.append(mark, range, num);
-        else inputs.append(range, mark, num);
+        // a mark at each end the bound cuts (or already cut: LiveRun may clip the range)
+        const mark = () => {
+          const m = document.createElement("span");
+          m.className = "bound-mark";
+          m.dataset.boundFor = t.target;
+          m.title = why;
+          return m;
+        };
+        if (isNum(declared.bound_lower)) inputs.append(mark());
+        inputs.append(range);
+        if (isNum(declared.bound_upper)) inputs.append(mark());
+        inputs.append(num);
         range.title = why;
         const b = document.createElement("span");
         b.className = "bound";
