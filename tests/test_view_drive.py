@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from hapticlab.runtime.live import LiveRun
+from hapticlab.runtime.safety import SafetyLimits
 from hapticlab.scenario import scenario_from_dict
 from hapticlab.view.frames import Drive, drive_limits, limit_names
 from hapticlab.view.sources import LiveSource
@@ -30,6 +31,10 @@ KT_N_M_PER_A, PITCH_M, R_OHM, U_V, IMAX_A = 52.5e-3, 0.009, 2.07, 15.4, 20.3
 FORCE_PER_CURRENT = KT_N_M_PER_A / (PITCH_M / (2 * math.pi))  # 36.65 N/A
 STALL_FORCE_N = FORCE_PER_CURRENT * U_V / R_OHM  # 272.68 N: U/R = 7.44 A < I_max
 HAND_STIFFNESS, HAND_AT_M = 1.0e5, 0.045
+#: a late tick (a loaded machine) carries on: the default policy restarts the force ramp,
+#: which takes the TCP off the statics predicted here; on sim the physics advances by
+#: ticks, so holding the command through a late tick changes nothing measured
+HOLD = SafetyLimits(missed_deadline="hold")
 WALL_AT_M, WALL_STIFFNESS = 0.02, 1.0e6
 
 SCENARIO = f"""\
@@ -110,7 +115,7 @@ def test_each_limit_is_flagged_at_its_bound_and_not_inside(force_limit, duty, la
 
 def test_a_saturated_drive_is_said_with_what_it_applied_and_a_fault_shows_zero():
     scenario = scenario_from_dict(tomllib.loads(SCENARIO))
-    run = LiveRun(scenario, device="sim", duration=20.0, wait="sleep")
+    run = LiveRun(scenario, device="sim", duration=20.0, wait="sleep", safety=HOLD)
     source = LiveSource(run)
     scene = source.scene()
     assert scene["drive"]["stall_force_N"] == pytest.approx(STALL_FORCE_N, rel=1e-12)

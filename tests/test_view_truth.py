@@ -26,11 +26,16 @@ from test_view_drive import FORCE_PER_CURRENT, SCENARIO, STALL_FORCE_N
 from view_support import launch_chromium, read_csv_rows
 
 from hapticlab.runtime.live import LiveRun
+from hapticlab.runtime.safety import SafetyLimits
 from hapticlab.scenario import load_scenario
 from hapticlab.view.server import ViewServer
 from hapticlab.view.sources import LiveSource, RecordingSource
 
 LOAD_MS = 60e3  # a bound on a page load on a loaded machine, never a timing
+#: a late tick (a loaded machine) carries on: the default policy restarts the force ramp,
+#: which takes the TCP off the statics these tests predict; on sim the physics advances
+#: by ticks, so holding the command through a late tick changes nothing measured here
+HOLD = SafetyLimits(missed_deadline="hold")
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +72,7 @@ def saturated(tmp_path_factory):
     scenario = folder / "press.toml"
     scenario.write_text(SCENARIO)
     record = folder / "press.csv"
-    run = LiveRun(load_scenario(scenario), device="sim", duration=30.0, wait="sleep",
+    run = LiveRun(load_scenario(scenario), device="sim", duration=30.0, wait="sleep", safety=HOLD,
                   record=record)
     server = ViewServer(LiveSource(run), port=0)
     server.start()
@@ -140,7 +145,9 @@ def test_a_saturated_drive_shows_its_limit_and_what_it_applied_then_a_stop_shows
 
 def test_a_recording_opens_on_all_of_its_data_with_its_scene_change_marked(browser,
                                                                           saturated):
-    run, _, record = saturated
+    run, server, record = saturated
+    if not any(m["kind"] == "scene" for m in json.loads(urlopen(server.url + "state"))["markers"]):
+        run.set_wall(0, stiffness=5.0e5)  # the test above did not get as far as its change
     run.stop()
     run.wait(30.0)
     rows = read_csv_rows(record)
@@ -207,7 +214,7 @@ def test_a_slider_ends_at_the_stability_bound_and_shows_it(browser, tmp_path):
     contract C4's keys for the wall's stiffness and none for its damping."""
     scenario = tmp_path / "press.toml"
     scenario.write_text(SCENARIO)
-    run = LiveRun(load_scenario(scenario), device="sim", duration=1.0, wait="sleep")
+    run = LiveRun(load_scenario(scenario), device="sim", duration=1.0, wait="sleep", safety=HOLD)
     bound, method = 3.1e6, "exact sampled-loop bound"
     plain = run.tunables
 
