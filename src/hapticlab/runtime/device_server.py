@@ -2,40 +2,55 @@
 
 The simulated device (:class:`hapticlab.runtime.sim_device.SimDevice`, the
 engine's own plant and transducer kernels) runs in this process, in real time,
-behind protocol v1 (:mod:`hapticlab.runtime.udp_protocol`, docs/protocol-udp.md),
+behind protocol v2 (:mod:`hapticlab.runtime.udp_protocol`, docs/protocol-udp.md),
 as a hardware-in-the-loop rig would: the haptic loop reaches it only through
-``udp://HOST:PORT`` (:class:`hapticlab.runtime.drivers.udp.UdpDriver`).
+``udp://HOST:PORT`` (:class:`hapticlab.runtime.drivers.udp.UdpDriver`), with
+the key this server made at its start (:func:`~.udp_protocol.write_key_file`).
 
-Its loop, tick ``k`` at the absolute deadline ``t0 + k T`` (``T = 1/rate``,
-:func:`hapticlab.runtime.clock.wait_until`, spinning by default; a late tick
-is not skipped, so the device's time stays the wall clock's):
+Its loop, tick ``k`` at the deadline ``t0 + k T`` (``T = 1/rate``,
+:func:`hapticlab.runtime.clock.wait_until`, spinning by default; a tick that
+starts more than one period late re-bases the schedule, ``t0 + k T := now``,
+rather than running the missed ticks in a burst, as the haptic loop does):
 
-1. drain every waiting datagram: HELLO (the sender becomes the client, and is
-   answered with a HELLO_REPLY), COMMAND (from the client only, sequence
-   newer than the last accepted, duty finite and in [-1, 1]), BYE (the client
-   is forgotten); anything else is dropped and counted in
-   :attr:`DeviceServer.counters` by cause, as the driver counts;
+1. drain every waiting datagram. Anything without a valid tag is dropped
+   and counted (``bad_mac``) before it is looked at further. Then:
+   HELLO starts a session, *pending* until its first valid COMMAND (the
+   server answers HELLO_REPLY with its own nonce, but sends no STATE yet: a
+   HELLO replayed by someone without the key gets no readings); a HELLO while
+   a session is *live* (it had a COMMAND within ``watchdog_s``) is refused
+   (``session_busy``, answered BUSY); COMMAND and BYE count only from the
+   client's address (``foreign_sender``), with the session's id
+   (``wrong_session``), a sequence newer than the last accepted
+   (``stale_or_duplicate``) and, for COMMAND, a finite duty in [-1, 1]
+   (``bad_duty``). A dropped packet changes nothing, the sequence window
+   included; BYE ends the session;
 2. the server's own watchdog: no valid command for ``watchdog_s`` (or no
-   client) holds duty 0, and the STATE says so (flag bit 1), until commands
-   come again;
-3. sense: the raw readings at ``t_k``; a STATE to the client (flag bit 0
-   when the device is at an end stop);
+   live session) holds duty 0, and the next STATE says so (flag bit 1),
+   until commands come again;
+3. sense: the raw readings at ``t_k``; a STATE to a live session's client,
+   with the duty held over ``[t_k-1, t_k)`` and the COMMAND it came from;
 4. step the plant over ``[t_k, t_k+1)`` with the newest command's duty (0
    after a COMMAND with the zero flag).
 
 The device runs from the server's start, client or not (a device exists
 before anyone connects); the hand follows the scenario's ``[operator]`` from
-``t = 0`` at the start, as offline.
+``t = 0`` at the start, as offline. After a stall (the process stopped, the
+machine overloaded) the device's time falls behind the wall clock's by the
+ticks that were not run: a simulated plant cannot move while it is not
+computed, and running those ticks late, in a burst, would show the client a
+position that jumps within microseconds (a false velocity).
 """
 
 from __future__ import annotations
 
 import argparse
 import errno
+import secrets
 import signal
 import socket
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -60,23 +75,43 @@ _EXPECT = (proto.HELLO, proto.COMMAND, proto.BYE)
 
 
 class DeviceServer:
-    """``sim`` served on ``host:port``; :meth:`bind`, then :meth:`serve` until :meth:`stop`."""
+    """``sim`` served on ``host:port``; :meth:`bind`, then :meth:`serve` until :meth:`stop`.
+
+    ``key`` is the shared key (bytes; default: 32 fresh random bytes from
+    :mod:`secrets`); :attr:`key` holds it for :func:`~.udp_protocol.write_key_file`.
+    """
 
     def __init__(self, sim: SimDevice, host: str = "127.0.0.1", port: int = 0,
-                 watchdog_s: float = DEFAULT_WATCHDOG_S, clock: str = "spin") -> None:
+                 watchdog_s: float = DEFAULT_WATCHDOG_S, clock: str = "spin",
+                 key: bytes | None = None) -> None:
         self.sim = sim
         self.host = host
         self.port = port
         self.period_ns = int(round(sim.period * 1e9))
         self.watchdog_ns = int(round(watchdog_s * 1e9))
         self.clock = clock
+        self.key = secrets.token_bytes(proto.KEY_BYTES) if key is None else bytes(key)
+        self._key = proto.PacketKey(self.key)
         #: what was dropped, by cause (as the driver's :attr:`Driver.counters`)
         self.counters: dict[str, int] = {}
         #: ticks that started more than half a period after their deadline
         self.late_ticks = 0
+        #: times the schedule was re-based after a tick more than one period late
+        self.rebases = 0
         self.ticks = 0
+        #: the session's client address (pending or live), or None
         self.client: tuple | None = None
+        #: whether the session had its first valid COMMAND (STATE streams only then)
+        self.live = False
+        #: the duty held over the period that just ended, and whether the watchdog zeroed it
+        self.applied_duty = 0.0
+        self.applied_by_watchdog = False
+        self._applied_seq = 0
+        self._client_nonce = 0
+        self._server_nonce = 0
+        self._session = 0
         self._client_seq = -1
+        self._command_seq = 0
         self._duty = 0.0
         self._last_command_ns = 0
         self._seq = 0
@@ -130,8 +165,49 @@ class DeviceServer:
         except OSError:
             self.count("send_failed")
 
+    def _expired(self, now_ns: int) -> bool:
+        return now_ns - self._last_command_ns > self.watchdog_ns
+
+    def _reply(self, addr) -> None:
+        s = self.sim
+        self._send(proto.pack_hello_reply(
+            self._tx, self._key, self._seq + 1, self._client_nonce, time.monotonic_ns(),
+            self._server_nonce, s.period, s.has_force_sensor, s.device.name), addr)
+
+    def _hello(self, addr, seq: int, nonce: int, now_ns: int) -> None:
+        if self.client is not None:
+            if addr == self.client and nonce == self._client_nonce:
+                if not self.live and proto.seq_newer(seq, self._client_seq):
+                    # the client's HELLO sent again while the reply was on its way: the
+                    # same answer again (a new server nonce would break the one it took)
+                    self._client_seq = seq
+                    self._reply(addr)
+                else:  # a repeated or replayed HELLO of this session: acting on it would
+                    # reset the sequence window and let stale commands in
+                    self.count("stale_or_duplicate")
+                return
+            if self.live and not self._expired(now_ns):
+                # one session at a time: the client that holds the device keeps it until
+                # BYE or its watchdog; the refused one is told so at once (a key holder:
+                # its HELLO had a valid tag), rather than left to time out
+                self.count("session_busy")
+                self._send(proto.pack_busy(self._tx, self._key, self._seq + 1, nonce,
+                                           time.monotonic_ns()), addr)
+                return
+        # a new session, pending until its first valid COMMAND; it starts from duty 0,
+        # with a watchdog period's grace for that command
+        self.client = addr
+        self.live = False
+        self._client_nonce = nonce
+        self._server_nonce = proto.new_nonce()
+        self._session = nonce ^ self._server_nonce
+        self._client_seq = seq
+        self._duty = 0.0
+        self._last_command_ns = now_ns
+        self._reply(addr)
+
     def _drain(self, now_ns: int) -> None:
-        sock, mv = self._sock, self._rx_view
+        sock, mv, key = self._sock, self._rx_view, self._key
         while True:
             try:
                 n, addr = sock.recvfrom_into(self._rx)
@@ -141,74 +217,76 @@ class DeviceServer:
                 self.count("unreachable")
                 continue
             try:
-                kind, seq, _time_ns = proto.decode_header(mv, n, _EXPECT)
+                kind, seq, session, _time_ns = proto.decode_header(mv, n, _EXPECT, key)
             except proto.ProtocolError as err:
                 self.count(err.cause)
                 continue
             if kind == proto.HELLO:
-                if addr == self.client and not proto.seq_newer(seq, self._client_seq):
-                    # the current client's old or repeated HELLO: acting on it would reset
-                    # the sequence window and let stale commands in
-                    self.count("stale_or_duplicate")
-                    continue
-                # a new client (or the same one again): it starts from duty 0, with a
-                # watchdog period's grace for its first command
-                self.client = addr
-                self._client_seq = seq
-                self._duty = 0.0
-                self._last_command_ns = now_ns
-                s = self.sim
-                self._send(proto.pack_hello_reply(
-                    self._tx, self._seq + 1, time.monotonic_ns(), s.period,
-                    s.has_force_sensor, s.device.name), addr)
+                self._hello(addr, seq, session, now_ns)
                 continue
             if addr != self.client:
                 self.count("foreign_sender")
                 continue
+            if session != self._session:
+                self.count("wrong_session")
+                continue
             if not proto.seq_newer(seq, self._client_seq):
                 self.count("stale_or_duplicate")
                 continue
-            self._client_seq = seq
             if kind == proto.BYE:
+                self._client_seq = seq
                 self.client = None
+                self.live = False
                 self._duty = 0.0
                 continue
             duty, flags = proto.unpack_command(mv)
-            if not -1.0 <= duty <= 1.0:  # NaN fails this too
+            if not -1.0 <= duty <= 1.0:  # NaN fails this too; the window does not move
                 self.count("bad_duty")
                 continue
+            # accepted whole: only now does anything change
+            self._client_seq = seq
+            self.live = True
             self._duty = 0.0 if flags & proto.COMMAND_ZERO else duty
+            self._command_seq = seq
             self._last_command_ns = now_ns
 
     def tick(self, now_ns: int) -> None:
         """Steps 1-4 of the module docstring for the tick that starts at ``now_ns``."""
         self._drain(now_ns)
-        expired = self.client is None or now_ns - self._last_command_ns > self.watchdog_ns
+        expired = not self.live or self._expired(now_ns)
         duty = 0.0 if expired else self._duty
         sim, raw = self.sim, self._raw
         sim.sense(raw)
-        if self.client is not None:
-            flags = (proto.STATE_WATCHDOG if expired else 0) | (
+        if self.live:
+            flags = (proto.STATE_WATCHDOG if self.applied_by_watchdog else 0) | (
                 proto.STATE_AT_END_STOP if sim.at_end_stop else 0)
-            self._send(proto.pack_state(self._tx, self._seq + 1, time.monotonic_ns(),
-                                        raw[RAW_POSITION], raw[RAW_CURRENT], raw[RAW_FORCE],
-                                        flags), self.client)
+            self._send(proto.pack_state(self._tx, self._key, self._seq + 1, self._session,
+                                        time.monotonic_ns(), raw[RAW_POSITION],
+                                        raw[RAW_CURRENT], raw[RAW_FORCE], self.applied_duty,
+                                        self._applied_seq, flags), self.client)
         sim.step(duty)
+        self.applied_duty = duty
+        self.applied_by_watchdog = self.live and expired
+        self._applied_seq = self._command_seq
         self.ticks += 1
 
-    def serve(self) -> None:
-        """Tick at ``t0 + k T`` until :meth:`stop`."""
+    def serve(self, now_ns: Callable[[], int] = time.perf_counter_ns,
+              wait: Callable[[int, str], int] = wait_until) -> None:
+        """Tick at ``t0 + k T`` until :meth:`stop`; a tick that starts more than a period
+        late re-bases ``t0 + k T`` to its start. ``now_ns`` and ``wait`` (the clock and
+        :func:`~.clock.wait_until`) are parameters so that a test can drive the schedule."""
         period_ns, mode = self.period_ns, self.clock
         late_ns = period_ns // 2
-        t0 = time.perf_counter_ns()
-        k = 0
+        deadline = now_ns()
         while not self._stopped:
-            deadline = t0 + k * period_ns
-            now = wait_until(deadline, mode)
+            now = wait(deadline, mode)
             if now - deadline > late_ns:
                 self.late_ticks += 1
+            if now - deadline > period_ns:
+                deadline = now  # hopelessly late: re-base, do not burst
+                self.rebases += 1
             self.tick(now)
-            k += 1
+            deadline += period_ns
 
 
 # -- the command line ----------------------------------------------------------------------
@@ -219,8 +297,11 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "device-server", help="serve the simulated device over UDP in real time",
         description="Run the simulated device (a preset, or a scenario's device and hand) in "
-                    "real time behind the UDP protocol v1 (docs/protocol-udp.md), until "
-                    "SIGINT or SIGTERM.")
+                    "real time behind the UDP protocol v2 (docs/protocol-udp.md), until "
+                    "SIGINT or SIGTERM. It makes a fresh key and writes it to --key-file "
+                    "(default: $XDG_RUNTIME_DIR/hapticlab/udp-PORT.key, else "
+                    "~/.config/hapticlab/udp-PORT.key), readable by this user only; only "
+                    "a client holding the key can drive the device or read its state.")
     p.add_argument("scenario", nargs="?", type=Path,
                    help="scenario TOML: its device, [operator] hand and [simulation] seed, "
                         "substeps and initial_position (default: --device with the default hand)")
@@ -230,6 +311,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--port", type=int, required=True,
                    help="UDP port to listen on (0: any free one, told in the ready line)")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--key-file", type=Path, default=None,
+                   help="where to write the session key (default: "
+                        "$XDG_RUNTIME_DIR/hapticlab/udp-PORT.key, else "
+                        "~/.config/hapticlab/udp-PORT.key)")
     p.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ,
                    help=f"tick rate, Hz (default {DEFAULT_RATE_HZ:g}); the period is 1/rate")
     p.add_argument("--watchdog", type=float, default=DEFAULT_WATCHDOG_S,
@@ -293,20 +378,40 @@ def command(args: argparse.Namespace) -> int:
         sim = _sim_device(args, period)
         server = DeviceServer(sim, args.host, args.port, watchdog, args.wait or "spin")
         server.bind()
+        key_path = (proto.default_key_path(server.port) if args.key_file is None
+                    else args.key_file)
+        written = False
         try:
+            proto.write_key_file(key_path, server.key)
+            written = True
             for sig in handlers:
                 signal.signal(sig, server.stop)
             if stop_requested:
                 return 0
             print(f"device-server: {sim.device.name} on udp://{args.host}:{server.port} at "
-                  f"{rate:g} Hz", file=sys.stderr, flush=True)
+                  f"{rate:g} Hz, key in {key_path}", file=sys.stderr, flush=True)
+            _warn_if_not_local(args.host)
             server.serve()
         finally:
             server.close()
+            if written:
+                proto.remove_key_file(key_path, server.key)
         return 0
     finally:
         for sig, old in handlers.items():
             signal.signal(sig, old)
+
+
+def _warn_if_not_local(host: str) -> None:
+    """The view's warning for a non-loopback address, in the same words (the key keeps
+    others from driving the device; the warning says who can reach it at all)."""
+    from ..view.server import is_local
+
+    if not is_local(host):
+        print(f"warning: the device is served on {host}, not only on this machine: anyone "
+              "who can reach that address and holds the key file can move the device; "
+              "anyone at all can see its packets and drop or delay them",
+              file=sys.stderr, flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
