@@ -1,9 +1,10 @@
-"""The UDP device link: protocol v1's bytes, the driver, the device server.
+"""The UDP device link: protocol v2's bytes, the driver, the device server.
 
 Reference numbers come from outside the code under test:
 
-* packet bytes are built here with ``struct`` and ``zlib.crc32`` from the
-  layout in docs/protocol-udp.md, never with the encoder;
+* packet bytes are built here with ``struct`` and ``hashlib.blake2b`` (keyed,
+  16-byte digest: RFC 7693) from the layout in docs/protocol-udp.md, never
+  with the encoder;
 * the device's rest position and current under a held duty come from the
   DC motor's static balance with the published figures of the PHANToM
   preset (Maxon RE 25 118743 datasheet: R = 2.18 ohm, k_t = 0.0234 N*m/A;
@@ -12,12 +13,14 @@ Reference numbers come from outside the code under test:
   hand's spring balances the motor, ``k_h x = (k_t / P) i``, within the
   static-friction band ``F_s / k_h`` and one encoder count.
 
-Real sockets on 127.0.0.1 and real server processes; nothing is timed:
-every wait polls against a generous deadline.
+Real sockets on 127.0.0.1 and real server processes, which write their key
+where a user's client finds it (udp_protocol.default_key_path); nothing is
+timed: every wait polls against a generous deadline.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import re
@@ -40,8 +43,9 @@ from hapticlab.runtime.driver import DriverError
 from hapticlab.runtime.drivers.udp import UdpDriver
 
 # the layout of docs/protocol-udp.md, written out again here
-KIND = {"HELLO": 1, "HELLO_REPLY": 2, "COMMAND": 3, "STATE": 4, "BYE": 5}
+KIND = {"HELLO": 1, "HELLO_REPLY": 2, "COMMAND": 3, "STATE": 4, "BYE": 5, "BUSY": 6}
 WAIT_S = 60.0  # the longest any poll waits (a cold numba cache compiles first)
+KEY = bytes(range(100, 132))  # a 256-bit key for the tests that need no server process
 
 # PHANToM Premium joint 2 (preset docstring's published figures)
 R_OHM, KT_NM_PER_A, SUPPLY_V = 2.18, 0.0234, 24.0
@@ -51,25 +55,38 @@ COUNTS_PER_REV = 4096
 HAND_K = 2000.0
 
 
-def packet(kind: str, seq: int, time_ns: int, payload: bytes = b"", version: int = 1,
-           magic: bytes = b"HL") -> bytes:
-    body = magic + struct.pack("<BBIQ", version, KIND[kind], seq, time_ns) + payload
+def tag(body: bytes, key: bytes = KEY) -> bytes:
+    return hashlib.blake2b(body, key=key, digest_size=16).digest()
+
+
+def packet(kind: str, seq: int, time_ns: int, payload: bytes = b"", version: int = 2,
+           magic: bytes = b"HL", session: int = 0, key: bytes = KEY) -> bytes:
+    body = magic + struct.pack("<BBIQQ", version, KIND[kind], seq, session, time_ns) + payload
+    return body + tag(body, key)
+
+
+def v1_packet(kind: str, seq: int, time_ns: int, payload: bytes = b"",
+              version: int = 1) -> bytes:
+    """Version 1's layout (16-byte header, CRC-32 trailer), as it was documented."""
+    body = b"HL" + struct.pack("<BBIQ", version, KIND[kind], seq, time_ns) + payload
     return body + struct.pack("<I", zlib.crc32(body))
 
 
 def state_packet(seq: int, position: float, current: float, force: float, flags: int = 0,
-                 **kw) -> bytes:
-    return packet("STATE", seq, 1000 + seq, struct.pack("<dddI", position, current, force,
-                                                        flags), **kw)
+                 duty_applied: float = 0.0, command_seq: int = 0, **kw) -> bytes:
+    return packet("STATE", seq, 1000 + seq, struct.pack(
+        "<ddddII", position, current, force, duty_applied, command_seq, flags), **kw)
 
 
 def command_packet(seq: int, duty: float, flags: int = 0, **kw) -> bytes:
     return packet("COMMAND", seq, 5 + seq, struct.pack("<dI", duty, flags), **kw)
 
 
-def hello_reply_packet(seq: int, period: float, has_force: bool, name: str) -> bytes:
-    return packet("HELLO_REPLY", seq, 77, struct.pack("<dB", period, int(has_force))
-                  + name.encode().ljust(32, b"\0"))
+def hello_reply_packet(seq: int, server_nonce: int, period: float, has_force: bool, name: str,
+                       **kw) -> bytes:
+    return packet("HELLO_REPLY", seq, 77, struct.pack("<QdB", server_nonce, period,
+                                                      int(has_force))
+                  + name.encode().ljust(32, b"\0"), **kw)
 
 
 def free_port() -> int:
@@ -90,44 +107,59 @@ def poll(predicate, what: str, timeout: float = WAIT_S):
 
 # -- the encoder's bytes against the documented layout --------------------------------
 def test_packets_have_the_documented_bytes():
-    buf = proto.new_buffer()
-    n = proto.pack_command(buf, 7, 12, -0.25, 1)
-    assert n == 32 and bytes(buf[:n]) == packet("COMMAND", 7, 12, struct.pack("<dI", -0.25, 1))
-    n = proto.pack_state(buf, 2**32 - 1, 2**63, 0.0125, -1.5, math.nan, 3)
-    expect = packet("STATE", 2**32 - 1, 2**63, struct.pack("<dddI", 0.0125, -1.5, math.nan, 3))
-    assert n == 48 and bytes(buf[:n]) == expect
-    n = proto.pack_hello(buf, 0, 99)
-    assert n == 20 and bytes(buf[:n]) == packet("HELLO", 0, 99)
-    n = proto.pack_bye(buf, 4, 99)
-    assert n == 20 and bytes(buf[:n]) == packet("BYE", 4, 99)
-    n = proto.pack_hello_reply(buf, 1, 77, 0.00025, True, "kth-ballscrew")
-    assert n == 61 and bytes(buf[:n]) == hello_reply_packet(1, 0.00025, True, "kth-ballscrew")
+    buf, key = proto.new_buffer(), proto.PacketKey(KEY)
+    n = proto.pack_command(buf, key, 7, 0xABCD, 12, -0.25, 1)
+    assert n == 52 and bytes(buf[:n]) == packet("COMMAND", 7, 12, struct.pack("<dI", -0.25, 1),
+                                    session=0xABCD)
+    n = proto.pack_state(buf, key, 2**32 - 1, 2**64 - 1, 2**63, 0.0125, -1.5, math.nan, 0.75,
+                         41, 3)
+    expect = packet("STATE", 2**32 - 1, 2**63, struct.pack(
+        "<ddddII", 0.0125, -1.5, math.nan, 0.75, 41, 3), session=2**64 - 1)
+    assert n == 80 and bytes(buf[:n]) == expect
+    n = proto.pack_hello(buf, key, 0, 0x1122334455667788, 99)
+    assert n == 40 and bytes(buf[:n]) == packet("HELLO", 0, 99, session=0x1122334455667788)
+    n = proto.pack_bye(buf, key, 4, 5, 99)
+    assert n == 40 and bytes(buf[:n]) == packet("BYE", 4, 99, session=5)
+    n = proto.pack_busy(buf, key, 4, 5, 99)
+    assert n == 40 and bytes(buf[:n]) == packet("BUSY", 4, 99, session=5)
+    n = proto.pack_hello_reply(buf, key, 1, 9, 77, 2**64 - 2, 0.00025, True, "kth-ballscrew")
+    assert n == 89 and bytes(buf[:n]) == hello_reply_packet(1, 2**64 - 2, 0.00025, True,
+                                                            "kth-ballscrew", session=9)
     # the first bytes spelled out once, independent of struct
-    assert bytes(buf[:4]) == b"HL\x01\x02" and bytes(buf[4:8]) == b"\x01\x00\x00\x00"
+    assert bytes(buf[:4]) == b"HL\x02\x02" and bytes(buf[4:8]) == b"\x01\x00\x00\x00"
+    assert bytes(buf[8:16]) == b"\x09" + bytes(7)
+    # the tag's primitive is RFC 7693's keyed BLAKE2b: the reference implementation's
+    # first keyed known answer (blake2b-kat.txt: key 00..3f, empty message) holds here
+    assert hashlib.blake2b(b"", key=bytes(range(64))).hexdigest().startswith("10ebb677")
 
 
 def test_decoder_reads_hand_built_packets_and_names_each_fault():
-    mv = memoryview(bytearray(state_packet(9, 0.001, 2.0, -3.5, 1)))
-    assert proto.decode_header(mv, 48, (KIND["STATE"],)) == (KIND["STATE"], 9, 1009)
-    assert proto.unpack_state(mv) == (0.001, 2.0, -3.5, 1)
+    key = proto.PacketKey(KEY)
+    mv = memoryview(bytearray(state_packet(9, 0.001, 2.0, -3.5, 1, 0.25, 8, session=77)))
+    assert proto.decode_header(mv, 80, (KIND["STATE"],), key) == (KIND["STATE"], 9, 77, 1009)
+    assert proto.unpack_state(mv) == (0.001, 2.0, -3.5, 0.25, 8, 1)
     good = state_packet(9, 0.001, 2.0, -3.5)
     corrupt = bytearray(good)
-    corrupt[20] ^= 0x01
+    corrupt[30] ^= 0x01
     cases = {
-        "bad_checksum": bytes(corrupt),
-        "wrong_version": state_packet(9, 0.0, 0.0, 0.0, version=2),
-        "malformed": good[:40],
+        "bad_mac": bytes(corrupt),
+        "bad_mac ": state_packet(9, 0.001, 2.0, -3.5, key=bytes(32)),  # another key
+        "wrong_version": state_packet(9, 0.0, 0.0, 0.0, version=3),
+        "wrong_version ": v1_packet("STATE", 9, 1, struct.pack("<dddI", 0, 0, 0, 0)),
+        "wrong_version  ": v1_packet("STATE", 9, 1, struct.pack("<dddI", 0, 0, 0, 0),
+                                     version=0) + bytes(32),
+        "malformed": good[:70],
         "wrong_kind": command_packet(9, 0.5),
     }
     for cause, data in cases.items():
         buf = bytearray(128)
         buf[:len(data)] = data
         with pytest.raises(proto.ProtocolError) as err:
-            proto.decode_header(memoryview(buf), len(data), (KIND["STATE"],))
-        assert err.value.cause == cause
+            proto.decode_header(memoryview(buf), len(data), (KIND["STATE"],), key)
+        assert err.value.cause == cause.strip()
     with pytest.raises(proto.ProtocolError) as err:
-        proto.decode_header(memoryview(bytearray(state_packet(1, 0, 0, 0, magic=b"XX"))), 48,
-                            (KIND["STATE"],))
+        proto.decode_header(memoryview(bytearray(state_packet(1, 0, 0, 0, magic=b"XX"))), 80,
+                            (KIND["STATE"],), key)
     assert err.value.cause == "malformed"
 
 
@@ -139,7 +171,57 @@ def test_sequence_numbers_wrap_as_rfc1982_says():
     assert proto.seq_newer(2**31 + 3, 4)
 
 
+# -- the key file ---------------------------------------------------------------------
+def test_key_file_is_written_for_its_user_only_and_read_back(tmp_path):
+    path = tmp_path / "sub" / "k.key"
+    proto.write_key_file(path, KEY)
+    assert os.stat(path).st_mode & 0o777 == 0o600
+    assert os.stat(path.parent).st_mode & 0o777 == 0o700
+    assert path.read_text() == KEY.hex() + "\n"
+    assert proto.read_key_file(path) == KEY
+    proto.write_key_file(path, bytes(32))  # a stale key is replaced whole
+    assert proto.read_key_file(path) == bytes(32)
+    assert os.listdir(path.parent) == ["k.key"]  # no temporary file left
+
+
+@pytest.mark.parametrize("mode", [0o640, 0o604, 0o620, 0o644])
+def test_a_key_file_others_may_read_is_refused_in_one_line(tmp_path, mode):
+    path = tmp_path / "k.key"
+    path.write_text(KEY.hex())
+    os.chmod(path, mode)
+    with pytest.raises(DriverError) as err:
+        UdpDriver("127.0.0.1", 5000, 0.001, key_file=path)
+    message = str(err.value)
+    assert "\n" not in message
+    assert message == (f"udp://127.0.0.1:5000: key file {str(path)!r} has mode {mode:04o}: "
+                       "others may read or change it, so the key is not secret; allowed is "
+                       f"0600 (chmod 600 {path})")
+
+
+def test_a_missing_or_broken_key_file_is_one_line(tmp_path):
+    with pytest.raises(DriverError, match=r"does not exist \(is a device server of this user on "
+                                          r"port 5000\? start one with"):
+        UdpDriver("127.0.0.1", 5000, 0.001, key_file=tmp_path / "none.key")
+    short = tmp_path / "short.key"
+    short.write_text("abcd\n")
+    os.chmod(short, 0o600)
+    with pytest.raises(DriverError, match=r"does not hold a key: allowed is one line of 32 to "
+                                          r"128 hex digits"):
+        UdpDriver("127.0.0.1", 5000, 0.001, key_file=short)
+
+
+def test_default_key_path_follows_xdg_runtime_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
+    assert proto.default_key_path(5005) == tmp_path / "hapticlab" / "udp-5005.key"
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "absent"))
+    assert proto.default_key_path(5005) == (
+        __import__("pathlib").Path.home() / ".config" / "hapticlab" / "udp-5005.key")
+
+
 # -- the driver against a raw socket --------------------------------------------------
+SERVER_NONCE = 0x0123456789ABCDEF
+
+
 @pytest.fixture
 def fake_server():
     """A bare UDP socket that answers one HELLO with a hand-built HELLO_REPLY."""
@@ -151,7 +233,10 @@ def fake_server():
     def answer():
         data, addr = sock.recvfrom(128)
         got["hello"], got["addr"] = data, addr
-        sock.sendto(hello_reply_packet(3, 0.001, True, "fake"), addr)
+        nonce = struct.unpack_from("<Q", data, 8)[0]
+        got["nonce"], got["session"] = nonce, nonce ^ SERVER_NONCE
+        sock.sendto(hello_reply_packet(3, SERVER_NONCE, 0.001, True, "fake", session=nonce),
+                    addr)
 
     thread = threading.Thread(target=answer, daemon=True)
     thread.start()
@@ -163,25 +248,35 @@ def fake_server():
 
 def test_driver_drops_and_counts_bad_packets_without_touching_raw(fake_server):
     sock, got, thread = fake_server
-    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001)
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY)
     driver.open()
     thread.join()
     try:
-        assert got["hello"] == packet("HELLO", 0, struct.unpack_from("<Q", got["hello"], 8)[0])
+        nonce, session = got["nonce"], got["session"]
+        assert got["hello"] == packet("HELLO", 0, struct.unpack_from("<Q", got["hello"], 16)[0],
+                                      session=nonce)
         assert driver.has_force_sensor and driver.device_name == "fake"
+        # open() made the session live with a zero COMMAND, sequence 1
+        data = sock.recv(128)
+        assert data[:16] == command_packet(1, 0.0, 1, session=session)[:16]
+        assert struct.unpack_from("<dI", data, 24) == (0.0, 1) and data[-16:] == tag(data[:-16])
         raw = np.zeros(3)
-        sock.sendto(state_packet(10, 0.002, 1.25, -4.0), got["addr"])
+        sock.sendto(state_packet(10, 0.002, 1.25, -4.0, session=session), got["addr"])
         poll(lambda: driver.read(raw), "the first STATE")
         np.testing.assert_array_equal(raw, [0.002, 1.25, -4.0])
-        corrupt = bytearray(state_packet(11, 9.0, 9.0, 9.0))
+        corrupt = bytearray(state_packet(11, 9.0, 9.0, 9.0, session=session))
         corrupt[-1] ^= 0xFF
         bad = [
-            ("bad_checksum", bytes(corrupt)),
-            ("wrong_version", state_packet(11, 9.0, 9.0, 9.0, version=2)),
-            ("malformed", state_packet(11, 9.0, 9.0, 9.0)[:36]),  # truncated body
-            ("stale_or_duplicate", state_packet(10, 9.0, 9.0, 9.0)),  # duplicate
-            ("stale_or_duplicate", state_packet(8, 9.0, 9.0, 9.0)),  # older
-            ("wrong_kind", command_packet(11, 0.5)),
+            ("bad_mac", bytes(corrupt)),
+            ("bad_mac", state_packet(11, 9.0, 9.0, 9.0, session=session, key=bytes(32))),
+            ("wrong_version", state_packet(11, 9.0, 9.0, 9.0, version=1, session=session)),
+            ("wrong_version", v1_packet("STATE", 11, 1, struct.pack("<dddI", 9, 9, 9, 0))),
+            ("malformed", state_packet(11, 9.0, 9.0, 9.0, session=session)[:36]),  # truncated
+            ("wrong_session", state_packet(11, 9.0, 9.0, 9.0, session=session ^ 1)),
+            ("wrong_session", state_packet(11, 9.0, 9.0, 9.0, session=nonce)),
+            ("stale_or_duplicate", state_packet(10, 9.0, 9.0, 9.0, session=session)),
+            ("stale_or_duplicate", state_packet(8, 9.0, 9.0, 9.0, session=session)),
+            ("wrong_kind", command_packet(11, 0.5, session=session)),
         ]
         expected: dict[str, int] = {}
         for cause, data in bad:
@@ -195,65 +290,104 @@ def test_driver_drops_and_counts_bad_packets_without_touching_raw(fake_server):
             poll(counted, f"the {cause} packet to be counted")
             np.testing.assert_array_equal(raw, [0.002, 1.25, -4.0])
         assert driver.counters == expected
-        # a newer, good packet is taken again: the drops did not wedge the stream
-        sock.sendto(state_packet(12, -0.003, 0.5, 1.0, flags=2), got["addr"])
+        # the drops moved no window: sequence 11, which each of them carried, is taken now
+        sock.sendto(state_packet(11, -0.003, 0.5, 1.0, flags=2, session=session), got["addr"])
         poll(lambda: driver.read(raw), "the next good STATE")
         np.testing.assert_array_equal(raw, [-0.003, 0.5, 1.0])
         assert driver.state_flags == 2
         # several waiting: the newest wins, one True
         for seq in (13, 14, 15):
-            sock.sendto(state_packet(seq, seq * 1e-3, 0.0, 0.0), got["addr"])
+            sock.sendto(state_packet(seq, seq * 1e-3, 0.0, 0.0, session=session), got["addr"])
         poll(lambda: driver.read(raw) and raw[0] == 0.015, "the newest of three")
         assert not driver.read(raw)
         # a late second HELLO_REPLY (a HELLO sent again during the handshake) is no fault
-        sock.sendto(hello_reply_packet(16, 0.001, True, "fake"), got["addr"])
-        sock.sendto(state_packet(17, 0.017, 0.0, 0.0), got["addr"])
+        sock.sendto(hello_reply_packet(16, SERVER_NONCE, 0.001, True, "fake", session=nonce),
+                    got["addr"])
+        sock.sendto(state_packet(17, 0.017, 0.0, 0.0, session=session), got["addr"])
         poll(lambda: driver.read(raw) and raw[0] == 0.017, "the STATE after a late reply")
         assert driver.counters == expected
         # what the driver sends: hand-decoded COMMANDs and BYE
         driver.write(0.375)
         data = sock.recv(128)
-        assert data[:4] == b"HL\x01\x03" and len(data) == 32
-        assert struct.unpack_from("<dI", data, 16) == (0.375, 0)
-        assert struct.unpack_from("<I", data, 28)[0] == zlib.crc32(data[:28])
+        assert data[:4] == b"HL\x02\x03" and len(data) == 52
+        assert struct.unpack_from("<Q", data, 8)[0] == session
+        assert struct.unpack_from("<dI", data, 24) == (0.375, 0)
+        assert data[36:] == tag(data[:36])
         first_seq = struct.unpack_from("<I", data, 4)[0]
         driver.zero()
         data = sock.recv(128)
-        assert struct.unpack_from("<dI", data, 16) == (0.0, 1)
+        assert struct.unpack_from("<dI", data, 24) == (0.0, 1)
         assert struct.unpack_from("<I", data, 4)[0] == first_seq + 1
+        # the applied duty the device reports, and the command it names
+        sock.sendto(state_packet(18, 0.0, 0.0, 0.0, duty_applied=0.125, command_seq=first_seq,
+                                 session=session), got["addr"])
+        poll(lambda: driver.read(raw), "a STATE naming the COMMAND applied")
+        assert driver.duty_applied == 0.125 and driver.duty_commanded_for_applied == 0.375
+        assert driver.device_fault == ""
     finally:
         driver.close()
-    assert sock.recv(128)[:4] == b"HL\x01\x03"  # close: zero first
+    assert sock.recv(128)[:4] == b"HL\x02\x03"  # close: zero first
     bye = sock.recv(128)
-    assert bye[:4] == b"HL\x01\x05" and len(bye) == 20
+    assert bye[:4] == b"HL\x02\x05" and len(bye) == 40 and bye[-16:] == tag(bye[:-16])
     driver.close()  # idempotent
 
 
 def test_driver_refuses_a_server_with_another_period(fake_server):
     sock, _got, thread = fake_server
-    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.0005)
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.0005, key=KEY)
     with pytest.raises(DriverError, match=r"period 0\.001 s \(1000 Hz\).*0\.0005 s \(2000 Hz\)"):
         driver.open()
     thread.join()
 
 
+def test_driver_ignores_a_reply_to_another_hello_and_one_under_another_key():
+    """The client's nonce binds the reply to its HELLO: a HELLO_REPLY recorded earlier (or
+    signed with another key) does not open a session; the real one then does."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(WAIT_S)
+    got = {}
+
+    def answer():
+        data, addr = sock.recvfrom(128)
+        nonce = struct.unpack_from("<Q", data, 8)[0]
+        sock.sendto(hello_reply_packet(3, 5, 0.001, True, "old", session=nonce ^ 1), addr)
+        sock.sendto(hello_reply_packet(4, 5, 0.001, True, "forged", session=nonce,
+                                       key=bytes(32)), addr)
+        sock.sendto(hello_reply_packet(5, 5, 0.001, True, "real", session=nonce), addr)
+        got["nonce"] = nonce
+
+    thread = threading.Thread(target=answer, daemon=True)
+    thread.start()
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY)
+    try:
+        driver.open()
+        thread.join()
+        assert driver.device_name == "real"
+        assert driver.counters == {"wrong_session": 1, "bad_mac": 1}
+    finally:
+        driver.close()
+        sock.close()
+
+
 def test_unreachable_server_is_one_clear_line():
     port = free_port()
-    driver = UdpDriver("127.0.0.1", port, 0.001)
+    driver = UdpDriver("127.0.0.1", port, 0.001, key=KEY)
     with pytest.raises(DriverError) as err:
         driver.open()
     assert str(err.value) == (
         f"udp://127.0.0.1:{port}: no answer from a device server within 1 s "
-        f"(start one with `hapticlab device-server --port {port}`)")
+        f"(start one with `hapticlab device-server --port {port}`; a server that drops every "
+        "packet as bad_mac has another key: check --key-file)")
     driver.zero()  # works after a failed open
     driver.close()
 
 
 def test_bad_driver_arguments_name_the_field():
     with pytest.raises(Exception, match=r"udp port = 70000 is not allowed"):
-        UdpDriver("127.0.0.1", 70000, 0.001)
+        UdpDriver("127.0.0.1", 70000, 0.001, key=KEY)
     with pytest.raises(Exception, match=r"period = 0 is not allowed"):
-        UdpDriver("127.0.0.1", 5000, 0)
+        UdpDriver("127.0.0.1", 5000, 0, key=KEY)
 
 
 # -- a real device server --------------------------------------------------------------
@@ -266,21 +400,36 @@ def _read_line(stream, timeout: float) -> str:
 
 @contextmanager
 def device_server(*args: str, wait: str = "hybrid"):
-    """A ``device-server`` process on a free port; yields ``(process, port)``; always killed."""
+    """A ``device-server`` process on a free port; yields ``(process, port)``; always ended
+    (SIGTERM first, so that it removes its key file, as it does for a user)."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "hapticlab.runtime.device_server", "--port", "0",
          "--wait", wait, *args],
         stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=os.environ.copy())
+    match = None
     try:
         line = _read_line(proc.stderr, WAIT_S * 2)
-        match = re.fullmatch(r"device-server: (\S+) on udp://127\.0\.0\.1:(\d+) at (\S+) Hz\n",
-                             line)
+        match = re.fullmatch(r"device-server: (\S+) on udp://127\.0\.0\.1:(\d+) at (\S+) Hz, "
+                             r"key in (\S+)\n", line)
         assert match, line
-        yield proc, int(match.group(2))
+        port = int(match.group(2))
+        assert match.group(4) == str(proto.default_key_path(port))
+        yield proc, port
     finally:
-        proc.kill()
-        proc.wait()
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(WAIT_S)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        if proc.wait() < 0 and match:  # killed: it could not remove its key; the test does
+            proto.default_key_path(int(match.group(2))).unlink(missing_ok=True)
         proc.stderr.close()
+
+
+def server_key(port: int) -> bytes:
+    """The key a user's own tool would read: the hex line in the default key file."""
+    return bytes.fromhex(proto.default_key_path(port).read_text().strip())
 
 
 def phantom_scenario(tmp_path) -> str:
@@ -349,21 +498,25 @@ def test_server_watchdog_zeroes_a_silent_client(tmp_path):
 
 
 def test_server_drops_bad_commands(tmp_path):
-    """A raw client: every bad COMMAND is ignored, so the watchdog stays set and no current
-    flows; then a good one drives (the check can see a command that acts)."""
+    """A raw client with the key: every bad COMMAND is ignored, so the watchdog stays set and
+    no current flows; then a good one drives (the check can see a command that acts)."""
     with device_server(phantom_scenario(tmp_path)) as (_proc, port):
+        key = server_key(port)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
             sock.settimeout(WAIT_S)
             sock.connect(("127.0.0.1", port))
-            sock.send(packet("HELLO", 100, 1))
-            while True:  # the reply, hand-decoded
-                data = sock.recv(128)
-                if data[3] == KIND["HELLO_REPLY"]:
-                    break
-            assert len(data) == 61 and data[:3] == b"HL\x01"
-            assert struct.unpack_from("<I", data, 57)[0] == zlib.crc32(data[:57])
-            period, has_force, name = struct.unpack_from("<dB32s", data, 16)
+            nonce = 0x5EED
+            sock.send(packet("HELLO", 100, 1, session=nonce, key=key))
+            data = sock.recv(128)  # the reply, hand-decoded
+            assert len(data) == 89 and data[:4] == b"HL\x02\x02"
+            assert data[-16:] == tag(data[:-16], key)
+            assert struct.unpack_from("<Q", data, 8)[0] == nonce
+            server_nonce, period, has_force, name = struct.unpack_from("<QdB32s", data, 24)
             assert (period, has_force, name.rstrip(b"\0")) == (0.001, 0, b"phantom-premium")
+            session = nonce ^ server_nonce
+
+            def cmd(s, duty, **kw):
+                return command_packet(s, duty, session=session, key=key, **kw)
 
             def states(count: int, send) -> list[tuple[float, float, int]]:
                 seen = []
@@ -371,7 +524,7 @@ def test_server_drops_bad_commands(tmp_path):
                     send(len(seen))
                     data = sock.recv(128)
                     if data[3] == KIND["STATE"]:
-                        pos, cur, _f, flags = struct.unpack_from("<dddI", data, 16)
+                        pos, cur, _f, _d, _c, flags = struct.unpack_from("<ddddII", data, 24)
                         seen.append((pos, cur, flags))
                 return seen
 
@@ -384,38 +537,46 @@ def test_server_drops_bad_commands(tmp_path):
                 return send
 
             def corrupt(s):
-                data = bytearray(command_packet(s, 0.05))
-                data[18] ^= 0x10
+                data = bytearray(cmd(s, 0.05))
+                data[26] ^= 0x10
                 return bytes(data)
 
+            sock.send(cmd(101, 0.0))  # the session goes live: STATE streams from now on
             bad = {
-                "bad checksum": corrupt,
-                "wrong version": lambda s: command_packet(s, 0.05, version=9),
-                "truncated": lambda s: command_packet(s, 0.05)[:30],
-                "duty above 1": lambda s: command_packet(s, 1.5),
-                "NaN duty": lambda s: command_packet(s, math.nan),
+                "bad tag": corrupt,
+                "another key": lambda s: command_packet(s, 0.05, session=session,
+                                                        key=bytes(32)),
+                "wrong version": lambda s: cmd(s, 0.05, version=9),
+                "version 1": lambda s: v1_packet("COMMAND", s, 1, struct.pack("<dI", 0.05, 0)),
+                "another session": lambda s: command_packet(s, 0.05, session=session ^ 1,
+                                                            key=key),
+                "truncated": lambda s: cmd(s, 0.05)[:50],
+                "duty above 1": lambda s: cmd(s, 1.5),
+                "duty below -1": lambda s: cmd(s, -1.5),
+                "NaN duty": lambda s: cmd(s, math.nan),
             }
             for what, make in bad.items():
                 for _pos, cur, flags in states(120, sending(make))[-40:]:
                     assert flags & 2 and cur == 0.0, what
-            # the NaN packets passed the sequence check (the duty check is after it), so
-            # the server's newest sequence is seq[0]: send it again, and older ones
-            last = seq[0]
-            for what, make in (("duplicate", lambda s: command_packet(last, 0.05)),
-                               ("older", lambda s: command_packet(last - 1 - s % 50, 0.05))):
+            # no dropped packet moved the window: the newest accepted sequence is still 101;
+            # send it again, and older ones
+            for what, make in (("duplicate", lambda s: cmd(101, 0.05)),
+                               ("older", lambda s: cmd(100 - s % 50, 0.05))):
                 for _pos, cur, flags in states(120, lambda i, make=make: sock.send(make(i)))[-40:]:
                     assert flags & 2 and cur == 0.0, what
-            seen = states(300, sending(lambda s: command_packet(s, 0.05)))
+            # the next sequence after 101 is taken: it drives (0.05 duty: 0.55 A)
+            seq[0] = 101
+            seen = states(300, sending(lambda s: cmd(s, 0.05)))
             assert not seen[-1][2] & 2 and seen[-1][1] > 0.5
             # the first HELLO again, then old commands with a large duty: a server that
             # took the repeated HELLO would reset its window and obey them (0.9 duty
             # drives about 18 times the 0.55 A of duty 0.05); it must drop both
-            sock.send(packet("HELLO", 100, 1))
-            stale = command_packet(102, 0.9)
+            sock.send(packet("HELLO", 100, 1, session=nonce, key=key))
+            stale = cmd(102, 0.9)
             seen = states(300, lambda i: sock.send(stale))
             assert max(cur for _pos, cur, _flags in seen) < 0.6
             assert seen[-1][2] & 2  # no valid command: its watchdog zeroed the duty
-            sock.send(packet("BYE", seq[0] + 1, 1))
+            sock.send(packet("BYE", seq[0] + 1, 1, session=session, key=key))
 
 
 def test_handshake_and_force_sensor_of_the_default_device():
