@@ -36,9 +36,9 @@ even though the key is the same: a replayed HELLO gets a new ``N_s``, and no
 packet recorded earlier carries the new ``S``.
 
 Decoding checks, in this order, and raises :class:`ProtocolError` with the
-``cause`` of the first that fails: at least 40 bytes and the magic
-(``"malformed"``); the version (``"wrong_version"``: version 0 and 1 included);
-a known kind, one the receiver expects (``"wrong_kind"``); the length the kind
+``cause`` of the first that fails: the magic (``"malformed"``); the version
+(``"wrong_version"``: version 0 and 1 included, whatever their length); at
+least 40 bytes (``"malformed"``); a known kind, one the receiver expects (``"wrong_kind"``); the length the kind
 has (``"malformed"``); the tag (``"bad_mac"``). None of these reads or
 changes any state of the receiver: a packet that fails them is dropped, and
 counted, before anything else looks at it. The header is read before the tag
@@ -92,6 +92,7 @@ KEY_MIN_BYTES = 16
 
 _MAGIC_U16 = int.from_bytes(MAGIC, "little")
 HEADER = struct.Struct("<HBBIQQ")
+_PREFIX = struct.Struct("<HB")
 _COMMAND = struct.Struct("<dI")
 _STATE = struct.Struct("<ddddII")
 _HELLO_REPLY = struct.Struct(f"<QdB{DEVICE_NAME_BYTES}s")
@@ -234,14 +235,17 @@ def decode_header(mv: memoryview, n: int, expected: tuple[int, ...],
     ``"wrong_kind"``. Raises :class:`ProtocolError` (see the module docstring
     for the order of the checks). Reads nothing but ``mv`` and changes nothing.
     """
-    if n < MIN_PACKET_SIZE:
-        raise ProtocolError("malformed", f"a {n}-byte packet is shorter than the "
-                                         f"{MIN_PACKET_SIZE}-byte header and tag")
-    magic, version, kind, seq, session, time_ns = HEADER.unpack_from(mv, 0)
+    if n < 4:
+        raise ProtocolError("malformed", f"a {n}-byte packet has no header")
+    magic, version = _PREFIX.unpack_from(mv, 0)
     if magic != _MAGIC_U16:
         raise ProtocolError("malformed", f"magic {bytes(mv[:2])!r} is not {MAGIC!r}")
     if version != VERSION:
         raise ProtocolError("wrong_version", f"protocol version {version}, expected {VERSION}")
+    if n < MIN_PACKET_SIZE:
+        raise ProtocolError("malformed", f"a {n}-byte packet is shorter than the "
+                                         f"{MIN_PACKET_SIZE}-byte header and tag")
+    _magic, _version, kind, seq, session, time_ns = HEADER.unpack_from(mv, 0)
     if kind not in expected:
         name = KIND_NAMES.get(kind, f"unknown kind {kind}")
         raise ProtocolError("wrong_kind", f"{name} where "

@@ -1,0 +1,621 @@
+"""Who may drive a UDP device: protocol v2's key, sessions and sequence window, attacked.
+
+A lock-step harness: a real :class:`DeviceServer` on a real socket, ticked by
+hand with a clock the test owns (so a watchdog's expiry is a tick number, not
+a race), in front of a stand-in plant that records the duty of every step.
+The clients are the test's own: plain sockets that build each packet with
+``struct`` and ``hashlib.blake2b`` from docs/protocol-udp.md, with the key
+(a user's process that can read the key file) or without it (anyone else).
+
+Expected numbers come from the protocol's rules: a dropped packet leaves
+every duty the plant was stepped with equal to the last accepted command's;
+a watchdog of ``W`` at ticks of ``T`` zeroes the first tick more than ``W``
+after the last command, ``floor(W / T) + 1`` ticks later.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import select
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+import zlib
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from hapticlab.runtime import udp_protocol as proto
+from hapticlab.runtime.device_server import DeviceServer
+from hapticlab.runtime.driver import DriverError
+from hapticlab.runtime.drivers import make_driver, orphan_guard, parse_device_url
+from hapticlab.runtime.drivers.udp import WATCHDOG_FAULT, UdpDriver
+
+KIND = {"HELLO": 1, "HELLO_REPLY": 2, "COMMAND": 3, "STATE": 4, "BYE": 5, "BUSY": 6}
+KEY = bytes(range(7, 39))
+T_NS = 1_000_000  # the harness's tick, 1 ms
+WAIT_S = 30.0
+
+
+def tagged(kind: str, seq: int, session: int, payload: bytes = b"", key: bytes = KEY,
+           version: int = 2) -> bytes:
+    body = b"HL" + struct.pack("<BBIQQ", version, KIND[kind], seq, session, 0) + payload
+    return body + hashlib.blake2b(body, key=key, digest_size=16).digest()
+
+
+def command(seq: int, session: int, duty: float, flags: int = 0, key: bytes = KEY) -> bytes:
+    return tagged("COMMAND", seq, session, struct.pack("<dI", duty, flags), key)
+
+
+class Plant:
+    """A stand-in for SimDevice: it records the duty of each step, reads a fixed ramp."""
+
+    period = T_NS * 1e-9
+    has_force_sensor = False
+    at_end_stop = False
+    device = SimpleNamespace(name="plant")
+
+    def __init__(self) -> None:
+        self.duties: list[float] = []
+
+    def sense(self, raw) -> None:
+        raw[:] = (len(self.duties) * 1e-6, 0.0, math.nan)
+
+    def step(self, duty: float) -> None:
+        self.duties.append(duty)
+
+
+class Rig:
+    """A device server ticked by hand: ``tick(n)`` runs n ticks, T apart."""
+
+    def __init__(self, watchdog_s: float = 0.05) -> None:
+        self.plant = Plant()
+        self.server = DeviceServer(self.plant, watchdog_s=watchdog_s, key=KEY)
+        self.server.bind()
+        self.now = 0
+        self.sockets: list[socket.socket] = []
+
+    def tick(self, n: int = 1) -> None:
+        for _ in range(n):
+            self.now += T_NS
+            self.server.tick(self.now)
+
+    def socket(self) -> socket.socket:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.connect(("127.0.0.1", self.server.port))
+        s.setblocking(False)
+        self.sockets.append(s)
+        return s
+
+    def send(self, sock: socket.socket, *packets: bytes) -> None:
+        """Send, and wait until the server's socket holds them (loopback queues at once)."""
+        for data in packets:
+            sock.send(data)
+        assert select.select([self.server._sock], [], [], WAIT_S)[0]
+
+    def close(self) -> None:
+        for s in self.sockets:
+            s.close()
+        self.server.close()
+
+
+def received(sock: socket.socket) -> list[bytes]:
+    out = []
+    while True:
+        try:
+            out.append(sock.recv(256))
+        except BlockingIOError:
+            return out
+
+
+class Client:
+    """A key holder written from the documented layout (not the UdpDriver)."""
+
+    def __init__(self, rig: Rig, nonce: int, key: bytes = KEY) -> None:
+        self.rig, self.nonce, self.key = rig, nonce, key
+        self.sock = rig.socket()
+        self.seq = 0
+        self.session = 0
+        self.server_nonce = 0
+
+    def next_seq(self) -> int:
+        self.seq += 1
+        return self.seq
+
+    def hello(self) -> bytes:
+        data = tagged("HELLO", self.next_seq(), self.nonce, key=self.key)
+        self.rig.send(self.sock, data)
+        self.rig.tick()
+        replies = received(self.sock)
+        reply = replies[-1]
+        assert reply[3] == KIND["HELLO_REPLY"] and reply[-16:] == hashlib.blake2b(
+            reply[:-16], key=self.key, digest_size=16).digest()
+        assert struct.unpack_from("<Q", reply, 8)[0] == self.nonce
+        self.server_nonce = struct.unpack_from("<Q", reply, 24)[0]
+        self.session = self.nonce ^ self.server_nonce
+        return data
+
+    def command(self, duty: float, flags: int = 0) -> bytes:
+        data = command(self.next_seq(), self.session, duty, flags, self.key)
+        self.rig.send(self.sock, data)
+        return data
+
+    def bye(self) -> None:
+        self.rig.send(self.sock, tagged("BYE", self.next_seq(), self.session, key=self.key))
+
+
+@pytest.fixture
+def rig():
+    r = Rig()
+    yield r
+    r.close()
+
+
+def forgeries(session: int = 0) -> list[tuple[str, bytes]]:
+    """What a process without the key can send: guesses, other keys, older versions."""
+    other = bytes(32)
+    return [
+        ("bad_mac", tagged("HELLO", 1, 42, key=other)),
+        ("bad_mac", tagged("HELLO", 2, 42)[:-16] + bytes(16)),
+        ("bad_mac", command(10**6, session, 1.0, key=other)),
+        ("bad_mac", tagged("BYE", 10**6, session, key=other)),
+        ("wrong_version", b"HL" + struct.pack("<BBIQ", 1, 1, 3, 0)
+         + struct.pack("<I", zlib.crc32(b"HL" + struct.pack("<BBIQ", 1, 1, 3, 0)))),
+        ("malformed", b"hello"),
+    ]
+
+
+# -- a process without the key ----------------------------------------------------------
+def test_without_the_key_no_state_and_no_motion_while_the_device_is_idle(rig):
+    attacker = rig.socket()
+    expected: dict[str, int] = {}
+    for _ in range(20):
+        for cause, data in forgeries():
+            expected[cause] = expected.get(cause, 0) + 1
+            rig.send(attacker, data)
+        rig.tick()
+    assert received(attacker) == []  # no HELLO_REPLY, no STATE: nothing at all
+    assert rig.server.counters == expected
+    assert rig.server.client is None and not rig.server.live
+    assert rig.plant.duties == [0.0] * 20
+
+
+def test_without_the_key_no_state_and_no_motion_while_a_run_is_active(rig):
+    client = Client(rig, nonce=0xC0FFEE)
+    client.hello()
+    attacker = rig.socket()
+    expected: dict[str, int] = {}
+    for k in range(50):
+        client.command(0.3)
+        for cause, data in forgeries(client.session):
+            expected[cause] = expected.get(cause, 0) + 1
+            rig.send(attacker, data)
+        rig.tick()
+    assert received(attacker) == []
+    assert rig.server.counters == expected
+    # every step after the first command held the client's duty, not the attacker's 1.0
+    assert rig.plant.duties[1:] == [0.3] * 50
+    states = [p for p in received(client.sock) if p[3] == KIND["STATE"]]
+    assert len(states) == 50
+    applied = [struct.unpack_from("<ddddII", p, 24)[3] for p in states]
+    assert applied == [0.0] + [0.3] * 49  # the period before each STATE: 0 before the first
+
+
+# -- one session at a time ---------------------------------------------------------------
+def test_a_hello_while_a_session_is_live_is_refused_until_bye_or_its_watchdog(rig):
+    first = Client(rig, nonce=1111)
+    first.hello()
+    first.command(0.2)
+    rig.tick()
+    second = Client(rig, nonce=2222)
+    rig.send(second.sock, tagged("HELLO", 1, 2222))
+    rig.tick()
+    busy = received(second.sock)
+    assert [p[3] for p in busy] == [KIND["BUSY"]] and len(busy[0]) == 40
+    assert struct.unpack_from("<Q", busy[0], 8)[0] == 2222
+    assert rig.server.counters == {"session_busy": 1}
+    assert rig.plant.duties[-1] == 0.2 and rig.server.client == first.sock.getsockname()
+    # the refused one's commands are a foreign sender's
+    rig.send(second.sock, command(2, 2222, 0.9))
+    rig.tick()
+    assert rig.server.counters["foreign_sender"] == 1 and rig.plant.duties[-1] == 0.2
+    # BYE ends the session: the next HELLO opens one
+    first.bye()
+    rig.tick()
+    second.seq = 2
+    second.hello()
+    second.command(-0.4)
+    rig.tick()
+    assert rig.plant.duties[-1] == -0.4
+    # the live one falls silent: a HELLO is refused while its watchdog (50 ms) has not run
+    # out, and taken once it has
+    third = Client(rig, nonce=3333)
+    rig.tick(49)
+    rig.send(third.sock, tagged("HELLO", 1, 3333))
+    rig.tick()
+    assert rig.server.counters["session_busy"] == 2
+    rig.tick(1)
+    third.seq = 1
+    third.hello()
+    assert rig.server.client == third.sock.getsockname()
+
+
+def test_a_pending_session_is_replaced_by_a_new_hello(rig):
+    """Before its first COMMAND a session is not live: it holds nothing, so a HELLO from a
+    key holder replaces it (no STATE was ever sent to the first)."""
+    first = Client(rig, nonce=1)
+    first.hello()
+    second = Client(rig, nonce=2)
+    second.hello()
+    rig.send(first.sock, command(2, first.session, 0.5))
+    second.command(0.1)
+    rig.tick()
+    assert rig.plant.duties[-1] == 0.1
+    assert rig.server.counters == {"foreign_sender": 1}
+    assert [p for p in received(first.sock) if p[3] == KIND["STATE"]] == []
+
+
+# -- a dropped packet changes nothing ------------------------------------------------------
+@pytest.mark.parametrize("cause, attack", [
+    ("bad_duty", lambda c, s: command(s, c.session, math.nan)),
+    ("bad_duty", lambda c, s: command(s, c.session, -1.5)),
+    ("bad_duty", lambda c, s: command(s, c.session, 1.0000001)),
+    ("bad_mac", lambda c, s: command(s, c.session, 0.9, key=bytes(32))),
+    ("wrong_session", lambda c, s: command(s, c.session ^ 1, 0.9)),
+])
+def test_a_dropped_command_far_ahead_moves_no_window(rig, cause, attack):
+    """The issue's attack: a COMMAND with a far-ahead sequence that is dropped (NaN duty:
+    bad_duty) must not move the window, or every genuine command after it is stale."""
+    client = Client(rig, nonce=77)
+    client.hello()
+    client.command(0.25)
+    rig.tick()
+    rig.send(client.sock, attack(client, client.seq + 1_000_000))
+    rig.tick()
+    assert rig.server.counters == {cause: 1}
+    assert rig.plant.duties[-1] == 0.25
+    for duty in (0.5, -0.5, 0.125):
+        client.command(duty)  # the next genuine sequence numbers, all far behind the attack's
+        rig.tick()
+        assert rig.plant.duties[-1] == duty
+    assert rig.server.counters == {cause: 1}
+
+
+def test_a_duty_below_minus_one_is_never_obeyed(rig):
+    client = Client(rig, nonce=5)
+    client.hello()
+    for duty in (-1.0, -1.5, -math.inf, 1.0, 1.5, math.inf):
+        client.command(duty)
+        rig.tick()
+    assert rig.plant.duties[1:] == [-1.0, -1.0, -1.0, 1.0, 1.0, 1.0]
+    assert rig.server.counters == {"bad_duty": 4}
+
+
+# -- a previous session's packets ----------------------------------------------------------
+def test_packets_of_a_previous_session_are_rejected(rig):
+    client = Client(rig, nonce=0xAAAA)
+    old_hello = client.hello()
+    old_session = client.session
+    old_ns = client.server_nonce
+    client.command(0.2)
+    rig.tick()
+    client.bye()
+    rig.tick()
+    # the same user, the same socket, a new session
+    client.nonce = 0xBBBB
+    client.hello()
+    assert client.server_nonce != old_ns
+    client.command(0.1)
+    rig.tick()
+    # a COMMAND of the old session, tagged with the key and far ahead: the session id differs
+    rig.send(client.sock, command(client.seq + 10**6, old_session, 0.9))
+    rig.tick()
+    assert rig.server.counters == {"wrong_session": 1} and rig.plant.duties[-1] == 0.1
+    client.bye()
+    rig.tick()
+    # the old HELLO replayed while no session is live: it is answered (a new server nonce),
+    # but no STATE follows, and the old session's commands do not act
+    attacker = rig.socket()
+    rig.send(attacker, old_hello)
+    rig.tick()
+    reply = received(attacker)
+    assert [p[3] for p in reply] == [KIND["HELLO_REPLY"]]
+    assert struct.unpack_from("<Q", reply[0], 24)[0] not in (old_ns, client.server_nonce)
+    for s in range(3, 30):
+        rig.send(attacker, command(s, old_session, 0.9))
+        rig.tick()
+    assert received(attacker) == []
+    assert rig.plant.duties[-27:] == [0.0] * 27
+    assert rig.server.counters["wrong_session"] == 28
+
+
+def test_state_reports_the_applied_duty_its_command_and_the_watchdog(rig):
+    """STATE at tick k describes [t_k-1, t_k): the duty held, the COMMAND it came from, and
+    (flag bit 1) whether the watchdog zeroed it. With W = 50 ms and T = 1 ms the first
+    zeroed period begins 51 ticks after the command's (50 ms is not yet "more than W")."""
+    client = Client(rig, nonce=9)
+    client.hello()
+    client.command(0.75)
+    seq = client.seq
+    rig.tick()  # the command's tick: its STATE describes the period before it
+    rig.tick(60)
+    states = [struct.unpack_from("<ddddII", p, 24) for p in received(client.sock)
+              if p[3] == KIND["STATE"]]
+    duty = [s[3] for s in states]
+    flags = [s[5] for s in states]
+    assert [s[4] for s in states[1:]] == [seq] * 60
+    # ticks j = 0 .. 60 after the command's: periods j = 0 .. 50 hold it (j T <= W), from
+    # j = 51 on the watchdog zeroes; STATE j describes period j - 1
+    assert duty[0] == 0.0 and duty[1:52] == [0.75] * 51 and duty[52:] == [0.0] * 9
+    assert [f & 2 for f in flags] == [0] * 52 + [2] * 9
+    assert rig.plant.duties[1:] == [0.75] * 51 + [0.0] * 10
+
+
+# -- the schedule after a stall -----------------------------------------------------------
+def test_the_server_rebases_after_a_stall_instead_of_bursting():
+    """A clock the test owns; the wait at tick 10 stalls 2 s (as SIGSTOP would). Re-based,
+    every tick after the stall starts a period after the one before; a burst would start
+    the 2000 missed ticks at once (gap 0)."""
+    plant = Plant()
+    server = DeviceServer(plant, key=KEY)
+    server.bind()
+    clock = [5_000_000]
+    starts: list[int] = []
+    tick = server.tick
+
+    def record(now_ns):
+        starts.append(now_ns)
+        tick(now_ns)
+
+    server.tick = record
+
+    def wait(deadline, _mode):
+        clock[0] = max(clock[0], deadline)
+        if len(starts) == 10:
+            clock[0] += 2_000_000_000
+        if len(starts) == 40:
+            server.stop()
+        return clock[0]
+
+    try:
+        server.serve(now_ns=lambda: clock[0], wait=wait)
+    finally:
+        server.close()
+    gaps = np.diff(starts)
+    assert list(gaps[:9]) == [T_NS] * 9
+    assert gaps[9] == T_NS + 2_000_000_000
+    assert list(gaps[10:]) == [T_NS] * (len(gaps) - 10)
+    assert server.rebases == 1 and server.late_ticks == 1
+
+
+def _read_line(stream, timeout: float) -> str:
+    ready, _, _ = select.select([stream], [], [], timeout)
+    assert ready, "the device server printed nothing in time"
+    return stream.readline()
+
+
+def test_a_stopped_server_process_resumes_at_its_rate(tmp_path):
+    """Real process, real SIGSTOP for 2 s. The STATEs' own time stamps (the server's clock)
+    after it resumes: at 1 kHz, about 200 in 200 ms; a burst would put the 2000 missed
+    ticks' STATEs within a few ms of each other. Bounded generously (fewer than 700)."""
+    proc = subprocess.Popen([sys.executable, "-m", "hapticlab.runtime.device_server",
+                             "--port", "0", "--wait", "sleep", "--watchdog", "5"],
+                            stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        line = _read_line(proc.stderr, WAIT_S * 2)
+        port = int(line.split("udp://127.0.0.1:")[1].split(" ")[0])
+        key = bytes.fromhex(proto.default_key_path(port).read_text().strip())
+        sock.connect(("127.0.0.1", port))
+        sock.settimeout(WAIT_S)
+        sock.send(tagged("HELLO", 1, 99, key=key))
+        reply = sock.recv(256)
+        session = 99 ^ struct.unpack_from("<Q", reply, 24)[0]
+        sock.send(command(2, session, 0.0, key=key))
+        times = []
+        while len(times) < 100:
+            data = sock.recv(256)
+            if data[3] == KIND["STATE"]:
+                times.append(struct.unpack_from("<Q", data, 16)[0])
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(2.0)
+        stopped_at = time.monotonic_ns()
+        while received_nonblocking(sock):  # what was on its way before the stop
+            pass
+        proc.send_signal(signal.SIGCONT)
+        after = []
+        while not after or after[-1] - after[0] < 200_000_000:
+            data = sock.recv(256)
+            if data[3] == KIND["STATE"]:
+                t = struct.unpack_from("<Q", data, 16)[0]
+                if t > stopped_at:
+                    after.append(t)
+        assert len(after) < 700, len(after)
+    finally:
+        proc.terminate()
+        proc.wait(WAIT_S)
+        sock.close()
+
+
+def received_nonblocking(sock: socket.socket) -> bool:
+    sock.setblocking(False)
+    try:
+        sock.recv(256)
+        return True
+    except BlockingIOError:
+        return False
+    finally:
+        sock.settimeout(WAIT_S)
+
+
+# -- the driver's view: C1 ------------------------------------------------------------------
+@pytest.fixture
+def served():
+    """A device server in a thread, in real time (sleeping), with the stand-in plant."""
+    plant = Plant()
+    server = DeviceServer(plant, watchdog_s=0.05, clock="sleep", key=KEY)
+    server.bind()
+    thread = threading.Thread(target=server.serve, daemon=True)
+    thread.start()
+    try:
+        yield server, plant
+    finally:
+        server.stop()
+        thread.join(WAIT_S)
+        server.close()
+
+
+def poll(predicate, what: str):
+    deadline = time.monotonic() + WAIT_S
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(2e-4)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_the_driver_reports_what_the_device_applied_and_its_watchdog(served):
+    server, plant = served
+    driver = UdpDriver("127.0.0.1", server.port, 0.001, key=KEY)
+    driver.open()
+    raw = np.zeros(3)
+    try:
+        poll(lambda: driver.read(raw), "the first STATE after open's zero")
+        assert driver.duty_applied == 0.0 and driver.device_fault == ""
+
+        def applied():
+            driver.write(0.5)
+            return driver.read(raw) and driver.duty_applied == 0.5
+
+        poll(applied, "the device to report duty 0.5")
+        assert driver.duty_commanded_for_applied == 0.5 and driver.device_fault == ""
+        # silence: the server's watchdog zeroes, and the driver says so in words
+        poll(lambda: driver.read(raw) and driver.device_fault, "the watchdog's report")
+        assert driver.device_fault == WATCHDOG_FAULT
+        assert driver.duty_applied == 0.0 and driver.duty_commanded_for_applied == 0.5
+        assert 0.0 in plant.duties and 0.5 in plant.duties
+    finally:
+        driver.close()
+
+
+def test_a_second_driver_is_told_the_device_is_busy(served):
+    server, _plant = served
+    server.watchdog_ns = 10 * 10**9  # the first session stays live however slow this is
+    first = UdpDriver("127.0.0.1", server.port, 0.001, key=KEY)
+    first.open()
+    try:
+        first.write(0.1)
+        poll(lambda: server.applied_duty == 0.1, "the first session driving")
+        second = UdpDriver("127.0.0.1", server.port, 0.001, key=KEY)
+        with pytest.raises(DriverError) as err:
+            second.open()
+        assert str(err.value) == (
+            f"udp://127.0.0.1:{server.port}: the device server is driven by another client "
+            "(one session at a time): end that run, or wait until its watchdog has expired")
+        assert server.applied_duty == 0.1
+    finally:
+        first.close()
+    assert server.counters == {"session_busy": 1}
+
+
+# -- the loop's death: C2 -------------------------------------------------------------------
+LOOP_LIKE = """
+import sys, time
+import numpy as np
+from hapticlab.runtime.drivers import make_driver, parse_device_url
+url = parse_device_url(sys.argv[1], key_file=sys.argv[2])
+driver = make_driver(url, None, 0.001, sock_fd=int(sys.argv[3]), shared_fd=int(sys.argv[4]))
+driver.open()
+raw = np.zeros(3)
+print("open", flush=True)
+while True:
+    driver.write(0.5)
+    driver.read(raw)
+    time.sleep(0.0005)
+"""
+
+
+def test_the_guard_zeroes_the_device_when_the_loop_process_is_killed(served, tmp_path):
+    server, plant = served
+    server.watchdog_ns = 10 * 10**9  # its own watchdog cannot be what zeroes it here
+    key_file = tmp_path / "k.key"
+    proto.write_key_file(key_file, KEY)
+    url = parse_device_url(f"udp://127.0.0.1:{server.port}", key_file=key_file)
+    guard = orphan_guard(url, None, 0.001)
+    assert guard is not None
+    try:
+        fds = guard.driver_kwargs
+        proc = subprocess.Popen(
+            [sys.executable, "-c", LOOP_LIKE, url.text, str(key_file), str(fds["sock_fd"]),
+             str(fds["shared_fd"])], pass_fds=guard.pass_fds, stdout=subprocess.PIPE,
+            text=True)
+        try:
+            assert _read_line(proc.stdout, WAIT_S * 2) == "open\n"
+            poll(lambda: server.applied_duty == 0.5, "the loop-like process driving 0.5")
+            killed = time.perf_counter()
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait(WAIT_S)
+            dead = time.perf_counter()
+            guard.zero()
+            poll(lambda: server.applied_duty == 0.0 and server.client is None,
+                 "the device zeroed and the session ended")
+            zeroed = time.perf_counter()
+        finally:
+            proc.kill()
+            proc.wait()
+            proc.stdout.close()
+    finally:
+        guard.close()
+    assert not server.applied_by_watchdog
+    assert server.counters.get("stale_or_duplicate", 0) == 0
+    # generous: one server period (1 ms) and the scheduler's latency, on a loaded machine
+    assert zeroed - dead < 1.0
+    print(f"\nloop death -> zero: {1e3 * (zeroed - killed):.2f} ms from SIGKILL, "
+          f"{1e3 * (zeroed - dead):.2f} ms from the death being seen")
+    assert plant.duties[-1] == 0.0
+
+
+def test_serial_and_sim_need_no_guard():
+    assert orphan_guard(parse_device_url("sim"), None, 0.001) is None
+    assert orphan_guard(parse_device_url("serial:/dev/null"), None, 0.001) is None
+
+
+def test_make_driver_passes_the_guards_kwargs(tmp_path):
+    key_file = tmp_path / "k.key"
+    proto.write_key_file(key_file, KEY)
+    url = parse_device_url("udp://127.0.0.1:5999", key_file=key_file)
+    with pytest.raises(TypeError):
+        make_driver(url, None, 0.001, no_such_option=1)
+    assert make_driver(url, None, 0.001).url == "udp://127.0.0.1:5999"
+
+
+def test_a_key_file_for_a_device_that_is_not_udp_is_refused():
+    with pytest.raises(Exception, match=r"--key-file = 'k' is not allowed with --device "
+                                        r"'sim': a key file is for udp://HOST:PORT devices"):
+        parse_device_url("sim", key_file="k")
+
+
+def test_a_server_on_a_non_loopback_address_warns_as_the_view_does():
+    proc = subprocess.Popen([sys.executable, "-m", "hapticlab.runtime.device_server",
+                             "--port", "0", "--host", "0.0.0.0", "--wait", "sleep"],
+                            stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    try:
+        ready = _read_line(proc.stderr, WAIT_S * 2)
+        assert ready.startswith("device-server: kth-ballscrew on udp://0.0.0.0:")
+        warning = _read_line(proc.stderr, WAIT_S)
+        assert warning == (
+            "warning: the device is served on 0.0.0.0, not only on this machine: anyone who "
+            "can reach that address and holds the key file can move the device; anyone at "
+            "all can see its packets and drop or delay them\n")
+    finally:
+        proc.terminate()
+        assert proc.wait(WAIT_S) == 0
+        proc.stderr.close()
