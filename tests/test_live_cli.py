@@ -178,7 +178,9 @@ def test_an_unreachable_server_gives_one_line_and_status_2():
                  f"udp://127.0.0.1:{port}")
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "no answer from a device server" in lines[0], result.stderr
+    # protocol v2: no server there has published its key, which is told before any HELLO
+    assert len(lines) == 1 and "does not exist" in lines[0], result.stderr
+    assert f"start one with `hapticlab device-server --port {port}`" in lines[0]
 
 
 def test_an_architecture_needing_a_missing_force_sensor_is_refused(tmp_path):

@@ -192,7 +192,7 @@ def test_without_the_key_no_state_and_no_motion_while_a_run_is_active(rig):
     client.hello()
     attacker = rig.socket()
     expected: dict[str, int] = {}
-    for k in range(50):
+    for _ in range(50):
         client.command(0.3)
         for cause, data in forgeries(client.session):
             expected[cause] = expected.get(cause, 0) + 1

@@ -734,7 +734,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     _refuse_unused([(args.status and args.quiet, "--status and --quiet contradict each "
                      "other: give one")])
     run = LiveRun(scenario, device=args.device, rate_hz=args.rate, duration=duration,
-                  record=args.record, safety=safety, wait=wait,
+                  record=args.record, safety=safety, wait=wait, key_file=args.key_file,
                   on_frame=on_frame if status else None)
     if not args.view and (args.port != 8050 or args.host != "127.0.0.1"
                           or args.frame_rate != 60.0):
@@ -788,6 +788,9 @@ def _add_runtime_commands(sub) -> None:
     p.add_argument("--device", default="sim", metavar="LINK",
                    help="the device to drive: sim (default, the scenario's device simulated "
                         "in real time), udp://HOST:PORT or serial:PATH")
+    p.add_argument("--key-file", type=Path, default=None,
+                   help="udp:// only: the device server's key file (default: the one "
+                        "device-server writes for that port, docs/protocol-udp.md)")
     p.add_argument("--duration", type=_finite, help="s (default: the scenario's duration)")
     p.add_argument("--rate", type=_finite, help="haptic loop rate, Hz (default: 1/period of "
                                                "the scenario, 1000 Hz for the thesis)")

@@ -73,8 +73,9 @@ class LiveRun:
                  cpu: int | None | str = "auto", realtime: bool = True,
                  spin_s: float = 200e-6, consumer_hz: float = 60.0,
                  capacity: int = 65536, keep: bool = False,
-                 on_frame: Callable[[Snapshot], None] | None = None) -> None:
-        self.url = parse_device_url(device)
+                 on_frame: Callable[[Snapshot], None] | None = None,
+                 key_file: str | Path | None = None) -> None:
+        self.url = parse_device_url(device, key_file=key_file)  # udp: the server's key
         rate = (1.0 / scenario.period) if rate_hz is None else rate_hz
         self.rate_hz = check_number("--rate", rate, RATE_BOUNDS)
         self.period = 1.0 / self.rate_hz

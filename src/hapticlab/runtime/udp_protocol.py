@@ -38,8 +38,9 @@ packet recorded earlier carries the new ``S``.
 Decoding checks, in this order, and raises :class:`ProtocolError` with the
 ``cause`` of the first that fails: the magic (``"malformed"``); the version
 (``"wrong_version"``: version 0 and 1 included, whatever their length); at
-least 40 bytes (``"malformed"``); a known kind, one the receiver expects (``"wrong_kind"``); the length the kind
-has (``"malformed"``); the tag (``"bad_mac"``). None of these reads or
+least 40 bytes (``"malformed"``); a known kind, one the receiver expects
+(``"wrong_kind"``); the length the kind has (``"malformed"``); the tag
+(``"bad_mac"``). None of these reads or
 changes any state of the receiver: a packet that fails them is dropped, and
 counted, before anything else looks at it. The header is read before the tag
 on purpose, so that a packet of another version is told as a version mismatch
