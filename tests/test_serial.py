@@ -553,3 +553,98 @@ def test_board_emulator_bad_input(argv, message, capsys):
         assert note == "hapticlab: note: --preset is deprecated; use --device (same meaning)"
     assert err.startswith("hapticlab: error: ") and message in err
     assert err.count("\n") == 1
+
+
+# -- issue 18: the staleness check after sequence 0, and the host's hang-up ------------------
+def test_after_sequence_zero_the_next_frame_is_still_checked():
+    """Sequence 0 is a number like any other: a duplicate 0 right after it, or the 65535
+    before it, is stale (a decoder that took 0 for "no frame yet" would accept both)."""
+    decoder = sp.FrameDecoder((sp.STATE,))
+    frames = _decode_all(decoder, state(0, 1) + state(0, 2) + state(65535, 3) + state(1, 4))
+    assert [payload[0] for _, _, payload in frames] == [1, 4]
+    assert decoder.counters["stale_or_duplicate"] == 2
+    host = sp.FrameDecoder((sp.HELLO, sp.COMMAND))
+    frames = _decode_all(host, frame(1, 0, b"") + frame(3, 0, struct.pack("<hB", 9, 0))
+                         + frame(3, 1, struct.pack("<hB", 10, 0)))
+    assert [kind for kind, _, _ in frames] == [sp.HELLO, sp.COMMAND]
+    assert host.counters["stale_or_duplicate"] == 1
+
+
+def test_the_board_reports_its_timeout_to_the_driver(emulated, kth):
+    """C1 on serial: the board's own command timeout (flag STATE_TIMED_OUT) becomes the
+    driver's device_fault once the loop has commanded; the duty it then holds is 0."""
+    sim = SimDevice(kth, ForceOperator(Hold(0.0)), 1e-3)
+    driver, board = emulated(sim, command_timeout_s=0.05)
+    driver.open()
+    raw = np.zeros(3)
+    # before the first write, a timeout is the start-up's, not a fault
+    wait_for(lambda: driver.read(raw) and board.flags == sp.STATE_TIMED_OUT,
+             "the board timing out before any COMMAND")
+    assert driver.device_fault == ""
+
+    def driving():
+        driver.write(0.2)
+        return driver.read(raw) and not driver.state_flags and board.duty == round(0.2 * 32767) / 32767
+
+    wait_for(driving, "the board driving")
+    assert math.isnan(driver.duty_applied) and driver.device_fault == ""
+    wait_for(lambda: driver.read(raw) and driver.device_fault, "the timeout reported")
+    assert driver.device_fault.startswith("the board's command timeout zeroed the command")
+    assert driver.duty_applied == 0.0
+
+
+LOOP_LIKE_SERIAL = """
+import sys, time
+import numpy as np
+from hapticlab.device import get_preset
+from hapticlab.runtime.drivers.serial import SerialDriver
+driver = SerialDriver(sys.argv[1], get_preset("kth-ballscrew"), 1e-3, hello_timeout_s=10)
+driver.open()
+raw = np.zeros(3)
+print("open", flush=True)
+while True:
+    driver.write(0.5)
+    driver.read(raw)
+    time.sleep(0.0005)
+"""
+
+
+def test_the_board_zeroes_at_once_when_the_host_process_is_killed(kth):
+    """C2 on serial: no guard in the main process; the board emulator sees the pty's slave
+    close (EIO on the master) when the loop-like process is SIGKILLed, and drives zero
+    within a tick; its command timeout (10 s here) cannot be what did it. A second host
+    then connects as the first did."""
+    sim = SimDevice(kth, ForceOperator(Hold(0.0)), 1e-3)
+    master, slave, path = open_pty()
+    board = BoardEmulator(master, sim, command_timeout_s=10.0, slave_fd=slave).start()
+    try:
+        proc = subprocess.Popen([sys.executable, "-c", LOOP_LIKE_SERIAL, path],
+                                stdout=subprocess.PIPE, text=True)
+        try:
+            assert proc.stdout.readline() == "open\n"
+            wait_for(lambda: board.duty == round(0.5 * 32767) / 32767, "the host driving 0.5")
+            killed = time.perf_counter()
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait(WAIT_S)
+            dead = time.perf_counter()
+            wait_for(lambda: board.duty == 0.0 and not board.session, "the board zeroed")
+            zeroed = time.perf_counter()
+        finally:
+            proc.kill()
+            proc.wait()
+            proc.stdout.close()
+        assert board.counters["hangups"] == 1
+        assert zeroed - dead < 1.0  # generous; the emulator ticks every 1 ms
+        print(f"\nserial host death -> zero: within {1e3 * (zeroed - killed):.2f} ms of SIGKILL "
+              f"(already zero when the parent's wait returned: {zeroed - dead < 1e-3})")
+        driver = SerialDriver(path, kth, 1e-3, hello_timeout_s=WAIT_S)
+        driver.open()
+        try:
+            assert driver.board_name == "hapticlab-emu"
+        finally:
+            driver.close()
+    finally:
+        board.stop()
+        os.close(master)
+        if board.slave_fd is not None:
+            os.close(board.slave_fd)

@@ -34,6 +34,7 @@ brings its ``[operator]``, ``substeps``, ``seed`` and ``initial_position``.
 from __future__ import annotations
 
 import argparse
+import errno
 import io
 import math
 import os
@@ -108,8 +109,12 @@ class BoardEmulator:
 
     def __init__(self, fd: int, sim: SimDevice, name: str = "hapticlab-emu",
                  has_current: bool = True, has_force: bool | None = None,
-                 command_timeout_s: float = 0.1, wait_mode: str = "sleep") -> None:
+                 command_timeout_s: float = 0.1, wait_mode: str = "sleep",
+                 slave_fd: int | None = None) -> None:
         self.fd = fd
+        #: the pty's slave, when the emulator owns it (it closes it): see :meth:`_hang_up`
+        self.slave_fd = slave_fd
+        self._slave_path = os.ttyname(slave_fd) if slave_fd is not None else ""
         self.sim = sim
         self.name = name
         self.counts_per_rev = int(sim.device.encoder.counts_per_rev)
@@ -129,7 +134,8 @@ class BoardEmulator:
                               if command_timeout_s > 0 else 0)
         self.wait_mode = check_choice("wait_mode", wait_mode, WAIT_MODES)
         #: counts of what was dropped (the decoder's causes, and write_dropped, io_error)
-        self.counters: dict[str, int] = {"write_dropped": 0, "io_error": 0, "overruns": 0}
+        self.counters: dict[str, int] = {"write_dropped": 0, "io_error": 0, "overruns": 0,
+                                         "hangups": 0}
         self._decoder = FrameDecoder((HELLO, COMMAND), self.counters)
         self._readinto = io.FileIO(fd, "r", closefd=False).readinto
         self._state = FrameWriter(STATE, STATE_PAYLOAD)
@@ -156,15 +162,41 @@ class BoardEmulator:
         except OSError:
             self.counters["io_error"] += 1
 
+    def _hang_up(self) -> None:
+        """The host's side closed (its process ended, or died): drive zero at once.
+
+        A pty master reads EIO once no process holds the slave open, which is how
+        the host's end shows its close, SIGKILL included (the kernel closes the
+        dead process's descriptors). That is why an emulator that owns the slave
+        (``slave_fd``) closes it while a host is connected, and opens it again
+        after the hang-up, so that the next host finds the line as the first did.
+        """
+        self.duty, self.command_value, self.flags = 0.0, 0, 0
+        self.session = False
+        self.counters["hangups"] += 1
+        self._decoder.clear()
+        if self.slave_fd is None and self._slave_path:
+            try:
+                self.slave_fd = os.open(self._slave_path, os.O_RDWR | os.O_NOCTTY)
+            except OSError:
+                self.slave_fd = None
+
     def _poll(self) -> None:
         try:
             while self._decoder.fill(self._readinto):
                 pass
-        except OSError:
+        except OSError as err:
+            if err.errno == errno.EIO and self._slave_path and self.slave_fd is None:
+                self._hang_up()
+                return
             self.counters["io_error"] += 1
         decoder = self._decoder
         while (kind := decoder.next()) != 0:
             if kind == HELLO:
+                if self.slave_fd is not None and self._slave_path:
+                    # the host holds the line now: let go of it, so that its close shows
+                    os.close(self.slave_fd)
+                    self.slave_fd = None
                 self.session = True
                 self.duty, self.command_value, self.flags = 0.0, 0, 0
                 self._last_command_tick = self.ticks
@@ -293,10 +325,11 @@ def command(args: argparse.Namespace) -> int:
         master, slave, path = open_pty()
     except OSError as err:
         raise HapticlabError(f"cannot open a pseudo-terminal: {err.strerror or err}") from None
+    board = None
     try:
         board = BoardEmulator(master, sim, has_current=not args.no_current,
                               command_timeout_s=args.command_timeout,
-                              wait_mode=args.wait or "hybrid")
+                              wait_mode=args.wait or "hybrid", slave_fd=slave)
         previous = {sig: signal.signal(sig, lambda *_: board.stop())
                     for sig in (signal.SIGINT, signal.SIGTERM)}
         print(path, flush=True)
@@ -310,7 +343,10 @@ def command(args: argparse.Namespace) -> int:
                 signal.signal(sig, handler)
     finally:
         os.close(master)
-        os.close(slave)
+        # the emulator owns the slave: it closes it while a host is connected
+        slave_fd = slave if board is None else board.slave_fd
+        if slave_fd is not None:
+            os.close(slave_fd)
     return 0
 
 

@@ -65,6 +65,8 @@ from ..serial_protocol import (
     NO_READING,
     STATE,
     STATE_PAYLOAD,
+    STATE_TIMED_OUT,
+    STATE_ZEROED,
     FrameDecoder,
     FrameWriter,
     encode,
@@ -78,6 +80,8 @@ HELLO_REPEAT_S = 0.1
 #: about 12,000 STATE frames, 12 s of a board at 1 kHz: more than a pty or a USB
 #: serial port buffers)
 _MAX_FILLS = 64
+TIMEOUT_FAULT = ("the board's command timeout zeroed the command (no valid COMMAND reached it "
+                 "in time)")
 
 
 class SerialDriver(Driver):
@@ -115,6 +119,13 @@ class SerialDriver(Driver):
         self.current_mA = NO_READING
         self.force_mN = NO_READING
         self.state_flags = 0
+        #: contract C1: the board reports no duty, only that it drives zero (STATE_ZEROED,
+        #: STATE_TIMED_OUT): duty_applied is 0.0 then, NaN otherwise; device_fault names a
+        #: command timeout once the board had taken a COMMAND of write()'s
+        self.duty_applied = math.nan
+        self.device_fault = ""
+        self._wrote = False
+        self._armed = False
         self.last_error = ""
         #: writes of a duty beyond [-1, 1], sent as full duty (saturation, not a drop)
         self.saturated_writes = 0
@@ -155,6 +166,7 @@ class SerialDriver(Driver):
             self._readinto = _pyserial_readinto(port)
         self._decoder.clear()
         self._dead = False
+        self._wrote = self._armed = False
         try:
             self._handshake()
         except BaseException:
@@ -234,6 +246,15 @@ class SerialDriver(Driver):
             if not got:
                 break
         if fresh:
+            flags = self.state_flags
+            self.duty_applied = 0.0 if flags & (STATE_ZEROED | STATE_TIMED_OUT) else math.nan
+            # a timeout flag in a STATE sent before the board took the loop's first COMMAND
+            # (the loop still starting after the handshake) is no fault of the run: the
+            # check arms at the first STATE without it after write() began
+            if self._wrote and not flags & STATE_TIMED_OUT:
+                self._armed = True
+            self.device_fault = (TIMEOUT_FAULT if self._armed and flags & STATE_TIMED_OUT
+                                 else "")
             raw[RAW_POSITION] = self.counts * self.quantum_m
             raw[RAW_CURRENT] = (np.nan if self.current_mA == NO_READING
                                 else self.current_mA * 1e-3)
@@ -245,6 +266,7 @@ class SerialDriver(Driver):
             return
         if self._dead:
             raise DriverError(self.last_error)
+        self._wrote = True
         flags = 0
         if not math.isfinite(duty):
             self.count("non_finite_duty")
