@@ -584,7 +584,8 @@ def test_the_board_reports_its_timeout_to_the_driver(emulated, kth):
 
     def driving():
         driver.write(0.2)
-        return driver.read(raw) and not driver.state_flags and board.duty == round(0.2 * 32767) / 32767
+        return (driver.read(raw) and not driver.state_flags
+                and board.duty == round(0.2 * 32767) / 32767)
 
     wait_for(driving, "the board driving")
     assert math.isnan(driver.duty_applied) and driver.device_fault == ""
