@@ -30,6 +30,9 @@ this one process, and reports the period jitter ``|t_k - t_(k-1) - T|``
    so the collector runs), stopped after ``--seconds`` of wall time whatever
    its tick count; and the process design with that same consumer, so the two
    differ only in thread against process.
+7. (after the rows) UDP protocol v2's tag: encode + verify of one STATE packet with the
+   keyed BLAKE2b-128 tag against the same with version 1's CRC-32, us per packet and
+   their ratio (:func:`mac_cost`).
 
 Figures: the LiveRun rows are its summary's (``jitter_us``, ``overruns``,
 ``cpu_load``); the thread row is ``LiveRun._statistics`` on an unstarted
@@ -365,6 +368,55 @@ def in_thread(seconds: float, rate_hz: float) -> dict:
 
 
 
+def mac_cost(packets: int = 100_000, repeats: int = 5) -> dict:
+    """UDP protocol v2's tag per packet: encode + verify one STATE (80 bytes: pack_state,
+    then decode_header, which checks the keyed BLAKE2b-128 tag), against the same two
+    calls with version 1's CRC-32 in the tag's place (a stand-in key object whose
+    sign/verify are ``zlib.crc32``), in this process, best of ``repeats`` runs of
+    ``packets`` (us per packet); and the two primitives alone (sign + verify)."""
+    import struct
+    import zlib
+
+    from hapticlab.runtime import udp_protocol as proto
+
+    crc = struct.Struct("<I")
+
+    class Crc32:  # the baseline: what version 1 did in the tag's place
+        def sign(self, buf, end):
+            with memoryview(buf) as mv:
+                crc.pack_into(buf, end, zlib.crc32(mv[:end]))
+
+        def verify(self, mv, end):
+            return zlib.crc32(mv[:end]) == crc.unpack_from(mv, end)[0]
+
+    buf = proto.new_buffer()
+    mv = memoryview(buf)
+    expect = (proto.STATE,)
+
+    def packet(key) -> float:
+        t = time.perf_counter_ns()
+        for i in range(packets):
+            n = proto.pack_state(buf, key, i, 7, i, 0.1, 0.2, 0.3, 0.4, i, 0)
+            proto.decode_header(mv, n, expect, key)
+        return (time.perf_counter_ns() - t) / packets * 1e-3
+
+    def primitive(key) -> float:
+        end = proto.PACKET_SIZE[proto.STATE] - proto.TAG_SIZE
+        t = time.perf_counter_ns()
+        for _ in range(packets):
+            key.sign(buf, end)
+            key.verify(mv, end)
+        return (time.perf_counter_ns() - t) / packets * 1e-3
+
+    mac, base = proto.PacketKey(bytes(range(32))), Crc32()
+    rows = {}
+    for name, fn in (("packet", packet), ("primitive", primitive)):
+        m = min(fn(mac) for _ in range(repeats))
+        c = min(fn(base) for _ in range(repeats))
+        rows[name] = {"mac_us": m, "crc32_us": c, "ratio": m / c}
+    return {"packets": packets, "repeats": repeats, **rows}
+
+
 def rt_budget() -> str:
     """The kernel's real-time throttling: FIFO threads get this much of each period."""
     try:
@@ -452,6 +504,8 @@ def main() -> None:
         rows[name] = job()
     load_after = os.getloadavg()
     steal = [round(b - a, 2) for a, b in zip(steal_before, steal_s(), strict=True)]
+    log("bench_rt: the MAC's cost per packet ...")
+    mac = mac_cost()
 
     warnings = []
     for name, fig in rows.items():
@@ -470,6 +524,7 @@ def main() -> None:
               "target": {"p999_us_below": TARGET_P999_US,
                          "ticks_per_overrun_at_least": TARGET_TICKS_PER_OVERRUN},
               "rows": {name: dict(fig, meets_target=meets(fig)) for name, fig in rows.items()},
+              "mac_cost_us_per_packet": mac,
               "warnings": warnings}
     if args.json:
         print(json.dumps(jsonable(result), indent=2))
@@ -492,6 +547,12 @@ def main() -> None:
           f"{tuple(round(x, 2) for x in load_before)}, after "
           f"{tuple(round(x, 2) for x in load_after)}; hypervisor steal per core over the "
           f"run {steal} s")
+    print(f"udp v2 tag (keyed BLAKE2b-128), encode + verify per packet, best of "
+          f"{mac['repeats']} x {mac['packets']:,}: STATE packet {mac['packet']['mac_us']:.2f} us "
+          f"against {mac['packet']['crc32_us']:.2f} us with v1's CRC-32 "
+          f"(x{mac['packet']['ratio']:.2f}); the primitive alone "
+          f"{mac['primitive']['mac_us']:.2f} us against {mac['primitive']['crc32_us']:.2f} us "
+          f"(x{mac['primitive']['ratio']:.2f})")
     for w in warnings:
         print(f"warning: {w}")
 
