@@ -149,6 +149,8 @@ def test_decoder_reads_hand_built_packets_and_names_each_fault():
         "wrong_version  ": v1_packet("STATE", 9, 1, struct.pack("<dddI", 0, 0, 0, 0),
                                      version=0) + bytes(32),
         "malformed": good[:70],
+        # too long, and tagged whole: the length is the kind's, exactly
+        "malformed ": (lambda b: b + tag(b))(good[:-16] + bytes(8)),
         "wrong_kind": command_packet(9, 0.5),
     }
     for cause, data in cases.items():
@@ -330,6 +332,32 @@ def test_driver_drops_and_counts_bad_packets_without_touching_raw(fake_server):
     bye = sock.recv(128)
     assert bye[:4] == b"HL\x02\x05" and len(bye) == 40 and bye[-16:] == tag(bye[:-16])
     driver.close()  # idempotent
+
+
+def test_each_open_draws_a_new_nonce(fake_server):
+    """The client's half of the session's freshness: two sessions, two nonces (64 random
+    bits: equal by chance once in 2^64)."""
+    sock, got, thread = fake_server
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY)
+    driver.open()
+    thread.join()
+    first = got["nonce"]
+    driver.close()
+    sock.setblocking(False)
+    while True:  # everything of the first session (its HELLOs, COMMANDs, BYE) goes
+        try:
+            sock.recv(128)
+        except BlockingIOError:
+            break
+    sock.settimeout(WAIT_S)
+    thread = threading.Thread(target=lambda: got.update(
+        nonce=struct.unpack_from("<Q", sock.recvfrom(128)[0], 8)[0]), daemon=True)
+    thread.start()
+    driver.hello_timeout_s = 0.2
+    with pytest.raises(DriverError):
+        driver.open()  # nobody answers this time: the HELLO is all we need
+    thread.join()
+    assert got["nonce"] != first
 
 
 def test_driver_refuses_a_server_with_another_period(fake_server):

@@ -380,6 +380,8 @@ def test_the_server_rebases_after_a_stall_instead_of_bursting():
         clock[0] = max(clock[0], deadline)
         if len(starts) == 10:
             clock[0] += 2_000_000_000
+        if len(starts) == 20:  # a short stall: 3.5 periods late
+            clock[0] += 3_500_000
         if len(starts) == 40:
             server.stop()
         return clock[0]
@@ -391,8 +393,10 @@ def test_the_server_rebases_after_a_stall_instead_of_bursting():
     gaps = np.diff(starts)
     assert list(gaps[:9]) == [T_NS] * 9
     assert gaps[9] == T_NS + 2_000_000_000
-    assert list(gaps[10:]) == [T_NS] * (len(gaps) - 10)
-    assert server.rebases == 1 and server.late_ticks == 1
+    assert list(gaps[10:19]) == [T_NS] * 9
+    assert gaps[19] == T_NS + 3_500_000  # any tick more than a period late re-bases
+    assert list(gaps[20:]) == [T_NS] * (len(gaps) - 20)
+    assert server.rebases == 2 and server.late_ticks == 2
 
 
 def _read_line(stream, timeout: float) -> str:
