@@ -494,6 +494,11 @@ def test_the_driver_reports_what_the_device_applied_and_its_watchdog(served):
     try:
         poll(lambda: driver.read(raw), "the first STATE after open's zero")
         assert driver.duty_applied == 0.0 and driver.device_fault == ""
+        # the loop still starting (no write yet) while the server's watchdog runs out: the
+        # flag comes, but it zeroed nothing the loop asked for, so it is no fault
+        poll(lambda: driver.read(raw) and driver.state_flags & proto.STATE_WATCHDOG,
+             "the watchdog's flag before any write")
+        assert driver.device_fault == ""
 
         def applied():
             driver.write(0.5)
