@@ -628,3 +628,27 @@ def test_a_server_on_a_non_loopback_address_warns_as_the_view_does():
         proc.terminate()
         assert proc.wait(WAIT_S) == 0
         proc.stderr.close()
+
+
+# -- hapticlab run --key-file --------------------------------------------------------------
+EXAMPLE = os.path.join(os.path.dirname(__file__), "..", "examples",
+                       "wall_fast_current_filter.toml")
+
+
+@pytest.mark.parametrize("device, mode, words", [
+    ("udp://127.0.0.1:5999", 0o644, "has mode 0644: others may read or change it, so the key "
+                                    "is not secret; allowed is 0600"),
+    ("sim", 0o600, "--key-file = '{path}' is not allowed with --device 'sim': a key file is "
+                   "for udp://HOST:PORT devices only"),
+])
+def test_run_refuses_a_bad_key_file_in_one_line(tmp_path, device, mode, words):
+    path = tmp_path / "k.key"
+    path.write_text(KEY.hex() + "\n")
+    os.chmod(path, mode)
+    result = subprocess.run([sys.executable, "-m", "hapticlab.cli", "run", EXAMPLE,
+                             "--duration", "0.1", "--device", device, "--key-file", str(path)],
+                            capture_output=True, text=True, timeout=180)
+    assert result.returncode == 2 and result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hapticlab: error: "), result.stderr
+    assert words.format(path=path) in lines[0]
