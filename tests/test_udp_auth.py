@@ -515,6 +515,23 @@ def test_the_driver_reports_what_the_device_applied_and_its_watchdog(served):
         driver.close()
 
 
+def test_a_driver_gets_the_device_once_a_dead_sessions_watchdog_runs_out(served):
+    """A client that died without BYE holds the session until the server's watchdog (50 ms)
+    runs out; a new client keeps asking (a BUSY is not final) and gets it then."""
+    server, _plant = served
+    first = UdpDriver("127.0.0.1", server.port, 0.001, key=KEY)
+    first.open()
+    first.write(0.1)
+    poll(lambda: server.applied_duty == 0.1, "the first session driving")
+    first._drop_socket()  # dies: no zero, no BYE
+    second = UdpDriver("127.0.0.1", server.port, 0.001, key=KEY, hello_timeout_s=WAIT_S)
+    second.open()
+    try:
+        assert server.client is not None and server.applied_duty == 0.0
+    finally:
+        second.close()
+
+
 def test_a_second_driver_is_told_the_device_is_busy(served):
     server, _plant = served
     server.watchdog_ns = 10 * 10**9  # the first session stays live however slow this is
@@ -532,7 +549,8 @@ def test_a_second_driver_is_told_the_device_is_busy(served):
         assert server.applied_duty == 0.1
     finally:
         first.close()
-    assert server.counters == {"session_busy": 1}
+    # asked again every 50 ms until its 1 s timeout, refused each time
+    assert set(server.counters) == {"session_busy"} and server.counters["session_busy"] >= 2
 
 
 # -- the loop's death: C2 -------------------------------------------------------------------

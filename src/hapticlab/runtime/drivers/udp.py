@@ -197,9 +197,15 @@ class UdpDriver(Driver):
         """Send HELLO (again every HELLO_RETRY_S) until a HELLO_REPLY or the timeout."""
         deadline = time.monotonic() + self.hello_timeout_s
         next_hello = 0.0
+        busy = False
         while True:
             now = time.monotonic()
             if now >= deadline:
+                if busy:
+                    raise DriverError(
+                        f"{self.url}: the device server is driven by another client (one "
+                        "session at a time): end that run, or wait until its watchdog has "
+                        "expired")
                 return None
             if now >= next_hello:
                 try:
@@ -230,10 +236,10 @@ class UdpDriver(Driver):
                 self.count("wrong_session")
                 continue
             if kind == proto.BUSY:
-                raise DriverError(
-                    f"{self.url}: the device server is driven by another client (one "
-                    "session at a time): end that run, or wait until its watchdog has "
-                    "expired")
+                # asked again until the timeout: a session whose client died without BYE
+                # ends when the server's watchdog runs out (50 ms by default)
+                busy = True
+                continue
             self._last_seq = seq
             return proto.unpack_hello_reply(self._rx_view)
 
