@@ -670,3 +670,35 @@ def test_run_refuses_a_bad_key_file_in_one_line(tmp_path, device, mode, words):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("hapticlab: error: "), result.stderr
     assert words.format(path=path) in lines[0]
+
+
+def test_steady_state_ticks_keep_no_memory(rig):
+    """The hot path, tag included, keeps nothing: 1000 ticks of a live session (a COMMAND
+    through the server, a STATE through the driver's decoder) leave the interpreter's count
+    of allocated blocks where it was (what the tag makes per packet is freed at once)."""
+    client = Client(rig, nonce=3)
+    client.hello()
+    key = proto.PacketKey(KEY)
+    buf = proto.new_buffer()
+    rx = bytearray(256)
+    mv = memoryview(rx)
+    expect = (proto.STATE,)
+
+    def ticks(n):
+        for _ in range(n):
+            client.seq += 1
+            k = proto.pack_command(buf, key, client.seq, client.session, 0, 0.25)
+            client.sock.send(memoryview(buf)[:k])
+            select.select([rig.server._sock], [], [], WAIT_S)
+            rig.tick()
+            select.select([client.sock], [], [], WAIT_S)
+            n_rx = client.sock.recv_into(rx)
+            proto.decode_header(mv, n_rx, expect, key)
+
+    rig.plant.duties = [0.0] * 3000  # preallocated list growth is the stand-in's, not ours
+    rig.plant.step = lambda duty: None
+    ticks(500)  # warm up
+    blocks = sys.getallocatedblocks()
+    ticks(1000)
+    assert sys.getallocatedblocks() - blocks < 50
+    assert rig.server.applied_duty == 0.25
