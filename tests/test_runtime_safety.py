@@ -38,11 +38,11 @@ def stage(**fields):
     return limits.pack(DEVICE, has_force_sensor=True), initial_safety_state()
 
 
-def step(lim, s, k, duty, fresh=1, meas=None, raw=None, overrun=0, estop=0, t_wall=None):
+def step(lim, s, k, duty, fresh=1, meas=None, raw=None, missed=0, estop=0, t_wall=None):
     meas = np.zeros(5) if meas is None else meas
     raw = np.zeros(3) if raw is None else raw
     return safety_step(lim, s, k * T, k * T if t_wall is None else t_wall, fresh, meas, raw,
-                       duty, overrun, estop)
+                       duty, missed, estop)
 
 
 def test_a_clean_tick_passes_the_duty_through():
@@ -53,10 +53,35 @@ def test_a_clean_tick_passes_the_duty_through():
 
 def test_ramp_up_is_t_over_ramp_time_then_one():
     lim, s = stage(force_ramp_time=0.2)
+    out = [step(lim, s, k, 0.5) for k in range(1001)]
     for k in (0, 1, 50, 199):
-        assert step(lim, s, k, 0.5) == pytest.approx(0.5 * (k * T) / 0.2, rel=1e-15, abs=0)
-    assert step(lim, s, 200, 0.5) == 0.5
-    assert step(lim, s, 1000, 0.5) == 0.5
+        assert out[k] == pytest.approx(0.5 * (k * T) / 0.2, rel=1e-15, abs=0)
+    assert out[200] == 0.5
+    assert out[1000] == 0.5
+
+
+@pytest.mark.parametrize("period", [0.0005, 0.002])
+def test_the_ramp_lasts_its_time_at_any_rate(period):
+    """0.2 s is 400 ticks at 2 kHz and 100 at 500 Hz, not 200 (a ramp counted at 1 kHz)."""
+    lim = SafetyLimits(force_ramp_time=0.2).pack(DEVICE, True, period=period)
+    s = initial_safety_state()
+    n = round(0.2 / period)
+    out = [safety_step(lim, s, k * period, k * period, 1, np.zeros(5), np.zeros(3), 0.5, 0, 0)
+           for k in range(n + 1)]
+    assert out[n // 2] == pytest.approx(0.25, rel=1e-12)
+    assert out[n - 1] < 0.5
+    assert out[n] == 0.5
+
+
+def test_the_ramp_never_advances_on_stale_ticks():
+    """A held command on stale data keeps the scale it had: 10 fresh ticks, 50 stale,
+    then the 11th fresh tick is scaled by 10 T / T_r, not 60 T / T_r."""
+    lim, s = stage(force_ramp_time=0.1, watchdog=1.0)
+    for k in range(10):
+        step(lim, s, k, 0.5)
+    held = [step(lim, s, k, 0.9, fresh=0) for k in range(10, 60)]
+    assert held == [0.5 * 9 * T / 0.1] * 50
+    assert step(lim, s, 60, 0.5) == pytest.approx(0.5 * 10 * T / 0.1, rel=1e-12)
 
 
 def test_watchdog_holds_the_last_command_until_it_trips_then_zero_latched():
@@ -74,13 +99,16 @@ def test_watchdog_holds_the_last_command_until_it_trips_then_zero_latched():
 
 def test_clearing_restarts_the_ramp_from_zero():
     lim, s = stage(force_ramp_time=0.1)
-    step(lim, s, 0, 0.2, estop=1)
+    for k in range(200):
+        step(lim, s, k, 0.2)
+    step(lim, s, 200, 0.2, estop=1)
     assert s[S_FAULT] == FAULT_ESTOP
     clear_fault(s, 0.5)
     assert s[S_FAULT] == 0
-    assert step(lim, s, 500, 0.4) == 0.0          # t = 0.5 s: the ramp's start
-    assert step(lim, s, 550, 0.4) == pytest.approx(0.4 * 0.05 / 0.1, rel=1e-12)
-    assert step(lim, s, 601, 0.4) == 0.4
+    out = [step(lim, s, 500 + j, 0.4) for j in range(102)]
+    assert out[0] == 0.0          # the ramp's start
+    assert out[50] == pytest.approx(0.4 * 0.05 / 0.1, rel=1e-12)
+    assert out[101] == 0.4
 
 
 @pytest.mark.parametrize("where", ["position", "velocity", "current", "force", "duty", "raw"])
@@ -123,13 +151,27 @@ def test_current_and_velocity_limits():
     assert s[S_FAULT] == FAULT_VELOCITY
 
 
-def test_default_current_limit_is_a_quarter_above_the_amplifiers():
+def test_default_current_limit_is_a_quarter_above_the_stall_current_so_it_can_trip():
+    """kth-ballscrew: U/R = 24 V / 3.23 ohm = 7.44 A at stall, far below the amplifier's
+    20.3 A: the default is 1.25 x 7.44 = 9.29 A (1.25 x 20.3 = 25.4 A could never trip)."""
+    stall = DEVICE.amplifier.supply_voltage / DEVICE.motor.resistance
+    assert stall == pytest.approx(7.44, abs=0.005)
+    assert stall < DEVICE.motor.max_current
     lim, s = stage()
     raw = np.zeros(3)
-    raw[RAW_CURRENT] = 1.25 * DEVICE.motor.max_current * 0.999
+    raw[RAW_CURRENT] = 1.25 * stall * 0.999
     assert step(lim, s, 1, 0.2, raw=raw) == 0.2
-    raw[RAW_CURRENT] = 1.25 * DEVICE.motor.max_current * 1.001
+    raw[RAW_CURRENT] = 1.25 * stall * 1.001
     assert step(lim, s, 2, 0.2, raw=raw) == 0.0
+    assert s[S_FAULT] == FAULT_CURRENT
+
+
+def test_default_current_limit_where_the_amplifier_limits_below_stall():
+    import dataclasses
+
+    motor = dataclasses.replace(DEVICE.motor, max_current=2.0)
+    device = dataclasses.replace(DEVICE, motor=motor)
+    assert SafetyLimits().default_current_limit(device) == 2.5
 
 
 def test_force_limit_clips_the_duty_at_the_stall_force():
@@ -145,29 +187,112 @@ def test_force_limit_clips_the_duty_at_the_stall_force():
     assert s[S_FAULT] == 0
 
 
-def test_missed_deadline_zero_sends_zero_then_ramps_back():
-    lim, s = stage(force_ramp_time=0.01, missed_deadline="zero")
-    step(lim, s, 100, 0.5)
-    assert step(lim, s, 101, 0.5, overrun=1) == 0.0
+def test_one_late_tick_changes_nothing():
+    """A late tick is computed as usual: no zero, no ramp restart (the scale stays 1)."""
+    lim, s = stage(force_ramp_time=0.01)
+    for k in range(20):
+        step(lim, s, k, 0.5)
+    assert step(lim, s, 21, 0.5, missed=1) == 0.5
+    assert s[S_SCALE] == 1.0
+    assert step(lim, s, 22, 0.5) == 0.5
     assert s[S_FAULT] == 0
-    assert step(lim, s, 106, 0.5) == pytest.approx(0.5 * 0.005 / 0.01, rel=1e-9)
-    assert step(lim, s, 112, 0.5) == 0.5
 
 
-def test_missed_deadline_hold_changes_nothing():
-    lim, s = stage(missed_deadline="hold")
-    assert step(lim, s, 101, 0.5, overrun=1) == 0.5
-
-
-def test_missed_deadline_ramp_down_ramps_to_zero_then_faults():
-    lim, s = stage(force_ramp_time=0.01, missed_deadline="ramp-down")
-    step(lim, s, 100, 0.5)
-    out = [step(lim, s, k, 0.5, overrun=1 if k == 101 else 0) for k in range(101, 115)]
-    assert out[0] == pytest.approx(0.5, rel=1e-12)
-    assert out[5] == pytest.approx(0.5 * (1 - 0.005 / 0.01), rel=1e-9)
-    assert all(a >= b for a, b in zip(out, out[1:], strict=False))
-    assert out[-1] == 0.0
+def test_max_missed_consecutive_periods_are_a_fault_and_an_on_time_tick_ends_the_run():
+    lim, s = stage(max_missed=20)
+    for k in range(19):
+        assert step(lim, s, k, 0.5, missed=1) == 0.5
+    assert step(lim, s, 19, 0.5) == 0.5        # on time: the run of misses ends
+    for k in range(20, 39):
+        assert step(lim, s, k, 0.5, missed=1) == 0.5
+    assert s[S_FAULT] == 0
+    assert step(lim, s, 39, 0.5, missed=1) == 0.0  # the 20th in a row
     assert s[S_FAULT] == FAULT_DEADLINE
+
+
+def test_one_stall_of_max_missed_periods_is_a_fault():
+    lim, s = stage(max_missed=20)
+    assert step(lim, s, 1, 0.5, missed=19) == 0.5
+    assert step(lim, s, 2, 0.5) == 0.5
+    assert step(lim, s, 3, 0.5, missed=20) == 0.0
+    assert s[S_FAULT] == FAULT_DEADLINE
+
+
+@pytest.mark.parametrize("policy", ["zero", "ramp-down"])
+def test_the_former_policies_are_accepted_act_as_hold_and_say_so(policy):
+    limits = SafetyLimits(missed_deadline=policy, max_missed=7)
+    assert "deprecated" in limits.deprecation() and "--max-missed" in limits.deprecation()
+    assert "7 consecutive" in limits.deprecation()
+    assert SafetyLimits().deprecation() is None
+    lim, s = stage(missed_deadline=policy)
+    assert step(lim, s, 101, 0.5, missed=1) == 0.5
+
+
+def _bounce(lim, s, hz, seconds, velocity=0.05, duty_at_limit=1.0, first=0):
+    """A handle thrown out of a wall at full duty ``hz`` times a second: each cycle the
+    duty sits at its limit for a fifth of it with the velocity negative, then the hand
+    pushes it back (velocity positive, duty below the limit). Returns the fault's tick."""
+    n = round(1.0 / (hz * T))
+    meas = np.zeros(5)
+    for k in range(first, first + round(seconds / T)):
+        phase = (k - first) % n
+        at_limit = phase < n // 5
+        meas[VELOCITY] = -velocity if phase < n // 2 else velocity
+        step(lim, s, k, duty_at_limit if at_limit else 0.3, meas=meas)
+        if s[S_FAULT]:
+            return k
+    return None
+
+
+def test_a_sustained_saturated_limit_cycle_is_a_fault_after_its_time():
+    from hapticlab.runtime.safety import FAULT_LIMIT_CYCLE
+
+    lim, s = stage(limit_cycle_time=0.5)
+    k = _bounce(lim, s, 10.0, 2.0)
+    assert s[S_FAULT] == FAULT_LIMIT_CYCLE
+    # the reaches come every 100 ms from tick 0: the one at 0.5 s is the first that far
+    assert k == 500
+
+
+def test_slow_bouncing_a_steady_push_and_noise_at_the_limit_are_no_limit_cycle():
+    lim, s = stage(limit_cycle_time=0.5)
+    assert _bounce(lim, s, 2.0, 3.0) is None     # slower than 3 Hz
+    lim, s = stage(limit_cycle_time=0.5)
+    meas = np.zeros(5)
+    for k in range(3000):  # a hand pushing into a wall: at the limit, not bouncing
+        meas[VELOCITY] = 0.001 * (-1) ** k
+        step(lim, s, k, -1.0, meas=meas)
+    assert s[S_FAULT] == 0
+    # at the limit half the ticks, the velocity toggling within one count per period
+    from hapticlab.runtime.safety import L_LC_VELOCITY
+
+    lim, s = stage(limit_cycle_time=0.5)
+    band = lim[L_LC_VELOCITY]
+    for k in range(3000):
+        meas[VELOCITY] = band * (-1) ** (k // 3)
+        step(lim, s, k, 1.0 if k % 2 else 0.9, meas=meas)
+    assert s[S_FAULT] == 0
+
+
+def test_a_bang_bang_cycle_between_both_limits_is_one_too():
+    from hapticlab.runtime.safety import FAULT_LIMIT_CYCLE
+
+    lim, s = stage(limit_cycle_time=0.5)
+    meas = np.zeros(5)
+    for k in range(2000):
+        up = (k // 50) % 2 == 0  # 10 Hz between +1 and -1
+        meas[VELOCITY] = 0.05 if up else -0.05
+        step(lim, s, k, 1.0 if up else -1.0, meas=meas)
+        if s[S_FAULT]:
+            break
+    assert s[S_FAULT] == FAULT_LIMIT_CYCLE
+    # reaches every 50 ms from tick 0, the velocity reversed between each two: 0.5 s on
+    assert k == 500
+
+
+def test_the_limit_cycle_check_can_be_turned_off():
+    lim, s = stage(limit_cycle_time=0.0)
+    assert _bounce(lim, s, 10.0, 2.0) is None
 
 
 def test_emergency_stop_is_immediate():
@@ -232,25 +357,6 @@ def test_clipped_ticks_are_counted_once_each_and_the_limit_itself_is_not_clipped
     for k, duty in enumerate((0.9, -0.9, 0.1 * dmax, dmax, -dmax, 2 * dmax)):
         step(lim, s, k, duty)
     assert s[S_CLAMPED] == 3
-
-
-def test_ramp_down_reaches_zero_exactly_at_the_ramp_time():
-    lim, s = stage(force_ramp_time=0.01, missed_deadline="ramp-down")
-    step(lim, s, 100, 0.5)
-    step(lim, s, 101, 0.5, overrun=1)
-    assert step(lim, s, 110, 0.5) == pytest.approx(0.5 * 0.1, rel=1e-9)
-    assert s[S_FAULT] == 0
-    # a second overrun while ramping down does not restart the ramp
-    assert step(lim, s, 111, 0.5, overrun=1) == pytest.approx(0.0, abs=1e-12)
-    assert step(lim, s, 112, 0.5) == 0.0
-    assert s[S_FAULT] == FAULT_DEADLINE
-
-
-def test_ramp_down_without_a_ramp_time_faults_at_once():
-    lim, s = stage(force_ramp_time=0.0, missed_deadline="ramp-down")
-    step(lim, s, 100, 0.5)
-    assert step(lim, s, 101, 0.5, overrun=1) == 0.0
-    assert s[S_FAULT] == FAULT_DEADLINE
 
 
 def test_the_duty_sent_stays_within_the_pwm_range():

@@ -41,6 +41,11 @@ What each method must guarantee (see docs/drivers.md):
 * :meth:`Driver.close` zeroes and releases the hardware; idempotent.
 * :attr:`Driver.counters` counts what the driver dropped (malformed,
   duplicate, out-of-order packets...), by name.
+* After each :meth:`Driver.read` that returned True, :attr:`Driver.duty_applied`
+  is the duty the device says it held over the period that just ended (NaN
+  when it does not say) and :attr:`Driver.device_fault` is "" or the device's
+  own fault in words (its watchdog zeroed the command, say): the loop latches
+  a fault with that cause (contract C1 of issue 18).
 """
 
 from __future__ import annotations
@@ -78,6 +83,17 @@ class Driver(ABC):
         #: device does not say): the loop's velocity estimate divides by the time between
         #: readings, not by one period, when readings were skipped or came in bursts
         self.reading_time_s: float = math.nan
+        #: the duty the device reports it held over the period that just ended, after each
+        #: read that returned True (NaN where the device does not report it): the loop marks
+        #: every tick where it is not the duty it commanded (``duty_mismatch``)
+        self.duty_applied: float = math.nan
+        #: "" while the device reports nothing wrong; else its cause in a few words ("the
+        #: device's watchdog zeroed the command"): the loop latches a fault with it
+        self.device_fault: str = ""
+        #: True for a simulation the loop steps one period per tick (the sim driver): the
+        #: time between two readings is then the ticks between them, whatever the wall
+        #: clock did; a real device's is the wall clock's (or its own, ``reading_time_s``)
+        self.steps_with_loop: bool = False
 
     @abstractmethod
     def open(self) -> None:

@@ -6,27 +6,37 @@ the last column both hold the tick number: a reader that finds them unequal
 caught the row while the haptic loop was writing it (a torn read) and reads
 again (:mod:`.shared`).
 
-Columns, in order (units in the names; NaN where the device cannot know):
+Columns, in order (units in the names; NaN where the device cannot know). A
+name means what it means in :func:`hapticlab.simulate`'s results (the
+reference vocabulary, :data:`hapticlab.signals.COLUMNS`): ``position_m`` is
+the true position in both, the measured one is ``measured_position_m``.
 
 * ``tick``: k (1), the tick's number from 0;
 * ``time_s``: ``t_k = k T``, the tick's nominal time (s);
 * ``wall_time_s``: when the tick really started, from the run's start (s);
 * ``tick_duration_s``: how long the tick's work took (s), the wait excluded;
-* ``position_m``, ``velocity_m_per_s``, ``current_A``, ``force_N``: the
-  conditioned measurement the controller saw (``force_N`` is the hand's force
-  on the TCP, +x; NaN without a force sensor);
-* ``environment_force_N``: the virtual environment's force at the measured
-  position and velocity (N);
-* ``duty_controller``: the control law's command ``out[0]`` (1);
-* ``duty``: what was sent to the device after the safety stage (1);
-* ``force_scale``: the safety stage's envelope, 0 to 1 (ramp-up, ramp-down);
+* ``measured_position_m``, ``measured_velocity_m_per_s``,
+  ``measured_current_A``, ``measured_force_N``: the conditioned measurement
+  the controller saw (``measured_force_N`` is the hand's force on the TCP, +x,
+  from the force sensor; NaN without one);
+* ``measured_environment_force_N``: the virtual environment's force at the
+  measured position and velocity (N), the force an impedance law renders;
+* ``environment_force_N``: the environment's force at the true position and
+  velocity (``sim`` only, as offline; NaN for other devices);
+* ``controller.duty_command``: the control law's command ``out[0]`` (1);
+* ``duty_commanded``: what was sent to the device after the safety stage (1);
+* ``duty_applied``: the duty the device reports it held over the period that
+  just ended (1; NaN where the device does not say);
+* ``duty_mismatch``: 1 where ``duty_applied`` is known and is not the duty
+  commanded the tick before (the device zeroed or changed it), else 0;
+* ``force_scale``: the safety stage's envelope, 0 to 1 (the start ramp);
 * ``fresh``: 1 when the readings were new this tick, 0 when the driver had
   nothing new (the command was held, the law not stepped);
 * ``fault``: the latched fault's code (0 none; :data:`hapticlab.runtime.safety.FAULT_CAUSES`);
 * ``overruns``: overruns so far (ticks that started more than 1.5 periods after the previous);
-* ``true_position_m``, ``true_velocity_m_per_s``, ``true_current_A``,
-  ``hand_force_N``, ``hand_position_m``: the simulated device's true state and
-  hand (``sim`` only; NaN for other devices);
+* ``position_m``, ``velocity_m_per_s``, ``current_A``, ``hand_force_N``,
+  ``hand_position_m``: the simulated device's true state and hand (``sim``
+  only; NaN for other devices), as offline;
 * ``controller.NAME``: the law's internal signals (``out[1:]``);
 * ``environment.N.position_m``, ``environment.N.stiffness_N_per_m``,
   ``environment.N.damping_N_s_per_m``: object N of the virtual environment as
@@ -54,11 +64,23 @@ from dataclasses import dataclass
 
 BASE_COLUMNS = (
     "tick", "time_s", "wall_time_s", "tick_duration_s",
-    "position_m", "velocity_m_per_s", "current_A", "force_N", "environment_force_N",
-    "duty_controller", "duty", "force_scale", "fresh", "fault", "overruns",
-    "true_position_m", "true_velocity_m_per_s", "true_current_A", "hand_force_N",
-    "hand_position_m",
+    "measured_position_m", "measured_velocity_m_per_s", "measured_current_A",
+    "measured_force_N", "measured_environment_force_N", "environment_force_N",
+    "controller.duty_command", "duty_commanded", "duty_applied", "duty_mismatch",
+    "force_scale", "fresh", "fault", "overruns",
+    "position_m", "velocity_m_per_s", "current_A", "hand_force_N", "hand_position_m",
 )
+
+#: the live columns renamed to the offline vocabulary (issue 18): old name -> new name;
+#: a recording written before reads under the new names (:mod:`.recording`)
+RENAMED = {
+    "position_m": "measured_position_m", "velocity_m_per_s": "measured_velocity_m_per_s",
+    "current_A": "measured_current_A", "force_N": "measured_force_N",
+    "environment_force_N": "measured_environment_force_N",
+    "duty_controller": "controller.duty_command", "duty": "duty_commanded",
+    "true_position_m": "position_m", "true_velocity_m_per_s": "velocity_m_per_s",
+    "true_current_A": "current_A",
+}
 
 #: the environment table's columns recorded per object (environment.py's layout)
 ENVIRONMENT_FIELDS = ("position_m", "stiffness_N_per_m", "damping_N_s_per_m")

@@ -7,7 +7,8 @@
 
     with LiveRun(load_scenario("examples/wall.toml"), device="sim", duration=5.0,
                  record="run.csv") as run:
-        snap = run.snapshot()                  # the newest tick, never torn
+        snap = run.snapshot()                  # the newest tick, never torn (start()
+                                               # returns after the loop's first tick)
         run.set_wall(0, stiffness=5e3, ramp_s=0.5)
     print(run.summary["jitter_us"])
 
@@ -48,7 +49,17 @@ from .clock import WAIT_MODES
 from .drivers import check_reachable, parse_device_url
 from .layout import TickLayout
 from .loop import LoopConfig
-from .safety import FAULT_CAUSES, FAULT_WATCHDOG, SafetyLimits
+from .safety import (
+    FAULT_CAUSES,
+    FAULT_CURRENT,
+    FAULT_DEADLINE,
+    FAULT_DEVICE,
+    FAULT_IMPLAUSIBLE,
+    FAULT_LIMIT_CYCLE,
+    FAULT_VELOCITY,
+    FAULT_WATCHDOG,
+    SafetyLimits,
+)
 from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, I, SharedBlock
 
 #: the fastest haptic loop allowed (Hz): a tick's work costs 20 us (spinning, caches
@@ -57,6 +68,12 @@ from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, I, SharedBlock
 MAX_RATE_HZ = 10_000.0
 RATE_BOUNDS = {"gt": 0.0, "le": MAX_RATE_HZ, "unit": "Hz"}
 START_TIMEOUT_S = 300.0  # a cold numba cache compiles the kernels first
+FIRST_TICK_S = 10.0  # from "ready" to the first published tick (normally one period)
+#: the share of ticks beyond which overruns, and a force scale below 1 after the start
+#: ramp, are said in the summary's warnings and the status line (issue 18)
+OVERRUN_WARN_SHARE = 0.001
+SCALED_WARN_SHARE = 0.01
+TIMING_HINT = "try --wait hybrid, or a quieter machine (fewer programs on its cores)"
 STALL_S = 1.0  # a running loop without a tick for this long is stuck: it is ended
 
 
@@ -123,6 +140,10 @@ class LiveRun:
         self._first_start: tuple[float, float] | None = None
         self._last_start: tuple[float, float] | None = None
         self._error: str | None = None
+        self._guard = None
+        self._zeroed_ns: int | None = None
+        self._died_ns: int | None = None
+        self._first: Snapshot | None = None
         # the sliders' ranges are the scene's as it started: they do not move with it
         self._tunables = {t.target: t for t in scene_tunables(self.controller)}
         self._scene_lock = threading.RLock()  # scene changes may come from several threads
@@ -134,16 +155,13 @@ class LiveRun:
         if self.views is not None:
             raise HapticlabError("this LiveRun was started already: make a new one")
         ctrl = self.controller
-        self.shared = SharedBlock.make(self.layout.size, self.capacity,
-                                       ctrl.environment_table.size, ctrl.packed.size)
-        self.views = self.shared.views()
-        if self._estop_requested:  # an emergency stop before the start holds from tick 0
-            self.views.control[C["estop"]] = 1
+        self._attach()
         try:
             self._launch(ctrl)
         except BaseException:  # Ctrl-C while starting, a refused device: leave nothing
             if self._proc is not None:
                 _end(self._proc, 0.0)
+            self._zero_orphan()
             self.shared.unlink()
             if self._writer is not None:
                 self._writer.close({"error": "the run did not start"})
@@ -152,16 +170,63 @@ class LiveRun:
         self._consumer = threading.Thread(target=self._consume, name="hapticlab-consumer",
                                           daemon=True)
         self._consumer.start()
+        self._first = self._wait_first(FIRST_TICK_S)
         return self
+
+    def _attach(self) -> None:
+        """Make the shared memory and map it (the lock-step tests call this alone)."""
+        ctrl = self.controller
+        self.shared = SharedBlock.make(self.layout.size, self.capacity,
+                                       ctrl.environment_table.size, ctrl.packed.size)
+        self.views = self.shared.views()
+        if self._estop_requested:  # an emergency stop before the start holds from tick 0
+            self.views.control[C["estop"]] = 1
+
+    def loop_config(self, driver_kwargs: dict | None = None) -> LoopConfig:
+        """What the loop's process is given."""
+        return LoopConfig(self.controller, self.scenario_live, self.url, self.period,
+                          self.n_ticks, self.safety, self.wait_mode, self.cpu, self.realtime,
+                          self.shared, self.layout, self.spin_ns, dict(driver_kwargs or {}))
+
+    def _wait_first(self, timeout_s: float) -> Snapshot | None:
+        """The first published tick's snapshot; None if the run ended before one."""
+        end = time.monotonic() + timeout_s
+        while True:
+            snap = self.snapshot()
+            if snap is not None:
+                return snap
+            if self._done.is_set() or self._proc.poll() is not None:
+                return self.snapshot()
+            if time.monotonic() > end:
+                raise HapticlabError(f"the haptic loop published no tick within {timeout_s:g} s "
+                                     "of its start")
+            time.sleep(0.0005)
+
+    def wait_first_tick(self, timeout_s: float = 5.0) -> Snapshot:
+        """The first tick's snapshot (contract C3: :meth:`start` already waited for it);
+        raise :class:`HapticlabError` if none came within ``timeout_s`` (s)."""
+        if self.views is None:
+            raise HapticlabError("wait_first_tick: the live run has not started")
+        snap = self._wait_first(timeout_s)
+        if snap is None:
+            raise HapticlabError("the live run ended before its first tick"
+                                 + (f": {self._error}" if self._error else ""))
+        return snap
 
     def _launch(self, ctrl) -> None:
         if self.record_path is not None:
             from .recording import RecordingWriter
 
             self._writer = RecordingWriter(self.record_path, self.layout.columns, self._meta())
-        config = LoopConfig(ctrl, self.scenario_live, self.url, self.period, self.n_ticks,
-                            self.safety, self.wait_mode, self.cpu, self.realtime, self.shared,
-                            self.layout, self.spin_ns)
+        # the device's second line (contract C2): a way for this process to zero the
+        # device the moment the loop's process dies (None: the driver has none, or the
+        # device dies with the loop, as sim does)
+        from .drivers import orphan_guard
+
+        self._guard = orphan_guard(self.url, self.scenario_live, self.period)
+        guard_fds = tuple(self._guard.pass_fds) if self._guard is not None else ()
+        config = self.loop_config(self._guard.driver_kwargs if self._guard is not None
+                                  else None)
         # a fresh interpreter (not a fork: nothing inherited to stall it; and not
         # multiprocessing's spawn, which re-imports the user's script)
         mine, theirs = socket.socketpair()
@@ -171,8 +236,10 @@ class LiveRun:
         # the loop in order, not the loop itself
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "hapticlab.runtime.loop", str(child_fd)],
-            pass_fds=(child_fd,), stdin=subprocess.DEVNULL, start_new_session=True)
+            pass_fds=(child_fd, *guard_fds), stdin=subprocess.DEVNULL,
+            start_new_session=True)
         os.close(child_fd)
+        self._watch_death()
         self._conn.send(config)
         kind, info = self._receive(START_TIMEOUT_S)
         if kind != "ready":
@@ -182,6 +249,39 @@ class LiveRun:
         # both processes have it mapped now: the name can go, so that nothing is left
         # in /dev/shm however the run ends
         self.shared.unlink()
+
+    def _watch_death(self) -> None:
+        """A thread that sleeps on the loop process's pidfd (readable the moment the
+        process has ended, however it ended) and then zeroes the device through the
+        orphan guard at once: no polling timer stands between the death and the zero."""
+        self._died_ns: int | None = None
+        self._zeroed_ns: int | None = None
+        try:
+            pidfd = os.pidfd_open(self._proc.pid)
+        except (AttributeError, OSError):  # not Linux >= 5.3: the consumer's poll remains
+            return
+
+        def watch() -> None:
+            import select
+
+            try:
+                select.select([pidfd], [], [])
+                self._died_ns = time.monotonic_ns()
+                self._zero_orphan()
+            finally:
+                os.close(pidfd)
+
+        threading.Thread(target=watch, name="hapticlab-loop-death", daemon=True).start()
+
+    def _zero_orphan(self) -> None:
+        """Zero the device from this process (the loop's is gone); never raises."""
+        guard = getattr(self, "_guard", None)
+        if guard is not None and self._zeroed_ns is None:
+            try:
+                guard.zero()
+            except Exception:  # the contract says it never raises; a broken one must not
+                pass           # stop the summary
+            self._zeroed_ns = time.monotonic_ns()
 
     def _receive(self, timeout: float):
         if self._conn.poll(timeout):
@@ -460,6 +560,12 @@ class LiveRun:
                                       "zero the device: only the device's own watchdog "
                                       "stops it"})
                 self._write_events()
+            self._zero_orphan()
+            if self._guard is not None:
+                try:
+                    self._guard.close()
+                except Exception:
+                    pass
             self.summary = self._statistics(final=True)
             if self._writer is not None:
                 self._writer.close(self.summary)
@@ -470,14 +576,16 @@ class LiveRun:
         n, lost = self.views.rows.drain(self._rows_seen, block)
         self._rows_lost += lost
         self._rows_seen += lost + n
-        if n and self.safety.missed_deadline != "hold":
-            # the missed-deadline policy acted where the overrun count rose: say so
+        if n:
+            # an overrun where the overrun count rose: one event each
             over = block[:n, self._i_overruns]
             before = self._overruns_seen
             for j in np.flatnonzero(np.diff(over, prepend=before) > 0):
                 self._event({"kind": "deadline", "tick": int(block[j, 0]),
                              "time_s": float(block[j, 1]),
-                             "cause": f"overrun; policy {self.safety.missed_deadline}"})
+                             "cause": "overrun: the tick started more than 1.5 periods "
+                                      "after the previous one; computed with the time "
+                                      "that passed"})
             self._overruns_seen = float(over[-1])
         if n:  # (tick, start) of the first and the newest row read, for the measured rate
             if self._first_start is None:
@@ -498,14 +606,34 @@ class LiveRun:
         n = int(self.views.control[C["faults"]])
         while self._faults_seen < min(n, FAULT_LOG_SIZE):
             t, k, code = self.views.faults[self._faults_seen]
+            said = self.views.fault_text(self._faults_seen)
             self._faults_seen += 1
             self._event({"kind": "fault", "tick": int(k), "time_s": float(t),
-                         "cause": self._cause(int(code))})
+                         "cause": self._cause(int(code), said)})
 
-    def _cause(self, code: int) -> str:
+    def _cause(self, code: int, said: str = "") -> str:
+        """A fault's cause in words, with the setting that tripped and what to try."""
         text = FAULT_CAUSES.get(code, f"fault {code}")
+        limits = self.safety
         if code == FAULT_WATCHDOG:
-            text += f" for more than {self.safety.watchdog * 1e3:g} ms"
+            text += (f" for more than the {limits.watchdog * 1e3:g} ms watchdog (a slow link "
+                     "or a late loop: raise it with --watchdog, or try --wait hybrid)")
+        elif code == FAULT_DEADLINE:
+            text += (f": {limits.max_missed} or more consecutive periods without a tick "
+                     f"(--max-missed; {TIMING_HINT})")
+        elif code == FAULT_DEVICE:
+            text += f": {said or 'no cause given'}"
+        elif code == FAULT_LIMIT_CYCLE:
+            text += (f" above {limits.limit_cycle_min_frequency:g} Hz for "
+                     f"{limits.limit_cycle_time:g} s (the scene is too stiff for the device: "
+                     "soften it; --limit-cycle-time 0 turns the check off)")
+        elif code == FAULT_CURRENT:
+            device = self.controller.device
+            amps = (limits.current_limit if limits.current_limit is not None
+                    else limits.default_current_limit(device))
+            text += f" ({amps:.3g} A, --current-limit)"
+        elif code == FAULT_VELOCITY or code == FAULT_IMPLAUSIBLE:
+            text += f" ({limits.velocity_limit:g} m/s, --velocity-limit)"
         return text
 
     def _event(self, event: dict) -> None:
@@ -530,6 +658,30 @@ class LiveRun:
                     self._frame_error = f"an event was not recorded: {err}"
 
     # -- figures ----------------------------------------------------------------------
+    def rendering_warnings(self) -> list[str]:
+        """Where the device rendered less than the law asked, in words with the share of
+        ticks and what to try: overruns beyond 0.1% of the ticks, a force scale below 1 on
+        more than 1% of the fault-free ticks after the start ramp, and ticks whose duty
+        the device reports was not the one commanded. The status line shows them too."""
+        control = self.views.control
+        ticks = int(self.views.rows.written)
+        out = []
+        overruns = int(control[C["overruns"]])
+        if ticks and overruns > OVERRUN_WARN_SHARE * ticks:
+            out.append(f"{overruns} overruns in {ticks} ticks ({overruns / ticks:.2%}, more "
+                       f"than {OVERRUN_WARN_SHARE:.1%}): the loop ran late; {TIMING_HINT}")
+        after, scaled = int(control[C["after_ramp"]]), int(control[C["scaled_down"]])
+        if after and scaled > SCALED_WARN_SHARE * after:
+            out.append(f"the force scale was below 1 on {scaled} of the {after} ticks after "
+                       f"the start ramp ({scaled / after:.2%}, more than "
+                       f"{SCALED_WARN_SHARE:.0%}): the device rendered less than the law "
+                       f"asked; {TIMING_HINT}")
+        mismatch = int(control[C["duty_mismatch"]])
+        if mismatch:
+            out.append(f"on {mismatch} tick(s) the device reports it applied another duty "
+                       "than the one commanded (duty_mismatch in the recording)")
+        return out
+
     def _meta(self) -> dict:
         sc = self.scenario
         text = Path(sc.source).read_text() if sc.source and Path(sc.source).exists() else None
@@ -542,6 +694,8 @@ class LiveRun:
             "initial_position_m": sim.initial_position,
             "force_ramp_time_s": self.safety.force_ramp_time,
             "missed_deadline": self.safety.missed_deadline,
+            "max_missed": self.safety.max_missed,
+            "limit_cycle_time_s": self.safety.limit_cycle_time,
             "architecture": self.controller.name, "delay_samples": self.controller.delay,
             "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "hapticlab_version": __version__,
@@ -577,6 +731,10 @@ class LiveRun:
                 "(the passivity observer) account for it")
         if self.n_ticks and final and ticks < self.n_ticks:
             warnings.append(f"the run ended after {ticks} of {self.n_ticks} ticks")
+        warnings.extend(self.rendering_warnings())
+        notice = self.safety.deprecation()
+        if notice:
+            warnings.append(notice)
         return {
             "ticks": ticks,
             "rate_hz": self.rate_hz,
@@ -595,6 +753,13 @@ class LiveRun:
                        for f in faults],
             "record": None if self.record_path is None else str(self.record_path),
             "stale_ticks": int(control[C["stale"]]),
+            "missed_run_max": int(control[C["missed_run_max"]]),
+            "duty_mismatch_ticks": int(control[C["duty_mismatch"]]),
+            "overrun_share": _share(int(control[C["overruns"]]), ticks),
+            "scaled_share": _share(int(control[C["scaled_down"]]),
+                                   int(control[C["after_ramp"]])),
+            "orphan_zero_ms": (None if self._zeroed_ns is None or self._died_ns is None
+                               else (self._zeroed_ns - self._died_ns) * 1e-6),
             "clamped_ticks": int(control[C["clamped"]]),
             "dropped": counters,
             "wait": self.wait_mode,
@@ -604,6 +769,10 @@ class LiveRun:
             "interrupted_by": getattr(self, "_interrupted", None),
             "warnings": warnings,
         }
+
+
+def _share(part: int, whole: int) -> float | None:
+    return part / whole if whole > 0 else None
 
 
 def jitter_percentiles(hist: np.ndarray, max_deviation_ns: int) -> tuple[dict, list[str]]:

@@ -38,10 +38,12 @@ dying, or an error) the device is zeroed first.
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import gc
 import os
 import signal
 import socket
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -68,11 +70,14 @@ from .driver import RAW_POSITION, RAW_SIZE
 from .drivers import DeviceURL, make_driver
 from .layout import TickLayout
 from .safety import (
+    FAULT_DEVICE,
     FAULT_DRIVER,
     FAULT_ESTOP,
+    FAULT_IMPLAUSIBLE,
     FAULT_NONE,
     S_CLAMPED,
     S_FAULT,
+    S_MISSED,
     S_SCALE,
     SafetyLimits,
     clear_fault,
@@ -82,6 +87,12 @@ from .safety import (
 from .shared import HISTOGRAM_BINS, LOOP_ENDED, LOOP_RUNNING, C, I, SharedBlock
 
 PR_SET_TIMERSLACK = 29
+#: the loop process's switch interval (s): how soon the guard thread gets the lock
+SWITCH_INTERVAL_S = 0.0002
+
+
+class _ParentGone(Exception):
+    """The main process was gone when the loop had something to tell it."""
 MCL_CURRENT, MCL_FUTURE = 1, 2
 
 
@@ -101,6 +112,8 @@ class LoopConfig:
     shared: SharedBlock
     layout: TickLayout
     spin_ns: int = 200_000  # hybrid wait: spin for this long before each deadline
+    #: extra keyword arguments of :func:`.drivers.make_driver` (an orphan guard's, C2)
+    driver_kwargs: dict = dataclasses.field(default_factory=dict)
 
 
 class _Guard:
@@ -203,6 +216,16 @@ def _isolate(cpu: int | None, realtime: bool, spinning: bool = False) -> dict:
     return info
 
 
+def _send(conn, message) -> bool:
+    """Send to the main process; False (and nothing raised) when it is gone: a main
+    process killed during the start leaves no traceback here, only the zeroed device."""
+    try:
+        conn.send(message)
+        return True
+    except (OSError, EOFError):  # BrokenPipeError, ConnectionResetError among them
+        return False
+
+
 def loop_main(config: LoopConfig, conn) -> None:
     """The loop process's entry point; reports on ``conn``: ready/error, then done."""
     stop_signal = [False]
@@ -212,16 +235,21 @@ def loop_main(config: LoopConfig, conn) -> None:
         stop_signal[0] = True
 
     signal.signal(signal.SIGTERM, on_term)
+    # the guard thread must get the interpreter's lock within a fraction of a period
+    # when the main process dies, not after the default 5 ms switch interval: it asks
+    # for the lock only then, so the loop pays nothing for it otherwise
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     guard = _Guard(stop_signal, conn)
     try:
         views = config.shared.views()
     except (OSError, ValueError) as err:  # not the layout this process expects
-        conn.send(("error", f"the haptic loop could not map its shared memory: {err}"))
+        _send(conn, ("error", f"the haptic loop could not map its shared memory: {err}"))
         return
     driver = None
     report: dict = {}
     try:
-        driver = make_driver(config.device_url, config.scenario, config.period)
+        driver = make_driver(config.device_url, config.scenario, config.period,
+                             **config.driver_kwargs)
         guard.driver = driver
         driver.open()
         ctrl = config.controller
@@ -231,10 +259,12 @@ def loop_main(config: LoopConfig, conn) -> None:
                 f"device {config.device_url.text} has none")
         report = _isolate(config.cpu, config.realtime, config.wait_mode == "spin")
         report.update(_run(config, driver, views, stop_signal, conn, report))
+    except _ParentGone:
+        pass  # the main process died while the loop started: zero below, say nothing
     except HapticlabError as err:
-        conn.send(("error", str(err)))
+        _send(conn, ("error", str(err)))
     except Exception as err:  # a defect: still zero the device, then report it
-        conn.send(("error", f"the haptic loop failed: {type(err).__name__}: {err}"))
+        _send(conn, ("error", f"the haptic loop failed: {type(err).__name__}: {err}"))
     finally:
         if driver is not None:
             driver.zero()
@@ -245,84 +275,382 @@ def loop_main(config: LoopConfig, conn) -> None:
             report["counters"] = dict(driver.counters)
         views.control[C["state"]] = LOOP_ENDED
         guard.done()
+        _send(conn, ("done", report))
+
+
+class LoopCore:
+    """The tick's logic, apart from the waiting: the real loop and the lock-step tests
+    run this same code (tests/loop_harness.py steps it with a clock given by hand).
+
+    ``__init__`` allocates and checks everything once; :meth:`begin` starts the
+    schedule at ``t0`` (ns); each :meth:`tick` takes the time its tick really started
+    (ns, after the wait) and does steps 1 to 5 of the module docstring; the next
+    deadline is then :attr:`deadline`. ``clock`` (ns) stamps the end of each tick's
+    work; the harness gives one that does not move.
+    """
+
+    def __init__(self, config: LoopConfig, driver, views, clock=time.perf_counter_ns) -> None:
+        ctrl = config.controller
+        self.config = config
+        self.driver = driver
+        self.views = views
+        self.clock = clock
+        period = self.period = config.period
+        self.kernel = ctrl.kernel
+        device = ctrl.device
+        self.sens_p = pack_sensors(device.encoder, device.current_sensor, device.force_sensor,
+                                   device.ratio, period)
+        self.sens_s = np.zeros(SENSOR_STATE_SIZE)
+        self.cstate = ctrl.initial_state()
+        self.cstate0 = self.cstate.copy()
+        # the environment's state: the tail of the controller's (a view, made once)
+        self.env_state = self.cstate[self.cstate.size
+                                     - ENV_STATE_PER_ROW * ctrl.environment_table.shape[0]:]
+        self.out = np.zeros(ctrl.output_size)
+        self.raw = np.zeros(RAW_SIZE)
+        self.meas = np.zeros(MEASUREMENT_SIZE)
+        self.meas[FORCE] = np.nan
+        self.table = ctrl.environment_table.copy()
+        self.packed_live = ctrl.packed.copy()
+        self.packed = self.packed_live.view()
+        self.packed.setflags(write=False)  # the kernel's signature takes read-only parameters
+        self.limits = config.safety.pack(device, driver.has_force_sensor,
+                                         driver.has_current_sensor, period)
+        self.safety = initial_safety_state()
+        # scene ramps: from, delta and the target, preallocated
+        t = self.table
+        self.table_from, self.table_to, self.table_delta = t.copy(), t.copy(), np.zeros_like(t)
+        pl = self.packed_live
+        self.packed_from, self.packed_to, self.packed_delta = (pl.copy(), pl.copy(),
+                                                               np.zeros_like(pl))
+        self.ramp_ticks = 0
+        self.ramp_done = 0
+        # implausible readings: the farthest a reading may move per second of time that
+        # passed is the velocity limit, plus one encoder count (the quantization)
+        self.v_limit = config.safety.velocity_limit
+        n_counts = device.encoder.counts_per_rev
+        self.count_m = device.ratio * 2.0 * np.pi / n_counts if n_counts > 0 else 0.0
+        # a simulated device advances exactly one period per tick, whatever the wall clock
+        # did; a real one by the time that passed (its own clock's, where it tells)
+        self.stepped = bool(getattr(driver, "steps_with_loop", False))
+
+        layout = config.layout
+        self.row = row = np.zeros(layout.size)
+        col = {name: n for n, name in enumerate(layout.columns)}
+        self.col = col
+        self.i_true = [col[n] for n in ("position_m", "velocity_m_per_s", "current_A",
+                                        "hand_force_N", "hand_position_m",
+                                        "environment_force_N")]
+        for n in self.i_true:
+            row[n] = np.nan
+        row[col["duty_applied"]] = np.nan
+        self.internal = [col[f"controller.{n}"] for n in ctrl.internal_signals]
+        self.env_cols = [(n, c, col[name]) for name, where, n, c
+                         in ctrl.environment.recorded_columns() if where == "table"]
+        self.env_state_cols = [(ENV_STATE_PER_ROW * n + j, col[name]) for name, where, n, j
+                               in ctrl.environment.recorded_columns() if where == "state"]
+        self.sim = getattr(driver, "sim", None)
+        self.env_now = 0.0
+        self.period_ns = int(round(period * 1e9))
+        # an overrun: a tick starting more than 1.5 periods after the previous one
+        self.late_ns = self.period_ns + self.period_ns // 2
+
+    def warm(self) -> None:
+        """Run every compiled kernel once on copies, before the clock starts."""
+        meas = self.meas
+        condition(self.sens_p, self.sens_s.copy(), 0.0, np.zeros(RAW_SIZE), meas.copy())
+        self.kernel(self.packed, self.cstate.copy(), self.table.copy(), meas.copy(),
+                    self.out.copy())
+        safety_step(self.limits, initial_safety_state(), 0.0, 0.0, 1, meas, self.raw, 0.0, 0, 0)
+        environment_force(self.table, self.env_state.copy(), 0.0, 0.0)
+        clear_fault(initial_safety_state(), 0.0)
+        self.driver.warm()
+
+    def begin(self, t0: int) -> None:
+        """Start the schedule: the first tick is due at ``t0`` (ns)."""
+        self.t0 = t0
+        self.deadline = t0
+        self.previous = t0  # the previous tick's start (ns)
+        self.clears_seen = int(self.views.control[C["clear"]])
+        self.n_faults = 0
+        self.overruns = 0
+        self.stale = 0
+        self.busy = 0
+        self.max_dev = 0
+        self.missed_run_max = 0
+        self.mismatch = 0
+        self.after_ramp = 0
+        self.scaled_down = 0
+        self.ramped = False  # the start ramp has reached 1
+        self.last_duty = 0.0  # the duty written the tick before
+        self.last_fresh_k = -1
+        self.last_fresh_ns = t0
+        self.last_reading_time = float("nan")
+        self.k = 0
+        self.end = t0
+
+    # -- one tick ---------------------------------------------------------------------
+    def tick(self, start: int) -> None:
+        """Tick ``k``, started at ``start`` (ns): steps 1-5 of the module docstring."""
+        missed = self._timing(start)
+        k = self.k
+        t_nom = k * self.period
+        t_wall = (start - self.t0) * 1e-9
+        self._scene()
+        fresh = self._sense(k, t_nom, start)
+        duty = self._command(k, t_nom, t_wall, fresh, missed)
+        self._publish(k, t_nom, t_wall, start, fresh, duty)
+        self.k = k + 1
+
+    def _timing(self, start: int) -> int:
+        """Step 1: the period's deviation, overruns, the periods missed; the next deadline
+        (a tick later than a whole period re-bases the schedule, never bursts)."""
+        control = self.views.control
+        gap = start - self.previous
+        period_ns = self.period_ns
+        missed = 0
+        if self.k > 0:
+            dev = abs(gap - period_ns)
+            b = dev // 1000
+            self.views.histogram[b if b < HISTOGRAM_BINS else HISTOGRAM_BINS - 1] += 1
+            if dev > self.max_dev:
+                self.max_dev = dev
+                control[C["max_deviation_ns"]] = dev
+            if gap > self.late_ns:
+                # the periods that passed without a tick: round(gap / T) - 1, 1 from 1.5 T
+                missed = (gap + period_ns // 2) // period_ns - 1
+                self.overruns += 1
+                control[C["overruns"]] = self.overruns
+        self.previous = start
+        self.deadline += period_ns
+        if start - self.deadline > period_ns:
+            self.deadline = start + period_ns  # hopelessly late: re-base, do not burst
+        return missed
+
+    def _scene(self) -> None:
+        """Step 2: a pending scene change, applied atomically, and the ramp to it."""
+        mailbox = self.views.mailbox
+        if mailbox.pending():
+            self.table_from[:] = self.table
+            self.packed_from[:] = self.packed_live
+            ramp_s = mailbox.take(self.table_to, self.packed_to)
+            np.subtract(self.table_to, self.table_from, out=self.table_delta)
+            np.subtract(self.packed_to, self.packed_from, out=self.packed_delta)
+            self.ramp_ticks = max(1, int(round(ramp_s / self.period)))
+            self.ramp_done = 0
+        if self.ramp_done < self.ramp_ticks:
+            self.ramp_done += 1
+            if self.ramp_done == self.ramp_ticks:
+                self.table[:] = self.table_to
+                self.packed_live[:] = self.packed_to
+            else:
+                a = self.ramp_done / self.ramp_ticks
+                np.multiply(self.table_delta, a, out=self.table)
+                np.add(self.table, self.table_from, out=self.table)
+                np.multiply(self.packed_delta, a, out=self.packed_live)
+                np.add(self.packed_live, self.packed_from, out=self.packed_live)
+
+    def _latch(self, code: float, k: int, t_wall: float, text: str = "") -> None:
+        """Latch a fault the loop found (not the safety stage), zero the device first."""
+        if self.safety[S_FAULT] == 0.0:
+            self.safety[S_FAULT] = code
+            self.driver.zero()
+            if text and self.n_faults < self.views.faults.shape[0]:
+                self.views.set_fault_text(self.n_faults, text)
+            self.n_faults = _log_fault(self.views.faults, self.views.control, self.n_faults,
+                                       t_wall, k, code)
+
+    def _sense(self, k: int, t_nom: float, start: int) -> bool:
+        """Step 3: read, check the reading is plausible, condition, step the law."""
+        control = self.views.control
+        inputs = self.views.inputs
+        sim = self.sim
+        row = self.row
+        safety = self.safety
+        if sim is not None:
+            # the hand's target where a view dragged it (NaN: the scenario's motion)
+            sim.hand_request = (inputs[I["hand_target_m"]] if inputs[I["hand_active"]]
+                                else float("nan"))
+            z = sim.z
+            row[self.i_true[0]] = z[0]
+            row[self.i_true[1]] = z[1]
+            row[self.i_true[2]] = z[2]
+            row[self.i_true[5]] = environment_force(self.table, self.env_state, z[0], z[1])
+        # a request to clear a latched fault, taken before this tick's readings
+        if control[C["clear"]] != self.clears_seen:
+            self.clears_seen = int(control[C["clear"]])
+            if safety[S_FAULT] != 0.0 and not control[C["estop"]]:
+                clear_fault(safety, t_nom)
+                self.cstate[:] = self.cstate0  # a law's integrators restart with the force
+                self.sens_s[:] = 0.0  # and the filters, which may hold the NaN that faulted
+                self.last_fresh_k = -1  # no previous reading to difference against
+                self.last_reading_time = float("nan")
+        driver = self.driver
+        raw = self.raw
+        t_wall = (start - self.t0) * 1e-9
         try:
-            conn.send(("done", report))
-        except (OSError, BrokenPipeError):
-            pass
+            fresh = driver.read(raw)
+        except Exception:
+            fresh = False
+            self._latch(FAULT_DRIVER, k, t_wall)
+        if not fresh:
+            self.stale += 1  # the command is held, and so is the logged environment force
+            return False
+        # what the device says it did over the period that just ended (contract C1)
+        applied = driver.duty_applied
+        row[self.col["duty_applied"]] = applied
+        mismatch = applied == applied and abs(applied - self.last_duty) > DUTY_TOLERANCE
+        row[self.col["duty_mismatch"]] = 1.0 if mismatch else 0.0
+        if mismatch:
+            self.mismatch += 1
+            control[C["duty_mismatch"]] = self.mismatch
+        if driver.device_fault:
+            self._latch(FAULT_DEVICE, k, t_wall, driver.device_fault)
+        # the time that really passed since the previous fresh reading, in periods: by
+        # the device's clock where it tells, by ticks for a simulated device stepped with
+        # the loop, else by the wall clock
+        when = driver.reading_time_s
+        if when == when:
+            spans = (when - self.last_reading_time) / self.period
+        elif self.stepped:
+            spans = float(k - self.last_fresh_k)
+        else:
+            spans = (start - self.last_fresh_ns) / self.period_ns
+        sens_s = self.sens_s
+        if sens_s[S_STARTED] > 0.0 and self.last_fresh_k >= 0:
+            prior_x = sens_s[S_PREVIOUS]
+            step_m = abs(raw[RAW_POSITION] - prior_x)
+            # an implausible reading (a spoofed or corrupt STATE): farther than the velocity
+            # limit allows over the time that passed, plus one encoder count
+            passed = spans if spans >= 1.0 else 1.0  # (NaN: the device's first time stamp)
+            if step_m > self.v_limit * passed * self.period + self.count_m:
+                self._latch(FAULT_IMPLAUSIBLE, k, t_wall)
+                return False
+            if spans > 0.0 and spans != 1.0:
+                # the backward-difference velocity assumes one period since the previous
+                # reading; rescale the difference to the periods that really passed
+                sens_s[S_PREVIOUS] = raw[RAW_POSITION] - (raw[RAW_POSITION] - prior_x) / spans
+        self.last_reading_time = when
+        self.last_fresh_k = k
+        self.last_fresh_ns = start
+        meas = self.meas
+        condition(self.sens_p, sens_s, t_nom, raw, meas)
+        self.env_now = environment_force(self.table, self.env_state, meas[POSITION],
+                                         meas[VELOCITY])
+        self.kernel(self.packed, self.cstate, self.table, meas, self.out)
+        return True
+
+    def _command(self, k: int, t_nom: float, t_wall: float, fresh: bool, missed: int) -> float:
+        """Step 4: the safety stage gives the duty; write it (zero force first on a fault)."""
+        control = self.views.control
+        safety = self.safety
+        driver = self.driver
+        was = safety[S_FAULT]
+        duty = safety_step(self.limits, safety, t_nom, t_wall, 1 if fresh else 0, self.meas,
+                           self.raw, self.out[0], missed, 1 if control[C["estop"]] else 0)
+        run = int(safety[S_MISSED])
+        if run > self.missed_run_max:
+            self.missed_run_max = run
+            control[C["missed_run_max"]] = run
+        if safety[S_FAULT] != was and safety[S_FAULT] != FAULT_NONE:
+            driver.zero()
+            self.n_faults = _log_fault(self.views.faults, control, self.n_faults, t_wall, k,
+                                       safety[S_FAULT])
+        elif safety[S_FAULT] == FAULT_NONE and control[C["fault"]] != 0:
+            control[C["fault"]] = 0
+        if safety[S_FAULT] == FAULT_NONE:
+            scale = safety[S_SCALE]
+            if not self.ramped and scale >= 1.0:
+                self.ramped = True
+            if self.ramped:
+                self.after_ramp += 1
+                if scale < 1.0:
+                    self.scaled_down += 1
+        try:
+            driver.write(duty)
+        except Exception:
+            duty = 0.0
+            self._latch(FAULT_DRIVER, k, t_wall)
+            driver.zero()
+        self.last_duty = duty
+        return duty
+
+    def _publish(self, k: int, t_nom: float, t_wall: float, start: int, fresh: bool,
+                 duty: float) -> None:
+        """Step 5: the tick's row, published whole."""
+        row = self.row
+        col = self.col
+        meas = self.meas
+        safety = self.safety
+        views = self.views
+        control = views.control
+        row[col["time_s"]] = t_nom
+        row[col["wall_time_s"]] = t_wall
+        row[col["measured_position_m"]] = meas[POSITION]
+        row[col["measured_velocity_m_per_s"]] = meas[VELOCITY]
+        row[col["measured_current_A"]] = meas[CURRENT]
+        row[col["measured_force_N"]] = meas[FORCE]
+        row[col["measured_environment_force_N"]] = self.env_now
+        row[col["controller.duty_command"]] = self.out[0]
+        row[col["duty_commanded"]] = duty
+        row[col["force_scale"]] = safety[S_SCALE]
+        row[col["fresh"]] = 1.0 if fresh else 0.0
+        row[col["fault"]] = safety[S_FAULT]
+        row[col["overruns"]] = self.overruns
+        sim = self.sim
+        if sim is not None:
+            row[self.i_true[3]] = sim.hand_force_N
+            row[self.i_true[4]] = sim.hand_position
+        out = self.out
+        for j, n in enumerate(self.internal):
+            row[n] = out[j + 1]
+        table = self.table
+        for n, c, i in self.env_cols:
+            row[i] = table[n, c]
+        env_state = self.env_state
+        for j, i in self.env_state_cols:
+            row[i] = env_state[j]
+        end = self.clock()
+        self.end = end
+        row[col["tick_duration_s"]] = (end - start) * 1e-9
+        self.busy += end - start
+        views.rows.publish(k, row)
+        control[C["busy_ns"]] = self.busy
+        control[C["elapsed_ns"]] = end - self.t0
+        control[C["stale"]] = self.stale
+        control[C["clamped"]] = int(safety[S_CLAMPED])
+        control[C["after_ramp"]] = self.after_ramp
+        control[C["scaled_down"]] = self.scaled_down
+
+    def finish(self, stopped_by_signal: bool) -> dict:
+        """After the last tick: zero the device; log an emergency stop that came with the
+        stop request (after this tick's safety stage had looked)."""
+        self.driver.zero()
+        control = self.views.control
+        if control[C["estop"]] and self.safety[S_FAULT] == FAULT_NONE:
+            self.safety[S_FAULT] = FAULT_ESTOP
+            _log_fault(self.views.faults, control, self.n_faults,
+                       (self.clock() - self.t0) * 1e-9, max(self.k - 1, 0), FAULT_ESTOP)
+        return {"ticks": self.k, "busy_ns": self.busy, "elapsed_ns": self.end - self.t0,
+                "overruns": self.overruns, "stopped_by_signal": stopped_by_signal}
+
+
+#: a device-reported duty this far from the commanded one is not the one commanded: a
+#: link that carries the duty as float32 rounds it by up to 6e-8
+DUTY_TOLERANCE = 1e-6
 
 
 def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
          freeze_gc: bool = True) -> dict:
-    """The loop itself (``freeze_gc`` False only for bench/bench_rt.py's in-thread
-    comparison, where the collector belongs to the whole process)."""
-    ctrl = config.controller
-    period = config.period
-    layout = config.layout
-    kernel = ctrl.kernel
-    device = ctrl.device
-    sens_p = pack_sensors(device.encoder, device.current_sensor, device.force_sensor,
-                          device.ratio, period)
-    sens_s = np.zeros(SENSOR_STATE_SIZE)
-    cstate = ctrl.initial_state()
-    cstate0 = cstate.copy()
-    # the environment's state: the tail of the controller's (a view, made once)
-    env_state = cstate[cstate.size - ENV_STATE_PER_ROW * ctrl.environment_table.shape[0]:]
-    out = np.zeros(ctrl.output_size)
-    raw = np.zeros(RAW_SIZE)
-    meas = np.zeros(MEASUREMENT_SIZE)
-    meas[FORCE] = np.nan
-    table = ctrl.environment_table.copy()
-    packed_live = ctrl.packed.copy()
-    packed = packed_live.view()
-    packed.setflags(write=False)  # the kernel's signature takes read-only parameters
-    limits = config.safety.pack(device, driver.has_force_sensor, driver.has_current_sensor)
-    safety = initial_safety_state()
-    # scene ramps: from, delta and the target, preallocated
-    table_from, table_to, table_delta = table.copy(), table.copy(), np.zeros_like(table)
-    packed_from, packed_to, packed_delta = (packed_live.copy(), packed_live.copy(),
-                                            np.zeros_like(packed_live))
-    ramp_ticks = 0
-    ramp_done = 0
-
-    control = views.control
-    hist = views.histogram
-    faults = views.faults
-    mailbox = views.mailbox
-    rows = views.rows
-    inputs = views.inputs
-    i_hand_active, i_hand_target = I["hand_active"], I["hand_target_m"]
-    nan = float("nan")
-    row = np.zeros(layout.size)
-    col = {name: n for n, name in enumerate(layout.columns)}
-    i_time, i_wall, i_dur = col["time_s"], col["wall_time_s"], col["tick_duration_s"]
-    i_pos, i_vel, i_cur, i_force = (col["position_m"], col["velocity_m_per_s"],
-                                    col["current_A"], col["force_N"])
-    i_env, i_law, i_duty = col["environment_force_N"], col["duty_controller"], col["duty"]
-    i_scale, i_fresh, i_fault, i_over = (col["force_scale"], col["fresh"], col["fault"],
-                                         col["overruns"])
-    sim = getattr(driver, "sim", None)
-    i_true = [col[n] for n in ("true_position_m", "true_velocity_m_per_s", "true_current_A",
-                               "hand_force_N", "hand_position_m")]
-    for n in i_true:
-        row[n] = np.nan
-    internal = [col[f"controller.{n}"] for n in ctrl.internal_signals]
-    env_cols = [(n, c, col[name]) for name, where, n, c
-                in ctrl.environment.recorded_columns() if where == "table"]
-    env_state_cols = [(ENV_STATE_PER_ROW * n + j, col[name]) for name, where, n, j
-                      in ctrl.environment.recorded_columns() if where == "state"]
-    env_now = 0.0
-
-    # warm every compiled kernel on copies, before the clock starts
-    condition(sens_p, sens_s.copy(), 0.0, np.zeros(RAW_SIZE), meas.copy())
-    kernel(packed, cstate.copy(), table.copy(), meas.copy(), out.copy())
-    safety_step(limits, initial_safety_state(), 0.0, 0.0, 1, meas, raw, 0.0, 0, 0)
-    environment_force(table, env_state.copy(), 0.0, 0.0)
-    clear_fault(initial_safety_state(), 0.0)
-    driver.warm()
+    """The loop itself: wait for each deadline, then :meth:`LoopCore.tick` (``freeze_gc``
+    False only for bench/bench_rt.py's in-thread comparison, where the collector belongs
+    to the whole process)."""
+    core = LoopCore(config, driver, views)
+    core.warm()
     views.rows.rows[:] = 0.0  # touch every page of the ring now, not mid-run
     views.histogram[:] = 0
-
-    conn.send(("ready", report))
+    if not _send(conn, ("ready", report)):
+        raise _ParentGone
     # what the device sent while the loop started is old by now: drop it, so that the
     # first tick's reading is a fresh one (or none, which the watchdog then times)
     driver.read(np.zeros(RAW_SIZE))
@@ -330,172 +658,23 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
         gc.collect()
         gc.freeze()
         gc.disable()
+    control = views.control
     control[C["state"]] = LOOP_RUNNING
-    period_ns = int(round(period * 1e9))
-    late_ns = period_ns + period_ns // 2
     n_ticks = config.n_ticks
     wait_mode = config.wait_mode
     spin_ns = config.spin_ns
-    now_ns = time.perf_counter_ns
-    t0 = now_ns()
+    c_stop = C["stop"]
+    tick = core.tick
+    t0 = time.perf_counter_ns()
     cpu0 = time.process_time_ns()
-    deadline = t0
-    previous = t0  # the previous tick's start (ns)
-    clears_seen = int(control[C["clear"]])
-    n_faults = 0
-    overruns = 0
-    stale = 0
-    busy = 0
-    max_dev = 0
-    duty = 0.0
-    last_fresh_k = -1
-    last_reading_time = float("nan")
-    k = 0
-    end = t0
-    c_estop, c_stop, c_clear = C["estop"], C["stop"], C["clear"]
-    while True:
-        if (n_ticks and k >= n_ticks) or control[c_stop] or stop_signal[0]:
-            break
-        start = wait_until(deadline, wait_mode, spin_ns)
-        gap = start - previous
-        overrun = 0
-        if k > 0:
-            dev = abs(gap - period_ns)
-            b = dev // 1000
-            hist[b if b < HISTOGRAM_BINS else HISTOGRAM_BINS - 1] += 1
-            if dev > max_dev:
-                max_dev = dev
-                control[C["max_deviation_ns"]] = dev
-            if gap > late_ns:
-                overrun = 1
-                overruns += 1
-                control[C["overruns"]] = overruns
-        previous = start
-        deadline += period_ns
-        if start - deadline > period_ns:
-            deadline = start + period_ns  # hopelessly late: re-base, do not burst
-        t_nom = k * period
-        t_wall = (start - t0) * 1e-9
-
-        # 2. scene changes, applied atomically and ramped
-        if mailbox.pending():
-            table_from[:] = table
-            packed_from[:] = packed_live
-            ramp_s = mailbox.take(table_to, packed_to)
-            np.subtract(table_to, table_from, out=table_delta)
-            np.subtract(packed_to, packed_from, out=packed_delta)
-            ramp_ticks = max(1, int(round(ramp_s / period)))
-            ramp_done = 0
-        if ramp_done < ramp_ticks:
-            ramp_done += 1
-            if ramp_done == ramp_ticks:
-                table[:] = table_to
-                packed_live[:] = packed_to
-            else:
-                a = ramp_done / ramp_ticks
-                np.multiply(table_delta, a, out=table)
-                np.add(table, table_from, out=table)
-                np.multiply(packed_delta, a, out=packed_live)
-                np.add(packed_live, packed_from, out=packed_live)
-
-        # 3. read, condition, control
-        if sim is not None:
-            # the hand's target where a view dragged it (NaN: the scenario's motion)
-            sim.hand_request = inputs[i_hand_target] if inputs[i_hand_active] else nan
-            row[i_true[0]] = sim.z[0]
-            row[i_true[1]] = sim.z[1]
-            row[i_true[2]] = sim.z[2]
-        # a request to clear a latched fault, taken before this tick's readings
-        if control[c_clear] != clears_seen:
-            clears_seen = int(control[c_clear])
-            if safety[S_FAULT] != 0.0 and not control[c_estop]:
-                clear_fault(safety, t_nom)
-                cstate[:] = cstate0  # a law's integrators restart with the force
-                sens_s[:] = 0.0      # and the filters, which may hold the NaN that faulted
-        was = safety[S_FAULT]
-        try:
-            fresh = driver.read(raw)
-        except Exception:
-            fresh = False
-            if safety[S_FAULT] == 0.0:
-                safety[S_FAULT] = FAULT_DRIVER
-        if fresh:
-            # the backward-difference velocity assumes one period since the previous
-            # reading; after skipped readings (or a burst) rescale the difference to the
-            # periods that really passed: by the device's clock where it tells, else ticks
-            when = driver.reading_time_s
-            spans = ((when - last_reading_time) / period if when == when
-                     else float(k - last_fresh_k))
-            if sens_s[S_STARTED] > 0.0 and spans > 0.0 and spans != 1.0:
-                prior_x = sens_s[S_PREVIOUS]
-                sens_s[S_PREVIOUS] = raw[RAW_POSITION] - (raw[RAW_POSITION] - prior_x) / spans
-            last_reading_time = when
-            last_fresh_k = k
-            condition(sens_p, sens_s, t_nom, raw, meas)
-            env_now = environment_force(table, env_state, meas[POSITION], meas[VELOCITY])
-            kernel(packed, cstate, table, meas, out)
-        else:
-            stale += 1  # the command is held, and so is the logged environment force
-        # 4. safety, command
-        duty = safety_step(limits, safety, t_nom, t_wall, 1 if fresh else 0, meas, raw,
-                           out[0], overrun, 1 if control[c_estop] else 0)
-        if safety[S_FAULT] != was and safety[S_FAULT] != FAULT_NONE:
-            n_faults = _log_fault(faults, control, n_faults, t_wall, k, safety[S_FAULT])
-            driver.zero()
-        elif safety[S_FAULT] == FAULT_NONE and control[C["fault"]] != 0:
-            control[C["fault"]] = 0
-        try:
-            driver.write(duty)
-        except Exception:
-            duty = 0.0
-            if safety[S_FAULT] == 0.0:
-                safety[S_FAULT] = FAULT_DRIVER
-                n_faults = _log_fault(faults, control, n_faults, t_wall, k, FAULT_DRIVER)
-            driver.zero()
-        # 5. publish the tick's row
-        row[i_time] = t_nom
-        row[i_wall] = t_wall
-        row[i_pos] = meas[POSITION]
-        row[i_vel] = meas[VELOCITY]
-        row[i_cur] = meas[CURRENT]
-        row[i_force] = meas[FORCE]
-        row[i_env] = env_now
-        row[i_law] = out[0]
-        row[i_duty] = duty
-        row[i_scale] = safety[S_SCALE]
-        row[i_fresh] = 1.0 if fresh else 0.0
-        row[i_fault] = safety[S_FAULT]
-        row[i_over] = overruns
-        if sim is not None:
-            row[i_true[3]] = sim.hand_force_N
-            row[i_true[4]] = sim.hand_position
-        for j, n in enumerate(internal):
-            row[n] = out[j + 1]
-        for n, c, i in env_cols:
-            row[i] = table[n, c]
-        for j, i in env_state_cols:
-            row[i] = env_state[j]
-        end = now_ns()
-        row[i_dur] = (end - start) * 1e-9
-        busy += end - start
-        rows.publish(k, row)
-        control[C["busy_ns"]] = busy
-        control[C["elapsed_ns"]] = end - t0
-        control[C["stale"]] = stale
-        control[C["clamped"]] = int(safety[S_CLAMPED])
-        if not k & 255:
+    core.begin(t0)
+    while not ((n_ticks and core.k >= n_ticks) or control[c_stop] or stop_signal[0]):
+        tick(wait_until(core.deadline, wait_mode, spin_ns))
+        if not core.k & 255:
             control[C["cpu_ns"]] = time.process_time_ns() - cpu0
-        k += 1
-    driver.zero()
-    if control[c_estop] and safety[S_FAULT] == FAULT_NONE:
-        # an emergency stop that arrived with the stop request, after this tick's safety
-        # stage had looked: the device is zeroed above; the stop is logged all the same
-        safety[S_FAULT] = FAULT_ESTOP
-        _log_fault(faults, control, n_faults, (now_ns() - t0) * 1e-9, max(k - 1, 0),
-                   FAULT_ESTOP)
+    result = core.finish(bool(stop_signal[0]))
     control[C["cpu_ns"]] = time.process_time_ns() - cpu0
-    return {"ticks": k, "busy_ns": busy, "elapsed_ns": end - t0, "overruns": overruns,
-            "stopped_by_signal": bool(stop_signal[0])}
+    return result
 
 
 def _log_fault(faults, control, n_faults: int, t_wall: float, k: int, code: float) -> int:
@@ -516,12 +695,14 @@ def main(argv: list[str] | None = None) -> int:
     ``FD`` is this end of a socket pair: the configuration comes in on it
     (pickled), the reports go out on it.
     """
-    import sys
     from multiprocessing.connection import Connection
 
     argv = sys.argv[1:] if argv is None else argv
     conn = Connection(int(argv[0]))
-    config = conn.recv()
+    try:
+        config = conn.recv()
+    except (EOFError, OSError):  # the main process died before it sent the configuration
+        return 0
     loop_main(config, conn)
     return 0
 

@@ -1,8 +1,8 @@
 """Crash-safe recordings of live runs: a CSV file written as the run goes.
 
-The format (docs/recording.md), version 1::
+The format (docs/recording.md), version 2::
 
-    # hapticlab recording 1
+    # hapticlab recording 2
     # meta: {"scenario_toml": "...", "rate_hz": 1000.0, ...}
     tick,time_s,wall_time_s,...,stamp
     0,0,1.2e-05,...,0
@@ -47,7 +47,11 @@ import numpy as np
 
 from ..errors import HapticlabError, ParameterError
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: versions this hapticlab reads: 1 named the live columns apart from the offline ones
+#: (``position_m`` was the measured position); they read under version 2's names
+#: (:data:`hapticlab.runtime.layout.RENAMED`)
+READABLE_VERSIONS = ("1", "2")
 MAGIC = "# hapticlab recording"
 FIRST_LINE = f"{MAGIC} {FORMAT_VERSION}"
 META_PREFIX = "# meta: "
@@ -293,14 +297,19 @@ def read_recording(path: str | Path) -> Recording:
         raise HapticlabError(f"{str(path)!r} is not a hapticlab recording (its first line is "
                              f"{first!r}; expected {FIRST_LINE!r})")
     version = lines[0][len(MAGIC):].strip()
-    if version != str(FORMAT_VERSION):
+    if version not in READABLE_VERSIONS:
         raise HapticlabError(f"{str(path)!r} is a hapticlab recording of format version "
-                             f"{version!r}; this hapticlab reads version {FORMAT_VERSION}")
+                             f"{version!r}; this hapticlab reads versions "
+                             f"{', '.join(READABLE_VERSIONS)}")
     if len(lines) < 3 or not lines[1].startswith(META_PREFIX):
         raise HapticlabError(f"{str(path)!r}: the recording's header is incomplete (needs the "
                              "meta line and the column names; the run died while starting)")
     meta = _json_of(lines[1], META_PREFIX, f"{path} line 2")
     columns = tuple(lines[2].split(","))
+    if version == "1":  # the live columns' former names, read under today's
+        from .layout import RENAMED
+
+        columns = tuple(RENAMED.get(c, c) for c in columns)
     n_cols = len(columns)
 
     events: list[dict] = []

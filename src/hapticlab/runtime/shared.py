@@ -58,6 +58,10 @@ CONTROL_FIELDS = (
     "clamped",           # ticks whose duty the force limit clipped
     "stale",             # ticks without fresh readings
     "cpu_ns",            # CPU time the loop's process used since its first tick (ns)
+    "missed_run_max",    # the longest run of consecutive missed periods
+    "duty_mismatch",     # ticks whose device-reported duty was not the one commanded
+    "after_ramp",        # fault-free ticks after the start ramp first reached 1
+    "scaled_down",       # of those, ticks whose force scale was below 1
 )
 C = {name: n for n, name in enumerate(CONTROL_FIELDS)}
 
@@ -71,6 +75,7 @@ LOOP_STARTING, LOOP_RUNNING, LOOP_ENDED = 0, 1, 2
 
 HISTOGRAM_BINS = 100_001  # 1 us bins up to 100 ms; the last bin holds everything beyond
 FAULT_LOG_SIZE = 256
+FAULT_TEXT_BYTES = 160
 MAILBOX_SLOTS = 8
 
 
@@ -81,6 +86,8 @@ def _layout(row_size: int, capacity: int, table_size: int, packed_size: int):
         ("control", np.int64, (len(CONTROL_FIELDS),)),
         ("histogram", np.int64, (HISTOGRAM_BINS,)),
         ("faults", np.float64, (FAULT_LOG_SIZE, 3)),
+        # a fault's cause in the device's words (UTF-8, NUL-padded), beside its entry
+        ("fault_texts", np.float64, (FAULT_LOG_SIZE, FAULT_TEXT_BYTES // 8)),
         ("inputs", np.float64, (len(INPUT_FIELDS),)),
         ("mailbox", np.float64, (MAILBOX_SLOTS,
                                  Mailbox.slot_size(table_size, packed_size))),
@@ -132,7 +139,8 @@ class SharedBlock:
         return SharedViews(RowRing(arrays["rows"], control), control, arrays["histogram"],
                            arrays["faults"],
                            Mailbox(arrays["mailbox"], control, self.table_size,
-                                   self.packed_size), arrays["inputs"])
+                                   self.packed_size), arrays["inputs"],
+                           arrays["fault_texts"].view(np.uint8))
 
     def unlink(self) -> None:
         try:
@@ -149,6 +157,16 @@ class SharedViews:
     faults: np.ndarray
     mailbox: Mailbox
     inputs: np.ndarray
+    fault_texts: np.ndarray  # uint8 (FAULT_LOG_SIZE, FAULT_TEXT_BYTES)
+
+    def fault_text(self, n: int) -> str:
+        """Fault ``n``'s cause as the device gave it ("" when it gave none)."""
+        return bytes(self.fault_texts[n]).rstrip(b"\0").decode("utf-8", "replace")
+
+    def set_fault_text(self, n: int, text: str) -> None:
+        data = text.encode("utf-8", "replace")[:FAULT_TEXT_BYTES]
+        self.fault_texts[n, :] = 0
+        self.fault_texts[n, :len(data)] = np.frombuffer(data, np.uint8)
 
 
 class RowRing:

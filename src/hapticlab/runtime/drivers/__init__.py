@@ -111,5 +111,12 @@ DRIVERS: dict[str, Callable[[DeviceURL, object, float], Driver]] = {
 }
 
 
-def make_driver(url: DeviceURL, scenario, period: float) -> Driver:
-    return DRIVERS[url.scheme](url, scenario, period)
+def make_driver(url: DeviceURL, scenario, period: float, **driver_kwargs) -> Driver:
+    return DRIVERS[url.scheme](url, scenario, period, **driver_kwargs)
+
+
+def orphan_guard(url: DeviceURL, scenario, period: float):
+    """Contract C2 of issue 18 (H-proto's to implement): what lets the main process zero
+    the device when the loop's process dies; None where there is none (sim: the device
+    dies with the loop). Placeholder until H-proto's branch is merged."""
+    return None

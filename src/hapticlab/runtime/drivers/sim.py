@@ -23,6 +23,8 @@ class SimDriver(Driver):
         self.sim = sim_device
         self.has_force_sensor = sim_device.has_force_sensor
         self.has_current_sensor = True
+        self.steps_with_loop = True
+        self.duty_applied = 0.0  # the duty it was given (the delay is the law's, modelled)
         self.delay = int(delay)
         self._pending = np.zeros(max(self.delay, 1))
 
@@ -34,6 +36,7 @@ class SimDriver(Driver):
         return True
 
     def write(self, duty: float) -> None:
+        self.duty_applied = duty
         if self.delay > 0:
             slot = self.sim.tick % self.delay
             duty, self._pending[slot] = self._pending[slot], duty
