@@ -50,6 +50,12 @@ class LockStep:
             self.now_ns = self.core.deadline + (int(round(late_s * 1e9)) if j == 0 else 0)
             self.core.tick(self.now_ns)
 
+    def step_after(self, gap_s: float, n: int = 1) -> None:
+        """Run ``n`` ticks, each starting ``gap_s`` (s) after the previous one's start."""
+        for _ in range(n):
+            self.now_ns = self.core.previous + int(round(gap_s * 1e9))
+            self.core.tick(self.now_ns)
+
     def drain(self) -> dict[str, np.ndarray]:
         """Every row so far, by column (the run's own consumer code reads them)."""
         self.run._drain(self._block)

@@ -25,10 +25,12 @@ the true position in both, the measured one is ``measured_position_m``.
   velocity (``sim`` only, as offline; NaN for other devices);
 * ``controller.duty_command``: the control law's command ``out[0]`` (1);
 * ``duty_commanded``: what was sent to the device after the safety stage (1);
-* ``duty_applied``: the duty the device reports it held over the period that
-  just ended (1; NaN where the device does not say);
-* ``duty_mismatch``: 1 where ``duty_applied`` is known and is not the duty
-  commanded the tick before (the device zeroed or changed it), else 0;
+* ``duty_applied_before``: the duty the device reports it held over the period
+  before this tick, ``[t_(k-1), t_k)`` (1; NaN where the device does not say).
+  Not ``duty_applied``, which offline is the duty over ``[t_k, t_(k+1))``: the
+  loop learns what the device did only a tick later;
+* ``duty_mismatch``: 1 where ``duty_applied_before`` is known and is not the
+  duty commanded the tick before (the device zeroed or changed it), else 0;
 * ``force_scale``: the safety stage's envelope, 0 to 1 (the start ramp);
 * ``fresh``: 1 when the readings were new this tick, 0 when the driver had
   nothing new (the command was held, the law not stepped);
@@ -66,7 +68,7 @@ BASE_COLUMNS = (
     "tick", "time_s", "wall_time_s", "tick_duration_s",
     "measured_position_m", "measured_velocity_m_per_s", "measured_current_A",
     "measured_force_N", "measured_environment_force_N", "environment_force_N",
-    "controller.duty_command", "duty_commanded", "duty_applied", "duty_mismatch",
+    "controller.duty_command", "duty_commanded", "duty_applied_before", "duty_mismatch",
     "force_scale", "fresh", "fault", "overruns",
     "position_m", "velocity_m_per_s", "current_A", "hand_force_N", "hand_position_m",
 )

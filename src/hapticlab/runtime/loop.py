@@ -343,7 +343,7 @@ class LoopCore:
                                         "environment_force_N")]
         for n in self.i_true:
             row[n] = np.nan
-        row[col["duty_applied"]] = np.nan
+        row[col["duty_applied_before"]] = np.nan
         self.internal = [col[f"controller.{n}"] for n in ctrl.internal_signals]
         self.env_cols = [(n, c, col[name]) for name, where, n, c
                          in ctrl.environment.recorded_columns() if where == "table"]
@@ -498,7 +498,7 @@ class LoopCore:
             return False
         # what the device says it did over the period that just ended (contract C1)
         applied = driver.duty_applied
-        row[self.col["duty_applied"]] = applied
+        row[self.col["duty_applied_before"]] = applied
         mismatch = applied == applied and abs(applied - self.last_duty) > DUTY_TOLERANCE
         row[self.col["duty_mismatch"]] = 1.0 if mismatch else 0.0
         if mismatch:

@@ -40,8 +40,9 @@ tick; the stage returns the duty to send. Checks, in order:
    law driven unstable by a stiff scene settles into a limit cycle where the
    wall throws the handle out at full duty and the hand pushes it back in (on
    kth-ballscrew at 1e7 N/m with ``examples/wall_fast_current_filter.toml``,
-   an 11 Hz cycle saturated a fifth of the time; detected 0.5 s after contact), and no limit trips: the
-   current stays within what the motor makes, the velocity is small. A hand
+   an 11 Hz cycle saturated a fifth of the time; detected 0.5 s after
+   contact), and no limit trips: the current stays within what the motor
+   makes, the velocity is small. A hand
    pushing into a wall holds the duty at its limit without bouncing; a person
    alternately hitting two walls rarely does so above ``f_min`` (3 Hz; the thesis's own
    ``examples/wall.toml`` bounces at 5 Hz, saturated each cycle, and faults). The
