@@ -111,3 +111,32 @@ class HangingDriver(SimDriver):
         if self.sim.tick >= FAULT_TICK and os.environ.get("HAPTICLAB_TEST_ZEROED"):
             with open(os.environ["HAPTICLAB_TEST_ZEROED"], "a") as f:
                 f.write(f"zeroed at tick {self.sim.tick}\n")
+
+
+class StampingDriver(SimDriver):
+    """The simulated device that writes the monotonic clock (ns, shared by every process
+    on the machine) to the file in HAPTICLAB_TEST_ZEROED each time it is zeroed, and
+    "running" there once it ticks: a host's death can be timed to the zero force."""
+
+    def __init__(self, url, scenario, period):
+        inner = _sim(scenario, period)
+        super().__init__(inner.sim, inner.delay)
+        import os
+
+        self._path = os.environ.get("HAPTICLAB_TEST_ZEROED")
+        self._said = False
+
+    def write(self, duty):
+        super().write(duty)
+        if not self._said and self._path and self.sim.tick > 10:
+            self._said = True
+            with open(self._path, "a") as f:
+                f.write("running\n")
+
+    def zero(self):
+        import time
+
+        super().zero()
+        if self._path and self._said:
+            with open(self._path, "a") as f:
+                f.write(f"{time.monotonic_ns()}\n")

@@ -48,11 +48,11 @@ def test_live_sim_follows_the_offline_engine_exactly():
                        dataclasses.replace(scenario.simulation, duration=1.5,
                                            force_ramp_time=HOLD.force_ramp_time))
     assert np.ptp(offline["position_m"]) > 1e-3  # it moves: the comparison has teeth
-    assert np.max(np.abs(rows["true_position_m"] - offline["position_m"])) <= 1e-12
-    assert np.max(np.abs(rows["position_m"] - offline["measured_position_m"])) <= 1e-12
+    assert np.max(np.abs(rows["position_m"] - offline["position_m"])) <= 1e-12
+    assert np.max(np.abs(rows["measured_position_m"] - offline["measured_position_m"])) <= 1e-12
     # the safety stage holds the duty to the PWM's range, where the amplifier saturates
-    assert np.max(np.abs(rows["duty"] - offline["duty_applied"])) <= 1e-12
-    assert np.max(np.abs(rows["force_N"] - offline["measured_force_N"])) <= 1e-9
+    assert np.max(np.abs(rows["duty_commanded"] - offline["duty_applied"])) <= 1e-12
+    assert np.max(np.abs(rows["measured_force_N"] - offline["measured_force_N"])) <= 1e-9
 
 
 def test_force_ramps_up_on_start_as_t_over_ramp_time():
@@ -64,9 +64,9 @@ def test_force_ramps_up_on_start_as_t_over_ramp_time():
         pass
     rows = run.rows()
     t = rows["time_s"]
-    expected = np.clip(rows["duty_controller"], -1, 1) * np.minimum(1.0, t / ramp)
-    assert np.max(np.abs(rows["duty"] - expected)) <= 1e-15
-    assert np.max(np.abs(rows["duty_controller"][:250])) > 0  # something was ramped
+    expected = np.clip(rows["controller.duty_command"], -1, 1) * np.minimum(1.0, t / ramp)
+    assert np.max(np.abs(rows["duty_commanded"] - expected)) <= 1e-15
+    assert np.max(np.abs(rows["controller.duty_command"][:250])) > 0  # something was ramped
     assert rows["force_scale"][0] == 0.0 and rows["force_scale"][-1] == 1.0
 
 
@@ -81,8 +81,8 @@ def test_nan_in_the_force_sensor_faults_and_zeroes(test_drivers):
     faults = run.summary["faults"]
     assert len(faults) == 1 and "NaN" in faults[0]["cause"]
     assert faults[0]["tick"] == FAULT_TICK
-    assert np.all(rows["duty"][FAULT_TICK:] == 0.0)
-    assert np.all(rows["duty"][200:FAULT_TICK] != 0.0)
+    assert np.all(rows["duty_commanded"][FAULT_TICK:] == 0.0)
+    assert np.all(rows["duty_commanded"][200:FAULT_TICK] != 0.0)
     assert np.all(rows["fault"][FAULT_TICK:] > 0) and np.all(rows["fault"][:FAULT_TICK] == 0)
     assert any("fault" in w for w in run.summary["warnings"])
 
@@ -106,9 +106,10 @@ def test_watchdog_zeroes_when_data_stops_and_never_uses_stale_data(test_drivers)
     assert rows["wall_time_s"][k] - rows["wall_time_s"][last_fresh] > watchdog
     assert rows["wall_time_s"][k - 1] - rows["wall_time_s"][last_fresh] <= watchdog
     # meanwhile the last command was held and the law not stepped with stale data
-    assert np.all(rows["duty"][FAULT_TICK:k] == rows["duty"][last_fresh])
-    assert np.all(rows["duty_controller"][FAULT_TICK:k] == rows["duty_controller"][last_fresh])
-    assert np.all(rows["duty"][k:] == 0.0)
+    assert np.all(rows["duty_commanded"][FAULT_TICK:k] == rows["duty_commanded"][last_fresh])
+    law = rows["controller.duty_command"]
+    assert np.all(law[FAULT_TICK:k] == law[last_fresh])
+    assert np.all(rows["duty_commanded"][k:] == 0.0)
     assert run.summary["stale_ticks"] == 600 - FAULT_TICK
 
 
@@ -122,7 +123,7 @@ def test_emergency_stop_from_another_thread():
     rows = run.rows()
     faults = run.summary["faults"]
     assert len(faults) == 1 and faults[0]["cause"] == "emergency stop"
-    assert np.all(rows["duty"][faults[0]["tick"]:] == 0.0)
+    assert np.all(rows["duty_commanded"][faults[0]["tick"]:] == 0.0)
     assert run.summary["ticks"] == 800  # the run goes on at zero force
 
 
@@ -172,9 +173,10 @@ def test_the_summary_reports_timing_with_its_keys():
     assert s["ticks"] == 1200 and s["rate_hz"] == 1000.0
     assert s["jitter_us"]["p50"] <= s["jitter_us"]["p99"] <= s["jitter_us"]["p999"]
     assert s["jitter_us"]["p999"] <= s["jitter_us"]["max"] + 1.0
-    # the loop spins by default: its process uses about all of a core, mostly waiting
-    assert 0.5 < s["cpu_load"] < 1.1
-    assert 0.0 < s["work_share"] < s["cpu_load"]
+    # CPU time over wall time, and the ticks' share of the wall time: fractions of one
+    # core (how much of it the loop got depends on the machine's load, so no more)
+    assert 0.0 < s["cpu_load"] <= 1.05
+    assert 0.0 < s["work_share"] <= 1.0
 
 
 def _law_outputs(ctrl, rows, packed_at):
@@ -186,9 +188,9 @@ def _law_outputs(ctrl, rows, packed_at):
     table = ctrl.environment_table.copy()
     duty = np.empty(rows["tick"].size)
     for k in range(duty.size):
-        meas = np.array([rows["time_s"][k], rows["position_m"][k],
-                         rows["velocity_m_per_s"][k], rows["current_A"][k],
-                         rows["force_N"][k]])
+        meas = np.array([rows["time_s"][k], rows["measured_position_m"][k],
+                         rows["measured_velocity_m_per_s"][k], rows["measured_current_A"][k],
+                         rows["measured_force_N"][k]])
         p = packed_at(k)
         p.setflags(write=False)
         ctrl.kernel(p, state, table, meas, out)
@@ -205,7 +207,7 @@ def test_a_gain_change_is_ramped_never_stepped():
         run.set_params(omega1=200.0, ramp_s=ramp_ticks / 1000)
         new = run.controller
     rows = run.rows()
-    recorded = rows["duty_controller"]
+    recorded = rows["controller.duty_command"]
     p_old, p_new = old.packed.copy(), new.packed.copy()
     assert not np.array_equal(p_old, p_new)
     # where the loop took the change: the first tick the old gains no longer explain
@@ -233,7 +235,7 @@ def test_the_velocity_after_skipped_readings_spans_the_time_that_passed(test_dri
     rows = run.rows()
     fresh = np.flatnonzero(rows["fresh"] == 1)
     assert np.array_equal(fresh, np.arange(0, 400, 2))
-    x, v = rows["position_m"], rows["velocity_m_per_s"]
+    x, v = rows["measured_position_m"], rows["measured_velocity_m_per_s"]
     k = fresh[1:]
     expected = (x[k] - x[k - 2]) / (2 * run.period)
     assert np.ptp(expected) > 0  # it moves
@@ -253,7 +255,7 @@ def test_a_driver_failure_is_a_logged_fault_and_zero_force(test_drivers):
     faults = run.summary["faults"]
     assert [f["cause"] for f in faults] == ["the device driver failed"]
     assert faults[0]["tick"] == FAULT_TICK
-    assert np.all(run.rows()["duty"][FAULT_TICK:] == 0.0)
+    assert np.all(run.rows()["duty_commanded"][FAULT_TICK:] == 0.0)
 
 
 @pytest.mark.parametrize("at_tick", [150, 333])
@@ -263,7 +265,7 @@ def test_an_emergency_stop_together_with_stop_is_always_logged(at_tick):
         run.emergency_stop()
         run.stop()  # at once: the loop may end before its safety stage sees the e-stop
     assert [f["cause"] for f in run.summary["faults"]] == ["emergency stop"]
-    assert run.rows()["duty"][-1] == 0.0 or run.summary["faults"][0]["tick"] <= \
+    assert run.rows()["duty_commanded"][-1] == 0.0 or run.summary["faults"][0]["tick"] <= \
         run.rows()["tick"][-1]
 
 
@@ -281,7 +283,7 @@ def test_a_fault_from_one_nan_reading_can_be_cleared(test_drivers):
     assert len(faults) == 1 and faults[0]["tick"] == FAULT_TICK
     cleared = int(np.flatnonzero(rows["fault"][FAULT_TICK:] == 0)[0]) + FAULT_TICK
     assert np.all(rows["fault"][cleared:] == 0)            # it does not come back
-    assert np.all(np.isfinite(rows["force_N"][cleared:]))  # the filter lost the NaN
+    assert np.all(np.isfinite(rows["measured_force_N"][cleared:]))  # the filter lost the NaN
     # force returns through the ramp-up from zero, then at full scale
     scale = rows["force_scale"][cleared:]
     assert scale[0] == 0.0 and scale[-1] == 1.0
@@ -344,4 +346,127 @@ def test_a_delayed_law_with_the_start_ramp_runs_live_as_offline(tmp_path):
     offline = simulate(scenario.device, scenario.controller(), scenario.operator,
                        dataclasses.replace(scenario.simulation, duration=1.0,
                                            force_ramp_time=0.2))
-    assert np.max(np.abs(run.rows()["true_position_m"] - offline["position_m"])) <= 1e-12
+    assert np.max(np.abs(run.rows()["position_m"] - offline["position_m"])) <= 1e-12
+
+
+def test_start_returns_after_the_first_tick():
+    """Contract C3: the README's example reads a snapshot at once."""
+    with LiveRun(load_scenario(STABLE_WALL), duration=0.3) as run:
+        snap = run.snapshot()
+        assert snap is not None and snap["tick"] >= 0
+        assert run.wait_first_tick(timeout_s=1.0)["tick"] >= 0
+        assert set(snap) == set(run.layout.columns)
+
+
+def _host(tmp_path, marker, extra=""):
+    """A host process holding a live run on the stamping driver, until it is killed."""
+    script = tmp_path / "host.py"
+    script.write_text(
+        "import time\n"
+        "from hapticlab.runtime.live import LiveRun\n"
+        "from hapticlab.scenario import load_scenario\n"
+        f"run = LiveRun(load_scenario({str(STABLE_WALL)!r}), duration=60.0,\n"
+        "              device='python:live_drivers:StampingDriver').start()\n"
+        f"{extra}"
+        "time.sleep(120)\n")
+    env = dict(os.environ, HAPTICLAB_TEST_ZEROED=str(marker))
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, str(script)], env=env)
+
+
+def _wait_for(predicate, timeout=120.0):
+    import time
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_the_loop_zeroes_the_device_soon_after_the_main_process_dies(test_drivers, tmp_path):
+    """kill -9 of the main process: the loop's guard sees its socket close and the loop
+    zeroes the device. Bounded generously here (0.5 s); bench/bench_rt.py gives the
+    figure (under 10 ms)."""
+    import signal as signals
+    import time
+
+    marker = tmp_path / "zeroed.txt"
+    host = _host(tmp_path, marker)
+    try:
+        assert _wait_for(lambda: marker.exists() and "running" in marker.read_text())
+        killed = time.monotonic_ns()
+        host.send_signal(signals.SIGKILL)
+        host.wait(10)
+        assert _wait_for(lambda: len(marker.read_text().split()) > 1, timeout=10.0)
+    finally:
+        host.kill()
+    zeroed = int(marker.read_text().split()[1])
+    assert 0 < zeroed - killed < 0.5e9
+
+
+def test_the_main_process_zeroes_the_device_through_its_guard_when_the_loop_dies(
+        monkeypatch):
+    """Contract C2: the moment the loop's process dies (kill -9: nothing in it runs), the
+    main process calls the orphan guard's zero(), woken by the process's pidfd. The
+    guard is a stand-in here (the sim device dies with the loop); the udp and serial
+    drivers provide real ones. Bounded generously (0.5 s); bench/bench_rt.py gives the
+    figure."""
+    import signal as signals
+    import time
+
+    from hapticlab.runtime import drivers
+
+    class Guard:
+        pass_fds = ()
+        driver_kwargs = {}
+        zeroed = []
+        closed = []
+
+        def zero(self):
+            self.zeroed.append(time.monotonic_ns())
+
+        def close(self):
+            self.closed.append(True)
+
+    monkeypatch.setattr(drivers, "orphan_guard", lambda url, scenario, period: Guard())
+    run = LiveRun(load_scenario(STABLE_WALL), duration=30.0).start()
+    wait_for_tick(run, 100)
+    assert Guard.zeroed == []
+    killed = time.monotonic_ns()
+    run._proc.send_signal(signals.SIGKILL)
+    summary = run.wait(60)
+    assert len(Guard.zeroed) == 1 and Guard.closed == [True]
+    assert 0 < Guard.zeroed[0] - killed < 0.5e9
+    assert 0.0 <= summary["orphan_zero_ms"] < 500.0
+
+
+def test_a_main_process_gone_during_the_start_leaves_no_traceback(tmp_path):
+    """The loop process is given its configuration, then its main process's end of the
+    socket closes before the loop is ready: the loop zeroes and exits, and says nothing
+    (formerly conn.send raised BrokenPipeError)."""
+    import socket
+    import subprocess
+    import sys
+    from multiprocessing.connection import Connection
+
+    run = LiveRun(load_scenario(STABLE_WALL), duration=1.0, cpu=None)
+    run._attach()
+    try:
+        mine, theirs = socket.socketpair()
+        child = theirs.detach()
+        proc = subprocess.Popen([sys.executable, "-m", "hapticlab.runtime.loop", str(child)],
+                                pass_fds=(child,), stderr=subprocess.PIPE,
+                                stdin=subprocess.DEVNULL, start_new_session=True)
+        os.close(child)
+        conn = Connection(mine.detach())
+        conn.send(run.loop_config())
+        conn.close()
+        _, err = proc.communicate(timeout=120)
+    finally:
+        run.shared.unlink()
+    assert b"Traceback" not in err and b"BrokenPipe" not in err, err.decode()
+    assert proc.returncode in (0, 3)  # done, or ended by its guard after the grace

@@ -71,7 +71,7 @@ def test_sigint_ends_the_run_with_an_emergency_stop_and_a_whole_recording(tmp_pa
     assert n == summary["ticks"] and n > 500
     assert np.array_equal(rec.data["tick"], np.arange(n))
     stop = summary["faults"][0]["tick"]
-    assert np.all(rec.data["duty"][stop:] == 0.0)
+    assert np.all(rec.data["duty_commanded"][stop:] == 0.0)
 
 
 def test_sigkill_leaves_a_readable_recording(tmp_path):
@@ -87,7 +87,7 @@ def test_sigkill_leaves_a_readable_recording(tmp_path):
     n = rec.data["tick"].size
     assert n > 500
     assert np.array_equal(rec.data["tick"], np.arange(n))  # whole rows, in order
-    assert np.all(np.isfinite(rec.data["position_m"]))
+    assert np.all(np.isfinite(rec.data["measured_position_m"]))
 
 
 def test_a_replayed_sim_recording_reproduces_the_run(tmp_path):
@@ -103,7 +103,7 @@ def test_a_replayed_sim_recording_reproduces_the_run(tmp_path):
     assert result["max_true_position_difference_m"] <= 1e-12
     assert result["warnings"] == []
     # the comparison has teeth: the device really moved during the run
-    assert np.ptp(read_recording(record).data["true_position_m"]) > 1e-3
+    assert np.ptp(read_recording(record).data["position_m"]) > 1e-3
 
 
 def server_port(server) -> int:
@@ -149,7 +149,7 @@ def test_a_device_server_killed_mid_run_faults_to_zero_within_the_watchdog(tmp_p
     age = rows["wall_time_s"][k] - rows["wall_time_s"][last]
     assert age > watchdog  # never early
     assert rows["wall_time_s"][k - 1] - rows["wall_time_s"][last] <= watchdog
-    assert np.all(rows["duty"][k:] == 0.0)
+    assert np.all(rows["duty_commanded"][k:] == 0.0)
     assert np.all(rows["fresh"][k:] == 0)
 
 
@@ -237,6 +237,6 @@ def test_a_live_run_over_the_serial_link_to_the_board_emulator(tmp_path):
     assert fresh.sum() > 500
     # positions come as encoder counts: whole multiples of the preset's quantum
     quantum = load_scenario(STABLE_WALL).device.position_quantum
-    counts = rec.data["position_m"][fresh] / quantum
+    counts = rec.data["measured_position_m"][fresh] / quantum
     assert np.allclose(counts, np.round(counts), atol=1e-6)
-    assert np.ptp(rec.data["position_m"][fresh]) > 10 * quantum  # the hand moved it
+    assert np.ptp(rec.data["measured_position_m"][fresh]) > 10 * quantum  # the hand moved it

@@ -101,7 +101,7 @@ def test_independent_readers_see_the_same_numbers(tmp_path):
 
     assert _same_bits(np.loadtxt(path, delimiter=",", comments="#", skiprows=3), expected)
     text = path.read_text().splitlines()
-    assert text[0] == "# hapticlab recording 1"
+    assert text[0] == "# hapticlab recording 2"
     assert json.loads(text[1][len("# meta: "):]) == META
 
 
@@ -237,7 +237,7 @@ def test_export_mat_round_trip(tmp_path):
     out = export_mat(path, tmp_path / "run.mat")
     m = loadmat(out)
     for j, name in enumerate(COLUMNS):
-        var = {"controller.x": "controller_x",
+        var = {"controller.x": "controller_x", "controller.duty_command": "controller_duty_command",
                "controller.observed_energy_J": "controller_observed_energy_J",
                "environment.0.position_m": "environment_0_position_m"}.get(name, name)
         assert m[var].shape == (50, 1)
@@ -352,3 +352,16 @@ def test_export_progress_on_stderr_and_quiet(tmp_path):
     quiet = subprocess.run(cmd + [str(tmp_path / "b.mat"), "--quiet"], capture_output=True,
                            text=True, env=env, check=True)
     assert quiet.stdout == "" and quiet.stderr == "" and (tmp_path / "b.mat").exists()
+
+
+def test_a_format_1_recording_reads_under_the_offline_names(tmp_path):
+    """Format 1 named the measured position position_m and the true one true_position_m;
+    read today, each column carries the name it has in simulate()'s results."""
+    path = tmp_path / "old.csv"
+    path.write_text("# hapticlab recording 1\n# meta: {}\n"
+                    "tick,position_m,true_position_m,force_N,duty,duty_controller,stamp\n"
+                    "0,0.001,0.002,3.5,0.25,0.5,0\n# end: {}\n")
+    rec = read_recording(path)
+    assert rec.columns == ("tick", "measured_position_m", "position_m", "measured_force_N",
+                           "duty_commanded", "controller.duty_command", "stamp")
+    assert rec.data["measured_position_m"][0] == 0.001 and rec.data["position_m"][0] == 0.002

@@ -77,15 +77,19 @@ def _rows(result, sim=True):
     nan = np.full(n, np.nan)
     values = {
         "tick": np.arange(n), "time_s": s["time_s"], "wall_time_s": s["time_s"],
-        "tick_duration_s": np.zeros(n), "position_m": s["measured_position_m"],
-        "velocity_m_per_s": s["measured_velocity_m_per_s"], "current_A": s["measured_current_A"],
-        "force_N": s["measured_force_N"], "environment_force_N": s["environment_force_N"],
-        "duty_controller": s["controller.duty_command"], "duty": s["duty_applied"],
+        "tick_duration_s": np.zeros(n), "measured_position_m": s["measured_position_m"],
+        "measured_velocity_m_per_s": s["measured_velocity_m_per_s"],
+        "measured_current_A": s["measured_current_A"], "measured_force_N": s["measured_force_N"],
+        "measured_environment_force_N": s["environment_force_N"],
+        "environment_force_N": s["environment_force_N"] if sim else nan,
+        "controller.duty_command": s["controller.duty_command"],
+        "duty_commanded": s["duty_applied"],
+        "duty_applied_before": np.r_[0.0, s["duty_applied"][:-1]], "duty_mismatch": np.zeros(n),
         "force_scale": np.minimum(1.0, s["time_s"] / 0.05), "fresh": np.ones(n),
         "fault": np.zeros(n), "overruns": np.zeros(n),
-        "true_position_m": s["position_m"] if sim else nan,
-        "true_velocity_m_per_s": s["velocity_m_per_s"] if sim else nan,
-        "true_current_A": s["current_A"] if sim else nan,
+        "position_m": s["position_m"] if sim else nan,
+        "velocity_m_per_s": s["velocity_m_per_s"] if sim else nan,
+        "current_A": s["current_A"] if sim else nan,
         "hand_force_N": s["hand_force_N"] if sim else nan,
         "hand_position_m": s["hand_position_m"] if sim else nan,
         "stamp": np.arange(n),
@@ -116,7 +120,7 @@ def sim_run():
 
 def test_sim_recording_is_reproduced(tmp_path, sim_run):
     columns, table = _rows(sim_run)
-    assert np.ptp(table[:, columns.index("true_position_m")]) > 1e-3  # it moves
+    assert np.ptp(table[:, columns.index("position_m")]) > 1e-3  # it moves
     path = _write(tmp_path / "run.csv", columns, table, _meta(tmp_path))
     out = replay(path)
     assert out["ticks"] == TICKS and out["device_url"] == "sim"
@@ -128,7 +132,7 @@ def test_sim_recording_is_reproduced(tmp_path, sim_run):
 
 def test_a_shift_of_1_mm_from_tick_500_is_found(tmp_path, sim_run):
     columns, table = _rows(sim_run)
-    for name in ("position_m", "true_position_m"):
+    for name in ("measured_position_m", "position_m"):
         table[500:, columns.index(name)] += 1e-3
     out = replay(_write(tmp_path / "shifted.csv", columns, table, _meta(tmp_path)))
     assert out["max_position_difference_m"] == pytest.approx(1e-3, abs=1e-9)
@@ -138,7 +142,7 @@ def test_a_shift_of_1_mm_from_tick_500_is_found(tmp_path, sim_run):
 
 def test_a_fault_event_is_warned_and_compared_before_it(tmp_path, sim_run):
     columns, table = _rows(sim_run)
-    table[300:, columns.index("position_m")] -= 2e-3  # what zero force would have changed
+    table[300:, columns.index("measured_position_m")] -= 2e-3  # what zero force would have changed
     fault = {"tick": 300, "time_s": 300 * PERIOD, "kind": "fault", "cause": "watchdog"}
     clear = {"tick": 700, "time_s": 700 * PERIOD, "kind": "clear", "cause": "operator"}
     out = replay(_write(tmp_path / "fault.csv", columns, table, _meta(tmp_path),
@@ -162,7 +166,7 @@ def test_a_departure_seen_only_in_the_rows_is_warned(tmp_path, sim_run, column, 
     duty): the replay departs from the next tick, and the figure before it stays exact."""
     columns, table = _rows(sim_run)
     table[tick:, columns.index(column)] = value
-    table[tick + 1:, columns.index("position_m")] += 5e-4
+    table[tick + 1:, columns.index("measured_position_m")] += 5e-4
     out = replay(_write(tmp_path / "dep.csv", columns, table, _meta(tmp_path)))
     assert out["departure_tick"] == tick
     assert out["max_position_difference_m"] == pytest.approx(5e-4, abs=1e-9)
@@ -174,7 +178,7 @@ def test_a_departure_seen_only_in_the_rows_is_warned(tmp_path, sim_run, column, 
 
 def test_truncated_recording_missing_rows_and_column_are_warned(tmp_path, sim_run):
     columns, table = _rows(sim_run)
-    keep = [i for i, c in enumerate(columns) if c != "true_position_m"]
+    keep = [i for i, c in enumerate(columns) if c != "position_m"]
     rows = np.r_[0:100, 110:TICKS - 200]  # ten rows lost, and the run killed
     path = _write(tmp_path / "cut.csv", tuple(columns[i] for i in keep),
                   table[np.ix_(rows, keep)], _meta(tmp_path), close=False)
@@ -183,7 +187,7 @@ def test_truncated_recording_missing_rows_and_column_are_warned(tmp_path, sim_ru
     assert out["max_position_difference_m"] <= 1e-12
     assert out["max_true_position_difference_m"] is None
     text = " ".join(out["warnings"])
-    assert "truncated" in text and "misses 10" in text and "no true_position_m column" in text
+    assert "truncated" in text and "misses 10" in text and "no position_m column" in text
 
 
 def test_other_devices_are_driven_by_the_measured_force(tmp_path):
@@ -199,7 +203,7 @@ def test_other_devices_are_driven_by_the_measured_force(tmp_path):
     assert np.ptp(reference["position_m"]) > 1e-4
 
     columns, table = _rows(reference, sim=False)
-    table[:, columns.index("force_N")] = force  # the hand force the device measured
+    table[:, columns.index("measured_force_N")] = force  # the hand force the device measured
     meta = _meta(tmp_path, "udp://127.0.0.1:9000", start=0.0)
     out = replay(_write(tmp_path / "udp.csv", columns, table, meta))
     assert out["device_url"] == "udp://127.0.0.1:9000"
@@ -210,7 +214,7 @@ def test_other_devices_are_driven_by_the_measured_force(tmp_path):
 
 def test_other_device_without_force_is_refused(tmp_path, sim_run):
     columns, table = _rows(sim_run)
-    table[:, columns.index("force_N")] = np.nan
+    table[:, columns.index("measured_force_N")] = np.nan
     path = _write(tmp_path / "noforce.csv", columns, table,
                   _meta(tmp_path, "serial:/dev/ttyACM0"))
     with pytest.raises(HapticlabError, match="force_N is not a number"):

@@ -699,9 +699,16 @@ def _status_line(run, snap) -> str:
     jitter = health["jitter_us"]
     p999 = "-" if jitter["p999"] is None else f"{jitter['p999']:.0f}"
     fault = "" if not snap["fault"] else "  FAULT"
-    return (f"t {snap['time_s']:8.3f} s  x {snap['position_m'] * 1e3:8.3f} mm  "
-            f"F {snap['force_N']:8.2f} N  jitter p99.9 {p999} us  overruns "
-            f"{health['overruns']}  faults {len(health['faults'])}{fault}")
+    # what the summary will warn of, said while it happens (issue 18)
+    less = []
+    if health["overrun_share"] is not None and health["overrun_share"] > 0.001:
+        less.append(f"overruns {health['overrun_share']:.2%}")
+    if health["scaled_share"] is not None and health["scaled_share"] > 0.01:
+        less.append(f"scaled {health['scaled_share']:.1%}")
+    warn = f"  LESS FORCE ({', '.join(less)}: try --wait hybrid)" if less else ""
+    return (f"t {snap['time_s']:8.3f} s  x {snap['measured_position_m'] * 1e3:8.3f} mm  "
+            f"F {snap['measured_force_N']:8.2f} N  jitter p99.9 {p999} us  overruns "
+            f"{health['overruns']}  faults {len(health['faults'])}{fault}{warn}")
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -713,8 +720,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     fields = {"watchdog": args.watchdog, "force_limit": args.force_limit,
               "force_ramp_time": args.ramp_time, "velocity_limit": args.velocity_limit,
-              "current_limit": args.current_limit, "missed_deadline": args.missed_deadline}
+              "current_limit": args.current_limit, "missed_deadline": args.missed_deadline,
+              "max_missed": args.max_missed, "limit_cycle_time": args.limit_cycle_time}
     safety = SafetyLimits(**{k: v for k, v in fields.items() if v is not None})
+    if safety.deprecation():
+        print(f"hapticlab: {safety.deprecation()}", file=sys.stderr)
     duration = scenario.simulation.duration if args.duration is None else args.duration
     status = (sys.stderr.isatty() or args.status) and not args.quiet
     last = [0.0]
@@ -799,7 +809,13 @@ def _add_runtime_commands(sub) -> None:
     p.add_argument("--velocity-limit", type=_finite, help="fault beyond this speed, m/s")
     p.add_argument("--ramp-time", type=_finite, help="force ramp-up on start, s (default 0.2)")
     p.add_argument("--missed-deadline", choices=("zero", "hold", "ramp-down"),
-                   help="what an overrun does (default zero)")
+                   help="deprecated: every value now acts as hold (a late tick is computed "
+                        "with the time that passed); see --max-missed")
+    p.add_argument("--max-missed", type=_finite, help="fault after this many consecutive missed "
+                                                  "periods (default 20)")
+    p.add_argument("--limit-cycle-time", type=_finite,
+                   help="fault when the duty keeps reaching its limit with the handle "
+                        "bouncing (3 Hz or faster) for this long, s (default 0.5; 0 = off)")
     p.add_argument("--wait", choices=("spin", "hybrid", "sleep"), default=None,
                    help="how the loop waits for a tick: spin (the default; holds a core), "
                         "hybrid (sleeps, then spins the last 200 us; real-time scheduler "

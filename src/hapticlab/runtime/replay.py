@@ -11,10 +11,11 @@ What drives the replay, and what is compared:
 * ``sim`` recordings: the scenario's own ``[operator]`` (it drove the
   simulated hand live), from ``initial_position_m``. The live simulated
   device steps the engine's own kernels (:mod:`.sim_device`), so a run that
-  nothing changed is reproduced to round-off: the recorded ``position_m``
-  (the measurement) against the replay's ``measured_position_m``, and
-  ``true_position_m`` against the replay's ``position_m``.
-* any other device: the measured hand force ``force_N`` as a force operator
+  nothing changed is reproduced to round-off: the recorded
+  ``measured_position_m`` against the replay's, and the recorded
+  ``position_m`` (the simulated device's true position) against the
+  replay's (a recording of format 1 reads under these names).
+* any other device: the measured hand force ``measured_force_N`` as a force operator
   (a table, linear between ticks; ``k = b = 0``), from the first recorded
   position at rest. The model of the device is then all that separates the
   two runs, so the difference measures the model's error (plus the force
@@ -153,9 +154,11 @@ def _departures(rec: Recording, ticks: np.ndarray, period: float,
         return int(ticks[np.argmax(mask)]) if mask.any() else None
 
     checks = []
-    # with the policy "hold" an overrun changes no command (the plant runs one period
-    # per tick whatever the clock did), so only the other policies depart
-    if "overruns" in data and rec.meta.get("missed_deadline", "zero") != "hold":
+    # a late tick changes no command (the plant runs one period per tick whatever the
+    # clock did): only the former policies "zero" and "ramp-down" departed, in
+    # recordings made before max_missed
+    if ("overruns" in data and "max_missed" not in rec.meta
+            and rec.meta.get("missed_deadline", "zero") != "hold"):
         rose = np.r_[data["overruns"][0] > 0, np.diff(data["overruns"]) > 0]
         checks.append((rose, "the overrun count rose at tick {t}: the missed-deadline "
                              "policy acted"))
@@ -215,39 +218,42 @@ def replay(path: str | Path | Recording) -> dict[str, Any]:
         warnings.append(f"the recording misses {n_ticks - rec.rows} of ticks 0 to "
                         f"{n_ticks - 1}: the comparison covers the {rec.rows} recorded ones")
 
-    missing = [c for c in ("position_m",) + (("true_position_m",) if sim else ("force_N",))
-               if c not in rec.data]
+    needed = ("measured_position_m",) + (("position_m",) if sim else ("measured_force_N",))
+    missing = [c for c in needed if c not in rec.data]
     for c in missing:
         warnings.append(f"the recording has no {c} column: "
-                        + ("the replay needs it as its input" if c == "force_N"
+                        + ("the replay needs it as its input" if c == "measured_force_N"
                            else "that comparison is left out"))
 
     if sim:
         init = _number(rec, "initial_position_m")
         scenario = _rebuild(rec, n_ticks, sim, init)
     else:
-        if "force_N" in missing:
+        if "measured_force_N" in missing:
             raise HapticlabError(f"{str(rec.path)!r}: a {device_url} recording without a "
-                                 "force_N column cannot be replayed (the hand force is its input)")
-        force = rec.data["force_N"]
+                                 "measured_force_N column cannot be replayed (the hand "
+                                 "force is its input)")
+        force = rec.data["measured_force_N"]
         if not np.all(np.isfinite(force)):
             raise HapticlabError(
-                f"{str(rec.path)!r}: force_N is not a number at {int(np.sum(~np.isfinite(force)))}"
-                f" of {rec.rows} ticks (first at tick {int(ticks_rec[~np.isfinite(force)][0])}):"
+                f"{str(rec.path)!r}: measured_force_N is not a number at "
+                f"{int(np.sum(~np.isfinite(force)))} of {rec.rows} ticks (first at tick "
+                f"{int(ticks_rec[~np.isfinite(force)][0])}):"
                 " the device has no force sensor or the readings failed, and a replay of a "
                 f"{device_url} recording needs the measured hand force as its input")
-        init = float(rec.data["position_m"][0]) if "position_m" in rec.data else None
+        init = (float(rec.data["measured_position_m"][0]) if "measured_position_m" in rec.data
+                else None)
         scenario = _rebuild(rec, n_ticks, sim, init)
         times = ticks_rec * period
         if times.size == 1:  # a table needs two samples: hold the one force for the tick
             times, force = np.array([0.0, period]), np.repeat(force, 2)
         operator = ForceOperator(force=Table(tuple(times.tolist()), tuple(force.tolist()),
-                                             source="the recorded force_N"))
+                                             source="the recorded measured_force_N"))
         scenario = dataclasses.replace(scenario, operator=operator)
         warnings.append(
             f"the device was {device_url}, not sim: the replay drives the model with the "
-            "measured hand force (force_N), so the position difference measures the model's "
-            "error (and the force sensor's conditioning), not a fault of the live run")
+            "measured hand force (measured_force_N), so the position difference measures the "
+            "model's error (and the force sensor's conditioning), not a fault of the live run")
     arch = rec.meta.get("architecture")
     if arch is not None and arch != scenario.architecture.name:
         warnings.append(f"the recording's meta names architecture {arch!r} but its scenario "
@@ -258,21 +264,23 @@ def replay(path: str | Path | Recording) -> dict[str, Any]:
     replay_true = result["position_m"][ticks_rec]
 
     max_diff = tick_max = max_true = None
-    if "position_m" in rec.data:
-        max_diff, tick_max = _largest(rec.data["position_m"], replay_measured, ticks_rec)
+    if "measured_position_m" in rec.data:
+        max_diff, tick_max = _largest(rec.data["measured_position_m"], replay_measured,
+                                      ticks_rec)
         if max_diff is None:
-            warnings.append("position_m is not a number at any tick: no comparison")
-    if sim and "true_position_m" in rec.data:
-        max_true, _ = _largest(rec.data["true_position_m"], replay_true, ticks_rec)
+            warnings.append("measured_position_m is not a number at any tick: no comparison")
+    if sim and "position_m" in rec.data:
+        max_true, _ = _largest(rec.data["position_m"], replay_true, ticks_rec)
 
     departures = _departures(rec, ticks_rec, float(period), float(rec.meta["force_ramp_time_s"]))
     departure_tick = before = None
     if departures:
         departure_tick = min(t for t, _ in departures)
-        if "position_m" in rec.data:
+        if "measured_position_m" in rec.data:
             early = ticks_rec < departure_tick
             if early.any():
-                before, _ = _largest(rec.data["position_m"][early], replay_measured[early],
+                before, _ = _largest(rec.data["measured_position_m"][early],
+                                     replay_measured[early],
                                      ticks_rec[early])
         before_text = "no tick before it" if before is None else f"{before:.6g} m"
         warnings.append(
