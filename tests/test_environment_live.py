@@ -30,7 +30,7 @@ from hapticlab.runtime.live import LiveRun
 from hapticlab.runtime.safety import SafetyLimits
 from hapticlab.scenario import scenario_from_dict
 
-HOLD = SafetyLimits(missed_deadline="hold")
+HOLD = SafetyLimits(max_missed=1_000_000)  # a loaded machine's stalls are no fault here
 
 SCENARIO = {
     "device": {"preset": "phantom-premium"},
@@ -61,17 +61,18 @@ def test_live_dynamic_objects_follow_offline_and_log_what_the_law_used():
                        dataclasses.replace(scenario.simulation, duration=0.8,
                                            force_ramp_time=HOLD.force_ramp_time))
     assert np.ptp(offline["position_m"]) > 5e-3
-    assert np.max(np.abs(rows["true_position_m"] - offline["position_m"])) <= 1e-12
+    assert np.max(np.abs(rows["position_m"] - offline["position_m"])) <= 1e-12
     # the logged force is the one the law rendered (its internal signal), tick by tick
-    np.testing.assert_array_equal(rows["environment_force_N"],
+    np.testing.assert_array_equal(rows["measured_environment_force_N"],
                                   rows["controller.environment_force_N"])
     # ... and the one a replay of the environment along the rows' measurements gives,
     # with the mass's recorded offset and the Dahl force where that replay leaves them
     table = scenario.controller().environment_table
     state = np.zeros(ENV_STATE_PER_ROW * table.shape[0])
     for k in range(n):
-        f = environment_step(table, state, rows["position_m"][k], rows["velocity_m_per_s"][k])
-        assert f == rows["environment_force_N"][k]
+        f = environment_step(table, state, rows["measured_position_m"][k],
+                             rows["measured_velocity_m_per_s"][k])
+        assert f == rows["measured_environment_force_N"][k]
         assert state[0] == rows["environment.0.mass_offset_m"][k]
         assert state[1] == rows["environment.0.mass_velocity_m_per_s"][k]
         assert state[3] == rows["environment.1.dahl_force_N"][k]

@@ -2,8 +2,8 @@
 
 Each test runs the real loop process (hapticlab.runtime.loop) at 1 kHz. Nothing is
 timed: the simulated plant advances one period per tick whatever the wall clock
-does, the missed-deadline policy is "hold" where a figure must not depend on the
-machine's load, and safety figures are checked tick by tick in the rows.
+does, a run of missed deadlines is no fault (``max_missed``) where a figure must not
+depend on the machine's load, and safety figures are checked tick by tick in the rows.
 References: the offline engine (its own compiled loop), the ramp's closed form,
 and the fault rules of hapticlab.runtime.safety.
 """
@@ -26,7 +26,9 @@ from hapticlab.scenario import load_scenario
 HERE = Path(__file__).parent
 EXAMPLES = HERE.parent / "examples"
 STABLE_WALL = EXAMPLES / "wall_fast_current_filter.toml"
-HOLD = SafetyLimits(missed_deadline="hold")
+# a loaded machine's stalls (20 missed periods are a fault by default) must not fault a
+# test that compares numbers: the simulated plant runs one period per tick whatever
+HOLD = SafetyLimits(max_missed=1_000_000)
 
 
 @pytest.fixture
@@ -59,7 +61,7 @@ def test_force_ramps_up_on_start_as_t_over_ramp_time():
     scenario = load_scenario(STABLE_WALL)
     ramp = 0.25
     with LiveRun(scenario, duration=0.5, safety=SafetyLimits(force_ramp_time=ramp,
-                                                               missed_deadline="hold"),
+                                                               max_missed=1_000_000),
                  keep=True) as run:
         pass
     rows = run.rows()
@@ -93,7 +95,7 @@ def test_watchdog_zeroes_when_data_stops_and_never_uses_stale_data(test_drivers)
     scenario = load_scenario(STABLE_WALL)
     watchdog = 0.005
     with LiveRun(scenario, device="python:live_drivers:SilentDriver", duration=0.6,
-                 safety=SafetyLimits(watchdog=watchdog, missed_deadline="hold"),
+                 safety=SafetyLimits(watchdog=watchdog, max_missed=1_000_000),
                  keep=True) as run:
         pass
     rows = run.rows()
@@ -229,7 +231,7 @@ def test_the_velocity_after_skipped_readings_spans_the_time_that_passed(test_dri
     scenario = load_scenario(STABLE_WALL)
     assert scenario.device.encoder.velocity_filter_cutoff == 0  # a plain backward difference
     with LiveRun(scenario, device="python:live_drivers:SkippingDriver", duration=0.4,
-                 safety=SafetyLimits(watchdog=0.1, missed_deadline="hold"),
+                 safety=SafetyLimits(watchdog=0.1, max_missed=1_000_000),
                  keep=True) as run:
         pass
     rows = run.rows()
@@ -275,7 +277,7 @@ def test_a_fault_from_one_nan_reading_can_be_cleared(test_drivers):
     ramp = 0.05
     with LiveRun(load_scenario(STABLE_WALL), device="python:live_drivers:NanOnceDriver",
                  duration=1.0, keep=True,
-                 safety=SafetyLimits(force_ramp_time=ramp, missed_deadline="hold")) as run:
+                 safety=SafetyLimits(force_ramp_time=ramp, max_missed=1_000_000)) as run:
         wait_for_tick(run, FAULT_TICK + 100)
         run.clear_fault()
     rows = run.rows()
@@ -340,7 +342,7 @@ def test_a_delayed_law_with_the_start_ramp_runs_live_as_offline(tmp_path):
                                                        "[simulation]\ndelay = 1"))
     scenario = load_scenario(delayed)
     assert scenario.controller().delay == 1
-    safety = SafetyLimits(force_ramp_time=0.2, missed_deadline="hold")
+    safety = SafetyLimits(force_ramp_time=0.2, max_missed=1_000_000)
     with LiveRun(scenario, duration=1.0, safety=safety, keep=True) as run:
         pass
     offline = simulate(scenario.device, scenario.controller(), scenario.operator,

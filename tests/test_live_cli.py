@@ -93,7 +93,7 @@ def test_sigkill_leaves_a_readable_recording(tmp_path):
 def test_a_replayed_sim_recording_reproduces_the_run(tmp_path):
     record = tmp_path / "run.csv"
     run = cli("run", STABLE_WALL, "--duration", "1.5", "--record", record,
-              "--missed-deadline", "hold", "--json")
+              "--max-missed", "1000000", "--json")
     assert run.returncode == 0, run.stderr
     replay = cli("replay", record, "--json")
     assert replay.returncode == 0, replay.stderr
@@ -128,7 +128,7 @@ def test_a_device_server_killed_mid_run_faults_to_zero_within_the_watchdog(tmp_p
         watchdog = 0.25
         run = LiveRun(load_scenario(STABLE_WALL), device=f"udp://127.0.0.1:{port}",
                       duration=3.0, keep=True,
-                      safety=SafetyLimits(watchdog=watchdog, missed_deadline="hold"))
+                      safety=SafetyLimits(watchdog=watchdog, max_missed=1_000_000))
         killed = None
         with run:
             end = time.monotonic() + 60
@@ -220,7 +220,7 @@ def test_a_live_run_over_the_serial_link_to_the_board_emulator(tmp_path):
         record = tmp_path / "serial.csv"
         # a long watchdog: two free-running clocks on a busy shared machine
         result = cli("run", STABLE_WALL, "--device", f"serial:{path}", "--duration", "1.5",
-                     "--watchdog", "0.25", "--missed-deadline", "hold", "--record", record,
+                     "--watchdog", "0.25", "--max-missed", "1000000", "--record", record,
                      "--json")
     finally:
         board.terminate()

@@ -25,7 +25,7 @@ from hapticlab.runtime.safety import SafetyLimits
 from hapticlab.runtime.sim_device import HAND_LAG_S
 from hapticlab.scenario import load_scenario
 
-HOLD = SafetyLimits(missed_deadline="hold")
+HOLD = SafetyLimits(max_missed=1_000_000)  # a loaded machine's stalls are no fault here
 K_HAND, B_HAND, K_WALL, X_WALL = 200.0, 5.0, 2000.0, 0.02
 
 SCENE = f"""
@@ -78,7 +78,7 @@ def test_the_hand_follows_a_dragged_target_with_its_lag_and_rests_on_the_wall(sc
     assert np.max(np.abs(hand[k0:] - lag)) <= 1e-12
     # the hand pushes through its contact (thesis 1.5): F_u = k (x_h - x) + b (xdot_h - xdot),
     # xdot_h the target's rate over the period it moved in
-    x, v = rows["true_position_m"], rows["true_velocity_m_per_s"]
+    x, v = rows["position_m"], rows["velocity_m_per_s"]
     rate = np.diff(hand[k0 - 1:]) / scene.period
     contact = K_HAND * (hand[k0:] - x[k0:]) + B_HAND * (rate - v[k0:])
     assert np.max(np.abs(rows["hand_force_N"][k0:] - contact)) <= 1e-9
@@ -86,7 +86,7 @@ def test_the_hand_follows_a_dragged_target_with_its_lag_and_rests_on_the_wall(sc
     device = scene.device
     balance = (K_HAND * target + K_WALL * X_WALL + device.gravity_force) / (K_HAND + K_WALL)
     band = device.friction.coulomb_friction / (K_HAND + K_WALL)
-    rest = rows["true_position_m"][-200:]
+    rest = rows["position_m"][-200:]
     assert balance > X_WALL + 3e-4  # it is inside the wall: the wall's force is in it
     # within what the phantom's motor can push (its current limit), or no balance holds
     assert K_WALL * (balance - X_WALL) < 0.8 * device.max_force
@@ -219,9 +219,9 @@ def test_clearing_is_refused_without_a_fault_and_after_an_emergency_stop(scene):
             run.clear_fault()
         run.emergency_stop()
         stopped = wait_for_tick(run, run.snapshot()["tick"] + 20)
-        assert stopped["fault"] != 0 and stopped["duty"] == 0.0
+        assert stopped["fault"] != 0 and stopped["duty_commanded"] == 0.0
         with pytest.raises(ParameterError, match="emergency stop latches"):
             run.clear_fault()
         after = wait_for_tick(run, stopped["tick"] + 50)
         run.stop()
-    assert after["fault"] == stopped["fault"] and after["duty"] == 0.0
+    assert after["fault"] == stopped["fault"] and after["duty_commanded"] == 0.0
