@@ -140,7 +140,11 @@ def _departures(rec: Recording, ticks: np.ndarray, period: float,
     replay models (engine/kernel.py, ``start_ramp``).
     """
     out: list[tuple[int, str]] = []
-    changing = [e for e in rec.events if e.get("kind") in CHANGING_EVENTS
+    # since max_missed (issue 18) a deadline event notes a late tick that was computed as
+    # usual: it changed nothing (a run of them is a fault, which is an event of its own)
+    kinds = tuple(k for k in CHANGING_EVENTS
+                  if not (k == "deadline" and "max_missed" in rec.meta))
+    changing = [e for e in rec.events if e.get("kind") in kinds
                 and isinstance(e.get("tick"), int | float)]
     if changing:
         first = min(changing, key=lambda e: e["tick"])
