@@ -41,6 +41,19 @@ share of wall time spent in ticks' work (the summary's ``cpu_load``; waits
 excluded), and ``core``, the CPU time of the loop's process (or thread) over
 wall time, from /proc (10 ms resolution): a spinning loop holds a whole core.
 
+Host death (``--host-death N``, N trials each, default 5; ``--host-death-only``
+runs just this): the time from a host process's ``kill -9`` to zero force,
+both directions. *Main process dies*: a host process holds a live run on
+``tests/live_drivers.py``'s stamping driver (the sim device, stamping the
+machine's monotonic clock each time it is zeroed); this process kills the host
+and reads the first stamp after the kill. *Loop process dies*: a live run here
+whose orphan guard (contract C2 of issue 18) stamps its ``zero()``; this
+process kills the loop's process and reads the stamp (the run's own
+``orphan_zero_ms`` gives the same from the death's wake-up). With the sim
+device the guard is a stand-in (the device dies with the loop); where
+``hapticlab.runtime.drivers.orphan_guard`` gives a real one for udp, the udp
+row times it against a device server.
+
 The issue's target on this 2-core machine: p99.9 under 100 us and at most 1
 overrun in 60,000 ticks; each row says whether it meets it (a benchmark,
 never an assertion).
@@ -413,11 +426,137 @@ def table(rows: dict) -> str:
     return "\n".join(lines)
 
 
+def _host_script(path: Path) -> None:
+    path.write_text(
+        "import time\n"
+        "from hapticlab.runtime.live import LiveRun\n"
+        "from hapticlab.scenario import load_scenario\n"
+        f"LiveRun(load_scenario({str(SCENARIO)!r}), duration=600.0,\n"
+        "        device='python:live_drivers:StampingDriver').start()\n"
+        "time.sleep(900)\n")
+
+
+def _wait_for(predicate, timeout: float = 120.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.005)
+    return False
+
+
+def main_death(trials: int) -> list[float]:
+    """ms from the main process's kill -9 to the loop's zeroing of the device."""
+    import signal
+    import tempfile
+
+    out = []
+    with tempfile.TemporaryDirectory() as folder:
+        script = Path(folder) / "host.py"
+        _host_script(script)
+        for n in range(trials):
+            marker = Path(folder) / f"zeroed{n}.txt"
+            env = dict(os.environ, HAPTICLAB_TEST_ZEROED=str(marker), PYTHONPATH=os.pathsep.join(
+                [str(ROOT / "src"), str(ROOT / "tests"), os.environ.get("PYTHONPATH", "")]))
+            host = subprocess.Popen([sys.executable, str(script)], env=env)
+            try:
+                if not _wait_for(lambda m=marker: m.exists() and "running" in m.read_text()):
+                    raise SystemExit("bench_rt: the host's live run did not start")
+                time.sleep(0.2)
+                killed = time.monotonic_ns()
+                host.send_signal(signal.SIGKILL)
+                host.wait(10)
+                if not _wait_for(lambda m=marker: len(m.read_text().split()) > 1, 10.0):
+                    raise SystemExit("bench_rt: the loop did not zero the device after the "
+                                     "main process died")
+            finally:
+                host.kill()
+                host.wait()
+            out.append((int(marker.read_text().split()[1]) - killed) * 1e-6)
+    return out
+
+
+class _StampGuard:
+    """A stand-in orphan guard (contract C2) that stamps its zero()."""
+
+    pass_fds: tuple = ()
+    driver_kwargs: dict = {}
+
+    def __init__(self) -> None:
+        self.zeroed: list[int] = []
+
+    def zero(self) -> None:
+        self.zeroed.append(time.monotonic_ns())
+
+    def close(self) -> None:
+        pass
+
+
+def loop_death(trials: int, device: str = "sim") -> list[float]:
+    """ms from the loop process's kill -9 to the main process's guard.zero()."""
+    import signal
+
+    from hapticlab.runtime import drivers
+
+    real = drivers.orphan_guard
+    out = []
+    for _ in range(trials):
+        stamps: list[int] = []
+        if device == "sim":
+            def fake(url, scenario, period, stamps=stamps):
+                guard = _StampGuard()
+                guard.zeroed = stamps
+                return guard
+
+            drivers.orphan_guard = fake
+        try:
+            run = LiveRun(load_scenario(SCENARIO), device=device, duration=600.0).start()
+            time.sleep(0.3)
+            killed = time.monotonic_ns()
+            run._proc.send_signal(signal.SIGKILL)
+            run.wait(60.0)
+        finally:
+            drivers.orphan_guard = real
+        if device == "sim":
+            out.append((stamps[0] - killed) * 1e-6)
+        else:  # the real guard: when the main process had called its zero()
+            out.append((run._zeroed_ns - killed) * 1e-6)
+    return out
+
+
+def host_death(trials: int) -> dict:
+    """Both directions (see the module docstring), in ms per trial."""
+    from hapticlab.runtime.drivers import orphan_guard, parse_device_url
+
+    result = {"main process dies -> loop zeroes (sim)": main_death(trials),
+              "loop process dies -> main zeroes (stand-in guard)": loop_death(trials)}
+    server = None
+    try:
+        server = subprocess.Popen(
+            [sys.executable, "-m", "hapticlab.runtime.device_server", str(SCENARIO),
+             "--port", "0", "--wait", "hybrid"],
+            stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True, preexec_fn=_rig)
+        found = re.search(r"udp://[\d.]+:(\d+)", server.stderr.readline())
+        url = f"udp://127.0.0.1:{found.group(1)}" if found else None
+        scenario = load_scenario(SCENARIO)
+        if url and orphan_guard(parse_device_url(url), scenario, scenario.period) is not None:
+            result["loop process dies -> main zeroes (udp guard)"] = loop_death(trials, url)
+    finally:
+        if server is not None:
+            server.terminate()
+            server.wait(5.0)
+    return result
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=60.0, help="length of each run, s")
     parser.add_argument("--quick", action="store_true", help="5 s each: a smoke run")
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    parser.add_argument("--host-death", type=int, default=5, metavar="N",
+                        help="trials of each host-death measurement (0: none)")
+    parser.add_argument("--host-death-only", action="store_true",
+                        help="measure only the time from a host process's death to zero force")
     parser.add_argument("--only", default="", help="comma-separated parts of configuration "
                         "names to run (the naive sleep baseline always runs)")
     args = parser.parse_args()
@@ -425,6 +564,13 @@ def main() -> None:
     if not 1.0 <= seconds <= 3600.0:
         parser.error(f"--seconds = {seconds!r} is not allowed: must be from 1 to 3600 s")
 
+    if args.host_death_only:
+        deaths = host_death(max(1, args.host_death))
+        if args.json:
+            print(json.dumps(jsonable({"host_death_ms": deaths}), indent=2))
+        else:
+            print_host_death(deaths)
+        return
     load_before, steal_before = os.getloadavg(), steal_s()
     plan = {
         "naive sleep 1 kHz": lambda: naive(seconds, 1000.0, spin=False),
@@ -450,6 +596,7 @@ def main() -> None:
         log(f"bench_rt: {name}, {seconds:g} s ...")
         gc.collect()
         rows[name] = job()
+    deaths = host_death(args.host_death) if args.host_death > 0 else {}
     load_after = os.getloadavg()
     steal = [round(b - a, 2) for a, b in zip(steal_before, steal_s(), strict=True)]
 
@@ -470,7 +617,7 @@ def main() -> None:
               "target": {"p999_us_below": TARGET_P999_US,
                          "ticks_per_overrun_at_least": TARGET_TICKS_PER_OVERRUN},
               "rows": {name: dict(fig, meets_target=meets(fig)) for name, fig in rows.items()},
-              "warnings": warnings}
+              "host_death_ms": deaths, "warnings": warnings}
     if args.json:
         print(json.dumps(jsonable(result), indent=2))
         return
@@ -492,8 +639,17 @@ def main() -> None:
           f"{tuple(round(x, 2) for x in load_before)}, after "
           f"{tuple(round(x, 2) for x in load_after)}; hypervisor steal per core over the "
           f"run {steal} s")
+    if deaths:
+        print_host_death(deaths)
     for w in warnings:
         print(f"warning: {w}")
+
+
+def print_host_death(deaths: dict) -> None:
+    print("host death -> zero force, ms (kill -9, the machine's monotonic clock):")
+    for name, ms in deaths.items():
+        print(f"  {name}: median {np.median(ms):.2f}, max {max(ms):.2f} over {len(ms)} "
+              f"trial(s): " + ", ".join(f"{m:.2f}" for m in ms))
 
 
 if __name__ == "__main__":

@@ -48,7 +48,7 @@ from ..tunables import find_tunable, scene_tunables
 from .clock import WAIT_MODES
 from .drivers import check_reachable, parse_device_url
 from .layout import TickLayout
-from .loop import LoopConfig
+from .loop import LoopConfig, ProcessWatch
 from .safety import (
     FAULT_CAUSES,
     FAULT_CURRENT,
@@ -68,6 +68,7 @@ from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, I, SharedBlock
 MAX_RATE_HZ = 10_000.0
 RATE_BOUNDS = {"gt": 0.0, "le": MAX_RATE_HZ, "unit": "Hz"}
 START_TIMEOUT_S = 300.0  # a cold numba cache compiles the kernels first
+DEATH_CHECK_S = 0.001  # how often the death watcher looks at a loop that stopped ticking
 FIRST_TICK_S = 10.0  # from "ready" to the first published tick (normally one period)
 #: the share of ticks beyond which overruns, and a force scale below 1 after the start
 #: ramp, are said in the summary's warnings and the status line (issue 18)
@@ -261,15 +262,31 @@ class LiveRun:
         except (AttributeError, OSError):  # not Linux >= 5.3: the consumer's poll remains
             return
 
+        proc = ProcessWatch(self._proc.pid)
+        period_ns = int(self.period * 1e9)
+
         def watch() -> None:
             import select
 
             try:
-                select.select([pidfd], [], [])
+                seen, quiet_since = -1, time.monotonic_ns()
+                while True:
+                    if select.select([pidfd], [], [], DEATH_CHECK_S)[0]:
+                        break
+                    # no pidfd yet: a dying process frees its memory first (over 100 ms
+                    # for the loop's mlocked one); a loop that stopped ticking is asked
+                    # whether it has begun to exit
+                    now = time.monotonic_ns()
+                    written = self.views.rows.written
+                    if written != seen:
+                        seen, quiet_since = written, now
+                    elif now - quiet_since > 2 * period_ns and proc.exiting():
+                        break
                 self._died_ns = time.monotonic_ns()
                 self._zero_orphan()
             finally:
                 os.close(pidfd)
+                proc.close()
 
         threading.Thread(target=watch, name="hapticlab-loop-death", daemon=True).start()
 

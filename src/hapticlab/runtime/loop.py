@@ -175,6 +175,43 @@ class _Guard:
             os._exit(3)
 
 
+#: PF_EXITING in /proc/PID/stat's flags: the kernel sets it first thing in do_exit, before
+#: it tears down the process's memory (tens of ms for a large Python process, over
+#: 100 ms for the loop's mlocked one) and only then closes its files and signals its
+#: parent: the socket's EOF and the pidfd come that much later
+PF_EXITING = 0x4
+
+
+class ProcessWatch:
+    """Whether a process has begun to exit, read from ``/proc/PID/stat`` (open once; a
+    ``pread`` of a few microseconds). True once it is exiting, a zombie or gone."""
+
+    def __init__(self, pid: int) -> None:
+        try:
+            self._fd: int | None = os.open(f"/proc/{pid}/stat", os.O_RDONLY)
+        except OSError:  # no procfs: the socket's EOF and the pidfd remain
+            self._fd = None
+
+    def exiting(self) -> bool:
+        if self._fd is None:
+            return False
+        try:
+            data = os.pread(self._fd, 1024, 0)
+        except OSError:  # ESRCH: reaped
+            return True
+        if not data:
+            return True
+        # "pid (comm) state ppid pgrp session tty_nr tpgid flags ...": comm may hold
+        # spaces and parentheses, so the fields start after the last ")"
+        fields = data[data.rfind(b")") + 2:].split(b" ", 7)
+        return fields[0] in (b"Z", b"X", b"x") or bool(int(fields[6]) & PF_EXITING)
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
 def _rt_runtime_us() -> int | None:
     try:
         with open("/proc/sys/kernel/sched_rt_runtime_us") as f:
@@ -640,8 +677,12 @@ class LoopCore:
 DUTY_TOLERANCE = 1e-6
 
 
+#: how often the loop looks whether the main process has begun to exit (ns)
+PARENT_CHECK_NS = 1_000_000
+
+
 def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
-         freeze_gc: bool = True) -> dict:
+         freeze_gc: bool = True, watch_parent: bool = True) -> dict:
     """The loop itself: wait for each deadline, then :meth:`LoopCore.tick` (``freeze_gc``
     False only for bench/bench_rt.py's in-thread comparison, where the collector belongs
     to the whole process)."""
@@ -665,15 +706,26 @@ def _run(config: LoopConfig, driver, views, stop_signal, conn, report,
     spin_ns = config.spin_ns
     c_stop = C["stop"]
     tick = core.tick
+    # the main process's death, seen within PARENT_CHECK_NS of its start (the guard
+    # thread's socket EOF comes only after the dead process's memory is freed)
+    parent = ProcessWatch(os.getppid()) if watch_parent else None
+    check_ns = max(PARENT_CHECK_NS, core.period_ns)
     t0 = time.perf_counter_ns()
     cpu0 = time.process_time_ns()
     core.begin(t0)
+    checked = t0
     while not ((n_ticks and core.k >= n_ticks) or control[c_stop] or stop_signal[0]):
         tick(wait_until(core.deadline, wait_mode, spin_ns))
         if not core.k & 255:
             control[C["cpu_ns"]] = time.process_time_ns() - cpu0
+        if parent is not None and core.end - checked >= check_ns:
+            checked = core.end  # after the tick's work, inside the wait: costs no deadline
+            if parent.exiting():
+                stop_signal[0] = True
     result = core.finish(bool(stop_signal[0]))
     control[C["cpu_ns"]] = time.process_time_ns() - cpu0
+    if parent is not None:
+        parent.close()
     return result
 
 
