@@ -427,9 +427,11 @@ def test_the_main_process_zeroes_the_device_through_its_guard_when_the_loop_dies
         driver_kwargs = {}
         zeroed = []
         closed = []
+        threads = []
 
         def zero(self):
             self.zeroed.append(time.monotonic_ns())
+            self.threads.append(threading.current_thread().name)
 
         def close(self):
             self.closed.append(True)
@@ -442,6 +444,8 @@ def test_the_main_process_zeroes_the_device_through_its_guard_when_the_loop_dies
     run._proc.send_signal(signals.SIGKILL)
     summary = run.wait(60)
     assert len(Guard.zeroed) == 1 and Guard.closed == [True]
+    # by the thread that waits on the loop's death, not the consumer's poll at its end
+    assert Guard.threads == ["hapticlab-loop-death"]
     assert 0 < Guard.zeroed[0] - killed < 0.5e9
     assert 0.0 <= summary["orphan_zero_ms"] < 500.0
 
@@ -472,3 +476,32 @@ def test_a_main_process_gone_during_the_start_leaves_no_traceback(tmp_path):
         run.shared.unlink()
     assert b"Traceback" not in err and b"BrokenPipe" not in err, err.decode()
     assert proc.returncode in (0, 3)  # done, or ended by its guard after the grace
+
+
+def test_a_process_is_seen_exiting_as_a_zombie_and_once_reaped():
+    """ProcessWatch reads /proc/PID/stat: a sleeping process is not exiting; killed and
+    not yet reaped (a zombie, PF_EXITING set) it is; reaped (no such process) too."""
+    import signal as signals
+    import subprocess
+    import sys
+    import time
+
+    from hapticlab.runtime.loop import ProcessWatch
+
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    watch = ProcessWatch(proc.pid)
+    try:
+        assert watch.exiting() is False
+        proc.send_signal(signals.SIGKILL)
+        end = time.monotonic() + 10
+        while not watch.exiting() and time.monotonic() < end:
+            time.sleep(0.001)
+        assert watch.exiting() is True
+        with open(f"/proc/{proc.pid}/stat") as f:  # not reaped yet: a zombie
+            assert f.read().rsplit(")", 1)[1].split()[0] == "Z"
+        proc.wait()
+        assert watch.exiting() is True
+    finally:
+        proc.kill()
+        proc.wait()
+        watch.close()

@@ -127,6 +127,17 @@ def test_max_missed_consecutive_periods_fault_with_the_setting_and_the_hint(harn
     assert rows["duty_commanded"][-1] == 0.0 and rows["fault"][-1] == FAULT_DEADLINE
 
 
+@pytest.mark.parametrize("periods, faults", [(20.4, False), (20.6, True)])
+def test_a_stall_misses_the_periods_it_rounds_to(harness, periods, faults):
+    """A tick 20.6 periods after the previous one missed round(20.6) - 1 = 20 periods:
+    a fault at max_missed 20; after 20.4, 19 were missed: none."""
+    h = harness(safety=SafetyLimits(max_missed=20))
+    h.step(n=300)
+    h.step_after(periods * h.period)
+    assert (h.run.views.control[C["fault"]] == FAULT_DEADLINE) == faults
+    assert h.summary()["missed_run_max"] == (20 if faults else 19)
+
+
 def test_the_start_ramp_follows_the_rate(harness):
     """At 500 Hz the 0.2 s ramp is 100 ticks: scale n T / T_r (a ramp counted at 1 kHz
     would take 200)."""
