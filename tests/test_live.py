@@ -505,3 +505,16 @@ def test_a_process_is_seen_exiting_as_a_zombie_and_once_reaped():
         proc.kill()
         proc.wait()
         watch.close()
+
+
+def test_pf_exiting_in_the_flags_says_exiting_before_the_zombie():
+    """proc(5): field 9 of /proc/PID/stat is the kernel's task flags; PF_EXITING
+    (0x4, include/linux/sched.h) is set first thing in do_exit, while the state is
+    still R or D and the memory not yet freed. A comm with ") " in it is skipped."""
+    from hapticlab.runtime.loop import stat_says_exiting
+
+    line = b"4242 (py) x) R 1 4242 4242 0 -1 %d 120 0 0 0 7 3 0 0 20 0 3 0 99 0 0"
+    assert stat_says_exiting(line % 0x400040) is False
+    assert stat_says_exiting(line % 0x400044) is True
+    assert stat_says_exiting(line.replace(b") R ", b") Z ") % 0x400040) is True
+    assert stat_says_exiting(b"") is True

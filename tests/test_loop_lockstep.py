@@ -260,26 +260,27 @@ def test_a_reading_that_jumps_farther_than_the_velocity_limit_allows_is_a_fault(
 
 
 def test_the_plausibility_bound_is_the_velocity_limit_over_the_time_that_passed(harness):
-    """A 2 m/s limit allows 2 mm (plus a count) over one period, 6 mm over three: jumps
-    a few counts inside pass, a few beyond fault (the hand's own motion here is about 5
-    counts a period, which the margins of 10 counts cover)."""
+    """A 2 m/s limit allows 2 mm plus one encoder count over one period, 6 mm plus one
+    count over three: the driver reports the previous reading plus exactly that much and
+    half a count (passes) or a count and a half (faults)."""
     count = STABLE_WALL.device.ratio * 2 * math.pi / STABLE_WALL.device.encoder.counts_per_rev
-    margin = 10 * count
-    for jump, gap, faults in ((0.002 - margin, 0, False), (0.002 + margin, 0, True),
-                              (0.006 - margin, 2, False), (0.006 + margin, 2, True)):
-        h = harness(safety=SafetyLimits(velocity_limit=10.0, watchdog=1.0))
-        h.core.v_limit = 2.0  # the bound only: the velocity check itself stays out of it
+    for allowed, gap in ((0.002, 0), (0.006, 2)):
+        for extra, faults in ((0.5, False), (1.5, True)):
+            h = harness(safety=SafetyLimits(watchdog=1.0))
+            last = [0.0]
 
-        def spoof(d, raw, fresh, jump=jump, gap=gap):
-            if 250 <= d.sim.tick < 250 + gap:
-                return False
-            if d.sim.tick >= 250 + gap:
-                raw[RAW_POSITION] += jump
-            return fresh
+            def spoof(d, raw, fresh, gap=gap, jump=allowed + extra * count, last=last):
+                if 250 <= d.sim.tick < 250 + gap:
+                    return False
+                if d.sim.tick == 250 + gap:
+                    raw[RAW_POSITION] = last[0] + jump
+                last[0] = raw[RAW_POSITION]
+                return fresh
 
-        scripted(h, on_read=spoof)
-        h.step(n=260)
-        assert (h.run.views.control[C["fault"]] == FAULT_IMPLAUSIBLE) == faults, (jump, gap)
+            scripted(h, on_read=spoof)
+            h.step(n=260)
+            fault = h.run.views.control[C["fault"]]
+            assert (fault == FAULT_IMPLAUSIBLE) == faults, (allowed, extra)
 
 
 def test_the_watchdog_fault_names_its_time_in_ms_and_what_to_try(harness):

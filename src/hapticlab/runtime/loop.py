@@ -182,6 +182,17 @@ class _Guard:
 PF_EXITING = 0x4
 
 
+def stat_says_exiting(data: bytes) -> bool:
+    """Whether a ``/proc/PID/stat`` line says the process is exiting: its state is Z or X,
+    or its flags (field 9) hold PF_EXITING; an empty read (gone) says so too."""
+    if not data:
+        return True
+    # "pid (comm) state ppid pgrp session tty_nr tpgid flags ...": comm may hold spaces
+    # and parentheses, so the fields start after the last ")"
+    fields = data[data.rfind(b")") + 2:].split(b" ", 7)
+    return fields[0] in (b"Z", b"X", b"x") or bool(int(fields[6]) & PF_EXITING)
+
+
 class ProcessWatch:
     """Whether a process has begun to exit, read from ``/proc/PID/stat`` (open once; a
     ``pread`` of a few microseconds). True once it is exiting, a zombie or gone."""
@@ -199,12 +210,7 @@ class ProcessWatch:
             data = os.pread(self._fd, 1024, 0)
         except OSError:  # ESRCH: reaped
             return True
-        if not data:
-            return True
-        # "pid (comm) state ppid pgrp session tty_nr tpgid flags ...": comm may hold
-        # spaces and parentheses, so the fields start after the last ")"
-        fields = data[data.rfind(b")") + 2:].split(b" ", 7)
-        return fields[0] in (b"Z", b"X", b"x") or bool(int(fields[6]) & PF_EXITING)
+        return stat_says_exiting(data)
 
     def close(self) -> None:
         if self._fd is not None:
