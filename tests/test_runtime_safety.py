@@ -268,7 +268,7 @@ def test_slow_bouncing_a_steady_push_and_noise_at_the_limit_are_no_limit_cycle()
     lim, s = stage(limit_cycle_time=0.5)
     band = DEVICE.ratio * 2 * math.pi / DEVICE.encoder.counts_per_rev / T
     for k in range(3000):
-        meas[VELOCITY] = 0.9 * band * (-1) ** (k // 3)
+        meas[VELOCITY] = 0.9 * band * (-1) ** k
         step(lim, s, k, 1.0 if k % 2 else 0.9, meas=meas)
     assert s[S_FAULT] == 0
 
