@@ -410,6 +410,34 @@ def test_the_loop_zeroes_the_device_soon_after_the_main_process_dies(test_driver
     assert 0 < zeroed - killed < 0.5e9
 
 
+def test_the_loop_sees_its_main_process_exit_even_while_its_socket_stays_open(
+        test_drivers, tmp_path):
+    """A process the host started holds the host's end of the socket, so the host's
+    death closes nothing: the loop sees it in the host's /proc flags all the same."""
+    import signal as signals
+
+    marker = tmp_path / "zeroed.txt"
+    holder = ("import subprocess\n"
+              "held = subprocess.Popen(['sleep', '60'], pass_fds=(run._conn.fileno(),))\n"
+              f"open({str(marker)!r}, 'a').write(f'holder {{held.pid}}\\n')\n")
+    host = _host(tmp_path, marker, extra=holder)
+
+    def lines():
+        return marker.read_text().splitlines() if marker.exists() else []
+
+    try:
+        assert _wait_for(lambda: "running" in lines() and any(
+            x.startswith("holder") for x in lines()))
+        host.send_signal(signals.SIGKILL)
+        host.wait(10)
+        assert _wait_for(lambda: any(x.isdigit() for x in lines()), timeout=10.0)
+    finally:
+        host.kill()
+        for x in lines():
+            if x.startswith("holder"):
+                os.kill(int(x.split()[1]), signals.SIGKILL)
+
+
 def test_the_main_process_zeroes_the_device_through_its_guard_when_the_loop_dies(
         monkeypatch):
     """Contract C2: the moment the loop's process dies (kill -9: nothing in it runs), the
