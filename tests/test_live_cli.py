@@ -240,3 +240,25 @@ def test_a_live_run_over_the_serial_link_to_the_board_emulator(tmp_path):
     counts = rec.data["measured_position_m"][fresh] / quantum
     assert np.allclose(counts, np.round(counts), atol=1e-6)
     assert np.ptp(rec.data["measured_position_m"][fresh]) > 10 * quantum  # the hand moved it
+
+
+def test_the_status_line_says_when_less_force_was_rendered():
+    """The status line warns as the summary will: overruns beyond 0.1% of the ticks, a
+    force scale below 1 on more than 1% of the ticks after the ramp (a run's health()
+    gives the shares; here given, so that the line's rule is what is tested)."""
+    from hapticlab.cli import _status_line
+
+    class Run:
+        def __init__(self, overrun_share, scaled_share):
+            self.figures = {"jitter_us": {"p999": 12.0}, "overruns": 3, "faults": [],
+                            "overrun_share": overrun_share, "scaled_share": scaled_share}
+
+        def health(self):
+            return self.figures
+
+    snap = {"time_s": 1.0, "measured_position_m": 0.001, "measured_force_N": 2.0, "fault": 0}
+    assert "LESS FORCE" not in _status_line(Run(0.001, 0.01), snap)
+    line = _status_line(Run(0.0013, 0.02), snap)
+    assert "LESS FORCE (overruns 0.13%, scaled 2.0%: try --wait hybrid)" in line
+    assert "x    1.000 mm" in line and "F     2.00 N" in line
+    assert "LESS FORCE (scaled 1.5%" in _status_line(Run(None, 0.015), snap)
