@@ -5,7 +5,7 @@
     from hapticlab.scenario import load_scenario
     from hapticlab.runtime.live import LiveRun
 
-    with LiveRun(load_scenario("examples/wall.toml"), device="sim", duration=5.0,
+    with LiveRun(load_scenario("examples/wall_fast_current_filter.toml"), duration=5.0,
                  record="run.csv") as run:
         snap = run.snapshot()                  # the newest tick, never torn (start()
                                                # returns after the loop's first tick)
