@@ -93,7 +93,8 @@ FAULT_CAUSES = {
     FAULT_IMPLAUSIBLE: "implausible reading: the position moved farther than the velocity "
                        "limit allows",
     FAULT_DEVICE: "the device reported a fault",
-    FAULT_LIMIT_CYCLE: "sustained saturated limit cycle: the duty flipped between its limits",
+    FAULT_LIMIT_CYCLE: "sustained saturated limit cycle: the duty kept reaching its limit "
+                       "with the handle bouncing",
 }
 #: the former missed-deadline policies: all accepted, all now the rule of max_missed
 MISSED_DEADLINE_POLICIES = ("hold", "zero", "ramp-down")
