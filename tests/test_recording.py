@@ -365,3 +365,23 @@ def test_a_format_1_recording_reads_under_the_offline_names(tmp_path):
     assert rec.columns == ("tick", "measured_position_m", "position_m", "measured_force_N",
                            "duty_commanded", "controller.duty_command", "stamp")
     assert rec.data["measured_position_m"][0] == 0.001 and rec.data["position_m"][0] == 0.002
+
+
+def test_every_column_of_a_live_row_and_of_simulate_is_in_the_one_vocabulary():
+    """A name means one thing in every file: the live row's base columns and simulate()'s
+    signals are all entries of hapticlab.signals.COLUMNS (the law's own and the
+    environment's columns are named by their owners)."""
+    import dataclasses
+    from pathlib import Path
+
+    from hapticlab.engine import simulate
+    from hapticlab.scenario import load_scenario
+    from hapticlab.signals import COLUMNS
+
+    assert set(BASE_COLUMNS) - {"stamp"} <= set(COLUMNS)
+    sc = load_scenario(Path(__file__).parent.parent / "examples" / "wall.toml")
+    result = simulate(sc.device, sc.controller(), sc.operator,
+                      dataclasses.replace(sc.simulation, duration=0.01))
+    offline = {n for n in result.names if not n.startswith("controller.")
+               or n == "controller.duty_command"}
+    assert offline <= set(COLUMNS)

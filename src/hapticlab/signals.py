@@ -413,3 +413,45 @@ def signal_from_dict(spec: dict, where: str, base_dir: Path | None = None):
             p = base_dir / p
         return Table.from_csv(p)
     return build(SIGNALS[kind], spec, where)
+
+
+#: One vocabulary for every file of runs (issue 18): a column name means the same thing
+#: in :func:`hapticlab.simulate`'s results (the reference), a live run's snapshots and
+#: recordings (:mod:`hapticlab.runtime.layout`) and a sweep's signals. Name -> meaning.
+#: A live run fills the true-state columns for the ``sim`` device only (NaN otherwise);
+#: ``controller.NAME`` and ``environment.N.FIELD`` columns are named by their owners.
+COLUMNS = {
+    "time_s": "t_k = k T, the tick's nominal time (s)",
+    "position_m": "the TCP's true position (m)",
+    "velocity_m_per_s": "the TCP's true velocity (m/s)",
+    "current_A": "the motor's true current (A)",
+    "hand_position_m": "where the hand wants the TCP (m)",
+    "hand_force_N": "the hand's force on the TCP, +x (N)",
+    "environment_force_N": "the virtual environment's force at the true state (N)",
+    "friction_force_N": "the friction force on the TCP (N)",
+    "duty_commanded": "the duty sent for [t_k, t_(k+1)), after the start ramp (and, live, "
+                      "the safety stage) (1)",
+    "duty_applied": "the duty the bridge applies over [t_k, t_(k+1)), clipped to +-1 (1)",
+    "voltage_V": "the voltage applied to the motor (V)",
+    "saturated": "1 where the amplifier's voltage saturated",
+    "current_limited": "1 where the current limit lowered the voltage",
+    "at_end_stop": "1 where the TCP touched an end stop",
+    "actuator_work_J": "the motor's work on the TCP since t = 0 (J)",
+    "measured_position_m": "the conditioned encoder reading the law saw (m)",
+    "measured_velocity_m_per_s": "the filtered velocity estimate the law saw (m/s)",
+    "measured_current_A": "the filtered current reading the law saw (A)",
+    "measured_force_N": "the conditioned force-sensor reading, hand on TCP, +x (N)",
+    "controller.duty_command": "the control law's command out[0], before the safety stage (1)",
+    # live only
+    "tick": "k, the tick's number from 0",
+    "wall_time_s": "when the tick really started, from the run's start (s)",
+    "tick_duration_s": "how long the tick's work took (s)",
+    "measured_environment_force_N": "the environment's force at the measured state (N)",
+    "duty_applied_before": "the duty the device reports it held over [t_(k-1), t_k) (1)",
+    "duty_mismatch": "1 where duty_applied_before is not the duty commanded the tick before",
+    "force_scale": "the safety stage's envelope, 0 to 1 (the start ramp)",
+    "fresh": "1 where the readings were new this tick",
+    "fault": "the latched fault's code, 0 none",
+    "overruns": "overruns so far",
+    "stamp": "k again (the row's seqlock stamp)",
+}
