@@ -29,17 +29,25 @@ from ..runtime.safety import FAULT_CAUSES, FAULT_ESTOP
 COLUMNS = {
     "tick": "tick",
     "time_s": "time_s",
-    "position_m": "position_m",                # the measured position (encoder)
-    "velocity_m_per_s": "velocity_m_per_s",    # the measured velocity
-    "force_N": "force_N",                      # the force sensor: the hand's force on the TCP
-    "environment_force_N": "environment_force_N",  # the law's environment force on the TCP
-    "current_A": "current_A",                  # the measured (filtered) motor current
-    "duty": "duty",                            # the duty sent, after the safety stage
-    "duty_controller": "duty_controller",      # the law's own duty, before the safety stage
-    "force_scale": "force_scale",              # the safety envelope, 0 to 1
+    # the measured position (encoder)
+    "position_m": "measured_position_m",
+    # the measured velocity
+    "velocity_m_per_s": "measured_velocity_m_per_s",
+    # the force sensor: the hand's force on the TCP
+    "force_N": "measured_force_N",
+    # the law's environment force on the TCP
+    "environment_force_N": "measured_environment_force_N",
+    # the measured (filtered) motor current
+    "current_A": "measured_current_A",
+    # the duty sent, after the safety stage
+    "duty": "duty_commanded",
+    # the law's own duty, before the safety stage
+    "duty_controller": "controller.duty_command",
+    # the safety envelope, 0 to 1
+    "force_scale": "force_scale",
     "fault": "fault",
     "overruns": "overruns",
-    "true_current_A": "true_current_A",        # sim only: the motor's true current
+    "true_current_A": "current_A",        # sim only: the motor's true current
     "hand_position_m": "hand_position_m",      # sim only: where the hand wants to be
 }
 
