@@ -735,7 +735,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                      "other: give one")])
     run = LiveRun(scenario, device=args.device, rate_hz=args.rate, duration=duration,
                   record=args.record, safety=safety, wait=wait,
-                  on_frame=on_frame if status else None)
+                  on_frame=on_frame if status else None, allow_unstable=args.allow_unstable)
     if not args.view and (args.port != 8050 or args.host != "127.0.0.1"
                           or args.frame_rate != 60.0):
         raise HapticlabError("--port, --host and --frame-rate set the live view: add --view")
@@ -804,6 +804,9 @@ def _add_runtime_commands(sub) -> None:
                    help="how the loop waits for a tick: spin (the default; holds a core), "
                         "hybrid (sleeps, then spins the last 200 us; real-time scheduler "
                         "where allowed; the default with --view) or sleep")
+    p.add_argument("--allow-unstable", action="store_true",
+                   help="start a scenario beyond the stability bound (refused without it; "
+                        "the summary's warnings then say it ran beyond the bound)")
     p.add_argument("--view", action="store_true",
                    help="serve the live view (scene, scopes, controls) on a web page")
     from .view.cli import add_view_arguments, frame_rate

@@ -50,6 +50,7 @@ from .layout import TickLayout
 from .loop import LoopConfig
 from .safety import FAULT_CAUSES, FAULT_WATCHDOG, SafetyLimits
 from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, I, SharedBlock
+from .stability_guard import SceneBounds, check_controller
 
 #: the fastest haptic loop allowed (Hz): a tick's work costs 20 us (spinning, caches
 #: warm) to 60 us (after a sleep) on this project's machine (bench/bench_rt.py), so
@@ -73,7 +74,8 @@ class LiveRun:
                  cpu: int | None | str = "auto", realtime: bool = True,
                  spin_s: float = 200e-6, consumer_hz: float = 60.0,
                  capacity: int = 65536, keep: bool = False,
-                 on_frame: Callable[[Snapshot], None] | None = None) -> None:
+                 on_frame: Callable[[Snapshot], None] | None = None,
+                 allow_unstable: bool = False) -> None:
         self.url = parse_device_url(device)
         rate = (1.0 / scenario.period) if rate_hz is None else rate_hz
         self.rate_hz = check_number("--rate", rate, RATE_BOUNDS)
@@ -123,8 +125,11 @@ class LiveRun:
         self._first_start: tuple[float, float] | None = None
         self._last_start: tuple[float, float] | None = None
         self._error: str | None = None
-        # the sliders' ranges are the scene's as it started: they do not move with it
+        # the sliders' ranges are the scene's as it started: they do not move with it; their
+        # stability bounds do (stability_guard, cached per scene)
         self._tunables = {t.target: t for t in scene_tunables(self.controller)}
+        self.allow_unstable, self._bounds, self._guard_warnings = bool(allow_unstable), \
+            SceneBounds(), []
         self._scene_lock = threading.RLock()  # scene changes may come from several threads
         self.hand_target_m: float | None = None
 
@@ -133,6 +138,7 @@ class LiveRun:
         """Start the loop's process; return once it runs (or raise, the device zeroed)."""
         if self.views is not None:
             raise HapticlabError("this LiveRun was started already: make a new one")
+        self._guard_start()
         ctrl = self.controller
         self.shared = SharedBlock.make(self.layout.size, self.capacity,
                                        ctrl.environment_table.size, ctrl.packed.size)
@@ -153,6 +159,22 @@ class LiveRun:
                                           daemon=True)
         self._consumer.start()
         return self
+
+    def _guard_start(self) -> None:
+        """A scenario beyond the stability bound (:mod:`.stability_guard`) is refused
+        before the device is touched, unless ``allow_unstable``; then the summary's
+        ``warnings`` say so. What the guard cannot judge is a warning too."""
+        verdict = check_controller(self.controller)
+        self._guard_warnings = verdict.warnings
+        if verdict.stable:
+            return
+        text = (f"the scenario is beyond the stability bound ({verdict.method}: "
+                f"{verdict.detail})")
+        if not self.allow_unstable:
+            raise ParameterError(f"{text}: it is not started; make it stable (a softer wall, "
+                                 "other gains), or run it anyway with allow_unstable=True "
+                                 "(hapticlab run --allow-unstable)")
+        self._guard_warnings.append(f"{text}: it ran beyond the bound (allow_unstable)")
 
     def _launch(self, ctrl) -> None:
         if self.record_path is not None:
@@ -286,11 +308,40 @@ class LiveRun:
                     "linear ramp between its two table rows is not the object in between")
         new = type(ctrl)(ctrl.params if params is None else params, ctrl.device, env,
                          ctrl.period, ctrl.delay)
+        self._guard_scene(ctrl, new)
         if not self.views.mailbox.post(ramp_s, new.environment_table, new.packed):
             raise HapticlabError("scene change refused: the loop has not yet taken the "
                                  "previous changes")
         self.controller = new
         self._event({"kind": "scene", "ramp_s": ramp_s})
+
+    def _guard_scene(self, old, new) -> None:
+        """Refuse ``new`` when it is beyond the stability bound (:mod:`.stability_guard`),
+        naming the changed tunable, its value and its bound; a run let beyond the bound
+        (``allow_unstable``) may still move towards it (its largest pole no farther out)."""
+        verdict = check_controller(new)
+        if verdict.stable:
+            return
+        before = check_controller(old)
+        if not before.stable and before.margin is not None and verdict.margin is not None \
+                and verdict.margin >= before.margin:
+            return
+        was = {t.target: t.value for t in scene_tunables(old)}
+        changed = [t for t in scene_tunables(new) if was.get(t.target, t.value) != t.value]
+        bounds = self._bounds.get(old, [t.target for t in changed])
+        why = f"({verdict.method}: {verdict.detail})"
+        for t in changed:
+            b = bounds.get(t.target)
+            unit = f" {t.unit}" if t.unit and t.unit != "1" else ""
+            if b is not None and b.upper is not None and t.value > b.upper:
+                raise ParameterError(f"{t.target} = {t.value!r} is not allowed: must be at "
+                                     f"most {b.upper:.6g}{unit}, the stability bound {why}")
+            if b is not None and b.lower is not None and t.value < b.lower:
+                raise ParameterError(f"{t.target} = {t.value!r} is not allowed: must be at "
+                                     f"least {b.lower:.6g}{unit}, the stability bound {why}")
+        names = ", ".join(f"{t.target} = {t.value!r}" for t in changed) or "the scene"
+        raise ParameterError(f"{names} is not allowed: the scene would be beyond the "
+                             f"stability bound {why}")
 
     def set_wall(self, index: int, ramp_s: float = 0.5, **fields) -> None:
         """Move or re-tune object ``index`` of the scene, a wall or any other (its fields:
@@ -312,11 +363,24 @@ class LiveRun:
     # -- a person's hands on the scene (a live view) ---------------------------------
     def tunables(self) -> list[dict]:
         """Every slider of the scene (:mod:`hapticlab.tunables`): ``target``, ``label``,
-        ``doc``, ``unit``, ``lower``, ``upper`` (the declared range, as the run started),
-        ``scale`` (``"linear"`` or ``"log"``) and ``value`` (the one requested now)."""
-        now = {t.target: t.value for t in scene_tunables(self.controller)}
-        return [dict(t.to_json(), value=now.get(t.target, t.value))
-                for t in self._tunables.values()]
+        ``doc``, ``unit``, ``lower``, ``upper`` (the declared range, as the run started,
+        ended at the stability bound), ``scale`` (``"linear"`` or ``"log"``), ``value``
+        (the one requested now), and ``bound_lower``, ``bound_upper`` (the stable range
+        around the current scene, :func:`.stability_guard.tunable_bounds`: None where the
+        declared range ends first or the guard cannot judge) and ``bound_method``."""
+        ctrl = self.controller
+        now = {t.target: t.value for t in scene_tunables(ctrl)}
+        bounds = self._bounds.get(ctrl)
+        out = []
+        for t in self._tunables.values():
+            b = bounds.get(t.target)
+            lo, hi = (None, None) if b is None else (b.lower, b.upper)
+            out.append(dict(t.to_json(), value=now.get(t.target, t.value),
+                            lower=t.lower if lo is None else max(t.lower, lo),
+                            upper=t.upper if hi is None else min(t.upper, hi),
+                            bound_lower=lo, bound_upper=hi,
+                            bound_method="not covered" if b is None else b.method))
+        return out
 
     def set_tunable(self, target: str, value, ramp_s: float = 0.5) -> None:
         """Move one tunable (``environment.N.FIELD`` or ``controller.FIELD``) to ``value``,
@@ -564,6 +628,7 @@ class LiveRun:
             warnings.append(self._error)
         if getattr(self, "_frame_error", None):
             warnings.append(self._frame_error)
+        warnings += self._guard_warnings
         counters = self._report.get("counters", {})
         dropped = {k: v for k, v in counters.items() if v}
         if dropped:

@@ -94,7 +94,7 @@ UNSTABLE_TOLERANCE = 1e-7
 INTEGRATOR_TOLERANCE = 1e-6
 #: ticks the loop is marched from its start before it is linearised (the map is
 #: piecewise linear: any state in the linear region gives the same Jacobian)
-MARCH_TICKS = 60
+MARCH_TICKS = 100
 #: relative resolution of a bound's bisection
 BOUND_RTOL = 2e-3
 #: points of the scan that looks for the first unstable value on each side
@@ -271,6 +271,23 @@ class _Linearised:
             linear = linear and w.side * (z[0] - w.position) > 0.0
         return np.concatenate([z1, cs, ss]), bool(linear), float(out[0, 0])
 
+    def march(self, state, force_N, ticks: int):
+        """``ticks`` ticks from ``state`` in one call of the compiled loop (the command
+        applied at once): the state after them."""
+        from ..device.sensors import MEASUREMENT_SIZE
+        from ..engine.kernel import DRIVE_LOG_SIZE, run_loop
+
+        o, c = self.one, self.one.ctrl
+        z = np.ascontiguousarray(state[:3], dtype=float)
+        cs = np.array(state[3:3 + o.n_ctrl], dtype=float)
+        ss = np.array(state[3 + o.n_ctrl:], dtype=float)
+        z1 = run_loop(c.kernel, c.packed, cs, c.environment_table, o.sens_p, ss, o.plant_p,
+                      o.phi, o.g0, o.g1, o.no_work, o.n_sub, 0, z,
+                      np.full(ticks * o.n_sub + 1, float(force_N)), np.zeros((ticks, 2)),
+                      np.zeros((ticks, 3)), np.zeros((ticks, MEASUREMENT_SIZE)),
+                      np.zeros((ticks, c.output_size)), np.zeros((ticks, DRIVE_LOG_SIZE)))
+        return np.concatenate([z1, cs, ss])
+
 
 #: how deep the operating point of a contact case lies in its wall (m)
 CONTACT_DEPTH_M = 1e-3
@@ -374,14 +391,19 @@ def _poles_verdict(controller, case: _Case) -> CaseVerdict:
     one = lin.one
     state = one.initial(start)
     good = None
+    # the march in one call when it ends in the linear region (the common case); tick by
+    # tick otherwise, to keep the last linear state of it
     # a state that is NaN after the first tick (an absent force sensor's reading) stays
     # NaN and nothing finite reads it; any other that turns non-finite is a runaway
-    absent = None
-    for _ in range(MARCH_TICKS):
+    first, _, _ = lin.tick(state, force, False)
+    absent = ~np.isfinite(first)
+    absent[:3] = False
+    marched = lin.march(state, force, MARCH_TICKS)
+    after, linear, _ = lin.tick(marched, force, False)
+    if linear and np.all(np.isfinite(after[~absent])):
+        good = marched
+    for _ in range(0 if good is not None else MARCH_TICKS):
         nxt, linear, _ = lin.tick(state, force, False)
-        if absent is None:
-            absent = ~np.isfinite(nxt)
-            absent[:3] = False  # the plant's own state never is
         if not np.all(np.isfinite(nxt[~absent])):
             break
         if linear:
@@ -638,21 +660,25 @@ def tunable_bounds(controller, targets=None) -> dict[str, Bound]:
 
 @dataclass
 class SceneBounds:
-    """A small cache of :func:`tunable_bounds` per scene (the key of the case cache)."""
+    """:func:`tunable_bounds` cached per scene and target (a live run's sliders: a
+    slider's bounds are computed once per scene, and a refusal reuses them)."""
 
-    size: int = 16
+    size: int = 4096
     _cache: OrderedDict = field(default_factory=OrderedDict)
 
-    def get(self, controller) -> dict[str, Bound]:
-        try:
-            key = (type(controller), controller.params, controller.device,
-                   controller.environment.objects, controller.period, controller.delay)
-            hash(key)
-        except TypeError:
-            return tunable_bounds(controller)
-        if key not in self._cache:
-            self._cache[key] = tunable_bounds(controller)
-            if len(self._cache) > self.size:
+    def get(self, controller, targets=None) -> dict[str, Bound]:
+        """The bounds of ``targets`` (every tunable when None) around ``controller``."""
+        scene = _case_key(controller, _Case("", controller.environment.objects, None))
+        if scene is None:
+            return tunable_bounds(controller, targets)
+        from ..tunables import scene_tunables
+
+        names = [t.target for t in scene_tunables(controller)
+                 if targets is None or t.target in targets]
+        missing = [n for n in names if (scene, n) not in self._cache]
+        if missing:
+            for name, bound in tunable_bounds(controller, missing).items():
+                self._cache[(scene, name)] = bound
+            while len(self._cache) > self.size:
                 self._cache.popitem(last=False)
-        self._cache.move_to_end(key)
-        return self._cache[key]
+        return {n: self._cache[(scene, n)] for n in names}
