@@ -28,6 +28,8 @@ from hapticlab.scenario import load_scenario
 HOLD = SafetyLimits(missed_deadline="hold")
 K_HAND, B_HAND, K_WALL, X_WALL = 200.0, 5.0, 2000.0, 0.02
 
+# the wall's 1 N*s/m: without it the Phantom's 0.011 N*s/m leaves a 2e3 N/m wall beyond
+# the stability bound (about 1.2e3 N/m; with it, 2.8e3 N/m: runtime/stability_guard.py)
 SCENE = f"""
 [device]
 preset = "phantom-premium"
@@ -36,7 +38,7 @@ preset = "phantom-premium"
 architecture = "open-loop-impedance"
 
 [environment]
-objects = [{{ type = "wall", position = {X_WALL}, side = 1, stiffness = {K_WALL} }}]
+objects = [{{ type = "wall", position = {X_WALL}, side = 1, stiffness = {K_WALL}, damping = 1.0 }}]
 
 [operator]
 type = "hand"
@@ -148,12 +150,12 @@ def test_a_slider_within_its_range_reaches_the_loop_and_one_outside_changes_noth
         stiffness = sliders["environment.0.stiffness"]
         assert stiffness["value"] == K_WALL and stiffness["unit"] == "N/m"
         wait_for_tick(run, 50)
-        too_big = stiffness["upper"] * 10
+        too_big = 1e8  # beyond the declared range (the slider's upper is the stability bound)
         with pytest.raises(ParameterError) as err:
             run.set_tunable("environment.0.stiffness", too_big)
         text = str(err.value)
         assert "environment.0.stiffness" in text and f"{too_big!r}" in text
-        assert f"{stiffness['lower']:g}" in text and f"{stiffness['upper']:g}" in text
+        assert f"{stiffness['lower']:g}" in text and "to 1e+07 N/m" in text
         for bad in ("stiff", None, float("inf")):
             with pytest.raises(ParameterError, match="environment.0.stiffness"):
                 run.set_tunable("environment.0.stiffness", bad)
