@@ -20,6 +20,8 @@ from hapticlab.cli import build_parser, main
 
 ROOT = Path(__file__).resolve().parent.parent
 WALL = ROOT / "examples" / "wall.toml"
+#: wall.toml is beyond the stability bound, which a live run refuses (runtime/stability_guard)
+STABLE_WALL = ROOT / "examples" / "wall_fast_current_filter.toml"
 
 
 def run(*args, progress: str | None = None, merge: bool = False, check: bool = True):
@@ -91,7 +93,7 @@ def test_version_is_the_installed_distribution():
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "run.csv"
-    run("run", WALL, "--duration", "0.2", "--wait", "sleep", "--record", path, "--json",
+    run("run", STABLE_WALL, "--duration", "0.2", "--wait", "sleep", "--record", path, "--json",
         "--quiet")
     return path
 
@@ -108,7 +110,7 @@ JSON_COMMANDS = {
     "presets": lambda tmp, rec: ["presets"],
     "design current-loop": lambda tmp, rec: ["design", "current-loop", "--omega1", "300",
                                              "--omega2", "250", "--period", "0.001"],
-    "run": lambda tmp, rec: ["run", WALL, "--duration", "0.2", "--wait", "sleep"],
+    "run": lambda tmp, rec: ["run", STABLE_WALL, "--duration", "0.2", "--wait", "sleep"],
     "replay": lambda tmp, rec: ["replay", rec],
     "sweep": lambda tmp, rec: ["sweep", ROOT / "examples" / "sweep_wall_stiffness.toml"],
     "tune": lambda tmp, rec: ["tune", ROOT / "examples" / "tune_current_loop.toml",
