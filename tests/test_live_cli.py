@@ -203,7 +203,10 @@ def test_a_remote_device_without_the_force_sensor_is_refused(tmp_path):
                               stderr=subprocess.PIPE, text=True)
     try:
         port = server_port(server)
-        result = cli("run", needs, "--duration", "0.2", "--device", f"udp://127.0.0.1:{port}")
+        # (its 1e6 N/m walls are beyond this law's stability bound: allowed, to reach the
+        # device's refusal)
+        result = cli("run", needs, "--duration", "0.2", "--device", f"udp://127.0.0.1:{port}",
+                     "--allow-unstable")
     finally:
         server.kill()
     assert result.returncode == 2
