@@ -79,3 +79,24 @@ def test_an_admittance_laws_derived_model_and_gains_are_the_documented_ones():
         max(0.0, 1.4 * device.mass * w - device.damping), rel=1e-12)
     slider = find_tunable(scene_tunables(ctrl), "controller.virtual_mass")
     assert slider.value == ctrl.resolved("virtual_mass")
+
+
+def test_a_stability_bound_ends_the_range_and_the_refusal_says_so():
+    """``check(value, bound)``: the slider's range is the declared one ended at the bound
+    (runtime/stability_guard.py gives it), and a refusal names that range and why."""
+    t = find_tunable(scene_tunables(controller(Wall(stiffness=2e3))), "environment.0.stiffness")
+    bound = (None, 2.5e6, "linearised poles")
+    assert t.check(2.5e6, bound) == 2.5e6 and t.check(10.0, bound) == 10.0
+    with pytest.raises(ParameterError) as err:
+        t.check(2.6e6, bound)
+    assert str(err.value) == (
+        "environment.0.stiffness = 2600000.0 is not allowed: must be a number from 10 to "
+        "2.5e+06 N/m (the range declared for it, ended at the stability bound (linearised "
+        "poles))")
+    with pytest.raises(ParameterError, match=r"from 20 to 1e\+07 N/m \(the range declared for "
+                                             r"it, ended at the stability bound \(exact"):
+        t.check(19.0, (20.0, None, "exact sampled-loop bound"))
+    # a bound beyond the declared range changes nothing
+    with pytest.raises(ParameterError, match=r"from 10 to 1e\+07 N/m \(the range declared for "
+                                             r"it\)$"):
+        t.check(2e7, (1.0, 5e7, "linearised poles"))

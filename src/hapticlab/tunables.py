@@ -49,18 +49,29 @@ class Tunable:
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
 
-    def check(self, value) -> float:
-        """``value`` as a float if it lies in ``[lower, upper]``; a clear error otherwise."""
-        allowed = (f"a number from {self.lower:g} to {self.upper:g}"
+    def check(self, value, bound=None) -> float:
+        """``value`` as a float if it lies in ``[lower, upper]``; a clear error otherwise.
+
+        ``bound``: the stability bound's ``(lower, upper, method)`` (None on a side it does
+        not end; :func:`hapticlab.runtime.stability_guard.tunable_bounds`): the range is
+        then the slider's, the declared one ended at the bound, and the error says so."""
+        lower, upper, why = self.lower, self.upper, "the range declared for it"
+        if bound is not None:
+            b_lower, b_upper, method = bound
+            lower = lower if b_lower is None else max(lower, b_lower)
+            upper = upper if b_upper is None else min(upper, b_upper)
+            if (lower, upper) != (self.lower, self.upper):
+                why += f", ended at the stability bound ({method})"
+        allowed = (f"a number from {lower:.6g} to {upper:.6g}"
                    + (f" {self.unit}" if self.unit and self.unit != "1" else ""))
         if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 1e308:
             raise ParameterError(f"{self.target} = {value!r} is not allowed: must be {allowed}")
         if isinstance(value, bool) or not isinstance(value, int | float) \
                 or not math.isfinite(value):
             raise ParameterError(f"{self.target} = {value!r} is not allowed: must be {allowed}")
-        if not self.lower <= value <= self.upper:
+        if not lower <= value <= upper:
             raise ParameterError(f"{self.target} = {value!r} is not allowed: must be {allowed} "
-                                 "(the range declared for it)")
+                                 f"({why})")
         return float(value)
 
 

@@ -384,8 +384,16 @@ class LiveRun:
 
     def set_tunable(self, target: str, value, ramp_s: float = 0.5) -> None:
         """Move one tunable (``environment.N.FIELD`` or ``controller.FIELD``) to ``value``,
-        ramped over ``ramp_s``; refused (:class:`ParameterError`) outside its range."""
-        value = find_tunable(self._tunables.values(), target).check(value)
+        ramped over ``ramp_s``; refused (:class:`ParameterError`) outside its range or
+        beyond its stability bound (:meth:`tunables`' ``lower`` and ``upper``)."""
+        tunable = find_tunable(self._tunables.values(), target)
+        try:
+            value = tunable.check(value)
+        except ParameterError:
+            # refused: name the slider's range as tunables() gives it, ended at the bound
+            b = self._bounds.get(self.controller, [target]).get(target)
+            tunable.check(value, None if b is None else (b.lower, b.upper, b.method))
+            raise
         kind, *rest = target.split(".")
         if kind == "environment":  # set_wall and set_params hold the scene's lock
             self.set_wall(int(rest[0]), ramp_s=ramp_s, **{rest[1]: value})
