@@ -5,8 +5,8 @@
     from hapticlab.scenario import load_scenario
     from hapticlab.runtime.live import LiveRun
 
-    with LiveRun(load_scenario("examples/wall.toml"), device="sim", duration=5.0,
-                 record="run.csv") as run:
+    with LiveRun(load_scenario("examples/wall_fast_current_filter.toml"), device="sim",
+                 duration=5.0, record="run.csv") as run:
         snap = run.snapshot()                  # the newest tick, never torn
         run.set_wall(0, stiffness=5e3, ramp_s=0.5)
     print(run.summary["jitter_us"])
@@ -17,7 +17,8 @@ process keeps one consumer thread at ``consumer_hz`` (default 60 Hz): it
 drains every published row into the recording and the run's statistics,
 and calls ``on_frame(snapshot)`` for a status line or a view. Scene changes
 (:meth:`LiveRun.set_scene`, :meth:`LiveRun.set_wall`, :meth:`LiveRun.set_params`)
-are validated here, by making the controller anew with them, and handed to
+are validated here, by making the controller anew with them, checked against
+the stability bound (:mod:`.stability_guard`: refused beyond it), and handed to
 the loop whole, which ramps every changed number linearly over ``ramp_s``.
 """
 

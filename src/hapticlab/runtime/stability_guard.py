@@ -77,6 +77,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
@@ -442,6 +443,9 @@ def _poles_verdict(controller, case: _Case) -> CaseVerdict:
 
 # -- the verdict --------------------------------------------------------------------
 _case_cache: OrderedDict = OrderedDict()
+# a live run asks from several threads (the API's, a view's): the cache's reads and
+# writes hold this lock; the verdicts themselves are computed outside it
+_cache_lock = threading.Lock()
 
 
 def _case_key(controller, case: _Case):
@@ -457,16 +461,20 @@ def _case_key(controller, case: _Case):
 def _case_verdict(controller, case: _Case, sampled) -> CaseVerdict:
     key = _case_key(controller, case)
     key = None if key is None else (*key, sampled is None)
-    if key is not None and key in _case_cache:
-        _case_cache.move_to_end(key)
-        return _case_cache[key]
+    if key is not None:
+        with _cache_lock:
+            found = _case_cache.get(key)
+            if found is not None:
+                _case_cache.move_to_end(key)
+                return found
     verdict = _exact_verdict(case, sampled) if sampled is not None else None
     if verdict is None:
         verdict = _poles_verdict(_remade(controller, case.objects), case)
     if key is not None:
-        _case_cache[key] = verdict
-        if len(_case_cache) > _CACHE_SIZE:
-            _case_cache.popitem(last=False)
+        with _cache_lock:
+            _case_cache[key] = verdict
+            while len(_case_cache) > _CACHE_SIZE:
+                _case_cache.popitem(last=False)
     return verdict
 
 
@@ -665,6 +673,7 @@ class SceneBounds:
 
     size: int = 4096
     _cache: OrderedDict = field(default_factory=OrderedDict)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def get(self, controller, targets=None) -> dict[str, Bound]:
         """The bounds of ``targets`` (every tunable when None) around ``controller``."""
@@ -675,10 +684,15 @@ class SceneBounds:
 
         names = [t.target for t in scene_tunables(controller)
                  if targets is None or t.target in targets]
-        missing = [n for n in names if (scene, n) not in self._cache]
+        with self._lock:
+            have = {n: self._cache[(scene, n)] for n in names if (scene, n) in self._cache}
+        missing = [n for n in names if n not in have]
         if missing:
-            for name, bound in tunable_bounds(controller, missing).items():
-                self._cache[(scene, name)] = bound
-            while len(self._cache) > self.size:
-                self._cache.popitem(last=False)
-        return {n: self._cache[(scene, n)] for n in names}
+            fresh = tunable_bounds(controller, missing)
+            have.update(fresh)
+            with self._lock:
+                for name, bound in fresh.items():
+                    self._cache[(scene, name)] = bound
+                while len(self._cache) > self.size:
+                    self._cache.popitem(last=False)
+        return {n: have[n] for n in names}
