@@ -25,6 +25,7 @@ import math
 import os
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -32,11 +33,13 @@ import pytest
 
 from hapticlab.analysis.stability import reduced_device, stable_max_stiffness
 from hapticlab.controllers import REGISTRY, get_architecture
+from hapticlab.controllers.impedance_law import ImpedanceArchitecture, ImpedanceTerms
 from hapticlab.device.presets import get_preset
 from hapticlab.engine import Simulation, simulate
 from hapticlab.environment import Environment, Wall
 from hapticlab.errors import ParameterError
 from hapticlab.operator import ForceOperator
+from hapticlab.params import Validated, param
 from hapticlab.runtime import stability_guard as guard
 from hapticlab.runtime.live import LiveRun
 from hapticlab.runtime.safety import SafetyLimits
@@ -125,6 +128,47 @@ def test_the_linearised_poles_meet_the_exact_loop_with_its_delay(delay, damping)
         position=0.0, stiffness=1.05 * exact, damping=damping))
 
 
+@dataclass(frozen=True)
+class CompensatedParams(Validated):
+    environment_gain: float = param("1", "g_e", gt=0.0, default=2.0, tune=(0.5, 5.0, "log"))
+    viscous_compensation: float = param("N*s/m", "b_f", default=60.0,
+                                        tune=(0.0, 100.0, "linear"))
+
+
+class CompensatedImpedance(ImpedanceArchitecture):
+    """Open loop, ``g_e F_e + b_f v``: the exact bound's loop with ``K' = g_e K`` and
+    ``B' = g_e B - b_f`` (a test law, not registered)."""
+
+    name = "compensated-impedance"
+    figure = "-"
+    description = "g_e F_e + b_f v, open loop"
+    Params = CompensatedParams
+
+    def current_loop(self):
+        return None
+
+    def terms(self) -> ImpedanceTerms:
+        return ImpedanceTerms(environment_gain=self.params.environment_gain,
+                              viscous_compensation=self.params.viscous_compensation)
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_the_exact_bound_with_its_gain_and_shift_meets_the_engines_poles(delay):
+    """``K' = g_e K``, ``B' = g_e B - b_f`` with 1 sample of delay or none: the exact
+    bound's wall stiffness (closed form) and verdicts against the engine's loop
+    linearised, which runs the law's own kernel with its terms."""
+    device = reduced_device(1.0, 150.0, 1e-3)
+    ctrl = CompensatedImpedance(CompensatedParams(), device, Environment((
+        Wall(position=0.0, stiffness=1e4, damping=10.0),)), 1e-3, delay)
+    bound = guard.tunable_bounds(ctrl)[STIFFNESS]
+    assert bound.method == guard.METHOD_EXACT
+    for factor, stable in ((0.995, True), (1.005, False)):
+        at = guard.with_value(ctrl, STIFFNESS, factor * bound.upper)
+        exact = guard.check_controller(at)
+        assert exact.method == guard.METHOD_EXACT and exact.stable is stable, factor
+        assert guard.check_controller(at, method=guard.METHOD_POLES).stable is stable, factor
+
+
 # -- method 2 on every architecture --------------------------------------------------------
 @pytest.mark.parametrize("stiffness", [1e5, 1e6])
 def test_every_architecture_is_judged_and_agrees_with_the_engine(stiffness):
@@ -152,6 +196,21 @@ def test_every_architecture_is_judged_and_agrees_with_the_engine(stiffness):
         assert case.stable is not grows(ctrl, ctrl.environment.objects[0]), name
         assert verdict.stable is all(c.stable is not False for c in verdict.cases)
     assert judged >= len(REGISTRY) - 3
+
+
+def test_a_case_no_method_covers_is_allowed_and_named():
+    """A wall beyond the end stop has no operating point: the case is not covered, the
+    scene (stable in free space) is allowed and the warning names the case."""
+    cls = get_architecture("open-loop-impedance")
+    ctrl = cls(cls.Params(), get_preset("kth-ballscrew"),
+               Environment((Wall(position=0.06, stiffness=1e5),)), 1e-3)
+    verdict = guard.check_controller(ctrl)
+    assert verdict.stable is True and verdict.method == guard.METHOD_POLES
+    assert [c.stable for c in verdict.cases] == [True, None]
+    assert verdict.warnings == [
+        "the stability guard cannot judge the case in contact with wall 0: the wall at "
+        "0.06 m lies at or beyond the device's end stop at 0.05 m: the handle cannot reach "
+        "into it; it is allowed"]
 
 
 def test_objects_without_a_linear_model_are_allowed_and_said():
@@ -232,9 +291,16 @@ def test_a_scenario_beyond_the_bound_needs_allow_unstable():
                                              r"max \|z\| = 1\.0\d+.*--allow-unstable"):
         run.start()
     assert run.views is None  # nothing was started
-    with LiveRun(load_scenario(BOUNCING), duration=0.2, safety=hold, wait="sleep",
+    with LiveRun(load_scenario(BOUNCING), duration=60.0, safety=hold, wait="sleep",
                  allow_unstable=True) as run:
-        pass
+        # beyond the bound it may move towards it (wall 1 keeps its largest pole) ...
+        run.set_tunable(STIFFNESS, 1e5, ramp_s=0.0)
+        assert run.controller.environment.objects[0].stiffness == 1e5
+        # ... and not farther out
+        with pytest.raises(ParameterError, match="environment.0.stiffness = 3000000.0 is not "
+                                                 "allowed: .*stability bound"):
+            run.set_tunable(STIFFNESS, 3e6)
+        run.stop()
     assert any("it ran beyond the bound (allow_unstable)" in w
                for w in run.summary["warnings"])
 
