@@ -150,12 +150,12 @@ def test_a_slider_within_its_range_reaches_the_loop_and_one_outside_changes_noth
         stiffness = sliders["environment.0.stiffness"]
         assert stiffness["value"] == K_WALL and stiffness["unit"] == "N/m"
         wait_for_tick(run, 50)
-        too_big = 1e8  # beyond the declared range (the slider's upper is the stability bound)
+        too_big = stiffness["upper"] * 10
         with pytest.raises(ParameterError) as err:
             run.set_tunable("environment.0.stiffness", too_big)
         text = str(err.value)
         assert "environment.0.stiffness" in text and f"{too_big!r}" in text
-        assert f"{stiffness['lower']:g}" in text and "to 1e+07 N/m" in text
+        assert f"{stiffness['lower']:g}" in text and f"{stiffness['upper']:g}" in text
         for bad in ("stiff", None, float("inf")):
             with pytest.raises(ParameterError, match="environment.0.stiffness"):
                 run.set_tunable("environment.0.stiffness", bad)

@@ -263,8 +263,9 @@ def test_a_live_request_beyond_the_bound_is_refused_and_the_slider_ends_there(ex
             run.set_tunable(STIFFNESS, 1e7)
         text = str(err.value)
         assert "\n" not in text
-        assert text.startswith(f"{STIFFNESS} = 10000000.0 is not allowed: must be at most "
-                               f"{bound:.6g} N/m, the stability bound (linearised poles:")
+        assert text == (f"{STIFFNESS} = 10000000.0 is not allowed: must be a number from 10 "
+                        f"to {bound:.6g} N/m (the range declared for it, ended at the "
+                        "stability bound (linearised poles))")
         with pytest.raises(ParameterError, match=r"environment\.1\.stiffness = 3000000\.0 "
                                                  r"is not allowed: must be at most"):
             run.set_wall(1, stiffness=3e6)

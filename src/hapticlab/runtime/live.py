@@ -388,18 +388,20 @@ class LiveRun:
         ramped over ``ramp_s``; refused (:class:`ParameterError`) outside its range or
         beyond its stability bound (:meth:`tunables`' ``lower`` and ``upper``)."""
         tunable = find_tunable(self._tunables.values(), target)
+        given = value
         try:
             value = tunable.check(value)
+            kind, *rest = target.split(".")
+            if kind == "environment":  # set_wall and set_params hold the scene's lock
+                self.set_wall(int(rest[0]), ramp_s=ramp_s, **{rest[1]: value})
+            else:
+                self.set_params(ramp_s=ramp_s, **{rest[0]: value})
         except ParameterError:
-            # refused: name the slider's range as tunables() gives it, ended at the bound
+            # refused: where the slider's range (tunables(): the declared one ended at the
+            # stability bound) is why, name that range; the bound is computed only here
             b = self._bounds.get(self.controller, [target]).get(target)
-            tunable.check(value, None if b is None else (b.lower, b.upper, b.method))
+            tunable.check(given, None if b is None else (b.lower, b.upper, b.method))
             raise
-        kind, *rest = target.split(".")
-        if kind == "environment":  # set_wall and set_params hold the scene's lock
-            self.set_wall(int(rest[0]), ramp_s=ramp_s, **{rest[1]: value})
-        else:
-            self.set_params(ramp_s=ramp_s, **{rest[0]: value})
 
     @property
     def hand_draggable(self) -> bool:
