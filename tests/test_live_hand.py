@@ -28,6 +28,8 @@ from hapticlab.scenario import load_scenario
 HOLD = SafetyLimits(max_missed=1_000_000)  # a loaded machine's stalls are no fault here
 K_HAND, B_HAND, K_WALL, X_WALL = 200.0, 5.0, 2000.0, 0.02
 
+# the wall's 1 N*s/m: without it the Phantom's 0.011 N*s/m leaves a 2e3 N/m wall beyond
+# the stability bound (about 1.2e3 N/m; with it, 2.8e3 N/m: runtime/stability_guard.py)
 SCENE = f"""
 [device]
 preset = "phantom-premium"
@@ -36,7 +38,7 @@ preset = "phantom-premium"
 architecture = "open-loop-impedance"
 
 [environment]
-objects = [{{ type = "wall", position = {X_WALL}, side = 1, stiffness = {K_WALL} }}]
+objects = [{{ type = "wall", position = {X_WALL}, side = 1, stiffness = {K_WALL}, damping = 1.0 }}]
 
 [operator]
 type = "hand"
