@@ -145,7 +145,7 @@ class LiveRun:
         self._first_start: tuple[float, float] | None = None
         self._last_start: tuple[float, float] | None = None
         self._error: str | None = None
-        self._guard = None
+        self._orphan = None
         self._zeroed_ns: int | None = None
         self._died_ns: int | None = None
         self._first: Snapshot | None = None
@@ -248,9 +248,9 @@ class LiveRun:
         # device dies with the loop, as sim does)
         from .drivers import orphan_guard
 
-        self._guard = orphan_guard(self.url, self.scenario_live, self.period)
-        guard_fds = tuple(self._guard.pass_fds) if self._guard is not None else ()
-        config = self.loop_config(self._guard.driver_kwargs if self._guard is not None
+        self._orphan = orphan_guard(self.url, self.scenario_live, self.period)
+        guard_fds = tuple(self._orphan.pass_fds) if self._orphan is not None else ()
+        config = self.loop_config(self._orphan.driver_kwargs if self._orphan is not None
                                   else None)
         # a fresh interpreter (not a fork: nothing inherited to stall it; and not
         # multiprocessing's spawn, which re-imports the user's script)
@@ -654,9 +654,9 @@ class LiveRun:
                                       "stops it"})
                 self._write_events()
             self._zero_orphan()
-            if self._guard is not None:
+            if self._orphan is not None:
                 try:
-                    self._guard.close()
+                    self._orphan.close()
                 except Exception:
                     pass
             self.summary = self._statistics(final=True)
