@@ -46,9 +46,11 @@ def _whole(text: str) -> int:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: must be a whole "
+                                         "number >= 0") from None
     if not math.isfinite(value) or value != int(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 0")
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: must be a whole "
+                                         "number >= 0")
     return int(value)
 
 
@@ -56,10 +58,56 @@ def _finite(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: must be a finite "
+                                         "number") from None
     if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: must be a finite number "
+                                         "(not nan or inf)")
     return value
+
+
+#: what argparse's own ``type=`` converters allow, in our words
+_TYPE_ALLOWED = {int: "must be a whole number", float: "must be a finite number"}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the command line's one-line errors.
+
+    A bad value prints ``hapticlab: error: FLAG = 'VALUE' is not allowed: must be ...``
+    (the flag, the value and what is allowed) and exits with status 2, as every other
+    bad input does; argparse's usage block is for ``--help``. Every float an option
+    takes, whatever its ``type=`` (``float`` included, in the runtime modules' own
+    sub-commands), is refused when it is not finite: a NaN compares false with every
+    bound, so a range check written after parsing would let it through.
+    """
+
+    def _flag(self, action: argparse.Action) -> str:
+        return action.option_strings[-1] if action.option_strings else \
+            (action.metavar if isinstance(action.metavar, str) else action.dest).upper()
+
+    def _get_value(self, action, arg_string):
+        try:
+            value = super()._get_value(action, arg_string)
+        except argparse.ArgumentError as err:
+            message = err.message
+            if not message.startswith(repr(arg_string)):  # argparse's "invalid int value"
+                why = _TYPE_ALLOWED.get(action.type, f"must be {message}")
+                message = f"{arg_string!r} is not allowed: {why}"
+            raise argparse.ArgumentError(None, f"{self._flag(action)} = {message}") from None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise argparse.ArgumentError(None, f"{self._flag(action)} = {arg_string!r} is not "
+                                               "allowed: must be a finite number (not nan or "
+                                               "inf)")
+        return value
+
+    def _check_value(self, action, value):
+        if action.choices is not None and value not in action.choices:
+            allowed = ", ".join(map(str, action.choices))
+            raise argparse.ArgumentError(None, f"{self._flag(action)} = {value!r} is not "
+                                               f"allowed: must be one of {allowed}")
+
+    def error(self, message: str):
+        self.exit(2, f"hapticlab: error: {message}; see {self.prog} --help\n")
 
 
 # -- one spelling for each option ------------------------------------------------------
@@ -133,8 +181,9 @@ def _check_outputs(files: dict[str, tuple[Path | None, str]]) -> None:
     """Refuse, before any run, an output that could not be written.
 
     ``files`` maps a flag to ``(path, kind)``, kind ``"plot"`` (a picture whose
-    format is its suffix), ``"file"`` or ``"dir"`` (a report folder, made if missing).
-    Two outputs on one path are refused too.
+    format is its suffix), ``"file"``, a suffix such as ``".csv"`` (a file whose format
+    is fixed: its name must end so, or a ``.mat`` name would hold CSV text) or ``"dir"``
+    (a report folder, made if missing). Two outputs on one path are refused too.
     """
     seen: dict[Path, str] = {}
     for flag, (path, kind) in files.items():
@@ -163,6 +212,9 @@ def _check_outputs(files: dict[str, tuple[Path | None, str]]) -> None:
         if not os.access(parent, os.W_OK):
             raise HapticlabError(f"{flag} {str(path)!r}: the folder {str(parent)!r} is not "
                                  "writable")
+        if kind.startswith(".") and path.suffix.lower() != kind:
+            raise HapticlabError(f"{flag} {str(path)!r} is not allowed: "
+                                 f"{_suffix_why(flag, kind)}")
         if kind == "plot":
             formats = _plot_formats()
             suffix = path.suffix.lower().lstrip(".")
@@ -170,6 +222,18 @@ def _check_outputs(files: dict[str, tuple[Path | None, str]]) -> None:
                 raise HapticlabError(f"{flag} {str(path)!r}: the file name must end in one of "
                                      f"{', '.join('.' + f for f in sorted(formats))} (the "
                                      "plot's format)")
+
+
+def _suffix_why(flag: str, suffix: str) -> str:
+    """Why a file name must end in ``suffix``: a name's suffix says its format, and a
+    reader (MATLAB, a spreadsheet) goes by it."""
+    if flag == "--record":
+        from .runtime.recording import CSV_ONLY
+
+        return CSV_ONLY
+    other = {"--csv": " (it holds CSV text; --mat writes MATLAB)",
+             "--mat": " (it holds MATLAB data; --csv writes CSV)"}
+    return f"the file name must end in {suffix}" + other.get(flag, " (the file's format)")
 
 
 def _print_warnings(warnings: list[str]) -> None:
@@ -197,10 +261,11 @@ def _refuse_unused(pairs: list[tuple[bool, str]]) -> None:
 # -- simulate ------------------------------------------------------------------
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .analysis.metrics import summarize
+    from .cli_outputs import staged
     from .plotting import plot_result
     from .scenario import load_scenario
 
-    _check_outputs({"--csv": (args.csv, "file"), "--mat": (args.mat, "file"),
+    _check_outputs({"--csv": (args.csv, ".csv"), "--mat": (args.mat, ".mat"),
                     "--plot": (args.plot, "plot")})
     scenario = load_scenario(args.scenario)
     sim = scenario.simulation
@@ -218,7 +283,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         for i, (kind, path) in enumerate(exports):
             write = {"csv": result.to_csv, "mat": result.to_mat,
                      "plot": lambda f: plot_result(result, f)}[kind]
-            written[kind] = str(write(path))
+            with staged(path) as tmp:
+                write(tmp)
+            written[kind] = str(path)
             bar.update(exports[i + 1][0] if i + 1 < len(exports) else "")
     if args.json:
         _print_json({**summary, "files": written})
@@ -282,9 +349,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
             outcome["tuning"] = tuning
             outcome["choice"] = choose(outcome["rows"], tuning, tuned[0], tuned[1], tuned[2])
         if args.report is not None:
+            from .cli_outputs import staged_dir
+
             _plot_formats()  # the command line picks the plotting backend
             bar.label("writing the report")
-            report = write_report(outcome, args.report, device)
+            with staged_dir(args.report) as folder:
+                report = args.report / write_report(outcome, folder, device).name
     if args.json:
         data = json_rows(outcome)
         if tuned is not None:
@@ -486,8 +556,11 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
                            progress=bar.callback(i * rows, rows * len(names), f"{name}: "))
                     for i, name in enumerate(names)]
             if args.plot:
+                from .cli_outputs import staged
+
                 bar.label("plotting")
-                plot_zwidth(maps, args.plot)
+                with staged(args.plot) as tmp:
+                    plot_zwidth(maps, tmp)
     except ParameterError as err:
         raise ParameterError(_flag_words(str(err), {
             "architecture": "--architecture", "period": "--period",
@@ -536,8 +609,11 @@ def cmd_impedance(args: argparse.Namespace) -> int:
         bar.label("identifying the impedance by simulation")
         out = compare_impedance(ctrl)
         if args.plot:
+            from .cli_outputs import staged
+
             bar.update("plotting")
-            plot_impedance(out, args.plot)
+            with staged(args.plot) as tmp:
+                plot_impedance(out, tmp)
     if args.json:
         _print_json(out)
         return 0
@@ -709,7 +785,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .runtime.safety import SafetyLimits
     from .scenario import load_scenario
 
-    _check_outputs({"--record": (args.record, "file")})
+    _check_outputs({"--record": (args.record, ".csv")})
     scenario = load_scenario(args.scenario)
     fields = {"watchdog": args.watchdog, "force_limit": args.force_limit,
               "force_ramp_time": args.ramp_time, "velocity_limit": args.velocity_limit,
@@ -839,7 +915,7 @@ def _sentence(text: str) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hapticlab", description=_sentence(__doc__.splitlines()[0].split(": ", 1)[1]),
         epilog="With --json a command prints one JSON object on stdout and nothing else "
                "there. Progress bars go to stderr when it is a terminal "
@@ -960,17 +1036,43 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    for dest, value, message in vars(args).pop("_aliased", []):
-        if getattr(args, dest) != value:
-            parser.error(message)
-    quiet = bool(getattr(args, "quiet", False))
-    progress.set_quiet(quiet)
-    # before anything compiles: --quiet silences the first run's compile notice too
-    _numba_cache.set_compile_notice(not quiet)
-    for notice in pop_notices(args):  # the old spellings', queued while parsing
-        progress.note(notice)
+    command = None
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = args.command
+        for dest, value, message in vars(args).pop("_aliased", []):
+            if getattr(args, dest) != value:
+                parser.error(message)
+        quiet = bool(getattr(args, "quiet", False))
+        progress.set_quiet(quiet)
+        # before anything compiles: --quiet silences the first run's compile notice too
+        _numba_cache.set_compile_notice(not quiet)
+        for notice in pop_notices(args):  # the old spellings', queued while parsing
+            progress.note(notice)
+        return _run(args)
+    except KeyboardInterrupt:
+        return _interrupted(command)
+
+
+def _interrupted(command: str | None) -> int:
+    """Ctrl-C, whatever the command was doing: one line on stderr, exit status 130 (128 +
+    SIGINT, the shell's convention), never a traceback. The outputs are written under a
+    temporary name and renamed when whole (:func:`staged`), so none is left half-written;
+    a second Ctrl-C while this line prints is ignored, so it cannot bring the traceback
+    back."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        print(f"hapticlab: {command or 'start-up'} interrupted (Ctrl-C); no file is left "
+              "half-written", file=sys.stderr, flush=True)
+    except (OSError, ValueError):  # stderr already closed
+        pass
+    return 130
+
+
+def _run(args: argparse.Namespace) -> int:
     import numpy as np
 
     try:

@@ -88,6 +88,13 @@ def _json_line(prefix: str, obj: dict, what: str) -> bytes:
     return (prefix + text + "\n").encode()
 
 
+#: why a recording's name must end in .csv: it is streamed row by row so that a killed run
+#: leaves a readable file, which a .mat (or Parquet) file, written whole, cannot be
+CSV_ONLY = ("a recording is CSV streamed row by row (a killed run leaves it readable), so its "
+            "name must end in .csv; for MATLAB convert it afterwards: hapticlab export "
+            "RECORDING.csv OUT.mat")
+
+
 class RecordingWriter:
     """Stream a run's rows to ``path``; see the module docstring for the format.
 
@@ -100,6 +107,8 @@ class RecordingWriter:
     def __init__(self, path: str | Path, columns: tuple[str, ...] | list[str],
                  meta: dict) -> None:
         self.path = Path(path)
+        if self.path.suffix.lower() != ".csv":  # CSV text under a .mat name misleads a reader
+            raise ParameterError(f"record = {str(self.path)!r} is not allowed: {CSV_ONLY}")
         self.columns = tuple(columns)
         if not self.columns:
             raise ParameterError("recording columns = () is not allowed: give at least one "
@@ -450,7 +459,10 @@ def command(args: argparse.Namespace) -> int:
         bar.label("reading the recording")
         rec = read_recording(args.recording)
         bar.update("writing the .mat file")
-        export_mat(rec, out)
+        from ..cli_outputs import staged
+
+        with staged(out) as tmp:  # whole or not at all, Ctrl-C included
+            export_mat(rec, tmp)
         bar.update("")
     if not getattr(args, "quiet", False):
         print(f"wrote {out} ({rec.rows} rows, {len(rec.columns)} columns, {len(rec.events)} "

@@ -80,10 +80,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                               scheduler=args.scheduler, workers=args.workers)
             seconds = time.perf_counter() - start  # the runs' time, not the plot's
             if args.plot is not None:
+                from ..cli_outputs import staged
                 from ..plots.sweep_plot import sweep_plot
 
                 bar.label("plotting")
-                sweep_plot(table, spec, args.plot, args.plot_metric)
+                with staged(args.plot) as tmp:
+                    sweep_plot(table, spec, tmp, args.plot_metric)
     except KeyboardInterrupt:
         kept = f"; the {done[0]} runs of the chunks finished are in {str(args.out)!r}" \
             if args.out is not None else ""

@@ -69,13 +69,20 @@ def command(args: argparse.Namespace) -> int:
                              "of trials, 1 or more")
     from ..scenario import load_scenario
     scenario = load_scenario(args.scenario)
-    out = tune(scenario, weights, sense, args.objective, constraints, args.budget, args.seed,
-               batch)
-    if args.plot is not None:
-        from ..plots.tune_plot import plot_tune
+    from .. import progress
 
-        plot_tune(out, args.plot)
-        out["plot"] = str(args.plot)
+    # the trials, then the tuned and default parameters re-measured
+    with progress.Progress(args.budget + 2, "tune", unit="trial") as bar:
+        out = tune(scenario, weights, sense, args.objective, constraints, args.budget,
+                   args.seed, batch, progress=bar.callback())
+        if args.plot is not None:
+            from ..cli_outputs import staged
+            from ..plots.tune_plot import plot_tune
+
+            bar.label("plotting")
+            with staged(args.plot) as tmp:
+                plot_tune(out, tmp)
+            out["plot"] = str(args.plot)
     if args.json:
         from ..analysis.estimate import jsonable
 

@@ -88,19 +88,28 @@ DEFAULT_BATCH = 4
 
 
 def tune(scenario, weights, sense, objective_text, constraints, budget, seed=0,
-         batch: int = DEFAULT_BATCH) -> dict:
+         batch: int = DEFAULT_BATCH, progress=None) -> dict:
     """Tune ``scenario``'s architecture on its device; the JSON object of ``tune --json``."""
     return tune_architecture(scenario.device, scenario.architecture, weights, sense,
                              objective_text, constraints, budget, seed,
-                             scenario.environment, scenario.period, batch)
+                             scenario.environment, scenario.period, batch, progress)
 
 
 def tune_architecture(device, cls, weights, sense, objective_text, constraints, budget,
                       seed=0, environment=None, period=None,
-                      batch: int = DEFAULT_BATCH) -> dict:
+                      batch: int = DEFAULT_BATCH, progress=None) -> dict:
     """Tune ``cls`` on ``device`` (``environment`` and ``period`` only resolve the
     tunables' values: default, an empty scene at the device's period), ``batch`` trials
-    at a time."""
+    at a time. ``progress(done, total, label)`` (:data:`hapticlab.progress.Callback`) is
+    told after each trial and each of the two closing measurements, of ``budget + 2``."""
+    total = budget + 2
+    done = [0]
+
+    def step(label: str, n: int = 1) -> None:
+        done[0] += n
+        if progress is not None:
+            progress(done[0], total, label)
+
     from ..environment import Environment
 
     environment = Environment(()) if environment is None else environment
@@ -136,11 +145,19 @@ def tune_architecture(device, cls, weights, sense, objective_text, constraints, 
         from .batch_measure import measure_batch
 
         try:
-            return [judged(m) for m in measure_batch(device, cls, values_list, area)]
+            out = [judged(m) for m in measure_batch(device, cls, values_list, area)]
         except DESIGN_FAILURES:
-            return [evaluate(v) for v in values_list]  # find which trial cannot be built
+            out = [evaluate(v) for v in values_list]  # find which trial cannot be built
+        step(f"trial {done[0] + len(values_list)}", len(values_list))
+        return out
 
-    records = search.run_study(tunables, evaluate, budget, sense, seed, evaluate_batch, batch)
+    def evaluate_one(values):
+        out = evaluate(values)
+        step(f"trial {done[0] + 1}")
+        return out
+
+    records = search.run_study(tunables, evaluate_one, budget, sense, seed, evaluate_batch,
+                               batch)
     top = search.best(records, sense)
     warnings = []
     gamed = sum(1 for r in records if r["stable"] and not r["stiffness_credible"])
@@ -161,7 +178,9 @@ def tune_architecture(device, cls, weights, sense, objective_text, constraints, 
     else:
         tuned_values = dict(top["values"])
     tuned = objectives.measure(device, cls, tuned_values, area)  # re-measured
+    step("the tuned parameters re-measured")
     default = objectives.measure(device, cls, defaults, area)
+    step("the defaults measured")
     obj_t = objectives.objective_value(weights, tuned, default)
     obj_d = objectives.objective_value(weights, default, default)
     warnings += exact_bound_warnings(name, device.name, tuned, default)
