@@ -1063,12 +1063,18 @@ def _interrupted(command: str | None) -> int:
     back."""
     import signal
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # main() called outside the main thread: nothing to ignore there
+        previous = None
     try:
         print(f"hapticlab: {command or 'start-up'} interrupted (Ctrl-C); no file is left "
               "half-written", file=sys.stderr, flush=True)
     except (OSError, ValueError):  # stderr already closed
         pass
+    finally:
+        if previous is not None:  # main() in a caller's process leaves its Ctrl-C as it was
+            signal.signal(signal.SIGINT, previous)
     return 130
 
 

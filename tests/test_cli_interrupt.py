@@ -1,0 +1,262 @@
+"""Ctrl-C in every command: one line on stderr, exit status 130, no traceback, and no
+half-written file or report folder. In real processes.
+
+The SIGINT is timed by the command's progress, not by a sleep: the command runs with its
+progress bar forced on (``HAPTICLAB_PROGRESS=1``) and its stderr into a pipe that the
+test reads until the bar names a step inside the command's main work (a run done, a
+trial measured, a B row mapped). The test then fills the pipe to the brim (a few
+syscalls, well under a millisecond), so that the command's next write to stderr blocks,
+and only then sends SIGINT: the command cannot run past its next bar update, nor finish
+(its bar's close writes too). Each marker is followed by far more work than that
+millisecond (whole simulated runs, a plot), so the interrupt lands inside the work on
+any machine, fast or loaded. Where exactly it lands (this step or a later one) may
+vary, so each output is checked to be absent or whole, never part-written.
+
+What a terminal shows is the last ``\\r``-segment of each line (tqdm redraws its bar in
+place with ``\\r`` and clears it on close); the forced bar's frames begin with the
+command's name and a colon, the interrupt's line with ``hapticlab:``.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hapticlab.cli import build_parser, main
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+FILLER = b"\0"
+
+
+def _interrupt_at(args: list[str], marker: bytes, cwd: Path, timeout_s: float = 600.0):
+    """Run ``hapticlab ARGS``; SIGINT it once its stderr shows ``marker`` (a regex) and its
+    next write to stderr blocks; ``(returncode, stderr text, stdout text)``."""
+    read_fd, write_fd = os.pipe()
+    env = {**os.environ, "HAPTICLAB_PROGRESS": "1", "HAPTICLAB_COMPILE_NOTICE": "0"}
+    proc = subprocess.Popen([sys.executable, "-m", "hapticlab.cli", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=write_fd, stdin=subprocess.DEVNULL)
+    os.close(write_fd)  # the child holds its own; EOF once it exits
+    out: list[bytes] = []
+    reader = threading.Thread(target=lambda: out.append(proc.stdout.read()), daemon=True)
+    reader.start()
+    seen = b""
+    try:
+        deadline = time.monotonic() + timeout_s
+        while not re.search(marker, seen):
+            assert time.monotonic() < deadline, f"no {marker!r} on stderr: {seen[-400:]!r}"
+            chunk = os.read(read_fd, 65536)
+            assert chunk, f"exited (status {proc.wait()}) before {marker!r}: {seen[-2000:]!r}"
+            seen += chunk
+        # a second, non-blocking open of the same pipe (its own file description, so the
+        # child's stays blocking): fill it until the kernel refuses a byte more
+        filler = os.open(f"/proc/self/fd/{read_fd}", os.O_WRONLY | os.O_NONBLOCK)
+        try:
+            for size in (4096, 2048, 1024, 512, 256, 128, 64, 32, 16, 8, 4, 2, 1):
+                while True:  # a write up to a page is all or nothing (pipe(7))
+                    try:
+                        os.write(filler, FILLER * size)
+                    except BlockingIOError:
+                        break
+        finally:
+            os.close(filler)
+        proc.send_signal(signal.SIGINT)
+        rest = b""
+        while chunk := os.read(read_fd, 65536):
+            rest += chunk
+        rc = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        os.close(read_fd)
+    reader.join(timeout=30)
+    err = (seen + rest).replace(FILLER, b"").decode()
+    return rc, err, b"".join(out).decode()
+
+
+def _shown(err: str, desc: str) -> list[str]:
+    """The lines a terminal would show, less the forced bar's frames (``desc: ...``)."""
+    visible = [seg.split("\r")[-1] for seg in err.split("\n")]
+    return [v for v in visible if v.strip() and not v.startswith(f"{desc}:")]
+
+
+def _assert_one_interrupt_line(rc: int, err: str, desc: str) -> str:
+    assert rc == 130, err[-3000:]
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-3000:]
+    lines = _shown(err, desc)
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("hapticlab: ") and "interrupted" in lines[0], lines
+    assert err.rstrip("\r ").endswith(lines[0] + "\n") or err.endswith(lines[0] + "\n")
+    return lines[0]
+
+
+def _no_partial(folder: Path) -> None:
+    """Nothing the command staged is left behind (the temporary names of
+    :mod:`hapticlab.cli_outputs`)."""
+    left = [p.name for p in folder.rglob("*") if ".partial-" in p.name]
+    assert left == []
+
+
+def _whole_png(path: Path) -> bool:
+    """A PNG that ends where the format says it ends: the signature, then chunks up to
+    IEND (PNG specification, section 5)."""
+    data = path.read_bytes()
+    return data.startswith(b"\x89PNG\r\n\x1a\n") and data.endswith(b"IEND\xaeB`\x82")
+
+
+def _whole_report(folder: Path) -> bool:
+    """report.md and every picture it links."""
+    text = (folder / "report.md").read_text()
+    return all(_whole_png(folder / name) for name in re.findall(r"\]\(([^)]+\.png)\)", text))
+
+
+# each: the command's arguments (TMP is the test's folder), the bar's name, the marker
+# after which the next bar update is inside the command's main work, and the outputs
+# that must be absent or whole after the interrupt
+CASES = {
+    "compare": (["compare", "--architecture", "open-loop-impedance,current-loop-impedance",
+                 "--report", "TMP/report"], "compare", rb"compare:[^\r]*\b[1-9]\d*/\d+",
+                {"report": _whole_report}),
+    "tune": (["tune", str(EXAMPLES / "tune_current_loop.toml"), "--objective", "stiffness",
+              "--budget", "8", "--batch", "2", "--plot", "TMP/front.png"], "tune",
+             rb"tune:[^\r]*\b[1-9]\d*/10", {"front.png": _whole_png}),
+    "stability": (["stability", "--device", "kth-ballscrew"], "stability",
+                  rb"simulated bound", {}),
+    "impedance": (["impedance", "open-loop-impedance", "--plot", "TMP/bode.png"],
+                  "impedance", rb"identifying the impedance", {"bode.png": _whole_png}),
+    "zwidth": (["zwidth", "--plot", "TMP/z.png"], "zwidth", rb"zwidth:[^\r]*\b[1-9]\d*/12",
+               {"z.png": _whole_png}),
+    "simulate": (["simulate", str(EXAMPLES / "wall.toml"), "--mat", "TMP/w.mat", "--plot",
+                  "TMP/w.png"], "simulate", rb"\|[^\r]*\bmat\]",
+                 {"w.png": _whole_png, "w.mat": lambda p: _mat_rows(p) == 10001}),
+    "sweep": (["sweep", str(EXAMPLES / "sweep_wall_stiffness.toml"), "--chunk-size", "4",
+               "--plot", "TMP/s.png"], "sweep", rb"chunk 1\]", {"s.png": _whole_png}),
+}
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_ctrl_c_is_one_line_and_status_130_in_a_real_process(name, tmp_path):
+    args, desc, marker, outputs = CASES[name]
+    args = [a.replace("TMP", str(tmp_path)) for a in args]
+    rc, err, _out = _interrupt_at(args, marker, tmp_path)
+    _assert_one_interrupt_line(rc, err, desc)
+    for item, whole in outputs.items():
+        assert not (tmp_path / item).exists() or whole(tmp_path / item), item
+    _no_partial(tmp_path)
+
+
+def _mat_rows(path: Path) -> int:
+    """Samples in a simulate .mat, read by scipy's reader; the run is examples/wall.toml's
+    10 s at 1 kHz, so a whole file has 10001."""
+    from scipy.io import loadmat
+
+    return loadmat(path)["time_s"].size
+
+
+def test_the_cases_cover_every_long_command():
+    """Every sub-command is here, or is instant (nothing to interrupt but start-up, which
+    main's one handler covers: next test), or handles Ctrl-C as its own documented end
+    (the live loop and the servers, tested with them)."""
+    commands = set(build_parser()._subparsers._group_actions[0].choices)
+    instant = {"architectures", "presets", "design", "replay", "export"}
+    own = {"run": "tests/test_live_cli.py", "device-server": "tests/test_udp.py",
+           "board-emulator": "tests/test_serial.py", "view": "tests/test_view_server.py"}
+    assert commands == set(CASES) | instant | set(own)
+
+
+@pytest.mark.parametrize("command", sorted(
+    set(build_parser()._subparsers._group_actions[0].choices) - {"sweep", "run"}))
+def test_main_turns_ctrl_c_in_any_command_into_one_line(command, monkeypatch, capsys):
+    """main's one handler: a KeyboardInterrupt from inside any command (here raised by
+    the command itself, at once) is one line naming it and status 130. ``sweep`` and
+    ``run`` say more (the runs kept, the summary): their own tests."""
+    parser = build_parser()
+    sub = parser._subparsers._group_actions[0].choices[command]
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    argv = {"design": ["design", "current-loop", "--omega1", "300", "--omega2", "250"]}.get(
+        command, [command])
+    for action in sub._actions:  # the required arguments, with a placeholder
+        if action.required or (not action.option_strings and action.nargs is None):
+            if action.option_strings:
+                argv += [action.option_strings[0], "1"]
+            elif action.dest not in ("what",):
+                argv.append("x.toml")
+    monkeypatch.setattr("hapticlab.cli._run", lambda args: interrupted(args))
+    before = signal.getsignal(signal.SIGINT)
+    assert main(argv) == 130
+    # the caller's Ctrl-C as it was (an ignored SIGINT would pass to every child process)
+    assert signal.getsignal(signal.SIGINT) is before
+    captured = capsys.readouterr()
+    assert captured.err == (f"hapticlab: {command} interrupted (Ctrl-C); no file is left "
+                            "half-written\n")
+    assert captured.out == ""
+
+
+def test_a_staged_report_folder_is_removed_on_ctrl_c(tmp_path):
+    """The staging itself, interrupted inside the writer: after two of three files, the
+    target folder does not exist and nothing is left beside it; the same writer left
+    alone makes the folder with its three files."""
+    from hapticlab.cli_outputs import staged_dir
+
+    target = tmp_path / "report"
+
+    def write(folder: Path, stop_after: int | None) -> None:
+        for i in range(3):
+            if i == stop_after:
+                raise KeyboardInterrupt
+            (folder / f"{i}.txt").write_text(str(i))
+
+    with pytest.raises(KeyboardInterrupt), staged_dir(target) as folder:
+        write(folder, 2)
+    assert list(tmp_path.iterdir()) == []
+    with staged_dir(target) as folder:
+        write(folder, None)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+    assert [(target / f"{i}.txt").read_text() for i in range(3)] == ["0", "1", "2"]
+
+
+def test_a_staged_file_keeps_the_old_one_until_the_new_is_whole(tmp_path):
+    from hapticlab.cli_outputs import staged
+
+    path = tmp_path / "t.csv"
+    path.write_text("old\n")
+    with pytest.raises(KeyboardInterrupt), staged(path) as tmp:
+        tmp.write_text("new, half")
+        raise KeyboardInterrupt
+    assert path.read_text() == "old\n" and sorted(tmp_path.iterdir()) == [path]
+    with staged(path) as tmp:
+        tmp.write_text("new\n")
+    assert path.read_text() == "new\n" and sorted(tmp_path.iterdir()) == [path]
+
+
+def test_ctrl_c_during_export_leaves_no_mat(tmp_path):
+    """``export``: interrupted while it reads the recording (the bar's first step; 200,000
+    rows take a good part of a second to parse), no .mat is made, or a whole one."""
+    from scipy.io import loadmat
+
+    from hapticlab.runtime.recording import RecordingWriter
+
+    rec, n = tmp_path / "r.csv", 200_000
+    with RecordingWriter(rec, ("tick", "position_m"), {"device_url": "sim"}) as w:
+        w.write_rows(np.column_stack([np.arange(n, dtype=float), np.linspace(0, 1e-3, n)]))
+    rc, err, _ = _interrupt_at(["export", str(rec), str(tmp_path / "r.mat")],
+                               rb"reading the recording", tmp_path)
+    _assert_one_interrupt_line(rc, err, "export")
+    mat = tmp_path / "r.mat"
+    assert not mat.exists() or loadmat(mat)["tick"].size == n
+    _no_partial(tmp_path)
+
