@@ -185,3 +185,200 @@ def test_bad_output_as_a_real_process_prints_no_traceback(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+
+
+# -- every float option of every command: nan and inf are one line, exit status 2 --------
+def _commands():
+    """``(argv prefix, sub-parser)`` for every command, ``design``'s tools included."""
+    from hapticlab.cli import build_parser
+
+    root = build_parser()._subparsers._group_actions[0].choices
+    for name, parser in root.items():
+        if parser._subparsers is not None:  # a group of tools
+            for tool, sub in parser._subparsers._group_actions[0].choices.items():
+                yield [name, tool], sub
+        else:
+            yield [name], parser
+
+
+def _required(parser, skip) -> list[str]:
+    """Placeholders for the required arguments (parsing never reads the files)."""
+    argv: list[str] = []
+    for action in parser._actions:
+        if action is skip:
+            continue
+        if not action.option_strings and action.nargs in (None, "?") and \
+                action.dest not in ("help",) and action.nargs != "?":
+            argv.append("x.toml")
+        elif action.option_strings and action.required:
+            argv += [action.option_strings[0], "300"]
+    return argv
+
+
+def _float_options():
+    """Every option whose converter turns "0.5" into a float, whatever its ``type=``
+    (a test that walks the parser, not a list kept by hand)."""
+    found = []
+    for prefix, parser in _commands():
+        for action in parser._actions:
+            if not action.option_strings or action.type is None or action.nargs == 0:
+                continue
+            try:
+                probe = action.type("0.5")
+            except Exception:  # an int, a port, a path-like: not a float option
+                continue
+            if isinstance(probe, float):
+                found.append((prefix, parser, action))
+    return found
+
+
+FLOAT_OPTIONS = _float_options()
+
+
+def test_the_walk_finds_the_float_options_of_every_family():
+    """The walk is not empty: the live loop's, the offline commands' and the servers'."""
+    names = {(" ".join(prefix), a.option_strings[-1]) for prefix, _, a in FLOAT_OPTIONS}
+    for expected in [("run", "--rate"), ("run", "--duration"), ("run", "--watchdog"),
+                     ("stability", "--mass"), ("zwidth", "--virtual-damping-range"),
+                     ("design current-loop", "--omega1"), ("device-server", "--rate"),
+                     ("board-emulator", "--command-timeout"), ("compare", "--wall-stiffness")]:
+        assert expected in names, expected
+    assert len(names) >= 25
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "NaN"])
+@pytest.mark.parametrize("case", FLOAT_OPTIONS,
+                         ids=[f"{' '.join(p)} {a.option_strings[-1]}" for p, _, a in FLOAT_OPTIONS])
+def test_every_float_option_refuses_a_non_finite_value_in_one_line(case, value, capsys):
+    prefix, parser, action = case
+    flag = action.option_strings[-1]
+    n = action.nargs if isinstance(action.nargs, int) else 1
+    if value.startswith("-") and n > 1:
+        pytest.skip("argparse reads a leading '-' as an option (its 'expected 2 arguments' "
+                    "line): only FLAG=VALUE passes one, and only for a single value")
+    given = [f"{flag}={value}"] if n == 1 else [flag, *[value] * n]
+    argv = [*prefix, *_required(parser, action), *given]
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "usage:" not in err and "Traceback" not in err, err
+    assert err.startswith(f"hapticlab: error: {flag} = {value!r} is not allowed: ")
+    assert "finite" in err or "from" in err or "whole" in err  # what is allowed
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["run", "x.toml", "--wait", "fast"], "--wait = 'fast' is not allowed: must be one of "
+                                          "spin, hybrid, sleep"),
+    (["tune", "x.toml", "--objective", "stiffness", "--budget", "2.5"],
+     "--budget = '2.5' is not allowed: must be a whole number"),
+    (["compare", "--budget", "-1"],
+     "--budget = '-1' is not allowed: it is not a whole number >= 0"),
+    (["stability", "--mass", "heavy"],
+     "--mass = 'heavy' is not allowed: must be a finite number"),
+    (["run"], "the following arguments are required: scenario"),
+])
+def test_other_parse_errors_are_one_line_too(argv, words, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "usage:" not in err
+    assert err.startswith(f"hapticlab: error: {words}"), err
+
+
+def test_nan_rate_and_duration_in_a_real_process():
+    """What the issue saw, as a user sees it: one line, status 2, no usage block."""
+    import subprocess
+    import sys
+
+    for flag in ("--rate", "--duration"):
+        proc = subprocess.run([sys.executable, "-m", "hapticlab.cli", "run",
+                               "examples/wall.toml", flag, "nan"], capture_output=True,
+                              text=True, timeout=120, cwd=__import__("pathlib").Path(
+                                  __file__).parents[1])
+        assert proc.returncode == 2
+        assert proc.stderr == (f"hapticlab: error: {flag} = 'nan' is not allowed: must be a "
+                               "finite number (not nan or inf); see hapticlab run --help\n")
+
+
+# -- a file's name says its format --------------------------------------------------
+@pytest.mark.parametrize("argv, flag", [
+    (["run", "SCENARIO", "--record", "OUT/r.mat"], "--record"),
+    (["run", "SCENARIO", "--record", "OUT/r.parquet"], "--record"),
+    (["run", "SCENARIO", "--record", "OUT/r.json"], "--record"),
+    (["simulate", "SCENARIO", "--csv", "OUT/r.mat"], "--csv"),
+    (["simulate", "SCENARIO", "--mat", "OUT/r.csv"], "--mat"),
+    (["simulate", "SCENARIO", "--mat", "OUT/r"], "--mat"),
+])
+def test_a_name_whose_suffix_is_not_its_format_is_refused(argv, flag, tmp_path, capsys):
+    """``run --record x.mat`` once wrote CSV text under a .mat name: refused before the
+    run (a recording is streamed CSV so that a killed run leaves it readable; `hapticlab
+    export` makes the .mat), and nothing is written."""
+    argv = [str(scenario(tmp_path)) if a == "SCENARIO" else a.replace("OUT", str(tmp_path))
+            for a in argv]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"hapticlab: error: {flag} ") and err.count("\n") == 1
+    assert "is not allowed" in err and "must end in ." in err
+    if flag == "--record":
+        assert "hapticlab export" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_the_recording_api_refuses_a_mat_name_too(tmp_path):
+    """``LiveRun(record="x.mat")`` reaches the same writer: refused, no file made."""
+    from hapticlab.errors import ParameterError
+    from hapticlab.runtime.recording import RecordingWriter
+
+    with pytest.raises(ParameterError, match=r"record = '.*x\.mat' is not allowed: .*\.csv"):
+        RecordingWriter(tmp_path / "x.mat", ("tick",), {})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_mat_and_csv_hold_the_same_numbers(tmp_path):
+    """The .mat that simulate writes is MATLAB (scipy's reader opens it) with the columns
+    and values of its CSV (read by numpy's text reader): the two formats agree."""
+    from scipy.io import loadmat
+
+    csv, mat = tmp_path / "r.csv", tmp_path / "r.mat"
+    assert main(["simulate", str(scenario(tmp_path)), "--csv", str(csv), "--mat", str(mat),
+                 "--quiet", "--json"]) == 0
+    header = csv.read_text().splitlines()[0].split(",")
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    m = loadmat(mat)
+    for i, name in enumerate(header):
+        np.testing.assert_array_equal(m[name.replace(".", "_")].ravel(), data[:, i])
+
+
+def test_a_scheduler_address_that_answers_in_another_protocol_is_one_line(tmp_path, capsys):
+    """Found by running the README's cluster line: an address where something else
+    answers (here a real socket that replies as a web server would) read as a Dask frame
+    of exabytes, and the sweep died with a MemoryError traceback."""
+    import socket
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+
+    def answer() -> None:
+        conn, _ = server.accept()
+        conn.recv(65536)
+        conn.sendall(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n" * 8)
+        conn.close()
+
+    threading.Thread(target=answer, daemon=True).start()
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(f'scenario = "{scenario(tmp_path).as_posix()}"\nmetrics = ["stable"]\n'
+                     '[axes]\n"controller.omega1" = [300.0, 600.0]\n')
+    try:
+        rc = main(["sweep", str(sweep), "--scheduler",
+                   f"tcp://127.0.0.1:{server.getsockname()[1]}", "--quiet"])
+    finally:
+        server.close()
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1, err
+    assert err.startswith("hapticlab: error: --scheduler 'tcp://127.0.0.1:") and \
+        "Dask scheduler" in err

@@ -19,7 +19,6 @@ command's name and a colon, the interrupt's line with ``hapticlab:``.
 
 from __future__ import annotations
 
-import fcntl
 import os
 import re
 import signal

@@ -46,10 +46,10 @@ def _whole(text: str) -> int:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: must be a whole "
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: it is not a whole "
                                          "number >= 0") from None
     if not math.isfinite(value) or value != int(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: must be a whole "
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: it is not a whole "
                                          "number >= 0")
     return int(value)
 

@@ -75,6 +75,12 @@ def connect(scheduler: str | None, workers: int | None):
                else str(err).splitlines()[0])
         raise SweepError(f"--scheduler {scheduler!r}: cannot reach the Dask scheduler ({why}); "
                          "start one (dask scheduler) or check the address") from None
+    except (MemoryError, EOFError, TypeError, KeyError) as err:
+        # something answered, but not in Dask's protocol (a web server, a proxy that
+        # accepts any connection): its first bytes read as a frame of exabytes
+        raise SweepError(f"--scheduler {scheduler!r}: the address answers, but not as a "
+                         f"Dask scheduler ({type(err).__name__} reading its reply); check "
+                         "the address and port (dask scheduler prints them)") from None
 
 
 def _cache_env() -> dict:
