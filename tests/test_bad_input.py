@@ -250,6 +250,9 @@ def test_the_walk_finds_the_float_options_of_every_family():
 @pytest.mark.parametrize("case", FLOAT_OPTIONS,
                          ids=[f"{' '.join(p)} {a.option_strings[-1]}" for p, _, a in FLOAT_OPTIONS])
 def test_every_float_option_refuses_a_non_finite_value_in_one_line(case, value, capsys):
+    """Refused while parsing (``_finite``), or by the command's own range check before it
+    does anything (``type=float`` in device-server and board-emulator, whose message
+    gives the range): one line naming the flag and the value, and what is allowed."""
     prefix, parser, action = case
     flag = action.option_strings[-1]
     n = action.nargs if isinstance(action.nargs, int) else 1
@@ -258,13 +261,19 @@ def test_every_float_option_refuses_a_non_finite_value_in_one_line(case, value, 
                     "line): only FLAG=VALUE passes one, and only for a single value")
     given = [f"{flag}={value}"] if n == 1 else [flag, *[value] * n]
     argv = [*prefix, *_required(parser, action), *given]
-    with pytest.raises(SystemExit) as stop:
-        main(argv)
-    assert stop.value.code == 2
+    try:
+        code = main(argv)
+    except SystemExit as stop:
+        code = stop.code
+    assert code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "usage:" not in err and "Traceback" not in err, err
-    assert err.startswith(f"hapticlab: error: {flag} = {value!r} is not allowed: ")
-    assert "finite" in err or "from" in err or "whole" in err  # what is allowed
+    told = err.removeprefix("hapticlab: error: ")
+    # the flag, or (board-emulator's --command-timeout) the field it sets
+    named = (flag, action.dest + "_s")
+    assert told.split(" = ")[0] in named, err
+    assert told.split(" = ", 1)[1].split(" ")[0].strip("'").lower() == value.lower(), err
+    assert "is not allowed: must be a finite number" in told, err
 
 
 @pytest.mark.parametrize("argv, words", [

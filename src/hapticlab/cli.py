@@ -75,10 +75,11 @@ class _Parser(argparse.ArgumentParser):
 
     A bad value prints ``hapticlab: error: FLAG = 'VALUE' is not allowed: must be ...``
     (the flag, the value and what is allowed) and exits with status 2, as every other
-    bad input does; argparse's usage block is for ``--help``. Every float an option
-    takes, whatever its ``type=`` (``float`` included, in the runtime modules' own
-    sub-commands), is refused when it is not finite: a NaN compares false with every
-    bound, so a range check written after parsing would let it through.
+    bad input does; argparse's usage block is for ``--help``. A float option's type is
+    :func:`_finite` (nan and inf refused here), or ``float`` where the command checks the
+    value against its range itself (``check_number``: "must be a finite number > 0 and
+    <= 10000 (Hz)" says more than this parser could); ``tests/test_bad_input.py`` walks
+    every option of every command with nan and inf.
     """
 
     def _flag(self, action: argparse.Action) -> str:
@@ -94,10 +95,6 @@ class _Parser(argparse.ArgumentParser):
                 why = _TYPE_ALLOWED.get(action.type, f"must be {message}")
                 message = f"{arg_string!r} is not allowed: {why}"
             raise argparse.ArgumentError(None, f"{self._flag(action)} = {message}") from None
-        if isinstance(value, float) and not math.isfinite(value):
-            raise argparse.ArgumentError(None, f"{self._flag(action)} = {arg_string!r} is not "
-                                               "allowed: must be a finite number (not nan or "
-                                               "inf)")
         return value
 
     def _check_value(self, action, value):
