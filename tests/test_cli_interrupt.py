@@ -259,3 +259,28 @@ def test_ctrl_c_during_export_leaves_no_mat(tmp_path):
     assert not mat.exists() or loadmat(mat)["tick"].size == n
     _no_partial(tmp_path)
 
+
+
+def test_a_second_ctrl_c_while_the_line_prints_is_ignored(monkeypatch):
+    """The user presses Ctrl-C again while the interrupt's line is being written (here
+    the write itself sends the SIGINT, so the timing is exact): still one line and 130,
+    not a KeyboardInterrupt out of the handler; the caller's handler is back after."""
+    from hapticlab import cli
+
+    written = []
+
+    class Stderr:
+        def write(self, text):
+            os.kill(os.getpid(), signal.SIGINT)
+            written.append(text)
+            return len(text)
+
+        def flush(self):
+            os.kill(os.getpid(), signal.SIGINT)
+
+    before = signal.getsignal(signal.SIGINT)
+    monkeypatch.setattr(sys, "stderr", Stderr())
+    assert cli._interrupted("compare") == 130
+    assert "".join(written) == ("hapticlab: compare interrupted (Ctrl-C); no file is left "
+                                "half-written\n")
+    assert signal.getsignal(signal.SIGINT) is before
