@@ -38,11 +38,13 @@ EXAMPLES = ROOT / "examples"
 FILLER = b"\0"
 
 
-def _interrupt_at(args: list[str], marker: bytes, cwd: Path, timeout_s: float = 600.0):
+def _interrupt_at(args: list[str], marker: bytes, cwd: Path, timeout_s: float = 600.0,
+                  env: dict | None = None):
     """Run ``hapticlab ARGS``; SIGINT it once its stderr shows ``marker`` (a regex) and its
     next write to stderr blocks; ``(returncode, stderr text, stdout text)``."""
     read_fd, write_fd = os.pipe()
-    env = {**os.environ, "HAPTICLAB_PROGRESS": "1", "HAPTICLAB_COMPILE_NOTICE": "0"}
+    env = {**os.environ, "HAPTICLAB_PROGRESS": "1", "HAPTICLAB_COMPILE_NOTICE": "0",
+           **(env or {})}
     proc = subprocess.Popen([sys.executable, "-m", "hapticlab.cli", *args], cwd=cwd, env=env,
                             stdout=subprocess.PIPE, stderr=write_fd, stdin=subprocess.DEVNULL)
     os.close(write_fd)  # the child holds its own; EOF once it exits
@@ -284,3 +286,37 @@ def test_a_second_ctrl_c_while_the_line_prints_is_ignored(monkeypatch):
     assert "".join(written) == ("hapticlab: compare interrupted (Ctrl-C); no file is left "
                                 "half-written\n")
     assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_ctrl_c_while_numba_compiles(tmp_path):
+    """On an empty kernel cache the command prints the compile notice and then compiles
+    for seconds, writing nothing: the SIGINT, sent once the notice's line is whole, lands
+    inside numba's compiler, which lets the KeyboardInterrupt through; the notice, then
+    the one line, and status 130."""
+    rc, err, _ = _interrupt_at(["simulate", str(EXAMPLES / "wall.toml"), "--mat",
+                                str(tmp_path / "w.mat")],
+                               rb"compiling kernels \(once, about 10 s\)\n", tmp_path,
+                               env={"HAPTICLAB_COMPILE_NOTICE": "1", "HAPTICLAB_PROGRESS": "0",
+                                    "NUMBA_CACHE_DIR": str(tmp_path / "cache")})
+    from hapticlab._numba_cache import COMPILE_NOTICE
+
+    assert rc == 130 and "Traceback" not in err, err
+    assert err == (f"{COMPILE_NOTICE}\nhapticlab: simulate interrupted (Ctrl-C); no file is "
+                   "left half-written\n")
+    assert not (tmp_path / "w.mat").exists()
+    _no_partial(tmp_path)
+
+
+def test_ctrl_c_in_a_sweep_on_a_local_dask_cluster(tmp_path):
+    """Dask's worker processes and its client's threads do not swallow the interrupt:
+    sweep's own line, status 130, the cluster shut without a traceback, and --out holds
+    exactly the runs the line says (read back by pandas from the Parquet file)."""
+    import pandas as pd
+
+    out = tmp_path / "s.parquet"
+    rc, err, _ = _interrupt_at(["sweep", str(EXAMPLES / "sweep_wall_stiffness.toml"),
+                                "--workers", "2", "--chunk-size", "2", "--out", str(out)],
+                               rb"chunk 1\]", tmp_path)
+    line = _assert_one_interrupt_line(rc, err, "sweep")
+    done = int(re.search(r"after (\d+) of 41 runs", line).group(1))
+    assert done >= 2 and len(pd.read_parquet(out)) == done
