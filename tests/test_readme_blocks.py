@@ -330,3 +330,33 @@ def test_layout_block_names_what_is_there():
     missing = [n for n in named if not (base / n.rstrip("/")).exists()]
     assert named and missing == []
 
+
+
+@pytest.mark.parametrize("block", [b for b in blocks() if _kind(b) == "benchmark"],
+                         ids=lambda b: f"line{b.line}")
+def test_benchmark_transcript_names_a_script_that_takes_its_flags(block):
+    """A benchmark is not run (minutes of measurement on one machine), but its command
+    is the reader's to copy: the script exists and its --help lists each flag shown."""
+    command = block.first[2:].split("  #")[0].split("  (")[0].split()
+    assert command[0] == "python" and (ROOT / command[1]).is_file()
+    proc = subprocess.run([sys.executable, command[1], "--help"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    for flag in (a for a in command[2:] if a.startswith("--")):
+        assert flag in proc.stdout, flag
+
+
+def test_the_slurm_block_calls_the_api_as_it_is():
+    """The SLURM block needs a cluster; what it calls of hapticlab is checked instead:
+    it parses, and run_sweep takes the path and the two keywords it passes."""
+    import ast
+    import inspect
+
+    from hapticlab.sweep import run_sweep
+
+    block = next(b for b in blocks() if _kind(b) == "needs")
+    tree = ast.parse(block.text)
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
+             and getattr(n.func, "id", None) == "run_sweep"]
+    assert len(calls) == 1
+    inspect.signature(run_sweep).bind("big.toml", **{k.arg: None for k in calls[0].keywords})
