@@ -4,7 +4,9 @@ Thin commands over the library. With ``--json`` a command prints exactly one
 JSON object on stdout and nothing else there: progress bars and notes go to
 stderr (:mod:`hapticlab.progress`). ``--quiet`` turns bars and notes off; results,
 warnings and errors still print. Bad input prints ``hapticlab: error: ...`` on
-stderr and exits with status 2, never a traceback.
+stderr and exits with status 2, never a traceback (argparse's own errors too: one line,
+no usage block). Ctrl-C prints one line and exits with status 130; an output file or
+report folder is whole or absent (:mod:`hapticlab.cli_outputs`).
 
 Each option has one spelling in every command: ``--device PRESET`` (``design
 current-loop`` once said ``--preset``, still accepted with a notice on stderr),
@@ -92,7 +94,7 @@ class _Parser(argparse.ArgumentParser):
         except argparse.ArgumentError as err:
             message = err.message
             if not message.startswith(repr(arg_string)):  # argparse's "invalid int value"
-                why = _TYPE_ALLOWED.get(action.type, f"must be {message}")
+                why = _TYPE_ALLOWED.get(action.type, message)
                 message = f"{arg_string!r} is not allowed: {why}"
             raise argparse.ArgumentError(None, f"{self._flag(action)} = {message}") from None
         return value
@@ -1055,9 +1057,9 @@ def main(argv: list[str] | None = None) -> int:
 def _interrupted(command: str | None) -> int:
     """Ctrl-C, whatever the command was doing: one line on stderr, exit status 130 (128 +
     SIGINT, the shell's convention), never a traceback. The outputs are written under a
-    temporary name and renamed when whole (:func:`staged`), so none is left half-written;
-    a second Ctrl-C while this line prints is ignored, so it cannot bring the traceback
-    back."""
+    temporary name and renamed when whole (:mod:`hapticlab.cli_outputs`), so none is left
+    half-written; a second Ctrl-C while this line prints is ignored, so that it cannot
+    bring the traceback back."""
     import signal
 
     try:
