@@ -98,7 +98,7 @@ def _assert_one_interrupt_line(rc: int, err: str, desc: str) -> str:
     lines = _shown(err, desc)
     assert len(lines) == 1, lines
     assert lines[0].startswith("hapticlab: ") and "interrupted" in lines[0], lines
-    assert err.rstrip("\r ").endswith(lines[0] + "\n") or err.endswith(lines[0] + "\n")
+    assert err.endswith(lines[0] + "\n")  # the last thing the command wrote
     return lines[0]
 
 

@@ -248,6 +248,9 @@ def _check_what_it_says(command: str, proc, folder: Path) -> None:
         report = (folder / "report" / "report.md").read_text()
         pictures = re.findall(r"\]\(([^)]+\.png)\)", report)
         assert len(pictures) == 4 and all((folder / "report" / p).is_file() for p in pictures)
+    if "--view" in command:
+        # "serves a page on 127.0.0.1 ... and prints its URL"
+        assert re.search(r"^view: http://127\.0\.0\.1:\d+/", proc.stderr, re.M), proc.stderr
     if command == "hapticlab replay run.csv":
         # "for sim the largest position difference is 0 m unless the loop overran and the
         # missed-deadline policy acted, which replay reports as the tick where the run
