@@ -36,6 +36,7 @@ from hapticlab.cli import build_parser, main
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
 FILLER = b"\0"
+CLI_ARGS = [sys.executable, "-m", "hapticlab.cli"]
 
 
 def _interrupt_at(args: list[str], marker: bytes, cwd: Path, timeout_s: float = 600.0,
@@ -45,7 +46,7 @@ def _interrupt_at(args: list[str], marker: bytes, cwd: Path, timeout_s: float = 
     read_fd, write_fd = os.pipe()
     env = {**os.environ, "HAPTICLAB_PROGRESS": "1", "HAPTICLAB_COMPILE_NOTICE": "0",
            **(env or {})}
-    proc = subprocess.Popen([sys.executable, "-m", "hapticlab.cli", *args], cwd=cwd, env=env,
+    proc = subprocess.Popen([*CLI_ARGS, *args], cwd=cwd, env=env,
                             stdout=subprocess.PIPE, stderr=write_fd, stdin=subprocess.DEVNULL)
     os.close(write_fd)  # the child holds its own; EOF once it exits
     out: list[bytes] = []
@@ -172,7 +173,8 @@ def test_the_cases_cover_every_long_command():
     commands = set(build_parser()._subparsers._group_actions[0].choices)
     instant = {"architectures", "presets", "design", "replay", "export"}
     own = {"run": "tests/test_live_cli.py", "device-server": "tests/test_udp.py",
-           "board-emulator": "tests/test_serial.py", "view": "tests/test_view_server.py"}
+           "board-emulator": "tests/test_cli_interrupt.py (below)",
+           "view": "tests/test_readme_blocks.py (hapticlab view run.csv)"}
     assert commands == set(CASES) | instant | set(own)
 
 
@@ -320,3 +322,22 @@ def test_ctrl_c_in_a_sweep_on_a_local_dask_cluster(tmp_path):
     line = _assert_one_interrupt_line(rc, err, "sweep")
     done = int(re.search(r"after (\d+) of 41 runs", line).group(1))
     assert done >= 2 and len(pd.read_parquet(out)) == done
+
+
+def test_ctrl_c_ends_the_board_emulator_as_its_documented_stop():
+    """``board-emulator`` runs until SIGINT or SIGTERM (its help says so): Ctrl-C once it
+    is serving is its normal end, status 0, nothing on stderr past its ready line; the
+    SIGTERM case is in tests/test_serial.py, device-server's both in tests/test_udp.py."""
+    proc = subprocess.Popen(CLI_ARGS + ["board-emulator", "--wait", "sleep"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().startswith("/dev/")  # the pty's path: serving
+        ready = proc.stderr.readline()
+        assert ready.startswith("board emulator: ")
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0 and err == "" and out == ""
