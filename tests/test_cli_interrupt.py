@@ -1,16 +1,17 @@
 """Ctrl-C in every command: one line on stderr, exit status 130, no traceback, and no
 half-written file or report folder. In real processes.
 
-The SIGINT is timed by the command's progress, not by a sleep: the command runs with its
-progress bar forced on (``HAPTICLAB_PROGRESS=1``) and its stderr into a pipe that the
-test reads until the bar names a step inside the command's main work (a run done, a
-trial measured, a B row mapped). The test then fills the pipe to the brim (a few
-syscalls, well under a millisecond), so that the command's next write to stderr blocks,
-and only then sends SIGINT: the command cannot run past its next bar update, nor finish
-(its bar's close writes too). Each marker is followed by far more work than that
-millisecond (whole simulated runs, a plot), so the interrupt lands inside the work on
-any machine, fast or loaded. Where exactly it lands (this step or a later one) may
-vary, so each output is checked to be absent or whole, never part-written.
+The SIGINT is timed by the command's progress, not by a sleep, and the command cannot run
+ahead of the test: it runs with its progress bar forced on (``HAPTICLAB_PROGRESS=1``)
+and ``COLUMNS`` set so wide that every frame of the bar is longer than the pipe its
+stderr goes into holds (the pipe shrunk to one page, 4096 bytes, with
+``F_SETPIPE_SZ``). A frame is then written only as fast as the test reads it: once the
+test has read the frame that names a step inside the command's main work (a run done, a
+trial measured, a B row mapped), the command cannot have finished the write of the
+frame after it, so it is still inside that work (or blocked in that write) when the
+test sends SIGINT, on a fast machine or a loaded one, whatever the scheduler does with
+the test itself. Where exactly the interrupt lands (this step or the write that ends
+it) may vary, so each output is checked to be absent or whole, never part-written.
 
 What a terminal shows is the last ``\\r``-segment of each line (tqdm redraws its bar in
 place with ``\\r`` and clears it on close); the forced bar's frames begin with the
@@ -19,6 +20,7 @@ command's name and a colon, the interrupt's line with ``hapticlab:``.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import re
 import signal
@@ -35,17 +37,26 @@ from hapticlab.cli import build_parser, main
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
-FILLER = b"\0"
+#: fcntl's pipe-size commands (Linux, <linux/fcntl.h>; Python 3.10 names them on Linux)
+F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
+F_GETPIPE_SZ = getattr(fcntl, "F_GETPIPE_SZ", 1032)
+PIPE_BYTES = 4096  # the smallest pipe: one page
+#: a bar this wide makes every frame longer than the pipe (tqdm reads COLUMNS when its
+#: file is not a terminal)
+FRAME_COLUMNS = 2 * PIPE_BYTES
 CLI_ARGS = [sys.executable, "-m", "hapticlab.cli"]
 
 
 def _interrupt_at(args: list[str], marker: bytes, cwd: Path, timeout_s: float = 600.0,
                   env: dict | None = None):
-    """Run ``hapticlab ARGS``; SIGINT it once its stderr shows ``marker`` (a regex) and its
-    next write to stderr blocks; ``(returncode, stderr text, stdout text)``."""
+    """Run ``hapticlab ARGS``; SIGINT it once its stderr shows ``marker`` (a regex);
+    ``(returncode, stderr text, stdout text)``. See the module docstring for why the
+    command cannot have got past its next bar update when the signal is sent."""
     read_fd, write_fd = os.pipe()
+    fcntl.fcntl(read_fd, F_SETPIPE_SZ, PIPE_BYTES)
+    assert fcntl.fcntl(read_fd, F_GETPIPE_SZ) == PIPE_BYTES
     env = {**os.environ, "HAPTICLAB_PROGRESS": "1", "HAPTICLAB_COMPILE_NOTICE": "0",
-           **(env or {})}
+           "COLUMNS": str(FRAME_COLUMNS), "LINES": "50", **(env or {})}
     proc = subprocess.Popen([*CLI_ARGS, *args], cwd=cwd, env=env,
                             stdout=subprocess.PIPE, stderr=write_fd, stdin=subprocess.DEVNULL)
     os.close(write_fd)  # the child holds its own; EOF once it exits
@@ -57,21 +68,9 @@ def _interrupt_at(args: list[str], marker: bytes, cwd: Path, timeout_s: float = 
         deadline = time.monotonic() + timeout_s
         while not re.search(marker, seen):
             assert time.monotonic() < deadline, f"no {marker!r} on stderr: {seen[-400:]!r}"
-            chunk = os.read(read_fd, 65536)
+            chunk = os.read(read_fd, PIPE_BYTES)
             assert chunk, f"exited (status {proc.wait()}) before {marker!r}: {seen[-2000:]!r}"
             seen += chunk
-        # a second, non-blocking open of the same pipe (its own file description, so the
-        # child's stays blocking): fill it until the kernel refuses a byte more
-        filler = os.open(f"/proc/self/fd/{read_fd}", os.O_WRONLY | os.O_NONBLOCK)
-        try:
-            for size in (4096, 2048, 1024, 512, 256, 128, 64, 32, 16, 8, 4, 2, 1):
-                while True:  # a write up to a page is all or nothing (pipe(7))
-                    try:
-                        os.write(filler, FILLER * size)
-                    except BlockingIOError:
-                        break
-        finally:
-            os.close(filler)
         proc.send_signal(signal.SIGINT)
         rest = b""
         while chunk := os.read(read_fd, 65536):
@@ -83,8 +82,7 @@ def _interrupt_at(args: list[str], marker: bytes, cwd: Path, timeout_s: float = 
             proc.wait()
         os.close(read_fd)
     reader.join(timeout=30)
-    err = (seen + rest).replace(FILLER, b"").decode()
-    return rc, err, b"".join(out).decode()
+    return rc, (seen + rest).decode(), b"".join(out).decode()
 
 
 def _shown(err: str, desc: str) -> list[str]:
@@ -292,19 +290,21 @@ def test_a_second_ctrl_c_while_the_line_prints_is_ignored(monkeypatch):
 
 def test_ctrl_c_while_numba_compiles(tmp_path):
     """On an empty kernel cache the command prints the compile notice and then compiles
-    for seconds, writing nothing: the SIGINT, sent once the notice's line is whole, lands
-    inside numba's compiler, which lets the KeyboardInterrupt through; the notice, then
-    the one line, and status 130."""
+    for seconds: the SIGINT, sent once the notice is read, lands inside numba's compiler
+    (or, at the latest, in the bar's next frame after it), which lets the
+    KeyboardInterrupt through: the notice, then the one line, status 130."""
+    from hapticlab._numba_cache import COMPILE_NOTICE
+
     rc, err, _ = _interrupt_at(["simulate", str(EXAMPLES / "wall.toml"), "--mat",
                                 str(tmp_path / "w.mat")],
                                rb"compiling kernels \(once, about 10 s\)\n", tmp_path,
-                               env={"HAPTICLAB_COMPILE_NOTICE": "1", "HAPTICLAB_PROGRESS": "0",
+                               env={"HAPTICLAB_COMPILE_NOTICE": "1",
                                     "NUMBA_CACHE_DIR": str(tmp_path / "cache")})
-    from hapticlab._numba_cache import COMPILE_NOTICE
-
-    assert rc == 130 and "Traceback" not in err, err
-    assert err == (f"{COMPILE_NOTICE}\nhapticlab: simulate interrupted (Ctrl-C); no file is "
-                   "left half-written\n")
+    assert rc == 130 and "Traceback" not in err, err[-2000:]
+    assert err.count("\n") == 2 and f"{COMPILE_NOTICE}\n" in err
+    last = err.split("\n")[-2].split("\r")[-1]  # the last line, as a terminal shows it
+    assert err.endswith("\n") and last == ("hapticlab: simulate interrupted (Ctrl-C); no "
+                                           "file is left half-written")
     assert not (tmp_path / "w.mat").exists()
     _no_partial(tmp_path)
 
@@ -312,13 +312,27 @@ def test_ctrl_c_while_numba_compiles(tmp_path):
 def test_ctrl_c_in_a_sweep_on_a_local_dask_cluster(tmp_path):
     """Dask's worker processes and its client's threads do not swallow the interrupt:
     sweep's own line, status 130, the cluster shut without a traceback, and --out holds
-    exactly the runs the line says (read back by pandas from the Parquet file)."""
+    exactly the runs the line says (read back by pandas from the Parquet file). Port
+    8787, Dask's default for a scheduler's HTTP server, is held meanwhile, as another
+    cluster on the machine would hold it: that once added distributed's three-line
+    "Perhaps you already have a cluster running?" warning to stderr."""
+    import socket
+
     import pandas as pd
 
     out = tmp_path / "s.parquet"
-    rc, err, _ = _interrupt_at(["sweep", str(EXAMPLES / "sweep_wall_stiffness.toml"),
-                                "--workers", "2", "--chunk-size", "2", "--out", str(out)],
-                               rb"chunk 1\]", tmp_path)
+    other = socket.socket()
+    try:
+        other.bind(("0.0.0.0", 8787))
+        other.listen()
+    except OSError:  # something holds it already: the same condition
+        pass
+    try:
+        rc, err, _ = _interrupt_at(["sweep", str(EXAMPLES / "sweep_wall_stiffness.toml"),
+                                    "--workers", "2", "--chunk-size", "2", "--out",
+                                    str(out)], rb"chunk 1\]", tmp_path)
+    finally:
+        other.close()
     line = _assert_one_interrupt_line(rc, err, "sweep")
     done = int(re.search(r"after (\d+) of 41 runs", line).group(1))
     assert done >= 2 and len(pd.read_parquet(out)) == done

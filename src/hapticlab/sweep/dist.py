@@ -63,8 +63,11 @@ def connect(scheduler: str | None, workers: int | None):
     from distributed import Client, LocalCluster
 
     if workers is not None:
+        # the scheduler's HTTP server (health, metrics) on any free port of this host
+        # only: its default, 8787, warns on stderr when another cluster holds it
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=50,
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                env={"NUMBA_NUM_THREADS": "1",
                                     **_cache_env()})
         return Client(cluster), cluster
