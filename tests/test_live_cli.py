@@ -71,7 +71,7 @@ def test_sigint_ends_the_run_with_an_emergency_stop_and_a_whole_recording(tmp_pa
     assert n == summary["ticks"] and n > 500
     assert np.array_equal(rec.data["tick"], np.arange(n))
     stop = summary["faults"][0]["tick"]
-    assert np.all(rec.data["duty"][stop:] == 0.0)
+    assert np.all(rec.data["duty_commanded"][stop:] == 0.0)
 
 
 def test_sigkill_leaves_a_readable_recording(tmp_path):
@@ -87,13 +87,13 @@ def test_sigkill_leaves_a_readable_recording(tmp_path):
     n = rec.data["tick"].size
     assert n > 500
     assert np.array_equal(rec.data["tick"], np.arange(n))  # whole rows, in order
-    assert np.all(np.isfinite(rec.data["position_m"]))
+    assert np.all(np.isfinite(rec.data["measured_position_m"]))
 
 
 def test_a_replayed_sim_recording_reproduces_the_run(tmp_path):
     record = tmp_path / "run.csv"
     run = cli("run", STABLE_WALL, "--duration", "1.5", "--record", record,
-              "--missed-deadline", "hold", "--json")
+              "--max-missed", "1000000", "--json")
     assert run.returncode == 0, run.stderr
     replay = cli("replay", record, "--json")
     assert replay.returncode == 0, replay.stderr
@@ -103,7 +103,7 @@ def test_a_replayed_sim_recording_reproduces_the_run(tmp_path):
     assert result["max_true_position_difference_m"] <= 1e-12
     assert result["warnings"] == []
     # the comparison has teeth: the device really moved during the run
-    assert np.ptp(read_recording(record).data["true_position_m"]) > 1e-3
+    assert np.ptp(read_recording(record).data["position_m"]) > 1e-3
 
 
 def server_port(server) -> int:
@@ -128,7 +128,7 @@ def test_a_device_server_killed_mid_run_faults_to_zero_within_the_watchdog(tmp_p
         watchdog = 0.25
         run = LiveRun(load_scenario(STABLE_WALL), device=f"udp://127.0.0.1:{port}",
                       duration=3.0, keep=True,
-                      safety=SafetyLimits(watchdog=watchdog, missed_deadline="hold"))
+                      safety=SafetyLimits(watchdog=watchdog, max_missed=1_000_000))
         killed = None
         with run:
             end = time.monotonic() + 60
@@ -149,7 +149,7 @@ def test_a_device_server_killed_mid_run_faults_to_zero_within_the_watchdog(tmp_p
     age = rows["wall_time_s"][k] - rows["wall_time_s"][last]
     assert age > watchdog  # never early
     assert rows["wall_time_s"][k - 1] - rows["wall_time_s"][last] <= watchdog
-    assert np.all(rows["duty"][k:] == 0.0)
+    assert np.all(rows["duty_commanded"][k:] == 0.0)
     assert np.all(rows["fresh"][k:] == 0)
 
 
@@ -178,7 +178,9 @@ def test_an_unreachable_server_gives_one_line_and_status_2():
                  f"udp://127.0.0.1:{port}")
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "no answer from a device server" in lines[0], result.stderr
+    # protocol v2: no server there has published its key, which is told before any HELLO
+    assert len(lines) == 1 and "does not exist" in lines[0], result.stderr
+    assert f"start one with `hapticlab device-server --port {port}`" in lines[0]
 
 
 def test_an_architecture_needing_a_missing_force_sensor_is_refused(tmp_path):
@@ -203,7 +205,10 @@ def test_a_remote_device_without_the_force_sensor_is_refused(tmp_path):
                               stderr=subprocess.PIPE, text=True)
     try:
         port = server_port(server)
-        result = cli("run", needs, "--duration", "0.2", "--device", f"udp://127.0.0.1:{port}")
+        # (its 1e6 N/m walls are beyond this law's stability bound: allowed, to reach the
+        # device's refusal)
+        result = cli("run", needs, "--duration", "0.2", "--device", f"udp://127.0.0.1:{port}",
+                     "--allow-unstable")
     finally:
         server.kill()
     assert result.returncode == 2
@@ -220,7 +225,7 @@ def test_a_live_run_over_the_serial_link_to_the_board_emulator(tmp_path):
         record = tmp_path / "serial.csv"
         # a long watchdog: two free-running clocks on a busy shared machine
         result = cli("run", STABLE_WALL, "--device", f"serial:{path}", "--duration", "1.5",
-                     "--watchdog", "0.25", "--missed-deadline", "hold", "--record", record,
+                     "--watchdog", "0.25", "--max-missed", "1000000", "--record", record,
                      "--json")
     finally:
         board.terminate()
@@ -237,6 +242,28 @@ def test_a_live_run_over_the_serial_link_to_the_board_emulator(tmp_path):
     assert fresh.sum() > 500
     # positions come as encoder counts: whole multiples of the preset's quantum
     quantum = load_scenario(STABLE_WALL).device.position_quantum
-    counts = rec.data["position_m"][fresh] / quantum
+    counts = rec.data["measured_position_m"][fresh] / quantum
     assert np.allclose(counts, np.round(counts), atol=1e-6)
-    assert np.ptp(rec.data["position_m"][fresh]) > 10 * quantum  # the hand moved it
+    assert np.ptp(rec.data["measured_position_m"][fresh]) > 10 * quantum  # the hand moved it
+
+
+def test_the_status_line_says_when_less_force_was_rendered():
+    """The status line warns as the summary will: overruns beyond 0.1% of the ticks, a
+    force scale below 1 on more than 1% of the ticks after the ramp (a run's health()
+    gives the shares; here given, so that the line's rule is what is tested)."""
+    from hapticlab.cli import _status_line
+
+    class Run:
+        def __init__(self, overrun_share, scaled_share):
+            self.figures = {"jitter_us": {"p999": 12.0}, "overruns": 3, "faults": [],
+                            "overrun_share": overrun_share, "scaled_share": scaled_share}
+
+        def health(self):
+            return self.figures
+
+    snap = {"time_s": 1.0, "measured_position_m": 0.001, "measured_force_N": 2.0, "fault": 0}
+    assert "LESS FORCE" not in _status_line(Run(0.001, 0.01), snap)
+    line = _status_line(Run(0.0013, 0.02), snap)
+    assert "LESS FORCE (overruns 0.13%, scaled 2.0%: try --wait hybrid)" in line
+    assert "x    1.000 mm" in line and "F     2.00 N" in line
+    assert "LESS FORCE (scaled 1.5%" in _status_line(Run(None, 0.015), snap)

@@ -5,9 +5,10 @@
     from hapticlab.scenario import load_scenario
     from hapticlab.runtime.live import LiveRun
 
-    with LiveRun(load_scenario("examples/wall.toml"), device="sim", duration=5.0,
+    with LiveRun(load_scenario("examples/wall_fast_current_filter.toml"), duration=5.0,
                  record="run.csv") as run:
-        snap = run.snapshot()                  # the newest tick, never torn
+        snap = run.snapshot()                  # the newest tick, never torn (start()
+                                               # returns after the loop's first tick)
         run.set_wall(0, stiffness=5e3, ramp_s=0.5)
     print(run.summary["jitter_us"])
 
@@ -17,7 +18,8 @@ process keeps one consumer thread at ``consumer_hz`` (default 60 Hz): it
 drains every published row into the recording and the run's statistics,
 and calls ``on_frame(snapshot)`` for a status line or a view. Scene changes
 (:meth:`LiveRun.set_scene`, :meth:`LiveRun.set_wall`, :meth:`LiveRun.set_params`)
-are validated here, by making the controller anew with them, and handed to
+are validated here, by making the controller anew with them, checked against
+the stability bound (:mod:`.stability_guard`: refused beyond it), and handed to
 the loop whole, which ramps every changed number linearly over ``ramp_s``.
 """
 
@@ -47,9 +49,20 @@ from ..tunables import find_tunable, scene_tunables
 from .clock import WAIT_MODES
 from .drivers import check_reachable, parse_device_url
 from .layout import TickLayout
-from .loop import LoopConfig
-from .safety import FAULT_CAUSES, FAULT_WATCHDOG, SafetyLimits
+from .loop import LoopConfig, ProcessWatch
+from .safety import (
+    FAULT_CAUSES,
+    FAULT_CURRENT,
+    FAULT_DEADLINE,
+    FAULT_DEVICE,
+    FAULT_IMPLAUSIBLE,
+    FAULT_LIMIT_CYCLE,
+    FAULT_VELOCITY,
+    FAULT_WATCHDOG,
+    SafetyLimits,
+)
 from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, I, SharedBlock
+from .stability_guard import SceneBounds, check_controller
 
 #: the fastest haptic loop allowed (Hz): a tick's work costs 20 us (spinning, caches
 #: warm) to 60 us (after a sleep) on this project's machine (bench/bench_rt.py), so
@@ -57,6 +70,13 @@ from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, I, SharedBlock
 MAX_RATE_HZ = 10_000.0
 RATE_BOUNDS = {"gt": 0.0, "le": MAX_RATE_HZ, "unit": "Hz"}
 START_TIMEOUT_S = 300.0  # a cold numba cache compiles the kernels first
+DEATH_CHECK_S = 0.001  # how often the death watcher looks at a loop that stopped ticking
+FIRST_TICK_S = 10.0  # from "ready" to the first published tick (normally one period)
+#: the share of ticks beyond which overruns, and a force scale below 1 after the start
+#: ramp, are said in the summary's warnings and the status line (issue 18)
+OVERRUN_WARN_SHARE = 0.001
+SCALED_WARN_SHARE = 0.01
+TIMING_HINT = "try --wait hybrid, or a quieter machine (fewer programs on its cores)"
 STALL_S = 1.0  # a running loop without a tick for this long is stuck: it is ended
 
 
@@ -73,8 +93,10 @@ class LiveRun:
                  cpu: int | None | str = "auto", realtime: bool = True,
                  spin_s: float = 200e-6, consumer_hz: float = 60.0,
                  capacity: int = 65536, keep: bool = False,
-                 on_frame: Callable[[Snapshot], None] | None = None) -> None:
-        self.url = parse_device_url(device)
+                 on_frame: Callable[[Snapshot], None] | None = None,
+                 key_file: str | Path | None = None,
+                 allow_unstable: bool = False) -> None:
+        self.url = parse_device_url(device, key_file=key_file)  # udp: the server's key
         rate = (1.0 / scenario.period) if rate_hz is None else rate_hz
         self.rate_hz = check_number("--rate", rate, RATE_BOUNDS)
         self.period = 1.0 / self.rate_hz
@@ -123,8 +145,15 @@ class LiveRun:
         self._first_start: tuple[float, float] | None = None
         self._last_start: tuple[float, float] | None = None
         self._error: str | None = None
-        # the sliders' ranges are the scene's as it started: they do not move with it
+        self._orphan = None
+        self._zeroed_ns: int | None = None
+        self._died_ns: int | None = None
+        self._first: Snapshot | None = None
+        # the sliders' ranges are the scene's as it started: they do not move with it; their
+        # stability bounds do (stability_guard, cached per scene)
         self._tunables = {t.target: t for t in scene_tunables(self.controller)}
+        self.allow_unstable, self._bounds, self._guard_warnings = bool(allow_unstable), \
+            SceneBounds(), []
         self._scene_lock = threading.RLock()  # scene changes may come from several threads
         self.hand_target_m: float | None = None
 
@@ -133,17 +162,15 @@ class LiveRun:
         """Start the loop's process; return once it runs (or raise, the device zeroed)."""
         if self.views is not None:
             raise HapticlabError("this LiveRun was started already: make a new one")
+        self._guard_start()
         ctrl = self.controller
-        self.shared = SharedBlock.make(self.layout.size, self.capacity,
-                                       ctrl.environment_table.size, ctrl.packed.size)
-        self.views = self.shared.views()
-        if self._estop_requested:  # an emergency stop before the start holds from tick 0
-            self.views.control[C["estop"]] = 1
+        self._attach()
         try:
             self._launch(ctrl)
         except BaseException:  # Ctrl-C while starting, a refused device: leave nothing
             if self._proc is not None:
                 _end(self._proc, 0.0)
+            self._zero_orphan()
             self.shared.unlink()
             if self._writer is not None:
                 self._writer.close({"error": "the run did not start"})
@@ -152,16 +179,79 @@ class LiveRun:
         self._consumer = threading.Thread(target=self._consume, name="hapticlab-consumer",
                                           daemon=True)
         self._consumer.start()
+        self._first = self._wait_first(FIRST_TICK_S)
         return self
+
+    def _attach(self) -> None:
+        """Make the shared memory and map it (the lock-step tests call this alone)."""
+        ctrl = self.controller
+        self.shared = SharedBlock.make(self.layout.size, self.capacity,
+                                       ctrl.environment_table.size, ctrl.packed.size)
+        self.views = self.shared.views()
+        if self._estop_requested:  # an emergency stop before the start holds from tick 0
+            self.views.control[C["estop"]] = 1
+
+    def loop_config(self, driver_kwargs: dict | None = None) -> LoopConfig:
+        """What the loop's process is given."""
+        return LoopConfig(self.controller, self.scenario_live, self.url, self.period,
+                          self.n_ticks, self.safety, self.wait_mode, self.cpu, self.realtime,
+                          self.shared, self.layout, self.spin_ns, dict(driver_kwargs or {}))
+
+    def _wait_first(self, timeout_s: float) -> Snapshot | None:
+        """The first published tick's snapshot; None if the run ended before one."""
+        end = time.monotonic() + timeout_s
+        while True:
+            snap = self.snapshot()
+            if snap is not None:
+                return snap
+            if self._done.is_set() or self._proc.poll() is not None:
+                return self.snapshot()
+            if time.monotonic() > end:
+                raise HapticlabError(f"the haptic loop published no tick within {timeout_s:g} s "
+                                     "of its start")
+            time.sleep(0.0005)
+
+    def wait_first_tick(self, timeout_s: float = 5.0) -> Snapshot:
+        """The first tick's snapshot (contract C3: :meth:`start` already waited for it);
+        raise :class:`HapticlabError` if none came within ``timeout_s`` (s)."""
+        if self.views is None:
+            raise HapticlabError("wait_first_tick: the live run has not started")
+        snap = self._wait_first(timeout_s)
+        if snap is None:
+            raise HapticlabError("the live run ended before its first tick"
+                                 + (f": {self._error}" if self._error else ""))
+        return snap
+
+    def _guard_start(self) -> None:
+        """A scenario beyond the stability bound (:mod:`.stability_guard`) is refused
+        before the device is touched, unless ``allow_unstable``; then the summary's
+        ``warnings`` say so. What the guard cannot judge is a warning too."""
+        verdict = check_controller(self.controller)
+        self._guard_warnings = verdict.warnings
+        if verdict.stable:
+            return
+        text = (f"the scenario is beyond the stability bound ({verdict.method}: "
+                f"{verdict.detail})")
+        if not self.allow_unstable:
+            raise ParameterError(f"{text}: it is not started; make it stable (a softer wall, "
+                                 "other gains), or run it anyway with allow_unstable=True "
+                                 "(hapticlab run --allow-unstable)")
+        self._guard_warnings.append(f"{text}: it ran beyond the bound (allow_unstable)")
 
     def _launch(self, ctrl) -> None:
         if self.record_path is not None:
             from .recording import RecordingWriter
 
             self._writer = RecordingWriter(self.record_path, self.layout.columns, self._meta())
-        config = LoopConfig(ctrl, self.scenario_live, self.url, self.period, self.n_ticks,
-                            self.safety, self.wait_mode, self.cpu, self.realtime, self.shared,
-                            self.layout, self.spin_ns)
+        # the device's second line (contract C2): a way for this process to zero the
+        # device the moment the loop's process dies (None: the driver has none, or the
+        # device dies with the loop, as sim does)
+        from .drivers import orphan_guard
+
+        self._orphan = orphan_guard(self.url, self.scenario_live, self.period)
+        guard_fds = tuple(self._orphan.pass_fds) if self._orphan is not None else ()
+        config = self.loop_config(self._orphan.driver_kwargs if self._orphan is not None
+                                  else None)
         # a fresh interpreter (not a fork: nothing inherited to stall it; and not
         # multiprocessing's spawn, which re-imports the user's script)
         mine, theirs = socket.socketpair()
@@ -171,8 +261,10 @@ class LiveRun:
         # the loop in order, not the loop itself
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "hapticlab.runtime.loop", str(child_fd)],
-            pass_fds=(child_fd,), stdin=subprocess.DEVNULL, start_new_session=True)
+            pass_fds=(child_fd, *guard_fds), stdin=subprocess.DEVNULL,
+            start_new_session=True)
         os.close(child_fd)
+        self._watch_death()
         self._conn.send(config)
         kind, info = self._receive(START_TIMEOUT_S)
         if kind != "ready":
@@ -182,6 +274,55 @@ class LiveRun:
         # both processes have it mapped now: the name can go, so that nothing is left
         # in /dev/shm however the run ends
         self.shared.unlink()
+
+    def _watch_death(self) -> None:
+        """A thread that sleeps on the loop process's pidfd (readable the moment the
+        process has ended, however it ended) and then zeroes the device through the
+        orphan guard at once: no polling timer stands between the death and the zero."""
+        self._died_ns: int | None = None
+        self._zeroed_ns: int | None = None
+        try:
+            pidfd = os.pidfd_open(self._proc.pid)
+        except (AttributeError, OSError):  # not Linux >= 5.3: the consumer's poll remains
+            return
+
+        proc = ProcessWatch(self._proc.pid)
+        period_ns = int(self.period * 1e9)
+
+        def watch() -> None:
+            import select
+
+            try:
+                seen, quiet_since = -1, time.monotonic_ns()
+                while True:
+                    if select.select([pidfd], [], [], DEATH_CHECK_S)[0]:
+                        break
+                    # no pidfd yet: a dying process frees its memory first (over 100 ms
+                    # for the loop's mlocked one); a loop that stopped ticking is asked
+                    # whether it has begun to exit
+                    now = time.monotonic_ns()
+                    written = self.views.rows.written
+                    if written != seen:
+                        seen, quiet_since = written, now
+                    elif now - quiet_since > 2 * period_ns and proc.exiting():
+                        break
+                self._died_ns = time.monotonic_ns()
+                self._zero_orphan()
+            finally:
+                os.close(pidfd)
+                proc.close()
+
+        threading.Thread(target=watch, name="hapticlab-loop-death", daemon=True).start()
+
+    def _zero_orphan(self) -> None:
+        """Zero the device from this process (the loop's is gone); never raises."""
+        guard = getattr(self, "_guard", None)
+        if guard is not None and self._zeroed_ns is None:
+            try:
+                guard.zero()
+            except Exception:  # the contract says it never raises; a broken one must not
+                pass           # stop the summary
+            self._zeroed_ns = time.monotonic_ns()
 
     def _receive(self, timeout: float):
         if self._conn.poll(timeout):
@@ -286,11 +427,40 @@ class LiveRun:
                     "linear ramp between its two table rows is not the object in between")
         new = type(ctrl)(ctrl.params if params is None else params, ctrl.device, env,
                          ctrl.period, ctrl.delay)
+        self._guard_scene(ctrl, new)
         if not self.views.mailbox.post(ramp_s, new.environment_table, new.packed):
             raise HapticlabError("scene change refused: the loop has not yet taken the "
                                  "previous changes")
         self.controller = new
         self._event({"kind": "scene", "ramp_s": ramp_s})
+
+    def _guard_scene(self, old, new) -> None:
+        """Refuse ``new`` when it is beyond the stability bound (:mod:`.stability_guard`),
+        naming the changed tunable, its value and its bound; a run let beyond the bound
+        (``allow_unstable``) may still move towards it (its largest pole no farther out)."""
+        verdict = check_controller(new)
+        if verdict.stable:
+            return
+        before = check_controller(old)
+        if not before.stable and before.margin is not None and verdict.margin is not None \
+                and verdict.margin >= before.margin:
+            return
+        was = {t.target: t.value for t in scene_tunables(old)}
+        changed = [t for t in scene_tunables(new) if was.get(t.target, t.value) != t.value]
+        bounds = self._bounds.get(old, [t.target for t in changed])
+        why = f"({verdict.method}: {verdict.detail})"
+        for t in changed:
+            b = bounds.get(t.target)
+            unit = f" {t.unit}" if t.unit and t.unit != "1" else ""
+            if b is not None and b.upper is not None and t.value > b.upper:
+                raise ParameterError(f"{t.target} = {t.value!r} is not allowed: must be at "
+                                     f"most {b.upper:.6g}{unit}, the stability bound {why}")
+            if b is not None and b.lower is not None and t.value < b.lower:
+                raise ParameterError(f"{t.target} = {t.value!r} is not allowed: must be at "
+                                     f"least {b.lower:.6g}{unit}, the stability bound {why}")
+        names = ", ".join(f"{t.target} = {t.value!r}" for t in changed) or "the scene"
+        raise ParameterError(f"{names} is not allowed: the scene would be beyond the "
+                             f"stability bound {why}")
 
     def set_wall(self, index: int, ramp_s: float = 0.5, **fields) -> None:
         """Move or re-tune object ``index`` of the scene, a wall or any other (its fields:
@@ -312,21 +482,44 @@ class LiveRun:
     # -- a person's hands on the scene (a live view) ---------------------------------
     def tunables(self) -> list[dict]:
         """Every slider of the scene (:mod:`hapticlab.tunables`): ``target``, ``label``,
-        ``doc``, ``unit``, ``lower``, ``upper`` (the declared range, as the run started),
-        ``scale`` (``"linear"`` or ``"log"``) and ``value`` (the one requested now)."""
-        now = {t.target: t.value for t in scene_tunables(self.controller)}
-        return [dict(t.to_json(), value=now.get(t.target, t.value))
-                for t in self._tunables.values()]
+        ``doc``, ``unit``, ``lower``, ``upper`` (the declared range, as the run started,
+        ended at the stability bound), ``scale`` (``"linear"`` or ``"log"``), ``value``
+        (the one requested now), and ``bound_lower``, ``bound_upper`` (the stable range
+        around the current scene, :func:`.stability_guard.tunable_bounds`: None where the
+        declared range ends first or the guard cannot judge) and ``bound_method``."""
+        ctrl = self.controller
+        now = {t.target: t.value for t in scene_tunables(ctrl)}
+        bounds = self._bounds.get(ctrl)
+        out = []
+        for t in self._tunables.values():
+            b = bounds.get(t.target)
+            lo, hi = (None, None) if b is None else (b.lower, b.upper)
+            out.append(dict(t.to_json(), value=now.get(t.target, t.value),
+                            lower=t.lower if lo is None else max(t.lower, lo),
+                            upper=t.upper if hi is None else min(t.upper, hi),
+                            bound_lower=lo, bound_upper=hi,
+                            bound_method="not covered" if b is None else b.method))
+        return out
 
     def set_tunable(self, target: str, value, ramp_s: float = 0.5) -> None:
         """Move one tunable (``environment.N.FIELD`` or ``controller.FIELD``) to ``value``,
-        ramped over ``ramp_s``; refused (:class:`ParameterError`) outside its range."""
-        value = find_tunable(self._tunables.values(), target).check(value)
-        kind, *rest = target.split(".")
-        if kind == "environment":  # set_wall and set_params hold the scene's lock
-            self.set_wall(int(rest[0]), ramp_s=ramp_s, **{rest[1]: value})
-        else:
-            self.set_params(ramp_s=ramp_s, **{rest[0]: value})
+        ramped over ``ramp_s``; refused (:class:`ParameterError`) outside its range or
+        beyond its stability bound (:meth:`tunables`' ``lower`` and ``upper``)."""
+        tunable = find_tunable(self._tunables.values(), target)
+        given = value
+        try:
+            value = tunable.check(value)
+            kind, *rest = target.split(".")
+            if kind == "environment":  # set_wall and set_params hold the scene's lock
+                self.set_wall(int(rest[0]), ramp_s=ramp_s, **{rest[1]: value})
+            else:
+                self.set_params(ramp_s=ramp_s, **{rest[0]: value})
+        except ParameterError:
+            # refused: where the slider's range (tunables(): the declared one ended at the
+            # stability bound) is why, name that range; the bound is computed only here
+            b = self._bounds.get(self.controller, [target]).get(target)
+            tunable.check(given, None if b is None else (b.lower, b.upper, b.method))
+            raise
 
     @property
     def hand_draggable(self) -> bool:
@@ -460,6 +653,12 @@ class LiveRun:
                                       "zero the device: only the device's own watchdog "
                                       "stops it"})
                 self._write_events()
+            self._zero_orphan()
+            if self._orphan is not None:
+                try:
+                    self._orphan.close()
+                except Exception:
+                    pass
             self.summary = self._statistics(final=True)
             if self._writer is not None:
                 self._writer.close(self.summary)
@@ -470,14 +669,16 @@ class LiveRun:
         n, lost = self.views.rows.drain(self._rows_seen, block)
         self._rows_lost += lost
         self._rows_seen += lost + n
-        if n and self.safety.missed_deadline != "hold":
-            # the missed-deadline policy acted where the overrun count rose: say so
+        if n:
+            # an overrun where the overrun count rose: one event each
             over = block[:n, self._i_overruns]
             before = self._overruns_seen
             for j in np.flatnonzero(np.diff(over, prepend=before) > 0):
                 self._event({"kind": "deadline", "tick": int(block[j, 0]),
                              "time_s": float(block[j, 1]),
-                             "cause": f"overrun; policy {self.safety.missed_deadline}"})
+                             "cause": "overrun: the tick started more than 1.5 periods "
+                                      "after the previous one; computed with the time "
+                                      "that passed"})
             self._overruns_seen = float(over[-1])
         if n:  # (tick, start) of the first and the newest row read, for the measured rate
             if self._first_start is None:
@@ -498,14 +699,34 @@ class LiveRun:
         n = int(self.views.control[C["faults"]])
         while self._faults_seen < min(n, FAULT_LOG_SIZE):
             t, k, code = self.views.faults[self._faults_seen]
+            said = self.views.fault_text(self._faults_seen)
             self._faults_seen += 1
             self._event({"kind": "fault", "tick": int(k), "time_s": float(t),
-                         "cause": self._cause(int(code))})
+                         "cause": self._cause(int(code), said)})
 
-    def _cause(self, code: int) -> str:
+    def _cause(self, code: int, said: str = "") -> str:
+        """A fault's cause in words, with the setting that tripped and what to try."""
         text = FAULT_CAUSES.get(code, f"fault {code}")
+        limits = self.safety
         if code == FAULT_WATCHDOG:
-            text += f" for more than {self.safety.watchdog * 1e3:g} ms"
+            text += (f" for more than the {limits.watchdog * 1e3:g} ms watchdog (a slow link "
+                     "or a late loop: raise it with --watchdog, or try --wait hybrid)")
+        elif code == FAULT_DEADLINE:
+            text += (f": {limits.max_missed} or more consecutive periods without a tick "
+                     f"(--max-missed; {TIMING_HINT})")
+        elif code == FAULT_DEVICE:
+            text += f": {said or 'no cause given'}"
+        elif code == FAULT_LIMIT_CYCLE:
+            text += (f" above {limits.limit_cycle_min_frequency:g} Hz for "
+                     f"{limits.limit_cycle_time:g} s (the scene is too stiff for the device: "
+                     "soften it; --limit-cycle-time 0 turns the check off)")
+        elif code == FAULT_CURRENT:
+            device = self.controller.device
+            amps = (limits.current_limit if limits.current_limit is not None
+                    else limits.default_current_limit(device))
+            text += f" ({amps:.3g} A, --current-limit)"
+        elif code == FAULT_VELOCITY or code == FAULT_IMPLAUSIBLE:
+            text += f" ({limits.velocity_limit:g} m/s, --velocity-limit)"
         return text
 
     def _event(self, event: dict) -> None:
@@ -530,6 +751,30 @@ class LiveRun:
                     self._frame_error = f"an event was not recorded: {err}"
 
     # -- figures ----------------------------------------------------------------------
+    def rendering_warnings(self) -> list[str]:
+        """Where the device rendered less than the law asked, in words with the share of
+        ticks and what to try: overruns beyond 0.1% of the ticks, a force scale below 1 on
+        more than 1% of the fault-free ticks after the start ramp, and ticks whose duty
+        the device reports was not the one commanded. The status line shows them too."""
+        control = self.views.control
+        ticks = int(self.views.rows.written)
+        out = []
+        overruns = int(control[C["overruns"]])
+        if ticks and overruns > OVERRUN_WARN_SHARE * ticks:
+            out.append(f"{overruns} overruns in {ticks} ticks ({overruns / ticks:.2%}, more "
+                       f"than {OVERRUN_WARN_SHARE:.1%}): the loop ran late; {TIMING_HINT}")
+        after, scaled = int(control[C["after_ramp"]]), int(control[C["scaled_down"]])
+        if after and scaled > SCALED_WARN_SHARE * after:
+            out.append(f"the force scale was below 1 on {scaled} of the {after} ticks after "
+                       f"the start ramp ({scaled / after:.2%}, more than "
+                       f"{SCALED_WARN_SHARE:.0%}): the device rendered less than the law "
+                       f"asked; {TIMING_HINT}")
+        mismatch = int(control[C["duty_mismatch"]])
+        if mismatch:
+            out.append(f"on {mismatch} tick(s) the device reports it applied another duty "
+                       "than the one commanded (duty_mismatch in the recording)")
+        return out
+
     def _meta(self) -> dict:
         sc = self.scenario
         text = Path(sc.source).read_text() if sc.source and Path(sc.source).exists() else None
@@ -542,6 +787,8 @@ class LiveRun:
             "initial_position_m": sim.initial_position,
             "force_ramp_time_s": self.safety.force_ramp_time,
             "missed_deadline": self.safety.missed_deadline,
+            "max_missed": self.safety.max_missed,
+            "limit_cycle_time_s": self.safety.limit_cycle_time,
             "architecture": self.controller.name, "delay_samples": self.controller.delay,
             "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "hapticlab_version": __version__,
@@ -564,6 +811,7 @@ class LiveRun:
             warnings.append(self._error)
         if getattr(self, "_frame_error", None):
             warnings.append(self._frame_error)
+        warnings += self._guard_warnings
         counters = self._report.get("counters", {})
         dropped = {k: v for k, v in counters.items() if v}
         if dropped:
@@ -577,6 +825,10 @@ class LiveRun:
                 "(the passivity observer) account for it")
         if self.n_ticks and final and ticks < self.n_ticks:
             warnings.append(f"the run ended after {ticks} of {self.n_ticks} ticks")
+        warnings.extend(self.rendering_warnings())
+        notice = self.safety.deprecation()
+        if notice:
+            warnings.append(notice)
         return {
             "ticks": ticks,
             "rate_hz": self.rate_hz,
@@ -595,6 +847,13 @@ class LiveRun:
                        for f in faults],
             "record": None if self.record_path is None else str(self.record_path),
             "stale_ticks": int(control[C["stale"]]),
+            "missed_run_max": int(control[C["missed_run_max"]]),
+            "duty_mismatch_ticks": int(control[C["duty_mismatch"]]),
+            "overrun_share": _share(int(control[C["overruns"]]), ticks),
+            "scaled_share": _share(int(control[C["scaled_down"]]),
+                                   int(control[C["after_ramp"]])),
+            "orphan_zero_ms": (None if self._zeroed_ns is None or self._died_ns is None
+                               else (self._zeroed_ns - self._died_ns) * 1e-6),
             "clamped_ticks": int(control[C["clamped"]]),
             "dropped": counters,
             "wait": self.wait_mode,
@@ -604,6 +863,10 @@ class LiveRun:
             "interrupted_by": getattr(self, "_interrupted", None),
             "warnings": warnings,
         }
+
+
+def _share(part: int, whole: int) -> float | None:
+    return part / whole if whole > 0 else None
 
 
 def jitter_percentiles(hist: np.ndarray, max_deviation_ns: int) -> tuple[dict, list[str]]:
