@@ -63,8 +63,11 @@ def connect(scheduler: str | None, workers: int | None):
     from distributed import Client, LocalCluster
 
     if workers is not None:
+        # the scheduler's HTTP server (health, metrics) on any free port of this host
+        # only: its default, 8787, warns on stderr when another cluster holds it
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=50,
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                env={"NUMBA_NUM_THREADS": "1",
                                     **_cache_env()})
         return Client(cluster), cluster
@@ -75,6 +78,12 @@ def connect(scheduler: str | None, workers: int | None):
                else str(err).splitlines()[0])
         raise SweepError(f"--scheduler {scheduler!r}: cannot reach the Dask scheduler ({why}); "
                          "start one (dask scheduler) or check the address") from None
+    except (MemoryError, EOFError, TypeError, KeyError) as err:
+        # something answered, but not in Dask's protocol (a web server, a proxy that
+        # accepts any connection): its first bytes read as a frame of exabytes
+        raise SweepError(f"--scheduler {scheduler!r}: the address answers, but not as a "
+                         f"Dask scheduler ({type(err).__name__} reading its reply); check "
+                         "the address and port (dask scheduler prints them)") from None
 
 
 def _cache_env() -> dict:
