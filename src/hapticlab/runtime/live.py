@@ -316,7 +316,7 @@ class LiveRun:
 
     def _zero_orphan(self) -> None:
         """Zero the device from this process (the loop's is gone); never raises."""
-        guard = getattr(self, "_guard", None)
+        guard = self._orphan
         if guard is not None and self._zeroed_ns is None:
             try:
                 guard.zero()
