@@ -744,13 +744,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     _refuse_unused([(args.status and args.quiet, "--status and --quiet contradict each "
                      "other: give one")])
     run = LiveRun(scenario, device=args.device, rate_hz=args.rate, duration=duration,
-<<<<<<< HEAD
                   record=args.record, safety=safety, wait=wait, key_file=args.key_file,
-                  on_frame=on_frame if status else None)
-=======
-                  record=args.record, safety=safety, wait=wait,
                   on_frame=on_frame if status else None, allow_unstable=args.allow_unstable)
->>>>>>> i18-guard
     if not args.view and (args.port != 8050 or args.host != "127.0.0.1"
                           or args.frame_rate != 60.0):
         raise HapticlabError("--port, --host and --frame-rate set the live view: add --view")
