@@ -90,9 +90,9 @@ def _recording(path, n=1500, end=True):
     k = np.arange(n)
     rows[:, 0] = rows[:, -1] = k
     rows[:, layout.index("time_s")] = k * 1e-3
-    rows[:, layout.index("position_m")] = 0.02 * np.sin(2 * np.pi * 3 * k * 1e-3)
-    rows[:, layout.index("force_N")] = np.where(k % 7 == 0, np.nan, np.cos(k * 1e-2))
-    rows[:, layout.index("duty")] = k / n
+    rows[:, layout.index("measured_position_m")] = 0.02 * np.sin(2 * np.pi * 3 * k * 1e-3)
+    rows[:, layout.index("measured_force_N")] = np.where(k % 7 == 0, np.nan, np.cos(k * 1e-2))
+    rows[:, layout.index("duty_commanded")] = k / n
     rows[:, layout.index("environment.0.position_m")] = 0.02
     rows[:, layout.index("environment.0.stiffness_N_per_m")] = 2.0e4
     with RecordingWriter(path, layout.columns, meta) as w:
@@ -132,10 +132,11 @@ def test_a_seek_lands_on_the_row_nearest_the_time_asked(tmp_path):
         assert reply["tick"] == rows[want][0], asked
         state = src.state()
         assert state["tick"] == rows[want][0]
-        assert state["position_m"] == rows[want][header.index("position_m")]
+        # the view's position is the measured one (the encoder's), not the true one
+        assert state["position_m"] == rows[want][header.index("measured_position_m")]
         f = src.frame()
         assert f["scope"]["last"][CHANNELS.index("position_m")] == \
-            rows[want][header.index("position_m")]
+            rows[want][header.index("measured_position_m")]
         assert json.loads(json.dumps(f, allow_nan=False)) == f  # strict JSON
     assert nearest_index(times, -5.0) == 0 and nearest_index(times, 99.0) == len(times) - 1
 
@@ -143,7 +144,7 @@ def test_a_seek_lands_on_the_row_nearest_the_time_asked(tmp_path):
 def test_playing_advances_by_wall_time_times_speed_and_each_frame_covers_its_rows(tmp_path):
     path = _recording(tmp_path / "rec.csv")
     header, rows = _csv_rows(path)
-    force = np.array([r[header.index("force_N")] for r in rows])
+    force = np.array([r[header.index("measured_force_N")] for r in rows])
     clock = Clock()
     src = RecordingSource(path, clock=clock)
     src.control({"type": "seek", "time_s": 0.2})
@@ -225,14 +226,24 @@ def test_a_live_sources_frames_cover_every_row_once_with_its_min_and_max(tmp_pat
     f = source.frame()
     if f is not None:
         frames.append(f)
-    rows = dict(run.rows())
+    recorded = dict(run.rows())
+    # each scope channel from the row's column of that meaning (hapticlab.signals.COLUMNS):
+    # the view shows what the law saw, the measured readings, and the duties either side
+    # of the safety stage
+    rows = {"position_m": recorded["measured_position_m"],
+            "force_N": recorded["measured_force_N"],
+            "current_A": recorded["measured_current_A"],
+            "duty": recorded["duty_commanded"],
+            "duty_controller": recorded["controller.duty_command"]}
     # the applied force, worked out here from the thesis's listing (kth-ballscrew,
     # presets.py): k_t = 52.5e-3 N*m/A over the screw's P = 0.009 / (2 pi) m/rad, times
-    # the sim device's true current
-    rows["motor_force_N"] = 52.5e-3 / (0.009 / (2 * math.pi)) * rows["true_current_A"]
-    # what the loop asked of the device: the law's force under the safety envelope
-    rows["force_asked_N"] = rows["environment_force_N"] * rows["force_scale"]
-    ticks = rows["tick"]
+    # the sim device's true current (current_A: the true one, the measured one lags)
+    assert np.all(np.isfinite(recorded["current_A"]))
+    rows["motor_force_N"] = 52.5e-3 / (0.009 / (2 * math.pi)) * recorded["current_A"]
+    # what the loop asked of the device: the law's force (at the measured state, the one
+    # it renders) under the safety envelope
+    rows["force_asked_N"] = recorded["measured_environment_force_N"] * recorded["force_scale"]
+    ticks = recorded["tick"]
     assert frames[-1]["state"]["tick"] == ticks[-1]
     previous = -1
     for f in frames:
