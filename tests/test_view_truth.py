@@ -92,10 +92,19 @@ def test_a_saturated_drive_shows_its_limit_and_what_it_applied_then_a_stop_shows
     page = open_page(browser, server.url)
     try:
         # at rest against the wall (the hand's spring balances the stall force): the
-        # applied force is -(k_t/P) U/R, pushing the hand back (-x, on the TCP)
+        # applied force is -(k_t/P) U/R, pushing the hand back (-x, on the TCP). The applied
+        # force is at the stall force as soon as the TCP all but stops in the wall, while it
+        # still creeps to where the hand's spring balances it: the listing's device is
+        # overdamped there, its slow pole at -8.4/s (397 kg of screw inertia reflected,
+        # 15 kN*s/m of motor damping, the hand's 1e5 N/m), and the sensed force lags that
+        # creep (a run here: 1.5% above the stall force at t = 1.04 s, when the applied force
+        # was within 0.1% of it). So wait, too, for the run's own clock (the sim's time,
+        # which advances by ticks: no wall-clock timing) to pass 3 s: the TCP met the wall
+        # before 0.6 s, so more than 20 of the slow pole's 0.12 s time constants later
         page.wait_for_function(
             "s => Math.abs(Number(document.querySelector('#readout-force-applied')"
-            ".dataset.value) + s) < 0.002 * s", arg=STALL_FORCE_N, timeout=LOAD_MS)
+            ".dataset.value) + s) < 0.002 * s && Number(document.querySelector("
+            "'#readout-time').dataset.value) > 3.0", arg=STALL_FORCE_N, timeout=LOAD_MS)
         expect(page.locator("#readout-drive")).to_have_attribute("data-limits", "pwm",
                                                                  timeout=LOAD_MS)
         assert "AT LIMIT" in page.locator("#readout-drive").text_content()
@@ -172,6 +181,7 @@ def test_a_recording_opens_on_all_of_its_data_with_its_scene_change_marked(brows
         marks = [m for m in state["markers"] if m["kind"] == "scene"]
         assert [m["time_s"] for m in marks] == scene_times
         # the motor's force in the recording: (k_t/P) times the recorded true current
+        # (current_A; measured_current_A is the filtered reading, which lags it)
         k = len(rows["time_s"]) // 3
         page.locator("#pause").click()
         page.eval_on_selector(
@@ -181,7 +191,7 @@ def test_a_recording_opens_on_all_of_its_data_with_its_scene_change_marked(brows
             "k => Number(document.querySelector('#readout-tick').dataset.value) === k",
             arg=int(rows["tick"][k]), timeout=LOAD_MS)
         assert data_value(page, "#readout-force-applied") == pytest.approx(
-            FORCE_PER_CURRENT * rows["true_current_A"][k], rel=1e-12)
+            FORCE_PER_CURRENT * rows["current_A"][k], rel=1e-12)
         assert page.errors == []
     finally:
         if page is not None:
@@ -211,11 +221,16 @@ def urlopen(url: str) -> str:
 
 def test_a_slider_ends_at_the_stability_bound_and_shows_it(browser, tmp_path):
     """A run (never started: the page's sliders come from /scene) whose tunables carry
-    contract C4's keys for the wall's stiffness and none for its damping."""
+    contract C4's keys: a bound, set here, on the wall's stiffness and the controller's
+    omega1, and none (null) on the wall's damping.
+
+    The run's own guard already ends the stiffness slider at its bound (2.19e6 N/m for this
+    scene, linearised poles); the bound set here lies inside that range, so that the page
+    must cut the range it is given at ``bound_upper``, not only show ``upper``."""
     scenario = tmp_path / "press.toml"
     scenario.write_text(SCENARIO)
     run = LiveRun(load_scenario(scenario), device="sim", duration=1.0, wait="sleep", safety=HOLD)
-    bound, method = 3.1e6, "exact sampled-loop bound"
+    bound, method = 1.6e6, "exact sampled-loop bound"
     plain = run.tunables
 
     def tunables():
@@ -248,7 +263,7 @@ def test_a_slider_ends_at_the_stability_bound_and_shows_it(browser, tmp_path):
         mark = page.locator('.bound-mark[data-bound-for="environment.0.stiffness"]')
         assert mark.count() == 1 and method in mark.get_attribute("title")
         text = page.locator('.bound[data-bound-for="environment.0.stiffness"]').text_content()
-        assert "3.10e+6" in text and method in text
+        assert "1.60e+6" in text and method in text
         # a lower bound: the slider's near end, its mark before the slider
         omega = page.locator('input[type="range"].tunable[data-target="controller.omega1"]')
         omega.focus()
@@ -260,7 +275,7 @@ def test_a_slider_ends_at_the_stability_bound_and_shows_it(browser, tmp_path):
         assert page.evaluate("() => { const m = document.querySelector('.bound-mark"
                              "[data-bound-for=\"controller.omega1\"]'); return "
                              "m.nextElementSibling.dataset.target; }") == "controller.omega1"
-        # the damping has no bound (the keys absent, as before C4): its declared range
+        # the damping has no bound (bound_upper and bound_lower null): its declared range
         damping = declared["environment.0.damping"]
         num_d = page.locator('input[data-number-for="environment.0.damping"]')
         assert float(num_d.get_attribute("max")) == damping["upper"]
