@@ -88,7 +88,9 @@ def test_the_page_draws_every_kind(tmp_path):
 
     path = tmp_path / "objects.toml"
     path.write_text(textwrap.dedent(SCENE))
-    served = serve_live(path, None, "--wait", "sleep", "--missed-deadline", "hold")
+    # sleep: a spinning loop would starve the browser; a stall of the loaded machine
+    # must not fault the run (sim is stepped by ticks: a late tick changes nothing drawn)
+    served = serve_live(path, None, "--wait", "sleep", "--max-missed", "1000000")
     try:
         served.wait_running()
         kinds = [o["kind"] for o in served.scene()["objects"]]
@@ -150,7 +152,9 @@ def test_the_page_draws_a_region_where_the_row_puts_it(tmp_path):
     k = np.arange(n)
     rows[:, 0] = rows[:, -1] = k
     rows[:, layout.index("time_s")] = k * 1e-3
-    rows[:, layout.index("position_m")] = -0.12  # the TCP well left of the region
+    # the TCP well left of the region (the page draws the measured position; the sim's
+    # true one agrees)
+    rows[:, layout.index("measured_position_m")] = rows[:, layout.index("position_m")] = -0.12
     rows[:, layout.index("hand_position_m")] = -0.12
     rows[:, layout.index("environment.0.position_m")] = 0.005  # its lower edge
     rows[:, layout.index("environment.0.upper_m")] = 0.03

@@ -48,12 +48,13 @@ HAND_STIFFNESS = 2.0e4
 WALL_POSITION_M = 0.02
 TARGET = "environment.0.stiffness"
 #: how the live runs here wait and meet a late tick. A spinning wait holds one of this
-#: project's two cores for the whole run, which starves the browser under test; and the
-#: default missed-deadline policy zeroes the force on every overrun (safety, and right),
-#: which on a loaded machine takes the TCP away from the springs' balance the drag test
-#: predicts. On ``sim`` the physics advances by ticks, so holding the command through a
-#: late tick changes nothing that test measures.
-RUN_FLAGS = ("--wait", "sleep", "--missed-deadline", "hold")
+#: project's two cores for the whole run, which starves the browser under test; and a run
+#: of 20 late periods (the default --max-missed) is a fault (safety, and right), which on
+#: this loaded machine a 40 ms stall of the loop's process made, zeroing the force and
+#: taking the TCP away from the springs' balance the drag test predicts. On ``sim`` the
+#: physics advances by ticks (the device is stepped with the loop), so a stall changes
+#: nothing these tests measure: no run of missed periods faults these runs.
+RUN_FLAGS = ("--wait", "sleep", "--max-missed", "1000000")
 LOAD_S = 60.0  # bound on a page load / first frame (a loaded machine), never a timing
 
 
@@ -210,6 +211,10 @@ def test_the_scene_draws_30_frames_a_second_or_more(page):
 
 def test_a_stiffness_slider_changes_the_stiffness_the_loop_renders(page, live):
     old = live.state()["environment"][0]["stiffness_N_per_m"]
+    # the range the page built its slider from (it reads /scene once, on load): read now,
+    # since the run's range ends at the stability bound around the scene as it is, which
+    # moves when the stiffness does (2.1932e6 N/m at 2e4 N/m, 2.1941e6 at 2.556e4)
+    declared = next(t for t in live.scene()["tunables"] if t["target"] == TARGET)
     slider = page.locator(f'input[type="range"].tunable[data-target="{TARGET}"]')
     number = page.locator(f'input[type="number"][data-number-for="{TARGET}"]')
     expect(slider).to_have_count(1)
@@ -225,7 +230,6 @@ def test_a_stiffness_slider_changes_the_stiffness_the_loop_renders(page, live):
     # the log scale, from the declared range in /scene and the HTML range input's 0..1000
     # steps: the start's step plus 20, mapped back as 10^(lo + step/1000 (hi - lo)), which
     # the page shows to 4 significant digits
-    declared = next(t for t in live.scene()["tunables"] if t["target"] == TARGET)
     assert declared["scale"] == "log"
     lo, hi = math.log10(declared["lower"]), math.log10(declared["upper"])
     step = round(1000 * (math.log10(old) - lo) / (hi - lo)) + 20
@@ -379,9 +383,11 @@ def test_the_emergency_stop_button_faults_the_loop_with_zero_force(browser, tmp_
     assert k.size == 1
     k = int(k[0])
     assert rows["tick"].size > k + 300
-    assert np.all(rows["duty"][k:] == 0.0), rows["duty"][k:][rows["duty"][k:] != 0.0][:5]
+    # duty_commanded: what the safety stage sent to the device
+    duty = rows["duty_commanded"]
+    assert np.all(duty[k:] == 0.0), duty[k:][duty[k:] != 0.0][:5]
     assert np.all(rows["fault"][k:] != 0.0)
-    assert np.any(rows["duty"][k - 100:k] != 0.0), "the loop commanded nothing before the stop"
+    assert np.any(duty[k - 100:k] != 0.0), "the loop commanded nothing before the stop"
 
 
 @pytest.fixture(scope="module")
@@ -393,8 +399,8 @@ def recording(tmp_path_factory) -> Path:
                              motion='{ type = "hold", level = 0.03 }')
     record = folder / "press.csv"
     done = subprocess.run(CLI + ["run", str(scenario), "--duration", "3", "--record",
-                                 str(record), "--json"], capture_output=True, text=True,
-                          timeout=600, env=numba_env())
+                                 str(record), "--json", *RUN_FLAGS], capture_output=True,
+                          text=True, timeout=600, env=numba_env())
     assert done.returncode == 0, done.stderr
     return record
 
@@ -403,7 +409,11 @@ def test_the_recording_view_scrubs_to_a_time_and_shows_that_ticks_values(browser
     rows = read_csv_rows(recording)
     # a tick in contact, not on a round time: 1.7 s and a few ticks
     k = int(np.flatnonzero(rows["time_s"] >= 1.7)[0]) + 3
-    assert rows["environment_force_N"][k] != 0.0, "the chosen tick is not in contact"
+    # the page shows what the law saw: the measured readings (measured_*), the law's force
+    # at the measured state and the duty sent; position_m and environment_force_N in the
+    # row are the sim's true state
+    law = rows["measured_environment_force_N"]
+    assert law[k] != 0.0, "the chosen tick is not in contact"
     served = serve_recording(recording)
     page = None
     try:
@@ -422,21 +432,21 @@ def test_the_recording_view_scrubs_to_a_time_and_shows_that_ticks_values(browser
         assert data_value(page, "#readout-tick") == rows["tick"][k]
         assert data_value(page, "#readout-time") == rows["time_s"][k]
         # the same doubles: the CSV's %.17g and the page's data-value both read back exactly
-        assert data_value(page, "#readout-position") == rows["position_m"][k]
-        assert data_value(page, "#readout-force") == rows["force_N"][k]
+        assert data_value(page, "#readout-position") == rows["measured_position_m"][k]
+        assert data_value(page, "#readout-force") == rows["measured_force_N"][k]
         # asked of the device: the law's force under the safety envelope (below 1 where
         # a late tick restarted the ramp, which a loaded machine makes), and the law's
         # own force beside it where they differ
-        asked = rows["environment_force_N"][k] * rows["force_scale"][k]
+        asked = law[k] * rows["force_scale"][k]
         assert data_value(page, "#readout-force-asked") == asked
-        if asked != rows["environment_force_N"][k]:
-            assert data_value(page, "#readout-force-law") == rows["environment_force_N"][k]
-        assert data_value(page, "#readout-duty") == rows["duty"][k]
+        if asked != law[k]:
+            assert data_value(page, "#readout-force-law") == law[k]
+        assert data_value(page, "#readout-duty") == rows["duty_commanded"][k]
         # paused after a seek, one frame and a history came: every scope shows its trace
         assert_scopes_drawn(page)
         state = served.state()
         assert state["mode"] == "recording" and state["tick"] == rows["tick"][k]
-        assert state["position_m"] == rows["position_m"][k]
+        assert state["position_m"] == rows["measured_position_m"][k]
         watch.assert_clean()
     finally:
         if page is not None:

@@ -31,10 +31,12 @@ KT_N_M_PER_A, PITCH_M, R_OHM, U_V, IMAX_A = 52.5e-3, 0.009, 2.07, 15.4, 20.3
 FORCE_PER_CURRENT = KT_N_M_PER_A / (PITCH_M / (2 * math.pi))  # 36.65 N/A
 STALL_FORCE_N = FORCE_PER_CURRENT * U_V / R_OHM  # 272.68 N: U/R = 7.44 A < I_max
 HAND_STIFFNESS, HAND_AT_M = 1.0e5, 0.045
-#: a late tick (a loaded machine) carries on: the default policy restarts the force ramp,
-#: which takes the TCP off the statics predicted here; on sim the physics advances by
-#: ticks, so holding the command through a late tick changes nothing measured
-HOLD = SafetyLimits(missed_deadline="hold")
+#: a late tick (a loaded machine) carries on, computed with the ticks that passed; a run of
+#: 20 late periods (the default --max-missed) is a fault, which on this project's loaded
+#: 2-core machine a 40 ms stall of the loop's process made, zeroing the force these tests
+#: predict. On sim the physics advances by ticks (the device is stepped with the loop), so a
+#: stall changes nothing measured here: no run of missed periods faults these runs
+HOLD = SafetyLimits(max_missed=1_000_000)
 WALL_AT_M, WALL_STIFFNESS = 0.02, 1.0e6
 
 SCENARIO = f"""\

@@ -32,10 +32,12 @@ from hapticlab.view.server import ViewServer
 from hapticlab.view.sources import LiveSource, RecordingSource
 
 LOAD_MS = 60e3  # a bound on a page load on a loaded machine, never a timing
-#: a late tick (a loaded machine) carries on: the default policy restarts the force ramp,
-#: which takes the TCP off the statics these tests predict; on sim the physics advances
-#: by ticks, so holding the command through a late tick changes nothing measured here
-HOLD = SafetyLimits(missed_deadline="hold")
+#: a late tick (a loaded machine) carries on, computed with the ticks that passed; a run of
+#: 20 late periods (the default --max-missed) is a fault, which on this project's loaded
+#: 2-core machine a 40 ms stall of the loop's process made, zeroing the force these tests
+#: predict. On sim the physics advances by ticks (the device is stepped with the loop), so a
+#: stall changes nothing measured here: no run of missed periods faults these runs
+HOLD = SafetyLimits(max_missed=1_000_000)
 
 
 @pytest.fixture(scope="module")
