@@ -205,6 +205,65 @@ def test_the_scene_of_a_recording_comes_from_its_scenario(tmp_path):
     assert scene["hand_draggable"] is False and scene["tunables"] == []
 
 
+#: the columns of a format-1 recording (hapticlab before issue 18), written out here: the
+#: live names then, when ``position_m`` was the MEASURED position and ``true_current_A`` the
+#: true current
+FORMAT_1_COLUMNS = (
+    "tick", "time_s", "wall_time_s", "tick_duration_s", "position_m", "velocity_m_per_s",
+    "current_A", "force_N", "environment_force_N", "duty_controller", "duty", "force_scale",
+    "fresh", "fault", "overruns", "true_position_m", "true_velocity_m_per_s", "true_current_A",
+    "hand_force_N", "hand_position_m", "environment.0.position_m",
+    "environment.0.stiffness_N_per_m", "environment.0.damping_N_s_per_m", "stamp")
+
+
+@pytest.mark.parametrize("true_current", [True, False])
+def test_a_format_1_recording_is_viewed_with_its_measured_readings_as_measured(tmp_path,
+                                                                               true_current):
+    """A recording of format 1, written here by hand: the view shows its ``position_m``,
+    ``force_N`` and ``duty`` (the measured position, the force sensor, the duty sent), not
+    its true position, and the motor's force from its ``true_current_A`` (k_t/P = 52.5e-3 /
+    (0.009 / 2 pi) N/A, the thesis's listing), or from its measured ``current_A`` where
+    the true one is NaN (a real device)."""
+    n = 50
+    k = np.arange(n, dtype=float)
+    cols = {c: np.zeros(n) for c in FORMAT_1_COLUMNS}
+    cols["tick"] = cols["stamp"] = k
+    cols["time_s"] = k * 1e-3
+    cols["position_m"] = 0.01 + 1e-5 * k          # measured
+    cols["true_position_m"] = 0.03 - 1e-5 * k     # true: elsewhere, so the two differ
+    cols["force_N"] = 2.0 + 0.1 * k
+    cols["duty"] = 0.005 * k
+    cols["duty_controller"] = 0.007 * k
+    cols["current_A"] = 0.5 + 0.01 * k            # measured
+    cols["true_current_A"] = 1.5 + 0.02 * k if true_current else np.full(n, np.nan)
+    cols["environment_force_N"] = -3.0 * k
+    cols["force_scale"] = np.ones(n)
+    cols["environment.0.position_m"] = np.full(n, 0.02)
+    cols["environment.0.stiffness_N_per_m"] = np.full(n, 2.0e4)
+    meta = {"scenario_toml": SCENARIO, "scenario_dir": str(tmp_path), "device_url": "sim",
+            "rate_hz": 1000.0, "period_s": 1e-3}
+    lines = ["# hapticlab recording 1", "# meta: " + json.dumps(meta), ",".join(FORMAT_1_COLUMNS)]
+    lines += [",".join(repr(float(cols[c][i])) for c in FORMAT_1_COLUMNS) for i in range(n)]
+    lines.append("# end: " + json.dumps({"recorded_rows": n}))
+    path = tmp_path / "old.csv"
+    path.write_text("\n".join(lines) + "\n")
+    src = RecordingSource(path)
+    src.control({"type": "seek", "time_s": 0.03})
+    state = src.state()
+    assert state["tick"] == 30
+    assert state["position_m"] == cols["position_m"][30]
+    assert state["force_N"] == cols["force_N"][30]
+    assert state["current_A"] == cols["current_A"][30]
+    assert state["duty"] == cols["duty"][30]
+    assert state["duty_controller"] == cols["duty_controller"][30]
+    assert state["environment_force_N"] == cols["environment_force_N"][30]
+    kfc = 52.5e-3 / (0.009 / (2 * math.pi))
+    current = cols["true_current_A" if true_current else "current_A"][30]
+    assert state["motor_force_N"] == pytest.approx(kfc * current, rel=1e-12)
+    assert state["drive"]["motor_force_from"] == ("true current" if true_current
+                                                   else "measured current")
+
+
 def test_a_live_sources_frames_cover_every_row_once_with_its_min_and_max(tmp_path):
     """Frames drained from a real run, against the rows the run's own consumer kept."""
     from hapticlab.runtime.live import LiveRun
