@@ -258,7 +258,7 @@ class LiveSource:
 
     def _get(self, block: np.ndarray):
         """``get(name)`` over ``block``'s rows: the column the view calls ``name``, NaN
-        where the layout has none (``true_current_A`` off ``sim`` in a future layout)."""
+        where the layout has none (a layout without a column the view names)."""
         def get(name: str) -> np.ndarray:
             n = self._index.get(name)
             return block[:, n] if n is not None else np.full(len(block), np.nan)
