@@ -178,9 +178,10 @@ def main(argv: list[str] | None = None) -> int:
             if done.returncode != 0:
                 sys.exit("view_screenshots: the recorded run failed:\n" + done.stderr)
             rows = read_rows(record)
-            # the middle of the first contact (the wall pushes -x), so the scopes show the
+            # the middle of the first contact (the wall pushes -x; the law's force, at the
+            # measured state, as the page shows it), so the scopes show the
             # approach, the impact and the press
-            contact = np.flatnonzero(rows["environment_force_N"] < 0.0)
+            contact = np.flatnonzero(rows["measured_environment_force_N"] < 0.0)
             if contact.size == 0:
                 sys.exit("view_screenshots: the recorded run never touched the wall")
             first = contact[: int(np.argmax(np.diff(contact, append=contact[-1] + 2) > 1)) + 1]
