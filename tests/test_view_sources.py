@@ -90,9 +90,9 @@ def _recording(path, n=1500, end=True):
     k = np.arange(n)
     rows[:, 0] = rows[:, -1] = k
     rows[:, layout.index("time_s")] = k * 1e-3
-    rows[:, layout.index("position_m")] = 0.02 * np.sin(2 * np.pi * 3 * k * 1e-3)
-    rows[:, layout.index("force_N")] = np.where(k % 7 == 0, np.nan, np.cos(k * 1e-2))
-    rows[:, layout.index("duty")] = k / n
+    rows[:, layout.index("measured_position_m")] = 0.02 * np.sin(2 * np.pi * 3 * k * 1e-3)
+    rows[:, layout.index("measured_force_N")] = np.where(k % 7 == 0, np.nan, np.cos(k * 1e-2))
+    rows[:, layout.index("duty_commanded")] = k / n
     rows[:, layout.index("environment.0.position_m")] = 0.02
     rows[:, layout.index("environment.0.stiffness_N_per_m")] = 2.0e4
     with RecordingWriter(path, layout.columns, meta) as w:
@@ -132,10 +132,11 @@ def test_a_seek_lands_on_the_row_nearest_the_time_asked(tmp_path):
         assert reply["tick"] == rows[want][0], asked
         state = src.state()
         assert state["tick"] == rows[want][0]
-        assert state["position_m"] == rows[want][header.index("position_m")]
+        # the view's position is the measured one (the encoder's), not the true one
+        assert state["position_m"] == rows[want][header.index("measured_position_m")]
         f = src.frame()
         assert f["scope"]["last"][CHANNELS.index("position_m")] == \
-            rows[want][header.index("position_m")]
+            rows[want][header.index("measured_position_m")]
         assert json.loads(json.dumps(f, allow_nan=False)) == f  # strict JSON
     assert nearest_index(times, -5.0) == 0 and nearest_index(times, 99.0) == len(times) - 1
 
@@ -143,7 +144,7 @@ def test_a_seek_lands_on_the_row_nearest_the_time_asked(tmp_path):
 def test_playing_advances_by_wall_time_times_speed_and_each_frame_covers_its_rows(tmp_path):
     path = _recording(tmp_path / "rec.csv")
     header, rows = _csv_rows(path)
-    force = np.array([r[header.index("force_N")] for r in rows])
+    force = np.array([r[header.index("measured_force_N")] for r in rows])
     clock = Clock()
     src = RecordingSource(path, clock=clock)
     src.control({"type": "seek", "time_s": 0.2})
@@ -204,6 +205,65 @@ def test_the_scene_of_a_recording_comes_from_its_scenario(tmp_path):
     assert scene["hand_draggable"] is False and scene["tunables"] == []
 
 
+#: the columns of a format-1 recording (hapticlab before issue 18), written out here: the
+#: live names then, when ``position_m`` was the MEASURED position and ``true_current_A`` the
+#: true current
+FORMAT_1_COLUMNS = (
+    "tick", "time_s", "wall_time_s", "tick_duration_s", "position_m", "velocity_m_per_s",
+    "current_A", "force_N", "environment_force_N", "duty_controller", "duty", "force_scale",
+    "fresh", "fault", "overruns", "true_position_m", "true_velocity_m_per_s", "true_current_A",
+    "hand_force_N", "hand_position_m", "environment.0.position_m",
+    "environment.0.stiffness_N_per_m", "environment.0.damping_N_s_per_m", "stamp")
+
+
+@pytest.mark.parametrize("true_current", [True, False])
+def test_a_format_1_recording_is_viewed_with_its_measured_readings_as_measured(tmp_path,
+                                                                               true_current):
+    """A recording of format 1, written here by hand: the view shows its ``position_m``,
+    ``force_N`` and ``duty`` (the measured position, the force sensor, the duty sent), not
+    its true position, and the motor's force from its ``true_current_A`` (k_t/P = 52.5e-3 /
+    (0.009 / 2 pi) N/A, the thesis's listing), or from its measured ``current_A`` where
+    the true one is NaN (a real device)."""
+    n = 50
+    k = np.arange(n, dtype=float)
+    cols = {c: np.zeros(n) for c in FORMAT_1_COLUMNS}
+    cols["tick"] = cols["stamp"] = k
+    cols["time_s"] = k * 1e-3
+    cols["position_m"] = 0.01 + 1e-5 * k          # measured
+    cols["true_position_m"] = 0.03 - 1e-5 * k     # true: elsewhere, so the two differ
+    cols["force_N"] = 2.0 + 0.1 * k
+    cols["duty"] = 0.005 * k
+    cols["duty_controller"] = 0.007 * k
+    cols["current_A"] = 0.5 + 0.01 * k            # measured
+    cols["true_current_A"] = 1.5 + 0.02 * k if true_current else np.full(n, np.nan)
+    cols["environment_force_N"] = -3.0 * k
+    cols["force_scale"] = np.ones(n)
+    cols["environment.0.position_m"] = np.full(n, 0.02)
+    cols["environment.0.stiffness_N_per_m"] = np.full(n, 2.0e4)
+    meta = {"scenario_toml": SCENARIO, "scenario_dir": str(tmp_path), "device_url": "sim",
+            "rate_hz": 1000.0, "period_s": 1e-3}
+    lines = ["# hapticlab recording 1", "# meta: " + json.dumps(meta), ",".join(FORMAT_1_COLUMNS)]
+    lines += [",".join(repr(float(cols[c][i])) for c in FORMAT_1_COLUMNS) for i in range(n)]
+    lines.append("# end: " + json.dumps({"recorded_rows": n}))
+    path = tmp_path / "old.csv"
+    path.write_text("\n".join(lines) + "\n")
+    src = RecordingSource(path)
+    src.control({"type": "seek", "time_s": 0.03})
+    state = src.state()
+    assert state["tick"] == 30
+    assert state["position_m"] == cols["position_m"][30]
+    assert state["force_N"] == cols["force_N"][30]
+    assert state["current_A"] == cols["current_A"][30]
+    assert state["duty"] == cols["duty"][30]
+    assert state["duty_controller"] == cols["duty_controller"][30]
+    assert state["environment_force_N"] == cols["environment_force_N"][30]
+    kfc = 52.5e-3 / (0.009 / (2 * math.pi))
+    current = cols["true_current_A" if true_current else "current_A"][30]
+    assert state["motor_force_N"] == pytest.approx(kfc * current, rel=1e-12)
+    assert state["drive"]["motor_force_from"] == ("true current" if true_current
+                                                   else "measured current")
+
+
 def test_a_live_sources_frames_cover_every_row_once_with_its_min_and_max(tmp_path):
     """Frames drained from a real run, against the rows the run's own consumer kept."""
     from hapticlab.runtime.live import LiveRun
@@ -225,14 +285,24 @@ def test_a_live_sources_frames_cover_every_row_once_with_its_min_and_max(tmp_pat
     f = source.frame()
     if f is not None:
         frames.append(f)
-    rows = dict(run.rows())
+    recorded = dict(run.rows())
+    # each scope channel from the row's column of that meaning (hapticlab.signals.COLUMNS):
+    # the view shows what the law saw, the measured readings, and the duties either side
+    # of the safety stage
+    rows = {"position_m": recorded["measured_position_m"],
+            "force_N": recorded["measured_force_N"],
+            "current_A": recorded["measured_current_A"],
+            "duty": recorded["duty_commanded"],
+            "duty_controller": recorded["controller.duty_command"]}
     # the applied force, worked out here from the thesis's listing (kth-ballscrew,
     # presets.py): k_t = 52.5e-3 N*m/A over the screw's P = 0.009 / (2 pi) m/rad, times
-    # the sim device's true current
-    rows["motor_force_N"] = 52.5e-3 / (0.009 / (2 * math.pi)) * rows["true_current_A"]
-    # what the loop asked of the device: the law's force under the safety envelope
-    rows["force_asked_N"] = rows["environment_force_N"] * rows["force_scale"]
-    ticks = rows["tick"]
+    # the sim device's true current (current_A: the true one, the measured one lags)
+    assert np.all(np.isfinite(recorded["current_A"]))
+    rows["motor_force_N"] = 52.5e-3 / (0.009 / (2 * math.pi)) * recorded["current_A"]
+    # what the loop asked of the device: the law's force (at the measured state, the one
+    # it renders) under the safety envelope
+    rows["force_asked_N"] = recorded["measured_environment_force_N"] * recorded["force_scale"]
+    ticks = recorded["tick"]
     assert frames[-1]["state"]["tick"] == ticks[-1]
     previous = -1
     for f in frames:
