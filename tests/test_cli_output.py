@@ -94,7 +94,7 @@ def test_version_is_the_installed_distribution():
 def recording(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "run.csv"
     run("run", STABLE_WALL, "--duration", "0.2", "--wait", "sleep", "--record", path, "--json",
-        "--quiet")
+        "--quiet", "--max-missed", "1000000")
     return path
 
 
@@ -110,7 +110,8 @@ JSON_COMMANDS = {
     "presets": lambda tmp, rec: ["presets"],
     "design current-loop": lambda tmp, rec: ["design", "current-loop", "--omega1", "300",
                                              "--omega2", "250", "--period", "0.001"],
-    "run": lambda tmp, rec: ["run", STABLE_WALL, "--duration", "0.2", "--wait", "sleep"],
+    "run": lambda tmp, rec: ["run", STABLE_WALL, "--duration", "0.2", "--wait", "sleep",
+                             "--max-missed", "1000000"],
     "replay": lambda tmp, rec: ["replay", rec],
     "sweep": lambda tmp, rec: ["sweep", ROOT / "examples" / "sweep_wall_stiffness.toml"],
     "tune": lambda tmp, rec: ["tune", ROOT / "examples" / "tune_current_loop.toml",

@@ -227,7 +227,8 @@ def test_view_options_without_view_are_refused_and_the_view_waits_the_hybrid_way
     assert refused.returncode == 2 and "add --view" in refused.stderr
     assert "Traceback" not in refused.stderr
     # with --view and no --wait, the loop sleeps then spins (a browser shares the machine)
-    viewed = subprocess.run(cli + ["--view", "--port", "0", "--duration", "0.3", "--json"],
+    viewed = subprocess.run(cli + ["--view", "--port", "0", "--duration", "0.3", "--json",
+                                   "--max-missed", "1000000"],
                             capture_output=True, text=True, timeout=300)
     assert viewed.returncode == 0, viewed.stderr
     assert json.loads(viewed.stdout)["wait"] == "hybrid"

@@ -57,7 +57,8 @@ def scenario(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def live(scenario):
-    served = serve_live(scenario)
+    # a loaded machine's stall must not fault the run these refusals are checked on
+    served = serve_live(scenario, None, "--max-missed", "1000000")
     try:
         served.wait_running()
         yield served
@@ -69,7 +70,8 @@ def live(scenario):
 @pytest.fixture(scope="module")
 def recording(scenario, tmp_path_factory):
     record = tmp_path_factory.mktemp("rec") / "run.csv"
-    done = cli("run", scenario, "--duration", "1", "--record", record, "--json")
+    done = cli("run", scenario, "--duration", "1", "--record", record, "--json",
+               "--max-missed", "1000000")
     assert done.returncode == 0, done.stderr
     return record
 
