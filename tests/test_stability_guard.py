@@ -252,7 +252,7 @@ def test_the_examples_wall_bound_is_the_engines(example):
 def test_a_live_request_beyond_the_bound_is_refused_and_the_slider_ends_there(example):
     ctrl, bounds = example
     bound = bounds[STIFFNESS].upper
-    hold = SafetyLimits(missed_deadline="hold")
+    hold = SafetyLimits(max_missed=1_000_000)  # a loaded machine's stall is not tested here
     with LiveRun(load_scenario(EXAMPLE), duration=60.0, safety=hold, wait="sleep") as run:
         sliders = {t["target"]: t for t in run.tunables()}
         s = sliders[STIFFNESS]
@@ -285,7 +285,7 @@ def test_a_live_request_beyond_the_bound_is_refused_and_the_slider_ends_there(ex
 
 
 def test_a_scenario_beyond_the_bound_needs_allow_unstable():
-    hold = SafetyLimits(missed_deadline="hold")
+    hold = SafetyLimits(max_missed=1_000_000)  # a loaded machine's stall is not tested here
     run = LiveRun(load_scenario(BOUNCING), duration=0.2, safety=hold, wait="sleep")
     with pytest.raises(ParameterError, match=r"^the scenario is beyond the stability bound "
                                              r"\(linearised poles: in contact with wall \d: "
@@ -309,7 +309,7 @@ def test_a_scenario_beyond_the_bound_needs_allow_unstable():
 def test_run_refuses_a_bouncing_scenario_in_one_line_and_runs_it_with_allow_unstable():
     env = dict(os.environ)
     cli = [sys.executable, "-m", "hapticlab.cli"]
-    args = ["run", str(BOUNCING), "--duration", "0.2", "--wait", "sleep"]
+    args = ["run", str(BOUNCING), "--duration", "0.2", "--wait", "sleep", "--max-missed", "1000000"]
     refused = subprocess.run(cli + args, capture_output=True, text=True, env=env, timeout=300)
     assert refused.returncode == 2 and refused.stdout == ""
     lines = refused.stderr.strip().splitlines()
