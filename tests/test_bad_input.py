@@ -256,9 +256,9 @@ def test_every_float_option_refuses_a_non_finite_value_in_one_line(case, value, 
     prefix, parser, action = case
     flag = action.option_strings[-1]
     n = action.nargs if isinstance(action.nargs, int) else 1
-    if value.startswith("-") and n > 1:
-        pytest.skip("argparse reads a leading '-' as an option (its 'expected 2 arguments' "
-                    "line): only FLAG=VALUE passes one, and only for a single value")
+    # argparse reads a leading '-' as an option, and only FLAG=VALUE passes one, for a single
+    # value: a two-value option given "-inf -inf" is refused for its count, still in one line
+    by_count = value.startswith("-") and n > 1
     given = [f"{flag}={value}"] if n == 1 else [flag, *[value] * n]
     argv = [*prefix, *_required(parser, action), *given]
     try:
@@ -269,6 +269,9 @@ def test_every_float_option_refuses_a_non_finite_value_in_one_line(case, value, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "usage:" not in err and "Traceback" not in err, err
     told = err.removeprefix("hapticlab: error: ")
+    if by_count:
+        assert flag in told and f"expected {n} arguments" in told, err
+        return
     # the flag, or (board-emulator's --command-timeout) the field it sets
     named = (flag, action.dest + "_s")
     assert told.split(" = ")[0] in named, err
