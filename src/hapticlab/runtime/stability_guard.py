@@ -315,6 +315,20 @@ def _operating_point(controller, case: _Case) -> tuple[float, float]:
     return w.side * w.stiffness * depth, w.position + w.side * depth
 
 
+def _wall_unfelt(controller, case: _Case, lin: _Linearised, start, state, force) -> bool:
+    """Whether the wall moves the command of the tick from ``start`` (at rest in it) but
+    not that from ``state``: the same loop with the wall's stiffness and damping doubled
+    commands the same there, so the law's force is clipped at ``state``."""
+    stiffer = _Linearised(_remade(controller, [
+        dataclasses.replace(o, stiffness=2.0 * o.stiffness, damping=2.0 * o.damping)
+        if o is case.contact else o for o in case.objects]))
+
+    def felt(s) -> bool:
+        return lin.tick(s, force, False)[2] != stiffer.tick(s, force, False)[2]
+
+    return felt(start) and not felt(state)
+
+
 def _jacobian(lin: _Linearised, state, force, held: bool):
     """``(J, C)``: the one-tick map's Jacobian and the command's row, by central
     differences; ``(None, None)`` where the map is not smooth there. A state that is not
@@ -430,6 +444,17 @@ def _poles_verdict(controller, case: _Case) -> CaseVerdict:
     z = np.linalg.eigvals(A)
     if case.contact is None:
         z = _without_integrator(z)
+    elif _wall_unfelt(controller, case, lin, one.initial(start), good, force):
+        # a law that feels the wall at rest in it, where the push began, but not where it
+        # was linearised (the state the march reached): its force is clipped there, so
+        # these poles are a free mass's (max |z| = 1.000000), not the wall's. A 1e7 N/m
+        # wall under motion feedback and a -1e5 N*s/m wall damping, which the engine
+        # shows growing, passed as stable so. (A law that never feels the wall, the
+        # voltage profile, keeps its verdict.)
+        return CaseVerdict(case.label, False, METHOD_POLES,
+                           f"{case.label}: where the loop was linearised its law does not "
+                           "feel the wall that it feels at rest in it (its force is "
+                           "clipped): taken as unstable", math.inf)
     worst = float(np.max(np.abs(z))) if z.size else 0.0
     stable = worst <= 1.0 + UNSTABLE_TOLERANCE
     detail = f"{case.label}: max |z| = {worst:.6f}"
