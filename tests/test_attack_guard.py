@@ -103,3 +103,63 @@ def test_live_requests_beyond_what_the_engine_holds_are_refused():
         assert run.controller.environment.objects[0] == dataclasses.replace(
             load_scenario(EXAMPLE).environment.objects[0])
         run.stop()
+
+
+# -- the ramp between two stable designs ---------------------------------------------------
+def interpolated(before, after, a):
+    """The controller the loop runs ``a`` of the way through its ramp from ``before`` to
+    ``after``: runtime/loop.py's ``packed_from + a (packed_to - packed_from)``."""
+    mid = type(after)(after.params, after.device, after.environment, after.period, after.delay)
+    packed = before.packed + a * (after.packed - before.packed)
+    packed.setflags(write=False)
+    mid._packed = packed
+    return mid
+
+
+def grows_as_packed(ctrl, wall: Wall, duration_s: float = 2.0) -> bool:
+    """:func:`leaves_or_grows` on ``ctrl`` as it is (its packed parameters kept)."""
+    depth = min(1e-3, 0.25 * ctrl.device.stall_force / wall.stiffness)
+    rest = wall.position + wall.side * depth
+    res = simulate(ctrl.device, ctrl, ForceOperator(Hold(wall.side * wall.stiffness * depth)),
+                   Simulation(duration=duration_s, initial_position=rest + 0.01 * depth))
+    x = res["position_m"]
+    q = x.size // 4
+    if not np.all(np.isfinite(x)) or np.any(wall.side * (x[2 * q:] - wall.position) <= 0.0):
+        return True
+    return bool(np.ptp(x[-q:]) > max(np.ptp(x[q:2 * q]), 1e-8 * depth))
+
+
+def test_the_ramp_from_one_stable_gain_to_another_passes_through_unstable_loops():
+    """omega1 300 -> 3000 rad/s on the example (one wall, the ideal device): both ends
+    hold in the engine, a quarter of the way (the loop's own interpolation of its packed
+    parameters) the engine's run grows; check_ramp finds it no later than that."""
+    wall = Wall(position=0.025, stiffness=1e6)
+    base = load_scenario(EXAMPLE).controller()
+    cls = type(base)
+    before = cls(base.params, ideal_kth(), Environment((wall,)), 1e-3, 0)
+    after = cls(dataclasses.replace(base.params, omega1=3000.0), ideal_kth(),
+                Environment((wall,)), 1e-3, 0)
+    assert not grows_as_packed(before, wall) and not grows_as_packed(after, wall)
+    assert grows_as_packed(interpolated(before, after, 0.25), wall)
+    assert guard.check_controller(before).stable and guard.check_controller(after).stable
+    found = guard.check_ramp(before, after)
+    assert found is not None and found[0] <= 0.25 and found[1].stable is False
+    # a small step's ramp stays stable, and a change of the environment alone is linear
+    small = cls(dataclasses.replace(base.params, omega1=330.0), ideal_kth(),
+                Environment((wall,)), 1e-3, 0)
+    assert guard.check_ramp(before, small) is None
+    assert guard.check_ramp(before, cls(base.params, ideal_kth(), Environment((
+        dataclasses.replace(wall, stiffness=2e6),)), 1e-3, 0)) is None
+
+
+def test_a_live_gain_change_whose_ramp_is_unstable_is_refused_and_taken_as_a_step():
+    hold = SafetyLimits(max_missed=1_000_000)  # a loaded machine's stall is not tested here
+    with LiveRun(load_scenario(EXAMPLE), duration=60.0, safety=hold, wait="sleep") as run:
+        with pytest.raises(ParameterError, match=r"^controller\.omega1 = 3000\.0 is not "
+                                                 r"allowed with ramp_s = 0\.5: .* of the way "
+                                                 r"there the loop is unstable .*ramp_s = 0"):
+            run.set_tunable("controller.omega1", 3000.0)
+        assert run.controller.params.omega1 == 300.0  # nothing changed
+        run.set_tunable("controller.omega1", 3000.0, ramp_s=0.0)  # the step: accepted
+        assert run.controller.params.omega1 == 3000.0
+        run.stop()

@@ -62,7 +62,7 @@ from .safety import (
     SafetyLimits,
 )
 from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, I, SharedBlock
-from .stability_guard import SceneBounds, check_controller
+from .stability_guard import SceneBounds, check_controller, check_ramp
 
 #: the fastest haptic loop allowed (Hz): a tick's work costs 20 us (spinning, caches
 #: warm) to 60 us (after a sleep) on this project's machine (bench/bench_rt.py), so
@@ -427,19 +427,33 @@ class LiveRun:
                     "linear ramp between its two table rows is not the object in between")
         new = type(ctrl)(ctrl.params if params is None else params, ctrl.device, env,
                          ctrl.period, ctrl.delay)
-        self._guard_scene(ctrl, new)
+        self._guard_scene(ctrl, new, ramp_s)
         if not self.views.mailbox.post(ramp_s, new.environment_table, new.packed):
             raise HapticlabError("scene change refused: the loop has not yet taken the "
                                  "previous changes")
         self.controller = new
         self._event({"kind": "scene", "ramp_s": ramp_s})
 
-    def _guard_scene(self, old, new) -> None:
+    def _guard_scene(self, old, new, ramp_s: float = 0.0) -> None:
         """Refuse ``new`` when it is beyond the stability bound (:mod:`.stability_guard`),
         naming the changed tunable, its value and its bound; a run let beyond the bound
-        (``allow_unstable``) may still move towards it (its largest pole no farther out)."""
+        (``allow_unstable``) may still move towards it (its largest pole no farther out).
+        A stable ``new`` whose ramp from a stable ``old`` passes through an unstable loop
+        (:func:`.stability_guard.check_ramp`) is refused with ``ramp_s > 0``."""
         verdict = check_controller(new)
         if verdict.stable:
+            if ramp_s > 0.0 and check_controller(old).stable:
+                found = check_ramp(old, new)
+                if found is not None:
+                    was = {t.target: t.value for t in scene_tunables(old)}
+                    names = ", ".join(f"{t.target} = {t.value!r}" for t in scene_tunables(new)
+                                      if was.get(t.target, t.value) != t.value)
+                    raise ParameterError(
+                        f"{names or 'the scene'} is not allowed with ramp_s = {ramp_s!r}: "
+                        "the loop ramps the controller's packed parameters linearly, and "
+                        f"{found[0]:.0%} of the way there the loop is unstable (linearised "
+                        f"poles: {found[1].detail}); set it with ramp_s = 0 (a step to the "
+                        "stable design) or in smaller steps")
             return
         before = check_controller(old)
         if not before.stable and before.margin is not None and verdict.margin is not None \

@@ -532,6 +532,40 @@ def check_controller(controller, method: str | None = None) -> GuardVerdict:
                         tuple(uncovered))
 
 
+#: the fractions of a live ramp at which :func:`check_ramp` checks the loop
+RAMP_FRACTIONS = tuple(k / 8 for k in range(1, 8))
+
+
+def check_ramp(old, new, fractions=RAMP_FRACTIONS) -> tuple[float, CaseVerdict] | None:
+    """The first fraction ``a`` of the live ramp from ``old`` to ``new`` at which the loop
+    is unstable, with that case's verdict; None when every sampled point is stable.
+
+    The haptic loop ramps a scene change by moving every packed parameter linearly,
+    ``p = (1 - a) p_old + a p_new`` (``runtime/loop.py``). The packed parameters are not
+    linear in the gains (a current loop's discrete coefficients), so the points between
+    two stable designs are not designs at all and need not be stable: on the issue's
+    example, ``omega1`` from 300 to 3000 rad/s, both stable, passes through a loop
+    whose pole grows by e every 10 ms from 5 % to 70 % of the way (the engine agrees,
+    ``tests/test_attack_guard.py``). Each case of both scenes is checked by its
+    linearised poles with the packed parameters of that fraction (the environment's
+    rows are linear in their fields, so only the controller's are interpolated)."""
+    if np.array_equal(old.packed, new.packed):
+        return None
+    cases = _cases(new)[0]
+    cases += [c for c in _cases(old)[0] if all(c.objects != d.objects for d in cases)]
+    pairs = [(c, _remade(old, c.objects), _remade(new, c.objects)) for c in cases]
+    for a in fractions:
+        for case, before, after in pairs:
+            mid = _remade(new, case.objects)
+            packed = (1.0 - a) * before.packed + a * after.packed
+            packed.setflags(write=False)  # the kernels take read-only parameters
+            mid._packed = packed
+            verdict = _poles_verdict(mid, case)
+            if verdict.stable is False:
+                return a, verdict
+    return None
+
+
 # -- the bounds ----------------------------------------------------------------------
 def with_value(controller, target: str, value: float):
     """``controller`` made anew with tunable ``target`` (``environment.N.FIELD`` or
