@@ -12,8 +12,9 @@ Its loop, tick ``k`` at the deadline ``t0 + k T`` (``T = 1/rate``,
 starts more than one period late re-bases the schedule, ``t0 + k T := now``,
 rather than running the missed ticks in a burst, as the haptic loop does):
 
-1. drain every waiting datagram. Anything without a valid tag is dropped
-   and counted (``bad_mac``) before it is looked at further. Then:
+1. drain the waiting datagrams (at most :data:`MAX_DATAGRAMS_PER_TICK`). Anything
+   without a valid tag is dropped and counted (``bad_mac``) before it is looked at
+   further. Then:
    HELLO starts a session, *pending* until its first valid COMMAND (the
    server answers HELLO_REPLY with its own nonce, but sends no STATE yet: a
    HELLO replayed by someone without the key gets no readings); a HELLO while
@@ -72,6 +73,14 @@ MAX_RATE_HZ = 10_000.0
 DEFAULT_WATCHDOG_S = 0.05
 MAX_WATCHDOG_S = 10.0
 _EXPECT = (proto.HELLO, proto.COMMAND, proto.BYE)
+#: the most datagrams one tick reads: a flood (tagged or not, each costs a BLAKE2b check)
+#: must not hold a tick, and with it the held duty, past its period. A local process
+#: without the key sending junk as fast as it can held ticks for up to 136 ms here, the
+#: server's 50 ms watchdog with them (a client got 315 STATEs/s, 163 with two such
+#: processes; with the bound 995 and 814, the rest being CPU contention on 2 cores). The
+#: rest waits in the kernel's buffer (which drops what overflows); the watchdogs catch
+#: the denial of service
+MAX_DATAGRAMS_PER_TICK = 64
 
 
 class DeviceServer:
@@ -208,7 +217,7 @@ class DeviceServer:
 
     def _drain(self, now_ns: int) -> None:
         sock, mv, key = self._sock, self._rx_view, self._key
-        while True:
+        for _ in range(MAX_DATAGRAMS_PER_TICK):
             try:
                 n, addr = sock.recvfrom_into(self._rx)
             except (BlockingIOError, InterruptedError):
@@ -249,6 +258,7 @@ class DeviceServer:
             self._duty = 0.0 if flags & proto.COMMAND_ZERO else duty
             self._command_seq = seq
             self._last_command_ns = now_ns
+        self.count("backlog")  # this tick's share is read; the rest waits for the next tick
 
     def tick(self, now_ns: int) -> None:
         """Steps 1-4 of the module docstring for the tick that starts at ``now_ns``."""
