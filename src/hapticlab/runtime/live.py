@@ -662,10 +662,14 @@ class LiveRun:
                 tick = max(0, self.views.rows.written - 1)
                 how = ("was stuck and was killed" if getattr(self, "_stuck", False)
                        else f"died (exit status {code})")
+                self._zero_orphan()  # first the zero, then the message that says who did it
+                who = ("this process zeroed it through the driver's orphan guard"
+                       if self._orphan is not None and self._zeroed_ns is not None
+                       else "the simulated device ended with it" if self.url.scheme == "sim"
+                       else "only the device's own watchdog stops it")
                 self._event({"kind": "fault", "tick": tick, "time_s": tick * self.period,
                              "cause": f"the haptic loop's process {how} before it could "
-                                      "zero the device: only the device's own watchdog "
-                                      "stops it"})
+                                      f"zero the device: {who}"})
                 self._write_events()
             self._zero_orphan()
             if self._orphan is not None:
