@@ -313,7 +313,8 @@ def test_a_killed_loop_process_is_reported_as_a_fault():
     run._proc.send_signal(signals.SIGKILL)
     summary = run.wait(60)
     causes = [f["cause"] for f in summary["faults"]]
-    assert any("process died" in c and "device's own watchdog" in c for c in causes), causes
+    assert any("process died" in c and "the simulated device ended with it" in c
+               for c in causes), causes
 
 
 def test_the_api_refuses_calls_out_of_order():
