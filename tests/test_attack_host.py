@@ -54,8 +54,8 @@ def test_a_killed_loop_on_udp_is_zeroed_by_the_guard_and_the_fault_says_so(tmp_p
             summary = run.wait(WAIT_S)
         died = [f["cause"] for f in summary["faults"] if "process died" in f["cause"]]
         assert died == ["the haptic loop's process died (exit status -9) before it could "
-                        "zero the device: this process zeroed it through the driver's "
-                        "orphan guard"], summary["faults"]
+                        "zero the device: this process sent it a zero through the "
+                        "driver's orphan guard"], summary["faults"]
         assert summary["orphan_zero_ms"] is not None
         # the guard's BYE reached the server: its session (watchdog 10 s) is over
         key = bytes.fromhex(key_file.read_text().strip())

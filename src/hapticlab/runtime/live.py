@@ -663,7 +663,7 @@ class LiveRun:
                 how = ("was stuck and was killed" if getattr(self, "_stuck", False)
                        else f"died (exit status {code})")
                 self._zero_orphan()  # first the zero, then the message that says who did it
-                who = ("this process zeroed it through the driver's orphan guard"
+                who = ("this process sent it a zero through the driver's orphan guard"
                        if self._orphan is not None and self._zeroed_ns is not None
                        else "the simulated device ended with it" if self.url.scheme == "sim"
                        else "only the device's own watchdog stops it")
