@@ -79,7 +79,8 @@ _EXPECT = (proto.HELLO, proto.COMMAND, proto.BYE)
 #: server's 50 ms watchdog with them (a client got 315 STATEs/s, 163 with two such
 #: processes; with the bound 995 and 814, the rest being CPU contention on 2 cores). The
 #: rest waits in the kernel's buffer (which drops what overflows); the watchdogs catch
-#: the denial of service
+#: the denial of service. After a stall the client's queued commands (one a period) are
+#: read over a few ticks: 4 after 200 ms (with 256 a tick, a flooded client got 2192)
 MAX_DATAGRAMS_PER_TICK = 64
 
 
