@@ -21,6 +21,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from hapticlab.runtime.live import LiveRun
 from hapticlab.runtime.safety import SafetyLimits
 from hapticlab.scenario import load_scenario
@@ -78,3 +80,67 @@ def test_a_killed_sim_loop_is_not_said_to_wait_for_a_device_watchdog():
     died = [f["cause"] for f in summary["faults"] if "process died" in f["cause"]]
     assert died == ["the haptic loop's process died (exit status -9) before it could zero "
                     "the device: the simulated device ended with it"], summary["faults"]
+
+
+def test_a_stopped_device_server_is_told_as_the_recording_shows_it(tmp_path):
+    """The device server stopped (SIGSTOP) for 0.15 s, under the run's 1 s watchdog: the
+    loop holds its command on old readings meanwhile. What the summary SAYS must match
+    what the recording SHOWS, whatever the machine's load made of the run: its
+    stale_ticks are the recording's rows without fresh readings, its overruns the rows
+    that started more than 1.5 periods after the one before, and the stale warning is
+    there exactly when those rows pass 1% of the ticks."""
+    from hapticlab.runtime.recording import read_recording
+
+    key_file = tmp_path / "udp.key"
+    server = subprocess.Popen([sys.executable, "-m", "hapticlab.runtime.device_server",
+                               "--port", "0", "--wait", "sleep", "--key-file", str(key_file)],
+                              stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    try:
+        assert select.select([server.stderr], [], [], WAIT_S)[0]
+        port = int(server.stderr.readline().split("udp://127.0.0.1:")[1].split(" ")[0])
+        limits = SafetyLimits(watchdog=1.0, max_missed=1_000_000)
+        record = tmp_path / "run.csv"
+        run = LiveRun(load_scenario(EXAMPLE), device=f"udp://127.0.0.1:{port}",
+                      key_file=key_file, duration=2.0, safety=limits, wait="sleep",
+                      record=record)
+        with run:
+            run.wait_first_tick()
+            time_s = 0.5
+            while run.snapshot()["time_s"] < time_s:
+                select.select([], [], [], 0.01)
+            server.send_signal(signal.SIGSTOP)
+            select.select([], [], [], 0.15)
+            server.send_signal(signal.SIGCONT)
+            summary = run.wait(WAIT_S)
+    finally:
+        server.send_signal(signal.SIGCONT)
+        server.send_signal(signal.SIGINT)
+        server.wait(WAIT_S)
+    rows = read_recording(record).data
+    ticks = rows["tick"].size
+    assert summary["ticks"] == ticks
+    stale = int(np.sum(rows["fresh"] == 0.0))
+    assert summary["stale_ticks"] == stale
+    gaps = np.diff(rows["wall_time_s"])
+    assert summary["overruns"] == int(np.sum(gaps > 1.5 * 1e-3))
+    said = [w for w in summary["warnings"] if "had no fresh readings" in w]
+    assert bool(said) is (stale > 0.01 * ticks), (stale, ticks, summary["warnings"])
+    if said:
+        assert said[0].startswith(f"{stale} of {ticks} ticks had no fresh readings")
+
+
+def test_the_status_line_says_when_the_law_ran_on_old_readings():
+    from hapticlab.cli import _status_line
+
+    class Run:
+        def __init__(self, stale: int):
+            self.figures = {"jitter_us": {"p999": 12.0}, "overruns": 0, "faults": [],
+                            "overrun_share": 0.0, "scaled_share": 0.0, "ticks": 4000,
+                            "stale_ticks": stale}
+
+        def health(self):
+            return self.figures
+
+    snap = {"time_s": 1.0, "measured_position_m": 0.001, "measured_force_N": 2.0, "fault": 0}
+    assert "LESS FORCE" not in _status_line(Run(40), snap)  # 1.0%: not beyond
+    assert "LESS FORCE (stale 1.2%: try --wait hybrid)" in _status_line(Run(49), snap)

@@ -780,6 +780,9 @@ def _status_line(run, snap) -> str:
         less.append(f"overruns {health['overrun_share']:.2%}")
     if health["scaled_share"] is not None and health["scaled_share"] > 0.01:
         less.append(f"scaled {health['scaled_share']:.1%}")
+    ticks, stale = health.get("ticks"), health.get("stale_ticks", 0)
+    if ticks and stale > 0.01 * ticks:  # the law not stepped: a command held on old readings
+        less.append(f"stale {stale / ticks:.1%}")
     warn = f"  LESS FORCE ({', '.join(less)}: try --wait hybrid)" if less else ""
     return (f"t {snap['time_s']:8.3f} s  x {snap['measured_position_m'] * 1e3:8.3f} mm  "
             f"F {snap['measured_force_N']:8.2f} N  jitter p99.9 {p999} us  overruns "

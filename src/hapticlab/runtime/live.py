@@ -76,6 +76,8 @@ FIRST_TICK_S = 10.0  # from "ready" to the first published tick (normally one pe
 #: ramp, are said in the summary's warnings and the status line (issue 18)
 OVERRUN_WARN_SHARE = 0.001
 SCALED_WARN_SHARE = 0.01
+#: ticks without fresh readings beyond this share are warned of: the law was not stepped
+STALE_WARN_SHARE = 0.01
 TIMING_HINT = "try --wait hybrid, or a quieter machine (fewer programs on its cores)"
 STALL_S = 1.0  # a running loop without a tick for this long is stuck: it is ended
 
@@ -772,8 +774,9 @@ class LiveRun:
     def rendering_warnings(self) -> list[str]:
         """Where the device rendered less than the law asked, in words with the share of
         ticks and what to try: overruns beyond 0.1% of the ticks, a force scale below 1 on
-        more than 1% of the fault-free ticks after the start ramp, and ticks whose duty
-        the device reports was not the one commanded. The status line shows them too."""
+        more than 1% of the fault-free ticks after the start ramp, ticks without fresh
+        readings beyond 1%, and ticks whose duty the device reports was not the one
+        commanded. The status line shows them too."""
         control = self.views.control
         ticks = int(self.views.rows.written)
         out = []
@@ -787,6 +790,15 @@ class LiveRun:
                        f"the start ramp ({scaled / after:.2%}, more than "
                        f"{SCALED_WARN_SHARE:.0%}): the device rendered less than the law "
                        f"asked; {TIMING_HINT}")
+        stale = int(control[C["stale"]])
+        if ticks and stale > STALE_WARN_SHARE * ticks:
+            # under the watchdog each is a tick where the law was not stepped and the last
+            # command was held on old readings: a device server stopped for 120 ms (less
+            # than --watchdog) gave 138 such ticks in 5000, with no word but stale_ticks
+            out.append(f"{stale} of {ticks} ticks had no fresh readings ({stale / ticks:.2%}, "
+                       f"more than {STALE_WARN_SHARE:.0%}): the law was not stepped and the "
+                       "last command was held on old readings (a late device or link); "
+                       f"{TIMING_HINT}")
         mismatch = int(control[C["duty_mismatch"]])
         if mismatch:
             out.append(f"on {mismatch} tick(s) the device reports it applied another duty "
