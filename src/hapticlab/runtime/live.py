@@ -62,7 +62,7 @@ from .safety import (
     SafetyLimits,
 )
 from .shared import FAULT_LOG_SIZE, LOOP_ENDED, C, I, SharedBlock
-from .stability_guard import SceneBounds, check_controller
+from .stability_guard import SceneBounds, check_controller, check_ramp
 
 #: the fastest haptic loop allowed (Hz): a tick's work costs 20 us (spinning, caches
 #: warm) to 60 us (after a sleep) on this project's machine (bench/bench_rt.py), so
@@ -76,6 +76,8 @@ FIRST_TICK_S = 10.0  # from "ready" to the first published tick (normally one pe
 #: ramp, are said in the summary's warnings and the status line (issue 18)
 OVERRUN_WARN_SHARE = 0.001
 SCALED_WARN_SHARE = 0.01
+#: ticks without fresh readings beyond this share are warned of: the law was not stepped
+STALE_WARN_SHARE = 0.01
 TIMING_HINT = "try --wait hybrid, or a quieter machine (fewer programs on its cores)"
 STALL_S = 1.0  # a running loop without a tick for this long is stuck: it is ended
 
@@ -427,19 +429,33 @@ class LiveRun:
                     "linear ramp between its two table rows is not the object in between")
         new = type(ctrl)(ctrl.params if params is None else params, ctrl.device, env,
                          ctrl.period, ctrl.delay)
-        self._guard_scene(ctrl, new)
+        self._guard_scene(ctrl, new, ramp_s)
         if not self.views.mailbox.post(ramp_s, new.environment_table, new.packed):
             raise HapticlabError("scene change refused: the loop has not yet taken the "
                                  "previous changes")
         self.controller = new
         self._event({"kind": "scene", "ramp_s": ramp_s})
 
-    def _guard_scene(self, old, new) -> None:
+    def _guard_scene(self, old, new, ramp_s: float = 0.0) -> None:
         """Refuse ``new`` when it is beyond the stability bound (:mod:`.stability_guard`),
         naming the changed tunable, its value and its bound; a run let beyond the bound
-        (``allow_unstable``) may still move towards it (its largest pole no farther out)."""
+        (``allow_unstable``) may still move towards it (its largest pole no farther out).
+        A stable ``new`` whose ramp from a stable ``old`` passes through an unstable loop
+        (:func:`.stability_guard.check_ramp`) is refused with ``ramp_s > 0``."""
         verdict = check_controller(new)
         if verdict.stable:
+            if ramp_s > 0.0 and check_controller(old).stable:
+                found = check_ramp(old, new)
+                if found is not None:
+                    was = {t.target: t.value for t in scene_tunables(old)}
+                    names = ", ".join(f"{t.target} = {t.value!r}" for t in scene_tunables(new)
+                                      if was.get(t.target, t.value) != t.value)
+                    raise ParameterError(
+                        f"{names or 'the scene'} is not allowed with ramp_s = {ramp_s!r}: "
+                        "the loop ramps the controller's packed parameters linearly, and "
+                        f"{found[0]:.0%} of the way there the loop is unstable (linearised "
+                        f"poles: {found[1].detail}); set it with ramp_s = 0 (a step to the "
+                        "stable design) or in smaller steps")
             return
         before = check_controller(old)
         if not before.stable and before.margin is not None and verdict.margin is not None \
@@ -648,10 +664,14 @@ class LiveRun:
                 tick = max(0, self.views.rows.written - 1)
                 how = ("was stuck and was killed" if getattr(self, "_stuck", False)
                        else f"died (exit status {code})")
+                self._zero_orphan()  # first the zero, then the message that says who did it
+                who = ("this process sent it a zero through the driver's orphan guard"
+                       if self._orphan is not None and self._zeroed_ns is not None
+                       else "the simulated device ended with it" if self.url.scheme == "sim"
+                       else "only the device's own watchdog stops it")
                 self._event({"kind": "fault", "tick": tick, "time_s": tick * self.period,
                              "cause": f"the haptic loop's process {how} before it could "
-                                      "zero the device: only the device's own watchdog "
-                                      "stops it"})
+                                      f"zero the device: {who}"})
                 self._write_events()
             self._zero_orphan()
             if self._orphan is not None:
@@ -754,8 +774,9 @@ class LiveRun:
     def rendering_warnings(self) -> list[str]:
         """Where the device rendered less than the law asked, in words with the share of
         ticks and what to try: overruns beyond 0.1% of the ticks, a force scale below 1 on
-        more than 1% of the fault-free ticks after the start ramp, and ticks whose duty
-        the device reports was not the one commanded. The status line shows them too."""
+        more than 1% of the fault-free ticks after the start ramp, ticks without fresh
+        readings beyond 1%, and ticks whose duty the device reports was not the one
+        commanded. The status line shows them too."""
         control = self.views.control
         ticks = int(self.views.rows.written)
         out = []
@@ -769,6 +790,15 @@ class LiveRun:
                        f"the start ramp ({scaled / after:.2%}, more than "
                        f"{SCALED_WARN_SHARE:.0%}): the device rendered less than the law "
                        f"asked; {TIMING_HINT}")
+        stale = int(control[C["stale"]])
+        if ticks and stale > STALE_WARN_SHARE * ticks:
+            # under the watchdog each is a tick where the law was not stepped and the last
+            # command was held on old readings: a device server stopped for 120 ms (less
+            # than --watchdog) gave 138 such ticks in 5000, with no word but stale_ticks
+            out.append(f"{stale} of {ticks} ticks had no fresh readings ({stale / ticks:.2%}, "
+                       f"more than {STALE_WARN_SHARE:.0%}): the law was not stepped and the "
+                       "last command was held on old readings (a late device or link); "
+                       f"{TIMING_HINT}")
         mismatch = int(control[C["duty_mismatch"]])
         if mismatch:
             out.append(f"on {mismatch} tick(s) the device reports it applied another duty "
