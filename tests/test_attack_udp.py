@@ -129,3 +129,53 @@ def test_a_flood_without_the_key_cannot_hold_a_tick_or_the_duty(served):
     assert len(plant.duties) == stepped + 60
     watchdog_ticks = round(0.05 / (T_NS * 1e-9))
     assert plant.duties[stepped + watchdog_ticks + 1:] == [0.0] * (60 - watchdog_ticks - 1)
+
+
+def test_the_loops_driver_keys_with_the_guards_key_not_a_file_replaced_since(tmp_path):
+    """The orphan guard (main process) read the key; the loop's driver opens a second later.
+    If the key file is replaced in between (a server restarted on the port), a driver that
+    read the file again would hold another key than the guard, whose zero on the loop's
+    death would then be dropped as a bad tag. Here the file is replaced by another key
+    before the driver opens: the handshake succeeds only under the guard's key, and the
+    guard's zero then ends the session with no bad tag counted."""
+    import threading
+    import time
+
+    from hapticlab.runtime import udp_protocol as proto
+    from hapticlab.runtime.drivers import make_driver, orphan_guard, parse_device_url
+
+    server = DeviceServer(Plant(), watchdog_s=10.0, key=KEY)
+    server.bind()
+    stop = threading.Event()
+
+    def serve() -> None:
+        while not stop.is_set():
+            server.tick(time.perf_counter_ns())
+            time.sleep(0.0005)
+
+    ticking = threading.Thread(target=serve, daemon=True)
+    ticking.start()
+    key_file = tmp_path / "k.key"
+    proto.write_key_file(key_file, KEY)
+    url = parse_device_url(f"udp://127.0.0.1:{server.port}", key_file=key_file)
+    guard = orphan_guard(url, None, T_NS * 1e-9)
+    try:
+        key_file.unlink()
+        proto.write_key_file(key_file, bytes(range(100, 132)))  # another server's key
+        driver = make_driver(url, None, T_NS * 1e-9, **guard.driver_kwargs)
+        driver.open()
+        deadline = time.monotonic() + 10.0
+        while server.applied_duty != 0.5 and time.monotonic() < deadline:
+            driver.write(0.5)
+            time.sleep(0.002)
+        assert server.applied_duty == 0.5
+        guard.zero()
+        while server.client is not None and time.monotonic() < deadline:
+            time.sleep(0.002)
+        assert server.client is None and server.applied_duty == 0.0
+        assert server.counters.get("bad_mac", 0) == 0
+    finally:
+        stop.set()
+        ticking.join(5.0)
+        guard.close()
+        server.close()

@@ -382,14 +382,19 @@ class UdpOrphanGuard:
 
     def __init__(self, host: str, port: int, key_file: str | Path | None = None) -> None:
         url = f"udp://{host}:{port}"
-        self._key = proto.PacketKey(load_key(url, port, key_file))
+        key = load_key(url, port, key_file)
+        self._key = proto.PacketKey(key)
         self._sock = _connect(url, host, port)
         self._file = tempfile.TemporaryFile()
         self._file.truncate(mmap.PAGESIZE)
         self._shared = mmap.mmap(self._file.fileno(), SHARED.size)
         self._tx = proto.new_buffer()
         self.pass_fds = (self._sock.fileno(), self._file.fileno())
-        self.driver_kwargs = {"sock_fd": self._sock.fileno(), "shared_fd": self._file.fileno()}
+        # the key read here, not the file again in the loop's process a second later: a
+        # server restarted on the port meanwhile would leave the two holding different keys,
+        # and this guard's zero would then be dropped as a bad tag
+        self.driver_kwargs = {"sock_fd": self._sock.fileno(), "shared_fd": self._file.fileno(),
+                              "key": key}
 
     def zero(self) -> None:
         """Zero, then BYE, on the loop's own session and address; never raises."""
