@@ -784,6 +784,9 @@ def _status_line(run, snap) -> str:
     if ticks and stale > 0.01 * ticks:  # the law not stepped: a command held on old readings
         less.append(f"stale {stale / ticks:.1%}")
     warn = f"  LESS FORCE ({', '.join(less)}: try --wait hybrid)" if less else ""
+    saturated = health.get("saturated_share")
+    if saturated is not None and saturated > 0.01:  # not the machine's: the scene's
+        warn += f"  DRIVE AT LIMIT {saturated:.1%}"
     return (f"t {snap['time_s']:8.3f} s  x {snap['measured_position_m'] * 1e3:8.3f} mm  "
             f"F {snap['measured_force_N']:8.2f} N  jitter p99.9 {p999} us  overruns "
             f"{health['overruns']}  faults {len(health['faults'])}{fault}{warn}")

@@ -76,6 +76,11 @@ FIRST_TICK_S = 10.0  # from "ready" to the first published tick (normally one pe
 #: ramp, are said in the summary's warnings and the status line (issue 18)
 OVERRUN_WARN_SHARE = 0.001
 SCALED_WARN_SHARE = 0.01
+#: a drive at its limit (the law's duty beyond +-1, or clipped by the force limit) on more
+#: than this share of the fault-free ticks after the start ramp is warned of
+SATURATED_WARN_SHARE = 0.01
+SATURATION_HINT = ("the scene asks for more force than the device makes: soften it, or "
+                   "hold the handle less hard into it")
 #: ticks without fresh readings beyond this share are warned of: the law was not stepped
 STALE_WARN_SHARE = 0.01
 TIMING_HINT = "try --wait hybrid, or a quieter machine (fewer programs on its cores)"
@@ -799,6 +804,13 @@ class LiveRun:
                        f"more than {STALE_WARN_SHARE:.0%}): the law was not stepped and the "
                        "last command was held on old readings (a late device or link); "
                        f"{TIMING_HINT}")
+        saturated = int(control[C["saturated"]])
+        if after and saturated > SATURATED_WARN_SHARE * after:
+            out.append(f"the drive was at its limit on {saturated} of the {after} ticks after "
+                       f"the start ramp ({saturated / after:.2%}, more than "
+                       f"{SATURATED_WARN_SHARE:.0%}): the law asked for a duty beyond the "
+                       "PWM's +-1 or the force limit, and the device rendered less than it "
+                       f"asked; {SATURATION_HINT}")
         mismatch = int(control[C["duty_mismatch"]])
         if mismatch:
             out.append(f"on {mismatch} tick(s) the device reports it applied another duty "
@@ -882,6 +894,8 @@ class LiveRun:
             "overrun_share": _share(int(control[C["overruns"]]), ticks),
             "scaled_share": _share(int(control[C["scaled_down"]]),
                                    int(control[C["after_ramp"]])),
+            "saturated_share": _share(int(control[C["saturated"]]),
+                                      int(control[C["after_ramp"]])),
             "orphan_zero_ms": (None if self._zeroed_ns is None or self._died_ns is None
                                else (self._zeroed_ns - self._died_ns) * 1e-6),
             "clamped_ticks": int(control[C["clamped"]]),

@@ -424,6 +424,7 @@ class LoopCore:
         self.mismatch = 0
         self.after_ramp = 0
         self.scaled_down = 0
+        self.saturated = 0
         self.ramped = False  # the start ramp has reached 1
         self.last_duty = 0.0  # the duty written the tick before
         self.last_fresh_k = -1
@@ -592,6 +593,7 @@ class LoopCore:
         safety = self.safety
         driver = self.driver
         was = safety[S_FAULT]
+        clamped = safety[S_CLAMPED]
         duty = safety_step(self.limits, safety, t_nom, t_wall, 1 if fresh else 0, self.meas,
                            self.raw, self.out[0], missed, 1 if control[C["estop"]] else 0)
         run = int(safety[S_MISSED])
@@ -612,6 +614,10 @@ class LoopCore:
                 self.after_ramp += 1
                 if scale < 1.0:
                     self.scaled_down += 1
+                # the law asked for more than the drive makes: a duty beyond the PWM's
+                # +-1, or one the force limit clipped (the device rendered less than asked)
+                if abs(self.out[0]) > 1.0 or safety[S_CLAMPED] > clamped:
+                    self.saturated += 1
         try:
             driver.write(duty)
         except Exception:
@@ -667,6 +673,7 @@ class LoopCore:
         control[C["clamped"]] = int(safety[S_CLAMPED])
         control[C["after_ramp"]] = self.after_ramp
         control[C["scaled_down"]] = self.scaled_down
+        control[C["saturated"]] = self.saturated
 
     def finish(self, stopped_by_signal: bool) -> dict:
         """After the last tick: zero the device; log an emergency stop that came with the

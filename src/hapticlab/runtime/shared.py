@@ -62,6 +62,7 @@ CONTROL_FIELDS = (
     "duty_mismatch",     # ticks whose device-reported duty was not the one commanded
     "after_ramp",        # fault-free ticks after the start ramp first reached 1
     "scaled_down",       # of those, ticks whose force scale was below 1
+    "saturated",         # of those, ticks where the drive was at a limit (PWM, force limit)
 )
 C = {name: n for n, name in enumerate(CONTROL_FIELDS)}
 
