@@ -70,7 +70,17 @@ TESTS = (
     ("analysis/impedance", ["test_impedance.py"]),
     ("analysis/estimate", ["test_stability.py", "test_batch_zwidth.py"]),
     ("analysis/", ["test_stability.py", "test_metrics.py"]),
-    ("runtime/safety", ["test_runtime_safety.py", "test_live.py"]),
+    # the live runtime (issue 18): fast harnesses only, no real-time live run where a
+    # lock-step one exists (tests/test_loop_lockstep.py steps the loop by hand)
+    ("runtime/safety", ["test_runtime_safety.py", "test_loop_lockstep.py"]),
+    ("runtime/loop", ["test_loop_lockstep.py"]),
+    ("runtime/udp_protocol", ["test_udp_auth.py", "test_udp.py"]),
+    ("runtime/drivers/udp", ["test_udp_auth.py", "test_udp.py"]),
+    ("runtime/device_server", ["test_udp_auth.py", "test_udp.py"]),
+    ("runtime/serial_protocol", ["test_serial.py"]),
+    ("runtime/drivers/serial", ["test_serial.py"]),
+    ("runtime/board_emulator", ["test_serial.py"]),
+    ("runtime/stability_guard", ["test_stability_guard.py"]),
     ("runtime/shared", ["test_runtime_shared.py", "test_live.py"]),
     ("runtime/sim_device", ["test_live.py"]),
     ("runtime/drivers/sim", ["test_live.py"]),
@@ -137,17 +147,24 @@ LAW_FUNCTIONS = re.compile(r"^(terms|pack\w*|\w*_terms|gains|virtual_model|nomin
                            r"current_for_force|drive_voltage|current_loop_step|filter_step)$")
 
 
-def _law_lines(tree: ast.AST, everything: bool) -> set[int]:
-    """Lines inside law functions (all code lines with ``everything``), less the
-    validation that only raises."""
+def _law_lines(tree: ast.AST, everything: bool, functions: str = "") -> set[int]:
+    """Lines inside law functions (all code lines with ``everything``; only the lines of
+    the functions and methods whose name matches the regular expression ``functions``,
+    when one is given), less the validation that only raises."""
     keep: set[int] = set()
+    only = re.compile(functions) if functions else None
     for node in ast.walk(tree):
-        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and (
-                everything or LAW_FUNCTIONS.match(node.name) or any(
-                    "njit" in ast.unparse(d) or "control_law" in ast.unparse(d)
-                    for d in node.decorator_list)):
+        if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            continue
+        if only is not None:
+            chosen = only.fullmatch(node.name) is not None
+        else:
+            chosen = everything or LAW_FUNCTIONS.match(node.name) or any(
+                "njit" in ast.unparse(d) or "control_law" in ast.unparse(d)
+                for d in node.decorator_list)
+        if chosen:
             keep.update(range(node.lineno + 1, node.end_lineno + 1))
-    if everything:
+    if everything and only is None:
         keep.update(range(1, len(ast.unparse(tree).splitlines()) * 4))
     for node in ast.walk(tree):
         if isinstance(node, ast.Raise) or (isinstance(node, ast.If) and all(
@@ -156,12 +173,13 @@ def _law_lines(tree: ast.AST, everything: bool) -> set[int]:
     return keep
 
 
-def mutants_of(path: Path, everything: bool = False) -> list[Mutant]:
-    """Every one-token mutant of a Python file's law lines (see the module docstring)."""
+def mutants_of(path: Path, everything: bool = False, functions: str = "") -> list[Mutant]:
+    """Every one-token mutant of a Python file's law lines (see the module docstring);
+    ``functions``, a regular expression, limits them to the functions it names."""
     source = path.read_text()
     tree = ast.parse(source)
     skip = _docstring_lines(tree)
-    keep = _law_lines(tree, everything)
+    keep = _law_lines(tree, everything, functions)
     lines = source.splitlines(keepends=True)
     rel = str(path.relative_to(ROOT))
     out: list[Mutant] = []
@@ -270,9 +288,13 @@ def _env(tree: Path, cache: Path, shared: bool) -> dict:
     return env
 
 
+#: a pytest ``-k`` expression for every run (``-k`` on the command line): a faster subset
+SELECT = ""
+
+
 def _pytest(tree: Path, tests: list[str], env: dict, timeout: float):
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-o",
-           "addopts=", *[f"tests/{t}" for t in tests]]
+           "addopts=", *(["-k", SELECT] if SELECT else []), *[f"tests/{t}" for t in tests]]
     try:
         run = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True,
                              timeout=timeout)
@@ -344,11 +366,18 @@ def main(argv=None) -> int:
     ap.add_argument("--match", default="", help="only files whose path contains this")
     ap.add_argument("--all-lines", action="store_true",
                     help="mutate every code line, not only the law functions")
+    ap.add_argument("--functions", default="", metavar="REGEX",
+                    help="only the lines of the functions and methods whose whole name "
+                         "matches this regular expression (e.g. 'decode_header|_drain')")
+    ap.add_argument("-k", dest="select", default="", metavar="EXPR",
+                    help="pass -k EXPR to pytest: run a subset of the mapped tests")
     args = ap.parse_args(argv)
+    global SELECT
+    SELECT = args.select
     files = sorted(p for path in args.paths for p in (
         [ROOT / path] if (ROOT / path).is_file() else (ROOT / path).rglob("*.py"))
         if args.match in str(p) and p.name != "__init__.py")
-    mutants = [m for f in files for m in mutants_of(f, args.all_lines)]
+    mutants = [m for f in files for m in mutants_of(f, args.all_lines, args.functions)]
     if args.list:
         for m in mutants:
             print(f"{m.file}:{m.line}: {m.operator}: {m.mutated.strip()}")
