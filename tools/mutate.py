@@ -147,10 +147,13 @@ LAW_FUNCTIONS = re.compile(r"^(terms|pack\w*|\w*_terms|gains|virtual_model|nomin
                            r"current_for_force|drive_voltage|current_loop_step|filter_step)$")
 
 
-def _law_lines(tree: ast.AST, everything: bool, functions: str = "") -> set[int]:
+def _law_lines(tree: ast.AST, everything: bool, functions: str = "",
+               checks: bool = False) -> set[int]:
     """Lines inside law functions (all code lines with ``everything``; only the lines of
     the functions and methods whose name matches the regular expression ``functions``,
-    when one is given), less the validation that only raises."""
+    when one is given), less the validation that only raises. With ``checks`` the
+    condition of such validation is kept (a protocol's or a key file's check is what
+    is under test there) and only its ``raise`` statements are left alone."""
     keep: set[int] = set()
     only = re.compile(functions) if functions else None
     for node in ast.walk(tree):
@@ -167,19 +170,21 @@ def _law_lines(tree: ast.AST, everything: bool, functions: str = "") -> set[int]
     if everything and only is None:
         keep.update(range(1, len(ast.unparse(tree).splitlines()) * 4))
     for node in ast.walk(tree):
-        if isinstance(node, ast.Raise) or (isinstance(node, ast.If) and all(
+        if isinstance(node, ast.Raise) or (not checks and isinstance(node, ast.If) and all(
                 isinstance(b, ast.Raise) for b in node.body) and not node.orelse):
             keep.difference_update(range(node.lineno, node.end_lineno + 1))
     return keep
 
 
-def mutants_of(path: Path, everything: bool = False, functions: str = "") -> list[Mutant]:
+def mutants_of(path: Path, everything: bool = False, functions: str = "",
+               checks: bool = False) -> list[Mutant]:
     """Every one-token mutant of a Python file's law lines (see the module docstring);
-    ``functions``, a regular expression, limits them to the functions it names."""
+    ``functions``, a regular expression, limits them to the functions it names;
+    ``checks`` adds the conditions of the checks that only raise."""
     source = path.read_text()
     tree = ast.parse(source)
     skip = _docstring_lines(tree)
-    keep = _law_lines(tree, everything, functions)
+    keep = _law_lines(tree, everything, functions, checks)
     lines = source.splitlines(keepends=True)
     rel = str(path.relative_to(ROOT))
     out: list[Mutant] = []
@@ -243,9 +248,14 @@ def _compiled_files() -> set[Path]:
     numba code imports from (its helpers are inlined or linked in, its constants frozen),
     and, through files that hold numba code themselves, what those import. A file no
     kernel elsewhere imports may share the warm cache: numba's own stamp (a hash of the
-    file's content) recompiles its kernels after an edit."""
-    numba_files = {p for p in PACKAGE.rglob("*.py")
-                   if re.search(r"\bnb\.njit|\bnumba\b|@control_law", p.read_text())}
+    file's content) recompiles its kernels after an edit. A file counts as holding numba
+    code when it names a compiling decorator or call (``njit``, ``jit``, ``cfunc``,
+    ``vectorize``, ``@control_law``), not when it only says "numba" in a comment: that
+    made every import of ``runtime/live.py`` (the loop, the safety stage, the protocols,
+    the stability guard) recompile the whole package for each mutant (issue 18)."""
+    numba_files = {p for p in PACKAGE.rglob("*.py") if re.search(
+        r"\bnjit\b|\bnb\.jit\b|\bnumba\.jit\b|\bcfunc\b|\bvectorize\b|@control_law",
+        p.read_text())}
     out: set[Path] = set()
     todo = list(numba_files)
     seen = set(todo)
@@ -369,6 +379,9 @@ def main(argv=None) -> int:
     ap.add_argument("--functions", default="", metavar="REGEX",
                     help="only the lines of the functions and methods whose whole name "
                          "matches this regular expression (e.g. 'decode_header|_drain')")
+    ap.add_argument("--checks", action="store_true",
+                    help="also mutate the conditions of checks that only raise (a "
+                         "protocol's checks); their raise statements are never mutated")
     ap.add_argument("-k", dest="select", default="", metavar="EXPR",
                     help="pass -k EXPR to pytest: run a subset of the mapped tests")
     args = ap.parse_args(argv)
@@ -377,7 +390,8 @@ def main(argv=None) -> int:
     files = sorted(p for path in args.paths for p in (
         [ROOT / path] if (ROOT / path).is_file() else (ROOT / path).rglob("*.py"))
         if args.match in str(p) and p.name != "__init__.py")
-    mutants = [m for f in files for m in mutants_of(f, args.all_lines, args.functions)]
+    mutants = [m for f in files for m in mutants_of(f, args.all_lines, args.functions,
+                                                            args.checks)]
     if args.list:
         for m in mutants:
             print(f"{m.file}:{m.line}: {m.operator}: {m.mutated.strip()}")
