@@ -363,3 +363,40 @@ def test_the_duty_sent_stays_within_the_pwm_range():
     assert step(lim, s, 1, 1.7) == 1.0
     assert step(lim, s, 2, -3.0) == -1.0
     assert step(lim, s, 3, 0.999) == 0.999
+
+
+def test_the_defaults_are_the_ones_docs_runtime_md_gives():
+    """docs/runtime.md's table: watchdog 5 ms, 20 missed periods, ramp 0.2 s, velocity
+    limit 2 m/s, a limit cycle faults after 0.5 s at 3 Hz or faster (1/3 s between
+    reaches). Each is checked by what it does at the stage, just inside and beyond."""
+    from hapticlab.runtime.safety import L_LC_GAP, L_LC_TIME
+
+    lim = SafetyLimits().pack(DEVICE, has_force_sensor=True)
+    assert lim[L_LC_TIME] == 0.5
+    assert lim[L_LC_GAP] == pytest.approx(1.0 / 3.0, rel=1e-15)
+    # the watchdog: stale ticks 4.9 ms after the last fresh reading hold; 5.1 ms fault
+    s = initial_safety_state()
+    lim_noramp = SafetyLimits(force_ramp_time=0.0).pack(DEVICE, has_force_sensor=True)
+    step(lim_noramp, s, 0, 0.3, t_wall=0.0)
+    assert step(lim_noramp, s, 1, 0.3, fresh=0, t_wall=0.0049) == 0.3
+    assert step(lim_noramp, s, 2, 0.3, fresh=0, t_wall=0.0051) == 0.0
+    assert s[S_FAULT] == FAULT_WATCHDOG
+    # 19 consecutive missed periods hold, the 20th faults
+    s = initial_safety_state()
+    for k in range(19):
+        assert step(lim_noramp, s, k, 0.3, missed=1) == 0.3
+    assert step(lim_noramp, s, 19, 0.3, missed=1) == 0.0
+    assert s[S_FAULT] == FAULT_DEADLINE
+    # the velocity limit: 1.99 m/s passes, 2.01 m/s faults
+    s = initial_safety_state()
+    meas = np.zeros(5)
+    meas[VELOCITY] = 1.99
+    assert step(lim_noramp, s, 1, 0.3, meas=meas) == 0.3
+    meas[VELOCITY] = 2.01
+    assert step(lim_noramp, s, 2, 0.3, meas=meas) == 0.0
+    assert s[S_FAULT] == FAULT_VELOCITY
+    # the ramp: 0.1 s into the default 0.2 s ramp the duty is half
+    s = initial_safety_state()
+    out = [step(lim, s, k, 0.4) for k in range(201)]
+    assert out[100] == pytest.approx(0.2, rel=1e-12)
+    assert out[200] == 0.4

@@ -74,7 +74,7 @@ TESTS = (
     # lock-step one exists (tests/test_loop_lockstep.py steps the loop by hand)
     ("runtime/safety", ["test_runtime_safety.py", "test_loop_lockstep.py"]),
     ("runtime/loop", ["test_loop_lockstep.py"]),
-    ("runtime/udp_protocol", ["test_udp_auth.py", "test_udp.py"]),
+    ("runtime/udp_protocol", ["test_udp.py", "test_udp_auth.py"]),  # the codec tests first
     ("runtime/drivers/udp", ["test_udp_auth.py", "test_udp.py"]),
     ("runtime/device_server", ["test_udp_auth.py", "test_udp.py"]),
     ("runtime/serial_protocol", ["test_serial.py"]),
@@ -382,6 +382,8 @@ def main(argv=None) -> int:
     ap.add_argument("--checks", action="store_true",
                     help="also mutate the conditions of checks that only raise (a "
                          "protocol's checks); their raise statements are never mutated")
+    ap.add_argument("--lines", default="", metavar="N,M-K",
+                    help="only the mutants on these lines (to rerun survivors)")
     ap.add_argument("-k", dest="select", default="", metavar="EXPR",
                     help="pass -k EXPR to pytest: run a subset of the mapped tests")
     args = ap.parse_args(argv)
@@ -392,6 +394,12 @@ def main(argv=None) -> int:
         if args.match in str(p) and p.name != "__init__.py")
     mutants = [m for f in files for m in mutants_of(f, args.all_lines, args.functions,
                                                             args.checks)]
+    if args.lines:
+        wanted = set()
+        for part in args.lines.split(","):
+            a, _, b = part.partition("-")
+            wanted.update(range(int(a), int(b or a) + 1))
+        mutants = [m for m in mutants if m.line in wanted]
     if args.list:
         for m in mutants:
             print(f"{m.file}:{m.line}: {m.operator}: {m.mutated.strip()}")
