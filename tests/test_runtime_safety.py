@@ -400,3 +400,64 @@ def test_the_defaults_are_the_ones_docs_runtime_md_gives():
     out = [step(lim, s, k, 0.4) for k in range(201)]
     assert out[100] == pytest.approx(0.2, rel=1e-12)
     assert out[200] == 0.4
+
+
+def test_the_pwm_range_clips_both_signs_just_beyond_one():
+    """[-1, 1] is the driver contract's range: 1.5 and -1.5 go out as 1 and -1 (a limit
+    of 2 on either side would let them through; the force limit is off here)."""
+    lim, s = stage()
+    assert step(lim, s, 1, 1.5) == 1.0
+    assert step(lim, s, 2, -1.5) == -1.0
+
+
+def test_a_velocity_that_never_reverses_is_no_limit_cycle():
+    """Rule 6 counts a reach of the limit only when the velocity went beyond +v_h *and*
+    below -v_h since the previous reach. A handle pushed away at full duty ten times a
+    second, its velocity positive throughout (never bouncing back), is not a limit cycle,
+    however often the positive velocity is seen between reaches, nor one that moves away
+    and then rests (velocity 0, within the band: no reversal either)."""
+    meas = np.zeros(5)
+    for rest in (0.05, 0.0):
+        lim, s = stage(limit_cycle_time=0.5)
+        for k in range(2000):
+            at_limit = k % 100 < 20  # 10 Hz, at the limit a fifth of each cycle
+            # far beyond one count per period, always the same way; then `rest`
+            meas[VELOCITY] = 0.05 if k % 100 < 50 else rest
+            step(lim, s, k, 1.0 if at_limit else 0.3, meas=meas)
+        assert s[S_FAULT] == 0
+    # the same reaches with the velocity reversing both ways in between: a fault at 0.5 s
+    lim, s = stage(limit_cycle_time=0.5)
+    for k in range(2000):
+        meas[VELOCITY] = -0.05 if k % 100 < 50 else 0.05
+        step(lim, s, k, 1.0 if k % 100 < 20 else 0.3, meas=meas)
+        if s[S_FAULT]:
+            break
+    assert k == 500
+
+
+def test_quantization_noise_of_one_count_per_period_is_no_bounce():
+    """Rule 6's band is one encoder count per period, and a reversal is a velocity
+    *beyond* it: a handle that moves one way and, the other way, only shows the backward
+    difference of a quantized position jittering by one count (exactly q/T, with q = 2 pi
+    ratio / counts) has not bounced, though it reaches both limits at 10 Hz."""
+    band = DEVICE.ratio * 2.0 * math.pi / DEVICE.encoder.counts_per_rev / T
+    meas = np.zeros(5)
+    for up, down in ((band, -0.05), (0.05, -band)):
+        lim, s = stage(limit_cycle_time=0.5)
+        for k in range(3000):
+            meas[VELOCITY] = up if (k // 10) % 2 else down
+            step(lim, s, k, 1.0 if k % 100 < 20 else -1.0, meas=meas)
+        assert s[S_FAULT] == 0, (up, down)
+
+
+def test_an_ideal_encoder_has_a_zero_band_and_packs():
+    """An ideal encoder (counts_per_rev = 0, documented as allowed) has no count: the
+    limit cycle's velocity band is 0, and packing the limits must not divide by it."""
+    import dataclasses
+
+    from hapticlab.runtime.safety import L_LC_VELOCITY
+
+    ideal = dataclasses.replace(DEVICE, encoder=dataclasses.replace(DEVICE.encoder,
+                                                                    counts_per_rev=0))
+    lim = SafetyLimits().pack(ideal, has_force_sensor=True)
+    assert lim[L_LC_VELOCITY] == 0.0

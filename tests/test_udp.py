@@ -694,3 +694,17 @@ def test_cli_stops_quietly_on_a_signal(sig):
         proc.send_signal(sig)
         assert proc.wait(timeout=WAIT_S) == 0
         assert proc.stderr.read() == ""
+
+
+@pytest.mark.parametrize("n", [24, 39])
+def test_a_short_packet_is_malformed_before_its_kind_is_read(n):
+    """docs/protocol-udp.md, validation order: check 3 (at least 40 bytes, the header and
+    the tag) comes before check 4 (the kind). A v2 header of a kind the receiver does not
+    take, cut below 40 bytes, is malformed, whatever lies in the receive buffer behind
+    it."""
+    buf = bytearray(128)
+    buf[:24] = b"HL" + struct.pack("<BBIQQ", 2, KIND["STATE"], 5, 0, 0)
+    with pytest.raises(proto.ProtocolError) as err:
+        proto.decode_header(memoryview(buf), n, (KIND["COMMAND"], KIND["HELLO"]),
+                            proto.PacketKey(KEY))
+    assert err.value.cause == "malformed"

@@ -702,3 +702,15 @@ def test_steady_state_ticks_keep_no_memory(rig):
     ticks(1000)
     assert sys.getallocatedblocks() - blocks < 50
     assert rig.server.applied_duty == 0.25
+
+
+def test_the_server_makes_a_fresh_256_bit_key():
+    """docs/protocol-udp.md: a fresh 256-bit key (32 bytes) for each server, written as
+    one line of 64 hex digits."""
+    a, b = DeviceServer(Plant()), DeviceServer(Plant())
+    try:
+        assert len(a.key) == 32 and len(b.key) == 32
+        assert a.key != b.key
+    finally:
+        a.close()
+        b.close()
