@@ -708,3 +708,14 @@ def test_a_short_packet_is_malformed_before_its_kind_is_read(n):
         proto.decode_header(memoryview(buf), n, (KIND["COMMAND"], KIND["HELLO"]),
                             proto.PacketKey(KEY))
     assert err.value.cause == "malformed"
+
+
+def test_a_device_name_of_exactly_32_bytes_goes_whole_and_a_longer_one_is_cut_at_a_character():
+    """docs/protocol-udp.md, HELLO_REPLY: the device name in 32 bytes, UTF-8, NUL padded."""
+    key = proto.PacketKey(KEY)
+    for name, sent in (("x" * 32, b"x" * 32), ("y" * 31 + "\u00e9", b"y" * 31 + b"\0"),
+                       ("z" * 30 + "\u00e9", b"z" * 30 + "\u00e9".encode())):
+        buf = proto.new_buffer()
+        n = proto.pack_hello_reply(buf, key, 1, 5, 0, 7, 0.001, False, name)
+        assert n == 24 + 49 + 16
+        assert bytes(buf[24 + 17:24 + 49]) == sent

@@ -714,3 +714,28 @@ def test_the_server_makes_a_fresh_256_bit_key():
     finally:
         a.close()
         b.close()
+
+
+def test_state_flag_bit_0_is_the_end_stop_and_bit_1_stays_clear(rig):
+    """docs/protocol-udp.md, STATE flags: bit 0 at an end stop, bit 1 the server's own
+    watchdog. A plant at its end stop, commanded every tick: flags == 1 exactly."""
+    rig.plant.at_end_stop = True
+    client = Client(rig, nonce=11)
+    client.hello()
+    for _ in range(5):
+        client.command(0.1)
+        rig.tick()
+    flags = [struct.unpack_from("<ddddII", p, 24)[5] for p in received(client.sock)
+             if p[3] == KIND["STATE"]]
+    assert flags == [1] * 5
+
+
+@pytest.mark.parametrize("size, allowed", [(15, False), (16, True), (64, True), (65, False)])
+def test_a_key_has_16_to_64_bytes(size, allowed):
+    """docs/protocol-udp.md: a key of 16 to 64 bytes (at least 128 bits, at most BLAKE2b's
+    64-byte key); anything else is refused in one line naming its length."""
+    if allowed:
+        proto.PacketKey(bytes(range(size)))
+    else:
+        with pytest.raises(proto.KeyFileError, match=f"a key of {size} bytes"):
+            proto.PacketKey(bytes(range(size)))
