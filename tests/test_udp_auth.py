@@ -739,3 +739,70 @@ def test_a_key_has_16_to_64_bytes(size, allowed):
     else:
         with pytest.raises(proto.KeyFileError, match=f"a key of {size} bytes"):
             proto.PacketKey(bytes(range(size)))
+
+
+def test_a_new_nonce_from_the_same_address_is_a_new_hello_not_a_repeat(rig):
+    """A HELLO is the same session's again only when both its address and its nonce are
+    the session's (docs/protocol-udp.md). From the session's own address with another
+    nonce it is a new HELLO: while the session is pending it replaces it (the reply
+    echoes the new N_c), and once the session is live it is refused with BUSY."""
+    client = Client(rig, nonce=21)
+    client.hello()
+    client.nonce = 22
+    client.hello()  # asserts a HELLO_REPLY echoing 22
+    assert rig.server.counters == {}
+    client.command(0.3)
+    rig.tick()
+    assert rig.plant.duties[-1] == 0.3
+    rig.send(client.sock, tagged("HELLO", client.next_seq(), 23))
+    rig.tick()
+    replies = [p for p in received(client.sock) if p[3] == KIND["BUSY"]]
+    assert len(replies) == 1 and struct.unpack_from("<Q", replies[0], 8)[0] == 23
+    assert rig.server.counters == {"session_busy": 1}
+    assert rig.plant.duties[-1] == 0.3
+
+
+def test_the_clients_own_hello_again_is_answered_only_while_pending_and_newer(rig):
+    """docs/protocol-udp.md, sessions: the client's own HELLO sent again (same nonce,
+    newer sequence) while pending is answered again with the same N_s; the same HELLO
+    replayed (not newer) is stale_or_duplicate, and so is a repeated HELLO in a live
+    session, newer or not: no reply, and the session goes on."""
+    client = Client(rig, nonce=31)
+    first = client.hello()
+    n_s = client.server_nonce
+    client.hello()  # newer sequence, same nonce: the same answer
+    assert client.server_nonce == n_s and rig.server.counters == {}
+    rig.send(client.sock, first)  # the first HELLO replayed: not newer
+    rig.tick()
+    assert [p[3] for p in received(client.sock)] == []
+    assert rig.server.counters == {"stale_or_duplicate": 1}
+    client.command(0.4)
+    rig.tick()
+    received(client.sock)
+    rig.send(client.sock, tagged("HELLO", client.next_seq(), 31))  # live: newer, same nonce
+    rig.tick()
+    assert [p[3] for p in received(client.sock)] == [KIND["STATE"]]
+    assert rig.server.counters == {"stale_or_duplicate": 2}
+    client.command(0.6)
+    rig.tick()
+    assert rig.plant.duties[-2:] == [0.4, 0.6]
+
+
+def test_every_server_packet_carries_the_next_sequence_number_busy_included(rig):
+    """docs/protocol-udp.md, the header: the sequence is per sender, +1 for each packet it
+    sends. The server's STATEs and a BUSY to another client between two of them, in the
+    order they were sent, count on by one with no gap and no repeat."""
+    first = Client(rig, nonce=41)
+    first.hello()
+    first.command(0.2)
+    rig.tick()
+    second = Client(rig, nonce=42)
+    rig.send(second.sock, tagged("HELLO", 1, 42))
+    rig.tick()
+    first.command(0.2)
+    rig.tick()
+    busy = received(second.sock)
+    assert [p[3] for p in busy] == [KIND["BUSY"]]
+    seqs = sorted(struct.unpack_from("<I", p, 4)[0] for p in received(first.sock) + busy)
+    assert len(seqs) == 4  # three STATEs (hello() took the reply) and the BUSY
+    assert seqs == list(range(seqs[0], seqs[0] + 4))
