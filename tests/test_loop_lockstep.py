@@ -77,7 +77,7 @@ def scripted(h, **kw):
 
 
 # -- timing ---------------------------------------------------------------------------
-@pytest.mark.parametrize("late, overrun", [(0.2, 0), (0.45, 0), (0.55, 1), (1.2, 1)])
+@pytest.mark.parametrize("late, overrun", [(0.2, 0), (0.45, 0), (0.5, 0), (0.55, 1), (1.2, 1)])
 def test_an_overrun_is_a_tick_more_than_one_and_a_half_periods_after_the_previous(
         harness, late, overrun):
     h = harness()
@@ -421,3 +421,135 @@ def test_the_live_tick_is_the_offline_engines(harness):
     for name in ("position_m", "measured_position_m", "duty_commanded",
                  "controller.duty_command", "hand_force_N", "environment_force_N"):
         assert np.max(np.abs(rows[name] - offline[name])) <= 1e-9, name
+
+
+def test_the_jitter_histogram_bins_each_deviation_by_the_microsecond(harness):
+    """docs/runtime.md: the loop keeps a histogram of the period deviations |gap - T| in
+    1 us bins (shared.py: the last bin holds everything from 100.001 ms on); the first
+    tick has no previous one and is not counted. 199 ticks on time, one 0.3 ms late (and
+    the next on its deadline, so 0.3 ms early against it), then a stall whose gap is
+    T + 100.001 ms: bins 0, 300 and the last, with 199, 2 and 1, and a maximum of
+    100.001 ms."""
+    h = harness()
+    assert h.core.period_ns == 1_000_000
+    h.step(n=200)
+    h.step(late_s=0.3e-3)
+    h.step()
+    h.step_after(0.101001)
+    hist = h.run.views.histogram
+    assert int(hist.sum()) == 202  # 203 ticks, the first not counted
+    assert {int(b): int(hist[b]) for b in np.flatnonzero(hist)} == {
+        0: 199, 300: 2, len(hist) - 1: 1}
+    assert len(hist) - 1 == 100_000
+    assert h.run.views.control[C["max_deviation_ns"]] == 100_001_000
+
+
+def test_a_full_fault_log_keeps_counting_and_the_loop_keeps_zeroing(harness):
+    """The shared fault log holds FAULT_LOG_SIZE = 256 entries and texts (shared.py); the
+    257th fault and later are counted, zero the device and latch, and the loop goes on:
+    a device that reports a fault on every reading, cleared after every tick, 260 times."""
+    h = harness()
+    zeroes = []
+
+    def report(d, raw, fresh):
+        d.device_fault = "the device says no"
+        return fresh
+
+    d = scripted(h, on_read=report)
+    d.zero = lambda: zeroes.append(h.core.k)
+    for _ in range(260):
+        h.step()
+        h.run.views.control[C["clear"]] += 1
+    assert h.run.views.control[C["faults"]] == 260
+    assert zeroes == list(range(260))
+
+
+def test_the_plausibility_bound_counts_the_time_by_the_devices_own_clock(harness):
+    """Where the driver gives each reading's time (``reading_time_s``, the UDP STATE's),
+    the time that passed is that clock's, not the loop's ticks (docs/runtime.md): a
+    device clock 3 periods on between two consecutive ticks allows 6 mm plus one count
+    (a jump of 6 mm and half a count passes); one period on after two stale ticks allows
+    2 mm plus one count (2 mm and a count and a half faults)."""
+    count = STABLE_WALL.device.ratio * 2 * math.pi / STABLE_WALL.device.encoder.counts_per_rev
+    T = 0.001
+    for stale, clock_gap, jump, faults in ((0, 3, 0.006 + 0.5 * count, False),
+                                           (2, 1, 0.002 + 1.5 * count, True)):
+        h = harness(safety=SafetyLimits(watchdog=1.0))
+        last = [0.0, 0.0]
+
+        def spoof(d, raw, fresh, stale=stale, clock_gap=clock_gap, jump=jump, last=last):
+            k = d.sim.tick
+            if 250 <= k < 250 + stale:
+                return False
+            d.reading_time_s = k * T
+            if k == 250 + stale:
+                raw[RAW_POSITION] = last[0] + jump
+                d.reading_time_s = last[1] + clock_gap * T
+            last[0], last[1] = raw[RAW_POSITION], d.reading_time_s
+            return fresh
+
+        scripted(h, on_read=spoof)
+        h.step(n=260)
+        fault = h.run.views.control[C["fault"]]
+        assert (fault == FAULT_IMPLAUSIBLE) == faults, (stale, clock_gap)
+
+
+def test_a_clear_request_never_clears_an_emergency_stop(harness):
+    """docs/runtime.md: an emergency stop stays until the run ends; a clear request
+    while it is held leaves the fault, the zero duty, and the one fault logged (a clear
+    that went through would be re-latched at once, as a second fault)."""
+    from hapticlab.runtime.safety import FAULT_ESTOP
+
+    h = harness()
+    h.step(n=250)
+    h.run.views.control[C["estop"]] = 1
+    h.step(n=5)
+    h.run.views.control[C["clear"]] += 1
+    h.step(n=50)
+    rows = h.drain()
+    assert np.all(rows["fault"][250:] == FAULT_ESTOP)
+    assert np.all(rows["duty_commanded"][250:] == 0.0)
+    assert h.run.views.control[C["faults"]] == 1
+
+
+def test_stale_ticks_are_counted_and_marked_and_a_failing_read_is_not_fresh(harness):
+    """Each tick without fresh readings counts in ``stale_ticks`` and its row's ``fresh``
+    is 0; a read that raises is a driver fault and not a fresh reading either. 7 stale
+    ticks (watchdog 1 s), then one read that raises."""
+    h = harness(safety=SafetyLimits(watchdog=1.0))
+
+    def read(d, raw, fresh):
+        if d.sim.tick == 280:
+            raise OSError("the cable")
+        return fresh if not 260 <= d.sim.tick < 267 else False
+
+    scripted(h, on_read=read)
+    h.step(n=300)
+    rows = h.drain()
+    assert h.run.views.control[C["stale"]] == 7 + 1
+    assert np.flatnonzero(rows["fresh"] == 0.0).tolist() == [*range(260, 267), 280]
+    assert rows["fault"][280] == FAULT_DRIVER
+
+
+def test_a_mismatched_tick_is_marked_with_one_and_the_truth_columns_are_the_engines(harness):
+    """docs/recording.md: ``duty_mismatch`` is 1 where the device's report is not the duty
+    commanded, 0 elsewhere; the sim device's true velocity and current (the one
+    vocabulary: as in simulate()'s file) are the offline engine's."""
+    import dataclasses
+
+    from hapticlab.engine import simulate
+
+    h = harness()
+    h.step(n=400)
+    rows = h.drain()
+    sc = STABLE_WALL
+    offline = simulate(sc.device, sc.controller(), sc.operator,
+                       dataclasses.replace(sc.simulation, duration=0.4, force_ramp_time=0.2))
+    for name in ("velocity_m_per_s", "current_A"):
+        assert np.max(np.abs(rows[name] - offline[name])) <= 1e-9, name
+    h = harness()
+    scripted(h, on_read=lambda d, raw, fresh: (setattr(d, "duty_applied", 0.5)
+                                               if d.sim.tick == 270 else None) or fresh)
+    h.step(n=300)
+    marks = h.drain()["duty_mismatch"]
+    assert marks[270] == 1.0 and set(np.unique(marks).tolist()) == {0.0, 1.0}
