@@ -553,3 +553,32 @@ def test_a_mismatched_tick_is_marked_with_one_and_the_truth_columns_are_the_engi
     h.step(n=300)
     marks = h.drain()["duty_mismatch"]
     assert marks[270] == 1.0 and set(np.unique(marks).tolist()) == {0.0, 1.0}
+
+
+def test_the_velocity_after_stale_ticks_is_the_motion_over_the_time_that_passed(harness):
+    """The backward difference assumes one period since the previous reading; after 2
+    stale ticks 3 periods passed (no velocity filter on this device): a handle held
+    still, then 3 mm on, reads 3 mm / 3 ms = 1 m/s (not 3 m/s, beyond the 2 m/s limit),
+    and no fault. With no stale tick, 1.5 mm in one period reads 1.5 m/s."""
+    assert STABLE_WALL.device.encoder.velocity_filter_cutoff == 0.0
+    for stale, jump, velocity in ((2, 0.003, 1.0), (0, 0.0015, 1.5)):
+        h = harness(safety=SafetyLimits(watchdog=1.0))
+        held = [None]
+
+        def still(d, raw, fresh, stale=stale, jump=jump, held=held):
+            k = d.sim.tick
+            if k == 240:
+                held[0] = raw[RAW_POSITION]
+            if 250 <= k < 250 + stale:
+                return False
+            if k >= 240:
+                raw[RAW_POSITION] = held[0] + (jump if k >= 250 + stale else 0.0)
+            return fresh
+
+        scripted(h, on_read=still)
+        h.step(n=260)
+        rows = h.drain()
+        k = 250 + stale
+        assert rows["measured_velocity_m_per_s"][k] == pytest.approx(velocity, rel=1e-9)
+        assert rows["measured_velocity_m_per_s"][k - stale - 1] == 0.0
+        assert rows["fault"].max() == FAULT_NONE
