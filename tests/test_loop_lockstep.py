@@ -582,3 +582,21 @@ def test_the_velocity_after_stale_ticks_is_the_motion_over_the_time_that_passed(
         assert rows["measured_velocity_m_per_s"][k] == pytest.approx(velocity, rel=1e-9)
         assert rows["measured_velocity_m_per_s"][k - stale - 1] == 0.0
         assert rows["fault"].max() == FAULT_NONE
+
+
+def test_the_published_fault_returns_to_none_once_a_fault_is_cleared(harness):
+    """The control block's ``fault`` (what the view and the status line show) is the
+    latched fault's code, and 0 again from the tick a clear request took effect."""
+    h = harness()
+
+    def report(d, raw, fresh):
+        d.device_fault = "the device says no" if d.sim.tick == 260 else ""
+        return fresh
+
+    scripted(h, on_read=report)
+    h.step(n=270)
+    assert h.run.views.control[C["fault"]] == FAULT_DEVICE
+    h.run.views.control[C["clear"]] += 1
+    h.step(n=30)
+    assert h.run.views.control[C["fault"]] == FAULT_NONE
+    assert h.drain()["fault"][-1] == FAULT_NONE
