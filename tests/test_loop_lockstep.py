@@ -469,11 +469,16 @@ def test_the_plausibility_bound_counts_the_time_by_the_devices_own_clock(harness
     the time that passed is that clock's, not the loop's ticks (docs/runtime.md): a
     device clock 3 periods on between two consecutive ticks allows 6 mm plus one count
     (a jump of 6 mm and half a count passes); one period on after two stale ticks allows
-    2 mm plus one count (2 mm and a count and a half faults)."""
+    2 mm plus one count (2 mm and a count and a half faults); 1.5 periods allow 3 mm plus
+    a count; less than a period (half of one) allows a whole period's 2 mm plus a count,
+    no more. A reading found implausible is not used: its row is not fresh, and its
+    fault is logged at the tick's wall time."""
     count = STABLE_WALL.device.ratio * 2 * math.pi / STABLE_WALL.device.encoder.counts_per_rev
     T = 0.001
     for stale, clock_gap, jump, faults in ((0, 3, 0.006 + 0.5 * count, False),
-                                           (2, 1, 0.002 + 1.5 * count, True)):
+                                           (2, 1, 0.002 + 1.5 * count, True),
+                                           (0, 1.5, 0.003 + 0.5 * count, False),
+                                           (0, 0.5, 0.002 + 1.5 * count, True)):
         h = harness(safety=SafetyLimits(watchdog=1.0))
         last = [0.0, 0.0]
 
@@ -492,6 +497,9 @@ def test_the_plausibility_bound_counts_the_time_by_the_devices_own_clock(harness
         h.step(n=260)
         fault = h.run.views.control[C["fault"]]
         assert (fault == FAULT_IMPLAUSIBLE) == faults, (stale, clock_gap)
+        if faults:
+            assert h.drain()["fresh"][250 + stale] == 0.0
+            assert h.run.views.faults[0, 0] == pytest.approx((250 + stale) * T, abs=1e-12)
 
 
 def test_a_clear_request_never_clears_an_emergency_stop(harness):
@@ -559,9 +567,11 @@ def test_the_velocity_after_stale_ticks_is_the_motion_over_the_time_that_passed(
     """The backward difference assumes one period since the previous reading; after 2
     stale ticks 3 periods passed (no velocity filter on this device): a handle held
     still, then 3 mm on, reads 3 mm / 3 ms = 1 m/s (not 3 m/s, beyond the 2 m/s limit),
-    and no fault. With no stale tick, 1.5 mm in one period reads 1.5 m/s."""
+    and no fault; so do 2 mm after one stale tick and 10 mm after nine. With no stale
+    tick, 1.5 mm in one period reads 1.5 m/s."""
     assert STABLE_WALL.device.encoder.velocity_filter_cutoff == 0.0
-    for stale, jump, velocity in ((2, 0.003, 1.0), (0, 0.0015, 1.5)):
+    for stale, jump, velocity in ((2, 0.003, 1.0), (1, 0.002, 1.0), (9, 0.010, 1.0),
+                                  (0, 0.0015, 1.5)):
         h = harness(safety=SafetyLimits(watchdog=1.0))
         held = [None]
 
