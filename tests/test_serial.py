@@ -649,3 +649,15 @@ def test_the_board_zeroes_at_once_when_the_host_process_is_killed(kth):
         os.close(master)
         if board.slave_fd is not None:
             os.close(board.slave_fd)
+
+
+@pytest.mark.parametrize("n", [4096, 5000, 9000])
+def test_garbage_beyond_the_buffer_is_skipped_byte_for_byte(n):
+    """docs/protocol-serial.md: ``skipped_bytes`` counts the bytes before a sync pair.
+    ``n`` bytes of line noise with no sync pair, fed at once into a 4096-byte decoder
+    (so that the full buffer is emptied on the way, keeping its last byte), then read:
+    no frame, and exactly ``n`` bytes skipped, each counted once."""
+    dec = sp.FrameDecoder((sp.STATE,), capacity=4096)
+    dec.feed(bytes(range(7, 107)) * (n // 100) + bytes(n % 100))
+    assert dec.next() == 0
+    assert dec.counters["skipped_bytes"] == n
