@@ -661,3 +661,15 @@ def test_garbage_beyond_the_buffer_is_skipped_byte_for_byte(n):
     dec.feed(bytes(range(7, 107)) * (n // 100) + bytes(n % 100))
     assert dec.next() == 0
     assert dec.counters["skipped_bytes"] == n
+
+
+def test_a_sync_pair_torn_by_a_full_buffer_still_starts_its_frame():
+    """When the buffer fills with no whole frame, its last byte is kept: it may be the
+    first half of a sync pair. 4095 bytes of noise, then a STATE frame whose 0xA5 is
+    the buffer's last byte: the frame is read whole, and the 4095 bytes are skipped."""
+    frame = sp.encode(sp.STATE, 1, sp.STATE_PAYLOAD.pack(11, -22, 33, 0))
+    dec = sp.FrameDecoder((sp.STATE,), capacity=4096)
+    dec.feed(bytes(range(7, 107)) * 40 + bytes(95) + frame)
+    assert dec.next() == sp.STATE
+    assert sp.STATE_PAYLOAD.unpack_from(dec.buffer, dec.payload_at) == (11, -22, 33, 0)
+    assert dec.counters["skipped_bytes"] == 4095
