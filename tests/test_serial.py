@@ -673,3 +673,30 @@ def test_a_sync_pair_torn_by_a_full_buffer_still_starts_its_frame():
     assert dec.next() == sp.STATE
     assert sp.STATE_PAYLOAD.unpack_from(dec.buffer, dec.payload_at) == (11, -22, 33, 0)
     assert dec.counters["skipped_bytes"] == 4095
+
+
+def test_two_feeds_beyond_the_room_left_are_skipped_byte_for_byte():
+    """100 bytes of noise, then 4090 more before any read: the second feed fills the
+    4096-byte buffer, which is emptied (its last byte kept) and takes the rest; then
+    all 4190 bytes are skipped, each once, and the buffer keeps its size."""
+    dec = sp.FrameDecoder((sp.STATE,), capacity=4096)
+    dec.feed(bytes(100))
+    dec.feed(bytes(range(7, 107)) * 40 + bytes(90))
+    assert dec.next() == 0
+    assert dec.counters["skipped_bytes"] == 4190
+    assert len(dec.buffer) == 4096
+
+
+def test_a_frame_ending_in_0xa5_leaves_nothing_to_skip():
+    """A frame whose last byte (the CRC's high byte) is 0xA5: once it is read, the
+    buffer is empty; reading again skips nothing (the kept trailing 0xA5 is only for a
+    byte not yet consumed), and a frame that follows is read whole."""
+    seq = next(s for s in range(1, 5000) if sp.encode(
+        sp.STATE, s, sp.STATE_PAYLOAD.pack(1, 2, 3, 0))[-1] == 0xA5)
+    dec = sp.FrameDecoder((sp.STATE,))
+    dec.feed(sp.encode(sp.STATE, seq, sp.STATE_PAYLOAD.pack(1, 2, 3, 0)))
+    assert dec.next() == sp.STATE
+    assert dec.next() == 0 and dec.next() == 0
+    assert dec.counters["skipped_bytes"] == 0
+    dec.feed(sp.encode(sp.STATE, seq + 1, sp.STATE_PAYLOAD.pack(4, 5, 6, 0)))
+    assert dec.next() == sp.STATE and dec.counters["skipped_bytes"] == 0
