@@ -700,3 +700,15 @@ def test_a_frame_ending_in_0xa5_leaves_nothing_to_skip():
     assert dec.counters["skipped_bytes"] == 0
     dec.feed(sp.encode(sp.STATE, seq + 1, sp.STATE_PAYLOAD.pack(4, 5, 6, 0)))
     assert dec.next() == sp.STATE and dec.counters["skipped_bytes"] == 0
+
+
+def test_noise_between_two_frames_is_skipped_as_its_own_length():
+    """A frame, 10 bytes of noise, a frame, in one read: both frames, 10 bytes skipped
+    (counted from where the first frame ended, not from the buffer's start)."""
+    payload = sp.STATE_PAYLOAD.pack(1, 2, 3, 0)
+    dec = sp.FrameDecoder((sp.STATE,))
+    dec.feed(sp.encode(sp.STATE, 1, payload) + bytes(range(10, 20))
+             + sp.encode(sp.STATE, 2, payload))
+    assert dec.next() == sp.STATE and dec.sequence == 1
+    assert dec.next() == sp.STATE and dec.sequence == 2
+    assert dec.counters["skipped_bytes"] == 10
