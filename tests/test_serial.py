@@ -712,3 +712,14 @@ def test_noise_between_two_frames_is_skipped_as_its_own_length():
     assert dec.next() == sp.STATE and dec.sequence == 1
     assert dec.next() == sp.STATE and dec.sequence == 2
     assert dec.counters["skipped_bytes"] == 10
+
+
+def test_a_frame_of_the_wrong_length_for_its_kind_counts_once_as_malformed():
+    """docs/protocol-serial.md: a STATE header declaring 5 payload bytes (a STATE has 13)
+    is malformed, once; the decoder then looks for the next sync pair (none here)."""
+    body = bytes([sp.VERSION, sp.STATE, 5, 1, 0]) + bytes(5)
+    crc = sp.crc16(body)
+    dec = sp.FrameDecoder((sp.STATE,))
+    dec.feed(sp.SYNC + body + bytes([crc & 0xFF, crc >> 8]))
+    assert dec.next() == 0
+    assert dec.counters["malformed"] == 1
