@@ -719,3 +719,40 @@ def test_a_device_name_of_exactly_32_bytes_goes_whole_and_a_longer_one_is_cut_at
         n = proto.pack_hello_reply(buf, key, 1, 5, 0, 7, 0.001, False, name)
         assert n == 24 + 49 + 16
         assert bytes(buf[24 + 17:24 + 49]) == sent
+
+
+@pytest.mark.parametrize("n", [4, 7])
+def test_a_few_bytes_of_another_version_are_told_as_a_version(n):
+    """docs/protocol-udp.md, validation: check 1 needs only 4 bytes (the magic), and
+    check 2 tells version 0 and 1 as such whatever their length: a 4- or 7-byte v1
+    packet is wrong_version, not malformed."""
+    buf = bytearray(128)
+    buf[:4] = b"HL\x01\x03"
+    with pytest.raises(proto.ProtocolError) as err:
+        proto.decode_header(memoryview(buf), n, (KIND["COMMAND"],), proto.PacketKey(KEY))
+    assert err.value.cause == "wrong_version"
+
+
+def test_a_key_file_goes_into_folders_made_for_it_and_a_symlink_is_named(tmp_path):
+    """write_key_file makes the missing folders (mode 0700), however deep: the default
+    path's ~/.config/hapticlab may not exist yet. read_key_file refuses a symbolic link
+    and says that it is one."""
+    path = tmp_path / "a" / "b" / "k.key"
+    proto.write_key_file(path, KEY)
+    assert proto.read_key_file(path) == KEY
+    assert os.stat(tmp_path / "a" / "b").st_mode & 0o777 == 0o700
+    link = tmp_path / "link.key"
+    link.symlink_to(path)
+    with pytest.raises(proto.KeyFileError, match="is a symbolic link: give the file itself"):
+        proto.read_key_file(link)
+
+
+def test_a_server_removes_its_own_key_file_and_leaves_a_newer_one(tmp_path):
+    """remove_key_file removes the file only while it still holds this server's key: a
+    newer server on the same port wrote its own, which stays."""
+    path = tmp_path / "k.key"
+    proto.write_key_file(path, bytes(32))  # a newer server's key
+    proto.remove_key_file(path, KEY)
+    assert proto.read_key_file(path) == bytes(32)
+    proto.remove_key_file(path, bytes(32))
+    assert not path.exists()
