@@ -756,3 +756,18 @@ def test_a_server_removes_its_own_key_file_and_leaves_a_newer_one(tmp_path):
     assert proto.read_key_file(path) == bytes(32)
     proto.remove_key_file(path, bytes(32))
     assert not path.exists()
+
+
+@pytest.mark.parametrize("mode, allowed", [(0o601, False), (0o610, False), (0o700, True)])
+def test_only_the_group_and_other_bits_make_a_key_file_public(tmp_path, mode, allowed):
+    """read_key_file refuses any of the mode bits 0o077 (another user may do something
+    with the file: even execute is a bit the owner did not keep), and nothing else:
+    the owner's own bits (0700) are the owner's business."""
+    path = tmp_path / "k.key"
+    path.write_text(KEY.hex() + "\n")
+    os.chmod(path, mode)
+    if allowed:
+        assert proto.read_key_file(path) == KEY
+    else:
+        with pytest.raises(proto.KeyFileError, match=f"has mode {mode:04o}"):
+            proto.read_key_file(path)
