@@ -771,3 +771,17 @@ def test_only_the_group_and_other_bits_make_a_key_file_public(tmp_path, mode, al
     else:
         with pytest.raises(proto.KeyFileError, match=f"has mode {mode:04o}"):
             proto.read_key_file(path)
+
+
+@pytest.mark.parametrize("size, allowed", [(15, False), (16, True), (64, True), (65, False)])
+def test_a_key_file_holds_16_to_64_bytes_of_hex(tmp_path, size, allowed):
+    """docs/protocol-udp.md: a key file with anything but 16 to 64 bytes of hex is
+    refused (32 to 128 hex digits)."""
+    path = tmp_path / "k.key"
+    path.write_text(bytes(range(size)).hex() + "\n")
+    os.chmod(path, 0o600)
+    if allowed:
+        assert proto.read_key_file(path) == bytes(range(size))
+    else:
+        with pytest.raises(proto.KeyFileError, match="does not hold a key"):
+            proto.read_key_file(path)
