@@ -785,3 +785,12 @@ def test_a_key_file_holds_16_to_64_bytes_of_hex(tmp_path, size, allowed):
     else:
         with pytest.raises(proto.KeyFileError, match="does not hold a key"):
             proto.read_key_file(path)
+
+
+def test_a_driver_without_a_socket_reads_nothing_fresh():
+    """Before open() (and after close()) there is no socket: read() reports no fresh
+    reading and leaves ``raw`` as it was, so the loop holds and its watchdog counts."""
+    driver = UdpDriver("127.0.0.1", 5000, 0.001, key=KEY)
+    raw = np.array([1.5, -2.5, 3.5])
+    assert driver.read(raw) is False
+    assert raw.tolist() == [1.5, -2.5, 3.5]
