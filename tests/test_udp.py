@@ -794,3 +794,40 @@ def test_a_driver_without_a_socket_reads_nothing_fresh():
     raw = np.array([1.5, -2.5, 3.5])
     assert driver.read(raw) is False
     assert raw.tolist() == [1.5, -2.5, 3.5]
+
+
+def test_after_a_reply_with_sequence_0_the_next_state_is_still_checked_for_staleness():
+    """The UDP sibling of the serial bug the issue names: the window starts at the
+    HELLO_REPLY's sequence, whatever it is, 0 included (RFC 1982 has no "none" value).
+    A server that answers with sequence 0 and then repeats 0 in a STATE: the STATE is
+    stale_or_duplicate; sequence 1 is taken."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(WAIT_S)
+    got = {}
+
+    def answer():
+        data, got["addr"] = sock.recvfrom(128)
+        nonce = struct.unpack_from("<Q", data, 8)[0]
+        got["session"] = nonce ^ SERVER_NONCE
+        sock.sendto(hello_reply_packet(0, SERVER_NONCE, 0.001, True, "zero", session=nonce),
+                    got["addr"])
+
+    thread = threading.Thread(target=answer, daemon=True)
+    thread.start()
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY)
+    try:
+        driver.open()
+        thread.join()
+        raw = np.zeros(3)
+        sock.sendto(state_packet(0, 9.0, 9.0, 9.0, session=got["session"]), got["addr"])
+        poll(lambda: driver.counters.get("stale_or_duplicate", 0) == 1 or driver.read(raw),
+             "the repeated sequence 0")
+        assert driver.counters.get("stale_or_duplicate", 0) == 1
+        assert raw.tolist() == [0.0, 0.0, 0.0]
+        sock.sendto(state_packet(1, 0.001, 0.5, 1.0, session=got["session"]), got["addr"])
+        poll(lambda: driver.read(raw), "sequence 1")
+        assert raw.tolist() == [0.001, 0.5, 1.0]
+    finally:
+        driver.close()
+        sock.close()
