@@ -425,11 +425,11 @@ def test_the_live_tick_is_the_offline_engines(harness):
 
 def test_the_jitter_histogram_bins_each_deviation_by_the_microsecond(harness):
     """docs/runtime.md: the loop keeps a histogram of the period deviations |gap - T| in
-    1 us bins (shared.py: the last bin holds everything from 100.001 ms on); the first
+    1 us bins (shared.py: bins 0 to 100 ms, the last also holding all beyond); the first
     tick has no previous one and is not counted. 199 ticks on time, one 0.3 ms late (and
     the next on its deadline, so 0.3 ms early against it), then a stall whose gap is
-    T + 100.001 ms: bins 0, 300 and the last, with 199, 2 and 1, and a maximum of
-    100.001 ms."""
+    T + 100.001 ms (one bin past the last, the index a bound must catch): bins 0, 300
+    and the last, with 199, 2 and 1, and a maximum of 100.001 ms."""
     h = harness()
     assert h.core.period_ns == 1_000_000
     h.step(n=200)
