@@ -610,3 +610,20 @@ def test_the_published_fault_returns_to_none_once_a_fault_is_cleared(harness):
     h.step(n=30)
     assert h.run.views.control[C["fault"]] == FAULT_NONE
     assert h.drain()["fault"][-1] == FAULT_NONE
+
+
+def test_a_fault_the_loop_finds_is_logged_at_the_time_since_the_runs_start(harness):
+    """The fault log's time is the wall time since the run's start ``t0``, not the
+    clock's own reading: a clock that reads 7 s at the start, a device fault at tick
+    260 of 1 ms: logged at 0.26 s."""
+    h = harness()
+    h.core.begin(7_000_000_000)
+
+    def report(d, raw, fresh):
+        d.device_fault = "the device says no" if d.sim.tick == 260 else ""
+        return fresh
+
+    scripted(h, on_read=report)
+    h.step(n=270)
+    assert h.run.views.faults[0, 2] == FAULT_DEVICE
+    assert h.run.views.faults[0, 0] == pytest.approx(0.260, abs=1e-12)
