@@ -723,3 +723,18 @@ def test_a_frame_of_the_wrong_length_for_its_kind_counts_once_as_malformed():
     dec.feed(sp.SYNC + body + bytes([crc & 0xFF, crc >> 8]))
     assert dec.next() == 0
     assert dec.counters["malformed"] == 1
+
+
+def test_a_trailing_0xa5_is_kept_uncounted_until_its_pair_arrives():
+    """A read that ends in 0xA5 with no sync pair before it: the noise is skipped, the
+    0xA5 kept (uncounted: it may start a sync pair), and the frame it starts is read
+    when the rest arrives."""
+    frame = sp.encode(sp.STATE, 1, sp.STATE_PAYLOAD.pack(7, 8, 9, 0))
+    dec = sp.FrameDecoder((sp.STATE,))
+    dec.feed(bytes(range(10, 60)) + frame[:1])
+    assert dec.next() == 0
+    assert dec.counters["skipped_bytes"] == 50
+    dec.feed(frame[1:])
+    assert dec.next() == sp.STATE
+    assert sp.STATE_PAYLOAD.unpack_from(dec.buffer, dec.payload_at) == (7, 8, 9, 0)
+    assert dec.counters["skipped_bytes"] == 50
