@@ -77,7 +77,7 @@ def scripted(h, **kw):
 
 
 # -- timing ---------------------------------------------------------------------------
-@pytest.mark.parametrize("late, overrun", [(0.2, 0), (0.45, 0), (0.55, 1), (1.2, 1)])
+@pytest.mark.parametrize("late, overrun", [(0.2, 0), (0.45, 0), (0.5, 0), (0.55, 1), (1.2, 1)])
 def test_an_overrun_is_a_tick_more_than_one_and_a_half_periods_after_the_previous(
         harness, late, overrun):
     h = harness()
@@ -421,3 +421,209 @@ def test_the_live_tick_is_the_offline_engines(harness):
     for name in ("position_m", "measured_position_m", "duty_commanded",
                  "controller.duty_command", "hand_force_N", "environment_force_N"):
         assert np.max(np.abs(rows[name] - offline[name])) <= 1e-9, name
+
+
+def test_the_jitter_histogram_bins_each_deviation_by_the_microsecond(harness):
+    """docs/runtime.md: the loop keeps a histogram of the period deviations |gap - T| in
+    1 us bins (shared.py: bins 0 to 100 ms, the last also holding all beyond); the first
+    tick has no previous one and is not counted. 199 ticks on time, one 0.3 ms late (and
+    the next on its deadline, so 0.3 ms early against it), then a stall whose gap is
+    T + 100.001 ms (one bin past the last, the index a bound must catch): bins 0, 300
+    and the last, with 199, 2 and 1, and a maximum of 100.001 ms."""
+    h = harness()
+    assert h.core.period_ns == 1_000_000
+    h.step(n=200)
+    h.step(late_s=0.3e-3)
+    h.step()
+    h.step_after(0.101001)
+    hist = h.run.views.histogram
+    assert int(hist.sum()) == 202  # 203 ticks, the first not counted
+    assert {int(b): int(hist[b]) for b in np.flatnonzero(hist)} == {
+        0: 199, 300: 2, len(hist) - 1: 1}
+    assert len(hist) - 1 == 100_000
+    assert h.run.views.control[C["max_deviation_ns"]] == 100_001_000
+
+
+def test_a_full_fault_log_keeps_counting_and_the_loop_keeps_zeroing(harness):
+    """The shared fault log holds FAULT_LOG_SIZE = 256 entries and texts (shared.py); the
+    257th fault and later are counted, zero the device and latch, and the loop goes on:
+    a device that reports a fault on every reading, cleared after every tick, 260 times."""
+    h = harness()
+    zeroes = []
+
+    def report(d, raw, fresh):
+        d.device_fault = "the device says no"
+        return fresh
+
+    d = scripted(h, on_read=report)
+    d.zero = lambda: zeroes.append(h.core.k)
+    for _ in range(260):
+        h.step()
+        h.run.views.control[C["clear"]] += 1
+    assert h.run.views.control[C["faults"]] == 260
+    assert zeroes == list(range(260))
+
+
+def test_the_plausibility_bound_counts_the_time_by_the_devices_own_clock(harness):
+    """Where the driver gives each reading's time (``reading_time_s``, the UDP STATE's),
+    the time that passed is that clock's, not the loop's ticks (docs/runtime.md): a
+    device clock 3 periods on between two consecutive ticks allows 6 mm plus one count
+    (a jump of 6 mm and half a count passes); one period on after two stale ticks allows
+    2 mm plus one count (2 mm and a count and a half faults); 1.5 periods allow 3 mm plus
+    a count; less than a period (half of one) allows a whole period's 2 mm plus a count,
+    no more. A reading found implausible is not used: its row is not fresh, and its
+    fault is logged at the tick's wall time."""
+    count = STABLE_WALL.device.ratio * 2 * math.pi / STABLE_WALL.device.encoder.counts_per_rev
+    T = 0.001
+    for stale, clock_gap, jump, faults in ((0, 3, 0.006 + 0.5 * count, False),
+                                           (2, 1, 0.002 + 1.5 * count, True),
+                                           (0, 1.5, 0.003 + 0.5 * count, False),
+                                           (0, 0.5, 0.002 + 1.5 * count, True)):
+        h = harness(safety=SafetyLimits(watchdog=1.0))
+        last = [0.0, 0.0]
+
+        def spoof(d, raw, fresh, stale=stale, clock_gap=clock_gap, jump=jump, last=last):
+            k = d.sim.tick
+            if 250 <= k < 250 + stale:
+                return False
+            d.reading_time_s = k * T
+            if k == 250 + stale:
+                raw[RAW_POSITION] = last[0] + jump
+                d.reading_time_s = last[1] + clock_gap * T
+            last[0], last[1] = raw[RAW_POSITION], d.reading_time_s
+            return fresh
+
+        scripted(h, on_read=spoof)
+        h.step(n=260)
+        fault = h.run.views.control[C["fault"]]
+        assert (fault == FAULT_IMPLAUSIBLE) == faults, (stale, clock_gap)
+        if faults:
+            assert h.drain()["fresh"][250 + stale] == 0.0
+            assert h.run.views.faults[0, 0] == pytest.approx((250 + stale) * T, abs=1e-12)
+
+
+def test_a_clear_request_never_clears_an_emergency_stop(harness):
+    """docs/runtime.md: an emergency stop stays until the run ends; a clear request
+    while it is held leaves the fault, the zero duty, and the one fault logged (a clear
+    that went through would be re-latched at once, as a second fault)."""
+    from hapticlab.runtime.safety import FAULT_ESTOP
+
+    h = harness()
+    h.step(n=250)
+    h.run.views.control[C["estop"]] = 1
+    h.step(n=5)
+    h.run.views.control[C["clear"]] += 1
+    h.step(n=50)
+    rows = h.drain()
+    assert np.all(rows["fault"][250:] == FAULT_ESTOP)
+    assert np.all(rows["duty_commanded"][250:] == 0.0)
+    assert h.run.views.control[C["faults"]] == 1
+
+
+def test_stale_ticks_are_counted_and_marked_and_a_failing_read_is_not_fresh(harness):
+    """Each tick without fresh readings counts in ``stale_ticks`` and its row's ``fresh``
+    is 0; a read that raises is a driver fault and not a fresh reading either. 7 stale
+    ticks (watchdog 1 s), then one read that raises."""
+    h = harness(safety=SafetyLimits(watchdog=1.0))
+
+    def read(d, raw, fresh):
+        if d.sim.tick == 280:
+            raise OSError("the cable")
+        return fresh if not 260 <= d.sim.tick < 267 else False
+
+    scripted(h, on_read=read)
+    h.step(n=300)
+    rows = h.drain()
+    assert h.run.views.control[C["stale"]] == 7 + 1
+    assert np.flatnonzero(rows["fresh"] == 0.0).tolist() == [*range(260, 267), 280]
+    assert rows["fault"][280] == FAULT_DRIVER
+
+
+def test_a_mismatched_tick_is_marked_with_one_and_the_truth_columns_are_the_engines(harness):
+    """docs/recording.md: ``duty_mismatch`` is 1 where the device's report is not the duty
+    commanded, 0 elsewhere; the sim device's true velocity and current (the one
+    vocabulary: as in simulate()'s file) are the offline engine's."""
+    import dataclasses
+
+    from hapticlab.engine import simulate
+
+    h = harness()
+    h.step(n=400)
+    rows = h.drain()
+    sc = STABLE_WALL
+    offline = simulate(sc.device, sc.controller(), sc.operator,
+                       dataclasses.replace(sc.simulation, duration=0.4, force_ramp_time=0.2))
+    for name in ("velocity_m_per_s", "current_A"):
+        assert np.max(np.abs(rows[name] - offline[name])) <= 1e-9, name
+    h = harness()
+    scripted(h, on_read=lambda d, raw, fresh: (setattr(d, "duty_applied", 0.5)
+                                               if d.sim.tick == 270 else None) or fresh)
+    h.step(n=300)
+    marks = h.drain()["duty_mismatch"]
+    assert marks[270] == 1.0 and set(np.unique(marks).tolist()) == {0.0, 1.0}
+
+
+def test_the_velocity_after_stale_ticks_is_the_motion_over_the_time_that_passed(harness):
+    """The backward difference assumes one period since the previous reading; after 2
+    stale ticks 3 periods passed (no velocity filter on this device): a handle held
+    still, then 3 mm on, reads 3 mm / 3 ms = 1 m/s (not 3 m/s, beyond the 2 m/s limit),
+    and no fault; so do 2 mm after one stale tick and 10 mm after nine. With no stale
+    tick, 1.5 mm in one period reads 1.5 m/s."""
+    assert STABLE_WALL.device.encoder.velocity_filter_cutoff == 0.0
+    for stale, jump, velocity in ((2, 0.003, 1.0), (1, 0.002, 1.0), (9, 0.010, 1.0),
+                                  (0, 0.0015, 1.5)):
+        h = harness(safety=SafetyLimits(watchdog=1.0))
+        held = [None]
+
+        def still(d, raw, fresh, stale=stale, jump=jump, held=held):
+            k = d.sim.tick
+            if k == 240:
+                held[0] = raw[RAW_POSITION]
+            if 250 <= k < 250 + stale:
+                return False
+            if k >= 240:
+                raw[RAW_POSITION] = held[0] + (jump if k >= 250 + stale else 0.0)
+            return fresh
+
+        scripted(h, on_read=still)
+        h.step(n=260)
+        rows = h.drain()
+        k = 250 + stale
+        assert rows["measured_velocity_m_per_s"][k] == pytest.approx(velocity, rel=1e-9)
+        assert rows["measured_velocity_m_per_s"][k - stale - 1] == 0.0
+        assert rows["fault"].max() == FAULT_NONE
+
+
+def test_the_published_fault_returns_to_none_once_a_fault_is_cleared(harness):
+    """The control block's ``fault`` (what the view and the status line show) is the
+    latched fault's code, and 0 again from the tick a clear request took effect."""
+    h = harness()
+
+    def report(d, raw, fresh):
+        d.device_fault = "the device says no" if d.sim.tick == 260 else ""
+        return fresh
+
+    scripted(h, on_read=report)
+    h.step(n=270)
+    assert h.run.views.control[C["fault"]] == FAULT_DEVICE
+    h.run.views.control[C["clear"]] += 1
+    h.step(n=30)
+    assert h.run.views.control[C["fault"]] == FAULT_NONE
+    assert h.drain()["fault"][-1] == FAULT_NONE
+
+
+def test_a_fault_the_loop_finds_is_logged_at_the_time_since_the_runs_start(harness):
+    """The fault log's time is the wall time since the run's start ``t0``, not the
+    clock's own reading: a clock that reads 7 s at the start, a device fault at tick
+    260 of 1 ms: logged at 0.26 s."""
+    h = harness()
+    h.core.begin(7_000_000_000)
+
+    def report(d, raw, fresh):
+        d.device_fault = "the device says no" if d.sim.tick == 260 else ""
+        return fresh
+
+    scripted(h, on_read=report)
+    h.step(n=270)
+    assert h.run.views.faults[0, 2] == FAULT_DEVICE
+    assert h.run.views.faults[0, 0] == pytest.approx(0.260, abs=1e-12)

@@ -363,3 +363,101 @@ def test_the_duty_sent_stays_within_the_pwm_range():
     assert step(lim, s, 1, 1.7) == 1.0
     assert step(lim, s, 2, -3.0) == -1.0
     assert step(lim, s, 3, 0.999) == 0.999
+
+
+def test_the_defaults_are_the_ones_docs_runtime_md_gives():
+    """docs/runtime.md's table: watchdog 5 ms, 20 missed periods, ramp 0.2 s, velocity
+    limit 2 m/s, a limit cycle faults after 0.5 s at 3 Hz or faster (1/3 s between
+    reaches). Each is checked by what it does at the stage, just inside and beyond."""
+    from hapticlab.runtime.safety import L_LC_GAP, L_LC_TIME
+
+    lim = SafetyLimits().pack(DEVICE, has_force_sensor=True)
+    assert lim[L_LC_TIME] == 0.5
+    assert lim[L_LC_GAP] == pytest.approx(1.0 / 3.0, rel=1e-15)
+    # the watchdog: stale ticks 4.9 ms after the last fresh reading hold; 5.1 ms fault
+    s = initial_safety_state()
+    lim_noramp = SafetyLimits(force_ramp_time=0.0).pack(DEVICE, has_force_sensor=True)
+    step(lim_noramp, s, 0, 0.3, t_wall=0.0)
+    assert step(lim_noramp, s, 1, 0.3, fresh=0, t_wall=0.0049) == 0.3
+    assert step(lim_noramp, s, 2, 0.3, fresh=0, t_wall=0.0051) == 0.0
+    assert s[S_FAULT] == FAULT_WATCHDOG
+    # 19 consecutive missed periods hold, the 20th faults
+    s = initial_safety_state()
+    for k in range(19):
+        assert step(lim_noramp, s, k, 0.3, missed=1) == 0.3
+    assert step(lim_noramp, s, 19, 0.3, missed=1) == 0.0
+    assert s[S_FAULT] == FAULT_DEADLINE
+    # the velocity limit: 1.99 m/s passes, 2.01 m/s faults
+    s = initial_safety_state()
+    meas = np.zeros(5)
+    meas[VELOCITY] = 1.99
+    assert step(lim_noramp, s, 1, 0.3, meas=meas) == 0.3
+    meas[VELOCITY] = 2.01
+    assert step(lim_noramp, s, 2, 0.3, meas=meas) == 0.0
+    assert s[S_FAULT] == FAULT_VELOCITY
+    # the ramp: 0.1 s into the default 0.2 s ramp the duty is half
+    s = initial_safety_state()
+    out = [step(lim, s, k, 0.4) for k in range(201)]
+    assert out[100] == pytest.approx(0.2, rel=1e-12)
+    assert out[200] == 0.4
+
+
+def test_the_pwm_range_clips_both_signs_just_beyond_one():
+    """[-1, 1] is the driver contract's range: 1.5 and -1.5 go out as 1 and -1 (a limit
+    of 2 on either side would let them through; the force limit is off here)."""
+    lim, s = stage()
+    assert step(lim, s, 1, 1.5) == 1.0
+    assert step(lim, s, 2, -1.5) == -1.0
+
+
+def test_a_velocity_that_never_reverses_is_no_limit_cycle():
+    """Rule 6 counts a reach of the limit only when the velocity went beyond +v_h *and*
+    below -v_h since the previous reach. A handle pushed away at full duty ten times a
+    second, its velocity positive throughout (never bouncing back), is not a limit cycle,
+    however often the positive velocity is seen between reaches, nor one that moves away
+    and then rests (velocity 0, within the band: no reversal either)."""
+    meas = np.zeros(5)
+    for rest in (0.05, 0.0):
+        lim, s = stage(limit_cycle_time=0.5)
+        for k in range(2000):
+            at_limit = k % 100 < 20  # 10 Hz, at the limit a fifth of each cycle
+            # far beyond one count per period, always the same way; then `rest`
+            meas[VELOCITY] = 0.05 if k % 100 < 50 else rest
+            step(lim, s, k, 1.0 if at_limit else 0.3, meas=meas)
+        assert s[S_FAULT] == 0
+    # the same reaches with the velocity reversing both ways in between: a fault at 0.5 s
+    lim, s = stage(limit_cycle_time=0.5)
+    for k in range(2000):
+        meas[VELOCITY] = -0.05 if k % 100 < 50 else 0.05
+        step(lim, s, k, 1.0 if k % 100 < 20 else 0.3, meas=meas)
+        if s[S_FAULT]:
+            break
+    assert k == 500
+
+
+def test_quantization_noise_of_one_count_per_period_is_no_bounce():
+    """Rule 6's band is one encoder count per period, and a reversal is a velocity
+    *beyond* it: a handle that moves one way and, the other way, only shows the backward
+    difference of a quantized position jittering by one count (exactly q/T, with q = 2 pi
+    ratio / counts) has not bounced, though it reaches both limits at 10 Hz."""
+    band = DEVICE.ratio * 2.0 * math.pi / DEVICE.encoder.counts_per_rev / T
+    meas = np.zeros(5)
+    for up, down in ((band, -0.05), (0.05, -band)):
+        lim, s = stage(limit_cycle_time=0.5)
+        for k in range(3000):
+            meas[VELOCITY] = up if (k // 10) % 2 else down
+            step(lim, s, k, 1.0 if k % 100 < 20 else -1.0, meas=meas)
+        assert s[S_FAULT] == 0, (up, down)
+
+
+def test_an_ideal_encoder_has_a_zero_band_and_packs():
+    """An ideal encoder (counts_per_rev = 0, documented as allowed) has no count: the
+    limit cycle's velocity band is 0, and packing the limits must not divide by it."""
+    import dataclasses
+
+    from hapticlab.runtime.safety import L_LC_VELOCITY
+
+    ideal = dataclasses.replace(DEVICE, encoder=dataclasses.replace(DEVICE.encoder,
+                                                                    counts_per_rev=0))
+    lim = SafetyLimits().pack(ideal, has_force_sensor=True)
+    assert lim[L_LC_VELOCITY] == 0.0

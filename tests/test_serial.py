@@ -649,3 +649,92 @@ def test_the_board_zeroes_at_once_when_the_host_process_is_killed(kth):
         os.close(master)
         if board.slave_fd is not None:
             os.close(board.slave_fd)
+
+
+@pytest.mark.parametrize("n", [4096, 5000, 9000])
+def test_garbage_beyond_the_buffer_is_skipped_byte_for_byte(n):
+    """docs/protocol-serial.md: ``skipped_bytes`` counts the bytes before a sync pair.
+    ``n`` bytes of line noise with no sync pair, fed at once into a 4096-byte decoder
+    (so that the full buffer is emptied on the way, keeping its last byte), then read:
+    no frame, and exactly ``n`` bytes skipped, each counted once."""
+    dec = sp.FrameDecoder((sp.STATE,), capacity=4096)
+    dec.feed(bytes(range(7, 107)) * (n // 100) + bytes(n % 100))
+    assert dec.next() == 0
+    assert dec.counters["skipped_bytes"] == n
+
+
+def test_a_sync_pair_torn_by_a_full_buffer_still_starts_its_frame():
+    """When the buffer fills with no whole frame, its last byte is kept: it may be the
+    first half of a sync pair. 4095 bytes of noise, then a STATE frame whose 0xA5 is
+    the buffer's last byte: the frame is read whole, and the 4095 bytes are skipped."""
+    frame = sp.encode(sp.STATE, 1, sp.STATE_PAYLOAD.pack(11, -22, 33, 0))
+    dec = sp.FrameDecoder((sp.STATE,), capacity=4096)
+    dec.feed(bytes(range(7, 107)) * 40 + bytes(95) + frame)
+    assert dec.next() == sp.STATE
+    assert sp.STATE_PAYLOAD.unpack_from(dec.buffer, dec.payload_at) == (11, -22, 33, 0)
+    assert dec.counters["skipped_bytes"] == 4095
+
+
+def test_two_feeds_beyond_the_room_left_are_skipped_byte_for_byte():
+    """100 bytes of noise, then 4090 more before any read: the second feed fills the
+    4096-byte buffer, which is emptied (its last byte kept) and takes the rest; then
+    all 4190 bytes are skipped, each once, and the buffer keeps its size."""
+    dec = sp.FrameDecoder((sp.STATE,), capacity=4096)
+    dec.feed(bytes(100))
+    dec.feed(bytes(range(7, 107)) * 40 + bytes(90))
+    assert dec.next() == 0
+    assert dec.counters["skipped_bytes"] == 4190
+    assert len(dec.buffer) == 4096
+
+
+def test_a_frame_ending_in_0xa5_leaves_nothing_to_skip():
+    """A frame whose last byte (the CRC's high byte) is 0xA5: once it is read, the
+    buffer is empty; reading again skips nothing (the kept trailing 0xA5 is only for a
+    byte not yet consumed), and a frame that follows is read whole."""
+    seq = next(s for s in range(1, 5000) if sp.encode(
+        sp.STATE, s, sp.STATE_PAYLOAD.pack(1, 2, 3, 0))[-1] == 0xA5)
+    dec = sp.FrameDecoder((sp.STATE,))
+    dec.feed(sp.encode(sp.STATE, seq, sp.STATE_PAYLOAD.pack(1, 2, 3, 0)))
+    assert dec.next() == sp.STATE
+    assert dec.next() == 0 and dec.next() == 0
+    assert dec.counters["skipped_bytes"] == 0
+    dec.feed(sp.encode(sp.STATE, seq + 1, sp.STATE_PAYLOAD.pack(4, 5, 6, 0)))
+    assert dec.next() == sp.STATE and dec.counters["skipped_bytes"] == 0
+
+
+def test_noise_between_two_frames_is_skipped_as_its_own_length():
+    """A frame, 10 bytes of noise, a frame, in one read: both frames, 10 bytes skipped
+    (counted from where the first frame ended, not from the buffer's start)."""
+    payload = sp.STATE_PAYLOAD.pack(1, 2, 3, 0)
+    dec = sp.FrameDecoder((sp.STATE,))
+    dec.feed(sp.encode(sp.STATE, 1, payload) + bytes(range(10, 20))
+             + sp.encode(sp.STATE, 2, payload))
+    assert dec.next() == sp.STATE and dec.sequence == 1
+    assert dec.next() == sp.STATE and dec.sequence == 2
+    assert dec.counters["skipped_bytes"] == 10
+
+
+def test_a_frame_of_the_wrong_length_for_its_kind_counts_once_as_malformed():
+    """docs/protocol-serial.md: a STATE header declaring 5 payload bytes (a STATE has 13)
+    is malformed, once; the decoder then looks for the next sync pair (none here)."""
+    body = bytes([sp.VERSION, sp.STATE, 5, 1, 0]) + bytes(5)
+    crc = sp.crc16(body)
+    dec = sp.FrameDecoder((sp.STATE,))
+    dec.feed(sp.SYNC + body + bytes([crc & 0xFF, crc >> 8]))
+    assert dec.next() == 0
+    assert dec.counters["malformed"] == 1
+
+
+def test_a_trailing_0xa5_is_kept_uncounted_until_its_pair_arrives():
+    """A read that ends in 0xA5 with no sync pair before it: the noise is skipped, the
+    0xA5 kept (uncounted: it may start a sync pair), and the frame it starts is read
+    when the rest arrives."""
+    frame = sp.encode(sp.STATE, 1, sp.STATE_PAYLOAD.pack(7, 8, 9, 0))
+    dec = sp.FrameDecoder((sp.STATE,))
+    dec.feed(bytes(range(10, 60)) + frame[:1])
+    assert dec.next() == 0
+    assert dec.counters["skipped_bytes"] == 50
+    dec.feed(frame[1:])
+    assert dec.next() == sp.STATE
+    assert sp.STATE_PAYLOAD.unpack_from(dec.buffer, dec.payload_at) == (7, 8, 9, 0)
+    assert dec.counters["skipped_bytes"] == 50

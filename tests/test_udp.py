@@ -694,3 +694,140 @@ def test_cli_stops_quietly_on_a_signal(sig):
         proc.send_signal(sig)
         assert proc.wait(timeout=WAIT_S) == 0
         assert proc.stderr.read() == ""
+
+
+@pytest.mark.parametrize("n", [24, 39])
+def test_a_short_packet_is_malformed_before_its_kind_is_read(n):
+    """docs/protocol-udp.md, validation order: check 3 (at least 40 bytes, the header and
+    the tag) comes before check 4 (the kind). A v2 header of a kind the receiver does not
+    take, cut below 40 bytes, is malformed, whatever lies in the receive buffer behind
+    it."""
+    buf = bytearray(128)
+    buf[:24] = b"HL" + struct.pack("<BBIQQ", 2, KIND["STATE"], 5, 0, 0)
+    with pytest.raises(proto.ProtocolError) as err:
+        proto.decode_header(memoryview(buf), n, (KIND["COMMAND"], KIND["HELLO"]),
+                            proto.PacketKey(KEY))
+    assert err.value.cause == "malformed"
+
+
+def test_a_device_name_of_exactly_32_bytes_goes_whole_and_a_longer_one_is_cut_at_a_character():
+    """docs/protocol-udp.md, HELLO_REPLY: the device name in 32 bytes, UTF-8, NUL padded."""
+    key = proto.PacketKey(KEY)
+    for name, sent in (("x" * 32, b"x" * 32), ("y" * 31 + "\u00e9", b"y" * 31 + b"\0"),
+                       ("z" * 30 + "\u00e9", b"z" * 30 + "\u00e9".encode())):
+        buf = proto.new_buffer()
+        n = proto.pack_hello_reply(buf, key, 1, 5, 0, 7, 0.001, False, name)
+        assert n == 24 + 49 + 16
+        assert bytes(buf[24 + 17:24 + 49]) == sent
+
+
+@pytest.mark.parametrize("n", [4, 7])
+def test_a_few_bytes_of_another_version_are_told_as_a_version(n):
+    """docs/protocol-udp.md, validation: check 1 needs only 4 bytes (the magic), and
+    check 2 tells version 0 and 1 as such whatever their length: a 4- or 7-byte v1
+    packet is wrong_version, not malformed."""
+    buf = bytearray(128)
+    buf[:4] = b"HL\x01\x03"
+    with pytest.raises(proto.ProtocolError) as err:
+        proto.decode_header(memoryview(buf), n, (KIND["COMMAND"],), proto.PacketKey(KEY))
+    assert err.value.cause == "wrong_version"
+
+
+def test_a_key_file_goes_into_folders_made_for_it_and_a_symlink_is_named(tmp_path):
+    """write_key_file makes the missing folders (mode 0700), however deep: the default
+    path's ~/.config/hapticlab may not exist yet. read_key_file refuses a symbolic link
+    and says that it is one."""
+    path = tmp_path / "a" / "b" / "k.key"
+    proto.write_key_file(path, KEY)
+    assert proto.read_key_file(path) == KEY
+    assert os.stat(tmp_path / "a" / "b").st_mode & 0o777 == 0o700
+    link = tmp_path / "link.key"
+    link.symlink_to(path)
+    with pytest.raises(proto.KeyFileError, match="is a symbolic link: give the file itself"):
+        proto.read_key_file(link)
+
+
+def test_a_server_removes_its_own_key_file_and_leaves_a_newer_one(tmp_path):
+    """remove_key_file removes the file only while it still holds this server's key: a
+    newer server on the same port wrote its own, which stays."""
+    path = tmp_path / "k.key"
+    proto.write_key_file(path, bytes(32))  # a newer server's key
+    proto.remove_key_file(path, KEY)
+    assert proto.read_key_file(path) == bytes(32)
+    proto.remove_key_file(path, bytes(32))
+    assert not path.exists()
+
+
+@pytest.mark.parametrize("mode, allowed", [(0o601, False), (0o610, False), (0o700, True)])
+def test_only_the_group_and_other_bits_make_a_key_file_public(tmp_path, mode, allowed):
+    """read_key_file refuses any of the mode bits 0o077 (another user may do something
+    with the file: even execute is a bit the owner did not keep), and nothing else:
+    the owner's own bits (0700) are the owner's business."""
+    path = tmp_path / "k.key"
+    path.write_text(KEY.hex() + "\n")
+    os.chmod(path, mode)
+    if allowed:
+        assert proto.read_key_file(path) == KEY
+    else:
+        with pytest.raises(proto.KeyFileError, match=f"has mode {mode:04o}"):
+            proto.read_key_file(path)
+
+
+@pytest.mark.parametrize("size, allowed", [(15, False), (16, True), (64, True), (65, False)])
+def test_a_key_file_holds_16_to_64_bytes_of_hex(tmp_path, size, allowed):
+    """docs/protocol-udp.md: a key file with anything but 16 to 64 bytes of hex is
+    refused (32 to 128 hex digits)."""
+    path = tmp_path / "k.key"
+    path.write_text(bytes(range(size)).hex() + "\n")
+    os.chmod(path, 0o600)
+    if allowed:
+        assert proto.read_key_file(path) == bytes(range(size))
+    else:
+        with pytest.raises(proto.KeyFileError, match="does not hold a key"):
+            proto.read_key_file(path)
+
+
+def test_a_driver_without_a_socket_reads_nothing_fresh():
+    """Before open() (and after close()) there is no socket: read() reports no fresh
+    reading and leaves ``raw`` as it was, so the loop holds and its watchdog counts."""
+    driver = UdpDriver("127.0.0.1", 5000, 0.001, key=KEY)
+    raw = np.array([1.5, -2.5, 3.5])
+    assert driver.read(raw) is False
+    assert raw.tolist() == [1.5, -2.5, 3.5]
+
+
+def test_after_a_reply_with_sequence_0_the_next_state_is_still_checked_for_staleness():
+    """The UDP sibling of the serial bug the issue names: the window starts at the
+    HELLO_REPLY's sequence, whatever it is, 0 included (RFC 1982 has no "none" value).
+    A server that answers with sequence 0 and then repeats 0 in a STATE: the STATE is
+    stale_or_duplicate; sequence 1 is taken."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(WAIT_S)
+    got = {}
+
+    def answer():
+        data, got["addr"] = sock.recvfrom(128)
+        nonce = struct.unpack_from("<Q", data, 8)[0]
+        got["session"] = nonce ^ SERVER_NONCE
+        sock.sendto(hello_reply_packet(0, SERVER_NONCE, 0.001, True, "zero", session=nonce),
+                    got["addr"])
+
+    thread = threading.Thread(target=answer, daemon=True)
+    thread.start()
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY)
+    try:
+        driver.open()
+        thread.join()
+        raw = np.zeros(3)
+        sock.sendto(state_packet(0, 9.0, 9.0, 9.0, session=got["session"]), got["addr"])
+        poll(lambda: driver.counters.get("stale_or_duplicate", 0) == 1 or driver.read(raw),
+             "the repeated sequence 0")
+        assert driver.counters.get("stale_or_duplicate", 0) == 1
+        assert raw.tolist() == [0.0, 0.0, 0.0]
+        sock.sendto(state_packet(1, 0.001, 0.5, 1.0, session=got["session"]), got["addr"])
+        poll(lambda: driver.read(raw), "sequence 1")
+        assert raw.tolist() == [0.001, 0.5, 1.0]
+    finally:
+        driver.close()
+        sock.close()
