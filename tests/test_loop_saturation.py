@@ -10,43 +10,23 @@ summary must say the drive was at its limit, on the share of ticks the recording
 below it, nothing.
 """
 
-import tomllib
-
 import numpy as np
 import pytest
 from loop_harness import LockStep
+from view_support import scenario_toml
 
 from hapticlab.runtime.safety import SafetyLimits
-from hapticlab.scenario import scenario_from_dict
+from hapticlab.scenario import load_scenario
 
 HAND_K, HAND_AT_M, WALL_AT_M = 1.0e5, 0.045, 0.02
 STALL_FORCE_N = 52.5e-3 / (0.009 / (2 * np.pi)) * 15.4 / 2.07
 
 
-def scene(wall_stiffness: float):
-    return scenario_from_dict(tomllib.loads(f"""
-[device]
-preset = "kth-ballscrew"
-current_filter_cutoff = 1000.0
-
-[controller]
-architecture = "current-loop-impedance"
-omega1 = 300.0
-omega2 = 250.0
-
-[environment]
-objects = [{{ type = "wall", position = {WALL_AT_M!r}, side = 1, stiffness = {wall_stiffness!r} }}]
-
-[operator]
-type = "hand"
-stiffness = {HAND_K!r}
-damping = 500.0
-motion = {{ type = "hold", level = {HAND_AT_M!r} }}
-
-[simulation]
-duration = 3.0
-period = 0.001
-"""))
+def scene(folder, wall_stiffness: float):
+    return load_scenario(scenario_toml(
+        folder / "press.toml", wall_position_m=WALL_AT_M, wall_stiffness=wall_stiffness,
+        hand_stiffness=HAND_K, hand_damping=500.0,
+        motion=f'{{ type = "hold", level = {HAND_AT_M!r} }}', duration_s=3.0))
 
 
 def wall_force_unlimited(wall_stiffness: float) -> float:
@@ -56,9 +36,9 @@ def wall_force_unlimited(wall_stiffness: float) -> float:
 
 @pytest.mark.parametrize("wall_stiffness, saturates", [(1.0e6, True), (1.0e3, False)])
 def test_a_drive_at_its_limit_is_warned_of_with_the_share_the_recording_shows(
-        wall_stiffness, saturates):
+        wall_stiffness, saturates, tmp_path):
     assert (wall_force_unlimited(wall_stiffness) > STALL_FORCE_N) == saturates
-    h = LockStep(scene(wall_stiffness), safety=SafetyLimits(max_missed=1_000_000))
+    h = LockStep(scene(tmp_path, wall_stiffness), safety=SafetyLimits(max_missed=1_000_000))
     try:
         h.step(n=3000)
         rows = h.drain()
@@ -86,12 +66,13 @@ def test_a_drive_at_its_limit_is_warned_of_with_the_share_the_recording_shows(
 
 
 @pytest.mark.parametrize("saturated, warned", [(10, False), (11, True)])
-def test_the_saturation_warning_starts_beyond_one_percent_of_the_ticks(saturated, warned):
+def test_the_saturation_warning_starts_beyond_one_percent_of_the_ticks(saturated, warned,
+                                                                       tmp_path):
     """docs/runtime.md: warned of beyond 1% of the fault-free ticks after the start ramp
     (10 of 1000 is not beyond it, 11 is); the loop's counters are set by hand here."""
     from hapticlab.runtime.shared import C
 
-    h = LockStep(scene(1.0e3), safety=SafetyLimits(max_missed=1_000_000))
+    h = LockStep(scene(tmp_path, 1.0e3), safety=SafetyLimits(max_missed=1_000_000))
     try:
         h.step(n=5)
         h.run.views.control[C["after_ramp"]] = 1000
