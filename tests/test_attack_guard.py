@@ -42,19 +42,9 @@ def ideal_kth():
 
 
 def leaves_or_grows(ctrl, wall: Wall, duration_s: float = 2.0) -> bool:
-    """The engine pushed ``depth`` into ``wall`` (a constant force, the wall's own
-    ``K depth``) and released 1 % deeper: the handle out of the wall in the run's second
-    half, or a last quarter swinging more than its second."""
-    depth = min(1e-3, 0.25 * ctrl.device.stall_force / wall.stiffness)
+    """:func:`grows_as_packed` on ``ctrl`` made anew with ``wall`` as its one object."""
     one = type(ctrl)(ctrl.params, ctrl.device, Environment((wall,)), ctrl.period, ctrl.delay)
-    rest = wall.position + wall.side * depth
-    res = simulate(ctrl.device, one, ForceOperator(Hold(wall.side * wall.stiffness * depth)),
-                   Simulation(duration=duration_s, initial_position=rest + 0.01 * depth))
-    x = res["position_m"]
-    q = x.size // 4
-    if not np.all(np.isfinite(x)) or np.any(wall.side * (x[2 * q:] - wall.position) <= 0.0):
-        return True
-    return bool(np.ptp(x[-q:]) > max(np.ptp(x[q:2 * q]), 1e-8 * depth))
+    return grows_as_packed(one, wall, duration_s)
 
 
 @pytest.mark.parametrize("name, stiffness, damping", [
@@ -117,7 +107,10 @@ def interpolated(before, after, a):
 
 
 def grows_as_packed(ctrl, wall: Wall, duration_s: float = 2.0) -> bool:
-    """:func:`leaves_or_grows` on ``ctrl`` as it is (its packed parameters kept)."""
+    """``ctrl`` as it is (its packed parameters kept): the engine pushed ``depth`` into
+    ``wall`` (a constant force, the wall's own ``K depth``) and released 1 % deeper: the
+    handle out of the wall in the run's second half, or a last quarter swinging more than
+    its second."""
     depth = min(1e-3, 0.25 * ctrl.device.stall_force / wall.stiffness)
     rest = wall.position + wall.side * depth
     res = simulate(ctrl.device, ctrl, ForceOperator(Hold(wall.side * wall.stiffness * depth)),
