@@ -1,0 +1,153 @@
+"""The contract of a control law on an n-joint device: what the n-joint tick calls.
+
+A task-space law is the n-joint form of an architecture of the registry
+(:mod:`hapticlab.controllers`). Like a 1-DoF law it is a compiled kernel of the one
+signature :data:`hapticlab.controllers.base.KERNEL_SIGNATURE`::
+
+    kernel(params, state, environment, measurement, out) -> None
+
+so that the n-joint tick takes any of them as a first-class function, compiled and
+cached once. What differs is what the vectors hold:
+
+* ``measurement`` is laid out by :data:`TASK_MEASUREMENT`, sized by the joints
+  ``n`` and the task axes ``task``: each joint's conditioned encoder angle, velocity
+  and current, the F/T sensor's reading at the TCP, and, computed by the tick from
+  the measured angles with the mechanism's kernels, the TCP's position and
+  velocity ``x_m = f(q_m)``, ``v_m = J(q_m) qd_m``, the Jacobian ``J(q_m)`` and the
+  holding torque ``g(q_m)``. A law therefore never calls the mechanism: the kinematics
+  are measurements, computed once a tick for every law alike;
+* ``environment`` is the task-space object table (today: planes,
+  :data:`hapticlab.environment.plane.PLANE_ROW` rows);
+* ``out`` is laid out by :func:`task_output_layout`: the ``n`` duties first
+  (``duty``, one per joint, nominal range [-1, 1]), then the law's internal signals.
+
+With ``n = 1`` and a mechanism whose joint is the motor shaft (``J = P``, TCP metres
+per motor radian), a law must compute what the 1-DoF architecture of the same name
+computes (``tau = J^T F = P F``, ``i_ref = tau / k_t``).
+
+What a law declares (class attributes of :class:`TaskLaw`): its registry ``name``,
+``family``, its ``Params`` (a frozen :class:`hapticlab.params.Validated` dataclass,
+the ``[controller]`` table of an n-joint scenario), the internal signals it writes
+(:attr:`TaskLaw.internal_signals`: ``(name, shape, meaning)``, shapes sized by
+``n`` and ``task``), and its needs (:attr:`TaskLaw.needs_force_sensor`,
+:attr:`TaskLaw.needs_current_sensor`, :attr:`TaskLaw.min_dof`), checked when it is
+made, with one line naming what is missing.
+"""
+
+from __future__ import annotations
+
+from abc import ABCMeta, abstractmethod
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..layout import Layout
+from ..params import check_number
+from ..timing import PERIOD_BOUNDS
+from .base import DELAY_BOUNDS, KERNEL_SIGNATURE
+
+#: what an n-joint law reads every tick (``n`` joints, ``task`` task axes)
+TASK_MEASUREMENT = Layout.declare(
+    ("time", (), "sample time t_k (s)"),
+    ("joint_position_rad", ("n",), "each joint's encoder angle q_m, quantised (rad)"),
+    ("joint_velocity_rad_per_s", ("n",), "backward difference of q_m, optionally "
+                                         "low-passed (rad/s)"),
+    ("current_A", ("n",), "each motor's filtered current (A); NaN without a sensor"),
+    ("force_N", ("task",), "the F/T sensor's filtered reading at the TCP, hand on TCP, "
+                           "task axes (N); NaN when the device has none"),
+    ("tcp_position_m", ("task",), "x_m = f(q_m) (m)"),
+    ("tcp_velocity_m_per_s", ("task",), "v_m = J(q_m) qd_m (m/s)"),
+    ("jacobian", ("task", "n"), "J(q_m), row a = task axis, column j = joint (m/rad)"),
+    ("gravity_torque_N_m", ("n",), "g(q_m): the joint torques that hold the measured "
+                                   "posture (N*m)"),
+    name="task-space measurement")
+
+
+def task_output_layout(internal_signals: tuple = ()) -> Layout:
+    """An n-joint law's output: ``duty`` (``n``), then its internal signals
+    (``(name, shape, meaning)``)."""
+    return Layout.declare(("duty", ("n",), "each joint's duty cycle commanded (1)"),
+                          *internal_signals, name="task-space controller output")
+
+
+class TaskLaw(metaclass=ABCMeta):
+    """Base of every n-joint law (the module's docstring).
+
+    Made once from its parameters, the device (an
+    :class:`~hapticlab.device.articulated.ArticulatedDevice`), the task-space object
+    table, the sample period and the computation delay; it then holds no mutable data
+    (its state lives in an array the caller owns, as for the 1-DoF laws)."""
+
+    #: the registry name of the architecture it is the n-joint form of
+    name: ClassVar[str]
+    #: ``impedance``, ``admittance``, ``adaptive``, ``robust``, ``optimal``, ``excitation``
+    family: ClassVar[str]
+    #: the frozen dataclass of its parameters
+    Params: ClassVar[type]
+    #: ``(name, shape, meaning)`` of ``out`` after the duties
+    internal_signals: ClassVar[tuple] = ()
+    needs_force_sensor: ClassVar[bool] = False
+    needs_current_sensor: ClassVar[bool] = False
+    min_dof: ClassVar[int] = 1
+
+    def __init__(self, params: Any, device, environment_table: np.ndarray, period: float,
+                 delay: int = 0) -> None:
+        if not isinstance(params, self.Params):
+            raise ParameterError(f"controller parameters for {self.name!r} must be "
+                                 f"{self.Params.__name__}")
+        self.period = float(check_number("simulation.period", period, PERIOD_BOUNDS))
+        self.delay = int(check_number("simulation.delay", delay, DELAY_BOUNDS))
+        if device.dof < self.min_dof:
+            raise ParameterError(f"controller.architecture = {self.name!r} needs at least "
+                                 f"{self.min_dof} joints; device {device.name!r} has "
+                                 f"{device.dof}")
+        if self.needs_force_sensor and device.force_sensor is None:
+            raise ParameterError(
+                f"controller.architecture = {self.name!r} needs a force sensor at the TCP, "
+                f"and device {device.name!r} has none (set device.force_sensor = true)")
+        self.params = params
+        self.device = device
+        self.measurement_layout = TASK_MEASUREMENT.sized(n=device.dof, task=device.task_dim)
+        self.output = task_output_layout(self.internal_signals).sized(
+            n=device.dof, task=device.task_dim)
+        self._table = np.ascontiguousarray(environment_table, dtype=np.float64)
+        self._packed = np.array(self.pack(), dtype=np.float64, order="C")
+        self._packed.setflags(write=False)
+        signatures = getattr(self.kernel, "signatures", None) or ()
+        if KERNEL_SIGNATURE.args not in [tuple(sig) for sig in signatures]:
+            raise ParameterError(
+                f"controller.architecture = {self.name!r}: its kernel is not compiled with "
+                "hapticlab.controllers.base.control_law")
+
+    @abstractmethod
+    def pack(self) -> np.ndarray:
+        """Flat float64 parameters of :attr:`kernel`."""
+
+    @abstractmethod
+    def initial_state(self) -> np.ndarray:
+        """A fresh state array for one run (at least one slot)."""
+
+    @property
+    @abstractmethod
+    def kernel(self):
+        """The compiled law (:data:`hapticlab.controllers.base.control_law`)."""
+
+    @property
+    def packed(self) -> np.ndarray:
+        return self._packed
+
+    @property
+    def environment_table(self) -> np.ndarray:
+        return self._table
+
+    def new_measurement(self) -> np.ndarray:
+        return np.zeros(self.measurement_layout.size)
+
+    def step(self, state: np.ndarray, measurement: np.ndarray,
+             out: np.ndarray | None = None) -> np.ndarray:
+        """One tick from Python: update ``state`` in place, return ``out``."""
+        if out is None:
+            out = np.zeros(self.output.size)
+        self.kernel(self._packed, state, self._table, measurement, out)
+        return out
