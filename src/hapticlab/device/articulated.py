@@ -19,16 +19,15 @@ Task-space figures:
   by ``J[:, j] dq_j`` (``dq_j = 2 pi / (N_j n_r,j)``), and the quantisation of
   every joint at once moves it by at most ``sum_j |J[a, j]| dq_j`` along axis ``a``.
 
-**Towards one Device.** This class is to become the general ``Device``, with
-today's 1-DoF :class:`hapticlab.device.device.Device` as ``n = 1``: its joint
-is then the TCP's travel ``x`` (a prismatic joint, unit m) with a linear
-mechanism (``f(x) = x``, ``J = 1``, ``M_links = M``, the moving mass, and
-``g = M g sin(alpha)``); its drive's reduction is ``1 / P`` motor radians per
-metre, so that ``J_rotor n_r^2 = J_rotor / P^2`` is today's reflected rotor
-(with the screw and coupling inertias turning with the motor, added to the
-rotor's), and its friction and end stops are today's TCP friction and stops,
-in the prismatic joint's units. That step is not taken here: today's
-``Device`` runs every 1-DoF path unchanged.
+**Towards one Device.** Today's 1-DoF :class:`hapticlab.device.device.Device` is
+``n = 1`` of this class through :meth:`Device.as_articulated
+<hapticlab.device.device.Device.as_articulated>` (:mod:`hapticlab.device.as_articulated`):
+its joint is the motor shaft (rad), its mechanism the linear
+:class:`~hapticlab.mechanism.slider.Slider` (``x = P q``, ``M = M P^2 + J_s + J_c``,
+the rotor the drive's at reduction 1), its friction and end stops today's TCP ones
+moved to the shaft through ``P``. Today's ``Device`` still runs every 1-DoF path
+unchanged; :meth:`ArticulatedDevice.as_articulated` is the identity, so that
+``get_preset(name).as_articulated()`` is an n-joint device for every preset.
 """
 
 from __future__ import annotations
@@ -100,6 +99,10 @@ class ArticulatedDevice:
                 f"only, until the n-DoF engine lands (issue 20); `hapticlab presets` lists "
                 f"the 1-DoF presets")
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def as_articulated(self) -> ArticulatedDevice:
+        """This device itself (a 1-DoF :class:`Device`'s ``as_articulated`` makes one)."""
+        return self
 
     # -- sizes -------------------------------------------------------------------------
     @property

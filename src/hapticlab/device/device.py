@@ -157,6 +157,14 @@ class Device:
         n = self.encoder.counts_per_rev
         return self.ratio * 2.0 * math.pi / n if n > 0 else 0.0
 
+    def as_articulated(self):
+        """This device as the one-joint :class:`~hapticlab.device.articulated.ArticulatedDevice`
+        of the same physics, its joint the motor shaft (rad) and its mechanism the linear
+        :class:`~hapticlab.mechanism.slider.Slider`: :mod:`hapticlab.device.as_articulated`."""
+        from .as_articulated import as_articulated  # that module builds on this one
+
+        return as_articulated(self)
+
     def linear_model(
         self, hand_stiffness: float = 0.0, hand_damping: float = 0.0, locked: bool = False
     ) -> tuple[np.ndarray, np.ndarray]:
