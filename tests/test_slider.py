@@ -99,3 +99,31 @@ def test_slider_refuses_bad_parameters():
         Slider(ratio_m_per_rad=0.0, moving_mass_kg=1.0)
     with pytest.raises(ParameterError, match="inclination_rad"):
         Slider(ratio_m_per_rad=1e-3, moving_mass_kg=1.0, inclination_rad=2.0)
+
+
+def test_one_dof_device_speaks_the_n_joint_api():
+    """The 1-DoF Device's own joint is the TCP's position (m): f(q) = q, J = [[1]], its mass
+    matrix the reflected mass J_tot / P^2 (the listing's figures), its holding force
+    M g sin(alpha); the motor-shaft joint of as_articulated is q_shaft = x / P, so the
+    two agree at the TCP: the same task mass, and the holding torque P times the force."""
+    alpha = 0.3
+    dev = get_preset("kth-ballscrew").with_overrides({"inclination": alpha})
+    P = 0.009 / (2 * math.pi)
+    m_eq = (0.511 * P**2 + 800e-6 + 7.2e-6 + 7.2e-6) / P**2
+    x = np.array([0.012])
+    assert dev.dof == 1 and dev.task_dim == 1 and dev.task_axes == ("x",)
+    assert dev.forward_kinematics(x).tolist() == [0.012]
+    assert dev.jacobian(x).tolist() == [[1.0]]
+    assert dev.mass_matrix(x)[0, 0] == pytest.approx(m_eq, rel=1e-13)
+    assert dev.task_mass(x)[0, 0] == pytest.approx(m_eq, rel=1e-13)
+    assert dev.bias_torque(x, [0.4]).tolist() == [0.0]
+    assert dev.gravity_torque(x)[0] == pytest.approx(0.511 * G0 * math.sin(alpha), rel=1e-14)
+    art = dev.as_articulated()
+    q_shaft = x / P
+    assert art.forward_kinematics(q_shaft)[0] == pytest.approx(0.012, rel=1e-15)
+    assert art.task_mass(q_shaft)[0, 0] == pytest.approx(dev.task_mass(x)[0, 0], rel=1e-12)
+    assert art.gravity_torque(q_shaft)[0] == pytest.approx(P * dev.gravity_torque(x)[0],
+                                                           rel=1e-14)
+    assert art.as_articulated() is art
+    with pytest.raises(ValueError, match="1 joint"):
+        dev.jacobian([0.0, 0.0])

@@ -157,6 +157,63 @@ class Device:
         n = self.encoder.counts_per_rev
         return self.ratio * 2.0 * math.pi / n if n > 0 else 0.0
 
+    # -- the n-joint API at n = 1 (hapticlab.device.articulated.ArticulatedDevice's names) --
+    # Here the one joint q is the TCP's position x (m), a prismatic joint with J = 1, so the
+    # "mass matrix" is the reflected mass m_eq (kg) and the holding "torque" a force (N).
+    # as_articulated's joint is instead the motor shaft (rad): q_shaft = x / P, J = P.
+    @property
+    def dof(self) -> int:
+        """The number of joints: 1 (the joint ``q`` is the TCP's position ``x``, m)."""
+        return 1
+
+    @property
+    def task_dim(self) -> int:
+        """The number of task-space axes: 1."""
+        return 1
+
+    @property
+    def task_axes(self) -> tuple[str, ...]:
+        """The task axis' name, ``("x",)``."""
+        return ("x",)
+
+    @staticmethod
+    def _q(q) -> np.ndarray:
+        q = np.ascontiguousarray(q, dtype=float).reshape(-1)
+        if q.size != 1:
+            raise ValueError(f"q has {q.size} entries; a 1-DoF device has 1 joint (its TCP "
+                             "position, m)")
+        return q
+
+    def forward_kinematics(self, q) -> np.ndarray:
+        """The TCP position ``x = q`` (m, shape (1,))."""
+        return self._q(q).copy()
+
+    def jacobian(self, q) -> np.ndarray:
+        """``J = dx/dq = [[1]]`` (the joint is the TCP's travel)."""
+        self._q(q)
+        return np.ones((1, 1))
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """``[[m_eq]]`` (kg): :attr:`mass`, the rotating parts included."""
+        self._q(q)
+        return np.full((1, 1), self.mass)
+
+    def bias_torque(self, q, qd) -> np.ndarray:
+        """No Coriolis or centrifugal force on a constant mass: ``[0]`` (N)."""
+        self._q(q)
+        self._q(qd)
+        return np.zeros(1)
+
+    def gravity_torque(self, q) -> np.ndarray:
+        """The force that holds the TCP still against gravity, ``[-gravity_force]`` =
+        ``[M g sin(alpha)]`` (N)."""
+        self._q(q)
+        return np.full(1, -self.gravity_force)
+
+    def task_mass(self, q) -> np.ndarray:
+        """``Lambda = (J M^-1 J^T)^-1 = [[m_eq]]`` (kg)."""
+        return self.mass_matrix(q)
+
     def as_articulated(self):
         """This device as the one-joint :class:`~hapticlab.device.articulated.ArticulatedDevice`
         of the same physics, its joint the motor shaft (rad) and its mechanism the linear
