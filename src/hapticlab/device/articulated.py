@@ -184,7 +184,8 @@ class ArticulatedDevice:
 
     # -- parameters as a name space ----------------------------------------------------------
     def describe(self) -> dict[str, Any]:
-        """Mechanism and per-joint parameters with units, and figures at ``q = 0``."""
+        """Mechanism and per-joint parameters with units, and figures at the mechanism's
+        ``home_q`` (``q = 0`` where it declares none)."""
 
         def fields(obj, **extra):
             out = []
@@ -202,22 +203,26 @@ class ArticulatedDevice:
             for cname, comp in joint.components().items():
                 params += fields(comp, component=cname)
             joints.append({"joint": index, "parameters": params})
-        home = np.zeros(self.dof)
+        declared = self.mechanism.home_q
+        home = np.zeros(self.dof) if declared is None else np.array(declared, dtype=float)
         warnings = []
         try:
             home_mass = np.linalg.eigvalsh(self.task_mass(home)).tolist()
-        except HapticlabError as err:  # a mechanism singular at q = 0: no number to show
-            home_mass = None
+            resolution = self.encoder_resolution(home).tolist()
+        except (HapticlabError, ValueError) as err:  # singular or unreachable: no number
+            home_mass = resolution = None
             warnings.append(str(err))
         return {
             "name": self.name, "description": self.description, "dof": self.dof,
             "mechanism": type(self.mechanism).__name__,
+            "task_axes": list(self.task_axes), "joint_units": list(self.mechanism.joint_units),
+            "home_q": home.tolist(),
             "mechanism_parameters": fields(self.mechanism),
             "joints": joints,
             "has_force_sensor": self.force_sensor is not None,
             "derived_at_home": {
                 "task_mass_eigenvalues_kg": home_mass,
-                "encoder_resolution_m": self.encoder_resolution(home).tolist(),
+                "encoder_resolution_m": resolution,
             },
             "warnings": warnings,
         }

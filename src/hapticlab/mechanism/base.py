@@ -65,6 +65,8 @@ class Mechanism(ABC):
     task_dim: int
     #: each joint's unit, "rad" (revolute) or "m" (prismatic)
     joint_units: tuple[str, ...]
+    #: a regular posture (joint units) to describe the device at; ``None``: ``q = 0``
+    home_q: tuple[float, ...] | None = None
 
     @abstractmethod
     def parameters(self) -> np.ndarray:

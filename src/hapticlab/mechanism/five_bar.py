@@ -355,6 +355,9 @@ class FiveBar(Validated, Mechanism):
     dof: ClassVar[int] = 2
     task_dim: ClassVar[int] = 2
     joint_units: ClassVar[tuple[str, ...]] = ("rad", "rad")
+    #: elbow-out, symmetric, the TCP above the base's middle: J regular (q = 0 is not:
+    #: both links along +x, the distal links nearly aligned, or unreachable when d = 0)
+    home_q: ClassVar[tuple[float, float]] = (0.75 * math.pi, 0.25 * math.pi)
 
     proximal_length_m: float = param("m", "proximal link length l (motor to elbow)", gt=0.0)
     distal_length_m: float = param("m", "distal link length L (elbow to TCP)", gt=0.0)
