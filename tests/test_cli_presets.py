@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,11 +13,8 @@ import pytest
 from hapticlab.cli.app import main
 from hapticlab.device.presets import ARTICULATED_PRESETS, PRESETS, get_preset
 
-# two lines of the listing before the n-joint presets joined it (commit 9bfaba2), verbatim
-KTH_HEADER = ("kth-ballscrew: KTH 1-DoF ball-screw haptic device (thesis section 1.6, MATLAB "
-              "listing)")
-KTH_RESISTANCE = ("                  resistance = 2.07         ohm        armature terminal "
-                  "resistance R")
+#: `hapticlab presets` as it printed before the n-joint presets joined it (commit 9bfaba2)
+ONE_DOF_LISTING = (Path(__file__).parent / "golden" / "presets_one_dof.txt").read_text()
 
 
 def presets(capsys, *args) -> tuple[int, str, str]:
@@ -28,8 +26,8 @@ def presets(capsys, *args) -> tuple[int, str, str]:
 def test_listing_keeps_the_one_dof_blocks_first_and_adds_the_n_joint_ones(capsys):
     code, out, _ = presets(capsys)
     assert code == 0
+    assert out.startswith(ONE_DOF_LISTING)  # the 1-DoF blocks byte for byte, then the rest
     blocks = out.split("\n\n")
-    assert blocks[0].splitlines()[:2] == [KTH_HEADER, KTH_RESISTANCE]
     names = [b.split(":", 1)[0] for b in blocks if b.strip()]
     assert names == [*PRESETS, *ARTICULATED_PRESETS]
     phantom = blocks[names.index("phantom-premium-1.5")]
@@ -113,3 +111,13 @@ def test_five_bar_home_is_elbow_out_and_regular(version):
     assert device.describe()["warnings"] == []
     assert device.describe()["home_q"] == home.tolist()
     assert get_preset("haply-2diy").describe()["home_q"] == home.tolist()
+
+
+def test_a_home_the_geometry_cannot_reach_is_a_warning_not_a_number():
+    """Motors 0.2 m apart: at home the elbows are 2 (0.1 + 0.07/sqrt 2) = 0.30 m apart, more
+    than the distal links' 2 L = 0.18 m reach: no figure, a warning that says why."""
+    device = get_preset("haply-2diy").with_overrides({"base_separation_m": 0.2})
+    described = device.describe()
+    assert described["derived_at_home"] == {"task_mass_eigenvalues_kg": None,
+                                            "encoder_resolution_m": None}
+    assert len(described["warnings"]) == 1 and "apart" in described["warnings"][0]
