@@ -66,6 +66,14 @@ class Device:
     Components are validated when made; :meth:`with_overrides` changes any
     declared field by its (unique) name, as a scenario's ``[device]`` section
     does beside ``preset``.
+
+    It answers the n-joint device's calls (:class:`~hapticlab.device.articulated.ArticulatedDevice`:
+    ``dof``, ``forward_kinematics``, ``jacobian``, ``mass_matrix``, ``gravity_torque``,
+    ``task_mass``; numpy in and out, SI units) with ``n = 1`` and its joint ``q`` the TCP's
+    position ``x`` (m), the state's first entry: ``f(q) = q``, ``J = [[1]]``, the mass matrix
+    and the task mass ``[[m_eq]]`` (kg), the holding force ``[M g sin(alpha)]`` (N).
+    :meth:`as_articulated` instead makes the joint the motor shaft (rad), ``q_shaft = x / P``,
+    ``J = [[P]]``, ``M = [[J_tot]]`` (kg m^2): the same task mass and force at the TCP.
     """
 
     name: str
@@ -157,10 +165,7 @@ class Device:
         n = self.encoder.counts_per_rev
         return self.ratio * 2.0 * math.pi / n if n > 0 else 0.0
 
-    # -- the n-joint API at n = 1 (hapticlab.device.articulated.ArticulatedDevice's names) --
-    # Here the one joint q is the TCP's position x (m), a prismatic joint with J = 1, so the
-    # "mass matrix" is the reflected mass m_eq (kg) and the holding "torque" a force (N).
-    # as_articulated's joint is instead the motor shaft (rad): q_shaft = x / P, J = P.
+    # -- the n-joint API at n = 1 (the class docstring): q = x (m), J = [[1]] ------------
     @property
     def dof(self) -> int:
         """The number of joints: 1 (the joint ``q`` is the TCP's position ``x``, m)."""
