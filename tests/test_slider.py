@@ -127,3 +127,15 @@ def test_one_dof_device_speaks_the_n_joint_api():
     assert art.as_articulated() is art
     with pytest.raises(ValueError, match="1 joint"):
         dev.jacobian([0.0, 0.0])
+
+
+def test_an_n_joint_device_still_refuses_the_one_dof_only_attributes():
+    """The n = 1 API added to Device is the n-joint device's own; what stays 1-DoF only (its
+    ratio, its reflected mass, its motor) still stops with OneDofOnlyError."""
+    from hapticlab.device.articulated import OneDofOnlyError
+
+    phantom = get_preset("phantom-premium-1.5")
+    assert not hasattr(phantom, "ratio")
+    with pytest.raises(OneDofOnlyError, match="3 joints"):
+        phantom.mass  # noqa: B018
+    assert phantom.dof == 3 and phantom.jacobian(np.zeros(3)).shape == (3, 3)
