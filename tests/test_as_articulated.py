@@ -134,3 +134,17 @@ def test_haptic_paddle_as_one_joint_is_the_exact_plant(friction):
     else:
         assert dx < 1e-8
         assert di < rk4_current_bound(device, duty)
+
+
+def test_phantom_joint_two_is_the_exact_plant_where_rk4_is_hardest():
+    """The PHANToM joint-2 preset: its winding's L / R = 0.11 ms is about one sub-step
+    (z = -0.92, RK4's |e^z - R4(z)| = 4.6e-3), the hardest case for RK4's current. Without
+    friction (the departure of the module's docstring) and within the travel: measured
+    9.4e-13 m of a 77 mm travel and 4.4e-6 A (the bound 8.3e-6 A)."""
+    device = get_preset("phantom-premium").with_overrides(NO_FRICTION)
+    duty = duties(0.05)
+    exact, joint, _ = both(device, duty)
+    assert np.ptp(exact[:, 0]) > 0.05
+    assert np.max(np.abs(exact[:, 0])) < device.end_stops.upper_end_stop
+    assert np.max(np.abs(joint[:, 0] - exact[:, 0])) < 1e-9
+    assert np.max(np.abs(joint[:, 1] - exact[:, 1])) < rk4_current_bound(device, duty)
