@@ -38,6 +38,11 @@ def test_listing_keeps_the_one_dof_blocks_first_and_adds_the_n_joint_ones(capsys
     haply = blocks[names.index("haply-2diy")]
     assert "    2 joints, task axes x, y, mechanism FiveBar" in haply
     assert "lower_limit = none" in haply  # no end stops: said, not shown as a number
+    # the links, assumed (haply_2diy_links: a 6.8 g bar, a 3 g bearing, a 5 g hub; 8.7 g)
+    links = {line.split()[0]: float(line.split()[2]) for line in haply.splitlines()
+             if line.split()[:1] in (["proximal.mass_kg"], ["distal.mass_kg"])}
+    assert links == pytest.approx({"proximal.mass_kg": 0.0148, "distal.mass_kg": 0.0087},
+                                  rel=1e-12)
 
 
 def test_phantom_task_mass_at_home_is_the_closed_form(capsys):

@@ -70,23 +70,24 @@ def _numbers(values) -> str:
 
 
 def _print_articulated(d: dict) -> None:
+    width = 26  # the names' column: a link's dotted names are longer than the 1-DoF's
     print(f"{d['name']}: {d['description']}")
     print(f"    {d['dof']} joints, task axes {', '.join(d['task_axes'])}, mechanism "
           f"{d['mechanism']}, force sensor {'yes' if d['has_force_sensor'] else 'no'}")
     for p in d["mechanism_parameters"]:
-        print(f"    {p['name']:>24} = {_number(p['value']):<12} {p['unit']:<10} {p['doc']}")
+        print(f"    {p['name']:>{width}} = {_number(p['value']):<12} {p['unit']:<10} {p['doc']}")
     # one column per joint: the joints' drives share their fields, in one order
     rows = [p["name"] for p in d["joints"][0]["parameters"]]
     table = {j["joint"]: {p["name"]: p for p in j["parameters"]} for j in d["joints"]}
-    print((f"    {'joint':>24}   " + " ".join(f"{j:<12}" for j in table)).rstrip())
+    print((f"    {'joint':>{width}}   " + " ".join(f"{j:<12}" for j in table)).rstrip())
     for name in rows:
         first = table[0][name]
         values = " ".join(f"{_number(table[j][name]['value']):<12}" for j in table)
-        print(f"    {name:>24} = {values} {first['unit']:<10} {first['doc']}")
+        print(f"    {name:>{width}} = {values} {first['unit']:<10} {first['doc']}")
     units = sorted(set(d["joint_units"]))
-    print(f"    {'home_q':>24} = {_numbers(d['home_q'])} {'/'.join(units)}")
+    print(f"    {'home_q':>{width}} = {_numbers(d['home_q'])} {'/'.join(units)}")
     for key, value in d["derived_at_home"].items():
-        print(f"    {key:>24} = {_numbers(value)}")
+        print(f"    {key:>{width}} = {_numbers(value)}")
     for warning in d["warnings"]:
         print(f"    warning: {warning}")
     print()

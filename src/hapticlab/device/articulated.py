@@ -217,7 +217,13 @@ class ArticulatedDevice:
             "mechanism": type(self.mechanism).__name__,
             "task_axes": list(self.task_axes), "joint_units": list(self.mechanism.joint_units),
             "home_q": home.tolist(),
-            "mechanism_parameters": fields(self.mechanism),
+            "mechanism_parameters": fields(self.mechanism) + [
+                # a part given as its own parameter set (the five-bar's links), by dotted name
+                {**entry, "name": f"{f.name}.{entry['name']}"}
+                for f in (dataclasses.fields(self.mechanism)
+                          if dataclasses.is_dataclass(self.mechanism) else ())
+                if dataclasses.is_dataclass(getattr(self.mechanism, f.name))
+                for entry in fields(getattr(self.mechanism, f.name))],
             "joints": joints,
             "has_force_sensor": self.force_sensor is not None,
             "derived_at_home": {
