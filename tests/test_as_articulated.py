@@ -29,6 +29,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from hapticlab.device.as_articulated import as_articulated
 import pytest
 
 from hapticlab.device import get_preset
@@ -59,7 +61,7 @@ def both(device, duty, force_N=0.0):
     z1 = np.zeros(3)
     f_ref = np.full(N_SUB + 1, force_N)
     drive1 = np.zeros(PERIOD_DRIVE_SIZE)
-    art = device.as_articulated()
+    art = as_articulated(device)
     P = device.ratio
     kernels, mech_p = art.mechanism.kernels, art.mechanism.parameters()
     joint_p = ap.device_joint_table(art)

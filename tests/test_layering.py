@@ -270,11 +270,7 @@ KNOWN_MODULE_CIRCLES = [["hapticlab.controllers", "hapticlab.controllers.base",
                          "hapticlab.controllers.current_loop_impedance",
                          "hapticlab.controllers.impedance_law",
                          "hapticlab.controllers.open_loop_impedance",
-                         "hapticlab.controllers.voltage_profile"],
-                        # Device.as_articulated imports, when called, the module that builds
-                        # the n = 1 ArticulatedDevice, whose class imports the 1-DoF Device
-                        ["hapticlab.device.articulated", "hapticlab.device.as_articulated",
-                         "hapticlab.device.device"]]
+                         "hapticlab.controllers.voltage_profile"]]
 
 
 def module_circles(root: Path = SRC / PACKAGE) -> list[list[str]]:

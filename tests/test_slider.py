@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from hapticlab.device.as_articulated import as_articulated
 import pytest
 
 from hapticlab.device import get_preset
@@ -20,7 +22,7 @@ G0 = 9.80665  # m/s^2, the conventional value the 1-DoF device uses
 def test_kth_slider_is_the_listings_axis():
     """The listing: P = 0.009/(2 pi), M = 0.511 kg, Js = 800e-6, Jc = Jr = 7.2e-6 kg m^2;
     J_tot = M P^2 + Js + Jr + Jc at the motor shaft, m_eq = J_tot / P^2 (397 kg)."""
-    art = get_preset("kth-ballscrew").as_articulated()
+    art = as_articulated(get_preset("kth-ballscrew"))
     P = 0.009 / (2 * math.pi)
     q = np.array([0.7])
     assert art.dof == 1 and art.task_dim == 1 and art.task_axes == ("x",)
@@ -43,7 +45,7 @@ def test_as_articulated_keeps_the_devices_reflected_figures(name):
     """At the TCP the joint's figures are the 1-DoF device's: M / P^2 = m_eq (bit for bit:
     the same sums in the same order), k_t / P the force per ampere, P 2 pi / N the count."""
     dev = get_preset(name)
-    art = dev.as_articulated()
+    art = as_articulated(dev)
     P = dev.ratio
     assert art.mass_matrix([0.0])[0, 0] == dev.total_inertia
     assert art.jacobian([0.0])[0, 0] == P
@@ -58,7 +60,7 @@ def test_gravity_holds_the_weight_along_the_slope():
     m g sin(alpha) P; with no current the shaft accelerates down the slope."""
     alpha = math.pi / 6
     dev = get_preset("kth-ballscrew").with_overrides({"inclination": alpha})
-    art = dev.as_articulated()
+    art = as_articulated(dev)
     P = dev.ratio
     hold = 0.511 * G0 * 0.5 * P
     assert art.gravity_torque([0.2])[0] == pytest.approx(hold, rel=1e-14)
@@ -70,7 +72,7 @@ def test_gravity_holds_the_weight_along_the_slope():
 def test_joint_drive_is_the_devices_in_shaft_units():
     """Friction, Stribeck speed, viscous friction and end stops moved through x = P q."""
     dev = get_preset("rice-haptic-paddle").with_overrides({"viscous_friction": 2.0})
-    joint = dev.as_articulated().joints[0]
+    joint = as_articulated(dev).joints[0]
     P = dev.ratio  # 0.10 * 0.00713 / 0.0625
     assert P == pytest.approx(0.10 * 0.00713 / 0.0625, rel=1e-15)
     assert joint.reduction == 1.0 and joint.motor is dev.motor
@@ -87,11 +89,11 @@ def test_joint_drive_is_the_devices_in_shaft_units():
 
 def test_force_sensor_clock_and_name_carry_over():
     dev = get_preset("kth-ballscrew")
-    art = dev.as_articulated()
+    art = as_articulated(dev)
     assert isinstance(art, ArticulatedDevice)
     assert art.force_sensor is dev.force_sensor and art.clock is dev.clock
     assert art.name == dev.name
-    assert get_preset("phantom-premium").as_articulated().force_sensor is None
+    assert as_articulated(get_preset("phantom-premium")).force_sensor is None
 
 
 def test_slider_refuses_bad_parameters():
@@ -118,13 +120,13 @@ def test_one_dof_device_speaks_the_n_joint_api():
     assert dev.task_mass(x)[0, 0] == pytest.approx(m_eq, rel=1e-13)
     assert dev.bias_torque(x, [0.4]).tolist() == [0.0]
     assert dev.gravity_torque(x)[0] == pytest.approx(0.511 * G0 * math.sin(alpha), rel=1e-14)
-    art = dev.as_articulated()
+    art = as_articulated(dev)
     q_shaft = x / P
     assert art.forward_kinematics(q_shaft)[0] == pytest.approx(0.012, rel=1e-15)
     assert art.task_mass(q_shaft)[0, 0] == pytest.approx(dev.task_mass(x)[0, 0], rel=1e-12)
     assert art.gravity_torque(q_shaft)[0] == pytest.approx(P * dev.gravity_torque(x)[0],
                                                            rel=1e-14)
-    assert art.as_articulated() is art
+    assert as_articulated(art) is art
     with pytest.raises(ValueError, match="1 joint"):
         dev.jacobian([0.0, 0.0])
 

@@ -20,14 +20,13 @@ Task-space figures:
   every joint at once moves it by at most ``sum_j |J[a, j]| dq_j`` along axis ``a``.
 
 **Towards one Device.** Today's 1-DoF :class:`hapticlab.device.device.Device` is
-``n = 1`` of this class through :meth:`Device.as_articulated
-<hapticlab.device.device.Device.as_articulated>` (:mod:`hapticlab.device.as_articulated`):
+``n = 1`` of this class through :func:`hapticlab.device.as_articulated.as_articulated`:
 its joint is the motor shaft (rad), its mechanism the linear
 :class:`~hapticlab.mechanism.slider.Slider` (``x = P q``, ``M = M P^2 + J_s + J_c``,
 the rotor the drive's at reduction 1), its friction and end stops today's TCP ones
 moved to the shaft through ``P``. Today's ``Device`` still runs every 1-DoF path
-unchanged; :meth:`ArticulatedDevice.as_articulated` is the identity, so that
-``get_preset(name).as_articulated()`` is an n-joint device for every preset.
+unchanged; ``as_articulated`` returns an n-joint device unchanged, so that
+``as_articulated(get_preset(name))`` is an n-joint device for every preset.
 """
 
 from __future__ import annotations
@@ -99,10 +98,6 @@ class ArticulatedDevice:
                 f"only, until the n-DoF engine lands (issue 20); `hapticlab presets` lists "
                 f"the 1-DoF presets")
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-
-    def as_articulated(self) -> ArticulatedDevice:
-        """This device itself (a 1-DoF :class:`Device`'s ``as_articulated`` makes one)."""
-        return self
 
     # -- sizes -------------------------------------------------------------------------
     @property

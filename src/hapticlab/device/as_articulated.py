@@ -34,8 +34,11 @@ from .device import STANDARD_GRAVITY, Device
 from .joint import JointDrive, JointFriction, JointLimits, Reduction
 
 
-def as_articulated(device: Device) -> ArticulatedDevice:
-    """The one-joint :class:`ArticulatedDevice` of ``device`` (the module's docstring)."""
+def as_articulated(device: Device | ArticulatedDevice) -> ArticulatedDevice:
+    """The one-joint :class:`ArticulatedDevice` of ``device`` (the module's docstring);
+    an :class:`ArticulatedDevice` is returned as it is."""
+    if isinstance(device, ArticulatedDevice):
+        return device
     from ..mechanism.slider import Slider  # the mechanism layer, below the device's
 
     P = device.ratio

@@ -72,7 +72,7 @@ class Device:
     ``task_mass``; numpy in and out, SI units) with ``n = 1`` and its joint ``q`` the TCP's
     position ``x`` (m), the state's first entry: ``f(q) = q``, ``J = [[1]]``, the mass matrix
     and the task mass ``[[m_eq]]`` (kg), the holding force ``[M g sin(alpha)]`` (N).
-    :meth:`as_articulated` instead makes the joint the motor shaft (rad), ``q_shaft = x / P``,
+    ``hapticlab.device.as_articulated.as_articulated(device)`` instead makes the joint the motor shaft (rad), ``q_shaft = x / P``,
     ``J = [[P]]``, ``M = [[J_tot]]`` (kg m^2): the same task mass and force at the TCP.
     """
 
@@ -218,14 +218,6 @@ class Device:
     def task_mass(self, q) -> np.ndarray:
         """``Lambda = (J M^-1 J^T)^-1 = [[m_eq]]`` (kg)."""
         return self.mass_matrix(q)
-
-    def as_articulated(self):
-        """This device as the one-joint :class:`~hapticlab.device.articulated.ArticulatedDevice`
-        of the same physics, its joint the motor shaft (rad) and its mechanism the linear
-        :class:`~hapticlab.mechanism.slider.Slider`: :mod:`hapticlab.device.as_articulated`."""
-        from .as_articulated import as_articulated  # that module builds on this one
-
-        return as_articulated(self)
 
     def linear_model(
         self, hand_stiffness: float = 0.0, hand_damping: float = 0.0, locked: bool = False
