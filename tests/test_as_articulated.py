@@ -29,11 +29,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from hapticlab.device.as_articulated import as_articulated
 import pytest
 
 from hapticlab.device import get_preset
+from hapticlab.device.as_articulated import as_articulated
 from hapticlab.engine import articulated_plant as ap
 from hapticlab.engine.plant_layout import PERIOD_DRIVE_SIZE
 from hapticlab.engine.setup import plant_model

@@ -7,12 +7,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from hapticlab.device.as_articulated import as_articulated
 import pytest
 
 from hapticlab.device import get_preset
 from hapticlab.device.articulated import ArticulatedDevice
+from hapticlab.device.as_articulated import as_articulated
 from hapticlab.errors import ParameterError
 from hapticlab.mechanism.slider import Slider
 

@@ -72,8 +72,9 @@ class Device:
     ``task_mass``; numpy in and out, SI units) with ``n = 1`` and its joint ``q`` the TCP's
     position ``x`` (m), the state's first entry: ``f(q) = q``, ``J = [[1]]``, the mass matrix
     and the task mass ``[[m_eq]]`` (kg), the holding force ``[M g sin(alpha)]`` (N).
-    ``hapticlab.device.as_articulated.as_articulated(device)`` instead makes the joint the motor shaft (rad), ``q_shaft = x / P``,
-    ``J = [[P]]``, ``M = [[J_tot]]`` (kg m^2): the same task mass and force at the TCP.
+    ``hapticlab.device.as_articulated.as_articulated(device)`` instead makes the joint the
+    motor shaft (rad), ``q_shaft = x / P``, ``J = [[P]]``, ``M = [[J_tot]]`` (kg m^2): the
+    same task mass and force at the TCP.
     """
 
     name: str
