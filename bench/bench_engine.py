@@ -28,18 +28,22 @@ by hand; slow, so it runs a shorter stretch, and the trajectories are compared
 over it); and the cost of one controller tick called from Python (what a live
 real-time loop pays), against the 50 us budget of a 1-4 kHz loop.
 
-n joints (issue 20): the PHANToM Premium 1.5 preset's plant alone
-(:func:`hapticlab.engine.articulated_plant.run_open_loop`: its three drives and
-Cavusoglu's mechanism, friction and stops on, a small sine duty per joint, no
-sensors or controller), 10 s at 1 kHz with 10 sub-steps (100,000 sub-steps of four
-mechanism evaluations each, RK4), beside MuJoCo stepping a 3-link arm of the same
-masses, inertias, lengths and reflected rotors (its ``armature``) 100,000 steps of
-0.1 ms with its RK4 integrator, in a C loop (``mujoco.rollout``) and from a Python
-loop of ``mj_step``, with the ratio; then the error-vs-cost table of the
-integrators (RK4, ETD4, ETD2 at 1 to 20 sub-steps): the time of the 10 s run, and
-the PHANToM's free swing (windings open) against DOP853 at rtol 1e-12 over 2 s, its
-largest joint error as a share of the travel and its energy drift as a share of the
-swing's potential energy. ``--ndof-only`` runs this part alone.
+n joints (issue 20; bench/bench_ndof.py): the PHANToM Premium 1.5 preset's plant
+alone (:func:`hapticlab.engine.articulated_plant.run_open_loop`: its three drives,
+Cavusoglu's mechanism through its fused dynamics kernel, friction, stops and the
+parallelogram's coupled limits on, a small sine duty per joint, no sensors or
+controller), 10 s at 1 kHz with 10 sub-steps, by the split scheme (4 mechanism
+evaluations a tick) and RK4 (40), beside MuJoCo stepping a 3-link arm of the same
+masses, inertias, lengths and reflected rotors (its ``armature``) the same 100,000
+steps of 0.1 ms with its RK4 and its Euler integrators, in a C loop
+(``mujoco.rollout``) and from a Python loop of ``mj_step``, in the same process: wall
+and CPU (``time.process_time``) seconds, x real time, and the ratios hapticlab /
+MuJoCo; then the error-vs-cost table of the integrators (RK4, ETD4, ETD2, split at 1
+to 20 sub-steps): the time of the 10 s run, the PHANToM's free swing (windings open)
+against DOP853 at rtol 1e-12 over 2 s, its largest joint error as a share of the
+travel and its energy drift as a share of the swing's potential energy, and the
+driven plant's errors (a run that diverges is flagged, not given a figure).
+``--ndof-only`` runs this part alone.
 
 Run: ``python bench/bench_engine.py`` (add ``--quick`` for a short check).
 """

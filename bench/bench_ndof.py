@@ -22,6 +22,7 @@ from scipy.integrate import solve_ivp
 
 from hapticlab import get_preset
 from hapticlab.engine import articulated_plant as ap
+from hapticlab.mechanism.base import dynamics_kernel
 
 PERIOD = 1e-3
 N_SUB = 10
@@ -41,17 +42,27 @@ def preset_inputs(n_ticks):
     return dev, mech, joints, np.ascontiguousarray(duty)
 
 
-def engine_seconds(mech, joints, duty, method=ap.METHOD_RK4, n_sub=N_SUB, repeats=5):
+def open_loop(mech, joints, method, n_sub, z, duty, limits=None):
+    """``run_open_loop`` (the fused kernel, the device's coupled limits where given):
+    the state log and the drive log."""
+    n_ticks, n = duty.shape
+    log = np.zeros((n_ticks + 1, 3, n))
+    drive = np.zeros((n_ticks, len(ap.DRIVE_ROWS), n))
+    limits = np.zeros((0, n + 1)) if limits is None else limits
+    ap.run_open_loop(method, dynamics_kernel(mech), mech.parameters(), joints, limits, n_sub,
+                     PERIOD, z, duty, np.zeros_like(duty), log, drive)
+    return log, drive
+
+
+def engine_seconds(mech, joints, duty, method=ap.METHOD_RK4, n_sub=N_SUB, repeats=5,
+                   limits=None):
     """Median wall-clock seconds of ``run_open_loop`` over the duty's ticks."""
-    kern = mech.kernels
-    n_ticks = duty.shape[0]
     z0 = np.array([[0.0, 0.3, 0.6], [0.0] * 3, [0.0] * 3])
-    tau = np.zeros_like(duty)
-    log = np.zeros((n_ticks + 1, 3, 3))
+    log = None
 
     def once():
-        ap.run_open_loop(method, kern.mass_matrix, kern.bias_torque, kern.gravity_torque,
-                         mech.parameters(), joints, n_sub, PERIOD, z0.copy(), duty, tau, log)
+        nonlocal log
+        log, _drive = open_loop(mech, joints, method, n_sub, z0.copy(), duty, limits)
 
     once()  # compile, or load the cache, outside the timing
     times, cpu = [], []
@@ -170,13 +181,9 @@ def potential(mech, q):
 
 
 def swing_error(mech, joints_free, ref, rotor, method, n_sub):
-    kern = mech.kernels
     n_ticks = ref.shape[0] - 1
     z = np.array([ref[0, :3], ref[0, 3:], [0.0] * 3])
-    log = np.zeros((n_ticks + 1, 3, 3))
-    ap.run_open_loop(method, kern.mass_matrix, kern.bias_torque, kern.gravity_torque,
-                     mech.parameters(), joints_free, n_sub, PERIOD, z, np.zeros((n_ticks, 3)),
-                     np.zeros((n_ticks, 3)), log)
+    log, _drive = open_loop(mech, joints_free, method, n_sub, z, np.zeros((n_ticks, 3)))
     travel = np.ptp(ref[:, :3], axis=0)
     err = float(np.max(np.abs(log[:, ap.Z_Q] - ref[:, :3]) / travel))
     e = [0.5 * qd @ (mech.mass_matrix(q) + rotor) @ qd + potential(mech, q)
@@ -217,13 +224,8 @@ def driven_reference(mech, dev, n_ticks=300):
 
 def driven_error(mech, joints, duty, ref, method, n_sub):
     """Max joint error (rad) and current error (A) against :func:`driven_reference`."""
-    kern = mech.kernels
-    n_ticks = duty.shape[0]
     z = np.array([ref[0, :3], ref[0, 3:6], ref[0, 6:]])
-    log = np.zeros((n_ticks + 1, 3, 3))
-    ap.run_open_loop(method, kern.mass_matrix, kern.bias_torque, kern.gravity_torque,
-                     mech.parameters(), joints, n_sub, PERIOD, z, duty, np.zeros_like(duty),
-                     log)
+    log, _drive = open_loop(mech, joints, method, n_sub, z, duty)
     return (float(np.max(np.abs(log[:, ap.Z_Q] - ref[:, :3]))),
             float(np.max(np.abs(log[:, ap.Z_I] - ref[:, 6:]))))
 
@@ -231,32 +233,34 @@ def driven_error(mech, joints, duty, ref, method, n_sub):
 def ndof_section() -> None:
     n_ticks = int(round(SECONDS / PERIOD))
     dev, mech, joints, duty = preset_inputs(n_ticks)
+    limits = ap.coupled_limit_table(dev)
     n_steps = n_ticks * N_SUB
-    print(f"n joints: {dev.name} plant alone (3 drives, Cavusoglu's mechanism, friction and "
-          f"stops on), {SECONDS:g} s at {1 / PERIOD:g} Hz, {N_SUB} sub-steps:")
+    print(f"n joints: {dev.name} plant alone (3 drives, Cavusoglu's mechanism through its "
+          f"fused kernel, friction, stops and the parallelogram's coupled limits on), "
+          f"{SECONDS:g} s at {1 / PERIOD:g} Hz, {N_SUB} sub-steps; wall and CPU "
+          f"(time.process_time) seconds, medians of 5:")
     runs = {}
     for name in ("split", "rk4"):
-        ours, log = engine_seconds(mech, joints, duty, ap.METHODS[name])
-        runs[name] = ours
+        method = ap.METHODS[name]
+        ours, log = engine_seconds(mech, joints, duty, method, limits=limits)
+        runs[name] = ours, CPU_SECONDS[method, N_SUB]
         flag = "" if np.all(np.isfinite(log)) else "  (WARNING: the run is not finite)"
-        print(f"  hapticlab {name:5s} ({ap.evaluations_per_tick(ap.METHODS[name], N_SUB):2d} "
-              f"evaluations a tick) {ours * 1e3:9.2f} ms  {SECONDS / ours:9,.0f} x real "
-              f"time{flag}")
+        print(f"  hapticlab {name:5s} ({ap.evaluations_per_tick(method, N_SUB):2d} evaluations "
+              f"a tick): wall {ours * 1e3:8.2f} ms ({SECONDS / ours:7,.0f} x real time), CPU "
+              f"{runs[name][1] * 1e3:8.2f} ms ({SECONDS / runs[name][1]:7,.0f} x real time)"
+              f"{flag}")
     mujoco_rk4 = None
     for integrator in ("RK4", "Euler"):
         roll, loop = mujoco_seconds(mech, dev, integrator, n_steps)
+        roll_cpu = CPU_SECONDS["mujoco", integrator]
         if integrator == "RK4":
             mujoco_rk4 = roll
-        print(f"  MuJoCo {integrator:5s} {n_steps:,} steps of {PERIOD / N_SUB * 1e3:g} ms: "
-              f"C loop (rollout) {roll * 1e3:9.2f} ms ({SECONDS / roll:7,.0f} x real time), "
-              f"Python mj_step loop {loop * 1e3:9.2f} ms; hapticlab split / MuJoCo C loop = "
-              f"{runs['split'] / roll:5.3f}, rk4 / MuJoCo = {runs['rk4'] / roll:5.3f}")
-
-    cpu_split = CPU_SECONDS[ap.METHOD_SPLIT, N_SUB]
-    print(f"  CPU time (time.process_time, an estimate of an idle machine's wall time): "
-          f"split {cpu_split * 1e3:.2f} ms ({SECONDS / cpu_split:,.0f} x real time), rk4 "
-          f"{CPU_SECONDS[ap.METHOD_RK4, N_SUB] * 1e3:.2f} ms, MuJoCo RK4 C loop "
-          f"{CPU_SECONDS['mujoco', 'RK4'] * 1e3:.2f} ms")
+        print(f"  MuJoCo {integrator:5s} {n_steps:,} steps of {PERIOD / N_SUB * 1e3:g} ms, C loop "
+              f"(rollout): wall {roll * 1e3:8.2f} ms ({SECONDS / roll:7,.0f} x real time), CPU "
+              f"{roll_cpu * 1e3:8.2f} ms; Python mj_step loop {loop * 1e3:8.2f} ms")
+        for name, (wall, cpu) in runs.items():
+            print(f"    hapticlab {name} / MuJoCo {integrator}: wall {wall / roll:6.3f}, CPU "
+                  f"{cpu / roll_cpu:6.3f} (below 1: hapticlab is faster)")
 
     # the error-vs-cost table
     free = ap.device_joint_table(dev)
@@ -272,14 +276,11 @@ def ndof_section() -> None:
         for n_sub in (1, 2, 5, 10, 20):
             cost, _ = engine_seconds(mech, joints, duty, method, n_sub, repeats=3)
             err, drift = swing_error(mech, free, ref, rotor, method, n_sub)
-            try:
-                dq, di = driven_error(mech, driven_joints, driven_duty, driven_ref, method,
-                                      n_sub)
-                driven = f"{dq:9.2e} {di:9.2e}"
-            except ZeroDivisionError:
-                # RK4 on the current is unstable where h R/L > 2.79 (1 and 2 sub-steps
-                # here): the run overflows and a Cholesky pivot ends at zero
-                driven = "WARNING: diverged (no figure)"
+            dq, di = driven_error(mech, driven_joints, driven_duty, driven_ref, method, n_sub)
+            # RK4 on the current is unstable where h R/L > 2.79 (1 and 2 sub-steps here):
+            # the run overflows to a state that is not finite
+            driven = (f"{dq:9.2e} {di:9.2e}" if np.isfinite(dq) and np.isfinite(di)
+                      else "WARNING: diverged (no figure)")
             print(f"  {name:5s} {n_sub:3d} sub-steps ({ap.evaluations_per_tick(method, n_sub):3d} "
                   f"evaluations a tick): {cost * 1e3:9.2f} ms ({SECONDS / cost:7,.0f} x real "
                   f"time, {cost / mujoco_rk4:6.3f} x MuJoCo) | {err:9.2e} {drift:9.2e} | "

@@ -46,6 +46,7 @@ from hapticlab.engine.tick import (
     PLANT_PARAM_SIZE,
     plant_period,
 )
+from hapticlab.mechanism.base import compose_dynamics, dynamics_kernel
 
 PERIOD = 1e-3
 N_SUB = 10
@@ -164,19 +165,23 @@ def joint_table(n, **overrides):
                              for k, v in cols.items()})
 
 
-def run(kernels, p, joints, z0, n_ticks, method=ap.METHOD_RK4, n_sub=N_SUB, duty=None,
-        tau_ext=None):
+def run(dynamics, p, joints, z0, n_ticks, method=ap.METHOD_RK4, n_sub=N_SUB, duty=None,
+        tau_ext=None, limits=None, drive=False):
+    """``run_open_loop``'s state log (and its drive log where ``drive``)."""
     n = joints.shape[0]
     z = np.array(z0, dtype=float).reshape(3, n).copy()
     duty = np.zeros((n_ticks, n)) if duty is None else np.ascontiguousarray(duty, dtype=float)
     tau_ext = (np.zeros((n_ticks, n)) if tau_ext is None
                else np.ascontiguousarray(tau_ext, dtype=float))
+    limits = np.zeros((0, n + 1)) if limits is None else np.asarray(limits, dtype=float)
     log = np.zeros((n_ticks + 1, 3, n))
-    ap.run_open_loop(method, *kernels, p, joints, n_sub, PERIOD, z, duty, tau_ext, log)
-    return log
+    drive_log = np.zeros((n_ticks, len(ap.DRIVE_ROWS), n))
+    ap.run_open_loop(method, dynamics, p, joints, limits, n_sub, PERIOD, z, duty, tau_ext, log,
+                     drive_log)
+    return (log, drive_log) if drive else log
 
 
-PENDULUM_KERNELS = (pendulum_mass_matrix, pendulum_bias, pendulum_gravity)
+PENDULUM_KERNELS = compose_dynamics(pendulum_mass_matrix, pendulum_bias, pendulum_gravity)
 
 
 def dop853(rhs, y0, t_end, n_out):
@@ -263,8 +268,7 @@ def phantom_rhs(mech, joints, duty_of_t=None):
 
 
 def phantom_kernels(mech):
-    k = mech.kernels
-    return (k.mass_matrix, k.bias_torque, k.gravity_torque)
+    return dynamics_kernel(mech)
 
 
 @pytest.mark.parametrize("method", [ap.METHOD_RK4, ap.METHOD_ETD4, ap.METHOD_SPLIT])
@@ -315,21 +319,39 @@ def test_phantom_driven_plant_matches_dop853():
     duty = 0.01 * np.sin(2 * np.pi * np.array([3.0, 5.0, 7.0]) * k * PERIOD + [0, 1, 2])
     q0 = np.array([0.1, 0.2, 0.5])
     z0 = [q0, [0.0] * 3, [0.0] * 3]
-    y = np.concatenate([q0, np.zeros(6)])
+    torque_per_A = joints[:, ap.J_KT] * joints[:, ap.J_RATIO]
+
+    def with_work(rhs):
+        # the port work as three more states: w_j' = k_t,j r_j i_j qd_j
+        def augmented(t, y):
+            return np.concatenate([rhs(t, y[:9]), torque_per_A * y[6:9] * y[3:6]])
+        return augmented
+
+    y = np.concatenate([q0, np.zeros(9)])
     ref = [y]
     for tick in range(n_ticks):
-        sol = solve_ivp(phantom_rhs(mech, joints, lambda _t, d=duty[tick]: d),
+        sol = solve_ivp(with_work(phantom_rhs(mech, joints, lambda _t, d=duty[tick]: d)),
                         (0.0, PERIOD), y, method="DOP853", rtol=1e-12, atol=1e-14)
         y = sol.y[:, -1]
         ref.append(y)
     ref = np.array(ref)
-    errors = {}
+    errors, work_errors = {}, {}
+    work_ref = ref[1:, 9:]
     for method in (ap.METHOD_RK4, ap.METHOD_ETD4, ap.METHOD_SPLIT):
-        log = run(phantom_kernels(mech), mech.parameters(), joints, z0, n_ticks, method,
-                  duty=duty)
+        log, drive = run(phantom_kernels(mech), mech.parameters(), joints, z0, n_ticks, method,
+                         duty=duty, drive=True)
         errors[method] = (np.max(np.abs(log[:, ap.Z_Q, :] - ref[:, :3])),
-                          np.max(np.abs(log[:, ap.Z_I, :] - ref[:, 6:])))
-    current_swing = np.max(np.abs(ref[:, 6:]))
+                          np.max(np.abs(log[:, ap.Z_I, :] - ref[:, 6:9])))
+        work = np.cumsum(drive[:, ap.D_WORK, :], axis=0)
+        work_errors[method] = np.max(np.abs(work - work_ref) / np.ptp(work_ref, axis=0))
+    # the port work (J), each joint's, against the integral DOP853 carries: measured
+    # RK4 2.6e-8, ETD4 1.0e-6, split 7.4e-7 of each joint's work swing (the currents'
+    # errors, integrated)
+    assert np.all(np.ptp(work_ref, axis=0) > 1e-5)
+    assert work_errors[ap.METHOD_RK4] < 1e-7, work_errors
+    assert work_errors[ap.METHOD_ETD4] < 5e-6, work_errors
+    assert work_errors[ap.METHOD_SPLIT] < 3e-6, work_errors
+    current_swing = np.max(np.abs(ref[:, 6:9]))
     assert current_swing > 0.05
     dq_etd, di_etd = errors[ap.METHOD_ETD4]
     dq_rk4, di_rk4 = errors[ap.METHOD_RK4]
@@ -363,7 +385,7 @@ def one_gravity(p, q, g):
     g[0] = p[1]
 
 
-ONE_KERNELS = (one_mass, one_bias, one_gravity)
+ONE_KERNELS = compose_dynamics(one_mass, one_bias, one_gravity)
 
 
 def today_exact(joints, duty, z0, n_sub=N_SUB):
@@ -511,3 +533,161 @@ def test_the_phi_functions_are_their_closed_forms(z):
     exp = sum(zf**m / math.factorial(m) for m in range(60))
     expected = [(exp - 1) / zf, (exp - 1 - zf) / zf**2, (exp - 1 - zf - zf**2 / 2) / zf**3]
     np.testing.assert_allclose(ap._phi(z), [float(e) for e in expected], rtol=1e-13)
+
+
+# -- coupled limits, divergence, the two calls -------------------------------------------
+@nb.njit(cache=False)
+def two_mass(p, q, M):
+    M[0, 0] = p[0]
+    M[0, 1] = M[1, 0] = 0.0
+    M[1, 1] = p[1]
+
+
+@nb.njit(cache=False)
+def two_zero(p, q, out):
+    out[0] = out[1] = 0.0
+
+
+@nb.njit(cache=False)
+def two_bias(p, q, qd, c):
+    c[0] = c[1] = 0.0
+
+
+TWO_KERNELS = compose_dynamics(two_mass, two_bias, two_zero)
+
+
+@pytest.mark.parametrize("method", [ap.METHOD_RK4, ap.METHOD_SPLIT])
+def test_a_coupled_limit_is_the_plastic_impact_of_two_bodies(method):
+    """Two free joints of inertias ``m0``, ``m1``, the limit ``q1 - q0 <= u``; joint 1
+    moves at ``V`` toward it, joint 0 at rest. Derived by hand: the constraint's
+    impulse acts on the two joints equally and oppositely, so ``m0 qd0 + m1 qd1`` is
+    kept and, plastic, both end at ``m1 V / (m0 + m1)``; the mass-weighted centre
+    ``X = m1 V t / (m0 + m1)`` moves uniformly all through, and after the impact
+    ``q0 = X - m1 u / (m0 + m1)``, ``q1 = X + m0 u / (m0 + m1)``; before it
+    ``q = (0, V t)``. The impact at ``t* = u / V`` falls inside a sub-step."""
+    m0, m1, V, u = 2.0e-3, 1.0e-3, 2.0, 0.1037
+    p = np.array([m0, m1])
+    p.setflags(write=False)
+    joints = joint_table(2)
+    n_ticks = 200
+    log, drive = run(TWO_KERNELS, p, joints, [[0.0, 0.0], [0.0, V], [0.0, 0.0]], n_ticks,
+                     method, limits=[[-1.0, 1.0, u]], drive=True)
+    t = np.arange(n_ticks + 1) * PERIOD
+    t_hit = u / V
+    after = t > t_hit
+    X = m1 * V * t / (m0 + m1)
+    q0 = np.where(after, X - m1 * u / (m0 + m1), 0.0)
+    q1 = np.where(after, X + m0 * u / (m0 + m1), V * t)
+    np.testing.assert_allclose(log[:, ap.Z_Q, 0], q0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(log[:, ap.Z_Q, 1], q1, rtol=0, atol=1e-12)
+    v_common = m1 * V / (m0 + m1)
+    np.testing.assert_allclose(log[after, ap.Z_V, :], v_common, rtol=1e-12)
+    np.testing.assert_array_equal(log[~after, ap.Z_V, :], [[0.0, V]] * int(np.sum(~after)))
+    # the tick of the impact flags both joints, and the first tick does not
+    hit = int(t_hit / PERIOD)
+    assert np.all(drive[hit, ap.D_END_STOP] == 1.0) and np.all(drive[0, ap.D_END_STOP] == 0.0)
+
+
+def test_the_phantom_s_coupled_limits_are_the_device_s():
+    """The table :func:`ap.coupled_limit_table` packs is the preset's declaration (the
+    parallelogram, hapticlab.device.presets: q2 - q3 <= 65 deg, q3 - q2 <= 55 deg), and
+    a PHANToM whose forearm is flung up ends on ``q3 - q2 = 55 deg``, not past it."""
+    dev = phantom()
+    table = ap.coupled_limit_table(dev)
+    np.testing.assert_array_equal(table, [[0.0, 1.0, -1.0, math.radians(65.0)],
+                                          [0.0, -1.0, 1.0, math.radians(55.0)]])
+    mech = dev.mechanism
+    joints = ap.device_joint_table(dev)
+    log = run(phantom_kernels(mech), mech.parameters(), joints,
+              [[0.0, 0.0, 0.8], [0.0, 0.0, 40.0], [0.0] * 3], 100, ap.METHOD_SPLIT,
+              limits=table)
+    gap = log[:, ap.Z_Q, 2] - log[:, ap.Z_Q, 1]
+    assert np.max(gap) <= math.radians(55.0) + 1e-12
+    assert np.max(gap) > math.radians(55.0) - 1e-12  # it got there, and rests on it
+
+
+def test_rk4_past_its_stability_bound_gives_a_non_finite_state_not_an_exception():
+    """RK4 on the current is unstable where ``h R / L > 2.79`` (its stability interval
+    on the negative real axis): one sub-step of the PHANToM's 1 ms tick is ``h R / L =
+    9.16``. The run overflows; it must end with a state that is not finite (the
+    caller's sign of divergence), not a ZeroDivisionError from a zero pivot. (The
+    driven plant of :func:`test_phantom_driven_plant_matches_dop853`: with the preset's
+    current limit and stops on, they hold the run bounded, if wrong.)"""
+    dev = phantom()
+    mech = dev.mechanism
+    joints = ap.device_joint_table(dev)
+    joints[:, ap.J_COULOMB] = joints[:, ap.J_STATIC] = joints[:, ap.J_DAMPING] = 0.0
+    joints[:, ap.J_LOWER], joints[:, ap.J_UPPER] = -np.inf, np.inf
+    joints[:, ap.J_IMAX] = 1e9
+    r_over_l = joints[0, ap.J_R] / joints[0, ap.J_L]
+    assert PERIOD * r_over_l > 2.79
+    n_ticks = 300
+    k = np.arange(n_ticks)[:, None]
+    duty = 0.01 * np.sin(2 * np.pi * np.array([3.0, 5.0, 7.0]) * k * PERIOD)
+    log = run(phantom_kernels(mech), mech.parameters(), joints,
+              [[0.1, 0.2, 0.5], [0.0] * 3, [0.0] * 3], n_ticks, ap.METHOD_RK4, n_sub=1,
+              duty=duty)
+    assert not np.all(np.isfinite(log[-1]))
+    assert np.all(np.isfinite(log[0]))
+
+
+@pytest.mark.parametrize("method", [ap.METHOD_RK4, ap.METHOD_SPLIT])
+def test_the_three_kernel_call_is_the_fused_call_of_their_composition(method):
+    """``articulated_period`` (the first tranche's call: three kernels, no coupled
+    limit) and ``articulated_step`` with :func:`compose_dynamics` of the same three give
+    the same state and drive, bit for bit (friction and stops on, a current-limited
+    duty)."""
+    dev = phantom()
+    mech = dev.mechanism
+    kern = mech.kernels
+    joints = ap.device_joint_table(dev)
+    n = 3
+    coef = np.empty((n, len(ap.COEF_FIELDS)))
+    ap.electrical_coefficients(joints, PERIOD / N_SUB, coef)
+    composed = compose_dynamics(kern.mass_matrix, kern.bias_torque, kern.gravity_torque)
+    states = []
+    for call in ("period", "step"):
+        z = np.array([[0.1, 0.2, 0.5], [0.5, -1.0, 2.0], [0.0] * 3])
+        M, work = np.empty((n, n)), np.zeros((ap.WORK_SIZE + n, n))
+        drive = np.zeros((len(ap.DRIVE_ROWS), n))
+        trace = []
+        for tick in range(30):
+            duty = np.array([0.4, -0.3, 0.2]) * math.sin(0.3 * tick)
+            tau = np.array([0.01, 0.0, -0.02])
+            if call == "period":
+                ap.articulated_period(method, kern.mass_matrix, kern.bias_torque,
+                                      kern.gravity_torque, mech.parameters(), joints, coef,
+                                      N_SUB, PERIOD, z, duty, tau, M, work, drive)
+            else:
+                ap.articulated_step(method, composed, mech.parameters(), joints,
+                                    np.zeros((0, n + 1)), coef, N_SUB, PERIOD, z, duty, tau,
+                                    M, work, drive)
+            trace.append(np.concatenate([z.ravel(), drive.ravel()]))
+        states.append(np.array(trace))
+    assert np.any(states[0][:, 9 + 3 * ap.D_LIMITED:9 + 3 * ap.D_LIMITED + 3] == 1.0)
+    np.testing.assert_array_equal(states[0], states[1])
+
+
+@pytest.mark.parametrize("method", [ap.METHOD_RK4, ap.METHOD_SPLIT])
+def test_port_work_balances_kinetic_energy_and_coulomb_friction(method):
+    """The work-energy theorem on one driven joint of constant inertia ``m`` (rotor in),
+    no damping or gravity, Coulomb friction ``F_c`` and a held duty that drives it
+    one way all through (it never stops, so friction takes ``F_c`` times the distance):
+    ``sum W_port = m (v_end^2 - v_0^2) / 2 + F_c (q_end - q_0)``."""
+    fc = 0.01
+    joints = joint_table(1, emf_V_s_per_rad=0.0235, torque_N_m_per_A=0.0234, ratio=11.2,
+                         rotor_inertia_kg_m2=1.03e-6, coulomb_friction_N_m=fc,
+                         static_friction_N_m=fc)
+    p = np.array([2.0e-3, 0.0])
+    p.setflags(write=False)
+    n_ticks = 200
+    log, drive = run(ONE_KERNELS, p, joints, [[0.0], [1.0], [0.0]], n_ticks, method,
+                     duty=np.full((n_ticks, 1), 0.1), drive=True)
+    v, q = log[:, ap.Z_V, 0], log[:, ap.Z_Q, 0]
+    assert np.all(np.diff(v) > 0.0)  # driven one way all through
+    m = p[0] + 1.03e-6 * 11.2**2
+    balance = 0.5 * m * (v[-1] ** 2 - v[0] ** 2) + fc * (q[-1] - q[0])
+    work = np.sum(drive[:, ap.D_WORK, 0])
+    # measured 5.0e-8 (RK4: its friction step is first order) and 8.4e-9 (split) of it;
+    # with the sign of RK4's friction share flipped, the bound fails (mutation run)
+    assert abs(work - balance) < 1e-6 * balance, (work, balance)

@@ -224,6 +224,11 @@ def test_mass_bias_and_gravity_match_mujoco(oracle_odd):
         np.testing.assert_allclose(fb.mass_matrix(q), M, rtol=1e-11, atol=1e-15)
         np.testing.assert_allclose(fb.bias_torque(q, qd), c, rtol=1e-9, atol=1e-13)
         np.testing.assert_allclose(fb.gravity_torque(q), g, rtol=1e-10, atol=1e-14)
+        # the engine's fused kernel (the loop closed once for the three)
+        M_f, c_f, g_f = fb.dynamics(q, qd)
+        np.testing.assert_allclose(M_f, M, rtol=1e-11, atol=1e-15)
+        np.testing.assert_allclose(c_f, c, rtol=1e-9, atol=1e-13)
+        np.testing.assert_allclose(g_f, g, rtol=1e-10, atol=1e-14)
 
 
 def test_bias_torque_is_the_christoffel_form_of_the_mass_matrix():

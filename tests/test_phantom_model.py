@@ -186,6 +186,26 @@ def test_gravity_matches_pinocchio(oracle, mech):
         close(mech.gravity_torque(q), A.T @ pin.computeGeneralizedGravity(model, data, A @ q))
 
 
+def test_fused_dynamics_kernel_matches_pinocchio(oracle, mech):
+    """The engine's one-call kernel (``M``, ``c``, ``g`` sharing their sines and cosines)
+    against pinocchio's CRBA and RNEA, as the three kernels are above, and its buffers
+    fully written (they start as NaN)."""
+    model, data, _ = oracle
+    rng = np.random.default_rng(21)
+    for q in postures(40, seed=22):
+        qd = rng.uniform(-6.0, 6.0, 3)
+        p, pd = A @ q, A @ qd
+        M, c, g = (np.full((3, 3), np.nan), np.full(3, np.nan), np.full(3, np.nan))
+        mech.kernels.dynamics(mech.parameters(), q, qd, M, c, g)
+        close(M, pin_mass(model, data, q))
+        gravity_only = pin.rnea(model, data, p, np.zeros(5), np.zeros(5))
+        close(c, A.T @ (pin.rnea(model, data, p, pd, np.zeros(5)) - gravity_only), rel=1e-13)
+        close(g, A.T @ pin.computeGeneralizedGravity(model, data, p))
+        # the Python wrapper is the same kernel
+        for mine, theirs in zip(mech.dynamics(q, qd), (M, c, g), strict=True):
+            np.testing.assert_array_equal(mine, theirs)
+
+
 def test_kinematics_match_pinocchio_tcp_frame(oracle, mech):
     model, data, tcp = oracle
     for q in postures(40):

@@ -58,8 +58,11 @@ and ``g`` change with the posture, so there is no constant transition matrix.
   uses ``G = h M_0^-1`` for the whole period. Departures from the thesis's 1-DoF
   plant: an approximation, not an exact ZOH, like every method here.
 
-Each evaluation of the rates calls the mechanism's three kernels and solves for
-``qdd`` by a Cholesky factorisation of ``M`` (symmetric positive definite).
+Each evaluation of the rates calls the mechanism's fused ``dynamics`` kernel (``M``,
+``c`` and ``g`` in one call, their sines and cosines shared;
+:func:`hapticlab.mechanism.base.dynamics_kernel`) and solves for ``qdd`` by a
+Cholesky factorisation of ``M`` (symmetric positive definite), written out as loops
+over ``n`` that allocate nothing.
 
 **The sub-step's events**, in today's order (:mod:`hapticlab.engine.tick`):
 
@@ -82,18 +85,38 @@ Each evaluation of the rates calls the mechanism's three kernels and solves for
    current through back-EMF within the sub-step, and (new) the change of ``M``,
    ``c`` and ``g`` that the friction's displacement makes;
 3. the end stops per joint (:mod:`hapticlab.device.end_stops`): a sub-step that
-   ends past a stop ends on it, its velocity into the stop removed (plastic).
+   ends past a stop ends on it, its velocity into the stop removed (plastic); then
+   the device's coupled limits ``a . q <= b`` (a parallelogram's ``q2 - q3``,
+   :attr:`hapticlab.device.articulated.ArticulatedDevice.coupled_limits`), each a
+   plastic impact on its coordinate ``a . q`` (:func:`_end_stops`).
 
-Not yet done (said where it matters): the actuator's port work, coupled joint
-limits (a parallelogram's ``q2 - q3``), and friction's exact n-joint
-complementarity problem.
+**Port work.** ``drive[D_WORK, j]`` is joint ``j``'s actuator work over the period,
+``int k_t,j r_j i_j qd_j dt``, integrated with the trajectory to the scheme's order
+(:func:`_events`; tests/test_articulated_plant.py against DOP853 carrying the integral
+as a state).
 
-**Calling the mechanism.** Its kernels are passed as numba first-class functions
-of the types :data:`MASS_MATRIX_TYPE`, :data:`BIAS_TORQUE_TYPE` and
+**Divergence.** The kernels use numpy's error model: RK4 past its stability bound
+(``h R / L > 2.79``) overflows to a state that is not finite, with no exception, for
+the caller to flag.
+
+Not yet done (said where it matters): friction's exact n-joint complementarity
+problem, and a joint's stop and a coupled limit solved together.
+
+**Calling the mechanism.** :func:`articulated_step` takes its fused kernel as a
+numba first-class function of the type :data:`DYNAMICS_TYPE`;
+:func:`articulated_period` (the first tranche's call, kept) its three kernels, of the
+types :data:`MASS_MATRIX_TYPE`, :data:`BIAS_TORQUE_TYPE` and
 :data:`GRAVITY_TORQUE_TYPE`, so that every loop here is compiled and cached once
 for all mechanisms (as the control laws are, :mod:`hapticlab.controllers.base`: a
 kernel closed over or passed as a dispatcher keys numba's on-disk cache by an
 object a later process cannot find).
+
+**Speed** (measured, ``bench/bench_ndof.py``): every vector of a period is a row of
+the caller's ``work``, addressed by its :data:`WORK_ROWS` offset, never an array view
+inside the loops (a numba view costs two atomic reference counts, which were a third
+of the period's time); the mechanism's sines and cosines are computed once per
+evaluation, not once per kernel; the period's voltages from the duty once, not per
+sub-step; ``L/R`` kept beside ``R/L`` to spare the closed forms their divisions.
 """
 
 from __future__ import annotations
@@ -103,6 +126,7 @@ import math
 import numba as nb
 import numpy as np
 from numba import types
+from numba.extending import overload
 
 from ..device.amplifier import duty_to_voltage
 from ..device.friction import dry_friction_level, resolve_dry_friction
@@ -114,6 +138,9 @@ MATRIX = types.float64[:, ::1]
 MASS_MATRIX_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, MATRIX))
 BIAS_TORQUE_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, VECTOR, VECTOR))
 GRAVITY_TORQUE_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, VECTOR))
+#: the fused ``dynamics(p, q, qd, M, c, g)`` (:class:`hapticlab.mechanism.base.MechanismKernels`)
+DYNAMICS_TYPE = types.FunctionType(
+    types.void(READONLY_VECTOR, VECTOR, VECTOR, MATRIX, VECTOR, VECTOR))
 
 #: the integrators (see the module's docstring)
 METHOD_RK4, METHOD_ETD4, METHOD_ETD2, METHOD_SPLIT = 0, 1, 2, 3
@@ -162,26 +189,36 @@ J_LOWER, J_UPPER = _J["lower_end_stop_rad"], _J["upper_end_stop_rad"]
 STATE_ROWS = ("position_rad", "velocity_rad_per_s", "current_A")
 Z_Q, Z_V, Z_I = range(len(STATE_ROWS))
 
-#: the rows of a period's ``drive`` (rows, n): means over the sub-steps, and flags
-DRIVE_ROWS = ("voltage_V", "friction_N_m", "saturated", "current_limited", "end_stop")
-D_VOLTAGE, D_FRICTION, D_SATURATED, D_LIMITED, D_END_STOP = range(len(DRIVE_ROWS))
+#: the rows of a period's ``drive`` (rows, n): means over the sub-steps, flags, and the
+#: actuator's work over the period
+DRIVE_ROWS = ("voltage_V", "friction_N_m", "saturated", "current_limited", "end_stop",
+              "port_work_J")
+D_VOLTAGE, D_FRICTION, D_SATURATED, D_LIMITED, D_END_STOP, D_WORK = range(len(DRIVE_ROWS))
 
 #: the columns of the electrical coefficients ``coef`` (one row per joint), for ``h``
 COEF_FIELDS = ("E", "E_half", "Q_half", "f1", "f2", "f3", "Q_full", "phi2_h", "gain_A_per_V",
                "rk4_gain_A_per_V",
-               "inv_L", "R_over_L", "emf_ratio", "torque_ratio", "rotor_reflected")
+               "inv_L", "R_over_L", "emf_ratio", "torque_ratio", "rotor_reflected",
+               "L_over_R")
 (C_E, C_E2, C_Q2, C_F1, C_F2, C_F3, C_Q1, C_P2, C_GAIN, C_GAIN_RK4,
- C_INV_L, C_R_L, C_EMF, C_TORQUE, C_ROTOR) = range(len(COEF_FIELDS))
+ C_INV_L, C_R_L, C_EMF, C_TORQUE, C_ROTOR, C_L_R) = range(len(COEF_FIELDS))
 
-#: the rows of the scratch ``work`` (rows, n)
-WORK_ROWS = ("q_stage", "v_stage", "i_stage", "i_a", "rhs", "bias",
+#: the rows of the scratch ``work`` (rows, n), then an (n, n) block: every vector the
+#: period needs is a row here, addressed by these offsets (no array views in the loops:
+#: each costs numba two atomic reference counts)
+WORK_ROWS = ("q_stage", "v_stage", "i_stage", "bias", "gravity", "rhs",
              "dq1", "dv1", "ni1", "dq2", "dv2", "ni2", "dq3", "dv3", "ni3", "dq4", "dv4", "ni4",
-             "voltage", "q_end", "v_end", "i_end", "friction", "level", "bound", "u_first",
-             "i_first")
-(W_QS, W_VS, W_IS, W_IA, W_RHS, W_BIAS,
+             "i_a", "voltage_held", "voltage", "q_end", "v_end", "i_end", "friction", "level",
+             "free_velocity", "bound", "u_first", "i_first", "x", "di", "dm", "ki", "km",
+             "i_half", "int_half", "power", "limit_a", "limit_w")
+(W_QS, W_VS, W_IS, W_C, W_G, W_RHS,
  W_DQ1, W_DV1, W_NI1, W_DQ2, W_DV2, W_NI2, W_DQ3, W_DV3, W_NI3, W_DQ4, W_DV4, W_NI4,
- W_U, W_QE, W_VE, W_IE, W_F, W_LEVEL, W_BOUND, W_U_FIRST, W_I_FIRST) = range(len(WORK_ROWS))
+ W_IA, W_U0, W_U, W_QE, W_VE, W_IE, W_F, W_LEVEL,
+ W_FREE, W_BOUND, W_U_FIRST, W_I_FIRST, W_X, W_DI, W_DM, W_KI, W_KM,
+ W_IHALF, W_INTHALF, W_POWER, W_LIMA, W_LIMW) = range(len(WORK_ROWS))
 WORK_SIZE = len(WORK_ROWS)
+# the split scheme's slow accelerations s1..s4 (then the quadratic's coefficients in s2, s3)
+W_S1, W_S2, W_S3, W_S4 = W_DV1, W_DV2, W_DV3, W_DV4
 
 
 def pack_joints(**columns) -> np.ndarray:
@@ -227,7 +264,7 @@ def electrical_coefficients(joint_p, h, coef):
     ``f2 = h (phi_2 - 2 phi_3)``, ``f3 = h (4 phi_3 - phi_2)``; ETD2's ``h phi_1(z)``
     and ``h phi_2(z)``; the end current per volt held, ``(1 - e^z) / R``; and the
     drive's constants the rates read (``1/L``, ``R/L``, ``k_e r``, ``k_t r``,
-    ``J_rotor r^2``)."""
+    ``J_rotor r^2``, ``L/R``)."""
     for j in range(joint_p.shape[0]):
         R = joint_p[j, J_R]
         L = joint_p[j, J_L]
@@ -248,17 +285,19 @@ def electrical_coefficients(joint_p, h, coef):
         r = joint_p[j, J_RATIO]
         coef[j, C_INV_L] = 1.0 / L
         coef[j, C_R_L] = R / L
+        coef[j, C_L_R] = L / R
         coef[j, C_EMF] = joint_p[j, J_KE] * r  # back-EMF per joint velocity (V s/rad)
         coef[j, C_TORQUE] = joint_p[j, J_KT] * r  # joint torque per ampere (N m/A)
         coef[j, C_ROTOR] = joint_p[j, J_ROTOR] * r * r  # the rotor at the joint (kg m^2)
 
 
-@nb.njit(cache=True, inline="always")
-def _cholesky_solve(M, b, x, n):
-    """``M x = b`` for a symmetric positive definite ``M``: its lower triangle is
-    overwritten by the Cholesky factor ``F`` (``M = F F^T``), with the *reciprocals*
-    of ``F``'s diagonal on the diagonal (a division costs several multiplications),
-    which :func:`_factor_solve` reuses."""
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _cholesky(M, n):
+    """Overwrite ``M``'s lower triangle (symmetric positive definite) by its Cholesky
+    factor ``F`` (``M = F F^T``), with the *reciprocals* of ``F``'s diagonal on the
+    diagonal (a division costs several multiplications). A zero or negative pivot (a
+    diverged run's) gives inf or NaN, never an exception: the caller sees a state that
+    is not finite."""
     for j in range(n):
         s = M[j, j]
         for k in range(j):
@@ -270,196 +309,317 @@ def _cholesky_solve(M, b, x, n):
             for k in range(j):
                 t -= M[r, k] * M[j, k]
             M[r, j] = t * inv_d
-    _factor_solve(M, b, x, n)
 
 
-@nb.njit(cache=True, inline="always")
-def _factor_solve(F, b, x, n):
-    """``x = (F F^T)^-1 b``, ``F`` the factor of :func:`_cholesky_solve`."""
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _factor_solve(F, W, rb, rx, n):
+    """``W[rx] = (F F^T)^-1 W[rb]``, ``F`` the factor of :func:`_cholesky` (the rows
+    may be the same)."""
     for r in range(n):
-        t = b[r]
+        t = W[rb, r]
         for k in range(r):
-            t -= F[r, k] * x[k]
-        x[r] = t * F[r, r]
+            t -= F[r, k] * W[rx, k]
+        W[rx, r] = t * F[r, r]
     for r in range(n - 1, -1, -1):
-        t = x[r]
+        t = W[rx, r]
         for k in range(r + 1, n):
-            t -= F[k, r] * x[k]
-        x[r] = t * F[r, r]
+            t -= F[k, r] * W[rx, k]
+        W[rx, r] = t * F[r, r]
 
 
-@nb.njit(cache=True, inline="always")
-def _rates(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, q, v, i, u,
-           tau_ext, M, work, dq, dv, ni):
-    """The rates at ``(q, v, i)``: ``dq = v``, ``dv = qdd``, ``ni`` the current's forcing
-    ``(u - k_e r v) / L`` (its linear part ``-R i / L`` left to the method)."""
-    n = q.shape[0]
-    c = work[W_BIAS]
-    g = work[W_RHS]
-    mass_matrix(mech_p, q, M)
-    bias_torque(mech_p, q, v, c)
-    # the rhs overwrites g in place, entry by entry, after reading it
-    gravity_torque(mech_p, q, g)
+def _evaluate(kernels, mech_p, qv, vv, M, cv, gv):
+    """``M(q)``, ``c(q, v)``, ``g(q)`` at the stage rows ``qv``, ``vv``: ``kernels`` is
+    ``(dynamics,)``, the fused kernel, or ``(mass_matrix, bias_torque,
+    gravity_torque)``, called in turn (:func:`articulated_period`'s older call). Chosen
+    when numba compiles the caller (:func:`_overload_evaluate`), not at run time; this
+    body is the same in Python (``NUMBA_DISABLE_JIT``)."""
+    if len(kernels) == 1:
+        kernels[0](mech_p, qv, vv, M, cv, gv)
+    else:
+        kernels[0](mech_p, qv, M)
+        kernels[1](mech_p, qv, vv, cv)
+        kernels[2](mech_p, qv, gv)
+
+
+@overload(_evaluate, inline="always")
+def _overload_evaluate(kernels, mech_p, qv, vv, M, cv, gv):
+    if len(kernels) == 1:
+        def fused(kernels, mech_p, qv, vv, M, cv, gv):
+            kernels[0](mech_p, qv, vv, M, cv, gv)
+        return fused
+
+    def three(kernels, mech_p, qv, vv, M, cv, gv):
+        kernels[0](mech_p, qv, M)
+        kernels[1](mech_p, qv, vv, cv)
+        kernels[2](mech_p, qv, gv)
+    return three
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _rates(kernels, mech_p, joint_p, coef, tau_ext, M, work, qv, vv, cv, gv, r_dq, r_dv, r_ni,
+           weight):
+    """The rates at the stage state ``work[W_QS, W_VS, W_IS]``: ``dq = v``, ``dv = qdd``,
+    ``ni`` the current's forcing ``(u - k_e r v) / L`` (its linear part ``-R i / L`` left
+    to the method); the motors' power ``k_t r i v`` times the quadrature's ``weight``
+    added to ``work[W_POWER]``."""
+    n = work.shape[1]
+    _evaluate(kernels, mech_p, qv, vv, M, cv, gv)
     for j in range(n):
         M[j, j] += coef[j, C_ROTOR]
-        g[j] = (coef[j, C_TORQUE] * i[j] - joint_p[j, J_DAMPING] * v[j] + tau_ext[j]
-                - c[j] - g[j])
-        dq[j] = v[j]
-        ni[j] = (u[j] - coef[j, C_EMF] * v[j]) * coef[j, C_INV_L]
-    _cholesky_solve(M, g, dv, n)
+        v = work[W_VS, j]
+        torque = coef[j, C_TORQUE] * work[W_IS, j]
+        work[W_RHS, j] = (torque - joint_p[j, J_DAMPING] * v + tau_ext[j] - work[W_C, j]
+                          - work[W_G, j])
+        work[r_dq, j] = v
+        work[r_ni, j] = (work[W_U, j] - coef[j, C_EMF] * v) * coef[j, C_INV_L]
+        work[W_POWER, j] += weight * torque * v
+    _cholesky(M, n)
+    _factor_solve(M, work, W_RHS, r_dv, n)
 
 
-@nb.njit(cache=True, inline="always")
-def _substep(method, mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, h,
-             z, tau_ext, M, work):
+@nb.njit(cache=True, error_model="numpy")
+def _substep(method, kernels, mech_p, joint_p, coef, h, z, tau_ext, M, work, qv, vv, cv, gv):
     """One sub-step from ``z`` with the voltages ``work[W_U]`` held: the end state into
-    ``work[W_QE], work[W_VE], work[W_IE]`` (``z`` is left as it is)."""
+    ``work[W_QE], work[W_VE], work[W_IE]`` (``z`` is left as it is), and the motors'
+    work over it by the method's own quadrature of ``k_t r i v`` into
+    ``work[W_POWER]`` (J: the augmented state ``w' = k_t r i v`` through the same
+    stages)."""
     n = z.shape[1]
-    q0, v0, i0 = z[Z_Q], z[Z_V], z[Z_I]
-    u = work[W_U]
-    qs, vs, i_s = work[W_QS], work[W_VS], work[W_IS]
-    dq1, dv1, ni1 = work[W_DQ1], work[W_DV1], work[W_NI1]
-    dq2, dv2, ni2 = work[W_DQ2], work[W_DV2], work[W_NI2]
-    dq3, dv3, ni3 = work[W_DQ3], work[W_DV3], work[W_NI3]
-    dq4, dv4, ni4 = work[W_DQ4], work[W_DV4], work[W_NI4]
-    qe, ve, ie = work[W_QE], work[W_VE], work[W_IE]
-    _rates(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, q0, v0, i0, u,
-           tau_ext, M, work, dq1, dv1, ni1)
+    for j in range(n):
+        work[W_QS, j] = z[Z_Q, j]
+        work[W_VS, j] = z[Z_V, j]
+        work[W_IS, j] = z[Z_I, j]
+        work[W_POWER, j] = 0.0
+    _rates(kernels, mech_p, joint_p, coef,
+           tau_ext, M, work, qv, vv, cv, gv, W_DQ1, W_DV1, W_NI1, 1.0)
     if method == METHOD_ETD2:
         # ETD2RK: a = E y + h phi1 N(y); y+ = a + h phi2 (N(a) - N(y))
         for j in range(n):
-            qs[j] = q0[j] + h * dq1[j]
-            vs[j] = v0[j] + h * dv1[j]
-            i_s[j] = coef[j, C_E] * i0[j] + coef[j, C_Q1] * ni1[j]
-        _rates(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, qs, vs, i_s,
-               u, tau_ext, M, work, dq2, dv2, ni2)
+            work[W_QS, j] = z[Z_Q, j] + h * work[W_DQ1, j]
+            work[W_VS, j] = z[Z_V, j] + h * work[W_DV1, j]
+            work[W_IS, j] = coef[j, C_E] * z[Z_I, j] + coef[j, C_Q1] * work[W_NI1, j]
+        _rates(kernels, mech_p, joint_p, coef, tau_ext, M, work, qv, vv, cv, gv, W_DQ2, W_DV2,
+               W_NI2, 1.0)
         for j in range(n):
-            qe[j] = qs[j] + 0.5 * h * (dq2[j] - dq1[j])
-            ve[j] = vs[j] + 0.5 * h * (dv2[j] - dv1[j])
-            ie[j] = i_s[j] + coef[j, C_P2] * (ni2[j] - ni1[j])
+            work[W_QE, j] = work[W_QS, j] + 0.5 * h * (work[W_DQ2, j] - work[W_DQ1, j])
+            work[W_VE, j] = work[W_VS, j] + 0.5 * h * (work[W_DV2, j] - work[W_DV1, j])
+            work[W_IE, j] = work[W_IS, j] + coef[j, C_P2] * (work[W_NI2, j] - work[W_NI1, j])
+            work[W_POWER, j] *= 0.5 * h  # the trapezoid over the two stages
         return
     etd = method == METHOD_ETD4
     half = 0.5 * h
-    ia = work[W_IA]
     # stage a
     for j in range(n):
-        qs[j] = q0[j] + half * dq1[j]
-        vs[j] = v0[j] + half * dv1[j]
+        work[W_QS, j] = z[Z_Q, j] + half * work[W_DQ1, j]
+        work[W_VS, j] = z[Z_V, j] + half * work[W_DV1, j]
+        i0 = z[Z_I, j]
         if etd:
-            i_s[j] = coef[j, C_E2] * i0[j] + coef[j, C_Q2] * ni1[j]
+            ia = coef[j, C_E2] * i0 + coef[j, C_Q2] * work[W_NI1, j]
         else:
-            i_s[j] = i0[j] + half * (ni1[j] - coef[j, C_R_L] * i0[j])
-    for j in range(n):
-        ia[j] = i_s[j]  # stage a's current: stage c and RK4's last slopes read it
-    _rates(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, qs, vs, i_s, u,
-           tau_ext, M, work, dq2, dv2, ni2)
+            ia = i0 + half * (work[W_NI1, j] - coef[j, C_R_L] * i0)
+        work[W_IS, j] = ia
+        work[W_IA, j] = ia  # stage a's current: stage c and RK4's last slopes read it
+    _rates(kernels, mech_p, joint_p, coef,
+           tau_ext, M, work, qv, vv, cv, gv, W_DQ2, W_DV2, W_NI2, 2.0)
     # stage b (ETD's b = E_half i0 + Q_half N(a); RK4's i0 + h/2 k2)
     for j in range(n):
-        qs[j] = q0[j] + half * dq2[j]
-        vs[j] = v0[j] + half * dv2[j]
+        work[W_QS, j] = z[Z_Q, j] + half * work[W_DQ2, j]
+        work[W_VS, j] = z[Z_V, j] + half * work[W_DV2, j]
         if etd:
-            i_s[j] = coef[j, C_E2] * i0[j] + coef[j, C_Q2] * ni2[j]
+            work[W_IS, j] = coef[j, C_E2] * z[Z_I, j] + coef[j, C_Q2] * work[W_NI2, j]
         else:
-            i_s[j] = i0[j] + half * (ni2[j] - coef[j, C_R_L] * i_s[j])
-    _rates(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, qs, vs, i_s, u,
-           tau_ext, M, work, dq3, dv3, ni3)
+            work[W_IS, j] = z[Z_I, j] + half * (work[W_NI2, j]
+                                                 - coef[j, C_R_L] * work[W_IS, j])
+    _rates(kernels, mech_p, joint_p, coef,
+           tau_ext, M, work, qv, vv, cv, gv, W_DQ3, W_DV3, W_NI3, 2.0)
     # stage c (ETD's c = E_half a + Q_half (2 N(b) - N(y)); RK4's y + h k3)
     for j in range(n):
-        qs[j] = q0[j] + h * dq3[j]
-        vs[j] = v0[j] + h * dv3[j]
+        work[W_QS, j] = z[Z_Q, j] + h * work[W_DQ3, j]
+        work[W_VS, j] = z[Z_V, j] + h * work[W_DV3, j]
         if etd:
-            i_s[j] = coef[j, C_E2] * ia[j] + coef[j, C_Q2] * (2.0 * ni3[j] - ni1[j])
+            work[W_IS, j] = coef[j, C_E2] * work[W_IA, j] + coef[j, C_Q2] * (
+                2.0 * work[W_NI3, j] - work[W_NI1, j])
         else:
-            i_s[j] = i0[j] + h * (ni3[j] - coef[j, C_R_L] * i_s[j])
-    _rates(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, qs, vs, i_s, u,
-           tau_ext, M, work, dq4, dv4, ni4)
+            work[W_IS, j] = z[Z_I, j] + h * (work[W_NI3, j] - coef[j, C_R_L] * work[W_IS, j])
+    _rates(kernels, mech_p, joint_p, coef,
+           tau_ext, M, work, qv, vv, cv, gv, W_DQ4, W_DV4, W_NI4, 1.0)
     sixth = h / 6.0
     for j in range(n):
-        qe[j] = q0[j] + sixth * (dq1[j] + 2.0 * dq2[j] + 2.0 * dq3[j] + dq4[j])
-        ve[j] = v0[j] + sixth * (dv1[j] + 2.0 * dv2[j] + 2.0 * dv3[j] + dv4[j])
-    if etd:
-        for j in range(n):
-            ie[j] = (coef[j, C_E] * i0[j] + coef[j, C_F1] * ni1[j]
-                     + 2.0 * coef[j, C_F2] * (ni2[j] + ni3[j]) + coef[j, C_F3] * ni4[j])
-    else:
-        # the classical RK4 on di/dt = N - (R/L) i: its stage slopes, rebuilt from the
-        # stage currents (ia for a; b's and c's are recomputed the same way)
-        for j in range(n):
+        work[W_QE, j] = z[Z_Q, j] + sixth * (work[W_DQ1, j] + 2.0 * work[W_DQ2, j]
+                                             + 2.0 * work[W_DQ3, j] + work[W_DQ4, j])
+        work[W_VE, j] = z[Z_V, j] + sixth * (work[W_DV1, j] + 2.0 * work[W_DV2, j]
+                                             + 2.0 * work[W_DV3, j] + work[W_DV4, j])
+        work[W_POWER, j] *= sixth  # Simpson's weights 1, 2, 2, 1 over six, as RK4's
+        i0 = z[Z_I, j]
+        if etd:
+            work[W_IE, j] = (coef[j, C_E] * i0 + coef[j, C_F1] * work[W_NI1, j]
+                             + 2.0 * coef[j, C_F2] * (work[W_NI2, j] + work[W_NI3, j])
+                             + coef[j, C_F3] * work[W_NI4, j])
+        else:
+            # the classical RK4 on di/dt = N - (R/L) i: its stage slopes, rebuilt from
+            # the stage currents (ia for a; b's and c's are recomputed the same way)
             a_rl = coef[j, C_R_L]
-            i_a = ia[j]
-            k1 = ni1[j] - a_rl * i0[j]
-            k2 = ni2[j] - a_rl * i_a
-            i_b = i0[j] + half * k2
-            k3 = ni3[j] - a_rl * i_b
-            i_c = i0[j] + h * k3
-            k4 = ni4[j] - a_rl * i_c
-            ie[j] = i0[j] + sixth * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            i_a = work[W_IA, j]
+            k1 = work[W_NI1, j] - a_rl * i0
+            k2 = work[W_NI2, j] - a_rl * i_a
+            i_b = i0 + half * k2
+            k3 = work[W_NI3, j] - a_rl * i_b
+            i_c = i0 + h * k3
+            k4 = work[W_NI4, j] - a_rl * i_c
+            work[W_IE, j] = i0 + sixth * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-@nb.njit(cache=True, inline="always")
-def _friction(M, work, z, h, n):
-    """The held dry-friction torques ``work[W_F]`` of one sub-step, and their effect on
-    the end state (the module docstring's step 2). ``M`` holds the Cholesky factor of
-    the last stage's mass matrix; ``G = h M^-1`` is formed column by column."""
-    _mobility(M, work, h, n)
-    _resolve_friction(work, z, h, n)
-
-
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _mobility(M, work, h, n):
     """``G = h M^-1`` into the scratch's last n rows, column by column from the
-    Cholesky factor in ``M``."""
-    G = work[WORK_SIZE:WORK_SIZE + n]  # the scratch's last n rows
-    e = work[W_RHS]
-    col = work[W_BIAS]
+    Cholesky factor in ``M`` (rows ``W_RHS`` and ``W_C`` are its scratch)."""
     for c in range(n):
         for r in range(n):
-            e[r] = 0.0
-        e[c] = 1.0
-        _factor_solve(M, e, col, n)
+            work[W_RHS, r] = 0.0
+        work[W_RHS, c] = 1.0
+        _factor_solve(M, work, W_RHS, W_C, n)
         for r in range(n):
-            G[r, c] = h * col[r]
+            work[WORK_SIZE + r, c] = h * work[W_C, r]
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _resolve_friction(work, z, h, n):
-    """The friction problem of :func:`_friction` with ``G`` already formed."""
-    f = work[W_F]
-    level = work[W_LEVEL]
-    qe, ve = work[W_QE], work[W_VE]
-    G = work[WORK_SIZE:WORK_SIZE + n]
-    free = work[W_QS]  # the end velocity without friction
+    """The sub-step's held dry-friction torques ``work[W_F]`` (the module docstring's
+    step 2), ``G = h M^-1`` in the scratch's last n rows, and their effect on the end
+    state."""
+    G0 = WORK_SIZE
     for r in range(n):
-        free[r] = ve[r]
+        work[W_FREE, r] = work[W_VE, r]  # the end velocity without friction
     for _sweep in range(FRICTION_SWEEPS):
         change = 0.0
         scale = 0.0
         for j in range(n):
-            if level[j] <= 0.0:
+            level = work[W_LEVEL, j]
+            if level <= 0.0:
                 continue
             # joint j's end velocity with the others' torques held: free_j - sum_k!=j G f
-            r_j = free[j]
+            r_j = work[W_FREE, j]
             for k in range(n):
                 if k != j:
-                    r_j -= G[j, k] * f[k]
-            f_new = resolve_dry_friction(level[j], r_j, G[j, j])
-            change = max(change, abs(f_new - f[j]))
-            scale = max(scale, level[j])
-            f[j] = f_new
-        if change <= 1e-15 * scale:
+                    r_j -= work[G0 + j, k] * work[W_F, k]
+            f_new = resolve_dry_friction(level, r_j, work[G0 + j, j])
+            change = max(change, abs(f_new - work[W_F, j]))
+            scale = max(scale, level)
+            work[W_F, j] = f_new
+        # "not (<=)": a NaN (a diverged run) ends the sweeps too
+        if not change > 1e-15 * scale:
             break
     for r in range(n):
         dv = 0.0
         for k in range(n):
-            dv += G[r, k] * f[k]
-        ve[r] = free[r] - dv
-        qe[r] -= 0.5 * h * dv
-        if level[r] > 0.0 and abs(f[r]) < level[r] and z[Z_V, r] == 0.0:
+            dv += work[G0 + r, k] * work[W_F, k]
+        work[W_VE, r] = work[W_FREE, r] - dv
+        work[W_QE, r] -= 0.5 * h * dv
+        level = work[W_LEVEL, r]
+        if level > 0.0 and abs(work[W_F, r]) < level and z[Z_V, r] == 0.0:
             # stuck all through the sub-step: exactly still (the linear correction's
             # constant-acceleration travel differs from RK4's by round-off-sized terms,
             # which would creep over many sub-steps)
-            qe[r] = z[Z_Q, r]
-            ve[r] = 0.0
+            work[W_QE, r] = z[Z_Q, r]
+            work[W_VE, r] = 0.0
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _end_stops(joint_p, limits, M, work, drive, n):
+    """The module docstring's step 3 on the end state ``work[W_QE], work[W_VE]``: each
+    joint's stops, then each coupled limit ``a . q <= b`` (a row of ``limits``).
+
+    A coupled limit passed is a plastic impact on the coordinate ``s = a . q``: the
+    constraint's impulse acts along ``a`` (``M dv = a lambda``), so the end state moves
+    by ``M^-1 a`` times the multipliers that put ``s`` back on ``b`` and remove its
+    velocity into the limit, ``dq = (b - s) M^-1 a / (a M^-1 a)`` and, where
+    ``a . v > 0``, ``dv = -(a . v) M^-1 a / (a M^-1 a)`` (Gauss's least constraint: the
+    smallest change of kinetic energy's metric; two free bodies so coupled end with
+    their common momentum velocity). ``M`` (with the rotors) is the factor the period
+    holds (RK4's last stage; the split scheme's ``M_0``). Limits are taken one after
+    another; a joint's stop and a coupled limit pressed at once are not solved
+    together (the PHANToM's are not: its coupled limits bind inside its joint range).
+    Each joint a limit moves is flagged ``end_stop``."""
+    for j in range(n):
+        lower = joint_p[j, J_LOWER]
+        upper = joint_p[j, J_UPPER]
+        if work[W_QE, j] > upper:
+            work[W_QE, j] = upper
+            if work[W_VE, j] > 0.0:
+                work[W_VE, j] = 0.0
+            drive[D_END_STOP, j] = 1.0
+        elif work[W_QE, j] < lower:
+            work[W_QE, j] = lower
+            if work[W_VE, j] < 0.0:
+                work[W_VE, j] = 0.0
+            drive[D_END_STOP, j] = 1.0
+    for k in range(limits.shape[0]):
+        s = 0.0
+        for j in range(n):
+            s += limits[k, j] * work[W_QE, j]
+        bound = limits[k, n]
+        if s > bound:
+            for j in range(n):
+                work[W_LIMA, j] = limits[k, j]
+            _factor_solve(M, work, W_LIMA, W_LIMW, n)
+            den = 0.0
+            sv = 0.0
+            for j in range(n):
+                den += limits[k, j] * work[W_LIMW, j]
+                sv += limits[k, j] * work[W_VE, j]
+            mu = (bound - s) / den
+            nu = -sv / den if sv > 0.0 else 0.0
+            for j in range(n):
+                work[W_QE, j] += mu * work[W_LIMW, j]
+                work[W_VE, j] += nu * work[W_LIMW, j]
+                if limits[k, j] != 0.0:
+                    drive[D_END_STOP, j] = 1.0
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _events(split, joint_p, limits, coef, n_sub, h, z, M, work, drive):
+    """The sub-step's events after its integration (the module docstring's steps 2
+    and 3), the joint's port work, the drive's means, and the end state into ``z``.
+
+    Port work, per joint, ``int k_t r i qd dt`` over the sub-step: the stepped methods'
+    own quadrature of the stages (``work[W_POWER]``), less dry friction's share (its
+    velocity change ``-G f`` grows linearly over the sub-step: ``k_t r (G f) h (i_0 / 6
+    + i_end / 3)``, Simpson's rule on ``i t / h``); the split scheme's closed form of
+    the current against the velocity taken linear between the sub-step's ends
+    (``k_t r int i dt`` and ``k_t r int (h - t) i dt`` in ``work[W_KI], work[W_KM]``):
+    ``v_b K_I - (v_b - v_a) K_M / h``. At an end stop's sub-step the end velocity is
+    the stop's."""
+    n = z.shape[1]
+    any_friction = False
+    for j in range(n):
+        level = dry_friction_level(joint_p[j, J_COULOMB], joint_p[j, J_STATIC],
+                                   joint_p[j, J_STRIBECK], z[Z_V, j])
+        work[W_LEVEL, j] = level
+        work[W_F, j] = 0.0
+        if level > 0.0:
+            any_friction = True
+    if any_friction:
+        if not split:
+            _mobility(M, work, h, n)  # the split scheme's is the period's, formed once
+        _resolve_friction(work, z, h, n)
+    if not split:
+        for j in range(n):
+            pw = work[W_POWER, j]
+            if any_friction:
+                pw -= (coef[j, C_TORQUE] * (work[W_FREE, j] - work[W_VE, j]) * h
+                       * (z[Z_I, j] / 6.0 + work[W_IE, j] / 3.0))
+            drive[D_WORK, j] += pw
+    _end_stops(joint_p, limits, M, work, drive, n)
+    inv_sub = 1.0 / n_sub
+    for j in range(n):
+        if split:
+            vb = work[W_VE, j]
+            drive[D_WORK, j] += vb * work[W_KI, j] - (vb - z[Z_V, j]) * work[W_KM, j] / h
+        drive[D_VOLTAGE, j] += work[W_U, j] * inv_sub
+        drive[D_FRICTION, j] += work[W_F, j] * inv_sub
+        z[Z_Q, j] = work[W_QE, j]
+        z[Z_V, j] = work[W_VE, j]
+        z[Z_I, j] = work[W_IE, j]
 
 
 @nb.njit(cache=True, inline="always")
@@ -472,32 +632,53 @@ def _clamp(u, supply):
     return u
 
 
-@nb.njit(cache=True, inline="always")
-def _slow_acceleration(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, q, v,
-                       i, tau_ext, Mbuf, F0, work, out):
-    """The split scheme's slow acceleration at ``(q, v, i)``:
-    ``M(q)^-1 (k_t r i + tau_ext - b v - c - g) - M_0^-1 k_t r i`` (``M`` with the
-    rotors; ``F0`` holds the Cholesky factor of ``M_0``, the tick's first). The
-    second term is what the sub-steps integrate (:func:`_split_period`)."""
-    n = q.shape[0]
-    c = work[W_BIAS]
-    g = work[W_RHS]
-    mass_matrix(mech_p, q, Mbuf)
-    bias_torque(mech_p, q, v, c)
-    gravity_torque(mech_p, q, g)
-    for j in range(n):
-        Mbuf[j, j] += coef[j, C_ROTOR]
-        g[j] = (coef[j, C_TORQUE] * i[j] - joint_p[j, J_DAMPING] * v[j] + tau_ext[j]
-                - c[j] - g[j])
-    _cholesky_solve(Mbuf, g, out, n)
-    for j in range(n):
-        g[j] = coef[j, C_TORQUE] * i[j]
-    _factor_solve(F0, g, c, n)
-    for j in range(n):
-        out[j] -= c[j]
+@nb.njit(cache=True, error_model="numpy")
+def _stepped_period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M,
+                    work, drive, qv, vv, cv, gv):
+    """RK4, ETD4, ETD2 over one period: ``n_sub`` sub-steps, each with its events."""
+    n = z.shape[1]
+    h = period / n_sub
+    gain_col = C_GAIN_RK4 if method == METHOD_RK4 else C_GAIN
+    for _s in range(n_sub):
+        for j in range(n):
+            work[W_U, j] = work[W_U0, j]
+        _substep(method, kernels, mech_p, joint_p, coef, h, z, tau_ext, M, work, qv, vv, cv, gv)
+        # 1. the current limit: move the limited joints' voltages, integrate again; then
+        # one secant step on what the second integration missed (the end current is
+        # affine in the voltage but for the mechanism's change with the displacement)
+        again = False
+        for j in range(n):
+            imax = joint_p[j, J_IMAX]
+            ie = work[W_IE, j]
+            work[W_BOUND, j] = 0.0
+            if ie > imax or ie < -imax:
+                bound = imax if ie > 0.0 else -imax
+                work[W_BOUND, j] = bound
+                work[W_U_FIRST, j] = work[W_U, j]
+                work[W_I_FIRST, j] = ie
+                work[W_U, j] = _clamp(work[W_U, j] + (bound - ie) / coef[j, gain_col],
+                                      joint_p[j, J_SUPPLY])
+                drive[D_LIMITED, j] = 1.0
+                again = True
+        if again:
+            _substep(method, kernels, mech_p, joint_p, coef, h, z, tau_ext, M, work, qv, vv, cv, gv)
+            again = False
+            for j in range(n):
+                bound = work[W_BOUND, j]
+                ie = work[W_IE, j]
+                if bound != 0.0 and abs(ie - bound) > 1e-12 * abs(bound):
+                    du = work[W_U, j] - work[W_U_FIRST, j]
+                    slope = (ie - work[W_I_FIRST, j]) / du if du != 0.0 else coef[j, gain_col]
+                    work[W_U, j] = _clamp(work[W_U, j] + (bound - ie) / slope,
+                                          joint_p[j, J_SUPPLY])
+                    again = True
+            if again:
+                _substep(method, kernels, mech_p, joint_p, coef, h, z, tau_ext, M, work, qv, vv, cv,
+                         gv)
+        _events(False, joint_p, limits, coef, n_sub, h, z, M, work, drive)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _current_moments(coef, j, tau, decay, i0, u, v0, w):
     """Joint ``j``'s current over ``tau`` s from ``i0`` with ``u`` held and the joint's
     velocity ``v0 + w t`` in the back-EMF, in closed form: ``di/dt = -a i + (u - k_e r
@@ -505,20 +686,20 @@ def _current_moments(coef, j, tau, decay, i0, u, v0, w):
     (L a)``, ``A = ((u - k_e r v0) / L - B) / a``. Returns the end current, its integral
     over ``tau`` and its first moment ``int (tau - t) i dt``; ``decay`` is
     ``e^(-a tau)``."""
-    a = coef[j, C_R_L]
+    inv_a = coef[j, C_L_R]
     inv_l = coef[j, C_INV_L]
-    b = -coef[j, C_EMF] * w * inv_l / a
-    big_a = ((u - coef[j, C_EMF] * v0) * inv_l - b) / a
+    b = -coef[j, C_EMF] * w * inv_l * inv_a
+    big_a = ((u - coef[j, C_EMF] * v0) * inv_l - b) * inv_a
     rest = i0 - big_a
-    phi1_tau = (1.0 - decay) / a  # tau phi_1(-a tau)
+    phi1_tau = (1.0 - decay) * inv_a  # tau phi_1(-a tau)
     end = big_a + b * tau + rest * decay
     integral = big_a * tau + 0.5 * b * tau * tau + rest * phi1_tau
     moment = (0.5 * big_a * tau * tau + b * tau * tau * tau / 6.0
-              + rest * (tau - phi1_tau) / a)
+              + rest * (tau - phi1_tau) * inv_a)
     return end, integral, moment
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _stage_current(coef, joint_p, j, tau, decay, i0, u, v0, w):
     """:func:`_current_moments` over a stage of ``tau`` s, its voltage moved as the
     sub-steps' current limit moves it where the end current would pass ``+-I_max``
@@ -534,89 +715,101 @@ def _stage_current(coef, joint_p, j, tau, decay, i0, u, v0, w):
     return end, integral, moment
 
 
-@nb.njit(cache=True)
-def _split_period(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, n_sub,
-                  period, z, duty, tau_ext, M, work, drive):
+@nb.njit(cache=True, error_model="numpy")
+def _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv, vv, cv, gv, r_i,
+                       r_out):
+    """The split scheme's slow acceleration at ``(work[W_QS], work[W_VS], work[r_i])``:
+    ``M(q)^-1 (k_t r i + tau_ext - b v - c - g) - M_0^-1 k_t r i`` (``M`` with the
+    rotors, into ``Ms``; ``M`` holds the Cholesky factor of ``M_0``, the tick's first)
+    into ``work[r_out]``. The second term is what the sub-steps integrate."""
+    n = work.shape[1]
+    _evaluate(kernels, mech_p, qv, vv, Ms, cv, gv)
+    for j in range(n):
+        Ms[j, j] += coef[j, C_ROTOR]
+        work[W_RHS, j] = (coef[j, C_TORQUE] * work[r_i, j]
+                          - joint_p[j, J_DAMPING] * work[W_VS, j] + tau_ext[j]
+                          - work[W_C, j] - work[W_G, j])
+    _cholesky(Ms, n)
+    _factor_solve(Ms, work, W_RHS, r_out, n)
+    for j in range(n):
+        work[W_RHS, j] = coef[j, C_TORQUE] * work[r_i, j]
+    _factor_solve(M, work, W_RHS, W_C, n)
+    for j in range(n):
+        work[r_out, j] -= work[W_C, j]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M, work, drive,
+                  qv, vv, cv, gv, Ms):
     """:data:`METHOD_SPLIT` over one period (see the module's docstring)."""
     n = z.shape[1]
     H = period
     h = H / n_sub
-    q0, v0, i0 = work[W_U_FIRST], work[W_I_FIRST], work[W_BOUND]
-    for j in range(n):
-        q0[j] = z[Z_Q, j]
-        v0[j] = z[Z_V, j]
-        i0[j] = z[Z_I, j]
-    u = work[W_U]
-    s1, s2, s3, s4 = work[W_DV1], work[W_DV2], work[W_DV3], work[W_DV4]
-    qs, vs, i_s = work[W_QS], work[W_VS], work[W_IS]
-    x = work[W_IA]
-    i_half, int_half = work[W_NI1], work[W_NI2]
-    ki, km = work[W_NI3], work[W_NI4]
-    di, dm = work[W_DQ1], work[W_DQ4]
-    v2, v3 = work[W_DQ2], work[W_DQ3]
-    qe, ve, ie = work[W_QE], work[W_VE], work[W_IE]
-    f = work[W_F]
-    level = work[W_LEVEL]
-    scratch = work[WORK_SIZE:WORK_SIZE + n]
-    c = work[W_BIAS]
-    g = work[W_RHS]
     # stage 1: M_0 (factor kept in M all period) and the slow acceleration at y0
-    mass_matrix(mech_p, q0, M)
-    bias_torque(mech_p, q0, v0, c)
-    gravity_torque(mech_p, q0, g)
+    for j in range(n):
+        work[W_QS, j] = z[Z_Q, j]
+        work[W_VS, j] = z[Z_V, j]
+    _evaluate(kernels, mech_p, qv, vv, M, cv, gv)
     for j in range(n):
         M[j, j] += coef[j, C_ROTOR]
-        g[j] = -joint_p[j, J_DAMPING] * v0[j] + tau_ext[j] - c[j] - g[j]
-        u[j], _saturated = duty_to_voltage(duty[j], joint_p[j, J_SUPPLY])
-    _cholesky_solve(M, g, s1, n)
+        work[W_RHS, j] = (-joint_p[j, J_DAMPING] * z[Z_V, j] + tau_ext[j] - work[W_C, j]
+                          - work[W_G, j])
+    _cholesky(M, n)
+    _factor_solve(M, work, W_RHS, W_S1, n)
     # x = M_0^-1 k_t r i0: the current's share of the start acceleration
     for j in range(n):
-        g[j] = coef[j, C_TORQUE] * i0[j]
-    _factor_solve(M, g, x, n)
+        work[W_RHS, j] = coef[j, C_TORQUE] * z[Z_I, j]
+    _factor_solve(M, work, W_RHS, W_X, n)
     # stages 2 and 3 (t = H/2) and 4 (t = H): RK4's states for (q, v); the current's
     # integral over the stage in closed form, the velocity's slope the stage's
     for j in range(n):
         decay = 1.0
         for _s in range(n_sub):
             decay *= coef[j, C_E]
-        ie[j] = decay  # e^(-a H), kept for stage 4
-        decay_half = math.sqrt(decay)
-        i_half[j], int_half[j], _m = _stage_current(coef, joint_p, j, 0.5 * H, decay_half,
-                                                    i0[j], u[j], v0[j], s1[j] + x[j])
-        ki[j] = coef[j, C_TORQUE] * int_half[j]
-    _factor_solve(M, ki, di, n)
+        work[W_IE, j] = decay  # e^(-a H), kept for stage 4
+        i_half, int_half, _m = _stage_current(coef, joint_p, j, 0.5 * H, math.sqrt(decay),
+                                              z[Z_I, j], work[W_U0, j], z[Z_V, j],
+                                              work[W_S1, j] + work[W_X, j])
+        work[W_IHALF, j] = i_half
+        work[W_KI, j] = coef[j, C_TORQUE] * int_half
+    _factor_solve(M, work, W_KI, W_DI, n)
     for j in range(n):
-        qs[j] = q0[j] + 0.5 * H * v0[j]
-        v2[j] = v0[j] + 0.5 * H * s1[j] + di[j]
-    _slow_acceleration(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, qs, v2,
-                       i_half, tau_ext, scratch, M, work, s2)
+        work[W_QS, j] = z[Z_Q, j] + 0.5 * H * z[Z_V, j]
+        work[W_VS, j] = z[Z_V, j] + 0.5 * H * work[W_S1, j] + work[W_DI, j]
+    _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv, vv, cv, gv,
+                       W_IHALF, W_S2)
     for j in range(n):
-        qs[j] = q0[j] + 0.5 * H * v2[j]
-        v3[j] = v0[j] + 0.5 * H * s2[j] + di[j]
-    _slow_acceleration(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, qs, v3,
-                       i_half, tau_ext, scratch, M, work, s3)
+        # q3 from v2 (still in W_VS), then v3 over it
+        work[W_QS, j] = z[Z_Q, j] + 0.5 * H * work[W_VS, j]
+        work[W_VS, j] = z[Z_V, j] + 0.5 * H * work[W_S2, j] + work[W_DI, j]
+    _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv, vv, cv, gv,
+                       W_IHALF, W_S3)
     for j in range(n):
-        i_s[j], integral, _m = _stage_current(coef, joint_p, j, H, ie[j], i0[j], u[j],
-                                              v0[j], s3[j] + x[j])
-        ki[j] = coef[j, C_TORQUE] * integral
-    _factor_solve(M, ki, di, n)
+        i_end, integral, _m = _stage_current(coef, joint_p, j, H, work[W_IE, j], z[Z_I, j],
+                                             work[W_U0, j], z[Z_V, j],
+                                             work[W_S3, j] + work[W_X, j])
+        work[W_IS, j] = i_end
+        work[W_KI, j] = coef[j, C_TORQUE] * integral
+    _factor_solve(M, work, W_KI, W_DI, n)
     for j in range(n):
-        qs[j] = q0[j] + H * v3[j]
-        vs[j] = v0[j] + H * s3[j] + di[j]
-    _slow_acceleration(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, qs, vs,
-                       i_s, tau_ext, scratch, M, work, s4)
+        work[W_QS, j] = z[Z_Q, j] + H * work[W_VS, j]
+        work[W_VS, j] = z[Z_V, j] + H * work[W_S3, j] + work[W_DI, j]
+    _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv, vv, cv, gv, W_IS,
+                       W_S4)
     # the slow acceleration over the period: the quadratic p(theta), theta = t / H,
     # through s1 at 0, (s2 + s3) / 2 at 1/2, s4 at 1 (RK4's weights when integrated)
     for j in range(n):
-        mid = 0.5 * (s2[j] + s3[j])
-        b1 = -3.0 * s1[j] + 4.0 * mid - s4[j]
-        b2 = 2.0 * s1[j] - 4.0 * mid + 2.0 * s4[j]
-        s2[j] = b1  # s2, s3 now hold p's coefficients
-        s3[j] = b2
+        s1 = work[W_S1, j]
+        s4 = work[W_S4, j]
+        mid = 0.5 * (work[W_S2, j] + work[W_S3, j])
+        work[W_S2, j] = -3.0 * s1 + 4.0 * mid - s4  # s2, s3 now hold p's coefficients
+        work[W_S3, j] = 2.0 * s1 - 4.0 * mid + 2.0 * s4
     _mobility(M, work, h, n)  # G = h M_0^-1, held over the period
+    inv_sub = 1.0 / n_sub
+    HH = H * H
     for _k in range(n_sub):
-        ta = _k / n_sub
-        tb = (_k + 1) / n_sub
+        ta = _k * inv_sub
+        tb = (_k + 1) * inv_sub
         ta2, tb2 = ta * ta, tb * tb
         ta3, tb3 = ta2 * ta, tb2 * tb
         # int p d theta and int (tb - theta) p d theta over [ta, tb], per coefficient
@@ -625,59 +818,89 @@ def _split_period(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coe
         m1 = tb * w1 - w2
         m2 = tb * w2 - 0.25 * (tb2 * tb2 - ta2 * ta2)
         for j in range(n):
-            g[j] = coef[j, C_TORQUE] * z[Z_I, j]
-        _factor_solve(M, g, x, n)
+            work[W_RHS, j] = coef[j, C_TORQUE] * z[Z_I, j]
+        _factor_solve(M, work, W_RHS, W_X, n)
         for j in range(n):
-            slope = s1[j] + ta * s2[j] + ta2 * s3[j] + x[j]
+            slope = work[W_S1, j] + ta * work[W_S2, j] + ta2 * work[W_S3, j] + work[W_X, j]
             vj = z[Z_V, j]
-            u[j], _saturated = duty_to_voltage(duty[j], joint_p[j, J_SUPPLY])
+            u = work[W_U0, j]
             end, integral, moment = _current_moments(coef, j, h, coef[j, C_E], z[Z_I, j],
-                                                     u[j], vj, slope)
+                                                     u, vj, slope)
             # 1. the current limit: the end current is affine in the held voltage
             imax = joint_p[j, J_IMAX]
             if end > imax or end < -imax:
                 bound = imax if end > 0.0 else -imax
-                u[j] = _clamp(u[j] + (bound - end) / coef[j, C_GAIN], joint_p[j, J_SUPPLY])
+                u = _clamp(u + (bound - end) / coef[j, C_GAIN], joint_p[j, J_SUPPLY])
                 end, integral, moment = _current_moments(coef, j, h, coef[j, C_E],
-                                                         z[Z_I, j], u[j], vj, slope)
+                                                         z[Z_I, j], u, vj, slope)
                 drive[D_LIMITED, j] = 1.0
-            ie[j] = end
-            ki[j] = coef[j, C_TORQUE] * integral
-            km[j] = coef[j, C_TORQUE] * moment
-        _factor_solve(M, ki, di, n)
-        _factor_solve(M, km, dm, n)
-        any_friction = False
+            work[W_U, j] = u
+            work[W_IE, j] = end
+            work[W_KI, j] = coef[j, C_TORQUE] * integral
+            work[W_KM, j] = coef[j, C_TORQUE] * moment
+        _factor_solve(M, work, W_KI, W_DI, n)
+        _factor_solve(M, work, W_KM, W_DM, n)
         for j in range(n):
-            ve[j] = z[Z_V, j] + H * (w0 * s1[j] + w1 * s2[j] + w2 * s3[j]) + di[j]
-            qe[j] = (z[Z_Q, j] + h * z[Z_V, j]
-                     + H * H * (m0 * s1[j] + m1 * s2[j] + m2 * s3[j]) + dm[j])
-            # 2. dry friction, as the other methods (G from M_0)
-            level[j] = dry_friction_level(joint_p[j, J_COULOMB], joint_p[j, J_STATIC],
-                                          joint_p[j, J_STRIBECK], z[Z_V, j])
-            f[j] = 0.0
-            if level[j] > 0.0:
-                any_friction = True
-        if any_friction:
-            _resolve_friction(work, z, h, n)
-        for j in range(n):
-            drive[D_VOLTAGE, j] += u[j] / n_sub
-            drive[D_FRICTION, j] += f[j] / n_sub
-            # 3. end stops: a plastic impact, then held while pressed
-            lower = joint_p[j, J_LOWER]
-            upper = joint_p[j, J_UPPER]
-            if qe[j] > upper:
-                qe[j] = upper
-                if ve[j] > 0.0:
-                    ve[j] = 0.0
-                drive[D_END_STOP, j] = 1.0
-            elif qe[j] < lower:
-                qe[j] = lower
-                if ve[j] < 0.0:
-                    ve[j] = 0.0
-                drive[D_END_STOP, j] = 1.0
-            z[Z_Q, j] = qe[j]
-            z[Z_V, j] = ve[j]
-            z[Z_I, j] = ie[j]
+            s1, b1, b2 = work[W_S1, j], work[W_S2, j], work[W_S3, j]
+            work[W_VE, j] = z[Z_V, j] + H * (w0 * s1 + w1 * b1 + w2 * b2) + work[W_DI, j]
+            work[W_QE, j] = (z[Z_Q, j] + h * z[Z_V, j] + HH * (m0 * s1 + m1 * b1 + m2 * b2)
+                             + work[W_DM, j])
+        _events(True, joint_p, limits, coef, n_sub, h, z, M, work, drive)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, duty, tau_ext, M,
+            work, drive):
+    """The one period of :func:`articulated_step` and :func:`articulated_period`."""
+    n = z.shape[1]
+    # the only array views of the period: the stage rows and the stage matrix the
+    # mechanism's kernels write (each view costs two atomic reference counts)
+    qv = work[W_QS]
+    vv = work[W_VS]
+    cv = work[W_C]
+    gv = work[W_G]
+    for j in range(n):
+        drive[D_VOLTAGE, j] = 0.0
+        drive[D_FRICTION, j] = 0.0
+        drive[D_LIMITED, j] = 0.0
+        drive[D_END_STOP, j] = 0.0
+        drive[D_WORK, j] = 0.0
+        volts, saturated = duty_to_voltage(duty[j], joint_p[j, J_SUPPLY])
+        work[W_U0, j] = volts
+        drive[D_SATURATED, j] = 1.0 if saturated else 0.0
+    if method == METHOD_SPLIT:
+        Ms = work[WORK_SIZE:WORK_SIZE + n]
+        _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M, work,
+                      drive, qv, vv, cv, gv, Ms)
+    else:
+        _stepped_period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext,
+                        M, work, drive, qv, vv, cv, gv)
+
+
+_STEP_SIGNATURE = types.void(
+    types.int64, DYNAMICS_TYPE, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
+    types.float64, MATRIX, VECTOR, VECTOR, MATRIX, MATRIX, MATRIX)
+
+
+@nb.njit(_STEP_SIGNATURE, cache=True)
+def articulated_step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period, z, duty,
+                     tau_ext, M, work, drive):
+    """Integrate the plant over one period with each joint's ``duty`` held.
+
+    ``dynamics``: the mechanism's fused kernel
+    (:func:`hapticlab.mechanism.base.dynamics_kernel`); ``limits`` (K, n + 1): the
+    coupled limits (:func:`coupled_limit_table`; K may be 0); ``z`` (3, n;
+    :data:`STATE_ROWS`) goes from ``z(t_k)`` to ``z(t_k+1)`` in place; ``coef``:
+    :func:`electrical_coefficients` for ``h = period / n_sub``; ``tau_ext`` (n,): a
+    joint torque held over the period; ``M`` (n, n) and ``work`` (:data:`WORK_SIZE` +
+    n, n): scratch; ``drive`` (:data:`DRIVE_ROWS`, n) receives the means over the
+    sub-steps of the voltage (V) and the dry friction torque (N m), the flags (1.0 or
+    0.0) saturated, current-limited, at an end stop, and each joint's port work over
+    the period (J). A run that diverges (RK4 on the current past its stability
+    bound) gives a state that is not finite, never an exception.
+    """
+    _period(method, (dynamics,), mech_p, joint_p, limits, coef, n_sub, period, z, duty,
+            tau_ext, M, work, drive)
 
 
 _PERIOD_SIGNATURE = types.void(
@@ -688,109 +911,25 @@ _PERIOD_SIGNATURE = types.void(
 @nb.njit(_PERIOD_SIGNATURE, cache=True)
 def articulated_period(method, mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef,
                        n_sub, period, z, duty, tau_ext, M, work, drive):
-    """Integrate the plant over one period with each joint's ``duty`` held.
-
-    ``z`` (3, n; :data:`STATE_ROWS`) goes from ``z(t_k)`` to ``z(t_k+1)`` in place;
-    ``coef``: :func:`electrical_coefficients` for ``h = period / n_sub``;
-    ``tau_ext`` (n,): a joint torque held over the period; ``M`` (n, n) and ``work``
-    (:data:`WORK_SIZE` + n, n): scratch; ``drive`` (:data:`DRIVE_ROWS`, n) receives the
-    means over the sub-steps of the voltage (V) and the dry friction torque (N m),
-    and the flags (1.0 or 0.0) saturated, current-limited, at an end stop.
-    """
-    n = z.shape[1]
-    h = period / n_sub
-    u = work[W_U]
-    qe, ve, ie = work[W_QE], work[W_VE], work[W_IE]
-    f = work[W_F]
-    level = work[W_LEVEL]
-    bound_j, u_first, i_first = work[W_BOUND], work[W_U_FIRST], work[W_I_FIRST]
-    for j in range(n):
-        drive[D_VOLTAGE, j] = 0.0
-        drive[D_FRICTION, j] = 0.0
-        drive[D_LIMITED, j] = 0.0
-        drive[D_END_STOP, j] = 0.0
-        _volts, saturated = duty_to_voltage(duty[j], joint_p[j, J_SUPPLY])
-        drive[D_SATURATED, j] = 1.0 if saturated else 0.0
-    if method == METHOD_SPLIT:
-        _split_period(mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, n_sub,
-                      period, z, duty, tau_ext, M, work, drive)
-        return
-    for _s in range(n_sub):
-        for j in range(n):
-            u[j], _saturated = duty_to_voltage(duty[j], joint_p[j, J_SUPPLY])
-        _substep(method, mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef, h,
-                 z, tau_ext, M, work)
-        # 1. the current limit: move the limited joints' voltages, integrate again; then
-        # one secant step on what the second integration missed (the end current is
-        # affine in the voltage but for the mechanism's change with the displacement)
-        gain_col = C_GAIN_RK4 if method == METHOD_RK4 else C_GAIN
-        again = False
-        for j in range(n):
-            imax = joint_p[j, J_IMAX]
-            bound_j[j] = 0.0
-            if ie[j] > imax or ie[j] < -imax:
-                bound_j[j] = imax if ie[j] > 0.0 else -imax
-                u_first[j] = u[j]
-                i_first[j] = ie[j]
-                u[j] = _clamp(u[j] + (bound_j[j] - ie[j]) / coef[j, gain_col],
-                              joint_p[j, J_SUPPLY])
-                drive[D_LIMITED, j] = 1.0
-                again = True
-        if again:
-            _substep(method, mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef,
-                     h, z, tau_ext, M, work)
-            again = False
-            for j in range(n):
-                if bound_j[j] != 0.0 and abs(ie[j] - bound_j[j]) > 1e-12 * abs(bound_j[j]):
-                    slope = (ie[j] - i_first[j]) / (u[j] - u_first[j]) if u[j] != u_first[
-                        j] else coef[j, gain_col]
-                    u[j] = _clamp(u[j] + (bound_j[j] - ie[j]) / slope, joint_p[j, J_SUPPLY])
-                    again = True
-            if again:
-                _substep(method, mass_matrix, bias_torque, gravity_torque, mech_p, joint_p,
-                         coef, h, z, tau_ext, M, work)
-        # 2. dry friction, per joint (see the module's docstring)
-        any_friction = False
-        for j in range(n):
-            level[j] = dry_friction_level(joint_p[j, J_COULOMB], joint_p[j, J_STATIC],
-                                          joint_p[j, J_STRIBECK], z[Z_V, j])
-            f[j] = 0.0
-            if level[j] > 0.0:
-                any_friction = True
-        if any_friction:
-            _friction(M, work, z, h, n)
-        for j in range(n):
-            drive[D_VOLTAGE, j] += u[j] / n_sub
-            drive[D_FRICTION, j] += f[j] / n_sub
-            # 3. end stops: a plastic impact, then held while pressed
-            lower = joint_p[j, J_LOWER]
-            upper = joint_p[j, J_UPPER]
-            if qe[j] > upper:
-                qe[j] = upper
-                if ve[j] > 0.0:
-                    ve[j] = 0.0
-                drive[D_END_STOP, j] = 1.0
-            elif qe[j] < lower:
-                qe[j] = lower
-                if ve[j] < 0.0:
-                    ve[j] = 0.0
-                drive[D_END_STOP, j] = 1.0
-            z[Z_Q, j] = qe[j]
-            z[Z_V, j] = ve[j]
-            z[Z_I, j] = ie[j]
+    """:func:`articulated_step` with the mechanism's three kernels called in turn and
+    no coupled limit: the call of the first tranche, kept."""
+    # M[:0]: no coupled limit (an empty table of the same type, without an allocation)
+    _period(method, (mass_matrix, bias_torque, gravity_torque), mech_p, joint_p, M[:0], coef,
+            n_sub, period, z, duty, tau_ext, M, work, drive)
 
 
 _RUN_SIGNATURE = types.void(
-    types.int64, MASS_MATRIX_TYPE, BIAS_TORQUE_TYPE, GRAVITY_TORQUE_TYPE, READONLY_VECTOR,
-    MATRIX, types.int64, types.float64, MATRIX, MATRIX, MATRIX, types.float64[:, :, ::1])
+    types.int64, DYNAMICS_TYPE, READONLY_VECTOR, MATRIX, MATRIX, types.int64,
+    types.float64, MATRIX, MATRIX, MATRIX, types.float64[:, :, ::1], types.float64[:, :, ::1])
 
 
 @nb.njit(_RUN_SIGNATURE, cache=True)
-def run_open_loop(method, mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, n_sub,
-                  period, z, duty, tau_ext, log):
+def run_open_loop(method, dynamics, mech_p, joint_p, limits, n_sub, period, z, duty, tau_ext,
+                  log, drive_log):
     """Step the plant ``duty.shape[0]`` periods with ``duty[k]`` and ``tau_ext[k]`` held
     over period ``k``; ``log[k]`` receives ``z(t_k)`` (``log`` has one more row, the
-    final state). No sensors, no controller: the plant alone (tests, bench)."""
+    final state), ``drive_log[k]`` period ``k``'s ``drive``. No sensors, no controller:
+    the plant alone (tests, bench)."""
     n = z.shape[1]
     coef = np.empty((n, len(COEF_FIELDS)))
     electrical_coefficients(joint_p, period / n_sub, coef)
@@ -799,8 +938,9 @@ def run_open_loop(method, mass_matrix, bias_torque, gravity_torque, mech_p, join
     drive = np.zeros((len(DRIVE_ROWS), n))
     for k in range(duty.shape[0]):
         log[k] = z
-        articulated_period(method, mass_matrix, bias_torque, gravity_torque, mech_p, joint_p,
-                           coef, n_sub, period, z, duty[k], tau_ext[k], M, work, drive)
+        articulated_step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period, z,
+                         duty[k], tau_ext[k], M, work, drive)
+        drive_log[k] = drive
     log[duty.shape[0]] = z
 
 
@@ -829,3 +969,14 @@ def device_joint_table(device) -> np.ndarray:
         for name in JOINT_FIELDS:
             columns[name].append(float(values[name]))
     return pack_joints(**columns)
+
+
+def coupled_limit_table(device) -> np.ndarray:
+    """The device's coupled limits (:attr:`hapticlab.device.articulated.ArticulatedDevice.
+    coupled_limits`, each ``sum_j a_j q_j <= b``) as the table ``limits`` of
+    :func:`articulated_step`: one row per limit, its ``n`` coefficients then ``b``
+    (K, n + 1); (0, n + 1) where it has none."""
+    n = device.dof
+    rows = [[*map(float, coefficients), float(upper)]
+            for coefficients, upper in device.coupled_limits]
+    return np.array(rows, dtype=float).reshape(len(rows), n + 1)

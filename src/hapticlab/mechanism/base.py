@@ -46,7 +46,12 @@ class MechanismKernels(NamedTuple):
     * ``jacobian(p, q, J)``: ``J[:, :] = df/dq`` (task_dim, dof);
     * ``mass_matrix(p, q, M)``: ``M(q)`` of the links (dof, dof);
     * ``bias_torque(p, q, qd, c)``: ``c = C(q, qd) qd`` (dof,);
-    * ``gravity_torque(p, q, g)``: the torques that hold ``q`` still (dof,).
+    * ``gravity_torque(p, q, g)``: the torques that hold ``q`` still (dof,);
+    * ``dynamics(p, q, qd, M, c, g)`` (optional): the last three in one call, so that
+      a mechanism can share its sines and cosines and its closed chain's passive
+      solution between them (the engine calls it four times a tick,
+      :mod:`hapticlab.engine.articulated_plant`). Where a mechanism gives none,
+      :func:`dynamics_kernel` composes the three.
     """
 
     forward_kinematics: Callable
@@ -54,6 +59,41 @@ class MechanismKernels(NamedTuple):
     mass_matrix: Callable
     bias_torque: Callable
     gravity_torque: Callable
+    dynamics: Callable | None = None
+
+
+#: the composed fallbacks of :func:`dynamics_kernel`, by the three kernels they call
+_COMPOSED: dict[tuple[int, int, int], Callable] = {}
+
+
+def compose_dynamics(mass_matrix: Callable, bias_torque: Callable,
+                     gravity_torque: Callable) -> Callable:
+    """The generic fused kernel ``dynamics(p, q, qd, M, c, g)``: the three kernels
+    called in turn (compiled here, not cached on disk: a closure over its kernels
+    would key numba's cache by objects a later process cannot find)."""
+    key = (id(mass_matrix), id(bias_torque), id(gravity_torque))
+    if key not in _COMPOSED:
+        import numba as nb  # here: importing this module stays cheap
+
+        @nb.njit(cache=False)
+        def dynamics(p, q, qd, M, c, g):
+            mass_matrix(p, q, M)
+            bias_torque(p, q, qd, c)
+            gravity_torque(p, q, g)
+
+        # the key's kernels stay referenced, so that their ids stay theirs
+        dynamics.composed_of = (mass_matrix, bias_torque, gravity_torque)
+        _COMPOSED[key] = dynamics
+    return _COMPOSED[key]
+
+
+def dynamics_kernel(mechanism: Mechanism) -> Callable:
+    """The mechanism's fused ``dynamics`` kernel, or :func:`compose_dynamics` of its
+    three where it gives none."""
+    k = mechanism.kernels
+    if k.dynamics is not None:
+        return k.dynamics
+    return compose_dynamics(k.mass_matrix, k.bias_torque, k.gravity_torque)
 
 
 class Mechanism(ABC):
@@ -111,3 +151,11 @@ class Mechanism(ABC):
         g = np.empty(self.dof)
         self.kernels.gravity_torque(self.parameters(), self._q(q), g)
         return g
+
+    def dynamics(self, q, qd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(M(q), c(q, qd), g(q))`` from the fused kernel (:func:`dynamics_kernel`)."""
+        M = np.empty((self.dof, self.dof))
+        c = np.empty(self.dof)
+        g = np.empty(self.dof)
+        dynamics_kernel(self)(self.parameters(), self._q(q), self._q(qd), M, c, g)
+        return M, c, g

@@ -188,9 +188,9 @@ def jacobian(p, q, J):
 
 
 @njit(cache=True)
-def _passive_rows(p, q0, q1):
-    """``dphi_i/dq`` for both distal links, the distal angles and J:
-    ``(s00, s01, s10, s11, phi0, phi1, j00, j01, j10, j11)``."""
+def _passive_state(p, q0, q1):
+    """``dphi_i/dq`` for both distal links, the distal angles, J and the pose:
+    ``(s00, s01, s10, s11, phi0, phi1, j00, j01, j10, j11, e0x, e0y, e1x, e1y, px, py)``."""
     lp = p[_L_PROX]
     ld2 = p[_L_DIST] * p[_L_DIST]
     j00, j01, j10, j11, e0x, e0y, e1x, e1y, px, py = _jacobian_entries(p, q0, q1)
@@ -209,13 +209,25 @@ def _passive_rows(p, q0, q1):
     s11 = (-r1y * (j01 - d1x) + r1x * (j11 - d1y)) / ld2
     phi0 = math.atan2(r0y, r0x)
     phi1 = math.atan2(r1y, r1x)
-    return s00, s01, s10, s11, phi0, phi1, j00, j01, j10, j11
+    return s00, s01, s10, s11, phi0, phi1, j00, j01, j10, j11, e0x, e0y, e1x, e1y, px, py
+
+
+@njit(cache=True)
+def _passive_rows(p, q0, q1):
+    """:func:`_passive_state` without the pose."""
+    return _passive_state(p, q0, q1)[:10]
 
 
 @njit(cache=True)
 def mass_matrix(p, q, M):
     """``M = S^T M_open S`` (kg m^2)."""
     s00, s01, s10, s11, phi0, phi1, _, _, _, _ = _passive_rows(p, q[0], q[1])
+    _mass_from(p, q, M, s00, s01, s10, s11, phi0, phi1)
+
+
+@njit(cache=True)
+def _mass_from(p, q, M, s00, s01, s10, s11, phi0, phi1):
+    """:func:`mass_matrix` from the passive rows."""
     M[0, 0] = 0.0
     M[0, 1] = 0.0
     M[1, 0] = 0.0
@@ -245,12 +257,17 @@ def mass_matrix(p, q, M):
 @njit(cache=True)
 def bias_torque(p, q, qd, out):
     """``c = S^T (M_open dS dq + c_open)`` (N m)."""
+    _bias_from(p, q, qd, out, _passive_state(p, q[0], q[1]))
+
+
+@njit(cache=True)
+def _bias_from(p, q, qd, out, state):
+    """:func:`bias_torque` from :func:`_passive_state`'s ``state``."""
     lp = p[_L_PROX]
     ld2 = p[_L_DIST] * p[_L_DIST]
     q0 = q[0]
     q1 = q[1]
-    s00, s01, s10, s11, phi0, phi1, j00, j01, j10, j11 = _passive_rows(p, q0, q1)
-    e0x, e0y, e1x, e1y, px, py = _pose(p, q0, q1)
+    s00, s01, s10, s11, phi0, phi1, j00, j01, j10, j11, e0x, e0y, e1x, e1y, px, py = state
     r0x = px - e0x
     r0y = py - e0y
     r1x = px - e1x
@@ -305,9 +322,15 @@ def bias_torque(p, q, qd, out):
 @njit(cache=True)
 def gravity_torque(p, q, out):
     """``g = S^T dV/dz``, ``V = -sum m g . r_com`` (N m): the torques that hold q."""
+    s00, s01, s10, s11, phi0, phi1, _, _, _, _ = _passive_rows(p, q[0], q[1])
+    _gravity_from(p, q, out, s00, s01, s10, s11, phi0, phi1)
+
+
+@njit(cache=True)
+def _gravity_from(p, q, out, s00, s01, s10, s11, phi0, phi1):
+    """:func:`gravity_torque` from the passive rows."""
     gx = p[_GX]
     gy = p[_GY]
-    s00, s01, s10, s11, phi0, phi1, _, _, _, _ = _passive_rows(p, q[0], q[1])
     out[0] = 0.0
     out[1] = 0.0
     for i in range(2):
@@ -324,12 +347,26 @@ def gravity_torque(p, q, out):
         out[1] += sb * gphi
 
 
+@njit(cache=True)
+def dynamics(p, q, qd, M, c, g):
+    """:func:`mass_matrix`, :func:`bias_torque` and :func:`gravity_torque` in one call
+    (the engine's fused kernel, :class:`hapticlab.mechanism.base.MechanismKernels`): the
+    loop's closure (the pose, its Jacobian, the passive rows: two square roots and two
+    arc tangents) solved once, not three times."""
+    state = _passive_state(p, q[0], q[1])
+    s00, s01, s10, s11, phi0, phi1 = state[0], state[1], state[2], state[3], state[4], state[5]
+    _mass_from(p, q, M, s00, s01, s10, s11, phi0, phi1)
+    _bias_from(p, q, qd, c, state)
+    _gravity_from(p, q, g, s00, s01, s10, s11, phi0, phi1)
+
+
 KERNELS = MechanismKernels(
     forward_kinematics=forward_kinematics,
     jacobian=jacobian,
     mass_matrix=mass_matrix,
     bias_torque=bias_torque,
     gravity_torque=gravity_torque,
+    dynamics=dynamics,
 )
 
 

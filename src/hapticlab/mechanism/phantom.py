@@ -275,10 +275,47 @@ def gravity_torque(p, q, g):
     g[2] = p[_G] * (0.5 * p[_L2] * ma + p[_L3] * mc - p[_L6] * p[_MDF]) * math.sin(q[2])
 
 
+@nb.njit(cache=True)
+def dynamics(p, q, qd, M, c, g):
+    """:func:`mass_matrix`, :func:`bias_torque` and :func:`gravity_torque` in one call
+    (the engine's fused kernel, :class:`hapticlab.mechanism.base.MechanismKernels`):
+    the same formulas, the four sines and cosines of ``q2`` and ``q3`` shared, the
+    double and difference angles from them (``cos 2a = c^2 - s^2``, ``sin 2a = 2 s c``,
+    ``sin(a - b) = s_a c_b - c_a s_b``, ``cos(a - b) = c_a c_b + s_a s_b``): equal to
+    the three kernels to round-off (tests/test_phantom_model.py)."""
+    a0, a2, a3, k = _yaw_coefficients(p)
+    ma, mc = p[_MA], p[_MC]
+    l1, l2, l3 = p[_L1], p[_L2], p[_L3]
+    s2, c2 = math.sin(q[1]), math.cos(q[1])
+    s3, c3 = math.sin(q[2]), math.cos(q[2])
+    sin_23 = s2 * c3 - c2 * s3  # sin(q2 - q3)
+    cos_23 = c2 * c3 + s2 * s3  # cos(q2 - q3)
+    M[0, 0] = a0 + a2 * (c2 * c2 - s2 * s2) + a3 * (c3 * c3 - s3 * s3) + k * c2 * s3
+    M[0, 1] = 0.0
+    M[0, 2] = 0.0
+    M[1, 0] = 0.0
+    M[2, 0] = 0.0
+    M[1, 1] = p[_IBEXX] + p[_ICXX] + l1 * l1 * ma + 0.25 * l1 * l1 * mc
+    M[1, 2] = -0.5 * k * sin_23
+    M[2, 1] = M[1, 2]
+    M[2, 2] = p[_IAXX] + p[_IDFXX] + 0.25 * l2 * l2 * ma + l3 * l3 * mc
+    d2 = -4.0 * a2 * s2 * c2 - k * s2 * s3  # dM11/dq2
+    d3 = -4.0 * a3 * s3 * c3 + k * c2 * c3  # dM11/dq3
+    h = 0.5 * k * cos_23
+    w1, w2, w3 = qd[0], qd[1], qd[2]
+    c[0] = w1 * (d2 * w2 + d3 * w3)
+    c[1] = -0.5 * d2 * w1 * w1 + h * w3 * w3
+    c[2] = -0.5 * d3 * w1 * w1 - h * w2 * w2
+    g[0] = 0.0
+    g[1] = p[_G] * (l1 * ma + p[_L5] * p[_MBE] + 0.5 * l1 * mc) * c2
+    g[2] = p[_G] * (0.5 * l2 * ma + l3 * mc - p[_L6] * p[_MDF]) * s3
+
+
 KERNELS = MechanismKernels(
     forward_kinematics=forward_kinematics,
     jacobian=jacobian,
     mass_matrix=mass_matrix,
     bias_torque=bias_torque,
     gravity_torque=gravity_torque,
+    dynamics=dynamics,
 )
