@@ -111,12 +111,15 @@ for all mechanisms (as the control laws are, :mod:`hapticlab.controllers.base`: 
 kernel closed over or passed as a dispatcher keys numba's on-disk cache by an
 object a later process cannot find).
 
-**Speed** (measured, ``bench/bench_ndof.py``): every vector of a period is a row of
-the caller's ``work``, addressed by its :data:`WORK_ROWS` offset, never an array view
-inside the loops (a numba view costs two atomic reference counts, which were a third
-of the period's time); the mechanism's sines and cosines are computed once per
-evaluation, not once per kernel; the period's voltages from the duty once, not per
-sub-step; ``L/R`` kept beside ``R/L`` to spare the closed forms their divisions.
+**Speed** (``bench/bench_ndof.py``): every vector of a period is a row of the
+caller's ``work``, addressed by its :data:`WORK_ROWS` offset, never an array view
+inside the loops (a numba view is reference counted); the helpers a period calls per
+stage are inlined (measured: a compiled call with a dozen array arguments cost about
+0.2 us, against 0.03 us for a fused PHANToM evaluation); the mechanism's sines and
+cosines are computed once per evaluation, not once per kernel; the period's voltages
+from the duty once, not per sub-step; ``L/R`` kept beside ``R/L`` to spare the closed
+forms their divisions. ``_substep`` stays a call (inlined, RK4's three integrations of
+a sub-step would compile its four stages twelve times).
 """
 
 from __future__ import annotations
@@ -355,7 +358,7 @@ def _overload_evaluate(kernels, mech_p, qv, vv, M, cv, gv):
     return three
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _rates(kernels, mech_p, joint_p, coef, tau_ext, M, work, qv, vv, cv, gv, r_dq, r_dv, r_ni,
            weight):
     """The rates at the stage state ``work[W_QS, W_VS, W_IS]``: ``dq = v``, ``dv = qdd``,
@@ -576,7 +579,7 @@ def _end_stops(joint_p, limits, M, work, drive, n):
                     drive[D_END_STOP, j] = 1.0
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _events(split, joint_p, limits, coef, n_sub, h, z, M, work, drive):
     """The sub-step's events after its integration (the module docstring's steps 2
     and 3), the joint's port work, the drive's means, and the end state into ``z``.
@@ -632,7 +635,7 @@ def _clamp(u, supply):
     return u
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _stepped_period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M,
                     work, drive, qv, vv, cv, gv):
     """RK4, ETD4, ETD2 over one period: ``n_sub`` sub-steps, each with its events."""
@@ -715,7 +718,7 @@ def _stage_current(coef, joint_p, j, tau, decay, i0, u, v0, w):
     return end, integral, moment
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv, vv, cv, gv, r_i,
                        r_out):
     """The split scheme's slow acceleration at ``(work[W_QS], work[W_VS], work[r_i])``:
@@ -738,7 +741,7 @@ def _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv,
         work[r_out, j] -= work[W_C, j]
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M, work, drive,
                   qv, vv, cv, gv, Ms):
     """:data:`METHOD_SPLIT` over one period (see the module's docstring)."""
