@@ -1,0 +1,448 @@
+"""The impedance family on n-joint devices: eight configurations of one compiled law.
+
+Each class is the n-joint form of the 1-DoF architecture of the same registry name
+(:mod:`.open_loop_impedance` ... :mod:`.hybrid`): it chooses the terms of
+:func:`.task_impedance_law.task_impedance_law` (that module's docstring gives the law)
+exactly as the 1-DoF one chooses those of :mod:`.impedance_law`, with the joint terms
+(friction, back-EMF) per joint and the task terms per axis:
+
+==================================  ==========================================================
+architecture                        terms (defaults derived from the device as the 1-DoF one)
+==================================  ==========================================================
+open-loop-impedance                 ``F_e``; ``u = R i_ref``
+current-loop-impedance              ``F_e``; each joint's PI current loop
+friction-compensated-impedance      + per joint ``b_f`` (90% of the joint's viscous damping,
+                                    its motor's ``d_m n_r^2`` included), ``F_c`` (its Coulomb
+                                    torque), back-EMF ``k_e n_r``
+user-contact-compensated-impedance  + ``b_u`` (10 N*s/m) and ``k_u`` (0) on every axis
+gravity-compensated-impedance       + ``g(q_m)``
+force-feedforward-impedance         ``(1 + K) F_e + K F_s`` (a) or ``K (F_e + F_s)`` (b),
+                                    back-EMF; needs the F/T sensor
+motion-feedback-impedance           + ``Z_c``: per axis half the mass and damping felt at the
+                                    TCP at the home posture, back-EMF
+hybrid-impedance                    motion feedback + ``K F_s + (1 + K) F_e`` + ``g(q_m)`` +
+                                    per-joint Coulomb; needs the F/T sensor
+==================================  ==========================================================
+
+Every architecture takes ``gravity_compensation`` (true or false): ``tau`` gains the
+holding torque ``g(q_m)``. It is on by default where the 1-DoF form compensates gravity
+(gravity-compensated, hybrid) and off elsewhere, so that each architecture keeps its
+meaning and ``n = 1`` is today's law; a PHANToM otherwise sinks under its own weight,
+so its scenarios set it (examples/phantom_plane.toml does).
+
+Per-joint values (``viscous_compensation``, ``coulomb_compensation``, ``velocity_band``,
+``back_emf_compensation``) are lists, one entry per joint, in joint units (N*m*s/rad,
+N*m, rad/s, V*s/rad); left out, each is the device's joint's. The 1-DoF law's TCP
+velocity band of 5 mm/s becomes at joint ``j`` ``5 mm/s / |J_j(0)|`` (``J_j`` the
+Jacobian's column at the home posture ``q = 0``: the joint speed that moves the TCP
+5 mm/s there; ``v_b / P`` for ``n = 1``). The motion-feedback model's mass and damping
+per axis ``a`` are half of ``diag(J^+T M J^+)`` and ``diag(J^+T B J^+)`` at ``q = 0``
+(``M`` the joints' mass matrix, rotors included; ``B = diag(b_j + d_m,j n_r,j^2)``;
+``J^+`` the pseudo-inverse; for ``n = 1`` these are the 1-DoF device's mass and
+damping), a scalar given applies to every axis. Departure from the 1-DoF forms: their
+gravity force (N) is a holding torque here, on or off; a posture-dependent ``g(q)`` has
+no one force to set.
+
+Passivity control (``passivity_control``, ``passivity_margin`` in m on every axis; by
+default two counts of each encoder at the TCP) is the law's vector form
+(:mod:`.task_impedance_law`), on every architecture whose 1-DoF form takes it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..params import Validated, check_number, declared_fields, param
+from .current_loop import design_current_loop
+from .task_impedance_law import (
+    INTERNAL_SIGNALS,
+    pack_task_impedance_law,
+    state_layout,
+    task_impedance_law,
+)
+from .task_law import TaskLaw
+
+#: the 1-DoF friction compensator's velocity band at the TCP (friction_compensation.py)
+TCP_VELOCITY_BAND = 5e-3
+#: share of each joint's viscous damping compensated by default (friction_compensation.py)
+DEFAULT_VISCOUS_SHARE = 0.9
+
+
+def joint_param(unit: str, doc: str, **bounds):
+    """A per-joint field: a list of numbers, one per joint, each checked against
+    ``bounds``; None (left out) derives it from the device."""
+    field = param(unit, doc + " (a list, one per joint)", optional=True, default=None,
+                  **bounds)
+    return dataclasses.field(default=None, metadata={**field.metadata, "per_joint": True})
+
+
+@dataclass(frozen=True)
+class TaskParams(Validated):
+    """Validated parameters whose per-joint fields (:func:`joint_param`) are lists."""
+
+    gravity_compensation: bool = False
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.type in ("bool", bool) and not isinstance(value, bool):
+                raise ParameterError(f"{f.name} = {value!r} is not allowed: must be true or "
+                                     "false")
+        for f in declared_fields(self):
+            value = getattr(self, f.name)
+            if value is None and f.metadata.get("optional"):
+                continue
+            if f.metadata.get("per_joint"):
+                if not isinstance(value, list | tuple) or not value:
+                    raise ParameterError(f"{f.name} = {value!r} is not allowed: must be a list "
+                                         "of numbers, one per joint")
+                checked = tuple(check_number(f"{f.name}[{j}]", v, f.metadata)
+                                for j, v in enumerate(value))
+                object.__setattr__(self, f.name, checked)
+            else:
+                object.__setattr__(self, f.name, check_number(f.name, value, f.metadata))
+        self._check()
+
+
+
+
+@dataclass(frozen=True)
+class OpenLoopParams(TaskParams):
+    """Open loop: the device's values; back-EMF compensation and gravity as switches."""
+
+    back_emf_compensation: bool = False
+    passivity_control: bool = False
+    passivity_margin: float | None = param(
+        "m", "the passivity controller's margin on every axis; None: two encoder counts "
+        "of every joint at the TCP", ge=0.0, optional=True, default=None)
+
+
+@dataclass(frozen=True)
+class CurrentLoopParams(TaskParams):
+    """Pole-placement targets of every joint's current loop (design_current_loop)."""
+
+    omega1: float = param("rad/s", "closed-loop pole -omega1", gt=0.0, default=300.0)
+    omega2: float = param("rad/s", "closed-loop pole -omega2 (or quadratic's natural freq.)",
+                          gt=0.0, default=250.0)
+    zeta: float = param("1", "damping ratio of the quadratic (filtered only)", gt=0.0,
+                        default=0.7)
+    filtered: bool = False
+    passivity_control: bool = False
+    passivity_margin: float | None = param(
+        "m", "the passivity controller's margin on every axis; None: two encoder counts "
+        "of every joint at the TCP", ge=0.0, optional=True, default=None)
+
+
+@dataclass(frozen=True)
+class FrictionCompensationParams(CurrentLoopParams):
+    """Current loops plus each joint's friction and back-EMF model."""
+
+    viscous_compensation: tuple | None = joint_param(
+        "N*m*s/rad", "b_f; default: 90% of the joint's viscous damping, its motor's "
+        "included", ge=0.0)
+    coulomb_compensation: tuple | None = joint_param(
+        "N*m", "F_c; default: the joint's Coulomb torque", ge=0.0)
+    velocity_band: tuple | None = joint_param(
+        "rad/s", "v_b of the softened sign; default: the joint speed moving the TCP 5 mm/s "
+        "at q = 0", gt=0.0)
+    back_emf_compensation: tuple | None = joint_param(
+        "V*s/rad", "k_e n_r; default: the joint's", ge=0.0)
+
+
+@dataclass(frozen=True)
+class UserContactParams(FrictionCompensationParams):
+    """Friction compensation plus the hand's contact model on every axis."""
+
+    user_stiffness: float = param("N/m", "k_u of the hand's contact model", ge=0.0,
+                                  default=0.0)
+    user_damping: float = param("N*s/m", "b_u of the hand's contact model", ge=0.0,
+                                default=10.0)
+
+
+@dataclass(frozen=True)
+class GravityCompensationParams(UserContactParams):
+    """All of the above plus the holding torque g(q_m)."""
+
+    gravity_compensation: bool = True
+
+
+@dataclass(frozen=True)
+class ForceFeedforwardParams(CurrentLoopParams):
+    """Current loops plus the feed-forward gain and form (fig. 1.5)."""
+
+    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=2.0)
+    variant: str = "a"
+    back_emf_compensation: tuple | None = joint_param(
+        "V*s/rad", "k_e n_r; default: the joint's", ge=0.0)
+
+    def _check(self) -> None:
+        if self.variant not in ("a", "b"):
+            raise ParameterError(
+                f"variant = {self.variant!r} is not allowed: must be one of a, b (fig. 1.5)")
+
+
+@dataclass(frozen=True)
+class MotionFeedbackParams(CurrentLoopParams):
+    """Current loops plus the Z_c model on every axis."""
+
+    motion_mass: float | None = param(
+        "kg", "m_c; default: per axis half the mass felt at the TCP at q = 0", ge=0.0,
+        optional=True, default=None)
+    motion_damping: float | None = param(
+        "N*s/m", "b_c; default: per axis half the damping felt at the TCP at q = 0", ge=0.0,
+        optional=True, default=None)
+    acceleration_cutoff: float = param("rad/s", "low-pass on the acceleration estimate",
+                                       gt=0.0, default=100.0)
+    back_emf_compensation: tuple | None = joint_param(
+        "V*s/rad", "k_e n_r; default: the joint's", ge=0.0)
+
+
+@dataclass(frozen=True)
+class HybridParams(MotionFeedbackParams):
+    """Motion feedback plus force feed-forward plus gravity and Coulomb models."""
+
+    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=1.0)
+    coulomb_compensation: tuple | None = joint_param(
+        "N*m", "F_c; default: the joint's Coulomb torque", ge=0.0)
+    velocity_band: tuple | None = joint_param(
+        "rad/s", "v_b of the softened sign; default: the joint speed moving the TCP 5 mm/s "
+        "at q = 0", gt=0.0)
+    gravity_compensation: bool = True
+
+
+# -- what the device gives ---------------------------------------------------------------
+def _home(device):
+    return np.zeros(device.dof)
+
+
+def joint_damping(device) -> np.ndarray:
+    """Each joint's viscous damping, its motor's ``d_m n_r^2`` included (N*m*s/rad)."""
+    return np.array([j.friction.viscous_damping + j.motor.motor_damping * j.reduction**2
+                     for j in device.joints])
+
+
+def default_velocity_band(device) -> np.ndarray:
+    """``5 mm/s / |J_j(0)|`` per joint (rad/s): the module docstring."""
+    reach = np.linalg.norm(device.jacobian(_home(device)), axis=0)
+    if np.any(reach <= 0.0):
+        j = int(np.argmin(reach))
+        raise ParameterError(
+            f"controller.velocity_band: joint {j} does not move the TCP at q = 0, so no "
+            "default band follows from the device; give velocity_band, one per joint (rad/s)")
+    return TCP_VELOCITY_BAND / reach
+
+
+def felt_at_tcp(device, joint_matrix: np.ndarray) -> np.ndarray:
+    """``diag(J^+T A J^+)`` at ``q = 0``: a joint-space matrix ``A`` felt per task axis."""
+    jp = np.linalg.pinv(device.jacobian(_home(device)))
+    return np.diag(jp.T @ joint_matrix @ jp).copy()
+
+
+class TaskImpedanceArchitecture(TaskLaw):
+    """An architecture of the impedance family on n joints: it chooses the law's terms.
+
+    Subclasses give :meth:`terms` (a dict of the overrides of :meth:`no_terms`) and
+    ``uses_current_loop``."""
+
+    family = "impedance"
+    internal_signals = INTERNAL_SIGNALS
+    uses_current_loop: ClassVar[bool] = True
+
+    def no_terms(self) -> dict:
+        n, m = self.device.dof, self.device.task_dim
+        return {"environment_gain": 1.0, "force_gain": 0.0, "acceleration_cutoff": 100.0,
+                "back_emf": np.zeros(n), "viscous": np.zeros(n), "coulomb": np.zeros(n),
+                "band": np.ones(n), "user_stiffness": np.zeros(m),
+                "user_damping": np.zeros(m), "motion_mass": np.zeros(m),
+                "motion_damping": np.zeros(m)}
+
+    def terms(self) -> dict:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def per_joint(self, name: str, fallback) -> np.ndarray:
+        """The per-joint field ``name``, or ``fallback()`` when it is left out."""
+        value = getattr(self.params, name)
+        if value is None:
+            return np.asarray(fallback(), dtype=float)
+        if len(value) != self.device.dof:
+            raise ParameterError(
+                f"controller.{name} has {len(value)} entries: device {self.device.name!r} "
+                f"has {self.device.dof} joints, one entry each")
+        return np.array(value, dtype=float)
+
+    def back_emf(self) -> np.ndarray:
+        return self.per_joint("back_emf_compensation", lambda: [
+            j.motor.back_emf_constant * j.reduction for j in self.device.joints])
+
+    def friction(self) -> dict:
+        d = self.device
+        return {"viscous": self.per_joint("viscous_compensation",
+                                          lambda: DEFAULT_VISCOUS_SHARE * joint_damping(d)),
+                "coulomb": self.coulomb(), "band": self.band(), "back_emf": self.back_emf()}
+
+    def coulomb(self) -> np.ndarray:
+        return self.per_joint("coulomb_compensation", lambda: [
+            j.friction.coulomb_torque for j in self.device.joints])
+
+    def band(self) -> np.ndarray:
+        return self.per_joint("velocity_band", lambda: default_velocity_band(self.device))
+
+    def motion(self) -> dict:
+        p, d, m = self.params, self.device, self.device.task_dim
+        mass = (0.5 * felt_at_tcp(d, d.mass_matrix(_home(d))) if p.motion_mass is None
+                else np.full(m, p.motion_mass))
+        damping = (0.5 * felt_at_tcp(d, np.diag(joint_damping(d)))
+                   if p.motion_damping is None else np.full(m, p.motion_damping))
+        return {"motion_mass": mass, "motion_damping": damping,
+                "acceleration_cutoff": p.acceleration_cutoff, "back_emf": self.back_emf()}
+
+    def loops(self):
+        if not self.uses_current_loop:
+            return None
+        p = self.params
+        return [design_current_loop(j.motor.resistance, j.motor.inductance, p.omega1,
+                                    p.omega2, zeta=p.zeta if p.filtered else None,
+                                    filtered=p.filtered) for j in self.device.joints]
+
+    def pack(self) -> np.ndarray:
+        d, p = self.device, self.params
+        t = {**self.no_terms(), **self.terms()}
+        control = bool(getattr(p, "passivity_control", False))
+        margin = getattr(p, "passivity_margin", None)
+        if margin is not None and not control:  # accepted means acting
+            raise ParameterError(
+                f"controller.passivity_margin = {margin} needs passivity_control = true: the "
+                "margin is the passivity controller's; set both, or leave the margin out")
+        supply = np.array([j.amplifier.supply_voltage for j in d.joints])
+        joints = {
+            "torque_per_current": np.array([j.torque_per_current for j in d.joints]),
+            "max_current": np.array([j.motor.max_current for j in d.joints]),
+            "resistance": np.array([j.motor.resistance for j in d.joints]),
+            "supply": supply, "back_emf": t["back_emf"], "viscous": t["viscous"],
+            "coulomb": t["coulomb"], "band": t["band"], "quanta": d.position_quanta}
+        task = {"user_stiffness": t["user_stiffness"], "user_damping": t["user_damping"],
+                "motion_mass": t["motion_mass"], "motion_damping": t["motion_damping"],
+                "margin": np.full(d.task_dim, 0.0 if margin is None else margin)}
+        gains = {"environment_gain": t["environment_gain"], "force_gain": t["force_gain"],
+                 "gravity_gain": 1.0 if p.gravity_compensation else 0.0,
+                 "acceleration_cutoff": t["acceleration_cutoff"],
+                 "passivity_control": control,
+                 "margin_counts": 2.0 if margin is None else 0.0}
+        return pack_task_impedance_law(joints=joints, task=task, gains=gains,
+                                       loops=self.loops(), period=self.period,
+                                       delay=self.delay, supply=supply)
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(state_layout(self.device.dof, self.device.task_dim, self.delay).size)
+
+    @property
+    def kernel(self):
+        return task_impedance_law
+
+
+class TaskOpenLoopImpedance(TaskImpedanceArchitecture):
+    """Open-loop impedance (thesis fig. 1.14) through ``J^T``."""
+
+    name = "open-loop-impedance"
+    Params = OpenLoopParams
+    uses_current_loop = False
+
+    def terms(self) -> dict:
+        if self.params.back_emf_compensation:
+            return {"back_emf": np.array([j.motor.back_emf_constant * j.reduction
+                                          for j in self.device.joints])}
+        return {}
+
+
+class TaskCurrentLoopImpedance(TaskImpedanceArchitecture):
+    """Open-loop impedance with each joint's PI current loop."""
+
+    name = "current-loop-impedance"
+    Params = CurrentLoopParams
+    needs_current_sensor = True
+
+    def terms(self) -> dict:
+        return {}
+
+
+class TaskFrictionCompensatedImpedance(TaskImpedanceArchitecture):
+    """Per-joint friction and back-EMF compensation (figs. 1.15, 1.16)."""
+
+    name = "friction-compensated-impedance"
+    Params = FrictionCompensationParams
+    needs_current_sensor = True
+
+    def terms(self) -> dict:
+        return self.friction()
+
+
+class TaskUserContactCompensatedImpedance(TaskImpedanceArchitecture):
+    """Friction compensation plus the hand's contact model (figs. 1.17, 1.18)."""
+
+    name = "user-contact-compensated-impedance"
+    Params = UserContactParams
+    needs_current_sensor = True
+
+    def terms(self) -> dict:
+        m = self.device.task_dim
+        return {**self.friction(), "user_stiffness": np.full(m, self.params.user_stiffness),
+                "user_damping": np.full(m, self.params.user_damping)}
+
+
+class TaskGravityCompensatedImpedance(TaskUserContactCompensatedImpedance):
+    """Every compensation of the thesis's progression, gravity as ``g(q_m)``."""
+
+    name = "gravity-compensated-impedance"
+    Params = GravityCompensationParams
+
+
+class TaskForceFeedforwardImpedance(TaskImpedanceArchitecture):
+    """Force feed-forward of the F/T sensor (fig. 1.5 a, b)."""
+
+    name = "force-feedforward-impedance"
+    Params = ForceFeedforwardParams
+    needs_force_sensor = True
+    needs_current_sensor = True
+
+    def terms(self) -> dict:
+        k = self.params.gain
+        return {"environment_gain": 1.0 + k if self.params.variant == "a" else k,
+                "force_gain": k, "back_emf": self.back_emf()}
+
+
+class TaskMotionFeedbackImpedance(TaskImpedanceArchitecture):
+    """Positive motion feedback ``Z_c`` per axis (fig. 1.6 a)."""
+
+    name = "motion-feedback-impedance"
+    Params = MotionFeedbackParams
+    needs_current_sensor = True
+
+    def terms(self) -> dict:
+        return self.motion()
+
+
+class TaskHybridImpedance(TaskImpedanceArchitecture):
+    """Motion feedback, force feed-forward, gravity and Coulomb models (fig. 1.6 b)."""
+
+    name = "hybrid-impedance"
+    Params = HybridParams
+    needs_force_sensor = True
+    needs_current_sensor = True
+
+    def terms(self) -> dict:
+        k = self.params.gain
+        return {**self.motion(), "environment_gain": 1.0 + k, "force_gain": k,
+                "coulomb": self.coulomb(), "band": self.band()}
+
+
+#: the n-joint impedance architectures (controllers/task_registry.py collects them)
+TASK_LAWS = (
+    TaskOpenLoopImpedance, TaskCurrentLoopImpedance, TaskFrictionCompensatedImpedance,
+    TaskUserContactCompensatedImpedance, TaskGravityCompensatedImpedance,
+    TaskForceFeedforwardImpedance, TaskMotionFeedbackImpedance, TaskHybridImpedance,
+)
