@@ -12,9 +12,9 @@ exactly as before. Schema (SI units, every field checked with its name)::
                                       # current_sensor, friction, limits)
 
     [controller]
-    architecture = "open-loop-impedance"   # the only n-DoF law so far
-    gravity_compensation = true
-    back_emf_compensation = false
+    architecture = "open-loop-impedance"   # any n-DoF architecture
+    gravity_compensation = true            # (hapticlab.controllers.task_registry);
+    back_emf_compensation = false          # the rest: that law's Params fields
 
     [[environment.objects]]           # task-space objects; none: free space
     type = "plane"
@@ -36,6 +36,10 @@ exactly as before. Schema (SI units, every field checked with its name)::
     substeps = 10
     initial_joint_angles = [0.2, 0.3, 0.5]   # rad (default: zeros)
     held_start = true                 # windings start at the law's first current
+    delay = 0                         # samples: c_k acts over [t_k+delay, t_k+delay+1)
+    force_ramp_time = 0.0             # s: duties scaled by min(1, t / T_r); 0 = none
+    seed = 0                          # the sensors' noise
+    method = "rk4"                    # the plant's integrator (rk4, split, etd4, etd2)
 
 The run is :func:`hapticlab.engine.articulated_run.simulate_articulated`.
 """
@@ -46,19 +50,20 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-from .controllers.task_impedance import TaskSpaceImpedanceParams, TaskSpaceOpenLoopImpedance
+from .controllers.task_law import TaskLaw
+from .controllers.task_registry import get_task_law
 from .device.articulated import ArticulatedDevice
+from .engine.articulated_plant import METHODS
 from .engine.articulated_run import simulate_articulated
 from .engine.result import SimulationResult
-from .environment.plane import Plane
+from .environment.plane import Plane, planes_table
 from .errors import ParameterError
 from .operator import TaskSpaceHand
 from .params import build, check_choice, check_number
 from .timing import PERIOD_BOUNDS, tick_count
 
-#: the n-DoF laws by architecture name
-TASK_LAWS = {"open-loop-impedance": TaskSpaceOpenLoopImpedance}
-SIMULATION_FIELDS = ("duration", "period", "substeps", "initial_joint_angles", "held_start")
+SIMULATION_FIELDS = ("duration", "period", "substeps", "initial_joint_angles", "held_start",
+                     "delay", "force_ramp_time", "seed", "method")
 
 
 @dataclass(frozen=True)
@@ -66,7 +71,7 @@ class ArticulatedScenario:
     """A validated n-joint scenario (see the module's docstring)."""
 
     device: ArticulatedDevice
-    law: TaskSpaceOpenLoopImpedance
+    law: TaskLaw
     planes: tuple[Plane, ...]
     hand: TaskSpaceHand | None
     duration: float
@@ -75,12 +80,16 @@ class ArticulatedScenario:
     initial_joint_angles: tuple[float, ...]
     held_start: bool = False
     source: str = ""
+    force_ramp_time: float = 0.0
+    seed: int = 0
+    method: str = "rk4"
 
     def run(self) -> SimulationResult:
         """Simulate the scenario."""
-        return simulate_articulated(self.device, self.law, self.planes, self.hand,
-                                    self.duration, self.period, self.substeps,
-                                    self.initial_joint_angles, self.held_start)
+        return simulate_articulated(self.device, self.law, self.hand, self.duration,
+                                    self.period, self.substeps, self.initial_joint_angles,
+                                    self.held_start, self.method, self.force_ramp_time,
+                                    self.seed)
 
     @property
     def warnings(self) -> list[str]:
@@ -128,10 +137,6 @@ def articulated_device(preset: ArticulatedDevice, dev: dict) -> ArticulatedDevic
 def articulated_scenario(device: ArticulatedDevice, data: dict, source: str = ""
                          ) -> ArticulatedScenario:
     """The rest of an n-joint scenario (``data``: the parsed file, ``[device]`` done)."""
-    ctrl = dict(data.get("controller", {}))
-    name = check_choice("controller.architecture", ctrl.pop("architecture", None), TASK_LAWS)
-    law = TASK_LAWS[name](build(TaskSpaceImpedanceParams, ctrl, "controller"), device)
-
     env = data.get("environment", {"objects": []})
     if not isinstance(env, dict) or set(env) - {"objects"}:
         raise ParameterError("environment: allowed: objects (a list of task-space objects)")
@@ -187,6 +192,17 @@ def articulated_scenario(device: ArticulatedDevice, data: dict, source: str = ""
     if not isinstance(held, bool):
         raise ParameterError(f"simulation.held_start = {held!r} is not allowed: must be true "
                              "or false")
+    delay = check_number("simulation.delay", sim.get("delay", 0),
+                         {"ge": 0, "le": 10_000, "integer": True, "unit": "samples"})
+    ramp = check_number("simulation.force_ramp_time", sim.get("force_ramp_time", 0.0),
+                        {"ge": 0.0, "unit": "s"})
+    seed = check_number("simulation.seed", sim.get("seed", 0), {"ge": 0, "integer": True})
+    method = check_choice("simulation.method", sim.get("method", "rk4"), METHODS)
+
+    ctrl = dict(data.get("controller", {}))
+    cls = get_task_law(ctrl.pop("architecture", None), "controller.architecture")
+    law = cls(build(cls.Params, ctrl, "controller"), device,
+              planes_table(planes, device.task_dim), period, delay)
     return ArticulatedScenario(device, law, tuple(planes), hand, duration, period, substeps,
-                               angles, held, source)
+                               angles, held, source, ramp, seed, method)
 

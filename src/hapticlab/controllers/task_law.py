@@ -19,7 +19,21 @@ cached once. What differs is what the vectors hold:
 * ``environment`` is the task-space object table (today: planes,
   :data:`hapticlab.environment.plane.PLANE_ROW` rows);
 * ``out`` is laid out by :func:`task_output_layout`: the ``n`` duties first
-  (``duty``, one per joint, nominal range [-1, 1]), then the law's internal signals.
+  (``duty``, one per joint, nominal range [-1, 1]), then the law's internal signals;
+* ``params`` begins with the **address header** :data:`TASK_ADDRESS` (written by
+  :class:`TaskLaw`, not by the law): ``n``, ``task`` and where each field of the
+  measurement begins, MuJoCo's address arrays (``mjModel.jnt_qposadr``): the layouts
+  are sized by ``n`` and ``task`` when the law is made, so a kernel compiled once for
+  every device reads its offsets from there, ``q0 = int(p[A_JOINT_POSITION])``, never
+  from a hand-written formula. The law's own parameters (:meth:`TaskLaw.pack`) follow
+  at :data:`LAW_PARAMS`; a law that writes internal signals, or whose parameters are
+  sized by ``n``, packs their offsets (from :attr:`TaskLaw.output` and its own sized
+  layout, by name) among its own parameters in the same way
+  (:mod:`.task_impedance` shows how).
+
+The tick (:func:`hapticlab.engine.articulated_tick.articulated_loop`) calls the kernel
+once a tick with the measurement filled and ``out`` as the previous tick left it; it
+reads ``out[0:n]`` (the duties, before its start ramp and delay line) and logs the rest.
 
 With ``n = 1`` and a mechanism whose joint is the motor shaft (``J = P``, TCP metres
 per motor radian), a law must compute what the 1-DoF architecture of the same name
@@ -62,6 +76,37 @@ TASK_MEASUREMENT = Layout.declare(
     ("gravity_torque_N_m", ("n",), "g(q_m): the joint torques that hold the measured "
                                    "posture (N*m)"),
     name="task-space measurement")
+
+
+#: the address header at the front of every n-joint law's packed parameters
+TASK_ADDRESS = Layout.declare(
+    ("joints", (), "n, the number of joints"),
+    ("task_axes", (), "task, the number of task-space axes"),
+    *((f"{f.name}_at", (), f"where {f.name} begins in the measurement")
+      for f in TASK_MEASUREMENT.fields),
+    name="task-space law address header")
+_ADDRESS = TASK_ADDRESS.sized()
+A_JOINTS = _ADDRESS.offset("joints")
+A_TASK = _ADDRESS.offset("task_axes")
+A_TIME = _ADDRESS.offset("time_at")
+A_JOINT_POSITION = _ADDRESS.offset("joint_position_rad_at")
+A_JOINT_VELOCITY = _ADDRESS.offset("joint_velocity_rad_per_s_at")
+A_CURRENT = _ADDRESS.offset("current_A_at")
+A_FORCE = _ADDRESS.offset("force_N_at")
+A_TCP_POSITION = _ADDRESS.offset("tcp_position_m_at")
+A_TCP_VELOCITY = _ADDRESS.offset("tcp_velocity_m_per_s_at")
+A_JACOBIAN = _ADDRESS.offset("jacobian_at")
+A_GRAVITY_TORQUE = _ADDRESS.offset("gravity_torque_N_m_at")
+#: where a law's own parameters (:meth:`TaskLaw.pack`) begin in ``params``
+LAW_PARAMS = _ADDRESS.size
+
+
+def address_header(n: int, task: int) -> np.ndarray:
+    """The :data:`TASK_ADDRESS` header for ``n`` joints and ``task`` axes, from the
+    sized :data:`TASK_MEASUREMENT` by name."""
+    meas = TASK_MEASUREMENT.sized(n=n, task=task)
+    return _ADDRESS.pack(joints=n, task_axes=task,
+                         **{f"{f.name}_at": meas.offset(f.name) for f in TASK_MEASUREMENT.fields})
 
 
 def task_output_layout(internal_signals: tuple = ()) -> Layout:
@@ -112,7 +157,9 @@ class TaskLaw(metaclass=ABCMeta):
         self.output = task_output_layout(self.internal_signals).sized(
             n=device.dof, task=device.task_dim)
         self._table = np.ascontiguousarray(environment_table, dtype=np.float64)
-        self._packed = np.array(self.pack(), dtype=np.float64, order="C")
+        self._packed = np.ascontiguousarray(np.concatenate(
+            [address_header(device.dof, device.task_dim),
+             np.asarray(self.pack(), dtype=np.float64).reshape(-1)]))
         self._packed.setflags(write=False)
         signatures = getattr(self.kernel, "signatures", None) or ()
         if KERNEL_SIGNATURE.args not in [tuple(sig) for sig in signatures]:
@@ -122,7 +169,9 @@ class TaskLaw(metaclass=ABCMeta):
 
     @abstractmethod
     def pack(self) -> np.ndarray:
-        """Flat float64 parameters of :attr:`kernel`."""
+        """Flat float64 parameters of :attr:`kernel`: the law's own, which the kernel
+        finds at ``params[LAW_PARAMS:]`` (the base puts the address header first).
+        :attr:`measurement_layout` and :attr:`output` are sized when it is called."""
 
     @abstractmethod
     def initial_state(self) -> np.ndarray:
@@ -135,6 +184,7 @@ class TaskLaw(metaclass=ABCMeta):
 
     @property
     def packed(self) -> np.ndarray:
+        """The kernel's ``params``: :data:`TASK_ADDRESS`, then :meth:`pack` (read-only)."""
         return self._packed
 
     @property

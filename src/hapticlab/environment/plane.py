@@ -18,6 +18,10 @@ Planes are rows of their own table (:data:`PLANE_ROW`, sized by the task
 dimension), not of the 1-D object table (:mod:`.table`), whose rows stay as
 they are for every 1-DoF run. 3-D objects and proxy rendering are the next
 issue's.
+
+Two forms of the one law: :func:`plane_force` / :func:`planes_force` (numpy, for
+Python and for the summaries) and :func:`planes_force_into` (compiled, for the n-joint
+laws' kernels and the n-joint tick, :mod:`hapticlab.engine.articulated_tick`).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from ..errors import ParameterError
@@ -37,6 +42,22 @@ PLANE_ROW = Layout.declare(
     ("stiffness_N_per_m", (), "k"),
     ("damping_N_s_per_m", (), "b, on the normal velocity inside"),
     name="task-space plane row")
+
+
+def _affine_offset(name: str) -> tuple[int, int]:
+    """``(a, b)`` with ``offset(name) = a + b task`` for every task dimension: the row's
+    offsets are affine in ``task`` (one field sized by it), so two sizings give them
+    from the layout, by name, for the compiled kernel, which learns ``task`` from its
+    arguments."""
+    one, two = PLANE_ROW.sized(task=1).offset(name), PLANE_ROW.sized(task=2).offset(name)
+    assert PLANE_ROW.sized(task=3).offset(name) == 2 * two - one
+    return one - (two - one), two - one
+
+
+_NORMAL = _affine_offset("normal")
+_POSITION = _affine_offset("position_m")
+_STIFFNESS = _affine_offset("stiffness_N_per_m")
+_DAMPING = _affine_offset("damping_N_s_per_m")
 
 
 @dataclass(frozen=True)
@@ -108,6 +129,32 @@ def planes_force(table: np.ndarray, x: np.ndarray, v: np.ndarray) -> np.ndarray:
     for row in table:
         total += plane_force(row, x, v)
     return total
+
+
+@nb.njit(cache=True, inline="always")
+def planes_force_into(env, x, v, f):
+    """``f[:] =`` the sum of every plane's force (N) at ``x`` (m) moving at ``v`` (m/s):
+    :func:`planes_force`'s law, compiled; ``env``: one :data:`PLANE_ROW` per row
+    (no rows: free space, ``f = 0``); ``task = x.shape[0]``."""
+    task = x.shape[0]
+    for a in range(task):
+        f[a] = 0.0
+    n0 = _NORMAL[0] + _NORMAL[1] * task
+    at_p = _POSITION[0] + _POSITION[1] * task
+    at_k = _STIFFNESS[0] + _STIFFNESS[1] * task
+    at_b = _DAMPING[0] + _DAMPING[1] * task
+    for r in range(env.shape[0]):
+        nx = 0.0
+        nv = 0.0
+        for a in range(task):
+            nx += env[r, n0 + a] * x[a]
+            nv += env[r, n0 + a] * v[a]
+        d = env[r, at_p] - nx
+        if d > 0.0:
+            level = env[r, at_k] * d - env[r, at_b] * nv
+            if level > 0.0:
+                for a in range(task):
+                    f[a] += env[r, n0 + a] * level
 
 
 def planes_table(planes, task_dim: int) -> np.ndarray:
