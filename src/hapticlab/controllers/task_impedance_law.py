@@ -95,7 +95,7 @@ import math
 import numba as nb
 import numpy as np
 
-from ..environment.plane import PLANE_ROW
+from ..environment.plane import planes_force_into
 from ..layout import Layout
 from .base import control_law
 from .current_loop import (
@@ -104,20 +104,24 @@ from .current_loop import (
     current_loop_step_at,
     pack_current_loop,
 )
-from .task_law import TASK_MEASUREMENT, task_output_layout
+from .task_law import (
+    A_CURRENT,
+    A_FORCE,
+    A_GRAVITY_TORQUE,
+    A_JACOBIAN,
+    A_JOINT_VELOCITY,
+    A_JOINTS,
+    A_TASK,
+    A_TCP_POSITION,
+    A_TCP_VELOCITY,
+    LAW_PARAMS,
+    task_output_layout,
+)
 
 #: the offsets the kernel reads (MuJoCo's address arrays): every field of the sized
 #: parameters, state, measurement, output and plane row that it reads or writes
 ADDRESSES = Layout.declare(*(
     (name, (), meaning) for name, meaning in (
-        ("q", "measurement: joint_position_rad"),
-        ("qd", "measurement: joint_velocity_rad_per_s"),
-        ("current", "measurement: current_A"),
-        ("sensed_force", "measurement: force_N"),
-        ("x", "measurement: tcp_position_m"),
-        ("v", "measurement: tcp_velocity_m_per_s"),
-        ("jacobian", "measurement: jacobian"),
-        ("gravity", "measurement: gravity_torque_N_m"),
         ("torque_per_current", "parameters: torque_per_current_N_m_per_A"),
         ("max_current", "parameters: max_current_A"),
         ("resistance", "parameters: resistance_ohm"),
@@ -152,18 +156,13 @@ ADDRESSES = Layout.declare(*(
         ("o_acc", "output: acceleration_estimate_m_per_s2"),
         ("o_energy", "output: observed_energy_J"),
         ("o_alpha", "output: passivity_damping_Ns_per_m"),
-        ("plane_normal", "plane row: normal"),
-        ("plane_position", "plane row: position_m"),
-        ("plane_stiffness", "plane row: stiffness_N_per_m"),
-        ("plane_damping", "plane row: damping_N_s_per_m"),
     )), name="task impedance law addresses")
 
-#: the law's parameters: a fixed header (its offsets are module constants), then the
+#: the law's parameters (after :data:`.task_law.TASK_ADDRESS`, which gives ``n``, ``task``
+#: and the measurement's offsets): a fixed header (its offsets are module constants), then the
 #: fields sized by the joints ``n``, the task axes ``task`` and ``loops`` (``n`` with the
 #: PI current loops, else 0), whose offsets the header's ``address`` record gives
 PARAMS = Layout.declare(
-    ("joints", (), "n"),
-    ("task_axes", (), "the task dimension"),
     ("environment_gain", (), "g_e (1)"),
     ("force_gain", (), "K, on the F/T sensor's reading (1)"),
     ("gravity_gain", (), "c_g: 1 adds g(q_m), 0 leaves it out (1)"),
@@ -217,22 +216,19 @@ INTERNAL_SIGNALS = (
 )
 OUTPUT = task_output_layout(INTERNAL_SIGNALS)
 
+# every offset into ``params`` counts from its start: the address header comes first
 _H = PARAMS.sized(n=0, task=0, loops=0)
-_N = _H.offset("joints")
-_TASK = _H.offset("task_axes")
-_G_ENV = _H.offset("environment_gain")
-_K_FF = _H.offset("force_gain")
-_G_GRAV = _H.offset("gravity_gain")
-_A_ACC = _H.offset("acceleration_filter")
-_LOOP = _H.offset("use_current_loop")
-_PERIOD = _H.offset("period_s")
-_PC = _H.offset("passivity_control")
-_DELAY = _H.offset("delay")
-_PC_COUNTS = _H.offset("passivity_margin_counts")
-_A = {name: _H.offset(f"address.{name}") for name in ADDRESSES.sized().names}
+_G_ENV = LAW_PARAMS + _H.offset("environment_gain")
+_K_FF = LAW_PARAMS + _H.offset("force_gain")
+_G_GRAV = LAW_PARAMS + _H.offset("gravity_gain")
+_A_ACC = LAW_PARAMS + _H.offset("acceleration_filter")
+_LOOP = LAW_PARAMS + _H.offset("use_current_loop")
+_PERIOD = LAW_PARAMS + _H.offset("period_s")
+_PC = LAW_PARAMS + _H.offset("passivity_control")
+_DELAY = LAW_PARAMS + _H.offset("delay")
+_PC_COUNTS = LAW_PARAMS + _H.offset("passivity_margin_counts")
+_A = {name: LAW_PARAMS + _H.offset(f"address.{name}") for name in ADDRESSES.sized().names}
 # numba freezes module-level integers as constants; a dict is not read in the kernel
-A_Q, A_QD, A_CURRENT, A_FS = _A["q"], _A["qd"], _A["current"], _A["sensed_force"]
-A_X, A_V, A_J, A_G = _A["x"], _A["v"], _A["jacobian"], _A["gravity"]
 A_TPC, A_IMAX, A_R, A_U = (_A["torque_per_current"], _A["max_current"], _A["resistance"],
                            _A["supply"])
 A_EMF, A_BF, A_FC, A_VB = _A["emf"], _A["viscous"], _A["coulomb"], _A["band"]
@@ -247,8 +243,6 @@ A_O_DUTY, A_O_ENV, A_O_FORCE, A_O_TORQUE = (_A["o_duty"], _A["o_env"], _A["o_for
                                             _A["o_torque"])
 A_O_I_REF, A_O_VOLTAGE, A_O_ACC = _A["o_i_ref"], _A["o_voltage"], _A["o_acc"]
 A_O_ENERGY, A_O_ALPHA = _A["o_energy"], _A["o_alpha"]
-A_PL_N, A_PL_P, A_PL_K, A_PL_B = (_A["plane_normal"], _A["plane_position"],
-                                  _A["plane_stiffness"], _A["plane_damping"])
 
 
 def state_layout(n: int, task: int, delay: int):
@@ -257,47 +251,17 @@ def state_layout(n: int, task: int, delay: int):
 
 
 def addresses(n: int, task: int, loops: int, delay: int) -> dict[str, float]:
-    """The ``address`` record: each field's offset in its sized buffer."""
-    p = PARAMS.sized(n=n, task=task, loops=loops)
-    s = state_layout(n, task, delay)
-    m = TASK_MEASUREMENT.sized(n=n, task=task)
-    o = OUTPUT.sized(n=n, task=task)
-    row = PLANE_ROW.sized(task=task)
-    where = {
-        "q": m.offset("joint_position_rad"), "qd": m.offset("joint_velocity_rad_per_s"),
-        "current": m.offset("current_A"), "sensed_force": m.offset("force_N"),
-        "x": m.offset("tcp_position_m"), "v": m.offset("tcp_velocity_m_per_s"),
-        "jacobian": m.offset("jacobian"), "gravity": m.offset("gravity_torque_N_m"),
-        "torque_per_current": p.offset("torque_per_current_N_m_per_A"),
-        "max_current": p.offset("max_current_A"), "resistance": p.offset("resistance_ohm"),
-        "supply": p.offset("supply_V"),
-        "emf": p.offset("back_emf_compensation_V_s_per_rad"),
-        "viscous": p.offset("viscous_compensation_N_m_s_per_rad"),
-        "coulomb": p.offset("coulomb_compensation_N_m"),
-        "band": p.offset("velocity_band_rad_per_s"),
-        "user_k": p.offset("user_stiffness_N_per_m"),
-        "user_b": p.offset("user_damping_N_s_per_m"),
-        "motion_m": p.offset("motion_mass_kg"),
-        "motion_b": p.offset("motion_damping_N_s_per_m"),
-        "margin": p.offset("passivity_margin_m"), "quanta": p.offset("position_quantum_rad"),
-        "loops": p.offset("current_loop"),
-        "s_loop": s.offset("current_loop"), "s_prev_v": s.offset("previous_velocity"),
-        "s_acc": s.offset("acceleration"), "s_grip": s.offset("grip_position"),
-        "s_started": s.offset("started"), "s_energy": s.offset("energy_J"),
-        "s_tick": s.offset("tick"), "s_prev_x": s.offset("previous_position"),
-        "s_ring": s.offset("port_force_N"), "s_reserved": s.offset("reserved_J"),
-        "o_duty": o.offset("duty"), "o_env": o.offset("environment_force_N"),
-        "o_force": o.offset("force_command_N"), "o_torque": o.offset("torque_N_m"),
-        "o_i_ref": o.offset("current_reference_A"),
-        "o_voltage": o.offset("voltage_command_V"),
-        "o_acc": o.offset("acceleration_estimate_m_per_s2"),
-        "o_energy": o.offset("observed_energy_J"),
-        "o_alpha": o.offset("passivity_damping_Ns_per_m"),
-        "plane_normal": row.offset("normal"), "plane_position": row.offset("position_m"),
-        "plane_stiffness": row.offset("stiffness_N_per_m"),
-        "plane_damping": row.offset("damping_N_s_per_m"),
-    }
-    return {k: float(v) for k, v in where.items()}
+    """The ``address`` record: where each field of the sized parameters (counted from
+    the start of ``params``, the address header included), state and output begins;
+    :data:`ADDRESSES` names them (``"layout: field"``)."""
+    sized = {"parameters": PARAMS.sized(n=n, task=task, loops=loops),
+             "state": state_layout(n, task, delay), "output": OUTPUT.sized(n=n, task=task)}
+    base = {"parameters": LAW_PARAMS, "state": 0, "output": 0}
+    where = {}
+    for f in ADDRESSES.fields:
+        layout, _, field = f.meaning.partition(": ")
+        where[f.name] = float(base[layout] + sized[layout].offset(field))
+    return where
 
 
 def pack_task_impedance_law(*, joints: dict, task: dict, gains: dict, loops, period: float,
@@ -319,7 +283,6 @@ def pack_task_impedance_law(*, joints: dict, task: dict, gains: dict, loops, per
                                                                              strict=True)]))
     layout = PARAMS.sized(n=n, task=m, loops=packed_loops.shape[0])
     return layout.pack(
-        joints=float(n), task_axes=float(m),
         environment_gain=gains["environment_gain"], force_gain=gains["force_gain"],
         gravity_gain=gains["gravity_gain"],
         acceleration_filter=math.exp(-gains["acceleration_cutoff"] * period),
@@ -337,30 +300,6 @@ def pack_task_impedance_law(*, joints: dict, task: dict, gains: dict, loops, per
         motion_damping_N_s_per_m=task["motion_damping"],
         passivity_margin_m=task["margin"], position_quantum_rad=joints["quanta"],
         current_loop=packed_loops)
-
-
-@nb.njit(cache=True, inline="always")
-def _planes_force_into(p, env, meas, ax, av, m, out, of):
-    """``out[of:of+m]`` = the sum of the planes' forces at ``meas[ax:]``, ``meas[av:]``
-    (environment/plane.py's law: ``n max(0, k d - b n.v)`` for ``d = p - n.x > 0``)."""
-    pn = int(p[A_PL_N])
-    pp = int(p[A_PL_P])
-    pk = int(p[A_PL_K])
-    pb = int(p[A_PL_B])
-    for a in range(m):
-        out[of + a] = 0.0
-    for r in range(env.shape[0]):
-        nx = 0.0
-        nv = 0.0
-        for a in range(m):
-            nx += env[r, pn + a] * meas[ax + a]
-            nv += env[r, pn + a] * meas[av + a]
-        d = env[r, pp] - nx
-        if d > 0.0:
-            level = env[r, pk] * d - env[r, pb] * nv
-            if level > 0.0:
-                for a in range(m):
-                    out[of + a] += env[r, pn + a] * level
 
 
 @nb.njit(cache=True, inline="always")
@@ -386,15 +325,15 @@ def _box(p, s, meas, a, n, aj, ax, s_prev_x):
 @control_law
 def task_impedance_law(p, s, env, meas, out):
     """The law of the module docstring (signature of a control law)."""
-    n = int(p[_N])
-    m = int(p[_TASK])
-    aqd = int(p[A_QD])
+    n = int(p[A_JOINTS])
+    m = int(p[A_TASK])
+    aqd = int(p[A_JOINT_VELOCITY])
     ai = int(p[A_CURRENT])
-    afs = int(p[A_FS])
-    ax = int(p[A_X])
-    av = int(p[A_V])
-    aj = int(p[A_J])
-    ag = int(p[A_G])
+    afs = int(p[A_FORCE])
+    ax = int(p[A_TCP_POSITION])
+    av = int(p[A_TCP_VELOCITY])
+    aj = int(p[A_JACOBIAN])
+    ag = int(p[A_GRAVITY_TORQUE])
     s_prev_v = int(p[A_S_PREV_V])
     s_acc = int(p[A_S_ACC])
     s_grip = int(p[A_S_GRIP])
@@ -422,7 +361,7 @@ def task_impedance_law(p, s, env, meas, out):
         s[s_acc + a] = aa * s[s_acc + a] + (1.0 - aa) * a_raw
         out[o_acc + a] = s[s_acc + a]
 
-    _planes_force_into(p, env, meas, ax, av, m, out, o_env)
+    planes_force_into(env, meas[ax:ax + m], meas[av:av + m], out[o_env:o_env + m])
 
     # -- the passivity observer (always) and controller (when on): module docstring ----
     size = int(p[_DELAY]) + 1
