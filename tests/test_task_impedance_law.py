@@ -206,6 +206,67 @@ def test_phantom_duties_match_the_docstring(name):
     assert np.max(np.abs(wants)) > 1e-3
 
 
+# -- passivity control on three joints ----------------------------------------------------------
+def _passivity_run(control, delay, margin=1e-5):
+    """The PHANToM's TCP driven in and out of a stiff tilted plane along a smooth joint
+    path (a sampled spring gives out more than it took: the leak the controller stops)."""
+    device = hapticlab.get_preset("phantom-premium-1.5")
+    normal = (0.6, 0.8, 0.0)
+    q_mid = np.array([0.2, 0.3, 0.5])
+    plane_at = float(np.array(normal) @ device.forward_kinematics(q_mid))
+    plane = Plane(normal=normal, position=plane_at, stiffness=5000.0)
+    cls = TASK["open-loop-impedance"]
+    params = cls.Params(passivity_control=True, passivity_margin=margin) if control \
+        else cls.Params()
+    law = cls(params, device, planes_table([plane], 3), PERIOD, delay)
+    state, out = law.initial_state(), np.zeros(law.output.size)
+    view = law.output.view(out)
+    xs, forces, energy, raw = [], [], [], []
+    for k in range(TICKS):
+        t = k * PERIOD
+        q = q_mid + np.array([0.02, -0.03, 0.04]) * np.sin(2 * np.pi * 5.0 * t)
+        qd = np.array([0.02, -0.03, 0.04]) * 2 * np.pi * 5.0 * np.cos(2 * np.pi * 5.0 * t)
+        J = device.jacobian(q)
+        x = device.forward_kinematics(q)
+        m = law.new_measurement()
+        law.measurement_layout.write(
+            m, time=t, joint_position_rad=q, joint_velocity_rad_per_s=qd, current_A=np.zeros(3),
+            force_N=np.full(3, np.nan), tcp_position_m=x, tcp_velocity_m_per_s=J @ qd,
+            jacobian=J, gravity_torque_N_m=device.gravity_torque(q))
+        law.step(state, m, out)
+        xs.append(x)
+        forces.append(np.array(view["environment_force_N"]))
+        energy.append(float(view["observed_energy_J"]))
+        raw.append(plane.force(x, J @ qd))
+    return np.array(xs), np.array(forces), np.array(energy), np.array(raw)
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_vector_passivity_observer_and_controller(delay):
+    """The observer is ``E_k = E_(k-1) - F_(k-1-n) . (x_k - x_(k-1))`` (restated here);
+    with every displacement inside its box ``d_k +- M`` (checked), the controller keeps
+    ``E_k >= 0`` at every tick, where without it the sampled plane gives energy out."""
+    margin = 1e-5
+    for control in (True, False):
+        x, f, e, raw = _passivity_run(control, delay, margin)
+        d = np.diff(x, axis=0)
+        assert np.max(np.abs(np.diff(d, axis=0))) <= margin  # the premise of the guarantee
+        booked = np.zeros(TICKS)
+        for k in range(1, TICKS):
+            held = f[k - 1 - delay] if k - 1 - delay >= 0 else np.zeros(3)
+            booked[k] = booked[k - 1] - held @ (x[k] - x[k - 1])
+        np.testing.assert_allclose(e, booked, rtol=0, atol=1e-12 * np.max(np.abs(booked)))
+        # the force kept the plane's direction: lambda F_e, 0 <= lambda
+        cross = np.cross(f, raw)
+        assert np.max(np.abs(cross)) <= 1e-9 * np.max(np.abs(raw)) ** 2
+        if control:
+            assert np.min(e) >= -1e-12
+            assert np.max(np.abs(f - raw)) > 0.1  # it acted
+        else:
+            assert np.min(e) < -1e-4  # the leak it stops: 0.85 mJ (delay 0), 2.5 mJ (delay 1)
+            np.testing.assert_allclose(f, raw, rtol=1e-12, atol=0)
+
+
 # -- refusals ---------------------------------------------------------------------------------
 def test_refusals_name_the_field():
     phantom = hapticlab.get_preset("phantom-premium-1.5")
