@@ -70,9 +70,12 @@ def test_one_joint_reproduces_the_one_dof_law(name, variant):
     one, task = REGISTRY[name], TASK[name]
     extra = {"passivity_control": True} if variant == "passivity" else {}
     delay = 1 if variant == "passivity" else 0
-    ctrl = one(one.Params(**extra), device, Environment((Wall(*WALL),)), PERIOD, delay)
-    plane = Plane(normal=(-WALL[1],), position=-WALL[1] * WALL[0], stiffness=WALL[2],
-                  damping=WALL[3])
+    # with passivity control, an undamped 2e4 N/m wall: its sampled spring gives out more
+    # than it took, within the current limit, so the budget's clip binds (not the limit)
+    wall = WALL if variant == "defaults" else (WALL[0], WALL[1], 2.0e4, 0.0)
+    ctrl = one(one.Params(**extra), device, Environment((Wall(*wall),)), PERIOD, delay)
+    plane = Plane(normal=(-wall[1],), position=-wall[1] * wall[0], stiffness=wall[2],
+                  damping=wall[3])
     law = task(task.Params(**extra), articulated, planes_table([plane], 1), PERIOD, delay)
     meas = _measurements("impedance")[:TICKS]
     s1, s2 = ctrl.initial_state(), law.initial_state()
@@ -97,10 +100,11 @@ def test_one_joint_reproduces_the_one_dof_law(name, variant):
                                    err_msg=f"{name} ({variant}): {n}")
     # the sequence is no idle one: the wall pushes, and the limits act
     assert np.max(np.abs(want["environment_force_N"])) > 10.0
-    if variant == "passivity":  # the passivity controller clipped the wall somewhere
-        f_wall = np.array([-max(0.0, WALL[2] * (x - WALL[0]) + WALL[3] * v)
-                           if x > WALL[0] else 0.0 for x, v in meas[:, 1:3]])
-        assert np.any(np.abs(want["environment_force_N"] - f_wall) > 1.0)
+    if variant == "passivity":  # the budget clipped the wall, well inside the current limit
+        f_wall = np.array([-max(0.0, wall[2] * (x - wall[0]) + wall[3] * v)
+                           if x > wall[0] else 0.0 for x, v in meas[:, 1:3]])
+        assert np.max(np.abs(f_wall)) < 0.2 * device.max_force
+        assert np.max(np.abs(want["environment_force_N"] - f_wall)) > 0.2 * np.max(np.abs(f_wall))
 
 
 # -- 2. the PHANToM against the docstring, restated ------------------------------------------
@@ -207,6 +211,47 @@ def test_phantom_duties_match_the_docstring(name):
 
 
 # -- passivity control on three joints ----------------------------------------------------------
+def restated_passivity(device, xs, js, raw, delay, margin):
+    """The passivity controller from task_impedance_law.py's docstring, by a different
+    route: the candidates for ``lambda`` (1, 0, ``B / w+``, ``B / w-``, the current
+    limit's ends), the feasible one nearest 1 (0 when none is); the observer and the
+    reservations restated alongside. Returns the forces and energies per tick."""
+    tau_max = np.array([j.torque_per_current * j.motor.max_current for j in device.joints])
+    dq = device.position_quanta
+    energy, forces, reserved = 0.0, [], []
+    out_e, out_f = [], []
+    for k in range(len(xs)):
+        if k:
+            held = forces[k - 1 - delay] if k - 1 - delay >= 0 else np.zeros(3)
+            energy -= held @ (xs[k] - xs[k - 1])
+        d = xs[k] - xs[k - 1] if k else np.zeros(3)
+        M = np.full(3, margin) if margin is not None else 2.0 * np.abs(js[k]) @ dq
+        lo, hi = d - M, d + M
+        lo[np.abs(lo) <= 1e-9 * M] = 0.0
+        hi[np.abs(hi) <= 1e-9 * M] = 0.0
+        fe = raw[k]
+        budget = energy - sum(reserved[max(0, k - delay):k])
+        w_hi = np.sum(np.maximum(fe * lo, fe * hi))
+        w_lo = np.sum(np.minimum(fe * lo, fe * hi))
+        torque = np.abs(js[k].T @ fe)
+        limit = np.min(tau_max[torque > 0] / torque[torque > 0]) if np.any(torque > 0) \
+            else np.inf
+
+        cands = [1.0, 0.0, limit, -limit]
+        cands += [budget / w for w in (w_hi, w_lo) if w != 0.0]
+        scale = abs(w_hi) + abs(w_lo)
+        ok = [c for c in cands if np.isfinite(c)
+              and max(c * w_hi, c * w_lo) <= budget + 1e-12 * (abs(budget) + abs(c) * scale)
+              and abs(c) <= limit * (1 + 1e-12)]
+        lam = min(ok, key=lambda c: abs(c - 1.0)) if ok else 0.0
+        f = lam * fe
+        forces.append(f)
+        reserved.append(max(0.0, np.sum(np.maximum(f * lo, f * hi))))
+        out_e.append(energy)
+        out_f.append(f)
+    return np.array(out_f), np.array(out_e)
+
+
 def _passivity_run(control, delay, margin=1e-5):
     """The PHANToM's TCP driven in and out of a stiff tilted plane along a smooth joint
     path (a sampled spring gives out more than it took: the leak the controller stops)."""
@@ -218,10 +263,12 @@ def _passivity_run(control, delay, margin=1e-5):
     cls = TASK["open-loop-impedance"]
     params = cls.Params(passivity_control=True, passivity_margin=margin) if control \
         else cls.Params()
+    if control and margin is None:
+        params = cls.Params(passivity_control=True)
     law = cls(params, device, planes_table([plane], 3), PERIOD, delay)
     state, out = law.initial_state(), np.zeros(law.output.size)
     view = law.output.view(out)
-    xs, forces, energy, raw = [], [], [], []
+    xs, forces, energy, raw, js = [], [], [], [], []
     for k in range(TICKS):
         t = k * PERIOD
         q = q_mid + np.array([0.02, -0.03, 0.04]) * np.sin(2 * np.pi * 5.0 * t)
@@ -238,7 +285,9 @@ def _passivity_run(control, delay, margin=1e-5):
         forces.append(np.array(view["environment_force_N"]))
         energy.append(float(view["observed_energy_J"]))
         raw.append(plane.force(x, J @ qd))
-    return np.array(xs), np.array(forces), np.array(energy), np.array(raw)
+        js.append(J)
+    return (np.array(xs), np.array(forces), np.array(energy), np.array(raw), np.array(js),
+            device)
 
 
 @pytest.mark.parametrize("delay", [0, 1])
@@ -248,7 +297,7 @@ def test_vector_passivity_observer_and_controller(delay):
     ``E_k >= 0`` at every tick, where without it the sampled plane gives energy out."""
     margin = 1e-5
     for control in (True, False):
-        x, f, e, raw = _passivity_run(control, delay, margin)
+        x, f, e, raw, _js, _device = _passivity_run(control, delay, margin)
         d = np.diff(x, axis=0)
         assert np.max(np.abs(np.diff(d, axis=0))) <= margin  # the premise of the guarantee
         booked = np.zeros(TICKS)
@@ -265,6 +314,19 @@ def test_vector_passivity_observer_and_controller(delay):
         else:
             assert np.min(e) < -1e-4  # the leak it stops: 0.85 mJ (delay 0), 2.5 mJ (delay 1)
             np.testing.assert_allclose(f, raw, rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("margin", [1e-5, None], ids=["margin", "two-counts"])
+@pytest.mark.parametrize("delay", [0, 2])
+def test_vector_passivity_controller_matches_its_docstring(delay, margin):
+    """Tick by tick, the kernel's port forces and energies equal the docstring's
+    controller restated here (restated_passivity), with a constant margin and with the
+    default two counts of every encoder at the TCP; the current limit binds somewhere."""
+    x, f, e, raw, js, device = _passivity_run(True, delay, margin)
+    want_f, want_e = restated_passivity(device, x, js, raw, delay, margin)
+    np.testing.assert_allclose(f, want_f, rtol=0, atol=1e-9 * np.max(np.abs(raw)))
+    np.testing.assert_allclose(e, want_e, rtol=0, atol=1e-9 * np.max(np.abs(want_e)))
+    assert np.max(np.abs(f - raw)) > 0.1
 
 
 # -- refusals ---------------------------------------------------------------------------------
