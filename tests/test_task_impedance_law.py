@@ -81,7 +81,7 @@ def test_one_joint_reproduces_the_one_dof_law(name, variant):
     s1, s2 = ctrl.initial_state(), law.initial_state()
     o1, o2 = np.zeros(ctrl.output_size), np.zeros(law.output.size)
     names = ("duty", "current_reference_A", "voltage_command_V", "environment_force_N",
-             "observed_energy_J")
+             "observed_energy_J", "acceleration_estimate_m_per_s2")
     got = {k: np.zeros(TICKS) for k in names}
     want = {k: np.zeros(TICKS) for k in names}
     col = {k: 1 + ctrl.internal_signals.index(k) for k in names[1:]}
@@ -115,7 +115,7 @@ class Reference:
     """task_impedance_law.py's equations and task_impedance_family.py's terms and
     defaults, written out in numpy from their docstrings."""
 
-    def __init__(self, name, params, device, plane, period):
+    def __init__(self, name, params, device, plane, period, open_loop_emf=False):
         self.d, self.plane, self.T = device, plane, period
         n, m = device.dof, device.task_dim
         joints = device.joints
@@ -146,6 +146,8 @@ class Reference:
             self.mc, self.bc, self.ke = 0.5 * felt_m, 0.5 * felt_b, emf
         if name == "hybrid-impedance":
             self.ge, self.K, self.fc, self.vb = 2.0, 1.0, coulomb, band
+        if open_loop_emf:  # open loop's back_emf_compensation = true: the joints' k_e n_r
+            self.ke = emf
         self.loops = [CurrentLoop(j.motor.resistance, j.motor.inductance, 300.0, 250.0,
                                   period, j.amplifier.supply_voltage) for j in joints]
         self.first = True
@@ -180,12 +182,15 @@ class Reference:
         return duty
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", [*NAMES, "open-loop-impedance+emf"])
 def test_phantom_duties_match_the_docstring(name):
     device = hapticlab.get_preset("phantom-premium-1.5").with_overrides({"force_sensor": True})
     plane = Plane(normal=(0.0, 1.0, 0.0), position=0.085, stiffness=800.0, damping=2.0)
-    law = TASK[name](TASK[name].Params(), device, planes_table([plane], 3), PERIOD)
-    ref = Reference(name, law.params, device, plane, PERIOD)
+    emf = name.endswith("+emf")
+    name = name.removesuffix("+emf")
+    params = TASK[name].Params(back_emf_compensation=True) if emf else TASK[name].Params()
+    law = TASK[name](params, device, planes_table([plane], 3), PERIOD)
+    ref = Reference(name, law.params, device, plane, PERIOD, open_loop_emf=emf)
     rng = np.random.default_rng(3)
     state = law.initial_state()
     out = np.zeros(law.output.size)
