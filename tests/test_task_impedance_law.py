@@ -81,7 +81,8 @@ def test_one_joint_reproduces_the_one_dof_law(name, variant):
     s1, s2 = ctrl.initial_state(), law.initial_state()
     o1, o2 = np.zeros(ctrl.output_size), np.zeros(law.output.size)
     names = ("duty", "current_reference_A", "voltage_command_V", "environment_force_N",
-             "observed_energy_J", "acceleration_estimate_m_per_s2")
+             "observed_energy_J", "acceleration_estimate_m_per_s2",
+             "passivity_damping_Ns_per_m")
     got = {k: np.zeros(TICKS) for k in names}
     want = {k: np.zeros(TICKS) for k in names}
     col = {k: 1 + ctrl.internal_signals.index(k) for k in names[1:]}
@@ -321,17 +322,21 @@ def test_vector_passivity_observer_and_controller(delay):
             np.testing.assert_allclose(f, raw, rtol=1e-12, atol=0)
 
 
-@pytest.mark.parametrize("margin", [1e-5, None], ids=["margin", "two-counts"])
+@pytest.mark.parametrize("margin", [1e-5, None, 0.0], ids=["margin", "two-counts", "none"])
 @pytest.mark.parametrize("delay", [0, 2])
 def test_vector_passivity_controller_matches_its_docstring(delay, margin):
     """Tick by tick, the kernel's port forces and energies equal the docstring's
-    controller restated here (restated_passivity), with a constant margin and with the
-    default two counts of every encoder at the TCP; the current limit binds somewhere."""
+    controller restated here (restated_passivity), with a constant margin, with the
+    default two counts of every encoder at the TCP, and with none (then the coming
+    displacement is taken to be the last one, the store runs into deficit, and the
+    branches of a negative budget are visited)."""
     x, f, e, raw, js, device = _passivity_run(True, delay, margin)
     want_f, want_e = restated_passivity(device, x, js, raw, delay, margin)
     np.testing.assert_allclose(f, want_f, rtol=0, atol=1e-9 * np.max(np.abs(raw)))
     np.testing.assert_allclose(e, want_e, rtol=0, atol=1e-9 * np.max(np.abs(want_e)))
     assert np.max(np.abs(f - raw)) > 0.1
+    if margin == 0.0:
+        assert np.min(want_e) < 0.0
 
 
 # -- refusals ---------------------------------------------------------------------------------
