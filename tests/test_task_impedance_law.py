@@ -322,21 +322,22 @@ def test_vector_passivity_observer_and_controller(delay):
             np.testing.assert_allclose(f, raw, rtol=1e-12, atol=0)
 
 
-@pytest.mark.parametrize("margin", [1e-5, None, 0.0], ids=["margin", "two-counts", "none"])
+@pytest.mark.parametrize("margin", [1e-5, None, 1e-7], ids=["margin", "two-counts", "too-small"])
 @pytest.mark.parametrize("delay", [0, 2])
 def test_vector_passivity_controller_matches_its_docstring(delay, margin):
     """Tick by tick, the kernel's port forces and energies equal the docstring's
     controller restated here (restated_passivity), with a constant margin, with the
-    default two counts of every encoder at the TCP, and with none (then the coming
-    displacement is taken to be the last one, the store runs into deficit, and the
-    branches of a negative budget are visited)."""
+    default two counts of every encoder at the TCP, and with one too small for the
+    motion (0.1 um: the displacements leave their boxes, the store runs into deficit,
+    and the branches of a negative budget, a negative lambda among them, are visited)."""
     x, f, e, raw, js, device = _passivity_run(True, delay, margin)
     want_f, want_e = restated_passivity(device, x, js, raw, delay, margin)
     np.testing.assert_allclose(f, want_f, rtol=0, atol=1e-9 * np.max(np.abs(raw)))
     np.testing.assert_allclose(e, want_e, rtol=0, atol=1e-9 * np.max(np.abs(want_e)))
     assert np.max(np.abs(f - raw)) > 0.1
-    if margin == 0.0:
+    if margin == 1e-7:
         assert np.min(want_e) < 0.0
+        assert np.any(np.sum(want_f * raw, axis=1) < 0.0)  # lambda < 0 somewhere
 
 
 # -- refusals ---------------------------------------------------------------------------------
