@@ -225,7 +225,7 @@ def restated_passivity(device, xs, js, raw, delay, margin):
     tau_max = np.array([j.torque_per_current * j.motor.max_current for j in device.joints])
     dq = device.position_quanta
     energy, forces, reserved = 0.0, [], []
-    out_e, out_f = [], []
+    out_e, out_f, out_a = [], [], []
     for k in range(len(xs)):
         if k:
             held = forces[k - 1 - delay] if k - 1 - delay >= 0 else np.zeros(3)
@@ -250,12 +250,23 @@ def restated_passivity(device, xs, js, raw, delay, margin):
               and max(c * w_hi, c * w_lo) <= budget + 1e-12 * (abs(budget) + abs(c) * scale)
               and abs(c) <= limit * (1 + 1e-12)]
         lam = min(ok, key=lambda c: abs(c - 1.0)) if ok else 0.0
+        # Hannaford-Ryu's damper along the corner whose budget bound binds (w+'s corner
+        # maximises F_e . d, w-'s minimises it); none where 1 or the current limit is kept
+        corner = None
+        if not ok or (w_hi != 0.0 and lam == budget / w_hi and lam != limit):
+            corner = np.where(fe * hi >= fe * lo, hi, lo)
+        elif w_lo != 0.0 and lam == budget / w_lo and lam != limit:
+            corner = np.where(fe * hi >= fe * lo, lo, hi)
+        alpha = 0.0
+        if corner is not None and lam != 1.0 and corner @ corner > 0.0:
+            alpha = (1.0 - lam) * (fe @ corner) * PERIOD / (corner @ corner)
+        out_a.append(alpha)
         f = lam * fe
         forces.append(f)
         reserved.append(max(0.0, np.sum(np.maximum(f * lo, f * hi))))
         out_e.append(energy)
         out_f.append(f)
-    return np.array(out_f), np.array(out_e)
+    return np.array(out_f), np.array(out_e), np.array(out_a)
 
 
 def _passivity_run(control, delay, margin=1e-5):
@@ -274,7 +285,7 @@ def _passivity_run(control, delay, margin=1e-5):
     law = cls(params, device, planes_table([plane], 3), PERIOD, delay)
     state, out = law.initial_state(), np.zeros(law.output.size)
     view = law.output.view(out)
-    xs, forces, energy, raw, js = [], [], [], [], []
+    xs, forces, energy, raw, js, alpha = [], [], [], [], [], []
     for k in range(TICKS):
         t = k * PERIOD
         q = q_mid + np.array([0.02, -0.03, 0.04]) * np.sin(2 * np.pi * 5.0 * t)
@@ -292,8 +303,9 @@ def _passivity_run(control, delay, margin=1e-5):
         energy.append(float(view["observed_energy_J"]))
         raw.append(plane.force(x, J @ qd))
         js.append(J)
+        alpha.append(float(view["passivity_damping_Ns_per_m"]))
     return (np.array(xs), np.array(forces), np.array(energy), np.array(raw), np.array(js),
-            device)
+            device, np.array(alpha))
 
 
 @pytest.mark.parametrize("delay", [0, 1])
@@ -303,7 +315,7 @@ def test_vector_passivity_observer_and_controller(delay):
     ``E_k >= 0`` at every tick, where without it the sampled plane gives energy out."""
     margin = 1e-5
     for control in (True, False):
-        x, f, e, raw, _js, _device = _passivity_run(control, delay, margin)
+        x, f, e, raw, _js, _device, _alpha = _passivity_run(control, delay, margin)
         d = np.diff(x, axis=0)
         assert np.max(np.abs(np.diff(d, axis=0))) <= margin  # the premise of the guarantee
         booked = np.zeros(TICKS)
@@ -330,10 +342,12 @@ def test_vector_passivity_controller_matches_its_docstring(delay, margin):
     default two counts of every encoder at the TCP, and with one too small for the
     motion (0.1 um: the displacements leave their boxes, the store runs into deficit,
     and the branches of a negative budget, a negative lambda among them, are visited)."""
-    x, f, e, raw, js, device = _passivity_run(True, delay, margin)
-    want_f, want_e = restated_passivity(device, x, js, raw, delay, margin)
+    x, f, e, raw, js, device, alpha = _passivity_run(True, delay, margin)
+    want_f, want_e, want_a = restated_passivity(device, x, js, raw, delay, margin)
     np.testing.assert_allclose(f, want_f, rtol=0, atol=1e-9 * np.max(np.abs(raw)))
     np.testing.assert_allclose(e, want_e, rtol=0, atol=1e-9 * np.max(np.abs(want_e)))
+    np.testing.assert_allclose(alpha, want_a, rtol=0, atol=1e-9 * np.max(np.abs(want_a)))
+    assert np.max(np.abs(want_a)) > 0.0
     assert np.max(np.abs(f - raw)) > 0.1
     if margin == 1e-7:
         assert np.min(want_e) < 0.0
