@@ -196,7 +196,7 @@ def test_phantom_duties_match_the_docstring(name):
     state = law.initial_state()
     out = np.zeros(law.output.size)
     q_mid = np.array([0.2, 0.3, 0.5])
-    duties, wants = [], []
+    duties, wants, accs, want_accs = [], [], [], []
     for k in range(40):
         q = q_mid + 0.05 * np.sin(0.3 * k + np.arange(3)) + 0.01 * rng.standard_normal(3)
         qd = rng.standard_normal(3)
@@ -211,8 +211,12 @@ def test_phantom_duties_match_the_docstring(name):
         law.step(state, m, out)
         duties.append(np.array(law.output.view(out)["duty"]))
         wants.append(ref(q, qd, i, fs))
+        accs.append(np.array(law.output.view(out)["acceleration_estimate_m_per_s2"]))
+        want_accs.append(ref.acc)
     duties, wants = np.array(duties), np.array(wants)
     np.testing.assert_allclose(duties, wants, rtol=0, atol=1e-12 * np.max(np.abs(wants)))
+    np.testing.assert_allclose(accs, want_accs, rtol=0,
+                               atol=1e-12 * np.max(np.abs(want_accs)))
     assert np.max(np.abs(wants)) > 1e-3
 
 
