@@ -31,10 +31,13 @@ import pytest
 import hapticlab
 from hapticlab.cli import main
 from hapticlab.controllers.task_impedance import (
+    OPEN_LOOP_PARAMS,
     TaskSpaceImpedanceParams,
     TaskSpaceOpenLoopImpedance,
 )
+from hapticlab.controllers.task_law import LAW_PARAMS
 from hapticlab.engine.articulated_run import simulate_articulated
+from hapticlab.environment.plane import planes_table
 from hapticlab.scenario import load_scenario, scenario_from_dict
 
 EXAMPLE = Path(__file__).parent.parent / "examples" / "phantom_plane.toml"
@@ -128,7 +131,8 @@ def test_frictionless_stays_within_the_quantisation_bound(example):
     free = scenario.device.with_overrides(
         {f"joint.{j}.{name}": 0.0 for j in range(3)
          for name in ("coulomb_torque", "static_torque")})
-    law = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(), free)
+    law = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(), free,
+                                     scenario.law.environment_table, scenario.period)
     run = type(scenario)(free, law, scenario.planes, scenario.hand, 3.0, scenario.period,
                          scenario.substeps, scenario.initial_joint_angles, True)
     result = run.run()
@@ -150,11 +154,11 @@ def test_free_run_drifts_no_more_than_quantised_gravity_compensation_allows():
     device = hapticlab.get_preset("phantom-premium-1.5").with_overrides(
         {f"joint.{j}.{name}": 0.0 for j in range(3)
          for name in ("coulomb_torque", "static_torque")})
-    law = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(), device)
+    law = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(), device, planes_table([], 3),
+                                     1e-3)
     q0 = np.array([0.2, 0.3, 0.5])
     duration = 0.5
-    result = simulate_articulated(device, law, [], None, duration, 1e-3, 10, q0,
-                                  held_start=True)
+    result = simulate_articulated(device, law, None, duration, 1e-3, 10, q0, held_start=True)
     q = np.column_stack([result[f"joint.{j}.position_rad"] for j in range(3)])
     t = result.time
     e = gravity_slopes(device, q0) @ device.position_quanta
@@ -169,8 +173,8 @@ def test_free_run_drifts_no_more_than_quantised_gravity_compensation_allows():
     assert tcp_bound[-1] < 1e-3  # the bound is sub-millimetre: gravity is compensated
     # without compensation the same start falls by far more than the bound
     off = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(gravity_compensation=False),
-                                     device)
-    fall = simulate_articulated(device, off, [], None, 0.05, 1e-3, 10, q0, held_start=True)
+                                     device, planes_table([], 3), 1e-3)
+    fall = simulate_articulated(device, off, None, 0.05, 1e-3, 10, q0, held_start=True)
     fallen = np.linalg.norm([fall[f"joint.{j}.position_rad"][-1] - q0[j] for j in range(3)])
     assert fallen > 100 * joint_bound[50]
 
@@ -237,7 +241,8 @@ def test_per_joint_override_reaches_the_joint():
     scenario = scenario_from_dict(_edited(device__joints={"1": {"motor": {"resistance": 3.0}}}))
     assert scenario.device.joints[1].motor.resistance == 3.0
     assert scenario.device.joints[0].motor.resistance == 2.18
-    assert scenario.law.constants[scenario.law.layout.slice("resistance_ohm")][1] == 3.0
+    own = OPEN_LOOP_PARAMS.sized(n=3).view(np.ascontiguousarray(scenario.law.packed[LAW_PARAMS:]))
+    np.testing.assert_array_equal(own["joint"]["resistance_ohm"], [2.18, 3.0, 2.18])
 
 
 @pytest.mark.parametrize("edit, message", [

@@ -17,6 +17,27 @@ from hapticlab.errors import ParameterError
 from hapticlab.operator import TaskSpaceHand
 
 
+def command(device, q, qd, force, **switches):
+    """One tick of the open-loop law's kernel for the task-space force ``force``, at the
+    joint angles ``q`` and velocities ``qd``: the measurement written here from the
+    device's public kinematics, and ``force`` made a plane's (normal ``F / |F|``,
+    ``k = 1``, the TCP ``|F|`` inside it: ``k d n = F``). Returns ``out`` by name."""
+    x = device.forward_kinematics(q)
+    J = device.jacobian(q)
+    size = float(np.linalg.norm(force))
+    planes = [] if size == 0.0 else [Plane(tuple(force / size), position=float(
+        force @ x / size + size), stiffness=1.0)]
+    law = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(**switches), device,
+                                     planes_table(planes, device.task_dim), 1e-3)
+    meas = law.measurement_layout.pack(
+        time=0.0, joint_position_rad=q, joint_velocity_rad_per_s=qd,
+        current_A=np.zeros(device.dof), force_N=np.full(device.task_dim, np.nan),
+        tcp_position_m=x, tcp_velocity_m_per_s=J @ qd, jacobian=J,
+        gravity_torque_N_m=device.gravity_torque(q))
+    out = law.step(law.initial_state(), meas)
+    return law.output.view(out)
+
+
 @pytest.fixture(scope="module")
 def phantom():
     return hapticlab.get_preset("phantom-premium-1.5")
@@ -85,23 +106,20 @@ def test_plane_refuses_bad_values_naming_the_field(kwargs, field):
 # -- the law ---------------------------------------------------------------------------
 def test_law_torque_is_the_virtual_work_gradient(phantom):
     """``J^T F`` against central differences of the virtual work ``W(q) = F . f(q)``."""
-    law = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(gravity_compensation=False),
-                                     phantom)
     q = np.array([0.3, -0.4, 0.9])
     force = np.array([0.7, -1.3, 0.4])
     h = 1e-6
     grad = np.array([(force @ phantom.forward_kinematics(q + h * e)
                       - force @ phantom.forward_kinematics(q - h * e)) / (2 * h)
                      for e in np.eye(3)])
-    np.testing.assert_allclose(law.command(q, np.zeros(3), force).torque_N_m, grad,
-                               rtol=1e-7, atol=1e-10)
+    out = command(phantom, q, np.zeros(3), force, gravity_compensation=False)
+    np.testing.assert_allclose(out["torque_N_m"], grad, rtol=1e-7, atol=1e-10)
+    np.testing.assert_allclose(out["environment_force_N"], force, rtol=1e-12)
 
 
 def test_law_adds_the_gravity_torque_when_asked(phantom):
-    on = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(gravity_compensation=True),
-                                    phantom)
     q = np.array([0.1, 0.5, 0.7])
-    tau = on.command(q, np.zeros(3), np.zeros(3)).torque_N_m
+    tau = command(phantom, q, np.zeros(3), np.zeros(3), gravity_compensation=True)["torque_N_m"]
     # Cavusoglu's N2, N3 (design note ndof.md), written out here from the bodies' table
     g, l1, l2, l3, l5, l6 = 9.81, 0.215, 0.170, 0.0325, -0.0368, 0.0527
     ma, mc, mbe, mdf = 0.0202, 0.0249, 0.2359, 0.1906
@@ -114,23 +132,21 @@ def test_law_drive_is_the_open_loop_voltage_per_joint(phantom):
     """``i_ref = tau / (n_r k_t)`` clamped to the 1.24 A limit, ``u = R i_ref + k_e n_r
     qd`` with back-EMF compensation, ``duty = u / 24 V``: the preset's published RE25
     figures (R 2.18 ohm, k_t 23.4 mN*m/A, k_e 0.02346 V*s/rad, ratios 13.3, 11.2, 11.2)."""
-    law = TaskSpaceOpenLoopImpedance(
-        TaskSpaceImpedanceParams(gravity_compensation=False, back_emf_compensation=True),
-        phantom)
     q = np.zeros(3)  # J = diag(l1, l1, l2) here
     qd = np.array([0.5, -1.0, 2.0])
     force = np.array([0.5, -20.0, 0.3])  # joint 1 asks for 4.3 N*m: clamped
-    cmd = law.command(q, qd, force)
+    cmd = command(phantom, q, qd, force, gravity_compensation=False,
+                  back_emf_compensation=True)
     ratio = np.array([13.3, 11.2, 11.2])
     tau = np.array([0.215 * 0.5, 0.215 * -20.0, 0.170 * 0.3])
     i_ref = np.clip(tau / (ratio * 0.0234), -1.24, 1.24)
     assert i_ref[1] == -1.24
     u = 2.18 * i_ref + 0.02346 * ratio * qd
-    np.testing.assert_allclose(cmd.current_reference_A, i_ref, rtol=1e-12)
-    np.testing.assert_allclose(cmd.duty, u / 24.0, rtol=1e-12)
-    off = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(gravity_compensation=False),
-                                     phantom)
-    np.testing.assert_allclose(off.command(q, qd, force).duty, 2.18 * i_ref / 24.0, rtol=1e-12)
+    np.testing.assert_allclose(cmd["current_reference_A"], i_ref, rtol=1e-12)
+    np.testing.assert_allclose(cmd["voltage_V"], u, rtol=1e-12)
+    np.testing.assert_allclose(cmd["duty"], u / 24.0, rtol=1e-12)
+    off = command(phantom, q, qd, force, gravity_compensation=False)
+    np.testing.assert_allclose(off["duty"], 2.18 * i_ref / 24.0, rtol=1e-12)
 
 
 # -- the hand --------------------------------------------------------------------------
