@@ -23,7 +23,10 @@ Tick ``k`` at ``t_k = k T``, in the 1-DoF tick's order (:mod:`hapticlab.engine.t
 4. *integrate*: :func:`hapticlab.engine.articulated_plant.articulated_period` with the
    duties held (zero-order hold).
 
-Row ``k`` of the result is the state at ``t_k`` and what was computed from it.
+Row ``k`` of the result is the state at ``t_k`` and what was computed from it. The
+run is one compiled call (:func:`.articulated_tick.articulated_loop`, set up once by
+:mod:`.articulated_setup`); ``tests/articulated_reference.py`` keeps it as a plain
+Python loop, its test oracle.
 """
 
 from __future__ import annotations
@@ -32,41 +35,10 @@ import math
 
 import numpy as np
 
-from ..device.amplifier import duty_to_voltage
-from ..device.sensors import filter_coefficient
-from ..environment.plane import PLANE_ROW, planes_force
-from ..errors import ParameterError
-from ..timing import tick_count
-from . import articulated_plant as ap
+from ..environment.plane import PLANE_ROW
+from .articulated_setup import articulated_setup
+from .articulated_tick import JOINT_LOG, TASK_LOG
 from .result import SimulationResult
-
-
-def _quantise(q: np.ndarray, quanta: np.ndarray) -> np.ndarray:
-    """Each joint's encoder reading (rad): ``floor(q / dq) dq``, exact where ``dq = 0``."""
-    out = q.copy()
-    live = quanta > 0.0
-    out[live] = np.floor(q[live] / quanta[live]) * quanta[live]
-    return out
-
-
-def check_run(device, law, hand, period, initial_joint_angles) -> np.ndarray:
-    """The checks every n-joint run makes before it starts; returns ``q0``."""
-    n, dim = device.dof, device.task_dim
-    if law.device is not device and (law.device.dof, law.device.task_dim) != (n, dim):
-        raise ParameterError(f"controller: the law was made for device {law.device.name!r}, "
-                             f"not {device.name!r}")
-    if abs(law.period - period) > 1e-15 * period:
-        raise ParameterError(f"simulation.period = {period!r} is not allowed: the law was "
-                             f"made for period {law.period!r} s")
-    q0 = np.zeros(n) if initial_joint_angles is None else np.asarray(initial_joint_angles,
-                                                                     dtype=float)
-    if q0.shape != (n,) or not np.all(np.isfinite(q0)):
-        raise ParameterError(f"simulation.initial_joint_angles = {q0.tolist()} is not allowed: "
-                             f"must be {n} finite angles (rad)")
-    if hand is not None and len(hand.force) != dim:
-        raise ParameterError(f"operator.force has {len(hand.force)} components: the device's "
-                             f"task space has {dim} axes")
-    return q0
 
 
 def simulate_articulated(device, law, hand, duration: float, period: float,
@@ -92,127 +64,36 @@ def simulate_articulated(device, law, hand, duration: float, period: float,
     ``.current_limited``, ``.end_stop``, and the law's internal signals as
     ``controller.<column>``.
     """
-    n, dim = device.dof, device.task_dim
-    q0 = check_run(device, law, hand, period, initial_joint_angles)
-    samples = tick_count(duration, period, substeps)
-    ms = law.measurement_layout
-    out_layout = law.output
-    table = law.environment_table
-    mech = device.mechanism
-    kernels = mech.kernels
-    mech_p = mech.parameters()
-    joint_p = ap.device_joint_table(device)
-    coef = np.empty((n, len(ap.COEF_FIELDS)))
-    ap.electrical_coefficients(joint_p, period / substeps, coef)
-    M = np.empty((n, n))
-    work = np.zeros((ap.WORK_SIZE + n, n))
-    drive = np.zeros((len(ap.DRIVE_ROWS), n))
-    z = np.zeros((3, n))
-    z[ap.Z_Q] = q0
-    quanta = device.position_quanta
-    a_vel = np.array([filter_coefficient(j.encoder.velocity_filter_cutoff, period)
-                      for j in device.joints])
-    a_cur = np.array([filter_coefficient(j.current_sensor.current_filter_cutoff, period)
-                      for j in device.joints])
-    sigma_i = np.array([j.current_sensor.current_noise for j in device.joints])
-    ft = device.force_sensor
-    a_ft = 0.0 if ft is None else filter_coefficient(ft.force_filter_cutoff, period)
-    noise = np.random.default_rng(seed).standard_normal((samples, n + dim))
-    method_code = ap.METHODS[method]
-    delay = law.delay
-    pending = np.zeros((max(delay, 1), n))
-    state = law.initial_state()
-    out = np.zeros(out_layout.size)
-    meas = law.new_measurement()
-
-    rec = {name: np.empty((samples, k)) for name, k in (
-        ("x", dim), ("v", dim), ("f_env", dim), ("f_hand", dim), ("f_m", dim), ("q", n),
-        ("qd", n), ("i", n), ("duty", n), ("q_m", n), ("qd_m", n), ("i_m", n),
-        ("voltage", n), ("friction", n), ("saturated", n), ("limited", n), ("stop", n),
-        ("out", out_layout.size))}
-    q_prev = None
-    qd_m = np.zeros(n)
-    i_m = np.zeros(n)
-    f_m = np.zeros(dim)
-    tau_ext = np.zeros(n)
-    for k in range(samples):
-        t = k * period
-        q, qd, i = z[ap.Z_Q].copy(), z[ap.Z_V].copy(), z[ap.Z_I].copy()
-        # the hand, at the true TCP (it is also what the F/T sensor feels)
-        J = device.jacobian(q)
-        x, v = device.forward_kinematics(q), J @ qd
-        f_hand = np.zeros(dim) if hand is None else hand.hand_force(x, v)
-        # 1. sense
-        q_m = _quantise(q, quanta)
-        raw_v = np.zeros(n) if q_prev is None else (q_m - q_prev) / period
-        qd_m = a_vel * qd_m + (1.0 - a_vel) * raw_v
-        q_prev = q_m
-        i_m = a_cur * i_m + (1.0 - a_cur) * (i + sigma_i * noise[k, :n])
-        if ft is None:
-            f_m = np.full(dim, np.nan)
-        else:
-            f_m = a_ft * f_m + (1.0 - a_ft) * (f_hand + ft.force_offset
-                                                + ft.force_noise * noise[k, n:])
-        J_m = device.jacobian(q_m)
-        x_m, v_m = device.forward_kinematics(q_m), J_m @ qd_m
-        ms.write(meas, time=t, joint_position_rad=q_m, joint_velocity_rad_per_s=qd_m,
-                 current_A=i_m, force_N=f_m, tcp_position_m=x_m, tcp_velocity_m_per_s=v_m,
-                 jacobian=J_m, gravity_torque_N_m=device.gravity_torque(q_m))
-        # 2. control, the start ramp, the delay line
-        law.step(state, meas, out)
-        ramp = 1.0 if force_ramp_time <= 0.0 or t >= force_ramp_time else t / force_ramp_time
-        command = out[:n] * ramp
-        if k == 0 and held_start:
-            z[ap.Z_I] = [duty_to_voltage(c, u)[0] / r for c, u, r in zip(
-                command, joint_p[:, ap.J_SUPPLY], joint_p[:, ap.J_R], strict=True)]
-            i = z[ap.Z_I].copy()
-        if delay > 0:
-            duty = pending[k % delay].copy()
-            pending[k % delay] = command
-        else:
-            duty = command
-        tau_ext[:] = J.T @ f_hand
-        for name, value in (("x", x), ("v", v), ("f_env", planes_force(table, x_m, v_m)),
-                            ("f_hand", f_hand), ("f_m", f_m), ("q", q), ("qd", qd), ("i", i),
-                            ("duty", duty), ("q_m", q_m), ("qd_m", qd_m), ("i_m", i_m),
-                            ("out", out)):
-            rec[name][k] = value
-        # 4. integrate
-        ap.articulated_period(method_code, kernels.mass_matrix, kernels.bias_torque,
-                              kernels.gravity_torque, mech_p, joint_p, coef, substeps,
-                              period, z, np.ascontiguousarray(duty), tau_ext, M, work, drive)
-        for name, row in (("voltage", ap.D_VOLTAGE), ("friction", ap.D_FRICTION),
-                          ("saturated", ap.D_SATURATED), ("limited", ap.D_LIMITED),
-                          ("stop", ap.D_END_STOP)):
-            rec[name][k] = drive[row]
-    return _result(device, law, hand, samples, period, substeps, rec, "python")
+    setup = articulated_setup(device, law, hand, duration, period, substeps,
+                              initial_joint_angles, held_start, method, force_ramp_time, seed)
+    logs = setup.run()
+    return _result(setup, logs)
 
 
-def _result(device, law, hand, samples, period, substeps, rec, engine) -> SimulationResult:
+def _result(setup, logs) -> SimulationResult:
+    """Name the logs' columns (:data:`.articulated_tick.JOINT_LOG`, ``TASK_LOG``, the
+    law's output) as the docstring of :func:`simulate_articulated` says."""
+    device, law = setup.device, setup.law
     axes = device.task_axes
-    signals: dict[str, np.ndarray] = {"time_s": np.arange(samples) * period}
-    for prefix, key in (("tcp_position_m", "x"), ("tcp_velocity_m_per_s", "v"),
-                        ("environment_force_N", "f_env"), ("hand_force_N", "f_hand")):
+    signals: dict[str, np.ndarray] = {"time_s": np.arange(setup.samples) * setup.period}
+    rows = TASK_LOG.sized()
+    for name in rows.names:
+        if name == "measured_force_N" and device.force_sensor is None:
+            continue
         for a, axis in enumerate(axes):
-            signals[f"{prefix}.{axis}"] = rec[key][:, a].copy()
-    if device.force_sensor is not None:
-        for a, axis in enumerate(axes):
-            signals[f"measured_force_N.{axis}"] = rec["f_m"][:, a].copy()
+            signals[f"{name}.{axis}"] = logs.task[:, rows.offset(name), a].copy()
+    rows = JOINT_LOG.sized()
     for j in range(device.dof):
-        for suffix, key in (("position_rad", "q"), ("velocity_rad_per_s", "qd"),
-                            ("current_A", "i"), ("duty", "duty"), ("voltage_V", "voltage"),
-                            ("friction_N_m", "friction"), ("measured_position_rad", "q_m"),
-                            ("measured_velocity_rad_per_s", "qd_m"),
-                            ("measured_current_A", "i_m"), ("saturated", "saturated"),
-                            ("current_limited", "limited"), ("end_stop", "stop")):
-            signals[f"joint.{j}.{suffix}"] = rec[key][:, j].copy()
+        for name in rows.names:
+            signals[f"joint.{j}.{name}"] = logs.joint[:, rows.offset(name), j].copy()
     n_duty = law.output.field_size("duty")
     for c, column in enumerate(law.output.columns[n_duty:], start=n_duty):
-        signals[f"controller.{column}"] = rec["out"][:, c].copy()
+        signals[f"controller.{column}"] = logs.out[:, c].copy()
     meta = {"device": device.name, "architecture": law.name, "dof": device.dof,
-            "duration_s": samples * period, "samples": samples, "period_s": period,
-            "substeps": substeps, "delay_samples": law.delay, "engine": engine}
-    return SimulationResult(signals, meta, {"device": device, "hand": hand, "law": law})
+            "duration_s": setup.samples * setup.period, "samples": setup.samples,
+            "period_s": setup.period, "substeps": setup.substeps,
+            "delay_samples": law.delay, "engine": "articulated_tick"}
+    return SimulationResult(signals, meta, {"device": device, "hand": setup.hand, "law": law})
 
 
 def _planes_penetration(table: np.ndarray, x: np.ndarray) -> float:

@@ -1,0 +1,150 @@
+"""The n-joint run set-up, made once: what :func:`.articulated_tick.articulated_loop`
+reads (the n-joint form of :mod:`.setup`).
+
+:func:`articulated_setup` checks the run (the law made for this device and period, the
+initial angles, the hand's axes, the integrator) and builds the mechanism's kernels and
+parameters, the joint table and its electrical coefficients for the sub-step, the
+joint and F/T sensor rows (:mod:`hapticlab.device.joint_sensors`), the hand's rows, the
+noise draws (seeded; only when a sensor is noisy), the tick count and the logs.
+:meth:`ArticulatedSetup.run` runs the loop on fresh copies of every state (the plant's,
+the sensors', the law's), so one set-up can be run again with the same result. Nothing
+here runs per tick.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..device.joint_sensors import (
+    draws_noise,
+    force_sensor_parameters,
+    initial_sensor_state,
+    joint_sensor_parameters,
+)
+from ..errors import ParameterError
+from ..params import check_choice, check_number
+from ..timing import tick_count
+from . import articulated_plant as ap
+from .articulated_tick import (
+    HAND_ROWS,
+    JOINT_LOG_SIZE,
+    TASK_LOG_SIZE,
+    articulated_loop,
+)
+
+
+@dataclass(frozen=True)
+class ArticulatedLogs:
+    """What one run wrote: ``joint[k, row, j]`` (:data:`.articulated_tick.JOINT_LOG`),
+    ``task[k, row, a]`` (:data:`.articulated_tick.TASK_LOG`), ``out[k]`` (the law's
+    output), and the final plant state ``z`` (3, n)."""
+
+    joint: np.ndarray
+    task: np.ndarray
+    out: np.ndarray
+    z: np.ndarray
+
+
+@dataclass(frozen=True)
+class ArticulatedSetup:
+    """Everything an n-joint run reads, made once (the module's docstring)."""
+
+    device: Any
+    law: Any
+    hand: Any
+    samples: int
+    period: float
+    substeps: int
+    method: int
+    mech_p: np.ndarray
+    joint_p: np.ndarray
+    coef: np.ndarray
+    sens_p: np.ndarray
+    ft_p: np.ndarray
+    hand_p: np.ndarray
+    force_ramp_time: float
+    held_start: bool
+    z0: np.ndarray
+    noise: np.ndarray
+
+    def run(self) -> ArticulatedLogs:
+        """Run the compiled loop once from the initial state."""
+        n, task = self.device.dof, self.device.task_dim
+        kernels = self.device.mechanism.kernels
+        law = self.law
+        z = self.z0.copy()
+        logs = ArticulatedLogs(np.zeros((self.samples, JOINT_LOG_SIZE, n)),
+                               np.zeros((self.samples, TASK_LOG_SIZE, task)),
+                               np.zeros((self.samples, law.output.size)), z)
+        articulated_loop(
+            self.method, kernels.mass_matrix, kernels.bias_torque, kernels.gravity_torque,
+            kernels.forward_kinematics, kernels.jacobian, self.mech_p, self.joint_p,
+            self.coef, self.substeps, self.period, law.kernel, law.packed,
+            np.ascontiguousarray(law.initial_state(), dtype=np.float64),
+            law.environment_table, law.new_measurement(), self.sens_p,
+            initial_sensor_state(n), self.ft_p, initial_sensor_state(task), self.hand_p,
+            self.force_ramp_time, law.delay, self.held_start, z, self.noise, logs.joint,
+            logs.task, logs.out)
+        return logs
+
+
+def hand_rows(hand, task: int) -> np.ndarray:
+    """The hand's :data:`.articulated_tick.HAND_ROWS` (task columns); zeros: hand off."""
+    rows = HAND_ROWS.sized()
+    table = np.zeros((rows.size, task))
+    if hand is not None:
+        for name, value in (("force_N", hand.force), ("anchor_m", hand.anchor),
+                            ("stiffness_N_per_m", hand.stiffness),
+                            ("damping_N_s_per_m", hand.damping)):
+            table[rows.offset(name)] = value
+    return table
+
+
+def check_run(device, law, hand, period, initial_joint_angles) -> np.ndarray:
+    """The checks every n-joint run makes before it starts; returns ``q0``."""
+    n, dim = device.dof, device.task_dim
+    if law.device is not device and (law.device.dof, law.device.task_dim) != (n, dim):
+        raise ParameterError(f"controller: the law was made for device {law.device.name!r}, "
+                             f"not {device.name!r}")
+    if abs(law.period - period) > 1e-15 * period:
+        raise ParameterError(f"simulation.period = {period!r} is not allowed: the law was "
+                             f"made for period {law.period!r} s")
+    q0 = np.zeros(n) if initial_joint_angles is None else np.asarray(initial_joint_angles,
+                                                                     dtype=float)
+    if q0.shape != (n,) or not np.all(np.isfinite(q0)):
+        raise ParameterError(f"simulation.initial_joint_angles = {q0.tolist()} is not allowed: "
+                             f"must be {n} finite angles (rad)")
+    if hand is not None and len(hand.force) != dim:
+        raise ParameterError(f"operator.force has {len(hand.force)} components: the device's "
+                             f"task space has {dim} axes")
+    return q0
+
+
+def articulated_setup(device, law, hand, duration: float, period: float, substeps: int = 10,
+                      initial_joint_angles=None, held_start: bool = False,
+                      method: str = "rk4", force_ramp_time: float = 0.0,
+                      seed: int = 0) -> ArticulatedSetup:
+    """The set-up of one n-joint run (arguments: :func:`.articulated_run.simulate_articulated`)."""
+    n, task = device.dof, device.task_dim
+    q0 = check_run(device, law, hand, period, initial_joint_angles)
+    substeps = int(check_number("simulation.substeps", substeps, {"ge": 1, "integer": True}))
+    samples = tick_count(duration, period, substeps)
+    code = ap.METHODS[check_choice("simulation.method", method, ap.METHODS)]
+    ramp = float(check_number("simulation.force_ramp_time", force_ramp_time,
+                              {"ge": 0.0, "unit": "s"}))
+    seed = int(check_number("simulation.seed", seed, {"ge": 0, "integer": True}))
+    joint_p = ap.device_joint_table(device)
+    coef = np.empty((n, len(ap.COEF_FIELDS)))
+    ap.electrical_coefficients(joint_p, period / substeps, coef)
+    z0 = np.zeros((3, n))
+    z0[ap.Z_Q] = q0
+    noise = (np.random.default_rng(seed).standard_normal((samples, n + task))
+             if draws_noise(device) else np.zeros((samples, n + task)))
+    return ArticulatedSetup(
+        device, law, hand, samples, float(period), substeps, code,
+        device.mechanism.parameters(), joint_p, coef, joint_sensor_parameters(device, period),
+        force_sensor_parameters(device, period), hand_rows(hand, task), ramp,
+        bool(held_start), z0, noise)

@@ -1,0 +1,279 @@
+"""The n-joint tick, compiled: sensors, kinematic measurement, law, ramp, delay, hand,
+plant, for every tick of a run in one call (:func:`articulated_loop`).
+
+The n-joint form of :func:`hapticlab.engine.tick.run_loop`, in its order and with its
+timing (that module's docstring): at ``t_k = k T``
+
+1. *hand*: the true TCP ``x = f(q)``, ``v = J(q) qd`` and the hand's force there,
+   ``F_hand = force + K (anchor - x) - B v`` (:class:`hapticlab.operator.TaskSpaceHand`,
+   :data:`HAND_ROWS`; all zero: hand off);
+2. *sense*: each joint through :func:`hapticlab.device.sensors.transduce` and
+   ``condition`` with its row of joint sensor parameters
+   (:mod:`hapticlab.device.joint_sensors`): the encoder ``floor(q_j / dq_j) dq_j``, the
+   backward-difference velocity through its low-pass, the current with its seeded noise
+   through its filter; the F/T sensor the same way, one row per task axis, reading
+   ``F_hand`` (the hand's force on the TCP, task axes) with its offset, noise and filter;
+   then the kinematic measurement from the *measured* angles, ``x_m = f(q_m)``,
+   ``v_m = J(q_m) qd_m``, ``J(q_m)``, ``g(q_m)`` (the mechanism's kernels, first-class
+   functions), all written where the law's address header says
+   (:data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`);
+3. *control*: the law's kernel (:data:`hapticlab.controllers.base.KERNEL_TYPE`); its
+   duties ``out[0:n]`` scaled by the start ramp ``min(1, t_k / T_r)`` when made
+   (:func:`hapticlab.engine.tick.start_ramp`'s rule), then each joint's delay line
+   (``c_(k-d)``, 0 for ``k < d``; :func:`hapticlab.engine.tick.delay_and_hold`'s rule,
+   one slot row per joint). A ``held_start`` run sets each winding's current at
+   ``k = 0`` to the current the first command drives at rest, ``u / R``;
+4. *plant*: ``tau_ext = J(q)^T F_hand`` held over ``[t_k, t_k+1)`` (the hand sampled
+   at ``t_k``: :mod:`.articulated_run` says why) and
+   :func:`hapticlab.engine.articulated_plant.articulated_period`.
+
+Row ``k`` of the logs holds the state at ``t_k``, what was measured and computed from
+it, and what was applied over ``[t_k, t_k+1)`` (the duty held; the voltage and the
+friction torque as means over the sub-steps, the flags). The logs' rows are declared
+layouts: :data:`JOINT_LOG` (``log_joint[k, row, j]``), :data:`TASK_LOG`
+(``log_task[k, row, a]``), and the law's output vector (``log_out[k]``).
+
+Why two rules are re-stated here rather than called: ``start_ramp`` reads its ramp time
+from the 1-DoF plant's packed parameters and ``delay_and_hold`` holds one scalar duty
+and steps the 1-DoF plant; the n-joint loop has neither buffer. The rules are two lines
+each; ``tests/test_articulated_tick.py`` checks them against the Python reference loop.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numba import types
+
+from ..controllers.base import KERNEL_TYPE, MATRIX, READONLY_VECTOR, VECTOR
+from ..controllers.task_law import (
+    A_CURRENT,
+    A_FORCE,
+    A_GRAVITY_TORQUE,
+    A_JACOBIAN,
+    A_JOINT_POSITION,
+    A_JOINT_VELOCITY,
+    A_TCP_POSITION,
+    A_TCP_VELOCITY,
+    A_TIME,
+)
+from ..device.amplifier import duty_to_voltage
+from ..device.sensors import (
+    CURRENT,
+    FORCE,
+    MEASUREMENT_SIZE,
+    POSITION,
+    RAW_SIZE,
+    VELOCITY,
+    condition,
+    transduce,
+)
+from ..environment.plane import planes_force_into
+from ..layout import Layout
+from . import articulated_plant as ap
+
+#: one tick's per-joint log: ``log_joint[k, row, j]``
+JOINT_LOG = Layout.declare(
+    ("position_rad", (), "q at t_k"),
+    ("velocity_rad_per_s", (), "qd at t_k"),
+    ("current_A", (), "i at t_k"),
+    ("duty", (), "the duty held over [t_k, t_k+1), after the ramp and the delay"),
+    ("voltage_V", (), "the mean voltage over the sub-steps"),
+    ("friction_N_m", (), "the mean dry friction torque over the sub-steps"),
+    ("measured_position_rad", (), "the encoder's q_m"),
+    ("measured_velocity_rad_per_s", (), "qd_m"),
+    ("measured_current_A", (), "the current sensor's filtered reading"),
+    ("saturated", (), "1 if the duty was beyond [-1, 1]"),
+    ("current_limited", (), "1 if the amplifier limited the current"),
+    ("end_stop", (), "1 if the joint was at an end stop"),
+    name="n-joint tick log, per joint")
+#: one tick's task-space log: ``log_task[k, row, a]``
+TASK_LOG = Layout.declare(
+    ("tcp_position_m", (), "x = f(q), the true TCP"),
+    ("tcp_velocity_m_per_s", (), "v = J(q) qd"),
+    ("environment_force_N", (), "the planes' force at the measured TCP, F_env(x_m, v_m)"),
+    ("hand_force_N", (), "F_hand on the TCP, at the true TCP"),
+    ("measured_force_N", (), "the F/T sensor's filtered reading (NaN without one)"),
+    name="n-joint tick log, task space")
+#: the task-space hand's parameters: ``hand_p[row, a]``
+HAND_ROWS = Layout.declare(
+    ("force_N", (), "the held force"),
+    ("anchor_m", (), "the springs' anchor"),
+    ("stiffness_N_per_m", (), "K, diagonal"),
+    ("damping_N_s_per_m", (), "B, diagonal"),
+    name="task-space hand rows")
+
+_JL = JOINT_LOG.sized()
+_L_Q = _JL.offset("position_rad")
+_L_QD = _JL.offset("velocity_rad_per_s")
+_L_I = _JL.offset("current_A")
+_L_DUTY = _JL.offset("duty")
+_L_U = _JL.offset("voltage_V")
+_L_FRICTION = _JL.offset("friction_N_m")
+_L_QM = _JL.offset("measured_position_rad")
+_L_QDM = _JL.offset("measured_velocity_rad_per_s")
+_L_IM = _JL.offset("measured_current_A")
+_L_SAT = _JL.offset("saturated")
+_L_LIMITED = _JL.offset("current_limited")
+_L_STOP = _JL.offset("end_stop")
+JOINT_LOG_SIZE = _JL.size
+_TL = TASK_LOG.sized()
+_L_X = _TL.offset("tcp_position_m")
+_L_V = _TL.offset("tcp_velocity_m_per_s")
+_L_FENV = _TL.offset("environment_force_N")
+_L_FHAND = _TL.offset("hand_force_N")
+_L_FM = _TL.offset("measured_force_N")
+TASK_LOG_SIZE = _TL.size
+_HR = HAND_ROWS.sized()
+_H_FORCE = _HR.offset("force_N")
+_H_ANCHOR = _HR.offset("anchor_m")
+_H_K = _HR.offset("stiffness_N_per_m")
+_H_B = _HR.offset("damping_N_s_per_m")
+HAND_ROWS_SIZE = _HR.size
+
+#: ``forward_kinematics(p, q, x)`` and ``jacobian(p, q, J)`` as first-class functions
+FORWARD_KINEMATICS_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, VECTOR))
+JACOBIAN_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, MATRIX))
+TENSOR3 = types.float64[:, :, ::1]
+
+_LOOP_SIGNATURE = types.void(
+    types.int64, ap.MASS_MATRIX_TYPE, ap.BIAS_TORQUE_TYPE, ap.GRAVITY_TORQUE_TYPE,
+    FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, READONLY_VECTOR, MATRIX, MATRIX, types.int64,
+    types.float64, KERNEL_TYPE, READONLY_VECTOR, VECTOR, MATRIX, VECTOR, MATRIX, MATRIX,
+    MATRIX, MATRIX, MATRIX, types.float64, types.int64, types.boolean, MATRIX, MATRIX, TENSOR3,
+    TENSOR3, MATRIX)
+
+
+@nb.njit(_LOOP_SIGNATURE, cache=True)
+def articulated_loop(method, mass_matrix, bias_torque, gravity_torque, forward_kinematics,
+                     jacobian, mech_p, joint_p, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
+                     meas, sens_p, sens_s, ft_p, ft_s, hand_p, ramp_time, delay, held_start, z,
+                     noise, log_joint, log_task, log_out):
+    """Run ``log_joint.shape[0]`` ticks (the module's docstring); ``z`` (3, n) goes from
+    the initial state to the final one in place, the logs are filled in place.
+
+    ``sens_p``/``sens_s``: (n, .) joint sensor parameters and conditioning state;
+    ``ft_p``/``ft_s``: (task, .) the F/T sensor's; ``hand_p``: (:data:`HAND_ROWS`, task);
+    ``noise``: (ticks, n + task) standard normal draws, joint ``j``'s current noise in
+    column ``j``, the F/T axis ``a``'s in column ``n + a``; ``ctrl_p`` starts with the
+    law's address header, which says where each measured quantity goes in ``meas`` (the
+    law's measurement buffer, :data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`)."""
+    n_ticks = log_joint.shape[0]
+    n = z.shape[1]
+    task = hand_p.shape[1]
+    at_t = int(ctrl_p[A_TIME])
+    at_q = int(ctrl_p[A_JOINT_POSITION])
+    at_qd = int(ctrl_p[A_JOINT_VELOCITY])
+    at_i = int(ctrl_p[A_CURRENT])
+    at_f = int(ctrl_p[A_FORCE])
+    at_x = int(ctrl_p[A_TCP_POSITION])
+    at_v = int(ctrl_p[A_TCP_VELOCITY])
+    at_j = int(ctrl_p[A_JACOBIAN])
+    at_g = int(ctrl_p[A_GRAVITY_TORQUE])
+    out = np.zeros(log_out.shape[1])
+    raw = np.zeros(RAW_SIZE)
+    one = np.zeros(MEASUREMENT_SIZE)
+    q = np.zeros(n)
+    qd = np.zeros(n)
+    q_m = np.zeros(n)
+    g_m = np.zeros(n)
+    x = np.zeros(task)
+    v = np.zeros(task)
+    x_m = np.zeros(task)
+    v_m = np.zeros(task)
+    f_hand = np.zeros(task)
+    f_env = np.zeros(task)
+    J = np.zeros((task, n))
+    J_m = np.zeros((task, n))
+    duty = np.zeros(n)
+    tau_ext = np.zeros(n)
+    pending = np.zeros((max(delay, 1), n))  # slot k % delay holds c_(k-delay), per joint
+    M = np.empty((n, n))
+    work = np.zeros((ap.WORK_SIZE + n, n))
+    drive = np.zeros((len(ap.DRIVE_ROWS), n))
+    for k in range(n_ticks):
+        t = k * period
+        # 1. the hand, at the true TCP
+        for j in range(n):
+            q[j] = z[ap.Z_Q, j]
+            qd[j] = z[ap.Z_V, j]
+        forward_kinematics(mech_p, q, x)
+        jacobian(mech_p, q, J)
+        for a in range(task):
+            va = 0.0
+            for j in range(n):
+                va += J[a, j] * qd[j]
+            v[a] = va
+            f_hand[a] = (hand_p[_H_FORCE, a] + hand_p[_H_K, a] * (hand_p[_H_ANCHOR, a] - x[a])
+                         - hand_p[_H_B, a] * va)
+        # 2. sense: each joint, then each axis of the F/T sensor, then the kinematics
+        meas[at_t] = t
+        for j in range(n):
+            transduce(sens_p[j], q[j], z[ap.Z_I, j], 0.0, noise[k, j], 0.0, raw)
+            condition(sens_p[j], sens_s[j], t, raw, one)
+            q_m[j] = one[POSITION]
+            meas[at_q + j] = one[POSITION]
+            meas[at_qd + j] = one[VELOCITY]
+            meas[at_i + j] = one[CURRENT]
+        for a in range(task):
+            transduce(ft_p[a], 0.0, 0.0, f_hand[a], 0.0, noise[k, n + a], raw)
+            condition(ft_p[a], ft_s[a], t, raw, one)
+            meas[at_f + a] = one[FORCE]
+        forward_kinematics(mech_p, q_m, x_m)
+        jacobian(mech_p, q_m, J_m)
+        gravity_torque(mech_p, q_m, g_m)
+        for a in range(task):
+            va = 0.0
+            for j in range(n):
+                va += J_m[a, j] * meas[at_qd + j]
+                meas[at_j + a * n + j] = J_m[a, j]
+            v_m[a] = va
+            meas[at_x + a] = x_m[a]
+            meas[at_v + a] = va
+        for j in range(n):
+            meas[at_g + j] = g_m[j]
+        # 3. control; the start ramp when the command is made; the delay line
+        law(ctrl_p, ctrl_s, env, meas, out)
+        scale = 1.0 if ramp_time <= 0.0 or t >= ramp_time else t / ramp_time
+        for j in range(n):
+            command = out[j] * scale
+            if k == 0 and held_start:
+                volts, _saturated = duty_to_voltage(command, joint_p[j, ap.J_SUPPLY])
+                z[ap.Z_I, j] = volts / joint_p[j, ap.J_R]
+            if delay > 0:
+                slot = k % delay
+                duty[j] = pending[slot, j]
+                pending[slot, j] = command
+            else:
+                duty[j] = command
+        # 4. the hand's torque held over the period; the plant
+        for j in range(n):
+            tau = 0.0
+            for a in range(task):
+                tau += J[a, j] * f_hand[a]
+            tau_ext[j] = tau
+        planes_force_into(env, x_m, v_m, f_env)
+        for j in range(n):
+            log_joint[k, _L_Q, j] = q[j]
+            log_joint[k, _L_QD, j] = qd[j]
+            log_joint[k, _L_I, j] = z[ap.Z_I, j]
+            log_joint[k, _L_DUTY, j] = duty[j]
+            log_joint[k, _L_QM, j] = q_m[j]
+            log_joint[k, _L_QDM, j] = meas[at_qd + j]
+            log_joint[k, _L_IM, j] = meas[at_i + j]
+        for a in range(task):
+            log_task[k, _L_X, a] = x[a]
+            log_task[k, _L_V, a] = v[a]
+            log_task[k, _L_FENV, a] = f_env[a]
+            log_task[k, _L_FHAND, a] = f_hand[a]
+            log_task[k, _L_FM, a] = meas[at_f + a]
+        for c in range(out.size):
+            log_out[k, c] = out[c]
+        ap.articulated_period(method, mass_matrix, bias_torque, gravity_torque, mech_p,
+                              joint_p, coef, n_sub, period, z, duty, tau_ext, M, work, drive)
+        for j in range(n):
+            log_joint[k, _L_U, j] = drive[ap.D_VOLTAGE, j]
+            log_joint[k, _L_FRICTION, j] = drive[ap.D_FRICTION, j]
+            log_joint[k, _L_SAT, j] = drive[ap.D_SATURATED, j]
+            log_joint[k, _L_LIMITED, j] = drive[ap.D_LIMITED, j]
+            log_joint[k, _L_STOP, j] = drive[ap.D_END_STOP, j]

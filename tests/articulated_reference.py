@@ -1,0 +1,153 @@
+"""An independent reference for the compiled n-joint loop: the n-joint run written as a
+plain Python loop over numpy (the first n-DoF path's loop, kept as its test oracle).
+
+Independent of :mod:`hapticlab.engine.articulated_tick` in everything it composes: the
+encoder, the velocity's backward difference and low-pass, the current and F/T filters,
+the noise, the kinematic measurement (numpy matrix products over the device's public
+``forward_kinematics``/``jacobian``/``gravity_torque``), the hand, the start ramp,
+``held_start`` and the delay line are re-stated here from the module docstrings'
+equations, and the signals are named here. What it shares with the compiled loop is
+what the loop is not: the law's kernel (``law.step``), the mechanism and the plant's
+period (:func:`hapticlab.engine.articulated_plant.articulated_period`).
+"""
+
+import numpy as np
+
+from hapticlab.device.amplifier import duty_to_voltage
+from hapticlab.engine import articulated_plant as ap
+from hapticlab.environment.plane import planes_force
+
+
+def _filter_a(cutoff, period):
+    """``a = exp(-w_c T)``, 0 without a filter (device/sensors.py's docstring)."""
+    return np.exp(-cutoff * period) if cutoff > 0.0 else 0.0
+
+
+def _quantise(q, quanta):
+    """Each joint's encoder reading (rad): ``floor(q / dq) dq``, exact where ``dq = 0``."""
+    out = q.copy()
+    live = quanta > 0.0
+    out[live] = np.floor(q[live] / quanta[live]) * quanta[live]
+    return out
+
+
+def reference_run(device, law, hand, duration, period, substeps=10,
+                  initial_joint_angles=None, held_start=False, method="rk4",
+                  force_ramp_time=0.0, seed=0):
+    """The run of :func:`hapticlab.engine.articulated_run.simulate_articulated`, tick by
+    tick in Python; returns ``{signal name: array}``."""
+    n, dim = device.dof, device.task_dim
+    q0 = np.zeros(n) if initial_joint_angles is None else np.asarray(initial_joint_angles,
+                                                                     dtype=float)
+    samples = int(round(duration / period))
+    ms = law.measurement_layout
+    out_layout = law.output
+    table = law.environment_table
+    mech = device.mechanism
+    kernels = mech.kernels
+    mech_p = mech.parameters()
+    joint_p = ap.device_joint_table(device)
+    coef = np.empty((n, len(ap.COEF_FIELDS)))
+    ap.electrical_coefficients(joint_p, period / substeps, coef)
+    M = np.empty((n, n))
+    work = np.zeros((ap.WORK_SIZE + n, n))
+    drive = np.zeros((len(ap.DRIVE_ROWS), n))
+    z = np.zeros((3, n))
+    z[ap.Z_Q] = q0
+    quanta = device.position_quanta
+    a_vel = np.array([_filter_a(j.encoder.velocity_filter_cutoff, period)
+                      for j in device.joints])
+    a_cur = np.array([_filter_a(j.current_sensor.current_filter_cutoff, period)
+                      for j in device.joints])
+    sigma_i = np.array([j.current_sensor.current_noise for j in device.joints])
+    ft = device.force_sensor
+    a_ft = 0.0 if ft is None else _filter_a(ft.force_filter_cutoff, period)
+    noise = np.random.default_rng(seed).standard_normal((samples, n + dim))
+    method_code = ap.METHODS[method]
+    delay = law.delay
+    pending = np.zeros((max(delay, 1), n))
+    state = law.initial_state()
+    out = np.zeros(out_layout.size)
+    meas = law.new_measurement()
+
+    rec = {name: np.empty((samples, k)) for name, k in (
+        ("x", dim), ("v", dim), ("f_env", dim), ("f_hand", dim), ("f_m", dim), ("q", n),
+        ("qd", n), ("i", n), ("duty", n), ("q_m", n), ("qd_m", n), ("i_m", n),
+        ("voltage", n), ("friction", n), ("saturated", n), ("limited", n), ("stop", n),
+        ("out", out_layout.size))}
+    q_prev = None
+    qd_m = np.zeros(n)
+    i_m = np.zeros(n)
+    f_m = np.zeros(dim)
+    tau_ext = np.zeros(n)
+    for k in range(samples):
+        t = k * period
+        q, qd, i = z[ap.Z_Q].copy(), z[ap.Z_V].copy(), z[ap.Z_I].copy()
+        # the hand, at the true TCP (it is also what the F/T sensor feels)
+        J = device.jacobian(q)
+        x, v = device.forward_kinematics(q), J @ qd
+        f_hand = np.zeros(dim) if hand is None else hand.hand_force(x, v)
+        # 1. sense
+        q_m = _quantise(q, quanta)
+        raw_v = np.zeros(n) if q_prev is None else (q_m - q_prev) / period
+        qd_m = a_vel * qd_m + (1.0 - a_vel) * raw_v
+        q_prev = q_m
+        i_m = a_cur * i_m + (1.0 - a_cur) * (i + sigma_i * noise[k, :n])
+        if ft is None:
+            f_m = np.full(dim, np.nan)
+        else:
+            f_m = a_ft * f_m + (1.0 - a_ft) * (f_hand + ft.force_offset
+                                                + ft.force_noise * noise[k, n:])
+        J_m = device.jacobian(q_m)
+        x_m, v_m = device.forward_kinematics(q_m), J_m @ qd_m
+        ms.write(meas, time=t, joint_position_rad=q_m, joint_velocity_rad_per_s=qd_m,
+                 current_A=i_m, force_N=f_m, tcp_position_m=x_m, tcp_velocity_m_per_s=v_m,
+                 jacobian=J_m, gravity_torque_N_m=device.gravity_torque(q_m))
+        # 2. control, the start ramp, the delay line
+        law.step(state, meas, out)
+        ramp = 1.0 if force_ramp_time <= 0.0 or t >= force_ramp_time else t / force_ramp_time
+        command = out[:n] * ramp
+        if k == 0 and held_start:
+            z[ap.Z_I] = [duty_to_voltage(c, u)[0] / r for c, u, r in zip(
+                command, joint_p[:, ap.J_SUPPLY], joint_p[:, ap.J_R], strict=True)]
+            i = z[ap.Z_I].copy()
+        if delay > 0:
+            duty = pending[k % delay].copy()
+            pending[k % delay] = command
+        else:
+            duty = command
+        tau_ext[:] = J.T @ f_hand
+        for name, value in (("x", x), ("v", v), ("f_env", planes_force(table, x_m, v_m)),
+                            ("f_hand", f_hand), ("f_m", f_m), ("q", q), ("qd", qd), ("i", i),
+                            ("duty", duty), ("q_m", q_m), ("qd_m", qd_m), ("i_m", i_m),
+                            ("out", out)):
+            rec[name][k] = value
+        # 4. integrate
+        ap.articulated_period(method_code, kernels.mass_matrix, kernels.bias_torque,
+                              kernels.gravity_torque, mech_p, joint_p, coef, substeps,
+                              period, z, np.ascontiguousarray(duty), tau_ext, M, work, drive)
+        for name, row in (("voltage", ap.D_VOLTAGE), ("friction", ap.D_FRICTION),
+                          ("saturated", ap.D_SATURATED), ("limited", ap.D_LIMITED),
+                          ("stop", ap.D_END_STOP)):
+            rec[name][k] = drive[row]
+    axes = device.task_axes
+    signals = {"time_s": np.arange(samples) * period}
+    for prefix, key in (("tcp_position_m", "x"), ("tcp_velocity_m_per_s", "v"),
+                        ("environment_force_N", "f_env"), ("hand_force_N", "f_hand"),
+                        ("measured_force_N", "f_m")):
+        for a, axis in enumerate(axes):
+            signals[f"{prefix}.{axis}"] = rec[key][:, a]
+    for j in range(n):
+        for suffix, key in (("position_rad", "q"), ("velocity_rad_per_s", "qd"),
+                            ("current_A", "i"), ("duty", "duty"), ("voltage_V", "voltage"),
+                            ("friction_N_m", "friction"), ("measured_position_rad", "q_m"),
+                            ("measured_velocity_rad_per_s", "qd_m"),
+                            ("measured_current_A", "i_m"), ("saturated", "saturated"),
+                            ("current_limited", "limited"), ("end_stop", "stop")):
+            signals[f"joint.{j}.{suffix}"] = rec[key][:, j]
+    for c, column in enumerate(law.output.columns):
+        if c >= n:
+            signals[f"controller.{column}"] = rec["out"][:, c]
+    return signals
+
+
