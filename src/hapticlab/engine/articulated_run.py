@@ -1,17 +1,19 @@
-"""The n-joint run loop: sensors, the task-space law and the n-joint plant, tick by tick.
+"""The n-joint run: sensors, the task-space law and the n-joint plant, tick by tick.
 
-The first n-DoF ``simulate`` path (issue 20). Tick ``k`` at ``t_k = k T``, delay 0,
-in this order (the 1-DoF tick's, :mod:`hapticlab.engine.tick`):
+Tick ``k`` at ``t_k = k T``, in the 1-DoF tick's order (:mod:`hapticlab.engine.tick`):
 
 1. *sense*: each joint's encoder reads ``q_m,j = floor(q_j / dq_j) dq_j``
-   (``dq_j = 2 pi / (N_j n_r,j)``; the motor-shaft encoder of
-   :func:`hapticlab.device.sensors.transduce`, in joint units), and the velocity
-   is its backward difference ``(q_m(t_k) - q_m(t_k-1)) / T`` (0 at ``k = 0``)
-   through the encoder's first-order low-pass (``velocity_filter_cutoff``), as
-   :func:`hapticlab.device.sensors.condition` does for one joint;
-2. *control*: the environment's force at the measured TCP ``x_m = f(q_m)``,
-   ``v_m = J(q_m) qd_m`` (:func:`hapticlab.environment.plane.planes_force`), and the
-   law's duties (:class:`hapticlab.controllers.task_impedance.TaskSpaceOpenLoopImpedance`);
+   (``dq_j = 2 pi / (N_j n_r,j)``, the motor-shaft encoder in joint units), its
+   velocity is the backward difference ``(q_m(t_k) - q_m(t_k-1)) / T`` (0 at ``k = 0``)
+   through the encoder's first-order low-pass, its current ``i_j + sigma_i w`` through
+   the current sensor's filter (:func:`hapticlab.device.sensors.transduce` and
+   ``condition``, joint by joint); the F/T sensor at the TCP reads the hand's force
+   ``F_hand + offset + sigma_F w`` per task axis through its filter (NaN without one);
+   then ``x_m = f(q_m)``, ``v_m = J(q_m) qd_m``, ``J(q_m)``, ``g(q_m)``
+   (:data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`);
+2. *control*: the law's kernel; its duties scaled by the start ramp
+   ``min(1, t_k / T_r)`` when made, then each joint's delay line (``c_(k-d)``, 0 for
+   ``k < d``);
 3. *hand*: ``F_hand`` at the true TCP ``x = f(q)``, ``v = J(q) qd``
    (:class:`hapticlab.operator.TaskSpaceHand`), applied as ``tau_ext = J(q)^T F_hand``
    held over the period. Departure from the 1-DoF engine, where the hand's ``k`` and
@@ -21,20 +23,10 @@ in this order (the 1-DoF tick's, :mod:`hapticlab.engine.tick`):
 4. *integrate*: :func:`hapticlab.engine.articulated_plant.articulated_period` with the
    duties held (zero-order hold).
 
-Row ``k`` of the result is the state at ``t_k`` and what was computed from it.
-
-**What is still duplicated, and how it folds into the one tick.** This loop is
-Python calling compiled kernels (the plant) and numpy stages (the encoder, the
-plane, the law), so it repeats, per joint and in task space, the one tick's
-sense -> control -> hold -> integrate order and the sensors' conditioning. To fold
-into :mod:`hapticlab.engine.tick` and :mod:`hapticlab.engine.setup`: (a) the
-sensors' packed layout sized by ``n`` (``RAW``/measurement per joint); (b) the
-law as a compiled control law taking the mechanism's ``forward_kinematics``,
-``jacobian`` and ``gravity_torque`` kernels (first-class functions, as the plant
-takes its three); (c) a plane row in the environment kernel's dispatch; (d) the
-tick calling ``articulated_period`` where it calls ``plant_period`` for ``n = 1``;
-(e) the hand's force as a plant input. Not done here: delay, noise, the force
-sensor, port work, batch, live.
+Row ``k`` of the result is the state at ``t_k`` and what was computed from it. The
+run is one compiled call (:func:`.articulated_tick.articulated_loop`, set up once by
+:mod:`.articulated_setup`); ``tests/articulated_reference.py`` keeps it as a plain
+Python loop, its test oracle.
 """
 
 from __future__ import annotations
@@ -43,130 +35,85 @@ import math
 
 import numpy as np
 
-from ..device.sensors import filter_coefficient
-from ..environment.plane import planes_force, planes_table
-from ..errors import ParameterError
-from ..timing import tick_count
-from . import articulated_plant as ap
+from ..environment.plane import PLANE_ROW
+from .articulated_setup import articulated_setup
+from .articulated_tick import JOINT_LOG, TASK_LOG
 from .result import SimulationResult
 
 
-def _quantise(q: np.ndarray, quanta: np.ndarray) -> np.ndarray:
-    """Each joint's encoder reading (rad): ``floor(q / dq) dq``, exact where ``dq = 0``."""
-    out = q.copy()
-    live = quanta > 0.0
-    out[live] = np.floor(q[live] / quanta[live]) * quanta[live]
-    return out
-
-
-def simulate_articulated(device, law, planes, hand, duration: float, period: float,
+def simulate_articulated(device, law, hand, duration: float, period: float,
                          substeps: int = 10, initial_joint_angles=None,
-                         held_start: bool = False, method: str = "rk4") -> SimulationResult:
-    """Run an :class:`~hapticlab.device.articulated.ArticulatedDevice` (the module's
-    docstring); ``planes``: :class:`~hapticlab.environment.plane.Plane` s; ``hand``: a
-    :class:`~hapticlab.operator.TaskSpaceHand` or None (hand off). ``held_start``:
-    the windings start carrying the current the law commands at ``t = 0`` at rest
-    (``i_ref``, the direct drive's steady current ``u / R``), a device already holding
-    its posture; otherwise every current starts at 0 and the first millisecond lags
-    by ``L / R``.
+                         held_start: bool = False, method: str = "rk4",
+                         force_ramp_time: float = 0.0, seed: int = 0) -> SimulationResult:
+    """Run an :class:`~hapticlab.device.articulated.ArticulatedDevice` under ``law`` (a
+    :class:`~hapticlab.controllers.task_law.TaskLaw`, whose environment table holds the
+    planes and whose ``delay`` is the computation delay; see the module's docstring).
+    ``hand``: a :class:`~hapticlab.operator.TaskSpaceHand` or None (hand off).
+    ``held_start``: the windings start carrying the current the law's first command
+    drives at rest (``u / R``, the direct drive's steady current), a device already
+    holding its posture; otherwise every current starts at 0 and the first millisecond
+    lags by ``L / R``. ``force_ramp_time``: the start ramp (s, 0 = none); ``seed``: the
+    sensors' noise.
 
     Signals: ``tcp_position_m.<axis>``, ``tcp_velocity_m_per_s.<axis>`` (the true TCP),
-    ``environment_force_N.<axis>`` (the law's, at the measured TCP),
-    ``hand_force_N.<axis>``, and per joint ``joint.<j>.position_rad``,
-    ``.velocity_rad_per_s``, ``.current_A``, ``.duty``, ``.measured_position_rad``,
-    ``.measured_velocity_rad_per_s``, ``.saturated``, ``.current_limited``.
+    ``environment_force_N.<axis>`` (the planes' force at the measured TCP),
+    ``hand_force_N.<axis>``, ``measured_force_N.<axis>`` (the F/T sensor's, with one),
+    per joint ``joint.<j>.position_rad``, ``.velocity_rad_per_s``, ``.current_A``,
+    ``.duty``, ``.voltage_V``, ``.friction_N_m``, ``.measured_position_rad``,
+    ``.measured_velocity_rad_per_s``, ``.measured_current_A``, ``.saturated``,
+    ``.current_limited``, ``.end_stop``, and the law's internal signals as
+    ``controller.<column>``.
     """
-    n, dim = device.dof, device.task_dim
+    setup = articulated_setup(device, law, hand, duration, period, substeps,
+                              initial_joint_angles, held_start, method, force_ramp_time, seed)
+    logs = setup.run()
+    return _result(setup, logs)
+
+
+def _result(setup, logs) -> SimulationResult:
+    """Name the logs' columns (:data:`.articulated_tick.JOINT_LOG`, ``TASK_LOG``, the
+    law's output) as the docstring of :func:`simulate_articulated` says."""
+    device, law = setup.device, setup.law
     axes = device.task_axes
-    samples = tick_count(duration, period, substeps)
-    q0 = np.zeros(n) if initial_joint_angles is None else np.asarray(initial_joint_angles,
-                                                                     dtype=float)
-    if q0.shape != (n,) or not np.all(np.isfinite(q0)):
-        raise ParameterError(f"simulation.initial_joint_angles = {q0.tolist()} is not allowed: "
-                             f"must be {n} finite angles (rad)")
-    if hand is not None and len(hand.force) != dim:
-        raise ParameterError(f"operator.force has {len(hand.force)} components: the device's "
-                             f"task space has {dim} axes")
-    table = planes_table(planes, dim)
-    mech = device.mechanism
-    kernels = mech.kernels
-    mech_p = mech.parameters()
-    joint_p = ap.device_joint_table(device)
-    coef = np.empty((n, len(ap.COEF_FIELDS)))
-    ap.electrical_coefficients(joint_p, period / substeps, coef)
-    M = np.empty((n, n))
-    work = np.zeros((ap.WORK_SIZE + n, n))
-    drive = np.zeros((len(ap.DRIVE_ROWS), n))
-    z = np.zeros((3, n))
-    z[ap.Z_Q] = q0
-    quanta = device.position_quanta
-    a_vel = np.array([filter_coefficient(j.encoder.velocity_filter_cutoff, period)
-                      for j in device.joints])
-    method_code = ap.METHODS[method]
-
-    rec = {name: np.empty((samples, k)) for name, k in (
-        ("x", dim), ("v", dim), ("f_env", dim), ("f_hand", dim), ("q", n), ("qd", n),
-        ("i", n), ("duty", n), ("q_m", n), ("qd_m", n), ("saturated", n), ("limited", n))}
-    q_prev = None
-    qd_m = np.zeros(n)
-    tau_ext = np.zeros(n)
-    for k in range(samples):
-        q, qd = z[ap.Z_Q].copy(), z[ap.Z_V].copy()
-        # 1. sense
-        q_m = _quantise(q, quanta)
-        raw_v = np.zeros(n) if q_prev is None else (q_m - q_prev) / period
-        qd_m = a_vel * qd_m + (1.0 - a_vel) * raw_v
-        q_prev = q_m
-        # 2. control
-        J_m = device.jacobian(q_m)
-        f_env = planes_force(table, device.forward_kinematics(q_m), J_m @ qd_m)
-        cmd = law.command(q_m, qd_m, f_env)
-        if k == 0 and held_start:
-            z[ap.Z_I] = cmd.voltage_V / joint_p[:, ap.J_R]
-        # 3. the hand, at the true TCP
-        J = device.jacobian(q)
-        x, v = device.forward_kinematics(q), J @ qd
-        f_hand = np.zeros(dim) if hand is None else hand.hand_force(x, v)
-        tau_ext[:] = J.T @ f_hand
-        for name, value in (("x", x), ("v", v), ("f_env", f_env), ("f_hand", f_hand),
-                            ("q", q), ("qd", qd), ("i", z[ap.Z_I]), ("duty", cmd.duty),
-                            ("q_m", q_m), ("qd_m", qd_m)):
-            rec[name][k] = value
-        # 4. integrate
-        ap.articulated_period(method_code, kernels.mass_matrix, kernels.bias_torque,
-                              kernels.gravity_torque, mech_p, joint_p, coef, substeps,
-                              period, z, np.ascontiguousarray(cmd.duty), tau_ext, M, work,
-                              drive)
-        rec["saturated"][k] = drive[ap.D_SATURATED]
-        rec["limited"][k] = drive[ap.D_LIMITED]
-
-    signals: dict[str, np.ndarray] = {"time_s": np.arange(samples) * period}
-    for prefix, key in (("tcp_position_m", "x"), ("tcp_velocity_m_per_s", "v"),
-                        ("environment_force_N", "f_env"), ("hand_force_N", "f_hand")):
+    signals: dict[str, np.ndarray] = {"time_s": np.arange(setup.samples) * setup.period}
+    rows = TASK_LOG.sized()
+    for name in rows.names:
+        if name == "measured_force_N" and device.force_sensor is None:
+            continue
         for a, axis in enumerate(axes):
-            signals[f"{prefix}.{axis}"] = rec[key][:, a].copy()
-    for j in range(n):
-        for suffix, key in (("position_rad", "q"), ("velocity_rad_per_s", "qd"),
-                            ("current_A", "i"), ("duty", "duty"),
-                            ("measured_position_rad", "q_m"),
-                            ("measured_velocity_rad_per_s", "qd_m"), ("saturated", "saturated"),
-                            ("current_limited", "limited")):
-            signals[f"joint.{j}.{suffix}"] = rec[key][:, j].copy()
-    meta = {"device": device.name, "architecture": law.name, "dof": n,
-            "duration_s": samples * period, "samples": samples, "period_s": period,
-            "substeps": substeps, "engine": "articulated_run"}
-    return SimulationResult(signals, meta, {"device": device, "planes": tuple(planes),
-                                            "hand": hand, "law": law})
+            signals[f"{name}.{axis}"] = logs.task[:, rows.offset(name), a].copy()
+    rows = JOINT_LOG.sized()
+    for j in range(device.dof):
+        for name in rows.names:
+            signals[f"joint.{j}.{name}"] = logs.joint[:, rows.offset(name), j].copy()
+    n_duty = law.output.field_size("duty")
+    for c, column in enumerate(law.output.columns[n_duty:], start=n_duty):
+        signals[f"controller.{column}"] = logs.out[:, c].copy()
+    meta = {"device": device.name, "architecture": law.name, "dof": device.dof,
+            "duration_s": setup.samples * setup.period, "samples": setup.samples,
+            "period_s": setup.period, "substeps": setup.substeps,
+            "delay_samples": law.delay, "engine": "articulated_tick"}
+    return SimulationResult(signals, meta, {"device": device, "hand": setup.hand, "law": law})
+
+
+def _planes_penetration(table: np.ndarray, x: np.ndarray) -> float:
+    """The deepest penetration (m) of the TCP positions ``x`` (samples, task) into the
+    planes of ``table`` (:data:`PLANE_ROW` rows); 0 without planes."""
+    if table.shape[0] == 0:
+        return 0.0
+    row = PLANE_ROW.sized(task=x.shape[1])
+    normals = table[:, row.slice("normal")]
+    depth = table[:, row.offset("position_m")][None, :] - x @ normals.T
+    return float(np.max(np.maximum(depth, 0.0)))
 
 
 def task_summary(result: SimulationResult) -> dict:
     """The JSON summary of an n-joint run: the final TCP, the deepest penetration, the
     largest forces and currents, and the warnings (the plots are not drawn for n-DoF)."""
-    planes = result.context.get("planes", ())
     device = result.context["device"]
     axes = device.task_axes
     x = np.column_stack([result[f"tcp_position_m.{a}"] for a in axes])
-    depth = max((float(np.max(p.penetration(x))) for p in planes), default=0.0)
+    depth = _planes_penetration(result.context["law"].environment_table, x)
     final = {a: float(x[-1, i]) for i, a in enumerate(axes)}
     f_env = np.column_stack([result[f"environment_force_N.{a}"] for a in axes])
     f_hand = np.column_stack([result[f"hand_force_N.{a}"] for a in axes])
