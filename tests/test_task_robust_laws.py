@@ -25,68 +25,21 @@ from hapticlab.controllers.task_robust_laws import TASK_LAWS
 from hapticlab.controllers.task_robust_laws import TaskAdaptiveCompensatedImpedance as Adaptive
 from hapticlab.controllers.task_robust_laws import TaskDisturbanceObserverImpedance as Observer
 from hapticlab.controllers.task_robust_laws import TaskVoltageProfile as Profile
-from hapticlab.device.articulated import ArticulatedDevice
-from hapticlab.device.joint import JointDrive, JointFriction, Reduction
 from hapticlab.device.sensors import ForceSensor
 from hapticlab.environment import Environment
 from hapticlab.environment.objects import Wall
 from hapticlab.environment.plane import Plane, planes_force, planes_table
 from hapticlab.errors import ParameterError
-from hapticlab.mechanism.base import Mechanism, MechanismKernels
 from hapticlab.signals import Chirp, Hold, Ramp
 
 T = 1e-3
 RNG_SEED = 20
 
 
-# -- a one-joint device whose joint is the motor shaft (x = P q) --------------------------
-class _Shaft(Mechanism):
-    """x = P q, M = J_tot - J_rotor, g = constant holding torque (plain Python kernels:
-    the laws call the mechanism only when they are made)."""
-
-    dof, task_dim, joint_units = 1, 1, ("rad",)
-
-    def __init__(self, ratio, inertia, holding):
-        self._p = np.array([ratio, inertia, holding])
-
-    def parameters(self):
-        return self._p
-
-    @property
-    def kernels(self):
-        def fk(p, q, x):
-            x[0] = p[0] * q[0]
-
-        def jac(p, q, J):
-            J[0, 0] = p[0]
-
-        def mass(p, q, M):
-            M[0, 0] = p[1]
-
-        def bias(p, q, qd, c):
-            c[0] = 0.0
-
-        def grav(p, q, g):
-            g[0] = p[2]
-
-        return MechanismKernels(fk, jac, mass, bias, grav)
-
-
 def one_joint(device):
-    """The 1-DoF ``device`` as one joint, the motor shaft (helper ndev's
-    ``Device.as_articulated`` rule, written out: friction F P, viscous b P^2)."""
-    P = device.ratio
-    holding = -device.gravity_force * P
-    mech = _Shaft(P, device.total_inertia - device.motor.rotor_inertia, holding)
-    fr = device.friction
-    joint = JointDrive(motor=device.motor, transmission=Reduction(reduction=1.0),
-                       amplifier=device.amplifier, encoder=device.encoder,
-                       current_sensor=device.current_sensor,
-                       friction=JointFriction(coulomb_torque=fr.coulomb_friction * P,
-                                              static_torque=fr.static_friction * P,
-                                              viscous_damping=fr.viscous_friction * P**2))
-    return ArticulatedDevice(name=device.name, mechanism=mech, joints=(joint,),
-                             clock=device.clock, force_sensor=device.force_sensor)
+    """The 1-DoF ``device`` as one joint, the motor shaft (helper ndev's rule: x = P q,
+    friction F P, viscous b P^2, the same motor, sensors and clock)."""
+    return device.as_articulated()
 
 
 def kth(**overrides):
@@ -107,6 +60,7 @@ def paired_measurements(device, law, ticks, rng, gravity=0.0, scale=1.0):
     P = device.ratio
     t = np.arange(ticks) * T
     x = 0.0002 + scale * (0.0005 * np.sin(2 * np.pi * 7 * t) + 1e-7 * rng.standard_normal(ticks))
+    x[0] = 0.0  # the 1-DoF observer starts its filters at zero, the n-joint one at q_m(0)
     v = scale * (0.02 * np.cos(2 * np.pi * 7 * t) + 0.005 * rng.standard_normal(ticks))
     i = scale * 0.5 * rng.standard_normal(ticks)
     f = scale * 3.0 * rng.standard_normal(ticks)
@@ -197,9 +151,9 @@ class _Repacked:
             qx[f.slice(name)] *= P**2
         p = np.array(law.packed)
         base = tr._D_JOINT
-        self.own_qx = p[base + tr._DJ_QX:base + tr._DJ_QF].copy()
+        self.own_qx = p[base + tr._DJ_QX:base + tr._DJ_REST].copy()
         self.own_qf = p[base + tr._DJ_QF:base + tr._DJ_LOOP].copy()
-        p[base + tr._DJ_QX:base + tr._DJ_QF] = qx
+        p[base + tr._DJ_QX:base + tr._DJ_REST] = qx
         p[base + tr._DJ_QF:base + tr._DJ_LOOP] = ctrl.packed[one._QF:one._LOOP]
         self.qx, self.qf = qx, np.array(ctrl.packed[one._QF:one._LOOP])
         p.setflags(write=False)
@@ -513,6 +467,12 @@ class _DirectForm:
         self.u = np.zeros(len(b))
         self.y = np.zeros(len(a))
 
+    def at_rest(self, u):
+        """As if ``u`` had always been the input (the law's start at the first angle)."""
+        self.u[:] = u
+        self.y[:] = u * self.b.sum() / self.a.sum()
+        return self
+
     def __call__(self, u):
         self.u = np.roll(self.u, 1)
         self.u[0] = u
@@ -538,8 +498,10 @@ def test_observer_restated_in_numpy_on_the_phantom():
     s = law.initial_state()
     O = law.output
     rng = np.random.default_rng(RNG_SEED + 4)
-    for m in random_measurements(law, 15, rng):
+    for k, m in enumerate(random_measurements(law, 15, rng)):
         d = unpack(law, m)
+        if k == 0:
+            qx = [f.at_rest(d["joint_position_rad"][j]) for j, f in enumerate(qx)]
         J = d["jacobian"].reshape(3, 3)
         g = d["gravity_torque_N_m"]
         known = tm + J.T @ d["force_N"]
@@ -604,3 +566,118 @@ def test_bad_input_names_the_field(make, message):
     dev = phantom_with_sensor()
     with pytest.raises(ParameterError, match=message.replace("[", r"\[")):
         make(dev)
+
+
+# -- short PHANToM runs through the compiled n-joint tick ------------------------------------
+Q0 = np.array([0.0, 0.3, 0.6])  # shoulder and elbow carry 0.016 and 0.042 N*m of weight
+
+
+def frictionless_phantom_with_sensor():
+    overrides = {"force_sensor": True}
+    for j in range(3):  # Coulomb first: static >= Coulomb is checked field by field
+        overrides[f"joint.{j}.coulomb_torque"] = 0.0
+        overrides[f"joint.{j}.static_torque"] = 0.0
+    return get_preset("phantom-premium-1.5").with_overrides(overrides)
+
+
+def joints(result, name):
+    return np.stack([result[f"{name}.{j}"] for j in range(3)], axis=1)
+
+
+def test_observer_holds_the_phantom_against_a_weight_it_is_not_told():
+    """No gravity model, no hand, no friction: the weight is a disturbance. Within Q's
+    band the observer cancels it and the joints behave as the nominal ones: a step
+    disturbance w leaves ``q = (1 - Q) w / ((1 - Q) Z + Q Z_n)``, whose final value
+    (python-control's dcgain) is ``2 zeta_q w / (w_q b_n)`` whatever the true Z: the arm
+    droops by that and stops, and ``d -> -g(q)``. (Without the observer the elbow falls
+    at g / I = 40 rad/s^2.)"""
+    import control as ct
+
+    from hapticlab.engine.articulated_run import simulate_articulated
+
+    dev = frictionless_phantom_with_sensor()
+    prm = Observer.Params(gravity_model=False, nominal_damping=0.05)
+    law = Observer(prm, dev, planes_table([], 3), T)
+    res = simulate_articulated(dev, law, None, 0.4, T, 10, Q0, held_start=True)
+    q = np.stack([res[f"joint.{j}.position_rad"] for j in range(3)], axis=1)
+    d = joints(res, "controller.disturbance_estimate_N_m")
+    g_end = dev.gravity_torque(q[-1])
+    inertia, b_n = prm.nominal(dev)
+    Q = prm.q_filter()
+    for j in (1, 2):
+        Z = ct.tf([dev.mass_matrix(Q0)[j, j], 5e-4, 0.0], [1.0])
+        Zn = ct.tf([inertia[j], b_n[j], 0.0], [1.0])
+        H = ct.minreal((1 - Q) / ((1 - Q) * Z + Q * Zn), verbose=False)
+        droop = float(np.real(ct.dcgain(H))) * -g_end[j]  # w = -g: gravity's own torque
+        # the last 0.1 s: the coupled arm still rocks by a few % of the droop about it
+        assert q[-100:, j].mean() - Q0[j] == pytest.approx(droop, rel=0.15), j
+        assert d[-100:, j].mean() == pytest.approx(-g_end[j], rel=0.1), j
+
+
+def test_adaptive_learns_the_weight_the_hand_held():
+    """No gravity model: a stiff hand (300 N/m) holds the TCP where it starts, the F/T
+    sensor reads it, and the offset estimates learn the weight's torque ``g(q)``
+    (the regression's y is the motor's torque plus J^T F_s: the hand's share of the
+    holding is in it). As they do, the compensation takes the weight off the hand."""
+    from hapticlab.engine.articulated_run import simulate_articulated
+    from hapticlab.operator import TaskSpaceHand
+
+    dev = frictionless_phantom_with_sensor()
+    x0 = dev.forward_kinematics(Q0)
+    hand = TaskSpaceHand(force=(0.0, 0.0, 0.0), anchor=tuple(x0), stiffness=(300.0,) * 3,
+                         damping=(3.0,) * 3)
+    law = Adaptive(Adaptive.Params(gravity_model=False), dev, planes_table([], 3), T)
+    res = simulate_articulated(dev, law, hand, 0.4, T, 10, Q0, held_start=True)
+    q = np.stack([res[f"joint.{j}.position_rad"] for j in range(3)], axis=1)
+    offset = joints(res, "controller.offset_estimate_N_m")
+    hand_force = np.linalg.norm(np.stack([res[f"hand_force_N.{a}"] for a in "xyz"], 1), axis=1)
+    g_end = dev.gravity_torque(q[-1])
+    np.testing.assert_allclose(offset[-1, 1:], g_end[1:], rtol=0.05)
+    assert abs(offset[0, 2]) < 0.05 * abs(g_end[2])  # it started from nothing
+    assert hand_force[-1] < 0.05 * hand_force.max()
+
+
+def test_voltage_profile_plays_one_joint_and_holds_the_others():
+    """Joint 0 (the base, about the vertical) plays a duty ramp; the shoulder and elbow
+    are held by their gravity duty and do not move (their 0.01 N*m static friction holds
+    what the base's motion leaves). Joint 0 is then a DC motor on the inertia M_00(q0)
+    with Coulomb friction: scipy's solve_ivp (DOP853) of ``L di/dt = u - R i - k_e n_r
+    qd``, ``M_00 qdd = n_r k_t i - b qd - F_c`` gives its angle."""
+    from scipy.integrate import solve_ivp
+
+    from hapticlab.engine.articulated_run import simulate_articulated
+
+    dev = get_preset("phantom-premium-1.5")
+    ramp = Ramp(0.0, 1.0, 0.02, 0.05)  # 0 to 0.05 over 20-70 ms
+    law = Profile(Profile.Params(profile=ramp, duration=0.15, joint=0), dev,
+                  planes_table([], 3), T)
+    res = simulate_articulated(dev, law, None, 0.15, T, 10, Q0, held_start=True)
+    q = np.stack([res[f"joint.{j}.position_rad"] for j in range(3)], axis=1)
+    duty = np.stack([res[f"joint.{j}.duty"] for j in range(3)], axis=1)
+    k = np.arange(duty.shape[0])
+    np.testing.assert_allclose(duty[:, 0], ramp.value(k * T), rtol=0, atol=1e-15)
+    assert np.abs(q[:, 1:] - Q0[1:]).max() == 0.0
+    j0 = dev.joints[0]
+    m, r = j0.motor, j0.reduction
+    M00 = dev.mass_matrix(Q0)[0, 0]
+    b, Fc = j0.friction.viscous_damping, j0.friction.coulomb_torque
+
+    def rhs(t, z):
+        i, qd, _ = z
+        u = 24.0 * ramp.value(np.array([np.floor(t / T + 1e-9) * T]))[0]
+        tau = r * m.torque_constant * i - b * qd
+        if qd <= 0.0 and tau <= Fc:  # stuck: static = Coulomb = F_c
+            return [(u - m.resistance * i) / m.inductance, 0.0, 0.0]
+        return [(u - m.resistance * i - m.back_emf_constant * r * qd) / m.inductance,
+                (tau - Fc) / M00, qd]
+
+    z = [0.0, 0.0, 0.0]
+    angle = [0.0]
+    for kk in range(duty.shape[0] - 1):
+        sol = solve_ivp(rhs, (kk * T, (kk + 1) * T), z, method="DOP853", rtol=1e-10,
+                        atol=1e-13)
+        z = sol.y[:, -1]
+        angle.append(z[2])
+    travel = np.ptp(q[:, 0])
+    assert travel > 0.02
+    np.testing.assert_allclose(q[:, 0] - Q0[0], angle, rtol=0, atol=1e-3 * travel)

@@ -42,6 +42,10 @@ observer of :mod:`.disturbance_observer` at each joint, on a nominal joint
     tau_m,j = tau_e,j + g_j(q_m) - d_j,        Q = w_q^2 / (s^2 + 2 zeta_q w_q s + w_q^2)
 
 ``tau_m`` enters one sample late, after the current limit, as in the 1-DoF law;
+the observer starts at rest at the first measured angle (the position filter's state
+is its rest state for ``q_m(0)``, so a device held still reads ``d = 0``; the 1-DoF
+law starts it at zero, the same for its usual ``x(0) = 0``, and an arm starting at
+0.6 rad would otherwise read a kick of ``I_n w_q^2 q(0)``-scale and saturate);
 the gravity model ``g(q_m)`` is a known torque, left out of what the observer
 estimates (without it the observer would learn ``-g`` and the feed-forward add it
 twice), so ``d_j`` is the rest: friction, the coupling, the inertia's error. The
@@ -84,26 +88,27 @@ from .current_loop import (
     pack_current_loop,
 )
 from .current_loop_impedance import CurrentLoopParams, refuse_passivity_control
-from .filters import FILTER_SIZE, FILTER_STATE_SIZE, filter_step, pack_filter
+from .filters import FILTER, FILTER_SIZE, FILTER_STATE_SIZE, filter_step, pack_filter
 from .friction_compensation import DEFAULT_VISCOUS_SHARE
 from .task_joint_common import (
-    H_DOF,
-    H_G,
-    H_I,
-    H_Q,
-    H_QD,
-    H_TASK,
-    H_TIME,
-    HEADER,
     check_per_joint,
     filter_coefficient,
     joint_torque_of,
     joint_torque_of_measured_force,
-    pack_header,
     per_joint,
-    planes_force_into,
 )
-from .task_law import TaskLaw
+from .task_joint_common import planes_force_at_measurement as _planes_force
+from .task_law import (
+    A_CURRENT,
+    A_GRAVITY_TORQUE,
+    A_JOINT_POSITION,
+    A_JOINT_VELOCITY,
+    A_JOINTS,
+    A_TASK,
+    A_TIME,
+    LAW_PARAMS,
+    TaskLaw,
+)
 
 N_THETA = 4
 _INERTIA = {"unit": "kg*m^2", "gt": 0.0}
@@ -128,6 +133,23 @@ def _joint_damping(joint) -> float:
 def _nominal_diagonal(device, posture) -> np.ndarray:
     q0 = per_joint("nominal_posture", posture, device.dof, np.zeros(device.dof), _ANGLE)
     return np.diag(device.mass_matrix(q0)).copy()
+
+
+def prior_covariance(inertia, max_torque) -> np.ndarray:
+    """The default ``P(0) = diag(sigma^2)`` per joint (n, 4): the spreads of the estimates'
+    prior in the joint's own units, ``sigma = [I_0, tau_max / (1 rad/s), tau_max,
+    tau_max]`` (``I_0`` the diagonal of ``M`` at the nominal posture, ``tau_max = n_r k_t
+    I_max``): the inertia may be off by itself, the damping, the Coulomb torque and the
+    offset by the whole torque the drive has. Why not the 1-DoF law's ``p0 I``: with
+    every entry alike the least-squares step is shortest in the units' numbers, and at
+    the start of a fall (``qdd`` about constant, collinear with the offset's regressor
+    1) it moves the inertia, whose regressor is large in rad/s^2, and leaves the offset
+    where it was: the PHANToM then falls while the offset estimate stays near 0. A
+    prior in the parameters' own scales (Ljung, *System Identification*, 2nd ed.,
+    section 11.2: ``P(0)`` is the prior covariance of ``theta``) moves the offset."""
+    inertia = np.asarray(inertia, dtype=float)
+    tau = np.asarray(max_torque, dtype=float)
+    return np.stack([inertia, tau / 1.0, tau, tau], axis=1) ** 2
 
 
 def _current_loops(prm, device, period) -> np.ndarray:
@@ -166,7 +188,6 @@ _AJ_LOOP = _AJ.offset("current_loop")
 ADAPTIVE_JOINT_SIZE = _AJ.size
 
 ADAPTIVE_PARAMS = Layout.declare(
-    ("header", HEADER, "sizes and addresses"),
     ("period_s", (), "T"),
     ("force_filter", (), "a of the F/T sensor's filter, replayed on the motor torque"),
     ("regressor_filter", (), "a of the common low-pass"),
@@ -181,18 +202,18 @@ ADAPTIVE_PARAMS = Layout.declare(
     ("joint", ("n", ADAPTIVE_JOINT_SIZE), "ADAPTIVE_JOINT, one row a joint"),
     name="task-space adaptive compensation parameters")
 _AP = ADAPTIVE_PARAMS.sized(n=1)
-_A_T = _AP.offset("period_s")
-_A_AF = _AP.offset("force_filter")
-_A_AH = _AP.offset("regressor_filter")
-_A_LAMBDA = _AP.offset("forgetting")
-_A_SHARE = _AP.offset("viscous_share")
-_A_USE = _AP.offset("compensate")
-_A_GRAV = _AP.offset("gravity_model")
-_A_LOOP = _AP.offset("use_current_loop")
-_A_OUT_ENV = _AP.offset("at_out_environment_force")
-_A_OUT_COMP = _AP.offset("at_out_compensation")
-_A_OUT_EST = _AP.offset("at_out_estimates")
-_A_JOINT = _AP.offset("joint")  # the header and the scalars are fixed: a constant
+_A_T = LAW_PARAMS + _AP.offset("period_s")
+_A_AF = LAW_PARAMS + _AP.offset("force_filter")
+_A_AH = LAW_PARAMS + _AP.offset("regressor_filter")
+_A_LAMBDA = LAW_PARAMS + _AP.offset("forgetting")
+_A_SHARE = LAW_PARAMS + _AP.offset("viscous_share")
+_A_USE = LAW_PARAMS + _AP.offset("compensate")
+_A_GRAV = LAW_PARAMS + _AP.offset("gravity_model")
+_A_LOOP = LAW_PARAMS + _AP.offset("use_current_loop")
+_A_OUT_ENV = LAW_PARAMS + _AP.offset("at_out_environment_force")
+_A_OUT_COMP = LAW_PARAMS + _AP.offset("at_out_compensation")
+_A_OUT_EST = LAW_PARAMS + _AP.offset("at_out_estimates")
+_A_JOINT = LAW_PARAMS + _AP.offset("joint")  # the scalars before it are fixed: a constant
 
 #: the filters each joint runs: the two sides (4), then the regressors and g (5 x 3)
 N_FILTERED = N_THETA + 1
@@ -234,7 +255,7 @@ def _lowpass(s, k, a, u):
 
 @control_law
 def _adaptive_kernel(p, s, env, meas, out):
-    n = int(p[H_DOF])
+    n = int(p[A_JOINTS])
     T = p[_A_T]
     a_f = p[_A_AF]
     a_h = p[_A_AH]
@@ -243,7 +264,7 @@ def _adaptive_kernel(p, s, env, meas, out):
     oc = int(p[_A_OUT_COMP])
     ot = int(p[_A_OUT_EST])
     force = out[oe:oc]  # the environment's force, written in place (task axes)
-    planes_force_into(p, env, meas, force)
+    _planes_force(p, env, meas, force)
     first = s[_A_STARTED] == 0.0
     s[_A_STARTED] = 1.0
     phi = np.empty(N_THETA)
@@ -252,8 +273,8 @@ def _adaptive_kernel(p, s, env, meas, out):
     for j in range(n):
         pj = _A_JOINT + j * ADAPTIVE_JOINT_SIZE
         sj = _A_SJOINT + j * ADAPTIVE_JOINT_STATE_SIZE
-        qd = meas[int(p[H_QD]) + j]
-        g = meas[int(p[H_G]) + j] if p[_A_GRAV] > 0.0 else 0.0
+        qd = meas[int(p[A_JOINT_VELOCITY]) + j]
+        g = meas[int(p[A_GRAVITY_TORQUE]) + j] if p[_A_GRAV] > 0.0 else 0.0
         th = s[sj + _AS_TH:sj + _AS_P]
         P = s[sj + _AS_P:sj + _AS_Y].reshape((N_THETA, N_THETA))
         f = s[sj + _AS_Y:sj + _AS_PREV]
@@ -269,7 +290,7 @@ def _adaptive_kernel(p, s, env, meas, out):
         r = qd / p[pj + _AJ_VB]
         sgn = 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
         a_i = p[pj + _AJ_AI]
-        motor = p[pj + _AJ_TPC] * meas[int(p[H_I]) + j]
+        motor = p[pj + _AJ_TPC] * meas[int(p[A_CURRENT]) + j]
         sensed = joint_torque_of_measured_force(p, meas, j)
         # y: the motor torque (already through the current filter) -> force filter ->
         # common; the sensed torque -> current filter -> common (the 1-DoF law's order)
@@ -313,7 +334,7 @@ def _adaptive_kernel(p, s, env, meas, out):
         u_ff = p[pj + _AJ_EMF] * qd
         if p[_A_LOOP] > 0.0:
             u = current_loop_step_at(p, pj + _AJ_LOOP, s[sj + _AS_LOOP:sj + _AS_TH], i_ref,
-                                     meas[int(p[H_I]) + j], u_ff)
+                                     meas[int(p[A_CURRENT]) + j], u_ff)
         else:
             u = p[pj + _AJ_R] * i_ref + u_ff
         out[j] = u / p[pj + _AJ_U]
@@ -332,8 +353,9 @@ class TaskAdaptiveCompensationParams(CurrentLoopParams):
     initial_damping: Any = None  # N*m*s/rad, per joint; None: the joint's viscous damping
     initial_coulomb: Any = 0.0  # N*m, per joint
     initial_offset: Any = 0.0  # N*m, per joint
-    #: P(0)'s diagonal: one number (P(0) = p0 I) or four (inertia, damping, Coulomb, offset)
-    initial_covariance: Any = 1.0e6
+    #: P(0)'s diagonal: None (:func:`prior_covariance`, from the device), one number
+    #: (P(0) = p0 I, the 1-DoF law's form) or four (inertia, damping, Coulomb, offset)
+    initial_covariance: Any = None
     nominal_posture: Any = None  # rad, per joint; None: home (q = 0)
     velocity_band: Any = None  # rad/s, per joint; None: one encoder count a period
     forgetting: float = param("1", "forgetting factor lambda", gt=0.9, le=1.0, default=0.9995,
@@ -402,8 +424,11 @@ class TaskAdaptiveCompensatedImpedance(TaskLaw):
             per_joint("initial_coulomb", prm.initial_coulomb, n, (), _TORQUE_GE0),
             per_joint("initial_offset", prm.initial_offset, n, (), _TORQUE)], axis=1)
         cov = prm.initial_covariance
-        p0 = np.array(cov, dtype=float) if isinstance(cov, list | tuple) \
-            else np.full(N_THETA, float(cov))
+        if cov is None:  # the prior's spreads in the joint's own units, squared
+            p0 = prior_covariance(diag, [j.max_torque for j in d.joints])
+        else:
+            p0 = np.tile(np.array(cov, dtype=float) if isinstance(cov, list | tuple)
+                         else np.full(N_THETA, float(cov)), (n, 1))
         loops = _current_loops(prm, d, T)
         rows = np.array([_AJ.pack(
             torque_per_current_N_m_per_A=j.torque_per_current,
@@ -412,11 +437,11 @@ class TaskAdaptiveCompensatedImpedance(TaskLaw):
             supply_V=j.amplifier.supply_voltage,
             current_filter=filter_coefficient(j.current_sensor.current_filter_cutoff, T),
             velocity_band_rad_per_s=bands[k], initial_estimate=theta0[k],
-            initial_covariance=p0, current_loop=loops[k])
+            initial_covariance=p0[k], current_loop=loops[k])
             for k, j in enumerate(d.joints)])
         fs = d.force_sensor
         return ADAPTIVE_PARAMS.sized(n=n).pack(
-            header=pack_header(d), period_s=T,
+            period_s=T,
             force_filter=filter_coefficient(fs.force_filter_cutoff if fs else 0.0, T),
             regressor_filter=filter_coefficient(prm.regressor_cutoff, T),
             forgetting=prm.forgetting, viscous_share=prm.viscous_share,
@@ -443,6 +468,8 @@ DOB_JOINT = Layout.declare(
     ("emf_per_joint_velocity_V_s_per_rad", (), "k_e n_r"),
     ("supply_V", (), "U"),
     ("position_filter", (FILTER_SIZE,), "Q (I_n s^2 + b_n s), Tustin"),
+    ("position_filter_rest", (FILTER_STATE_SIZE,), "(I - A)^-1 B of the position filter: "
+                                                   "its state at rest under 1 rad"),
     ("force_filter", (FILTER_SIZE,), "Q, Tustin"),
     ("current_loop", (CURRENT_LOOP_SIZE,), "the joint's PI current loop"),
     name="disturbance observer joint constants")
@@ -453,11 +480,11 @@ _DJ_R = _DJ.offset("resistance_ohm")
 _DJ_EMF = _DJ.offset("emf_per_joint_velocity_V_s_per_rad")
 _DJ_U = _DJ.offset("supply_V")
 _DJ_QX = _DJ.offset("position_filter")
+_DJ_REST = _DJ.offset("position_filter_rest")
 _DJ_QF = _DJ.offset("force_filter")
 _DJ_LOOP = _DJ.offset("current_loop")
 DOB_JOINT_SIZE = _DJ.size
 DOB_PARAMS = Layout.declare(
-    ("header", HEADER, "sizes and addresses"),
     ("gravity_model", (), "1: tau_m adds g(q_m), and the observer leaves it out"),
     ("use_current_loop", (), "1: the PI current loops"),
     ("at_out_environment_force", (), "offset of environment_force_N in out"),
@@ -467,13 +494,13 @@ DOB_PARAMS = Layout.declare(
     ("joint", ("n", DOB_JOINT_SIZE), "DOB_JOINT, one row a joint"),
     name="task-space disturbance observer parameters")
 _DP = DOB_PARAMS.sized(n=1)
-_D_GRAV = _DP.offset("gravity_model")
-_D_LOOP = _DP.offset("use_current_loop")
-_D_OUT_ENV = _DP.offset("at_out_environment_force")
-_D_OUT_D = _DP.offset("at_out_disturbance")
-_D_OUT_TAU = _DP.offset("at_out_torque")
-_D_OUT_I = _DP.offset("at_out_current")
-_D_JOINT = _DP.offset("joint")
+_D_GRAV = LAW_PARAMS + _DP.offset("gravity_model")
+_D_LOOP = LAW_PARAMS + _DP.offset("use_current_loop")
+_D_OUT_ENV = LAW_PARAMS + _DP.offset("at_out_environment_force")
+_D_OUT_D = LAW_PARAMS + _DP.offset("at_out_disturbance")
+_D_OUT_TAU = LAW_PARAMS + _DP.offset("at_out_torque")
+_D_OUT_I = LAW_PARAMS + _DP.offset("at_out_current")
+_D_JOINT = LAW_PARAMS + _DP.offset("joint")
 DOB_JOINT_STATE = Layout.declare(
     ("current_loop", (CURRENT_LOOP_STATE_SIZE,), "the PI current loop's state"),
     ("position_filter", (FILTER_STATE_SIZE,), "Q (I_n s^2 + b_n s)'s state"),
@@ -486,25 +513,45 @@ _DS_QX = _DS.offset("position_filter")
 _DS_QF = _DS.offset("force_filter")
 _DS_TM = _DS.offset("motor_torque_N_m")
 DOB_JOINT_STATE_SIZE = _DS.size
-DOB_STATE = Layout.declare(("joint", ("n", DOB_JOINT_STATE_SIZE), "one row a joint"),
+DOB_STATE = Layout.declare(("started", (), "1 after the first tick"),
+                           ("joint", ("n", DOB_JOINT_STATE_SIZE), "one row a joint"),
                            name="task-space disturbance observer state")
+_DSTATE = DOB_STATE.sized(n=1)
+_D_STARTED = _DSTATE.offset("started")
+_D_SJOINT = _DSTATE.offset("joint")
+
+
+def filter_rest_state(packed) -> np.ndarray:
+    """``x = (I - A)^-1 B``: the state a packed filter (:mod:`.filters`) rests in under a
+    constant unit input, zero-padded to its two slots."""
+    f = FILTER.sized()
+    order = int(packed[f.offset("order")])
+    a = packed[f.slice("a")].reshape(2, 2)[:order, :order]
+    rest = np.zeros(FILTER_STATE_SIZE)
+    rest[:order] = np.linalg.solve(np.eye(order) - a, packed[f.slice("b")][:order])
+    return rest
 
 
 @control_law
 def _dob_kernel(p, s, env, meas, out):
-    n = int(p[H_DOF])
+    n = int(p[A_JOINTS])
     oe = int(p[_D_OUT_ENV])
     od = int(p[_D_OUT_D])
     ot = int(p[_D_OUT_TAU])
     oi = int(p[_D_OUT_I])
     force = out[oe:od]
-    planes_force_into(p, env, meas, force)
+    _planes_force(p, env, meas, force)
+    first = s[_D_STARTED] == 0.0
+    s[_D_STARTED] = 1.0
     for j in range(n):
         pj = _D_JOINT + j * DOB_JOINT_SIZE
-        sj = j * DOB_JOINT_STATE_SIZE
-        g = meas[int(p[H_G]) + j] if p[_D_GRAV] > 0.0 else 0.0
-        q = meas[int(p[H_Q]) + j]
-        qd = meas[int(p[H_QD]) + j]
+        sj = _D_SJOINT + j * DOB_JOINT_STATE_SIZE
+        g = meas[int(p[A_GRAVITY_TORQUE]) + j] if p[_D_GRAV] > 0.0 else 0.0
+        q = meas[int(p[A_JOINT_POSITION]) + j]
+        if first:  # at rest at the first angle: Q Z_n of a constant is 0, so is d
+            for k in range(FILTER_STATE_SIZE):
+                s[sj + _DS_QX + k] = p[pj + _DJ_REST + k] * q
+        qd = meas[int(p[A_JOINT_VELOCITY]) + j]
         known = s[sj + _DS_TM] + joint_torque_of_measured_force(p, meas, j)
         d_hat = (filter_step(p[pj + _DJ_QX:pj + _DJ_QF], s[sj + _DS_QX:sj + _DS_QF], q)
                  - filter_step(p[pj + _DJ_QF:pj + _DJ_LOOP], s[sj + _DS_QF:sj + _DS_TM],
@@ -517,7 +564,7 @@ def _dob_kernel(p, s, env, meas, out):
         u_ff = p[pj + _DJ_EMF] * qd
         if p[_D_LOOP] > 0.0:
             u = current_loop_step_at(p, pj + _DJ_LOOP, s[sj + _DS_LOOP:sj + _DS_QX], i_ref,
-                                     meas[int(p[H_I]) + j], u_ff)
+                                     meas[int(p[A_CURRENT]) + j], u_ff)
         else:
             u = p[pj + _DJ_R] * i_ref + u_ff
         out[j] = u / p[pj + _DJ_U]
@@ -587,16 +634,19 @@ class TaskDisturbanceObserverImpedance(TaskLaw):
         q = prm.q_filter()
         qf = pack_filter(q, T)
         loops = _current_loops(prm, d, T)
+        position_filters = [
+            pack_filter(q * ct.tf([inertia[k], damping[k], 0.0], [1.0]), T) for k in range(n)]
         rows = np.array([_DJ.pack(
             torque_per_current_N_m_per_A=j.torque_per_current,
             max_current_A=j.motor.max_current, resistance_ohm=j.motor.resistance,
             emf_per_joint_velocity_V_s_per_rad=j.motor.back_emf_constant * j.reduction,
             supply_V=j.amplifier.supply_voltage,
-            position_filter=pack_filter(q * ct.tf([inertia[k], damping[k], 0.0], [1.0]), T),
-            force_filter=qf, current_loop=loops[k]) for k, j in enumerate(d.joints)])
+            position_filter=position_filters[k],
+            position_filter_rest=filter_rest_state(position_filters[k]), force_filter=qf,
+            current_loop=loops[k]) for k, j in enumerate(d.joints)])
         out = self.output
         return DOB_PARAMS.sized(n=n).pack(
-            header=pack_header(d), gravity_model=float(prm.gravity_model),
+            gravity_model=float(prm.gravity_model),
             use_current_loop=float(prm.current_loop),
             at_out_environment_force=out.offset("environment_force_N"),
             at_out_disturbance=out.offset("disturbance_estimate_N_m"),
@@ -613,7 +663,6 @@ class TaskDisturbanceObserverImpedance(TaskLaw):
 
 # -- voltage profile ------------------------------------------------------------------------
 PROFILE_PARAMS = Layout.declare(
-    ("header", HEADER, "sizes and addresses"),
     ("period_s", (), "T"),
     ("hold_gravity", (), "1: a held joint's duty gives g_j(q_m)"),
     ("at_hold_duty_per_torque", (), "offset of hold_duty_per_torque"),
@@ -624,30 +673,30 @@ PROFILE_PARAMS = Layout.declare(
     ("duty", ("samples", "n"), "row k: every joint's duty from t = k T (1)"),
     name="task-space voltage profile parameters")
 _PP = PROFILE_PARAMS.sized(n=1, samples=1)
-_PR_T = _PP.offset("period_s")
-_PR_HOLD = _PP.offset("hold_gravity")
-_PR_AT_GAIN = _PP.offset("at_hold_duty_per_torque")
-_PR_AT_DUTY = _PP.offset("at_duty")
-_PR_AT_OUT_ENV = _PP.offset("at_out_environment_force")
-_PR_PLAYS = _PP.offset("plays")  # the header and the scalars are fixed: a constant
+_PR_T = LAW_PARAMS + _PP.offset("period_s")
+_PR_HOLD = LAW_PARAMS + _PP.offset("hold_gravity")
+_PR_AT_GAIN = LAW_PARAMS + _PP.offset("at_hold_duty_per_torque")
+_PR_AT_DUTY = LAW_PARAMS + _PP.offset("at_duty")
+_PR_AT_OUT_ENV = LAW_PARAMS + _PP.offset("at_out_environment_force")
+_PR_PLAYS = LAW_PARAMS + _PP.offset("plays")  # the scalars before it are fixed: a constant
 
 
 @control_law
 def _profile_kernel(p, s, env, meas, out):
-    n = int(p[H_DOF])
+    n = int(p[A_JOINTS])
     at_gain = int(p[_PR_AT_GAIN])
     at_duty = int(p[_PR_AT_DUTY])
     samples = (p.size - at_duty) // n
-    k = int(meas[int(p[H_TIME])] / p[_PR_T] + 0.5)
+    k = int(meas[int(p[A_TIME])] / p[_PR_T] + 0.5)
     if k >= samples:
         k = samples - 1
     oe = int(p[_PR_AT_OUT_ENV])
-    planes_force_into(p, env, meas, out[oe:oe + int(p[H_TASK])])
+    _planes_force(p, env, meas, out[oe:oe + int(p[A_TASK])])
     for j in range(n):
         if p[_PR_PLAYS + j] > 0.0:
             out[j] = p[at_duty + k * n + j]
         else:
-            out[j] = p[_PR_HOLD] * p[at_gain + j] * meas[int(p[H_G]) + j]
+            out[j] = p[_PR_HOLD] * p[at_gain + j] * meas[int(p[A_GRAVITY_TORQUE]) + j]
 
 
 @dataclass(frozen=True)
@@ -700,9 +749,9 @@ class TaskVoltageProfile(TaskLaw):
                 for j in d.joints]
         layout = PROFILE_PARAMS.sized(n=n, samples=samples)
         return layout.pack(
-            header=pack_header(d), period_s=T, hold_gravity=float(prm.hold_gravity),
-            at_hold_duty_per_torque=layout.offset("hold_duty_per_torque"),
-            at_duty=layout.offset("duty"),
+            period_s=T, hold_gravity=float(prm.hold_gravity),
+            at_hold_duty_per_torque=LAW_PARAMS + layout.offset("hold_duty_per_torque"),
+            at_duty=LAW_PARAMS + layout.offset("duty"),
             at_out_environment_force=self.output.offset("environment_force_N"),
             plays=plays, hold_duty_per_torque=gain, duty=table)
 
