@@ -55,10 +55,7 @@ in the measurement. Each joint's robust stability alone follows the 1-DoF
 small-gain bound with ``I_j(q) / I_n,j`` the mass error; the docs give the
 PHANToM's range.
 
-**voltage-profile** (:class:`TaskVoltageProfile`): identification's excitation.
-Joint ``j`` plays its profile ``duty_j,k = signal_j(k T)``; with ``joint`` given only
-that joint plays, and the others are held: their duty gives the holding torque
-``g_j(q_m)`` (``R_j g_j / (n_r,j k_t,j U_j)``, ``hold_gravity``) or zero.
+**voltage-profile**: :mod:`.task_voltage_profile` (listed here in :data:`TASK_LAWS`).
 
 With ``n = 1`` and the joint the motor shaft (``J = P``), each law is its 1-DoF
 architecture: ``tau = P F``, the estimates and the observer's ``d`` in the joint's
@@ -76,9 +73,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..layout import Layout
-from ..params import Validated, param
-from ..signals import Hold
-from ..timing import tick_count
+from ..params import param
 from .base import control_law
 from .current_loop import (
     CURRENT_LOOP_SIZE,
@@ -104,11 +99,10 @@ from .task_law import (
     A_JOINT_POSITION,
     A_JOINT_VELOCITY,
     A_JOINTS,
-    A_TASK,
-    A_TIME,
     LAW_PARAMS,
     TaskLaw,
 )
+from .task_voltage_profile import TaskVoltageProfile
 
 N_THETA = 4
 _INERTIA = {"unit": "kg*m^2", "gt": 0.0}
@@ -659,108 +653,6 @@ class TaskDisturbanceObserverImpedance(TaskLaw):
     @property
     def kernel(self):
         return _dob_kernel
-
-
-# -- voltage profile ------------------------------------------------------------------------
-PROFILE_PARAMS = Layout.declare(
-    ("period_s", (), "T"),
-    ("hold_gravity", (), "1: a held joint's duty gives g_j(q_m)"),
-    ("at_hold_duty_per_torque", (), "offset of hold_duty_per_torque"),
-    ("at_duty", (), "offset of the duty table (the last field: its length is the rest)"),
-    ("at_out_environment_force", (), "offset of environment_force_N in out"),
-    ("plays", ("n",), "1: the joint plays its profile, 0: it is held"),
-    ("hold_duty_per_torque", ("n",), "R / (n_r k_t U): duty per joint torque (1/(N*m))"),
-    ("duty", ("samples", "n"), "row k: every joint's duty from t = k T (1)"),
-    name="task-space voltage profile parameters")
-_PP = PROFILE_PARAMS.sized(n=1, samples=1)
-_PR_T = LAW_PARAMS + _PP.offset("period_s")
-_PR_HOLD = LAW_PARAMS + _PP.offset("hold_gravity")
-_PR_AT_GAIN = LAW_PARAMS + _PP.offset("at_hold_duty_per_torque")
-_PR_AT_DUTY = LAW_PARAMS + _PP.offset("at_duty")
-_PR_AT_OUT_ENV = LAW_PARAMS + _PP.offset("at_out_environment_force")
-_PR_PLAYS = LAW_PARAMS + _PP.offset("plays")  # the scalars before it are fixed: a constant
-
-
-@control_law
-def _profile_kernel(p, s, env, meas, out):
-    n = int(p[A_JOINTS])
-    at_gain = int(p[_PR_AT_GAIN])
-    at_duty = int(p[_PR_AT_DUTY])
-    samples = (p.size - at_duty) // n
-    k = int(meas[int(p[A_TIME])] / p[_PR_T] + 0.5)
-    if k >= samples:
-        k = samples - 1
-    oe = int(p[_PR_AT_OUT_ENV])
-    _planes_force(p, env, meas, out[oe:oe + int(p[A_TASK])])
-    for j in range(n):
-        if p[_PR_PLAYS + j] > 0.0:
-            out[j] = p[at_duty + k * n + j]
-        else:
-            out[j] = p[_PR_HOLD] * p[at_gain + j] * meas[int(p[A_GRAVITY_TORQUE]) + j]
-
-
-@dataclass(frozen=True)
-class TaskVoltageProfileParams(Validated):
-    """``profile``: one duty signal (every joint plays it) or one per joint; ``joint``:
-    None (every joint plays) or the one joint that plays while the rest are held."""
-
-    profile: Any = Hold(0.0)
-    duration: float = param("s", "length of the table", gt=0.0, default=10.0)
-    joint: int | None = param("1", "the one joint that plays; None: every joint", ge=0,
-                              integer=True, optional=True, default=None)
-    hold_gravity: bool = True
-
-    def _check(self) -> None:
-        profiles = self.profile if isinstance(self.profile, list | tuple) else (self.profile,)
-        if not profiles or not all(hasattr(prof, "value") for prof in profiles):
-            raise ParameterError("controller.profile must be a signal table (type = ...) or a "
-                                 "list of them, one per joint")
-
-    def profiles(self, n: int) -> tuple:
-        if not isinstance(self.profile, list | tuple):
-            return (self.profile,) * n
-        if len(self.profile) != n:
-            raise ParameterError(f"controller.profile has {len(self.profile)} signals: the "
-                                 f"device has {n} joints (give one, or one per joint)")
-        return tuple(self.profile)
-
-
-class TaskVoltageProfile(TaskLaw):
-    """Plays a duty profile per joint, the others held (the module's docstring)."""
-
-    name = "voltage-profile"
-    family = "excitation"
-    Params = TaskVoltageProfileParams
-    # recorded beside the duties, not used; also what lets TaskLaw size the output by
-    # ``task`` (requests.md: a layout must use every dimension it is sized by)
-    internal_signals = (("environment_force_N", ("task",),
-                         "the planes' force at x_m (N), recorded, not used"),)
-
-    def pack(self) -> np.ndarray:
-        d, prm, T, n = self.device, self.params, self.period, self.device.dof
-        if prm.joint is not None and prm.joint >= n:
-            raise ParameterError(f"controller.joint = {prm.joint} is not allowed: the device "
-                                 f"has joints 0 to {n - 1}")
-        samples = tick_count(prm.duration, T, name="controller.duration") + 1
-        t = np.arange(samples) * T
-        table = np.stack([prof.value(t) for prof in prm.profiles(n)], axis=1)
-        plays = np.ones(n) if prm.joint is None else (np.arange(n) == prm.joint) * 1.0
-        gain = [j.motor.resistance / (j.torque_per_current * j.amplifier.supply_voltage)
-                for j in d.joints]
-        layout = PROFILE_PARAMS.sized(n=n, samples=samples)
-        return layout.pack(
-            period_s=T, hold_gravity=float(prm.hold_gravity),
-            at_hold_duty_per_torque=LAW_PARAMS + layout.offset("hold_duty_per_torque"),
-            at_duty=LAW_PARAMS + layout.offset("duty"),
-            at_out_environment_force=self.output.offset("environment_force_N"),
-            plays=plays, hold_duty_per_torque=gain, duty=table)
-
-    def initial_state(self) -> np.ndarray:
-        return np.zeros(1)
-
-    @property
-    def kernel(self):
-        return _profile_kernel
 
 
 #: the n-joint laws of this module (helper ntick's registry collects them)
