@@ -99,6 +99,7 @@ from .task_law import (
     A_JOINT_POSITION,
     A_JOINT_VELOCITY,
     A_JOINTS,
+    A_TASK,
     LAW_PARAMS,
     TaskLaw,
 )
@@ -257,7 +258,7 @@ def _adaptive_kernel(p, s, env, meas, out):
     oe = int(p[_A_OUT_ENV])
     oc = int(p[_A_OUT_COMP])
     ot = int(p[_A_OUT_EST])
-    force = out[oe:oc]  # the environment's force, written in place (task axes)
+    force = out[oe:oe + int(p[A_TASK])]  # the environment's force, written in place
     _planes_force(p, env, meas, force)
     first = s[_A_STARTED] == 0.0
     s[_A_STARTED] = 1.0
@@ -533,7 +534,7 @@ def _dob_kernel(p, s, env, meas, out):
     od = int(p[_D_OUT_D])
     ot = int(p[_D_OUT_TAU])
     oi = int(p[_D_OUT_I])
-    force = out[oe:od]
+    force = out[oe:oe + int(p[A_TASK])]  # the environment's force, written in place
     _planes_force(p, env, meas, force)
     first = s[_D_STARTED] == 0.0
     s[_D_STARTED] = 1.0
