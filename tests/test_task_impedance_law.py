@@ -28,6 +28,7 @@ from test_phantom_plane import settled_bound_and_residual
 import hapticlab
 from hapticlab.controllers import REGISTRY
 from hapticlab.controllers.task_impedance_family import TASK_LAWS
+from hapticlab.device.as_articulated import as_articulated
 from hapticlab.engine.articulated_run import simulate_articulated
 from hapticlab.environment import Environment, Wall
 from hapticlab.environment.plane import Plane, planes_table
@@ -64,7 +65,7 @@ def _one_joint_measurement(law, device, row):
 @pytest.mark.parametrize("name", NAMES)
 def test_one_joint_reproduces_the_one_dof_law(name, variant):
     device = _device()
-    articulated = device.as_articulated()
+    articulated = as_articulated(device)
     if TASK[name].needs_force_sensor:
         assert articulated.force_sensor is not None
     one, task = REGISTRY[name], TASK[name]

@@ -25,6 +25,7 @@ from hapticlab.controllers.task_robust_laws import TASK_LAWS
 from hapticlab.controllers.task_robust_laws import TaskAdaptiveCompensatedImpedance as Adaptive
 from hapticlab.controllers.task_robust_laws import TaskDisturbanceObserverImpedance as Observer
 from hapticlab.controllers.task_robust_laws import TaskVoltageProfile as Profile
+from hapticlab.device.as_articulated import as_articulated
 from hapticlab.device.sensors import ForceSensor
 from hapticlab.environment import Environment
 from hapticlab.environment.objects import Wall
@@ -39,7 +40,7 @@ RNG_SEED = 20
 def one_joint(device):
     """The 1-DoF ``device`` as one joint, the motor shaft (helper ndev's rule: x = P q,
     friction F P, viscous b P^2, the same motor, sensors and clock)."""
-    return device.as_articulated()
+    return as_articulated(device)
 
 
 def kth(**overrides):
