@@ -23,6 +23,21 @@ def _filter_a(cutoff, period):
     return np.exp(-cutoff * period) if cutoff > 0.0 else 0.0
 
 
+def _matvec(A, x):
+    """``A x`` summed left to right in plain float64. The products of numpy (BLAS, or
+    its own pairwise and FMA paths) may differ from a left-to-right sum in the last bit;
+    the joints' dry friction decides stick or slip on the sign of a sum, so a last-bit
+    difference can become a 1e-10 rad step. Summing in one fixed order removes that
+    round-off noise from the comparison; it changes nothing in exact arithmetic."""
+    out = np.zeros(A.shape[0])
+    for r in range(A.shape[0]):
+        total = 0.0
+        for c in range(A.shape[1]):
+            total += A[r, c] * x[c]
+        out[r] = total
+    return out
+
+
 def _quantise(q, quanta):
     """Each joint's encoder reading (rad): ``floor(q / dq) dq``, exact where ``dq = 0``."""
     out = q.copy()
@@ -85,7 +100,7 @@ def reference_run(device, law, hand, duration, period, substeps=10,
         q, qd, i = z[ap.Z_Q].copy(), z[ap.Z_V].copy(), z[ap.Z_I].copy()
         # the hand, at the true TCP (it is also what the F/T sensor feels)
         J = device.jacobian(q)
-        x, v = device.forward_kinematics(q), J @ qd
+        x, v = device.forward_kinematics(q), _matvec(J, qd)
         f_hand = np.zeros(dim) if hand is None else hand.hand_force(x, v)
         # 1. sense
         q_m = _quantise(q, quanta)
@@ -99,7 +114,7 @@ def reference_run(device, law, hand, duration, period, substeps=10,
             f_m = a_ft * f_m + (1.0 - a_ft) * (f_hand + ft.force_offset
                                                 + ft.force_noise * noise[k, n:])
         J_m = device.jacobian(q_m)
-        x_m, v_m = device.forward_kinematics(q_m), J_m @ qd_m
+        x_m, v_m = device.forward_kinematics(q_m), _matvec(J_m, qd_m)
         ms.write(meas, time=t, joint_position_rad=q_m, joint_velocity_rad_per_s=qd_m,
                  current_A=i_m, force_N=f_m, tcp_position_m=x_m, tcp_velocity_m_per_s=v_m,
                  jacobian=J_m, gravity_torque_N_m=device.gravity_torque(q_m))
@@ -116,7 +131,7 @@ def reference_run(device, law, hand, duration, period, substeps=10,
             pending[k % delay] = command
         else:
             duty = command
-        tau_ext[:] = J.T @ f_hand
+        tau_ext[:] = _matvec(J.T, f_hand)
         for name, value in (("x", x), ("v", v), ("f_env", planes_force(table, x_m, v_m)),
                             ("f_hand", f_hand), ("f_m", f_m), ("q", q), ("qd", qd), ("i", i),
                             ("duty", duty), ("q_m", q_m), ("qd_m", qd_m), ("i_m", i_m),
@@ -146,7 +161,9 @@ def reference_run(device, law, hand, duration, period, substeps=10,
                             ("current_limited", "limited"), ("end_stop", "stop")):
             signals[f"joint.{j}.{suffix}"] = rec[key][:, j]
     for c, column in enumerate(law.output.columns):
-        if c >= n:
+        if c < n:
+            signals[f"joint.{c}.duty_command"] = rec["out"][:, c]
+        else:
             signals[f"controller.{column}"] = rec["out"][:, c]
     return signals
 

@@ -59,7 +59,8 @@ def simulate_articulated(device, law, hand, duration: float, period: float,
     ``environment_force_N.<axis>`` (the planes' force at the measured TCP),
     ``hand_force_N.<axis>``, ``measured_force_N.<axis>`` (the F/T sensor's, with one),
     per joint ``joint.<j>.position_rad``, ``.velocity_rad_per_s``, ``.current_A``,
-    ``.duty``, ``.voltage_V``, ``.friction_N_m``, ``.measured_position_rad``,
+    ``.duty`` (held), ``.duty_command`` (the law's, before the ramp and the delay),
+    ``.voltage_V``, ``.friction_N_m``, ``.measured_position_rad``,
     ``.measured_velocity_rad_per_s``, ``.measured_current_A``, ``.saturated``,
     ``.current_limited``, ``.end_stop``, and the law's internal signals as
     ``controller.<column>``.
@@ -87,6 +88,8 @@ def _result(setup, logs) -> SimulationResult:
         for name in rows.names:
             signals[f"joint.{j}.{name}"] = logs.joint[:, rows.offset(name), j].copy()
     n_duty = law.output.field_size("duty")
+    for j in range(n_duty):
+        signals[f"joint.{j}.duty_command"] = logs.out[:, j].copy()
     for c, column in enumerate(law.output.columns[n_duty:], start=n_duty):
         signals[f"controller.{column}"] = logs.out[:, c].copy()
     meta = {"device": device.name, "architecture": law.name, "dof": device.dof,
