@@ -15,10 +15,8 @@ from articulated_reference import reference_run
 
 import hapticlab
 from hapticlab.controllers import task_registry
-from hapticlab.controllers.task_impedance import (
-    TaskSpaceImpedanceParams,
-    TaskSpaceOpenLoopImpedance,
-)
+from hapticlab.controllers.base import control_law
+from hapticlab.controllers.task_law import A_JOINTS, A_TIME, LAW_PARAMS, TaskLaw
 from hapticlab.device.sensors import ForceSensor
 from hapticlab.engine.articulated_run import simulate_articulated
 from hapticlab.environment.plane import Plane, planes_force_into, planes_table
@@ -26,6 +24,14 @@ from hapticlab.errors import ParameterError
 from hapticlab.operator import TaskSpaceHand
 
 PERIOD = 1e-3
+
+
+def open_loop(device, planes, delay=0, **switches):
+    """The registry's ``open-loop-impedance`` (whichever module declares it)."""
+    cls = task_registry.get_task_law("open-loop-impedance")
+    switches = {"gravity_compensation": True, "back_emf_compensation": False, **switches}
+    return cls(cls.Params(**switches), device, planes_table(planes, device.task_dim), PERIOD,
+               delay)
 #: (preset, initial angles, the plane's height: 2 mm below the TCP's start, hand anchor)
 DEVICES = {
     "phantom-premium-1.5": ((0.2, 0.3, 0.5), 0.08234781, (0.05699817, 0.08434781, 0.06618079)),
@@ -48,9 +54,8 @@ def plane_run(name, force_sensor, delay=1, duration=0.25, **run):
     device = sensed(name, force_sensor)
     dim = device.task_dim
     normal = (0.0, 1.0, 0.0)[:dim]
-    law = TaskSpaceOpenLoopImpedance(
-        TaskSpaceImpedanceParams(gravity_compensation=True, back_emf_compensation=True),
-        device, planes_table([Plane(normal, height, 500.0, 2.0)], dim), PERIOD, delay)
+    law = open_loop(device, [Plane(normal, height, 500.0, 2.0)], delay,
+                    back_emf_compensation=True)
     hand = TaskSpaceHand(force=tuple(-c for c in normal), anchor=anchor,
                          stiffness=(200.0, 0.0, 200.0)[:dim], damping=(2.0,) * dim)
     args = (device, law, hand, duration, PERIOD, 10, q0)
@@ -117,8 +122,7 @@ def test_force_sensor_filter_step_response_is_the_first_order_lag():
     w_c, force = 40.0, 0.8
     device = dataclasses.replace(hapticlab.get_preset("haply-2diy"),
                                  force_sensor=ForceSensor(force_filter_cutoff=w_c))
-    law = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(), device,
-                                     planes_table([], 2), PERIOD)
+    law = open_loop(device, [])
     hand = TaskSpaceHand(force=(force, -0.5 * force))
     result = simulate_articulated(device, law, hand, 0.1, PERIOD, 2, (2.6, 0.5))
     t = result.time
@@ -161,26 +165,73 @@ def test_plane_kernel_is_the_closed_form():
 
 
 def test_registry_names_every_n_dof_architecture_in_one_line(monkeypatch):
-    assert task_registry.task_laws()["open-loop-impedance"] is TaskSpaceOpenLoopImpedance
+    laws = task_registry.task_laws()
+    assert "open-loop-impedance" in laws
+    assert all(issubclass(cls, TaskLaw) and cls.name == name for name, cls in laws.items())
     with pytest.raises(ParameterError) as err:
-        task_registry.get_task_law("current-loop-impedance")
-    assert str(err.value) == ("controller.architecture = 'current-loop-impedance' is not "
-                              "allowed for an n-joint device: the n-DoF architectures are "
-                              "open-loop-impedance")
-    monkeypatch.setattr(task_registry, "TASK_LAW_MODULES", ("task_impedance",) * 2)
+        task_registry.get_task_law("no-such-law", "controller.kind")
+    assert str(err.value) == ("controller.kind = 'no-such-law' is not allowed for an n-joint "
+                              "device: the n-DoF architectures are " + ", ".join(laws))
+    first = task_registry.TASK_LAW_MODULES[0]
+    monkeypatch.setattr(task_registry, "TASK_LAW_MODULES", (first, first))
     with pytest.raises(TypeError, match="declared twice"):
         task_registry.task_laws()
 
 
 def test_run_refuses_a_law_made_for_another_period():
     device = hapticlab.get_preset("haply-2diy")
-    law = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(), device, planes_table([], 2),
-                                     2e-3)
+    cls = task_registry.get_task_law("open-loop-impedance")
+    law = cls(cls.Params(), device, planes_table([], 2), 2e-3)
     with pytest.raises(ParameterError, match=r"^simulation.period = 0.001 is not allowed"):
         simulate_articulated(device, law, None, 0.01, PERIOD)
-    law = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(), device, planes_table([], 2),
-                                     PERIOD)
+    law = open_loop(device, [])
     with pytest.raises(ParameterError, match=r"^simulation.method = 'euler' is not allowed"):
         simulate_articulated(device, law, None, 0.01, PERIOD, method="euler")
     assert math.isfinite(simulate_articulated(device, law, None, 0.01, PERIOD,
                                               method="split")["joint.0.position_rad"][-1])
+
+
+@control_law
+def _ramp_kernel(p, s, env, m, out):
+    """A law for the contract alone: joint j's duty is ``c_j t`` (``c_j`` its one
+    parameter), and it echoes the sample time per joint after the duties."""
+    n = int(p[A_JOINTS])
+    s[0] += 1.0
+    for j in range(n):
+        out[j] = p[LAW_PARAMS + j] * m[int(p[A_TIME])]
+        out[n + j] = s[0]
+
+
+@dataclasses.dataclass(frozen=True)
+class _RampParams:
+    slope: tuple = (1.0, -2.0)
+
+
+class _RampLaw(TaskLaw):
+    name = "test-ramp"
+    family = "excitation"
+    Params = _RampParams
+    internal_signals = (("ticks", ("n",), "the law's own tick count, per joint"),)
+
+    def pack(self):
+        return np.array(self.params.slope, dtype=float)
+
+    def initial_state(self):
+        return np.zeros(1)
+
+    @property
+    def kernel(self):
+        return _ramp_kernel
+
+
+def test_any_task_law_runs_in_the_loop_even_one_without_task_signals():
+    """The loop drives any kernel of the contract: a law whose outputs are all per joint
+    (its output layout has no task axis) gets the time it was sampled at, keeps its own
+    state across ticks, and its duties are held, delayed by none."""
+    device = hapticlab.get_preset("haply-2diy")
+    law = _RampLaw(_RampParams(), device, planes_table([], 2), PERIOD)
+    result = simulate_articulated(device, law, None, 0.01, PERIOD, 2, (2.6, 0.5))
+    t = result.time
+    np.testing.assert_array_equal(result["joint.0.duty"], 1.0 * t)
+    np.testing.assert_array_equal(result["joint.1.duty"], -2.0 * t)
+    np.testing.assert_array_equal(result["controller.ticks.1"], np.arange(1, t.size + 1))

@@ -30,17 +30,20 @@ import pytest
 
 import hapticlab
 from hapticlab.cli import main
-from hapticlab.controllers.task_impedance import (
-    OPEN_LOOP_PARAMS,
-    TaskSpaceImpedanceParams,
-    TaskSpaceOpenLoopImpedance,
-)
-from hapticlab.controllers.task_law import LAW_PARAMS
+from hapticlab.controllers.task_registry import get_task_law
 from hapticlab.engine.articulated_run import simulate_articulated
 from hapticlab.environment.plane import planes_table
 from hapticlab.scenario import load_scenario, scenario_from_dict
 
 EXAMPLE = Path(__file__).parent.parent / "examples" / "phantom_plane.toml"
+
+
+def open_loop(device, table, gravity_compensation=True):
+    """The registry's ``open-loop-impedance`` (whichever module declares it), gravity
+    compensation as asked, no back-EMF compensation, at 1 kHz."""
+    cls = get_task_law("open-loop-impedance")
+    return cls(cls.Params(gravity_compensation=gravity_compensation,
+                          back_emf_compensation=False), device, table, 1e-3)
 
 
 def quantise(q, dq):
@@ -131,8 +134,7 @@ def test_frictionless_stays_within_the_quantisation_bound(example):
     free = scenario.device.with_overrides(
         {f"joint.{j}.{name}": 0.0 for j in range(3)
          for name in ("coulomb_torque", "static_torque")})
-    law = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(), free,
-                                     scenario.law.environment_table, scenario.period)
+    law = open_loop(free, scenario.law.environment_table)
     run = type(scenario)(free, law, scenario.planes, scenario.hand, 3.0, scenario.period,
                          scenario.substeps, scenario.initial_joint_angles, True)
     result = run.run()
@@ -154,8 +156,7 @@ def test_free_run_drifts_no_more_than_quantised_gravity_compensation_allows():
     device = hapticlab.get_preset("phantom-premium-1.5").with_overrides(
         {f"joint.{j}.{name}": 0.0 for j in range(3)
          for name in ("coulomb_torque", "static_torque")})
-    law = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(), device, planes_table([], 3),
-                                     1e-3)
+    law = open_loop(device, planes_table([], 3))
     q0 = np.array([0.2, 0.3, 0.5])
     duration = 0.5
     result = simulate_articulated(device, law, None, duration, 1e-3, 10, q0, held_start=True)
@@ -172,8 +173,7 @@ def test_free_run_drifts_no_more_than_quantised_gravity_compensation_allows():
     assert np.all(tcp_drift <= tcp_bound + 1e-12)
     assert tcp_bound[-1] < 1e-3  # the bound is sub-millimetre: gravity is compensated
     # without compensation the same start falls by far more than the bound
-    off = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(gravity_compensation=False),
-                                     device, planes_table([], 3), 1e-3)
+    off = open_loop(device, planes_table([], 3), gravity_compensation=False)
     fall = simulate_articulated(device, off, None, 0.05, 1e-3, 10, q0, held_start=True)
     fallen = np.linalg.norm([fall[f"joint.{j}.position_rad"][-1] - q0[j] for j in range(3)])
     assert fallen > 100 * joint_bound[50]
@@ -241,8 +241,23 @@ def test_per_joint_override_reaches_the_joint():
     scenario = scenario_from_dict(_edited(device__joints={"1": {"motor": {"resistance": 3.0}}}))
     assert scenario.device.joints[1].motor.resistance == 3.0
     assert scenario.device.joints[0].motor.resistance == 2.18
-    own = OPEN_LOOP_PARAMS.sized(n=3).view(np.ascontiguousarray(scenario.law.packed[LAW_PARAMS:]))
-    np.testing.assert_array_equal(own["joint"]["resistance_ohm"], [2.18, 3.0, 2.18])
+    assert [j.motor.resistance for j in scenario.law.device.joints] == [2.18, 3.0, 2.18]
+
+
+@pytest.mark.parametrize("order", [("coulomb_torque", "static_torque"),
+                                   ("static_torque", "coulomb_torque")])
+def test_a_component_table_is_checked_as_a_whole(order):
+    """Static >= Coulomb friction is a cross-field rule: lowering both at once is valid in
+    either order, and a pair that breaks it names the field."""
+    scenario = scenario_from_dict(_edited(device__joints={"0": {"friction": {
+        name: 0.0 for name in order}}}))
+    friction = scenario.device.joints[0].friction
+    assert (friction.coulomb_torque, friction.static_torque) == (0.0, 0.0)
+    from hapticlab.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"^device\.joints\.0\.friction\.static_torque = "):
+        scenario_from_dict(_edited(device__joints={"0": {"friction": {
+            "coulomb_torque": 0.02, "static_torque": 0.01}}}))
 
 
 @pytest.mark.parametrize("edit, message", [
@@ -260,7 +275,11 @@ def test_per_joint_override_reaches_the_joint():
     ({"operator": {"type": "task-hand", "force": [0.0, -1.0]}},
      "operator.force has 2 components"),
     ({"operator__stiffness": [1.0, -1.0, 0.0]}, "operator.stiffness = "),
-    ({"controller__architecture": "current-loop-impedance"}, "controller.architecture = "),
+    ({"controller__architecture": "no-such-law"}, "controller.architecture = 'no-such-law'"),
+    ({"controller__gravity_compensation": 1}, "controller.gravity_compensation = 1 is not"),
+    ({"controller__gain": 1.0}, "controller: unknown field(s) gain"),
+    ({"simulation__method": "euler"}, "simulation.method = 'euler' is not allowed"),
+    ({"simulation__delay": -1}, "simulation.delay = -1 is not allowed"),
     ({"simulation__initial_joint_angles": [0.0]}, "simulation.initial_joint_angles = "),
     ({"simulation__locked": True}, "simulation: unknown field(s) locked"),
 ])

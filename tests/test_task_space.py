@@ -7,10 +7,7 @@ import numpy as np
 import pytest
 
 import hapticlab
-from hapticlab.controllers.task_impedance import (
-    TaskSpaceImpedanceParams,
-    TaskSpaceOpenLoopImpedance,
-)
+from hapticlab.controllers.task_registry import get_task_law
 from hapticlab.environment import Environment, Wall
 from hapticlab.environment.plane import PLANE_ROW, Plane, planes_force, planes_table
 from hapticlab.errors import ParameterError
@@ -21,21 +18,28 @@ def command(device, q, qd, force, **switches):
     """One tick of the open-loop law's kernel for the task-space force ``force``, at the
     joint angles ``q`` and velocities ``qd``: the measurement written here from the
     device's public kinematics, and ``force`` made a plane's (normal ``F / |F|``,
-    ``k = 1``, the TCP ``|F|`` inside it: ``k d n = F``). Returns ``out`` by name."""
+    ``k = 1``, the TCP ``|F|`` inside it: ``k d n = F``). The law is the registry's
+    ``open-loop-impedance`` (whichever module declares it); returns its duties."""
     x = device.forward_kinematics(q)
     J = device.jacobian(q)
     size = float(np.linalg.norm(force))
     planes = [] if size == 0.0 else [Plane(tuple(force / size), position=float(
         force @ x / size + size), stiffness=1.0)]
-    law = TaskSpaceOpenLoopImpedance(TaskSpaceImpedanceParams(**switches), device,
-                                     planes_table(planes, device.task_dim), 1e-3)
+    cls = get_task_law("open-loop-impedance")
+    law = cls(cls.Params(**switches), device, planes_table(planes, device.task_dim), 1e-3)
     meas = law.measurement_layout.pack(
         time=0.0, joint_position_rad=q, joint_velocity_rad_per_s=qd,
         current_A=np.zeros(device.dof), force_N=np.full(device.task_dim, np.nan),
         tcp_position_m=x, tcp_velocity_m_per_s=J @ qd, jacobian=J,
         gravity_torque_N_m=device.gravity_torque(q))
     out = law.step(law.initial_state(), meas)
-    return law.output.view(out)
+    return out[law.output.slice("duty")]
+
+
+#: the PHANToM's RE25 drives (published: R 2.18 ohm, k_t 23.4 mN*m/A, capstans 13.3,
+#: 11.2, 11.2) and the preset's assumed 24 V supply: the joint torque per unit duty of an
+#: open-loop drive below its current limit, tau = duty U / R * n_r k_t
+TORQUE_PER_DUTY = 24.0 / 2.18 * np.array([13.3, 11.2, 11.2]) * 0.0234
 
 
 @pytest.fixture(scope="module")
@@ -112,14 +116,15 @@ def test_law_torque_is_the_virtual_work_gradient(phantom):
     grad = np.array([(force @ phantom.forward_kinematics(q + h * e)
                       - force @ phantom.forward_kinematics(q - h * e)) / (2 * h)
                      for e in np.eye(3)])
-    out = command(phantom, q, np.zeros(3), force, gravity_compensation=False)
-    np.testing.assert_allclose(out["torque_N_m"], grad, rtol=1e-7, atol=1e-10)
-    np.testing.assert_allclose(out["environment_force_N"], force, rtol=1e-12)
+    duty = command(phantom, q, np.zeros(3), force, gravity_compensation=False,
+                   back_emf_compensation=False)
+    np.testing.assert_allclose(duty * TORQUE_PER_DUTY, grad, rtol=1e-7, atol=1e-10)
 
 
 def test_law_adds_the_gravity_torque_when_asked(phantom):
     q = np.array([0.1, 0.5, 0.7])
-    tau = command(phantom, q, np.zeros(3), np.zeros(3), gravity_compensation=True)["torque_N_m"]
+    tau = command(phantom, q, np.zeros(3), np.zeros(3), gravity_compensation=True,
+                  back_emf_compensation=False) * TORQUE_PER_DUTY
     # Cavusoglu's N2, N3 (design note ndof.md), written out here from the bodies' table
     g, l1, l2, l3, l5, l6 = 9.81, 0.215, 0.170, 0.0325, -0.0368, 0.0527
     ma, mc, mbe, mdf = 0.0202, 0.0249, 0.2359, 0.1906
@@ -142,11 +147,10 @@ def test_law_drive_is_the_open_loop_voltage_per_joint(phantom):
     i_ref = np.clip(tau / (ratio * 0.0234), -1.24, 1.24)
     assert i_ref[1] == -1.24
     u = 2.18 * i_ref + 0.02346 * ratio * qd
-    np.testing.assert_allclose(cmd["current_reference_A"], i_ref, rtol=1e-12)
-    np.testing.assert_allclose(cmd["voltage_V"], u, rtol=1e-12)
-    np.testing.assert_allclose(cmd["duty"], u / 24.0, rtol=1e-12)
-    off = command(phantom, q, qd, force, gravity_compensation=False)
-    np.testing.assert_allclose(off["duty"], 2.18 * i_ref / 24.0, rtol=1e-12)
+    np.testing.assert_allclose(cmd, u / 24.0, rtol=1e-12)
+    off = command(phantom, q, qd, force, gravity_compensation=False,
+                  back_emf_compensation=False)
+    np.testing.assert_allclose(off, 2.18 * i_ref / 24.0, rtol=1e-12)
 
 
 # -- the hand --------------------------------------------------------------------------

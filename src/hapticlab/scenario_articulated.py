@@ -48,7 +48,6 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
 
 from .controllers.task_law import TaskLaw
 from .controllers.task_registry import get_task_law
@@ -104,16 +103,17 @@ def articulated_device(preset: ArticulatedDevice, dev: dict) -> ArticulatedDevic
     if not isinstance(joints, dict):
         raise ParameterError(f"device.joints = {joints!r} is not allowed: must be a table "
                              f"of joints 0..{preset.dof - 1}")
-    flat: dict[str, Any] = dict(dev)
+    drives = list(preset.joints)
     for key, components in joints.items():
         if not (key.isdigit() and int(key) < preset.dof):
             raise ParameterError(f"device.joints.{key} is not allowed: the joints are "
                                  f"0..{preset.dof - 1}")
-        drive = preset.joints[int(key)]
+        drive = drives[int(key)]
         comps = drive.components()
         if not isinstance(components, dict):
             raise ParameterError(f"device.joints.{key} = {components!r} is not allowed: must "
                                  f"be a table of components ({', '.join(comps)})")
+        changed = {}
         for cname, fields in components.items():
             where = f"device.joints.{key}.{cname}"
             if cname not in comps:
@@ -122,16 +122,19 @@ def articulated_device(preset: ArticulatedDevice, dev: dict) -> ArticulatedDevic
             if not isinstance(fields, dict):
                 raise ParameterError(f"{where} = {fields!r} is not allowed: must be a table")
             names = [f.name for f in dataclasses.fields(comps[cname])]
-            for name, value in fields.items():
+            for name in fields:
                 if name not in names:
                     raise ParameterError(f"{where}.{name} is not allowed: {cname}'s fields "
                                          f"are {', '.join(names)}")
-                try:  # checked on the component, so that the message names this field
-                    dataclasses.replace(comps[cname], **{name: value})
-                except ParameterError as err:
-                    raise ParameterError(f"{where}.{err}") from None
-                flat[f"joint.{key}.{name}"] = value
-    return preset.with_overrides(flat)
+            # the table's fields replaced together, so that a pair bound by a cross-field
+            # rule (static >= Coulomb friction) can be set at once; the component's message
+            # names the field
+            try:
+                changed[cname] = dataclasses.replace(comps[cname], **fields)
+            except ParameterError as err:
+                raise ParameterError(f"{where}.{err}") from None
+        drives[int(key)] = dataclasses.replace(drive, **changed)
+    return dataclasses.replace(preset, joints=tuple(drives)).with_overrides(dict(dev))
 
 
 def articulated_scenario(device: ArticulatedDevice, data: dict, source: str = ""

@@ -154,8 +154,12 @@ class TaskLaw(metaclass=ABCMeta):
         self.params = params
         self.device = device
         self.measurement_layout = TASK_MEASUREMENT.sized(n=device.dof, task=device.task_dim)
-        self.output = task_output_layout(self.internal_signals).sized(
-            n=device.dof, task=device.task_dim)
+        output = task_output_layout(self.internal_signals)
+        # sized by the dimensions its fields use (a law whose signals are all per joint
+        # has no task-shaped field, and Layout.sized refuses an unused dimension)
+        self.output = output.sized(**{k: v for k, v in (("n", device.dof),
+                                                        ("task", device.task_dim))
+                                      if k in output.dimensions})
         self._table = np.ascontiguousarray(environment_table, dtype=np.float64)
         self._packed = np.ascontiguousarray(np.concatenate(
             [address_header(device.dof, device.task_dim),
