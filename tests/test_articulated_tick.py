@@ -162,6 +162,16 @@ def test_plane_kernel_is_the_closed_form():
     np.testing.assert_allclose(f, expected, rtol=1e-13)
     planes_force_into(planes_table([], 3), x, v, f)
     np.testing.assert_array_equal(f, 0.0)
+    # on the surface exactly (d = 0), going in against a damper: no force yet (d > 0 only)
+    planes_force_into(planes_table([Plane((0.0, 1.0, 0.0), 0.25, 100.0, 50.0)], 3),
+                      np.array([0.1, 0.25, 0.0]), np.array([0.0, -1.0, 0.0]), f)
+    np.testing.assert_array_equal(f, 0.0)
+    # a 2-D table (the five-bar's): its rows are shorter, so its offsets differ
+    m = np.array([0.8, -0.6])
+    f2 = np.full(2, np.nan)
+    x2, v2 = np.array([0.01, 0.02]), np.array([-0.1, 0.05])
+    planes_force_into(planes_table([Plane(tuple(m), 0.03, 300.0, 4.0)], 2), x2, v2, f2)
+    np.testing.assert_allclose(f2, m * (300.0 * (0.03 - m @ x2) - 4.0 * (m @ v2)), rtol=1e-13)
 
 
 def test_registry_names_every_n_dof_architecture_in_one_line(monkeypatch):

@@ -306,3 +306,16 @@ def test_one_dof_scenarios_are_still_read_as_before():
     from hapticlab.scenario import Scenario
 
     assert isinstance(load_scenario(EXAMPLE.parent / "wall.toml"), Scenario)
+
+
+def test_force_sensor_table_sets_the_sensor():
+    scenario = scenario_from_dict(_edited(device__force_sensor={
+        "force_filter_cutoff": 25.0, "force_noise": 0.01}))
+    sensor = scenario.device.force_sensor
+    assert (sensor.force_filter_cutoff, sensor.force_offset, sensor.force_noise) == (
+        25.0, 0.0, 0.01)
+    from hapticlab.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"^device\.force_sensor\.force_noise = -1"):
+        scenario_from_dict(_edited(device__force_sensor={"force_noise": -1.0,
+                                                         "force_filter_cutoff": 1.0}))

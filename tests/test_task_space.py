@@ -165,3 +165,31 @@ def test_task_hand_is_force_plus_a_diagonal_spring_damper():
         TaskSpaceHand(force=(0.0, 1.0), stiffness=(1.0, -1.0))
     with pytest.raises(ParameterError, match="^anchor = "):
         TaskSpaceHand(force=(0.0, 1.0), anchor=(0.0,))
+
+
+def test_open_loop_module_reports_its_internal_signals(phantom):
+    """controllers/task_impedance.py's internal signals (environment force, torque,
+    current reference, voltage) against the closed forms of the drive test above; skipped
+    once that module is retired for the impedance family's open loop."""
+    module = pytest.importorskip("hapticlab.controllers.task_impedance")
+    q, qd = np.zeros(3), np.array([0.5, -1.0, 2.0])
+    force = np.array([0.5, -20.0, 0.3])
+    x = phantom.forward_kinematics(q)
+    size = float(np.linalg.norm(force))
+    table = planes_table([Plane(tuple(force / size), float(force @ x / size + size), 1.0)], 3)
+    law = module.TaskSpaceOpenLoopImpedance(module.TaskSpaceImpedanceParams(
+        gravity_compensation=False, back_emf_compensation=True), phantom, table, 1e-3)
+    J = phantom.jacobian(q)
+    meas = law.measurement_layout.pack(
+        time=0.0, joint_position_rad=q, joint_velocity_rad_per_s=qd, current_A=np.zeros(3),
+        force_N=np.full(3, np.nan), tcp_position_m=x, tcp_velocity_m_per_s=J @ qd,
+        jacobian=J, gravity_torque_N_m=phantom.gravity_torque(q))
+    out = law.output.view(law.step(law.initial_state(), meas))
+    ratio = np.array([13.3, 11.2, 11.2])
+    tau = np.array([0.215 * 0.5, 0.215 * -20.0, 0.170 * 0.3])
+    i_ref = np.clip(tau / (ratio * 0.0234), -1.24, 1.24)
+    np.testing.assert_allclose(out["environment_force_N"], force, rtol=1e-12)
+    np.testing.assert_allclose(out["torque_N_m"], tau, rtol=1e-12)
+    np.testing.assert_allclose(out["current_reference_A"], i_ref, rtol=1e-12)
+    np.testing.assert_allclose(out["voltage_V"], 2.18 * i_ref + 0.02346 * ratio * qd,
+                               rtol=1e-12)

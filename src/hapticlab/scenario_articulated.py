@@ -7,6 +7,10 @@ exactly as before. Schema (SI units, every field checked with its name)::
     [device]
     preset = "phantom-premium-1.5"
     l1 = 0.215                        # a mechanism field, by name
+    [device.force_sensor]             # an F/T sensor at the TCP (or force_sensor =
+    force_filter_cutoff = 10.0        # true: an ideal one); rad/s, N, N
+    force_offset = 0.0
+    force_noise = 0.0
     [device.joints.1.motor]           # joint 1's motor (components: motor,
     resistance = 2.3                  # transmission, amplifier, encoder,
                                       # current_sensor, friction, limits)
@@ -52,6 +56,7 @@ from dataclasses import dataclass
 from .controllers.task_law import TaskLaw
 from .controllers.task_registry import get_task_law
 from .device.articulated import ArticulatedDevice
+from .device.sensors import ForceSensor
 from .engine.articulated_plant import METHODS
 from .engine.articulated_run import simulate_articulated
 from .engine.result import SimulationResult
@@ -97,7 +102,8 @@ class ArticulatedScenario:
 
 
 def articulated_device(preset: ArticulatedDevice, dev: dict) -> ArticulatedDevice:
-    """``[device]`` of an n-joint preset: mechanism fields by name, ``force_sensor``, and
+    """``[device]`` of an n-joint preset: mechanism fields by name, ``force_sensor`` (true,
+    false, or a table of :class:`~hapticlab.device.sensors.ForceSensor`'s fields), and
     ``[device.joints.<j>.<component>]`` tables of that component's fields."""
     joints = dev.pop("joints", {})
     if not isinstance(joints, dict):
@@ -134,7 +140,12 @@ def articulated_device(preset: ArticulatedDevice, dev: dict) -> ArticulatedDevic
             except ParameterError as err:
                 raise ParameterError(f"{where}.{err}") from None
         drives[int(key)] = dataclasses.replace(drive, **changed)
-    return dataclasses.replace(preset, joints=tuple(drives)).with_overrides(dict(dev))
+    device = dataclasses.replace(preset, joints=tuple(drives))
+    flat = dict(dev)
+    if isinstance(flat.get("force_sensor"), dict):  # its filter, offset and noise
+        device = dataclasses.replace(device, force_sensor=build(
+            ForceSensor, flat.pop("force_sensor"), "device.force_sensor"))
+    return device.with_overrides(flat)
 
 
 def articulated_scenario(device: ArticulatedDevice, data: dict, source: str = ""

@@ -1,0 +1,81 @@
+"""The n-joint run: the compiled loop (engine/articulated_tick.py) against the Python
+loop it replaced (tests/articulated_reference.py), on a 10 s PHANToM plane run
+(examples/phantom_plane.toml, 1 kHz, 10 sub-steps).
+
+Prints, for each integrator asked (default: rk4 and split), the wall-clock and CPU
+seconds of the compiled run (best of ``--repeats``, compile excluded: a warm-up run
+first), its ratio to real time, and the Python loop's wall time and the compiled loop's
+speed-up over it. The Python loop is timed over ``--python-seconds`` of simulated time
+(default 2 s; the ratio is per simulated second, so it does not depend on the length);
+``--python-seconds 10`` times it over the whole run. The two runs' largest TCP
+difference over the stretch both ran is printed beside, as a check that they ran the
+same thing. Run::
+
+    PYTHONPATH=src:tests python bench/bench_articulated_tick.py [--methods rk4 split]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+from articulated_reference import reference_run  # noqa: E402
+
+from hapticlab.scenario import load_scenario  # noqa: E402
+
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "phantom_plane.toml"
+
+
+def timed(fn, repeats):
+    """Best wall and CPU seconds of ``repeats`` calls, and the last result."""
+    best_wall = best_cpu = float("inf")
+    result = None
+    for _ in range(repeats):
+        w, c = time.perf_counter(), time.process_time()
+        result = fn()
+        best_wall = min(best_wall, time.perf_counter() - w)
+        best_cpu = min(best_cpu, time.process_time() - c)
+    return best_wall, best_cpu, result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--python-seconds", type=float, default=2.0)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--methods", nargs="+", default=["rk4", "split"])
+    args = parser.parse_args(argv)
+    base = dataclasses.replace(load_scenario(EXAMPLE), duration=args.seconds)
+    print(f"10 s PHANToM plane run: {args.seconds:g} s simulated, period "
+          f"{base.period * 1e3:g} ms, {base.substeps} sub-steps")
+    print(f"{'method':>6} {'compiled wall':>14} {'CPU':>8} {'x real time':>12} "
+          f"{'python wall/s':>14} {'speed-up':>9} {'max |dx| (m)':>13}")
+    for method in args.methods:
+        scenario = dataclasses.replace(base, method=method)
+        scenario.run()  # compile and warm up
+        wall, cpu, result = timed(scenario.run, args.repeats)
+        short = args.python_seconds
+        w0 = time.perf_counter()
+        ref = reference_run(scenario.device, scenario.law, scenario.hand, short,
+                            scenario.period, scenario.substeps, scenario.initial_joint_angles,
+                            scenario.held_start, method)
+        py_wall = (time.perf_counter() - w0) / short
+        rows = len(ref["time_s"])
+        dx = max(float(np.max(np.abs(result[f"tcp_position_m.{a}"][:rows]
+                                     - ref[f"tcp_position_m.{a}"]))) for a in "xyz")
+        per_second = wall / args.seconds
+        print(f"{method:>6} {wall * 1e3:>11.1f} ms {cpu * 1e3:>5.1f} ms "
+              f"{args.seconds / wall:>11.0f}x {py_wall:>12.2f} s {py_wall / per_second:>8.0f}x "
+              f"{dx:>13.1e}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
