@@ -245,3 +245,16 @@ def test_any_task_law_runs_in_the_loop_even_one_without_task_signals():
     np.testing.assert_array_equal(result["joint.0.duty"], 1.0 * t)
     np.testing.assert_array_equal(result["joint.1.duty"], -2.0 * t)
     np.testing.assert_array_equal(result["controller.ticks.1"], np.arange(1, t.size + 1))
+
+
+def test_held_start_sets_each_winding_to_its_first_commands_current():
+    """``held_start``: at ``t = 0`` each winding carries ``u / R`` of the first command
+    (``u = duty U``, the direct drive's steady current at rest)."""
+    _args, result = plane_run("phantom-premium-1.5", None, delay=0, duration=0.003,
+                              held_start=True)
+    device = _args[0]
+    for j, drive in enumerate(device.joints):
+        duty = result[f"joint.{j}.duty_command"][0]
+        expected = duty * drive.amplifier.supply_voltage / drive.motor.resistance
+        assert result[f"joint.{j}.current_A"][0] == pytest.approx(expected, rel=1e-12)
+    assert abs(result["joint.1.current_A"][0]) > 0.05  # gravity held: a real current
