@@ -62,10 +62,11 @@ def plane_run(name, force_sensor, delay=1, duration=0.25, **run):
     return args, simulate_articulated(*args, **run)
 
 
-@pytest.mark.parametrize("name", sorted(DEVICES))
-def test_compiled_loop_matches_the_python_reference(name):
+@pytest.mark.parametrize("name, method", [("phantom-premium-1.5", "rk4"),
+                                          ("haply-2diy", "split")])
+def test_compiled_loop_matches_the_python_reference(name, method):
     sensor = ForceSensor(force_filter_cutoff=60.0, force_offset=0.05, force_noise=0.02)
-    run = {"held_start": True, "force_ramp_time": 0.02, "seed": 7}
+    run = {"held_start": True, "force_ramp_time": 0.02, "seed": 7, "method": method}
     args, result = plane_run(name, sensor, **run)
     ref = reference_run(*args, **run)
     device = args[0]
