@@ -7,6 +7,10 @@ exactly as before. Schema (SI units, every field checked with its name)::
     [device]
     preset = "phantom-premium-1.5"
     l1 = 0.215                        # a mechanism field, by name
+    [device.force_sensor]             # an F/T sensor at the TCP (or force_sensor =
+    force_filter_cutoff = 10.0        # true: an ideal one); rad/s, N, N
+    force_offset = 0.0
+    force_noise = 0.0
     [device.joints.1.motor]           # joint 1's motor (components: motor,
     resistance = 2.3                  # transmission, amplifier, encoder,
                                       # current_sensor, friction, limits)
@@ -48,11 +52,11 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
 
 from .controllers.task_law import TaskLaw
 from .controllers.task_registry import get_task_law
 from .device.articulated import ArticulatedDevice
+from .device.sensors import ForceSensor
 from .engine.articulated_plant import METHODS
 from .engine.articulated_run import simulate_articulated
 from .engine.result import SimulationResult
@@ -98,22 +102,24 @@ class ArticulatedScenario:
 
 
 def articulated_device(preset: ArticulatedDevice, dev: dict) -> ArticulatedDevice:
-    """``[device]`` of an n-joint preset: mechanism fields by name, ``force_sensor``, and
+    """``[device]`` of an n-joint preset: mechanism fields by name, ``force_sensor`` (true,
+    false, or a table of :class:`~hapticlab.device.sensors.ForceSensor`'s fields), and
     ``[device.joints.<j>.<component>]`` tables of that component's fields."""
     joints = dev.pop("joints", {})
     if not isinstance(joints, dict):
         raise ParameterError(f"device.joints = {joints!r} is not allowed: must be a table "
                              f"of joints 0..{preset.dof - 1}")
-    flat: dict[str, Any] = dict(dev)
+    drives = list(preset.joints)
     for key, components in joints.items():
         if not (key.isdigit() and int(key) < preset.dof):
             raise ParameterError(f"device.joints.{key} is not allowed: the joints are "
                                  f"0..{preset.dof - 1}")
-        drive = preset.joints[int(key)]
+        drive = drives[int(key)]
         comps = drive.components()
         if not isinstance(components, dict):
             raise ParameterError(f"device.joints.{key} = {components!r} is not allowed: must "
                                  f"be a table of components ({', '.join(comps)})")
+        changed = {}
         for cname, fields in components.items():
             where = f"device.joints.{key}.{cname}"
             if cname not in comps:
@@ -122,16 +128,24 @@ def articulated_device(preset: ArticulatedDevice, dev: dict) -> ArticulatedDevic
             if not isinstance(fields, dict):
                 raise ParameterError(f"{where} = {fields!r} is not allowed: must be a table")
             names = [f.name for f in dataclasses.fields(comps[cname])]
-            for name, value in fields.items():
+            for name in fields:
                 if name not in names:
                     raise ParameterError(f"{where}.{name} is not allowed: {cname}'s fields "
                                          f"are {', '.join(names)}")
-                try:  # checked on the component, so that the message names this field
-                    dataclasses.replace(comps[cname], **{name: value})
-                except ParameterError as err:
-                    raise ParameterError(f"{where}.{err}") from None
-                flat[f"joint.{key}.{name}"] = value
-    return preset.with_overrides(flat)
+            # the table's fields replaced together, so that a pair bound by a cross-field
+            # rule (static >= Coulomb friction) can be set at once; the component's message
+            # names the field
+            try:
+                changed[cname] = dataclasses.replace(comps[cname], **fields)
+            except ParameterError as err:
+                raise ParameterError(f"{where}.{err}") from None
+        drives[int(key)] = dataclasses.replace(drive, **changed)
+    device = dataclasses.replace(preset, joints=tuple(drives))
+    flat = dict(dev)
+    if isinstance(flat.get("force_sensor"), dict):  # its filter, offset and noise
+        device = dataclasses.replace(device, force_sensor=build(
+            ForceSensor, flat.pop("force_sensor"), "device.force_sensor"))
+    return device.with_overrides(flat)
 
 
 def articulated_scenario(device: ArticulatedDevice, data: dict, source: str = ""
