@@ -167,17 +167,16 @@ def test_task_hand_is_force_plus_a_diagonal_spring_damper():
         TaskSpaceHand(force=(0.0, 1.0), anchor=(0.0,))
 
 
-def test_open_loop_module_reports_its_internal_signals(phantom):
-    """controllers/task_impedance.py's internal signals (environment force, torque,
-    current reference, voltage) against the closed forms of the drive test above; skipped
-    once that module is retired for the impedance family's open loop."""
-    module = pytest.importorskip("hapticlab.controllers.task_impedance")
+def test_open_loop_reports_its_internal_signals(phantom):
+    """The n-joint open loop's internal signals (environment force, torque, current
+    reference, voltage) against the closed forms of the drive test above."""
+    from hapticlab.controllers.task_impedance_family import OpenLoopParams, TaskOpenLoopImpedance
     q, qd = np.zeros(3), np.array([0.5, -1.0, 2.0])
     force = np.array([0.5, -20.0, 0.3])
     x = phantom.forward_kinematics(q)
     size = float(np.linalg.norm(force))
     table = planes_table([Plane(tuple(force / size), float(force @ x / size + size), 1.0)], 3)
-    law = module.TaskSpaceOpenLoopImpedance(module.TaskSpaceImpedanceParams(
+    law = TaskOpenLoopImpedance(OpenLoopParams(
         gravity_compensation=False, back_emf_compensation=True), phantom, table, 1e-3)
     J = phantom.jacobian(q)
     meas = law.measurement_layout.pack(
@@ -191,5 +190,5 @@ def test_open_loop_module_reports_its_internal_signals(phantom):
     np.testing.assert_allclose(out["environment_force_N"], force, rtol=1e-12)
     np.testing.assert_allclose(out["torque_N_m"], tau, rtol=1e-12)
     np.testing.assert_allclose(out["current_reference_A"], i_ref, rtol=1e-12)
-    np.testing.assert_allclose(out["voltage_V"], 2.18 * i_ref + 0.02346 * ratio * qd,
+    np.testing.assert_allclose(out["voltage_command_V"], 2.18 * i_ref + 0.02346 * ratio * qd,
                                rtol=1e-12)

@@ -29,7 +29,7 @@ cached once. What differs is what the vectors hold:
   at :data:`LAW_PARAMS`; a law that writes internal signals, or whose parameters are
   sized by ``n``, packs their offsets (from :attr:`TaskLaw.output` and its own sized
   layout, by name) among its own parameters in the same way
-  (:mod:`.task_impedance` shows how).
+  (:mod:`.task_impedance_law` shows how).
 
 The tick (:func:`hapticlab.engine.articulated_tick.articulated_loop`) calls the kernel
 once a tick with the measurement filled and ``out`` as the previous tick left it; it
