@@ -1,0 +1,301 @@
+"""The admittance family on n joints: four configurations of :mod:`.task_admittance_law`.
+
+Each class is the n-joint form of the 1-DoF architecture of the same registry name
+(:mod:`.position_admittance`, :mod:`.hapticmaster_admittance`,
+:mod:`.cobotic_admittance`, :mod:`.lqr_admittance`): the same virtual model, per task
+axis, and the same servo terms, in joint space. What each configures (``tau`` of the
+law's docstring; ``M0 = M(q0)``, ``b_j`` each joint's viscous damping, motor's
+included, ``b_j = b_v,j + d_m,j n_r,j^2``):
+
+=========================  ==============  ==============  ========  =====  =====
+architecture               K_p             K_d             M_ff      b_ff   b_fb
+=========================  ==============  ==============  ========  =====  =====
+position-admittance        diag, designed  diag, designed  0         0      0
+hapticmaster-admittance    diag, designed  diag, designed  M0        b_j    0
+cobotic-admittance         M0 diag(k_x)    M0 diag(k_v)    M0        0      b_j
+lqr-admittance             diag, LQR       diag, LQR       M0        b_j    0
+=========================  ==============  ==============  ========  =====  =====
+
+plus ``g(q_m)`` (``gravity_compensation``, on by default; the 1-DoF position
+admittance has no gravity term, so with n = 1 on an inclined device it equals its
+1-DoF form with ``gravity_compensation = false``; every 1-DoF preset is level).
+
+**Per-joint design (every joint as the 1-DoF device it would be alone).** At the
+design posture ``q0 = 0`` (the device's home, where :meth:`describe` states its
+figures) joint ``j`` moves the TCP by its *lever* ``l_j = |J(q0) e_j|`` (m/rad), so
+that, alone, it is a 1-DoF device of reflected mass ``m_j = M0_jj / l_j^2`` (kg) and
+damping ``b'_j = b_j / l_j^2`` (N*s/m), with ``P = l_j``. Each joint's servo is the
+1-DoF design for that device, in task units, then reflected to the joint by
+``l_j^2`` (a gain of ``K`` N/m at the TCP is ``l_j^2 K`` N*m/rad at the joint):
+
+* pole placement (position, HapticMaster): ``K_p = m_j w^2``, ``K_d = max(0,
+  2 (0.7) m_j w - b'_j)`` (``w = 2 pi servo_frequency``), or the ``position_gain``
+  and ``velocity_gain`` given (N/m, N*s/m, the same for every joint);
+* computed torque (Cobotic): the error dynamics ``e'' + k_v e' + k_x e = 0`` per
+  joint through the full ``M0``: ``k_x = w^2``, ``k_v = 2 (0.7) w``, or
+  ``position_gain / m_j``, ``velocity_gain / m_j``;
+* LQR: joint ``j``'s tracking error ``e_j = q_d,j - q_m,j`` (rad) with its model fed
+  forward obeys ``M0_jj e'' + b_j e' = -tau_fb`` (the off-diagonal ``M0`` coupling
+  neglected in the design, as any per-joint design neglects it); the 1-DoF cost
+  ``int (q_e e_x^2 + q_v e_x'^2 + r F^2) dt`` with ``e_x = l_j e_j`` and ``F =
+  tau / l_j`` is ``int (q_e l_j^2 e_j^2 + q_v l_j^2 e_j'^2 + (r / l_j^2) tau^2)
+  dt``: the joint-space LQR with ``Q_j = l_j^2 diag(q_e, q_v)``, ``R_j = r /
+  l_j^2``. Scaling ``A, B, Q, R`` so shows its gain is ``l_j^2`` times the 1-DoF
+  LQR gain of ``(m_j, b'_j)`` with the same weights (with ``q_v = 0``: ``K_p =
+  l_j^2 sqrt(q_e / r)``, ``K_d = sqrt(b_j^2 + 2 M0_jj K_p) - b_j``). The tests check it
+  against python-control's ``lqr`` on the joint-space system, and say how far the
+  sampled optimum (``dlqr``) is from it at the law's period.
+
+  The default force weight differs from the 1-DoF form's constant ``r = 1e-4``
+  (``K_p = 1e6`` N/m, chosen as the pole-placement stiffness of the thesis device,
+  397 kg at 8 Hz: 1.004e6 N/m): it is that rule per joint, ``r_j = q_e / (m_j
+  w^2)^2``, so that the optimum keeps the pole-placement stiffness and chooses the
+  damping (with ``q_v = 0``, ``b = 0``: ``K_d = sqrt(2) m_j w``, a damping ratio of
+  0.707). The 1-DoF constant would ask of the PHANToM 1e6 N/m at the TCP, 1000 N for
+  a millimetre of error, where its motors give under 2 N there (0.39 N*m over a
+  0.215 m lever). With ``force_weight``
+  given, n = 1 is the 1-DoF law exactly.
+
+Why per joint, not per task axis: the servo is joint-level; the task mass
+``Lambda(q0)`` couples the joints wherever ``J`` does, and its gains would have to
+be mapped back through ``J(q0)`` (a full matrix valid at ``q0`` only), while ``M0_jj``
+and ``l_j`` keep each joint's loop its own, with the 1-DoF formulas, and reduce to
+them at n = 1 (``l = |P|``, ``m_1`` the device's reflected mass).
+
+The virtual model's defaults follow the 1-DoF rule "the device felt four times
+lighter and less damped", isotropic: ``m_v = 0.25 mean_a Lambda_aa(q0)``, ``b_v =
+0.25 mean_j b'_j``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import HapticlabError, ParameterError
+from ..params import Validated, param
+from .lqr_admittance import lqr_servo_design
+from .task_admittance_law import (
+    INTERNAL_SIGNALS,
+    JointServo,
+    pack_task_admittance,
+    state_layout,
+    task_admittance_law,
+)
+from .task_law import TaskLaw
+
+#: the damping ratio of every designed position loop (the 1-DoF designs')
+DESIGN_DAMPING_RATIO = 0.7
+
+
+@dataclass(frozen=True)
+class TaskAdmittanceParams(Validated):
+    """What every n-joint admittance architecture shares: the virtual model (isotropic),
+    the joints' position loops and the drive (the module's docstring)."""
+
+    virtual_mass: float | None = param(
+        "kg", "m_v of the virtual model on every axis; default: a quarter of the mean "
+        "task mass at q0", gt=0.0, optional=True, default=None)
+    virtual_damping: float | None = param(
+        "N*s/m", "b_v of the virtual model on every axis; default: a quarter of the mean "
+        "joint damping at the TCP", ge=0.0, optional=True, default=None)
+    servo_frequency: float = param("Hz", "natural frequency of each joint's designed "
+                                   "position loop", gt=0.0, default=8.0,
+                                   tune=(0.5, 30.0, "log"))
+    position_gain: float | None = param("N/m", "K_p at the TCP, each joint's l_j^2 K_p; "
+                                        "default designed", ge=0.0, optional=True,
+                                        default=None)
+    velocity_gain: float | None = param("N*s/m", "K_d at the TCP, each joint's l_j^2 K_d; "
+                                        "default designed", ge=0.0, optional=True,
+                                        default=None)
+    gravity_compensation: bool = True
+    current_loop: bool = False
+    omega1: float = param("rad/s", "current loop pole (with current_loop)", gt=0.0,
+                          default=300.0)
+    omega2: float = param("rad/s", "current loop pole (with current_loop)", gt=0.0,
+                          default=250.0)
+
+
+@dataclass(frozen=True)
+class JointDesign:
+    """The device at the design posture, joint by joint (SI units)."""
+
+    posture: np.ndarray        # q0 (rad)
+    mass_matrix: np.ndarray    # M0 = M(q0) (kg*m^2), rotors included
+    levers: np.ndarray         # l_j = |J(q0) e_j| (m/rad)
+    damping: np.ndarray        # b_j (N*m*s/rad)
+    task_mass: np.ndarray      # Lambda(q0) (kg)
+
+    @property
+    def masses_at_tcp(self) -> np.ndarray:
+        """``m_j = M0_jj / l_j^2`` (kg)."""
+        return np.diag(self.mass_matrix) / self.levers**2
+
+    @property
+    def damping_at_tcp(self) -> np.ndarray:
+        """``b'_j = b_j / l_j^2`` (N*s/m)."""
+        return self.damping / self.levers**2
+
+
+def joint_design(device) -> JointDesign:
+    """:class:`JointDesign` at ``q0 = 0``; one line if the posture is singular there."""
+    q0 = np.zeros(device.dof)
+    jac = device.jacobian(q0)
+    levers = np.linalg.norm(jac, axis=0)
+    if not np.all(levers > 0.0):
+        raise ParameterError(
+            f"device {device.name!r}: joint(s) {np.flatnonzero(~(levers > 0.0)).tolist()} "
+            "do not move the TCP at the design posture q = 0: no position loop can be "
+            "designed there")
+    try:
+        task_mass = device.task_mass(q0)
+    except HapticlabError as err:
+        raise ParameterError(f"device {device.name!r}: the admittance design posture "
+                             f"q = 0 is singular ({err})") from None
+    damping = np.array([j.friction.viscous_damping + j.motor.motor_damping * j.reduction**2
+                        for j in device.joints])
+    return JointDesign(posture=q0, mass_matrix=device.mass_matrix(q0), levers=levers,
+                       damping=damping, task_mass=task_mass)
+
+
+class TaskAdmittanceArchitecture(TaskLaw):
+    """An n-joint admittance architecture: it chooses the joint servo (:meth:`servo`)."""
+
+    family = "admittance"
+    Params = TaskAdmittanceParams
+    internal_signals = INTERNAL_SIGNALS
+    needs_force_sensor = True
+
+    def __init__(self, params, device, environment_table, period, delay=0) -> None:
+        # the design is read by pack(), which the base calls
+        self.design = joint_design(device)
+        super().__init__(params, device, environment_table, period, delay)
+
+    # -- the design --------------------------------------------------------------------
+    def virtual_model(self) -> tuple[float, float]:
+        """``(m_v, b_v)`` with the defaults resolved (the module's docstring)."""
+        p, d = self.params, self.design
+        mv = (0.25 * float(np.mean(np.diag(d.task_mass))) if p.virtual_mass is None
+              else p.virtual_mass)
+        bv = (0.25 * float(np.mean(d.damping_at_tcp)) if p.virtual_damping is None
+              else p.virtual_damping)
+        return mv, bv
+
+    def pole_placement_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each joint's ``(K_p, K_d)`` (N*m/rad, N*m*s/rad): the 1-DoF design for
+        ``(m_j, b'_j)``, times ``l_j^2``."""
+        p, d = self.params, self.design
+        w = 2.0 * math.pi * p.servo_frequency
+        m, b = d.masses_at_tcp, d.damping_at_tcp
+        kp = m * w**2 if p.position_gain is None else np.full(self.device.dof,
+                                                                p.position_gain)
+        kd = (np.maximum(0.0, 2.0 * DESIGN_DAMPING_RATIO * m * w - b)
+              if p.velocity_gain is None else np.full(self.device.dof, p.velocity_gain))
+        return d.levers**2 * kp, d.levers**2 * kd
+
+    def servo(self) -> JointServo:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    # -- the TaskLaw contract --------------------------------------------------------------
+    def pack(self) -> np.ndarray:
+        mv, bv = self.virtual_model()
+        return pack_task_admittance(self, np.full(self.device.task_dim, mv),
+                                    np.full(self.device.task_dim, bv), self.servo(),
+                                    self.params.current_loop, self.params.omega1,
+                                    self.params.omega2)
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(state_layout(self.device.dof, self.device.task_dim).size)
+
+    @property
+    def kernel(self):
+        return task_admittance_law
+
+
+class TaskPositionAdmittance(TaskAdmittanceArchitecture):
+    """Admittance with position feedback (thesis fig. 1.8), joint by joint."""
+
+    name = "position-admittance"
+
+    def servo(self) -> JointServo:
+        n = self.device.dof
+        kp, kd = self.pole_placement_gains()
+        return JointServo(np.diag(kp), np.diag(kd), np.zeros((n, n)), np.zeros(n),
+                          np.zeros(n), self.params.gravity_compensation)
+
+
+class TaskHapticMasterAdmittance(TaskAdmittanceArchitecture):
+    """PVA set-point and a servo with the model fed forward (thesis fig. 1.9)."""
+
+    name = "hapticmaster-admittance"
+
+    def servo(self) -> JointServo:
+        n, d = self.device.dof, self.design
+        kp, kd = self.pole_placement_gains()
+        return JointServo(np.diag(kp), np.diag(kd), d.mass_matrix.copy(), d.damping.copy(),
+                          np.zeros(n), self.params.gravity_compensation)
+
+
+class TaskCoboticAdmittance(TaskAdmittanceArchitecture):
+    """Acceleration feed-forward and computed torque through ``M0`` (thesis fig. 1.10)."""
+
+    name = "cobotic-admittance"
+
+    def servo(self) -> JointServo:
+        p, d, n = self.params, self.design, self.device.dof
+        w = 2.0 * math.pi * p.servo_frequency
+        m = d.masses_at_tcp
+        kx = np.full(n, w**2) if p.position_gain is None else p.position_gain / m
+        kv = (np.full(n, 2.0 * DESIGN_DAMPING_RATIO * w) if p.velocity_gain is None
+              else p.velocity_gain / m)
+        return JointServo(d.mass_matrix * kx, d.mass_matrix * kv, d.mass_matrix.copy(),
+                          np.zeros(n), d.damping.copy(), p.gravity_compensation)
+
+
+@dataclass(frozen=True)
+class TaskLqrAdmittanceParams(TaskAdmittanceParams):
+    """The admittance's virtual model and drive, plus the LQR weights (task units, as the
+    1-DoF form's; each joint's are ``l_j^2 q``, ``r / l_j^2``)."""
+
+    position_weight: float = param("1/m^2", "q_e, weight on the TCP position error", gt=0.0,
+                                   default=1.0e8, tune=(1.0e4, 1.0e12, "log"))
+    velocity_weight: float = param("s^2/m^2", "q_v, weight on the TCP velocity error",
+                                   ge=0.0, default=0.0)
+    force_weight: float | None = param(
+        "1/N^2", "r, weight on the feedback force at the TCP; default per joint: "
+        "q_e / (m_j w^2)^2, the pole-placement stiffness", gt=0.0, optional=True,
+        default=None, tune=(1.0e-8, 1.0, "log"))
+
+
+class TaskLqrAdmittance(TaskAdmittanceArchitecture):
+    """HapticMaster-style admittance whose joint gains come from a per-joint LQR."""
+
+    name = "lqr-admittance"
+    family = "optimal"
+    Params = TaskLqrAdmittanceParams
+
+    def lqr_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each joint's ``(K_p, K_d)`` (N*m/rad, N*m*s/rad): the 1-DoF LQR of
+        ``(m_j, b'_j)``, times ``l_j^2`` (the module's docstring)."""
+        d, p = self.design, self.params
+        w = 2.0 * math.pi * p.servo_frequency
+        weights = [p if p.force_weight is not None
+                   else p.replace(force_weight=p.position_weight / (m * w**2) ** 2)
+                   for m in d.masses_at_tcp]
+        gains = [lqr_servo_design(m, b, q)[:2]
+                 for m, b, q in zip(d.masses_at_tcp, d.damping_at_tcp, weights, strict=True)]
+        kp, kd = (np.array(g) for g in zip(*gains, strict=True))
+        return d.levers**2 * kp, d.levers**2 * kd
+
+    def servo(self) -> JointServo:
+        n, d = self.device.dof, self.design
+        kp, kd = self.lqr_gains()
+        return JointServo(np.diag(kp), np.diag(kd), d.mass_matrix.copy(), d.damping.copy(),
+                          np.zeros(n), self.params.gravity_compensation)
+
+
+#: collected by :mod:`.task_registry`
+TASK_LAWS = (TaskPositionAdmittance, TaskHapticMasterAdmittance, TaskCoboticAdmittance,
+             TaskLqrAdmittance)
