@@ -10,8 +10,13 @@ task_admittance_family.py) against numbers from elsewhere:
 * the PHANToM at random postures: the duties equal a plain-numpy restatement of the
   module's equations (numpy's solve / pinv for J^+), over several ticks, with a
   plane; a wide and a tall Jacobian use numpy's pinv;
+* the first-order inverse kinematics: the reference misses the virtual position by a
+  term second order in the tracking error (its measured scaling);
 * the LQR design against python-control's lqr on the joint-space system, its
-  q_v = 0 closed form, and dlqr at the law's period.
+  q_v = 0 closed form, and dlqr at the law's period;
+* a PHANToM run (engine/articulated_run.simulate_articulated): a constant hand force
+  along x moves the virtual model as its closed form says and the TCP at F/b_v behind
+  it by the joint loops' static compliance, within the friction and encoder bound.
 """
 
 from __future__ import annotations
@@ -299,6 +304,35 @@ def test_phantom_duties_equal_a_numpy_restatement(name):
     assert pushed > 0.1 and linear > 54
 
 
+def test_first_order_references_miss_by_a_second_order_term():
+    """``f(q_d) - x_v = O(|x_v - x_m|^2)``: halving the tracking error quarters the miss,
+    which stays near ``e^2 / (2 l)`` (l ~ 0.2 m, the PHANToM's arms)."""
+    device = _phantom()
+    law = TaskPositionAdmittance(TaskAdmittanceParams(), device, np.zeros((0, 6)), PERIOD)
+    q = np.array([0.3, 0.4, 0.6])
+    x_m = device.forward_kinematics(q)
+    direction = np.array([0.6, -0.48, 0.64])
+    misses = []
+    for error in (2e-3, 1e-3, 5e-4):
+        s = law.initial_state()
+        m = _measure(law, device, q, np.zeros(3), np.zeros(3))
+        law.step(s, m)  # starts the virtual model at x_m, at rest
+        x_v = x_m + error * direction
+        s[law_state_slice(law, "virtual_position_m")] = x_v
+        got = law.output.view(law.step(s, m))
+        misses.append(np.linalg.norm(device.forward_kinematics(
+            got["joint_position_reference_rad"]) - x_v))
+    assert misses[0] / misses[1] == pytest.approx(4.0, rel=0.02)
+    assert misses[1] / misses[2] == pytest.approx(4.0, rel=0.02)
+    assert misses[1] < 1e-3**2 / (2 * 0.1)
+
+
+def law_state_slice(law, name):
+    from hapticlab.controllers.task_admittance_law import state_layout
+
+    return state_layout(law.device.dof, law.device.task_dim).slice(name)
+
+
 def _duck_device(jacobian):
     """A device whose Jacobian at every posture is ``jacobian`` (task x n), with the
     PHANToM's joints: to reach the tall and wide cases of J^+."""
@@ -428,3 +462,60 @@ def test_registry_names_and_families():
         assert cls.needs_force_sensor
     with pytest.raises(ParameterError, match="virtual_mass"):
         TaskAdmittanceParams(virtual_mass=-1.0)
+
+
+# -- a PHANToM run ------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", sorted(BY_NAME))
+def test_phantom_pushed_moves_as_the_virtual_mass_damper(name):
+    """A constant 0.5 N along x, nothing else: the F/T sensor reads it exactly, so the
+    virtual model follows its closed form (test above) to 1e-12 and reaches F/b_v =
+    0.1 m/s in a few m_v/b_v = 3 ms. The joints track it through J^+; after their loops'
+    transient (8 Hz, zeta 0.7: 0.15 s) the TCP leads x_v by the loops' static compliance
+    under the hand's load, ``e = J K_p^-1 J^T F`` (4.4 mm here), to within the joints'
+    friction seen through the same compliance, ``|J K_p^-1| (tau_c + b_j |qd_j|)``, and
+    the encoders' resolution at the TCP (the quasi-static bound; the margin of 25 %
+    covers the dynamic terms it leaves out: M(q) - M(q0), the velocity's quantisation
+    through K_d). So the TCP moves at F/b_v too, within that bound's change over the
+    window."""
+    from hapticlab.engine.articulated_run import simulate_articulated
+    from hapticlab.operator import TaskSpaceHand
+
+    device = _phantom()
+    force, b_v = np.array([0.5, 0.0, 0.0]), 5.0
+    cls = BY_NAME[name]
+    law = cls(cls.Params(virtual_damping=b_v), device, np.zeros((0, 6)), PERIOD)
+    q0 = np.array([0.0, 0.3, 0.5])
+    run = simulate_articulated(device, law, TaskSpaceHand(force=tuple(force)), 0.4, PERIOD,
+                               substeps=10, initial_joint_angles=q0)
+    sig = run.signals
+    X = np.stack([sig[f"tcp_position_m.{a}"] for a in "xyz"], axis=1)
+    XV = np.stack([sig[f"controller.virtual_position_m.{a}"] for a in range(3)], axis=1)
+    Q = np.stack([sig[f"joint.{j}.position_rad"] for j in range(3)], axis=1)
+    QD = np.stack([sig[f"joint.{j}.velocity_rad_per_s"] for j in range(3)], axis=1)
+    np.testing.assert_array_equal(sig["measured_force_N.x"], 0.5)
+    # the virtual model: k semi-implicit Euler steps of m_v a = F - b_v v from rest
+    m_v = law.virtual_model()[0]
+    k = np.arange(len(X))
+    rho = 1.0 - b_v * PERIOD / m_v
+    closed = XV[0, 0] + PERIOD * 0.5 / b_v * (k - rho * (1.0 - rho**k) / (1.0 - rho))
+    np.testing.assert_allclose(XV[:, 0], closed, rtol=1e-12)
+    np.testing.assert_array_equal(XV[:, 1:], np.broadcast_to(XV[0, 1:], XV[:, 1:].shape))
+    # the TCP: the static lead, within friction and the encoders
+    servo = law.servo()
+    feedforward_damping = np.any(servo.feedforward_damping) or np.any(servo.feedback_damping)
+    b_j = law.design.damping
+    tau_c = np.array([j.friction.coulomb_torque for j in device.joints])
+    settled = k >= 150
+    for i in np.flatnonzero(settled):
+        J = device.jacobian(Q[i])
+        compliance = J @ np.linalg.inv(servo.position_gain)
+        lead = compliance @ (J.T @ force)
+        friction = tau_c + (0.0 if feedforward_damping else b_j * np.abs(QD[i]))
+        bound = np.abs(compliance) @ friction + device.encoder_resolution(Q[i])
+        assert np.all(np.abs(X[i] - XV[i] - lead) <= 1.25 * bound), (i, X[i] - XV[i], lead)
+    assert np.linalg.norm(lead) > 4e-3  # 4.4 mm: the loops' compliance under 0.5 N
+    # hence the TCP's speed, over the last 0.2 s
+    t1, t2 = 200, len(X) - 1
+    speed = (X[t2, 0] - X[t1, 0]) / ((t2 - t1) * PERIOD)
+    assert speed == pytest.approx(0.1, rel=0.05)
+    assert speed == pytest.approx(0.1, abs=2.5 * bound[0] / ((t2 - t1) * PERIOD))

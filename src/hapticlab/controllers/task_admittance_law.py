@@ -28,9 +28,9 @@ posture::
 axes than joints: the least-squares joint step) and ``J^T (J J^T)^-1`` when it is
 wide (the least-norm one). Why one linear step is enough: ``f(q_d) = x_m + J (q_d
 - q_m) + O(|q_d - q_m|^2) = x_v + O(|e|^2)``, so the reference misses the virtual
-position by a term second order in the tracking error ``e = x_v - x_m`` (for the
-PHANToM's arms, ``|d^2 f/dq^2| ~ l = 0.2 m``: a 1 mm tracking error gives a
-reference off by ~ 1e-3^2 / (2 l) ... 5e-6 m) and, recomputed every tick from the
+position by a term second order in the tracking error ``e = x_v - x_m``, about
+``e^2 / (2 l)`` for links of length ``l`` (the PHANToM's 0.2 m arms: 2.5 um for a
+1 mm error; the tests measure it and its quadratic scaling) and, recomputed every tick from the
 measured posture, it never accumulates: it is one Newton step of the inverse
 kinematics a tick, which converges as the loop closes the error. ``qdd_d`` leaves
 out ``-J^+ Jdot qd`` (the measurement carries no ``Jdot``): a term quadratic in
