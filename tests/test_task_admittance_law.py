@@ -519,3 +519,10 @@ def test_phantom_pushed_moves_as_the_virtual_mass_damper(name):
     speed = (X[t2, 0] - X[t1, 0]) / ((t2 - t1) * PERIOD)
     assert speed == pytest.approx(0.1, rel=0.05)
     assert speed == pytest.approx(0.1, abs=2.5 * bound[0] / ((t2 - t1) * PERIOD))
+
+
+def test_a_joint_that_does_not_move_the_tcp_at_q0_is_refused():
+    J = np.array([[0.2, 0.0, 0.1], [0.0, 0.0, 0.15]])
+    with pytest.raises(ParameterError, match=r"joint\(s\) \[1\] do not move the TCP"):
+        TaskPositionAdmittance(TaskAdmittanceParams(), _duck_device(J), np.zeros((0, 5)),
+                               PERIOD)
