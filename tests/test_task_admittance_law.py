@@ -526,3 +526,26 @@ def test_a_joint_that_does_not_move_the_tcp_at_q0_is_refused():
     with pytest.raises(ParameterError, match=r"joint\(s\) \[1\] do not move the TCP"):
         TaskPositionAdmittance(TaskAdmittanceParams(), _duck_device(J), np.zeros((0, 5)),
                                PERIOD)
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e3])
+def test_the_singular_posture_rule_is_relative_to_the_jacobians_scale(scale):
+    """A pivot below 1e-10 of the system's largest entry is singular, whatever the units:
+    a smallest singular value 1e-7 of the largest is not, 1e-11 is."""
+    device = _phantom()
+    law = TaskPositionAdmittance(TaskAdmittanceParams(virtual_damping=1.0,
+                                                      gravity_compensation=False),
+                                 device, np.zeros((0, 6)), PERIOD)
+    q = np.array([0.0, 0.3, 0.2])
+    for ratio, singular in ((1e-7, 0.0), (1e-11, 1.0)):
+        s = law.initial_state()
+        m = _measure(law, device, q, np.zeros(3), np.array([1.0, 1.0, 1.0]))
+        law.step(s, m)
+        J = scale * np.diag([1.0, 0.5, ratio])
+        law.measurement_layout.write(m, jacobian=J)
+        got = law.output.view(law.step(s, m))
+        assert got["singular_posture"] == singular
+        if not singular:
+            np.testing.assert_allclose(
+                got["joint_velocity_reference_rad_per_s"],
+                np.linalg.solve(J, got["virtual_velocity_m_per_s"]), rtol=1e-12)
