@@ -266,7 +266,8 @@ def _restated_design(law, name, table):
 @pytest.mark.parametrize("name", ["position-admittance", "hapticmaster-admittance",
                                   "cobotic-admittance"])
 def test_phantom_duties_equal_a_numpy_restatement(name):
-    device = _phantom()
+    # a motor with viscous damping, so that the joint damping's motor term is one
+    device = _phantom(**{"joint.1.motor_damping": 2e-6})
     rng = np.random.default_rng(3)
     pushed, linear = 0.0, 0
     for _walk in range(3):  # three random postures of its workspace, a walk from each
