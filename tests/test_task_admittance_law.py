@@ -550,3 +550,20 @@ def test_the_singular_posture_rule_is_relative_to_the_jacobians_scale(scale):
             np.testing.assert_allclose(
                 got["joint_velocity_reference_rad_per_s"],
                 np.linalg.solve(J, got["virtual_velocity_m_per_s"]), rtol=1e-12)
+
+
+def test_cobotic_gains_given_at_the_tcp_are_the_one_dof_forms_at_n1():
+    """``position_gain`` and ``velocity_gain`` (N/m, N*s/m) given: the cobotic form's
+    ``k_x = K_p / m``, ``k_v = K_d / m`` (the 1-DoF form's), so the joint gains are
+    ``P^2`` times the 1-DoF law's ``K_p``, ``K_d``."""
+    device = get_preset("kth-ballscrew")
+    one = REGISTRY["cobotic-admittance"]
+    given = {"position_gain": 3.0e5, "velocity_gain": 2.0e3}
+    terms = one(one.Params(**given), device, Environment(()), PERIOD).terms()
+    law = TaskCoboticAdmittance(TaskAdmittanceParams(**given), device.as_articulated(),
+                                np.zeros((0, 4)), PERIOD)
+    servo = law.servo()
+    P2 = device.ratio**2
+    assert servo.position_gain[0, 0] == pytest.approx(P2 * terms.position_gain, rel=1e-12)
+    assert servo.velocity_gain[0, 0] == pytest.approx(P2 * terms.velocity_gain, rel=1e-12)
+    assert servo.position_gain[0, 0] == pytest.approx(P2 * 3.0e5, rel=1e-12)
