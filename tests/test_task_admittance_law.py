@@ -40,6 +40,7 @@ from hapticlab.controllers.task_admittance_family import (
     TaskPositionAdmittance,
 )
 from hapticlab.controllers.task_admittance_law import pack_task_admittance
+from hapticlab.device.as_articulated import as_articulated
 from hapticlab.device.sensors import MEASUREMENT
 from hapticlab.environment import Environment
 from hapticlab.environment.objects import Wall
@@ -60,7 +61,7 @@ def _one_dof_device():
 @pytest.mark.parametrize("name", sorted(BY_NAME))
 def test_n1_equals_the_one_dof_architecture(name, current_loop):
     device = _one_dof_device()
-    joint_device = device.as_articulated()
+    joint_device = as_articulated(device)
     P = device.ratio
     wall_x, k_wall, b_wall = 2e-5, 2e5, 50.0
     one = REGISTRY[name]
@@ -442,7 +443,7 @@ def test_lqr_n1_gains_are_the_one_dof_design_times_p_squared():
     law1 = one(one.Params(), device, Environment(()), PERIOD)
     terms = law1.terms()
     lawn = TaskLqrAdmittance(TaskLqrAdmittanceParams(force_weight=one.Params().force_weight),
-                             device.as_articulated(), np.zeros((0, 4)), PERIOD)
+                             as_articulated(device), np.zeros((0, 4)), PERIOD)
     kp, kd = lawn.lqr_gains()
     assert kp[0] == pytest.approx(device.ratio**2 * terms.position_gain, rel=1e-12)
     assert kd[0] == pytest.approx(device.ratio**2 * terms.velocity_gain, rel=1e-12)
@@ -560,7 +561,7 @@ def test_cobotic_gains_given_at_the_tcp_are_the_one_dof_forms_at_n1():
     one = REGISTRY["cobotic-admittance"]
     given = {"position_gain": 3.0e5, "velocity_gain": 2.0e3}
     terms = one(one.Params(**given), device, Environment(()), PERIOD).terms()
-    law = TaskCoboticAdmittance(TaskAdmittanceParams(**given), device.as_articulated(),
+    law = TaskCoboticAdmittance(TaskAdmittanceParams(**given), as_articulated(device),
                                 np.zeros((0, 4)), PERIOD)
     servo = law.servo()
     P2 = device.ratio**2

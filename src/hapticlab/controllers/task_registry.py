@@ -17,7 +17,7 @@ from ..errors import ParameterError
 from .task_law import TaskLaw
 
 #: the modules of :mod:`hapticlab.controllers` that define ``TASK_LAWS``
-TASK_LAW_MODULES = ("task_impedance_family", "task_robust_laws")
+TASK_LAW_MODULES = ("task_impedance_family", "task_admittance_family", "task_robust_laws")
 
 
 def task_laws() -> dict[str, type[TaskLaw]]:
