@@ -5,6 +5,10 @@ Tunes the scenario's architecture's parameters that declare ``tune=`` ranges
 (:mod:`hapticlab.tune.search`); each trial is measured by
 :func:`hapticlab.tune.objectives.measure` and is feasible only if stable on every
 standard scenario of ``compare`` and within each ``--constraint``.
+
+An n-joint scenario (``[device] preset`` an n-joint preset) is tuned over the fields
+named by ``--parameter PATH=LOW:HIGH[:log]`` for an n-DoF ``--objective``
+(:mod:`hapticlab.tune.ndof`).
 """
 
 from __future__ import annotations
@@ -42,6 +46,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--plot", type=Path, metavar="FILE",
                    help="draw the Pareto front of the stiffest stable wall against free-space "
                         "force (every feasible trial faint, the defaults and the tuned marked)")
+    p.add_argument("--parameter", action="append", default=[], metavar="PATH=LOW:HIGH[:log]",
+                   help="an n-joint scenario: a field to tune by its path, in [LOW, HIGH] "
+                        "(e.g. environment.objects.0.stiffness=100:2000:log); may be "
+                        "repeated. Its objectives: penetration-error, max-penetration, "
+                        "max-current, settled-penetration=D, rendered-stiffness=K")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quiet", "-q", action="store_true",
                    help="no progress bars or notes on stderr (results, warnings and errors "
@@ -54,6 +63,8 @@ def command(args: argparse.Namespace) -> int:
     from ..tune.objectives import parse_constraint, parse_objective
 
     check_outputs({"--plot": (args.plot, "plot")})  # before the trials
+    if args.parameter:
+        return _articulated(args)
     from ..tune.tuner import tune
 
     weights, sense = parse_objective(args.objective)
@@ -69,6 +80,11 @@ def command(args: argparse.Namespace) -> int:
                              "of trials, 1 or more")
     from ..scenario import load_scenario
     scenario = load_scenario(args.scenario)
+    if not hasattr(scenario, "architecture"):  # an n-joint scenario
+        raise HapticlabError(f"{args.scenario}: an n-joint device's tune needs --parameter "
+                             "PATH=LOW:HIGH[:log] (the fields to tune) and an n-DoF "
+                             "--objective (penetration-error, max-penetration, max-current, "
+                             "settled-penetration=D, rendered-stiffness=K)")
     from .. import progress
 
     # the trials, then the tuned and default parameters re-measured
@@ -93,6 +109,48 @@ def command(args: argparse.Namespace) -> int:
         print(json.dumps(jsonable(out), indent=2, allow_nan=False))
     else:
         print("\n".join(report_lines(out)))
+    return 0
+
+
+def _articulated(args: argparse.Namespace) -> int:
+    """The n-joint tune (:mod:`hapticlab.tune.ndof`): its options checked, the trials, the
+    report."""
+    from ..tune.ndof import parse_objective, parse_parameter
+
+    for flag, given in (("--constraint", args.constraint), ("--plot", args.plot)):
+        if given:
+            raise HapticlabError(f"{flag} is not allowed with --parameter: an n-joint tune "
+                                 "has no constraints or Pareto plot yet")
+    parse_objective(args.objective)
+    parameters = [parse_parameter(p) for p in args.parameter]
+    batch = 4 if args.batch is None else args.batch
+    for flag, value in (("--batch", batch), ("--budget", args.budget)):
+        if value < 1:
+            raise HapticlabError(f"{flag} = {value} is not allowed: must be a whole number of "
+                                 "trials, 1 or more")
+    from .. import progress
+    from ..params import read_toml
+    from ..tune.ndof import tune_articulated
+
+    data = read_toml(args.scenario, "scenario")
+    with progress.Progress(args.budget + 2, "tune", unit="trial") as bar:
+        out = tune_articulated(data, args.scenario.parent, args.objective, parameters,
+                               args.budget, args.seed, batch, progress=bar.callback())
+    if args.json:
+        from ..analysis.estimate import jsonable
+
+        print(json.dumps(jsonable(out), indent=2, allow_nan=False))
+        return 0
+    obj = out["objective"]
+    lines = [f"tune {out['architecture']} on {out['device']} ({out['dof']} joints): "
+             f"objective {obj['name']} (min, {obj['unit']}), {out['runs']} trials, "
+             f"{out['feasible_trials']} feasible", "",
+             f"{'parameter':<40} {'base':>12} {'tuned':>12}"]
+    for path, value in out["parameters"].items():
+        lines.append(f"{path:<40} {_g(out['defaults'][path]):>12} {_g(value):>12}")
+    lines.append(f"{'objective':<40} {_g(obj['default']):>12} {_g(obj['tuned']):>12}")
+    lines += [f"warning: {w}" for w in out["warnings"]]
+    print("\n".join(lines))
     return 0
 
 

@@ -120,7 +120,13 @@ def _run_chunk(spec: SweepSpec, buffer: list):
 def run_points(spec: SweepSpec, points, chunk_size: int = DEFAULT_CHUNK_SIZE):
     """Run ``points`` (``(run, values)`` pairs) of ``spec``; yield one table per batch as
     soon as it is measured. The local sweep runs every point through it; a Dask worker
-    runs a chunk of points (:mod:`hapticlab.sweep.dist`)."""
+    runs a chunk of points (:mod:`hapticlab.sweep.dist`). An n-joint sweep's points run
+    through :func:`hapticlab.sweep.ndof_points.run_points`."""
+    if spec.articulated:
+        from .ndof_points import run_points as run_articulated_points
+
+        yield from run_articulated_points(spec, points, chunk_size)
+        return
     buffers: dict[tuple, list] = {}
     builder = RunBuilder(spec, scenario_from_dict(spec.base, spec.base_dir, spec.source))
     for index, values in points:

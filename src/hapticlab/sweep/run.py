@@ -149,12 +149,14 @@ def table_warnings(spec: SweepSpec, table) -> list[str]:
         if bad:
             out.append(f"{bad} of {n} runs fail Z-width's growth test (column zwidth_stable): "
                        "their other figures describe that growth, not the architecture")
-    for name in spec.metrics:
-        if name in metrics.RESULT_METRICS and name != "stable":
-            missing = int(table[name].isna().sum())
-            if missing:
-                out.append(f"{name} could not be measured in {missing} of {n} runs (NaN or "
-                           "NA; column warnings says why)")
+    # an n-joint sweep's figures may each be NaN (ndof_metrics says when)
+    measured = spec.metric_columns if spec.articulated else \
+        [m for m in spec.metrics if m in metrics.RESULT_METRICS and m != "stable"]
+    for name in measured:
+        missing = int(table[name].isna().sum())
+        if missing:
+            out.append(f"{name} could not be measured in {missing} of {n} runs (NaN or "
+                       "NA; column warnings says why)")
     if "warnings" in table.columns:
         flagged = table["warnings"] != ""
         if flagged.any():

@@ -15,16 +15,24 @@ Schema (every field checked when loaded)::
     # distribution = "latin-hypercube": { from, to, count, scale = "linear" | "log" }
 
 An axis key is a field path into the scenario: a section, then field names and list
-indices (``environment.objects[0].stiffness``). A range is ``numpy.linspace(from, to,
-count)`` (``scale = "linear"``, the default) or ``numpy.geomspace`` (``"log"``, both
-ends > 0). Random axes share one ``count`` and are sampled jointly, ``count`` points in
-all: ``uniform`` draws ``from + (to - from) u`` (``"log"``: ``from (to/from)^u``),
-``normal`` draws ``mean + std z``, and the ``latin-hypercube`` axes are the columns of one
-:class:`scipy.stats.qmc.LatinHypercube` design (McKay, Beckman and Conover,
-Technometrics 21(2), 1979: each axis's range cut in ``count`` equal strata, one sample
-in each), scaled the same way; every draw comes from ``numpy.random.default_rng(seed)``,
-the hypercube first. The runs are the product of the list and range axes, in the order
-written (the last fastest), each with every random point (fastest of all).
+indices (``environment.objects[0].stiffness``; ``environment.objects.0.stiffness`` is the
+same path: a dotted number indexes a list of the base scenario, and names a table's key
+elsewhere, so that an n-joint device's ``device.joints.1.motor.resistance`` reaches the
+``[device.joints.1.motor]`` table of :mod:`hapticlab.scenario_articulated`). A range is
+``numpy.linspace(from, to, count)`` (``scale = "linear"``, the default) or
+``numpy.geomspace`` (``"log"``, both ends > 0). Random axes share one ``count`` and are
+sampled jointly, ``count`` points in all: ``uniform`` draws ``from + (to - from) u``
+(``"log"``: ``from (to/from)^u``), ``normal`` draws ``mean + std z``, and the
+``latin-hypercube`` axes are the columns of one :class:`scipy.stats.qmc.LatinHypercube`
+design (McKay, Beckman and Conover, Technometrics 21(2), 1979: each axis's range cut in
+``count`` equal strata, one sample in each), scaled the same way; every draw comes from
+``numpy.random.default_rng(seed)``, the hypercube first. The runs are the product of the
+list and range axes, in the order written (the last fastest), each with every random point
+(fastest of all).
+
+A base scenario on an n-joint device (:mod:`hapticlab.scenario_articulated`) takes the
+n-DoF metrics (:mod:`hapticlab.sweep.ndof_metrics`) and runs through the n-joint batch
+(:mod:`hapticlab.engine.articulated_batch`).
 
 Each axis is checked up front, every value of a list or range and the smallest and
 largest sample of a random axis applied to the base scenario alone and validated with
@@ -35,6 +43,7 @@ a parameter's bounds, an empty axis or a bad scale fails with one line naming th
 from __future__ import annotations
 
 import copy
+import dataclasses
 import itertools
 import math
 import re
@@ -48,6 +57,7 @@ import numpy as np
 from ..errors import HapticlabError, ParameterError
 from ..params import read_toml
 from ..scenario import SECTIONS, scenario_from_dict
+from . import ndof_metrics
 from .metrics import DEFAULT, check_metric
 
 TOP_KEYS = ("scenario", "axes", "metrics", "seed", *SECTIONS)
@@ -55,8 +65,8 @@ SCALES = ("linear", "log")
 DISTRIBUTIONS = ("uniform", "normal", "latin-hypercube")
 _RANDOM_KEYS = {"uniform": ("from", "to", "scale"), "normal": ("mean", "std"),
                 "latin-hypercube": ("from", "to", "scale")}
-_PATH = re.compile(r"^[A-Za-z_]\w*(?:\.[A-Za-z_]\w*|\[\d+\])*$")
-_TOKEN = re.compile(r"\.?([A-Za-z_]\w*)|\[(\d+)\]")
+_PATH = re.compile(r"^[A-Za-z_]\w*(?:\.[A-Za-z_]\w*|\.\d+|\[\d+\])*$")
+_TOKEN = re.compile(r"\.?([A-Za-z_]\w*)|\[(\d+)\]|\.(\d+)")
 
 
 class SweepError(ParameterError):
@@ -93,6 +103,16 @@ class SweepSpec:
     seed: int | None = None
     base_dir: Path | None = None
     source: str = ""
+    #: the base scenario's number of joints when it is an n-joint device, else 0 (1-DoF)
+    dof: int = 0
+    #: the table's metric columns, in order (a per-joint metric is one column a joint,
+    #: ``joint.0.max_current_A`` ...); the metric names themselves when 1-DoF
+    metric_columns: tuple[str, ...] = ()
+
+    @property
+    def articulated(self) -> bool:
+        """Whether the base scenario is an n-joint device's."""
+        return self.dof > 0
 
     @property
     def grid_axes(self) -> tuple[Axis, ...]:
@@ -159,14 +179,16 @@ def sweep_from_dict(data: dict, base_dir: Path | None = None, source: str = "") 
                          f"{', '.join(TOP_KEYS)}")
     base, scenario_dir = _base(data, base_dir)
     try:
-        scenario_from_dict(copy.deepcopy(base), scenario_dir)
+        scenario = scenario_from_dict(copy.deepcopy(base), scenario_dir)
     except HapticlabError as err:
         raise SweepError(f"the base scenario: {err}") from None
-    metrics = data.get("metrics", list(DEFAULT))
+    dof = _articulated_dof(scenario)
+    metrics = data.get("metrics", list(ndof_metrics.DEFAULT if dof else DEFAULT))
     if not isinstance(metrics, list) or not metrics:
         raise SweepError(f"metrics = {metrics!r} is not allowed: must be a non-empty list of "
                          "metric names")
-    metrics = tuple(check_metric(m, f"metrics[{n}]") for n, m in enumerate(metrics))
+    check = ndof_metrics.check_metric if dof else check_metric
+    metrics = tuple(check(m, f"metrics[{n}]") for n, m in enumerate(metrics))
     if len(set(metrics)) != len(metrics):
         raise SweepError(f"metrics = {list(metrics)!r}: a metric is named twice")
     axes_table = data.get("axes")
@@ -176,7 +198,7 @@ def sweep_from_dict(data: dict, base_dir: Path | None = None, source: str = "") 
     if not isinstance(axes_table, dict) or not axes_table:
         raise SweepError(f"axes = {axes_table!r} is not allowed: give an [axes] table with at "
                          "least one field path")
-    axes = tuple(_axis(path, spec) for path, spec in axes_table.items())
+    axes = tuple(_resolved(_axis(path, spec), base) for path, spec in axes_table.items())
     seed = data.get("seed")
     randoms = [a for a in axes if a.random]
     if randoms:
@@ -190,9 +212,34 @@ def sweep_from_dict(data: dict, base_dir: Path | None = None, source: str = "") 
                              + ", ".join(f"{a.path}: {a.count}" for a in randoms))
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise SweepError(f"seed = {seed!r} is not allowed: must be a whole number >= 0")
-    spec = SweepSpec(base, axes, metrics, seed, scenario_dir, source)
+    columns = ndof_metrics.columns(metrics, dof) if dof else metrics
+    spec = SweepSpec(base, axes, metrics, seed, scenario_dir, source, dof, columns)
     _check_axes(spec)
     return spec
+
+
+def _articulated_dof(scenario) -> int:
+    """The joints of an n-joint base scenario, 0 for a 1-DoF one."""
+    from ..scenario_articulated import ArticulatedScenario
+
+    return scenario.device.dof if isinstance(scenario, ArticulatedScenario) else 0
+
+
+def _resolved(axis: Axis, base: dict) -> Axis:
+    """``axis`` with each dotted number (kept as its text by :func:`_axis`) an index where
+    the base scenario holds a list there, a table key elsewhere (a table the run adds,
+    such as ``device.joints.1``)."""
+    node: Any = base
+    tokens = []
+    for token in axis.tokens:
+        if isinstance(token, str) and token.isdigit() and isinstance(node, list):
+            token = int(token)
+        tokens.append(token)
+        if isinstance(token, int):
+            node = node[token] if isinstance(node, list) and token < len(node) else None
+        else:
+            node = node.get(token) if isinstance(node, dict) else None
+    return dataclasses.replace(axis, tokens=tuple(tokens))
 
 
 def _base(data: dict, base_dir: Path | None) -> tuple[dict, Path | None]:
@@ -244,7 +291,7 @@ def _axis(path: str, spec: Any) -> Axis:
     if not _PATH.match(path) or path.split(".")[0].split("[")[0] not in SECTIONS:
         raise SweepError(f"{where}: not a field path; write a section ({', '.join(SECTIONS)}) "
                          "then fields and list indices, e.g. environment.objects[0].stiffness")
-    tokens = tuple(int(i) if i else name for name, i in _TOKEN.findall(path))
+    tokens = tuple(int(i) if i else (name or key) for name, i, key in _TOKEN.findall(path))
     if len(tokens) < 2:
         raise SweepError(f"{where}: names a whole section; name a field in it, e.g. "
                          f"{path}.{'omega1' if path == 'controller' else '...'}")
@@ -413,11 +460,11 @@ def axis_unit(spec: SweepSpec, axis: Axis) -> str | None:
     kind, a signal's with ``"signal"`` read as what the signal is (:data:`SIGNAL_UNITS`:
     a hand's motion m, a force N, a duty 1); ``simulation.period`` s. None where the
     field declares no unit (a choice such as ``side`` of a string axis)."""
-    import dataclasses
-
     if axis.tokens == ("simulation", "period"):
         return "s"
     scenario = scenario_from_dict(copy.deepcopy(spec.base), spec.base_dir)
+    if spec.articulated:
+        return _articulated_unit(scenario, axis.tokens)
     node: Any = {"device": scenario.device, "controller": scenario.controller_params,
                  "environment": scenario.environment, "operator": scenario.operator,
                  "simulation": scenario.simulation}.get(axis.tokens[0])
@@ -435,6 +482,38 @@ def axis_unit(spec: SweepSpec, axis: Axis) -> str | None:
                 unit = f.metadata["unit"]
                 return unit.replace("signal", SIGNAL_UNITS[signal]) if signal else unit
     return None
+
+
+#: the units of an n-joint scenario's fields that their classes do not declare
+#: (:mod:`hapticlab.scenario_articulated`'s schema)
+ARTICULATED_UNITS = {
+    "environment": {"normal": "1", "position": "m", "stiffness": "N/m", "damping": "N*s/m"},
+    "operator": {"force": "N", "anchor": "m", "stiffness": "N/m", "damping": "N*s/m"},
+    "simulation": {"duration": "s", "period": "s", "initial_joint_angles": "rad"}}
+
+
+def _declared_unit(owner, name: str) -> str | None:
+    if dataclasses.is_dataclass(owner):
+        for f in dataclasses.fields(owner):
+            if f.name == name and "unit" in f.metadata:
+                return f.metadata["unit"]
+    return None
+
+
+def _articulated_unit(scenario, tokens: tuple) -> str | None:
+    """:func:`axis_unit` on an n-joint scenario: a joint's field on its component
+    (``device.joints.1.motor.resistance``), a mechanism's on the mechanism, the other
+    sections' from :data:`ARTICULATED_UNITS`; None for a switch."""
+    section, name = tokens[0], next((t for t in reversed(tokens) if isinstance(t, str)
+                                     and not t.isdigit()), None)
+    if section == "device":
+        device = scenario.device
+        if len(tokens) == 5 and tokens[1] == "joints" and str(tokens[2]).isdigit() \
+                and int(tokens[2]) < device.dof:
+            comps = device.joints[int(tokens[2])].components()
+            return _declared_unit(comps.get(tokens[3]), name)
+        return _declared_unit(device.mechanism, name)
+    return ARTICULATED_UNITS.get(section, {}).get(name)
 
 
 def _check_axes(spec: SweepSpec) -> None:
