@@ -150,17 +150,20 @@ def tune_articulated(data: dict, base_dir, objective: str, parameters, budget: i
     (:class:`Parameter` s) for ``objective`` (:func:`parse_objective`'s text); the JSON
     object of ``hapticlab tune --json``. ``progress(done, total, label)``: after each
     batch of trials and each of the two closing runs, of ``budget + 2``."""
+    from ..device.presets import ARTICULATED_PRESETS
     from ..scenario import scenario_from_dict
-    from ..scenario_articulated import ArticulatedScenario
     from ..sweep.ndof_points import run_scenarios
 
     name, target = parse_objective(objective)
     metric = OBJECTIVES[name][0]
-    base = scenario_from_dict(copy.deepcopy(data), base_dir)
-    if not isinstance(base, ArticulatedScenario):
+    device = data.get("device", {})
+    # the scenario reader's own test (scenario._articulated), before a 1-DoF scenario's
+    # controller is built only to be refused
+    if not isinstance(device, dict) or device.get("preset") not in ARTICULATED_PRESETS:
         raise HapticlabError("--parameter tunes the fields of an n-joint scenario; this "
                              "scenario's device has one joint: tune its architecture's gains "
                              "without --parameter")
+    base = scenario_from_dict(copy.deepcopy(data), base_dir)
     spec = check_parameters(data, base_dir, parameters, metric)
     total, done = budget + 2, [0]
 
