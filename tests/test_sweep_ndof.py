@@ -33,7 +33,7 @@ import pandas as pd
 import pytest
 
 from hapticlab.cli import main
-from hapticlab.engine.articulated_batch import ArticulatedRun, simulate_articulated_batch
+from hapticlab.engine.articulated_batch import simulate_articulated_batch
 from hapticlab.errors import ParameterError
 from hapticlab.scenario import scenario_from_dict
 from hapticlab.sweep import run_sweep, sweep_from_dict
@@ -59,15 +59,18 @@ def base_scenario(duration):
 
 
 def test_the_batch_equals_single_runs_to_the_bit():
-    """Three runs of one device kind that differ in a joint's winding, the plane's
-    stiffness and the law's switch: every signal of each equals its own single run's."""
+    """Four runs of one device kind that differ in a joint's winding, the plane's
+    stiffness, the law's switch and the hand (one without): every signal of each equals
+    its own single run's."""
     scenarios = []
-    for k, resistance, gravity in ((300.0, 2.18, True), (900.0, 3.1, True), (500.0, 2.18,
-                                                                                False)):
+    for k, resistance, gravity, hand in ((300.0, 2.18, True, True), (900.0, 3.1, True, True),
+                                         (500.0, 2.18, False, True), (500.0, 2.5, True, False)):
         data = base_scenario(0.15)
         data["environment"]["objects"][0]["stiffness"] = k
         data["device"]["joints"] = {"1": {"motor": {"resistance": resistance}}}
         data["controller"]["gravity_compensation"] = gravity
+        if not hand:  # hand off: its rows are zeros in the batch
+            del data["operator"]
         scenarios.append(scenario_from_dict(data))
     first = scenarios[0]
     batch = simulate_articulated_batch([as_run(s) for s in scenarios], first.duration,
@@ -90,10 +93,12 @@ def test_a_batch_refuses_runs_it_cannot_share():
     runs = [as_run(phantom), as_run(five_bar)]
     with pytest.raises(ParameterError, match="run 1 differs from run 0 in its mechanism"):
         simulate_articulated_batch(runs, 0.1, 1e-3)
-    no_hand = ArticulatedRun(phantom.device, phantom.law, phantom.planes, None,
-                             phantom.initial_joint_angles, True)
-    with pytest.raises(ParameterError, match="in its hand"):
-        simulate_articulated_batch([as_run(phantom), no_hand], 0.1, 1e-3)
+    data = base_scenario(0.1)
+    data["environment"]["objects"] = []
+    free = scenario_from_dict(data)
+    with pytest.raises(ParameterError, match="run 1 differs from run 0 in its number of "
+                                             "planes"):
+        simulate_articulated_batch([as_run(phantom), as_run(free)], 0.1, 1e-3)
     with pytest.raises(ParameterError, match="no runs"):
         simulate_articulated_batch([], 0.1, 1e-3)
 
@@ -122,7 +127,7 @@ def test_the_example_settles_where_the_statics_say(capsys):
     data = example_data()
     extra = [f"final(joint.{j}.{s})" for s in ("position_rad", "velocity_rad_per_s",
                                                  "current_A") for j in range(3)]
-    data["metrics"] = data["metrics"] + extra
+    data["metrics"] = data["metrics"] + ["rendered_stiffness_N_per_m"] + extra
     spec = sweep_from_dict(data, base_dir=EXAMPLES)
     assert spec.dof == 3 and spec.n_runs == 6
     table = run_sweep(spec, chunk_size=4)  # two chunks: 4 + 2
@@ -130,7 +135,8 @@ def test_the_example_settles_where_the_statics_say(capsys):
                  for j in range(3)]
     assert list(table.columns) == [STIFFNESS, GRAVITY, "max_penetration_m",
                                    "settled_penetration_m", "static_penetration_m",
-                                   "penetration_error_m", *per_joint, *extra, "warnings"]
+                                   "penetration_error_m", *per_joint,
+                                   "rendered_stiffness_N_per_m", *extra, "warnings"]
     assert list(table.index) == list(range(6))
     for run, row in table.iterrows():
         scenario = scenario_from_dict(spec.scenario_dict((row[STIFFNESS], row[GRAVITY])))
@@ -144,6 +150,12 @@ def test_the_example_settles_where_the_statics_say(capsys):
         assert row["static_penetration_m"] == pytest.approx(1.0 / k, rel=1e-6)
         assert row["penetration_error_m"] == pytest.approx(
             row["settled_penetration_m"] - 1.0 / k, rel=1e-5)
+        # the stiffness felt, F / d_s = k (F/k) / d_s: |F/k - d_s| <= bound + |d_pred - F/k|
+        slack = bound + abs(d_pred - 1.0 / k)
+        assert abs(row["rendered_stiffness_N_per_m"] - k) <= \
+            k * slack / row["settled_penetration_m"]
+        assert abs(row["rendered_stiffness_N_per_m"] * row["settled_penetration_m"] - 1.0) \
+            < 1e-6  # F = 1 N
         # the joint currents at rest, through the law's equation at the measured TCP
         device, plane = scenario.device, scenario.planes[0]
         x_m = device.forward_kinematics(q_m)

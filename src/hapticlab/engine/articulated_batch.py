@@ -2,26 +2,23 @@
 
 The 1-DoF batch (:mod:`.batch`) stacks its runs along a leading axis and runs the
 single-run loop (:func:`.tick.run_loop`) on each in a numba ``prange``, so a batch run
-and a single run agree exactly. :func:`simulate_articulated_batch` is the same call for
-n-joint devices: every run's set-up is checked once, then each run goes through the
-single run's own loop, :func:`.articulated_run.simulate_articulated`, on the same
-inputs, so its signals are a single run's bit for bit (``tests/test_sweep_ndof.py``
-checks every signal of every run with ``np.array_equal``).
+and a single run agree exactly. :func:`simulate_articulated_batch` is the same for
+n-joint devices: each run's set-up is the single run's own
+(:func:`.articulated_setup.articulated_setup`, every check included), the set-ups are
+stacked along a leading axis, and a ``prange`` over the runs calls the single run's
+compiled loop (:func:`.articulated_tick.articulated_loop`) on each run's slice, on every
+core. The logs are named by the single run's own function
+(``articulated_run._result``), so every signal of every run is the single
+run's bit for bit (``tests/test_sweep_ndof.py`` checks each with ``np.array_equal``).
 
-What the runs of one call share (the sweep groups its runs so): one device kind (one
-mechanism class, so one set of compiled kernels, and one number of joints and of task
-axes), one number of planes, a hand in every run or in none, and the duration, period,
-sub-steps and integrator. The devices' parameters, the laws' switches, the planes'
-rows, the hands' forces and springs and the start postures may differ per run.
-
-**Not yet stacked.** The n-joint run loop is Python today (its docstring says what it
-repeats of the one tick); a ``prange`` over it is not possible until it is compiled.
-This call is therefore a loop over the runs, with no speed-up over single runs: its
-job now is the contract (what a batch shares, its checks, its results), so that the
-sweep and tune code against it. When the n-joint loop is compiled as a set-up plus one
-``@njit`` per-run loop (asked of the n-joint tick's owner in issue 20), the body below
-becomes a ``prange`` over stacked set-ups, as :func:`.batch.simulate_batch` does, and
-the bit-equality test keeps it honest.
+What the runs of one call share (the sweep groups its runs so): one mechanism class (one
+set of compiled kinematics and dynamics kernels) with one number of joints and of task
+axes, one law kernel with one packed size and one output size, one number of planes,
+and the duration, period, sub-steps and integrator. Per run: the device's parameters
+(mechanism and joints), the law's parameters and delay, the planes' rows, the hand (or
+none: its rows are zeros), the start posture, ``held_start``, the start ramp and the
+noise seed. A law's state may grow with its delay: the states are padded to the
+longest, each law reads its own part (as the 1-DoF batch does).
 """
 
 from __future__ import annotations
@@ -29,9 +26,19 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba as nb
+import numpy as np
+from numba import types
+
+from ..controllers.base import KERNEL_TYPE
+from ..device.joint_sensors import initial_sensor_state
 from ..errors import ParameterError
-from ..timing import tick_count
-from .articulated_run import simulate_articulated
+from . import articulated_plant as ap
+
+# the single run's naming of its logs (private there: asked to be made public)
+from .articulated_run import _result as result_from_logs
+from .articulated_setup import ArticulatedLogs, articulated_setup
+from .articulated_tick import FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, articulated_loop
 from .result import SimulationResult
 
 
@@ -40,32 +47,69 @@ class ArticulatedRun:
     """One run of a batch: what may differ between the runs of one call."""
 
     device: object  # an ArticulatedDevice
-    law: object  # an n-joint law made for that device
-    planes: tuple = ()
+    law: object  # a TaskLaw made for that device, its planes in its environment table
     hand: object | None = None  # a TaskSpaceHand, or None (hand off)
     initial_joint_angles: tuple[float, ...] | None = None  # rad; None: zeros
     held_start: bool = False
+    force_ramp_time: float = 0.0  # s
+    seed: int = 0  # the sensors' noise
 
 
-def _kind(run: ArticulatedRun) -> tuple:
-    device = run.device
-    return (type(device.mechanism), device.dof, device.task_dim, len(run.planes),
-            run.hand is None)
+_RO2 = types.Array(types.float64, 2, "C", readonly=True)
+_M2, _M3, _M4 = types.float64[:, ::1], types.float64[:, :, ::1], types.float64[:, :, :, ::1]
+_BATCH_SIGNATURE = types.void(
+    types.int64, ap.MASS_MATRIX_TYPE, ap.BIAS_TORQUE_TYPE, ap.GRAVITY_TORQUE_TYPE,
+    FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, _RO2, _M3, _M3, types.int64, types.float64,
+    KERNEL_TYPE, _RO2, _M2, _M3, _M2, _M3, _M3, _M3, _M3, _M3, types.float64[::1],
+    types.int64[::1], types.boolean[::1], _M3, _M3, _M4, _M4, _M3)
+
+
+@nb.njit(_BATCH_SIGNATURE, parallel=True, cache=True)
+def _run_batch(method, mass_matrix, bias_torque, gravity_torque, forward_kinematics,
+               jacobian, mech_p, joint_p, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
+               meas, sens_p, sens_s, ft_p, ft_s, hand_p, ramp_time, delay, held_start, z,
+               noise, log_joint, log_task, log_out):
+    # each run is the single run's loop on its own slice; the states are the runs' own
+    # (fresh copies made by the caller), so no run reads another's numbers
+    for r in nb.prange(z.shape[0]):
+        articulated_loop(method, mass_matrix, bias_torque, gravity_torque,
+                         forward_kinematics, jacobian, mech_p[r], joint_p[r], coef[r], n_sub,
+                         period, law, ctrl_p[r], ctrl_s[r], env[r], meas[r], sens_p[r],
+                         sens_s[r], ft_p[r], ft_s[r], hand_p[r], ramp_time[r], delay[r],
+                         held_start[r], z[r], noise[r], log_joint[r], log_task[r],
+                         log_out[r])
+
+
+def _shared(setup) -> tuple:
+    device, law = setup.device, setup.law
+    return (type(device.mechanism), device.dof, device.task_dim, law.kernel,
+            law.packed.size, law.output.size, law.environment_table.shape,
+            setup.mech_p.size)
 
 
 def check_batch(runs: Sequence[ArticulatedRun]) -> None:
-    """One line naming the first run that cannot share the batch of run 0."""
+    """One line naming the first run that cannot share the batch of run 0 (before any
+    set-up: the cheap checks)."""
     if not runs:
         raise ParameterError("simulate_articulated_batch: no runs")
-    first = _kind(runs[0])
-    what = ("mechanism", "number of joints", "number of task axes", "number of planes",
-            "hand (present in every run or in none)")
+    what = ("mechanism", "number of joints", "number of task axes", "law (its kernel)",
+            "number of planes")
+
+    def kind(run):
+        d, law = run.device, run.law
+        return (type(d.mechanism), d.dof, d.task_dim, law.kernel,
+                law.environment_table.shape)
+
+    first = kind(runs[0])
     for r, run in enumerate(runs):
-        kind = _kind(run)
-        for name, a, b in zip(what, kind, first, strict=True):
-            if a != b:
+        for name, a, b in zip(what, kind(run), first, strict=True):
+            if a is not b and a != b:
                 raise ParameterError(f"simulate_articulated_batch: run {r} differs from run 0 "
                                      f"in its {name}; a batch shares it (group the runs)")
+
+
+def _stack(arrays, dtype=np.float64) -> np.ndarray:
+    return np.ascontiguousarray(np.stack(arrays), dtype=dtype)
 
 
 def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
@@ -75,9 +119,53 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
     ``substeps`` plant sub-steps a period; one
     :class:`~hapticlab.engine.result.SimulationResult` per run, in order, each equal to
     :func:`~hapticlab.engine.articulated_run.simulate_articulated` of that run (the
-    module's docstring)."""
+    module's docstring). Memory: every run's full logs, about
+    ``8 (12 n + 5 task + outputs)`` bytes a tick a run: batch in chunks."""
     check_batch(runs)
-    tick_count(duration, period, substeps)  # checked once for the batch
-    return [simulate_articulated(run.device, run.law, run.planes, run.hand, duration, period,
-                                 substeps, run.initial_joint_angles, run.held_start, method)
-            for run in runs]
+    setups = [articulated_setup(run.device, run.law, run.hand, duration, period, substeps,
+                                run.initial_joint_angles, run.held_start, method,
+                                run.force_ramp_time, run.seed) for run in runs]
+    first = setups[0]
+    for r, s in enumerate(setups):
+        if _shared(s) != _shared(first):
+            raise ParameterError(f"simulate_articulated_batch: run {r} differs from run 0 in "
+                                 "its mechanism's or law's sizes; a batch shares them")
+    n, task, samples = first.device.dof, first.device.task_dim, first.samples
+    kernels = first.device.mechanism.kernels
+    law = first.law
+    mech_p = _stack([s.mech_p for s in setups])
+    ctrl_p = _stack([s.law.packed for s in setups])
+    mech_p.setflags(write=False)
+    ctrl_p.setflags(write=False)
+    # a law's state may grow with its delay: pad to the longest
+    states = [np.ascontiguousarray(s.law.initial_state(), dtype=np.float64) for s in setups]
+    ctrl_s = np.zeros((len(runs), max(s.size for s in states)))
+    for r, s0 in enumerate(states):
+        ctrl_s[r, :s0.size] = s0
+    z = _stack([s.z0 for s in setups])  # fresh copies: the set-ups' z0 stay as made
+    logs_joint = np.zeros((len(runs), samples) + _log_shape("joint", n))
+    logs_task = np.zeros((len(runs), samples) + _log_shape("task", task))
+    logs_out = np.zeros((len(runs), samples, law.output.size))
+    _run_batch(
+        first.method, kernels.mass_matrix, kernels.bias_torque, kernels.gravity_torque,
+        kernels.forward_kinematics, kernels.jacobian, mech_p,
+        _stack([s.joint_p for s in setups]), _stack([s.coef for s in setups]),
+        first.substeps, first.period, law.kernel, ctrl_p, ctrl_s,
+        _stack([s.law.environment_table for s in setups]),
+        _stack([s.law.new_measurement() for s in setups]),
+        _stack([s.sens_p for s in setups]), _stack([initial_sensor_state(n) for _ in setups]),
+        _stack([s.ft_p for s in setups]), _stack([initial_sensor_state(task) for _ in setups]),
+        _stack([s.hand_p for s in setups]),
+        np.array([s.force_ramp_time for s in setups], dtype=np.float64),
+        np.array([s.law.delay for s in setups], dtype=np.int64),
+        np.array([s.held_start for s in setups], dtype=np.bool_), z,
+        _stack([s.noise for s in setups]), logs_joint, logs_task, logs_out)
+    return [result_from_logs(s, ArticulatedLogs(logs_joint[r], logs_task[r], logs_out[r],
+                                                z[r]))
+            for r, s in enumerate(setups)]
+
+
+def _log_shape(which: str, width: int) -> tuple[int, int]:
+    from .articulated_tick import JOINT_LOG_SIZE, TASK_LOG_SIZE
+
+    return (JOINT_LOG_SIZE if which == "joint" else TASK_LOG_SIZE, width)

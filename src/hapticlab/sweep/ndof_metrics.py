@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -104,12 +105,28 @@ def _reduce(kind: str, values: np.ndarray) -> float:
     return float(values[-1])
 
 
+@dataclass(frozen=True)
+class _PlaneRow:
+    normal: np.ndarray
+    position: float
+    stiffness: float
+
+
+def _planes(table: np.ndarray, task: int) -> list[_PlaneRow]:
+    """The planes of a law's environment table (:data:`PLANE_ROW` rows), by name."""
+    from ..environment.plane import PLANE_ROW
+
+    row = PLANE_ROW.sized(task=task)
+    return [_PlaneRow(r[row.slice("normal")].copy(), float(r[row.offset("position_m")]),
+                      float(r[row.offset("stiffness_N_per_m")])) for r in table]
+
+
 def contact(result) -> dict:
     """The settled window's contact figures of one run (the module's docstring):
     ``settled``, ``static``, ``error``, ``rendered`` (NaN where not measured) and
     ``notes`` (why)."""
     device = result.context["device"]
-    planes = result.context.get("planes", ())
+    planes = _planes(result.context["law"].environment_table, device.task_dim)
     hand = result.context.get("hand")
     axes = device.task_axes
     x = np.column_stack([result[f"tcp_position_m.{a}"] for a in axes])
@@ -124,7 +141,7 @@ def contact(result) -> dict:
         out["notes"].append("the TCP is not finite over the last quarter: the contact "
                             "figures are not measured")
         return out
-    depths = [p.penetration(window) for p in planes]
+    depths = [np.maximum(0.0, p.position - window @ np.asarray(p.normal)) for p in planes]
     c = int(np.argmax([float(np.mean(d)) for d in depths]))
     plane, depth = planes[c], depths[c]
     settled = float(np.mean(depth))

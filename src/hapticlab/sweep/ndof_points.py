@@ -31,16 +31,18 @@ def _label(spec: SweepSpec, values: tuple) -> str:
 
 def as_run(scenario) -> ArticulatedRun:
     """The batch's run of an :class:`~hapticlab.scenario_articulated.ArticulatedScenario`."""
-    return ArticulatedRun(scenario.device, scenario.law, scenario.planes, scenario.hand,
-                          scenario.initial_joint_angles, scenario.held_start)
+    return ArticulatedRun(scenario.device, scenario.law, scenario.hand,
+                          scenario.initial_joint_angles, scenario.held_start,
+                          scenario.force_ramp_time, scenario.seed)
 
 
 def group_key(scenario) -> tuple:
     """What the runs of one batch call share (the module's docstring)."""
     device = scenario.device
-    return (type(device.mechanism).__name__, device.dof, device.task_dim,
-            len(scenario.planes), scenario.hand is None, scenario.duration, scenario.period,
-            scenario.substeps)
+    law = scenario.law
+    return (type(device.mechanism).__name__, device.dof, device.task_dim, law.name,
+            law.packed.size, law.output.size, law.environment_table.shape,
+            scenario.duration, scenario.period, scenario.substeps, scenario.method)
 
 
 def batch_size(scenario) -> int:
@@ -62,7 +64,7 @@ def run_scenarios(spec_metrics, scenarios) -> tuple[list[dict], list[str]]:
     for start in range(0, len(scenarios), size):
         part = scenarios[start:start + size]
         results = simulate_articulated_batch([as_run(s) for s in part], first.duration,
-                                             first.period, first.substeps)
+                                             first.period, first.substeps, first.method)
         if start == 0:
             ndof_metrics.check_signals(spec_metrics, results[0])
         for res in results:
