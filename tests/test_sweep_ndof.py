@@ -281,3 +281,14 @@ def test_a_dask_cluster_gives_the_local_rows_exactly():
                            scheduler=cluster.scheduler_address)
     pd.testing.assert_frame_equal(remote, local, check_exact=True)
     assert not math.isnan(local["max_penetration_m"].iloc[1])
+
+
+def test_a_run_still_ringing_has_no_settled_figures():
+    """80 ms: the TCP hit the plane at about 14 ms and still rings (the contact's period
+    2 pi sqrt(m / k), some 60 ms on the PHANToM's 30-80 g at 500 N/m): the window's
+    penetration spans more than a tenth of its mean, so the contact figures are NaN."""
+    data = example_data(0.08)
+    data["axes"] = {STIFFNESS: [500.0]}
+    table = run_sweep(sweep_from_dict(data, base_dir=EXAMPLES))
+    assert table["settled_penetration_m"].isna().all()
+    assert "not settled" in table["warnings"].iloc[0]
