@@ -39,10 +39,23 @@ REALTIME_FILES = frozenset({
 })
 
 
+#: the files whose tests compile in kernel caches of their own (a copy of the package, a
+#: private NUMBA_CACHE_DIR) and use nothing of the shared one: CI runs them on the core
+#: that is free while the shared cache is filled (.ci/run, tests/warm_kernels.py)
+OWN_CACHE_FILES = frozenset({"test_numba_cache.py"})
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "own_cache: compiles in kernel caches of its own "
+                            "(tests/conftest.py); CI runs these while it fills the shared one")
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.path.name in REALTIME_FILES:
             item.add_marker(pytest.mark.realtime)
+        if item.path.name in OWN_CACHE_FILES:
+            item.add_marker(pytest.mark.own_cache)
 
 
 @pytest.fixture
