@@ -42,6 +42,19 @@ print(json.dumps({"file": hapticlab.__file__, "cache": hapticlab.NUMBA_CACHE_DIR
                   "ratio": device.ratio, "kt": device.motor.torque_constant}))
 """
 
+#: the compile notice's probe: one small hapticlab kernel compiled on its first call, for
+#: two signatures (two compilations in one process, so the notice is seen said once), in
+#: place of PROBE's law: the notice needs a compilation, not the engine's (about a second
+#: on an empty cache instead of PROBE's several)
+NOTICE_PROBE = """
+import json, numpy as np, hapticlab
+from hapticlab.analysis.metrics import turning_points
+for dtype in (np.float64, np.float32):
+    turning_points(np.array([0.0, 1.0, 0.0, 1.0], dtype=dtype), 0.5)
+print(json.dumps({"file": hapticlab.__file__, "cache": hapticlab.NUMBA_CACHE_DIR,
+                  "hits": sum(turning_points.stats.cache_hits.values())}))
+"""
+
 HELPER = "i_ref = p[_RATIO] * force / p[_KT]"
 FLIPPED = "i_ref = -p[_RATIO] * force / p[_KT]"
 
@@ -105,7 +118,7 @@ def test_without_the_keyed_cache_the_same_edit_is_stale(tree):
 
 
 def _run_probe(src: Path, cache: Path, prelude: str = "", notice: str | None = None):
-    """Run PROBE with stderr on a terminal (a pseudo-terminal), as a person would see it;
+    """Run NOTICE_PROBE with stderr on a terminal (a pseudo-terminal), as a person would see it;
     returns (stdout, what the terminal received)."""
     import pty
 
@@ -116,7 +129,7 @@ def _run_probe(src: Path, cache: Path, prelude: str = "", notice: str | None = N
         env["HAPTICLAB_COMPILE_NOTICE"] = notice
     leader, follower = pty.openpty()
     try:
-        run = subprocess.run([sys.executable, "-c", prelude + PROBE], env=env,
+        run = subprocess.run([sys.executable, "-c", prelude + NOTICE_PROBE], env=env,
                              stdout=subprocess.PIPE, stderr=follower, text=True, timeout=600,
                              cwd=src)
         os.close(follower)
@@ -172,7 +185,7 @@ def test_off_a_terminal_the_notice_is_printed_only_when_asked(tree, tmp_path):
         env.update({"PYTHONPATH": str(src), "NUMBA_CACHE_DIR": str(tmp_path / str(notice))})
         if notice is not None:
             env["HAPTICLAB_COMPILE_NOTICE"] = notice
-        run = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True,
-                             text=True, timeout=600, cwd=src)
+        run = subprocess.run([sys.executable, "-c", NOTICE_PROBE], env=env,
+                             capture_output=True, text=True, timeout=600, cwd=src)
         assert run.returncode == 0, run.stderr
         assert run.stderr.count(COMPILE_NOTICE) == expected, run.stderr
