@@ -2,47 +2,16 @@
 
 from __future__ import annotations
 
-import copy
-import inspect
 import json
 
 import numpy as np
 import pytest
 
-import hapticlab.analysis.impedance as impedance_module
-from hapticlab.analysis.impedance import formula_impedance
+from hapticlab.analysis.impedance import compare_impedance, formula_impedance
 from hapticlab.cli import main
 from hapticlab.controllers import REGISTRY
 from hapticlab.device import get_preset
 from hapticlab.environment import Environment
-
-_IDENTIFY = impedance_module.compare_impedance
-_MEMO: dict = {}
-
-
-def compare_impedance(controller, *args, **kwargs):
-    """The package's ``compare_impedance``, each distinct run made once in this module (a
-    test's run and the CLI's run of the same controller and arguments share it: the CLI
-    test runs ``--json`` and the text twice, and its 2000 N/m wall is the soft-wall test's).
-    The key is everything the run reads: the law's class, its packed parameters and
-    environment table, the device, the period and delay, and every argument; each caller
-    gets its own deep copy."""
-    bound = inspect.signature(_IDENTIFY).bind(controller, *args, **kwargs)
-    bound.apply_defaults()
-    key = (type(controller), controller._packed.tobytes(), controller._table.tobytes(),
-           repr(controller.params), repr(controller.device), repr(controller.environment),
-           controller.period, controller.delay,
-           repr(sorted((k, v) for k, v in bound.arguments.items() if k != "controller")))
-    if key not in _MEMO:
-        _MEMO[key] = _IDENTIFY(controller, *args, **kwargs)
-    return copy.deepcopy(_MEMO[key])
-
-
-@pytest.fixture(autouse=True)
-def _shared_runs(monkeypatch):
-    """The CLI (``hapticlab.cli.impedance`` imports it when it runs) takes the memo too."""
-    monkeypatch.setattr(impedance_module, "compare_impedance", compare_impedance)
-
 
 P = 0.009 / (2 * np.pi)
 M = (0.511 * P**2 + 814.4e-6) / P**2  # the listing's Jtot / P^2
