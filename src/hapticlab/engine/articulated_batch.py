@@ -8,7 +8,7 @@ n-joint devices: each run's set-up is the single run's own
 stacked along a leading axis, and a ``prange`` over the runs calls the single run's
 compiled loop (:func:`.articulated_tick.articulated_loop`) on each run's slice, on every
 core. The logs are named by the single run's own function
-(``articulated_run._result``), so every signal of every run is the single
+(``articulated_run.result_from_logs``), so every signal of every run is the single
 run's bit for bit (``tests/test_sweep_ndof.py`` checks each with ``np.array_equal``).
 
 What the runs of one call share (the sweep groups its runs so): one mechanism class (one
@@ -36,7 +36,7 @@ from ..errors import ParameterError
 from . import articulated_plant as ap
 
 # the single run's naming of its logs (private there: asked to be made public)
-from .articulated_run import _result as result_from_logs
+from .articulated_run import result_from_logs
 from .articulated_setup import ArticulatedLogs, articulated_setup
 from .articulated_tick import FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, articulated_loop
 from .result import SimulationResult

@@ -68,10 +68,10 @@ def simulate_articulated(device, law, hand, duration: float, period: float,
     setup = articulated_setup(device, law, hand, duration, period, substeps,
                               initial_joint_angles, held_start, method, force_ramp_time, seed)
     logs = setup.run()
-    return _result(setup, logs)
+    return result_from_logs(setup, logs)
 
 
-def _result(setup, logs) -> SimulationResult:
+def result_from_logs(setup, logs) -> SimulationResult:
     """Name the logs' columns (:data:`.articulated_tick.JOINT_LOG`, ``TASK_LOG``, the
     law's output) as the docstring of :func:`simulate_articulated` says."""
     device, law = setup.device, setup.law
