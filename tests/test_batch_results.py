@@ -26,7 +26,8 @@ from hapticlab.signals import Hold, Sine
 
 EXAMPLES = sorted(p for p in (Path(__file__).parent.parent / "examples").glob("*.toml")
                   if not p.name.startswith(("sweep_", "tune_"))
-                  # the n-joint examples have no batch path yet (tests/test_phantom_plane.py)
+                  # the n-joint examples: their batch equals their single runs in
+                  # tests/test_sweep_ndof.py (engine/articulated_batch.py)
                   and p.stem not in ("phantom_plane", "five_bar_plane"))
 
 

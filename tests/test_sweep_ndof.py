@@ -41,7 +41,7 @@ from hapticlab.sweep.ndof_points import as_run
 from hapticlab.sweep.spec import SweepError, axis_unit
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-EXAMPLE = EXAMPLES / "phantom_sweep.toml"
+EXAMPLE = EXAMPLES / "sweep_phantom.toml"
 STIFFNESS = "environment.objects.0.stiffness"
 GRAVITY = "controller.gravity_compensation"
 
@@ -119,7 +119,7 @@ def predicted_penetration(scenario, q):
 
 
 def test_the_example_settles_where_the_statics_say(capsys):
-    """examples/phantom_sweep.toml (its 6 runs, 0.5 s), with the final joint angles and
+    """examples/sweep_phantom.toml (its 6 runs, 0.5 s), with the final joint angles and
     currents added as metrics: each run's settled penetration against the balance at rest
     (the module's docstring), the static penetration F/k of the 1 N push, and each
     joint's final current against the law's own equation written out here,
