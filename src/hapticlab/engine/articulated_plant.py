@@ -81,9 +81,36 @@ over ``n`` that allocate nothing.
    projected Gauss-Seidel until it settles (at most :data:`FRICTION_SWEEPS` sweeps;
    it converges for a symmetric positive definite ``G``; one sweep where ``M`` does
    not couple the joints); a joint at rest at the sub-step's start that sticks ends
-   exactly where it was, at rest. Neglected, as today: friction's effect on the
-   current through back-EMF within the sub-step, and (new) the change of ``M``,
-   ``c`` and ``g`` that the friction's displacement makes;
+   exactly where it was, at rest, with the current of its still winding
+   (``L di/dt = u - R i``: ``i + g (u - R i)``, ``g`` the method's end current per
+   volt, RK4's ``(h/L)(1 + z/2 + z^2/6 + z^3/24)`` or the exact ``(1 - e^z)/R``,
+   ``z = -h R/L``; its fixed point is ``u/R``).
+
+   The end currents see the velocity friction removes, through the back-EMF, as
+   today's exact 1-DoF plant's do (:func:`hapticlab.engine.tick.plant_period`, ``i
+   -= f2 f``). Joint ``j``'s removed velocity ``dv_j = (G f)_j`` grows over the
+   sub-step as ``dv_j t / h`` (a held torque, a constant acceleration), and ``L di/dt
+   = -R i - k_e r (-dv_j t / h)`` gives at its end ``di_j = (k_e r / L) h phi_2(z)
+   dv_j`` (``int_0^h e^(-a (h - s)) s ds = h^2 phi_2(-a h)``, ``a = R/L``). That is
+   the exact response to the ramp, and each scheme's own but RK4's: ETD4 (Cox and
+   Matthews' weights, ``f1 N_1 + 2 f2 (N_2 + N_3) + f3 N_4`` with the stage
+   velocities ``0, h/2, h/2, h`` of the ramp, sums to ``h^2 phi_2``), ETD2RK (``h
+   phi_2 (N(a) - N(y))``) and the split scheme's closed form (the velocity linear in
+   time) integrate a ramp exactly; classical RK4 on ``di/dt = -a i + c t`` gives ``c
+   h^2 (1/2 + z/6 + z^2/24)``, its polynomial of ``phi_2``, used for RK4 so that its
+   still joint is consistent with its moving one (:data:`COEF_FIELDS`'
+   ``friction_current_A_s_per_rad`` and ``rk4_friction_current_A_s_per_rad``). Where
+   that moves the end current past ``+-I_max``, the voltage is moved once more by
+   ``(bound - i_end) / g`` within the supply, as today's plant does, the velocity's
+   response to that move neglected (second order in ``h``).
+
+   Neglected: the torque that friction's own change of current and of damping torque
+   makes *within* the sub-step (``k_t r`` times ``int di dt = (k_e r / L) h^2
+   phi_3(z) dv``, and ``b dv h / 2``): a bias of the friction torque by the share
+   ``h M^-1 (b/2 + k_t r k_e r h phi_3(z) / L)`` (5e-5 on the Rice paddle, 1.4e-4 on
+   the PHANToM's joint 2 as one joint: tests/test_as_articulated.py, which bounds
+   it); and (new) the change of ``M``, ``c`` and ``g`` that the friction's
+   displacement makes;
 3. the end stops per joint (:mod:`hapticlab.device.end_stops`): a sub-step that
    ends past a stop ends on it, its velocity into the stop removed (plastic); then
    the device's coupled limits ``a . q <= b`` (a parallelogram's ``q2 - q3``,
@@ -202,9 +229,10 @@ D_VOLTAGE, D_FRICTION, D_SATURATED, D_LIMITED, D_END_STOP, D_WORK = range(len(DR
 COEF_FIELDS = ("E", "E_half", "Q_half", "f1", "f2", "f3", "Q_full", "phi2_h", "gain_A_per_V",
                "rk4_gain_A_per_V",
                "inv_L", "R_over_L", "emf_ratio", "torque_ratio", "rotor_reflected",
-               "L_over_R")
+               "L_over_R", "friction_current_A_s_per_rad", "rk4_friction_current_A_s_per_rad")
 (C_E, C_E2, C_Q2, C_F1, C_F2, C_F3, C_Q1, C_P2, C_GAIN, C_GAIN_RK4,
- C_INV_L, C_R_L, C_EMF, C_TORQUE, C_ROTOR, C_L_R) = range(len(COEF_FIELDS))
+ C_INV_L, C_R_L, C_EMF, C_TORQUE, C_ROTOR, C_L_R, C_FRIC_I, C_FRIC_I_RK4) = range(
+    len(COEF_FIELDS))
 
 #: the rows of the scratch ``work`` (rows, n), then an (n, n) block: every vector the
 #: period needs is a row here, addressed by these offsets (no array views in the loops:
@@ -267,7 +295,9 @@ def electrical_coefficients(joint_p, h, coef):
     ``f2 = h (phi_2 - 2 phi_3)``, ``f3 = h (4 phi_3 - phi_2)``; ETD2's ``h phi_1(z)``
     and ``h phi_2(z)``; the end current per volt held, ``(1 - e^z) / R``; and the
     drive's constants the rates read (``1/L``, ``R/L``, ``k_e r``, ``k_t r``,
-    ``J_rotor r^2``, ``L/R``)."""
+    ``J_rotor r^2``, ``L/R``); the end current per rad/s that a torque held over the
+    sub-step removes, ``k_e r h phi_2(z) / L`` and RK4's ``k_e r (h/L)(1/2 + z/6 +
+    z^2/24)`` (the module docstring's step 2)."""
     for j in range(joint_p.shape[0]):
         R = joint_p[j, J_R]
         L = joint_p[j, J_L]
@@ -292,6 +322,11 @@ def electrical_coefficients(joint_p, h, coef):
         coef[j, C_EMF] = joint_p[j, J_KE] * r  # back-EMF per joint velocity (V s/rad)
         coef[j, C_TORQUE] = joint_p[j, J_KT] * r  # joint torque per ampere (N m/A)
         coef[j, C_ROTOR] = joint_p[j, J_ROTOR] * r * r  # the rotor at the joint (kg m^2)
+        # the end current per unit of velocity that a torque held over the sub-step
+        # removes by its end, ramped linearly (the module docstring's step 2): the
+        # exact closed form (ETD4, ETD2, split: their response to a ramp) and RK4's
+        coef[j, C_FRIC_I] = coef[j, C_EMF] * h * p2 / L
+        coef[j, C_FRIC_I_RK4] = coef[j, C_EMF] * h / L * (0.5 + z / 6.0 + z * z / 24.0)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -486,10 +521,11 @@ def _mobility(M, work, h, n):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _resolve_friction(work, z, h, n):
+def _resolve_friction(joint_p, coef, current_col, gain_col, work, z, h, n):
     """The sub-step's held dry-friction torques ``work[W_F]`` (the module docstring's
     step 2), ``G = h M^-1`` in the scratch's last n rows, and their effect on the end
-    state."""
+    state; ``coef[:, current_col]`` is the end current per rad/s of velocity so removed,
+    ``coef[:, gain_col]`` the method's end current per volt held with the joint still."""
     G0 = WORK_SIZE
     for r in range(n):
         work[W_FREE, r] = work[W_VE, r]  # the end velocity without friction
@@ -518,6 +554,8 @@ def _resolve_friction(work, z, h, n):
             dv += work[G0 + r, k] * work[W_F, k]
         work[W_VE, r] = work[W_FREE, r] - dv
         work[W_QE, r] -= 0.5 * h * dv
+        # the back-EMF of the velocity removed: less back-EMF, more current
+        work[W_IE, r] += coef[r, current_col] * dv
         level = work[W_LEVEL, r]
         if level > 0.0 and abs(work[W_F, r]) < level and z[Z_V, r] == 0.0:
             # stuck all through the sub-step: exactly still (the linear correction's
@@ -525,6 +563,10 @@ def _resolve_friction(work, z, h, n):
             # which would creep over many sub-steps)
             work[W_QE, r] = z[Z_Q, r]
             work[W_VE, r] = 0.0
+            # and its current that of a still joint, no back-EMF: L di/dt = u - R i over
+            # the sub-step by the method's own step (RK4's or the exact one)
+            i0 = z[Z_I, r]
+            work[W_IE, r] = i0 + coef[r, gain_col] * (work[W_U, r] - joint_p[r, J_R] * i0)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -580,7 +622,7 @@ def _end_stops(joint_p, limits, M, work, drive, n):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _events(split, joint_p, limits, coef, n_sub, h, z, M, work, drive):
+def _events(split, current_col, gain_col, joint_p, limits, coef, n_sub, h, z, M, work, drive):
     """The sub-step's events after its integration (the module docstring's steps 2
     and 3), the joint's port work, the drive's means, and the end state into ``z``.
 
@@ -604,7 +646,20 @@ def _events(split, joint_p, limits, coef, n_sub, h, z, M, work, drive):
     if any_friction:
         if not split:
             _mobility(M, work, h, n)  # the split scheme's is the period's, formed once
-        _resolve_friction(work, z, h, n)
+        _resolve_friction(joint_p, coef, current_col, gain_col, work, z, h, n)
+        # friction moved an end current past the limit (through back-EMF): move the
+        # voltage once more, the end current affine in it (as today's 1-DoF plant)
+        for j in range(n):
+            imax = joint_p[j, J_IMAX]
+            ie = work[W_IE, j]
+            if ie > imax or ie < -imax:
+                bound = imax if ie > 0.0 else -imax
+                du = (bound - ie) / coef[j, gain_col]
+                u = work[W_U, j] + du
+                if -joint_p[j, J_SUPPLY] <= u <= joint_p[j, J_SUPPLY]:
+                    work[W_U, j] = u
+                    work[W_IE, j] = bound
+                    drive[D_LIMITED, j] = 1.0
     if not split:
         for j in range(n):
             pw = work[W_POWER, j]
@@ -642,6 +697,7 @@ def _stepped_period(method, kernels, mech_p, joint_p, limits, coef, n_sub, perio
     n = z.shape[1]
     h = period / n_sub
     gain_col = C_GAIN_RK4 if method == METHOD_RK4 else C_GAIN
+    friction_col = C_FRIC_I_RK4 if method == METHOD_RK4 else C_FRIC_I
     for _s in range(n_sub):
         for j in range(n):
             work[W_U, j] = work[W_U0, j]
@@ -678,7 +734,7 @@ def _stepped_period(method, kernels, mech_p, joint_p, limits, coef, n_sub, perio
             if again:
                 _substep(method, kernels, mech_p, joint_p, coef, h, z, tau_ext, M, work, qv, vv, cv,
                          gv)
-        _events(False, joint_p, limits, coef, n_sub, h, z, M, work, drive)
+        _events(False, friction_col, gain_col, joint_p, limits, coef, n_sub, h, z, M, work, drive)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -848,7 +904,7 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
             work[W_VE, j] = z[Z_V, j] + H * (w0 * s1 + w1 * b1 + w2 * b2) + work[W_DI, j]
             work[W_QE, j] = (z[Z_Q, j] + h * z[Z_V, j] + HH * (m0 * s1 + m1 * b1 + m2 * b2)
                              + work[W_DM, j])
-        _events(True, joint_p, limits, coef, n_sub, h, z, M, work, drive)
+        _events(True, C_FRIC_I, C_GAIN, joint_p, limits, coef, n_sub, h, z, M, work, drive)
 
 
 @nb.njit(cache=True, error_model="numpy")
