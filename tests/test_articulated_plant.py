@@ -459,15 +459,25 @@ def test_one_joint_reproduces_todays_exact_plant(limited, method):
 @pytest.mark.parametrize("method", [ap.METHOD_RK4, ap.METHOD_SPLIT])
 def test_dry_friction_holds_a_joint_below_breakaway_exactly_still(method):
     """A held torque below the static level: no motion at all (Stewart and Trinkle's
-    sticking), on both joints of the double pendulum under gravity."""
-    joints = joint_table(2, coulomb_friction_N_m=2.0, static_friction_N_m=2.0)
+    sticking), on both joints of the double pendulum under gravity, its motors driven by
+    a held duty; a still winding has no back-EMF, so each carries ``u / R`` (its L / R =
+    0.11 ms: settled to round-off within the 50 ms)."""
+    kt, R, supply = 0.0234, 2.18, 24.0
+    joints = joint_table(2, coulomb_friction_N_m=2.0, static_friction_N_m=2.0,
+                         torque_N_m_per_A=kt, emf_V_s_per_rad=0.02346, resistance_ohm=R,
+                         supply_voltage_V=supply)
     q0 = np.array([-0.3, 0.8])
-    log = run(PENDULUM_KERNELS, PENDULUM, joints, [q0, [0, 0], [0, 0]], 50, method)
+    duty = np.array([0.5, -0.5])
+    log = run(PENDULUM_KERNELS, PENDULUM, joints, [q0, [0, 0], [0, 0]], 50, method,
+              duty=np.tile(duty, (50, 1)))
     g = np.empty(2)
     pendulum_gravity(PENDULUM, q0, g)
-    assert np.all(np.abs(g) < 2.0)  # gravity's torque is below the breakaway level
+    u = duty * supply
+    # gravity's and the motors' torques are below the breakaway level
+    assert np.all(np.abs(g) + np.abs(kt * u / R) < 2.0)
     assert np.max(np.abs(log[:, ap.Z_Q, :] - q0)) < 1e-14
     assert np.max(np.abs(log[:, ap.Z_V, :])) < 1e-12
+    assert np.max(np.abs(log[-1, ap.Z_I, :] - u / R)) < 1e-12
 
 
 @pytest.mark.parametrize("method", [ap.METHOD_RK4, ap.METHOD_SPLIT])
