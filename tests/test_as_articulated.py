@@ -15,18 +15,20 @@ of the TCP-side linear model, the other RK4 on the joint-side ODE. What each may
   ``|e^z - R4| e^((k-1) z) di`` made at each of the ``n`` sub-steps, decayed alike). The
   tests allow twice that;
 * dry friction. The n-joint plant applies each sub-step's held friction torque ``f`` after
-  the sub-step's integration (its docstring's step 2): to the velocity (``-G f``, ``G = h /
-  m`` here), the position and, through the back-EMF, the current (``+ k_e h phi_2(z) / L``
-  per rad/s removed; RK4's own polynomial there). What that splitting still misses is the
-  torque that friction's own changes of current and damping torque make *within* the
-  sub-step: a bias of the friction torque by the share ``eps = (h / m)(b / 2 + k_t k_e h
-  phi_3(z) / L)`` (the response of ``L di/dt = -R i - k_e dv(t)`` to the ramp ``dv(t) = -G f
-  t / h``, integrated: ``k_e / L h^2 phi_3(z) G f``; and ``-b dv(t)`` integrated), which
-  the electrical and viscous damping ``b + k_t k_e / R`` turn into a velocity error ``dv =
-  eps F_c / (b + k_t k_e / R)``. The tests allow the position ``P dv t`` (held for the
-  run's ``t``) and the current ``2 k_e dv / R`` beyond RK4's bound. Before the back-EMF
-  term was applied (friction's velocity change seen by the current one sub-step late, a
-  first-order error) these bounds failed: 2.5e-6 m and 6.3e-5 A on the Rice paddle.
+  the sub-step's integration (its docstring's step 2): to the velocity, the position and,
+  through the back-EMF, the current (``+ k_e h phi_2(z) / L`` per rad/s removed), and
+  gives back the torque that those changes of current and of damping torque make within
+  the sub-step. Without that last part, the splitting biases the friction torque by the
+  share ``eps = (h / m)(b / 2 + k_t k_e h phi_3(z) / L)`` (the response of ``L di/dt = -R
+  i - k_e dv(t)`` to the ramp ``dv(t) = -(h f / m) t / h``, integrated, and ``-b dv(t)``
+  integrated), which the electrical and viscous damping ``b + k_t k_e / R`` turn into a
+  velocity error ``dv = eps F_c / (b + k_t k_e / R)``: the first-order bound
+  (:func:`friction_bounds`) of the position ``P dv t`` (held for the run's ``t``) and the
+  current ``2 k_e dv / R``. With it given back, classical RK4 is held to its frictionless
+  allowances; ETD4 and the split scheme to the first-order bound. Before the back-EMF term
+  (friction's velocity change seen by the current one sub-step late, a first-order error)
+  the Rice paddle was off by 2.5e-6 m and 6.3e-5 A, the PHANToM joint by 5.8e-6 m and
+  4.2e-5 A: past every bound here.
 """
 
 from __future__ import annotations
@@ -103,7 +105,8 @@ def rk4_current_bound(device, duty) -> float:
 
 
 def friction_bounds(device, duration_s) -> tuple[float, float]:
-    """The friction splitting's position and current bounds (the module's docstring)."""
+    """The friction splitting's first-order position and current bounds (the module's
+    docstring)."""
     art = as_articulated(device)
     joint = ap.device_joint_table(art)[0]
     m = art.mass_matrix(np.zeros(1))[0, 0]
@@ -137,10 +140,11 @@ def test_haptic_paddle_as_one_joint_is_the_exact_plant(friction):
     """The Rice paddle (a capstan), its current limit (1.88 A) binding and its end stops
     (+-45 mm) met. Frictionless, measured 3.0e-9 m of the 90 mm travel and 1.9e-6 A (the
     bound 4.8e-6 A); the stops' impacts add to RK4's position error, so 1e-8 m is allowed.
-    With its friction (0.15 N Coulomb, 0.2 N static, on 0.13 kg), the friction splitting's
-    bias (the module's docstring): measured 2.3e-7 m (bound 2.4e-6 m) and 2.7e-6 A (bound
-    1.3e-5 A), the periods' mean voltages within 9.6e-6 V of the exact plant's; before the
-    back-EMF term, 2.5e-6 m and 6.3e-5 A, both past the bounds."""
+    With its friction (0.15 N Coulomb, 0.2 N static, on 0.13 kg), held to the same
+    allowances: measured 2.4e-9 m and 1.9e-6 A (the first-order bound of the module's
+    docstring, 2.4e-6 m and 1.3e-5 A, is met by far), the periods' mean voltages within
+    R times the current's allowance of the exact plant's; before the back-EMF term, 2.5e-6 m
+    and 6.3e-5 A."""
     preset = get_preset("rice-haptic-paddle")
     device = preset if friction else preset.with_overrides(NO_FRICTION)
     duty = duties(0.5)
@@ -154,17 +158,13 @@ def test_haptic_paddle_as_one_joint_is_the_exact_plant(friction):
     assert np.max(np.abs(joint[:, 1])) <= device.motor.max_current * (1.0 + 1e-12)
     dx = np.max(np.abs(joint[:, 0] - exact[:, 0]))
     di = np.max(np.abs(joint[:, 1] - exact[:, 1]))
+    assert dx < 1e-8
+    assert di < rk4_current_bound(device, duty)
     if friction:
-        dx_bound, di_bound = friction_bounds(device, N_TICKS * PERIOD)
-        assert dx < dx_bound
-        assert di < di_bound + rk4_current_bound(device, duty)
         # a limited sub-step's voltage holds the current at the bound against R i and the
-        # back-EMF: its error is R times the current's allowance (measured 9.6e-6 V)
+        # back-EMF: its error is R times the current's allowance (measured 4.0e-6 V)
         dvolt = np.max(np.abs(volts[:, 0] - volts[:, 1]))
-        assert dvolt < device.motor.resistance * (di_bound + rk4_current_bound(device, duty))
-    else:
-        assert dx < 1e-8
-        assert di < rk4_current_bound(device, duty)
+        assert dvolt < device.motor.resistance * rk4_current_bound(device, duty)
 
 
 @pytest.mark.parametrize(("friction", "method"), [
@@ -175,11 +175,11 @@ def test_phantom_joint_two_is_the_exact_plant_where_rk4_is_hardest(friction, met
     (z = -0.92, RK4's |e^z - R4(z)| = 4.6e-3), the hardest case for RK4's current. Within
     the travel, without friction measured 9.4e-13 m of a 77 mm travel and 4.4e-6 A (the
     bound 8.3e-6 A); with its friction (0.048 N Coulomb, 0.06 N static, on 0.07 kg, stuck
-    at the reversals) 1.4e-6 m (bound 4.4e-6 m) and 8.8e-6 A (bound 1.9e-5 A); before the
-    back-EMF term, 5.8e-6 m and 4.2e-5 A. The friction's bias is the splitting's, not the
-    method's: ETD4 and the split scheme (their current's linear part exact; measured
-    without friction 2.7e-8 m, 2.6e-7 A and 1.0e-8 m, 2.7e-7 A) are held to the friction
-    bounds alone, measured 1.5e-6 m, 4.6e-6 A (ETD4) and 2.3e-6 m, 7.5e-6 A (split)."""
+    at the reversals) 1.4e-9 m and 4.6e-6 A; before the back-EMF term, 5.8e-6 m and 4.2e-5
+    A. ETD4 and the split scheme (their current's linear part exact; measured without
+    friction 2.7e-8 m, 2.6e-7 A and 1.0e-8 m, 2.7e-7 A) are held to the first-order bound
+    (4.4e-6 m, 1.0e-5 A): measured 3.0e-8 m, 2.5e-7 A (ETD4) and 8.2e-7 m, 2.8e-6 A
+    (split, whose mechanics' stages, once a period, do not see the friction)."""
     preset = get_preset("phantom-premium")
     device = preset if friction else preset.with_overrides(NO_FRICTION)
     duty = duties(0.05)
@@ -188,13 +188,13 @@ def test_phantom_joint_two_is_the_exact_plant_where_rk4_is_hardest(friction, met
     assert np.max(np.abs(exact[:, 0])) < device.end_stops.upper_end_stop
     dx = np.max(np.abs(joint[:, 0] - exact[:, 0]))
     di = np.max(np.abs(joint[:, 1] - exact[:, 1]))
-    if friction:
+    if method != ap.METHOD_RK4:
         dx_bound, di_bound = friction_bounds(device, N_TICKS * PERIOD)
         assert dx < dx_bound
-        rk4 = rk4_current_bound(device, duty) if method == ap.METHOD_RK4 else 0.0
-        assert di < di_bound + rk4
+        assert di < di_bound
     else:
-        assert dx < 1e-9
+        # the stick-slip events at the reversals add to RK4's error as the paddle's stops do
+        assert dx < (1e-8 if friction else 1e-9)
         assert di < rk4_current_bound(device, duty)
 
 

@@ -75,8 +75,9 @@ over ``n`` that allocate nothing.
    plant is exact there; this one is not);
 2. dry friction per joint (:mod:`hapticlab.device.friction`), the Stribeck level at
    the sub-step's start velocity: the held friction torques ``f`` change the end
-   velocities by ``-G f``, ``G = h M^-1`` (``M`` with the rotors, at the sub-step's
-   last stage), and the positions by ``-(h/2) G f``; ``f`` solves the box
+   velocities by ``-G f``, ``G`` the mobility below, about ``h M^-1`` (``M`` with the
+   rotors, at the sub-step's last stage), and the positions by about ``-(h/2) G f``;
+   ``f`` solves the box
    complementarity problem of :func:`resolve_dry_friction` joint by joint,
    projected Gauss-Seidel until it settles (at most :data:`FRICTION_SWEEPS` sweeps;
    it converges for a symmetric positive definite ``G``; one sweep where ``M`` does
@@ -88,29 +89,37 @@ over ``n`` that allocate nothing.
 
    The end currents see the velocity friction removes, through the back-EMF, as
    today's exact 1-DoF plant's do (:func:`hapticlab.engine.tick.plant_period`, ``i
-   -= f2 f``). Joint ``j``'s removed velocity ``dv_j = (G f)_j`` grows over the
-   sub-step as ``dv_j t / h`` (a held torque, a constant acceleration), and ``L di/dt
-   = -R i - k_e r (-dv_j t / h)`` gives at its end ``di_j = (k_e r / L) h phi_2(z)
-   dv_j`` (``int_0^h e^(-a (h - s)) s ds = h^2 phi_2(-a h)``, ``a = R/L``). That is
-   the exact response to the ramp, and each scheme's own but RK4's: ETD4 (Cox and
-   Matthews' weights, ``f1 N_1 + 2 f2 (N_2 + N_3) + f3 N_4`` with the stage
-   velocities ``0, h/2, h/2, h`` of the ramp, sums to ``h^2 phi_2``), ETD2RK (``h
-   phi_2 (N(a) - N(y))``) and the split scheme's closed form (the velocity linear in
-   time) integrate a ramp exactly; classical RK4 on ``di/dt = -a i + c t`` gives ``c
-   h^2 (1/2 + z/6 + z^2/24)``, its polynomial of ``phi_2``, used for RK4 so that its
-   still joint is consistent with its moving one (:data:`COEF_FIELDS`'
-   ``friction_current_A_s_per_rad`` and ``rk4_friction_current_A_s_per_rad``). Where
-   that moves the end current past ``+-I_max``, the voltage is moved once more by
-   ``(bound - i_end) / g`` within the supply, as today's plant does, the velocity's
-   response to that move neglected (second order in ``h``).
+   -= f2 f``), and the velocities and positions the torque that change of current
+   and of the damping's make within the sub-step. Joint ``j``'s velocity removed,
+   ``dv_j = (h M^-1 f)_j``, grows over the sub-step as ``dv_j t / h`` (a held torque,
+   a constant acceleration); ``L di/dt = -R i - k_e r (-dv_j t / h)`` then gives
+   ``di_j(t) = (k_e r / L) t^2 phi_2(-a t) dv_j / h`` (``a = R/L``; ``int_0^t e^(-a (t
+   - s)) s ds = t^2 phi_2(-a t)``): at the end ``(k_e r / L) h phi_2(z) dv_j``, the
+   exact response to the ramp (each scheme's own but classical RK4's, which has its
+   polynomial ``1/2 + z/6 + z^2/24`` of ``phi_2``: measured, the exact one is the
+   closer to today's exact plant); over the sub-step ``int di = (k_e r / L) h^2
+   phi_3(z) dv_j`` and ``int (h - t) di = (k_e r / L) h^3 phi_4(z) dv_j``. Their
+   torque ``k_t r di`` and the damping's ``b dv_j t / h`` give back ``h M^-1 D_v dv``
+   of the velocity and ``h M^-1 D_q dv`` of the position, ``D_v = b/2 + k_t r k_e r h
+   phi_3(z) / L``, ``D_q = b h/6 + k_t r k_e r h^2 phi_4(z) / L`` (diagonal; a share
+   ``h M^-1 D_v`` of ``dv``, 5e-5 on the Rice paddle and 1.4e-4 on the PHANToM's joint
+   2 as one joint). So the friction problem is solved with the mobility ``G = h M^-1
+   - h M^-1 D_v h M^-1`` (symmetric, positive definite while that share is below 1),
+   to first order in that share: the end velocity ``v - G f``, the position ``- (h/2)
+   dv + h M^-1 D_q dv`` and the current ``+ (k_e r / L) h phi_2(z) dv``. Where that
+   moves the end current past ``+-I_max``, the voltage is moved once more by ``du =
+   (bound - i_end) / g`` within the supply, as today's plant does, and the current's
+   change ``du (1 - e^(-a t)) / R`` adds its torque's integral and first moment, ``k_t
+   r du (h - h phi_1(z)) / R`` and ``k_t r du (h^2/2 - h^2 phi_2(z)) / R``, to the
+   velocity and position through ``M^-1`` (and to the port work). Measured on one
+   joint against today's exact plant (tests/test_as_articulated.py): with friction,
+   the frictionless accuracy; before, friction's velocity change reached the current
+   one sub-step late (a first-order error: 2.5e-6 m and 6.3e-5 A on the Rice paddle).
 
-   Neglected: the torque that friction's own change of current and of damping torque
-   makes *within* the sub-step (``k_t r`` times ``int di dt = (k_e r / L) h^2
-   phi_3(z) dv``, and ``b dv h / 2``): a bias of the friction torque by the share
-   ``h M^-1 (b/2 + k_t r k_e r h phi_3(z) / L)`` (5e-5 on the Rice paddle, 1.4e-4 on
-   the PHANToM's joint 2 as one joint: tests/test_as_articulated.py, which bounds
-   it); and (new) the change of ``M``, ``c`` and ``g`` that the friction's
-   displacement makes;
+   Neglected: the second order in the share ``h M^-1 D_v``; the change of ``M``, ``c``
+   and ``g`` that the friction's displacement makes; a still joint whose voltage the
+   current limit moves gets the torque change's velocity too (it is then no longer
+   exactly still);
 3. the end stops per joint (:mod:`hapticlab.device.end_stops`): a sub-step that
    ends past a stop ends on it, its velocity into the stop removed (plastic); then
    the device's coupled limits ``a . q <= b`` (a parallelogram's ``q2 - q3``,
@@ -229,10 +238,11 @@ D_VOLTAGE, D_FRICTION, D_SATURATED, D_LIMITED, D_END_STOP, D_WORK = range(len(DR
 COEF_FIELDS = ("E", "E_half", "Q_half", "f1", "f2", "f3", "Q_full", "phi2_h", "gain_A_per_V",
                "rk4_gain_A_per_V",
                "inv_L", "R_over_L", "emf_ratio", "torque_ratio", "rotor_reflected",
-               "L_over_R", "friction_current_A_s_per_rad", "rk4_friction_current_A_s_per_rad")
+               "L_over_R", "friction_current_A_s_per_rad",
+               "friction_velocity_drag_N_m_s_per_rad", "friction_position_drag_N_m_s2_per_rad")
 (C_E, C_E2, C_Q2, C_F1, C_F2, C_F3, C_Q1, C_P2, C_GAIN, C_GAIN_RK4,
- C_INV_L, C_R_L, C_EMF, C_TORQUE, C_ROTOR, C_L_R, C_FRIC_I, C_FRIC_I_RK4) = range(
-    len(COEF_FIELDS))
+ C_INV_L, C_R_L, C_EMF, C_TORQUE, C_ROTOR, C_L_R, C_FRIC_I, C_DRAG_V,
+ C_DRAG_Q) = range(len(COEF_FIELDS))
 
 #: the rows of the scratch ``work`` (rows, n), then an (n, n) block: every vector the
 #: period needs is a row here, addressed by these offsets (no array views in the loops:
@@ -295,9 +305,10 @@ def electrical_coefficients(joint_p, h, coef):
     ``f2 = h (phi_2 - 2 phi_3)``, ``f3 = h (4 phi_3 - phi_2)``; ETD2's ``h phi_1(z)``
     and ``h phi_2(z)``; the end current per volt held, ``(1 - e^z) / R``; and the
     drive's constants the rates read (``1/L``, ``R/L``, ``k_e r``, ``k_t r``,
-    ``J_rotor r^2``, ``L/R``); the end current per rad/s that a torque held over the
-    sub-step removes, ``k_e r h phi_2(z) / L`` and RK4's ``k_e r (h/L)(1/2 + z/6 +
-    z^2/24)`` (the module docstring's step 2)."""
+    ``J_rotor r^2``, ``L/R``); for dry friction (the module docstring's step 2) the
+    end current per rad/s that a torque held over the sub-step removes, ``k_e r h
+    phi_2(z) / L``, and the drags ``D_v = b/2 + k_t r k_e r h phi_3(z) / L`` and ``D_q
+    = b h/6 + k_t r k_e r h^2 phi_4(z) / L``."""
     for j in range(joint_p.shape[0]):
         R = joint_p[j, J_R]
         L = joint_p[j, J_L]
@@ -323,10 +334,22 @@ def electrical_coefficients(joint_p, h, coef):
         coef[j, C_TORQUE] = joint_p[j, J_KT] * r  # joint torque per ampere (N m/A)
         coef[j, C_ROTOR] = joint_p[j, J_ROTOR] * r * r  # the rotor at the joint (kg m^2)
         # the end current per unit of velocity that a torque held over the sub-step
-        # removes by its end, ramped linearly (the module docstring's step 2): the
-        # exact closed form (ETD4, ETD2, split: their response to a ramp) and RK4's
+        # removes by its end, ramped linearly (the module docstring's step 2)
         coef[j, C_FRIC_I] = coef[j, C_EMF] * h * p2 / L
-        coef[j, C_FRIC_I_RK4] = coef[j, C_EMF] * h / L * (0.5 + z / 6.0 + z * z / 24.0)
+        # the torque that change of current and the damping's make within the sub-step,
+        # per rad/s removed: integrated (velocity) and its first moment (position)
+        if abs(z) <= 1.0:
+            p4 = 0.0
+            term = 1.0
+            for m in range(30):
+                p4 += term / ((m + 1) * (m + 2) * (m + 3) * (m + 4))
+                term *= z / (m + 1)
+        else:
+            p4 = (p3 - 1.0 / 6.0) / z
+        b = joint_p[j, J_DAMPING]
+        coupling = coef[j, C_TORQUE] * coef[j, C_EMF] / L
+        coef[j, C_DRAG_V] = 0.5 * b + coupling * h * p3
+        coef[j, C_DRAG_Q] = b * h / 6.0 + coupling * h * h * p4
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -508,9 +531,11 @@ def _substep(method, kernels, mech_p, joint_p, coef, h, z, tau_ext, M, work, qv,
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _mobility(M, work, h, n):
-    """``G = h M^-1`` into the scratch's last n rows, column by column from the
-    Cholesky factor in ``M`` (rows ``W_RHS`` and ``W_C`` are its scratch)."""
+def _mobility(M, work, coef, h, n):
+    """The friction's mobility ``G_eff = G - G D G`` into the scratch's last n rows,
+    ``G = h M^-1`` column by column from the Cholesky factor in ``M`` (rows ``W_RHS``
+    and ``W_C`` are its scratch), ``D = diag(coef[:, C_DRAG_V])`` (the module
+    docstring's step 2)."""
     for c in range(n):
         for r in range(n):
             work[W_RHS, r] = 0.0
@@ -518,14 +543,19 @@ def _mobility(M, work, h, n):
         _factor_solve(M, work, W_RHS, W_C, n)
         for r in range(n):
             work[WORK_SIZE + r, c] = h * work[W_C, r]
+            work[W_RHS, r] = coef[r, C_DRAG_V] * h * work[W_C, r]
+        _factor_solve(M, work, W_RHS, W_C, n)
+        for r in range(n):
+            work[WORK_SIZE + r, c] -= h * work[W_C, r]
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _resolve_friction(joint_p, coef, current_col, gain_col, work, z, h, n):
+def _resolve_friction(joint_p, coef, current_col, gain_col, M, work, z, h, n):
     """The sub-step's held dry-friction torques ``work[W_F]`` (the module docstring's
     step 2), ``G = h M^-1`` in the scratch's last n rows, and their effect on the end
-    state; ``coef[:, current_col]`` is the end current per rad/s of velocity so removed,
-    ``coef[:, gain_col]`` the method's end current per volt held with the joint still."""
+    state (``M`` holds the Cholesky factor of ``M``); ``coef[:, current_col]`` is the
+    end current per rad/s of velocity so removed, ``coef[:, gain_col]`` the method's end
+    current per volt held with the joint still."""
     G0 = WORK_SIZE
     for r in range(n):
         work[W_FREE, r] = work[W_VE, r]  # the end velocity without friction
@@ -548,14 +578,21 @@ def _resolve_friction(joint_p, coef, current_col, gain_col, work, z, h, n):
         # "not (<=)": a NaN (a diverged run) ends the sweeps too
         if not change > 1e-15 * scale:
             break
+    # the torques' own velocity change h M^-1 f (W_X), and h M^-1 (D_q h M^-1 f) (W_C)
+    for r in range(n):
+        work[W_RHS, r] = h * work[W_F, r]
+    _factor_solve(M, work, W_RHS, W_X, n)
+    for r in range(n):
+        work[W_RHS, r] = h * coef[r, C_DRAG_Q] * work[W_X, r]
+    _factor_solve(M, work, W_RHS, W_C, n)
     for r in range(n):
         dv = 0.0
         for k in range(n):
             dv += work[G0 + r, k] * work[W_F, k]
         work[W_VE, r] = work[W_FREE, r] - dv
-        work[W_QE, r] -= 0.5 * h * dv
+        work[W_QE, r] -= 0.5 * h * work[W_X, r] - work[W_C, r]
         # the back-EMF of the velocity removed: less back-EMF, more current
-        work[W_IE, r] += coef[r, current_col] * dv
+        work[W_IE, r] += coef[r, current_col] * work[W_X, r]
         level = work[W_LEVEL, r]
         if level > 0.0 and abs(work[W_F, r]) < level and z[Z_V, r] == 0.0:
             # stuck all through the sub-step: exactly still (the linear correction's
@@ -645,11 +682,28 @@ def _events(split, current_col, gain_col, joint_p, limits, coef, n_sub, h, z, M,
             any_friction = True
     if any_friction:
         if not split:
-            _mobility(M, work, h, n)  # the split scheme's is the period's, formed once
-        _resolve_friction(joint_p, coef, current_col, gain_col, work, z, h, n)
-        # friction moved an end current past the limit (through back-EMF): move the
-        # voltage once more, the end current affine in it (as today's 1-DoF plant)
+            _mobility(M, work, coef, h, n)  # the split scheme's is the period's, formed once
+        _resolve_friction(joint_p, coef, current_col, gain_col, M, work, z, h, n)
+        # the port work of friction's change of current (its integral and first moment,
+        # k_t r int di = h (D_v - b/2) dv and k_t r int (h - t) di = h (D_q - b h/6) dv)
         for j in range(n):
+            b = joint_p[j, J_DAMPING]
+            k_int = h * (coef[j, C_DRAG_V] - 0.5 * b) * work[W_X, j]
+            k_mom = h * (coef[j, C_DRAG_Q] - b * h / 6.0) * work[W_X, j]
+            if split:
+                work[W_KI, j] += k_int
+                work[W_KM, j] += k_mom
+            else:
+                vb = work[W_VE, j]
+                work[W_POWER, j] += vb * k_int - (vb - z[Z_V, j]) * k_mom / h
+        # friction moved an end current past the limit (through back-EMF): move the
+        # voltage once more, the end current affine in it (as today's 1-DoF plant), and
+        # the torque of that current's change, its integral ``du (h - h phi_1) / R`` and
+        # first moment ``du (h^2/2 - h^2 phi_2) / R``, on the velocity and position
+        moved = False
+        for j in range(n):
+            work[W_RHS, j] = 0.0
+            work[W_LIMA, j] = 0.0
             imax = joint_p[j, J_IMAX]
             ie = work[W_IE, j]
             if ie > imax or ie < -imax:
@@ -660,6 +714,24 @@ def _events(split, current_col, gain_col, joint_p, limits, coef, n_sub, h, z, M,
                     work[W_U, j] = u
                     work[W_IE, j] = bound
                     drive[D_LIMITED, j] = 1.0
+                    scale = coef[j, C_TORQUE] * du / joint_p[j, J_R]
+                    work[W_RHS, j] = scale * (h - coef[j, C_Q1])
+                    work[W_LIMA, j] = scale * h * (0.5 * h - coef[j, C_P2])
+                    moved = True
+        if moved:
+            for j in range(n):
+                if split:
+                    work[W_KI, j] += work[W_RHS, j]
+                    work[W_KM, j] += work[W_LIMA, j]
+                else:
+                    vb = work[W_VE, j]
+                    work[W_POWER, j] += (vb * work[W_RHS, j]
+                                         - (vb - z[Z_V, j]) * work[W_LIMA, j] / h)
+            _factor_solve(M, work, W_RHS, W_C, n)
+            _factor_solve(M, work, W_LIMA, W_LIMW, n)
+            for j in range(n):
+                work[W_VE, j] += work[W_C, j]
+                work[W_QE, j] += work[W_LIMW, j]
     if not split:
         for j in range(n):
             pw = work[W_POWER, j]
@@ -697,7 +769,6 @@ def _stepped_period(method, kernels, mech_p, joint_p, limits, coef, n_sub, perio
     n = z.shape[1]
     h = period / n_sub
     gain_col = C_GAIN_RK4 if method == METHOD_RK4 else C_GAIN
-    friction_col = C_FRIC_I_RK4 if method == METHOD_RK4 else C_FRIC_I
     for _s in range(n_sub):
         for j in range(n):
             work[W_U, j] = work[W_U0, j]
@@ -734,7 +805,7 @@ def _stepped_period(method, kernels, mech_p, joint_p, limits, coef, n_sub, perio
             if again:
                 _substep(method, kernels, mech_p, joint_p, coef, h, z, tau_ext, M, work, qv, vv, cv,
                          gv)
-        _events(False, friction_col, gain_col, joint_p, limits, coef, n_sub, h, z, M, work, drive)
+        _events(False, C_FRIC_I, gain_col, joint_p, limits, coef, n_sub, h, z, M, work, drive)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -863,7 +934,7 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
         mid = 0.5 * (work[W_S2, j] + work[W_S3, j])
         work[W_S2, j] = -3.0 * s1 + 4.0 * mid - s4  # s2, s3 now hold p's coefficients
         work[W_S3, j] = 2.0 * s1 - 4.0 * mid + 2.0 * s4
-    _mobility(M, work, h, n)  # G = h M_0^-1, held over the period
+    _mobility(M, work, coef, h, n)  # G = h M_0^-1, held over the period
     inv_sub = 1.0 / n_sub
     HH = H * H
     for _k in range(n_sub):
