@@ -698,6 +698,7 @@ def test_port_work_balances_kinetic_energy_and_coulomb_friction(method):
     m = p[0] + 1.03e-6 * 11.2**2
     balance = 0.5 * m * (v[-1] ** 2 - v[0] ** 2) + fc * (q[-1] - q[0])
     work = np.sum(drive[:, ap.D_WORK, 0])
-    # measured 5.0e-8 (RK4: its friction step is first order) and 8.4e-9 (split) of it;
-    # with the sign of RK4's friction share flipped, the bound fails (mutation run)
+    # measured 4.8e-8 (RK4: its friction step is first order) and 8.6e-9 (split) of it;
+    # with the sign of RK4's friction share flipped, or of the work of friction's change
+    # of current (its back-EMF term), the bound fails (mutation run)
     assert abs(work - balance) < 1e-6 * balance, (work, balance)
