@@ -8,7 +8,7 @@ the noise, the kinematic measurement (numpy matrix products over the device's pu
 ``held_start`` and the delay line are re-stated here from the module docstrings'
 equations, and the signals are named here. What it shares with the compiled loop is
 what the loop is not: the law's kernel (``law.step``), the mechanism and the plant's
-period (:func:`hapticlab.engine.articulated_plant.articulated_period`).
+period (:func:`hapticlab.engine.articulated_plant.articulated_step`).
 """
 
 import numpy as np
@@ -16,6 +16,7 @@ import numpy as np
 from hapticlab.device.amplifier import duty_to_voltage
 from hapticlab.engine import articulated_plant as ap
 from hapticlab.environment.plane import planes_force
+from hapticlab.mechanism.base import dynamics_kernel
 
 
 def _filter_a(cutoff, period):
@@ -59,7 +60,8 @@ def reference_run(device, law, hand, duration, period, substeps=10,
     out_layout = law.output
     table = law.environment_table
     mech = device.mechanism
-    kernels = mech.kernels
+    dynamics = dynamics_kernel(mech)
+    limits = ap.coupled_limit_table(device)
     mech_p = mech.parameters()
     joint_p = ap.device_joint_table(device)
     coef = np.empty((n, len(ap.COEF_FIELDS)))
@@ -138,9 +140,8 @@ def reference_run(device, law, hand, duration, period, substeps=10,
                             ("out", out)):
             rec[name][k] = value
         # 4. integrate
-        ap.articulated_period(method_code, kernels.mass_matrix, kernels.bias_torque,
-                              kernels.gravity_torque, mech_p, joint_p, coef, substeps,
-                              period, z, np.ascontiguousarray(duty), tau_ext, M, work, drive)
+        ap.articulated_step(method_code, dynamics, mech_p, joint_p, limits, coef, substeps,
+                            period, z, np.ascontiguousarray(duty), tau_ext, M, work, drive)
         for name, row in (("voltage", ap.D_VOLTAGE), ("friction", ap.D_FRICTION),
                           ("saturated", ap.D_SATURATED), ("limited", ap.D_LIMITED),
                           ("stop", ap.D_END_STOP)):

@@ -642,43 +642,6 @@ def test_rk4_past_its_stability_bound_gives_a_non_finite_state_not_an_exception(
 
 
 @pytest.mark.parametrize("method", [ap.METHOD_RK4, ap.METHOD_SPLIT])
-def test_the_three_kernel_call_is_the_fused_call_of_their_composition(method):
-    """``articulated_period`` (the first tranche's call: three kernels, no coupled
-    limit) and ``articulated_step`` with :func:`compose_dynamics` of the same three give
-    the same state and drive, bit for bit (friction and stops on, a current-limited
-    duty)."""
-    dev = phantom()
-    mech = dev.mechanism
-    kern = mech.kernels
-    joints = ap.device_joint_table(dev)
-    n = 3
-    coef = np.empty((n, len(ap.COEF_FIELDS)))
-    ap.electrical_coefficients(joints, PERIOD / N_SUB, coef)
-    composed = compose_dynamics(kern.mass_matrix, kern.bias_torque, kern.gravity_torque)
-    states = []
-    for call in ("period", "step"):
-        z = np.array([[0.1, 0.2, 0.5], [0.5, -1.0, 2.0], [0.0] * 3])
-        M, work = np.empty((n, n)), np.zeros((ap.WORK_SIZE + n, n))
-        drive = np.zeros((len(ap.DRIVE_ROWS), n))
-        trace = []
-        for tick in range(30):
-            duty = np.array([0.4, -0.3, 0.2]) * math.sin(0.3 * tick)
-            tau = np.array([0.01, 0.0, -0.02])
-            if call == "period":
-                ap.articulated_period(method, kern.mass_matrix, kern.bias_torque,
-                                      kern.gravity_torque, mech.parameters(), joints, coef,
-                                      N_SUB, PERIOD, z, duty, tau, M, work, drive)
-            else:
-                ap.articulated_step(method, composed, mech.parameters(), joints,
-                                    np.zeros((0, n + 1)), coef, N_SUB, PERIOD, z, duty, tau,
-                                    M, work, drive)
-            trace.append(np.concatenate([z.ravel(), drive.ravel()]))
-        states.append(np.array(trace))
-    assert np.any(states[0][:, 9 + 3 * ap.D_LIMITED:9 + 3 * ap.D_LIMITED + 3] == 1.0)
-    np.testing.assert_array_equal(states[0], states[1])
-
-
-@pytest.mark.parametrize("method", [ap.METHOD_RK4, ap.METHOD_SPLIT])
 def test_port_work_balances_kinetic_energy_and_coulomb_friction(method):
     """The work-energy theorem on one driven joint of constant inertia ``m`` (rotor in),
     no damping or gravity, Coulomb friction ``F_c`` and a held duty that drives it

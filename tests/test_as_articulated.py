@@ -1,6 +1,6 @@
 """n = 1 is the same physics: a 1-DoF preset as one articulated joint (Device.as_articulated,
 the motor shaft through the slider), integrated by the n-joint plant
-(hapticlab.engine.articulated_plant.articulated_period: classical RK4, 10 sub-steps a
+(hapticlab.engine.articulated_plant.articulated_step: classical RK4, 10 sub-steps a
 period, the windings' current limit, dry friction, end stops), against today's 1-DoF
 plant (hapticlab.engine.tick.plant_period built by hapticlab.engine.setup.plant_model:
 the exact zero-order hold of the linear part), under the same duties held per period.
@@ -44,6 +44,7 @@ from hapticlab.engine import articulated_plant as ap
 from hapticlab.engine.plant_layout import PERIOD_DRIVE_SIZE, W_VOLTAGE
 from hapticlab.engine.setup import plant_model
 from hapticlab.engine.tick import plant_period
+from hapticlab.mechanism.base import dynamics_kernel
 from hapticlab.operator import ForceOperator
 from hapticlab.signals import Hold
 
@@ -53,6 +54,10 @@ H = PERIOD / N_SUB
 N_TICKS = 500  # 0.5 s
 NO_FRICTION = {"coulomb_friction": 0.0, "static_friction": 0.0}
 
+
+
+#: a one-joint device has no coupled limit
+NO_LIMITS = np.zeros((0, 2))
 
 def duties(amplitude: float) -> np.ndarray:
     """A 3 Hz sine plus an 11 Hz square wave (duty steps that start current transients)."""
@@ -70,7 +75,7 @@ def both(device, duty, force_N=0.0, method=ap.METHOD_RK4):
     drive1 = np.zeros(PERIOD_DRIVE_SIZE)
     art = as_articulated(device)
     P = device.ratio
-    kernels, mech_p = art.mechanism.kernels, art.mechanism.parameters()
+    dynamics, mech_p = dynamics_kernel(art.mechanism), art.mechanism.parameters()
     joint_p = ap.device_joint_table(art)
     coef = np.empty((1, len(ap.COEF_FIELDS)))
     ap.electrical_coefficients(joint_p, H, coef)
@@ -84,9 +89,9 @@ def both(device, duty, force_N=0.0, method=ap.METHOD_RK4):
     for d in duty:
         plant_period(model.plant_p, model.phi, model.g0, model.g1, model.gram, N_SUB, PERIOD,
                      z1, f_ref, 0, float(d), drive1)
-        ap.articulated_period(method, kernels.mass_matrix, kernels.bias_torque,
-                              kernels.gravity_torque, mech_p, joint_p, coef, N_SUB, PERIOD, z,
-                              np.array([float(d)]), tau_ext, M, work, drive)
+        ap.articulated_step(method, dynamics, mech_p, joint_p,
+                            NO_LIMITS, coef, N_SUB, PERIOD, z, np.array([float(d)]), tau_ext,
+                            M, work, drive)
         exact.append(z1[[0, 2]].copy())
         joint.append(np.array([P * z[ap.Z_Q, 0], z[ap.Z_I, 0]]))
         limited[0] += int(drive1[3])
@@ -209,7 +214,7 @@ def test_a_stuck_joint_carries_the_current_of_its_still_winding(method):
     back-EMF)."""
     device = get_preset("phantom-premium")
     art = as_articulated(device)
-    kernels, mech_p = art.mechanism.kernels, art.mechanism.parameters()
+    dynamics, mech_p = dynamics_kernel(art.mechanism), art.mechanism.parameters()
     joint_p = ap.device_joint_table(art)
     coef = np.empty((1, len(ap.COEF_FIELDS)))
     ap.electrical_coefficients(joint_p, H, coef)
@@ -228,9 +233,9 @@ def test_a_stuck_joint_carries_the_current_of_its_still_winding(method):
     allowed = (2.0 * u / R * abs(r4**N_SUB - math.exp(N_SUB * zh))
                if method == ap.METHOD_RK4 else 1e-12)
     for k in range(100):
-        ap.articulated_period(method, kernels.mass_matrix, kernels.bias_torque,
-                              kernels.gravity_torque, mech_p, joint_p, coef, N_SUB, PERIOD, z,
-                              np.array([duty]), np.zeros(1), M, work, drive)
+        ap.articulated_step(method, dynamics, mech_p, joint_p,
+                            NO_LIMITS, coef, N_SUB, PERIOD, z, np.array([duty]), np.zeros(1),
+                            M, work, drive)
         assert z[ap.Z_Q, 0] == 0.0 and z[ap.Z_V, 0] == 0.0
         if k == 0:
             assert abs(z[ap.Z_I, 0] - first) < allowed

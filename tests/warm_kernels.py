@@ -24,27 +24,89 @@ package's sources, ``hapticlab._numba_cache``).
 
 from __future__ import annotations
 
+import ast
 import importlib
-import pkgutil
 import sys
+from pathlib import Path
 
 import hapticlab
 
-#: the modules of the ``articulated`` share: the n-joint plant and its importers
-ARTICULATED = ("hapticlab.engine.articulated_plant", "hapticlab.engine.articulated_run",
-               "hapticlab.scenario_articulated")
+#: the n-joint plant: the largest compile, which the ``articulated`` share makes first
+PLANT = "hapticlab.engine.articulated_plant"
+
+
+def _module_level_imports(name: str, path: Path, modules: set[str]) -> set[str]:
+    """The package modules ``name`` imports when it is imported: its module-level
+    ``import`` statements (under ``if``/``try`` too, but not ``if TYPE_CHECKING:``);
+    imports inside functions run later and compile nothing at import."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found: set[str] = set()
+
+    def visit(body):
+        for node in body:
+            if isinstance(node, ast.If):
+                if "TYPE_CHECKING" not in ast.unparse(node.test):
+                    visit(node.body)
+                visit(node.orelse)
+            elif isinstance(node, ast.Try):
+                visit(node.body)
+            elif isinstance(node, ast.Import):
+                found.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    parts = package.split(".")
+                    parts = parts[:len(parts) - node.level + 1]
+                    base = ".".join(parts + ([node.module] if node.module else []))
+                for a in node.names:
+                    found.add(f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base)
+
+    visit(ast.parse(path.read_text(), str(path)).body)
+    out = set()
+    for target in found:
+        while target not in modules and "." in target:
+            target = target.rpartition(".")[0]
+        if target in modules:
+            out.add(target)
+    return out
+
+
+def _package_modules() -> dict[str, Path]:
+    root = Path(hapticlab.__file__).parent
+    out = {}
+    for path in sorted(root.rglob("*.py")):
+        parts = list(path.relative_to(root.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        if parts[-1] != "__main__":
+            out[".".join(parts)] = path
+    return out
 
 
 def modules(share: str) -> list[str]:
-    """The package's modules in ``share`` (module docstring), sorted."""
-    names = sorted(m.name for m in pkgutil.walk_packages(hapticlab.__path__, "hapticlab.")
-                   if not m.name.endswith("__main__"))
+    """The package's modules in ``share`` (module docstring): ``articulated`` is the
+    plant and every module that imports it (directly or not) when imported, so that the
+    ``rest`` share never compiles the plant beside it."""
+    files = _package_modules()
+    names = set(files)
+    graph = {n: _module_level_imports(n, p, names) for n, p in files.items()}
+    needs_plant: dict[str, bool] = {}
+
+    def reaches(n, seen=()):
+        if n == PLANT:
+            return True
+        if n not in needs_plant:
+            needs_plant[n] = any(reaches(t, seen + (n,)) for t in graph[n] if t not in seen)
+        return needs_plant[n]
+
+    articulated = sorted(n for n in names if reaches(n))
+    articulated.remove(PLANT)
     if share == "articulated":
-        return [n for n in ARTICULATED if n in names]
+        return [PLANT, *articulated]
     if share == "rest":
-        return [n for n in names if n not in ARTICULATED]
+        return sorted(names - set(articulated) - {PLANT})
     if share == "all":
-        return names
+        return sorted(names)
     raise SystemExit(f"warm_kernels: share = {share!r} is not allowed: must be one of "
                      "articulated, rest, all")
 

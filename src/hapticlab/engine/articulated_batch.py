@@ -5,9 +5,11 @@ single-run loop (:func:`.tick.run_loop`) on each in a numba ``prange``, so a bat
 and a single run agree exactly. :func:`simulate_articulated_batch` is the same for
 n-joint devices: each run's set-up is the single run's own
 (:func:`.articulated_setup.articulated_setup`, every check included), the set-ups are
-stacked along a leading axis, and a ``prange`` over the runs calls the single run's
-compiled loop (:func:`.articulated_tick.articulated_loop`) on each run's slice, on every
-core. The logs are named by the single run's own function
+stacked along a leading axis, and one compiled loop over the runs calls the single run's
+compiled loop (:func:`.articulated_tick.articulated_loop`) on each run's slice, one after
+another: a ``prange`` (numba's ``parallel=True``) tripled this kernel's cold compile
+(31 s of CPU against about 10), which every fresh machine pays, while the sweeps already
+spread their points over processes (Dask). The logs are named by the single run's own function
 (``articulated_run.result_from_logs``), so every signal of every run is the single
 run's bit for bit (``tests/test_sweep_ndof.py`` checks each with ``np.array_equal``).
 
@@ -33,6 +35,7 @@ from numba import types
 from ..controllers.base import KERNEL_TYPE
 from ..device.joint_sensors import initial_sensor_state
 from ..errors import ParameterError
+from ..mechanism.base import dynamics_kernel
 from . import articulated_plant as ap
 
 # the single run's naming of its logs (private there: asked to be made public)
@@ -58,22 +61,23 @@ class ArticulatedRun:
 _RO2 = types.Array(types.float64, 2, "C", readonly=True)
 _M2, _M3, _M4 = types.float64[:, ::1], types.float64[:, :, ::1], types.float64[:, :, :, ::1]
 _BATCH_SIGNATURE = types.void(
-    types.int64, ap.MASS_MATRIX_TYPE, ap.BIAS_TORQUE_TYPE, ap.GRAVITY_TORQUE_TYPE,
-    FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, _RO2, _M3, _M3, types.int64, types.float64,
+    types.int64, ap.DYNAMICS_TYPE, ap.GRAVITY_TORQUE_TYPE,
+    FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, _RO2, _M3, _M2, _M3, types.int64, types.float64,
     KERNEL_TYPE, _RO2, _M2, _M3, _M2, _M3, _M3, _M3, _M3, _M3, types.float64[::1],
     types.int64[::1], types.boolean[::1], _M3, _M3, _M4, _M4, _M3)
 
 
-@nb.njit(_BATCH_SIGNATURE, parallel=True, cache=True)
-def _run_batch(method, mass_matrix, bias_torque, gravity_torque, forward_kinematics,
-               jacobian, mech_p, joint_p, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
+@nb.njit(_BATCH_SIGNATURE, cache=True)
+def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
+               jacobian, mech_p, joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
                meas, sens_p, sens_s, ft_p, ft_s, hand_p, ramp_time, delay, held_start, z,
                noise, log_joint, log_task, log_out):
     # each run is the single run's loop on its own slice; the states are the runs' own
     # (fresh copies made by the caller), so no run reads another's numbers
-    for r in nb.prange(z.shape[0]):
-        articulated_loop(method, mass_matrix, bias_torque, gravity_torque,
-                         forward_kinematics, jacobian, mech_p[r], joint_p[r], coef[r], n_sub,
+    for r in range(z.shape[0]):
+        articulated_loop(method, dynamics, gravity_torque,
+                         forward_kinematics, jacobian, mech_p[r], joint_p[r], limits, coef[r],
+                         n_sub,
                          period, law, ctrl_p[r], ctrl_s[r], env[r], meas[r], sens_p[r],
                          sens_s[r], ft_p[r], ft_s[r], hand_p[r], ramp_time[r], delay[r],
                          held_start[r], z[r], noise[r], log_joint[r], log_task[r],
@@ -147,9 +151,10 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
     logs_task = np.zeros((len(runs), samples) + _log_shape("task", task))
     logs_out = np.zeros((len(runs), samples, law.output.size))
     _run_batch(
-        first.method, kernels.mass_matrix, kernels.bias_torque, kernels.gravity_torque,
+        first.method, dynamics_kernel(first.device.mechanism), kernels.gravity_torque,
         kernels.forward_kinematics, kernels.jacobian, mech_p,
-        _stack([s.joint_p for s in setups]), _stack([s.coef for s in setups]),
+        _stack([s.joint_p for s in setups]), ap.coupled_limit_table(first.device),
+        _stack([s.coef for s in setups]),
         first.substeps, first.period, law.kernel, ctrl_p, ctrl_s,
         _stack([s.law.environment_table for s in setups]),
         _stack([s.law.new_measurement() for s in setups]),

@@ -140,9 +140,11 @@ problem, and a joint's stop and a coupled limit solved together.
 
 **Calling the mechanism.** :func:`articulated_step` takes its fused kernel as a
 numba first-class function of the type :data:`DYNAMICS_TYPE`;
-:func:`articulated_period` (the first tranche's call, kept) its three kernels, of the
-types :data:`MASS_MATRIX_TYPE`, :data:`BIAS_TORQUE_TYPE` and
-:data:`GRAVITY_TORQUE_TYPE`, so that every loop here is compiled and cached once
+a mechanism without a fused kernel gets the composition of its three
+(:func:`hapticlab.mechanism.base.dynamics_kernel`). The first tranche's three-kernel
+call (``articulated_period``) is gone: each eager entry point compiles the whole
+period once more (the n-joint plant's cold compile went from 165 s to 72 s of CPU
+without it), and nothing but its own test called it. So every loop here is compiled and cached once
 for all mechanisms (as the control laws are, :mod:`hapticlab.controllers.base`: a
 kernel closed over or passed as a dispatcher keys numba's on-disk cache by an
 object a later process cannot find).
@@ -391,7 +393,7 @@ def _factor_solve(F, W, rb, rx, n):
 def _evaluate(kernels, mech_p, qv, vv, M, cv, gv):
     """``M(q)``, ``c(q, v)``, ``g(q)`` at the stage rows ``qv``, ``vv``: ``kernels`` is
     ``(dynamics,)``, the fused kernel, or ``(mass_matrix, bias_torque,
-    gravity_torque)``, called in turn (:func:`articulated_period`'s older call). Chosen
+    gravity_torque)``, called in turn (the three-kernel form; no entry point uses it now). Chosen
     when numba compiles the caller (:func:`_overload_evaluate`), not at run time; this
     body is the same in Python (``NUMBA_DISABLE_JIT``)."""
     if len(kernels) == 1:
@@ -981,7 +983,7 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
 @nb.njit(cache=True, error_model="numpy")
 def _period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, duty, tau_ext, M,
             work, drive):
-    """The one period of :func:`articulated_step` and :func:`articulated_period`."""
+    """The one period of :func:`articulated_step`."""
     n = z.shape[1]
     # the only array views of the period: the stage rows and the stage matrix the
     # mechanism's kernels write (each view costs two atomic reference counts)
@@ -1031,21 +1033,6 @@ def articulated_step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, per
     """
     _period(method, (dynamics,), mech_p, joint_p, limits, coef, n_sub, period, z, duty,
             tau_ext, M, work, drive)
-
-
-_PERIOD_SIGNATURE = types.void(
-    types.int64, MASS_MATRIX_TYPE, BIAS_TORQUE_TYPE, GRAVITY_TORQUE_TYPE, READONLY_VECTOR,
-    MATRIX, MATRIX, types.int64, types.float64, MATRIX, VECTOR, VECTOR, MATRIX, MATRIX, MATRIX)
-
-
-@nb.njit(_PERIOD_SIGNATURE, cache=True)
-def articulated_period(method, mass_matrix, bias_torque, gravity_torque, mech_p, joint_p, coef,
-                       n_sub, period, z, duty, tau_ext, M, work, drive):
-    """:func:`articulated_step` with the mechanism's three kernels called in turn and
-    no coupled limit: the call of the first tranche, kept."""
-    # M[:0]: no coupled limit (an empty table of the same type, without an allocation)
-    _period(method, (mass_matrix, bias_torque, gravity_torque), mech_p, joint_p, M[:0], coef,
-            n_sub, period, z, duty, tau_ext, M, work, drive)
 
 
 _RUN_SIGNATURE = types.void(

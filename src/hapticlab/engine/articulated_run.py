@@ -20,7 +20,7 @@ Tick ``k`` at ``t_k = k T``, in the 1-DoF tick's order (:mod:`hapticlab.engine.t
    ``b`` are part of the plant's exact linear step: here they are sampled at ``t_k``
    (an explicit coupling; stable while ``B T / m`` and ``K T^2 / m`` stay small for
    the task mass ``m``, 30-142 g on the PHANToM);
-4. *integrate*: :func:`hapticlab.engine.articulated_plant.articulated_period` with the
+4. *integrate*: :func:`hapticlab.engine.articulated_plant.articulated_step` with the
    duties held (zero-order hold).
 
 Row ``k`` of the result is the state at ``t_k`` and what was computed from it. The

@@ -25,6 +25,7 @@ from ..device.joint_sensors import (
     joint_sensor_parameters,
 )
 from ..errors import ParameterError
+from ..mechanism.base import dynamics_kernel
 from ..params import check_choice, check_number
 from ..timing import tick_count
 from . import articulated_plant as ap
@@ -80,9 +81,10 @@ class ArticulatedSetup:
                                np.zeros((self.samples, TASK_LOG_SIZE, task)),
                                np.zeros((self.samples, law.output.size)), z)
         articulated_loop(
-            self.method, kernels.mass_matrix, kernels.bias_torque, kernels.gravity_torque,
+            self.method, dynamics_kernel(self.device.mechanism), kernels.gravity_torque,
             kernels.forward_kinematics, kernels.jacobian, self.mech_p, self.joint_p,
-            self.coef, self.substeps, self.period, law.kernel, law.packed,
+            ap.coupled_limit_table(self.device), self.coef, self.substeps, self.period,
+            law.kernel, law.packed,
             np.ascontiguousarray(law.initial_state(), dtype=np.float64),
             law.environment_table, law.new_measurement(), self.sens_p,
             initial_sensor_state(n), self.ft_p, initial_sensor_state(task), self.hand_p,

@@ -25,7 +25,9 @@ timing (that module's docstring): at ``t_k = k T``
    ``k = 0`` to the current the first command drives at rest, ``u / R``;
 4. *plant*: ``tau_ext = J(q)^T F_hand`` held over ``[t_k, t_k+1)`` (the hand sampled
    at ``t_k``: :mod:`.articulated_run` says why) and
-   :func:`hapticlab.engine.articulated_plant.articulated_period`.
+   :func:`hapticlab.engine.articulated_plant.articulated_step` (the mechanism's fused
+   dynamics kernel, :func:`hapticlab.mechanism.base.dynamics_kernel`, and the device's
+   coupled limits, :func:`hapticlab.engine.articulated_plant.coupled_limit_table`).
 
 Row ``k`` of the logs holds the state at ``t_k``, what was measured and computed from
 it, and what was applied over ``[t_k, t_k+1)`` (the duty held; the voltage and the
@@ -137,16 +139,16 @@ JACOBIAN_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, MATRIX))
 TENSOR3 = types.float64[:, :, ::1]
 
 _LOOP_SIGNATURE = types.void(
-    types.int64, ap.MASS_MATRIX_TYPE, ap.BIAS_TORQUE_TYPE, ap.GRAVITY_TORQUE_TYPE,
-    FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, READONLY_VECTOR, MATRIX, MATRIX, types.int64,
+    types.int64, ap.DYNAMICS_TYPE, ap.GRAVITY_TORQUE_TYPE,
+    FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
     types.float64, KERNEL_TYPE, READONLY_VECTOR, VECTOR, MATRIX, VECTOR, MATRIX, MATRIX,
     MATRIX, MATRIX, MATRIX, types.float64, types.int64, types.boolean, MATRIX, MATRIX, TENSOR3,
     TENSOR3, MATRIX)
 
 
 @nb.njit(_LOOP_SIGNATURE, cache=True)
-def articulated_loop(method, mass_matrix, bias_torque, gravity_torque, forward_kinematics,
-                     jacobian, mech_p, joint_p, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
+def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p,
+                     joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
                      meas, sens_p, sens_s, ft_p, ft_s, hand_p, ramp_time, delay, held_start, z,
                      noise, log_joint, log_task, log_out):
     """Run ``log_joint.shape[0]`` ticks (the module's docstring); ``z`` (3, n) goes from
@@ -269,8 +271,8 @@ def articulated_loop(method, mass_matrix, bias_torque, gravity_torque, forward_k
             log_task[k, _L_FM, a] = meas[at_f + a]
         for c in range(out.size):
             log_out[k, c] = out[c]
-        ap.articulated_period(method, mass_matrix, bias_torque, gravity_torque, mech_p,
-                              joint_p, coef, n_sub, period, z, duty, tau_ext, M, work, drive)
+        ap.articulated_step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period, z,
+                            duty, tau_ext, M, work, drive)
         for j in range(n):
             log_joint[k, _L_U, j] = drive[ap.D_VOLTAGE, j]
             log_joint[k, _L_FRICTION, j] = drive[ap.D_FRICTION, j]
