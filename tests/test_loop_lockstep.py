@@ -627,3 +627,19 @@ def test_a_fault_the_loop_finds_is_logged_at_the_time_since_the_runs_start(harne
     h.step(n=270)
     assert h.run.views.faults[0, 2] == FAULT_DEVICE
     assert h.run.views.faults[0, 0] == pytest.approx(0.260, abs=1e-12)
+
+
+def test_an_emergency_stop_after_the_last_tick_is_booked_where_the_zero_begins(harness):
+    """A stop request that lands after the last tick's safety stage (a Ctrl-C between a
+    tick's safety look and the loop's end) is booked by ``finish`` at tick ``k``, the
+    first tick the zeroing covers: every recorded row from the fault's tick on carries
+    zero duty, and the last tick done (``k - 1``) kept the command it had sent."""
+    h = harness()
+    h.step(n=300)
+    h.run.views.control[C["estop"]] = 1  # after tick 299's safety stage
+    h.core.finish(stopped_by_signal=True)
+    rows = h.drain()
+    tick = int(h.run.views.faults[0, 1])
+    assert rows["duty_commanded"][299] != 0.0  # the wall's force, sent before the stop
+    assert tick == 300
+    assert np.all(rows["duty_commanded"][tick:] == 0.0)

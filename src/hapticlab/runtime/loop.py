@@ -682,13 +682,17 @@ class LoopCore:
 
     def finish(self, stopped_by_signal: bool) -> dict:
         """After the last tick: zero the device; log an emergency stop that came with the
-        stop request (after this tick's safety stage had looked)."""
+        stop request (after the last tick's safety stage had looked). It is booked at tick
+        ``k``, the first tick the zeroing covers: the last tick done (``k - 1``) had
+        already sent its command, so booking it there would claim a zero force that
+        tick did not have (a Ctrl-C landing between a tick's safety stage and its end
+        showed it: tests/test_live_cli.py)."""
         self.driver.zero()
         control = self.views.control
         if control[C["estop"]] and self.safety[S_FAULT] == FAULT_NONE:
             self.safety[S_FAULT] = FAULT_ESTOP
             _log_fault(self.views.faults, control, self.n_faults,
-                       (self.clock() - self.t0) * 1e-9, max(self.k - 1, 0), FAULT_ESTOP)
+                       (self.clock() - self.t0) * 1e-9, self.k, FAULT_ESTOP)
         return {"ticks": self.k, "busy_ns": self.busy, "elapsed_ns": self.end - self.t0,
                 "overruns": self.overruns, "stopped_by_signal": stopped_by_signal}
 
