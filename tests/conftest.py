@@ -40,6 +40,23 @@ REALTIME_FILES = frozenset({
     "test_live_cli.py", "test_live_hand.py", "test_view_browser.py", "test_view_drive.py",
     "test_view_truth.py",
 })
+#: the tests of those files that run no loop against the real clock (refusals before a
+#: start, pure functions, a loop that never starts ticking): they run on the workers, where
+#: the real-clock phase's one process would spend ~40 s on them
+OFF_CLOCK_TESTS = frozenset({
+    ("test_live_cli.py", "test_bad_input_gives_one_line_and_status_2"),
+    ("test_live_cli.py", "test_an_unreachable_server_gives_one_line_and_status_2"),
+    ("test_live_cli.py", "test_an_architecture_needing_a_missing_force_sensor_is_refused"),
+    ("test_live_cli.py", "test_a_remote_device_without_the_force_sensor_is_refused"),
+    ("test_live.py", "test_pf_exiting_in_the_flags_says_exiting_before_the_zombie"),
+    ("test_live.py", "test_a_process_is_seen_exiting_as_a_zombie_and_once_reaped"),
+    ("test_live.py", "test_the_api_refuses_calls_out_of_order"),
+    ("test_live_hand.py", "test_every_declared_range_is_valid_and_holds_the_architectures_default"),
+    ("test_view_drive.py", "test_the_drives_figures_are_the_listings"),
+    ("test_view_drive.py", "test_each_limit_is_flagged_at_its_bound_and_not_inside"),
+    ("test_environment_view.py", "test_scene_objects_by_hand"),
+    ("test_environment_view.py", "test_a_rows_object_state_reaches_the_view"),
+})
 
 
 #: the files whose tests compile in kernel caches of their own (a copy of the package, a
@@ -67,7 +84,8 @@ def pytest_configure(config):
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        if item.path.name in REALTIME_FILES:
+        if (item.path.name in REALTIME_FILES
+                and (item.path.name, item.originalname) not in OFF_CLOCK_TESTS):
             item.add_marker(pytest.mark.realtime)
         if (item.path.name in OWN_CACHE_FILES
                 or (item.path.name, item.originalname) in OWN_CACHE_TESTS):

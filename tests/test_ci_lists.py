@@ -1,0 +1,26 @@
+"""The test lists CI schedules by (tests/conftest.py) name tests that exist: a renamed or
+deleted test would otherwise move silently to another phase, or out of one."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import conftest
+
+HERE = Path(__file__).parent
+
+
+def _test_names(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    return {node.name for node in tree.body if isinstance(node, ast.FunctionDef)}
+
+
+def test_every_named_file_and_test_exists():
+    files = conftest.REALTIME_FILES | conftest.OWN_CACHE_FILES
+    for name in files:
+        assert (HERE / name).is_file(), name
+    for name, test in conftest.OFF_CLOCK_TESTS | conftest.OWN_CACHE_TESTS:
+        assert test in _test_names(HERE / name), (name, test)
+    # an off-clock test is one of a real-clock file's (elsewhere it means nothing)
+    assert {name for name, _ in conftest.OFF_CLOCK_TESTS} <= conftest.REALTIME_FILES
