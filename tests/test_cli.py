@@ -1,4 +1,5 @@
-"""The command line, run as a user runs it: a real process, stdout and stderr apart."""
+"""The command line, run as a user runs it: a real process, stdout and stderr apart (every
+example's simulate in this process, its document the subject)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_support import in_process
 from scipy.io import loadmat
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -27,9 +29,12 @@ def run(*args, check=True):
 
 
 @pytest.mark.parametrize("example", EXAMPLES, ids=[p.stem for p in EXAMPLES])
-def test_examples_simulate_and_write_their_files(example, tmp_path):
+def test_examples_simulate_and_write_their_files(example, tmp_path, capsys, monkeypatch):
+    """``hapticlab simulate`` of every example, in this process (``main()``: the
+    command's document is the subject; the process is, in the next test's own run)."""
     csv, mat, png = tmp_path / "r.csv", tmp_path / "r.mat", tmp_path / "r.png"
-    proc = run("simulate", example, "--json", "--csv", csv, "--mat", mat, "--plot", png)
+    proc = in_process(capsys, monkeypatch, "simulate", example, "--json", "--csv", csv,
+                      "--mat", mat, "--plot", png)
     summary = json.loads(proc.stdout)  # stdout is one JSON object and nothing else
     for key in ("duration_s", "samples", "max_penetration_m", "max_hand_force_N",
                 "max_current_A", "saturated_fraction", "stable"):

@@ -19,9 +19,8 @@ from importlib.metadata import version
 from pathlib import Path
 
 import pytest
+from cli_support import in_process
 
-from hapticlab import _numba_cache
-from hapticlab import progress as progress_state
 from hapticlab.cli import build_parser, main
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -41,31 +40,6 @@ def run(*args, progress: str | None = None, merge: bool = False, check: bool = T
     if check:
         assert proc.returncode == 0, proc.stderr
     return proc
-
-
-def in_process(capsys, monkeypatch, *args, progress_env: str | None = None,
-               check: bool = True) -> subprocess.CompletedProcess:
-    """``main(ARGS)`` here, as :func:`run` would run it (the same environment, the
-    repository as the working folder): its exit status, stdout and stderr (capsys keeps
-    them apart). main() sets --quiet's global switches on each call; they are put back
-    to a plain run's afterwards, so that no later test inherits them."""
-    monkeypatch.delenv("HAPTICLAB_PROGRESS", raising=False)
-    if progress_env is not None:
-        monkeypatch.setenv("HAPTICLAB_PROGRESS", progress_env)
-    monkeypatch.chdir(ROOT)
-    capsys.readouterr()  # what earlier steps printed is not this command's
-    argv = [str(a) for a in args]
-    try:
-        code = main(argv)
-    except SystemExit as exit_:  # argparse's refusals
-        code = exit_.code
-    finally:
-        progress_state.set_quiet(False)
-        _numba_cache.set_compile_notice(True)
-    out, err = capsys.readouterr()
-    if check:
-        assert code == 0, err
-    return subprocess.CompletedProcess(argv, code, out, err)
 
 
 # -- walking the parser (argparse has no public walk; these attributes are stable) ------
