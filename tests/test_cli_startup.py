@@ -72,11 +72,13 @@ def test_quiet_silences_the_compile_notice(tmp_path):
     flags, as a command that runs the engine does inside it (the same ``numba:compile``
     event, the same switch, :func:`hapticlab._numba_cache.set_compile_notice`): the notice
     comes once without --quiet and not with it, and the result is the same. The command
-    is ``presets`` (it compiles nothing itself) and the kernel a small one, so that the
-    check costs a second's compile, not the engine's; a real command's cold compile and
+    is ``presets`` of one 1-DoF preset (it compiles nothing itself: the whole list would
+    compile the n-joint presets' kinematics for their task masses, 10 s cold) and the
+    kernel a small one, so that the check costs a second's compile, not the engine's; a
+    real command's cold compile and
     its notice are test_cli_interrupt.py's (Ctrl-C while numba compiles) and
     test_numba_cache.py's."""
-    args = ("presets", "--json")
+    args = ("presets", "kth-ballscrew", "--json")
     loud = _cold(tmp_path, "loud", *args)
     quiet = _cold(tmp_path, "quiet", *args, "--quiet")
     assert loud.returncode == 0 and quiet.returncode == 0, loud.stderr + quiet.stderr

@@ -17,6 +17,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import re
 import socket
 import subprocess
 import time
@@ -50,6 +51,11 @@ def one_clear_line(stderr: str) -> str:
     return lines[0]
 
 
+#: what aiohttp's logger writes of a request it failed to handle (a bare request without a
+#: Host once gave "Error handling request" and a traceback naming the header)
+LOGGED_ERROR = re.compile(r"Traceback|Error handling|\bHost\b")
+
+
 @pytest.fixture(scope="module")
 def scenario(tmp_path_factory):
     return scenario_toml(tmp_path_factory.mktemp("scene") / "scene.toml")
@@ -64,7 +70,7 @@ def live(scenario):
         yield served
     finally:
         served.close()
-    assert "Traceback" not in served.stderr, served.stderr
+    assert not LOGGED_ERROR.search(served.stderr), served.stderr
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +144,7 @@ def test_a_truncated_recording_is_served_with_a_warning(recording, tmp_path):
         scene = served.scene()
     finally:
         served.close()
-    assert "Traceback" not in served.stderr, served.stderr
+    assert not LOGGED_ERROR.search(served.stderr), served.stderr
     assert state["mode"] == "recording"
     assert any("truncated" in w.lower() or "cut short" in w.lower()
                for w in state["warnings"]), state["warnings"]
@@ -251,13 +257,13 @@ def test_run_view_refuses_a_request_without_a_host_and_prints_no_traceback(live)
         sock.sendall(b"GET /state HTTP/1.1\r\n\r\n")
         answer = sock.recv(65536)
     assert answer.startswith(b"HTTP/1.1 400") or answer.startswith(b"HTTP/1.0 400"), answer
-    # the status line a few times a second keeps stderr moving: wait for more of it
-    end = time.monotonic() + 10.0
-    while time.monotonic() < end and len(live.stderr) <= len(before) + 200:
-        time.sleep(0.1)
-    new = live.stderr[len(before):]
-    assert "Traceback" not in new and "Host" not in new and "Error handling" not in new, new
+    # a request after it is served (the server's one event loop handled the bad one first,
+    # logging included), and the loop still runs
     assert live.state()["fault"] == 0
+    time.sleep(0.3)  # the drain thread's read of what came before that answer
+    assert not LOGGED_ERROR.search(live.stderr[len(before):]), live.stderr[len(before):]
+    # (the module's fixture checks the whole of stderr again once the command has ended
+    # and every byte is read: off a terminal no status line comes to wait for)
 
 
 def test_the_hands_target_is_refused_beyond_either_end_stop_and_taken_at_it(live):
@@ -340,7 +346,7 @@ def test_a_host_beyond_this_machine_is_served_with_a_warning(recording):
             time.sleep(0.05)
     finally:
         served.close()
-    assert "Traceback" not in served.stderr, served.stderr
+    assert not LOGGED_ERROR.search(served.stderr), served.stderr
     warning = [ln for ln in served.stderr.splitlines() if ln.startswith("warning")]
     assert warning and "0.0.0.0" in warning[0] and "move the device" in warning[0], \
         served.stderr
