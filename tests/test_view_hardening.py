@@ -172,7 +172,8 @@ def test_a_websocket_from_another_origin_is_refused(served):
             try:
                 async with session.ws_connect(server.url + "ws",
                                               headers={"Origin": origin}) as ws:
-                    first = await ws.receive(timeout=10)
+                    # (a long wait only when it is broken: at load 11 it once took > 10 s)
+                    first = await ws.receive(timeout=60)
                     return json.loads(first.data)["type"]
             except aiohttp.WSServerHandshakeError as err:
                 return err.status
