@@ -26,6 +26,7 @@ import numba as nb
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.linalg.lapack import dposv
 
 from hapticlab.engine import articulated_plant as ap
 from hapticlab.engine.discretize import first_order_hold
@@ -250,20 +251,40 @@ def phantom_potential(mech, q):
                            + mech.mass_df * y_df)
 
 
-def phantom_rhs(mech, joints, duty_of_t=None):
-    """The plant's ODE written out in numpy: M, c, g from the mechanism's wrappers."""
+def phantom_rhs(mech, joints, duty_of_t=None, port_work=False):
+    """The plant's ODE written out in numpy, ``y = (q, qd, i)``, and where
+    ``port_work`` each joint's port work as three more states, ``w_j' = k_t,j r_j i_j
+    qd_j``. M, c, g from the mechanism's three kernels (the ones its ``mass_matrix``,
+    ``bias_torque`` and ``gravity_torque`` wrappers call, tested against pinocchio in
+    tests/test_phantom_model.py; not the fused kernel the plant calls), called
+    directly: the wrappers pack the parameters and check the posture on every call,
+    ~0.4 ms an evaluation against ~10 us here, and DOP853 at rtol 1e-12 makes ~90,000
+    evaluations in the driven test. ``qdd`` by LAPACK's Cholesky solve (``dposv``; M
+    is symmetric positive definite)."""
     R, L = joints[:, ap.J_R], joints[:, ap.J_L]
     ke, kt, r = joints[:, ap.J_KE], joints[:, ap.J_KT], joints[:, ap.J_RATIO]
-    rotor = joints[:, ap.J_ROTOR] * r**2
+    rotor = np.diag(joints[:, ap.J_ROTOR] * r**2)
     b, supply = joints[:, ap.J_DAMPING], joints[:, ap.J_SUPPLY]
     n = joints.shape[0]
+    p, kernels = mech.parameters(), mech.kernels
+    M, c, g = np.empty((n, n)), np.empty(n), np.empty(n)  # the kernels' outputs, reused
+    size = 4 * n if port_work else 3 * n
 
     def rhs(t, y):
-        q, qd, i = y[:n], y[n:2 * n], y[2 * n:]
-        u = np.zeros(n) if duty_of_t is None else duty_of_t(t) * supply
-        M = mech.mass_matrix(q) + np.diag(rotor)
-        tau = r * kt * i - b * qd - mech.bias_torque(q, qd) - mech.gravity_torque(q)
-        return np.concatenate([qd, np.linalg.solve(M, tau), (u - R * i - ke * r * qd) / L])
+        q, qd, i = y[:n].copy(), y[n:2 * n].copy(), y[2 * n:3 * n]
+        u = 0.0 if duty_of_t is None else duty_of_t(t) * supply
+        kernels.mass_matrix(p, q, M)
+        kernels.bias_torque(p, q, qd, c)
+        kernels.gravity_torque(p, q, g)
+        torque = r * kt * i
+        dy = np.empty(size)
+        dy[:n] = qd
+        _factor, dy[n:2 * n], info = dposv(M + rotor, torque - b * qd - c - g)
+        assert info == 0, info  # M not positive definite: a defect of the mechanism
+        dy[2 * n:3 * n] = (u - R * i - ke * r * qd) / L
+        if port_work:
+            dy[3 * n:] = torque * qd
+        return dy
     return rhs
 
 
@@ -319,18 +340,11 @@ def test_phantom_driven_plant_matches_dop853():
     duty = 0.01 * np.sin(2 * np.pi * np.array([3.0, 5.0, 7.0]) * k * PERIOD + [0, 1, 2])
     q0 = np.array([0.1, 0.2, 0.5])
     z0 = [q0, [0.0] * 3, [0.0] * 3]
-    torque_per_A = joints[:, ap.J_KT] * joints[:, ap.J_RATIO]
-
-    def with_work(rhs):
-        # the port work as three more states: w_j' = k_t,j r_j i_j qd_j
-        def augmented(t, y):
-            return np.concatenate([rhs(t, y[:9]), torque_per_A * y[6:9] * y[3:6]])
-        return augmented
 
     y = np.concatenate([q0, np.zeros(9)])
     ref = [y]
     for tick in range(n_ticks):
-        sol = solve_ivp(with_work(phantom_rhs(mech, joints, lambda _t, d=duty[tick]: d)),
+        sol = solve_ivp(phantom_rhs(mech, joints, lambda _t, d=duty[tick]: d, port_work=True),
                         (0.0, PERIOD), y, method="DOP853", rtol=1e-12, atol=1e-14)
         y = sol.y[:, -1]
         ref.append(y)
