@@ -12,8 +12,12 @@ difference over the stretch both ran is printed beside, as a check that they ran
 same thing. Then MuJoCo stepping a 3-link arm of the PHANToM's masses, inertias,
 lengths, rotors, friction and stops (bench/bench_ndof.py's model) the same 100,000 steps
 of 0.1 ms with its RK4, in a C loop (``mujoco.rollout``), in the same process, and the
-ratio. Issue 20's speed gate is the CPU ratio to real time of the whole run: at least
-1,000x. Run::
+ratio. Then where the split scheme's time goes (``--methods`` with split): its plant
+alone, replaying the run's duties and hand torques through ``run_open_loop`` (the same
+trajectory, checked), at 10 sub-steps and at 1, which gives a sub-step's cost and a
+period's fixed cost; the rest of the tick (sensors, kinematics, law, logs) is the whole
+run less the plant, and the run's set-up is a 1-tick run. Issue 20's speed gate is the
+CPU ratio to real time of the whole run: at least 1,000x, 1 us a tick. Run::
 
     PYTHONPATH=src:tests python bench/bench_articulated_tick.py [--methods rk4 split]
 """
@@ -32,6 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from articulated_reference import reference_run  # noqa: E402
 
+from hapticlab.engine import articulated_plant as ap  # noqa: E402
+from hapticlab.mechanism.base import dynamics_kernel  # noqa: E402
 from hapticlab.scenario import load_scenario  # noqa: E402
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "phantom_plane.toml"
@@ -49,6 +55,39 @@ def timed(fn, repeats):
     return best_wall, best_cpu, result
 
 
+def plant_breakdown(scenario, result, repeats):
+    """The split plant alone on ``result``'s trajectory: CPU seconds at the scenario's
+    sub-steps and at 1, the largest joint-angle difference from the run, and the
+    set-up's CPU seconds (a 1-tick run)."""
+    dev = scenario.device
+    mech = dev.mechanism
+    n = dev.dof
+    axes = "xyz"[:mech.task_dim]
+    duty = np.stack([result[f"joint.{j}.duty"] for j in range(n)], axis=1)
+    q = np.stack([result[f"joint.{j}.position_rad"] for j in range(n)], axis=1)
+    hand = np.stack([result[f"hand_force_N.{a}"] for a in axes], axis=1)
+    tau = np.array([mech.jacobian(qk).T @ f for qk, f in zip(q, hand, strict=True)])
+    z0 = np.array([q[0], [result[f"joint.{j}.velocity_rad_per_s"][0] for j in range(n)],
+                   [result[f"joint.{j}.current_A"][0] for j in range(n)]])
+    joints, limits = ap.device_joint_table(dev), ap.coupled_limit_table(dev)
+    kernel, p = dynamics_kernel(mech), mech.parameters()
+    duty, tau = np.ascontiguousarray(duty), np.ascontiguousarray(tau)
+    log = np.zeros((duty.shape[0] + 1, 3, n))
+    drive = np.zeros((duty.shape[0], len(ap.DRIVE_ROWS), n))
+    seconds = {}
+    for n_sub in (scenario.substeps, 1):
+        def once(n_sub=n_sub):
+            ap.run_open_loop(ap.METHOD_SPLIT, kernel, p, joints, limits, n_sub,
+                             scenario.period, z0.copy(), duty, tau, log, drive)
+        once()
+        if n_sub == scenario.substeps:
+            dq = float(np.max(np.abs(log[:-1, ap.Z_Q, :] - q)))
+        seconds[n_sub] = timed(once, repeats)[1]
+    one_tick = dataclasses.replace(scenario, duration=scenario.period)
+    one_tick.run()
+    return seconds[scenario.substeps], seconds[1], dq, timed(one_tick.run, repeats)[1]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
@@ -63,7 +102,7 @@ def main(argv=None) -> int:
           f"{base.period * 1e3:g} ms, {base.substeps} sub-steps")
     print(f"{'method':>6} {'compiled wall':>14} {'CPU':>8} {'x real time (wall, CPU)':>24} "
           f"{'python wall/s':>14} {'speed-up':>9} {'max |dx| (m)':>13}")
-    cpus = {}
+    cpus, results = {}, {}
     for method in args.methods:
         scenario = dataclasses.replace(base, method=method)
         scenario.run()  # compile and warm up
@@ -79,6 +118,7 @@ def main(argv=None) -> int:
                                      - ref[f"tcp_position_m.{a}"]))) for a in "xyz")
         per_second = wall / args.seconds
         cpus[method] = wall, cpu
+        results[method] = scenario, result
         print(f"{method:>6} {wall * 1e3:>11.1f} ms {cpu * 1e3:>5.1f} ms "
               f"{args.seconds / wall:>11,.0f}x {args.seconds / cpu:>11,.0f}x "
               f"{py_wall:>12.2f} s {py_wall / per_second:>8.0f}x {dx:>13.1e}")
@@ -95,6 +135,21 @@ def main(argv=None) -> int:
         for method, (wall, cpu) in cpus.items():
             print(f"  hapticlab {method} whole tick / MuJoCo RK4 plant: wall {wall / roll:.3f}, "
                   f"CPU {cpu / roll_cpu:.3f} (below 1: hapticlab is faster)")
+    if "split" in results:
+        scenario, result = results["split"]
+        plant, plant_one, dq, setup = plant_breakdown(scenario, result, args.repeats)
+        ticks = len(result["time_s"])
+        sub = scenario.substeps
+        whole = cpus["split"][1]
+        per_sub = (plant - plant_one) / (ticks * (sub - 1))
+        print(f"split, where the time goes (CPU, us a tick; {ticks:,} ticks; the plant "
+              f"replayed on the run's trajectory, max |dq| {dq:.1e} rad):")
+        print(f"  whole tick {whole / ticks * 1e6:.2f} = plant {plant / ticks * 1e6:.2f} "
+              f"(a period's fixed cost {(plant_one / ticks - per_sub) * 1e6:.2f}, "
+              f"{sub} sub-steps of {per_sub * 1e6:.3f}) + the rest of the tick "
+              f"{(whole - plant - setup) / ticks * 1e6:.2f} + the run's set-up "
+              f"{setup / ticks * 1e6:.2f} ({setup * 1e3:.1f} ms once)")
+        print(f"  the gate's budget: {args.seconds / 1000.0 / ticks * 1e6:.2f} us a tick")
     for method, (_wall, cpu) in cpus.items():
         ratio = args.seconds / cpu
         print(f"gate ({method}: the whole run at least 1,000x real time, CPU): "

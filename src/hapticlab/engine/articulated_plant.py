@@ -187,7 +187,11 @@ per use, 27% of the period's time in a profile (``perf``) of the PHANToM plane r
 ``_events`` is a call too, not inlined: inlined, the split and the stepped periods each
 compiled it (measured, cold, the plant's import: 104 s of CPU inlined, 77 s as a call;
 the PHANToM plane run's plant by split 42-44 -> 40 ms of CPU, by RK4 124-129 -> 151-154
-ms, old and new interleaved at a load average of 2.3).
+ms, old and new interleaved at a load average of 2.3). The split scheme holds ``M_0^-1``
+itself for the period (:func:`_invert_factored`: ``n`` solves once), so that its many
+``M_0^-1`` products (five a sub-step, nine more a period) are mat-vecs rather than two
+triangular solves each, its mobility ``G`` is formed from it, and ``G``'s factor for the
+all-stuck trial is made once a period, not once a sub-step (:func:`_factor_mobility`).
 """
 
 from __future__ import annotations
@@ -201,6 +205,7 @@ from numba.extending import overload
 
 from ..device.amplifier import duty_to_voltage
 from ..device.friction import dry_friction_level, resolve_dry_friction
+from ..layout import Layout
 from .linear_plant import MODEL_SIZE, linear_substeps
 
 READONLY_VECTOR = types.Array(types.float64, 1, "C", readonly=True)
@@ -236,72 +241,117 @@ def evaluations_per_tick(method: int, n_sub: int) -> int:
 FRICTION_SWEEPS = 60
 
 
-def _offsets(names: tuple[str, ...]) -> dict[str, int]:
-    return {name: k for k, name in enumerate(names)}
-
-
 #: the columns of the joint table ``joint_p`` (one row per joint), SI units
-JOINT_FIELDS = (
-    "resistance_ohm", "inductance_H", "emf_V_s_per_rad", "torque_N_m_per_A", "ratio",
-    "rotor_inertia_kg_m2", "damping_N_m_s_per_rad", "supply_voltage_V", "max_current_A",
-    "coulomb_friction_N_m", "static_friction_N_m", "stribeck_velocity_rad_per_s",
-    "lower_end_stop_rad", "upper_end_stop_rad",
-)
-_J = _offsets(JOINT_FIELDS)
-JOINT_PARAM_SIZE = len(JOINT_FIELDS)
+JOINT_TABLE = Layout.declare(
+    ("resistance_ohm", (), "the winding's resistance R"),
+    ("inductance_H", (), "the winding's inductance L"),
+    ("emf_V_s_per_rad", (), "the back-EMF constant k_e, per motor radian per second"),
+    ("torque_N_m_per_A", (), "the torque constant k_t, at the motor"),
+    ("ratio", (), "the transmission's ratio r, motor radians per joint radian"),
+    ("rotor_inertia_kg_m2", (), "the rotor's inertia, at the motor"),
+    ("damping_N_m_s_per_rad", (), "the joint's viscous damping b"),
+    ("supply_voltage_V", (), "the amplifier's supply"),
+    ("max_current_A", (), "the amplifier's current limit I_max"),
+    ("coulomb_friction_N_m", (), "dry friction's Coulomb level"),
+    ("static_friction_N_m", (), "dry friction's static level"),
+    ("stribeck_velocity_rad_per_s", (), "the Stribeck curve's velocity"),
+    ("lower_end_stop_rad", (), "the joint's lower end stop"),
+    ("upper_end_stop_rad", (), "the joint's upper end stop"),
+    name="n-joint plant: joint table columns")
+_JT = JOINT_TABLE.sized()
+JOINT_FIELDS = _JT.names
+JOINT_PARAM_SIZE = _JT.size
 # module-level ints, compile-time constants to numba
 J_R, J_L, J_KE, J_KT, J_RATIO = (
-    _J["resistance_ohm"], _J["inductance_H"], _J["emf_V_s_per_rad"], _J["torque_N_m_per_A"],
-    _J["ratio"])
+    _JT.offset("resistance_ohm"), _JT.offset("inductance_H"), _JT.offset("emf_V_s_per_rad"),
+    _JT.offset("torque_N_m_per_A"), _JT.offset("ratio"))
 J_ROTOR, J_DAMPING, J_SUPPLY, J_IMAX = (
-    _J["rotor_inertia_kg_m2"], _J["damping_N_m_s_per_rad"], _J["supply_voltage_V"],
-    _J["max_current_A"])
+    _JT.offset("rotor_inertia_kg_m2"), _JT.offset("damping_N_m_s_per_rad"),
+    _JT.offset("supply_voltage_V"), _JT.offset("max_current_A"))
 J_COULOMB, J_STATIC, J_STRIBECK = (
-    _J["coulomb_friction_N_m"], _J["static_friction_N_m"], _J["stribeck_velocity_rad_per_s"])
-J_LOWER, J_UPPER = _J["lower_end_stop_rad"], _J["upper_end_stop_rad"]
+    _JT.offset("coulomb_friction_N_m"), _JT.offset("static_friction_N_m"),
+    _JT.offset("stribeck_velocity_rad_per_s"))
+J_LOWER, J_UPPER = _JT.offset("lower_end_stop_rad"), _JT.offset("upper_end_stop_rad")
 
-#: the rows of the state ``z`` (3, n)
-STATE_ROWS = ("position_rad", "velocity_rad_per_s", "current_A")
-Z_Q, Z_V, Z_I = range(len(STATE_ROWS))
+#: the rows of the state ``z`` (3, n), each a row of n joints
+STATE = Layout.declare(
+    ("position_rad", (), "q (m for a linear joint)"),
+    ("velocity_rad_per_s", (), "qd"),
+    ("current_A", (), "the winding's current i"),
+    name="n-joint plant: state rows")
+_ST = STATE.sized()
+STATE_ROWS = _ST.names
+Z_Q, Z_V, Z_I = (_ST.offset("position_rad"), _ST.offset("velocity_rad_per_s"),
+                 _ST.offset("current_A"))
 
 #: the rows of a period's ``drive`` (rows, n): means over the sub-steps, flags, and the
 #: actuator's work over the period
-DRIVE_ROWS = ("voltage_V", "friction_N_m", "saturated", "current_limited", "end_stop",
-              "port_work_J")
-D_VOLTAGE, D_FRICTION, D_SATURATED, D_LIMITED, D_END_STOP, D_WORK = range(len(DRIVE_ROWS))
+DRIVE = Layout.declare(
+    ("voltage_V", (), "the amplifier's voltage, mean over the sub-steps"),
+    ("friction_N_m", (), "the dry friction torque, mean over the sub-steps"),
+    ("saturated", (), "1.0 where the duty passed the supply"),
+    ("current_limited", (), "1.0 where the current limit moved the voltage"),
+    ("end_stop", (), "1.0 where an end stop or a coupled limit moved the joint"),
+    ("port_work_J", (), "the actuator's work over the period, int k_t r i qd dt"),
+    name="n-joint plant: drive rows")
+_DR = DRIVE.sized()
+DRIVE_ROWS = _DR.names
+D_VOLTAGE, D_FRICTION, D_SATURATED, D_LIMITED, D_END_STOP, D_WORK = (
+    _DR.offset(name) for name in DRIVE_ROWS)
 
 #: the columns of the electrical coefficients ``coef`` (one row per joint), for ``h``
-COEF_FIELDS = ("E", "E_half", "Q_half", "f1", "f2", "f3", "Q_full", "phi2_h", "gain_A_per_V",
-               "rk4_gain_A_per_V",
-               "inv_L", "R_over_L", "emf_ratio", "torque_ratio", "rotor_reflected",
-               "L_over_R", "friction_current_A_s_per_rad",
-               "friction_velocity_drag_N_m_s_per_rad", "friction_position_drag_N_m_s2_per_rad")
+#: (:func:`electrical_coefficients` says what each is)
+COEF = Layout.declare(
+    ("E", (), "e^z, z = -h R/L"), ("E_half", (), "e^(z/2)"),
+    ("Q_half", (), "(h/2) phi_1(z/2), s"), ("f1", (), "ETD4's f1, s"),
+    ("f2", (), "ETD4's f2, s"), ("f3", (), "ETD4's f3, s"), ("Q_full", (), "h phi_1(z), s"),
+    ("phi2_h", (), "h phi_2(z), s"), ("gain_A_per_V", (), "the end current per volt held"),
+    ("rk4_gain_A_per_V", (), "RK4's own end current per volt held"),
+    ("inv_L", (), "1/L, 1/H"), ("R_over_L", (), "R/L, 1/s"),
+    ("emf_ratio", (), "k_e r, V s/rad"), ("torque_ratio", (), "k_t r, N m/A"),
+    ("rotor_reflected", (), "J_rotor r^2, kg m^2"), ("L_over_R", (), "L/R, s"),
+    ("friction_current_A_s_per_rad", (), "end current per rad/s friction removes"),
+    ("friction_velocity_drag_N_m_s_per_rad", (), "D_v"),
+    ("friction_position_drag_N_m_s2_per_rad", (), "D_q"),
+    name="n-joint plant: electrical coefficients")
+_CO = COEF.sized()
+COEF_FIELDS = _CO.names
 (C_E, C_E2, C_Q2, C_F1, C_F2, C_F3, C_Q1, C_P2, C_GAIN, C_GAIN_RK4,
  C_INV_L, C_R_L, C_EMF, C_TORQUE, C_ROTOR, C_L_R, C_FRIC_I, C_DRAG_V,
- C_DRAG_Q) = range(len(COEF_FIELDS))
+ C_DRAG_Q) = (_CO.offset(name) for name in COEF_FIELDS)
 #: :data:`METHOD_EXACT`'s columns of ``coef``, after :data:`COEF_FIELDS`: each joint's
 #: exact model, :data:`hapticlab.engine.linear_plant.MODEL_SIZE` numbers in the order of
 #: :func:`hapticlab.engine.linear_plant.model_of` (its parameters, its sub-step's
 #: transition, its port-work form), written by
 #: :func:`hapticlab.engine.articulated_exact.exact_coefficients`
-C_EXACT = len(COEF_FIELDS)
+C_EXACT = _CO.size
 #: the width of a ``coef`` table that serves every method
 COEF_SIZE = C_EXACT + MODEL_SIZE
 
 #: the rows of the scratch ``work`` (rows, n), then an (n, n) block: every vector the
 #: period needs is a row here, addressed by these offsets (no array views in the loops:
 #: each costs numba two atomic reference counts)
-WORK_ROWS = ("q_stage", "v_stage", "i_stage", "bias", "gravity", "rhs",
-             "dq1", "dv1", "ni1", "dq2", "dv2", "ni2", "dq3", "dv3", "ni3", "dq4", "dv4", "ni4",
-             "i_a", "voltage_held", "voltage", "q_end", "v_end", "i_end", "friction", "level",
-             "free_velocity", "bound", "u_first", "i_first", "x", "di", "dm", "ki", "km",
-             "i_half", "int_half", "power", "limit_a", "limit_w", "friction_pivot")
+_WORK_ROW_NAMES = (
+    "q_stage", "v_stage", "i_stage", "bias", "gravity", "rhs",
+    "dq1", "dv1", "ni1", "dq2", "dv2", "ni2", "dq3", "dv3", "ni3", "dq4", "dv4", "ni4",
+    "i_a", "voltage_held", "voltage", "q_end", "v_end", "i_end", "friction", "level",
+    "free_velocity", "bound", "u_first", "i_first", "x", "di", "dm", "ki", "km",
+    "i_half", "int_half", "power", "limit_a", "limit_w", "friction_pivot",
+    "inverse_mass_diagonal")
+WORK = Layout.declare(
+    *((name, ()) for name in _WORK_ROW_NAMES),
+    ("block", ("n",), "n rows: the friction's mobility G (and its factor), the split "
+                      "scheme's stage mass matrix"),
+    name="n-joint plant: scratch rows")
+_WK = WORK.sized(n=1)
+WORK_ROWS = _WORK_ROW_NAMES
+WORK_SIZE = _WK.offset("block")
 (W_QS, W_VS, W_IS, W_C, W_G, W_RHS,
  W_DQ1, W_DV1, W_NI1, W_DQ2, W_DV2, W_NI2, W_DQ3, W_DV3, W_NI3, W_DQ4, W_DV4, W_NI4,
  W_IA, W_U0, W_U, W_QE, W_VE, W_IE, W_F, W_LEVEL,
  W_FREE, W_BOUND, W_U_FIRST, W_I_FIRST, W_X, W_DI, W_DM, W_KI, W_KM,
- W_IHALF, W_INTHALF, W_POWER, W_LIMA, W_LIMW, W_PIVOT) = range(len(WORK_ROWS))
-WORK_SIZE = len(WORK_ROWS)
+ W_IHALF, W_INTHALF, W_POWER, W_LIMA, W_LIMW, W_PIVOT, W_MINV) = (
+    _WK.offset(name) for name in _WORK_ROW_NAMES)
 # the split scheme's slow accelerations s1..s4 (then the quadratic's coefficients in s2, s3)
 W_S1, W_S2, W_S3, W_S4 = W_DV1, W_DV2, W_DV3, W_DV4
 
@@ -310,7 +360,7 @@ def pack_joints(**columns) -> np.ndarray:
     """The joint table ``(n, JOINT_PARAM_SIZE)`` from one sequence per field of
     :data:`JOINT_FIELDS` (all required, each of length n)."""
     missing = [name for name in JOINT_FIELDS if name not in columns]
-    unknown = [name for name in columns if name not in _J]
+    unknown = [name for name in columns if name not in JOINT_FIELDS]
     if missing or unknown:
         raise ValueError(f"pack_joints: missing {missing}, unknown {unknown}; the fields are "
                          f"{', '.join(JOINT_FIELDS)}")
@@ -430,6 +480,38 @@ def _factor_solve(F, W, rb, rx, n):
         for k in range(r + 1, n):
             t -= F[k, r] * W[rx, k]
         W[rx, r] = t * F[r, r]
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _invert_factored(M, work, n):
+    """The split scheme's ``M_0^-1`` from the factor of :func:`_cholesky` in ``M``, by
+    ``n`` column solves: its strict upper triangle into ``M``'s (the factor is the lower
+    triangle, which the solves read; the upper is free), its diagonal into
+    ``work[W_MINV]`` (rows ``W_RHS`` and ``W_C`` are scratch). The period's many
+    ``M_0^-1`` products are then mat-vecs (:func:`_inverse_times`), not two triangular
+    solves each."""
+    for c in range(n):
+        for r in range(n):
+            work[W_RHS, r] = 0.0
+        work[W_RHS, c] = 1.0
+        _factor_solve(M, work, W_RHS, W_C, n)
+        work[W_MINV, c] = work[W_C, c]
+        for r in range(c):
+            M[r, c] = work[W_C, r]
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _inverse_times(M, work, rb, rx, n):
+    """``work[rx] = M_0^-1 work[rb]`` (rows distinct), ``M_0^-1`` as
+    :func:`_invert_factored` left it (symmetric: its strict upper triangle in ``M``, its
+    diagonal in ``work[W_MINV]``)."""
+    for r in range(n):
+        t = work[W_MINV, r] * work[rb, r]
+        for k in range(r):
+            t += M[k, r] * work[rb, k]
+        for k in range(r + 1, n):
+            t += M[r, k] * work[rb, k]
+        work[rx, r] = t
 
 
 def _evaluate(kernels, mech_p, qv, vv, M, cv, gv):
@@ -595,20 +677,30 @@ def _mobility(M, work, coef, h, n):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _stick_all(work, n):
-    """The friction problem's all-stuck trial, where every joint has dry friction:
-    ``f = G^-1 v_free`` (``G``, symmetric positive definite, read from the lower
-    triangle of the scratch's last n rows; its Cholesky factor ``U`` (``G = U^T U``)
-    written into the strict upper triangle, the reciprocals of its diagonal into
-    ``work[W_PIVOT]``) into ``work[W_F]``. True where every ``|f_j| <= level_j``: then
-    every joint sticks (its end velocity ``v_free - G f = 0``), which is the box
-    problem's one solution, the one the Gauss-Seidel sweeps converge to (measured: ~8
-    sweeps of ``n`` divisions each on the PHANToM held still, for one solve here). A
-    NaN (a diverged run) fails the test; the caller then sweeps."""
+def _mobility_from_inverse(M, work, coef, h, n):
+    """:func:`_mobility` from ``M_0^-1`` (:func:`_invert_factored`), the split scheme's:
+    ``G = h M_0^-1 - h M_0^-1 D h M_0^-1`` entry by entry."""
     G0 = WORK_SIZE
-    for j in range(n):
-        if not work[W_LEVEL, j] > 0.0:
-            return False
+    for r in range(n):
+        for c in range(n):
+            a_rc = work[W_MINV, r] if r == c else (M[r, c] if r < c else M[c, r])
+            t = 0.0
+            for k in range(n):
+                a_rk = work[W_MINV, r] if r == k else (M[r, k] if r < k else M[k, r])
+                a_kc = work[W_MINV, k] if k == c else (M[k, c] if k < c else M[c, k])
+                t += a_rk * coef[k, C_DRAG_V] * a_kc
+            work[G0 + r, c] = h * a_rc - h * h * t
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _factor_mobility(work, n):
+    """The Cholesky factor ``U`` (``G = U^T U``) of the friction's mobility ``G``
+    (symmetric positive definite, read from the lower triangle of the scratch's last n
+    rows) into their strict upper triangle, the reciprocals of its diagonal into
+    ``work[W_PIVOT]``, for :func:`_stick_all`. The split scheme's ``G`` is the
+    period's: it is factored once a period, the stepped methods' once a sub-step. A
+    NaN (a diverged run) makes the trial fail; the caller then sweeps."""
+    G0 = WORK_SIZE
     for j in range(n):
         s = work[G0 + j, j]
         for k in range(j):
@@ -620,6 +712,23 @@ def _stick_all(work, n):
             for k in range(j):
                 t -= work[G0 + k, j] * work[G0 + k, r]
             work[G0 + j, r] = t * inv_d
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _stick_all(work, n, factored):
+    """The friction problem's all-stuck trial, where every joint has dry friction:
+    ``f = G^-1 v_free`` (``G``'s factor by :func:`_factor_mobility`, here first unless
+    ``factored``) into ``work[W_F]``. True where every ``|f_j| <= level_j``: then
+    every joint sticks (its end velocity ``v_free - G f = 0``), which is the box
+    problem's one solution, the one the Gauss-Seidel sweeps converge to (measured: ~8
+    sweeps of ``n`` divisions each on the PHANToM held still, for one solve here). A
+    NaN (a diverged run) fails the test; the caller then sweeps."""
+    G0 = WORK_SIZE
+    for j in range(n):
+        if not work[W_LEVEL, j] > 0.0:
+            return False
+    if not factored:
+        _factor_mobility(work, n)
     for r in range(n):
         t = work[W_FREE, r]
         for k in range(r):
@@ -637,16 +746,17 @@ def _stick_all(work, n):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _resolve_friction(joint_p, coef, current_col, gain_col, M, work, z, h, n):
+def _resolve_friction(joint_p, coef, current_col, gain_col, M, work, z, h, n, factored):
     """The sub-step's held dry-friction torques ``work[W_F]`` (the module docstring's
-    step 2), ``G = h M^-1`` in the scratch's last n rows, and their effect on the end
-    state (``M`` holds the Cholesky factor of ``M``); ``coef[:, current_col]`` is the
+    step 2), ``G = h M^-1`` in the scratch's last n rows (its factor there too where
+    ``factored``: the split scheme's, :func:`_factor_mobility`), and their effect on the
+    end state (``M`` holds the Cholesky factor of ``M``); ``coef[:, current_col]`` is the
     end current per rad/s of velocity so removed, ``coef[:, gain_col]`` the method's end
     current per volt held with the joint still."""
     G0 = WORK_SIZE
     for r in range(n):
         work[W_FREE, r] = work[W_VE, r]  # the end velocity without friction
-    stuck = _stick_all(work, n)
+    stuck = _stick_all(work, n, factored)
     if not stuck:
         for r in range(n):
             work[W_F, r] = 0.0
@@ -674,10 +784,16 @@ def _resolve_friction(joint_p, coef, current_col, gain_col, M, work, z, h, n):
     # the torques' own velocity change h M^-1 f (W_X), and h M^-1 (D_q h M^-1 f) (W_C)
     for r in range(n):
         work[W_RHS, r] = h * work[W_F, r]
-    _factor_solve(M, work, W_RHS, W_X, n)
+    if factored:
+        _inverse_times(M, work, W_RHS, W_X, n)
+    else:
+        _factor_solve(M, work, W_RHS, W_X, n)
     for r in range(n):
         work[W_RHS, r] = h * coef[r, C_DRAG_Q] * work[W_X, r]
-    _factor_solve(M, work, W_RHS, W_C, n)
+    if factored:
+        _inverse_times(M, work, W_RHS, W_C, n)
+    else:
+        _factor_solve(M, work, W_RHS, W_C, n)
     for r in range(n):
         if stuck:
             work[W_VE, r] = 0.0  # v_free - G f, with f = G^-1 v_free
@@ -781,7 +897,7 @@ def _events(split, current_col, gain_col, joint_p, limits, coef, n_sub, h, z, M,
     if any_friction:
         if not split:
             _mobility(M, work, coef, h, n)  # the split scheme's is the period's, formed once
-        _resolve_friction(joint_p, coef, current_col, gain_col, M, work, z, h, n)
+        _resolve_friction(joint_p, coef, current_col, gain_col, M, work, z, h, n, split)
         # the port work of friction's change of current (its integral and first moment,
         # k_t r int di = h (D_v - b/2) dv and k_t r int (h - t) di = h (D_q - b h/6) dv)
         for j in range(n):
@@ -961,7 +1077,7 @@ def _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv,
     _factor_solve(Ms, work, W_RHS, r_out, n)
     for j in range(n):
         work[W_RHS, j] = coef[j, C_TORQUE] * work[r_i, j]
-    _factor_solve(M, work, W_RHS, W_C, n)
+    _inverse_times(M, work, W_RHS, W_C, n)
     for j in range(n):
         work[r_out, j] -= work[W_C, j]
 
@@ -983,11 +1099,14 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
         work[W_RHS, j] = (-joint_p[j, J_DAMPING] * z[Z_V, j] + tau_ext[j] - work[W_C, j]
                           - work[W_G, j])
     _cholesky(M, n)
-    _factor_solve(M, work, W_RHS, W_S1, n)
+    for j in range(n):
+        work[W_IS, j] = work[W_RHS, j]  # kept: the inversion's solves use W_RHS
+    _invert_factored(M, work, n)
+    _inverse_times(M, work, W_IS, W_S1, n)
     # x = M_0^-1 k_t r i0: the current's share of the start acceleration
     for j in range(n):
         work[W_RHS, j] = coef[j, C_TORQUE] * z[Z_I, j]
-    _factor_solve(M, work, W_RHS, W_X, n)
+    _inverse_times(M, work, W_RHS, W_X, n)
     # stages 2 and 3 (t = H/2) and 4 (t = H): RK4's states for (q, v); the current's
     # integral over the stage in closed form, the velocity's slope the stage's
     for j in range(n):
@@ -1000,7 +1119,7 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
                                               work[W_S1, j] + work[W_X, j])
         work[W_IHALF, j] = i_half
         work[W_KI, j] = coef[j, C_TORQUE] * int_half
-    _factor_solve(M, work, W_KI, W_DI, n)
+    _inverse_times(M, work, W_KI, W_DI, n)
     for j in range(n):
         work[W_QS, j] = z[Z_Q, j] + 0.5 * H * z[Z_V, j]
         work[W_VS, j] = z[Z_V, j] + 0.5 * H * work[W_S1, j] + work[W_DI, j]
@@ -1018,7 +1137,7 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
                                              work[W_S3, j] + work[W_X, j])
         work[W_IS, j] = i_end
         work[W_KI, j] = coef[j, C_TORQUE] * integral
-    _factor_solve(M, work, W_KI, W_DI, n)
+    _inverse_times(M, work, W_KI, W_DI, n)
     for j in range(n):
         work[W_QS, j] = z[Z_Q, j] + H * work[W_VS, j]
         work[W_VS, j] = z[Z_V, j] + H * work[W_S3, j] + work[W_DI, j]
@@ -1032,7 +1151,8 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
         mid = 0.5 * (work[W_S2, j] + work[W_S3, j])
         work[W_S2, j] = -3.0 * s1 + 4.0 * mid - s4  # s2, s3 now hold p's coefficients
         work[W_S3, j] = 2.0 * s1 - 4.0 * mid + 2.0 * s4
-    _mobility(M, work, coef, h, n)  # G = h M_0^-1, held over the period
+    _mobility_from_inverse(M, work, coef, h, n)  # G = h M_0^-1 - ..., held over the period
+    _factor_mobility(work, n)  # and its factor, for the all-stuck trials
     inv_sub = 1.0 / n_sub
     HH = H * H
     for _k in range(n_sub):
@@ -1047,7 +1167,7 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
         m2 = tb * w2 - 0.25 * (tb2 * tb2 - ta2 * ta2)
         for j in range(n):
             work[W_RHS, j] = coef[j, C_TORQUE] * z[Z_I, j]
-        _factor_solve(M, work, W_RHS, W_X, n)
+        _inverse_times(M, work, W_RHS, W_X, n)
         for j in range(n):
             slope = work[W_S1, j] + ta * work[W_S2, j] + ta2 * work[W_S3, j] + work[W_X, j]
             vj = z[Z_V, j]
@@ -1066,8 +1186,8 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
             work[W_IE, j] = end
             work[W_KI, j] = coef[j, C_TORQUE] * integral
             work[W_KM, j] = coef[j, C_TORQUE] * moment
-        _factor_solve(M, work, W_KI, W_DI, n)
-        _factor_solve(M, work, W_KM, W_DM, n)
+        _inverse_times(M, work, W_KI, W_DI, n)
+        _inverse_times(M, work, W_KM, W_DM, n)
         for j in range(n):
             s1, b1, b2 = work[W_S1, j], work[W_S2, j], work[W_S3, j]
             work[W_VE, j] = z[Z_V, j] + H * (w0 * s1 + w1 * b1 + w2 * b2) + work[W_DI, j]
