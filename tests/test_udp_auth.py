@@ -399,6 +399,19 @@ def test_the_server_rebases_after_a_stall_instead_of_bursting():
     assert server.rebases == 2 and server.late_ticks == 2
 
 
+def _read_lines(stream, count: int, timeout: float) -> list[str]:
+    """``count`` lines off a binary pipe, read as they come (select on its descriptor,
+    which a text wrapper's buffer would hide), within ``timeout`` seconds in all."""
+    end = time.monotonic() + timeout
+    data = b""
+    while data.count(b"\n") < count:
+        ready, _, _ = select.select([stream], [], [], max(0.0, end - time.monotonic()))
+        chunk = os.read(stream.fileno(), 65536) if ready else b""
+        assert chunk, f"the device server printed {data!r} and no more in time"
+        data += chunk
+    return [line + "\n" for line in data.decode().split("\n")[:count]]
+
+
 def _read_line(stream, timeout: float) -> str:
     ready, _, _ = select.select([stream], [], [], timeout)
     assert ready, "the device server printed nothing in time"
@@ -641,11 +654,11 @@ def test_a_key_file_for_a_device_that_is_not_udp_is_refused():
 def test_a_server_on_a_non_loopback_address_warns_as_the_view_does():
     proc = subprocess.Popen([sys.executable, "-m", "hapticlab", "device-server",
                              "--port", "0", "--host", "0.0.0.0", "--wait", "sleep"],
-                            stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+                            stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
     try:
-        ready = _read_line(proc.stderr, WAIT_S * 2)
+        # (read off the pipe itself, unbuffered: the two lines may come in one read)
+        ready, warning = _read_lines(proc.stderr, 2, WAIT_S * 2)
         assert ready.startswith("device-server: kth-ballscrew on udp://0.0.0.0:")
-        warning = _read_line(proc.stderr, WAIT_S)
         assert warning == (
             "warning: the device is served on 0.0.0.0, not only on this machine: anyone who "
             "can reach that address and holds the key file can move the device; anyone at "
@@ -654,6 +667,32 @@ def test_a_server_on_a_non_loopback_address_warns_as_the_view_does():
         proc.terminate()
         assert proc.wait(WAIT_S) == 0
         proc.stderr.close()
+
+
+def test_the_ready_line_comes_after_the_host_check(monkeypatch, capsys, tmp_path):
+    """The ready line means "serving": the host check (it imports the view's aiohttp,
+    0.5 s from the line to the first reply on a loaded machine) is made before it, so a
+    client started on the line meets the server within its 1 s handshake; the warning
+    still follows the line."""
+    import hapticlab.view.server as view_server
+    from hapticlab.cli import main
+    from hapticlab.runtime.device_server import DeviceServer
+
+    checked = view_server.is_local
+
+    def is_local(host):
+        print("host checked", file=sys.stderr, flush=True)
+        return checked(host)
+
+    monkeypatch.setattr(view_server, "is_local", is_local)
+    monkeypatch.setattr(DeviceServer, "serve", lambda self: None)
+    capsys.readouterr()
+    assert main(["device-server", "--port", "0", "--host", "0.0.0.0", "--wait", "sleep",
+                 "--key-file", str(tmp_path / "key")]) == 0
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0] == "host checked", lines
+    assert lines[1].startswith("device-server: kth-ballscrew on udp://0.0.0.0:"), lines
+    assert lines[2].startswith("warning: the device is served on 0.0.0.0"), lines
 
 
 # -- hapticlab run --key-file --------------------------------------------------------------

@@ -95,9 +95,14 @@ def command(args: argparse.Namespace) -> int:
                 signal.signal(sig, server.stop)
             if stop_requested:
                 return 0
+            # the host is judged before the ready line (the check imports the view's
+            # aiohttp, half a second on a loaded machine): a client started on that line
+            # finds the server answering, within its 1 s handshake
+            warning = _not_local_warning(args.host)
             print(f"device-server: {sim.device.name} on udp://{args.host}:{server.port} at "
                   f"{rate:g} Hz, key in {key_path}", file=sys.stderr, flush=True)
-            _warn_if_not_local(args.host)
+            if warning:
+                print(warning, file=sys.stderr, flush=True)
             server.serve()
         finally:
             server.close()
@@ -109,13 +114,14 @@ def command(args: argparse.Namespace) -> int:
             signal.signal(sig, old)
 
 
-def _warn_if_not_local(host: str) -> None:
+def _not_local_warning(host: str) -> str | None:
     """The view's warning for a non-loopback address, in the same words (the key keeps
-    others from driving the device; the warning says who can reach it at all)."""
+    others from driving the device; the warning says who can reach it at all), or None
+    for this machine's own addresses."""
     from ..view.server import is_local
 
-    if not is_local(host):
-        print(f"warning: the device is served on {host}, not only on this machine: anyone "
-              "who can reach that address and holds the key file can move the device; "
-              "anyone at all can see its packets and drop or delay them",
-              file=sys.stderr, flush=True)
+    if is_local(host):
+        return None
+    return (f"warning: the device is served on {host}, not only on this machine: anyone "
+            "who can reach that address and holds the key file can move the device; "
+            "anyone at all can see its packets and drop or delay them")
