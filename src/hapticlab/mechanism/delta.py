@@ -110,33 +110,47 @@ import numpy as np
 from numba import njit
 
 from ..errors import ParameterError
+from ..layout import Layout
 from ..params import Validated, param
 from .base import Mechanism, MechanismKernels
 from .five_bar import PlanarLink
 
-#: the packed parameters, in order (each one float64)
-PARAMETER_LAYOUT = (
-    "a_m", "b_m", "c_m", "d_m", "e_m", "f_m", "r_m", "s_m",
-    "leg0_angle_rad", "leg1_angle_rad", "leg2_angle_rad",
-    "arm_inertia_kg_m2",       # I_theta = I_a + m_a r_a^2 + sigma m_f a^2, about the joint
-    "arm_moment_kg_m",         # m_a r_a + sigma m_f a: gravity's lever on the arm
-    "translating_mass_kg",     # m_x = m_p + 3 (1 - sigma) m_f, moving with the TCP
-    "gravity_x_m_per_s2", "gravity_y_m_per_s2", "gravity_z_m_per_s2",
-)
-OFFSET = {name: i for i, name in enumerate(PARAMETER_LAYOUT)}
-_A = OFFSET["a_m"]
-_B = OFFSET["b_m"]
-_C = OFFSET["c_m"]
-_D = OFFSET["d_m"]
-_E = OFFSET["e_m"]
-_F = OFFSET["f_m"]
-_R = OFFSET["r_m"]
-_S = OFFSET["s_m"]
-_LEG0 = OFFSET["leg0_angle_rad"]
-_I_ARM = OFFSET["arm_inertia_kg_m2"]
-_ARM_MOMENT = OFFSET["arm_moment_kg_m"]
-_M_X = OFFSET["translating_mass_kg"]
-_GX = OFFSET["gravity_x_m_per_s2"]
+#: the packed parameters (:meth:`FalconDelta.parameters`): the geometry as given, and the
+#: lumped figures of the module's docstring; the kernels' offsets come from it
+PARAMETERS = Layout.declare(
+    ("a_m", (), "thigh: leg base to the knee"),
+    ("b_m", (), "shin parallelogram side"),
+    ("c_m", (), "platform joint to TCP, u component"),
+    ("d_m", (), "shin to platform joint offset"),
+    ("e_m", (), "knee to shin joint offset"),
+    ("f_m", (), "platform joint to TCP, v component"),
+    ("r_m", (), "origin to leg base, u component"),
+    ("s_m", (), "origin to leg base, v component"),
+    ("leg_angles_rad", (3,), "phi_i: each leg's direction in the x-y plane"),
+    ("arm_inertia_kg_m2", (), "I_theta = I_a + m_a r_a^2 + sigma m_f a^2, about the joint"),
+    ("arm_moment_kg_m", (), "m_a r_a + sigma m_f a: gravity's lever on the arm"),
+    ("translating_mass_kg", (), "m_x = m_p + 3 (1 - sigma) m_f, moving with the TCP"),
+    ("gravity_x_m_per_s2", (), "gravity's component along x"),
+    ("gravity_y_m_per_s2", (), "gravity's component along y"),
+    ("gravity_z_m_per_s2", (), "gravity's component along z"),
+    name="Falcon delta parameters")
+_PARAMS = PARAMETERS.sized()
+# module-level ints: numba reads them as compile-time constants
+_A = _PARAMS.offset("a_m")
+_B = _PARAMS.offset("b_m")
+_C = _PARAMS.offset("c_m")
+_D = _PARAMS.offset("d_m")
+_E = _PARAMS.offset("e_m")
+_F = _PARAMS.offset("f_m")
+_R = _PARAMS.offset("r_m")
+_S = _PARAMS.offset("s_m")
+_LEG0 = _PARAMS.offset("leg_angles_rad")
+_I_ARM = _PARAMS.offset("arm_inertia_kg_m2")
+_ARM_MOMENT = _PARAMS.offset("arm_moment_kg_m")
+_M_X = _PARAMS.offset("translating_mass_kg")
+_GX = _PARAMS.offset("gravity_x_m_per_s2")
+_GY = _PARAMS.offset("gravity_y_m_per_s2")
+_GZ = _PARAMS.offset("gravity_z_m_per_s2")
 #: Newton's iterations at most; the step (m) that ends them (the next would be ~1e-26 m,
 #: Newton converging quadratically); the residual (m^2, 1e-14 of b^2) above which no
 #: assembly was found
@@ -144,17 +158,25 @@ _MAX_NEWTON = 30
 _LAST_STEP_M = 1e-13
 _CLOSED_M2 = 1e-16
 
+# -- kernels -----------------------------------------------------------------------------------
+# They allocate nothing (the engine calls ``dynamics`` four times a sub-step): every
+# vector and 3x3 matrix inside is a tuple of floats (``A`` and ``J`` three row tuples),
+# and each is compiled without numba's reference counting (``_nrt=False``, as the
+# plant's period is), so that an allocation in them is a compile error, not a cost.
+_kernel = njit(cache=True, _nrt=False)
 
-@njit(cache=True)
-def _leg_terms(p, x, i, theta):
-    """For leg ``i``: ``G_i``, ``dG_i/dx`` (3 values) and ``dG_i/dtheta_i``."""
+
+@_kernel
+def _leg_terms(p, x0, x1, x2, i, theta):
+    """For leg ``i`` at the TCP ``(x0, x1, x2)``: ``G_i``, ``dG_i/dx`` (3 values) and
+    ``dG_i/dtheta_i``."""
     phi = p[_LEG0 + i]
     cp = math.cos(phi)
     sp = math.sin(phi)
     a = p[_A]
-    pu = cp * x[0] + sp * x[1] - p[_R]
-    pv = -sp * x[0] + cp * x[1] - p[_S]
-    pw = x[2]
+    pu = cp * x0 + sp * x1 - p[_R]
+    pv = -sp * x0 + cp * x1 - p[_S]
+    pw = x2
     du = pu + p[_C] - a * math.cos(theta)
     dw = pw - a * math.sin(theta)
     rho = math.sqrt(du * du + dw * dw)
@@ -170,169 +192,185 @@ def _leg_terms(p, x, i, theta):
     return g, gx, gy, gz, gt
 
 
-@njit(cache=True)
-def _solve3(m, rhs, out):
-    """``out = m^-1 rhs`` for a 3x3 ``m`` (Cramer's rule; it is well conditioned here)."""
-    det = (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1])
-           - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
-           + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
-    for col in range(rhs.shape[1]):
-        b0, b1, b2 = rhs[0, col], rhs[1, col], rhs[2, col]
-        out[0, col] = (b0 * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1])
-                       - m[0, 1] * (b1 * m[2, 2] - m[1, 2] * b2)
-                       + m[0, 2] * (b1 * m[2, 1] - m[1, 1] * b2)) / det
-        out[1, col] = (m[0, 0] * (b1 * m[2, 2] - m[1, 2] * b2)
-                       - b0 * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
-                       + m[0, 2] * (m[1, 0] * b2 - b1 * m[2, 0])) / det
-        out[2, col] = (m[0, 0] * (m[1, 1] * b2 - b1 * m[2, 1])
-                       - m[0, 1] * (m[1, 0] * b2 - b1 * m[2, 0])
-                       + b0 * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0])) / det
+@_kernel
+def _legs(p, x, q):
+    """The three legs at the TCP ``x``: ``(G, A, t)``, ``G`` the residuals, ``A = dG/dx``
+    (three rows) and ``t_i = dG_i/dtheta_i`` (``B``'s diagonal)."""
+    g0, a00, a01, a02, t0 = _leg_terms(p, x[0], x[1], x[2], 0, q[0])
+    g1, a10, a11, a12, t1 = _leg_terms(p, x[0], x[1], x[2], 1, q[1])
+    g2, a20, a21, a22, t2 = _leg_terms(p, x[0], x[1], x[2], 2, q[2])
+    return (g0, g1, g2), ((a00, a01, a02), (a10, a11, a12), (a20, a21, a22)), (t0, t1, t2)
 
 
-@njit(cache=True)
-def _sphere_start(p, q, x):
+@_kernel
+def _solve3(m, b):
+    """``m^-1 b`` for a 3x3 ``m`` (three row tuples) and a 3-vector ``b`` (Cramer's rule;
+    it is well conditioned here)."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+    b0, b1, b2 = b
+    det = (m00 * (m11 * m22 - m12 * m21)
+           - m01 * (m10 * m22 - m12 * m20)
+           + m02 * (m10 * m21 - m11 * m20))
+    return ((b0 * (m11 * m22 - m12 * m21)
+             - m01 * (b1 * m22 - m12 * b2)
+             + m02 * (b1 * m21 - m11 * b2)) / det,
+            (m00 * (b1 * m22 - m12 * b2)
+             - b0 * (m10 * m22 - m12 * m20)
+             + m02 * (m10 * b2 - b1 * m20)) / det,
+            (m00 * (m11 * b2 - b1 * m21)
+             - m01 * (m10 * b2 - b1 * m20)
+             + b0 * (m10 * m21 - m11 * m20)) / det)
+
+
+@_kernel
+def _knee_sphere(p, q, i):
+    """Leg ``i``'s sphere centre for :func:`_sphere_start`: its knee moved ``d + e`` along
+    +z, in the device's frame."""
+    phi = p[_LEG0 + i]
+    cp = math.cos(phi)
+    sp = math.sin(phi)
+    u = p[_R] + p[_A] * math.cos(q[i]) - p[_C]
+    v = p[_S] - p[_F]
+    return cp * u - sp * v, sp * u + cp * v, p[_A] * math.sin(q[i]) + p[_D] + p[_E]
+
+
+@_kernel
+def _sphere_start(p, q):
     """The textbook delta's closed form: three spheres of radius ``b`` about the knees
     (moved ``d + e`` along +z) intersected by trilateration, the +z solution."""
-    c = np.empty((3, 3))
-    for i in range(3):
-        phi = p[_LEG0 + i]
-        cp = math.cos(phi)
-        sp = math.sin(phi)
-        u = p[_R] + p[_A] * math.cos(q[i]) - p[_C]
-        v = p[_S] - p[_F]
-        c[i, 0] = cp * u - sp * v
-        c[i, 1] = sp * u + cp * v
-        c[i, 2] = p[_A] * math.sin(q[i]) + p[_D] + p[_E]
-    ex = c[1] - c[0]
-    dist = math.sqrt(ex[0] ** 2 + ex[1] ** 2 + ex[2] ** 2)
-    ex = ex / dist
-    w = c[2] - c[0]
-    i_ = ex[0] * w[0] + ex[1] * w[1] + ex[2] * w[2]
-    ey = w - i_ * ex
-    ey = ey / math.sqrt(ey[0] ** 2 + ey[1] ** 2 + ey[2] ** 2)
-    j_ = ey[0] * w[0] + ey[1] * w[1] + ey[2] * w[2]
-    ez = np.array([ex[1] * ey[2] - ex[2] * ey[1], ex[2] * ey[0] - ex[0] * ey[2],
-                   ex[0] * ey[1] - ex[1] * ey[0]])
-    if ez[2] < 0.0:
-        ez = -ez
+    c0 = _knee_sphere(p, q, 0)
+    c1 = _knee_sphere(p, q, 1)
+    c2 = _knee_sphere(p, q, 2)
+    ex0, ex1, ex2 = c1[0] - c0[0], c1[1] - c0[1], c1[2] - c0[2]
+    dist = math.sqrt(ex0 ** 2 + ex1 ** 2 + ex2 ** 2)
+    ex0, ex1, ex2 = ex0 / dist, ex1 / dist, ex2 / dist
+    w0, w1, w2 = c2[0] - c0[0], c2[1] - c0[1], c2[2] - c0[2]
+    i_ = ex0 * w0 + ex1 * w1 + ex2 * w2
+    ey0, ey1, ey2 = w0 - i_ * ex0, w1 - i_ * ex1, w2 - i_ * ex2
+    norm = math.sqrt(ey0 ** 2 + ey1 ** 2 + ey2 ** 2)
+    ey0, ey1, ey2 = ey0 / norm, ey1 / norm, ey2 / norm
+    j_ = ey0 * w0 + ey1 * w1 + ey2 * w2
+    ez0, ez1, ez2 = ex1 * ey2 - ex2 * ey1, ex2 * ey0 - ex0 * ey2, ex0 * ey1 - ex1 * ey0
+    if ez2 < 0.0:
+        ez0, ez1, ez2 = -ez0, -ez1, -ez2
     xs = 0.5 * dist
     ys = (i_ * i_ + j_ * j_) / (2.0 * j_) - i_ * xs / j_
     zs2 = p[_B] ** 2 - xs * xs - ys * ys
     zs = math.sqrt(zs2) if zs2 > 0.0 else 0.0
-    for k in range(3):
-        x[k] = c[0, k] + xs * ex[k] + ys * ey[k] + zs * ez[k]
+    return (c0[0] + xs * ex0 + ys * ey0 + zs * ez0,
+            c0[1] + xs * ex1 + ys * ey1 + zs * ez1,
+            c0[2] + xs * ex2 + ys * ey2 + zs * ez2)
 
 
-@njit(cache=True)
-def forward_kinematics(p, q, x):
-    """``x[:] = f(q)`` (m): the closed-form start, then Newton on ``G(x, q) = 0``;
-    NaN if Newton does not converge (no assembly near the start)."""
-    _sphere_start(p, q, x)
-    gp = np.empty((3, 3))
-    g = np.empty((3, 1))
-    step = np.empty((3, 1))
+@_kernel
+def _assemble(p, q):
+    """``f(q)`` (m): the closed-form start, then Newton on ``G(x, q) = 0``; NaN if Newton
+    does not converge (no assembly near the start)."""
+    x = _sphere_start(p, q)
     for _ in range(_MAX_NEWTON):
-        for i in range(3):
-            gi, gx, gy, gz, _gt = _leg_terms(p, x, i, q[i])
-            g[i, 0] = gi
-            gp[i, 0] = gx
-            gp[i, 1] = gy
-            gp[i, 2] = gz
-        _solve3(gp, g, step)
-        longest = 0.0
-        for k in range(3):
-            x[k] -= step[k, 0]
-            longest = max(longest, abs(step[k, 0]))
-        if longest < _LAST_STEP_M:
+        g, gp, _t = _legs(p, x, q)
+        step = _solve3(gp, g)
+        x = (x[0] - step[0], x[1] - step[1], x[2] - step[2])
+        if max(max(max(0.0, abs(step[0])), abs(step[1])), abs(step[2])) < _LAST_STEP_M:
             break
-    worst = 0.0
-    for i in range(3):
-        worst = max(worst, abs(_leg_terms(p, x, i, q[i])[0]))
+    g, _gp, _t = _legs(p, x, q)
+    worst = max(max(max(0.0, abs(g[0])), abs(g[1])), abs(g[2]))
     if not worst <= _CLOSED_M2:
-        for k in range(3):
-            x[k] = math.nan
+        return math.nan, math.nan, math.nan
+    return x
 
 
-@njit(cache=True)
-def _closure(p, q, x, gp, J):
-    """The loop at ``q``: ``x = f(q)``, ``gp = A = dG/dx`` and ``J = -A^-1 B`` (NaN where
-    the legs do not close)."""
-    forward_kinematics(p, q, x)
-    gt = np.zeros((3, 3))
-    for i in range(3):
-        _g, gx, gy, gz, gti = _leg_terms(p, x, i, q[i])
-        gp[i, 0] = gx
-        gp[i, 1] = gy
-        gp[i, 2] = gz
-        gt[i, i] = -gti
-    _solve3(gp, gt, J)
+@_kernel
+def forward_kinematics(p, q, x):
+    """``x[:] = f(q)`` (m): :func:`_assemble`'s; NaN where the legs do not close."""
+    x[0], x[1], x[2] = _assemble(p, q)
 
 
-@njit(cache=True)
+@_kernel
+def _closure(p, q):
+    """The loop at ``q``: ``(x, A, J)``, ``x = f(q)``, ``A = dG/dx`` and
+    ``J = -A^-1 B`` (three row tuples each; NaN where the legs do not close)."""
+    x = _assemble(p, q)
+    _g, gp, t = _legs(p, x, q)
+    # J's columns: A^-1 times B's columns, B = diag(t)
+    col0 = _solve3(gp, (-t[0], 0.0, 0.0))
+    col1 = _solve3(gp, (0.0, -t[1], 0.0))
+    col2 = _solve3(gp, (0.0, 0.0, -t[2]))
+    J = ((col0[0], col1[0], col2[0]), (col0[1], col1[1], col2[1]),
+         (col0[2], col1[2], col2[2]))
+    return x, gp, J
+
+
+@_kernel
 def jacobian(p, q, J):
     """``J[:, :] = -(dG/dx)^-1 dG/dtheta`` (m/rad) at ``f(q)``."""
-    x = np.empty(3)
-    gp = np.zeros((3, 3))  # zeros, not empty: a row left unset must show, not reuse memory
-    _closure(p, q, x, gp, J)
+    _x, _gp, rows = _closure(p, q)
+    for r in range(3):
+        for col in range(3):
+            J[r, col] = rows[r][col]
 
 
-@njit(cache=True)
-def _velocity_product(p, q, qd, x, gp, J, out):
-    """``out = Jd qd = -A^-1 h`` (m/s^2), ``h_i`` the closure's second derivative at
-    ``qdd = 0`` (module docstring)."""
+@_kernel
+def _leg_curvature(p, q, qd, x, v, i):
+    """``h_i`` (module docstring): leg ``i``'s closure differentiated twice at
+    ``qdd = 0``, the TCP at ``x`` moving at ``v = J qd``."""
     a = p[_A]
     off = p[_D] + p[_E]
-    v0 = J[0, 0] * qd[0] + J[0, 1] * qd[1] + J[0, 2] * qd[2]
-    v1 = J[1, 0] * qd[0] + J[1, 1] * qd[1] + J[1, 2] * qd[2]
-    v2 = J[2, 0] * qd[0] + J[2, 1] * qd[1] + J[2, 2] * qd[2]
-    h = np.empty((3, 1))
-    for i in range(3):
-        phi = p[_LEG0 + i]
-        cp = math.cos(phi)
-        sp = math.sin(phi)
-        ct = math.cos(q[i])
-        st = math.sin(q[i])
-        du = cp * x[0] + sp * x[1] - p[_R] + p[_C] - a * ct
-        dw = x[2] - a * st
-        rho = math.sqrt(du * du + dw * dw)
-        k = 2.0 * (rho - off) / rho
-        rate_u = cp * v0 + sp * v1 + a * st * qd[i]
-        rate_w = v2 - a * ct * qd[i]
-        rate_v = -sp * v0 + cp * v1
-        radial = (du * rate_u + dw * rate_w) / rho
-        h[i, 0] = (k * a * qd[i] * qd[i] * (du * ct + dw * st)
-                   + k * (rate_u * rate_u + rate_w * rate_w)
-                   + (2.0 - k) * radial * radial + 2.0 * rate_v * rate_v)
-    acc = np.empty((3, 1))
-    _solve3(gp, h, acc)
-    for k3 in range(3):
-        out[k3] = -acc[k3, 0]
+    phi = p[_LEG0 + i]
+    cp = math.cos(phi)
+    sp = math.sin(phi)
+    ct = math.cos(q[i])
+    st = math.sin(q[i])
+    du = cp * x[0] + sp * x[1] - p[_R] + p[_C] - a * ct
+    dw = x[2] - a * st
+    rho = math.sqrt(du * du + dw * dw)
+    k = 2.0 * (rho - off) / rho
+    rate_u = cp * v[0] + sp * v[1] + a * st * qd[i]
+    rate_w = v[2] - a * ct * qd[i]
+    rate_v = -sp * v[0] + cp * v[1]
+    radial = (du * rate_u + dw * rate_w) / rho
+    return (k * a * qd[i] * qd[i] * (du * ct + dw * st)
+            + k * (rate_u * rate_u + rate_w * rate_w)
+            + (2.0 - k) * radial * radial + 2.0 * rate_v * rate_v)
 
 
-@njit(cache=True)
+@_kernel
+def _velocity_product(p, q, qd, x, gp, J):
+    """``Jd qd = -A^-1 h`` (m/s^2), ``h_i`` the closure's second derivative at
+    ``qdd = 0`` (module docstring)."""
+    v = (J[0][0] * qd[0] + J[0][1] * qd[1] + J[0][2] * qd[2],
+         J[1][0] * qd[0] + J[1][1] * qd[1] + J[1][2] * qd[2],
+         J[2][0] * qd[0] + J[2][1] * qd[1] + J[2][2] * qd[2])
+    h = (_leg_curvature(p, q, qd, x, v, 0), _leg_curvature(p, q, qd, x, v, 1),
+         _leg_curvature(p, q, qd, x, v, 2))
+    acc = _solve3(gp, h)
+    return -acc[0], -acc[1], -acc[2]
+
+
+@_kernel
 def _mass_from(p, J, M):
     """``M = I_theta 1 + m_x J^T J`` (kg m^2)."""
     m_x = p[_M_X]
     for i in range(3):
         for j in range(3):
-            M[i, j] = m_x * (J[0, i] * J[0, j] + J[1, i] * J[1, j] + J[2, i] * J[2, j])
+            M[i, j] = m_x * (J[0][i] * J[0][j] + J[1][i] * J[1][j] + J[2][i] * J[2][j])
         M[i, i] += p[_I_ARM]
 
 
-@njit(cache=True)
+@_kernel
 def _bias_from(p, J, jdqd, out):
     """``c = m_x J^T (Jd qd)`` (N m)."""
     m_x = p[_M_X]
     for i in range(3):
-        out[i] = m_x * (J[0, i] * jdqd[0] + J[1, i] * jdqd[1] + J[2, i] * jdqd[2])
+        out[i] = m_x * (J[0][i] * jdqd[0] + J[1][i] * jdqd[1] + J[2][i] * jdqd[2])
 
 
-@njit(cache=True)
+@_kernel
 def _gravity_from(p, q, J, out):
     """``g = dV/dq`` (N m), the torques that hold ``q`` (module docstring)."""
     gx = p[_GX]
-    gy = p[_GX + 1]
-    gz = p[_GX + 2]
+    gy = p[_GY]
+    gz = p[_GZ]
     m_x = p[_M_X]
     for i in range(3):
         phi = p[_LEG0 + i]
@@ -341,52 +379,37 @@ def _gravity_from(p, q, J, out):
         # gvec . d(cos q u + sin q z)/dq = gvec . (-sin q u + cos q z)
         lever = -st * (gx * math.cos(phi) + gy * math.sin(phi)) + ct * gz
         out[i] = (-p[_ARM_MOMENT] * lever
-                  - m_x * (J[0, i] * gx + J[1, i] * gy + J[2, i] * gz))
+                  - m_x * (J[0][i] * gx + J[1][i] * gy + J[2][i] * gz))
 
 
-@njit(cache=True)
+@_kernel
 def mass_matrix(p, q, M):
     """``M(q) = I_theta 1 + m_x J^T J`` (kg m^2)."""
-    x = np.empty(3)
-    gp = np.zeros((3, 3))
-    J = np.empty((3, 3))
-    _closure(p, q, x, gp, J)
+    _x, _gp, J = _closure(p, q)
     _mass_from(p, J, M)
 
 
-@njit(cache=True)
+@_kernel
 def bias_torque(p, q, qd, out):
     """``c = m_x J^T Jd qd`` (N m)."""
-    x = np.empty(3)
-    gp = np.zeros((3, 3))
-    J = np.empty((3, 3))
-    _closure(p, q, x, gp, J)
-    jdqd = np.empty(3)
-    _velocity_product(p, q, qd, x, gp, J, jdqd)
-    _bias_from(p, J, jdqd, out)
+    x, gp, J = _closure(p, q)
+    _bias_from(p, J, _velocity_product(p, q, qd, x, gp, J), out)
 
 
-@njit(cache=True)
+@_kernel
 def gravity_torque(p, q, out):
     """``g = dV/dq`` (N m): the torques that hold ``q`` still."""
-    x = np.empty(3)
-    gp = np.zeros((3, 3))
-    J = np.empty((3, 3))
-    _closure(p, q, x, gp, J)
+    _x, _gp, J = _closure(p, q)
     _gravity_from(p, q, J, out)
 
 
-@njit(cache=True)
+@_kernel
 def dynamics(p, q, qd, M, c, g):
     """:func:`mass_matrix`, :func:`bias_torque` and :func:`gravity_torque` in one call
     (the engine's fused kernel, :class:`hapticlab.mechanism.base.MechanismKernels`): the
     loop closed once (the Newton solve and ``J``), not three times."""
-    x = np.empty(3)
-    gp = np.zeros((3, 3))
-    J = np.empty((3, 3))
-    _closure(p, q, x, gp, J)
-    jdqd = np.empty(3)
-    _velocity_product(p, q, qd, x, gp, J, jdqd)
+    x, gp, J = _closure(p, q)
+    jdqd = _velocity_product(p, q, qd, x, gp, J)
     _mass_from(p, J, M)
     _bias_from(p, J, jdqd, c)
     _gravity_from(p, q, J, g)
@@ -482,25 +505,21 @@ class FalconDelta(Validated, Mechanism):
             raise ParameterError(f"leg_angles_rad = {angles!r} is not allowed: must be 3 "
                                  "finite angles (rad)")
         arm, m_f, share, a = self.arm, self.forearm_mass_kg, self.forearm_knee_share, self.a_m
-        values = {
-            "a_m": a, "b_m": self.b_m, "c_m": self.c_m, "d_m": self.d_m, "e_m": self.e_m,
-            "f_m": self.f_m, "r_m": self.r_m, "s_m": self.s_m,
-            "leg0_angle_rad": angles[0], "leg1_angle_rad": angles[1],
-            "leg2_angle_rad": angles[2],
-            "arm_inertia_kg_m2": (arm.inertia_kg_m2 + arm.mass_kg * arm.center_of_mass_m**2
-                                  + share * m_f * a**2),
-            "arm_moment_kg_m": arm.mass_kg * arm.center_of_mass_m + share * m_f * a,
-            "translating_mass_kg": self.platform_mass_kg + 3.0 * (1.0 - share) * m_f,
-            "gravity_x_m_per_s2": self.gravity_x_m_per_s2,
-            "gravity_y_m_per_s2": self.gravity_y_m_per_s2,
-            "gravity_z_m_per_s2": self.gravity_z_m_per_s2,
-        }
-        packed = np.array([values[name] for name in PARAMETER_LAYOUT], dtype=float)
+        packed = _PARAMS.pack(
+            a_m=a, b_m=self.b_m, c_m=self.c_m, d_m=self.d_m, e_m=self.e_m, f_m=self.f_m,
+            r_m=self.r_m, s_m=self.s_m, leg_angles_rad=angles,
+            arm_inertia_kg_m2=(arm.inertia_kg_m2 + arm.mass_kg * arm.center_of_mass_m**2
+                               + share * m_f * a**2),
+            arm_moment_kg_m=arm.mass_kg * arm.center_of_mass_m + share * m_f * a,
+            translating_mass_kg=self.platform_mass_kg + 3.0 * (1.0 - share) * m_f,
+            gravity_x_m_per_s2=self.gravity_x_m_per_s2,
+            gravity_y_m_per_s2=self.gravity_y_m_per_s2,
+            gravity_z_m_per_s2=self.gravity_z_m_per_s2)
         packed.setflags(write=False)
         object.__setattr__(self, "_packed", packed)
 
     def parameters(self) -> np.ndarray:
-        """The packed parameters, :data:`PARAMETER_LAYOUT`'s order (read-only)."""
+        """The packed parameters, laid out by :data:`PARAMETERS` (read-only)."""
         return self._packed
 
     @property
