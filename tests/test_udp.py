@@ -15,7 +15,11 @@ Reference numbers come from outside the code under test:
 
 Real sockets on 127.0.0.1 and real server processes, which write their key
 where a user's client finds it (udp_protocol.default_key_path); nothing is
-timed: every wait polls against a generous deadline.
+timed: every wait polls against a generous deadline. That includes the handshake: a
+driver that expects an answer waits for it up to WAIT_S (``hello_timeout_s``), not the
+driver's default 1 s, which a loaded machine overran (the server prints its ready line,
+then imports the view's aiohttp for its host check, 0.5 s quiet, before it serves;
+4 failures at load 9). The default's own message is checked where nobody answers.
 """
 
 from __future__ import annotations
@@ -250,7 +254,8 @@ def fake_server():
 
 def test_driver_drops_and_counts_bad_packets_without_touching_raw(fake_server):
     sock, got, thread = fake_server
-    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY)
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY,
+                       hello_timeout_s=WAIT_S)
     driver.open()
     thread.join()
     try:
@@ -338,7 +343,8 @@ def test_each_open_draws_a_new_nonce(fake_server):
     """The client's half of the session's freshness: two sessions, two nonces (64 random
     bits: equal by chance once in 2^64)."""
     sock, got, thread = fake_server
-    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY)
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY,
+                       hello_timeout_s=WAIT_S)
     driver.open()
     thread.join()
     first = got["nonce"]
@@ -362,7 +368,8 @@ def test_each_open_draws_a_new_nonce(fake_server):
 
 def test_driver_refuses_a_server_with_another_period(fake_server):
     sock, _got, thread = fake_server
-    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.0005, key=KEY)
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.0005, key=KEY,
+                       hello_timeout_s=WAIT_S)
     with pytest.raises(DriverError, match=r"period 0\.001 s \(1000 Hz\).*0\.0005 s \(2000 Hz\)"):
         driver.open()
     thread.join()
@@ -387,7 +394,8 @@ def test_driver_ignores_a_reply_to_another_hello_and_one_under_another_key():
 
     thread = threading.Thread(target=answer, daemon=True)
     thread.start()
-    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY)
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY,
+                       hello_timeout_s=WAIT_S)
     try:
         driver.open()
         thread.join()
@@ -455,6 +463,12 @@ def device_server(*args: str, wait: str = "hybrid"):
         proc.stderr.close()
 
 
+def client(port: int, period: float = 0.001) -> UdpDriver:
+    """A driver of the server on ``port`` that waits for the server's reply up to WAIT_S
+    (the module's docstring): it returns the moment the reply comes."""
+    return UdpDriver("127.0.0.1", port, period, hello_timeout_s=WAIT_S)
+
+
 def server_key(port: int) -> bytes:
     """The key a user's own tool would read: the hex line in the default key file."""
     return bytes.fromhex(proto.default_key_path(port).read_text().strip())
@@ -488,7 +502,7 @@ def test_server_readings_follow_the_motor_balance(tmp_path):
     quantum = P_M_PER_RAD * 2 * math.pi / COUNTS_PER_REV
     band = STATIC_FRICTION_N / HAND_K + quantum
     with device_server(phantom_scenario(tmp_path)) as (_proc, port):
-        driver = UdpDriver("127.0.0.1", port, 0.001)
+        driver = client(port)
         driver.open()
         try:
             assert driver.device_name == "phantom-premium" and not driver.has_force_sensor
@@ -507,7 +521,7 @@ def test_server_readings_follow_the_motor_balance(tmp_path):
 
 def test_server_watchdog_zeroes_a_silent_client(tmp_path):
     with device_server(phantom_scenario(tmp_path), "--watchdog", "0.05") as (_proc, port):
-        driver = UdpDriver("127.0.0.1", port, 0.001)
+        driver = client(port)
         driver.open()
         try:
             raw = np.zeros(3)
@@ -610,8 +624,8 @@ def test_server_drops_bad_commands(tmp_path):
 def test_handshake_and_force_sensor_of_the_default_device():
     with device_server("--rate", "2000") as (_proc, port):
         with pytest.raises(DriverError, match="0.0005 s"):
-            UdpDriver("127.0.0.1", port, 0.001).open()
-        driver = UdpDriver("127.0.0.1", port, 0.0005)
+            client(port).open()
+        driver = client(port, 0.0005)
         driver.open()
         try:
             assert driver.device_name == "kth-ballscrew" and driver.has_force_sensor
@@ -624,7 +638,7 @@ def test_handshake_and_force_sensor_of_the_default_device():
 
 def test_server_killed_mid_run_reads_false_and_never_raises(tmp_path):
     with device_server(phantom_scenario(tmp_path)) as (proc, port):
-        driver = UdpDriver("127.0.0.1", port, 0.001)
+        driver = client(port)
         driver.open()
         raw = np.zeros(3)
         settle(driver, 0.02, raw, clean=20)
@@ -815,7 +829,8 @@ def test_after_a_reply_with_sequence_0_the_next_state_is_still_checked_for_stale
 
     thread = threading.Thread(target=answer, daemon=True)
     thread.start()
-    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY)
+    driver = UdpDriver("127.0.0.1", sock.getsockname()[1], 0.001, key=KEY,
+                       hello_timeout_s=WAIT_S)
     try:
         driver.open()
         thread.join()
