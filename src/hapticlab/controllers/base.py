@@ -142,6 +142,11 @@ class PackedLaw:
         """The kernel's environment table."""
         return self._table
 
+    def __setstate__(self, state: dict) -> None:
+        # numpy drops the read-only flag on unpickling; the kernel signature needs it
+        self.__dict__.update(state)
+        self._packed.setflags(write=False)
+
 
 class Controller(PackedLaw, metaclass=ControllerType):
     """Base of every control architecture; see the module docstring."""
@@ -239,11 +244,6 @@ class Controller(PackedLaw, metaclass=ControllerType):
                 f"{self.output_size})"
             ) from None
         return out
-
-    def __setstate__(self, state: dict) -> None:
-        # numpy drops the read-only flag on unpickling; the kernel signature needs it
-        self.__dict__.update(state)
-        self._packed.setflags(write=False)
 
     def resolved(self, name: str):
         """The value of parameter ``name`` in use: the given one, or the one derived

@@ -209,6 +209,47 @@ class TaskAdmittanceArchitecture(TaskLaw):
     def initial_state(self) -> np.ndarray:
         return np.zeros(state_layout(self.device.dof, self.device.task_dim).size)
 
+    def closed_loop_impedance(self, port, s):
+        """The 1-DoF family's formula (:meth:`.admittance_law.AdmittanceArchitecture.
+        closed_loop_impedance`) in task space, about the posture of ``port``
+        (:class:`.task_port.TaskPort`). The virtual model ``W X_v = F_s`` with ``W =
+        diag(m_v s^2 + b_v s) + Z_e`` (the wall at the virtual position), the references
+        linearised (``q_d - q_m = J^-1 (x_v - x_m)``, ``qd_d = J^-1 s X_v``, ``qdd_d =
+        J^-1 s^2 X_v``) and the servo of the law's docstring in the port's equation give
+
+        .. math:: Z_c\\, dq = (K_q + Z_{ff}) J_0^{-1} X_v + J_0^T F_s, \\qquad
+                  Z = Z_u + W \\left[(K_q + Z_{ff}) J_0^{-1} + J_0^T W\\right]^{-1}
+                      Z_c J_0^{-1},
+
+        ``K_q = K_p + K_d s``, ``Z_ff = M_ff s^2 + diag(b_ff) s``, ``Z_c = M_0 s^2 + B s +
+        K_q - diag(b_fb) s + K_g``. With gravity compensation ``K_g = 0``; without it the
+        servo holds the weight with a static joint error ``w = K_p^-1 g(q0)`` through a
+        lever that changes with the posture, ``K_g = G + K_p J0^-1 D(w)``, ``D(w)_{ak} =
+        sum_j dJ_aj/dq_k w_j``. With ``n = 1`` and the joint gains ``P^2`` times the 1-DoF
+        ones it is the 1-DoF formula ``(Z_m + K - b_fb s)(Z_v + Z_e)/(K + Z_ff + Z_v +
+        Z_e)``."""
+        s = np.asarray(s, dtype=complex)
+        sv = s[:, None, None]
+        servo = self.servo()
+        mv, bv = self.virtual_model()
+        m = self.device.task_dim
+        ji = port.jacobian_inverse
+        k_g = np.zeros_like(port.mass_matrix)
+        if not servo.gravity_compensation:
+            w = np.linalg.solve(servo.position_gain, port.gravity_torque)
+            lever = np.einsum("ajk,j->ak", port.jacobian_gradient, w)
+            k_g = port.gravity_gradient + servo.position_gain @ ji @ lever
+        kq = servo.position_gain + servo.velocity_gain * sv
+        zff = servo.feedforward_inertia * sv * sv + np.diag(servo.feedforward_damping) * sv
+        zc = port.joint_device(s) + kq - np.diag(servo.feedback_damping) * sv + k_g
+        virtual = (mv * sv * sv + bv * sv) * np.eye(m) + port.wall(s)
+        inner = (kq + zff) @ ji + port.jacobian.T @ virtual
+        return port.hand(s) + virtual @ np.linalg.solve(inner, zc @ ji)
+
+    def formula_notes(self) -> tuple[str, ...]:
+        return ("the law steps its virtual model by semi-implicit Euler at its period; the "
+                "formula is that model's continuous form (as the 1-DoF formula is)",)
+
     @property
     def kernel(self):
         return task_admittance_law

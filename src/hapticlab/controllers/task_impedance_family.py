@@ -340,6 +340,48 @@ class TaskImpedanceArchitecture(TaskLaw):
     def initial_state(self) -> np.ndarray:
         return np.zeros(state_layout(self.device.dof, self.device.task_dim, self.delay).size)
 
+    def closed_loop_impedance(self, port, s):
+        """The 1-DoF family's formula (:meth:`.impedance_law.ImpedanceArchitecture.
+        closed_loop_impedance`) in task space, about the posture of ``port``
+        (:class:`.task_port.TaskPort`). The law's linear terms, ``tau = J^T F +
+        c_g g(q_m) + B_f qd`` with ``F = g_e F_e + K F_s + K_u x + (B_u + B_c) v + M_c a``
+        (``B_f = diag(b_f,j)``; ``K_u``, ``B_u``, ``M_c``, ``B_c`` diagonal per axis), in the
+        port's equation ``Z_q dq = dtau + J0^T dF_s + E(F_0) dq`` with ``X = J0 dq``:
+
+        .. math:: Z = Z_u + \\frac{J_0^{-T} (M_0 s^2 + (B - B_f) s + K_g) J_0^{-1}
+                  - K_u - (B_u + B_c) s - M_c s^2 + g_e Z_e}{1 + K},
+
+        ``K_g = (1 - c_g) (G - E(F_0))``: without gravity compensation the posture is held
+        by the static task force ``F_0 = J0^-T g(q0)`` at the TCP (the hand's and the
+        law's together), whose lever changes with the posture; with it ``g(q_m)`` cancels
+        ``G`` and ``F_0 = 0``. With ``n = 1``, ``J = P``, ``b_f,j = P^2 b_f`` it is the 1-DoF
+        formula. The Coulomb terms (constant forces beyond their band) and the passivity
+        controller (nonlinear) are left out, as the 1-DoF formula leaves them out."""
+        t = {**self.no_terms(), **self.terms()}
+        s = np.asarray(s, dtype=complex)
+        c_g = 1.0 if self.params.gravity_compensation else 0.0
+        held = port.holding_force((1.0 - c_g) * port.gravity_torque)
+        k_g = (1.0 - c_g) * (port.gravity_gradient - port.torque_gradient(held))
+        sv = s[:, None, None]
+        joint = port.joint_device(s) - np.diag(t["viscous"]) * sv + k_g
+        task = (port.to_task(joint) - np.diag(t["user_stiffness"])
+                - np.diag(t["user_damping"] + t["motion_damping"]) * sv
+                - np.diag(t["motion_mass"]) * sv * sv + t["environment_gain"] * port.wall(s))
+        return port.hand(s) + task / (1.0 + t["force_gain"])
+
+    def formula_notes(self) -> tuple[str, ...]:
+        notes = []
+        if getattr(self.params, "passivity_control", False):
+            notes.append("the passivity controller is on: it scales the wall's force by a "
+                         "nonlinear rule, which the formula leaves out (it is the law "
+                         "without it)")
+        t = self.terms()
+        if np.any(np.asarray(t.get("motion_mass", 0.0)) != 0.0):
+            notes.append("the formula's acceleration is s v; the law's estimate passes a "
+                         f"first-order low-pass at {t['acceleration_cutoff']:g} rad/s, "
+                         "which it leaves out (as the 1-DoF formula does)")
+        return tuple(notes)
+
     @property
     def kernel(self):
         return task_impedance_law

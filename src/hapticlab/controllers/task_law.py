@@ -45,7 +45,8 @@ the ``[controller]`` table of an n-joint scenario), the internal signals it writ
 (:attr:`TaskLaw.internal_signals`: ``(name, shape, meaning)``, shapes sized by
 ``n`` and ``task``), and its needs (:attr:`TaskLaw.needs_force_sensor`,
 :attr:`TaskLaw.needs_current_sensor`, :attr:`TaskLaw.min_dof`), checked when it is
-made, with one line naming what is missing.
+made, with one line naming what is missing; and its closed-loop impedance at a posture
+(:meth:`TaskLaw.closed_loop_impedance`), the n-joint form of the 1-DoF laws' formula.
 """
 
 from __future__ import annotations
@@ -190,6 +191,23 @@ class TaskLaw(PackedLaw, metaclass=ABCMeta):
 
     def new_measurement(self) -> np.ndarray:
         return np.zeros(self.measurement_layout.size)
+
+    def closed_loop_impedance(self, port, s):
+        """The impedance the user feels at the TCP, ``F = Z(s) X`` (position form, a task
+        matrix at each ``s``: complex, shape ``(len(s), task, task)``), about the held
+        posture of ``port`` (a :class:`hapticlab.controllers.task_port.TaskPort`: the device
+        linearised there, the wall touched and the hand), as the 1-DoF
+        :meth:`hapticlab.controllers.base.Controller.closed_loop_impedance` is about its
+        axis: the continuous law, its drive ideal, its sensors exact, no dry friction.
+        None where the law has no such formula (an adaptive law, an open-loop excitation);
+        :func:`hapticlab.analysis.task_impedance.task_formula_impedance` then says so."""
+        return None
+
+    def formula_notes(self) -> tuple[str, ...]:
+        """What this law's :meth:`closed_loop_impedance` leaves out beyond what every
+        formula leaves out (a nonlinear term, a sampled filter written as its continuous
+        form), each a sentence: they go to the result's ``warnings``."""
+        return ()
 
     def step(self, state: np.ndarray, measurement: np.ndarray,
              out: np.ndarray | None = None) -> np.ndarray:

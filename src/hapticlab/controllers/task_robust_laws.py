@@ -646,6 +646,36 @@ class TaskDisturbanceObserverImpedance(TaskLaw):
     def initial_state(self) -> np.ndarray:
         return np.zeros(DOB_STATE.sized(n=self.device.dof).size)
 
+    def closed_loop_impedance(self, port, s):
+        """The 1-DoF observer's formula (:meth:`.disturbance_observer.
+        DisturbanceObserverImpedance.closed_loop_impedance`) in task space, about the
+        posture of ``port`` (:class:`.task_port.TaskPort`). The observer of the module's
+        docstring, ``d = Q (Z_n q - (tau_m - c_g g) - J^T F_s)`` with ``tau_m = J^T F_e +
+        c_g g(q_m) - d`` (its one sample of delay left out), in the port's equation
+        (``F_0 = 0``: the observer or the gravity model holds the posture):
+
+        .. math:: Z = Z_u + J_0^{-T} \\left[(1 - Q) Z_p + Q Z_n\\right] J_0^{-1} + Z_e,
+
+        ``Z_p = M_0 s^2 + B s + (1 - c_g) G`` the joints' own dynamics (the full ``M_0``:
+        the coupling is the observer's to cancel within its bandwidth), ``Z_n = diag(I_n,j
+        s^2 + b_n,j s)`` the nominal joints, ``Q = w_q^2 / (s^2 + 2 zeta_q w_q s + w_q^2)``.
+        With ``n = 1`` it is the 1-DoF ``(1 - Q) Z_m + Q Z_n + Z_e``."""
+        s = np.asarray(s, dtype=complex)
+        sv = s[:, None, None]
+        prm = self.params
+        inertia, damping = prm.nominal(self.device)
+        w, z = prm.observer_bandwidth, prm.observer_damping
+        q = (w * w / (s * s + 2.0 * z * w * s + w * w))[:, None, None]
+        c_g = 1.0 if prm.gravity_model else 0.0
+        plant = port.joint_device(s) + (1.0 - c_g) * port.gravity_gradient
+        nominal = np.eye(self.device.dof) * (inertia * sv * sv + damping * sv)
+        return port.hand(s) + port.to_task((1.0 - q) * plant + q * nominal) + port.wall(s)
+
+    def formula_notes(self) -> tuple[str, ...]:
+        return ("the law's filters are Q and Q Z_n discretised by Tustin at its period, and "
+                "its motor torque enters the observer one sample late; the formula is their "
+                "continuous form (as the 1-DoF formula is)",)
+
     @property
     def kernel(self):
         return _dob_kernel
