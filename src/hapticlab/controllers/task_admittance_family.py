@@ -97,10 +97,12 @@ class TaskAdmittanceParams(Validated):
 
     virtual_mass: float | None = param(
         "kg", "m_v of the virtual model on every axis; default: a quarter of the mean "
-        "task mass at q0", gt=0.0, optional=True, default=None)
+        "task mass at q0", gt=0.0, optional=True, default=None,
+        tune=lambda d: (0.01 * mean_task_mass(d), 2.0 * mean_task_mass(d), "log"))
     virtual_damping: float | None = param(
         "N*s/m", "b_v of the virtual model on every axis; default: a quarter of the mean "
-        "joint damping at the TCP", ge=0.0, optional=True, default=None)
+        "joint damping at the TCP", ge=0.0, optional=True, default=None,
+        tune=lambda d: (0.0, 2.0 * mean_damping_at_tcp(d), "linear"))
     servo_frequency: float = param("Hz", "natural frequency of each joint's designed "
                                    "position loop", gt=0.0, default=8.0,
                                    tune=(0.5, 30.0, "log"))
@@ -137,6 +139,18 @@ class JointDesign:
     def damping_at_tcp(self) -> np.ndarray:
         """``b'_j = b_j / l_j^2`` (N*s/m)."""
         return self.damping / self.levers**2
+
+
+def mean_task_mass(device) -> float:
+    """``mean_a Lambda_aa(q0)`` (kg): the virtual mass's default is a quarter of it, its tune
+    range 0.01 to 2 times it (the 1-DoF form's, of the reflected mass: its value at n = 1)."""
+    return float(np.mean(np.diag(joint_design(device).task_mass)))
+
+
+def mean_damping_at_tcp(device) -> float:
+    """``mean_j b'_j`` (N*s/m): the virtual damping's default is a quarter of it, its tune
+    range 0 to 2 times it (the 1-DoF form's, of the device's damping)."""
+    return float(np.mean(joint_design(device).damping_at_tcp))
 
 
 def joint_design(device) -> JointDesign:
@@ -182,6 +196,11 @@ class TaskAdmittanceArchitecture(TaskLaw):
         bv = (0.25 * float(np.mean(d.damping_at_tcp)) if p.virtual_damping is None
               else p.virtual_damping)
         return mv, bv
+
+    def resolved(self, name: str):
+        if name in ("virtual_mass", "virtual_damping"):
+            return self.virtual_model()[name == "virtual_damping"]
+        return super().resolved(name)
 
     def pole_placement_gains(self) -> tuple[np.ndarray, np.ndarray]:
         """Each joint's ``(K_p, K_d)`` (N*m/rad, N*m*s/rad): the 1-DoF design for

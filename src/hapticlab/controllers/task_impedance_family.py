@@ -126,9 +126,10 @@ class OpenLoopParams(TaskParams):
 class CurrentLoopParams(TaskParams):
     """Pole-placement targets of every joint's current loop (design_current_loop)."""
 
-    omega1: float = param("rad/s", "closed-loop pole -omega1", gt=0.0, default=300.0)
+    omega1: float = param("rad/s", "closed-loop pole -omega1", gt=0.0, default=300.0,
+                          tune=(20.0, 3000.0, "log"))
     omega2: float = param("rad/s", "closed-loop pole -omega2 (or quadratic's natural freq.)",
-                          gt=0.0, default=250.0)
+                          gt=0.0, default=250.0, tune=(20.0, 3000.0, "log"))
     zeta: float = param("1", "damping ratio of the quadratic (filtered only)", gt=0.0,
                         default=0.7)
     filtered: bool = False
@@ -159,9 +160,9 @@ class UserContactParams(FrictionCompensationParams):
     """Friction compensation plus the hand's contact model on every axis."""
 
     user_stiffness: float = param("N/m", "k_u of the hand's contact model", ge=0.0,
-                                  default=0.0)
+                                  default=0.0, tune=(0.0, 1.0e5, "linear"))
     user_damping: float = param("N*s/m", "b_u of the hand's contact model", ge=0.0,
-                                default=10.0)
+                                default=10.0, tune=(0.0, 500.0, "linear"))
 
 
 @dataclass(frozen=True)
@@ -175,7 +176,8 @@ class GravityCompensationParams(UserContactParams):
 class ForceFeedforwardParams(CurrentLoopParams):
     """Current loops plus the feed-forward gain and form (fig. 1.5)."""
 
-    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=2.0)
+    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=2.0,
+                        tune=(0.0, 10.0, "linear"))
     variant: str = "a"
     back_emf_compensation: tuple | None = joint_param(
         "V*s/rad", "k_e n_r; default: the joint's", ge=0.0)
@@ -192,12 +194,12 @@ class MotionFeedbackParams(CurrentLoopParams):
 
     motion_mass: float | None = param(
         "kg", "m_c; default: per axis half the mass felt at the TCP at q = 0", ge=0.0,
-        optional=True, default=None)
+        optional=True, default=None, tune=lambda d: (0.0, heaviest_axis(d), "linear"))
     motion_damping: float | None = param(
         "N*s/m", "b_c; default: per axis half the damping felt at the TCP at q = 0", ge=0.0,
         optional=True, default=None)
     acceleration_cutoff: float = param("rad/s", "low-pass on the acceleration estimate",
-                                       gt=0.0, default=100.0)
+                                       gt=0.0, default=100.0, tune=(10.0, 1000.0, "log"))
     back_emf_compensation: tuple | None = joint_param(
         "V*s/rad", "k_e n_r; default: the joint's", ge=0.0)
 
@@ -206,7 +208,8 @@ class MotionFeedbackParams(CurrentLoopParams):
 class HybridParams(MotionFeedbackParams):
     """Motion feedback plus force feed-forward plus gravity and Coulomb models."""
 
-    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=1.0)
+    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=1.0,
+                        tune=(0.0, 10.0, "linear"))
     coulomb_compensation: tuple | None = joint_param(
         "N*m", "F_c; default: the joint's Coulomb torque", ge=0.0)
     velocity_band: tuple | None = joint_param(
@@ -218,6 +221,12 @@ class HybridParams(MotionFeedbackParams):
 # -- what the device gives ---------------------------------------------------------------
 def _home(device):
     return np.zeros(device.dof)
+
+
+def heaviest_axis(device) -> float:
+    """``max_a diag(J^+T M J^+)_a`` at ``q = 0`` (kg): the motion-feedback mass's tune range
+    ends there, as the 1-DoF one ends at the device's reflected mass (its value at n = 1)."""
+    return float(np.max(felt_at_tcp(device, device.mass_matrix(_home(device)))))
 
 
 def joint_damping(device) -> np.ndarray:

@@ -192,6 +192,12 @@ class TaskLaw(PackedLaw, metaclass=ABCMeta):
     def new_measurement(self) -> np.ndarray:
         return np.zeros(self.measurement_layout.size)
 
+    def resolved(self, name: str):
+        """The value of parameter ``name`` in use: the given one, or the one derived from the
+        device where the field was left out and one number says it (None otherwise: a
+        default derived per joint or per axis)."""
+        return getattr(self.params, name, None)
+
     def closed_loop_impedance(self, port, s):
         """The impedance the user feels at the TCP, ``F = Z(s) X`` (position form, a task
         matrix at each ``s``: complex, shape ``(len(s), task, task)``), about the held
@@ -216,3 +222,30 @@ class TaskLaw(PackedLaw, metaclass=ABCMeta):
             out = np.zeros(self.output.size)
         self.kernel(self._packed, state, self._table, measurement, out)
         return out
+
+
+def task_tunables(law) -> list:
+    """The law's tunables (:class:`hapticlab.tunables.Tunable`): each field of its
+    ``Params`` that declares a ``tune`` range, as the 1-DoF laws declare them
+    (:func:`hapticlab.tunables.scene_tunables`), the range evaluated for its n-joint
+    device and widened to take in the value in use (:meth:`TaskLaw.resolved`); a field
+    whose value is derived per joint or per axis (no one number) is left out. Each
+    ``target`` is the field's path in an n-joint scenario, ``controller.FIELD``, which
+    ``hapticlab tune --parameter PATH=LOW:HIGH`` and a sweep's axes take."""
+    from ..params import declared_fields
+    from ..tunables import Tunable, declared_range
+
+    out = []
+    for f in declared_fields(law.params):
+        rng = declared_range(f.metadata, law.device)
+        value = law.resolved(f.name)
+        if rng is None or value is None:
+            continue
+        lower, upper, scale = rng
+        value = float(value)
+        if scale == "log" and value <= 0.0:
+            scale = "linear"  # a log range cannot hold the scene's value: the 1-DoF rule
+        out.append(Tunable(f"controller.{f.name}", f.name.replace("_", " "),
+                           f.metadata["doc"], f.metadata["unit"], min(lower, value),
+                           max(upper, value), scale, value))
+    return out
