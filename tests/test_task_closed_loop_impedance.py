@@ -7,14 +7,15 @@ controllers/task_port.py, analysis/task_impedance.py).
    to 1e-12, free and against a wall through a hand; the laws that declare one are the
    ones whose 1-DoF form does.
 2. n = 3, the PHANToM at a posture away from home, a wall with an oblique normal and a
-   hand: the formula against python-control's frequency response of a state-space model
-   built here, the Jacobian of the nonlinear closed loop taken by central differences
-   (the mechanism's M(q), c(q, qd), g(q), f(q), J(q), each joint's damping, and the law
-   restated from its docstring with the gains read from its packed parameters by name),
-   so that the gravity gradient, the posture-dependent lever and the coupling come from
-   the mechanism, not from the formula's algebra. Without gravity compensation the
-   posture is held by the static force this test derives, and the test checks that it
-   is an equilibrium.
+   hand (and a few cases on the Falcon-like delta and the five-bar): the formula against
+   python-control's frequency response of a state-space model built here (within 1e-7;
+   they agree to 2e-9): the Jacobian of the nonlinear closed loop, taken by central
+   differences (the mechanism's M(q), c(q, qd), g(q), f(q), J(q), each joint's damping,
+   and the law restated from its docstring with the gains read from its packed
+   parameters by name), so that the gravity gradient, the posture-dependent lever and
+   the coupling come from the mechanism, not from the formula's algebra. Without gravity
+   compensation the posture is held by the static force this test derives, and the test
+   checks that it is an equilibrium.
 3. ``along(u)``: the s^2 part of the current-loop law's u^T Z u is u^T Lambda u, the
    device's own task mass (J M^-1 J^T)^-1.
 """
@@ -126,9 +127,9 @@ def _jacobian_of(fun, z, h=1e-6):
 
 
 def _plane_force(x, v, surface, scene):
-    """The plane of NORMAL through ``surface``, in contact and linear (no max):
+    """The plane of ``scene.normal`` through ``surface``, in contact and linear (no max):
     F = -n (k n.(x - surface) + b n.v)."""
-    n = np.array(NORMAL)
+    n = np.array(scene.normal)
     return -n * (scene.wall_k * n @ (x - surface) + scene.wall_b * n @ v)
 
 
@@ -148,10 +149,10 @@ def _impedance_family_loop(law, device, scene):
     k_u, b_u = p["user_stiffness_N_per_m"], p["user_damping_N_s_per_m"]
     m_c, b_c = p["motion_mass_kg"], p["motion_damping_N_s_per_m"]
     B = _joint_damping(device)
-    x0 = device.forward_kinematics(POSTURE)
-    g0 = device.gravity_torque(POSTURE)
+    x0 = device.forward_kinematics(scene.posture)
+    g0 = device.gravity_torque(scene.posture)
     # the static hand force that holds the posture: J^T (1 + K) F_s0 = (1 - c_g) g(q0)
-    f_s0 = np.linalg.solve(device.jacobian(POSTURE).T, (1.0 - c_g) * g0) / (1.0 + k_ff)
+    f_s0 = np.linalg.solve(device.jacobian(scene.posture).T, (1.0 - c_g) * g0) / (1.0 + k_ff)
 
     def rhs(z, u):
         q, qd = z[:n], z[n:]
@@ -165,7 +166,8 @@ def _impedance_family_loop(law, device, scene):
         qdd = np.linalg.solve(device.mass_matrix(q) - J.T @ np.diag(m_c) @ J, rest)
         return np.concatenate([qd, qdd])
 
-    return rhs, np.concatenate([POSTURE, np.zeros(n)]), lambda z: device.forward_kinematics(z[:n])
+    z0 = np.concatenate([scene.posture, np.zeros(n)])
+    return rhs, z0, lambda z: device.forward_kinematics(z[:n])
 
 
 def _admittance_family_loop(law, device, scene):
@@ -179,10 +181,10 @@ def _admittance_family_loop(law, device, scene):
     bfb = p["feedback_damping_N_m_s_per_rad"]
     mv, bv = p["virtual_mass_kg"], p["virtual_damping_N_s_per_m"]
     B = _joint_damping(device)
-    x0 = device.forward_kinematics(POSTURE)
-    g0 = device.gravity_torque(POSTURE)
+    x0 = device.forward_kinematics(scene.posture)
+    g0 = device.gravity_torque(scene.posture)
     # without gravity compensation the servo holds the weight: K_p J^-1 (x_v0 - x0) = g(q0)
-    xv0 = x0 + (1.0 - c_g) * device.jacobian(POSTURE) @ np.linalg.solve(kp, g0)
+    xv0 = x0 + (1.0 - c_g) * device.jacobian(scene.posture) @ np.linalg.solve(kp, g0)
 
     def rhs(z, u):
         q, qd, xv, vv = z[:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]
@@ -197,7 +199,7 @@ def _admittance_family_loop(law, device, scene):
         rest = tau + J.T @ f_s - device.bias_torque(q, qd) - B * qd - device.gravity_torque(q)
         return np.concatenate([qd, np.linalg.solve(device.mass_matrix(q), rest), vv, av])
 
-    z0 = np.concatenate([POSTURE, np.zeros(n), xv0, np.zeros(n)])
+    z0 = np.concatenate([scene.posture, np.zeros(n), xv0, np.zeros(n)])
     return rhs, z0, lambda z: device.forward_kinematics(z[:n])
 
 
@@ -215,8 +217,8 @@ def _observer_loop(law, device, scene):
     pos = [ct.ss(q_tf * ct.tf([inertia[j], B[j], 0.0], [1.0])) for j in range(n)]
     frc = ct.ss(q_tf)
     k1, k2 = pos[0].nstates, frc.nstates
-    x0 = device.forward_kinematics(POSTURE)
-    g0 = device.gravity_torque(POSTURE)
+    x0 = device.forward_kinematics(scene.posture)
+    g0 = device.gravity_torque(scene.posture)
 
     def filter_rates(q, known, xs):
         dxs = np.zeros_like(xs)
@@ -249,9 +251,9 @@ def _observer_loop(law, device, scene):
     # (0 with the gravity model; g(q0) without it, the observer then holds the weight)
     xs0 = []
     for j in range(n):
-        xs0.append(-np.linalg.solve(pos[j].A, pos[j].B[:, 0] * POSTURE[j]))
+        xs0.append(-np.linalg.solve(pos[j].A, pos[j].B[:, 0] * scene.posture[j]))
         xs0.append(-np.linalg.solve(frc.A, frc.B[:, 0] * (1.0 - c_g) * g0[j]))
-    z0 = np.concatenate([POSTURE, np.zeros(n), *xs0])
+    z0 = np.concatenate([scene.posture, np.zeros(n), *xs0])
     return rhs, z0, lambda z: device.forward_kinematics(z[:n])
 
 
@@ -278,39 +280,63 @@ def _state_space_impedance(law, device, scene):
     return np.linalg.inv(np.moveaxis(y, -1, 0))
 
 
-CONTACT = SimpleNamespace(wall_k=2.0e3, wall_b=5.0, hand_k=200.0, hand_b=2.0)
-#: free space, a force source: the gravity gradient and the lever are a large share of Z
-FREE = SimpleNamespace(wall_k=0.0, wall_b=0.0, hand_k=0.0, hand_b=0.0)
-CASES = [(name, {}, "contact") for name in LAWS] + [
-    ("open-loop-impedance", {}, "free"),
-    ("force-feedforward-impedance", {}, "free"),
-    ("position-admittance", {"gravity_compensation": False}, "free"),
-    ("cobotic-admittance", {"gravity_compensation": False}, "contact"),
-    ("disturbance-observer-impedance", {"gravity_model": False}, "free"),
-    ("gravity-compensated-impedance", {"gravity_compensation": False}, "free"),
+#: (preset, posture, a unit normal for the wall): the PHANToM (serial), the Falcon-like
+#: delta (parallel, its J from the loop closure) and the five-bar (2 joints, level)
+DEVICES = {"phantom-premium-1.5": (POSTURE, NORMAL),
+           "novint-falcon": (np.array([0.4, 0.5, 0.45]),
+                             tuple(np.array([0.6, -0.48, 0.64]))),
+           "haply-2diy": (np.array([2.2, 0.9]), (0.6, -0.8))}
+
+
+def _scene(preset, where):
+    posture, normal = DEVICES[preset]
+    if where == "free":  # a force source: the gravity gradient and lever are a large share
+        return SimpleNamespace(wall_k=0.0, wall_b=0.0, hand_k=0.0, hand_b=0.0,
+                               posture=posture, normal=normal)
+    return SimpleNamespace(wall_k=2.0e3, wall_b=5.0, hand_k=200.0, hand_b=2.0,
+                           posture=posture, normal=normal)
+
+
+PHANTOM = "phantom-premium-1.5"
+CASES = [(PHANTOM, name, {}, "contact") for name in LAWS] + [
+    (PHANTOM, "open-loop-impedance", {}, "free"),
+    (PHANTOM, "force-feedforward-impedance", {}, "free"),
+    (PHANTOM, "position-admittance", {"gravity_compensation": False}, "free"),
+    (PHANTOM, "cobotic-admittance", {"gravity_compensation": False}, "contact"),
+    (PHANTOM, "disturbance-observer-impedance", {"gravity_model": False}, "free"),
+    (PHANTOM, "gravity-compensated-impedance", {"gravity_compensation": False}, "free"),
+    (PHANTOM, "user-contact-compensated-impedance", {"user_stiffness": 300.0}, "free"),
+    ("novint-falcon", "open-loop-impedance", {}, "free"),
+    ("novint-falcon", "hapticmaster-admittance", {}, "contact"),
+    ("haply-2diy", "hybrid-impedance", {}, "contact"),
+    ("haply-2diy", "disturbance-observer-impedance", {}, "free"),
 ]
 
 
-@pytest.mark.parametrize("name,extra,where", CASES,
-                         ids=[f"{n}{'-nogravity' if e else ''}-{w}" for n, e, w in CASES])
-def test_phantom_formula_matches_the_linearised_closed_loop(name, extra, where):
-    device = _phantom()
-    scene = CONTACT if where == "contact" else FREE
+@pytest.mark.parametrize("preset,name,extra,where", CASES, ids=[
+    f"{p.split('-')[0]}-{n}{'-nogravity' if e else ''}-{w}" for p, n, e, w in CASES])
+def test_formula_matches_the_linearised_closed_loop(preset, name, extra, where):
+    device = hapticlab.get_preset(preset).with_overrides({"force_sensor": True})
+    scene = _scene(preset, where)
     cls = LAWS[name]
-    plane = Plane(normal=NORMAL, position=float(np.dot(NORMAL, device.forward_kinematics(
-        POSTURE))), stiffness=scene.wall_k, damping=scene.wall_b)
-    law = cls(cls.Params(**extra), device, planes_table([plane], 3), PERIOD)
+    plane = Plane(normal=scene.normal, position=float(np.dot(scene.normal, device.
+                  forward_kinematics(scene.posture))), stiffness=scene.wall_k,
+                  damping=scene.wall_b)
+    law = cls(cls.Params(**extra), device, planes_table([plane], device.task_dim), PERIOD)
     if not _one_dof_declares_a_formula(name):
         with pytest.raises(ParameterError, match="no closed-loop impedance formula"):
-            task_formula_impedance(law, POSTURE, FREQUENCIES_HZ)
+            task_formula_impedance(law, scene.posture, FREQUENCIES_HZ)
         return
-    ours = task_formula_impedance(law, POSTURE, FREQUENCIES_HZ,
+    ours = task_formula_impedance(law, scene.posture, FREQUENCIES_HZ,
                                   wall=plane if where == "contact" else None,
                                   hand_stiffness=scene.hand_k, hand_damping=scene.hand_b)
     ref = _state_space_impedance(law, device, scene)
     scale = np.linalg.norm(ref, axis=(1, 2))
     err = np.linalg.norm(ours.impedance - ref, axis=(1, 2)) / scale
-    assert np.max(err) < 1e-6, (name, err)
+    # they agree to 2e-9 (1.6e-8 on the five-bar, whose closure the test's differences
+    # solve); a Richardson step taken at 2h in place of h/2 in the port's gravity and
+    # lever gradients is 5e-7 off on the PHANToM in free space
+    assert np.max(err) < 1e-7, (name, err)
     assert "left out" in ours.label
 
 
@@ -326,6 +352,23 @@ def test_along_a_direction_the_mass_is_the_device_task_mass():
     mass = (z[0].real - z[1].real) / (w2[1] - w2[0])  # Re Z = k - w^2 u.Lambda.u
     u = u / np.linalg.norm(u)
     assert mass == pytest.approx(u @ device.task_mass(POSTURE) @ u, rel=1e-9)
+
+
+def test_what_a_formula_leaves_out_is_said():
+    device = _phantom()
+    notes = {}
+    for name, extra in (("current-loop-impedance", {}),
+                        ("current-loop-impedance", {"passivity_control": True}),
+                        ("motion-feedback-impedance", {}), ("position-admittance", {}),
+                        ("disturbance-observer-impedance", {})):
+        law = LAWS[name](LAWS[name].Params(**extra), device, planes_table([], 3), PERIOD)
+        notes[name, bool(extra)] = " ".join(
+            task_formula_impedance(law, POSTURE, [1.0]).warnings)
+    assert notes["current-loop-impedance", False] == ""
+    assert "passivity controller" in notes["current-loop-impedance", True]
+    assert "low-pass at 100 rad/s" in notes["motion-feedback-impedance", False]
+    assert "semi-implicit Euler" in notes["position-admittance", False]
+    assert "Tustin" in notes["disturbance-observer-impedance", False]
 
 
 def test_bad_input_is_one_line():

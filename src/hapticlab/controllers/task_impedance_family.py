@@ -369,7 +369,7 @@ class TaskImpedanceArchitecture(TaskLaw):
         t = {**self.no_terms(), **self.terms()}
         s = np.asarray(s, dtype=complex)
         c_g = 1.0 if self.params.gravity_compensation else 0.0
-        held = port.holding_force((1.0 - c_g) * port.gravity_torque)
+        held = port.holding_force(port.gravity_torque)  # F_0, without compensation
         k_g = (1.0 - c_g) * (port.gravity_gradient - port.torque_gradient(held))
         sv = s[:, None, None]
         joint = port.joint_device(s) - np.diag(t["viscous"]) * sv + k_g
