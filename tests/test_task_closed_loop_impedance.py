@@ -314,7 +314,8 @@ CASES = [(PHANTOM, name, {}, "contact") for name in LAWS] + [
 
 
 @pytest.mark.parametrize("preset,name,extra,where", CASES, ids=[
-    f"{p.split('-')[0]}-{n}{'-nogravity' if e else ''}-{w}" for p, n, e, w in CASES])
+    "-".join([p.split("-")[0], n, *(f"{k}={v}" for k, v in e.items()), w])
+    for p, n, e, w in CASES])
 def test_formula_matches_the_linearised_closed_loop(preset, name, extra, where):
     device = hapticlab.get_preset(preset).with_overrides({"force_sensor": True})
     scene = _scene(preset, where)

@@ -100,3 +100,9 @@ def test_a_derived_default_is_the_tunable_value():
     t = found["controller.virtual_mass"]
     assert (t.lower, t.upper) == pytest.approx((0.01 * lam, 2.0 * lam), rel=1e-12)
     assert t.scale == "log"
+    # the motion-feedback mass's range ends at the heaviest axis's task mass at home
+    # (the device's own (J M^-1 J^T)^-1; its default is half of each axis's)
+    field = next(f for f in declared_fields(LAWS["motion-feedback-impedance"].Params)
+                 if f.name == "motion_mass")
+    heaviest = float(device.task_mass([0.0, 0.0, 0.0]).diagonal().max())
+    assert declared_range(field.metadata, device) == pytest.approx((0.0, heaviest, "linear"))
