@@ -286,6 +286,16 @@ DEVICES = {"phantom-premium-1.5": (POSTURE, NORMAL),
            "novint-falcon": (np.array([0.4, 0.5, 0.45]),
                              tuple(np.array([0.6, -0.48, 0.64]))),
            "haply-2diy": (np.array([2.2, 0.9]), (0.6, -0.8))}
+#: the presets' motors have no viscous damping: one case gives two of them some, which
+#: the joint feels through its capstan squared
+OVERRIDES = {"phantom-damped": ("phantom-premium-1.5", {"joint.1.motor_damping": 2e-6,
+                                                        "joint.2.motor_damping": 5e-6})}
+DEVICES["phantom-damped"] = DEVICES["phantom-premium-1.5"]
+
+
+def _device(key):
+    preset, overrides = OVERRIDES.get(key, (key, {}))
+    return hapticlab.get_preset(preset).with_overrides({"force_sensor": True, **overrides})
 
 
 def _scene(preset, where):
@@ -306,6 +316,8 @@ CASES = [(PHANTOM, name, {}, "contact") for name in LAWS] + [
     (PHANTOM, "disturbance-observer-impedance", {"gravity_model": False}, "free"),
     (PHANTOM, "gravity-compensated-impedance", {"gravity_compensation": False}, "free"),
     (PHANTOM, "user-contact-compensated-impedance", {"user_stiffness": 300.0}, "free"),
+    ("phantom-damped", "current-loop-impedance", {}, "free"),
+    ("phantom-damped", "position-admittance", {}, "free"),
     ("novint-falcon", "open-loop-impedance", {}, "free"),
     ("novint-falcon", "hapticmaster-admittance", {}, "contact"),
     ("haply-2diy", "hybrid-impedance", {}, "contact"),
@@ -314,10 +326,11 @@ CASES = [(PHANTOM, name, {}, "contact") for name in LAWS] + [
 
 
 @pytest.mark.parametrize("preset,name,extra,where", CASES, ids=[
-    "-".join([p.split("-")[0], n, *(f"{k}={v}" for k, v in e.items()), w])
+    "-".join([p.replace("-premium-1.5", "").split("-2diy")[0], n,
+              *(f"{k}={v}" for k, v in e.items()), w])
     for p, n, e, w in CASES])
 def test_formula_matches_the_linearised_closed_loop(preset, name, extra, where):
-    device = hapticlab.get_preset(preset).with_overrides({"force_sensor": True})
+    device = _device(preset)
     scene = _scene(preset, where)
     cls = LAWS[name]
     plane = Plane(normal=scene.normal, position=float(np.dot(scene.normal, device.
