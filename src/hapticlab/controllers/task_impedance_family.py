@@ -126,9 +126,10 @@ class OpenLoopParams(TaskParams):
 class CurrentLoopParams(TaskParams):
     """Pole-placement targets of every joint's current loop (design_current_loop)."""
 
-    omega1: float = param("rad/s", "closed-loop pole -omega1", gt=0.0, default=300.0)
+    omega1: float = param("rad/s", "closed-loop pole -omega1", gt=0.0, default=300.0,
+                          tune=(20.0, 3000.0, "log"))
     omega2: float = param("rad/s", "closed-loop pole -omega2 (or quadratic's natural freq.)",
-                          gt=0.0, default=250.0)
+                          gt=0.0, default=250.0, tune=(20.0, 3000.0, "log"))
     zeta: float = param("1", "damping ratio of the quadratic (filtered only)", gt=0.0,
                         default=0.7)
     filtered: bool = False
@@ -159,9 +160,9 @@ class UserContactParams(FrictionCompensationParams):
     """Friction compensation plus the hand's contact model on every axis."""
 
     user_stiffness: float = param("N/m", "k_u of the hand's contact model", ge=0.0,
-                                  default=0.0)
+                                  default=0.0, tune=(0.0, 1.0e5, "linear"))
     user_damping: float = param("N*s/m", "b_u of the hand's contact model", ge=0.0,
-                                default=10.0)
+                                default=10.0, tune=(0.0, 500.0, "linear"))
 
 
 @dataclass(frozen=True)
@@ -175,7 +176,8 @@ class GravityCompensationParams(UserContactParams):
 class ForceFeedforwardParams(CurrentLoopParams):
     """Current loops plus the feed-forward gain and form (fig. 1.5)."""
 
-    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=2.0)
+    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=2.0,
+                        tune=(0.0, 10.0, "linear"))
     variant: str = "a"
     back_emf_compensation: tuple | None = joint_param(
         "V*s/rad", "k_e n_r; default: the joint's", ge=0.0)
@@ -192,12 +194,12 @@ class MotionFeedbackParams(CurrentLoopParams):
 
     motion_mass: float | None = param(
         "kg", "m_c; default: per axis half the mass felt at the TCP at q = 0", ge=0.0,
-        optional=True, default=None)
+        optional=True, default=None, tune=lambda d: (0.0, heaviest_axis(d), "linear"))
     motion_damping: float | None = param(
         "N*s/m", "b_c; default: per axis half the damping felt at the TCP at q = 0", ge=0.0,
         optional=True, default=None)
     acceleration_cutoff: float = param("rad/s", "low-pass on the acceleration estimate",
-                                       gt=0.0, default=100.0)
+                                       gt=0.0, default=100.0, tune=(10.0, 1000.0, "log"))
     back_emf_compensation: tuple | None = joint_param(
         "V*s/rad", "k_e n_r; default: the joint's", ge=0.0)
 
@@ -206,7 +208,8 @@ class MotionFeedbackParams(CurrentLoopParams):
 class HybridParams(MotionFeedbackParams):
     """Motion feedback plus force feed-forward plus gravity and Coulomb models."""
 
-    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=1.0)
+    gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=1.0,
+                        tune=(0.0, 10.0, "linear"))
     coulomb_compensation: tuple | None = joint_param(
         "N*m", "F_c; default: the joint's Coulomb torque", ge=0.0)
     velocity_band: tuple | None = joint_param(
@@ -218,6 +221,12 @@ class HybridParams(MotionFeedbackParams):
 # -- what the device gives ---------------------------------------------------------------
 def _home(device):
     return np.zeros(device.dof)
+
+
+def heaviest_axis(device) -> float:
+    """``max_a diag(J^+T M J^+)_a`` at ``q = 0`` (kg): the motion-feedback mass's tune range
+    ends there, as the 1-DoF one ends at the device's reflected mass (its value at n = 1)."""
+    return float(np.max(felt_at_tcp(device, device.mass_matrix(_home(device)))))
 
 
 def joint_damping(device) -> np.ndarray:
@@ -339,6 +348,48 @@ class TaskImpedanceArchitecture(TaskLaw):
 
     def initial_state(self) -> np.ndarray:
         return np.zeros(state_layout(self.device.dof, self.device.task_dim, self.delay).size)
+
+    def closed_loop_impedance(self, port, s):
+        """The 1-DoF family's formula (:meth:`.impedance_law.ImpedanceArchitecture.
+        closed_loop_impedance`) in task space, about the posture of ``port``
+        (:class:`.task_port.TaskPort`). The law's linear terms, ``tau = J^T F +
+        c_g g(q_m) + B_f qd`` with ``F = g_e F_e + K F_s + K_u x + (B_u + B_c) v + M_c a``
+        (``B_f = diag(b_f,j)``; ``K_u``, ``B_u``, ``M_c``, ``B_c`` diagonal per axis), in the
+        port's equation ``Z_q dq = dtau + J0^T dF_s + E(F_0) dq`` with ``X = J0 dq``:
+
+        .. math:: Z = Z_u + \\frac{J_0^{-T} (M_0 s^2 + (B - B_f) s + K_g) J_0^{-1}
+                  - K_u - (B_u + B_c) s - M_c s^2 + g_e Z_e}{1 + K},
+
+        ``K_g = (1 - c_g) (G - E(F_0))``: without gravity compensation the posture is held
+        by the static task force ``F_0 = J0^-T g(q0)`` at the TCP (the hand's and the
+        law's together), whose lever changes with the posture; with it ``g(q_m)`` cancels
+        ``G`` and ``F_0 = 0``. With ``n = 1``, ``J = P``, ``b_f,j = P^2 b_f`` it is the 1-DoF
+        formula. The Coulomb terms (constant forces beyond their band) and the passivity
+        controller (nonlinear) are left out, as the 1-DoF formula leaves them out."""
+        t = {**self.no_terms(), **self.terms()}
+        s = np.asarray(s, dtype=complex)
+        c_g = 1.0 if self.params.gravity_compensation else 0.0
+        held = port.holding_force(port.gravity_torque)  # F_0, without compensation
+        k_g = (1.0 - c_g) * (port.gravity_gradient - port.torque_gradient(held))
+        sv = s[:, None, None]
+        joint = port.joint_device(s) - np.diag(t["viscous"]) * sv + k_g
+        task = (port.to_task(joint) - np.diag(t["user_stiffness"])
+                - np.diag(t["user_damping"] + t["motion_damping"]) * sv
+                - np.diag(t["motion_mass"]) * sv * sv + t["environment_gain"] * port.wall(s))
+        return port.hand(s) + task / (1.0 + t["force_gain"])
+
+    def formula_notes(self) -> tuple[str, ...]:
+        notes = []
+        if getattr(self.params, "passivity_control", False):
+            notes.append("the passivity controller is on: it scales the wall's force by a "
+                         "nonlinear rule, which the formula leaves out (it is the law "
+                         "without it)")
+        t = self.terms()
+        if np.any(np.asarray(t.get("motion_mass", 0.0)) != 0.0):
+            notes.append("the formula's acceleration is s v; the law's estimate passes a "
+                         f"first-order low-pass at {t['acceleration_cutoff']:g} rad/s, "
+                         "which it leaves out (as the 1-DoF formula does)")
+        return tuple(notes)
 
     @property
     def kernel(self):
