@@ -18,10 +18,13 @@ taken:
   wall, the held hand, the exact method (the set-up's default for the slider);
 * ``n_joint_rk4``: the same tick with RK4 (what it cost before the exact method).
 
-Printed: each contender's median ms and x real time, and its ratio to ``one_dof``. The
-twin runs are also compared (max |dx| of the TCP), so that the figure is of the same run.
+Printed: each contender's median CPU time (``time.process_time``: the process's own
+time, which a loaded machine's other processes disturb less than the wall clock) and
+its x real time, its ratio to ``one_dof``, and the least time of the rounds with its
+ratio (the least is the run the machine disturbed least). The twin runs are also
+compared (max |dx| of the TCP), so that the figure is of the same run.
 
-Run: ``python bench/bench_exact_n1.py [--duration 10] [--rounds 9]``.
+Run: ``python bench/bench_exact_n1.py [--duration 10] [--rounds 15]``.
 """
 
 from __future__ import annotations
@@ -92,7 +95,7 @@ def contenders(duration: float) -> tuple[dict, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="device time (s)")
-    parser.add_argument("--rounds", type=int, default=9)
+    parser.add_argument("--rounds", type=int, default=15)
     args = parser.parse_args()
     runs, dx = contenders(args.duration)
     for run in runs.values():  # compile, or load the caches, outside the timing
@@ -100,17 +103,19 @@ def main() -> None:
     times: dict[str, list[float]] = {name: [] for name in runs}
     for _ in range(args.rounds):
         for name, run in runs.items():
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             run()
-            times[name].append(time.perf_counter() - t0)
+            times[name].append(time.process_time() - t0)
     median = {name: float(np.median(t)) for name, t in times.items()}
+    least = {name: min(t) for name, t in times.items()}
     print(f"wall.toml, hand held, {args.duration:g} s at 1 kHz x 10 sub-steps, "
           f"{args.rounds} interleaved rounds (median); max |dx| exact twin vs 1-DoF: "
           f"{dx:.3g} m")
     base = median["one_dof"]
     for name, seconds in median.items():
-        print(f"  {name:14s} {1e3 * seconds:9.2f} ms  {args.duration / seconds:9.0f}x real "
-              f"time  ratio to one_dof {seconds / base:6.3f}")
+        print(f"  {name:14s} {1e3 * seconds:9.2f} ms CPU  {args.duration / seconds:9.0f}x real "
+              f"time  ratio to one_dof {seconds / base:6.3f}   least {1e3 * least[name]:7.2f} "
+              f"ms, ratio {least[name] / least['one_dof']:6.3f}")
 
 
 if __name__ == "__main__":

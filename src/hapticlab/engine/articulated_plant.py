@@ -1132,13 +1132,15 @@ def _joint_model(coef, j):
     return params, transition, form
 
 
-@nb.njit(cache=True, error_model="numpy")
-def _exact_period(coef, n_sub, period, z, duty, tau_ext, drive):
+@nb.njit(cache=True, inline="always")
+def exact_period(coef, n_sub, period, z, duty, tau_ext, drive):
     """:data:`METHOD_EXACT` over one period: each joint by the 1-DoF engine's exact
     kernel (:func:`hapticlab.engine.linear_plant.linear_substeps`), its model from its
     row of ``coef``, the torque ``tau_ext[j]`` held over the period (``stride = 0``). A
     ``coef`` without the exact columns (:data:`COEF_SIZE`) gives a state that is not
-    finite, never an exception (the step's contract)."""
+    finite, never an exception (the step's contract). Inlined where it is called: the
+    n-joint tick calls it directly on the exact path (a call of :func:`articulated_step`
+    a tick cost ~15% of a 1-DoF run's time, ``bench/bench_exact_n1.py``)."""
     n = z.shape[1]
     if coef.shape[1] < COEF_SIZE:
         for j in range(n):
@@ -1159,6 +1161,13 @@ def _exact_period(coef, n_sub, period, z, duty, tau_ext, drive):
         drive[D_LIMITED, j] = limited
         drive[D_END_STOP, j] = at_stop
         drive[D_WORK, j] = work
+
+
+@nb.njit(cache=True, error_model="numpy", _nrt=False)
+def _exact_period(coef, n_sub, period, z, duty, tau_ext, drive):
+    """:func:`exact_period` as one call, for :func:`articulated_step` (numpy's error
+    model: a state that is not finite, never an exception)."""
+    exact_period(coef, n_sub, period, z, duty, tau_ext, drive)
 
 
 _STEP_SIGNATURE = types.void(

@@ -15,7 +15,9 @@ timing (that module's docstring): at ``t_k = k T``
    ``F_hand`` (the hand's force on the TCP, task axes) with its offset, noise and filter;
    then the kinematic measurement from the *measured* angles, ``x_m = f(q_m)``,
    ``v_m = J(q_m) qd_m``, ``J(q_m)``, ``g(q_m)`` (the mechanism's kernels, first-class
-   functions), all written where the law's address header says
+   functions; with the exact method, whose mechanism is linear, ``f(0)``, ``J`` and ``g``
+   are evaluated once before the first tick and ``x = f(0) + J q`` is summed in the tick,
+   at ``q`` and at ``q_m``), all written where the law's address header says
    (:data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`);
 3. *control*: the law's kernel (:data:`hapticlab.controllers.base.KERNEL_TYPE`); its
    duties ``out[0:n]`` scaled by the start ramp ``min(1, t_k / T_r)`` when made
@@ -27,7 +29,8 @@ timing (that module's docstring): at ``t_k = k T``
    at ``t_k``: :mod:`.articulated_run` says why; with the exact method of a linear
    mechanism, whose joints' models carry the hand's ``K_q = J^T K J`` and ``B_q = J^T B
    J``, only ``J^T (force + K (anchor - f(0)))``, :mod:`.articulated_exact`) and
-   :func:`hapticlab.engine.articulated_plant.articulated_step` (the mechanism's fused
+   :func:`hapticlab.engine.articulated_plant.articulated_step` (the exact method calls its
+   period, :func:`~hapticlab.engine.articulated_plant.exact_period`, inlined; the mechanism's fused
    dynamics kernel, :func:`hapticlab.mechanism.base.dynamics_kernel`, and the device's
    coupled limits, :func:`hapticlab.engine.articulated_plant.coupled_limit_table`).
 
@@ -36,6 +39,12 @@ it, and what was applied over ``[t_k, t_k+1)`` (the duty held; the voltage and t
 friction torque as means over the sub-steps, the flags). The logs' rows are declared
 layouts: :data:`JOINT_LOG` (``log_joint[k, row, j]``), :data:`TASK_LOG`
 (``log_task[k, row, a]``), and the law's output vector (``log_out[k]``).
+
+Speed (``bench/bench_exact_n1.py``, n = 1 against the 1-DoF loop): the ticks run in one
+call of :func:`_ticks`, compiled without reference counting on scratch that
+:func:`articulated_loop` allocates once; on the exact path no mechanism kernel and no
+plant function is called per tick (each such call, and each counted row view of a
+sensor table, was a visible share of a tick that the 1-DoF loop does in ~0.23 us).
 
 Why two rules are re-stated here rather than called: ``start_ramp`` reads its ramp time
 from the 1-DoF plant's packed parameters and ``delay_and_hold`` holds one scalar duty
@@ -148,20 +157,37 @@ _LOOP_SIGNATURE = types.void(
     TENSOR3, MATRIX)
 
 
-@nb.njit(_LOOP_SIGNATURE, cache=True)
-def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p,
-                     joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
-                     meas, sens_p, sens_s, ft_p, ft_s, hand_p, ramp_time, delay, held_start, z,
-                     noise, log_joint, log_task, log_out):
-    """Run ``log_joint.shape[0]`` ticks (the module's docstring); ``z`` (3, n) goes from
-    the initial state to the final one in place, the logs are filled in place.
+#: the rows of :func:`articulated_loop`'s vector scratch, by name (each as wide as the
+#: widest of n, task, the raw readings and one sensor's measurement)
+_SCRATCH = Layout.declare(
+    ("raw", (), "one sensor's raw readings"), ("one", (), "one sensor's conditioned reading"),
+    ("q", (), "q at t_k"), ("qd", (), "qd at t_k"), ("q_m", (), "the encoders' q_m"),
+    ("g_m", (), "g(q_m)"), ("x", (), "f(q)"), ("v", (), "J(q) qd"), ("x_m", (), "f(q_m)"),
+    ("v_m", (), "J(q_m) qd_m"), ("f_hand", (), "F_hand"), ("f_env", (), "F_env(x_m, v_m)"),
+    ("duty", (), "each joint's duty held"), ("tau_ext", (), "the held joint torque"),
+    ("x_zero", (), "f(0), the exact method's"), ("zeros", (), "q = 0, never written"),
+    name="n-joint tick scratch rows")
+_SC = _SCRATCH.sized()
+_SCRATCH_ROWS = _SC.size
+(_R_RAW, _R_ONE, _R_Q, _R_QD, _R_QM, _R_GM, _R_X, _R_V, _R_XM, _R_VM, _R_FHAND, _R_FENV,
+ _R_DUTY, _R_TAU, _R_XZERO, _R_ZEROS) = (_SC.offset(f.name) for f in _SCRATCH.fields)
 
-    ``sens_p``/``sens_s``: (n, .) joint sensor parameters and conditioning state;
-    ``ft_p``/``ft_s``: (task, .) the F/T sensor's; ``hand_p``: (:data:`HAND_ROWS`, task);
-    ``noise``: (ticks, n + task) standard normal draws, joint ``j``'s current noise in
-    column ``j``, the F/T axis ``a``'s in column ``n + a``; ``ctrl_p`` starts with the
-    law's address header, which says where each measured quantity goes in ``meas`` (the
-    law's measurement buffer, :data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`)."""
+
+@nb.njit(cache=True, error_model="numpy", _nrt=False)
+def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
+           limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
+           ft_s, hand_p, ramp_time, delay, held_start, z, noise, log_joint, log_task, log_out,
+           out, vectors, jacobians, pending, M, work, drive):
+    """The ticks of :func:`articulated_loop` on its scratch; allocates nothing.
+
+    With the exact method (a linear mechanism, ``x = f(0) + J q``,
+    :mod:`.articulated_exact`) the kinematics are folded in once before the first tick:
+    ``f(0)``, ``J`` and ``g`` from the mechanism's kernels at ``q = 0``, then ``x = f(0) +
+    J q`` and ``v = J qd`` in the tick (at ``q_m`` for the measurement), so no kernel is
+    called per tick; the joints' exact plant
+    (:func:`hapticlab.engine.articulated_plant.exact_period`) is inlined. Every other
+    method calls the kernels at ``q`` and ``q_m`` and the plant's
+    :func:`~hapticlab.engine.articulated_plant.articulated_step`."""
     n_ticks = log_joint.shape[0]
     n = z.shape[1]
     task = hand_p.shape[1]
@@ -174,41 +200,53 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
     at_v = int(ctrl_p[A_TCP_VELOCITY])
     at_j = int(ctrl_p[A_JACOBIAN])
     at_g = int(ctrl_p[A_GRAVITY_TORQUE])
-    out = np.zeros(log_out.shape[1])
-    raw = np.zeros(RAW_SIZE)
-    one = np.zeros(MEASUREMENT_SIZE)
-    q = np.zeros(n)
-    qd = np.zeros(n)
-    q_m = np.zeros(n)
-    g_m = np.zeros(n)
-    x = np.zeros(task)
-    v = np.zeros(task)
-    x_m = np.zeros(task)
-    v_m = np.zeros(task)
-    f_hand = np.zeros(task)
-    f_env = np.zeros(task)
-    J = np.zeros((task, n))
-    J_m = np.zeros((task, n))
-    duty = np.zeros(n)
-    tau_ext = np.zeros(n)
-    pending = np.zeros((max(delay, 1), n))  # slot k % delay holds c_(k-delay), per joint
-    M = np.empty((n, n))
-    work = np.zeros((ap.WORK_SIZE + n, n))
-    drive = np.zeros((len(ap.DRIVE_ROWS), n))
-    # the exact method carries the hand's K and B in its joints' models: the tick holds
-    # only J^T (force + K (anchor - f(0))), f(0) the linear mechanism's TCP at q = 0
+    raw = vectors[_R_RAW]
+    one = vectors[_R_ONE]
+    q = vectors[_R_Q, :n]
+    qd = vectors[_R_QD, :n]
+    q_m = vectors[_R_QM, :n]
+    g_m = vectors[_R_GM, :n]
+    x = vectors[_R_X, :task]
+    v = vectors[_R_V, :task]
+    x_m = vectors[_R_XM, :task]
+    v_m = vectors[_R_VM, :task]
+    f_hand = vectors[_R_FHAND, :task]
+    f_env = vectors[_R_FENV, :task]
+    duty = vectors[_R_DUTY, :n]
+    tau_ext = vectors[_R_TAU, :n]
+    x_zero = vectors[_R_XZERO, :task]
+    J = jacobians[0]
+    J_m = jacobians[1]
+    # the exact method: a linear mechanism's f(0), J and g, once; the tick holds only
+    # J^T (force + K (anchor - f(0))), the hand's K and B being in its joints' models
     exact = method == ap.METHOD_EXACT
-    x_zero = np.zeros(task)
     if exact:
-        forward_kinematics(mech_p, np.zeros(n), x_zero)
+        zeros = vectors[_R_ZEROS, :n]
+        forward_kinematics(mech_p, zeros, x_zero)
+        jacobian(mech_p, zeros, J)
+        jacobian(mech_p, zeros, J_m)
+        gravity_torque(mech_p, zeros, g_m)
+        for j in range(n):
+            tau = 0.0
+            for a in range(task):
+                tau += J[a, j] * (hand_p[_H_FORCE, a]
+                                  + hand_p[_H_K, a] * (hand_p[_H_ANCHOR, a] - x_zero[a]))
+            tau_ext[j] = tau
     for k in range(n_ticks):
         t = k * period
         # 1. the hand, at the true TCP
         for j in range(n):
             q[j] = z[ap.Z_Q, j]
             qd[j] = z[ap.Z_V, j]
-        forward_kinematics(mech_p, q, x)
-        jacobian(mech_p, q, J)
+        if exact:
+            for a in range(task):
+                xa = x_zero[a]
+                for j in range(n):
+                    xa += J[a, j] * q[j]
+                x[a] = xa
+        else:
+            forward_kinematics(mech_p, q, x)
+            jacobian(mech_p, q, J)
         for a in range(task):
             va = 0.0
             for j in range(n):
@@ -229,9 +267,16 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
             transduce(ft_p[a], 0.0, 0.0, f_hand[a], 0.0, noise[k, n + a], raw)
             condition(ft_p[a], ft_s[a], t, raw, one)
             meas[at_f + a] = one[FORCE]
-        forward_kinematics(mech_p, q_m, x_m)
-        jacobian(mech_p, q_m, J_m)
-        gravity_torque(mech_p, q_m, g_m)
+        if exact:
+            for a in range(task):
+                xa = x_zero[a]
+                for j in range(n):
+                    xa += J_m[a, j] * q_m[j]
+                x_m[a] = xa
+        else:
+            forward_kinematics(mech_p, q_m, x_m)
+            jacobian(mech_p, q_m, J_m)
+            gravity_torque(mech_p, q_m, g_m)
         for a in range(task):
             va = 0.0
             for j in range(n):
@@ -256,16 +301,14 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
                 pending[slot, j] = command
             else:
                 duty[j] = command
-        # 4. the hand's torque held over the period; the plant
-        for j in range(n):
-            tau = 0.0
-            for a in range(task):
-                if exact:
-                    tau += J[a, j] * (hand_p[_H_FORCE, a]
-                                      + hand_p[_H_K, a] * (hand_p[_H_ANCHOR, a] - x_zero[a]))
-                else:
+        # 4. the hand's torque held over the period (the exact method's, constant, was
+        # made before the first tick); the plant
+        if not exact:
+            for j in range(n):
+                tau = 0.0
+                for a in range(task):
                     tau += J[a, j] * f_hand[a]
-            tau_ext[j] = tau
+                tau_ext[j] = tau
         planes_force_into(env, x_m, v_m, f_env)
         for j in range(n):
             log_joint[k, _L_Q, j] = q[j]
@@ -283,11 +326,47 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
             log_task[k, _L_FM, a] = meas[at_f + a]
         for c in range(out.size):
             log_out[k, c] = out[c]
-        ap.articulated_step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period, z,
-                            duty, tau_ext, M, work, drive)
+        if exact:
+            ap.exact_period(coef, n_sub, period, z, duty, tau_ext, drive)
+        else:
+            ap.articulated_step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period,
+                                z, duty, tau_ext, M, work, drive)
         for j in range(n):
             log_joint[k, _L_U, j] = drive[ap.D_VOLTAGE, j]
             log_joint[k, _L_FRICTION, j] = drive[ap.D_FRICTION, j]
             log_joint[k, _L_SAT, j] = drive[ap.D_SATURATED, j]
             log_joint[k, _L_LIMITED, j] = drive[ap.D_LIMITED, j]
             log_joint[k, _L_STOP, j] = drive[ap.D_END_STOP, j]
+
+
+@nb.njit(_LOOP_SIGNATURE, cache=True)
+def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p,
+                     joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
+                     meas, sens_p, sens_s, ft_p, ft_s, hand_p, ramp_time, delay, held_start, z,
+                     noise, log_joint, log_task, log_out):
+    """Run ``log_joint.shape[0]`` ticks (the module's docstring); ``z`` (3, n) goes from
+    the initial state to the final one in place, the logs are filled in place.
+
+    ``sens_p``/``sens_s``: (n, .) joint sensor parameters and conditioning state;
+    ``ft_p``/``ft_s``: (task, .) the F/T sensor's; ``hand_p``: (:data:`HAND_ROWS`, task);
+    ``noise``: (ticks, n + task) standard normal draws, joint ``j``'s current noise in
+    column ``j``, the F/T axis ``a``'s in column ``n + a``; ``ctrl_p`` starts with the
+    law's address header, which says where each measured quantity goes in ``meas`` (the
+    law's measurement buffer, :data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`).
+
+    This function allocates the run's scratch, once, and hands it to :func:`_ticks`,
+    which runs every tick without reference counting (``_nrt=False``, as the plant's
+    period is compiled): the tick's row views of the sensor tables (``sens_p[j]``, ...)
+    then cost nothing, where each cost two atomic reference counts a tick."""
+    n = z.shape[1]
+    task = hand_p.shape[1]
+    vectors = np.zeros((_SCRATCH_ROWS, max(n, task, RAW_SIZE, MEASUREMENT_SIZE)))
+    jacobians = np.zeros((2, task, n))
+    pending = np.zeros((max(delay, 1), n))  # slot k % delay holds c_(k-delay), per joint
+    M = np.empty((n, n))
+    work = np.zeros((ap.WORK_SIZE + n, n))
+    drive = np.zeros((len(ap.DRIVE_ROWS), n))
+    _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
+           limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
+           ft_s, hand_p, ramp_time, delay, held_start, z, noise, log_joint, log_task, log_out,
+           np.zeros(log_out.shape[1]), vectors, jacobians, pending, M, work, drive)
