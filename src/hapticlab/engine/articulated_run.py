@@ -40,7 +40,8 @@ import math
 
 import numpy as np
 
-from ..environment.plane import PLANE_ROW
+from ..environment.plane import PLANE_ROW, planes_force
+from ..errors import ParameterError
 from .articulated_plant import METHODS
 from .articulated_setup import articulated_setup
 from .articulated_tick import JOINT_LOG, TASK_LOG
@@ -104,6 +105,76 @@ def result_from_logs(setup, logs) -> SimulationResult:
             "delay_samples": law.delay, "engine": "articulated_tick",
             "method": next(k for k, v in METHODS.items() if v == setup.method)}
     return SimulationResult(signals, meta, {"device": device, "hand": setup.hand, "law": law})
+
+
+def one_dof_signals(result: SimulationResult) -> dict[str, np.ndarray]:
+    """The signals of an n = 1 run under the 1-DoF engine's names
+    (:func:`hapticlab.engine.simulate.result_from_logs`), for a one-joint, one-axis
+    *linear* device (a 1-DoF device as one joint, :func:`hapticlab.device.as_articulated.
+    as_articulated`: ``x = P q``, ``P`` its constant Jacobian). Each is its n-joint column,
+    a joint quantity turned into the TCP's by ``P`` where the units ask:
+
+    * ``position_m``, ``velocity_m_per_s``, ``hand_force_N``: the task columns
+      ``tcp_position_m.x`` ... (already the TCP's); ``current_A``, ``voltage_V``,
+      ``saturated``, ``current_limited``, ``measured_current_A``: joint 0's; ``at_end_stop``:
+      ``joint.0.end_stop``; ``duty_commanded``: ``joint.0.duty`` (held, after the ramp and
+      the delay), ``duty_applied`` it clipped to ``[-1, 1]``; ``controller.duty_command``:
+      ``joint.0.duty_command``;
+    * ``friction_force_N = friction_N_m / P`` (the joint's friction torque is the TCP's
+      force times ``P``, the principle of virtual work), ``measured_position_m = P q_m``,
+      ``measured_velocity_m_per_s = P qd_m``; ``measured_force_N``: the F/T reading
+      (NaN without a sensor, as the 1-DoF measurement has it);
+    * ``environment_force_N``: the planes' force at the *true* TCP, as the 1-DoF engine
+      replays its walls along ``x`` and ``v`` (the n-joint ``environment_force_N.x`` is
+      the measured TCP's, what the law saw);
+    * ``hand_position_m``: the hand's anchor where it has a spring (``K > 0``), NaN for a
+      pure force (the 1-DoF force operator's).
+
+    Not given: ``actuator_work_J`` (the n-joint tick does not log the port work yet), and
+    the law's internal signals keep the n-joint law's ``controller.<column>`` names (the
+    two forms of a law need not name them alike). A device that is not one linear joint
+    on one axis is refused (ParameterError)."""
+    device = result.context["device"]
+    mechanism = device.mechanism
+    if device.dof != 1 or device.task_dim != 1 or not getattr(mechanism, "linear", False):
+        raise ParameterError(
+            f"device {device.name!r} ({device.dof} joints, {device.task_dim} task axes, "
+            f"{type(mechanism).__name__}) has no 1-DoF signal names: they need one linear "
+            "joint on one axis")
+    P = float(device.jacobian(np.zeros(1))[0, 0])
+    axis = device.task_axes[0]
+    n = result.meta["samples"]
+    x = result[f"tcp_position_m.{axis}"]
+    v = result[f"tcp_velocity_m_per_s.{axis}"]
+    table = result.context["law"].environment_table
+    hand = result.context["hand"]
+    spring = hand is not None and hand.stiffness[0] > 0.0
+    duty = result["joint.0.duty"]
+    signals = {
+        "time_s": result["time_s"],
+        "position_m": x,
+        "velocity_m_per_s": v,
+        "current_A": result["joint.0.current_A"],
+        "hand_position_m": np.full(n, hand.anchor[0] if spring else np.nan),
+        "hand_force_N": result[f"hand_force_N.{axis}"],
+        "environment_force_N": np.array([planes_force(table, x[k:k + 1], v[k:k + 1])[0]
+                                         for k in range(n)]),
+        "friction_force_N": result["joint.0.friction_N_m"] / P,
+        "duty_commanded": duty,
+        "duty_applied": np.clip(duty, -1.0, 1.0),
+        "voltage_V": result["joint.0.voltage_V"],
+        "saturated": result["joint.0.saturated"],
+        "current_limited": result["joint.0.current_limited"],
+        "at_end_stop": result["joint.0.end_stop"],
+        "measured_position_m": P * result["joint.0.measured_position_rad"],
+        "measured_velocity_m_per_s": P * result["joint.0.measured_velocity_rad_per_s"],
+        "measured_current_A": result["joint.0.measured_current_A"],
+        "measured_force_N": (result[f"measured_force_N.{axis}"]
+                             if f"measured_force_N.{axis}" in result.signals
+                             else np.full(n, np.nan)),
+        "controller.duty_command": result["joint.0.duty_command"],
+    }
+    return signals
 
 
 def _planes_penetration(table: np.ndarray, x: np.ndarray) -> float:
