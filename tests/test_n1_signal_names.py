@@ -65,7 +65,17 @@ def test_the_one_dof_names_give_the_one_dof_run(example, hold, x0):
     assert np.max(np.abs(one["environment_force_N"])) > 1.0
 
 
-def test_a_device_that_is_not_one_linear_joint_is_refused():
-    result = SimpleNamespace(context={"device": get_preset("phantom-premium-1.5")})
+def _linear_device(dof: int, task_dim: int) -> SimpleNamespace:
+    """A stand-in device: ``dof`` joints of a linear mechanism on ``task_dim`` axes."""
+    return SimpleNamespace(name="stand-in", dof=dof, task_dim=task_dim,
+                           mechanism=SimpleNamespace(linear=True))
+
+
+@pytest.mark.parametrize("device", [
+    get_preset("phantom-premium-1.5"),  # three joints of a nonlinear mechanism
+    _linear_device(1, 2),  # one linear joint on two axes
+    _linear_device(2, 1),  # two linear joints on one axis
+], ids=["phantom", "one-joint-two-axes", "two-joints-one-axis"])
+def test_a_device_that_is_not_one_linear_joint_on_one_axis_is_refused(device):
     with pytest.raises(ParameterError, match="1-DoF signal names: they need one linear"):
-        one_dof_signals(result)
+        one_dof_signals(SimpleNamespace(context={"device": device}))
