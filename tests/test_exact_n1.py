@@ -208,6 +208,18 @@ def test_every_architecture_on_the_wall_is_the_one_dof_run(architecture):
     assert_same_run(one, twin, walls, architecture)
 
 
+def test_gravity_compensation_on_the_incline_is_the_one_dof_run():
+    """examples/inclined_ramp.toml (the thesis device 30 degrees up) under
+    gravity-compensated-impedance, the hand held at 4 mm from a start at 0: the 1-DoF law
+    compensates its device's weight, the n-joint law the measurement's ``g(q_m)``, which
+    the exact path evaluates once (the slider's holding torque ``m g_0 sin(alpha) P``,
+    constant); on wall.toml gravity is 0 and this term goes unseen (a mutant that left
+    ``g(q_m)`` at 0 survived every other test here)."""
+    one, twin, walls = both_runs(scenario_data("inclined_ramp.toml", 0.004, 0.0,
+                                               "gravity-compensated-impedance"))
+    assert_same_run(one, twin, walls, "gravity-compensated-impedance, inclined", contact=False)
+
+
 def test_the_exact_tick_is_its_python_reference():
     """The compiled tick on the exact path against tests/articulated_reference.py (the
     held torque re-stated there), every stage on: a current filter and noise, an F/T
