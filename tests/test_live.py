@@ -267,8 +267,15 @@ def test_an_emergency_stop_together_with_stop_is_always_logged(at_tick):
         run.emergency_stop()
         run.stop()  # at once: the loop may end before its safety stage sees the e-stop
     assert [f["cause"] for f in run.summary["faults"]] == ["emergency stop"]
-    assert run.rows()["duty_commanded"][-1] == 0.0 or run.summary["faults"][0]["tick"] <= \
-        run.rows()["tick"][-1]
+    # booked at the first tick the zero covers (runtime/loop.py, LoopCore.finish): a row
+    # the loop's safety stage zeroed, or, when the stop came after the last tick's safety
+    # stage had looked, the tick after the last row (finish's zeroing); no row from that
+    # tick on drives the device. (This once asserted the booking at or before the last
+    # row, the old booking's rule: a clean-clone run met the stop after the last look)
+    rows = run.rows()
+    booked = run.summary["faults"][0]["tick"]
+    assert booked <= rows["tick"][-1] + 1, (booked, rows["tick"][-1])
+    assert np.all(rows["duty_commanded"][rows["tick"] >= booked] == 0.0)
 
 
 def test_a_fault_from_one_nan_reading_can_be_cleared(test_drivers):
