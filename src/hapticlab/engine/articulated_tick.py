@@ -173,6 +173,16 @@ _SCRATCH_ROWS = _SC.size
  _R_DUTY, _R_TAU, _R_XZERO, _R_ZEROS) = (_SC.offset(f.name) for f in _SCRATCH.fields)
 
 
+@nb.njit(inline="always")
+def _affine_tcp(x_zero, J, q, x, task, n):
+    """``x = f(0) + J q``: a linear mechanism's TCP (the exact method's; J is constant)."""
+    for a in range(task):
+        xa = x_zero[a]
+        for j in range(n):
+            xa += J[a, j] * q[j]
+        x[a] = xa
+
+
 @nb.njit(cache=True, error_model="numpy", _nrt=False)
 def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
            limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
@@ -239,11 +249,7 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
             q[j] = z[ap.Z_Q, j]
             qd[j] = z[ap.Z_V, j]
         if exact:
-            for a in range(task):
-                xa = x_zero[a]
-                for j in range(n):
-                    xa += J[a, j] * q[j]
-                x[a] = xa
+            _affine_tcp(x_zero, J, q, x, task, n)
         else:
             forward_kinematics(mech_p, q, x)
             jacobian(mech_p, q, J)
@@ -268,11 +274,7 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
             condition(ft_p[a], ft_s[a], t, raw, one)
             meas[at_f + a] = one[FORCE]
         if exact:
-            for a in range(task):
-                xa = x_zero[a]
-                for j in range(n):
-                    xa += J_m[a, j] * q_m[j]
-                x_m[a] = xa
+            _affine_tcp(x_zero, J_m, q_m, x_m, task, n)
         else:
             forward_kinematics(mech_p, q_m, x_m)
             jacobian(mech_p, q_m, J_m)
