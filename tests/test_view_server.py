@@ -373,3 +373,27 @@ def test_the_default_view_listens_on_loopback_only(live):
     assert live.url.startswith("http://127.0.0.1:")
     # 127.0.0.1 in the kernel's little-endian hex; a wildcard bind would be 00000000
     assert listening_addresses(live.port) == ["0100007F"]
+
+
+def test_a_ctrl_c_as_the_view_announces_its_url_ends_it_cleanly(recording, monkeypatch):
+    """``hapticlab view``: a Ctrl-C sent on the URL line (as a user or a script reading it
+    does) may land before the command's wait; it still ends the view as Ctrl-C does,
+    status 0 and the server stopped, not as an interrupted command (130)."""
+    from hapticlab.cli import build_parser
+    from hapticlab.cli import view as view_cli
+    from hapticlab.view.server import ViewServer
+
+    def interrupted(server, host):
+        raise KeyboardInterrupt
+
+    stopped = []
+    stop = ViewServer.stop
+    monkeypatch.setattr(view_cli, "_announce", interrupted)
+    monkeypatch.setattr(ViewServer, "stop", lambda self: (stopped.append(self), stop(self)))
+    args = build_parser().parse_args(["view", str(recording), "--port", "0"])
+    try:
+        status = view_cli.command(args)
+    except KeyboardInterrupt:
+        pytest.fail("the Ctrl-C escaped the view command (the CLI would exit 130)")
+    assert status == 0
+    assert len(stopped) == 1

@@ -74,16 +74,19 @@ def command(args: argparse.Namespace) -> int:
     source = RecordingSource(args.recording, frame_hz=args.frame_rate)
     server = ViewServer(source, host=args.host, port=args.port, frame_hz=args.frame_rate)
     server.start()
-    _announce(server, args.host)
-    for sentence in source.warnings:
-        print(f"warning: {sentence}", file=sys.stderr)
-    if not getattr(args, "quiet", False):  # the URL above is the result; this is a note
-        print(f"{source.recording.rows} rows, {source.duration_s:g} s; Ctrl-C ends the view",
-              file=sys.stderr, flush=True)
     done = threading.Event()
-    # SIGTERM (a service manager, `timeout`) ends the view as Ctrl-C does: sockets closed
-    signal.signal(signal.SIGTERM, lambda signum, frame: done.set())
+    # from the start on, Ctrl-C ends the view (status 0, sockets closed), wherever it
+    # lands: a Ctrl-C sent on the URL line once came before the wait below and ended the
+    # command as interrupted (130) without stopping the server
     try:
+        _announce(server, args.host)
+        for sentence in source.warnings:
+            print(f"warning: {sentence}", file=sys.stderr)
+        if not getattr(args, "quiet", False):  # the URL above is the result; this is a note
+            print(f"{source.recording.rows} rows, {source.duration_s:g} s; Ctrl-C ends the "
+                  "view", file=sys.stderr, flush=True)
+        # SIGTERM (a service manager, `timeout`) ends the view as Ctrl-C does
+        signal.signal(signal.SIGTERM, lambda signum, frame: done.set())
         while not done.wait(0.5):
             pass
     except KeyboardInterrupt:
