@@ -327,3 +327,43 @@ def test_a_live_sources_frames_cover_every_row_once_with_its_min_and_max(tmp_pat
     assert sum(1 for _ in frames) <= len(ticks)
     assert [p["time_s"] for p in source.history()["points"]] == \
         [f["scope"]["time_s"] for f in frames]
+
+
+def test_a_sliders_change_computes_no_bounds_and_the_next_scene_has_the_new_ones(monkeypatch):
+    """A change from the page is validated (the guard judges the new scene and its ramp)
+    but the sliders' stable ranges around it (a bisection search a tunable, ~1 s for a
+    scene here) are not searched for until a page asks for /scene: searched at every
+    change, they once held the view's server ~1 s a slider step, /state unanswered."""
+    from hapticlab.runtime import stability_guard as guard
+    from hapticlab.runtime.live import LiveRun
+    from hapticlab.runtime.safety import SafetyLimits
+    from hapticlab.scenario import scenario_from_dict
+    from hapticlab.view.sources import LiveSource
+
+    searched = []
+    search = guard.tunable_bounds
+
+    def counted(controller, targets=None):
+        searched.append(targets)
+        return search(controller, targets)
+
+    monkeypatch.setattr(guard, "tunable_bounds", counted)
+    scenario = scenario_from_dict(tomllib.loads(SCENARIO.replace("duration = 1.0",
+                                                                 "duration = 60.0")))
+    hold = SafetyLimits(max_missed=1_000_000)  # a loaded machine's stall is not tested here
+    run = LiveRun(scenario, device="sim", safety=hold, wait="sleep")
+    source = LiveSource(run)
+    target = "environment.0.stiffness"
+    with run:
+        for value in (2.1e4, 2.2e4, 2.3e4):
+            assert source.control({"type": "set", "target": target, "value": value})["ok"]
+            # the value the message gave, read back through /state's params
+            assert source.state()["params"][target] == value
+        assert searched == []
+        assert run.controller.environment.objects[0].stiffness == 2.3e4
+        sliders = {t["target"]: t for t in source.scene()["tunables"]}
+        assert searched  # /scene searched them, around the scene as it is now
+        fresh = search(run.controller, [target])[target]
+        assert sliders[target]["value"] == 2.3e4
+        assert sliders[target]["bound_upper"] == fresh.upper
+        run.stop()

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import HapticlabError, ParameterError
+from ..tunables import scene_tunables
 from .frames import (
     CHANNELS,
     COLUMNS,
@@ -192,7 +193,6 @@ class LiveSource:
         self._points: collections.deque[dict] = collections.deque()
         self._health: dict | None = None
         self._health_at = -math.inf
-        self._tunables: list[dict] | None = None
         self._sides = [float(getattr(o, "side", 0.0)) for o in run.controller.environment.objects]
         self.history_version = 0
 
@@ -205,7 +205,7 @@ class LiveSource:
             "device_url": run.url.text, "rate_hz": number(run.rate_hz),
             "travel_m": [number(stops.lower_end_stop), number(stops.upper_end_stop)],
             "objects": [scene_object(o) for o in run.controller.environment.objects],
-            "tunables": self.tunables(refresh=True),
+            "tunables": self.tunables(),
             "scopes": [dict(s) for s in SCOPES], "channels": list(CHANNELS),
             "scope_window_s": self.scope_window_s,
             "hand_draggable": bool(run.hand_draggable),
@@ -215,10 +215,18 @@ class LiveSource:
             "force_convention": FORCE_CONVENTION,
         }
 
-    def tunables(self, refresh: bool = False) -> list[dict]:
-        if refresh or self._tunables is None:
-            self._tunables = clean(self.run.tunables())
-        return self._tunables
+    def tunables(self) -> list[dict]:
+        """The sliders with their ranges ended at the stability bound around the scene as
+        it is now (``LiveRun.tunables``): a search per tunable, 1-3 s for a new scene on
+        this project's machines, so only ``scene()`` asks for it (a page reads it once, on
+        load), never a change or a frame."""
+        return clean(self.run.tunables())
+
+    def params(self) -> dict[str, float | None]:
+        """Each tunable's value in the scene now (``state()['params']``): read from the
+        controller, no bound computed, so a slider's change costs its own validation only
+        (the bounds of every tunable around each new scene once held /state ~1 s a change)."""
+        return {t.target: number(t.value) for t in scene_tunables(self.run.controller)}
 
     def frame(self) -> dict | None:
         """The rows published since the last call, as one frame (None if there are none)."""
@@ -289,7 +297,6 @@ class LiveSource:
         if self._health is None or now - self._health_at > HEALTH_INTERVAL_S or self.ended:
             self._health = clean(self.run.summary if self.ended else self.run.health())
             self._health_at = now
-            self.tunables(refresh=True)
         return self._health
 
     def state(self) -> dict:
@@ -310,7 +317,7 @@ class LiveSource:
         state["cpu_load"] = health.get("cpu_load")
         state["rate_hz"] = number(run.rate_hz)
         state["measured_rate_hz"] = number(health.get("measured_rate_hz"))
-        state["params"] = {t["target"]: t["value"] for t in self.tunables()}
+        state["params"] = self.params()
         state["running"] = self._last_row is not None and not self.ended  # ticking
         state["markers"] = self.markers()
         state["warnings"] = state["warnings"] + list(health.get("warnings", []))
@@ -341,7 +348,6 @@ class LiveSource:
             events = getattr(run, "_events", [])
             if events and events[-1].get("kind") == "scene":  # the change just made
                 self._labels[events[-1].get("tick")] = f"{target} = {value:g}"
-            self.tunables(refresh=True)
             return {"ok": True, "target": target, "value": value}
         if kind == "estop":
             run.emergency_stop()
