@@ -397,3 +397,48 @@ def test_a_ctrl_c_as_the_view_announces_its_url_ends_it_cleanly(recording, monke
         pytest.fail("the Ctrl-C escaped the view command (the CLI would exit 130)")
     assert status == 0
     assert len(stopped) == 1
+
+
+def test_a_scene_being_made_holds_up_no_other_page(recording):
+    """A live run's scene searches every slider's stable range (1-3 s after a change); it
+    is made in the server's scene thread, so meanwhile ``/state`` is answered and a
+    WebSocket page gets its frames. Here the scene is held for as long as the test needs
+    (an event, not a time): ``/state`` must answer while a ``/scene`` request waits; made
+    on the server's one asyncio thread, that request would hold ``/state`` until the
+    30 s timeout and the event would never be set."""
+    import threading
+    import urllib.request
+
+    from hapticlab.view.server import ViewServer
+    from hapticlab.view.sources import RecordingSource
+
+    release, entered = threading.Event(), threading.Event()
+
+    class HeldScene(RecordingSource):
+        def scene(self):
+            entered.set()
+            release.wait(60.0)
+            return super().scene()
+
+    server = ViewServer(HeldScene(recording), port=0)
+    url = server.start()
+    try:
+        got: dict = {}
+
+        def fetch_scene():
+            with urllib.request.urlopen(url + "scene", timeout=90) as r:
+                got["scene"] = json.loads(r.read())
+
+        waiting = threading.Thread(target=fetch_scene, daemon=True)
+        waiting.start()
+        assert entered.wait(60.0), "the /scene request never reached the source"
+        with urllib.request.urlopen(url + "state", timeout=30) as r:
+            state = json.loads(r.read())
+        assert r.status == 200 and state["mode"] == "recording"
+        assert "scene" not in got  # /state was answered while the scene was still held
+        release.set()
+        waiting.join(90.0)
+        assert got["scene"]["mode"] == "recording"
+    finally:
+        release.set()
+        server.stop()

@@ -2,7 +2,12 @@
 
 One :class:`aiohttp.web.Application` in a daemon thread with its own asyncio
 loop. Every call into the source (:mod:`.sources`) happens in that thread, so
-the sources need no locks. One broadcast task calls ``source.frame()`` at
+the sources need no locks, but one: ``scene()`` runs in one worker thread beside it,
+since a live run's scene holds every slider's stable range around the scene as it
+is, a search of 1-3 s after a change on this project's machines, during which the
+loop's thread would answer nothing (no frame, no ``/state``) to every other page
+(``scene()`` only reads: the run's controller, a new object at each change, and the
+guard's bounds cache, which has its own lock). One broadcast task calls ``source.frame()`` at
 ``frame_hz``, encodes the frame to JSON once, and hands the same text to every
 open WebSocket; a page whose previous frame is still being sent skips this
 one (frames are dropped, never queued: a slow tab cannot grow the server's
@@ -32,6 +37,7 @@ import logging
 import socket
 import sys
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from typing import Any
 from urllib.parse import urlsplit
@@ -227,6 +233,8 @@ class ViewServer:
         self._error: BaseException | None = None
         self._ended_sent = False
         self._stopping: asyncio.Event | None = None
+        #: the one thread ``source.scene()`` runs in (the module docstring)
+        self._scene_thread: ThreadPoolExecutor | None = None
         self._files = _static_files()
         #: the names a request's Host may give (an address literal is always accepted)
         self._names = {"localhost", host.lower(), socket.gethostname().lower(),
@@ -319,6 +327,7 @@ class ViewServer:
         app.router.add_get("/static/{name:.+}", self._static)
         runner = web.AppRunner(app, access_log=None, handle_signals=False, shutdown_timeout=1.0,
                                logger=_QuietLog())
+        self._scene_thread = ThreadPoolExecutor(1, thread_name_prefix="view-scene")
         await runner.setup()
         site = web.SockSite(runner, self._sock)
         await site.start()
@@ -335,6 +344,8 @@ class ViewServer:
         for ws in list(self._clients):
             await ws.close()
         await runner.cleanup()
+        # a search under way ends on its own (seconds at most); nothing waits for it
+        self._scene_thread.shutdown(wait=False, cancel_futures=True)
 
     def stop(self) -> None:
         """Close every WebSocket and the listening socket; end the thread."""
@@ -437,8 +448,14 @@ class ViewServer:
     async def _state(self, request: web.Request) -> web.Response:
         return web.Response(text=_encode(self.source.state()), content_type="application/json")
 
+    async def _scene_now(self) -> dict:
+        """``source.scene()``, from the scene's own thread (the module docstring)."""
+        return await asyncio.get_running_loop().run_in_executor(self._scene_thread,
+                                                                self.source.scene)
+
     async def _scene(self, request: web.Request) -> web.Response:
-        return web.Response(text=_encode(self.source.scene()), content_type="application/json")
+        return web.Response(text=_encode(await self._scene_now()),
+                            content_type="application/json")
 
     async def _control(self, request: web.Request) -> web.Response:
         try:
@@ -473,9 +490,11 @@ class ViewServer:
         # encoding once), to save bytes that cost nothing on a lab's own machine or LAN
         ws = web.WebSocketResponse(heartbeat=None, max_msg_size=64 * 1024, compress=False)
         await ws.prepare(request)
-        self._clients[ws] = None
         try:
-            await ws.send_str(_encode({"type": "scene", **self.source.scene()}))
+            # the scene made before the page is a client: no frame reaches it first
+            scene = await self._scene_now()
+            self._clients[ws] = None
+            await ws.send_str(_encode({"type": "scene", **scene}))
             await ws.send_str(_encode(self.source.history()))
             if self._ended_sent:
                 await ws.send_str(_encode({"type": "ended", "summary": self.source.summary}))

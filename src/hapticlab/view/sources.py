@@ -1,9 +1,10 @@
 """Where the view's frames come from: a live run, or a recording played back.
 
 Both sources have one interface, which the server (:mod:`.server`) calls from
-its one asyncio thread only (so neither needs a lock):
+its one asyncio thread only (so neither needs a lock), but for ``scene()``:
 
-* ``scene()``: the static description (``GET /scene``);
+* ``scene()``: the static description (``GET /scene``), called from the server's
+  scene thread (a live run's sliders' ranges take seconds to search): it only reads;
 * ``frame()``: the next frame, or None when nothing new happened; called once
   per graphics tick by the server's broadcast task;
 * ``history()``: the last ``scope_window_s`` of scope points, and the state;
