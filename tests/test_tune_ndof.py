@@ -98,7 +98,11 @@ def test_the_objectives_read_their_columns():
     (["--parameter", "environment.objects.0.stiffness=2000:100", "--objective",
       "penetration-error"], "LOW and HIGH must be finite with LOW < HIGH"),
     (["--parameter", "environment.objects.0.stiffness", "--objective",
-      "penetration-error"], "must be PATH=LOW:HIGH or PATH=LOW:HIGH:log"),
+      "penetration-error"], "is not allowed without a range: architecture "
+     "'open-loop-impedance' declares none for it"),
+    (["--parameter", "environment.objects.0.stiffness=1", "--objective",
+      "penetration-error"], "must be PATH (the law's declared range), PATH=LOW:HIGH or "
+     "PATH=LOW:HIGH:log"),
     (["--parameter", "device.joints.4.motor.resistance=1:3", "--objective",
       "penetration-error"],
      "--parameter device.joints.4.motor.resistance = 1.0: device.joints.4 is not allowed: "
@@ -113,7 +117,9 @@ def test_the_objectives_read_their_columns():
       "settled-penetration"], "settled-penetration needs a target > 0"),
     (["--parameter", "environment.objects.0.stiffness=1:3", "--objective",
       "penetration-error", "--constraint", "stiffness>=1"], "--constraint is not allowed"),
-    (["--objective", "stiffness"], "an n-joint device's tune needs --parameter"),
+    (["--objective", "stiffness"],
+     "--objective = 'stiffness' is not allowed for an n-joint scenario"),
+    (["--objective", "penetration-error"], "its architecture declares no tune= range"),
 ])
 def test_bad_n_dof_tunes_are_one_line_and_exit_2(extra, words, capsys):
     code = main(["tune", str(EXAMPLES / "phantom_plane.toml"), *extra, "--budget", "2",

@@ -6,8 +6,10 @@ Tunes the scenario's architecture's parameters that declare ``tune=`` ranges
 :func:`hapticlab.tune.objectives.measure` and is feasible only if stable on every
 standard scenario of ``compare`` and within each ``--constraint``.
 
-An n-joint scenario (``[device] preset`` an n-joint preset) is tuned over the fields
-named by ``--parameter PATH=LOW:HIGH[:log]`` for an n-DoF ``--objective``
+An n-joint scenario (``[device] preset`` an n-joint preset) is tuned for an n-DoF
+``--objective`` over the fields named by ``--parameter PATH=LOW:HIGH[:log]``, or by a
+bare ``--parameter PATH`` in the range its law declares; with no ``--parameter``, over
+every field its law declares a range for, as the 1-DoF tune does
 (:mod:`hapticlab.tune.ndof`).
 """
 
@@ -46,11 +48,14 @@ def add_parser(subparsers) -> None:
     p.add_argument("--plot", type=Path, metavar="FILE",
                    help="draw the Pareto front of the stiffest stable wall against free-space "
                         "force (every feasible trial faint, the defaults and the tuned marked)")
-    p.add_argument("--parameter", action="append", default=[], metavar="PATH=LOW:HIGH[:log]",
+    p.add_argument("--parameter", action="append", default=[], metavar="PATH[=LOW:HIGH[:log]]",
                    help="an n-joint scenario: a field to tune by its path, in [LOW, HIGH] "
-                        "(e.g. environment.objects.0.stiffness=100:2000:log); may be "
-                        "repeated. Its objectives: penetration-error, max-penetration, "
-                        "max-current, settled-penetration=D, rendered-stiffness=K")
+                        "(e.g. environment.objects.0.stiffness=100:2000:log, "
+                        "controller.viscous_compensation.1=0:0.002), or a bare PATH in the "
+                        "range its law declares (controller.omega1); may be repeated; none: "
+                        "every field the law declares a range for. Its objectives: "
+                        "penetration-error, max-penetration, max-current, "
+                        "settled-penetration=D, rendered-stiffness=K")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quiet", "-q", action="store_true",
                    help="no progress bars or notes on stderr (results, warnings and errors "
@@ -63,7 +68,7 @@ def command(args: argparse.Namespace) -> int:
     from ..tune.objectives import parse_constraint, parse_objective
 
     check_outputs({"--plot": (args.plot, "plot")})  # before the trials
-    if args.parameter:
+    if args.parameter or _names_articulated_preset(args.scenario):
         return _articulated(args)
     from ..tune.tuner import tune
 
@@ -110,6 +115,19 @@ def command(args: argparse.Namespace) -> int:
     else:
         print("\n".join(report_lines(out)))
     return 0
+
+
+def _names_articulated_preset(path: Path) -> bool:
+    """Whether the scenario file's ``[device] preset`` is an n-joint preset (the scenario
+    reader's own test); False for a file that cannot be read (the 1-DoF path says why)."""
+    from ..device.presets import ARTICULATED_PRESETS
+    from ..params import read_toml
+
+    try:
+        device = read_toml(path, "scenario").get("device", {})
+    except HapticlabError:
+        return False
+    return isinstance(device, dict) and device.get("preset") in ARTICULATED_PRESETS
 
 
 def _articulated(args: argparse.Namespace) -> int:

@@ -18,7 +18,14 @@ An axis key is a field path into the scenario: a section, then field names and l
 indices (``environment.objects[0].stiffness``; ``environment.objects.0.stiffness`` is the
 same path: a dotted number indexes a list of the base scenario, and names a table's key
 elsewhere, so that an n-joint device's ``device.joints.1.motor.resistance`` reaches the
-``[device.joints.1.motor]`` table of :mod:`hapticlab.scenario_articulated`). A range is
+``[device.joints.1.motor]`` table of :mod:`hapticlab.scenario_articulated`). On an
+n-joint device an index may also follow a list the base file leaves to its default
+(``controller.viscous_compensation.1``, ``operator.stiffness.0``,
+``simulation.initial_joint_angles.2``): each point is given the list that point's
+scenario uses (:mod:`hapticlab.sweep.joint_fields`: the law's own derived default), and
+then the entry is set (:func:`apply_values`). An index past a list's end, or after a
+field that is not a list, is refused in one line naming the axis, its value and the
+indices or lists allowed. A range is
 ``numpy.linspace(from, to, count)`` (``scale = "linear"``, the default) or
 ``numpy.geomspace`` (``"log"``, both ends > 0). Random axes share one ``count`` and are
 sampled jointly, ``count`` points in all: ``uniform`` draws ``from + (to - from) u``
@@ -66,6 +73,9 @@ DISTRIBUTIONS = ("uniform", "normal", "latin-hypercube")
 _RANDOM_KEYS = {"uniform": ("from", "to", "scale"), "normal": ("mean", "std"),
                 "latin-hypercube": ("from", "to", "scale")}
 _PATH = re.compile(r"^[A-Za-z_]\w*(?:\.[A-Za-z_]\w*|\.\d+|\[\d+\])*$")
+#: the sections whose lists a file may leave to their defaults (:mod:`.joint_fields`); a
+#: dotted number elsewhere indexes a list the file writes or names a table's key
+_FILLED_SECTIONS = ("controller", "operator", "simulation")
 _TOKEN = re.compile(r"\.?([A-Za-z_]\w*)|\[(\d+)\]|\.(\d+)")
 
 
@@ -87,6 +97,10 @@ class Axis:
     options: tuple = ()
     count: int = 0
     scale: str | None = None
+    #: the path of the list this axis sets one entry of, where the base scenario leaves
+    #: that list to its default (:mod:`.joint_fields`): each point is given the list in
+    #: use first; None where the base writes what the axis sets
+    fill: tuple | None = None
 
     @property
     def random(self) -> bool:
@@ -153,10 +167,10 @@ class SweepSpec:
                             for is_random, i in where)
 
     def scenario_dict(self, values: tuple) -> dict:
-        """The base scenario with ``values`` (one per axis) applied."""
+        """The base scenario with ``values`` (one per axis) applied (a list the base leaves
+        to its default first given the point's list in use, :func:`apply_values`)."""
         data = copy.deepcopy(self.base)
-        for axis, value in zip(self.axes, values, strict=True):
-            _apply(data, axis, value)
+        apply_values(data, self.axes, values, self.base_dir)
         return data
 
     def runs(self) -> Iterator[tuple[tuple, dict]]:
@@ -198,7 +212,8 @@ def sweep_from_dict(data: dict, base_dir: Path | None = None, source: str = "") 
     if not isinstance(axes_table, dict) or not axes_table:
         raise SweepError(f"axes = {axes_table!r} is not allowed: give an [axes] table with at "
                          "least one field path")
-    axes = tuple(_resolved(_axis(path, spec), base) for path, spec in axes_table.items())
+    axes = tuple(_resolved(_axis(path, spec), base, scenario if dof else None)
+                 for path, spec in axes_table.items())
     seed = data.get("seed")
     randoms = [a for a in axes if a.random]
     if randoms:
@@ -225,21 +240,68 @@ def _articulated_dof(scenario) -> int:
     return scenario.device.dof if isinstance(scenario, ArticulatedScenario) else 0
 
 
-def _resolved(axis: Axis, base: dict) -> Axis:
+def _resolved(axis: Axis, base: dict, scenario=None) -> Axis:
     """``axis`` with each dotted number (kept as its text by :func:`_axis`) an index where
     the base scenario holds a list there, a table key elsewhere (a table the run adds,
-    such as ``device.joints.1``)."""
+    such as ``device.joints.1``). On an n-joint ``scenario`` an index may also follow a
+    list the file leaves to its default (a law's per-joint field, a hand's per-axis one,
+    the initial joint angles: :func:`.joint_fields.list_in_use`): the axis then carries
+    the list's path as :attr:`Axis.fill`; an index after anything else that is not a list
+    is refused in one line naming the lists allowed."""
     node: Any = base
-    tokens = []
-    for token in axis.tokens:
-        if isinstance(token, str) and token.isdigit() and isinstance(node, list):
+    tokens: list = []
+    fill = None
+    for depth, token in enumerate(axis.tokens):
+        index_like = isinstance(token, int) or (isinstance(token, str) and token.isdigit())
+        if index_like and scenario is not None and depth >= 2 and \
+                axis.tokens[0] in _FILLED_SECTIONS and not isinstance(node, list | dict):
+            prefix = tuple(tokens)
+            if _in_use(scenario, prefix) is None:
+                raise SweepError(f"axes.{axis.path} = {_shown(axis)}: {_prefix(prefix)} is "
+                                 f"not a list, so {token} cannot index it; "
+                                 f"{_indexable_text(scenario, base)}")
+            if depth != len(axis.tokens) - 1:
+                raise SweepError(f"axes.{axis.path} = {_shown(axis)}: "
+                                 f"{_prefix(prefix)}[{token}] is a number; "
+                                 f"end the path there ({_prefix(prefix)}.{token})")
+            fill = prefix
+            token = int(token)
+        elif isinstance(token, str) and token.isdigit() and isinstance(node, list):
             token = int(token)
         tokens.append(token)
         if isinstance(token, int):
             node = node[token] if isinstance(node, list) and token < len(node) else None
         else:
             node = node.get(token) if isinstance(node, dict) else None
-    return dataclasses.replace(axis, tokens=tuple(tokens))
+    return dataclasses.replace(axis, tokens=tuple(tokens), fill=fill)
+
+
+def _shown(axis: Axis) -> str:
+    """The axis's first value, or its distribution, for a refusal's line."""
+    return repr(axis.values[0]) if axis.values else f"{{ distribution = {axis.distribution!r} }}"
+
+
+def _in_use(scenario, prefix: tuple):
+    from .joint_fields import list_in_use
+
+    return list_in_use(scenario, prefix)
+
+
+def _indexable_text(scenario, base: dict) -> str:
+    """What an index may follow in this n-joint scenario (for a refusal's line)."""
+    from .joint_fields import HAND_LISTS, joint_values
+
+    law = scenario.law
+    names = [f"controller.{f.name}" for f in dataclasses.fields(law.Params)
+             if joint_values(law, f.name) is not None]
+    if scenario.hand is not None:
+        names += [f"operator.{n}" for n in HAND_LISTS]
+    names.append("simulation.initial_joint_angles")
+    objects = (base.get("environment") or {}).get("objects") \
+        if isinstance(base.get("environment"), dict) else None
+    if isinstance(objects, list) and objects:
+        names.append(f"environment.objects.0..{len(objects) - 1} (and .normal)")
+    return "a per-joint or per-axis index follows one of: " + ", ".join(names)
 
 
 def _base(data: dict, base_dir: Path | None) -> tuple[dict, Path | None]:
@@ -386,8 +448,10 @@ def _apply(data: dict, axis: Axis, value: Any) -> None:
         if isinstance(token, int):
             if not isinstance(node, list) or token >= len(node):
                 size = len(node) if isinstance(node, list) else 0
+                allowed = f"0..{size - 1}" if size else "none"
                 raise SweepError(f"axes.{axis.path}: {here} is not in the base scenario "
-                                 f"({_prefix(tokens[:depth])} has {size} entries)")
+                                 f"({_prefix(tokens[:depth])} has {size} entries); the "
+                                 f"indices allowed: {allowed}")
             if last:
                 node[token] = value
             else:
@@ -404,6 +468,59 @@ def _apply(data: dict, axis: Axis, value: Any) -> None:
                                      "(give it there, with the entries to sweep)")
                 node[token] = {}
             node = node[token]
+
+
+def table_value(data: dict, prefix: tuple):
+    """The value at ``prefix`` in ``data`` (tables only), or None where it is not there."""
+    node: Any = data
+    for token in prefix:
+        if not isinstance(node, dict) or token not in node:
+            return None
+        node = node[token]
+    return node
+
+
+def _set(data: dict, prefix: tuple, value) -> None:
+    node = data
+    for token in prefix[:-1]:
+        if not isinstance(node.get(token), dict):
+            node[token] = {}
+        node = node[token]
+    node[prefix[-1]] = value
+
+
+def apply_values(data: dict, axes, values, base_dir: Path | None = None) -> None:
+    """Write one point's ``values`` (one per axis) into ``data`` (a copy of the base).
+
+    An axis with :attr:`Axis.fill` sets one entry of a list the file leaves to its
+    default: the point's other values are written first, the point's scenario is built
+    from them, each such list is set to the one that scenario uses
+    (:func:`.joint_fields.list_in_use`: the law's own derived value, never a copy of its
+    formula), and then the entries are set. A point whose own data already holds the
+    list (another axis wrote it whole) is indexed as it stands."""
+    pending = []
+    for axis, value in zip(axes, values, strict=True):
+        if axis.fill is not None and not isinstance(table_value(data, axis.fill), list):
+            pending.append((axis, value))
+        else:
+            _apply(data, axis, value)
+    if not pending:
+        return
+    from .joint_fields import list_in_use
+
+    scenario = scenario_from_dict(copy.deepcopy(data), base_dir)
+    for prefix in dict.fromkeys(a.fill for a, _ in pending):
+        in_use = list_in_use(scenario, prefix)
+        if in_use is None:  # the point's law has no such list (another axis changed it)
+            raise SweepError(f"axes.{_prefix(prefix)}: not a list of this run's scenario")
+        _set(data, prefix, in_use[0])
+    for axis, value in pending:
+        size, what = len(table_value(data, axis.fill)), list_in_use(scenario, axis.fill)[1]
+        if axis.tokens[-1] >= size:
+            raise SweepError(f"axes.{axis.path}: index {axis.tokens[-1]} is not allowed: "
+                             f"{_prefix(axis.fill)} has one entry per {what}, indices "
+                             f"0..{size - 1}")
+        _apply(data, axis, value)
 
 
 def _prefix(tokens: tuple) -> str:
@@ -436,7 +553,7 @@ def scenario_warnings(spec: SweepSpec) -> list[str]:
         flagged = []
         for value in values:
             data = copy.deepcopy(spec.base)
-            _apply(data, axis, value)
+            apply_values(data, (axis,), (value,), spec.base_dir)
             new = [w for w in scenario_from_dict(data, spec.base_dir).warnings
                    if w not in base]
             if new:
@@ -513,6 +630,8 @@ def _articulated_unit(scenario, tokens: tuple) -> str | None:
             comps = device.joints[int(tokens[2])].components()
             return _declared_unit(comps.get(tokens[3]), name)
         return _declared_unit(device.mechanism, name)
+    if section == "controller":  # the law's Params field (a per-joint list's unit too)
+        return _declared_unit(scenario.law.params, name)
     return ARTICULATED_UNITS.get(section, {}).get(name)
 
 
@@ -520,7 +639,11 @@ def _check_axes(spec: SweepSpec) -> None:
     for axis, values in _axis_values(spec):
         for value in values:
             data = copy.deepcopy(spec.base)
-            _apply(data, axis, value)
+            try:
+                apply_values(data, (axis,), (value,), spec.base_dir)
+            except SweepError as err:  # the path itself: its line, with the value
+                text = str(err).removeprefix(f"axes.{axis.path}: ")
+                raise SweepError(f"axes.{axis.path} = {value!r}: {text}") from None
             try:
                 scenario_from_dict(data, spec.base_dir)
             except HapticlabError as err:

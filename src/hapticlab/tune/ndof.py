@@ -6,10 +6,16 @@ may declare no gain (the task-space open-loop impedance has two switches), so he
 user names what to tune: ``--parameter PATH=LOW:HIGH[:log]``, a field path of the
 scenario as a sweep's axis names it (:mod:`hapticlab.sweep.spec`: a joint's
 ``device.joints.1.motor.resistance``, ``environment.objects.0.stiffness``,
-``operator.force.1``), searched in ``[LOW, HIGH]`` (log-uniform with ``:log``) by the
-search of :mod:`.search`. Each trial is the scenario with the trial's values, run
-through the n-joint batch (:mod:`hapticlab.engine.articulated_batch`, ``batch`` trials
-at a time) and measured by :mod:`hapticlab.sweep.ndof_metrics`.
+``operator.force.1``, ``controller.viscous_compensation.1`` even where the file leaves
+that list to the law's default), searched in ``[LOW, HIGH]`` (log-uniform with
+``:log``) by the search of :mod:`.search`. A bare ``--parameter PATH`` takes the range
+the law declares for that field (:func:`hapticlab.controllers.task_law.task_tunables`,
+as the 1-DoF tuner takes :func:`hapticlab.tunables.scene_tunables`': the declared
+range widened to take in the scenario's own value); a path with no declared range is
+refused in one line that lists the declared ones. Each trial is the scenario with the
+trial's values, run through the n-joint batch
+(:mod:`hapticlab.engine.articulated_batch`, ``batch`` trials at a time) and measured by
+:mod:`hapticlab.sweep.ndof_metrics`.
 
 Objectives (``--objective``), all minimised; ``J`` of one run:
 
@@ -47,12 +53,15 @@ UNITS = {"penetration-error": "m", "settled-penetration": "m", "rendered-stiffne
 @dataclass(frozen=True)
 class Parameter:
     """One tuned field: its path (``target``), range and scale (what :func:`search.run_study`
-    samples)."""
+    samples). ``lower``, ``upper`` and ``scale`` are None for a bare path until
+    :func:`declared_parameters` gives them the law's declared range; ``declared`` says
+    where the range came from."""
 
     target: str
-    lower: float
-    upper: float
-    scale: str = "linear"
+    lower: float | None
+    upper: float | None
+    scale: str | None = "linear"
+    declared: bool = False
 
 
 def _allowed() -> str:
@@ -84,12 +93,16 @@ def parse_objective(text: str) -> tuple[str, float | None]:
 
 
 def parse_parameter(text: str) -> Parameter:
-    """``PATH=LOW:HIGH`` or ``PATH=LOW:HIGH:log``; one line otherwise (the path itself is
-    checked against the scenario by :func:`check_parameters`)."""
+    """``PATH`` (the law's declared range, :func:`declared_parameters`), ``PATH=LOW:HIGH``
+    or ``PATH=LOW:HIGH:log``; one line otherwise (the path itself is checked against the
+    scenario by :func:`check_parameters`)."""
     path, eq, rng = (text or "").partition("=")
     parts = rng.split(":")
-    bad = (f"--parameter = {text!r} is not allowed: must be PATH=LOW:HIGH or "
-           "PATH=LOW:HIGH:log, e.g. environment.objects.0.stiffness=100:2000:log")
+    bad = (f"--parameter = {text!r} is not allowed: must be PATH (the law's declared "
+           "range), PATH=LOW:HIGH or PATH=LOW:HIGH:log, e.g. controller.omega1 or "
+           "environment.objects.0.stiffness=100:2000:log")
+    if not eq and path.strip() and " " not in path.strip():
+        return Parameter(path.strip(), None, None, None)
     if not eq or not path.strip() or len(parts) not in (2, 3):
         raise HapticlabError(bad)
     try:
@@ -108,6 +121,56 @@ def parse_parameter(text: str) -> Parameter:
     return Parameter(path.strip(), lower, upper, scale)
 
 
+def law_ranges(law) -> dict:
+    """``{target: (lower, upper, scale)}``: every field of ``law`` that declares a ``tune=``
+    range, evaluated for its device: :func:`hapticlab.controllers.task_law.task_tunables`'s
+    range (widened to take in the value in use, as the 1-DoF
+    :func:`hapticlab.tunables.scene_tunables`), and for a field whose value in use is
+    derived per task axis (no one number, so ``task_tunables`` leaves it out: the
+    motion-feedback mass) the declared range itself."""
+    from ..controllers.task_law import task_tunables
+    from ..params import declared_fields
+    from ..tunables import declared_range
+
+    widened = {t.target: (t.lower, t.upper, t.scale) for t in task_tunables(law)}
+    out = {}
+    for f in declared_fields(law.params):
+        target = f"controller.{f.name}"
+        rng = widened.get(target) or declared_range(f.metadata, law.device)
+        if rng is not None:
+            out[target] = rng
+    return out
+
+
+def declared_parameters(law, parameters) -> list[Parameter]:
+    """``parameters`` with each bare path given the range ``law`` declares for it
+    (:func:`law_ranges`); a range given on the command line is kept. A bare path the law
+    declares no range for is refused in one line that names the path and lists the
+    declared ones with their ranges."""
+    from ..params import declared_fields
+
+    ranges = law_ranges(law)
+    units = {f"controller.{f.name}": f.metadata.get("unit", "")
+             for f in declared_fields(law.params)}
+    out = []
+    for p in parameters:
+        if p.lower is not None:
+            out.append(p)
+            continue
+        if p.target not in ranges:
+            listed = ", ".join(
+                f"{target} ({lo:.6g} to {hi:.6g}"
+                + (f" {units[target]}" if units[target] not in ("", "1") else "")
+                + f", {scale})" for target, (lo, hi, scale) in ranges.items()) or "none"
+            raise HapticlabError(
+                f"--parameter = {p.target!r} is not allowed without a range: architecture "
+                f"{law.name!r} declares none for it; give {p.target}=LOW:HIGH[:log], or a "
+                f"path with a declared range: {listed}")
+        lower, upper, scale = ranges[p.target]
+        out.append(Parameter(p.target, lower, upper, scale, declared=True))
+    return out
+
+
 def check_parameters(data: dict, base_dir, parameters, metric: str):
     """The sweep spec whose axes are the parameters' ends (so that each path and both ends
     are checked on the scenario as a sweep's axes are, with the field named), measuring
@@ -116,7 +179,8 @@ def check_parameters(data: dict, base_dir, parameters, metric: str):
 
     if not parameters:
         raise HapticlabError("an n-joint scenario's tune needs --parameter PATH=LOW:HIGH[:log] "
-                             "(the fields to tune, e.g. environment.objects.0.stiffness)")
+                             "(the fields to tune, e.g. environment.objects.0.stiffness): its "
+                             "architecture declares no tune= range")
     paths = [p.target for p in parameters]
     if len(set(paths)) != len(paths):
         raise HapticlabError(f"--parameter names a field twice: {', '.join(paths)}")
@@ -164,6 +228,9 @@ def tune_articulated(data: dict, base_dir, objective: str, parameters, budget: i
                              "scenario's device has one joint: tune its architecture's gains "
                              "without --parameter")
     base = scenario_from_dict(copy.deepcopy(data), base_dir)
+    if not parameters:  # as the 1-DoF tune: every field the law declares a range for
+        parameters = [Parameter(target, None, None, None) for target in law_ranges(base.law)]
+    parameters = declared_parameters(base.law, parameters)
     spec = check_parameters(data, base_dir, parameters, metric)
     total, done = budget + 2, [0]
 
@@ -198,7 +265,7 @@ def tune_articulated(data: dict, base_dir, objective: str, parameters, budget: i
     records = search.run_study(parameters, evaluate_one, budget, "min", seed, evaluate_batch,
                                batch)
     top = search.best(records, "min")
-    defaults = {p.target: _base_value(spec.base, p.target) for p in parameters}
+    defaults = {p.target: _base_value(spec, base, p.target) for p in parameters}
     warnings = []
     infeasible = [r for r in records if not r["feasible"]]
     if infeasible:
@@ -225,6 +292,8 @@ def tune_articulated(data: dict, base_dir, objective: str, parameters, budget: i
         "device": base.device.name, "architecture": base.law.name, "dof": base.device.dof,
         "parameters": tuned_values if tuned_values is not None else defaults,
         "defaults": defaults,
+        "ranges": {p.target: {"lower": p.lower, "upper": p.upper, "scale": p.scale,
+                              "declared": p.declared} for p in parameters},
         "objective": {"name": objective, "sense": "min", "unit": UNITS[name],
                       "tuned": _finite(tuned_obj), "default": _finite(default_obj)},
         "runs": len(records), "feasible_trials": sum(r["feasible"] for r in records),
@@ -246,21 +315,45 @@ def _groups(scenarios) -> list[list[int]]:
     return list(groups.values())
 
 
-def _base_value(base: dict, path: str):
-    """The base scenario's value at ``path``, or None where the file leaves it to the
-    preset (a device's field not written in the file)."""
-    import re
+def _base_value(spec, base, path: str):
+    """The value the base scenario (``base``, built) uses at ``path``: the file's; where
+    the file leaves a list to its default, the entry of the list in use (the law's
+    derived value, :mod:`hapticlab.sweep.joint_fields`); where it leaves a controller's
+    field out, the law's value in use (:meth:`TaskLaw.resolved`); a device's field, the
+    preset's. None where no one number is in use there."""
+    from ..sweep.joint_fields import list_in_use
+    from ..sweep.spec import table_value
 
-    node = base
-    for name, index, key in re.findall(r"\.?([A-Za-z_]\w*)|\[(\d+)\]|\.(\d+)", path):
-        token = name or key or index
-        if isinstance(node, list) and str(token).isdigit() and int(token) < len(node):
-            node = node[int(token)]
+    axis = next(a for a in spec.axes if a.path == path)
+    tokens = axis.tokens
+    if axis.fill is not None and not isinstance(table_value(spec.base, axis.fill), list):
+        return list_in_use(base, axis.fill)[0][tokens[-1]]
+    node = spec.base
+    for token in tokens:
+        if isinstance(node, list) and isinstance(token, int) and token < len(node):
+            node = node[token]
         elif isinstance(node, dict) and token in node:
             node = node[token]
         else:
-            return None
+            node = _in_use(base, tokens)
+            break
     return node if isinstance(node, int | float) and not isinstance(node, bool) else None
+
+
+def _in_use(base, tokens: tuple):
+    """The value of the built ``base`` at a path its file does not write (the module's
+    sections: a controller's field, a joint's component field, a mechanism's field)."""
+    if len(tokens) == 2 and tokens[0] == "controller":
+        return base.law.resolved(tokens[1])
+    if tokens[0] == "device":
+        device = base.device
+        if len(tokens) == 5 and tokens[1] == "joints" and str(tokens[2]).isdigit() \
+                and int(tokens[2]) < device.dof:
+            component = device.joints[int(tokens[2])].components().get(tokens[3])
+            return getattr(component, tokens[4], None)
+        if len(tokens) == 2:
+            return getattr(device.mechanism, tokens[1], None)
+    return None
 
 
 def _finite(value):
