@@ -231,6 +231,8 @@ def test_a_tune_of_a_per_joint_field_left_to_its_default(capsys, tmp_path):
         'architecture = "open-loop-impedance"', 'architecture = "friction-compensated-impedance"'
     ).replace("back_emf_compensation = false\n", "").replace("duration = 2.0",
                                                             "duration = 0.05")
+    # joint 1's friction unlike the others', so that its default is its own
+    text += "\n[device.joints.1.friction]\nviscous_damping = 0.002\n"
     path = tmp_path / "friction.toml"
     path.write_text(text)
     code = main(["tune", str(path), "--parameter", f"{VISCOUS}=0:0.002",
@@ -240,7 +242,9 @@ def test_a_tune_of_a_per_joint_field_left_to_its_default(capsys, tmp_path):
     out = json.loads(capsys.readouterr().out)
     scenario = load_scenario(path)
     defaults = documented_defaults(scenario.device, scenario.period)["viscous_compensation"]
+    assert scenario.device.joints[1].friction.viscous_damping == 0.002
     assert out["defaults"][VISCOUS] == pytest.approx(defaults[1], rel=1e-14)
+    assert abs(defaults[1] - defaults[0]) > 1e-3
     assert out["ranges"][VISCOUS] == {"lower": 0.0, "upper": 0.002, "scale": "linear",
                                       "declared": False}
     assert all(0.0 <= t["parameters"][VISCOUS] <= 0.002 for t in out["trials"])

@@ -145,8 +145,9 @@ def test_latin_hypercube_puts_one_sample_in_each_stratum_of_each_axis(scale):
     ({"controller.omega1": {"distribution": "normal", "mean": 300.0, "std": 0.0,
                             "count": 3}}, {"seed": 1},
      "axes.controller.omega1.std = 0.0 is not allowed: must be > 0"),
-    ({"environment.objects[2].stiffness": [1.0]}, {}, "axes.environment.objects[2].stiffness: "
-     "environment.objects[2] is not in the base scenario (environment.objects has 2 entries)"),
+    ({"environment.objects[2].stiffness": [1.0]}, {},
+     "axes.environment.objects[2].stiffness = 1.0: environment.objects[2] is not in the "
+     "base scenario (environment.objects has 2 entries); the indices allowed: 0..1"),
     ({"controller": [1.0]}, {}, "axes.controller: names a whole section"),
     ({"controller.omega1": [300.0]}, {"seed": -1}, "seed = -1 is not allowed"),
     ({"controller.omega1": [300.0]}, {"metrics": []}, "metrics = [] is not allowed"),

@@ -76,6 +76,17 @@ def test_at_n_1_a_bare_path_takes_the_one_dof_tuners_range():
     assert checked >= 20
 
 
+def test_a_scene_value_outside_the_declared_range_widens_it():
+    """As the 1-DoF tunables: the range takes in the value the scene sets (a scene at
+    omega1 = 5000 rad/s tunes it from 20 to 5000, not from 20 to 3000 without it)."""
+    device = hapticlab.get_preset("phantom-premium-1.5")
+    cls = task_laws()["current-loop-impedance"]
+    law = cls(cls.Params(omega1=5000.0), device, planes_table([], 3),
+              device.clock.sample_period)
+    (p,) = declared_parameters(law, [Parameter("controller.omega1", None, None, None)])
+    assert (p.lower, p.upper, p.scale, p.declared) == (20.0, 5000.0, "log", True)
+
+
 def _phantom_file(tmp_path, architecture="current-loop-impedance", duration=0.05) -> Path:
     text = (EXAMPLES / "phantom_plane.toml").read_text()
     text = text.replace('architecture = "open-loop-impedance"',
