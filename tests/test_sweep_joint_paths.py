@@ -248,3 +248,35 @@ def test_a_tune_of_a_per_joint_field_left_to_its_default(capsys, tmp_path):
     assert out["ranges"][VISCOUS] == {"lower": 0.0, "upper": 0.002, "scale": "linear",
                                       "declared": False}
     assert all(0.0 <= t["parameters"][VISCOUS] <= 0.002 for t in out["trials"])
+
+
+def test_at_n_1_the_filled_entries_are_the_one_dof_laws_own():
+    """At n = 1 (the 1-DoF device as one joint, the motor shaft: x = P q, F = tau / P)
+    the list a path fills is the 1-DoF friction compensator's own default
+    (controllers/friction_compensation.py's ``friction_terms``, a separate
+    implementation) moved to the joint: ``b P^2``, ``F_c P``, ``v_b / P``,
+    ``(k_e / P) P``."""
+    import hapticlab
+    from hapticlab.controllers import REGISTRY
+    from hapticlab.controllers.task_registry import task_laws
+    from hapticlab.device.as_articulated import as_articulated
+    from hapticlab.environment.plane import planes_table
+    from hapticlab.sweep.joint_fields import joint_values
+
+    name = "friction-compensated-impedance"
+    for preset in ("kth-ballscrew", "rice-haptic-paddle"):
+        device = hapticlab.get_preset(preset)
+        P = device.ratio
+        one = REGISTRY[name].Params().friction_terms(device)
+        cls = task_laws()[name]
+        law = cls(cls.Params(), as_articulated(device), planes_table([], 1),
+                  device.clock.sample_period)
+        expected = {"viscous_compensation": one["viscous_compensation"] * P**2,
+                    "coulomb_compensation": one["coulomb_compensation"] * P,
+                    "back_emf_compensation": one["back_emf_compensation"] * P}
+        for field, value in expected.items():
+            (got,) = joint_values(law, field)
+            assert got == pytest.approx(value, rel=1e-12), (preset, field)
+        # the band: the 1-DoF law's 5 mm/s at the TCP is 5 mm/s / P at the shaft
+        (band,) = joint_values(law, "velocity_band")
+        assert band == pytest.approx(one["velocity_band"] / P, rel=1e-12)
