@@ -300,7 +300,7 @@ def _indexable_text(scenario, base: dict) -> str:
     objects = (base.get("environment") or {}).get("objects") \
         if isinstance(base.get("environment"), dict) else None
     if isinstance(objects, list) and objects:
-        names.append(f"environment.objects.0..{len(objects) - 1} (and .normal)")
+        names.append(f"environment.objects (0..{len(objects) - 1})")
     return "a per-joint or per-axis index follows one of: " + ", ".join(names)
 
 
