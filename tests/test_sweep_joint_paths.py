@@ -170,14 +170,24 @@ def test_hand_and_initial_angle_lists_left_out_are_filled():
     data = base_data("open-loop-impedance")
     del data["operator"]["stiffness"]  # zeros per task axis (TaskSpaceHand)
     del data["simulation"]["initial_joint_angles"]  # zeros per joint
-    data["axes"] = {"operator.stiffness.2": [150.0], "operator.stiffness[0]": [120.0],
-                    "simulation.initial_joint_angles.1": [0.3]}
+    data["axes"] = {"operator.stiffness.z": [150.0], "operator.stiffness[0]": [120.0],
+                    "simulation.initial_joint_angles.1": [0.3], "operator.damping.y": [7.0]}
     spec = sweep_from_dict(data)
-    point = spec.scenario_dict((150.0, 120.0, 0.3))
+    assert spec.axes[0].tokens == ("operator", "stiffness", 2)  # z is the third task axis
+    assert spec.axes[3].tokens == ("operator", "damping", 1)
+    point = spec.scenario_dict((150.0, 120.0, 0.3, 7.0))
     scenario = scenario_from_dict(point)
     assert scenario.hand.stiffness == (120.0, 0.0, 150.0)
+    assert scenario.hand.damping == (2.0, 7.0, 2.0)  # the file's list, its y entry set
     assert scenario.initial_joint_angles == (0.0, 0.3, 0.0)
-    assert [axis_unit(spec, a) for a in spec.axes] == ["N/m", "N/m", "rad"]
+    assert [axis_unit(spec, a) for a in spec.axes] == ["N/m", "N/m", "rad", "N*s/m"]
+    # the five-bar has two task axes, x and y
+    five = tomllib.loads((EXAMPLES / "five_bar_plane.toml").read_text())
+    five["axes"] = {"operator.force.z": [1.0]}
+    with pytest.raises(SweepError, match=r"axes.operator.force.z = 1.0: 'z' is not a task "
+                                         r"axis of device 'haply-2diy': the axes are x, y "
+                                         r"\(or their indices 0..1\)"):
+        sweep_from_dict(five, base_dir=EXAMPLES)
 
 
 def test_a_per_joint_axis_has_its_fields_unit():
@@ -198,6 +208,9 @@ def test_a_per_joint_axis_has_its_fields_unit():
     ("operator.force.3",
      "axes.operator.force.3 = 0.001: operator.force.3 is not in the base scenario "
      "(operator.force has 3 entries); the indices allowed: 0..2"),
+    ("operator.force.w",
+     "axes.operator.force.w = 0.001: 'w' is not a task axis of device "
+     "'phantom-premium-1.5': the axes are x, y, z (or their indices 0..2)"),
     ("controller.viscous_compensation.1.x",
      "controller.viscous_compensation[1] is a number; end the path there"),
 ])

@@ -32,8 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-#: the per-task-axis lists of a hand (:class:`hapticlab.operator.TaskSpaceHand`)
-HAND_LISTS = ("force", "anchor", "stiffness", "damping")
+from .spec import _HAND_LISTS as HAND_LISTS  # the per-task-axis lists of a hand
 
 
 def _impedance(law, name: str):

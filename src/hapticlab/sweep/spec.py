@@ -25,7 +25,8 @@ n-joint device an index may also follow a list the base file leaves to its defau
 scenario uses (:mod:`hapticlab.sweep.joint_fields`: the law's own derived default), and
 then the entry is set (:func:`apply_values`). An index past a list's end, or after a
 field that is not a list, is refused in one line naming the axis, its value and the
-indices or lists allowed. A range is
+indices or lists allowed. A hand's per-axis list takes the task axis's name as well as
+its index (``operator.stiffness.z`` is ``operator.stiffness.2`` on the PHANToM). A range is
 ``numpy.linspace(from, to, count)`` (``scale = "linear"``, the default) or
 ``numpy.geomspace`` (``"log"``, both ends > 0). Random axes share one ``count`` and are
 sampled jointly, ``count`` points in all: ``uniform`` draws ``from + (to - from) u``
@@ -76,6 +77,9 @@ _PATH = re.compile(r"^[A-Za-z_]\w*(?:\.[A-Za-z_]\w*|\.\d+|\[\d+\])*$")
 #: the sections whose lists a file may leave to their defaults (:mod:`.joint_fields`); a
 #: dotted number elsewhere indexes a list the file writes or names a table's key
 _FILLED_SECTIONS = ("controller", "operator", "simulation")
+#: a hand's per-task-axis lists (:class:`hapticlab.operator.TaskSpaceHand`), which a path
+#: may index by the axis's name as well: ``operator.force.y`` is ``operator.force.1``
+_HAND_LISTS = ("force", "anchor", "stiffness", "damping")
 _TOKEN = re.compile(r"\.?([A-Za-z_]\w*)|\[(\d+)\]|\.(\d+)")
 
 
@@ -252,6 +256,15 @@ def _resolved(axis: Axis, base: dict, scenario=None) -> Axis:
     tokens: list = []
     fill = None
     for depth, token in enumerate(axis.tokens):
+        if scenario is not None and depth == 2 and axis.tokens[0] == "operator" and \
+                axis.tokens[1] in _HAND_LISTS and isinstance(token, str) \
+                and not token.isdigit():  # a hand's list indexed by its task axis's name
+            names = scenario.device.task_axes
+            if token not in names:
+                raise SweepError(f"axes.{axis.path} = {_shown(axis)}: {token!r} is not a "
+                                 f"task axis of device {scenario.device.name!r}: the axes are "
+                                 f"{', '.join(names)} (or their indices 0..{len(names) - 1})")
+            token = str(names.index(token))
         index_like = isinstance(token, int) or (isinstance(token, str) and token.isdigit())
         if index_like and scenario is not None and depth >= 2 and \
                 axis.tokens[0] in _FILLED_SECTIONS and not isinstance(node, list | dict):
