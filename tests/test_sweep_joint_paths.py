@@ -211,6 +211,9 @@ def test_a_per_joint_axis_has_its_fields_unit():
     ("operator.force.w",
      "axes.operator.force.w = 0.001: 'w' is not a task axis of device "
      "'phantom-premium-1.5': the axes are x, y, z (or their indices 0..2)"),
+    ("simulation.initial_joint_angles.x",  # a joint's list: no task axis names it
+     "axes.simulation.initial_joint_angles.x = 0.001: simulation.initial_joint_angles is a "
+     "list, so 'x' cannot name an entry: index it by a number, 0..2"),
     ("controller.viscous_compensation.1.x",
      "controller.viscous_compensation[1] is a number; end the path there"),
 ])

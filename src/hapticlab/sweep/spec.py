@@ -470,6 +470,10 @@ def _apply(data: dict, axis: Axis, value: Any) -> None:
             else:
                 node = node[token]
             continue
+        if isinstance(node, list):
+            raise SweepError(f"axes.{axis.path}: {_prefix(tokens[:depth])} is a list, so "
+                             f"{token!r} cannot name an entry: index it by a number, "
+                             f"0..{len(node) - 1}")
         if not isinstance(node, dict):
             raise SweepError(f"axes.{axis.path}: {_prefix(tokens[:depth])} is not a table")
         if last:
