@@ -32,7 +32,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .spec import _HAND_LISTS as HAND_LISTS  # the per-task-axis lists of a hand
+#: the per-task-axis lists of a hand (:class:`hapticlab.operator.TaskSpaceHand`), which a
+#: path may index by the axis's name as well (``operator.force.y``)
+HAND_LISTS = ("force", "anchor", "stiffness", "damping")
 
 
 def _impedance(law, name: str):

@@ -77,9 +77,6 @@ _PATH = re.compile(r"^[A-Za-z_]\w*(?:\.[A-Za-z_]\w*|\.\d+|\[\d+\])*$")
 #: the sections whose lists a file may leave to their defaults (:mod:`.joint_fields`); a
 #: dotted number elsewhere indexes a list the file writes or names a table's key
 _FILLED_SECTIONS = ("controller", "operator", "simulation")
-#: a hand's per-task-axis lists (:class:`hapticlab.operator.TaskSpaceHand`), which a path
-#: may index by the axis's name as well: ``operator.force.y`` is ``operator.force.1``
-_HAND_LISTS = ("force", "anchor", "stiffness", "damping")
 _TOKEN = re.compile(r"\.?([A-Za-z_]\w*)|\[(\d+)\]|\.(\d+)")
 
 
@@ -252,12 +249,14 @@ def _resolved(axis: Axis, base: dict, scenario=None) -> Axis:
     the initial joint angles: :func:`.joint_fields.list_in_use`): the axis then carries
     the list's path as :attr:`Axis.fill`; an index after anything else that is not a list
     is refused in one line naming the lists allowed."""
+    from .joint_fields import HAND_LISTS
+
     node: Any = base
     tokens: list = []
     fill = None
     for depth, token in enumerate(axis.tokens):
         if scenario is not None and depth == 2 and axis.tokens[0] == "operator" and \
-                axis.tokens[1] in _HAND_LISTS and isinstance(token, str) \
+                axis.tokens[1] in HAND_LISTS and isinstance(token, str) \
                 and not token.isdigit():  # a hand's list indexed by its task axis's name
             names = scenario.device.task_axes
             if token not in names:
