@@ -11,10 +11,16 @@ what the loop is not: the law's kernel (``law.step``), the mechanism and the pla
 period (:func:`hapticlab.engine.articulated_plant.articulated_step`; for the exact method
 its joints' models, :func:`hapticlab.engine.articulated_exact.exact_coefficients`).
 
+The hand: ``F_hand = force(t_k) + K (anchor(t_k) - x) + B (anchor'(t_k) - v)`` at the
+true TCP, its motion read at ``t_k`` from the hand's own tables on the sub-step grid
+(:meth:`hapticlab.operator.TaskSpaceHand.reference_on_grid`, the hand's input as the law's
+kernel is the law's; the grid's indexing, the sampling and the hold are re-stated here).
 The exact method (a linear mechanism, ``x = f(0) + J q``) carries the hand's stiffness
-and damping in its joints' models, so the torque held over the period is the hand's
-constant part alone, ``J^T (force + K (anchor - f(0)))``, re-stated here from
-engine/articulated_exact.py's docstring; every other method holds ``J(q)^T F_hand``.
+and damping in its joints' models, so the torque held is the rest alone, ``J^T (force +
+K (anchor - f(0)) + B anchor')``, re-stated here from engine/articulated_exact.py's
+docstring, at each sub-step boundary of the period with a first-order hold between them
+(each joint stepped by the 1-DoF plant's kernel, ``linear_substeps``, on that period's
+``n_sub + 1`` values); every other method holds ``J(q)^T F_hand(t_k)``.
 """
 
 import numpy as np
@@ -22,6 +28,7 @@ import numpy as np
 from hapticlab.device.amplifier import duty_to_voltage
 from hapticlab.engine import articulated_plant as ap
 from hapticlab.engine.articulated_exact import exact_coefficients, resolve_method
+from hapticlab.engine.linear_plant import linear_substeps
 from hapticlab.environment.plane import planes_force
 from hapticlab.mechanism.base import dynamics_kernel
 
@@ -108,13 +115,23 @@ def reference_run(device, law, hand, duration, period, substeps=10,
     i_m = np.zeros(n)
     f_m = np.zeros(dim)
     tau_ext = np.zeros(n)
+    if hand is not None:
+        count = samples * substeps + 1 if hand.moving else 1
+        h_force, h_anchor, h_rate = hand.reference_on_grid(count, period / substeps)
+        h_k, h_b = np.array(hand.stiffness), np.array(hand.damping)
+        x_zero = device.forward_kinematics(np.zeros(n))
     for k in range(samples):
         t = k * period
         q, qd, i = z[ap.Z_Q].copy(), z[ap.Z_V].copy(), z[ap.Z_I].copy()
         # the hand, at the true TCP (it is also what the F/T sensor feels)
         J = device.jacobian(q)
         x, v = device.forward_kinematics(q), _matvec(J, qd)
-        f_hand = np.zeros(dim) if hand is None else hand.hand_force(x, v)
+        if hand is None:
+            f_hand = np.zeros(dim)
+        else:
+            g = k * substeps if hand.moving else 0  # t_k on the grid; one column: held
+            f_hand = (h_force[:, g] + h_k * (h_anchor[:, g] - x)
+                      + h_b * (h_rate[:, g] - v))
         # 1. sense
         q_m = _quantise(q, quanta)
         raw_v = np.zeros(n) if q_prev is None else (q_m - q_prev) / period
@@ -144,10 +161,11 @@ def reference_run(device, law, hand, duration, period, substeps=10,
             pending[k % delay] = command
         else:
             duty = command
+        tau_grid = None
         if exact and hand is not None:
-            held = np.array(hand.force) + np.array(hand.stiffness) * (
-                np.array(hand.anchor) - device.forward_kinematics(np.zeros(n)))
-            tau_ext[:] = _matvec(J.T, held)
+            cols = [k * substeps + s for s in range(substeps + 1)] if hand.moving else [0]
+            tau_grid = np.column_stack([_matvec(J.T, h_force[:, g] + h_k * (
+                h_anchor[:, g] - x_zero) + h_b * h_rate[:, g]) for g in cols])
         elif exact:
             tau_ext[:] = 0.0
         else:
@@ -158,8 +176,18 @@ def reference_run(device, law, hand, duration, period, substeps=10,
                             ("out", out)):
             rec[name][k] = value
         # 4. integrate
-        ap.articulated_step(method_code, dynamics, mech_p, joint_p, limits, coef, substeps,
-                            period, z, np.ascontiguousarray(duty), tau_ext, M, work, drive)
+        if tau_grid is not None:
+            stride = 1 if tau_grid.shape[1] > 1 else 0
+            for j in range(n):
+                (z[ap.Z_Q, j], z[ap.Z_V, j], z[ap.Z_I, j], drive[ap.D_VOLTAGE, j],
+                 drive[ap.D_FRICTION, j], drive[ap.D_SATURATED, j], drive[ap.D_LIMITED, j],
+                 drive[ap.D_END_STOP, j], _work) = linear_substeps(
+                    ap._joint_model(coef, j), substeps, period, z[ap.Z_Q, j], z[ap.Z_V, j],
+                    z[ap.Z_I, j], np.ascontiguousarray(tau_grid[j]), 0, stride, float(duty[j]))
+        else:
+            ap.articulated_step(method_code, dynamics, mech_p, joint_p, limits, coef,
+                                substeps, period, z, np.ascontiguousarray(duty), tau_ext, M,
+                                work, drive)
         for name, row in (("voltage", ap.D_VOLTAGE), ("friction", ap.D_FRICTION),
                           ("saturated", ap.D_SATURATED), ("limited", ap.D_LIMITED),
                           ("stop", ap.D_END_STOP)):

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from .params import Validated, param
-from .signals import Chirp, Hold, Ramp, Sine, Table, on_grid
+from .signals import Chirp, Hold, Multisine, Ramp, Sine, Table, on_grid
 
 Signal = Hold | Ramp | Sine | Chirp | Table
 
@@ -93,23 +93,40 @@ class ForceOperator:
 Operator = HandOperator | ForceOperator
 
 
+#: the signals an entry of a task-space hand's ``force`` or ``anchor`` may be
+#: (:mod:`hapticlab.signals`): the 1-DoF operators' profiles, axis by axis
+TASK_SIGNALS = (Hold, Ramp, Sine, Chirp, Multisine, Table)
+
+
 @dataclass(frozen=True)
 class TaskSpaceHand:
-    """A hand in task space, for an n-joint device: a held force plus a spring-damper
-    to a fixed anchor, each axis on its own (diagonal stiffness and damping)::
+    """A hand in task space, for an n-joint device: a force plus a spring-damper to an
+    anchor, each axis on its own (diagonal stiffness and damping)::
 
-        F_hand = force + K (anchor - x) - B v          (N; x, v the true TCP's)
+        F_hand(t) = force(t) + K (anchor(t) - x) + B (anchor'(t) - v)
+                                                   (N; x, v the true TCP's)
 
-    ``force`` (N), ``anchor`` (m), ``stiffness`` (N/m) and ``damping`` (N*s/m) have
-    one entry per task axis. A zero stiffness along an axis leaves the hand free along
-    it (a pure force there): the PHANToM example pushes down with ``force`` along
-    ``-y`` and holds the TCP sideways with the springs along ``x`` and ``z``. The
-    engine applies ``J(q)^T F_hand`` at the joints, held over each period
-    (:mod:`hapticlab.engine.articulated_run`). Moving anchors are not done yet.
+    ``force`` (N) and ``anchor`` (m) have one entry per task axis, each a number (held)
+    or a signal of :mod:`hapticlab.signals` (a hold, ramp, sine ``offset + amplitude
+    sin(2 pi f t + phase)``, chirp, multisine or CSV table: the 1-DoF operators'
+    profiles, :class:`HandOperator`'s ``motion`` for the anchor, :class:`ForceOperator`'s
+    ``force`` for the force); ``stiffness`` (N/m) and ``damping`` (N*s/m) are constants,
+    one per axis. The damper acts on the velocity relative to the anchor's, as the 1-DoF
+    hand's ``b (xdot_h - xdot)`` does, so along one axis with ``force = 0`` this is
+    :class:`HandOperator` (``F_ref = k x_h + b xdot_h``) and with ``K = B = 0``
+    :class:`ForceOperator`. A hold entry is stored as its number, so a hand whose every
+    entry holds is :attr:`moving` False and runs as before the motions came.
+
+    A zero stiffness along an axis leaves the hand free along it (a pure force there):
+    the PHANToM example pushes down with ``force`` along ``-y`` and holds the TCP
+    sideways with the springs along ``x`` and ``z``. The engine applies ``J(q)^T
+    F_hand`` at the joints (:mod:`hapticlab.engine.articulated_run` says when it samples
+    the motion); it reads the motion on the sub-step grid through
+    :meth:`reference_on_grid`.
     """
 
-    force: tuple[float, ...]
-    anchor: tuple[float, ...] | None = None
+    force: tuple
+    anchor: tuple | None = None
     stiffness: tuple[float, ...] | None = None
     damping: tuple[float, ...] | None = None
 
@@ -125,17 +142,67 @@ class TaskSpaceHand:
             value = getattr(self, name)
             if value is None:  # left out: zeros
                 value = (0.0,) * dim
-            if (not isinstance(value, list | tuple) or len(value) != dim or dim == 0
-                    or not all(isinstance(c, int | float) and not isinstance(c, bool)
-                               and math.isfinite(c) for c in value)
-                    or (name in ("stiffness", "damping") and min(value) < 0.0)):
-                need = "finite numbers" + (" >= 0" if name in ("stiffness", "damping") else "")
+            signals = name in ("force", "anchor")
+            ok = isinstance(value, list | tuple) and len(value) == dim and dim > 0
+            entries = []
+            for c in value if ok else ():
+                if signals and isinstance(c, TASK_SIGNALS):
+                    entries.append(float(c.level) if isinstance(c, Hold) else c)
+                elif (isinstance(c, int | float) and not isinstance(c, bool)
+                        and math.isfinite(c) and not (not signals and c < 0.0)):
+                    entries.append(float(c))
+                else:
+                    ok = False
+            if not ok:
+                need = ("finite numbers or signals (hold, ramp, sine, chirp, multisine, csv)"
+                        if signals else "finite numbers >= 0")
                 raise ParameterError(
                     f"{name} = {value!r} is not allowed: must be a list of {need}, one per "
                     f"task axis ({dim or 'as many as force has'})")
-            object.__setattr__(self, name, tuple(float(c) for c in value))
+            object.__setattr__(self, name, tuple(entries))
 
-    def hand_force(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``F_hand`` (N) on the TCP at ``x`` (m) moving at ``v`` (m/s)."""
-        return (np.array(self.force) + np.array(self.stiffness) * (np.array(self.anchor) - x)
-                - np.array(self.damping) * v)
+    @property
+    def moving(self) -> bool:
+        """True when an entry of ``force`` or ``anchor`` is a signal that is not a hold."""
+        return any(not isinstance(c, float) for c in self.force + self.anchor)
+
+    def force_at(self, t: float) -> np.ndarray:
+        """``force(t)`` (N), each axis."""
+        return np.array([_value(c, t) for c in self.force])
+
+    def anchor_at(self, t: float) -> np.ndarray:
+        """``anchor(t)`` (m), each axis."""
+        return np.array([_value(c, t) for c in self.anchor])
+
+    def anchor_velocity_at(self, t: float) -> np.ndarray:
+        """``anchor'(t)`` (m/s), each axis (0 where it holds)."""
+        return np.array([0.0 if isinstance(c, float) else float(c.rate(np.array([t]))[0])
+                         for c in self.anchor])
+
+    def hand_force(self, x: np.ndarray, v: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """``F_hand(t)`` (N) on the TCP at ``x`` (m) moving at ``v`` (m/s), numpy's
+        signals at ``t`` (s)."""
+        return (self.force_at(t) + np.array(self.stiffness) * (self.anchor_at(t) - x)
+                + np.array(self.damping) * (self.anchor_velocity_at(t) - v))
+
+    def reference_on_grid(self, count: int, step: float) -> tuple[np.ndarray, ...]:
+        """``force``, ``anchor`` and ``anchor'`` at ``t = arange(count) * step`` (s), each
+        (task, count): a held entry its number, a signal by
+        :func:`hapticlab.signals.on_grid` (numpy's ``value``/``rate`` to the bit for a
+        hold or a ramp, to round-off for a sine or a chirp)."""
+        task = len(self.force)
+        force, anchor, rate = (np.zeros((task, count)) for _ in range(3))
+        for a in range(task):
+            f, x = self.force[a], self.anchor[a]
+            force[a] = f if isinstance(f, float) else on_grid(f, count, step)
+            if isinstance(x, float):
+                anchor[a] = x
+            else:
+                anchor[a] = on_grid(x, count, step)
+                rate[a] = on_grid(x, count, step, 0.0, 1.0)
+        return force, anchor, rate
+
+
+def _value(entry, t: float) -> float:
+    """A hand entry at ``t``: its number, or its signal's numpy ``value``."""
+    return entry if isinstance(entry, float) else float(entry.value(np.array([t]))[0])

@@ -28,11 +28,17 @@ exactly as before. Schema (SI units, every field checked with its name)::
     damping = 0.0                     # N*s/m
 
     [operator]
-    type = "task-hand"                # F = force + K (anchor - x) - B v, per axis
-    force = [0.0, -1.0, 0.0]          # N
-    anchor = [0.057, 0.084, 0.066]    # m
+    type = "task-hand"                # F = force + K (anchor - x) + B (anchor' - v), per axis
+    force = [0.0, -1.0, 0.0]          # N; an entry may be a signal table (below)
+    anchor = [0.057, 0.084, 0.066]    # m; likewise
     stiffness = [200.0, 0.0, 200.0]   # N/m
     damping = [2.0, 2.0, 2.0]         # N*s/m
+
+    # a moving hand: any entry of force or anchor a signal of hapticlab.signals (the 1-DoF
+    # operators' motion and force: hold, ramp, sine, chirp, multisine, csv), e.g.
+    # anchor = [0.057, { type = "sine", offset = 0.084, amplitude = 0.002, frequency = 5.0 },
+    #           0.066]
+    # (a csv path is read relative to the working directory)
 
     [simulation]
     duration = 2.0                    # s
@@ -65,6 +71,7 @@ from .environment.plane import Plane, planes_table
 from .errors import ParameterError
 from .operator import TaskSpaceHand
 from .params import build, check_choice, check_number
+from .signals import signal_from_dict
 from .timing import PERIOD_BOUNDS, tick_count
 
 SIMULATION_FIELDS = ("duration", "period", "substeps", "initial_joint_angles", "held_start",
@@ -175,6 +182,10 @@ def articulated_scenario(device: ArticulatedDevice, data: dict, source: str = ""
     hand = None
     if op:
         check_choice("operator.type", op.pop("type", None), ("task-hand",))
+        for name in ("force", "anchor"):
+            if isinstance(op.get(name), list):  # a table entry is a signal of its axis
+                op[name] = [signal_from_dict(c, f"operator.{name}[{a}]") if isinstance(
+                    c, dict) else c for a, c in enumerate(op[name])]
         hand = build(TaskSpaceHand, op, "operator")
         if len(hand.force) != device.task_dim:
             raise ParameterError(

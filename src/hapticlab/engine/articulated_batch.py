@@ -63,15 +63,15 @@ _M2, _M3, _M4 = types.float64[:, ::1], types.float64[:, :, ::1], types.float64[:
 _BATCH_SIGNATURE = types.void(
     types.int64, ap.DYNAMICS_TYPE, ap.GRAVITY_TORQUE_TYPE,
     FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, _RO2, _M3, _M2, _M3, types.int64, types.float64,
-    KERNEL_TYPE, _RO2, _M2, _M3, _M2, _M3, _M3, _M3, _M3, _M3, types.float64[::1],
+    KERNEL_TYPE, _RO2, _M2, _M3, _M2, _M3, _M3, _M3, _M3, _M3, _M4, types.float64[::1],
     types.int64[::1], types.boolean[::1], _M3, _M3, _M4, _M4, _M3)
 
 
 @nb.njit(_BATCH_SIGNATURE, cache=True)
 def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
                jacobian, mech_p, joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
-               meas, sens_p, sens_s, ft_p, ft_s, hand_p, ramp_time, delay, held_start, z,
-               noise, log_joint, log_task, log_out):
+               meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_grid, ramp_time, delay,
+               held_start, z, noise, log_joint, log_task, log_out):
     # each run is the single run's loop on its own slice; the states are the runs' own
     # (fresh copies made by the caller), so no run reads another's numbers
     for r in range(z.shape[0]):
@@ -79,7 +79,8 @@ def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
                          forward_kinematics, jacobian, mech_p[r], joint_p[r], limits, coef[r],
                          n_sub,
                          period, law, ctrl_p[r], ctrl_s[r], env[r], meas[r], sens_p[r],
-                         sens_s[r], ft_p[r], ft_s[r], hand_p[r], ramp_time[r], delay[r],
+                         sens_s[r], ft_p[r], ft_s[r], hand_p[r], hand_grid[r], ramp_time[r],
+                         delay[r],
                          held_start[r], z[r], noise[r], log_joint[r], log_task[r],
                          log_out[r])
 
@@ -160,7 +161,7 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
         _stack([s.law.new_measurement() for s in setups]),
         _stack([s.sens_p for s in setups]), _stack([initial_sensor_state(n) for _ in setups]),
         _stack([s.ft_p for s in setups]), _stack([initial_sensor_state(task) for _ in setups]),
-        _stack([s.hand_p for s in setups]),
+        _stack([s.hand_p for s in setups]), _hand_grids(setups),
         np.array([s.force_ramp_time for s in setups], dtype=np.float64),
         np.array([s.law.delay for s in setups], dtype=np.int64),
         np.array([s.held_start for s in setups], dtype=np.bool_), z,
@@ -168,6 +169,16 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
     return [result_from_logs(s, ArticulatedLogs(logs_joint[r], logs_task[r], logs_out[r],
                                                 z[r]))
             for r, s in enumerate(setups)]
+
+
+def _hand_grids(setups) -> np.ndarray:
+    """The runs' hand motions stacked: where one moves, a hand that holds is repeated
+    along the sub-step grid (the tick reads a longer grid with stride 1; the same number
+    at every point, so its run is the single run's: the first-order hold's slope is an
+    exact zero)."""
+    count = max(s.hand_grid.shape[2] for s in setups)
+    return _stack([np.broadcast_to(s.hand_grid, s.hand_grid.shape[:2] + (count,))
+                   for s in setups])
 
 
 def _log_shape(which: str, width: int) -> tuple[int, int]:

@@ -15,14 +15,17 @@ F_j]``::
 
 the 1-DoF device's ``(A, B)`` (:meth:`hapticlab.device.device.Device.linear_model`) in
 joint units, the task-space hand :class:`hapticlab.operator.TaskSpaceHand`'s ``F_hand =
-force + K (anchor - x) - B v`` at the joints through ``x = f(0) + J q``::
+force(t) + K (anchor(t) - x) + B (anchor'(t) - v)`` at the joints through ``x = f(0) + J
+q``::
 
-    J^T F_hand = J^T (force + K (anchor - f(0))) - K_q q - B_q qd,
+    J^T F_hand = J^T (force + K (anchor - f(0)) + B anchor') - K_q q - B_q qd,
     K_q = J^T K J,  B_q = J^T B J
 
 so its stiffness and damping are in ``A`` (exact, as the 1-DoF engine takes the hand's
-``k_h`` and ``b_h``) and only the constant rest is held: the n-joint tick passes ``tau =
-J^T (force + K (anchor - f(0)))`` (:mod:`hapticlab.engine.articulated_tick`), and the
+``k_h`` and ``b_h``) and only the rest is held: the n-joint tick passes ``tau(t) = J^T
+(force + K (anchor - f(0)) + B anchor')`` at every sub-step boundary, first-order held
+between them (:mod:`hapticlab.engine.articulated_tick`; one value for a hand that
+holds), as the 1-DoF engine holds its ``F_ref = k x_h + b xdot_h``; and the
 plant adds gravity's ``-g_j`` (``g`` the holding torque) as the 1-DoF plant adds its
 weight. :func:`exact_coefficients` discretises each joint over one sub-step ``h`` with
 the 1-DoF set-up's code (:func:`hapticlab.engine.discretize.first_order_hold`,
@@ -31,11 +34,6 @@ ampere ``k_t r``, so its work is ``int k_t r i qd dt``) and writes the model tup
 :func:`hapticlab.engine.linear_plant.model_of` (the 1-DoF plant parameters in joint
 units: friction torques, the Stribeck speed in rad/s, the limits in rad) into the
 exact columns of the n-joint coefficient table.
-
-Departure from the 1-DoF engine: the hand's reference is a constant (a moving anchor
-is not done yet, :class:`~hapticlab.operator.TaskSpaceHand`), so the held torque's first-
-order hold is a zero-order one (its slope is zero); the 1-DoF engine's moving hand
-enters through the slope.
 
 The method's choice (:func:`resolve_method`): ``exact`` where it applies unless the
 caller names another (``method="rk4"`` etc., ``[simulation] method = "rk4"`` in a

@@ -14,16 +14,22 @@ Tick ``k`` at ``t_k = k T``, in the 1-DoF tick's order (:mod:`hapticlab.engine.t
 2. *control*: the law's kernel; its duties scaled by the start ramp
    ``min(1, t_k / T_r)`` when made, then each joint's delay line (``c_(k-d)``, 0 for
    ``k < d``);
-3. *hand*: ``F_hand`` at the true TCP ``x = f(q)``, ``v = J(q) qd``
-   (:class:`hapticlab.operator.TaskSpaceHand`), applied as ``tau_ext = J(q)^T F_hand``
-   held over the period. Departure from the 1-DoF engine, where the hand's ``k`` and
-   ``b`` are part of the plant's exact linear step: here they are sampled at ``t_k``
-   (an explicit coupling; stable while ``B T / m`` and ``K T^2 / m`` stay small for
-   the task mass ``m``, 30-142 g on the PHANToM). Not so with the exact method (a
-   linear, decoupled mechanism: a 1-DoF device as one joint): there ``K_q = J^T K J``
-   and ``B_q = J^T B J`` are in each joint's exact linear step, as in the 1-DoF
-   engine, and only ``J^T (force + K (anchor - f(0)))`` is held
-   (:mod:`.articulated_exact`);
+3. *hand*: ``F_hand(t_k) = force(t_k) + K (anchor(t_k) - x) + B (anchor'(t_k) - v)`` at
+   the true TCP ``x = f(q)``, ``v = J(q) qd`` (:class:`hapticlab.operator.TaskSpaceHand`;
+   its motion tabled once by the set-up on the sub-step grid ``t = g T / n_sub``, the
+   1-DoF engine's grid, :func:`.articulated_setup.hand_tables`), applied as ``tau_ext =
+   J(q)^T F_hand(t_k)`` held over the period: the hand sampled at ``t_k`` and held.
+   Departure from the 1-DoF engine, where the hand's ``k`` and ``b`` are part of the
+   plant's exact linear step and its reference ``F_ref`` is first-order held between
+   the sub-step boundaries: here both are sampled at ``t_k`` (an explicit coupling;
+   stable while ``B T / m`` and ``K T^2 / m`` stay small for the task mass ``m``, 30-142
+   g on the PHANToM; a moving hand's reference lags by half a period, a phase of ``pi f
+   T`` at ``f``). Not so with the exact method (a linear, decoupled mechanism: a 1-DoF
+   device as one joint), which is the 1-DoF engine's rule: ``K_q = J^T K J`` and ``B_q =
+   J^T B J`` are in each joint's exact linear step, and only ``J^T (force + K (anchor -
+   f(0)) + B anchor')`` is held, read at every sub-step boundary with a first-order hold
+   between them (:mod:`.articulated_exact`), so an n = 1 run reproduces the 1-DoF
+   engine's with the same hand profile;
 4. *integrate*: :func:`hapticlab.engine.articulated_plant.articulated_step` with the
    duties held (zero-order hold); ``method`` None chooses ``exact`` where it applies,
    ``rk4`` elsewhere (:func:`.articulated_exact.resolve_method`).
@@ -127,8 +133,8 @@ def one_dof_signals(result: SimulationResult) -> dict[str, np.ndarray]:
     * ``environment_force_N``: the planes' force at the *true* TCP, as the 1-DoF engine
       replays its walls along ``x`` and ``v`` (the n-joint ``environment_force_N.x`` is
       the measured TCP's, what the law saw);
-    * ``hand_position_m``: the hand's anchor where it has a spring (``K > 0``), NaN for a
-      pure force (the 1-DoF force operator's).
+    * ``hand_position_m``: the hand's anchor at ``t_k`` where it has a spring (``K > 0``),
+      NaN for a pure force (the 1-DoF force operator's).
 
     Not given: ``actuator_work_J`` (the n-joint tick does not log the port work yet), and
     the law's internal signals keep the n-joint law's ``controller.<column>`` names (the
@@ -155,7 +161,8 @@ def one_dof_signals(result: SimulationResult) -> dict[str, np.ndarray]:
         "position_m": x,
         "velocity_m_per_s": v,
         "current_A": result["joint.0.current_A"],
-        "hand_position_m": np.full(n, hand.anchor[0] if spring else np.nan),
+        "hand_position_m": (_anchor_at_ticks(result, hand) if spring
+                            else np.full(n, np.nan)),
         "hand_force_N": result[f"hand_force_N.{axis}"],
         "environment_force_N": np.array([planes_force(table, x[k:k + 1], v[k:k + 1])[0]
                                          for k in range(n)]),
@@ -175,6 +182,17 @@ def one_dof_signals(result: SimulationResult) -> dict[str, np.ndarray]:
         "controller.duty_command": result["joint.0.duty_command"],
     }
     return signals
+
+
+def _anchor_at_ticks(result: SimulationResult, hand) -> np.ndarray:
+    """The one-axis hand's anchor at each ``t_k`` (m), from the set-up's grid (every
+    ``n_sub``-th point) where the hand moves."""
+    n, n_sub = result.meta["samples"], result.meta["substeps"]
+    if not hand.moving:
+        return np.full(n, hand.anchor[0])
+    _force, anchor, _rate = hand.reference_on_grid(n * n_sub + 1,
+                                                   result.meta["period_s"] / n_sub)
+    return anchor[0, :n * n_sub:n_sub].copy()
 
 
 def _planes_penetration(table: np.ndarray, x: np.ndarray) -> float:

@@ -4,8 +4,9 @@ reads (the n-joint form of :mod:`.setup`).
 :func:`articulated_setup` checks the run (the law made for this device and period, the
 initial angles, the hand's axes, the integrator) and builds the mechanism's kernels and
 parameters, the joint table and its electrical coefficients for the sub-step, the
-joint and F/T sensor rows (:mod:`hapticlab.device.joint_sensors`), the hand's rows, the
-noise draws (seeded; only when a sensor is noisy), the tick count and the logs.
+joint and F/T sensor rows (:mod:`hapticlab.device.joint_sensors`), the hand's rows and
+its motion's table (:func:`hand_tables`: held, one column; moving, on the sub-step
+grid), the noise draws (seeded; only when a sensor is noisy), the tick count and the logs.
 :meth:`ArticulatedSetup.run` runs the loop on fresh copies of every state (the plant's,
 the sensors', the law's), so one set-up can be run again with the same result. Nothing
 here runs per tick.
@@ -31,6 +32,7 @@ from ..timing import tick_count
 from . import articulated_plant as ap
 from .articulated_exact import exact_coefficients, resolve_method
 from .articulated_tick import (
+    HAND_MOTION,
     HAND_ROWS,
     JOINT_LOG_SIZE,
     TASK_LOG_SIZE,
@@ -67,6 +69,7 @@ class ArticulatedSetup:
     sens_p: np.ndarray
     ft_p: np.ndarray
     hand_p: np.ndarray
+    hand_grid: np.ndarray
     force_ramp_time: float
     held_start: bool
     z0: np.ndarray
@@ -89,21 +92,37 @@ class ArticulatedSetup:
             np.ascontiguousarray(law.initial_state(), dtype=np.float64),
             law.environment_table, law.new_measurement(), self.sens_p,
             initial_sensor_state(n), self.ft_p, initial_sensor_state(task), self.hand_p,
-            self.force_ramp_time, law.delay, self.held_start, z, self.noise, logs.joint,
-            logs.task, logs.out)
+            self.hand_grid, self.force_ramp_time, law.delay, self.held_start, z, self.noise,
+            logs.joint, logs.task, logs.out)
         return logs
 
 
-def hand_rows(hand, task: int) -> np.ndarray:
-    """The hand's :data:`.articulated_tick.HAND_ROWS` (task columns); zeros: hand off."""
-    rows = HAND_ROWS.sized()
+def hand_tables(hand, task: int, samples: int, substeps: int, period: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The hand's :data:`.articulated_tick.HAND_ROWS` (its ``K`` and ``B``, task columns)
+    and its motion's :data:`.articulated_tick.HAND_MOTION` table (rows, task, grid): one
+    column for a hand that holds (the tick reads it with stride 0), else ``force``,
+    ``anchor`` and ``anchor'`` at every sub-step boundary ``t = g T / n_sub``, ``g = 0 ..
+    samples n_sub``, the 1-DoF engine's grid for its hand's ``F_ref``
+    (:func:`hapticlab.engine.setup.hand_reference`). Zeros: hand off. A motion that is
+    not finite is refused, naming the field."""
+    rows, motion = HAND_ROWS.sized(), HAND_MOTION.sized()
     table = np.zeros((rows.size, task))
-    if hand is not None:
-        for name, value in (("force_N", hand.force), ("anchor_m", hand.anchor),
-                            ("stiffness_N_per_m", hand.stiffness),
-                            ("damping_N_s_per_m", hand.damping)):
-            table[rows.offset(name)] = value
-    return table
+    if hand is None:
+        return table, np.zeros((motion.size, task, 1))
+    table[rows.offset("stiffness_N_per_m")] = hand.stiffness
+    table[rows.offset("damping_N_s_per_m")] = hand.damping
+    count = samples * substeps + 1 if hand.moving else 1
+    force, anchor, rate = hand.reference_on_grid(count, period / substeps)
+    grid = np.zeros((motion.size, task, count))
+    for name, value in (("force_N", force), ("anchor_m", anchor),
+                        ("anchor_velocity_m_per_s", rate)):
+        if not np.all(np.isfinite(value)):
+            field = "force" if name == "force_N" else "anchor"
+            raise ParameterError(f"operator.{field}: the hand's motion is not finite over the "
+                                 "run")
+        grid[motion.offset(name)] = value
+    return table, grid
 
 
 def check_run(device, law, hand, period, initial_joint_angles) -> np.ndarray:
@@ -155,8 +174,9 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
     z0[ap.Z_Q] = q0
     noise = (np.random.default_rng(seed).standard_normal((samples, n + task))
              if draws_noise(device) else np.zeros((samples, n + task)))
+    hand_p, hand_grid = hand_tables(hand, task, samples, substeps, float(period))
     return ArticulatedSetup(
         device, law, hand, samples, float(period), substeps, code,
         device.mechanism.parameters(), joint_p, coef, joint_sensor_parameters(device, period),
-        force_sensor_parameters(device, period), hand_rows(hand, task), ramp,
+        force_sensor_parameters(device, period), hand_p, hand_grid, ramp,
         bool(held_start), z0, noise)

@@ -5,8 +5,10 @@ The n-joint form of :func:`hapticlab.engine.tick.run_loop`, in its order and wit
 timing (that module's docstring): at ``t_k = k T``
 
 1. *hand*: the true TCP ``x = f(q)``, ``v = J(q) qd`` and the hand's force there,
-   ``F_hand = force + K (anchor - x) - B v`` (:class:`hapticlab.operator.TaskSpaceHand`,
-   :data:`HAND_ROWS`; all zero: hand off);
+   ``F_hand = force(t_k) + K (anchor(t_k) - x) + B (anchor'(t_k) - v)``
+   (:class:`hapticlab.operator.TaskSpaceHand`; ``K``, ``B`` in :data:`HAND_ROWS`, the
+   motion in :data:`HAND_MOTION`, read at grid point ``g_k = k n_sub`` of a moving hand's
+   sub-step grid, at its one column for a hand that holds; all zero: hand off);
 2. *sense*: each joint through :func:`hapticlab.device.sensors.transduce` and
    ``condition`` with its row of joint sensor parameters
    (:mod:`hapticlab.device.joint_sensors`): the encoder ``floor(q_j / dq_j) dq_j``, the
@@ -26,9 +28,12 @@ timing (that module's docstring): at ``t_k = k T``
    one slot row per joint). A ``held_start`` run sets each winding's current at
    ``k = 0`` to the current the first command drives at rest, ``u / R``;
 4. *plant*: ``tau_ext = J(q)^T F_hand`` held over ``[t_k, t_k+1)`` (the hand sampled
-   at ``t_k``: :mod:`.articulated_run` says why; with the exact method of a linear
-   mechanism, whose joints' models carry the hand's ``K_q = J^T K J`` and ``B_q = J^T B
-   J``, only ``J^T (force + K (anchor - f(0)))``, :mod:`.articulated_exact`) and
+   at ``t_k`` and held: :mod:`.articulated_run` says why; with the exact method of a
+   linear mechanism, whose joints' models carry the hand's ``K_q = J^T K J`` and ``B_q
+   = J^T B J``, only ``tau_g = J^T (force_g + K (anchor_g - f(0)) + B anchor'_g)`` at
+   every sub-step boundary ``g = k n_sub + s`` of the grid, first-order held between
+   them, as the 1-DoF engine holds its hand's ``F_ref`` (:mod:`.linear_plant`, ``stride
+   = 1``; one column and ``stride = 0`` for a hand that holds), :mod:`.articulated_exact`) and
    :func:`hapticlab.engine.articulated_plant.articulated_step` (the exact method calls its
    period, :func:`~hapticlab.engine.articulated_plant.exact_period`, inlined; the mechanism's fused
    dynamics kernel, :func:`hapticlab.mechanism.base.dynamics_kernel`, and the device's
@@ -84,6 +89,7 @@ from ..device.sensors import (
 from ..environment.plane import planes_force_into
 from ..layout import Layout
 from . import articulated_plant as ap
+from .linear_plant import linear_substeps
 
 #: one tick's per-joint log: ``log_joint[k, row, j]``
 JOINT_LOG = Layout.declare(
@@ -108,13 +114,18 @@ TASK_LOG = Layout.declare(
     ("hand_force_N", (), "F_hand on the TCP, at the true TCP"),
     ("measured_force_N", (), "the F/T sensor's filtered reading (NaN without one)"),
     name="n-joint tick log, task space")
-#: the task-space hand's parameters: ``hand_p[row, a]``
+#: the task-space hand's constants: ``hand_p[row, a]``
 HAND_ROWS = Layout.declare(
-    ("force_N", (), "the held force"),
-    ("anchor_m", (), "the springs' anchor"),
     ("stiffness_N_per_m", (), "K, diagonal"),
     ("damping_N_s_per_m", (), "B, diagonal"),
     name="task-space hand rows")
+#: the task-space hand's motion: ``hand_grid[row, a, g]`` at ``t = g T / n_sub``, ``g = 0
+#: .. ticks n_sub`` (a moving hand), or one column ``g = 0`` (a hand that holds)
+HAND_MOTION = Layout.declare(
+    ("force_N", (), "force(t)"),
+    ("anchor_m", (), "anchor(t), the springs' end"),
+    ("anchor_velocity_m_per_s", (), "anchor'(t), the dampers' end"),
+    name="task-space hand motion rows")
 
 _JL = JOINT_LOG.sized()
 _L_Q = _JL.offset("position_rad")
@@ -138,11 +149,14 @@ _L_FHAND = _TL.offset("hand_force_N")
 _L_FM = _TL.offset("measured_force_N")
 TASK_LOG_SIZE = _TL.size
 _HR = HAND_ROWS.sized()
-_H_FORCE = _HR.offset("force_N")
-_H_ANCHOR = _HR.offset("anchor_m")
 _H_K = _HR.offset("stiffness_N_per_m")
 _H_B = _HR.offset("damping_N_s_per_m")
 HAND_ROWS_SIZE = _HR.size
+_HM = HAND_MOTION.sized()
+_M_FORCE = _HM.offset("force_N")
+_M_ANCHOR = _HM.offset("anchor_m")
+_M_RATE = _HM.offset("anchor_velocity_m_per_s")
+HAND_MOTION_SIZE = _HM.size
 
 #: ``forward_kinematics(p, q, x)`` and ``jacobian(p, q, J)`` as first-class functions
 FORWARD_KINEMATICS_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, VECTOR))
@@ -153,8 +167,8 @@ _LOOP_SIGNATURE = types.void(
     types.int64, ap.DYNAMICS_TYPE, ap.GRAVITY_TORQUE_TYPE,
     FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
     types.float64, KERNEL_TYPE, READONLY_VECTOR, VECTOR, MATRIX, VECTOR, MATRIX, MATRIX,
-    MATRIX, MATRIX, MATRIX, types.float64, types.int64, types.boolean, MATRIX, MATRIX, TENSOR3,
-    TENSOR3, MATRIX)
+    MATRIX, MATRIX, MATRIX, TENSOR3, types.float64, types.int64, types.boolean, MATRIX, MATRIX,
+    TENSOR3, TENSOR3, MATRIX)
 
 
 #: the rows of :func:`articulated_loop`'s vector scratch, by name (each as wide as the
@@ -183,24 +197,58 @@ def _affine_tcp(x_zero, J, q, x, task, n):
         x[a] = xa
 
 
+@nb.njit(inline="always")
+def _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, j0, stride, drive):
+    """The exact method over one period with each joint's held torque read on the
+    sub-step grid, ``tau_grid[j, j0 + stride s]``, ``s = 0 .. n_sub``
+    (:func:`hapticlab.engine.linear_plant.linear_substeps`' first-order hold): the form
+    of :func:`hapticlab.engine.articulated_plant.exact_period` (which holds one torque,
+    ``stride = 0``) for a moving hand; with one column and ``stride = 0`` it is that
+    function's arithmetic. A ``coef`` without the exact columns gives a state that is not
+    finite (the step's contract)."""
+    n = z.shape[1]
+    if coef.shape[1] < ap.COEF_SIZE:
+        for j in range(n):
+            z[ap.Z_Q, j] = np.nan
+            z[ap.Z_V, j] = np.nan
+            z[ap.Z_I, j] = np.nan
+        return
+    for j in range(n):
+        q, qd, i, voltage, friction, saturated, limited, at_stop, work = linear_substeps(
+            ap._joint_model(coef, j), n_sub, period, z[ap.Z_Q, j], z[ap.Z_V, j],
+            z[ap.Z_I, j], tau_grid[j], j0, stride, duty[j])
+        z[ap.Z_Q, j] = q
+        z[ap.Z_V, j] = qd
+        z[ap.Z_I, j] = i
+        drive[ap.D_VOLTAGE, j] = voltage
+        drive[ap.D_FRICTION, j] = friction
+        drive[ap.D_SATURATED, j] = saturated
+        drive[ap.D_LIMITED, j] = limited
+        drive[ap.D_END_STOP, j] = at_stop
+        drive[ap.D_WORK, j] = work
+
+
 @nb.njit(cache=True, error_model="numpy", _nrt=False)
 def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
            limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
-           ft_s, hand_p, ramp_time, delay, held_start, z, noise, log_joint, log_task, log_out,
-           out, vectors, jacobians, pending, M, work, drive):
+           ft_s, hand_p, hand_grid, ramp_time, delay, held_start, z, noise, log_joint,
+           log_task, log_out, out, vectors, jacobians, pending, M, work, drive, tau_grid):
     """The ticks of :func:`articulated_loop` on its scratch; allocates nothing.
 
     With the exact method (a linear mechanism, ``x = f(0) + J q``,
     :mod:`.articulated_exact`) the kinematics are folded in once before the first tick:
     ``f(0)``, ``J`` and ``g`` from the mechanism's kernels at ``q = 0``, then ``x = f(0) +
     J q`` and ``v = J qd`` in the tick (at ``q_m`` for the measurement), so no kernel is
-    called per tick; the joints' exact plant
-    (:func:`hapticlab.engine.articulated_plant.exact_period`) is inlined. Every other
-    method calls the kernels at ``q`` and ``q_m`` and the plant's
-    :func:`~hapticlab.engine.articulated_plant.articulated_step`."""
+    called per tick; the held torque ``tau_grid`` (n, grid) is made for every grid point
+    of the hand's motion before the first tick, and the joints' exact plant is inlined
+    (:func:`_exact_period_on_grid`). Every other method calls the kernels at ``q`` and
+    ``q_m`` and the plant's :func:`~hapticlab.engine.articulated_plant.articulated_step`.
+    ``hand_grid`` (:data:`HAND_MOTION`, task, grid): a grid of one column holds
+    (``stride = 0``), a longer one is the sub-step grid (``stride = 1``)."""
     n_ticks = log_joint.shape[0]
     n = z.shape[1]
     task = hand_p.shape[1]
+    stride = 1 if hand_grid.shape[2] > 1 else 0
     at_t = int(ctrl_p[A_TIME])
     at_q = int(ctrl_p[A_JOINT_POSITION])
     at_qd = int(ctrl_p[A_JOINT_VELOCITY])
@@ -228,7 +276,8 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
     J = jacobians[0]
     J_m = jacobians[1]
     # the exact method: a linear mechanism's f(0), J and g, once; the tick holds only
-    # J^T (force + K (anchor - f(0))), the hand's K and B being in its joints' models
+    # J^T (force + K (anchor - f(0)) + B anchor') on the grid, the hand's K and B being
+    # in its joints' models (for a hand that holds, anchor' = 0 adds an exact zero)
     exact = method == ap.METHOD_EXACT
     if exact:
         zeros = vectors[_R_ZEROS, :n]
@@ -236,14 +285,18 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
         jacobian(mech_p, zeros, J)
         jacobian(mech_p, zeros, J_m)
         gravity_torque(mech_p, zeros, g_m)
-        for j in range(n):
-            tau = 0.0
-            for a in range(task):
-                tau += J[a, j] * (hand_p[_H_FORCE, a]
-                                  + hand_p[_H_K, a] * (hand_p[_H_ANCHOR, a] - x_zero[a]))
-            tau_ext[j] = tau
+        for g in range(hand_grid.shape[2]):
+            for j in range(n):
+                tau = 0.0
+                for a in range(task):
+                    tau += J[a, j] * (hand_grid[_M_FORCE, a, g]
+                                      + hand_p[_H_K, a] * (hand_grid[_M_ANCHOR, a, g]
+                                                           - x_zero[a])
+                                      + hand_p[_H_B, a] * hand_grid[_M_RATE, a, g])
+                tau_grid[j, g] = tau
     for k in range(n_ticks):
         t = k * period
+        g_k = k * n_sub * stride  # t_k on the hand's grid
         # 1. the hand, at the true TCP
         for j in range(n):
             q[j] = z[ap.Z_Q, j]
@@ -258,8 +311,9 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
             for j in range(n):
                 va += J[a, j] * qd[j]
             v[a] = va
-            f_hand[a] = (hand_p[_H_FORCE, a] + hand_p[_H_K, a] * (hand_p[_H_ANCHOR, a] - x[a])
-                         - hand_p[_H_B, a] * va)
+            f_hand[a] = (hand_grid[_M_FORCE, a, g_k]
+                         + hand_p[_H_K, a] * (hand_grid[_M_ANCHOR, a, g_k] - x[a])
+                         + hand_p[_H_B, a] * (hand_grid[_M_RATE, a, g_k] - va))
         # 2. sense: each joint, then each axis of the F/T sensor, then the kinematics
         meas[at_t] = t
         for j in range(n):
@@ -303,7 +357,7 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
                 pending[slot, j] = command
             else:
                 duty[j] = command
-        # 4. the hand's torque held over the period (the exact method's, constant, was
+        # 4. the hand's torque held over the period (the exact method's, on the grid, was
         # made before the first tick); the plant
         if not exact:
             for j in range(n):
@@ -329,7 +383,7 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
         for c in range(out.size):
             log_out[k, c] = out[c]
         if exact:
-            ap.exact_period(coef, n_sub, period, z, duty, tau_ext, drive)
+            _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, g_k, stride, drive)
         else:
             ap.articulated_step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period,
                                 z, duty, tau_ext, M, work, drive)
@@ -344,13 +398,15 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
 @nb.njit(_LOOP_SIGNATURE, cache=True)
 def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p,
                      joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
-                     meas, sens_p, sens_s, ft_p, ft_s, hand_p, ramp_time, delay, held_start, z,
-                     noise, log_joint, log_task, log_out):
+                     meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_grid, ramp_time, delay,
+                     held_start, z, noise, log_joint, log_task, log_out):
     """Run ``log_joint.shape[0]`` ticks (the module's docstring); ``z`` (3, n) goes from
     the initial state to the final one in place, the logs are filled in place.
 
     ``sens_p``/``sens_s``: (n, .) joint sensor parameters and conditioning state;
     ``ft_p``/``ft_s``: (task, .) the F/T sensor's; ``hand_p``: (:data:`HAND_ROWS`, task);
+    ``hand_grid``: (:data:`HAND_MOTION`, task, 1 or ``ticks n_sub + 1``), the hand's motion
+    held or on the sub-step grid;
     ``noise``: (ticks, n + task) standard normal draws, joint ``j``'s current noise in
     column ``j``, the F/T axis ``a``'s in column ``n + a``; ``ctrl_p`` starts with the
     law's address header, which says where each measured quantity goes in ``meas`` (the
@@ -368,7 +424,9 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
     M = np.empty((n, n))
     work = np.zeros((ap.WORK_SIZE + n, n))
     drive = np.zeros((len(ap.DRIVE_ROWS), n))
+    tau_grid = np.zeros((n, hand_grid.shape[2] if method == ap.METHOD_EXACT else 1))
     _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
            limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
-           ft_s, hand_p, ramp_time, delay, held_start, z, noise, log_joint, log_task, log_out,
-           np.zeros(log_out.shape[1]), vectors, jacobians, pending, M, work, drive)
+           ft_s, hand_p, hand_grid, ramp_time, delay, held_start, z, noise, log_joint, log_task,
+           log_out, np.zeros(log_out.shape[1]), vectors, jacobians, pending, M, work, drive,
+           tau_grid)
