@@ -344,3 +344,27 @@ def test_a_bad_hand_signal_is_refused_by_the_hand():
         TaskSpaceHand(force=(0.0,), anchor=(object(),))
     with pytest.raises(ParameterError, match="stiffness"):
         TaskSpaceHand(force=(0.0,), stiffness=(Sine(),))  # a stiffness is a constant
+
+
+def test_a_batch_with_a_moving_and_a_held_hand_is_each_single_run():
+    """engine/articulated_batch.py: a held hand beside a moving one is repeated along the
+    grid; each run of the batch equals its single run, every signal to the bit (the
+    exact path: one linear joint; RK4: the five-bar)."""
+    from hapticlab.engine.articulated_batch import ArticulatedRun, simulate_articulated_batch
+
+    _one, joint = frictionless("rice-haptic-paddle")
+    five_bar = hapticlab.get_preset("haply-2diy")
+    for device, q0, method in ((joint, (0.0,), "exact"), (five_bar, (2.6, 0.5), "rk4")):
+        m = device.task_dim
+        law = silent_law(device)
+        held = TaskSpaceHand(force=(0.2,) * m, anchor=tuple(device.forward_kinematics(
+            np.array(q0))), stiffness=(300.0,) * m, damping=(2.0,) * m)
+        moving = dataclasses.replace(held, force=(Sine(amplitude=0.3, frequency=6.0),) * m)
+        runs = [ArticulatedRun(device, law, hand, q0) for hand in (held, moving, None)]
+        batch = simulate_articulated_batch(runs, 0.2, PERIOD, N_SUB, method)
+        for run, got in zip(runs, batch, strict=True):
+            single = simulate_articulated(device, law, run.hand, 0.2, PERIOD, N_SUB, q0,
+                                          method=method)
+            for key in single.signals:
+                assert np.array_equal(got[key], single[key]), (method, key)
+        assert np.ptp(batch[1]["hand_force_N.x"]) > 0.1  # the moving one moved
