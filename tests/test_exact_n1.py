@@ -25,10 +25,10 @@ within 1e-9; and, where the run touches a wall, that it did.
 The 1-DoF examples the n-joint tick cannot express, and why (so they are not run here):
 
 * every example's *moving* hand (a sine, a chirp, a ramp, a CSV trajectory, a force
-  ramp): the TaskSpaceHand's anchor and force are constants (its docstring: moving
-  anchors are not done yet). The examples that can otherwise be expressed run here with
-  the hand held (its anchor at a fixed point, or its force constant) and a start near
-  the wall, so that 0.4 s reaches it;
+  ramp) is not run here: the examples run here with the hand held (its anchor at a
+  fixed point, or its force constant) and a start near the wall, so that 0.4 s reaches
+  it; tests/test_moving_hand.py runs them with their own moving hands (the
+  TaskSpaceHand's signals per axis);
 * spring.toml, detents.toml, button.toml, texture.toml, virtual_mass.toml,
   viscous.toml, friction_patch.toml: 1-D environment objects; the n-joint laws render
   task-space planes only;
