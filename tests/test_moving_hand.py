@@ -368,3 +368,18 @@ def test_a_batch_with_a_moving_and_a_held_hand_is_each_single_run():
             for key in single.signals:
                 assert np.array_equal(got[key], single[key]), (method, key)
         assert np.ptp(batch[1]["hand_force_N.x"]) > 0.1  # the moving one moved
+
+
+def test_a_csv_entry_is_read_relative_to_the_base_dir(tmp_path):
+    """An anchor entry ``{ type = "csv", path = "push.csv" }``: articulated_scenario reads
+    it from ``base_dir``, and the run's anchor follows the table (linear between rows)."""
+    from hapticlab.scenario_articulated import articulated_device, articulated_scenario
+
+    (tmp_path / "push.csv").write_text("time_s,value\n0.0,0.0\n1.0,-2.0\n")
+    with open(EXAMPLES / "phantom_plane.toml", "rb") as f:
+        data = tomllib.load(f)
+    data["operator"]["force"][1] = {"type": "csv", "path": "push.csv"}
+    device = articulated_device(hapticlab.get_preset("phantom-premium-1.5"), {})
+    hand = articulated_scenario(device, data, base_dir=tmp_path).hand
+    assert hand.moving
+    assert hand.force_at(0.25)[1] == pytest.approx(-0.5, rel=1e-12)

@@ -38,7 +38,8 @@ exactly as before. Schema (SI units, every field checked with its name)::
     # operators' motion and force: hold, ramp, sine, chirp, multisine, csv), e.g.
     # anchor = [0.057, { type = "sine", offset = 0.084, amplitude = 0.002, frequency = 5.0 },
     #           0.066]
-    # (a csv path is read relative to the working directory)
+    # (a csv path is read relative to base_dir, the scenario's folder where the caller
+    # gives it, else the working directory)
 
     [simulation]
     duration = 2.0                    # s
@@ -59,6 +60,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 from .controllers.task_law import TaskLaw
 from .controllers.task_registry import get_task_law
@@ -156,8 +158,8 @@ def articulated_device(preset: ArticulatedDevice, dev: dict) -> ArticulatedDevic
     return device.with_overrides(flat)
 
 
-def articulated_scenario(device: ArticulatedDevice, data: dict, source: str = ""
-                         ) -> ArticulatedScenario:
+def articulated_scenario(device: ArticulatedDevice, data: dict, source: str = "",
+                         base_dir: Path | None = None) -> ArticulatedScenario:
     """The rest of an n-joint scenario (``data``: the parsed file, ``[device]`` done)."""
     env = data.get("environment", {"objects": []})
     if not isinstance(env, dict) or set(env) - {"objects"}:
@@ -184,7 +186,7 @@ def articulated_scenario(device: ArticulatedDevice, data: dict, source: str = ""
         check_choice("operator.type", op.pop("type", None), ("task-hand",))
         for name in ("force", "anchor"):
             if isinstance(op.get(name), list):  # a table entry is a signal of its axis
-                op[name] = [signal_from_dict(c, f"operator.{name}[{a}]") if isinstance(
+                op[name] = [signal_from_dict(c, f"operator.{name}[{a}]", base_dir) if isinstance(
                     c, dict) else c for a, c in enumerate(op[name])]
         hand = build(TaskSpaceHand, op, "operator")
         if len(hand.force) != device.task_dim:
