@@ -3,7 +3,8 @@
 steady states of the n-joint tick (engine/articulated_tick.py) with a moving hand.
 
 How it is identified. The device sits at a posture ``q0``, held there by a task-space hand
-(K = 200 N/m, B = 2 N*s/m per axis, operator.TaskSpaceHand) and, in contact, pushed 2 mm
+(K = 200-260 N/m, B = 2-3 N*s/m, a different figure per axis so that ``F X^-1`` and ``X^-1
+F`` differ, operator.TaskSpaceHand) and, in contact, pushed 2 mm
 into a plane through the TCP's start (2000 N/m, 5 N*s/m; the hand's anchor set back so
 that its spring balances the plane's 4 N there, so ``q0`` is the equilibrium and the
 plane's static force and the hand's cancel in the torque's posture gradient). In run
@@ -37,7 +38,15 @@ Nyquist's ``pi``): (1) the error falls as ``T``: ``err(T) / err(T / 2)`` within 
 does not reproduce show 0.8-1.1, noticed below); (2) it is at most ``1.5 w T``; (3) the
 Richardson extrapolation ``2 Z_id(T/2) - Z_id(T)`` (the sampled loop's ``T -> 0``
 limit) equals the formula to ``2 (w T)^2``, the second-order remainder (measured 0.09-
-0.15 ``(w T)^2`` for the open-loop and admittance laws, up to 1.1 for the observer).
+0.15 ``(w T)^2`` for the open-loop and admittance laws, up to 1.1 for the observer);
+(4) for the open-loop law, whose whole part is the plane it renders, the first-order
+error is the sampled-data one and has its sign: the formula's free-space ``Z`` plus the
+plane ``(k + b jw e^(-jwT/2) sinc(wT/2)) e^(-jwT/2) sinc(wT/2) n n^T`` (the position
+read at ``t_k``, the backward-difference velocity half a period late, the command held)
+leaves at most 5% of the identified ``Z``'s distance from the formula (measured 0.04-1%;
+what is left is the gravity compensation's own sampling, ``O(T)`` and small), so a
+phase error of the identification's hold (``e^(+jwT/2)``, a lead, which (1)-(3) cannot
+tell from the lag) is seen.
 The amplitude, 0.05 N, moves the TCP 0.2-0.4 mm: the mechanism's nonlinearity (M(q),
 c, J(q) over 0.4 mm of a 0.2 m arm) enters at ``(X / l)^2`` ~ 1e-5, below every bound
 (a 5x smaller amplitude changes the errors in the fourth digit).
@@ -67,7 +76,7 @@ from hapticlab.operator import TaskSpaceHand
 from hapticlab.signals import Multisine
 
 LAWS = task_laws()
-HAND_K, HAND_B = 200.0, 2.0
+HAND_K, HAND_B = np.array([200.0, 260.0, 230.0]), np.array([2.0, 3.0, 2.5])
 EXCITATION = Multisine(amplitude=0.05, low=2.0, high=20.0, count=3, record=1.0)
 PERIODS = (1e-3, 5e-4)
 DURATION_S, FIT_FROM_S = 3.0, 2.0
@@ -100,7 +109,7 @@ def identified(device, law, posture, wall, period) -> np.ndarray:
     anchor = x0.copy()
     if wall is not None:  # the hand's spring balances the plane's k d0 n at x0
         normal = np.asarray(wall.normal)
-        anchor = x0 - wall.stiffness * (wall.position - x0 @ normal) * normal / HAND_K
+        anchor = x0 - wall.stiffness * (wall.position - x0 @ normal) * normal / HAND_K[:m]
     w = 2.0 * np.pi * EXCITATION.frequencies()
     X = np.zeros((w.size, m, m), complex)
     F = np.zeros((w.size, m, m), complex)
@@ -108,7 +117,7 @@ def identified(device, law, posture, wall, period) -> np.ndarray:
         force = [0.0] * m
         force[a] = EXCITATION
         hand = TaskSpaceHand(force=tuple(force), anchor=tuple(anchor),
-                             stiffness=(HAND_K,) * m, damping=(HAND_B,) * m)
+                             stiffness=tuple(HAND_K[:m]), damping=tuple(HAND_B[:m]))
         run = simulate_articulated(device, law, hand, DURATION_S, period, 10, posture,
                                    held_start=True, method="split")
         t = run["time_s"]
@@ -154,11 +163,12 @@ def test_the_identified_impedance_converges_to_the_formula(preset, posture, norm
     cls = LAWS[name]
     f = EXCITATION.frequencies()
     assert np.array_equal(f, [2.0, 6.0, 20.0])
-    errors, ids = {}, {}
+    errors, ids, free = {}, {}, {}
     for period in PERIODS:
         law = cls(cls.Params(**params), device,
                   planes_table([] if wall is None else [wall], device.task_dim), period)
         formula = task_formula_impedance(law, q0, f, wall=wall).impedance
+        free[period] = task_formula_impedance(law, q0, f).impedance
         ids[period] = identified(device, law, q0, wall, period)
         errors[period] = relative(ids[period], formula)
     wT = 2.0 * np.pi * f * PERIODS[0]
@@ -168,6 +178,13 @@ def test_the_identified_impedance_converges_to_the_formula(preset, posture, norm
     extrapolated = 2.0 * ids[PERIODS[1]] - ids[PERIODS[0]]  # (3) T -> 0
     remainder = relative(extrapolated, formula)
     assert np.all(remainder <= 2.0 * wT**2), (name, remainder / wT**2)
+    if name == "open-loop-impedance":  # (4) the first-order error is the sampling's
+        T, w = PERIODS[0], 2.0 * np.pi * f
+        hold = np.sin(w * T / 2.0) / (w * T / 2.0) * np.exp(-0.5j * w * T)
+        plane = (wall.stiffness + wall.damping * 1j * w * hold) * hold
+        sampled = free[T] + plane[:, None, None] * np.outer(n, n)
+        distance = np.linalg.norm(ids[T] - formula, axis=(1, 2))
+        assert np.all(np.linalg.norm(ids[T] - sampled, axis=(1, 2)) <= 0.05 * distance)
     # along the plane's normal: u^T Z u, the number a user reads, to the same bound
     along = np.einsum("a,fab,b->f", n, extrapolated, n)
     expected = np.einsum("a,fab,b->f", n, formula, n)
