@@ -383,3 +383,21 @@ def test_a_csv_entry_is_read_relative_to_the_base_dir(tmp_path):
     hand = articulated_scenario(device, data, base_dir=tmp_path).hand
     assert hand.moving
     assert hand.force_at(0.25)[1] == pytest.approx(-0.5, rel=1e-12)
+
+
+def test_a_scenario_files_csv_entry_is_read_beside_the_file(tmp_path, monkeypatch):
+    """The same entry through ``load_scenario``: the file's own folder is the base, not
+    the working directory (as a 1-DoF operator's csv is read)."""
+    from hapticlab.scenario import load_scenario
+
+    folder = tmp_path / "scene"
+    folder.mkdir()
+    (folder / "push.csv").write_text("time_s,value\n0.0,0.0\n1.0,-2.0\n")
+    text = (EXAMPLES / "phantom_plane.toml").read_text()
+    old = "force = [0.0, -1.0, 0.0]"
+    assert old in text
+    (folder / "s.toml").write_text(text.replace(
+        old, 'force = [0.0, { type = "csv", path = "push.csv" }, 0.0]'))
+    monkeypatch.chdir(tmp_path)  # no push.csv here
+    hand = load_scenario(folder / "s.toml").hand
+    assert hand.force_at(0.25)[1] == pytest.approx(-0.5, rel=1e-12)

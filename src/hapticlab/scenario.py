@@ -146,7 +146,7 @@ def scenario_from_dict(data: dict, base_dir: Path | None = None, source: str = "
         )
     for name in SECTIONS:
         _no_nan(data.get(name, {}), name)
-    articulated = _articulated(data, source)
+    articulated = _articulated(data, source, base_dir)
     if articulated is not None:
         return articulated
 
@@ -203,7 +203,7 @@ def controller_section(data: dict, base_dir: Path | None) -> tuple[type[Controll
     return arch, build(arch.Params, ctrl, "controller")
 
 
-def _articulated(data: dict, source: str):
+def _articulated(data: dict, source: str, base_dir: Path | None = None):
     """The n-joint scenario when ``[device] preset`` names an n-joint preset, else None
     (every 1-DoF scenario goes on exactly as before)."""
     from .device.presets import ARTICULATED_PRESETS
@@ -217,7 +217,7 @@ def _articulated(data: dict, source: str):
     from .scenario_articulated import articulated_device, articulated_scenario
 
     device = articulated_device(get_preset(name), dev)
-    return articulated_scenario(device, data, source)
+    return articulated_scenario(device, data, source, base_dir)
 
 
 def _environment(data: dict) -> Environment:
