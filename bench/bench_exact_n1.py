@@ -18,6 +18,13 @@ taken:
   wall, the held hand, the exact method (the set-up's default for the slider);
 * ``n_joint_rk4``: the same tick with RK4 (what it cost before the exact method).
 
+Then the law alone, a call: ``law_one_dof`` (the 1-DoF kernel) and ``law_n_joint`` (the
+n-joint kernel on the same device), each replaying its own run's measurements, tick by
+tick, ``--law-reps`` times through a compiled loop that calls it as the ticks do (a
+first-class function of :data:`hapticlab.controllers.base.KERNEL_TYPE`), its state reset
+each pass; a kernel that only copies one entry (``law_null``) is timed the same way
+and subtracted, so the figure is the law's own cost (ns a call), least of the rounds.
+
 Printed: each contender's median CPU time (``time.process_time``: the process's own
 time, which a loaded machine's other processes disturb less than the wall clock) and
 its x real time, its ratio to ``one_dof``, and the least time of the rounds with its
@@ -34,11 +41,15 @@ import time
 import tomllib
 from pathlib import Path
 
+import numba as nb
 import numpy as np
+from numba import types
 
+from hapticlab.controllers.base import KERNEL_TYPE, MATRIX, READONLY_VECTOR, VECTOR, control_law
 from hapticlab.controllers.task_registry import get_task_law
 from hapticlab.device.as_articulated import as_articulated
 from hapticlab.engine.articulated_setup import articulated_setup
+from hapticlab.engine.articulated_tick import _L_FM, _L_IM, _L_QDM, _L_QM
 from hapticlab.engine.simulate import loop_inputs
 from hapticlab.engine.tick import run_loop
 from hapticlab.environment.plane import Plane, planes_table
@@ -60,7 +71,44 @@ def wall_data(duration: float, held: bool) -> dict:
     return data
 
 
-def contenders(duration: float) -> tuple[dict, float]:
+@control_law
+def law_null(p, s, env, meas, out):
+    """The replay's own cost: one read, one write."""
+    out[0] = meas[0]
+
+
+@nb.njit(types.void(KERNEL_TYPE, READONLY_VECTOR, VECTOR, VECTOR, MATRIX,
+                    types.Array(types.float64, 2, "C"), VECTOR, VECTOR, types.int64))
+def replay(law, p, s, s0, env, rows, meas, out, reps):
+    """``reps`` passes of ``law`` over the measurements ``rows`` (one a tick), the state
+    ``s`` reset to ``s0`` before each."""
+    for _ in range(reps):
+        for c in range(s.size):
+            s[c] = s0[c]
+        for k in range(rows.shape[0]):
+            for c in range(meas.size):
+                meas[c] = rows[k, c]
+            law(p, s, env, meas, out)
+
+
+def n_joint_measurements(law, logs, ratio: float, period: float) -> np.ndarray:
+    """The n-joint run's measurement rows, tick by tick, from its joint log (``q_m``,
+    ``qd_m``, ``i_m``, ``F_s``) with the slider's kinematics ``x = P q``, ``J = P``,
+    ``g = 0`` (a ball-screw joint: f(0) = 0)."""
+    layout = law.measurement_layout
+    rows = np.zeros((logs.joint.shape[0], layout.size))
+    q_m, qd_m = logs.joint[:, _L_QM, 0], logs.joint[:, _L_QDM, 0]
+    for name, value in (("time", np.arange(rows.shape[0]) * period),
+                        ("joint_position_rad", q_m), ("joint_velocity_rad_per_s", qd_m),
+                        ("current_A", logs.joint[:, _L_IM, 0]),
+                        ("force_N", logs.task[:, _L_FM, 0]), ("tcp_position_m", ratio * q_m),
+                        ("tcp_velocity_m_per_s", ratio * qd_m), ("jacobian", ratio),
+                        ("gravity_torque_N_m", 0.0)):
+        rows[:, layout.offset(name)] = value
+    return rows
+
+
+def contenders(duration: float) -> tuple[dict, float, dict]:
     held = scenario_from_dict(wall_data(duration, True), base_dir=ROOT / "examples")
     sine = scenario_from_dict(wall_data(duration, False), base_dir=ROOT / "examples")
     one = loop_inputs(held.device, held.controller(), held.operator, held.simulation)
@@ -84,20 +132,53 @@ def contenders(duration: float) -> tuple[dict, float]:
     run_loop(*one.arguments())
     logs = exact.run()
     dx = float(np.max(np.abs(logs.task[:, 0, 0] - one.log_state[:, 0])))
+    args = one.arguments()
+    rows_one = np.ascontiguousarray(one.log_meas)
+    rows_n = n_joint_measurements(law, logs, held.device.ratio, held.period)
+    s_n = np.ascontiguousarray(law.initial_state(), dtype=np.float64)
+    one_dof_law = (args[1], args[2], args[3], rows_one, np.zeros(rows_one.shape[1]),
+                   np.zeros(one.log_out.shape[1]))
+    n_joint_law = (law.packed, s_n, law.environment_table, rows_n, np.zeros(rows_n.shape[1]),
+                   np.zeros(law.output.size))
+    laws = {"law_one_dof": (args[0], *one_dof_law), "law_null_one": (law_null, *one_dof_law),
+            "law_n_joint": (law.kernel, *n_joint_law), "law_null_n": (law_null, *n_joint_law)}
     return {
         "one_dof": lambda: run_loop(*one.arguments()),
         "one_dof_sine": lambda: run_loop(*one_sine.arguments()),
         "n_joint_exact": exact.run,
         "n_joint_rk4": rk4.run,
-    }, dx
+    }, dx, laws
+
+
+def time_laws(laws: dict, reps: int, rounds: int) -> dict[str, float]:
+    """Each law's least CPU time a call (ns) over ``rounds`` interleaved rounds of
+    ``reps`` replays, its null's subtracted (the module's docstring)."""
+    def once(kernel, p, s0, env, rows, meas, out, n):
+        s = s0.copy()
+        t0 = time.process_time()
+        replay(kernel, p, s, s0, env, rows, meas, out, n)
+        return time.process_time() - t0
+
+    for case in laws.values():
+        once(*case, 1)
+    least = dict.fromkeys(laws, np.inf)
+    for _ in range(rounds):
+        for name, case in laws.items():
+            least[name] = min(least[name], once(*case, reps))
+    calls = {name: reps * case[4].shape[0] for name, case in laws.items()}
+    ns = {name: 1e9 * t / calls[name] for name, t in least.items()}
+    return {"law_one_dof": ns["law_one_dof"] - ns["law_null_one"],
+            "law_n_joint": ns["law_n_joint"] - ns["law_null_n"], "null": ns["law_null_n"]}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="device time (s)")
     parser.add_argument("--rounds", type=int, default=15)
+    parser.add_argument("--law-reps", type=int, default=20,
+                        help="replays of the run's measurements a round, for the law's cost")
     args = parser.parse_args()
-    runs, dx = contenders(args.duration)
+    runs, dx, laws = contenders(args.duration)
     for run in runs.values():  # compile, or load the caches, outside the timing
         run()
     times: dict[str, list[float]] = {name: [] for name in runs}
@@ -116,6 +197,12 @@ def main() -> None:
         print(f"  {name:14s} {1e3 * seconds:9.2f} ms CPU  {args.duration / seconds:9.0f}x real "
               f"time  ratio to one_dof {seconds / base:6.3f}   least {1e3 * least[name]:7.2f} "
               f"ms, ratio {least[name] / least['one_dof']:6.3f}")
+    cost = time_laws(laws, args.law_reps, args.rounds)
+    print(f"the law alone, a call (CPU, least of {args.rounds} rounds of {args.law_reps} "
+          f"replays, the replay's own {cost['null']:.1f} ns subtracted):")
+    ratio = cost["law_n_joint"] / cost["law_one_dof"]
+    print(f"  law_one_dof   {cost['law_one_dof']:7.1f} ns    law_n_joint "
+          f"{cost['law_n_joint']:7.1f} ns    ratio {ratio:6.3f}")
 
 
 if __name__ == "__main__":

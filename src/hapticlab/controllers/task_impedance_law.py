@@ -95,7 +95,7 @@ import math
 import numba as nb
 import numpy as np
 
-from ..environment.plane import planes_force_into
+from ..environment.plane import planes_force_at
 from ..layout import Layout
 from .base import control_law
 from .current_loop import (
@@ -106,63 +106,26 @@ from .current_loop import (
 )
 from .impedance_law import displacement_box
 from .task_law import (
-    A_CURRENT,
-    A_FORCE,
-    A_GRAVITY_TORQUE,
-    A_JACOBIAN,
-    A_JOINT_VELOCITY,
     A_JOINTS,
     A_TASK,
-    A_TCP_POSITION,
-    A_TCP_VELOCITY,
     LAW_PARAMS,
+    M_CURRENT,
+    M_FORCE,
+    M_GRAVITY_TORQUE,
+    M_JACOBIAN,
+    M_JOINT_VELOCITY,
+    M_TCP_POSITION,
+    M_TCP_VELOCITY,
+    offset_at,
+    offset_terms,
     task_output_layout,
 )
 
-#: the offsets the kernel reads (MuJoCo's address arrays): every field of the sized
-#: parameters, state, measurement, output and plane row that it reads or writes
-ADDRESSES = Layout.declare(*(
-    (name, (), meaning) for name, meaning in (
-        ("torque_per_current", "parameters: torque_per_current_N_m_per_A"),
-        ("max_current", "parameters: max_current_A"),
-        ("resistance", "parameters: resistance_ohm"),
-        ("supply", "parameters: supply_V"),
-        ("emf", "parameters: back_emf_compensation_V_s_per_rad"),
-        ("viscous", "parameters: viscous_compensation_N_m_s_per_rad"),
-        ("coulomb", "parameters: coulomb_compensation_N_m"),
-        ("band", "parameters: velocity_band_rad_per_s"),
-        ("user_k", "parameters: user_stiffness_N_per_m"),
-        ("user_b", "parameters: user_damping_N_s_per_m"),
-        ("motion_m", "parameters: motion_mass_kg"),
-        ("motion_b", "parameters: motion_damping_N_s_per_m"),
-        ("margin", "parameters: passivity_margin_m"),
-        ("quanta", "parameters: position_quantum_rad"),
-        ("loops", "parameters: current_loop"),
-        ("s_loop", "state: current_loop"),
-        ("s_prev_v", "state: previous_velocity"),
-        ("s_acc", "state: acceleration"),
-        ("s_grip", "state: grip_position"),
-        ("s_started", "state: started"),
-        ("s_energy", "state: energy_J"),
-        ("s_tick", "state: tick"),
-        ("s_prev_x", "state: previous_position"),
-        ("s_ring", "state: port_force_N"),
-        ("s_reserved", "state: reserved_J"),
-        ("o_duty", "output: duty"),
-        ("o_env", "output: environment_force_N"),
-        ("o_force", "output: force_command_N"),
-        ("o_torque", "output: torque_N_m"),
-        ("o_i_ref", "output: current_reference_A"),
-        ("o_voltage", "output: voltage_command_V"),
-        ("o_acc", "output: acceleration_estimate_m_per_s2"),
-        ("o_energy", "output: observed_energy_J"),
-        ("o_alpha", "output: passivity_damping_Ns_per_m"),
-    )), name="task impedance law addresses")
-
-#: the law's parameters (after :data:`.task_law.TASK_ADDRESS`, which gives ``n``, ``task``
-#: and the measurement's offsets): a fixed header (its offsets are module constants), then the
-#: fields sized by the joints ``n``, the task axes ``task`` and ``loops`` (``n`` with the
-#: PI current loops, else 0), whose offsets the header's ``address`` record gives
+#: the law's parameters (after :data:`.task_law.TASK_ADDRESS`, which gives ``n`` and
+#: ``task``): a fixed header (its offsets are module constants), then the fields sized by
+#: the joints ``n``, the task axes ``task`` and ``loops`` (``n`` with the PI current
+#: loops, else 0; last, so that no other offset moves with it), each found by
+#: :func:`.task_law.offset_terms` from ``n`` and ``task``
 PARAMS = Layout.declare(
     ("environment_gain", (), "g_e (1)"),
     ("force_gain", (), "K, on the F/T sensor's reading (1)"),
@@ -173,7 +136,6 @@ PARAMS = Layout.declare(
     ("passivity_control", (), "1: the passivity controller acts"),
     ("delay", (), "the loop's computation delay (samples)"),
     ("passivity_margin_counts", (), "encoder counts of every joint added to the margin"),
-    ("address", ADDRESSES, "offsets into the sized buffers"),
     ("torque_per_current_N_m_per_A", ("n",), "n_r k_t"),
     ("max_current_A", ("n",), "I_max: the current reference's clamp"),
     ("resistance_ohm", ("n",), "R: u = R i_ref without a current loop"),
@@ -228,41 +190,47 @@ _PERIOD = LAW_PARAMS + _H.offset("period_s")
 _PC = LAW_PARAMS + _H.offset("passivity_control")
 _DELAY = LAW_PARAMS + _H.offset("delay")
 _PC_COUNTS = LAW_PARAMS + _H.offset("passivity_margin_counts")
-_A = {name: LAW_PARAMS + _H.offset(f"address.{name}") for name in ADDRESSES.sized().names}
-# numba freezes module-level integers as constants; a dict is not read in the kernel
-A_TPC, A_IMAX, A_R, A_U = (_A["torque_per_current"], _A["max_current"], _A["resistance"],
-                           _A["supply"])
-A_EMF, A_BF, A_FC, A_VB = _A["emf"], _A["viscous"], _A["coulomb"], _A["band"]
-A_KU, A_BU, A_MC, A_BC = _A["user_k"], _A["user_b"], _A["motion_m"], _A["motion_b"]
-A_MARGIN, A_DQ, A_LOOPS = _A["margin"], _A["quanta"], _A["loops"]
-A_S_LOOP, A_S_PREV_V, A_S_ACC, A_S_GRIP = (_A["s_loop"], _A["s_prev_v"], _A["s_acc"],
-                                           _A["s_grip"])
-A_S_STARTED, A_S_ENERGY, A_S_TICK, A_S_PREV_X = (_A["s_started"], _A["s_energy"],
-                                                 _A["s_tick"], _A["s_prev_x"])
-A_S_RING, A_S_RESERVED = _A["s_ring"], _A["s_reserved"]
-A_O_DUTY, A_O_ENV, A_O_FORCE, A_O_TORQUE = (_A["o_duty"], _A["o_env"], _A["o_force"],
-                                            _A["o_torque"])
-A_O_I_REF, A_O_VOLTAGE, A_O_ACC = _A["o_i_ref"], _A["o_voltage"], _A["o_acc"]
-A_O_ENERGY, A_O_ALPHA = _A["o_energy"], _A["o_alpha"]
+# the sized fields, as polynomials in n and task (the state's in ring too); numba
+# freezes module-level tuples as constants
+P_TPC = offset_terms(PARAMS, "torque_per_current_N_m_per_A", base=LAW_PARAMS)
+P_IMAX = offset_terms(PARAMS, "max_current_A", base=LAW_PARAMS)
+P_R = offset_terms(PARAMS, "resistance_ohm", base=LAW_PARAMS)
+P_U = offset_terms(PARAMS, "supply_V", base=LAW_PARAMS)
+P_EMF = offset_terms(PARAMS, "back_emf_compensation_V_s_per_rad", base=LAW_PARAMS)
+P_BF = offset_terms(PARAMS, "viscous_compensation_N_m_s_per_rad", base=LAW_PARAMS)
+P_FC = offset_terms(PARAMS, "coulomb_compensation_N_m", base=LAW_PARAMS)
+P_VB = offset_terms(PARAMS, "velocity_band_rad_per_s", base=LAW_PARAMS)
+P_KU = offset_terms(PARAMS, "user_stiffness_N_per_m", base=LAW_PARAMS)
+P_BU = offset_terms(PARAMS, "user_damping_N_s_per_m", base=LAW_PARAMS)
+P_MC = offset_terms(PARAMS, "motion_mass_kg", base=LAW_PARAMS)
+P_BC = offset_terms(PARAMS, "motion_damping_N_s_per_m", base=LAW_PARAMS)
+P_MARGIN = offset_terms(PARAMS, "passivity_margin_m", base=LAW_PARAMS)
+P_DQ = offset_terms(PARAMS, "position_quantum_rad", base=LAW_PARAMS)
+P_LOOPS = offset_terms(PARAMS, "current_loop", base=LAW_PARAMS)
+S_LOOP = offset_terms(STATE, "current_loop", "ring")
+S_PREV_V = offset_terms(STATE, "previous_velocity", "ring")
+S_ACC = offset_terms(STATE, "acceleration", "ring")
+S_GRIP = offset_terms(STATE, "grip_position", "ring")
+S_STARTED = offset_terms(STATE, "started", "ring")
+S_ENERGY = offset_terms(STATE, "energy_J", "ring")
+S_TICK = offset_terms(STATE, "tick", "ring")
+S_PREV_X = offset_terms(STATE, "previous_position", "ring")
+S_RING = offset_terms(STATE, "port_force_N", "ring")
+S_RESERVED = offset_terms(STATE, "reserved_J", "ring")
+O_DUTY = offset_terms(OUTPUT, "duty")
+O_ENV = offset_terms(OUTPUT, "environment_force_N")
+O_FORCE = offset_terms(OUTPUT, "force_command_N")
+O_TORQUE = offset_terms(OUTPUT, "torque_N_m")
+O_I_REF = offset_terms(OUTPUT, "current_reference_A")
+O_VOLTAGE = offset_terms(OUTPUT, "voltage_command_V")
+O_ACC = offset_terms(OUTPUT, "acceleration_estimate_m_per_s2")
+O_ENERGY = offset_terms(OUTPUT, "observed_energy_J")
+O_ALPHA = offset_terms(OUTPUT, "passivity_damping_Ns_per_m")
 
 
 def state_layout(n: int, task: int, delay: int):
     """The state sized for ``n`` joints, ``task`` axes and ``delay`` samples."""
     return STATE.sized(n=n, task=task, ring=delay + 1)
-
-
-def addresses(n: int, task: int, loops: int, delay: int) -> dict[str, float]:
-    """The ``address`` record: where each field of the sized parameters (counted from
-    the start of ``params``, the address header included), state and output begins;
-    :data:`ADDRESSES` names them (``"layout: field"``)."""
-    sized = {"parameters": PARAMS.sized(n=n, task=task, loops=loops),
-             "state": state_layout(n, task, delay), "output": OUTPUT.sized(n=n, task=task)}
-    base = {"parameters": LAW_PARAMS, "state": 0, "output": 0}
-    where = {}
-    for f in ADDRESSES.fields:
-        layout, _, field = f.meaning.partition(": ")
-        where[f.name] = float(base[layout] + sized[layout].offset(field))
-    return where
 
 
 def pack_task_impedance_law(*, joints: dict, task: dict, gains: dict, loops, period: float,
@@ -290,7 +258,6 @@ def pack_task_impedance_law(*, joints: dict, task: dict, gains: dict, loops, per
         use_current_loop=0.0 if loops is None else 1.0, period_s=period,
         passivity_control=1.0 if gains["passivity_control"] else 0.0, delay=float(delay),
         passivity_margin_counts=gains["margin_counts"],
-        address=addresses(n, m, packed_loops.shape[0], delay),
         torque_per_current_N_m_per_A=joints["torque_per_current"],
         max_current_A=joints["max_current"], resistance_ohm=joints["resistance"],
         supply_V=joints["supply"], back_emf_compensation_V_s_per_rad=joints["back_emf"],
@@ -304,42 +271,42 @@ def pack_task_impedance_law(*, joints: dict, task: dict, gains: dict, loops, per
 
 
 @nb.njit(cache=True, inline="always")
-def _box(p, s, meas, a, n, aj, ax, s_prev_x):
+def _box(p, s, meas, a, n, m, aj, ax, s_prev_x):
     """The ends ``(lo, hi)`` of axis ``a``'s coming displacement, ``d_k -+ M_a``, by the
     1-DoF law's rule (:func:`.impedance_law.displacement_box`: an end that should be
     zero is zero, not its round-off)."""
-    margin = p[int(p[A_MARGIN]) + a]
+    margin = p[offset_at(P_MARGIN, n, m, 0) + a]
     counts = p[_PC_COUNTS]
-    a_dq = int(p[A_DQ])
+    a_dq = offset_at(P_DQ, n, m, 0)
     for j in range(n):
         margin += counts * abs(meas[aj + a * n + j]) * p[a_dq + j]
     return displacement_box(meas[ax + a] - s[s_prev_x + a], margin)
 
 
-@control_law
-def task_impedance_law(p, s, env, meas, out):
-    """The law of the module docstring (signature of a control law)."""
-    n = int(p[A_JOINTS])
-    m = int(p[A_TASK])
-    aqd = int(p[A_JOINT_VELOCITY])
-    ai = int(p[A_CURRENT])
-    afs = int(p[A_FORCE])
-    ax = int(p[A_TCP_POSITION])
-    av = int(p[A_TCP_VELOCITY])
-    aj = int(p[A_JACOBIAN])
-    ag = int(p[A_GRAVITY_TORQUE])
-    s_prev_v = int(p[A_S_PREV_V])
-    s_acc = int(p[A_S_ACC])
-    s_grip = int(p[A_S_GRIP])
-    s_started = int(p[A_S_STARTED])
-    s_energy = int(p[A_S_ENERGY])
-    s_tick = int(p[A_S_TICK])
-    s_prev_x = int(p[A_S_PREV_X])
-    s_ring = int(p[A_S_RING])
-    s_res = int(p[A_S_RESERVED])
-    o_env = int(p[A_O_ENV])
-    o_force = int(p[A_O_FORCE])
-    o_acc = int(p[A_O_ACC])
+@nb.njit(cache=True, inline="always")
+def _law(p, s, env, meas, out, n, m):
+    """One tick on ``n`` joints and ``m`` task axes; every offset from
+    :func:`.task_law.offset_at`."""
+    ring_size = int(p[_DELAY]) + 1
+    aqd = offset_at(M_JOINT_VELOCITY, n, m, 0)
+    ai = offset_at(M_CURRENT, n, m, 0)
+    afs = offset_at(M_FORCE, n, m, 0)
+    ax = offset_at(M_TCP_POSITION, n, m, 0)
+    av = offset_at(M_TCP_VELOCITY, n, m, 0)
+    aj = offset_at(M_JACOBIAN, n, m, 0)
+    ag = offset_at(M_GRAVITY_TORQUE, n, m, 0)
+    s_prev_v = offset_at(S_PREV_V, n, m, ring_size)
+    s_acc = offset_at(S_ACC, n, m, ring_size)
+    s_grip = offset_at(S_GRIP, n, m, ring_size)
+    s_started = offset_at(S_STARTED, n, m, ring_size)
+    s_energy = offset_at(S_ENERGY, n, m, ring_size)
+    s_tick = offset_at(S_TICK, n, m, ring_size)
+    s_prev_x = offset_at(S_PREV_X, n, m, ring_size)
+    s_ring = offset_at(S_RING, n, m, ring_size)
+    s_res = offset_at(S_RESERVED, n, m, ring_size)
+    o_env = offset_at(O_ENV, n, m, 0)
+    o_force = offset_at(O_FORCE, n, m, 0)
+    o_acc = offset_at(O_ACC, n, m, 0)
     if s[s_started] == 0.0:
         for a in range(m):
             s[s_grip + a] = meas[ax + a]
@@ -355,10 +322,10 @@ def task_impedance_law(p, s, env, meas, out):
         s[s_acc + a] = aa * s[s_acc + a] + (1.0 - aa) * a_raw
         out[o_acc + a] = s[s_acc + a]
 
-    planes_force_into(env, meas[ax:ax + m], meas[av:av + m], out[o_env:o_env + m])
+    planes_force_at(env, meas, ax, meas, av, out, o_env, m)
 
     # -- the passivity observer (always) and controller (when on): module docstring ----
-    size = int(p[_DELAY]) + 1
+    size = ring_size
     slot = int(s[s_tick]) % size
     ring = s_ring + slot * m
     for a in range(m):
@@ -374,14 +341,14 @@ def task_impedance_law(p, s, env, meas, out):
         w_hi = 0.0
         w_lo = 0.0
         for a in range(m):
-            lo, hi = _box(p, s, meas, a, n, aj, ax, s_prev_x)
+            lo, hi = _box(p, s, meas, a, n, m, aj, ax, s_prev_x)
             fe = out[o_env + a]
             w_hi += max(fe * lo, fe * hi)
             w_lo += min(fe * lo, fe * hi)
         # the current limit: |lambda (J^T F_e)_j| <= n_r k_t I_max
         limit = math.inf
-        a_tpc = int(p[A_TPC])
-        a_imax = int(p[A_IMAX])
+        a_tpc = offset_at(P_TPC, n, m, 0)
+        a_imax = offset_at(P_IMAX, n, m, 0)
         for j in range(n):
             tj = 0.0
             for a in range(m):
@@ -431,7 +398,7 @@ def task_impedance_law(p, s, env, meas, out):
             fd = 0.0
             dd = 0.0
             for a in range(m):
-                lo, hi = _box(p, s, meas, a, n, aj, ax, s_prev_x)
+                lo, hi = _box(p, s, meas, a, n, m, aj, ax, s_prev_x)
                 fe = out[o_env + a]
                 d = hi if (fe * hi >= fe * lo) == worst_hi else lo
                 fd += fe * d
@@ -440,7 +407,7 @@ def task_impedance_law(p, s, env, meas, out):
                 alpha = (1.0 - lam) * fd * period / dd
         w_f = 0.0
         for a in range(m):
-            lo, hi = _box(p, s, meas, a, n, aj, ax, s_prev_x)
+            lo, hi = _box(p, s, meas, a, n, m, aj, ax, s_prev_x)
             f = lam * out[o_env + a]
             out[o_env + a] = f
             w_f += max(f * lo, f * hi)
@@ -454,10 +421,10 @@ def task_impedance_law(p, s, env, meas, out):
     # -- the task-space force ------------------------------------------------------------
     g_env = p[_G_ENV]
     k_ff = p[_K_FF]
-    a_ku = int(p[A_KU])
-    a_bu = int(p[A_BU])
-    a_mc = int(p[A_MC])
-    a_bc = int(p[A_BC])
+    a_ku = offset_at(P_KU, n, m, 0)
+    a_bu = offset_at(P_BU, n, m, 0)
+    a_mc = offset_at(P_MC, n, m, 0)
+    a_bc = offset_at(P_BC, n, m, 0)
     for a in range(m):
         v = meas[av + a]
         f = g_env * out[o_env + a]
@@ -470,20 +437,20 @@ def task_impedance_law(p, s, env, meas, out):
     # -- each joint: J^T F, the joint terms, the current and the voltage ----------------
     g_grav = p[_G_GRAV]
     use_loop = p[_LOOP] > 0.0
-    a_tpc = int(p[A_TPC])
-    a_imax = int(p[A_IMAX])
-    a_r = int(p[A_R])
-    a_u = int(p[A_U])
-    a_emf = int(p[A_EMF])
-    a_bf = int(p[A_BF])
-    a_fc = int(p[A_FC])
-    a_vb = int(p[A_VB])
-    a_loops = int(p[A_LOOPS])
-    s_loop = int(p[A_S_LOOP])
-    o_duty = int(p[A_O_DUTY])
-    o_torque = int(p[A_O_TORQUE])
-    o_i_ref = int(p[A_O_I_REF])
-    o_voltage = int(p[A_O_VOLTAGE])
+    a_tpc = offset_at(P_TPC, n, m, 0)
+    a_imax = offset_at(P_IMAX, n, m, 0)
+    a_r = offset_at(P_R, n, m, 0)
+    a_u = offset_at(P_U, n, m, 0)
+    a_emf = offset_at(P_EMF, n, m, 0)
+    a_bf = offset_at(P_BF, n, m, 0)
+    a_fc = offset_at(P_FC, n, m, 0)
+    a_vb = offset_at(P_VB, n, m, 0)
+    a_loops = offset_at(P_LOOPS, n, m, 0)
+    s_loop = offset_at(S_LOOP, n, m, ring_size)
+    o_duty = offset_at(O_DUTY, n, m, 0)
+    o_torque = offset_at(O_TORQUE, n, m, 0)
+    o_i_ref = offset_at(O_I_REF, n, m, 0)
+    o_voltage = offset_at(O_VOLTAGE, n, m, 0)
     for j in range(n):
         qd = meas[aqd + j]
         tau = 0.0
@@ -512,5 +479,19 @@ def task_impedance_law(p, s, env, meas, out):
         out[o_torque + j] = tau
         out[o_i_ref + j] = i_ref
         out[o_voltage + j] = u
-    out[int(p[A_O_ENERGY])] = s[s_energy]
-    out[int(p[A_O_ALPHA])] = alpha
+    out[offset_at(O_ENERGY, n, m, 0)] = s[s_energy]
+    out[offset_at(O_ALPHA, n, m, 0)] = alpha
+
+
+@control_law
+def task_impedance_law(p, s, env, meas, out):
+    """The law of the module docstring (signature of a control law): :func:`_law` with
+    ``n`` and ``task`` from the address header, and with ``n = task = 1`` as constants,
+    so that a one-joint device (the 1-DoF ``simulate`` on the n-joint tick) runs a copy
+    whose offsets and loops the compiler folds (bench/bench_exact_n1.py times both)."""
+    n = int(p[A_JOINTS])
+    m = int(p[A_TASK])
+    if n == 1 and m == 1:
+        _law(p, s, env, meas, out, 1, 1)
+    else:
+        _law(p, s, env, meas, out, n, m)

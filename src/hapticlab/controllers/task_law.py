@@ -54,6 +54,7 @@ from __future__ import annotations
 from abc import ABCMeta, abstractmethod
 from typing import Any, ClassVar
 
+import numba as nb
 import numpy as np
 
 from ..errors import ParameterError
@@ -100,6 +101,87 @@ A_JACOBIAN = _ADDRESS.offset("jacobian_at")
 A_GRAVITY_TORQUE = _ADDRESS.offset("gravity_torque_N_m_at")
 #: where a law's own parameters (:meth:`TaskLaw.pack`) begin in ``params``
 LAW_PARAMS = _ADDRESS.size
+
+
+def offset_terms(layout: Layout, name: str, extra: str | None = None,
+                 base: int = 0) -> tuple[int, ...]:
+    """Field ``name``'s offset in ``layout`` (plus ``base``) as the polynomial in the
+    dimensions ``n``, ``task`` and ``e`` (the dimension ``extra``; none: ``e = 0``)
+
+    .. math:: c_0 + c_1 n + c_2 t + c_3 n t + e (c_4 + c_5 n + c_6 t + c_7 n t),
+
+    its eight coefficients, for :func:`offset_at`. A declared layout packs its fields one
+    after the other, so an offset is a sum of the sizes before it, each a product of
+    dimensions: multilinear in them while no shape repeats a dimension. The coefficients
+    are read from the layout itself, sized at the eight corners of ``{0, 1}^3`` (Moebius
+    inversion of the corner values), and checked at four other sizings; every other
+    dimension of the layout (``loops``, sized after the field) must leave the offset
+    where it is, also checked. Why: a kernel compiled once for every device reads ``n``
+    and ``task`` and finds each field at a few integer operations, with no read of an
+    address record a tick, and when ``n`` and ``task`` are known (the n = 1 fast path of
+    :func:`.task_impedance_law.task_impedance_law`) the offsets are compile-time constants;
+    and no offset is a hand-written formula."""
+    axes = ("n", "task", extra)
+    dims = layout.dimensions
+    for d in (extra,) if extra is not None else ():
+        if d not in dims:
+            raise ValueError(f"layout {layout.name!r} has no dimension {d!r}")
+    others = sorted(dims - {"n", "task", extra})
+
+    def offset(n: int, task: int, e: int, other: int = 0) -> int:
+        size = dict(zip(axes, (n, task, e), strict=True))
+        given = {d: v for d, v in size.items() if d in dims}
+        given.update({d: other for d in others})
+        return layout.sized(**given).offset(name) + base
+
+    corner = {(i, j, k): offset(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)}
+    terms = []
+    for k in (0, 1):  # the order of the docstring's polynomial
+        for i, j in ((0, 0), (1, 0), (0, 1), (1, 1)):
+            c = 0
+            for a in range(i + 1):
+                for b in range(j + 1):
+                    for d in range(k + 1):
+                        c += (-1) ** (i - a + j - b + k - d) * corner[(a, b, d)]
+            terms.append(c)
+    terms = tuple(terms)
+    for n, task, e in ((2, 3, 5), (3, 2, 4), (6, 1, 2), (1, 7, 3)):
+        for other in (0, 1, 4) if others else (0,):
+            e_used = e if extra is not None else 0
+            got = offset(n, task, e_used, other)
+            if offset_value(terms, n, task, e_used) != got:
+                raise ValueError(
+                    f"layout {layout.name!r}: the offset of {name!r} is not multilinear in "
+                    f"(n, task, {extra}) or moves with {others}: {got} at n={n}, task={task}, "
+                    f"{extra}={e_used}, {others}={other}")
+    return terms
+
+
+def offset_value(c: tuple[int, ...], n: int, task: int, e: int = 0) -> int:
+    """:func:`offset_terms`' polynomial at ``n``, ``task``, ``e`` (Python's; the kernels
+    use :func:`offset_at`)."""
+    return (c[0] + c[1] * n + c[2] * task + c[3] * n * task
+            + e * (c[4] + c[5] * n + c[6] * task + c[7] * n * task))
+
+
+@nb.njit(cache=True, inline="always")
+def offset_at(c, n, task, e):
+    """:func:`offset_terms`' polynomial at ``n``, ``task``, ``e``, compiled: ``c`` a module
+    constant tuple, so each term is a constant times a dimension (0: folded away)."""
+    return (c[0] + c[1] * n + c[2] * task + c[3] * n * task
+            + e * (c[4] + c[5] * n + c[6] * task + c[7] * n * task))
+
+
+#: the measurement's fields as :func:`offset_terms` (what the header's ``*_at`` hold)
+M_TIME = offset_terms(TASK_MEASUREMENT, "time")
+M_JOINT_POSITION = offset_terms(TASK_MEASUREMENT, "joint_position_rad")
+M_JOINT_VELOCITY = offset_terms(TASK_MEASUREMENT, "joint_velocity_rad_per_s")
+M_CURRENT = offset_terms(TASK_MEASUREMENT, "current_A")
+M_FORCE = offset_terms(TASK_MEASUREMENT, "force_N")
+M_TCP_POSITION = offset_terms(TASK_MEASUREMENT, "tcp_position_m")
+M_TCP_VELOCITY = offset_terms(TASK_MEASUREMENT, "tcp_velocity_m_per_s")
+M_JACOBIAN = offset_terms(TASK_MEASUREMENT, "jacobian")
+M_GRAVITY_TORQUE = offset_terms(TASK_MEASUREMENT, "gravity_torque_N_m")
 
 
 def address_header(n: int, task: int) -> np.ndarray:

@@ -21,7 +21,8 @@ issue's.
 
 Two forms of the one law: :func:`plane_force` / :func:`planes_force` (numpy, for
 Python and for the summaries) and :func:`planes_force_into` (compiled, for the n-joint
-laws' kernels and the n-joint tick, :mod:`hapticlab.engine.articulated_tick`).
+tick, :mod:`hapticlab.engine.articulated_tick`), with its form on offsets into the
+buffers, :func:`planes_force_at`, for the n-joint laws' kernels.
 """
 
 from __future__ import annotations
@@ -136,9 +137,19 @@ def planes_force_into(env, x, v, f):
     """``f[:] =`` the sum of every plane's force (N) at ``x`` (m) moving at ``v`` (m/s):
     :func:`planes_force`'s law, compiled; ``env``: one :data:`PLANE_ROW` per row
     (no rows: free space, ``f = 0``); ``task = x.shape[0]``."""
-    task = x.shape[0]
+    planes_force_at(env, x, 0, v, 0, f, 0, x.shape[0])
+
+
+@nb.njit(cache=True, inline="always")
+def planes_force_at(env, x, x_at, v, v_at, f, f_at, task):
+    """:func:`planes_force_into` on offsets into the buffers: ``f[f_at:f_at + task] =``
+    the planes' force at ``x[x_at:x_at + task]`` moving at ``v[v_at:v_at + task]`` (the
+    same operations in the same order, so the same numbers). Why offsets: a law's
+    measurement and output are one buffer each, and a slice of one made in a kernel
+    costs its reference count (a measured 10-17 ns a call of the n-joint impedance law,
+    bench/bench_exact_n1.py)."""
     for a in range(task):
-        f[a] = 0.0
+        f[f_at + a] = 0.0
     n0 = _NORMAL[0] + _NORMAL[1] * task
     at_p = _POSITION[0] + _POSITION[1] * task
     at_k = _STIFFNESS[0] + _STIFFNESS[1] * task
@@ -147,14 +158,14 @@ def planes_force_into(env, x, v, f):
         nx = 0.0
         nv = 0.0
         for a in range(task):
-            nx += env[r, n0 + a] * x[a]
-            nv += env[r, n0 + a] * v[a]
+            nx += env[r, n0 + a] * x[x_at + a]
+            nv += env[r, n0 + a] * v[v_at + a]
         d = env[r, at_p] - nx
         if d > 0.0:
             level = env[r, at_k] * d - env[r, at_b] * nv
             if level > 0.0:
                 for a in range(task):
-                    f[a] += env[r, n0 + a] * level
+                    f[f_at + a] += env[r, n0 + a] * level
 
 
 def planes_table(planes, task_dim: int) -> np.ndarray:
