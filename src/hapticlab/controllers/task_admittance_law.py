@@ -82,7 +82,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from ..environment.plane import planes_force_into
+from ..environment.plane import planes_force_at
 from ..errors import ParameterError
 from ..layout import Layout
 from .base import control_law
@@ -104,6 +104,9 @@ from .task_law import (
     A_TASK,
     A_TCP_POSITION,
     LAW_PARAMS,
+    TASK_ADDRESS,
+    address_header,
+    task_output_layout,
 )
 
 #: the internal signals the kernel writes after the duties (``task_output_layout``)
@@ -237,7 +240,6 @@ def pack_task_admittance(law, virtual_mass: np.ndarray, virtual_damping: np.ndar
     device = law.device
     n, task = device.dof, device.task_dim
     body = BODY.sized(n=n, task=task)
-    state = state_layout(n, task)
     loops = np.zeros((n, CURRENT_LOOP_SIZE))
     if current_loop:
         for j, joint in enumerate(device.joints):
@@ -263,15 +265,54 @@ def pack_task_admittance(law, virtual_mass: np.ndarray, virtual_damping: np.ndar
         feedforward_inertia_kg_m2=servo.feedforward_inertia,
         feedforward_damping_N_m_s_per_rad=servo.feedforward_damping,
         feedback_damping_N_m_s_per_rad=servo.feedback_damping)
-    start = LAW_PARAMS + _H.size  # absolute offset of the body in params
     head = _H.pack(
         use_current_loop=1.0 if current_loop else 0.0,
         gravity_compensation=1.0 if servo.gravity_compensation else 0.0,
-        period_s=law.period,
-        **{f"{f.name}_at": start + body.offset(f.name) for f in BODY.fields},
-        **{f"state_{name}_at": state.offset(name) for name in _STATE_ADDRESSED},
-        **{f"out_{name}_at": law.output.offset(name) for name, _s, _m in INTERNAL_SIGNALS})
+        period_s=law.period, **_addresses(n, task, law.output))
     return np.concatenate([head, values])
+
+
+def _addresses(n: int, task: int, output) -> dict[str, int]:
+    """The head's ``*_at`` entries: where each field of the sized :data:`BODY` (absolute
+    in ``params``), :data:`STATE` and ``output`` begins, by name."""
+    body, state = BODY.sized(n=n, task=task), state_layout(n, task)
+    start = LAW_PARAMS + _H.size  # absolute offset of the body in params
+    return {**{f"{f.name}_at": start + body.offset(f.name) for f in BODY.fields},
+            **{f"state_{name}_at": state.offset(name) for name in _STATE_ADDRESSED},
+            **{f"out_{name}_at": output.offset(name) for name, _s, _m in INTERNAL_SIGNALS}}
+
+
+#: the offsets :func:`_law` takes, in its order: the measurement's (the address header's
+#: ``*_at``), then the head's
+_MEASURED = ("joint_position_rad", "joint_velocity_rad_per_s", "current_A", "force_N",
+             "tcp_position_m", "jacobian", "gravity_torque_N_m")
+_OFFSETS = ("virtual_mass_kg_at", "virtual_damping_N_s_per_m_at", "position_gain_N_m_per_rad_at",
+            "velocity_gain_N_m_s_per_rad_at", "feedforward_inertia_kg_m2_at",
+            "feedforward_damping_N_m_s_per_rad_at", "feedback_damping_N_m_s_per_rad_at",
+            "torque_per_current_N_m_per_A_at", "max_current_A_at", "resistance_ohm_at",
+            "emf_per_joint_velocity_V_s_per_rad_at", "supply_V_at", "current_loop_at",
+            "state_current_loop_at", "state_virtual_position_m_at",
+            "state_virtual_velocity_m_per_s_at", "state_virtual_acceleration_m_per_s2_at",
+            "state_started_at", "state_task_rhs_at", "state_normal_system_at",
+            "state_joint_solution_at", "out_virtual_position_m_at",
+            "out_virtual_velocity_m_per_s_at", "out_virtual_environment_force_N_at",
+            "out_joint_position_reference_rad_at", "out_joint_velocity_reference_rad_per_s_at",
+            "out_torque_command_N_m_at", "out_current_reference_A_at", "out_voltage_command_V_at",
+            "out_singular_posture_at")
+
+
+def _one_joint_offsets() -> tuple[int, ...]:
+    """:func:`_law`'s offsets for one joint and one task axis, from the layouts by name,
+    as the packing writes them (:func:`address_header`, :func:`_addresses`): the n = 1
+    fast path's compile-time constants."""
+    output = task_output_layout(INTERNAL_SIGNALS).sized(n=1, task=1)
+    header = TASK_ADDRESS.sized().view(address_header(1, 1))
+    at = _addresses(1, 1, output)
+    return (tuple(int(header[f"{name}_at"]) for name in _MEASURED)
+            + tuple(int(at[name]) for name in _OFFSETS))
+
+
+_ONE_JOINT = _one_joint_offsets()
 
 
 @nb.njit(cache=True, inline="always")
@@ -355,41 +396,22 @@ def _solve_references(m, jac, n, task, s, rhs, sys, sol):
     return 0.0
 
 
-@control_law
-def task_admittance_law(p, s, env, m, out):
-    """The module's law, one tick (:data:`hapticlab.controllers.base.KERNEL_SIGNATURE`)."""
-    n = int(p[A_JOINTS])
-    task = int(p[A_TASK])
-    q_at = int(p[A_JOINT_POSITION])
-    qd_at = int(p[A_JOINT_VELOCITY])
-    i_at = int(p[A_CURRENT])
-    f_at = int(p[A_FORCE])
-    x_at = int(p[A_TCP_POSITION])
-    jac = int(p[A_JACOBIAN])
-    grav = int(p[A_GRAVITY_TORQUE])
-    mv = int(p[_MV])
-    bv = int(p[_BV])
-    kp = int(p[_KP])
-    kd = int(p[_KD])
-    mff = int(p[_MFF])
-    bff = int(p[_BFF])
-    bfb = int(p[_BFB])
-    xv = int(p[_S_XV])
-    vv = int(p[_S_VV])
-    av = int(p[_S_AV])
-    rhs = int(p[_S_RHS])
-    sol = int(p[_S_SOL])
-    o_fe = int(p[_O_FE])
+@nb.njit(cache=True, inline="always")
+def _law(p, s, env, m, out, n, task, at):
+    """One tick on ``n`` joints and ``task`` axes, ``at`` the offsets (:data:`_MEASURED`,
+    then :data:`_OFFSETS`)."""
+    (q_at, qd_at, i_at, f_at, x_at, jac, grav,
+     mv, bv, kp, kd, mff, bff, bfb, tpc, imax, res, emf, supply, cloop,
+     s_loop, xv, vv, av, s_started, rhs, sys_at, sol,
+     o_xv, o_vv, o_fe, o_qd, o_qdd, o_tau, o_iref, o_u, o_sing) = at
     T = p[_PERIOD]
-    if s[int(p[_S_STARTED])] == 0.0:
+    if s[s_started] == 0.0:
         for a in range(task):
             s[xv + a] = m[x_at + a]
             s[vv + a] = 0.0
-        s[int(p[_S_STARTED])] = 1.0
+        s[s_started] = 1.0
     # the set-point at t_k and its acceleration under the force read at t_k ...
-    planes_force_into(env, s[xv:xv + task], s[vv:vv + task], out[o_fe:o_fe + task])
-    o_xv = int(p[_O_XV])
-    o_vv = int(p[_O_VV])
+    planes_force_at(env, s, xv, s, vv, out, o_fe, task)
     for a in range(task):
         acc = (m[f_at + a] + out[o_fe + a] - p[bv + a] * s[vv + a]) / p[mv + a]
         s[av + a] = acc
@@ -398,24 +420,12 @@ def task_admittance_law(p, s, env, m, out):
         s[rhs + 2 * task + a] = acc
         out[o_xv + a] = s[xv + a]
         out[o_vv + a] = s[vv + a]
-    out[int(p[_O_SING])] = _solve_references(m, jac, n, task, s, rhs, int(p[_S_SYS]), sol)
+    out[o_sing] = _solve_references(m, jac, n, task, s, rhs, sys_at, sol)
     # ... then the virtual model steps to t_k+1 (semi-implicit Euler)
     for a in range(task):
         s[vv + a] = s[vv + a] + T * s[av + a]
         s[xv + a] = s[xv + a] + T * s[vv + a]
     # the joint servo, the current references and the voltages
-    tpc = int(p[_TPC])
-    imax = int(p[_IMAX])
-    res = int(p[_RES])
-    emf = int(p[_EMF])
-    supply = int(p[_SUPPLY])
-    o_qd = int(p[_O_QD])
-    o_qdd = int(p[_O_QDD])
-    o_tau = int(p[_O_TAU])
-    o_iref = int(p[_O_IREF])
-    o_u = int(p[_O_U])
-    cloop = int(p[_CLOOP])
-    s_loop = int(p[_S_LOOP])
     gravity_on = p[_GRAVITY] > 0.0
     loop_on = p[_LOOP] > 0.0
     for i in range(n):
@@ -446,3 +456,27 @@ def task_admittance_law(p, s, env, m, out):
         out[o_iref + i] = i_ref
         out[o_u + i] = u
         out[i] = u / p[supply + i]
+
+
+@control_law
+def task_admittance_law(p, s, env, m, out):
+    """The module's law, one tick (:data:`hapticlab.controllers.base.KERNEL_SIGNATURE`):
+    :func:`_law` on the offsets the address header and the law's head give, or, on one
+    joint and one axis (the 1-DoF ``simulate`` on the n-joint tick), on
+    :data:`_ONE_JOINT`, constants the compiler folds (bench/bench_exact_n1.py)."""
+    n = int(p[A_JOINTS])
+    task = int(p[A_TASK])
+    if n == 1 and task == 1:
+        _law(p, s, env, m, out, 1, 1, _ONE_JOINT)
+    else:
+        _law(p, s, env, m, out, n, task, (
+            int(p[A_JOINT_POSITION]), int(p[A_JOINT_VELOCITY]), int(p[A_CURRENT]),
+            int(p[A_FORCE]), int(p[A_TCP_POSITION]), int(p[A_JACOBIAN]),
+            int(p[A_GRAVITY_TORQUE]),
+            int(p[_MV]), int(p[_BV]), int(p[_KP]), int(p[_KD]), int(p[_MFF]), int(p[_BFF]),
+            int(p[_BFB]), int(p[_TPC]), int(p[_IMAX]), int(p[_RES]), int(p[_EMF]),
+            int(p[_SUPPLY]), int(p[_CLOOP]),
+            int(p[_S_LOOP]), int(p[_S_XV]), int(p[_S_VV]), int(p[_S_AV]), int(p[_S_STARTED]),
+            int(p[_S_RHS]), int(p[_S_SYS]), int(p[_S_SOL]),
+            int(p[_O_XV]), int(p[_O_VV]), int(p[_O_FE]), int(p[_O_QD]), int(p[_O_QDD]),
+            int(p[_O_TAU]), int(p[_O_IREF]), int(p[_O_U]), int(p[_O_SING])))
