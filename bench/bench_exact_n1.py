@@ -31,7 +31,8 @@ its x real time, its ratio to ``one_dof``, and the least time of the rounds with
 ratio (the least is the run the machine disturbed least). The twin runs are also
 compared (max |dx| of the TCP), so that the figure is of the same run.
 
-Run: ``python bench/bench_exact_n1.py [--duration 10] [--rounds 15]``.
+Run: ``python bench/bench_exact_n1.py [--duration 10] [--rounds 15] [--law-reps 20]
+[--architecture NAME]``.
 """
 
 from __future__ import annotations
@@ -61,10 +62,16 @@ ROOT = Path(__file__).resolve().parent.parent
 HOLD_M, START_M = 0.030, 0.024
 
 
-def wall_data(duration: float, held: bool) -> dict:
+def wall_data(duration: float, held: bool, architecture: str | None = None) -> dict:
+    """wall.toml for ``duration`` s, the hand held or the file's; with ``architecture``
+    that law in the file's place, with its defaults, on the device with an F/T sensor
+    (for the laws that need one; both engines then read it)."""
     with open(ROOT / "examples" / "wall.toml", "rb") as f:
         data = tomllib.load(f)
     data["simulation"]["duration"] = duration
+    if architecture is not None:
+        data["controller"] = {"architecture": architecture}
+        data["device"]["force_sensor"] = True
     if held:
         data["operator"]["motion"] = {"type": "hold", "level": HOLD_M}
         data["simulation"]["initial_position"] = START_M
@@ -108,13 +115,15 @@ def n_joint_measurements(law, logs, ratio: float, period: float) -> np.ndarray:
     return rows
 
 
-def contenders(duration: float) -> tuple[dict, float, dict]:
-    held = scenario_from_dict(wall_data(duration, True), base_dir=ROOT / "examples")
-    sine = scenario_from_dict(wall_data(duration, False), base_dir=ROOT / "examples")
+def contenders(duration: float, architecture: str | None = None) -> tuple[dict, float, dict]:
+    held = scenario_from_dict(wall_data(duration, True, architecture),
+                              base_dir=ROOT / "examples")
+    sine = scenario_from_dict(wall_data(duration, False, architecture),
+                              base_dir=ROOT / "examples")
     one = loop_inputs(held.device, held.controller(), held.operator, held.simulation)
     one_sine = loop_inputs(sine.device, sine.controller(), sine.operator, sine.simulation)
     device = as_articulated(held.device)
-    params = dict(wall_data(duration, True)["controller"])
+    params = dict(wall_data(duration, True, architecture)["controller"])
     cls = get_task_law(params.pop("architecture"))
     planes = [Plane(normal=(-float(w.side),), position=-w.side * w.position,
                     stiffness=w.stiffness, damping=w.damping)
@@ -177,8 +186,11 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=15)
     parser.add_argument("--law-reps", type=int, default=20,
                         help="replays of the run's measurements a round, for the law's cost")
+    parser.add_argument("--architecture", default=None,
+                        help="another law than wall.toml's (its defaults; the device gains "
+                             "an F/T sensor)")
     args = parser.parse_args()
-    runs, dx, laws = contenders(args.duration)
+    runs, dx, laws = contenders(args.duration, args.architecture)
     for run in runs.values():  # compile, or load the caches, outside the timing
         run()
     times: dict[str, list[float]] = {name: [] for name in runs}
@@ -189,7 +201,8 @@ def main() -> None:
             times[name].append(time.process_time() - t0)
     median = {name: float(np.median(t)) for name, t in times.items()}
     least = {name: min(t) for name, t in times.items()}
-    print(f"wall.toml, hand held, {args.duration:g} s at 1 kHz x 10 sub-steps, "
+    print(f"wall.toml ({args.architecture or 'its own law'}), hand held, {args.duration:g} s "
+          "at 1 kHz x 10 sub-steps, "
           f"{args.rounds} interleaved rounds (median); max |dx| exact twin vs 1-DoF: "
           f"{dx:.3g} m")
     base = median["one_dof"]

@@ -72,7 +72,13 @@ The kernel (:func:`task_admittance_law`) is compiled once for every device: it r
 ``n``, ``task`` and the measurement's offsets from the address header
 (:data:`.task_law.TASK_ADDRESS`) and its own offsets (parameters, state, internal
 signals: :data:`LAW_PARAMS_HEAD`) from its parameters, written by
-:func:`pack_task_admittance` from the sized layouts by name.
+:func:`pack_task_admittance` from the sized layouts by name. (Its layouts hold ``n x n``
+gains and a ``min(n, task)`` system, so no polynomial in ``n`` and ``task``
+(:func:`.task_law.offset_terms`) places every field: the head stays.) On one joint and
+one axis (the 1-DoF ``simulate`` on the n-joint tick) it runs a copy of itself on
+:data:`_ONE_JOINT`, the same offsets computed from the same layouts when the module is
+imported, which the compiler folds with ``n = task = 1``: 171 -> 72 ns a call, the 1-DoF
+admittance law's 130 (bench/bench_exact_n1.py ``--architecture position-admittance``).
 """
 
 from __future__ import annotations

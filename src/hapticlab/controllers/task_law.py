@@ -25,11 +25,18 @@ cached once. What differs is what the vectors hold:
   measurement begins, MuJoCo's address arrays (``mjModel.jnt_qposadr``): the layouts
   are sized by ``n`` and ``task`` when the law is made, so a kernel compiled once for
   every device reads its offsets from there, ``q0 = int(p[A_JOINT_POSITION])``, never
-  from a hand-written formula. The law's own parameters (:meth:`TaskLaw.pack`) follow
-  at :data:`LAW_PARAMS`; a law that writes internal signals, or whose parameters are
-  sized by ``n``, packs their offsets (from :attr:`TaskLaw.output` and its own sized
-  layout, by name) among its own parameters in the same way
-  (:mod:`.task_impedance_law` shows how).
+  from a hand-written formula (the tick does; so may a plug-in law). The law's own
+  parameters (:meth:`TaskLaw.pack`) follow at :data:`LAW_PARAMS`; a law that writes
+  internal signals, or whose parameters are sized by ``n``, packs their offsets (from
+  :attr:`TaskLaw.output` and its own sized layout, by name) among its own parameters in
+  the same way (:mod:`.task_admittance_law` does). Or, cheaper a tick, it reads only
+  ``n`` and ``task`` and finds every field by :func:`offset_terms` (an offset is a
+  polynomial in the dimensions, its coefficients read from the declared layout when the
+  module is imported: :data:`M_JOINT_POSITION` ... for the measurement, the same numbers
+  as the header's), which leaves no address to read a tick and, where a kernel runs a
+  copy of itself for ``n = task = 1``, compiles to constants (:mod:`.task_impedance_law`
+  shows how; the 1-DoF ``simulate`` on the n-joint tick is that case: 118 -> 75 ns a
+  call of the impedance law, the 1-DoF law's 65, bench/bench_exact_n1.py).
 
 The tick (:func:`hapticlab.engine.articulated_tick.articulated_loop`) calls the kernel
 once a tick with the measurement filled and ``out`` as the previous tick left it; it

@@ -17,52 +17,83 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numba as nb
 import numpy as np
 
+from ..environment.plane import planes_force_at
 from ..errors import ParameterError
 from ..layout import Layout
 from ..params import Validated, param
 from ..signals import Hold
 from ..timing import tick_count
 from .base import control_law
-from .task_joint_common import planes_force_at_measurement as _planes_force
-from .task_law import A_GRAVITY_TORQUE, A_JOINTS, A_TASK, A_TIME, LAW_PARAMS, TaskLaw
+from .task_law import (
+    A_JOINTS,
+    A_TASK,
+    LAW_PARAMS,
+    M_GRAVITY_TORQUE,
+    M_TCP_POSITION,
+    M_TCP_VELOCITY,
+    M_TIME,
+    TaskLaw,
+    offset_at,
+    offset_terms,
+    task_output_layout,
+)
 
 PROFILE_PARAMS = Layout.declare(
     ("period_s", (), "T"),
     ("hold_gravity", (), "1: a held joint's duty gives g_j(q_m)"),
-    ("at_hold_duty_per_torque", (), "offset of hold_duty_per_torque"),
-    ("at_duty", (), "offset of the duty table (the last field: its length is the rest)"),
-    ("at_out_environment_force", (), "offset of environment_force_N in out"),
     ("plays", ("n",), "1: the joint plays its profile, 0: it is held"),
     ("hold_duty_per_torque", ("n",), "R / (n_r k_t U): duty per joint torque (1/(N*m))"),
     ("duty", ("samples", "n"), "row k: every joint's duty from t = k T (1)"),
     name="task-space voltage profile parameters")
+#: recorded beside the duties, not used; also what lets TaskLaw size the output by
+#: ``task`` (requests.md: a layout must use every dimension it is sized by)
+INTERNAL_SIGNALS = (("environment_force_N", ("task",),
+                     "the planes' force at x_m (N), recorded, not used"),)
 _PP = PROFILE_PARAMS.sized(n=1, samples=1)
 _PR_T = LAW_PARAMS + _PP.offset("period_s")
 _PR_HOLD = LAW_PARAMS + _PP.offset("hold_gravity")
-_PR_AT_GAIN = LAW_PARAMS + _PP.offset("at_hold_duty_per_torque")
-_PR_AT_DUTY = LAW_PARAMS + _PP.offset("at_duty")
-_PR_AT_OUT_ENV = LAW_PARAMS + _PP.offset("at_out_environment_force")
 _PR_PLAYS = LAW_PARAMS + _PP.offset("plays")  # the scalars before it are fixed: a constant
+# the sized fields as polynomials in n and task (task_law.offset_terms; ``duty`` is last,
+# so the table's length moves no offset)
+P_GAIN = offset_terms(PROFILE_PARAMS, "hold_duty_per_torque", base=LAW_PARAMS)
+P_DUTY = offset_terms(PROFILE_PARAMS, "duty", base=LAW_PARAMS)
+O_ENV = offset_terms(task_output_layout(INTERNAL_SIGNALS), "environment_force_N")
 
 
-@control_law
-def _profile_kernel(p, s, env, meas, out):
-    n = int(p[A_JOINTS])
-    at_gain = int(p[_PR_AT_GAIN])
-    at_duty = int(p[_PR_AT_DUTY])
+@nb.njit(cache=True, inline="always")
+def _profile(p, s, env, meas, out, n, task):
+    """One tick on ``n`` joints and ``task`` axes (the module's docstring)."""
+    at_gain = offset_at(P_GAIN, n, task, 0)
+    at_duty = offset_at(P_DUTY, n, task, 0)
     samples = (p.size - at_duty) // n
-    k = int(meas[int(p[A_TIME])] / p[_PR_T] + 0.5)
+    k = int(meas[offset_at(M_TIME, n, task, 0)] / p[_PR_T] + 0.5)
     if k >= samples:
         k = samples - 1
-    oe = int(p[_PR_AT_OUT_ENV])
-    _planes_force(p, env, meas, out[oe:oe + int(p[A_TASK])])
+    planes_force_at(env, meas, offset_at(M_TCP_POSITION, n, task, 0), meas,
+                    offset_at(M_TCP_VELOCITY, n, task, 0), out, offset_at(O_ENV, n, task, 0),
+                    task)
+    at_g = offset_at(M_GRAVITY_TORQUE, n, task, 0)
     for j in range(n):
         if p[_PR_PLAYS + j] > 0.0:
             out[j] = p[at_duty + k * n + j]
         else:
-            out[j] = p[_PR_HOLD] * p[at_gain + j] * meas[int(p[A_GRAVITY_TORQUE]) + j]
+            out[j] = p[_PR_HOLD] * p[at_gain + j] * meas[at_g + j]
+
+
+@control_law
+def _profile_kernel(p, s, env, meas, out):
+    """:func:`_profile` with ``n`` and ``task`` from the address header; on one joint and
+    one axis (the 1-DoF ``simulate`` on the n-joint tick) with them as constants, so the
+    offsets fold and the table's row needs no division (bench/bench_exact_n1.py)."""
+    n = int(p[A_JOINTS])
+    task = int(p[A_TASK])
+    if n == 1 and task == 1:
+        _profile(p, s, env, meas, out, 1, 1)
+    else:
+        _profile(p, s, env, meas, out, n, task)
 
 
 @dataclass(frozen=True)
@@ -97,10 +128,7 @@ class TaskVoltageProfile(TaskLaw):
     name = "voltage-profile"
     family = "excitation"
     Params = TaskVoltageProfileParams
-    # recorded beside the duties, not used; also what lets TaskLaw size the output by
-    # ``task`` (requests.md: a layout must use every dimension it is sized by)
-    internal_signals = (("environment_force_N", ("task",),
-                         "the planes' force at x_m (N), recorded, not used"),)
+    internal_signals = INTERNAL_SIGNALS
 
     def pack(self) -> np.ndarray:
         d, prm, T, n = self.device, self.params, self.period, self.device.dof
@@ -115,11 +143,8 @@ class TaskVoltageProfile(TaskLaw):
                 for j in d.joints]
         layout = PROFILE_PARAMS.sized(n=n, samples=samples)
         return layout.pack(
-            period_s=T, hold_gravity=float(prm.hold_gravity),
-            at_hold_duty_per_torque=LAW_PARAMS + layout.offset("hold_duty_per_torque"),
-            at_duty=LAW_PARAMS + layout.offset("duty"),
-            at_out_environment_force=self.output.offset("environment_force_N"),
-            plays=plays, hold_duty_per_torque=gain, duty=table)
+            period_s=T, hold_gravity=float(prm.hold_gravity), plays=plays,
+            hold_duty_per_torque=gain, duty=table)
 
     def initial_state(self) -> np.ndarray:
         return np.zeros(1)
