@@ -131,3 +131,37 @@ def test_planes_force_at_offsets_is_the_numpy_law(task):
         np.testing.assert_array_equal(fbuf[4:4 + task], planes_force(table, x, v))
         np.testing.assert_array_equal(np.delete(fbuf, range(4, 4 + task)),
                                       np.delete(before, range(4, 4 + task)))
+
+
+def test_voltage_profile_records_the_planes_force_at_the_measured_tcp():
+    """The profile's ``environment_force_N`` (recorded, not used) is numpy's
+    ``planes_force`` at the measured TCP, on one joint (the n = 1 copy) and on three; the
+    duties stay the table's."""
+    from hapticlab.controllers.task_registry import get_task_law
+    from hapticlab.params import build
+    from hapticlab.signals import Hold
+
+    cls = get_task_law("voltage-profile")
+    rng = np.random.default_rng(7)
+    for device in (as_articulated(get_preset("kth-ballscrew")), get_preset("phantom-premium-1.5")):
+        task = device.task_dim
+        normal = np.zeros(task)
+        normal[0] = -1.0
+        planes = [Plane(normal=tuple(normal), position=0.0, stiffness=2e3, damping=3.0)]
+        table = planes_table(planes, task)
+        law = cls(build(cls.Params, {"profile": Hold(0.25), "duration": 0.01}, "controller"),
+                  device, table, 1e-3)
+        layout = law.measurement_layout
+        touched = 0
+        for _ in range(20):
+            m = law.new_measurement()
+            x = rng.normal(scale=0.02, size=task)
+            v = rng.normal(scale=0.1, size=task)
+            m[layout.slice("tcp_position_m")] = x
+            m[layout.slice("tcp_velocity_m_per_s")] = v
+            out = law.step(law.initial_state(), m)
+            np.testing.assert_array_equal(out[law.output.slice("environment_force_N")],
+                                          planes_force(table, x, v))
+            np.testing.assert_array_equal(out[law.output.slice("duty")], 0.25)
+            touched += bool(np.any(out[law.output.slice("environment_force_N")] != 0.0))
+        assert touched >= 2  # the plane was pushed into, not only free space
