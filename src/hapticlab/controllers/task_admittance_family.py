@@ -83,8 +83,9 @@ from .task_admittance_law import (
     pack_task_admittance,
     state_layout,
     task_admittance_law,
+    task_admittance_law_one_joint,
 )
-from .task_law import TaskLaw
+from .task_law import TaskLaw, kernel_for
 
 #: the damping ratio of every designed position loop (the 1-DoF designs')
 DESIGN_DAMPING_RATIO = 0.7
@@ -271,7 +272,7 @@ class TaskAdmittanceArchitecture(TaskLaw):
 
     @property
     def kernel(self):
-        return task_admittance_law
+        return kernel_for(self.device, task_admittance_law, task_admittance_law_one_joint)
 
 
 class TaskPositionAdmittance(TaskAdmittanceArchitecture):

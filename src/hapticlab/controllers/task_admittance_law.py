@@ -75,10 +75,11 @@ signals: :data:`LAW_PARAMS_HEAD`) from its parameters, written by
 :func:`pack_task_admittance` from the sized layouts by name. (Its layouts hold ``n x n``
 gains and a ``min(n, task)`` system, so no polynomial in ``n`` and ``task``
 (:func:`.task_law.offset_terms`) places every field: the head stays.) On one joint and
-one axis (the 1-DoF ``simulate`` on the n-joint tick) it runs a copy of itself on
-:data:`_ONE_JOINT`, the same offsets computed from the same layouts when the module is
-imported, which the compiler folds with ``n = task = 1``: 171 -> 72 ns a call, the 1-DoF
-admittance law's 130 (bench/bench_exact_n1.py ``--architecture position-admittance``).
+one axis (the 1-DoF ``simulate`` on the n-joint tick) the law runs
+:func:`task_admittance_law_one_joint` on :data:`_ONE_JOINT`, the same offsets computed
+from the same layouts when the module is imported, which the compiler folds with
+``n = task = 1``: 171 -> 72 ns a call, the 1-DoF admittance law's 130
+(bench/bench_exact_n1.py ``--architecture position-admittance``).
 """
 
 from __future__ import annotations
@@ -467,22 +468,23 @@ def _law(p, s, env, m, out, n, task, at):
 @control_law
 def task_admittance_law(p, s, env, m, out):
     """The module's law, one tick (:data:`hapticlab.controllers.base.KERNEL_SIGNATURE`):
-    :func:`_law` on the offsets the address header and the law's head give, or, on one
-    joint and one axis (the 1-DoF ``simulate`` on the n-joint tick), on
+    :func:`_law` on the offsets the address header and the law's head give."""
+    _law(p, s, env, m, out, int(p[A_JOINTS]), int(p[A_TASK]), (
+        int(p[A_JOINT_POSITION]), int(p[A_JOINT_VELOCITY]), int(p[A_CURRENT]),
+        int(p[A_FORCE]), int(p[A_TCP_POSITION]), int(p[A_JACOBIAN]),
+        int(p[A_GRAVITY_TORQUE]),
+        int(p[_MV]), int(p[_BV]), int(p[_KP]), int(p[_KD]), int(p[_MFF]), int(p[_BFF]),
+        int(p[_BFB]), int(p[_TPC]), int(p[_IMAX]), int(p[_RES]), int(p[_EMF]),
+        int(p[_SUPPLY]), int(p[_CLOOP]),
+        int(p[_S_LOOP]), int(p[_S_XV]), int(p[_S_VV]), int(p[_S_AV]), int(p[_S_STARTED]),
+        int(p[_S_RHS]), int(p[_S_SYS]), int(p[_S_SOL]),
+        int(p[_O_XV]), int(p[_O_VV]), int(p[_O_FE]), int(p[_O_QD]), int(p[_O_QDD]),
+        int(p[_O_TAU]), int(p[_O_IREF]), int(p[_O_U]), int(p[_O_SING])))
+
+
+@control_law
+def task_admittance_law_one_joint(p, s, env, m, out):
+    """:func:`task_admittance_law` for one joint and one task axis only (the 1-DoF
+    ``simulate`` on the n-joint tick; :func:`.task_law.kernel_for` picks it), on
     :data:`_ONE_JOINT`, constants the compiler folds (bench/bench_exact_n1.py)."""
-    n = int(p[A_JOINTS])
-    task = int(p[A_TASK])
-    if n == 1 and task == 1:
-        _law(p, s, env, m, out, 1, 1, _ONE_JOINT)
-    else:
-        _law(p, s, env, m, out, n, task, (
-            int(p[A_JOINT_POSITION]), int(p[A_JOINT_VELOCITY]), int(p[A_CURRENT]),
-            int(p[A_FORCE]), int(p[A_TCP_POSITION]), int(p[A_JACOBIAN]),
-            int(p[A_GRAVITY_TORQUE]),
-            int(p[_MV]), int(p[_BV]), int(p[_KP]), int(p[_KD]), int(p[_MFF]), int(p[_BFF]),
-            int(p[_BFB]), int(p[_TPC]), int(p[_IMAX]), int(p[_RES]), int(p[_EMF]),
-            int(p[_SUPPLY]), int(p[_CLOOP]),
-            int(p[_S_LOOP]), int(p[_S_XV]), int(p[_S_VV]), int(p[_S_AV]), int(p[_S_STARTED]),
-            int(p[_S_RHS]), int(p[_S_SYS]), int(p[_S_SOL]),
-            int(p[_O_XV]), int(p[_O_VV]), int(p[_O_FE]), int(p[_O_QD]), int(p[_O_QDD]),
-            int(p[_O_TAU]), int(p[_O_IREF]), int(p[_O_U]), int(p[_O_SING])))
+    _law(p, s, env, m, out, 1, 1, _ONE_JOINT)

@@ -64,8 +64,9 @@ from .task_impedance_law import (
     pack_task_impedance_law,
     state_layout,
     task_impedance_law,
+    task_impedance_law_one_joint,
 )
-from .task_law import TaskLaw
+from .task_law import TaskLaw, kernel_for
 
 #: the 1-DoF friction compensator's velocity band at the TCP (friction_compensation.py)
 TCP_VELOCITY_BAND = 5e-3
@@ -393,7 +394,7 @@ class TaskImpedanceArchitecture(TaskLaw):
 
     @property
     def kernel(self):
-        return task_impedance_law
+        return kernel_for(self.device, task_impedance_law, task_impedance_law_one_joint)
 
 
 class TaskOpenLoopImpedance(TaskImpedanceArchitecture):

@@ -486,12 +486,13 @@ def _law(p, s, env, meas, out, n, m):
 @control_law
 def task_impedance_law(p, s, env, meas, out):
     """The law of the module docstring (signature of a control law): :func:`_law` with
-    ``n`` and ``task`` from the address header, and with ``n = task = 1`` as constants,
-    so that a one-joint device (the 1-DoF ``simulate`` on the n-joint tick) runs a copy
-    whose offsets and loops the compiler folds (bench/bench_exact_n1.py times both)."""
-    n = int(p[A_JOINTS])
-    m = int(p[A_TASK])
-    if n == 1 and m == 1:
-        _law(p, s, env, meas, out, 1, 1)
-    else:
-        _law(p, s, env, meas, out, n, m)
+    ``n`` and ``task`` from the address header."""
+    _law(p, s, env, meas, out, int(p[A_JOINTS]), int(p[A_TASK]))
+
+
+@control_law
+def task_impedance_law_one_joint(p, s, env, meas, out):
+    """:func:`task_impedance_law` for one joint and one task axis only (the 1-DoF
+    ``simulate`` on the n-joint tick; :func:`.task_law.kernel_for` picks it): ``n`` and
+    ``task`` are constants, so the offsets and loops fold (bench/bench_exact_n1.py)."""
+    _law(p, s, env, meas, out, 1, 1)

@@ -33,10 +33,11 @@ cached once. What differs is what the vectors hold:
   ``n`` and ``task`` and finds every field by :func:`offset_terms` (an offset is a
   polynomial in the dimensions, its coefficients read from the declared layout when the
   module is imported: :data:`M_JOINT_POSITION` ... for the measurement, the same numbers
-  as the header's), which leaves no address to read a tick and, where a kernel runs a
-  copy of itself for ``n = task = 1``, compiles to constants (:mod:`.task_impedance_law`
-  shows how; the 1-DoF ``simulate`` on the n-joint tick is that case: 118 -> 75 ns a
-  call of the impedance law, the 1-DoF law's 65, bench/bench_exact_n1.py).
+  as the header's), which leaves no address to read a tick and, in a second kernel
+  compiled for ``n = task = 1`` (:func:`kernel_for`), compiles to constants
+  (:mod:`.task_impedance_law` shows how; the 1-DoF ``simulate`` on the n-joint tick is
+  that case: 115-136 -> 71-75 ns a call of the impedance law, the 1-DoF law's 61-68,
+  bench/bench_exact_n1.py).
 
 The tick (:func:`hapticlab.engine.articulated_tick.articulated_loop`) calls the kernel
 once a tick with the measurement filled and ``out`` as the previous tick left it; it
@@ -177,6 +178,15 @@ def offset_at(c, n, task, e):
     constant tuple, so each term is a constant times a dimension (0: folded away)."""
     return (c[0] + c[1] * n + c[2] * task + c[3] * n * task
             + e * (c[4] + c[5] * n + c[6] * task + c[7] * n * task))
+
+
+def kernel_for(device, general, one_joint):
+    """``one_joint`` (a law's kernel compiled for ``n = task = 1``, its offsets and loops
+    folded to constants) on a device with one joint and one task axis (the 1-DoF
+    ``simulate`` on the n-joint tick), else ``general``. Two kernels, not one with both
+    copies inlined: numba compiles the two apart in about the time of each (one kernel
+    holding both took 3-7x the old law's compile)."""
+    return one_joint if device.dof == 1 and device.task_dim == 1 else general
 
 
 #: the measurement's fields as :func:`offset_terms` (what the header's ``*_at`` hold)

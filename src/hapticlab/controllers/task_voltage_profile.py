@@ -36,6 +36,7 @@ from .task_law import (
     M_TCP_VELOCITY,
     M_TIME,
     TaskLaw,
+    kernel_for,
     offset_at,
     offset_terms,
     task_output_layout,
@@ -85,15 +86,15 @@ def _profile(p, s, env, meas, out, n, task):
 
 @control_law
 def _profile_kernel(p, s, env, meas, out):
-    """:func:`_profile` with ``n`` and ``task`` from the address header; on one joint and
-    one axis (the 1-DoF ``simulate`` on the n-joint tick) with them as constants, so the
+    """:func:`_profile` with ``n`` and ``task`` from the address header."""
+    _profile(p, s, env, meas, out, int(p[A_JOINTS]), int(p[A_TASK]))
+
+
+@control_law
+def _profile_kernel_one_joint(p, s, env, meas, out):
+    """:func:`_profile` on one joint and one axis (:func:`.task_law.kernel_for`): the
     offsets fold and the table's row needs no division (bench/bench_exact_n1.py)."""
-    n = int(p[A_JOINTS])
-    task = int(p[A_TASK])
-    if n == 1 and task == 1:
-        _profile(p, s, env, meas, out, 1, 1)
-    else:
-        _profile(p, s, env, meas, out, n, task)
+    _profile(p, s, env, meas, out, 1, 1)
 
 
 @dataclass(frozen=True)
@@ -151,6 +152,6 @@ class TaskVoltageProfile(TaskLaw):
 
     @property
     def kernel(self):
-        return _profile_kernel
+        return kernel_for(self.device, _profile_kernel, _profile_kernel_one_joint)
 
 
