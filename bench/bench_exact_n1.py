@@ -4,10 +4,9 @@ whether :func:`hapticlab.engine.simulate` may route through the n-joint tick (is
 
 Scenario: bench/bench_engine.py's 1-DoF case, examples/wall.toml (the thesis device, the PI
 current loop, the two 1e6 N/m walls), ``DURATION`` s of device time at 1 kHz with 10
-sub-steps, with the hand *held* (anchor 30 mm, from a start at 24 mm: the n-joint
-TaskSpaceHand has no moving anchor), and once with the file's own sine hand (the 1-DoF
-engine only), in one process, the contenders interleaved round by round and the median
-taken:
+sub-steps, with the hand *held* (anchor 30 mm, from a start at 24 mm), and once with
+the file's own sine hand, in one process, the contenders interleaved round by round and
+the median taken:
 
 * ``one_dof``: the 1-DoF compiled loop alone (:func:`hapticlab.engine.tick.run_loop` on
   inputs built once: bench_engine.py's "loop");
@@ -16,7 +15,10 @@ taken:
   (:meth:`hapticlab.engine.articulated_setup.ArticulatedSetup.run` on a set-up built once)
   on ``as_articulated(device)`` with the n-joint law of the same name, the plane of the
   wall, the held hand, the exact method (the set-up's default for the slider);
-* ``n_joint_rk4``: the same tick with RK4 (what it cost before the exact method).
+* ``n_joint_rk4``: the same tick with RK4 (what it cost before the exact method);
+* ``n_joint_exact_sine``: ``n_joint_exact`` with the file's sine hand as the task-space
+  hand's moving anchor (its table read on the sub-step grid, stride 1: the route's real
+  case), against ``one_dof_sine``.
 
 Then the law alone, a call: ``law_one_dof`` (the 1-DoF kernel) and ``law_n_joint`` (the
 n-joint kernel on the same device), each replaying its own run's measurements, tick by
@@ -137,10 +139,17 @@ def contenders(duration: float, architecture: str | None = None) -> tuple[dict, 
     exact = articulated_setup(device, law, hand, duration, held.period, 10, q0)
     rk4 = articulated_setup(device, law, hand, duration, held.period, 10, q0, method="rk4")
     assert exact.method != rk4.method
+    moving = TaskSpaceHand(force=(0.0,), anchor=(sine.operator.motion,),
+                           stiffness=(sine.operator.stiffness,),
+                           damping=(sine.operator.damping,))
+    q0_sine = [sine.simulation.initial_position / sine.device.ratio]
+    exact_sine = articulated_setup(device, law, moving, duration, sine.period, 10, q0_sine)
     # the same run: the 1-DoF TCP against the joint's P q
     run_loop(*one.arguments())
     logs = exact.run()
     dx = float(np.max(np.abs(logs.task[:, 0, 0] - one.log_state[:, 0])))
+    run_loop(*one_sine.arguments())
+    dx_sine = float(np.max(np.abs(exact_sine.run().task[:, 0, 0] - one_sine.log_state[:, 0])))
     args = one.arguments()
     rows_one = np.ascontiguousarray(one.log_meas)
     rows_n = n_joint_measurements(law, logs, held.device.ratio, held.period)
@@ -156,7 +165,8 @@ def contenders(duration: float, architecture: str | None = None) -> tuple[dict, 
         "one_dof_sine": lambda: run_loop(*one_sine.arguments()),
         "n_joint_exact": exact.run,
         "n_joint_rk4": rk4.run,
-    }, dx, laws
+        "n_joint_exact_sine": exact_sine.run,
+    }, (dx, dx_sine), laws
 
 
 def time_laws(laws: dict, reps: int, rounds: int) -> dict[str, float]:
@@ -190,7 +200,7 @@ def main() -> None:
                         help="another law than wall.toml's (its defaults; the device gains "
                              "an F/T sensor)")
     args = parser.parse_args()
-    runs, dx, laws = contenders(args.duration, args.architecture)
+    runs, (dx, dx_sine), laws = contenders(args.duration, args.architecture)
     for run in runs.values():  # compile, or load the caches, outside the timing
         run()
     times: dict[str, list[float]] = {name: [] for name in runs}
@@ -204,12 +214,13 @@ def main() -> None:
     print(f"wall.toml ({args.architecture or 'its own law'}), hand held, {args.duration:g} s "
           "at 1 kHz x 10 sub-steps, "
           f"{args.rounds} interleaved rounds (median); max |dx| exact twin vs 1-DoF: "
-          f"{dx:.3g} m")
-    base = median["one_dof"]
+          f"{dx:.3g} m, sine twins: {dx_sine:.3g} m")
     for name, seconds in median.items():
-        print(f"  {name:14s} {1e3 * seconds:9.2f} ms CPU  {args.duration / seconds:9.0f}x real "
-              f"time  ratio to one_dof {seconds / base:6.3f}   least {1e3 * least[name]:7.2f} "
-              f"ms, ratio {least[name] / least['one_dof']:6.3f}")
+        # the sine hand's contender against the 1-DoF loop with the same hand
+        twin = "one_dof_sine" if name == "n_joint_exact_sine" else "one_dof"
+        print(f"  {name:18s} {1e3 * seconds:9.2f} ms CPU  {args.duration / seconds:9.0f}x real "
+              f"time  ratio to {twin:12s} {seconds / median[twin]:6.3f}   least "
+              f"{1e3 * least[name]:7.2f} ms, ratio {least[name] / least[twin]:6.3f}")
     cost = time_laws(laws, args.law_reps, args.rounds)
     print(f"the law alone, a call (CPU, least of {args.rounds} rounds of {args.law_reps} "
           f"replays, the replay's own {cost['null']:.1f} ns subtracted):")
