@@ -333,6 +333,10 @@ class ViewServer:
         await site.start()
         self._stopping = asyncio.Event()
         broadcast = asyncio.create_task(self._broadcast())
+        # the first page's scene searched now, while the run starts: a live run's bounds
+        # are cached per scene (stability_guard.SceneBounds), so that page finds them
+        # made, or being made (the scene thread serves one call at a time)
+        self._scene_thread.submit(self._first_scene)
         self._ready.set()
         await self._stopping.wait()
         broadcast.cancel()
@@ -447,6 +451,14 @@ class ViewServer:
 
     async def _state(self, request: web.Request) -> web.Response:
         return web.Response(text=_encode(self.source.state()), content_type="application/json")
+
+    def _first_scene(self) -> None:
+        """The scene made ahead of any page (:meth:`_main`); a failure is left for the
+        page's own request to meet and say."""
+        try:
+            self.source.scene()
+        except Exception:  # noqa: BLE001,S110 - the page's request reports it, once
+            pass
 
     async def _scene_now(self) -> dict:
         """``source.scene()``, from the scene's own thread (the module docstring)."""
