@@ -60,6 +60,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..controllers.base import kernel_address
 from ..device.sensors import MEASUREMENT_SIZE, SENSOR_STATE_SIZE
 from ..engine.setup import NO_WORK, plant_model, sensor_parameters
 from ..engine.tick import (
@@ -173,6 +174,8 @@ class _OneTick(_PlantTick):
         super().__init__(controller.device, controller.period, substeps, hand_stiffness,
                          hand_damping)
         self.ctrl = controller
+        # looked up once: the analyses call the loop a tick at a time
+        self.kernel = kernel_address(controller.kernel)
         dev = self.device
         self.sens_p = sensor_parameters(dev, controller.period)
         self.n_ctrl = controller.initial_state().size
@@ -196,7 +199,7 @@ class _OneTick(_PlantTick):
         f = np.array(np.broadcast_to(np.asarray(forces, dtype=float), (self.n_sub + 1,)))
         drive = np.zeros((1, DRIVE_LOG_SIZE))
         out = np.zeros((1, c.output_size))
-        z1 = run_loop(c.kernel, c.packed, cs, c.environment_table, self.sens_p, ss,
+        z1 = run_loop(self.kernel, c.packed, cs, c.environment_table, self.sens_p, ss,
                       self.plant_p, self.phi, self.g0, self.g1, self.no_work, self.n_sub,
                       1 if held else 0, z, f, self.noise, np.zeros((1, 3)),
                       np.zeros((1, MEASUREMENT_SIZE)), out, drive)

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..controllers.base import Controller
+from ..controllers.base import Controller, kernel_address
 from ..device.sensors import (
     CURRENT,
     FORCE,
@@ -339,7 +339,9 @@ class LoopCore:
         self.views = views
         self.clock = clock
         period = self.period = config.period
-        self.kernel = ctrl.kernel
+        # its address, looked up once: the law passed as its dispatcher is converted
+        # again every tick (controllers.base.KernelAddress)
+        self.kernel = kernel_address(ctrl.kernel)
         device = ctrl.device
         # the sensors' parameters as every run packs them (engine/setup.py)
         self.sens_p = sensor_parameters(device, period)
