@@ -200,6 +200,41 @@ def loop_transfer(controller, hand_stiffness: float = 0.0, hand_damping: float =
     return linear_loop(controller, hand_stiffness, hand_damping).loop_transfer()
 
 
+#: points of the margins' grid kept on each side of a crossing (:func:`_margins`)
+MARGIN_WINDOW = 64
+
+
+def _margins(mag, phase_deg, w):
+    """``ct.stability_margins((mag, phase_deg, w))`` (python-control's FRD method: an
+    interpolating cubic spline through the points, its crossings found by root finding
+    between the points where the sampled values change sign), given only the points
+    within :data:`MARGIN_WINDOW` of each place where one of its three searches can find
+    something: a sign change of ``angle(-L)`` (the phase crossing), of ``|L| - 1`` (the
+    gain crossing), or a local minimum of ``|1 + L|`` (the stability margin), and the
+    grid's two ends.
+
+    Why: python-control evaluates its spline one frequency at a time, three times over
+    the whole grid (~3 s of CPU for :data:`MARGIN_POINTS` points, most of an ``impedance``
+    command). An interpolating cubic spline's value at a point depends on a data point
+    ``m`` knots away by a factor of about ``(2 - sqrt 3)^m = 0.27^m`` (the decay of its
+    tridiagonal system's inverse), so the windowed spline is the whole grid's to ~1e-36
+    at a window's centre, below double precision, and no sign change and no local minimum
+    lies outside the windows. ``tests/test_margins_grid.py`` checks the result against
+    ``stability_margins`` of the whole grid on loops with and without crossings."""
+    mag, phase_deg, w = (np.asarray(a, dtype=float) for a in (mag, phase_deg, w))
+    h = mag * np.exp(1j * phase_deg * math.pi / 180.0)
+    at = np.zeros(w.size, dtype=bool)
+    at[[0, -1]] = True
+    for where in (np.flatnonzero(np.diff(np.sign(np.angle(-h)))),
+                  np.flatnonzero(np.diff(np.sign(np.abs(h) - 1.0))),
+                  np.flatnonzero(np.diff(np.sign(np.diff(np.abs(h + 1.0)))) > 0)):
+        at[where] = True
+    near = np.convolve(at, np.ones(2 * MARGIN_WINDOW + 3), mode="same") > 0
+    if near.sum() >= w.size:
+        return ct.stability_margins((mag, phase_deg, w))
+    return ct.stability_margins((mag[near], phase_deg[near], w[near]))
+
+
 def margins_of(loop: LinearLoop | ct.StateSpace) -> dict[str, Any]:
     """Gain and phase margins of ``L`` (:data:`LOOP_WORDS`), python-control's
     ``stability_margins``: the gain margin is the factor on the loop's gain (the
@@ -226,8 +261,7 @@ def margins_of(loop: LinearLoop | ct.StateSpace) -> dict[str, Any]:
     # loop's poles crowd z = 1 at a fast sample rate, and its polynomials lose the digits
     w = np.geomspace(2 * math.pi * MARGIN_LOW_HZ, math.pi / T, MARGIN_POINTS)
     r = L.frequency_response(w, squeeze=False).complex[0, 0]
-    gm, pm, sm, wpc, wgc, _ = ct.stability_margins(
-        (np.abs(r), np.degrees(np.unwrap(np.angle(r))), w))
+    gm, pm, sm, wpc, wgc, _ = _margins(np.abs(r), np.degrees(np.unwrap(np.angle(r))), w)
 
     def finite(v):
         return float(v) if v is not None and math.isfinite(v) else None
