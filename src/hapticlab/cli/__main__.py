@@ -1,7 +1,6 @@
 """``python -m hapticlab.cli ARGS`` is ``hapticlab ARGS``."""
 
-import sys
-
+from ..process_exit import exit_now
 from .app import main
 
-sys.exit(main())
+exit_now(main())

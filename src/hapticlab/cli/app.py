@@ -158,5 +158,13 @@ def _run(args: argparse.Namespace) -> int:
         return 2
 
 
+def entry() -> None:
+    """The ``hapticlab`` command: :func:`main`, then the process ends at once
+    (:func:`hapticlab.process_exit.exit_now`: no teardown of the loaded kernels)."""
+    from ..process_exit import exit_now
+
+    exit_now(main())
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()

@@ -787,4 +787,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    # no teardown of the loaded kernels once the run is over and reported (~0.5 s of CPU
+    # that a test or a user waits through for the summary)
+    from ..process_exit import exit_now
+
+    exit_now(main())
