@@ -394,3 +394,19 @@ def test_a_scheduler_address_that_answers_in_another_protocol_is_one_line(tmp_pa
     assert rc == 2 and err.count("\n") == 1, err
     assert err.startswith("hapticlab: error: --scheduler 'tcp://127.0.0.1:") and \
         "Dask scheduler" in err
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "{f}"], ["impedance", "--scenario", "{f}"], ["compare", "--scenario", "{f}"],
+    ["stability", "--scenario", "{f}"]])
+def test_a_command_of_1_dof_scenarios_refuses_an_n_joint_one_in_one_line(argv, capsys):
+    """The live loop and the 1-DoF analyses ended in a traceback (AttributeError) on the
+    PHANToM's example; now one line names the file, its device and what takes it."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "examples" / "phantom_plane.toml"
+    assert main([a.format(f=path) for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert str(path) in err[0] and "'phantom-premium-1.5', 3 joints" in err[0]
+    assert f"`hapticlab {argv[0]}` takes 1-DoF scenarios only" in err[0]

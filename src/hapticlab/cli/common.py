@@ -113,6 +113,23 @@ class Parser(argparse.ArgumentParser):
 
 
 # -- one spelling for each option ------------------------------------------------------
+def one_dof_scenario(path: Path, command: str):
+    """The scenario at ``path`` for a command that takes 1-DoF scenarios only (the live
+    loop, the 1-DoF analyses): an n-joint one is refused in one line that names the file,
+    its device and the commands that take it (it would otherwise end in a traceback)."""
+    from ..scenario import load_scenario
+    from ..scenario_articulated import ArticulatedScenario
+
+    scenario = load_scenario(path)
+    if isinstance(scenario, ArticulatedScenario):
+        raise HapticlabError(
+            f"{path}: an n-joint scenario (device {scenario.device.name!r}, "
+            f"{scenario.device.dof} joints) is not allowed here: `hapticlab {command}` "
+            "takes 1-DoF scenarios only; `hapticlab simulate`, `sweep` and `tune` take "
+            "n-joint ones")
+    return scenario
+
+
 def load_device(name: str | None):
     """The ``--device`` preset (default: the package's default preset), an error told in
     the flag's name."""

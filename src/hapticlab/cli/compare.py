@@ -20,6 +20,7 @@ from .common import (
     check_outputs,
     finite,
     load_device,
+    one_dof_scenario,
     plot_formats,
     print_json,
     whole,
@@ -69,9 +70,8 @@ def command(args: argparse.Namespace) -> int:
             raise HapticlabError("give --scenario or --device, not both (a scenario names its "
                                  "device in [device] preset)")
         from ..compare import from_user_scenario
-        from ..scenario import load_scenario
 
-        device, given, user = from_user_scenario(load_scenario(args.scenario))
+        device, given, user = from_user_scenario(one_dof_scenario(args.scenario, "compare"))
     else:
         device = load_device(args.device)
     # every name checked before the header prints and before compare's module loads

@@ -19,6 +19,7 @@ from .common import (
     finite,
     flag_words,
     load_device,
+    one_dof_scenario,
     print_json,
     print_warnings,
     refuse_unused,
@@ -81,9 +82,8 @@ def _impedance_setup(args: argparse.Namespace):
         (args.wall_stiffness is not None or args.wall_damping is not None,
          "--wall-stiffness and --wall-damping do not go with --scenario: the scenario's "
          "environment is the contact measured")])
-    from ..scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = one_dof_scenario(args.scenario, "impedance")
     check_architectures("controller.architecture", [scenario.architecture.name], scenario.device)
     objects = scenario.environment.objects
     if len(objects) > 1 or len(scenario.environment.walls) != len(objects):

@@ -14,6 +14,7 @@ from .common import (
     add_output,
     check_outputs,
     finite,
+    one_dof_scenario,
     print_json,
     print_warnings,
     refuse_unused,
@@ -94,10 +95,9 @@ def status_line(run, snap) -> str:
 def command(args: argparse.Namespace) -> int:
     from ..runtime.live import LiveRun
     from ..runtime.safety import SafetyLimits
-    from ..scenario import load_scenario
 
     check_outputs({"--record": (args.record, ".csv")})
-    scenario = load_scenario(args.scenario)
+    scenario = one_dof_scenario(args.scenario, "run")
     fields = {"watchdog": args.watchdog, "force_limit": args.force_limit,
               "force_ramp_time": args.ramp_time, "velocity_limit": args.velocity_limit,
               "current_limit": args.current_limit, "missed_deadline": args.missed_deadline,

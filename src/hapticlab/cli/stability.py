@@ -16,6 +16,7 @@ from .common import (
     finite,
     flag_words,
     load_device,
+    one_dof_scenario,
     print_json,
     print_warnings,
     whole,
@@ -63,9 +64,8 @@ def command(args: argparse.Namespace) -> int:
         if args.device:
             raise HapticlabError("give --scenario or --device, not both (a scenario names its "
                                  "device in [device] preset)")
-        from ..scenario import load_scenario
 
-        scenario = load_scenario(args.scenario)
+        scenario = one_dof_scenario(args.scenario, "stability")
     loop = None
     if args.drive is not None and not args.device:
         raise HapticlabError(f"--drive = {args.drive!r} is not allowed here: give it with "
