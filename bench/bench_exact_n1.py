@@ -160,12 +160,14 @@ def contenders(duration: float, architecture: str | None = None) -> tuple[dict, 
                    np.zeros(law.output.size))
     laws = {"law_one_dof": (args[0], *one_dof_law), "law_null_one": (law_null, *one_dof_law),
             "law_n_joint": (law.kernel, *n_joint_law), "law_null_n": (law_null, *n_joint_law)}
+    # each contender writes logs made once, as the 1-DoF loop's LoopInputs holds its own
+    held_logs, rk4_logs, sine_logs = exact.new_logs(), rk4.new_logs(), exact_sine.new_logs()
     return {
         "one_dof": lambda: run_loop(*one.arguments()),
         "one_dof_sine": lambda: run_loop(*one_sine.arguments()),
-        "n_joint_exact": exact.run,
-        "n_joint_rk4": rk4.run,
-        "n_joint_exact_sine": exact_sine.run,
+        "n_joint_exact": lambda: exact.run(held_logs),
+        "n_joint_rk4": lambda: rk4.run(rk4_logs),
+        "n_joint_exact_sine": lambda: exact_sine.run(sine_logs),
     }, (dx, dx_sine), laws
 
 

@@ -59,18 +59,19 @@ class ArticulatedRun:
 
 
 _RO2 = types.Array(types.float64, 2, "C", readonly=True)
+_RO3 = types.Array(types.float64, 3, "C", readonly=True)
 _M2, _M3, _M4 = types.float64[:, ::1], types.float64[:, :, ::1], types.float64[:, :, :, ::1]
 _BATCH_SIGNATURE = types.void(
     types.int64, ap.DYNAMICS_TYPE, ap.GRAVITY_TORQUE_TYPE,
     FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, _RO2, _M3, _M2, _M3, types.int64, types.float64,
-    KERNEL_TYPE, _RO2, _M2, _M3, _M2, _M3, _M3, _M3, _M3, _M3, _M4, types.float64[::1],
+    KERNEL_TYPE, _RO2, _M2, _M3, _M2, _M3, _M3, _M3, _M3, _M3, _M4, _RO3, types.float64[::1],
     types.int64[::1], types.boolean[::1], _M3, _M3, _M4, _M4, _M3)
 
 
 @nb.njit(_BATCH_SIGNATURE, cache=True)
 def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
                jacobian, mech_p, joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
-               meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_grid, ramp_time, delay,
+               meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_grid, tau_grid, ramp_time, delay,
                held_start, z, noise, log_joint, log_task, log_out):
     # each run is the single run's loop on its own slice; the states are the runs' own
     # (fresh copies made by the caller), so no run reads another's numbers
@@ -79,7 +80,8 @@ def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
                          forward_kinematics, jacobian, mech_p[r], joint_p[r], limits, coef[r],
                          n_sub,
                          period, law, ctrl_p[r], ctrl_s[r], env[r], meas[r], sens_p[r],
-                         sens_s[r], ft_p[r], ft_s[r], hand_p[r], hand_grid[r], ramp_time[r],
+                         sens_s[r], ft_p[r], ft_s[r], hand_p[r], hand_grid[r], tau_grid[r],
+                         ramp_time[r],
                          delay[r],
                          held_start[r], z[r], noise[r], log_joint[r], log_task[r],
                          log_out[r])
@@ -143,11 +145,17 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
     mech_p.setflags(write=False)
     ctrl_p.setflags(write=False)
     # a law's state may grow with its delay: pad to the longest
-    states = [np.ascontiguousarray(s.law.initial_state(), dtype=np.float64) for s in setups]
+    states = [s.law_state for s in setups]
     ctrl_s = np.zeros((len(runs), max(s.size for s in states)))
     for r, s0 in enumerate(states):
         ctrl_s[r, :s0.size] = s0
     z = _stack([s.z0 for s in setups])  # fresh copies: the set-ups' z0 stay as made
+    hand_grids = _hand_grids(setups)
+    # the exact method's held torques on the same grid (a held hand's one column repeated,
+    # as its motion is); any other method reads none
+    count = hand_grids.shape[3] if first.method == ap.METHOD_EXACT else 1
+    tau_grids = _stack([np.broadcast_to(s.tau_grid[:, :count], (n, count)) for s in setups])
+    tau_grids.setflags(write=False)
     logs_joint = np.zeros((len(runs), samples) + _log_shape("joint", n))
     logs_task = np.zeros((len(runs), samples) + _log_shape("task", task))
     logs_out = np.zeros((len(runs), samples, law.output.size))
@@ -161,7 +169,7 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
         _stack([s.law.new_measurement() for s in setups]),
         _stack([s.sens_p for s in setups]), _stack([initial_sensor_state(n) for _ in setups]),
         _stack([s.ft_p for s in setups]), _stack([initial_sensor_state(task) for _ in setups]),
-        _stack([s.hand_p for s in setups]), _hand_grids(setups),
+        _stack([s.hand_p for s in setups]), hand_grids, tau_grids,
         np.array([s.force_ramp_time for s in setups], dtype=np.float64),
         np.array([s.law.delay for s in setups], dtype=np.int64),
         np.array([s.held_start for s in setups], dtype=np.bool_), z,

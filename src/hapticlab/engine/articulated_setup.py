@@ -10,6 +10,16 @@ grid), the noise draws (seeded; only when a sensor is noisy), the tick count and
 :meth:`ArticulatedSetup.run` runs the loop on fresh copies of every state (the plant's,
 the sensors', the law's), so one set-up can be run again with the same result. Nothing
 here runs per tick.
+
+What a run would otherwise remake each time is made here once (``bench/bench_exact_n1.py``
+measured each on the 1-DoF twin's 10 s run, ~2.3 ms of CPU): the law's initial state
+(its ``initial_state()``, ~65 us), the exact method's held torque on the hand's grid
+(:func:`held_torque_grid`, 10 n_sub + 1 points a tick of a moving hand: the 1-DoF
+set-up makes its hand's ``F_ref`` so, :func:`hapticlab.engine.setup.hand_reference`),
+and the loop's first-class functions as :class:`CompiledFunction` handles: numba's call
+of a function that takes a jitted function converts each (its compile result looked up,
+its address taken) at every call, ~25 us apiece, six of them; a handle holds the
+address.
 """
 
 from __future__ import annotations
@@ -18,6 +28,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba.core import types as nb_types
+from numba.experimental.function_type import _get_wrapper_address
 
 from ..device.joint_sensors import (
     draws_noise,
@@ -32,12 +44,35 @@ from ..timing import tick_count
 from . import articulated_plant as ap
 from .articulated_exact import exact_coefficients, resolve_method
 from .articulated_tick import (
+    _LOOP_SIGNATURE,
     HAND_MOTION,
     HAND_ROWS,
     JOINT_LOG_SIZE,
     TASK_LOG_SIZE,
     articulated_loop,
 )
+
+#: the loop's first-class function arguments: (position in its signature, name)
+_FUNCTION_ARGUMENTS = (1, 2, 3, 4, 11)
+
+
+class CompiledFunction(nb_types.WrapperAddressProtocol):
+    """A jitted function as numba's first-class function of one signature, its address
+    taken once (numba's wrapper address protocol, ``numba.core.types.
+    WrapperAddressProtocol``): passed where a ``FunctionType`` is declared, it is typed and
+    unboxed without the per-call look-up a dispatcher costs (the module's docstring).
+    Holds the function, so its compiled code lives as long as the handle."""
+
+    def __init__(self, function, function_type):
+        self.function = function
+        self._signature = function_type.signature
+        self._address = _get_wrapper_address(function, self._signature)
+
+    def __wrapper_address__(self):
+        return self._address
+
+    def signature(self):
+        return self._signature
 
 
 @dataclass(frozen=True)
@@ -74,26 +109,46 @@ class ArticulatedSetup:
     held_start: bool
     z0: np.ndarray
     noise: np.ndarray
+    tau_grid: np.ndarray  # held_torque_grid's (n, grid); (n, 1) zeros off the exact path
+    law_state: np.ndarray  # the law's initial state, copied for each run
+    functions: tuple  # dynamics, gravity, kinematics, Jacobian, law: CompiledFunction
+    limits: np.ndarray  # the coupled limit table
 
-    def run(self) -> ArticulatedLogs:
-        """Run the compiled loop once from the initial state."""
+    def new_logs(self) -> ArticulatedLogs:
+        """Zeroed logs for one run, carved out of one buffer (as the 1-DoF engine's
+        ``simulate._logs``: one allocation takes huge pages where the logs are 4 MB or
+        more, where apart their first touches cost a page fault each 4 kB); ``z`` the
+        initial state."""
         n, task = self.device.dof, self.device.task_dim
-        kernels = self.device.mechanism.kernels
+        widths = (JOINT_LOG_SIZE * n, TASK_LOG_SIZE * task, self.law.output.size)
+        buffer = np.zeros(self.samples * sum(widths))
+        parts, start = [], 0
+        for w in widths:
+            parts.append(buffer[start:start + self.samples * w])
+            start += self.samples * w
+        return ArticulatedLogs(parts[0].reshape(self.samples, JOINT_LOG_SIZE, n),
+                               parts[1].reshape(self.samples, TASK_LOG_SIZE, task),
+                               parts[2].reshape(self.samples, self.law.output.size),
+                               self.z0.copy())
+
+    def run(self, logs: ArticulatedLogs | None = None) -> ArticulatedLogs:
+        """Run the compiled loop once from the initial state, into ``logs`` (from
+        :meth:`new_logs`; overwritten, its ``z`` set to the initial state first) or new
+        ones."""
+        n, task = self.device.dof, self.device.task_dim
         law = self.law
-        z = self.z0.copy()
-        logs = ArticulatedLogs(np.zeros((self.samples, JOINT_LOG_SIZE, n)),
-                               np.zeros((self.samples, TASK_LOG_SIZE, task)),
-                               np.zeros((self.samples, law.output.size)), z)
+        if logs is None:
+            logs = self.new_logs()
+        else:
+            logs.z[...] = self.z0
+        dynamics, gravity, kinematics, jacobian, kernel = self.functions
         articulated_loop(
-            self.method, dynamics_kernel(self.device.mechanism), kernels.gravity_torque,
-            kernels.forward_kinematics, kernels.jacobian, self.mech_p, self.joint_p,
-            ap.coupled_limit_table(self.device), self.coef, self.substeps, self.period,
-            law.kernel, law.packed,
-            np.ascontiguousarray(law.initial_state(), dtype=np.float64),
-            law.environment_table, law.new_measurement(), self.sens_p,
+            self.method, dynamics, gravity, kinematics, jacobian, self.mech_p, self.joint_p,
+            self.limits, self.coef, self.substeps, self.period, kernel, law.packed,
+            self.law_state.copy(), law.environment_table, law.new_measurement(), self.sens_p,
             initial_sensor_state(n), self.ft_p, initial_sensor_state(task), self.hand_p,
-            self.hand_grid, self.force_ramp_time, law.delay, self.held_start, z, self.noise,
-            logs.joint, logs.task, logs.out)
+            self.hand_grid, self.tau_grid, self.force_ramp_time, law.delay, self.held_start,
+            logs.z, self.noise, logs.joint, logs.task, logs.out)
         return logs
 
 
@@ -123,6 +178,45 @@ def hand_tables(hand, task: int, samples: int, substeps: int, period: float
                                  "run")
         grid[motion.offset(name)] = value
     return table, grid
+
+
+def held_torque_grid(device, hand_p: np.ndarray, hand_grid: np.ndarray) -> np.ndarray:
+    """The exact method's held joint torque on the hand's grid, ``tau[j, g] = sum_a
+    J[a, j] (force[a, g] + K_a (anchor[a, g] - f(0)_a) + B_a anchor'[a, g])``
+    (:mod:`.articulated_exact`: the hand's ``K`` and ``B`` are in the joints' models),
+    ``f(0)`` and ``J`` from the mechanism's compiled kernels at ``q = 0``, as the tick
+    takes them; summed over ``a`` in order from 0.0, each term's operations in the tick's
+    order (IEEE operations, none fused: the numbers the compiled loop made before this
+    was hoisted here, to the bit)."""
+    n, task = device.dof, device.task_dim
+    kernels = device.mechanism.kernels
+    mech_p = device.mechanism.parameters()
+    zeros = np.zeros(n)
+    x_zero = np.zeros(task)
+    J = np.zeros((task, n))
+    kernels.forward_kinematics(mech_p, zeros, x_zero)
+    kernels.jacobian(mech_p, zeros, J)
+    rows, motion = HAND_ROWS.sized(), HAND_MOTION.sized()
+    k_h, b_h = hand_p[rows.offset("stiffness_N_per_m")], hand_p[rows.offset("damping_N_s_per_m")]
+    force = hand_grid[motion.offset("force_N")]
+    anchor = hand_grid[motion.offset("anchor_m")]
+    rate = hand_grid[motion.offset("anchor_velocity_m_per_s")]
+    tau = np.zeros((n, hand_grid.shape[2]))
+    for j in range(n):
+        for a in range(task):
+            tau[j] = tau[j] + J[a, j] * (force[a] + k_h[a] * (anchor[a] - x_zero[a])
+                                         + b_h[a] * rate[a])
+    return tau
+
+
+def loop_functions(device, law) -> tuple:
+    """The loop's first-class functions (dynamics, gravity torque, forward kinematics,
+    Jacobian, law) as :class:`CompiledFunction` handles of its signature's types."""
+    kernels = device.mechanism.kernels
+    functions = (dynamics_kernel(device.mechanism), kernels.gravity_torque,
+                 kernels.forward_kinematics, kernels.jacobian, law.kernel)
+    return tuple(CompiledFunction(f, _LOOP_SIGNATURE.args[i])
+                 for f, i in zip(functions, _FUNCTION_ARGUMENTS, strict=True))
 
 
 def check_run(device, law, hand, period, initial_joint_angles) -> np.ndarray:
@@ -175,8 +269,13 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
     noise = (np.random.default_rng(seed).standard_normal((samples, n + task))
              if draws_noise(device) else np.zeros((samples, n + task)))
     hand_p, hand_grid = hand_tables(hand, task, samples, substeps, float(period))
+    tau_grid = (held_torque_grid(device, hand_p, hand_grid) if code == ap.METHOD_EXACT
+                else np.zeros((n, 1)))
+    tau_grid.setflags(write=False)
+    law_state = np.ascontiguousarray(law.initial_state(), dtype=np.float64)
     return ArticulatedSetup(
         device, law, hand, samples, float(period), substeps, code,
         device.mechanism.parameters(), joint_p, coef, joint_sensor_parameters(device, period),
         force_sensor_parameters(device, period), hand_p, hand_grid, ramp,
-        bool(held_start), z0, noise)
+        bool(held_start), z0, noise, tau_grid, law_state, loop_functions(device, law),
+        ap.coupled_limit_table(device))

@@ -82,6 +82,7 @@ from ..device.sensors import (
     MEASUREMENT_SIZE,
     POSITION,
     RAW_SIZE,
+    SENSOR_PARAMS,
     VELOCITY,
     condition,
     transduce,
@@ -152,6 +153,7 @@ _HR = HAND_ROWS.sized()
 _H_K = _HR.offset("stiffness_N_per_m")
 _H_B = _HR.offset("damping_N_s_per_m")
 HAND_ROWS_SIZE = _HR.size
+_FT_HAS_FORCE = SENSOR_PARAMS.sized().offset("has_force_sensor")
 _HM = HAND_MOTION.sized()
 _M_FORCE = _HM.offset("force_N")
 _M_ANCHOR = _HM.offset("anchor_m")
@@ -162,13 +164,14 @@ HAND_MOTION_SIZE = _HM.size
 FORWARD_KINEMATICS_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, VECTOR))
 JACOBIAN_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, MATRIX))
 TENSOR3 = types.float64[:, :, ::1]
+READONLY_MATRIX = types.Array(types.float64, 2, "C", readonly=True)
 
 _LOOP_SIGNATURE = types.void(
     types.int64, ap.DYNAMICS_TYPE, ap.GRAVITY_TORQUE_TYPE,
     FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
     types.float64, KERNEL_TYPE, READONLY_VECTOR, VECTOR, MATRIX, VECTOR, MATRIX, MATRIX,
-    MATRIX, MATRIX, MATRIX, TENSOR3, types.float64, types.int64, types.boolean, MATRIX, MATRIX,
-    TENSOR3, TENSOR3, MATRIX)
+    MATRIX, MATRIX, MATRIX, TENSOR3, READONLY_MATRIX, types.float64, types.int64, types.boolean,
+    MATRIX, MATRIX, TENSOR3, TENSOR3, MATRIX)
 
 
 #: the rows of :func:`articulated_loop`'s vector scratch, by name (each as wide as the
@@ -231,20 +234,23 @@ def _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, j0, stride, dr
 @nb.njit(cache=True, error_model="numpy", _nrt=False)
 def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
            limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
-           ft_s, hand_p, hand_grid, ramp_time, delay, held_start, z, noise, log_joint,
-           log_task, log_out, out, vectors, jacobians, pending, M, work, drive, tau_grid):
+           ft_s, hand_p, hand_grid, tau_grid, ramp_time, delay, held_start, z, noise,
+           log_joint, log_task, log_out, out, vectors, jacobians, pending, M, work, drive):
     """The ticks of :func:`articulated_loop` on its scratch; allocates nothing.
 
     With the exact method (a linear mechanism, ``x = f(0) + J q``,
     :mod:`.articulated_exact`) the kinematics are folded in once before the first tick:
     ``f(0)``, ``J`` and ``g`` from the mechanism's kernels at ``q = 0``, then ``x = f(0) +
     J q`` and ``v = J qd`` in the tick (at ``q_m`` for the measurement), so no kernel is
-    called per tick; the held torque ``tau_grid`` (n, grid) is made for every grid point
-    of the hand's motion before the first tick, and the joints' exact plant is inlined
-    (:func:`_exact_period_on_grid`). Every other method calls the kernels at ``q`` and
-    ``q_m`` and the plant's :func:`~hapticlab.engine.articulated_plant.articulated_step`.
-    ``hand_grid`` (:data:`HAND_MOTION`, task, grid): a grid of one column holds
-    (``stride = 0``), a longer one is the sub-step grid (``stride = 1``)."""
+    called per tick, and the measurement's constant ``J`` and ``g`` are written once; the
+    held torque ``tau_grid`` (n, grid), made by the set-up for every grid point of the
+    hand's motion (:func:`hapticlab.engine.articulated_setup.held_torque_grid`, as the
+    1-DoF set-up makes its hand's ``F_ref``), is read on the grid, and the joints' exact
+    plant is inlined (:func:`_exact_period_on_grid`). Every other method calls the kernels
+    at ``q`` and ``q_m`` and the plant's
+    :func:`~hapticlab.engine.articulated_plant.articulated_step`. ``hand_grid``
+    (:data:`HAND_MOTION`, task, grid): a grid of one column holds (``stride = 0``), a
+    longer one is the sub-step grid (``stride = 1``)."""
     n_ticks = log_joint.shape[0]
     n = z.shape[1]
     task = hand_p.shape[1]
@@ -276,8 +282,9 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
     J = jacobians[0]
     J_m = jacobians[1]
     # the exact method: a linear mechanism's f(0), J and g, once; the tick holds only
-    # J^T (force + K (anchor - f(0)) + B anchor') on the grid, the hand's K and B being
-    # in its joints' models (for a hand that holds, anchor' = 0 adds an exact zero)
+    # J^T (force + K (anchor - f(0)) + B anchor') on the grid (tau_grid, made by the
+    # set-up: articulated_setup.held_torque_grid), the hand's K and B being in its joints'
+    # models. J and g are constant there, so their measurement entries are written once
     exact = method == ap.METHOD_EXACT
     if exact:
         zeros = vectors[_R_ZEROS, :n]
@@ -285,15 +292,15 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
         jacobian(mech_p, zeros, J)
         jacobian(mech_p, zeros, J_m)
         gravity_torque(mech_p, zeros, g_m)
-        for g in range(hand_grid.shape[2]):
+        for a in range(task):
             for j in range(n):
-                tau = 0.0
-                for a in range(task):
-                    tau += J[a, j] * (hand_grid[_M_FORCE, a, g]
-                                      + hand_p[_H_K, a] * (hand_grid[_M_ANCHOR, a, g]
-                                                           - x_zero[a])
-                                      + hand_p[_H_B, a] * hand_grid[_M_RATE, a, g])
-                tau_grid[j, g] = tau
+                meas[at_j + a * n + j] = J_m[a, j]
+        for j in range(n):
+            meas[at_g + j] = g_m[j]
+    # without an F/T sensor its reading is NaN at every tick (transduce's rule, which
+    # condition's filters keep), so it is written, not computed (its filter state is
+    # read by nothing else)
+    has_ft = task > 0 and ft_p[0, _FT_HAS_FORCE] > 0.0
     for k in range(n_ticks):
         t = k * period
         g_k = k * n_sub * stride  # t_k on the hand's grid
@@ -324,25 +331,30 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
             meas[at_qd + j] = one[VELOCITY]
             meas[at_i + j] = one[CURRENT]
         for a in range(task):
-            transduce(ft_p[a], 0.0, 0.0, f_hand[a], 0.0, noise[k, n + a], raw)
-            condition(ft_p[a], ft_s[a], t, raw, one)
-            meas[at_f + a] = one[FORCE]
+            if has_ft:
+                transduce(ft_p[a], 0.0, 0.0, f_hand[a], 0.0, noise[k, n + a], raw)
+                condition(ft_p[a], ft_s[a], t, raw, one)
+                meas[at_f + a] = one[FORCE]
+            else:
+                meas[at_f + a] = np.nan
         if exact:
             _affine_tcp(x_zero, J_m, q_m, x_m, task, n)
         else:
             forward_kinematics(mech_p, q_m, x_m)
             jacobian(mech_p, q_m, J_m)
             gravity_torque(mech_p, q_m, g_m)
+            for a in range(task):
+                for j in range(n):
+                    meas[at_j + a * n + j] = J_m[a, j]
+            for j in range(n):
+                meas[at_g + j] = g_m[j]
         for a in range(task):
             va = 0.0
             for j in range(n):
                 va += J_m[a, j] * meas[at_qd + j]
-                meas[at_j + a * n + j] = J_m[a, j]
             v_m[a] = va
             meas[at_x + a] = x_m[a]
             meas[at_v + a] = va
-        for j in range(n):
-            meas[at_g + j] = g_m[j]
         # 3. control; the start ramp when the command is made; the delay line
         law(ctrl_p, ctrl_s, env, meas, out)
         scale = 1.0 if ramp_time <= 0.0 or t >= ramp_time else t / ramp_time
@@ -398,15 +410,18 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
 @nb.njit(_LOOP_SIGNATURE, cache=True)
 def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p,
                      joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
-                     meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_grid, ramp_time, delay,
-                     held_start, z, noise, log_joint, log_task, log_out):
+                     meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_grid, tau_grid, ramp_time,
+                     delay, held_start, z, noise, log_joint, log_task, log_out):
     """Run ``log_joint.shape[0]`` ticks (the module's docstring); ``z`` (3, n) goes from
     the initial state to the final one in place, the logs are filled in place.
 
     ``sens_p``/``sens_s``: (n, .) joint sensor parameters and conditioning state;
     ``ft_p``/``ft_s``: (task, .) the F/T sensor's; ``hand_p``: (:data:`HAND_ROWS`, task);
     ``hand_grid``: (:data:`HAND_MOTION`, task, 1 or ``ticks n_sub + 1``), the hand's motion
-    held or on the sub-step grid;
+    held or on the sub-step grid; ``tau_grid``: the exact method's held joint torque ``J^T
+    (force + K (anchor - f(0)) + B anchor')`` on the same grid, (n, as many columns as
+    ``hand_grid``; :func:`hapticlab.engine.articulated_setup.held_torque_grid`), unread by
+    the other methods (any (n, 1));
     ``noise``: (ticks, n + task) standard normal draws, joint ``j``'s current noise in
     column ``j``, the F/T axis ``a``'s in column ``n + a``; ``ctrl_p`` starts with the
     law's address header, which says where each measured quantity goes in ``meas`` (the
@@ -424,9 +439,8 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
     M = np.empty((n, n))
     work = np.zeros((ap.WORK_SIZE + n, n))
     drive = np.zeros((len(ap.DRIVE_ROWS), n))
-    tau_grid = np.zeros((n, hand_grid.shape[2] if method == ap.METHOD_EXACT else 1))
     _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
            limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
-           ft_s, hand_p, hand_grid, ramp_time, delay, held_start, z, noise, log_joint, log_task,
-           log_out, np.zeros(log_out.shape[1]), vectors, jacobians, pending, M, work, drive,
-           tau_grid)
+           ft_s, hand_p, hand_grid, tau_grid, ramp_time, delay, held_start, z, noise, log_joint,
+           log_task, log_out, np.zeros(log_out.shape[1]), vectors, jacobians, pending, M, work,
+           drive)
