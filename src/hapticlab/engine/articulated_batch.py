@@ -71,7 +71,7 @@ _BATCH_SIGNATURE = types.void(
 @nb.njit(_BATCH_SIGNATURE, cache=True)
 def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
                jacobian, mech_p, joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
-               meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_grid, tau_grid, ramp_time, delay,
+               meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay,
                held_start, z, noise, log_joint, log_task, log_out):
     # each run is the single run's loop on its own slice; the states are the runs' own
     # (fresh copies made by the caller), so no run reads another's numbers
@@ -80,7 +80,7 @@ def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
                          forward_kinematics, jacobian, mech_p[r], joint_p[r], limits, coef[r],
                          n_sub,
                          period, law, ctrl_p[r], ctrl_s[r], env[r], meas[r], sens_p[r],
-                         sens_s[r], ft_p[r], ft_s[r], hand_p[r], hand_grid[r], tau_grid[r],
+                         sens_s[r], ft_p[r], ft_s[r], hand_p[r], hand_ticks[r], tau_grid[r],
                          ramp_time[r],
                          delay[r],
                          held_start[r], z[r], noise[r], log_joint[r], log_task[r],
@@ -150,11 +150,11 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
     for r, s0 in enumerate(states):
         ctrl_s[r, :s0.size] = s0
     z = _stack([s.z0 for s in setups])  # fresh copies: the set-ups' z0 stay as made
-    hand_grids = _hand_grids(setups)
-    # the exact method's held torques on the same grid (a held hand's one column repeated,
-    # as its motion is); any other method reads none
-    count = hand_grids.shape[3] if first.method == ap.METHOD_EXACT else 1
-    tau_grids = _stack([np.broadcast_to(s.tau_grid[:, :count], (n, count)) for s in setups])
+    hand_ticks = _hand_ticks(setups)
+    # the exact method's held torques on the longest grid (a held hand's one column
+    # repeated, as its motion is); any other method reads none
+    count = max(s.tau_grid.shape[1] for s in setups)
+    tau_grids = _stack([np.broadcast_to(s.tau_grid, (n, count)) for s in setups])
     tau_grids.setflags(write=False)
     logs_joint = np.zeros((len(runs), samples) + _log_shape("joint", n))
     logs_task = np.zeros((len(runs), samples) + _log_shape("task", task))
@@ -169,7 +169,7 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
         _stack([s.law.new_measurement() for s in setups]),
         _stack([s.sens_p for s in setups]), _stack([initial_sensor_state(n) for _ in setups]),
         _stack([s.ft_p for s in setups]), _stack([initial_sensor_state(task) for _ in setups]),
-        _stack([s.hand_p for s in setups]), hand_grids, tau_grids,
+        _stack([s.hand_p for s in setups]), hand_ticks, tau_grids,
         np.array([s.force_ramp_time for s in setups], dtype=np.float64),
         np.array([s.law.delay for s in setups], dtype=np.int64),
         np.array([s.held_start for s in setups], dtype=np.bool_), z,
@@ -179,13 +179,13 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
             for r, s in enumerate(setups)]
 
 
-def _hand_grids(setups) -> np.ndarray:
-    """The runs' hand motions stacked: where one moves, a hand that holds is repeated
-    along the sub-step grid (the tick reads a longer grid with stride 1; the same number
-    at every point, so its run is the single run's: the first-order hold's slope is an
-    exact zero)."""
-    count = max(s.hand_grid.shape[2] for s in setups)
-    return _stack([np.broadcast_to(s.hand_grid, s.hand_grid.shape[:2] + (count,))
+def _hand_ticks(setups) -> np.ndarray:
+    """The runs' hand motions at the ticks stacked: where one moves, a hand that holds is
+    repeated at every tick (and its held torque along the sub-step grid: the tick reads a
+    longer grid with stride 1; the same number at every point, so its run is the single
+    run's: the first-order hold's slope is an exact zero)."""
+    count = max(s.hand_ticks.shape[0] for s in setups)
+    return _stack([np.broadcast_to(s.hand_ticks, (count,) + s.hand_ticks.shape[1:])
                    for s in setups])
 
 

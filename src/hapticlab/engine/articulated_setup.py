@@ -105,6 +105,7 @@ class ArticulatedSetup:
     ft_p: np.ndarray
     hand_p: np.ndarray
     hand_grid: np.ndarray
+    hand_ticks: np.ndarray  # hand_grid at the ticks: (1 or samples, HAND_MOTION rows, task)
     force_ramp_time: float
     held_start: bool
     z0: np.ndarray
@@ -147,7 +148,7 @@ class ArticulatedSetup:
             self.limits, self.coef, self.substeps, self.period, kernel, law.packed,
             self.law_state.copy(), law.environment_table, law.new_measurement(), self.sens_p,
             initial_sensor_state(n), self.ft_p, initial_sensor_state(task), self.hand_p,
-            self.hand_grid, self.tau_grid, self.force_ramp_time, law.delay, self.held_start,
+            self.hand_ticks, self.tau_grid, self.force_ramp_time, law.delay, self.held_start,
             logs.z, self.noise, logs.joint, logs.task, logs.out)
         return logs
 
@@ -272,10 +273,13 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
     tau_grid = (held_torque_grid(device, hand_p, hand_grid) if code == ap.METHOD_EXACT
                 else np.zeros((n, 1)))
     tau_grid.setflags(write=False)
+    # what the tick reads of the motion, a row a tick (the grid's every n_sub-th column)
+    hand_ticks = np.ascontiguousarray(
+        hand_grid[:, :, :samples * substeps:substeps].transpose(2, 0, 1))
     law_state = np.ascontiguousarray(law.initial_state(), dtype=np.float64)
     return ArticulatedSetup(
         device, law, hand, samples, float(period), substeps, code,
         device.mechanism.parameters(), joint_p, coef, joint_sensor_parameters(device, period),
-        force_sensor_parameters(device, period), hand_p, hand_grid, ramp,
+        force_sensor_parameters(device, period), hand_p, hand_grid, hand_ticks, ramp,
         bool(held_start), z0, noise, tau_grid, law_state, loop_functions(device, law),
         ap.coupled_limit_table(device))

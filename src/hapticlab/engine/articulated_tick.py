@@ -7,8 +7,9 @@ timing (that module's docstring): at ``t_k = k T``
 1. *hand*: the true TCP ``x = f(q)``, ``v = J(q) qd`` and the hand's force there,
    ``F_hand = force(t_k) + K (anchor(t_k) - x) + B (anchor'(t_k) - v)``
    (:class:`hapticlab.operator.TaskSpaceHand`; ``K``, ``B`` in :data:`HAND_ROWS`, the
-   motion in :data:`HAND_MOTION`, read at grid point ``g_k = k n_sub`` of a moving hand's
-   sub-step grid, at its one column for a hand that holds; all zero: hand off);
+   motion in :data:`HAND_MOTION` at the ticks, ``hand_ticks[k, row, a]``, a moving
+   hand's sub-step grid at ``g_k = k n_sub`` in a compact table (one row a tick: what
+   the tick reads lies together), its one row for a hand that holds; all zero: hand off);
 2. *sense*: each joint through :func:`hapticlab.device.sensors.transduce` and
    ``condition`` with its row of joint sensor parameters
    (:mod:`hapticlab.device.joint_sensors`): the encoder ``floor(q_j / dq_j) dq_j``, the
@@ -120,8 +121,9 @@ HAND_ROWS = Layout.declare(
     ("stiffness_N_per_m", (), "K, diagonal"),
     ("damping_N_s_per_m", (), "B, diagonal"),
     name="task-space hand rows")
-#: the task-space hand's motion: ``hand_grid[row, a, g]`` at ``t = g T / n_sub``, ``g = 0
-#: .. ticks n_sub`` (a moving hand), or one column ``g = 0`` (a hand that holds)
+#: the task-space hand's motion: the set-up's ``hand_grid[row, a, g]`` at ``t = g T /
+#: n_sub``, ``g = 0 .. ticks n_sub`` (a moving hand), or one column ``g = 0`` (a hand that
+#: holds); the loop reads it at the ticks, ``hand_ticks[k, row, a]``
 HAND_MOTION = Layout.declare(
     ("force_N", (), "force(t)"),
     ("anchor_m", (), "anchor(t), the springs' end"),
@@ -234,7 +236,7 @@ def _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, j0, stride, dr
 @nb.njit(cache=True, error_model="numpy", _nrt=False)
 def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
            limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
-           ft_s, hand_p, hand_grid, tau_grid, ramp_time, delay, held_start, z, noise,
+           ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay, held_start, z, noise,
            log_joint, log_task, log_out, out, vectors, jacobians, pending, M, work, drive):
     """The ticks of :func:`articulated_loop` on its scratch; allocates nothing.
 
@@ -248,13 +250,14 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
     1-DoF set-up makes its hand's ``F_ref``), is read on the grid, and the joints' exact
     plant is inlined (:func:`_exact_period_on_grid`). Every other method calls the kernels
     at ``q`` and ``q_m`` and the plant's
-    :func:`~hapticlab.engine.articulated_plant.articulated_step`. ``hand_grid``
-    (:data:`HAND_MOTION`, task, grid): a grid of one column holds (``stride = 0``), a
-    longer one is the sub-step grid (``stride = 1``)."""
+    :func:`~hapticlab.engine.articulated_plant.articulated_step`. ``tau_grid`` of one
+    column holds (``stride = 0``), a longer one is the sub-step grid (``stride = 1``);
+    ``hand_ticks`` of one row holds, a longer one has a row a tick."""
     n_ticks = log_joint.shape[0]
     n = z.shape[1]
     task = hand_p.shape[1]
-    stride = 1 if hand_grid.shape[2] > 1 else 0
+    stride = 1 if tau_grid.shape[1] > 1 else 0
+    moving = hand_ticks.shape[0] > 1
     at_t = int(ctrl_p[A_TIME])
     at_q = int(ctrl_p[A_JOINT_POSITION])
     at_qd = int(ctrl_p[A_JOINT_VELOCITY])
@@ -303,7 +306,8 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
     has_ft = task > 0 and ft_p[0, _FT_HAS_FORCE] > 0.0
     for k in range(n_ticks):
         t = k * period
-        g_k = k * n_sub * stride  # t_k on the hand's grid
+        g_k = k * n_sub * stride  # t_k on the held torque's grid
+        h_k = k if moving else 0  # and in the hand's motion at the ticks
         # 1. the hand, at the true TCP
         for j in range(n):
             q[j] = z[ap.Z_Q, j]
@@ -318,9 +322,9 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
             for j in range(n):
                 va += J[a, j] * qd[j]
             v[a] = va
-            f_hand[a] = (hand_grid[_M_FORCE, a, g_k]
-                         + hand_p[_H_K, a] * (hand_grid[_M_ANCHOR, a, g_k] - x[a])
-                         + hand_p[_H_B, a] * (hand_grid[_M_RATE, a, g_k] - va))
+            f_hand[a] = (hand_ticks[h_k, _M_FORCE, a]
+                         + hand_p[_H_K, a] * (hand_ticks[h_k, _M_ANCHOR, a] - x[a])
+                         + hand_p[_H_B, a] * (hand_ticks[h_k, _M_RATE, a] - va))
         # 2. sense: each joint, then each axis of the F/T sensor, then the kinematics
         meas[at_t] = t
         for j in range(n):
@@ -410,18 +414,19 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
 @nb.njit(_LOOP_SIGNATURE, cache=True)
 def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p,
                      joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
-                     meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_grid, tau_grid, ramp_time,
+                     meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid, ramp_time,
                      delay, held_start, z, noise, log_joint, log_task, log_out):
     """Run ``log_joint.shape[0]`` ticks (the module's docstring); ``z`` (3, n) goes from
     the initial state to the final one in place, the logs are filled in place.
 
     ``sens_p``/``sens_s``: (n, .) joint sensor parameters and conditioning state;
     ``ft_p``/``ft_s``: (task, .) the F/T sensor's; ``hand_p``: (:data:`HAND_ROWS`, task);
-    ``hand_grid``: (:data:`HAND_MOTION`, task, 1 or ``ticks n_sub + 1``), the hand's motion
-    held or on the sub-step grid; ``tau_grid``: the exact method's held joint torque ``J^T
-    (force + K (anchor - f(0)) + B anchor')`` on the same grid, (n, as many columns as
-    ``hand_grid``; :func:`hapticlab.engine.articulated_setup.held_torque_grid`), unread by
-    the other methods (any (n, 1));
+    ``hand_ticks``: (1 or ticks, :data:`HAND_MOTION`, task), the hand's motion held or at
+    each tick; ``tau_grid``: the exact method's held joint torque ``J^T (force + K (anchor
+    - f(0)) + B anchor')``, (n, 1) for a hand that holds, (n, ``ticks n_sub + 1``) on the
+    sub-step grid for one that moves
+    (:func:`hapticlab.engine.articulated_setup.held_torque_grid`), unread by the other
+    methods (any (n, 1));
     ``noise``: (ticks, n + task) standard normal draws, joint ``j``'s current noise in
     column ``j``, the F/T axis ``a``'s in column ``n + a``; ``ctrl_p`` starts with the
     law's address header, which says where each measured quantity goes in ``meas`` (the
@@ -441,6 +446,6 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
     drive = np.zeros((len(ap.DRIVE_ROWS), n))
     _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
            limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
-           ft_s, hand_p, hand_grid, tau_grid, ramp_time, delay, held_start, z, noise, log_joint,
+           ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay, held_start, z, noise, log_joint,
            log_task, log_out, np.zeros(log_out.shape[1]), vectors, jacobians, pending, M, work,
            drive)
