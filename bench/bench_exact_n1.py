@@ -20,6 +20,16 @@ the median taken:
   hand's moving anchor (its table read on the sub-step grid, stride 1: the route's real
   case), against ``one_dof_sine``.
 
+Like for like: each contender runs on inputs made once and writes logs made once (the
+1-DoF loop's ``LoopInputs`` holds its logs; the n-joint contenders run
+``ArticulatedSetup.run(logs)`` on logs from ``new_logs()``), so neither pays its logs' first
+page faults in the timing; and each set-up holds its hand's motion on the sub-step grid
+(the 1-DoF ``F_ref``, the n-joint exact method's held torque,
+:func:`hapticlab.engine.articulated_setup.held_torque_grid`), made outside the timing.
+What the n-joint set-up now makes once that its run once remade (tranche 6): the law's
+initial state, the torque grid, the loop's function handles (each a numba conversion
+per call before).
+
 Then the law alone, a call: ``law_one_dof`` (the 1-DoF kernel) and ``law_n_joint`` (the
 n-joint kernel on the same device), each replaying its own run's measurements, tick by
 tick, ``--law-reps`` times through a compiled loop that calls it as the ticks do (a
