@@ -10,20 +10,32 @@ against numbers from elsewhere:
   against tests/articulated_reference.py (the plain Python loop), bit for bit: the logs
   a run is given are overwritten whole, and a run reads nothing a previous run left;
 * the loop's first-class functions are address handles of the loop's own signature
-  types, holding the functions they stand for.
+  types, holding the functions they stand for;
+* what the exact path writes once, or without computing it, is what a law reads at every
+  tick: a law that echoes its measurement's F/T force, Jacobian and gravity torque reads
+  NaN without a sensor (transduce's rule), the slider's ratio ``P`` (``x = P q``) and the
+  device's own gravity torque.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 from articulated_reference import reference_run
 
+from hapticlab.controllers.base import control_law
+from hapticlab.controllers.task_law import (
+    A_FORCE,
+    A_GRAVITY_TORQUE,
+    A_JACOBIAN,
+    TaskLaw,
+)
 from hapticlab.controllers.task_registry import get_task_law
 from hapticlab.device import get_preset
 from hapticlab.device.as_articulated import as_articulated
-from hapticlab.engine.articulated_run import result_from_logs
+from hapticlab.engine.articulated_run import result_from_logs, simulate_articulated
 from hapticlab.engine.articulated_setup import CompiledFunction, articulated_setup
 from hapticlab.engine.articulated_tick import _LOOP_SIGNATURE
 from hapticlab.environment.plane import Plane, planes_table
@@ -116,3 +128,49 @@ def test_the_loops_functions_are_handles_of_its_signature():
         assert handle.__wrapper_address__() > 0
         if function is not None:
             assert handle.function is function
+
+
+@control_law
+def _echo_kernel(p, s, env, m, out):
+    """Duty 0; echoes the measurement's F/T force, J and g (one joint, one axis)."""
+    out[0] = 0.0
+    out[1] = m[int(p[A_FORCE])]
+    out[2] = m[int(p[A_JACOBIAN])]
+    out[3] = m[int(p[A_GRAVITY_TORQUE])]
+
+
+@dataclasses.dataclass(frozen=True)
+class _EchoParams:
+    pass
+
+
+class _EchoLaw(TaskLaw):
+    name = "test-echo"
+    family = "excitation"
+    Params = _EchoParams
+    internal_signals = (("force", ("n",), "the F/T force read"),
+                        ("jacobian", ("n",), "J read"),
+                        ("gravity", ("n",), "g read"))
+
+    def pack(self):
+        return np.zeros(1)
+
+    def initial_state(self):
+        return np.zeros(1)
+
+    @property
+    def kernel(self):
+        return _echo_kernel
+
+
+def test_a_law_reads_the_exact_paths_constants_and_no_sensors_nan_at_every_tick():
+    one = get_preset("kth-ballscrew")
+    device = dataclasses.replace(as_articulated(one), force_sensor=None)
+    law = _EchoLaw(_EchoParams(), device, planes_table([], 1), PERIOD)
+    result = simulate_articulated(device, law, None, 0.02, PERIOD, N_SUB, (0.01 / one.ratio,))
+    assert result.meta["method"] == "exact"
+    assert "measured_force_N.x" not in result.signals
+    assert np.all(np.isnan(result["controller.force"]))
+    np.testing.assert_array_equal(result["controller.jacobian"], one.ratio)
+    np.testing.assert_array_equal(result["controller.gravity"],
+                                  device.gravity_torque(np.zeros(1))[0])
