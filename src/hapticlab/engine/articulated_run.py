@@ -44,9 +44,10 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
-from ..environment.plane import PLANE_ROW, planes_force
+from ..environment.plane import PLANE_ROW, planes_force_into
 from ..errors import ParameterError
 from .articulated_plant import METHODS
 from .articulated_setup import articulated_setup
@@ -164,8 +165,7 @@ def one_dof_signals(result: SimulationResult) -> dict[str, np.ndarray]:
         "hand_position_m": (_anchor_at_ticks(result, hand) if spring
                             else np.full(n, np.nan)),
         "hand_force_N": result[f"hand_force_N.{axis}"],
-        "environment_force_N": np.array([planes_force(table, x[k:k + 1], v[k:k + 1])[0]
-                                         for k in range(n)]),
+        "environment_force_N": _planes_force_along(table, x, v),
         "friction_force_N": result["joint.0.friction_N_m"] / P,
         "duty_commanded": duty,
         "duty_applied": np.clip(duty, -1.0, 1.0),
@@ -182,6 +182,25 @@ def one_dof_signals(result: SimulationResult) -> dict[str, np.ndarray]:
         "controller.duty_command": result["joint.0.duty_command"],
     }
     return signals
+
+
+@nb.njit(cache=True)
+def _planes_force_along(env, x, v):
+    """The planes' force (N) at each ``(x[k], v[k])`` of a one-axis run, in one compiled
+    pass (:func:`hapticlab.environment.plane.planes_force_into`, the tick's own law of
+    the planes). A call of the Python ``planes_force`` a tick cost 676 ms for a 10 s run
+    at 1 kHz, against the run's 2.3 ms (bench_exact_n1's scenario); compiled lazily, at a
+    first n = 1 run's signals, so the warm-up does not pay it."""
+    f = np.empty(x.shape[0])
+    xk = np.empty(1)
+    vk = np.empty(1)
+    fk = np.empty(1)
+    for k in range(x.shape[0]):
+        xk[0] = x[k]
+        vk[0] = v[k]
+        planes_force_into(env, xk, vk, fk)
+        f[k] = fk[0]
+    return f
 
 
 def _anchor_at_ticks(result: SimulationResult, hand) -> np.ndarray:
