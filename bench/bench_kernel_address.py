@@ -3,7 +3,7 @@
 The live loop calls ``live_step`` once a tick, and the stability guard calls ``run_loop``
 for each point of a Jacobian, each with the control law as a first-class function
 argument. Passed as its numba dispatcher, the law is typed and converted on every call;
-passed as :class:`hapticlab.controllers.base.KernelAddress` (numba's
+passed as :class:`hapticlab.compiled.CompiledFunction` (numba's
 ``WrapperAddressProtocol``), its address is looked up once. This prints the CPU time
 (``time.process_time``) of one one-tick ``run_loop`` call both ways on
 ``examples/wall.toml``, alternated, least of ``--rounds`` rounds, and their ratio; the

@@ -25,6 +25,7 @@ import math
 import numpy as np
 from articulated_reference import reference_run
 
+from hapticlab.compiled import CompiledFunction
 from hapticlab.controllers.base import control_law
 from hapticlab.controllers.task_law import (
     A_FORCE,
@@ -36,7 +37,7 @@ from hapticlab.controllers.task_registry import get_task_law
 from hapticlab.device import get_preset
 from hapticlab.device.as_articulated import as_articulated
 from hapticlab.engine.articulated_run import result_from_logs, simulate_articulated
-from hapticlab.engine.articulated_setup import CompiledFunction, articulated_setup
+from hapticlab.engine.articulated_setup import articulated_setup
 from hapticlab.engine.articulated_tick import _LOOP_SIGNATURE
 from hapticlab.environment.plane import Plane, planes_table
 from hapticlab.operator import TaskSpaceHand

@@ -1,4 +1,4 @@
-"""A law passed to the compiled loop by its address (controllers.base.KernelAddress)
+"""A law passed to the compiled loop by its address (hapticlab.compiled.CompiledFunction)
 computes what the same law passed as its dispatcher computes, bit for bit, over 200
 ticks in contact, for three laws of three kernels (so an address of another law fails
 the comparison; docs/mutation.md)."""
@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from hapticlab.analysis.sampled_loop import _OneTick
-from hapticlab.controllers.base import KernelAddress, kernel_address
+from hapticlab.compiled import CompiledFunction
+from hapticlab.controllers.base import kernel_address
 from hapticlab.device.sensors import MEASUREMENT_SIZE
 from hapticlab.engine.tick import DRIVE_LOG_SIZE, run_loop
 from hapticlab.scenario import load_scenario
@@ -54,5 +55,5 @@ def test_the_address_runs_the_same_law_as_the_dispatcher(architecture, tmp_path)
     assert np.array_equal(by_dispatcher, by_address, equal_nan=True)
     # another process looks the address up again: the copy runs the same law
     again = pickle.loads(pickle.dumps(kernel_address(ctrl.kernel)))
-    assert isinstance(again, KernelAddress)
+    assert isinstance(again, CompiledFunction)
     assert np.array_equal(_ticks(ctrl, again), by_dispatcher, equal_nan=True)

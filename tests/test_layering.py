@@ -39,9 +39,9 @@ PACKAGE = "hapticlab"
 #: Each row: (layer name, its units, what the layer is for).
 LAYERS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("foundation", ("errors", "_numba_cache", "_blas", "params", "timing", "progress",
-                    "layout", "process_exit"),
+                    "layout", "process_exit", "compiled"),
      "errors, declared parameters, periods, packed layouts, progress bars, the numba cache, "
-     "the processes' exit"),
+     "the processes' exit, jitted functions by their address"),
     ("models", ("mechanism", "device", "signals", "operator", "environment", "tunables"),
      "the mechanism and device models, the hand and its signals, the environment"),
     ("control", ("controllers",), "the laws, architectures and their registry"),

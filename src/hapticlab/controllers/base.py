@@ -68,6 +68,7 @@ import numba as nb
 import numpy as np
 from numba import types
 
+from ..compiled import CompiledFunction
 from ..device.device import Device
 from ..device.sensors import MEASUREMENT_SIZE
 from ..environment import Environment, initial_environment_state
@@ -89,39 +90,14 @@ KERNEL_TYPE = types.FunctionType(KERNEL_SIGNATURE)
 control_law = nb.njit(KERNEL_SIGNATURE, cache=True)
 
 
-class KernelAddress(types.WrapperAddressProtocol):
-    """A compiled law as the address of its :data:`KERNEL_SIGNATURE` entry (numba's
-    ``WrapperAddressProtocol``), to pass from Python to a compiled function that takes a
-    :data:`KERNEL_TYPE` argument.
-
-    Why: passed as its dispatcher, the law is typed and converted to a first-class
-    function on every call (numba looks up the dispatcher's compile result and its
-    wrapper's address each time). A compiled call from Python with a law argument cost
-    96-173 us that way, against 31 us with the address (``run_loop`` for one tick, this
-    project's 2-core machine, load 2-5), where the tick itself is ~2 us: the live loop
-    calls ``live_step`` so every tick, and the stability guard ``run_loop`` for each point
-    of a Jacobian. The address is looked up once; this object holds the dispatcher, which
-    holds the compiled code the address points into."""
-
-    def __init__(self, kernel) -> None:
-        from numba.experimental.function_type import _get_wrapper_address
-
-        self.kernel = kernel
-        self._address = _get_wrapper_address(kernel, KERNEL_SIGNATURE)
-
-    def __wrapper_address__(self) -> int:
-        return self._address
-
-    def signature(self):
-        return KERNEL_SIGNATURE
-
-    def __reduce__(self):  # another process has its own address: it looks it up again
-        return (KernelAddress, (self.kernel,))
-
-
-def kernel_address(kernel) -> KernelAddress:
-    """``kernel`` (a law compiled by :data:`control_law`) as a :class:`KernelAddress`."""
-    return kernel if isinstance(kernel, KernelAddress) else KernelAddress(kernel)
+def kernel_address(kernel) -> CompiledFunction:
+    """``kernel`` (a law compiled by :data:`control_law`) as a
+    :class:`hapticlab.compiled.CompiledFunction` of :data:`KERNEL_TYPE`: its address looked
+    up once, for a compiled loop called from Python again and again (the live loop's every
+    tick, the stability guard's Jacobians)."""
+    if isinstance(kernel, CompiledFunction):
+        return kernel
+    return CompiledFunction(kernel, KERNEL_TYPE)
 
 
 def output_layout(internal_signals: tuple[str, ...]) -> Layout:

@@ -16,10 +16,10 @@ measured each on the 1-DoF twin's 10 s run, ~2.3 ms of CPU): the law's initial s
 (its ``initial_state()``, ~65 us), the exact method's held torque on the hand's grid
 (:func:`held_torque_grid`, 10 n_sub + 1 points a tick of a moving hand: the 1-DoF
 set-up makes its hand's ``F_ref`` so, :func:`hapticlab.engine.setup.hand_reference`),
-and the loop's first-class functions as :class:`CompiledFunction` handles: numba's call
-of a function that takes a jitted function converts each (its compile result looked up,
-its address taken) at every call, ~25 us apiece, six of them; a handle holds the
-address.
+and the loop's first-class functions as :class:`hapticlab.compiled.CompiledFunction`
+handles: numba's call of a function that takes a jitted function converts each (its
+compile result looked up, its address taken) at every call, ~25 us apiece, six of them;
+a handle holds the address.
 """
 
 from __future__ import annotations
@@ -28,9 +28,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba.core import types as nb_types
-from numba.experimental.function_type import _get_wrapper_address
 
+from ..compiled import CompiledFunction
 from ..device.joint_sensors import (
     draws_noise,
     force_sensor_parameters,
@@ -54,25 +53,6 @@ from .articulated_tick import (
 
 #: the loop's first-class function arguments: (position in its signature, name)
 _FUNCTION_ARGUMENTS = (1, 2, 3, 4, 11)
-
-
-class CompiledFunction(nb_types.WrapperAddressProtocol):
-    """A jitted function as numba's first-class function of one signature, its address
-    taken once (numba's wrapper address protocol, ``numba.core.types.
-    WrapperAddressProtocol``): passed where a ``FunctionType`` is declared, it is typed and
-    unboxed without the per-call look-up a dispatcher costs (the module's docstring).
-    Holds the function, so its compiled code lives as long as the handle."""
-
-    def __init__(self, function, function_type):
-        self.function = function
-        self._signature = function_type.signature
-        self._address = _get_wrapper_address(function, self._signature)
-
-    def __wrapper_address__(self):
-        return self._address
-
-    def signature(self):
-        return self._signature
 
 
 @dataclass(frozen=True)

@@ -340,7 +340,7 @@ class LoopCore:
         self.clock = clock
         period = self.period = config.period
         # its address, looked up once: the law passed as its dispatcher is converted
-        # again every tick (controllers.base.KernelAddress)
+        # again every tick (hapticlab.compiled.CompiledFunction)
         self.kernel = kernel_address(ctrl.kernel)
         device = ctrl.device
         # the sensors' parameters as every run packs them (engine/setup.py)
