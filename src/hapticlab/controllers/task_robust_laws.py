@@ -277,14 +277,16 @@ def _adaptive_kernel(p, s, env, meas, out):
         qd = meas[int(p[A_JOINT_VELOCITY]) + j]
         g = meas[int(p[A_GRAVITY_TORQUE]) + j] if p[_A_GRAV] > 0.0 else 0.0
         th = s[sj + _AS_TH:sj + _AS_P]
-        P = s[sj + _AS_P:sj + _AS_Y].reshape((N_THETA, N_THETA))
+        # P row-major in place at s[sp + N_THETA k + m]: no reshape, whose error path
+        # alone took numba ~3 s to compile
+        sp = sj + _AS_P
         f = s[sj + _AS_Y:sj + _AS_PREV]
         if first:
             for k in range(N_THETA):
                 th[k] = p[pj + _AJ_TH0 + k]
                 for m in range(N_THETA):
-                    P[k, m] = 0.0
-                P[k, k] = p[pj + _AJ_P0 + k]
+                    s[sp + N_THETA * k + m] = 0.0
+                s[sp + N_THETA * k + k] = p[pj + _AJ_P0 + k]
             s[sj + _AS_PREV] = qd
         acc = (qd - s[sj + _AS_PREV]) / T
         s[sj + _AS_PREV] = qd
@@ -316,7 +318,7 @@ def _adaptive_kernel(p, s, env, meas, out):
         for k in range(N_THETA):
             acc_k = 0.0
             for m in range(N_THETA):
-                acc_k += P[k, m] * phi[m]
+                acc_k += s[sp + N_THETA * k + m] * phi[m]
             Pphi[k] = acc_k
             den += phi[k] * acc_k
             err -= phi[k] * th[k]
@@ -324,7 +326,8 @@ def _adaptive_kernel(p, s, env, meas, out):
             th[k] += Pphi[k] / den * err
         for k in range(N_THETA):
             for m in range(N_THETA):
-                P[k, m] = (P[k, m] - Pphi[k] / den * Pphi[m]) / lam
+                c = sp + N_THETA * k + m
+                s[c] = (s[c] - Pphi[k] / den * Pphi[m]) / lam
         comp = 0.0
         if p[_A_USE] > 0.0:
             comp = (p[_A_SHARE] * max(th[1], 0.0) * qd + max(th[2], 0.0) * sgn + th[3]) + g
