@@ -423,7 +423,15 @@ class TaskCurrentLoopImpedance(TaskImpedanceArchitecture):
 
 
 class TaskFrictionCompensatedImpedance(TaskImpedanceArchitecture):
-    """Per-joint friction and back-EMF compensation (figs. 1.15, 1.16)."""
+    """Per-joint friction and back-EMF compensation (figs. 1.15, 1.16).
+
+    A default that does not suit every device: the back-EMF compensation ``k_e n_r`` is
+    on by default. On examples/phantom_plane.toml (PHANToM Premium 1.5, its PI current
+    loops, a 2 N*s/m hand) it leaves joints 1 and 2 current-limited 35% and 26% of the
+    ticks and the TCP does not settle; with ``back_emf_compensation = [0, 0, 0]`` no
+    joint saturates and the TCP settles 1.7 mm into the plane (F/k = 2 mm). The cause is
+    not settled (issue 20, tranche 6's laws report); the example's own law leaves the
+    compensation off."""
 
     name = "friction-compensated-impedance"
     Params = FrictionCompensationParams
@@ -434,7 +442,18 @@ class TaskFrictionCompensatedImpedance(TaskImpedanceArchitecture):
 
 
 class TaskUserContactCompensatedImpedance(TaskImpedanceArchitecture):
-    """Friction compensation plus the hand's contact model (figs. 1.17, 1.18)."""
+    """Friction compensation plus the hand's contact model (figs. 1.17, 1.18).
+
+    The default ``user_damping`` (``b_u = 10`` N*s/m, :mod:`.user_contact_compensation`)
+    is fed forward as ``+b_u v``: it cancels 10 N*s/m of the hand's damping, so with a
+    hand softer than that the loop's damping can be negative. examples/phantom_plane.toml's
+    hand has 2 N*s/m: with ``gravity-compensated-impedance`` (these terms and ``g(q_m)``;
+    measured with it, not with this law) the TCP leaves the plane and ends 0.30 m
+    above it, joints 1 and 2 current-limited 94% of the ticks;
+    with ``user_damping = 0`` it stays in contact (9 mm deepest; then the back-EMF
+    default of :class:`TaskFrictionCompensatedImpedance` saturates the joints 39% and 28%
+    of the ticks), and with the back-EMF compensation also off it settles, no joint
+    saturated. Set ``b_u`` to at most the hand's damping."""
 
     name = "user-contact-compensated-impedance"
     Params = UserContactParams
