@@ -92,7 +92,6 @@ import numpy as np
 from ..environment.plane import planes_force_at
 from ..errors import ParameterError
 from ..layout import Layout
-from .base import control_law
 from .current_loop import (
     CURRENT_LOOP_SIZE,
     CURRENT_LOOP_STATE_SIZE,
@@ -113,6 +112,7 @@ from .task_law import (
     LAW_PARAMS,
     TASK_ADDRESS,
     address_header,
+    control_law_one_copy,
     task_output_layout,
 )
 
@@ -465,7 +465,7 @@ def _law(p, s, env, m, out, n, task, at):
         out[i] = u / p[supply + i]
 
 
-@control_law
+@control_law_one_copy
 def task_admittance_law(p, s, env, m, out):
     """The module's law, one tick (:data:`hapticlab.controllers.base.KERNEL_SIGNATURE`):
     :func:`_law` on the offsets the address header and the law's head give."""
@@ -482,7 +482,7 @@ def task_admittance_law(p, s, env, m, out):
         int(p[_O_TAU]), int(p[_O_IREF]), int(p[_O_U]), int(p[_O_SING])))
 
 
-@control_law
+@control_law_one_copy
 def task_admittance_law_one_joint(p, s, env, m, out):
     """:func:`task_admittance_law` for one joint and one task axis only (the 1-DoF
     ``simulate`` on the n-joint tick; :func:`.task_law.kernel_for` picks it), on

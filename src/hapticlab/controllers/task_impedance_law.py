@@ -97,7 +97,6 @@ import numpy as np
 
 from ..environment.plane import planes_force_at
 from ..layout import Layout
-from .base import control_law
 from .current_loop import (
     CURRENT_LOOP_SIZE,
     CURRENT_LOOP_STATE_SIZE,
@@ -116,6 +115,7 @@ from .task_law import (
     M_JOINT_VELOCITY,
     M_TCP_POSITION,
     M_TCP_VELOCITY,
+    control_law_one_copy,
     offset_at,
     offset_terms,
     task_output_layout,
@@ -483,14 +483,14 @@ def _law(p, s, env, meas, out, n, m):
     out[offset_at(O_ALPHA, n, m, 0)] = alpha
 
 
-@control_law
+@control_law_one_copy
 def task_impedance_law(p, s, env, meas, out):
     """The law of the module docstring (signature of a control law): :func:`_law` with
     ``n`` and ``task`` from the address header."""
     _law(p, s, env, meas, out, int(p[A_JOINTS]), int(p[A_TASK]))
 
 
-@control_law
+@control_law_one_copy
 def task_impedance_law_one_joint(p, s, env, meas, out):
     """:func:`task_impedance_law` for one joint and one task axis only (the 1-DoF
     ``simulate`` on the n-joint tick; :func:`.task_law.kernel_for` picks it): ``n`` and

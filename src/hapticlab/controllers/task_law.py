@@ -59,6 +59,8 @@ made, with one line naming what is missing; and its closed-loop impedance at a p
 
 from __future__ import annotations
 
+import contextlib
+import copy
 from abc import ABCMeta, abstractmethod
 from typing import Any, ClassVar
 
@@ -69,7 +71,7 @@ from ..errors import ParameterError
 from ..layout import Layout
 from ..params import check_number
 from ..timing import PERIOD_BOUNDS
-from .base import DELAY_BOUNDS, KERNEL_SIGNATURE, PackedLaw
+from .base import DELAY_BOUNDS, KERNEL_SIGNATURE, PackedLaw, control_law
 
 #: what an n-joint law reads every tick (``n`` joints, ``task`` task axes)
 TASK_MEASUREMENT = Layout.declare(
@@ -178,6 +180,63 @@ def offset_at(c, n, task, e):
     constant tuple, so each term is a constant times a dimension (0: folded away)."""
     return (c[0] + c[1] * n + c[2] * task + c[3] * n * task
             + e * (c[4] + c[5] * n + c[6] * task + c[7] * n * task))
+
+
+@contextlib.contextmanager
+def one_copy_inliner():
+    """While it is open, numba's untyped inliner copies a callee's blocks with one memo.
+
+    Why: numba 0.68's ``InlineWorker.inline_ir`` (``numba/core/inline_closurecall.py``,
+    its ``copy_ir``) deep-copies the callee's blocks one by one, and each copy copies
+    again the one scope they share (every variable of the function): quadratic in the
+    callee's size. Inlining a law's body (``inline="always"``, some 200 blocks after its
+    ~90 inlined :func:`offset_at`) took 5.5-6 s of CPU per kernel, half the kernel's
+    cold compile (numba/numba#8989 and #9204, NVIDIA/numba-cuda#688 report the same
+    copies). One memo gives the copy what a single deep copy of the blocks would: the
+    same objects, the blocks sharing one copied scope, as numba's single-scope rule
+    for a function's IR expects (numba/numba#7031). The IR after inlining, and so the
+    compiled kernel, is unchanged (the law tests' bit-for-bit checks run on it).
+
+    Scoped: numba's module is restored on leaving, so nothing else compiled in the
+    process is touched; with an inliner of another shape (not ``copy`` in that module)
+    it does nothing."""
+    from numba.core import inline_closurecall as ic
+
+    worker = getattr(ic, "InlineWorker", None)
+    if getattr(ic, "copy", None) is not copy or worker is None:
+        yield
+        return
+    state: dict = {"scope": None, "memo": None}
+
+    def deepcopy(x, memo=None):
+        scope = getattr(x, "scope", None)
+        if memo is None and scope is not None:  # a block: one memo per scope copied
+            if state["scope"] is not scope:
+                state["scope"], state["memo"] = scope, {}
+            return copy.deepcopy(x, state["memo"])
+        return copy.deepcopy(x, memo)
+
+    original = worker.inline_ir
+
+    def inline_ir(self, *args, **kwargs):
+        try:
+            return original(self, *args, **kwargs)
+        finally:
+            state["scope"] = state["memo"] = None
+
+    shim = type("_OneMemoCopy", (), {"deepcopy": staticmethod(deepcopy)})
+    ic.copy, worker.inline_ir = shim, inline_ir
+    try:
+        yield
+    finally:
+        ic.copy, worker.inline_ir = copy, original
+
+
+def control_law_one_copy(func):
+    """:data:`.base.control_law` compiled under :func:`one_copy_inliner` (for a kernel
+    that inlines a law's whole body)."""
+    with one_copy_inliner():
+        return control_law(func)
 
 
 def kernel_for(device, general, one_joint):
