@@ -179,11 +179,29 @@ cosines are computed once per evaluation, not once per kernel; the period's volt
 from the duty once, not per sub-step; ``L/R`` kept beside ``R/L`` to spare the closed
 forms their divisions. ``_substep`` stays a call (inlined, RK4's three integrations of
 a sub-step would compile its four stages twelve times). The period's compiled functions
-(:func:`articulated_step`, ``_period``, ``_substep``) are compiled without numba's
-reference counting (``_nrt=False``, as numba's own sort kernels are): they allocate
+(:func:`articulated_step`, ``_substep``, ``_events`` and the helpers) are compiled without
+numba's reference counting (``_nrt=False``, as numba's own sort kernels are): they allocate
 nothing, and every array they touch is the caller's, alive for the call; with it, the
 inlined helpers' array arguments and views cost an atomic increment and decrement each
 per use, 27% of the period's time in a profile (``perf``) of the PHANToM plane run.
+
+**Compile time.** The helpers are inlined by LLVM, not by numba: each is compiled once,
+for its explicit signature, with ``forceinline=True`` (LLVM's ``alwaysinline``), and LLVM
+copies its optimised body into each call site. numba's own inlining (``inline="always"``)
+types and lowers the body again at every call site, and a compiled function called with
+module constants (the ``W_*`` rows, ``True``) is compiled once per distinct value, numba
+typing them as literals (``_events`` was compiled twice so). Plain calls (no
+``forceinline``) are not inlined by LLVM here: measured, the split period's fixed cost
+1.5 -> 2.2 us. The method's period (``_period``, ``_split_period``, ``_stepped_period``)
+and :func:`exact_period` are inlined by numba into :func:`articulated_step`, so that they
+are not compiled functions of their own: numba links every callee's module into its
+caller's and optimises and generates the whole again (``CPUCodeLibrary.finalize``), so
+each level of compiled calls repeats the LLVM work of all below it. For the same reason
+:func:`run_open_loop` calls the step through its address (:data:`STEP_TYPE`). Measured,
+the plant's cold import (its own compile, CPU): 92 s with numba's inlining, 46 s so
+(``/work/wt/notes/compile_profile.py``-style, fresh ``NUMBA_CACHE_DIR``); the results are
+the same to the bit (every method, the PHANToM with friction, current limit, saturation
+and stops), the machine code being the same but for the inlining's order.
 ``_events`` is a call too, not inlined: inlined, the split and the stepped periods each
 compiled it (measured, cold, the plant's import: 104 s of CPU inlined, 77 s as a call;
 the PHANToM plane run's plant by split 42-44 -> 40 ms of CPU, by RK4 124-129 -> 151-154
@@ -218,6 +236,8 @@ GRAVITY_TORQUE_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, VEC
 #: the fused ``dynamics(p, q, qd, M, c, g)`` (:class:`hapticlab.mechanism.base.MechanismKernels`)
 DYNAMICS_TYPE = types.FunctionType(
     types.void(READONLY_VECTOR, VECTOR, VECTOR, MATRIX, VECTOR, VECTOR))
+#: the period's ``kernels``: ``(dynamics,)``
+KERNELS = types.UniTuple(DYNAMICS_TYPE, 1)
 
 #: the integrators (see the module's docstring)
 METHOD_RK4, METHOD_ETD4, METHOD_ETD2, METHOD_SPLIT, METHOD_EXACT = 0, 1, 2, 3, 4
@@ -446,7 +466,8 @@ def electrical_coefficients(joint_p, h, coef):
         coef[j, C_DRAG_Q] = b * h / 6.0 + coupling * h * h * p4
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(MATRIX, types.int64), cache=True, error_model="numpy", _nrt=False,
+         forceinline=True)
 def _cholesky(M, n):
     """Overwrite ``M``'s lower triangle (symmetric positive definite) by its Cholesky
     factor ``F`` (``M = F F^T``), with the *reciprocals* of ``F``'s diagonal on the
@@ -466,7 +487,8 @@ def _cholesky(M, n):
             M[r, j] = t * inv_d
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(MATRIX, MATRIX, types.int64, types.int64, types.int64),
+         cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _factor_solve(F, W, rb, rx, n):
     """``W[rx] = (F F^T)^-1 W[rb]``, ``F`` the factor of :func:`_cholesky` (the rows
     may be the same)."""
@@ -482,7 +504,8 @@ def _factor_solve(F, W, rb, rx, n):
         W[rx, r] = t * F[r, r]
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(MATRIX, MATRIX, types.int64), cache=True, error_model="numpy", _nrt=False,
+         forceinline=True)
 def _invert_factored(M, work, n):
     """The split scheme's ``M_0^-1`` from the factor of :func:`_cholesky` in ``M``, by
     ``n`` column solves: its strict upper triangle into ``M``'s (the factor is the lower
@@ -500,7 +523,8 @@ def _invert_factored(M, work, n):
             M[r, c] = work[W_C, r]
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(MATRIX, MATRIX, types.int64, types.int64, types.int64),
+         cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _inverse_times(M, work, rb, rx, n):
     """``work[rx] = M_0^-1 work[rb]`` (rows distinct), ``M_0^-1`` as
     :func:`_invert_factored` left it (symmetric: its strict upper triangle in ``M``, its
@@ -542,7 +566,9 @@ def _overload_evaluate(kernels, mech_p, qv, vv, M, cv, gv):
     return three
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, VECTOR, MATRIX, MATRIX, VECTOR,
+                    VECTOR, VECTOR, VECTOR, types.int64, types.int64, types.int64, types.float64),
+         cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _rates(kernels, mech_p, joint_p, coef, tau_ext, M, work, qv, vv, cv, gv, r_dq, r_dv, r_ni,
            weight):
     """The rates at the stage state ``work[W_QS, W_VS, W_IS]``: ``dq = v``, ``dv = qdd``,
@@ -564,7 +590,9 @@ def _rates(kernels, mech_p, joint_p, coef, tau_ext, M, work, qv, vv, cv, gv, r_d
     _factor_solve(M, work, W_RHS, r_dv, n)
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False)
+@nb.njit(types.void(types.int64, KERNELS, READONLY_VECTOR, MATRIX, MATRIX, types.float64, MATRIX,
+                    VECTOR, MATRIX, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR),
+         cache=True, error_model="numpy", _nrt=False)
 def _substep(method, kernels, mech_p, joint_p, coef, h, z, tau_ext, M, work, qv, vv, cv, gv):
     """One sub-step from ``z`` with the voltages ``work[W_U]`` held: the end state into
     ``work[W_QE], work[W_VE], work[W_IE]`` (``z`` is left as it is), and the motors'
@@ -656,7 +684,8 @@ def _substep(method, kernels, mech_p, joint_p, coef, h, z, tau_ext, M, work, qv,
             work[W_IE, j] = i0 + sixth * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(MATRIX, MATRIX, MATRIX, types.float64, types.int64),
+         cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _mobility(M, work, coef, h, n):
     """The friction's mobility ``G_eff = G - G D G`` into the scratch's last n rows (the
     friction solve reads its lower triangle; :func:`_stick_all` writes above it),
@@ -676,7 +705,8 @@ def _mobility(M, work, coef, h, n):
             work[WORK_SIZE + r, c] -= h * work[W_C, r]
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(MATRIX, MATRIX, MATRIX, types.float64, types.int64),
+         cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _mobility_from_inverse(M, work, coef, h, n):
     """:func:`_mobility` from ``M_0^-1`` (:func:`_invert_factored`), the split scheme's:
     ``G = h M_0^-1 - h M_0^-1 D h M_0^-1`` entry by entry."""
@@ -692,7 +722,8 @@ def _mobility_from_inverse(M, work, coef, h, n):
             work[G0 + r, c] = h * a_rc - h * h * t
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(MATRIX, types.int64), cache=True, error_model="numpy", _nrt=False,
+         forceinline=True)
 def _factor_mobility(work, n):
     """The Cholesky factor ``U`` (``G = U^T U``) of the friction's mobility ``G``
     (symmetric positive definite, read from the lower triangle of the scratch's last n
@@ -714,7 +745,8 @@ def _factor_mobility(work, n):
             work[G0 + j, r] = t * inv_d
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.boolean(MATRIX, types.int64, types.boolean),
+         cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _stick_all(work, n, factored):
     """The friction problem's all-stuck trial, where every joint has dry friction:
     ``f = G^-1 v_free`` (``G``'s factor by :func:`_factor_mobility`, here first unless
@@ -745,7 +777,9 @@ def _stick_all(work, n, factored):
     return True
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(MATRIX, MATRIX, types.int64, types.int64, MATRIX, MATRIX, MATRIX,
+                    types.float64, types.int64, types.boolean),
+         cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _resolve_friction(joint_p, coef, current_col, gain_col, M, work, z, h, n, factored):
     """The sub-step's held dry-friction torques ``work[W_F]`` (the module docstring's
     step 2), ``G = h M^-1`` in the scratch's last n rows (its factor there too where
@@ -820,7 +854,8 @@ def _resolve_friction(joint_p, coef, current_col, gain_col, M, work, z, h, n, fa
             work[W_IE, r] = i0 + coef[r, gain_col] * (work[W_U, r] - joint_p[r, J_R] * i0)
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(MATRIX, MATRIX, MATRIX, MATRIX, MATRIX, types.int64),
+         cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _end_stops(joint_p, limits, M, work, drive, n):
     """The module docstring's step 3 on the end state ``work[W_QE], work[W_VE]``: each
     joint's stops, then each coupled limit ``a . q <= b`` (a row of ``limits``).
@@ -872,7 +907,9 @@ def _end_stops(joint_p, limits, M, work, drive, n):
                     drive[D_END_STOP, j] = 1.0
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False)
+@nb.njit(types.void(types.boolean, types.int64, types.int64, MATRIX, MATRIX, MATRIX, types.int64,
+                    types.float64, MATRIX, MATRIX, MATRIX, MATRIX),
+         cache=True, error_model="numpy", _nrt=False)
 def _events(split, current_col, gain_col, joint_p, limits, coef, n_sub, h, z, M, work, drive):
     """The sub-step's events after its integration (the module docstring's steps 2
     and 3), the joint's port work, the drive's means, and the end state into ``z``.
@@ -966,7 +1003,8 @@ def _events(split, current_col, gain_col, joint_p, limits, coef, n_sub, h, z, M,
         z[Z_I, j] = work[W_IE, j]
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(types.float64(types.float64, types.float64), cache=True, error_model="numpy", _nrt=False,
+         forceinline=True)
 def _clamp(u, supply):
     """``u`` within the supply, ``[-supply, supply]``."""
     if u > supply:
@@ -1022,7 +1060,10 @@ def _stepped_period(method, kernels, mech_p, joint_p, limits, coef, n_sub, perio
         _events(False, C_FRIC_I, gain_col, joint_p, limits, coef, n_sub, h, z, M, work, drive)
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.UniTuple(types.float64, 3)(MATRIX, types.int64, types.float64, types.float64,
+                                          types.float64, types.float64, types.float64,
+                                          types.float64),
+         cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _current_moments(coef, j, tau, decay, i0, u, v0, w):
     """Joint ``j``'s current over ``tau`` s from ``i0`` with ``u`` held and the joint's
     velocity ``v0 + w t`` in the back-EMF, in closed form: ``di/dt = -a i + (u - k_e r
@@ -1043,7 +1084,10 @@ def _current_moments(coef, j, tau, decay, i0, u, v0, w):
     return end, integral, moment
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.UniTuple(types.float64, 3)(MATRIX, MATRIX, types.int64, types.float64,
+                                          types.float64, types.float64, types.float64,
+                                          types.float64, types.float64),
+         cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _stage_current(coef, joint_p, j, tau, decay, i0, u, v0, w):
     """:func:`_current_moments` over a stage of ``tau`` s, its voltage moved as the
     sub-steps' current limit moves it where the end current would pass ``+-I_max``
@@ -1059,7 +1103,9 @@ def _stage_current(coef, joint_p, j, tau, decay, i0, u, v0, w):
     return end, integral, moment
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, VECTOR, MATRIX, MATRIX, MATRIX,
+                    VECTOR, VECTOR, VECTOR, VECTOR, types.int64, types.int64),
+         cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv, vv, cv, gv, r_i,
                        r_out):
     """The split scheme's slow acceleration at ``(work[W_QS], work[W_VS], work[r_i])``:
@@ -1196,7 +1242,7 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
         _events(True, C_FRIC_I, C_GAIN, joint_p, limits, coef, n_sub, h, z, M, work, drive)
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False)
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, duty, tau_ext, M,
             work, drive):
     """The one period of :func:`articulated_step`."""
@@ -1283,19 +1329,12 @@ def exact_period(coef, n_sub, period, z, duty, tau_ext, drive):
         drive[D_WORK, j] = work
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False)
-def _exact_period(coef, n_sub, period, z, duty, tau_ext, drive):
-    """:func:`exact_period` as one call, for :func:`articulated_step` (numpy's error
-    model: a state that is not finite, never an exception)."""
-    exact_period(coef, n_sub, period, z, duty, tau_ext, drive)
-
-
 _STEP_SIGNATURE = types.void(
     types.int64, DYNAMICS_TYPE, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
     types.float64, MATRIX, VECTOR, VECTOR, MATRIX, MATRIX, MATRIX)
 
 
-@nb.njit(_STEP_SIGNATURE, cache=True, _nrt=False)
+@nb.njit(_STEP_SIGNATURE, cache=True, error_model="numpy", _nrt=False)
 def articulated_step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period, z, duty,
                      tau_ext, M, work, drive):
     """Integrate the plant over one period with each joint's ``duty`` held.
@@ -1319,36 +1358,56 @@ def articulated_step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, per
     is 0 where the models were made without it.
     """
     if method == METHOD_EXACT:
-        _exact_period(coef, n_sub, period, z, duty, tau_ext, drive)
+        exact_period(coef, n_sub, period, z, duty, tau_ext, drive)
     else:
         _period(method, (dynamics,), mech_p, joint_p, limits, coef, n_sub, period, z, duty,
                 tau_ext, M, work, drive)
 
 
+#: :func:`articulated_step` as a first-class function type: a compiled loop that takes
+#: the step as an argument calls it through its address, rather than linking the whole
+#: plant into its own machine code (numba re-optimises and re-generates every linked
+#: library in each caller's module: run_open_loop's compile was 21 s of LLVM that way)
+STEP_TYPE = types.FunctionType(_STEP_SIGNATURE)
+
 _RUN_SIGNATURE = types.void(
-    types.int64, DYNAMICS_TYPE, READONLY_VECTOR, MATRIX, MATRIX, types.int64,
+    STEP_TYPE, types.int64, DYNAMICS_TYPE, READONLY_VECTOR, MATRIX, MATRIX, types.int64,
     types.float64, MATRIX, MATRIX, MATRIX, types.float64[:, :, ::1], types.float64[:, :, ::1])
 
 
-@nb.njit(_RUN_SIGNATURE, cache=True)
 def run_open_loop(method, dynamics, mech_p, joint_p, limits, n_sub, period, z, duty, tau_ext,
                   log, drive_log):
     """Step the plant ``duty.shape[0]`` periods with ``duty[k]`` and ``tau_ext[k]`` held
     over period ``k``; ``log[k]`` receives ``z(t_k)`` (``log`` has one more row, the
     final state), ``drive_log[k]`` period ``k``'s ``drive``. No sensors, no controller:
     the plant alone (tests, bench)."""
+    _run_open_loop(articulated_step, method, dynamics, mech_p, joint_p, limits, n_sub, period,
+                   z, duty, tau_ext, log, drive_log)
+
+
+@nb.njit(_RUN_SIGNATURE, cache=True)
+def _run_open_loop(step, method, dynamics, mech_p, joint_p, limits, n_sub, period, z, duty,
+                   tau_ext, log, drive_log):
+    """:func:`run_open_loop`'s loop, :func:`articulated_step` called as ``step``."""
     n = z.shape[1]
     coef = np.empty((n, len(COEF_FIELDS)))
     electrical_coefficients(joint_p, period / n_sub, coef)
     M = np.empty((n, n))
     work = np.zeros((WORK_SIZE + n, n))
     drive = np.zeros((len(DRIVE_ROWS), n))
-    for k in range(duty.shape[0]):
-        log[k] = z
-        articulated_step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period, z,
-                         duty[k], tau_ext[k], M, work, drive)
-        drive_log[k] = drive
-    log[duty.shape[0]] = z
+    # element loops, not ``log[k] = z``: numba's broadcasting assignment compiles its
+    # shape-mismatch message (string formatting), ~4 s of this loop's cold compile
+    for k in range(duty.shape[0] + 1):
+        for r in range(z.shape[0]):
+            for j in range(n):
+                log[k, r, j] = z[r, j]
+        if k == duty.shape[0]:
+            break
+        step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period, z, duty[k],
+             tau_ext[k], M, work, drive)
+        for r in range(drive.shape[0]):
+            for j in range(n):
+                drive_log[k, r, j] = drive[r, j]
 
 
 def device_joint_table(device) -> np.ndarray:
