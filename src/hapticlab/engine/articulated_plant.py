@@ -192,16 +192,19 @@ types and lowers the body again at every call site, and a compiled function call
 module constants (the ``W_*`` rows, ``True``) is compiled once per distinct value, numba
 typing them as literals (``_events`` was compiled twice so). Plain calls (no
 ``forceinline``) are not inlined by LLVM here: measured, the split period's fixed cost
-1.5 -> 2.2 us. The method's period (``_period``, ``_split_period``, ``_stepped_period``)
-and :func:`exact_period` are inlined by numba into :func:`articulated_step`, so that they
-are not compiled functions of their own: numba links every callee's module into its
+1.5 -> 2.2 us. ``_period`` and :func:`exact_period` are inlined by numba into
+:func:`articulated_step`, and ``_split_period`` and ``_stepped_period`` are calls (one a
+period), not inlined: LLVM's time on one function grows faster than its size, and the
+tick and the batch optimise the step's code again in their modules (inlined there, the
+articulated share's cold compile was 114 s, the tick 40 s; as calls 83 s, the tick 28 s).
+Fewer levels of compiled calls, because numba links every callee's module into its
 caller's and optimises and generates the whole again (``CPUCodeLibrary.finalize``), so
 each level of compiled calls repeats the LLVM work of all below it. For the same reason
 :func:`run_open_loop` calls the step through its address (:data:`STEP_TYPE`). Measured,
-the plant's cold import (its own compile, CPU): 92 s with numba's inlining, 46 s so
-(``/work/wt/notes/compile_profile.py``-style, fresh ``NUMBA_CACHE_DIR``); the results are
-the same to the bit (every method, the PHANToM with friction, current limit, saturation
-and stops), the machine code being the same but for the inlining's order.
+the plant's cold import (its own compile, CPU, fresh ``NUMBA_CACHE_DIR``, load 1-8):
+92-146 s with numba's inlining, 37 s so; the results are the same to the bit (every
+method, the PHANToM with friction, current limit, saturation and stops): the same
+arithmetic in the same order.
 ``_events`` is a call too, not inlined: inlined, the split and the stepped periods each
 compiled it (measured, cold, the plant's import: 104 s of CPU inlined, 77 s as a call;
 the PHANToM plane run's plant by split 42-44 -> 40 ms of CPU, by RK4 124-129 -> 151-154
@@ -1014,7 +1017,10 @@ def _clamp(u, supply):
     return u
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(types.int64, KERNELS, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
+                    types.float64, MATRIX, VECTOR, MATRIX, MATRIX, MATRIX, VECTOR, VECTOR, VECTOR,
+                    VECTOR),
+         cache=True, error_model="numpy", _nrt=False)
 def _stepped_period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M,
                     work, drive, qv, vv, cv, gv):
     """RK4, ETD4, ETD2 over one period: ``n_sub`` sub-steps, each with its events."""
@@ -1128,7 +1134,9 @@ def _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv,
         work[r_out, j] -= work[W_C, j]
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(types.void(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64, types.float64,
+                    MATRIX, VECTOR, MATRIX, MATRIX, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, MATRIX),
+         cache=True, error_model="numpy", _nrt=False)
 def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M, work, drive,
                   qv, vv, cv, gv, Ms):
     """:data:`METHOD_SPLIT` over one period (see the module's docstring)."""
