@@ -36,6 +36,7 @@ from hapticlab.controllers.task_law import (
 from hapticlab.controllers.task_registry import get_task_law
 from hapticlab.device import get_preset
 from hapticlab.device.as_articulated import as_articulated
+from hapticlab.engine.articulated_plant import articulated_step
 from hapticlab.engine.articulated_run import result_from_logs, simulate_articulated
 from hapticlab.engine.articulated_setup import articulated_setup
 from hapticlab.engine.articulated_tick import _LOOP_SIGNATURE
@@ -121,8 +122,8 @@ def test_the_loops_functions_are_handles_of_its_signature():
     setup = articulated_setup(device, law, None, 0.01, PERIOD, N_SUB)
     kernels = device.mechanism.kernels
     wanted = (None, kernels.gravity_torque, kernels.forward_kinematics, kernels.jacobian,
-              law.kernel)
-    for handle, function, position in zip(setup.functions, wanted, (1, 2, 3, 4, 11),
+              law.kernel, articulated_step)
+    for handle, function, position in zip(setup.functions, wanted, (1, 2, 3, 4, 11, 31),
                                           strict=True):
         assert isinstance(handle, CompiledFunction)
         assert handle.signature() == _LOOP_SIGNATURE.args[position].signature

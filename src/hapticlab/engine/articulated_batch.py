@@ -32,6 +32,7 @@ import numba as nb
 import numpy as np
 from numba import types
 
+from ..compiled import CompiledFunction
 from ..controllers.base import KERNEL_TYPE
 from ..device.joint_sensors import initial_sensor_state
 from ..errors import ParameterError
@@ -65,14 +66,14 @@ _BATCH_SIGNATURE = types.void(
     types.int64, ap.DYNAMICS_TYPE, ap.GRAVITY_TORQUE_TYPE,
     FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, _RO2, _M3, _M2, _M3, types.int64, types.float64,
     KERNEL_TYPE, _RO2, _M2, _M3, _M2, _M3, _M3, _M3, _M3, _M3, _M4, _RO3, types.float64[::1],
-    types.int64[::1], types.boolean[::1], _M3, _M3, _M4, _M4, _M3)
+    types.int64[::1], types.boolean[::1], _M3, _M3, _M4, _M4, _M3, ap.STEP_TYPE)
 
 
 @nb.njit(_BATCH_SIGNATURE, cache=True)
 def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
                jacobian, mech_p, joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
                meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay,
-               held_start, z, noise, log_joint, log_task, log_out):
+               held_start, z, noise, log_joint, log_task, log_out, step):
     # each run is the single run's loop on its own slice; the states are the runs' own
     # (fresh copies made by the caller), so no run reads another's numbers
     for r in range(z.shape[0]):
@@ -84,7 +85,7 @@ def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
                          ramp_time[r],
                          delay[r],
                          held_start[r], z[r], noise[r], log_joint[r], log_task[r],
-                         log_out[r])
+                         log_out[r], step)
 
 
 def _shared(setup) -> tuple:
@@ -173,7 +174,8 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
         np.array([s.force_ramp_time for s in setups], dtype=np.float64),
         np.array([s.law.delay for s in setups], dtype=np.int64),
         np.array([s.held_start for s in setups], dtype=np.bool_), z,
-        _stack([s.noise for s in setups]), logs_joint, logs_task, logs_out)
+        _stack([s.noise for s in setups]), logs_joint, logs_task, logs_out,
+        CompiledFunction(ap.articulated_step, ap.STEP_TYPE))
     return [result_from_logs(s, ArticulatedLogs(logs_joint[r], logs_task[r], logs_out[r],
                                                 z[r]))
             for r, s in enumerate(setups)]

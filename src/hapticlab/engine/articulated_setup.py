@@ -52,7 +52,7 @@ from .articulated_tick import (
 )
 
 #: the loop's first-class function arguments: (position in its signature, name)
-_FUNCTION_ARGUMENTS = (1, 2, 3, 4, 11)
+_FUNCTION_ARGUMENTS = (1, 2, 3, 4, 11, 31)
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,7 @@ class ArticulatedSetup:
     noise: np.ndarray
     tau_grid: np.ndarray  # held_torque_grid's (n, grid); (n, 1) zeros off the exact path
     law_state: np.ndarray  # the law's initial state, copied for each run
-    functions: tuple  # dynamics, gravity, kinematics, Jacobian, law: CompiledFunction
+    functions: tuple  # dynamics, gravity, kinematics, Jacobian, law, step: handles
     limits: np.ndarray  # the coupled limit table
 
     def new_logs(self) -> ArticulatedLogs:
@@ -122,14 +122,14 @@ class ArticulatedSetup:
             logs = self.new_logs()
         else:
             logs.z[...] = self.z0
-        dynamics, gravity, kinematics, jacobian, kernel = self.functions
+        dynamics, gravity, kinematics, jacobian, kernel, step = self.functions
         articulated_loop(
             self.method, dynamics, gravity, kinematics, jacobian, self.mech_p, self.joint_p,
             self.limits, self.coef, self.substeps, self.period, kernel, law.packed,
             self.law_state.copy(), law.environment_table, law.new_measurement(), self.sens_p,
             initial_sensor_state(n), self.ft_p, initial_sensor_state(task), self.hand_p,
             self.hand_ticks, self.tau_grid, self.force_ramp_time, law.delay, self.held_start,
-            logs.z, self.noise, logs.joint, logs.task, logs.out)
+            logs.z, self.noise, logs.joint, logs.task, logs.out, step)
         return logs
 
 
@@ -192,10 +192,11 @@ def held_torque_grid(device, hand_p: np.ndarray, hand_grid: np.ndarray) -> np.nd
 
 def loop_functions(device, law) -> tuple:
     """The loop's first-class functions (dynamics, gravity torque, forward kinematics,
-    Jacobian, law) as :class:`CompiledFunction` handles of its signature's types."""
+    Jacobian, law, the plant's step) as :class:`CompiledFunction` handles of its
+    signature's types."""
     kernels = device.mechanism.kernels
     functions = (dynamics_kernel(device.mechanism), kernels.gravity_torque,
-                 kernels.forward_kinematics, kernels.jacobian, law.kernel)
+                 kernels.forward_kinematics, kernels.jacobian, law.kernel, ap.articulated_step)
     return tuple(CompiledFunction(f, _LOOP_SIGNATURE.args[i])
                  for f, i in zip(functions, _FUNCTION_ARGUMENTS, strict=True))
 

@@ -173,7 +173,7 @@ _LOOP_SIGNATURE = types.void(
     FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
     types.float64, KERNEL_TYPE, READONLY_VECTOR, VECTOR, MATRIX, VECTOR, MATRIX, MATRIX,
     MATRIX, MATRIX, MATRIX, TENSOR3, READONLY_MATRIX, types.float64, types.int64, types.boolean,
-    MATRIX, MATRIX, TENSOR3, TENSOR3, MATRIX)
+    MATRIX, MATRIX, TENSOR3, TENSOR3, MATRIX, ap.STEP_TYPE)
 
 
 #: the rows of :func:`articulated_loop`'s vector scratch, by name (each as wide as the
@@ -237,7 +237,8 @@ def _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, j0, stride, dr
 def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
            limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
            ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay, held_start, z, noise,
-           log_joint, log_task, log_out, out, vectors, jacobians, pending, M, work, drive):
+           log_joint, log_task, log_out, out, vectors, jacobians, pending, M, work, drive,
+           step):
     """The ticks of :func:`articulated_loop` on its scratch; allocates nothing.
 
     With the exact method (a linear mechanism, ``x = f(0) + J q``,
@@ -401,8 +402,11 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
         if exact:
             _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, g_k, stride, drive)
         else:
-            ap.articulated_step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period,
-                                z, duty, tau_ext, M, work, drive)
+            # the plant through its address (``step``, articulated_plant.articulated_step):
+            # called by name, numba links the whole plant into this function and optimises
+            # and generates it again (the tick's cold compile ~28 s of CPU)
+            step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period, z, duty,
+                 tau_ext, M, work, drive)
         for j in range(n):
             log_joint[k, _L_U, j] = drive[ap.D_VOLTAGE, j]
             log_joint[k, _L_FRICTION, j] = drive[ap.D_FRICTION, j]
@@ -415,7 +419,7 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
 def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p,
                      joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
                      meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid, ramp_time,
-                     delay, held_start, z, noise, log_joint, log_task, log_out):
+                     delay, held_start, z, noise, log_joint, log_task, log_out, step):
     """Run ``log_joint.shape[0]`` ticks (the module's docstring); ``z`` (3, n) goes from
     the initial state to the final one in place, the logs are filled in place.
 
@@ -448,4 +452,4 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
            limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
            ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay, held_start, z, noise, log_joint,
            log_task, log_out, np.zeros(log_out.shape[1]), vectors, jacobians, pending, M, work,
-           drive)
+           drive, step)
