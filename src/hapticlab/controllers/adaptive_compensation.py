@@ -43,7 +43,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 
 from ..device.sensors import CURRENT, FORCE, POSITION, VELOCITY
@@ -155,29 +154,19 @@ class AdaptiveCompensationParams(CurrentLoopParams):
         refuse_passivity_control(self, "adaptive-compensated-impedance")
 
 
-@nb.njit(cache=True, inline="always")
-def _row_dot(s, at, phi):
-    """``sum_j s[at + j] phi_j``: a row of P times phi."""
-    return s[at] * phi[0] + s[at + 1] * phi[1] + s[at + 2] * phi[2] + s[at + 3] * phi[3]
-
-
 @control_law
 def _adaptive_kernel(p, s, env, meas, out):
     x = meas[POSITION]
     v = meas[VELOCITY]
     T = p[_PERIOD]
     th = s[_S_THETA:_S_P]
+    P = s[_S_P:_S_FILT].reshape((N_THETA, N_THETA))
     f = s[_S_FILT:_S_PREV_V]  # the output filters, then the regressors' (STATE)
-    # P is read in place, row-major at s[_S_P + N_THETA i + j], and phi and P phi are
-    # tuples: no reshape or slice assignment (their shape check's error message alone
-    # took numba ~3 s to compile), no BLAS call (np.dot's dispatch), no allocation
     if s[_S_STARTED] == 0.0:
+        th[:] = p[_THETA0:_P0]
+        P[:, :] = 0.0
         for k in range(N_THETA):
-            th[k] = p[_THETA0 + k]
-        for k in range(N_THETA * N_THETA):
-            s[_S_P + k] = 0.0
-        for k in range(N_THETA):
-            s[_S_P + k * (N_THETA + 1)] = p[_P0]
+            P[k, k] = p[_P0]
         s[_S_PREV_V] = v
         s[_S_STARTED] = 1.0
     acc = (v - s[_S_PREV_V]) / T
@@ -194,29 +183,24 @@ def _adaptive_kernel(p, s, env, meas, out):
     f[2] = a_i * f[2] + (1.0 - a_i) * meas[FORCE]
     f[3] = a_h * f[3] + (1.0 - a_h) * f[2]
     y = f[1] + f[3]
+    phi = np.empty(N_THETA)
     raw = (acc, v, sgn, 1.0)
     for k in range(N_THETA):
         base = _F_REGRESSOR + 3 * k
         f[base] = a_i * f[base] + (1.0 - a_i) * raw[k]
         f[base + 1] = a_f * f[base + 1] + (1.0 - a_f) * f[base]
         f[base + 2] = a_h * f[base + 2] + (1.0 - a_h) * f[base + 1]
-    phi = (f[_F_REGRESSOR + 2], f[_F_REGRESSOR + 5], f[_F_REGRESSOR + 8],
-           f[_F_REGRESSOR + 11])
+        phi[k] = f[base + 2]
     # recursive least squares with forgetting
     lam = p[_LAMBDA]
-    Pphi = (_row_dot(s, _S_P, phi), _row_dot(s, _S_P + N_THETA, phi),
-            _row_dot(s, _S_P + 2 * N_THETA, phi), _row_dot(s, _S_P + 3 * N_THETA, phi))
-    den = lam
-    err = y
+    Pphi = P @ phi
+    gain = Pphi / (lam + phi @ Pphi)
+    err = y - phi @ th
     for k in range(N_THETA):
-        den += phi[k] * Pphi[k]
-        err -= phi[k] * th[k]
-    for k in range(N_THETA):
-        th[k] += Pphi[k] / den * err
+        th[k] += gain[k] * err
     for i in range(N_THETA):
         for j in range(N_THETA):
-            c = _S_P + N_THETA * i + j
-            s[c] = (s[c] - Pphi[i] / den * Pphi[j]) / lam
+            P[i, j] = (P[i, j] - gain[i] * Pphi[j]) / lam
 
     f_env = environment_step(env, s[environment_slots(s, env):], x, v)
     comp = 0.0
