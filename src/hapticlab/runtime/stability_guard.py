@@ -83,7 +83,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..controllers.base import kernel_address
 from ..environment import Environment
 from ..environment.objects import Button, Spring, VirtualMass, Viscous, Wall
 
@@ -252,8 +251,6 @@ class _Linearised:
         from ..analysis.sampled_loop import _OneTick
 
         self.one = _OneTick(controller)
-        # looked up once: a Jacobian calls the loop for each of its points
-        self.kernel = kernel_address(controller.kernel)
 
     def tick(self, state, force_N, held: bool):
         from ..device.sensors import MEASUREMENT_SIZE
@@ -266,7 +263,7 @@ class _Linearised:
         f = np.full(o.n_sub + 1, float(force_N))
         drive = np.zeros((1, DRIVE_LOG_SIZE))
         out = np.zeros((1, c.output_size))
-        z1 = run_loop(self.kernel, c.packed, cs, c.environment_table, o.sens_p, ss, o.plant_p,
+        z1 = run_loop(o.kernel, c.packed, cs, c.environment_table, o.sens_p, ss, o.plant_p,
                       o.phi, o.g0, o.g1, o.no_work, o.n_sub, 1 if held else 0, z, f, o.noise,
                       np.zeros((1, 3)), np.zeros((1, MEASUREMENT_SIZE)), out, drive)
         linear = (drive[0, D_SATURATED] == 0.0 and drive[0, D_CURRENT_LIMITED] == 0.0
@@ -285,7 +282,7 @@ class _Linearised:
         z = np.ascontiguousarray(state[:3], dtype=float)
         cs = np.array(state[3:3 + o.n_ctrl], dtype=float)
         ss = np.array(state[3 + o.n_ctrl:], dtype=float)
-        z1 = run_loop(self.kernel, c.packed, cs, c.environment_table, o.sens_p, ss, o.plant_p,
+        z1 = run_loop(o.kernel, c.packed, cs, c.environment_table, o.sens_p, ss, o.plant_p,
                       o.phi, o.g0, o.g1, o.no_work, o.n_sub, 0, z,
                       np.full(ticks * o.n_sub + 1, float(force_N)), np.zeros((ticks, 2)),
                       np.zeros((ticks, 3)), np.zeros((ticks, MEASUREMENT_SIZE)),
