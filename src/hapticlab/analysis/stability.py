@@ -87,7 +87,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import control as ct
 import numpy as np
 
 from ..errors import ParameterError
@@ -216,6 +215,10 @@ def _sampled_plant(mass, damping, period):
     """``(Phi, Gamma)`` of ``[x, v]_(k+1) = Phi [x, v]_k + Gamma F_k``: the plant
     ``m x'' + b x' = F`` under a zero-order hold (python-control)."""
     import warnings
+
+    # imported here: python-control and scipy.signal cost ~1 s of CPU to import, which
+    # the live view's first scene paid for bounds that never reach this function
+    import control as ct
 
     sys = ct.ss([[0.0, 1.0], [0.0, -damping / mass]], [[0.0], [1.0 / mass]], [[1.0, 0.0]],
                 [[0.0]])
