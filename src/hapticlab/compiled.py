@@ -21,6 +21,7 @@ there.
 from __future__ import annotations
 
 from numba.core import types
+from numba.extending import typeof_impl
 
 
 class CompiledFunction(types.WrapperAddressProtocol):
@@ -43,3 +44,13 @@ class CompiledFunction(types.WrapperAddressProtocol):
 
     def __reduce__(self):  # another process has its own address: it looks it up again
         return (CompiledFunction, (self.function, self.function_type))
+
+
+@typeof_impl.register(CompiledFunction)
+def _typeof_compiled(value: CompiledFunction, context) -> types.FunctionType:
+    """The handle's numba type, made once: numba's own rule for a
+    ``WrapperAddressProtocol`` builds ``FunctionType(signature)`` again on every call
+    (its name formatted from the signature's types), which was most of what a one-tick
+    call from Python still cost (``bench/bench_kernel_address.py``). The type is the one
+    the handle was made for, the same interned type numba's rule returns."""
+    return value.function_type
