@@ -389,9 +389,12 @@ def _dynamic_states(J0: np.ndarray, J1: np.ndarray | None) -> list[int]:
     while True:
         subs = [M[np.ix_(keep, keep)] for M in mats]
         eye = np.eye(len(keep))
-        drop = [i for j, i in enumerate(keep)
-                if all(np.allclose(S[j], eye[j], rtol=0.0, atol=1e-9) for S in subs)
-                or all(np.allclose(S[:, j], eye[j], rtol=0.0, atol=1e-9) for S in subs)]
+        # every row and column at once (np.allclose of each row is its row of np.isclose
+        # all true): the row-by-row test was a sixth of a live view's first scene
+        close = [np.isclose(S, eye, rtol=0.0, atol=1e-9) for S in subs]
+        constant = np.logical_and.reduce([c.all(axis=1) for c in close])
+        unread = np.logical_and.reduce([c.all(axis=0) for c in close])
+        drop = [i for j, i in enumerate(keep) if constant[j] or unread[j]]
         if not drop:
             return keep
         keep = [i for i in keep if i not in drop]
