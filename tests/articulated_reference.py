@@ -21,6 +21,13 @@ K (anchor - f(0)) + B anchor')``, re-stated here from engine/articulated_exact.p
 docstring, at each sub-step boundary of the period with a first-order hold between them
 (each joint stepped by the 1-DoF plant's kernel, ``linear_substeps``, on that period's
 ``n_sub + 1`` values); every other method holds ``J(q)^T F_hand(t_k)``.
+
+The actuator's work (``port_work``): each joint's ``sum`` of the period's work that the
+plant reports (the exact path's quadratic form, or the stepped methods' integral), booked
+at ``t_k`` before the period that follows it, from 0 at ``t_0``. ``locked``: the hand
+off and the start at ``q = 0``, the joints' clamped models (the plant's). The force
+logged at the measured TCP is that of the law's ``planes`` where it has them apart from
+its environment table (the 1-DoF route's law: none), else of its environment table.
 """
 
 import numpy as np
@@ -63,16 +70,18 @@ def _quantise(q, quanta):
 
 def reference_run(device, law, hand, duration, period, substeps=10,
                   initial_joint_angles=None, held_start=False, method=None,
-                  force_ramp_time=0.0, seed=0):
+                  force_ramp_time=0.0, seed=0, port_work=False, locked=False):
     """The run of :func:`hapticlab.engine.articulated_run.simulate_articulated`, tick by
     tick in Python; returns ``{signal name: array}``."""
     n, dim = device.dof, device.task_dim
     q0 = np.zeros(n) if initial_joint_angles is None else np.asarray(initial_joint_angles,
                                                                      dtype=float)
+    if locked:
+        hand, q0 = None, np.zeros(n)
     samples = int(round(duration / period))
     ms = law.measurement_layout
     out_layout = law.output
-    table = law.environment_table
+    table = law.planes if getattr(law, "planes", None) is not None else law.environment_table
     mech = device.mechanism
     dynamics = dynamics_kernel(mech)
     limits = ap.coupled_limit_table(device)
@@ -83,7 +92,7 @@ def reference_run(device, law, hand, duration, period, substeps=10,
     coef = np.zeros((n, ap.COEF_SIZE))
     ap.electrical_coefficients(joint_p, period / substeps, coef)
     if exact:
-        exact_coefficients(device, hand, period, substeps, coef, q0)
+        exact_coefficients(device, hand, period, substeps, coef, q0, port_work, locked)
     M = np.empty((n, n))
     work = np.zeros((ap.WORK_SIZE + n, n))
     drive = np.zeros((len(ap.DRIVE_ROWS), n))
@@ -109,7 +118,8 @@ def reference_run(device, law, hand, duration, period, substeps=10,
         ("x", dim), ("v", dim), ("f_env", dim), ("f_hand", dim), ("f_m", dim), ("q", n),
         ("qd", n), ("i", n), ("duty", n), ("q_m", n), ("qd_m", n), ("i_m", n),
         ("voltage", n), ("friction", n), ("saturated", n), ("limited", n), ("stop", n),
-        ("out", out_layout.size))}
+        ("work", n), ("out", out_layout.size))}
+    work_done = np.zeros(n)  # each joint's actuator work from t_0 to t_k
     q_prev = None
     qd_m = np.zeros(n)
     i_m = np.zeros(n)
@@ -173,7 +183,7 @@ def reference_run(device, law, hand, duration, period, substeps=10,
         for name, value in (("x", x), ("v", v), ("f_env", planes_force(table, x_m, v_m)),
                             ("f_hand", f_hand), ("f_m", f_m), ("q", q), ("qd", qd), ("i", i),
                             ("duty", duty), ("q_m", q_m), ("qd_m", qd_m), ("i_m", i_m),
-                            ("out", out)):
+                            ("work", work_done), ("out", out)):
             rec[name][k] = value
         # 4. integrate
         if tau_grid is not None:
@@ -181,7 +191,7 @@ def reference_run(device, law, hand, duration, period, substeps=10,
             for j in range(n):
                 (z[ap.Z_Q, j], z[ap.Z_V, j], z[ap.Z_I, j], drive[ap.D_VOLTAGE, j],
                  drive[ap.D_FRICTION, j], drive[ap.D_SATURATED, j], drive[ap.D_LIMITED, j],
-                 drive[ap.D_END_STOP, j], _work) = linear_substeps(
+                 drive[ap.D_END_STOP, j], drive[ap.D_WORK, j]) = linear_substeps(
                     ap._joint_model(coef, j), substeps, period, z[ap.Z_Q, j], z[ap.Z_V, j],
                     z[ap.Z_I, j], np.ascontiguousarray(tau_grid[j]), 0, stride, float(duty[j]))
         else:
@@ -192,6 +202,7 @@ def reference_run(device, law, hand, duration, period, substeps=10,
                           ("saturated", ap.D_SATURATED), ("limited", ap.D_LIMITED),
                           ("stop", ap.D_END_STOP)):
             rec[name][k] = drive[row]
+        work_done = work_done + drive[ap.D_WORK]
     axes = device.task_axes
     signals = {"time_s": np.arange(samples) * period}
     for prefix, key in (("tcp_position_m", "x"), ("tcp_velocity_m_per_s", "v"),
@@ -205,7 +216,10 @@ def reference_run(device, law, hand, duration, period, substeps=10,
                             ("friction_N_m", "friction"), ("measured_position_rad", "q_m"),
                             ("measured_velocity_rad_per_s", "qd_m"),
                             ("measured_current_A", "i_m"), ("saturated", "saturated"),
-                            ("current_limited", "limited"), ("end_stop", "stop")):
+                            ("current_limited", "limited"), ("end_stop", "stop"),
+                            ("actuator_work_J", "work")):
+            if suffix == "actuator_work_J" and not port_work:
+                continue
             signals[f"joint.{j}.{suffix}"] = rec[key][:, j]
     for c, column in enumerate(law.output.columns):
         if c < n:

@@ -123,7 +123,7 @@ def test_the_loops_functions_are_handles_of_its_signature():
     kernels = device.mechanism.kernels
     wanted = (None, kernels.gravity_torque, kernels.forward_kinematics, kernels.jacobian,
               law.kernel, articulated_step)
-    for handle, function, position in zip(setup.functions, wanted, (1, 2, 3, 4, 11, 31),
+    for handle, function, position in zip(setup.functions, wanted, (1, 2, 3, 4, 11, 33),
                                           strict=True):
         assert isinstance(handle, CompiledFunction)
         assert handle.signature() == _LOOP_SIGNATURE.args[position].signature

@@ -65,14 +65,16 @@ _M2, _M3, _M4 = types.float64[:, ::1], types.float64[:, :, ::1], types.float64[:
 _BATCH_SIGNATURE = types.void(
     types.int64, ap.DYNAMICS_TYPE, ap.GRAVITY_TORQUE_TYPE,
     FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, _RO2, _M3, _M2, _M3, types.int64, types.float64,
-    KERNEL_TYPE, _RO2, _M2, _M3, _M2, _M3, _M3, _M3, _M3, _M3, _M4, _RO3, types.float64[::1],
+    KERNEL_TYPE, _RO2, _M2, _M3, _M2, types.Array(types.int64, 1, "C", readonly=True), _M3,
+    _M3, _M3, _M3, _M3, _M3, _M4, _RO3, types.float64[::1],
     types.int64[::1], types.boolean[::1], _M3, _M3, _M4, _M4, _M3, ap.STEP_TYPE)
 
 
 @nb.njit(_BATCH_SIGNATURE, cache=True)
 def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
                jacobian, mech_p, joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
-               meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay,
+               meas, addresses, planes, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks,
+               tau_grid, ramp_time, delay,
                held_start, z, noise, log_joint, log_task, log_out, step):
     # each run is the single run's loop on its own slice; the states are the runs' own
     # (fresh copies made by the caller), so no run reads another's numbers
@@ -80,7 +82,8 @@ def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
         articulated_loop(method, dynamics, gravity_torque,
                          forward_kinematics, jacobian, mech_p[r], joint_p[r], limits, coef[r],
                          n_sub,
-                         period, law, ctrl_p[r], ctrl_s[r], env[r], meas[r], sens_p[r],
+                         period, law, ctrl_p[r], ctrl_s[r], env[r], meas[r], addresses,
+                         planes[r], sens_p[r],
                          sens_s[r], ft_p[r], ft_s[r], hand_p[r], hand_ticks[r], tau_grid[r],
                          ramp_time[r],
                          delay[r],
@@ -167,7 +170,8 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
         _stack([s.coef for s in setups]),
         first.substeps, first.period, law.kernel, ctrl_p, ctrl_s,
         _stack([s.law.environment_table for s in setups]),
-        _stack([s.law.new_measurement() for s in setups]),
+        _stack([s.law.new_measurement() for s in setups]), first.addresses,
+        _stack([s.planes for s in setups]),
         _stack([s.sens_p for s in setups]), _stack([initial_sensor_state(n) for _ in setups]),
         _stack([s.ft_p for s in setups]), _stack([initial_sensor_state(task) for _ in setups]),
         _stack([s.hand_p for s in setups]), hand_ticks, tau_grids,

@@ -109,9 +109,12 @@ def resolve_method(device, hand=None, method: str | None = None, q0=None) -> str
     return method
 
 
-def joint_linear_model(device, hand, j: int, q0=None) -> tuple[np.ndarray, np.ndarray]:
+def joint_linear_model(device, hand, j: int, q0=None,
+                       locked: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Joint ``j``'s continuous ``(A, B)`` of ``z' = A z + B [u, F]``, ``z = [q, qd, i]``,
-    the hand's ``K_q,jj`` and ``B_q,jj`` in it (the module's docstring)."""
+    the hand's ``K_q,jj`` and ``B_q,jj`` in it (the module's docstring). ``locked``: the
+    rotor clamped (``q`` and ``qd`` stay 0; only ``L di/dt = u - R i`` is left), as
+    :meth:`hapticlab.device.device.Device.linear_model` clamps a locked 1-DoF device."""
     q = np.zeros(device.dof) if q0 is None else np.asarray(q0, dtype=float)
     joint = ap.device_joint_table(device)[j]
     m = device.mass_matrix(q)[j, j]
@@ -123,28 +126,34 @@ def joint_linear_model(device, hand, j: int, q0=None) -> tuple[np.ndarray, np.nd
     L, R = joint[ap.J_L], joint[ap.J_R]
     A = np.zeros((3, 3))
     B = np.zeros((3, 2))
+    A[2, 2] = -R / L
+    B[2, 0] = 1.0 / L
+    if locked:
+        return A, B
     A[0, 1] = 1.0
     A[1, 0] = -k_q / m
     A[1, 1] = -(joint[ap.J_DAMPING] + b_q) / m
     A[1, 2] = joint[ap.J_KT] * r / m
     A[2, 1] = -joint[ap.J_KE] * r / L
-    A[2, 2] = -R / L
     B[1, 1] = 1.0 / m
-    B[2, 0] = 1.0 / L
     return A, B
 
 
-def joint_plant_parameters(device, hand, j: int, q0=None) -> np.ndarray:
+def joint_plant_parameters(device, hand, j: int, q0=None, locked: bool = False) -> np.ndarray:
     """Joint ``j``'s packed 1-DoF plant parameters (:data:`hapticlab.engine.plant_layout.
     PLANT_PARAMS`) in joint units: the weight along ``+q`` is ``-g_j`` (N m), friction
     torques, the Stribeck speed (rad/s), the joint limits (rad), the hand's ``K_q,jj``
-    and ``B_q,jj`` (for the record: the plant reads them from ``A``)."""
+    and ``B_q,jj`` (for the record: the plant reads them from ``A``). ``locked``: the
+    1-DoF rule (:func:`hapticlab.engine.plant_layout.pack_plant_parameters`): no weight,
+    no hand, and the locked flag, which skips dry friction."""
     q = np.zeros(device.dof) if q0 is None else np.asarray(q0, dtype=float)
     joint = ap.device_joint_table(device)[j]
     J = device.jacobian(q)
     K, B = _hand_matrices(hand, device.task_dim)
+    if locked:
+        K, B = np.zeros_like(K), np.zeros_like(B)
     return _PLANT.pack(
-        gravity_N=-float(device.gravity_torque(q)[j]),
+        gravity_N=0.0 if locked else -float(device.gravity_torque(q)[j]),
         coulomb_friction_N=joint[ap.J_COULOMB],
         static_friction_N=joint[ap.J_STATIC],
         stribeck_velocity_m_per_s=joint[ap.J_STRIBECK],
@@ -152,7 +161,7 @@ def joint_plant_parameters(device, hand, j: int, q0=None) -> np.ndarray:
         max_current_A=joint[ap.J_IMAX],
         hand_stiffness_N_per_m=(J.T @ K @ J)[j, j],
         hand_damping_N_s_per_m=(J.T @ B @ J)[j, j],
-        locked=0.0,
+        locked=1.0 if locked else 0.0,
         lower_end_stop_m=joint[ap.J_LOWER],
         upper_end_stop_m=joint[ap.J_UPPER],
         force_ramp_time_s=0.0)
@@ -165,15 +174,16 @@ def _flat(model) -> list[float]:
 
 
 def exact_coefficients(device, hand, period: float, substeps: int, coef: np.ndarray,
-                       q0=None, port_work: bool = False) -> None:
+                       q0=None, port_work: bool = False, locked: bool = False) -> None:
     """Write each joint's exact model for the sub-step ``period / substeps`` into
     ``coef``'s exact columns (:data:`hapticlab.engine.articulated_plant.C_EXACT` on;
     ``coef`` is :data:`~hapticlab.engine.articulated_plant.COEF_SIZE` wide), with its
-    port-work form where ``port_work`` (else the period's work is 0). A discretisation
-    that is not finite is refused."""
+    port-work form where ``port_work`` (else the period's work is 0), clamped where
+    ``locked`` (:func:`joint_linear_model`). A discretisation that is not finite is
+    refused."""
     h = period / substeps
     for j in range(device.dof):
-        A, B = joint_linear_model(device, hand, j, q0)
+        A, B = joint_linear_model(device, hand, j, q0, locked)
         phi, g0, g1 = first_order_hold(A, B, h)
         if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(g0))
                 and np.all(np.isfinite(g1))):
@@ -183,5 +193,6 @@ def exact_coefficients(device, hand, period: float, substeps: int, coef: np.ndar
         joint = ap.device_joint_table(device)[j]
         gram = (port_work_gramian(A, B, joint[ap.J_KT] * joint[ap.J_RATIO], h) if port_work
                 else NO_WORK)
-        model = _model_of(joint_plant_parameters(device, hand, j, q0), phi, g0, g1, gram)
+        model = _model_of(joint_plant_parameters(device, hand, j, q0, locked), phi, g0, g1,
+                          gram)
         coef[j, ap.C_EXACT:ap.COEF_SIZE] = _flat(model)

@@ -58,7 +58,8 @@ from .result import SimulationResult
 def simulate_articulated(device, law, hand, duration: float, period: float,
                          substeps: int = 10, initial_joint_angles=None,
                          held_start: bool = False, method: str | None = None,
-                         force_ramp_time: float = 0.0, seed: int = 0) -> SimulationResult:
+                         force_ramp_time: float = 0.0, seed: int = 0,
+                         port_work: bool = False, locked: bool = False) -> SimulationResult:
     """Run an :class:`~hapticlab.device.articulated.ArticulatedDevice` under ``law`` (a
     :class:`~hapticlab.controllers.task_law.TaskLaw`, whose environment table holds the
     planes and whose ``delay`` is the computation delay; see the module's docstring).
@@ -67,7 +68,11 @@ def simulate_articulated(device, law, hand, duration: float, period: float,
     drives at rest (``u / R``, the direct drive's steady current), a device already
     holding its posture; otherwise every current starts at 0 and the first millisecond
     lags by ``L / R``. ``force_ramp_time``: the start ramp (s, 0 = none); ``seed``: the
-    sensors' noise.
+    sensors' noise; ``port_work``: give each joint's cumulative actuator work
+    ``joint.<j>.actuator_work_J`` (``int_0^t_k k_t r i qd dt``; on the exact path its
+    exact quadratic form, :mod:`hapticlab.engine.port_work`, as the 1-DoF engine's
+    ``actuator_work_J``); ``locked``: the rotors clamped (no weight, no hand; the exact
+    method only, :func:`.articulated_setup.articulated_setup`).
 
     Signals: ``tcp_position_m.<axis>``, ``tcp_velocity_m_per_s.<axis>`` (the true TCP),
     ``environment_force_N.<axis>`` (the planes' force at the measured TCP),
@@ -76,11 +81,12 @@ def simulate_articulated(device, law, hand, duration: float, period: float,
     ``.duty`` (held), ``.duty_command`` (the law's, before the ramp and the delay),
     ``.voltage_V``, ``.friction_N_m``, ``.measured_position_rad``,
     ``.measured_velocity_rad_per_s``, ``.measured_current_A``, ``.saturated``,
-    ``.current_limited``, ``.end_stop``, and the law's internal signals as
-    ``controller.<column>``.
+    ``.current_limited``, ``.end_stop`` (``.actuator_work_J`` with ``port_work``), and the
+    law's internal signals as ``controller.<column>``.
     """
     setup = articulated_setup(device, law, hand, duration, period, substeps,
-                              initial_joint_angles, held_start, method, force_ramp_time, seed)
+                              initial_joint_angles, held_start, method, force_ramp_time, seed,
+                              port_work, locked)
     logs = setup.run()
     return result_from_logs(setup, logs)
 
@@ -100,6 +106,8 @@ def result_from_logs(setup, logs) -> SimulationResult:
     rows = JOINT_LOG.sized()
     for j in range(device.dof):
         for name in rows.names:
+            if name == "actuator_work_J" and not setup.port_work:
+                continue
             signals[f"joint.{j}.{name}"] = logs.joint[:, rows.offset(name), j].copy()
     n_duty = law.output.field_size("duty")
     for j in range(n_duty):

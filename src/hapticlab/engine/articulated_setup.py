@@ -49,10 +49,11 @@ from .articulated_tick import (
     JOINT_LOG_SIZE,
     TASK_LOG_SIZE,
     articulated_loop,
+    measurement_addresses,
 )
 
 #: the loop's first-class function arguments: (position in its signature, name)
-_FUNCTION_ARGUMENTS = (1, 2, 3, 4, 11, 31)
+_FUNCTION_ARGUMENTS = (1, 2, 3, 4, 11, 33)
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,10 @@ class ArticulatedSetup:
     law_state: np.ndarray  # the law's initial state, copied for each run
     functions: tuple  # dynamics, gravity, kinematics, Jacobian, law, step: handles
     limits: np.ndarray  # the coupled limit table
+    addresses: np.ndarray  # the tick's measurement addresses (articulated_tick.TICK_ADDRESS)
+    planes: np.ndarray  # the planes whose force the tick logs (tick_planes)
+    port_work: bool  # the exact path integrates the port work (other methods always do)
+    locked: bool  # the rotors clamped: q = qd = 0, no weight, no hand (exact path only)
 
     def new_logs(self) -> ArticulatedLogs:
         """Zeroed logs for one run, carved out of one buffer (as the 1-DoF engine's
@@ -126,10 +131,11 @@ class ArticulatedSetup:
         articulated_loop(
             self.method, dynamics, gravity, kinematics, jacobian, self.mech_p, self.joint_p,
             self.limits, self.coef, self.substeps, self.period, kernel, law.packed,
-            self.law_state.copy(), law.environment_table, law.new_measurement(), self.sens_p,
-            initial_sensor_state(n), self.ft_p, initial_sensor_state(task), self.hand_p,
-            self.hand_ticks, self.tau_grid, self.force_ramp_time, law.delay, self.held_start,
-            logs.z, self.noise, logs.joint, logs.task, logs.out, step)
+            self.law_state.copy(), law.environment_table, law.new_measurement(),
+            self.addresses, self.planes, self.sens_p, initial_sensor_state(n), self.ft_p,
+            initial_sensor_state(task), self.hand_p, self.hand_ticks, self.tau_grid,
+            self.force_ramp_time, law.delay, self.held_start, logs.z, self.noise, logs.joint,
+            logs.task, logs.out, step)
         return logs
 
 
@@ -190,6 +196,15 @@ def held_torque_grid(device, hand_p: np.ndarray, hand_grid: np.ndarray) -> np.nd
     return tau
 
 
+def tick_planes(law) -> np.ndarray:
+    """The plane table whose force the tick logs (``environment_force_N``): a law's own
+    ``planes`` where it declares them apart from its environment table (the 1-DoF route's
+    law, whose table holds 1-D objects: none), else its environment table (an n-joint law's
+    holds its planes)."""
+    planes = getattr(law, "planes", None)
+    return law.environment_table if planes is None else planes
+
+
 def loop_functions(device, law) -> tuple:
     """The loop's first-class functions (dynamics, gravity torque, forward kinematics,
     Jacobian, law, the plant's step) as :class:`CompiledFunction` handles of its
@@ -224,20 +239,31 @@ def check_run(device, law, hand, period, initial_joint_angles) -> np.ndarray:
 def articulated_setup(device, law, hand, duration: float, period: float, substeps: int = 10,
                       initial_joint_angles=None, held_start: bool = False,
                       method: str | None = None, force_ramp_time: float = 0.0,
-                      seed: int = 0) -> ArticulatedSetup:
+                      seed: int = 0, port_work: bool = False,
+                      locked: bool = False) -> ArticulatedSetup:
     """The set-up of one n-joint run (arguments: :func:`.articulated_run.simulate_articulated`).
 
     ``method`` None: ``exact`` for a linear, decoupled mechanism (the slider of a 1-DoF
     device, :func:`.articulated_exact.resolve_method`), ``rk4`` otherwise; ``exact`` named
     where it does not apply is refused. The coefficient table is made wide enough for
     every method (:data:`.articulated_plant.COEF_SIZE`); the exact method's joint models
-    are written into it here, without the port work (the tick does not log it)."""
+    are written into it here, with their port-work form where ``port_work`` (the tick
+    logs each joint's cumulative work, ``actuator_work_J``; the other methods integrate
+    it always). ``locked``: every rotor clamped at ``q = 0`` (a locked-rotor current
+    test, the 1-DoF ``Simulation.locked``): no weight and no hand (the hand is taken
+    off), the exact method only."""
     n, task = device.dof, device.task_dim
     q0 = check_run(device, law, hand, period, initial_joint_angles)
+    if locked:
+        hand, q0 = None, np.zeros(n)
     substeps = int(check_number("simulation.substeps", substeps, {"ge": 1, "integer": True}))
     samples = tick_count(duration, period, substeps)
     name = resolve_method(device, hand, method, q0)
     code = ap.METHODS[name]
+    if locked and code != ap.METHOD_EXACT:
+        raise ParameterError(f"simulation.locked = true is not allowed with simulation.method "
+                             f"= {name!r}: a locked run needs the exact method (a linear, "
+                             "decoupled mechanism)")
     ramp = float(check_number("simulation.force_ramp_time", force_ramp_time,
                               {"ge": 0.0, "unit": "s"}))
     seed = int(check_number("simulation.seed", seed, {"ge": 0, "integer": True}))
@@ -245,7 +271,7 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
     coef = np.zeros((n, ap.COEF_SIZE))
     ap.electrical_coefficients(joint_p, period / substeps, coef)
     if code == ap.METHOD_EXACT:
-        exact_coefficients(device, hand, period, substeps, coef, q0)
+        exact_coefficients(device, hand, period, substeps, coef, q0, port_work, locked)
     z0 = np.zeros((3, n))
     z0[ap.Z_Q] = q0
     noise = (np.random.default_rng(seed).standard_normal((samples, n + task))
@@ -263,4 +289,11 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
         device.mechanism.parameters(), joint_p, coef, joint_sensor_parameters(device, period),
         force_sensor_parameters(device, period), hand_p, hand_grid, hand_ticks, ramp,
         bool(held_start), z0, noise, tau_grid, law_state, loop_functions(device, law),
-        ap.coupled_limit_table(device))
+        ap.coupled_limit_table(device), _read_only(measurement_addresses(law.measurement_layout)),
+        np.ascontiguousarray(tick_planes(law), dtype=np.float64), bool(port_work),
+        bool(locked))
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array

@@ -1,5 +1,6 @@
 """The n-joint tick, compiled: sensors, kinematic measurement, law, ramp, delay, hand,
-plant, for every tick of a run in one call (:func:`articulated_loop`).
+plant, for every tick of a run in one call (:func:`articulated_loop`); the planes' force
+at the measured TCP and each joint's cumulative actuator work are logged.
 
 The n-joint form of :func:`hapticlab.engine.tick.run_loop`, in its order and with its
 timing (that module's docstring): at ``t_k = k T``
@@ -20,8 +21,10 @@ timing (that module's docstring): at ``t_k = k T``
    ``v_m = J(q_m) qd_m``, ``J(q_m)``, ``g(q_m)`` (the mechanism's kernels, first-class
    functions; with the exact method, whose mechanism is linear, ``f(0)``, ``J`` and ``g``
    are evaluated once before the first tick and ``x = f(0) + J q`` is summed in the tick,
-   at ``q`` and at ``q_m``), all written where the law's address header says
-   (:data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`);
+   at ``q`` and at ``q_m``), each written where the tick's own address array says
+   (:data:`TICK_ADDRESS`: one entry per field of
+   :data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`, so that a law of any
+   measurement layout runs, a 1-DoF kernel at n = 1 among them, :mod:`.one_dof_route`);
 3. *control*: the law's kernel (:data:`hapticlab.controllers.base.KERNEL_TYPE`); its
    duties ``out[0:n]`` scaled by the start ramp ``min(1, t_k / T_r)`` when made
    (:func:`hapticlab.engine.tick.start_ramp`'s rule), then each joint's delay line
@@ -65,17 +68,7 @@ import numpy as np
 from numba import types
 
 from ..controllers.base import KERNEL_TYPE, MATRIX, READONLY_VECTOR, VECTOR
-from ..controllers.task_law import (
-    A_CURRENT,
-    A_FORCE,
-    A_GRAVITY_TORQUE,
-    A_JACOBIAN,
-    A_JOINT_POSITION,
-    A_JOINT_VELOCITY,
-    A_TCP_POSITION,
-    A_TCP_VELOCITY,
-    A_TIME,
-)
+from ..controllers.task_law import TASK_MEASUREMENT
 from ..device.amplifier import duty_to_voltage
 from ..device.sensors import (
     CURRENT,
@@ -107,6 +100,8 @@ JOINT_LOG = Layout.declare(
     ("saturated", (), "1 if the duty was beyond [-1, 1]"),
     ("current_limited", (), "1 if the amplifier limited the current"),
     ("end_stop", (), "1 if the joint was at an end stop"),
+    ("actuator_work_J", (), "int_0^t_k k_t r i qd dt, the motor's work on the joint "
+                            "(cumulative; 0 on the exact path without its port-work form)"),
     name="n-joint tick log, per joint")
 #: one tick's task-space log: ``log_task[k, row, a]``
 TASK_LOG = Layout.declare(
@@ -143,6 +138,7 @@ _L_IM = _JL.offset("measured_current_A")
 _L_SAT = _JL.offset("saturated")
 _L_LIMITED = _JL.offset("current_limited")
 _L_STOP = _JL.offset("end_stop")
+_L_WORK = _JL.offset("actuator_work_J")
 JOINT_LOG_SIZE = _JL.size
 _TL = TASK_LOG.sized()
 _L_X = _TL.offset("tcp_position_m")
@@ -162,17 +158,50 @@ _M_ANCHOR = _HM.offset("anchor_m")
 _M_RATE = _HM.offset("anchor_velocity_m_per_s")
 HAND_MOTION_SIZE = _HM.size
 
+#: where the tick writes each measured quantity in the law's measurement buffer: the
+#: tick's own address array, ``addresses[row]`` (:func:`measurement_addresses`), one row
+#: per field of :data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`, in its order
+TICK_ADDRESS = Layout.declare(
+    *((f"{f.name}_at", (), f"where {f.name} begins in the law's measurement")
+      for f in TASK_MEASUREMENT.fields),
+    name="n-joint tick measurement addresses")
+_TA = TICK_ADDRESS.sized()
+(_AT_TIME, _AT_Q, _AT_QD, _AT_I, _AT_F, _AT_X, _AT_V, _AT_J, _AT_G) = (
+    _TA.offset(f"{f.name}_at") for f in TASK_MEASUREMENT.fields)
+
+
+def measurement_addresses(layout) -> np.ndarray:
+    """The tick's :data:`TICK_ADDRESS` array for a law whose measurement buffer is laid out
+    by ``layout`` (a sized layout holding every field of ``TASK_MEASUREMENT`` by name, in
+    any order: an n-joint law's ``TASK_MEASUREMENT`` itself, or the 1-DoF route's, which
+    puts the 1-DoF measurement's fields first, :mod:`.one_dof_route`), each field's offset
+    by name. Why an array of the tick's own, not the law's address header: a law of
+    another contract (a 1-DoF kernel, a plug-in law) has no header, and its measurement
+    is not laid out as an n-joint law's."""
+    sizes = {"n": layout.field_size("joint_position_rad"),
+             "task": layout.field_size("tcp_position_m")}
+    want = TASK_MEASUREMENT.sized(**sizes)
+    for f in TASK_MEASUREMENT.fields:
+        if layout.field_size(f.name) != want.field_size(f.name):
+            raise ValueError(f"measurement layout {layout.name!r}: field {f.name!r} has "
+                             f"{layout.field_size(f.name)} entries, the tick writes "
+                             f"{want.field_size(f.name)}")
+    return np.array([layout.offset(f.name) for f in TASK_MEASUREMENT.fields], dtype=np.int64)
+
+
 #: ``forward_kinematics(p, q, x)`` and ``jacobian(p, q, J)`` as first-class functions
 FORWARD_KINEMATICS_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, VECTOR))
 JACOBIAN_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, MATRIX))
 TENSOR3 = types.float64[:, :, ::1]
 READONLY_MATRIX = types.Array(types.float64, 2, "C", readonly=True)
+INDEX_VECTOR = types.Array(types.int64, 1, "C", readonly=True)
 
 _LOOP_SIGNATURE = types.void(
     types.int64, ap.DYNAMICS_TYPE, ap.GRAVITY_TORQUE_TYPE,
     FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
-    types.float64, KERNEL_TYPE, READONLY_VECTOR, VECTOR, MATRIX, VECTOR, MATRIX, MATRIX,
-    MATRIX, MATRIX, MATRIX, TENSOR3, READONLY_MATRIX, types.float64, types.int64, types.boolean,
+    types.float64, KERNEL_TYPE, READONLY_VECTOR, VECTOR, MATRIX, VECTOR, INDEX_VECTOR,
+    MATRIX, MATRIX, MATRIX, MATRIX, MATRIX, MATRIX, TENSOR3, READONLY_MATRIX, types.float64,
+    types.int64, types.boolean,
     MATRIX, MATRIX, TENSOR3, TENSOR3, MATRIX, ap.STEP_TYPE)
 
 
@@ -185,11 +214,12 @@ _SCRATCH = Layout.declare(
     ("v_m", (), "J(q_m) qd_m"), ("f_hand", (), "F_hand"), ("f_env", (), "F_env(x_m, v_m)"),
     ("duty", (), "each joint's duty held"), ("tau_ext", (), "the held joint torque"),
     ("x_zero", (), "f(0), the exact method's"), ("zeros", (), "q = 0, never written"),
+    ("work", (), "each joint's actuator work up to t_k"),
     name="n-joint tick scratch rows")
 _SC = _SCRATCH.sized()
 _SCRATCH_ROWS = _SC.size
 (_R_RAW, _R_ONE, _R_Q, _R_QD, _R_QM, _R_GM, _R_X, _R_V, _R_XM, _R_VM, _R_FHAND, _R_FENV,
- _R_DUTY, _R_TAU, _R_XZERO, _R_ZEROS) = (_SC.offset(f.name) for f in _SCRATCH.fields)
+ _R_DUTY, _R_TAU, _R_XZERO, _R_ZEROS, _R_WORK) = (_SC.offset(f.name) for f in _SCRATCH.fields)
 
 
 @nb.njit(inline="always")
@@ -235,10 +265,10 @@ def _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, j0, stride, dr
 
 @nb.njit(cache=True, error_model="numpy", _nrt=False)
 def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
-           limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
-           ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay, held_start, z, noise,
-           log_joint, log_task, log_out, out, vectors, jacobians, pending, M, work, drive,
-           step):
+           limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, addresses, planes,
+           sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay,
+           held_start, z, noise, log_joint, log_task, log_out, out, vectors, jacobians,
+           pending, M, work, drive, step):
     """The ticks of :func:`articulated_loop` on its scratch; allocates nothing.
 
     With the exact method (a linear mechanism, ``x = f(0) + J q``,
@@ -259,15 +289,15 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
     task = hand_p.shape[1]
     stride = 1 if tau_grid.shape[1] > 1 else 0
     moving = hand_ticks.shape[0] > 1
-    at_t = int(ctrl_p[A_TIME])
-    at_q = int(ctrl_p[A_JOINT_POSITION])
-    at_qd = int(ctrl_p[A_JOINT_VELOCITY])
-    at_i = int(ctrl_p[A_CURRENT])
-    at_f = int(ctrl_p[A_FORCE])
-    at_x = int(ctrl_p[A_TCP_POSITION])
-    at_v = int(ctrl_p[A_TCP_VELOCITY])
-    at_j = int(ctrl_p[A_JACOBIAN])
-    at_g = int(ctrl_p[A_GRAVITY_TORQUE])
+    at_t = addresses[_AT_TIME]
+    at_q = addresses[_AT_Q]
+    at_qd = addresses[_AT_QD]
+    at_i = addresses[_AT_I]
+    at_f = addresses[_AT_F]
+    at_x = addresses[_AT_X]
+    at_v = addresses[_AT_V]
+    at_j = addresses[_AT_J]
+    at_g = addresses[_AT_G]
     raw = vectors[_R_RAW]
     one = vectors[_R_ONE]
     q = vectors[_R_Q, :n]
@@ -283,6 +313,9 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
     duty = vectors[_R_DUTY, :n]
     tau_ext = vectors[_R_TAU, :n]
     x_zero = vectors[_R_XZERO, :task]
+    work_sum = vectors[_R_WORK, :n]
+    for j in range(n):
+        work_sum[j] = 0.0
     J = jacobians[0]
     J_m = jacobians[1]
     # the exact method: a linear mechanism's f(0), J and g, once; the tick holds only
@@ -382,8 +415,9 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
                 for a in range(task):
                     tau += J[a, j] * f_hand[a]
                 tau_ext[j] = tau
-        planes_force_into(env, x_m, v_m, f_env)
+        planes_force_into(planes, x_m, v_m, f_env)
         for j in range(n):
+            log_joint[k, _L_WORK, j] = work_sum[j]
             log_joint[k, _L_Q, j] = q[j]
             log_joint[k, _L_QD, j] = qd[j]
             log_joint[k, _L_I, j] = z[ap.Z_I, j]
@@ -413,13 +447,15 @@ def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_
             log_joint[k, _L_SAT, j] = drive[ap.D_SATURATED, j]
             log_joint[k, _L_LIMITED, j] = drive[ap.D_LIMITED, j]
             log_joint[k, _L_STOP, j] = drive[ap.D_END_STOP, j]
+            work_sum[j] += drive[ap.D_WORK, j]
 
 
 @nb.njit(_LOOP_SIGNATURE, cache=True)
 def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p,
                      joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
-                     meas, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid, ramp_time,
-                     delay, held_start, z, noise, log_joint, log_task, log_out, step):
+                     meas, addresses, planes, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks,
+                     tau_grid, ramp_time, delay, held_start, z, noise, log_joint, log_task,
+                     log_out, step):
     """Run ``log_joint.shape[0]`` ticks (the module's docstring); ``z`` (3, n) goes from
     the initial state to the final one in place, the logs are filled in place.
 
@@ -432,9 +468,13 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
     (:func:`hapticlab.engine.articulated_setup.held_torque_grid`), unread by the other
     methods (any (n, 1));
     ``noise``: (ticks, n + task) standard normal draws, joint ``j``'s current noise in
-    column ``j``, the F/T axis ``a``'s in column ``n + a``; ``ctrl_p`` starts with the
-    law's address header, which says where each measured quantity goes in ``meas`` (the
-    law's measurement buffer, :data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`).
+    column ``j``, the F/T axis ``a``'s in column ``n + a``; ``addresses``
+    (:data:`TICK_ADDRESS`, :func:`measurement_addresses`) says where each measured quantity
+    goes in ``meas``, the law's measurement buffer (an n-joint law's
+    :data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`, or the 1-DoF route's);
+    ``planes``: the plane table (:data:`hapticlab.environment.plane.PLANE_ROW` rows) whose
+    force at the measured TCP is logged (an n-joint law's environment table; the 1-DoF
+    route's holds none: its law renders 1-D objects, named after the run).
 
     This function allocates the run's scratch, once, and hands it to :func:`_ticks`,
     which runs every tick without reference counting (``_nrt=False``, as the plant's
@@ -449,7 +489,7 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
     work = np.zeros((ap.WORK_SIZE + n, n))
     drive = np.zeros((len(ap.DRIVE_ROWS), n))
     _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
-           limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, sens_p, sens_s, ft_p,
-           ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay, held_start, z, noise, log_joint,
-           log_task, log_out, np.zeros(log_out.shape[1]), vectors, jacobians, pending, M, work,
-           drive, step)
+           limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, addresses, planes,
+           sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay,
+           held_start, z, noise, log_joint, log_task, log_out, np.zeros(log_out.shape[1]),
+           vectors, jacobians, pending, M, work, drive, step)
