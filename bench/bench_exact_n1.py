@@ -18,7 +18,11 @@ the median taken:
 * ``n_joint_rk4``: the same tick with RK4 (what it cost before the exact method);
 * ``n_joint_exact_sine``: ``n_joint_exact`` with the file's sine hand as the task-space
   hand's moving anchor (its table read on the sub-step grid, stride 1: the route's real
-  case), against ``one_dof_sine``.
+  case), against ``one_dof_sine``;
+* ``route`` and ``route_sine``: the 1-DoF run itself on the n-joint tick
+  (:func:`hapticlab.engine.one_dof_route.one_dof_setup`: the 1-DoF law's own kernel,
+  its 1-D walls, the 1-DoF operator as the task-space hand), held and with the sine
+  hand, against ``one_dof`` and ``one_dof_sine``: what ``simulate`` would cost routed.
 
 Like for like: each contender runs on inputs made once and writes logs made once (the
 1-DoF loop's ``LoopInputs`` holds its logs; the n-joint contenders run
@@ -63,6 +67,7 @@ from hapticlab.controllers.task_registry import get_task_law
 from hapticlab.device.as_articulated import as_articulated
 from hapticlab.engine.articulated_setup import articulated_setup
 from hapticlab.engine.articulated_tick import _L_FM, _L_IM, _L_QDM, _L_QM
+from hapticlab.engine.one_dof_route import one_dof_setup
 from hapticlab.engine.simulate import loop_inputs
 from hapticlab.engine.tick import run_loop
 from hapticlab.environment.plane import Plane, planes_table
@@ -160,6 +165,12 @@ def contenders(duration: float, architecture: str | None = None) -> tuple[dict, 
     dx = float(np.max(np.abs(logs.task[:, 0, 0] - one.log_state[:, 0])))
     run_loop(*one_sine.arguments())
     dx_sine = float(np.max(np.abs(exact_sine.run().task[:, 0, 0] - one_sine.log_state[:, 0])))
+    route = one_dof_setup(held.device, held.controller(), held.operator, held.simulation)
+    route_sine = one_dof_setup(sine.device, sine.controller(), sine.operator,
+                               sine.simulation)
+    dx_route = float(np.max(np.abs(route.run().task[:, 0, 0] - one.log_state[:, 0])))
+    dx_route = max(dx_route, float(np.max(np.abs(route_sine.run().task[:, 0, 0]
+                                                 - one_sine.log_state[:, 0]))))
     args = one.arguments()
     rows_one = np.ascontiguousarray(one.log_meas)
     rows_n = n_joint_measurements(law, logs, held.device.ratio, held.period)
@@ -172,13 +183,16 @@ def contenders(duration: float, architecture: str | None = None) -> tuple[dict, 
             "law_n_joint": (law.kernel, *n_joint_law), "law_null_n": (law_null, *n_joint_law)}
     # each contender writes logs made once, as the 1-DoF loop's LoopInputs holds its own
     held_logs, rk4_logs, sine_logs = exact.new_logs(), rk4.new_logs(), exact_sine.new_logs()
+    route_logs, route_sine_logs = route.new_logs(), route_sine.new_logs()
     return {
         "one_dof": lambda: run_loop(*one.arguments()),
         "one_dof_sine": lambda: run_loop(*one_sine.arguments()),
         "n_joint_exact": lambda: exact.run(held_logs),
         "n_joint_rk4": lambda: rk4.run(rk4_logs),
         "n_joint_exact_sine": lambda: exact_sine.run(sine_logs),
-    }, (dx, dx_sine), laws
+        "route": lambda: route.run(route_logs),
+        "route_sine": lambda: route_sine.run(route_sine_logs),
+    }, (dx, dx_sine, dx_route), laws
 
 
 def time_laws(laws: dict, reps: int, rounds: int) -> dict[str, float]:
@@ -212,7 +226,7 @@ def main() -> None:
                         help="another law than wall.toml's (its defaults; the device gains "
                              "an F/T sensor)")
     args = parser.parse_args()
-    runs, (dx, dx_sine), laws = contenders(args.duration, args.architecture)
+    runs, (dx, dx_sine, dx_route), laws = contenders(args.duration, args.architecture)
     for run in runs.values():  # compile, or load the caches, outside the timing
         run()
     times: dict[str, list[float]] = {name: [] for name in runs}
@@ -226,10 +240,10 @@ def main() -> None:
     print(f"wall.toml ({args.architecture or 'its own law'}), hand held, {args.duration:g} s "
           "at 1 kHz x 10 sub-steps, "
           f"{args.rounds} interleaved rounds (median); max |dx| exact twin vs 1-DoF: "
-          f"{dx:.3g} m, sine twins: {dx_sine:.3g} m")
+          f"{dx:.3g} m, sine twins: {dx_sine:.3g} m, the routed 1-DoF runs: {dx_route:.3g} m")
     for name, seconds in median.items():
         # the sine hand's contender against the 1-DoF loop with the same hand
-        twin = "one_dof_sine" if name == "n_joint_exact_sine" else "one_dof"
+        twin = "one_dof_sine" if name in ("n_joint_exact_sine", "route_sine") else "one_dof"
         print(f"  {name:18s} {1e3 * seconds:9.2f} ms CPU  {args.duration / seconds:9.0f}x real "
               f"time  ratio to {twin:12s} {seconds / median[twin]:6.3f}   least "
               f"{1e3 * least[name]:7.2f} ms, ratio {least[name] / least[twin]:6.3f}")

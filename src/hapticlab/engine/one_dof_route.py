@@ -1,0 +1,206 @@
+"""The 1-DoF run on the n-joint tick: any 1-DoF law, device, environment and hand at n = 1.
+
+Issue 20 asks for one tick, with n = 1 reproducing the 1-DoF runs. This module runs a
+1-DoF :class:`~hapticlab.engine.simulation.Simulation` of a 1-DoF
+:class:`~hapticlab.controllers.base.Controller` (any of the registry's architectures, or
+a user's plug-in law: :mod:`hapticlab.controllers.base`'s kernel contract) on
+:func:`hapticlab.engine.articulated_tick.articulated_loop`, and names its signals as
+:func:`hapticlab.engine.simulate.simulate` does. What it composes:
+
+* the device as one joint (:func:`hapticlab.device.as_articulated.as_articulated`: the
+  motor shaft ``q``, the linear slider ``x = P q``), integrated by the exact method, whose
+  joint model is the 1-DoF device's ``(A, B)`` in joint units, stepped by the 1-DoF
+  plant's own kernel (:mod:`.linear_plant`, :mod:`.articulated_exact`); a locked run
+  clamps that model as :meth:`hapticlab.device.device.Device.linear_model` does;
+* the hand: a :class:`~hapticlab.operator.HandOperator` (``F_ref = k x_h + b xdot_h``)
+  as the :class:`~hapticlab.operator.TaskSpaceHand` of anchor ``x_h``, ``K = k``, ``B =
+  b``; a :class:`~hapticlab.operator.ForceOperator` as its ``force``;
+* the law, through :class:`OneDofLaw`: the 1-DoF kernel with its own packed parameters,
+  state and environment table (its 1-D objects, rendered by the kernel as in the 1-DoF
+  loop), and a measurement buffer laid out by :data:`ROUTE_MEASUREMENT`: the 1-DoF
+  measurement (:data:`hapticlab.device.sensors.MEASUREMENT` at n = 1, ``time``,
+  ``position``, ``velocity``, ``current``, ``force``) first, where the tick writes ``t_k``,
+  ``x_m = P q_m``, ``v_m = P qd_m``, the current and the F/T reading, then the joint's
+  own quantities, which a 1-DoF kernel does not read. The tick finds them through its
+  address array (:func:`hapticlab.engine.articulated_tick.measurement_addresses`), so no
+  law needs an address header.
+
+Where the two ticks differ, to round-off only (tests/test_one_dof_route.py compares every
+golden case with the b215c8a runs, tests/golden/make_golden.py): the state in joint units
+(the transition matrices of ``z_q = S^-1 z_x``, ``S = diag(P, P, 1)``), the encoder read
+as ``floor(q / dq) dq`` times ``P`` against ``floor(x / dx) dx``, the velocity's backward
+difference in joint units, the hand's reference through ``P`` (``P (k x_h + b xdot_h)``
+against ``k x_h + b xdot_h``) and its force ``K (x_h - x) + B (xdot_h - v)`` against
+``F_ref - k x - b v``, the port work's form in joint units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..controllers.base import Controller
+from ..controllers.task_law import task_output_layout
+from ..device.as_articulated import as_articulated
+from ..device.device import Device
+from ..device.sensors import CURRENT, FORCE, MEASUREMENT, POSITION, TIME, VELOCITY
+from ..environment import environment_forces
+from ..environment.plane import PLANE_ROW
+from ..layout import Layout
+from ..operator import ForceOperator, HandOperator, TaskSpaceHand
+from .articulated_setup import ArticulatedSetup, articulated_setup
+from .articulated_tick import JOINT_LOG, TASK_LOG
+from .result import SimulationResult
+from .setup import check_initial_position, run_delay
+from .simulation import Simulation
+
+#: the 1-DoF route's measurement buffer: the 1-DoF law's measurement first (the offsets
+#: its kernel reads, :data:`hapticlab.device.sensors.MEASUREMENT`), under the n-joint
+#: tick's names (:data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`), then what the
+#: tick also writes and a 1-DoF law does not read
+ROUTE_MEASUREMENT = Layout.declare(
+    ("time", (), "sample time t_k (s): the 1-DoF measurement's time"),
+    ("tcp_position_m", ("task",), "x_m = P q_m (m): the 1-DoF measurement's position"),
+    ("tcp_velocity_m_per_s", ("task",), "v_m = P qd_m (m/s): the 1-DoF measurement's velocity"),
+    ("current_A", ("n",), "the filtered current (A): the 1-DoF measurement's current"),
+    ("force_N", ("task",), "the F/T reading (N), NaN without one: the 1-DoF measurement's force"),
+    ("joint_position_rad", ("n",), "q_m (rad), not read by a 1-DoF law"),
+    ("joint_velocity_rad_per_s", ("n",), "qd_m (rad/s), not read by a 1-DoF law"),
+    ("jacobian", ("task", "n"), "J = P (m/rad), not read by a 1-DoF law"),
+    ("gravity_torque_N_m", ("n",), "g (N*m), not read by a 1-DoF law"),
+    name="1-DoF route measurement")
+_RM = ROUTE_MEASUREMENT.sized(n=1, task=1)  # shaped as TASK_MEASUREMENT's fields, at n = 1
+# the 1-DoF kernel reads its measurement by the sensors' offsets: they must be these
+_ONE = MEASUREMENT.sized(n=1)
+assert [_RM.offset(name) for name in ("time", "tcp_position_m", "tcp_velocity_m_per_s",
+                                      "current_A", "force_N")] == [
+    TIME, POSITION, VELOCITY, CURRENT, FORCE] and _ONE.size == 5, "1-DoF measurement moved"
+
+
+class OneDofLaw:
+    """A 1-DoF :class:`~hapticlab.controllers.base.Controller` as the n-joint tick's law at
+    n = 1 (the module's docstring): its kernel, packed parameters, state, environment
+    table and delay, a :data:`ROUTE_MEASUREMENT` buffer, no planes (its environment is
+    the kernel's 1-D objects), and an output of the duty then its internal signals."""
+
+    def __init__(self, controller: Controller, device) -> None:
+        self.controller = controller
+        self.device = device
+        self.name = controller.name
+        self.period = controller.period
+        self.delay = controller.delay
+        self.kernel = controller.kernel
+        self.packed = controller.packed
+        self.environment_table = controller.environment_table
+        #: no task-space planes: the tick logs no plane force (the run names the 1-D
+        #: objects' force after it, as the 1-DoF engine does)
+        self.planes = np.zeros((0, PLANE_ROW.sized(task=1).size))
+        self.measurement_layout = _RM
+        self.output = task_output_layout(tuple(
+            (name, (), "the 1-DoF law's internal signal")
+            for name in controller.internal_signals)).sized(n=1)
+
+    def initial_state(self) -> np.ndarray:
+        return self.controller.initial_state()
+
+    def new_measurement(self) -> np.ndarray:
+        return np.zeros(_RM.size)
+
+    def step(self, state: np.ndarray, measurement: np.ndarray,
+             out: np.ndarray | None = None) -> np.ndarray:
+        """One tick from Python (the test oracle's call): the 1-DoF law's, on the first
+        five entries of the buffer, which are its measurement."""
+        return self.controller.step(state, measurement[:_ONE.size], out)
+
+
+def task_hand(operator: HandOperator | ForceOperator) -> TaskSpaceHand:
+    """The 1-DoF operator as a one-axis :class:`TaskSpaceHand` (the module's docstring)."""
+    if operator.kind == "hand":
+        return TaskSpaceHand(force=(0.0,), anchor=(operator.motion,),
+                             stiffness=(float(operator.stiffness),),
+                             damping=(float(operator.damping),))
+    return TaskSpaceHand(force=(operator.force,))
+
+
+def one_dof_setup(device: Device, controller: Controller,
+                  operator: HandOperator | ForceOperator,
+                  simulation: Simulation | None = None) -> ArticulatedSetup:
+    """The n-joint tick's set-up of a 1-DoF run, checked as the 1-DoF set-up checks it
+    (:func:`hapticlab.engine.setup.run_setup`: the controller made for this device, the
+    delay, the start within the travel)."""
+    from ..errors import ParameterError
+
+    sim = simulation or Simulation()
+    if controller.device is not device:
+        raise ParameterError("the controller was made for another device object")
+    run_delay(controller, sim)
+    check_initial_position(device, sim.initial_position)
+    joint = as_articulated(device)
+    return articulated_setup(
+        joint, OneDofLaw(controller, joint), task_hand(operator), sim.duration,
+        controller.period, sim.substeps, [sim.initial_position / device.ratio], False,
+        "exact", sim.force_ramp_time, sim.seed, sim.port_work, sim.locked)
+
+
+def simulate_on_tick(device: Device, controller: Controller,
+                     operator: HandOperator | ForceOperator,
+                     simulation: Simulation | None = None) -> SimulationResult:
+    """:func:`hapticlab.engine.simulate.simulate`'s run on the n-joint tick (the module's
+    docstring), with its signals, meta and context."""
+    sim = simulation or Simulation()
+    setup = one_dof_setup(device, controller, operator, sim)
+    logs = setup.run()
+    P = device.ratio
+    joint, task = JOINT_LOG.sized(), TASK_LOG.sized()
+
+    def j(name):
+        return logs.joint[:, joint.offset(name), 0].copy()
+
+    def a(name):
+        return logs.task[:, task.offset(name), 0].copy()
+
+    n_ticks, period = setup.samples, controller.period
+    x, v = a("tcp_position_m"), a("tcp_velocity_m_per_s")
+    duty = j("duty")
+    signals = {
+        "time_s": np.arange(n_ticks) * period,
+        "position_m": x,
+        "velocity_m_per_s": v,
+        "current_A": j("current_A"),
+        "hand_position_m": operator.hand_position_on_grid(n_ticks, period) if not sim.locked
+        else np.full(n_ticks, np.nan),
+        "hand_force_N": a("hand_force_N"),
+        "environment_force_N": environment_forces(controller.environment_table, x, v),
+        # the joint's friction torque is the TCP's force times P (virtual work)
+        "friction_force_N": j("friction_N_m") / P,
+        "duty_commanded": duty,
+        "duty_applied": np.clip(duty, -1.0, 1.0),
+        "voltage_V": j("voltage_V"),
+        "saturated": j("saturated"),
+        "current_limited": j("current_limited"),
+        "at_end_stop": j("end_stop"),
+    }
+    if sim.port_work:
+        # k_t i qd on the shaft is (k_t / P) i (P qd) at the TCP: the same work
+        signals["actuator_work_J"] = j("actuator_work_J")
+    # what the law read: x_m = 0 + P q_m and v_m = 0 + P qd_m are the tick's sums, to the bit
+    signals["measured_position_m"] = P * j("measured_position_rad")
+    signals["measured_velocity_m_per_s"] = P * j("measured_velocity_rad_per_s")
+    signals["measured_current_A"] = j("measured_current_A")
+    signals["measured_force_N"] = a("measured_force_N")
+    signals["controller.duty_command"] = logs.out[:, 0].copy()
+    for col, name in enumerate(controller.internal_signals, start=1):
+        signals[f"controller.{name}"] = logs.out[:, col].copy()
+    z = logs.z[:, 0]
+    meta = {
+        "device": device.name, "architecture": controller.name, "period_s": period,
+        "duration_s": n_ticks * period, "samples": n_ticks, "substeps": setup.substeps,
+        "delay_samples": controller.delay, "seed": sim.seed, "operator": operator.kind,
+        "locked": sim.locked, "engine": "articulated_tick",
+    }
+    context = {
+        "device": device, "controller": controller, "operator": operator,
+        "environment": controller.environment,
+        "final_state": np.array([P * z[0], P * z[1], z[2]]),
+        "walls": tuple(o.position for o in controller.environment.objects),
+    }
+    return SimulationResult(signals=signals, meta=meta, context=context)
