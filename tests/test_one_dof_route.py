@@ -45,8 +45,17 @@ OFFLINE = make_golden.load_fixture("offline")
 
 @pytest.mark.parametrize("case", sorted(OFFLINE))
 def test_a_golden_case_on_the_n_joint_tick_is_the_b215c8a_run(case, monkeypatch):
-    monkeypatch.setattr(hapticlab.scenario, "simulate", simulate_on_tick)
+    """The case's runner (``Scenario.run``) with ``simulate`` replaced by the route."""
+    engines = []
+
+    def routed(*args):
+        result = simulate_on_tick(*args)
+        engines.append(result.meta["engine"])
+        return result
+
+    monkeypatch.setattr(hapticlab.scenario, "simulate", routed)
     report = _compare(OFFLINE[case], make_golden.cases()["offline"][case]())
+    assert engines == ["articulated_tick"]  # the case ran once, on the n-joint tick
     assert not report["broken"], f"{case}: " + "; ".join(report["broken"])
 
 
