@@ -173,3 +173,32 @@ def test_a_force_sensor_reading_reaches_a_one_dof_admittance_law():
     np.testing.assert_allclose(two["measured_force_N"], one["measured_force_N"], rtol=0,
                                atol=1e-9)
     np.testing.assert_allclose(two["position_m"], one["position_m"], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("example", ["wall.toml", "virtual_mass.toml", "inclined_ramp.toml",
+                                     "plugin_wall.toml"])
+def test_every_signal_is_the_one_dof_engines(example):
+    """Every signal the 1-DoF engine names, the route names, with the same numbers: the
+    TCP's to 1e-12 m (m/s), the rest to 1e-9 of each signal's largest value (the hand's
+    and the walls' forces carry the TCP's round-off times their stiffness; NaN where the
+    1-DoF engine has NaN)."""
+    sc = _scenario(example, duration=1.5)
+    controller = sc.controller()
+    one = simulate(sc.device, controller, sc.operator, sc.simulation)
+    two = simulate_on_tick(sc.device, controller, sc.operator, sc.simulation)
+    assert set(two.signals) == set(one.signals)
+    for key, want in one.signals.items():
+        have = two[key]
+        assert np.array_equal(np.isnan(have), np.isnan(want)), key
+        live = ~np.isnan(want)
+        if not live.any():
+            continue
+        tol = 1e-12 if key in ("position_m", "velocity_m_per_s", "measured_position_m") \
+            else 1e-9 * max(1.0, float(np.max(np.abs(want[live]))))
+        assert np.max(np.abs(have[live] - want[live])) <= tol, key
+    assert np.max(np.abs(two["friction_force_N"])) > 0.0
+    assert two.meta["engine"] == "articulated_tick"
+    for key in ("samples", "delay_samples", "operator", "locked", "architecture"):
+        assert two.meta[key] == one.meta[key], key
+    np.testing.assert_allclose(two.context["final_state"], one.context["final_state"],
+                               rtol=0, atol=1e-9)
