@@ -25,7 +25,11 @@ cached once. What differs is what the vectors hold:
   measurement begins, MuJoCo's address arrays (``mjModel.jnt_qposadr``): the layouts
   are sized by ``n`` and ``task`` when the law is made, so a kernel compiled once for
   every device reads its offsets from there, ``q0 = int(p[A_JOINT_POSITION])``, never
-  from a hand-written formula (the tick does; so may a plug-in law). The law's own
+  from a hand-written formula (so may a plug-in law; the tick itself writes the
+  measurement through an address array of its own,
+  :data:`hapticlab.engine.articulated_tick.TICK_ADDRESS`, made from the law's
+  :attr:`TaskLaw.measurement_layout` by name, so that a law without this header, a 1-DoF
+  kernel at n = 1, runs on it too: :mod:`hapticlab.engine.one_dof_route`). The law's own
   parameters (:meth:`TaskLaw.pack`) follow at :data:`LAW_PARAMS`; a law that writes
   internal signals, or whose parameters are sized by ``n``, packs their offsets (from
   :attr:`TaskLaw.output` and its own sized layout, by name) among its own parameters in
