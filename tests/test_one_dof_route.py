@@ -148,6 +148,9 @@ def test_a_locked_run_holds_the_rotor_and_is_the_one_dof_locked_run():
     np.testing.assert_allclose(two["current_A"], one["current_A"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(two["duty_commanded"], one["duty_commanded"], rtol=0,
                                atol=1e-12)
+    # a clamped rotor feels no dry friction (the 1-DoF locked run books none)
+    np.testing.assert_array_equal(two["friction_force_N"], one["friction_force_N"])
+    np.testing.assert_allclose(two["voltage_V"], one["voltage_V"], rtol=0, atol=1e-12)
 
 
 def test_a_locked_run_on_a_stepped_method_is_refused():
