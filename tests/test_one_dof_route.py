@@ -65,12 +65,13 @@ def _scenario(example: str, **simulation):
                                                                   **simulation))
 
 
-def test_a_one_dof_law_on_the_tick_is_the_python_reference_loop():
-    """virtual_mass.toml's law renders a dynamic 1-D object from its own state; the force
-    sensor noisy and offset, a start ramp, a delay of one: every signal of the compiled
-    tick against the plain loop's."""
-    sc = _scenario("virtual_mass.toml", duration=0.3, port_work=True, force_ramp_time=0.05,
-                   seed=3)
+@pytest.mark.parametrize("example", ["virtual_mass.toml", "wall.toml"])
+def test_a_one_dof_law_on_the_tick_is_the_python_reference_loop(example):
+    """virtual_mass.toml's law renders a dynamic 1-D object from its own state, wall.toml's
+    two walls; the force sensor noisy and offset, a start ramp, a delay of one: every
+    signal of the compiled tick against the plain loop's. The route's law has no
+    task-space planes (its 1-D objects are its kernel's): the plane force logged is 0."""
+    sc = _scenario(example, duration=0.3, port_work=True, force_ramp_time=0.05, seed=3)
     device = dataclasses.replace(
         sc.device.with_overrides({"current_noise": 0.01}),
         force_sensor=ForceSensor(force_filter_cutoff=60.0, force_offset=0.02,
@@ -88,6 +89,7 @@ def test_a_one_dof_law_on_the_tick_is_the_python_reference_loop():
         scale = max(1.0, float(np.nanmax(np.abs(expected))))
         np.testing.assert_allclose(result[key], expected, rtol=0, atol=1e-12 * scale,
                                    err_msg=key)
+    assert np.all(result["environment_force_N.x"] == 0.0)
     assert np.max(np.abs(result["joint.0.duty"])) > 1e-3  # the law drove the motor
     assert result["joint.0.duty"][0] == 0.0  # the delay: nothing before the first command
 
