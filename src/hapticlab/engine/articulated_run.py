@@ -145,10 +145,12 @@ def one_dof_signals(result: SimulationResult) -> dict[str, np.ndarray]:
     * ``hand_position_m``: the hand's anchor at ``t_k`` where it has a spring (``K > 0``),
       NaN for a pure force (the 1-DoF force operator's).
 
-    Not given: ``actuator_work_J`` (the n-joint tick does not log the port work yet), and
-    the law's internal signals keep the n-joint law's ``controller.<column>`` names (the
-    two forms of a law need not name them alike). A device that is not one linear joint
-    on one axis is refused (ParameterError)."""
+    ``actuator_work_J``: ``joint.0.actuator_work_J`` where the run integrated it
+    (``port_work``; ``k_t i qd`` on the shaft is ``(k_t / P) i (P qd)`` at the TCP). The
+    law's internal signals keep the n-joint law's ``controller.<column>`` names (the two
+    forms of a law need not name them alike; the 1-DoF law itself on this tick keeps the
+    1-DoF names: :func:`hapticlab.engine.one_dof_route.simulate_on_tick`). A device that
+    is not one linear joint on one axis is refused (ParameterError)."""
     device = result.context["device"]
     mechanism = device.mechanism
     if device.dof != 1 or device.task_dim != 1 or not getattr(mechanism, "linear", False):
@@ -189,6 +191,8 @@ def one_dof_signals(result: SimulationResult) -> dict[str, np.ndarray]:
                              else np.full(n, np.nan)),
         "controller.duty_command": result["joint.0.duty_command"],
     }
+    if "joint.0.actuator_work_J" in result.signals:
+        signals["actuator_work_J"] = result["joint.0.actuator_work_J"]
     return signals
 
 
