@@ -53,6 +53,7 @@ over a frequency grid; the tests check every corner of the range).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -190,6 +191,33 @@ def _dob_kernel(p, s, env, meas, out):
     out[_O_I_REF] = i_ref
 
 
+@functools.lru_cache(maxsize=256)
+def _packed_observer(prm, d, period: float):
+    """``(packed parameters, current-loop design)`` of the observer law for ``prm`` on
+    device ``d`` at ``period`` (s): one design per distinct triple (all three are frozen
+    and hashable). Its filters are python-control designs sampled by Tustin, ~0.12 s of
+    CPU a controller: ``compare`` makes 31 of this law, the stability guard's bounds
+    one per point they try."""
+    import control as ct
+
+    m_n, b_n = prm.nominal(d)
+    q = prm.q_filter()
+    qx = pack_filter(q * ct.tf([m_n, b_n, 0.0], [1.0]), period)
+    qf = pack_filter(q, period)
+    design = prm.design(d)
+    loop = pack_current_loop(design, period, d.amplifier.supply_voltage)
+    packed = _P.pack(
+        force_stage=force_stage_values(d),
+        back_emf_compensation=d.emf_per_velocity,
+        supply_V=d.amplifier.supply_voltage,
+        resistance_ohm=d.motor.resistance,
+        use_current_loop=1.0 if prm.current_loop else 0.0,
+        position_filter=qx, force_filter=qf, current_loop=loop,
+        position_filter_rest=filter_rest_state(qx))
+    packed.setflags(write=False)  # shared by every controller of the triple
+    return packed, design
+
+
 class DisturbanceObserverImpedance(Controller):
     """Impedance rendering with a disturbance observer; see the module docstring."""
 
@@ -202,22 +230,8 @@ class DisturbanceObserverImpedance(Controller):
     needs_force_sensor = True
 
     def pack(self) -> np.ndarray:
-        import control as ct
-        d, prm = self.device, self.params
-        m_n, b_n = prm.nominal(d)
-        q = prm.q_filter()
-        qx = pack_filter(q * ct.tf([m_n, b_n, 0.0], [1.0]), self.period)
-        qf = pack_filter(q, self.period)
-        self.design = prm.design(d)
-        loop = pack_current_loop(self.design, self.period, d.amplifier.supply_voltage)
-        return _P.pack(
-            force_stage=force_stage_values(d),
-            back_emf_compensation=d.emf_per_velocity,
-            supply_V=d.amplifier.supply_voltage,
-            resistance_ohm=d.motor.resistance,
-            use_current_loop=1.0 if prm.current_loop else 0.0,
-            position_filter=qx, force_filter=qf, current_loop=loop,
-            position_filter_rest=filter_rest_state(qx))
+        packed, self.design = _packed_observer(self.params, self.device, self.period)
+        return packed  # (the base class copies it)
 
     def closed_loop_impedance(self, zm, ze, zu):
         """From ``F_m = -Q (Z_n X - F_m - F_s)`` and ``Z_m X = F_m + F_s`` (the wall's
