@@ -16,8 +16,13 @@ ratio. Then where the split scheme's time goes (``--methods`` with split): its p
 alone, replaying the run's duties and hand torques through ``run_open_loop`` (the same
 trajectory, checked), at 10 sub-steps and at 1, which gives a sub-step's cost and a
 period's fixed cost; the rest of the tick (sensors, kinematics, law, logs) is the whole
-run less the plant, and the run's set-up is a 1-tick run. Issue 20's speed gate is the
-CPU ratio to real time of the whole run: at least 1,000x, 1 us a tick. Run::
+run less the plant, and the run's set-up is a 1-tick run. The share of periods that start
+with every joint at rest is printed beside: the split scheme tests those first for a
+device held still by its friction (``articulated_plant._held_period``, one evaluation of
+``g(q)`` and the currents' exact ZOH), and this run is at rest on most of its ticks once
+the TCP has settled on the plane; a moving device pays the full scheme (its plant alone:
+``bench/bench_ndof.py``'s sine duty, printed by ``bench/bench_engine.py``). Issue 20's
+speed gate is the CPU ratio to real time of the whole run: at least 1,000x, 1 us a tick. Run::
 
     PYTHONPATH=src:tests python bench/bench_articulated_tick.py [--methods rk4 split]
 """
@@ -85,7 +90,10 @@ def plant_breakdown(scenario, result, repeats):
         seconds[n_sub] = timed(once, repeats)[1]
     one_tick = dataclasses.replace(scenario, duration=scenario.period)
     one_tick.run()
-    return seconds[scenario.substeps], seconds[1], dq, timed(one_tick.run, repeats)[1]
+    # the periods that start with every joint at rest: the split scheme's held-period
+    # test (articulated_plant._held_period) runs first on them
+    at_rest = float(np.mean(np.all(log[:-1, ap.Z_V, :] == 0.0, axis=1)))
+    return seconds[scenario.substeps], seconds[1], dq, timed(one_tick.run, repeats)[1], at_rest
 
 
 def main(argv=None) -> int:
@@ -137,7 +145,7 @@ def main(argv=None) -> int:
                   f"CPU {cpu / roll_cpu:.3f} (below 1: hapticlab is faster)")
     if "split" in results:
         scenario, result = results["split"]
-        plant, plant_one, dq, setup = plant_breakdown(scenario, result, args.repeats)
+        plant, plant_one, dq, setup, at_rest = plant_breakdown(scenario, result, args.repeats)
         ticks = len(result["time_s"])
         sub = scenario.substeps
         whole = cpus["split"][1]
@@ -149,6 +157,8 @@ def main(argv=None) -> int:
               f"{sub} sub-steps of {per_sub * 1e6:.3f}) + the rest of the tick "
               f"{(whole - plant - setup) / ticks * 1e6:.2f} + the run's set-up "
               f"{setup / ticks * 1e6:.2f} ({setup * 1e3:.1f} ms once)")
+        print(f"  the periods that start at rest (the split scheme's held-period test; "
+              f"the rest run the full scheme): {at_rest:.1%}")
         print(f"  the gate's budget: {args.seconds / 1000.0 / ticks * 1e6:.2f} us a tick")
     for method, (_wall, cpu) in cpus.items():
         ratio = args.seconds / cpu

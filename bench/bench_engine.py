@@ -42,7 +42,11 @@ MuJoCo; then the error-vs-cost table of the integrators (RK4, ETD4, ETD2, split 
 to 20 sub-steps): the time of the 10 s run, the PHANToM's free swing (windings open)
 against DOP853 at rtol 1e-12 over 2 s, its largest joint error as a share of the
 travel and its energy drift as a share of the swing's potential energy, and the
-driven plant's errors (a run that diverges is flagged, not given a figure).
+driven plant's errors (a run that diverges is flagged, not given a figure). Then issue
+20's speed gate (bench/bench_articulated_tick.py): the whole 10 s PHANToM plane run
+(examples/phantom_plane.toml: sensors, law, hand, plane, logs and plant) by the split
+scheme, its CPU ratio to real time against the gate's 1,000x, beside MuJoCo's RK4
+stepping the same mechanism the same 100,000 steps, and where the tick's time goes.
 ``--ndof-only`` runs this part alone.
 
 Run: ``python bench/bench_engine.py`` (add ``--quick`` for a short check).
@@ -208,9 +212,7 @@ def main() -> None:
                         help="only the n-joint part (the PHANToM beside MuJoCo)")
     args = parser.parse_args()
     if args.ndof_only:
-        from bench_ndof import ndof_section
-
-        ndof_section()
+        ndof_figures()
         return
     scenario = load_scenario(ROOT / "examples" / "wall.toml")
     duration = 10.0 if args.quick else 60.0
@@ -259,9 +261,21 @@ def main() -> None:
     print(f"controller tick from Python: {tick * 1e6:.2f} us "
           f"({tick / 50e-6:.1%} of a 50 us budget)")
 
+    ndof_figures()
+
+
+def ndof_figures() -> None:
+    """The n-joint part: the PHANToM's plant alone beside MuJoCo, the integrators'
+    error-vs-cost table (bench/bench_ndof.py), then issue 20's speed gate, the whole
+    10 s PHANToM plane run by the split scheme beside MuJoCo stepping the same
+    mechanism the same 100,000 steps, and where its tick goes
+    (bench/bench_articulated_tick.py)."""
+    import bench_articulated_tick
     from bench_ndof import ndof_section
 
     ndof_section()
+    print()
+    bench_articulated_tick.main(["--methods", "split", "--python-seconds", "0.2"])
 
 
 if __name__ == "__main__":

@@ -58,6 +58,25 @@ and ``g`` change with the posture, so there is no constant transition matrix.
   uses ``G = h M_0^-1`` for the whole period. Departures from the thesis's 1-DoF
   plant: an approximation, not an exact ZOH, like every method here.
 
+  **A device held still by its friction** (:func:`_held_period`), the split scheme's
+  first test each period: where every joint is at rest (``qd = 0``) and has dry
+  friction, nothing but the currents can change while the torque each joint's
+  friction must hold, ``tau_j(t) = k_t r i_j(t) + tau_ext,j - g_j(q)`` (``c(q, 0) =
+  0``, no damping at rest), stays below its static level: a still joint's winding
+  obeys ``L di/dt = u - R i`` (no back-EMF), so ``i(t) = u/R + (i_0 - u/R) e^(-t R/L)``
+  is monotone and ``tau_j(t)`` with it, and the test at the period's two ends,
+  ``|tau_j| < level_j`` and ``|i_j| <= I_max``, holds it at every instant. The period
+  is then exact: ``q`` and ``qd`` unchanged (bit for bit what the sub-steps' own
+  still-joint branch gives), each sub-step's current the exact ZOH ``i + (1 - e^z)
+  (u/R - i)`` (the same expression as that branch), the friction torque each sub-step
+  the one that holds, ``k_t r`` times the sub-step's mean current plus ``tau_ext - g``
+  (the static balance; the sub-steps' all-stuck trial gives ``G^-1 v_free``, the same
+  to first order), no port work (``qd = 0``). One evaluation of ``g(q)`` a period
+  instead of four and no sub-step of mechanics: the PHANToM plane run
+  (examples/phantom_plane.toml) is at rest on 99% of its ticks. Where the test fails
+  (a joint moving, or about to break away, or at its current limit) the period is the
+  split scheme's above.
+
 * ``METHOD_EXACT``, for a *linear, decoupled* mechanism only (``M`` constant and
   diagonal, ``c = 0``, ``g`` constant: :class:`hapticlab.mechanism.slider.Slider`; the
   set-up refuses it otherwise and chooses it by default where it holds,
@@ -1250,6 +1269,56 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
         _events(True, C_FRIC_I, C_GAIN, joint_p, limits, coef, n_sub, h, z, M, work, drive)
 
 
+
+@nb.njit(types.boolean(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, types.int64, types.float64,
+                       MATRIX, VECTOR, MATRIX, MATRIX, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR),
+         cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _held_period(kernels, mech_p, joint_p, coef, n_sub, period, z, tau_ext, M, work, drive, qv,
+                 vv, cv, gv):
+    """The period of a device held still by its friction (the module docstring's
+    ``METHOD_SPLIT``, last paragraph), if it is one: True with ``z`` and ``drive``
+    advanced, else False with ``z`` and ``drive`` untouched (the period's voltages in
+    ``work[W_U0]``; ``coef`` for the sub-step)."""
+    n = z.shape[1]
+    for j in range(n):
+        if z[Z_V, j] != 0.0 or not joint_p[j, J_STATIC] > 0.0:
+            return False
+    for j in range(n):
+        work[W_QS, j] = z[Z_Q, j]
+        work[W_VS, j] = 0.0
+    _evaluate(kernels, mech_p, qv, vv, M, cv, gv)
+    for j in range(n):
+        # at rest the Stribeck level is the static one
+        level = dry_friction_level(joint_p[j, J_COULOMB], joint_p[j, J_STATIC],
+                                   joint_p[j, J_STRIBECK], 0.0)
+        decay = 1.0
+        for _s in range(n_sub):
+            decay *= coef[j, C_E]
+        i0 = z[Z_I, j]
+        i_rest = work[W_U0, j] / joint_p[j, J_R]
+        i_end = i_rest + (i0 - i_rest) * decay
+        imax = joint_p[j, J_IMAX]
+        held = tau_ext[j] - work[W_G, j] - work[W_C, j]
+        kt = coef[j, C_TORQUE]
+        if not (abs(i0) <= imax and abs(i_end) <= imax and abs(kt * i0 + held) < level
+                and abs(kt * i_end + held) < level):
+            return False
+        work[W_F, j] = held  # kept: the sub-steps' friction torque is kt i_mean + held
+    inv_sub = 1.0 / n_sub
+    inv_h = n_sub / period
+    for _s in range(n_sub):
+        for j in range(n):
+            i0 = z[Z_I, j]
+            u = work[W_U0, j]
+            i_rest = u / joint_p[j, J_R]
+            # the sub-step's mean current: (i_rest h + (i0 - i_rest) h phi_1(z)) / h
+            mean = i_rest + (i0 - i_rest) * coef[j, C_Q1] * inv_h
+            drive[D_FRICTION, j] += (coef[j, C_TORQUE] * mean + work[W_F, j]) * inv_sub
+            drive[D_VOLTAGE, j] += u * inv_sub
+            z[Z_I, j] = i0 + coef[j, C_GAIN] * (u - joint_p[j, J_R] * i0)
+    return True
+
+
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, duty, tau_ext, M,
             work, drive):
@@ -1271,6 +1340,9 @@ def _period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, du
         work[W_U0, j] = volts
         drive[D_SATURATED, j] = 1.0 if saturated else 0.0
     if method == METHOD_SPLIT:
+        if _held_period(kernels, mech_p, joint_p, coef, n_sub, period, z, tau_ext, M, work, drive,
+                        qv, vv, cv, gv):
+            return
         Ms = work[WORK_SIZE:WORK_SIZE + n]
         _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M, work,
                       drive, qv, vv, cv, gv, Ms)
