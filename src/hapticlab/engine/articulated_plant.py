@@ -272,7 +272,8 @@ EVALUATIONS = {METHOD_RK4: 4, METHOD_ETD4: 4, METHOD_ETD2: 2}
 
 def evaluations_per_tick(method: int, n_sub: int) -> int:
     """The mechanism evaluations (``M``, ``c``, ``g`` and a Cholesky solve) one period
-    costs, without the current limit's re-integrations."""
+    costs, without the current limit's re-integrations; the split scheme's held period
+    (a device held still by its friction, :func:`_held_period`) costs one."""
     if method == METHOD_EXACT:
         return 0  # a linear mechanism: its M and g are in the joints' transition matrices
     if method == METHOD_SPLIT:
