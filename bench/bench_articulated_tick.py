@@ -21,8 +21,20 @@ with every joint at rest is printed beside: the split scheme tests those first f
 device held still by its friction (``articulated_plant._held_period``, one evaluation of
 ``g(q)`` and the currents' exact ZOH), and this run is at rest on most of its ticks once
 the TCP has settled on the plane; a moving device pays the full scheme (its plant alone:
-``bench/bench_ndof.py``'s sine duty, printed by ``bench/bench_engine.py``). Issue 20's
-speed gate is the CPU ratio to real time of the whole run: at least 1,000x, 1 us a tick. Run::
+``bench/bench_ndof.py``'s sine duty, printed by ``bench/bench_engine.py``).
+
+Where the full split period's time went (perf of the plant replayed, each sample mapped to
+its compiled function by the functions' addresses; commit f7471c3, load ~5, 3.74 us a tick
+at 10 sub-steps): ``_split_period``'s own code 1.73 us (its fixed part ~1.28, its sub-step
+loop ~0.45), ``_events`` 1.73 us (10 calls of ~0.17 us), the PHANToM's fused dynamics
+with its sines and cosines 0.19 us (4 calls), the step's calls 0.08. Within the two, no
+instruction holds more than 3.5% of the samples: the cost is spread over the generic-n
+code (every vector a row of ``work`` through run-time strides, values through memory,
+2.5 KB stack frames, a dozen array arguments a call). Tried and dropped, no gain measured:
+an ``L D L^T`` factorisation without square roots (4.0 against 3.8 us, alternated).
+
+Issue 20's speed gate is the CPU ratio to real time of the whole run: at least 1,000x,
+1 us a tick. Run::
 
     PYTHONPATH=src:tests python bench/bench_articulated_tick.py [--methods rk4 split]
 """
