@@ -101,3 +101,14 @@ def test_a_held_device_at_its_current_limit_is_limited():
     assert np.all(np.abs(log[:, ap.Z_I, 0]) <= imax * (1.0 + 1e-9))
     np.testing.assert_allclose(log[1:, ap.Z_I, 0], imax, rtol=1e-6)
     assert math.isfinite(log[-1, ap.Z_Q, 0])
+
+
+def test_a_device_started_past_its_stop_is_put_on_it_not_held():
+    """Joint 2 starts at rest 0.01 rad past its upper stop, every torque below friction:
+    the period is not a held one (it would keep the posture); the sub-steps' end stop
+    puts the joint on the stop and flags it."""
+    upper = Q0[2] - 0.01
+    joint_p = joints(upper_end_stop_rad=[np.inf, np.inf, upper])
+    log, drive = run(ap.METHOD_SPLIT, joint_p, np.zeros(3), np.zeros(3), 3)
+    assert log[1, ap.Z_Q, 2] == upper
+    assert drive[0, ap.D_END_STOP, 2] == 1.0

@@ -1271,18 +1271,28 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
 
 
 
-@nb.njit(types.boolean(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, types.int64, types.float64,
-                       MATRIX, VECTOR, MATRIX, MATRIX, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR),
+@nb.njit(types.boolean(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
+                       types.float64, MATRIX, VECTOR, MATRIX, MATRIX, MATRIX, VECTOR, VECTOR,
+                       VECTOR, VECTOR),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
-def _held_period(kernels, mech_p, joint_p, coef, n_sub, period, z, tau_ext, M, work, drive, qv,
-                 vv, cv, gv):
+def _held_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M, work,
+                 drive, qv, vv, cv, gv):
     """The period of a device held still by its friction (the module docstring's
     ``METHOD_SPLIT``, last paragraph), if it is one: True with ``z`` and ``drive``
     advanced, else False with ``z`` and ``drive`` untouched (the period's voltages in
-    ``work[W_U0]``; ``coef`` for the sub-step)."""
+    ``work[W_U0]``; ``coef`` for the sub-step). A posture outside a joint's stops or past
+    a coupled limit (a start set there) is not held: the sub-steps' events put it back."""
     n = z.shape[1]
     for j in range(n):
         if z[Z_V, j] != 0.0 or not joint_p[j, J_STATIC] > 0.0:
+            return False
+        if not joint_p[j, J_LOWER] <= z[Z_Q, j] <= joint_p[j, J_UPPER]:
+            return False
+    for k in range(limits.shape[0]):
+        s = 0.0
+        for j in range(n):
+            s += limits[k, j] * z[Z_Q, j]
+        if s > limits[k, n]:
             return False
     for j in range(n):
         work[W_QS, j] = z[Z_Q, j]
@@ -1341,8 +1351,8 @@ def _period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, du
         work[W_U0, j] = volts
         drive[D_SATURATED, j] = 1.0 if saturated else 0.0
     if method == METHOD_SPLIT:
-        if _held_period(kernels, mech_p, joint_p, coef, n_sub, period, z, tau_ext, M, work, drive,
-                        qv, vv, cv, gv):
+        if _held_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M,
+                        work, drive, qv, vv, cv, gv):
             return
         Ms = work[WORK_SIZE:WORK_SIZE + n]
         _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M, work,
