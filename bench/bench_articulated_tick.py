@@ -16,8 +16,25 @@ ratio. Then where the split scheme's time goes (``--methods`` with split): its p
 alone, replaying the run's duties and hand torques through ``run_open_loop`` (the same
 trajectory, checked), at 10 sub-steps and at 1, which gives a sub-step's cost and a
 period's fixed cost; the rest of the tick (sensors, kinematics, law, logs) is the whole
-run less the plant, and the run's set-up is a 1-tick run. Issue 20's speed gate is the
-CPU ratio to real time of the whole run: at least 1,000x, 1 us a tick. Run::
+run less the plant, and the run's set-up is a 1-tick run. The share of periods that start
+with every joint at rest is printed beside: the split scheme tests those first for a
+device held still by its friction (``articulated_plant._held_period``, one evaluation of
+``g(q)`` and the currents' exact ZOH), and this run is at rest on most of its ticks once
+the TCP has settled on the plane; a moving device pays the full scheme (its plant alone:
+``bench/bench_ndof.py``'s sine duty, printed by ``bench/bench_engine.py``).
+
+Where the full split period's time went (perf of the plant replayed, each sample mapped to
+its compiled function by the functions' addresses; commit f7471c3, load ~5, 3.74 us a tick
+at 10 sub-steps): ``_split_period``'s own code 1.73 us (its fixed part ~1.28, its sub-step
+loop ~0.45), ``_events`` 1.73 us (10 calls of ~0.17 us), the PHANToM's fused dynamics
+with its sines and cosines 0.19 us (4 calls), the step's calls 0.08. Within the two, no
+instruction holds more than 3.5% of the samples: the cost is spread over the generic-n
+code (every vector a row of ``work`` through run-time strides, values through memory,
+2.5 KB stack frames, a dozen array arguments a call). Tried and dropped, no gain measured:
+an ``L D L^T`` factorisation without square roots (4.0 against 3.8 us, alternated).
+
+Issue 20's speed gate is the CPU ratio to real time of the whole run: at least 1,000x,
+1 us a tick. Run::
 
     PYTHONPATH=src:tests python bench/bench_articulated_tick.py [--methods rk4 split]
 """
@@ -85,7 +102,10 @@ def plant_breakdown(scenario, result, repeats):
         seconds[n_sub] = timed(once, repeats)[1]
     one_tick = dataclasses.replace(scenario, duration=scenario.period)
     one_tick.run()
-    return seconds[scenario.substeps], seconds[1], dq, timed(one_tick.run, repeats)[1]
+    # the periods that start with every joint at rest: the split scheme's held-period
+    # test (articulated_plant._held_period) runs first on them
+    at_rest = float(np.mean(np.all(log[:-1, ap.Z_V, :] == 0.0, axis=1)))
+    return seconds[scenario.substeps], seconds[1], dq, timed(one_tick.run, repeats)[1], at_rest
 
 
 def main(argv=None) -> int:
@@ -137,7 +157,7 @@ def main(argv=None) -> int:
                   f"CPU {cpu / roll_cpu:.3f} (below 1: hapticlab is faster)")
     if "split" in results:
         scenario, result = results["split"]
-        plant, plant_one, dq, setup = plant_breakdown(scenario, result, args.repeats)
+        plant, plant_one, dq, setup, at_rest = plant_breakdown(scenario, result, args.repeats)
         ticks = len(result["time_s"])
         sub = scenario.substeps
         whole = cpus["split"][1]
@@ -149,6 +169,8 @@ def main(argv=None) -> int:
               f"{sub} sub-steps of {per_sub * 1e6:.3f}) + the rest of the tick "
               f"{(whole - plant - setup) / ticks * 1e6:.2f} + the run's set-up "
               f"{setup / ticks * 1e6:.2f} ({setup * 1e3:.1f} ms once)")
+        print(f"  the periods that start at rest (the split scheme's held-period test; "
+              f"the rest run the full scheme): {at_rest:.1%}")
         print(f"  the gate's budget: {args.seconds / 1000.0 / ticks * 1e6:.2f} us a tick")
     for method, (_wall, cpu) in cpus.items():
         ratio = args.seconds / cpu
