@@ -379,6 +379,114 @@ class TaskImpedanceArchitecture(TaskLaw):
                 - np.diag(t["motion_mass"]) * sv * sv + t["environment_gain"] * port.wall(s))
         return port.hand(s) + task / (1.0 + t["force_gain"])
 
+    def drive_terms(self, overrides: dict | None = None):
+        """The terms :mod:`.task_drive_model` keeps (:class:`.task_drive_model.DriveTerms`),
+        ``overrides`` replacing some of :meth:`terms`; None where a joint's current loop is
+        the filtered form, which the model does not write."""
+        from .task_drive_model import DriveTerms
+
+        t = {**self.no_terms(), **self.terms(), **(overrides or {})}
+        loops = self.loops()
+        if loops and any(d.filtered for d in loops):
+            return None
+        return DriveTerms(
+            environment_gain=float(t["environment_gain"]), force_gain=float(t["force_gain"]),
+            user_stiffness=np.asarray(t["user_stiffness"], dtype=float),
+            user_damping=np.asarray(t["user_damping"], dtype=float),
+            motion_mass=np.asarray(t["motion_mass"], dtype=float),
+            motion_damping=np.asarray(t["motion_damping"], dtype=float),
+            acceleration_cutoff=float(t["acceleration_cutoff"]),
+            viscous=np.asarray(t["viscous"], dtype=float),
+            back_emf=np.asarray(t["back_emf"], dtype=float),
+            gravity_gain=1.0 if self.params.gravity_compensation else 0.0, loops=loops)
+
+    def default_warnings(self, posture, hand=None) -> tuple[str, ...]:
+        """Where the law's terms do not suit the device, the posture and the hand (each a
+        sentence; :meth:`.task_law.TaskLaw.default_warnings`).
+
+        - ``b_u`` above the hand's damping along an axis: the user-contact term ``+b_u v``
+          cancels more damping than the hand has, so the TCP's free motion along it is
+          undamped or worse by ``b_u - b_hand`` (N*s/m).
+        - The linear model of the loop with its drives (:mod:`.task_drive_model`), in free
+          space and touching each plane at ``posture``, has a growing pole: the sentence
+          names the pole and the terms (back-EMF compensation, user damping, motion
+          feedback) without which it has none."""
+        from ..environment.plane import planes_of_table
+        from .task_drive_model import drive_poles, growing
+        from .task_port import linearised_port
+
+        d, m = self.device, self.device.task_dim
+        out = []
+        k_h = np.zeros(m) if hand is None or hand.stiffness is None else np.asarray(
+            hand.stiffness, dtype=float)
+        b_h = np.zeros(m) if hand is None or hand.damping is None else np.asarray(
+            hand.damping, dtype=float)
+        b_u = np.asarray({**self.no_terms(), **self.terms()}["user_damping"], dtype=float)
+        over = b_u - b_h
+        if np.any(over > 0.0):
+            a = int(np.argmax(over))
+            out.append(
+                f"{self.name}: user_damping = {b_u[a]:g} N*s/m is fed forward as +b_u v and "
+                f"the hand's damping along {d.task_axes[a]} is {b_h[a]:g} N*s/m: the loop's "
+                f"damping there is {over[a]:g} N*s/m less than the device's own, and the TCP "
+                "can run away from the hand; set user_damping to at most the hand's damping")
+        terms = self.drive_terms()
+        if terms is None or d.dof != m:
+            return tuple(out)
+        planes = planes_of_table(self.environment_table, m)
+        places = [("in free space", None)] + [(f"touching plane {k} (k = {p.stiffness:g} "
+                                               "N/m)", p) for k, p in enumerate(planes)]
+        suspects = [("back_emf_compensation", {"back_emf": np.zeros(d.dof)}),
+                    ("user_damping", {"user_damping": np.zeros(m)}),
+                    ("motion_mass and motion_damping", {"motion_mass": np.zeros(m),
+                                                        "motion_damping": np.zeros(m)})]
+        for where, plane in places:
+            port = linearised_port(d, posture, plane, np.diag(k_h), np.diag(b_h))
+
+            def grows(changes=None, loops=None, port=port):
+                t = terms if changes is None else self.drive_terms(changes)
+                if loops is not None:
+                    t = dataclasses.replace(t, loops=loops)
+                return growing(drive_poles(d, port, t, self.period, self.delay))
+
+            grow = grows()
+            if grow.size == 0:
+                continue
+            pole = grow[0]
+            used = [(name, zero) for name, zero in suspects
+                    if any(np.any(getattr(terms, key) != 0.0) for key in zero)]
+            # a term in use whose removal alone leaves no growing pole; else all of them
+            culprits = [name for name, zero in used if grows(zero).size == 0]
+            if not culprits and used and grows({k: v for _, z in used
+                                                for k, v in z.items()}).size == 0:
+                culprits = [" and ".join(name for name, _ in used)]
+                cause = f"without {culprits[0]} together it has none"
+            elif culprits:
+                cause = f"without {' or without '.join(culprits)} it has none"
+            else:
+                cause = ("it keeps one without back-EMF compensation, user damping and motion "
+                         "feedback")
+            remedy = [f"set {c.replace(' and ', ' = 0 and ')} = 0" for c in culprits]
+            lag = ""
+            if terms.loops:
+                w1, w2 = terms.loops[0].omega1, terms.loops[0].omega2
+                if plane is not None:
+                    lag = (f"; its current loops pass the force through w2 / (s + w2) (w2 = "
+                           f"{w2:g} rad/s), whose lag takes k / w2 = {plane.stiffness / w2:.3g} "
+                           "N*s/m of damping from the contact")
+                faster = [design_current_loop(j.motor.resistance, j.motor.inductance,
+                                              4.0 * w1, 4.0 * w2) for j in d.joints]
+                if grows(loops=faster).size == 0:
+                    remedy.append(f"raise omega1, omega2 to {4 * w1:g}, {4 * w2:g} rad/s "
+                                  "(the model has no growing pole there)")
+            out.append(
+                f"{self.name}: the linear model of the loop with its drives "
+                f"(controllers/task_drive_model.py) {where} at the start posture has a "
+                f"growing pole at {pole.real:.3g}{pole.imag:+.3g}j rad/s; {cause}{lag}. "
+                "Expect the TCP to run away or to cycle against the current limits; "
+                + (" or ".join(remedy) if remedy else "lower the gains"))
+        return tuple(out)
+
     def formula_notes(self) -> tuple[str, ...]:
         notes = []
         if getattr(self.params, "passivity_control", False):

@@ -367,6 +367,14 @@ class TaskLaw(PackedLaw, metaclass=ABCMeta):
         :func:`hapticlab.analysis.task_impedance.task_formula_impedance` then says so."""
         return None
 
+    def default_warnings(self, posture, hand=None) -> tuple[str, ...]:
+        """Sentences saying where this law's parameters do not suit its device, the run's
+        start ``posture`` (rad, one per joint) and its ``hand`` (a
+        :class:`hapticlab.operator.TaskSpaceHand` or None): each names the parameter, what
+        it does there and what to set instead. The run's summary shows them in words and
+        in its JSON ``warnings``. The base law has none."""
+        return ()
+
     def formula_notes(self) -> tuple[str, ...]:
         """What this law's :meth:`closed_loop_impedance` leaves out beyond what every
         formula leaves out (a nonlinear term, a sampled filter written as its continuous

@@ -180,3 +180,13 @@ def planes_table(planes, task_dim: int) -> np.ndarray:
                 f"task space has {task_dim} axes")
         rows.append(plane.row())
     return np.array(rows).reshape(len(rows), size)
+
+
+def planes_of_table(table: np.ndarray, task_dim: int) -> list[Plane]:
+    """The :class:`Plane` objects of a table made by :func:`planes_table` (its inverse)."""
+    layout = PLANE_ROW.sized(task=task_dim)
+    rows = np.asarray(table, dtype=float).reshape(-1, layout.size)
+    return [Plane(normal=tuple(float(c) for c in row[layout.slice("normal")]),
+                  position=float(row[layout.offset("position_m")]),
+                  stiffness=float(row[layout.offset("stiffness_N_per_m")]),
+                  damping=float(row[layout.offset("damping_N_s_per_m")])) for row in rows]
