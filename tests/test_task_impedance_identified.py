@@ -51,13 +51,19 @@ The amplitude, 0.05 N, moves the TCP 0.2-0.4 mm: the mechanism's nonlinearity (M
 c, J(q) over 0.4 mm of a 0.2 m arm) enters at ``(X / l)^2`` ~ 1e-5, below every bound
 (a 5x smaller amplitude changes the errors in the fourth digit).
 
+In contact an admittance law rests where its servo's error holds the hand's push (3 cm
+from the start here), and its formula is taken there with that push (:func:`settled`):
+the push's lever adds ``K_p J0^-1 D(w) - E(F_h0)`` to its stiffness. Left out, the
+formula missed by 6%, not falling with ``T``.
+
 Not covered, noticed: with these ideal devices, several laws at their defaults do not
 settle about the posture in the engine (current-loop-impedance, gravity-compensated-,
 motion-feedback-, hybrid- and force-feedforward-impedance in contact run away by 2-17
-cm; position-admittance in free space misses the formula by orders of magnitude at 2
-Hz; the admittance laws in contact miss it by 7%, not falling with ``T``). Each needs
-its own look (an inductance-dependent current loop, a servo's static error in contact);
-the cases here are the ones whose sampled loop converges.
+cm: controllers/task_drive_model.py's model of the loop with its drives finds a growing
+pole for each, the current loop's lag ``w2 / (s + w2)`` taking ``k / w2`` of damping
+from the 2000 N/m plane, and the default warnings say so); position-admittance in free
+space moves more than 1 mm under the excitation (the linear regime's bound) and is not
+identified.
 """
 
 from __future__ import annotations
@@ -93,6 +99,26 @@ def ideal(preset: str):
             f"joint.{j}.counts_per_rev": 1e12, f"joint.{j}.max_current": 1e3,
             f"joint.{j}.supply_voltage": 1e4})
     return device.with_overrides(overrides)
+
+
+def settled(device, law, posture, wall, period):
+    """The posture and the hand's static force where the unexcited loop of
+    :func:`identified` comes to rest. An admittance law holds the hand's push (4 N here)
+    with its servo's error, centimetres on the PHANToM's 8 Hz servo, so it rests away
+    from ``posture``, and its formula is linearised there, with that push
+    (:meth:`TaskAdmittanceArchitecture.closed_loop_impedance`'s ``F_h0``)."""
+    m = device.task_dim
+    x0 = device.forward_kinematics(posture)
+    normal = np.asarray(wall.normal)
+    anchor = x0 - wall.stiffness * (wall.position - x0 @ normal) * normal / HAND_K[:m]
+    hand = TaskSpaceHand(force=(0.0,) * m, anchor=tuple(anchor),
+                         stiffness=tuple(HAND_K[:m]), damping=tuple(HAND_B[:m]))
+    run = simulate_articulated(device, law, hand, DURATION_S, period, 10, posture,
+                               held_start=True, method="split")
+    q = np.array([run[f"joint.{j}.position_rad"][-1] for j in range(device.dof)])
+    qd = np.array([run[f"joint.{j}.velocity_rad_per_s"][-1] for j in range(device.dof)])
+    assert np.max(np.abs(qd)) < 1e-6  # at rest
+    return q, np.array([run[f"hand_force_N.{a}"][-1] for a in device.task_axes])
 
 
 def fit_phasor(t: np.ndarray, y: np.ndarray, w: float) -> complex:
@@ -144,6 +170,8 @@ CASES = [
      "disturbance-observer-impedance", {}, "contact"),
     ("phantom-premium-1.5", (0.25, 0.5, 0.8), (0.3, 0.8, -0.5), "hapticmaster-admittance",
      {}, "free"),
+    ("phantom-premium-1.5", (0.25, 0.5, 0.8), (0.3, 0.8, -0.5), "hapticmaster-admittance",
+     {}, "contact"),
     ("novint-falcon", (0.4, 0.5, 0.45), (0.6, -0.48, 0.64), "open-loop-impedance",
      {"gravity_compensation": True}, "contact"),
     ("haply-2diy", (2.2, 0.9), (0.6, -0.8), "open-loop-impedance", {}, "contact"),
@@ -167,7 +195,11 @@ def test_the_identified_impedance_converges_to_the_formula(preset, posture, norm
     for period in PERIODS:
         law = cls(cls.Params(**params), device,
                   planes_table([] if wall is None else [wall], device.task_dim), period)
-        formula = task_formula_impedance(law, q0, f, wall=wall).impedance
+        posture, push = q0, None
+        if wall is not None and law.family == "admittance":
+            posture, push = settled(device, law, q0, wall, period)
+        formula = task_formula_impedance(law, posture, f, wall=wall,
+                                         hand_force=push).impedance
         free[period] = task_formula_impedance(law, q0, f).impedance
         ids[period] = identified(device, law, q0, wall, period)
         errors[period] = relative(ids[period], formula)

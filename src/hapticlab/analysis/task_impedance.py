@@ -73,18 +73,21 @@ class TaskImpedance:
 
 
 def task_formula_impedance(law, posture, frequency_Hz, wall=None, hand_stiffness=0.0,
-                           hand_damping=0.0) -> TaskImpedance:
+                           hand_damping=0.0, hand_force=None) -> TaskImpedance:
     """The formula ``Z`` of the n-joint ``law`` at ``posture`` (rad) and ``frequency_Hz``
     (positive, Hz), touching ``wall`` (a :class:`hapticlab.environment.plane.Plane`; None:
     free space) through a hand of ``hand_stiffness`` (N/m) and ``hand_damping`` (N*s/m),
     numbers or task matrices (0: a force source; with a hand ``F`` is its reference
-    force and ``Z`` includes ``Z_u``). One line, a :class:`ParameterError`, for a law
-    without a formula or a value not allowed."""
+    force and ``Z`` includes ``Z_u``); ``hand_force`` (N, one per task axis; None: zero):
+    the hand's static force on the TCP at the posture, a push into the wall, which a law
+    that holds it with a servo error feels (the admittance family). One line, a
+    :class:`ParameterError`, for a law without a formula or a value not allowed."""
     f = np.atleast_1d(np.asarray(frequency_Hz, dtype=float))
     if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or not np.all(f > 0.0):
         raise ParameterError(f"frequency_Hz = {frequency_Hz!r} is not allowed: must be one "
                              "or more finite positive frequencies (Hz)")
-    port = linearised_port(law.device, posture, wall, hand_stiffness, hand_damping)
+    port = linearised_port(law.device, posture, wall, hand_stiffness, hand_damping,
+                           hand_force)
     z = law.closed_loop_impedance(port, 2j * np.pi * f)
     if z is None:
         raise ParameterError(f"{law.name!r}: no closed-loop impedance formula for its n-joint "

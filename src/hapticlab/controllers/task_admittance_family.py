@@ -242,23 +242,36 @@ class TaskAdmittanceArchitecture(TaskLaw):
                       Z_c J_0^{-1},
 
         ``K_q = K_p + K_d s``, ``Z_ff = M_ff s^2 + diag(b_ff) s``, ``Z_c = M_0 s^2 + B s +
-        K_q - diag(b_fb) s + K_g``. With gravity compensation ``K_g = 0``; without it the
-        servo holds the weight with a static joint error ``w = K_p^-1 g(q0)`` through a
-        lever that changes with the posture, ``K_g = G + K_p J0^-1 D(w)``, ``D(w)_{ak} =
-        sum_j dJ_aj/dq_k w_j``. With ``n = 1`` and the joint gains ``P^2`` times the 1-DoF
-        ones it is the 1-DoF formula ``(Z_m + K - b_fb s)(Z_v + Z_e)/(K + Z_ff + Z_v +
-        Z_e)``."""
+        K_q - diag(b_fb) s + K_g``. The servo holds what loads the posture statically with
+        a joint error ``w``: the weight without gravity compensation (``c_g = 0``) and the
+        hand's static push ``F_h0`` (``port.hand_force``: into a plane, the push the plane
+        balances), ``K_p w = (1 - c_g) g(q0) - J0^T F_h0``; the reference's lever of that
+        error changes with the posture, and so does the push's own torque, so
+
+        .. math:: K_g = (1 - c_g) G + K_p J_0^{-1} D(w) - E(F_{h0}), \\qquad
+                  D(w)_{ak} = \\sum_j \\partial J_{aj} / \\partial q_k\\, w_j
+
+        (zero with gravity compensated in free space). In contact the push is not small:
+        the PHANToM's designed 8 Hz servo is ~130 N/m at the TCP, so 4 N into a plane
+        leave a 3 cm error whose lever term changes ``Z`` by ~6% (tests/
+        test_task_impedance_identified.py measures it). With ``n = 1`` (``J`` constant: no
+        lever) and the joint gains ``P^2`` times the 1-DoF ones it is the 1-DoF formula
+        ``(Z_m + K - b_fb s)(Z_v + Z_e)/(K + Z_ff + Z_v + Z_e)``."""
         s = np.asarray(s, dtype=complex)
         sv = s[:, None, None]
         servo = self.servo()
         mv, bv = self.virtual_model()
         m = self.device.task_dim
         ji = port.jacobian_inverse
-        k_g = np.zeros_like(port.mass_matrix)
-        if not servo.gravity_compensation:
-            w = np.linalg.solve(servo.position_gain, port.gravity_torque)
-            lever = np.einsum("ajk,j->ak", port.jacobian_gradient, w)
-            k_g = port.gravity_gradient + servo.position_gain @ ji @ lever
+        # the servo's static joint error w holds the weight (uncompensated) and the hand's
+        # static push: K_p w = (1 - c_g) g(q0) - J0^T F_h0 (the port's torque balance)
+        c_g = 1.0 if servo.gravity_compensation else 0.0
+        f_h0 = port.hand_force
+        w = np.linalg.solve(servo.position_gain,
+                            (1.0 - c_g) * port.gravity_torque - port.jacobian.T @ f_h0)
+        lever = np.einsum("ajk,j->ak", port.jacobian_gradient, w)
+        k_g = ((1.0 - c_g) * port.gravity_gradient + servo.position_gain @ ji @ lever
+               - port.torque_gradient(f_h0))
         kq = servo.position_gain + servo.velocity_gain * sv
         zff = servo.feedforward_inertia * sv * sv + np.diag(servo.feedforward_damping) * sv
         zc = port.joint_device(s) + kq - np.diag(servo.feedback_damping) * sv + k_g

@@ -441,7 +441,10 @@ class TaskImpedanceArchitecture(TaskLaw):
                     ("motion_mass and motion_damping", {"motion_mass": np.zeros(m),
                                                         "motion_damping": np.zeros(m)})]
         for where, plane in places:
-            port = linearised_port(d, posture, plane, np.diag(k_h), np.diag(b_h))
+            try:
+                port = linearised_port(d, posture, plane, np.diag(k_h), np.diag(b_h))
+            except ParameterError:  # a singular posture: no model there, nothing to say
+                return tuple(out)
 
             def grows(changes=None, loops=None, port=port):
                 t = terms if changes is None else self.drive_terms(changes)

@@ -76,6 +76,17 @@ def _matrix(name: str, value, m: int) -> np.ndarray:
     return a
 
 
+def _vector(name: str, value, m: int) -> np.ndarray:
+    """A task-space vector (m,): None is zero."""
+    if value is None:
+        return np.zeros(m)
+    a = np.asarray(value, dtype=float).reshape(-1)
+    if a.shape != (m,) or not np.all(np.isfinite(a)):
+        raise ParameterError(f"{name} = {value!r} is not allowed: must be {m} finite numbers "
+                             "(N, one per task axis)")
+    return a
+
+
 @dataclass(frozen=True)
 class TaskPort:
     """The device about ``q0``, the wall and the hand, in SI units (the module docstring).
@@ -93,6 +104,11 @@ class TaskPort:
     wall_damping: np.ndarray         # b n n^T (m, m), N*s/m
     hand_stiffness: np.ndarray       # K_u (m, m), N/m
     hand_damping: np.ndarray         # B_u (m, m), N*s/m
+    #: F_h0 (m,), N: the hand's static force on the TCP at the posture (a push into the
+    #: plane; zero in free space), which a law holding it with a servo error feels through
+    #: the lever of that error (:meth:`.task_admittance_family.TaskAdmittanceArchitecture.
+    #: closed_loop_impedance`)
+    hand_force: np.ndarray = None
 
     @property
     def jacobian_inverse(self) -> np.ndarray:
@@ -129,13 +145,14 @@ class TaskPort:
 
 
 def linearised_port(device, posture, wall=None, hand_stiffness=0.0,
-                    hand_damping=0.0) -> TaskPort:
+                    hand_damping=0.0, hand_force=None) -> TaskPort:
     """The :class:`TaskPort` of an n-joint ``device`` at ``posture`` (rad, one per joint),
     touching ``wall`` (a :class:`hapticlab.environment.plane.Plane`, or None: free space),
     held through a hand of ``hand_stiffness`` (N/m) and ``hand_damping`` (N*s/m), numbers
-    (isotropic) or task-space matrices. One line naming the field where a value is not
-    allowed: a posture of the wrong size, a device whose task space is not square, a
-    singular posture."""
+    (isotropic) or task-space matrices, whose static force on the TCP there is
+    ``hand_force`` (N, one per task axis; None: zero). One line naming the field where a
+    value is not allowed: a posture of the wrong size, a device whose task space is not
+    square, a singular posture, a static force of the wrong size."""
     n, m = device.dof, device.task_dim
     q0 = np.asarray(posture, dtype=float).reshape(-1)
     if q0.size != n or not np.all(np.isfinite(q0)):
@@ -167,4 +184,5 @@ def linearised_port(device, posture, wall=None, hand_stiffness=0.0,
         gravity_gradient=_derivative(device.gravity_torque, q0), jacobian=jac,
         jacobian_gradient=_derivative(device.jacobian, q0), wall_stiffness=k_e,
         wall_damping=b_e, hand_stiffness=_matrix("hand_stiffness", hand_stiffness, m),
-        hand_damping=_matrix("hand_damping", hand_damping, m))
+        hand_damping=_matrix("hand_damping", hand_damping, m),
+        hand_force=_vector("hand_force", hand_force, m))
