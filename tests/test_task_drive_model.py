@@ -88,24 +88,26 @@ def characteristic(device, port, law, s):
             + J.T @ hand @ J - np.diag(kt) @ current)
 
 
-def phantom_law(name, **params):
+def phantom_law(name, delay=0, **params):
     device = hapticlab.get_preset("phantom-premium-1.5").with_overrides(
         {"force_sensor": True})
     plane = Plane(normal=(0.0, 1.0, 0.0), position=0.08234781, stiffness=500.0)
     cls = get_task_law(name)
     return device, plane, cls(cls.Params(gravity_compensation=True, **params), device,
-                              planes_table([plane], 3), 1e-3)
+                              planes_table([plane], 3), 1e-3, delay)
 
 
-@pytest.mark.parametrize("name, params", [
-    ("open-loop-impedance", {"back_emf_compensation": True}),
-    ("friction-compensated-impedance", {}),
-    ("gravity-compensated-impedance", {}),
-    ("motion-feedback-impedance", {}),
-    ("force-feedforward-impedance", {}),
+@pytest.mark.parametrize("name, params, delay", [
+    ("open-loop-impedance", {"back_emf_compensation": True}, 0),
+    ("friction-compensated-impedance", {}, 0),
+    ("friction-compensated-impedance", {}, 2),  # the hold's Padé takes T/2 + 2 T
+    ("gravity-compensated-impedance", {}, 0),
+    ("motion-feedback-impedance", {}, 0),
+    ("force-feedforward-impedance", {}, 0),
 ])
-def test_poles_are_the_zeros_of_the_characteristic_matrix(name, params):
-    device, plane, law = phantom_law(name, **params)
+def test_poles_are_the_zeros_of_the_characteristic_matrix(name, params, delay):
+    device, plane, law = phantom_law(name, delay, **params)
+    assert law.delay == delay
     port = linearised_port(device, POSTURE, plane, np.diag([200.0, 0.0, 200.0]),
                            np.diag([2.0, 2.0, 2.0]))
     poles = drive_poles(device, port, law.drive_terms(), law.period, law.delay)
