@@ -540,9 +540,14 @@ class TaskFrictionCompensatedImpedance(TaskImpedanceArchitecture):
     on by default. On examples/phantom_plane.toml (PHANToM Premium 1.5, its PI current
     loops, a 2 N*s/m hand) it leaves joints 1 and 2 current-limited 35% and 26% of the
     ticks and the TCP does not settle; with ``back_emf_compensation = [0, 0, 0]`` no
-    joint saturates and the TCP settles 1.7 mm into the plane (F/k = 2 mm). The cause is
-    not settled (issue 20, tranche 6's laws report); the example's own law leaves the
-    compensation off."""
+    joint saturates and the TCP settles 2.0 mm into the plane (F/k = 2 mm; gravity
+    compensated). The cause (:mod:`.task_drive_model`): the default PI loops (300, 250
+    rad/s) pass the force through ``w2 / (s + w2)``, whose lag takes ``k / w2 = 2`` N*s/m
+    of damping from the plane's contact mode (~90 rad/s), and the back-EMF, through the
+    loop, was the damping that held it; compensated a half-period late it is gone. The same
+    drive as a 1-DoF device cycles under the 1-DoF law too (the 1-DoF sampled loop's pole
+    at ``|z| = 1.024``); it settles at ``T = 0.1`` ms or with omega1, omega2 = 1000 rad/s.
+    :meth:`default_warnings` says so for the device, posture and planes of a run."""
 
     name = "friction-compensated-impedance"
     Params = FrictionCompensationParams
@@ -564,7 +569,8 @@ class TaskUserContactCompensatedImpedance(TaskImpedanceArchitecture):
     with ``user_damping = 0`` it stays in contact (9 mm deepest; then the back-EMF
     default of :class:`TaskFrictionCompensatedImpedance` saturates the joints 39% and 28%
     of the ticks), and with the back-EMF compensation also off it settles, no joint
-    saturated. Set ``b_u`` to at most the hand's damping."""
+    saturated. Set ``b_u`` to at most the hand's damping; :meth:`default_warnings` names
+    it when it is above."""
 
     name = "user-contact-compensated-impedance"
     Params = UserContactParams
