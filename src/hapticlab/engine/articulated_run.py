@@ -88,7 +88,14 @@ def simulate_articulated(device, law, hand, duration: float, period: float,
                               initial_joint_angles, held_start, method, force_ramp_time, seed,
                               port_work, locked)
     logs = setup.run()
-    return result_from_logs(setup, logs)
+    result = result_from_logs(setup, logs)
+    # where the law's defaults do not suit this device, posture and hand, it says so
+    # (controllers.task_law.TaskLaw.default_warnings: a linear model of the loop with its
+    # drives, Python only, ~2 ms): the summary's warnings, in words and in its JSON
+    q0 = (np.zeros(device.dof) if initial_joint_angles is None
+          else np.asarray(initial_joint_angles, dtype=np.float64))
+    result.meta["law_warnings"] = list(law.default_warnings(q0, setup.hand))
+    return result
 
 
 def result_from_logs(setup, logs) -> SimulationResult:
@@ -260,6 +267,7 @@ def task_summary(result: SimulationResult) -> dict:
             warnings.append(f"joint {j} was saturated or current-limited for "
                             f"{100 * share:.3g}% of the ticks: the rendered force is not "
                             "the law's there")
+    warnings.extend(result.meta.get("law_warnings", ()))
     return {
         "device": result.meta["device"], "architecture": result.meta["architecture"],
         "dof": device.dof, "duration_s": float(result.meta["duration_s"]),
