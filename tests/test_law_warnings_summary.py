@@ -1,5 +1,5 @@
 """A law's word on its own defaults reaches the run's summary (``TaskLaw.default_warnings``,
-shown by ``engine.articulated_run.task_summary`` in words and JSON ``warnings``).
+asked for and shown by ``engine.articulated_run.task_summary`` in words and JSON ``warnings``).
 
 ``examples/phantom_plane.toml`` under ``friction-compensated-impedance`` with its default
 back-EMF compensation: the law's linear model with its drives finds the contact pair
@@ -13,7 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from hapticlab.engine.articulated_run import task_summary
+from hapticlab.engine.articulated_run import law_warnings, task_summary
 from hapticlab.scenario import load_scenario
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "phantom_plane.toml"
@@ -35,13 +35,13 @@ def test_the_laws_warning_is_in_the_summary_and_the_run_bears_it_out(tmp_path):
     summary = task_summary(result)
     said = [w for w in summary["warnings"] if "back_emf_compensation" in w]
     assert len(said) == 1, summary["warnings"]
-    assert said[0] in result.meta["law_warnings"]
+    assert said[0] in law_warnings(result)
     assert max(summary["saturated_fraction"]) > 0.2  # the run shows the warned-of cycling
 
 
 def test_the_example_as_written_has_no_word_from_its_law():
     result = load_scenario(EXAMPLE).run()
-    assert result.meta["law_warnings"] == []
+    assert law_warnings(result) == []
     assert not any("back_emf_compensation" in w or "user_damping" in w
                    for w in task_summary(result)["warnings"])
 

@@ -88,14 +88,7 @@ def simulate_articulated(device, law, hand, duration: float, period: float,
                               initial_joint_angles, held_start, method, force_ramp_time, seed,
                               port_work, locked)
     logs = setup.run()
-    result = result_from_logs(setup, logs)
-    # where the law's defaults do not suit this device, posture and hand, it says so
-    # (controllers.task_law.TaskLaw.default_warnings: a linear model of the loop with its
-    # drives, Python only, ~2 ms): the summary's warnings, in words and in its JSON
-    q0 = (np.zeros(device.dof) if initial_joint_angles is None
-          else np.asarray(initial_joint_angles, dtype=np.float64))
-    result.meta["law_warnings"] = list(law.default_warnings(q0, setup.hand))
-    return result
+    return result_from_logs(setup, logs)
 
 
 def result_from_logs(setup, logs) -> SimulationResult:
@@ -244,6 +237,18 @@ def _planes_penetration(table: np.ndarray, x: np.ndarray) -> float:
     return float(np.max(np.maximum(depth, 0.0)))
 
 
+def law_warnings(result: SimulationResult) -> list[str]:
+    """Where the run's law's defaults do not suit its device, start posture and hand, the
+    law's own sentences (:meth:`hapticlab.controllers.task_law.TaskLaw.default_warnings`:
+    a linear model of the loop with its drives, in Python, ~5 ms on the PHANToM). Asked
+    for by the summary, not by the run: a run's cost is the compiled loop's (a 10 s
+    PHANToM run is ~15 ms), and sweeps and benches that read no summary do not pay it."""
+    device, law = result.context["device"], result.context["law"]
+    # the logged state at t_0 is the start posture, as the run was given it
+    q0 = np.array([result[f"joint.{j}.position_rad"][0] for j in range(device.dof)])
+    return list(law.default_warnings(q0, result.context["hand"]))
+
+
 def task_summary(result: SimulationResult) -> dict:
     """The JSON summary of an n-joint run: the final TCP, the deepest penetration, the
     largest forces and currents, and the warnings (the plots are not drawn for n-DoF)."""
@@ -267,7 +272,7 @@ def task_summary(result: SimulationResult) -> dict:
             warnings.append(f"joint {j} was saturated or current-limited for "
                             f"{100 * share:.3g}% of the ticks: the rendered force is not "
                             "the law's there")
-    warnings.extend(result.meta.get("law_warnings", ()))
+    warnings.extend(law_warnings(result))
     return {
         "device": result.meta["device"], "architecture": result.meta["architecture"],
         "dof": device.dof, "duration_s": float(result.meta["duration_s"]),
