@@ -11,7 +11,10 @@ of tranche 7). The example as written (open loop, compensation off) gets no such
 import json
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
+
+import numpy as np
 
 from hapticlab.engine.articulated_run import law_warnings, task_summary
 from hapticlab.scenario import load_scenario
@@ -36,6 +39,10 @@ def test_the_laws_warning_is_in_the_summary_and_the_run_bears_it_out(tmp_path):
     said = [w for w in summary["warnings"] if "back_emf_compensation" in w]
     assert len(said) == 1, summary["warnings"]
     assert said[0] in law_warnings(result)
+    # asked at the start posture the file gives (its pole figures depend on the posture)
+    posture = tomllib.loads(EXAMPLE.read_text())["simulation"]["initial_joint_angles"]
+    assert said[0] in result.context["law"].default_warnings(np.array(posture),
+                                                             result.context["hand"])
     assert max(summary["saturated_fraction"]) > 0.2  # the run shows the warned-of cycling
 
 
