@@ -22,6 +22,7 @@ from scipy.integrate import solve_ivp
 
 from hapticlab import get_preset
 from hapticlab.engine import articulated_plant as ap
+from hapticlab.engine.articulated_exact import exact_refusal
 from hapticlab.mechanism.base import dynamics_kernel
 
 PERIOD = 1e-3
@@ -273,6 +274,10 @@ def ndof_section() -> None:
           "over 2 s: max joint error / travel, energy drift / swing | driven 0.3 s vs "
           "DOP853: max joint error (rad), current error (A)")
     for name, method in ap.METHODS.items():
+        why = exact_refusal(dev, None, None) if name == "exact" else ""
+        if why:  # a linear, decoupled mechanism's method: no figure of it here
+            print(f"  {name:5s} not applicable: {why}")
+            continue
         for n_sub in (1, 2, 5, 10, 20):
             cost, _ = engine_seconds(mech, joints, duty, method, n_sub, repeats=3)
             err, drift = swing_error(mech, free, ref, rotor, method, n_sub)
