@@ -136,6 +136,15 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
     setups = [articulated_setup(run.device, run.law, run.hand, duration, period, substeps,
                                 run.initial_joint_angles, run.held_start, method,
                                 run.force_ramp_time, run.seed) for run in runs]
+    return [result_from_logs(s, logs) for s, logs in zip(setups, run_setups(setups),
+                                                          strict=True)]
+
+
+def run_setups(setups: Sequence) -> list[ArticulatedLogs]:
+    """The runs of ``setups`` (:class:`.articulated_setup.ArticulatedSetup`, one mechanism,
+    law kernel and sizes) in one compiled call: each run's logs, in order, each what its
+    own ``setup.run()`` writes. The n-joint batch and the 1-DoF batch on the n-joint tick
+    (:func:`hapticlab.engine.one_dof_route.simulate_batch_on_tick`) both run here."""
     first = setups[0]
     for r, s in enumerate(setups):
         if _shared(s) != _shared(first):
@@ -150,7 +159,7 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
     ctrl_p.setflags(write=False)
     # a law's state may grow with its delay: pad to the longest
     states = [s.law_state for s in setups]
-    ctrl_s = np.zeros((len(runs), max(s.size for s in states)))
+    ctrl_s = np.zeros((len(setups), max(s.size for s in states)))
     for r, s0 in enumerate(states):
         ctrl_s[r, :s0.size] = s0
     z = _stack([s.z0 for s in setups])  # fresh copies: the set-ups' z0 stay as made
@@ -160,9 +169,9 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
     count = max(s.tau_grid.shape[1] for s in setups)
     tau_grids = _stack([np.broadcast_to(s.tau_grid, (n, count)) for s in setups])
     tau_grids.setflags(write=False)
-    logs_joint = np.zeros((len(runs), samples) + _log_shape("joint", n))
-    logs_task = np.zeros((len(runs), samples) + _log_shape("task", task))
-    logs_out = np.zeros((len(runs), samples, law.output.size))
+    logs_joint = np.zeros((len(setups), samples) + _log_shape("joint", n))
+    logs_task = np.zeros((len(setups), samples) + _log_shape("task", task))
+    logs_out = np.zeros((len(setups), samples, law.output.size))
     _run_batch(
         first.method, dynamics_kernel(first.device.mechanism), kernels.gravity_torque,
         kernels.forward_kinematics, kernels.jacobian, mech_p,
@@ -180,9 +189,8 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
         np.array([s.held_start for s in setups], dtype=np.bool_), z,
         _stack([s.noise for s in setups]), logs_joint, logs_task, logs_out,
         CompiledFunction(ap.articulated_step, ap.STEP_TYPE))
-    return [result_from_logs(s, ArticulatedLogs(logs_joint[r], logs_task[r], logs_out[r],
-                                                z[r]))
-            for r, s in enumerate(setups)]
+    return [ArticulatedLogs(logs_joint[r], logs_task[r], logs_out[r], z[r])
+            for r in range(len(setups))]
 
 
 def _hand_ticks(setups) -> np.ndarray:

@@ -96,6 +96,33 @@ def _run_batch_logs(kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, g
             z_end[r, i] = z[i]
 
 
+def check_batch(controllers: list[Controller], simulation: Simulation, initial_positions,
+                keep: str) -> np.ndarray:
+    """What a 1-DoF batch checks before it runs (one line naming what is wrong): ``keep``,
+    at least one run, one architecture with one parameter layout, one period and one
+    number of objects; returns each run's start (m)."""
+    if keep not in ("positions", "results"):
+        raise ParameterError(f"simulate_batch: keep = {keep!r} is not allowed: must be "
+                             "'positions' or 'results'")
+    if not controllers:
+        raise ParameterError("simulate_batch: no runs")
+    first = controllers[0]
+    for c in controllers:
+        if c.kernel is not first.kernel or c.packed.size != first.packed.size:
+            raise ParameterError("simulate_batch: every run must use one architecture with "
+                                 f"one parameter layout ({first.name!r})")
+        if c.period != first.period or c.environment_table.shape != \
+                first.environment_table.shape:
+            raise ParameterError("simulate_batch: every run must share the period and the "
+                                 "number of environment objects")
+    n_runs = len(controllers)
+    x0 = (np.full(n_runs, simulation.initial_position) if initial_positions is None
+          else np.asarray(initial_positions, dtype=np.float64))
+    if x0.shape != (n_runs,) or not np.all(np.isfinite(x0)):
+        raise ParameterError(f"initial_positions: need {n_runs} finite positions (m)")
+    return x0
+
+
 def simulate_batch(controllers: list[Controller], operator: HandOperator | ForceOperator,
                    simulation: Simulation, initial_positions=None,
                    keep: str = "positions") -> BatchResult:
@@ -113,26 +140,10 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
     sensors' noise off: the same loop on the same inputs. Its memory is the runs'
     whole logs, about ``8 (3 + 5 + outputs + 8)`` bytes a tick a run: batch in chunks.
     """
-    if keep not in ("positions", "results"):
-        raise ParameterError(f"simulate_batch: keep = {keep!r} is not allowed: must be "
-                             "'positions' or 'results'")
-    if not controllers:
-        raise ParameterError("simulate_batch: no runs")
+    x0 = check_batch(controllers, simulation, initial_positions, keep)
     first = controllers[0]
-    for c in controllers:
-        if c.kernel is not first.kernel or c.packed.size != first.packed.size:
-            raise ParameterError("simulate_batch: every run must use one architecture with "
-                                 f"one parameter layout ({first.name!r})")
-        if c.period != first.period or c.environment_table.shape != \
-                first.environment_table.shape:
-            raise ParameterError("simulate_batch: every run must share the period and the "
-                                 "number of environment objects")
     period, sim = first.period, simulation
     n_runs = len(controllers)
-    x0 = (np.full(n_runs, sim.initial_position) if initial_positions is None
-          else np.asarray(initial_positions, dtype=np.float64))
-    if x0.shape != (n_runs,) or not np.all(np.isfinite(x0)):
-        raise ParameterError(f"initial_positions: need {n_runs} finite positions (m)")
     # the port's work is integrated only for whole runs that ask for it
     work = keep == "results" and sim.port_work
     # every run's set-up (.setup.run_setup), the plant's model made once per device

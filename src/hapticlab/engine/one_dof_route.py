@@ -36,6 +36,8 @@ against ``k x_h + b xdot_h``) and its force ``K (x_h - x) + B (xdot_h - v)`` aga
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..controllers.base import Controller
@@ -47,8 +49,10 @@ from ..environment import environment_forces
 from ..environment.plane import PLANE_ROW
 from ..layout import Layout
 from ..operator import ForceOperator, HandOperator, TaskSpaceHand
+from .articulated_batch import run_setups
 from .articulated_setup import ArticulatedSetup, articulated_setup
 from .articulated_tick import JOINT_LOG, TASK_LOG
+from .batch import BatchResult, check_batch
 from .result import SimulationResult
 from .setup import check_initial_position, run_delay
 from .simulation import Simulation
@@ -148,7 +152,45 @@ def simulate_on_tick(device: Device, controller: Controller,
     docstring), with its signals, meta and context."""
     sim = simulation or Simulation()
     setup = one_dof_setup(device, controller, operator, sim)
-    logs = setup.run()
+    return _named(device, controller, operator, sim, setup, setup.run())
+
+
+def simulate_batch_on_tick(controllers: list[Controller],
+                           operator: HandOperator | ForceOperator, simulation: Simulation,
+                           initial_positions=None, keep: str = "positions") -> BatchResult:
+    """:func:`hapticlab.engine.batch.simulate_batch`'s runs on the n-joint tick, in one
+    compiled call (:func:`.articulated_batch.run_setups`): the same checks, each run's
+    set-up as :func:`simulate_on_tick` makes it with its start from
+    ``initial_positions``, the sensors' noise off, and the same :class:`BatchResult`
+    (``keep="results"``: each run's :class:`SimulationResult` as :func:`simulate_on_tick`
+    names it; the port's work only there, as the 1-DoF batch integrates it)."""
+    x0 = check_batch(controllers, simulation, initial_positions, keep)
+    sim = dataclasses.replace(simulation, port_work=keep == "results" and simulation.port_work)
+    setups = []
+    for c, start in zip(controllers, x0, strict=True):
+        s = one_dof_setup(c.device, c, operator,
+                          dataclasses.replace(sim, initial_position=float(start)))
+        setups.append(dataclasses.replace(s, noise=np.zeros_like(s.noise)))
+    logs = run_setups(setups)
+    period = controllers[0].period
+    task, joint = TASK_LOG.sized(), JOINT_LOG.sized()
+    positions = np.stack([log.task[:, task.offset("tcp_position_m"), 0] for log in logs])
+    limited = np.stack([(log.joint[:, joint.offset("saturated"), 0] > 0.0)
+                        | (log.joint[:, joint.offset("current_limited"), 0] > 0.0)
+                        for log in logs])
+    results = None
+    if keep == "results":
+        results = [_named(c.device, c, operator, dataclasses.replace(sim, initial_position=float(
+            start)), s, log) for c, start, s, log in zip(controllers, x0, setups, logs,
+                                                          strict=True)]
+    return BatchResult(np.arange(positions.shape[1]) * period, positions,
+                       np.mean(limited, axis=1), results)
+
+
+def _named(device: Device, controller: Controller, operator: HandOperator | ForceOperator,
+           sim: Simulation, setup: ArticulatedSetup, logs) -> SimulationResult:
+    """One run's logs under :func:`hapticlab.engine.simulate.simulate`'s names, meta and
+    context."""
     P = device.ratio
     joint, task = JOINT_LOG.sized(), TASK_LOG.sized()
 
