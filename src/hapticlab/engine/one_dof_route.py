@@ -166,10 +166,10 @@ def simulate_batch_on_tick(controllers: list[Controller],
     names it; the port's work only there, as the 1-DoF batch integrates it)."""
     x0 = check_batch(controllers, simulation, initial_positions, keep)
     sim = dataclasses.replace(simulation, port_work=keep == "results" and simulation.port_work)
+    sims = [dataclasses.replace(sim, initial_position=float(start)) for start in x0]
     setups = []
-    for c, start in zip(controllers, x0, strict=True):
-        s = one_dof_setup(c.device, c, operator,
-                          dataclasses.replace(sim, initial_position=float(start)))
+    for c, run_sim in zip(controllers, sims, strict=True):
+        s = one_dof_setup(c.device, c, operator, run_sim)
         setups.append(dataclasses.replace(s, noise=np.zeros_like(s.noise)))
     logs = run_setups(setups)
     period = controllers[0].period
@@ -180,9 +180,8 @@ def simulate_batch_on_tick(controllers: list[Controller],
                         for log in logs])
     results = None
     if keep == "results":
-        results = [_named(c.device, c, operator, dataclasses.replace(sim, initial_position=float(
-            start)), s, log) for c, start, s, log in zip(controllers, x0, setups, logs,
-                                                          strict=True)]
+        results = [_named(c.device, c, operator, run_sim, s, log)
+                   for c, run_sim, s, log in zip(controllers, sims, setups, logs, strict=True)]
     return BatchResult(np.arange(positions.shape[1]) * period, positions,
                        np.mean(limited, axis=1), results)
 
