@@ -91,6 +91,11 @@ from .task_law import TaskLaw, kernel_for
 DESIGN_DAMPING_RATIO = 0.7
 
 
+#: a plane felt below this share of its stiffness, through the servo in series, is said
+#: (:meth:`TaskAdmittanceArchitecture.default_warnings`)
+FELT_SHARE = 0.9
+
+
 @dataclass(frozen=True)
 class TaskAdmittanceParams(Validated):
     """What every n-joint admittance architecture shares: the virtual model (isotropic),
@@ -279,6 +284,75 @@ class TaskAdmittanceArchitecture(TaskLaw):
         inner = (kq + zff) @ ji + port.jacobian.T @ virtual
         return port.hand(s) + virtual @ np.linalg.solve(inner, zc @ ji)
 
+    def default_warnings(self, posture, hand=None) -> tuple[str, ...]:
+        """Where the joint servo softens a plane (each a sentence;
+        :meth:`.task_law.TaskLaw.default_warnings`).
+
+        In steady contact the virtual model rests where the plane's force balances the
+        sensed push ``F`` (a penetration ``F / k`` of the *virtual* position), and the
+        servo holds that push with a joint error: with the weight compensated (or held
+        apart, an offset), ``K_p (q_d - q_m) = -J^T F``, so the TCP lies ``C F`` past the
+        virtual position, ``C = J K_p^-1 J^T`` (m/N). Along the plane's normal ``n`` the
+        servo is a spring ``1 / c``, ``c = n^T C n``, in series with the plane:
+
+        .. math:: k_{felt} = \\frac{1}{1/k + c}
+
+        (static; the lever terms of :meth:`closed_loop_impedance`'s ``K_g``, second order
+        in the error, are left out: on the PHANToM plane at 8 Hz they move the figure by
+        0.1%, 90.8 against the formula's 90.75 N/m; the engine's run settles at 1 N / 11.01
+        mm = 90.9 N/m, tests/test_admittance_warnings.py). A sentence where ``k_felt`` is
+        below :data:`FELT_SHARE` of ``k``, with the servo's stiffness and the gain that
+        would reach that share: every design's ``K_p`` scales as ``servo_frequency^2``
+        (pole placement ``m_j w^2``, computed torque ``M0 w^2``, the default LQR weights
+        ``l_j^2 m_j w^2``), as ``position_gain``, or as ``sqrt(q_e / r)``
+        (:meth:`stiffer`). Whether the sampled servo is stable at that gain is not
+        modelled here: the sentence says so (on the PHANToM, position-admittance cycles at
+        50 Hz where the HapticMaster servo renders 90%)."""
+        from ..environment.plane import planes_of_table
+
+        d = self.device
+        q0 = np.asarray(posture, dtype=float)
+        jac = np.asarray(d.jacobian(q0), dtype=float)
+        k_p = self.servo().position_gain
+        out = []
+        for index, plane in enumerate(planes_of_table(self.environment_table, d.task_dim)):
+            if plane.stiffness <= 0.0:
+                continue
+            lever = jac.T @ np.asarray(plane.normal, dtype=float)
+            try:
+                c = float(lever @ np.linalg.solve(k_p, lever))
+            except np.linalg.LinAlgError:
+                c = math.inf
+            if not c > 0.0 and math.isfinite(c):
+                continue  # the plane's normal moves no joint the servo holds
+            where = (f"{self.name}: along plane {index}'s normal (k = {plane.stiffness:g} "
+                     "N/m), at the start posture,")
+            if not math.isfinite(c):
+                out.append(f"{where} the joint servo has no stiffness (its K_p is "
+                           "singular): the TCP does not hold the virtual model's position "
+                           "against the push, and the plane is not felt; give the servo a "
+                           "position gain")
+                continue
+            felt = 1.0 / (1.0 / plane.stiffness + c)
+            if felt >= FELT_SHARE * plane.stiffness:
+                continue
+            # K_p times `scale` makes c / scale = (1 / FELT_SHARE - 1) / k
+            scale = c * plane.stiffness / (1.0 / FELT_SHARE - 1.0)
+            out.append(
+                f"{where} the joint servo holds the push as a {1.0 / c:.3g} N/m spring in "
+                f"series with the plane, which is felt as {felt:.3g} N/m "
+                f"({100.0 * felt / plane.stiffness:.0f}% of it): {self.stiffer(scale)} "
+                f"would render {100.0 * FELT_SHARE:.0f}% (a static figure: whether the "
+                "sampled servo is stable there is not modelled; check with a run)")
+        return tuple(out)
+
+    def stiffer(self, scale: float) -> str:
+        """What to set to multiply every joint's ``K_p`` by ``scale`` (a phrase)."""
+        p = self.params
+        if p.position_gain is not None:
+            return f"position_gain = {p.position_gain * scale:.3g} N/m"
+        return f"servo_frequency = {p.servo_frequency * math.sqrt(scale):.3g} Hz"
+
     def formula_notes(self) -> tuple[str, ...]:
         return ("the law steps its virtual model by semi-implicit Euler at its period; the "
                 "formula is that model's continuous form (as the 1-DoF formula is)",)
@@ -362,6 +436,16 @@ class TaskLqrAdmittance(TaskAdmittanceArchitecture):
                  for m, b, q in zip(d.masses_at_tcp, d.damping_at_tcp, weights, strict=True)]
         kp, kd = (np.array(g) for g in zip(*gains, strict=True))
         return d.levers**2 * kp, d.levers**2 * kd
+
+    def stiffer(self, scale: float) -> str:
+        """With ``force_weight`` given, ``K_p = l_j^2 sqrt(q_e / r)`` (the module's
+        docstring): ``r / scale^2`` multiplies it by ``scale``; else the default weights
+        scale it as ``servo_frequency^2`` (``position_gain`` is not read by the LQR
+        design)."""
+        p = self.params
+        if p.force_weight is not None:
+            return f"force_weight = {p.force_weight / scale**2:.3g} 1/N^2"
+        return f"servo_frequency = {p.servo_frequency * math.sqrt(scale):.3g} Hz"
 
     def servo(self) -> JointServo:
         n, d = self.device.dof, self.design
