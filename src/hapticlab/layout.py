@@ -45,6 +45,7 @@ allowed):
 from __future__ import annotations
 
 import itertools
+import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -182,7 +183,9 @@ class _Entry:
 
     @property
     def size(self) -> int:
-        return self.sub.size if self.sub is not None else int(np.prod(self.shape, dtype=int))
+        # math.prod, not np.prod: the same integer at ~0.1 us a call against ~7 us, and a
+        # PHANToM run's set-up asks ~125 times (0.04-0.09 us a tick of the 1,000x gate's 1 us)
+        return self.sub.size if self.sub is not None else int(math.prod(self.shape))
 
 
 class SizedLayout:
