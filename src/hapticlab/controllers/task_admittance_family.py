@@ -290,57 +290,75 @@ class TaskAdmittanceArchitecture(TaskLaw):
 
         In steady contact the virtual model rests where the plane's force balances the
         sensed push ``F`` (a penetration ``F / k`` of the *virtual* position), and the
-        servo holds that push with a joint error: with the weight compensated (or held
-        apart, an offset), ``K_p (q_d - q_m) = -J^T F``, so the TCP lies ``C F`` past the
-        virtual position, ``C = J K_p^-1 J^T`` (m/N). Along the plane's normal ``n`` the
-        servo is a spring ``1 / c``, ``c = n^T C n``, in series with the plane:
+        servo holds that push with a joint error: ``K_p (q_d - q_m) = -J^T F`` (the weight
+        compensated, or held apart as an offset), so the TCP lies ``C F`` past the virtual
+        position, ``C = J K_p^-1 J^T`` (m/N). Along the plane's normal ``n`` the servo is a
+        spring ``1 / c``, ``c = n^T C n``, in series with the plane, ``1 / (1/k + c)``.
+        That series form leaves out how the error's lever and the push's torque change
+        with the posture (:meth:`closed_loop_impedance`'s ``K_g``), which on the
+        five-bar's short links is 5% of the figure. So the figure said is the formula's
+        own static stiffness along the normal, the tangential motion held:
 
-        .. math:: k_{felt} = \\frac{1}{1/k + c}
+        .. math:: k_{felt} = n^T Z(0) n
 
-        (static; the lever terms of :meth:`closed_loop_impedance`'s ``K_g``, second order
-        in the error, are left out: on the PHANToM plane at 8 Hz they move the figure by
-        0.1%, 90.8 against the formula's 90.75 N/m; the engine's run settles at 1 N / 11.01
-        mm = 90.9 N/m, tests/test_admittance_warnings.py). A sentence where ``k_felt`` is
-        below :data:`FELT_SHARE` of ``k``, with the servo's stiffness and the gain that
-        would reach that share: every design's ``K_p`` scales as ``servo_frequency^2``
-        (pole placement ``m_j w^2``, computed torque ``M0 w^2``, the default LQR weights
-        ``l_j^2 m_j w^2``), as ``position_gain``, or as ``sqrt(q_e / r)``
-        (:meth:`stiffer`). Whether the sampled servo is stable at that gain is not
-        modelled here: the sentence says so (on the PHANToM, position-admittance cycles at
-        50 Hz where the HapticMaster servo renders 90%)."""
+        at the start posture, touching the plane, under the hand's push there (the
+        :class:`~hapticlab.operator.TaskSpaceHand`'s force at ``t = 0`` and the start
+        TCP). Against the engine's runs (tests/test_admittance_warnings.py): the PHANToM
+        plane at 8 Hz 90.75 N/m said, 1 N / 11.01 mm = 90.9 N/m run; the five-bar 111.5
+        against 111.5-111.8; the Falcon 165.7 against 164.4.
+
+        A sentence where ``k_felt`` is below :data:`FELT_SHARE` of ``k``, with the servo's
+        spring ``1 / c`` and the gain that would reach that share by the series form
+        (``K_p`` times ``c k / (1 / FELT_SHARE - 1)``): every design's ``K_p`` scales as
+        ``servo_frequency^2`` (pole placement ``m_j w^2``, computed torque ``M0 w^2``,
+        the default LQR weights ``l_j^2 m_j w^2``), as ``position_gain``, or as
+        ``sqrt(q_e / r)`` (:meth:`stiffer`). Whether the sampled servo is stable at that
+        gain is not modelled here, and the sentence says so: on the PHANToM the
+        HapticMaster servo at the 50.9 Hz named renders 90% in the engine's run, where
+        position-admittance cycles from 50 Hz; on the five-bar the HapticMaster servo at
+        the 43.5 Hz named cycles, and is felt as 366 N/m (73%)."""
         from ..environment.plane import planes_of_table
+        from .task_port import linearised_port
 
         d = self.device
         q0 = np.asarray(posture, dtype=float)
         jac = np.asarray(d.jacobian(q0), dtype=float)
+        if jac.shape[0] != jac.shape[1]:
+            return ()  # no F/X matrix (task_port's rule): nothing to say
+        push = np.zeros(d.task_dim)
+        if hand is not None:
+            x0 = np.asarray(d.forward_kinematics(q0), dtype=float)
+            push = hand.hand_force(x0, np.zeros(d.task_dim), 0.0)
         k_p = self.servo().position_gain
         out = []
         for index, plane in enumerate(planes_of_table(self.environment_table, d.task_dim)):
             if plane.stiffness <= 0.0:
                 continue
-            lever = jac.T @ np.asarray(plane.normal, dtype=float)
+            normal = np.asarray(plane.normal, dtype=float)
+            lever = jac.T @ normal
+            where = (f"{self.name}: along plane {index}'s normal (k = {plane.stiffness:g} "
+                     "N/m), at the start posture,")
             try:
                 c = float(lever @ np.linalg.solve(k_p, lever))
             except np.linalg.LinAlgError:
-                c = math.inf
-            if not c > 0.0 and math.isfinite(c):
-                continue  # the plane's normal moves no joint the servo holds
-            where = (f"{self.name}: along plane {index}'s normal (k = {plane.stiffness:g} "
-                     "N/m), at the start posture,")
-            if not math.isfinite(c):
                 out.append(f"{where} the joint servo has no stiffness (its K_p is "
                            "singular): the TCP does not hold the virtual model's position "
                            "against the push, and the plane is not felt; give the servo a "
                            "position gain")
                 continue
-            felt = 1.0 / (1.0 / plane.stiffness + c)
-            if felt >= FELT_SHARE * plane.stiffness:
+            try:
+                port = linearised_port(d, q0, plane, hand_force=push)
+            except ParameterError:  # a singular posture: no formula there, nothing to say
+                continue
+            z0 = self.closed_loop_impedance(port, np.zeros(1))[0].real
+            felt = float(normal @ z0 @ normal)
+            if felt >= FELT_SHARE * plane.stiffness or not c > 0.0:
                 continue
             # K_p times `scale` makes c / scale = (1 / FELT_SHARE - 1) / k
             scale = c * plane.stiffness / (1.0 / FELT_SHARE - 1.0)
             out.append(
                 f"{where} the joint servo holds the push as a {1.0 / c:.3g} N/m spring in "
-                f"series with the plane, which is felt as {felt:.3g} N/m "
+                f"series with the plane, which is felt as {felt:.4g} N/m "
                 f"({100.0 * felt / plane.stiffness:.0f}% of it): {self.stiffer(scale)} "
                 f"would render {100.0 * FELT_SHARE:.0f}% (a static figure: whether the "
                 "sampled servo is stable there is not modelled; check with a run)")
