@@ -1,27 +1,30 @@
 """The n-joint run: the compiled loop (engine/articulated_tick.py) against the Python
-loop it replaced (tests/articulated_reference.py), on a 10 s PHANToM plane run
-(examples/phantom_plane.toml, 1 kHz, 10 sub-steps).
+loop it replaced (tests/articulated_reference.py), on two 10 s PHANToM runs at 1 kHz with
+10 sub-steps: the plane run (examples/phantom_plane.toml) and the moving run, the same
+with the hand's anchor moving along x (a 10 mm, 1 Hz sine, :func:`moving_scenario`), so
+that the joints move on nearly every tick.
 
-Prints, for each integrator asked (default: rk4 and split), the wall-clock and CPU
-seconds of the compiled run (best of ``--repeats``, compile excluded: a warm-up run
-first), its ratio to real time, and the Python loop's wall time and the compiled loop's
-speed-up over it. The Python loop is timed over ``--python-seconds`` of simulated time
-(default 2 s; the ratio is per simulated second, so it does not depend on the length);
-``--python-seconds 10`` times it over the whole run. The two runs' largest TCP
-difference over the stretch both ran is printed beside, as a check that they ran the
-same thing. Then MuJoCo stepping a 3-link arm of the PHANToM's masses, inertias,
-lengths, rotors, friction and stops (bench/bench_ndof.py's model) the same 100,000 steps
-of 0.1 ms with its RK4, in a C loop (``mujoco.rollout``), in the same process, and the
-ratio. Then where the split scheme's time goes (``--methods`` with split): its plant
+Prints, for each run and each integrator asked (default: rk4 and split), the least
+wall-clock and the least and median CPU seconds of the compiled run over ``--repeats``
+rounds (compile excluded: a warm-up run first; the runs interleaved round by round), its
+ratio to real time, and the share of its ticks that start with every joint at rest: the
+split scheme tests those first for a device held still by its friction
+(``articulated_plant._held_period``, one evaluation of ``g(q)`` and the currents' exact
+ZOH); the plane run is at rest on ~99% of its ticks once the TCP has settled on the
+plane, the moving run on ~3% (near the sine's turns), so it pays the full scheme. Then
+the Python loop's wall time on the plane run over ``--python-seconds`` of simulated time
+(default 2 s; the ratio is per simulated second) and the compiled loop's speed-up over
+it, with the two runs' largest TCP difference over the stretch both ran, as a check that
+they ran the same thing. Then MuJoCo stepping a 3-link arm of the PHANToM's masses,
+inertias, lengths, rotors, friction and stops (bench/bench_ndof.py's model) the same
+100,000 steps of 0.1 ms with its RK4, in a C loop (``mujoco.rollout``), in the same
+process, and the ratios. Then where the split scheme's time goes, per run: its plant
 alone, replaying the run's duties and hand torques through ``run_open_loop`` (the same
 trajectory, checked), at 10 sub-steps and at 1, which gives a sub-step's cost and a
 period's fixed cost; the rest of the tick (sensors, kinematics, law, logs) is the whole
-run less the plant, and the run's set-up is a 1-tick run. The share of periods that start
-with every joint at rest is printed beside: the split scheme tests those first for a
-device held still by its friction (``articulated_plant._held_period``, one evaluation of
-``g(q)`` and the currents' exact ZOH), and this run is at rest on most of its ticks once
-the TCP has settled on the plane; a moving device pays the full scheme (its plant alone:
-``bench/bench_ndof.py``'s sine duty, printed by ``bench/bench_engine.py``).
+run less the plant, and the run's set-up is a 1-tick run. The load average before and
+after is checked: a machine that was not idle is said in words (and in ``--json``'s
+``warnings``).
 
 Where the full split period's time went (perf of the plant replayed, each sample mapped to
 its compiled function by the functions' addresses; commit f7471c3, load ~5, 3.74 us a tick
@@ -37,12 +40,15 @@ Issue 20's speed gate is the CPU ratio to real time of the whole run: at least 1
 1 us a tick. Run::
 
     PYTHONPATH=src:tests python bench/bench_articulated_tick.py [--methods rk4 split]
+        [--cases plane moving] [--json FILE]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -56,8 +62,14 @@ from articulated_reference import reference_run  # noqa: E402
 from hapticlab.engine import articulated_plant as ap  # noqa: E402
 from hapticlab.mechanism.base import dynamics_kernel  # noqa: E402
 from hapticlab.scenario import load_scenario  # noqa: E402
+from hapticlab.signals import Sine  # noqa: E402
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "phantom_plane.toml"
+#: the moving run's anchor along x: a sine of this amplitude (m) and frequency (Hz)
+MOVING_ANCHOR = (0.01, 1.0)
+#: the runs: the plane run as the example gives it (held still by friction on most
+#: ticks), and the moving run (:func:`moving_scenario`)
+CASES = ("plane", "moving")
 
 
 def timed(fn, repeats):
@@ -70,6 +82,26 @@ def timed(fn, repeats):
         best_wall = min(best_wall, time.perf_counter() - w)
         best_cpu = min(best_cpu, time.process_time() - c)
     return best_wall, best_cpu, result
+
+
+def moving_scenario(base):
+    """``base`` (examples/phantom_plane.toml) with the hand's anchor moving along x, a
+    10 mm, 1 Hz sine about the TCP's start (:data:`MOVING_ANCHOR`): the spring of 200
+    N/m drags the TCP along the plane, so the joints move on every tick but near the
+    sine's turns, and the split scheme runs its full period (not the held one)."""
+    amplitude_m, frequency_hz = MOVING_ANCHOR
+    x0 = base.hand.anchor[0]
+    anchor = (Sine(amplitude=amplitude_m, frequency=frequency_hz, offset=x0),
+              *base.hand.anchor[1:])
+    return dataclasses.replace(base, hand=dataclasses.replace(base.hand, anchor=anchor))
+
+
+def at_rest_share(result, n):
+    """The share of the run's ticks that start with every joint at rest (``qd = 0``
+    exactly): the periods the split scheme tests first for a device held by its
+    friction (``articulated_plant._held_period``)."""
+    v = np.stack([result[f"joint.{j}.velocity_rad_per_s"] for j in range(n)], axis=1)
+    return float(np.mean(np.all(v == 0.0, axis=1)))
 
 
 def plant_breakdown(scenario, result, repeats):
@@ -111,71 +143,134 @@ def plant_breakdown(scenario, result, repeats):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--python-seconds", type=float, default=2.0)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--python-seconds", type=float, default=2.0,
+                        help="the Python loop's simulated seconds (the plane run only; 0: "
+                             "not run)")
+    parser.add_argument("--repeats", type=int, default=5, help="rounds, each case once a round")
     parser.add_argument("--methods", nargs="+", default=["rk4", "split"])
+    parser.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     parser.add_argument("--no-mujoco", dest="mujoco", action="store_false",
                         help="skip MuJoCo's run")
+    parser.add_argument("--json", type=Path, default=None,
+                        help="write the figures and the warnings to this file")
     args = parser.parse_args(argv)
+    if args.seconds <= 0.0 or args.repeats < 1 or args.python_seconds < 0.0:
+        print(f"bad input: --seconds {args.seconds:g} (> 0), --repeats {args.repeats} (>= 1), "
+              f"--python-seconds {args.python_seconds:g} (>= 0)", file=sys.stderr)
+        return 2
+    load_before = os.getloadavg()[0]
     base = dataclasses.replace(load_scenario(EXAMPLE), duration=args.seconds)
-    print(f"10 s PHANToM plane run: {args.seconds:g} s simulated, period "
-          f"{base.period * 1e3:g} ms, {base.substeps} sub-steps")
-    print(f"{'method':>6} {'compiled wall':>14} {'CPU':>8} {'x real time (wall, CPU)':>24} "
-          f"{'python wall/s':>14} {'speed-up':>9} {'max |dx| (m)':>13}")
-    cpus, results = {}, {}
-    for method in args.methods:
-        scenario = dataclasses.replace(base, method=method)
-        scenario.run()  # compile and warm up
-        wall, cpu, result = timed(scenario.run, args.repeats)
-        short = args.python_seconds
-        w0 = time.perf_counter()
-        ref = reference_run(scenario.device, scenario.law, scenario.hand, short,
-                            scenario.period, scenario.substeps, scenario.initial_joint_angles,
-                            scenario.held_start, method)
-        py_wall = (time.perf_counter() - w0) / short
-        rows = len(ref["time_s"])
-        dx = max(float(np.max(np.abs(result[f"tcp_position_m.{a}"][:rows]
-                                     - ref[f"tcp_position_m.{a}"]))) for a in "xyz")
-        per_second = wall / args.seconds
-        cpus[method] = wall, cpu
-        results[method] = scenario, result
-        print(f"{method:>6} {wall * 1e3:>11.1f} ms {cpu * 1e3:>5.1f} ms "
-              f"{args.seconds / wall:>11,.0f}x {args.seconds / cpu:>11,.0f}x "
-              f"{py_wall:>12.2f} s {py_wall / per_second:>8.0f}x {dx:>13.1e}")
+    scenarios = {"plane": base, "moving": moving_scenario(base)}
+    print(f"10 s PHANToM runs: {args.seconds:g} s simulated, period "
+          f"{base.period * 1e3:g} ms, {base.substeps} sub-steps; plane: "
+          f"examples/phantom_plane.toml; moving: its anchor's x a "
+          f"{MOVING_ANCHOR[0] * 1e3:g} mm, {MOVING_ANCHOR[1]:g} Hz sine")
+    runs = {}
+    for case in args.cases:
+        for method in args.methods:
+            scenario = dataclasses.replace(scenarios[case], method=method)
+            result = scenario.run()  # compile and warm up
+            runs[case, method] = scenario, result, [], []
+    # the rounds interleaved: each case and method once a round, so that a change of the
+    # machine's load falls on all of them
+    for _ in range(args.repeats):
+        for scenario, _result, walls, cpus in runs.values():
+            w, c = time.perf_counter(), time.process_time()
+            scenario.run()
+            walls.append(time.perf_counter() - w)
+            cpus.append(time.process_time() - c)
+    print(f"{'case':>6} {'method':>6} {'wall least':>11} {'CPU least':>10} {'CPU median':>11} "
+          f"{'x real time (CPU least, median)':>32} {'at rest':>8}")
+    figures = {}
+    for (case, method), (scenario, result, walls, cpus) in runs.items():
+        rest = at_rest_share(result, scenario.device.dof)
+        least, median = min(cpus), float(np.median(cpus))
+        figures[f"{case}.{method}"] = {
+            "wall_least_s": min(walls), "cpu_least_s": least, "cpu_median_s": median,
+            "x_real_time_cpu_least": args.seconds / least,
+            "x_real_time_cpu_median": args.seconds / median, "at_rest_share": rest}
+        print(f"{case:>6} {method:>6} {min(walls) * 1e3:>8.1f} ms {least * 1e3:>7.1f} ms "
+              f"{median * 1e3:>8.1f} ms {args.seconds / least:>15,.0f}x "
+              f"{args.seconds / median:>14,.0f}x {rest:>8.1%}")
+    if args.python_seconds > 0.0 and "plane" in args.cases:
+        print(f"the Python loop it replaced (tests/articulated_reference.py), the plane run "
+              f"over {args.python_seconds:g} s:")
+        for method in args.methods:
+            scenario, result, walls, _cpus = runs["plane", method]
+            short = args.python_seconds
+            w0 = time.perf_counter()
+            ref = reference_run(scenario.device, scenario.law, scenario.hand, short,
+                                scenario.period, scenario.substeps,
+                                scenario.initial_joint_angles, scenario.held_start, method)
+            py_wall = (time.perf_counter() - w0) / short
+            rows = len(ref["time_s"])
+            dx = max(float(np.max(np.abs(result[f"tcp_position_m.{a}"][:rows]
+                                         - ref[f"tcp_position_m.{a}"]))) for a in "xyz")
+            speed_up = py_wall / (min(walls) / args.seconds)
+            print(f"  {method:>6}: {py_wall:.2f} s of wall a simulated second, the compiled "
+                  f"loop {speed_up:,.0f}x faster; max |dx| between them {dx:.1e} m")
+            figures[f"plane.{method}"].update(python_wall_s_per_s=py_wall, speed_up=speed_up,
+                                              max_dx_m=dx)
+    roll_cpu = None
     if args.mujoco:
-        from bench_ndof import CPU_SECONDS, mujoco_seconds
+        from bench_ndof import CPU_ROUNDS, mujoco_seconds
 
         n_steps = int(round(args.seconds / base.period)) * base.substeps
         roll, _loop = mujoco_seconds(base.device.mechanism, base.device, "RK4", n_steps,
                                      repeats=args.repeats)
-        roll_cpu = CPU_SECONDS["mujoco", "RK4"]
+        rounds = CPU_ROUNDS["mujoco", "RK4"]
+        roll_cpu, roll_median = min(rounds), float(np.median(rounds))
         print(f"MuJoCo RK4, {n_steps:,} steps (C loop, rollout; plant only, no sensors or "
-              f"law): wall {roll * 1e3:.1f} ms, CPU {roll_cpu * 1e3:.1f} ms "
-              f"({args.seconds / roll_cpu:,.0f}x real time, CPU)")
-        for method, (wall, cpu) in cpus.items():
-            print(f"  hapticlab {method} whole tick / MuJoCo RK4 plant: wall {wall / roll:.3f}, "
-                  f"CPU {cpu / roll_cpu:.3f} (below 1: hapticlab is faster)")
-    if "split" in results:
-        scenario, result = results["split"]
+              f"law): wall median {roll * 1e3:.1f} ms, CPU least {roll_cpu * 1e3:.1f} ms, "
+              f"median {roll_median * 1e3:.1f} ms ({args.seconds / roll_cpu:,.0f}x, "
+              f"{args.seconds / roll_median:,.0f}x real time, CPU)")
+        figures["mujoco.RK4"] = {"cpu_least_s": roll_cpu, "cpu_median_s": roll_median,
+                                 "x_real_time_cpu_least": args.seconds / roll_cpu,
+                                 "x_real_time_cpu_median": args.seconds / roll_median}
+        for (case, method), (_s, _r, _w, cpus) in runs.items():
+            print(f"  hapticlab {case} {method} whole tick / MuJoCo RK4 plant, CPU least: "
+                  f"{min(cpus) / roll_cpu:.3f} (below 1: hapticlab is faster)")
+    for case in args.cases:
+        if "split" not in args.methods:
+            break
+        scenario, result, _walls, cpus = runs[case, "split"]
         plant, plant_one, dq, setup, at_rest = plant_breakdown(scenario, result, args.repeats)
         ticks = len(result["time_s"])
         sub = scenario.substeps
-        whole = cpus["split"][1]
+        whole = min(cpus)
         per_sub = (plant - plant_one) / (ticks * (sub - 1))
-        print(f"split, where the time goes (CPU, us a tick; {ticks:,} ticks; the plant "
-              f"replayed on the run's trajectory, max |dq| {dq:.1e} rad):")
+        print(f"split, {case}: where the time goes (CPU least, us a tick; {ticks:,} ticks; the "
+              f"plant replayed on the run's trajectory, max |dq| {dq:.1e} rad):")
         print(f"  whole tick {whole / ticks * 1e6:.2f} = plant {plant / ticks * 1e6:.2f} "
               f"(a period's fixed cost {(plant_one / ticks - per_sub) * 1e6:.2f}, "
               f"{sub} sub-steps of {per_sub * 1e6:.3f}) + the rest of the tick "
               f"{(whole - plant - setup) / ticks * 1e6:.2f} + the run's set-up "
               f"{setup / ticks * 1e6:.2f} ({setup * 1e3:.1f} ms once)")
-        print(f"  the periods that start at rest (the split scheme's held-period test; "
-              f"the rest run the full scheme): {at_rest:.1%}")
-        print(f"  the gate's budget: {args.seconds / 1000.0 / ticks * 1e6:.2f} us a tick")
-    for method, (_wall, cpu) in cpus.items():
-        ratio = args.seconds / cpu
-        print(f"gate ({method}: the whole run at least 1,000x real time, CPU): "
-              f"{ratio:,.0f}x, {'met' if ratio >= 1000.0 else 'NOT met'}")
+        print(f"  the periods that start at rest (the held-period test; the rest run the "
+              f"full scheme): {at_rest:.1%}")
+        figures[f"{case}.split"].update(
+            plant_us_per_tick=plant / ticks * 1e6, setup_s=setup,
+            rest_of_tick_us=(whole - plant - setup) / ticks * 1e6)
+    print(f"the gate's budget: {args.seconds / 1000.0 / (args.seconds / base.period) * 1e6:.2f} "
+          f"us a tick")
+    for (case, method), (_s, _r, _w, cpus) in runs.items():
+        least, median = args.seconds / min(cpus), args.seconds / float(np.median(cpus))
+        print(f"gate ({case}, {method}: the whole run at least 1,000x real time, CPU): least "
+              f"{least:,.0f}x, median {median:,.0f}x, "
+              f"{'met' if least >= 1000.0 else 'NOT met'}")
+    load_after = os.getloadavg()[0]
+    cores = os.cpu_count() or 1
+    warnings = []
+    if max(load_before, load_after) > 0.5:
+        warnings.append(f"the machine was not idle (load average {load_before:.2f} before, "
+                        f"{load_after:.2f} after, {cores} cores): the times are upper bounds "
+                        f"of an idle machine's, the ratios lower bounds")
+    for w in warnings:
+        print(f"warning: {w}")
+    if args.json is not None:
+        args.json.write_text(json.dumps({"figures": figures, "warnings": warnings,
+                                         "load_average": [load_before, load_after],
+                                         "cores": cores}, indent=1))
     return 0
 
 

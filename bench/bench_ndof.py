@@ -32,6 +32,8 @@ SECONDS = 10.0
 #: on a loaded machine, the time the run had the processor, an estimate of its time
 #: on an idle one (an estimate: other processes still share the caches and the cores)
 CPU_SECONDS: dict = {}
+#: each round's CPU seconds of :func:`mujoco_seconds`, by (engine, integrator)
+CPU_ROUNDS: dict = {}
 
 
 def preset_inputs(n_ticks):
@@ -149,6 +151,7 @@ def mujoco_seconds(mech, dev, integrator, n_steps, repeats=5):
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
     CPU_SECONDS["mujoco", integrator] = float(np.median(cpu))
+    CPU_ROUNDS["mujoco", integrator] = list(cpu)
     mujoco.mj_setState(model, data, state0, spec)
     t0 = time.perf_counter()
     for k in range(n_steps):

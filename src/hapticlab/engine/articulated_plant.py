@@ -237,6 +237,7 @@ all-stuck trial is made once a period, not once a sub-step (:func:`_factor_mobil
 from __future__ import annotations
 
 import math
+import types as pytypes
 
 import numba as nb
 import numpy as np
@@ -282,6 +283,10 @@ def evaluations_per_tick(method: int, n_sub: int) -> int:
 #: at most this many Gauss-Seidel sweeps of the per-joint friction problem (it stops
 #: once no torque changes by more than 1e-15 of the largest level)
 FRICTION_SWEEPS = 60
+#: the number of joints the general code reads from its state ``z`` (0); a variant that
+#: :func:`_specialised` makes sees its own fixed ``n`` in its place, a compile-time
+#: constant, so that LLVM unrolls every loop over the joints of the period's code
+FIXED_N = 0
 
 
 #: the columns of the joint table ``joint_p`` (one row per joint), SI units
@@ -930,9 +935,11 @@ def _end_stops(joint_p, limits, M, work, drive, n):
                     drive[D_END_STOP, j] = 1.0
 
 
-@nb.njit(types.void(types.boolean, types.int64, types.int64, MATRIX, MATRIX, MATRIX, types.int64,
-                    types.float64, MATRIX, MATRIX, MATRIX, MATRIX),
-         cache=True, error_model="numpy", _nrt=False)
+_EVENTS_SIGNATURE = types.void(types.boolean, types.int64, types.int64, MATRIX, MATRIX, MATRIX,
+                               types.int64, types.float64, MATRIX, MATRIX, MATRIX, MATRIX)
+
+
+@nb.njit(_EVENTS_SIGNATURE, cache=True, error_model="numpy", _nrt=False)
 def _events(split, current_col, gain_col, joint_p, limits, coef, n_sub, h, z, M, work, drive):
     """The sub-step's events after its integration (the module docstring's steps 2
     and 3), the joint's port work, the drive's means, and the end state into ``z``.
@@ -944,8 +951,9 @@ def _events(split, current_col, gain_col, joint_p, limits, coef, n_sub, h, z, M,
     the current against the velocity taken linear between the sub-step's ends
     (``k_t r int i dt`` and ``k_t r int (h - t) i dt`` in ``work[W_KI], work[W_KM]``):
     ``v_b K_I - (v_b - v_a) K_M / h``. At an end stop's sub-step the end velocity is
-    the stop's."""
-    n = z.shape[1]
+    the stop's. ``n`` is :data:`FIXED_N` where the variant was made with it
+    (:func:`_specialised`), else ``z``'s."""
+    n = z.shape[1] if FIXED_N == 0 else FIXED_N
     any_friction = False
     for j in range(n):
         level = dry_friction_level(joint_p[j, J_COULOMB], joint_p[j, J_STATIC],
@@ -1130,15 +1138,15 @@ def _stage_current(coef, joint_p, j, tau, decay, i0, u, v0, w):
 
 
 @nb.njit(types.void(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, VECTOR, MATRIX, MATRIX, MATRIX,
-                    VECTOR, VECTOR, VECTOR, VECTOR, types.int64, types.int64),
+                    VECTOR, VECTOR, VECTOR, VECTOR, types.int64, types.int64, types.int64),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv, vv, cv, gv, r_i,
-                       r_out):
+                       r_out, n):
     """The split scheme's slow acceleration at ``(work[W_QS], work[W_VS], work[r_i])``:
     ``M(q)^-1 (k_t r i + tau_ext - b v - c - g) - M_0^-1 k_t r i`` (``M`` with the
     rotors, into ``Ms``; ``M`` holds the Cholesky factor of ``M_0``, the tick's first)
-    into ``work[r_out]``. The second term is what the sub-steps integrate."""
-    n = work.shape[1]
+    into ``work[r_out]``. The second term is what the sub-steps integrate. ``n``: the
+    joints (the caller's, a constant where its ``n`` is fixed at compile time)."""
     _evaluate(kernels, mech_p, qv, vv, Ms, cv, gv)
     for j in range(n):
         Ms[j, j] += coef[j, C_ROTOR]
@@ -1154,13 +1162,18 @@ def _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv,
         work[r_out, j] -= work[W_C, j]
 
 
-@nb.njit(types.void(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64, types.float64,
-                    MATRIX, VECTOR, MATRIX, MATRIX, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, MATRIX),
-         cache=True, error_model="numpy", _nrt=False)
+_SPLIT_SIGNATURE = types.void(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
+                              types.float64, MATRIX, VECTOR, MATRIX, MATRIX, MATRIX, VECTOR, VECTOR,
+                              VECTOR, VECTOR, MATRIX)
+
+
+@nb.njit(_SPLIT_SIGNATURE, cache=True, error_model="numpy", _nrt=False)
 def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M, work, drive,
                   qv, vv, cv, gv, Ms):
-    """:data:`METHOD_SPLIT` over one period (see the module's docstring)."""
-    n = z.shape[1]
+    """:data:`METHOD_SPLIT` over one period (see the module's docstring); ``n`` is
+    :data:`FIXED_N` where the variant was made with it (:func:`_specialised`), else
+    ``z``'s."""
+    n = z.shape[1] if FIXED_N == 0 else FIXED_N
     H = period
     h = H / n_sub
     # stage 1: M_0 (factor kept in M all period) and the slow acceleration at y0
@@ -1198,13 +1211,13 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
         work[W_QS, j] = z[Z_Q, j] + 0.5 * H * z[Z_V, j]
         work[W_VS, j] = z[Z_V, j] + 0.5 * H * work[W_S1, j] + work[W_DI, j]
     _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv, vv, cv, gv,
-                       W_IHALF, W_S2)
+                       W_IHALF, W_S2, n)
     for j in range(n):
         # q3 from v2 (still in W_VS), then v3 over it
         work[W_QS, j] = z[Z_Q, j] + 0.5 * H * work[W_VS, j]
         work[W_VS, j] = z[Z_V, j] + 0.5 * H * work[W_S2, j] + work[W_DI, j]
     _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv, vv, cv, gv,
-                       W_IHALF, W_S3)
+                       W_IHALF, W_S3, n)
     for j in range(n):
         i_end, integral, _m = _stage_current(coef, joint_p, j, H, work[W_IE, j], z[Z_I, j],
                                              work[W_U0, j], z[Z_V, j],
@@ -1216,7 +1229,7 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
         work[W_QS, j] = z[Z_Q, j] + H * work[W_VS, j]
         work[W_VS, j] = z[Z_V, j] + H * work[W_S3, j] + work[W_DI, j]
     _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv, vv, cv, gv, W_IS,
-                       W_S4)
+                       W_S4, n)
     # the slow acceleration over the period: the quadratic p(theta), theta = t / H,
     # through s1 at 0, (s2 + s3) / 2 at 1/2, s4 at 1 (RK4's weights when integrated)
     for j in range(n):
@@ -1268,6 +1281,37 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
             work[W_QE, j] = (z[Z_Q, j] + h * z[Z_V, j] + HH * (m0 * s1 + m1 * b1 + m2 * b2)
                              + work[W_DM, j])
         _events(True, C_FRIC_I, C_GAIN, joint_p, limits, coef, n_sub, h, z, M, work, drive)
+
+
+def _variant(dispatcher, signature, fixed_n, names):
+    """``dispatcher``'s Python function compiled again with :data:`FIXED_N` ``=
+    fixed_n`` and the globals ``names`` (its callees' variants) in its own copy of the
+    module's globals (numba reads a global as a compile-time constant), named
+    ``<name>_n<fixed_n>`` so that its disk cache is its own."""
+    py = dispatcher.py_func
+    scope = dict(py.__globals__)
+    scope.update(FIXED_N=fixed_n, **names)
+    fn = pytypes.FunctionType(py.__code__, scope, f"{py.__name__}_n{fixed_n}",
+                              py.__defaults__, py.__closure__)
+    fn.__qualname__ = f"{py.__qualname__}_n{fixed_n}"
+    fn.__doc__ = py.__doc__
+    return nb.njit(signature, cache=True, error_model="numpy", _nrt=False)(fn)
+
+
+def _specialised(fixed_n: int):
+    """The split period (:func:`_split_period` and its :func:`_events`) compiled for
+    ``fixed_n`` joints: the same source, the same arithmetic in the same order (its
+    results are the general code's to the bit: tests/test_split_fixed_n.py), every loop
+    over the joints of known trip count, which LLVM unrolls through the inlined helpers
+    (each takes ``n`` as an argument for this). :func:`_period` calls it where ``z`` has
+    ``fixed_n`` joints. Each variant costs a compile of the split period and its events
+    (the plant's cold import)."""
+    events = _variant(_events, _EVENTS_SIGNATURE, fixed_n, {})
+    return _variant(_split_period, _SPLIT_SIGNATURE, fixed_n, {"_events": events})
+
+
+#: the split period for 3 joints (the PHANToM, the Delta)
+_split_period_n3 = _specialised(3)
 
 
 
@@ -1355,8 +1399,12 @@ def _period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, du
                         work, drive, qv, vv, cv, gv):
             return
         Ms = work[WORK_SIZE:WORK_SIZE + n]
-        _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M, work,
-                      drive, qv, vv, cv, gv, Ms)
+        if n == 3:
+            _split_period_n3(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M,
+                             work, drive, qv, vv, cv, gv, Ms)
+        else:
+            _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M,
+                          work, drive, qv, vv, cv, gv, Ms)
     else:
         _stepped_period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext,
                         M, work, drive, qv, vv, cv, gv)
