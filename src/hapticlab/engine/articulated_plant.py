@@ -1317,16 +1317,17 @@ _split_period_n3 = _specialised(3)
 
 @nb.njit(types.boolean(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
                        types.float64, MATRIX, VECTOR, MATRIX, MATRIX, MATRIX, VECTOR, VECTOR,
-                       VECTOR, VECTOR),
+                       VECTOR, VECTOR, types.int64),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _held_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M, work,
-                 drive, qv, vv, cv, gv):
+                 drive, qv, vv, cv, gv, n):
     """The period of a device held still by its friction (the module docstring's
     ``METHOD_SPLIT``, last paragraph), if it is one: True with ``z`` and ``drive``
     advanced, else False with ``z`` and ``drive`` untouched (the period's voltages in
     ``work[W_U0]``; ``coef`` for the sub-step). A posture outside a joint's stops or past
-    a coupled limit (a start set there) is not held: the sub-steps' events put it back."""
-    n = z.shape[1]
+    a coupled limit (a start set there) is not held: the sub-steps' events put it back.
+    ``n``: ``z``'s joints (a constant where the caller fixes it: LLVM inlines this and
+    unrolls its loops for it)."""
     for j in range(n):
         if z[Z_V, j] != 0.0 or not joint_p[j, J_STATIC] > 0.0:
             return False
@@ -1395,14 +1396,20 @@ def _period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, du
         work[W_U0, j] = volts
         drive[D_SATURATED, j] = 1.0 if saturated else 0.0
     if method == METHOD_SPLIT:
-        if _held_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M,
-                        work, drive, qv, vv, cv, gv):
-            return
-        Ms = work[WORK_SIZE:WORK_SIZE + n]
+        # three joints (the PHANToM, the Delta): the held test with n = 3 a constant, and
+        # the split period compiled for 3 (_specialised); the same arithmetic, to the bit
         if n == 3:
+            if _held_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext,
+                            M, work, drive, qv, vv, cv, gv, 3):
+                return
+            Ms = work[WORK_SIZE:WORK_SIZE + n]
             _split_period_n3(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M,
                              work, drive, qv, vv, cv, gv, Ms)
         else:
+            if _held_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext,
+                            M, work, drive, qv, vv, cv, gv, n):
+                return
+            Ms = work[WORK_SIZE:WORK_SIZE + n]
             _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M,
                           work, drive, qv, vv, cv, gv, Ms)
     else:
