@@ -36,6 +36,12 @@ code (every vector a row of ``work`` through run-time strides, values through me
 2.5 KB stack frames, a dozen array arguments a call). Tried and dropped, no gain measured:
 an ``L D L^T`` factorisation without square roots (4.0 against 3.8 us, alternated).
 
+Since then (tranche 8): the split period and its events are compiled for n = 3 with the
+number of joints a compile-time constant (``articulated_plant._specialised``; the same
+results, to the bit), which took the moving run from ~5.0 to ~2.9 us a tick, and the
+run's signals are views of the logs, not copies (``articulated_run.result_from_logs``;
+0.13 us a tick).
+
 Issue 20's speed gate is the CPU ratio to real time of the whole run: at least 1,000x,
 1 us a tick. Run::
 

@@ -57,3 +57,17 @@ def test_closed_loop_runs_to_the_bit(fixture, recorded, case, signal):
 @pytest.mark.parametrize("key", ["open_state", "open_drive"])
 def test_open_loop_to_the_bit(fixture, recorded, key):
     np.testing.assert_array_equal(recorded[key], fixture[key])
+
+
+def test_the_three_joint_variant_is_compiled_for_three():
+    # speed, not arithmetic: a variant that read n from z, or called the general events,
+    # would give the same periods (the tests above cannot see it) at the general code's
+    # cost; so its own globals are checked
+    from hapticlab.engine import articulated_plant as ap
+
+    split = getattr(ap._split_period_n3, "py_func", ap._split_period_n3)
+    assert split.__globals__["FIXED_N"] == 3
+    events = split.__globals__["_events"]
+    assert events is not ap._events
+    assert getattr(events, "py_func", events).__globals__["FIXED_N"] == 3
+    assert ap.FIXED_N == 0

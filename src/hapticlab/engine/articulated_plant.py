@@ -232,6 +232,25 @@ itself for the period (:func:`_invert_factored`: ``n`` solves once), so that its
 ``M_0^-1`` products (five a sub-step, nine more a period) are mat-vecs rather than two
 triangular solves each, its mobility ``G`` is formed from it, and ``G``'s factor for the
 all-stuck trial is made once a period, not once a sub-step (:func:`_factor_mobility`).
+
+**Three joints, n fixed at compile time.** The general code reads ``n`` from ``z`` at run
+time, so every loop over the joints is a loop of unknown trip count. For three joints
+(the PHANToM, the Delta) the split period and its events are compiled once more from the
+same source with ``n = 3`` a compile-time constant (:func:`_specialised`: the module's
+globals copied with :data:`FIXED_N` ``= 3``; every inlined helper takes ``n`` as an
+argument for this, :func:`_slow_acceleration` and :func:`_held_period` included), and
+LLVM unrolls the loops through the inlined helpers. The arithmetic and its order are the
+same, so are the results, to the bit (tests/test_split_fixed_n.py against a fixture of
+the general code, tests/golden/split_phantom.npz). Measured on the 10 s PHANToM run with a
+moving hand (``bench/bench_articulated_tick.py``, its ``moving`` case; the whole run,
+CPU, least of 5, alternated with the general code, load 2-5 on 2 cores): 47.4-50.8 ->
+27.3-30.2 ms (~5.0 -> ~2.9 us a tick); the plane run's held periods (``_held_period``
+with ``n = 3`` passed as a constant) 11.2-11.3 -> 10.5-11.3 ms (within the noise).
+:func:`_events` stays a call in the variant: inlined (LLVM's alwaysinline) the moving
+run measured the same, alternated (31.1-33.4 against 31.7-33.6 ms), for a longer compile.
+Another ``n`` is one more line (``_specialised(n)``) and one more branch in
+:func:`_period`; each costs a compile of the split period and its events at the plant's
+cold import (the two-joint five-bar does not run the split scheme by default).
 """
 
 from __future__ import annotations
@@ -1288,7 +1307,7 @@ def _variant(dispatcher, signature, fixed_n, names):
     fixed_n`` and the globals ``names`` (its callees' variants) in its own copy of the
     module's globals (numba reads a global as a compile-time constant), named
     ``<name>_n<fixed_n>`` so that its disk cache is its own."""
-    py = dispatcher.py_func
+    py = getattr(dispatcher, "py_func", dispatcher)  # NUMBA_DISABLE_JIT: the function
     scope = dict(py.__globals__)
     scope.update(FIXED_N=fixed_n, **names)
     fn = pytypes.FunctionType(py.__code__, scope, f"{py.__name__}_n{fixed_n}",
@@ -1306,6 +1325,8 @@ def _specialised(fixed_n: int):
     (each takes ``n`` as an argument for this). :func:`_period` calls it where ``z`` has
     ``fixed_n`` joints. Each variant costs a compile of the split period and its events
     (the plant's cold import)."""
+    # _events stays a call: inlined into the variant (LLVM's alwaysinline), the moving run
+    # measured the same (31.1-33.4 against 31.7-33.6 ms of CPU, alternated, load 3.5)
     events = _variant(_events, _EVENTS_SIGNATURE, fixed_n, {})
     return _variant(_split_period, _SPLIT_SIGNATURE, fixed_n, {"_events": events})
 
