@@ -91,6 +91,12 @@ def simulate_articulated(device, law, hand, duration: float, period: float,
     return result_from_logs(setup, logs)
 
 
+#: the logs' row layouts, sized once (no dimension to size): sizing them cost ~0.17 ms a
+#: run (``Layout.sized``), more than handing out the signals
+_TASK_ROWS = TASK_LOG.sized()
+_JOINT_ROWS = JOINT_LOG.sized()
+
+
 def result_from_logs(setup, logs) -> SimulationResult:
     """Name the logs' columns (:data:`.articulated_tick.JOINT_LOG`, ``TASK_LOG``, the
     law's output) as the docstring of :func:`simulate_articulated` says. Each signal is a
@@ -101,13 +107,13 @@ def result_from_logs(setup, logs) -> SimulationResult:
     device, law = setup.device, setup.law
     axes = device.task_axes
     signals: dict[str, np.ndarray] = {"time_s": np.arange(setup.samples) * setup.period}
-    rows = TASK_LOG.sized()
+    rows = _TASK_ROWS
     for name in rows.names:
         if name == "measured_force_N" and device.force_sensor is None:
             continue
         for a, axis in enumerate(axes):
             signals[f"{name}.{axis}"] = logs.task[:, rows.offset(name), a]
-    rows = JOINT_LOG.sized()
+    rows = _JOINT_ROWS
     for j in range(device.dof):
         for name in rows.names:
             if name == "actuator_work_J" and not setup.port_work:
