@@ -51,7 +51,11 @@ class MechanismKernels(NamedTuple):
       a mechanism can share its sines and cosines and its closed chain's passive
       solution between them (the engine calls it four times a tick,
       :mod:`hapticlab.engine.articulated_plant`). Where a mechanism gives none,
-      :func:`dynamics_kernel` composes the three.
+      :func:`dynamics_kernel` composes the three;
+    * ``kinematics(p, q, x, J, g)`` (optional): ``forward_kinematics``, ``jacobian`` and
+      ``gravity_torque`` in one call, their sines and cosines shared (a tick evaluates
+      ``f``, ``J`` at the true posture and ``f``, ``J``, ``g`` at the measured one). Where a
+      mechanism gives none, :func:`kinematics_kernel` composes the three.
     """
 
     forward_kinematics: Callable
@@ -60,6 +64,7 @@ class MechanismKernels(NamedTuple):
     bias_torque: Callable
     gravity_torque: Callable
     dynamics: Callable | None = None
+    kinematics: Callable | None = None
 
 
 #: the composed fallbacks of :func:`dynamics_kernel`, by the three kernels they call
@@ -94,6 +99,38 @@ def dynamics_kernel(mechanism: Mechanism) -> Callable:
     if k.dynamics is not None:
         return k.dynamics
     return compose_dynamics(k.mass_matrix, k.bias_torque, k.gravity_torque)
+
+
+#: the composed fallbacks of :func:`kinematics_kernel`, by the three kernels they call
+_COMPOSED_KINEMATICS: dict[tuple[int, int, int], Callable] = {}
+
+
+def compose_kinematics(forward_kinematics: Callable, jacobian: Callable,
+                       gravity_torque: Callable) -> Callable:
+    """The generic fused ``kinematics(p, q, x, J, g)``: the three kernels called in turn
+    (compiled here, not cached on disk, as :func:`compose_dynamics`)."""
+    key = (id(forward_kinematics), id(jacobian), id(gravity_torque))
+    if key not in _COMPOSED_KINEMATICS:
+        import numba as nb  # here: importing this module stays cheap
+
+        @nb.njit(cache=False)
+        def kinematics(p, q, x, J, g):
+            forward_kinematics(p, q, x)
+            jacobian(p, q, J)
+            gravity_torque(p, q, g)
+
+        kinematics.composed_of = (forward_kinematics, jacobian, gravity_torque)
+        _COMPOSED_KINEMATICS[key] = kinematics
+    return _COMPOSED_KINEMATICS[key]
+
+
+def kinematics_kernel(mechanism: Mechanism) -> Callable:
+    """The mechanism's fused ``kinematics`` kernel (``x = f(q)``, ``J(q)``, ``g(q)`` in one
+    call), or :func:`compose_kinematics` of its three where it gives none."""
+    k = mechanism.kernels
+    if k.kinematics is not None:
+        return k.kinematics
+    return compose_kinematics(k.forward_kinematics, k.jacobian, k.gravity_torque)
 
 
 class Mechanism(ABC):

@@ -324,6 +324,38 @@ def dynamics(p, q, qd, M, c, g):
     g[2] = p[_G] * (0.5 * l2 * ma + l3 * mc - p[_L6] * p[_MDF]) * s3
 
 
+@nb.njit(cache=True)
+def kinematics(p, q, x, J, g):
+    """:func:`forward_kinematics`, :func:`jacobian` and :func:`gravity_torque` in one call
+    (:class:`hapticlab.mechanism.base.MechanismKernels`' ``kinematics``): the same
+    formulas in the same order, the six sines and cosines of ``q`` computed once rather
+    than twelve times, so equal to the three kernels to the bit
+    (tests/test_kinematics_kernel.py). Measured (a tick's true ``f, J`` and measured ``f,
+    J, g``, called through their addresses; load ~5 on 2 cores): 0.196 us a tick as the
+    three kernels, 0.086 us as this one twice."""
+    l1, l2 = p[_L1], p[_L2]
+    s1, c1 = math.sin(q[0]), math.cos(q[0])
+    s2, c2 = math.sin(q[1]), math.cos(q[1])
+    s3, c3 = math.sin(q[2]), math.cos(q[2])
+    r = l1 * c2 + l2 * s3
+    x[0] = r * s1
+    x[1] = l2 - l2 * c3 + l1 * s2
+    x[2] = -l1 + r * c1
+    J[0, 0] = r * c1
+    J[0, 1] = -l1 * s2 * s1
+    J[0, 2] = l2 * c3 * s1
+    J[1, 0] = 0.0
+    J[1, 1] = l1 * c2
+    J[1, 2] = l2 * s3
+    J[2, 0] = -r * s1
+    J[2, 1] = -l1 * s2 * c1
+    J[2, 2] = l2 * c3 * c1
+    ma, mc = p[_MA], p[_MC]
+    g[0] = 0.0
+    g[1] = p[_G] * (p[_L1] * ma + p[_L5] * p[_MBE] + 0.5 * p[_L1] * mc) * c2
+    g[2] = p[_G] * (0.5 * p[_L2] * ma + p[_L3] * mc - p[_L6] * p[_MDF]) * s3
+
+
 KERNELS = MechanismKernels(
     forward_kinematics=forward_kinematics,
     jacobian=jacobian,
@@ -331,4 +363,5 @@ KERNELS = MechanismKernels(
     bias_torque=bias_torque,
     gravity_torque=gravity_torque,
     dynamics=dynamics,
+    kinematics=kinematics,
 )
