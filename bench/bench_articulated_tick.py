@@ -22,7 +22,12 @@ process, and the ratios. Then where the split scheme's time goes, per run: its p
 alone, replaying the run's duties and hand torques through ``run_open_loop`` (the same
 trajectory, checked), at 10 sub-steps and at 1, which gives a sub-step's cost and a
 period's fixed cost; the rest of the tick (sensors, kinematics, law, logs) is the whole
-run less the plant, and the run's set-up is a 1-tick run. The load average before and
+run less the plant, and the run's set-up is a 1-tick run (those lines subtract times
+taken at different moments: flagged as no valid measurement on a loaded machine). Then
+the split period alone, the general code against the 3-joint variant
+(``articulated_plant._split_period_n3``, n fixed at compile time), replaying the moving
+run's inputs with every period the full scheme, interleaved in this process, and whether
+the two give the same states to the bit. The load average before and
 after is checked: a machine that was not idle is said in words (and in ``--json``'s
 ``warnings``).
 
@@ -40,7 +45,8 @@ Since then (tranche 8): the split period and its events are compiled for n = 3 w
 number of joints a compile-time constant (``articulated_plant._specialised``; the same
 results, to the bit), which took the moving run from ~5.0 to ~2.9 us a tick, and the
 run's signals are views of the logs, not copies (``articulated_run.result_from_logs``;
-0.13 us a tick).
+0.13 us a tick). Measured by this bench (load ~3.5 on 2 cores, least of 5, interleaved):
+the full split period 3.96 us (general n) against 1.94 us (n = 3), the same states.
 
 Issue 20's speed gate is the CPU ratio to real time of the whole run: at least 1,000x,
 1 us a tick. Run::
@@ -144,6 +150,72 @@ def plant_breakdown(scenario, result, repeats):
     # test (articulated_plant._held_period) runs first on them
     at_rest = float(np.mean(np.all(log[:-1, ap.Z_V, :] == 0.0, axis=1)))
     return seconds[scenario.substeps], seconds[1], dq, timed(one_tick.run, repeats)[1], at_rest
+
+
+def _replay_loop():
+    """A compiled loop of split periods through ``split`` (the general
+    ``articulated_plant._split_period`` or the 3-joint ``_split_period_n3``), each period
+    set up as ``articulated_plant._period`` sets it (the duty's voltages, the drive
+    zeroed) but without the held test: every period the full split scheme. Compiled here
+    on first use (not cached: a bench's own)."""
+    import numba as nb
+
+    from hapticlab.device.amplifier import duty_to_voltage
+
+    W_U0, WS, J_SUPPLY = ap.W_U0, ap.WORK_SIZE, ap.J_SUPPLY
+    W_QS, W_VS, W_C, W_G = ap.W_QS, ap.W_VS, ap.W_C, ap.W_G
+    n_coef, n_drive = len(ap.COEF_FIELDS), len(ap.DRIVE_ROWS)
+
+    @nb.njit
+    def replay(split, kernels, p, joints, limits, n_sub, period, z, duty, tau, log):
+        n = z.shape[1]
+        coef = np.empty((n, n_coef))
+        ap.electrical_coefficients(joints, period / n_sub, coef)
+        M = np.empty((n, n))
+        work = np.zeros((WS + n, n))
+        drive = np.zeros((n_drive, n))
+        for k in range(duty.shape[0]):
+            for j in range(n):
+                for r in range(n_drive):
+                    drive[r, j] = 0.0
+                work[W_U0, j] = duty_to_voltage(duty[k, j], joints[j, J_SUPPLY])[0]
+            split(kernels, p, joints, limits, coef, n_sub, period, z, tau[k], M, work, drive,
+                  work[W_QS], work[W_VS], work[W_C], work[W_G], work[WS:WS + n])
+            for r in range(3):
+                for j in range(n):
+                    log[k, r, j] = z[r, j]
+    return replay
+
+
+def variant_comparison(scenario, result, repeats):
+    """The split period, the general code against the 3-joint variant (n a compile-time
+    constant), replaying ``result``'s duties and hand torques, interleaved round by round
+    in this process: CPU seconds a period (least, median) of each, and whether their
+    state logs are the same to the bit."""
+    dev = scenario.device
+    mech, n = dev.mechanism, dev.dof
+    duty = np.ascontiguousarray(np.stack([result[f"joint.{j}.duty"] for j in range(n)], 1))
+    q = np.stack([result[f"joint.{j}.position_rad"] for j in range(n)], axis=1)
+    hand = np.stack([result[f"hand_force_N.{a}"] for a in "xyz"[:mech.task_dim]], axis=1)
+    tau = np.ascontiguousarray([mech.jacobian(qk).T @ f for qk, f in zip(q, hand, strict=True)])
+    z0 = np.array([q[0], [result[f"joint.{j}.velocity_rad_per_s"][0] for j in range(n)],
+                   [result[f"joint.{j}.current_A"][0] for j in range(n)]])
+    joints, limits = ap.device_joint_table(dev), ap.coupled_limit_table(dev)
+    args = ((dynamics_kernel(mech),), mech.parameters(), joints, limits, scenario.substeps,
+            scenario.period)
+    replay = _replay_loop()
+    variants = {"general n": ap._split_period, "n = 3": ap._split_period_n3}
+    logs = {name: np.zeros((duty.shape[0], 3, n)) for name in variants}
+    seconds = {name: [] for name in variants}
+    for round_ in range(repeats + 1):  # round 0 compiles
+        for name, split in variants.items():
+            c = time.process_time()
+            replay(split, *args, z0.copy(), duty, tau, logs[name])
+            if round_:
+                seconds[name].append(time.process_time() - c)
+    same = np.array_equal(*logs.values())
+    return {name: (min(v) / duty.shape[0], float(np.median(v)) / duty.shape[0])
+            for name, v in seconds.items()}, same
 
 
 def main(argv=None) -> int:
@@ -257,6 +329,18 @@ def main(argv=None) -> int:
         figures[f"{case}.split"].update(
             plant_us_per_tick=plant / ticks * 1e6, setup_s=setup,
             rest_of_tick_us=(whole - plant - setup) / ticks * 1e6)
+    if "split" in args.methods and "moving" in args.cases and base.device.dof == 3:
+        scenario, result, _walls, _cpus = runs["moving", "split"]
+        per_period, same = variant_comparison(scenario, result, args.repeats)
+        print("the split period, the general code against the 3-joint variant (n fixed at "
+              "compile time), the moving run's duties and hand torques replayed, every period "
+              "the full scheme (no held test), interleaved (CPU, us a period):")
+        for name, (least, median) in per_period.items():
+            print(f"  {name:>9}: least {least * 1e6:.2f}, median {median * 1e6:.2f}")
+        print(f"  their states the same to the bit: {same}")
+        figures["split_period_variants"] = {
+            name: {"least_us": least * 1e6, "median_us": median * 1e6}
+            for name, (least, median) in per_period.items()} | {"same_to_the_bit": same}
     print(f"the gate's budget: {args.seconds / 1000.0 / (args.seconds / base.period) * 1e6:.2f} "
           f"us a tick")
     for (case, method), (_s, _r, _w, cpus) in runs.items():
@@ -271,6 +355,12 @@ def main(argv=None) -> int:
         warnings.append(f"the machine was not idle (load average {load_before:.2f} before, "
                         f"{load_after:.2f} after, {cores} cores): the times are upper bounds "
                         f"of an idle machine's, the ratios lower bounds")
+    warnings.append("the where-the-time-goes lines subtract times measured at different "
+                    "moments (the whole run, the plant replayed, a 1-tick run): under a "
+                    "changing load their differences are not a valid measurement of the "
+                    "rest of the tick")
+    if max(load_before, load_after) <= 0.5:
+        warnings.pop()
     for w in warnings:
         print(f"warning: {w}")
     if args.json is not None:
