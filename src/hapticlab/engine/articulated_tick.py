@@ -263,191 +263,213 @@ def _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, j0, stride, dr
         drive[ap.D_WORK, j] = work
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False)
-def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
-           limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, addresses, planes,
-           sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay,
-           held_start, z, noise, log_joint, log_task, log_out, out, vectors, jacobians,
-           pending, M, work, drive, step):
-    """The ticks of :func:`articulated_loop` on its scratch; allocates nothing.
+def _tick_function(exact_method: bool):
+    """:func:`_ticks` compiled for one kind of method: ``exact_method`` True, the exact
+    method (a linear mechanism, no kernel per tick), False, every other. One source, the
+    flag frozen at compile time (numba takes a closure's cells as constants, and its
+    disk cache keys on them), so that the exact path's machine code holds none of the
+    other methods' branches (the kernels' calls, the plant's step, the torque ``J^T
+    F_hand``) and the per-tick tests of ``exact`` fold away. Measured on the 1-DoF
+    route's wall.toml runs (bench/bench_exact_n1.py's ``route`` and ``route_sine``, the
+    old and the new tick compiled side by side in one process, interleaved, four
+    processes on the shared 2-core machine): 1-3% of a tick, least of 25 rounds, where
+    the same code's time moves by up to 15% from one process to the next (the route
+    against the 1-DoF loop 0.89-1.26x held in one process: placement, not code). The
+    price: the tick is compiled twice (its cold compile ~6.5 -> ~9.5 s of CPU).
+    :func:`articulated_loop` picks the function by ``method``."""
 
-    With the exact method (a linear mechanism, ``x = f(0) + J q``,
-    :mod:`.articulated_exact`) the kinematics are folded in once before the first tick:
-    ``f(0)``, ``J`` and ``g`` from the mechanism's kernels at ``q = 0``, then ``x = f(0) +
-    J q`` and ``v = J qd`` in the tick (at ``q_m`` for the measurement), so no kernel is
-    called per tick, and the measurement's constant ``J`` and ``g`` are written once; the
-    held torque ``tau_grid`` (n, grid), made by the set-up for every grid point of the
-    hand's motion (:func:`hapticlab.engine.articulated_setup.held_torque_grid`, as the
-    1-DoF set-up makes its hand's ``F_ref``), is read on the grid, and the joints' exact
-    plant is inlined (:func:`_exact_period_on_grid`). Every other method calls the kernels
-    at ``q`` and ``q_m`` and the plant's
-    :func:`~hapticlab.engine.articulated_plant.articulated_step`. ``tau_grid`` of one
-    column holds (``stride = 0``), a longer one is the sub-step grid (``stride = 1``);
-    ``hand_ticks`` of one row holds, a longer one has a row a tick."""
-    n_ticks = log_joint.shape[0]
-    n = z.shape[1]
-    task = hand_p.shape[1]
-    stride = 1 if tau_grid.shape[1] > 1 else 0
-    moving = hand_ticks.shape[0] > 1
-    at_t = addresses[_AT_TIME]
-    at_q = addresses[_AT_Q]
-    at_qd = addresses[_AT_QD]
-    at_i = addresses[_AT_I]
-    at_f = addresses[_AT_F]
-    at_x = addresses[_AT_X]
-    at_v = addresses[_AT_V]
-    at_j = addresses[_AT_J]
-    at_g = addresses[_AT_G]
-    raw = vectors[_R_RAW]
-    one = vectors[_R_ONE]
-    q = vectors[_R_Q, :n]
-    qd = vectors[_R_QD, :n]
-    q_m = vectors[_R_QM, :n]
-    g_m = vectors[_R_GM, :n]
-    x = vectors[_R_X, :task]
-    v = vectors[_R_V, :task]
-    x_m = vectors[_R_XM, :task]
-    v_m = vectors[_R_VM, :task]
-    f_hand = vectors[_R_FHAND, :task]
-    f_env = vectors[_R_FENV, :task]
-    duty = vectors[_R_DUTY, :n]
-    tau_ext = vectors[_R_TAU, :n]
-    x_zero = vectors[_R_XZERO, :task]
-    work_sum = vectors[_R_WORK, :n]
-    for j in range(n):
-        work_sum[j] = 0.0
-    J = jacobians[0]
-    J_m = jacobians[1]
-    # the exact method: a linear mechanism's f(0), J and g, once; the tick holds only
-    # J^T (force + K (anchor - f(0)) + B anchor') on the grid (tau_grid, made by the
-    # set-up: articulated_setup.held_torque_grid), the hand's K and B being in its joints'
-    # models. J and g are constant there, so their measurement entries are written once
-    exact = method == ap.METHOD_EXACT
-    if exact:
-        zeros = vectors[_R_ZEROS, :n]
-        forward_kinematics(mech_p, zeros, x_zero)
-        jacobian(mech_p, zeros, J)
-        jacobian(mech_p, zeros, J_m)
-        gravity_torque(mech_p, zeros, g_m)
-        for a in range(task):
-            for j in range(n):
-                meas[at_j + a * n + j] = J_m[a, j]
+    @nb.njit(cache=True, error_model="numpy", _nrt=False)
+    def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
+               limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, addresses, planes,
+               sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay,
+               held_start, z, noise, log_joint, log_task, log_out, out, vectors, jacobians,
+               pending, M, work, drive, step):
+        """The ticks of :func:`articulated_loop` on its scratch; allocates nothing.
+
+        With the exact method (a linear mechanism, ``x = f(0) + J q``,
+        :mod:`.articulated_exact`) the kinematics are folded in once before the first tick:
+        ``f(0)``, ``J`` and ``g`` from the mechanism's kernels at ``q = 0``, then ``x = f(0) +
+        J q`` and ``v = J qd`` in the tick (at ``q_m`` for the measurement), so no kernel is
+        called per tick, and the measurement's constant ``J`` and ``g`` are written once; the
+        held torque ``tau_grid`` (n, grid), made by the set-up for every grid point of the
+        hand's motion (:func:`hapticlab.engine.articulated_setup.held_torque_grid`, as the
+        1-DoF set-up makes its hand's ``F_ref``), is read on the grid, and the joints' exact
+        plant is inlined (:func:`_exact_period_on_grid`). Every other method calls the kernels
+        at ``q`` and ``q_m`` and the plant's
+        :func:`~hapticlab.engine.articulated_plant.articulated_step`. ``tau_grid`` of one
+        column holds (``stride = 0``), a longer one is the sub-step grid (``stride = 1``);
+        ``hand_ticks`` of one row holds, a longer one has a row a tick."""
+        n_ticks = log_joint.shape[0]
+        n = z.shape[1]
+        task = hand_p.shape[1]
+        stride = 1 if tau_grid.shape[1] > 1 else 0
+        moving = hand_ticks.shape[0] > 1
+        at_t = addresses[_AT_TIME]
+        at_q = addresses[_AT_Q]
+        at_qd = addresses[_AT_QD]
+        at_i = addresses[_AT_I]
+        at_f = addresses[_AT_F]
+        at_x = addresses[_AT_X]
+        at_v = addresses[_AT_V]
+        at_j = addresses[_AT_J]
+        at_g = addresses[_AT_G]
+        raw = vectors[_R_RAW]
+        one = vectors[_R_ONE]
+        q = vectors[_R_Q, :n]
+        qd = vectors[_R_QD, :n]
+        q_m = vectors[_R_QM, :n]
+        g_m = vectors[_R_GM, :n]
+        x = vectors[_R_X, :task]
+        v = vectors[_R_V, :task]
+        x_m = vectors[_R_XM, :task]
+        v_m = vectors[_R_VM, :task]
+        f_hand = vectors[_R_FHAND, :task]
+        f_env = vectors[_R_FENV, :task]
+        duty = vectors[_R_DUTY, :n]
+        tau_ext = vectors[_R_TAU, :n]
+        x_zero = vectors[_R_XZERO, :task]
+        work_sum = vectors[_R_WORK, :n]
         for j in range(n):
-            meas[at_g + j] = g_m[j]
-    # without an F/T sensor its reading is NaN at every tick (transduce's rule, which
-    # condition's filters keep), so it is written, not computed (its filter state is
-    # read by nothing else)
-    has_ft = task > 0 and ft_p[0, _FT_HAS_FORCE] > 0.0
-    for k in range(n_ticks):
-        t = k * period
-        g_k = k * n_sub * stride  # t_k on the held torque's grid
-        h_k = k if moving else 0  # and in the hand's motion at the ticks
-        # 1. the hand, at the true TCP
-        for j in range(n):
-            q[j] = z[ap.Z_Q, j]
-            qd[j] = z[ap.Z_V, j]
+            work_sum[j] = 0.0
+        J = jacobians[0]
+        J_m = jacobians[1]
+        # the exact method: a linear mechanism's f(0), J and g, once; the tick holds only
+        # J^T (force + K (anchor - f(0)) + B anchor') on the grid (tau_grid, made by the
+        # set-up: articulated_setup.held_torque_grid), the hand's K and B being in its joints'
+        # models. J and g are constant there, so their measurement entries are written once
+        exact = exact_method
         if exact:
-            _affine_tcp(x_zero, J, q, x, task, n)
-        else:
-            forward_kinematics(mech_p, q, x)
-            jacobian(mech_p, q, J)
-        for a in range(task):
-            va = 0.0
-            for j in range(n):
-                va += J[a, j] * qd[j]
-            v[a] = va
-            f_hand[a] = (hand_ticks[h_k, _M_FORCE, a]
-                         + hand_p[_H_K, a] * (hand_ticks[h_k, _M_ANCHOR, a] - x[a])
-                         + hand_p[_H_B, a] * (hand_ticks[h_k, _M_RATE, a] - va))
-        # 2. sense: each joint, then each axis of the F/T sensor, then the kinematics
-        meas[at_t] = t
-        for j in range(n):
-            transduce(sens_p[j], q[j], z[ap.Z_I, j], 0.0, noise[k, j], 0.0, raw)
-            condition(sens_p[j], sens_s[j], t, raw, one)
-            q_m[j] = one[POSITION]
-            meas[at_q + j] = one[POSITION]
-            meas[at_qd + j] = one[VELOCITY]
-            meas[at_i + j] = one[CURRENT]
-        for a in range(task):
-            if has_ft:
-                transduce(ft_p[a], 0.0, 0.0, f_hand[a], 0.0, noise[k, n + a], raw)
-                condition(ft_p[a], ft_s[a], t, raw, one)
-                meas[at_f + a] = one[FORCE]
-            else:
-                meas[at_f + a] = np.nan
-        if exact:
-            _affine_tcp(x_zero, J_m, q_m, x_m, task, n)
-        else:
-            forward_kinematics(mech_p, q_m, x_m)
-            jacobian(mech_p, q_m, J_m)
-            gravity_torque(mech_p, q_m, g_m)
+            zeros = vectors[_R_ZEROS, :n]
+            forward_kinematics(mech_p, zeros, x_zero)
+            jacobian(mech_p, zeros, J)
+            jacobian(mech_p, zeros, J_m)
+            gravity_torque(mech_p, zeros, g_m)
             for a in range(task):
                 for j in range(n):
                     meas[at_j + a * n + j] = J_m[a, j]
             for j in range(n):
                 meas[at_g + j] = g_m[j]
-        for a in range(task):
-            va = 0.0
+        # without an F/T sensor its reading is NaN at every tick (transduce's rule, which
+        # condition's filters keep), so it is written, not computed (its filter state is
+        # read by nothing else)
+        has_ft = task > 0 and ft_p[0, _FT_HAS_FORCE] > 0.0
+        for k in range(n_ticks):
+            t = k * period
+            g_k = k * n_sub * stride  # t_k on the held torque's grid
+            h_k = k if moving else 0  # and in the hand's motion at the ticks
+            # 1. the hand, at the true TCP
             for j in range(n):
-                va += J_m[a, j] * meas[at_qd + j]
-            v_m[a] = va
-            meas[at_x + a] = x_m[a]
-            meas[at_v + a] = va
-        # 3. control; the start ramp when the command is made; the delay line
-        law(ctrl_p, ctrl_s, env, meas, out)
-        scale = 1.0 if ramp_time <= 0.0 or t >= ramp_time else t / ramp_time
-        for j in range(n):
-            command = out[j] * scale
-            if k == 0 and held_start:
-                volts, _saturated = duty_to_voltage(command, joint_p[j, ap.J_SUPPLY])
-                z[ap.Z_I, j] = volts / joint_p[j, ap.J_R]
-            if delay > 0:
-                slot = k % delay
-                duty[j] = pending[slot, j]
-                pending[slot, j] = command
+                q[j] = z[ap.Z_Q, j]
+                qd[j] = z[ap.Z_V, j]
+            if exact:
+                _affine_tcp(x_zero, J, q, x, task, n)
             else:
-                duty[j] = command
-        # 4. the hand's torque held over the period (the exact method's, on the grid, was
-        # made before the first tick); the plant
-        if not exact:
+                forward_kinematics(mech_p, q, x)
+                jacobian(mech_p, q, J)
+            for a in range(task):
+                va = 0.0
+                for j in range(n):
+                    va += J[a, j] * qd[j]
+                v[a] = va
+                f_hand[a] = (hand_ticks[h_k, _M_FORCE, a]
+                             + hand_p[_H_K, a] * (hand_ticks[h_k, _M_ANCHOR, a] - x[a])
+                             + hand_p[_H_B, a] * (hand_ticks[h_k, _M_RATE, a] - va))
+            # 2. sense: each joint, then each axis of the F/T sensor, then the kinematics
+            meas[at_t] = t
             for j in range(n):
-                tau = 0.0
+                transduce(sens_p[j], q[j], z[ap.Z_I, j], 0.0, noise[k, j], 0.0, raw)
+                condition(sens_p[j], sens_s[j], t, raw, one)
+                q_m[j] = one[POSITION]
+                meas[at_q + j] = one[POSITION]
+                meas[at_qd + j] = one[VELOCITY]
+                meas[at_i + j] = one[CURRENT]
+            for a in range(task):
+                if has_ft:
+                    transduce(ft_p[a], 0.0, 0.0, f_hand[a], 0.0, noise[k, n + a], raw)
+                    condition(ft_p[a], ft_s[a], t, raw, one)
+                    meas[at_f + a] = one[FORCE]
+                else:
+                    meas[at_f + a] = np.nan
+            if exact:
+                _affine_tcp(x_zero, J_m, q_m, x_m, task, n)
+            else:
+                forward_kinematics(mech_p, q_m, x_m)
+                jacobian(mech_p, q_m, J_m)
+                gravity_torque(mech_p, q_m, g_m)
                 for a in range(task):
-                    tau += J[a, j] * f_hand[a]
-                tau_ext[j] = tau
-        planes_force_into(planes, x_m, v_m, f_env)
-        for j in range(n):
-            log_joint[k, _L_WORK, j] = work_sum[j]
-            log_joint[k, _L_Q, j] = q[j]
-            log_joint[k, _L_QD, j] = qd[j]
-            log_joint[k, _L_I, j] = z[ap.Z_I, j]
-            log_joint[k, _L_DUTY, j] = duty[j]
-            log_joint[k, _L_QM, j] = q_m[j]
-            log_joint[k, _L_QDM, j] = meas[at_qd + j]
-            log_joint[k, _L_IM, j] = meas[at_i + j]
-        for a in range(task):
-            log_task[k, _L_X, a] = x[a]
-            log_task[k, _L_V, a] = v[a]
-            log_task[k, _L_FENV, a] = f_env[a]
-            log_task[k, _L_FHAND, a] = f_hand[a]
-            log_task[k, _L_FM, a] = meas[at_f + a]
-        for c in range(out.size):
-            log_out[k, c] = out[c]
-        if exact:
-            _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, g_k, stride, drive)
-        else:
-            # the plant through its address (``step``, articulated_plant.articulated_step):
-            # called by name, numba links the whole plant into this function and optimises
-            # and generates it again (the tick's cold compile ~28 s of CPU)
-            step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period, z, duty,
-                 tau_ext, M, work, drive)
-        for j in range(n):
-            log_joint[k, _L_U, j] = drive[ap.D_VOLTAGE, j]
-            log_joint[k, _L_FRICTION, j] = drive[ap.D_FRICTION, j]
-            log_joint[k, _L_SAT, j] = drive[ap.D_SATURATED, j]
-            log_joint[k, _L_LIMITED, j] = drive[ap.D_LIMITED, j]
-            log_joint[k, _L_STOP, j] = drive[ap.D_END_STOP, j]
-            work_sum[j] += drive[ap.D_WORK, j]
+                    for j in range(n):
+                        meas[at_j + a * n + j] = J_m[a, j]
+                for j in range(n):
+                    meas[at_g + j] = g_m[j]
+            for a in range(task):
+                va = 0.0
+                for j in range(n):
+                    va += J_m[a, j] * meas[at_qd + j]
+                v_m[a] = va
+                meas[at_x + a] = x_m[a]
+                meas[at_v + a] = va
+            # 3. control; the start ramp when the command is made; the delay line
+            law(ctrl_p, ctrl_s, env, meas, out)
+            scale = 1.0 if ramp_time <= 0.0 or t >= ramp_time else t / ramp_time
+            for j in range(n):
+                command = out[j] * scale
+                if k == 0 and held_start:
+                    volts, _saturated = duty_to_voltage(command, joint_p[j, ap.J_SUPPLY])
+                    z[ap.Z_I, j] = volts / joint_p[j, ap.J_R]
+                if delay > 0:
+                    slot = k % delay
+                    duty[j] = pending[slot, j]
+                    pending[slot, j] = command
+                else:
+                    duty[j] = command
+            # 4. the hand's torque held over the period (the exact method's, on the grid, was
+            # made before the first tick); the plant
+            if not exact:
+                for j in range(n):
+                    tau = 0.0
+                    for a in range(task):
+                        tau += J[a, j] * f_hand[a]
+                    tau_ext[j] = tau
+            planes_force_into(planes, x_m, v_m, f_env)
+            for j in range(n):
+                log_joint[k, _L_WORK, j] = work_sum[j]
+                log_joint[k, _L_Q, j] = q[j]
+                log_joint[k, _L_QD, j] = qd[j]
+                log_joint[k, _L_I, j] = z[ap.Z_I, j]
+                log_joint[k, _L_DUTY, j] = duty[j]
+                log_joint[k, _L_QM, j] = q_m[j]
+                log_joint[k, _L_QDM, j] = meas[at_qd + j]
+                log_joint[k, _L_IM, j] = meas[at_i + j]
+            for a in range(task):
+                log_task[k, _L_X, a] = x[a]
+                log_task[k, _L_V, a] = v[a]
+                log_task[k, _L_FENV, a] = f_env[a]
+                log_task[k, _L_FHAND, a] = f_hand[a]
+                log_task[k, _L_FM, a] = meas[at_f + a]
+            for c in range(out.size):
+                log_out[k, c] = out[c]
+            if exact:
+                _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, g_k, stride, drive)
+            else:
+                # the plant through its address (``step``, articulated_plant.articulated_step):
+                # called by name, numba links the whole plant into this function and optimises
+                # and generates it again (the tick's cold compile ~28 s of CPU)
+                step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period, z, duty,
+                     tau_ext, M, work, drive)
+            for j in range(n):
+                log_joint[k, _L_U, j] = drive[ap.D_VOLTAGE, j]
+                log_joint[k, _L_FRICTION, j] = drive[ap.D_FRICTION, j]
+                log_joint[k, _L_SAT, j] = drive[ap.D_SATURATED, j]
+                log_joint[k, _L_LIMITED, j] = drive[ap.D_LIMITED, j]
+                log_joint[k, _L_STOP, j] = drive[ap.D_END_STOP, j]
+                work_sum[j] += drive[ap.D_WORK, j]
+
+    return _ticks
+
+
+#: the tick for the exact method, and for every other (:func:`_tick_function`)
+_ticks_exact = _tick_function(True)
+_ticks_other = _tick_function(False)
 
 
 @nb.njit(_LOOP_SIGNATURE, cache=True)
@@ -488,8 +510,16 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
     M = np.empty((n, n))
     work = np.zeros((ap.WORK_SIZE + n, n))
     drive = np.zeros((len(ap.DRIVE_ROWS), n))
-    _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
-           limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, addresses, planes,
-           sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay,
-           held_start, z, noise, log_joint, log_task, log_out, np.zeros(log_out.shape[1]),
-           vectors, jacobians, pending, M, work, drive, step)
+    out = np.zeros(log_out.shape[1])
+    if method == ap.METHOD_EXACT:
+        _ticks_exact(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p,
+                     joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas,
+                     addresses, planes, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid,
+                     ramp_time, delay, held_start, z, noise, log_joint, log_task, log_out, out,
+                     vectors, jacobians, pending, M, work, drive, step)
+    else:
+        _ticks_other(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p,
+                     joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas,
+                     addresses, planes, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid,
+                     ramp_time, delay, held_start, z, noise, log_joint, log_task, log_out, out,
+                     vectors, jacobians, pending, M, work, drive, step)
