@@ -8,6 +8,17 @@ batch engine runs them along its batch axis on every core. Controllers are
 built once, outside both timings. Positions must agree exactly.
 
 Run: ``python bench/bench_batch.py`` (``--runs N`` for fewer).
+
+``--route``: the 1-DoF batch against the same runs on the n-joint tick
+(:func:`hapticlab.engine.one_dof_route.simulate_batch_on_tick`), the case issue 20's
+"one tick" asks to be within 5% of: eight 3 s runs of examples/wall.toml (its sine hand
+into its two walls) on one device (the file's, ``one device``: the sweeps' case, one
+plant model for all) and on eight (each with its own motor damping, ``eight devices``),
+``--rounds`` interleaved rounds, each contender's least CPU time
+(``time.process_time``, every thread of the process: the 1-DoF batch's ``prange`` runs
+on every core) and least wall time, then the route's parts: its set-ups (checks and
+tables) and its compiled call (:func:`hapticlab.engine.articulated_batch.run_setups`).
+Positions must agree within 1e-12 m.
 """
 
 from __future__ import annotations
@@ -27,10 +38,79 @@ from hapticlab.operator import ForceOperator
 from hapticlab.signals import Hold
 
 
+def route_case(rounds: int) -> None:
+    """The ``--route`` case (the module's docstring)."""
+    import tomllib
+    from pathlib import Path
+
+    from hapticlab.engine import articulated_batch, one_dof_route
+    from hapticlab.scenario import scenario_from_dict
+
+    root = Path(__file__).resolve().parent.parent
+    with open(root / "examples" / "wall.toml", "rb") as f:
+        data = tomllib.load(f)
+    data["simulation"]["duration"] = 3.0
+    sc = scenario_from_dict(data, base_dir=root / "examples")
+    sim = sc.simulation
+    delay = sc.controller().delay
+    one = [sc.controller() for _ in range(8)]
+    devices = [sc.device.with_overrides({"motor_damping": 1e-3 * (1 + r)}) for r in range(8)]
+    eight = [sc.architecture(sc.controller_params, d, sc.environment, sc.period, delay)
+             for d in devices]
+    parts = {"set-ups": 0.0, "compiled": 0.0}
+    run_setups = articulated_batch.run_setups
+
+    def timed_run_setups(setups):
+        parts["set-ups"] += time.process_time() - start[0]
+        t0 = time.process_time()
+        out = run_setups(setups)
+        parts["compiled"] += time.process_time() - t0
+        return out
+
+    start = [0.0]
+    one_dof_route.run_setups = timed_run_setups
+    cases = {}
+    for label, ctrls in (("one device", one), ("eight devices", eight)):
+        a = simulate_batch(ctrls, sc.operator, sim).position_m
+        b = one_dof_route.simulate_batch_on_tick(ctrls, sc.operator, sim).position_m
+        worst = float(np.max(np.abs(a - b)))
+        assert worst <= 1e-12, worst
+        cases[label] = (ctrls, worst)
+    print(f"eight 3 s runs of examples/wall.toml, {rounds} interleaved rounds, least of "
+          f"rounds, {os.cpu_count()} cores (CPU: every thread's time)")
+    for label, (ctrls, worst) in cases.items():
+        least = {k: [np.inf, np.inf] for k in ("one_dof", "route")}
+        least_parts = dict.fromkeys(parts, np.inf)
+        for _ in range(rounds):
+            for name, run in (("one_dof", simulate_batch),
+                              ("route", one_dof_route.simulate_batch_on_tick)):
+                parts.update(dict.fromkeys(parts, 0.0))
+                w0, c0 = time.perf_counter(), time.process_time()
+                start[0] = c0
+                run(ctrls, sc.operator, sim)
+                cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+                least[name] = [min(least[name][0], cpu), min(least[name][1], wall)]
+                if name == "route":
+                    least_parts = {k: min(v, parts[k]) for k, v in least_parts.items()}
+        (c1, w1), (c2, w2) = least["one_dof"], least["route"]
+        print(f"  {label:13s}: 1-DoF batch {1e3 * c1:6.2f} ms CPU {1e3 * w1:6.2f} ms wall; "
+              f"route {1e3 * c2:6.2f} ms CPU {1e3 * w2:6.2f} ms wall; ratio CPU "
+              f"{c2 / c1:5.2f} wall {w2 / w1:5.2f}; the route's set-ups "
+              f"{1e3 * least_parts['set-ups']:5.2f} ms, compiled call "
+              f"{1e3 * least_parts['compiled']:5.2f} ms (CPU); max |dx| {worst:.1g} m")
+    one_dof_route.run_setups = run_setups
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--runs", type=int, default=10_000)
+    parser.add_argument("--route", action="store_true",
+                        help="the 1-DoF batch against its runs on the n-joint tick")
+    parser.add_argument("--rounds", type=int, default=15, help="--route's rounds")
     args = parser.parse_args()
+    if args.route:
+        route_case(args.rounds)
+        return
     side = int(round(np.sqrt(args.runs)))
     device = get_preset("kth-ballscrew")
     op, sim = ForceOperator(Hold(50.0)), Simulation(duration=2.0, port_work=False)

@@ -32,11 +32,9 @@ import numba as nb
 import numpy as np
 from numba import types
 
-from ..compiled import CompiledFunction
 from ..controllers.base import KERNEL_TYPE
 from ..device.joint_sensors import initial_sensor_state
 from ..errors import ParameterError
-from ..mechanism.base import dynamics_kernel
 from . import articulated_plant as ap
 
 # the single run's naming of its logs (private there: asked to be made public)
@@ -151,7 +149,6 @@ def run_setups(setups: Sequence) -> list[ArticulatedLogs]:
             raise ParameterError(f"simulate_articulated_batch: run {r} differs from run 0 in "
                                  "its mechanism's or law's sizes; a batch shares them")
     n, task, samples = first.device.dof, first.device.task_dim, first.samples
-    kernels = first.device.mechanism.kernels
     law = first.law
     mech_p = _stack([s.mech_p for s in setups])
     ctrl_p = _stack([s.law.packed for s in setups])
@@ -172,12 +169,15 @@ def run_setups(setups: Sequence) -> list[ArticulatedLogs]:
     logs_joint = np.zeros((len(setups), samples) + _log_shape("joint", n))
     logs_task = np.zeros((len(setups), samples) + _log_shape("task", task))
     logs_out = np.zeros((len(setups), samples, law.output.size))
+    # the first set-up's handles (articulated_setup.loop_functions): the runs share one
+    # mechanism class and law kernel, and a handle's address is taken once, where a
+    # dispatcher is converted at every call (~25 us apiece)
+    dynamics, gravity, kinematics, jacobian, kernel, step = first.functions
     _run_batch(
-        first.method, dynamics_kernel(first.device.mechanism), kernels.gravity_torque,
-        kernels.forward_kinematics, kernels.jacobian, mech_p,
+        first.method, dynamics, gravity, kinematics, jacobian, mech_p,
         _stack([s.joint_p for s in setups]), ap.coupled_limit_table(first.device),
         _stack([s.coef for s in setups]),
-        first.substeps, first.period, law.kernel, ctrl_p, ctrl_s,
+        first.substeps, first.period, kernel, ctrl_p, ctrl_s,
         _stack([s.law.environment_table for s in setups]),
         _stack([s.law.new_measurement() for s in setups]), first.addresses,
         _stack([s.planes for s in setups]),
@@ -187,8 +187,7 @@ def run_setups(setups: Sequence) -> list[ArticulatedLogs]:
         np.array([s.force_ramp_time for s in setups], dtype=np.float64),
         np.array([s.law.delay for s in setups], dtype=np.int64),
         np.array([s.held_start for s in setups], dtype=np.bool_), z,
-        _stack([s.noise for s in setups]), logs_joint, logs_task, logs_out,
-        CompiledFunction(ap.articulated_step, ap.STEP_TYPE))
+        _stack([s.noise for s in setups]), logs_joint, logs_task, logs_out, step)
     return [ArticulatedLogs(logs_joint[r], logs_task[r], logs_out[r], z[r])
             for r in range(len(setups))]
 

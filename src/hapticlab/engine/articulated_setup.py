@@ -99,6 +99,7 @@ class ArticulatedSetup:
     planes: np.ndarray  # the planes whose force the tick logs (tick_planes)
     port_work: bool  # the exact path integrates the port work (other methods always do)
     locked: bool  # the rotors clamped: q = qd = 0, no weight, no hand (exact path only)
+    seed: int = 0  # the noise draws' seed
 
     def new_logs(self) -> ArticulatedLogs:
         """Zeroed logs for one run, carved out of one buffer (as the 1-DoF engine's
@@ -205,15 +206,38 @@ def tick_planes(law) -> np.ndarray:
     return law.environment_table if planes is None else planes
 
 
-def loop_functions(device, law) -> tuple:
+def loop_functions(device, law, shared: tuple | None = None) -> tuple:
     """The loop's first-class functions (dynamics, gravity torque, forward kinematics,
     Jacobian, law, the plant's step) as :class:`CompiledFunction` handles of its
-    signature's types."""
+    signature's types; ``shared``'s handles (another run's) where they hold these very
+    functions (each handle's address is a lookup, ~25 us)."""
     kernels = device.mechanism.kernels
     functions = (dynamics_kernel(device.mechanism), kernels.gravity_torque,
                  kernels.forward_kinematics, kernels.jacobian, law.kernel, ap.articulated_step)
-    return tuple(CompiledFunction(f, _LOOP_SIGNATURE.args[i])
+    if shared is not None and all(h.function is f for h, f in zip(shared, functions,
+                                                                   strict=True)):
+        return shared
+    return tuple(_handle(f, _LOOP_SIGNATURE.args[i])
                  for f, i in zip(functions, _FUNCTION_ARGUMENTS, strict=True))
+
+
+#: the handles made so far, by the function's id and type: a handle holds its function,
+#: so an id is never reused while its entry lives; cleared past _HANDLES_KEPT entries
+_HANDLES: dict[tuple[int, Any], CompiledFunction] = {}
+_HANDLES_KEPT = 256
+
+
+def _handle(function, function_type) -> CompiledFunction:
+    """``function``'s :class:`CompiledFunction` of ``function_type``, made once a process
+    (its address lookup ~25 us, its signature's normalisation more: what a run's set-up
+    spent most of its time on before)."""
+    key = (id(function), function_type)
+    handle = _HANDLES.get(key)
+    if handle is None or handle.function is not function:
+        if len(_HANDLES) >= _HANDLES_KEPT:
+            _HANDLES.clear()
+        handle = _HANDLES[key] = CompiledFunction(function, function_type)
+    return handle
 
 
 def check_run(device, law, hand, period, initial_joint_angles) -> np.ndarray:
@@ -240,7 +264,8 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
                       initial_joint_angles=None, held_start: bool = False,
                       method: str | None = None, force_ramp_time: float = 0.0,
                       seed: int = 0, port_work: bool = False,
-                      locked: bool = False) -> ArticulatedSetup:
+                      locked: bool = False,
+                      shared: ArticulatedSetup | None = None) -> ArticulatedSetup:
     """The set-up of one n-joint run (arguments: :func:`.articulated_run.simulate_articulated`).
 
     ``method`` None: ``exact`` for a linear, decoupled mechanism (the slider of a 1-DoF
@@ -251,8 +276,16 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
     logs each joint's cumulative work, ``actuator_work_J``; the other methods integrate
     it always). ``locked``: every rotor clamped at ``q = 0`` (a locked-rotor current
     test, the 1-DoF ``Simulation.locked``): no weight and no hand (the hand is taken
-    off), the exact method only."""
-    n, task = device.dof, device.task_dim
+    off), the exact method only.
+
+    ``shared``: the set-up of another run of a batch, whose parts this run takes where
+    they are made of the same inputs (:func:`_shared_parts`: the same device object,
+    hand object, law kernel, period, sub-steps, length, integrator and flags), rather
+    than remaking them, as the 1-DoF batch makes one plant model a device: per device the
+    joint table and its coefficients (the exact method's discretisation), the sensors'
+    rows, the coupled limits, the noise draws, the hand's tables and its held torque
+    (:func:`_device_parts`); and the function handles. Every check runs for every run."""
+    n = device.dof
     q0 = check_run(device, law, hand, period, initial_joint_angles)
     if locked:
         hand, q0 = None, np.zeros(n)
@@ -267,31 +300,72 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
     ramp = float(check_number("simulation.force_ramp_time", force_ramp_time,
                               {"ge": 0.0, "unit": "s"}))
     seed = int(check_number("simulation.seed", seed, {"ge": 0, "integer": True}))
+    law_state = np.ascontiguousarray(law.initial_state(), dtype=np.float64)
+    parts = _shared_parts(shared, device, hand, samples, float(period), substeps, code,
+                          bool(port_work), bool(locked), seed)
+    if parts is None:
+        parts = _device_parts(device, hand, samples, float(period), substeps, code, q0,
+                              bool(port_work), bool(locked), seed)
+    (mech_p, joint_p, coef, sens_p, ft_p, noise, limits, hand_p, hand_grid, hand_ticks,
+     tau_grid) = parts
+    z0 = np.zeros((3, n))
+    z0[ap.Z_Q] = q0
+    return ArticulatedSetup(
+        device, law, hand, samples, float(period), substeps, code, mech_p, joint_p, coef,
+        sens_p, ft_p, hand_p, hand_grid, hand_ticks, ramp, bool(held_start), z0, noise,
+        tau_grid, law_state,
+        loop_functions(device, law, None if shared is None else shared.functions), limits,
+        shared.addresses if shared is not None and (
+            shared.law.measurement_layout is law.measurement_layout)
+        else _read_only(measurement_addresses(law.measurement_layout)),
+        np.ascontiguousarray(tick_planes(law), dtype=np.float64), bool(port_work),
+        bool(locked), seed)
+
+
+def _shared_parts(shared, device, hand, samples, period, substeps, code, port_work, locked,
+                  seed) -> tuple | None:
+    """``shared``'s tables of the device and the hand (:func:`_device_parts`' order) where
+    they were made of these very inputs, else None: the same device object and hand
+    object, the run's length, period, sub-steps, integrator, flags and the noise's seed.
+    The start does not enter them: the exact method's coefficients are of a mechanism
+    whose ``M``, ``J`` and ``g`` are constant (:mod:`.articulated_exact`), and no other
+    method's coefficients read it."""
+    if shared is None or shared.device is not device or shared.hand is not hand or (
+            shared.samples, shared.period, shared.substeps, shared.method, shared.port_work,
+            shared.locked, shared.seed) != (samples, period, substeps, code, port_work,
+                                            locked, seed):
+        return None
+    return (shared.mech_p, shared.joint_p, shared.coef, shared.sens_p, shared.ft_p,
+            shared.noise, shared.limits, shared.hand_p, shared.hand_grid, shared.hand_ticks,
+            shared.tau_grid)
+
+
+def _device_parts(device, hand, samples, period, substeps, code, q0, port_work, locked,
+                  seed) -> tuple:
+    """What one run reads of its device and hand, made once (the module's docstring): the
+    mechanism's parameters, the joint table and its coefficients for the sub-step (the
+    exact method's discretised joints, the hand's stiffness and damping in them), the
+    joint and F/T sensor rows, the noise draws, the coupled limits, the hand's tables
+    (:func:`hand_tables`; its motion at the ticks, a row a tick) and the exact method's
+    held torque on the hand's grid (:func:`held_torque_grid`)."""
+    n, task = device.dof, device.task_dim
     joint_p = ap.device_joint_table(device)
     coef = np.zeros((n, ap.COEF_SIZE))
     ap.electrical_coefficients(joint_p, period / substeps, coef)
     if code == ap.METHOD_EXACT:
         exact_coefficients(device, hand, period, substeps, coef, q0, port_work, locked)
-    z0 = np.zeros((3, n))
-    z0[ap.Z_Q] = q0
     noise = (np.random.default_rng(seed).standard_normal((samples, n + task))
              if draws_noise(device) else np.zeros((samples, n + task)))
-    hand_p, hand_grid = hand_tables(hand, task, samples, substeps, float(period))
+    hand_p, hand_grid = hand_tables(hand, task, samples, substeps, period)
     tau_grid = (held_torque_grid(device, hand_p, hand_grid) if code == ap.METHOD_EXACT
                 else np.zeros((n, 1)))
     tau_grid.setflags(write=False)
     # what the tick reads of the motion, a row a tick (the grid's every n_sub-th column)
     hand_ticks = np.ascontiguousarray(
         hand_grid[:, :, :samples * substeps:substeps].transpose(2, 0, 1))
-    law_state = np.ascontiguousarray(law.initial_state(), dtype=np.float64)
-    return ArticulatedSetup(
-        device, law, hand, samples, float(period), substeps, code,
-        device.mechanism.parameters(), joint_p, coef, joint_sensor_parameters(device, period),
-        force_sensor_parameters(device, period), hand_p, hand_grid, hand_ticks, ramp,
-        bool(held_start), z0, noise, tau_grid, law_state, loop_functions(device, law),
-        ap.coupled_limit_table(device), _read_only(measurement_addresses(law.measurement_layout)),
-        np.ascontiguousarray(tick_planes(law), dtype=np.float64), bool(port_work),
-        bool(locked))
+    return (device.mechanism.parameters(), joint_p, coef,
+            joint_sensor_parameters(device, period), force_sensor_parameters(device, period),
+            noise, ap.coupled_limit_table(device), hand_p, hand_grid, hand_ticks, tau_grid)
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:

@@ -37,6 +37,7 @@ against ``k x_h + b xdot_h``) and its force ``K (x_h - x) + B (xdot_h - v)`` aga
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -80,6 +81,10 @@ assert [_RM.offset(name) for name in ("time", "tcp_position_m", "tcp_velocity_m_
     TIME, POSITION, VELOCITY, CURRENT, FORCE] and _ONE.size == 5, "1-DoF measurement moved"
 
 
+#: the route's (empty) plane table, one for every run (writable: the loop's signature's)
+_NO_PLANES = np.zeros((0, PLANE_ROW.sized(task=1).size))
+
+
 class OneDofLaw:
     """A 1-DoF :class:`~hapticlab.controllers.base.Controller` as the n-joint tick's law at
     n = 1 (the module's docstring): its kernel, packed parameters, state, environment
@@ -97,11 +102,9 @@ class OneDofLaw:
         self.environment_table = controller.environment_table
         #: no task-space planes: the tick logs no plane force (the run names the 1-D
         #: objects' force after it, as the 1-DoF engine does)
-        self.planes = np.zeros((0, PLANE_ROW.sized(task=1).size))
+        self.planes = _NO_PLANES
         self.measurement_layout = _RM
-        self.output = task_output_layout(tuple(
-            (name, (), "the 1-DoF law's internal signal")
-            for name in controller.internal_signals)).sized(n=1)
+        self.output = _output_layout(tuple(controller.internal_signals))
 
     def initial_state(self) -> np.ndarray:
         return self.controller.initial_state()
@@ -116,6 +119,15 @@ class OneDofLaw:
         return self.controller.step(state, measurement[:_ONE.size], out)
 
 
+@functools.lru_cache(maxsize=64)
+def _output_layout(internal_signals: tuple[str, ...]):
+    """The route's output layout for a law of these internal signals: the duty, then
+    them; made once for each set of names (a batch's runs share it; a sized layout is
+    ~0.15 ms to make)."""
+    return task_output_layout(tuple((name, (), "the 1-DoF law's internal signal")
+                                    for name in internal_signals)).sized(n=1)
+
+
 def task_hand(operator: HandOperator | ForceOperator) -> TaskSpaceHand:
     """The 1-DoF operator as a one-axis :class:`TaskSpaceHand` (the module's docstring)."""
     if operator.kind == "hand":
@@ -127,10 +139,18 @@ def task_hand(operator: HandOperator | ForceOperator) -> TaskSpaceHand:
 
 def one_dof_setup(device: Device, controller: Controller,
                   operator: HandOperator | ForceOperator,
-                  simulation: Simulation | None = None) -> ArticulatedSetup:
+                  simulation: Simulation | None = None,
+                  shared: ArticulatedSetup | None = None) -> ArticulatedSetup:
     """The n-joint tick's set-up of a 1-DoF run, checked as the 1-DoF set-up checks it
     (:func:`hapticlab.engine.setup.run_setup`: the controller made for this device, the
-    delay, the start within the travel)."""
+    delay, the start within the travel).
+
+    ``shared``: the set-up of an earlier run of one batch (the same ``operator`` and
+    simulation but for the start): where it was made for this device object, its device
+    as one joint, its hand and its tables are this run's
+    (:func:`hapticlab.engine.articulated_setup.articulated_setup`'s ``shared``), as the
+    1-DoF batch makes one plant model a device; its function handles are taken where
+    the law's kernel is the same."""
     from ..errors import ParameterError
 
     sim = simulation or Simulation()
@@ -138,11 +158,14 @@ def one_dof_setup(device: Device, controller: Controller,
         raise ParameterError("the controller was made for another device object")
     run_delay(controller, sim)
     check_initial_position(device, sim.initial_position)
-    joint = as_articulated(device)
+    if shared is not None and shared.law.controller.device is device:
+        joint, hand = shared.device, shared.hand  # (None for a locked run: it feels none)
+    else:
+        joint, hand = as_articulated(device), task_hand(operator)
     return articulated_setup(
-        joint, OneDofLaw(controller, joint), task_hand(operator), sim.duration,
+        joint, OneDofLaw(controller, joint), hand, sim.duration,
         controller.period, sim.substeps, [sim.initial_position / device.ratio], False,
-        "exact", sim.force_ramp_time, sim.seed, sim.port_work, sim.locked)
+        "exact", sim.force_ramp_time, sim.seed, sim.port_work, sim.locked, shared)
 
 
 def simulate_on_tick(device: Device, controller: Controller,
@@ -167,10 +190,15 @@ def simulate_batch_on_tick(controllers: list[Controller],
     x0 = check_batch(controllers, simulation, initial_positions, keep)
     sim = dataclasses.replace(simulation, port_work=keep == "results" and simulation.port_work)
     sims = [dataclasses.replace(sim, initial_position=float(start)) for start in x0]
-    setups = []
+    # one set-up's tables a device (the 1-DoF batch's one plant model a device), the
+    # function handles and the zero noise shared by all
+    setups, made, quiet = [], {}, {}
     for c, run_sim in zip(controllers, sims, strict=True):
-        s = one_dof_setup(c.device, c, operator, run_sim)
-        setups.append(dataclasses.replace(s, noise=np.zeros_like(s.noise)))
+        s = one_dof_setup(c.device, c, operator, run_sim,
+                          made.get(id(c.device), setups[0] if setups else None))
+        made.setdefault(id(c.device), s)
+        noise = quiet.setdefault(s.noise.shape, np.zeros(s.noise.shape))
+        setups.append(dataclasses.replace(s, noise=noise))
     logs = run_setups(setups)
     period = controllers[0].period
     task, joint = TASK_LOG.sized(), JOINT_LOG.sized()

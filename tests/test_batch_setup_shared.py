@@ -1,0 +1,115 @@
+"""A batch's runs share what is made of the same inputs (``articulated_setup(shared=)``,
+``one_dof_setup(shared=)``): the device's tables, the hand's, the held torque and the
+function handles are taken from another run's set-up only where that set-up was made of
+the same device object, hand object, length, period, sub-steps, integrator, flags and
+seed, and a run so set up is the run set up alone, to the bit (the independent path:
+every table made again). The batch's own result is held against the b215c8a fixtures in
+tests/test_one_dof_batch_route.py."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from golden import make_golden
+
+from hapticlab.engine.one_dof_route import one_dof_setup, simulate_batch_on_tick, task_hand
+
+_SHARED = ("joint_p", "coef", "sens_p", "ft_p", "noise", "limits", "hand_p", "hand_grid",
+           "hand_ticks", "tau_grid", "functions", "addresses")
+
+
+@pytest.fixture(scope="module")
+def wall():
+    scenario = make_golden._scenario("wall.toml", None)
+    sim = dataclasses.replace(scenario.simulation, duration=0.4)
+    return scenario, sim
+
+
+def _controller(scenario, device):
+    return scenario.architecture(scenario.controller_params, device, scenario.environment,
+                                 scenario.period, scenario.controller().delay)
+
+
+def _same_run(a, b):
+    la, lb = a.run(), b.run()
+    return all(np.array_equal(x, y) for x, y in ((la.joint, lb.joint), (la.task, lb.task),
+                                                 (la.out, lb.out), (la.z, lb.z)))
+
+
+def test_a_run_of_the_same_device_takes_its_tables_and_is_the_run_set_up_alone(wall):
+    scenario, sim = wall
+    device = scenario.device
+    first = one_dof_setup(device, _controller(scenario, device), scenario.operator, sim)
+    second_sim = dataclasses.replace(sim, initial_position=0.004)
+    c = _controller(scenario, device)
+    shared = one_dof_setup(device, c, scenario.operator, second_sim, first)
+    alone = one_dof_setup(device, c, scenario.operator, second_sim)
+    assert shared.device is first.device and shared.hand is first.hand
+    for name in _SHARED:
+        assert getattr(shared, name) is getattr(first, name), name
+    assert shared.law.controller is c and shared.z0[0, 0] == 0.004 / device.ratio
+    assert _same_run(shared, alone)
+
+
+def test_another_device_object_takes_no_table_and_runs_its_own(wall):
+    """A device with another motor damping (its exact coefficients differ): nothing of the
+    device is taken, and its run is its own."""
+    scenario, sim = wall
+    first = one_dof_setup(scenario.device, _controller(scenario, scenario.device),
+                          scenario.operator, sim)
+    other = scenario.device.with_overrides({"motor_damping": 0.05})
+    c = _controller(scenario, other)
+    shared = one_dof_setup(other, c, scenario.operator, sim, first)
+    alone = one_dof_setup(other, c, scenario.operator, sim)
+    assert not np.array_equal(shared.coef, first.coef)
+    for name in ("joint_p", "coef", "tau_grid", "hand_ticks"):
+        assert getattr(shared, name) is not getattr(first, name), name
+    assert shared.functions is first.functions  # the same kernels: their handles
+    assert np.array_equal(shared.coef, alone.coef)
+    assert _same_run(shared, alone)
+
+
+@pytest.mark.parametrize("change", ["seed", "substeps", "duration", "port_work", "hand"])
+def test_a_run_made_of_other_inputs_takes_no_table(wall, change):
+    """The same device object, but another seed, sub-steps, length, port-work flag or
+    hand: its tables are its own (the noise, the coefficients, the grids' lengths)."""
+    scenario, sim = wall
+    device = scenario.device
+    first = one_dof_setup(device, _controller(scenario, device), scenario.operator, sim)
+    c = _controller(scenario, device)
+    if change == "hand":
+        # the articulated set-up itself, another hand object of the same operator
+        from hapticlab.engine.articulated_setup import articulated_setup
+
+        shared = articulated_setup(first.device, first.law.__class__(c, first.device),
+                                   task_hand(scenario.operator), sim.duration, c.period,
+                                   sim.substeps, [0.0], False, "exact", 0.0, sim.seed,
+                                   sim.port_work, False, first)
+    else:
+        value = {"seed": sim.seed + 1, "substeps": sim.substeps + 2,
+                 "duration": sim.duration + 0.1, "port_work": not sim.port_work}[change]
+        shared = one_dof_setup(device, c, scenario.operator,
+                               dataclasses.replace(sim, **{change: value}), first)
+    assert shared.coef is not first.coef and shared.tau_grid is not first.tau_grid
+    if change == "hand":
+        assert shared.hand is not first.hand
+        assert np.array_equal(shared.tau_grid, first.tau_grid)  # made again, the same
+    if change in ("substeps", "port_work"):
+        assert not np.array_equal(shared.coef, first.coef)
+
+
+def test_a_batch_of_two_devices_is_each_run_set_up_alone(wall):
+    """simulate_batch_on_tick over two devices (two runs each, other starts): every run's
+    positions are its own set-up's, alone (noise off, as the batch runs)."""
+    scenario, sim = wall
+    devices = [scenario.device, scenario.device.with_overrides({"coulomb_friction": 0.0})]
+    controllers = [_controller(scenario, d) for d in devices for _ in range(2)]
+    starts = [0.0, 0.003, -0.002, 0.001]
+    out = simulate_batch_on_tick(controllers, scenario.operator, sim, starts)
+    for r, (c, x0) in enumerate(zip(controllers, starts, strict=True)):
+        alone = one_dof_setup(c.device, c, scenario.operator,
+                              dataclasses.replace(sim, initial_position=x0))
+        alone = dataclasses.replace(alone, noise=np.zeros_like(alone.noise))
+        assert np.array_equal(out.position_m[r], alone.run().task[:, 0, 0]), r
