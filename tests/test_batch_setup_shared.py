@@ -69,6 +69,14 @@ def test_another_device_object_takes_no_table_and_runs_its_own(wall):
     assert shared.functions is first.functions  # the same kernels: their handles
     assert np.array_equal(shared.coef, alone.coef)
     assert _same_run(shared, alone)
+    # the articulated set-up itself, handed the same hand object: the device decides
+    from hapticlab.engine.articulated_setup import articulated_setup
+
+    same_hand = articulated_setup(shared.device, shared.law, first.hand, sim.duration,
+                                  c.period, sim.substeps, [0.0], False, "exact", 0.0,
+                                  sim.seed, sim.port_work, False, first)
+    assert same_hand.coef is not first.coef
+    assert np.array_equal(same_hand.coef, alone.coef)
 
 
 @pytest.mark.parametrize("change", ["seed", "substeps", "duration", "port_work", "hand"])
@@ -113,3 +121,59 @@ def test_a_batch_of_two_devices_is_each_run_set_up_alone(wall):
                               dataclasses.replace(sim, initial_position=x0))
         alone = dataclasses.replace(alone, noise=np.zeros_like(alone.noise))
         assert np.array_equal(out.position_m[r], alone.run().task[:, 0, 0]), r
+
+
+def test_a_law_of_another_kernel_and_layout_takes_neither_handles_nor_addresses(wall):
+    """The n-joint law of the same name on the same joint (another kernel, another
+    measurement layout), set up with the route's set-up as ``shared``: its device tables
+    are taken (the same device and hand objects), its function handles and measurement
+    addresses are its own, and its run is its run set up alone."""
+    from hapticlab.controllers.task_registry import get_task_law
+    from hapticlab.engine.articulated_setup import articulated_setup
+    from hapticlab.environment.plane import Plane, planes_table
+    from hapticlab.params import build
+
+    scenario, sim = wall
+    route = one_dof_setup(scenario.device, _controller(scenario, scenario.device),
+                          scenario.operator, sim)
+    cls = get_task_law(scenario.controller().name)
+    planes = [Plane(normal=(-float(w.side),), position=-w.side * w.position,
+                    stiffness=w.stiffness, damping=w.damping)
+              for w in scenario.environment.objects]
+    params = {k: v for k, v in make_golden.scenario_data("wall.toml")["controller"].items()
+              if k != "architecture"}
+    law = cls(build(cls.Params, params, "controller"), route.device, planes_table(planes, 1),
+              scenario.period, 0)
+    args = (route.device, law, route.hand, sim.duration, scenario.period, sim.substeps, [0.0],
+            False, "exact", 0.0, sim.seed, sim.port_work, False)
+    shared, alone = articulated_setup(*args, shared=route), articulated_setup(*args)
+    assert shared.coef is route.coef and shared.tau_grid is route.tau_grid
+    assert shared.functions is not route.functions
+    assert shared.functions[4].function is law.kernel
+    assert shared.addresses is not route.addresses
+    assert np.array_equal(shared.addresses, alone.addresses)
+    assert not np.array_equal(shared.addresses, route.addresses)
+    assert _same_run(shared, alone)
+
+
+def test_a_batch_shares_one_set_up_a_device(wall, monkeypatch):
+    """Devices A, B, A, B: runs 2 and 3 take the tables of runs 0 and 1, and every run
+    takes run 0's function handles and one zero noise."""
+    from hapticlab.engine import one_dof_route
+
+    scenario, sim = wall
+    a, b = scenario.device, scenario.device.with_overrides({"motor_damping": 0.05})
+    controllers = [_controller(scenario, d) for d in (a, b, a, b)]
+    seen = []
+    run_setups = one_dof_route.run_setups
+
+    def capture(setups):
+        seen.extend(setups)
+        return run_setups(setups)
+
+    monkeypatch.setattr(one_dof_route, "run_setups", capture)
+    simulate_batch_on_tick(controllers, scenario.operator, sim)
+    assert seen[2].coef is seen[0].coef and seen[3].coef is seen[1].coef
+    assert seen[1].coef is not seen[0].coef
+    assert all(s.functions is seen[0].functions for s in seen)
+    assert all(s.noise is seen[0].noise and not np.any(s.noise) for s in seen)
