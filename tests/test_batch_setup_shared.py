@@ -177,3 +177,18 @@ def test_a_batch_shares_one_set_up_a_device(wall, monkeypatch):
     assert seen[1].coef is not seen[0].coef
     assert all(s.functions is seen[0].functions for s in seen)
     assert all(s.noise is seen[0].noise and not np.any(s.noise) for s in seen)
+
+
+def test_a_function_handle_is_made_once_and_holds_its_function():
+    """The handle cache: one handle a function and type, holding that very function (its
+    id is then never another's), at the address numba's own lookup gives."""
+    from numba.experimental.function_type import _get_wrapper_address
+
+    from hapticlab.engine import articulated_setup as setup_module
+    from hapticlab.engine.articulated_plant import STEP_TYPE, articulated_step
+
+    first = setup_module._handle(articulated_step, STEP_TYPE)
+    assert setup_module._handle(articulated_step, STEP_TYPE) is first
+    assert first.function is articulated_step
+    assert first.__wrapper_address__() == _get_wrapper_address(articulated_step,
+                                                               STEP_TYPE.signature)

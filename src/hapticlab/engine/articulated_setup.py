@@ -233,7 +233,7 @@ def _handle(function, function_type) -> CompiledFunction:
     spent most of its time on before)."""
     key = (id(function), function_type)
     handle = _HANDLES.get(key)
-    if handle is None or handle.function is not function:
+    if handle is None:
         if len(_HANDLES) >= _HANDLES_KEPT:
             _HANDLES.clear()
         handle = _HANDLES[key] = CompiledFunction(function, function_type)
