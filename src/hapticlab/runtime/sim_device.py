@@ -1,13 +1,42 @@
 """The simulated device, stepped one period at a time in real time.
 
-The same plant as the offline engine, set up by the engine's own
-:func:`hapticlab.engine.setup.plant_model` and stepped by its own compiled tick:
-the transducers of :func:`hapticlab.device.sensors.transduce` at ``t_k``, and
-the delay line and one period of the plant with the duty held
-(:func:`hapticlab.engine.tick.delay_and_hold`). A live ``sim`` run therefore
-follows, tick for tick, the offline run of the same scenario (``hapticlab
-replay`` checks it). It backs the ``sim`` driver inside the haptic loop, the UDP
-device server and the serial board emulator.
+The same plant as the offline engine, set up from the n-joint engine's own pieces and
+stepped by its own compiled period (:mod:`hapticlab.engine.articulated_period`): the
+1-DoF device as one joint, the motor shaft ``q`` with the slider ``x = f(0) + J q =
+P q`` (:func:`hapticlab.device.as_articulated.as_articulated`), the scenario's hand as
+a one-axis :class:`~hapticlab.operator.TaskSpaceHand`
+(:func:`hapticlab.engine.one_dof_route.task_hand`), the joint's exact model
+(:func:`hapticlab.engine.articulated_exact.exact_coefficients`), its sensors in joint
+units (:mod:`hapticlab.device.joint_sensors`). Two compiled calls a tick:
+:meth:`SimDevice.sense` at ``t_k`` (:func:`~hapticlab.engine.articulated_period.
+sense_tick`: the hand's force at the TCP, the joint's transducers and the F/T sensor's)
+and :meth:`SimDevice.step` (:func:`~hapticlab.engine.articulated_period.period_step`:
+the delay line and one period of the plant with the duty held). A live ``sim`` run
+therefore follows, tick for tick, the offline run of the same scenario on the n-joint
+tick (:func:`hapticlab.engine.one_dof_route.simulate_on_tick`, to the bit where nothing
+was dragged) and today's 1-DoF engine (:func:`hapticlab.engine.simulate.simulate`) to
+round-off (``hapticlab replay`` checks it; tests/test_live_n_joint.py). It backs the
+``sim`` driver inside the haptic loop, the UDP device server and the serial board
+emulator.
+
+What the 1-DoF live loop is given is in metres, as before: the raw readings
+``P q_raw`` (the encoder's ``floor(q / dq) dq`` at the TCP), the current and the F/T
+sensor's force (:meth:`SimDevice.sense`), and the true state :attr:`SimDevice.z` ``=
+[P q, P qd, i]`` (``x = f(0) + J q`` with ``f(0) = 0``, ``J = P``, the tick's sums).
+Where the two 1-DoF routes differ, to round-off: :mod:`hapticlab.engine.one_dof_route`'s
+docstring lists it (the state in joint units, the encoder's edge through ``P``, the
+hand's force ``K (x_h - x) + B (xdot_h - v)`` against ``F_ref - k x - b v``).
+
+**The hand.** On the exact path the hand's stiffness and damping are in the joint's
+model, and only the held torque is an input, on the sub-step grid
+(:func:`hapticlab.engine.articulated_setup.held_torque_grid`)::
+
+    tau[g] = J^T (force[g] + K (anchor[g] - f(0)) + B anchor'[g])
+
+With ``J = P``, ``f(0) = 0`` and the 1-DoF hand (``force = 0``, ``anchor = x_h``,
+``K = k``, ``B = b``) that is ``tau = P (k x_h + b xdot_h) = P F_ref``: the 1-DoF
+engine's held force through the ratio (a force operator: ``K = B = 0``, ``force =
+F(t)``, ``tau = P F``).
 
 A live view may drag the hand's target (:attr:`SimDevice.hand_request`, m;
 NaN leaves the scenario's motion in charge). The hand then follows the
@@ -15,47 +44,73 @@ pointer with a first-order lag of :data:`HAND_LAG_S`, as a person's hand
 would (a pointer jumps between frames at 30-60 Hz; a hand does not):
 
 .. math:: x_f \\leftarrow x_f + (1 - e^{-T/\tau})(x_r - x_f), \\qquad
-          \\dot x_f = (x_f - x_f^-)/T, \\qquad F_{ref} = k x_f + b \\dot x_f
+          \\dot x_f = (x_f - x_f^-)/T
 
-held over the period, in place of the scenario's ``F_ref`` for that tick
-(``x_f`` is, at the ticks, the exact response of ``tau xdot_f + x_f = x_r`` to
-a request held over each period; ``xdot_f`` its mean rate over the period). It starts
-from where the scenario's hand was, so that taking hold does not jump, and
-giving the hand back does not either (:meth:`SimDevice._give_back`).
+held over the period as the hand's anchor and its rate (``anchor = x_f``,
+``anchor' = xdot_f`` at the period's sub-step boundaries), in place of the scenario's
+motion for that tick, so that its held torque is ``P (k x_f + b xdot_f) = P F_ref``,
+the 1-DoF ``F_ref = k x_f + b xdot_f`` through the ratio (``x_f`` is, at the ticks, the
+exact response of ``tau xdot_f + x_f = x_r`` to a request held over each period;
+``xdot_f`` its mean rate over the period). It starts from where the scenario's hand
+was, so that taking hold does not jump, and giving the hand back does not either
+(:meth:`SimDevice._give_back`).
 
-The hand's reference force and the sensors' noise are made ahead in blocks
-(``block_s``, default 60 s), outside the per-tick path; the noise is drawn
-from the scenario's seed in the engine's order, so the draws match an
-offline run's.
+The hand's motion, its held torque and the sensors' noise are made ahead in blocks
+(``block_s``, default 60 s), outside the per-tick path; the noise is drawn from the
+scenario's seed in the engine's order (a tick's row: the joint's current, then the F/T
+axis's force), so the draws match an offline run's.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..device.as_articulated import as_articulated
 from ..device.device import Device
-from ..device.sensors import transduce
-from ..engine.setup import (
-    NO_WORK,
-    check_initial_position,
-    plant_model,
-    sensor_parameters,
-    sensors_are_noisy,
-)
-from ..engine.tick import (
-    P_HAND_B,
-    P_HAND_K,
-    PERIOD_DRIVE_SIZE,
-    W_END_STOP,
-    delay_and_hold,
-)
+from ..device.joint_sensors import draws_noise, force_sensor_parameters, joint_sensor_parameters
+from ..device.sensors import RAW_CURRENT, RAW_FORCE, RAW_POSITION, RAW_SIZE
+from ..engine import articulated_plant as ap
+from ..engine.articulated_exact import exact_coefficients, resolve_method
+from ..engine.articulated_period import period_step_exact, sense_tick_exact
+from ..engine.articulated_setup import hand_tables, held_torque_grid
+from ..engine.articulated_tick import HAND_MOTION, HAND_ROWS
+from ..engine.one_dof_route import task_hand
+from ..engine.setup import check_initial_position
 from ..errors import ParameterError
 from ..operator import ForceOperator, HandOperator
+from ..signals import on_grid
 
 #: time constant of the hand following a dragged target (s)
 HAND_LAG_S = 0.05
 #: a hand given back follows the scenario's motion exactly once this near it (m)
 HAND_HANDOVER_M = 1e-9
+
+_HR = HAND_ROWS.sized()
+_H_K = _HR.offset("stiffness_N_per_m")
+_H_B = _HR.offset("damping_N_s_per_m")
+_HM = HAND_MOTION.sized()
+_M_FORCE = _HM.offset("force_N")
+_M_ANCHOR = _HM.offset("anchor_m")
+_M_RATE = _HM.offset("anchor_velocity_m_per_s")
+
+
+def hand_motion_block(hand, count: int, step: float, first: int) -> np.ndarray:
+    """A task-space hand's motion, :data:`~hapticlab.engine.articulated_tick.HAND_MOTION`
+    rows (rows, task, count), at ``t = (first + arange(count)) step``:
+    :meth:`hapticlab.operator.TaskSpaceHand.reference_on_grid`'s evaluation from grid
+    point ``first`` (a held entry its number; a signal by :func:`hapticlab.signals.on_grid`,
+    whose block from ``first`` is the same slice of the grid from 0, to the bit)."""
+    task = len(hand.force)
+    grid = np.zeros((_HM.size, task, count))
+    for a in range(task):
+        f, x = hand.force[a], hand.anchor[a]
+        grid[_M_FORCE, a] = f if isinstance(f, float) else on_grid(f, count, step, first=first)
+        if isinstance(x, float):
+            grid[_M_ANCHOR, a] = x
+        else:
+            grid[_M_ANCHOR, a] = on_grid(x, count, step, first=first)
+            grid[_M_RATE, a] = on_grid(x, count, step, 0.0, 1.0, first)
+    return grid
 
 
 class SimDevice:
@@ -69,24 +124,61 @@ class SimDevice:
         self.operator = operator
         self.period = float(period)
         self.n_sub = int(substeps)
-        # the run set-up the offline engine makes (engine/setup.py), unlocked and without
-        # the start ramp (a live run's ramp is its safety stage's)
-        plant = plant_model(device, operator, self.period, self.n_sub)
-        self.phi, self.g0, self.g1, self.plant_p = plant.phi, plant.g0, plant.g1, plant.plant_p
-        self.sens_p = sensor_parameters(device, self.period)
-        self.no_work = NO_WORK
-        self.noisy = sensors_are_noisy(device)
+        # the n-joint set-up's pieces (engine/articulated_setup.py), as the 1-DoF route
+        # makes them (one_dof_route.one_dof_setup), unlocked, without the start ramp (a
+        # live run's ramp is its safety stage's) and without the port work
+        joint = as_articulated(device)
+        self.joint_device = joint
+        self.hand = hand = task_hand(operator)
+        q0 = [initial_position / device.ratio]
+        # the exact method (a 1-DoF device's slider is linear: resolve_method refuses
+        # anything else), whose compiled calls take no first-class function
+        resolve_method(joint, hand, "exact", q0)
+        n, task = joint.dof, joint.task_dim
+        self.mech_p = joint.mechanism.parameters()
+        self.coef = np.zeros((n, ap.COEF_SIZE))
+        ap.electrical_coefficients(ap.device_joint_table(joint), self.period / self.n_sub,
+                                   self.coef)
+        exact_coefficients(joint, hand, self.period, self.n_sub, self.coef, q0)
+        self.sens_p = joint_sensor_parameters(joint, self.period)
+        self.ft_p = force_sensor_parameters(joint, self.period)
+        self.hand_p = hand_tables(hand, task, 1, 1, self.period)[0]
+        kernels = joint.mechanism.kernels
+        # f(0) and J from the mechanism's kernels at q = 0, as the tick and
+        # held_torque_grid take them (a linear mechanism's, constant)
+        self._x_zero = np.zeros(task)
+        self._J = np.zeros((task, n))
+        kernels.forward_kinematics(self.mech_p, np.zeros(n), self._x_zero)
+        kernels.jacobian(self.mech_p, np.zeros(n), self._J)
+        self._ratio = float(self._J[0, 0])  # P, m/rad: the readings' and the state's scale
+        self._x_zero0 = float(self._x_zero[0])
+        self.noisy = draws_noise(joint)
         self.set_delay(delay)
         self.rng = np.random.default_rng(seed)
         self.block = max(1, int(round(block_s / self.period)))
-        self.z = np.array([initial_position, 0.0, 0.0])
-        self.drive = np.zeros(PERIOD_DRIVE_SIZE)
+        #: the plant's state in joint units, (3, n): q (rad), qd (rad/s), i (A)
+        self.z_joint = np.zeros((3, n))
+        self.z_joint[ap.Z_Q] = q0
+        #: the true state the 1-DoF loop reads, [x, v, i] (m, m/s, A): P q, P qd, i
+        self.z = np.zeros(3)
+        self._publish_state()
+        self.drive = np.zeros((len(ap.DRIVE_ROWS), n))
         self.tick = 0
         self._block_start = -1
-        self._f_ref = np.zeros(self.block * self.n_sub + 1)
-        self._f_ref_scenario = np.zeros_like(self._f_ref)
-        self._noise = np.zeros((self.block, 2))
+        count = self.block * self.n_sub + 1
+        self._grid = np.zeros((_HM.size, task, count))
+        self._grid_scenario = np.zeros_like(self._grid)
+        self._tau = np.zeros((n, count))
+        self._noise = np.zeros((self.block, n + task))
         self._hand_x = np.zeros(self.block)
+        # the compiled calls' buffers, made once
+        self._raw = np.zeros((n + task, RAW_SIZE))
+        self._x = np.zeros(task)
+        self._v = np.zeros(task)
+        self._f_hand = np.zeros(task)
+        self._tau_ext = np.zeros(n)
+        self._command = np.zeros(n)
+        self._duty = np.zeros(n)
         self.hand_force_N = 0.0
         #: where the hand wanted to be at the last :meth:`sense` (m; NaN for a force operator)
         self.hand_position = float("nan")
@@ -102,19 +194,29 @@ class SimDevice:
     def has_force_sensor(self) -> bool:
         return self.device.force_sensor is not None
 
+    def _publish_state(self) -> None:
+        """:attr:`z` from the joint's state: ``x = f(0) + J q``, ``v = 0 + J qd`` (the
+        tick's sums, so that the TCP is the offline run's to the bit), ``i``."""
+        zq, z, P = self.z_joint, self.z, self._ratio
+        z[0] = self._x_zero0 + P * zq[ap.Z_Q, 0]
+        z[1] = 0.0 + P * zq[ap.Z_V, 0]
+        z[2] = zq[ap.Z_I, 0]
+
     def _make_block(self, first_tick: int) -> None:
         h = self.period / self.n_sub
-        t = (first_tick * self.n_sub + np.arange(self.block * self.n_sub + 1)) * h
-        # the offline engine's own evaluation of the hand, by blocks: the same numbers as
-        # its whole grid (signals.on_grid), so that a live sim run replays to the bit
-        self._f_ref[:] = self.operator.reference_force_on_grid(
-            self.block * self.n_sub + 1, h, first_tick * self.n_sub)
-        self._f_ref_scenario[:] = self._f_ref  # a dragged hand overwrites _f_ref's ticks
-        if not np.all(np.isfinite(self._f_ref)):
+        count = self.block * self.n_sub + 1
+        t = (first_tick * self.n_sub + np.arange(count)) * h
+        # the offline set-up's evaluation of the hand (articulated_setup.hand_tables), by
+        # blocks: the same numbers as its whole grid, so that a live sim run replays to
+        # the bit
+        self._grid[:] = hand_motion_block(self.hand, count, h, first_tick * self.n_sub)
+        if not np.all(np.isfinite(self._grid)):
             raise ParameterError("operator: the hand's reference force is not finite")
+        self._grid_scenario[:] = self._grid  # a dragged hand overwrites _grid's ticks
+        self._tau[:] = held_torque_grid(self.joint_device, self.hand_p, self._grid)
         self._hand_x[:] = self.operator.hand_position(t[:-1:self.n_sub])
         if self.noisy:
-            self._noise[:] = self.rng.standard_normal((self.block, 2))
+            self._noise[:] = self.rng.standard_normal(self._noise.shape)
         self._block_start = first_tick
 
     @property
@@ -123,24 +225,45 @@ class SimDevice:
         return self.tick * self.period
 
     def sense(self, raw: np.ndarray) -> None:
-        """The raw readings at ``t_k`` (see :mod:`.driver`) from the true state."""
+        """The raw readings at ``t_k`` (see :mod:`.driver`) from the true state, in metres:
+        ``P q_raw``, the current, the force."""
         if self.tick - self._block_start >= self.block:
             self._make_block(self.tick)
         k = self.tick - self._block_start
-        z = self.z
         if self.hand_request == self.hand_request and self.operator.kind == "hand":
             self._follow_request(k)
         elif self._hand_held:
             self._give_back(k)
-        self.hand_force_N = (self._f_ref[k * self.n_sub] - self.plant_p[P_HAND_K] * z[0]
-                             - self.plant_p[P_HAND_B] * z[1])
+        sense_tick_exact(self._x_zero, self._J, self.sens_p, self.ft_p, self.hand_p,
+                         self._grid, k * self.n_sub, self.z_joint, self._noise, k, self._raw,
+                         self._x, self._v, self._f_hand, self._tau_ext)
+        self.hand_force_N = float(self._f_hand[0])
         if not self._hand_held:
             self.hand_position = self._hand_x[k]
-        transduce(self.sens_p, z[0], z[2], self.hand_force_N, self._noise[k, 0],
-                  self._noise[k, 1], raw)
+        rows = self._raw
+        raw[RAW_POSITION] = self._ratio * rows[0, RAW_POSITION]
+        raw[RAW_CURRENT] = rows[0, RAW_CURRENT]
+        raw[RAW_FORCE] = rows[1, RAW_FORCE]
+
+    def _hold_tick(self, k: int, anchor: np.ndarray, rate: np.ndarray) -> None:
+        """Hold ``anchor`` and ``rate`` (their grid points over tick ``k``) as the hand's
+        motion over the tick, and its held torque with them: ``held_torque_grid``'s sum
+        on those columns (``f(0)`` and ``J`` the set-up's)."""
+        first, last = k * self.n_sub, (k + 1) * self.n_sub + 1
+        grid = self._grid
+        grid[_M_ANCHOR, :, first:last] = anchor
+        grid[_M_RATE, :, first:last] = rate
+        J, x0, hp = self._J, self._x_zero, self.hand_p
+        for j in range(J.shape[1]):
+            tau = np.zeros(last - first)
+            for a in range(J.shape[0]):
+                tau = tau + J[a, j] * (grid[_M_FORCE, a, first:last] + hp[_H_K, a] * (
+                    grid[_M_ANCHOR, a, first:last] - x0[a]) + hp[_H_B, a] * grid[
+                    _M_RATE, a, first:last])
+            self._tau[j, first:last] = tau
 
     def _follow_request(self, k: int) -> None:
-        """This tick's ``F_ref`` from the dragged target, through the hand's lag."""
+        """This tick's hand motion from the dragged target, through the hand's lag."""
         if not self._hand_held:
             self._hand_held = True
             self._hand_x_f = float(self._hand_x[k])
@@ -150,27 +273,25 @@ class SimDevice:
         before = self._hand_x_f
         self._hand_x_f = before + self._hand_lag * (self.hand_request - before)
         rate = (self._hand_x_f - before) / self.period
-        f_ref = self.plant_p[P_HAND_K] * self._hand_x_f + self.plant_p[P_HAND_B] * rate
-        first = k * self.n_sub
-        for j in range(first, first + self.n_sub + 1):
-            self._f_ref[j] = f_ref
+        self._hold_tick(k, np.array([[self._hand_x_f]]), np.array([[rate]]))
         self.hand_position = self._hand_x_f
 
     def _give_back(self, k: int) -> None:
-        """This tick's ``F_ref`` while the hand returns to the scenario's motion: the
-        scenario's plus an offset ``e`` that decays with the same lag,
-        ``e <- e exp(-T/tau)``, so that letting go does not jump either (the scenario's
-        hand may be moving: the offset, not a chase, is what vanishes)."""
+        """This tick's hand motion while the hand returns to the scenario's: the
+        scenario's anchor plus an offset ``e`` that decays with the same lag,
+        ``e <- e exp(-T/tau)`` (its rate the offset's mean rate over the period), so that
+        letting go does not jump either (the scenario's hand may be moving: the offset,
+        not a chase, is what vanishes)."""
         scenario_x = float(self._hand_x[k])
         if self._hand_offset != self._hand_offset:  # just released
             self._hand_offset = self._hand_x_f - scenario_x
         before = self._hand_offset
         self._hand_offset = before * (1.0 - self._hand_lag)
         rate = (self._hand_offset - before) / self.period
-        extra = self.plant_p[P_HAND_K] * self._hand_offset + self.plant_p[P_HAND_B] * rate
-        first = k * self.n_sub
-        for j in range(first, first + self.n_sub + 1):
-            self._f_ref[j] = self._f_ref_scenario[j] + extra
+        first, last = k * self.n_sub, (k + 1) * self.n_sub + 1
+        scenario = self._grid_scenario
+        self._hold_tick(k, scenario[_M_ANCHOR, :, first:last] + self._hand_offset,
+                        scenario[_M_RATE, :, first:last] + rate)
         self.hand_position = scenario_x + self._hand_offset
         self._hand_x_f = self.hand_position
         if abs(self._hand_offset) < HAND_HANDOVER_M:  # back: the scenario's from the next
@@ -186,35 +307,36 @@ class SimDevice:
             raise ParameterError(f"simulation.delay = {delay!r} is not allowed: must be a "
                                  "whole number of samples from 0 to 10000")
         self.delay = int(delay)
-        self._pending = np.zeros(max(self.delay, 1))
+        self._pending = np.zeros((max(self.delay, 1), self.joint_device.dof))
 
     def clear_delay(self) -> None:
         """Empty the delay line: nothing given before acts any more (a zeroed device)."""
         self._pending[:] = 0.0
 
     def step(self, duty: float) -> None:
-        """Hold ``duty``, through the delay line, over ``[t_k, t_k+1)``: the engine's own
-        steps 3-4 (:func:`hapticlab.engine.tick.delay_and_hold`), one compiled call; then
-        ``t_k+1`` is the coming tick."""
+        """Hold ``duty``, through the delay line, over ``[t_k, t_k+1)``: the n-joint
+        tick's delay line and plant (:func:`hapticlab.engine.articulated_period.
+        period_step`), one compiled call; then ``t_k+1`` is the coming tick."""
         if self.tick - self._block_start >= self.block:
             self._make_block(self.tick)
         k = self.tick - self._block_start
-        delay_and_hold(self._pending, self.delay, self.tick, float(duty), self.plant_p,
-                       self.phi, self.g0, self.g1, self.no_work, self.n_sub, self.period,
-                       self.z, self._f_ref, k * self.n_sub, self.drive)
+        self._command[0] = duty
+        period_step_exact(self.coef, self.n_sub, self.period, self.tick, self.delay,
+                          self._pending, self._command, self.z_joint, self._tau,
+                          k * self.n_sub, 1, self._duty, self.drive)
         self.tick += 1
+        self._publish_state()
 
     def warm(self) -> None:
-        """Load (or compile) the compiled tick on copies, leaving the device as it was."""
-        z, drive, raw = self.z.copy(), self.drive.copy(), np.zeros(3)
-        transduce(self.sens_p, z[0], z[2], 0.0, 0.0, 0.0, raw)
-        delay_and_hold(self._pending.copy(), self.delay, 0, 0.0, self.plant_p, self.phi,
-                       self.g0, self.g1, self.no_work, self.n_sub, self.period, z, self._f_ref,
-                       0, drive)
+        """Load (or compile) the compiled calls on copies, leaving the device as it was."""
+        z = self.z_joint.copy()
+        sense_tick_exact(self._x_zero, self._J, self.sens_p, self.ft_p, self.hand_p,
+                         self._grid, 0, z, self._noise, 0, self._raw.copy(), self._x.copy(),
+                         self._v.copy(), self._f_hand.copy(), self._tau_ext.copy())
+        period_step_exact(self.coef, self.n_sub, self.period, 0, self.delay,
+                          self._pending.copy(), self._command.copy(), z, self._tau, 0, 1,
+                          self._duty.copy(), self.drive.copy())
 
     @property
     def at_end_stop(self) -> bool:
-        return self.drive[W_END_STOP] > 0.0
-
-
-
+        return self.drive[ap.D_END_STOP, 0] > 0.0
