@@ -50,6 +50,8 @@ POSITION_TOL_M = 1e-12
 #: the position's bound and a velocity bound of 1e-9 m/s (tests/test_n1_reproduces.py's
 #: relative bound on the current) leave through the hand's spring and damper, plus 1e-9 N
 VELOCITY_TOL_M_PER_S = 1e-9
+#: the motor current: tests/test_n1_reproduces.py's bound
+CURRENT_TOL_A = 1e-9
 
 
 def _force_tol(operator) -> float:
@@ -98,8 +100,9 @@ def test_a_live_sim_run_is_the_offline_run_on_both_ticks(case):
     """The live loop's rows against :func:`simulate_on_tick` and :func:`simulate` with
     the live run's period and start ramp (its safety stage's ``force_ramp_time``, which
     the offline engines apply as ``Simulation.force_ramp_time``): the true TCP position
-    within 1e-12 m at every tick, the hand's and the measured force within what that
-    bound leaves through the hand's spring and damper (:func:`_force_tol`)."""
+    within 1e-12 m at every tick, its velocity and current within 1e-9 (m/s, A), the
+    hand's and the measured force within what the position's and velocity's bounds
+    leave through the hand's spring and damper (:func:`_force_tol`)."""
     _, example, architecture, device, simulation = case
     sc = _scenario(example, architecture, device, simulation)
     h = LockStep(sc, capacity=LIVE_TICKS + 16)
@@ -118,6 +121,10 @@ def test_a_live_sim_run_is_the_offline_run_on_both_ticks(case):
     route, engine = _offline(live_sc, LIVE_TICKS, h.period, ramp)
     for name, offline in (("route", route), ("simulate", engine)):
         assert _worst(rows["position_m"], offline["position_m"]) <= POSITION_TOL_M, name
+        # the device's true velocity and current, the loop's truth columns (SimDevice.z)
+        assert _worst(rows["velocity_m_per_s"],
+                      offline["velocity_m_per_s"]) <= VELOCITY_TOL_M_PER_S, name
+        assert _worst(rows["current_A"], offline["current_A"]) <= CURRENT_TOL_A, name
         assert _worst(rows["measured_position_m"],
                       offline["measured_position_m"]) <= POSITION_TOL_M, name
         tol = _force_tol(sc.operator)
@@ -138,9 +145,10 @@ def test_a_live_sim_run_is_the_offline_run_on_both_ticks(case):
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_the_device_stepped_directly_is_the_offline_tick_to_the_bit(case):
     """:class:`SimDevice` given the offline run's own commands (the law's duty, the
-    scenario's declared delay reproduced by the device's line): its true TCP at every
-    ``t_k`` is :func:`simulate_on_tick`'s to the bit (the same pieces on the same grid),
-    :func:`simulate`'s within 1e-12 m; its raw encoder reading, ``P floor(q / dq) dq``, is
+    scenario's declared delay reproduced by the device's line): its true state at every
+    ``t_k`` (position, velocity, current) is :func:`simulate_on_tick`'s to the bit (the
+    same pieces on the same grid), :func:`simulate`'s within 1e-12 m (velocity and
+    current 1e-9); its raw encoder reading, ``P floor(q / dq) dq``, is
     the position both offline runs measured (no filter on the encoder)."""
     _, example, architecture, device, simulation = case
     sc = _scenario(example, architecture, device, simulation)
@@ -151,18 +159,22 @@ def test_the_device_stepped_directly_is_the_offline_tick_to_the_bit(case):
     engine = simulate(sc.device, sc.controller(), sc.operator, sim)
     dev = SimDevice(sc.device, sc.operator, c.period, sim.substeps, sim.seed,
                     sim.initial_position, block_s=0.7, delay=c.delay)  # several blocks
-    x, hand, measured, stop = (np.empty(ticks) for _ in range(4))
+    x, v, current, hand, measured, stop = (np.empty(ticks) for _ in range(6))
     raw = np.zeros(3)
     for k, command in enumerate(route["controller.duty_command"]):
-        x[k] = dev.z[0]
+        x[k], v[k], current[k] = dev.z
         dev.sense(raw)
         hand[k], measured[k] = dev.hand_force_N, raw[0]
         dev.step(command)
         stop[k] = dev.at_end_stop
     np.testing.assert_array_equal(x, route["position_m"])
+    np.testing.assert_array_equal(v, route["velocity_m_per_s"])
+    np.testing.assert_array_equal(current, route["current_A"])
     np.testing.assert_array_equal(hand, route["hand_force_N"])
     np.testing.assert_array_equal(stop, route["at_end_stop"])
     assert _worst(x, engine["position_m"]) <= POSITION_TOL_M
+    assert _worst(v, engine["velocity_m_per_s"]) <= VELOCITY_TOL_M_PER_S
+    assert _worst(current, engine["current_A"]) <= CURRENT_TOL_A
     assert _worst(measured, route["measured_position_m"]) <= POSITION_TOL_M
     assert _worst(measured, engine["measured_position_m"]) <= POSITION_TOL_M
     assert _worst(hand, engine["hand_force_N"]) <= _force_tol(sc.operator)

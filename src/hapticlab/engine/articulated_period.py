@@ -38,7 +38,7 @@ callers own every buffer). The same
 pieces, in the same order, are what :func:`~hapticlab.engine.articulated_tick._ticks`
 does inline for every tick of a run, so a device stepped here one period at a time and
 the offline run of the same duties agree to the bit where the hand's grid is the same
-(tests/test_articulated_period.py). :func:`delay_line` and :func:`hold_period` are
+(tests/test_live_n_joint.py: the PHANToM). :func:`delay_line` and :func:`hold_period` are
 ``inline="always"`` so that a compiled tick can call them in place of its own lines.
 """
 
