@@ -31,14 +31,16 @@ steps 1, 2 and 4, and step 3's delay line), general in ``n``:
 
 :func:`sense_tick_exact` and :func:`period_step_exact` are the two for a linear
 mechanism (the exact method), without first-class function arguments, each of which a
-call from Python converts at every call (:mod:`hapticlab.compiled`): measured
-(``bench/bench_sim_device.py``), the live 1-DoF device's tick cost ~40 us with the four
-handles against ~10 us without. Nothing is allocated per call (``_nrt=False``: the
-callers own every buffer). The same
-pieces, in the same order, are what :func:`~hapticlab.engine.articulated_tick._ticks`
-does inline for every tick of a run, so a device stepped here one period at a time and
-the offline run of the same duties agree to the bit where the hand's grid is the same
-(tests/test_live_n_joint.py: the PHANToM). :func:`delay_line` and :func:`hold_period` are
+call from Python converts at every call (:mod:`hapticlab.compiled`): measured on the
+live 1-DoF device (``bench/bench_sim_device.py``, a shared 2-core machine), a tick's
+``sense`` + ``step`` cost ~40 us with the four handles, ~3 us without (the 1-DoF plant's
+path before: ~2.7 us). Nothing is allocated per call (``_nrt=False``: the callers own
+every buffer). The same pieces, in the same order, are what
+:func:`~hapticlab.engine.articulated_tick._ticks` does inline for every tick of a run, so
+a device stepped here one period at a time and the offline run of the same duties agree
+to the bit where the hand's grid is the same (tests/test_live_n_joint.py: the 1-DoF
+device against :func:`hapticlab.engine.one_dof_route.simulate_on_tick`, the PHANToM
+against its offline run). :func:`delay_line` and :func:`hold_period` are
 ``inline="always"`` so that a compiled tick can call them in place of its own lines.
 """
 
