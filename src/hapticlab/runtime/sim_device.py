@@ -46,17 +46,18 @@ would (a pointer jumps between frames at 30-60 Hz; a hand does not):
 .. math:: x_f \\leftarrow x_f + (1 - e^{-T/\tau})(x_r - x_f), \\qquad
           \\dot x_f = (x_f - x_f^-)/T
 
-held over the period as the hand's anchor and its rate (``anchor = x_f``,
-``anchor' = xdot_f`` at the period's sub-step boundaries), in place of the scenario's
-motion for that tick, so that its held torque is ``P (k x_f + b xdot_f) = P F_ref``,
+as the hand's anchor and its rate at that tick (``anchor = x_f``, ``anchor' =
+xdot_f``: the hand's force at ``t_k``), in place of the scenario's motion, and their
+held torque ``P (k x_f + b xdot_f) = P F_ref`` at the period's sub-step boundaries,
 the 1-DoF ``F_ref = k x_f + b xdot_f`` through the ratio (``x_f`` is, at the ticks, the
 exact response of ``tau xdot_f + x_f = x_r`` to a request held over each period;
 ``xdot_f`` its mean rate over the period). It starts from where the scenario's hand
 was, so that taking hold does not jump, and giving the hand back does not either
 (:meth:`SimDevice._give_back`).
 
-The hand's motion, its held torque and the sensors' noise are made ahead in blocks
-(``block_s``, default 60 s), outside the per-tick path; the noise is drawn from the
+The hand's held torque (on the sub-step grid), its motion (at the ticks) and the
+sensors' noise are made ahead in blocks (``block_s``, default 60 s), outside the
+per-tick path; the noise is drawn from the
 scenario's seed in the engine's order (a tick's row: the joint's current, then the F/T
 axis's force), so the draws match an offline run's.
 """
@@ -165,10 +166,15 @@ class SimDevice:
         self.drive = np.zeros((len(ap.DRIVE_ROWS), n))
         self.tick = 0
         self._block_start = -1
+        # the held torque on the sub-step grid (what the period reads), the hand's motion
+        # at the ticks (what the sensing reads), and the scenario's of each (a dragged
+        # hand overwrites a tick's; a hand given back returns to them): n + 2 HAND_MOTION
+        # rows a tick beside 2 n a sub-step, as the 1-DoF device's F_ref and its copy
         count = self.block * self.n_sub + 1
-        self._grid = np.zeros((_HM.size, task, count))
-        self._grid_scenario = np.zeros_like(self._grid)
         self._tau = np.zeros((n, count))
+        self._tau_scenario = np.zeros_like(self._tau)
+        self._motion = np.zeros((_HM.size, task, self.block))
+        self._motion_scenario = np.zeros_like(self._motion)
         self._noise = np.zeros((self.block, n + task))
         self._hand_x = np.zeros(self.block)
         # the compiled calls' buffers, made once
@@ -209,11 +215,13 @@ class SimDevice:
         # the offline set-up's evaluation of the hand (articulated_setup.hand_tables), by
         # blocks: the same numbers as its whole grid, so that a live sim run replays to
         # the bit
-        self._grid[:] = hand_motion_block(self.hand, count, h, first_tick * self.n_sub)
-        if not np.all(np.isfinite(self._grid)):
+        grid = hand_motion_block(self.hand, count, h, first_tick * self.n_sub)
+        if not np.all(np.isfinite(grid)):
             raise ParameterError("operator: the hand's reference force is not finite")
-        self._grid_scenario[:] = self._grid  # a dragged hand overwrites _grid's ticks
-        self._tau[:] = held_torque_grid(self.joint_device, self.hand_p, self._grid)
+        self._tau[:] = held_torque_grid(self.joint_device, self.hand_p, grid)
+        self._tau_scenario[:] = self._tau  # a dragged hand overwrites a tick's columns
+        self._motion[:] = grid[:, :, :-1:self.n_sub]
+        self._motion_scenario[:] = self._motion
         self._hand_x[:] = self.operator.hand_position(t[:-1:self.n_sub])
         if self.noisy:
             self._noise[:] = self.rng.standard_normal(self._noise.shape)
@@ -235,8 +243,8 @@ class SimDevice:
         elif self._hand_held:
             self._give_back(k)
         sense_tick_exact(self._x_zero, self._J, self.sens_p, self.ft_p, self.hand_p,
-                         self._grid, k * self.n_sub, self.z_joint, self._noise, k, self._raw,
-                         self._x, self._v, self._f_hand, self._tau_ext)
+                         self._motion, k, self.z_joint, self._noise, k, self._raw, self._x,
+                         self._v, self._f_hand, self._tau_ext)
         self.hand_force_N = float(self._f_hand[0])
         if not self._hand_held:
             self.hand_position = self._hand_x[k]
@@ -245,22 +253,16 @@ class SimDevice:
         raw[RAW_CURRENT] = rows[0, RAW_CURRENT]
         raw[RAW_FORCE] = rows[1, RAW_FORCE]
 
-    def _hold_tick(self, k: int, anchor: np.ndarray, rate: np.ndarray) -> None:
-        """Hold ``anchor`` and ``rate`` (their grid points over tick ``k``) as the hand's
-        motion over the tick, and its held torque with them: ``held_torque_grid``'s sum
-        on those columns (``f(0)`` and ``J`` the set-up's)."""
-        first, last = k * self.n_sub, (k + 1) * self.n_sub + 1
-        grid = self._grid
-        grid[_M_ANCHOR, :, first:last] = anchor
-        grid[_M_RATE, :, first:last] = rate
+    def _torque(self, force, anchor, rate) -> np.ndarray:
+        """``J^T (force + K (anchor - f(0)) + B rate)`` (n,), held_torque_grid's sum for one
+        tick's motion (task,) (``f(0)`` and ``J`` the set-up's)."""
         J, x0, hp = self._J, self._x_zero, self.hand_p
+        tau = np.zeros(J.shape[1])
         for j in range(J.shape[1]):
-            tau = np.zeros(last - first)
             for a in range(J.shape[0]):
-                tau = tau + J[a, j] * (grid[_M_FORCE, a, first:last] + hp[_H_K, a] * (
-                    grid[_M_ANCHOR, a, first:last] - x0[a]) + hp[_H_B, a] * grid[
-                    _M_RATE, a, first:last])
-            self._tau[j, first:last] = tau
+                tau[j] = tau[j] + J[a, j] * (force[a] + hp[_H_K, a] * (anchor[a] - x0[a])
+                                             + hp[_H_B, a] * rate[a])
+        return tau
 
     def _follow_request(self, k: int) -> None:
         """This tick's hand motion from the dragged target, through the hand's lag."""
@@ -273,7 +275,14 @@ class SimDevice:
         before = self._hand_x_f
         self._hand_x_f = before + self._hand_lag * (self.hand_request - before)
         rate = (self._hand_x_f - before) / self.period
-        self._hold_tick(k, np.array([[self._hand_x_f]]), np.array([[rate]]))
+        # the tick's motion and its torque over the period's sub-step boundaries (a hand
+        # operator's force is 0)
+        m = self._motion
+        m[_M_ANCHOR, :, k] = self._hand_x_f
+        m[_M_RATE, :, k] = rate
+        first = k * self.n_sub
+        self._tau[:, first:first + self.n_sub + 1] = self._torque(
+            m[_M_FORCE, :, k], m[_M_ANCHOR, :, k], m[_M_RATE, :, k])[:, None]
         self.hand_position = self._hand_x_f
 
     def _give_back(self, k: int) -> None:
@@ -288,10 +297,15 @@ class SimDevice:
         before = self._hand_offset
         self._hand_offset = before * (1.0 - self._hand_lag)
         rate = (self._hand_offset - before) / self.period
-        first, last = k * self.n_sub, (k + 1) * self.n_sub + 1
-        scenario = self._grid_scenario
-        self._hold_tick(k, scenario[_M_ANCHOR, :, first:last] + self._hand_offset,
-                        scenario[_M_RATE, :, first:last] + rate)
+        m, scenario = self._motion, self._motion_scenario
+        m[_M_ANCHOR, :, k] = scenario[_M_ANCHOR, :, k] + self._hand_offset
+        m[_M_RATE, :, k] = scenario[_M_RATE, :, k] + rate
+        # the scenario's torque plus the offset's, J^T (K e + B e')
+        zero = np.zeros(m.shape[1])
+        extra = self._torque(zero, self._x_zero + self._hand_offset, zero + rate)
+        first = k * self.n_sub
+        last = first + self.n_sub + 1
+        self._tau[:, first:last] = self._tau_scenario[:, first:last] + extra[:, None]
         self.hand_position = scenario_x + self._hand_offset
         self._hand_x_f = self.hand_position
         if abs(self._hand_offset) < HAND_HANDOVER_M:  # back: the scenario's from the next
@@ -331,7 +345,7 @@ class SimDevice:
         """Load (or compile) the compiled calls on copies, leaving the device as it was."""
         z = self.z_joint.copy()
         sense_tick_exact(self._x_zero, self._J, self.sens_p, self.ft_p, self.hand_p,
-                         self._grid, 0, z, self._noise, 0, self._raw.copy(), self._x.copy(),
+                         self._motion, 0, z, self._noise, 0, self._raw.copy(), self._x.copy(),
                          self._v.copy(), self._f_hand.copy(), self._tau_ext.copy())
         period_step_exact(self.coef, self.n_sub, self.period, 0, self.delay,
                           self._pending.copy(), self._command.copy(), z, self._tau, 0, 1,
