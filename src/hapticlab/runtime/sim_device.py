@@ -160,6 +160,7 @@ class SimDevice:
         #: the plant's state in joint units, (3, n): q (rad), qd (rad/s), i (A)
         self.z_joint = np.zeros((3, n))
         self.z_joint[ap.Z_Q] = q0
+        self._z_joint0 = self.z_joint[:, 0]  # joint 0's (q, qd, i), a view
         #: the true state the 1-DoF loop reads, [x, v, i] (m, m/s, A): P q, P qd, i
         self.z = np.zeros(3)
         self._publish_state()
@@ -179,6 +180,8 @@ class SimDevice:
         self._hand_x = np.zeros(self.block)
         # the compiled calls' buffers, made once
         self._raw = np.zeros((n + task, RAW_SIZE))
+        # row views made once: a tick reads them by one index (two cost more, per read)
+        self._raw_joint, self._raw_ft = self._raw[0], self._raw[n]
         self._x = np.zeros(task)
         self._v = np.zeros(task)
         self._f_hand = np.zeros(task)
@@ -203,10 +206,10 @@ class SimDevice:
     def _publish_state(self) -> None:
         """:attr:`z` from the joint's state: ``x = f(0) + J q``, ``v = 0 + J qd`` (the
         tick's sums, so that the TCP is the offline run's to the bit), ``i``."""
-        zq, z, P = self.z_joint, self.z, self._ratio
-        z[0] = self._x_zero0 + P * zq[ap.Z_Q, 0]
-        z[1] = 0.0 + P * zq[ap.Z_V, 0]
-        z[2] = zq[ap.Z_I, 0]
+        joint, z, P = self._z_joint0, self.z, self._ratio
+        z[0] = self._x_zero0 + P * joint[ap.Z_Q]
+        z[1] = 0.0 + P * joint[ap.Z_V]
+        z[2] = joint[ap.Z_I]
 
     def _make_block(self, first_tick: int) -> None:
         h = self.period / self.n_sub
@@ -248,10 +251,10 @@ class SimDevice:
         self.hand_force_N = float(self._f_hand[0])
         if not self._hand_held:
             self.hand_position = self._hand_x[k]
-        rows = self._raw
-        raw[RAW_POSITION] = self._ratio * rows[0, RAW_POSITION]
-        raw[RAW_CURRENT] = rows[0, RAW_CURRENT]
-        raw[RAW_FORCE] = rows[1, RAW_FORCE]
+        joint, ft = self._raw_joint, self._raw_ft
+        raw[RAW_POSITION] = self._ratio * joint[RAW_POSITION]
+        raw[RAW_CURRENT] = joint[RAW_CURRENT]
+        raw[RAW_FORCE] = ft[RAW_FORCE]
 
     def _torque(self, force, anchor, rate) -> np.ndarray:
         """``J^T (force + K (anchor - f(0)) + B rate)`` (n,), held_torque_grid's sum for one
