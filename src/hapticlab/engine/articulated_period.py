@@ -20,10 +20,10 @@ steps 1, 2 and 4, and step 3's delay line), general in ``n``:
 * :func:`period_step`, after the duties are known: each joint's delay line (``c_(k-d)``,
   0 for ``k < d``, one slot row per joint: ``pending[k % d, j]``), then the plant over
   ``[t_k, t_k+1)`` with those duties held: for a linear mechanism the exact method on
-  the hand's held-torque grid (:func:`hapticlab.engine.articulated_tick.
-  _exact_period_on_grid`, each joint by :func:`hapticlab.engine.linear_plant.
-  linear_substeps`; the held torque ``tau_grid[j, j0 + stride s]``, ``s = 0 .. n_sub``,
-  made as :func:`hapticlab.engine.articulated_setup.held_torque_grid` makes it), and
+  the hand's held-torque grid (:func:`_exact_period_on_grid`, each joint by
+  :func:`hapticlab.engine.linear_plant.linear_substeps`; the held torque ``tau_grid[j,
+  j0 + stride s]``, ``s = 0 .. n_sub``, made as
+  :func:`hapticlab.engine.articulated_setup.held_torque_grid` makes it), and
   :func:`hapticlab.engine.articulated_plant.articulated_step` (called through its
   address, ``step``) otherwise. It fills the period's ``drive`` rows
   (:data:`hapticlab.engine.articulated_plant.DRIVE_ROWS`: the mean voltage and friction
@@ -47,10 +47,67 @@ against its offline run). :func:`delay_line` and :func:`hold_period` are
 from __future__ import annotations
 
 import numba as nb
+import numpy as np
 
 from ..device.sensors import transduce
+from ..layout import Layout
 from . import articulated_plant as ap
-from .articulated_tick import HAND_MOTION, HAND_ROWS, _affine_tcp, _exact_period_on_grid
+from .linear_plant import linear_substeps
+
+#: the task-space hand's constants: ``hand_p[row, a]``
+HAND_ROWS = Layout.declare(
+    ("stiffness_N_per_m", (), "K, diagonal"),
+    ("damping_N_s_per_m", (), "B, diagonal"),
+    name="task-space hand rows")
+#: the task-space hand's motion: the set-up's ``hand_grid[row, a, g]`` at ``t = g T /
+#: n_sub``, ``g = 0 .. ticks n_sub`` (a moving hand), or one column ``g = 0`` (a hand that
+#: holds); the loop reads it at the ticks, ``hand_ticks[k, row, a]``
+HAND_MOTION = Layout.declare(
+    ("force_N", (), "force(t)"),
+    ("anchor_m", (), "anchor(t), the springs' end"),
+    ("anchor_velocity_m_per_s", (), "anchor'(t), the dampers' end"),
+    name="task-space hand motion rows")
+
+@nb.njit(inline="always")
+def _affine_tcp(x_zero, J, q, x, task, n):
+    """``x = f(0) + J q``: a linear mechanism's TCP (the exact method's; J is constant)."""
+    for a in range(task):
+        xa = x_zero[a]
+        for j in range(n):
+            xa += J[a, j] * q[j]
+        x[a] = xa
+
+
+@nb.njit(inline="always")
+def _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, j0, stride, drive):
+    """The exact method over one period with each joint's held torque read on the
+    sub-step grid, ``tau_grid[j, j0 + stride s]``, ``s = 0 .. n_sub``
+    (:func:`hapticlab.engine.linear_plant.linear_substeps`' first-order hold): the form
+    of :func:`hapticlab.engine.articulated_plant.exact_period` (which holds one torque,
+    ``stride = 0``) for a moving hand; with one column and ``stride = 0`` it is that
+    function's arithmetic. A ``coef`` without the exact columns gives a state that is not
+    finite (the step's contract)."""
+    n = z.shape[1]
+    if coef.shape[1] < ap.COEF_SIZE:
+        for j in range(n):
+            z[ap.Z_Q, j] = np.nan
+            z[ap.Z_V, j] = np.nan
+            z[ap.Z_I, j] = np.nan
+        return
+    for j in range(n):
+        q, qd, i, voltage, friction, saturated, limited, at_stop, work = linear_substeps(
+            ap._joint_model(coef, j), n_sub, period, z[ap.Z_Q, j], z[ap.Z_V, j],
+            z[ap.Z_I, j], tau_grid[j], j0, stride, duty[j])
+        z[ap.Z_Q, j] = q
+        z[ap.Z_V, j] = qd
+        z[ap.Z_I, j] = i
+        drive[ap.D_VOLTAGE, j] = voltage
+        drive[ap.D_FRICTION, j] = friction
+        drive[ap.D_SATURATED, j] = saturated
+        drive[ap.D_LIMITED, j] = limited
+        drive[ap.D_END_STOP, j] = at_stop
+        drive[ap.D_WORK, j] = work
+
 
 _HR = HAND_ROWS.sized()
 _H_K = _HR.offset("stiffness_N_per_m")

@@ -55,10 +55,13 @@ call of :func:`_ticks`, compiled without reference counting on scratch that
 plant function is called per tick (each such call, and each counted row view of a
 sensor table, was a visible share of a tick that the 1-DoF loop does in ~0.23 us).
 
-Why two rules are re-stated here rather than called: ``start_ramp`` reads its ramp time
-from the 1-DoF plant's packed parameters and ``delay_and_hold`` holds one scalar duty
-and steps the 1-DoF plant; the n-joint loop has neither buffer. The rules are two lines
-each; ``tests/test_articulated_tick.py`` checks them against the Python reference loop.
+The delay line and the plant's period are :mod:`.articulated_period`'s ``delay_line``
+and ``hold_period`` (inlined), the very pieces the live ``sim`` device calls one period at
+a time (:class:`hapticlab.runtime.sim_device.SimDevice`), so offline and live step the
+n-joint plant by one rule. The start ramp is re-stated here rather than called:
+``start_ramp`` reads its ramp time from the 1-DoF plant's packed parameters, which the
+n-joint loop has not; ``tests/test_articulated_tick.py`` checks it against the Python
+reference loop.
 """
 
 from __future__ import annotations
@@ -84,7 +87,13 @@ from ..device.sensors import (
 from ..environment.plane import planes_force_into
 from ..layout import Layout
 from . import articulated_plant as ap
-from .linear_plant import linear_substeps
+from .articulated_period import (  # noqa: F401 (HAND_* importable from here)
+    HAND_MOTION,
+    HAND_ROWS,
+    _affine_tcp,
+    delay_line,
+    hold_period,
+)
 
 #: one tick's per-joint log: ``log_joint[k, row, j]``
 JOINT_LOG = Layout.declare(
@@ -111,20 +120,6 @@ TASK_LOG = Layout.declare(
     ("hand_force_N", (), "F_hand on the TCP, at the true TCP"),
     ("measured_force_N", (), "the F/T sensor's filtered reading (NaN without one)"),
     name="n-joint tick log, task space")
-#: the task-space hand's constants: ``hand_p[row, a]``
-HAND_ROWS = Layout.declare(
-    ("stiffness_N_per_m", (), "K, diagonal"),
-    ("damping_N_s_per_m", (), "B, diagonal"),
-    name="task-space hand rows")
-#: the task-space hand's motion: the set-up's ``hand_grid[row, a, g]`` at ``t = g T /
-#: n_sub``, ``g = 0 .. ticks n_sub`` (a moving hand), or one column ``g = 0`` (a hand that
-#: holds); the loop reads it at the ticks, ``hand_ticks[k, row, a]``
-HAND_MOTION = Layout.declare(
-    ("force_N", (), "force(t)"),
-    ("anchor_m", (), "anchor(t), the springs' end"),
-    ("anchor_velocity_m_per_s", (), "anchor'(t), the dampers' end"),
-    name="task-space hand motion rows")
-
 _JL = JOINT_LOG.sized()
 _L_Q = _JL.offset("position_rad")
 _L_QD = _JL.offset("velocity_rad_per_s")
@@ -215,52 +210,13 @@ _SCRATCH = Layout.declare(
     ("duty", (), "each joint's duty held"), ("tau_ext", (), "the held joint torque"),
     ("x_zero", (), "f(0), the exact method's"), ("zeros", (), "q = 0, never written"),
     ("work", (), "each joint's actuator work up to t_k"),
+    ("command", (), "each joint's command c_k after the start ramp"),
     name="n-joint tick scratch rows")
 _SC = _SCRATCH.sized()
 _SCRATCH_ROWS = _SC.size
 (_R_RAW, _R_ONE, _R_Q, _R_QD, _R_QM, _R_GM, _R_X, _R_V, _R_XM, _R_VM, _R_FHAND, _R_FENV,
- _R_DUTY, _R_TAU, _R_XZERO, _R_ZEROS, _R_WORK) = (_SC.offset(f.name) for f in _SCRATCH.fields)
-
-
-@nb.njit(inline="always")
-def _affine_tcp(x_zero, J, q, x, task, n):
-    """``x = f(0) + J q``: a linear mechanism's TCP (the exact method's; J is constant)."""
-    for a in range(task):
-        xa = x_zero[a]
-        for j in range(n):
-            xa += J[a, j] * q[j]
-        x[a] = xa
-
-
-@nb.njit(inline="always")
-def _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, j0, stride, drive):
-    """The exact method over one period with each joint's held torque read on the
-    sub-step grid, ``tau_grid[j, j0 + stride s]``, ``s = 0 .. n_sub``
-    (:func:`hapticlab.engine.linear_plant.linear_substeps`' first-order hold): the form
-    of :func:`hapticlab.engine.articulated_plant.exact_period` (which holds one torque,
-    ``stride = 0``) for a moving hand; with one column and ``stride = 0`` it is that
-    function's arithmetic. A ``coef`` without the exact columns gives a state that is not
-    finite (the step's contract)."""
-    n = z.shape[1]
-    if coef.shape[1] < ap.COEF_SIZE:
-        for j in range(n):
-            z[ap.Z_Q, j] = np.nan
-            z[ap.Z_V, j] = np.nan
-            z[ap.Z_I, j] = np.nan
-        return
-    for j in range(n):
-        q, qd, i, voltage, friction, saturated, limited, at_stop, work = linear_substeps(
-            ap._joint_model(coef, j), n_sub, period, z[ap.Z_Q, j], z[ap.Z_V, j],
-            z[ap.Z_I, j], tau_grid[j], j0, stride, duty[j])
-        z[ap.Z_Q, j] = q
-        z[ap.Z_V, j] = qd
-        z[ap.Z_I, j] = i
-        drive[ap.D_VOLTAGE, j] = voltage
-        drive[ap.D_FRICTION, j] = friction
-        drive[ap.D_SATURATED, j] = saturated
-        drive[ap.D_LIMITED, j] = limited
-        drive[ap.D_END_STOP, j] = at_stop
-        drive[ap.D_WORK, j] = work
+ _R_DUTY, _R_TAU, _R_XZERO, _R_ZEROS, _R_WORK, _R_COMMAND) = (
+    _SC.offset(f.name) for f in _SCRATCH.fields)
 
 
 def _tick_function(exact_method: bool):
@@ -294,8 +250,8 @@ def _tick_function(exact_method: bool):
         held torque ``tau_grid`` (n, grid), made by the set-up for every grid point of the
         hand's motion (:func:`hapticlab.engine.articulated_setup.held_torque_grid`, as the
         1-DoF set-up makes its hand's ``F_ref``), is read on the grid, and the joints' exact
-        plant is inlined (:func:`_exact_period_on_grid`). Every other method calls the kernels
-        at ``q`` and ``q_m`` and the plant's
+        plant is inlined (:func:`.articulated_period._exact_period_on_grid`). Every other
+        method calls the kernels at ``q`` and ``q_m`` and the plant's
         :func:`~hapticlab.engine.articulated_plant.articulated_step`. ``tau_grid`` of one
         column holds (``stride = 0``), a longer one is the sub-step grid (``stride = 1``);
         ``hand_ticks`` of one row holds, a longer one has a row a tick."""
@@ -326,6 +282,7 @@ def _tick_function(exact_method: bool):
         f_hand = vectors[_R_FHAND, :task]
         f_env = vectors[_R_FENV, :task]
         duty = vectors[_R_DUTY, :n]
+        commands = vectors[_R_COMMAND, :n]
         tau_ext = vectors[_R_TAU, :n]
         x_zero = vectors[_R_XZERO, :task]
         work_sum = vectors[_R_WORK, :n]
@@ -412,16 +369,13 @@ def _tick_function(exact_method: bool):
             law(ctrl_p, ctrl_s, env, meas, out)
             scale = 1.0 if ramp_time <= 0.0 or t >= ramp_time else t / ramp_time
             for j in range(n):
-                command = out[j] * scale
+                commands[j] = out[j] * scale
                 if k == 0 and held_start:
-                    volts, _saturated = duty_to_voltage(command, joint_p[j, ap.J_SUPPLY])
+                    volts, _saturated = duty_to_voltage(commands[j], joint_p[j, ap.J_SUPPLY])
                     z[ap.Z_I, j] = volts / joint_p[j, ap.J_R]
-                if delay > 0:
-                    slot = k % delay
-                    duty[j] = pending[slot, j]
-                    pending[slot, j] = command
-                else:
-                    duty[j] = command
+            # the delay line and the plant's period are articulated_period's, which the
+            # live sim device calls one period at a time: one rule for both
+            delay_line(pending, delay, k, commands, duty)
             # 4. the hand's torque held over the period (the exact method's, on the grid, was
             # made before the first tick); the plant
             if not exact:
@@ -448,14 +402,11 @@ def _tick_function(exact_method: bool):
                 log_task[k, _L_FM, a] = meas[at_f + a]
             for c in range(out.size):
                 log_out[k, c] = out[c]
-            if exact:
-                _exact_period_on_grid(coef, n_sub, period, z, duty, tau_grid, g_k, stride, drive)
-            else:
-                # the plant through its address (``step``, articulated_plant.articulated_step):
-                # called by name, numba links the whole plant into this function and optimises
-                # and generates it again (the tick's cold compile ~28 s of CPU)
-                step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period, z, duty,
-                     tau_ext, M, work, drive)
+            # the plant through its address (``step``, articulated_plant.articulated_step)
+            # where the method is not the exact one: called by name, numba would link the
+            # whole plant into this function and generate it again (~28 s of CPU cold)
+            hold_period(method, step, dynamics, mech_p, joint_p, limits, coef, n_sub, period,
+                        z, duty, tau_grid, g_k, stride, tau_ext, M, work, drive)
             for j in range(n):
                 log_joint[k, _L_U, j] = drive[ap.D_VOLTAGE, j]
                 log_joint[k, _L_FRICTION, j] = drive[ap.D_FRICTION, j]
