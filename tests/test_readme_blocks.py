@@ -269,14 +269,14 @@ def _check_what_it_says(command: str, proc, folder: Path) -> None:
         # "serves a page on 127.0.0.1 ... and prints its URL"
         assert re.search(r"^view: http://127\.0\.0\.1:\d+/", proc.stderr, re.M), proc.stderr
     if command == "hapticlab replay run.csv":
-        # "for sim the largest position difference is 0 m unless the loop overran and the
-        # missed-deadline policy acted, which replay reports as the tick where the run
-        # departed": 0 before that tick
+        # "for sim the largest position difference is round-off, under 1e-12 m, unless the
+        # run departed from the scenario, which replay reports as the tick where it did":
+        # under 1e-12 m before that tick
         said = dict(line.split(": ", 1) for line in proc.stdout.splitlines()
                     if ": " in line and not line.startswith("warning"))
         key = "max_position_difference_m" if said["departure_tick"] == "null" else \
             "max_position_difference_before_event_m"
-        assert said[key] in ("0", "null"), said
+        assert said[key] == "null" or float(said[key]) < 1e-12, said
 
 
 @pytest.mark.parametrize("block", [b for b in blocks() if _kind(b) == "transcript"],
