@@ -185,21 +185,23 @@ class TaskSpaceHand:
         return (self.force_at(t) + np.array(self.stiffness) * (self.anchor_at(t) - x)
                 + np.array(self.damping) * (self.anchor_velocity_at(t) - v))
 
-    def reference_on_grid(self, count: int, step: float) -> tuple[np.ndarray, ...]:
-        """``force``, ``anchor`` and ``anchor'`` at ``t = arange(count) * step`` (s), each
-        (task, count): a held entry its number, a signal by
+    def reference_on_grid(self, count: int, step: float,
+                          first: int = 0) -> tuple[np.ndarray, ...]:
+        """``force``, ``anchor`` and ``anchor'`` at ``t = (first + arange(count)) * step``
+        (s), each (task, count): a held entry its number, a signal by
         :func:`hapticlab.signals.on_grid` (numpy's ``value``/``rate`` to the bit for a
-        hold or a ramp, to round-off for a sine or a chirp)."""
+        hold or a ramp, to round-off for a sine or a chirp; a block from ``first`` is
+        the same slice of the grid from 0, to the bit: the live sim device's blocks)."""
         task = len(self.force)
         force, anchor, rate = (np.zeros((task, count)) for _ in range(3))
         for a in range(task):
             f, x = self.force[a], self.anchor[a]
-            force[a] = f if isinstance(f, float) else on_grid(f, count, step)
+            force[a] = f if isinstance(f, float) else on_grid(f, count, step, first=first)
             if isinstance(x, float):
                 anchor[a] = x
             else:
-                anchor[a] = on_grid(x, count, step)
-                rate[a] = on_grid(x, count, step, 0.0, 1.0)
+                anchor[a] = on_grid(x, count, step, first=first)
+                rate[a] = on_grid(x, count, step, 0.0, 1.0, first)
         return force, anchor, rate
 
 

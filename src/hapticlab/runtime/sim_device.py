@@ -79,7 +79,6 @@ from ..engine.one_dof_route import task_hand
 from ..engine.setup import check_initial_position
 from ..errors import ParameterError
 from ..operator import ForceOperator, HandOperator
-from ..signals import on_grid
 
 #: time constant of the hand following a dragged target (s)
 HAND_LAG_S = 0.05
@@ -97,20 +96,11 @@ _M_RATE = _HM.offset("anchor_velocity_m_per_s")
 
 def hand_motion_block(hand, count: int, step: float, first: int) -> np.ndarray:
     """A task-space hand's motion, :data:`~hapticlab.engine.articulated_tick.HAND_MOTION`
-    rows (rows, task, count), at ``t = (first + arange(count)) step``:
-    :meth:`hapticlab.operator.TaskSpaceHand.reference_on_grid`'s evaluation from grid
-    point ``first`` (a held entry its number; a signal by :func:`hapticlab.signals.on_grid`,
-    whose block from ``first`` is the same slice of the grid from 0, to the bit)."""
-    task = len(hand.force)
-    grid = np.zeros((_HM.size, task, count))
-    for a in range(task):
-        f, x = hand.force[a], hand.anchor[a]
-        grid[_M_FORCE, a] = f if isinstance(f, float) else on_grid(f, count, step, first=first)
-        if isinstance(x, float):
-            grid[_M_ANCHOR, a] = x
-        else:
-            grid[_M_ANCHOR, a] = on_grid(x, count, step, first=first)
-            grid[_M_RATE, a] = on_grid(x, count, step, 0.0, 1.0, first)
+    rows (rows, task, count), at ``t = (first + arange(count)) step``
+    (:meth:`hapticlab.operator.TaskSpaceHand.reference_on_grid` from grid point
+    ``first``)."""
+    grid = np.zeros((_HM.size, len(hand.force), count))
+    grid[_M_FORCE], grid[_M_ANCHOR], grid[_M_RATE] = hand.reference_on_grid(count, step, first)
     return grid
 
 
