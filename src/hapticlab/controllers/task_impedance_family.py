@@ -285,6 +285,19 @@ class TaskImpedanceArchitecture(TaskLaw):
                 f"has {self.device.dof} joints, one entry each")
         return np.array(value, dtype=float)
 
+    def joint_values(self, name: str):
+        """The per-joint compensation fields as :meth:`terms` uses them (the given list or
+        the device's default): ``viscous_compensation``, ``coulomb_compensation``,
+        ``velocity_band`` and ``back_emf_compensation``, where the class's ``Params``
+        declares the field."""
+        getters = {"viscous_compensation": lambda: self.friction()["viscous"],
+                   "coulomb_compensation": self.coulomb, "velocity_band": self.band,
+                   "back_emf_compensation": self.back_emf}
+        field = next((f for f in dataclasses.fields(self.Params) if f.name == name), None)
+        if field is None or not field.metadata.get("per_joint") or name not in getters:
+            return None
+        return getters[name]()
+
     def back_emf(self) -> np.ndarray:
         return self.per_joint("back_emf_compensation", lambda: [
             j.motor.back_emf_constant * j.reduction for j in self.device.joints])

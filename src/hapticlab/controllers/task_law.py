@@ -371,6 +371,15 @@ class TaskLaw(PackedLaw, metaclass=ABCMeta):
         :func:`hapticlab.analysis.task_impedance.task_formula_impedance` then says so."""
         return None
 
+    def joint_values(self, name: str):
+        """The per-joint field ``name`` as this law uses it, one number per joint: the list
+        given, or the default it derives from the device where the file leaves the field
+        out. None where ``name`` is no per-joint field of the law. A sweep's or a tune's
+        path to one joint's entry (``controller.FIELD.J``) starts from it
+        (:mod:`hapticlab.sweep.joint_fields`), so each law answers from its own
+        derivation. The base law has no per-joint field."""
+        return None
+
     def default_warnings(self, posture, hand=None) -> tuple[str, ...]:
         """Sentences saying where this law's parameters do not suit its device, the run's
         start ``posture`` (rad, one per joint) and its ``hand`` (a

@@ -407,6 +407,23 @@ class TaskAdaptiveCompensatedImpedance(TaskLaw):
     internal_signals = _ADAPTIVE_SIGNALS
     needs_force_sensor = True
 
+    def joint_values(self, name: str):
+        """``nominal_posture``, and the per-joint rows as :meth:`pack` packed them, read by
+        name (:data:`ADAPTIVE_JOINT`): the initial estimates ``theta(0) = (inertia,
+        damping, Coulomb, offset)`` and ``velocity_band``."""
+        n = self.device.dof
+        if name == "nominal_posture":
+            return per_joint(name, self.params.nominal_posture, n, np.zeros(n), _ANGLE)
+        packed = np.ascontiguousarray(self.packed[LAW_PARAMS:])
+        rows = np.ascontiguousarray(ADAPTIVE_PARAMS.sized(n=n).view(packed)["joint"])
+        joint = ADAPTIVE_JOINT.sized().view(rows)
+        estimates = ("initial_inertia", "initial_damping", "initial_coulomb", "initial_offset")
+        if name in estimates:
+            return np.asarray(joint["initial_estimate"])[:, estimates.index(name)]
+        if name == "velocity_band":
+            return np.asarray(joint["velocity_band_rad_per_s"])
+        return None
+
     def pack(self) -> np.ndarray:
         d, prm, T, n = self.device, self.params, self.period, self.device.dof
         for j, joint in enumerate(d.joints):
@@ -618,6 +635,15 @@ class TaskDisturbanceObserverImpedance(TaskLaw):
     Params = TaskDisturbanceObserverParams
     internal_signals = _DOB_SIGNALS
     needs_force_sensor = True
+
+    def joint_values(self, name: str):
+        """``nominal_posture`` (home when left out), ``nominal_inertia`` and
+        ``nominal_damping`` (:meth:`TaskDisturbanceObserverParams.nominal`)."""
+        n = self.device.dof
+        if name == "nominal_posture":
+            return per_joint(name, self.params.nominal_posture, n, np.zeros(n), _ANGLE)
+        inertia, damping = self.params.nominal(self.device)
+        return {"nominal_inertia": inertia, "nominal_damping": damping}.get(name)
 
     def pack(self) -> np.ndarray:
         import control as ct

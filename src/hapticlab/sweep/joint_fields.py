@@ -20,12 +20,9 @@ field of the architecture)
 ``simulation.initial_joint_angles``    the scenario's (zeros per joint)
 =====================================  =================================================
 
-:func:`joint_values` asks the law first (a law that declares ``joint_values(name)``
-answers for itself); otherwise it calls the law's own derivation: the impedance
-family's :meth:`~hapticlab.controllers.task_impedance_family.TaskImpedanceArchitecture.friction`,
-``coulomb``, ``band`` and ``back_emf``; the observer's ``Params.nominal(device)``; and the
-adaptive law's packed joint rows (:data:`~hapticlab.controllers.task_robust_laws.ADAPTIVE_JOINT`,
-read by name): never a formula of its own.
+:func:`joint_values` asks the law (:meth:`hapticlab.controllers.task_law.TaskLaw.joint_values`):
+each law answers from its own derivation, the one it packs from, never a formula of this
+module's.
 """
 
 from __future__ import annotations
@@ -37,72 +34,12 @@ import numpy as np
 HAND_LISTS = ("force", "anchor", "stiffness", "damping")
 
 
-def _impedance(law, name: str):
-    getters = {"viscous_compensation": lambda: law.friction()["viscous"],
-               "coulomb_compensation": law.coulomb, "velocity_band": law.band,
-               "back_emf_compensation": law.back_emf}
-    field = _declared(law.Params, name)
-    if field is None or not field.metadata.get("per_joint") or name not in getters:
-        return None
-    return getters[name]()
-
-
-def _observer(law, name: str):
-    from ..controllers.task_joint_common import per_joint
-
-    if name == "nominal_posture":
-        # the posture the law's nominal inertia is taken at: None is home, q = 0
-        # (task_robust_laws._nominal_diagonal's own call)
-        return per_joint(name, law.params.nominal_posture, law.device.dof,
-                         np.zeros(law.device.dof), {})
-    inertia, damping = law.params.nominal(law.device)
-    return {"nominal_inertia": inertia, "nominal_damping": damping}.get(name)
-
-
-def _adaptive(law, name: str):
-    from ..controllers.task_joint_common import per_joint
-    from ..controllers.task_law import LAW_PARAMS
-    from ..controllers.task_robust_laws import ADAPTIVE_JOINT, ADAPTIVE_PARAMS
-
-    if name == "nominal_posture":
-        return per_joint(name, law.params.nominal_posture, law.device.dof,
-                         np.zeros(law.device.dof), {})
-    n = law.device.dof
-    packed = np.ascontiguousarray(law.packed[LAW_PARAMS:])
-    rows = np.ascontiguousarray(ADAPTIVE_PARAMS.sized(n=n).view(packed)["joint"])
-    joint = ADAPTIVE_JOINT.sized().view(rows)
-    estimates = ("initial_inertia", "initial_damping", "initial_coulomb", "initial_offset")
-    if name in estimates:  # theta(0) = (inertia, damping, Coulomb, offset)
-        return np.asarray(joint["initial_estimate"])[:, estimates.index(name)]
-    if name == "velocity_band":
-        return np.asarray(joint["velocity_band_rad_per_s"])
-    return None
-
-
-#: the law's own derivation, by the class's registry name's family (the module docstring)
-_BY_LAW = {"disturbance-observer-impedance": _observer,
-           "adaptive-compensated-impedance": _adaptive}
-
-
-def _declared(params_cls, name: str):
-    import dataclasses
-
-    return next((f for f in dataclasses.fields(params_cls) if f.name == name), None)
-
-
 def joint_values(law, name: str) -> tuple[float, ...] | None:
     """The per-joint field ``name`` of ``law`` as the law uses it, one float per joint
     (the given list, one number spread over every joint, or the default derived from
     the device); None where ``name`` is not a per-joint field of the law."""
-    own = getattr(law, "joint_values", None)
-    if callable(own):
-        values = own(name)
-    elif law.name in _BY_LAW:
-        values = _BY_LAW[law.name](law, name)
-    else:
-        from ..controllers.task_impedance_family import TaskImpedanceArchitecture
-
-        values = _impedance(law, name) if isinstance(law, TaskImpedanceArchitecture) else None
+    own = getattr(law, "joint_values", None)  # an n-joint law's (TaskLaw.joint_values)
+    values = own(name) if callable(own) else None
     if values is None:
         return None
     values = np.asarray(values, dtype=float).reshape(-1)
