@@ -33,7 +33,7 @@ from hapticlab.tune.ndof import Parameter, declared_parameters, law_ranges
 from hapticlab.tune.tuner import controller_tunables
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-#: the 1-DoF tunables that are per-joint lists on n joints (no one interval: no range)
+#: the 1-DoF tunables that are per-joint lists on n joints (one range per joint instead)
 #: 1-DoF laws whose construction (their design) takes seconds of CPU
 SLOW_ONE_DOF = {"lqr-admittance", "adaptive-compensated-impedance",
                 "disturbance-observer-impedance"}
@@ -66,6 +66,8 @@ def test_at_n_1_a_bare_path_takes_the_one_dof_tuners_range():
                 device, REGISTRY[name], Environment(()), period)}
         law = cls(cls.Params(), joint, planes_table([], 1), period)
         got = {p.target: p for p in _bare(law)}
+        # the per-joint fields' joint ranges: tests/test_tune_joint_ranges.py
+        got = {t: p for t, p in got.items() if t.rsplit(".", 1)[0] not in PER_JOINT}
         assert set(one) - PER_JOINT == set(got), name
         for target, p in got.items():
             lower, upper, scale = one[target]

@@ -74,12 +74,39 @@ TCP_VELOCITY_BAND = 5e-3
 DEFAULT_VISCOUS_SHARE = 0.9
 
 
-def joint_param(unit: str, doc: str, **bounds):
+def joint_param(unit: str, doc: str, joint_tune=None, **bounds):
     """A per-joint field: a list of numbers, one per joint, each checked against
-    ``bounds``; None (left out) derives it from the device."""
+    ``bounds``; None (left out) derives it from the device. ``joint_tune(device)`` gives
+    each joint's tune range, ``(lower, upper, scale)`` with ``lower`` and ``upper`` one
+    entry per joint (:func:`hapticlab.controllers.task_law.task_tunables` makes a
+    tunable ``controller.FIELD.J`` of each joint's)."""
     field = param(unit, doc + " (a list, one per joint)", optional=True, default=None,
                   **bounds)
-    return dataclasses.field(default=None, metadata={**field.metadata, "per_joint": True})
+    return dataclasses.field(default=None, metadata={**field.metadata, "per_joint": True,
+                                                     "joint_tune": joint_tune})
+
+
+# The per-joint tune ranges: the 1-DoF friction compensator's ranges
+# (friction_compensation.FrictionCompensationParams) in joint units. A joint whose lever
+# at q = 0 is l_j = |J(0) e_j| (m/rad) turns a TCP speed v into v / l_j and a TCP force F
+# into F l_j; a damping it has of its own (b_j, N*m*s/rad) is already in joint units.
+def _viscous_range(device):
+    """``0`` to ``1.5 b_j``: the 1-DoF ``0`` to ``1.5 b`` of the device's own damping."""
+    return np.zeros(device.dof), 1.5 * joint_damping(device), "linear"
+
+
+def _coulomb_range(device):
+    """``0`` to ``max(3 tau_c,j, (1 N) l_j)``: the 1-DoF ``max(3 F_c, 1 N)``, its floor a
+    newton at the TCP."""
+    coulomb = np.array([j.friction.coulomb_torque for j in device.joints])
+    return np.zeros(device.dof), np.maximum(3.0 * coulomb, 1.0 * _levers(device)), "linear"
+
+
+def _band_range(device):
+    """``0.1`` to ``50 mm/s`` at the TCP, ``/ l_j`` (log): the 1-DoF range, whose default
+    5 mm/s is this law's default band (:func:`default_velocity_band`)."""
+    lever = _levers(device)
+    return 1e-4 / lever, 0.05 / lever, "log"
 
 
 @dataclass(frozen=True)
@@ -146,12 +173,12 @@ class FrictionCompensationParams(CurrentLoopParams):
 
     viscous_compensation: tuple | None = joint_param(
         "N*m*s/rad", "b_f; default: 90% of the joint's viscous damping, its motor's "
-        "included", ge=0.0)
+        "included", joint_tune=_viscous_range, ge=0.0)
     coulomb_compensation: tuple | None = joint_param(
-        "N*m", "F_c; default: the joint's Coulomb torque", ge=0.0)
+        "N*m", "F_c; default: the joint's Coulomb torque", joint_tune=_coulomb_range, ge=0.0)
     velocity_band: tuple | None = joint_param(
         "rad/s", "v_b of the softened sign; default: the joint speed moving the TCP 5 mm/s "
-        "at q = 0", gt=0.0)
+        "at q = 0", joint_tune=_band_range, gt=0.0)
     back_emf_compensation: tuple | None = joint_param(
         "V*s/rad", "k_e n_r; default: the joint's", ge=0.0)
 
@@ -212,10 +239,10 @@ class HybridParams(MotionFeedbackParams):
     gain: float = param("1", "K, force feed-forward gain", ge=0.0, default=1.0,
                         tune=(0.0, 10.0, "linear"))
     coulomb_compensation: tuple | None = joint_param(
-        "N*m", "F_c; default: the joint's Coulomb torque", ge=0.0)
+        "N*m", "F_c; default: the joint's Coulomb torque", joint_tune=_coulomb_range, ge=0.0)
     velocity_band: tuple | None = joint_param(
         "rad/s", "v_b of the softened sign; default: the joint speed moving the TCP 5 mm/s "
-        "at q = 0", gt=0.0)
+        "at q = 0", joint_tune=_band_range, gt=0.0)
     gravity_compensation: bool = True
 
 
@@ -236,9 +263,14 @@ def joint_damping(device) -> np.ndarray:
                      for j in device.joints])
 
 
+def _levers(device) -> np.ndarray:
+    """``l_j = |J(0) e_j|`` (m/rad): how far joint ``j`` moves the TCP per radian at home."""
+    return np.linalg.norm(device.jacobian(_home(device)), axis=0)
+
+
 def default_velocity_band(device) -> np.ndarray:
     """``5 mm/s / |J_j(0)|`` per joint (rad/s): the module docstring."""
-    reach = np.linalg.norm(device.jacobian(_home(device)), axis=0)
+    reach = _levers(device)
     if np.any(reach <= 0.0):
         j = int(np.argmin(reach))
         raise ParameterError(

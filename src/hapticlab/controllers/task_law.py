@@ -408,23 +408,36 @@ def task_tunables(law) -> list:
     ``Params`` that declares a ``tune`` range, as the 1-DoF laws declare them
     (:func:`hapticlab.tunables.scene_tunables`), the range evaluated for its n-joint
     device and widened to take in the value in use (:meth:`TaskLaw.resolved`); a field
-    whose value is derived per joint or per axis (no one number) is left out. Each
-    ``target`` is the field's path in an n-joint scenario, ``controller.FIELD``, which
-    ``hapticlab tune --parameter PATH=LOW:HIGH`` and a sweep's axes take."""
+    whose value is derived per task axis (no one number) is left out. A per-joint field
+    that declares ``joint_tune`` (:func:`.task_impedance_family.joint_param`) gives one
+    tunable per joint, ``controller.FIELD.J``, its range that joint's, widened to take in
+    the joint's value in use (:meth:`TaskLaw.joint_values`). Each ``target`` is the
+    field's path in an n-joint scenario, which ``hapticlab tune --parameter
+    PATH=LOW:HIGH`` and a sweep's axes take."""
     from ..params import declared_fields
     from ..tunables import Tunable, declared_range
 
+    def tunable(target, label, f, lower, upper, scale, value):
+        value = float(value)
+        if scale == "log" and value <= 0.0:
+            scale = "linear"  # a log range cannot hold the scene's value: the 1-DoF rule
+        return Tunable(target, label, f.metadata["doc"], f.metadata["unit"],
+                       min(float(lower), value), max(float(upper), value), scale, value)
+
     out = []
     for f in declared_fields(law.params):
+        joint_tune = f.metadata.get("joint_tune")
+        values = law.joint_values(f.name) if joint_tune is not None else None
+        if values is not None:
+            lowers, uppers, scale = joint_tune(law.device)
+            out.extend(tunable(f"controller.{f.name}.{j}", f"{f.name.replace('_', ' ')} {j}",
+                               f, lo, hi, scale, v)
+                       for j, (lo, hi, v) in enumerate(zip(lowers, uppers, values,
+                                                           strict=True)))
+            continue
         rng = declared_range(f.metadata, law.device)
         value = law.resolved(f.name)
         if rng is None or value is None:
             continue
-        lower, upper, scale = rng
-        value = float(value)
-        if scale == "log" and value <= 0.0:
-            scale = "linear"  # a log range cannot hold the scene's value: the 1-DoF rule
-        out.append(Tunable(f"controller.{f.name}", f.name.replace("_", " "),
-                           f.metadata["doc"], f.metadata["unit"], min(lower, value),
-                           max(upper, value), scale, value))
+        out.append(tunable(f"controller.{f.name}", f.name.replace("_", " "), f, *rng, value))
     return out

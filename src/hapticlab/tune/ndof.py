@@ -9,7 +9,7 @@ scenario as a sweep's axis names it (:mod:`hapticlab.sweep.spec`: a joint's
 ``operator.force.1``, ``controller.viscous_compensation.1`` even where the file leaves
 that list to the law's default), searched in ``[LOW, HIGH]`` (log-uniform with
 ``:log``) by the search of :mod:`.search`. A bare ``--parameter PATH`` takes the range
-the law declares for that field (:func:`hapticlab.controllers.task_law.task_tunables`,
+the law declares for that field, or for that joint's entry of a per-joint field (:func:`hapticlab.controllers.task_law.task_tunables`,
 as the 1-DoF tuner takes :func:`hapticlab.tunables.scene_tunables`': the declared
 range widened to take in the scenario's own value); a path with no declared range is
 refused in one line that lists the declared ones. Each trial is the scenario with the
@@ -127,7 +127,8 @@ def law_ranges(law) -> dict:
     range (widened to take in the value in use, as the 1-DoF
     :func:`hapticlab.tunables.scene_tunables`), and for a field whose value in use is
     derived per task axis (no one number, so ``task_tunables`` leaves it out: the
-    motion-feedback mass) the declared range itself."""
+    motion-feedback mass) the declared range itself; a per-joint field with a declared
+    range gives each joint's, ``controller.FIELD.J``."""
     from ..controllers.task_law import task_tunables
     from ..params import declared_fields
     from ..tunables import declared_range
@@ -139,6 +140,8 @@ def law_ranges(law) -> dict:
         rng = widened.get(target) or declared_range(f.metadata, law.device)
         if rng is not None:
             out[target] = rng
+        # a per-joint field's joints, controller.FIELD.J (task_tunables)
+        out.update((t, r) for t, r in widened.items() if t.startswith(target + "."))
     return out
 
 
@@ -152,6 +155,7 @@ def declared_parameters(law, parameters) -> list[Parameter]:
     ranges = law_ranges(law)
     units = {f"controller.{f.name}": f.metadata.get("unit", "")
              for f in declared_fields(law.params)}
+    units.update((t, units[t.rsplit(".", 1)[0]]) for t in ranges if t not in units)
     out = []
     for p in parameters:
         if p.lower is not None:
