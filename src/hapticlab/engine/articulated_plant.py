@@ -250,7 +250,20 @@ with ``n = 3`` passed as a constant) 11.2-11.3 -> 10.5-11.3 ms (within the noise
 run measured the same, alternated (31.1-33.4 against 31.7-33.6 ms), for a longer compile.
 Another ``n`` is one more line (``_specialised(n)``) and one more branch in
 :func:`_period`; each costs a compile of the split period and its events at the plant's
-cold import (the two-joint five-bar does not run the split scheme by default).
+cold compile (the two-joint five-bar does not run the split scheme by default).
+
+**Compiled on first use, not at import** (:func:`_deferred`, for every function here with
+a declared signature, the 3-joint variant among them): each is compiled for its signature
+alone, or loaded from numba's disk cache, at its first use (a call from Python, a compiled
+caller typed against it, a first-class function's address: a run's set-up takes the
+step's), then closed to other types, as an eager ``nb.njit(signature)`` is
+(tests/test_plant_deferred_compile.py). The live ``sim`` device (n = 1, the exact path)
+imports this module and calls only :func:`electrical_coefficients`, in its set-up; the
+eager signatures loaded all of the plant at every process start. Measured, warm cache
+(``python -X importtime``, load 2-6 on 2 cores): this module's own import 0.47-0.78 s ->
+0.03 s, ``hapticlab.runtime.sim_device``'s 2.0-2.7 s -> 1.1-1.2 s. Where it is used, the
+first use pays the load instead: :func:`articulated_step` and its callees ~0.7 s, at the
+set-up of the process's first n-joint run (its step's address), never inside a tick.
 """
 
 from __future__ import annotations
@@ -458,7 +471,54 @@ def _phi(z):
     return p1, p2, p3
 
 
-@nb.njit(types.void(MATRIX, types.float64, MATRIX), cache=True)
+def _deferred(signature, **options):
+    """``nb.njit(signature, **options)`` with its compile, or its load from numba's disk
+    cache, moved from the import to the first use: the first call from Python, the first
+    compiled caller typed against it (a caller loaded from its own cache needs none: its
+    machine code holds its callees'), or the first address taken of it as a first-class
+    function (:class:`hapticlab.compiled.CompiledFunction`, a run's set-up). Then it is
+    compiled for ``signature`` alone and closed to other types, as an eager
+    ``nb.njit(signature)`` is. Why: the live ``sim`` device (n = 1, the exact path)
+    imports this module and calls only :func:`electrical_coefficients`, in its set-up,
+    while the eager signatures loaded every function here at every process start
+    (~0.75 s of the import; the report of issue 20, tranche 9, has the figures)."""
+
+    def decorate(fn):
+        dispatcher = nb.njit(**options)(fn)
+        if not hasattr(dispatcher, "disable_compile"):  # NUMBA_DISABLE_JIT: the function
+            return dispatcher
+
+        def ensure():
+            if dispatcher._can_compile:
+                dispatcher.compile(signature)
+                dispatcher.disable_compile()
+
+        typing, compile_result = dispatcher.get_call_template, dispatcher.get_compile_result
+
+        def get_call_template(args, kws):  # a compiled caller's typing
+            ensure()
+            return typing(args, kws)
+
+        def get_compile_result(sig):  # a first-class function's address
+            ensure()
+            return compile_result(sig)
+
+        def compile_for_args(*args, **kws):  # a call from Python without a match yet
+            # numba calls what this returns with the call's arguments: the dispatcher
+            # again, now closed to other types (it converts the arguments, or says why not)
+            ensure()
+            return dispatcher
+
+        dispatcher.get_call_template = get_call_template
+        dispatcher.get_compile_result = get_compile_result
+        dispatcher._compile_for_args = compile_for_args
+        dispatcher.deferred_signature = signature
+        return dispatcher
+
+    return decorate
+
+
+@_deferred(types.void(MATRIX, types.float64, MATRIX), cache=True)
 def electrical_coefficients(joint_p, h, coef):
     """Each joint's ETD coefficients for a sub-step ``h`` (s) into ``coef`` (n, COEF):
     ``z = -h R/L``; Cox and Matthews' ``E = e^z``, ``E_half = e^(z/2)``,
@@ -513,7 +573,7 @@ def electrical_coefficients(joint_p, h, coef):
         coef[j, C_DRAG_Q] = b * h / 6.0 + coupling * h * h * p4
 
 
-@nb.njit(types.void(MATRIX, types.int64), cache=True, error_model="numpy", _nrt=False,
+@_deferred(types.void(MATRIX, types.int64), cache=True, error_model="numpy", _nrt=False,
          forceinline=True)
 def _cholesky(M, n):
     """Overwrite ``M``'s lower triangle (symmetric positive definite) by its Cholesky
@@ -534,7 +594,7 @@ def _cholesky(M, n):
             M[r, j] = t * inv_d
 
 
-@nb.njit(types.void(MATRIX, MATRIX, types.int64, types.int64, types.int64),
+@_deferred(types.void(MATRIX, MATRIX, types.int64, types.int64, types.int64),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _factor_solve(F, W, rb, rx, n):
     """``W[rx] = (F F^T)^-1 W[rb]``, ``F`` the factor of :func:`_cholesky` (the rows
@@ -551,7 +611,7 @@ def _factor_solve(F, W, rb, rx, n):
         W[rx, r] = t * F[r, r]
 
 
-@nb.njit(types.void(MATRIX, MATRIX, types.int64), cache=True, error_model="numpy", _nrt=False,
+@_deferred(types.void(MATRIX, MATRIX, types.int64), cache=True, error_model="numpy", _nrt=False,
          forceinline=True)
 def _invert_factored(M, work, n):
     """The split scheme's ``M_0^-1`` from the factor of :func:`_cholesky` in ``M``, by
@@ -570,7 +630,7 @@ def _invert_factored(M, work, n):
             M[r, c] = work[W_C, r]
 
 
-@nb.njit(types.void(MATRIX, MATRIX, types.int64, types.int64, types.int64),
+@_deferred(types.void(MATRIX, MATRIX, types.int64, types.int64, types.int64),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _inverse_times(M, work, rb, rx, n):
     """``work[rx] = M_0^-1 work[rb]`` (rows distinct), ``M_0^-1`` as
@@ -613,7 +673,7 @@ def _overload_evaluate(kernels, mech_p, qv, vv, M, cv, gv):
     return three
 
 
-@nb.njit(types.void(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, VECTOR, MATRIX, MATRIX, VECTOR,
+@_deferred(types.void(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, VECTOR, MATRIX, MATRIX, VECTOR,
                     VECTOR, VECTOR, VECTOR, types.int64, types.int64, types.int64, types.float64),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _rates(kernels, mech_p, joint_p, coef, tau_ext, M, work, qv, vv, cv, gv, r_dq, r_dv, r_ni,
@@ -637,7 +697,7 @@ def _rates(kernels, mech_p, joint_p, coef, tau_ext, M, work, qv, vv, cv, gv, r_d
     _factor_solve(M, work, W_RHS, r_dv, n)
 
 
-@nb.njit(types.void(types.int64, KERNELS, READONLY_VECTOR, MATRIX, MATRIX, types.float64, MATRIX,
+@_deferred(types.void(types.int64, KERNELS, READONLY_VECTOR, MATRIX, MATRIX, types.float64, MATRIX,
                     VECTOR, MATRIX, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR),
          cache=True, error_model="numpy", _nrt=False)
 def _substep(method, kernels, mech_p, joint_p, coef, h, z, tau_ext, M, work, qv, vv, cv, gv):
@@ -731,7 +791,7 @@ def _substep(method, kernels, mech_p, joint_p, coef, h, z, tau_ext, M, work, qv,
             work[W_IE, j] = i0 + sixth * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-@nb.njit(types.void(MATRIX, MATRIX, MATRIX, types.float64, types.int64),
+@_deferred(types.void(MATRIX, MATRIX, MATRIX, types.float64, types.int64),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _mobility(M, work, coef, h, n):
     """The friction's mobility ``G_eff = G - G D G`` into the scratch's last n rows (the
@@ -752,7 +812,7 @@ def _mobility(M, work, coef, h, n):
             work[WORK_SIZE + r, c] -= h * work[W_C, r]
 
 
-@nb.njit(types.void(MATRIX, MATRIX, MATRIX, types.float64, types.int64),
+@_deferred(types.void(MATRIX, MATRIX, MATRIX, types.float64, types.int64),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _mobility_from_inverse(M, work, coef, h, n):
     """:func:`_mobility` from ``M_0^-1`` (:func:`_invert_factored`), the split scheme's:
@@ -769,7 +829,7 @@ def _mobility_from_inverse(M, work, coef, h, n):
             work[G0 + r, c] = h * a_rc - h * h * t
 
 
-@nb.njit(types.void(MATRIX, types.int64), cache=True, error_model="numpy", _nrt=False,
+@_deferred(types.void(MATRIX, types.int64), cache=True, error_model="numpy", _nrt=False,
          forceinline=True)
 def _factor_mobility(work, n):
     """The Cholesky factor ``U`` (``G = U^T U``) of the friction's mobility ``G``
@@ -792,7 +852,7 @@ def _factor_mobility(work, n):
             work[G0 + j, r] = t * inv_d
 
 
-@nb.njit(types.boolean(MATRIX, types.int64, types.boolean),
+@_deferred(types.boolean(MATRIX, types.int64, types.boolean),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _stick_all(work, n, factored):
     """The friction problem's all-stuck trial, where every joint has dry friction:
@@ -824,7 +884,7 @@ def _stick_all(work, n, factored):
     return True
 
 
-@nb.njit(types.void(MATRIX, MATRIX, types.int64, types.int64, MATRIX, MATRIX, MATRIX,
+@_deferred(types.void(MATRIX, MATRIX, types.int64, types.int64, MATRIX, MATRIX, MATRIX,
                     types.float64, types.int64, types.boolean),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _resolve_friction(joint_p, coef, current_col, gain_col, M, work, z, h, n, factored):
@@ -901,7 +961,7 @@ def _resolve_friction(joint_p, coef, current_col, gain_col, M, work, z, h, n, fa
             work[W_IE, r] = i0 + coef[r, gain_col] * (work[W_U, r] - joint_p[r, J_R] * i0)
 
 
-@nb.njit(types.void(MATRIX, MATRIX, MATRIX, MATRIX, MATRIX, types.int64),
+@_deferred(types.void(MATRIX, MATRIX, MATRIX, MATRIX, MATRIX, types.int64),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _end_stops(joint_p, limits, M, work, drive, n):
     """The module docstring's step 3 on the end state ``work[W_QE], work[W_VE]``: each
@@ -958,7 +1018,7 @@ _EVENTS_SIGNATURE = types.void(types.boolean, types.int64, types.int64, MATRIX, 
                                types.int64, types.float64, MATRIX, MATRIX, MATRIX, MATRIX)
 
 
-@nb.njit(_EVENTS_SIGNATURE, cache=True, error_model="numpy", _nrt=False)
+@_deferred(_EVENTS_SIGNATURE, cache=True, error_model="numpy", _nrt=False)
 def _events(split, current_col, gain_col, joint_p, limits, coef, n_sub, h, z, M, work, drive):
     """The sub-step's events after its integration (the module docstring's steps 2
     and 3), the joint's port work, the drive's means, and the end state into ``z``.
@@ -1053,7 +1113,7 @@ def _events(split, current_col, gain_col, joint_p, limits, coef, n_sub, h, z, M,
         z[Z_I, j] = work[W_IE, j]
 
 
-@nb.njit(types.float64(types.float64, types.float64), cache=True, error_model="numpy", _nrt=False,
+@_deferred(types.float64(types.float64, types.float64), cache=True, error_model="numpy", _nrt=False,
          forceinline=True)
 def _clamp(u, supply):
     """``u`` within the supply, ``[-supply, supply]``."""
@@ -1064,7 +1124,7 @@ def _clamp(u, supply):
     return u
 
 
-@nb.njit(types.void(types.int64, KERNELS, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
+@_deferred(types.void(types.int64, KERNELS, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
                     types.float64, MATRIX, VECTOR, MATRIX, MATRIX, MATRIX, VECTOR, VECTOR, VECTOR,
                     VECTOR),
          cache=True, error_model="numpy", _nrt=False)
@@ -1113,7 +1173,7 @@ def _stepped_period(method, kernels, mech_p, joint_p, limits, coef, n_sub, perio
         _events(False, C_FRIC_I, gain_col, joint_p, limits, coef, n_sub, h, z, M, work, drive)
 
 
-@nb.njit(types.UniTuple(types.float64, 3)(MATRIX, types.int64, types.float64, types.float64,
+@_deferred(types.UniTuple(types.float64, 3)(MATRIX, types.int64, types.float64, types.float64,
                                           types.float64, types.float64, types.float64,
                                           types.float64),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
@@ -1137,7 +1197,7 @@ def _current_moments(coef, j, tau, decay, i0, u, v0, w):
     return end, integral, moment
 
 
-@nb.njit(types.UniTuple(types.float64, 3)(MATRIX, MATRIX, types.int64, types.float64,
+@_deferred(types.UniTuple(types.float64, 3)(MATRIX, MATRIX, types.int64, types.float64,
                                           types.float64, types.float64, types.float64,
                                           types.float64, types.float64),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
@@ -1156,7 +1216,7 @@ def _stage_current(coef, joint_p, j, tau, decay, i0, u, v0, w):
     return end, integral, moment
 
 
-@nb.njit(types.void(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, VECTOR, MATRIX, MATRIX, MATRIX,
+@_deferred(types.void(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, VECTOR, MATRIX, MATRIX, MATRIX,
                     VECTOR, VECTOR, VECTOR, VECTOR, types.int64, types.int64, types.int64),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
 def _slow_acceleration(kernels, mech_p, joint_p, coef, tau_ext, Ms, M, work, qv, vv, cv, gv, r_i,
@@ -1186,7 +1246,7 @@ _SPLIT_SIGNATURE = types.void(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, 
                               VECTOR, VECTOR, MATRIX)
 
 
-@nb.njit(_SPLIT_SIGNATURE, cache=True, error_model="numpy", _nrt=False)
+@_deferred(_SPLIT_SIGNATURE, cache=True, error_model="numpy", _nrt=False)
 def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M, work, drive,
                   qv, vv, cv, gv, Ms):
     """:data:`METHOD_SPLIT` over one period (see the module's docstring); ``n`` is
@@ -1314,7 +1374,7 @@ def _variant(dispatcher, signature, fixed_n, names):
                               py.__defaults__, py.__closure__)
     fn.__qualname__ = f"{py.__qualname__}_n{fixed_n}"
     fn.__doc__ = py.__doc__
-    return nb.njit(signature, cache=True, error_model="numpy", _nrt=False)(fn)
+    return _deferred(signature, cache=True, error_model="numpy", _nrt=False)(fn)
 
 
 def _specialised(fixed_n: int):
@@ -1323,8 +1383,11 @@ def _specialised(fixed_n: int):
     results are the general code's to the bit: tests/test_split_fixed_n.py), every loop
     over the joints of known trip count, which LLVM unrolls through the inlined helpers
     (each takes ``n`` as an argument for this). :func:`_period` calls it where ``z`` has
-    ``fixed_n`` joints. Each variant costs a compile of the split period and its events
-    (the plant's cold import)."""
+    ``fixed_n`` joints. Each variant costs a compile of the split period and its events,
+    at the first compile of a caller that calls it (:func:`articulated_step`'s, cold), or
+    a load from the disk cache at its first use (:func:`_deferred`): a process that never
+    compiles :func:`articulated_step` (it loads it from the cache, its machine code holding
+    the variant's) and never calls the variant itself never loads it."""
     # _events stays a call: inlined into the variant (LLVM's alwaysinline), the moving run
     # measured the same (31.1-33.4 against 31.7-33.6 ms of CPU, alternated, load 3.5)
     events = _variant(_events, _EVENTS_SIGNATURE, fixed_n, {})
@@ -1336,7 +1399,7 @@ _split_period_n3 = _specialised(3)
 
 
 
-@nb.njit(types.boolean(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
+@_deferred(types.boolean(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, MATRIX, types.int64,
                        types.float64, MATRIX, VECTOR, MATRIX, MATRIX, MATRIX, VECTOR, VECTOR,
                        VECTOR, VECTOR, types.int64),
          cache=True, error_model="numpy", _nrt=False, forceinline=True)
@@ -1501,7 +1564,7 @@ _STEP_SIGNATURE = types.void(
     types.float64, MATRIX, VECTOR, VECTOR, MATRIX, MATRIX, MATRIX)
 
 
-@nb.njit(_STEP_SIGNATURE, cache=True, error_model="numpy", _nrt=False)
+@_deferred(_STEP_SIGNATURE, cache=True, error_model="numpy", _nrt=False)
 def articulated_step(method, dynamics, mech_p, joint_p, limits, coef, n_sub, period, z, duty,
                      tau_ext, M, work, drive):
     """Integrate the plant over one period with each joint's ``duty`` held.
@@ -1552,7 +1615,7 @@ def run_open_loop(method, dynamics, mech_p, joint_p, limits, n_sub, period, z, d
                    z, duty, tau_ext, log, drive_log)
 
 
-@nb.njit(_RUN_SIGNATURE, cache=True)
+@_deferred(_RUN_SIGNATURE, cache=True)
 def _run_open_loop(step, method, dynamics, mech_p, joint_p, limits, n_sub, period, z, duty,
                    tau_ext, log, drive_log):
     """:func:`run_open_loop`'s loop, :func:`articulated_step` called as ``step``."""
