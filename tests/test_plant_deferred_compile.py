@@ -58,12 +58,13 @@ SCRIPT = textwrap.dedent("""
 
     caller(np.zeros((ap.WORK_SIZE + 3, 3)))
     assert ap._stick_all.signatures == declared(ap._stick_all), ap._stick_all.signatures
+    assert not ap._stick_all._can_compile
 
     # 3. a first-class function's address (a run's set-up takes the step's so)
     clamp_type = types.FunctionType(types.float64(types.float64, types.float64))
     handle = CompiledFunction(ap._clamp, clamp_type)
     assert handle.__wrapper_address__() > 0
-    assert ap._clamp.signatures == declared(ap._clamp)
+    assert ap._clamp.signatures == declared(ap._clamp) and not ap._clamp._can_compile
     assert ap._clamp(5.0, 2.0) == 2.0 and ap._clamp(-5.0, 2.0) == -2.0
     print("deferred ok")
 """)
