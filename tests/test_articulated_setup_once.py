@@ -39,7 +39,7 @@ from hapticlab.device.as_articulated import as_articulated
 from hapticlab.engine.articulated_plant import articulated_step
 from hapticlab.engine.articulated_run import result_from_logs, simulate_articulated
 from hapticlab.engine.articulated_setup import articulated_setup
-from hapticlab.engine.articulated_tick import _LOOP_SIGNATURE
+from hapticlab.engine.articulated_tick import _LOOP_SIGNATURE, no_kinematics
 from hapticlab.environment.plane import Plane, planes_table
 from hapticlab.operator import TaskSpaceHand
 from hapticlab.params import build
@@ -122,14 +122,31 @@ def test_the_loops_functions_are_handles_of_its_signature():
     setup = articulated_setup(device, law, None, 0.01, PERIOD, N_SUB)
     kernels = device.mechanism.kernels
     wanted = (None, kernels.gravity_torque, kernels.forward_kinematics, kernels.jacobian,
-              law.kernel, articulated_step)
-    for handle, function, position in zip(setup.functions, wanted, (1, 2, 3, 4, 11, 33),
+              law.kernel, articulated_step, no_kinematics)  # the ball screw has no fused one
+    for handle, function, position in zip(setup.functions, wanted, (1, 2, 3, 4, 11, 33, 34),
                                           strict=True):
         assert isinstance(handle, CompiledFunction)
         assert handle.signature() == _LOOP_SIGNATURE.args[position].signature
         assert handle.__wrapper_address__() > 0
         if function is not None:
             assert handle.function is function
+    assert setup.fused_kinematics is False  # the tick calls the three kernels
+
+
+def test_a_mechanism_with_fused_kinematics_has_the_tick_call_them():
+    # the PHANToM's fused kernel (f, J, g in one call) is the tick's: its handle, and the
+    # flag that has the tick call it (the same numbers to the bit as its three kernels:
+    # tests/test_kinematics_kernel.py; the PHANToM's closed-loop runs against the fixture
+    # made before: tests/test_split_fixed_n.py)
+    from hapticlab.mechanism.phantom import kinematics
+
+    device = get_preset("phantom-premium-1.5")
+    cls = get_task_law("open-loop-impedance")
+    law = cls(build(cls.Params, {}, "controller"), device, planes_table([], 3), PERIOD, 0)
+    setup = articulated_setup(device, law, None, 0.01, PERIOD, N_SUB)
+    assert setup.fused_kinematics is True
+    assert setup.functions[6].function is kinematics
+    assert setup.functions[6].signature() == _LOOP_SIGNATURE.args[34].signature
 
 
 @control_law

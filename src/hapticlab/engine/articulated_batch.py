@@ -40,7 +40,12 @@ from . import articulated_plant as ap
 # the single run's naming of its logs (private there: asked to be made public)
 from .articulated_run import result_from_logs
 from .articulated_setup import ArticulatedLogs, articulated_setup
-from .articulated_tick import FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, articulated_loop
+from .articulated_tick import (
+    FORWARD_KINEMATICS_TYPE,
+    JACOBIAN_TYPE,
+    KINEMATICS_TYPE,
+    articulated_loop,
+)
 from .result import SimulationResult
 
 
@@ -65,7 +70,8 @@ _BATCH_SIGNATURE = types.void(
     FORWARD_KINEMATICS_TYPE, JACOBIAN_TYPE, _RO2, _M3, _M2, _M3, types.int64, types.float64,
     KERNEL_TYPE, _RO2, _M2, _M3, _M2, types.Array(types.int64, 1, "C", readonly=True), _M3,
     _M3, _M3, _M3, _M3, _M3, _M4, _RO3, types.float64[::1],
-    types.int64[::1], types.boolean[::1], _M3, _M3, _M4, _M4, _M3, ap.STEP_TYPE)
+    types.int64[::1], types.boolean[::1], _M3, _M3, _M4, _M4, _M3, ap.STEP_TYPE,
+    KINEMATICS_TYPE, types.boolean)
 
 
 @nb.njit(_BATCH_SIGNATURE, cache=True)
@@ -73,7 +79,7 @@ def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
                jacobian, mech_p, joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
                meas, addresses, planes, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks,
                tau_grid, ramp_time, delay,
-               held_start, z, noise, log_joint, log_task, log_out, step):
+               held_start, z, noise, log_joint, log_task, log_out, step, kinematics, fused):
     # each run is the single run's loop on its own slice; the states are the runs' own
     # (fresh copies made by the caller), so no run reads another's numbers
     for r in range(z.shape[0]):
@@ -86,7 +92,7 @@ def _run_batch(method, dynamics, gravity_torque, forward_kinematics,
                          ramp_time[r],
                          delay[r],
                          held_start[r], z[r], noise[r], log_joint[r], log_task[r],
-                         log_out[r], step)
+                         log_out[r], step, kinematics, fused)
 
 
 def _shared(setup) -> tuple:
@@ -172,9 +178,9 @@ def run_setups(setups: Sequence) -> list[ArticulatedLogs]:
     # the first set-up's handles (articulated_setup.loop_functions): the runs share one
     # mechanism class and law kernel, and a handle's address is taken once, where a
     # dispatcher is converted at every call (~25 us apiece)
-    dynamics, gravity, kinematics, jacobian, kernel, step = first.functions
+    dynamics, gravity, forward, jacobian, kernel, step, kinematics = first.functions
     _run_batch(
-        first.method, dynamics, gravity, kinematics, jacobian, mech_p,
+        first.method, dynamics, gravity, forward, jacobian, mech_p,
         _stack([s.joint_p for s in setups]), ap.coupled_limit_table(first.device),
         _stack([s.coef for s in setups]),
         first.substeps, first.period, kernel, ctrl_p, ctrl_s,
@@ -187,7 +193,8 @@ def run_setups(setups: Sequence) -> list[ArticulatedLogs]:
         np.array([s.force_ramp_time for s in setups], dtype=np.float64),
         np.array([s.law.delay for s in setups], dtype=np.int64),
         np.array([s.held_start for s in setups], dtype=np.bool_), z,
-        _stack([s.noise for s in setups]), logs_joint, logs_task, logs_out, step)
+        _stack([s.noise for s in setups]), logs_joint, logs_task, logs_out, step, kinematics,
+        first.fused_kinematics)
     return [ArticulatedLogs(logs_joint[r], logs_task[r], logs_out[r], z[r])
             for r in range(len(setups))]
 

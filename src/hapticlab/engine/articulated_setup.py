@@ -50,10 +50,11 @@ from .articulated_tick import (
     TASK_LOG_SIZE,
     articulated_loop,
     measurement_addresses,
+    no_kinematics,
 )
 
 #: the loop's first-class function arguments: (position in its signature, name)
-_FUNCTION_ARGUMENTS = (1, 2, 3, 4, 11, 33)
+_FUNCTION_ARGUMENTS = (1, 2, 3, 4, 11, 33, 34)
 
 
 @dataclass(frozen=True)
@@ -93,13 +94,19 @@ class ArticulatedSetup:
     noise: np.ndarray
     tau_grid: np.ndarray  # held_torque_grid's (n, grid); (n, 1) zeros off the exact path
     law_state: np.ndarray  # the law's initial state, copied for each run
-    functions: tuple  # dynamics, gravity, kinematics, Jacobian, law, step: handles
+    functions: tuple  # dynamics, gravity, kinematics, Jacobian, law, step, fused: handles
     limits: np.ndarray  # the coupled limit table
     addresses: np.ndarray  # the tick's measurement addresses (articulated_tick.TICK_ADDRESS)
     planes: np.ndarray  # the planes whose force the tick logs (tick_planes)
     port_work: bool  # the exact path integrates the port work (other methods always do)
     locked: bool  # the rotors clamped: q = qd = 0, no weight, no hand (exact path only)
     seed: int = 0  # the noise draws' seed
+
+    @property
+    def fused_kinematics(self) -> bool:
+        """Whether the mechanism has a fused ``kinematics`` kernel, which the tick then calls
+        in place of its three (:func:`.articulated_tick.articulated_loop`)."""
+        return self.device.mechanism.kernels.kinematics is not None
 
     def new_logs(self) -> ArticulatedLogs:
         """Zeroed logs for one run, carved out of one buffer (as the 1-DoF engine's
@@ -128,15 +135,15 @@ class ArticulatedSetup:
             logs = self.new_logs()
         else:
             logs.z[...] = self.z0
-        dynamics, gravity, kinematics, jacobian, kernel, step = self.functions
+        dynamics, gravity, forward, jacobian, kernel, step, kinematics = self.functions
         articulated_loop(
-            self.method, dynamics, gravity, kinematics, jacobian, self.mech_p, self.joint_p,
+            self.method, dynamics, gravity, forward, jacobian, self.mech_p, self.joint_p,
             self.limits, self.coef, self.substeps, self.period, kernel, law.packed,
             self.law_state.copy(), law.environment_table, law.new_measurement(),
             self.addresses, self.planes, self.sens_p, initial_sensor_state(n), self.ft_p,
             initial_sensor_state(task), self.hand_p, self.hand_ticks, self.tau_grid,
             self.force_ramp_time, law.delay, self.held_start, logs.z, self.noise, logs.joint,
-            logs.task, logs.out, step)
+            logs.task, logs.out, step, kinematics, self.fused_kinematics)
         return logs
 
 
@@ -208,12 +215,15 @@ def tick_planes(law) -> np.ndarray:
 
 def loop_functions(device, law, shared: tuple | None = None) -> tuple:
     """The loop's first-class functions (dynamics, gravity torque, forward kinematics,
-    Jacobian, law, the plant's step) as :class:`CompiledFunction` handles of its
-    signature's types; ``shared``'s handles (another run's) where they hold these very
-    functions (each handle's address is a lookup, ~25 us)."""
+    Jacobian, law, the plant's step, the fused kinematics or
+    :func:`.articulated_tick.no_kinematics` where the mechanism has none) as
+    :class:`CompiledFunction` handles of its signature's types; ``shared``'s handles
+    (another run's) where they hold these very functions (each handle's address is a
+    lookup, ~25 us)."""
     kernels = device.mechanism.kernels
     functions = (dynamics_kernel(device.mechanism), kernels.gravity_torque,
-                 kernels.forward_kinematics, kernels.jacobian, law.kernel, ap.articulated_step)
+                 kernels.forward_kinematics, kernels.jacobian, law.kernel, ap.articulated_step,
+                 kernels.kinematics or no_kinematics)
     if shared is not None and all(h.function is f for h, f in zip(shared, functions,
                                                                    strict=True)):
         return shared

@@ -19,7 +19,11 @@ timing (that module's docstring): at ``t_k = k T``
    ``F_hand`` (the hand's force on the TCP, task axes) with its offset, noise and filter;
    then the kinematic measurement from the *measured* angles, ``x_m = f(q_m)``,
    ``v_m = J(q_m) qd_m``, ``J(q_m)``, ``g(q_m)`` (the mechanism's kernels, first-class
-   functions; with the exact method, whose mechanism is linear, ``f(0)``, ``J`` and ``g``
+   functions: its fused ``kinematics``, ``f``, ``J`` and ``g`` in one call, where it has one,
+   once at ``q`` and once at ``q_m``, in place of five calls of the three; the same
+   numbers to the bit; measured on the PHANToM's 10 s runs, interleaved in one process,
+   load ~4 on 2 cores: 0.11 us a tick less on the plane run, 0.18 on the moving one,
+   CPU least of 9; with the exact method, whose mechanism is linear, ``f(0)``, ``J`` and ``g``
    are evaluated once before the first tick and ``x = f(0) + J q`` is summed in the tick,
    at ``q`` and at ``q_m``), each written where the tick's own address array says
    (:data:`TICK_ADDRESS`: one entry per field of
@@ -187,6 +191,9 @@ def measurement_addresses(layout) -> np.ndarray:
 #: ``forward_kinematics(p, q, x)`` and ``jacobian(p, q, J)`` as first-class functions
 FORWARD_KINEMATICS_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, VECTOR))
 JACOBIAN_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, MATRIX))
+#: ``kinematics(p, q, x, J, g)``, the mechanism's fused kernel (``f``, ``J`` and ``g`` in one
+#: call, their sines and cosines shared: :class:`hapticlab.mechanism.base.MechanismKernels`)
+KINEMATICS_TYPE = types.FunctionType(types.void(READONLY_VECTOR, VECTOR, VECTOR, MATRIX, VECTOR))
 TENSOR3 = types.float64[:, :, ::1]
 READONLY_MATRIX = types.Array(types.float64, 2, "C", readonly=True)
 INDEX_VECTOR = types.Array(types.int64, 1, "C", readonly=True)
@@ -197,7 +204,13 @@ _LOOP_SIGNATURE = types.void(
     types.float64, KERNEL_TYPE, READONLY_VECTOR, VECTOR, MATRIX, VECTOR, INDEX_VECTOR,
     MATRIX, MATRIX, MATRIX, MATRIX, MATRIX, MATRIX, TENSOR3, READONLY_MATRIX, types.float64,
     types.int64, types.boolean,
-    MATRIX, MATRIX, TENSOR3, TENSOR3, MATRIX, ap.STEP_TYPE)
+    MATRIX, MATRIX, TENSOR3, TENSOR3, MATRIX, ap.STEP_TYPE, KINEMATICS_TYPE, types.boolean)
+
+
+@nb.njit(KINEMATICS_TYPE.signature, cache=True)
+def no_kinematics(p, q, x, J, g):
+    """The loop's ``kinematics`` for a mechanism without a fused kernel (``fused`` False:
+    never called, the tick calls its three kernels); does nothing."""
 
 
 #: the rows of :func:`articulated_loop`'s vector scratch, by name (each as wide as the
@@ -205,7 +218,8 @@ _LOOP_SIGNATURE = types.void(
 _SCRATCH = Layout.declare(
     ("raw", (), "one sensor's raw readings"), ("one", (), "one sensor's conditioned reading"),
     ("q", (), "q at t_k"), ("qd", (), "qd at t_k"), ("q_m", (), "the encoders' q_m"),
-    ("g_m", (), "g(q_m)"), ("x", (), "f(q)"), ("v", (), "J(q) qd"), ("x_m", (), "f(q_m)"),
+    ("g_m", (), "g(q_m)"), ("g", (), "g(q), the fused kinematics' (unread)"),
+    ("x", (), "f(q)"), ("v", (), "J(q) qd"), ("x_m", (), "f(q_m)"),
     ("v_m", (), "J(q_m) qd_m"), ("f_hand", (), "F_hand"), ("f_env", (), "F_env(x_m, v_m)"),
     ("duty", (), "each joint's duty held"), ("tau_ext", (), "the held joint torque"),
     ("x_zero", (), "f(0), the exact method's"), ("zeros", (), "q = 0, never written"),
@@ -214,7 +228,7 @@ _SCRATCH = Layout.declare(
     name="n-joint tick scratch rows")
 _SC = _SCRATCH.sized()
 _SCRATCH_ROWS = _SC.size
-(_R_RAW, _R_ONE, _R_Q, _R_QD, _R_QM, _R_GM, _R_X, _R_V, _R_XM, _R_VM, _R_FHAND, _R_FENV,
+(_R_RAW, _R_ONE, _R_Q, _R_QD, _R_QM, _R_GM, _R_G, _R_X, _R_V, _R_XM, _R_VM, _R_FHAND, _R_FENV,
  _R_DUTY, _R_TAU, _R_XZERO, _R_ZEROS, _R_WORK, _R_COMMAND) = (
     _SC.offset(f.name) for f in _SCRATCH.fields)
 
@@ -239,7 +253,7 @@ def _tick_function(exact_method: bool):
                limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas, addresses, planes,
                sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid, ramp_time, delay,
                held_start, z, noise, log_joint, log_task, log_out, out, vectors, jacobians,
-               pending, M, work, drive, step):
+               pending, M, work, drive, step, kinematics, fused):
         """The ticks of :func:`articulated_loop` on its scratch; allocates nothing.
 
         With the exact method (a linear mechanism, ``x = f(0) + J q``,
@@ -254,7 +268,11 @@ def _tick_function(exact_method: bool):
         method calls the kernels at ``q`` and ``q_m`` and the plant's
         :func:`~hapticlab.engine.articulated_plant.articulated_step`. ``tau_grid`` of one
         column holds (``stride = 0``), a longer one is the sub-step grid (``stride = 1``);
-        ``hand_ticks`` of one row holds, a longer one has a row a tick."""
+        ``hand_ticks`` of one row holds, a longer one has a row a tick. ``fused``: the
+        mechanism's fused ``kinematics`` is called, once at ``q`` (``f``, ``J``; its ``g``
+        unread) and once at ``q_m`` (``f``, ``J``, ``g``), in place of five calls of its three
+        kernels (the same formulas in the same order, so the same numbers to the bit:
+        tests/test_kinematics_kernel.py; measured, 0.196 -> 0.086 us a tick)."""
         n_ticks = log_joint.shape[0]
         n = z.shape[1]
         task = hand_p.shape[1]
@@ -275,6 +293,7 @@ def _tick_function(exact_method: bool):
         qd = vectors[_R_QD, :n]
         q_m = vectors[_R_QM, :n]
         g_m = vectors[_R_GM, :n]
+        g_q = vectors[_R_G, :n]
         x = vectors[_R_X, :task]
         v = vectors[_R_V, :task]
         x_m = vectors[_R_XM, :task]
@@ -320,6 +339,8 @@ def _tick_function(exact_method: bool):
                 qd[j] = z[ap.Z_V, j]
             if exact:
                 _affine_tcp(x_zero, J, q, x, task, n)
+            elif fused:
+                kinematics(mech_p, q, x, J, g_q)
             else:
                 forward_kinematics(mech_p, q, x)
                 jacobian(mech_p, q, J)
@@ -350,9 +371,12 @@ def _tick_function(exact_method: bool):
             if exact:
                 _affine_tcp(x_zero, J_m, q_m, x_m, task, n)
             else:
-                forward_kinematics(mech_p, q_m, x_m)
-                jacobian(mech_p, q_m, J_m)
-                gravity_torque(mech_p, q_m, g_m)
+                if fused:
+                    kinematics(mech_p, q_m, x_m, J_m, g_m)
+                else:
+                    forward_kinematics(mech_p, q_m, x_m)
+                    jacobian(mech_p, q_m, J_m)
+                    gravity_torque(mech_p, q_m, g_m)
                 for a in range(task):
                     for j in range(n):
                         meas[at_j + a * n + j] = J_m[a, j]
@@ -428,7 +452,7 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
                      joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
                      meas, addresses, planes, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks,
                      tau_grid, ramp_time, delay, held_start, z, noise, log_joint, log_task,
-                     log_out, step):
+                     log_out, step, kinematics, fused):
     """Run ``log_joint.shape[0]`` ticks (the module's docstring); ``z`` (3, n) goes from
     the initial state to the final one in place, the logs are filled in place.
 
@@ -447,7 +471,8 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
     :data:`hapticlab.controllers.task_law.TASK_MEASUREMENT`, or the 1-DoF route's);
     ``planes``: the plane table (:data:`hapticlab.environment.plane.PLANE_ROW` rows) whose
     force at the measured TCP is logged (an n-joint law's environment table; the 1-DoF
-    route's holds none: its law renders 1-D objects, named after the run).
+    route's holds none: its law renders 1-D objects, named after the run); ``kinematics``
+    the mechanism's fused kernel where ``fused`` (:func:`no_kinematics` where it has none).
 
     This function allocates the run's scratch, once, and hands it to :func:`_ticks`,
     which runs every tick without reference counting (``_nrt=False``, as the plant's
@@ -467,10 +492,10 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
                      joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas,
                      addresses, planes, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid,
                      ramp_time, delay, held_start, z, noise, log_joint, log_task, log_out, out,
-                     vectors, jacobians, pending, M, work, drive, step)
+                     vectors, jacobians, pending, M, work, drive, step, kinematics, fused)
     else:
         _ticks_other(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p,
                      joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas,
                      addresses, planes, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid,
                      ramp_time, delay, held_start, z, noise, log_joint, log_task, log_out, out,
-                     vectors, jacobians, pending, M, work, drive, step)
+                     vectors, jacobians, pending, M, work, drive, step, kinematics, fused)
