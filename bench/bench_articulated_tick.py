@@ -48,6 +48,19 @@ run's signals are views of the logs, not copies (``articulated_run.result_from_l
 0.13 us a tick). Measured by this bench (load ~3.5 on 2 cores, least of 5, interleaved):
 the full split period 3.96 us (general n) against 1.94 us (n = 3), the same states.
 
+Tranche 9: the tick calls the PHANToM's fused kinematics (``f``, ``J``, ``g`` in one call)
+once at ``q`` and once at ``q_m`` in place of five kernel calls (the same numbers to the bit):
+interleaved in one process with the three kernels (load ~4 on 2 cores, least of 9), the
+plane run 8.51 -> 7.42 ms, the moving run 30.70 -> 28.89 ms. The moving tick's parts
+outside the plant, each alone in a compiled loop through the tick's first-class function
+types (load ~8, least of 9, us a tick): the law's kernel (open-loop impedance, gravity
+compensation) 0.17, the fused kinematics twice 0.10 (five calls of the three kernels 0.23),
+the three joints' sensors 0.03, the planes' force 0.004; the rest of the "rest of the
+tick" (~0.3 us of ~0.6 at load ~4) is the tick's own loops and log stores and the plant's
+call through its address. The plant is ~2.0 us of the ~2.7 us moving tick (0.67 us a
+period's fixed cost, 10 sub-steps of 0.13): 1,000x moving needs the plant itself under
+~0.6 us.
+
 Issue 20's speed gate is the CPU ratio to real time of the whole run: at least 1,000x,
 1 us a tick. Run::
 
