@@ -23,7 +23,10 @@ alone, replaying the run's duties and hand torques through ``run_open_loop`` (th
 trajectory, checked), at 10 sub-steps and at 1, which gives a sub-step's cost and a
 period's fixed cost; the rest of the tick (sensors, kinematics, law, logs) is the whole
 run less the plant, and the run's set-up is a 1-tick run (those lines subtract times
-taken at different moments: flagged as no valid measurement on a loaded machine). Then
+taken at different moments: flagged as no valid measurement on a loaded machine). Then the
+moving run's tick parts outside the plant, each alone in a compiled loop through the run's
+own function handles (:func:`tick_parts`: the law's kernel, the kinematics fused and as
+three kernels, the joint sensors, the planes' force). Then
 the split period alone, the general code against the 3-joint variant
 (``articulated_plant._split_period_n3``, n fixed at compile time), replaying the moving
 run's inputs with every period the full scheme, interleaved in this process, and whether
@@ -231,6 +234,115 @@ def variant_comparison(scenario, result, repeats):
             for name, v in seconds.items()}, same
 
 
+def _parts_loops():
+    """The tick's parts outside the plant, each in a compiled loop of one call a tick (not
+    cached: a bench's own), each returning a sum of what it wrote so that LLVM cannot drop
+    the work as unread."""
+    import numba as nb
+
+    from hapticlab.device.sensors import MEASUREMENT_SIZE, RAW_SIZE, condition, transduce
+    from hapticlab.environment.plane import planes_force_into
+
+    @nb.njit
+    def law_loop(law, ctrl_p, ctrl_s, env, meas, out, ticks):
+        acc = 0.0
+        for k in range(ticks):
+            meas[0] = k * 1e-3
+            law(ctrl_p, ctrl_s, env, meas, out)
+            acc += out[0]
+        return acc
+
+    @nb.njit
+    def kinematics_loop(kinematics, forward, jacobian, gravity, p, q, fused, task):
+        n = q.shape[1]
+        x, J, g, qk = np.zeros(task), np.zeros((task, n)), np.zeros(n), np.zeros(n)
+        acc = 0.0
+        for k in range(q.shape[0]):
+            for j in range(n):
+                qk[j] = q[k, j]
+            if fused:  # the tick's two calls: at q and at q_m
+                kinematics(p, qk, x, J, g)
+                kinematics(p, qk, x, J, g)
+            else:  # its five calls of the three kernels
+                forward(p, qk, x)
+                jacobian(p, qk, J)
+                forward(p, qk, x)
+                jacobian(p, qk, J)
+                gravity(p, qk, g)
+            acc += x[0] + J[0, 0] + g[n - 1]
+        return acc
+
+    @nb.njit
+    def sensors_loop(sens_p, sens_s, q, i, noise):
+        raw, one = np.zeros(RAW_SIZE), np.zeros(MEASUREMENT_SIZE)
+        acc = 0.0
+        for k in range(q.shape[0]):
+            for j in range(q.shape[1]):
+                transduce(sens_p[j], q[k, j], i[k, j], 0.0, noise[k, j], 0.0, raw)
+                condition(sens_p[j], sens_s[j], k * 1e-3, raw, one)
+                acc += one[0] + one[1] + one[2]
+        return acc
+
+    @nb.njit
+    def planes_loop(planes, x, v):
+        f = np.zeros(x.shape[1])
+        acc = 0.0
+        for k in range(x.shape[0]):
+            planes_force_into(planes, x[k], v[k], f)
+            acc += f[0] + f[x.shape[1] - 1]
+        return acc
+
+    return law_loop, kinematics_loop, sensors_loop, planes_loop
+
+
+def tick_parts(scenario, result, repeats):
+    """The tick's parts outside the plant on ``result``'s trajectory, each alone in a
+    compiled loop through the tick's own first-class function handles (the set-up's):
+    CPU seconds a tick (least, median of ``repeats`` rounds, interleaved). The joint
+    sensors only: a device without an F/T sensor (the PHANToM's) has the tick write its
+    reading, not compute it."""
+    from hapticlab.device.joint_sensors import initial_sensor_state
+    from hapticlab.engine.articulated_setup import articulated_setup
+
+    dev = scenario.device
+    n, task = dev.dof, dev.mechanism.task_dim
+    setup = articulated_setup(dev, scenario.law, scenario.hand, scenario.duration,
+                              scenario.period, scenario.substeps,
+                              scenario.initial_joint_angles, scenario.held_start,
+                              scenario.method)
+    _dyn, gravity, forward, jacobian, law, _step, kinematics = setup.functions
+    axes = "xyz"[:task]
+    q = np.ascontiguousarray(np.stack([result[f"joint.{j}.position_rad"] for j in range(n)], 1))
+    i = np.ascontiguousarray(np.stack([result[f"joint.{j}.current_A"] for j in range(n)], 1))
+    x = np.ascontiguousarray(np.stack([result[f"tcp_position_m.{a}"] for a in axes], 1))
+    v = np.ascontiguousarray(np.stack([result[f"tcp_velocity_m_per_s.{a}"] for a in axes], 1))
+    law_loop, kinematics_loop, sensors_loop, planes_loop = _parts_loops()
+    lw = scenario.law
+    parts = {
+        "law kernel": lambda: law_loop(law, lw.packed, setup.law_state.copy(),
+                                       lw.environment_table, lw.new_measurement(),
+                                       np.zeros(lw.output.size), q.shape[0]),
+        "kinematics, fused (2 calls)": lambda: kinematics_loop(
+            kinematics, forward, jacobian, gravity, setup.mech_p, q, True, task),
+        "kinematics, 3 kernels (5 calls)": lambda: kinematics_loop(
+            kinematics, forward, jacobian, gravity, setup.mech_p, q, False, task),
+        "joint sensors": lambda: sensors_loop(setup.sens_p, initial_sensor_state(n), q, i,
+                                              setup.noise),
+        "planes' force": lambda: planes_loop(setup.planes, x, v),
+    }
+    if not setup.fused_kinematics:
+        del parts["kinematics, fused (2 calls)"]
+    seconds = {name: [] for name in parts}
+    for round_ in range(repeats + 1):  # round 0 compiles
+        for name, fn in parts.items():
+            c = time.process_time()
+            fn()
+            if round_:
+                seconds[name].append(time.process_time() - c)
+    ticks = q.shape[0]
+    return {name: (min(v) / ticks, float(np.median(v)) / ticks) for name, v in seconds.items()}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
@@ -342,6 +454,16 @@ def main(argv=None) -> int:
         figures[f"{case}.split"].update(
             plant_us_per_tick=plant / ticks * 1e6, setup_s=setup,
             rest_of_tick_us=(whole - plant - setup) / ticks * 1e6)
+    if "split" in args.methods and "moving" in args.cases:
+        scenario, result, _walls, _cpus = runs["moving", "split"]
+        print("split, moving: the tick's parts outside the plant, each alone in a compiled "
+              "loop through the tick's handles (CPU, us a tick):")
+        parts = tick_parts(scenario, result, args.repeats)
+        for name, (least, median) in parts.items():
+            print(f"  {name:>31}: least {least * 1e6:.3f}, median {median * 1e6:.3f}")
+        figures["moving.split"]["parts_us_per_tick"] = {
+            name: {"least": least * 1e6, "median": median * 1e6}
+            for name, (least, median) in parts.items()}
     if "split" in args.methods and "moving" in args.cases and base.device.dof == 3:
         scenario, result, _walls, _cpus = runs["moving", "split"]
         per_period, same = variant_comparison(scenario, result, args.repeats)
