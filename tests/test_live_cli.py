@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_support import in_process
 
 from hapticlab.runtime.live import LiveRun
 from hapticlab.runtime.recording import read_recording
@@ -163,8 +164,15 @@ BAD = [
 
 
 @pytest.mark.parametrize(("extra", "message"), BAD)
-def test_bad_input_gives_one_line_and_status_2(extra, message):
-    result = cli("run", STABLE_WALL, "--duration", "0.2", *extra)
+def test_bad_input_gives_one_line_and_status_2(extra, message, capsys, monkeypatch):
+    """The first refusal in a real process (its exit status, its stderr alone); the others
+    are the same command's words, so they call ``main()`` here (tests/cli_support.py):
+    a process start costs more than the refusal."""
+    args = ("run", STABLE_WALL, "--duration", "0.2", *extra)
+    if extra == BAD[0][0]:
+        result = cli(*args)
+    else:
+        result = in_process(capsys, monkeypatch, *args, check=False)
     assert result.returncode == 2
     assert result.stdout == ""
     lines = result.stderr.strip().splitlines()
@@ -172,10 +180,11 @@ def test_bad_input_gives_one_line_and_status_2(extra, message):
     assert re.search(message, lines[0]), lines[0]
 
 
-def test_an_unreachable_server_gives_one_line_and_status_2():
+def test_an_unreachable_server_gives_one_line_and_status_2(capsys, monkeypatch):
+    """The command's words and status, in this process (tests/cli_support.py)."""
     port = _free_udp_port()
-    result = cli("run", STABLE_WALL, "--duration", "0.2", "--device",
-                 f"udp://127.0.0.1:{port}")
+    result = in_process(capsys, monkeypatch, "run", STABLE_WALL, "--duration", "0.2",
+                        "--device", f"udp://127.0.0.1:{port}", check=False)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     # protocol v2: no server there has published its key, which is told before any HELLO
@@ -183,12 +192,14 @@ def test_an_unreachable_server_gives_one_line_and_status_2():
     assert f"start one with `hapticlab device-server --port {port}`" in lines[0]
 
 
-def test_an_architecture_needing_a_missing_force_sensor_is_refused(tmp_path):
+def test_an_architecture_needing_a_missing_force_sensor_is_refused(tmp_path, capsys,
+                                                                 monkeypatch):
+    """The command's words and status, in this process (tests/cli_support.py)."""
     scenario = tmp_path / "no_sensor.toml"
     scenario.write_text(STABLE_WALL.read_text().replace(
         'architecture = "current-loop-impedance"', 'architecture = "force-feedforward-impedance"'
     ).replace('preset = "kth-ballscrew"', 'preset = "kth-ballscrew"\nforce_sensor = false'))
-    result = cli("run", scenario, "--duration", "0.2")
+    result = in_process(capsys, monkeypatch, "run", scenario, "--duration", "0.2", check=False)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "needs a force sensor" in lines[0], result.stderr

@@ -31,6 +31,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from cli_support import in_process
 
 from hapticlab.runtime import udp_protocol as proto
 from hapticlab.runtime.device_server import DeviceServer
@@ -706,13 +707,19 @@ EXAMPLE = os.path.join(os.path.dirname(__file__), "..", "examples",
     ("sim", 0o600, "--key-file = '{path}' is not allowed with --device 'sim': a key file is "
                    "for udp://HOST:PORT devices only"),
 ])
-def test_run_refuses_a_bad_key_file_in_one_line(tmp_path, device, mode, words):
+def test_run_refuses_a_bad_key_file_in_one_line(tmp_path, device, mode, words, capsys,
+                                                 monkeypatch):
+    """The first refusal in a real process (its exit status, its stderr alone); the second
+    is the same command's words, so it calls ``main()`` here (tests/cli_support.py)."""
     path = tmp_path / "k.key"
     path.write_text(KEY.hex() + "\n")
     os.chmod(path, mode)
-    result = subprocess.run([sys.executable, "-m", "hapticlab.cli", "run", EXAMPLE,
-                             "--duration", "0.1", "--device", device, "--key-file", str(path)],
-                            capture_output=True, text=True, timeout=180)
+    args = ["run", EXAMPLE, "--duration", "0.1", "--device", device, "--key-file", str(path)]
+    if device == "sim":
+        result = in_process(capsys, monkeypatch, *args, check=False)
+    else:
+        result = subprocess.run([sys.executable, "-m", "hapticlab.cli", *args],
+                                capture_output=True, text=True, timeout=180)
     assert result.returncode == 2 and result.stdout == ""
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("hapticlab: error: "), result.stderr
