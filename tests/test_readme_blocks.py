@@ -28,6 +28,7 @@ to stay off a fixed port that another test may hold.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shlex
@@ -340,18 +341,60 @@ def test_layout_block_names_what_is_there():
 
 
 
+def _benchmark_command(block: Block) -> list[str]:
+    return block.first[2:].split("  #")[0].split("  (")[0].split()
+
+
+#: ``python SCRIPT --help`` for each script named, one after another in one process: the
+#: script run as ``__main__`` (runpy) with its folder first on sys.path and ``[SCRIPT,
+#: "--help"]`` as its argv, as ``python SCRIPT --help`` runs it; its exit status, stdout
+#: and stderr, as JSON. One interpreter start and one import of the package for all the
+#: scripts, where a process each cost 1.2-1.7 s of start-up for a help text
+HELP_PROBE = """\
+import contextlib, io, json, os, runpy, sys, traceback
+found = {}
+for script in json.loads(sys.argv[1]):
+    out, err = io.StringIO(), io.StringIO()
+    sys.argv = [script, "--help"]
+    sys.path.insert(0, os.path.dirname(os.path.abspath(script)))
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            runpy.run_path(script, run_name="__main__")
+            code = 0
+        except SystemExit as exit_:
+            code = exit_.code if isinstance(exit_.code, int) else (exit_.code is not None)
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+    sys.path.pop(0)
+    found[script] = [code, out.getvalue(), err.getvalue()]
+print(json.dumps(found))
+"""
+
+
+@pytest.fixture(scope="module")
+def benchmark_help() -> dict[str, list]:
+    """Each benchmark script's ``--help``: ``{script: [status, stdout, stderr]}``
+    (:data:`HELP_PROBE`, in a process of its own, from the repository's root)."""
+    scripts = sorted({_benchmark_command(b)[1] for b in blocks() if _kind(b) == "benchmark"
+                      and (ROOT / _benchmark_command(b)[1]).is_file()})
+    proc = subprocess.run([sys.executable, "-c", HELP_PROBE, json.dumps(scripts)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout)
+
+
 @pytest.mark.parametrize("block", [b for b in blocks() if _kind(b) == "benchmark"],
                          ids=lambda b: f"line{b.line}")
-def test_benchmark_transcript_names_a_script_that_takes_its_flags(block):
+def test_benchmark_transcript_names_a_script_that_takes_its_flags(block, benchmark_help):
     """A benchmark is not run (minutes of measurement on one machine), but its command
     is the reader's to copy: the script exists and its --help lists each flag shown."""
-    command = block.first[2:].split("  #")[0].split("  (")[0].split()
+    command = _benchmark_command(block)
     assert command[0] == "python" and (ROOT / command[1]).is_file()
-    proc = subprocess.run([sys.executable, command[1], "--help"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
+    code, stdout, stderr = benchmark_help[command[1]]
+    assert code == 0, stderr
     for flag in (a for a in command[2:] if a.startswith("--")):
-        assert flag in proc.stdout, flag
+        assert flag in stdout, flag
 
 
 def test_the_slurm_block_calls_the_api_as_it_is():
