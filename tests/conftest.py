@@ -42,7 +42,16 @@ REALTIME_FILES = frozenset({
 })
 #: the tests of those files that run no loop against the real clock (refusals before a
 #: start, pure functions, a loop that never starts ticking): they run on the workers, where
-#: the real-clock phase's one process would spend ~40 s on them
+#: the real-clock phase's one process would spend ~40 s on them.
+#: So do the tests whose loop runs on ``sim`` (or a driver wrapping it, tests/live_drivers.py)
+#: with no fault of timing (``max_missed`` 1e6) and asserts nothing of the clock: the
+#: simulated plant advances one period per tick whatever the wall clock does, a late tick
+#: changes no figure (runtime/safety.py, rule 5; the start ramp and a scene's or a gain's
+#: ramp count ticks, not seconds), and each waits on a tick with a 60 s bound. A worker's
+#: load only makes their runs take longer. Those that bound a wall-clock time (the loop's
+#: zeroing within 0.5 s, a hung driver ended after 1 s, the watchdog's age, a jitter under
+#: 0.4 s), run over UDP or a serial link, or assert on warnings a late tick can add stay in
+#: the real-clock phase
 OFF_CLOCK_TESTS = frozenset({
     ("test_live_cli.py", "test_bad_input_gives_one_line_and_status_2"),
     ("test_live_cli.py", "test_an_unreachable_server_gives_one_line_and_status_2"),
@@ -51,6 +60,21 @@ OFF_CLOCK_TESTS = frozenset({
     ("test_live.py", "test_pf_exiting_in_the_flags_says_exiting_before_the_zombie"),
     ("test_live.py", "test_a_process_is_seen_exiting_as_a_zombie_and_once_reaped"),
     ("test_live.py", "test_the_api_refuses_calls_out_of_order"),
+    ("test_live.py", "test_live_sim_follows_the_offline_engine_exactly"),
+    ("test_live.py", "test_force_ramps_up_on_start_as_t_over_ramp_time"),
+    ("test_live.py", "test_nan_in_the_force_sensor_faults_and_zeroes"),
+    ("test_live.py", "test_emergency_stop_from_another_thread"),
+    ("test_live.py", "test_a_stiffness_change_is_ramped_never_stepped"),
+    ("test_live.py", "test_scene_changes_are_validated_before_they_reach_the_loop"),
+    ("test_live.py", "test_a_gain_change_is_ramped_never_stepped"),
+    ("test_live.py", "test_a_driver_failure_is_a_logged_fault_and_zero_force"),
+    ("test_live.py", "test_an_emergency_stop_together_with_stop_is_always_logged"),
+    ("test_live.py", "test_a_fault_from_one_nan_reading_can_be_cleared"),
+    ("test_live.py", "test_a_killed_loop_process_is_reported_as_a_fault"),
+    ("test_live.py", "test_a_delayed_law_with_the_start_ramp_runs_live_as_offline"),
+    ("test_live.py", "test_a_main_process_gone_during_the_start_leaves_no_traceback"),
+    ("test_live_cli.py", "test_a_replayed_sim_recording_reproduces_the_run"),
+    ("test_live_cli.py", "test_the_status_line_says_when_less_force_was_rendered"),
     ("test_live_hand.py", "test_every_declared_range_is_valid_and_holds_the_architectures_default"),
     ("test_view_drive.py", "test_the_drives_figures_are_the_listings"),
     ("test_view_drive.py", "test_each_limit_is_flagged_at_its_bound_and_not_inside"),
