@@ -99,8 +99,13 @@ def test_design_current_loop_json():
     (("design", "current-loop", "--omega1", "300", "--omega2", "250", "--filtered"), "r0 ="),
     (("simulate", "no-such-file.toml"), "cannot read scenario"),
 ])
-def test_bad_input_is_a_message_not_a_traceback(args, needle):
-    proc = run(*args, check=False)
+def test_bad_input_is_a_message_not_a_traceback(args, needle, capsys, monkeypatch):
+    """The first in a real process (its stderr alone, its exit status); the others are
+    the same words of the same entry point, in this process (tests/cli_support.py)."""
+    if args[:4] == ("design", "current-loop", "--omega1", "-3"):
+        proc = run(*args, check=False)
+    else:
+        proc = in_process(capsys, monkeypatch, *args, check=False)
     assert proc.returncode == 2
     assert needle in proc.stderr
     assert "Traceback" not in proc.stderr

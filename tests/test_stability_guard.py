@@ -306,11 +306,16 @@ def test_a_scenario_beyond_the_bound_needs_allow_unstable():
                for w in run.summary["warnings"])
 
 
-def test_run_refuses_a_bouncing_scenario_in_one_line_and_runs_it_with_allow_unstable():
+def test_run_refuses_a_bouncing_scenario_in_one_line_and_runs_it_with_allow_unstable(
+        capsys, monkeypatch):
+    """The refusal is the command's words and status, in this process (tests/cli_support.py);
+    the run it allows a real process (its loop)."""
+    from cli_support import in_process
+
     env = dict(os.environ)
     cli = [sys.executable, "-m", "hapticlab.cli"]
     args = ["run", str(BOUNCING), "--duration", "0.2", "--wait", "sleep", "--max-missed", "1000000"]
-    refused = subprocess.run(cli + args, capture_output=True, text=True, env=env, timeout=300)
+    refused = in_process(capsys, monkeypatch, *args, check=False)
     assert refused.returncode == 2 and refused.stdout == ""
     lines = refused.stderr.strip().splitlines()
     assert len(lines) == 1 and "beyond the stability bound" in lines[0]

@@ -666,11 +666,16 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=WAIT_S * 2)
 
 
-def test_cli_port_in_use_is_one_line_and_exit_2():
+def test_cli_port_in_use_is_one_line_and_exit_2(capsys, monkeypatch):
+    """The command's words and status, in this process (tests/cli_support.py); the
+    server's real processes are the tests above and below."""
+    from cli_support import in_process
+
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
         taken.bind(("127.0.0.1", 0))
         port = taken.getsockname()[1]
-        result = run_cli("--port", str(port))
+        result = in_process(capsys, monkeypatch, "device-server", "--port", str(port),
+                            check=False)
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and "already in use" in result.stderr
     assert result.stderr.startswith(f"hapticlab: error: --port = {port}:")

@@ -217,14 +217,18 @@ def test_odd_requests_get_a_sentence_change_nothing_and_log_no_error(served, cap
     assert not [r for r in caplog.records if r.levelname == "ERROR"]
 
 
-def test_view_options_without_view_are_refused_and_the_view_waits_the_hybrid_way():
+def test_view_options_without_view_are_refused_and_the_view_waits_the_hybrid_way(capsys,
+                                                                                monkeypatch):
+    """The refusal is the command's words and status, in this process (tests/cli_support.py);
+    the run with --view a real process (its loop and its server)."""
     import subprocess
     import sys
 
+    from cli_support import in_process
+
     cli = [sys.executable, "-m", "hapticlab.cli", "run",
            str(EXAMPLES / "wall_fast_current_filter.toml")]
-    refused = subprocess.run(cli + ["--port", "9000"], capture_output=True, text=True,
-                             timeout=120)
+    refused = in_process(capsys, monkeypatch, *cli[3:], "--port", "9000", check=False)
     assert refused.returncode == 2 and "add --view" in refused.stderr
     assert "Traceback" not in refused.stderr
     # with --view and no --wait, the loop sleeps then spins (a browser shares the machine)

@@ -24,6 +24,7 @@ import time
 
 import aiohttp
 import pytest
+from cli_support import in_process
 from view_support import (
     CLI,
     Served,
@@ -112,14 +113,17 @@ def assert_names(error: str, target: str, value, tunable: dict | None) -> None:
 
 
 # -- the command line's refusals -----------------------------------------------------
-def test_a_port_in_use_is_refused_before_the_device_is_touched(scenario, tmp_path):
+def test_a_port_in_use_is_refused_before_the_device_is_touched(scenario, tmp_path, capsys,
+                                                                monkeypatch):
+    """The command's words and status, in this process (tests/cli_support.py); the view's
+    real processes are this file's other tests."""
     record = tmp_path / "never.csv"
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        done = cli("run", scenario, "--view", "--port", port, "--record", record, "--json",
-                   "--duration", "5")
+        done = in_process(capsys, monkeypatch, "run", scenario, "--view", "--port", port,
+                          "--record", record, "--json", "--duration", "5", check=False)
     assert done.returncode == 2, done.stderr
     line = one_clear_line(done.stderr)
     assert str(port) in line and "in use" in line, line
@@ -152,12 +156,13 @@ def test_a_truncated_recording_is_served_with_a_warning(recording, tmp_path):
     assert scene["duration_s"] == pytest.approx(whole_rows["time_s"][-1], abs=1.5e-3)
 
 
-def test_a_port_in_use_is_refused_for_a_recording_too(recording):
+def test_a_port_in_use_is_refused_for_a_recording_too(recording, capsys, monkeypatch):
+    """In this process, as the test above."""
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        done = cli("view", recording, "--port", port, timeout=60)
+        done = in_process(capsys, monkeypatch, "view", recording, "--port", port, check=False)
     assert done.returncode == 2, done.stderr
     line = one_clear_line(done.stderr)
     assert str(port) in line and "in use" in line, line
