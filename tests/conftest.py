@@ -51,7 +51,8 @@ REALTIME_FILES = frozenset({
 #: load only makes their runs take longer. Those that bound a wall-clock time (the loop's
 #: zeroing within 0.5 s, a hung driver ended after 1 s, the watchdog's age, a jitter under
 #: 0.4 s), run over UDP or a serial link, or assert on warnings a late tick can add stay in
-#: the real-clock phase
+#: the real-clock phase. (The timing summary's test asserts its keys and relations that
+#: hold at any rate; the first tick's, a snapshot once start() has returned.)
 OFF_CLOCK_TESTS = frozenset({
     ("test_live_cli.py", "test_bad_input_gives_one_line_and_status_2"),
     ("test_live_cli.py", "test_an_unreachable_server_gives_one_line_and_status_2"),
@@ -73,6 +74,8 @@ OFF_CLOCK_TESTS = frozenset({
     ("test_live.py", "test_a_killed_loop_process_is_reported_as_a_fault"),
     ("test_live.py", "test_a_delayed_law_with_the_start_ramp_runs_live_as_offline"),
     ("test_live.py", "test_a_main_process_gone_during_the_start_leaves_no_traceback"),
+    ("test_live.py", "test_the_summary_reports_timing_with_its_keys"),
+    ("test_live.py", "test_start_returns_after_the_first_tick"),
     ("test_live_cli.py", "test_a_replayed_sim_recording_reproduces_the_run"),
     ("test_live_cli.py", "test_the_status_line_says_when_less_force_was_rendered"),
     ("test_live_hand.py", "test_every_declared_range_is_valid_and_holds_the_architectures_default"),
@@ -81,6 +84,18 @@ OFF_CLOCK_TESTS = frozenset({
     ("test_environment_view.py", "test_scene_objects_by_hand"),
     ("test_environment_view.py", "test_a_rows_object_state_reaches_the_view"),
 })
+
+
+#: files whose workers' tests (not ``realtime``) CI runs beside the real-clock phase, on
+#: every core but the last and at the lowest priority (.ci/run): a live loop takes the last
+#: core it may use (runtime/live.py, ``_default_cpu``), and these never run there, so the
+#: real-clock tests keep a core to themselves. What runs beside them are those that
+#: tolerate a starved core: loops on ``sim`` with no fault of timing (:data:`OFF_CLOCK_TESTS`)
+#: and pure functions, each waiting with bounds of 10 s or more (not test_live_cli.py: a
+#: device server of its own must answer a HELLO within 1 s). That phase left about 0.8 of
+#: the two cores idle (its loops sleep or wait on sockets and browsers), and these tests
+#: cost the workers about 50 s of CPU
+BESIDE_CLOCK_FILES = frozenset({"test_live.py"})
 
 
 #: the files whose tests compile in kernel caches of their own (a copy of the package, a
@@ -114,6 +129,24 @@ def pytest_collection_modifyitems(config, items):
         if (item.path.name in OWN_CACHE_FILES
                 or (item.path.name, item.originalname) in OWN_CACHE_TESTS):
             item.add_marker(pytest.mark.own_cache)
+
+
+@pytest.fixture(scope="session")
+def chromium():
+    """One headless Chromium for every browser test of a run (tests/view_support.py):
+    Playwright's start, the browser's launch and its close cost about 2.5 s each time, four
+    times in the real-clock phase. Each test opens pages of its own (``new_page`` makes a
+    fresh context: no cookie, storage or cache is shared), so only the browser's process
+    is common to them."""
+    sync_api = pytest.importorskip("playwright.sync_api")
+    from view_support import launch_chromium
+
+    with sync_api.sync_playwright() as p:
+        browser = launch_chromium(p)
+        try:
+            yield browser
+        finally:
+            browser.close()
 
 
 @pytest.fixture

@@ -24,3 +24,8 @@ def test_every_named_file_and_test_exists():
         assert test in _test_names(HERE / name), (name, test)
     # an off-clock test is one of a real-clock file's (elsewhere it means nothing)
     assert {name for name, _ in conftest.OFF_CLOCK_TESTS} <= conftest.REALTIME_FILES
+    # the files run beside the real-clock phase are real-clock files (.ci/run collects
+    # only their tests that are not realtime there, and the workers skip them)
+    assert conftest.BESIDE_CLOCK_FILES <= conftest.REALTIME_FILES
+    for name in conftest.BESIDE_CLOCK_FILES:
+        assert (HERE / name).is_file(), name
