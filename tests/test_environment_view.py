@@ -81,10 +81,10 @@ def _pixels_near(image: np.ndarray, rgb, tol=12) -> int:
     return int(np.count_nonzero(np.all(np.abs(image - np.array(rgb)) <= tol, axis=2)))
 
 
-def test_the_page_draws_every_kind(tmp_path):
+def test_the_page_draws_every_kind(tmp_path, chromium):
     pytest.importorskip("playwright")
-    from playwright.sync_api import expect, sync_playwright
-    from view_support import launch_chromium, serve_live
+    from playwright.sync_api import expect
+    from view_support import serve_live
 
     path = tmp_path / "objects.toml"
     path.write_text(textwrap.dedent(SCENE))
@@ -96,21 +96,19 @@ def test_the_page_draws_every_kind(tmp_path):
         kinds = [o["kind"] for o in served.scene()["objects"]]
         assert kinds == ["spring", "viscous", "friction-patch", "detents", "texture",
                          "virtual-mass", "button"]
-        with sync_playwright() as p:
-            browser = launch_chromium(p)
-            try:
-                page = browser.new_page(viewport={"width": 1280, "height": 900})
-                errors: list[str] = []
-                page.on("pageerror", lambda e: errors.append(str(e)))
-                page.goto(served.url)
-                expect(page.locator("#status")).to_have_text("connected", timeout=60e3)
-                page.wait_for_function(
-                    "() => Number(document.querySelector('#frame-count').textContent) > 5",
-                    timeout=60e3)
-                shot = np.asarray(Image.open(io.BytesIO(
-                    page.locator("#scene").screenshot())).convert("RGB"), float)
-            finally:
-                browser.close()
+        page = chromium.new_page(viewport={"width": 1280, "height": 900})
+        try:
+            errors: list[str] = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(served.url)
+            expect(page.locator("#status")).to_have_text("connected", timeout=60e3)
+            page.wait_for_function(
+                "() => Number(document.querySelector('#frame-count').textContent) > 5",
+                timeout=60e3)
+            shot = np.asarray(Image.open(io.BytesIO(
+                page.locator("#scene").screenshot())).convert("RGB"), float)
+        finally:
+            page.close()
         assert errors == []
         assert _pixels_near(shot, (165, 214, 167)) > 200  # the mass's 24 px block, at least
         # the friction patch's hatching over the panel's background
@@ -130,15 +128,15 @@ REGION = SCENE.replace('''objects = [
 ]''', '''objects = [ { type = "viscous", damping = 1.0, lower = 0.0, upper = 0.01 } ]''')
 
 
-def test_the_page_draws_a_region_where_the_row_puts_it(tmp_path):
+def test_the_page_draws_a_region_where_the_row_puts_it(tmp_path, chromium):
     """A live change moves the drawing: a recording whose scenario declares a viscous
     region [0, 10 mm] but whose rows say the loop renders it over [5, 30] mm (a live
     change, set_object(lower=0.005, upper=0.03)). The page must shade [5, 30] mm: x maps to
     ``(x - a) / (b - a) w`` over the PHANToM's travel +-150 mm widened by 6% each side
     (a = -0.168, b = 0.168 m; view.js's worldRange)."""
     pytest.importorskip("playwright")
-    from playwright.sync_api import expect, sync_playwright
-    from view_support import launch_chromium, serve_recording
+    from playwright.sync_api import expect
+    from view_support import serve_recording
 
     from hapticlab.runtime.live import live_layout
     from hapticlab.runtime.recording import RecordingWriter
@@ -167,22 +165,20 @@ def test_the_page_draws_a_region_where_the_row_puts_it(tmp_path):
         w.close({})
     served = serve_recording(path)
     try:
-        with sync_playwright() as p:
-            browser = launch_chromium(p)
-            try:
-                page = browser.new_page(viewport={"width": 1280, "height": 900})
-                errors: list[str] = []
-                page.on("pageerror", lambda e: errors.append(str(e)))
-                page.goto(served.url)
-                expect(page.locator("#status")).to_have_text("connected", timeout=60e3)
-                page.wait_for_function(
-                    "() => Number(document.querySelector('#frame-count').textContent) > 0",
-                    timeout=60e3)
-                page.wait_for_timeout(500)
-                shot = np.asarray(Image.open(io.BytesIO(
-                    page.locator("#scene").screenshot())).convert("RGB"), float)
-            finally:
-                browser.close()
+        page = chromium.new_page(viewport={"width": 1280, "height": 900})
+        try:
+            errors: list[str] = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(served.url)
+            expect(page.locator("#status")).to_have_text("connected", timeout=60e3)
+            page.wait_for_function(
+                "() => Number(document.querySelector('#frame-count').textContent) > 0",
+                timeout=60e3)
+            page.wait_for_timeout(500)
+            shot = np.asarray(Image.open(io.BytesIO(
+                page.locator("#scene").screenshot())).convert("RGB"), float)
+        finally:
+            page.close()
     finally:
         served.interrupt()
     assert errors == []

@@ -31,12 +31,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from playwright.sync_api import expect, sync_playwright
+from playwright.sync_api import expect
 from view_support import (
     CLI,
     Served,
     last_row,
-    launch_chromium,
     numba_env,
     read_csv_rows,
     scenario_toml,
@@ -80,13 +79,9 @@ def live(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def browser():
-    with sync_playwright() as p:
-        b = launch_chromium(p)
-        try:
-            yield b
-        finally:
-            b.close()
+def browser(chromium):
+    """The run's one Chromium (tests/conftest.py)."""
+    return chromium
 
 
 class Watch:

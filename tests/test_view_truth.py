@@ -21,9 +21,9 @@ import math
 import time
 
 import pytest
-from playwright.sync_api import expect, sync_playwright
+from playwright.sync_api import expect
 from test_view_drive import FORCE_PER_CURRENT, SCENARIO, STALL_FORCE_N
-from view_support import launch_chromium, read_csv_rows
+from view_support import read_csv_rows
 
 from hapticlab.runtime.live import LiveRun
 from hapticlab.runtime.safety import SafetyLimits
@@ -41,13 +41,9 @@ HOLD = SafetyLimits(max_missed=1_000_000)
 
 
 @pytest.fixture(scope="module")
-def browser():
-    with sync_playwright() as p:
-        b = launch_chromium(p)
-        try:
-            yield b
-        finally:
-            b.close()
+def browser(chromium):
+    """The run's one Chromium (tests/conftest.py)."""
+    return chromium
 
 
 def open_page(browser, url):
