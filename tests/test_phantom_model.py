@@ -482,12 +482,15 @@ def test_wrong_number_of_joints_is_refused(phantom):
         ArticulatedDevice(name="x", mechanism=phantom.mechanism, joints=phantom.joints[:2])
 
 
-def test_one_dof_path_refuses_the_three_joint_device_in_one_line():
+def test_one_dof_path_refuses_the_three_joint_device_in_one_line(capsys, monkeypatch):
     """A path that takes 1-DoF devices only (the exact stability bound) stops with one line
     and status 2 when named the n-joint preset (``simulate`` takes it since the task-space
-    path: tests/test_phantom_plane.py)."""
-    run = subprocess.run([sys.executable, "-m", "hapticlab.cli", "stability", "--device",
-                          "phantom-premium-1.5"], capture_output=True, text=True, timeout=600)
+    path: tests/test_phantom_plane.py). The command's words and status, in this process
+    (tests/cli_support.py)."""
+    from cli_support import in_process
+
+    run = in_process(capsys, monkeypatch, "stability", "--device", "phantom-premium-1.5",
+                     check=False)
     assert run.returncode == 2, run.stderr
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and "has 3 joints" in lines[0] and "hapticlab presets" in lines[0]

@@ -325,15 +325,18 @@ def test_binary_and_missing_files(tmp_path):
         read_recording(tmp_path / "missing.csv")
 
 
-def test_export_command(tmp_path):
+def test_export_command(tmp_path, capsys, monkeypatch):
+    """The export a real process; its refusal the same command's words, in this process
+    (tests/cli_support.py)."""
+    from cli_support import in_process
+
     path = _written(tmp_path, [np.zeros((3, len(COLUMNS)))])
     out = tmp_path / "r.mat"
     run = subprocess.run([sys.executable, "-m", "hapticlab", "export",
                           str(path), str(out)], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert "3 rows" in run.stdout and out.exists()
-    bad = subprocess.run([sys.executable, "-m", "hapticlab", "export",
-                          str(path), str(tmp_path / "r.txt")], capture_output=True, text=True)
+    bad = in_process(capsys, monkeypatch, "export", path, tmp_path / "r.txt", check=False)
     assert bad.returncode == 2
     assert bad.stderr.strip().count("\n") == 0 and "must end in .mat" in bad.stderr
 

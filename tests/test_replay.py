@@ -237,19 +237,23 @@ def _cli(*args):
                           capture_output=True, text=True)
 
 
-def test_replay_command(tmp_path, sim_run):
+def test_replay_command(tmp_path, sim_run, capsys, monkeypatch):
+    """The --json run a real process (its stdout the document); the text and the refusal
+    are the same command's words, in this process (tests/cli_support.py)."""
+    from cli_support import in_process
+
     columns, table = _rows(sim_run)
     path = _write(tmp_path / "run.csv", columns, table, _meta(tmp_path))
     run = _cli(str(path), "--json")
     assert run.returncode == 0, run.stderr
     out = json.loads(run.stdout)
     assert out["max_position_difference_m"] <= 1e-12 and out["warnings"] == []
-    text = _cli(str(path))
+    text = in_process(capsys, monkeypatch, "replay", path, check=False)
     assert text.returncode == 0
     assert "ticks: 1200" in text.stdout and "max_position_difference_m: " in text.stdout
 
     bad = tmp_path / "bad.csv"
     bad.write_text("time,value\n")
-    run = _cli(str(bad))
+    run = in_process(capsys, monkeypatch, "replay", bad, check=False)
     assert run.returncode == 2
     assert run.stderr.startswith("hapticlab: error:") and run.stderr.count("\n") == 1
