@@ -51,8 +51,12 @@ REALTIME_FILES = frozenset({
 #: load only makes their runs take longer. Those that bound a wall-clock time (the loop's
 #: zeroing within 0.5 s, a hung driver ended after 1 s, the watchdog's age, a jitter under
 #: 0.4 s), run over UDP or a serial link, or assert on warnings a late tick can add stay in
-#: the real-clock phase. (The timing summary's test asserts its keys and relations that
-#: hold at any rate; the first tick's, a snapshot once start() has returned.)
+#: the real-clock phase, and so do those that send a running loop a request (a scene or
+#: gain change, an emergency stop, a cleared fault, a refused change) that must reach it
+#: before its short run ends: on a starved core the loop ran out its last 700 ticks before
+#: the test's process sent the change (test_a_gain_change_is_ramped_never_stepped, beside
+#: the real-clock phase at nice 19). (The timing summary's test asserts its keys and
+#: relations that hold at any rate.)
 OFF_CLOCK_TESTS = frozenset({
     ("test_live_cli.py", "test_bad_input_gives_one_line_and_status_2"),
     ("test_live_cli.py", "test_an_unreachable_server_gives_one_line_and_status_2"),
@@ -64,18 +68,11 @@ OFF_CLOCK_TESTS = frozenset({
     ("test_live.py", "test_live_sim_follows_the_offline_engine_exactly"),
     ("test_live.py", "test_force_ramps_up_on_start_as_t_over_ramp_time"),
     ("test_live.py", "test_nan_in_the_force_sensor_faults_and_zeroes"),
-    ("test_live.py", "test_emergency_stop_from_another_thread"),
-    ("test_live.py", "test_a_stiffness_change_is_ramped_never_stepped"),
-    ("test_live.py", "test_scene_changes_are_validated_before_they_reach_the_loop"),
-    ("test_live.py", "test_a_gain_change_is_ramped_never_stepped"),
     ("test_live.py", "test_a_driver_failure_is_a_logged_fault_and_zero_force"),
-    ("test_live.py", "test_an_emergency_stop_together_with_stop_is_always_logged"),
-    ("test_live.py", "test_a_fault_from_one_nan_reading_can_be_cleared"),
     ("test_live.py", "test_a_killed_loop_process_is_reported_as_a_fault"),
     ("test_live.py", "test_a_delayed_law_with_the_start_ramp_runs_live_as_offline"),
     ("test_live.py", "test_a_main_process_gone_during_the_start_leaves_no_traceback"),
     ("test_live.py", "test_the_summary_reports_timing_with_its_keys"),
-    ("test_live.py", "test_start_returns_after_the_first_tick"),
     ("test_live_cli.py", "test_a_replayed_sim_recording_reproduces_the_run"),
     ("test_live_cli.py", "test_the_status_line_says_when_less_force_was_rendered"),
     ("test_live_hand.py", "test_every_declared_range_is_valid_and_holds_the_architectures_default"),
@@ -94,7 +91,7 @@ OFF_CLOCK_TESTS = frozenset({
 #: and pure functions, each waiting with bounds of 10 s or more (not test_live_cli.py: a
 #: device server of its own must answer a HELLO within 1 s). That phase left about 0.8 of
 #: the two cores idle (its loops sleep or wait on sockets and browsers), and these tests
-#: cost the workers about 50 s of CPU
+#: cost the workers about 30 s of CPU
 BESIDE_CLOCK_FILES = frozenset({"test_live.py"})
 
 
