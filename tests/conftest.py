@@ -42,7 +42,21 @@ REALTIME_FILES = frozenset({
 })
 #: the tests of those files that run no loop against the real clock (refusals before a
 #: start, pure functions, a loop that never starts ticking): they run on the workers, where
-#: the real-clock phase's one process would spend ~40 s on them
+#: the real-clock phase's one process would spend ~40 s on them.
+#: So do the tests whose loop runs on ``sim`` (or a driver wrapping it, tests/live_drivers.py)
+#: with no fault of timing (``max_missed`` 1e6) and asserts nothing of the clock: the
+#: simulated plant advances one period per tick whatever the wall clock does, a late tick
+#: changes no figure (runtime/safety.py, rule 5; the start ramp and a scene's or a gain's
+#: ramp count ticks, not seconds), and each waits on a tick with a 60 s bound. A worker's
+#: load only makes their runs take longer. Those that bound a wall-clock time (the loop's
+#: zeroing within 0.5 s, a hung driver ended after 1 s, the watchdog's age, a jitter under
+#: 0.4 s), run over UDP or a serial link, or assert on warnings a late tick can add stay in
+#: the real-clock phase, and so do those that send a running loop a request (a scene or
+#: gain change, an emergency stop, a cleared fault, a refused change) that must reach it
+#: before its short run ends: on a starved core the loop ran out its last 700 ticks before
+#: the test's process sent the change (test_a_gain_change_is_ramped_never_stepped, beside
+#: the real-clock phase at nice 19). (The timing summary's test asserts its keys and
+#: relations that hold at any rate.)
 OFF_CLOCK_TESTS = frozenset({
     ("test_live_cli.py", "test_bad_input_gives_one_line_and_status_2"),
     ("test_live_cli.py", "test_an_unreachable_server_gives_one_line_and_status_2"),
@@ -51,12 +65,34 @@ OFF_CLOCK_TESTS = frozenset({
     ("test_live.py", "test_pf_exiting_in_the_flags_says_exiting_before_the_zombie"),
     ("test_live.py", "test_a_process_is_seen_exiting_as_a_zombie_and_once_reaped"),
     ("test_live.py", "test_the_api_refuses_calls_out_of_order"),
+    ("test_live.py", "test_live_sim_follows_the_offline_engine_exactly"),
+    ("test_live.py", "test_force_ramps_up_on_start_as_t_over_ramp_time"),
+    ("test_live.py", "test_nan_in_the_force_sensor_faults_and_zeroes"),
+    ("test_live.py", "test_a_driver_failure_is_a_logged_fault_and_zero_force"),
+    ("test_live.py", "test_a_killed_loop_process_is_reported_as_a_fault"),
+    ("test_live.py", "test_a_delayed_law_with_the_start_ramp_runs_live_as_offline"),
+    ("test_live.py", "test_a_main_process_gone_during_the_start_leaves_no_traceback"),
+    ("test_live.py", "test_the_summary_reports_timing_with_its_keys"),
+    ("test_live_cli.py", "test_a_replayed_sim_recording_reproduces_the_run"),
+    ("test_live_cli.py", "test_the_status_line_says_when_less_force_was_rendered"),
     ("test_live_hand.py", "test_every_declared_range_is_valid_and_holds_the_architectures_default"),
     ("test_view_drive.py", "test_the_drives_figures_are_the_listings"),
     ("test_view_drive.py", "test_each_limit_is_flagged_at_its_bound_and_not_inside"),
     ("test_environment_view.py", "test_scene_objects_by_hand"),
     ("test_environment_view.py", "test_a_rows_object_state_reaches_the_view"),
 })
+
+
+#: files whose workers' tests (not ``realtime``) CI runs beside the real-clock phase, on
+#: every core but the last and at the lowest priority (.ci/run): a live loop takes the last
+#: core it may use (runtime/live.py, ``_default_cpu``), and these never run there, so the
+#: real-clock tests keep a core to themselves. What runs beside them are those that
+#: tolerate a starved core: loops on ``sim`` with no fault of timing (:data:`OFF_CLOCK_TESTS`)
+#: and pure functions, each waiting with bounds of 10 s or more (not test_live_cli.py: a
+#: device server of its own must answer a HELLO within 1 s). That phase left about 0.8 of
+#: the two cores idle (its loops sleep or wait on sockets and browsers), and these tests
+#: cost the workers about 30 s of CPU
+BESIDE_CLOCK_FILES = frozenset({"test_live.py"})
 
 
 #: the files whose tests compile in kernel caches of their own (a copy of the package, a
@@ -90,6 +126,24 @@ def pytest_collection_modifyitems(config, items):
         if (item.path.name in OWN_CACHE_FILES
                 or (item.path.name, item.originalname) in OWN_CACHE_TESTS):
             item.add_marker(pytest.mark.own_cache)
+
+
+@pytest.fixture(scope="session")
+def chromium():
+    """One headless Chromium for every browser test of a run (tests/view_support.py):
+    Playwright's start, the browser's launch and its close cost about 2.5 s each time, four
+    times in the real-clock phase. Each test opens pages of its own (``new_page`` makes a
+    fresh context: no cookie, storage or cache is shared), so only the browser's process
+    is common to them."""
+    sync_api = pytest.importorskip("playwright.sync_api")
+    from view_support import launch_chromium
+
+    with sync_api.sync_playwright() as p:
+        browser = launch_chromium(p)
+        try:
+            yield browser
+        finally:
+            browser.close()
 
 
 @pytest.fixture
