@@ -435,8 +435,8 @@ def test_the_recording_view_scrubs_to_a_time_and_shows_that_ticks_values(browser
         # the same doubles: the CSV's %.17g and the page's data-value both read back exactly
         assert data_value(page, "#readout-position") == rows["measured_position_m"][k]
         assert data_value(page, "#readout-force") == rows["measured_force_N"][k]
-        # asked of the device: the law's force under the safety envelope (below 1 where
-        # a late tick restarted the ramp, which a loaded machine makes), and the law's
+        # asked of the device: the law's force under the safety envelope (below 1 on the
+        # start ramp, or after a cleared fault, runtime/safety.py's item 7), and the law's
         # own force beside it where they differ
         asked = law[k] * rows["force_scale"][k]
         assert data_value(page, "#readout-force-asked") == asked
