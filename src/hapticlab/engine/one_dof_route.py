@@ -49,8 +49,9 @@ from ..device.sensors import CURRENT, FORCE, MEASUREMENT, POSITION, TIME, VELOCI
 from ..environment import environment_forces
 from ..environment.plane import PLANE_ROW
 from ..layout import Layout
-from ..operator import ForceOperator, HandOperator, TaskSpaceHand
+from ..operator import ForceOperator, HandOperator
 from .articulated_batch import run_setups
+from .articulated_hand import task_hand  # noqa: F401 (importable from here, as before)
 from .articulated_setup import ArticulatedSetup, articulated_setup
 from .articulated_tick import JOINT_LOG, TASK_LOG
 from .batch import BatchResult, check_batch
@@ -126,15 +127,6 @@ def _output_layout(internal_signals: tuple[str, ...]):
     ~0.15 ms to make)."""
     return task_output_layout(tuple((name, (), "the 1-DoF law's internal signal")
                                     for name in internal_signals)).sized(n=1)
-
-
-def task_hand(operator: HandOperator | ForceOperator) -> TaskSpaceHand:
-    """The 1-DoF operator as a one-axis :class:`TaskSpaceHand` (the module's docstring)."""
-    if operator.kind == "hand":
-        return TaskSpaceHand(force=(0.0,), anchor=(operator.motion,),
-                             stiffness=(float(operator.stiffness),),
-                             damping=(float(operator.damping),))
-    return TaskSpaceHand(force=(operator.force,))
 
 
 def one_dof_setup(device: Device, controller: Controller,

@@ -5,7 +5,7 @@ stepped by its own compiled period (:mod:`hapticlab.engine.articulated_period`):
 1-DoF device as one joint, the motor shaft ``q`` with the slider ``x = f(0) + J q =
 P q`` (:func:`hapticlab.device.as_articulated.as_articulated`), the scenario's hand as
 a one-axis :class:`~hapticlab.operator.TaskSpaceHand`
-(:func:`hapticlab.engine.one_dof_route.task_hand`), the joint's exact model
+(:func:`hapticlab.engine.articulated_hand.task_hand`), the joint's exact model
 (:func:`hapticlab.engine.articulated_exact.exact_coefficients`), its sensors in joint
 units (:mod:`hapticlab.device.joint_sensors`). Two compiled calls a tick:
 :meth:`SimDevice.sense` at ``t_k`` (:func:`~hapticlab.engine.articulated_period.
@@ -29,7 +29,7 @@ hand's force ``K (x_h - x) + B (xdot_h - v)`` against ``F_ref - k x - b v``).
 
 **The hand.** On the exact path the hand's stiffness and damping are in the joint's
 model, and only the held torque is an input, on the sub-step grid
-(:func:`hapticlab.engine.articulated_setup.held_torque_grid`)::
+(:func:`hapticlab.engine.articulated_hand.held_torque_grid`)::
 
     tau[g] = J^T (force[g] + K (anchor[g] - f(0)) + B anchor'[g])
 
@@ -72,10 +72,8 @@ from ..device.joint_sensors import draws_noise, force_sensor_parameters, joint_s
 from ..device.sensors import RAW_CURRENT, RAW_FORCE, RAW_POSITION, RAW_SIZE
 from ..engine import articulated_plant as ap
 from ..engine.articulated_exact import exact_coefficients, resolve_method
-from ..engine.articulated_period import period_step_exact, sense_tick_exact
-from ..engine.articulated_setup import hand_tables, held_torque_grid
-from ..engine.articulated_tick import HAND_MOTION, HAND_ROWS
-from ..engine.one_dof_route import task_hand
+from ..engine.articulated_hand import hand_tables, held_torque_grid, task_hand
+from ..engine.articulated_period import HAND_MOTION, HAND_ROWS, period_step_exact, sense_tick_exact
 from ..engine.setup import check_initial_position
 from ..errors import ParameterError
 from ..operator import ForceOperator, HandOperator
@@ -205,7 +203,7 @@ class SimDevice:
         h = self.period / self.n_sub
         count = self.block * self.n_sub + 1
         t = (first_tick * self.n_sub + np.arange(count)) * h
-        # the offline set-up's evaluation of the hand (articulated_setup.hand_tables), by
+        # the offline set-up's evaluation of the hand (articulated_hand.hand_tables), by
         # blocks: the same numbers as its whole grid, so that a live sim run replays to
         # the bit
         grid = hand_motion_block(self.hand, count, h, first_tick * self.n_sub)
