@@ -26,6 +26,7 @@ import math
 import os
 import secrets
 import shutil
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -118,10 +119,13 @@ def one_dof_scenario(path: Path, command: str):
     loop, the 1-DoF analyses): an n-joint one is refused in one line that names the file,
     its device and the commands that take it (it would otherwise end in a traceback)."""
     from ..scenario import load_scenario
-    from ..scenario_articulated import ArticulatedScenario
 
     scenario = load_scenario(path)
-    if isinstance(scenario, ArticulatedScenario):
+    # an n-joint scenario was loaded by hapticlab.scenario_articulated: where that module
+    # was never imported, this is a 1-DoF one (importing it to ask costs 0.9 s: the
+    # n-joint plant's kernels, which a 1-DoF command never runs)
+    articulated = sys.modules.get("hapticlab.scenario_articulated")
+    if articulated is not None and isinstance(scenario, articulated.ArticulatedScenario):
         raise HapticlabError(
             f"{path}: an n-joint scenario (device {scenario.device.name!r}, "
             f"{scenario.device.dof} joints) is not allowed here: `hapticlab {command}` "
