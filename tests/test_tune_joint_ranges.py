@@ -6,10 +6,11 @@
    controllers/friction_compensation.py) carried to the joint: a damping times P^2, a
    force times P, a speed over P.
 2. On the PHANToM and the five-bar each joint's range is the 1-DoF rule in that
-   joint's units, written here from the preset's own joint data: viscous 0 to 1.5 (b_j + d_m,j n_r,j^2), Coulomb
-   0 to max(3 tau_c,j, 1 N x l_j), the band 0.1 to 50 mm/s over l_j (log), l_j = |J(0)
-   e_j|; a value the scene sets outside a joint's range widens that joint's only. (The
-   PHANToM's Coulomb ranges end at the floor; item 1's 2 N ball screw is past it.)
+   joint's units, written here from the preset's own joint data: viscous 0 to 1.5 (b_j +
+   d_m,j n_r,j^2), Coulomb 0 to max(3 tau_c,j, 1 N x l_j), the band 0.1 to 50 mm/s over
+   l_j (log), l_j = |J(0) e_j|; a value the scene sets outside a joint's range widens
+   that joint's only. (The PHANToM's Coulomb ranges end at the floor; item 1's 2 N ball
+   screw is past it.)
 3. ``hapticlab tune`` with a bare per-joint path searches that joint's range.
 """
 

@@ -55,6 +55,7 @@ import dataclasses
 import itertools
 import math
 import re
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -236,9 +237,13 @@ def sweep_from_dict(data: dict, base_dir: Path | None = None, source: str = "") 
 
 def _articulated_dof(scenario) -> int:
     """The joints of an n-joint base scenario, 0 for a 1-DoF one."""
-    from ..scenario_articulated import ArticulatedScenario
-
-    return scenario.device.dof if isinstance(scenario, ArticulatedScenario) else 0
+    # an n-joint scenario was made by hapticlab.scenario_articulated: where that module was
+    # never imported, this is a 1-DoF one (as cli.common.one_dof_scenario asks: importing
+    # it to ask loads the n-joint engine, which a 1-DoF sweep never runs)
+    articulated = sys.modules.get("hapticlab.scenario_articulated")
+    if articulated is not None and isinstance(scenario, articulated.ArticulatedScenario):
+        return scenario.device.dof
+    return 0
 
 
 def _resolved(axis: Axis, base: dict, scenario=None) -> Axis:

@@ -9,9 +9,10 @@ scenario as a sweep's axis names it (:mod:`hapticlab.sweep.spec`: a joint's
 ``operator.force.1``, ``controller.viscous_compensation.1`` even where the file leaves
 that list to the law's default), searched in ``[LOW, HIGH]`` (log-uniform with
 ``:log``) by the search of :mod:`.search`. A bare ``--parameter PATH`` takes the range
-the law declares for that field, or for that joint's entry of a per-joint field (:func:`hapticlab.controllers.task_law.task_tunables`,
-as the 1-DoF tuner takes :func:`hapticlab.tunables.scene_tunables`': the declared
-range widened to take in the scenario's own value); a path with no declared range is
+the law declares for that field, or for that joint's entry of a per-joint field
+(:func:`hapticlab.controllers.task_law.task_tunables`, as the 1-DoF tuner takes
+:func:`hapticlab.tunables.scene_tunables`': the declared range widened to take in the
+scenario's own value); a path with no declared range is
 refused in one line that lists the declared ones. Each trial is the scenario with the
 trial's values, run through the n-joint batch
 (:mod:`hapticlab.engine.articulated_batch`, ``batch`` trials at a time) and measured by
