@@ -44,7 +44,9 @@ REALTIME_FILES = frozenset({
 #: start, pure functions, a loop that never starts ticking): they run on the workers, where
 #: the real-clock phase's one process would spend ~40 s on them.
 #: So do the tests whose loop runs on ``sim`` (or a driver wrapping it, tests/live_drivers.py)
-#: with no fault of timing (``max_missed`` 1e6) and asserts nothing of the clock: the
+#: with no fault of timing (``max_missed`` 1e6; two keep the default 20 and assert nothing
+#: a missed-deadline fault would change: the timing summary's keys, a start that returns
+#: after the first tick) and asserts nothing of the clock: the
 #: simulated plant advances one period per tick whatever the wall clock does, a late tick
 #: changes no figure (runtime/safety.py, rule 5; the start ramp and a scene's or a gain's
 #: ramp count ticks, not seconds), and each waits on a tick with a 60 s bound. A worker's

@@ -353,7 +353,17 @@ def _benchmark_command(block: Block) -> list[str]:
 HELP_PROBE = """\
 import contextlib, io, json, os, runpy, sys, traceback
 found = {}
+# each script as in a process of its own: the path as python SCRIPT makes it, and no
+# module of the repository's bench/ or tests/ left from the script before (an import the
+# script's own path would not find must fail here as it would there); hapticlab and the
+# libraries, installed, stay loaded
+path0 = [p for p in sys.path if p not in ("", os.getcwd())]  # python -c's own entry
+mine = tuple(os.path.abspath(d) + os.sep for d in ("bench", "tests"))
 for script in json.loads(sys.argv[1]):
+    sys.path[:] = path0
+    for name, module in list(sys.modules.items()):
+        if os.path.abspath(getattr(module, "__file__", None) or "/").startswith(mine):
+            del sys.modules[name]
     out, err = io.StringIO(), io.StringIO()
     sys.argv = [script, "--help"]
     sys.path.insert(0, os.path.dirname(os.path.abspath(script)))
@@ -366,7 +376,6 @@ for script in json.loads(sys.argv[1]):
         except BaseException:
             traceback.print_exc()
             code = 1
-    sys.path.pop(0)
     found[script] = [code, out.getvalue(), err.getvalue()]
 print(json.dumps(found))
 """

@@ -11,7 +11,8 @@
    l_j (log), l_j = |J(0) e_j|; a value the scene sets outside a joint's range widens
    that joint's only. (The PHANToM's Coulomb ranges end at the floor; item 1's 2 N ball
    screw is past it.)
-3. ``hapticlab tune`` with a bare per-joint path searches that joint's range.
+3. ``hapticlab tune`` with a bare per-joint path searches that joint's range; an index
+   past the last joint is one line naming the indices allowed.
 """
 
 from __future__ import annotations
@@ -133,3 +134,20 @@ def test_tune_searches_a_bare_joints_range(tmp_path, capsys):
         "lower": lower, "upper": upper, "scale": scale, "declared": True}
     assert all(lower <= t["parameters"]["controller.coulomb_compensation.2"] <= upper
                for t in out["trials"])
+
+
+@pytest.mark.parametrize("index", ["3", "7"])
+def test_a_bare_joint_past_the_last_is_one_line_naming_the_indices(tmp_path, capsys, index):
+    text = (EXAMPLES / "phantom_plane.toml").read_text()
+    text = text.replace('architecture = "open-loop-impedance"',
+                        'architecture = "friction-compensated-impedance"')
+    text = text.replace("back_emf_compensation = false\n", "")
+    path = tmp_path / "phantom.toml"
+    path.write_text(text)
+    code = main(["tune", str(path), "--parameter", f"controller.viscous_compensation.{index}",
+                 "--objective", "max-current", "--budget", "2", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert err[0].endswith(
+        f"--parameter = 'controller.viscous_compensation.{index}': index {index} is not "
+        "allowed: controller.viscous_compensation has one entry per joint, indices 0..2")

@@ -7,7 +7,7 @@ module while it collects, so the two workers compiled the same kernels side by s
 every ``hapticlab`` subprocess a test started before a worker had written them compiled
 them a third time. Measured on this project's 2-core machine (load ~17, user CPU): a
 cold ``pytest --collect-only`` 109 s, a warm one 10.4 s; of the 109 s, importing
-``hapticlab.engine.articulated_plant`` alone takes 66 s.
+``hapticlab.engine.articulated_plant`` alone took 66 s (when its functions were eager).
 
 ``python tests/warm_kernels.py SHARE`` imports the modules of one share, so that two
 processes fill the cache side by side without compiling the same kernel twice:
@@ -16,7 +16,12 @@ processes fill the cache side by side without compiling the same kernel twice:
 * ``rest``: every other module of the package;
 * ``all``: both, in one process.
 
-A kernel compiled lazily (on its first call, for the types of that call) is compiled by
+The n-joint plant's functions are compiled on first use for their declared signature
+(``articulated_plant._deferred``: its import compiles nothing, so that a live process
+loads only what it runs): each share compiles every such function of its modules too
+(:func:`compile_deferred`), else every worker compiled the plant on its own at its first
+n-joint run (~53 s of CPU cold; the reviewer's measurement, issue 20 tranche 9). A
+kernel compiled lazily (on its first call, for the types of that call) is compiled by
 the first test that calls it, as before. Nothing is asserted here: the tests run on the
 cache this fills exactly as on one they fill themselves (numba keys each kernel by the
 package's sources, ``hapticlab._numba_cache``).
@@ -111,12 +116,26 @@ def modules(share: str) -> list[str]:
                      "articulated, rest, all")
 
 
+def compile_deferred(module) -> int:
+    """Compile (or load from the cache) each function of ``module`` whose compile waits for
+    its first use (``deferred_signature``, ``articulated_plant._deferred``), for that
+    signature; the number compiled."""
+    count = 0
+    for obj in list(vars(module).values()):
+        signature = getattr(obj, "deferred_signature", None)
+        if signature is not None and getattr(obj, "_can_compile", False):
+            obj.compile(signature)
+            obj.disable_compile()
+            count += 1
+    return count
+
+
 def main(argv: list[str]) -> int:
     if len(argv) != 1:
         print("usage: python tests/warm_kernels.py articulated|rest|all", file=sys.stderr)
         return 2
     for name in modules(argv[0]):
-        importlib.import_module(name)
+        compile_deferred(importlib.import_module(name))
     return 0
 
 

@@ -56,8 +56,13 @@ was, so that taking hold does not jump, and giving the hand back does not either
 (:meth:`SimDevice._give_back`).
 
 The hand's held torque (on the sub-step grid), its motion (at the ticks) and the
-sensors' noise are made ahead in blocks (``block_s``, default 60 s), outside the
-per-tick path; the noise is drawn from the
+sensors' noise are made ahead in blocks (``block_s``, default 0.25 s), outside the
+per-tick path except for the tick that starts a block. That tick pays for the whole
+block, so a block is kept short: a 60 s block took 23-30 ms at a load of 5 on this
+project's 2-core machine, more than the default 20 consecutive missed periods that fault
+a live run (the review of issue 20, tranche 9); a block's numbers are the same whatever
+its length (tests/test_live_n_joint.py runs 0.7 s blocks against the offline run, to
+the bit). The noise is drawn from the
 scenario's seed in the engine's order (a tick's row: the joint's current, then the F/T
 axis's force), so the draws match an offline run's.
 """
@@ -107,7 +112,7 @@ class SimDevice:
 
     def __init__(self, device: Device, operator: HandOperator | ForceOperator, period: float,
                  substeps: int = 10, seed: int = 0, initial_position: float = 0.0,
-                 block_s: float = 60.0, delay: int = 0) -> None:
+                 block_s: float = 0.25, delay: int = 0) -> None:
         check_initial_position(device, initial_position)
         self.device = device
         self.operator = operator

@@ -162,6 +162,13 @@ def declared_parameters(law, parameters) -> list[Parameter]:
         if p.lower is not None:
             out.append(p)
             continue
+        head, _, index = p.target.rpartition(".")
+        joints = [t for t in ranges if t.rpartition(".")[0] == head] if head else []
+        if p.target not in ranges and joints and f"{head}.0" in joints:
+            # a per-joint field's entry past its joints (task_tunables names them 0..n-1)
+            raise HapticlabError(
+                f"--parameter = {p.target!r}: index {index} is not allowed: {head} has one "
+                f"entry per joint, indices 0..{len(joints) - 1}")
         if p.target not in ranges:
             listed = ", ".join(
                 f"{target} ({lo:.6g} to {hi:.6g}"
