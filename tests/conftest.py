@@ -95,6 +95,14 @@ OFF_CLOCK_TESTS = frozenset({
 #: the two cores idle (its loops sleep or wait on sockets and browsers), and these tests
 #: cost the workers about 30 s of CPU
 BESIDE_CLOCK_FILES = frozenset({"test_live.py"})
+#: workers' files of computation alone (no process, socket, clock, sleep or cluster:
+#: tests/test_ci_lists.py reads each for them) that run beside the real-clock phase too,
+#: on the same terms, where its idle core takes them off the workers' two: about 45 s of
+#: the workers' time (a warm run's durations, issue 20 tranche 9)
+BESIDE_WORKER_FILES = frozenset({
+    "test_margins_grid.py", "test_task_closed_loop_impedance.py", "test_simulated_bound.py",
+    "test_signals.py", "test_environment_objects.py", "test_tune.py",
+})
 
 
 #: the files whose tests compile in kernel caches of their own (a copy of the package, a

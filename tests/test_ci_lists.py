@@ -29,3 +29,20 @@ def test_every_named_file_and_test_exists():
     assert conftest.BESIDE_CLOCK_FILES <= conftest.REALTIME_FILES
     for name in conftest.BESIDE_CLOCK_FILES:
         assert (HERE / name).is_file(), name
+
+
+#: what a file beside the real-clock phase at the lowest priority must not use: a process,
+#: a socket, the clock, a sleep, a cluster (a starved core would stretch any of them), nor
+#: the in-process command runner (commands may start a loop)
+BESIDE_WORKER_FORBIDDEN = ("subprocess", "Popen", "socket", "sleep", "perf_counter",
+                           "time.time", "monotonic", "LocalCluster", "Client(",
+                           "in_process", "cli import main", "runtime")
+
+
+def test_the_workers_files_beside_the_clock_compute_only():
+    assert not conftest.BESIDE_WORKER_FILES & (conftest.REALTIME_FILES
+                                               | conftest.OWN_CACHE_FILES)
+    for name in conftest.BESIDE_WORKER_FILES:
+        text = (HERE / name).read_text()
+        used = [word for word in BESIDE_WORKER_FORBIDDEN if word in text]
+        assert not used, (name, used)
