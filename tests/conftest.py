@@ -97,11 +97,13 @@ OFF_CLOCK_TESTS = frozenset({
 BESIDE_CLOCK_FILES = frozenset({"test_live.py"})
 #: workers' files of computation alone (no process, socket, clock, sleep or cluster:
 #: tests/test_ci_lists.py reads each for them) that run beside the real-clock phase too,
-#: on the same terms, where its idle core takes them off the workers' two: about 45 s of
-#: the workers' time (a warm run's durations, issue 20 tranche 9)
+#: on the same terms, where its idle core takes them off the workers' two: about 75 s of
+#: the workers' time (a warm run's durations, issue 20 tranche 9; the beside job, 45 s of
+#: them then, ended 58 s before the real-clock phase)
 BESIDE_WORKER_FILES = frozenset({
     "test_margins_grid.py", "test_task_closed_loop_impedance.py", "test_simulated_bound.py",
-    "test_signals.py", "test_environment_objects.py", "test_tune.py",
+    "test_signals.py", "test_environment_objects.py", "test_tune.py", "test_plots.py",
+    "test_articulated_plant.py", "test_tune_zwidth.py",
 })
 
 
