@@ -83,7 +83,6 @@ def _pixels_near(image: np.ndarray, rgb, tol=12) -> int:
 
 def test_the_page_draws_every_kind(tmp_path, chromium):
     pytest.importorskip("playwright")
-    from playwright.sync_api import expect
     from view_support import serve_live
 
     path = tmp_path / "objects.toml"
@@ -96,25 +95,36 @@ def test_the_page_draws_every_kind(tmp_path, chromium):
         kinds = [o["kind"] for o in served.scene()["objects"]]
         assert kinds == ["spring", "viscous", "friction-patch", "detents", "texture",
                          "virtual-mass", "button"]
-        page = chromium.new_page(viewport={"width": 1280, "height": 900})
-        try:
-            errors: list[str] = []
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.goto(served.url)
-            expect(page.locator("#status")).to_have_text("connected", timeout=60e3)
-            page.wait_for_function(
-                "() => Number(document.querySelector('#frame-count').textContent) > 5",
-                timeout=60e3)
-            shot = np.asarray(Image.open(io.BytesIO(
-                page.locator("#scene").screenshot())).convert("RGB"), float)
-        finally:
-            page.close()
+        shot, errors = _scene_shot(chromium, served.url, frames=5)
         assert errors == []
         assert _pixels_near(shot, (165, 214, 167)) > 200  # the mass's 24 px block, at least
         # the friction patch's hatching over the panel's background
         assert _pixels_near(shot, (255, 183, 77), tol=120) > 50
     finally:
         served.interrupt()
+
+
+def _scene_shot(chromium, url, frames, settle_ms=0):
+    """The page at ``url`` connected and past ``frames`` frames (then ``settle_ms`` more):
+    its scene panel as an RGB float array, and the page's errors meanwhile."""
+    from playwright.sync_api import expect
+
+    page = chromium.new_page(viewport={"width": 1280, "height": 900})
+    try:
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(url)
+        expect(page.locator("#status")).to_have_text("connected", timeout=60e3)
+        page.wait_for_function(
+            "n => Number(document.querySelector('#frame-count').textContent) > n",
+            arg=frames, timeout=60e3)
+        if settle_ms:
+            page.wait_for_timeout(settle_ms)
+        shot = np.asarray(Image.open(io.BytesIO(
+            page.locator("#scene").screenshot())).convert("RGB"), float)
+    finally:
+        page.close()
+    return shot, errors
 
 
 REGION = SCENE.replace('''objects = [
@@ -135,7 +145,6 @@ def test_the_page_draws_a_region_where_the_row_puts_it(tmp_path, chromium):
     ``(x - a) / (b - a) w`` over the PHANToM's travel +-150 mm widened by 6% each side
     (a = -0.168, b = 0.168 m; view.js's worldRange)."""
     pytest.importorskip("playwright")
-    from playwright.sync_api import expect
     from view_support import serve_recording
 
     from hapticlab.runtime.live import live_layout
@@ -165,20 +174,7 @@ def test_the_page_draws_a_region_where_the_row_puts_it(tmp_path, chromium):
         w.close({})
     served = serve_recording(path)
     try:
-        page = chromium.new_page(viewport={"width": 1280, "height": 900})
-        try:
-            errors: list[str] = []
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.goto(served.url)
-            expect(page.locator("#status")).to_have_text("connected", timeout=60e3)
-            page.wait_for_function(
-                "() => Number(document.querySelector('#frame-count').textContent) > 0",
-                timeout=60e3)
-            page.wait_for_timeout(500)
-            shot = np.asarray(Image.open(io.BytesIO(
-                page.locator("#scene").screenshot())).convert("RGB"), float)
-        finally:
-            page.close()
+        shot, errors = _scene_shot(chromium, served.url, frames=0, settle_ms=500)
     finally:
         served.interrupt()
     assert errors == []
