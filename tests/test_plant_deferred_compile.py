@@ -34,6 +34,7 @@ SCRIPT = textwrap.dedent("""
     assert all(d.signatures == [] for d in deferred), [d for d in deferred if d.signatures]
     # the 3-joint variant too: compiled on first use of n = 3 only
     assert ap._split_period_n3.signatures == [] and ap._split_period_n3._can_compile
+    assert ap._split_period_3.signatures == [] and ap._split_period_3._can_compile
 
     def declared(d):
         return [tuple(d.deferred_signature.args)]

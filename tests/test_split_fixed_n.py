@@ -71,3 +71,13 @@ def test_the_three_joint_variant_is_compiled_for_three():
     assert events is not ap._events
     assert getattr(events, "py_func", events).__globals__["FIXED_N"] == 3
     assert ap.FIXED_N == 0
+
+
+def test_the_step_calls_the_three_joint_period_in_locals():
+    # speed, not arithmetic: the step's 3-joint branch calls the period written out for 3
+    # joints (_split_period_3), whose results the runs above check to the bit
+    from hapticlab.engine import articulated_plant as ap
+
+    period = getattr(ap._period, "py_func", ap._period)
+    assert "_split_period_3" in period.__code__.co_names
+    assert "_split_period_n3" not in period.__code__.co_names

@@ -1362,6 +1362,544 @@ def _split_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_
         _events(True, C_FRIC_I, C_GAIN, joint_p, limits, coef, n_sub, h, z, M, work, drive)
 
 
+#: the 3-joint split period's scalar types (:func:`_split_period_3`)
+F8 = types.float64
+T3 = types.UniTuple(F8, 3)
+T6 = types.UniTuple(F8, 6)
+
+
+@_deferred(T6(F8, F8, F8, F8, F8, F8),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _cholesky_3(a00, a10, a11, a20, a21, a22):
+    """:func:`_cholesky` of a 3x3 ``M`` from its lower triangle, as scalars: the factor
+    ``(1/F00, F10, 1/F11, F20, F21, 1/F22)``, the same operations in the same order."""
+    d0 = 1.0 / math.sqrt(a00)
+    l10 = a10 * d0
+    l20 = a20 * d0
+    s = a11
+    s -= l10 * l10
+    d1 = 1.0 / math.sqrt(s)
+    t = a21
+    t -= l20 * l10
+    l21 = t * d1
+    s = a22
+    s -= l20 * l20
+    s -= l21 * l21
+    d2 = 1.0 / math.sqrt(s)
+    return d0, l10, d1, l20, l21, d2
+
+
+@_deferred(T3(T6, F8, F8, F8),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _factor_solve_3(F, b0, b1, b2):
+    """:func:`_factor_solve` for 3 joints: ``(F F^T)^-1 b``, ``F`` from
+    :func:`_cholesky_3`."""
+    d0, l10, d1, l20, l21, d2 = F
+    x0 = b0 * d0
+    t = b1
+    t -= l10 * x0
+    x1 = t * d1
+    t = b2
+    t -= l20 * x0
+    t -= l21 * x1
+    x2 = t * d2
+    x2 = x2 * d2
+    t = x1
+    t -= l21 * x2
+    x1 = t * d1
+    t = x0
+    t -= l10 * x1
+    t -= l20 * x2
+    x0 = t * d0
+    return x0, x1, x2
+
+
+@_deferred(T6(T6),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _invert_factored_3(F):
+    """:func:`_invert_factored` for 3 joints: ``M_0^-1`` as ``(a00, a01, a02, a11, a12,
+    a22)`` (symmetric), from its factor, by the same three column solves."""
+    c0 = _factor_solve_3(F, 1.0, 0.0, 0.0)
+    c1 = _factor_solve_3(F, 0.0, 1.0, 0.0)
+    c2 = _factor_solve_3(F, 0.0, 0.0, 1.0)
+    # (a00, a01, a02, a11, a12, a22)
+    return c0[0], c1[0], c2[0], c1[1], c2[1], c2[2]
+
+
+@_deferred(T3(T6, F8, F8, F8),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _inverse_times_3(A, x0, x1, x2):
+    """:func:`_inverse_times` for 3 joints: ``M_0^-1 x``, the sums in its order."""
+    a00, a01, a02, a11, a12, a22 = A
+    y0 = a00 * x0
+    y0 += a01 * x1
+    y0 += a02 * x2
+    y1 = a11 * x1
+    y1 += a01 * x0
+    y1 += a12 * x2
+    y2 = a22 * x2
+    y2 += a02 * x0
+    y2 += a12 * x1
+    return y0, y1, y2
+
+
+@_deferred(F8(F8, F8, F8, F8, F8, F8, F8, F8, F8, F8, F8),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _mobility_entry(ar0, ar1, ar2, a0c, a1c, a2c, arc, e0, e1, e2, h):
+    """One entry of :func:`_mobility_from_inverse`: ``h a_rc - h^2 sum_k a_rk D_k a_kc``."""
+    t = 0.0
+    t += ar0 * e0 * a0c
+    t += ar1 * e1 * a1c
+    t += ar2 * e2 * a2c
+    return h * arc - h * h * t
+
+
+@_deferred(T6(T6, F8, F8, F8, F8),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _mobility_3(A, e0, e1, e2, h):
+    """:func:`_mobility_from_inverse` for 3 joints: ``G``'s lower triangle ``(g00, g10,
+    g11, g20, g21, g22)`` from ``M_0^-1``, entry by entry in its order (only the lower
+    triangle is read: by the factor, the sweeps and the end velocities)."""
+    a00, a01, a02, a11, a12, a22 = A
+    g00 = _mobility_entry(a00, a01, a02, a00, a01, a02, a00, e0, e1, e2, h)
+    g10 = _mobility_entry(a01, a11, a12, a00, a01, a02, a01, e0, e1, e2, h)
+    g11 = _mobility_entry(a01, a11, a12, a01, a11, a12, a11, e0, e1, e2, h)
+    g20 = _mobility_entry(a02, a12, a22, a00, a01, a02, a02, e0, e1, e2, h)
+    g21 = _mobility_entry(a02, a12, a22, a01, a11, a12, a12, e0, e1, e2, h)
+    g22 = _mobility_entry(a02, a12, a22, a02, a12, a22, a22, e0, e1, e2, h)
+    return g00, g10, g11, g20, g21, g22
+
+
+@_deferred(T6(T6),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _factor_mobility_3(G):
+    """:func:`_factor_mobility` for 3 joints: ``(1/U00, U01, U02, 1/U11, U12, 1/U22)``
+    (``G = U^T U``)."""
+    g00, g10, g11, g20, g21, g22 = G
+    p0 = 1.0 / math.sqrt(g00)
+    u01 = g10 * p0
+    u02 = g20 * p0
+    s = g11
+    s -= u01 * u01
+    p1 = 1.0 / math.sqrt(s)
+    t = g21
+    t -= u01 * u02
+    u12 = t * p1
+    s = g22
+    s -= u02 * u02
+    s -= u12 * u12
+    p2 = 1.0 / math.sqrt(s)
+    return p0, u01, u02, p1, u12, p2
+
+
+@_deferred(T3(KERNELS, READONLY_VECTOR, MATRIX, MATRIX, VECTOR, MATRIX, MATRIX, VECTOR,
+                VECTOR, VECTOR, VECTOR, T6, F8, F8, F8, F8, F8, F8, F8, F8, F8),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _slow_acceleration_3(kernels, mech_p, joint_p, coef, tau_ext, Ms, work, qv, vv, cv, gv, A,
+           qs0, qs1, qs2, vs0, vs1, vs2, c0, c1, c2):
+    """:func:`_slow_acceleration` for 3 joints at the stage ``(qs, vs)`` with the currents
+    ``c``: ``M(q)^-1 (k_t r c + tau_ext - b v - c(q, v) - g) - M_0^-1 k_t r c`` (``M`` into
+    ``Ms``; the stage rows of ``work`` for the mechanism's kernel)."""
+    work[W_QS, 0] = qs0
+    work[W_QS, 1] = qs1
+    work[W_QS, 2] = qs2
+    work[W_VS, 0] = vs0
+    work[W_VS, 1] = vs1
+    work[W_VS, 2] = vs2
+    _evaluate(kernels, mech_p, qv, vv, Ms, cv, gv)
+    r0 = (coef[0, C_TORQUE] * c0 - joint_p[0, J_DAMPING] * vs0 + tau_ext[0] - work[W_C, 0]
+          - work[W_G, 0])
+    r1 = (coef[1, C_TORQUE] * c1 - joint_p[1, J_DAMPING] * vs1 + tau_ext[1] - work[W_C, 1]
+          - work[W_G, 1])
+    r2 = (coef[2, C_TORQUE] * c2 - joint_p[2, J_DAMPING] * vs2 + tau_ext[2] - work[W_C, 2]
+          - work[W_G, 2])
+    F = _cholesky_3(Ms[0, 0] + coef[0, C_ROTOR], Ms[1, 0], Ms[1, 1] + coef[1, C_ROTOR], Ms[2, 0],
+               Ms[2, 1], Ms[2, 2] + coef[2, C_ROTOR])
+    o0, o1, o2 = _factor_solve_3(F, r0, r1, r2)
+    x0, x1, x2 = _inverse_times_3(A, coef[0, C_TORQUE] * c0, coef[1, C_TORQUE] * c1,
+                       coef[2, C_TORQUE] * c2)
+    return o0 - x0, o1 - x1, o2 - x2
+
+
+@_deferred(types.Tuple((F8, F8, F8, F8, types.boolean))(MATRIX, MATRIX, types.int64, F8, F8,
+                                                       F8, F8, F8),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _substep_current(coef, joint_p, j, h, i, u0, v, slope):
+    """Joint ``j``'s sub-step current in closed form (:func:`_current_moments`) and its
+    current limit (the module docstring's event 1), as :func:`_split_period`'s sub-step
+    loop: the voltage held, the end current, ``k_t r`` times its integral and first
+    moment, and whether the limit moved the voltage."""
+    end, integral, moment = _current_moments(coef, j, h, coef[j, C_E], i, u0, v, slope)
+    u = u0
+    limited = False
+    imax = joint_p[j, J_IMAX]
+    if end > imax or end < -imax:
+        bound = imax if end > 0.0 else -imax
+        u = _clamp(u + (bound - end) / coef[j, C_GAIN], joint_p[j, J_SUPPLY])
+        end, integral, moment = _current_moments(coef, j, h, coef[j, C_E], i, u, v, slope)
+        limited = True
+    kt = coef[j, C_TORQUE]
+    return u, end, kt * integral, kt * moment, limited
+
+
+@_deferred(F8(MATRIX, types.int64, F8),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _joint_level(joint_p, j, v):
+    """Joint ``j``'s Stribeck level at ``v`` (:func:`dry_friction_level`)."""
+    return dry_friction_level(joint_p[j, J_COULOMB], joint_p[j, J_STATIC],
+                              joint_p[j, J_STRIBECK], v)
+
+
+@_deferred(types.Tuple((F8, F8, types.boolean))(MATRIX, types.int64, F8, F8),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _joint_stop(joint_p, j, qe, ve):
+    """Joint ``j``'s end stops on its end state (:func:`_end_stops`' first loop): the
+    position, the velocity, and whether a stop moved it."""
+    lower = joint_p[j, J_LOWER]
+    upper = joint_p[j, J_UPPER]
+    if qe > upper:
+        if ve > 0.0:
+            ve = 0.0
+        return upper, ve, True
+    if qe < lower:
+        if ve < 0.0:
+            ve = 0.0
+        return lower, ve, True
+    return qe, ve, False
+
+
+@_deferred(types.Tuple((types.boolean, F8, F8, F8, F8))(MATRIX, types.int64, F8, F8, MATRIX, F8),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _joint_over_limit(joint_p, j, ie, u, coef, h):
+    """Friction's change of current past the limit (:func:`_events`): whether the
+    voltage was moved, the voltage, the end current, and the integral and first moment
+    of that current change's torque (``work[W_RHS], work[W_LIMA]`` there)."""
+    imax = joint_p[j, J_IMAX]
+    if ie > imax or ie < -imax:
+        bound = imax if ie > 0.0 else -imax
+        du = (bound - ie) / coef[j, C_GAIN]
+        un = u + du
+        if -joint_p[j, J_SUPPLY] <= un <= joint_p[j, J_SUPPLY]:
+            scale = coef[j, C_TORQUE] * du / joint_p[j, J_R]
+            return True, un, bound, scale * (h - coef[j, C_Q1]), scale * h * (
+                0.5 * h - coef[j, C_P2])
+    return False, u, ie, 0.0, 0.0
+
+
+@_deferred(T3(MATRIX, MATRIX, types.int64, F8, F8, F8, F8, F8, F8, F8, F8, F8),
+           cache=True, error_model="numpy", _nrt=False, forceinline=True)
+def _joint_still(joint_p, coef, j, level, f, v_start, q_start, i_start, u, qe, ve, ie):
+    """A joint stuck all through the sub-step from rest ends exactly still, with its
+    still winding's current (:func:`_resolve_friction`'s last branch)."""
+    if level > 0.0 and abs(f) < level and v_start == 0.0:
+        return q_start, 0.0, i_start + coef[j, C_GAIN] * (u - joint_p[j, J_R] * i_start)
+    return qe, ve, ie
+
+
+@_deferred(_SPLIT_SIGNATURE, cache=True, error_model="numpy", _nrt=False)
+def _split_period_3(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M, work,
+                   drive, qv, vv, cv, gv, Ms):
+    """:func:`_split_period` for 3 joints, written out with every value of the period in
+    locals (scalars and tuples: the state, ``M_0``'s factor and inverse, the slow
+    acceleration's quadratic, ``G`` and its factor, the sub-step's end state, the
+    drive's sums), not in rows of ``work``: the same operations in the same order as
+    :func:`_split_period` and its :func:`_events` (so the same results, to the bit:
+    tests/test_split_fixed_n.py), but numba cannot prove that ``z``, ``work``, ``M`` and
+    ``coef`` do not overlap, so there every value went through memory, every store could
+    change any array and nothing was hoisted out of the sub-step loop. Here the loop
+    stores nothing: ``z`` and ``drive`` are written once, at the period's end; ``work``'s
+    stage rows and ``M``, ``Ms`` are only the mechanism kernel's arguments and results.
+    Measured (``bench/bench_articulated_tick.py``, the moving run's periods replayed,
+    every period the full scheme): the module docstring's "Three joints" paragraph."""
+    H = period
+    h = H / n_sub
+    q0, q1, q2 = z[Z_Q, 0], z[Z_Q, 1], z[Z_Q, 2]
+    v0, v1, v2 = z[Z_V, 0], z[Z_V, 1], z[Z_V, 2]
+    i0, i1, i2 = z[Z_I, 0], z[Z_I, 1], z[Z_I, 2]
+    u00, u01, u02 = work[W_U0, 0], work[W_U0, 1], work[W_U0, 2]
+    kt0, kt1, kt2 = coef[0, C_TORQUE], coef[1, C_TORQUE], coef[2, C_TORQUE]
+    # stage 1: M_0, its factor and inverse, the slow acceleration at y0
+    work[W_QS, 0] = q0
+    work[W_QS, 1] = q1
+    work[W_QS, 2] = q2
+    work[W_VS, 0] = v0
+    work[W_VS, 1] = v1
+    work[W_VS, 2] = v2
+    _evaluate(kernels, mech_p, qv, vv, M, cv, gv)
+    b0 = -joint_p[0, J_DAMPING] * v0 + tau_ext[0] - work[W_C, 0] - work[W_G, 0]
+    b1 = -joint_p[1, J_DAMPING] * v1 + tau_ext[1] - work[W_C, 1] - work[W_G, 1]
+    b2 = -joint_p[2, J_DAMPING] * v2 + tau_ext[2] - work[W_C, 2] - work[W_G, 2]
+    F = _cholesky_3(M[0, 0] + coef[0, C_ROTOR], M[1, 0], M[1, 1] + coef[1, C_ROTOR], M[2, 0],
+               M[2, 1], M[2, 2] + coef[2, C_ROTOR])
+    A = _invert_factored_3(F)
+    s10, s11, s12 = _inverse_times_3(A, b0, b1, b2)
+    x0, x1, x2 = _inverse_times_3(A, kt0 * i0, kt1 * i1, kt2 * i2)
+    # stages 2, 3 (t = H/2) and 4 (t = H)
+    e0 = e1 = e2 = 1.0
+    for _s in range(n_sub):
+        e0 *= coef[0, C_E]
+    for _s in range(n_sub):
+        e1 *= coef[1, C_E]
+    for _s in range(n_sub):
+        e2 *= coef[2, C_E]
+    ih0, ni0, _m = _stage_current(coef, joint_p, 0, 0.5 * H, math.sqrt(e0), i0, u00, v0,
+                                  s10 + x0)
+    ih1, ni1, _m = _stage_current(coef, joint_p, 1, 0.5 * H, math.sqrt(e1), i1, u01, v1,
+                                  s11 + x1)
+    ih2, ni2, _m = _stage_current(coef, joint_p, 2, 0.5 * H, math.sqrt(e2), i2, u02, v2,
+                                  s12 + x2)
+    di0, di1, di2 = _inverse_times_3(A, kt0 * ni0, kt1 * ni1, kt2 * ni2)
+    half = 0.5 * H
+    qs0, qs1, qs2 = q0 + half * v0, q1 + half * v1, q2 + half * v2
+    vs0, vs1, vs2 = v0 + half * s10 + di0, v1 + half * s11 + di1, v2 + half * s12 + di2
+    s20, s21, s22 = _slow_acceleration_3(kernels, mech_p, joint_p, coef, tau_ext, Ms, work, qv,
+                                           vv, cv, gv, A,
+                                           qs0, qs1, qs2, vs0, vs1, vs2, ih0, ih1, ih2)
+    qs0, qs1, qs2 = q0 + half * vs0, q1 + half * vs1, q2 + half * vs2
+    vs0, vs1, vs2 = v0 + half * s20 + di0, v1 + half * s21 + di1, v2 + half * s22 + di2
+    s30, s31, s32 = _slow_acceleration_3(kernels, mech_p, joint_p, coef, tau_ext, Ms, work, qv,
+                                           vv, cv, gv, A,
+                                           qs0, qs1, qs2, vs0, vs1, vs2, ih0, ih1, ih2)
+    ie0, ni0, _m = _stage_current(coef, joint_p, 0, H, e0, i0, u00, v0, s30 + x0)
+    ie1, ni1, _m = _stage_current(coef, joint_p, 1, H, e1, i1, u01, v1, s31 + x1)
+    ie2, ni2, _m = _stage_current(coef, joint_p, 2, H, e2, i2, u02, v2, s32 + x2)
+    di0, di1, di2 = _inverse_times_3(A, kt0 * ni0, kt1 * ni1, kt2 * ni2)
+    qs0, qs1, qs2 = q0 + H * vs0, q1 + H * vs1, q2 + H * vs2
+    vs0, vs1, vs2 = v0 + H * s30 + di0, v1 + H * s31 + di1, v2 + H * s32 + di2
+    s40, s41, s42 = _slow_acceleration_3(kernels, mech_p, joint_p, coef, tau_ext, Ms, work, qv,
+                                           vv, cv, gv, A,
+                                           qs0, qs1, qs2, vs0, vs1, vs2, ie0, ie1, ie2)
+    # the quadratic p(theta): s1, and its coefficients c1, c2
+    mid = 0.5 * (s20 + s30)
+    c10, c20 = -3.0 * s10 + 4.0 * mid - s40, 2.0 * s10 - 4.0 * mid + 2.0 * s40
+    mid = 0.5 * (s21 + s31)
+    c11, c21 = -3.0 * s11 + 4.0 * mid - s41, 2.0 * s11 - 4.0 * mid + 2.0 * s41
+    mid = 0.5 * (s22 + s32)
+    c12, c22 = -3.0 * s12 + 4.0 * mid - s42, 2.0 * s12 - 4.0 * mid + 2.0 * s42
+    G = _mobility_3(A, coef[0, C_DRAG_V], coef[1, C_DRAG_V], coef[2, C_DRAG_V], h)
+    g00, g10, g11, g20, g21, g22 = G
+    p0, w01, w02, p1, w12, p2 = _factor_mobility_3(G)
+    inv_sub = 1.0 / n_sub
+    HH = H * H
+    # the drive's sums and flags, as the general code's events keep them
+    dv0, dv1, dv2 = drive[D_VOLTAGE, 0], drive[D_VOLTAGE, 1], drive[D_VOLTAGE, 2]
+    df0, df1, df2 = drive[D_FRICTION, 0], drive[D_FRICTION, 1], drive[D_FRICTION, 2]
+    dw0, dw1, dw2 = drive[D_WORK, 0], drive[D_WORK, 1], drive[D_WORK, 2]
+    lim0 = lim1 = lim2 = False
+    stop0 = stop1 = stop2 = False
+    for _k in range(n_sub):
+        ta = _k * inv_sub
+        tb = (_k + 1) * inv_sub
+        ta2, tb2 = ta * ta, tb * tb
+        ta3, tb3 = ta2 * ta, tb2 * tb
+        w0, w1, w2 = tb - ta, 0.5 * (tb2 - ta2), (tb3 - ta3) / 3.0
+        m0 = 0.5 * (tb - ta) * (tb - ta)
+        m1 = tb * w1 - w2
+        m2 = tb * w2 - 0.25 * (tb2 * tb2 - ta2 * ta2)
+        x0, x1, x2 = _inverse_times_3(A, kt0 * i0, kt1 * i1, kt2 * i2)
+        ua0, ie0, ki0, km0, l0 = _substep_current(coef, joint_p, 0, h, i0, u00, v0,
+                                              s10 + ta * c10 + ta2 * c20 + x0)
+        ua1, ie1, ki1, km1, l1 = _substep_current(coef, joint_p, 1, h, i1, u01, v1,
+                                              s11 + ta * c11 + ta2 * c21 + x1)
+        ua2, ie2, ki2, km2, l2 = _substep_current(coef, joint_p, 2, h, i2, u02, v2,
+                                              s12 + ta * c12 + ta2 * c22 + x2)
+        lim0 = lim0 or l0
+        lim1 = lim1 or l1
+        lim2 = lim2 or l2
+        di0, di1, di2 = _inverse_times_3(A, ki0, ki1, ki2)
+        dm0, dm1, dm2 = _inverse_times_3(A, km0, km1, km2)
+        ve0 = v0 + H * (w0 * s10 + w1 * c10 + w2 * c20) + di0
+        ve1 = v1 + H * (w0 * s11 + w1 * c11 + w2 * c21) + di1
+        ve2 = v2 + H * (w0 * s12 + w1 * c12 + w2 * c22) + di2
+        qe0 = q0 + h * v0 + HH * (m0 * s10 + m1 * c10 + m2 * c20) + dm0
+        qe1 = q1 + h * v1 + HH * (m0 * s11 + m1 * c11 + m2 * c21) + dm1
+        qe2 = q2 + h * v2 + HH * (m0 * s12 + m1 * c12 + m2 * c22) + dm2
+        # events: 2. dry friction
+        lv0 = _joint_level(joint_p, 0, v0)
+        lv1 = _joint_level(joint_p, 1, v1)
+        lv2 = _joint_level(joint_p, 2, v2)
+        f0 = f1 = f2 = 0.0
+        if lv0 > 0.0 or lv1 > 0.0 or lv2 > 0.0:
+            fr0, fr1, fr2 = ve0, ve1, ve2
+            stuck = False
+            if lv0 > 0.0 and lv1 > 0.0 and lv2 > 0.0:
+                t = fr0
+                f0 = t * p0
+                t = fr1
+                t -= w01 * f0
+                f1 = t * p1
+                t = fr2
+                t -= w02 * f0
+                t -= w12 * f1
+                f2 = t * p2
+                f2 = f2 * p2
+                t = f1
+                t -= w12 * f2
+                f1 = t * p1
+                t = f0
+                t -= w01 * f1
+                t -= w02 * f2
+                f0 = t * p0
+                stuck = abs(f0) <= lv0 and abs(f1) <= lv1 and abs(f2) <= lv2
+            if not stuck:
+                f0 = f1 = f2 = 0.0
+                for _sweep in range(FRICTION_SWEEPS):
+                    change = 0.0
+                    scale = 0.0
+                    if not lv0 <= 0.0:
+                        r = fr0
+                        r -= g10 * f1
+                        r -= g20 * f2
+                        fn = resolve_dry_friction(lv0, r, g00)
+                        change = max(change, abs(fn - f0))
+                        scale = max(scale, lv0)
+                        f0 = fn
+                    if not lv1 <= 0.0:
+                        r = fr1
+                        r -= g10 * f0
+                        r -= g21 * f2
+                        fn = resolve_dry_friction(lv1, r, g11)
+                        change = max(change, abs(fn - f1))
+                        scale = max(scale, lv1)
+                        f1 = fn
+                    if not lv2 <= 0.0:
+                        r = fr2
+                        r -= g20 * f0
+                        r -= g21 * f1
+                        fn = resolve_dry_friction(lv2, r, g22)
+                        change = max(change, abs(fn - f2))
+                        scale = max(scale, lv2)
+                        f2 = fn
+                    if not change > 1e-15 * scale:
+                        break
+            X0, X1, X2 = _inverse_times_3(A, h * f0, h * f1, h * f2)
+            C0, C1, C2 = _inverse_times_3(A, h * coef[0, C_DRAG_Q] * X0, h * coef[1, C_DRAG_Q] * X1,
+                               h * coef[2, C_DRAG_Q] * X2)
+            if stuck:
+                ve0 = ve1 = ve2 = 0.0
+            else:
+                d = 0.0
+                d += g00 * f0
+                d += g10 * f1
+                d += g20 * f2
+                ve0 = fr0 - d
+                d = 0.0
+                d += g10 * f0
+                d += g11 * f1
+                d += g21 * f2
+                ve1 = fr1 - d
+                d = 0.0
+                d += g20 * f0
+                d += g21 * f1
+                d += g22 * f2
+                ve2 = fr2 - d
+            qe0 -= 0.5 * h * X0 - C0
+            qe1 -= 0.5 * h * X1 - C1
+            qe2 -= 0.5 * h * X2 - C2
+            ie0 += coef[0, C_FRIC_I] * X0
+            ie1 += coef[1, C_FRIC_I] * X1
+            ie2 += coef[2, C_FRIC_I] * X2
+            qe0, ve0, ie0 = _joint_still(joint_p, coef, 0, lv0, f0, v0, q0, i0, ua0, qe0, ve0, ie0)
+            qe1, ve1, ie1 = _joint_still(joint_p, coef, 1, lv1, f1, v1, q1, i1, ua1, qe1, ve1, ie1)
+            qe2, ve2, ie2 = _joint_still(joint_p, coef, 2, lv2, f2, v2, q2, i2, ua2, qe2, ve2, ie2)
+            bd = joint_p[0, J_DAMPING]
+            ki0 += h * (coef[0, C_DRAG_V] - 0.5 * bd) * X0
+            km0 += h * (coef[0, C_DRAG_Q] - bd * h / 6.0) * X0
+            bd = joint_p[1, J_DAMPING]
+            ki1 += h * (coef[1, C_DRAG_V] - 0.5 * bd) * X1
+            km1 += h * (coef[1, C_DRAG_Q] - bd * h / 6.0) * X1
+            bd = joint_p[2, J_DAMPING]
+            ki2 += h * (coef[2, C_DRAG_V] - 0.5 * bd) * X2
+            km2 += h * (coef[2, C_DRAG_Q] - bd * h / 6.0) * X2
+            # friction moved an end current past the limit: the voltage once more
+            mv0, ua0, ie0, ra0, la0 = _joint_over_limit(joint_p, 0, ie0, ua0, coef, h)
+            mv1, ua1, ie1, ra1, la1 = _joint_over_limit(joint_p, 1, ie1, ua1, coef, h)
+            mv2, ua2, ie2, ra2, la2 = _joint_over_limit(joint_p, 2, ie2, ua2, coef, h)
+            lim0 = lim0 or mv0
+            lim1 = lim1 or mv1
+            lim2 = lim2 or mv2
+            if mv0 or mv1 or mv2:
+                ki0 += ra0
+                km0 += la0
+                ki1 += ra1
+                km1 += la1
+                ki2 += ra2
+                km2 += la2
+                y0, y1, y2 = _factor_solve_3(F, ra0, ra1, ra2)
+                ve0 += y0
+                ve1 += y1
+                ve2 += y2
+                y0, y1, y2 = _factor_solve_3(F, la0, la1, la2)
+                qe0 += y0
+                qe1 += y1
+                qe2 += y2
+        # 3. the end stops, then the coupled limits
+        qe0, ve0, hit = _joint_stop(joint_p, 0, qe0, ve0)
+        stop0 = stop0 or hit
+        qe1, ve1, hit = _joint_stop(joint_p, 1, qe1, ve1)
+        stop1 = stop1 or hit
+        qe2, ve2, hit = _joint_stop(joint_p, 2, qe2, ve2)
+        stop2 = stop2 or hit
+        for k in range(limits.shape[0]):
+            a0, a1, a2 = limits[k, 0], limits[k, 1], limits[k, 2]
+            s = 0.0
+            s += a0 * qe0
+            s += a1 * qe1
+            s += a2 * qe2
+            bound = limits[k, 3]
+            if s > bound:
+                y0, y1, y2 = _factor_solve_3(F, a0, a1, a2)
+                den = 0.0
+                sv = 0.0
+                den += a0 * y0
+                sv += a0 * ve0
+                den += a1 * y1
+                sv += a1 * ve1
+                den += a2 * y2
+                sv += a2 * ve2
+                mu = (bound - s) / den
+                nu = -sv / den if sv > 0.0 else 0.0
+                qe0 += mu * y0
+                ve0 += nu * y0
+                qe1 += mu * y1
+                ve1 += nu * y1
+                qe2 += mu * y2
+                ve2 += nu * y2
+                stop0 = stop0 or a0 != 0.0
+                stop1 = stop1 or a1 != 0.0
+                stop2 = stop2 or a2 != 0.0
+        dw0 += ve0 * ki0 - (ve0 - v0) * km0 / h
+        dw1 += ve1 * ki1 - (ve1 - v1) * km1 / h
+        dw2 += ve2 * ki2 - (ve2 - v2) * km2 / h
+        dv0 += ua0 * inv_sub
+        dv1 += ua1 * inv_sub
+        dv2 += ua2 * inv_sub
+        df0 += f0 * inv_sub
+        df1 += f1 * inv_sub
+        df2 += f2 * inv_sub
+        q0, q1, q2 = qe0, qe1, qe2
+        v0, v1, v2 = ve0, ve1, ve2
+        i0, i1, i2 = ie0, ie1, ie2
+    z[Z_Q, 0], z[Z_Q, 1], z[Z_Q, 2] = q0, q1, q2
+    z[Z_V, 0], z[Z_V, 1], z[Z_V, 2] = v0, v1, v2
+    z[Z_I, 0], z[Z_I, 1], z[Z_I, 2] = i0, i1, i2
+    drive[D_VOLTAGE, 0], drive[D_VOLTAGE, 1], drive[D_VOLTAGE, 2] = dv0, dv1, dv2
+    drive[D_FRICTION, 0], drive[D_FRICTION, 1], drive[D_FRICTION, 2] = df0, df1, df2
+    drive[D_WORK, 0], drive[D_WORK, 1], drive[D_WORK, 2] = dw0, dw1, dw2
+    if lim0:
+        drive[D_LIMITED, 0] = 1.0
+    if lim1:
+        drive[D_LIMITED, 1] = 1.0
+    if lim2:
+        drive[D_LIMITED, 2] = 1.0
+    if stop0:
+        drive[D_END_STOP, 0] = 1.0
+    if stop1:
+        drive[D_END_STOP, 1] = 1.0
+    if stop2:
+        drive[D_END_STOP, 2] = 1.0
+
+
 def _variant(dispatcher, signature, fixed_n, names):
     """``dispatcher``'s Python function compiled again with :data:`FIXED_N` ``=
     fixed_n`` and the globals ``names`` (its callees' variants) in its own copy of the
@@ -1394,7 +1932,9 @@ def _specialised(fixed_n: int):
     return _variant(_split_period, _SPLIT_SIGNATURE, fixed_n, {"_events": events})
 
 
-#: the split period for 3 joints (the PHANToM, the Delta)
+#: the split period for 3 joints by :func:`_specialised` (the general source, n = 3 a
+#: compile-time constant): no longer what the step calls (:func:`_split_period_3`), kept
+#: as the bench's second implementation of the same arithmetic (compiled only if used)
 _split_period_n3 = _specialised(3)
 
 
@@ -1481,14 +2021,15 @@ def _period(method, kernels, mech_p, joint_p, limits, coef, n_sub, period, z, du
         drive[D_SATURATED, j] = 1.0 if saturated else 0.0
     if method == METHOD_SPLIT:
         # three joints (the PHANToM, the Delta): the held test with n = 3 a constant, and
-        # the split period compiled for 3 (_specialised); the same arithmetic, to the bit
+        # the split period written out for 3 in locals (_split_period_3); the same
+        # arithmetic, to the bit
         if n == 3:
             if _held_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext,
                             M, work, drive, qv, vv, cv, gv, 3):
                 return
             Ms = work[WORK_SIZE:WORK_SIZE + n]
-            _split_period_n3(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M,
-                             work, drive, qv, vv, cv, gv, Ms)
+            _split_period_3(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext, M,
+                            work, drive, qv, vv, cv, gv, Ms)
         else:
             if _held_period(kernels, mech_p, joint_p, limits, coef, n_sub, period, z, tau_ext,
                             M, work, drive, qv, vv, cv, gv, n):
