@@ -220,7 +220,8 @@ def variant_comparison(scenario, result, repeats):
     args = ((dynamics_kernel(mech),), mech.parameters(), joints, limits, scenario.substeps,
             scenario.period)
     replay = _replay_loop()
-    variants = {"general n": ap._split_period, "n = 3": ap._split_period_n3}
+    variants = {"general n": ap._split_period, "n = 3": ap._split_period_n3,
+                "n = 3 in locals": ap._split_period_3}
     logs = {name: np.zeros((duty.shape[0], 3, n)) for name in variants}
     seconds = {name: [] for name in variants}
     for round_ in range(repeats + 1):  # round 0 compiles
@@ -229,7 +230,8 @@ def variant_comparison(scenario, result, repeats):
             replay(split, *args, z0.copy(), duty, tau, logs[name])
             if round_:
                 seconds[name].append(time.process_time() - c)
-    same = np.array_equal(*logs.values())
+    first, *others = logs.values()
+    same = all(np.array_equal(first, other) for other in others)
     return {name: (min(v) / duty.shape[0], float(np.median(v)) / duty.shape[0])
             for name, v in seconds.items()}, same
 
@@ -468,10 +470,11 @@ def main(argv=None) -> int:
         scenario, result, _walls, _cpus = runs["moving", "split"]
         per_period, same = variant_comparison(scenario, result, args.repeats)
         print("the split period, the general code against the 3-joint variant (n fixed at "
-              "compile time), the moving run's duties and hand torques replayed, every period "
-              "the full scheme (no held test), interleaved (CPU, us a period):")
+              "compile time) and the 3-joint period in locals (the step's), the moving run's "
+              "duties and hand torques replayed, every period the full scheme (no held test), "
+              "interleaved (CPU, us a period):")
         for name, (least, median) in per_period.items():
-            print(f"  {name:>9}: least {least * 1e6:.2f}, median {median * 1e6:.2f}")
+            print(f"  {name:>15}: least {least * 1e6:.2f}, median {median * 1e6:.2f}")
         print(f"  their states the same to the bit: {same}")
         figures["split_period_variants"] = {
             name: {"least_us": least * 1e6, "median_us": median * 1e6}
