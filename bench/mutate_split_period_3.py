@@ -204,6 +204,7 @@ def main() -> int:
             if not same:
                 where.append(name)
         for key, joints, duty in (("", ap.device_joint_table(dev_f), falcon.duty()),
+                                  ("low_", ap.device_joint_table(dev_f), falcon.low_duty()),
                                   ("stick_", falcon.sticking_joints(dev_f),
                                    falcon.stick_duty())):
             zlog = np.zeros((duty.shape[0] + 1, 3, 3))

@@ -46,6 +46,7 @@ def step(device, joints, duty):
 def stepped():
     device = get_preset("novint-falcon")
     return {"": step(device, ap.device_joint_table(device), golden.duty()),
+            "low_": step(device, ap.device_joint_table(device), golden.low_duty()),
             "stick_": step(device, golden.sticking_joints(device), golden.stick_duty())}
 
 
@@ -62,6 +63,13 @@ def test_the_fixture_couples_every_joint_and_meets_the_events(fixture):
     assert np.mean(np.all(state[:-1, ap.Z_V] == 0.0, axis=1)) < 0.05
 
 
+def test_the_low_run_meets_joint_2s_lower_stop(fixture):
+    device = get_preset("novint-falcon")
+    q = fixture["low_state"][:, ap.Z_Q, 2]
+    assert fixture["low_drive"][:, ap.D_END_STOP, 2].any()
+    assert q.min() == device.joints[2].limits.lower_limit
+
+
 def test_the_sticking_run_stops_within_split_periods(fixture):
     # it comes to rest (then the held period), so some split periods end with every
     # joint stuck: the all-stuck trial, with G's factor coupling every joint
@@ -70,11 +78,11 @@ def test_the_sticking_run_stops_within_split_periods(fixture):
     assert moving[1:40].any() and not moving[-50:].any()
 
 
-@pytest.mark.parametrize("run", ["", "stick_"])
+@pytest.mark.parametrize("run", ["", "low_", "stick_"])
 def test_the_step_gives_the_general_codes_states_to_the_bit(fixture, stepped, run):
     np.testing.assert_array_equal(stepped[run][0], fixture[f"{run}state"])
 
 
-@pytest.mark.parametrize("run", ["", "stick_"])
+@pytest.mark.parametrize("run", ["", "low_", "stick_"])
 def test_the_step_gives_the_general_codes_drive_to_the_bit(fixture, stepped, run):
     np.testing.assert_array_equal(stepped[run][1], fixture[f"{run}drive"])

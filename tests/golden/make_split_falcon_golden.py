@@ -17,6 +17,8 @@ periods, the state log (301, 3, 3: the state at each ``t_k``, then the last) and
 log (300, 6, 3) (``articulated_plant.STATE_ROWS``, ``DRIVE_ROWS``) of two runs:
 
 * ``state``, ``drive``: the preset under ``duty()``, every joint sliding;
+* ``low_state``, ``low_drive``: the same under ``low_duty()``, joint 2 into its lower
+  stop;
 * ``stick_state``, ``stick_drive``: the preset with 20 times its dry friction
   (``sticking_joints``) under ``stick_duty()``, a 30 ms push, then none: the joints stop
   and stick within the split periods (its all-stuck trial, whose factor of ``G`` couples
@@ -49,6 +51,14 @@ def duty(ticks=TICKS, period=PERIOD_S):
     return np.ascontiguousarray(np.stack(
         [np.where(t < 0.03, 1.5, -0.05), 0.05 * np.sign(np.sin(2 * np.pi * 20.0 * t)),
          0.03 * np.sin(2 * np.pi * 7.0 * t)], axis=1))
+
+
+def low_duty(ticks=TICKS, period=PERIOD_S):
+    """:func:`duty`, joint 2's pulled down from 150 ms on (10% of the supply): into its
+    lower stop."""
+    d = duty(ticks, period)
+    d[np.arange(ticks) * period >= 0.15, 2] = -0.1
+    return d
 
 
 def stick_duty(ticks=TICKS, period=PERIOD_S):
@@ -122,6 +132,8 @@ def record() -> dict[str, np.ndarray]:
     device = get_preset("novint-falcon")
     out = {}
     out["state"], out["drive"] = periods(device, ap.device_joint_table(device), duty())
+    out["low_state"], out["low_drive"] = periods(device, ap.device_joint_table(device),
+                                                 low_duty())
     out["stick_state"], out["stick_drive"] = periods(device, sticking_joints(device),
                                                      stick_duty())
     return out

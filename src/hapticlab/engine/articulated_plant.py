@@ -252,6 +252,31 @@ Another ``n`` is one more line (``_specialised(n)``) and one more branch in
 :func:`_period`; each costs a compile of the split period and its events at the plant's
 cold compile (the two-joint five-bar does not run the split scheme by default).
 
+**Three joints in locals** (issue 20, tranche 10). Unrolled, the variant still kept every
+value of the period in rows of ``work``: numba cannot prove that ``z``, ``work``, ``M``,
+``coef`` and ``drive`` do not overlap, so every store could change any of them, every
+value went through memory, and nothing was hoisted out of the sub-step loop. The step's
+3-joint branch now calls :func:`_split_period_3`, the split period and its events written
+out for 3 joints with the period's values in locals (scalars and small tuples: ``M_0``'s
+factor and inverse, the slow acceleration's quadratic, ``G`` and its factor, the
+sub-step's end state, the drive's sums; ``z`` and ``drive`` written once, at the period's
+end), its helpers the 3-joint forms of the general ones (:func:`_cholesky_3`,
+:func:`_inverse_times_3`, ...). The same operations in the same order, so the same
+results, to the bit: tests/test_split_fixed_n.py (the PHANToM, against the fixture of the
+general code) and tests/test_split_period_3.py (the Falcon's delta, whose mass matrix
+couples every joint, where the PHANToM's ``M_01 = M_02 = 0`` hides those terms; a fixture
+of the general period, sliding and sticking). Measured (``bench/bench_articulated_tick.py``,
+the moving run's inputs replayed, every period the full scheme, interleaved in one
+process, least of 7, load 2-2.6 on 2 cores): the general code 5.09 us a period, the
+variant 2.19, in locals 1.37; a sub-step 0.109 -> 0.059 us and a period's fixed part
+1.06 -> 0.80 us (the same replay at 1 and 10 sub-steps, load ~1.9). Where the rest goes:
+the fixed part is the four evaluations of the mechanism through its address and their four
+3x3 Cholesky factorisations (three square roots and three divisions in series each), the
+inverse, ``G`` and its factor and six closed-form stage currents; a sub-step of a sliding
+PHANToM is mostly the friction problem's Gauss-Seidel sweeps (3.3 a sub-step on the moving
+run, three divisions each, in series) after the all-stuck trial has failed.
+:data:`_split_period_n3` is kept, compiled only where used (the bench's comparison).
+
 **Compiled on first use, not at import** (:func:`_deferred`, for every function here with
 a declared signature, the 3-joint variant among them): each is compiled for its signature
 alone, or loaded from numba's disk cache, at its first use (a call from Python, a compiled
