@@ -64,6 +64,17 @@ call through its address. The plant is ~2.0 us of the ~2.7 us moving tick (0.67 
 period's fixed cost, 10 sub-steps of 0.13): 1,000x moving needs the plant itself under
 ~0.6 us.
 
+Tranche 10: the step's 3-joint split period is written out in locals
+(``articulated_plant._split_period_3``: the same operations in the same order, the same
+states to the bit, checked here). Measured by this bench, the moving run's periods replayed
+(every period the full scheme), interleaved, least of 9, load 3.2-3.4 on 2 cores: general n
+4.81 us, the n = 3 variant 2.29, in locals 1.45; the same replay at 1 and 10 sub-steps
+(load ~1.9): a sub-step 0.109 -> 0.059 us, a period's fixed part 1.06 -> 0.80 us. The whole
+runs, the same call (not interleaved with the old code): plane 1,144x, moving 427x real
+time (CPU least; before, 1,336x and 342x at load 0.9-2.4). On this shared machine the same
+replay measured 1.45-2.65 us a period within minutes: compare only figures interleaved in
+one process.
+
 Issue 20's speed gate is the CPU ratio to real time of the whole run: at least 1,000x,
 1 us a tick. Run::
 
