@@ -64,6 +64,17 @@ call through its address. The plant is ~2.0 us of the ~2.7 us moving tick (0.67 
 period's fixed cost, 10 sub-steps of 0.13): 1,000x moving needs the plant itself under
 ~0.6 us.
 
+Tranche 10: the step's 3-joint split period is written out in locals
+(``articulated_plant._split_period_3``: the same operations in the same order, the same
+states to the bit, checked here). Measured by this bench, the moving run's periods replayed
+(every period the full scheme), interleaved, least of 9, load 3.2-3.4 on 2 cores: general n
+4.81 us, the n = 3 variant 2.29, in locals 1.45; the same replay at 1 and 10 sub-steps
+(load ~1.9): a sub-step 0.109 -> 0.059 us, a period's fixed part 1.06 -> 0.80 us. The whole
+runs, the same call (not interleaved with the old code): plane 1,144x, moving 427x real
+time (CPU least; before, 1,336x and 342x at load 0.9-2.4). On this shared machine the same
+replay measured 1.45-2.65 us a period within minutes: compare only figures interleaved in
+one process.
+
 Issue 20's speed gate is the CPU ratio to real time of the whole run: at least 1,000x,
 1 us a tick. Run::
 
@@ -220,7 +231,8 @@ def variant_comparison(scenario, result, repeats):
     args = ((dynamics_kernel(mech),), mech.parameters(), joints, limits, scenario.substeps,
             scenario.period)
     replay = _replay_loop()
-    variants = {"general n": ap._split_period, "n = 3": ap._split_period_n3}
+    variants = {"general n": ap._split_period, "n = 3": ap._split_period_n3,
+                "n = 3 in locals": ap._split_period_3}
     logs = {name: np.zeros((duty.shape[0], 3, n)) for name in variants}
     seconds = {name: [] for name in variants}
     for round_ in range(repeats + 1):  # round 0 compiles
@@ -229,7 +241,8 @@ def variant_comparison(scenario, result, repeats):
             replay(split, *args, z0.copy(), duty, tau, logs[name])
             if round_:
                 seconds[name].append(time.process_time() - c)
-    same = np.array_equal(*logs.values())
+    first, *others = logs.values()
+    same = all(np.array_equal(first, other) for other in others)
     return {name: (min(v) / duty.shape[0], float(np.median(v)) / duty.shape[0])
             for name, v in seconds.items()}, same
 
@@ -468,10 +481,11 @@ def main(argv=None) -> int:
         scenario, result, _walls, _cpus = runs["moving", "split"]
         per_period, same = variant_comparison(scenario, result, args.repeats)
         print("the split period, the general code against the 3-joint variant (n fixed at "
-              "compile time), the moving run's duties and hand torques replayed, every period "
-              "the full scheme (no held test), interleaved (CPU, us a period):")
+              "compile time) and the 3-joint period in locals (the step's), the moving run's "
+              "duties and hand torques replayed, every period the full scheme (no held test), "
+              "interleaved (CPU, us a period):")
         for name, (least, median) in per_period.items():
-            print(f"  {name:>9}: least {least * 1e6:.2f}, median {median * 1e6:.2f}")
+            print(f"  {name:>15}: least {least * 1e6:.2f}, median {median * 1e6:.2f}")
         print(f"  their states the same to the bit: {same}")
         figures["split_period_variants"] = {
             name: {"least_us": least * 1e6, "median_us": median * 1e6}
