@@ -17,7 +17,8 @@ plant model for all) and on eight (each with its own motor damping, ``eight devi
 ``--rounds`` interleaved rounds, each contender's least CPU time
 (``time.process_time``, every thread of the process: the 1-DoF batch's ``prange`` runs
 on every core) and least wall time, then the route's parts: its set-ups (checks and
-tables) and its compiled call (:func:`hapticlab.engine.articulated_batch.run_setups`).
+tables) and its compiled call
+(:func:`hapticlab.engine.articulated_batch.run_setups_positions`).
 Positions must agree within 1e-12 m.
 """
 
@@ -58,17 +59,21 @@ def route_case(rounds: int) -> None:
     eight = [sc.architecture(sc.controller_params, d, sc.environment, sc.period, delay)
              for d in devices]
     parts = {"set-ups": 0.0, "compiled": 0.0}
-    run_setups = articulated_batch.run_setups
+    originals = {name: getattr(articulated_batch, name)
+                 for name in ("run_setups", "run_setups_positions")}
 
-    def timed_run_setups(setups):
-        parts["set-ups"] += time.process_time() - start[0]
-        t0 = time.process_time()
-        out = run_setups(setups)
-        parts["compiled"] += time.process_time() - t0
-        return out
+    def timed(name):
+        def call(setups, **kwargs):
+            parts["set-ups"] += time.process_time() - start[0]
+            t0 = time.process_time()
+            out = originals[name](setups, **kwargs)
+            parts["compiled"] += time.process_time() - t0
+            return out
+        return call
 
     start = [0.0]
-    one_dof_route.run_setups = timed_run_setups
+    for name in originals:
+        setattr(one_dof_route, name, timed(name))
     cases = {}
     for label, ctrls in (("one device", one), ("eight devices", eight)):
         a = simulate_batch(ctrls, sc.operator, sim).position_m
@@ -98,7 +103,8 @@ def route_case(rounds: int) -> None:
               f"{c2 / c1:5.2f} wall {w2 / w1:5.2f}; the route's set-ups "
               f"{1e3 * least_parts['set-ups']:5.2f} ms, compiled call "
               f"{1e3 * least_parts['compiled']:5.2f} ms (CPU); max |dx| {worst:.1g} m")
-    one_dof_route.run_setups = run_setups
+    for name, function in originals.items():
+        setattr(one_dof_route, name, function)
 
 
 def main() -> None:

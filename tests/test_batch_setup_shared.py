@@ -1,9 +1,10 @@
 """A batch's runs share what is made of the same inputs (``articulated_setup(shared=)``,
-``one_dof_setup(shared=)``): the device's tables, the hand's, the held torque and the
-function handles are taken from another run's set-up only where that set-up was made of
-the same device object, hand object, length, period, sub-steps, integrator, flags and
-seed, and a run so set up is the run set up alone, to the bit (the independent path:
-every table made again). The batch's own result is held against the b215c8a fixtures in
+``one_dof_setup(shared=)``): the device's tables are taken from another run's set-up only
+where it was made of the same device object and hand, the hand's tables of the same
+hand, the held torque of the same hand and mechanism parameters, the noise of the same
+seed, each with the same length, period, sub-steps, integrator and flags, and a run so
+set up is the run set up alone, to the bit (the independent path: every table made
+again). The batch's own result is held against the b215c8a fixtures in
 tests/test_one_dof_batch_route.py."""
 
 from __future__ import annotations
@@ -53,9 +54,11 @@ def test_a_run_of_the_same_device_takes_its_tables_and_is_the_run_set_up_alone(w
     assert _same_run(shared, alone)
 
 
-def test_another_device_object_takes_no_table_and_runs_its_own(wall):
+def test_another_device_object_takes_the_hands_tables_not_the_devices(wall):
     """A device with another motor damping (its exact coefficients differ): nothing of the
-    device is taken, and its run is its own."""
+    device is taken; the hand's tables and the held torque are (its hand is the same
+    operator's, the same motion object, and its slider's ratio is the same), and its run
+    is its own, as set up alone."""
     scenario, sim = wall
     first = one_dof_setup(scenario.device, _controller(scenario, scenario.device),
                           scenario.operator, sim)
@@ -64,8 +67,11 @@ def test_another_device_object_takes_no_table_and_runs_its_own(wall):
     shared = one_dof_setup(other, c, scenario.operator, sim, first)
     alone = one_dof_setup(other, c, scenario.operator, sim)
     assert not np.array_equal(shared.coef, first.coef)
-    for name in ("joint_p", "coef", "tau_grid", "hand_ticks"):
+    for name in ("joint_p", "coef", "sens_p"):
         assert getattr(shared, name) is not getattr(first, name), name
+    assert shared.hand is not first.hand  # made for its device, the same hand
+    for name in ("hand_p", "hand_grid", "hand_ticks", "tau_grid", "noise"):
+        assert getattr(shared, name) is getattr(first, name), name
     assert shared.functions is first.functions  # the same kernels: their handles
     assert np.array_equal(shared.coef, alone.coef)
     assert _same_run(shared, alone)
@@ -79,33 +85,79 @@ def test_another_device_object_takes_no_table_and_runs_its_own(wall):
     assert np.array_equal(same_hand.coef, alone.coef)
 
 
+def test_another_ratio_takes_the_hands_tables_not_its_held_torque(wall):
+    """A slider of another ratio P: the hand's tables are taken, the held torque ``J^T
+    F`` (``J = P``) is its own and is the one made alone (twice the ratio, twice the
+    torque of the same force: the grid's independent check)."""
+    scenario, sim = wall
+    device = scenario.device
+    first = one_dof_setup(device, _controller(scenario, device), scenario.operator, sim)
+    other = device.with_overrides({"pitch": 2.0 * device.transmission.pitch})
+    assert other.ratio == 2.0 * device.ratio  # the ball screw's P = pitch / (2 pi)
+    c = _controller(scenario, other)
+    shared = one_dof_setup(other, c, scenario.operator, sim, first)
+    assert shared.hand_ticks is first.hand_ticks and shared.hand_grid is first.hand_grid
+    assert shared.tau_grid is not first.tau_grid
+    assert np.array_equal(shared.tau_grid,
+                          one_dof_setup(other, c, scenario.operator, sim).tau_grid)
+    # tau = P (k x_h + b xdot_h) (f(0) = 0): the ratio doubled doubles it
+    assert np.allclose(shared.tau_grid, 2.0 * first.tau_grid, rtol=1e-15, atol=0.0)
+    assert np.ptp(first.tau_grid) > 0.0
+
+
 @pytest.mark.parametrize("change", ["seed", "substeps", "duration", "port_work", "hand"])
-def test_a_run_made_of_other_inputs_takes_no_table(wall, change):
+def test_a_run_made_of_other_inputs_takes_no_table_that_reads_them(wall, change):
     """The same device object, but another seed, sub-steps, length, port-work flag or
-    hand: its tables are its own (the noise, the coefficients, the grids' lengths)."""
+    hand (another stiffness): the tables that read it are its own (the noise; the
+    coefficients and the grids' lengths), and a run of another seed takes the rest."""
     scenario, sim = wall
     device = scenario.device
     first = one_dof_setup(device, _controller(scenario, device), scenario.operator, sim)
     c = _controller(scenario, device)
     if change == "hand":
-        # the articulated set-up itself, another hand object of the same operator
+        # the articulated set-up itself, a hand of another stiffness
         from hapticlab.engine.articulated_setup import articulated_setup
 
+        hand = dataclasses.replace(first.hand, stiffness=(2.0 * first.hand.stiffness[0],))
         shared = articulated_setup(first.device, first.law.__class__(c, first.device),
-                                   task_hand(scenario.operator), sim.duration, c.period,
-                                   sim.substeps, [0.0], False, "exact", 0.0, sim.seed,
-                                   sim.port_work, False, first)
+                                   hand, sim.duration, c.period, sim.substeps, [0.0],
+                                   False, "exact", 0.0, sim.seed, sim.port_work, False, first)
     else:
         value = {"seed": sim.seed + 1, "substeps": sim.substeps + 2,
                  "duration": sim.duration + 0.1, "port_work": not sim.port_work}[change]
         shared = one_dof_setup(device, c, scenario.operator,
                                dataclasses.replace(sim, **{change: value}), first)
+    assert shared.noise is not first.noise or change == "hand"
+    if change == "seed":
+        assert shared.coef is first.coef and shared.tau_grid is first.tau_grid
+        return
     assert shared.coef is not first.coef and shared.tau_grid is not first.tau_grid
     if change == "hand":
-        assert shared.hand is not first.hand
-        assert np.array_equal(shared.tau_grid, first.tau_grid)  # made again, the same
+        assert not np.array_equal(shared.coef, first.coef)  # K in the joint's model
+        assert not np.array_equal(shared.tau_grid, first.tau_grid)  # and in J^T K x_h
     if change in ("substeps", "port_work"):
         assert not np.array_equal(shared.coef, first.coef)
+
+
+def test_a_hand_made_again_of_the_same_operator_is_the_same_hand(wall):
+    """Two hands of one operator (task_hand twice: the same motion object, equal numbers)
+    share their tables; a hand whose anchor is another object of the same value does not
+    (a signal is the same only as one object)."""
+    from hapticlab.engine.articulated_setup import _same_hand
+    from hapticlab.signals import Sine
+
+    scenario, _sim = wall
+    a, b = task_hand(scenario.operator), task_hand(scenario.operator)
+    assert a is not b and _same_hand(a, b) and _same_hand(a, a)
+    assert not _same_hand(a, None) and _same_hand(None, None)
+    motion = a.anchor[0]
+    assert isinstance(motion, Sine)
+    twin = dataclasses.replace(a, anchor=(dataclasses.replace(motion),))
+    assert not _same_hand(a, twin)
+    assert not _same_hand(a, dataclasses.replace(a, damping=(a.damping[0] + 1.0,)))
+    held = type(a)(force=(1.0,))
+    assert _same_hand(held, type(a)(force=(1.0,)))
+    assert not _same_hand(held, type(a)(force=(2.0,)))
 
 
 def test_a_batch_of_two_devices_is_each_run_set_up_alone(wall):
@@ -165,18 +217,18 @@ def test_a_batch_shares_one_set_up_a_device(wall, monkeypatch):
     a, b = scenario.device, scenario.device.with_overrides({"motor_damping": 0.05})
     controllers = [_controller(scenario, d) for d in (a, b, a, b)]
     seen = []
-    run_setups = one_dof_route.run_setups
+    run_setups = one_dof_route.run_setups_positions
 
-    def capture(setups):
+    def capture(setups, **kwargs):
         seen.extend(setups)
-        return run_setups(setups)
+        return run_setups(setups, **kwargs)
 
-    monkeypatch.setattr(one_dof_route, "run_setups", capture)
+    monkeypatch.setattr(one_dof_route, "run_setups_positions", capture)
     simulate_batch_on_tick(controllers, scenario.operator, sim)
     assert seen[2].coef is seen[0].coef and seen[3].coef is seen[1].coef
     assert seen[1].coef is not seen[0].coef
     assert all(s.functions is seen[0].functions for s in seen)
-    assert all(s.noise is seen[0].noise and not np.any(s.noise) for s in seen)
+    assert all(s.hand_ticks is seen[0].hand_ticks for s in seen)  # one hand a batch
 
 
 def test_a_function_handle_is_made_once_and_holds_its_function():

@@ -231,19 +231,23 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
     off), the exact method only.
 
     ``shared``: the set-up of another run of a batch, whose parts this run takes where
-    they are made of the same inputs (:func:`_shared_parts`: the same device object,
-    hand object, law kernel, period, sub-steps, length, integrator and flags), rather
-    than remaking them, as the 1-DoF batch makes one plant model a device: per device the
+    they are made of the same inputs (:func:`_parts`), rather than remaking them, as the
+    1-DoF batch makes one plant model a device: of the same device object and hand, the
     joint table and its coefficients (the exact method's discretisation), the sensors'
-    rows, the coupled limits, the noise draws, the hand's tables and its held torque
-    (:func:`_device_parts`); and the function handles. Every check runs for every run."""
+    rows and the coupled limits; of the same hand (:func:`_same_hand`, whatever the
+    device), its tables, and its held torque where the mechanism's kernels and parameters
+    are the same too; of the same seed, the noise draws; the resolved integrator of the
+    same device and hand (:func:`_shared_method`); and the function handles. Every check
+    runs for every run."""
     n = device.dof
     q0 = check_run(device, law, hand, period, initial_joint_angles)
     if locked:
         hand, q0 = None, np.zeros(n)
     substeps = int(check_number("simulation.substeps", substeps, {"ge": 1, "integer": True}))
     samples = tick_count(duration, period, substeps)
-    name = resolve_method(device, hand, method, q0)
+    name = _shared_method(shared, device, hand, method)
+    if name is None:
+        name = resolve_method(device, hand, method, q0)
     code = ap.METHODS[name]
     if locked and code != ap.METHOD_EXACT:
         raise ParameterError(f"simulation.locked = true is not allowed with simulation.method "
@@ -253,13 +257,9 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
                               {"ge": 0.0, "unit": "s"}))
     seed = int(check_number("simulation.seed", seed, {"ge": 0, "integer": True}))
     law_state = np.ascontiguousarray(law.initial_state(), dtype=np.float64)
-    parts = _shared_parts(shared, device, hand, samples, float(period), substeps, code,
-                          bool(port_work), bool(locked), seed)
-    if parts is None:
-        parts = _device_parts(device, hand, samples, float(period), substeps, code, q0,
-                              bool(port_work), bool(locked), seed)
     (mech_p, joint_p, coef, sens_p, ft_p, noise, limits, hand_p, hand_grid, hand_ticks,
-     tau_grid) = parts
+     tau_grid) = _parts(shared, device, hand, samples, float(period), substeps, code, q0,
+                        bool(port_work), bool(locked), seed)
     z0 = np.zeros((3, n))
     z0[ap.Z_Q] = q0
     return ArticulatedSetup(
@@ -274,50 +274,136 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
         bool(locked), seed)
 
 
-def _shared_parts(shared, device, hand, samples, period, substeps, code, port_work, locked,
-                  seed) -> tuple | None:
-    """``shared``'s tables of the device and the hand (:func:`_device_parts`' order) where
-    they were made of these very inputs, else None: the same device object and hand
-    object, the run's length, period, sub-steps, integrator, flags and the noise's seed.
-    The start does not enter them: the exact method's coefficients are of a mechanism
-    whose ``M``, ``J`` and ``g`` are constant (:mod:`.articulated_exact`), and no other
-    method's coefficients read it."""
-    if shared is None or shared.device is not device or shared.hand is not hand or (
-            shared.samples, shared.period, shared.substeps, shared.method, shared.port_work,
-            shared.locked, shared.seed) != (samples, period, substeps, code, port_work,
-                                            locked, seed):
+def _same_hand(a, b) -> bool:
+    """Whether hands ``a`` and ``b`` are the same hand: one object, or two
+    :class:`~hapticlab.operator.TaskSpaceHand` whose every entry is the same object or the
+    same number (a 1-DoF batch makes its operator's hand once a device,
+    :func:`hapticlab.engine.one_dof_route.one_dof_setup`: the same motion object, the same
+    stiffness and damping). Entries are not compared by value beyond numbers: a signal is
+    the same signal only as the same object (a table's arrays have no one truth value)."""
+    if a is b:
+        return True
+    if a is None or b is None or type(a) is not type(b):
+        return False
+    for name in ("force", "anchor", "stiffness", "damping"):
+        x, y = getattr(a, name), getattr(b, name)
+        if x is y:
+            continue
+        if x is None or y is None or len(x) != len(y):
+            return False
+        for u, v in zip(x, y, strict=True):
+            if u is not v and not (isinstance(u, int | float) and isinstance(v, int | float)
+                                   and type(u) is type(v) and u == v):
+                return False
+    return True
+
+
+def _shared_method(shared, device, hand, method) -> str | None:
+    """``"exact"`` where ``shared`` resolved it for this very device and the same hand and
+    ``method`` is None or ``"exact"`` (:func:`.articulated_exact.resolve_method` would
+    say so again: whether the exact method applies is a property of the mechanism, its
+    coupled limits and the hand's ``J^T K J``, none of which read the start, since the
+    mechanism it applies to has a constant ``M`` and ``J``); else None (resolve it)."""
+    if (shared is None or shared.method != ap.METHOD_EXACT or shared.device is not device
+            or method not in (None, "exact") or not _same_hand(shared.hand, hand)):
         return None
-    return (shared.mech_p, shared.joint_p, shared.coef, shared.sens_p, shared.ft_p,
-            shared.noise, shared.limits, shared.hand_p, shared.hand_grid, shared.hand_ticks,
-            shared.tau_grid)
+    return "exact"
 
 
-def _device_parts(device, hand, samples, period, substeps, code, q0, port_work, locked,
-                  seed) -> tuple:
+def _parts(shared, device, hand, samples, period, substeps, code, q0, port_work, locked,
+           seed) -> tuple:
     """What one run reads of its device and hand, made once (the module's docstring): the
     mechanism's parameters, the joint table and its coefficients for the sub-step (the
     exact method's discretised joints, the hand's stiffness and damping in them), the
     joint and F/T sensor rows, the noise draws, the coupled limits, the hand's tables
     (:func:`hand_tables`; its motion at the ticks, a row a tick) and the exact method's
-    held torque on the hand's grid (:func:`held_torque_grid`)."""
+    held torque on the hand's grid (:func:`held_torque_grid`); each part taken from
+    ``shared`` where it was made of this run's very inputs, else made:
+
+    * the device's tables (the mechanism's parameters, the joint table and its
+      coefficients, the sensors' rows, the coupled limits): the same device object and
+      the same hand (the exact method's joint models hold the hand's ``K`` and ``B``);
+    * the hand's tables (:func:`hand_tables`; its motion at the ticks): the same hand
+      (:func:`_same_hand`), whatever the device;
+    * the exact method's held torque (:func:`held_torque_grid`): the same hand and a
+      mechanism of the same kernels and parameters (it reads ``f(0)`` and ``J`` of them);
+    * the noise draws: the same seed and shape, drawn or zero alike (the draws read
+      nothing of the device but whether it draws);
+
+    all only where the run's length, period, sub-steps, integrator and flags are
+    ``shared``'s. The start enters none of them: the exact method's coefficients are of
+    a mechanism whose ``M``, ``J`` and ``g`` are constant (:mod:`.articulated_exact`),
+    and no other method's coefficients read it."""
+    same_run = shared is not None and (
+        shared.samples, shared.period, shared.substeps, shared.method, shared.port_work,
+        shared.locked) == (samples, period, substeps, code, port_work, locked)
+    same_hand = same_run and _same_hand(shared.hand, hand)
+    if same_hand and shared.device is device:
+        device_tables = (shared.mech_p, shared.joint_p, shared.coef, shared.sens_p,
+                         shared.ft_p, shared.limits)
+    else:
+        device_tables = _device_tables(device, hand, period, substeps, code, q0, port_work,
+                                       locked)
+    mech_p = device_tables[0]
     n, task = device.dof, device.task_dim
+    if same_hand:
+        hand_p, hand_grid, hand_ticks = shared.hand_p, shared.hand_grid, shared.hand_ticks
+    else:
+        hand_p, hand_grid, hand_ticks = _hand_parts(hand, task, samples, substeps, period)
+    if same_hand and (shared.device is device or (
+            shared.device.mechanism.kernels is device.mechanism.kernels
+            and shared.mech_p.shape == mech_p.shape and np.array_equal(shared.mech_p, mech_p))):
+        tau_grid = shared.tau_grid
+    else:
+        tau_grid = _torque_grid(device, code, hand_p, hand_grid)
+    draws = draws_noise(device)
+    if same_run and shared.seed == seed and shared.noise.shape == (samples, n + task) and (
+            shared.device is device or draws_noise(shared.device) == draws):
+        noise = shared.noise
+    else:
+        noise = _noise(draws, seed, samples, n + task)
+    return device_tables[:5] + (noise, device_tables[5], hand_p, hand_grid, hand_ticks,
+                                tau_grid)
+
+
+def _device_tables(device, hand, period, substeps, code, q0, port_work, locked) -> tuple:
+    """The mechanism's parameters, the joint table and its coefficients for the sub-step,
+    the joint and F/T sensor rows and the coupled limits (:func:`_parts`)."""
+    n = device.dof
     joint_p = ap.device_joint_table(device)
     coef = np.zeros((n, ap.COEF_SIZE))
     ap.electrical_coefficients(joint_p, period / substeps, coef)
     if code == ap.METHOD_EXACT:
         exact_coefficients(device, hand, period, substeps, coef, q0, port_work, locked)
-    noise = (np.random.default_rng(seed).standard_normal((samples, n + task))
-             if draws_noise(device) else np.zeros((samples, n + task)))
-    hand_p, hand_grid = hand_tables(hand, task, samples, substeps, period)
-    tau_grid = (held_torque_grid(device, hand_p, hand_grid) if code == ap.METHOD_EXACT
-                else np.zeros((n, 1)))
-    tau_grid.setflags(write=False)
-    # what the tick reads of the motion, a row a tick (the grid's every n_sub-th column)
-    hand_ticks = np.ascontiguousarray(
-        hand_grid[:, :, :samples * substeps:substeps].transpose(2, 0, 1))
     return (device.mechanism.parameters(), joint_p, coef,
             joint_sensor_parameters(device, period), force_sensor_parameters(device, period),
-            noise, ap.coupled_limit_table(device), hand_p, hand_grid, hand_ticks, tau_grid)
+            ap.coupled_limit_table(device))
+
+
+def _hand_parts(hand, task, samples, substeps, period) -> tuple:
+    """The hand's rows, its motion on the sub-step grid (:func:`hand_tables`) and what the
+    tick reads of the motion, a row a tick (the grid's every n_sub-th column)."""
+    hand_p, hand_grid = hand_tables(hand, task, samples, substeps, period)
+    hand_ticks = np.ascontiguousarray(
+        hand_grid[:, :, :samples * substeps:substeps].transpose(2, 0, 1))
+    return hand_p, hand_grid, hand_ticks
+
+
+def _torque_grid(device, code, hand_p, hand_grid) -> np.ndarray:
+    """The exact method's held torque on the hand's grid (:func:`held_torque_grid`); (n, 1)
+    zeros for any other method (unread)."""
+    tau_grid = (held_torque_grid(device, hand_p, hand_grid) if code == ap.METHOD_EXACT
+                else np.zeros((device.dof, 1)))
+    tau_grid.setflags(write=False)
+    return tau_grid
+
+
+def _noise(draws: bool, seed: int, samples: int, columns: int) -> np.ndarray:
+    """The sensors' standard normal draws, seeded (:func:`.articulated_tick.articulated_loop`
+    reads joint ``j``'s current noise in column ``j``, the F/T axis ``a``'s in ``n + a``);
+    zeros where no sensor is noisy."""
+    return (np.random.default_rng(seed).standard_normal((samples, columns)) if draws
+            else np.zeros((samples, columns)))
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:

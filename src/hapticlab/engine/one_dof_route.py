@@ -50,7 +50,7 @@ from ..environment import environment_forces
 from ..environment.plane import PLANE_ROW
 from ..layout import Layout
 from ..operator import ForceOperator, HandOperator
-from .articulated_batch import run_setups
+from .articulated_batch import run_setups, run_setups_positions
 from .articulated_hand import task_hand  # noqa: F401 (importable from here, as before)
 from .articulated_setup import ArticulatedSetup, articulated_setup
 from .articulated_tick import JOINT_LOG, TASK_LOG
@@ -174,36 +174,43 @@ def simulate_batch_on_tick(controllers: list[Controller],
                            operator: HandOperator | ForceOperator, simulation: Simulation,
                            initial_positions=None, keep: str = "positions") -> BatchResult:
     """:func:`hapticlab.engine.batch.simulate_batch`'s runs on the n-joint tick, in one
-    compiled call (:func:`.articulated_batch.run_setups`): the same checks, each run's
+    compiled call (:func:`.articulated_batch.run_setups_positions`; with
+    ``keep="results"``, :func:`.articulated_batch.run_setups`): the same checks, each run's
     set-up as :func:`simulate_on_tick` makes it with its start from
     ``initial_positions``, the sensors' noise off, and the same :class:`BatchResult`
     (``keep="results"``: each run's :class:`SimulationResult` as :func:`simulate_on_tick`
     names it; the port's work only there, as the 1-DoF batch integrates it)."""
     x0 = check_batch(controllers, simulation, initial_positions, keep)
     sim = dataclasses.replace(simulation, port_work=keep == "results" and simulation.port_work)
-    sims = [dataclasses.replace(sim, initial_position=float(start)) for start in x0]
-    # one set-up's tables a device (the 1-DoF batch's one plant model a device), the
-    # function handles and the zero noise shared by all
-    setups, made, quiet = [], {}, {}
+    # each run's simulation (a start of its own; the batch's own where the start is its,
+    # as a sweep's are: a replaced Simulation is validated again, ~15 us a run)
+    sims = [sim if float(start) == sim.initial_position
+            else dataclasses.replace(sim, initial_position=float(start)) for start in x0]
+    # one set-up's tables a device (the 1-DoF batch's one plant model a device) and one
+    # hand's a batch (every device's hand is the operator's, the same motion object), the
+    # function handles shared by all; the noise is off in the compiled call (quiet)
+    setups, made = [], {}
     for c, run_sim in zip(controllers, sims, strict=True):
         s = one_dof_setup(c.device, c, operator, run_sim,
                           made.get(id(c.device), setups[0] if setups else None))
         made.setdefault(id(c.device), s)
-        noise = quiet.setdefault(s.noise.shape, np.zeros(s.noise.shape))
-        setups.append(dataclasses.replace(s, noise=noise))
-    logs = run_setups(setups)
+        setups.append(s)
     period = controllers[0].period
-    task, joint = TASK_LOG.sized(), JOINT_LOG.sized()
-    positions = np.stack([log.task[:, task.offset("tcp_position_m"), 0] for log in logs])
-    limited = np.stack([(log.joint[:, joint.offset("saturated"), 0] > 0.0)
-                        | (log.joint[:, joint.offset("current_limited"), 0] > 0.0)
-                        for log in logs])
-    results = None
     if keep == "results":
+        logs = run_setups(setups, quiet=True)
+        task, joint = TASK_LOG.sized(), JOINT_LOG.sized()
+        positions = np.stack([log.task[:, task.offset("tcp_position_m"), 0] for log in logs])
+        limited = np.mean(np.stack([(log.joint[:, joint.offset("saturated"), 0] > 0.0)
+                                    | (log.joint[:, joint.offset("current_limited"), 0] > 0.0)
+                                    for log in logs]), axis=1)
         results = [_named(c.device, c, operator, run_sim, s, log)
                    for c, run_sim, s, log in zip(controllers, sims, setups, logs, strict=True)]
-    return BatchResult(np.arange(positions.shape[1]) * period, positions,
-                       np.mean(limited, axis=1), results)
+    else:
+        # the TCP's position and the limited share only, the runs writing one set of logs
+        # in turn (articulated_batch.run_setups_positions)
+        positions, limited = run_setups_positions(setups, quiet=True)
+        positions, results = positions[:, :, 0], None
+    return BatchResult(np.arange(positions.shape[1]) * period, positions, limited, results)
 
 
 def _named(device: Device, controller: Controller, operator: HandOperator | ForceOperator,
