@@ -15,10 +15,13 @@ Run: ``python bench/bench_batch.py`` (``--runs N`` for fewer).
 into its two walls) on one device (the file's, ``one device``: the sweeps' case, one
 plant model for all) and on eight (each with its own motor damping, ``eight devices``),
 ``--rounds`` interleaved rounds, each contender's least CPU time
-(``time.process_time``, every thread of the process: the 1-DoF batch's ``prange`` runs
-on every core) and least wall time, then the route's parts: its set-ups (checks and
-tables) and its compiled call
-(:func:`hapticlab.engine.articulated_batch.run_setups_positions`).
+(``time.process_time``, every thread of the process) and least wall time: the 1-DoF batch
+on numba's threads (its ``prange`` on every core: its CPU time undercounted, the output
+says why) and on one, the like-for-like figure the ratio is taken to; then each
+contender's parts: its set-ups (checks, tables, stacking: all before its compiled call),
+its compiled call (the 1-DoF batch's ``prange``, the route's
+:func:`hapticlab.engine.articulated_batch.run_setups_positions`) and the rest; a warning
+where the machine's load average is above 0.5.
 Positions must agree within 1e-12 m.
 """
 
@@ -44,7 +47,7 @@ def route_case(rounds: int) -> None:
     import tomllib
     from pathlib import Path
 
-    from hapticlab.engine import articulated_batch, one_dof_route
+    from hapticlab.engine import one_dof_route
     from hapticlab.scenario import scenario_from_dict
 
     root = Path(__file__).resolve().parent.parent
@@ -58,22 +61,34 @@ def route_case(rounds: int) -> None:
     devices = [sc.device.with_overrides({"motor_damping": 1e-3 * (1 + r)}) for r in range(8)]
     eight = [sc.architecture(sc.controller_params, d, sc.environment, sc.period, delay)
              for d in devices]
-    parts = {"set-ups": 0.0, "compiled": 0.0}
-    originals = {name: getattr(articulated_batch, name)
-                 for name in ("run_setups", "run_setups_positions")}
+    import numba
 
-    def timed(name):
-        def call(setups, **kwargs):
-            parts["set-ups"] += time.process_time() - start[0]
+    from hapticlab.engine import batch as one_dof_batch
+
+    # each contender's parts, CPU: its set-ups (checks, tables, stacking: everything
+    # before its compiled call), the compiled call, and the rest (naming the result)
+    names = ("set-ups", "compiled", "rest")
+    contenders = ("one_dof", "one_dof_1", "route")
+    titles = {"one_dof": f"1-DoF batch ({numba.get_num_threads()} threads)",
+              "one_dof_1": "1-DoF batch (1 thread)", "route": "route"}
+    parts = {who: dict.fromkeys(names, 0.0) for who in contenders}
+    mark, current = [0.0], ["route"]
+    patched = [(one_dof_batch, "_run_batch"), (one_dof_route, "run_setups"),
+               (one_dof_route, "run_setups_positions")]
+    originals = [getattr(module, name) for module, name in patched]
+
+    def timed(function):
+        def call(*args, **kwargs):
             t0 = time.process_time()
-            out = originals[name](setups, **kwargs)
-            parts["compiled"] += time.process_time() - t0
+            parts[current[0]]["set-ups"] += t0 - mark[0]
+            out = function(*args, **kwargs)
+            mark[0] = time.process_time()
+            parts[current[0]]["compiled"] += mark[0] - t0
             return out
         return call
 
-    start = [0.0]
-    for name in originals:
-        setattr(one_dof_route, name, timed(name))
+    for (module, name), function in zip(patched, originals, strict=True):
+        setattr(module, name, timed(function))
     cases = {}
     for label, ctrls in (("one device", one), ("eight devices", eight)):
         a = simulate_batch(ctrls, sc.operator, sim).position_m
@@ -81,30 +96,50 @@ def route_case(rounds: int) -> None:
         worst = float(np.max(np.abs(a - b)))
         assert worst <= 1e-12, worst
         cases[label] = (ctrls, worst)
+    load = os.getloadavg()[0]
+    threads = numba.get_num_threads()
     print(f"eight 3 s runs of examples/wall.toml, {rounds} interleaved rounds, least of "
-          f"rounds, {os.cpu_count()} cores (CPU: every thread's time)")
+          f"rounds, {os.cpu_count()} cores (CPU: every thread's time), load average "
+          f"{load:.2f} at the start")
+    if load > 0.5:
+        print(f"  warning: the machine is not idle (load {load:.2f}): CPU times of a shared "
+              "machine grow with its load; compare ratios, rerun idle for the figures")
+    if threads > 1:
+        print(f"  warning: the {threads}-thread 1-DoF batch's CPU time is not a valid "
+              "measurement of its work: a worker thread's time is counted only up to its "
+              "last scheduler tick (undercounted by up to a tick a thread, its least of "
+              "rounds the most undercounted); the ratio is taken to the 1-thread batch")
+    runners = {"one_dof": simulate_batch, "one_dof_1": simulate_batch,
+               "route": one_dof_route.simulate_batch_on_tick}
     for label, (ctrls, worst) in cases.items():
-        least = {k: [np.inf, np.inf] for k in ("one_dof", "route")}
-        least_parts = dict.fromkeys(parts, np.inf)
+        least = {k: [np.inf, np.inf] for k in contenders}
+        least_parts = {who: dict.fromkeys(names, np.inf) for who in contenders}
         for _ in range(rounds):
-            for name, run in (("one_dof", simulate_batch),
-                              ("route", one_dof_route.simulate_batch_on_tick)):
-                parts.update(dict.fromkeys(parts, 0.0))
+            for name in contenders:
+                numba.set_num_threads(1 if name == "one_dof_1" else threads)
+                current[0] = name
+                parts[name].update(dict.fromkeys(names, 0.0))
                 w0, c0 = time.perf_counter(), time.process_time()
-                start[0] = c0
-                run(ctrls, sc.operator, sim)
+                mark[0] = c0
+                runners[name](ctrls, sc.operator, sim)
                 cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+                parts[name]["rest"] = time.process_time() - mark[0]
                 least[name] = [min(least[name][0], cpu), min(least[name][1], wall)]
-                if name == "route":
-                    least_parts = {k: min(v, parts[k]) for k, v in least_parts.items()}
-        (c1, w1), (c2, w2) = least["one_dof"], least["route"]
-        print(f"  {label:13s}: 1-DoF batch {1e3 * c1:6.2f} ms CPU {1e3 * w1:6.2f} ms wall; "
-              f"route {1e3 * c2:6.2f} ms CPU {1e3 * w2:6.2f} ms wall; ratio CPU "
-              f"{c2 / c1:5.2f} wall {w2 / w1:5.2f}; the route's set-ups "
-              f"{1e3 * least_parts['set-ups']:5.2f} ms, compiled call "
-              f"{1e3 * least_parts['compiled']:5.2f} ms (CPU); max |dx| {worst:.1g} m")
-    for name, function in originals.items():
-        setattr(one_dof_route, name, function)
+                least_parts[name] = {k: min(v, parts[name][k])
+                                     for k, v in least_parts[name].items()}
+        numba.set_num_threads(threads)
+        (c1, w1), (c2, w2) = least["one_dof_1"], least["route"]
+        print(f"  {label:13s}: route {1e3 * c2:6.2f} ms CPU against the 1-thread 1-DoF batch's "
+              f"{1e3 * c1:6.2f}: ratio CPU {c2 / c1:5.2f} (wall {w2 / w1:5.2f}); "
+              f"max |dx| {worst:.1g} m")
+        for who in contenders:
+            p, (c, w) = least_parts[who], least[who]
+            print(f"  {'':13s}  {titles[who]:25s} {1e3 * c:6.2f} ms CPU {1e3 * w:6.2f} ms wall;"
+                  f" parts (CPU, least of rounds): set-ups {1e3 * p['set-ups']:5.2f} ms, "
+                  f"compiled call {1e3 * p['compiled']:5.2f} ms, the rest "
+                  f"{1e3 * p['rest']:5.2f} ms")
+    for (module, name), function in zip(patched, originals, strict=True):
+        setattr(module, name, function)
 
 
 def main() -> None:
