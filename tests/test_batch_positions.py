@@ -136,6 +136,10 @@ def test_the_integrator_is_resolved_once_a_device_and_hand(monkeypatch):
     articulated_setup.articulated_setup(first.device, first.law, stiffer, 0.05, PERIOD, N_SUB,
                                         [0.0], False, "exact", shared=first)
     assert len(calls) == 3
+    # another integrator named: its own (the shared exact method is not taken)
+    rk4 = articulated_setup.articulated_setup(first.device, first.law, first.hand, 0.05,
+                                              PERIOD, N_SUB, [0.0], False, "rk4", shared=first)
+    assert rk4.method == articulated_setup.ap.METHODS["rk4"] and len(calls) == 4
 
 
 def test_a_batch_of_two_coupled_limit_tables_is_refused():

@@ -244,3 +244,19 @@ def test_a_function_handle_is_made_once_and_holds_its_function():
     assert first.function is articulated_step
     assert first.__wrapper_address__() == _get_wrapper_address(articulated_step,
                                                                STEP_TYPE.signature)
+
+
+def test_a_noisy_device_takes_no_zero_draws_of_a_quiet_one(wall):
+    """The same seed and shape, but the first device draws no noise (its draws are zeros)
+    and the second has a noisy current sensor: the second's draws are its own, the seeded
+    normal draws it makes alone."""
+    scenario, sim = wall
+    first = one_dof_setup(scenario.device, _controller(scenario, scenario.device),
+                          scenario.operator, sim)
+    noisy = scenario.device.with_overrides({"current_noise": 0.05})
+    c = _controller(scenario, noisy)
+    shared = one_dof_setup(noisy, c, scenario.operator, sim, first)
+    assert not np.any(first.noise)
+    assert shared.noise is not first.noise
+    assert np.array_equal(shared.noise, one_dof_setup(noisy, c, scenario.operator, sim).noise)
+    assert np.std(shared.noise) > 0.9  # standard normal draws

@@ -21,6 +21,19 @@ and the duration, period, sub-steps and integrator. Per run: the device's parame
 none: its rows are zeros), the start posture, ``held_start``, the start ramp and the
 noise seed. A law's state may grow with its delay: the states are padded to the
 longest, each law reads its own part (as the 1-DoF batch does).
+
+What the compiled call reads and writes (:func:`_run_batch`): the large read-only tables
+(the hand's motion at the ticks, the exact method's held torque on the sub-step grid, the
+noise draws) once a distinct object, each run reading its own by index (the runs of one
+device, or of one hand, share one: :func:`.articulated_setup.articulated_setup`'s
+``shared``), where stacking a copy a run cost more than a run's ticks at 3 s; and the logs
+either a set a run (:func:`run_setups`, every signal) or one set written by each run in
+turn, from which its TCP positions and its share of ticks at a drive limit are taken
+(:func:`run_setups_positions`, what a sweep reads: the 1-DoF batch's ``keep="positions"``).
+Measured (``python bench/bench_batch.py --route``, eight 3 s wall.toml runs, load 2-3 on
+the shared 2-core machine): the route's compiled call 10.4 -> ~6 ms CPU for one device,
+about its runs' cost one at a time through the route (~0.72 ms a run against ~0.9 ms for
+``setup.run(logs)``).
 """
 
 from __future__ import annotations
@@ -167,7 +180,7 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
     :class:`~hapticlab.engine.result.SimulationResult` per run, in order, each equal to
     :func:`~hapticlab.engine.articulated_run.simulate_articulated` of that run (the
     module's docstring). Memory: every run's full logs, about
-    ``8 (12 n + 5 task + outputs)`` bytes a tick a run: batch in chunks."""
+    ``8 (13 n + 5 task + outputs)`` bytes a tick a run: batch in chunks."""
     check_batch(runs)
     setups = [articulated_setup(run.device, run.law, run.hand, duration, period, substeps,
                                 run.initial_joint_angles, run.held_start, method,

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..operator import ForceOperator, HandOperator, TaskSpaceHand
+from ..signals import on_grid
 from .articulated_period import HAND_MOTION, HAND_ROWS
 
 
@@ -38,7 +39,13 @@ def hand_tables(hand, task: int, samples: int, substeps: int, period: float
     ``anchor`` and ``anchor'`` at every sub-step boundary ``t = g T / n_sub``, ``g = 0 ..
     samples n_sub``, the 1-DoF engine's grid for its hand's ``F_ref``
     (:func:`hapticlab.engine.setup.hand_reference`). Zeros: hand off. A motion that is
-    not finite is refused, naming the field."""
+    not finite is refused, naming the field.
+
+    Each row is :meth:`hapticlab.operator.TaskSpaceHand.reference_on_grid`'s, to the bit
+    (a held entry its number, a signal :func:`hapticlab.signals.on_grid`'s value and
+    rate), written straight into the table: that method's three arrays and their copy
+    into a fresh table were most of a set-up's time with a moving hand (a 3 s run:
+    ~200 -> ~130 us, the route's prototype, notes/route-setup-prototype.py)."""
     rows, motion = HAND_ROWS.sized(), HAND_MOTION.sized()
     table = np.zeros((rows.size, task))
     if hand is None:
@@ -46,15 +53,22 @@ def hand_tables(hand, task: int, samples: int, substeps: int, period: float
     table[rows.offset("stiffness_N_per_m")] = hand.stiffness
     table[rows.offset("damping_N_s_per_m")] = hand.damping
     count = samples * substeps + 1 if hand.moving else 1
-    force, anchor, rate = hand.reference_on_grid(count, period / substeps)
-    grid = np.zeros((motion.size, task, count))
-    for name, value in (("force_N", force), ("anchor_m", anchor),
-                        ("anchor_velocity_m_per_s", rate)):
+    step = period / substeps
+    grid = np.empty((motion.size, task, count))
+    force, anchor = grid[motion.offset("force_N")], grid[motion.offset("anchor_m")]
+    rate = grid[motion.offset("anchor_velocity_m_per_s")]
+    for a in range(task):
+        f, x = hand.force[a], hand.anchor[a]
+        force[a] = f if isinstance(f, float) else on_grid(f, count, step)
+        if isinstance(x, float):
+            anchor[a], rate[a] = x, 0.0
+        else:
+            anchor[a] = on_grid(x, count, step)
+            rate[a] = on_grid(x, count, step, 0.0, 1.0)
+    for field, value in (("force", force), ("anchor", anchor), ("anchor", rate)):
         if not np.all(np.isfinite(value)):
-            field = "force" if name == "force_N" else "anchor"
             raise ParameterError(f"operator.{field}: the hand's motion is not finite over the "
                                  "run")
-        grid[motion.offset(name)] = value
     return table, grid
 
 
@@ -65,7 +79,8 @@ def held_torque_grid(device, hand_p: np.ndarray, hand_grid: np.ndarray) -> np.nd
     ``f(0)`` and ``J`` from the mechanism's compiled kernels at ``q = 0``, as the tick
     takes them; summed over ``a`` in order from 0.0, each term's operations in the tick's
     order (IEEE operations, none fused: the numbers the compiled loop made before this
-    was hoisted here, to the bit)."""
+    was hoisted here, to the bit), in place on two rows of scratch rather than seven
+    temporaries (~70 -> ~40 us for a 3 s run's 30,001 points)."""
     n, task = device.dof, device.task_dim
     kernels = device.mechanism.kernels
     mech_p = device.mechanism.parameters()
@@ -79,9 +94,17 @@ def held_torque_grid(device, hand_p: np.ndarray, hand_grid: np.ndarray) -> np.nd
     force = hand_grid[motion.offset("force_N")]
     anchor = hand_grid[motion.offset("anchor_m")]
     rate = hand_grid[motion.offset("anchor_velocity_m_per_s")]
-    tau = np.zeros((n, hand_grid.shape[2]))
+    count = hand_grid.shape[2]
+    tau = np.zeros((n, count))
+    term, damper = np.empty(count), np.empty(count)
     for j in range(n):
         for a in range(task):
-            tau[j] = tau[j] + J[a, j] * (force[a] + k_h[a] * (anchor[a] - x_zero[a])
-                                         + b_h[a] * rate[a])
+            # J (force + K (anchor - f(0)) + B anchor'), the operations in that order
+            np.subtract(anchor[a], x_zero[a], out=term)
+            np.multiply(k_h[a], term, out=term)
+            np.add(force[a], term, out=term)
+            np.multiply(b_h[a], rate[a], out=damper)
+            np.add(term, damper, out=term)
+            np.multiply(J[a, j], term, out=term)
+            np.add(tau[j], term, out=tau[j])
     return tau
