@@ -151,3 +151,29 @@ def test_a_batch_of_two_coupled_limit_tables_is_refused():
     with pytest.raises(ParameterError, match="run 1 differs from run 0 in its device's "
                                              "coupled joint limits"):
         articulated_batch.run_setups_positions([first, other])
+
+
+def test_noisy_runs_of_two_seeds_read_each_its_own_draws():
+    """Not quiet: wall.toml's device with a noisy current sensor, seeds 1 and 2 (two draws
+    tables): each run of the batch is its single run, every log to the bit; quiet, each is
+    its single run with zero draws."""
+    scenario = make_golden._scenario("wall.toml", None)
+    device = scenario.device.with_overrides({"current_noise": 0.05})
+    c = scenario.architecture(scenario.controller_params, device, scenario.environment,
+                              scenario.period, scenario.controller().delay)
+    setups = []
+    for seed in (1, 2, 1):
+        sim = dataclasses.replace(scenario.simulation, duration=0.1, seed=seed)
+        setups.append(one_dof_setup(device, c, scenario.operator, sim,
+                                    setups[0] if setups else None))
+    assert setups[2].noise is setups[0].noise and setups[1].noise is not setups[0].noise
+    for quiet in (False, True):
+        logs = articulated_batch.run_setups(setups, quiet=quiet)
+        for r, s in enumerate(setups):
+            if quiet:
+                s = dataclasses.replace(s, noise=np.zeros_like(s.noise))
+            single = s.run()
+            for got, want in ((logs[r].joint, single.joint), (logs[r].out, single.out)):
+                assert np.array_equal(got, want), (quiet, r)
+    noisy = articulated_batch.run_setups(setups)
+    assert not np.array_equal(noisy[0].joint, noisy[1].joint)  # the draws differ
