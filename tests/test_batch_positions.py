@@ -142,7 +142,9 @@ def test_the_integrator_is_resolved_once_a_device_and_hand(monkeypatch):
     assert rk4.method == articulated_setup.ap.METHODS["rk4"] and len(calls) == 4
 
 
-def test_a_batch_of_two_coupled_limit_tables_is_refused():
+def test_a_batch_of_two_coupled_limit_tables_or_lengths_is_refused():
+    """The runs of one call share the coupled limits (the loop reads run 0's) and the
+    length, period, sub-steps and integrator: a batch of two is refused, naming the run."""
     scenario = make_golden._scenario("wall.toml", None)
     sim = dataclasses.replace(scenario.simulation, duration=0.05)
     c = scenario.controller()
@@ -151,6 +153,10 @@ def test_a_batch_of_two_coupled_limit_tables_is_refused():
     with pytest.raises(ParameterError, match="run 1 differs from run 0 in its device's "
                                              "coupled joint limits"):
         articulated_batch.run_setups_positions([first, other])
+    longer = one_dof_setup(c.device, c, scenario.operator,
+                           dataclasses.replace(sim, duration=0.06), first)
+    with pytest.raises(ParameterError, match="run 2 differs from run 0 in its length"):
+        articulated_batch.run_setups([first, first, longer])
 
 
 def test_noisy_runs_of_two_seeds_read_each_its_own_draws():

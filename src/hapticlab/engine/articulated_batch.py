@@ -243,6 +243,11 @@ def _run(setups: Sequence, quiet: bool, full_logs: bool):
         if _shared(s) != _shared(first):
             raise ParameterError(f"simulate_articulated_batch: run {r} differs from run 0 in "
                                  "its mechanism's or law's sizes; a batch shares them")
+        if (s.samples, s.period, s.substeps, s.method) != (first.samples, first.period,
+                                                            first.substeps, first.method):
+            raise ParameterError(f"simulate_articulated_batch: run {r} differs from run 0 in "
+                                 "its length, period, sub-steps or integrator; a batch shares "
+                                 "them")
         if s.limits is not first.limits and not np.array_equal(s.limits, first.limits):
             raise ParameterError(f"simulate_articulated_batch: run {r} differs from run 0 in "
                                  "its device's coupled joint limits; a batch shares them")
