@@ -17,7 +17,8 @@ plant model for all) and on eight (each with its own motor damping, ``eight devi
 ``--rounds`` interleaved rounds, each contender's least CPU time
 (``time.process_time``, every thread of the process) and least wall time: the 1-DoF batch
 on numba's threads (its ``prange`` on every core: its CPU time undercounted, the output
-says why) and on one, the like-for-like figure the ratio is taken to; then each
+says why; its workers left 0.25 s to stop spinning before the next timing) and on one,
+the like-for-like figure the ratio is taken to; then each
 contender's parts: its set-ups (checks, tables, stacking: all before its compiled call),
 its compiled call (the 1-DoF batch's ``prange``, the route's
 :func:`hapticlab.engine.articulated_batch.run_setups_positions`) and the rest; a warning
@@ -107,8 +108,9 @@ def route_case(rounds: int) -> None:
     if threads > 1:
         print(f"  warning: the {threads}-thread 1-DoF batch's CPU time is not a valid "
               "measurement of its work: a worker thread's time is counted only up to its "
-              "last scheduler tick (undercounted by up to a tick a thread, its least of "
-              "rounds the most undercounted); the ratio is taken to the 1-thread batch")
+              "last scheduler tick (its least of rounds the most undercounted) and its "
+              "spinning after the loop is counted too; the ratio is taken to the 1-thread "
+              "batch (each contender timed after the workers have slept)")
     runners = {"one_dof": simulate_batch, "one_dof_1": simulate_batch,
                "route": one_dof_route.simulate_batch_on_tick}
     for label, (ctrls, worst) in cases.items():
@@ -127,6 +129,11 @@ def route_case(rounds: int) -> None:
                 least[name] = [min(least[name][0], cpu), min(least[name][1], wall)]
                 least_parts[name] = {k: min(v, parts[name][k])
                                      for k, v in least_parts[name].items()}
+                if name == "one_dof" and threads > 1:
+                    # the prange's worker threads spin on after the loop (OpenMP's wait):
+                    # let them sleep before the next contender's timing, which would
+                    # count their spinning as its CPU time
+                    time.sleep(0.25)
         numba.set_num_threads(threads)
         (c1, w1), (c2, w2) = least["one_dof_1"], least["route"]
         print(f"  {label:13s}: route {1e3 * c2:6.2f} ms CPU against the 1-thread 1-DoF batch's "
