@@ -109,19 +109,25 @@ def resolve_method(device, hand=None, method: str | None = None, q0=None) -> str
     return method
 
 
-def joint_linear_model(device, hand, j: int, q0=None,
-                       locked: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Joint ``j``'s continuous ``(A, B)`` of ``z' = A z + B [u, F]``, ``z = [q, qd, i]``,
-    the hand's ``K_q,jj`` and ``B_q,jj`` in it (the module's docstring). ``locked``: the
-    rotor clamped (``q`` and ``qd`` stay 0; only ``L di/dt = u - R i`` is left), as
-    :meth:`hapticlab.device.device.Device.linear_model` clamps a locked 1-DoF device."""
+def _device_terms(device, hand, q0=None) -> tuple:
+    """What every joint's model reads of the device and the hand, made once a set-up: the
+    joint table, ``M(q0)``, ``J(q0)``, ``g(q0)``, the hand's ``J^T K J`` and ``J^T B J``
+    (each device call and the joint table's packing were made once a joint, and more:
+    ~0.1 ms of a 1-DoF route's set-up)."""
     q = np.zeros(device.dof) if q0 is None else np.asarray(q0, dtype=float)
-    joint = ap.device_joint_table(device)[j]
-    m = device.mass_matrix(q)[j, j]
     J = device.jacobian(q)
-    K, Bh = _hand_matrices(hand, device.task_dim)
-    k_q = (J.T @ K @ J)[j, j]
-    b_q = (J.T @ Bh @ J)[j, j]
+    K, B = _hand_matrices(hand, device.task_dim)
+    return (ap.device_joint_table(device), device.mass_matrix(q), J, device.gravity_torque(q),
+            J.T @ K @ J, J.T @ B @ J)
+
+
+def _linear_model(terms, j: int, locked: bool) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`joint_linear_model` from :func:`_device_terms`' ``terms``."""
+    table, M, _J, _g, K_q, B_q = terms
+    joint = table[j]
+    m = M[j, j]
+    k_q = K_q[j, j]
+    b_q = B_q[j, j]
     r = joint[ap.J_RATIO]
     L, R = joint[ap.J_L], joint[ap.J_R]
     A = np.zeros((3, 3))
@@ -139,6 +145,34 @@ def joint_linear_model(device, hand, j: int, q0=None,
     return A, B
 
 
+def joint_linear_model(device, hand, j: int, q0=None,
+                       locked: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Joint ``j``'s continuous ``(A, B)`` of ``z' = A z + B [u, F]``, ``z = [q, qd, i]``,
+    the hand's ``K_q,jj`` and ``B_q,jj`` in it (the module's docstring). ``locked``: the
+    rotor clamped (``q`` and ``qd`` stay 0; only ``L di/dt = u - R i`` is left), as
+    :meth:`hapticlab.device.device.Device.linear_model` clamps a locked 1-DoF device."""
+    return _linear_model(_device_terms(device, hand, q0), j, locked)
+
+
+def _plant_parameters(terms, j: int, locked: bool) -> np.ndarray:
+    """:func:`joint_plant_parameters` from :func:`_device_terms`' ``terms``."""
+    table, _M, _J, g, K_q, B_q = terms
+    joint = table[j]
+    return _PLANT.pack(
+        gravity_N=0.0 if locked else -float(g[j]),
+        coulomb_friction_N=joint[ap.J_COULOMB],
+        static_friction_N=joint[ap.J_STATIC],
+        stribeck_velocity_m_per_s=joint[ap.J_STRIBECK],
+        supply_V=joint[ap.J_SUPPLY],
+        max_current_A=joint[ap.J_IMAX],
+        hand_stiffness_N_per_m=0.0 if locked else K_q[j, j],
+        hand_damping_N_s_per_m=0.0 if locked else B_q[j, j],
+        locked=1.0 if locked else 0.0,
+        lower_end_stop_m=joint[ap.J_LOWER],
+        upper_end_stop_m=joint[ap.J_UPPER],
+        force_ramp_time_s=0.0)
+
+
 def joint_plant_parameters(device, hand, j: int, q0=None, locked: bool = False) -> np.ndarray:
     """Joint ``j``'s packed 1-DoF plant parameters (:data:`hapticlab.engine.plant_layout.
     PLANT_PARAMS`) in joint units: the weight along ``+q`` is ``-g_j`` (N m), friction
@@ -146,25 +180,7 @@ def joint_plant_parameters(device, hand, j: int, q0=None, locked: bool = False) 
     and ``B_q,jj`` (for the record: the plant reads them from ``A``). ``locked``: the
     1-DoF rule (:func:`hapticlab.engine.plant_layout.pack_plant_parameters`): no weight,
     no hand, and the locked flag, which skips dry friction."""
-    q = np.zeros(device.dof) if q0 is None else np.asarray(q0, dtype=float)
-    joint = ap.device_joint_table(device)[j]
-    J = device.jacobian(q)
-    K, B = _hand_matrices(hand, device.task_dim)
-    if locked:
-        K, B = np.zeros_like(K), np.zeros_like(B)
-    return _PLANT.pack(
-        gravity_N=0.0 if locked else -float(device.gravity_torque(q)[j]),
-        coulomb_friction_N=joint[ap.J_COULOMB],
-        static_friction_N=joint[ap.J_STATIC],
-        stribeck_velocity_m_per_s=joint[ap.J_STRIBECK],
-        supply_V=joint[ap.J_SUPPLY],
-        max_current_A=joint[ap.J_IMAX],
-        hand_stiffness_N_per_m=(J.T @ K @ J)[j, j],
-        hand_damping_N_s_per_m=(J.T @ B @ J)[j, j],
-        locked=1.0 if locked else 0.0,
-        lower_end_stop_m=joint[ap.J_LOWER],
-        upper_end_stop_m=joint[ap.J_UPPER],
-        force_ramp_time_s=0.0)
+    return _plant_parameters(_device_terms(device, hand, q0), j, locked)
 
 
 def _flat(model) -> list[float]:
@@ -182,17 +198,17 @@ def exact_coefficients(device, hand, period: float, substeps: int, coef: np.ndar
     ``locked`` (:func:`joint_linear_model`). A discretisation that is not finite is
     refused."""
     h = period / substeps
+    terms = _device_terms(device, hand, q0)
     for j in range(device.dof):
-        A, B = joint_linear_model(device, hand, j, q0, locked)
+        A, B = _linear_model(terms, j, locked)
         phi, g0, g1 = first_order_hold(A, B, h)
         if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(g0))
                 and np.all(np.isfinite(g1))):
             raise ParameterError(
                 f"joint {j}'s discretization over one sub-step is not finite: a stiffness or "
                 "damping is too large for the sub-step (lower it, or raise simulation.substeps)")
-        joint = ap.device_joint_table(device)[j]
+        joint = terms[0][j]
         gram = (port_work_gramian(A, B, joint[ap.J_KT] * joint[ap.J_RATIO], h) if port_work
                 else NO_WORK)
-        model = _model_of(joint_plant_parameters(device, hand, j, q0, locked), phi, g0, g1,
-                          gram)
+        model = _model_of(_plant_parameters(terms, j, locked), phi, g0, g1, gram)
         coef[j, ap.C_EXACT:ap.COEF_SIZE] = _flat(model)

@@ -57,7 +57,9 @@ Speed (``bench/bench_exact_n1.py``, n = 1 against the 1-DoF loop): the ticks run
 call of :func:`_ticks`, compiled without reference counting on scratch that
 :func:`articulated_loop` allocates once; on the exact path no mechanism kernel and no
 plant function is called per tick (each such call, and each counted row view of a
-sensor table, was a visible share of a tick that the 1-DoF loop does in ~0.23 us).
+sensor table, was a visible share of a tick that the 1-DoF loop does in ~0.23 us); at
+n = 1 with one task axis (the 1-DoF route) the exact tick runs a copy compiled with those
+sizes frozen (:func:`_tick_function`), ~10% cheaper than the 1-DoF loop's tick.
 
 The delay line and the plant's period are :mod:`.articulated_period`'s ``delay_line``
 and ``hold_period`` (inlined), the very pieces the live ``sim`` device calls one period at
@@ -176,7 +178,12 @@ def measurement_addresses(layout) -> np.ndarray:
     puts the 1-DoF measurement's fields first, :mod:`.one_dof_route`), each field's offset
     by name. Why an array of the tick's own, not the law's address header: a law of
     another contract (a 1-DoF kernel, a plug-in law) has no header, and its measurement
-    is not laid out as an n-joint law's."""
+    is not laid out as an n-joint law's. Made once a layout object, read-only (a run's
+    set-up spent ~0.1 ms of its ~0.5 ms here; the 1-DoF route has one layout for every
+    run)."""
+    made = _ADDRESSES.get(id(layout))
+    if made is not None and made[0] is layout:
+        return made[1]
     sizes = {"n": layout.field_size("joint_position_rad"),
              "task": layout.field_size("tcp_position_m")}
     want = TASK_MEASUREMENT.sized(**sizes)
@@ -185,7 +192,18 @@ def measurement_addresses(layout) -> np.ndarray:
             raise ValueError(f"measurement layout {layout.name!r}: field {f.name!r} has "
                              f"{layout.field_size(f.name)} entries, the tick writes "
                              f"{want.field_size(f.name)}")
-    return np.array([layout.offset(f.name) for f in TASK_MEASUREMENT.fields], dtype=np.int64)
+    addresses = np.array([layout.offset(f.name) for f in TASK_MEASUREMENT.fields],
+                         dtype=np.int64)
+    addresses.setflags(write=False)
+    if len(_ADDRESSES) >= 256:
+        _ADDRESSES.clear()
+    _ADDRESSES[id(layout)] = (layout, addresses)
+    return addresses
+
+
+#: :func:`measurement_addresses`' arrays by their layout's id, each kept with its layout
+#: (so that an id is not reused while its entry lives); cleared past 256 entries
+_ADDRESSES: dict[int, tuple] = {}
 
 
 #: ``forward_kinematics(p, q, x)`` and ``jacobian(p, q, J)`` as first-class functions
@@ -233,7 +251,7 @@ _SCRATCH_ROWS = _SC.size
     _SC.offset(f.name) for f in _SCRATCH.fields)
 
 
-def _tick_function(exact_method: bool):
+def _tick_function(exact_method: bool, one_joint: bool = False):
     """:func:`_ticks` compiled for one kind of method: ``exact_method`` True, the exact
     method (a linear mechanism, no kernel per tick), False, every other. One source, the
     flag frozen at compile time (numba takes a closure's cells as constants, and its
@@ -246,7 +264,16 @@ def _tick_function(exact_method: bool):
     the same code's time moves by up to 15% from one process to the next (the route
     against the 1-DoF loop 0.89-1.26x held in one process: placement, not code). The
     price: the tick is compiled twice (its cold compile ~6.5 -> ~9.5 s of CPU).
-    :func:`articulated_loop` picks the function by ``method``."""
+
+    ``one_joint`` True: the exact tick with ``n = 1`` joint and ``task = 1`` axis frozen at
+    compile time, the 1-DoF route's and a one-joint slider's (every ``for j in range(n)``
+    and ``for a in range(task)`` then folds to straight-line code, and the logs' and the
+    tables' addresses to constants): measured on bench/bench_exact_n1.py's wall.toml 10 s
+    runs, three processes, the shared 2-core machine, least of 30 interleaved rounds, the
+    route's tick 0.85-0.90x of the 1-DoF loop's with the held hand and 0.90-0.92x with the
+    sine hand, where the general tick took 1.04-1.10x; the same numbers to the bit (the
+    same operations in the same order). A third compile (~3 s of CPU cold).
+    :func:`articulated_loop` picks the function by ``method`` and the shapes."""
 
     @nb.njit(cache=True, error_model="numpy", _nrt=False)
     def _ticks(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p, joint_p,
@@ -274,8 +301,9 @@ def _tick_function(exact_method: bool):
         kernels (the same formulas in the same order, so the same numbers to the bit:
         tests/test_kinematics_kernel.py; measured, 0.196 -> 0.086 us a tick)."""
         n_ticks = log_joint.shape[0]
-        n = z.shape[1]
-        task = hand_p.shape[1]
+        # one joint and one axis frozen (``one_joint``: articulated_loop checked the shapes)
+        n = 1 if one_joint else z.shape[1]
+        task = 1 if one_joint else hand_p.shape[1]
         stride = 1 if tau_grid.shape[1] > 1 else 0
         moving = hand_ticks.shape[0] > 1
         at_t = addresses[_AT_TIME]
@@ -442,8 +470,10 @@ def _tick_function(exact_method: bool):
     return _ticks
 
 
-#: the tick for the exact method, and for every other (:func:`_tick_function`)
+#: the tick for the exact method, for it at n = 1 with one task axis, and for every other
+#: method (:func:`_tick_function`)
 _ticks_exact = _tick_function(True)
+_ticks_exact_one = _tick_function(True, True)
 _ticks_other = _tick_function(False)
 
 
@@ -487,7 +517,14 @@ def articulated_loop(method, dynamics, gravity_torque, forward_kinematics, jacob
     work = np.zeros((ap.WORK_SIZE + n, n))
     drive = np.zeros((len(ap.DRIVE_ROWS), n))
     out = np.zeros(log_out.shape[1])
-    if method == ap.METHOD_EXACT:
+    if method == ap.METHOD_EXACT and n == 1 and task == 1:
+        _ticks_exact_one(method, dynamics, gravity_torque, forward_kinematics, jacobian,
+                         mech_p, joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env,
+                         meas, addresses, planes, sens_p, sens_s, ft_p, ft_s, hand_p,
+                         hand_ticks, tau_grid, ramp_time, delay, held_start, z, noise,
+                         log_joint, log_task, log_out, out, vectors, jacobians, pending, M,
+                         work, drive, step, kinematics, fused)
+    elif method == ap.METHOD_EXACT:
         _ticks_exact(method, dynamics, gravity_torque, forward_kinematics, jacobian, mech_p,
                      joint_p, limits, coef, n_sub, period, law, ctrl_p, ctrl_s, env, meas,
                      addresses, planes, sens_p, sens_s, ft_p, ft_s, hand_p, hand_ticks, tau_grid,

@@ -82,6 +82,9 @@ assert [_RM.offset(name) for name in ("time", "tcp_position_m", "tcp_velocity_m_
     TIME, POSITION, VELOCITY, CURRENT, FORCE] and _ONE.size == 5, "1-DoF measurement moved"
 
 
+#: the n-joint tick's logs' layouts, sized once (~0.1 ms apiece)
+_JOINT, _TASK = JOINT_LOG.sized(), TASK_LOG.sized()
+
 #: the route's (empty) plane table, one for every run (writable: the loop's signature's)
 _NO_PLANES = np.zeros((0, PLANE_ROW.sized(task=1).size))
 
@@ -211,13 +214,14 @@ def _named(device: Device, controller: Controller, operator: HandOperator | Forc
     """One run's logs under :func:`hapticlab.engine.simulate.simulate`'s names, meta and
     context."""
     P = device.ratio
-    joint, task = JOINT_LOG.sized(), TASK_LOG.sized()
 
+    # views of the logs, as the 1-DoF engine's signals are of its logs (a copy of each
+    # was ~0.15 ms of a minute's run, ~4 ms in all); the logs are this run's own
     def j(name):
-        return logs.joint[:, joint.offset(name), 0].copy()
+        return logs.joint[:, _JOINT.offset(name), 0]
 
     def a(name):
-        return logs.task[:, task.offset(name), 0].copy()
+        return logs.task[:, _TASK.offset(name), 0]
 
     n_ticks, period = setup.samples, controller.period
     x, v = a("tcp_position_m"), a("tcp_velocity_m_per_s")
@@ -248,9 +252,9 @@ def _named(device: Device, controller: Controller, operator: HandOperator | Forc
     signals["measured_velocity_m_per_s"] = P * j("measured_velocity_rad_per_s")
     signals["measured_current_A"] = j("measured_current_A")
     signals["measured_force_N"] = a("measured_force_N")
-    signals["controller.duty_command"] = logs.out[:, 0].copy()
+    signals["controller.duty_command"] = logs.out[:, 0]
     for col, name in enumerate(controller.internal_signals, start=1):
-        signals[f"controller.{name}"] = logs.out[:, col].copy()
+        signals[f"controller.{name}"] = logs.out[:, col]
     z = logs.z[:, 0]
     meta = {
         "device": device.name, "architecture": controller.name, "period_s": period,
