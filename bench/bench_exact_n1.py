@@ -47,8 +47,15 @@ its x real time, its ratio to ``one_dof``, and the least time of the rounds with
 ratio (the least is the run the machine disturbed least). The twin runs are also
 compared (max |dx| of the TCP), so that the figure is of the same run.
 
+Last, the whole call (issue 20's 5% is of bench/bench_engine.py's whole run, not of the
+loop alone): :func:`hapticlab.engine.simulate.simulate` against
+:func:`hapticlab.engine.one_dof_route.simulate_on_tick` on wall.toml with its sine hand,
+set-up, loop and naming of the signals, for 60 s (bench_engine.py's case) and 1 s (a
+set-up dominated run, as sweeps and tests make), interleaved, CPU least and median of
+``--whole-rounds`` rounds (five times as many at 1 s), each with its ratio.
+
 Run: ``python bench/bench_exact_n1.py [--duration 10] [--rounds 15] [--law-reps 20]
-[--architecture NAME]``.
+[--architecture NAME] [--whole-rounds 9]``.
 """
 
 from __future__ import annotations
@@ -216,6 +223,34 @@ def time_laws(laws: dict, reps: int, rounds: int) -> dict[str, float]:
             "law_n_joint": ns["law_n_joint"] - ns["law_null_n"], "null": ns["law_null_n"]}
 
 
+def whole_calls(rounds: int) -> None:
+    """``simulate`` against ``simulate_on_tick``, the whole call (the module's docstring)."""
+    from hapticlab.engine.one_dof_route import simulate_on_tick
+    from hapticlab.engine.simulate import simulate
+
+    for duration, count in ((60.0, rounds), (1.0, 5 * rounds)):
+        sc = scenario_from_dict(wall_data(duration, False), base_dir=ROOT / "examples")
+        calls = {name: (lambda f=f, sc=sc: f(sc.device, sc.controller(), sc.operator,
+                                             sc.simulation))
+                 for name, f in (("simulate", simulate), ("simulate_on_tick", simulate_on_tick))}
+        for call in calls.values():
+            call()
+        times: dict[str, list[float]] = {name: [] for name in calls}
+        for _ in range(count):
+            for name, call in calls.items():
+                t0 = time.process_time()
+                call()
+                times[name].append(time.process_time() - t0)
+        least = {name: min(t) for name, t in times.items()}
+        median = {name: float(np.median(t)) for name, t in times.items()}
+        print(f"the whole call, wall.toml's sine hand, {duration:g} s ({count} interleaved "
+              "rounds, CPU):")
+        for name in calls:
+            print(f"  {name:18s} least {1e3 * least[name]:8.2f} ms  ratio "
+                  f"{least[name] / least['simulate']:6.3f}   median {1e3 * median[name]:8.2f} ms"
+                  f"  ratio {median[name] / median['simulate']:6.3f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="device time (s)")
@@ -225,6 +260,9 @@ def main() -> None:
     parser.add_argument("--architecture", default=None,
                         help="another law than wall.toml's (its defaults; the device gains "
                              "an F/T sensor)")
+    parser.add_argument("--whole-rounds", type=int, default=9,
+                        help="rounds of the whole call (simulate against simulate_on_tick); "
+                             "0 skips it")
     args = parser.parse_args()
     runs, (dx, dx_sine, dx_route), laws = contenders(args.duration, args.architecture)
     for run in runs.values():  # compile, or load the caches, outside the timing
@@ -253,6 +291,8 @@ def main() -> None:
     ratio = cost["law_n_joint"] / cost["law_one_dof"]
     print(f"  law_one_dof   {cost['law_one_dof']:7.1f} ns    law_n_joint "
           f"{cost['law_n_joint']:7.1f} ns    ratio {ratio:6.3f}")
+    if args.whole_rounds > 0:
+        whole_calls(args.whole_rounds)
 
 
 if __name__ == "__main__":
