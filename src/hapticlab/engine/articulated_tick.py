@@ -182,7 +182,7 @@ def measurement_addresses(layout) -> np.ndarray:
     set-up spent ~0.1 ms of its ~0.5 ms here; the 1-DoF route has one layout for every
     run)."""
     made = _ADDRESSES.get(id(layout))
-    if made is not None and made[0] is layout:
+    if made is not None:  # the entry holds its layout alive: the id is that layout's
         return made[1]
     sizes = {"n": layout.field_size("joint_position_rad"),
              "task": layout.field_size("tcp_position_m")}
@@ -202,7 +202,7 @@ def measurement_addresses(layout) -> np.ndarray:
 
 
 #: :func:`measurement_addresses`' arrays by their layout's id, each kept with its layout
-#: (so that an id is not reused while its entry lives); cleared past 256 entries
+#: (so that the id is not reused while its entry lives); cleared past 256 entries
 _ADDRESSES: dict[int, tuple] = {}
 
 
