@@ -59,7 +59,8 @@ call of :func:`_ticks`, compiled without reference counting on scratch that
 plant function is called per tick (each such call, and each counted row view of a
 sensor table, was a visible share of a tick that the 1-DoF loop does in ~0.23 us); at
 n = 1 with one task axis (the 1-DoF route) the exact tick runs a copy compiled with those
-sizes frozen (:func:`_tick_function`), ~10% cheaper than the 1-DoF loop's tick.
+sizes frozen (:func:`_tick_function`), 7-25% cheaper than the general form in one
+process, 0.90-1.09x of the 1-DoF loop's tick from one process to the next.
 
 The delay line and the plant's period are :mod:`.articulated_period`'s ``delay_line``
 and ``hold_period`` (inlined), the very pieces the live ``sim`` device calls one period at
@@ -269,10 +270,13 @@ def _tick_function(exact_method: bool, one_joint: bool = False):
     compile time, the 1-DoF route's and a one-joint slider's (every ``for j in range(n)``
     and ``for a in range(task)`` then folds to straight-line code, and the logs' and the
     tables' addresses to constants): measured on bench/bench_exact_n1.py's wall.toml 10 s
-    runs, three processes, the shared 2-core machine, least of 30 interleaved rounds, the
-    route's tick 0.85-0.90x of the 1-DoF loop's with the held hand and 0.90-0.92x with the
-    sine hand, where the general tick took 1.04-1.10x; the same numbers to the bit (the
-    same operations in the same order). A third compile (~3 s of CPU cold).
+    runs, both forms compiled side by side in one process, three processes, the shared
+    2-core machine, least of 30 interleaved rounds, the route's tick 0.85-0.90x of the
+    1-DoF loop's with the held hand and 0.90-0.92x with the sine hand, where the general
+    form took 0.97-1.10x; the same numbers to the bit (the same operations in the same
+    order). Across processes the cached route against the 1-DoF loop still moves by
+    +-10% (0.90-1.09x, light load, least of 25: placement, not code). A third compile
+    (~3 s of CPU cold).
     :func:`articulated_loop` picks the function by ``method`` and the shapes."""
 
     @nb.njit(cache=True, error_model="numpy", _nrt=False)

@@ -34,11 +34,12 @@ against ``k x_h + b xdot_h``) and its force ``K (x_h - x) + B (xdot_h - v)`` aga
 ``F_ref - k x - b v``, the port work's form in joint units.
 
 Speed (bench/bench_exact_n1.py, wall.toml, a shared 2-core machine, least of interleaved
-rounds): the compiled tick, its n = 1 copy (:mod:`.articulated_tick`), 0.93-0.97x of the
-1-DoF loop's; the whole call, set-up and naming included, 1.6x ``simulate``'s for 60 s
-and 1.5-1.8x for 0.1-1 s: the set-up's hand tables (three arrays on the sub-step grid and
-the held torque made of them, where the 1-DoF set-up makes one ``F_ref``) and its Python
-(the device as one joint, its joint table, the method's checks). That is why
+rounds): the compiled tick, its n = 1 copy (:mod:`.articulated_tick`), 0.90-1.09x of the
+1-DoF loop's from one process to the next (least of 25 rounds); the whole call, set-up
+and naming included, 1.6-1.9x ``simulate``'s for 60 s and 1.5-1.8x for 0.1-1 s: the
+set-up's hand tables (three arrays on the sub-step grid and the held torque made of
+them, where the 1-DoF set-up makes one ``F_ref``) and its Python (the device as one
+joint, its joint table, the method's checks). That is why
 :func:`hapticlab.engine.simulate.simulate` still runs the 1-DoF loop.
 """
 
