@@ -73,3 +73,17 @@ def test_a_motion_that_is_not_finite_is_refused_naming_its_field(where):
     with pytest.raises(ParameterError, match=f"operator.{where}: the hand's motion is not "
                                              "finite"):
         hand_tables(hand, 1, SAMPLES, N_SUB, PERIOD)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_the_finite_check_finds_the_row_of_any_number_not_finite(bad):
+    """The motion table's compiled check (``_first_not_finite``): the first row holding a
+    NaN or an infinity, wherever in the row it lies, and -1 for a finite table."""
+    from hapticlab.engine.articulated_hand import _first_not_finite
+
+    grid = np.zeros((3, 2, 50))
+    assert _first_not_finite(grid) == -1
+    grid[2, 1, 49] = bad
+    assert _first_not_finite(grid) == 2
+    grid[1, 0, 0] = bad
+    assert _first_not_finite(grid) == 1

@@ -78,11 +78,45 @@ def test_the_sticking_run_stops_within_split_periods(fixture):
     assert moving[1:40].any() and not moving[-50:].any()
 
 
+def bits(a):
+    """The array's bit patterns (``assert_array_equal`` takes -0.0 for 0.0)."""
+    return np.ascontiguousarray(a, dtype=np.float64).view(np.uint64)
+
+
 @pytest.mark.parametrize("run", ["", "low_", "stick_"])
 def test_the_step_gives_the_general_codes_states_to_the_bit(fixture, stepped, run):
-    np.testing.assert_array_equal(stepped[run][0], fixture[f"{run}state"])
+    np.testing.assert_array_equal(bits(stepped[run][0]), bits(fixture[f"{run}state"]))
 
 
 @pytest.mark.parametrize("run", ["", "low_", "stick_"])
 def test_the_step_gives_the_general_codes_drive_to_the_bit(fixture, stepped, run):
-    np.testing.assert_array_equal(stepped[run][1], fixture[f"{run}drive"])
+    np.testing.assert_array_equal(bits(stepped[run][1]), bits(fixture[f"{run}drive"]))
+
+
+def test_a_current_limit_met_through_friction_is_flagged_as_the_general_code_flags_it():
+    """A run that meets joint 1's current limit for 28 periods (the PHANToM, its stops
+    opened, joint 1's limit just under what its 0.2 duty drives against a 0.3 N*m hand):
+    the step against the general period (the fixture's writer), every bit of both logs,
+    and the flag on periods 0-27 only (the general code's). It does not kill the surviving
+    mutant of docs/mutation.md (friction's last move past the limit not flagged): on this
+    input the sub-step's own limit flags those periods too."""
+    device = get_preset("phantom-premium-1.5")
+    mech = device.mechanism
+    joints = ap.device_joint_table(device).copy()
+    joints[:, ap.J_LOWER], joints[:, ap.J_UPPER] = -10.0, 10.0
+    joints[1, ap.J_IMAX] = 0.925 * 1.47109
+    periods = 40
+    duty, tau = np.zeros((periods, 3)), np.zeros((periods, 3))
+    duty[:, 1], tau[:, 1] = 0.2, 0.3
+    z0 = np.zeros((3, 3))
+    z0[ap.Z_Q] = [0.2, 0.3, 0.5]
+    limits = np.zeros((0, 4))
+    log, drive = np.zeros((periods + 1, 3, 3)), np.zeros((periods, len(ap.DRIVE_ROWS), 3))
+    ap.run_open_loop(ap.METHOD_SPLIT, dynamics_kernel(mech), mech.parameters(), joints, limits,
+                     10, 1e-3, z0.copy(), duty, tau, log, drive)
+    want_log, want_drive = np.zeros_like(log), np.zeros_like(drive)
+    golden._general_periods((dynamics_kernel(mech),), mech.parameters(), joints, limits, 10,
+                            1e-3, z0.copy(), duty, tau, want_log, want_drive)
+    assert np.array_equal(np.nonzero(want_drive[:, ap.D_LIMITED, 1])[0], np.arange(28))
+    np.testing.assert_array_equal(bits(drive), bits(want_drive))
+    np.testing.assert_array_equal(bits(log), bits(want_log))

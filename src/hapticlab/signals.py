@@ -242,9 +242,11 @@ GRID_RELATIVE_ERROR = 1e-12
 
 
 @nb.njit(cache=True)
-def _grid(row, value_gain, rate_gain, with_rate, step, first, out):
+def _grid(row, value_gain, rate_gain, with_rate, step, first, out, rate_out):
     """``out[j - first] = value_gain x(t_j) [+ rate_gain x'(t_j)]``, ``t_j = j step``,
-    ``j = first, ..., first + out.size - 1``, for a :meth:`grid_row` (see :func:`on_grid`).
+    ``j = first, ..., first + out.size - 1``, for a :meth:`grid_row` (see :func:`on_grid`);
+    where ``rate_out`` is not empty (and ``with_rate`` false), ``out`` gets ``x(t_j)`` and
+    ``rate_out`` ``x'(t_j)`` from the same pass (:func:`on_grid_pair`).
 
     Hold and ramp: every value with the operations, in the order, of the signal's numpy
     ``value``/``rate``, so the same number to the last bit. Sine and chirp: exactly so
@@ -260,6 +262,7 @@ def _grid(row, value_gain, rate_gain, with_rate, step, first, out):
     kind = row[0]
     count = out.size
     end = first + count
+    pair = rate_out.size > 0
     if kind == _HOLD or kind == _RAMP:
         for j in range(first, end):
             t = float(j) * step
@@ -272,6 +275,8 @@ def _grid(row, value_gain, rate_gain, with_rate, step, first, out):
                 x = row[1] + row[2] * tau
                 r = row[2] if (t >= row[3] and t < row[5]) else 0.0
             out[j - first] = value_gain * x + rate_gain * r if with_rate else x
+            if pair:
+                rate_out[j - first] = r
     elif kind == _SINE:
         w = row[1]
         offset = row[2]
@@ -302,18 +307,26 @@ def _grid(row, value_gain, rate_gain, with_rate, step, first, out):
                     x = offset + amplitude * s0
                     out[g + 0 - first] = (value_gain * x + rate_gain * (amp_w * c0)
                                         if with_rate else x)
+                    if pair:
+                        rate_out[g + 0 - first] = amp_w * c0
                 if first <= g + 1 < stop:
                     x = offset + amplitude * s1
                     out[g + 1 - first] = (value_gain * x + rate_gain * (amp_w * c1)
                                         if with_rate else x)
+                    if pair:
+                        rate_out[g + 1 - first] = amp_w * c1
                 if first <= g + 2 < stop:
                     x = offset + amplitude * s2
                     out[g + 2 - first] = (value_gain * x + rate_gain * (amp_w * c2)
                                         if with_rate else x)
+                    if pair:
+                        rate_out[g + 2 - first] = amp_w * c2
                 if first <= g + 3 < stop:
                     x = offset + amplitude * s3
                     out[g + 3 - first] = (value_gain * x + rate_gain * (amp_w * c3)
                                         if with_rate else x)
+                    if pair:
+                        rate_out[g + 3 - first] = amp_w * c3
                 s0, c0 = s0 * cos_4d + c0 * sin_4d, c0 * cos_4d - s0 * sin_4d
                 s1, c1 = s1 * cos_4d + c1 * sin_4d, c1 * cos_4d - s1 * sin_4d
                 s2, c2 = s2 * cos_4d + c2 * sin_4d, c2 * cos_4d - s2 * sin_4d
@@ -339,10 +352,14 @@ def _grid(row, value_gain, rate_gain, with_rate, step, first, out):
             for j in range(a, min(a + CHIRP_ANCHOR, end)):
                 if j >= first:
                     x = offset + amplitude * sa
-                    if with_rate:
+                    if with_rate or pair:
                         t = float(j) * step
                         r = amplitude * ca * 2.0 * math.pi * (f0 + k * t)
-                        out[j - first] = value_gain * x + rate_gain * r
+                        if pair:
+                            out[j - first] = x
+                            rate_out[j - first] = r
+                        else:
+                            out[j - first] = value_gain * x + rate_gain * r
                     else:
                         out[j - first] = x
                 sn = sa * cd + ca * sd
@@ -386,8 +403,34 @@ def on_grid(signal, count: int, step: float, value_gain: float = 1.0,
     out = np.empty(count)
     with_rate = rate_gain is not None
     _grid(np.array(row(), dtype=float), float(value_gain),
-          float(rate_gain) if with_rate else 0.0, with_rate, float(step), int(first), out)
+          float(rate_gain) if with_rate else 0.0, with_rate, float(step), int(first), out,
+          _NO_RATE)
     return out
+
+
+#: ``_grid``'s ``rate_out`` when only ``out`` is asked for
+_NO_RATE = np.zeros(0)
+
+
+def on_grid_pair(signal, value_out: np.ndarray, rate_out: np.ndarray, step: float,
+                 first: int = 0) -> None:
+    """``x(t)`` into ``value_out`` and ``x'(t)`` into ``rate_out`` (two float64 vectors of
+    one length ``count``) at ``t = (first + arange(count)) * step`` (s), from one pass:
+    the numbers of ``on_grid(signal, count, step, first=first)`` and of ``on_grid(signal,
+    count, step, 0.0, 1.0, first)``, to the bit (but the sign of a zero rate, which
+    ``0.0 x + 1.0 x'`` makes +0: the one pass writes ``x'`` itself). Why: an n-joint run's
+    hand needs its anchor and its rate on the sub-step grid (600,001 points for a minute),
+    and a sine's or a chirp's rotation was made twice for them."""
+    row = getattr(signal, "grid_row", None)
+    if row is None:
+        count = value_out.size
+        value_out[:] = on_grid(signal, count, step, first=first)
+        rate_out[:] = on_grid(signal, count, step, 0.0, 1.0, first)
+        return
+    if first < 0:
+        raise ParameterError(f"on_grid: first = {first!r} is not allowed: must be >= 0")
+    _grid(np.array(row(), dtype=float), 1.0, 0.0, False, float(step), int(first), value_out,
+          rate_out)
 
 
 SIGNALS = {cls.kind: cls for cls in (Hold, Ramp, Sine, Chirp, Multisine)}

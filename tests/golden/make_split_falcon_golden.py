@@ -14,7 +14,7 @@ Falcon's has none zero. A refactoring regression, not an oracle of the physics.
 
 What is recorded: the plant alone from ``home_q`` at rest, 10 sub-steps of 1 ms, 300
 periods, the state log (301, 3, 3: the state at each ``t_k``, then the last) and the drive
-log (300, 6, 3) (``articulated_plant.STATE_ROWS``, ``DRIVE_ROWS``) of two runs:
+log (300, 6, 3) (``articulated_plant.STATE_ROWS``, ``DRIVE_ROWS``) of three runs:
 
 * ``state``, ``drive``: the preset under ``duty()``, every joint sliding;
 * ``low_state``, ``low_drive``: the same under ``low_duty()``, joint 2 into its lower

@@ -14,11 +14,14 @@ simulated device (:mod:`hapticlab.runtime.sim_device`) imports what it calls and
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 
 from ..errors import ParameterError
 from ..operator import ForceOperator, HandOperator, TaskSpaceHand
-from ..signals import on_grid
+from ..signals import on_grid, on_grid_pair
 from .articulated_period import HAND_MOTION, HAND_ROWS
 
 
@@ -43,9 +46,12 @@ def hand_tables(hand, task: int, samples: int, substeps: int, period: float
 
     Each row is :meth:`hapticlab.operator.TaskSpaceHand.reference_on_grid`'s, to the bit
     (a held entry its number, a signal :func:`hapticlab.signals.on_grid`'s value and
-    rate), written straight into the table: that method's three arrays and their copy
-    into a fresh table were most of a set-up's time with a moving hand (a 3 s run:
-    ~200 -> ~130 us, the route's prototype, notes/route-setup-prototype.py)."""
+    rate; a zero rate may be -0 where that method's is +0), written straight into the
+    table, an anchor's value and rate from one pass (:func:`hapticlab.signals.on_grid_pair`),
+    and checked for finite numbers in one compiled pass: that method's three arrays, their
+    copy into a fresh table, two passes of a sine's rotation and three of ``isfinite``
+    were most of a set-up's time with a moving hand (examples/wall.toml for 60 s on the
+    1-DoF route, its set-up 8.3 -> 5.4 ms of CPU, least of 7, a loaded machine)."""
     rows, motion = HAND_ROWS.sized(), HAND_MOTION.sized()
     table = np.zeros((rows.size, task))
     if hand is None:
@@ -63,13 +69,24 @@ def hand_tables(hand, task: int, samples: int, substeps: int, period: float
         if isinstance(x, float):
             anchor[a], rate[a] = x, 0.0
         else:
-            anchor[a] = on_grid(x, count, step)
-            rate[a] = on_grid(x, count, step, 0.0, 1.0)
-    for field, value in (("force", force), ("anchor", anchor), ("anchor", rate)):
-        if not np.all(np.isfinite(value)):
-            raise ParameterError(f"operator.{field}: the hand's motion is not finite over the "
-                                 "run")
+            on_grid_pair(x, anchor[a], rate[a], step)
+    bad = _first_not_finite(grid)
+    if bad >= 0:
+        field = "force" if bad == motion.offset("force_N") else "anchor"
+        raise ParameterError(f"operator.{field}: the hand's motion is not finite over the run")
     return table, grid
+
+
+@nb.njit(cache=True)
+def _first_not_finite(grid):
+    """The first row of ``grid`` (rows, task, count) that holds a number that is not
+    finite, or -1."""
+    for r in range(grid.shape[0]):
+        for a in range(grid.shape[1]):
+            for g in range(grid.shape[2]):
+                if not math.isfinite(grid[r, a, g]):
+                    return r
+    return -1
 
 
 def held_torque_grid(device, hand_p: np.ndarray, hand_grid: np.ndarray) -> np.ndarray:
@@ -79,8 +96,8 @@ def held_torque_grid(device, hand_p: np.ndarray, hand_grid: np.ndarray) -> np.nd
     ``f(0)`` and ``J`` from the mechanism's compiled kernels at ``q = 0``, as the tick
     takes them; summed over ``a`` in order from 0.0, each term's operations in the tick's
     order (IEEE operations, none fused: the numbers the compiled loop made before this
-    was hoisted here, to the bit), in place on two rows of scratch rather than seven
-    temporaries (~70 -> ~40 us for a 3 s run's 30,001 points)."""
+    was hoisted here, to the bit), in one compiled pass (:func:`_held_torque`; before,
+    seven numpy passes over the grid)."""
     n, task = device.dof, device.task_dim
     kernels = device.mechanism.kernels
     mech_p = device.mechanism.parameters()
@@ -90,21 +107,25 @@ def held_torque_grid(device, hand_p: np.ndarray, hand_grid: np.ndarray) -> np.nd
     kernels.forward_kinematics(mech_p, zeros, x_zero)
     kernels.jacobian(mech_p, zeros, J)
     rows, motion = HAND_ROWS.sized(), HAND_MOTION.sized()
-    k_h, b_h = hand_p[rows.offset("stiffness_N_per_m")], hand_p[rows.offset("damping_N_s_per_m")]
-    force = hand_grid[motion.offset("force_N")]
-    anchor = hand_grid[motion.offset("anchor_m")]
-    rate = hand_grid[motion.offset("anchor_velocity_m_per_s")]
-    count = hand_grid.shape[2]
-    tau = np.zeros((n, count))
-    term, damper = np.empty(count), np.empty(count)
-    for j in range(n):
-        for a in range(task):
-            # J (force + K (anchor - f(0)) + B anchor'), the operations in that order
-            np.subtract(anchor[a], x_zero[a], out=term)
-            np.multiply(k_h[a], term, out=term)
-            np.add(force[a], term, out=term)
-            np.multiply(b_h[a], rate[a], out=damper)
-            np.add(term, damper, out=term)
-            np.multiply(J[a, j], term, out=term)
-            np.add(tau[j], term, out=tau[j])
+    tau = np.empty((n, hand_grid.shape[2]))
+    _held_torque(J, x_zero, hand_p[rows.offset("stiffness_N_per_m")],
+                 hand_p[rows.offset("damping_N_s_per_m")], hand_grid[motion.offset("force_N")],
+                 hand_grid[motion.offset("anchor_m")],
+                 hand_grid[motion.offset("anchor_velocity_m_per_s")], tau)
     return tau
+
+
+@nb.njit(cache=True)
+def _held_torque(J, x_zero, k_h, b_h, force, anchor, rate, tau):
+    """``tau[j, g] = sum_a J[a, j] (force[a, g] + K_a (anchor[a, g] - f(0)_a) + B_a
+    anchor'[a, g])`` (:func:`held_torque_grid`), summed over ``a`` in order from 0.0,
+    each term's IEEE operations in that order (none fused), in one pass over the grid."""
+    n, count = tau.shape
+    task = J.shape[0]
+    for j in range(n):
+        for g in range(count):
+            total = 0.0
+            for a in range(task):
+                term = force[a, g] + k_h[a] * (anchor[a, g] - x_zero[a]) + b_h[a] * rate[a, g]
+                total = total + J[a, j] * term
+            tau[j, g] = total
