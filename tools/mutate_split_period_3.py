@@ -12,7 +12,7 @@ the closed loop, so the closed-loop test (tests/test_split_fixed_n.py,
 (the Falcon's delta, every joint coupled, against tests/golden/split_falcon.npz). Prints one
 line a mutant.
 
-    PYTHONPATH=src:tests python bench/mutate_split_period_3.py
+    PYTHONPATH=src:tests python tools/mutate_split_period_3.py
 """
 
 from __future__ import annotations
