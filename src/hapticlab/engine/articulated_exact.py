@@ -109,16 +109,17 @@ def resolve_method(device, hand=None, method: str | None = None, q0=None) -> str
     return method
 
 
-def _device_terms(device, hand, q0=None) -> tuple:
+def _device_terms(device, hand, q0=None, joint_p=None) -> tuple:
     """What every joint's model reads of the device and the hand, made once a set-up: the
     joint table, ``M(q0)``, ``J(q0)``, ``g(q0)``, the hand's ``J^T K J`` and ``J^T B J``
     (each device call and the joint table's packing were made once a joint, and more:
-    ~0.1 ms of a 1-DoF route's set-up)."""
+    ~0.1 ms of a 1-DoF route's set-up); ``joint_p``: the device's joint table where the
+    caller has made it (:func:`hapticlab.engine.articulated_plant.device_joint_table`)."""
     q = np.zeros(device.dof) if q0 is None else np.asarray(q0, dtype=float)
     J = device.jacobian(q)
     K, B = _hand_matrices(hand, device.task_dim)
-    return (ap.device_joint_table(device), device.mass_matrix(q), J, device.gravity_torque(q),
-            J.T @ K @ J, J.T @ B @ J)
+    return (ap.device_joint_table(device) if joint_p is None else joint_p,
+            device.mass_matrix(q), J, device.gravity_torque(q), J.T @ K @ J, J.T @ B @ J)
 
 
 def _linear_model(terms, j: int, locked: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -190,15 +191,16 @@ def _flat(model) -> list[float]:
 
 
 def exact_coefficients(device, hand, period: float, substeps: int, coef: np.ndarray,
-                       q0=None, port_work: bool = False, locked: bool = False) -> None:
+                       q0=None, port_work: bool = False, locked: bool = False,
+                       joint_p=None) -> None:
     """Write each joint's exact model for the sub-step ``period / substeps`` into
     ``coef``'s exact columns (:data:`hapticlab.engine.articulated_plant.C_EXACT` on;
     ``coef`` is :data:`~hapticlab.engine.articulated_plant.COEF_SIZE` wide), with its
     port-work form where ``port_work`` (else the period's work is 0), clamped where
     ``locked`` (:func:`joint_linear_model`). A discretisation that is not finite is
-    refused."""
+    refused. ``joint_p``: the device's joint table, where the caller has it."""
     h = period / substeps
-    terms = _device_terms(device, hand, q0)
+    terms = _device_terms(device, hand, q0, joint_p)
     for j in range(device.dof):
         A, B = _linear_model(terms, j, locked)
         phi, g0, g1 = first_order_hold(A, B, h)

@@ -24,6 +24,10 @@ from ..operator import ForceOperator, HandOperator, TaskSpaceHand
 from ..signals import on_grid, on_grid_pair
 from .articulated_period import HAND_MOTION, HAND_ROWS
 
+#: the hand's sized layouts, made once (a sized layout is ~40 us to make: four a run's
+#: set-up were a tenth of a 1 s route's fixed cost)
+_ROWS, _MOTION = HAND_ROWS.sized(), HAND_MOTION.sized()
+
 
 def task_hand(operator: HandOperator | ForceOperator) -> TaskSpaceHand:
     """The 1-DoF operator as a one-axis :class:`TaskSpaceHand` (the module's docstring)."""
@@ -52,7 +56,7 @@ def hand_tables(hand, task: int, samples: int, substeps: int, period: float
     copy into a fresh table, two passes of a sine's rotation and three of ``isfinite``
     were most of a set-up's time with a moving hand (examples/wall.toml for 60 s on the
     1-DoF route, its set-up 8.3 -> 5.4 ms of CPU, least of 7, a loaded machine)."""
-    rows, motion = HAND_ROWS.sized(), HAND_MOTION.sized()
+    rows, motion = _ROWS, _MOTION
     table = np.zeros((rows.size, task))
     if hand is None:
         return table, np.zeros((motion.size, task, 1))
@@ -106,7 +110,7 @@ def held_torque_grid(device, hand_p: np.ndarray, hand_grid: np.ndarray) -> np.nd
     J = np.zeros((task, n))
     kernels.forward_kinematics(mech_p, zeros, x_zero)
     kernels.jacobian(mech_p, zeros, J)
-    rows, motion = HAND_ROWS.sized(), HAND_MOTION.sized()
+    rows, motion = _ROWS, _MOTION
     tau = np.empty((n, hand_grid.shape[2]))
     _held_torque(J, x_zero, hand_p[rows.offset("stiffness_N_per_m")],
                  hand_p[rows.offset("damping_N_s_per_m")], hand_grid[motion.offset("force_N")],

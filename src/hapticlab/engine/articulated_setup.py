@@ -374,7 +374,8 @@ def _device_tables(device, hand, period, substeps, code, q0, port_work, locked) 
     coef = np.zeros((n, ap.COEF_SIZE))
     ap.electrical_coefficients(joint_p, period / substeps, coef)
     if code == ap.METHOD_EXACT:
-        exact_coefficients(device, hand, period, substeps, coef, q0, port_work, locked)
+        exact_coefficients(device, hand, period, substeps, coef, q0, port_work, locked,
+                           joint_p)
     return (device.mechanism.parameters(), joint_p, coef,
             joint_sensor_parameters(device, period), force_sensor_parameters(device, period),
             ap.coupled_limit_table(device))
