@@ -398,6 +398,7 @@ def main(argv=None) -> int:
     print(f"{'case':>6} {'method':>6} {'wall least':>11} {'CPU least':>10} {'CPU median':>11} "
           f"{'x real time (CPU least, median)':>32} {'at rest':>8}")
     figures = {}
+    no_figures = []  # the cases whose rest of the tick came out negative
     for (case, method), (scenario, result, walls, cpus) in runs.items():
         rest = at_rest_share(result, scenario.device.dof)
         least, median = min(cpus), float(np.median(cpus))
@@ -457,16 +458,23 @@ def main(argv=None) -> int:
         per_sub = (plant - plant_one) / (ticks * (sub - 1))
         print(f"split, {case}: where the time goes (CPU least, us a tick; {ticks:,} ticks; the "
               f"plant replayed on the run's trajectory, max |dq| {dq:.1e} rad):")
+        rest_s = whole - plant - setup
+        # a negative rest is no measurement: the replayed plant ran in a slower moment
+        rest_text = (f"{rest_s / ticks * 1e6:.2f}" if rest_s >= 0.0 else
+                     "NO FIGURE (the plant replayed took longer than the whole run less its "
+                     "set-up: the machine's speed changed between them)")
         print(f"  whole tick {whole / ticks * 1e6:.2f} = plant {plant / ticks * 1e6:.2f} "
               f"(a period's fixed cost {(plant_one / ticks - per_sub) * 1e6:.2f}, "
               f"{sub} sub-steps of {per_sub * 1e6:.3f}) + the rest of the tick "
-              f"{(whole - plant - setup) / ticks * 1e6:.2f} + the run's set-up "
+              f"{rest_text} + the run's set-up "
               f"{setup / ticks * 1e6:.2f} ({setup * 1e3:.1f} ms once)")
         print(f"  the periods that start at rest (the held-period test; the rest run the "
               f"full scheme): {at_rest:.1%}")
         figures[f"{case}.split"].update(
             plant_us_per_tick=plant / ticks * 1e6, setup_s=setup,
-            rest_of_tick_us=(whole - plant - setup) / ticks * 1e6)
+            rest_of_tick_us=rest_s / ticks * 1e6 if rest_s >= 0.0 else None)
+        if rest_s < 0.0:
+            no_figures.append(case)
     if "split" in args.methods and "moving" in args.cases:
         scenario, result, _walls, _cpus = runs["moving", "split"]
         print("split, moving: the tick's parts outside the plant, each alone in a compiled "
@@ -510,6 +518,9 @@ def main(argv=None) -> int:
                     "rest of the tick")
     if max(load_before, load_after) <= 0.5:
         warnings.pop()
+    for case in no_figures:
+        warnings.append(f"split, {case}: the rest of the tick has no figure (its subtraction "
+                        "came out negative: the machine's speed changed between the timings)")
     for w in warnings:
         print(f"warning: {w}")
     if args.json is not None:
