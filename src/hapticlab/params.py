@@ -88,29 +88,31 @@ def describe_bounds(meta: dict) -> str:
 
 
 def check_number(name: str, value: Any, meta: dict) -> float | int:
-    """Return ``value`` as float (or int) if it respects ``meta``; raise otherwise."""
-    unit = meta.get("unit", "")
-    allowed = describe_bounds(meta) + (f" ({unit})" if unit and unit != "1" else "")
+    """Return ``value`` as float (or int) if it respects ``meta``; raise otherwise.
+
+    The refusal's text (:func:`describe_bounds`) is made only for a refusal: every
+    validated object's construction checks each of its fields here, and making the text
+    for every accepted value was most of that cost (an n-joint set-up checks ~15)."""
+
+    def refused() -> ParameterError:
+        unit = meta.get("unit", "")
+        allowed = describe_bounds(meta) + (f" ({unit})" if unit and unit != "1" else "")
+        return ParameterError(f"{name} = {value!r} is not allowed: must be {allowed}")
+
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ParameterError(f"{name} = {value!r} is not allowed: must be {allowed}")
+        raise refused()
     if math.isnan(value) or (meta.get("finite", True) and not math.isfinite(value)):
-        raise ParameterError(f"{name} = {value!r} is not allowed: must be {allowed}")
+        raise refused()
     if meta.get("integer"):
         if float(value) != int(value):
-            raise ParameterError(f"{name} = {value!r} is not allowed: must be {allowed}")
+            raise refused()
         value = int(value)
     else:
         value = float(value)
-    bounds = (
-        ("gt", lambda v, b: v > b, ">"),
-        ("ge", lambda v, b: v >= b, ">="),
-        ("lt", lambda v, b: v < b, "<"),
-        ("le", lambda v, b: v <= b, "<="),
-    )
-    for key, ok, _symbol in bounds:
-        bound = meta.get(key)
-        if bound is not None and not ok(value, bound):
-            raise ParameterError(f"{name} = {value!r} is not allowed: must be {allowed}")
+    gt, ge, lt, le = meta.get("gt"), meta.get("ge"), meta.get("lt"), meta.get("le")
+    if ((gt is not None and not value > gt) or (ge is not None and not value >= ge)
+            or (lt is not None and not value < lt) or (le is not None and not value <= le)):
+        raise refused()
     return value
 
 
