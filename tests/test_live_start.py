@@ -78,7 +78,9 @@ with event.install_recorder("numba:compile") as compiles:
     h.step(n=30)
     h.run.views.inputs[I["hand_target_m"]] = 0.005
     h.run.views.inputs[I["hand_active"]] = 1.0
-    h.step(n=30)
+    # past tick 250: the sim device makes its next 0.25 s block of the hand's tables and
+    # held torque (SimDevice._make_block, compiled helpers) inside a tick
+    h.step(n=260)
 after = signatures()
 ticks = h.core.k
 h.close()
@@ -112,9 +114,10 @@ def test_the_live_process_imports_no_offline_engine_and_the_engine_names_stay(pr
 
 
 def test_ticks_after_the_warm_up_compile_nothing(probe):
-    """60 ticks of the real tick and the simulated device after :meth:`LoopCore.warm`: a
-    hand that moves, then a view's drag."""
-    assert probe["ticks"] == 60
+    """290 ticks of the real tick and the simulated device after :meth:`LoopCore.warm`: a
+    hand that moves, then a view's drag, past the tick that makes the sim device's second
+    block (its default 0.25 s at 1 kHz: tick 250)."""
+    assert probe["ticks"] == 290
     assert probe["warmed"][0] >= 1 and probe["warmed"][1] >= 1  # loaded by the warm-up
     assert probe["compiles"] == 0
     assert probe["added"] == {}
