@@ -33,13 +33,13 @@ difference in joint units, the hand's reference through ``P`` (``P (k x_h + b xd
 against ``k x_h + b xdot_h``) and its force ``K (x_h - x) + B (xdot_h - v)`` against
 ``F_ref - k x - b v``, the port work's form in joint units.
 
-Speed (bench/bench_exact_n1.py, wall.toml, a shared 2-core machine, least of interleaved
-rounds): the compiled tick, its n = 1 copy (:mod:`.articulated_tick`), 0.90-1.09x of the
-1-DoF loop's from one process to the next (least of 25 rounds); the whole call, set-up
-and naming included, 1.6-1.9x ``simulate``'s for 60 s and 1.5-1.8x for 0.1-1 s: the
-set-up's hand tables (three arrays on the sub-step grid and the held torque made of
-them, where the 1-DoF set-up makes one ``F_ref``) and its Python (the device as one
-joint, its joint table, the method's checks). That is why
+Speed (bench/bench_exact_n1.py, wall.toml, least and median of interleaved rounds, issue
+20 tranche 10, a machine at a load average of ~1): the compiled tick, its n = 1 copy
+(:mod:`.articulated_tick`), 0.84-1.07x of the 1-DoF loop's from one process to the next;
+the whole call, set-up and naming included, 1.2-1.5x ``simulate``'s for 60 s and
+1.5-1.6x for 1 s: the set-up's hand tables (its anchor, its rate and the held torque on
+the sub-step grid, where the 1-DoF set-up makes one ``F_ref``) and its Python (the device
+as one joint, the method's checks, the joint's exact model). That is why
 :func:`hapticlab.engine.simulate.simulate` still runs the 1-DoF loop.
 """
 
@@ -210,10 +210,9 @@ def simulate_batch_on_tick(controllers: list[Controller],
     period = controllers[0].period
     if keep == "results":
         logs = run_setups(setups, quiet=True)
-        task, joint = TASK_LOG.sized(), JOINT_LOG.sized()
-        positions = np.stack([log.task[:, task.offset("tcp_position_m"), 0] for log in logs])
-        limited = np.mean(np.stack([(log.joint[:, joint.offset("saturated"), 0] > 0.0)
-                                    | (log.joint[:, joint.offset("current_limited"), 0] > 0.0)
+        positions = np.stack([log.task[:, _TASK.offset("tcp_position_m"), 0] for log in logs])
+        limited = np.mean(np.stack([(log.joint[:, _JOINT.offset("saturated"), 0] > 0.0)
+                                    | (log.joint[:, _JOINT.offset("current_limited"), 0] > 0.0)
                                     for log in logs]), axis=1)
         results = [_named(c.device, c, operator, run_sim, s, log)
                    for c, run_sim, s, log in zip(controllers, sims, setups, logs, strict=True)]
