@@ -365,3 +365,20 @@ def test_n1_layouts_are_the_b215c8a_tables(module):
     expected = dict(item.split("=") for item in B215C8A[module].split())
     got = {name: getattr(mod, name) for name in expected}
     assert got == {name: int(value) for name, value in expected.items()}
+
+
+def test_a_sized_layout_is_made_once_for_its_sizes_and_a_bad_size_is_still_refused():
+    """``sized`` hands out the layout it made for the same sizes (the same object), another
+    for other sizes; a size that is not a plain int is checked every time, so a ``True``
+    (equal to 1 as a key) or a negative numpy integer is refused even after ``n=1`` was
+    made, and a numpy integer gives the same offsets as the int."""
+    layout = Layout.declare(("a", ("n",)), ("b", ("m", "n")), name="memo")
+    one = layout.sized(n=1, m=2)
+    assert layout.sized(m=2, n=1) is one
+    other = layout.sized(n=2, m=2)
+    assert other is not one and other.size == 6 and one.size == 3
+    for bad in (True, np.int64(-1), 1.0):
+        with pytest.raises(LayoutError, match=r"n = .* is not allowed: must be an integer"):
+            layout.sized(n=bad, m=2)
+    assert layout.sized(n=np.int64(1), m=2).size == 3
+    assert layout.sized(n=1, m=2).offset("b") == 1

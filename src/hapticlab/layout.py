@@ -110,6 +110,8 @@ class Layout:
     def __init__(self, fields: tuple[Field, ...], name: str) -> None:
         self.fields = fields
         self.name = name
+        #: the sized layouts made so far, by their dimensions (:meth:`sized`)
+        self._sized: dict[tuple[tuple[str, int], ...], SizedLayout] = {}
 
     @classmethod
     def declare(cls, *fields, name: str = "layout") -> Layout:
@@ -149,7 +151,18 @@ class Layout:
         return frozenset(dims)
 
     def sized(self, **dims: int) -> SizedLayout:
-        """The layout with every dimension name given its size (``n=3``)."""
+        """The layout with every dimension name given its size (``n=3``).
+
+        Made once for each set of sizes and then handed out again (a sized layout is
+        immutable; making one, its offsets and its column names checked, is ~40-150 us,
+        and a law's ``initial_state`` or a run's set-up asks for the same ones every run).
+        Only sizes given as plain ``int`` are looked up: anything else is checked first
+        (a ``True`` is equal to ``1`` as a key, and must be refused)."""
+        key = tuple(sorted(dims.items()))
+        if all(type(v) is int for v in dims.values()):
+            made = self._sized.get(key)
+            if made is not None:
+                return made
         unknown = sorted(set(dims) - self.dimensions)
         if unknown:
             raise LayoutError(
@@ -166,7 +179,9 @@ class Layout:
                 raise LayoutError(
                     f"layout {self.name!r}: {key} = {value!r} is not allowed: must be an "
                     "integer >= 0")
-        return SizedLayout(self, {k: int(v) for k, v in dims.items()})
+        made = SizedLayout(self, {k: int(v) for k, v in dims.items()})
+        self._sized[tuple(sorted(made.dims.items()))] = made
+        return made
 
     def __repr__(self) -> str:
         return f"Layout({self.name!r}, {[f.name for f in self.fields]})"
@@ -320,6 +335,12 @@ class SizedLayout:
                                   "pack() needs every field")
         for key, value in values.items():
             e = self._entries[key]
+            if e.sub is None and e.size == 1 and type(value) in (float, int):
+                # a number into a one-entry field: what the general path below does for it
+                # (np.asarray(value, float64) into the slice), at a tenth of the cost; a
+                # set-up packs ~40 such fields a run
+                buffer[e.offset] = value
+                continue
             target = buffer[e.offset:e.offset + e.size]
             if e.sub is not None and isinstance(value, Mapping):
                 e.sub.write(target, _require_all=_require_all, **value)

@@ -162,14 +162,45 @@ def one_dof_setup(device: Device, controller: Controller,
         raise ParameterError("the controller was made for another device object")
     run_delay(controller, sim)
     check_initial_position(device, sim.initial_position)
+    if shared is None:
+        shared = _last_setup(device, operator)
     if shared is not None and shared.law.controller.device is device:
-        joint, hand = shared.device, shared.hand  # (None for a locked run: it feels none)
+        # a locked run's set-up holds no hand (it feels none): this run's is the operator's
+        joint = shared.device
+        hand = shared.hand if shared.hand is not None else task_hand(operator)
     else:
         joint, hand = as_articulated(device), task_hand(operator)
-    return articulated_setup(
+    setup = articulated_setup(
         joint, OneDofLaw(controller, joint), hand, sim.duration,
         controller.period, sim.substeps, [sim.initial_position / device.ratio], False,
         "exact", sim.force_ramp_time, sim.seed, sim.port_work, sim.locked, shared)
+    # one tuple, replaced whole: a thread beside reads this run's entry or the one before
+    _LAST[0] = (device, operator, setup)
+    return setup
+
+
+#: the last set-up :func:`one_dof_setup` made, with its device and operator objects: the
+#: next run of the same two takes what it can of it, as a batch's runs share theirs
+#: (:func:`hapticlab.engine.articulated_setup.articulated_setup`'s ``shared``: the device
+#: as one joint and its tables, the hand's tables, the noise draws and the function
+#: handles, each only where made of this run's very inputs, every check run again). Why:
+#: a sweep of a law's gains, ``compare``'s architectures and ``tune`` run one device and
+#: one operator again and again, and a 1 s run's set-up on the one tick was 1.5x the
+#: 1-DoF engine's (as_articulated's four validated objects, the exact method's
+#: discretisation, the hand's tables). One entry, so a process holds at most one run's
+#: tables beside its own (a minute's run: ~15 MB); a thread that runs beside another
+#: takes a whole entry, its own or the other's, both sound: each part is checked against the
+#: run that takes it. The same objects are the same inputs: a device, an operator and
+#: the signals a task-space hand takes (:data:`hapticlab.operator.TASK_SIGNALS`: no
+#: plug-in motion, whose arrays could change in place) are frozen.
+_LAST: list = [None]
+
+
+def _last_setup(device, operator) -> ArticulatedSetup | None:
+    """The last set-up (:data:`_LAST`) where it was made for this very device and operator
+    object, else None."""
+    last = _LAST[0]
+    return last[2] if last is not None and last[0] is device and last[1] is operator else None
 
 
 def simulate_on_tick(device: Device, controller: Controller,
