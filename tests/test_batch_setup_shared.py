@@ -17,7 +17,7 @@ from golden import make_golden
 
 from hapticlab.engine.one_dof_route import one_dof_setup, simulate_batch_on_tick, task_hand
 
-_SHARED = ("joint_p", "coef", "sens_p", "ft_p", "noise", "limits", "hand_p", "hand_grid",
+_SHARED = ("joint_p", "coef", "sens_p", "ft_p", "noise", "limits", "hand_p", "hand_motion",
            "hand_ticks", "tau_grid", "functions", "addresses")
 
 
@@ -70,7 +70,7 @@ def test_another_device_object_takes_the_hands_tables_not_the_devices(wall):
     for name in ("joint_p", "coef", "sens_p"):
         assert getattr(shared, name) is not getattr(first, name), name
     assert shared.hand is not first.hand  # made for its device, the same hand
-    for name in ("hand_p", "hand_grid", "hand_ticks", "tau_grid", "noise"):
+    for name in ("hand_p", "hand_motion", "hand_ticks", "tau_grid", "noise"):
         assert getattr(shared, name) is getattr(first, name), name
     assert shared.functions is first.functions  # the same kernels: their handles
     assert np.array_equal(shared.coef, alone.coef)
@@ -85,18 +85,28 @@ def test_another_device_object_takes_the_hands_tables_not_the_devices(wall):
     assert np.array_equal(same_hand.coef, alone.coef)
 
 
-def test_another_ratio_takes_the_hands_tables_not_its_held_torque(wall):
+def test_another_ratio_takes_the_hands_tables_not_its_held_torque(wall, monkeypatch):
     """A slider of another ratio P: the hand's tables are taken, the held torque ``J^T
-    F`` (``J = P``) is its own and is the one made alone (twice the ratio, twice the
-    torque of the same force: the grid's independent check)."""
+    F`` (``J = P``) is its own, made of the kept motion (the hand's signal is not
+    evaluated again), and is the one made alone (twice the ratio, twice the torque of
+    the same force: the grid's independent check)."""
+    from hapticlab.engine import articulated_hand
+
     scenario, sim = wall
     device = scenario.device
     first = one_dof_setup(device, _controller(scenario, device), scenario.operator, sim)
     other = device.with_overrides({"pitch": 2.0 * device.transmission.pitch})
     assert other.ratio == 2.0 * device.ratio  # the ball screw's P = pitch / (2 pi)
     c = _controller(scenario, other)
-    shared = one_dof_setup(other, c, scenario.operator, sim, first)
-    assert shared.hand_ticks is first.hand_ticks and shared.hand_grid is first.hand_grid
+
+    def no_signal(*args, **kwargs):
+        raise AssertionError("the hand's signal evaluated again")
+
+    with monkeypatch.context() as patch:
+        for name in ("on_grid", "on_grid_pair"):
+            patch.setattr(articulated_hand, name, no_signal)
+        shared = one_dof_setup(other, c, scenario.operator, sim, first)
+    assert shared.hand_ticks is first.hand_ticks and shared.hand_motion is first.hand_motion
     assert shared.tau_grid is not first.tau_grid
     assert np.array_equal(shared.tau_grid,
                           one_dof_setup(other, c, scenario.operator, sim).tau_grid)

@@ -267,6 +267,7 @@ def test_the_entry_steps_a_phantom_one_period_at_a_time():
     from hapticlab.compiled import CompiledFunction
     from hapticlab.device.sensors import RAW_POSITION, RAW_SIZE
     from hapticlab.engine import articulated_plant as ap
+    from hapticlab.engine.articulated_hand import hand_tables
     from hapticlab.engine.articulated_period import period_step, sense_tick
     from hapticlab.engine.articulated_setup import articulated_setup
     from hapticlab.engine.articulated_tick import (
@@ -299,7 +300,8 @@ def test_the_entry_steps_a_phantom_one_period_at_a_time():
     duty, drive = np.zeros(n), np.zeros((len(ap.DRIVE_ROWS), n))
     M, work = np.zeros((n, n)), np.zeros((ap.WORK_SIZE + n, n))
     tau_grid = np.array(setup.tau_grid)  # unread by RK4
-    grid = np.ascontiguousarray(setup.hand_grid)
+    # the hand's motion table as the live device makes it (the set-up keeps it compact)
+    grid = hand_tables(sc.hand, task, ticks, sc.substeps, sc.period)[1]
     moving = grid.shape[2] > 1
     worst = {"q": 0.0, "qd": 0.0, "x": 0.0, "hand": 0.0, "raw": 0.0}
     for k in range(ticks):

@@ -10,11 +10,21 @@ They were in :mod:`.articulated_setup` (which re-exports the first two) and
 n-joint tick (:mod:`.articulated_tick`, compiled at import) nor the batches, so the live
 simulated device (:mod:`hapticlab.runtime.sim_device`) imports what it calls and no more
 (issue 20, tranche 9: a live process's start-up).
+
+:func:`run_hand` is what an offline run's set-up makes of its hand, and no more: the rows,
+the motion at the ticks and the exact method's held torque on the sub-step grid, from
+:func:`hand_motion`'s compact arrays (a held axis one number, a moving one the grid) in
+one compiled pass (:func:`_hand_pass`) that also refuses a motion that is not finite.
+Those numbers are :func:`hand_tables`' and :func:`held_torque_grid`'s, to the bit
+(tests/test_run_hand.py), without their (3, task, grid) table, its held rows written at
+every grid point, its strided copy at the ticks and a second pass for finiteness
+(examples/wall.toml for 60 s on the 1-DoF route: those were ~4 ms of a ~7 ms set-up).
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -27,6 +37,11 @@ from .articulated_period import HAND_MOTION, HAND_ROWS
 #: the hand's sized layouts, made once (a sized layout is ~40 us to make: four a run's
 #: set-up were a tenth of a 1 s route's fixed cost)
 _ROWS, _MOTION = HAND_ROWS.sized(), HAND_MOTION.sized()
+_M_FORCE = _MOTION.offset("force_N")
+_M_ANCHOR = _MOTION.offset("anchor_m")
+_M_RATE = _MOTION.offset("anchor_velocity_m_per_s")
+_H_K = _ROWS.offset("stiffness_N_per_m")
+_H_B = _ROWS.offset("damping_N_s_per_m")
 
 
 def task_hand(operator: HandOperator | ForceOperator) -> TaskSpaceHand:
@@ -133,3 +148,290 @@ def _held_torque(J, x_zero, k_h, b_h, force, anchor, rate, tau):
                 term = force[a, g] + k_h[a] * (anchor[a, g] - x_zero[a]) + b_h[a] * rate[a, g]
                 total = total + J[a, j] * term
             tau[j, g] = total
+
+
+class HandMotion(NamedTuple):
+    """A hand's motion as a run's set-up keeps it (:func:`hand_motion`), compact: ``force``,
+    ``anchor`` and ``rate`` (``anchor'``), each (task, 1) where every axis of it holds, else
+    (task, count) on the sub-step grid ``t = g T / n_sub``, ``g = 0 .. count - 1``;
+    ``stride[row, a]`` (rows in :data:`.articulated_period.HAND_MOTION`'s order) is 1 where
+    axis ``a`` of that row moves and 0 where it holds, so that its value at grid point ``g``
+    is ``row[a, stride[row, a] g]``: a held axis is its one number in column 0, whatever
+    the array's width (a wide array's other columns of a held axis are never written nor
+    read). Read-only."""
+
+    force: np.ndarray
+    anchor: np.ndarray
+    rate: np.ndarray
+    stride: np.ndarray
+    count: int
+
+
+def hand_motion(hand, task: int, samples: int, substeps: int, period: float) -> HandMotion:
+    """``hand``'s :class:`HandMotion` for a run of ``samples`` ticks of ``substeps``
+    sub-steps: ``count = samples n_sub + 1`` grid points where it moves, 1 where it holds
+    (:func:`hand_tables`' grid); zeros for no hand (None). A moving force axis is
+    :func:`hapticlab.signals.on_grid`'s, a moving anchor's value and rate
+    :func:`hapticlab.signals.on_grid_pair`'s, a held anchor's rate 0.0: the numbers of
+    :func:`hand_tables`, each made once. Not checked for finite numbers (:func:`run_hand`
+    does, in its pass)."""
+    stride = np.zeros((_MOTION.size, task), dtype=np.int64)
+    if hand is None:
+        held = np.zeros((task, 1))
+        return _frozen(HandMotion(held, held.copy(), held.copy(), stride, 1))
+    count = samples * substeps + 1 if hand.moving else 1
+    step = period / substeps
+    moves_f = [not isinstance(f, float) for f in hand.force]
+    moves_x = [not isinstance(x, float) for x in hand.anchor]
+    if task == 1 and moves_f[0]:
+        force = np.ascontiguousarray(on_grid(hand.force[0], count, step),
+                                     dtype=np.float64).reshape(1, count)
+    else:
+        force = np.empty((task, count if any(moves_f) else 1))
+        for a, f in enumerate(hand.force):
+            if moves_f[a]:
+                force[a] = on_grid(f, count, step)
+            else:
+                force[a, 0] = f
+    width = count if any(moves_x) else 1
+    anchor, rate = np.empty((task, width)), np.empty((task, width))
+    for a, x in enumerate(hand.anchor):
+        if moves_x[a]:
+            on_grid_pair(x, anchor[a], rate[a], step)
+        else:
+            anchor[a, 0], rate[a, 0] = x, 0.0
+    stride[_M_FORCE] = moves_f
+    stride[_M_ANCHOR] = stride[_M_RATE] = moves_x
+    return _frozen(HandMotion(force, anchor, rate, stride, count))
+
+
+def _frozen(motion: HandMotion) -> HandMotion:
+    for array in motion[:4]:
+        array.setflags(write=False)
+    return motion
+
+
+def hand_rows(hand, task: int) -> np.ndarray:
+    """The hand's :data:`.articulated_period.HAND_ROWS` (its ``K`` and ``B``, task
+    columns); zeros for no hand (None)."""
+    table = np.zeros((_ROWS.size, task))
+    if hand is not None:
+        table[_H_K] = hand.stiffness
+        table[_H_B] = hand.damping
+    return table
+
+
+def run_hand(hand, task: int, samples: int, substeps: int, period: float, device=None
+             ) -> tuple[np.ndarray, HandMotion, np.ndarray, np.ndarray | None]:
+    """What an offline run reads of its hand: its rows (:func:`hand_rows`), its motion
+    (:func:`hand_motion`, kept so that another mechanism's held torque is made of it,
+    :func:`motion_torque`), the motion at the ticks ``ticks[k, row, a]`` (one row for a
+    hand that holds, else ``samples``: grid point ``g = k n_sub``) and, for the exact
+    method (``device`` given), the held torque ``tau[j, g]`` on the grid
+    (:func:`held_torque_grid`'s sum; else None), all from one compiled pass
+    (:func:`_hand_pass`), which refuses a motion that is not finite anywhere on the grid,
+    naming ``operator.force`` before ``operator.anchor`` (:func:`hand_tables`' refusal:
+    its table's first row that is not finite, the force's row first). The numbers are
+    :func:`hand_tables`' grid at the ticks and :func:`held_torque_grid`'s of it, to the
+    bit (tests/test_run_hand.py)."""
+    hand_p = hand_rows(hand, task)
+    motion = hand_motion(hand, task, samples, substeps, period)
+    ticks = np.empty((samples if motion.count > 1 else 1, _MOTION.size, task))
+    tau = None
+    if device is None:
+        bad = _hand_pass(*motion[:4], substeps, True, _NO_J, _NO_X, hand_p[_H_K], hand_p[_H_B],
+                         ticks, np.empty((0, motion.count)))
+    else:
+        J, x_zero = _jacobian_at_zero(device)
+        tau = np.empty((device.dof, motion.count))
+        bad = _hand_pass(*motion[:4], substeps, True, J, x_zero, hand_p[_H_K], hand_p[_H_B],
+                         ticks, tau)
+    if bad >= 0:
+        field = "force" if bad == _M_FORCE else "anchor"
+        raise ParameterError(f"operator.{field}: the hand's motion is not finite over the run")
+    return hand_p, motion, ticks, tau
+
+
+def motion_torque(device, hand_p: np.ndarray, motion: HandMotion) -> np.ndarray:
+    """The exact method's held torque on the grid (:func:`held_torque_grid`'s sum, to the
+    bit) of a :class:`HandMotion` already made and checked (:func:`run_hand`'s, another
+    mechanism's ``J`` and ``f(0)``): the same pass, without the ticks and the check."""
+    J, x_zero = _jacobian_at_zero(device)
+    tau = np.empty((device.dof, motion.count))
+    _hand_pass(*motion[:4], 1, False, J, x_zero, hand_p[_H_K], hand_p[_H_B],
+               np.empty((0, _MOTION.size, motion.stride.shape[1])), tau)
+    return tau
+
+
+def _jacobian_at_zero(device) -> tuple[np.ndarray, np.ndarray]:
+    """``J`` (task, n) and ``f(0)`` (task,) from the mechanism's compiled kernels at ``q =
+    0``, as the tick takes them (:func:`held_torque_grid`)."""
+    n, task = device.dof, device.task_dim
+    kernels = device.mechanism.kernels
+    mech_p = device.mechanism.parameters()
+    zeros = np.zeros(n)
+    x_zero = np.zeros(task)
+    J = np.zeros((task, n))
+    kernels.forward_kinematics(mech_p, zeros, x_zero)
+    kernels.jacobian(mech_p, zeros, J)
+    return J, x_zero
+
+
+#: :func:`_hand_pass`'s ``J`` and ``f(0)`` where it makes no torque
+_NO_J, _NO_X = np.zeros((0, 0)), np.zeros(0)
+#: grid points a block of :func:`_hand_pass` (rounded up to whole ticks): its rows, their
+#: ticks and its torque stay in the core's cache from one use to the next
+_BLOCK = 4096
+
+
+@nb.njit(cache=True)
+def _hand_pass(force, anchor, rate, stride, substeps, check, J, x_zero, k_h, b_h, ticks,
+               tau):
+    """One pass over a :class:`HandMotion` (``force``, ``anchor``, ``rate``, ``stride``), by
+    blocks of whole ticks, writing
+
+    * ``tau[j, g] = sum_a J[a, j] (force[a, g] + K_a (anchor[a, g] - f(0)_a) + B_a
+      anchor'[a, g])`` (:func:`held_torque_grid`'s sum: over ``a`` in order from 0.0,
+      each term's IEEE operations in that order, none fused, so its numbers to the bit; a
+      held axis's term made once) where ``tau`` has rows;
+    * ``ticks[k, row, a]``, the motion at grid point ``g = k n_sub`` (``k`` < its rows;
+      one row: ``g = 0``);
+
+    and, where ``check``, returning the first motion row (:data:`HAND_MOTION`'s offset,
+    the force's before the anchor's and its rate's) that holds a number that is not
+    finite, or -1: counted in the loops that read each number (the torque's, else one of
+    its own), so that there is no second pass. Each loop is its own function
+    (:func:`_add_term` and its kind), over 1-D slices of a block, so that LLVM vectorises
+    it (the one loop over the 2-D arrays that it replaced ran 3-4x as long)."""
+    task = stride.shape[1]
+    n = tau.shape[0]
+    count = max(force.shape[1], anchor.shape[1])
+    rows = ticks.shape[0]
+    bad_f = 0
+    bad_x = 0
+    for a in range(task):
+        if stride[_M_FORCE, a] == 0:
+            bad_f += not math.isfinite(force[a, 0])
+        if stride[_M_ANCHOR, a] == 0:
+            bad_x += (not math.isfinite(anchor[a, 0])) + (not math.isfinite(rate[a, 0]))
+    block = substeps * (_BLOCK // substeps + 1)
+    for start in range(0, count, block):
+        stop = min(start + block, count)
+        if n == 0 and check:
+            for a in range(task):
+                if stride[_M_FORCE, a] != 0:
+                    bad_f += _not_finite(force[a, start:stop])
+                if stride[_M_ANCHOR, a] != 0:
+                    bad_x += (_not_finite(anchor[a, start:stop])
+                              + _not_finite(rate[a, start:stop]))
+        for j in range(n):
+            total = tau[j, start:stop]
+            total[:] = 0.0
+            count_here = check and j == 0
+            for a in range(task):
+                moves_f = stride[_M_FORCE, a] != 0
+                moves_x = stride[_M_ANCHOR, a] != 0
+                jac, k, b, x0 = J[a, j], k_h[a], b_h[a], x_zero[a]
+                if not moves_f and not moves_x:
+                    _add_held(total, jac, force[a, 0] + k * (anchor[a, 0] - x0)
+                              + b * rate[a, 0])
+                elif not moves_f:
+                    bad_x += _add_anchor(total, jac, force[a, 0], k, x0, b,
+                                         anchor[a, start:stop], rate[a, start:stop],
+                                         count_here)
+                elif not moves_x:
+                    bad_f += _add_force(total, jac, force[a, start:stop],
+                                        k * (anchor[a, 0] - x0), b * rate[a, 0], count_here)
+                else:
+                    f_bad, x_bad = _add_term(total, jac, force[a, start:stop], k, x0, b,
+                                             anchor[a, start:stop], rate[a, start:stop],
+                                             count_here)
+                    bad_f += f_bad
+                    bad_x += x_bad
+        if rows > 1:
+            first = (start + substeps - 1) // substeps
+            last = min(rows, (stop + substeps - 1) // substeps)
+            for a in range(task):
+                s_f = stride[_M_FORCE, a] * substeps
+                s_x = stride[_M_ANCHOR, a] * substeps
+                for tick in range(first, last):
+                    ticks[tick, _M_FORCE, a] = force[a, s_f * tick]
+                    ticks[tick, _M_ANCHOR, a] = anchor[a, s_x * tick]
+                    ticks[tick, _M_RATE, a] = rate[a, s_x * tick]
+    if rows == 1:
+        for a in range(task):
+            ticks[0, _M_FORCE, a] = force[a, 0]
+            ticks[0, _M_ANCHOR, a] = anchor[a, 0]
+            ticks[0, _M_RATE, a] = rate[a, 0]
+    if not check:
+        return -1
+    return _M_FORCE if bad_f > 0 else (_M_ANCHOR if bad_x > 0 else -1)
+
+
+@nb.njit(cache=True)
+def _not_finite(values):
+    """How many of ``values`` (1-D) are not finite."""
+    bad = 0
+    for g in range(values.size):
+        bad += not math.isfinite(values[g])
+    return bad
+
+
+@nb.njit(cache=True)
+def _add_held(total, jac, term):
+    """``total[g] = total[g] + J_aj term``: an axis whose force and anchor hold."""
+    for g in range(total.size):
+        total[g] = total[g] + jac * term
+
+
+@nb.njit(cache=True)
+def _add_anchor(total, jac, force, k, x0, b, anchor, rate, check):
+    """``total[g] = total[g] + J_aj (force + K_a (anchor[g] - f(0)_a) + B_a rate[g])``: a
+    held force, a moving anchor; how many of its anchor and rate are not finite (where
+    ``check``)."""
+    bad = 0
+    if check:
+        for g in range(total.size):
+            x, r = anchor[g], rate[g]
+            bad += (not math.isfinite(x)) + (not math.isfinite(r))
+            total[g] = total[g] + jac * (force + k * (x - x0) + b * r)
+    else:
+        for g in range(total.size):
+            total[g] = total[g] + jac * (force + k * (anchor[g] - x0) + b * rate[g])
+    return bad
+
+
+@nb.njit(cache=True)
+def _add_force(total, jac, force, spring, damper, check):
+    """``total[g] = total[g] + J_aj (force[g] + spring + damper)``, ``spring = K_a (anchor
+    - f(0)_a)``, ``damper = B_a rate``: a moving force, a held anchor; how many of its
+    forces are not finite (where ``check``)."""
+    bad = 0
+    if check:
+        for g in range(total.size):
+            f = force[g]
+            bad += not math.isfinite(f)
+            total[g] = total[g] + jac * (f + spring + damper)
+    else:
+        for g in range(total.size):
+            total[g] = total[g] + jac * (force[g] + spring + damper)
+    return bad
+
+
+@nb.njit(cache=True)
+def _add_term(total, jac, force, k, x0, b, anchor, rate, check):
+    """``total[g] = total[g] + J_aj (force[g] + K_a (anchor[g] - f(0)_a) + B_a rate[g])``:
+    a moving force and anchor; how many of its forces, and of its anchors and rates, are
+    not finite (where ``check``)."""
+    bad_f = 0
+    bad_x = 0
+    if check:
+        for g in range(total.size):
+            f, x, r = force[g], anchor[g], rate[g]
+            bad_f += not math.isfinite(f)
+            bad_x += (not math.isfinite(x)) + (not math.isfinite(r))
+            total[g] = total[g] + jac * (f + k * (x - x0) + b * r)
+    else:
+        for g in range(total.size):
+            total[g] = total[g] + jac * (force[g] + k * (anchor[g] - x0) + b * rate[g])
+    return bad_f, bad_x

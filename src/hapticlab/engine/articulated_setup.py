@@ -4,9 +4,11 @@ reads (the n-joint form of :mod:`.setup`).
 :func:`articulated_setup` checks the run (the law made for this device and period, the
 initial angles, the hand's axes, the integrator) and builds the mechanism's kernels and
 parameters, the joint table and its electrical coefficients for the sub-step, the
-joint and F/T sensor rows (:mod:`hapticlab.device.joint_sensors`), the hand's rows and
-its motion's table (:func:`hand_tables`: held, one column; moving, on the sub-step
-grid), the noise draws (seeded; only when a sensor is noisy), the tick count and the logs.
+joint and F/T sensor rows (:mod:`hapticlab.device.joint_sensors`), the hand's rows, its
+motion at the ticks and the exact method's held torque on the sub-step grid
+(:func:`.articulated_hand.run_hand`, one compiled pass over the hand's compact motion:
+held, one number an axis; moving, on the sub-step grid), the noise draws (seeded; only
+when a sensor is noisy), the tick count and the logs.
 :meth:`ArticulatedSetup.run` runs the loop on fresh copies of every state (the plant's,
 the sensors', the law's), so one set-up can be run again with the same result. Nothing
 here runs per tick.
@@ -14,7 +16,7 @@ here runs per tick.
 What a run would otherwise remake each time is made here once (``bench/bench_exact_n1.py``
 measured each on the 1-DoF twin's 10 s run, ~2.3 ms of CPU): the law's initial state
 (its ``initial_state()``, ~65 us), the exact method's held torque on the hand's grid
-(:func:`held_torque_grid`, 10 n_sub + 1 points a tick of a moving hand: the 1-DoF
+(:func:`held_torque_grid`'s, n_sub points a tick of a moving hand: the 1-DoF
 set-up makes its hand's ``F_ref`` so, :func:`hapticlab.engine.setup.hand_reference`),
 and the loop's first-class functions as :class:`hapticlab.compiled.CompiledFunction`
 handles: numba's call of a function that takes a jitted function converts each (its
@@ -42,7 +44,13 @@ from ..params import check_number
 from ..timing import tick_count
 from . import articulated_plant as ap
 from .articulated_exact import exact_coefficients, resolve_method
-from .articulated_hand import hand_tables, held_torque_grid
+from .articulated_hand import (  # noqa: F401 (hand_tables, held_torque_grid: re-exported)
+    HandMotion,
+    hand_tables,
+    held_torque_grid,
+    motion_torque,
+    run_hand,
+)
 from .articulated_tick import (
     _LOOP_SIGNATURE,
     JOINT_LOG_SIZE,
@@ -85,8 +93,8 @@ class ArticulatedSetup:
     sens_p: np.ndarray
     ft_p: np.ndarray
     hand_p: np.ndarray
-    hand_grid: np.ndarray
-    hand_ticks: np.ndarray  # hand_grid at the ticks: (1 or samples, HAND_MOTION rows, task)
+    hand_motion: HandMotion  # the hand's motion, compact: kept for another mechanism's tau
+    hand_ticks: np.ndarray  # the motion at the ticks: (1 or samples, HAND_MOTION rows, task)
     force_ramp_time: float
     held_start: bool
     z0: np.ndarray
@@ -235,10 +243,10 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
     1-DoF batch makes one plant model a device: of the same device object and hand, the
     joint table and its coefficients (the exact method's discretisation), the sensors'
     rows and the coupled limits; of the same hand (:func:`_same_hand`, whatever the
-    device), its tables, and its held torque where the mechanism's kernels and parameters
-    are the same too; of the same seed, the noise draws; the resolved integrator of the
-    same device and hand (:func:`_shared_method`); and the function handles. Every check
-    runs for every run."""
+    device), its rows, motion and ticks, and its held torque where the mechanism's kernels
+    and parameters are the same too (else made of the kept motion); of the same seed, the
+    noise draws; the resolved integrator of the same device and hand
+    (:func:`_shared_method`); and the function handles. Every check runs for every run."""
     n = device.dof
     q0 = check_run(device, law, hand, period, initial_joint_angles)
     if locked:
@@ -257,14 +265,14 @@ def articulated_setup(device, law, hand, duration: float, period: float, substep
                               {"ge": 0.0, "unit": "s"}))
     seed = int(check_number("simulation.seed", seed, {"ge": 0, "integer": True}))
     law_state = np.ascontiguousarray(law.initial_state(), dtype=np.float64)
-    (mech_p, joint_p, coef, sens_p, ft_p, noise, limits, hand_p, hand_grid, hand_ticks,
+    (mech_p, joint_p, coef, sens_p, ft_p, noise, limits, hand_p, hand_motion, hand_ticks,
      tau_grid) = _parts(shared, device, hand, samples, float(period), substeps, code, q0,
                         bool(port_work), bool(locked), seed)
     z0 = np.zeros((3, n))
     z0[ap.Z_Q] = q0
     return ArticulatedSetup(
         device, law, hand, samples, float(period), substeps, code, mech_p, joint_p, coef,
-        sens_p, ft_p, hand_p, hand_grid, hand_ticks, ramp, bool(held_start), z0, noise,
+        sens_p, ft_p, hand_p, hand_motion, hand_ticks, ramp, bool(held_start), z0, noise,
         tau_grid, law_state,
         loop_functions(device, law, None if shared is None else shared.functions), limits,
         shared.addresses if shared is not None and (
@@ -315,18 +323,20 @@ def _parts(shared, device, hand, samples, period, substeps, code, q0, port_work,
     """What one run reads of its device and hand, made once (the module's docstring): the
     mechanism's parameters, the joint table and its coefficients for the sub-step (the
     exact method's discretised joints, the hand's stiffness and damping in them), the
-    joint and F/T sensor rows, the noise draws, the coupled limits, the hand's tables
-    (:func:`hand_tables`; its motion at the ticks, a row a tick) and the exact method's
-    held torque on the hand's grid (:func:`held_torque_grid`); each part taken from
-    ``shared`` where it was made of this run's very inputs, else made:
+    joint and F/T sensor rows, the noise draws, the coupled limits, the hand's rows, its
+    compact motion and its motion at the ticks (a row a tick) and the exact method's held
+    torque on the hand's grid (:func:`.articulated_hand.run_hand`, in one pass); each part
+    taken from ``shared`` where it was made of this run's very inputs, else made:
 
     * the device's tables (the mechanism's parameters, the joint table and its
       coefficients, the sensors' rows, the coupled limits): the same device object and
       the same hand (the exact method's joint models hold the hand's ``K`` and ``B``);
-    * the hand's tables (:func:`hand_tables`; its motion at the ticks): the same hand
-      (:func:`_same_hand`), whatever the device;
-    * the exact method's held torque (:func:`held_torque_grid`): the same hand and a
-      mechanism of the same kernels and parameters (it reads ``f(0)`` and ``J`` of them);
+    * the hand's rows, motion and ticks: the same hand (:func:`_same_hand`), whatever the
+      device;
+    * the exact method's held torque: the same hand and a mechanism of the same kernels
+      and parameters (it reads ``f(0)`` and ``J`` of them); the same hand and another
+      mechanism, made of the kept motion (:func:`.articulated_hand.motion_torque`: the
+      signals are not evaluated again);
     * the noise draws: the same seed and shape, drawn or zero alike (the draws read
       nothing of the device but whether it draws);
 
@@ -346,23 +356,28 @@ def _parts(shared, device, hand, samples, period, substeps, code, q0, port_work,
                                        locked)
     mech_p = device_tables[0]
     n, task = device.dof, device.task_dim
-    if same_hand:
-        hand_p, hand_grid, hand_ticks = shared.hand_p, shared.hand_grid, shared.hand_ticks
+    exact = code == ap.METHOD_EXACT
+    if not same_hand:
+        hand_p, hand_motion, hand_ticks, tau = run_hand(hand, task, samples, substeps, period,
+                                                        device if exact else None)
+        tau_grid = _held_torque(tau, n)
     else:
-        hand_p, hand_grid, hand_ticks = _hand_parts(hand, task, samples, substeps, period)
-    if same_hand and (shared.device is device or (
-            shared.device.mechanism.kernels is device.mechanism.kernels
-            and shared.mech_p.shape == mech_p.shape and np.array_equal(shared.mech_p, mech_p))):
-        tau_grid = shared.tau_grid
-    else:
-        tau_grid = _torque_grid(device, code, hand_p, hand_grid)
+        hand_p, hand_motion, hand_ticks = shared.hand_p, shared.hand_motion, shared.hand_ticks
+        if shared.device is device or (
+                shared.device.mechanism.kernels is device.mechanism.kernels
+                and shared.mech_p.shape == mech_p.shape
+                and np.array_equal(shared.mech_p, mech_p)):
+            tau_grid = shared.tau_grid
+        else:
+            tau_grid = _held_torque(motion_torque(device, hand_p, hand_motion) if exact
+                                    else None, n)
     draws = draws_noise(device)
     if same_run and shared.seed == seed and shared.noise.shape == (samples, n + task) and (
             shared.device is device or draws_noise(shared.device) == draws):
         noise = shared.noise
     else:
         noise = _noise(draws, seed, samples, n + task)
-    return device_tables[:5] + (noise, device_tables[5], hand_p, hand_grid, hand_ticks,
+    return device_tables[:5] + (noise, device_tables[5], hand_p, hand_motion, hand_ticks,
                                 tau_grid)
 
 
@@ -381,22 +396,10 @@ def _device_tables(device, hand, period, substeps, code, q0, port_work, locked) 
             ap.coupled_limit_table(device))
 
 
-def _hand_parts(hand, task, samples, substeps, period) -> tuple:
-    """The hand's rows, its motion on the sub-step grid (:func:`hand_tables`) and what the
-    tick reads of the motion, a row a tick (the grid's every n_sub-th column)."""
-    hand_p, hand_grid = hand_tables(hand, task, samples, substeps, period)
-    hand_ticks = np.ascontiguousarray(
-        hand_grid[:, :, :samples * substeps:substeps].transpose(2, 0, 1))
-    return hand_p, hand_grid, hand_ticks
-
-
-def _torque_grid(device, code, hand_p, hand_grid) -> np.ndarray:
-    """The exact method's held torque on the hand's grid (:func:`held_torque_grid`); (n, 1)
-    zeros for any other method (unread)."""
-    tau_grid = (held_torque_grid(device, hand_p, hand_grid) if code == ap.METHOD_EXACT
-                else np.zeros((device.dof, 1)))
-    tau_grid.setflags(write=False)
-    return tau_grid
+def _held_torque(tau: np.ndarray | None, n: int) -> np.ndarray:
+    """The exact method's held torque on the hand's grid, read-only; (n, 1) zeros for any
+    other method (``tau`` None: unread)."""
+    return _read_only(np.zeros((n, 1)) if tau is None else tau)
 
 
 def _noise(draws: bool, seed: int, samples: int, columns: int) -> np.ndarray:
