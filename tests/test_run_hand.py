@@ -164,34 +164,112 @@ def test_a_motion_that_is_not_finite_is_refused_as_hand_tables_refuses_it(
         run_hand(hand, 1, 400, 10, PERIOD, slider if device_given else None)
 
 
-def _pass(force, anchor, rate, check, with_torque, count, substeps=10):
-    """The pass over ``(task 2)`` rows written here, axis 0 held (stride 0), axis 1
-    moving, the arrays read-only as :func:`hand_motion` makes them."""
-    stride = np.array([[0, 1], [0, 1], [0, 1]], dtype=np.int64)
-    for array in (force, anchor, rate, stride):
+def _frozen(*arrays):
+    for array in arrays:
         array.setflags(write=False)
-    J = np.ones((2, 2)) if with_torque else np.zeros((0, 0))
-    return _hand_pass(force, anchor, rate, stride, substeps, check, J, np.zeros(2),
-                      np.ones(2), np.ones(2), np.empty((count // substeps, 3, 2)),
-                      np.empty((2 if with_torque else 0, count)))
+    return arrays
 
 
+#: (force's, anchor's) stride of axes 0 and 1: every pairing of a moving and a held row
+_STRIDES = [(f, x) for f in ((0, 0), (1, 0), (0, 1), (1, 1)) for x in ((0, 0), (1, 1), (0, 1))]
+
+
+@pytest.mark.parametrize("moves_f, moves_x", _STRIDES)
+def test_the_pass_is_the_sum_written_here_on_any_motion(moves_f, moves_x):
+    """The compiled pass on motion arrays drawn here (task 2, n 3, three blocks): a held
+    axis's number in column 0 (its rate too, any number: the pass assumes nothing of it)
+    and NaN in every other column of a wide array (never read), against the held
+    torque summed here in numpy (from 0.0, axis by axis, each term's operations in the
+    stated order) and the motion at every n_sub-th grid point, bit for bit."""
+    rng = np.random.default_rng(7)
+    samples, substeps, task, n = 900, 10, 2, 3
+    count = samples * substeps + 1
+    stride = np.array([moves_f, moves_x, moves_x], dtype=np.int64)
+    rows = []
+    for r in range(3):
+        row = np.full((task, count if any(stride[r]) else 1), np.nan)
+        for a in range(task):
+            if stride[r, a]:
+                row[a] = rng.normal(size=count)
+            else:
+                row[a, 0] = rng.normal()
+        rows.append(row)
+    J, x_zero = rng.normal(size=(task, n)), rng.normal(size=task)
+    k_h, b_h = rng.uniform(1.0, 500.0, task), rng.uniform(0.1, 5.0, task)
+    grid = count if stride.any() else 1  # a motion that holds is one grid point
+    ticks, tau = np.empty((samples if grid > 1 else 1, 3, task)), np.empty((n, grid))
+    assert _hand_pass(*_frozen(*rows, stride), substeps, True, J, x_zero, k_h, b_h, ticks,
+                      tau) == -1
+    g = np.arange(grid)
+    f, x, v = ([row[a, stride[r, a] * g] for a in range(task)] for r, row in enumerate(rows))
+    want = np.zeros((n, grid))
+    for j in range(n):
+        total = np.zeros(grid)
+        for a in range(task):
+            total = total + J[a, j] * (f[a] + k_h[a] * (x[a] - x_zero[a]) + b_h[a] * v[a])
+        want[j] = total
+    assert _same_bits(tau, want)
+    motion = np.array([f, x, v])  # (3, task, grid)
+    assert _same_bits(ticks, motion[:, :, ::substeps][:, :, :ticks.shape[0]].transpose(2, 0, 1))
+
+
+@pytest.mark.parametrize("moves_f, moves_x", [((0, 1), (0, 1)), ((0, 0), (0, 1)),
+                                              ((0, 1), (0, 0))])
 @pytest.mark.parametrize("with_torque", [True, False])
-def test_the_pass_names_the_force_before_the_anchor_wherever_each_lies(with_torque):
-    """The compiled pass on a motion written here: a NaN or an infinity in a held axis
-    (column 0) or anywhere on a moving row, in the first block or the last: the force's
-    row (0) wherever a force is not finite, else the anchor's (1), else -1; a held axis's
-    columns past 0 are not read; nothing is counted where the pass is told not to check."""
-    count = 9001
+def test_the_pass_names_the_force_before_the_anchor_wherever_each_lies(with_torque, moves_f,
+                                                                       moves_x):
+    """The compiled pass on a motion written here (task 2; axis 0 held, axis 1's force or
+    anchor or both moving): a NaN or an infinity in a held axis (column 0) or anywhere on
+    a moving row, in the first block or the last: the force's row (0) wherever a force
+    is not finite, else the anchor's (1), else -1; a held axis's columns past 0 are not
+    read; nothing is counted where the pass is told not to check."""
+    count, substeps = 9001, 10
+    stride = np.array([moves_f, moves_x, moves_x], dtype=np.int64)
+
+    def run(rows, check):
+        J = np.ones((2, 2)) if with_torque else np.zeros((0, 0))
+        return _hand_pass(*_frozen(*rows, stride.copy()), substeps, check, J, np.zeros(2),
+                          np.ones(2), np.ones(2), np.empty((count // substeps, 3, 2)),
+                          np.empty((2 if with_torque else 0, count)))
+
     for bad in (np.nan, np.inf, -np.inf):
-        for row, axis, g, want in ((0, 0, 0, 0), (0, 1, count - 1, 0), (1, 1, 5000, 1),
-                                   (2, 1, count - 1, 1), (1, 0, 0, 1), (2, 0, 0, 1),
-                                   (0, 0, 7, -1), (2, 0, count - 1, -1)):
+        for row, axis, g in ((0, 0, 0), (0, 1, count - 1), (1, 1, 5000), (2, 1, count - 1),
+                             (1, 0, 0), (2, 0, 0), (0, 0, 7), (2, 0, count - 1), (1, 1, 1)):
+            read = g == 0 or stride[row, axis] == 1
+            want = (0 if row == 0 else 1) if read else -1
             rows = [np.zeros((2, count)) for _ in range(3)]
             rows[row][axis, g] = bad
-            assert _pass(*[r.copy() for r in rows], True, with_torque, count) == want, (
-                bad, row, axis, g)
-            assert _pass(*[r.copy() for r in rows], False, with_torque, count) == -1
-            if row == 0 and want == 0:  # an anchor's too, earlier on the grid: the force
-                rows[1][1, 3] = bad
-                assert _pass(*rows, True, with_torque, count) == 0
+            assert run([r.copy() for r in rows], True) == want, (bad, row, axis, g)
+            assert run([r.copy() for r in rows], False) == -1
+            if want == 0:  # an anchor's too, earlier on the grid: still the force
+                rows[1][:, 0] = bad
+                assert run(rows, True) == 0
+
+
+def test_a_run_set_up_reads_the_pass():
+    """The set-ups that take the pass: the 1-DoF route's (the exact method, wall.toml's
+    moving hand; a locked run, no hand) and an RK4 PHANToM run's (its example's held
+    hand): the ticks and the torque the tick reads are the oracle's; RK4's torque is the
+    unread (n, 1) zeros."""
+    import dataclasses
+
+    from golden import make_golden
+
+    from hapticlab.engine.articulated_setup import articulated_setup
+    from hapticlab.engine.one_dof_route import one_dof_setup
+    from hapticlab.scenario import load_scenario
+
+    scenario = make_golden._scenario("wall.toml", None)
+    for locked in (False, True):
+        sim = dataclasses.replace(scenario.simulation, duration=0.05, locked=locked)
+        setup = one_dof_setup(scenario.device, scenario.controller(), scenario.operator, sim)
+        hand = None if locked else setup.hand
+        _, ticks, tau = _oracle(hand, setup.device, setup.samples, setup.substeps)
+        assert _same_bits(setup.hand_ticks, ticks) and _same_bits(setup.tau_grid, tau)
+        count = setup.samples * setup.substeps + 1
+        assert setup.tau_grid.shape == ((1, 1) if locked else (1, count))
+    sc = load_scenario(make_golden.EXAMPLES / "phantom_plane.toml")
+    setup = articulated_setup(sc.device, sc.law, sc.hand, 0.05, sc.period, sc.substeps,
+                              sc.initial_joint_angles, False, "rk4")
+    _, ticks, _ = _oracle(sc.hand, sc.device, setup.samples, setup.substeps)
+    assert _same_bits(setup.hand_ticks, ticks) and _same_bits(setup.tau_grid, np.zeros((3, 1)))
