@@ -17,8 +17,13 @@ the motion at the ticks and the exact method's held torque on the sub-step grid,
 one compiled pass (:func:`_hand_pass`) that also refuses a motion that is not finite.
 Those numbers are :func:`hand_tables`' and :func:`held_torque_grid`'s, to the bit
 (tests/test_run_hand.py), without their (3, task, grid) table, its held rows written at
-every grid point, its strided copy at the ticks and a second pass for finiteness
-(examples/wall.toml for 60 s on the 1-DoF route: those were ~4 ms of a ~7 ms set-up).
+every grid point, its strided copy at the ticks and a second pass for finiteness: the
+route's set-up of examples/wall.toml for 60 s, 4.6 -> 2.8 ms of CPU (1 s: 0.39 -> 0.36 ms;
+the 1-DoF set-up, ``loop_inputs``, 2.0 and 0.18 ms), least of 60 and 300 interleaved
+rounds in one process, a shared machine at a load average of ~2.5. What is left of the
+difference at 60 s is mostly memory: the route writes the anchor, its rate and the torque
+on the grid (14.4 MB), the 1-DoF set-up one ``F_ref`` (4.8 MB); the pass itself, ~0.3 ms
+warm, is near the memory's bandwidth.
 """
 
 from __future__ import annotations
@@ -302,7 +307,7 @@ def _hand_pass(force, anchor, rate, stride, substeps, check, J, x_zero, k_h, b_h
     finite, or -1: counted in the loops that read each number (the torque's, else one of
     its own), so that there is no second pass. Each loop is its own function
     (:func:`_add_term` and its kind), over 1-D slices of a block, so that LLVM vectorises
-    it (the one loop over the 2-D arrays that it replaced ran 3-4x as long)."""
+    it (one loop over the 2-D arrays, indexed by stride, ran ~4x as long)."""
     task = stride.shape[1]
     n = tau.shape[0]
     count = max(force.shape[1], anchor.shape[1])
