@@ -48,11 +48,15 @@ ratio (the least is the run the machine disturbed least). The twin runs are also
 compared (max |dx| of the TCP), so that the figure is of the same run.
 
 Last, the whole call (issue 20's 5% is of bench/bench_engine.py's whole run, not of the
-loop alone): :func:`hapticlab.engine.simulate.simulate` against
+loop alone): the 1-DoF engine (:func:`one_dof_engine`: its set-up, loop and naming, as
+``simulate`` composed them before the one tick) against
 :func:`hapticlab.engine.one_dof_route.simulate_on_tick` on wall.toml with its sine hand,
-set-up, loop and naming of the signals, for 60 s (bench_engine.py's case) and 1 s (a
-set-up dominated run, as sweeps and tests make), interleaved, CPU least and median of
-``--whole-rounds`` rounds (five times as many at 1 s), each with its ratio.
+set-up, loop and naming of the signals, warm (the run before of the same device and
+operator, whose set-up the route's memo holds: a sweep's next point, ``compare``'s next
+architecture) and cold (the memo cleared: a first run, another device), for 60 s
+(bench_engine.py's case) and 1 s (a set-up dominated run, as sweeps and tests make),
+interleaved, CPU least and median of ``--whole-rounds`` rounds (five times as many at 1
+s), each with its ratio to the 1-DoF engine.
 
 Run: ``python bench/bench_exact_n1.py [--duration 10] [--rounds 15] [--law-reps 20]
 [--architecture NAME] [--whole-rounds 9]``.
@@ -223,18 +227,41 @@ def time_laws(laws: dict, reps: int, rounds: int) -> dict[str, float]:
             "law_n_joint": ns["law_n_joint"] - ns["law_null_n"], "null": ns["law_null_n"]}
 
 
+def one_dof_engine(device, controller, operator, sim):
+    """The 1-DoF engine's whole call, composed as ``simulate`` composed it before the one
+    tick (its set-up, loop and naming: :mod:`hapticlab.engine.simulate`'s pieces)."""
+    from hapticlab.engine.simulate import loop_inputs, result_from_logs
+    from hapticlab.engine.tick import run_loop
+
+    inputs = loop_inputs(device, controller, operator, sim)
+    z_end = run_loop(*inputs.arguments())
+    logs = (inputs.log_state, inputs.log_meas, inputs.log_out, inputs.log_drive)
+    return result_from_logs(device, controller, operator, sim, logs, inputs.setup.delay, z_end)
+
+
 def whole_calls(rounds: int) -> None:
-    """``simulate`` against ``simulate_on_tick``, the whole call (the module's docstring)."""
+    """The 1-DoF engine against ``simulate_on_tick``, the whole call (the module's
+    docstring), the route warm (the run before was of the same device and operator: its
+    set-up's memo, :data:`hapticlab.engine.one_dof_route._LAST`, is taken) and cold (the
+    memo cleared before each call: a first run, or one of another device)."""
+    from hapticlab.engine import one_dof_route
     from hapticlab.engine.one_dof_route import simulate_on_tick
-    from hapticlab.engine.simulate import simulate
+
+    def cold(*args):
+        one_dof_route._LAST[0] = None
+        return simulate_on_tick(*args)
 
     for duration, count in ((60.0, rounds), (1.0, 5 * rounds)):
         sc = scenario_from_dict(wall_data(duration, False), base_dir=ROOT / "examples")
+        contenders = (("one_dof_engine", one_dof_engine), ("route_warm", simulate_on_tick),
+                      ("route_cold", cold))
         calls = {name: (lambda f=f, sc=sc: f(sc.device, sc.controller(), sc.operator,
                                              sc.simulation))
-                 for name, f in (("simulate", simulate), ("simulate_on_tick", simulate_on_tick))}
+                 for name, f in contenders}
         for call in calls.values():
             call()
+        # each round's route_warm follows the round before's route_cold, which leaves the
+        # memo holding this very run's set-up, as a sweep's next point finds it
         times: dict[str, list[float]] = {name: [] for name in calls}
         for _ in range(count):
             for name, call in calls.items():
@@ -245,10 +272,11 @@ def whole_calls(rounds: int) -> None:
         median = {name: float(np.median(t)) for name, t in times.items()}
         print(f"the whole call, wall.toml's sine hand, {duration:g} s ({count} interleaved "
               "rounds, CPU):")
+        base = "one_dof_engine"
         for name in calls:
             print(f"  {name:18s} least {1e3 * least[name]:8.2f} ms  ratio "
-                  f"{least[name] / least['simulate']:6.3f}   median {1e3 * median[name]:8.2f} ms"
-                  f"  ratio {median[name] / median['simulate']:6.3f}")
+                  f"{least[name] / least[base]:6.3f}   median {1e3 * median[name]:8.2f} ms"
+                  f"  ratio {median[name] / median[base]:6.3f}")
 
 
 def main() -> None:
