@@ -35,7 +35,7 @@ import numpy as np
 
 from ..engine import Simulation, simulate
 from ..errors import ParameterError
-from ..operator import ForceOperator
+from ..operator import ForceOperator, TaskSpaceHand
 from ..signals import Multisine
 
 
@@ -90,6 +90,13 @@ class GraspedForce:
 
     def hand_position_on_grid(self, count: int, step: float) -> np.ndarray:
         return np.full(count, np.nan)
+
+    def task_hand(self) -> TaskSpaceHand:
+        """This grasp as the engine's one-axis hand: ``F = F_ref - k x - b v`` is
+        ``force + K (anchor - x) + B (anchor' - v)`` with the anchor held at 0
+        (:func:`hapticlab.engine.articulated_hand.task_hand`)."""
+        return TaskSpaceHand(force=(self.force,), anchor=(0.0,),
+                             stiffness=(float(self.stiffness),), damping=(float(self.damping),))
 
 
 def operating_point(controller, amplitude: float | None, count: int,

@@ -50,7 +50,15 @@ _H_B = _ROWS.offset("damping_N_s_per_m")
 
 
 def task_hand(operator: HandOperator | ForceOperator) -> TaskSpaceHand:
-    """The 1-DoF operator as a one-axis :class:`TaskSpaceHand` (the module's docstring)."""
+    """The 1-DoF operator as a one-axis :class:`TaskSpaceHand` (the module's docstring).
+
+    An operator that is neither (the engine's operator interface is duck-typed: a kind,
+    ``reference_force_on_grid``, ``hand_position_on_grid``) says what hand it is by a
+    ``task_hand()`` method of its own, as
+    :class:`hapticlab.analysis.impedance_identification.GraspedForce` does."""
+    own = getattr(operator, "task_hand", None)
+    if own is not None:
+        return own()
     if operator.kind == "hand":
         return TaskSpaceHand(force=(0.0,), anchor=(operator.motion,),
                              stiffness=(float(operator.stiffness),),
