@@ -1,13 +1,19 @@
-"""Many runs at once: a leading batch axis, compiled, on every core.
+"""Many runs at once: one compiled call for a batch of 1-DoF runs.
 
 Parameter sweeps (Z-width maps, stability bisections, Monte Carlo over
 device tolerances) run the same architecture on many (device, controller)
-pairs under one operator. :func:`simulate_batch` checks and packs every run
-once, stacks them along a leading axis and runs them in a numba ``prange``
-loop, each iteration the single-run loop of :mod:`.tick` (the same code,
-so a batch run and a single run agree exactly). It keeps per run only what
-sweeps read: the TCP position at every tick and the share of ticks at an
-actuator limit, not the full logs (10,000 runs of 2 s would need gigabytes).
+pairs under one operator. :func:`simulate_batch` checks every run
+(:func:`check_batch`), sets each up as :func:`hapticlab.engine.simulate.simulate`
+does and runs them all on the n-joint tick at n = 1 in one compiled call
+(:func:`hapticlab.engine.one_dof_route.simulate_batch_on_tick`), so a batch run and a
+single run agree exactly. It keeps per run only what sweeps read: the TCP position at
+every tick and the share of ticks at an actuator limit, not the full logs (10,000 runs
+of 2 s would need gigabytes).
+
+The 1-DoF loop's batch (:func:`simulate_batch_one_dof_loop`: the runs stacked along a
+leading axis, a numba ``prange`` loop whose iterations are the single-run loop of
+:mod:`.tick`) is kept until the 1-DoF loop is deleted: the benches time it, and tests
+compare the tick's batch with it as an independent implementation.
 
 The engine of record for a cluster is the same function over chunks of the
 batch axis, one chunk per worker (Dask's ``map_blocks`` or ``delayed``): a
@@ -126,7 +132,8 @@ def check_batch(controllers: list[Controller], simulation: Simulation, initial_p
 def simulate_batch(controllers: list[Controller], operator: HandOperator | ForceOperator,
                    simulation: Simulation, initial_positions=None,
                    keep: str = "positions") -> BatchResult:
-    """Run each controller on its own device under one operator and one simulation.
+    """Run each controller on its own device under one operator and one simulation, on
+    the n-joint tick at n = 1 (:func:`hapticlab.engine.one_dof_route.simulate_batch_on_tick`).
 
     Every controller must be of one architecture (one kernel, one packed size)
     and one period; the devices may differ. ``initial_positions`` (m), one per
@@ -137,8 +144,26 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
     them as ``results``, one :class:`SimulationResult` per run with the signals of
     :func:`hapticlab.engine.simulate.simulate` (``actuator_work_J`` when
     ``simulation.port_work``), equal to a ``simulate()`` of the same run with the
-    sensors' noise off: the same loop on the same inputs. Its memory is the runs'
-    whole logs, about ``8 (3 + 5 + outputs + 8)`` bytes a tick a run: batch in chunks.
+    sensors' noise off: the same tick on the same set-up. Its memory is the runs'
+    whole logs, about ``8 (13 + 5 + 1 + internal signals)`` bytes a tick a run (the
+    tick's joint and task logs, :data:`hapticlab.engine.articulated_tick.JOINT_LOG` and
+    ``TASK_LOG`` at n = 1, and the law's output): batch in chunks.
+    """
+    # imported here: one_dof_route imports this module (BatchResult, check_batch)
+    from .one_dof_route import simulate_batch_on_tick
+
+    return simulate_batch_on_tick(controllers, operator, simulation, initial_positions, keep)
+
+
+def simulate_batch_one_dof_loop(controllers: list[Controller],
+                                operator: HandOperator | ForceOperator,
+                                simulation: Simulation, initial_positions=None,
+                                keep: str = "positions") -> BatchResult:
+    """:func:`simulate_batch`'s runs on the 1-DoF loop (the module's docstring), as
+    :func:`simulate_batch` ran them before it was put on the n-joint tick: the same
+    arguments and :class:`BatchResult`, with ``keep="results"`` each run's result as
+    :func:`hapticlab.engine.simulate.simulate_one_dof_loop` names it. Its memory with
+    ``keep="results"``: about ``8 (3 + 5 + outputs + 8)`` bytes a tick a run.
     """
     x0 = check_batch(controllers, simulation, initial_positions, keep)
     first = controllers[0]
@@ -189,7 +214,7 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
 def _with_results(controllers, operator, sim, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0,
                   g1, gram, delays, z0, f_ref, n_ticks) -> BatchResult:
     """``keep="results"``: run with full logs, then name each run's signals as
-    :func:`simulate` does (:func:`result_from_logs`)."""
+    :func:`hapticlab.engine.simulate.simulate_one_dof_loop` does (:func:`result_from_logs`)."""
     n_runs, first = len(controllers), controllers[0]
     logs = [np.zeros((n_runs, n_ticks, w))
             for w in (3, MEASUREMENT_SIZE, first.output_size, DRIVE_LOG_SIZE)]

@@ -9,6 +9,16 @@ and stays stable however stiff the hand or light the device; the sub-steps
 (default 10 per period) only resolve friction sticking, the current limit
 and the hand's trajectory. An adaptive solver would spend most of its steps on
 the electrical pole and cannot hold a device exactly still under stiction.
+
+Which tick runs it (issue 20: one tick, one run set-up): :func:`simulate` runs the
+n-joint tick at n = 1 (:func:`hapticlab.engine.one_dof_route.simulate_on_tick`: the
+device as one joint, stepped by the exact method, its signals named as below, and
+``meta["engine"] = "articulated_tick"``), equal to the frozen b215c8a runs to the
+route's round-off (1e-12 m, tests/test_one_dof_route.py; that module's docstring lists
+each source of round-off). The 1-DoF loop (:func:`hapticlab.engine.tick.run_loop`) is
+kept, until it is deleted, as :func:`simulate_one_dof_loop` (its set-up
+:func:`loop_inputs`, its naming :func:`result_from_logs`): the benches' "today's 1-DoF"
+figures time it, and tests compare the tick with it as an independent implementation.
 """
 
 from __future__ import annotations
@@ -44,7 +54,7 @@ from .tick import (
 #: ``plant_parameters`` and ``run_delay`` live in :mod:`.setup` (the one run set-up);
 #: this module re-exports them for their callers
 __all__ = ["LoopInputs", "Simulation", "loop_inputs", "plant_parameters", "result_from_logs",
-           "run_delay", "simulate"]
+           "run_delay", "simulate", "simulate_one_dof_loop"]
 
 _MEASURED_NAMES = {
     "position": "measured_position_m", "velocity": "measured_velocity_m_per_s",
@@ -116,7 +126,9 @@ def _logs(n_ticks: int, widths: tuple[int, ...]) -> list[np.ndarray]:
 
 def simulate(device: Device, controller: Controller, operator: HandOperator | ForceOperator,
              simulation: Simulation | None = None) -> SimulationResult:
-    """Run ``controller`` on ``device`` with ``operator``; see :mod:`.tick` for timing.
+    """Run ``controller`` on ``device`` with ``operator`` on the n-joint tick at n = 1
+    (:func:`hapticlab.engine.one_dof_route.simulate_on_tick`, the module's docstring); see
+    :mod:`.tick` for timing, which both ticks share.
 
     Two duty signals (1, the fraction of the supply voltage): ``duty_commanded`` is
     the command held over each period ``[t_k, t_k+1)``, the controller's
@@ -130,6 +142,20 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
     ``controller.duty_command``. ``actuator_work_J``, the motor's work on the TCP, is
     integrated only when ``simulation.port_work`` asks for it.
     """
+    # imported here: one_dof_route imports .batch, which imports this module
+    from .one_dof_route import simulate_on_tick
+
+    return simulate_on_tick(device, controller, operator, simulation)
+
+
+def simulate_one_dof_loop(device: Device, controller: Controller,
+                          operator: HandOperator | ForceOperator,
+                          simulation: Simulation | None = None) -> SimulationResult:
+    """:func:`simulate`'s run on the 1-DoF loop (:func:`hapticlab.engine.tick.run_loop`,
+    set up by :func:`loop_inputs`), as :func:`simulate` ran it before it was put on the
+    n-joint tick: the same signals, meta without ``engine``; the loop the frozen golden
+    runs (tests/golden/, b215c8a) were made with. Kept for the benches' 1-DoF baseline
+    and as the tests' independent implementation, until the 1-DoF loop is deleted."""
     sim = simulation or Simulation()
     inputs = loop_inputs(device, controller, operator, sim)
     z_end = run_loop(*inputs.arguments())
@@ -143,8 +169,9 @@ def result_from_logs(device: Device, controller: Controller,
                      z_end: np.ndarray) -> SimulationResult:
     """The :class:`SimulationResult` of one run from :func:`run_loop`'s four logs
     ``(state, measurements, controller outputs, drive)`` and its final state: the one
-    place the signals are named, for :func:`simulate` and for a batch that keeps its
-    runs' logs (:func:`hapticlab.engine.batch.simulate_batch` with ``keep="results"``).
+    place the 1-DoF loop's signals are named, for :func:`simulate_one_dof_loop` and for its
+    batch that keeps its runs' logs (:func:`hapticlab.engine.batch.simulate_batch_one_dof_loop`
+    with ``keep="results"``).
     ``actuator_work_J`` is included when ``sim.port_work``."""
     period, n_sub = controller.period, sim.substeps
     log_state, log_meas, log_out, log_drive = logs
