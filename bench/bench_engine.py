@@ -17,6 +17,10 @@ median over the rounds:
 * ``scenario.run()`` again on a scenario already loaded;
 * the same with ``[simulation] port_work = true`` (the exact integral of the
   actuator's work, ``actuator_work_J``);
+* ``simulate()`` on the loaded scenario's parts (since issue 20's switch, the n-joint
+  tick at n = 1: ``engine.one_dof_route.simulate_on_tick``) beside
+  ``simulate_one_dof_loop()``, the same run on the 1-DoF loop that ``simulate()`` ran
+  before (issue 20: the 1-DoF figures beside today's), and their ratio;
 * the compiled loop alone (``engine.tick.run_loop`` on inputs built once).
 
 Also: the 7 x 7 and 14 x 14 matrix exponentials of a run with OpenBLAS's
@@ -67,7 +71,7 @@ from scipy.integrate import solve_ivp
 from hapticlab.device.friction import dry_friction_level
 from hapticlab.device.sensors import SENSOR_STATE_SIZE, condition, pack_sensors, transduce
 from hapticlab.engine import Simulation, simulate
-from hapticlab.engine.simulate import loop_inputs
+from hapticlab.engine.simulate import loop_inputs, simulate_one_dof_loop
 from hapticlab.engine.tick import run_loop
 from hapticlab.scenario import load_scenario
 
@@ -102,11 +106,14 @@ def interleaved(scenario, duration, rounds):
         with_work = load_scenario(scenario_copy(Path(folder), duration, port_work=True))
         inputs = loop_inputs(loaded.device, loaded.controller(), loaded.operator,
                              loaded.simulation)
+        parts = (loaded.device, loaded.controller(), loaded.operator, loaded.simulation)
         contenders = {
             "limit": lambda: limit_run(scenario, duration),
             "user": lambda: load_scenario(path).run(),
             "run": loaded.run,
             "run_work": with_work.run,
+            "simulate": lambda: simulate(*parts),
+            "one_dof": lambda: simulate_one_dof_loop(*parts),
             "loop": lambda: run_loop(*inputs.arguments()),
         }
         for run in contenders.values():  # compile, or load the caches, outside the timing
@@ -242,10 +249,16 @@ def main() -> None:
           "and the time as a multiple of the limit's:")
     names = {"limit": "limit (bench_limit.py)", "user": "load_scenario(path).run()",
              "run": "scenario.run(), loaded once", "run_work": "  with port_work = true",
+             "simulate": "simulate() (the n-joint tick)",
+             "one_dof": "simulate_one_dof_loop() (1-DoF)",
              "loop": "compiled loop alone (run_loop)"}
     for name, label in names.items():
         print(f"  {label:32s} {wall[name] * 1e3:8.2f} ms  {duration / wall[name]:8,.0f} x real "
               f"time  {wall[name] / limit:5.2f} x the limit")
+    switch = wall["simulate"] / wall["one_dof"]
+    print(f"  simulate() on the n-joint tick is {switch:.2f} x the 1-DoF loop's whole call "
+          "(medians): " + ("within" if switch <= 1.05 else "NOT within")
+          + " issue 20's rule (the 1-DoF speed drops by at most 5%)")
     for size in (7, 14):
         (free, free_max), (capped, capped_max) = blas[size, "free"], blas[size, "capped"]
         print(f"expm {size:2d} x {size:<2d}: BLAS threads free {free * 1e6:8.1f} us (max "

@@ -1,9 +1,11 @@
 """The batch engine's ``keep="results"``: every run's signals equal ``simulate()``'s.
 
 The reference is the single-run engine of :mod:`hapticlab.engine.simulate` run on each
-controller alone: the batch runs the same loop in a ``prange`` over runs with per-run
-log arrays, so every signal must agree bit for bit (the examples' devices have no
-sensor noise, which a batch leaves out).
+controller alone. Both run the n-joint tick (issue 20: ``simulate`` one run through
+``setup.run()``, the batch its runs in one compiled call, engine/articulated_batch.py,
+each run on its own logs), so every signal must agree bit for bit (the examples' devices
+have no sensor noise, which a batch leaves out). Against the 1-DoF loop, which both ran
+before, the tick is compared in tests/test_engine_switch.py (1e-12 m).
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@ every batch case of tests/golden/make_golden.py (three architectures, devices an
 per batch, ``keep="positions"`` and ``keep="results"``) reproduces the b215c8a fixtures
 as tests/test_n1_reproduces.py compares them (1e-12 m; current and duty 1e-9), and each
 run's share of ticks at a drive limit is the 1-DoF batch engine's (an independent
-count: ``engine.batch``'s own loop)."""
+count: ``engine.batch.simulate_batch_one_dof_loop``, the 1-DoF loop's own batch, since
+``simulate_batch`` itself runs the n-joint tick)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import pytest
 from golden import make_golden
 from test_n1_reproduces import _compare
 
-from hapticlab.engine.batch import simulate_batch
+from hapticlab.engine.batch import simulate_batch_one_dof_loop
 from hapticlab.engine.one_dof_route import simulate_batch_on_tick
 from hapticlab.errors import ParameterError
 
@@ -42,7 +43,8 @@ def test_a_golden_batch_on_the_n_joint_tick_is_the_b215c8a_batch(case):
     expected = make_golden.load_fixture("batch")[name]
     report = _compare(expected, got)
     assert not report["broken"], report["broken"]
-    one_dof = simulate_batch(controllers, operator, sim, initial_positions=x0, keep=keep)
+    one_dof = simulate_batch_one_dof_loop(controllers, operator, sim, initial_positions=x0,
+                                          keep=keep)
     assert np.array_equal(out.saturated_fraction, one_dof.saturated_fraction)
     assert np.array_equal(out.time_s, one_dof.time_s)
 
@@ -62,7 +64,7 @@ def test_a_noisy_sensor_and_a_current_limit_are_the_one_dof_batchs():
     PWM is not saturated: the two counts differ)."""
     controllers, operator, sim, _ = _runs(
         "wall.toml", None, ({}, {"current_noise": 0.05}, {"max_current": 2.0}), None)
-    one_dof = simulate_batch(controllers, operator, sim, keep="results")
+    one_dof = simulate_batch_one_dof_loop(controllers, operator, sim, keep="results")
     limited = one_dof.results[2]
     assert np.any((limited["current_limited"] > 0) & (limited["saturated"] == 0))
     out = simulate_batch_on_tick(controllers, operator, sim)

@@ -60,9 +60,14 @@ def test_simulate_imports_neither_python_control_nor_plotting_nor_other_laws(tmp
     for other in ("adaptive_compensation", "disturbance_observer", "lqr_admittance",
                   "admittance_law", "voltage_profile"):
         assert f"hapticlab.controllers.{other}" not in modules, other
-    # the n-joint plant's kernels (0.4 s of CPU a process to load) are not a 1-DoF run's
-    for ndof in ("hapticlab.scenario_articulated", "hapticlab.engine.articulated_plant"):
-        assert ndof not in modules, ndof
+    # the n-joint scenarios' module is not a 1-DoF run's. The n-joint plant's kernels
+    # (hapticlab.engine.articulated_plant) are, since
+    # issue 20 put simulate() on the n-joint tick (engine/one_dof_route.py): it steps the
+    # 1-DoF device as one joint, so that cost is the switch's, not an import moved back
+    # (measured: importing engine.one_dof_route after a scenario's load, ~0.3 s of CPU on
+    # a warm kernel cache)
+    assert "hapticlab.scenario_articulated" not in modules
+    assert "hapticlab.engine.articulated_tick" in modules  # the tick it ran
 
 
 def test_every_architecture_class_is_registered_under_its_name():

@@ -22,32 +22,21 @@ chunk is self-contained arrays in and arrays out.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numba as nb
 import numpy as np
 from numba import types
 
 from ..controllers.base import KERNEL_TYPE, Controller
 from ..device.sensors import MEASUREMENT_SIZE, SENSOR_STATE_SIZE
-from ..errors import ParameterError
 from ..operator import ForceOperator, HandOperator
-from .result import SimulationResult
+
+# the batch's result and checks, in a module of their own (the n-joint route imports
+# them: engine/batch_result.py's docstring); importable from here as before
+from .batch_result import BatchResult, check_batch
+from .one_dof_loop import result_from_logs
 from .setup import hand_reference, run_setup
-from .simulate import Simulation, result_from_logs
+from .simulation import Simulation
 from .tick import D_CURRENT_LIMITED, D_SATURATED, DRIVE_LOG_SIZE, run_loop
-
-
-@dataclass
-class BatchResult:
-    """``position_m[r, k]``: run ``r`` at tick ``k``; ``time_s``; ``saturated_fraction[r]``."""
-
-    time_s: np.ndarray
-    position_m: np.ndarray
-    saturated_fraction: np.ndarray
-    #: with ``keep="results"``: one :class:`SimulationResult` per run, else None
-    results: list[SimulationResult] | None = None
-
 
 _M2 = types.float64[:, ::1]
 _M3 = types.float64[:, :, ::1]
@@ -102,33 +91,6 @@ def _run_batch_logs(kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, g
             z_end[r, i] = z[i]
 
 
-def check_batch(controllers: list[Controller], simulation: Simulation, initial_positions,
-                keep: str) -> np.ndarray:
-    """What a 1-DoF batch checks before it runs (one line naming what is wrong): ``keep``,
-    at least one run, one architecture with one parameter layout, one period and one
-    number of objects; returns each run's start (m)."""
-    if keep not in ("positions", "results"):
-        raise ParameterError(f"simulate_batch: keep = {keep!r} is not allowed: must be "
-                             "'positions' or 'results'")
-    if not controllers:
-        raise ParameterError("simulate_batch: no runs")
-    first = controllers[0]
-    for c in controllers:
-        if c.kernel is not first.kernel or c.packed.size != first.packed.size:
-            raise ParameterError("simulate_batch: every run must use one architecture with "
-                                 f"one parameter layout ({first.name!r})")
-        if c.period != first.period or c.environment_table.shape != \
-                first.environment_table.shape:
-            raise ParameterError("simulate_batch: every run must share the period and the "
-                                 "number of environment objects")
-    n_runs = len(controllers)
-    x0 = (np.full(n_runs, simulation.initial_position) if initial_positions is None
-          else np.asarray(initial_positions, dtype=np.float64))
-    if x0.shape != (n_runs,) or not np.all(np.isfinite(x0)):
-        raise ParameterError(f"initial_positions: need {n_runs} finite positions (m)")
-    return x0
-
-
 def simulate_batch(controllers: list[Controller], operator: HandOperator | ForceOperator,
                    simulation: Simulation, initial_positions=None,
                    keep: str = "positions") -> BatchResult:
@@ -162,7 +124,7 @@ def simulate_batch_one_dof_loop(controllers: list[Controller],
     """:func:`simulate_batch`'s runs on the 1-DoF loop (the module's docstring), as
     :func:`simulate_batch` ran them before it was put on the n-joint tick: the same
     arguments and :class:`BatchResult`, with ``keep="results"`` each run's result as
-    :func:`hapticlab.engine.simulate.simulate_one_dof_loop` names it. Its memory with
+    :func:`hapticlab.engine.one_dof_loop.simulate_one_dof_loop` names it. Its memory with
     ``keep="results"``: about ``8 (3 + 5 + outputs + 8)`` bytes a tick a run.
     """
     x0 = check_batch(controllers, simulation, initial_positions, keep)
@@ -214,7 +176,7 @@ def simulate_batch_one_dof_loop(controllers: list[Controller],
 def _with_results(controllers, operator, sim, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0,
                   g1, gram, delays, z0, f_ref, n_ticks) -> BatchResult:
     """``keep="results"``: run with full logs, then name each run's signals as
-    :func:`hapticlab.engine.simulate.simulate_one_dof_loop` does (:func:`result_from_logs`)."""
+    :func:`hapticlab.engine.one_dof_loop.simulate_one_dof_loop` does (:func:`result_from_logs`)."""
     n_runs, first = len(controllers), controllers[0]
     logs = [np.zeros((n_runs, n_ticks, w))
             for w in (3, MEASUREMENT_SIZE, first.output_size, DRIVE_LOG_SIZE)]
