@@ -59,7 +59,7 @@ def simulate(device: Device, controller: Controller, operator: HandOperator | Fo
     ``controller.duty_command``. ``actuator_work_J``, the motor's work on the TCP, is
     integrated only when ``simulation.port_work`` asks for it.
     """
-    # imported on a run's first call: the n-joint tick's modules are ~0.4 s of CPU to load,
+    # imported on a run's first call: the n-joint tick's modules are ~0.3 s of CPU to load,
     # which an import of this module for its other names (run_delay, plant_parameters)
     # does not pay
     from .one_dof_route import simulate_on_tick
