@@ -1,13 +1,19 @@
-"""Many runs at once: a leading batch axis, compiled, on every core.
+"""Many runs at once: one compiled call for a batch of 1-DoF runs.
 
 Parameter sweeps (Z-width maps, stability bisections, Monte Carlo over
 device tolerances) run the same architecture on many (device, controller)
-pairs under one operator. :func:`simulate_batch` checks and packs every run
-once, stacks them along a leading axis and runs them in a numba ``prange``
-loop, each iteration the single-run loop of :mod:`.tick` (the same code,
-so a batch run and a single run agree exactly). It keeps per run only what
-sweeps read: the TCP position at every tick and the share of ticks at an
-actuator limit, not the full logs (10,000 runs of 2 s would need gigabytes).
+pairs under one operator. :func:`simulate_batch` checks every run
+(:func:`check_batch`), sets each up as :func:`hapticlab.engine.simulate.simulate`
+does and runs them all on the n-joint tick at n = 1 in one compiled call
+(:func:`hapticlab.engine.one_dof_route.simulate_batch_on_tick`), so a batch run and a
+single run agree exactly. It keeps per run only what sweeps read: the TCP position at
+every tick and the share of ticks at an actuator limit, not the full logs (10,000 runs
+of 2 s would need gigabytes).
+
+The 1-DoF loop's batch (:func:`simulate_batch_one_dof_loop`: the runs stacked along a
+leading axis, a numba ``prange`` loop whose iterations are the single-run loop of
+:mod:`.tick`) is kept until the 1-DoF loop is deleted: the benches time it, and tests
+compare the tick's batch with it as an independent implementation.
 
 The engine of record for a cluster is the same function over chunks of the
 batch axis, one chunk per worker (Dask's ``map_blocks`` or ``delayed``): a
@@ -16,32 +22,21 @@ chunk is self-contained arrays in and arrays out.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numba as nb
 import numpy as np
 from numba import types
 
 from ..controllers.base import KERNEL_TYPE, Controller
 from ..device.sensors import MEASUREMENT_SIZE, SENSOR_STATE_SIZE
-from ..errors import ParameterError
 from ..operator import ForceOperator, HandOperator
-from .result import SimulationResult
+
+# the batch's result and checks, in a module of their own (the n-joint route imports
+# them: engine/batch_result.py's docstring); importable from here as before
+from .batch_result import BatchResult, check_batch
+from .one_dof_loop import result_from_logs
 from .setup import hand_reference, run_setup
-from .simulate import Simulation, result_from_logs
+from .simulation import Simulation
 from .tick import D_CURRENT_LIMITED, D_SATURATED, DRIVE_LOG_SIZE, run_loop
-
-
-@dataclass
-class BatchResult:
-    """``position_m[r, k]``: run ``r`` at tick ``k``; ``time_s``; ``saturated_fraction[r]``."""
-
-    time_s: np.ndarray
-    position_m: np.ndarray
-    saturated_fraction: np.ndarray
-    #: with ``keep="results"``: one :class:`SimulationResult` per run, else None
-    results: list[SimulationResult] | None = None
-
 
 _M2 = types.float64[:, ::1]
 _M3 = types.float64[:, :, ::1]
@@ -96,37 +91,11 @@ def _run_batch_logs(kernel, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0, g1, g
             z_end[r, i] = z[i]
 
 
-def check_batch(controllers: list[Controller], simulation: Simulation, initial_positions,
-                keep: str) -> np.ndarray:
-    """What a 1-DoF batch checks before it runs (one line naming what is wrong): ``keep``,
-    at least one run, one architecture with one parameter layout, one period and one
-    number of objects; returns each run's start (m)."""
-    if keep not in ("positions", "results"):
-        raise ParameterError(f"simulate_batch: keep = {keep!r} is not allowed: must be "
-                             "'positions' or 'results'")
-    if not controllers:
-        raise ParameterError("simulate_batch: no runs")
-    first = controllers[0]
-    for c in controllers:
-        if c.kernel is not first.kernel or c.packed.size != first.packed.size:
-            raise ParameterError("simulate_batch: every run must use one architecture with "
-                                 f"one parameter layout ({first.name!r})")
-        if c.period != first.period or c.environment_table.shape != \
-                first.environment_table.shape:
-            raise ParameterError("simulate_batch: every run must share the period and the "
-                                 "number of environment objects")
-    n_runs = len(controllers)
-    x0 = (np.full(n_runs, simulation.initial_position) if initial_positions is None
-          else np.asarray(initial_positions, dtype=np.float64))
-    if x0.shape != (n_runs,) or not np.all(np.isfinite(x0)):
-        raise ParameterError(f"initial_positions: need {n_runs} finite positions (m)")
-    return x0
-
-
 def simulate_batch(controllers: list[Controller], operator: HandOperator | ForceOperator,
                    simulation: Simulation, initial_positions=None,
                    keep: str = "positions") -> BatchResult:
-    """Run each controller on its own device under one operator and one simulation.
+    """Run each controller on its own device under one operator and one simulation, on
+    the n-joint tick at n = 1 (:func:`hapticlab.engine.one_dof_route.simulate_batch_on_tick`).
 
     Every controller must be of one architecture (one kernel, one packed size)
     and one period; the devices may differ. ``initial_positions`` (m), one per
@@ -137,8 +106,26 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
     them as ``results``, one :class:`SimulationResult` per run with the signals of
     :func:`hapticlab.engine.simulate.simulate` (``actuator_work_J`` when
     ``simulation.port_work``), equal to a ``simulate()`` of the same run with the
-    sensors' noise off: the same loop on the same inputs. Its memory is the runs'
-    whole logs, about ``8 (3 + 5 + outputs + 8)`` bytes a tick a run: batch in chunks.
+    sensors' noise off: the same tick on the same set-up. Its memory is the runs'
+    whole logs, about ``8 (13 + 5 + 1 + internal signals)`` bytes a tick a run (the
+    tick's joint and task logs, :data:`hapticlab.engine.articulated_tick.JOINT_LOG` and
+    ``TASK_LOG`` at n = 1, and the law's output): batch in chunks.
+    """
+    # imported here: one_dof_route imports this module (BatchResult, check_batch)
+    from .one_dof_route import simulate_batch_on_tick
+
+    return simulate_batch_on_tick(controllers, operator, simulation, initial_positions, keep)
+
+
+def simulate_batch_one_dof_loop(controllers: list[Controller],
+                                operator: HandOperator | ForceOperator,
+                                simulation: Simulation, initial_positions=None,
+                                keep: str = "positions") -> BatchResult:
+    """:func:`simulate_batch`'s runs on the 1-DoF loop (the module's docstring), as
+    :func:`simulate_batch` ran them before it was put on the n-joint tick: the same
+    arguments and :class:`BatchResult`, with ``keep="results"`` each run's result as
+    :func:`hapticlab.engine.one_dof_loop.simulate_one_dof_loop` names it. Its memory with
+    ``keep="results"``: about ``8 (3 + 5 + outputs + 8)`` bytes a tick a run.
     """
     x0 = check_batch(controllers, simulation, initial_positions, keep)
     first = controllers[0]
@@ -189,7 +176,7 @@ def simulate_batch(controllers: list[Controller], operator: HandOperator | Force
 def _with_results(controllers, operator, sim, ctrl_p, ctrl_s, env, sens_p, plant_p, phi, g0,
                   g1, gram, delays, z0, f_ref, n_ticks) -> BatchResult:
     """``keep="results"``: run with full logs, then name each run's signals as
-    :func:`simulate` does (:func:`result_from_logs`)."""
+    :func:`hapticlab.engine.one_dof_loop.simulate_one_dof_loop` does (:func:`result_from_logs`)."""
     n_runs, first = len(controllers), controllers[0]
     logs = [np.zeros((n_runs, n_ticks, w))
             for w in (3, MEASUREMENT_SIZE, first.output_size, DRIVE_LOG_SIZE)]
