@@ -18,7 +18,7 @@ import hapticlab
 from hapticlab.controllers.task_registry import get_task_law
 from hapticlab.engine import articulated_batch, articulated_setup
 from hapticlab.engine.articulated_tick import JOINT_LOG, TASK_LOG
-from hapticlab.engine.batch import simulate_batch
+from hapticlab.engine.batch import simulate_batch_one_dof_loop
 from hapticlab.engine.one_dof_route import one_dof_setup, simulate_batch_on_tick
 from hapticlab.environment.plane import Plane, planes_table
 from hapticlab.errors import ParameterError
@@ -97,7 +97,7 @@ def test_a_one_dof_batch_of_two_ratios_is_the_one_dof_batch_engines():
                    for d in (a, b, a)]
     starts = [0.0, 0.002, -0.001]
     got = simulate_batch_on_tick(controllers, scenario.operator, sim, starts)
-    want = simulate_batch(controllers, scenario.operator, sim, starts)
+    want = simulate_batch_one_dof_loop(controllers, scenario.operator, sim, starts)
     assert np.max(np.abs(got.position_m - want.position_m)) <= 1e-12
     assert np.array_equal(got.saturated_fraction, want.saturated_fraction)
     assert np.max(np.abs(got.position_m[1] - got.position_m[0])) > 1e-3  # B is another run

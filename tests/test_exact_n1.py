@@ -1,9 +1,11 @@
 """n = 1 through the n-joint tick, by the exact method, against the 1-DoF engine (issue 20:
 "n = 1 as the same code").
 
-The oracle is the 1-DoF engine (hapticlab.engine.simulate: its exact ZOH plant is checked
-against scipy's solve_ivp and closed forms in tests/test_engine*.py, its laws against the
-thesis's formulas and python-control). The run under test is the same scenario as an
+The oracle is the 1-DoF engine (hapticlab.engine.simulate.simulate_one_dof_loop, the loop
+`simulate` ran before it took the one tick, a separate implementation: its own plant and
+sensors in metres; its exact ZOH plant was checked against scipy's solve_ivp and closed
+forms in tests/test_engine*.py, which now check `simulate` on the tick, and its laws
+against the thesis's formulas and python-control). The run under test is the same scenario as an
 n-joint run: the device as one joint (hapticlab.device.as_articulated: the motor shaft, the
 linear slider ``x = P q``), the n-joint law of the same name (the task registry), each wall
 as the task-space plane of normal ``-side``, the hand as a TaskSpaceHand (a held hand
@@ -52,11 +54,11 @@ from hapticlab.device import get_preset
 from hapticlab.device.as_articulated import as_articulated
 from hapticlab.device.sensors import ForceSensor
 from hapticlab.engine import articulated_plant as ap
-from hapticlab.engine import simulate
 from hapticlab.engine.articulated_exact import exact_coefficients, resolve_method
 from hapticlab.engine.articulated_run import simulate_articulated
 from hapticlab.engine.plant_layout import PERIOD_DRIVE_SIZE, W_CURRENT_LIMITED, W_WORK
 from hapticlab.engine.setup import plant_model
+from hapticlab.engine.simulate import simulate_one_dof_loop
 from hapticlab.engine.tick import plant_period
 from hapticlab.environment.objects import Wall
 from hapticlab.environment.plane import Plane, planes_table
@@ -95,7 +97,7 @@ def both_runs(data: dict, method: str | None = None):
     """The 1-DoF run of ``data`` and its n-joint twin (the module's docstring)."""
     scenario = scenario_from_dict(data, base_dir=EXAMPLES, source="test")
     controller = scenario.controller()
-    one = simulate(scenario.device, controller, scenario.operator, scenario.simulation)
+    one = simulate_one_dof_loop(scenario.device, controller, scenario.operator, scenario.simulation)
     device = as_articulated(scenario.device)
     params = dict(data["controller"])
     name = params.pop("architecture")

@@ -9,7 +9,7 @@ implementations of the same run:
   (every tick of the run in one compiled call, composed in
   :mod:`hapticlab.engine.articulated_tick`, its set-up made by
   :mod:`hapticlab.engine.articulated_setup`), and
-* :func:`hapticlab.engine.simulate.simulate`, today's 1-DoF engine (its own plant,
+* :func:`hapticlab.engine.simulate.simulate_one_dof_loop`, the 1-DoF engine (its own plant,
   :mod:`hapticlab.engine.linear_plant` on :func:`hapticlab.engine.setup.plant_model`, its
   own sensors in metres), which tests/test_n1_reproduces.py holds to the b215c8a runs;
 
@@ -36,8 +36,8 @@ import numpy as np
 import pytest
 from golden import make_golden
 
-from hapticlab.engine import simulate
 from hapticlab.engine.one_dof_route import simulate_on_tick
+from hapticlab.engine.simulate import simulate_one_dof_loop
 from hapticlab.runtime.sim_device import SimDevice
 from hapticlab.scenario import scenario_from_dict
 
@@ -87,7 +87,7 @@ def _offline(sc, ticks, period, force_ramp_time):
     sim = dataclasses.replace(sc.simulation, duration=ticks * period,
                               force_ramp_time=force_ramp_time)
     route = simulate_on_tick(sc.device, sc.controller(), sc.operator, sim)
-    engine = simulate(sc.device, sc.controller(), sc.operator, sim)
+    engine = simulate_one_dof_loop(sc.device, sc.controller(), sc.operator, sim)
     return route, engine
 
 
@@ -97,7 +97,7 @@ def _worst(a, b) -> float:
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_a_live_sim_run_is_the_offline_run_on_both_ticks(case):
-    """The live loop's rows against :func:`simulate_on_tick` and :func:`simulate` with
+    """The live loop's rows against :func:`simulate_on_tick` and :func:`simulate_one_dof_loop` with
     the live run's period and start ramp (its safety stage's ``force_ramp_time``, which
     the offline engines apply as ``Simulation.force_ramp_time``): the true TCP position
     within 1e-12 m at every tick, its velocity and current within 1e-9 (m/s, A), the
@@ -147,7 +147,7 @@ def test_the_device_stepped_directly_is_the_offline_tick_to_the_bit(case):
     """:class:`SimDevice` given the offline run's own commands (the law's duty, the
     scenario's declared delay reproduced by the device's line): its true state at every
     ``t_k`` (position, velocity, current) is :func:`simulate_on_tick`'s to the bit (the
-    same pieces on the same grid), :func:`simulate`'s within 1e-12 m (velocity and
+    same pieces on the same grid), :func:`simulate_one_dof_loop`'s within 1e-12 m (velocity and
     current 1e-9); its raw encoder reading, ``P floor(q / dq) dq``, is
     the position both offline runs measured (no filter on the encoder)."""
     _, example, architecture, device, simulation = case
@@ -156,7 +156,7 @@ def test_the_device_stepped_directly_is_the_offline_tick_to_the_bit(case):
     ticks = 3000
     sim = dataclasses.replace(sc.simulation, duration=ticks * c.period)
     route = simulate_on_tick(sc.device, c, sc.operator, sim)
-    engine = simulate(sc.device, sc.controller(), sc.operator, sim)
+    engine = simulate_one_dof_loop(sc.device, sc.controller(), sc.operator, sim)
     dev = SimDevice(sc.device, sc.operator, c.period, sim.substeps, sim.seed,
                     sim.initial_position, block_s=0.7, delay=c.delay)  # several blocks
     x, v, current, hand, measured, stop = (np.empty(ticks) for _ in range(6))

@@ -63,7 +63,7 @@ from .articulated_batch import run_setups, run_setups_positions
 from .articulated_hand import task_hand  # noqa: F401 (importable from here, as before)
 from .articulated_setup import ArticulatedSetup, articulated_setup
 from .articulated_tick import JOINT_LOG, TASK_LOG
-from .batch import BatchResult, check_batch
+from .batch_result import BatchResult, check_batch
 from .result import SimulationResult
 from .setup import check_initial_position, run_delay
 from .simulation import Simulation
