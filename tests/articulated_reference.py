@@ -115,7 +115,8 @@ def reference_run(device, law, hand, duration, period, substeps=10,
     meas = law.new_measurement()
 
     rec = {name: np.empty((samples, k)) for name, k in (
-        ("x", dim), ("v", dim), ("f_env", dim), ("f_hand", dim), ("f_m", dim), ("q", n),
+        ("x", dim), ("v", dim), ("f_env", dim), ("f_hand", dim), ("f_m", dim), ("x_m", dim),
+        ("v_m", dim), ("q", n),
         ("qd", n), ("i", n), ("duty", n), ("q_m", n), ("qd_m", n), ("i_m", n),
         ("voltage", n), ("friction", n), ("saturated", n), ("limited", n), ("stop", n),
         ("work", n), ("out", out_layout.size))}
@@ -181,7 +182,8 @@ def reference_run(device, law, hand, duration, period, substeps=10,
         else:
             tau_ext[:] = _matvec(J.T, f_hand)
         for name, value in (("x", x), ("v", v), ("f_env", planes_force(table, x_m, v_m)),
-                            ("f_hand", f_hand), ("f_m", f_m), ("q", q), ("qd", qd), ("i", i),
+                            ("f_hand", f_hand), ("f_m", f_m), ("x_m", x_m), ("v_m", v_m),
+                            ("q", q), ("qd", qd), ("i", i),
                             ("duty", duty), ("q_m", q_m), ("qd_m", qd_m), ("i_m", i_m),
                             ("work", work_done), ("out", out)):
             rec[name][k] = value
@@ -207,7 +209,8 @@ def reference_run(device, law, hand, duration, period, substeps=10,
     signals = {"time_s": np.arange(samples) * period}
     for prefix, key in (("tcp_position_m", "x"), ("tcp_velocity_m_per_s", "v"),
                         ("environment_force_N", "f_env"), ("hand_force_N", "f_hand"),
-                        ("measured_force_N", "f_m")):
+                        ("measured_force_N", "f_m"), ("measured_tcp_position_m", "x_m"),
+                        ("measured_tcp_velocity_m_per_s", "v_m")):
         for a, axis in enumerate(axes):
             signals[f"{prefix}.{axis}"] = rec[key][:, a]
     for j in range(n):

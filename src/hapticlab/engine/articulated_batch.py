@@ -180,7 +180,7 @@ def simulate_articulated_batch(runs: Sequence[ArticulatedRun], duration: float,
     :class:`~hapticlab.engine.result.SimulationResult` per run, in order, each equal to
     :func:`~hapticlab.engine.articulated_run.simulate_articulated` of that run (the
     module's docstring). Memory: every run's full logs, about
-    ``8 (13 n + 5 task + outputs)`` bytes a tick a run: batch in chunks."""
+    ``8 (13 n + 7 task + outputs)`` bytes a tick a run: batch in chunks."""
     check_batch(runs)
     setups = [articulated_setup(run.device, run.law, run.hand, duration, period, substeps,
                                 run.initial_joint_angles, run.held_start, method,
@@ -195,7 +195,7 @@ def run_setups(setups: Sequence, quiet: bool = False) -> list[ArticulatedLogs]:
     own ``setup.run()`` writes (``quiet``: with its sensors' noise off, every draw zero, as
     the 1-DoF batch runs). The n-joint batch and the 1-DoF batch on the n-joint tick
     (:func:`hapticlab.engine.one_dof_route.simulate_batch_on_tick`, ``keep="results"``)
-    both run here. Memory: every run's full logs, about ``8 (13 n + 5 task + outputs)``
+    both run here. Memory: every run's full logs, about ``8 (13 n + 7 task + outputs)``
     bytes a tick a run."""
     logs, _positions, _limited = _run(setups, quiet, full_logs=True)
     return logs

@@ -77,7 +77,9 @@ def simulate_articulated(device, law, hand, duration: float, period: float,
     Signals: ``tcp_position_m.<axis>``, ``tcp_velocity_m_per_s.<axis>`` (the true TCP),
     ``environment_force_N.<axis>`` (the planes' force at the measured TCP),
     ``hand_force_N.<axis>``, ``measured_force_N.<axis>`` (the F/T sensor's, with one),
-    per joint ``joint.<j>.position_rad``, ``.velocity_rad_per_s``, ``.current_A``,
+    ``measured_tcp_position_m.<axis>``, ``measured_tcp_velocity_m_per_s.<axis>`` (what the
+    law read: ``x_m = f(q_m)``, ``v_m = J(q_m) qd_m``, its measurement's numbers), per
+    joint ``joint.<j>.position_rad``, ``.velocity_rad_per_s``, ``.current_A``,
     ``.duty`` (held), ``.duty_command`` (the law's, before the ramp and the delay),
     ``.voltage_V``, ``.friction_N_m``, ``.measured_position_rad``,
     ``.measured_velocity_rad_per_s``, ``.measured_current_A``, ``.saturated``,
@@ -146,9 +148,12 @@ def one_dof_signals(result: SimulationResult) -> dict[str, np.ndarray]:
       the delay), ``duty_applied`` it clipped to ``[-1, 1]``; ``controller.duty_command``:
       ``joint.0.duty_command``;
     * ``friction_force_N = friction_N_m / P`` (the joint's friction torque is the TCP's
-      force times ``P``, the principle of virtual work), ``measured_position_m = P q_m``,
-      ``measured_velocity_m_per_s = P qd_m``; ``measured_force_N``: the F/T reading
-      (NaN without a sensor, as the 1-DoF measurement has it);
+      force times ``P``, the principle of virtual work); ``measured_position_m`` and
+      ``measured_velocity_m_per_s``: the task columns ``measured_tcp_position_m.x`` and
+      ``measured_tcp_velocity_m_per_s.x``, what the law read (``x_m = f(0) + P q_m``,
+      ``v_m = P qd_m``, the tick's sums; the 1-DoF law reads the same quantities in
+      metres); ``measured_force_N``: the F/T reading (NaN without a sensor, as the 1-DoF
+      measurement has it);
     * ``environment_force_N``: the planes' force at the *true* TCP, as the 1-DoF engine
       replays its walls along ``x`` and ``v`` (the n-joint ``environment_force_N.x`` is
       the measured TCP's, what the law saw);
@@ -193,8 +198,8 @@ def one_dof_signals(result: SimulationResult) -> dict[str, np.ndarray]:
         "saturated": result["joint.0.saturated"],
         "current_limited": result["joint.0.current_limited"],
         "at_end_stop": result["joint.0.end_stop"],
-        "measured_position_m": P * result["joint.0.measured_position_rad"],
-        "measured_velocity_m_per_s": P * result["joint.0.measured_velocity_rad_per_s"],
+        "measured_position_m": result[f"measured_tcp_position_m.{axis}"],
+        "measured_velocity_m_per_s": result[f"measured_tcp_velocity_m_per_s.{axis}"],
         "measured_current_A": result["joint.0.measured_current_A"],
         "measured_force_N": (result[f"measured_force_N.{axis}"]
                              if f"measured_force_N.{axis}" in result.signals

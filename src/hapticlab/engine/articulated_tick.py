@@ -126,6 +126,10 @@ TASK_LOG = Layout.declare(
     ("environment_force_N", (), "the planes' force at the measured TCP, F_env(x_m, v_m)"),
     ("hand_force_N", (), "F_hand on the TCP, at the true TCP"),
     ("measured_force_N", (), "the F/T sensor's filtered reading (NaN without one)"),
+    ("measured_tcp_position_m", (), "x_m = f(q_m), the TCP the law read (its measurement's "
+                                    "tcp_position_m, the same number)"),
+    ("measured_tcp_velocity_m_per_s", (), "v_m = J(q_m) qd_m, the TCP velocity the law read "
+                                          "(its measurement's tcp_velocity_m_per_s)"),
     name="n-joint tick log, task space")
 _JL = JOINT_LOG.sized()
 _L_Q = _JL.offset("position_rad")
@@ -148,6 +152,8 @@ _L_V = _TL.offset("tcp_velocity_m_per_s")
 _L_FENV = _TL.offset("environment_force_N")
 _L_FHAND = _TL.offset("hand_force_N")
 _L_FM = _TL.offset("measured_force_N")
+_L_XM = _TL.offset("measured_tcp_position_m")
+_L_VM = _TL.offset("measured_tcp_velocity_m_per_s")
 TASK_LOG_SIZE = _TL.size
 _HR = HAND_ROWS.sized()
 _H_K = _HR.offset("stiffness_N_per_m")
@@ -456,6 +462,10 @@ def _tick_function(exact_method: bool, one_joint: bool = False):
                 log_task[k, _L_FENV, a] = f_env[a]
                 log_task[k, _L_FHAND, a] = f_hand[a]
                 log_task[k, _L_FM, a] = meas[at_f + a]
+                # what the law read, from the scratch the measurement was written from
+                # (a law may write its buffer: the scratch is what it was handed)
+                log_task[k, _L_XM, a] = x_m[a]
+                log_task[k, _L_VM, a] = v_m[a]
             for c in range(out.size):
                 log_out[k, c] = out[c]
             # the plant through its address (``step``, articulated_plant.articulated_step)
