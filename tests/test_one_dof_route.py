@@ -45,18 +45,49 @@ OFFLINE = make_golden.load_fixture("offline")
 
 @pytest.mark.parametrize("case", sorted(OFFLINE))
 def test_a_golden_case_on_the_n_joint_tick_is_the_b215c8a_run(case, monkeypatch):
-    """The case's runner (``Scenario.run``) with ``simulate`` replaced by the route."""
-    engines = []
+    """The case's runner (``Scenario.run``) with ``simulate`` replaced by the route; and
+    what its law read against the fixture's true TCP (:func:`_check_measured`)."""
+    results = []
 
     def routed(*args):
         result = simulate_on_tick(*args)
-        engines.append(result.meta["engine"])
+        results.append(result)
         return result
 
     monkeypatch.setattr(hapticlab.scenario, "simulate", routed)
     report = _compare(OFFLINE[case], make_golden.cases()["offline"][case]())
-    assert engines == ["articulated_tick"]  # the case ran once, on the n-joint tick
+    # the case ran once, on the n-joint tick
+    assert [r.meta["engine"] for r in results] == ["articulated_tick"]
     assert not report["broken"], f"{case}: " + "; ".join(report["broken"])
+    _check_measured(results[0], OFFLINE[case]["position_m"])
+
+
+def _check_measured(result, x_fixture):
+    """The route's ``measured_position_m`` (the task log's ``measured_tcp_position_m``, what
+    the law read) is the encoder's count of the fixture's true TCP, ``x_m = floor(x / dx)
+    dx`` (device/sensors.py): on the count grid, ``0 <= x - x_m < dx``, to the fixture's
+    1e-12 m (``x_m = x`` for an ideal encoder); its ``measured_velocity_m_per_s`` is the
+    backward difference of those counts (0 at ``t_0``) through the encoder's low-pass
+    ``v_k = a v_(k-1) + (1 - a) (x_m,k - x_m,k-1) / T``, ``a = exp(-w_c T)``, written out
+    here, to 1e-9 of its largest value."""
+    device = result.context["device"]
+    x_m = result["measured_position_m"]
+    dx = device.position_quantum
+    if dx > 0.0:
+        gap = x_fixture - x_m
+        assert np.all(gap >= -1e-12) and np.all(gap < dx + 1e-12), float(np.max(np.abs(gap)))
+        counts = x_m / dx
+        np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-6)
+    else:
+        np.testing.assert_allclose(x_m, x_fixture, rtol=0, atol=1e-12)
+    period = result.meta["period_s"]
+    cutoff = device.encoder.velocity_filter_cutoff
+    a = np.exp(-cutoff * period) if cutoff > 0.0 else 0.0
+    v = np.zeros(x_m.size)
+    for k in range(1, x_m.size):
+        v[k] = a * v[k - 1] + (1.0 - a) * (x_m[k] - x_m[k - 1]) / period
+    have = result["measured_velocity_m_per_s"]
+    assert np.max(np.abs(have - v)) <= 1e-9 * max(1.0, float(np.max(np.abs(v))))
 
 
 def _scenario(example: str, **simulation):

@@ -227,7 +227,10 @@ def simulate_batch_on_tick(controllers: list[Controller],
 def _named(device: Device, controller: Controller, operator: HandOperator | ForceOperator,
            sim: Simulation, setup: ArticulatedSetup, logs) -> SimulationResult:
     """One run's logs under :func:`hapticlab.engine.simulate.simulate`'s names, meta and
-    context."""
+    context. Every signal but the time, the hand's position, the walls' force and the
+    clipped duty (which the 1-DoF naming makes too) is a view of the logs, which the
+    result then owns: ``logs`` is consumed (its joint friction column is turned into the
+    TCP's force in place)."""
     P = device.ratio
 
     # views of the logs, as the 1-DoF engine's signals are of its logs (a copy of each
@@ -241,6 +244,12 @@ def _named(device: Device, controller: Controller, operator: HandOperator | Forc
     n_ticks, period = setup.samples, controller.period
     x, v = a("tcp_position_m"), a("tcp_velocity_m_per_s")
     duty = j("duty")
+    # the joint's friction torque is the TCP's force times P (virtual work): divided in
+    # place, in the run's own log (a new 60,001-entry array costs 0.11-0.27 ms of fresh
+    # pages, a 480 kB allocation being below numpy's huge-page size); the route names no
+    # friction torque, and nothing reads the logs after they are named
+    friction = j("friction_N_m")
+    np.divide(friction, P, out=friction)
     signals = {
         "time_s": np.arange(n_ticks) * period,
         "position_m": x,
@@ -250,8 +259,7 @@ def _named(device: Device, controller: Controller, operator: HandOperator | Forc
         else np.full(n_ticks, np.nan),
         "hand_force_N": a("hand_force_N"),
         "environment_force_N": environment_forces(controller.environment_table, x, v),
-        # the joint's friction torque is the TCP's force times P (virtual work)
-        "friction_force_N": j("friction_N_m") / P,
+        "friction_force_N": friction,
         "duty_commanded": duty,
         "duty_applied": np.clip(duty, -1.0, 1.0),
         "voltage_V": j("voltage_V"),
@@ -262,9 +270,10 @@ def _named(device: Device, controller: Controller, operator: HandOperator | Forc
     if sim.port_work:
         # k_t i qd on the shaft is (k_t / P) i (P qd) at the TCP: the same work
         signals["actuator_work_J"] = j("actuator_work_J")
-    # what the law read: x_m = 0 + P q_m and v_m = 0 + P qd_m are the tick's sums, to the bit
-    signals["measured_position_m"] = P * j("measured_position_rad")
-    signals["measured_velocity_m_per_s"] = P * j("measured_velocity_rad_per_s")
+    # what the law read, as the tick logged it from the law's measurement: x_m = 0 + P q_m
+    # and v_m = 0 + P qd_m, the tick's sums (P q_m and P qd_m to the bit)
+    signals["measured_position_m"] = a("measured_tcp_position_m")
+    signals["measured_velocity_m_per_s"] = a("measured_tcp_velocity_m_per_s")
     signals["measured_current_A"] = j("measured_current_A")
     signals["measured_force_N"] = a("measured_force_N")
     signals["controller.duty_command"] = logs.out[:, 0]
