@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hapticlab.engine import simulate as one_dof
 from hapticlab.engine.one_dof_route import _named, one_dof_setup
+from hapticlab.engine.simulate import loop_inputs, result_from_logs
 from hapticlab.engine.tick import run_loop
 from hapticlab.scenario import load_scenario
 
@@ -36,12 +36,11 @@ EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "wall.toml"
 
 def one_dof_naming(sc, controller, sim) -> float:
     """A 1-DoF run, then its naming's CPU time (s)."""
-    inputs = one_dof.loop_inputs(sc.device, controller, sc.operator, sim)
+    inputs = loop_inputs(sc.device, controller, sc.operator, sim)
     z_end = run_loop(*inputs.arguments())
     logs = (inputs.log_state, inputs.log_meas, inputs.log_out, inputs.log_drive)
     t0 = time.process_time()
-    one_dof.result_from_logs(sc.device, controller, sc.operator, sim, logs, inputs.setup.delay,
-                             z_end)
+    result_from_logs(sc.device, controller, sc.operator, sim, logs, inputs.setup.delay, z_end)
     return time.process_time() - t0
 
 

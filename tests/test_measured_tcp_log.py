@@ -194,15 +194,15 @@ def test_the_routes_measured_signals_are_what_a_one_dof_law_read():
 @pytest.mark.parametrize("example", ["wall.toml", "push_wall.toml", "inclined_ramp.toml"])
 def test_the_routes_names_are_its_former_formulas_to_the_bit(example):
     """``P q_m``, ``P qd_m`` and ``friction_N_m / P`` from the joint log, as the route
-    named them before the task log held what the law read; each signal now a view of the
-    run's logs, so naming makes no array of its own for them."""
+    named them before the task log held what the law read; the measured position and
+    velocity now views of the run's task log, so naming makes no array for them."""
     sc = load_scenario(make_golden.EXAMPLES / example)
     sim = dataclasses.replace(sc.simulation, duration=0.4)
     controller = sc.controller()
     setup = one_dof_setup(sc.device, controller, sc.operator, sim)
     logs = setup.run()
     P = sc.device.ratio
-    joint = logs.joint[:, :, 0].copy()  # before the naming, which consumes the logs
+    joint = logs.joint[:, :, 0].copy()
     result = _named(sc.device, controller, sc.operator, sim, setup, logs)
     expected = {
         "measured_position_m": P * joint[:, _JL.offset("measured_position_rad")],
@@ -210,9 +210,9 @@ def test_the_routes_names_are_its_former_formulas_to_the_bit(example):
         "friction_force_N": joint[:, _JL.offset("friction_N_m")] / P,
     }
     for name, want in expected.items():
-        have = result[name]
-        assert np.array_equal(_bits(have), _bits(want)), (example, name)
-        assert np.shares_memory(have, logs.joint) or np.shares_memory(have, logs.task), name
+        assert np.array_equal(_bits(result[name]), _bits(want)), (example, name)
+    for name in ("measured_position_m", "measured_velocity_m_per_s"):
+        assert np.shares_memory(result[name], logs.task), name
     assert np.ptp(result["measured_position_m"]) > 0.0
     if example == "push_wall.toml":  # the Rice paddle's friction is on
         assert np.max(np.abs(result["friction_force_N"])) > 0.0

@@ -227,10 +227,9 @@ def simulate_batch_on_tick(controllers: list[Controller],
 def _named(device: Device, controller: Controller, operator: HandOperator | ForceOperator,
            sim: Simulation, setup: ArticulatedSetup, logs) -> SimulationResult:
     """One run's logs under :func:`hapticlab.engine.simulate.simulate`'s names, meta and
-    context. Every signal but the time, the hand's position, the walls' force and the
-    clipped duty (which the 1-DoF naming makes too) is a view of the logs, which the
-    result then owns: ``logs`` is consumed (its joint friction column is turned into the
-    TCP's force in place)."""
+    context. Every signal is a view of the logs (which the result then owns) but those
+    the 1-DoF naming also makes (the time, the hand's position, the walls' force, the
+    clipped duty) and the friction force."""
     P = device.ratio
 
     # views of the logs, as the 1-DoF engine's signals are of its logs (a copy of each
@@ -244,12 +243,6 @@ def _named(device: Device, controller: Controller, operator: HandOperator | Forc
     n_ticks, period = setup.samples, controller.period
     x, v = a("tcp_position_m"), a("tcp_velocity_m_per_s")
     duty = j("duty")
-    # the joint's friction torque is the TCP's force times P (virtual work): divided in
-    # place, in the run's own log (a new 60,001-entry array costs 0.11-0.27 ms of fresh
-    # pages, a 480 kB allocation being below numpy's huge-page size); the route names no
-    # friction torque, and nothing reads the logs after they are named
-    friction = j("friction_N_m")
-    np.divide(friction, P, out=friction)
     signals = {
         "time_s": np.arange(n_ticks) * period,
         "position_m": x,
@@ -259,7 +252,11 @@ def _named(device: Device, controller: Controller, operator: HandOperator | Forc
         else np.full(n_ticks, np.nan),
         "hand_force_N": a("hand_force_N"),
         "environment_force_N": environment_forces(controller.environment_table, x, v),
-        "friction_force_N": friction,
+        # the joint's friction torque is the TCP's force times P (virtual work). Divided
+        # into a new array: what costs is the pass over the joint log's strided column
+        # (each entry on a cache line of its own), not the array; dividing in place saved
+        # 0.015 ms of 0.28 (60 s, least of 41) and would have consumed the logs
+        "friction_force_N": j("friction_N_m") / P,
         "duty_commanded": duty,
         "duty_applied": np.clip(duty, -1.0, 1.0),
         "voltage_V": j("voltage_V"),
