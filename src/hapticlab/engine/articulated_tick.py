@@ -51,7 +51,16 @@ Row ``k`` of the logs holds the state at ``t_k``, what was measured and computed
 it, and what was applied over ``[t_k, t_k+1)`` (the duty held; the voltage and the
 friction torque as means over the sub-steps, the flags). The logs' rows are declared
 layouts: :data:`JOINT_LOG` (``log_joint[k, row, j]``), :data:`TASK_LOG`
-(``log_task[k, row, a]``), and the law's output vector (``log_out[k]``).
+(``log_task[k, row, a]``), and the law's output vector (``log_out[k]``). The task log
+holds what the law read, ``x_m`` and ``v_m`` (``measured_tcp_position_m``,
+``measured_tcp_velocity_m_per_s``), stored from the scratch its measurement was written
+from, so a run names them as views (the 1-DoF route's ``measured_position_m`` was ``P
+q_m``, a new array a run: :func:`hapticlab.engine.one_dof_route._named`). Their two
+stores a task axis a tick, measured against a copy of the tick without them compiled in
+the same process (interleaved, least of 15, load 3-6 on the shared 2-core machine): the
+cached tick 0.98-0.99x on the PHANToM's plane run (split), 0.93x on its moving run,
+1.00x on the 1-DoF route's wall.toml 10 s; a copy of the very same source compiled in
+that process ran 1.01-1.33x of the copy without them: placement, not the stores.
 
 Speed (``bench/bench_exact_n1.py``, n = 1 against the 1-DoF loop): the ticks run in one
 call of :func:`_ticks`, compiled without reference counting on scratch that
