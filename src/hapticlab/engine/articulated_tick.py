@@ -51,7 +51,16 @@ Row ``k`` of the logs holds the state at ``t_k``, what was measured and computed
 it, and what was applied over ``[t_k, t_k+1)`` (the duty held; the voltage and the
 friction torque as means over the sub-steps, the flags). The logs' rows are declared
 layouts: :data:`JOINT_LOG` (``log_joint[k, row, j]``), :data:`TASK_LOG`
-(``log_task[k, row, a]``), and the law's output vector (``log_out[k]``).
+(``log_task[k, row, a]``), and the law's output vector (``log_out[k]``). The task log
+holds what the law read, ``x_m`` and ``v_m`` (``measured_tcp_position_m``,
+``measured_tcp_velocity_m_per_s``), stored from the scratch its measurement was written
+from, so a run names them as views (the 1-DoF route's ``measured_position_m`` was ``P
+q_m``, a new array a run: :func:`hapticlab.engine.one_dof_route._named`). Their two
+stores a task axis a tick, measured against a copy of the tick without them compiled in
+the same process (interleaved, least of 15, load 3-6 on the shared 2-core machine): the
+cached tick 0.98-0.99x on the PHANToM's plane run (split), 0.93x on its moving run,
+1.00x on the 1-DoF route's wall.toml 10 s; a copy of the very same source compiled in
+that process ran 1.01-1.33x of the copy without them: placement, not the stores.
 
 Speed (``bench/bench_exact_n1.py``, n = 1 against the 1-DoF loop): the ticks run in one
 call of :func:`_ticks`, compiled without reference counting on scratch that
@@ -126,6 +135,10 @@ TASK_LOG = Layout.declare(
     ("environment_force_N", (), "the planes' force at the measured TCP, F_env(x_m, v_m)"),
     ("hand_force_N", (), "F_hand on the TCP, at the true TCP"),
     ("measured_force_N", (), "the F/T sensor's filtered reading (NaN without one)"),
+    ("measured_tcp_position_m", (), "x_m = f(q_m), the TCP the law read (its measurement's "
+                                    "tcp_position_m, the same number)"),
+    ("measured_tcp_velocity_m_per_s", (), "v_m = J(q_m) qd_m, the TCP velocity the law read "
+                                          "(its measurement's tcp_velocity_m_per_s)"),
     name="n-joint tick log, task space")
 _JL = JOINT_LOG.sized()
 _L_Q = _JL.offset("position_rad")
@@ -148,6 +161,8 @@ _L_V = _TL.offset("tcp_velocity_m_per_s")
 _L_FENV = _TL.offset("environment_force_N")
 _L_FHAND = _TL.offset("hand_force_N")
 _L_FM = _TL.offset("measured_force_N")
+_L_XM = _TL.offset("measured_tcp_position_m")
+_L_VM = _TL.offset("measured_tcp_velocity_m_per_s")
 TASK_LOG_SIZE = _TL.size
 _HR = HAND_ROWS.sized()
 _H_K = _HR.offset("stiffness_N_per_m")
@@ -456,6 +471,10 @@ def _tick_function(exact_method: bool, one_joint: bool = False):
                 log_task[k, _L_FENV, a] = f_env[a]
                 log_task[k, _L_FHAND, a] = f_hand[a]
                 log_task[k, _L_FM, a] = meas[at_f + a]
+                # what the law read, from the scratch the measurement was written from
+                # (a law may write its buffer: the scratch is what it was handed)
+                log_task[k, _L_XM, a] = x_m[a]
+                log_task[k, _L_VM, a] = v_m[a]
             for c in range(out.size):
                 log_out[k, c] = out[c]
             # the plant through its address (``step``, articulated_plant.articulated_step)

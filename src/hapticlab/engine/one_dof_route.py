@@ -258,7 +258,9 @@ def simulate_batch_on_tick(controllers: list[Controller],
 def _named(device: Device, controller: Controller, operator: HandOperator | ForceOperator,
            sim: Simulation, setup: ArticulatedSetup, logs) -> SimulationResult:
     """One run's logs under :func:`hapticlab.engine.simulate.simulate`'s names, meta and
-    context."""
+    context. Every signal is a view of the logs (which the result then owns) but those
+    the 1-DoF naming also makes (the time, the hand's position, the walls' force, the
+    clipped duty) and the friction force."""
     P = device.ratio
 
     # views of the logs, as the 1-DoF engine's signals are of its logs (a copy of each
@@ -281,7 +283,10 @@ def _named(device: Device, controller: Controller, operator: HandOperator | Forc
         else np.full(n_ticks, np.nan),
         "hand_force_N": a("hand_force_N"),
         "environment_force_N": environment_forces(controller.environment_table, x, v),
-        # the joint's friction torque is the TCP's force times P (virtual work)
+        # the joint's friction torque is the TCP's force times P (virtual work). Divided
+        # into a new array: what costs is the pass over the joint log's strided column
+        # (each entry on a cache line of its own), not the array; dividing in place saved
+        # 0.015 ms of 0.28 (60 s, least of 41) and would have consumed the logs
         "friction_force_N": j("friction_N_m") / P,
         "duty_commanded": duty,
         "duty_applied": np.clip(duty, -1.0, 1.0),
@@ -293,9 +298,10 @@ def _named(device: Device, controller: Controller, operator: HandOperator | Forc
     if sim.port_work:
         # k_t i qd on the shaft is (k_t / P) i (P qd) at the TCP: the same work
         signals["actuator_work_J"] = j("actuator_work_J")
-    # what the law read: x_m = 0 + P q_m and v_m = 0 + P qd_m are the tick's sums, to the bit
-    signals["measured_position_m"] = P * j("measured_position_rad")
-    signals["measured_velocity_m_per_s"] = P * j("measured_velocity_rad_per_s")
+    # what the law read, as the tick logged it from the law's measurement: x_m = 0 + P q_m
+    # and v_m = 0 + P qd_m, the tick's sums (P q_m and P qd_m to the bit)
+    signals["measured_position_m"] = a("measured_tcp_position_m")
+    signals["measured_velocity_m_per_s"] = a("measured_tcp_velocity_m_per_s")
     signals["measured_current_A"] = j("measured_current_A")
     signals["measured_force_N"] = a("measured_force_N")
     signals["controller.duty_command"] = logs.out[:, 0]
