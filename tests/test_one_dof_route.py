@@ -30,9 +30,9 @@ import hapticlab.scenario
 from hapticlab.controllers.task_registry import get_task_law
 from hapticlab.device import get_preset
 from hapticlab.device.sensors import ForceSensor
-from hapticlab.engine import simulate
 from hapticlab.engine.articulated_run import result_from_logs, simulate_articulated
 from hapticlab.engine.one_dof_route import one_dof_setup, simulate_on_tick
+from hapticlab.engine.simulate import simulate_one_dof_loop
 from hapticlab.environment.plane import Plane, planes_table
 from hapticlab.errors import ParameterError
 from hapticlab.operator import TaskSpaceHand
@@ -131,7 +131,7 @@ def test_the_port_work_is_the_one_dof_engines():
     ``int (k_t / P) i v dt``, to round-off of the largest work."""
     sc = _scenario("wall.toml", duration=1.5, port_work=True)
     controller = sc.controller()
-    one = simulate(sc.device, controller, sc.operator, sc.simulation)
+    one = simulate_one_dof_loop(sc.device, controller, sc.operator, sc.simulation)
     two = simulate_on_tick(sc.device, controller, sc.operator, sc.simulation)
     want = one["actuator_work_J"]
     assert want[0] == 0.0 and two["actuator_work_J"][0] == 0.0
@@ -173,7 +173,7 @@ def test_a_locked_run_holds_the_rotor_and_is_the_one_dof_locked_run():
     sc = dataclasses.replace(sc, simulation=dataclasses.replace(
         sc.simulation, locked=True, initial_position=0.01))
     controller = sc.controller()
-    one = simulate(sc.device, controller, sc.operator, sc.simulation)
+    one = simulate_one_dof_loop(sc.device, controller, sc.operator, sc.simulation)
     two = simulate_on_tick(sc.device, controller, sc.operator, sc.simulation)
     assert np.all(two["position_m"] == 0.0) and np.all(two["velocity_m_per_s"] == 0.0)
     assert np.all(two["hand_force_N"] == 0.0)
@@ -203,7 +203,7 @@ def test_a_force_sensor_reading_reaches_a_one_dof_admittance_law():
     arch = hapticlab.scenario.get_architecture("position-admittance")
     controller = arch(build(arch.Params, {}, "controller"), device, sc.environment,
                       sc.period, 0)
-    one = simulate(device, controller, sc.operator, sc.simulation)
+    one = simulate_one_dof_loop(device, controller, sc.operator, sc.simulation)
     two = simulate_on_tick(device, controller, sc.operator, sc.simulation)
     assert np.max(np.abs(one["position_m"])) > 1e-3
     np.testing.assert_allclose(two["measured_force_N"], one["measured_force_N"], rtol=0,
@@ -220,7 +220,7 @@ def test_every_signal_is_the_one_dof_engines(example):
     1-DoF engine has NaN)."""
     sc = _scenario(example, duration=1.5)
     controller = sc.controller()
-    one = simulate(sc.device, controller, sc.operator, sc.simulation)
+    one = simulate_one_dof_loop(sc.device, controller, sc.operator, sc.simulation)
     two = simulate_on_tick(sc.device, controller, sc.operator, sc.simulation)
     assert set(two.signals) == set(one.signals)
     for key, want in one.signals.items():
