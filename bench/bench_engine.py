@@ -18,9 +18,11 @@ median over the rounds:
 * the same with ``[simulation] port_work = true`` (the exact integral of the
   actuator's work, ``actuator_work_J``);
 * ``simulate()`` on the loaded scenario's parts (since issue 20's switch, the n-joint
-  tick at n = 1: ``engine.one_dof_route.simulate_on_tick``) beside
-  ``simulate_one_dof_loop()``, the same run on the 1-DoF loop that ``simulate()`` ran
-  before (issue 20: the 1-DoF figures beside today's), and their ratio;
+  tick at n = 1: ``engine.one_dof_route.simulate_on_tick``), cold (the run before was of
+  another device) and warm (the run before was this one: the route takes its memo of the
+  last set-up, ``engine.one_dof_route._LAST``), beside ``simulate_one_dof_loop()``, the
+  same run on the 1-DoF loop that ``simulate()`` ran before (issue 20: the 1-DoF figures
+  beside today's), and their ratios;
 * the compiled loop alone (``engine.tick.run_loop`` on inputs built once).
 
 Also: the 7 x 7 and 14 x 14 matrix exponentials of a run with OpenBLAS's
@@ -112,7 +114,11 @@ def interleaved(scenario, duration, rounds):
             "user": lambda: load_scenario(path).run(),
             "run": loaded.run,
             "run_work": with_work.run,
+            # cold: the run before (run_work) was of another device, so the route's memo
+            # of its last set-up (engine.one_dof_route._LAST) holds nothing of this run
             "simulate": lambda: simulate(*parts),
+            # warm: the run before was this very one, whose set-up's parts it takes
+            "simulate_warm": lambda: simulate(*parts),
             "one_dof": lambda: simulate_one_dof_loop(*parts),
             "loop": lambda: run_loop(*inputs.arguments()),
         }
@@ -249,16 +255,19 @@ def main() -> None:
           "and the time as a multiple of the limit's:")
     names = {"limit": "limit (bench_limit.py)", "user": "load_scenario(path).run()",
              "run": "scenario.run(), loaded once", "run_work": "  with port_work = true",
-             "simulate": "simulate() (the n-joint tick)",
+             "simulate": "simulate() (n-joint tick), cold",
+             "simulate_warm": "  again, warm (the memo)",
              "one_dof": "simulate_one_dof_loop() (1-DoF)",
              "loop": "compiled loop alone (run_loop)"}
     for name, label in names.items():
         print(f"  {label:32s} {wall[name] * 1e3:8.2f} ms  {duration / wall[name]:8,.0f} x real "
               f"time  {wall[name] / limit:5.2f} x the limit")
-    switch = wall["simulate"] / wall["one_dof"]
-    print(f"  simulate() on the n-joint tick is {switch:.2f} x the 1-DoF loop's whole call "
-          "(medians): " + ("within" if switch <= 1.05 else "NOT within")
-          + " issue 20's rule (the 1-DoF speed drops by at most 5%)")
+    for name, how in (("simulate", "cold (a first run, another device)"),
+                      ("simulate_warm", "warm (the run before was the same)")):
+        switch = wall[name] / wall["one_dof"]
+        print(f"  simulate() on the n-joint tick, {how}, is {switch:.2f} x the 1-DoF loop's "
+              "whole call (medians): " + ("within" if switch <= 1.05 else "NOT within")
+              + " issue 20's rule (the 1-DoF speed drops by at most 5%)")
     for size in (7, 14):
         (free, free_max), (capped, capped_max) = blas[size, "free"], blas[size, "capped"]
         print(f"expm {size:2d} x {size:<2d}: BLAS threads free {free * 1e6:8.1f} us (max "

@@ -33,14 +33,21 @@ difference in joint units, the hand's reference through ``P`` (``P (k x_h + b xd
 against ``k x_h + b xdot_h``) and its force ``K (x_h - x) + B (xdot_h - v)`` against
 ``F_ref - k x - b v``, the port work's form in joint units.
 
-Speed (bench/bench_exact_n1.py, wall.toml, least and median of interleaved rounds, issue
-20 tranche 10, a machine at a load average of ~1): the compiled tick, its n = 1 copy
-(:mod:`.articulated_tick`), 0.84-1.07x of the 1-DoF loop's from one process to the next;
-the whole call, set-up and naming included, 1.2-1.5x ``simulate``'s for 60 s and
-1.5-1.6x for 1 s: the set-up's hand tables (its anchor, its rate and the held torque on
-the sub-step grid, where the 1-DoF set-up makes one ``F_ref``) and its Python (the device
-as one joint, the method's checks, the joint's exact model). That is why
-:func:`hapticlab.engine.simulate.simulate` still runs the 1-DoF loop.
+Speed (bench/bench_exact_n1.py's whole-call section, wall.toml's sine hand, CPU least and
+median of interleaved rounds, issue 20 tranche 11, one process, a machine at a load
+average of ~1; the same code moves by ~10% from one process to the next): the compiled
+tick, its n = 1 copy (:mod:`.articulated_tick`), 1.00-1.09x of the 1-DoF loop's. The whole
+call, set-up and naming included, against the 1-DoF engine's (its set-up, loop and
+naming, :func:`hapticlab.engine.simulate.simulate_one_dof_loop`): *warm*, a run of the
+same device and operator objects as the run before (:data:`_LAST`: a sweep's next point,
+``compare``'s next architecture, ``tune``'s next trial), 0.88-0.92x for 60 s and 0.69-0.73x
+for 1 s; *cold*, a first run or one of another device, 1.13-1.26x for 60 s and 1.46-1.57x
+for 1 s. What a cold run makes that the 1-DoF set-up does not: the device as one joint
+(four validated objects), the joint's exact model through the n-joint checks, and the
+hand on the sub-step grid as anchor, rate and held torque (three arrays where the 1-DoF
+set-up writes one ``F_ref``: memory, :func:`.articulated_hand.run_hand`); naming reads
+the joint log's spread columns (friction, duty). :func:`hapticlab.engine.simulate.simulate`
+runs this route.
 """
 
 from __future__ import annotations

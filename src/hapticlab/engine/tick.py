@@ -1,13 +1,17 @@
-"""The one tick, compiled: sensors, conditioning, law, ramp, delay, hold, plant.
+"""The 1-DoF tick, compiled: sensors, conditioning, law, ramp, delay, hold, plant.
 
-Every loop in hapticlab is made of the same compiled pieces: the sensors
+The 1-DoF loops are made of the same compiled pieces: the sensors
 (:func:`hapticlab.device.sensors.transduce`, ``condition``), the control law
 (the controller's *kernel*, :mod:`hapticlab.controllers.base`), the start ramp
 (:func:`start_ramp`), and :func:`delay_and_hold` (the computation delay's line,
-then the plant over one period, :func:`plant_period`). The offline loop
-(:func:`run_loop`, which :func:`hapticlab.engine.simulate.simulate`, the batch,
-the sampled-loop analysis and the stability guard run) composes them below; the
-live runtime calls the same functions, in two compiled calls a tick:
+then the plant over one period, :func:`plant_period`). The offline 1-DoF loop
+(:func:`run_loop`) composes them below; the sampled-loop analysis and the stability
+guard run it, and :func:`hapticlab.engine.simulate.simulate_one_dof_loop` and
+:func:`hapticlab.engine.batch.simulate_batch_one_dof_loop` keep it as the benches'
+baseline and the tests' independent implementation, while
+:func:`hapticlab.engine.simulate.simulate` and the batch run the n-joint tick at n = 1
+(:mod:`.one_dof_route`; issue 20, tranche 11). The live runtime calls the same functions,
+in two compiled calls a tick:
 :func:`hapticlab.runtime.live_tick.live_step` (conditioning, environment, law,
 safety) and :meth:`hapticlab.runtime.sim_device.SimDevice.step` (delay line and
 plant), so that a live ``sim`` run and an offline run agree to the bit. What
