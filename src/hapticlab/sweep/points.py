@@ -45,14 +45,14 @@ def _label(spec: SweepSpec, values: tuple) -> str:
 
 def _results_batch_size(controllers, simulation) -> int:
     """Runs per sub-batch so that their logs fit :data:`metrics.RESULTS_BYTES`."""
-    from ..device.sensors import MEASUREMENT_SIZE
-    from ..engine.tick import DRIVE_LOG_SIZE
+    from ..engine.articulated_tick import JOINT_LOG_SIZE, TASK_LOG_SIZE
     from ..timing import tick_count
 
     first = controllers[0]
     ticks = tick_count(simulation.duration, first.period, simulation.substeps)
-    # the four logs, and about as many columns again of signals made from them
-    per_run = 8 * ticks * 2 * (3 + MEASUREMENT_SIZE + first.output_size + DRIVE_LOG_SIZE)
+    # the one tick's logs at n = 1 (simulate_batch runs it: the joint's, the TCP's, the
+    # law's output), and about as many columns again of signals made from them
+    per_run = 8 * ticks * 2 * (JOINT_LOG_SIZE + TASK_LOG_SIZE + first.output_size)
     return max(1, metrics.RESULTS_BYTES // per_run)
 
 
