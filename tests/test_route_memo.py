@@ -19,10 +19,11 @@ from golden import make_golden
 
 from hapticlab.engine import one_dof_route
 from hapticlab.engine.one_dof_route import one_dof_setup, simulate_on_tick
+from hapticlab.engine.simulate import simulate_one_dof_loop
 from hapticlab.errors import ParameterError
 from hapticlab.operator import ForceOperator, HandOperator
 from hapticlab.scenario import load_scenario
-from hapticlab.signals import Sine
+from hapticlab.signals import Sine, Table
 
 
 @pytest.fixture(scope="module")
@@ -141,12 +142,84 @@ class _Wave:
         return self.amplitude_m[0] * 2 * np.pi * np.cos(2 * np.pi * np.asarray(t, dtype=float))
 
 
-def test_the_memo_rests_on_frozen_motions_a_plug_in_is_refused(wall):
-    """The memo takes the same operator object as the same motion. That holds because the
-    route's hand takes only the built-in frozen signals: a plug-in motion, whose array could
-    change between two runs, is refused in one line naming the field."""
+def test_a_plug_in_motion_runs_and_is_never_taken_from_the_memo(wall):
+    """A user's motion (any object with value(t) and rate(t)) runs on the one tick as it
+    ran on the 1-DoF loop (within 1e-12 m of simulate_one_dof_loop); its numbers may change
+    in place between two runs, so the second run feels the change: it is the cold run of
+    the changed motion to the bit, never the memo's."""
     sc, device, sim = wall
-    hand = HandOperator(motion=_Wave(), stiffness=sc.operator.stiffness,
+    law = _law(sc, device)
+    wave = _Wave()
+    hand = HandOperator(motion=wave, stiffness=sc.operator.stiffness,
                         damping=sc.operator.damping)
-    with pytest.raises(ParameterError, match=r"^anchor = .* is not allowed: must be"):
-        simulate_on_tick(device, _law(sc, device), hand, sim)
+    first = _cold(device, law, hand, sim)
+    one = simulate_one_dof_loop(device, law, hand, sim)
+    assert np.max(np.abs(first["position_m"] - one["position_m"])) < 1e-12
+    wave.amplitude_m[0] = 0.009
+    second = simulate_on_tick(device, law, hand, sim)
+    _same(second, _cold(device, law, hand, sim))
+    assert not np.array_equal(first.signals["hand_force_N"], second.signals["hand_force_N"])
+
+
+def test_a_table_keeps_its_own_numbers():
+    """A Table made of arrays holds tuples of their numbers: writing the arrays afterwards
+    changes nothing of it (the memo takes the same table as the same motion)."""
+    t, v = np.array([0.0, 0.05, 0.1]), np.array([0.0, 0.002, 0.001])
+    table = Table(t, v)
+    v[:] = 5.0
+    assert table.values == (0.0, 0.002, 0.001) and table.time == (0.0, 0.05, 0.1)
+    assert float(table.value(np.array([0.05]))[0]) == 0.002
+
+
+class _Duck:
+    """A 1-DoF operator by the old duck-typed interface, with neither a motion nor a force
+    nor its own task_hand()."""
+
+    kind = "hand"
+    stiffness = 1000.0
+    damping = 1.0
+
+    def reference_force_on_grid(self, count, step, first=0):
+        return np.zeros(count)
+
+    def hand_position_on_grid(self, count, step):
+        return np.zeros(count)
+
+
+def test_an_operator_the_engine_cannot_read_is_refused_in_one_line(wall):
+    sc, device, sim = wall
+    with pytest.raises(ParameterError) as err:
+        simulate_on_tick(device, _law(sc, device), _Duck(), sim)
+    assert str(err.value).startswith("operator: a _Duck of kind 'hand' is not allowed: ")
+    assert "task_hand()" in str(err.value) and "\n" not in str(err.value)
+
+
+class _Grip:
+    """A user's operator with its own task_hand(), whose fields change in place."""
+
+    kind = "hand"
+
+    def __init__(self, stiffness):
+        self.stiffness, self.damping = stiffness, 2.0
+
+    def task_hand(self):
+        from hapticlab.operator import TaskSpaceHand
+
+        return TaskSpaceHand(force=(1.5,), anchor=(0.004,), stiffness=(self.stiffness,),
+                             damping=(self.damping,))
+
+    def hand_position_on_grid(self, count, step):
+        return np.full(count, 0.004)
+
+
+def test_a_users_operator_is_never_taken_from_the_memo(wall):
+    """An operator of the user's own class may change in place: after it does, the run is
+    the cold run of the changed operator to the bit."""
+    sc, device, sim = wall
+    law = _law(sc, device)
+    grip = _Grip(2000.0)
+    first = _cold(device, law, grip, sim)
+    grip.stiffness = 3000.0
+    second = simulate_on_tick(device, law, grip, sim)
+    _same(second, _cold(device, law, grip, sim))
+    assert not np.array_equal(first.signals["position_m"], second.signals["position_m"])

@@ -94,8 +94,20 @@ Operator = HandOperator | ForceOperator
 
 
 #: the signals an entry of a task-space hand's ``force`` or ``anchor`` may be
-#: (:mod:`hapticlab.signals`): the 1-DoF operators' profiles, axis by axis
+#: (:mod:`hapticlab.signals`): the 1-DoF operators' profiles, axis by axis; every field of
+#: each is frozen (a :class:`~hapticlab.signals.Table` keeps tuples), so the same object
+#: is the same motion from one run to the next
 TASK_SIGNALS = (Hold, Ramp, Sine, Chirp, Multisine, Table)
+
+
+def is_plug_in_signal(entry) -> bool:
+    """Whether ``entry`` is a user's signal: not one of :data:`TASK_SIGNALS`, with a
+    callable ``value(t)`` and ``rate(t)`` (the interface a 1-DoF operator's motion has
+    always had; the engine reads it through numpy, :func:`hapticlab.signals.on_grid`). Its
+    numbers may change between two runs (it is the user's object)."""
+    return (not isinstance(entry, TASK_SIGNALS + (int, float))
+            and callable(getattr(entry, "value", None))
+            and callable(getattr(entry, "rate", None)))
 
 
 @dataclass(frozen=True)
@@ -148,14 +160,17 @@ class TaskSpaceHand:
             for c in value if ok else ():
                 if signals and isinstance(c, TASK_SIGNALS):
                     entries.append(float(c.level) if isinstance(c, Hold) else c)
+                elif signals and is_plug_in_signal(c):
+                    entries.append(c)
                 elif (isinstance(c, int | float) and not isinstance(c, bool)
                         and math.isfinite(c) and not (not signals and c < 0.0)):
                     entries.append(float(c))
                 else:
                     ok = False
             if not ok:
-                need = ("finite numbers or signals (hold, ramp, sine, chirp, multisine, csv)"
-                        if signals else "finite numbers >= 0")
+                need = ("finite numbers or signals (hold, ramp, sine, chirp, multisine, csv, "
+                        "or an object with value(t) and rate(t))" if signals
+                        else "finite numbers >= 0")
                 raise ParameterError(
                     f"{name} = {value!r} is not allowed: must be a list of {need}, one per "
                     f"task axis ({dim or 'as many as force has'})")

@@ -194,6 +194,10 @@ class Table:
             raise ParameterError(f"{where}: every time and value must be a finite number")
         if np.any(np.diff(t) <= 0.0):
             raise ParameterError(f"{where}: times must increase strictly")
+        # tuples of floats whatever was given (arrays, lists): a table is frozen, so that
+        # the same object is the same signal from one run to the next
+        object.__setattr__(self, "time", tuple(float(x) for x in t))
+        object.__setattr__(self, "values", tuple(float(x) for x in v))
 
     @classmethod
     def from_csv(cls, path: str | Path) -> Table:

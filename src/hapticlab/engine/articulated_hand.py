@@ -59,11 +59,17 @@ def task_hand(operator: HandOperator | ForceOperator) -> TaskSpaceHand:
     own = getattr(operator, "task_hand", None)
     if own is not None:
         return own()
-    if operator.kind == "hand":
+    kind = getattr(operator, "kind", None)
+    if kind == "hand" and hasattr(operator, "motion"):
         return TaskSpaceHand(force=(0.0,), anchor=(operator.motion,),
                              stiffness=(float(operator.stiffness),),
                              damping=(float(operator.damping),))
-    return TaskSpaceHand(force=(operator.force,))
+    if kind == "force" and hasattr(operator, "force"):
+        return TaskSpaceHand(force=(operator.force,))
+    raise ParameterError(
+        f"operator: a {type(operator).__name__} of kind {kind!r} is not allowed: the engine "
+        "takes a hand with a motion (HandOperator), a force (ForceOperator), or an operator "
+        "whose own task_hand() gives its TaskSpaceHand")
 
 
 def hand_tables(hand, task: int, samples: int, substeps: int, period: float

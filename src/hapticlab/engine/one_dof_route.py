@@ -65,7 +65,7 @@ from ..device.sensors import CURRENT, FORCE, MEASUREMENT, POSITION, TIME, VELOCI
 from ..environment import environment_forces
 from ..environment.plane import PLANE_ROW
 from ..layout import Layout
-from ..operator import ForceOperator, HandOperator
+from ..operator import TASK_SIGNALS, ForceOperator, HandOperator
 from .articulated_batch import run_setups, run_setups_positions
 from .articulated_hand import task_hand  # noqa: F401 (importable from here, as before)
 from .articulated_setup import ArticulatedSetup, articulated_setup
@@ -182,7 +182,7 @@ def one_dof_setup(device: Device, controller: Controller,
         controller.period, sim.substeps, [sim.initial_position / device.ratio], False,
         "exact", sim.force_ramp_time, sim.seed, sim.port_work, sim.locked, shared)
     # one tuple, replaced whole: a thread beside reads this run's entry or the one before
-    _LAST[0] = (device, operator, setup)
+    _LAST[0] = (device, operator, setup) if _frozen_operator(operator) else None
     return setup
 
 
@@ -197,10 +197,23 @@ def one_dof_setup(device: Device, controller: Controller,
 #: discretisation, the hand's tables). One entry, so a process holds at most one run's
 #: tables beside its own (a minute's run: ~15 MB); a thread that runs beside another
 #: takes a whole entry, its own or the other's, both sound: each part is checked against the
-#: run that takes it. The same objects are the same inputs: a device, an operator and
-#: the signals a task-space hand takes (:data:`hapticlab.operator.TASK_SIGNALS`: no
-#: plug-in motion, whose arrays could change in place) are frozen.
+#: run that takes it. The same objects are the same inputs only where they are frozen: a
+#: device, and an operator of :func:`_frozen_operator` (a user's operator or plug-in
+#: signal may change in place between two runs: it is never kept).
 _LAST: list = [None]
+
+
+def _frozen_operator(operator) -> bool:
+    """Whether ``operator`` is a :class:`HandOperator` or :class:`ForceOperator` whose motion
+    (force) is a number or one of :data:`hapticlab.operator.TASK_SIGNALS` (not a subclass:
+    every field of these is frozen), so that the same object is the same input."""
+    if type(operator) is HandOperator:
+        entry = operator.motion
+    elif type(operator) is ForceOperator:
+        entry = operator.force
+    else:
+        return False
+    return type(entry) in (int, float) or type(entry) in TASK_SIGNALS
 
 
 def _last_setup(device, operator) -> ArticulatedSetup | None:
