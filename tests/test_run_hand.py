@@ -85,9 +85,10 @@ def test_a_moving_anchor_the_wall_examples_hand(slider):
                                                     offset=0.002),),
                          stiffness=(500.0,), damping=(5.0,))
     motion = _check(hand, slider)
-    # the held force is one number, not a row of the grid
-    assert motion.force.shape == (1, 1) and motion.anchor.shape == (1, 401)
-    assert motion.stride.tolist() == [[0], [1], [1]]
+    # the held force is one number; the sine is its row, evaluated by blocks in the pass
+    assert motion.force.shape == (1, 1) and motion.anchor.shape == (1, 1)
+    assert motion.stride.tolist() == [[0], [2], [2]]
+    assert motion.signals[1, 0, :6].tolist() == list(hand.anchor[0].grid_row())
 
 
 @pytest.mark.parametrize("force", [Ramp(rate_of_change=100.0, ramp_time=0.02),
@@ -97,7 +98,10 @@ def test_a_moving_force_a_held_anchor(slider, force):
     """A ramp (the compiled grid) and a multisine (numpy's), a held anchor."""
     motion = _check(TaskSpaceHand(force=(force,), anchor=(0.003,), stiffness=(120.0,),
                                   damping=(0.5,)), slider)
-    assert motion.anchor.shape == (1, 1) and motion.force.shape == (1, 401)
+    # the ramp is its row (stride 2), the multisine written on the grid (stride 1)
+    wide = isinstance(force, Multisine)
+    assert motion.anchor.shape == (1, 1) and motion.force.shape == (1, 401 if wide else 1)
+    assert motion.stride[0, 0] == (1 if wide else 2)
 
 
 def test_the_phantom_one_moving_axis_two_held(phantom):
@@ -107,7 +111,7 @@ def test_the_phantom_one_moving_axis_two_held(phantom):
                                  0.066),
                          stiffness=(200.0, 50.0, 200.0), damping=(2.0, 1.0, 2.0))
     motion = _check(hand, phantom)
-    assert motion.stride.tolist() == [[0, 0, 0], [0, 1, 0], [0, 1, 0]]
+    assert motion.stride.tolist() == [[0, 0, 0], [0, 2, 0], [0, 2, 0]]
 
 
 def test_the_five_bar_every_kind_of_axis(five_bar):
@@ -141,9 +145,12 @@ def test_the_motion_is_read_only_and_compact(phantom):
     hand = TaskSpaceHand(force=(Ramp(rate_of_change=1.0), 0.0, 0.0), anchor=(0.0, 0.0, 0.0))
     motion = hand_motion(hand, 3, 40, 10, PERIOD)
     assert isinstance(motion, HandMotion) and motion.count == 401
-    assert motion.force.shape == (3, 401) and motion.anchor.shape == (3, 1)
-    for array in motion[:4]:
+    assert motion.force.shape == (3, 1) and motion.anchor.shape == (3, 1)
+    for array in (*motion[:4], motion.signals):
         assert not array.flags.writeable
+    table = Multisine(amplitude=0.5, count=3, low=1.0, high=5.0, record=1.0)
+    hand = TaskSpaceHand(force=(table, 0.0, 0.0), anchor=(0.0, 0.0, 0.0))
+    assert hand_motion(hand, 3, 40, 10, PERIOD).force.shape == (3, 401)
 
 
 _BAD = Ramp(start=1.79e308, rate_of_change=1e308)  # past the largest double at 40 ms
@@ -199,7 +206,7 @@ def test_the_pass_is_the_sum_written_here_on_any_motion(moves_f, moves_x):
     grid = count if stride.any() else 1  # a motion that holds is one grid point
     ticks, tau = np.empty((samples if grid > 1 else 1, 3, task)), np.empty((n, grid))
     assert _hand_pass(*_frozen(*rows, stride), substeps, True, J, x_zero, k_h, b_h, ticks,
-                      tau) == -1
+                      tau, 0) == -1
     g = np.arange(grid)
     f, x, v = ([row[a, stride[r, a] * g] for a in range(task)] for r, row in enumerate(rows))
     want = np.zeros((n, grid))
@@ -230,7 +237,7 @@ def test_the_pass_names_the_force_before_the_anchor_wherever_each_lies(with_torq
         J = np.ones((2, 2)) if with_torque else np.zeros((0, 0))
         return _hand_pass(*_frozen(*rows, stride.copy()), substeps, check, J, np.zeros(2),
                           np.ones(2), np.ones(2), np.empty((count // substeps, 3, 2)),
-                          np.empty((2 if with_torque else 0, count)))
+                          np.empty((2 if with_torque else 0, count)), 0)
 
     for bad in (np.nan, np.inf, -np.inf):
         for row, axis, g in ((0, 0, 0), (0, 1, count - 1), (1, 1, 5000), (2, 1, count - 1),
@@ -273,3 +280,80 @@ def test_a_run_set_up_reads_the_pass():
                               sc.initial_joint_angles, False, "rk4")
     _, ticks, _ = _oracle(sc.hand, sc.device, setup.samples, setup.substeps)
     assert _same_bits(setup.hand_ticks, ticks) and _same_bits(setup.tau_grid, np.zeros((3, 1)))
+
+
+# --- the blocked path: signals with a grid_row evaluated block by block in the pass ----
+
+#: the pass's block for 1 and 2 sub-steps (4,096 grid points rounded up to whole ticks):
+#: 4,097 and 4,098, so 8,193 ticks of 1 sub-step are 8,194 grid points, two whole blocks,
+#: and 4,098 ticks of 2 sub-steps 8,197, two blocks and one point (the grid's last, no
+#: tick's)
+_LENGTHS = [(8193, 1), (5000, 1), (4098, 2), (3001, 2)]
+
+
+@pytest.mark.parametrize("samples, substeps", _LENGTHS)
+def test_the_blocks_are_the_whole_grid_s_numbers(slider, samples, substeps):
+    """A chirp's anchor (rotation re-anchored every 32 points, blocks not multiples of
+    32) and a ramp's force whose corners (its start and end) fall inside blocks and on
+    a block's first point (t = 4.097 s, grid point 4,097 for 1 sub-step)."""
+    ramp = Ramp(start=0.1, rate_of_change=2.0, delay=4.097,
+                ramp_time=1.5)
+    chirp = Chirp(amplitude=0.004, start_frequency=1.0, end_frequency=30.0, sweep_time=5.0,
+                  offset=0.001)
+    hand = TaskSpaceHand(force=(ramp,), anchor=(chirp,), stiffness=(300.0,), damping=(2.0,))
+    motion = _check(hand, slider, samples, substeps)
+    assert motion.stride.tolist() == [[2], [2], [2]] and motion.force.shape == (1, 1)
+
+
+def test_a_block_mixes_a_grid_written_row_and_evaluated_rows(five_bar):
+    """The five-bar: a multisine force (written on the grid, copied into each block), a
+    sine's anchor and a ramp's force (evaluated in it), held axes, over three blocks."""
+    table = Multisine(amplitude=0.5, count=3, low=1.0, high=5.0, record=1.0)
+    sine = Sine(amplitude=0.01, frequency=7.0, offset=0.002, phase=0.3)
+    ramp = Ramp(start=-0.5, rate_of_change=40.0, delay=0.2, ramp_time=0.3)
+    hand = TaskSpaceHand(force=(table, ramp), anchor=(sine, 0.03), stiffness=(300.0, 120.0),
+                         damping=(2.0, 0.5))
+    motion = _check(hand, five_bar, samples=1000, substeps=10)
+    assert motion.stride.tolist() == [[1, 2], [2, 0], [2, 0]]
+    assert motion.force.shape == (2, 10001) and motion.anchor.shape == (2, 1)
+    # and the other way round: a multisine's anchor (its value and rate copied), a sine's
+    # force
+    hand = TaskSpaceHand(force=(sine, 0.2), anchor=(0.01, table), stiffness=(300.0, 120.0),
+                         damping=(2.0, 0.5))
+    motion = _check(hand, five_bar, samples=1000, substeps=10)
+    assert motion.stride.tolist() == [[2, 0], [0, 1], [0, 1]]
+
+
+def test_the_phantom_s_share_remakes_the_torque_by_blocks(phantom, five_bar):
+    """What the set-up keeps for another mechanism (the motion's rows, no grid): the
+    torque of the five-bar's hand on the PHANToM's mechanism, and back, bit for bit."""
+    hand = TaskSpaceHand(force=(0.0, Ramp(rate_of_change=3.0), 0.5),
+                         anchor=(0.057, Sine(amplitude=0.01, frequency=3.0, offset=0.084),
+                                 Chirp(amplitude=0.002, sweep_time=2.0, offset=0.066)),
+                         stiffness=(200.0, 50.0, 200.0), damping=(2.0, 1.0, 2.0))
+    hand_p, motion, _, _ = run_hand(hand, 3, 900, 10, PERIOD, phantom)
+    _, grid = hand_tables(hand, 3, 900, 10, PERIOD)
+    assert motion.anchor.shape == (3, 1) and motion.force.shape == (3, 1)
+    assert _same_bits(motion_torque(phantom, hand_p, motion),
+                      held_torque_grid(phantom, hand_p, grid))
+
+
+#: not finite past t = 6 s (the second block of 1 sub-step), and from t = 0
+_LATE_BAD = Ramp(start=1.79e308, rate_of_change=1e308, delay=6.0)
+
+
+@pytest.mark.parametrize("device_given", [True, False])
+@pytest.mark.parametrize("force, anchor, field", [
+    (_LATE_BAD, 0.0, "force"),        # in the second block alone
+    (0.0, _LATE_BAD, "anchor"),
+    (_LATE_BAD, _BAD, "force"),       # the anchor's in the first block, the force's later
+    (_BAD, Sine(amplitude=1e308, frequency=1.0), "force"),  # the sine's rate: inf
+    (0.0, Sine(amplitude=1e308, frequency=1.0), "anchor")])
+def test_the_blocks_refuse_a_motion_that_is_not_finite_force_first(slider, device_given,
+                                                                   force, anchor, field):
+    hand = TaskSpaceHand(force=(force,), anchor=(anchor,), stiffness=(1.0,), damping=(0.0,))
+    text = f"operator.{field}: the hand's motion is not finite over the run"
+    with pytest.raises(ParameterError, match=text):
+        hand_tables(hand, 1, 8193, 1, PERIOD)
+    with pytest.raises(ParameterError, match=text):
+        run_hand(hand, 1, 8193, 1, PERIOD, slider if device_given else None)

@@ -24,6 +24,14 @@ rounds in one process, a shared machine at a load average of ~2.5. What is left 
 difference at 60 s is mostly memory: the route writes the anchor, its rate and the torque
 on the grid (14.4 MB), the 1-DoF set-up one ``F_ref`` (4.8 MB); the pass itself, ~0.3 ms
 warm, is near the memory's bandwidth.
+
+A moving entry that is a signal with a ``grid_row`` (hold, ramp, sine, chirp) is no longer
+written on the grid at all: :func:`hand_motion` keeps its row and the pass evaluates it
+block by block (:func:`_blocked_pass`, a few thousand points, in the core's cache), so
+that only the torque and the ticks are written whole (examples/wall.toml for 60 s: the
+anchor's value and rate, 2 x 600,001 numbers, no longer; the numbers to the bit,
+tests/test_run_hand.py; timings in bench/bench_hand_blocks.py). A multisine or a table is
+still written on the grid (numpy's ``value`` and ``rate``) and copied into each block.
 """
 
 from __future__ import annotations
@@ -36,7 +44,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..operator import ForceOperator, HandOperator, TaskSpaceHand
-from ..signals import on_grid, on_grid_pair
+from ..signals import _grid, on_grid, on_grid_pair
 from .articulated_period import HAND_MOTION, HAND_ROWS
 
 #: the hand's sized layouts, made once (a sized layout is ~40 us to make: four a run's
@@ -165,61 +173,89 @@ def _held_torque(J, x_zero, k_h, b_h, force, anchor, rate, tau):
 
 class HandMotion(NamedTuple):
     """A hand's motion as a run's set-up keeps it (:func:`hand_motion`), compact: ``force``,
-    ``anchor`` and ``rate`` (``anchor'``), each (task, 1) where every axis of it holds, else
-    (task, count) on the sub-step grid ``t = g T / n_sub``, ``g = 0 .. count - 1``;
-    ``stride[row, a]`` (rows in :data:`.articulated_period.HAND_MOTION`'s order) is 1 where
-    axis ``a`` of that row moves and 0 where it holds, so that its value at grid point ``g``
-    is ``row[a, stride[row, a] g]``: a held axis is its one number in column 0, whatever
-    the array's width (a wide array's other columns of a held axis are never written nor
-    read). Read-only."""
+    ``anchor`` and ``rate`` (``anchor'``), each (task, 1) where no axis of it is written on
+    the grid, else (task, count) on the sub-step grid ``t = g T / n_sub``, ``g = 0 .. count
+    - 1``; ``stride[row, a]`` (rows in :data:`.articulated_period.HAND_MOTION`'s order) is
+    0 where axis ``a`` of that row holds (its one number in column 0, whatever the array's
+    width: a wide array's other columns of a held axis are never written nor read), 1
+    where it moves and is written on the grid (``row[a, g]``: a signal without a
+    ``grid_row``, a multisine or a table, evaluated by numpy), 2 where it moves as a
+    signal with a ``grid_row`` (hold, ramp, sine, chirp): ``signals[row, a]`` is that row
+    (:meth:`hapticlab.signals.Sine.grid_row` and its kind, zero-padded to
+    :data:`_SIGNAL_WIDTH`), evaluated by blocks inside the pass (:func:`_blocked_pass`,
+    by :func:`hapticlab.signals._grid` at ``t = g step``), never written whole. Read-only."""
 
     force: np.ndarray
     anchor: np.ndarray
     rate: np.ndarray
     stride: np.ndarray
     count: int
+    signals: np.ndarray
+    step: float
+
+
+#: the longest ``grid_row`` (a chirp's seven numbers)
+_SIGNAL_WIDTH = 7
 
 
 def hand_motion(hand, task: int, samples: int, substeps: int, period: float) -> HandMotion:
     """``hand``'s :class:`HandMotion` for a run of ``samples`` ticks of ``substeps``
     sub-steps: ``count = samples n_sub + 1`` grid points where it moves, 1 where it holds
-    (:func:`hand_tables`' grid); zeros for no hand (None). A moving force axis is
-    :func:`hapticlab.signals.on_grid`'s, a moving anchor's value and rate
-    :func:`hapticlab.signals.on_grid_pair`'s, a held anchor's rate 0.0: the numbers of
-    :func:`hand_tables`, each made once. Not checked for finite numbers (:func:`run_hand`
-    does, in its pass)."""
+    (:func:`hand_tables`' grid); zeros for no hand (None). A moving entry with a
+    ``grid_row`` is kept as that row (stride 2: the pass evaluates it by blocks, the
+    numbers :func:`hapticlab.signals.on_grid`'s and
+    :func:`hapticlab.signals.on_grid_pair`'s to the bit, the grid's anchors being global
+    multiples); another moving force axis is :func:`hapticlab.signals.on_grid`'s, another
+    moving anchor's value and rate :func:`hapticlab.signals.on_grid_pair`'s, a held
+    anchor's rate 0.0: the numbers of :func:`hand_tables`, each made once. Not checked
+    for finite numbers (:func:`run_hand` does, in its pass)."""
     stride = np.zeros((_MOTION.size, task), dtype=np.int64)
+    signals = np.zeros((_MOTION.size, task, _SIGNAL_WIDTH))
+    step = period / substeps
     if hand is None:
         held = np.zeros((task, 1))
-        return _frozen(HandMotion(held, held.copy(), held.copy(), stride, 1))
+        return _frozen(HandMotion(held, held.copy(), held.copy(), stride, 1, signals, step))
     count = samples * substeps + 1 if hand.moving else 1
-    step = period / substeps
-    moves_f = [not isinstance(f, float) for f in hand.force]
-    moves_x = [not isinstance(x, float) for x in hand.anchor]
-    if task == 1 and moves_f[0]:
+
+    def kind(entry) -> int:
+        if isinstance(entry, float):
+            return 0
+        return 2 if getattr(entry, "grid_row", None) is not None else 1
+
+    kinds_f = [kind(f) for f in hand.force]
+    kinds_x = [kind(x) for x in hand.anchor]
+    if task == 1 and kinds_f[0] == 1:
         force = np.ascontiguousarray(on_grid(hand.force[0], count, step),
                                      dtype=np.float64).reshape(1, count)
     else:
-        force = np.empty((task, count if any(moves_f) else 1))
+        force = np.empty((task, count if 1 in kinds_f else 1))
         for a, f in enumerate(hand.force):
-            if moves_f[a]:
+            if kinds_f[a] == 1:
                 force[a] = on_grid(f, count, step)
-            else:
+            elif kinds_f[a] == 0:
                 force[a, 0] = f
-    width = count if any(moves_x) else 1
+            else:
+                force[a, 0] = 0.0  # never read: the pass evaluates the row
+                row = f.grid_row()
+                signals[_M_FORCE, a, :len(row)] = row
+    width = count if 1 in kinds_x else 1
     anchor, rate = np.empty((task, width)), np.empty((task, width))
     for a, x in enumerate(hand.anchor):
-        if moves_x[a]:
+        if kinds_x[a] == 1:
             on_grid_pair(x, anchor[a], rate[a], step)
-        else:
+        elif kinds_x[a] == 0:
             anchor[a, 0], rate[a, 0] = x, 0.0
-    stride[_M_FORCE] = moves_f
-    stride[_M_ANCHOR] = stride[_M_RATE] = moves_x
-    return _frozen(HandMotion(force, anchor, rate, stride, count))
+        else:
+            anchor[a, 0] = rate[a, 0] = 0.0  # never read: the pass evaluates the row
+            row = x.grid_row()
+            signals[_M_ANCHOR, a, :len(row)] = signals[_M_RATE, a, :len(row)] = row
+    stride[_M_FORCE] = kinds_f
+    stride[_M_ANCHOR] = stride[_M_RATE] = kinds_x
+    return _frozen(HandMotion(force, anchor, rate, stride, count, signals, step))
 
 
 def _frozen(motion: HandMotion) -> HandMotion:
-    for array in motion[:4]:
+    for array in (*motion[:4], motion.signals):
         array.setflags(write=False)
     return motion
 
@@ -252,13 +288,12 @@ def run_hand(hand, task: int, samples: int, substeps: int, period: float, device
     ticks = np.empty((samples if motion.count > 1 else 1, _MOTION.size, task))
     tau = None
     if device is None:
-        bad = _hand_pass(*motion[:4], substeps, True, _NO_J, _NO_X, hand_p[_H_K], hand_p[_H_B],
-                         ticks, np.empty((0, motion.count)))
+        bad = _pass(motion, substeps, True, _NO_J, _NO_X, hand_p, ticks,
+                    np.empty((0, motion.count)))
     else:
         J, x_zero = _jacobian_at_zero(device)
         tau = np.empty((device.dof, motion.count))
-        bad = _hand_pass(*motion[:4], substeps, True, J, x_zero, hand_p[_H_K], hand_p[_H_B],
-                         ticks, tau)
+        bad = _pass(motion, substeps, True, J, x_zero, hand_p, ticks, tau)
     if bad >= 0:
         field = "force" if bad == _M_FORCE else "anchor"
         raise ParameterError(f"operator.{field}: the hand's motion is not finite over the run")
@@ -271,9 +306,19 @@ def motion_torque(device, hand_p: np.ndarray, motion: HandMotion) -> np.ndarray:
     mechanism's ``J`` and ``f(0)``): the same pass, without the ticks and the check."""
     J, x_zero = _jacobian_at_zero(device)
     tau = np.empty((device.dof, motion.count))
-    _hand_pass(*motion[:4], 1, False, J, x_zero, hand_p[_H_K], hand_p[_H_B],
-               np.empty((0, _MOTION.size, motion.stride.shape[1])), tau)
+    _pass(motion, 1, False, J, x_zero, hand_p,
+          np.empty((0, _MOTION.size, motion.stride.shape[1])), tau)
     return tau
+
+
+def _pass(motion: HandMotion, substeps, check, J, x_zero, hand_p, ticks, tau) -> int:
+    """:func:`_hand_pass` over ``motion``, by :func:`_blocked_pass` where a row of it is a
+    signal's ``grid_row`` (stride 2)."""
+    if motion.count > 1 and np.any(motion.stride == 2):
+        return _blocked_pass(*motion[:4], motion.signals, motion.step, motion.count, substeps,
+                             check, J, x_zero, hand_p[_H_K], hand_p[_H_B], ticks, tau)
+    return _hand_pass(*motion[:4], substeps, check, J, x_zero, hand_p[_H_K], hand_p[_H_B],
+                      ticks, tau, 0)
 
 
 def _jacobian_at_zero(device) -> tuple[np.ndarray, np.ndarray]:
@@ -299,7 +344,7 @@ _BLOCK = 4096
 
 @nb.njit(cache=True)
 def _hand_pass(force, anchor, rate, stride, substeps, check, J, x_zero, k_h, b_h, ticks,
-               tau):
+               tau, first):
     """One pass over a :class:`HandMotion` (``force``, ``anchor``, ``rate``, ``stride``), by
     blocks of whole ticks, writing
 
@@ -309,6 +354,10 @@ def _hand_pass(force, anchor, rate, stride, substeps, check, J, x_zero, k_h, b_h
       held axis's term made once) where ``tau`` has rows;
     * ``ticks[k, row, a]``, the motion at grid point ``g = k n_sub`` (``k`` < its rows;
       one row: ``g = 0``);
+
+    the arrays covering grid points ``first .. first + count - 1`` (``first`` a multiple
+    of ``n_sub``: :func:`_blocked_pass`'s block, else 0), ``tau``'s and ``ticks``' columns
+    and rows there;
 
     and, where ``check``, returning the first motion row (:data:`HAND_MOTION`'s offset,
     the force's before the anchor's and its rate's) that holds a number that is not
@@ -320,6 +369,7 @@ def _hand_pass(force, anchor, rate, stride, substeps, check, J, x_zero, k_h, b_h
     n = tau.shape[0]
     count = max(force.shape[1], anchor.shape[1])
     rows = ticks.shape[0]
+    tick0 = first // substeps
     bad_f = 0
     bad_x = 0
     for a in range(task):
@@ -338,7 +388,7 @@ def _hand_pass(force, anchor, rate, stride, substeps, check, J, x_zero, k_h, b_h
                     bad_x += (_not_finite(anchor[a, start:stop])
                               + _not_finite(rate[a, start:stop]))
         for j in range(n):
-            total = tau[j, start:stop]
+            total = tau[j, first + start:first + stop]
             total[:] = 0.0
             count_here = check and j == 0
             for a in range(task):
@@ -362,16 +412,16 @@ def _hand_pass(force, anchor, rate, stride, substeps, check, J, x_zero, k_h, b_h
                     bad_f += f_bad
                     bad_x += x_bad
         if rows > 1:
-            first = (start + substeps - 1) // substeps
-            last = min(rows, (stop + substeps - 1) // substeps)
+            lo = (start + substeps - 1) // substeps
+            hi = min(rows - tick0, (stop + substeps - 1) // substeps)
             for a in range(task):
                 s_f = stride[_M_FORCE, a] * substeps
                 s_x = stride[_M_ANCHOR, a] * substeps
-                for tick in range(first, last):
-                    ticks[tick, _M_FORCE, a] = force[a, s_f * tick]
-                    ticks[tick, _M_ANCHOR, a] = anchor[a, s_x * tick]
-                    ticks[tick, _M_RATE, a] = rate[a, s_x * tick]
-    if rows == 1:
+                for tick in range(lo, hi):
+                    ticks[tick0 + tick, _M_FORCE, a] = force[a, s_f * tick]
+                    ticks[tick0 + tick, _M_ANCHOR, a] = anchor[a, s_x * tick]
+                    ticks[tick0 + tick, _M_RATE, a] = rate[a, s_x * tick]
+    if rows == 1 and first == 0:
         for a in range(task):
             ticks[0, _M_FORCE, a] = force[a, 0]
             ticks[0, _M_ANCHOR, a] = anchor[a, 0]
@@ -379,6 +429,61 @@ def _hand_pass(force, anchor, rate, stride, substeps, check, J, x_zero, k_h, b_h
     if not check:
         return -1
     return _M_FORCE if bad_f > 0 else (_M_ANCHOR if bad_x > 0 else -1)
+
+
+@nb.njit(cache=True)
+def _blocked_pass(force, anchor, rate, stride, signals, step, count, substeps, check, J,
+                  x_zero, k_h, b_h, ticks, tau):
+    """:func:`_hand_pass` over a :class:`HandMotion` with rows that are signals' ``grid_row``
+    (stride 2), block by block: each block (``_BLOCK`` grid points rounded up to whole
+    ticks, starting at ``first``) has its rows of stride 2 evaluated into a scratch block
+    by :func:`hapticlab.signals._grid` at ``t = g step``, ``g = first ..`` (a force's value
+    as :func:`hapticlab.signals.on_grid` makes it, an anchor's value and rate as
+    :func:`hapticlab.signals.on_grid_pair` does: that function's anchors are global
+    multiples, so a block holds the whole grid's numbers, to the bit), its rows of stride
+    1 copied from the grid and its held axes' numbers in column 0; then the pass on that
+    block writes its columns of ``tau`` and its rows of ``ticks``. Only ``tau`` and
+    ``ticks`` are written whole: the anchor's value and rate on the grid (2 x 600,001
+    numbers for a minute at 10 kHz) are no longer. Returns :func:`_hand_pass`'s code over
+    the whole grid: the force's row wherever a block found a force not finite, else the
+    anchor's, else -1."""
+    task = stride.shape[1]
+    local = np.minimum(stride, 1)
+    block = substeps * (_BLOCK // substeps + 1)
+    width = min(block, count)
+    f_blk, x_blk, r_blk = np.empty((task, width)), np.empty((task, width)), np.empty((task, width))
+    no_rate = np.empty(0)
+    bad_f = False
+    bad_x = False
+    for start in range(0, count, block):
+        if count - start < width:
+            width = count - start
+            f_blk, x_blk = np.empty((task, width)), np.empty((task, width))
+            r_blk = np.empty((task, width))
+        for a in range(task):
+            kind = stride[_M_FORCE, a]
+            if kind == 2:
+                _grid(signals[_M_FORCE, a], 1.0, 0.0, False, step, start, f_blk[a], no_rate)
+            elif kind == 1:
+                f_blk[a, :] = force[a, start:start + width]
+            else:
+                f_blk[a, 0] = force[a, 0]
+            kind = stride[_M_ANCHOR, a]
+            if kind == 2:
+                _grid(signals[_M_ANCHOR, a], 1.0, 0.0, False, step, start, x_blk[a], r_blk[a])
+            elif kind == 1:
+                x_blk[a, :] = anchor[a, start:start + width]
+                r_blk[a, :] = rate[a, start:start + width]
+            else:
+                x_blk[a, 0] = anchor[a, 0]
+                r_blk[a, 0] = rate[a, 0]
+        code = _hand_pass(f_blk, x_blk, r_blk, local, substeps, check, J, x_zero, k_h, b_h,
+                          ticks, tau, start)
+        bad_f = bad_f or code == _M_FORCE
+        bad_x = bad_x or code == _M_ANCHOR
+    if not check:
+        return -1
+    return _M_FORCE if bad_f else (_M_ANCHOR if bad_x else -1)
 
 
 @nb.njit(cache=True)
