@@ -17,6 +17,7 @@ import hapticlab
 from hapticlab.device.as_articulated import as_articulated
 from hapticlab.engine.articulated_hand import (
     HandMotion,
+    _blocked_pass,
     _hand_pass,
     hand_motion,
     hand_tables,
@@ -357,3 +358,29 @@ def test_the_blocks_refuse_a_motion_that_is_not_finite_force_first(slider, devic
         hand_tables(hand, 1, 8193, 1, PERIOD)
     with pytest.raises(ParameterError, match=text):
         run_hand(hand, 1, 8193, 1, PERIOD, slider if device_given else None)
+
+
+@pytest.mark.parametrize("row, g, want", [(0, 5, 0), (1, 5, 1), (2, 4096, 1), (0, 8193, 0),
+                                          (1, 0, 1)])
+def test_the_blocks_name_a_row_not_finite_in_any_block(row, g, want):
+    """The blocked pass on rows written here (task 2, 1 sub-step, two blocks of 4,097):
+    axis 0's force and anchor written on the grid (stride 1), axis 1's a sine's row
+    (stride 2); a NaN at grid point ``g`` of axis 0's row ``row``, in the first block or
+    the last: that row's field (the force's 0, the anchor's and its rate's 1), with or
+    without a torque; an anchor's NaN beside a force's later one: still the force."""
+    count = 8194
+    stride = np.array([[1, 0], [1, 2], [1, 2]], dtype=np.int64)
+    signals = np.zeros((3, 2, 7))
+    signals[1, 1, :6] = signals[2, 1, :6] = Sine(amplitude=0.01, frequency=3.0).grid_row()
+    for torque in (True, False):
+        rows = [np.zeros((2, count)) for _ in range(3)]
+        rows[row][0, g] = np.nan
+        args = (*rows, stride, signals, PERIOD, count, 1)
+        J, n = (np.ones((2, 2)), 2) if torque else (np.zeros((0, 0)), 0)
+        tail = (J, np.zeros(2), np.ones(2), np.ones(2), np.empty((count - 1, 3, 2)),
+                np.empty((n, count)))
+        assert _blocked_pass(*args, True, *tail) == want
+        assert _blocked_pass(*args, False, *tail) == -1
+        if want == 1:
+            rows[0][0, count - 1] = np.inf
+            assert _blocked_pass(*rows, stride, signals, PERIOD, count, 1, True, *tail) == 0
