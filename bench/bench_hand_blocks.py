@@ -5,6 +5,13 @@ count) arrays, then the pass), and the 1-DoF set-up (``loop_inputs``), interleav
 by round in one process, CPU time (``time.process_time``).
 
     PYTHONPATH=src python bench/bench_hand_blocks.py [duration_s] [rounds]
+
+"whole" re-makes the blocked motion's arrays on the grid (a few small arrays more than
+the path before made, some 10 us). On a shared 2-core machine (load average ~0.7, the
+quietest of five runs, 60 rounds; others of that hour were 2-3x slower throughout):
+60 s, blocks 2.40 ms least / 2.74 median, whole 2.76 / 3.06, loop_inputs 2.11 / 2.38;
+1 s (300 rounds), 0.50 / 0.56 against 0.51 / 0.57 (loop_inputs 0.19 / 0.22): the blocks
+pay where the grid outgrows the cache, not at 1 s.
 """
 
 from __future__ import annotations
