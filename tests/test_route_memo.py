@@ -223,3 +223,20 @@ def test_a_users_operator_is_never_taken_from_the_memo(wall):
     second = simulate_on_tick(device, law, grip, sim)
     _same(second, _cold(device, law, grip, sim))
     assert not np.array_equal(first.signals["position_m"], second.signals["position_m"])
+
+
+def test_a_hand_force_that_overflows_is_refused_as_the_one_dof_set_up_refused_it(wall):
+    """A finite motion whose ``k x_h`` overflows (a ramp to 1e306 m, k = 2000 N/m): the
+    1-DoF loop refused its reference force; the one tick refuses its held torque, in one
+    line, rather than run into inf and NaN."""
+    from hapticlab.signals import Ramp
+
+    sc, device, sim = wall
+    law = _law(sc, device)
+    hand = HandOperator(motion=Ramp(0.0, 1e306, 0.0, np.inf), stiffness=2000.0, damping=10.0)
+    with pytest.raises(ParameterError, match="reference force is not finite") as one:
+        simulate_one_dof_loop(device, law, hand, sim)
+    with pytest.raises(ParameterError, match=r"^operator: the hand's reference force is not "
+                                             r"finite over the run \(") as tick:
+        simulate_on_tick(device, law, hand, sim)
+    assert "\n" not in str(one.value) + str(tick.value)

@@ -303,7 +303,19 @@ def run_hand(hand, task: int, samples: int, substeps: int, period: float, device
     if bad >= 0:
         field = "force" if bad == _M_FORCE else "anchor"
         raise ParameterError(f"operator.{field}: the hand's motion is not finite over the run")
-    return hand_p, motion, ticks, tau
+    return hand_p, motion, ticks, _finite_torque(tau)
+
+
+def _finite_torque(tau):
+    """``tau``, refused where a number of it is not finite: a finite motion whose ``K
+    anchor`` or ``B anchor'`` overflows (the 1-DoF set-up refused its ``F_ref`` so; the
+    run would show inf and NaN from there on, unflagged). One compiled read of the grid
+    (~0.1 ms for a minute's run)."""
+    if tau is not None and tau.size and _not_finite(tau.reshape(-1)):
+        raise ParameterError("operator: the hand's reference force is not finite over the run "
+                             "(its stiffness times the anchor, or its damping times the "
+                             "anchor's rate, overflows)")
+    return tau
 
 
 def motion_torque(device, hand_p: np.ndarray, motion: HandMotion) -> np.ndarray:
@@ -314,7 +326,7 @@ def motion_torque(device, hand_p: np.ndarray, motion: HandMotion) -> np.ndarray:
     tau = np.empty((device.dof, motion.count))
     _pass(motion, 1, False, J, x_zero, hand_p,
           np.empty((0, _MOTION.size, motion.stride.shape[1])), tau)
-    return tau
+    return _finite_torque(tau)
 
 
 def _pass(motion: HandMotion, substeps, check, J, x_zero, hand_p, ticks, tau) -> int:
