@@ -1,5 +1,8 @@
 # ruff: noqa: E501
 # (a table of source snippets, each on one line as it stands in the source)
+# The snippets quote the hand pass as it stood at commit fb76fe7 (before the blocked pass of
+# 86406ed); run them on a checkout of that commit (git worktree add DIR fb76fe7):
+# tools/mutate_blocks/ holds the mutants of the code that followed.
 """(module, old, new, note): one textual change each, applied to the module's source."""
 H, S = "hapticlab.engine.articulated_hand", "hapticlab.engine.articulated_setup"
 MUTANTS = [
