@@ -144,16 +144,9 @@ def held_torque_grid(device, hand_p: np.ndarray, hand_grid: np.ndarray) -> np.nd
     order (IEEE operations, none fused: the numbers the compiled loop made before this
     was hoisted here, to the bit), in one compiled pass (:func:`_held_torque`; before,
     seven numpy passes over the grid)."""
-    n, task = device.dof, device.task_dim
-    kernels = device.mechanism.kernels
-    mech_p = device.mechanism.parameters()
-    zeros = np.zeros(n)
-    x_zero = np.zeros(task)
-    J = np.zeros((task, n))
-    kernels.forward_kinematics(mech_p, zeros, x_zero)
-    kernels.jacobian(mech_p, zeros, J)
+    J, x_zero = _jacobian_at_zero(device)
     rows, motion = _ROWS, _MOTION
-    tau = np.empty((n, hand_grid.shape[2]))
+    tau = np.empty((device.dof, hand_grid.shape[2]))
     _held_torque(J, x_zero, hand_p[rows.offset("stiffness_N_per_m")],
                  hand_p[rows.offset("damping_N_s_per_m")], hand_grid[motion.offset("force_N")],
                  hand_grid[motion.offset("anchor_m")],

@@ -59,9 +59,11 @@ HAND_ROWS = Layout.declare(
     ("stiffness_N_per_m", (), "K, diagonal"),
     ("damping_N_s_per_m", (), "B, diagonal"),
     name="task-space hand rows")
-#: the task-space hand's motion: the set-up's ``hand_grid[row, a, g]`` at ``t = g T /
-#: n_sub``, ``g = 0 .. ticks n_sub`` (a moving hand), or one column ``g = 0`` (a hand that
-#: holds); the loop reads it at the ticks, ``hand_ticks[k, row, a]``
+#: the task-space hand's motion, a row each: on the sub-step grid ``t = g T / n_sub``,
+#: ``g = 0 .. ticks n_sub`` (a moving hand), or one column ``g = 0`` (a hand that holds),
+#: as :func:`hapticlab.engine.articulated_hand.hand_tables` lays it out
+#: (``hand_grid[row, a, g]``: the live sim device's blocks); the offline loop reads it at
+#: the ticks, ``hand_ticks[k, row, a]`` (:func:`hapticlab.engine.articulated_hand.run_hand`)
 HAND_MOTION = Layout.declare(
     ("force_N", (), "force(t)"),
     ("anchor_m", (), "anchor(t), the springs' end"),
