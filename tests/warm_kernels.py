@@ -130,12 +130,37 @@ def compile_deferred(module) -> int:
     return count
 
 
+def warm_route() -> None:
+    """Short runs of ``simulate`` (the one tick at n = 1) on a moving hand, a force and a
+    multisine grasp, so that what a route run compiles on its first call (the hand's pass,
+    by blocks or on the grid, and its helpers: lazily compiled, ``cache=True``) is
+    compiled here once, not in each worker and in each subprocess that starts before a
+    worker has written it (tranche 11's CI: a worker's first route run took 16.6 s, and
+    the workers' phase grew by a minute when the blocked pass came)."""
+    import dataclasses
+
+    from hapticlab.analysis.impedance_identification import GraspedForce
+    from hapticlab.engine import simulate
+    from hapticlab.scenario import load_scenario
+    from hapticlab.signals import Multisine
+
+    examples = Path(__file__).resolve().parent.parent / "examples"
+    for name in ("wall.toml", "push_wall.toml"):
+        sc = load_scenario(examples / name)
+        sim = dataclasses.replace(sc.simulation, duration=0.02)
+        simulate(sc.device, sc.controller(), sc.operator, sim)
+    grasp = GraspedForce(Multisine(0.1, 1.0, 10.0, 4, 1.0), 100.0, 1.0)
+    simulate(sc.device, sc.controller(), grasp, sim)
+
+
 def main(argv: list[str]) -> int:
     if len(argv) != 1:
         print("usage: python tests/warm_kernels.py articulated|rest|all", file=sys.stderr)
         return 2
     for name in modules(argv[0]):
         compile_deferred(importlib.import_module(name))
+    if argv[0] in ("articulated", "all"):
+        warm_route()
     return 0
 
 
