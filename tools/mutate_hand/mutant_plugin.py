@@ -1,11 +1,12 @@
 """pytest plugin: applies MUTANT (an index into mutants.MUTANTS, or -1: none) to the
-module's source and runs articulated_hand in pure Python (its njit stripped)."""
+module's source and runs articulated_hand in pure Python (its njit stripped); the mutants
+are MUTANTS_DIR's mutants.py (default: this folder's)."""
 import importlib
 import inspect
 import os
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.environ.get("MUTANTS_DIR") or os.path.dirname(os.path.abspath(__file__)))
 from mutants import MUTANTS
 
 index = int(os.environ.get("MUTANT", "-1"))

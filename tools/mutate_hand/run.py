@@ -1,8 +1,9 @@
 """Mutants of the run set-up's hand pass (issue 20, tranche 11).
 
-``python tools/mutate_hand/run.py [index ...]`` from the repository root: each mutant of
-mutants.py runs the tests in ``FILES`` with the module as pure Python (mutant_plugin.py)
-and prints KILLED (the first failing test) or SURVIVED; index -1 is the baseline.
+``python tools/mutate_hand/run.py [--from DIR] [index ...]`` from the repository root:
+each mutant of mutants.py (DIR's: ``--from tools/mutate_blocks`` for the blocked pass's)
+runs the tests in ``FILES`` with the module as pure Python (mutant_plugin.py) and prints
+KILLED (the first failing test) or SURVIVED; index -1 is the baseline.
 """
 
 import os
@@ -12,14 +13,18 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
-sys.path.insert(0, HERE)
+args = sys.argv[1:]
+MUTANTS_DIR = os.path.abspath(args[1]) if args[:1] == ["--from"] else HERE
+args = args[2:] if args[:1] == ["--from"] else args
+sys.path.insert(0, MUTANTS_DIR)
 
-from mutants import MUTANTS  # noqa: E402 (beside this file)
+from mutants import MUTANTS  # noqa: E402 (beside this file, or in --from's folder)
 
 FILES = [["tests/test_run_hand.py"],
          ["tests/test_hand_tables.py", "tests/test_batch_setup_shared.py"]]
-env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.path.join(ROOT, "src"), HERE]))
-which = [int(a) for a in sys.argv[1:]] or range(-1, len(MUTANTS))
+env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.path.join(ROOT, "src"), HERE]),
+           MUTANTS_DIR=MUTANTS_DIR)
+which = [int(a) for a in args] or range(-1, len(MUTANTS))
 for i in which:
     if i >= 0:
         import importlib
