@@ -223,20 +223,16 @@ def hand_motion(hand, task: int, samples: int, substeps: int, period: float) -> 
 
     kinds_f = [kind(f) for f in hand.force]
     kinds_x = [kind(x) for x in hand.anchor]
-    if task == 1 and kinds_f[0] == 1:
-        force = np.ascontiguousarray(on_grid(hand.force[0], count, step),
-                                     dtype=np.float64).reshape(1, count)
-    else:
-        force = np.empty((task, count if 1 in kinds_f else 1))
-        for a, f in enumerate(hand.force):
-            if kinds_f[a] == 1:
-                force[a] = on_grid(f, count, step)
-            elif kinds_f[a] == 0:
-                force[a, 0] = f
-            else:
-                force[a, 0] = 0.0  # never read: the pass evaluates the row
-                row = f.grid_row()
-                signals[_M_FORCE, a, :len(row)] = row
+    force = np.empty((task, count if 1 in kinds_f else 1))
+    for a, f in enumerate(hand.force):
+        if kinds_f[a] == 1:
+            force[a] = on_grid(f, count, step)
+        elif kinds_f[a] == 0:
+            force[a, 0] = f
+        else:
+            force[a, 0] = 0.0  # never read: the pass evaluates the row
+            row = f.grid_row()
+            signals[_M_FORCE, a, :len(row)] = row
     width = count if 1 in kinds_x else 1
     anchor, rate = np.empty((task, width)), np.empty((task, width))
     for a, x in enumerate(hand.anchor):
